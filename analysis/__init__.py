@@ -1,6 +1,7 @@
 """Rollouts, metrics, tuning and stability analysis of cart-pole controllers."""
-from .fast import BatchResult, simulate_feedback_batch, simulate_pid_batch
-from .margins import Margins, margins, pid_stability_region
+from .batch import BatchResult, simulate_feedback_batch, simulate_pid_batch
+from .routh import pid_stability_region
+from .stability import Margins, margins
 from .metrics import Metrics, compute_metrics
 from .simulate import simulate
 from .trajectory import Trajectory

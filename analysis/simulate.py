@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from plant import CartPole
-from plant._validation import check_positive, check_real, check_state
+from plant.validation import check_positive, check_real, check_state
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel

@@ -36,9 +36,9 @@ from tqdm import tqdm
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 from plant import CartPole, PlantParams
-from plant._validation import check_choice, check_int, check_positive, check_real, check_state
+from plant.validation import check_choice, check_int, check_positive, check_real, check_state
 
-from .fast import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
+from .batch import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
                    ST_SUM_TH2, ST_SUM_U2, simulate_pid_batch)
 from .simulate import check_run
 from .trajectory import Trajectory
@@ -274,9 +274,9 @@ def stabilising_bounds(plant, span=20.0) -> tuple[tuple[float, float], ...]:
 
 
 def margins_ms(plant, pid=None) -> Callable:
-    """The maximum-sensitivity hook for :func:`tune_pid`, from :mod:`analysis.margins`.
+    """The maximum-sensitivity hook for :func:`tune_pid`, from :mod:`analysis.stability`.
 
-    Returns ``ms(gains) -> float``: :func:`analysis.margins.sensitivity_peak` of the PID with
+    Returns ``ms(gains) -> float``: :func:`analysis.stability.sensitivity_peak` of the PID with
     those gains and every other option (derivative filter, measured state) of the template
     ``pid`` -- the controller that the rollouts tune. An unfiltered PID is fine here: the
     plant's relative degree of two keeps ``L = -C P`` proper.
@@ -295,7 +295,7 @@ def margins_ms(plant, pid=None) -> Callable:
     index = 2 if pid is None else pid.measured_index
 
     def ms(gains) -> float:
-        from .margins import sensitivity_peak
+        from .stability import sensitivity_peak
 
         return sensitivity_peak(plant, PID(*gains, derivative_filter=n_filter,
                                            measured_index=index))

@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from plant import CartPole, discretize, linearize
-from plant._validation import check_positive, check_state
+from plant.validation import check_positive, check_state
 
 from .pid import wrap_angle
 

@@ -11,7 +11,7 @@ from types import MappingProxyType
 
 import numba
 
-from plant._validation import check_choice, check_int, check_positive, check_real
+from plant.validation import check_choice, check_int, check_positive, check_real
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")

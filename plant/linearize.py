@@ -36,7 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ._validation import check_choice, check_positive, check_real, check_state
+from .validation import check_choice, check_positive, check_real, check_state
 from .model import CartPole
 from .params import PlantParams
 

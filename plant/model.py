@@ -7,7 +7,7 @@ from functools import cached_property
 import numpy as np
 
 from . import dynamics as _dyn
-from ._validation import check_real, check_state
+from .validation import check_real, check_state
 from .params import PlantParams
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from ._validation import check_choice, check_positive, check_real
+from .validation import check_choice, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
 FRICTION_MODELS = ("none", "paper", "coulomb")

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from analysis.cli import build_parser, main
+from reports.cli import build_parser, main
 from analysis.trajectory import Trajectory
 
 
@@ -73,6 +73,6 @@ def test_reproduce_quick_run(tmp_path, capsys):
 
 def test_console_script_runs():
     """The installed entry point (what the README's command calls)."""
-    res = subprocess.run([sys.executable, "-m", "analysis.cli", "simulate", "--help"],
+    res = subprocess.run([sys.executable, "-m", "reports.cli", "simulate", "--help"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and "--integrator" in res.stdout

@@ -12,8 +12,9 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from analysis import margins, pid_stability_region
-from analysis.margins import (closed_loop_system, loop_transfer_function, margins_table,
-                              pid_characteristic_polynomial, routh_hurwitz)
+from analysis.loops import closed_loop_system, loop_transfer_function
+from analysis.routh import pid_characteristic_polynomial, routh_hurwitz
+from analysis.stability import margins_table
 from controllers import LQR, PID
 from plant import CTMS, GYM, PAPER, CartPole
 from .reference import linear_model
@@ -291,12 +292,12 @@ def test_lqr_with_integral_action_is_analysed_on_the_augmented_loop():
 def test_discrete_frequency_grid_places_a_pole_at_its_own_frequency():
     """A pole z = exp(s0 dt) lies at |s0| rad/s, its angle included: for a lightly damped
     s0 = -0.05 + 5j the grid starts two decades below |s0|, not below |Re s0| = 0.05."""
-    from analysis.margins import _grid
+    from analysis.stability import frequency_grid
 
     dt, s0 = 1e-3, -0.05 + 5j
     z0 = np.exp(s0 * dt)
     den = np.real(np.poly([z0, np.conj(z0)]))
-    w = _grid(np.array([1.0]), den, np.zeros(0), [], dt)
+    w = frequency_grid(np.array([1.0]), den, np.zeros(0), [], dt)
     assert w[0] == pytest.approx(abs(s0) / 100, rel=1e-9)
     assert w[-1] == pytest.approx(math.pi / dt, rel=1e-12)
 
@@ -515,7 +516,7 @@ def test_bad_input():
 def test_figures_are_pure_and_mark_the_margins():
     from matplotlib.figure import Figure
 
-    from analysis.margin_plots import (bode_figure, nyquist_figure, pole_zero_figure,
+    from reports.margin_figures import (bode_figure, nyquist_figure, pole_zero_figure,
                                        root_locus_figure, sensitivity_figure,
                                        stability_region_figure)
 
@@ -575,7 +576,7 @@ def test_nyquist_figure_draws_the_curve_the_count_is_made_on(dt):
     """For a discrete LQR a z-plane contour indented around the cart's double pole at z = 1
     circles -1 three times; the figure must show the curve N is counted on, and N + P = Z
     with P and Z from eigenvalues computed here."""
-    from analysis.margin_plots import nyquist_figure
+    from reports.margin_figures import nyquist_figure
 
     plant = CartPole(PAPER)
     lqr = LQR(plant, dt=dt)
@@ -598,7 +599,7 @@ def test_nyquist_figure_draws_the_curve_the_count_is_made_on(dt):
 
 
 def test_cli_prints_the_table_and_writes_the_figures(tmp_path, capsys):
-    from analysis.cli import main
+    from reports.cli import main
 
     rc = main(["margins", "--pid", "-308.08", "-63.55", "-94.96", "--pid", "200", "20", "100",
                "--lqr", "--out", str(tmp_path)])
@@ -614,7 +615,7 @@ def test_cli_prints_the_table_and_writes_the_figures(tmp_path, capsys):
 
 
 def test_cli_takes_the_shared_plant_options_and_leaves_its_arguments_alone(capsys):
-    from analysis.cli import build_parser
+    from reports.cli import build_parser
 
     args = build_parser().parse_args(["margins", "--integral", "--preset", "gym",
                                       "--friction", "coulomb"])
@@ -626,7 +627,7 @@ def test_cli_takes_the_shared_plant_options_and_leaves_its_arguments_alone(capsy
 
 
 def test_saved_figure_format_follows_the_suffix(tmp_path):
-    from analysis.margin_plots import bode_figure
+    from reports.margin_figures import bode_figure
     from reports.figures import save_figure
 
     fig = bode_figure(margins(CartPole(PAPER), PID(*PAPER_SETS["RMSE"])))
@@ -638,7 +639,7 @@ def test_saved_figure_format_follows_the_suffix(tmp_path):
 
 
 def test_cli_bad_input_is_exit_2_with_one_line(capsys):
-    from analysis.cli import main
+    from reports.cli import main
 
     assert main(["margins", "--pid", "-300", "-60", "-90", "--filter", "-1"]) == 2
     err = capsys.readouterr().err.strip()
@@ -651,7 +652,7 @@ def test_example_script_runs(tmp_path, monkeypatch, capsys):
     import runpy
     from pathlib import Path
 
-    script = Path(__file__).resolve().parent.parent / "analysis" / "examples" / \
+    script = Path(__file__).resolve().parent.parent / "reports" / "examples" / \
         "margins_example.py"
     monkeypatch.setattr("sys.argv", [str(script), str(tmp_path)])
     runpy.run_path(str(script), run_name="__main__")

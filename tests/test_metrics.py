@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from analysis import Trajectory, compute_metrics, simulate, simulate_pid_batch
-from analysis.fast import ST_SUM_T_ABS_TH
+from analysis.batch import ST_SUM_T_ABS_TH
 from analysis.metrics import Metrics, settling_time
 from controllers import PID
 from plant import PAPER, CartPole

@@ -16,8 +16,8 @@ import scipy.optimize as so
 from scipy.optimize._numdiff import approx_derivative
 
 from analysis import simulate, simulate_pid_batch, tune_pid
-from analysis.cli import main
-from analysis.fast import ST_SUM_ABS_TH, ST_SUM_TH2
+from reports.cli import main
+from analysis.batch import ST_SUM_ABS_TH, ST_SUM_TH2
 from analysis.tuning import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAINS, Scenario,
                              TuningResult, evaluate_objective, fd_points, margins_ms,
                              scenario_grid, stabilising_bounds)

@@ -11,9 +11,9 @@ import control as ct
 import numpy as np
 
 from analysis import margins, simulate
-from analysis.margin_plots import bode_figure, nyquist_figure
+from analysis.loops import closed_loop_system, loop_transfer_function
 from reports.figures import save_figure
-from analysis.margins import closed_loop_system, loop_transfer_function
+from reports.margin_figures import bode_figure, nyquist_figure
 from controllers import LQR, PID
 from plant import PAPER, CartPole, cart_tf, discretize, linearize, pendulum_tf
 

@@ -5,9 +5,9 @@ from pathlib import Path
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from .cli import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
-from .metrics import compute_metrics
-from .simulate import simulate
+from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
+from analysis.metrics import compute_metrics
+from analysis.simulate import simulate
 
 
 def add_parser(sub) -> None:

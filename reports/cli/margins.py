@@ -6,7 +6,7 @@ from pathlib import Path
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from .cli import add_plant_options, plant_from_args
+from . import add_plant_options, plant_from_args
 
 
 def add_parser(sub) -> None:
@@ -48,9 +48,9 @@ def _main(args) -> int:
     from controllers import LQR, PID
     from reports.figures import save_figure
 
-    from .margin_plots import (bode_figure, nyquist_figure, pole_zero_figure, root_locus_figure,
+    from reports.margin_figures import (bode_figure, nyquist_figure, pole_zero_figure, root_locus_figure,
                                sensitivity_figure, stability_region_figure)
-    from .margins import margins, margins_table
+    from analysis.stability import margins, margins_table
 
     plant = plant_from_args(args)
     controllers = []

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from controllers import PID
 
-from .cli import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
-from .trajectory import atomic_write_bytes
-from .tuning import (LOCAL_METHODS, METHODS, OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES,
+from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
+from analysis.trajectory import atomic_write_bytes
+from analysis.tuning import (LOCAL_METHODS, METHODS, OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES,
                      VARIABLE_PARAMS, Scenario, margins_ms, response, scenario_grid,
                      tune_pid)
 
@@ -138,7 +138,7 @@ def _main(args) -> int:
                    popsize=args.popsize, maxiter=args.maxiter, tol=args.tol,
                    polish=not args.no_polish, seed=args.seed, progress=not args.quiet,
                    **extra)
-    from .tables import format_table
+    from analysis.tables import format_table
 
     header = ("method", "objective", "Kp", "Ki", "Kd", "f", "nfev", "nit", "time (s)",
               "success")

@@ -16,7 +16,9 @@ from matplotlib.figure import Figure
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from .margins import Margins, _grid, loop_transfer_function, pid_stability_region
+from analysis.loops import loop_transfer_function
+from analysis.routh import pid_stability_region
+from analysis.stability import Margins, frequency_grid
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure"]
@@ -42,7 +44,7 @@ def _freq(mr: Margins):
     num = np.array(mr.loop.num[0][0], dtype=float)
     den = np.array(mr.loop.den[0][0], dtype=float)
     extra = [w for w, _ in mr.phase_crossovers] + [w for w, _ in mr.gain_crossovers]
-    w = _grid(num, den, np.asarray(mr.closed_loop_poles), extra, mr.dt)
+    w = frequency_grid(num, den, np.asarray(mr.closed_loop_poles), extra, mr.dt)
     x = np.exp(1j * w * mr.dt) if mr.dt else 1j * w
     with np.errstate(divide="ignore", invalid="ignore"):
         lv = np.polyval(num, x) / np.polyval(den, x)
@@ -134,7 +136,7 @@ def nyquist_figure(mr: Margins, radius: float = 3.0, title: str = "") -> Figure:
         grey circles mark both.
     title : str
     """
-    from plant._validation import check_positive
+    from plant.validation import check_positive
 
     mr = _check_one(mr)
     radius = check_positive("radius", radius)
@@ -181,7 +183,7 @@ def root_locus_figure(plant, controller, gains=None, derivative_filter=None,
     gains : array_like or None
         Values of ``k`` (> 0); default ``logspace(-2, 2, 600)`` plus 1.
     derivative_filter : float or None
-        PID only, as in :func:`analysis.margins.margins`.
+        PID only, as in :func:`analysis.stability.margins`.
     title : str
     """
     import control as ct

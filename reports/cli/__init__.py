@@ -12,10 +12,10 @@ import sys
 
 #: subcommand name -> module providing ``add_parser``
 SUBCOMMANDS = {
-    "simulate": "analysis.cli_simulate",
-    "tune": "analysis.cli_tune",
-    "margins": "analysis.cli_margins",
-    "reproduce": "reports.reproduce",
+    "simulate": "reports.cli.simulate",
+    "tune": "reports.cli.tune",
+    "margins": "reports.cli.margins",
+    "reproduce": "reports.cli.reproduce",
 }
 
 

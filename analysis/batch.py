@@ -20,7 +20,7 @@ from controllers.pid import MEMORY0, PID, default_tracking_gain, pid_law_kernel
 from controllers.pid import wrap_kernel as _wrap
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
-from plant._validation import check_real
+from plant.validation import check_real
 from plant.dynamics import step_kernel
 
 from .simulate import STATUS_MESSAGES, check_run, sample_ratio
@@ -243,7 +243,7 @@ def _batch(S0, G, kind, opts, n_steps, dt, p, friction, integrator, ratio, force
 _batch_serial = numba.njit(cache=True, nogil=True)(_batch)
 _batch_parallel = numba.njit(cache=True, nogil=True, parallel=True)(_batch)
 # these kernels inline the physics and the PID law: recompile when either source changes
-invalidate_stale("analysis.fast", [_rollout_kernel, _batch_serial, _batch_parallel],
+invalidate_stale("analysis.batch", [_rollout_kernel, _batch_serial, _batch_parallel],
                  [__file__, _dynamics.__file__, _pid.__file__])
 
 
