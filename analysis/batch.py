@@ -1,33 +1,35 @@
-"""Fused compiled rollouts: plant + PID, or plant + linear state feedback, batched.
+"""Fused compiled rollouts: the plant and a controller's compiled law in one loop, batched.
 
-One compiled loop runs the plant's step kernel (:func:`plant.dynamics.step_kernel`) and the
-controller law in place, over many gain sets and initial states per call, optionally on both
-cores. It computes the common metrics on the fly, so tuning and Monte Carlo need not keep the
-trajectories. It uses the same compiled physics and the same PID law
-(:func:`controllers.pid.pid_law`) as the generic harness, and a test proves the two paths give
-the same trajectory.
+One compiled loop runs the plant's step kernel (:func:`plant.dynamics.step_kernel`) and a
+controller's law in place, over many gain rows, initial states and plant-parameter rows per
+call, optionally on both cores. It computes the common metrics on the fly, so tuning and
+Monte Carlo need not keep the trajectories.
+
+The law is whatever a controller offers through the compiled-law seam
+(:class:`controllers.base.CompiledLaw`): the kernel is specialised once per law function
+(kept in numba's on-disk cache), and never asks which class the controller is. The same law
+runs in the controller's own ``__call__``, so the fused path and the generic harness give the
+same trajectory (tested bit for bit).
 """
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
 
-from controllers import pid as _pid
-from controllers.pid import MEMORY0, PID, default_tracking_gain, pid_law_kernel
-from controllers.pid import wrap_kernel as _wrap
+from controllers.base import CompiledLaw, compiled_law_of
+from controllers.lqr import state_feedback_compiled_law
+from controllers.pid import PID, default_tracking_gain
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
-from plant.validation import check_real
 from plant.dynamics import step_kernel
+from plant.validation import check_real
 
-from .simulate import STATUS_MESSAGES, check_run, sample_ratio
+from .harness import STATUS_MESSAGES, check_run, sample_ratio
 from .trajectory import Trajectory
-
-KIND_PID = 0
-KIND_FEEDBACK = 1
 
 # layout of the per-rollout statistics vector
 (ST_DONE, ST_STATUS, ST_SUM_TH2, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_U2, ST_MAX_ABS_U,
@@ -125,16 +127,24 @@ def _pw_total(q, f, buf, n, c):
     return s
 
 
-def _rollout(s0, gains, kind, opts, n_steps, dt, p, friction, integrator, ratio, force_limit,
-             theta_limit, S, U, record, stats):
-    """One rollout; writes ``stats`` (and ``S``, ``U`` when ``record``)."""
+# the law a specialised copy of _rollout runs, and the rollout a copy of _batch runs: each
+# copy gets its own (see _kernels); the plain functions are never compiled themselves
+_LAW = None
+_ROLLOUT = None
+
+
+def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ratio,
+             force_limit, theta_limit, S, U, record, stats):
+    """One rollout of the law ``_LAW``; writes ``stats`` (and ``S``, ``U`` when ``record``).
+
+    ``_LAW`` is a global of the per-law copy of this function (see :func:`_kernels`)."""
     x = s0[0]
     xd = s0[1]
     th = s0[2]
     thd = s0[3]
     ax = 0.0
     ath = 0.0
-    mem = MEMORY0
+    mem = np.zeros(mem_size)
     u = 0.0
     if record:
         S[0, 0] = x
@@ -148,31 +158,12 @@ def _rollout(s0, gains, kind, opts, n_steps, dt, p, friction, integrator, ratio,
     status = 0
     done = n_steps
     hold = 0
-    midx = int(opts[8])
     pwq, pwf, pwbuf = _pw_start(n_steps, 2)
     pwn = 0
     for k in range(n_steps):
         if hold == 0:
             hold = ratio
-            if kind == 0:
-                if midx == 2:
-                    y = th
-                elif midx == 0:
-                    y = x
-                elif midx == 1:
-                    y = xd
-                else:
-                    y = thd
-                e = y - opts[7]
-                if opts[9] != 0.0:
-                    e = _wrap(e)
-                res = pid_law_kernel(e, y, mem, gains[0], gains[1], gains[2], opts[0], opts[1],
-                                     opts[2], opts[3], int(opts[4]), gains[3], int(opts[6]))
-                uc = res[0]
-                mem = res[5]
-            else:
-                uc = (opts[4] - gains[0] * (x - opts[0]) - gains[1] * (xd - opts[1])
-                      - gains[2] * _wrap(th - opts[2]) - gains[3] * (thd - opts[3]))
+            uc = _LAW(k * dt, x, xd, th, thd, gains, opts, mem)
             if not math.isfinite(uc):
                 status = 3
                 done = k
@@ -230,21 +221,49 @@ def _rollout(s0, gains, kind, opts, n_steps, dt, p, friction, integrator, ratio,
     stats[ST_THD] = thd
 
 
-_rollout_kernel = numba.njit(cache=True, nogil=True)(_rollout)
-
-
-def _batch(S0, G, kind, opts, n_steps, dt, p, friction, integrator, ratio, force_limit,
+def _batch(S0, G, opts, mem_size, n_steps, dt, P, friction, integrator, ratio, force_limit,
            theta_limit, S, U, rows, record, stats):
     for j in numba.prange(G.shape[0]):
-        _rollout_kernel(S0[j], G[j], kind, opts, n_steps, dt, p, friction, integrator, ratio,
-                        force_limit, theta_limit, S[rows[j]], U[rows[j]], record, stats[j])
+        pj = P[j % P.shape[0]]
+        _ROLLOUT(S0[j], G[j], opts, mem_size, n_steps, dt,
+                 (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7]), friction,
+                 integrator, ratio, force_limit[j % force_limit.shape[0]], theta_limit,
+                 S[rows[j]], U[rows[j]], record, stats[j])
 
 
-_batch_serial = numba.njit(cache=True, nogil=True)(_batch)
-_batch_parallel = numba.njit(cache=True, nogil=True, parallel=True)(_batch)
-# these kernels inline the physics and the PID law: recompile when either source changes
-invalidate_stale("analysis.batch", [_rollout_kernel, _batch_serial, _batch_parallel],
-                 [__file__, _dynamics.__file__, _pid.__file__])
+_KERNELS: dict = {}
+
+
+def _specialise(fn, name, **env):
+    """A copy of ``fn`` whose globals ``env`` name the law it runs; its own qualified name
+    keeps numba's on-disk cache of each law apart."""
+    copy = types.FunctionType(fn.__code__, {**fn.__globals__, **env}, name, fn.__defaults__,
+                              fn.__closure__)
+    copy.__qualname__ = name
+    copy.__module__ = fn.__module__
+    copy.__doc__ = fn.__doc__
+    return copy
+
+
+def _kernels(law: CompiledLaw):
+    """``(serial, parallel)`` batch kernels specialised to ``law.law``, compiled once (and
+    cached on disk); flushed when the law's or the plant's source changes."""
+    fn = law.law
+    if fn in _KERNELS:
+        return _KERNELS[fn]
+    tag = f"{fn.__module__}_{fn.__qualname__}".replace(".", "_").replace("<", "").replace(">", "")
+    law_k = numba.njit(cache=True, nogil=True)(fn)
+    roll = numba.njit(cache=True, nogil=True)(_specialise(_rollout, f"_rollout__{tag}",
+                                                          _LAW=law_k))
+    body = _specialise(_batch, f"_batch__{tag}", _ROLLOUT=roll)
+    serial = numba.njit(cache=True, nogil=True)(body)
+    parallel = numba.njit(cache=True, nogil=True, parallel=True)(
+        _specialise(_batch, f"_batch_parallel__{tag}", _ROLLOUT=roll))
+    # the kernels inline the physics and the law: recompile when either source changes
+    invalidate_stale(f"analysis.batch.{tag}", [roll, serial, parallel],
+                     [__file__, _dynamics.__file__, *law.sources])
+    _KERNELS[fn] = (serial, parallel)
+    return _KERNELS[fn]
 
 
 @dataclass(frozen=True)
@@ -336,18 +355,50 @@ def _as_rows(name, a, width, n=None):
     return arr
 
 
-def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, record,
-         parallel):
+def _param_rows(plant, params):
+    """``(P, force_limits, friction_code)`` for the kernel: one row per plant."""
+    from plant import PlantParams
+
+    if params is None:
+        rows = [plant.params]
+    elif isinstance(params, PlantParams):
+        rows = [params]
+    else:
+        try:
+            rows = list(params)
+        except TypeError:
+            raise TypeError("params must be a PlantParams, a sequence of them, or None; "
+                            f"got {type(params).__name__}") from None
+        if not rows:
+            raise ValueError("params must hold at least one PlantParams")
+        for i, r in enumerate(rows):
+            if not isinstance(r, PlantParams):
+                raise TypeError(f"params[{i}] must be a PlantParams, got {type(r).__name__}")
+    codes = {r.friction_code for r in rows}
+    if len(codes) != 1:
+        raise ValueError("params: every row must use the same friction model (one compiled "
+                         "loop per model); split the batch by friction model")
+    P = np.array([r.kernel_args() for r in rows], dtype=float)
+    return P, np.array([r.force_limit for r in rows], dtype=float), codes.pop()
+
+
+def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
+         params=None):
+    """Run ``law`` with the gain rows ``G`` from the initial states ``s0`` on the plant rows
+    ``params``; rows of one are shared."""
     s0_rows = _as_rows("s0", s0, 4)
-    check_run(plant, s0_rows[0], t_final, dt, integrator, theta_limit)
-    n = max(G.shape[0], s0_rows.shape[0])
-    if G.shape[0] not in (1, n) or s0_rows.shape[0] not in (1, n):
-        raise ValueError(f"gains ({G.shape[0]} rows) and s0 ({s0_rows.shape[0]} rows) must "
-                         "have the same number of rows, or one of them a single row")
+    _, n_steps, icode, limit = check_run(plant, s0_rows[0], t_final, dt, integrator,
+                                         theta_limit)
+    ratio = sample_ratio(law.sample_time, dt)
+    P, flim, fcode = _param_rows(plant, params)
+    counts = {"gains": G.shape[0], "s0": s0_rows.shape[0], "params": P.shape[0]}
+    n = max(counts.values())
+    bad = {k: v for k, v in counts.items() if v not in (1, n)}
+    if bad:
+        raise ValueError("gains, s0 and params must have the same number of rows, or one row "
+                         f"to share; got {counts}")
     G = np.ascontiguousarray(np.broadcast_to(G, (n, G.shape[1])))
     S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
-    _, n_steps, icode, limit = check_run(plant, S0[0], t_final, dt, integrator, theta_limit)
-    p = plant.params
     if record:
         S = np.empty((n, n_steps + 1, 4))
         U = np.empty((n, n_steps))
@@ -357,9 +408,10 @@ def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, 
     stats = np.empty((n, N_STATS))
     if parallel is None:
         parallel = n >= 4
-    fn = _batch_parallel if parallel else _batch_serial
-    fn(S0, G, kind, np.asarray(opts, dtype=float), n_steps, float(dt), p.kernel_args(),
-       p.friction_code, icode, ratio, p.force_limit, limit, S, U,
+    serial_k, parallel_k = _kernels(law)
+    fn = parallel_k if parallel else serial_k
+    fn(S0, G, np.array(law.options, dtype=float), law.memory_size, n_steps, float(dt), P,
+       fcode, icode, ratio, flim, limit, S, U,
        np.arange(n) if record else np.zeros(n, dtype=np.int64), bool(record), stats)
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
@@ -369,7 +421,8 @@ def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, 
 
 
 def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                       pid=None, theta_limit=None, record=True, parallel=None) -> BatchResult:
+                       pid=None, params=None, theta_limit=None, record=True,
+                       parallel=None) -> BatchResult:
     """Roll the PID out for many gain sets and/or initial states in one compiled call.
 
     Parameters
@@ -384,6 +437,9 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     pid : PID or None
         Template for every option other than the gains (sample time, filter, limits,
         anti-windup, set-point, measured index, wrapping); default ``PID(0, 0, 0, dt=dt)``.
+    params : PlantParams, sequence of PlantParams, or None
+        One plant per rollout (or one shared); default ``plant.params``. Every row must use
+        the same friction model.
     record : bool
         Keep the states and forces (False: only the running statistics, much less memory).
     parallel : bool or None
@@ -394,8 +450,6 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         pid = PID(0.0, 0.0, 0.0, dt=dt)
     if not isinstance(pid, PID):
         raise TypeError(f"pid must be a PID template, got {type(pid).__name__}")
-    opts = (*pid.kernel_options(), pid.setpoint, pid.measured_index, 1.0 if pid.wrap else 0.0)
-    ratio = sample_ratio(pid.dt, dt)
     # the back-calculation gain goes with each row: its default follows that row's gains
     if pid.tracking_gain_is_default:
         kb = [default_tracking_gain(*row) for row in G]
@@ -405,20 +459,153 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         kb = [v if math.isfinite(v) else 0.0 for v in kb]
     else:
         kb = [pid.tracking_gain] * G.shape[0]
-    res = _run(plant, np.column_stack([G, kb]), KIND_PID, opts, s0, t_final, dt, integrator,
-               ratio, theta_limit, record, parallel)
+    res = _run(plant, pid.compiled_law(), np.column_stack([G, kb]), s0, t_final, dt,
+               integrator, theta_limit, record, parallel, params)
     return replace(res, gains=res.gains[:, :3])
 
 
 def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                            s_ref=None, u_ref=0.0, controller_dt=None, theta_limit=None,
-                            record=True, parallel=None) -> BatchResult:
+                            s_ref=None, u_ref=0.0, controller_dt=None, params=None,
+                            theta_limit=None, record=True, parallel=None) -> BatchResult:
     """Roll out linear state feedback ``u = u_ref - K (s - s_ref)`` (the angle deviation
-    wrapped to ``[-pi, pi)``), for many gain rows ``K`` (n, 4) and/or initial states."""
+    wrapped to ``[-pi, pi)``), for many gain rows ``K`` (n, 4) and/or initial states.
+
+    Parameters
+    ----------
+    plant : CartPole
+    K : array_like, shape (4,) or (n, 4)
+        Gain rows.
+    s0 : array_like, shape (4,) or (n, 4)
+        Initial states.
+    t_final, dt, integrator, theta_limit, record, parallel
+        As in :func:`simulate_pid_batch`.
+    s_ref : array_like of 4 or None
+        Reference state (default 0).
+    u_ref : float
+        Feed-forward force.
+    controller_dt : float or None
+        Sample time of the law (``None``: every plant step).
+    params : PlantParams, sequence of PlantParams, or None
+        One plant per rollout (or one shared), as in :func:`simulate_pid_batch`.
+    """
     G = _as_rows("K", K, 4)
     ref = np.zeros(4) if s_ref is None else _as_rows("s_ref", s_ref, 4)[0]
     u0 = check_real("u_ref", u_ref)
-    opts = (*ref, u0, 0.0, 0.0, 2.0, 1.0)
-    ratio = sample_ratio(controller_dt, dt)
-    return _run(plant, G, KIND_FEEDBACK, opts, s0, t_final, dt, integrator, ratio, theta_limit,
-                record, parallel)
+    law = state_feedback_compiled_law(G[0], ref, u0, controller_dt)
+    return _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
+                params)
+
+
+def _simulate_row(args):
+    """One generic rollout for :func:`rollout_batch` (top level: picklable for processes)."""
+    from .harness import simulate
+
+    plant, controller, s0, t_final, dt, integrator, theta_limit = args
+    return simulate(plant, controller, s0, t_final, dt, integrator, theta_limit=theta_limit,
+                    record_info=False)
+
+
+def _stats_of(traj, n_steps) -> np.ndarray:
+    """The kernel's statistics vector of a generic trajectory."""
+    st = np.zeros(N_STATS)
+    th = traj.s[1:, 2]
+    st[ST_DONE] = traj.n_steps
+    st[ST_STATUS] = int(traj.meta.get("status", 0 if traj.success else 1))
+    st[ST_SUM_TH2] = np.sum(th * th)
+    st[ST_SUM_ABS_TH] = np.sum(np.abs(th))
+    st[ST_SUM_T_ABS_TH] = np.sum(traj.t[1:] * np.abs(th))
+    st[ST_SUM_U2] = np.sum(traj.u * traj.u)
+    st[ST_MAX_ABS_U] = np.max(np.abs(traj.u)) if traj.u.size else 0.0
+    st[ST_MAX_ABS_X] = np.max(np.abs(traj.s[:, 0]))
+    st[ST_X:ST_THD + 1] = traj.s[-1]
+    return st
+
+
+def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
+                  gains=None, params=None, theta_limit=None, record=True, parallel=None,
+                  executor=None) -> BatchResult:
+    """Many rollouts of one controller: the fused kernel where it offers a compiled law,
+    else :func:`analysis.simulate` per row.
+
+    Parameters
+    ----------
+    plant : CartPole
+    controller : Controller
+        Any controller. One that offers ``compiled_law()`` (PID, LQR without integral
+        action, ...) runs in the fused compiled kernel; any other runs through the generic
+        harness, one :func:`analysis.simulate` per row, in parallel processes when
+        ``parallel`` (default: 4 or more rows).
+    s0 : array_like, shape (4,) or (n, 4)
+        Initial states.
+    t_final, dt, integrator, theta_limit, record
+        As in :func:`simulate_pid_batch`.
+    gains : array_like (n, k) or None
+        Rows replacing the law's own gains (the fused path only; ``k`` as the law's).
+    params : PlantParams, sequence of PlantParams, or None
+        One plant per rollout (or one shared).
+    parallel : bool or None
+        Use both cores (threads in the kernel, processes for the generic path).
+    executor : concurrent.futures.Executor or None
+        Generic path only: where the rows run (default: a local process pool when parallel).
+
+    Returns
+    -------
+    BatchResult
+        ``gains`` holds the law's gain rows (fused) or an empty column (generic).
+    """
+    from plant import CartPole
+
+    if not isinstance(plant, CartPole):
+        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    law = compiled_law_of(controller)
+    if law is not None:
+        G = _as_rows("gains", law.gains if gains is None else gains, law.gains.size)
+        return _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
+                    params)
+    if gains is not None:
+        raise ValueError("gains: this controller offers no compiled law, so a batch cannot "
+                         "replace its gains; build one controller per gain set")
+    s0_rows = _as_rows("s0", s0, 4)
+    _, n_steps, _, _ = check_run(plant, s0_rows[0], t_final, dt, integrator, theta_limit)
+    P_rows = [plant.params] if params is None else _param_list(params)
+    n = max(len(P_rows), s0_rows.shape[0])
+    if {len(P_rows), s0_rows.shape[0]} - {1, n}:
+        raise ValueError("s0 and params must have the same number of rows, or one row to "
+                         f"share; got {s0_rows.shape[0]} and {len(P_rows)}")
+    jobs = [(plant if params is None else CartPole(P_rows[j % len(P_rows)]), controller,
+             s0_rows[j % s0_rows.shape[0]], t_final, dt, integrator, theta_limit)
+            for j in range(n)]
+    if parallel is None:
+        parallel = n >= 4
+    if executor is not None:
+        trajs = list(executor.map(_simulate_row, jobs))
+    elif parallel:
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(n, os.cpu_count() or 1)) as pool:
+            trajs = list(pool.map(_simulate_row, jobs, chunksize=max(1, n // 8)))
+    else:
+        trajs = [_simulate_row(job) for job in jobs]
+    stats = np.array([_stats_of(tr, n_steps) for tr in trajs])
+    S = U = None
+    if record:
+        S = np.full((n, n_steps + 1, 4), np.nan)
+        U = np.full((n, n_steps), np.nan)
+        for j, tr in enumerate(trajs):
+            S[j, :tr.s.shape[0]] = tr.s
+            U[j, :tr.u.shape[0]] = tr.u
+    status = stats[:, ST_STATUS].astype(int)
+    return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S, u=U, gains=np.zeros((n, 0)),
+                      s0=np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4))),
+                       success=status == 0, status=status,
+                       n_done=stats[:, ST_DONE].astype(int), stats=stats, dt=float(dt))
+
+
+def _param_list(params) -> list:
+    from plant import PlantParams
+
+    if isinstance(params, PlantParams):
+        return [params]
+    _param_rows(None, params)          # the same validation as the fused path
+    return list(params)

@@ -17,7 +17,7 @@ from plant.validation import check_positive
 
 from .polynomials import cancel_s, split_s, structural_poles, trim
 
-__all__ = ["Loop", "build_loop", "loop_transfer_function", "pid_transfer_function",
+__all__ = ["Loop", "build_loop", "linear_loop_of", "loop_transfer_function", "pid_transfer_function",
            "closed_loop_system"]
 
 
@@ -33,33 +33,6 @@ def output_tf(params, index):
     num, den, _ = cancel_s(num, den)
     hidden = 4 - (den.size - 1)                        # plant modes outside this output's TF
     return num, den, hidden
-
-
-def pid_coefficients(kp, ki, kd, n_filter, integral):
-    """Numerator and denominator coefficient lists of C(s) = Kp + Ki/s + Kd s (or with the
-    derivative Kd N s/(s+N)), highest power first, untrimmed and linear in the gains (so the
-    gains may be arrays); ``integral`` chooses the structure with the pole at s = 0."""
-    if n_filter is None:
-        return ([kd, kp, ki], [1.0, 0.0]) if integral else ([kd, kp], [1.0])
-    n = n_filter
-    if integral:
-        return [kp + kd * n, kp * n + ki, ki * n], [1.0, n, 0.0]
-    return [kp + kd * n, kp * n], [1.0, n]
-
-
-def _pid_polynomials(kp, ki, kd, n_filter):
-    """Exact numerator/denominator of C(s) for scalar gains: no integrator when ``Ki = 0``,
-    no filter pole when ``Kd = 0``."""
-    num, den = pid_coefficients(kp, ki, kd, None if kd == 0.0 else n_filter, ki != 0.0)
-    return trim(num), np.array(den, dtype=float)
-
-
-def _resolve_filter(controller, derivative_filter):
-    from controllers import PID
-
-    if derivative_filter is None:
-        return controller.derivative_filter if isinstance(controller, PID) else None
-    return check_positive("derivative_filter", derivative_filter)
 
 
 def pid_transfer_function(pid, derivative_filter=None):
@@ -83,9 +56,49 @@ def pid_transfer_function(pid, derivative_filter=None):
 
     if not isinstance(pid, PID):
         raise TypeError(f"pid must be a controllers.PID, got {type(pid).__name__}")
-    n = _resolve_filter(pid, derivative_filter)
-    num, den = _pid_polynomials(pid.kp, pid.ki, pid.kd, n)
-    return ct.tf(num, den, inputs="e", outputs="u", name="pid")
+    loop = pid.linear_loop(derivative_filter)
+    return ct.tf(loop.num, loop.den, inputs="e", outputs="u", name="pid")
+
+
+def linear_loop_of(controller, derivative_filter=None):
+    """The loop a controller offers (``controller.linear_loop``), or that of a SISO
+    continuous ``control.TransferFunction`` read as ``u = C(s) theta``.
+
+    Parameters
+    ----------
+    controller : Controller offering ``linear_loop``, or control.TransferFunction
+    derivative_filter : float or None
+        Passed to the controller's ``linear_loop``.
+
+    Returns
+    -------
+    controllers.base.OutputFeedbackLoop or controllers.base.StateFeedbackLoop
+    """
+    import control as ct
+
+    from controllers.base import OutputFeedbackLoop
+
+    if isinstance(controller, ct.TransferFunction):
+        if derivative_filter is not None:
+            raise ValueError("derivative_filter applies to a PID controller only")
+        if not controller.issiso():
+            raise ValueError("controller: a transfer-function controller must be SISO "
+                             "(theta -> u)")
+        if not controller.isctime(strict=True):
+            raise ValueError("controller: a transfer-function controller must be "
+                             "continuous-time")
+        return OutputFeedbackLoop(trim(np.array(controller.num[0][0], dtype=float)),
+                                  trim(np.array(controller.den[0][0], dtype=float)), 2,
+                                  f"C(s) = {controller.name} on theta")
+    offer = getattr(controller, "linear_loop", None)
+    if not callable(offer):
+        raise ValueError("controller must offer a linear loop (linear_loop(), e.g. a "
+                         "controllers.PID or controllers.LQR) or be a SISO "
+                         f"control.TransferFunction (u = C(s) theta); got "
+                         f"{type(controller).__name__}")
+    if derivative_filter is not None:
+        derivative_filter = check_positive("derivative_filter", derivative_filter)
+    return offer(derivative_filter)
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +113,7 @@ class Loop:
     den: np.ndarray
     dt: float                  # 0 continuous
     label: str
-    kind: str                  # "pid", "lqr" or "tf"
+    kind: str                  # "output" (u = C(s) y) or "state" (u = -K s)
     hidden: int
     cl_poles: np.ndarray
     n_boundary: int            # exact factors s (continuous) or z - 1 (discrete) of den
@@ -117,71 +130,46 @@ def build_loop(plant, controller, derivative_filter) -> Loop:
     derivative_filter : float or None
         PID only: filter N (rad/s) overriding the PID's own.
     """
-    import control as ct
-
-    from controllers import LQR, PID
+    from controllers.base import OutputFeedbackLoop
     from controllers.lqr import augment_integral
     from plant import discretize, linearize
 
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
-    if isinstance(controller, PID):
-        n_f = _resolve_filter(controller, derivative_filter)
-        n_p, d_p, hidden = output_tf(plant.params, controller.measured_index)
-        n_c, d_c = _pid_polynomials(controller.kp, controller.ki, controller.kd, n_f)
-        num = -np.polymul(n_c, n_p)
-        den = np.polymul(d_c, d_p)
-        filt = "" if n_f is None or controller.kd == 0.0 else f", N={n_f:g}"
-        label = (f"PID(kp={controller.kp:g}, ki={controller.ki:g}, kd={controller.kd:g}{filt})"
-                 f" on {CartPole.STATE_NAMES[controller.measured_index]}")
-        cl = np.roots(np.polyadd(den, num))
-        return Loop(trim(num), trim(den), 0.0, label, "pid", hidden, cl,
-                     *split_s(trim(den)))
-    if derivative_filter is not None:
-        raise ValueError("derivative_filter applies to a PID controller only")
-    if isinstance(controller, LQR):
-        sys_c = linearize(plant, s_eq=controller.s_ref)
-        dt = controller.dt
-        sys = sys_c if dt is None else discretize(sys_c, dt)
-        a, b = np.array(sys.A), np.array(sys.B)
-        a_c = np.array(sys_c.A)
-        k = np.array(controller.gain, dtype=float)
-        if controller.integral_action:
-            a, b = augment_integral(a, b, dt)
-            a_c = augment_integral(a_c, sys_c.B)[0]
-        acl = a - b @ k
-        # open-loop poles from the continuous structure: the cart's (and the integral's)
-        # poles are exactly s = 0 / z = 1, not the ~sqrt(eps)-perturbed double eigenvalue
-        # an eigensolver finds for a Jordan block
-        n_b, rest = structural_poles(a_c, dt)
-        den_rest = trim(np.real(np.poly(rest))) if rest.size else np.ones(1)
-        den = den_rest
-        for _ in range(n_b):
-            den = np.polymul(den, [1.0, 0.0] if dt is None else [1.0, -1.0])
-        # 1 + K (sI - A)^-1 B = det(sI - A + B K) / det(sI - A): the numerator of L is the
-        # difference of the two characteristic polynomials (its leading term cancels exactly)
-        num = np.real(np.poly(acl)) - den
-        label = (f"LQR(K={np.array2string(k[0], precision=4, separator=', ')}"
-                 f"{'' if dt is None else f', dt={dt:g}'})")
-        return Loop(trim(num), trim(den), 0.0 if dt is None else float(dt), label, "lqr",
-                     0, np.linalg.eigvals(acl), n_b, den_rest)
-    if isinstance(controller, ct.TransferFunction):
-        if not controller.issiso():
-            raise ValueError("controller: a transfer-function controller must be SISO "
-                             "(theta -> u)")
-        if not controller.isctime(strict=True):
-            raise ValueError("controller: a transfer-function controller must be "
-                             "continuous-time")
-        n_p, d_p, hidden = output_tf(plant.params, 2)
-        n_c = trim(np.array(controller.num[0][0], dtype=float))
-        d_c = trim(np.array(controller.den[0][0], dtype=float))
+    loop = linear_loop_of(controller, derivative_filter)
+    if isinstance(loop, OutputFeedbackLoop):       # u = C(s) y: L = -C P
+        n_p, d_p, hidden = output_tf(plant.params, loop.measured_index)
+        n_c, d_c = trim(loop.num), trim(loop.den)
         num = -np.polymul(n_c, n_p)
         den = np.polymul(d_c, d_p)
         cl = np.roots(np.polyadd(den, num))
-        return Loop(trim(num), trim(den), 0.0, f"C(s) = {controller.name} on theta",
-                     "tf", hidden, cl, *split_s(trim(den)))
-    raise ValueError("controller must be a controllers.PID, a controllers.LQR or a SISO "
-                     f"control.TransferFunction (u = C(s) theta); got {type(controller).__name__}")
+        return Loop(trim(num), trim(den), 0.0, loop.label, "output", hidden, cl,
+                    *split_s(trim(den)))
+    # state feedback u = -K (s - s_ref) [- k_i z]: L = K (sI - A)^-1 B
+    sys_c = linearize(plant, s_eq=loop.s_ref)
+    dt = loop.dt
+    sys = sys_c if dt is None else discretize(sys_c, dt)
+    a, b = np.array(sys.A), np.array(sys.B)
+    a_c = np.array(sys_c.A)
+    k = np.array(loop.K, dtype=float).reshape(1, -1)
+    if loop.integral_gain is not None:
+        a, b = augment_integral(a, b, dt)
+        a_c = augment_integral(a_c, sys_c.B)[0]
+        k = np.hstack([k, [[loop.integral_gain]]])
+    acl = a - b @ k
+    # open-loop poles from the continuous structure: the cart's (and the integral's)
+    # poles are exactly s = 0 / z = 1, not the ~sqrt(eps)-perturbed double eigenvalue
+    # an eigensolver finds for a Jordan block
+    n_b, rest = structural_poles(a_c, dt)
+    den_rest = trim(np.real(np.poly(rest))) if rest.size else np.ones(1)
+    den = den_rest
+    for _ in range(n_b):
+        den = np.polymul(den, [1.0, 0.0] if dt is None else [1.0, -1.0])
+    # 1 + K (sI - A)^-1 B = det(sI - A + B K) / det(sI - A): the numerator of L is the
+    # difference of the two characteristic polynomials (its leading term cancels exactly)
+    num = np.real(np.poly(acl)) - den
+    return Loop(trim(num), trim(den), 0.0 if dt is None else float(dt), loop.label, "state",
+                0, np.linalg.eigvals(acl), n_b, den_rest)
 
 
 def loop_transfer_function(plant, controller, derivative_filter=None):
@@ -222,8 +210,9 @@ def closed_loop_system(plant, controller, derivative_filter=None):
     Parameters
     ----------
     plant : CartPole
-    controller : controllers.PID or controllers.LQR
-        (An LQR with integral action or a discrete design is not supported here.)
+    controller : Controller offering ``linear_loop``
+        A transfer function on one state (PID) or a continuous state feedback without
+        integral action (LQR).
     derivative_filter : float or None
         PID only: filter N (rad/s) overriding the PID's own.
 
@@ -234,34 +223,29 @@ def closed_loop_system(plant, controller, derivative_filter=None):
     """
     import control as ct
 
-    from controllers import LQR, PID
+    from controllers.base import OutputFeedbackLoop
     from plant import linearize
 
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     names = list(CartPole.STATE_NAMES)
-    if isinstance(controller, LQR):
-        if derivative_filter is not None:
-            raise ValueError("derivative_filter applies to a PID controller only")
-        if controller.dt is not None or controller.integral_action:
-            raise ValueError("controller: closed_loop_system takes a continuous LQR without "
-                             "integral action")
-        sys = linearize(plant, s_eq=controller.s_ref)
-        a, b, k = np.array(sys.A), np.array(sys.B), np.array(controller.K)
+    loop = linear_loop_of(controller, derivative_filter)
+    if not isinstance(loop, OutputFeedbackLoop):
+        if loop.dt is not None or loop.integral_gain is not None:
+            raise ValueError("controller: closed_loop_system takes a continuous state "
+                             "feedback without integral action")
+        sys = linearize(plant, s_eq=loop.s_ref)
+        a, b, k = np.array(sys.A), np.array(sys.B), np.array(loop.K).reshape(1, 4)
         return ct.ss(a - b @ k, b, np.vstack([np.eye(4), -k]), np.vstack([np.zeros((4, 1)),
                                                                           [[0.0]]]),
                      states=names, inputs=["d"], outputs=names + ["u"], name="closed_loop")
-    if not isinstance(controller, PID):
-        raise ValueError("controller must be a controllers.PID or a controllers.LQR; got "
-                         f"{type(controller).__name__}")
-    n_f = _resolve_filter(controller, derivative_filter)
-    if controller.kd != 0.0 and n_f is None:
+    if trim(loop.num).size > trim(loop.den).size:
         raise ValueError("derivative_filter: an unfiltered PID (kd != 0) is improper and has "
                          "no state-space realisation; give a derivative_filter N > 0")
     sys = linearize(plant)
     a, b = np.array(sys.A), np.array(sys.B)
-    cy = np.eye(4)[[controller.measured_index]]
-    c_ss = ct.ss(pid_transfer_function(controller, n_f))
+    cy = np.eye(4)[[loop.measured_index]]
+    c_ss = ct.ss(ct.tf(loop.num, loop.den))
     ac, bc, cc, dc = (np.array(m, dtype=float) for m in (c_ss.A, c_ss.B, c_ss.C, c_ss.D))
     nc = ac.shape[0]
     # plant input u + d; u = Cc xc + Dc y, xc' = Ac xc + Bc y, y = Cy s

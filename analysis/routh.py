@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers.pid import pid_coefficients
 from plant import CartPole
 from plant.validation import check_positive
 
-from .loops import build_loop, output_tf, pid_coefficients
+from .loops import build_loop, output_tf
 
 __all__ = ["routh_hurwitz", "pid_characteristic_polynomial", "pid_stability_region"]
 

@@ -367,7 +367,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     ----------
     plant : CartPole
         Linearised about upright (the LQR's ``s_ref``); the dry friction is not in the
-        linear model (:mod:`plant.linearize`).
+        linear model (:mod:`plant.linearization`).
     controller : controllers.PID, controllers.LQR or control.TransferFunction
         See :func:`loop_transfer_function`. The PID is analysed in continuous time with its
         gains, its measured state and its derivative filter.

@@ -36,11 +36,25 @@ from tqdm import tqdm
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 from plant import CartPole, PlantParams
-from plant.validation import check_choice, check_int, check_positive, check_real, check_state
+from plant.validation import (
+    check_choice,
+    check_int,
+    check_positive,
+    check_real,
+    check_state,
+)
 
-from .batch import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
-                   ST_SUM_TH2, ST_SUM_U2, simulate_pid_batch)
-from .simulate import check_run
+from .batch import (
+    ST_DONE,
+    ST_MAX_ABS_X,
+    ST_STATUS,
+    ST_SUM_ABS_TH,
+    ST_SUM_T_ABS_TH,
+    ST_SUM_TH2,
+    ST_SUM_U2,
+    simulate_pid_batch,
+)
+from .harness import check_run
 from .trajectory import Trajectory
 
 #: Error measures of the rod angle over the N recorded states ``s_1 .. s_N`` (raw theta).

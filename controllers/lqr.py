@@ -17,10 +17,13 @@ import math
 from types import MappingProxyType
 
 import numpy as np
+from numba.extending import register_jitable
 
 from plant import CartPole, discretize, linearize
 from plant.validation import check_positive, check_state
 
+from . import pid as _pid
+from .base import CompiledLaw, StateFeedbackLoop
 from .pid import wrap_angle
 
 INFO_KEYS = ("u_unsat", "integral")
@@ -29,6 +32,46 @@ INFO_KEYS = ("u_unsat", "integral")
 #: (length ``l``, speed ``sqrt(g l)``, rate ``sqrt(g / l)``, force ``(M+m) g``).
 DEFAULT_SCALES = {"x": 0.1, "x_dot": 1.0 / 30.0, "theta": 0.1, "theta_dot": 1.0,
                   "u": 0.3, "integral": 0.1}
+
+
+#: Layout of the state-feedback :class:`~controllers.base.CompiledLaw`: ``gains = K`` (4),
+#: ``options = (x_ref, x_dot_ref, theta_ref, theta_dot_ref, u_ref, force_limit)``.
+LAW_OPTIONS = ("x_ref", "x_dot_ref", "theta_ref", "theta_dot_ref", "u_ref", "force_limit")
+
+
+@register_jitable
+def state_feedback_law(t, x, x_dot, theta, theta_dot, g, o, mem):
+    """``u = u_ref - K (s - s_ref)``, the angle deviation wrapped, clipped at ``o[5]``.
+
+    Written once: :class:`LQR` calls it, and the fused batch kernel compiles it (``mem`` is
+    unused; the law is static).
+    """
+    u = (o[4] - g[0] * (x - o[0]) - g[1] * (x_dot - o[1]) - g[2] * wrap_angle(theta - o[2])
+         - g[3] * (theta_dot - o[3]))
+    return min(max(u, -o[5]), o[5])
+
+
+def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None,
+                                force_limit=math.inf) -> CompiledLaw:
+    """:func:`state_feedback_law` with gain ``K`` as a :class:`~controllers.base.CompiledLaw`.
+
+    Parameters
+    ----------
+    K : array_like of 4
+        State gain.
+    s_ref : array_like of 4
+        Reference state.
+    u_ref : float
+        Feed-forward force.
+    dt : float or None
+        Sample time.
+    force_limit : float
+        Clip of the output (N).
+    """
+    return CompiledLaw(state_feedback_law, np.asarray(K, dtype=float).ravel(),
+                       (*(float(v) for v in s_ref), float(u_ref), float(force_limit)), 1, dt,
+                       (__file__, _pid.__file__))
+
 
 
 def default_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
@@ -214,7 +257,7 @@ class LQR:
             n = 5
             a, b = augment_integral(a, b, self._dt)
             q = np.block([[q, np.zeros((4, 1))], [np.zeros((1, 4)), np.full((1, 1), self._qi)]])
-        import control as ct    # lazily: importing python-control is slow, PID users skip it
+        import control as ct  # lazily: importing python-control is slow, PID users skip it
 
         try:
             if self._dt is None:
@@ -238,6 +281,8 @@ class LQR:
         for arr in (self._K, self._S, self._Q, self._R, self._E, self._ref, *self._design):
             arr.setflags(write=False)
         self._gains = tuple(float(v) for v in self._K[0])
+        self._law_o = (*(float(v) for v in self._ref), self._u_ref, float(self._force_limit))
+        self._law_o_free = self._law_o[:5] + (math.inf,)
         self._z = 0.0
         self._t_prev = None
         self._e_prev = 0.0
@@ -246,13 +291,11 @@ class LQR:
 
     # -- the Controller interface ----------------------------------------------------------
     def __call__(self, t: float, s) -> float:
-        r = self._ref
-        k0, k1, k2, k3 = self._gains
-        # the fused kernel's expression, term by term, for bit-identical rollouts
-        u = (self._u_ref - k0 * (s[0] - r[0]) - k1 * (s[1] - r[1])
-             - k2 * wrap_angle(s[2] - r[2]) - k3 * (s[3] - r[3]))
+        # the static part is the compiled law itself (unclipped here: u_unsat is recorded)
+        u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
+                               self._gains, self._law_o_free, None)
         if self._integral:
-            e = float(s[0] - r[0])
+            e = float(s[0] - self._ref[0])
             if self._t_prev is not None:
                 h = self._dt if self._dt is not None else float(t) - self._t_prev
                 z_new = self._z + h * self._e_prev
@@ -268,11 +311,7 @@ class LQR:
         self._info["u_unsat"] = u
         self._info["integral"] = self._z
         lim = self._force_limit
-        if u > lim:
-            return lim
-        if u < -lim:
-            return -lim
-        return u
+        return min(max(u, -lim), lim)
 
     def reset(self) -> None:
         """Clear the integral of the cart-position error."""
@@ -314,6 +353,31 @@ class LQR:
         if not self._integral:
             return self._K
         return np.hstack([self._K, [[self._ki]]])
+
+    # -- optional seams ---------------------------------------------------------------------
+    def compiled_law(self) -> CompiledLaw | None:
+        """The static law :func:`state_feedback_law` for the fused batch kernel; ``None``
+        under integral action (which keeps a time-stamped integral the kernel does not run)."""
+        if self._integral:
+            return None
+        return state_feedback_compiled_law(self._gains, self._ref, self._u_ref, self._dt,
+                                           self._force_limit)
+
+    def linear_loop(self, derivative_filter=None) -> StateFeedbackLoop:
+        """The state-feedback loop (with the integral gain under integral action).
+
+        Parameters
+        ----------
+        derivative_filter : None
+            Must be ``None``: an LQR has no derivative to filter.
+        """
+        if derivative_filter is not None:
+            raise ValueError("derivative_filter applies to a PID controller only")
+        k = self._K
+        label = (f"LQR(K={np.array2string(k[0], precision=4, separator=', ')}"
+                 f"{'' if self._dt is None else f', dt={self._dt:g}'})")
+        return StateFeedbackLoop(np.array(k), np.array(self._ref), self._dt,
+                                 self._ki if self._integral else None, label)
 
     def feedback_args(self) -> dict:
         """Keyword arguments for :func:`analysis.simulate_feedback_batch` reproducing this

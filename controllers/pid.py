@@ -9,9 +9,12 @@ from __future__ import annotations
 import math
 from types import MappingProxyType
 
-import numba
+import numpy as np
+from numba.extending import register_jitable
 
 from plant.validation import check_choice, check_int, check_positive, check_real
+
+from .base import CompiledLaw, OutputFeedbackLoop
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")
@@ -34,6 +37,7 @@ PAPER_GAIN_SETS = MappingProxyType({
 })
 
 
+@register_jitable
 def wrap_angle(a):
     """Wrap an angle to ``[-pi, pi)`` exactly as the paper does: ``(a + pi) % 2 pi - pi``.
 
@@ -46,6 +50,7 @@ def wrap_angle(a):
     return b % (2 * math.pi) - math.pi
 
 
+@register_jitable
 def pid_law(e, y, mem, kp, ki, kd, dt, n_filter, lo, hi, anti_windup, kb, d_on):
     """One PID update from the memory tuple ``mem`` (see :data:`MEMORY0`).
 
@@ -84,6 +89,45 @@ def pid_law(e, y, mem, kp, ki, kd, dt, n_filter, lo, hi, anti_windup, kb, d_on):
     return u, p_term, ki * integ, d_term, u_raw, (integ, e, y, deriv, u - u_raw, 1.0)
 
 
+#: Layout of the PID's :class:`~controllers.base.CompiledLaw`: ``gains = (kp, ki, kd, kb)``;
+#: ``options`` as below; ``memory`` = the six entries of :data:`MEMORY0`, then the last
+#: update's P, I and D terms and unsaturated output (diagnostics, not read back).
+LAW_OPTIONS = ("dt", "n_filter", "low", "high", "anti_windup", "derivative_on", "setpoint",
+               "measured_index", "wrap")
+LAW_MEMORY = 10
+
+
+@register_jitable
+def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
+    """The PID as a :class:`~controllers.base.CompiledLaw`: measure, wrap, :func:`pid_law`.
+
+    ``g = (kp, ki, kd, kb)``, ``o`` in the order of :data:`LAW_OPTIONS`, ``mem`` of length
+    :data:`LAW_MEMORY`, updated in place. :class:`PID` calls it on every sample and the fused
+    batch kernel compiles it, so both rollout paths run the same operations.
+    """
+    idx = int(o[7])
+    if idx == 2:
+        y = theta
+    elif idx == 0:
+        y = x
+    elif idx == 1:
+        y = x_dot
+    else:
+        y = theta_dot
+    e = y - o[6]
+    if o[8] != 0.0:
+        e = wrap_angle(e)
+    u, p_term, i_term, d_term, u_raw, m = pid_law(
+        e, y, (mem[0], mem[1], mem[2], mem[3], mem[4], mem[5]), g[0], g[1], g[2], o[0], o[1],
+        o[2], o[3], int(o[4]), g[3], int(o[5]))
+    mem[0], mem[1], mem[2], mem[3], mem[4], mem[5] = m
+    mem[6] = p_term
+    mem[7] = i_term
+    mem[8] = d_term
+    mem[9] = u_raw
+    return u
+
+
 def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     """Back-calculation gain ``1 / Tt`` with ``Tt = sqrt(Ti Td)``, ``Ti = Kp/Ki``,
     ``Td = Kd/Kp`` (Astrom & Hagglund), or ``1 / |Ti|`` without derivative action; 0 without
@@ -96,8 +140,28 @@ def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     return 1.0 / t_track if t_track > 0.0 else math.inf
 
 
-pid_law_kernel = numba.njit(cache=True, nogil=True)(pid_law)
-wrap_kernel = numba.njit(cache=True, nogil=True)(wrap_angle)
+def pid_coefficients(kp, ki, kd, n_filter, integral):
+    """Numerator and denominator coefficient lists of ``C(s) = Kp + Ki/s + Kd s`` (or with
+    the filtered derivative ``Kd N s / (s + N)``), highest power first, untrimmed and linear
+    in the gains (so the gains may be arrays).
+
+    Parameters
+    ----------
+    kp, ki, kd : float or ndarray
+        Gains.
+    n_filter : float or None
+        Derivative filter N (rad/s), ``None`` for the ideal derivative.
+    integral : bool
+        The structure with the integrator's pole at ``s = 0``.
+    """
+    if n_filter is None:
+        return ([kd, kp, ki], [1.0, 0.0]) if integral else ([kd, kp], [1.0])
+    n = n_filter
+    if integral:
+        return [kp + kd * n, kp * n + ki, ki * n], [1.0, n, 0.0]
+    return [kp + kd * n, kp * n], [1.0, n]
+
+
 
 
 class PID:
@@ -172,9 +236,13 @@ class PID:
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
         self._wrap = bool(wrap)
-        # everything pid_law needs after the memory, fixed at construction
+        # the compiled law's parameters (LAW_OPTIONS), fixed at construction
+        self._law_g = (self._kp, self._ki, self._kd, self._kb)
+        self._law_o = (*self.kernel_options()[:4], float(_AW_CODE[self._anti_windup]),
+                       float(_DON_CODE[self._d_on]), self._setpoint, float(self._index),
+                       1.0 if self._wrap else 0.0)
         self._law_args = (self._kp, self._ki, self._kd, *self.kernel_options())
-        self._mem = MEMORY0
+        self._mem = [0.0] * LAW_MEMORY
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
@@ -184,7 +252,9 @@ class PID:
         measurement); return the force command."""
         e = float(error)
         y = e if measurement is None else float(measurement)
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        mem = self._mem
+        u, p, i, d, raw, mem[:6] = pid_law(e, y, tuple(mem[:6]), *self._law_args)
+        mem[6:] = p, i, d, raw
         info = self._info
         info["error"] = e
         info["p"] = p
@@ -195,23 +265,20 @@ class PID:
 
     # -- the shared Controller interface -----------------------------------------------------
     def __call__(self, t: float, s) -> float:
-        y = float(s[self._index])
-        e = y - self._setpoint
-        if self._wrap:
-            e = wrap_angle(e)
-        # the body of update(), inlined: this call is on the harness's hot path
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        mem = self._mem
+        u = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self._law_g,
+                            self._law_o, mem)
         info = self._info
-        info["error"] = e
-        info["p"] = p
-        info["i"] = i
-        info["d"] = d
-        info["u_unsat"] = raw
+        info["error"] = mem[1]
+        info["p"] = mem[6]
+        info["i"] = mem[7]
+        info["d"] = mem[8]
+        info["u_unsat"] = mem[9]
         return u
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
-        self._mem = MEMORY0
+        self._mem[:] = [0.0] * LAW_MEMORY
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     @property
@@ -255,6 +322,34 @@ class PID:
         """Options after the gains, in the order :func:`pid_law` takes them (for kernels)."""
         return (self._dt, self.kernel_filter, *self._limits, _AW_CODE[self._anti_windup],
                 self._kb, _DON_CODE[self._d_on])
+
+    # -- optional seams ---------------------------------------------------------------------
+    def compiled_law(self) -> CompiledLaw:
+        """This PID as the fused batch kernel runs it (:func:`pid_rollout_law`)."""
+        return CompiledLaw(pid_rollout_law, self._law_g, self._law_o, LAW_MEMORY, self._dt,
+                           (__file__,))
+
+    def linear_loop(self, derivative_filter=None) -> OutputFeedbackLoop:
+        """``u = C(s) y`` with the exact polynomials of :func:`pid_coefficients`.
+
+        Parameters
+        ----------
+        derivative_filter : float or None
+            Filter N (rad/s) of the derivative, overriding the PID's own (``None``: its own,
+            which may be the ideal, improper ``Kd s``).
+        """
+        n_f = (self._n if derivative_filter is None
+               else check_positive("derivative_filter", derivative_filter))
+        if self._kd == 0.0:
+            n_f = None
+        num, den = pid_coefficients(self._kp, self._ki, self._kd, n_f, self._ki != 0.0)
+        nz = np.flatnonzero(np.asarray(num, dtype=float) != 0.0)
+        num = np.asarray(num, dtype=float)[nz[0]:] if nz.size else np.zeros(1)
+        filt = "" if n_f is None else f", N={n_f:g}"
+        names = ("x", "x_dot", "theta", "theta_dot")
+        label = (f"PID(kp={self._kp:g}, ki={self._ki:g}, kd={self._kd:g}{filt}) on "
+                 f"{names[self._index]}")
+        return OutputFeedbackLoop(num, np.array(den, dtype=float), self._index, label)
 
     def __repr__(self) -> str:
         return f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r})"

@@ -1,7 +1,7 @@
 """The cart-pole plant: parameters, equations of motion (written once), integrators,
 linearisation."""
 from .dynamics import INTEGRATORS
-from .linearize import (cart_tf, check_equilibrium, discretize, is_equilibrium, linearize,
+from .linearization import (cart_tf, check_equilibrium, discretize, is_equilibrium, linearize,
                         pendulum_tf, tf_coefficients)
 from .model import CartPole
 from .params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset

@@ -14,11 +14,10 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from controllers.pid import PAPER_GAIN_SETS
-
 from analysis.loops import loop_transfer_function
 from analysis.routh import pid_stability_region
 from analysis.stability import Margins, frequency_grid
+from controllers.pid import PAPER_GAIN_SETS
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure"]

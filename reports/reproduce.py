@@ -15,7 +15,6 @@ from matplotlib.backends.backend_pdf import PdfPages
 from tqdm import tqdm
 
 from analysis import compute_metrics, simulate
-from analysis.tables import format_table
 from analysis.trajectory import atomic_writer
 from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS

@@ -24,8 +24,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from analysis.tuning import (PAPER_MAE_GAINS, PAPER_RMSE_GAINS, PAPER_S0, evaluate_objective,
-                             response, tune_pid)
+from analysis.tuning import (
+    PAPER_MAE_GAINS,
+    PAPER_RMSE_GAINS,
+    PAPER_S0,
+    evaluate_objective,
+    response,
+    tune_pid,
+)
 from plant import PAPER, CartPole
 
 from .figures import response_figure, save_figure

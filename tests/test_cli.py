@@ -4,8 +4,8 @@ import sys
 
 import pytest
 
-from reports.cli import build_parser, main
 from analysis.trajectory import Trajectory
+from reports.cli import build_parser, main
 
 
 def test_help_lists_every_subcommand(capsys):

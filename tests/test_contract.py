@@ -12,9 +12,52 @@ from numbers import Real
 import numpy as np
 import pytest
 
-from analysis import simulate
+from analysis import margins, rollout_batch, simulate
 from controllers import LQR, PID, Controller
+from controllers.base import CompiledLaw, StateFeedbackLoop
 from plant import PAPER, CartPole
+
+
+def toy_law(t, x, x_dot, theta, theta_dot, g, o, mem):
+    """A saturated linear law written here, outside the library: u = sat(-g . s)."""
+    mem[0] += 1.0                                   # counts samples (memory is per rollout)
+    u = -(g[0] * x + g[1] * x_dot + g[2] * theta + g[3] * theta_dot)
+    return min(max(u, -o[0]), o[0])
+
+
+class ToySaturatedFeedback:
+    """A controller the library has never seen: it offers both seams and nothing else."""
+
+    def __init__(self, gains=(-294.0, -476.0, 2558.0, 796.0), limit=300.0, dt=None):
+        self.gains = tuple(float(v) for v in gains)
+        self.limit = float(limit)
+        self.dt = dt
+        self._mem = [0.0]
+        self._info = {"samples": 0.0}
+
+    def reset(self):
+        self._mem[0] = 0.0
+        self._info["samples"] = 0.0
+
+    def __call__(self, t, s):
+        u = toy_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self.gains,
+                    (self.limit,), self._mem)
+        self._info["samples"] = self._mem[0]
+        return u
+
+    @property
+    def last_info(self):
+        from types import MappingProxyType
+        return MappingProxyType(self._info)
+
+    def compiled_law(self):
+        return CompiledLaw(toy_law, self.gains, (self.limit,), 1, self.dt, (__file__,))
+
+    def linear_loop(self, derivative_filter=None):
+        if derivative_filter is not None:
+            raise ValueError("derivative_filter: the toy law has no derivative")
+        return StateFeedbackLoop(np.array([self.gains]), np.zeros(4), self.dt, None,
+                                 "toy saturated feedback")
 
 #: name -> zero-argument factory returning a fresh controller for the PAPER plant
 CONTROLLER_FACTORIES = {
@@ -29,6 +72,8 @@ CONTROLLER_FACTORIES = {
     "pid-on-measurement": lambda: PID(-308.08, -63.55, -94.96, derivative_on="measurement"),
     "pid-slow-sample": lambda: PID(-300.0, -30.0, -90.0, dt=0.005),
     "lqr": lambda: LQR(CartPole(PAPER)),
+    "lqr-integral": lambda: LQR(CartPole(PAPER), integral_action=True),
+    "toy-saturated-feedback": lambda: ToySaturatedFeedback(),
 }
 
 PLANT = CartPole(PAPER)
@@ -132,3 +177,40 @@ def test_does_not_modify_the_state_it_reads(name):
     s = S0.copy()
     ctrl(0.0, s)
     np.testing.assert_array_equal(s, S0)
+
+
+@pytest.mark.parametrize("name", names())
+def test_batch_entry_point_equals_the_generic_harness(name):
+    """rollout_batch takes every controller: the fused kernel where a compiled law is
+    offered (bit-identical to simulate), simulate per row otherwise."""
+    s0 = np.array([[0.0, 0.0, math.pi / 12, 0.0], [0.1, 0.0, -math.pi / 16, 0.2]])
+    batch = rollout_batch(PLANT, CONTROLLER_FACTORIES[name](), s0, 2.0, parallel=False)
+    for j in range(2):
+        tr = simulate(PLANT, CONTROLLER_FACTORIES[name](), s0[j], 2.0)
+        bt = batch.trajectory(j)
+        np.testing.assert_array_equal(bt.s, tr.s)
+        np.testing.assert_array_equal(bt.u, tr.u)
+        assert bool(batch.success[j]) == tr.success
+
+
+def test_a_new_controller_needs_no_change_outside_its_module():
+    """The toy law, written in this file, runs in simulate, in the fused batch kernel (with
+    its gains varied per row) and in the margin analysis, which reads its linear loop."""
+    toy = ToySaturatedFeedback()
+    tr = simulate(PLANT, toy, S0, 3.0)
+    assert tr.success and abs(tr.s[-1, 2]) < 0.01
+    assert tr.info["samples"][-1] == tr.n_steps        # the info the toy reports is recorded
+    rows = np.array([toy.gains, [-250.0, -450.0, 2400.0, 750.0]])
+    batch = rollout_batch(PLANT, toy, S0, 3.0, gains=rows)
+    np.testing.assert_array_equal(batch.trajectory(0).s, tr.s)
+    other = simulate(PLANT, ToySaturatedFeedback(rows[1]), S0, 3.0)
+    np.testing.assert_array_equal(batch.trajectory(1).s, other.s)
+    m = margins(PLANT, toy)
+    # the same loop through LQR's path: u = -K s with K = -gains (sign of the toy law)
+    assert m.stable
+    poles = np.sort_complex(np.asarray(m.closed_loop_poles))
+    from plant import linearize
+    sys = linearize(PLANT)
+    expect = np.sort_complex(np.linalg.eigvals(np.asarray(sys.A)
+                                               - np.asarray(sys.B) @ np.array([toy.gains])))
+    np.testing.assert_allclose(poles, expect, rtol=1e-9)

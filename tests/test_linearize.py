@@ -9,9 +9,21 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from plant import (CTMS, GYM, PAPER, CartPole, PlantParams, cart_tf, check_equilibrium,
-                   discretize, is_equilibrium, linearize, pendulum_tf)
-from plant.linearize import DISCRETIZE_METHODS, frictionless, jacobians
+from plant import (
+    CTMS,
+    GYM,
+    PAPER,
+    CartPole,
+    PlantParams,
+    cart_tf,
+    check_equilibrium,
+    discretize,
+    is_equilibrium,
+    linearize,
+    pendulum_tf,
+)
+from plant.linearization import DISCRETIZE_METHODS, frictionless, jacobians
+
 from .reference import linear_model as closed_form_ab
 
 PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}

@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from analysis import compute_metrics, simulate, simulate_feedback_batch, simulate_pid_batch
+from analysis import (
+    compute_metrics,
+    simulate,
+    simulate_feedback_batch,
+    simulate_pid_batch,
+)
 from controllers import LQR
 from plant import CTMS, GYM, PAPER, CartPole
+
 from .reference import linear_model
 
 PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}

@@ -17,6 +17,7 @@ from analysis.routh import pid_characteristic_polynomial, routh_hurwitz
 from analysis.stability import margins_table
 from controllers import LQR, PID
 from plant import CTMS, GYM, PAPER, CartPole
+
 from .reference import linear_model
 
 PAPER_SETS = {
@@ -516,9 +517,14 @@ def test_bad_input():
 def test_figures_are_pure_and_mark_the_margins():
     from matplotlib.figure import Figure
 
-    from reports.margin_figures import (bode_figure, nyquist_figure, pole_zero_figure,
-                                       root_locus_figure, sensitivity_figure,
-                                       stability_region_figure)
+    from reports.margin_figures import (
+        bode_figure,
+        nyquist_figure,
+        pole_zero_figure,
+        root_locus_figure,
+        sensitivity_figure,
+        stability_region_figure,
+    )
 
     plant = CartPole(PAPER)
     pid = PID(*PAPER_SETS["RMSE"])
@@ -627,8 +633,8 @@ def test_cli_takes_the_shared_plant_options_and_leaves_its_arguments_alone(capsy
 
 
 def test_saved_figure_format_follows_the_suffix(tmp_path):
-    from reports.margin_figures import bode_figure
     from reports.figures import save_figure
+    from reports.margin_figures import bode_figure
 
     fig = bode_figure(margins(CartPole(PAPER), PID(*PAPER_SETS["RMSE"])))
     assert save_figure(fig, tmp_path / "b.pdf").read_bytes()[:5] == b"%PDF-"

@@ -15,10 +15,25 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from analysis import (BatchResult, Trajectory, simulate, simulate_feedback_batch,
-                      simulate_pid_batch)
-from analysis.batch import (ST_DONE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
-                           ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_THD, ST_X)
+from analysis import (
+    BatchResult,
+    Trajectory,
+    simulate,
+    simulate_feedback_batch,
+    simulate_pid_batch,
+)
+from analysis.batch import (
+    ST_DONE,
+    ST_MAX_ABS_U,
+    ST_MAX_ABS_X,
+    ST_STATUS,
+    ST_SUM_ABS_TH,
+    ST_SUM_T_ABS_TH,
+    ST_SUM_TH2,
+    ST_SUM_U2,
+    ST_THD,
+    ST_X,
+)
 from controllers import PID
 from plant import CTMS, PAPER, CartPole
 

@@ -16,15 +16,24 @@ import scipy.optimize as so
 from scipy.optimize._numdiff import approx_derivative
 
 from analysis import simulate, simulate_pid_batch, tune_pid
-from reports.cli import main
 from analysis.batch import ST_SUM_ABS_TH, ST_SUM_TH2
-from analysis.tuning import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAINS, Scenario,
-                             TuningResult, evaluate_objective, fd_points, margins_ms,
-                             scenario_grid, stabilising_bounds)
+from analysis.tuning import (
+    FD_STEP,
+    PAPER_MAE_GAINS,
+    PAPER_RMSE_GAINS,
+    Scenario,
+    TuningResult,
+    evaluate_objective,
+    fd_points,
+    margins_ms,
+    scenario_grid,
+    stabilising_bounds,
+)
 from controllers import PID
 from plant import PAPER, CartPole
 from plant.dynamics import accel_kernel
-from plant.linearize import jacobians
+from plant.linearization import jacobians
+from reports.cli import main
 
 PLANT = CartPole(PAPER)
 S0 = (0.0, 0.0, math.pi / 4, 0.0)

@@ -45,12 +45,17 @@ def _slug(text: str) -> str:
 
 
 def _main(args) -> int:
+    from analysis.stability import margins, margins_table
     from controllers import LQR, PID
     from reports.figures import save_figure
-
-    from reports.margin_figures import (bode_figure, nyquist_figure, pole_zero_figure, root_locus_figure,
-                               sensitivity_figure, stability_region_figure)
-    from analysis.stability import margins, margins_table
+    from reports.margin_figures import (
+        bode_figure,
+        nyquist_figure,
+        pole_zero_figure,
+        root_locus_figure,
+        sensitivity_figure,
+        stability_region_figure,
+    )
 
     plant = plant_from_args(args)
     controllers = []

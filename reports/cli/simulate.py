@@ -3,11 +3,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from analysis.harness import simulate
+from analysis.metrics import compute_metrics
 from controllers.pid import PAPER_GAIN_SETS
 
 from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
-from analysis.metrics import compute_metrics
-from analysis.simulate import simulate
 
 
 def add_parser(sub) -> None:

@@ -5,13 +5,23 @@ import json
 import tomllib
 from pathlib import Path
 
+from analysis.trajectory import atomic_write_bytes
+from analysis.tuning import (
+    LOCAL_METHODS,
+    METHODS,
+    OBJECTIVES,
+    PAPER_INITIAL_GAINS,
+    ROBUST_MODES,
+    VARIABLE_PARAMS,
+    Scenario,
+    margins_ms,
+    response,
+    scenario_grid,
+    tune_pid,
+)
 from controllers import PID
 
 from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
-from analysis.trajectory import atomic_write_bytes
-from analysis.tuning import (LOCAL_METHODS, METHODS, OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES,
-                     VARIABLE_PARAMS, Scenario, margins_ms, response, scenario_grid,
-                     tune_pid)
 
 
 def add_parser(sub) -> None:

@@ -12,10 +12,10 @@ import numpy as np
 
 from analysis import margins, simulate
 from analysis.loops import closed_loop_system, loop_transfer_function
-from reports.figures import save_figure
-from reports.margin_figures import bode_figure, nyquist_figure
 from controllers import LQR, PID
 from plant import PAPER, CartPole, cart_tf, discretize, linearize, pendulum_tf
+from reports.figures import save_figure
+from reports.margin_figures import bode_figure, nyquist_figure
 
 plant = CartPole(PAPER)
 

@@ -12,10 +12,10 @@ import numba
 import numpy as np
 
 from plant import CartPole
-from plant.validation import check_positive, check_real, check_state
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
+from plant.validation import check_positive, check_real, check_state
 
 from .trajectory import Trajectory
 
@@ -78,7 +78,7 @@ def _advance(S, k, acc, u, p, friction, integrator, dt, theta_limit):
 
 
 # _advance inlines the physics: recompile when its source changes
-invalidate_stale("analysis.simulate", [_advance], [__file__, _dynamics.__file__])
+invalidate_stale("analysis.harness", [_advance], [__file__, _dynamics.__file__])
 
 
 def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
@@ -206,5 +206,5 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         msg += f" at t = {m * dt:.6g} s"
     return Trajectory(t=np.arange(m + 1) * dt, s=S[:m + 1], u=U[:m], info=info_arrays,
                       success=status == 0, message=msg, dt=dt,
-                      meta={"integrator": integrator, "plant": p.name,
+                      meta={"integrator": integrator, "plant": p.name, "status": status,
                             "controller": repr(controller)})
