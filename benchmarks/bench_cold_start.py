@@ -27,7 +27,7 @@ plant = CartPole(PAPER)
 s0 = [0.0, 0.0, math.pi / 4, 0.0]
 analysis.simulate_pid_batch(plant, [[-308.08, -63.55, -94.96]], s0, record=False)
 t2 = time.perf_counter()
-analysis.harness(plant, PID(-308.08, -63.55, -94.96), s0, 1.0)
+analysis.simulate(plant, PID(-308.08, -63.55, -94.96), s0, 1.0)
 t3 = time.perf_counter()
 lqr = LQR(plant)
 analysis.simulate_feedback_batch(plant, lqr.K, s0, record=False)
