@@ -310,18 +310,38 @@ class BatchResult:
         """One message per rollout."""
         return [STATUS_MESSAGES[int(c)] for c in self.status]
 
+    def error(self, name: str) -> np.ndarray:
+        """An error measure of theta per rollout (:data:`analysis.metrics.ERROR_MEASURES`),
+        ``inf`` for failed rollouts.
+
+        Parameters
+        ----------
+        name : {"rmse", "mae", "ise", "iae", "itae"}
+        """
+        from .metrics import ERROR_MEASURES, error_measure
+
+        if name not in ERROR_MEASURES:
+            raise ValueError(f"name must be one of {', '.join(map(repr, ERROR_MEASURES))}; "
+                             f"got {name!r}")
+        out = error_measure(name, self.sums, self.t.size - 1, self.dt)
+        return np.where(self.success, out, np.inf)
+
+    @property
+    def sums(self) -> dict:
+        """The kernel's sums of theta^2, |theta| and t |theta| per rollout (see
+        :func:`analysis.metrics.error_measure`)."""
+        return {"sq": self.stats[:, ST_SUM_TH2], "abs": self.stats[:, ST_SUM_ABS_TH],
+                "t_abs": self.stats[:, ST_SUM_T_ABS_TH]}
+
     @property
     def rmse(self) -> np.ndarray:
         """Paper's RMSE of theta over the N recorded states (inf for failed rollouts)."""
-        n = self.t.size - 1
-        out = np.sqrt(self.stats[:, ST_SUM_TH2] / n)
-        return np.where(self.success, out, np.inf)
+        return self.error("rmse")
 
     @property
     def mae(self) -> np.ndarray:
         """Mean absolute theta over the N recorded states (inf for failed rollouts)."""
-        n = self.t.size - 1
-        return np.where(self.success, self.stats[:, ST_SUM_ABS_TH] / n, np.inf)
+        return self.error("mae")
 
     @property
     def final_state(self) -> np.ndarray:

@@ -14,6 +14,104 @@ import numpy as np
 
 from .trajectory import Trajectory
 
+# --------------------------------------------------------------------------------------------
+# The error measures of theta, each defined once, from the sums every rollout path keeps:
+# sum theta_k^2, sum |theta_k| and sum t_k |theta_k| over k = 1..N. compute_metrics, the batch
+# results and the tuning objective all call these.
+# --------------------------------------------------------------------------------------------
+
+
+def rmse_from_sums(sum_sq, n):
+    """The paper's RMSE, ``sqrt(sum theta_k^2 / N)``.
+
+    Parameters
+    ----------
+    sum_sq : float or ndarray
+        ``sum theta_k^2`` over the N recorded states.
+    n : int
+        N.
+    """
+    return np.sqrt(sum_sq / n)
+
+
+def mae_from_sums(sum_abs, n):
+    """The paper's MAE, ``sum |theta_k| / N``.
+
+    Parameters
+    ----------
+    sum_abs : float or ndarray
+        ``sum |theta_k|``.
+    n : int
+        N.
+    """
+    return sum_abs / n
+
+
+def ise_from_sums(sum_sq, dt):
+    """Integral of squared error by the rectangle rule, ``sum theta_k^2 dt`` (rad^2 s).
+
+    Parameters
+    ----------
+    sum_sq : float or ndarray
+        ``sum theta_k^2``.
+    dt : float
+        Step (s).
+    """
+    return sum_sq * dt
+
+
+def iae_from_sums(sum_abs, dt):
+    """Integral of absolute error, ``sum |theta_k| dt`` (rad s).
+
+    Parameters
+    ----------
+    sum_abs : float or ndarray
+        ``sum |theta_k|``.
+    dt : float
+        Step (s).
+    """
+    return sum_abs * dt
+
+
+def itae_from_sums(sum_t_abs, dt):
+    """Integral of time-weighted absolute error, ``sum t_k |theta_k| dt`` (rad s^2).
+
+    Parameters
+    ----------
+    sum_t_abs : float or ndarray
+        ``sum t_k |theta_k|`` with ``t_k = k dt``.
+    dt : float
+        Step (s).
+    """
+    return sum_t_abs * dt
+
+
+#: error measure -> (function, the sum it reads: "sq", "abs" or "t_abs", the scale: "n"/"dt")
+ERROR_MEASURES = {
+    "rmse": (rmse_from_sums, "sq", "n"),
+    "mae": (mae_from_sums, "abs", "n"),
+    "ise": (ise_from_sums, "sq", "dt"),
+    "iae": (iae_from_sums, "abs", "dt"),
+    "itae": (itae_from_sums, "t_abs", "dt"),
+}
+
+
+def error_measure(name, sums, n, dt):
+    """The error measure ``name`` from ``sums = {"sq": .., "abs": .., "t_abs": ..}``.
+
+    Parameters
+    ----------
+    name : {"rmse", "mae", "ise", "iae", "itae"}
+    sums : mapping
+        The three sums (floats or arrays).
+    n : int
+        Number of recorded states N.
+    dt : float
+        Step (s).
+    """
+    fn, key, scale = ERROR_MEASURES[name]
+    return fn(sums[key], n if scale == "n" else dt)
+
 
 @dataclass(frozen=True)
 class Metrics:
@@ -102,12 +200,10 @@ def compute_metrics(traj: Trajectory) -> Metrics:
         overshoot = max(0.0, float(opposite.max())) / abs(th0) * 100.0
     else:
         overshoot = 0.0
+    sums = {"sq": np.sum(th * th), "abs": np.sum(a), "t_abs": np.sum(t * a)}
+    err = {name: float(error_measure(name, sums, n, dt)) for name in ERROR_MEASURES}
     return Metrics(
-        rmse=float(np.sqrt(np.mean(th * th))),
-        mae=float(np.mean(a)),
-        ise=float(np.sum(th * th) * dt),
-        iae=float(np.sum(a) * dt),
-        itae=float(np.sum(t * a) * dt),
+        **err,
         settling_time=settling_time(traj.t, traj.s[:, 2]),
         overshoot=overshoot,
         peak_force=float(np.max(np.abs(u))),

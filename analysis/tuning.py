@@ -55,10 +55,11 @@ from .batch import (
     simulate_pid_batch,
 )
 from .harness import check_run
+from .metrics import ERROR_MEASURES, error_measure
 from .trajectory import Trajectory
 
 #: Error measures of the rod angle over the N recorded states ``s_1 .. s_N`` (raw theta).
-OBJECTIVES = ("rmse", "mae", "ise", "iae", "itae")
+OBJECTIVES = tuple(ERROR_MEASURES)
 #: Optimisers :func:`tune_pid` knows.
 METHODS = ("BFGS", "L-BFGS-B", "Nelder-Mead", "Powell", "multi-start",
            "differential_evolution")
@@ -445,19 +446,9 @@ class _Problem:
 
     # -- per-rollout values -----------------------------------------------------------------
     def _error_from_stats(self, st):
-        n = self.n_steps
-        dt = self.dt
-        if self.kind == "rmse":
-            err = np.sqrt(st[:, ST_SUM_TH2] / n)
-        elif self.kind == "mae":
-            err = st[:, ST_SUM_ABS_TH] / n
-        elif self.kind == "ise":
-            err = st[:, ST_SUM_TH2] * dt
-        elif self.kind == "iae":
-            err = st[:, ST_SUM_ABS_TH] * dt
-        else:
-            err = st[:, ST_SUM_T_ABS_TH] * dt
-        return err
+        sums = {"sq": st[:, ST_SUM_TH2], "abs": st[:, ST_SUM_ABS_TH],
+                "t_abs": st[:, ST_SUM_T_ABS_TH]}
+        return error_measure(self.kind, sums, self.n_steps, self.dt)
 
     def _rollout_values(self, sub, G, S0):
         """Objective terms without the gain penalty, one per row of ``G``/``S0``."""
