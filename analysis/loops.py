@@ -118,6 +118,11 @@ class Loop:
     cl_poles: np.ndarray
     n_boundary: int            # exact factors s (continuous) or z - 1 (discrete) of den
     den_rest: np.ndarray       # den without them
+    # a discrete loop also in the delta operator d = (z - 1) / dt, well conditioned however
+    # fast the sampling (the z-polynomials of poles clustered at z = 1 lose their digits):
+    # den = d^n_boundary delta_den_rest, closed loop delta_cl
+    delta_den_rest: np.ndarray | None = None
+    delta_cl: np.ndarray | None = None
 
 
 def build_loop(plant, controller, derivative_filter) -> Loop:
@@ -168,8 +173,15 @@ def build_loop(plant, controller, derivative_filter) -> Loop:
     # 1 + K (sI - A)^-1 B = det(sI - A + B K) / det(sI - A): the numerator of L is the
     # difference of the two characteristic polynomials (its leading term cancels exactly)
     num = np.real(np.poly(acl)) - den
+    delta = {}
+    if dt is not None:
+        lam = structural_poles(a_c, None)[1]
+        rest_d = np.expm1(lam * dt) / dt
+        delta = {"delta_den_rest": trim(np.real(np.poly(rest_d))) if rest_d.size
+                 else np.ones(1),
+                 "delta_cl": trim(np.real(np.poly((acl - np.eye(acl.shape[0])) / dt)))}
     return Loop(trim(num), trim(den), 0.0 if dt is None else float(dt), loop.label, "state",
-                0, np.linalg.eigvals(acl), n_b, den_rest)
+                0, np.linalg.eigvals(acl), n_b, den_rest, **delta)
 
 
 def loop_transfer_function(plant, controller, derivative_filter=None):

@@ -44,7 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .loops import build_loop
-from .polynomials import bilinear, cancel_s, jw_parts, real_positive_roots
+from .polynomials import (bilinear, cancel_s, jw_parts, real_positive_roots,
+                          split_s, trim)
 
 __all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "frequency_grid"]
 
@@ -222,13 +223,91 @@ def _fmt_poles(p) -> str:
     return "[" + ", ".join(items) + "]"
 
 
+def _closed_loop_counts(lp) -> tuple[int, int]:
+    """(strictly unstable, on the boundary) closed-loop pole counts of a loop.
+
+    A continuous loop is decided first by the Routh-Hurwitz test on the exact characteristic
+    polynomial ``den + num``: a Hurwitz polynomial is stable whatever the scale of its roots
+    (a slow pole at -1e-8 is not "on the axis"). Otherwise, and for a discrete loop, the
+    closed-loop poles are counted with a relative tolerance (see :func:`_count_unstable`).
+    """
+    from .routh import routh_hurwitz
+
+    if not lp.dt:
+        cl = trim(np.polyadd(lp.den, lp.num))
+        if np.all(np.isfinite(cl)) and cl[0] != 0.0 and bool(routh_hurwitz(cl)):
+            return 0, 0
+    # a discrete loop: its closed-loop eigenvalues are accurate (unlike the roots of its
+    # z-polynomial), counted through w with a relative tolerance
+    return _count_unstable(np.asarray(lp.cl_poles, dtype=complex), lp.dt)
+
+
+def _nyquist_count(lp, rn, rd) -> float:
+    """Clockwise encirclements of -1 by the loop ``L`` along the Nyquist D-contour.
+
+    The argument principle, ``N = -(change of arg(1 + L)) / 2 pi``, on the upper half of the
+    contour (the lower half mirrors it): a right indentation of radius ``eps`` around
+    ``s = 0`` (where the cart's and the integrators' poles sit), the imaginary axis up to
+    ``R``, the large arc back to the real axis. A discrete loop is followed on the same
+    contour in the bilinear variable ``w`` (``|z| > 1 <-> Re w > 0``), evaluated through its
+    delta-operator polynomials (``d = w / (1 - w dt/2)``), which keep their digits however
+    fast the sampling. ``eps`` and ``R`` lie three decades inside and outside every root,
+    so the count does not depend on the loop's frequency scale; the path is refined until no
+    step turns the phase by more than 0.5 rad. NaN where a root lies on the path (other than
+    the indented ones at ``s = 0``): nothing is decided.
+    """
+    dt = lp.dt
+    if dt:
+        den_rest, cl = lp.delta_den_rest, lp.delta_cl
+        den = den_rest
+        for _ in range(lp.n_boundary):
+            den = np.polymul(den, [1.0, 0.0])
+        num = np.polysub(cl, den)
+    else:
+        num, den = rn, rd
+        den_rest = split_s(trim(den))[1]
+        cl = np.polyadd(den, num)
+    # the boundary poles are structural (den = s^k den_rest), only the others are found
+    # numerically (a double root at z = 1 would come back as a pair 1e-7 off the circle)
+    roots = np.concatenate([np.roots(q) for q in (num, den_rest, cl) if trim(q).size > 1]
+                           or [np.zeros(0, dtype=complex)])
+    h = dt / 2.0
+    if dt:
+        roots = roots[np.abs(1.0 + h * roots) > 0.0]
+        roots = roots / (1.0 + h * roots)                  # their images in w
+    rest = roots[roots != 0.0]
+    mags = np.abs(rest)
+    lo = float(mags.min()) / 1e3 if mags.size else 1e-3
+    hi = float(mags.max()) * 1e3 if mags.size else 1e3
+    if np.any(np.abs(rest.real) <= 1e-12 * mags) or trim(cl)[-1] == 0.0:
+        return math.nan
+
+    def phase(w):
+        x = w / (1.0 - h * w) if dt else w
+        return np.angle(np.polyval(cl, x)) - np.angle(np.polyval(den, x))
+
+    n = 4000
+    for _ in range(5):
+        w = np.unique(np.concatenate([np.logspace(math.log10(lo), math.log10(hi), n),
+                                      np.abs(rest.imag[np.abs(rest.imag) > lo])]))
+        phi = np.linspace(0.0, math.pi / 2, n // 4)
+        s = np.concatenate([lo * np.exp(1j * phi), 1j * w[1:], hi * np.exp(1j * phi[::-1])])
+        ang = np.unwrap(phase(s))
+        if np.all(np.isfinite(ang)) and np.max(np.abs(np.diff(ang))) < 0.5:
+            return float(-(ang[-1] - ang[0]) / math.pi)
+        n *= 4
+    return math.nan
+
+
 def _count_unstable(poles, dt) -> tuple[int, int]:
     """(strictly unstable, on the boundary) counts."""
     poles = np.asarray(poles, dtype=complex)
     if dt:
-        r = np.abs(poles)
-        on = np.abs(r - 1.0) <= _AXIS_TOL
-        return int(np.sum((r > 1.0) & ~on)), int(np.sum(on))
+        # through w = (2/dt)(z - 1)/(z + 1), with a tolerance relative to |w|: a slow pole
+        # of a fast loop (z = 1 - 1e-6) is inside the circle, not on it
+        w = (poles - 1.0) / (poles + 1.0)
+        on = np.abs(w.real) <= _AXIS_TOL * np.abs(w)
+        return int(np.sum((w.real > 0) & ~on)), int(np.sum(on))
     scale = np.maximum(1.0, np.abs(poles))
     on = np.abs(poles.real) <= _AXIS_TOL * scale
     return int(np.sum((poles.real > 0) & ~on)), int(np.sum(on))
@@ -353,7 +432,7 @@ def sensitivity_peak(plant, controller, derivative_filter=None) -> float:
     """
     lp = build_loop(plant, controller, derivative_filter)
     rn, rd, _ = _proper_loop(lp)
-    z_cl, on_cl = _count_unstable(np.asarray(lp.cl_poles, dtype=complex), lp.dt)
+    z_cl, on_cl = _closed_loop_counts(lp)
     if z_cl or on_cl:
         return math.inf
     grid = frequency_grid(rn, rd, np.asarray(lp.cl_poles, dtype=complex), [], lp.dt)
@@ -401,7 +480,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     ol_poles = np.concatenate([boundary, rest])
     cl_poles = np.asarray(lp.cl_poles, dtype=complex)
     p_ol, _ = _count_unstable(ol_poles, dt)
-    z_cl, on_cl = _count_unstable(cl_poles, dt)
+    z_cl, on_cl = _closed_loop_counts(lp)
     stable = z_cl == 0 and on_cl == 0
 
     # crossings, exact (polynomials); discrete loops through the bilinear map z <-> w
@@ -456,8 +535,14 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
         # the cart's poles at z = 1 become poles at w = 0 that the contour indents around
         nyq_sys = loop_red if not dt else ct.tf(wn, wd, name="L_w")
         nyq = ct.nyquist_response(nyq_sys, warn_encirclements=False, warn_nyquist=False)
-    count = int(nyq.count)
-    consistent = None if on_cl else (count + p_ol == z_cl)
+    # the encirclement count: the argument principle on a contour scaled to the loop's own
+    # roots (python-control's default frequency range misses the features of a fast discrete
+    # loop's bilinear image); where it cannot decide, the verdict says so
+    raw = _nyquist_count(lp, rn, rd)
+    count = int(round(raw)) if math.isfinite(raw) and abs(raw - round(raw)) < 1e-3 else None
+    consistent = None if (on_cl or count is None) else (count + p_ol == z_cl)
+    if count is None:
+        count = int(nyq.count)
     if on_cl:
         verdict = (f"marginally stable: {on_cl} closed-loop pole(s) on the "
                    f"{'unit circle' if dt else 'imaginary axis'}")
@@ -467,7 +552,9 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
         verdict = f"unstable: {z_cl} closed-loop pole(s) in the " \
                   f"{'exterior of the unit circle' if dt else 'right half-plane'}"
     verdict += ("; Nyquist consistent (N + P = Z)" if consistent
-                else "; Nyquist INCONSISTENT (N + P != Z)" if consistent is False else "")
+                else "; Nyquist INCONSISTENT (N + P != Z)" if consistent is False
+                else "" if on_cl else
+                "; Nyquist count undecided (the contour passes through a root of 1 + L)")
     hidden = np.zeros(lp.hidden, dtype=complex) if not dt else np.ones(lp.hidden, dtype=complex)
     return Margins(
         controller=lp.label, loop=loop, dt=dt, gain_margins=(k_lo, k_hi),

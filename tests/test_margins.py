@@ -665,3 +665,32 @@ def test_example_script_runs(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "Margins of PID" in out and "Margins of LQR" in out
     assert (tmp_path / "lqr_bode.png").exists() and (tmp_path / "pid_nyquist.png").exists()
+
+
+# -- scale-aware verdicts (a fast discrete loop, a tiny gain, a large gain) -------------------
+@pytest.mark.parametrize("make", [
+    lambda p: LQR(p, dt=1e-5), lambda p: LQR(p, dt=1e-6), lambda p: LQR(p, R=1e-8),
+    lambda p: LQR(p, dt=1e-5, integral_action=True), lambda p: PID(-200.0, -1e-6, -20.0),
+    lambda p: PID(-200.0, -1e-9, -100.0), lambda p: PID(-1e5, -1e3, -1e4),
+], ids=["lqr-dt-1e-5", "lqr-dt-1e-6", "lqr-R-1e-8", "lqr-integral-dt-1e-5", "pid-ki-1e-6",
+        "pid-ki-1e-9", "pid-huge"])
+def test_verdict_is_consistent_whatever_the_scale(make):
+    plant = CartPole(PAPER)
+    ctrl = make(plant)
+    m = margins(plant, ctrl)
+    assert m.stable and m.consistent is True, m.verdict
+    assert m.nyquist_encirclements + m.open_loop_rhp_poles == m.closed_loop_rhp_poles == 0
+    if isinstance(ctrl, PID):
+        assert bool(pid_stability_region(plant, ctrl.kp, ctrl.ki, ctrl.kd))
+
+
+def test_verdict_agrees_with_the_routh_region_on_random_gains():
+    plant = CartPole(PAPER)
+    rng = np.random.default_rng(7)
+    gains = np.column_stack([-10 ** rng.uniform(0, 4, 40), -10 ** rng.uniform(-8, 3, 40),
+                             -10 ** rng.uniform(-2, 3, 40)])
+    gains[::5] *= -1.0                                  # some destabilising sign choices
+    for kp, ki, kd in gains:
+        m = margins(plant, PID(kp, ki, kd))
+        assert m.stable == bool(pid_stability_region(plant, kp, ki, kd)), (kp, ki, kd, m.verdict)
+        assert m.consistent is not False, (kp, ki, kd, m.verdict)
