@@ -505,3 +505,42 @@ def test_feedback_batch_input_checks():
         simulate_feedback_batch(plant, np.ones(4), np.zeros(4), 1.0, u_ref=math.nan)
     with pytest.raises(ValueError, match="dt"):
         simulate_feedback_batch(plant, np.ones(4), np.zeros(4), 1.0, controller_dt=0.0015)
+
+
+# -- one plant per rollout in the fused kernels -----------------------------------------------
+@pytest.mark.parametrize("friction", ["paper", "coulomb", "none"])
+def test_batch_with_a_plant_per_row_equals_simulate_row_by_row(friction):
+    from controllers import LQR, PID
+
+    base = CartPole(PAPER).with_params(friction=friction)
+    rng = np.random.default_rng(3)
+    rows = [base.params.__class__(**{**base.params.as_dict(),
+                                     "M": base.params.M * f1, "m": base.params.m * f2,
+                                     "l": base.params.l * f3, "mu": base.params.mu * f4})
+            for f1, f2, f3, f4 in rng.uniform(0.8, 1.2, (4, 4))]
+    s0 = [0.0, 0.0, math.pi / 8, 0.0]
+    gains = [-308.08, -63.55, -94.96]
+    pid_batch = simulate_pid_batch(base, gains, s0, 3.0, params=rows, parallel=True)
+    lqr = LQR(base)
+    fb_batch = simulate_feedback_batch(base, lqr.K, s0, 3.0, params=rows)
+    for j, row in enumerate(rows):
+        plant = CartPole(row)
+        tr = simulate(plant, PID(*gains), s0, 3.0)
+        np.testing.assert_array_equal(pid_batch.trajectory(j).s, tr.s)
+        np.testing.assert_array_equal(pid_batch.trajectory(j).u, tr.u)
+        tr = simulate(plant, lqr, s0, 3.0)                 # designed on the nominal plant
+        np.testing.assert_array_equal(fb_batch.trajectory(j).s, tr.s)
+
+
+def test_batch_params_are_validated():
+    plant = CartPole(PAPER)
+    with pytest.raises(TypeError, match="params"):
+        simulate_pid_batch(plant, [-200, -20, -100], [0, 0, 0.1, 0], 1.0, params=[1.0])
+    with pytest.raises(ValueError, match="params"):
+        simulate_pid_batch(plant, [-200, -20, -100], [0, 0, 0.1, 0], 1.0, params=[])
+    mixed = [PAPER, plant.with_params(friction="none").params]
+    with pytest.raises(ValueError, match="friction"):
+        simulate_pid_batch(plant, [-200, -20, -100], [0, 0, 0.1, 0], 1.0, params=mixed)
+    with pytest.raises(ValueError, match="rows"):
+        simulate_pid_batch(plant, [[-200, -20, -100]] * 2, [0, 0, 0.1, 0], 1.0,
+                           params=[PAPER] * 3)
