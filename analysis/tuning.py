@@ -1,26 +1,16 @@
 """PID tuning by optimisation: the paper's section 3.2, and beyond.
 
-The paper tunes ``(Kp, Ki, Kd)`` by minimising its eq. (32),
+The paper minimises its eq. (32) (the default :class:`~analysis.objective.ObjectiveSettings`)
+with ``scipy.optimize.minimize`` and its defaults: BFGS, two-point finite differences with
+scipy's absolute step ``sqrt(eps)``, from ``(-300, 0, -100)``. :func:`tune_pid` does exactly
+that by default and offers other optimisers: L-BFGS-B, Nelder-Mead, Powell, multi-start and
+differential evolution (the batched rollout as its vectorised objective).
 
-    f(Kp, Ki, Kd) = RMSE(theta over the N recorded states) + 1e-4 (|Kp| + |Ki| + |Kd|),
-
-with ``scipy.optimize.minimize`` and its defaults (BFGS, two-point finite differences with
-scipy's absolute step ``sqrt(eps)``) from ``(-300, 0, -100)``. :func:`tune_pid` does exactly
-that by default, on the fused compiled rollout (:func:`analysis.simulate_pid_batch` with
-``record=False``), and offers other error measures, extra penalty terms, other optimisers and
-robust (multi-scenario) tuning.
-
-Exactness. The objective is read from the kernel's pairwise-order sums, which equal ``np.sum``
-over the recorded states to the bit, so the value is the one ``np.mean`` gives in the paper's
-code. The gradient of BFGS and L-BFGS-B is scipy's own two-point rule (same steps, same
+The gradient of BFGS and L-BFGS-B is scipy's own two-point rule (same steps, same
 denominators, same bound handling) with all ``n + 1`` points rolled out in *one* batched call
-(:func:`fd_points`), so the optimiser takes exactly the path it takes with ``jac=None`` and
-``nfev`` is counted as scipy counts it; the test suite checks both against scipy's own finite
-differences.
-
-Failed rollouts (non-finite state, or ``|theta|`` beyond ``theta_limit``) score a finite
-penalty ``failure_penalty * (2 - steps_done / N)``: never NaN or inf, and still lower the
-longer a candidate survives.
+(:func:`analysis.objective.fd_points`), so the optimiser takes exactly the path it takes with
+``jac=None`` and ``nfev`` is counted as scipy counts it; the test suite checks both against
+scipy's own finite differences.
 """
 from __future__ import annotations
 
