@@ -36,7 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .validation import check_choice, check_positive, check_real, check_state
+from .validation import check_bool, check_choice, check_positive, check_real, check_state
 from .model import CartPole
 from .params import PlantParams
 
@@ -241,9 +241,12 @@ def linearize(plant, s_eq=None, u_eq=0.0, outputs=STATE_NAMES, *, check=True):
     p = _params_of(plant)
     rows = _output_rows(outputs)
     s0, u0 = _point(s_eq, u_eq)
-    if check:
+    if check_bool("check", check):
         check_equilibrium(p, s0, u0)
     a, b = jacobians(p, s0, u0)
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError(f"s_eq, u_eq: the Jacobians overflow at s_eq={s0.tolist()}, "
+                         f"u_eq={u0!r}")
     c = np.eye(4)[rows]
     d = np.zeros((len(rows), 1))
     return ct.ss(a, b, c, d, states=list(STATE_NAMES), inputs=[INPUT_NAME],
@@ -347,4 +350,19 @@ def discretize(sys, dt, method="zoh"):
     dt = check_positive("dt", dt)
     check_choice("method", method, DISCRETIZE_METHODS if isinstance(sys, ct.TransferFunction)
                  else DISCRETIZE_METHODS[:-1])
-    return ct.sample_system(sys, dt, method=method, name=f"{sys.name}_d")
+    import warnings
+
+    with warnings.catch_warnings():     # an overflow is reported below, naming dt
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            out = ct.sample_system(sys, dt, method=method, name=f"{sys.name}_d")
+        except (ValueError, np.linalg.LinAlgError, ZeroDivisionError, OverflowError) as exc:
+            raise ValueError(f"dt={dt!r} cannot sample this model ({exc})") from None
+    if isinstance(out, ct.TransferFunction):
+        parts = [np.asarray(c, dtype=float) for row in (*out.num, *out.den) for c in row]
+    else:
+        parts = [np.asarray(out.A), np.asarray(out.B), np.asarray(out.C), np.asarray(out.D)]
+    if not all(np.all(np.isfinite(a)) for a in parts):
+        raise ValueError(f"dt={dt!r} is too long for this model: the sampled model overflows "
+                         "(exp(A dt) of an unstable plant)")
+    return out

@@ -1,6 +1,7 @@
 """The :class:`CartPole` model: one parameter set, its dynamics, energy and symbolic form."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from functools import cached_property
 
@@ -53,16 +54,20 @@ class CartPole:
         return f"CartPole({self._params!r})"
 
     def saturate(self, u: float) -> float:
-        """Clip a force command to ``[-force_limit, force_limit]``."""
+        """Clip a force command to ``[-force_limit, force_limit]`` (``u`` must be finite:
+        clipping cannot make a NaN command safe)."""
         lim = self._params.force_limit
-        return min(max(float(u), -lim), lim)
+        return min(max(check_real("u", u), -lim), lim)
 
     def accelerations(self, s, u) -> tuple[float, float]:
         """``(x'', theta'')`` at state ``s`` under force ``u`` (friction model applied)."""
         s = check_state("s", s)
         u = check_real("u", u)
         p = self._params
-        return _dyn.accel_kernel(s[1], s[2], s[3], u, *p.kernel_args(), p.friction_code)
+        xdd, thdd = _dyn.accel_kernel(s[1], s[2], s[3], u, *p.kernel_args(), p.friction_code)
+        if not (math.isfinite(xdd) and math.isfinite(thdd)):
+            raise ValueError(f"s, u: the accelerations overflow at s={s.tolist()}, u={u!r}")
+        return xdd, thdd
 
     def dynamics(self, s, u) -> np.ndarray:
         """Continuous-time ``ds/dt`` at state ``s`` under actuator force ``u``."""
@@ -74,7 +79,10 @@ class CartPole:
         """Total mechanical energy (J), zero potential at the pivot height."""
         s = check_state("s", s)
         p = self._params
-        return float(_dyn.energy(s[1], s[2], s[3], p.M, p.m, p.l, p.J, p.g))
+        e = float(_dyn.energy(s[1], s[2], s[3], p.M, p.m, p.l, p.J, p.g))
+        if not math.isfinite(e):
+            raise ValueError(f"s: the energy overflows at s={s.tolist()}")
+        return e
 
     @cached_property
     def casadi_dynamics(self):

@@ -70,6 +70,47 @@ class PlantParams:
         check_choice("friction", self.friction, FRICTION_MODELS)
         if not isinstance(self.name, str):
             raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        self._check_derived()
+
+    def _check_derived(self) -> None:
+        """Refuse parameters whose derived quantities overflow, underflow to zero or lose the
+        mass matrix to rounding: the equations of motion, the linearisation, the closed-form
+        transfer functions and the LQR weights divide by them."""
+        M, m, l, J, b, g = self.M, self.m, self.l, self.J, self.b, self.g
+        ml = m * l
+        if not ml * 1e-3 > 0.0 or not math.isfinite(ml):   # the kernel divides by m l cos
+            raise ValueError(f"m, l: the product m l = {ml!r} must be finite and > 0 "
+                             f"(got m={m!r}, l={l!r})")
+        total = M + m
+        a = J + ml * l
+        e = l + J / ml                     # the rod equation's coefficient in the kernel
+        det = total * a - ml * ml          # determinant of the mass matrix at theta = 0
+        det_kernel = total * e - ml        # the same, divided by m l, as the kernel forms it
+        derived = [
+            ("M, m", "the total mass M + m", total),
+            ("J, m, l", "the pivot inertia J + m l^2", a),
+            ("J, m, l", "l + J / (m l)", e),
+            ("M, m, l, J", "the mass-matrix determinant (M+m)(J + m l^2) - (m l)^2", det),
+            ("M, m, l, J", "the mass-matrix determinant / (m l)", det_kernel),
+            ("mu, g, M, m", "the Coulomb force mu (M+m) g", self.mu * g * total),
+            ("M, m, g", "(M+m) g", total * g),
+            ("M, m, l, g", "(M+m) m g l", total * ml * g),
+            ("M, m, l, J, b", "b (J + m l^2)", b * a),
+            ("m, l, g, b", "b m g l", b * ml * g),
+        ]
+        for names, what, v in derived:
+            if not math.isfinite(v):
+                raise ValueError(f"{names}: {what} overflows ({v!r}); use smaller values")
+        for names, what, v in derived[1:5]:
+            if not v > 0.0:
+                raise ValueError(f"{names}: {what} must be > 0, got {v!r} (the values are "
+                                 "too far apart for floating point)")
+        # the linear model's coefficients (plant.linearize) divide by the determinant
+        for what, v in (("(M+m) m g l", total * ml * g), ("m l", ml), ("J + m l^2", a),
+                        ("b (J + m l^2)", b * a), ("m g l", ml * g), ("b m g l", b * ml * g)):
+            if not math.isfinite(v / det):
+                raise ValueError(f"M, m, l, J: {what} / det(mass matrix) overflows; the "
+                                 "parameters are too far apart for floating point")
 
     # -- derived quantities (never stored twice) ------------------------------------------
     @property
