@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from plant import CartPole, discretize, linearize
-from plant.validation import check_positive, check_state
+from plant.validation import check_bool, check_positive, check_real, check_state
 
 from .pid import wrap_angle
 
@@ -195,7 +195,7 @@ class LQR:
         self._Q = q_def if Q is None else _check_q(Q, 4)
         self._R = r_def if R is None else _check_r(R)
         self._dt = None if dt is None else check_positive("dt", dt)
-        self._integral = bool(integral_action)
+        self._integral = check_bool("integral_action", integral_action)
         self._qi = (qi_def if integral_weight is None
                     else check_positive("integral_weight", integral_weight))
         ref = np.zeros(4) if s_ref is None else check_state("s_ref", s_ref)
@@ -248,10 +248,19 @@ class LQR:
     def __call__(self, t: float, s) -> float:
         r = self._ref
         k0, k1, k2, k3 = self._gains
-        # the fused kernel's expression, term by term, for bit-identical rollouts
-        u = (self._u_ref - k0 * (s[0] - r[0]) - k1 * (s[1] - r[1])
-             - k2 * wrap_angle(s[2] - r[2]) - k3 * (s[3] - r[3]))
+        try:
+            if len(s) != 4:
+                raise ValueError
+            # the fused kernel's expression, term by term, for bit-identical rollouts
+            u = (self._u_ref - k0 * (s[0] - r[0]) - k1 * (s[1] - r[1])
+                 - k2 * wrap_angle(s[2] - r[2]) - k3 * (s[3] - r[3]))
+        except (TypeError, ValueError, IndexError, KeyError):
+            raise ValueError("s must be a state vector of 4 real numbers, got "
+                             f"{s!r}") from None
+        if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which
+            check_state("s", s)
         if self._integral:
+            t = check_real("t", t)
             e = float(s[0] - r[0])
             if self._t_prev is not None:
                 h = self._dt if self._dt is not None else float(t) - self._t_prev

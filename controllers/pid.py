@@ -10,8 +10,14 @@ import math
 from types import MappingProxyType
 
 import numba
+import numpy as np
 
-from plant.validation import check_choice, check_int, check_positive, check_real
+from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
+                              real_array)
+
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+_SHAPE4 = (4,)
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")
@@ -96,6 +102,14 @@ def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     return 1.0 / t_track if t_track > 0.0 else math.inf
 
 
+def _state_arg(s) -> np.ndarray:
+    """``s`` as a float vector of 4 entries, or a ``ValueError`` naming ``s``."""
+    arr = real_array("s", s, "a state vector of 4 real numbers")
+    if arr.shape != _SHAPE4:
+        raise ValueError(f"s must be a state vector of shape (4,), got shape {arr.shape}")
+    return arr
+
+
 pid_law_kernel = numba.njit(cache=True, nogil=True)(pid_law)
 wrap_kernel = numba.njit(cache=True, nogil=True)(wrap_angle)
 
@@ -146,6 +160,8 @@ class PID:
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
         self._dt = check_positive("dt", dt)
+        if not math.isfinite(1.0 / self._dt):
+            raise ValueError(f"dt must be large enough for 1/dt to be finite, got {dt!r}")
         self._setpoint = check_real("setpoint", setpoint)
         lo, hi = -math.inf, math.inf
         if output_limits is not None:
@@ -171,7 +187,7 @@ class PID:
                    else check_positive("derivative_filter", derivative_filter))
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
-        self._wrap = bool(wrap)
+        self._wrap = check_bool("wrap", wrap)
         # everything pid_law needs after the memory, fixed at construction
         self._law_args = (self._kp, self._ki, self._kd, *self.kernel_options())
         self._mem = MEMORY0
@@ -181,10 +197,18 @@ class PID:
     # -- the paper's call shape --------------------------------------------------------------
     def update(self, error: float, measurement: float | None = None) -> float:
         """Advance one sample with a given error (and, for derivative on measurement, the
-        measurement); return the force command."""
-        e = float(error)
-        y = e if measurement is None else float(measurement)
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        measurement); return the force command.
+
+        Raises ``ValueError`` for a non-finite ``error`` or ``measurement``, and when the
+        command overflows (the memory is then left as it was)."""
+        e = error if type(error) is float and math.isfinite(error) else \
+            check_real("error", error)
+        y = e if measurement is None else check_real("measurement", measurement)
+        u, p, i, d, raw, mem = pid_law(e, y, self._mem, *self._law_args)
+        if not math.isfinite(u):
+            raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
+                             "the gains times the error overflow")
+        self._mem = mem
         info = self._info
         info["error"] = e
         info["p"] = p
@@ -195,12 +219,22 @@ class PID:
 
     # -- the shared Controller interface -----------------------------------------------------
     def __call__(self, t: float, s) -> float:
+        """The command for the measured state ``s`` (4 real numbers) at time ``t``.
+
+        ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
+        not finite (the memory is then left as it was). A finite measurement whose command
+        overflows returns the non-finite command: the rollout harness stops on it."""
+        if type(s) is not _NDARRAY or s.dtype is not _F64 or s.shape != _SHAPE4:
+            s = _state_arg(s)
         y = float(s[self._index])
         e = y - self._setpoint
         if self._wrap:
             e = wrap_angle(e)
         # the body of update(), inlined: this call is on the harness's hot path
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        u, p, i, d, raw, mem = pid_law(e, y, self._mem, *self._law_args)
+        if not math.isfinite(u) and not math.isfinite(y):
+            raise ValueError(f"s[{self._index}], the measured state, must be finite, got {y!r}")
+        self._mem = mem
         info = self._info
         info["error"] = e
         info["p"] = p
