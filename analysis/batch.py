@@ -20,10 +20,13 @@ from controllers.pid import MEMORY0, PID, default_tracking_gain, pid_law_kernel
 from controllers.pid import wrap_kernel as _wrap
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
-from plant.validation import check_real
+from plant import validation as _validation
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real,
+                              real_array)
 from plant.dynamics import step_kernel
 
-from .simulate import STATUS_MESSAGES, check_run, sample_ratio
+from .simulate import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_timing,
+                       sample_ratio)
 from .trajectory import Trajectory
 
 KIND_PID = 0
@@ -125,6 +128,12 @@ def _pw_total(q, f, buf, n, c):
     return s
 
 
+_MAG = MAGNITUDE_LIMIT
+#: Rollout steps per compiled call (rows x steps): a long batch runs in chunks of about this
+#: much work (a fraction of a second), so that Ctrl-C is noticed between chunks.
+CHUNK_STEPS = MAX_STEPS
+
+
 def _rollout(s0, gains, kind, opts, n_steps, dt, p, friction, integrator, ratio, force_limit,
              theta_limit, S, U, record, stats):
     """One rollout; writes ``stats`` (and ``S``, ``U`` when ``record``)."""
@@ -182,9 +191,8 @@ def _rollout(s0, gains, kind, opts, n_steps, dt, p, friction, integrator, ratio,
         px, pxd, pth, pthd = x, xd, th, thd
         x, xd, th, thd, ax, ath = step_kernel(x, xd, th, thd, ax, ath, u, p, friction,
                                               integrator, dt)
-        if not (math.isfinite(x) and math.isfinite(xd) and math.isfinite(th)
-                and math.isfinite(thd)):
-            status = 1
+        if not (abs(x) <= _MAG and abs(xd) <= _MAG and abs(th) <= _MAG and abs(thd) <= _MAG):
+            status = 1                              # non-finite or beyond MAGNITUDE_LIMIT
             done = k
             x, xd, th, thd = px, pxd, pth, pthd     # report the last valid state
             break
@@ -244,7 +252,7 @@ _batch_serial = numba.njit(cache=True, nogil=True)(_batch)
 _batch_parallel = numba.njit(cache=True, nogil=True, parallel=True)(_batch)
 # these kernels inline the physics and the PID law: recompile when either source changes
 invalidate_stale("analysis.batch", [_rollout_kernel, _batch_serial, _batch_parallel],
-                 [__file__, _dynamics.__file__, _pid.__file__])
+                 [__file__, _dynamics.__file__, _pid.__file__, _validation.__file__])
 
 
 @dataclass(frozen=True)
@@ -319,11 +327,7 @@ class BatchResult:
 
 
 def _as_rows(name, a, width, n=None):
-    try:
-        arr = np.array(a, dtype=float)
-    except (TypeError, ValueError) as exc:     # ragged rows or not numbers
-        raise ValueError(f"{name} must be an array of real numbers, shape ({width},) or "
-                         f"(n, {width})") from exc
+    arr = real_array(name, a, f"an array of real numbers, shape ({width},) or (n, {width})")
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] == 0:
@@ -331,6 +335,8 @@ def _as_rows(name, a, width, n=None):
                          f"{np.shape(a)}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
+    if name in ("s0", "s_ref") and np.any(np.abs(arr) > MAGNITUDE_LIMIT):
+        raise ValueError(f"{name} entries must lie within +-{MAGNITUDE_LIMIT:g}")
     if n is not None and arr.shape[0] not in (1, n):
         raise ValueError(f"{name} must have 1 or {n} rows, got {arr.shape[0]}")
     return arr
@@ -347,8 +353,11 @@ def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, 
     G = np.ascontiguousarray(np.broadcast_to(G, (n, G.shape[1])))
     S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
     _, n_steps, icode, limit = check_run(plant, S0[0], t_final, dt, integrator, theta_limit)
+    record = check_bool("record", record)
+    parallel = check_optional_bool("parallel", parallel)
     p = plant.params
     if record:
+        check_memory(n, n_steps, 40, "record")
         S = np.empty((n, n_steps + 1, 4))
         U = np.empty((n, n_steps))
     else:
@@ -358,9 +367,14 @@ def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, 
     if parallel is None:
         parallel = n >= 4
     fn = _batch_parallel if parallel else _batch_serial
-    fn(S0, G, kind, np.asarray(opts, dtype=float), n_steps, float(dt), p.kernel_args(),
-       p.friction_code, icode, ratio, p.force_limit, limit, S, U,
-       np.arange(n) if record else np.zeros(n, dtype=np.int64), bool(record), stats)
+    rows = np.arange(n) if record else np.zeros(n, dtype=np.int64)
+    opts = np.asarray(opts, dtype=float)
+    flim = min(p.force_limit, MAGNITUDE_LIMIT)
+    chunk = max(1, CHUNK_STEPS // n_steps)      # rows per call: Ctrl-C is seen in between
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        fn(S0[a:b], G[a:b], kind, opts, n_steps, float(dt), p.kernel_args(), p.friction_code,
+           icode, ratio, flim, limit, S, U, rows[a:b], record, stats[a:b])
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0, success=status == 0,
@@ -389,6 +403,7 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     parallel : bool or None
         Spread rollouts over the cores (default: when there are 4 or more).
     """
+    check_timing(t_final, dt)                  # before the template's sample time uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
         pid = PID(0.0, 0.0, 0.0, dt=dt)
@@ -415,6 +430,7 @@ def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="pap
                             record=True, parallel=None) -> BatchResult:
     """Roll out linear state feedback ``u = u_ref - K (s - s_ref)`` (the angle deviation
     wrapped to ``[-pi, pi)``), for many gain rows ``K`` (n, 4) and/or initial states."""
+    check_timing(t_final, dt)                  # before controller_dt is compared with dt
     G = _as_rows("K", K, 4)
     ref = np.zeros(4) if s_ref is None else _as_rows("s_ref", s_ref, 4)[0]
     u0 = check_real("u_ref", u_ref)

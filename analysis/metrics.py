@@ -31,7 +31,8 @@ class Metrics:
         (of its peak if it starts at 0); ``inf`` if it never settles.
     overshoot : float
         Largest excursion of theta past zero, opposite to its initial sign, in % of
-        ``|theta0|`` (0 when theta0 = 0).
+        ``|theta0|`` (0 when theta0 = 0; ``inf`` only when that ratio exceeds the float
+        range, for a subnormal theta0). All other measures of a successful run are finite.
     peak_force, rms_force : float
         ``max |u|`` and RMS of the applied force.
     control_energy : float
@@ -102,7 +103,7 @@ def compute_metrics(traj: Trajectory) -> Metrics:
         overshoot = max(0.0, float(opposite.max())) / abs(th0) * 100.0
     else:
         overshoot = 0.0
-    return Metrics(
+    out = Metrics(
         rmse=float(np.sqrt(np.mean(th * th))),
         mae=float(np.mean(a)),
         ise=float(np.sum(th * th) * dt),
@@ -119,3 +120,12 @@ def compute_metrics(traj: Trajectory) -> Metrics:
         final_theta=float(traj.s[-1, 2]),
         success=traj.success,
     )
+    if traj.success:
+        # Trajectory bounds a completed run's states and forces, so only a user-built one
+        # with a huge dt or t can get here
+        bad = [k for k, v in out.as_dict().items()
+               if k not in ("settling_time", "overshoot", "success") and not math.isfinite(v)]
+        if bad or math.isnan(out.overshoot):
+            raise ValueError(f"traj: its metrics {', '.join(bad) or 'overshoot'} are not finite "
+                             "(dt or t too large for the float range)")
+    return out

@@ -2,26 +2,44 @@
 
 The harness owns the clock, the zero-order hold between controller samples, sensor noise and
 delay, disturbance forces and all history; the controller only maps ``(t, s)`` to a force.
+
+Limits (checked before any work, by every rollout path)
+-------------------------------------------------------
+* :data:`MAX_STEPS`: at most 10 000 000 plant steps per rollout (``ceil(t_final / dt)``; e.g.
+  10 000 s at dt = 1 ms). A compiled rollout of that length takes well under a second, so a
+  batch split into chunks (:mod:`analysis.batch`) notices Ctrl-C between chunks.
+* :data:`MAX_RECORD_BYTES`: the arrays a run keeps (states, forces, diagnostics) may take at
+  most 2 GiB; ``record=False`` batch runs keep no arrays.
+* The actuator force is clipped to ``force_limit`` and in any case to ``+-MAGNITUDE_LIMIT``
+  (1e150 N), and a state beyond ``+-MAGNITUDE_LIMIT`` counts as diverged
+  (:data:`plant.validation.MAGNITUDE_LIMIT`): the metrics of a completed run are then always
+  finite.
 """
 from __future__ import annotations
 
-import itertools
 import math
 
 import numba
 import numpy as np
 
 from plant import CartPole
-from plant.validation import check_positive, check_real, check_state
+from plant import validation as _validation
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_positive, check_real,
+                              check_state)
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
 
 from .trajectory import Trajectory
 
+#: Most plant steps one rollout may take (see the module notes).
+MAX_STEPS = 10_000_000
+#: Most bytes of arrays a run may keep (2 GiB).
+MAX_RECORD_BYTES = 2 * 1024 ** 3
+
 STATUS_MESSAGES = {
     0: "completed",
-    1: "diverged: the state became non-finite",
+    1: "diverged: the state became non-finite (or left +-1e150)",
     2: "diverged: |theta| exceeded theta_limit",
     3: "stopped: the controller returned a non-finite force",
 }
@@ -32,17 +50,38 @@ def check_run(plant, s0, t_final, dt, integrator, theta_limit):
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     s0 = check_state("s0", s0)
+    _, _, n_steps = check_timing(t_final, dt)
+    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
+        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
+                         f"got {integrator!r}")
+    limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
+                                                                allow_inf=True)
+    return s0, n_steps, INTEGRATOR_CODES[integrator], limit
+
+
+def check_timing(t_final, dt) -> tuple[float, float, int]:
+    """Validate a duration and a plant step; return ``(t_final, dt, n_steps)`` with
+    ``n_steps = ceil(t_final / dt)`` (up to a relative 1e-9), at most :data:`MAX_STEPS`."""
     t_final = check_positive("t_final", t_final)
     dt = check_positive("dt", dt)
     if dt > t_final:
         raise ValueError(f"dt must be <= t_final, got dt={dt} > t_final={t_final}")
-    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
-        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
-                         f"got {integrator!r}")
-    n_steps = int(math.ceil(t_final / dt - 1e-9))
-    limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
-                                                                allow_inf=True)
-    return s0, n_steps, INTEGRATOR_CODES[integrator], limit
+    ratio = t_final / dt
+    if not ratio <= MAX_STEPS:          # also catches an overflow to inf
+        raise ValueError(f"t_final / dt = {ratio:.4g} steps is more than the limit of "
+                         f"{MAX_STEPS} steps per rollout (t_final={t_final!r}, dt={dt!r}); "
+                         "use a larger dt or a shorter t_final")
+    return t_final, dt, int(math.ceil(ratio - 1e-9))
+
+
+def check_memory(n_rollouts: int, n_steps: int, bytes_per_step: int, what: str) -> None:
+    """A ``ValueError`` naming ``what`` when keeping ``n_rollouts`` x ``n_steps`` steps of
+    ``bytes_per_step`` bytes would need more than :data:`MAX_RECORD_BYTES`."""
+    need = n_rollouts * (n_steps + 1) * bytes_per_step
+    if need > MAX_RECORD_BYTES:
+        raise ValueError(f"{what}: keeping {n_rollouts} rollout(s) of {n_steps} steps needs "
+                         f"{need / 1024 ** 3:.3g} GiB, more than the limit of "
+                         f"{MAX_RECORD_BYTES / 1024 ** 3:g} GiB; record fewer or shorter runs")
 
 
 def sample_ratio(controller_dt, dt) -> int:
@@ -51,11 +90,17 @@ def sample_ratio(controller_dt, dt) -> int:
         return 1
     cdt = check_positive("controller dt", controller_dt)
     ratio = cdt / dt
+    if not math.isfinite(ratio):
+        raise ValueError(f"controller dt must be a whole multiple of the plant dt={dt}, "
+                         f"got {cdt}")
     r = int(round(ratio))
     if r < 1 or abs(ratio - r) > 1e-6 * max(1.0, ratio):
         raise ValueError(f"controller dt must be a whole multiple of the plant dt={dt}, "
                          f"got {cdt}")
     return r
+
+
+_MAG = MAGNITUDE_LIMIT
 
 
 @numba.njit(cache=True, nogil=True)
@@ -69,16 +114,25 @@ def _advance(S, k, acc, u, p, friction, integrator, dt, theta_limit):
     S[k + 1, 1] = xd
     S[k + 1, 2] = th
     S[k + 1, 3] = thd
-    if not (math.isfinite(x) and math.isfinite(xd) and math.isfinite(th)
-            and math.isfinite(thd)):
-        return 1
+    if not (abs(x) <= _MAG and abs(xd) <= _MAG and abs(th) <= _MAG and abs(thd) <= _MAG):
+        return 1        # non-finite, or beyond MAGNITUDE_LIMIT (NaN fails every comparison)
     if abs(th) > theta_limit:
         return 2
     return 0
 
 
 # _advance inlines the physics: recompile when its source changes
-invalidate_stale("analysis.simulate", [_advance], [__file__, _dynamics.__file__])
+invalidate_stale("analysis.simulate", [_advance],
+                 [__file__, _dynamics.__file__, _validation.__file__])
+
+
+def _info_row(info, keys) -> list[float]:
+    """One row of diagnostics in the order of ``keys`` (NaN for a key missing this call)."""
+    try:
+        return [float(info.get(key, math.nan)) for key in keys]
+    except (TypeError, ValueError):
+        raise TypeError("controller.last_info values must be real numbers, got "
+                        f"{dict(info)!r}") from None
 
 
 def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
@@ -95,7 +149,8 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     s0 : array_like, shape (4,)
         Initial state ``[x, x_dot, theta, theta_dot]``.
     t_final : float
-        Duration (s), > 0; ``N = ceil(t_final / dt)`` steps.
+        Duration (s), > 0; ``N = ceil(t_final / dt)`` steps (so ``N dt`` may exceed
+        ``t_final`` by less than a step), at most :data:`MAX_STEPS`.
     dt : float
         Plant step (s), > 0.
     integrator : {"paper", "euler", "semi-implicit", "rk4"}
@@ -113,13 +168,21 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         Stop with ``success=False`` once ``|theta|`` exceeds it (None: no limit). Non-finite
         states always stop the run.
     record_info : bool
-        Record the controller's ``last_info`` per step.
+        Record the controller's ``last_info`` per step (stored once per controller sample
+        and expanded to steps at the end).
+
+    Raises
+    ------
+    ValueError
+        For a bad argument (naming it), or a run beyond :data:`MAX_STEPS` or
+        :data:`MAX_RECORD_BYTES`, before any step is taken.
 
     Returns
     -------
     Trajectory
     """
     s0, n, icode, limit = check_run(plant, s0, t_final, dt, integrator, theta_limit)
+    record_info = check_bool("record_info", record_info)
     if not callable(controller) or not hasattr(controller, "reset"):
         raise TypeError("controller must implement the Controller interface "
                         "(__call__(t, s), reset(), dt)")
@@ -129,60 +192,74 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     try:
         noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (4,)).copy() \
             if np.ndim(noise_std) <= 1 else None
-    except (TypeError, ValueError):     # wrong length or not numbers
+    except (TypeError, ValueError, OverflowError):     # wrong length or not numbers
         noise = None
     if noise is None or noise.shape != (4,) or not np.all(np.isfinite(noise)) \
-            or np.any(noise < 0):
+            or np.any(noise < 0) or np.any(noise > MAGNITUDE_LIMIT):
         raise ValueError("noise_std must be a finite non-negative scalar or 4 values")
     delay = check_real("delay", delay, low=0.0)
+    if delay / dt > MAX_STEPS:
+        raise ValueError(f"delay must be at most {MAX_STEPS} steps of dt={dt}, got {delay}")
     delay_steps = int(round(delay / dt))
+    if seed is not None and (isinstance(seed, (bool, np.bool_)) or isinstance(seed, float)):
+        raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
     try:
         rng = np.random.default_rng(seed)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}") from exc
     noisy = bool(np.any(noise > 0))
+    n_samples = -(-n // ratio)              # controller calls: ceil(n / ratio)
+    info_now = getattr(controller, "last_info", None) if record_info else None
+    n_keys = len(info_now) if info_now is not None else 0
+    check_memory(1, n, 8 * (7 + n_keys), "t_final, dt")
 
     p = plant.params
     args = np.array(p.kernel_args())
     fcode = p.friction_code
-    flim = p.force_limit
+    flim = min(p.force_limit, MAGNITUDE_LIMIT)
     S = np.empty((n + 1, 4))
     S[0] = s0
     U = np.empty(n)
     UC = np.empty(n)
     D = np.zeros(n)
     acc = np.zeros(2)
-    rows = []               # the controller's last_info values, one tuple per step
+    table = None            # the controller's last_info, one row per controller sample
     keys = None
 
     controller.reset()
     u = u_cmd = 0.0
-    vals = ()
     status = 0
     done = n
     hold = 0
+    j = -1                  # index of the current controller sample
     for k in range(n):
         t = k * dt
         if hold == 0:
             hold = ratio
+            j += 1
             meas = S[k - delay_steps] if k >= delay_steps else S[0]
             if noisy:
                 meas = meas + noise * rng.standard_normal(4)
-            u_cmd = float(controller(t, meas))
+            cmd = controller(t, meas)
+            try:
+                u_cmd = float(cmd)
+            except (TypeError, ValueError):
+                raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
+                    from None
             if record_info:
                 info = controller.last_info
-                if keys is None:
+                if table is None:
                     keys = tuple(info)
-                vals = tuple(info.values())
-                if len(vals) != len(keys):      # a controller whose keys vary per call
-                    vals = tuple(info.get(key, math.nan) for key in keys)
+                    table = np.empty((n_samples, len(keys)))
+                try:
+                    table[j] = tuple(info.values())
+                except (ValueError, TypeError):  # keys that vary per call, or not floats
+                    table[j] = _info_row(info, keys)
             if not math.isfinite(u_cmd):
                 status, done = 3, k
                 break
             u = min(max(u_cmd, -flim), flim)
         hold -= 1
-        if record_info:
-            rows.append(vals)
         U[k] = u
         UC[k] = u_cmd
         if disturbance is not None:
@@ -196,9 +273,8 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     m = done
     info_arrays = {}
     if keys:
-        table = np.fromiter(itertools.chain.from_iterable(rows[:m]), dtype=float,
-                            count=m * len(keys)).reshape(m, len(keys))
-        info_arrays = {key: table[:, j] for j, key in enumerate(keys)}
+        per_step = np.repeat(table[:j + 1], ratio, axis=0)[:m] if ratio > 1 else table[:m]
+        info_arrays = {key: np.ascontiguousarray(per_step[:, c]) for c, key in enumerate(keys)}
     info_arrays["u_cmd"] = UC[:m]
     info_arrays["disturbance"] = D[:m]
     msg = STATUS_MESSAGES[status]

@@ -11,24 +11,77 @@ from typing import Mapping
 
 import numpy as np
 
+from plant.validation import MAGNITUDE_LIMIT, check_bool, check_positive, real_array
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows
+    (``/proc/self/status``), else by setting and restoring it."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+class _Critical:
+    """Whether the temporary file of :func:`atomic_writer` is being created, so that a
+    signal handler using :func:`interrupt` defers its exception until the file's name is
+    known (and it can be removed)."""
+
+    depth = 0
+    pending: BaseException | None = None
+
+
+def interrupt(exc: BaseException) -> None:
+    """Raise ``exc`` from a signal handler, unless :func:`atomic_writer` is creating its
+    temporary file; then it is raised as soon as the file can be cleaned up."""
+    if _Critical.depth:
+        _Critical.pending = exc
+        return
+    raise exc
+
 
 def atomic_writer(path, write) -> Path:
     """Call ``write(tmp_path)`` to produce the file at a temporary path in the target folder,
     then rename it to ``path``, so that an interrupted write never leaves a broken file
     behind. Works for libraries that insist on writing to a file name (matplotlib, PdfPages).
+
+    The file gets the mode a plain ``open()`` would give it (``0666`` less the umask, so
+    ``0644`` under umask 022), not ``mkstemp``'s private ``0600``. The temporary file is
+    removed on any exception, ``KeyboardInterrupt`` and ``SystemExit`` included (the command
+    line turns SIGTERM into one, through :func:`interrupt`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    tmp = None
     try:
+        _Critical.depth += 1
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
+                                       dir=path.parent)
+            try:
+                os.fchmod(fd, 0o666 & ~current_umask())
+            finally:
+                os.close(fd)
+        finally:
+            _Critical.depth -= 1
+        if _Critical.pending is not None and not _Critical.depth:
+            exc, _Critical.pending = _Critical.pending, None
+            raise exc
         write(tmp)
         os.replace(tmp, path)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
         raise
     return path
 
@@ -43,8 +96,8 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     return atomic_writer(path, write)
 
 
-def _frozen(a) -> np.ndarray:
-    arr = np.array(a, dtype=float)
+def _frozen(a, name="array") -> np.ndarray:
+    arr = real_array(name, a)
     arr.setflags(write=False)
     return arr
 
@@ -86,13 +139,27 @@ class Trajectory:
     meta: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self):
-        t, s, u = _frozen(self.t), _frozen(self.s), _frozen(self.u)
+        t, s, u = _frozen(self.t, "t"), _frozen(self.s, "s"), _frozen(self.u, "u")
         if t.ndim != 1 or s.shape != (t.size, 4) or u.shape != (t.size - 1,):
             raise ValueError(f"inconsistent shapes: t {t.shape}, s {s.shape}, u {u.shape}; "
                              "need (N+1,), (N+1, 4), (N,)")
+        dt = check_positive("dt", self.dt)
+        success = check_bool("success", self.success)
+        if not isinstance(self.message, str):
+            raise TypeError(f"message must be a str, got {type(self.message).__name__}")
+        if not isinstance(self.info, Mapping) or not isinstance(self.meta, Mapping):
+            raise TypeError("info and meta must be mappings")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("t must be finite")
+        if success:
+            # a completed run is finite and bounded, so its metrics are finite
+            for name, arr in (("s", s), ("u", u)):
+                if not np.all(np.abs(arr) <= MAGNITUDE_LIMIT):
+                    raise ValueError(f"{name} must be finite (within +-{MAGNITUDE_LIMIT:g}) "
+                                     "when success is True")
         info = {}
         for k, v in dict(self.info).items():
-            arr = _frozen(v)
+            arr = _frozen(v, f"info[{k!r}]")
             if arr.shape != u.shape:
                 raise ValueError(f"info[{k!r}] must have shape {u.shape}, got {arr.shape}")
             info[k] = arr
@@ -101,7 +168,8 @@ class Trajectory:
         object.__setattr__(self, "u", u)
         object.__setattr__(self, "info", MappingProxyType(info))
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
-        object.__setattr__(self, "success", bool(self.success))
+        object.__setattr__(self, "success", success)
+        object.__setattr__(self, "dt", dt)
 
     # convenient views
     @property

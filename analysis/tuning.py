@@ -36,11 +36,12 @@ from tqdm import tqdm
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 from plant import CartPole, PlantParams
-from plant.validation import check_choice, check_int, check_positive, check_real, check_state
+from plant.validation import (check_bool, check_choice, check_int, check_optional_bool,
+                              check_positive, check_real, check_state, real_array)
 
 from .batch import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
                    ST_SUM_TH2, ST_SUM_U2, simulate_pid_batch)
-from .simulate import check_run
+from .simulate import check_run, sample_ratio
 from .trajectory import Trajectory
 
 #: Error measures of the rod angle over the N recorded states ``s_1 .. s_N`` (raw theta).
@@ -377,6 +378,7 @@ class _Problem:
             pid = PID(0.0, 0.0, 0.0, dt=dt)
         if not isinstance(pid, PID):
             raise TypeError(f"pid must be a PID template, got {type(pid).__name__}")
+        sample_ratio(pid.dt, self.dt)    # the template's sample time, before any rollout
         self.pid = pid
         if callable(objective) and not isinstance(objective, str):
             self.kind, self.user_fn = "callable", objective
@@ -393,7 +395,7 @@ class _Problem:
         self.ms_weight = check_real("ms_weight", ms_weight, low=0.0)
         self.failure_penalty = check_positive("failure_penalty", failure_penalty)
         self.robust = check_choice("robust", robust, ROBUST_MODES)
-        self.parallel = parallel
+        self.parallel = check_optional_bool("parallel", parallel)
         # scenarios, grouped by plant so that each plant is one batched call
         if scenarios is None:
             scenarios = (Scenario(),)
@@ -562,10 +564,7 @@ class _BatchedFD:
 # validation helpers
 # ---------------------------------------------------------------------------------------------
 def _check_gains(name, gains) -> np.ndarray:
-    try:
-        arr = np.array(gains, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be (Kp, Ki, Kd) or rows of them, got {gains!r}") from exc
+    arr = real_array(name, gains, "(Kp, Ki, Kd) or rows of them")
     if arr.size == 0:
         raise ValueError(f"{name} must not be empty: give (Kp, Ki, Kd) or rows of them")
     if arr.ndim == 1:
@@ -772,14 +771,17 @@ def tune_pid(plant, s0=PAPER_S0, t_final=15.0, dt=1e-3, objective="rmse", gain_w
     local_method : str
         Local method of a multi-start search (one of ``LOCAL_METHODS``).
     n_starts : int or None
-        Number of starts of a multi-start search: the ``initial_gains`` rows, filled up with
-        a Latin-hypercube sample of the bounds (default: the rows given, or 8 for one row).
+        Number of starts of a multi-start search (at most 10 000): the ``initial_gains``
+        rows, filled up with a Latin-hypercube sample of the bounds (default: the rows
+        given, or 8 for one row).
     popsize, maxiter, tol : int, int, float
-        Differential evolution's population multiplier, generations and relative tolerance.
+        Differential evolution's population multiplier (at most 10 000), generations and
+        relative tolerance.
     polish : bool
         Finish differential evolution with L-BFGS-B inside the bounds.
     seed : int or None
-        Seed of the random parts (multi-start sample, differential evolution).
+        Seed of the random parts (multi-start sample, differential evolution), in
+        ``0 .. 2**32 - 1``.
     options : dict or None
         Passed to ``scipy.optimize.minimize`` (e.g. ``{"gtol": 1e-6}``) or, for
         differential evolution, to ``differential_evolution``.
@@ -800,12 +802,16 @@ def tune_pid(plant, s0=PAPER_S0, t_final=15.0, dt=1e-3, objective="rmse", gain_w
                          f"got {local_method!r}")
     if n_starts is None:
         n_starts = initial.shape[0] if initial.shape[0] > 1 else 8
-    n_starts = check_int("n_starts", n_starts, 1)
-    popsize = check_int("popsize", popsize, 1)
+    n_starts = check_int("n_starts", n_starts, 1, 10_000)
+    popsize = check_int("popsize", popsize, 1, 10_000)
     maxiter = check_int("maxiter", maxiter, 1)
     tol = check_real("tol", tol, low=0.0)
     if options is not None and not isinstance(options, Mapping):
         raise TypeError("options must be a dict or None")
+    polish = check_bool("polish", polish)
+    progress = check_bool("progress", progress)
+    if seed is not None:
+        seed = check_int("seed", seed, 0, 2 ** 32 - 1)
     if method == "BFGS" and bounds is not None:
         raise ValueError("bounds: BFGS takes no bounds; use method='L-BFGS-B'")
     problem = _Problem(plant, s0, t_final, dt, integrator, pid, theta_limit, objective,
