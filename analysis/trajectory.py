@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -47,6 +48,21 @@ def interrupt(exc: BaseException) -> None:
     raise exc
 
 
+@contextmanager
+def deferred_interrupts():
+    """A block during which a signal handler that uses :func:`interrupt` does not raise; its
+    exception is raised when the (outermost) block ends. For the few statements between
+    creating a file and knowing its name."""
+    _Critical.depth += 1
+    try:
+        yield
+    finally:
+        _Critical.depth -= 1
+    if _Critical.pending is not None and not _Critical.depth:
+        exc, _Critical.pending = _Critical.pending, None
+        raise exc
+
+
 def atomic_writer(path, write) -> Path:
     """Call ``write(tmp_path)`` to produce the file at a temporary path in the target folder,
     then rename it to ``path``, so that an interrupted write never leaves a broken file
@@ -61,19 +77,13 @@ def atomic_writer(path, write) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = None
     try:
-        _Critical.depth += 1
-        try:
+        with deferred_interrupts():
             fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
                                        dir=path.parent)
             try:
                 os.fchmod(fd, 0o666 & ~current_umask())
             finally:
                 os.close(fd)
-        finally:
-            _Critical.depth -= 1
-        if _Critical.pending is not None and not _Critical.depth:
-            exc, _Critical.pending = _Critical.pending, None
-            raise exc
         write(tmp)
         os.replace(tmp, path)
     except BaseException:

@@ -1,14 +1,24 @@
 """The ``cartpole`` command line.
 
 Each subcommand lives in its own module, which provides ``add_parser(subparsers)``; the parser
-it adds sets ``func`` to a callable ``func(args) -> int``. Bad arguments (argparse's or a
-``ValueError`` from the library) end with exit code 2 and a one-line message.
+it adds sets ``func`` to a callable ``func(args) -> int``. Bad arguments (argparse's, a
+``ValueError`` from the library, or an output path that cannot be written, checked before
+the work) end with exit code 2 and a one-line message.
+
+Interrupts: Ctrl-C (SIGINT) ends with exit code 130 and SIGTERM with 143, each with one line
+on stderr, at any moment from start-up on; both unwind through the atomic file writer, so no
+temporary or partial file is left behind.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
+import signal
 import sys
+import tempfile
+from pathlib import Path
 
 #: subcommand name -> module providing ``add_parser``
 SUBCOMMANDS = {
@@ -19,8 +29,19 @@ SUBCOMMANDS = {
 }
 
 
+#: What argparse should read as a negative number rather than an option: its own pattern
+#: misses the exponent form (-3e2, -1e-1) and -inf.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$|^-inf(inity)?$",
+                             re.IGNORECASE)
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line on stderr and exit code 2."""
+    """An ``ArgumentParser`` whose errors are one line on stderr and exit code 2, and which
+    reads ``-3e2`` as a number."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message):  # noqa: D102 - argparse's hook
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -34,9 +55,56 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def check_figure_path(option: str, path) -> None:
-    """A :class:`UsageError` unless ``path`` (if given) names a figure format we write."""
-    if path is not None and path.suffix.lower() not in FIGURE_SUFFIXES:
+    """A :class:`UsageError` unless ``path`` (if given) names a figure format we write, in a
+    place that can be written (:func:`check_output_path`)."""
+    if path is not None and Path(path).suffix.lower() not in FIGURE_SUFFIXES:
         raise UsageError(f"{option} must end in {', '.join(FIGURE_SUFFIXES)}; got {path}")
+    check_output_path(option, path)
+
+
+def check_output_path(option: str, path, *, directory: bool = False) -> None:
+    """A :class:`UsageError` unless a file (or, with ``directory``, a folder of files) can be
+    written at ``path``: checked before the work, by creating and removing a probe file in
+    the nearest existing folder (so permissions, read-only mounts and ``/proc`` are all
+    judged by the system itself)."""
+    if path is None:
+        return
+    path = Path(path)
+    if not directory and path.is_dir():
+        raise UsageError(f"{option} {path} is a directory; give a file name")
+    if directory and path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path} is not a directory")
+    folder = path if directory else path.parent
+    folder = folder if str(folder) else Path(".")
+    probe = folder
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"{option} {path}: {probe} is not a directory")
+    from analysis.trajectory import deferred_interrupts
+
+    try:
+        with deferred_interrupts():
+            fd, tmp = tempfile.mkstemp(prefix=".cartpole-probe.", dir=probe)
+            os.close(fd)
+            os.unlink(tmp)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write in {probe} "
+                         f"({exc.strerror or exc})") from None
+
+
+def steps_note(t_final: float, dt: float) -> str | None:
+    """A note saying what is run when ``t_final`` is not a whole number of steps ``dt``
+    (the library takes ``N = ceil(t_final / dt)`` steps), else ``None``."""
+    import math
+
+    from analysis.simulate import check_timing
+
+    _, _, n = check_timing(t_final, dt)
+    if math.isclose(n * dt, t_final, rel_tol=1e-9, abs_tol=0.0):
+        return None
+    return (f"note: t_final = {t_final:g} s is not a whole number of steps of dt = {dt:g} s; "
+            f"running N = ceil(t_final / dt) = {n} steps, {n * dt:.10g} s")
 
 
 def add_plant_options(parser) -> None:
@@ -93,19 +161,117 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``cartpole`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler of :func:`main` (a ``BaseException``, like
+    ``KeyboardInterrupt``, so that only cleanup code sees it)."""
+
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+_SIGNAL_WORDS = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
+
+
+class _Signals:
+    """The first interrupt seen by :func:`main` and whether the work is over."""
+
+    received: int | None = None
+    finished = False
+    command = "cartpole"
+
+
+def _on_signal(signum, frame):
+    if _Signals.received is not None:      # already unwinding: one exception is enough
+        return
+    _Signals.received = signum
+    if _Signals.finished:                  # after the work: every file is complete
+        _report_signal()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_CODES[signum])
+    exc = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+    writer = sys.modules.get("analysis.trajectory")
+    if writer is not None:
+        writer.interrupt(exc)              # deferred while a temporary file is being named
+    else:
+        raise exc
+
+
+def _report_signal() -> int:
+    signum = _Signals.received
+    print(f"{_Signals.command}: {_SIGNAL_WORDS[signum]}; no partial files were left",
+          file=sys.stderr)
+    return EXIT_CODES[signum]
+
+
+def main(argv=None, *, keep_signal_handlers: bool | None = None) -> int:
+    """Entry point of the ``cartpole`` console script.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Arguments (default ``sys.argv[1:]``).
+    keep_signal_handlers : bool or None
+        Leave the SIGINT/SIGTERM handlers installed on return (default: when ``argv`` is
+        None, i.e. when run as the program, so that a signal arriving while the process
+        exits is still one line and the right exit code).
+    """
+    keep = argv is None if keep_signal_handlers is None else keep_signal_handlers
+    _Signals.received, _Signals.finished, _Signals.command = None, False, "cartpole"
+    previous = {}
+    for signum in EXIT_CODES:
+        try:
+            previous[signum] = signal.signal(signum, _on_signal)
+        except ValueError:                 # not the main thread: leave signals alone
+            pass
     try:
-        return int(args.func(args) or 0)
-    except ValueError as exc:
-        print(f"cartpole {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"cartpole {args.command}: interrupted; no partial files were left",
-              file=sys.stderr)
-        return 130
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            _Signals.command = f"cartpole {args.command}"
+            rc = int(args.func(args) or 0)
+        except ValueError as exc:
+            rc = 2
+            if _Signals.received is None:
+                print(f"{_Signals.command}: error: {exc}", file=sys.stderr)
+        except BrokenPipeError:             # stdout closed early (| head): stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            rc = 1
+        except OSError as exc:
+            rc = 2
+            where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+            if _Signals.received is None:
+                print(f"{_Signals.command}: error: {exc.strerror or exc}{where}",
+                      file=sys.stderr)
+        except (KeyboardInterrupt, Terminated):
+            if _Signals.received is None:   # a KeyboardInterrupt not from our handler
+                _Signals.received = signal.SIGINT
+        except Exception:
+            if _Signals.received is None:
+                raise
+            # the interrupt, wrapped on its way (a RuntimeError from __set_name__ during an
+            # import, for one): report it as the interrupt it is
+        except SystemExit as exc:           # argparse's --help and usage errors
+            if not keep:
+                raise
+            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if _Signals.received is not None:   # also when a library swallowed the interrupt
+            rc = _report_signal()
+        _Signals.finished = True
+        if keep:
+            # As the program, exit here: during the interpreter's own shutdown a signal would
+            # meet the default handlers again, and an interrupt that passed through code run
+            # by PyRun_* at start-up makes it re-raise SIGINT whatever the exit status. Every
+            # file is complete (atomic_writer) and the streams are flushed.
+            try:
+                sys.stdout.flush()
+                sys.stderr.flush()
+            except OSError:
+                pass
+            os._exit(rc)
+        return rc
+    finally:
+        if not keep:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
 
 
 if __name__ == "__main__":   # pragma: no cover

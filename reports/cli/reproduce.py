@@ -26,6 +26,12 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     from reports.reproduce import reproduce
 
+    from . import check_output_path, steps_note
+
+    check_output_path("--out", args.out, directory=True)
+    note = steps_note(args.t_final, 1e-3)
+    if note:
+        print(note)
     res = reproduce(args.out, t_final=args.t_final, pdf=not args.no_pdf,
                     tuning=not args.skip_tuning, progress=not args.quiet)
     for title, header, body in res["tables"]:

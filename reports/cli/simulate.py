@@ -5,7 +5,8 @@ from pathlib import Path
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
+from . import (add_plant_options, add_rollout_options, check_figure_path, check_output_path,
+               plant_from_args, steps_note)
 from analysis.metrics import compute_metrics
 from analysis.simulate import simulate
 
@@ -39,7 +40,11 @@ def _main(args) -> int:
     plant = plant_from_args(args)
     params = plant.params
     check_figure_path("--plot", args.plot)
+    check_output_path("--npz", args.npz)
     pid = PID(*args.gains, dt=args.dt, derivative_filter=args.filter)
+    note = steps_note(args.t_final, args.dt)
+    if note:
+        print(note)
     traj = simulate(plant, pid, [args.x0, 0.0, args.theta0, 0.0], args.t_final, dt=args.dt,
                     integrator=args.integrator, theta_limit=args.theta_limit)
     m = compute_metrics(traj)

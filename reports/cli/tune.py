@@ -7,7 +7,8 @@ from pathlib import Path
 
 from controllers import PID
 
-from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
+from . import (add_plant_options, add_rollout_options, check_figure_path, check_output_path,
+               plant_from_args, steps_note)
 from analysis.trajectory import atomic_write_bytes
 from analysis.tuning import (LOCAL_METHODS, METHODS, OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES,
                      VARIABLE_PARAMS, Scenario, margins_ms, response, scenario_grid,
@@ -111,6 +112,7 @@ def _main(args) -> int:
     plant = plant_from_args(args)
     params = plant.params
     check_figure_path("--plot", args.plot)
+    check_output_path("--json", args.json)
     s0 = (0.0, 0.0, args.theta0, 0.0)
     if args.scenarios is not None:
         scenarios = _read_scenarios(args.scenarios)
@@ -129,6 +131,9 @@ def _main(args) -> int:
     if args.ms_max is not None:
         extra = dict(ms=margins_ms(plant, pid), ms_max=args.ms_max)
     initial = args.initial_gains if args.initial_gains else [PAPER_INITIAL_GAINS]
+    note = steps_note(args.t_final, args.dt)
+    if note:
+        print(note)
     res = tune_pid(plant, s0=s0, t_final=args.t_final, dt=args.dt, objective=args.objective,
                    gain_weight=args.gain_weight, initial_gains=initial, method=args.method,
                    bounds=bounds, integrator=args.integrator, theta_limit=args.theta_limit,
