@@ -25,10 +25,13 @@ from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
+from plant import validation as _validation
 from plant.dynamics import step_kernel
-from plant.validation import check_real
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real,
+                              real_array)
 
-from .harness import STATUS_MESSAGES, check_run, sample_ratio
+from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_timing,
+                      sample_ratio)
 from .trajectory import Trajectory
 
 # layout of the per-rollout statistics vector
@@ -127,6 +130,11 @@ def _pw_total(q, f, buf, n, c):
     return s
 
 
+_MAG = MAGNITUDE_LIMIT
+#: Rollout steps per compiled call (rows x steps): a long batch runs in chunks of about this
+#: much work (a fraction of a second), so that Ctrl-C is noticed between chunks.
+CHUNK_STEPS = MAX_STEPS
+
 # the law a specialised copy of _rollout runs, and the rollout a copy of _batch runs: each
 # copy gets its own (see _kernels); the plain functions are never compiled themselves
 _LAW = None
@@ -173,9 +181,8 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
         px, pxd, pth, pthd = x, xd, th, thd
         x, xd, th, thd, ax, ath = step_kernel(x, xd, th, thd, ax, ath, u, p, friction,
                                               integrator, dt)
-        if not (math.isfinite(x) and math.isfinite(xd) and math.isfinite(th)
-                and math.isfinite(thd)):
-            status = 1
+        if not (abs(x) <= _MAG and abs(xd) <= _MAG and abs(th) <= _MAG and abs(thd) <= _MAG):
+            status = 1                              # non-finite or beyond MAGNITUDE_LIMIT
             done = k
             x, xd, th, thd = px, pxd, pth, pthd     # report the last valid state
             break
@@ -261,7 +268,7 @@ def _kernels(law: CompiledLaw):
         _specialise(_batch, f"_batch_parallel__{tag}", _ROLLOUT=roll))
     # the kernels inline the physics and the law: recompile when either source changes
     invalidate_stale(f"analysis.batch.{tag}", [roll, serial, parallel],
-                     [__file__, _dynamics.__file__, *law.sources])
+                     [__file__, _dynamics.__file__, _validation.__file__, *law.sources])
     _KERNELS[fn] = (serial, parallel)
     return _KERNELS[fn]
 
@@ -358,11 +365,7 @@ class BatchResult:
 
 
 def _as_rows(name, a, width, n=None):
-    try:
-        arr = np.array(a, dtype=float)
-    except (TypeError, ValueError) as exc:     # ragged rows or not numbers
-        raise ValueError(f"{name} must be an array of real numbers, shape ({width},) or "
-                         f"(n, {width})") from exc
+    arr = real_array(name, a, f"an array of real numbers, shape ({width},) or (n, {width})")
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] == 0:
@@ -370,6 +373,8 @@ def _as_rows(name, a, width, n=None):
                          f"{np.shape(a)}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
+    if name in ("s0", "s_ref") and np.any(np.abs(arr) > MAGNITUDE_LIMIT):
+        raise ValueError(f"{name} entries must lie within +-{MAGNITUDE_LIMIT:g}")
     if n is not None and arr.shape[0] not in (1, n):
         raise ValueError(f"{name} must have 1 or {n} rows, got {arr.shape[0]}")
     return arr
@@ -419,7 +424,10 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
                          f"to share; got {counts}")
     G = np.ascontiguousarray(np.broadcast_to(G, (n, G.shape[1])))
     S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
+    record = check_bool("record", record)
+    parallel = check_optional_bool("parallel", parallel)
     if record:
+        check_memory(n, n_steps, 40, "record")
         S = np.empty((n, n_steps + 1, 4))
         U = np.empty((n, n_steps))
     else:
@@ -430,9 +438,18 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
         parallel = n >= 4
     serial_k, parallel_k = _kernels(law)
     fn = parallel_k if parallel else serial_k
-    fn(S0, G, np.array(law.options, dtype=float), law.memory_size, n_steps, float(dt), P,
-       fcode, icode, ratio, flim, limit, S, U,
-       np.arange(n) if record else np.zeros(n, dtype=np.int64), bool(record), stats)
+    rows = np.arange(n) if record else np.zeros(n, dtype=np.int64)
+    opts = np.array(law.options, dtype=float)
+    flim = np.minimum(flim, MAGNITUDE_LIMIT)
+    P = np.ascontiguousarray(np.broadcast_to(P, (n, P.shape[1]))) if P.shape[0] > 1 else P
+    flim = np.ascontiguousarray(np.broadcast_to(flim, (n,))) if flim.shape[0] > 1 else flim
+    chunk = max(1, CHUNK_STEPS // n_steps)      # rows per call: Ctrl-C is seen in between
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        Pa = P if P.shape[0] == 1 else P[a:b]
+        fa = flim if flim.shape[0] == 1 else flim[a:b]
+        fn(S0[a:b], G[a:b], opts, law.memory_size, n_steps, float(dt), Pa, fcode, icode,
+           ratio, fa, limit, S, U, rows[a:b], record, stats[a:b])
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0, success=status == 0,
@@ -465,6 +482,7 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     parallel : bool or None
         Spread rollouts over the cores (default: when there are 4 or more).
     """
+    check_timing(t_final, dt)                  # before the template's sample time uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
         pid = PID(0.0, 0.0, 0.0, dt=dt)
@@ -508,6 +526,7 @@ def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="pap
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared), as in :func:`simulate_pid_batch`.
     """
+    check_timing(t_final, dt)                  # before controller_dt is compared with dt
     G = _as_rows("K", K, 4)
     ref = np.zeros(4) if s_ref is None else _as_rows("s_ref", s_ref, 4)[0]
     u0 = check_real("u_ref", u_ref)
@@ -577,6 +596,7 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
 
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_timing(t_final, dt)
     law = compiled_law_of(controller)
     if law is not None:
         G = _as_rows("gains", law.gains if gains is None else gains, law.gains.size)

@@ -25,7 +25,8 @@ import numpy as np
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 from plant import INTEGRATORS, CartPole
-from plant.validation import check_choice, check_positive, check_real, check_state
+from plant.validation import (check_choice, check_optional_bool, check_positive, check_real,
+                              check_state, real_array)
 
 from .batch import (
     ST_DONE,
@@ -37,7 +38,7 @@ from .batch import (
     ST_SUM_U2,
     simulate_pid_batch,
 )
-from .harness import check_run
+from .harness import check_run, sample_ratio
 from .metrics import ERROR_MEASURES, error_measure
 from .scenarios import Scenario
 from .trajectory import Trajectory
@@ -277,6 +278,7 @@ class Objective:
         self.t_final, self.dt, self.integrator = st.t_final, st.dt, st.integrator
         self.theta_limit = st.theta_limit
         self.pid = PID(0.0, 0.0, 0.0, dt=st.dt) if st.pid is None else st.pid
+        sample_ratio(self.pid.dt, self.dt)    # the template's sample time, before any rollout
         if callable(st.objective) and not isinstance(st.objective, str):
             self.kind, self.user_fn = "callable", st.objective
         else:
@@ -289,7 +291,7 @@ class Objective:
         self.ms_weight = st.ms_weight
         self.failure_penalty = st.failure_penalty
         self.robust = st.robust
-        self.parallel = parallel
+        self.parallel = check_optional_bool("parallel", parallel)
         items = list(st.scenarios)
         self.scenarios = tuple(items)
         # scenarios, grouped by plant so that each plant is one batched call
@@ -451,10 +453,7 @@ def check_gains(name, gains) -> np.ndarray:
         The argument's name for the message.
     gains : array_like, shape (3,) or (k, 3)
     """
-    try:
-        arr = np.array(gains, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be (Kp, Ki, Kd) or rows of them, got {gains!r}") from exc
+    arr = real_array(name, gains, "(Kp, Ki, Kd) or rows of them")
     if arr.size == 0:
         raise ValueError(f"{name} must not be empty: give (Kp, Ki, Kd) or rows of them")
     if arr.ndim == 1:

@@ -25,7 +25,7 @@ import scipy.optimize as so
 from tqdm import tqdm
 
 from plant import CartPole
-from plant.validation import check_int, check_real
+from plant.validation import check_bool, check_int, check_real
 
 from .objective import (  # noqa: F401 - re-exported: they were defined here before
     FD_STEP,
@@ -301,14 +301,17 @@ def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method=
     local_method : str
         Local method of a multi-start search (one of ``LOCAL_METHODS``).
     n_starts : int or None
-        Number of starts of a multi-start search: the ``initial_gains`` rows, filled up with
-        a Latin-hypercube sample of the bounds (default: the rows given, or 8 for one row).
+        Number of starts of a multi-start search (at most 10 000): the ``initial_gains``
+        rows, filled up with a Latin-hypercube sample of the bounds (default: the rows
+        given, or 8 for one row).
     popsize, maxiter, tol : int, int, float
-        Differential evolution's population multiplier, generations and relative tolerance.
+        Differential evolution's population multiplier (at most 10 000), generations and
+        relative tolerance.
     polish : bool
         Finish differential evolution with L-BFGS-B inside the bounds.
     seed : int or None
-        Seed of the random parts (multi-start sample, differential evolution).
+        Seed of the random parts (multi-start sample, differential evolution), in
+        ``0 .. 2**32 - 1``.
     options : dict or None
         Passed to ``scipy.optimize.minimize`` (e.g. ``{"gtol": 1e-6}``) or, for
         differential evolution, to ``differential_evolution``.
@@ -330,12 +333,16 @@ def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method=
                          f"got {local_method!r}")
     if n_starts is None:
         n_starts = initial.shape[0] if initial.shape[0] > 1 else 8
-    n_starts = check_int("n_starts", n_starts, 1)
-    popsize = check_int("popsize", popsize, 1)
+    n_starts = check_int("n_starts", n_starts, 1, 10_000)
+    popsize = check_int("popsize", popsize, 1, 10_000)
     maxiter = check_int("maxiter", maxiter, 1)
     tol = check_real("tol", tol, low=0.0)
     if options is not None and not isinstance(options, Mapping):
         raise TypeError("options must be a dict or None")
+    polish = check_bool("polish", polish)
+    progress = check_bool("progress", progress)
+    if seed is not None:
+        seed = check_int("seed", seed, 0, 2 ** 32 - 1)
     if method == "BFGS" and bounds is not None:
         raise ValueError("bounds: BFGS takes no bounds; use method='L-BFGS-B'")
     problem = Objective(plant, settings, parallel)

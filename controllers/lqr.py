@@ -20,7 +20,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from plant import CartPole, discretize, linearize
-from plant.validation import check_positive, check_state
+from plant.validation import check_bool, check_positive, check_real, check_state
 
 from . import pid as _pid
 from .base import CompiledLaw, StateFeedbackLoop
@@ -238,7 +238,7 @@ class LQR:
         self._Q = q_def if Q is None else _check_q(Q, 4)
         self._R = r_def if R is None else _check_r(R)
         self._dt = None if dt is None else check_positive("dt", dt)
-        self._integral = bool(integral_action)
+        self._integral = check_bool("integral_action", integral_action)
         self._qi = (qi_def if integral_weight is None
                     else check_positive("integral_weight", integral_weight))
         ref = np.zeros(4) if s_ref is None else check_state("s_ref", s_ref)
@@ -292,9 +292,18 @@ class LQR:
     # -- the Controller interface ----------------------------------------------------------
     def __call__(self, t: float, s) -> float:
         # the static part is the compiled law itself (unclipped here: u_unsat is recorded)
-        u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
-                               self._gains, self._law_o_free, None)
+        try:
+            if len(s) != 4:
+                raise ValueError
+            u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
+                                   self._gains, self._law_o_free, None)
+        except (TypeError, ValueError, IndexError, KeyError):
+            raise ValueError("s must be a state vector of 4 real numbers, got "
+                             f"{s!r}") from None
+        if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which
+            check_state("s", s)
         if self._integral:
+            t = check_real("t", t)
             e = float(s[0] - self._ref[0])
             if self._t_prev is not None:
                 h = self._dt if self._dt is not None else float(t) - self._t_prev

@@ -12,9 +12,14 @@ from types import MappingProxyType
 import numpy as np
 from numba.extending import register_jitable
 
-from plant.validation import check_choice, check_int, check_positive, check_real
+from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
+                              real_array)
 
 from .base import CompiledLaw, OutputFeedbackLoop
+
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+_SHAPE4 = (4,)
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")
@@ -128,6 +133,14 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     return u
 
 
+def _state_arg(s) -> np.ndarray:
+    """``s`` as a float vector of 4 entries, or a ``ValueError`` naming ``s``."""
+    arr = real_array("s", s, "a state vector of 4 real numbers")
+    if arr.shape != _SHAPE4:
+        raise ValueError(f"s must be a state vector of shape (4,), got shape {arr.shape}")
+    return arr
+
+
 def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     """Back-calculation gain ``1 / Tt`` with ``Tt = sqrt(Ti Td)``, ``Ti = Kp/Ki``,
     ``Td = Kd/Kp`` (Astrom & Hagglund), or ``1 / |Ti|`` without derivative action; 0 without
@@ -210,6 +223,8 @@ class PID:
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
         self._dt = check_positive("dt", dt)
+        if not math.isfinite(1.0 / self._dt):
+            raise ValueError(f"dt must be large enough for 1/dt to be finite, got {dt!r}")
         self._setpoint = check_real("setpoint", setpoint)
         lo, hi = -math.inf, math.inf
         if output_limits is not None:
@@ -235,7 +250,7 @@ class PID:
                    else check_positive("derivative_filter", derivative_filter))
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
-        self._wrap = bool(wrap)
+        self._wrap = check_bool("wrap", wrap)
         # the compiled law's parameters (LAW_OPTIONS), fixed at construction
         self._law_g = (self._kp, self._ki, self._kd, self._kb)
         self._law_o = (*self.kernel_options()[:4], float(_AW_CODE[self._anti_windup]),
@@ -249,11 +264,19 @@ class PID:
     # -- the paper's call shape --------------------------------------------------------------
     def update(self, error: float, measurement: float | None = None) -> float:
         """Advance one sample with a given error (and, for derivative on measurement, the
-        measurement); return the force command."""
-        e = float(error)
-        y = e if measurement is None else float(measurement)
+        measurement); return the force command.
+
+        Raises ``ValueError`` for a non-finite ``error`` or ``measurement``, and when the
+        command overflows (the memory is then left as it was)."""
+        e = error if type(error) is float and math.isfinite(error) else \
+            check_real("error", error)
+        y = e if measurement is None else check_real("measurement", measurement)
         mem = self._mem
-        u, p, i, d, raw, mem[:6] = pid_law(e, y, tuple(mem[:6]), *self._law_args)
+        u, p, i, d, raw, new = pid_law(e, y, tuple(mem[:6]), *self._law_args)
+        if not math.isfinite(u):
+            raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
+                             "the gains times the error overflow")
+        mem[:6] = new
         mem[6:] = p, i, d, raw
         info = self._info
         info["error"] = e
@@ -265,6 +288,16 @@ class PID:
 
     # -- the shared Controller interface -----------------------------------------------------
     def __call__(self, t: float, s) -> float:
+        """The command for the measured state ``s`` (4 real numbers) at time ``t``.
+
+        ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
+        not finite (the memory is then left as it was). A finite measurement whose command
+        overflows returns the non-finite command: the rollout harness stops on it."""
+        if type(s) is not _NDARRAY or s.dtype is not _F64 or s.shape != _SHAPE4:
+            s = _state_arg(s)
+        if not math.isfinite(s[self._index]):
+            raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
+                             f"{s[self._index]!r}")
         mem = self._mem
         u = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self._law_g,
                             self._law_o, mem)
