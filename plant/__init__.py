@@ -1,11 +1,12 @@
 """The cart-pole plant: parameters, equations of motion (written once), integrators,
 linearisation."""
-from .dynamics import INTEGRATORS
+from .dynamics import INTEGRATORS, casadi_dynamics, casadi_step
 from .linearize import (cart_tf, check_equilibrium, discretize, is_equilibrium, linearize,
                         pendulum_tf, tf_coefficients)
 from .model import CartPole
 from .params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset
 
 __all__ = ["CartPole", "PlantParams", "PAPER", "CTMS", "GYM", "PRESETS", "preset",
-           "FRICTION_MODELS", "INTEGRATORS", "linearize", "pendulum_tf", "cart_tf",
+           "FRICTION_MODELS", "INTEGRATORS", "casadi_dynamics", "casadi_step", "linearize",
+           "pendulum_tf", "cart_tf",
            "tf_coefficients", "discretize", "is_equilibrium", "check_equilibrium"]

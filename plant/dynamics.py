@@ -6,8 +6,10 @@ comparisons and arithmetic, so the *same* Python source
 
 * evaluates on ``casadi.SX`` symbols (exact Jacobians, the MPC model:
   :func:`casadi_dynamics`), and
-* compiles with ``numba.njit`` into the kernels used for fast rollouts (:data:`accel_kernel`,
-  :func:`step_kernel`).
+* compiles with ``numba.njit`` into the kernels used for fast rollouts (:data:`accel_kernel`).
+
+The integrator step :func:`step` is written the same way, once: :data:`step_kernel` is its
+numba compilation and :func:`casadi_step` its CasADi trace.
 
 State-dependent branches are written as arithmetic selections (``c * a + (1 - c) * b``) so
 that they trace symbolically; the friction model is an integer code chosen before tracing.
@@ -21,6 +23,8 @@ inertia ``J`` about its centre of mass, net horizontal force ``F`` on the cart):
 With ``J = 0`` these are the paper's eqs. (20) and (27).
 """
 from __future__ import annotations
+
+import types
 
 import numba
 import numpy as np
@@ -93,26 +97,60 @@ def energy(x_dot, theta, theta_dot, M, m, l, J, g):
             + 0.5 * (J + m * l * l) * theta_dot * theta_dot + m * g * l * np.cos(theta))
 
 
-accel_kernel = numba.njit(cache=True, nogil=True)(accelerations)
+def derivative(x, x_dot, theta, theta_dot, u, p, friction):
+    """The state derivative ``(x', x'', theta', theta'')`` from :func:`accelerations`.
+
+    Parameters
+    ----------
+    x, x_dot, theta, theta_dot : float or casadi.SX
+        The state (``x`` does not enter the dynamics; it is here for a uniform signature).
+    u : float or casadi.SX
+        Actuator force (N), before friction.
+    p : tuple of 8 floats
+        :meth:`plant.PlantParams.kernel_args`.
+    friction : int
+        Friction model code.
+
+    Returns
+    -------
+    tuple of 4
+    """
+    xdd, thdd = accelerations(x_dot, theta, theta_dot, u, p[0], p[1], p[2], p[3], p[4], p[5],
+                              p[6], p[7], friction)
+    return x_dot, xdd, theta_dot, thdd
 
 
-@numba.njit(cache=True, nogil=True)
-def _deriv(s0, s1, s2, s3, u, p, friction):
-    xdd, thdd = accel_kernel(s1, s2, s3, u, p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7],
-                             friction)
-    return s1, xdd, s3, thdd
-
-
-@numba.njit(cache=True, nogil=True)
-def step_kernel(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
+def step(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
     """Advance one step of length ``dt`` with the force ``u`` held.
 
-    ``(ax, ath)`` are the stored accelerations, which only the ``"paper"`` scheme reads: it
-    moves positions and velocities with the *stored* accelerations and then stores the
-    accelerations of the *old* state under the new force (REPRODUCTION.md). The other schemes
-    return the accelerations at the old state for the record.
+    Written once for floats *and* ``casadi.SX`` symbols: :data:`step_kernel` is this very
+    function compiled by numba, :func:`casadi_step` traces it. ``integrator`` (an int code of
+    :data:`INTEGRATORS`) and ``friction`` select branches before tracing.
 
-    Returns the new ``(x, x_dot, theta, theta_dot, a_x, a_theta)``.
+    Parameters
+    ----------
+    x, xd, th, thd : float or casadi.SX
+        The state ``[x, x_dot, theta, theta_dot]``.
+    ax, ath : float or casadi.SX
+        The stored accelerations, which only the ``"paper"`` scheme reads: it moves positions
+        and velocities with the *stored* accelerations and then stores the accelerations of
+        the *old* state under the new force (REPRODUCTION.md). The other schemes ignore them
+        and return the accelerations at the old state for the record.
+    u : float or casadi.SX
+        Actuator force (N), held over the step.
+    p : tuple of 8 floats
+        :meth:`plant.PlantParams.kernel_args`.
+    friction : int
+        Friction model code (:attr:`plant.PlantParams.friction_code`).
+    integrator : int
+        0 ``"paper"``, 1 ``"euler"``, 2 ``"semi-implicit"``, 3 ``"rk4"``.
+    dt : float
+        Step length (s).
+
+    Returns
+    -------
+    tuple of 6
+        The new ``(x, x_dot, theta, theta_dot, a_x, a_theta)``.
     """
     if integrator == 0:      # paper
         dt2 = dt * dt
@@ -120,10 +158,10 @@ def step_kernel(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
         nxd = xd + ax * dt
         nth = th + thd * dt + 0.5 * ath * dt2
         nthd = thd + ath * dt
-        nax, nath = accel_kernel(xd, th, thd, u, p[0], p[1], p[2], p[3], p[4], p[5], p[6],
-                                 p[7], friction)
+        nax, nath = accelerations(xd, th, thd, u, p[0], p[1], p[2], p[3], p[4], p[5], p[6],
+                                  p[7], friction)
         return nx, nxd, nth, nthd, nax, nath
-    k1 = _deriv(x, xd, th, thd, u, p, friction)
+    k1 = derivative(x, xd, th, thd, u, p, friction)
     if integrator == 1:      # explicit Euler
         return (x + dt * k1[0], xd + dt * k1[1], th + dt * k1[2], thd + dt * k1[3],
                 k1[1], k1[3])
@@ -132,18 +170,38 @@ def step_kernel(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
         nthd = thd + dt * k1[3]
         return x + dt * nxd, nxd, th + dt * nthd, nthd, k1[1], k1[3]
     h2 = 0.5 * dt            # classical RK4, force held over the step
-    k2 = _deriv(x + h2 * k1[0], xd + h2 * k1[1], th + h2 * k1[2], thd + h2 * k1[3], u, p,
-                friction)
-    k3 = _deriv(x + h2 * k2[0], xd + h2 * k2[1], th + h2 * k2[2], thd + h2 * k2[3], u, p,
-                friction)
-    k4 = _deriv(x + dt * k3[0], xd + dt * k3[1], th + dt * k3[2], thd + dt * k3[3], u, p,
-                friction)
+    k2 = derivative(x + h2 * k1[0], xd + h2 * k1[1], th + h2 * k1[2], thd + h2 * k1[3], u, p,
+                    friction)
+    k3 = derivative(x + h2 * k2[0], xd + h2 * k2[1], th + h2 * k2[2], thd + h2 * k2[3], u, p,
+                    friction)
+    k4 = derivative(x + dt * k3[0], xd + dt * k3[1], th + dt * k3[2], thd + dt * k3[3], u, p,
+                    friction)
     w = dt / 6.0
     return (x + w * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
             xd + w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
             th + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
             thd + w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]),
             k1[1], k1[3])
+
+
+def _compile(fn, **kernels):
+    """``numba.njit`` a copy of the plain function ``fn`` whose globals name the compiled
+    ``kernels`` instead of their plain twins (a compiled kernel cannot call plain Python).
+    The copy shares ``fn``'s code object, so the source is written once and numba's on-disk
+    cache (keyed on this file) stays valid."""
+    twin = types.FunctionType(fn.__code__, {**fn.__globals__, **kernels},
+                              fn.__name__ + "_kernel", fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = fn.__qualname__ + "_kernel"
+    twin.__doc__ = fn.__doc__
+    return numba.njit(cache=True, nogil=True)(twin)
+
+
+#: :func:`accelerations`, compiled.
+accel_kernel = numba.njit(cache=True, nogil=True)(accelerations)
+#: :func:`derivative`, compiled (calls :data:`accel_kernel`).
+deriv_kernel = _compile(derivative, accelerations=accel_kernel)
+#: :func:`step`, compiled (calls :data:`accel_kernel` and :data:`deriv_kernel`).
+step_kernel = _compile(step, accelerations=accel_kernel, derivative=deriv_kernel)
 
 
 def casadi_dynamics(params, name: str = "cartpole"):
@@ -159,3 +217,52 @@ def casadi_dynamics(params, name: str = "cartpole"):
         xdd, thdd = accelerations(s[1], s[2], s[3], u, *params.kernel_args(),
                                   params.friction_code)
     return ca.Function(name, [s, u], [ca.vertcat(s[1], xdd, s[3], thdd)], ["s", "u"], ["ds"])
+
+
+def casadi_step(params, integrator="rk4", dt=1e-3, name: str = "cartpole_step"):
+    """``casadi.Function`` ``(s, u) -> s_next``: one integrator step traced from :func:`step`.
+
+    The same source as the compiled :data:`step_kernel`, evaluated on ``casadi.SX`` symbols,
+    so the symbolic and the compiled step agree to rounding.
+
+    Parameters
+    ----------
+    params : PlantParams
+        Physical parameters (the friction model is traced as given; pass a frictionless copy,
+        :func:`plant.linearize.frictionless`, for a smooth model).
+    integrator : {"paper", "euler", "semi-implicit", "rk4"}
+        The scheme. For ``"euler"``, ``"semi-implicit"`` and ``"rk4"`` the state ``s`` has
+        the 4 entries ``[x, x_dot, theta, theta_dot]``. The ``"paper"`` scheme moves the
+        state with the accelerations stored at the previous step, so they are carried as
+        extra state: ``s`` has 6 entries ``[x, x_dot, theta, theta_dot, a_x, a_theta]``
+        (the simulation starts them at 0) and ``s_next`` returns the new stored pair.
+    dt : float
+        Step length (s), > 0.
+    name : str
+        Name of the CasADi function.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``s`` (4 or 6) and ``u`` (1), output ``s_next`` (same size as ``s``).
+    """
+    import warnings
+
+    import casadi as ca
+
+    from ._validation import check_positive
+
+    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
+        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
+                         f"got {integrator!r}")
+    dt = check_positive("dt", dt)
+    code = INTEGRATOR_CODES[integrator]
+    n = 6 if integrator == "paper" else 4
+    s = ca.SX.sym("s", n)
+    u = ca.SX.sym("u", 1)
+    ax, ath = (s[4], s[5]) if n == 6 else (0.0, 0.0)
+    with warnings.catch_warnings():   # casadi notes that numpy ufuncs dispatch to it; intended
+        warnings.simplefilter("ignore", FutureWarning)
+        out = step(s[0], s[1], s[2], s[3], ax, ath, u, params.kernel_args(),
+                   params.friction_code, code, dt)
+    return ca.Function(name, [s, u], [ca.vertcat(*out[:n])], ["s", "u"], ["s_next"])

@@ -81,6 +81,27 @@ class CartPole:
         """``casadi.Function`` ``(s[4], u[1]) -> ds/dt[4]`` from the same equations."""
         return _dyn.casadi_dynamics(self._params)
 
+    def casadi_step(self, integrator="rk4", dt=1e-3):
+        """``casadi.Function`` ``(s, u) -> s_next`` of one integrator step (cached).
+
+        Parameters
+        ----------
+        integrator : {"paper", "euler", "semi-implicit", "rk4"}
+            The scheme; ``"paper"`` carries the stored accelerations as state entries 4-5
+            (:func:`plant.dynamics.casadi_step`).
+        dt : float
+            Step length (s), > 0.
+
+        Returns
+        -------
+        casadi.Function
+        """
+        key = (integrator, dt)
+        cache = self.__dict__.setdefault("_casadi_steps", {})
+        if key not in cache:
+            cache[key] = _dyn.casadi_step(self._params, integrator, dt)
+        return cache[key]
+
     def upright(self) -> np.ndarray:
         """The upright equilibrium state ``[0, 0, 0, 0]``."""
         return np.zeros(4)
