@@ -21,6 +21,7 @@ import numpy as np
 from plant import CartPole, discretize, linearize
 from plant._validation import check_positive, check_state
 
+from .friction import FrictionCompensation
 from .pid import wrap_angle
 
 INFO_KEYS = ("u_unsat", "integral")
@@ -159,6 +160,12 @@ class LQR:
         and from 45 degrees its larger gains make the saturated first swing diverge.
     integral_weight : float or None
         Weight of that integral state in the cost (> 0); default :func:`default_weights`.
+    friction_compensation : bool
+        Treat the law's output as the wanted *net* force and invert the plant's dry friction
+        (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the paper's dead zone), so the
+        cart does not stall ``c / |K_x|`` from ``x_ref``. Off by default (the paper's
+        behaviour); a no-op for a plant without dry friction. The fused fast path cannot run
+        it (:meth:`feedback_args` raises).
 
     Attributes
     ----------
@@ -176,7 +183,8 @@ class LQR:
     The integral is the rectangle rule over the times passed to ``__call__`` (the sample
     time ``dt`` of a discrete design, whose augmented model is ``z_{k+1} = z_k + dt e_k``);
     it stops integrating while the output saturates and the error would push it further
-    (clamping anti-windup). ``last_info`` holds ``u_unsat`` and ``integral``.
+    (clamping anti-windup). ``last_info`` holds ``u_unsat`` (after friction compensation,
+    before saturation) and ``integral``.
 
     Examples
     --------
@@ -187,7 +195,7 @@ class LQR:
     """
 
     def __init__(self, plant, Q=None, R=None, *, dt=None, s_ref=None, integral_action=False,
-                 integral_weight=None):
+                 integral_weight=None, friction_compensation=False):
         if not isinstance(plant, CartPole):
             raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
         p = plant.params
@@ -196,6 +204,12 @@ class LQR:
         self._R = r_def if R is None else _check_r(R)
         self._dt = None if dt is None else check_positive("dt", dt)
         self._integral = bool(integral_action)
+        if not isinstance(friction_compensation, bool):
+            raise TypeError("friction_compensation must be True or False, got "
+                            f"{friction_compensation!r}")
+        self._comp = FrictionCompensation(p) if friction_compensation else None
+        if self._comp is not None and not self._comp.active:
+            self._comp = None
         self._qi = (qi_def if integral_weight is None
                     else check_positive("integral_weight", integral_weight))
         ref = np.zeros(4) if s_ref is None else check_state("s_ref", s_ref)
@@ -265,6 +279,8 @@ class LQR:
             self._t_prev = float(t)
             self._e_prev = e
             u = u - self._ki * self._z
+        if self._comp is not None:
+            u = self._comp(u, s[1])
         self._info["u_unsat"] = u
         self._info["integral"] = self._z
         lim = self._force_limit
@@ -292,6 +308,8 @@ class LQR:
     integral_gain = property(lambda self: self._ki, doc="Gain on the position integral.")
     integral_action = property(lambda self: self._integral, doc="Whether z is used.")
     integral_weight = property(lambda self: self._qi, doc="Cost weight of z.")
+    friction_compensation = property(lambda self: self._comp is not None,
+                                     doc="Whether the plant's dry friction is inverted.")
     Q = property(lambda self: self._Q, doc="State weight (4, 4).")
     R = property(lambda self: self._R, doc="Input weight (1, 1).")
     S = property(lambda self: self._S, doc="Riccati solution.")
@@ -322,10 +340,14 @@ class LQR:
         Raises
         ------
         ValueError
-            Under integral action, which the fused path (static feedback) cannot run.
+            Under integral action or friction compensation, which the fused path (static
+            linear feedback) cannot run.
         """
         if self._integral:
             raise ValueError("integral_action: the fused fast path runs static state "
+                             "feedback only; use analysis.simulate for this LQR")
+        if self._comp is not None:
+            raise ValueError("friction_compensation: the fused fast path runs linear state "
                              "feedback only; use analysis.simulate for this LQR")
         return {"K": np.array(self._K), "s_ref": np.array(self._ref), "u_ref": self._u_ref,
                 "controller_dt": self._dt}
@@ -333,4 +355,5 @@ class LQR:
     def __repr__(self) -> str:
         kind = "continuous" if self._dt is None else f"dt={self._dt!r}"
         extra = ", integral_action=True" if self._integral else ""
+        extra += ", friction_compensation=True" if self._comp is not None else ""
         return f"LQR({self._plant_name}, {kind}, K={np.round(self._K, 4).tolist()}{extra})"

@@ -13,6 +13,8 @@ import numba
 
 from plant._validation import check_choice, check_int, check_positive, check_real
 
+from .friction import FrictionCompensation
+
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")
 _AW_CODE = {name: i for i, name in enumerate(ANTI_WINDUP)}
@@ -131,6 +133,15 @@ class PID:
         Which state entry is measured (0..3, default 2 = theta).
     wrap : bool
         Wrap the error to ``[-pi, pi)`` (paper, for angles).
+    friction_compensation : PlantParams or float or None
+        ``None`` (default, the paper's law): the output goes to the actuator as it is.
+        Otherwise the law's output is the wanted *net* force and the dry friction is inverted
+        (:mod:`controllers.friction`): a :class:`plant.PlantParams` gives the friction model
+        and ``c = mu (M+m) g`` (the Coulomb model reads the cart speed ``s[1]`` in
+        ``__call__``; :meth:`update` has no state and assumes the cart at rest); a number is a
+        dead-zone force ``c`` (N) of the paper's rule. With ``output_limits`` the law's own
+        limits shrink by ``c`` so the compensated output stays within them. The fused fast
+        path cannot run a compensated PID (:meth:`kernel_options` raises).
 
     Examples
     --------
@@ -141,7 +152,8 @@ class PID:
 
     def __init__(self, kp, ki, kd, dt=0.001, *, setpoint=0.0, output_limits=None,
                  anti_windup="none", tracking_gain=None, derivative_filter=None,
-                 derivative_on="error", measured_index=2, wrap=True):
+                 derivative_on="error", measured_index=2, wrap=True,
+                 friction_compensation=None):
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
@@ -172,8 +184,18 @@ class PID:
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
         self._wrap = bool(wrap)
+        comp = (None if friction_compensation is None
+                else FrictionCompensation(friction_compensation))
+        self._comp = comp if comp is not None and comp.active else None
+        law_lo, law_hi = lo, hi
+        if self._comp is not None:
+            law_lo, law_hi = lo + self._comp.force, hi - self._comp.force
+            if not law_lo < law_hi:
+                raise ValueError(f"output_limits ({lo}, {hi}) leave no room for the "
+                                 f"friction_compensation force {self._comp.force} N")
         # everything pid_law needs after the memory, fixed at construction
-        self._law_args = (self._kp, self._ki, self._kd, *self.kernel_options())
+        self._law_args = (self._kp, self._ki, self._kd, self._dt, self.kernel_filter, law_lo,
+                          law_hi, _AW_CODE[self._anti_windup], self._kb, _DON_CODE[self._d_on])
         self._mem = MEMORY0
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
@@ -191,6 +213,8 @@ class PID:
         info["i"] = i
         info["d"] = d
         info["u_unsat"] = raw
+        if self._comp is not None:
+            return self._comp(u, 0.0)
         return u
 
     # -- the shared Controller interface -----------------------------------------------------
@@ -207,6 +231,8 @@ class PID:
         info["i"] = i
         info["d"] = d
         info["u_unsat"] = raw
+        if self._comp is not None:
+            return self._comp(u, s[1])
         return u
 
     def reset(self) -> None:
@@ -251,10 +277,26 @@ class PID:
         """Derivative filter coefficient as the kernels take it (``inf`` = unfiltered)."""
         return math.inf if self._n is None else self._n
 
+    @property
+    def friction_compensation(self) -> float:
+        """Dry-friction force (N) the output compensates, 0 without compensation."""
+        return 0.0 if self._comp is None else self._comp.force
+
     def kernel_options(self) -> tuple:
-        """Options after the gains, in the order :func:`pid_law` takes them (for kernels)."""
+        """Options after the gains, in the order :func:`pid_law` takes them (for kernels).
+
+        Raises
+        ------
+        ValueError
+            Under friction compensation, which the fused kernels do not run.
+        """
+        if self._comp is not None:
+            raise ValueError("friction_compensation: the fused fast path runs the plain PID "
+                             "law only; use analysis.simulate for this PID")
         return (self._dt, self.kernel_filter, *self._limits, _AW_CODE[self._anti_windup],
                 self._kb, _DON_CODE[self._d_on])
 
     def __repr__(self) -> str:
-        return f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r})"
+        extra = "" if self._comp is None else f", friction_compensation={self._comp.force!r}"
+        return (f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r}"
+                f"{extra})")
