@@ -23,7 +23,9 @@ from plant import CartPole, discretize, linearize
 from plant.validation import check_bool, check_positive, check_real, check_state
 
 from . import pid as _pid
+from . import friction as _friction
 from .base import CompiledLaw, StateFeedbackLoop
+from .friction import FrictionCompensation, compensate
 from .pid import wrap_angle
 
 INFO_KEYS = ("u_unsat", "integral")
@@ -35,24 +37,30 @@ DEFAULT_SCALES = {"x": 0.1, "x_dot": 1.0 / 30.0, "theta": 0.1, "theta_dot": 1.0,
 
 
 #: Layout of the state-feedback :class:`~controllers.base.CompiledLaw`: ``gains = K`` (4),
-#: ``options = (x_ref, x_dot_ref, theta_ref, theta_dot_ref, u_ref, force_limit)``.
-LAW_OPTIONS = ("x_ref", "x_dot_ref", "theta_ref", "theta_dot_ref", "u_ref", "force_limit")
+#: ``options = (x_ref, x_dot_ref, theta_ref, theta_dot_ref, u_ref, force_limit,
+#: friction_force, friction_model, stiction_velocity)`` (friction force 0: no compensation).
+LAW_OPTIONS = ("x_ref", "x_dot_ref", "theta_ref", "theta_dot_ref", "u_ref", "force_limit",
+               "friction_force", "friction_model", "stiction_velocity")
 
 
 @register_jitable
 def state_feedback_law(t, x, x_dot, theta, theta_dot, g, o, mem):
-    """``u = u_ref - K (s - s_ref)``, the angle deviation wrapped, clipped at ``o[5]``.
+    """``u = u_ref - K (s - s_ref)``, the angle deviation wrapped, the dry friction
+    compensated when ``o[6] > 0`` (:func:`controllers.friction.compensate`), clipped at
+    ``o[5]``.
 
     Written once: :class:`LQR` calls it, and the fused batch kernel compiles it (``mem`` is
     unused; the law is static).
     """
     u = (o[4] - g[0] * (x - o[0]) - g[1] * (x_dot - o[1]) - g[2] * wrap_angle(theta - o[2])
          - g[3] * (theta_dot - o[3]))
+    if o[6] > 0.0:
+        u = compensate(u, x_dot, o[6], int(o[7]), o[8])
     return min(max(u, -o[5]), o[5])
 
 
-def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None,
-                                force_limit=math.inf) -> CompiledLaw:
+def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None, force_limit=math.inf,
+                                friction=None) -> CompiledLaw:
     """:func:`state_feedback_law` with gain ``K`` as a :class:`~controllers.base.CompiledLaw`.
 
     Parameters
@@ -67,10 +75,14 @@ def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None,
         Sample time.
     force_limit : float
         Clip of the output (N).
+    friction : FrictionCompensation or None
+        Dry friction to invert (``None``: none).
     """
+    comp = (0.0, 0.0, 0.0) if friction is None else \
+        (friction.force, float(friction.model), friction.stiction_velocity)
     return CompiledLaw(state_feedback_law, np.asarray(K, dtype=float).ravel(),
-                       (*(float(v) for v in s_ref), float(u_ref), float(force_limit)), 1, dt,
-                       (__file__, _pid.__file__))
+                       (*(float(v) for v in s_ref), float(u_ref), float(force_limit), *comp),
+                       1, dt, (__file__, _pid.__file__, _friction.__file__))
 
 
 
@@ -202,6 +214,11 @@ class LQR:
         and from 45 degrees its larger gains make the saturated first swing diverge.
     integral_weight : float or None
         Weight of that integral state in the cost (> 0); default :func:`default_weights`.
+    friction_compensation : bool
+        Treat the law's output as the wanted *net* force and invert the plant's dry friction
+        (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the paper's dead zone), so the
+        cart does not stall ``c / |K_x|`` from ``x_ref``. Off by default (the paper's
+        behaviour); a no-op for a plant without dry friction. The compiled law includes it.
 
     Attributes
     ----------
@@ -219,7 +236,8 @@ class LQR:
     The integral is the rectangle rule over the times passed to ``__call__`` (the sample
     time ``dt`` of a discrete design, whose augmented model is ``z_{k+1} = z_k + dt e_k``);
     it stops integrating while the output saturates and the error would push it further
-    (clamping anti-windup). ``last_info`` holds ``u_unsat`` and ``integral``.
+    (clamping anti-windup). ``last_info`` holds ``u_unsat`` (after friction compensation,
+    before saturation) and ``integral``.
 
     Examples
     --------
@@ -230,7 +248,7 @@ class LQR:
     """
 
     def __init__(self, plant, Q=None, R=None, *, dt=None, s_ref=None, integral_action=False,
-                 integral_weight=None):
+                 integral_weight=None, friction_compensation=False):
         if not isinstance(plant, CartPole):
             raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
         p = plant.params
@@ -239,6 +257,9 @@ class LQR:
         self._R = r_def if R is None else _check_r(R)
         self._dt = None if dt is None else check_positive("dt", dt)
         self._integral = check_bool("integral_action", integral_action)
+        comp = FrictionCompensation(p) if check_bool("friction_compensation",
+                                                     friction_compensation) else None
+        self._comp = comp if comp is not None and comp.active else None
         self._qi = (qi_def if integral_weight is None
                     else check_positive("integral_weight", integral_weight))
         ref = np.zeros(4) if s_ref is None else check_state("s_ref", s_ref)
@@ -281,8 +302,10 @@ class LQR:
         for arr in (self._K, self._S, self._Q, self._R, self._E, self._ref, *self._design):
             arr.setflags(write=False)
         self._gains = tuple(float(v) for v in self._K[0])
-        self._law_o = (*(float(v) for v in self._ref), self._u_ref, float(self._force_limit))
-        self._law_o_free = self._law_o[:5] + (math.inf,)
+        self._law_o = state_feedback_compiled_law(self._gains, self._ref, self._u_ref,
+                                                  self._dt, self._force_limit,
+                                                  self._comp).options
+        self._law_o_free = tuple(self._law_o[:5]) + (math.inf, 0.0, 0.0, 0.0)
         self._z = 0.0
         self._t_prev = None
         self._e_prev = 0.0
@@ -317,6 +340,8 @@ class LQR:
             self._t_prev = float(t)
             self._e_prev = e
             u = u - self._ki * self._z
+        if self._comp is not None:
+            u = self._comp(u, float(s[1]))
         self._info["u_unsat"] = u
         self._info["integral"] = self._z
         lim = self._force_limit
@@ -340,6 +365,8 @@ class LQR:
     integral_gain = property(lambda self: self._ki, doc="Gain on the position integral.")
     integral_action = property(lambda self: self._integral, doc="Whether z is used.")
     integral_weight = property(lambda self: self._qi, doc="Cost weight of z.")
+    friction_compensation = property(lambda self: self._comp is not None,
+                                     doc="Whether the plant's dry friction is inverted.")
     Q = property(lambda self: self._Q, doc="State weight (4, 4).")
     R = property(lambda self: self._R, doc="Input weight (1, 1).")
     S = property(lambda self: self._S, doc="Riccati solution.")
@@ -370,7 +397,7 @@ class LQR:
         if self._integral:
             return None
         return state_feedback_compiled_law(self._gains, self._ref, self._u_ref, self._dt,
-                                           self._force_limit)
+                                           self._force_limit, self._comp)
 
     def linear_loop(self, derivative_filter=None) -> StateFeedbackLoop:
         """The state-feedback loop (with the integral gain under integral action).
@@ -395,15 +422,22 @@ class LQR:
         Raises
         ------
         ValueError
-            Under integral action, which the fused path (static feedback) cannot run.
+            Under integral action or friction compensation, which
+            :func:`analysis.simulate_feedback_batch` (plain linear feedback) does not take;
+            :func:`analysis.rollout_batch` runs the compensated law through
+            :meth:`compiled_law`.
         """
         if self._integral:
             raise ValueError("integral_action: the fused fast path runs static state "
                              "feedback only; use analysis.simulate for this LQR")
+        if self._comp is not None:
+            raise ValueError("friction_compensation: simulate_feedback_batch runs linear "
+                             "state feedback only; use analysis.rollout_batch for this LQR")
         return {"K": np.array(self._K), "s_ref": np.array(self._ref), "u_ref": self._u_ref,
                 "controller_dt": self._dt}
 
     def __repr__(self) -> str:
         kind = "continuous" if self._dt is None else f"dt={self._dt!r}"
         extra = ", integral_action=True" if self._integral else ""
+        extra += ", friction_compensation=True" if self._comp is not None else ""
         return f"LQR({self._plant_name}, {kind}, K={np.round(self._K, 4).tolist()}{extra})"

@@ -15,7 +15,9 @@ from numba.extending import register_jitable
 from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
                               real_array)
 
+from . import friction as _friction
 from .base import CompiledLaw, OutputFeedbackLoop
+from .friction import FrictionCompensation, compensate
 
 _NDARRAY = np.ndarray
 _F64 = np.dtype(np.float64)
@@ -98,7 +100,7 @@ def pid_law(e, y, mem, kp, ki, kd, dt, n_filter, lo, hi, anti_windup, kb, d_on):
 #: ``options`` as below; ``memory`` = the six entries of :data:`MEMORY0`, then the last
 #: update's P, I and D terms and unsaturated output (diagnostics, not read back).
 LAW_OPTIONS = ("dt", "n_filter", "low", "high", "anti_windup", "derivative_on", "setpoint",
-               "measured_index", "wrap")
+               "measured_index", "wrap", "friction_force", "friction_model", "stiction_velocity")
 LAW_MEMORY = 10
 
 
@@ -130,6 +132,8 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     mem[7] = i_term
     mem[8] = d_term
     mem[9] = u_raw
+    if o[9] > 0.0:                      # friction compensation: u is the wanted net force
+        u = compensate(u, x_dot, o[9], int(o[10]), o[11])
     return u
 
 
@@ -208,6 +212,15 @@ class PID:
         Which state entry is measured (0..3, default 2 = theta).
     wrap : bool
         Wrap the error to ``[-pi, pi)`` (paper, for angles).
+    friction_compensation : PlantParams or float or None
+        ``None`` (default, the paper's law): the output goes to the actuator as it is.
+        Otherwise the law's output is the wanted *net* force and the dry friction is inverted
+        (:mod:`controllers.friction`): a :class:`plant.PlantParams` gives the friction model
+        and ``c = mu (M+m) g`` (the Coulomb model reads the cart speed ``s[1]`` in
+        ``__call__``; :meth:`update` has no state and assumes the cart at rest); a number is a
+        dead-zone force ``c`` (N) of the paper's rule. With ``output_limits`` the law's own
+        limits shrink by ``c`` so the compensated output stays within them. The compiled law
+        includes the compensation, so the fused batch kernel runs it too.
 
     Examples
     --------
@@ -218,7 +231,8 @@ class PID:
 
     def __init__(self, kp, ki, kd, dt=0.001, *, setpoint=0.0, output_limits=None,
                  anti_windup="none", tracking_gain=None, derivative_filter=None,
-                 derivative_on="error", measured_index=2, wrap=True):
+                 derivative_on="error", measured_index=2, wrap=True,
+                 friction_compensation=None):
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
@@ -251,12 +265,24 @@ class PID:
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
         self._wrap = check_bool("wrap", wrap)
+        comp = (None if friction_compensation is None
+                else FrictionCompensation(friction_compensation))
+        self._comp = comp if comp is not None and comp.active else None
+        law_lo, law_hi = lo, hi
+        if self._comp is not None:
+            law_lo, law_hi = lo + self._comp.force, hi - self._comp.force
+            if not law_lo < law_hi:
+                raise ValueError(f"output_limits ({lo}, {hi}) leave no room for the "
+                                 f"friction_compensation force {self._comp.force} N")
+        c = (0.0, 0.0, 0.0) if self._comp is None else \
+            (self._comp.force, float(self._comp.model), self._comp.stiction_velocity)
         # the compiled law's parameters (LAW_OPTIONS), fixed at construction
         self._law_g = (self._kp, self._ki, self._kd, self._kb)
-        self._law_o = (*self.kernel_options()[:4], float(_AW_CODE[self._anti_windup]),
-                       float(_DON_CODE[self._d_on]), self._setpoint, float(self._index),
-                       1.0 if self._wrap else 0.0)
-        self._law_args = (self._kp, self._ki, self._kd, *self.kernel_options())
+        self._law_o = (self._dt, self.kernel_filter, law_lo, law_hi,
+                       float(_AW_CODE[self._anti_windup]), float(_DON_CODE[self._d_on]),
+                       self._setpoint, float(self._index), 1.0 if self._wrap else 0.0, *c)
+        self._law_args = (self._kp, self._ki, self._kd, self._dt, self.kernel_filter, law_lo,
+                          law_hi, _AW_CODE[self._anti_windup], self._kb, _DON_CODE[self._d_on])
         self._mem = [0.0] * LAW_MEMORY
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
@@ -278,6 +304,8 @@ class PID:
                              "the gains times the error overflow")
         mem[:6] = new
         mem[6:] = p, i, d, raw
+        if self._comp is not None:
+            u = self._comp(u, 0.0)
         info = self._info
         info["error"] = e
         info["p"] = p
@@ -351,8 +379,23 @@ class PID:
         """Derivative filter coefficient as the kernels take it (``inf`` = unfiltered)."""
         return math.inf if self._n is None else self._n
 
+    @property
+    def friction_compensation(self) -> float:
+        """Dry-friction force (N) the output compensates, 0 without compensation."""
+        return 0.0 if self._comp is None else self._comp.force
+
     def kernel_options(self) -> tuple:
-        """Options after the gains, in the order :func:`pid_law` takes them (for kernels)."""
+        """Options after the gains, in the order :func:`pid_law` takes them.
+
+        Raises
+        ------
+        ValueError
+            Under friction compensation, whose law is :meth:`compiled_law` (not these
+            options alone).
+        """
+        if self._comp is not None:
+            raise ValueError("friction_compensation: the plain PID options do not describe "
+                             "this PID; use compiled_law()")
         return (self._dt, self.kernel_filter, *self._limits, _AW_CODE[self._anti_windup],
                 self._kb, _DON_CODE[self._d_on])
 
@@ -360,7 +403,7 @@ class PID:
     def compiled_law(self) -> CompiledLaw:
         """This PID as the fused batch kernel runs it (:func:`pid_rollout_law`)."""
         return CompiledLaw(pid_rollout_law, self._law_g, self._law_o, LAW_MEMORY, self._dt,
-                           (__file__,))
+                           (__file__, _friction.__file__))
 
     def linear_loop(self, derivative_filter=None) -> OutputFeedbackLoop:
         """``u = C(s) y`` with the exact polynomials of :func:`pid_coefficients`.
@@ -385,4 +428,6 @@ class PID:
         return OutputFeedbackLoop(num, np.array(den, dtype=float), self._index, label)
 
     def __repr__(self) -> str:
-        return f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r})"
+        extra = "" if self._comp is None else f", friction_compensation={self._comp.force!r}"
+        return (f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r}"
+                f"{extra})")
