@@ -27,7 +27,7 @@ from __future__ import annotations
 import inspect
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
@@ -35,12 +35,13 @@ import scipy.optimize as so
 from tqdm import tqdm
 
 from controllers.pid import PAPER_GAIN_SETS, PID
-from plant import CartPole, PlantParams
+from plant import CartPole
 from plant.validation import check_choice, check_int, check_positive, check_real, check_state
 
 from .batch import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
                    ST_SUM_TH2, ST_SUM_U2, simulate_pid_batch)
 from .simulate import check_run
+from .scenarios import Scenario
 from .trajectory import Trajectory
 
 #: Error measures of the rod angle over the N recorded states ``s_1 .. s_N`` (raw theta).
@@ -68,7 +69,6 @@ FD_STEP = {"BFGS": math.sqrt(np.finfo(float).eps), "L-BFGS-B": 1e-8}
 _EPS_2POINT = np.finfo(np.float64).eps ** 0.5     # scipy's fallback relative step
 
 _GAIN_NAMES = ("Kp", "Ki", "Kd")
-_PARAM_FIELDS = tuple(f.name for f in fields(PlantParams) if f.name not in ("name",))
 _CANONICAL = {m.lower(): m for m in METHODS}
 _CANONICAL.update({"de": "differential_evolution", "multistart": "multi-start",
                    "lbfgsb": "L-BFGS-B", "nelder_mead": "Nelder-Mead"})
@@ -140,44 +140,6 @@ class TuningResult:
         if history:
             out["history"] = self.history.tolist()
         return out
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One operating condition of a robust tuning problem.
-
-    Attributes
-    ----------
-    s0 : tuple of 4 floats or None
-        Initial state; ``None`` uses :func:`tune_pid`'s ``s0``.
-    params : Mapping[str, float]
-        Plant parameters replaced for this scenario (absolute values, applied with
-        :meth:`plant.CartPole.with_params`), e.g. ``{"m": 6.0}``.
-    name : str
-        Label for reports.
-    """
-
-    s0: tuple | None = None
-    params: Mapping[str, float] = field(default_factory=dict)
-    name: str = ""
-
-    def __post_init__(self):
-        if self.s0 is not None:
-            object.__setattr__(self, "s0", tuple(check_state("scenario s0", self.s0)))
-        if not isinstance(self.params, Mapping):
-            raise TypeError("scenario params must be a mapping of PlantParams fields")
-        for key in self.params:
-            if key not in _PARAM_FIELDS:
-                raise ValueError(f"scenario params: unknown plant parameter {key!r}; allowed "
-                                 f"{', '.join(_PARAM_FIELDS)}")
-        object.__setattr__(self, "params", dict(self.params))
-
-    @classmethod
-    def from_mapping(cls, table: Mapping) -> "Scenario":
-        """A scenario from one flat table: optional ``s0`` and ``name``, the rest plant
-        parameters (the form of a TOML ``[[scenario]]`` table)."""
-        t = dict(table)
-        return cls(s0=t.pop("s0", None), name=str(t.pop("name", "")), params=t)
 
 
 def scenario_grid(plant, theta0=(math.pi / 4,), vary=(), spread=0.2,

@@ -1,0 +1,515 @@
+"""Experiments as data: one :class:`Scenario` type, read from and written to TOML.
+
+A scenario is one experiment: which plant is simulated (a preset and parameter overrides),
+which plant the controller is designed on (model mismatch), the initial state, duration, plant
+step and integrator, the controller's sample time, sensor noise and delay, disturbance forces
+on the cart, and the limits of the success test (a finite track, a rod-angle limit).
+
+The same type serves robust PID tuning (:func:`analysis.tuning.scenario_grid`), which reads
+only ``s0`` and ``params`` (applied to the plant being tuned) and takes the rollout settings
+from :func:`analysis.tune_pid`.
+
+TOML form (one scenario per file, or several under ``[[scenario]]``)::
+
+    name = "push"
+    description = "why this experiment, and why this duration"
+    preset = "paper"
+    s0 = [0.0, 0.0, 0.05, 0.0]          # or theta0 = 0.05 (cart at rest at x = 0)
+    t_final = 15.0
+    track = 3.0
+
+    [params]                             # the simulated plant differs from the preset
+    m = 6.5
+
+    [model_params]                       # the controller's design model differs from that
+    m = 5.0
+
+    [[disturbances]]
+    kind = "impulse"
+    time = 5.0
+    magnitude = 20.0                     # N s
+    duration = 0.1
+
+Plant parameter names (``m = 6.0``) at the top level of a table are shorthand for entries of
+``[params]``: the flat form the robust-tuning command line has always read.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from plant import CartPole, PlantParams
+from plant.dynamics import INTEGRATORS
+from plant.params import PRESETS
+from plant.validation import check_positive, check_real, check_state
+
+__all__ = ["Scenario", "Disturbance", "DisturbanceForce", "load_scenarios",
+           "DISTURBANCE_KINDS", "DEFAULT_S0"]
+
+#: Kinds of disturbance force on the cart.
+DISTURBANCE_KINDS = ("impulse", "step", "pulse")
+#: Initial state used where a scenario leaves ``s0`` unset (the paper's: theta0 = pi/4).
+DEFAULT_S0 = (0.0, 0.0, math.pi / 4, 0.0)
+#: Plant parameters a scenario may override (every PlantParams field but its label).
+PARAM_FIELDS = tuple(f.name for f in fields(PlantParams) if f.name != "name")
+
+
+class FrozenDict(dict):
+    """A read-only, hashable, picklable ``dict`` (the overrides of a frozen Scenario)."""
+
+    def _readonly(self, *args, **kwargs):
+        """Refuse: the overrides of a frozen scenario cannot change."""
+        raise TypeError("scenario overrides are read-only; use dataclasses.replace")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _readonly
+    __ior__ = _readonly
+
+    def __hash__(self):
+        return hash(tuple(sorted(self.items())))
+
+    def __reduce__(self):
+        return (FrozenDict, (dict(self),))
+
+
+def _bad(key, message):
+    return ValueError(f"{key}: {message}")
+
+
+def _opt_positive(key, value, allow_inf=False):
+    if value is None:
+        return None
+    try:
+        return check_positive(key, value, allow_inf=allow_inf)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _real(key, value, **kw):
+    try:
+        return check_real(key, value, **kw)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """One external force on the cart, added to the actuator's force (after saturation).
+
+    Attributes
+    ----------
+    kind : {"impulse", "step", "pulse"}
+        ``"impulse"``: ``magnitude`` is an impulse (N s) delivered as a constant force over
+        ``duration`` (0: over one plant step), so the momentum given is exact whatever the
+        step. ``"step"``: a force of ``magnitude`` N from ``time`` on (``duration`` must be 0).
+        ``"pulse"``: a force of ``magnitude`` N during ``[time, time + duration)``.
+    time : float
+        Start (s), >= 0.
+    magnitude : float
+        N s for an impulse, N otherwise; finite, any sign (positive pushes towards +x).
+    duration : float
+        Length (s), >= 0; > 0 for a pulse, 0 for a step.
+    """
+
+    kind: str
+    time: float
+    magnitude: float
+    duration: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.kind, str) or self.kind not in DISTURBANCE_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(map(repr, DISTURBANCE_KINDS))};"
+                             f" got {self.kind!r}")
+        object.__setattr__(self, "time", _real("time", self.time, low=0.0))
+        object.__setattr__(self, "magnitude", _real("magnitude", self.magnitude))
+        object.__setattr__(self, "duration", _real("duration", self.duration, low=0.0))
+        if self.kind == "pulse" and self.duration == 0.0:
+            raise ValueError("duration: a pulse needs a duration > 0")
+        if self.kind == "step" and self.duration != 0.0:
+            raise ValueError("duration: a step lasts to the end of the run; leave duration 0")
+
+    def steps(self, dt: float) -> tuple[int, int, float]:
+        """``(k0, k1, force)``: the force acts during plant steps ``k0 <= k < k1``."""
+        k0 = int(math.ceil(self.time / dt - 1e-9))
+        if self.kind == "step":
+            return k0, 2 ** 62, self.magnitude
+        n = max(1, int(round(self.duration / dt)))
+        force = self.magnitude / (n * dt) if self.kind == "impulse" else self.magnitude
+        return k0, k0 + n, force
+
+    def to_dict(self) -> dict:
+        """The TOML/JSON table of this disturbance."""
+        return {"kind": self.kind, "time": self.time, "magnitude": self.magnitude,
+                "duration": self.duration}
+
+
+class DisturbanceForce:
+    """The callable ``disturbance(t) -> force`` that :func:`analysis.simulate` takes.
+
+    Built for one plant step ``dt``: the harness calls it at ``t = k dt`` and holds the value
+    over step ``k``. Picklable (a plain class), so scenarios run in worker processes.
+    """
+
+    def __init__(self, disturbances: Sequence[Disturbance], dt: float):
+        self.dt = check_positive("dt", dt)
+        self.windows = tuple(d.steps(self.dt) for d in disturbances)
+
+    def __call__(self, t: float) -> float:
+        k = int(round(t / self.dt))
+        return float(sum(f for k0, k1, f in self.windows if k0 <= k < k1))
+
+
+def _overrides(key, value, base: PlantParams) -> FrozenDict:
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key} must be a table of plant parameters, got "
+                         f"{type(value).__name__}")
+    for k in value:
+        if k not in PARAM_FIELDS:
+            raise ValueError(f"{key}: unknown plant parameter {k!r}; allowed "
+                             f"{', '.join(PARAM_FIELDS)}")
+    try:
+        replace(base, **value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{key}: {exc}") from None
+    return FrozenDict({k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool)
+                           else v) for k, v in value.items()})
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment (frozen, validated on construction).
+
+    Attributes
+    ----------
+    name : str
+        Short label, unique within a suite (a table row, a page title).
+    description : str
+        What the experiment shows and why its settings (duration, limits) were chosen.
+    preset : {"paper", "ctms", "gym"}
+        The published parameter set the simulated plant starts from (:data:`plant.PRESETS`).
+    params : Mapping[str, float or str]
+        Plant parameters replaced in the simulated plant (absolute values), e.g.
+        ``{"m": 6.5, "mu": 0.6}``. Robust tuning applies them to the plant being tuned.
+    model_params : Mapping[str, float or str]
+        Parameters replaced in the controller's design model, on top of the simulated plant:
+        empty means the controller knows the plant exactly; ``{"m": 5.0}`` with
+        ``params = {"m": 6.5}`` designs for 5 kg what is simulated with 6.5 kg.
+    s0 : tuple of 4 floats or None
+        Initial state ``[x, x_dot, theta, theta_dot]``; ``None`` leaves it to the caller
+        (:func:`analysis.tune_pid`'s ``s0``; :data:`DEFAULT_S0` elsewhere).
+    t_final : float
+        Simulated time (s), > 0.
+    dt : float
+        Plant step (s), > 0 and <= ``t_final``.
+    integrator : {"paper", "euler", "semi-implicit", "rk4"}
+        Update scheme of the simulated plant (``"paper"``: the paper's).
+    controller_dt : float or None
+        Controller sample time (s), a whole multiple of ``dt``; ``None`` keeps each
+        controller's own. Applied by *rebuilding*: :func:`analysis.compare.compare` calls the
+        controller factory with ``dt=controller_dt``, so a PID integrates and differentiates
+        with its real sample time and an LQR is designed in discrete time for it; the harness
+        then holds each output for that long.
+    noise_std : tuple of 4 floats
+        Standard deviation of additive Gaussian sensor noise per state entry (>= 0; a single
+        number in TOML applies to all four).
+    noise_seed : int or None
+        Seed of the noise generator (reproducible runs); ``None`` for fresh noise.
+    delay : float
+        Measurement delay (s), >= 0, rounded to whole plant steps.
+    disturbances : tuple of Disturbance
+        External forces on the cart (impulses, steps, pulses), each starting before
+        ``t_final``.
+    track : float or None
+        Half-length (m) of the cart's track: success needs ``|x| <= track`` throughout;
+        ``None`` is an unlimited track.
+    theta_limit : float or None
+        Stop a run as diverged once ``|theta|`` exceeds it (rad); ``None``: never (needed
+        for a swing-up from hanging).
+    """
+
+    name: str = ""
+    description: str = ""
+    preset: str = "paper"
+    params: Mapping = field(default_factory=dict)
+    model_params: Mapping = field(default_factory=dict)
+    s0: tuple | None = None
+    t_final: float = 15.0
+    dt: float = 1e-3
+    integrator: str = "paper"
+    controller_dt: float | None = None
+    noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
+    noise_seed: int | None = None
+    delay: float = 0.0
+    disturbances: tuple = ()
+    track: float | None = None
+    theta_limit: float | None = None
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        for key in ("name", "description"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"{key} must be a string, got {getattr(self, key)!r}")
+        if not isinstance(self.preset, str) or self.preset.lower() not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}; got "
+                             f"{self.preset!r}")
+        set_("preset", self.preset.lower())
+        base = PRESETS[self.preset]
+        set_("params", _overrides("params", self.params, base))
+        set_("model_params", _overrides("model_params", self.model_params,
+                                        replace(base, **self.params)))
+        if self.s0 is not None:
+            set_("s0", tuple(float(v) for v in check_state("s0", self.s0)))
+        set_("t_final", _opt_positive("t_final", self.t_final))
+        set_("dt", _opt_positive("dt", self.dt))
+        if self.t_final is None or self.dt is None:
+            raise ValueError("t_final and dt must be numbers, not None")
+        if self.dt > self.t_final:
+            raise ValueError(f"dt must be <= t_final, got dt={self.dt} > "
+                             f"t_final={self.t_final}")
+        if not isinstance(self.integrator, str) or self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
+                             f"got {self.integrator!r}")
+        cdt = _opt_positive("controller_dt", self.controller_dt)
+        if cdt is not None:
+            ratio = cdt / self.dt
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+                raise ValueError(f"controller_dt must be a whole multiple of dt={self.dt}, "
+                                 f"got {cdt}")
+        set_("controller_dt", cdt)
+        try:
+            noise = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (4,))
+        except (TypeError, ValueError):
+            raise ValueError(f"noise_std must be one number or 4 numbers, got "
+                             f"{self.noise_std!r}") from None
+        if isinstance(self.noise_std, (bool, str)) or not np.all(np.isfinite(noise)) \
+                or np.any(noise < 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {self.noise_std!r}")
+        set_("noise_std", tuple(float(v) for v in noise))
+        seed = self.noise_seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                                 or seed < 0):
+            raise ValueError(f"noise_seed must be a non-negative integer, got {seed!r}")
+        set_("delay", _real("delay", self.delay, low=0.0))
+        if isinstance(self.disturbances, (str, Mapping)) or not isinstance(
+                self.disturbances, Sequence):
+            raise ValueError("disturbances must be a list of tables (kind, time, magnitude, "
+                             "duration)")
+        items = []
+        for i, d in enumerate(self.disturbances):
+            try:
+                if isinstance(d, Mapping):
+                    unknown = set(d) - {f.name for f in fields(Disturbance)}
+                    if unknown:
+                        raise ValueError(f"unknown key {sorted(unknown)[0]!r}; allowed kind, "
+                                         "time, magnitude, duration")
+                    d = Disturbance(**d)
+                elif not isinstance(d, Disturbance):
+                    raise ValueError(f"must be a Disturbance or a table, got "
+                                     f"{type(d).__name__}")
+                if d.time >= self.t_final:
+                    raise ValueError(f"time: {d.time} is not before t_final={self.t_final}")
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"disturbances[{i}]: {exc}") from None
+            items.append(d)
+        set_("disturbances", tuple(items))
+        set_("track", _opt_positive("track", self.track))
+        set_("theta_limit", _opt_positive("theta_limit", self.theta_limit, allow_inf=True))
+
+    # -- the plants ------------------------------------------------------------------------
+    def plant(self) -> CartPole:
+        """The simulated :class:`plant.CartPole`: the preset with ``params`` applied."""
+        p = replace(PRESETS[self.preset], **self.params)
+        if self.params:       # a plain label: python-control rejects '.' in system names
+            p = replace(p, name=f"{self.preset}-modified")
+        return CartPole(p)
+
+    def controller_plant(self) -> CartPole:
+        """The design model of the controllers: the simulated plant with ``model_params``."""
+        plant = self.plant()
+        return plant.with_params(**self.model_params) if self.model_params else plant
+
+    @property
+    def mismatch(self) -> bool:
+        """Whether the design model differs from the simulated plant."""
+        return self.controller_plant().params != self.plant().params
+
+    def initial_state(self) -> tuple:
+        """``s0``, or :data:`DEFAULT_S0` when unset."""
+        return self.s0 if self.s0 is not None else DEFAULT_S0
+
+    def disturbance(self):
+        """The ``disturbance(t)`` callable for :func:`analysis.simulate`, or ``None``."""
+        return DisturbanceForce(self.disturbances, self.dt) if self.disturbances else None
+
+    def simulate(self, controller):
+        """Roll ``controller`` out on :meth:`plant` with every setting of this scenario.
+
+        The controller's own ``dt`` sets its sampling (see ``controller_dt``).
+        """
+        from .simulate import simulate
+
+        return simulate(self.plant(), controller, self.initial_state(), self.t_final,
+                        self.dt, self.integrator, disturbance=self.disturbance(),
+                        noise_std=self.noise_std, seed=self.noise_seed, delay=self.delay,
+                        theta_limit=self.theta_limit)
+
+    # -- serialisation ---------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """A plain dictionary in the TOML form (fields left ``None`` are omitted)."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            if f.name in ("params", "model_params"):
+                v = dict(v)
+            elif f.name == "disturbances":
+                v = [d.to_dict() for d in v]
+            elif isinstance(v, tuple):
+                v = list(v)
+            out[f.name] = v
+        return out
+
+    def to_toml(self) -> str:
+        """This scenario as a TOML document (:meth:`from_mapping` reads it back equal)."""
+        d = self.to_dict()
+        tables = {k: d.pop(k) for k in ("params", "model_params") if d[k]}
+        dist = d.pop("disturbances")
+        d.pop("params", None)
+        d.pop("model_params", None)
+        lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
+        for k, table in tables.items():
+            lines += ["", f"[{k}]"] + [f"{p} = {_toml_value(v)}" for p, v in table.items()]
+        for item in dist:
+            lines += ["", "[[disturbances]]"] + [f"{k} = {_toml_value(v)}"
+                                                 for k, v in item.items()]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_mapping(cls, table: Mapping, source=None) -> "Scenario":
+        """A scenario from one table of the TOML form.
+
+        Parameters
+        ----------
+        table : Mapping
+            Keys are the field names; besides, ``theta0`` (rad) is shorthand for
+            ``s0 = [0, 0, theta0, 0]``, and plant parameter names at the top level
+            (``m = 6.0``) are shorthand for entries of ``params``.
+        source : str or Path, optional
+            Where the table came from, named in error messages.
+
+        Raises
+        ------
+        ValueError
+            For an unknown key or a bad value, naming the key (and ``source``).
+        """
+        where = f"{source}: " if source is not None else ""
+        if not isinstance(table, Mapping):
+            raise ValueError(f"{where}a scenario must be a table, got {type(table).__name__}")
+        t = dict(table)
+        label = t.get("name", "")
+        where += f"scenario {label!r}: " if label else ""
+        names = {f.name for f in fields(cls)}
+        params = t.pop("params", {})
+        if isinstance(params, Mapping):
+            params = dict(params)
+        for key in list(t):
+            if key in names or key == "theta0":
+                continue
+            if key in PARAM_FIELDS:
+                if isinstance(params, dict):
+                    if key in params:
+                        raise ValueError(f"{where}{key}: given both at the top level and in "
+                                         "[params]")
+                    params[key] = t.pop(key)
+                continue
+            raise ValueError(f"{where}unknown key {key!r}; allowed: "
+                             f"{', '.join(sorted(names | {'theta0'}))} or a plant parameter "
+                             f"({', '.join(PARAM_FIELDS)})")
+        if "theta0" in t:
+            th = t.pop("theta0")
+            if "s0" in t:
+                raise ValueError(f"{where}theta0: give either theta0 or s0, not both")
+            try:
+                t["s0"] = (0.0, 0.0, check_real("theta0", th), 0.0)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{where}theta0: {exc}") from None
+        try:
+            return cls(params=params, **t)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}{exc}") from None
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)                  # 'inf', 'nan', '1e-05' and '0.5' are TOML floats
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ValueError(f"cannot write {v!r} to TOML")
+
+
+def _read_file(path: Path) -> list[Scenario]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    if "scenario" in data:
+        tables = data.pop("scenario")
+        if data:
+            raise ValueError(f"{path}: unknown key {sorted(data)[0]!r} beside the "
+                             "[[scenario]] tables (put it inside one)")
+        if not isinstance(tables, list) or not tables:
+            raise ValueError(f"{path}: scenario must be an array of tables ([[scenario]])")
+    else:
+        tables = [data]
+    return [Scenario.from_mapping(t, source=path) for t in tables]
+
+
+def load_scenarios(path) -> tuple[Scenario, ...]:
+    """Read scenarios from a TOML file or from every ``*.toml`` in a folder (sorted by name).
+
+    A file holds one scenario (keys at the top level) or several (``[[scenario]]`` tables).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    tuple of Scenario
+
+    Raises
+    ------
+    ValueError
+        For a missing path, an empty folder, unparsable TOML, an unknown key, a bad value or
+        a repeated scenario name, naming the file (and the key).
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.glob("*.toml"))
+        if not files:
+            raise ValueError(f"{path}: no .toml scenario files in this folder")
+    elif path.is_file():
+        files = [path]
+    else:
+        raise ValueError(f"{path}: no such scenario file or folder")
+    out, seen = [], {}
+    for f in files:
+        for sc in _read_file(f):
+            if sc.name in seen:
+                raise ValueError(f"{f}: name: scenario {sc.name!r} already defined in "
+                                 f"{seen[sc.name]}")
+            seen[sc.name] = f
+            out.append(sc)
+    return tuple(out)

@@ -1,0 +1,204 @@
+"""Scenario: validation of every field, TOML round trip, error messages naming key and file,
+the disturbance force, and the shipped standard suite."""
+import math
+import pickle
+import tomllib
+from dataclasses import fields, replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis import simulate
+from analysis.scenarios import (DEFAULT_S0, Disturbance, DisturbanceForce, Scenario,
+                                load_scenarios)
+from controllers import PID
+from plant import CTMS, PAPER, CartPole
+
+SUITE = Path(__file__).resolve().parent.parent / "reports" / "scenarios"
+
+
+def full_scenario():
+    return Scenario(name="everything", description="all fields set", preset="paper",
+                    params={"m": 6.5, "mu": 0.6, "friction": "coulomb"},
+                    model_params={"m": 5.0}, s0=(0.1, -0.2, 0.3, 0.4), t_final=2.5, dt=0.002,
+                    integrator="rk4", controller_dt=0.01, noise_std=(0.001, 0.0, 0.002, 0.0),
+                    noise_seed=7, delay=0.004,
+                    disturbances=[Disturbance("impulse", 0.5, 3.0, 0.1),
+                                  {"kind": "step", "time": 1.0, "magnitude": -2.0},
+                                  {"kind": "pulse", "time": 1.5, "magnitude": 4.0,
+                                   "duration": 0.25}],
+                    track=3.0, theta_limit=1.2)
+
+
+def test_toml_round_trip_of_every_field():
+    sc = full_scenario()
+    text = sc.to_toml()
+    back = Scenario.from_mapping(tomllib.loads(text), source="mem.toml")
+    assert back == sc
+    assert back.to_toml() == text
+    for f in fields(Scenario):
+        assert getattr(back, f.name) == getattr(sc, f.name), f.name
+    # defaults round-trip too (None fields are omitted from the TOML)
+    assert Scenario.from_mapping(tomllib.loads(Scenario().to_toml())) == Scenario()
+    # and the object survives pickling (worker processes)
+    assert pickle.loads(pickle.dumps(sc)) == sc
+
+
+def test_strings_with_quotes_and_newlines_round_trip():
+    sc = Scenario(name='a "quoted" name', description="two\nlines \\ and a tab\t")
+    assert Scenario.from_mapping(tomllib.loads(sc.to_toml())) == sc
+
+
+def test_plants_and_mismatch():
+    sc = full_scenario()
+    assert sc.plant().params.m == 6.5 and sc.plant().params.mu == 0.6
+    assert sc.plant().params.friction == "coulomb"
+    assert sc.controller_plant().params.m == 5.0
+    assert sc.controller_plant().params.mu == 0.6         # on top of the simulated plant
+    assert sc.mismatch
+    plain = Scenario(preset="ctms")
+    assert plain.plant().params == CTMS and not plain.mismatch
+    assert plain.initial_state() == DEFAULT_S0
+
+
+def test_shorthands_theta0_and_flat_plant_parameters():
+    sc = Scenario.from_mapping({"name": "x", "theta0": 0.5, "m": 6.0, "params": {"mu": 0.2}})
+    assert sc.s0 == (0.0, 0.0, 0.5, 0.0)
+    assert dict(sc.params) == {"m": 6.0, "mu": 0.2}
+    with pytest.raises(ValueError, match="theta0"):
+        Scenario.from_mapping({"theta0": 0.5, "s0": [0, 0, 0.5, 0]})
+    with pytest.raises(ValueError, match="'m'|m:"):
+        Scenario.from_mapping({"m": 6.0, "params": {"m": 5.0}})
+
+
+def test_overrides_are_read_only():
+    sc = full_scenario()
+    with pytest.raises(TypeError):
+        sc.params["m"] = 1.0
+    with pytest.raises(AttributeError):
+        sc.t_final = 3.0
+
+
+@pytest.mark.parametrize("key,value", [
+    ("name", 3), ("description", None), ("preset", "mars"), ("params", {"mass": 1.0}),
+    ("params", {"m": -1.0}), ("params", [1.0]), ("model_params", {"l": 0.0}),
+    ("model_params", {"friction": "sticky"}), ("s0", (0.0, 0.0, 0.1)),
+    ("s0", (0.0, 0.0, math.nan, 0.0)), ("t_final", 0.0), ("t_final", "long"),
+    ("dt", -1e-3), ("dt", 100.0), ("integrator", "leapfrog"), ("controller_dt", 0.0015),
+    ("controller_dt", -0.01), ("noise_std", -0.1), ("noise_std", (0.1, 0.1)),
+    ("noise_std", "loud"), ("noise_seed", -1), ("noise_seed", 1.5), ("noise_seed", True),
+    ("delay", -0.01), ("delay", math.inf), ("disturbances", {"kind": "impulse"}),
+    ("disturbances", [{"kind": "kick", "time": 1.0, "magnitude": 1.0}]),
+    ("disturbances", [{"kind": "pulse", "time": 1.0, "magnitude": 1.0}]),
+    ("disturbances", [{"kind": "step", "time": 1.0, "magnitude": 1.0, "duration": 1.0}]),
+    ("disturbances", [{"kind": "impulse", "time": 99.0, "magnitude": 1.0}]),
+    ("disturbances", [{"kind": "impulse", "time": -1.0, "magnitude": 1.0}]),
+    ("disturbances", [{"kind": "impulse", "time": 1.0, "magnitude": math.nan}]),
+    ("disturbances", [{"kind": "impulse", "time": 1.0, "magnitude": 1.0, "force": 2}]),
+    ("track", 0.0), ("track", -3.0), ("theta_limit", 0.0),
+])
+def test_every_field_is_validated(key, value):
+    with pytest.raises(ValueError, match=key):
+        Scenario(**{key: value})
+
+
+def test_unknown_key_and_bad_value_name_key_and_file(tmp_path):
+    bad_key = tmp_path / "bad_key.toml"
+    bad_key.write_text('name = "a"\nt_final = 5.0\ncolour = "red"\n')
+    with pytest.raises(ValueError, match=r"bad_key\.toml.*'colour'"):
+        load_scenarios(bad_key)
+    bad_value = tmp_path / "bad_value.toml"
+    bad_value.write_text('[[scenario]]\nname = "ok"\n\n[[scenario]]\nname = "b"\n'
+                         't_final = -5.0\n')
+    with pytest.raises(ValueError, match=r"bad_value\.toml.*t_final"):
+        load_scenarios(bad_value)
+    nested = tmp_path / "nested.toml"
+    nested.write_text('name = "c"\n[[disturbances]]\nkind = "impulse"\ntime = 1.0\n'
+                      'magnitude = 2.0\nwhen = 3\n')
+    with pytest.raises(ValueError, match=r"nested\.toml.*disturbances\[0\].*'when'"):
+        load_scenarios(nested)
+    beside = tmp_path / "beside.toml"
+    beside.write_text('t_final = 3.0\n[[scenario]]\nname = "d"\n')
+    with pytest.raises(ValueError, match=r"beside\.toml.*'t_final'"):
+        load_scenarios(beside)
+    broken = tmp_path / "broken.toml"
+    broken.write_text("name = \n")
+    with pytest.raises(ValueError, match=r"broken\.toml"):
+        load_scenarios(broken)
+
+
+def test_folder_is_read_sorted_and_names_are_unique(tmp_path):
+    (tmp_path / "b.toml").write_text('name = "second"\n')
+    (tmp_path / "a.toml").write_text('[[scenario]]\nname = "first"\n[[scenario]]\n'
+                                     'name = "first-b"\n')
+    (tmp_path / "notes.txt").write_text("ignored")
+    assert [s.name for s in load_scenarios(tmp_path)] == ["first", "first-b", "second"]
+    (tmp_path / "c.toml").write_text('name = "second"\n')
+    with pytest.raises(ValueError, match=r"c\.toml.*'second'"):
+        load_scenarios(tmp_path)
+    with pytest.raises(ValueError, match="no such"):
+        load_scenarios(tmp_path / "missing.toml")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no .toml"):
+        load_scenarios(tmp_path / "empty")
+
+
+def test_disturbance_force_delivers_exact_impulse_and_pulse():
+    dt = 1e-3
+    force = DisturbanceForce([Disturbance("impulse", 0.5, 3.0, 0.1),
+                              Disturbance("pulse", 1.0, 4.0, 0.25),
+                              Disturbance("step", 1.5, -2.0)], dt)
+    t = np.arange(2000) * dt
+    f = np.array([force(tk) for tk in t])
+    impulse = f[(t >= 0.5 - 1e-12) & (t < 0.6 - 1e-9)]
+    assert impulse.size == 100 and np.sum(impulse) * dt == pytest.approx(3.0, rel=1e-12)
+    assert np.sum(f[(t >= 1.0 - 1e-12) & (t < 1.25 - 1e-9)]) * dt == pytest.approx(1.0)
+    assert np.all(f[t >= 1.5 - 1e-12] == -2.0)
+    assert np.all(f[t < 0.5 - 1e-12] == 0.0)
+    # a zero-length impulse acts over one plant step with the same momentum
+    one = DisturbanceForce([Disturbance("impulse", 0.0, 3.0)], dt)
+    assert one(0.0) == pytest.approx(3000.0) and one(dt) == 0.0
+
+
+def test_scenario_simulate_applies_every_setting():
+    sc = Scenario(preset="paper", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0, controller_dt=0.005,
+                  noise_std=0.001, noise_seed=3, delay=0.002,
+                  disturbances=[{"kind": "pulse", "time": 0.2, "magnitude": 50.0,
+                                 "duration": 0.1}])
+    pid = PID(-200.0, -20.0, -100.0, dt=0.005)
+    got = sc.simulate(pid)
+    want = simulate(CartPole(PAPER), PID(-200.0, -20.0, -100.0, dt=0.005), sc.s0, 1.0,
+                    disturbance=sc.disturbance(), noise_std=0.001, seed=3, delay=0.002)
+    assert np.array_equal(got.s, want.s)
+    assert np.sum(got.info["disturbance"]) * sc.dt == pytest.approx(5.0)
+
+
+def test_shipped_suite_loads_and_covers_the_issue():
+    suite = {s.name: s for s in load_scenarios(SUITE)}
+    assert len(suite) == 11
+    paper = suite["paper"]
+    assert paper.s0 == (0.0, 0.0, math.pi / 4, 0.0) and paper.t_final == 15.0
+    assert paper.integrator == "paper" and paper.preset == "paper" and not paper.params
+    assert suite["theta0=pi/6"].s0[2] == pytest.approx(math.pi / 6)
+    assert suite["push"].disturbances[0].kind == "impulse"
+    assert any(v > 0 for v in suite["sensor noise"].noise_std)
+    assert suite["sensor noise"].noise_seed is not None
+    assert {suite["100 Hz"].controller_dt, suite["20 Hz"].controller_dt} == {0.01, 0.05}
+    mm = suite["model mismatch"]
+    assert mm.plant().params.m == pytest.approx(1.3 * PAPER.m)
+    assert mm.plant().params.mu == pytest.approx(2 * PAPER.mu)
+    assert mm.controller_plant().params == PAPER
+    assert suite["3 m track"].track == 3.0
+    assert suite["swing-up"].s0[2] == pytest.approx(math.pi) and suite["swing-up"].t_final == 20
+    assert suite["swing-up"].theta_limit is None
+    assert suite["CTMS"].preset == "ctms" and suite["GYM"].preset == "gym"
+    for sc in suite.values():
+        assert len(sc.description) > 60, sc.name           # each says why
+        assert replace(sc) == sc
+
+
+def test_suite_is_package_data():
+    text = (SUITE.parent.parent / "pyproject.toml").read_text()
+    cfg = tomllib.loads(text)["tool"]["setuptools"]
+    assert "scenarios/*.toml" in cfg["package-data"]["reports"]
