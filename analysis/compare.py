@@ -1,0 +1,700 @@
+"""Every controller on every scenario: the comparison the toolkit exists for.
+
+:func:`compare` runs controller *factories* (``factory(plant) -> Controller``) over
+:class:`~analysis.scenarios.Scenario` objects and returns a frozen :class:`Comparison`: the
+trajectories and one metrics row per (scenario, controller). Nothing is skipped: a controller
+that cannot do a scenario runs and fails with a reason, and a factory that raises (a design
+that does not exist for that plant) is a failed row carrying the error message.
+
+Success is defined once, by :func:`success`:
+
+* the run completed (no divergence: ``Trajectory.success``),
+* the rod is balanced: ``|theta| < 0.01 rad`` (angle wrapped to ``[-pi, pi)``) at every
+  sample of the last second, and
+* when the scenario has a track, the cart stayed on it: ``|x| <= track`` throughout.
+
+Factories
+---------
+A factory is called ``factory(scenario.controller_plant())`` (model-based controllers are
+designed on the scenario's design model, which may differ from the simulated plant), or
+``factory(plant, dt=scenario.controller_dt)`` when the scenario sets a controller sample time:
+the controller is rebuilt for that rate. For the parallel path the factories must be
+picklable: use the module-level factory classes here or :func:`functools.partial`, not lambdas.
+"""
+from __future__ import annotations
+
+import csv
+import functools
+import inspect
+import io
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
+from types import MappingProxyType
+from typing import NamedTuple
+
+import numpy as np
+from tqdm import tqdm
+
+from controllers.pid import PAPER_GAIN_SETS, PID
+
+from .metrics import compute_metrics
+from .scenarios import Scenario
+from .tables import format_table
+from .trajectory import Trajectory, atomic_write_bytes
+
+__all__ = ["compare", "Comparison", "Row", "success", "Verdict", "standard_controllers",
+           "PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory", "best_pid_gains",
+           "standard_names",
+           "BALANCE_TOLERANCE", "BALANCE_WINDOW"]
+
+#: |theta| (rad, wrapped) the rod must stay below over the last :data:`BALANCE_WINDOW` s.
+BALANCE_TOLERANCE = 0.01
+#: Length (s) of the final window in which the rod must be balanced.
+BALANCE_WINDOW = 1.0
+#: Fewest (scenario, controller) pairs for which :func:`compare` starts worker processes.
+PARALLEL_MIN_PAIRS = 4
+
+
+class Verdict(NamedTuple):
+    """Outcome of :func:`success`: ``ok`` and, when not, why (``reason``)."""
+
+    ok: bool
+    reason: str
+
+
+def success(traj: Trajectory, track: float | None = None) -> Verdict:
+    """The toolkit's one definition of a successful run.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    track : float or None
+        Half-length of the cart's track (m); ``None`` for an unlimited track.
+
+    Returns
+    -------
+    Verdict
+        ``ok`` is True when the run completed without divergence, ``|theta|`` wrapped to
+        ``[-pi, pi)`` stays below :data:`BALANCE_TOLERANCE` at every sample of the last
+        :data:`BALANCE_WINDOW` seconds, and ``|x| <= track`` throughout (with a track).
+        ``reason`` names every test that failed (``"balanced"`` on success).
+    """
+    if not isinstance(traj, Trajectory):
+        raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
+    reasons = []
+    if not traj.success:
+        reasons.append(traj.message)
+    else:
+        last = traj.t >= traj.t[-1] - BALANCE_WINDOW - 1e-9
+        raw = traj.s[last, 2]
+        # wrapped to [-pi, pi) as controllers.wrap_angle: in range it is left exact
+        th = np.where((raw >= -math.pi) & (raw < math.pi), raw,
+                      (raw + math.pi) % (2 * math.pi) - math.pi)
+        worst = float(np.max(np.abs(th)))
+        if not worst < BALANCE_TOLERANCE:
+            reasons.append(f"not balanced: max |theta| = {worst:.4g} rad in the last "
+                           f"{BALANCE_WINDOW:g} s (needs < {BALANCE_TOLERANCE:g})")
+    if track is not None:
+        x_max = float(np.max(np.abs(traj.s[:, 0])))
+        if x_max > track:
+            reasons.append(f"left the track: max |x| = {x_max:.3g} m > {track:g} m")
+    return Verdict(not reasons, "; ".join(reasons) if reasons else "balanced")
+
+
+# ---------------------------------------------------------------------------------------------
+# rows and the comparison
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Row:
+    """Metrics of one controller on one scenario (NaN where a run or a value is missing).
+
+    Attributes
+    ----------
+    scenario, controller : str
+        Names.
+    success : bool
+        :func:`success` of the run (False when the factory or the run raised).
+    reason : str
+        Why not (or ``"balanced"``); the error message of a factory that raised.
+    rmse, mae : float
+        The paper's RMSE and MAE of theta (raw angle) over ``s[1:]`` (rad).
+    settling_time : float
+        2 % settling time of theta (s; inf if it never settles).
+    overshoot : float
+        Overshoot of theta past zero (% of ``|theta0|``).
+    peak_force, rms_force : float
+        ``max |u|`` and RMS force (N).
+    control_energy : float
+        ``sum(u^2) dt`` (N^2 s).
+    max_abs_x : float
+        ``max |x|`` over the run (m).
+    final_abs_x, final_abs_x_dot : float
+        ``|x|`` and ``|x_dot|`` of the last state (m, m/s).
+    duration : float
+        Simulated time actually reached (s): shorter than the scenario's on divergence.
+    controller_dt : float
+        The controller's sample time (s; NaN: every plant step).
+    solve_time_median, solve_time_p95, solve_time_max : float
+        Statistics of the controller's ``last_info["solve_time"]`` over its samples (s),
+        where the controller reports one (MPC); NaN otherwise.
+    solver_failures : float
+        Samples whose ``last_info["status"]`` was not 0 (NaN without a status).
+    """
+
+    scenario: str
+    controller: str
+    success: bool
+    reason: str
+    rmse: float = math.nan
+    mae: float = math.nan
+    settling_time: float = math.nan
+    overshoot: float = math.nan
+    peak_force: float = math.nan
+    rms_force: float = math.nan
+    control_energy: float = math.nan
+    max_abs_x: float = math.nan
+    final_abs_x: float = math.nan
+    final_abs_x_dot: float = math.nan
+    duration: float = math.nan
+    controller_dt: float = math.nan
+    solve_time_median: float = math.nan
+    solve_time_p95: float = math.nan
+    solve_time_max: float = math.nan
+    solver_failures: float = math.nan
+
+    def as_dict(self) -> dict:
+        """The row as a plain dictionary (column name -> value)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: Column names of :class:`Row`, in order (the CSV header).
+COLUMNS = tuple(f.name for f in fields(Row))
+
+#: Short column titles of the printed tables.
+TITLES = {
+    "scenario": "scenario", "controller": "controller", "success": "ok",
+    "reason": "why not", "rmse": "RMSE", "mae": "MAE", "settling_time": "settle s",
+    "overshoot": "OS %", "peak_force": "peak|u| N", "rms_force": "rms u N",
+    "control_energy": "energy N2s", "max_abs_x": "max|x| m", "final_abs_x": "end|x| m",
+    "final_abs_x_dot": "end|v| m/s", "duration": "t s", "controller_dt": "Ts s",
+    "solve_time_median": "solve med ms", "solve_time_p95": "solve p95 ms",
+    "solve_time_max": "solve max ms", "solver_failures": "fails",
+}
+#: Columns of the headline table (:meth:`Comparison.table`'s default).
+HEADLINE = ("scenario", "controller", "success", "rmse", "settling_time", "peak_force",
+            "max_abs_x", "final_abs_x_dot", "reason")
+_MS_COLUMNS = ("solve_time_median", "solve_time_p95", "solve_time_max")
+
+
+def format_value(column: str, value) -> str:
+    """How a cell is printed, in the text tables and in the report alike."""
+    if column == "success":
+        return "yes" if value else "NO"
+    if isinstance(value, str):
+        return value
+    v = float(value)
+    if math.isnan(v):
+        return "-"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if column in _MS_COLUMNS:
+        return f"{1e3 * v:.3g}"
+    if column == "solver_failures":
+        return f"{v:.0f}"
+    if column in ("rmse", "mae"):
+        return f"{v:.4f}"
+    return f"{v:.4g}"
+
+
+def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
+                        controller_dt: float | None = None) -> Row:
+    """The :class:`Row` of one run, computed from its trajectory alone.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies the name and the track of the success test.
+    controller : str
+        Name of the controller.
+    traj : Trajectory
+    controller_dt : float or None
+        The controller's sample time (``None``: every plant step), to take the solver
+        statistics once per sample rather than once per held plant step.
+    """
+    verdict = success(traj, scenario.track)
+    m = compute_metrics(traj)
+    ratio = 1 if controller_dt is None else max(1, int(round(controller_dt / traj.dt)))
+    solve = {}
+    if "solve_time" in traj.info and traj.n_steps:
+        st = np.asarray(traj.info["solve_time"])[::ratio]
+        solve = dict(solve_time_median=float(np.median(st)),
+                     solve_time_p95=float(np.percentile(st, 95)),
+                     solve_time_max=float(np.max(st)))
+    if "status" in traj.info and traj.n_steps:
+        solve["solver_failures"] = float(np.count_nonzero(
+            np.asarray(traj.info["status"])[::ratio] != 0))
+    return Row(scenario=scenario.name, controller=controller, success=verdict.ok,
+               reason=verdict.reason, rmse=m.rmse, mae=m.mae, settling_time=m.settling_time,
+               overshoot=m.overshoot, peak_force=m.peak_force, rms_force=m.rms_force,
+               control_energy=m.control_energy, max_abs_x=m.max_cart_excursion,
+               final_abs_x=abs(m.final_cart_position), final_abs_x_dot=abs(m.final_cart_speed),
+               duration=float(traj.t[-1]),
+               controller_dt=math.nan if controller_dt is None else float(controller_dt),
+               **solve)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Result of :func:`compare` (frozen).
+
+    Attributes
+    ----------
+    scenarios : tuple of Scenario
+        In the order run.
+    controllers : tuple of str
+        Controller names, in the order given.
+    rows : tuple of Row
+        One per (scenario, controller), scenario-major.
+    trajectories : Mapping[(str, str), Trajectory or None]
+        ``(scenario name, controller name) -> Trajectory``; ``None`` where the factory or the
+        run raised.
+    """
+
+    scenarios: tuple
+    controllers: tuple
+    rows: tuple
+    trajectories: Mapping
+
+    def __post_init__(self):
+        object.__setattr__(self, "trajectories", MappingProxyType(dict(self.trajectories)))
+
+    def row(self, scenario: str, controller: str) -> Row:
+        """The row of one pair.
+
+        Parameters
+        ----------
+        scenario, controller : str
+            Names.
+        """
+        for r in self.rows:
+            if r.scenario == scenario and r.controller == controller:
+                return r
+        raise KeyError((scenario, controller))
+
+    def rows_for(self, scenario: str) -> tuple:
+        """The rows of one scenario, in controller order.
+
+        Parameters
+        ----------
+        scenario : str
+        """
+        return tuple(r for r in self.rows if r.scenario == scenario)
+
+    def cells(self, columns: Sequence[str] = HEADLINE, rows=None):
+        """``(titles, cells)``: the formatted table that :meth:`table` and the report print.
+
+        Parameters
+        ----------
+        columns : sequence of str
+            Names from :data:`COLUMNS`.
+        rows : sequence of Row or None
+            Default: all rows.
+        """
+        bad = [c for c in columns if c not in COLUMNS]
+        if bad:
+            raise ValueError(f"columns: unknown column {bad[0]!r}; allowed {', '.join(COLUMNS)}")
+        rows = self.rows if rows is None else rows
+        return ([TITLES[c] for c in columns],
+                [[format_value(c, getattr(r, c)) for c in columns] for r in rows])
+
+    def table(self, columns: Sequence[str] = HEADLINE, scenario: str | None = None) -> str:
+        """The metrics as a plain-text table (:func:`analysis.tables.format_table`).
+
+        Parameters
+        ----------
+        columns : sequence of str
+            Which columns (default :data:`HEADLINE`).
+        scenario : str or None
+            Only this scenario's rows.
+        """
+        rows = self.rows if scenario is None else self.rows_for(scenario)
+        titles, cells = self.cells(columns, rows)
+        left = [i for i, c in enumerate(columns) if c in ("scenario", "controller", "reason")]
+        return format_table(cells, titles, left=left)
+
+    def to_csv(self, path):
+        """Write every column of every row to a CSV file (atomically).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(COLUMNS)
+        for r in self.rows:
+            w.writerow([repr(v) if isinstance(v, float) else v for v in
+                        (getattr(r, c) for c in COLUMNS)])
+        return atomic_write_bytes(path, buf.getvalue().encode())
+
+
+# ---------------------------------------------------------------------------------------------
+# running one pair
+# ---------------------------------------------------------------------------------------------
+def _error_text(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Trajectory | None]:
+    """Design ``factory``'s controller for ``scenario`` and run it; never raises for a
+    controller's failure (a failed :class:`Row` says what went wrong).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : str
+        The controller's name in the table.
+    factory : callable
+        ``factory(plant)``, or ``factory(plant, dt=...)`` when the scenario sets
+        ``controller_dt``.
+    """
+    cdt = scenario.controller_dt
+    try:
+        design = scenario.controller_plant()
+        ctrl = factory(design) if cdt is None else factory(design, dt=cdt)
+    except Exception as exc:           # a design that does not exist: a failed row
+        return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None
+    own_dt = getattr(ctrl, "dt", None)
+    if cdt is not None and (own_dt is None or not math.isclose(own_dt, cdt, rel_tol=1e-9)):
+        return Row(scenario.name, name, False,
+                   f"design failed: the factory ignored controller_dt = {cdt:g} s "
+                   f"(controller dt = {own_dt})"), None
+    try:
+        traj = scenario.simulate(ctrl)
+    except Exception as exc:
+        return Row(scenario.name, name, False, f"run failed: {_error_text(exc)}"), None
+    return row_from_trajectory(scenario, name, traj, own_dt), traj
+
+
+def _run_task(task):
+    """Worker-side: one pair, its trajectory as plain (picklable) parts."""
+    scenario, name, factory = task
+    row, traj = run_pair(scenario, name, factory)
+    if traj is None:
+        return row, None
+    return row, (traj.t, traj.s, traj.u, dict(traj.info), traj.success, traj.message,
+                 traj.dt, dict(traj.meta))
+
+
+def _rebuild(parts) -> Trajectory | None:
+    if parts is None:
+        return None
+    t, s, u, info, ok, message, dt, meta = parts
+    return Trajectory(t=t, s=s, u=u, info=info, success=ok, message=message, dt=dt, meta=meta)
+
+
+def compare(controllers: Mapping[str, Callable], scenarios: Sequence[Scenario], *,
+            progress: bool = True, executor=None) -> Comparison:
+    """Run every controller on every scenario.
+
+    Parameters
+    ----------
+    controllers : Mapping[str, callable]
+        Name -> factory ``factory(plant) -> Controller`` (see the module docstring; called
+        with ``dt=`` when a scenario sets ``controller_dt``). Model-based controllers are
+        designed on ``scenario.controller_plant()``.
+    scenarios : sequence of Scenario
+        Names must be unique.
+    progress : bool or tqdm
+        Show a tqdm bar over the (scenario, controller) pairs; an existing bar (anything
+        with ``update``) is advanced by one per pair instead.
+    executor : object with ``map`` (e.g. concurrent.futures.Executor, dask Client) or None
+        Where the pairs run. ``None``: local worker processes (one per core) when there are
+        at least :data:`PARALLEL_MIN_PAIRS` pairs and more than one core, else in this
+        process. Results do not depend on the executor: each run is deterministic given its
+        scenario (noise is seeded by ``noise_seed``).
+
+    Returns
+    -------
+    Comparison
+    """
+    if not isinstance(controllers, Mapping) or not controllers:
+        raise ValueError("controllers must be a non-empty mapping of name -> factory")
+    for name, fac in controllers.items():
+        if not isinstance(name, str) or not callable(fac):
+            raise ValueError(f"controllers: {name!r} must map a name to a callable factory")
+    scenarios = tuple(scenarios)
+    if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
+        raise ValueError("scenarios must be a non-empty sequence of Scenario objects")
+    names = [s.name for s in scenarios]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise ValueError(f"scenarios: the name {dup!r} is used twice")
+    tasks = [(sc, name, fac) for sc in scenarios for name, fac in controllers.items()]
+    if hasattr(progress, "update"):             # a caller's bar (one bar over a whole run)
+        bar, own_bar = progress, False
+    else:
+        bar = tqdm(total=len(tasks), desc="compare", unit="run", disable=not progress,
+                   leave=False)
+        own_bar = True
+    results = []
+    own_pool = None
+    try:
+        if executor is None and len(tasks) >= PARALLEL_MIN_PAIRS and (os.cpu_count() or 1) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            own_pool = executor = ProcessPoolExecutor(max_workers=min(os.cpu_count() or 1,
+                                                                      len(tasks)))
+        if executor is None:
+            for task in tasks:
+                results.append(_run_task(task))
+                bar.update(1)
+        elif hasattr(executor, "submit"):
+            futures = [executor.submit(_run_task, t) for t in tasks]
+            for fut in futures:
+                results.append(_result(fut))
+                bar.update(1)
+        else:
+            for res in executor.map(_run_task, tasks):
+                results.append(res)
+                bar.update(1)
+    finally:
+        if own_bar:
+            bar.close()
+        if own_pool is not None:
+            own_pool.shutdown(cancel_futures=True)
+    rows = tuple(r for r, _ in results)
+    trajs = {(r.scenario, r.controller): _rebuild(parts) for r, parts in results}
+    return Comparison(scenarios=scenarios, controllers=tuple(controllers), rows=rows,
+                      trajectories=trajs)
+
+
+def _result(fut):
+    return fut.result()
+
+
+# ---------------------------------------------------------------------------------------------
+# the standard controller set
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PIDFactory:
+    """Makes the paper's PID (on theta, error = theta) with fixed gains.
+
+    Attributes
+    ----------
+    gains : tuple of 3 floats
+        ``(Kp, Ki, Kd)``.
+    """
+
+    gains: tuple
+
+    def __call__(self, plant, dt=None):
+        """A fresh :class:`controllers.PID`; ``dt`` is its sample time (default 1 ms, the
+        paper's; the gains do not depend on ``plant``).
+
+        Parameters
+        ----------
+        plant : CartPole
+            Unused: the gains are fixed.
+        dt : float or None
+        """
+        return PID(*self.gains, dt=1e-3 if dt is None else dt)
+
+
+@dataclass(frozen=True)
+class LQRFactory:
+    """Designs :class:`controllers.LQR` on the design model (continuous, or discrete at
+    ``dt``).
+
+    Attributes
+    ----------
+    options : tuple of (str, object)
+        Keyword arguments of ``LQR`` (e.g. ``(("friction_compensation", True),)``).
+    """
+
+    options: tuple = ()
+
+    def __call__(self, plant, dt=None):
+        """A fresh LQR designed on ``plant``.
+
+        Parameters
+        ----------
+        plant : CartPole
+        dt : float or None
+            ``None``: continuous design run every plant step; else a discrete design.
+        """
+        from controllers import LQR
+
+        return LQR(plant, dt=dt, **dict(self.options))
+
+
+@dataclass(frozen=True)
+class MPCFactory:
+    """Builds ``controllers.MPC`` on the design model (present once that module is merged).
+
+    Attributes
+    ----------
+    options : tuple of (str, object)
+        Keyword arguments of ``MPC`` (e.g. ``(("x_max", 3.0),)``).
+    """
+
+    options: tuple = ()
+
+    def __call__(self, plant, dt=None):
+        """A fresh MPC; ``dt`` is its sample (and prediction) step, default the MPC's own.
+
+        Parameters
+        ----------
+        plant : CartPole
+        dt : float or None
+        """
+        import controllers
+
+        kw = dict(self.options)
+        if dt is not None:
+            kw["dt"] = dt
+        return controllers.MPC(plant, **kw)
+
+
+@dataclass(frozen=True)
+class SwingUpFactory:
+    """Builds ``controllers.SwingUp`` on the design model (present once merged)."""
+
+    def __call__(self, plant, dt=None):
+        """A fresh swing-up controller.
+
+        Parameters
+        ----------
+        plant : CartPole
+        dt : float or None
+            Its sample time, passed on when ``SwingUp`` takes one (else a TypeError: the
+            row then fails with that message rather than running at the wrong rate).
+        """
+        import controllers
+
+        if dt is None:
+            return controllers.SwingUp(plant)
+        if "dt" not in inspect.signature(controllers.SwingUp).parameters:
+            raise TypeError("SwingUp takes no sample time dt")
+        return controllers.SwingUp(plant, dt=dt)
+
+
+@functools.lru_cache(maxsize=8)
+def _best_pid_gains(params) -> tuple:
+    from plant import CartPole
+
+    from .tuning import tune_pid
+
+    res = tune_pid(CartPole(params), method="differential_evolution", seed=0)
+    return tuple(float(g) for g in res.gains)
+
+
+def best_pid_gains(plant) -> tuple:
+    """"Our best PID": a global search on the paper's objective (eq. 32 from pi/4, 15 s),
+    ``tune_pid(plant, method="differential_evolution", seed=0)``, cached per parameter set
+    for the life of the process (about 5 s for the paper's plant).
+
+    Parameters
+    ----------
+    plant : CartPole
+    """
+    return _best_pid_gains(plant.params)
+
+
+def _has(name: str) -> bool:
+    import controllers
+
+    return hasattr(controllers, name)
+
+
+def _lqr_has_friction_compensation() -> bool:
+    from controllers import LQR
+
+    return "friction_compensation" in inspect.signature(LQR).parameters
+
+
+def standard_names() -> tuple:
+    """Names of the standard controllers available in this installation, in report order
+    (without designing or tuning anything)."""
+    names = ["P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best", "LQR"]
+    if _lqr_has_friction_compensation():            # joins with the friction-compensation work
+        names.append("LQR-fc")
+    if _has("MPC"):                                 # joins when controllers.MPC is merged
+        names += ["MPC", "MPC-track"]
+    if _has("SwingUp"):                             # joins when controllers.SwingUp is merged
+        names.append("SwingUp")
+    return tuple(names)
+
+
+def standard_controllers(plant, *, best_pid: bool = True, names=None) -> dict:
+    """The controller set of the report, as picklable factories.
+
+    The PIDs run fixed gains: the paper's manual P, PD and PID, its RMSE- and MAE-optimised
+    gains (:data:`controllers.pid.PAPER_GAIN_SETS`) and "our best PID"
+    (:func:`best_pid_gains` on ``plant``). The model-based controllers are designed per
+    scenario on its design model: LQR, and -- when the ``controllers`` package provides them
+    (they join automatically once merged; they are never stood in for) -- LQR with dry-friction
+    compensation, MPC, MPC with the 3 m track limit ``x_max = 3.0``, and SwingUp
+    (:func:`standard_names`).
+
+    Parameters
+    ----------
+    plant : CartPole
+        The plant "our best PID" is tuned on (the paper's plant in the report).
+    best_pid : bool
+        Include "our best PID" when ``names`` is None (its tuning takes a few seconds, once
+        per process).
+    names : sequence of str or None
+        Only these (validated against :func:`standard_names`), in this order.
+
+    Returns
+    -------
+    dict
+        Name -> factory, in the order of the report's tables.
+    """
+    available = standard_names()
+    if names is None:
+        names = [n for n in available if best_pid or n != "PID-best"]
+    else:
+        names = list(names)
+        for n in names:
+            if n not in available:
+                raise ValueError(f"controllers: unknown controller {n!r}; available here: "
+                                 f"{', '.join(available)}")
+    makers = {
+        "P": lambda: PIDFactory(PAPER_GAIN_SETS["P"]),
+        "PD": lambda: PIDFactory(PAPER_GAIN_SETS["PD"]),
+        "PID": lambda: PIDFactory(PAPER_GAIN_SETS["PID"]),
+        "PID-RMSE": lambda: PIDFactory(PAPER_GAIN_SETS["RMSE"]),
+        "PID-MAE": lambda: PIDFactory(PAPER_GAIN_SETS["MAE"]),
+        "PID-best": lambda: PIDFactory(best_pid_gains(plant)),
+        "LQR": lambda: LQRFactory(),
+        "LQR-fc": lambda: LQRFactory((("friction_compensation", True),)),
+        "MPC": lambda: MPCFactory(),
+        "MPC-track": lambda: MPCFactory((("x_max", 3.0),)),
+        "SwingUp": lambda: SwingUpFactory(),
+    }
+    return {n: makers[n]() for n in names}
+
+
+#: What each standard controller name stands for (the report's legend).
+CONTROLLER_DESCRIPTIONS = {
+    "P": "the paper's manual P, (Kp, Ki, Kd) = (-200, 0, 0) on theta",
+    "PD": "the paper's manual PD, (-200, 0, -100)",
+    "PID": "the paper's manual PID, (-200, -20, -100)",
+    "PID-RMSE": "the paper's RMSE-optimised PID, (-308.08, -63.55, -94.96)",
+    "PID-MAE": "the paper's MAE-optimised PID, (-289.57, -77.18, -60.65)",
+    "PID-best": "our best PID: differential evolution on the paper's eq. 32 (seed 0)",
+    "LQR": "LQR on the full state, Bryson's-rule weights, designed on the design model",
+    "LQR-fc": "the LQR plus dry-friction compensation",
+    "MPC": "nonlinear MPC (CasADi), 20 steps of 50 ms",
+    "MPC-track": "the MPC with the cart constrained to |x| <= 3 m",
+    "SwingUp": "energy-based swing-up with a balancing controller near upright",
+}

@@ -1,0 +1,272 @@
+"""compare(): every controller on every scenario, metrics recomputable from the trajectories,
+failures shown with a reason, one success definition, executors that do not change results."""
+import csv
+import math
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
+from types import MappingProxyType
+
+import numpy as np
+import pytest
+
+import controllers
+from analysis import compute_metrics
+from analysis.compare import (BALANCE_TOLERANCE, COLUMNS, Comparison, LQRFactory, PIDFactory,
+                              compare, run_pair, standard_controllers, success)
+from analysis.scenarios import Scenario
+from analysis.trajectory import Trajectory
+from controllers import LQR, PID
+from controllers.pid import PAPER_GAIN_SETS
+from plant import PAPER, CartPole
+
+SHORT = Scenario(name="short", s0=(0.0, 0.0, 0.3, 0.0), t_final=4.0, track=3.0)
+HANGING = Scenario(name="hanging", s0=(0.0, 0.0, math.pi, 0.0), t_final=3.0)
+TWO = {"PID": PIDFactory(PAPER_GAIN_SETS["PID"]), "LQR": LQRFactory()}
+
+
+@pytest.fixture(scope="module")
+def result():
+    return compare(TWO, [SHORT, HANGING], progress=False)
+
+
+def test_every_pair_runs_and_every_metric_comes_from_its_trajectory(result, tmp_path):
+    assert [(r.scenario, r.controller) for r in result.rows] == [
+        ("short", "PID"), ("short", "LQR"), ("hanging", "PID"), ("hanging", "LQR")]
+    for r in result.rows:
+        traj = result.trajectories[(r.scenario, r.controller)]
+        path = traj.to_npz(tmp_path / f"{r.scenario}-{r.controller}.npz")
+        saved = Trajectory.from_npz(path)
+        sc = {"short": SHORT, "hanging": HANGING}[r.scenario]
+        m = compute_metrics(saved)
+        verdict = success(saved, sc.track)
+        assert (r.success, r.reason) == (verdict.ok, verdict.reason)
+        assert r.rmse == m.rmse and r.mae == m.mae
+        assert r.settling_time == m.settling_time and r.overshoot == m.overshoot
+        assert r.peak_force == m.peak_force and r.rms_force == m.rms_force
+        assert r.control_energy == m.control_energy
+        assert r.max_abs_x == m.max_cart_excursion
+        assert r.final_abs_x == abs(m.final_cart_position)
+        assert r.final_abs_x_dot == abs(m.final_cart_speed)
+        assert r.duration == saved.t[-1]
+        assert math.isnan(r.solve_time_median)          # neither reports a solve time
+
+
+def test_pid_from_hanging_is_present_and_fails_with_a_reason(result):
+    r = result.row("hanging", "PID")
+    assert not r.success
+    assert r.reason.startswith("not balanced") and "theta" in r.reason
+    assert result.trajectories[("hanging", "PID")] is not None
+
+
+def test_lqr_balances_the_short_case(result):
+    r = result.row("short", "LQR")
+    assert r.success and r.reason == "balanced"
+    assert r.max_abs_x <= 3.0
+
+
+def test_executors_give_identical_results(result):
+    serial = compare(TWO, [SHORT, HANGING], progress=False, executor=_Serial())
+    with ThreadPoolExecutor(2) as pool:
+        threads = compare(TWO, [SHORT, HANGING], progress=False, executor=pool)
+    for other in (serial, threads):
+        assert len(other.rows) == len(result.rows)
+        for a, b in zip(other.rows, result.rows):
+            assert _same_row(a, b)
+        for key, traj in result.trajectories.items():
+            assert np.array_equal(other.trajectories[key].s, traj.s)
+            assert np.array_equal(other.trajectories[key].u, traj.u)
+
+
+def _same_row(a, b):
+    """Field by field, NaN equal to NaN (missing values in both)."""
+    for (k, x), y in zip(a.as_dict().items(), b.as_dict().values()):
+        if not (x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))):
+            return False
+    return True
+
+
+class _Serial:
+    """An executor with map only (as a dask-like client might offer)."""
+
+    def map(self, fn, items):
+        return map(fn, items)
+
+
+def _raising_factory(plant, dt=None):
+    raise ValueError("no design exists for this plant\nsecond line")
+
+
+def test_a_factory_that_raises_is_a_failed_row_with_its_message():
+    res = compare({"broken": _raising_factory, "PID": PIDFactory(PAPER_GAIN_SETS["PID"])},
+                  [SHORT], progress=False)
+    r = res.row("short", "broken")
+    assert not r.success
+    assert r.reason == "design failed: ValueError: no design exists for this plant"
+    assert res.trajectories[("short", "broken")] is None
+    assert math.isnan(r.rmse)
+    assert "design failed" in res.table()
+
+
+def test_controller_dt_rebuilds_the_controller_and_is_checked():
+    sc = Scenario(name="slow", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, controller_dt=0.01)
+    row, traj = run_pair(sc, "PID", PIDFactory(PAPER_GAIN_SETS["RMSE"]))
+    assert row.controller_dt == 0.01
+    assert np.all(traj.u[:10] == traj.u[0])                   # held for 10 plant steps
+    assert traj.u[10] != traj.u[0]
+    ignored = partial(_fixed_rate_pid)
+    row, traj = run_pair(sc, "fixed", ignored)
+    assert not row.success and "ignored controller_dt" in row.reason and traj is None
+    plain = lambda plant: PID(-200.0, -20.0, -100.0)      # noqa: E731 - takes no dt
+    row, _ = run_pair(sc, "plain", plain)
+    assert not row.success and row.reason.startswith("design failed: TypeError")
+
+
+def _fixed_rate_pid(plant, dt=None):
+    return PID(-200.0, -20.0, -100.0)
+
+
+class _Solver:
+    """A controller reporting a solver's diagnostics (as the MPC does)."""
+
+    dt = 0.01
+
+    def __init__(self):
+        self._k = 0
+        self._info = {"status": 0.0, "solve_time": 0.0}
+
+    def reset(self):
+        self._k = 0
+
+    def __call__(self, t, s):
+        self._k += 1
+        self._info = {"status": 2.0 if self._k % 4 == 0 else 0.0,
+                      "solve_time": 1e-3 * self._k}
+        return float(-LQR(CartPole(PAPER)).K[0] @ np.asarray(s))
+
+    @property
+    def last_info(self):
+        return MappingProxyType(self._info)
+
+
+def _solver_factory(plant, dt=None):
+    return _Solver()
+
+
+def test_solve_time_statistics_are_taken_once_per_sample():
+    sc = Scenario(name="mpc-like", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0)
+    row, traj = run_pair(sc, "solver", _solver_factory)
+    per_sample = 1e-3 * np.arange(1, 101)                     # 100 samples of 10 ms
+    assert row.solve_time_median == pytest.approx(np.median(per_sample))
+    assert row.solve_time_p95 == pytest.approx(np.percentile(per_sample, 95))
+    assert row.solve_time_max == pytest.approx(0.1)
+    assert row.solver_failures == 25
+    assert np.median(np.asarray(traj.info["solve_time"])[::10]) == row.solve_time_median
+
+
+def _traj(theta, x=None, ok=True, dt=0.01):
+    theta = np.asarray(theta, dtype=float)
+    s = np.zeros((theta.size, 4))
+    s[:, 2] = theta
+    if x is not None:
+        s[:, 0] = x
+    return Trajectory(t=np.arange(theta.size) * dt, s=s, u=np.zeros(theta.size - 1),
+                      success=ok, message="completed" if ok else "diverged: test", dt=dt)
+
+
+def test_success_is_defined_once_with_a_wrapped_angle_and_the_track():
+    tol = BALANCE_TOLERANCE
+    n = 301                                                   # 3 s at 10 ms
+    assert success(_traj(np.full(n, 0.5 * tol))).ok
+    assert not success(_traj(np.full(n, tol))).ok              # strict: |theta| < 0.01
+    assert success(_traj(np.full(n, 2 * math.pi - 0.5 * tol))).ok   # wrapped: a full turn
+    early = np.full(n, 0.5 * tol)
+    early[:150] = 1.0                                          # off only before the last 1 s
+    assert success(_traj(early)).ok
+    late = early.copy()
+    late[-50] = 0.02
+    v = success(_traj(late))
+    assert not v.ok and "not balanced" in v.reason and "0.02" in v.reason
+    x = np.zeros(n)
+    x[10] = 3.2
+    assert success(_traj(np.zeros(n), x)).ok                   # no track: anything goes
+    v = success(_traj(np.zeros(n), x), track=3.0)
+    assert not v.ok and v.reason.startswith("left the track") and "3.2" in v.reason
+    v = success(_traj(np.zeros(n), ok=False))
+    assert not v.ok and v.reason == "diverged: test"
+
+
+def test_table_and_csv(result, tmp_path):
+    text = result.table()
+    lines = text.splitlines()
+    assert len(lines) == 2 + len(result.rows)
+    assert "RMSE" in lines[0] and "why not" in lines[0]
+    assert f"{result.row('short', 'LQR').rmse:.4f}" in text
+    path = result.to_csv(tmp_path / "cmp.csv")
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == COLUMNS and len(rows) == len(result.rows)
+    for got, r in zip(rows, result.rows):
+        assert got["controller"] == r.controller and got["reason"] == r.reason
+        assert (got["success"] == "True") == r.success
+        for col in ("rmse", "peak_force", "max_abs_x", "settling_time"):
+            want = getattr(r, col)
+            assert float(got[col]) == want or (math.isnan(want) and got[col] == "nan")
+    assert [p.name for p in tmp_path.iterdir()] == ["cmp.csv"]      # no temporary left
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="controllers"):
+        compare({}, [SHORT], progress=False)
+    with pytest.raises(ValueError, match="scenarios"):
+        compare(TWO, [], progress=False)
+    with pytest.raises(ValueError, match="twice"):
+        compare(TWO, [SHORT, SHORT], progress=False)
+    with pytest.raises(ValueError, match="columns"):
+        Comparison((SHORT,), ("PID",), (), {}).table(columns=("rmse", "colour"))
+
+
+def test_standard_controllers_hold_the_paper_sets_and_the_lqr():
+    std = standard_controllers(CartPole(PAPER), best_pid=False)
+    for name, key in (("P", "P"), ("PD", "PD"), ("PID", "PID"), ("PID-RMSE", "RMSE"),
+                      ("PID-MAE", "MAE")):
+        assert std[name] == PIDFactory(PAPER_GAIN_SETS[key])
+    assert isinstance(std["LQR"](CartPole(PAPER)), LQR)
+    assert "PID-best" not in std
+
+
+@pytest.mark.slow
+def test_best_pid_is_the_global_search_and_beats_the_paper():
+    from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective, tune_pid
+
+    plant = CartPole(PAPER)
+    std = standard_controllers(plant)
+    gains = std["PID-best"].gains
+    assert gains == tune_pid(plant, method="differential_evolution", seed=0).gains
+    assert evaluate_objective(plant, gains)[0] < evaluate_objective(plant, PAPER_RMSE_GAINS)[0]
+    assert standard_controllers(plant)["PID-best"] is not None          # cached: instant
+
+
+@pytest.mark.skipif(not hasattr(controllers, "MPC"), reason="controllers.MPC not merged yet")
+def test_standard_mpc_entries_run_and_report_solve_times():
+    std = standard_controllers(CartPole(PAPER), best_pid=False)
+    assert std["MPC-track"](CartPole(PAPER)).dt == std["MPC"](CartPole(PAPER)).dt
+    res = compare({k: std[k] for k in ("MPC", "MPC-track")},
+                  [Scenario(name="m", s0=(0.0, 0.0, 0.3, 0.0), t_final=2.0, track=3.0)],
+                  progress=False)
+    for r in res.rows:
+        assert r.solve_time_max >= r.solve_time_p95 >= r.solve_time_median > 0
+
+
+@pytest.mark.skipif(not hasattr(controllers, "SwingUp"),
+                    reason="controllers.SwingUp not merged yet")
+def test_standard_swingup_entry_runs_from_hanging():
+    std = standard_controllers(CartPole(PAPER), best_pid=False)
+    row, traj = run_pair(HANGING, "SwingUp", std["SwingUp"])
+    assert traj is not None and row.reason
+
+
+@pytest.mark.skipif("friction_compensation" not in LQR.__init__.__code__.co_varnames,
+                    reason="LQR friction compensation not merged yet")
+def test_standard_compensated_lqr_entry():
+    std = standard_controllers(CartPole(PAPER), best_pid=False)
+    assert std["LQR-fc"](CartPole(PAPER)).friction_compensation
