@@ -487,6 +487,175 @@ def _frozen(a) -> np.ndarray:
     return arr
 
 
+def margins_rows(results) -> tuple[tuple, list]:
+    """``(header, rows)`` of :func:`margins_table`, the cells as strings (for reports).
+
+    Parameters
+    ----------
+    results : sequence of Margins
+    """
+    results = list(results)
+    for r in results:
+        if not isinstance(r, Margins):
+            raise TypeError(f"results must hold Margins, got {type(r).__name__}")
+    header = ("controller", "GM low", "GM low dB", "GM high", "PM deg", "DM ms", "Ms", "Mt",
+              "N+P=Z", "verdict")
+    f = _fmt_value
+    rows = [(r.controller, f(r.gain_margins[0], fmt="{:.3g}"),
+             f(r.gain_margins_db[0], fmt="{:.2f}"), f(r.gain_margins[1], fmt="{:.3g}"),
+             f(r.phase_margin, fmt="{:.2f}"), f(r.delay_margin * 1e3, fmt="{:.2f}"),
+             f(r.ms, fmt="{:.3f}"), f(r.mt, fmt="{:.3f}"), _nyquist_check(r),
+             r.verdict.split(";")[0])
+            for r in results]
+    return header, rows
+
+
+def margins_table(results) -> str:
+    """A compact multi-controller table of :class:`Margins` (one row each).
+
+    Parameters
+    ----------
+    results : sequence of Margins
+
+    Returns
+    -------
+    str
+        Controller and verdict left-aligned, numbers right-aligned; the ``N+P=Z`` column
+        reads ``n/a`` where the Nyquist count does not decide (``consistent is None``).
+    """
+    from .tables import format_table
+
+    header, rows = margins_rows(results)
+    return format_table(rows, header, left=(0, len(header) - 1))
+
+
+def margins(plant, controller, derivative_filter=None) -> Margins:
+    """The full margin suite of a linear controller on the linearised plant.
+
+    Parameters
+    ----------
+    plant : CartPole
+        Linearised about upright (the LQR's ``s_ref``); the dry friction is not in the
+        linear model (:mod:`plant.linearize`).
+    controller : controllers.PID, controllers.LQR or control.TransferFunction
+        See :func:`loop_transfer_function`. The PID is analysed in continuous time with its
+        gains, its measured state and its derivative filter.
+    derivative_filter : float or None
+        PID only: derivative filter N (rad/s), overriding the PID's own; ``None`` keeps the
+        PID's (``None`` there = unfiltered, which still gives a proper loop here).
+
+    Returns
+    -------
+    Margins
+        Frozen; ``print()`` it for a table.
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller kind, a ``derivative_filter`` with a non-PID, or a loop
+        ``L`` that is improper (naming ``derivative_filter``: Ms, Mt and the delay margin
+        need a proper loop).
+    """
+    import control as ct
+
+    lp = build_loop(plant, controller, derivative_filter)
+    num, den, dt = lp.num, lp.den, lp.dt
+    rn, rd, _ = _proper_loop(lp)
+    kw = {} if not dt else {"dt": dt}
+    loop = ct.tf(num, den, inputs="u_in", outputs="u_out", name="L", **kw)
+    loop_red = ct.tf(rn, rd, name="L", **kw)
+
+    boundary = np.full(lp.n_boundary, 1.0 if dt else 0.0, dtype=complex)
+    rest = np.roots(lp.den_rest) if lp.den_rest.size > 1 else np.zeros(0, dtype=complex)
+    ol_poles = np.concatenate([boundary, rest])
+    cl_poles = np.asarray(lp.cl_poles, dtype=complex)
+    p_ol, _ = _count_unstable(ol_poles, dt)
+    z_cl, on_cl = _count_unstable(cl_poles, dt)
+    stable = z_cl == 0 and on_cl == 0
+
+    # crossings, exact (polynomials); discrete loops through the bilinear map z <-> w
+    if dt:
+        wn, wd = bilinear(rn, lp.den_rest, lp.n_boundary, dt)
+        pcs_w, gcs_w = _crossings(wn, wd)
+
+        def back(w):
+            return math.pi / dt if w == math.inf else 2.0 / dt * math.atan(w * dt / 2.0)
+
+        pcs = [(back(w), k) for w, k in pcs_w]
+        gcs = [(back(w), v) for w, v in gcs_w]
+    else:
+        pcs, gcs = _crossings(rn, rd)
+    pms = [(w, float(np.degrees(np.angle(-v)))) for w, v in gcs]    # angle(L) + 180, wrapped
+
+    nan = math.nan
+    if stable:
+        below = [(k, w) for w, k in pcs if k < 1.0]
+        above = [(k, w) for w, k in pcs if k > 1.0]
+        k_lo, w_lo = max(below) if below else (0.0, nan)
+        k_hi, w_hi = min(above) if above else (math.inf, nan)
+        if pms:
+            w_pm, pm = min(pms, key=lambda t: abs(t[1]))
+        else:
+            w_pm, pm = nan, math.inf
+        taus = [math.radians(p % 360.0) / w for w, p in pms]
+        if not dt and rn.size == rd.size and abs(rn[0] / rd[0]) >= 1.0:
+            taus.append(0.0)                  # |L(inf)| >= 1: any delay destabilises
+        dm = min(taus) if taus else math.inf
+    else:
+        k_lo = k_hi = w_lo = w_hi = pm = w_pm = dm = nan
+    with np.errstate(divide="ignore"):
+        gm_db = (20 * math.log10(k_lo) if k_lo > 0 else (-math.inf if k_lo == 0 else nan),
+                 20 * math.log10(k_hi) if not math.isnan(k_hi) else nan)
+
+    grid = frequency_grid(rn, rd, cl_poles, [w for w, _ in pcs] + [w for w, _ in gcs], dt)
+    if stable:
+        (ms, w_ms), (mt, w_mt) = _sensitivity_peaks(rn, rd, dt, grid)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            dmarg, dgm, dpm = ct.disk_margins(loop_red, grid, skew=0.0)
+        dmarg, dgm, dpm = float(dmarg), float(dgm), float(dpm)
+    else:
+        ms = mt = math.inf
+        w_ms = w_mt = nan
+        dmarg, dgm, dpm = 0.0, 0.0, 0.0
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # a discrete loop is counted on its exact bilinear image (|z| > 1 <-> Re w > 0), where
+        # the cart's poles at z = 1 become poles at w = 0 that the contour indents around
+        nyq_sys = loop_red if not dt else ct.tf(wn, wd, name="L_w")
+        nyq = ct.nyquist_response(nyq_sys, warn_encirclements=False, warn_nyquist=False)
+    count = int(nyq.count)
+    consistent = None if on_cl else (count + p_ol == z_cl)
+    if on_cl:
+        verdict = (f"marginally stable: {on_cl} closed-loop pole(s) on the "
+                   f"{'unit circle' if dt else 'imaginary axis'}")
+    elif stable:
+        verdict = "stable"
+    else:
+        verdict = f"unstable: {z_cl} closed-loop pole(s) in the " \
+                  f"{'exterior of the unit circle' if dt else 'right half-plane'}"
+    verdict += ("; Nyquist consistent (N + P = Z)" if consistent
+                else "; Nyquist INCONSISTENT (N + P != Z)" if consistent is False else "")
+    hidden = np.zeros(lp.hidden, dtype=complex) if not dt else np.ones(lp.hidden, dtype=complex)
+    return Margins(
+        controller=lp.label, loop=loop, dt=dt, gain_margins=(k_lo, k_hi),
+        gain_margins_db=gm_db, gain_margin_frequencies=(w_lo, w_hi), phase_margin=pm,
+        gain_crossover_frequency=w_pm, delay_margin=dm, ms=ms, ms_frequency=w_ms, mt=mt,
+        mt_frequency=w_mt, disk_margin=dmarg, disk_gain_margin_db=dgm, disk_phase_margin=dpm,
+        phase_crossovers=tuple(pcs), gain_crossovers=tuple(pms),
+        open_loop_poles=_frozen(ol_poles), open_loop_rhp_poles=p_ol,
+        nyquist_encirclements=count, nyquist_response=nyq, closed_loop_poles=_frozen(cl_poles),
+        closed_loop_rhp_poles=z_cl, uncontrolled_modes=_frozen(hidden), stable=stable,
+        consistent=consistent, verdict=verdict)
+
+
+def _frozen(a) -> np.ndarray:
+    arr = np.array(a, dtype=complex)
+    arr.setflags(write=False)
+    return arr
+
+
 def margins_table(results) -> str:
     """A compact multi-controller table of :class:`Margins` (one row each).
 

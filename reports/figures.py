@@ -5,9 +5,12 @@ Nothing here touches pyplot's global state; figures are built with
 """
 from __future__ import annotations
 
+import math
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from analysis.trajectory import Trajectory, atomic_writer
@@ -26,6 +29,53 @@ def response_figure(trajectories: Trajectory | Sequence[Trajectory],
     title : str
         Figure title.
     """
+    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
+    plot_response(fig, trajectories, labels)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def envelope(t, y, max_points: int = 4000):
+    """``(t, y)`` reduced to at most about ``max_points`` points that keep every extreme:
+    each bucket of samples is replaced by its minimum and maximum, in time order (so a
+    chattering force still shows its full band)."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = y.size
+    k = int(math.ceil(2 * n / max_points)) if n > max_points else 1
+    if k <= 1:
+        return t, y
+    m = n // k
+    yb = y[:m * k].reshape(m, k)
+    tb = t[:m * k].reshape(m, k)
+    i_lo, i_hi = np.argmin(yb, axis=1), np.argmax(yb, axis=1)
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    rows = np.arange(m)
+    tt = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yy = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.concatenate([tt, t[m * k:]]), np.concatenate([yy, y[m * k:]])
+
+
+def plot_response(target, trajectories, labels=None, *, max_points: int = 4000,
+                  legend_size: float = 7.0):
+    """Draw theta, x and u against time into ``target`` (a Figure or SubFigure).
+
+    Parameters
+    ----------
+    target : matplotlib.figure.Figure or SubFigure
+    trajectories : Trajectory or sequence of Trajectory
+    labels : sequence of str, optional
+    max_points : int
+        Points per line after :func:`envelope` (keeps PDFs small, extremes exact).
+    legend_size : float
+        Legend font size (pt).
+
+    Returns
+    -------
+    tuple of 3 Axes
+    """
     if isinstance(trajectories, Trajectory):
         trajectories = [trajectories]
     trajectories = list(trajectories)
@@ -33,27 +83,33 @@ def response_figure(trajectories: Trajectory | Sequence[Trajectory],
         raise TypeError("trajectories must be a Trajectory or a non-empty sequence of them")
     if labels is not None and len(labels) != len(trajectories):
         raise ValueError(f"labels must have {len(trajectories)} entries, got {len(labels)}")
-    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
-    ax_th, ax_x, ax_u = fig.subplots(3, 1, sharex=True)
+    ax_th, ax_x, ax_u = target.subplots(3, 1, sharex=True)
+    many = len(trajectories) > 10
+    x_span = 0.0
     for i, tr in enumerate(trajectories):
         label = labels[i] if labels is not None else None
-        ax_th.plot(tr.t, tr.s[:, 2], lw=1.2, label=label)
-        ax_x.plot(tr.t, tr.s[:, 0], lw=1.2, label=label)
-        ax_u.plot(tr.t[:-1], tr.u, lw=0.9, label=label)
+        style = {"lw": 1.1, "label": label, "color": f"C{i % 10}",
+                 "ls": "-" if not many or i < 10 else "--"}
+        ax_th.plot(*envelope(tr.t, tr.s[:, 2], max_points), **style)
+        ax_x.plot(*envelope(tr.t, tr.s[:, 0], max_points), **style)
+        ax_u.plot(*envelope(tr.t[:-1], tr.u, max_points), **{**style, "lw": 0.8})
+        x_span = max(x_span, float(np.max(np.abs(tr.s[:, 0]))))
         if not tr.success:
-            ax_th.axvline(tr.t[-1], color="red", ls=":", lw=1)
+            ax_th.axvline(tr.t[-1], color=style["color"], ls=":", lw=1)
     ax_th.axhline(0.0, color="0.6", lw=0.8)
     ax_th.set_ylabel("rod angle theta (rad)")
-    ax_x.set_ylabel("cart position x (m)")
+    if x_span > 20.0:           # a run-away cart would flatten every other curve
+        ax_x.set_yscale("symlog", linthresh=1.0)
+        ax_x.set_ylabel("cart position x (m, symlog)")
+    else:
+        ax_x.set_ylabel("cart position x (m)")
     ax_u.set_ylabel("applied force u (N)")
     ax_u.set_xlabel("time (s)")
     for ax in (ax_th, ax_x, ax_u):
         ax.grid(True, alpha=0.3)
     if labels is not None:
-        ax_th.legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    return fig
+        ax_th.legend(loc="upper right", fontsize=legend_size, ncol=2 if many else 1)
+    return ax_th, ax_x, ax_u
 
 
 def save_figure(fig: Figure, path, dpi: int = 120) -> Path:
@@ -67,17 +123,241 @@ def save_figure(fig: Figure, path, dpi: int = 120) -> Path:
     return atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt))
 
 
-def table_figure(rows: Sequence[Sequence[str]], header: Sequence[str], title: str = "") -> Figure:
-    """A page holding a table of strings (for PDF reports)."""
-    fig = Figure(figsize=(11.0, 0.6 + 0.35 * (len(rows) + 2)), layout="constrained")
-    ax = fig.subplots()
-    ax.axis("off")
-    tab = ax.table(cellText=[list(r) for r in rows], colLabels=list(header), loc="center",
-                   cellLoc="right")
-    tab.auto_set_font_size(False)
-    tab.set_fontsize(8)
-    tab.auto_set_column_width(list(range(len(header))))
-    tab.scale(1.0, 1.3)
-    if title:
-        ax.set_title(title)
+
+# ---------------------------------------------------------------------------------------------
+# printable pages: portrait A4, real text, tables split over pages
+# ---------------------------------------------------------------------------------------------
+#: Portrait A4 in inches (printable on Letter too: the margins absorb the difference).
+PAGE_SIZE = (8.27, 11.69)
+#: Page margin (in).
+MARGIN = 0.6
+#: Font size of table cells (pt); never below 7 so a printed page stays readable.
+TABLE_FONT = 7.5
+_CHAR_W = 0.6          # DejaVu Sans Mono advance per point of font size
+_LINE_H = 1.45         # line height per point of font size
+
+
+def page_figure(title: str, subtitle: str = "") -> Figure:
+    """An empty portrait A4 page with its title (and an optional subtitle) as real text."""
+    fig = Figure(figsize=PAGE_SIZE)
+    lines = textwrap.wrap(title, 80) or [""]
+    fig.text(MARGIN / PAGE_SIZE[0], 1 - (MARGIN - 0.15) / PAGE_SIZE[1], "\n".join(lines[:2]),
+             fontsize=11, weight="bold", va="top", ha="left", linespacing=1.2)
+    if subtitle:
+        fig.text(MARGIN / PAGE_SIZE[0], 1 - (MARGIN + 0.3) / PAGE_SIZE[1],
+                 "\n".join(textwrap.wrap(subtitle, 125)[:4]), fontsize=8, va="top",
+                 ha="left", color="0.25", linespacing=1.3)
     return fig
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell.replace("%", ""))
+        return True
+    except ValueError:
+        return cell in ("-", "inf", "-inf", "n/a")
+
+
+def _wrap(cell: str, width: int) -> list[str]:
+    lines = []
+    for part in str(cell).split("\n"):
+        lines += textwrap.wrap(part, width, break_long_words=True,
+                               break_on_hyphens=False) or [""]
+    return lines
+
+
+def _layout(header, rows, avail_chars):
+    """Column widths (chars) fitting ``avail_chars``: wide text columns are wrapped first;
+    returns ``None`` when even wrapped the columns do not fit."""
+    # a header wraps at its spaces: its longest word is the least it needs
+    widths = [max([max(len(w) for w in str(h).split() or [""])]
+                  + [len(str(r[j])) for r in rows]) for j, h in enumerate(header)]
+    gap = 2
+
+    def total():
+        return sum(widths) + gap * (len(widths) - 1)
+
+    floor = 10
+    while total() > avail_chars:
+        i = max(range(len(widths)), key=lambda j: widths[j])
+        if widths[i] <= floor:
+            return None
+        widths[i] = max(floor, widths[i] - (total() - avail_chars))
+    return widths
+
+
+def _column_groups(header, rows, avail_chars):
+    """Split the columns into groups that fit (the first column repeated in each)."""
+    n = len(header)
+    groups, start = [], 1
+    while start < n:
+        end = start + 1
+        while end < n and _layout([header[0], *header[start:end + 1]],
+                                  [[r[0], *r[start:end + 1]] for r in rows],
+                                  avail_chars) is not None:
+            end += 1
+        groups.append([0, *range(start, end)])
+        start = end
+    return groups or [[0]]
+
+
+def draw_table(fig: Figure, header, rows, top: float, bottom: float = MARGIN,
+               fontsize: float = TABLE_FONT) -> int:
+    """Draw as many rows as fit between ``top`` and ``bottom`` (inches from the page's
+    bottom edge) as real text; return how many were drawn.
+
+    Parameters
+    ----------
+    fig : Figure
+        A page from :func:`page_figure`.
+    header : sequence of str
+    rows : sequence of sequence of str
+        Cells; numbers are right-aligned, text left-aligned, long text wrapped.
+    top, bottom : float
+        Vertical extent (in).
+    fontsize : float
+        Cell font size (pt), >= 7.
+    """
+    if fontsize < 7:
+        raise ValueError(f"fontsize must be >= 7 pt for a printable table, got {fontsize}")
+    W, H = fig.get_size_inches()
+    char_in = _CHAR_W * fontsize / 72.0
+    line_in = _LINE_H * fontsize / 72.0
+    avail = int((W - 2 * MARGIN) / char_in)
+    header = [str(h) for h in header]
+    rows = [[str(c) for c in r] for r in rows]
+    widths = _layout(header, rows, avail)
+    if widths is None:
+        raise ValueError("the table is too wide for the page; split its columns first "
+                         "(table_pages does)")
+    xs = [MARGIN]
+    for w in widths[:-1]:
+        xs.append(xs[-1] + (w + 2) * char_in)
+    numeric = [all(_is_number(r[j]) for r in rows) if rows else False
+               for j in range(len(header))]
+    y = top
+    kw = dict(fontsize=fontsize, family="DejaVu Sans Mono", va="top")
+
+    def line(cells, weight="normal"):
+        nonlocal y
+        wrapped = [_wrap(c, w) for c, w in zip(cells, widths)]
+        height = max(len(w) for w in wrapped) * line_in
+        if y - height < bottom:
+            return False
+        for j, (lines, x, w) in enumerate(zip(wrapped, xs, widths)):
+            for k, text in enumerate(lines):
+                right = numeric[j]
+                fig.text((x + (w * char_in if right else 0)) / W, (y - k * line_in) / H,
+                         text, ha="right" if right else "left", weight=weight, **kw)
+        y -= height
+        return True
+
+    line(header, weight="bold")
+    fig.add_artist(_rule(fig, MARGIN, W - MARGIN, y + 0.2 * line_in))
+    drawn = 0
+    for r in rows:
+        y_before = y
+        if not line(r):
+            break
+        if drawn % 2 == 1:
+            fig.add_artist(_band(fig, y, y_before))
+        drawn += 1
+    return drawn
+
+
+def _rule(fig, x0, x1, y):
+    from matplotlib.lines import Line2D
+
+    W, H = fig.get_size_inches()
+    return Line2D([x0 / W, x1 / W], [y / H, y / H], lw=0.6, color="0.3",
+                  transform=fig.transFigure)
+
+
+def _band(fig, y0, y1):
+    from matplotlib.patches import Rectangle
+
+    W, H = fig.get_size_inches()
+    return Rectangle((MARGIN / W, y0 / H), (W - 2 * MARGIN) / W, (y1 - y0) / H,
+                     transform=fig.transFigure, color="0.93", zorder=-1, lw=0)
+
+
+def table_pages(rows: Sequence[Sequence[str]], header: Sequence[str], title: str = "",
+                note: str = "", fontsize: float = TABLE_FONT) -> list[Figure]:
+    """A table on as many portrait A4 pages as it needs, readable when printed.
+
+    Columns keep their natural width where they fit; long text columns are wrapped; a
+    table still too wide is split into column groups (the first column repeated); rows
+    continue on further pages under a repeated header, titled ``(continued)``.
+
+    Parameters
+    ----------
+    rows : sequence of sequence of str
+    header : sequence of str
+    title : str
+        Page title (real text, extractable).
+    note : str
+        A line under the title (units, legend).
+    fontsize : float
+        Cell font size (pt), >= 7.
+
+    Returns
+    -------
+    list of Figure
+    """
+    rows = [[str(c) for c in r] for r in rows]
+    header = [str(h) for h in header]
+    if any(len(r) != len(header) for r in rows):
+        raise ValueError(f"rows must each have {len(header)} cells (one per header entry)")
+    char_in = _CHAR_W * fontsize / 72.0
+    avail = int((PAGE_SIZE[0] - 2 * MARGIN) / char_in)
+    groups = ([list(range(len(header)))] if _layout(header, rows, avail) is not None
+              else _column_groups(header, rows, avail))
+    pages = []
+    for g, cols in enumerate(groups):
+        h = [header[j] for j in cols]
+        body = [[r[j] for j in cols] for r in rows]
+        part = f" (columns {g + 1}/{len(groups)})" if len(groups) > 1 else ""
+        start = 0
+        while True:
+            cont = " (continued)" if start else ""
+            fig = page_figure(f"{title}{part}{cont}", note)
+            top = PAGE_SIZE[1] - MARGIN - (0.65 if note else 0.45)
+            n = draw_table(fig, h, body[start:], top, fontsize=fontsize)
+            pages.append(fig)
+            if n == 0 and start < len(body):
+                raise ValueError("a table row is taller than a page")
+            start += n
+            if start >= len(body):
+                break
+    return pages
+
+
+def text_page(title: str, paragraphs: Sequence[str], fontsize: float = 9.0) -> list[Figure]:
+    """Paragraphs of wrapped real text on portrait A4 pages (as many as needed).
+
+    Parameters
+    ----------
+    title : str
+    paragraphs : sequence of str
+        Each is wrapped to the page width; an empty string is a blank line.
+    fontsize : float
+        Text size (pt), >= 7.
+    """
+    if fontsize < 7:
+        raise ValueError(f"fontsize must be >= 7 pt, got {fontsize}")
+    W, H = PAGE_SIZE
+    width = int((W - 2 * MARGIN) / (0.5 * fontsize / 72.0))
+    line_in = 1.4 * fontsize / 72.0
+    lines = []
+    for p in paragraphs:
+        lines += (textwrap.wrap(p, width) or [""]) + [""]
+    pages = []
+    per_page = int((H - 2 * MARGIN - 0.5) / line_in)
+    for start in range(0, max(1, len(lines)), per_page):
+        fig = page_figure(title + (" (continued)" if start else ""))
+        y = H - MARGIN - 0.5
+        for text in lines[start:start + per_page]:
+            fig.text(MARGIN / W, y / H, text, fontsize=fontsize, va="top", ha="left")
+            y -= line_in
+        pages.append(fig)
+    return pages

@@ -21,7 +21,7 @@ from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 
-from .figures import response_figure, save_figure, table_figure
+from .figures import response_figure, save_figure, table_pages
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,32 @@ def _row(case: PaperCase, m) -> tuple:
             f"{m.peak_force:.1f}", f"{m.settling_time:.2f}")
 
 
+def paper_cases(t_final: float = 15.0, progress: bool = True) -> tuple[list, list]:
+    """Run the paper's figures 2-7: ``(rows, figures)``, the metrics table rows (see
+    :data:`HEADER`) and one response figure per case (nothing written)."""
+    rows, figs = [], []
+    for case in tqdm(PAPER_CASES, desc="paper cases", disable=not progress, leave=False):
+        traj, m = run_case(case, t_final)
+        rows.append(_row(case, m))
+        title = (f"{case.figure}: {case.name}, (Kp, Ki, Kd) = {case.gains}, "
+                 f"theta0 = {case.theta0:.4f} rad\npaper: {case.paper_says}")
+        figs.append(response_figure(traj, title=title))
+    return rows, figs
+
+
+#: Title of the reproduction's metrics table.
+CASES_TITLE = "Paper's gain sets on the paper's plant (dt = 1 ms, paper integrator)"
+#: Title of the paper-vs-ours table of the optimised gains.
+TUNING_TITLE = "Optimised gains: paper vs this toolkit"
+
+
+def tuning_table(tuning_rows) -> tuple:
+    """``(header, rows)`` of the paper-vs-ours gains table from
+    :func:`reports.reproduce_tuning.run`'s rows."""
+    header = tuple(tuning_rows[0].keys())
+    return header, [tuple(str(v) for v in r.values()) for r in tuning_rows]
+
+
 def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
               tuning: bool = True, progress: bool = True) -> dict:
     """Regenerate the paper's figures and metrics into ``out_dir``.
@@ -79,18 +105,11 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
     ran) and the ``files`` written.
     """
     out = Path(out_dir)
-    rows, figs, files = [], [], []
-    for case in tqdm(PAPER_CASES, desc="paper cases", disable=not progress):
-        traj, m = run_case(case, t_final)
-        rows.append(_row(case, m))
-        title = (f"{case.figure}: {case.name}, (Kp, Ki, Kd) = {case.gains}, "
-                 f"theta0 = {case.theta0:.4f} rad\npaper: {case.paper_says}")
-        fig = response_figure(traj, title=title)
-        files.append(save_figure(fig, out / f"{case.figure}.png"))
-        figs.append(fig)
+    rows, figs = paper_cases(t_final, progress)
+    files = [save_figure(fig, out / f"{case.figure}.png")
+             for case, fig in zip(PAPER_CASES, figs)]
     result = {"rows": rows, "files": files}
-    tables = [("Paper's gain sets on the paper's plant (dt = 1 ms, paper integrator)", HEADER,
-               rows)]
+    tables = [(CASES_TITLE, HEADER, rows)]
     if tuning:
         try:
             from . import reproduce_tuning
@@ -103,14 +122,13 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
             figs += [fig for _, fig in tuned]
             result["tuning_rows"] = tuning_rows
             if tuning_rows:
-                header = tuple(tuning_rows[0].keys())
-                tables.append(("Optimised gains: paper vs this toolkit", header,
-                               [tuple(str(v) for v in r.values()) for r in tuning_rows]))
+                tables.append((TUNING_TITLE, *tuning_table(tuning_rows)))
     if pdf:
         def write(tmp):
             with PdfPages(tmp) as pages:
                 for title, header, body in tables:
-                    pages.savefig(table_figure(body, header, title=title))
+                    for page in table_pages(body, header, title=title):
+                        pages.savefig(page)
                 for fig in figs:
                     pages.savefig(fig)
         files.append(atomic_writer(out / "reproduction.pdf", write))

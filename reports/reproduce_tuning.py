@@ -46,8 +46,9 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[
 
     Parameters
     ----------
-    out_dir : str or Path
-        Folder for ``fig5_tuned.png`` and ``fig7_tuned.png`` (written atomically).
+    out_dir : str or Path or None
+        Folder for ``fig5_tuned.png`` and ``fig7_tuned.png`` (written atomically); ``None``
+        writes nothing (the figures still go to ``collect``, with ``None`` paths).
     progress : bool
         Show a progress bar for the global search.
     collect : list, optional
@@ -62,7 +63,7 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[
         our wall time, our objective evaluations (``nfev``, counted as scipy counts them) and
         the speed-up.
     """
-    out = Path(out_dir)
+    out = None if out_dir is None else Path(out_dir)
     plant = CartPole(PAPER)
     # load the compiled kernels before timing (the paper's times exclude start-up too)
     evaluate_objective(plant, PAPER_RMSE_GAINS, t_final=0.01)
@@ -91,7 +92,7 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[
             labels=[f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(res.gains)}"],
             title=f"{ref['figure']}: {kind.upper()}-optimised PID, theta0 = pi/4 "
                   f"(objective {paper_f:.5f} paper, {res.fun:.5f} ours)")
-        path = save_figure(fig, out / f"{ref['figure']}_tuned.png")
+        path = None if out is None else save_figure(fig, out / f"{ref['figure']}_tuned.png")
         if collect is not None:
             collect.append((path, fig))
     glob = tune_pid(plant, method="differential_evolution", seed=0, progress=progress,
