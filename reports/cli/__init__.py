@@ -16,6 +16,8 @@ SUBCOMMANDS = {
     "tune": "reports.cli.tune",
     "margins": "reports.cli.margins",
     "reproduce": "reports.cli.reproduce",
+    "compare": "reports.cli.compare",
+    "report": "reports.cli.report",
 }
 
 

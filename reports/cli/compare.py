@@ -1,0 +1,76 @@
+"""``cartpole compare``: every controller on every scenario, as a metrics table."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import UsageError
+
+
+def add_parser(sub) -> None:
+    """Register ``cartpole compare``."""
+    p = sub.add_parser(
+        "compare", help="run the controllers over the scenario suite and print the metrics",
+        description="Run every controller on every scenario (the standard suite by default) "
+                    "and print one row per pair: success (balanced, |theta| < 0.01 rad over "
+                    "the last second, on the track, no divergence) and why not, the paper's "
+                    "RMSE, 2 %% settling time, peak force, largest |x| and final cart speed. "
+                    "A controller that cannot do a scenario is shown failing, never skipped.")
+    p.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
+                   help="a scenario TOML file or a folder of them (default: the standard "
+                        "suite shipped in reports/scenarios)")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
+                   help="which standard controllers (default: all available: P, PD, PID, "
+                        "PID-RMSE, PID-MAE, PID-best, LQR, and LQR-fc, MPC, MPC-track, "
+                        "SwingUp once installed)")
+    p.add_argument("--only", nargs="+", default=None, metavar="SCENARIO",
+                   help="run only the scenarios with these names (e.g. --only paper "
+                        "'3 m track')")
+    p.add_argument("--csv", type=Path, default=None, metavar="FILE",
+                   help="also write every column of every row to FILE (.csv, atomically)")
+    p.add_argument("--all-columns", action="store_true",
+                   help="print every metric (MAE, overshoot, RMS force, energy, final |x|, "
+                        "solver statistics), not only the headline columns")
+    p.add_argument("--serial", action="store_true",
+                   help="run in this process instead of one worker process per core")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_main)
+
+
+def load_suite(path):
+    """The scenarios at ``path`` (default: the shipped suite)."""
+    from analysis.scenarios import load_scenarios
+    from reports.comparison import SUITE_DIR
+
+    return load_scenarios(SUITE_DIR if path is None else path)
+
+
+def _main(args) -> int:
+    from analysis.compare import COLUMNS, HEADLINE, compare, standard_controllers
+    from plant import PAPER, CartPole
+
+    if args.csv is not None and args.csv.suffix.lower() != ".csv":
+        raise UsageError(f"--csv must end in .csv; got {args.csv}")
+    scenarios = load_suite(args.scenarios)
+    if args.only:
+        names = {s.name for s in scenarios}
+        missing = [n for n in args.only if n not in names]
+        if missing:
+            raise UsageError(f"--only: no scenario named {missing[0]!r}; have "
+                             f"{', '.join(repr(s.name) for s in scenarios)}")
+        scenarios = tuple(s for s in scenarios if s.name in args.only)
+    factories = standard_controllers(CartPole(PAPER), names=args.controllers)
+    executor = _Serial() if args.serial else None
+    cmp = compare(factories, scenarios, progress=not args.quiet, executor=executor)
+    print(cmp.table(columns=COLUMNS if args.all_columns else HEADLINE))
+    n_ok = sum(r.success for r in cmp.rows)
+    print(f"{n_ok} of {len(cmp.rows)} runs succeed")
+    if args.csv is not None:
+        print(f"wrote {cmp.to_csv(args.csv)}")
+    return 0
+
+
+class _Serial:
+    """Runs the pairs one after the other in this process."""
+
+    def map(self, fn, items):
+        return map(fn, items)

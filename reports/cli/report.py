@@ -1,0 +1,57 @@
+"""``cartpole report``: the whole comparison as one printable PDF."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import UsageError
+
+
+def add_parser(sub) -> None:
+    """Register ``cartpole report``."""
+    p = sub.add_parser(
+        "report", help="write the comparison report (one PDF)",
+        description="Run every controller on every scenario, rerun the paper's reproduction, "
+                    "and write one PDF: title page, contents, the paper's figures 2-7 and "
+                    "gains, one page per scenario (theta, x, force overlaid and its metrics), "
+                    "stability margins with Bode and Nyquist plots, the PID's Routh region, "
+                    "MPC solve times (when an MPC ran) and findings generated from the "
+                    "numbers. Written atomically: an interrupted run leaves no partial file. "
+                    "Prints the wall time per section.")
+    p.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
+                   help="a scenario TOML file or a folder of them (default: the standard "
+                        "suite shipped in reports/scenarios)")
+    p.add_argument("--out", type=Path, default=Path("reports/comparison.pdf"), metavar="FILE",
+                   help="the PDF to write (default: %(default)s)")
+    p.add_argument("--quick", action="store_true",
+                   help="a fast check: only the scenarios 'paper', '3 m track' and "
+                        "'swing-up' (or the first three of --scenarios), each cut to 5 s; "
+                        "only PID, PID-RMSE, LQR (and LQR-fc, MPC-track, SwingUp when "
+                        "installed); no live re-tuning, so no paper-vs-ours gains table and "
+                        "no PID-best; a coarser Routh grid")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
+                   help="which standard controllers (default: all available, or the quick "
+                        "set with --quick)")
+    p.add_argument("--preview", type=Path, default=None, metavar="FILE.png",
+                   help="also render the first scenario page to FILE.png (a small preview)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from reports.comparison import build_report, timing_table
+
+    if args.out.suffix.lower() != ".pdf":
+        raise UsageError(f"--out must end in .pdf; got {args.out}")
+    if args.preview is not None and args.preview.suffix.lower() != ".png":
+        raise UsageError(f"--preview must end in .png; got {args.preview}")
+    from .compare import load_suite
+
+    scenarios = load_suite(args.scenarios)
+    res = build_report(args.out, scenarios=scenarios, quick=args.quick,
+                       controllers=args.controllers, progress=not args.quiet,
+                       preview=args.preview)
+    print(timing_table(res))
+    print(f"wrote {res.path} ({len(res.pages)} pages)")
+    if res.preview is not None:
+        print(f"wrote {res.preview}")
+    return 0

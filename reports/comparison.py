@@ -1,0 +1,527 @@
+"""``cartpole report``: the whole comparison as one printable PDF.
+
+:func:`build_report` runs every standard controller on every scenario of the suite
+(:func:`analysis.compare.compare`), reruns the paper's reproduction, and writes one PDF
+(matplotlib's ``PdfPages``, Agg, no LaTeX, TrueType text so that the words can be searched and
+extracted), atomically: an interrupted run leaves neither a partial PDF nor a temporary file.
+
+Sections, in order (:data:`SECTIONS`):
+
+* title page: plant, its parameters, the set-up, package versions;
+* contents: every page with its number;
+* paper reproduction: the metrics of the paper's gain sets, the paper-vs-ours optimised gains
+  (rerun live) and figures 2-7;
+* one page per scenario: theta, x and force of all controllers overlaid, with its metrics
+  table (further pages if the table does not fit);
+* stability margins of every linear controller (a table, then Bode and Nyquist figures);
+* the PID's Routh-Hurwitz stability region with the gain sets marked;
+* MPC solve-time statistics (only when an MPC ran);
+* findings: sentences generated from the numbers above.
+
+``quick=True`` is a fast check (see :data:`QUICK`): only the scenarios named in
+``QUICK["scenarios"]`` (or the first three of a custom suite), each cut to at most
+``QUICK["t_final"]`` seconds; only the controllers in ``QUICK["controllers"]`` (so no P, PD,
+MAE-optimised PID, plain MPC, and no "our best PID", whose global search takes seconds); no
+live re-tuning in the reproduction (no paper-vs-ours gains table); a coarser Routh grid.
+"""
+from __future__ import annotations
+
+import math
+import platform
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import matplotlib
+from matplotlib.backends.backend_pdf import PdfPages
+from tqdm import tqdm
+
+from analysis.compare import (BALANCE_TOLERANCE, BALANCE_WINDOW, CONTROLLER_DESCRIPTIONS,
+                              HEADLINE, compare, standard_controllers)
+from analysis.scenarios import Scenario, load_scenarios
+from analysis.trajectory import atomic_writer
+from plant import PAPER, CartPole
+
+from .figures import (MARGIN, PAGE_SIZE, page_figure, plot_response, save_figure, table_pages,
+                      text_page)
+
+#: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
+SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
+#: The report's sections, in page order (each page title starts with its section's name).
+SECTIONS = ("Title", "Contents", "Paper reproduction", "Scenario", "Stability margins",
+            "Routh-Hurwitz region", "MPC solve times", "Findings")
+#: What ``--quick`` keeps.
+QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
+         "controllers": ("PID", "PID-RMSE", "LQR", "LQR-fc", "MPC-track", "SwingUp"),
+         "routh_resolution": 121}
+#: Columns of each scenario's metrics table.
+SCENARIO_COLUMNS = ("controller", "success", "rmse", "mae", "settling_time", "overshoot",
+                    "peak_force", "rms_force", "max_abs_x", "final_abs_x", "final_abs_x_dot",
+                    "reason")
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    path : Path or None
+        The PDF (``None`` when only a preview was asked for).
+    pages : tuple of str
+        Every page's title, in order (the contents page lists the same).
+    timings : tuple of (str, float)
+        Wall time (s) per section, in the order run.
+    comparison : analysis.compare.Comparison
+    preview : Path or None
+        The PNG preview, if written.
+    """
+
+    path: Path | None
+    pages: tuple
+    timings: tuple
+    comparison: object
+    preview: Path | None = None
+
+
+def quick_scenarios(scenarios) -> tuple:
+    """The ``--quick`` subset of ``scenarios``, each cut to ``QUICK["t_final"]`` seconds.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+    """
+    scenarios = tuple(scenarios)
+    keep = [s for s in scenarios if s.name in QUICK["scenarios"]] or list(scenarios[:3])
+    out = []
+    for s in keep:
+        t_end = min(s.t_final, QUICK["t_final"])
+        out.append(replace(s, t_final=t_end,
+                           disturbances=tuple(d for d in s.disturbances if d.time < t_end)))
+    return tuple(out)
+
+
+class _Clock:
+    """Per-section wall times."""
+
+    def __init__(self):
+        self.times = []
+
+    def section(self, name):
+        clock = self
+
+        class _Ctx:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                clock.times.append((name, time.perf_counter() - self.t0))
+                return False
+
+        return _Ctx()
+
+
+def _versions() -> list:
+    import casadi
+    import control
+    import numba
+    import numpy
+    import scipy
+
+    return [("python", platform.python_version()), ("numpy", numpy.__version__),
+            ("scipy", scipy.__version__), ("matplotlib", matplotlib.__version__),
+            ("control", control.__version__), ("casadi", casadi.__version__),
+            ("numba", numba.__version__)]
+
+
+def _title_pages(plant, scenarios, names, quick):
+    p = plant.params
+    fig = page_figure("Title: cart-pole controller comparison",
+                      "PID (the paper's and tuned), LQR, MPC and swing-up on the Lagrangian "
+                      "cart-pole" + (" -- QUICK CHECK (reduced set)" if quick else ""))
+    from .figures import draw_table
+
+    W, H = PAGE_SIZE
+    top = H - MARGIN - 0.9
+    fig.text(MARGIN / W, top / H, f"Plant: {p.name} (the paper's cart-pole)", fontsize=10,
+             weight="bold", va="top")
+    rows = [(k, f"{v:g}" if isinstance(v, float) else str(v)) for k, v in p.as_dict().items()]
+    drawn = draw_table(fig, ("parameter", "value"), rows, top - 0.3)
+    y = top - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.4
+    fig.text(MARGIN / W, y / H, "Set-up", fontsize=10, weight="bold", va="top")
+    setup = [
+        ("scenarios", str(len(scenarios))),
+        ("controllers", str(len(names))),
+        ("plant step", "dt = 1 ms unless a scenario says otherwise"),
+        ("integrator", "the paper's scheme unless a scenario says otherwise"),
+        ("success", f"|theta| < {BALANCE_TOLERANCE:g} rad (wrapped) over the last "
+                    f"{BALANCE_WINDOW:g} s, on the track, no divergence"),
+        ("mode", "quick check" if quick else "full report"),
+    ]
+    drawn = draw_table(fig, ("item", "value"), setup, y - 0.3)
+    y = y - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.4
+    fig.text(MARGIN / W, y / H, "Package versions", fontsize=10, weight="bold", va="top")
+    draw_table(fig, ("package", "version"), _versions(), y - 0.3)
+    return [fig]
+
+
+def _contents_pages(titles):
+    rows = [(str(i + 1), t) for i, t in enumerate(titles)]
+    return table_pages(rows, ("page", "title"), title="Contents")
+
+
+def _reproduction_pages(quick, progress):
+    from .reproduce import CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, tuning_table
+
+    rows, figs = paper_cases(15.0, progress=False)
+    pages = table_pages(rows, HEADER, title=f"Paper reproduction: {CASES_TITLE}",
+                        note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = 2 % band "
+                             "of theta; 15 s from theta0 as the paper")
+    tuning_rows = []
+    if not quick:
+        from . import reproduce_tuning
+
+        tuned = []
+        tuning_rows = reproduce_tuning.run(None, progress=False, collect=tuned)
+        header, body = tuning_table(tuning_rows)
+        pages += table_pages(body, header, title=f"Paper reproduction: {TUNING_TITLE}",
+                             note="both objectives evaluated on this toolkit's plant; times "
+                                  "are wall times")
+        figs += [f for _, f in tuned]
+    for fig in figs:
+        title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+        fig.suptitle(f"Paper reproduction: {title}", fontsize=9)
+    return pages, figs, tuning_rows
+
+
+def _scenario_pages(cmp, scenario: Scenario):
+    rows = cmp.rows_for(scenario.name)
+    runs = [(r.controller, cmp.trajectories[(scenario.name, r.controller)]) for r in rows]
+    runs = [(n, t) for n, t in runs if t is not None]
+    title = f"Scenario: {scenario.name}"
+    fig = page_figure(title, _short(scenario.description, 500))
+    W, H = PAGE_SIZE
+    titles, cells = cmp.cells(SCENARIO_COLUMNS, rows)
+    plot_top = H - MARGIN - 1.45
+    plot_h = 5.3
+    sub = fig.subfigures(1, 1)
+    sub.set_facecolor("none")
+    if runs:
+        axes = plot_response(sub, [t for _, t in runs], [n for n, _ in runs])
+        rect = (MARGIN / W + 0.06, (plot_top - plot_h) / H, 1 - 2 * MARGIN / W - 0.06,
+                plot_h / H)
+        for k, ax in enumerate(axes):
+            h = rect[3] / 3
+            ax.set_position((rect[0], rect[1] + (2 - k) * h + 0.012, rect[2], h - 0.024))
+            ax.tick_params(labelsize=7)
+            ax.yaxis.label.set_size(7.5)
+            ax.xaxis.label.set_size(7.5)
+        if axes[0].get_legend() is not None:
+            axes[0].get_legend().remove()
+        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=6, fontsize=7,
+                       frameon=False)
+    failed = [r.controller for r in rows if cmp.trajectories[(scenario.name, r.controller)]
+              is None]
+    from .figures import draw_table
+
+    y = plot_top - plot_h - 0.45
+    if failed:
+        fig.text(MARGIN / W, (y + 0.2) / H, "not plotted (no run): " + ", ".join(failed),
+                 fontsize=7.5, va="top")
+    drawn = draw_table(fig, titles, cells, y - 0.1)
+    pages = [fig]
+    if drawn < len(cells):
+        pages += table_pages(cells[drawn:], titles, title=f"{title}: metrics (continued)")
+    return pages
+
+
+def _short(text, n):
+    text = " ".join(text.split())
+    return text if len(text) <= n else text[:n - 3].rsplit(" ", 1)[0] + " ..."
+
+
+def _linear_controllers(plant, factories):
+    """The controllers :func:`analysis.margins` accepts, designed for ``plant``."""
+    from analysis import margins
+
+    out = []
+    for name, fac in factories.items():
+        try:
+            ctrl = fac(plant)
+            out.append((name, margins(plant, ctrl)))
+        except (TypeError, ValueError):
+            continue            # no linear loop to analyse (MPC, swing-up, compensated)
+    return out
+
+
+def _margin_pages(results):
+    from analysis.stability import margins_rows
+
+    from .margin_figures import bode_figure, nyquist_figure
+
+    if not results:
+        return []
+    header, rows = margins_rows([m for _, m in results])
+    rows = [(name, *r[1:]) for (name, _), r in zip(results, rows)]
+    pages = table_pages(rows, header, title="Stability margins of the linear controllers",
+                        note="loop broken at the plant input, linearised about upright; "
+                             "GM = gain margins, PM phase, DM delay margin")
+    for name, m in results:
+        for maker, kind in ((bode_figure, "Bode"), (nyquist_figure, "Nyquist")):
+            fig = maker(m, title=f"Stability margins: {kind} of {name}")
+            pages.append(fig)
+    return pages
+
+
+def _routh_pages(plant, gain_sets, resolution):
+    from .margin_figures import stability_region_figure
+
+    kis = sorted({g[1] for g in gain_sets.values()})
+    fig = stability_region_figure(plant, kis[:6], gain_sets=gain_sets, resolution=resolution,
+                                  title="Routh-Hurwitz region: PID on theta, stable "
+                                        "(Kp, Kd) for each Ki of the gain sets (green)")
+    return [fig]
+
+
+def _mpc_pages(cmp):
+    rows = [r for r in cmp.rows if not math.isnan(r.solve_time_median)]
+    if not rows:
+        return []
+    titles, cells = cmp.cells(("scenario", "controller", "controller_dt", "solve_time_median",
+                               "solve_time_p95", "solve_time_max", "solver_failures"), rows)
+    return table_pages(cells, titles, title="MPC solve times",
+                       note="per controller sample, in ms; fails = samples whose solver "
+                            "status was not 0")
+
+
+def findings(cmp, plant, factories) -> list:
+    """Sentences generated from the comparison's numbers (the findings page).
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+    plant : CartPole
+        The plant of the paper's objective.
+    factories : mapping
+        The controllers that ran (for the tuned PID's gains).
+    """
+    from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective
+
+    out = []
+    n_ok = sum(r.success for r in cmp.rows)
+    out.append(f"{len(cmp.rows)} runs ({len(cmp.scenarios)} scenarios x "
+               f"{len(cmp.controllers)} controllers); {n_ok} succeed by the definition "
+               f"(|theta| < {BALANCE_TOLERANCE:g} rad over the last {BALANCE_WINDOW:g} s, on "
+               "the track, no divergence).")
+    for sc in cmp.scenarios:
+        if sc.track is None:
+            continue
+        rows = [r for r in cmp.rows_for(sc.name) if not math.isnan(r.max_abs_x)]
+        good = [r for r in rows if r.success]
+        on = [r for r in rows if not r.success and r.max_abs_x <= sc.track]
+        off = [r for r in rows if r.max_abs_x > sc.track]
+        parts = [f"Scenario {sc.name} (track |x| <= {sc.track:g} m):"]
+        parts.append("balanced on the track: " + (", ".join(
+            f"{r.controller} (max |x| {r.max_abs_x:.2f} m)" for r in good) or "none") + ".")
+        if on:
+            parts.append("on the track but failing otherwise: " + ", ".join(
+                f"{r.controller} ({_kind(r.reason)})" for r in on) + ".")
+        if off:
+            parts.append("leave the track: " + ", ".join(
+                f"{r.controller} (max |x| {r.max_abs_x:.3g} m)" for r in off) + ".")
+        out.append(" ".join(parts))
+    if "PID-best" in factories:
+        best = factories["PID-best"].gains
+        f_paper = float(evaluate_objective(plant, PAPER_RMSE_GAINS)[0])
+        f_best = float(evaluate_objective(plant, best)[0])
+        out.append(f"Our best PID (differential evolution, seed 0) has gains "
+                   f"({best[0]:.2f}, {best[1]:.2f}, {best[2]:.2f}) and lowers the paper's "
+                   f"objective (eq. 32) from {f_paper:.5f} (the paper's RMSE optimum) to "
+                   f"{f_best:.5f}, by {100 * (f_paper - f_best) / f_paper:.1f} %.")
+    for name in cmp.controllers:
+        rows = [r for r in cmp.rows if r.controller == name]
+        bad = [r for r in rows if not r.success]
+        if not bad:
+            out.append(f"{name} succeeds in all {len(rows)} scenarios.")
+        else:
+            out.append(f"{name} succeeds in {len(rows) - len(bad)} of {len(rows)} scenarios; "
+                       "fails in " + "; ".join(f"{r.scenario} ({_kind(r.reason)})"
+                                               for r in bad) + ".")
+    for sc in cmp.scenarios:
+        rows = [r for r in cmp.rows_for(sc.name) if r.success]
+        if not rows:
+            out.append(f"No controller succeeds in scenario {sc.name}.")
+            continue
+        best = min(rows, key=lambda r: r.rmse)
+        out.append(f"Scenario {sc.name}: lowest RMSE among the successful runs is "
+                   f"{best.controller} ({best.rmse:.4f} rad); {len(rows)} of "
+                   f"{len(cmp.rows_for(sc.name))} succeed.")
+    mpc = [r for r in cmp.rows if not math.isnan(r.solve_time_median)]
+    if mpc:
+        worst = max(mpc, key=lambda r: r.solve_time_max)
+        med = sorted(r.solve_time_median for r in mpc)[len(mpc) // 2]
+        out.append(f"MPC solve times: median of the per-run medians {1e3 * med:.3g} ms; the "
+                   f"slowest solve took {1e3 * worst.solve_time_max:.3g} ms "
+                   f"({worst.controller} in {worst.scenario}).")
+    return out
+
+
+def _kind(reason: str) -> str:
+    parts = []
+    for piece in reason.split("; "):
+        parts.append(piece.split(":")[0] if ":" in piece else piece)
+    return ", ".join(parts)
+
+
+def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
+                 controllers=None, progress: bool = True, preview=None,
+                 executor=None) -> ReportResult:
+    """Run the comparison and write the PDF report (atomically).
+
+    Parameters
+    ----------
+    out : str or Path or None
+        The PDF to write; ``None`` writes no PDF (with ``preview``, only the PNG).
+    scenarios : str, Path, sequence of Scenario or None
+        A TOML file or folder, or scenarios; default the standard suite (:data:`SUITE_DIR`).
+    quick : bool
+        The fast check described in the module docstring (:data:`QUICK`).
+    controllers : sequence of str or None
+        Names from :func:`analysis.compare.standard_controllers` (default: all, or the
+        quick set).
+    progress : bool
+        One tqdm bar over the whole run.
+    preview : str or Path or None
+        Also render the first scenario page to this PNG (small, for the README).
+    executor : object or None
+        Passed to :func:`analysis.compare.compare`.
+
+    Returns
+    -------
+    ReportResult
+    """
+    clock = _Clock()
+    plant = CartPole(PAPER)
+    if scenarios is None:
+        scenarios = SUITE_DIR
+    if isinstance(scenarios, (str, Path)):
+        scenarios = load_scenarios(scenarios)
+    scenarios = tuple(scenarios)
+    if quick:
+        scenarios = quick_scenarios(scenarios)
+    from analysis.compare import standard_names
+
+    available = standard_names()
+    if controllers is not None:
+        wanted = list(controllers)
+    elif quick:
+        wanted = [n for n in QUICK["controllers"] if n in available]
+    else:
+        wanted = list(available)
+    with clock.section("controllers (best-PID search)"):
+        std = standard_controllers(plant, names=wanted)
+    factories = std
+    n_pairs = len(scenarios) * len(factories)
+    bar = tqdm(total=n_pairs + 6, desc="report", unit="step", disable=not progress)
+    try:
+        with clock.section("simulations (compare)"):
+            cmp = compare(factories, scenarios, progress=bar, executor=executor)
+        with clock.section("paper reproduction"):
+            repro_tables, repro_figs, _ = _reproduction_pages(quick, progress)
+        bar.update(1)
+        with clock.section("scenario pages"):
+            scen_pages = [p for sc in scenarios for p in _scenario_pages(cmp, sc)]
+        bar.update(1)
+        with clock.section("stability margins"):
+            margin_pages = _margin_pages(_linear_controllers(plant, factories))
+        bar.update(1)
+        with clock.section("Routh-Hurwitz region"):
+            sets = {n: f.gains for n, f in factories.items() if hasattr(f, "gains")}
+            routh_pages = _routh_pages(plant, sets or {"PID": (-200.0, -20.0, -100.0)},
+                                       QUICK["routh_resolution"] if quick else 301) \
+                if sets else []
+        bar.update(1)
+        with clock.section("MPC solve times"):
+            mpc_pages = _mpc_pages(cmp)
+        with clock.section("findings"):
+            legend = [f"{n}: {CONTROLLER_DESCRIPTIONS.get(n, n)}" for n in factories]
+            find_pages = text_page("Findings", findings(cmp, plant, factories)
+                                   + ["", "Controllers:"] + legend)
+        bar.update(1)
+        body = (repro_tables + repro_figs + scen_pages + margin_pages + routh_pages
+                + mpc_pages + find_pages)
+        body_titles = [_page_title(f) for f in body]
+        with clock.section("title and contents"):
+            head = _title_pages(plant, scenarios, list(factories), quick)
+            n_contents = len(_contents_pages(["x"] * (len(body) + 3)))
+            titles = [_page_title(f) for f in head] + \
+                ["Contents"] * n_contents + body_titles
+            contents = _contents_pages(titles)
+            if len(contents) != n_contents:            # pragma: no cover - page-count guard
+                raise RuntimeError("contents page count changed while laying it out")
+            pages = head + contents + body
+            titles = [_page_title(f) for f in pages]
+            for i, fig in enumerate(pages):
+                fig.text(0.5, 0.012, f"page {i + 1} of {len(pages)}", fontsize=7,
+                         ha="center", va="bottom", color="0.4")
+        path = None
+        if out is not None:
+            with clock.section("render and write PDF"):
+                path = write_pdf(out, pages)
+        preview_path = None
+        if preview is not None:
+            with clock.section("preview PNG"):
+                first = next((f for f, t in zip(pages, titles) if t.startswith("Scenario")),
+                             pages[0])
+                preview_path = save_figure(first, preview, dpi=72)
+        bar.update(1)
+    finally:
+        bar.close()
+    return ReportResult(path=path, pages=tuple(titles), timings=tuple(clock.times),
+                        comparison=cmp, preview=preview_path)
+
+
+def _page_title(fig) -> str:
+    """The title of a page: its first text (page_figure), or its suptitle (figures)."""
+    if fig._suptitle is not None and fig._suptitle.get_text():
+        return fig._suptitle.get_text().splitlines()[0]
+    for t in fig.texts:
+        if t.get_text():
+            return t.get_text().replace("\n", " ")
+    return ""
+
+
+def write_pdf(path, pages) -> Path:
+    """Write figures as the pages of one PDF, atomically, with extractable TrueType text.
+
+    Parameters
+    ----------
+    path : str or Path
+    pages : sequence of Figure
+    """
+    def write(tmp):
+        with matplotlib.rc_context({"pdf.fonttype": 42}):
+            with PdfPages(tmp, metadata={"Title": "cart-pole controller comparison",
+                                         "Creator": "cartpole report"}) as pdf:
+                for fig in pages:
+                    pdf.savefig(fig)
+    return atomic_writer(path, write)
+
+
+def timing_table(result: ReportResult) -> str:
+    """The per-section wall times as a text table (for the benchmark and the CLI).
+
+    Parameters
+    ----------
+    result : ReportResult
+    """
+    from analysis.tables import format_table
+
+    total = sum(t for _, t in result.timings)
+    rows = [(name, f"{t:.2f}", f"{100 * t / total:.0f}") for name, t in result.timings]
+    rows.append(("total", f"{total:.2f}", "100"))
+    return format_table(rows, ("section", "wall s", "%"), left=(0,))
+
+
+#: The headline columns the CLI prints (shared with ``cartpole compare``).
+HEADLINE_COLUMNS = HEADLINE
