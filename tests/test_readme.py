@@ -16,5 +16,6 @@ def test_readme_python_blocks_run(capsys):
 
 def test_readme_setup_commands():
     text = README.read_text()
-    assert 'pip install -e . && cartpole reproduce' in text
+    assert 'pip install -e . && cartpole report' in text
+    assert '`cartpole reproduce`' in text
     assert 'pip install -e ".[test]" && pytest' in text
