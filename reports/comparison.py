@@ -33,17 +33,15 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import matplotlib
-from matplotlib.backends.backend_pdf import PdfPages
 from tqdm import tqdm
 
 from analysis.compare import (BALANCE_TOLERANCE, BALANCE_WINDOW, CONTROLLER_DESCRIPTIONS,
                               HEADLINE, compare, standard_controllers)
 from analysis.scenarios import Scenario, load_scenarios
-from analysis.trajectory import atomic_writer
 from plant import PAPER, CartPole
 
-from .figures import (MARGIN, PAGE_SIZE, page_figure, plot_response, save_figure, table_pages,
-                      text_page)
+from .figures import (MARGIN, PAGE_SIZE, number_pages, page_figure, plot_response, save_figure,
+                      table_pages, text_page, write_pdf)
 
 #: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
 SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -96,7 +94,8 @@ def quick_scenarios(scenarios) -> tuple:
     out = []
     for s in keep:
         t_end = min(s.t_final, QUICK["t_final"])
-        out.append(replace(s, t_final=t_end,
+        note = f"[--quick: cut to {t_end:g} s] " if t_end < s.t_final else ""
+        out.append(replace(s, t_final=t_end, description=note + s.description,
                            disturbances=tuple(d for d in s.disturbances if d.time < t_end)))
     return tuple(out)
 
@@ -321,13 +320,13 @@ def findings(cmp, plant, factories) -> list:
         on = [r for r in rows if not r.success and r.max_abs_x <= sc.track]
         off = [r for r in rows if r.max_abs_x > sc.track]
         parts = [f"Scenario {sc.name} (track |x| <= {sc.track:g} m):"]
-        parts.append("balanced on the track: " + (", ".join(
+        parts.append("Balanced on the track: " + (", ".join(
             f"{r.controller} (max |x| {r.max_abs_x:.2f} m)" for r in good) or "none") + ".")
         if on:
-            parts.append("on the track but failing otherwise: " + ", ".join(
+            parts.append("On the track but failing otherwise: " + ", ".join(
                 f"{r.controller} ({_kind(r.reason)})" for r in on) + ".")
         if off:
-            parts.append("leave the track: " + ", ".join(
+            parts.append("Leaving the track: " + ", ".join(
                 f"{r.controller} (max |x| {r.max_abs_x:.3g} m)" for r in off) + ".")
         out.append(" ".join(parts))
     if "PID-best" in factories:
@@ -461,13 +460,12 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
                 raise RuntimeError("contents page count changed while laying it out")
             pages = head + contents + body
             titles = [_page_title(f) for f in pages]
-            for i, fig in enumerate(pages):
-                fig.text(0.5, 0.012, f"page {i + 1} of {len(pages)}", fontsize=7,
-                         ha="center", va="bottom", color="0.4")
+            number_pages(pages)
         path = None
         if out is not None:
             with clock.section("render and write PDF"):
-                path = write_pdf(out, pages)
+                path = write_pdf(out, pages, {"Title": "cart-pole controller comparison",
+                                              "Creator": "cartpole report"})
         preview_path = None
         if preview is not None:
             with clock.section("preview PNG"):
@@ -489,23 +487,6 @@ def _page_title(fig) -> str:
         if t.get_text():
             return t.get_text().replace("\n", " ")
     return ""
-
-
-def write_pdf(path, pages) -> Path:
-    """Write figures as the pages of one PDF, atomically, with extractable TrueType text.
-
-    Parameters
-    ----------
-    path : str or Path
-    pages : sequence of Figure
-    """
-    def write(tmp):
-        with matplotlib.rc_context({"pdf.fonttype": 42}):
-            with PdfPages(tmp, metadata={"Title": "cart-pole controller comparison",
-                                         "Creator": "cartpole report"}) as pdf:
-                for fig in pages:
-                    pdf.savefig(fig)
-    return atomic_writer(path, write)
 
 
 def timing_table(result: ReportResult) -> str:

@@ -346,7 +346,7 @@ def text_page(title: str, paragraphs: Sequence[str], fontsize: float = 9.0) -> l
     if fontsize < 7:
         raise ValueError(f"fontsize must be >= 7 pt, got {fontsize}")
     W, H = PAGE_SIZE
-    width = int((W - 2 * MARGIN) / (0.5 * fontsize / 72.0))
+    width = int((W - 2 * MARGIN) / (0.58 * fontsize / 72.0))   # DejaVu Sans, with slack
     line_in = 1.4 * fontsize / 72.0
     lines = []
     for p in paragraphs:
@@ -361,3 +361,39 @@ def text_page(title: str, paragraphs: Sequence[str], fontsize: float = 9.0) -> l
             y -= line_in
         pages.append(fig)
     return pages
+
+
+def number_pages(pages) -> None:
+    """Add "page k of N" at the foot of every page (real text), keeping it clear of
+    constrained-layout figures by reserving a strip for it."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    n = len(pages)
+    for i, fig in enumerate(pages):
+        engine = fig.get_layout_engine()
+        if isinstance(engine, ConstrainedLayoutEngine):
+            engine.set(rect=(0.0, 0.03, 1.0, 0.97))
+        fig.text(0.5, 0.008, f"page {i + 1} of {n}", fontsize=7, ha="center", va="bottom",
+                 color="0.4")
+
+
+def write_pdf(path, pages, metadata=None) -> Path:
+    """Write figures as the pages of one PDF, atomically, with TrueType (type 42) text so
+    that every word can be searched and extracted.
+
+    Parameters
+    ----------
+    path : str or Path
+    pages : sequence of Figure
+    metadata : dict or None
+        PDF metadata (``Title``, ``Creator``, ...).
+    """
+    import matplotlib
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    def write(tmp):
+        with matplotlib.rc_context({"pdf.fonttype": 42}):
+            with PdfPages(tmp, metadata=metadata) as pdf:
+                for fig in pages:
+                    pdf.savefig(fig)
+    return atomic_writer(path, write)

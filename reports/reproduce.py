@@ -11,17 +11,15 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from matplotlib.backends.backend_pdf import PdfPages
 from tqdm import tqdm
 
 from analysis import compute_metrics, simulate
 from analysis.tables import format_table
-from analysis.trajectory import atomic_writer
 from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 
-from .figures import response_figure, save_figure, table_pages
+from .figures import response_figure, save_figure, table_pages, write_pdf
 
 
 @dataclass(frozen=True)
@@ -124,13 +122,9 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
             if tuning_rows:
                 tables.append((TUNING_TITLE, *tuning_table(tuning_rows)))
     if pdf:
-        def write(tmp):
-            with PdfPages(tmp) as pages:
-                for title, header, body in tables:
-                    for page in table_pages(body, header, title=title):
-                        pages.savefig(page)
-                for fig in figs:
-                    pages.savefig(fig)
-        files.append(atomic_writer(out / "reproduction.pdf", write))
+        pages = [page for title, header, body in tables
+                 for page in table_pages(body, header, title=title)]
+        files.append(write_pdf(out / "reproduction.pdf", pages + figs,
+                               {"Title": "reproduction of the paper"}))
     result["tables"] = tables
     return result

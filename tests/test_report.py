@@ -195,3 +195,24 @@ def test_cli_report_quick(tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 0 and "render and write PDF" in text and "wrote" in text
     assert len(pypdf.PdfReader(out).pages) > 5
+
+
+def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
+    from analysis.compare import compare
+    from tests.test_compare import _solver_factory
+
+    sc = Scenario(name="solver run", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0)
+    cmp = compare({"solver": _solver_factory, "PID": comparison.standard_controllers(
+        None, names=["PID"])["PID"]}, [sc], progress=False)
+    pages = comparison._mpc_pages(cmp)
+    assert len(pages) == 1
+    text = " ".join(t.get_text() for t in pages[0].texts)
+    assert text.startswith("MPC solve times")
+    row = cmp.row("solver run", "solver")
+    for col in ("solve_time_median", "solve_time_p95", "solve_time_max", "solver_failures"):
+        assert format_value(col, getattr(row, col)) in text
+    assert "PID" not in text.split("fails")[-1]           # only runs with a solve time
+    said = " ".join(comparison.findings(cmp, None, {}))
+    assert f"slowest solve took {1e3 * row.solve_time_max:.3g} ms (solver in solver run)" in said
+    assert comparison._mpc_pages(compare({"PID": comparison.standard_controllers(
+        None, names=["PID"])["PID"]}, [sc], progress=False)) == []
