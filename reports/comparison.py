@@ -164,6 +164,32 @@ def _title_pages(plant, scenarios, names, quick):
     return [fig]
 
 
+def _scenario_overview(scenarios):
+    """The settings of every scenario, one row each (part of the title section)."""
+    def fmt(v, unit=""):
+        return "-" if v is None else f"{v:g}{unit}"
+
+    rows = []
+    for sc in scenarios:
+        s0 = sc.initial_state()
+        start = (f"theta0 {s0[2]:.4g}" if s0[0] == s0[1] == s0[3] == 0.0
+                 else "s0 " + ", ".join(f"{v:.3g}" for v in s0))
+        pushes = "; ".join(f"{d.kind} {d.magnitude:g} at {d.time:g} s"
+                           for d in sc.disturbances) or "-"
+        noise = "-" if not any(sc.noise_std) else ", ".join(f"{v:g}" for v in sc.noise_std)
+        plant = sc.preset + ("" if not sc.params else " (" + ", ".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+            for k, v in sc.params.items()) + ")")
+        rows.append((sc.name, plant, "yes" if sc.mismatch else "no", start,
+                     fmt(sc.t_final), fmt(sc.controller_dt), noise, fmt(sc.delay),
+                     pushes, fmt(sc.track), fmt(sc.theta_limit)))
+    header = ("scenario", "plant", "model mismatch", "start (rad)", "t s", "Ts s",
+              "noise std", "delay s", "disturbances", "track m", "theta limit")
+    return table_pages(rows, header, title="Title: the scenarios and their settings",
+                       note="Ts = controller sample time (- = every plant step); noise std "
+                            "per state x, x_dot, theta, theta_dot")
+
+
 def _contents_pages(titles):
     rows = [(str(i + 1), t) for i, t in enumerate(titles)]
     return table_pages(rows, ("page", "title"), title="Contents")
@@ -451,7 +477,8 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
                 + mpc_pages + find_pages)
         body_titles = [_page_title(f) for f in body]
         with clock.section("title and contents"):
-            head = _title_pages(plant, scenarios, list(factories), quick)
+            head = (_title_pages(plant, scenarios, list(factories), quick)
+                    + _scenario_overview(scenarios))
             n_contents = len(_contents_pages(["x"] * (len(body) + 3)))
             titles = [_page_title(f) for f in head] + \
                 ["Contents"] * n_contents + body_titles
