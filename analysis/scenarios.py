@@ -507,7 +507,7 @@ def load_scenarios(path) -> tuple[Scenario, ...]:
     out, seen = [], {}
     for f in files:
         for sc in _read_file(f):
-            if sc.name in seen:
+            if sc.name and sc.name in seen:      # unnamed ones (robust tuning) may repeat
                 raise ValueError(f"{f}: name: scenario {sc.name!r} already defined in "
                                  f"{seen[sc.name]}")
             seen[sc.name] = f

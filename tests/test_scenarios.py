@@ -134,6 +134,8 @@ def test_folder_is_read_sorted_and_names_are_unique(tmp_path):
                                      'name = "first-b"\n')
     (tmp_path / "notes.txt").write_text("ignored")
     assert [s.name for s in load_scenarios(tmp_path)] == ["first", "first-b", "second"]
+    (tmp_path / "u.toml").write_text('[[scenario]]\nm = 4.0\n[[scenario]]\nm = 6.0\n')
+    assert [s.params["m"] for s in load_scenarios(tmp_path / "u.toml")] == [4.0, 6.0]
     (tmp_path / "c.toml").write_text('name = "second"\n')
     with pytest.raises(ValueError, match=r"c\.toml.*'second'"):
         load_scenarios(tmp_path)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 from controllers import PID
@@ -10,7 +9,7 @@ from controllers import PID
 from . import add_plant_options, add_rollout_options, check_figure_path, plant_from_args
 from analysis.trajectory import atomic_write_bytes
 from analysis.tuning import (LOCAL_METHODS, METHODS, OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES,
-                     VARIABLE_PARAMS, Scenario, margins_ms, response, scenario_grid,
+                     VARIABLE_PARAMS, margins_ms, response, scenario_grid,
                      tune_pid)
 
 
@@ -80,9 +79,10 @@ def add_parser(sub) -> None:
     s.add_argument("--corners", action="store_true",
                    help="every corner of the parameter box, not one parameter at a time")
     s.add_argument("--scenarios", type=Path, default=None, metavar="FILE",
-                   help="TOML file of [[scenario]] tables (keys: name, s0 = [x, x_dot, theta, "
-                        "theta_dot], and plant parameters such as m = 6.0); replaces the "
-                        "options above")
+                   help="scenario TOML file or folder (analysis.scenarios: [[scenario]] "
+                        "tables with name, s0 = [x, x_dot, theta, theta_dot] or theta0, and "
+                        "plant parameters such as m = 6.0; robust tuning reads s0 and the "
+                        "plant parameters); replaces the options above")
     s.add_argument("--robust", choices=ROBUST_MODES, default="mean",
                    help="aggregate the scenarios by their mean or worst case "
                         "(default: %(default)s)")
@@ -97,14 +97,9 @@ def add_parser(sub) -> None:
 
 
 def _read_scenarios(path: Path):
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"--scenarios {path}: {exc}") from exc
-    tables = data.get("scenario")
-    if not isinstance(tables, list) or not tables:
-        raise ValueError(f"--scenarios {path}: needs at least one [[scenario]] table")
-    return [Scenario.from_mapping(t) for t in tables]
+    from analysis.scenarios import load_scenarios
+
+    return list(load_scenarios(path))
 
 
 def _main(args) -> int:
