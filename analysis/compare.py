@@ -694,7 +694,7 @@ CONTROLLER_DESCRIPTIONS = {
     "PID-best": "our best PID: differential evolution on the paper's eq. 32 (seed 0)",
     "LQR": "LQR on the full state, Bryson's-rule weights, designed on the design model",
     "LQR-fc": "the LQR plus dry-friction compensation",
-    "MPC": "nonlinear MPC (CasADi), 20 steps of 50 ms",
+    "MPC": "controllers.MPC with its defaults (20 steps of 50 ms), on the design model",
     "MPC-track": "the MPC with the cart constrained to |x| <= 3 m",
-    "SwingUp": "energy-based swing-up with a balancing controller near upright",
+    "SwingUp": "the swing-up controller, controllers.SwingUp, designed on the design model",
 }

@@ -136,8 +136,8 @@ def _versions() -> list:
 def _title_pages(plant, scenarios, names, quick):
     p = plant.params
     fig = page_figure("Title: cart-pole controller comparison",
-                      "PID (the paper's and tuned), LQR, MPC and swing-up on the Lagrangian "
-                      "cart-pole" + (" -- QUICK CHECK (reduced set)" if quick else ""))
+                      "Controllers: " + ", ".join(names) + " on the Lagrangian cart-pole"
+                      + (" -- QUICK CHECK (reduced set, see the README)" if quick else ""))
     from .figures import draw_table
 
     W, H = PAGE_SIZE
