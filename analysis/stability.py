@@ -47,7 +47,8 @@ from .loops import build_loop
 from .polynomials import (bilinear, cancel_s, jw_parts, real_positive_roots,
                           split_s, trim)
 
-__all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "frequency_grid"]
+__all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "margins_rows",
+           "frequency_grid"]
 
 # relative distance below which a pole counts as on the stability boundary: a double pole
 # (the cart's s = 0, z = 1) is only known to ~sqrt(eps) from an eigenvalue solver
@@ -574,6 +575,29 @@ def _frozen(a) -> np.ndarray:
     return arr
 
 
+def margins_rows(results) -> tuple[tuple, list]:
+    """``(header, rows)`` of :func:`margins_table`, the cells as strings (for reports).
+
+    Parameters
+    ----------
+    results : sequence of Margins
+    """
+    results = list(results)
+    for r in results:
+        if not isinstance(r, Margins):
+            raise TypeError(f"results must hold Margins, got {type(r).__name__}")
+    header = ("controller", "GM low", "GM low dB", "GM high", "PM deg", "DM ms", "Ms", "Mt",
+              "N+P=Z", "verdict")
+    f = _fmt_value
+    rows = [(r.controller, f(r.gain_margins[0], fmt="{:.3g}"),
+             f(r.gain_margins_db[0], fmt="{:.2f}"), f(r.gain_margins[1], fmt="{:.3g}"),
+             f(r.phase_margin, fmt="{:.2f}"), f(r.delay_margin * 1e3, fmt="{:.2f}"),
+             f(r.ms, fmt="{:.3f}"), f(r.mt, fmt="{:.3f}"), _nyquist_check(r),
+             r.verdict.split(";")[0])
+            for r in results]
+    return header, rows
+
+
 def margins_table(results) -> str:
     """A compact multi-controller table of :class:`Margins` (one row each).
 
@@ -589,19 +613,7 @@ def margins_table(results) -> str:
     """
     from .tables import format_table
 
-    results = list(results)
-    for r in results:
-        if not isinstance(r, Margins):
-            raise TypeError(f"results must hold Margins, got {type(r).__name__}")
-    header = ("controller", "GM low", "GM low dB", "GM high", "PM deg", "DM ms", "Ms", "Mt",
-              "N+P=Z", "verdict")
-    f = _fmt_value
-    rows = [(r.controller, f(r.gain_margins[0], fmt="{:.3g}"),
-             f(r.gain_margins_db[0], fmt="{:.2f}"), f(r.gain_margins[1], fmt="{:.3g}"),
-             f(r.phase_margin, fmt="{:.2f}"), f(r.delay_margin * 1e3, fmt="{:.2f}"),
-             f(r.ms, fmt="{:.3f}"), f(r.mt, fmt="{:.3f}"), _nyquist_check(r),
-             r.verdict.split(";")[0])
-            for r in results]
+    header, rows = margins_rows(results)
     return format_table(rows, header, left=(0, len(header) - 1))
 
 
