@@ -139,9 +139,10 @@ CHUNK_STEPS = MAX_STEPS
 # copy gets its own (see _kernels); the plain functions are never compiled themselves
 _LAW = None
 _ROLLOUT = None
+_MEM0 = (0.0,)
 
 
-def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ratio,
+def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
              force_limit, theta_limit, S, U, record, stats):
     """One rollout of the law ``_LAW``; writes ``stats`` (and ``S``, ``U`` when ``record``).
 
@@ -152,7 +153,7 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
     thd = s0[3]
     ax = 0.0
     ath = 0.0
-    mem = np.zeros(mem_size)
+    mem = _MEM0
     u = 0.0
     if record:
         S[0, 0] = x
@@ -171,7 +172,7 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
     for k in range(n_steps):
         if hold == 0:
             hold = ratio
-            uc = _LAW(k * dt, x, xd, th, thd, gains, opts, mem)
+            uc, mem = _LAW(k * dt, x, xd, th, thd, gains, opts, mem)
             if not math.isfinite(uc):
                 status = 3
                 done = k
@@ -228,11 +229,11 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
     stats[ST_THD] = thd
 
 
-def _batch(S0, G, opts, mem_size, n_steps, dt, P, friction, integrator, ratio, force_limit,
+def _batch(S0, G, opts, n_steps, dt, P, friction, integrator, ratio, force_limit,
            theta_limit, S, U, rows, record, stats):
     for j in numba.prange(G.shape[0]):
         pj = P[j % P.shape[0]]
-        _ROLLOUT(S0[j], G[j], opts, mem_size, n_steps, dt,
+        _ROLLOUT(S0[j], G[j], opts, n_steps, dt,
                  (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7]), friction,
                  integrator, ratio, force_limit[j % force_limit.shape[0]], theta_limit,
                  S[rows[j]], U[rows[j]], record, stats[j])
@@ -259,9 +260,10 @@ def _kernels(law: CompiledLaw):
     if fn in _KERNELS:
         return _KERNELS[fn]
     tag = f"{fn.__module__}_{fn.__qualname__}".replace(".", "_").replace("<", "").replace(">", "")
-    law_k = numba.njit(cache=True, nogil=True)(fn)
+    law_k = numba.njit(cache=True, nogil=True, inline="always")(fn)   # into the loop
     roll = numba.njit(cache=True, nogil=True)(_specialise(_rollout, f"_rollout__{tag}",
-                                                          _LAW=law_k))
+                                                          _LAW=law_k,
+                                                          _MEM0=(0.0,) * law.memory_size))
     body = _specialise(_batch, f"_batch__{tag}", _ROLLOUT=roll)
     serial = numba.njit(cache=True, nogil=True)(body)
     parallel = numba.njit(cache=True, nogil=True, parallel=True)(
@@ -448,7 +450,7 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
         b = min(n, a + chunk)
         Pa = P if P.shape[0] == 1 else P[a:b]
         fa = flim if flim.shape[0] == 1 else flim[a:b]
-        fn(S0[a:b], G[a:b], opts, law.memory_size, n_steps, float(dt), Pa, fcode, icode,
+        fn(S0[a:b], G[a:b], opts, n_steps, float(dt), Pa, fcode, icode,
            ratio, fa, limit, S, U, rows[a:b], record, stats[a:b])
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,

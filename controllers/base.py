@@ -59,9 +59,10 @@ class CompiledLaw:
     The law is a plain Python function of floats and float arrays, written once: the
     controller's own ``__call__`` runs it, and the batch kernel compiles it with numba::
 
-        u = law(t, x, x_dot, theta, theta_dot, gains, options, memory)
+        u, memory = law(t, x, x_dot, theta, theta_dot, gains, options, memory)
 
-    ``memory`` (float64 array, zero at the start of a rollout) is updated in place.
+    ``memory`` is a tuple of ``memory_size`` floats (zeros at the start of a rollout); the law
+    returns the updated tuple (no state is mutated, so the kernel keeps it in registers).
 
     Attributes
     ----------
@@ -72,7 +73,7 @@ class CompiledLaw:
     options : ndarray
         Parameters shared by every rollout of a batch.
     memory_size : int
-        Length of the memory vector (at least 1).
+        Length of the memory tuple (at least 1).
     sample_time : float or None
         The controller's ``dt``.
     sources : tuple of str

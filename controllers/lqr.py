@@ -36,6 +36,8 @@ DEFAULT_SCALES = {"x": 0.1, "x_dot": 1.0 / 30.0, "theta": 0.1, "theta_dot": 1.0,
                   "u": 0.3, "integral": 0.1}
 
 
+_NO_MEMORY = (0.0,)
+
 #: Layout of the state-feedback :class:`~controllers.base.CompiledLaw`: ``gains = K`` (4),
 #: ``options = (x_ref, x_dot_ref, theta_ref, theta_dot_ref, u_ref, force_limit,
 #: friction_force, friction_model, stiction_velocity)`` (friction force 0: no compensation).
@@ -49,14 +51,14 @@ def state_feedback_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     compensated when ``o[6] > 0`` (:func:`controllers.friction.compensate`), clipped at
     ``o[5]``.
 
-    Written once: :class:`LQR` calls it, and the fused batch kernel compiles it (``mem`` is
-    unused; the law is static).
+    Written once: :class:`LQR` calls it, and the fused batch kernel compiles it (the law is
+    static: ``mem`` is returned as it came).
     """
     u = (o[4] - g[0] * (x - o[0]) - g[1] * (x_dot - o[1]) - g[2] * wrap_angle(theta - o[2])
          - g[3] * (theta_dot - o[3]))
     if o[6] > 0.0:
         u = compensate(u, x_dot, o[6], int(o[7]), o[8])
-    return min(max(u, -o[5]), o[5])
+    return min(max(u, -o[5]), o[5]), mem
 
 
 def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None, force_limit=math.inf,
@@ -319,7 +321,7 @@ class LQR:
             if len(s) != 4:
                 raise ValueError
             u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
-                                   self._gains, self._law_o_free, None)
+                                   self._gains, self._law_o_free, _NO_MEMORY)[0]
         except (TypeError, ValueError, IndexError, KeyError):
             raise ValueError("s must be a state vector of 4 real numbers, got "
                              f"{s!r}") from None

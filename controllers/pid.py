@@ -108,8 +108,8 @@ LAW_MEMORY = 10
 def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     """The PID as a :class:`~controllers.base.CompiledLaw`: measure, wrap, :func:`pid_law`.
 
-    ``g = (kp, ki, kd, kb)``, ``o`` in the order of :data:`LAW_OPTIONS`, ``mem`` of length
-    :data:`LAW_MEMORY`, updated in place. :class:`PID` calls it on every sample and the fused
+    ``g = (kp, ki, kd, kb)``, ``o`` in the order of :data:`LAW_OPTIONS`, ``mem`` a tuple of
+    :data:`LAW_MEMORY` floats; returns ``(u, new_mem)``. :class:`PID` calls it on every sample and the fused
     batch kernel compiles it, so both rollout paths run the same operations.
     """
     idx = int(o[7])
@@ -127,14 +127,9 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     u, p_term, i_term, d_term, u_raw, m = pid_law(
         e, y, (mem[0], mem[1], mem[2], mem[3], mem[4], mem[5]), g[0], g[1], g[2], o[0], o[1],
         o[2], o[3], int(o[4]), g[3], int(o[5]))
-    mem[0], mem[1], mem[2], mem[3], mem[4], mem[5] = m
-    mem[6] = p_term
-    mem[7] = i_term
-    mem[8] = d_term
-    mem[9] = u_raw
     if o[9] > 0.0:                      # friction compensation: u is the wanted net force
         u = compensate(u, x_dot, o[9], int(o[10]), o[11])
-    return u
+    return u, (m[0], m[1], m[2], m[3], m[4], m[5], p_term, i_term, d_term, u_raw)
 
 
 def _state_arg(s) -> np.ndarray:
@@ -283,7 +278,7 @@ class PID:
                        self._setpoint, float(self._index), 1.0 if self._wrap else 0.0, *c)
         self._law_args = (self._kp, self._ki, self._kd, self._dt, self.kernel_filter, law_lo,
                           law_hi, _AW_CODE[self._anti_windup], self._kb, _DON_CODE[self._d_on])
-        self._mem = [0.0] * LAW_MEMORY
+        self._mem = (0.0,) * LAW_MEMORY
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
@@ -297,13 +292,11 @@ class PID:
         e = error if type(error) is float and math.isfinite(error) else \
             check_real("error", error)
         y = e if measurement is None else check_real("measurement", measurement)
-        mem = self._mem
-        u, p, i, d, raw, new = pid_law(e, y, tuple(mem[:6]), *self._law_args)
+        u, p, i, d, raw, new = pid_law(e, y, self._mem[:6], *self._law_args)
         if not math.isfinite(u):
             raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
                              "the gains times the error overflow")
-        mem[:6] = new
-        mem[6:] = p, i, d, raw
+        self._mem = (*new, p, i, d, raw)
         if self._comp is not None:
             u = self._comp(u, 0.0)
         info = self._info
@@ -326,9 +319,9 @@ class PID:
         if not math.isfinite(s[self._index]):
             raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
                              f"{s[self._index]!r}")
-        mem = self._mem
-        u = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self._law_g,
-                            self._law_o, mem)
+        u, mem = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
+                                 self._law_g, self._law_o, self._mem)
+        self._mem = mem
         info = self._info
         info["error"] = mem[1]
         info["p"] = mem[6]
@@ -339,7 +332,7 @@ class PID:
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
-        self._mem[:] = [0.0] * LAW_MEMORY
+        self._mem = (0.0,) * LAW_MEMORY
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     @property

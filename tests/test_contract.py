@@ -20,9 +20,8 @@ from plant import PAPER, CartPole
 
 def toy_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     """A saturated linear law written here, outside the library: u = sat(-g . s)."""
-    mem[0] += 1.0                                   # counts samples (memory is per rollout)
     u = -(g[0] * x + g[1] * x_dot + g[2] * theta + g[3] * theta_dot)
-    return min(max(u, -o[0]), o[0])
+    return min(max(u, -o[0]), o[0]), (mem[0] + 1.0,)     # counts samples (per rollout)
 
 
 class ToySaturatedFeedback:
@@ -32,16 +31,16 @@ class ToySaturatedFeedback:
         self.gains = tuple(float(v) for v in gains)
         self.limit = float(limit)
         self.dt = dt
-        self._mem = [0.0]
+        self._mem = (0.0,)
         self._info = {"samples": 0.0}
 
     def reset(self):
-        self._mem[0] = 0.0
+        self._mem = (0.0,)
         self._info["samples"] = 0.0
 
     def __call__(self, t, s):
-        u = toy_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self.gains,
-                    (self.limit,), self._mem)
+        u, self._mem = toy_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
+                               self.gains, (self.limit,), self._mem)
         self._info["samples"] = self._mem[0]
         return u
 
