@@ -103,7 +103,22 @@ def compute_metrics(traj: Trajectory) -> Metrics:
         overshoot = max(0.0, float(opposite.max())) / abs(th0) * 100.0
     else:
         overshoot = 0.0
-    out = Metrics(
+    with np.errstate(over="ignore", invalid="ignore"):    # reported below, naming traj
+        out = _metrics(traj, th, u, dt, t, a, overshoot)
+    if traj.success:
+        # Trajectory bounds a completed run's states and forces, so only a user-built one
+        # with a huge dt or t can get here
+        bad = [k for k, v in out.as_dict().items()
+               if k not in ("settling_time", "overshoot", "success") and not math.isfinite(v)]
+        if bad or math.isnan(out.overshoot):
+            raise ValueError(f"traj: its metrics {', '.join(bad) or 'overshoot'} are not finite "
+                             "(dt or t too large for the float range)")
+    return out
+
+
+def _metrics(traj, th, u, dt, t, a, overshoot) -> Metrics:
+    """The measures from the prepared arrays (see :func:`compute_metrics`)."""
+    return Metrics(
         rmse=float(np.sqrt(np.mean(th * th))),
         mae=float(np.mean(a)),
         ise=float(np.sum(th * th) * dt),
@@ -120,12 +135,3 @@ def compute_metrics(traj: Trajectory) -> Metrics:
         final_theta=float(traj.s[-1, 2]),
         success=traj.success,
     )
-    if traj.success:
-        # Trajectory bounds a completed run's states and forces, so only a user-built one
-        # with a huge dt or t can get here
-        bad = [k for k, v in out.as_dict().items()
-               if k not in ("settling_time", "overshoot", "success") and not math.isfinite(v)]
-        if bad or math.isnan(out.overshoot):
-            raise ValueError(f"traj: its metrics {', '.join(bad) or 'overshoot'} are not finite "
-                             "(dt or t too large for the float range)")
-    return out

@@ -274,7 +274,8 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     info_arrays = {}
     if keys:
         per_step = np.repeat(table[:j + 1], ratio, axis=0)[:m] if ratio > 1 else table[:m]
-        info_arrays = {key: np.ascontiguousarray(per_step[:, c]) for c, key in enumerate(keys)}
+        # column views: Trajectory copies each into its own contiguous array
+        info_arrays = {key: per_step[:, c] for c, key in enumerate(keys)}
     info_arrays["u_cmd"] = UC[:m]
     info_arrays["disturbance"] = D[:m]
     msg = STATUS_MESSAGES[status]

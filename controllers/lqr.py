@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from plant import CartPole, discretize, linearize
-from plant.validation import check_bool, check_positive, check_real, check_state
+from plant.validation import check_bool, check_positive, check_real, check_state, real_array
 
 from .pid import wrap_angle
 
@@ -93,10 +93,7 @@ def augment_integral(a, b, dt=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_q(Q, n) -> np.ndarray:
-    try:
-        q = np.array(Q, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"Q must be a square ({n}, {n}) matrix of real numbers") from exc
+    q = real_array("Q", Q, f"a square ({n}, {n}) matrix of real numbers")
     if q.ndim == 1 and q.shape == (n,):
         q = np.diag(q)
     if q.ndim != 2 or q.shape[0] != q.shape[1]:
@@ -110,7 +107,11 @@ def _check_q(Q, n) -> np.ndarray:
     if not np.allclose(q, q.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(q).max())):
         raise ValueError("Q must be symmetric")
     q = 0.5 * (q + q.T)
-    ev = np.linalg.eigvalsh(q)
+    try:
+        ev = np.linalg.eigvalsh(q)
+    except np.linalg.LinAlgError as exc:       # entries near the float range
+        raise ValueError(f"Q must be a positive semi-definite matrix of moderate size ({exc})")\
+            from None
     if ev.min() < -1e-12 * max(1.0, np.abs(ev).max()):
         raise ValueError(f"Q must be positive semi-definite, its smallest eigenvalue is "
                          f"{ev.min():.3g}")
@@ -118,10 +119,7 @@ def _check_q(Q, n) -> np.ndarray:
 
 
 def _check_r(R) -> np.ndarray:
-    try:
-        r = np.array(R, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError("R must be a positive number or a (1, 1) matrix") from exc
+    r = real_array("R", R, "a positive number or a (1, 1) matrix")
     if r.size != 1 or r.ndim > 2:
         raise ValueError(f"R must be a positive number or a (1, 1) matrix (one input), got "
                          f"shape {r.shape}")
@@ -252,9 +250,9 @@ class LQR:
             if len(s) != 4:
                 raise ValueError
             # the fused kernel's expression, term by term, for bit-identical rollouts
-            u = (self._u_ref - k0 * (s[0] - r[0]) - k1 * (s[1] - r[1])
-                 - k2 * wrap_angle(s[2] - r[2]) - k3 * (s[3] - r[3]))
-        except (TypeError, ValueError, IndexError, KeyError):
+            u = float(self._u_ref - k0 * (s[0] - r[0]) - k1 * (s[1] - r[1])
+                      - k2 * wrap_angle(s[2] - r[2]) - k3 * (s[3] - r[3]))
+        except (TypeError, ValueError, IndexError, KeyError, OverflowError):
             raise ValueError("s must be a state vector of 4 real numbers, got "
                              f"{s!r}") from None
         if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which

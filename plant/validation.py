@@ -113,6 +113,10 @@ def real_array(name: str, value, what: str = "an array of real numbers") -> np.n
             raise ValueError(f"{name} must be {what} ({exc})") from None
     if kind not in "iuf":
         raise ValueError(f"{name} must be {what}, got an array of dtype {raw.dtype}")
+    if not isinstance(value, np.ndarray) and raw.size and raw.size <= 100_000:
+        # numpy turns [True, 0.5] into [1.0, 0.5]: look at the entries themselves
+        if any(isinstance(v, (bool, np.bool_)) for v in np.array(value, dtype=object).flat):
+            raise ValueError(f"{name} must be {what}, got a bool entry")
     return np.array(raw, dtype=float)
 
 
