@@ -15,8 +15,7 @@ import numpy as np
 from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
                               real_array)
 
-_NDARRAY = np.ndarray
-_F64 = np.dtype(np.float64)
+_NPFLOAT = np.float64
 _SHAPE4 = (4,)
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
@@ -224,9 +223,15 @@ class PID:
         ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
         not finite (the memory is then left as it was). A finite measurement whose command
         overflows returns the non-finite command: the rollout harness stops on it."""
-        if type(s) is not _NDARRAY or s.dtype is not _F64 or s.shape != _SHAPE4:
-            s = _state_arg(s)
-        y = float(s[self._index])
+        try:        # cheap checks for the harness's float vector, the full ones otherwise
+            if len(s) != 4:
+                raise ValueError
+            y = s[self._index]
+            if y.__class__ is not _NPFLOAT and y.__class__ is not float:
+                raise ValueError
+        except (TypeError, ValueError, KeyError, IndexError):
+            y = _state_arg(s)[self._index]
+        y = float(y)
         e = y - self._setpoint
         if self._wrap:
             e = wrap_angle(e)
