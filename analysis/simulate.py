@@ -263,7 +263,12 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         U[k] = u
         UC[k] = u_cmd
         if disturbance is not None:
-            D[k] = d = float(disturbance(t))
+            f = disturbance(t)
+            try:
+                D[k] = d = float(f)
+            except (TypeError, ValueError):
+                raise TypeError(f"disturbance must return a real force (N), got {f!r}") \
+                    from None
             status = _advance(S, k, acc, u + d, args, fcode, icode, dt, limit)
         else:
             status = _advance(S, k, acc, u, args, fcode, icode, dt, limit)

@@ -20,6 +20,7 @@ from analysis.trajectory import atomic_writer
 from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
+from plant.validation import check_bool
 
 from .figures import response_figure, save_figure, table_figure
 
@@ -78,6 +79,8 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
     Returns a dictionary with the table ``rows`` (and ``tuning_rows`` when the optimisations
     ran) and the ``files`` written.
     """
+    pdf, tuning, progress = (check_bool(n, v) for n, v in
+                             (("pdf", pdf), ("tuning", tuning), ("progress", progress)))
     out = Path(out_dir)
     rows, figs, files = [], [], []
     for case in tqdm(PAPER_CASES, desc="paper cases", disable=not progress):

@@ -238,6 +238,23 @@ def test_lqr_call_validates_s():
         names(exc, "s")
 
 
+def test_harness_names_a_controller_or_disturbance_returning_no_number():
+    class Silent:
+        dt = None
+        last_info = {}
+
+        def reset(self):
+            pass
+
+        def __call__(self, t, s):
+            return None
+
+    with pytest.raises(TypeError, match="controller"):
+        simulate(PLANT, Silent(), S0, 0.01)
+    with pytest.raises(TypeError, match="disturbance"):
+        simulate(PLANT, PID(0, 0, 0), S0, 0.01, disturbance=lambda t: "1 N")
+
+
 # -- 6. Trajectory and metrics ---------------------------------------------------------------
 def test_trajectory_refuses_nan_states_and_bad_dt_when_successful():
     t, u = np.arange(4) * 1e-3, np.zeros(3)
