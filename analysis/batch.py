@@ -357,7 +357,8 @@ def _run(plant, G, kind, opts, s0, t_final, dt, integrator, ratio, theta_limit, 
     parallel = check_optional_bool("parallel", parallel)
     p = plant.params
     if record:
-        check_memory(n, n_steps, 40, "record")
+        check_memory(n, n_steps, 40, "record",
+                     "use record=False, fewer rollouts or fewer steps")
         S = np.empty((n, n_steps + 1, 4))
         U = np.empty((n, n_steps))
     else:

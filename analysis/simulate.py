@@ -74,14 +74,15 @@ def check_timing(t_final, dt) -> tuple[float, float, int]:
     return t_final, dt, int(math.ceil(ratio - 1e-9))
 
 
-def check_memory(n_rollouts: int, n_steps: int, bytes_per_step: int, what: str) -> None:
+def check_memory(n_rollouts: int, n_steps: int, bytes_per_step: int, what: str,
+                 hint: str = "record fewer or shorter runs") -> None:
     """A ``ValueError`` naming ``what`` when keeping ``n_rollouts`` x ``n_steps`` steps of
     ``bytes_per_step`` bytes would need more than :data:`MAX_RECORD_BYTES`."""
     need = n_rollouts * (n_steps + 1) * bytes_per_step
     if need > MAX_RECORD_BYTES:
         raise ValueError(f"{what}: keeping {n_rollouts} rollout(s) of {n_steps} steps needs "
                          f"{need / 1024 ** 3:.3g} GiB, more than the limit of "
-                         f"{MAX_RECORD_BYTES / 1024 ** 3:g} GiB; record fewer or shorter runs")
+                         f"{MAX_RECORD_BYTES / 1024 ** 3:g} GiB; {hint}")
 
 
 def sample_ratio(controller_dt, dt) -> int:
@@ -211,7 +212,10 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     n_samples = -(-n // ratio)              # controller calls: ceil(n / ratio)
     info_now = getattr(controller, "last_info", None) if record_info else None
     n_keys = len(info_now) if info_now is not None else 0
-    check_memory(1, n, 8 * (7 + n_keys), "t_final, dt")
+    # per step: states, forces, command, disturbance and the info table, then the
+    # Trajectory's own copies of t, s, u and every info array
+    check_memory(1, n, 8 * (15 + 2 * n_keys), "t_final, dt",
+                 "use record_info=False, a larger dt or a shorter t_final")
 
     p = plant.params
     args = np.array(p.kernel_args())

@@ -149,6 +149,22 @@ def test_recorded_memory_beyond_the_limit_is_refused():
     assert "GiB" in names(exc, "record")
 
 
+def test_generic_path_refuses_a_record_beyond_the_memory_limit():
+    class ManyKeys:
+        dt = None
+        last_info = {f"k{i}": 0.0 for i in range(20)}
+
+        def reset(self):
+            raise AssertionError("work started before the memory check")
+
+        def __call__(self, t, s):
+            return 0.0
+
+    with pytest.raises(ValueError) as exc:
+        simulate(PLANT, ManyKeys(), S0, 9000.0)
+    assert "GiB" in names(exc, "t_final", "dt") and "record_info=False" in str(exc.value)
+
+
 def test_chunked_batch_equals_one_call(monkeypatch):
     gains = np.array([[-200, -20, -100], [-300, -60, -90], [-250, 0, -80], [-220, -5, -70],
                       [-210, -30, -110]], dtype=float)
