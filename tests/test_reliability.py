@@ -126,12 +126,12 @@ def test_huge_controller_dt_is_a_value_error():
 @pytest.mark.parametrize("t_final, dt", [(1e12, 1e-3), (1.0, 5e-324), (1e300, 1e-3),
                                          (MAX_STEPS * 1e-3 * 1.01, 1e-3)])
 def test_runs_beyond_the_step_limit_are_refused_before_work(t_final, dt):
-    for run in (lambda: simulate(PLANT, PID(-200, -20, -100, dt=dt if dt >= 1e-300 else 1e-3),
-                                 S0, t_final, dt),
+    pid = PID(-200, -20, -100, dt=dt if dt >= 1e-300 else 1e-3)
+    k = LQR(PLANT).K
+    for run in (lambda: simulate(PLANT, pid, S0, t_final, dt),
                 lambda: simulate_pid_batch(PLANT, [-200, -20, -100], S0, t_final, dt,
                                            record=False),
-                lambda: simulate_feedback_batch(PLANT, LQR(PLANT).K, S0, t_final, dt,
-                                                record=False)):
+                lambda: simulate_feedback_batch(PLANT, k, S0, t_final, dt, record=False)):
         t0 = time.perf_counter()
         with pytest.raises(ValueError) as exc:
             run()
