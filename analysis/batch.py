@@ -429,7 +429,8 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
     record = check_bool("record", record)
     parallel = check_optional_bool("parallel", parallel)
     if record:
-        check_memory(n, n_steps, 40, "record")
+        check_memory(n, n_steps, 40, "record",
+                     "use record=False, fewer rollouts or fewer steps")
         S = np.empty((n, n_steps + 1, 4))
         U = np.empty((n, n_steps))
     else:

@@ -20,7 +20,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from plant import CartPole, discretize, linearize
-from plant.validation import check_bool, check_positive, check_real, check_state
+from plant.validation import check_bool, check_positive, check_real, check_state, real_array
 
 from . import pid as _pid
 from . import friction as _friction
@@ -150,10 +150,7 @@ def augment_integral(a, b, dt=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_q(Q, n) -> np.ndarray:
-    try:
-        q = np.array(Q, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"Q must be a square ({n}, {n}) matrix of real numbers") from exc
+    q = real_array("Q", Q, f"a square ({n}, {n}) matrix of real numbers")
     if q.ndim == 1 and q.shape == (n,):
         q = np.diag(q)
     if q.ndim != 2 or q.shape[0] != q.shape[1]:
@@ -167,7 +164,11 @@ def _check_q(Q, n) -> np.ndarray:
     if not np.allclose(q, q.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(q).max())):
         raise ValueError("Q must be symmetric")
     q = 0.5 * (q + q.T)
-    ev = np.linalg.eigvalsh(q)
+    try:
+        ev = np.linalg.eigvalsh(q)
+    except np.linalg.LinAlgError as exc:       # entries near the float range
+        raise ValueError(f"Q must be a positive semi-definite matrix of moderate size ({exc})")\
+            from None
     if ev.min() < -1e-12 * max(1.0, np.abs(ev).max()):
         raise ValueError(f"Q must be positive semi-definite, its smallest eigenvalue is "
                          f"{ev.min():.3g}")
@@ -175,10 +176,7 @@ def _check_q(Q, n) -> np.ndarray:
 
 
 def _check_r(R) -> np.ndarray:
-    try:
-        r = np.array(R, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError("R must be a positive number or a (1, 1) matrix") from exc
+    r = real_array("R", R, "a positive number or a (1, 1) matrix")
     if r.size != 1 or r.ndim > 2:
         raise ValueError(f"R must be a positive number or a (1, 1) matrix (one input), got "
                          f"shape {r.shape}")
@@ -322,7 +320,7 @@ class LQR:
                 raise ValueError
             u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
                                    self._gains, self._law_o_free, _NO_MEMORY)[0]
-        except (TypeError, ValueError, IndexError, KeyError):
+        except (TypeError, ValueError, IndexError, KeyError, OverflowError):
             raise ValueError("s must be a state vector of 4 real numbers, got "
                              f"{s!r}") from None
         if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which

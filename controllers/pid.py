@@ -19,8 +19,7 @@ from . import friction as _friction
 from .base import CompiledLaw, OutputFeedbackLoop
 from .friction import FrictionCompensation, compensate
 
-_NDARRAY = np.ndarray
-_F64 = np.dtype(np.float64)
+_NPFLOAT = np.float64
 _SHAPE4 = (4,)
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
@@ -314,13 +313,20 @@ class PID:
         ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
         not finite (the memory is then left as it was). A finite measurement whose command
         overflows returns the non-finite command: the rollout harness stops on it."""
-        if type(s) is not _NDARRAY or s.dtype is not _F64 or s.shape != _SHAPE4:
-            s = _state_arg(s)
-        if not math.isfinite(s[self._index]):
+        try:        # cheap checks for the harness's float vector, the full ones otherwise
+            if len(s) != 4:
+                raise ValueError
+            x, xd, th, thd = s
+            if not (x.__class__ is xd.__class__ is th.__class__ is thd.__class__
+                    and (x.__class__ is _NPFLOAT or x.__class__ is float)):
+                raise ValueError
+        except (TypeError, ValueError, KeyError, IndexError):
+            x, xd, th, thd = _state_arg(s)
+        if not math.isfinite((x, xd, th, thd)[self._index]):
             raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
-                             f"{s[self._index]!r}")
-        u, mem = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
-                                 self._law_g, self._law_o, self._mem)
+                             f"{(x, xd, th, thd)[self._index]!r}")
+        u, mem = pid_rollout_law(t, float(x), float(xd), float(th), float(thd), self._law_g,
+                                 self._law_o, self._mem)
         self._mem = mem
         info = self._info
         info["error"] = mem[1]

@@ -17,6 +17,7 @@ from analysis import compute_metrics, simulate
 from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
+from plant.validation import check_bool
 
 from .figures import response_figure, save_figure, table_pages, write_pdf
 
@@ -101,6 +102,8 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
     Returns a dictionary with the table ``rows`` (and ``tuning_rows`` when the optimisations
     ran) and the ``files`` written.
     """
+    pdf, tuning, progress = (check_bool(n, v) for n, v in
+                             (("pdf", pdf), ("tuning", tuning), ("progress", progress)))
     out = Path(out_dir)
     rows, figs = paper_cases(t_final, progress)
     files = [save_figure(fig, out / f"{case.figure}.png")
