@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from controllers import LQR, PID, Controller
+from controllers import LQR, MPC, PID, Controller, SwingUp
 from plant import PAPER, CartPole
 
 #: name -> zero-argument factory returning a fresh controller for the PAPER plant
@@ -29,7 +29,21 @@ CONTROLLER_FACTORIES = {
     "pid-on-measurement": lambda: PID(-308.08, -63.55, -94.96, derivative_on="measurement"),
     "pid-slow-sample": lambda: PID(-300.0, -30.0, -90.0, dt=0.005),
     "lqr": lambda: LQR(CartPole(PAPER)),
+    "lqr-friction-compensated": lambda: LQR(CartPole(PAPER), friction_compensation=True),
+    "pid-friction-compensated": lambda: PID(-308.08, -63.55, -94.96,
+                                            friction_compensation=PAPER),
+    "pid-compensated-limited": lambda: PID(-200.0, -20.0, -100.0,
+                                           output_limits=(-250.0, 250.0), anti_windup="clamp",
+                                           friction_compensation=PAPER.coulomb_force),
+    "mpc": lambda: MPC(CartPole(PAPER)),
+    "mpc-track": lambda: MPC(CartPole(PAPER), x_max=3.0),
+    "mpc-rti": lambda: MPC(CartPole(PAPER), solver="rti"),
+    "swingup": lambda: SwingUp(CartPole(PAPER)),
 }
+
+#: ``last_info`` keys that are wall-clock measurements (solver timings): reported, but not
+#: reproducible from run to run, so the identical-runs check skips them.
+TIMING_KEYS = ("solve_time", "feedback_time")
 
 PLANT = CartPole(PAPER)
 S0 = np.array([0.0, 0.0, math.pi / 12, 0.0])
@@ -91,7 +105,8 @@ def test_identical_runs_give_identical_results(name):
         np.testing.assert_array_equal(other.u, a.u)
         assert set(other.info) == set(a.info)
         for key in a.info:
-            np.testing.assert_array_equal(other.info[key], a.info[key])
+            if key not in TIMING_KEYS:
+                np.testing.assert_array_equal(other.info[key], a.info[key])
 
 
 @pytest.mark.parametrize("name", names())

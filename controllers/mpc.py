@@ -1,0 +1,600 @@
+"""Nonlinear model predictive control on the plant's own CasADi model.
+
+Optimal control problem (multiple shooting, ``casadi.SX``), solved at every sample::
+
+    min  sum_{k<N} (s_k - r)' Q (s_k - r) + R F_k^2  +  (s_N - r)' P (s_N - r)
+    s.t. s_0 = s_measured,   s_{k+1} = Phi(s_k, F_k),   |F_k| <= F_max
+         [|x| <= x_max - margin at every node and every integrator substep]
+         [|F_k - F_{k-1}| <= du_max dt]
+
+with ``r = [x_ref, 0, 0, 0]``. ``Phi`` is ``substeps`` steps of the plant's own RK4
+(:meth:`plant.CartPole.casadi_step`, the same source as the compiled rollout step) on its
+*frictionless* part (:func:`plant.linearize.frictionless`: dry friction removed, viscous ``b``
+kept). The decision variable is the *net* force ``F`` on the cart; the dry friction is
+inverted exactly afterwards (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the
+paper's dead zone), so ``F_max = force_limit - c`` keeps ``|u| <= force_limit``. ``P`` is the
+discrete Riccati solution (python-control ``dlqr`` on the ZOH discretisation of the
+linearisation), so near upright with inactive constraints the first move is the discrete LQR
+law with the same ``Q``, ``R``, ``dt``.
+
+The NLP is built once in ``__init__``; each call sets the measured state (its angle wrapped to
+``[-pi, pi)``), ``x_ref`` and the previous force as parameters and warm-starts from the
+previous solution shifted one sample (primal and both multipliers; the new last stage is the
+LQR law applied to the old last state).
+"""
+from __future__ import annotations
+
+import math
+import time
+from types import MappingProxyType
+
+import casadi as ca
+import numpy as np
+
+from plant import CartPole, discretize, linearize
+from plant._validation import check_choice, check_int, check_positive, check_real, check_state
+from plant.linearize import frictionless
+
+from . import _codegen
+from .friction import FrictionCompensation
+from .lqr import _check_q, _check_r, default_weights
+from .pid import wrap_angle
+
+SOLVERS = ("sqp", "ipopt", "rti")
+INFO_KEYS = ("status", "iterations", "solve_time", "feedback_time", "cost", "net_force")
+#: ``last_info["status"]`` codes.
+STATUS_SOLVED, STATUS_SHIFTED, STATUS_LQR = 0, 1, 2
+#: The longest integrator substep (s) of the default ``substeps``.
+MAX_SUBSTEP = 0.01
+#: Default track margin (m): the position constraint is tightened by it, so that the plant,
+#: stepped at 1 ms between the prediction's 10 ms substeps, stays inside ``x_max``.
+DEFAULT_MARGIN = 0.005
+
+
+def default_force_limit(params) -> float:
+    """Force bound the MPC plans with: the plant's ``force_limit``, or ``(M+m) g`` (the
+    plant's weight, as a force) when the plant has none.
+
+    Parameters
+    ----------
+    params : PlantParams
+
+    Returns
+    -------
+    float
+    """
+    if math.isfinite(params.force_limit):
+        return params.force_limit
+    return params.total_mass * params.g
+
+
+class MPC:
+    """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
+
+    Parameters
+    ----------
+    plant : CartPole
+        Model and limits; only its parameters are kept (the frictionless part is the
+        prediction model, the friction is inverted, module notes).
+    horizon : int
+        Number of samples ``N`` (>= 1).
+    dt : float
+        Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
+        whole multiple of the plant step).
+    Q : array_like (4, 4) or (4,) or None
+        State weight (symmetric positive semi-definite); default
+        :func:`controllers.lqr.default_weights`.
+    R : float or array_like (1, 1) or None
+        Weight of the net force, > 0; default :func:`controllers.lqr.default_weights`.
+    x_max : float or None
+        Track half-length (m), > ``margin``: ``|x| <= x_max - margin`` at every prediction
+        node after the first and at every integrator substep. ``None``: no track limit.
+    x_ref : float
+        Cart position to hold (m); settable later through :attr:`x_ref`.
+    du_max : float or None
+        Limit on the rate of the net force (N/s), ``|F_k - F_{k-1}| <= du_max dt`` (the
+        first against the previous call's force); ``None``: none.
+    solver : {"sqp", "ipopt", "rti"}
+        ``"sqp"``: CasADi ``sqpmethod`` with the ``qrqp`` QP solver and the exact Hessian,
+        iterated to convergence. ``"ipopt"``: IPOPT (reference). ``"rti"``: real-time
+        iteration, one Gauss-Newton SQP step per sample, split into a preparation phase (run
+        after the previous call, before the measurement is known) and a feedback phase (one
+        QP when the state arrives).
+    codegen : bool
+        Generate C code for the solver's functions (``"sqp"``: the NLP's derivatives, loaded
+        by ``sqpmethod``; ``"rti"``: the preparation function and the QP solver), compile it
+        with the system C compiler into a cache (:mod:`controllers._codegen`) keyed by a hash
+        of the problem, and reuse it in later processes. Not available for ``"ipopt"``.
+    substeps : int or None
+        RK4 steps per sample in the prediction model; default ``ceil(dt / 0.01)`` (substeps
+        of at most 10 ms).
+    max_iter : int or None
+        Iteration limit of ``"sqp"`` (default 30; warm-started solves take 1-3) and
+        ``"ipopt"`` (default 200; the retry of a failed SQP solve uses 50); ``"rti"`` does
+        one iteration by design.
+    force_limit : float or None
+        Actuator bound (N); default :func:`default_force_limit` (the plant's limit, or its
+        weight ``(M+m) g`` when it has none). The net force is bounded by it minus ``c``.
+    margin : float or None
+        Tightening of the track limit (m, >= 0), default :data:`DEFAULT_MARGIN`.
+    retry : bool
+        ``"sqp"`` only: when an SQP solve fails, solve the same NLP from the same guess with
+        IPOPT (built on first use). The exact-Hessian SQP is fast near its solution but its
+        QPs can fail from a poor guess far from upright (e.g. a cold start against the track
+        limit); IPOPT is slower and robust there. ``iterations`` then counts both.
+    solver_options : dict or None
+        Extra options merged into the CasADi solver's (e.g. tolerances).
+
+    Notes
+    -----
+    ``last_info`` (floats): ``status`` 0 solved, 1 not converged or failed with a previous
+    plan available (its shifted next force is applied), 2 failed without one (the discrete
+    LQR law with the same ``Q``, ``R`` is applied); ``iterations``; ``solve_time`` (s, wall
+    clock of the whole call's optimisation work); ``feedback_time`` (s, for ``"rti"`` the QP
+    after the measurement only, otherwise equal to ``solve_time``); ``cost`` (the objective
+    of the plan); ``net_force`` (the planned ``F`` before friction compensation). The output
+    is always finite and within ``+-force_limit``.
+
+    Examples
+    --------
+    >>> from plant import CartPole, PAPER
+    >>> mpc = MPC(CartPole(PAPER), horizon=10)
+    >>> u = mpc(0.0, [0.0, 0.0, 0.1, 0.0])
+    >>> bool(u < 0), mpc.last_info["status"], mpc.predicted_states.shape
+    (True, 0.0, (11, 4))
+    """
+
+    def __init__(self, plant, horizon=20, dt=0.05, Q=None, R=None, *, x_max=None, x_ref=0.0,
+                 du_max=None, solver="sqp", codegen=False, substeps=None, max_iter=None,
+                 force_limit=None, margin=None, retry=True, solver_options=None):
+        if not isinstance(plant, CartPole):
+            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        p = plant.params
+        self._N = N = check_int("horizon", horizon, 1)
+        self._dt = dt = check_positive("dt", dt)
+        q_def, r_def, _ = default_weights(p)
+        self._Q = q_def if Q is None else _check_q(Q, 4)
+        self._R = r_def if R is None else _check_r(R)
+        self._solver_name = check_choice("solver", solver, SOLVERS)
+        if not isinstance(codegen, bool):
+            raise TypeError(f"codegen must be True or False, got {codegen!r}")
+        if codegen and solver == "ipopt":
+            raise ValueError("codegen: not available for solver='ipopt' (use 'sqp' or 'rti')")
+        self._codegen = codegen
+        self._ns = ns = (max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9)) if substeps is None
+                         else check_int("substeps", substeps, 1))
+        if max_iter is None:
+            max_iter = 200 if solver == "ipopt" else 30
+        self._max_iter = check_int("max_iter", max_iter, 1)
+        lim = (default_force_limit(p) if force_limit is None
+               else check_positive("force_limit", force_limit))
+        self._force_limit = lim
+        self._comp = FrictionCompensation(p)
+        c = self._comp.force
+        if lim <= c:
+            raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
+        self._f_max = lim - c
+        self._margin = (DEFAULT_MARGIN if margin is None
+                        else check_real("margin", margin, low=0.0))
+        if x_max is not None:
+            x_max = check_positive("x_max", x_max)
+            if x_max <= self._margin:
+                raise ValueError(f"x_max must exceed the margin {self._margin} m, got {x_max}")
+        self._x_max = x_max
+        self._du_max = None if du_max is None else check_positive("du_max", du_max)
+        if solver_options is not None and not isinstance(solver_options, dict):
+            raise TypeError("solver_options must be a dict or None")
+        self._solver_options = dict(solver_options or {})
+        self._retry = bool(retry)
+        self._x_ref = check_real("x_ref", x_ref)
+        self._plant_name = p.name
+
+        # terminal weight and fallback law: the discrete LQR on the ZOH model
+        import control as ct
+
+        sysd = discretize(linearize(plant), dt)
+        try:
+            k, s, _ = ct.dlqr(sysd.A, sysd.B, self._Q, self._R)
+        except Exception as exc:   # python-control / slycot raise several types
+            raise ValueError(f"Q, R: no stabilising discrete LQR solution ({exc})") from exc
+        self._K = np.asarray(k, dtype=float).reshape(1, 4)
+        self._P = np.asarray(s, dtype=float)
+        for arr in (self._K, self._P, self._Q, self._R):
+            arr.setflags(write=False)
+
+        self._model = frictionless(plant)
+        self._step = self._model.casadi_step("rk4", dt / ns)
+        self._build()
+        self._info = dict.fromkeys(INFO_KEYS, 0.0)
+        self._info_view = MappingProxyType(self._info)
+        self.reset()
+
+    # -- problem construction --------------------------------------------------------------
+    def _build(self):
+        N, ns = self._N, self._ns
+        track = self._x_max is not None
+        xb = (self._x_max - self._margin) if track else math.inf
+        nt = (ns - 1) if track else 0
+        nd = 1 if self._du_max is not None else 0
+        X = [ca.SX.sym(f"X{k}", 4) for k in range(N + 1)]
+        F = [ca.SX.sym(f"F{k}") for k in range(N)]
+        par = ca.SX.sym("p", 6)            # measured state (4), x_ref, previous net force
+        ref = ca.vertcat(par[4], 0, 0, 0)
+        Q, R, P = ca.DM(self._Q), float(self._R[0, 0]), ca.DM(self._P)
+        w, lbw, ubw = [], [], []
+        g, lbg, ubg = [X[0] - par[:4]], [0.0] * 4, [0.0] * 4
+        J = 0
+        for k in range(N):
+            w += [X[k], F[k]]
+            xlo = -xb if k > 0 else -math.inf
+            lbw += [xlo, -math.inf, -math.inf, -math.inf, -self._f_max]
+            ubw += [-xlo, math.inf, math.inf, math.inf, self._f_max]
+            e = X[k] - ref
+            J += ca.bilin(Q, e, e) + R * F[k] ** 2
+            xk = X[k]
+            for j in range(ns):
+                xk = self._step(xk, F[k])
+                if track and j < ns - 1:
+                    g.append(xk[0])
+                    lbg.append(-xb)
+                    ubg.append(xb)
+            g.append(X[k + 1] - xk)
+            lbg += [0.0] * 4
+            ubg += [0.0] * 4
+            if nd:
+                g.append(F[k] - (par[5] if k == 0 else F[k - 1]))
+                lbg.append(-self._du_max * self._dt)
+                ubg.append(self._du_max * self._dt)
+        w.append(X[N])
+        lbw += [-xb, -math.inf, -math.inf, -math.inf]
+        ubw += [xb, math.inf, math.inf, math.inf]
+        e = X[N] - ref
+        J += ca.bilin(P, e, e)
+        self._w = ca.vertcat(*w)
+        self._g = ca.vertcat(*g)
+        # initial guess without a previous plan: the model under the saturated LQR law
+        s0, xr = ca.SX.sym("s0", 4), ca.SX.sym("xr")
+        xs, roll = s0, []
+        K = ca.DM(self._K)
+        for k in range(N):
+            e = xs - ca.vertcat(xr, 0, 0, 0)
+            fk = ca.fmin(ca.fmax(-ca.mtimes(K, e), -self._f_max), self._f_max)
+            roll += [xs, fk]
+            for j in range(ns):
+                xs = self._step(xs, fk)
+        roll.append(xs)
+        self._lqr_rollout = ca.Function("mpc_guess", [s0, xr], [ca.vertcat(*roll)])
+        self._p = par
+        self._J = J
+        self._lbw, self._ubw = np.array(lbw), np.array(ubw)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._block = nt + 4 + nd           # constraints per stage (after the first 4)
+        self._nw = self._w.shape[0]
+        nlp = {"x": self._w, "p": par, "f": J, "g": self._g}
+        self._nlp_function = ca.Function("mpc_nlp", [self._w, par], [J, self._g])
+        self._build_time = 0.0
+        self._compiled = False
+        self._ipopt_solver = None
+        t0 = time.perf_counter()
+        if self._solver_name == "rti":
+            self._build_rti()
+        else:
+            self._solver = self._make_nlpsol(nlp)
+        self._build_time = time.perf_counter() - t0
+
+    def _make_nlpsol(self, nlp, extra=True):
+        if self._solver_name == "ipopt":
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                    "ipopt.max_iter": self._max_iter if extra else 50, "ipopt.tol": 1e-10,
+                    "error_on_fail": False, "show_eval_warnings": False}
+            if extra:
+                opts.update(self._solver_options)
+            return ca.nlpsol("mpc", "ipopt", nlp, opts)
+        opts = {"qpsol": "qrqp", "hessian_approximation": "exact",
+                "max_iter": self._max_iter,
+                "tol_pr": 1e-9, "tol_du": 1e-9, "min_step_size": 1e-12,
+                "print_header": False, "print_iteration": False, "print_status": False,
+                "print_time": False, "error_on_fail": False, "show_eval_warnings": False,
+                "qpsol_options": {"print_iter": False, "print_header": False,
+                                  "print_info": False, "error_on_fail": False}}
+        opts.update(self._solver_options)
+        solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
+        if not self._codegen:
+            return solver
+        key = _codegen.problem_key(self._nlp_function.serialize(), "sqp", repr(sorted(
+            (k, repr(v)) for k, v in opts.items())))
+        lib, self._compiled = _codegen.build("mpc_sqp", key, self._generate_into(solver))
+        return ca.nlpsol("mpc", "sqpmethod", str(lib), opts)
+
+    @staticmethod
+    def _generate_into(fn):
+        """A callback writing ``fn``'s C code (dependencies of a solver) to a given path."""
+        import os
+
+        def generate(path):
+            folder, name = os.path.split(path)
+            cwd = os.getcwd()
+            os.chdir(folder)    # CasADi writes generated files into the working folder
+            try:
+                fn.generate_dependencies(name)
+            finally:
+                os.chdir(cwd)
+        return generate
+
+    def _build_rti(self):
+        """Gauss-Newton RTI: ``prep(w, p) -> (grad, jac_g, g)`` and one QP per sample."""
+        w, par = self._w, self._p
+        H = ca.hessian(self._J, w)[0]          # constant: the cost is quadratic
+        H_fun = ca.Function("rti_h", [], [H])
+        self._H = H_fun()["o0"]
+        grad = ca.gradient(self._J, w)
+        jac = ca.jacobian(self._g, w)
+        self._prep = ca.Function("rti_prep", [w, par], [grad, jac, self._g],
+                                 ["w", "p"], ["grad", "jac", "g"])
+        qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
+                   "error_on_fail": False, "max_iter": 1000}
+        qp_opts.update(self._solver_options)
+        self._qp = ca.conic("rti_qp", "qrqp", {"h": self._H.sparsity(), "a": jac.sparsity()},
+                            qp_opts)
+        if self._codegen:
+            key = _codegen.problem_key(self._prep.serialize(), self._qp.serialize(), "rti")
+            cg_prep, cg_qp = self._prep, self._qp
+
+            def generate(path):
+                import os
+                folder, name = os.path.split(path)
+                gen = ca.CodeGenerator(name)
+                gen.add(cg_prep)
+                gen.add(cg_qp)
+                cwd = os.getcwd()
+                os.chdir(folder)
+                try:
+                    gen.generate()
+                finally:
+                    os.chdir(cwd)
+
+            lib, self._compiled = _codegen.build("mpc_rti", key, generate)
+            self._prep = ca.external("rti_prep", str(lib))
+            self._qp = ca.external("rti_qp", str(lib))
+
+    # -- the Controller interface ----------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the warm start, the previous plan and the previous force."""
+        self._guess = None
+        self._lam_x = np.zeros(self._nw)
+        self._lam_g = np.zeros(self._lbg.size)
+        self._plan_age = None            # samples since the last successful plan
+        self._prepared = None            # RTI preparation for the next call
+        self._f_prev = 0.0
+        self._plan_states = np.full((self._N + 1, 4), np.nan)
+        self._plan_inputs = np.full(self._N, np.nan)
+        self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
+
+    def __call__(self, t: float, s) -> float:
+        s = check_state("s", s).copy()
+        s[2] = wrap_angle(s[2])
+        par = np.array([s[0], s[1], s[2], s[3], self._x_ref, self._f_prev])
+        w0 = self._initial_guess(s)
+        t0 = time.perf_counter()
+        if self._solver_name == "rti":
+            w, ok, iters, t_fb, lam_x, lam_g = self._rti(w0, par)
+        else:
+            ok, iters, w, lam_x, lam_g = self._solve(self._solver, w0, par)
+            if not ok and self._solver_name == "sqp" and self._retry:
+                # the SQP's exact Hessian is indefinite far from upright and its QPs can fail
+                # from a poor (e.g. track-violating) guess; IPOPT is robust there
+                ok, more, w, lam_x, lam_g = self._solve(self._ipopt(), w0, par)
+                iters += more
+            t_fb = None
+        ok = ok and bool(np.all(np.isfinite(w)))
+        if ok:
+            status = STATUS_SOLVED
+            self._store(w, lam_x, lam_g)
+            self._plan_age = 0
+            f = float(self._plan_inputs[0])
+        elif self._plan_age is not None and self._plan_age < self._N and self._guess_ok:
+            status = STATUS_SHIFTED          # keep the shifted previous plan (w0)
+            self._store(w0, self._lam_x, self._lam_g)
+            f = float(self._plan_inputs[0])
+        else:
+            status = STATUS_LQR
+            f = self._lqr_force(s)
+            self._plan_age = None
+            self._guess = None
+        if not math.isfinite(f):
+            f = self._lqr_force(s)
+            status = STATUS_LQR
+        f = min(max(f, -self._f_max), self._f_max)
+        self._f_prev = f
+        if self._solver_name == "rti":
+            self._prepare_next()
+        elapsed = time.perf_counter() - t0
+        u = self._comp(f, s[1])
+        u = min(max(u, -self._force_limit), self._force_limit)
+        info = self._info
+        info["status"] = float(status)
+        info["iterations"] = iters
+        info["solve_time"] = elapsed
+        info["feedback_time"] = elapsed if t_fb is None else t_fb
+        info["cost"] = self._cost(w if ok else w0, par) if status != STATUS_LQR else math.nan
+        info["net_force"] = f
+        return u
+
+    @property
+    def last_info(self):
+        """Read-only mapping: ``status``, ``iterations``, ``solve_time``, ``feedback_time``,
+        ``cost``, ``net_force`` of the last call (class notes)."""
+        return self._info_view
+
+    # -- internals -------------------------------------------------------------------------
+    def _solve(self, solver, w0, par):
+        sol = solver(x0=w0, p=par, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg,
+                     lam_x0=self._lam_x, lam_g0=self._lam_g)
+        st = solver.stats()
+        return (bool(st.get("success", False)), float(st.get("iter_count", math.nan)),
+                np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel(),
+                np.array(sol["lam_g"]).ravel())
+
+    def _ipopt(self):
+        if self._ipopt_solver is None:
+            name, self._solver_name = self._solver_name, "ipopt"
+            try:
+                self._ipopt_solver = self._make_nlpsol(
+                    {"x": self._w, "p": self._p, "f": self._J, "g": self._g}, extra=False)
+            finally:
+                self._solver_name = name
+        return self._ipopt_solver
+
+    def _lqr_force(self, s) -> float:
+        e = np.array([s[0] - self._x_ref, s[1], wrap_angle(s[2]), s[3]])
+        f = float(-(self._K @ e)[0])
+        if not math.isfinite(f):
+            return 0.0
+        return min(max(f, -self._f_max), self._f_max)
+
+    def _cost(self, w, par) -> float:
+        return float(self._nlp_function(w, par)[0])
+
+    def _initial_guess(self, s):
+        """The shifted previous plan with its angles moved by whole turns to meet the new
+        (wrapped) measurement, or else the prediction model rolled out under the (saturated)
+        LQR law from the measured state."""
+        self._guess_ok = False
+        if self._guess is None or not np.all(np.isfinite(self._guess)):
+            return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
+        w0 = self._guess.copy()
+        turns = round((s[2] - w0[2]) / (2 * math.pi))
+        if turns:
+            w0[2::5] += 2 * math.pi * turns
+        w0[:4] = s
+        self._guess_ok = True
+        return w0
+
+    def _store(self, w, lam_x, lam_g):
+        """Keep the plan ``w`` and prepare the warm start: everything shifted one sample."""
+        N = self._N
+        stages = w[:5 * N].reshape(N, 5)
+        xN = w[5 * N:]
+        self._plan_states = np.vstack([stages[:, :4], xN])
+        self._plan_inputs = stages[:, 4].copy()
+        fN = self._lqr_force(xN)
+        x_next = np.array(self._step_sample(xN, fN)).ravel()
+        shifted = np.concatenate([w[5:5 * N], [*xN, fN], x_next])
+        self._guess = shifted
+        self._lam_x = np.concatenate([lam_x[5:5 * N], lam_x[5 * (N - 1):5 * N], lam_x[5 * N:]])
+        b = self._block
+        head, body = lam_g[:4], lam_g[4:]
+        self._lam_g = np.concatenate([head, body[b:], body[-b:]])
+        if self._plan_age is not None:
+            self._plan_age += 1
+
+    def _step_sample(self, s, f):
+        for _ in range(self._ns):
+            s = self._step(s, f)
+        return s
+
+    # -- real-time iteration ---------------------------------------------------------------
+    def _prepare(self, w0, par):
+        grad, jac, g = self._prep(w0, par)
+        return w0, grad, jac, np.array(g).ravel()
+
+    def _prepare_next(self):
+        """Preparation phase: linearise about the shifted guess before the next state is
+        known (the initial-state residual is filled in at the feedback phase)."""
+        if self._guess is None:
+            self._prepared = None
+            return
+        w0 = self._guess
+        par = np.array([w0[0], w0[1], w0[2], w0[3], self._x_ref, self._f_prev])
+        self._prepared = (self._prepare(w0, par), self._x_ref)
+
+    def _rti(self, w0, par):
+        prepared = self._prepared
+        if prepared is None or prepared[1] != self._x_ref or not self._guess_ok:
+            prep = self._prepare(w0, par)
+        else:
+            prep = prepared[0]
+            # the guess's angles may have moved by whole turns: the model is 2 pi periodic
+            # but the stored point is not, so re-prepare on a turn
+            if np.any(prep[0][2::5] != w0[2::5]):
+                prep = self._prepare(w0, par)
+        t0 = time.perf_counter()
+        wl, grad, jac, g = prep
+        g = g.copy()
+        g[:4] = wl[:4] - par[:4]      # the measured state enters linearly: s_0 - s_meas
+        if self._du_max is not None:
+            g[4 + self._block - 1] = wl[4] - par[5]
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(np.array(grad)))
+                and np.all(np.isfinite(np.array(jac.nonzeros())))):
+            # the linearisation point is numerically unusable (a diverged guess)
+            return wl, False, 1.0, time.perf_counter() - t0, self._lam_x, self._lam_g
+        try:
+            sol = self._qp(h=self._H, g=grad, a=jac, lba=self._lbg - g, uba=self._ubg - g,
+                           lbx=self._lbw - wl, ubx=self._ubw - wl, lam_x0=self._lam_x,
+                           lam_a0=self._lam_g)
+        except RuntimeError:        # an ill-posed QP is a failed iteration, not a crash
+            return wl, False, 1.0, time.perf_counter() - t0, self._lam_x, self._lam_g
+        dw = np.array(sol["x"]).ravel()
+        t_fb = time.perf_counter() - t0
+        ok = bool(np.all(np.isfinite(dw)))
+        if ok and not self._codegen:
+            ok = bool(self._qp.stats().get("success", False))
+        lam_x = np.array(sol["lam_x"]).ravel()
+        lam_g = np.array(sol["lam_a"]).ravel()
+        return wl + dw, ok, 1.0, t_fb, lam_x, lam_g
+
+    # -- configuration and plan ------------------------------------------------------------
+    @property
+    def x_ref(self) -> float:
+        """Cart position held (m); assign to move the set-point (takes effect next call)."""
+        return self._x_ref
+
+    @x_ref.setter
+    def x_ref(self, value) -> None:
+        self._x_ref = check_real("x_ref", value)
+
+    def set_reference(self, x_ref) -> None:
+        """Move the cart set-point.
+
+        Parameters
+        ----------
+        x_ref : float
+            New cart position to hold (m).
+        """
+        self.x_ref = x_ref
+
+    @property
+    def predicted_states(self) -> np.ndarray:
+        """States of the last plan, (N+1, 4), angles wrapped as the measurement (NaN before
+        the first successful plan)."""
+        return self._plan_states.copy()
+
+    @property
+    def predicted_inputs(self) -> np.ndarray:
+        """Net forces of the last plan (N,), before friction compensation."""
+        return self._plan_inputs.copy()
+
+    dt = property(lambda self: self._dt, doc="Sample time (s).")
+    horizon = property(lambda self: self._N, doc="Number of samples in the horizon.")
+    substeps = property(lambda self: self._ns, doc="RK4 steps per sample in the model.")
+    solver = property(lambda self: self._solver_name, doc="``'sqp'``, ``'ipopt'`` or ``'rti'``.")
+    codegen = property(lambda self: self._codegen, doc="Whether the solver runs generated C.")
+    compiled = property(lambda self: self._compiled,
+                        doc="True when this instance compiled C (a codegen cache miss).")
+    build_time = property(lambda self: self._build_time,
+                          doc="Seconds spent creating the solver (incl. code generation).")
+    x_max = property(lambda self: self._x_max, doc="Track half-length (m) or None.")
+    margin = property(lambda self: self._margin, doc="Track tightening (m).")
+    du_max = property(lambda self: self._du_max, doc="Net-force rate limit (N/s) or None.")
+    force_limit = property(lambda self: self._force_limit, doc="Actuator bound (N).")
+    net_force_limit = property(lambda self: self._f_max,
+                               doc="Bound of the planned net force (N), limit minus friction.")
+    Q = property(lambda self: self._Q, doc="State weight (4, 4).")
+    R = property(lambda self: self._R, doc="Input weight (1, 1).")
+    P = property(lambda self: self._P, doc="Terminal weight: the discrete Riccati solution.")
+    K = property(lambda self: self._K, doc="Discrete LQR gain (1, 4) of the same Q, R, dt.")
+
+    def __repr__(self) -> str:
+        extra = "" if self._x_max is None else f", x_max={self._x_max!r}"
+        return (f"MPC({self._plant_name}, horizon={self._N}, dt={self._dt!r}, "
+                f"solver={self._solver_name!r}{extra})")
