@@ -44,11 +44,15 @@ SOLVERS = ("sqp", "ipopt", "rti")
 INFO_KEYS = ("status", "iterations", "solve_time", "feedback_time", "cost", "net_force")
 #: ``last_info["status"]`` codes.
 STATUS_SOLVED, STATUS_SHIFTED, STATUS_LQR = 0, 1, 2
-#: The longest integrator substep (s) of the default ``substeps``.
-MAX_SUBSTEP = 0.01
+#: The longest integrator substep (s) of the default ``substeps`` (RK4 local error
+#: ~(w h)^5 / 120 ~ 1e-7 at the pendulum frequency w = sqrt((M+m) g / (M l)) = 4.4 rad/s).
+MAX_SUBSTEP = 0.025
 #: Default track margin (m): the position constraint is tightened by it, so that the plant,
-#: stepped at 1 ms between the prediction's 10 ms substeps, stays inside ``x_max``.
-DEFAULT_MARGIN = 0.005
+#: stepped at 1 ms between the prediction's substeps (h <= 25 ms), stays inside ``x_max``:
+#: between two constrained points the cart overshoots by up to a h^2 / 8 (3.9 mm at the
+#: actuator's 50 m/s^2 on the paper's 10 kg; 4.9 mm was measured from pi/4 on a 2.05 m
+#: track), so 1 cm leaves a margin.
+DEFAULT_MARGIN = 0.01
 
 
 def default_force_limit(params) -> float:
@@ -106,8 +110,8 @@ class MPC:
         with the system C compiler into a cache (:mod:`controllers._codegen`) keyed by a hash
         of the problem, and reuse it in later processes. Not available for ``"ipopt"``.
     substeps : int or None
-        RK4 steps per sample in the prediction model; default ``ceil(dt / 0.01)`` (substeps
-        of at most 10 ms).
+        RK4 steps per sample in the prediction model; default ``ceil(dt / 0.025)`` (substeps
+        of at most 25 ms: 2 for the default 50 ms sample).
     max_iter : int or None
         Iteration limit of ``"sqp"`` (default 30; warm-started solves take 1-3) and
         ``"ipopt"`` (default 200; the retry of a failed SQP solve uses 50); ``"rti"`` does
@@ -384,7 +388,7 @@ class MPC:
                 # the SQP's exact Hessian is indefinite far from upright and its QPs can fail
                 # from a poor (e.g. track-violating) guess; IPOPT is robust there
                 ok, more, w, lam_x, lam_g = self._solve(self._ipopt(), w0, par)
-                iters += more
+                iters = (0.0 if math.isnan(iters) else iters) + more
             t_fb = None
         ok = ok and bool(np.all(np.isfinite(w)))
         if ok:
@@ -428,9 +432,14 @@ class MPC:
 
     # -- internals -------------------------------------------------------------------------
     def _solve(self, solver, w0, par):
-        sol = solver(x0=w0, p=par, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg,
-                     lam_x0=self._lam_x, lam_g0=self._lam_g)
-        st = solver.stats()
+        try:
+            sol = solver(x0=w0, p=par, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg,
+                         ubg=self._ubg, lam_x0=self._lam_x, lam_g0=self._lam_g)
+            st = solver.stats()
+        except RuntimeError:
+            # CasADi raises on some internal failures (seen: reading the stats of an
+            # sqpmethod solve that broke off); that is a failed solve, not a crash
+            return False, math.nan, w0, self._lam_x, self._lam_g
         return (bool(st.get("success", False)), float(st.get("iter_count", math.nan)),
                 np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel(),
                 np.array(sol["lam_g"]).ravel())
@@ -539,6 +548,14 @@ class MPC:
         ok = bool(np.all(np.isfinite(dw)))
         if ok and not self._codegen:
             ok = bool(self._qp.stats().get("success", False))
+        if ok:
+            # an infeasible QP can come back "solved": check the linearised constraints
+            # (also the only check for generated code, which reports no status)
+            ad = np.array(jac @ dw).ravel()
+            tol = 1e-6 * (1.0 + np.abs(g))
+            ok = bool(np.all(ad >= self._lbg - g - tol) and np.all(ad <= self._ubg - g + tol)
+                      and np.all(dw >= self._lbw - wl - 1e-6)
+                      and np.all(dw <= self._ubw - wl + 1e-6))
         lam_x = np.array(sol["lam_x"]).ravel()
         lam_g = np.array(sol["lam_a"]).ravel()
         return wl + dw, ok, 1.0, t_fb, lam_x, lam_g

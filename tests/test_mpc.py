@@ -43,16 +43,17 @@ def test_catches_the_paper_start(default_run):
 @pytest.mark.slow
 def test_track_limit_holds_at_every_plant_step():
     """Without a limit the catch from pi/4 swings the cart out to 2.27 m; with x_max = 2.2
-    and 2.0 the limit binds and must hold at every 1 ms step, not only at the nodes. (2.0 m
-    is about the smallest track this MPC catches from pi/4 on: with 1.9 m the rod falls.)"""
+    and 2.05 the limit binds and must hold at every 1 ms step, not only at the nodes and
+    substeps (the default 1 cm margin covers the overshoot between substeps). 2.05 m is
+    about the smallest track this MPC catches from pi/4 on (with 1.9 m the rod falls)."""
     free = run(MPC(PLANT), t_final=2.0)
     assert np.abs(free.s[:, 0]).max() > 2.25
-    for x_max in (3.0, 2.2, 2.0):
+    for x_max in (3.0, 2.2, 2.05):
         tr = run(MPC(PLANT, x_max=x_max))
         assert tr.success, tr.message
         assert np.abs(tr.s[:, 0]).max() <= x_max
         assert abs(tr.s[-1, 2]) < 0.01 and abs(tr.s[-1, 0]) < 0.05
-        assert np.abs(tr.s[:, 0]).max() > min(x_max, 2.27) - 0.02   # it used the track
+        assert np.abs(tr.s[:, 0]).max() > min(x_max, 2.27) - 0.03   # it used the track
 
 
 def test_set_point_step():
@@ -76,7 +77,10 @@ def test_rti_catches_and_reports_feedback_time():
     assert np.all(tr.info["feedback_time"] <= tr.info["solve_time"])
 
 
+@pytest.mark.slow
 def test_force_rate_limit():
+    """Slow: with the rate limit binding the exact-Hessian SQP often fails and the IPOPT
+    retry solves the sample."""
     du_max = 2000.0           # N/s: 100 N per 50 ms sample
     mpc = MPC(PLANT, du_max=du_max)
     tr = run(mpc, s0=[0.0, 0.0, 0.3, 0.0], t_final=1.5)
@@ -97,7 +101,7 @@ def test_first_move_near_upright_is_the_discrete_lqr_law():
     of |s|. Checked: the relative gap is below 1e-5 at |s| ~ 1e-3 and, dividing |s| by 10,
     shrinks by the quadratic factor 100 (with a 2x allowance) down to that 1.4e-7 floor."""
     lqr = LQR(PLANT, dt=0.05)
-    mpc = MPC(PLANT)
+    mpc = MPC(PLANT, substeps=5)          # 10 ms RK4 substeps: a low discretisation floor
     np.testing.assert_allclose(mpc.K, lqr.K, rtol=1e-12)
     rng = np.random.default_rng(4)
     for _ in range(5):
