@@ -114,18 +114,19 @@ class MPC:
         of at most 25 ms: 2 for the default 50 ms sample).
     max_iter : int or None
         Iteration limit of ``"sqp"`` (default 30; warm-started solves take 1-3) and
-        ``"ipopt"`` (default 200; the retry of a failed SQP solve uses 50); ``"rti"`` does
+        ``"ipopt"`` (default 200; the retry of a failed SQP solve: ``retry``); ``"rti"`` does
         one iteration by design.
     force_limit : float or None
         Actuator bound (N); default :func:`default_force_limit` (the plant's limit, or its
         weight ``(M+m) g`` when it has none). The net force is bounded by it minus ``c``.
     margin : float or None
         Tightening of the track limit (m, >= 0), default :data:`DEFAULT_MARGIN`.
-    retry : bool
+    retry : bool or int
         ``"sqp"`` only: when an SQP solve fails, solve the same NLP from the same guess with
-        IPOPT (built on first use). The exact-Hessian SQP is fast near its solution but its
-        QPs can fail from a poor guess far from upright (e.g. a cold start against the track
-        limit); IPOPT is slower and robust there. ``iterations`` then counts both.
+        IPOPT (built on first use), with at most 50 iterations (``True``) or the given number.
+        The exact-Hessian SQP is fast near its solution but its QPs can fail from a poor
+        guess far from upright (e.g. a cold start against the track limit); IPOPT is slower
+        and robust there. ``iterations`` then counts both. ``False``: no retry.
     solver_options : dict or None
         Extra options merged into the CasADi solver's (e.g. tolerances).
 
@@ -138,6 +139,13 @@ class MPC:
     after the measurement only, otherwise equal to ``solve_time``); ``cost`` (the objective
     of the plan); ``net_force`` (the planned ``F`` before friction compensation). The output
     is always finite and within ``+-force_limit``.
+
+    Swing-up: ``MPC(plant, horizon=60, dt=0.05, Q=[10, 1, 100, 1], R=1e-3, x_max=3.0,
+    retry=300)`` swings the paper's rod up from hanging at rest and balances it (|theta| <
+    0.01 rad after 5.2 s, cart within 1.6 m): the 3 s horizon sees the whole manoeuvre, the
+    light cart-speed weight lets the cart pump, and the cold start from hanging (where the
+    SQP fails) gets a 300-iteration IPOPT solve; later samples are warm-started SQP solves.
+    With the default weights it stays in the local minimum hanging down.
 
     Examples
     --------
@@ -189,7 +197,10 @@ class MPC:
         if solver_options is not None and not isinstance(solver_options, dict):
             raise TypeError("solver_options must be a dict or None")
         self._solver_options = dict(solver_options or {})
-        self._retry = bool(retry)
+        if isinstance(retry, bool):
+            self._retry = 50 if retry else 0
+        else:
+            self._retry = check_int("retry", retry, 1)
         self._x_ref = check_real("x_ref", x_ref)
         self._plant_name = p.name
 
@@ -289,7 +300,8 @@ class MPC:
     def _make_nlpsol(self, nlp, extra=True):
         if self._solver_name == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                    "ipopt.max_iter": self._max_iter if extra else 50, "ipopt.tol": 1e-10,
+                    "ipopt.max_iter": self._max_iter if extra else self._retry,
+                    "ipopt.tol": 1e-10,
                     "error_on_fail": False, "show_eval_warnings": False}
             if extra:
                 opts.update(self._solver_options)

@@ -78,3 +78,23 @@ def test_validation():
         SwingUp(PLANT, energy_gain=0.0)
     with pytest.raises(TypeError, match="plant"):
         SwingUp(PAPER)
+
+
+#: The MPC configuration that swings the rod up by itself (controllers.mpc notes): a 3 s
+#: horizon, the benchmark's weights (a light cart-speed weight leaves the cart free to pump)
+#: and a generous IPOPT budget for the cold start from hanging, where the SQP fails.
+SWING_MPC = dict(horizon=60, dt=0.05, Q=[10.0, 1.0, 100.0, 1.0], R=1e-3, x_max=3.0, retry=300)
+
+
+@pytest.mark.slow
+def test_mpc_swings_up_by_itself():
+    """Measured: |theta| < 0.01 rad from 5.2 s on, the cart within 1.6 m of a 3 m track,
+    every sample solved (~15 s of wall time for the run)."""
+    mpc = MPC(PLANT, **SWING_MPC)
+    tr = simulate(PLANT, mpc, HANGING, 7.0, integrator="rk4")
+    assert tr.success, tr.message
+    t_bal = balanced_since(tr)
+    assert t_bal is not None and t_bal < 6.0
+    assert np.abs(tr.s[:, 0]).max() <= 3.0
+    assert np.all(np.abs(tr.u) <= PAPER.force_limit)
+    assert np.all(tr.info["status"] == 0)
