@@ -25,6 +25,7 @@ LQR law applied to the old last state).
 from __future__ import annotations
 
 import math
+import os
 import time
 from types import MappingProxyType
 
@@ -325,7 +326,6 @@ class MPC:
     @staticmethod
     def _generate_into(fn):
         """A callback writing ``fn``'s C code (dependencies of a solver) to a given path."""
-        import os
 
         def generate(path):
             folder, name = os.path.split(path)
@@ -338,36 +338,89 @@ class MPC:
         return generate
 
     def _build_rti(self):
-        """Gauss-Newton RTI: ``prep(w, p) -> (grad, jac_g, g)`` and one QP per sample."""
-        w, par = self._w, self._p
-        H = ca.hessian(self._J, w)[0]          # constant: the cost is quadratic
-        H_fun = ca.Function("rti_h", [], [H])
-        self._H = H_fun()["o0"]
-        grad = ca.gradient(self._J, w)
-        jac = ca.jacobian(self._g, w)
-        self._prep = ca.Function("rti_prep", [w, par], [grad, jac, self._g],
-                                 ["w", "p"], ["grad", "jac", "g"])
+        """Condensed Gauss-Newton RTI.
+
+        The preparation function ``prep(w, p)`` linearises the dynamics about the guess
+        ``w`` and eliminates the state deviations: with ``dX_0 = ds`` (measured minus
+        guessed initial state) and ``dX_{k+1} = A_k dX_k + B_k dF_k + c_k``, the cost and
+        the track and rate rows become functions of the force deviations ``dF`` (N) alone,
+        affine in ``ds``. The feedback phase then solves one dense N-variable QP:
+        ``min 1/2 dF' H dF + (g0 + G ds)' dF`` s.t. ``lb <= r0 + D ds + C dF <= ub``. The
+        cost is quadratic, so this is exactly the Gauss-Newton SQP step. The preparation
+        also inverts ``H``: when the unconstrained minimiser ``-H^-1 (g0 + G ds)`` meets every
+        constraint it is the QP's solution, and the feedback phase is two small products.
+        """
+        N, ns = self._N, self._ns
+        track = self._x_max is not None
+        xb = (self._x_max - self._margin) if track else math.inf
+        nd = self._du_max is not None
+        wb = ca.SX.sym("w", self._nw)
+        par = ca.SX.sym("p", 6)
+        dF = ca.SX.sym("dF", N)
+        ds = ca.SX.sym("ds", 4)
+        xs, fs = ca.SX.sym("x", 4), ca.SX.sym("f")
+        xk, subs = xs, []
+        for j in range(ns):
+            xk = self._step(xk, fs)
+            if j < ns - 1:
+                subs.append(xk[0])
+        sub = ca.vertcat(*subs) if subs else ca.SX(0, 1)
+        lin = ca.Function("rti_lin", [xs, fs], [xk, ca.jacobian(xk, xs), ca.jacobian(xk, fs),
+                                                  sub, ca.jacobian(sub, xs),
+                                                  ca.jacobian(sub, fs)])
+        Q, R, P = ca.DM(self._Q), float(self._R[0, 0]), ca.DM(self._P)
+        ref = ca.vertcat(par[4], 0, 0, 0)
+        Xb = [wb[5 * k:5 * k + 4] for k in range(N)] + [wb[5 * N:5 * N + 4]]
+        Fb = [wb[5 * k + 4] for k in range(N)]
+        dX, J, rows, lo, hi, dws = ds, 0, [], [], [], []
+        for k in range(N):
+            phi, A, B, sb, Sx, Sf = lin(Xb[k], Fb[k])
+            e = Xb[k] + dX - ref
+            J += ca.bilin(Q, e, e) + R * (Fb[k] + dF[k]) ** 2
+            dws += [dX, dF[k]]
+            if track and ns > 1:
+                rows.append(sb + ca.mtimes(Sx, dX) + Sf * dF[k])
+                lo += [-xb] * (ns - 1)
+                hi += [xb] * (ns - 1)
+            dX = phi + ca.mtimes(A, dX) + B * dF[k] - Xb[k + 1]
+            if track:
+                rows.append(Xb[k + 1][0] + dX[0])
+                lo.append(-xb)
+                hi.append(xb)
+            if nd:
+                prev = par[5] if k == 0 else Fb[k - 1] + dF[k - 1]
+                rows.append(Fb[k] + dF[k] - prev)
+                lo.append(-self._du_max * self._dt)
+                hi.append(self._du_max * self._dt)
+        e = Xb[N] + dX - ref
+        J += ca.bilin(P, e, e)
+        dws.append(dX)
+        grad = ca.gradient(J, dF)
+        r = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+        outs = [ca.jacobian(grad, dF), ca.substitute(grad, ca.vertcat(dF, ds), 0),
+                ca.jacobian(grad, ds), ca.jacobian(r, dF), ca.jacobian(r, ds),
+                ca.substitute(r, ca.vertcat(dF, ds), 0)]
+        self._prep = ca.Function("rti_prep", [wb, par], outs)
+        self._expand = ca.Function("rti_expand", [wb, dF, ds], [wb + ca.vertcat(*dws)])
+        self._rlo, self._rhi = np.array(lo), np.array(hi)
+        self._nrow_stage = len(lo) // N if N else 0
+        h_sp, a_sp = outs[0].sparsity(), outs[3].sparsity()
         qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
                    "error_on_fail": False, "max_iter": 1000}
         qp_opts.update(self._solver_options)
-        self._qp = ca.conic("rti_qp", "qrqp", {"h": self._H.sparsity(), "a": jac.sparsity()},
-                            qp_opts)
+        self._qp = ca.conic("rti_qp", "qrqp", {"h": h_sp, "a": a_sp}, qp_opts)
+        self._lam_cx = np.zeros(N)
+        self._lam_ca = np.zeros(len(lo))
         if self._codegen:
-            key = _codegen.problem_key(self._prep.serialize(), self._qp.serialize(), "rti")
+            key = _codegen.problem_key(self._prep.serialize(), self._qp.serialize(), "rti-c")
             cg_prep, cg_qp = self._prep, self._qp
 
             def generate(path):
-                import os
                 folder, name = os.path.split(path)
                 gen = ca.CodeGenerator(name)
                 gen.add(cg_prep)
                 gen.add(cg_qp)
-                cwd = os.getcwd()
-                os.chdir(folder)
-                try:
-                    gen.generate()
-                finally:
-                    os.chdir(cwd)
+                gen.generate(folder + os.sep)
 
             lib, self._compiled = _codegen.build("mpc_rti", key, generate)
             self._prep = ca.external("rti_prep", str(lib))
@@ -381,6 +434,9 @@ class MPC:
         self._lam_g = np.zeros(self._lbg.size)
         self._plan_age = None            # samples since the last successful plan
         self._prepared = None            # RTI preparation for the next call
+        if self._solver_name == "rti":
+            self._lam_cx = np.zeros(self._N)
+            self._lam_ca = np.zeros(self._rlo.size)
         self._f_prev = 0.0
         self._plan_states = np.full((self._N + 1, 4), np.nan)
         self._plan_inputs = np.full(self._N, np.nan)
@@ -516,61 +572,83 @@ class MPC:
 
     # -- real-time iteration ---------------------------------------------------------------
     def _prepare(self, w0, par):
-        grad, jac, g = self._prep(w0, par)
-        return w0, grad, jac, np.array(g).ravel()
+        H, g0, G, C, D, r0 = self._prep(w0, par)
+        g0, G = np.array(g0).ravel(), np.array(G)
+        # the QP's unconstrained minimiser is affine in ds: dF = a + B ds (H is positive
+        # definite: R > 0); the feedback phase uses it whenever it satisfies every constraint
+        try:
+            Hi = np.linalg.inv(np.array(H))
+            free = (-(Hi @ g0), -(Hi @ G))
+        except np.linalg.LinAlgError:
+            free = None
+        return (w0, H, g0, G, C, np.array(D), np.array(r0).ravel(), np.array(C), free)
 
     def _prepare_next(self):
-        """Preparation phase: linearise about the shifted guess before the next state is
-        known (the initial-state residual is filled in at the feedback phase)."""
+        """Preparation phase: linearise and condense about the shifted guess before the
+        next state is known (it enters the feedback QP only through ``ds``)."""
         if self._guess is None:
             self._prepared = None
             return
         w0 = self._guess
         par = np.array([w0[0], w0[1], w0[2], w0[3], self._x_ref, self._f_prev])
-        self._prepared = (self._prepare(w0, par), self._x_ref)
+        self._prepared = (self._prepare(w0, par), self._x_ref, self._f_prev)
 
     def _rti(self, w0, par):
         prepared = self._prepared
-        if prepared is None or prepared[1] != self._x_ref or not self._guess_ok:
+        if (prepared is None or prepared[1] != self._x_ref or prepared[2] != par[5]
+                or not self._guess_ok or np.any(prepared[0][0][2::5] != w0[2::5])):
+            # no preparation, or it is stale (new x_ref, or the guess moved by whole turns)
             prep = self._prepare(w0, par)
         else:
             prep = prepared[0]
-            # the guess's angles may have moved by whole turns: the model is 2 pi periodic
-            # but the stored point is not, so re-prepare on a turn
-            if np.any(prep[0][2::5] != w0[2::5]):
-                prep = self._prepare(w0, par)
         t0 = time.perf_counter()
-        wl, grad, jac, g = prep
-        g = g.copy()
-        g[:4] = wl[:4] - par[:4]      # the measured state enters linearly: s_0 - s_meas
-        if self._du_max is not None:
-            g[4 + self._block - 1] = wl[4] - par[5]
-        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(np.array(grad)))
-                and np.all(np.isfinite(np.array(jac.nonzeros())))):
-            # the linearisation point is numerically unusable (a diverged guess)
-            return wl, False, 1.0, time.perf_counter() - t0, self._lam_x, self._lam_g
-        try:
-            sol = self._qp(h=self._H, g=grad, a=jac, lba=self._lbg - g, uba=self._ubg - g,
-                           lbx=self._lbw - wl, ubx=self._ubw - wl, lam_x0=self._lam_x,
-                           lam_a0=self._lam_g)
-        except RuntimeError:        # an ill-posed QP is a failed iteration, not a crash
-            return wl, False, 1.0, time.perf_counter() - t0, self._lam_x, self._lam_g
-        dw = np.array(sol["x"]).ravel()
-        t_fb = time.perf_counter() - t0
-        ok = bool(np.all(np.isfinite(dw)))
-        if ok and not self._codegen:
+        wl, H, g0, G, C, D, r0, Cn, free = prep
+        ds = par[:4] - wl[:4]
+        N = self._N
+        fb = wl[4:5 * N:5]
+        fail = (wl, False, 1.0, 0.0, self._lam_x, self._lam_g)
+        if not (np.all(np.isfinite(g0)) and np.all(np.isfinite(G))
+                and np.all(np.isfinite(r0))):
+            return fail         # the linearisation point is numerically unusable
+        shift = r0 + D @ ds
+        lbx, ubx = -self._f_max - fb, self._f_max - fb
+        sol = None
+        if free is not None:
+            dF = free[0] + free[1] @ ds
+            ad = Cn @ dF + shift
+            if not (np.all(dF >= lbx) and np.all(dF <= ubx) and np.all(ad >= self._rlo)
+                    and np.all(ad <= self._rhi)):
+                dF = None       # a constraint is active: solve the QP
+        if free is None or dF is None:
+            try:
+                sol = self._qp(h=H, g=g0 + G @ ds, a=C, lba=self._rlo - shift,
+                               uba=self._rhi - shift, lbx=lbx, ubx=ubx, lam_x0=self._lam_cx,
+                               lam_a0=self._lam_ca)
+            except RuntimeError:    # an ill-posed QP is a failed iteration, not a crash
+                return fail
+            dF = np.array(sol["x"]).ravel()
+        ok = bool(np.all(np.isfinite(dF)))
+        if ok and sol is not None and not self._codegen:
             ok = bool(self._qp.stats().get("success", False))
-        if ok:
-            # an infeasible QP can come back "solved": check the linearised constraints
-            # (also the only check for generated code, which reports no status)
-            ad = np.array(jac @ dw).ravel()
-            tol = 1e-6 * (1.0 + np.abs(g))
-            ok = bool(np.all(ad >= self._lbg - g - tol) and np.all(ad <= self._ubg - g + tol)
-                      and np.all(dw >= self._lbw - wl - 1e-6)
-                      and np.all(dw <= self._ubw - wl + 1e-6))
-        lam_x = np.array(sol["lam_x"]).ravel()
-        lam_g = np.array(sol["lam_a"]).ravel()
-        return wl + dw, ok, 1.0, t_fb, lam_x, lam_g
+        if ok and sol is not None:
+            # an infeasible QP can come back "solved": check its constraints (also the only
+            # check for generated code, which reports no status)
+            ad = Cn @ dF + shift
+            ok = bool(np.all(ad >= self._rlo - 1e-6) and np.all(ad <= self._rhi + 1e-6)
+                      and np.all(dF >= lbx - 1e-6) and np.all(dF <= ubx + 1e-6))
+        t_fb = time.perf_counter() - t0
+        if not ok:
+            return fail[:3] + (t_fb,) + fail[4:]
+        w = np.array(self._expand(wl, dF, ds)).ravel()
+        if sol is None:         # unconstrained minimiser: every multiplier is zero
+            lx, la = np.zeros(N), np.zeros(self._rlo.size)
+        else:
+            lx = np.array(sol["lam_x"]).ravel()
+            la = np.array(sol["lam_a"]).ravel()
+        m = self._nrow_stage      # shift the duals one stage for the next warm start
+        self._lam_cx = np.r_[lx[1:], lx[-1:]]
+        self._lam_ca = np.r_[la[m:], la[len(la) - m:]] if m else la
+        return w, True, 1.0, t_fb, self._lam_x, self._lam_g
 
     # -- configuration and plan ------------------------------------------------------------
     @property

@@ -77,6 +77,23 @@ def test_rti_catches_and_reports_feedback_time():
     assert np.all(tr.info["feedback_time"] <= tr.info["solve_time"])
 
 
+def test_rti_step_is_the_qp_solution():
+    """Near upright no constraint is active and the RTI feedback uses the QP's unconstrained
+    minimiser: the first move is then the discrete LQR law (one Gauss-Newton step on a
+    nearly linear problem; same tolerance reasoning as the SQP test). From pi/4 the force
+    bound is active and the QP itself gives the bound."""
+    lqr = LQR(PLANT, dt=0.05)
+    rti = MPC(PLANT, solver="rti", substeps=5)
+    s = np.array([1e-3, -2e-3, 1.5e-3, 1e-3])
+    rti(0.0, s)
+    f_lqr = float(-(lqr.K @ s)[0])
+    assert rti.last_info["net_force"] == pytest.approx(f_lqr, rel=1e-4)
+    rti.reset()
+    rti(0.0, S0)
+    assert rti.last_info["status"] == 0
+    assert abs(rti.last_info["net_force"]) == pytest.approx(rti.net_force_limit, rel=1e-9)
+
+
 @pytest.mark.slow
 def test_force_rate_limit():
     """Slow: with the rate limit binding the exact-Hessian SQP often fails and the IPOPT
