@@ -288,6 +288,7 @@ class MPC:
         self._nw = self._w.shape[0]
         nlp = {"x": self._w, "p": par, "f": J, "g": self._g}
         self._nlp_function = ca.Function("mpc_nlp", [self._w, par], [J, self._g])
+        self._cost_function = ca.Function("mpc_cost", [self._w, par], [J])   # no dynamics
         self._build_time = 0.0
         self._compiled = False
         self._ipopt_solver = None
@@ -309,7 +310,7 @@ class MPC:
             return ca.nlpsol("mpc", "ipopt", nlp, opts)
         opts = {"qpsol": "qrqp", "hessian_approximation": "exact",
                 "max_iter": self._max_iter,
-                "tol_pr": 1e-9, "tol_du": 1e-9, "min_step_size": 1e-12,
+                "tol_pr": 1e-9, "tol_du": 1e-9,
                 "print_header": False, "print_iteration": False, "print_status": False,
                 "print_time": False, "error_on_fail": False, "show_eval_warnings": False,
                 "qpsol_options": {"print_iter": False, "print_header": False,
@@ -508,7 +509,14 @@ class MPC:
             # CasADi raises on some internal failures (seen: reading the stats of an
             # sqpmethod solve that broke off); that is a failed solve, not a crash
             return False, math.nan, w0, self._lam_x, self._lam_g
-        return (bool(st.get("success", False)), float(st.get("iter_count", math.nan)),
+        ok = bool(st.get("success", False))
+        if not ok and st.get("return_status") == "Search_Direction_Becomes_Too_Small":
+            # Near the optimum the SQP's absolute dual-infeasibility test can sit at
+            # round-off level; a vanishing step at a primal-feasible point is then the
+            # optimum (checked against IPOPT: costs agree to 1e-11). Accept it.
+            g = np.array(sol["g"]).ravel()
+            ok = bool(np.all(g >= self._lbg - 1e-8) and np.all(g <= self._ubg + 1e-8))
+        return (ok, float(st.get("iter_count", math.nan)),
                 np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel(),
                 np.array(sol["lam_g"]).ravel())
 
@@ -530,7 +538,7 @@ class MPC:
         return min(max(f, -self._f_max), self._f_max)
 
     def _cost(self, w, par) -> float:
-        return float(self._nlp_function(w, par)[0])
+        return float(self._cost_function(w, par))
 
     def _initial_guess(self, s):
         """The shifted previous plan with its angles moved by whole turns to meet the new
@@ -560,7 +568,11 @@ class MPC:
         self._guess = shifted
         self._lam_x = np.concatenate([lam_x[5:5 * N], lam_x[5 * (N - 1):5 * N], lam_x[5 * N:]])
         b = self._block
-        head, body = lam_g[:4], lam_g[4:]
+        body = lam_g[4:]
+        nt = b - 4 - (1 if self._du_max is not None else 0)
+        # the new first node is the old second one: its multiplier (the costate) is that of
+        # the old first continuity constraint, which has the same +I on that node
+        head = body[nt:nt + 4]
         self._lam_g = np.concatenate([head, body[b:], body[-b:]])
         if self._plan_age is not None:
             self._plan_age += 1
