@@ -44,8 +44,10 @@ def test_page_count_and_titles_are_what_the_builder_declares(report):
         assert f"{i + 1} {_norm(title)}" in contents
     sections = [t.split(":")[0] for t in res.pages]
     order = [s for s in comparison.SECTIONS if any(x.startswith(s) for x in sections)]
+    mpc = ["MPC solve times"] if any(n.startswith("MPC") for n in res.comparison.controllers) \
+        else []
     assert order == ["Title", "Contents", "Paper reproduction", "Scenario",
-                     "Stability margins", "Routh-Hurwitz region", "Findings"]
+                     "Stability margins", "Routh-Hurwitz region", *mpc, "Findings"]
     assert [t for t in res.pages if t.startswith("Scenario: ")] == [
         "Scenario: tiny upright", "Scenario: tiny hanging"]
 
