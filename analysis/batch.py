@@ -22,7 +22,7 @@ import numpy as np
 
 from controllers.base import CompiledLaw, compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
-from controllers.pid import PID, default_tracking_gain
+from controllers.pid import PID, default_tracking_gain, wrap_angle
 from plant import dynamics as _dynamics
 from plant._kernel_cache import invalidate_stale
 from plant.dynamics import step_kernel
@@ -33,8 +33,16 @@ from .trajectory import Trajectory
 
 # layout of the per-rollout statistics vector
 (ST_DONE, ST_STATUS, ST_SUM_TH2, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_U2, ST_MAX_ABS_U,
- ST_MAX_ABS_X, ST_X, ST_XD, ST_TH, ST_THD) = range(12)
-N_STATS = 12
+ ST_MAX_ABS_X, ST_X, ST_XD, ST_TH, ST_THD, ST_TAIL_MAX_ABS_TH, ST_LAST_OUTSIDE) = range(14)
+N_STATS = 14
+
+#: Length (s) of the closing window over which ``ST_TAIL_MAX_ABS_TH`` keeps the largest
+#: wrapped ``|theta|`` (the last ``round(BALANCE_WINDOW / dt)`` states): the "balanced over
+#: the last second" test of a sweep, without recording the trajectory.
+BALANCE_WINDOW = 1.0
+#: Band of the 2 % settling time (``ST_LAST_OUTSIDE``: the last state index with
+#: ``|theta| > SETTLING_BAND |theta_0|``), as :func:`analysis.metrics.settling_time`.
+SETTLING_BAND = 0.02
 
 # -- numpy's pairwise summation, streamed ---------------------------------------------------
 # np.sum over n values adds them in blocks of at most 128 (eight interleaved partial sums per
@@ -134,7 +142,7 @@ _ROLLOUT = None
 
 
 def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ratio,
-             force_limit, theta_limit, S, U, record, stats):
+             force_limit, theta_limit, tail_from, band, S, U, record, stats):
     """One rollout of the law ``_LAW``; writes ``stats`` (and ``S``, ``U`` when ``record``).
 
     ``_LAW`` is a global of the per-law copy of this function (see :func:`_kernels`)."""
@@ -155,6 +163,9 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
     sum_u2 = 0.0
     max_u = 0.0
     max_x = abs(x)
+    tail_max = 0.0
+    settle_thr = band * abs(th)
+    last_out = 0 if abs(th) > settle_thr else -1
     status = 0
     done = n_steps
     hold = 0
@@ -198,6 +209,12 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
             max_u = abs(u)
         if abs(x) > max_x:
             max_x = abs(x)
+        if a > settle_thr:
+            last_out = k + 1
+        if k + 1 >= tail_from:
+            w = abs(wrap_angle(th))
+            if w > tail_max:
+                tail_max = w
         if a > theta_limit:
             status = 2
             done = k + 1
@@ -219,16 +236,18 @@ def _rollout(s0, gains, opts, mem_size, n_steps, dt, p, friction, integrator, ra
     stats[ST_XD] = xd
     stats[ST_TH] = th
     stats[ST_THD] = thd
+    stats[ST_TAIL_MAX_ABS_TH] = tail_max
+    stats[ST_LAST_OUTSIDE] = last_out
 
 
 def _batch(S0, G, opts, mem_size, n_steps, dt, P, friction, integrator, ratio, force_limit,
-           theta_limit, S, U, rows, record, stats):
+           theta_limit, tail_from, band, S, U, rows, record, stats):
     for j in numba.prange(G.shape[0]):
         pj = P[j % P.shape[0]]
         _ROLLOUT(S0[j], G[j], opts, mem_size, n_steps, dt,
                  (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7]), friction,
                  integrator, ratio, force_limit[j % force_limit.shape[0]], theta_limit,
-                 S[rows[j]], U[rows[j]], record, stats[j])
+                 tail_from, band, S[rows[j]], U[rows[j]], record, stats[j])
 
 
 _KERNELS: dict = {}
@@ -287,7 +306,9 @@ class BatchResult:
     stats : ndarray (n, N_STATS)
         Running sums over the recorded states ``s_1 .. s_done`` (see the ``ST_*`` indices;
         the sums of theta^2 and |theta| add in numpy's pairwise order, so they equal
-        ``np.sum`` over the recorded array to the bit).
+        ``np.sum`` over the recorded array to the bit), the largest wrapped ``|theta|``
+        over the last :data:`BALANCE_WINDOW` seconds and the last state outside the 2 %
+        settling band.
     dt : float
     """
 
@@ -342,6 +363,34 @@ class BatchResult:
     def mae(self) -> np.ndarray:
         """Mean absolute theta over the N recorded states (inf for failed rollouts)."""
         return self.error("mae")
+
+    @property
+    def tail_max_abs_theta(self) -> np.ndarray:
+        """Largest wrapped ``|theta|`` (rad) over the last :data:`BALANCE_WINDOW` seconds'
+        states (of those reached: 0 when a rollout stopped before the window)."""
+        return self.stats[:, ST_TAIL_MAX_ABS_TH]
+
+    @property
+    def max_abs_x(self) -> np.ndarray:
+        """Largest ``|x|`` (m) over each rollout, ``s0`` included."""
+        return self.stats[:, ST_MAX_ABS_X]
+
+    @property
+    def peak_force(self) -> np.ndarray:
+        """Largest applied ``|u|`` (N) of each rollout."""
+        return self.stats[:, ST_MAX_ABS_U]
+
+    @property
+    def settling_time(self) -> np.ndarray:
+        """2 % settling time of theta (s), as :func:`analysis.metrics.settling_time` with
+        the reference ``|theta_0|``: ``inf`` when it never settles or the rollout stopped,
+        NaN where ``theta_0 = 0`` (that definition then needs the peak, which the kernel does
+        not keep)."""
+        last = self.stats[:, ST_LAST_OUTSIDE]
+        n = self.t.size - 1
+        out = np.where(last < 0, 0.0, (last + 1) * self.dt)
+        out = np.where((last >= n) | ~self.success, np.inf, out)
+        return np.where(self.s0[:, 2] == 0.0, np.nan, out)
 
     @property
     def final_state(self) -> np.ndarray:
@@ -431,7 +480,7 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
     serial_k, parallel_k = _kernels(law)
     fn = parallel_k if parallel else serial_k
     fn(S0, G, np.array(law.options, dtype=float), law.memory_size, n_steps, float(dt), P,
-       fcode, icode, ratio, flim, limit, S, U,
+       fcode, icode, ratio, flim, limit, _tail_from(n_steps, dt), SETTLING_BAND, S, U,
        np.arange(n) if record else np.zeros(n, dtype=np.int64), bool(record), stats)
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
@@ -525,10 +574,19 @@ def _simulate_row(args):
                     record_info=False)
 
 
+def _tail_from(n_steps, dt) -> int:
+    """First state index of the closing :data:`BALANCE_WINDOW` (at least 1)."""
+    return max(1, n_steps - int(round(BALANCE_WINDOW / dt)) + 1)
+
+
 def _stats_of(traj, n_steps) -> np.ndarray:
     """The kernel's statistics vector of a generic trajectory."""
     st = np.zeros(N_STATS)
     th = traj.s[1:, 2]
+    tail = traj.s[_tail_from(n_steps, traj.dt):, 2]
+    st[ST_TAIL_MAX_ABS_TH] = max((abs(wrap_angle(a)) for a in tail), default=0.0)
+    outside = np.nonzero(np.abs(traj.s[:, 2]) > SETTLING_BAND * abs(traj.s[0, 2]))[0]
+    st[ST_LAST_OUTSIDE] = outside[-1] if outside.size else -1
     st[ST_DONE] = traj.n_steps
     st[ST_STATUS] = int(traj.meta.get("status", 0 if traj.success else 1))
     st[ST_SUM_TH2] = np.sum(th * th)
