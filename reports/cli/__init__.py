@@ -16,6 +16,7 @@ SUBCOMMANDS = {
     "tune": "reports.cli.tune",
     "margins": "reports.cli.margins",
     "reproduce": "reports.cli.reproduce",
+    "robustness": "reports.cli.robustness",
 }
 
 

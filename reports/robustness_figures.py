@@ -1,0 +1,230 @@
+"""Figures and report pages of the robustness study, as pure functions (results in,
+``Figure`` out).
+
+Success-rate bars with their Wilson intervals, box plots of the metrics over the sampled
+plants, and regions of attraction side by side on one scale. :func:`robustness_pages` returns
+the pages (each with a findings sentence written from the numbers) for a PDF report.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+
+from analysis.robustness import ROA, MonteCarlo
+
+__all__ = ["success_rate_figure", "metric_boxplot_figure", "roa_figure", "robustness_pages",
+           "monte_carlo_rows", "MONTE_CARLO_HEADER"]
+
+#: Box-plot panels: metric -> axis label.
+BOX_METRICS = {"rmse": "RMSE of theta (rad)", "max_abs_x": "max |x| (m)",
+               "peak_force": "peak |u| (N)", "settling_time": "2 % settling time (s)"}
+
+#: Columns of :func:`monte_carlo_rows`.
+MONTE_CARLO_HEADER = ("controller", "success", "95 % interval", "median RMSE (rad)",
+                      "median max |x| (m)", "samples")
+
+
+def _check_mc(mc) -> MonteCarlo:
+    if not isinstance(mc, MonteCarlo):
+        raise TypeError(f"mc must be a MonteCarlo result, got {type(mc).__name__}")
+    return mc
+
+
+def _check_roas(roas) -> list[ROA]:
+    if isinstance(roas, ROA):
+        return [roas]
+    out = list(roas.values()) if isinstance(roas, Mapping) else list(roas)
+    if not out or not all(isinstance(r, ROA) for r in out):
+        raise TypeError("roas must be an ROA, or a non-empty sequence or mapping of them")
+    return out
+
+
+def _pct(v: float) -> str:
+    return "n/a" if math.isnan(v) else f"{100 * v:.1f} %"
+
+
+def _num(v: float) -> str:
+    return f"{v:.4g}" if math.isfinite(v) else str(v)
+
+
+def monte_carlo_rows(mc: MonteCarlo) -> list[tuple[str, ...]]:
+    """One row of strings per controller (columns :data:`MONTE_CARLO_HEADER`).
+
+    Parameters
+    ----------
+    mc : MonteCarlo
+    """
+    rows = []
+    for name, r in _check_mc(mc).results.items():
+        lo, hi = r.interval
+        rows.append((name, _pct(r.rate), f"[{_pct(lo)}, {_pct(hi)}]", _num(r.median("rmse")),
+                     _num(r.median("max_abs_x")), f"{r.n}/{mc.n}"))
+    return rows
+
+
+def _caption(mc: MonteCarlo) -> str:
+    return (f"{mc.n} plants, {mc.distribution} spread {100 * mc.spread:g} % on M, m, l, mu, b "
+            f"(seed {mc.seed}); success = no divergence, |theta| < 0.01 rad over the last "
+            f"second, |x| <= {mc.settings.track:g} m throughout")
+
+
+def _findings(fig: Figure, text: str) -> None:
+    fig.text(0.01, 0.005, text, ha="left", va="bottom", fontsize=8, wrap=True)
+
+
+def success_rate_figure(mc: MonteCarlo, title: str = "") -> Figure:
+    """Success rate per controller with its Wilson 95 % interval.
+
+    Parameters
+    ----------
+    mc : MonteCarlo
+    title : str
+        Figure title (default: the run's description).
+    """
+    mc = _check_mc(mc)
+    names = list(mc.results)
+    rates = np.array([mc.results[k].rate for k in names]) * 100
+    iv = np.array([mc.results[k].interval for k in names]) * 100
+    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    ax = fig.subplots()
+    pos = np.arange(len(names))
+    ax.bar(pos, rates, color="tab:blue", alpha=0.75)
+    ax.errorbar(pos, rates, yerr=[np.maximum(rates - iv[:, 0], 0.0),
+                                    np.maximum(iv[:, 1] - rates, 0.0)], fmt="none",
+                ecolor="k", capsize=5, lw=1.2)
+    for p, r in zip(pos, rates):
+        ax.text(p, min(r + 3, 103), f"{r:.1f} %", ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(pos, names, rotation=15, ha="right")
+    ax.set_ylim(0, 110)
+    ax.set_ylabel("success rate (%), Wilson 95 % interval")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.set_title(title or _caption(mc), fontsize=9)
+    return fig
+
+
+def metric_boxplot_figure(mc: MonteCarlo, metrics: Sequence[str] = tuple(BOX_METRICS),
+                          title: str = "") -> Figure:
+    """Box plots of metrics over the sampled plants, one panel per metric (finite values
+    only: a rollout that stopped has none).
+
+    Parameters
+    ----------
+    mc : MonteCarlo
+    metrics : sequence of str
+        Keys of :data:`BOX_METRICS`.
+    title : str
+        Figure title.
+    """
+    mc = _check_mc(mc)
+    for m in metrics:
+        if m not in BOX_METRICS:
+            raise ValueError(f"metrics: {m!r} is not one of {', '.join(BOX_METRICS)}")
+    names = list(mc.results)
+    fig = Figure(figsize=(4.0 * len(metrics), 4.5), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(metrics)))
+    for ax, m in zip(axes, metrics):
+        data = []
+        for k in names:
+            v = mc.results[k].metrics[m]
+            data.append(v[np.isfinite(v)])
+        ax.boxplot([d if d.size else [np.nan] for d in data], showfliers=True)
+        ax.set_xticks(np.arange(1, len(names) + 1), names, rotation=30, ha="right",
+                      fontsize=7)
+        ax.set_ylabel(BOX_METRICS[m])
+        if all(d.size and np.all(d > 0) for d in data) and \
+                max(d.max() for d in data) > 30 * min(d.min() for d in data):
+            ax.set_yscale("log")
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(title or _caption(mc), fontsize=9)
+    return fig
+
+
+def roa_figure(roas, title: str = "") -> Figure:
+    """Regions of attraction side by side, on one scale (the union of the grids' extents).
+
+    Parameters
+    ----------
+    roas : ROA, sequence of ROA or mapping name -> ROA
+    title : str
+        Figure title.
+    """
+    roas = _check_roas(roas)
+    th_lo = min(r.theta0[0] for r in roas)
+    th_hi = max(r.theta0[-1] for r in roas)
+    td_lo = min(r.theta_dot0[0] for r in roas)
+    td_hi = max(r.theta_dot0[-1] for r in roas)
+    fig = Figure(figsize=(3.6 * len(roas) + 0.5, 4.0), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(roas), sharex=True, sharey=True))
+    cmap = ListedColormap(["0.85", "tab:green", "tab:red"])
+    for ax, r in zip(axes, roas):
+        img = np.where(r.finished, r.success.astype(float), 2.0)
+        ax.pcolormesh(r.theta0, r.theta_dot0, img.T, cmap=cmap, vmin=0, vmax=2,
+                      shading="nearest")
+        ax.set_xlim(th_lo, th_hi)
+        ax.set_ylim(td_lo, td_hi)
+        ax.set_title(f"{r.name}\narea {r.area:.3g} rad^2/s", fontsize=8)
+        ax.set_xlabel("theta0 (rad)")
+        ax.grid(True, alpha=0.2)
+    axes[0].set_ylabel("theta_dot0 (rad/s)")
+    fig.suptitle(title or f"region of attraction (green: success; {roas[0].t_final:g} s, "
+                          f"|x| <= {roas[0].track:g} m)", fontsize=9)
+    return fig
+
+
+def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
+    """Report pages: success rates, metric box plots and regions of attraction, each with a
+    findings sentence computed from the results.
+
+    Parameters
+    ----------
+    mc : MonteCarlo or None
+    roas : ROA, sequence or mapping of ROA, or None
+    """
+    pages = []
+    if mc is not None:
+        mc = _check_mc(mc)
+        res = list(mc.results.values())
+        best = max(res, key=lambda r: (r.rate, -r.median("rmse")))
+        worst = min(res, key=lambda r: (r.rate, -r.median("rmse")))
+        lo, hi = best.interval
+        text = (f"Findings: {best.name} succeeds on {_pct(best.rate)} of the {best.n} sampled "
+                f"plants (95 % interval {_pct(lo)} to {_pct(hi)})")
+        if worst is not best:
+            wl, wh = worst.interval
+            text += (f"; {worst.name} on {_pct(worst.rate)} ({_pct(wl)} to {_pct(wh)})")
+        text += "."
+        fig = success_rate_figure(mc)
+        _findings(fig, text)
+        pages.append(fig)
+        fig = metric_boxplot_figure(mc)
+        far = max(res, key=lambda r: r.median("max_abs_x"))
+        fail_x = [r for r in res if r.n and np.mean(r.metrics["max_abs_x"][r.finished]
+                                                   > mc.settings.track) > 0.5]
+        text = (f"Findings: median RMSE from {min(r.median('rmse') for r in res):.3g} to "
+                f"{max(r.median('rmse') for r in res):.3g} rad; {far.name} moves the cart "
+                f"furthest (median max |x| {far.median('max_abs_x'):.3g} m).")
+        if fail_x:
+            text += (" Most samples of " + ", ".join(r.name for r in fail_x)
+                     + f" leave the +/-{mc.settings.track:g} m track.")
+        _findings(fig, text)
+        pages.append(fig)
+    if roas is not None:
+        roas = _check_roas(roas)
+        fig = roa_figure(roas)
+        big = max(roas, key=lambda r: r.area)
+        small = min(roas, key=lambda r: r.area)
+        text = f"Findings: the largest region is {big.name}'s ({big.area:.3g} rad^2/s"
+        if small is not big:
+            ratio = big.area / small.area if small.area > 0 else math.inf
+            text += (f", {ratio:.3g} times {small.name}'s {small.area:.3g} rad^2/s"
+                     if math.isfinite(ratio) else f"; {small.name}'s is empty")
+        text += ")."
+        _findings(fig, text)
+        pages.append(fig)
+    if not pages:
+        raise ValueError("robustness_pages needs mc or roas")
+    return pages
