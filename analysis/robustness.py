@@ -526,11 +526,9 @@ class MonteCarlo:
         return np.array([[s.factors[k] for k in SAMPLED] for s in self.samples])
 
 
-def _check_common(plant, seed=None):
+def _check_common(plant):
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
-    if seed is not None:
-        return check_int("seed", seed, low=0)
 
 
 def _check_spread(spread, distribution):
@@ -589,7 +587,18 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     nominal = replace(plant.params, **settings.params) if settings.params else plant.params
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,
               settings.integrator, settings.theta_limit)
+    owned = isinstance(executor, str)
     kind, executor = _ex.resolve(executor)
+    try:
+        return _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings,
+                            kind, executor, progress)
+    finally:
+        if owned:
+            executor.close()
+
+
+def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, kind,
+                 executor, progress):
     samples = tuple(draw_sample(nominal, seed, i, spread=spread, distribution=distribution,
                                 noise_std=settings.noise_std, delay=settings.delay)
                     for i in range(n))
@@ -617,7 +626,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
             metrics=MappingProxyType({m: out[:, 2 + j] for j, m in enumerate(METRICS)}))
     message = "; ".join(messages)
     if message:
-        warnings.warn(message, RuntimeWarning, stacklevel=2)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
     return MonteCarlo(results=MappingProxyType(results), samples=samples, nominal=nominal, n=n,
                       seed=seed, spread=spread, distribution=distribution, settings=settings,
                       complete=not messages, message=message)
@@ -776,7 +785,17 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     settings = sweep_settings({"t_final": t_final, "dt": dt, "integrator": integrator,
                                "theta_limit": theta_limit, "s0": (x0, 0.0, 0.0, 0.0)}, track)
     check_run(plant, settings.s0, t_final, dt, integrator, theta_limit)
+    owned = isinstance(executor, str)
     kind, executor = _ex.resolve(executor)
+    try:
+        return _region(controller_factory, plant, th, thd, x0, settings, kind, executor,
+                       progress, name)
+    finally:
+        if owned:
+            executor.close()
+
+
+def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, progress, name):
     TH, THD = np.meshgrid(th, thd, indexing="ij")
     s0 = np.column_stack([np.full(TH.size, x0), np.zeros(TH.size), TH.ravel(), THD.ravel()])
     controller = controller_factory(plant)
@@ -792,8 +811,8 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     out, finished, msg = _run_all(rows, TH.size, fused, kind, executor, f"ROA {label}",
                                   progress)
     if msg:
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
     ok = ((out[:, 1] == 1.0) & finished).reshape(TH.shape)
     return ROA(theta0=th, theta_dot0=thd, success=ok, finished=finished.reshape(TH.shape),
                cell_area=np.outer(_cell_widths(th), _cell_widths(thd)), name=label, x0=x0,
-               t_final=float(t_final), track=settings.track, message=msg)
+               t_final=float(settings.t_final), track=settings.track, message=msg)

@@ -1,0 +1,158 @@
+"""Benchmark of the robustness sweeps.
+
+1. 1000 PID rollouts of 15 s on 1000 sampled plants in one fused call (record off), against
+   1000 rollouts on one plant in the same run; and the whole ``monte_carlo`` call for the PID.
+2. The PID's region of attraction on a 101 x 101 grid, 15 s per cell.
+3. 100 generic-path rollouts (the LQR with integral action, which has no compiled law) as a
+   Monte Carlo: local processes against a Dask LocalCluster of 1 and 2 workers, the speed-up
+   from 1 to 2 workers, and Dask's per-task overhead (no-op tasks).
+
+Run: ``python benchmarks/bench_robustness.py [--repeats N] [--generic N] [--no-dask]``.
+Prints medians and ratios; the targets are for a 2-core machine.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import time
+import numpy as np
+
+from analysis import simulate_pid_batch
+from analysis.executors import chunk_size
+from analysis.robustness import (
+    default_controllers,
+    draw_sample,
+    monte_carlo,
+    region_of_attraction,
+)
+from controllers.pid import PAPER_GAIN_SETS
+from plant import PAPER, CartPole
+
+GAINS = PAPER_GAIN_SETS["RMSE"]
+S0 = (0.0, 0.0, math.pi / 4, 0.0)
+
+
+CPU = {}
+
+
+def _median_time(fn, repeats):
+    """Median wall time of ``fn()`` and its result; the median CPU time of this process (all
+    its threads) goes to ``CPU[fn]``: on an idle machine the wall time of a kernel spread
+    over both cores is about half of it."""
+    times = []
+    cpus = []
+    out = None
+    for _ in range(repeats):
+        c = time.process_time()
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    CPU[fn] = statistics.median(cpus)
+    return statistics.median(times), out
+
+
+def _cpu(fn) -> str:
+    return f"cpu {CPU[fn]:6.3f} s"
+
+
+def _noop(x):
+    return x
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--generic", type=int, default=100, help="generic-path rollouts")
+    ap.add_argument("--no-dask", action="store_true")
+    args = ap.parse_args(argv)
+    plant = CartPole(PAPER)
+    print(f"cores: {os.cpu_count()}, load average at start {os.getloadavg()[0]:.1f} (other "
+          "processes share the cores: wall times scale with it, ratios less)")
+
+    # -- 1. fused Monte Carlo ---------------------------------------------------------------
+    params = [draw_sample(PAPER, 0, i, spread=0.2).params for i in range(1000)]
+    simulate_pid_batch(plant, GAINS, S0, 15.0, params=params[:8], record=False)  # compile
+    many = lambda: simulate_pid_batch(plant, GAINS, S0, 15.0, params=params,  # noqa: E731
+                                      record=False)
+    one = lambda: simulate_pid_batch(plant, [GAINS] * 1000, S0, 15.0,  # noqa: E731
+                                     record=False)
+    pid = {"PID": default_controllers()["PID (paper RMSE)"]}
+    whole = lambda: monte_carlo(pid, plant, 1000, progress=False)  # noqa: E731
+    t_many, res = _median_time(many, args.repeats)
+    t_one, _ = _median_time(one, args.repeats)
+    t_mc, mc = _median_time(whole, args.repeats)
+    print("\n1. 1000 PID rollouts of 15 s (15 000 steps each), record off")
+    print(f"   1000 sampled plants, one fused call   {t_many:7.3f} s   {_cpu(many)}   "
+          "(target <= 0.6 s wall)")
+    print(f"   1000 rollouts on one plant            {t_one:7.3f} s   {_cpu(one)}   "
+          f"ratio sampled/one {t_many / t_one:.2f}")
+    print(f"   monte_carlo(PID, n=1000) end to end   {t_mc:7.3f} s   {_cpu(whole)}   "
+          f"({mc.results['PID'].successes} successes)")
+    print(f"   cpu per rollout-step                  {CPU[many] / 1000 / 15000 * 1e9:7.1f} ns")
+
+    # -- 2. region of attraction ------------------------------------------------------------
+    grid_th = np.linspace(-1.2, 1.2, 101)
+    grid_thd = np.linspace(-3.0, 3.0, 101)
+    region = lambda: region_of_attraction(pid["PID"], plant, grid_th,  # noqa: E731
+                                          grid_thd, progress=False)
+    t_roa, roa = _median_time(region, max(1, args.repeats - 1))
+    print("\n2. region of attraction of the PID, 101 x 101 grid, 15 s per cell")
+    print(f"   10 201 rollouts                       {t_roa:7.3f} s   {_cpu(region)}   "
+          f"(target <= 8 s wall); area {roa.area:.4g} rad^2/s")
+
+    # -- 3. generic path --------------------------------------------------------------------
+    lqri = {"LQR + integral": default_controllers()["LQR + integral"]}
+    n = args.generic
+    print(f"\n3. {n} generic-path rollouts of 15 s (LQR with integral action, no compiled "
+          "law) as a Monte Carlo")
+    t_local, ref = _median_time(lambda: monte_carlo(lqri, plant, n, progress=False), 1)
+    print(f"   local process pool ({os.cpu_count()} processes)     {t_local:7.2f} s   "
+          f"({t_local / n * 1e3:.0f} ms per rollout)")
+    if args.no_dask:
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        print("   dask.distributed not installed: skipped (pip install -e \".[dask]\")")
+        return
+    walls = {}
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster, Client(cluster) as client:
+            client.run(lambda: __import__("analysis.robustness"))     # warm the workers
+            monte_carlo(lqri, plant, 2 * workers, scenario={"t_final": 0.1},
+                        executor=client, progress=False)               # load the kernels
+            t, out = _median_time(lambda: monte_carlo(lqri, plant, n, executor=client,
+                                                      progress=False), 1)
+            same = all(np.array_equal(out.results[k].metrics["rmse"],
+                                      ref.results[k].metrics["rmse"]) for k in lqri)
+            walls[workers] = t
+            print(f"   Dask LocalCluster, {workers} worker{'s' if workers > 1 else ' '}         "
+                  f"{t:7.2f} s   (same results as local: {same})")
+            if workers == 2:
+                m = 400
+                client.gather(client.map(_noop, range(8), pure=False))
+                t0 = time.perf_counter()
+                client.gather(client.map(_noop, range(m), pure=False))
+                per = (time.perf_counter() - t0) / m
+                t0 = time.perf_counter()
+                for i in range(50):
+                    client.submit(_noop, i, pure=False).result()
+                rt = (time.perf_counter() - t0) / 50
+    print(f"   load average now {os.getloadavg()[0]:.1f}")
+    speed = walls[1] / walls[2]
+    print(f"   speed-up 1 -> 2 workers               {speed:7.2f} x   (expected >= 1.6 x: "
+          f"{'met' if speed >= 1.6 else 'NOT met'})")
+    print(f"   Dask per-task overhead: {per * 1e3:.2f} ms per task in a batch of {m} no-op "
+          f"tasks, {rt * 1e3:.2f} ms per submit-and-wait round trip")
+    size = chunk_size(n, 2, per_worker=4)
+    chunks = math.ceil(n / size)
+    print(f"   ({chunks} chunks of {size} rollouts for 2 workers: overhead "
+          f"~{chunks * per * 1e3:.0f} ms against {walls[2]:.1f} s of work)")
+
+
+if __name__ == "__main__":
+    main()
