@@ -544,3 +544,38 @@ def test_batch_params_are_validated():
     with pytest.raises(ValueError, match="rows"):
         simulate_pid_batch(plant, [[-200, -20, -100]] * 2, [0, 0, 0.1, 0], 1.0,
                            params=[PAPER] * 3)
+
+
+def test_batch_keeps_the_closing_window_and_settling_statistics():
+    from analysis.batch import BALANCE_WINDOW, ST_LAST_OUTSIDE, ST_TAIL_MAX_ABS_TH, _stats_of
+    from analysis.metrics import settling_time
+    from analysis import rollout_batch
+    from controllers import LQR
+    from controllers.pid import PAPER_GAIN_SETS as SETS
+
+    plant = CartPole(PAPER)
+    s0s = np.array([[0, 0, math.pi / 4, 0], [0.2, 0, -0.3, 0.5], [0, 0, 0.3, 0],
+                    [0, 0, 3.0, 0]])          # the last starts near hanging
+    gains = np.array([SETS["RMSE"], SETS["MAE"], (-20.0, 0.0, 0.0), SETS["RMSE"]])
+    res = simulate_pid_batch(plant, gains, s0s, 4.0)
+    n_tail = int(round(BALANCE_WINDOW / res.dt))
+    for i in range(len(res)):
+        tr = res.trajectory(i)
+        th = res.s[i, 1:, 2]
+        wrapped = np.abs((th[-n_tail:] + math.pi) % (2 * math.pi) - math.pi)
+        done = res.success[i]
+        if done:
+            assert res.tail_max_abs_theta[i] == pytest.approx(np.max(wrapped), abs=1e-15)
+            assert res.settling_time[i] == settling_time(tr.t, tr.s[:, 2])
+        else:
+            assert res.settling_time[i] == math.inf
+        # the generic path computes the same two statistics from a trajectory
+        gen = _stats_of(simulate(plant, PID(*gains[i]), s0s[i], 4.0), res.t.size - 1)
+        assert gen[ST_TAIL_MAX_ABS_TH] == res.stats[i, ST_TAIL_MAX_ABS_TH]
+        assert gen[ST_LAST_OUTSIDE] == res.stats[i, ST_LAST_OUTSIDE]
+    assert res.settling_time[2] == math.inf                   # Kp too small: it falls
+    stopped = simulate_pid_batch(plant, gains[2], s0s[2], 4.0, theta_limit=1.0)
+    assert not stopped.success[0] and stopped.settling_time[0] == math.inf
+    # an LQR start at theta0 = 0 has no 2 % band of |theta0|: NaN, not a guess
+    lqr = rollout_batch(plant, LQR(plant), [0.5, 0, 0, 0], 2.0)
+    assert math.isnan(lqr.settling_time[0])
