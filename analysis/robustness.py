@@ -474,6 +474,22 @@ class ControllerRobustness:
         """Indices of samples lost with a worker."""
         return tuple(int(i) for i in np.nonzero(~self.finished)[0])
 
+    def failure_reasons(self, track: float = TRACK_HALF_LENGTH) -> dict[str, int]:
+        """How many finished samples fail each part of :func:`is_success` (a sample may fail
+        several): ``"diverged"``, ``"off track"`` (``|x| > track``), ``"not balanced"``.
+
+        Parameters
+        ----------
+        track : float
+            The run's track half-length (``MonteCarlo.settings.track``).
+        """
+        f = self.finished
+        diverged = f & (self.status != 0)
+        return {"diverged": int(diverged.sum()),
+                "off track": int(np.sum(f & (self.metrics["max_abs_x"] > track))),
+                "not balanced": int(np.sum(f & ~diverged & ~(self.metrics["tail_max_abs_theta"]
+                                                             < BALANCE_TOLERANCE)))}
+
     def median(self, metric: str) -> float:
         """Median of a metric over the finished samples (a failed rollout's ``inf`` counts).
 

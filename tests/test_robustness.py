@@ -363,3 +363,16 @@ def test_robustness_pages_state_findings_from_the_numbers():
     assert f"{max(r.area for r in roas.values()):.3g} rad^2/s" in texts[2]
     rows = monte_carlo_rows(mc)
     assert [r[0] for r in rows] == ["PID (paper RMSE)", "LQR"] and rows[1][-1] == "8/8"
+
+
+def test_failure_reasons_add_up_with_the_success_test():
+    f = default_controllers()
+    mc = monte_carlo({"PID": f["PID (paper RMSE)"], "LQR": f["LQR"]}, PAPER_PLANT, 30,
+                     seed=3, progress=False)
+    for r in mc.results.values():
+        why = r.failure_reasons(mc.settings.track)
+        ok = ((r.status == 0) & (r.metrics["max_abs_x"] <= 5.0)
+              & (r.metrics["tail_max_abs_theta"] < 0.01))
+        np.testing.assert_array_equal(ok, r.success)
+        assert max(why.values()) <= len(r.failed) <= sum(why.values())
+    assert mc.results["PID"].failure_reasons()["off track"] == 30

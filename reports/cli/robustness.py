@@ -96,6 +96,11 @@ def _main(args) -> int:
               f"{args.spread:g}, seed {args.seed}; success = no divergence, |theta| < 0.01 rad "
               f"over the last second, |x| <= {mc.settings.track:g} m\n")
         print(format_table(monte_carlo_rows(mc), MONTE_CARLO_HEADER, left={0}))
+        print("\nfailures by cause (a sample may have several):")
+        for name, r in mc.results.items():
+            causes = ", ".join(f"{k} {v}" for k, v in
+                               r.failure_reasons(mc.settings.track).items())
+            print(f"  {name:20s} {causes}")
         if mc.message:
             print(f"\nincomplete: {mc.message}")
         roas = {}
