@@ -8,6 +8,7 @@ the pages (each with a findings sentence written from the numbers) for a PDF rep
 from __future__ import annotations
 
 import math
+import textwrap
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -68,12 +69,17 @@ def monte_carlo_rows(mc: MonteCarlo) -> list[tuple[str, ...]]:
 
 def _caption(mc: MonteCarlo) -> str:
     return (f"{mc.n} plants, {mc.distribution} spread {100 * mc.spread:g} % on M, m, l, mu, b "
-            f"(seed {mc.seed}); success = no divergence, |theta| < 0.01 rad over the last "
+            f"(seed {mc.seed})\nsuccess = no divergence, |theta| < 0.01 rad over the last "
             f"second, |x| <= {mc.settings.track:g} m throughout")
 
 
 def _findings(fig: Figure, text: str) -> None:
-    fig.text(0.01, 0.005, text, ha="left", va="bottom", fontsize=8, wrap=True)
+    """Put the findings sentence under the axes (room kept free of the constrained layout)."""
+    w, h = fig.get_size_inches()
+    lines = textwrap.wrap(text, width=max(40, int(w * 72 / (0.52 * 8))))
+    share = min(0.45, (0.12 + len(lines) * 8 * 1.35 / 72) / h)
+    fig.get_layout_engine().set(rect=(0.0, share, 1.0, 1.0 - share))
+    fig.text(0.01, share - 0.02 / h, "\n".join(lines), ha="left", va="top", fontsize=8)
 
 
 def success_rate_figure(mc: MonteCarlo, title: str = "") -> Figure:
@@ -96,8 +102,9 @@ def success_rate_figure(mc: MonteCarlo, title: str = "") -> Figure:
     ax.errorbar(pos, rates, yerr=[np.maximum(rates - iv[:, 0], 0.0),
                                     np.maximum(iv[:, 1] - rates, 0.0)], fmt="none",
                 ecolor="k", capsize=5, lw=1.2)
-    for p, r in zip(pos, rates):
-        ax.text(p, min(r + 3, 103), f"{r:.1f} %", ha="center", va="bottom", fontsize=8)
+    for p, r, top in zip(pos, rates, iv[:, 1]):
+        ax.text(p + 0.08, min(top + 1.5, 104), f"{r:.1f} %", ha="left", va="bottom",
+                fontsize=8)
     ax.set_xticks(pos, names, rotation=15, ha="right")
     ax.set_ylim(0, 110)
     ax.set_ylabel("success rate (%), Wilson 95 % interval")
@@ -187,15 +194,19 @@ def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
     pages = []
     if mc is not None:
         mc = _check_mc(mc)
-        res = list(mc.results.values())
-        best = max(res, key=lambda r: (r.rate, -r.median("rmse")))
-        worst = min(res, key=lambda r: (r.rate, -r.median("rmse")))
+        res = sorted(mc.results.values(), key=lambda r: (-r.rate, r.median("rmse")))
+        best = res[0]
         lo, hi = best.interval
         text = (f"Findings: {best.name} succeeds on {_pct(best.rate)} of the {best.n} sampled "
                 f"plants (95 % interval {_pct(lo)} to {_pct(hi)})")
-        if worst is not best:
-            wl, wh = worst.interval
-            text += (f"; {worst.name} on {_pct(worst.rate)} ({_pct(wl)} to {_pct(wh)})")
+        if len(res) > 1:
+            text += "; " + ", ".join(f"{r.name} on {_pct(r.rate)} ({_pct(r.interval[0])} to "
+                                     f"{_pct(r.interval[1])})" for r in res[1:])
+        causes = [(r.name, r.failure_reasons(mc.settings.track)) for r in res if r.failed]
+        if causes:
+            text += ". Failures by cause: " + "; ".join(
+                f"{name} " + ", ".join(f"{k} {v}" for k, v in why.items() if v)
+                for name, why in causes)
         text += "."
         fig = success_rate_figure(mc)
         _findings(fig, text)
@@ -216,13 +227,13 @@ def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
         roas = _check_roas(roas)
         fig = roa_figure(roas)
         big = max(roas, key=lambda r: r.area)
-        small = min(roas, key=lambda r: r.area)
-        text = f"Findings: the largest region is {big.name}'s ({big.area:.3g} rad^2/s"
-        if small is not big:
-            ratio = big.area / small.area if small.area > 0 else math.inf
-            text += (f", {ratio:.3g} times {small.name}'s {small.area:.3g} rad^2/s"
-                     if math.isfinite(ratio) else f"; {small.name}'s is empty")
-        text += ")."
+        text = (f"Findings: the largest region is {big.name}'s, {big.area:.3g} rad^2/s ("
+                f"{int(big.success.sum())} of {big.success.size} cells)")
+        others = [r for r in roas if r is not big]
+        if others:
+            text += "; " + ", ".join(f"{r.name} {r.area:.3g} rad^2/s ({int(r.success.sum())} "
+                                     f"of {r.success.size} cells)" for r in others)
+        text += "."
         _findings(fig, text)
         pages.append(fig)
     if not pages:
