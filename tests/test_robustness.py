@@ -335,6 +335,7 @@ def test_cli_prints_the_table_and_writes_figures(tmp_path, capsys):
 @pytest.mark.parametrize("argv,needle", [
     (["--samples", "0"], "--samples"), (["--spread", "-0.2"], "spread"),
     (["--controllers", "bogus"], "--controllers"),
+    (["--samples", "2", "--scheduler", "tcp://127.0.0.1:9"], "executor"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
     from reports.cli import main
