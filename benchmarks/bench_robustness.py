@@ -125,13 +125,17 @@ def main(argv=None):
             client.run(lambda: __import__("analysis.robustness"))     # warm the workers
             monte_carlo(lqri, plant, 2 * workers, scenario={"t_final": 0.1},
                         executor=client, progress=False)               # load the kernels
+            before = client.run(time.process_time)
             t, out = _median_time(lambda: monte_carlo(lqri, plant, n, executor=client,
                                                       progress=False), 1)
+            after = client.run(time.process_time)
+            used = sum(after[w] - before[w] for w in after) / t
             same = all(np.array_equal(out.results[k].metrics["rmse"],
                                       ref.results[k].metrics["rmse"]) for k in lqri)
             walls[workers] = t
             print(f"   Dask LocalCluster, {workers} worker{'s' if workers > 1 else ' '}         "
-                  f"{t:7.2f} s   (same results as local: {same})")
+                  f"{t:7.2f} s   (same results as local: {same}); the workers got "
+                  f"{used:.2f} cores on average")
             if workers == 2:
                 m = 400
                 client.gather(client.map(_noop, range(8), pure=False))
@@ -145,7 +149,7 @@ def main(argv=None):
     print(f"   load average now {os.getloadavg()[0]:.1f}")
     speed = walls[1] / walls[2]
     print(f"   speed-up 1 -> 2 workers               {speed:7.2f} x   (expected >= 1.6 x: "
-          f"{'met' if speed >= 1.6 else 'NOT met'})")
+          f"{'met' if speed >= 1.6 else 'NOT met'}; bounded by the cores the workers got)")
     print(f"   Dask per-task overhead: {per * 1e3:.2f} ms per task in a batch of {m} no-op "
           f"tasks, {rt * 1e3:.2f} ms per submit-and-wait round trip")
     size = chunk_size(n, 2, per_worker=4)
