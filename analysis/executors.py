@@ -185,8 +185,8 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
     results : list
         ``fn(chunks[i])`` at index ``i``, ``None`` where the chunk was lost.
     lost : dict
-        Chunk index -> why it is missing (a worker died or was cancelled). Any other error
-        raised by ``fn`` propagates.
+        Chunk index -> the name of the exception that lost it (a worker died, the pool broke,
+        the task was cancelled). Any other error raised by ``fn`` propagates.
     """
     chunks = list(chunks)
     if kind is None:
@@ -221,7 +221,7 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
                     for other in futures:
                         other.cancel()
                     raise
-                lost[i] = f"{type(exc).__name__}: {exc}".strip().rstrip(":")
+                lost[i] = type(exc).__name__
             if progress is not None:
                 progress.update(sizes[i])
     finally:

@@ -397,9 +397,10 @@ def _run_all(make_rows, n, fused, kind, executor, desc, progress):
     message = ""
     if lost:
         ranges = ", ".join(f"{bounds[i][0]}-{bounds[i][1] - 1}" for i in sorted(lost))
-        why = "; ".join(sorted(set(lost.values())))
-        message = (f"{desc}: {len(lost)} of {len(bounds)} chunks lost ({why}); rows {ranges} "
-                   f"are missing, the other {int(finished.sum())} of {n} were kept")
+        why = ", ".join(sorted(set(lost.values())))
+        message = (f"{desc}: {len(lost)} of {len(bounds)} chunks lost with their worker "
+                   f"({why}); rows {ranges} are missing, the other {int(finished.sum())} of "
+                   f"{n} were kept")
     return out, finished, message
 
 
@@ -786,7 +787,7 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     progress : bool
         Show a progress bar.
     name : str or None
-        Label (default: the controller's repr).
+        Label (default: the controller's repr, or its class name).
 
     Returns
     -------
@@ -817,7 +818,9 @@ def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, pr
     controller = controller_factory(plant)
     law = compiled_law_of(controller)
     fused = law is not None
-    label = name if name is not None else repr(controller)
+    label = repr(controller) if name is None else str(name)
+    if label.startswith("<"):                   # object.__repr__ says nothing useful
+        label = type(controller).__name__
 
     def rows(a, b, parallel):
         return _Rows(law=law, factory=None if fused else controller_factory,

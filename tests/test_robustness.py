@@ -377,3 +377,25 @@ def test_failure_reasons_add_up_with_the_success_test():
         np.testing.assert_array_equal(ok, r.success)
         assert max(why.values()) <= len(r.failed) <= sum(why.values())
     assert mc.results["PID"].failure_reasons()["off track"] == 30
+
+
+@pytest.mark.slow
+def test_a_dask_worker_that_dies_is_reported_and_the_finished_chunks_kept():
+    distributed = pytest.importorskip("distributed", reason="dask.distributed not installed")
+    import dask
+
+    th = np.linspace(-0.4, 0.8, 7)
+    thd = np.array([-0.2, 0.2])
+    # one retry: a chunk whose worker died twice is given up (the default is three)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client, \
+            pytest.warns(RuntimeWarning, match="missing"):
+        roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, t_final=1.0,
+                                   track=math.inf, executor=client, progress=False)
+    assert "KilledWorker" in roa.message and roa.name == "_DiesAbove"
+    assert not roa.finished[th > 0.5].any() and roa.finished.any()
+    full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, t_final=1.0,
+                                track=math.inf, progress=False)
+    np.testing.assert_array_equal(roa.success[roa.finished], full.success[roa.finished])
