@@ -1,4 +1,4 @@
-"""Rollouts, metrics, tuning and stability analysis of cart-pole controllers."""
+"""Rollouts, metrics, tuning, stability and robustness analysis of cart-pole controllers."""
 from .batch import (
            BatchResult,
            rollout_batch,
@@ -7,6 +7,7 @@ from .batch import (
 )
 from .harness import simulate
 from .metrics import Metrics, compute_metrics
+from .robustness import ROA, MonteCarlo, monte_carlo, region_of_attraction
 from .routh import pid_stability_region
 from .stability import Margins, margins
 from .trajectory import Trajectory
@@ -14,4 +15,5 @@ from .tuning import TuningResult, tune_pid
 
 __all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch", "BatchResult",
            "Trajectory", "Metrics", "compute_metrics", "Margins", "margins",
-           "pid_stability_region", "TuningResult", "tune_pid"]
+           "pid_stability_region", "TuningResult", "tune_pid", "monte_carlo",
+           "region_of_attraction", "MonteCarlo", "ROA"]
