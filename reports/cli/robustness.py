@@ -41,7 +41,9 @@ def add_parser(sub) -> None:
                    help="track half-length in m of the success test (default: 5)")
     p.add_argument("--roa", action="store_true",
                    help="also map each controller's region of attraction over theta0 in "
-                        "[-1.2, 1.2] rad and theta_dot0 in [-3, 3] rad/s")
+                        "[-1.2, 1.2] rad and theta_dot0 in [-3, 3] rad/s (controllers "
+                        "without a compiled law, lqr-integral, take about 0.1-0.2 s of CPU "
+                        "per cell)")
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
                    help="points per axis of the region-of-attraction grid (default: "
                         "%(default)s)")
