@@ -182,6 +182,28 @@ def roa_figure(roas, title: str = "") -> Figure:
     return fig
 
 
+def _telltale(mc: MonteCarlo) -> str:
+    """For each controller with failures and successes, the sampled parameter whose mean
+    differs most between the two groups (as a sentence, or ``""``)."""
+    from analysis.robustness import SAMPLED
+
+    factors = mc.factors()
+    parts = []
+    for name, r in mc.results.items():
+        ok, bad = r.success & r.finished, r.finished & ~r.success
+        if ok.sum() < 2 or bad.sum() < 2:
+            continue
+        diff = factors[bad].mean(axis=0) - factors[ok].mean(axis=0)
+        diff[~np.isfinite(diff)] = 0.0
+        j = int(np.argmax(np.abs(diff[:5])))          # the plant parameters
+        if abs(diff[j]) < 0.01:
+            continue
+        parts.append(f"{name}'s failures have {SAMPLED[j]} at "
+                     f"{100 * (factors[bad, j].mean() - 1):+.1f} % of nominal on average "
+                     f"(successes {100 * (factors[ok, j].mean() - 1):+.1f} %)")
+    return (" " + "; ".join(parts) + ".") if parts else ""
+
+
 def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
     """Report pages: success rates, metric box plots and regions of attraction, each with a
     findings sentence computed from the results.
@@ -207,7 +229,7 @@ def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
             text += ". Failures by cause: " + "; ".join(
                 f"{name} " + ", ".join(f"{k} {v}" for k, v in why.items() if v)
                 for name, why in causes)
-        text += "."
+        text += "." + _telltale(mc)
         fig = success_rate_figure(mc)
         _findings(fig, text)
         pages.append(fig)

@@ -352,7 +352,7 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
 def test_robustness_pages_state_findings_from_the_numbers():
     from reports.robustness_figures import monte_carlo_rows, robustness_pages
 
-    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 8, seed=1, progress=False)
+    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=1, progress=False)
     th, thd = np.linspace(-0.3, 0.3, 3), np.linspace(-0.5, 0.5, 3)
     roas = {k: region_of_attraction(f, FRICTIONLESS, th, thd, t_final=5.0, progress=False,
                                     name=k) for k, f in _fused_pair().items()}
@@ -363,7 +363,15 @@ def test_robustness_pages_state_findings_from_the_numbers():
     assert f"{100 * lqr.rate:.1f} %" in texts[0] and "LQR" in texts[0]
     assert f"{max(r.area for r in roas.values()):.3g} rad^2/s" in texts[2]
     rows = monte_carlo_rows(mc)
-    assert [r[0] for r in rows] == ["PID (paper RMSE)", "LQR"] and rows[1][-1] == "8/8"
+    assert [r[0] for r in rows] == ["PID (paper RMSE)", "LQR"] and rows[1][-1] == "40/40"
+    # the LQR's failures: the parameter that differs most from its successes is named
+    assert 2 <= len(lqr.failed) <= 38
+    F = mc.factors()[:, :5]
+    gap = F[~lqr.success].mean(axis=0) - F[lqr.success].mean(axis=0)
+    j = int(np.argmax(np.abs(gap)))
+    worst = ("M", "m", "l", "mu", "b")[j]
+    assert (f"LQR's failures have {worst} at {100 * (F[~lqr.success, j].mean() - 1):+.1f} %"
+            in texts[0])
 
 
 def test_failure_reasons_add_up_with_the_success_test():
