@@ -67,11 +67,19 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--generic", type=int, default=100, help="generic-path rollouts")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--only-generic", action="store_true", help="run part 3 only")
     args = ap.parse_args(argv)
     plant = CartPole(PAPER)
     print(f"cores: {os.cpu_count()}, load average at start {os.getloadavg()[0]:.1f} (other "
           "processes share the cores: wall times scale with it, ratios less)")
 
+    if not args.only_generic:
+        _fused(plant, args.repeats)
+    _generic(plant, args.generic, args.no_dask)
+
+
+def _fused(plant, repeats):
+    """Parts 1 and 2."""
     # -- 1. fused Monte Carlo ---------------------------------------------------------------
     params = [draw_sample(PAPER, 0, i, spread=0.2).params for i in range(1000)]
     simulate_pid_batch(plant, GAINS, S0, 15.0, params=params[:8], record=False)  # compile
@@ -81,9 +89,9 @@ def main(argv=None):
                                      record=False)
     pid = {"PID": default_controllers()["PID (paper RMSE)"]}
     whole = lambda: monte_carlo(pid, plant, 1000, progress=False)  # noqa: E731
-    t_many, res = _median_time(many, args.repeats)
-    t_one, _ = _median_time(one, args.repeats)
-    t_mc, mc = _median_time(whole, args.repeats)
+    t_many, res = _median_time(many, repeats)
+    t_one, _ = _median_time(one, repeats)
+    t_mc, mc = _median_time(whole, repeats)
     print("\n1. 1000 PID rollouts of 15 s (15 000 steps each), record off")
     print(f"   1000 sampled plants, one fused call   {t_many:7.3f} s   {_cpu(many)}   "
           "(target <= 0.6 s wall)")
@@ -98,20 +106,23 @@ def main(argv=None):
     grid_thd = np.linspace(-3.0, 3.0, 101)
     region = lambda: region_of_attraction(pid["PID"], plant, grid_th,  # noqa: E731
                                           grid_thd, progress=False)
-    t_roa, roa = _median_time(region, max(1, args.repeats - 1))
+    t_roa, roa = _median_time(region, max(1, repeats - 1))
     print("\n2. region of attraction of the PID, 101 x 101 grid, 15 s per cell")
     print(f"   10 201 rollouts                       {t_roa:7.3f} s   {_cpu(region)}   "
           f"(target <= 8 s wall); area {roa.area:.4g} rad^2/s")
 
+
+
+def _generic(plant, n, no_dask):
+    """Part 3."""
     # -- 3. generic path --------------------------------------------------------------------
     lqri = {"LQR + integral": default_controllers()["LQR + integral"]}
-    n = args.generic
     print(f"\n3. {n} generic-path rollouts of 15 s (LQR with integral action, no compiled "
           "law) as a Monte Carlo")
     t_local, ref = _median_time(lambda: monte_carlo(lqri, plant, n, progress=False), 1)
     print(f"   local process pool ({os.cpu_count()} processes)     {t_local:7.2f} s   "
           f"({t_local / n * 1e3:.0f} ms per rollout)")
-    if args.no_dask:
+    if no_dask:
         return
     try:
         from distributed import Client, LocalCluster
@@ -129,13 +140,15 @@ def main(argv=None):
             t, out = _median_time(lambda: monte_carlo(lqri, plant, n, executor=client,
                                                       progress=False), 1)
             after = client.run(time.process_time)
-            used = sum(after[w] - before[w] for w in after) / t
+            split = sorted(after[w] - before[w] for w in after)
+            used = sum(split) / t
             same = all(np.array_equal(out.results[k].metrics["rmse"],
                                       ref.results[k].metrics["rmse"]) for k in lqri)
             walls[workers] = t
             print(f"   Dask LocalCluster, {workers} worker{'s' if workers > 1 else ' '}         "
                   f"{t:7.2f} s   (same results as local: {same}); the workers got "
-                  f"{used:.2f} cores on average")
+                  f"{used:.2f} cores on average (CPU s per worker: "
+                  f"{', '.join(f'{c:.1f}' for c in split)})")
             if workers == 2:
                 m = 400
                 client.gather(client.map(_noop, range(8), pure=False))
