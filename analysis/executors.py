@@ -80,7 +80,7 @@ def local_cluster(n_workers: int | None = None):
         raise ValueError("--scheduler local needs dask.distributed "
                          "(pip install -e \".[dask]\")") from None
     cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None)
+                           processes=True, dashboard_address=":0")
     return Client(cluster, set_as_default=False)
 
 

@@ -132,7 +132,7 @@ def _generic(plant, n, no_dask):
     walls = {}
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+                          dashboard_address=":0") as cluster, Client(cluster) as client:
             client.run(lambda: __import__("analysis.robustness"))     # warm the workers
             monte_carlo(lqri, plant, 2 * workers, scenario={"t_final": 0.1},
                         executor=client, progress=False)               # load the kernels

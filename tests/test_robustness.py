@@ -238,7 +238,7 @@ def dask_client():
     distributed = pytest.importorskip("distributed", reason="dask.distributed not installed "
                                                             "(pip install -e \".[dask]\")")
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                                       dashboard_address=":0")
     client = distributed.Client(cluster)
     yield client
     client.close()
@@ -397,7 +397,7 @@ def test_a_dask_worker_that_dies_is_reported_and_the_finished_chunks_kept():
     # one retry: a chunk whose worker died twice is given up (the default is three)
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                     dashboard_address=None) as cluster, \
+                                     dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client, \
             pytest.warns(RuntimeWarning, match="missing"):
         roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, t_final=1.0,
