@@ -207,7 +207,8 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
 
             futures = [executor.submit(fn, c, pure=False) for c in chunks]
             index = {f.key: i for i, f in enumerate(futures)}
-            done_iter = dask_as_completed(futures)
+            # the client's own loop: as_completed would otherwise look for a default client
+            done_iter = dask_as_completed(futures, loop=getattr(executor, "loop", None))
         else:
             futures = [executor.submit(fn, c) for c in chunks]
             index = {id(f): i for i, f in enumerate(futures)}

@@ -239,7 +239,7 @@ def dask_client():
                                                             "(pip install -e \".[dask]\")")
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        dashboard_address=":0")
-    client = distributed.Client(cluster)
+    client = distributed.Client(cluster, set_as_default=False)   # used only when passed
     yield client
     client.close()
     cluster.close()
@@ -407,3 +407,16 @@ def test_a_dask_worker_that_dies_is_reported_and_the_finished_chunks_kept():
     full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, t_final=1.0,
                                 track=math.inf, progress=False)
     np.testing.assert_array_equal(roa.success[roa.finished], full.success[roa.finished])
+
+
+@pytest.mark.slow
+def test_cli_on_a_local_dask_cluster_matches_the_local_run(capsys):
+    pytest.importorskip("distributed", reason="dask.distributed not installed")
+    from reports.cli import main
+
+    argv = ["robustness", "--samples", "12", "--controllers", "pid-mae", "lqr",
+            "--no-progress"]
+    assert main(argv) == 0
+    local = capsys.readouterr().out
+    assert main(argv + ["--scheduler", "local"]) == 0
+    assert capsys.readouterr().out == local
