@@ -28,6 +28,7 @@ SUBCOMMANDS = {
     "reproduce": "reports.cli.reproduce",
     "compare": "reports.cli.compare",
     "report": "reports.cli.report",
+    "robustness": "reports.cli.robustness",
 }
 
 
