@@ -499,6 +499,37 @@ def test_signal_during_start_up_is_one_line(sig, code):
     assert len(lines) == 1 and ("interrupted" in lines[0] or "terminated" in lines[0]), lines
 
 
+SWALLOWING_COMMAND = """
+import ctypes, os, signal, sys, time
+import reports.cli.simulate as command
+import reports.cli as cli
+
+def swallowing(args):
+    def body():                       # numba's compiler calls Python like this (llvmlite)
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.2)
+    ctypes.CFUNCTYPE(None)(body)()    # the KeyboardInterrupt is swallowed by ctypes
+    time.sleep(20)                    # the interrupt must still end the command
+    return 0
+
+command._main = swallowing
+sys.argv = ["cartpole", "simulate"]
+sys.exit(cli.main())
+"""
+
+
+@pytest.mark.slow
+def test_interrupt_swallowed_by_a_c_callback_still_ends_the_command():
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", SWALLOWING_COMMAND], capture_output=True,
+                         text=True, env=env, timeout=60)
+    assert time.perf_counter() - t0 < 15.0
+    assert res.returncode == 130, res.stderr
+    assert res.stderr.strip().splitlines() == \
+        ["cartpole simulate: interrupted; no partial files were left"], res.stderr
+
+
 def _complete(path: Path) -> bool:
     data = path.read_bytes()
     if path.suffix == ".png":

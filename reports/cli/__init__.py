@@ -174,8 +174,10 @@ class _Signals:
     """The first interrupt seen by :func:`main` and whether the work is over."""
 
     received: int | None = None
+    swallowed: int | None = None      # an interrupt a C callback swallowed (resent)
     finished = False
     command = "cartpole"
+    previous_hook = staticmethod(sys.__unraisablehook__)
 
 
 def _on_signal(signum, frame):
@@ -193,6 +195,23 @@ def _on_signal(signum, frame):
         writer.interrupt(exc)              # deferred while a temporary file is being named
     else:
         raise exc
+
+
+def _on_unraisable(unraisable):
+    """An interrupt raised inside a callback from C (llvmlite calls Python through ctypes
+    while numba compiles) is swallowed there and printed as "Exception ignored": say nothing,
+    and send the signal again a moment later, when it can unwind the work."""
+    signum = _Signals.received
+    if signum is None or not isinstance(unraisable.exc_value, (KeyboardInterrupt, Terminated)):
+        _Signals.previous_hook(unraisable)
+        return
+    import threading
+
+    _Signals.received = None          # the next delivery raises again
+    _Signals.swallowed = signum
+    timer = threading.Timer(0.02, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
 
 
 def _report_signal() -> int:
@@ -216,12 +235,17 @@ def main(argv=None, *, keep_signal_handlers: bool | None = None) -> int:
     """
     keep = argv is None if keep_signal_handlers is None else keep_signal_handlers
     _Signals.received, _Signals.finished, _Signals.command = None, False, "cartpole"
+    _Signals.swallowed = None
     previous = {}
     for signum in EXIT_CODES:
         try:
             previous[signum] = signal.signal(signum, _on_signal)
         except ValueError:                 # not the main thread: leave signals alone
             pass
+    previous_hook = sys.unraisablehook
+    if previous:
+        _Signals.previous_hook = staticmethod(previous_hook)
+        sys.unraisablehook = _on_unraisable
     try:
         try:
             parser = build_parser()
@@ -253,6 +277,8 @@ def main(argv=None, *, keep_signal_handlers: bool | None = None) -> int:
             if not keep:
                 raise
             rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if _Signals.received is None:
+            _Signals.received = _Signals.swallowed
         if _Signals.received is not None:   # also when a library swallowed the interrupt
             rc = _report_signal()
         _Signals.finished = True
@@ -272,6 +298,7 @@ def main(argv=None, *, keep_signal_handlers: bool | None = None) -> int:
         if not keep:
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
+            sys.unraisablehook = previous_hook
 
 
 if __name__ == "__main__":   # pragma: no cover
