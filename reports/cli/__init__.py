@@ -176,6 +176,7 @@ class _Signals:
     received: int | None = None
     swallowed: int | None = None      # an interrupt a C callback swallowed (resent)
     finished = False
+    keep = False                      # main() runs as the program (see keep_signal_handlers)
     command = "cartpole"
     previous_hook = staticmethod(sys.__unraisablehook__)
 
@@ -185,6 +186,8 @@ def _on_signal(signum, frame):
         return
     _Signals.received = signum
     if _Signals.finished:                  # after the work: every file is complete
+        if not _Signals.keep:              # main() called from code, returning now
+            return
         _report_signal()
         sys.stdout.flush()
         sys.stderr.flush()
@@ -235,7 +238,7 @@ def main(argv=None, *, keep_signal_handlers: bool | None = None) -> int:
     """
     keep = argv is None if keep_signal_handlers is None else keep_signal_handlers
     _Signals.received, _Signals.finished, _Signals.command = None, False, "cartpole"
-    _Signals.swallowed = None
+    _Signals.swallowed, _Signals.keep = None, keep
     previous = {}
     for signum in EXIT_CODES:
         try:
