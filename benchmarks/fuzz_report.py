@@ -18,7 +18,7 @@ from collections import Counter
 from hypothesis import HealthCheck, given, settings
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from tests.test_fuzz import CASES, classify  # noqa: E402  (the cases the tests run)
+from tests.test_fuzz import CASES, classify, warm_up  # noqa: E402  (the tests' cases)
 
 OUTCOMES = ("clear", "other", "hang", "nonfinite", "ok")
 HEADER = ("function", "calls", "clear errors", "other exceptions", "hangs",
@@ -52,6 +52,7 @@ def main(argv=None):
                     help="only this case (repeatable), e.g. simulate")
     args = ap.parse_args(argv)
     rows, problems, total = [], [], Counter()
+    warm_up()
     for case in CASES:
         if args.case and case.name not in args.case:
             continue

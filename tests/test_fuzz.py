@@ -475,6 +475,25 @@ CASES = [
 ]
 
 
+def warm_up() -> None:
+    """Compile (or load) every kernel the cases run, so that numba's first compilation,
+    which can take tens of seconds on a cold cache, is not counted against the time bound."""
+    k = np.asarray(LQR_PAPER.K)
+    for parallel in (False, True):
+        for record in (False, True):
+            simulate_pid_batch(PLANT, [[-200, -20, -100]] * 4, [0, 0, 0.1, 0], 0.01,
+                               record=record, parallel=parallel)
+            simulate_feedback_batch(PLANT, np.vstack([k] * 4), [0, 0, 0.1, 0], 0.01,
+                                    record=record, parallel=parallel)
+    simulate(PLANT, PID(-200, -20, -100), [0, 0, 0.1, 0], 0.01)
+    tune_pid(PLANT, t_final=0.01, options={"maxiter": 1})
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_kernels():
+    warm_up()
+
+
 class _Hang(BaseException):
     pass
 

@@ -191,6 +191,7 @@ def test_ctrl_c_interrupts_a_long_batch_between_chunks():
     def raise_interrupt(signum, frame):
         raise KeyboardInterrupt
 
+    simulate_pid_batch(PLANT, [-200, -20, -100], S0, 0.01, record=False, parallel=False)
     old = signal.signal(signal.SIGALRM, raise_interrupt)
     t0 = time.perf_counter()
     try:
