@@ -220,6 +220,11 @@ class MPC:
 
         self._model = frictionless(plant)
         self._step = self._model.casadi_step("rk4", dt / ns)
+        xs, fs = ca.SX.sym("s", 4), ca.SX.sym("u")
+        xk = xs
+        for _ in range(ns):
+            xk = self._step(xk, fs)
+        self._sample_step = ca.Function("mpc_sample", [xs, fs], [xk])   # one whole sample
         self._build()
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
@@ -284,6 +289,8 @@ class MPC:
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        # the constant bounds as CasADi matrices once, not converted at every call
+        self._bounds = tuple(ca.DM(b) for b in (self._lbw, self._ubw, self._lbg, self._ubg))
         self._block = nt + 4 + nd           # constraints per stage (after the first 4)
         self._nw = self._w.shape[0]
         nlp = {"x": self._w, "p": par, "f": J, "g": self._g}
@@ -502,8 +509,9 @@ class MPC:
     # -- internals -------------------------------------------------------------------------
     def _solve(self, solver, w0, par):
         try:
-            sol = solver(x0=w0, p=par, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg,
-                         ubg=self._ubg, lam_x0=self._lam_x, lam_g0=self._lam_g)
+            sol = solver(x0=w0, p=par, lbx=self._bounds[0], ubx=self._bounds[1],
+                         lbg=self._bounds[2], ubg=self._bounds[3], lam_x0=self._lam_x,
+                         lam_g0=self._lam_g)
             st = solver.stats()
         except RuntimeError:
             # CasADi raises on some internal failures (seen: reading the stats of an
@@ -578,9 +586,7 @@ class MPC:
             self._plan_age += 1
 
     def _step_sample(self, s, f):
-        for _ in range(self._ns):
-            s = self._step(s, f)
-        return s
+        return self._sample_step(s, f)
 
     # -- real-time iteration ---------------------------------------------------------------
     def _prepare(self, w0, par):
