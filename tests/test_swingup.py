@@ -89,7 +89,7 @@ SWING_MPC = dict(horizon=60, dt=0.05, Q=[10.0, 1.0, 100.0, 1.0], R=1e-3, x_max=3
 @pytest.mark.slow
 def test_mpc_swings_up_by_itself():
     """Measured: |theta| < 0.01 rad from 5.6 s on, the cart within 1.53 m of a 3 m track,
-    every sample solved (~15 s of wall time for the run)."""
+    every sample solved (6-20 s of wall time, depending on the load of a 2-core machine)."""
     mpc = MPC(PLANT, **SWING_MPC)
     tr = simulate(PLANT, mpc, HANGING, 7.0, integrator="rk4")
     assert tr.success, tr.message
