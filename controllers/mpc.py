@@ -163,7 +163,7 @@ class MPC:
         if not isinstance(plant, CartPole):
             raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
         p = plant.params
-        self._N = N = check_int("horizon", horizon, 1)
+        self._N = check_int("horizon", horizon, 1)
         self._dt = dt = check_positive("dt", dt)
         q_def, r_def, _ = default_weights(p)
         self._Q = q_def if Q is None else _check_q(Q, 4)

@@ -2,6 +2,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from analysis.trajectory import Trajectory
@@ -76,3 +77,36 @@ def test_console_script_runs():
     res = subprocess.run([sys.executable, "-m", "reports.cli", "simulate", "--help"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and "--integrator" in res.stdout
+
+
+# -- cartpole simulate --controller ------------------------------------------------------------
+@pytest.mark.parametrize("argv,label", [
+    (["--controller", "lqr", "--t-final", "2"], "LQR"),
+    (["--controller", "lqr", "--friction-compensation", "--t-final", "2"],
+     "LQR + friction compensation"),
+    (["--controller", "pid", "--friction-compensation", "--t-final", "2"],
+     "+ friction compensation"),
+    (["--controller", "mpc", "--t-final", "1", "--integrator", "rk4", "--x-max", "3",
+      "--horizon", "10", "--mpc-dt", "0.05"], "MPC (sqp, N = 10 x 0.05 s, |x| <= 3 m"),
+    (["--controller", "swingup", "--theta0", "3.14159", "--t-final", "1"], "SwingUp"),
+])
+def test_simulate_runs_every_controller(argv, label, capsys, tmp_path):
+    npz = tmp_path / "run.npz"
+    assert main(["simulate", *argv, "--npz", str(npz)]) == 0
+    out = capsys.readouterr().out
+    assert label in out and "completed" in out
+    traj = Trajectory.from_npz(npz)
+    assert np.all(np.abs(traj.u) <= 500.0) and traj.success
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--controller", "pid", "--x-max", "3"], "--x-max applies to --controller mpc only"),
+    (["--controller", "lqr", "--codegen"], "--codegen applies"),
+    (["--controller", "mpc", "--filter", "100"], "--filter applies to --controller pid only"),
+    (["--controller", "mpc", "--horizon", "0"], "horizon"),
+    (["--controller", "mpc", "--mpc-dt", "0.0015"], "dt"),
+])
+def test_simulate_controller_options_are_checked(argv, match, capsys):
+    assert main(["simulate", *argv, "--t-final", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0], err
