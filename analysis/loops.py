@@ -145,8 +145,14 @@ def build_loop(plant, controller, derivative_filter) -> Loop:
     if isinstance(loop, OutputFeedbackLoop):       # u = C(s) y: L = -C P
         n_p, d_p, hidden = output_tf(plant.params, loop.measured_index)
         n_c, d_c = trim(loop.num), trim(loop.den)
-        num = -np.polymul(n_c, n_p)
-        den = np.polymul(d_c, d_p)
+        with np.errstate(over="ignore", invalid="ignore"):
+            num = -np.polymul(n_c, n_p)
+            den = np.polymul(d_c, d_p)
+            cl_poly = np.polyadd(den, num)
+        if not (np.all(np.isfinite(cl_poly)) and np.all(np.isfinite(num))):
+            raise ValueError("derivative_filter / controller gains: the loop's polynomial "
+                             "coefficients overflow the float range; use gains and a filter "
+                             "N of moderate size")
         cl = np.roots(np.polyadd(den, num))
         return Loop(trim(num), trim(den), 0.0, loop.label, "output", hidden, cl,
                     *split_s(trim(den)))

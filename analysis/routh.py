@@ -5,7 +5,7 @@ import numpy as np
 
 from controllers.pid import pid_coefficients
 from plant import CartPole
-from plant.validation import check_positive
+from plant.validation import check_positive, real_array
 
 from .loops import build_loop, output_tf
 
@@ -108,7 +108,13 @@ def pid_stability_region(plant, kp, ki, kd, derivative_filter=None) -> np.ndarra
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     n_f = None if derivative_filter is None else check_positive("derivative_filter",
                                                                 derivative_filter)
-    kp, ki, kd = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (kp, ki, kd)))
+    arrays = [real_array(name, v, "a real number or an array of them")
+              for name, v in (("kp", kp), ("ki", ki), ("kd", kd))]
+    try:
+        kp, ki, kd = np.broadcast_arrays(*arrays)
+    except ValueError:
+        raise ValueError("kp, ki, kd must broadcast to one shape, got shapes "
+                         f"{[a.shape for a in arrays]}") from None
     if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(ki)) and np.all(np.isfinite(kd))):
         raise ValueError("kp, ki, kd must be finite")
     n_p, d_p, _ = output_tf(plant.params, 2)

@@ -456,9 +456,7 @@ CASES = [
                                  [None, "pid", PLANT, 3.0]),
                   "derivative_filter": (st.sampled_from([None, 50.0]), BAD_SCALARS)}, k=4),
          lambda kw: margins(**{"plant": PLANT, "controller": PID(-200, -20, -100), **kw}),
-         # derivative_filter=1e308 gives a LinAlgError naming no argument from the margin
-         # analysis (analysis/stability.py, loops.py), which is outside this suite
-         _check_margins, 30, known=lambda v: isinstance(v, float) and v >= 1e300),
+         _check_margins, 30),
     Case("pid_stability_region", ("plant", "kp", "ki", "kd", "derivative_filter"),
          _kwargs({"plant": (GOOD_PLANT, BAD_PLANTS),
                   "kp": (st.sampled_from([-200.0, np.linspace(-400, 0, 5)]),
@@ -467,11 +465,7 @@ CASES = [
                   "derivative_filter": (st.sampled_from([None, 50.0]), BAD_SCALARS)}, k=6),
          lambda kw: pid_stability_region(**{"plant": PLANT, "kp": -200.0, "ki": -20.0,
                                             "kd": -100.0, **kw}),
-         # complex, string and opaque gains (errors naming no argument) and 10**400
-         # (OverflowError) escape from analysis/routh.py, which converts with
-         # np.asarray(..., dtype=float) before any check; that module is outside this suite
-         _check_region, 40, known=lambda v: isinstance(v, (complex, str, _Opaque)) or (
-             isinstance(v, (int, Fraction)) and abs(v) > 1e308)),
+         _check_region, 40),
 ]
 
 
