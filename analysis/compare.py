@@ -237,7 +237,7 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
             np.asarray(traj.info["status"])[::ratio] != 0))
     return Row(scenario=scenario.name, controller=controller, success=verdict.ok,
                reason=verdict.reason, rmse=m.rmse, mae=m.mae, settling_time=m.settling_time,
-               overshoot=m.overshoot, peak_force=m.peak_force, rms_force=m.rms_force,
+               overshoot=float(m.overshoot), peak_force=m.peak_force, rms_force=m.rms_force,
                control_energy=m.control_energy, max_abs_x=m.max_cart_excursion,
                final_abs_x=abs(m.final_cart_position), final_abs_x_dot=abs(m.final_cart_speed),
                duration=float(traj.t[-1]),
@@ -339,7 +339,7 @@ class Comparison:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(COLUMNS)
         for r in self.rows:
-            w.writerow([repr(v) if isinstance(v, float) else v for v in
+            w.writerow([repr(float(v)) if isinstance(v, float) else v for v in
                         (getattr(r, c) for c in COLUMNS)])
         return atomic_write_bytes(path, buf.getvalue().encode())
 

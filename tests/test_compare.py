@@ -208,8 +208,9 @@ def test_table_and_csv(result, tmp_path):
     for got, r in zip(rows, result.rows):
         assert got["controller"] == r.controller and got["reason"] == r.reason
         assert (got["success"] == "True") == r.success
-        for col in ("rmse", "peak_force", "max_abs_x", "settling_time"):
+        for col in COLUMNS[4:]:                                  # every numeric column
             want = getattr(r, col)
+            assert type(want) is float, col
             assert float(got[col]) == want or (math.isnan(want) and got[col] == "nan")
     assert [p.name for p in tmp_path.iterdir()] == ["cmp.csv"]      # no temporary left
 
