@@ -351,7 +351,7 @@ class Scenario:
 
         The controller's own ``dt`` sets its sampling (see ``controller_dt``).
         """
-        from .simulate import simulate
+        from .harness import simulate
 
         return simulate(self.plant(), controller, self.initial_state(), self.t_final,
                         self.dt, self.integrator, disturbance=self.disturbance(),
@@ -512,4 +512,64 @@ def load_scenarios(path) -> tuple[Scenario, ...]:
                                  f"{seen[sc.name]}")
             seen[sc.name] = f
             out.append(sc)
+    return tuple(out)
+
+
+#: Plant parameters a robust-tuning scenario grid may vary.
+VARIABLE_PARAMS = ("M", "m", "l", "J", "b", "mu", "g")
+
+
+def scenario_grid(plant, theta0=(math.pi / 4,), vary=(), spread=0.2,
+                  corners=False) -> tuple[Scenario, ...]:
+    """Scenarios for robust tuning: initial angles times plant parameter variations.
+
+    Parameters
+    ----------
+    plant : CartPole
+        The nominal plant (its values are scaled).
+    theta0 : sequence of float
+        Initial rod angles (rad); the cart starts at rest at ``x = 0``.
+    vary : sequence of str
+        Plant parameters to vary, e.g. ``("m", "M", "l", "mu")``.
+    spread : float
+        Relative variation, in ``[0, 1)``: each varied parameter takes ``(1 -/+ spread)``
+        times its nominal value.
+    corners : bool
+        ``False``: nominal plus one parameter at a time at each extreme (``1 + 2 k`` plants);
+        ``True``: nominal plus every corner of the box (``1 + 2^k`` plants).
+
+    Returns
+    -------
+    tuple of Scenario
+    """
+    if not isinstance(plant, CartPole):
+        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    angles = np.atleast_1d(np.asarray(theta0, dtype=float))
+    if angles.ndim != 1 or angles.size == 0 or not np.all(np.isfinite(angles)):
+        raise ValueError("theta0 must be a non-empty sequence of finite angles (rad)")
+    spread = check_real("spread", spread, low=0.0, high=1.0, high_open=True)
+    names = list(vary)
+    for name in names:
+        if name not in VARIABLE_PARAMS:
+            raise ValueError(f"vary: {name!r} is not a variable plant parameter; allowed "
+                             f"{', '.join(map(repr, VARIABLE_PARAMS))}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"vary must not repeat a parameter, got {names}")
+    nominal = plant.params
+    variants = [{}]
+    if names:
+        if corners:
+            for signs in np.ndindex(*(2,) * len(names)):
+                variants.append({n: getattr(nominal, n) * (1 + spread * (2 * s - 1))
+                                 for n, s in zip(names, signs)})
+        else:
+            for n in names:
+                for sgn in (-1, 1):
+                    variants.append({n: getattr(nominal, n) * (1 + sgn * spread)})
+    out = []
+    for th in angles:
+        for var in variants:
+            label = ", ".join(f"{k}={v:.4g}" for k, v in var.items()) or "nominal"
+            out.append(Scenario(s0=(0.0, 0.0, float(th), 0.0), params=var,
+                                name=f"theta0={th:.4f}, {label}"))
     return tuple(out)

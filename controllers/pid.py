@@ -9,9 +9,19 @@ from __future__ import annotations
 import math
 from types import MappingProxyType
 
-import numba
+import numpy as np
+from numba.extending import register_jitable
 
-from plant.validation import check_choice, check_int, check_positive, check_real
+from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
+                              real_array)
+
+from . import friction as _friction
+from .base import CompiledLaw, OutputFeedbackLoop
+from .friction import FrictionCompensation, compensate
+
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+_SHAPE4 = (4,)
 
 ANTI_WINDUP = ("none", "clamp", "back-calculation")
 DERIVATIVE_ON = ("error", "measurement")
@@ -34,6 +44,7 @@ PAPER_GAIN_SETS = MappingProxyType({
 })
 
 
+@register_jitable
 def wrap_angle(a):
     """Wrap an angle to ``[-pi, pi)`` exactly as the paper does: ``(a + pi) % 2 pi - pi``.
 
@@ -46,6 +57,7 @@ def wrap_angle(a):
     return b % (2 * math.pi) - math.pi
 
 
+@register_jitable
 def pid_law(e, y, mem, kp, ki, kd, dt, n_filter, lo, hi, anti_windup, kb, d_on):
     """One PID update from the memory tuple ``mem`` (see :data:`MEMORY0`).
 
@@ -84,6 +96,55 @@ def pid_law(e, y, mem, kp, ki, kd, dt, n_filter, lo, hi, anti_windup, kb, d_on):
     return u, p_term, ki * integ, d_term, u_raw, (integ, e, y, deriv, u - u_raw, 1.0)
 
 
+#: Layout of the PID's :class:`~controllers.base.CompiledLaw`: ``gains = (kp, ki, kd, kb)``;
+#: ``options`` as below; ``memory`` = the six entries of :data:`MEMORY0`, then the last
+#: update's P, I and D terms and unsaturated output (diagnostics, not read back).
+LAW_OPTIONS = ("dt", "n_filter", "low", "high", "anti_windup", "derivative_on", "setpoint",
+               "measured_index", "wrap", "friction_force", "friction_model", "stiction_velocity")
+LAW_MEMORY = 10
+
+
+@register_jitable
+def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
+    """The PID as a :class:`~controllers.base.CompiledLaw`: measure, wrap, :func:`pid_law`.
+
+    ``g = (kp, ki, kd, kb)``, ``o`` in the order of :data:`LAW_OPTIONS`, ``mem`` of length
+    :data:`LAW_MEMORY`, updated in place. :class:`PID` calls it on every sample and the fused
+    batch kernel compiles it, so both rollout paths run the same operations.
+    """
+    idx = int(o[7])
+    if idx == 2:
+        y = theta
+    elif idx == 0:
+        y = x
+    elif idx == 1:
+        y = x_dot
+    else:
+        y = theta_dot
+    e = y - o[6]
+    if o[8] != 0.0:
+        e = wrap_angle(e)
+    u, p_term, i_term, d_term, u_raw, m = pid_law(
+        e, y, (mem[0], mem[1], mem[2], mem[3], mem[4], mem[5]), g[0], g[1], g[2], o[0], o[1],
+        o[2], o[3], int(o[4]), g[3], int(o[5]))
+    mem[0], mem[1], mem[2], mem[3], mem[4], mem[5] = m
+    mem[6] = p_term
+    mem[7] = i_term
+    mem[8] = d_term
+    mem[9] = u_raw
+    if o[9] > 0.0:                      # friction compensation: u is the wanted net force
+        u = compensate(u, x_dot, o[9], int(o[10]), o[11])
+    return u
+
+
+def _state_arg(s) -> np.ndarray:
+    """``s`` as a float vector of 4 entries, or a ``ValueError`` naming ``s``."""
+    arr = real_array("s", s, "a state vector of 4 real numbers")
+    if arr.shape != _SHAPE4:
+        raise ValueError(f"s must be a state vector of shape (4,), got shape {arr.shape}")
+    return arr
+
+
 def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     """Back-calculation gain ``1 / Tt`` with ``Tt = sqrt(Ti Td)``, ``Ti = Kp/Ki``,
     ``Td = Kd/Kp`` (Astrom & Hagglund), or ``1 / |Ti|`` without derivative action; 0 without
@@ -96,8 +157,28 @@ def default_tracking_gain(kp: float, ki: float, kd: float) -> float:
     return 1.0 / t_track if t_track > 0.0 else math.inf
 
 
-pid_law_kernel = numba.njit(cache=True, nogil=True)(pid_law)
-wrap_kernel = numba.njit(cache=True, nogil=True)(wrap_angle)
+def pid_coefficients(kp, ki, kd, n_filter, integral):
+    """Numerator and denominator coefficient lists of ``C(s) = Kp + Ki/s + Kd s`` (or with
+    the filtered derivative ``Kd N s / (s + N)``), highest power first, untrimmed and linear
+    in the gains (so the gains may be arrays).
+
+    Parameters
+    ----------
+    kp, ki, kd : float or ndarray
+        Gains.
+    n_filter : float or None
+        Derivative filter N (rad/s), ``None`` for the ideal derivative.
+    integral : bool
+        The structure with the integrator's pole at ``s = 0``.
+    """
+    if n_filter is None:
+        return ([kd, kp, ki], [1.0, 0.0]) if integral else ([kd, kp], [1.0])
+    n = n_filter
+    if integral:
+        return [kp + kd * n, kp * n + ki, ki * n], [1.0, n, 0.0]
+    return [kp + kd * n, kp * n], [1.0, n]
+
+
 
 
 class PID:
@@ -131,6 +212,15 @@ class PID:
         Which state entry is measured (0..3, default 2 = theta).
     wrap : bool
         Wrap the error to ``[-pi, pi)`` (paper, for angles).
+    friction_compensation : PlantParams or float or None
+        ``None`` (default, the paper's law): the output goes to the actuator as it is.
+        Otherwise the law's output is the wanted *net* force and the dry friction is inverted
+        (:mod:`controllers.friction`): a :class:`plant.PlantParams` gives the friction model
+        and ``c = mu (M+m) g`` (the Coulomb model reads the cart speed ``s[1]`` in
+        ``__call__``; :meth:`update` has no state and assumes the cart at rest); a number is a
+        dead-zone force ``c`` (N) of the paper's rule. With ``output_limits`` the law's own
+        limits shrink by ``c`` so the compensated output stays within them. The compiled law
+        includes the compensation, so the fused batch kernel runs it too.
 
     Examples
     --------
@@ -141,11 +231,14 @@ class PID:
 
     def __init__(self, kp, ki, kd, dt=0.001, *, setpoint=0.0, output_limits=None,
                  anti_windup="none", tracking_gain=None, derivative_filter=None,
-                 derivative_on="error", measured_index=2, wrap=True):
+                 derivative_on="error", measured_index=2, wrap=True,
+                 friction_compensation=None):
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
         self._dt = check_positive("dt", dt)
+        if not math.isfinite(1.0 / self._dt):
+            raise ValueError(f"dt must be large enough for 1/dt to be finite, got {dt!r}")
         self._setpoint = check_real("setpoint", setpoint)
         lo, hi = -math.inf, math.inf
         if output_limits is not None:
@@ -171,20 +264,48 @@ class PID:
                    else check_positive("derivative_filter", derivative_filter))
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
         self._index = check_int("measured_index", measured_index, 0, 3)
-        self._wrap = bool(wrap)
-        # everything pid_law needs after the memory, fixed at construction
-        self._law_args = (self._kp, self._ki, self._kd, *self.kernel_options())
-        self._mem = MEMORY0
+        self._wrap = check_bool("wrap", wrap)
+        comp = (None if friction_compensation is None
+                else FrictionCompensation(friction_compensation))
+        self._comp = comp if comp is not None and comp.active else None
+        law_lo, law_hi = lo, hi
+        if self._comp is not None:
+            law_lo, law_hi = lo + self._comp.force, hi - self._comp.force
+            if not law_lo < law_hi:
+                raise ValueError(f"output_limits ({lo}, {hi}) leave no room for the "
+                                 f"friction_compensation force {self._comp.force} N")
+        c = (0.0, 0.0, 0.0) if self._comp is None else \
+            (self._comp.force, float(self._comp.model), self._comp.stiction_velocity)
+        # the compiled law's parameters (LAW_OPTIONS), fixed at construction
+        self._law_g = (self._kp, self._ki, self._kd, self._kb)
+        self._law_o = (self._dt, self.kernel_filter, law_lo, law_hi,
+                       float(_AW_CODE[self._anti_windup]), float(_DON_CODE[self._d_on]),
+                       self._setpoint, float(self._index), 1.0 if self._wrap else 0.0, *c)
+        self._law_args = (self._kp, self._ki, self._kd, self._dt, self.kernel_filter, law_lo,
+                          law_hi, _AW_CODE[self._anti_windup], self._kb, _DON_CODE[self._d_on])
+        self._mem = [0.0] * LAW_MEMORY
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
     # -- the paper's call shape --------------------------------------------------------------
     def update(self, error: float, measurement: float | None = None) -> float:
         """Advance one sample with a given error (and, for derivative on measurement, the
-        measurement); return the force command."""
-        e = float(error)
-        y = e if measurement is None else float(measurement)
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        measurement); return the force command.
+
+        Raises ``ValueError`` for a non-finite ``error`` or ``measurement``, and when the
+        command overflows (the memory is then left as it was)."""
+        e = error if type(error) is float and math.isfinite(error) else \
+            check_real("error", error)
+        y = e if measurement is None else check_real("measurement", measurement)
+        mem = self._mem
+        u, p, i, d, raw, new = pid_law(e, y, tuple(mem[:6]), *self._law_args)
+        if not math.isfinite(u):
+            raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
+                             "the gains times the error overflow")
+        mem[:6] = new
+        mem[6:] = p, i, d, raw
+        if self._comp is not None:
+            u = self._comp(u, 0.0)
         info = self._info
         info["error"] = e
         info["p"] = p
@@ -195,23 +316,30 @@ class PID:
 
     # -- the shared Controller interface -----------------------------------------------------
     def __call__(self, t: float, s) -> float:
-        y = float(s[self._index])
-        e = y - self._setpoint
-        if self._wrap:
-            e = wrap_angle(e)
-        # the body of update(), inlined: this call is on the harness's hot path
-        u, p, i, d, raw, self._mem = pid_law(e, y, self._mem, *self._law_args)
+        """The command for the measured state ``s`` (4 real numbers) at time ``t``.
+
+        ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
+        not finite (the memory is then left as it was). A finite measurement whose command
+        overflows returns the non-finite command: the rollout harness stops on it."""
+        if type(s) is not _NDARRAY or s.dtype is not _F64 or s.shape != _SHAPE4:
+            s = _state_arg(s)
+        if not math.isfinite(s[self._index]):
+            raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
+                             f"{s[self._index]!r}")
+        mem = self._mem
+        u = pid_rollout_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]), self._law_g,
+                            self._law_o, mem)
         info = self._info
-        info["error"] = e
-        info["p"] = p
-        info["i"] = i
-        info["d"] = d
-        info["u_unsat"] = raw
+        info["error"] = mem[1]
+        info["p"] = mem[6]
+        info["i"] = mem[7]
+        info["d"] = mem[8]
+        info["u_unsat"] = mem[9]
         return u
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
-        self._mem = MEMORY0
+        self._mem[:] = [0.0] * LAW_MEMORY
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     @property
@@ -251,10 +379,55 @@ class PID:
         """Derivative filter coefficient as the kernels take it (``inf`` = unfiltered)."""
         return math.inf if self._n is None else self._n
 
+    @property
+    def friction_compensation(self) -> float:
+        """Dry-friction force (N) the output compensates, 0 without compensation."""
+        return 0.0 if self._comp is None else self._comp.force
+
     def kernel_options(self) -> tuple:
-        """Options after the gains, in the order :func:`pid_law` takes them (for kernels)."""
+        """Options after the gains, in the order :func:`pid_law` takes them.
+
+        Raises
+        ------
+        ValueError
+            Under friction compensation, whose law is :meth:`compiled_law` (not these
+            options alone).
+        """
+        if self._comp is not None:
+            raise ValueError("friction_compensation: the plain PID options do not describe "
+                             "this PID; use compiled_law()")
         return (self._dt, self.kernel_filter, *self._limits, _AW_CODE[self._anti_windup],
                 self._kb, _DON_CODE[self._d_on])
 
+    # -- optional seams ---------------------------------------------------------------------
+    def compiled_law(self) -> CompiledLaw:
+        """This PID as the fused batch kernel runs it (:func:`pid_rollout_law`)."""
+        return CompiledLaw(pid_rollout_law, self._law_g, self._law_o, LAW_MEMORY, self._dt,
+                           (__file__, _friction.__file__))
+
+    def linear_loop(self, derivative_filter=None) -> OutputFeedbackLoop:
+        """``u = C(s) y`` with the exact polynomials of :func:`pid_coefficients`.
+
+        Parameters
+        ----------
+        derivative_filter : float or None
+            Filter N (rad/s) of the derivative, overriding the PID's own (``None``: its own,
+            which may be the ideal, improper ``Kd s``).
+        """
+        n_f = (self._n if derivative_filter is None
+               else check_positive("derivative_filter", derivative_filter))
+        if self._kd == 0.0:
+            n_f = None
+        num, den = pid_coefficients(self._kp, self._ki, self._kd, n_f, self._ki != 0.0)
+        nz = np.flatnonzero(np.asarray(num, dtype=float) != 0.0)
+        num = np.asarray(num, dtype=float)[nz[0]:] if nz.size else np.zeros(1)
+        filt = "" if n_f is None else f", N={n_f:g}"
+        names = ("x", "x_dot", "theta", "theta_dot")
+        label = (f"PID(kp={self._kp:g}, ki={self._ki:g}, kd={self._kd:g}{filt}) on "
+                 f"{names[self._index]}")
+        return OutputFeedbackLoop(num, np.array(den, dtype=float), self._index, label)
+
     def __repr__(self) -> str:
-        return f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r})"
+        extra = "" if self._comp is None else f", friction_compensation={self._comp.force!r}"
+        return (f"PID(kp={self._kp!r}, ki={self._ki!r}, kd={self._kd!r}, dt={self._dt!r}"
+                f"{extra})")

@@ -1,6 +1,7 @@
 """The :class:`CartPole` model: one parameter set, its dynamics, energy and symbolic form."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from functools import cached_property
 
@@ -53,16 +54,20 @@ class CartPole:
         return f"CartPole({self._params!r})"
 
     def saturate(self, u: float) -> float:
-        """Clip a force command to ``[-force_limit, force_limit]``."""
+        """Clip a force command to ``[-force_limit, force_limit]`` (``u`` must be finite:
+        clipping cannot make a NaN command safe)."""
         lim = self._params.force_limit
-        return min(max(float(u), -lim), lim)
+        return min(max(check_real("u", u), -lim), lim)
 
     def accelerations(self, s, u) -> tuple[float, float]:
         """``(x'', theta'')`` at state ``s`` under force ``u`` (friction model applied)."""
         s = check_state("s", s)
         u = check_real("u", u)
         p = self._params
-        return _dyn.accel_kernel(s[1], s[2], s[3], u, *p.kernel_args(), p.friction_code)
+        xdd, thdd = _dyn.accel_kernel(s[1], s[2], s[3], u, *p.kernel_args(), p.friction_code)
+        if not (math.isfinite(xdd) and math.isfinite(thdd)):
+            raise ValueError(f"s, u: the accelerations overflow at s={s.tolist()}, u={u!r}")
+        return xdd, thdd
 
     def dynamics(self, s, u) -> np.ndarray:
         """Continuous-time ``ds/dt`` at state ``s`` under actuator force ``u``."""
@@ -74,12 +79,36 @@ class CartPole:
         """Total mechanical energy (J), zero potential at the pivot height."""
         s = check_state("s", s)
         p = self._params
-        return float(_dyn.energy(s[1], s[2], s[3], p.M, p.m, p.l, p.J, p.g))
+        e = float(_dyn.energy(s[1], s[2], s[3], p.M, p.m, p.l, p.J, p.g))
+        if not math.isfinite(e):
+            raise ValueError(f"s: the energy overflows at s={s.tolist()}")
+        return e
 
     @cached_property
     def casadi_dynamics(self):
         """``casadi.Function`` ``(s[4], u[1]) -> ds/dt[4]`` from the same equations."""
         return _dyn.casadi_dynamics(self._params)
+
+    def casadi_step(self, integrator="rk4", dt=1e-3):
+        """``casadi.Function`` ``(s, u) -> s_next`` of one integrator step (cached).
+
+        Parameters
+        ----------
+        integrator : {"paper", "euler", "semi-implicit", "rk4"}
+            The scheme; ``"paper"`` carries the stored accelerations as state entries 4-5
+            (:func:`plant.dynamics.casadi_step`).
+        dt : float
+            Step length (s), > 0.
+
+        Returns
+        -------
+        casadi.Function
+        """
+        key = (integrator, dt)
+        cache = self.__dict__.setdefault("_casadi_steps", {})
+        if key not in cache:
+            cache[key] = _dyn.casadi_step(self._params, integrator, dt)
+        return cache[key]
 
     def upright(self) -> np.ndarray:
         """The upright equilibrium state ``[0, 0, 0, 0]``."""

@@ -14,7 +14,6 @@ from pathlib import Path
 from tqdm import tqdm
 
 from analysis import compute_metrics, simulate
-from analysis.tables import format_table
 from controllers import PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole

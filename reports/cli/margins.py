@@ -6,7 +6,7 @@ from pathlib import Path
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from . import add_plant_options, plant_from_args
+from . import add_plant_options, check_output_path, plant_from_args
 
 
 def add_parser(sub) -> None:
@@ -45,13 +45,19 @@ def _slug(text: str) -> str:
 
 
 def _main(args) -> int:
+    from analysis.stability import margins, margins_table
     from controllers import LQR, PID
     from reports.figures import save_figure
+    from reports.margin_figures import (
+        bode_figure,
+        nyquist_figure,
+        pole_zero_figure,
+        root_locus_figure,
+        sensitivity_figure,
+        stability_region_figure,
+    )
 
-    from reports.margin_figures import (bode_figure, nyquist_figure, pole_zero_figure, root_locus_figure,
-                               sensitivity_figure, stability_region_figure)
-    from analysis.stability import margins, margins_table
-
+    check_output_path("--out", args.out, directory=True)
     plant = plant_from_args(args)
     controllers = []
     with_lqr = args.lqr or args.lqr_dt is not None or args.integral
