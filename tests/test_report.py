@@ -164,6 +164,7 @@ def test_cli_compare_prints_the_table_and_writes_csv(tmp_path, capsys):
     (["report", "--out", "report.txt"], "--out must end in .pdf"),
     (["report", "--preview", "p.jpg"], "--preview must end in .png"),
     (["report", "--scenarios", "no/such/place"], "no such scenario"),
+    (["report", "--out", "/proc/report.pdf"], "--out /proc/report.pdf: cannot write"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(argv, message, capsys):
     assert main(argv) == 2

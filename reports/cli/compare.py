@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError
+from . import UsageError, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -50,6 +50,7 @@ def _main(args) -> int:
 
     if args.csv is not None and args.csv.suffix.lower() != ".csv":
         raise UsageError(f"--csv must end in .csv; got {args.csv}")
+    check_output_path("--csv", args.csv)             # before the work, not after it
     scenarios = load_suite(args.scenarios)
     if args.only:
         names = {s.name for s in scenarios}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError
+from . import UsageError, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -44,6 +44,8 @@ def _main(args) -> int:
         raise UsageError(f"--out must end in .pdf; got {args.out}")
     if args.preview is not None and args.preview.suffix.lower() != ".png":
         raise UsageError(f"--preview must end in .png; got {args.preview}")
+    check_output_path("--out", args.out)             # before the work, not after it
+    check_output_path("--preview", args.preview)
     from .compare import load_suite
 
     scenarios = load_suite(args.scenarios)
