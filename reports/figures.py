@@ -135,6 +135,7 @@ MARGIN = 0.6
 TABLE_FONT = 7.5
 _CHAR_W = 0.6          # DejaVu Sans Mono advance per point of font size
 _LINE_H = 1.45         # line height per point of font size
+_GAP = 3               # characters between table columns
 
 
 def page_figure(title: str, subtitle: str = "") -> Figure:
@@ -167,13 +168,20 @@ def _wrap(cell: str, width: int) -> list[str]:
 
 
 def _layout(header, rows, avail_chars):
-    """Column widths (chars) fitting ``avail_chars``: wide text columns are wrapped first;
-    returns ``None`` when even wrapped the columns do not fit."""
+    """``(widths, gap)``: column widths (chars) and the gap between columns fitting
+    ``avail_chars``, wide text columns wrapped first and the gap narrowed from 3 to 2
+    characters before the table counts as too wide; ``None`` when nothing fits."""
+    for gap in (_GAP, 2):
+        widths = _widths(header, rows, avail_chars, gap)
+        if widths is not None:
+            return widths, gap
+    return None
+
+
+def _widths(header, rows, avail_chars, gap):
     # a header wraps at its spaces: its longest word is the least it needs
     widths = [max([max(len(w) for w in str(h).split() or [""])]
                   + [len(str(r[j])) for r in rows]) for j, h in enumerate(header)]
-    gap = 2
-
     def total():
         return sum(widths) + gap * (len(widths) - 1)
 
@@ -226,13 +234,14 @@ def draw_table(fig: Figure, header, rows, top: float, bottom: float = MARGIN,
     avail = int((W - 2 * MARGIN) / char_in)
     header = [str(h) for h in header]
     rows = [[str(c) for c in r] for r in rows]
-    widths = _layout(header, rows, avail)
-    if widths is None:
+    fit = _layout(header, rows, avail)
+    if fit is None:
         raise ValueError("the table is too wide for the page; split its columns first "
                          "(table_pages does)")
+    widths, gap = fit
     xs = [MARGIN]
     for w in widths[:-1]:
-        xs.append(xs[-1] + (w + 2) * char_in)
+        xs.append(xs[-1] + (w + gap) * char_in)
     numeric = [all(_is_number(r[j]) for r in rows) if rows else False
                for j in range(len(header))]
     y = top
