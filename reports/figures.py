@@ -169,23 +169,24 @@ def _wrap(cell: str, width: int) -> list[str]:
 
 def _layout(header, rows, avail_chars):
     """``(widths, gap)``: column widths (chars) and the gap between columns fitting
-    ``avail_chars``, wide text columns wrapped first and the gap narrowed from 3 to 2
-    characters before the table counts as too wide; ``None`` when nothing fits."""
-    for gap in (_GAP, 2):
-        widths = _widths(header, rows, avail_chars, gap)
+    ``avail_chars``. The widest columns are wrapped first, to no fewer than 20 characters;
+    then the gap narrows from 3 to 2; then columns wrap down to 10 characters; ``None``
+    when nothing fits."""
+    for gap, floor in ((_GAP, 20), (2, 20), (2, 10)):   # wrap text to 20 chars before 10
+        widths = _widths(header, rows, avail_chars, gap, floor)
         if widths is not None:
             return widths, gap
     return None
 
 
-def _widths(header, rows, avail_chars, gap):
+def _widths(header, rows, avail_chars, gap, floor):
     # a header wraps at its spaces: its longest word is the least it needs
     widths = [max([max(len(w) for w in str(h).split() or [""])]
                   + [len(str(r[j])) for r in rows]) for j, h in enumerate(header)]
+
     def total():
         return sum(widths) + gap * (len(widths) - 1)
 
-    floor = 10
     while total() > avail_chars:
         i = max(range(len(widths)), key=lambda j: widths[j])
         if widths[i] <= floor:
