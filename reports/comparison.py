@@ -22,7 +22,8 @@ Sections, in order (:data:`SECTIONS`):
 ``QUICK["scenarios"]`` (or the first three of a custom suite), each cut to at most
 ``QUICK["t_final"]`` seconds; only the controllers in ``QUICK["controllers"]`` (so no P, PD,
 MAE-optimised PID, plain MPC, and no "our best PID", whose global search takes seconds); no
-live re-tuning in the reproduction (no paper-vs-ours gains table); a coarser Routh grid.
+live re-tuning in the reproduction (no paper-vs-ours gains table); the margin table without
+its Bode and Nyquist figures; a coarser Routh grid.
 """
 from __future__ import annotations
 
@@ -279,7 +280,7 @@ def _linear_controllers(plant, factories):
     return out
 
 
-def _margin_pages(results):
+def _margin_pages(results, figures: bool = True):
     from analysis.stability import margins_rows
 
     from .margin_figures import bode_figure, nyquist_figure
@@ -291,7 +292,7 @@ def _margin_pages(results):
     pages = table_pages(rows, header, title="Stability margins of the linear controllers",
                         note="loop broken at the plant input, linearised about upright; "
                              "GM = gain margins, PM phase, DM delay margin")
-    for name, m in results:
+    for name, m in results if figures else ():
         for maker, kind in ((bode_figure, "Bode"), (nyquist_figure, "Nyquist")):
             fig = maker(m, title=f"Stability margins: {kind} of {name}")
             pages.append(fig)
@@ -458,7 +459,8 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
             scen_pages = [p for sc in scenarios for p in _scenario_pages(cmp, sc)]
         bar.update(1)
         with clock.section("stability margins"):
-            margin_pages = _margin_pages(_linear_controllers(plant, factories))
+            margin_pages = _margin_pages(_linear_controllers(plant, factories),
+                                         figures=not quick)
         bar.update(1)
         with clock.section("Routh-Hurwitz region"):
             sets = {n: f.gains for n, f in factories.items() if hasattr(f, "gains")}

@@ -27,7 +27,8 @@ def add_parser(sub) -> None:
                         "'swing-up' (or the first three of --scenarios), each cut to 5 s; "
                         "only PID, PID-RMSE, LQR (and LQR-fc, MPC-track, SwingUp when "
                         "installed); no live re-tuning, so no paper-vs-ours gains table and "
-                        "no PID-best; a coarser Routh grid")
+                        "no PID-best; no Bode/Nyquist figures (the margin table stays); a "
+                        "coarser Routh grid")
     p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
                    help="which standard controllers (default: all available, or the quick "
                         "set with --quick)")
