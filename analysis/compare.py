@@ -535,14 +535,25 @@ class LQRFactory:
         return LQR(plant, dt=dt, **dict(self.options))
 
 
+#: Longest MPC horizon (steps) :class:`MPCFactory` builds when it rescales the horizon for
+#: a faster sample time: 100 steps at 100 Hz took 33 s for a single solve in a trial.
+MPC_MAX_HORIZON = 50
+
+
 @dataclass(frozen=True)
 class MPCFactory:
     """Builds ``controllers.MPC`` on the design model (present once that module is merged).
 
+    Rebuilt for a scenario's ``controller_dt``, the MPC keeps its default prediction window
+    (``horizon * dt`` of its signature, 20 x 50 ms = 1 s) as far as
+    :data:`MPC_MAX_HORIZON` steps allow: 1 s at 20 Hz, 0.5 s (50 steps) at 100 Hz. A fixed
+    20-step horizon at 100 Hz would look only 0.2 s ahead, and in a trial the rod fell.
+
     Attributes
     ----------
     options : tuple of (str, object)
-        Keyword arguments of ``MPC`` (e.g. ``(("x_max", 3.0),)``).
+        Keyword arguments of ``MPC`` (e.g. ``(("x_max", 3.0),)``); a ``horizon`` given here
+        is kept as it is.
     """
 
     options: tuple = ()
@@ -560,6 +571,10 @@ class MPCFactory:
         kw = dict(self.options)
         if dt is not None:
             kw["dt"] = dt
+            if "horizon" not in kw:
+                params = inspect.signature(controllers.MPC).parameters
+                window = params["horizon"].default * params["dt"].default
+                kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
         return controllers.MPC(plant, **kw)
 
 

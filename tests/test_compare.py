@@ -271,3 +271,23 @@ def test_standard_swingup_entry_runs_from_hanging():
 def test_standard_compensated_lqr_entry():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     assert std["LQR-fc"](CartPole(PAPER)).friction_compensation
+
+
+class _FakeMPC:
+    """Stands in for controllers.MPC's signature only, to test the factory's arguments."""
+
+    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None):
+        self.args = {"horizon": horizon, "dt": dt, "x_max": x_max}
+
+
+def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
+    from analysis.compare import MPC_MAX_HORIZON, MPCFactory
+
+    monkeypatch.setattr(controllers, "MPC", _FakeMPC, raising=False)
+    plant = CartPole(PAPER)
+    assert MPCFactory()(plant).args == {"horizon": 20, "dt": 0.05, "x_max": None}
+    assert MPCFactory()(plant, dt=0.05).args["horizon"] == 20
+    assert MPCFactory()(plant, dt=0.1).args["horizon"] == 10              # 1 s window
+    assert MPCFactory()(plant, dt=0.01).args["horizon"] == MPC_MAX_HORIZON   # capped
+    track = MPCFactory((("x_max", 3.0), ("horizon", 30)))(plant, dt=0.01).args
+    assert track == {"horizon": 30, "dt": 0.01, "x_max": 3.0}
