@@ -215,7 +215,7 @@ def _reproduction_pages(quick, progress):
                                   "are wall times")
         figs += [f for _, f in tuned]
     for fig in figs:
-        title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+        title = fig.get_suptitle()
         fig.suptitle(f"Paper reproduction: {title}", fontsize=9)
     return pages, figs, tuning_rows
 
@@ -510,8 +510,8 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
 
 def _page_title(fig) -> str:
     """The title of a page: its first text (page_figure), or its suptitle (figures)."""
-    if fig._suptitle is not None and fig._suptitle.get_text():
-        return fig._suptitle.get_text().splitlines()[0]
+    if fig.get_suptitle():
+        return fig.get_suptitle().splitlines()[0]
     for t in fig.texts:
         if t.get_text():
             return t.get_text().replace("\n", " ")
