@@ -244,7 +244,11 @@ def test_best_pid_is_the_global_search_and_beats_the_paper():
     gains = std["PID-best"].gains
     assert gains == tune_pid(plant, method="differential_evolution", seed=0).gains
     assert evaluate_objective(plant, gains)[0] < evaluate_objective(plant, PAPER_RMSE_GAINS)[0]
-    assert standard_controllers(plant)["PID-best"] is not None          # cached: instant
+    from analysis.compare import _best_pid_gains
+
+    hits = _best_pid_gains.cache_info().hits
+    assert standard_controllers(CartPole(PAPER))["PID-best"].gains == gains   # same params
+    assert _best_pid_gains.cache_info().hits == hits + 1                     # not re-tuned
 
 
 @pytest.mark.skipif(not hasattr(controllers, "MPC"), reason="controllers.MPC not merged yet")
