@@ -208,8 +208,9 @@ def test_table_and_csv(result, tmp_path):
     for got, r in zip(rows, result.rows):
         assert got["controller"] == r.controller and got["reason"] == r.reason
         assert (got["success"] == "True") == r.success
-        for col in ("rmse", "peak_force", "max_abs_x", "settling_time"):
+        for col in COLUMNS[4:]:                                  # every numeric column
             want = getattr(r, col)
+            assert type(want) is float, col
             assert float(got[col]) == want or (math.isnan(want) and got[col] == "nan")
     assert [p.name for p in tmp_path.iterdir()] == ["cmp.csv"]      # no temporary left
 
@@ -243,7 +244,11 @@ def test_best_pid_is_the_global_search_and_beats_the_paper():
     gains = std["PID-best"].gains
     assert gains == tune_pid(plant, method="differential_evolution", seed=0).gains
     assert evaluate_objective(plant, gains)[0] < evaluate_objective(plant, PAPER_RMSE_GAINS)[0]
-    assert standard_controllers(plant)["PID-best"] is not None          # cached: instant
+    from analysis.compare import _best_pid_gains
+
+    hits = _best_pid_gains.cache_info().hits
+    assert standard_controllers(CartPole(PAPER))["PID-best"].gains == gains   # same params
+    assert _best_pid_gains.cache_info().hits == hits + 1                     # not re-tuned
 
 
 @pytest.mark.skipif(not hasattr(controllers, "MPC"), reason="controllers.MPC not merged yet")
@@ -270,3 +275,23 @@ def test_standard_swingup_entry_runs_from_hanging():
 def test_standard_compensated_lqr_entry():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     assert std["LQR-fc"](CartPole(PAPER)).friction_compensation
+
+
+class _FakeMPC:
+    """Stands in for controllers.MPC's signature only, to test the factory's arguments."""
+
+    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None):
+        self.args = {"horizon": horizon, "dt": dt, "x_max": x_max}
+
+
+def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
+    from analysis.compare import MPC_MAX_HORIZON, MPCFactory
+
+    monkeypatch.setattr(controllers, "MPC", _FakeMPC, raising=False)
+    plant = CartPole(PAPER)
+    assert MPCFactory()(plant).args == {"horizon": 20, "dt": 0.05, "x_max": None}
+    assert MPCFactory()(plant, dt=0.05).args["horizon"] == 20
+    assert MPCFactory()(plant, dt=0.1).args["horizon"] == 10              # 1 s window
+    assert MPCFactory()(plant, dt=0.01).args["horizon"] == MPC_MAX_HORIZON   # capped
+    track = MPCFactory((("x_max", 3.0), ("horizon", 30)))(plant, dt=0.01).args
+    assert track == {"horizon": 30, "dt": 0.01, "x_max": 3.0}

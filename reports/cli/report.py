@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError
+from . import UsageError, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -27,7 +27,8 @@ def add_parser(sub) -> None:
                         "'swing-up' (or the first three of --scenarios), each cut to 5 s; "
                         "only PID, PID-RMSE, LQR (and LQR-fc, MPC-track, SwingUp when "
                         "installed); no live re-tuning, so no paper-vs-ours gains table and "
-                        "no PID-best; a coarser Routh grid")
+                        "no PID-best; no Bode/Nyquist figures (the margin table stays); a "
+                        "coarser Routh grid")
     p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
                    help="which standard controllers (default: all available, or the quick "
                         "set with --quick)")
@@ -44,6 +45,8 @@ def _main(args) -> int:
         raise UsageError(f"--out must end in .pdf; got {args.out}")
     if args.preview is not None and args.preview.suffix.lower() != ".png":
         raise UsageError(f"--preview must end in .png; got {args.preview}")
+    check_output_path("--out", args.out)             # before the work, not after it
+    check_output_path("--preview", args.preview)
     from .compare import load_suite
 
     scenarios = load_suite(args.scenarios)
