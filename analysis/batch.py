@@ -495,7 +495,7 @@ def _run(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parall
     flim = np.minimum(flim, MAGNITUDE_LIMIT)
     P = np.ascontiguousarray(np.broadcast_to(P, (n, P.shape[1]))) if P.shape[0] > 1 else P
     flim = np.ascontiguousarray(np.broadcast_to(flim, (n,))) if flim.shape[0] > 1 else flim
-    tail_from = _tail_from(n_steps, dt)
+    tail_from = balance_window_start(n_steps, dt)
     chunk = max(1, CHUNK_STEPS // n_steps)      # rows per call: Ctrl-C is seen in between
     for a in range(0, n, chunk):
         b = min(n, a + chunk)
@@ -597,8 +597,18 @@ def _simulate_row(args):
                     record_info=False)
 
 
-def _tail_from(n_steps, dt) -> int:
-    """First state index of the closing :data:`BALANCE_WINDOW` (at least 1)."""
+def balance_window_start(n_steps, dt) -> int:
+    """First state index of the closing :data:`BALANCE_WINDOW`: the last
+    ``round(BALANCE_WINDOW / dt)`` states (at least state 1). The one convention of the
+    success test (:func:`analysis.compare.success`), the kernels and the generic path.
+
+    Parameters
+    ----------
+    n_steps : int
+        Steps of the run (states ``0 .. n_steps``).
+    dt : float
+        Step (s).
+    """
     return max(1, n_steps - int(round(BALANCE_WINDOW / dt)) + 1)
 
 
@@ -606,7 +616,7 @@ def _stats_of(traj, n_steps) -> np.ndarray:
     """The kernel's statistics vector of a generic trajectory."""
     st = np.zeros(N_STATS)
     th = traj.s[1:, 2]
-    tail = traj.s[_tail_from(n_steps, traj.dt):, 2]
+    tail = traj.s[balance_window_start(n_steps, traj.dt):, 2]
     st[ST_TAIL_MAX_ABS_TH] = max((abs(wrap_angle(a)) for a in tail), default=0.0)
     outside = np.nonzero(np.abs(traj.s[:, 2]) > SETTLING_BAND * abs(traj.s[0, 2]))[0]
     st[ST_LAST_OUTSIDE] = outside[-1] if outside.size else -1

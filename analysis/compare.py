@@ -39,6 +39,7 @@ from tqdm import tqdm
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 
+from .batch import BALANCE_WINDOW, balance_window_start
 from .metrics import compute_metrics
 from .scenarios import Scenario
 from .tables import format_table
@@ -51,8 +52,6 @@ __all__ = ["compare", "Comparison", "Row", "success", "Verdict", "standard_contr
 
 #: |theta| (rad, wrapped) the rod must stay below over the last :data:`BALANCE_WINDOW` s.
 BALANCE_TOLERANCE = 0.01
-#: Length (s) of the final window in which the rod must be balanced.
-BALANCE_WINDOW = 1.0
 #: Fewest (scenario, controller) pairs for which :func:`compare` starts worker processes.
 PARALLEL_MIN_PAIRS = 4
 
@@ -87,8 +86,7 @@ def success(traj: Trajectory, track: float | None = None) -> Verdict:
     if not traj.success:
         reasons.append(traj.message)
     else:
-        last = traj.t >= traj.t[-1] - BALANCE_WINDOW - 1e-9
-        raw = traj.s[last, 2]
+        raw = traj.s[balance_window_start(traj.n_steps, traj.dt):, 2]
         # wrapped to [-pi, pi) as controllers.wrap_angle: in range it is left exact
         th = np.where((raw >= -math.pi) & (raw < math.pi), raw,
                       (raw + math.pi) % (2 * math.pi) - math.pi)

@@ -34,15 +34,19 @@ from plant import CartPole, PlantParams
 from plant.validation import check_choice, check_int, check_real, check_state
 
 from . import executors as _ex
-from .batch import BALANCE_WINDOW, ST_SUM_U2, BatchResult, _stats_of, rollout_batch
+from .batch import (
+    ST_SUM_U2,
+    BatchResult,
+    _stats_of,
+    balance_window_start,
+    rollout_batch,
+)
+from .compare import BALANCE_TOLERANCE, success
 from .harness import check_run, simulate
 from .trajectory import Trajectory
 
 #: Half-length (m) of the track the cart must stay on (``|x| <= track`` throughout).
 TRACK_HALF_LENGTH = 5.0
-#: A rollout is balanced when the wrapped ``|theta|`` stays below this (rad) over the last
-#: :data:`analysis.batch.BALANCE_WINDOW` seconds.
-BALANCE_TOLERANCE = 0.01
 #: The sampled quantities, in the order they are drawn from each sample's generator.
 SAMPLED = ("M", "m", "l", "mu", "b", "noise_std", "delay")
 _MUST_BE_POSITIVE = {"M", "m", "l"}
@@ -79,8 +83,11 @@ def is_success(result, *, track=TRACK_HALF_LENGTH, tol=BALANCE_TOLERANCE):
     if not isinstance(result, Trajectory):
         raise TypeError(f"result must be a Trajectory or a BatchResult, got "
                         f"{type(result).__name__}")
-    n_tail = int(round(BALANCE_WINDOW / result.dt))
-    tail = max((abs(wrap_angle(a)) for a in result.s[1:, 2][-n_tail:]), default=0.0)
+    if tol == BALANCE_TOLERANCE:                    # the comparison's test, one definition
+        return success(result, None if track == math.inf else track).ok
+    tail = max((abs(wrap_angle(a)) for a in result.s[balance_window_start(result.n_steps,
+                                                                          result.dt):, 2]),
+               default=0.0)
     return bool(result.success and tail < tol and np.max(np.abs(result.s[:, 0])) <= track)
 
 
