@@ -540,7 +540,7 @@ MPC_MAX_HORIZON = 50
 
 @dataclass(frozen=True)
 class MPCFactory:
-    """Builds ``controllers.MPC`` on the design model (present once that module is merged).
+    """Builds ``controllers.MPC`` on the design model.
 
     Rebuilt for a scenario's ``controller_dt``, the MPC keeps its default prediction window
     (``horizon * dt`` of its signature, 20 x 50 ms = 1 s) as far as
@@ -578,7 +578,7 @@ class MPCFactory:
 
 @dataclass(frozen=True)
 class SwingUpFactory:
-    """Builds ``controllers.SwingUp`` on the design model (present once merged)."""
+    """Builds ``controllers.SwingUp`` on the design model."""
 
     def __call__(self, plant, dt=None):
         """A fresh swing-up controller.
@@ -587,16 +587,11 @@ class SwingUpFactory:
         ----------
         plant : CartPole
         dt : float or None
-            Its sample time, passed on when ``SwingUp`` takes one (else a TypeError: the
-            row then fails with that message rather than running at the wrong rate).
+            Its sample time (its balancing LQR is then a discrete design).
         """
-        import controllers
+        from controllers import SwingUp
 
-        if dt is None:
-            return controllers.SwingUp(plant)
-        if "dt" not in inspect.signature(controllers.SwingUp).parameters:
-            raise TypeError("SwingUp takes no sample time dt")
-        return controllers.SwingUp(plant, dt=dt)
+        return SwingUp(plant, dt=dt)
 
 
 @functools.lru_cache(maxsize=8)
@@ -621,29 +616,11 @@ def best_pid_gains(plant) -> tuple:
     return _best_pid_gains(plant.params)
 
 
-def _has(name: str) -> bool:
-    import controllers
-
-    return hasattr(controllers, name)
-
-
-def _lqr_has_friction_compensation() -> bool:
-    from controllers import LQR
-
-    return "friction_compensation" in inspect.signature(LQR).parameters
-
-
 def standard_names() -> tuple:
     """Names of the standard controllers available in this installation, in report order
     (without designing or tuning anything)."""
-    names = ["P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best", "LQR"]
-    if _lqr_has_friction_compensation():            # joins with the friction-compensation work
-        names.append("LQR-fc")
-    if _has("MPC"):                                 # joins when controllers.MPC is merged
-        names += ["MPC", "MPC-track"]
-    if _has("SwingUp"):                             # joins when controllers.SwingUp is merged
-        names.append("SwingUp")
-    return tuple(names)
+    return ("P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best", "LQR", "LQR-fc", "MPC",
+            "MPC-track", "SwingUp")
 
 
 def standard_controllers(plant, *, best_pid: bool = True, names=None) -> dict:
@@ -652,10 +629,8 @@ def standard_controllers(plant, *, best_pid: bool = True, names=None) -> dict:
     The PIDs run fixed gains: the paper's manual P, PD and PID, its RMSE- and MAE-optimised
     gains (:data:`controllers.pid.PAPER_GAIN_SETS`) and "our best PID"
     (:func:`best_pid_gains` on ``plant``). The model-based controllers are designed per
-    scenario on its design model: LQR, and -- when the ``controllers`` package provides them
-    (they join automatically once merged; they are never stood in for) -- LQR with dry-friction
-    compensation, MPC, MPC with the 3 m track limit ``x_max = 3.0``, and SwingUp
-    (:func:`standard_names`).
+    scenario on its design model: LQR, LQR with dry-friction compensation, MPC, MPC with the
+    3 m track limit ``x_max = 3.0``, and SwingUp (:func:`standard_names`).
 
     Parameters
     ----------

@@ -61,16 +61,21 @@ class SwingUp:
     x_ref : float
         Cart position to stay around and to balance at (m).
     catch_angle : float
-        Hand over to the LQR below this ``|wrap(theta)|`` (rad, > 0).
+        Hand over to the LQR below this ``|wrap(theta)|`` (rad, > 0). The default 0.8 rad
+        lets the LQR catch a rod released from up to 45 degrees (it balances from there on
+        its own) and still catches the swung-up rod.
     release_angle : float
         Return to the swing above this ``|wrap(theta)|`` (rad, > ``catch_angle``).
     lqr : LQR or None
         The balancing controller; default ``LQR(plant, s_ref=[x_ref, 0, 0, 0],
-        friction_compensation=True)`` (continuous design, called every plant step).
+        friction_compensation=True, dt=dt)``; a given one must have this ``dt``.
+    dt : float or None
+        Sample time (s): ``None`` runs every plant step (continuous LQR design); a sample
+        time makes the default LQR a discrete design and the harness holds the output.
 
     Notes
     -----
-    ``dt`` is ``None`` (called every plant step), as the default LQR. ``last_info``: ``mode``
+    ``last_info``: ``mode``
     (0 swing, 1 balance), ``energy`` (J, ``E`` above) and ``u_unsat`` (the force before
     saturation).
 
@@ -85,7 +90,8 @@ class SwingUp:
     """
 
     def __init__(self, plant, *, energy_gain=1.0, max_accel=None, cart_frequency=1.0,
-                 cart_damping=0.7, x_ref=0.0, catch_angle=0.4, release_angle=0.8, lqr=None):
+                 cart_damping=0.7, x_ref=0.0, catch_angle=0.8, release_angle=1.2, lqr=None,
+                 dt=None):
         if not isinstance(plant, CartPole):
             raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
         p = plant.params
@@ -103,13 +109,15 @@ class SwingUp:
                              f"{self._release}")
         if self._release >= math.pi:
             raise ValueError(f"release_angle must be < pi, got {self._release}")
+        self._dt = None if dt is None else check_positive("dt", dt)
         if lqr is None:
-            lqr = LQR(plant, s_ref=[self._x_ref, 0.0, 0.0, 0.0], friction_compensation=True)
+            lqr = LQR(plant, s_ref=[self._x_ref, 0.0, 0.0, 0.0], friction_compensation=True,
+                      dt=self._dt)
         elif not isinstance(lqr, LQR):
             raise TypeError(f"lqr must be an LQR or None, got {type(lqr).__name__}")
-        elif lqr.dt is not None:
-            raise ValueError("lqr must be a continuous design (dt=None): the swing-up runs "
-                             "every plant step")
+        elif lqr.dt != self._dt:
+            raise ValueError(f"lqr must be designed for the swing-up's sample time dt="
+                             f"{self._dt!r}, got an LQR with dt={lqr.dt!r}")
         self._lqr = lqr
         self._comp = FrictionCompensation(p)
         self._lim = p.force_limit
@@ -117,7 +125,7 @@ class SwingUp:
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
-    dt = None
+    dt = property(lambda self: self._dt, doc="Sample time (s), ``None`` for every plant step.")
 
     def energy(self, s) -> float:
         """Pendulum energy about the pivot (J), zero at rest upright.

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from controllers import MPC, SwingUp, wrap_angle
+from controllers import LQR, MPC, SwingUp, wrap_angle
 from plant import PAPER, CartPole
 
 PLANT = CartPole(PAPER)
@@ -98,3 +98,24 @@ def test_mpc_swings_up_by_itself():
     assert np.abs(tr.s[:, 0]).max() <= 3.0
     assert np.all(np.abs(tr.u) <= PAPER.force_limit)
     assert np.all(tr.info["status"] == 0)
+
+
+@pytest.mark.parametrize("theta0", [math.pi / 6, math.pi / 4])
+def test_catches_a_rod_released_tilted(theta0):
+    """From a tilted start the LQR catches at once (catch_angle 0.8 rad): no swing phase,
+    balanced on a 3 m track."""
+    from analysis.compare import success
+
+    tr = simulate(PLANT, SwingUp(PLANT), [0.0, 0.0, theta0, 0.0], 15.0, integrator="rk4",
+                  theta_limit=math.pi / 2)
+    assert success(tr, 3.0).ok
+    assert np.all(tr.info["mode"] == 1.0)
+
+
+def test_a_sample_time_makes_the_catch_a_discrete_design():
+    ctrl = SwingUp(PLANT, dt=0.01)
+    assert ctrl.dt == 0.01
+    tr = simulate(PLANT, ctrl, [0.0, 0.0, math.pi / 6, 0.0], 10.0, integrator="rk4")
+    assert tr.success and abs(tr.s[-1, 2]) < 0.01
+    with pytest.raises(ValueError, match="dt"):
+        SwingUp(PLANT, dt=0.01, lqr=LQR(PLANT))
