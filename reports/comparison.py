@@ -16,6 +16,9 @@ Sections, in order (:data:`SECTIONS`):
 * stability margins of every linear controller (a table, then Bode and Nyquist figures);
 * the PID's Routh-Hurwitz stability region with the gain sets marked;
 * MPC solve-time statistics (only when an MPC ran);
+* robustness: a Monte Carlo over sampled plants (M, m, l, mu, b +-20 %, the controllers
+  designed on the nominal plant) with success rates and metric box plots, and the regions of
+  attraction of the controllers that run in the fused kernel (:data:`ROBUSTNESS`);
 * findings: sentences generated from the numbers above.
 
 ``quick=True`` is a fast check (see :data:`QUICK`): only the scenarios named in
@@ -48,11 +51,17 @@ from .figures import (MARGIN, PAGE_SIZE, number_pages, page_figure, plot_respons
 SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
 #: The report's sections, in page order (each page title starts with its section's name).
 SECTIONS = ("Title", "Contents", "Paper reproduction", "Scenario", "Stability margins",
-            "Routh-Hurwitz region", "MPC solve times", "Findings")
+            "Routh-Hurwitz region", "MPC solve times", "Robustness", "Findings")
 #: What ``--quick`` keeps.
 QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
          "controllers": ("PID", "PID-RMSE", "LQR", "LQR-fc", "MPC-track", "SwingUp"),
          "routh_resolution": 121}
+#: The robustness pages: controllers (those with a compiled law: one fused call per study),
+#: Monte Carlo samples, and the region-of-attraction grid (theta0 x theta_dot0 cells); the
+#: quick report runs a small version of the same.
+ROBUSTNESS = {"controllers": ("PID-RMSE", "PID-MAE", "LQR", "LQR-fc"), "samples": 500,
+              "spread": 0.2, "seed": 0, "grid": 41,
+              "quick": {"samples": 40, "grid": 11}}
 #: Columns of each scenario's metrics table.
 SCENARIO_COLUMNS = ("controller", "success", "rmse", "mae", "settling_time", "overshoot",
                     "peak_force", "rms_force", "max_abs_x", "final_abs_x", "final_abs_x_dot",
@@ -309,6 +318,35 @@ def _routh_pages(plant, gain_sets, resolution):
     return [fig]
 
 
+def _robustness_pages(plant, factories, quick):
+    """Monte Carlo and region-of-attraction pages (:data:`ROBUSTNESS`), titled
+    ``Robustness: ...``."""
+    import numpy as np
+
+    from analysis.robustness import monte_carlo, region_of_attraction
+
+    from .robustness_figures import robustness_pages
+
+    names = [n for n in ROBUSTNESS["controllers"] if n in factories]
+    if not names:
+        return []
+    size = ROBUSTNESS["quick"] if quick else ROBUSTNESS
+    chosen = {n: factories[n] for n in names}
+    mc = monte_carlo(chosen, plant, size["samples"], spread=ROBUSTNESS["spread"],
+                     seed=ROBUSTNESS["seed"], progress=False)
+    grid_th = np.linspace(-1.2, 1.2, size["grid"])
+    grid_td = np.linspace(-3.0, 3.0, size["grid"])
+    roas = [region_of_attraction(chosen[n], plant, grid_th, grid_td, progress=False, name=n)
+            for n in names]
+    pages = robustness_pages(mc, roas)
+    heads = ("Robustness: success rate over sampled plants",
+             "Robustness: metrics over sampled plants", "Robustness: regions of attraction")
+    for fig, head in zip(pages, heads):
+        old = fig.get_suptitle()
+        fig.suptitle(head + ("\n" + old if old else ""), fontsize=9)
+    return pages
+
+
 def _mpc_pages(cmp):
     rows = [r for r in cmp.rows if not math.isnan(r.solve_time_median)]
     if not rows:
@@ -448,7 +486,7 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         std = standard_controllers(plant, names=wanted)
     factories = std
     n_pairs = len(scenarios) * len(factories)
-    bar = tqdm(total=n_pairs + 6, desc="report", unit="step", disable=not progress)
+    bar = tqdm(total=n_pairs + 7, desc="report", unit="step", disable=not progress)
     try:
         with clock.section("simulations (compare)"):
             cmp = compare(factories, scenarios, progress=bar, executor=executor)
@@ -470,13 +508,16 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         bar.update(1)
         with clock.section("MPC solve times"):
             mpc_pages = _mpc_pages(cmp)
+        with clock.section("robustness"):
+            robust_pages = _robustness_pages(plant, factories, quick)
+        bar.update(1)
         with clock.section("findings"):
             legend = [f"{n}: {CONTROLLER_DESCRIPTIONS.get(n, n)}" for n in factories]
             find_pages = text_page("Findings", findings(cmp, plant, factories)
                                    + ["", "Controllers:"] + legend)
         bar.update(1)
         body = (repro_tables + repro_figs + scen_pages + margin_pages + routh_pages
-                + mpc_pages + find_pages)
+                + mpc_pages + robust_pages + find_pages)
         body_titles = [_page_title(f) for f in body]
         with clock.section("title and contents"):
             head = (_title_pages(plant, scenarios, list(factories), quick)
