@@ -564,6 +564,16 @@ def _check_spread(spread, distribution):
     return spread, distribution
 
 
+def _study(plant, seed, spread, distribution, scenario, track):
+    """The validated sampling set-up shared by :func:`monte_carlo` and :func:`rerun_sample`:
+    ``(seed, spread, distribution, settings, nominal parameters)``."""
+    seed = check_int("seed", seed, low=0)
+    spread, distribution = _check_spread(spread, distribution)
+    settings = sweep_settings(scenario, track)
+    nominal = replace(plant.params, **settings.params) if settings.params else plant.params
+    return seed, spread, distribution, settings, nominal
+
+
 def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="uniform",
                 scenario=None, track=None, executor=None, progress=True) -> MonteCarlo:
     """Success rates and metric distributions of controllers over sampled plants.
@@ -605,10 +615,8 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     controllers = _check_controllers(controllers)
     _check_common(plant)
     n = check_int("n", n, low=1)
-    seed = check_int("seed", seed, low=0)
-    spread, distribution = _check_spread(spread, distribution)
-    settings = sweep_settings(scenario, track)
-    nominal = replace(plant.params, **settings.params) if settings.params else plant.params
+    seed, spread, distribution, settings, nominal = _study(plant, seed, spread, distribution,
+                                                           scenario, track)
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,
               settings.integrator, settings.theta_limit)
     owned = isinstance(executor, str)
@@ -677,11 +685,9 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
         Judge it with :func:`is_success` (``track`` as in the run).
     """
     _check_common(plant)
-    seed = check_int("seed", seed, low=0)
     index = check_int("index", index, low=0)
-    spread, distribution = _check_spread(spread, distribution)
-    st = sweep_settings(scenario, track)
-    nominal = replace(plant.params, **st.params) if st.params else plant.params
+    seed, spread, distribution, st, nominal = _study(plant, seed, spread, distribution,
+                                                     scenario, track)
     s = draw_sample(nominal, seed, index, spread=spread, distribution=distribution,
                     noise_std=st.noise_std, delay=st.delay)
     controller = controller_factory(CartPole(nominal))
