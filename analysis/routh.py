@@ -45,7 +45,7 @@ def routh_hurwitz(coeffs) -> np.ndarray:
     ok = np.ones(shape, dtype=bool)
     for _ in range(n):
         ok &= r1[..., 0] > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):   # huge gains
             lead = np.where(r1[..., 0] > 0, r1[..., 0], 1.0)
             nxt = np.zeros_like(r0)
             nxt[..., :-1] = (lead[..., None] * r0[..., 1:] - r0[..., :1] * r1[..., 1:]) \
