@@ -13,7 +13,8 @@ from .stability import Margins, margins
 from .trajectory import Trajectory
 from .tuning import TuningResult, tune_pid
 
-__all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch", "BatchResult",
+__all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch",
+           "BatchResult",
            "Trajectory", "Metrics", "compute_metrics", "Margins", "margins",
            "pid_stability_region", "TuningResult", "tune_pid", "monte_carlo",
            "region_of_attraction", "MonteCarlo", "ROA"]

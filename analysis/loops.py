@@ -17,7 +17,8 @@ from plant.validation import check_positive
 
 from .polynomials import cancel_s, split_s, structural_poles, trim
 
-__all__ = ["Loop", "build_loop", "linear_loop_of", "loop_transfer_function", "pid_transfer_function",
+__all__ = ["Loop", "build_loop", "linear_loop_of", "loop_transfer_function",
+           "pid_transfer_function",
            "closed_loop_system"]
 
 

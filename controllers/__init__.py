@@ -1,4 +1,5 @@
-"""Controllers behind one interface: ``u = controller(t, s)``, ``reset()``, ``dt``, ``last_info``."""
+"""Controllers behind one interface: ``u = controller(t, s)``, ``reset()``, ``dt``,
+``last_info``."""
 from .base import Controller
 from .friction import FrictionCompensation, compensate
 from .lqr import LQR

@@ -108,8 +108,8 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
     """The PID as a :class:`~controllers.base.CompiledLaw`: measure, wrap, :func:`pid_law`.
 
     ``g = (kp, ki, kd, kb)``, ``o`` in the order of :data:`LAW_OPTIONS`, ``mem`` a tuple of
-    :data:`LAW_MEMORY` floats; returns ``(u, new_mem)``. :class:`PID` calls it on every sample and the fused
-    batch kernel compiles it, so both rollout paths run the same operations.
+    :data:`LAW_MEMORY` floats; returns ``(u, new_mem)``. :class:`PID` calls it on every sample
+    and the fused batch kernel compiles it, so both rollout paths run the same operations.
     """
     idx = int(o[7])
     if idx == 2:

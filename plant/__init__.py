@@ -7,5 +7,6 @@ from .model import CartPole
 from .params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset
 
 __all__ = ["CartPole", "PlantParams", "PAPER", "CTMS", "GYM", "PRESETS", "preset",
-           "FRICTION_MODELS", "INTEGRATORS", "casadi_dynamics", "casadi_step", "linearize", "pendulum_tf", "cart_tf",
+           "FRICTION_MODELS", "INTEGRATORS", "casadi_dynamics", "casadi_step", "linearize",
+           "pendulum_tf", "cart_tf",
            "tf_coefficients", "discretize", "is_equilibrium", "check_equilibrium"]

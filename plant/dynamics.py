@@ -92,7 +92,8 @@ def accelerations(x_dot, theta, theta_dot, u, M, m, l, J, b, mu, g, v_stick, fri
 
 
 def energy(x_dot, theta, theta_dot, M, m, l, J, g):
-    """Total mechanical energy (J): kinetic energy of cart and pendulum plus ``m g l cos(theta)``."""
+    """Total mechanical energy (J): kinetic energy of cart and pendulum plus
+    ``m g l cos(theta)``."""
     return (0.5 * (M + m) * x_dot * x_dot - m * l * x_dot * theta_dot * np.cos(theta)
             + 0.5 * (J + m * l * l) * theta_dot * theta_dot + m * g * l * np.cos(theta))
 
