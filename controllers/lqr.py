@@ -7,9 +7,11 @@ discretisation for a discrete design with sample time ``dt``. The law is plain s
     u = u_ref - K (s - s_ref)        (theta deviation wrapped to [-pi, pi))
 
 optionally with integral action on the cart position, ``- k_i z`` with ``z = int (x - x_ref)``,
-saturated at the plant's force limit. Without integral action it is exactly the law of the
-fused fast path :func:`analysis.simulate_feedback_batch` (same operations in the same order),
-so both rollout paths give the same trajectory; :meth:`LQR.feedback_args` hands it over.
+saturated at the plant's force limit. The static part is written once, in
+:func:`state_feedback_law` (with the optional dry-friction compensation): :class:`LQR` calls
+it and, without integral action, offers it through :meth:`LQR.compiled_law`, so the fused
+batch kernel (:func:`analysis.rollout_batch`) and the generic harness run the same
+operations and give the same trajectory.
 """
 from __future__ import annotations
 
