@@ -110,6 +110,15 @@ def steps_note(t_final: float, dt: float) -> str | None:
             f"running N = ceil(t_final / dt) = {n} steps, {n * dt:.10g} s")
 
 
+def add_scenario_option(parser) -> None:
+    """``--scenarios``: a scenario TOML file or folder (default: the standard suite)."""
+    from pathlib import Path
+
+    parser.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
+                        help="a scenario TOML file or a folder of them (default: the standard "
+                             "suite shipped in reports/scenarios)")
+
+
 def add_plant_options(parser) -> None:
     """``--preset`` and ``--friction``: which plant (read back by :func:`plant_from_args`)."""
     from plant import FRICTION_MODELS, PRESETS

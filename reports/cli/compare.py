@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError, check_output_path
+from . import UsageError, add_scenario_option, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -15,13 +15,10 @@ def add_parser(sub) -> None:
                     "the last second, on the track, no divergence) and why not, the paper's "
                     "RMSE, 2 %% settling time, peak force, largest |x| and final cart speed. "
                     "A controller that cannot do a scenario is shown failing, never skipped.")
-    p.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
-                   help="a scenario TOML file or a folder of them (default: the standard "
-                        "suite shipped in reports/scenarios)")
+    add_scenario_option(p)
     p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
-                   help="which standard controllers (default: all available: P, PD, PID, "
-                        "PID-RMSE, PID-MAE, PID-best, LQR, and LQR-fc, MPC, MPC-track, "
-                        "SwingUp once installed)")
+                   help="which standard controllers (default: all: P, PD, PID, PID-RMSE, "
+                        "PID-MAE, PID-best, LQR, LQR-fc, MPC, MPC-track, SwingUp)")
     p.add_argument("--only", nargs="+", default=None, metavar="SCENARIO",
                    help="run only the scenarios with these names (e.g. --only paper "
                         "'3 m track')")

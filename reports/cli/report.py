@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError, check_output_path
+from . import UsageError, add_scenario_option, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -14,21 +14,20 @@ def add_parser(sub) -> None:
                     "and write one PDF: title page, contents, the paper's figures 2-7 and "
                     "gains, one page per scenario (theta, x, force overlaid and its metrics), "
                     "stability margins with Bode and Nyquist plots, the PID's Routh region, "
-                    "MPC solve times (when an MPC ran) and findings generated from the "
-                    "numbers. Written atomically: an interrupted run leaves no partial file. "
-                    "Prints the wall time per section.")
-    p.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
-                   help="a scenario TOML file or a folder of them (default: the standard "
-                        "suite shipped in reports/scenarios)")
+                    "MPC solve times, robustness (Monte Carlo over sampled plants, regions "
+                    "of attraction) and findings generated from the numbers. Written "
+                    "atomically: an interrupted run leaves no partial file. Prints the wall "
+                    "time per section.")
+    add_scenario_option(p)
     p.add_argument("--out", type=Path, default=Path("reports/comparison.pdf"), metavar="FILE",
                    help="the PDF to write (default: %(default)s)")
     p.add_argument("--quick", action="store_true",
                    help="a fast check: only the scenarios 'paper', '3 m track' and "
                         "'swing-up' (or the first three of --scenarios), each cut to 5 s; "
-                        "only PID, PID-RMSE, LQR (and LQR-fc, MPC-track, SwingUp when "
-                        "installed); no live re-tuning, so no paper-vs-ours gains table and "
-                        "no PID-best; no Bode/Nyquist figures (the margin table stays); a "
-                        "coarser Routh grid")
+                        "only PID, PID-RMSE, LQR, LQR-fc, MPC-track and SwingUp; a small "
+                        "robustness study; no live re-tuning, so no paper-vs-ours gains "
+                        "table and no PID-best; no Bode/Nyquist figures (the margin table "
+                        "stays); a coarser Routh grid")
     p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
                    help="which standard controllers (default: all available, or the quick "
                         "set with --quick)")
