@@ -275,8 +275,9 @@ class PID:
         self._law_o = (self._dt, self.kernel_filter, law_lo, law_hi,
                        float(_AW_CODE[self._anti_windup]), float(_DON_CODE[self._d_on]),
                        self._setpoint, float(self._index), 1.0 if self._wrap else 0.0, *c)
-        self._law_args = (self._kp, self._ki, self._kd, self._dt, self.kernel_filter, law_lo,
-                          law_hi, _AW_CODE[self._anti_windup], self._kb, _DON_CODE[self._d_on])
+        # pid_law's arguments after the memory, for update(): read off the compiled law's
+        o = self._law_o
+        self._law_args = (*self._law_g[:3], *o[:4], int(o[4]), self._law_g[3], int(o[5]))
         self._mem = (0.0,) * LAW_MEMORY
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
