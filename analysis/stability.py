@@ -50,7 +50,7 @@ from .polynomials import (bilinear, cancel_s, jw_parts, real_positive_roots,
                           split_s, trim)
 
 __all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "margins_rows",
-           "frequency_grid"]
+           "frequency_grid", "disk_margins"]
 
 # relative distance below which a pole counts as on the stability boundary: a double pole
 # (the cart's s = 0, z = 1) is only known to ~sqrt(eps) from an eigenvalue solver
@@ -408,6 +408,53 @@ def _sensitivity_peaks(rn, rd, dt, grid):
     return _peak(s_mag, grid, lim_s), _peak(t_mag, grid, lim_t)
 
 
+def disk_margins(num, den, dt, omega) -> tuple[float, float, float]:
+    """The balanced (skew 0) disk margins of the SISO loop ``L = num / den`` on the grid
+    ``omega``: ``control.disk_margins(L, omega, skew=0)`` without slycot, vectorised.
+
+    For a SISO loop the structured singular value of ``S - 1/2`` is its magnitude, so
+    ``alpha(w) = 1 / |S(jw) - 1/2|``; the disk's real-axis intercepts ``(1 -+ alpha/2) /
+    (1 +- alpha/2)`` give the gain margin (dB) and phase margin (degrees) at each frequency,
+    and the worst of each over the grid is returned, with python-control's rules (its
+    ``disk_margins`` is the reference in ``tests/test_margins.py``). ``S`` is evaluated
+    from the polynomials (``den / (den + num)`` at ``s = jw``, or ``z = exp(jw dt)``) instead
+    of a state-space solve per frequency.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Coefficients of ``L``, highest power first.
+    dt : float
+        0 for a continuous loop, else the sample time (s).
+    omega : array_like
+        Frequencies (rad/s).
+
+    Returns
+    -------
+    alpha, gain_margin_db, phase_margin_deg : float
+    """
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    if w.size == 0:
+        return math.inf, math.inf, math.inf
+    x = np.exp(1j * w * dt) if dt else 1j * w
+    dv = np.polyval(den, x)
+    st = dv / (dv + np.polyval(num, x)) - 0.5
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dm = 1.0 / np.abs(st)
+        g_min = (1 - 0.5 * dm) / (1 + 0.5 * dm)
+        g_max = (1 + 0.5 * dm) / (1 - 0.5 * dm)
+        dgm = 20.0 * np.log10(np.minimum(1 / g_min, g_max))
+        dgm[np.isnan(dgm)] = math.inf
+        v = (1 + g_min * g_max) / (g_min + g_max)
+        dpm = np.where(np.abs(v) >= 1.0, math.inf,
+                       np.rad2deg(np.arccos(np.clip(v, -1.0, 1.0))))
+        dpm = np.where(np.isinf(g_max), 90.0, dpm)
+    gm = math.inf if np.isinf(dgm).all() else float(dgm[np.argmin(dgm)])
+    return float(np.min(dm)), gm, float(dpm[np.argmin(dpm)])
+
+
 def _proper_loop(lp):
     """The loop's polynomials with exact factors ``s`` cancelled; ValueError if improper."""
     num, den, dt = lp.num, lp.den, lp.dt
@@ -526,8 +573,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
         (ms, w_ms), (mt, w_mt) = _sensitivity_peaks(rn, rd, dt, grid)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            dmarg, dgm, dpm = ct.disk_margins(loop_red, grid, skew=0.0)
-        dmarg, dgm, dpm = float(dmarg), float(dgm), float(dpm)
+            dmarg, dgm, dpm = disk_margins(rn, rd, dt, grid)
     else:
         ms = mt = math.inf
         w_ms = w_mt = nan

@@ -820,3 +820,27 @@ def test_verdict_agrees_with_the_routh_region_on_random_gains():
         m = margins(plant, PID(kp, ki, kd))
         assert m.stable == bool(pid_stability_region(plant, kp, ki, kd)), (kp, ki, kd, m.verdict)
         assert m.consistent is not False, (kp, ki, kd, m.verdict)
+
+
+@pytest.mark.parametrize("case", ["pid", "lqr", "lqr-discrete", "filtered-pid"])
+def test_disk_margins_equal_python_control(case):
+    """The vectorised disk margins equal python-control's ``disk_margins`` (SISO, skew 0)
+    on the loop and grid ``margins`` uses, for continuous and discrete loops."""
+    from analysis.loops import build_loop
+    from analysis.stability import _proper_loop, disk_margins, frequency_grid
+
+    plant = CartPole(PAPER)
+    ctrl = {"pid": PID(-308.08, -63.55, -94.96),
+            "filtered-pid": PID(-200.0, -20.0, -100.0, derivative_filter=100.0),
+            "lqr": LQR(plant), "lqr-discrete": LQR(plant, dt=0.02)}[case]
+    lp = build_loop(plant, ctrl, None)
+    rn, rd, _ = _proper_loop(lp)
+    dt = lp.dt or 0
+    m = margins(plant, ctrl)
+    grid = frequency_grid(rn, rd, np.asarray(lp.cl_poles, dtype=complex), [], lp.dt)
+    kw = {"dt": dt} if dt else {}
+    ref = ct.disk_margins(ct.tf(rn, rd, **kw), grid, skew=0.0)
+    ours = disk_margins(rn, rd, dt, grid)
+    np.testing.assert_allclose(ours, [float(v) for v in ref], rtol=1e-9)
+    assert 0 < ours[0] < 2 and ours[1] > 0 and 0 < ours[2] <= 90
+    np.testing.assert_allclose(m.disk_margin, ours[0], rtol=1e-6)
