@@ -63,6 +63,14 @@ DEFAULT_MARGIN = 0.01
 #: can take 1000 iterations (130 ms for the default problem on a 2020s laptop core), while a
 #: warm-started one needs a few; 50 bound a QP at about 7 ms there.
 DEADLINE_QP_ITER = 50
+#: Built CasADi solvers of this process, keyed by the problem (its NLP function serialised),
+#: the method and the options: an MPC built again on the same design model, horizon, weights
+#: and limits (every scenario of a comparison on the same plant) takes the solver already
+#: built instead of building it again (about 0.5 s each). The solver is a pure function of
+#: its inputs, so the shared one gives the same results; solvers with an iteration callback
+#: (``deadline``) hold a reference to their MPC and are never shared.
+SOLVER_CACHE_SIZE = 32
+_SOLVERS: dict = {}
 
 
 def default_force_limit(params) -> float:
@@ -157,6 +165,13 @@ class MPC(RealTimeIteration):
         design (not cut). With a deadline the SQP's QPs are capped at
         :data:`DEADLINE_QP_ITER` iterations, so that one iteration stays short. A solve cut short falls back as a failed one does (the shifted
         plan, then LQR). ``None``: no limit (a miss is then counted against ``dt``).
+    qp_max_iter : int or None
+        Active-set iterations of one QP (``qrqp``, in ``"sqp"`` and ``"rti"``), >= 1; a QP
+        that reaches it fails, and the SQP solve with it (then the IPOPT retry, the shifted
+        plan, the LQR, as for any failed solve). ``None``: :data:`DEADLINE_QP_ITER` with a
+        ``deadline``, else ``qrqp``'s own limit (1000). A warm-started QP needs a few; a QP
+        from a poor guess far from upright can run into the hundreds (about 0.1 s each for
+        the default problem), so a bound makes the worst call deterministic and short.
 
     Notes
     -----
@@ -189,7 +204,7 @@ class MPC(RealTimeIteration):
     def __init__(self, plant, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, Q=None, R=None, *,
                  x_max=None, x_ref=0.0, du_max=None, solver="sqp", codegen=False,
                  substeps=None, max_iter=None, force_limit=None, margin=None, retry=True,
-                 solver_options=None, offset_free=False, deadline=None):
+                 solver_options=None, offset_free=False, deadline=None, qp_max_iter=None):
         if not isinstance(plant, CartPole):
             raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
         p = plant.params
@@ -237,6 +252,10 @@ class MPC(RealTimeIteration):
         if solver_options is not None and not isinstance(solver_options, dict):
             raise TypeError("solver_options must be a dict or None")
         self._solver_options = dict(solver_options or {})
+        self._qp_max_iter = (None if qp_max_iter is None
+                             else check_int("qp_max_iter", qp_max_iter, 1))
+        if self._qp_max_iter is None and self._deadline is not None and solver != "rti":
+            self._qp_max_iter = DEADLINE_QP_ITER
         if isinstance(retry, bool):
             self._retry = 50 if retry else 0
         else:
@@ -369,7 +388,9 @@ class MPC(RealTimeIteration):
                 opts["iteration_callback"] = self._callback
             if extra:
                 opts.update(self._solver_options)
-            return ca.nlpsol("mpc", "ipopt", nlp, opts)
+            if self._callback is not None:
+                return ca.nlpsol("mpc", "ipopt", nlp, opts)
+            return self._shared_nlpsol("ipopt", nlp, opts)
         opts = {"qpsol": "qrqp", "hessian_approximation": "exact",
                 "max_iter": self._max_iter,
                 "tol_pr": 1e-9, "tol_du": 1e-9,
@@ -377,12 +398,14 @@ class MPC(RealTimeIteration):
                 "print_time": False, "error_on_fail": False, "show_eval_warnings": False,
                 "qpsol_options": {"print_iter": False, "print_header": False,
                                   "print_info": False, "error_on_fail": False}}
-        if self._deadline is not None:
-            opts["qpsol_options"]["max_iter"] = DEADLINE_QP_ITER
+        if self._qp_max_iter is not None:
+            opts["qpsol_options"]["max_iter"] = self._qp_max_iter
         opts.update(self._solver_options)
         if not self._codegen:
-            cb = {} if self._callback is None else {"iteration_callback": self._callback}
-            return ca.nlpsol("mpc", "sqpmethod", nlp, {**opts, **cb})
+            if self._callback is not None:
+                return ca.nlpsol("mpc", "sqpmethod", nlp,
+                                 {**opts, "iteration_callback": self._callback})
+            return self._shared_nlpsol("sqpmethod", nlp, opts)
         solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
         key = _codegen.problem_key(self._nlp_function.serialize(), "sqp", repr(sorted(
             (k, repr(v)) for k, v in opts.items())))
@@ -391,6 +414,19 @@ class MPC(RealTimeIteration):
         lib, self._compiled = _codegen.build("mpc_sqp", key,
                                              _codegen.dependencies_writer(solver))
         return ca.nlpsol("mpc", "sqpmethod", str(lib), opts)
+
+    def _shared_nlpsol(self, method, nlp, opts):
+        """``ca.nlpsol("mpc", method, nlp, opts)``, or the same solver built earlier in this
+        process for the same problem and options (:data:`SOLVER_CACHE_SIZE`)."""
+        key = (method, self._nlp_function.serialize(), repr(sorted(
+            (k, repr(v)) for k, v in opts.items())))
+        solver = _SOLVERS.pop(key, None)
+        if solver is None:
+            solver = ca.nlpsol("mpc", method, nlp, opts)
+            while len(_SOLVERS) >= SOLVER_CACHE_SIZE:
+                _SOLVERS.pop(next(iter(_SOLVERS)))
+        _SOLVERS[key] = solver            # most recently used last
+        return solver
 
     # -- the Controller interface ----------------------------------------------------------
     def reset(self) -> None:

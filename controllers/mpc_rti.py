@@ -89,7 +89,8 @@ class RealTimeIteration:
         self._nrow_stage = len(lo) // N if N else 0
         h_sp, a_sp = outs[0].sparsity(), outs[3].sparsity()
         qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
-                   "error_on_fail": False, "max_iter": 1000}
+                   "error_on_fail": False,
+                   "max_iter": 1000 if self._qp_max_iter is None else self._qp_max_iter}
         qp_opts.update(self._solver_options)
         self._qp = ca.conic("rti_qp", "qrqp", {"h": h_sp, "a": a_sp}, qp_opts)
         self._lam_cx = np.zeros(N)
