@@ -446,6 +446,26 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
     return row_from_trajectory(scenario, name, traj, own_dt), traj
 
 
+def run_cost(task) -> float:
+    """Estimated relative cost of one ``(scenario, name, factory)`` run, for scheduling only:
+    the factory's ``run_cost`` (1 unless it says otherwise; the line-up's MPC factories say
+    10 and 30) times the scenario's simulated time.
+
+    Parameters
+    ----------
+    task : tuple of (Scenario, str, callable)
+
+    Returns
+    -------
+    float
+    """
+    scenario, _, factory = task
+    cost = getattr(factory, "run_cost", 1.0)
+    if not isinstance(cost, (int, float)) or not math.isfinite(cost) or cost <= 0:
+        cost = 1.0
+    return float(cost) * scenario.t_final
+
+
 def _run_task(task):
     """Worker-side: one pair (a :class:`Trajectory` pickles by its plain parts)."""
     scenario, name, factory = task
@@ -515,11 +535,18 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
                 results.append(_run_task(task))
                 bar.update(1)
         else:
-            results, lost = _ex.run_chunks(_run_task, tasks, executor, progress=bar)
-            for i, why in lost.items():
-                sc, name, _ = tasks[i]
-                results[i] = (Row(sc.name, name, False, f"run failed: the worker was lost "
-                                                        f"({why})"), None)
+            # the costliest runs first, so that no long run starts last on an idle pool; the
+            # results go back to the tasks' order (they do not depend on where a run ran)
+            order = sorted(range(len(tasks)), key=lambda i: -run_cost(tasks[i]))
+            out, lost = _ex.run_chunks(_run_task, [tasks[i] for i in order], executor,
+                                       progress=bar)
+            results = [None] * len(tasks)
+            for j, i in enumerate(order):
+                results[i] = out[j]
+            for j, why in lost.items():
+                sc, name, _ = tasks[order[j]]
+                results[order[j]] = (Row(sc.name, name, False, f"run failed: the worker was "
+                                                               f"lost ({why})"), None)
     finally:
         if own_bar:
             bar.close()

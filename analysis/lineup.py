@@ -33,7 +33,7 @@ from controllers.pid import PAPER_GAIN_SETS, PID
 
 __all__ = ["Entry", "LINEUP", "PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory",
            "best_pid_gains", "standard_names", "standard_controllers", "quick_names",
-           "robustness_names", "pid_gain_sets", "CONTROLLER_DESCRIPTIONS", "MPC_MAX_HORIZON",
+           "robustness_names", "pid_gain_sets", "CONTROLLER_DESCRIPTIONS", "MPC_MAX_HORIZON", "LINEUP_QP_ITER",
            "paper_pid", "default_controllers", "LQGFactory", "OffsetFreeMPCFactory",
            "SwingUpEKFFactory", "resolve_controllers", "plugin_names", "controller_description",
            "only_on", "MPC_SWINGUP_OPTIONS", "default_names"]
@@ -99,6 +99,13 @@ class LQRFactory:
 #: slower than real time).
 MPC_MAX_HORIZON = 50
 
+#: Active-set iterations of one QP of the line-up's MPCs (``controllers.MPC``'s
+#: ``qp_max_iter``, the bound its ``deadline`` mode uses): a real-time MPC bounds its work per
+#: sample. Warm-started QPs need a few, so where the MPC works the runs are the same as with
+#: ``qrqp``'s own limit of 1000; the bound matters where the QPs fail from a poor guess (the
+#: balancing MPCs on the swing-up, hanging down), where one unbounded call took seconds.
+LINEUP_QP_ITER = 50
+
 
 @dataclass(frozen=True)
 class MPCFactory:
@@ -115,9 +122,14 @@ class MPCFactory:
     options : tuple of (str, object)
         Keyword arguments of ``MPC`` (e.g. ``(("x_max", 3.0),)``); a ``horizon`` given here
         is kept as it is.
+    qp_max_iter : int or None
+        ``MPC``'s ``qp_max_iter`` unless ``options`` set it: :data:`LINEUP_QP_ITER`;
+        ``None``: the MPC's own default.
     """
 
     options: tuple = ()
+    qp_max_iter: int | None = LINEUP_QP_ITER
+    run_cost = 10.0         # relative cost of one run (analysis.compare runs costly ones first)
 
     def __call__(self, plant, dt=None):
         """A fresh MPC; ``dt`` is its sample (and prediction) step, default the MPC's own.
@@ -131,6 +143,8 @@ class MPCFactory:
         from controllers.mpc import DEFAULT_DT, DEFAULT_HORIZON
 
         kw = dict(self.options)
+        if self.qp_max_iter is not None:
+            kw.setdefault("qp_max_iter", self.qp_max_iter)
         if dt is not None:
             kw["dt"] = dt
             if "horizon" not in kw:
@@ -195,9 +209,13 @@ class OffsetFreeMPCFactory:
     ----------
     options : tuple of (str, object)
         Keyword arguments of ``OffsetFreeMPC``.
+    qp_max_iter : int or None
+        As :class:`MPCFactory`'s.
     """
 
     options: tuple = ()
+    qp_max_iter: int | None = LINEUP_QP_ITER
+    run_cost = 30.0         # an SQP solve at 50 Hz and an EKF step with it
 
     def __call__(self, plant, dt=None):
         """A fresh offset-free MPC with its EKF; ``dt`` default its own (20 ms).
@@ -211,6 +229,8 @@ class OffsetFreeMPCFactory:
                                              OffsetFreeMPC)
 
         kw = dict(self.options)
+        if self.qp_max_iter is not None:
+            kw.setdefault("qp_max_iter", self.qp_max_iter)
         if dt is not None:
             kw["dt"] = dt
             if "horizon" not in kw:
@@ -358,7 +378,8 @@ LINEUP = (
           "friction", factory=LQGFactory(), quick=True, robustness=True),
     Entry("LQG-fc", "the LQG with the LQR's dry-friction compensation: reads the encoders "
           "(x, theta) only, knows the friction model", factory=LQGFactory((("friction_compensation", True),)), robustness=True),
-    Entry("MPC", "controllers.MPC with its defaults (20 steps of 50 ms, 1 s ahead); reads the "
+    Entry("MPC", "controllers.MPC with its defaults (20 steps of 50 ms, 1 s ahead; QPs "
+          f"bounded at {LINEUP_QP_ITER} iterations, as a real-time MPC); reads the "
           "full state; plans on the nonlinear design model within the force limit and "
           "inverts the friction dead zone exactly (friction compensation built in: compare "
           "it with LQR-fc)", factory=MPCFactory()),

@@ -308,8 +308,9 @@ def test_standard_compensated_lqr_entry():
 class _FakeMPC:
     """Stands in for controllers.MPC's signature only, to test the factory's arguments."""
 
-    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None):
+    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None, qp_max_iter=None):
         self.args = {"horizon": horizon, "dt": dt, "x_max": x_max}
+        self.qp_max_iter = qp_max_iter
 
 
 def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
@@ -323,6 +324,12 @@ def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeyp
     assert MPCFactory()(plant, dt=0.01).args["horizon"] == MPC_MAX_HORIZON   # capped
     track = MPCFactory((("x_max", 3.0), ("horizon", 30)))(plant, dt=0.01).args
     assert track == {"horizon": 30, "dt": 0.01, "x_max": 3.0}
+    # the line-up bounds each QP's iterations as a real-time MPC; options or None override
+    from analysis.lineup import LINEUP_QP_ITER
+
+    assert MPCFactory()(plant).qp_max_iter == LINEUP_QP_ITER == 50
+    assert MPCFactory((("qp_max_iter", 7),))(plant).qp_max_iter == 7
+    assert MPCFactory(qp_max_iter=None)(plant).qp_max_iter is None
 
 
 # -- factories that the standard pickle cannot ship ------------------------------------------
@@ -439,3 +446,19 @@ def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
     r = cmp.row("free", "PID-RMSE")
     assert r.success and r.reason == (f"balances the rod; the cart ends {x_end:.3g} m away; "
                                       "a success by the paper's criterion only")
+
+
+def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
+    from analysis.compare import run_cost
+    from analysis.lineup import MPCFactory, OffsetFreeMPCFactory
+    from analysis.scenarios import Scenario
+
+    sc = Scenario(name="s", t_final=4.0)
+
+    class Odd:
+        run_cost = float("nan")
+
+    assert run_cost((sc, "MPC", MPCFactory())) == 40.0
+    assert run_cost((sc, "MPC-EKF", OffsetFreeMPCFactory())) == 120.0
+    assert run_cost((sc, "PID", lambda plant: None)) == 4.0
+    assert run_cost((sc, "odd", Odd())) == 4.0
