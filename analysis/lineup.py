@@ -130,6 +130,7 @@ class MPCFactory:
     options: tuple = ()
     qp_max_iter: int | None = LINEUP_QP_ITER
     run_cost = 10.0         # relative cost of one run (analysis.compare runs costly ones first)
+    offers_linear_loop = False      # its controllers have no linear loop: no margins to build
 
     def __call__(self, plant, dt=None):
         """A fresh MPC; ``dt`` is its sample (and prediction) step, default the MPC's own.
@@ -216,6 +217,7 @@ class OffsetFreeMPCFactory:
     options: tuple = ()
     qp_max_iter: int | None = LINEUP_QP_ITER
     run_cost = 30.0         # an SQP solve at 50 Hz and an EKF step with it
+    offers_linear_loop = False
 
     def __call__(self, plant, dt=None):
         """A fresh offset-free MPC with its EKF; ``dt`` default its own (20 ms).

@@ -380,6 +380,8 @@ def _linear_controllers(plant, factories, rates=()):
     out = []
     for cdt in (None, *sorted(set(rates))):
         for name, fac in factories.items():
+            if getattr(fac, "offers_linear_loop", True) is False:
+                continue        # the factory says so: not built only to be asked (an MPC)
             try:
                 ctrl = fac(plant) if cdt is None else fac(plant, dt=cdt)
             except Exception:   # a design that does not exist: its scenario rows say why
