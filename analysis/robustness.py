@@ -26,6 +26,7 @@ does not depend on it.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from dataclasses import dataclass, replace
 from types import MappingProxyType
@@ -105,6 +106,13 @@ class ControllerRobustness:
         Per sample, each of :data:`METRICS` (NaN where missing).
     fused : bool
         Whether the fused compiled kernel ran it (else the generic harness).
+    wall_time : float
+        Wall-clock seconds of this controller's part of the run: its design on the nominal
+        plant in this process, then every sample's rollout (NaN when not measured). The only
+        field that depends on the machine and the executor.
+    workers : int
+        Tasks that could run at once (processes, or a Dask cluster's threads); 1 for the
+        fused kernel in this process (which spreads over the cores itself).
     """
 
     name: str
@@ -113,6 +121,32 @@ class ControllerRobustness:
     status: np.ndarray
     metrics: Mapping[str, np.ndarray]
     fused: bool
+    wall_time: float = math.nan
+    workers: int = 1
+
+    @property
+    def seconds_per_sample(self) -> float:
+        """Wall-clock seconds per finished sample (``wall_time / n``)."""
+        return self.wall_time / self.n if self.n else math.nan
+
+    def worst(self, k: int = 3, metric: str = "tail_max_abs_theta") -> tuple[int, ...]:
+        """Indices of the ``k`` finished samples that did worst: the failed ones first, then
+        by ``metric``, largest first (ties by index).
+
+        Parameters
+        ----------
+        k : int
+            How many (>= 0).
+        metric : str
+            One of :data:`METRICS` (larger is worse).
+        """
+        k = check_int("k", k, low=0)
+        if metric not in METRICS:
+            raise ValueError(f"metric must be one of {METRICS}; got {metric!r}")
+        idx = np.nonzero(self.finished)[0]
+        vals = np.nan_to_num(self.metrics[metric][idx], nan=math.inf)
+        order = np.lexsort((idx, -vals, self.success[idx]))
+        return tuple(int(i) for i in idx[order][:k])
 
     @property
     def n(self) -> int:
@@ -299,6 +333,7 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
     results = {}
     messages = []
     for name, factory in controllers.items():
+        started = time.perf_counter()
         ctrl = factory(CartPole(nominal))
         if settings.sensor is not None:
             try:
@@ -325,7 +360,9 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
         results[name] = ControllerRobustness(
             name=name, success=(out[:, FIELD_SUCCESS] == 1.0) & finished, finished=finished,
             status=out[:, FIELD_STATUS], fused=fused,
-            metrics=MappingProxyType(metric_columns(out)))
+            metrics=MappingProxyType(metric_columns(out)),
+            wall_time=time.perf_counter() - started,
+            workers=1 if fused and kind == "local" else _ex.n_workers(kind, executor))
     message = "; ".join(messages)
     if message:
         warnings.warn(message, RuntimeWarning, stacklevel=3)

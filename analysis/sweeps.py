@@ -7,10 +7,17 @@ A sweep repeats one experiment (a :class:`~analysis.scenarios.Scenario`, resolve
 a compiled law (and the experiment has no sensor noise or delay), otherwise through the generic
 harness (:func:`analysis.batch.rollout_generic`), the controller being designed in the task.
 :func:`run_all` hands the chunks to :mod:`analysis.executors`.
+
+A worker designs a generic-path controller once and re-uses it for the later chunks of the same
+sweep that it runs (:func:`worker_controller`): the harness resets it before every row, as it
+does between the rows of one chunk, so the rows do not depend on which worker ran which chunk
+(the MPC's CasADi solver, about 0.4 s to build, is then built once per worker, not per chunk).
 """
 from __future__ import annotations
 
 import math
+import pickle
+import threading
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -28,7 +35,8 @@ from .verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, Criterion, success, succe
 
 __all__ = ["TRACK_HALF_LENGTH", "METRICS", "SWEEP_FIELDS", "FIELD_STATUS", "FIELD_SUCCESS",
            "FIELD_METRICS", "N_FIELDS", "metric_columns", "is_success", "sweep_settings",
-           "SweepRows", "run_rows", "run_all", "check_controllers"]
+           "SweepRows", "run_rows", "run_all", "check_controllers", "worker_controller",
+           "GENERIC_CHUNKS_PER_WORKER"]
 
 #: Half-length (m) of the track the cart must stay on (``|x| <= track`` throughout) when the
 #: experiment names none.
@@ -42,6 +50,10 @@ METRICS = ("rmse", "mae", "max_abs_x", "peak_force", "settling_time", "control_e
 FIELD_STATUS, FIELD_SUCCESS, FIELD_METRICS = 0, 1, 2
 N_FIELDS = FIELD_METRICS + len(METRICS)
 #: The fields of a :class:`~analysis.scenarios.Scenario` a sweep reads.
+#: Chunks per worker of the generic path (:func:`run_all`): small chunks keep every worker busy
+#: to the end of a sweep whose rollouts differ in cost (an MPC's solves), and cost little now
+#: that a worker keeps its controller from one chunk to the next (:func:`worker_controller`).
+GENERIC_CHUNKS_PER_WORKER = 8
 SWEEP_FIELDS = ("s0", "t_final", "dt", "integrator", "noise_std", "delay", "theta_limit",
                 "track", "params", "sensor", "compute_delay")
 
@@ -180,11 +192,44 @@ def run_rows(rows: SweepRows) -> np.ndarray:
         res = rollout_law(plant, rows.law, rows.law.gains[None, :], rows.s0, st.t_final,
                           st.dt, st.integrator, st.theta_limit, False, rows.parallel,
                           rows.params)
-    else:       # designed in the task on the nominal plant, as in the parent
-        res = rollout_generic(plant, None, rows.s0, st.t_final, st.dt, st.integrator,
-                              factory=rows.factory, params=rows.params, sensing=rows.sensing,
+    else:       # designed in the worker on the nominal plant, as in the parent
+        ctrl = worker_controller(rows.factory, rows.nominal)
+        res = rollout_generic(plant, ctrl, rows.s0, st.t_final, st.dt, st.integrator,
+                              params=rows.params, sensing=rows.sensing,
                               theta_limit=st.theta_limit, record=False, parallel=False)
     return _fields(res, st.track)
+
+
+_KEPT = threading.local()       # per thread: (key, controller) of the last design
+
+
+def worker_controller(factory, nominal: PlantParams):
+    """``factory(CartPole(nominal))``, designed once per worker (thread) and re-used while the
+    same factory and nominal plant come back (the chunks of one sweep).
+
+    The harness calls ``reset()`` before every rollout, so a re-used controller runs each row
+    as a fresh one would (the same assumption as the rows of one chunk sharing a controller).
+    Only the last design is kept; a factory the standard pickle cannot serialise (the key) is
+    called afresh every time.
+
+    Parameters
+    ----------
+    factory : callable
+        ``factory(plant) -> Controller``.
+    nominal : PlantParams
+        The plant the controller is designed on.
+    """
+    try:
+        key = pickle.dumps((factory, nominal))
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return factory(CartPole(nominal))
+    kept = getattr(_KEPT, "entry", None)
+    if kept is not None and kept[0] == key:
+        return kept[1]
+    _KEPT.entry = None                  # free the previous design before building the next
+    ctrl = factory(CartPole(nominal))
+    _KEPT.entry = (key, ctrl)
+    return ctrl
 
 
 def _progress(total, desc, enabled):
@@ -209,7 +254,8 @@ def run_all(make_rows, n, fused, kind, executor, desc, progress):
                     bar.update(b - a)
             return out, np.ones(n, bool), ""
         workers = _ex.n_workers(kind, executor)
-        size = _ex.chunk_size(n, workers, per_worker=2 if fused else 4,
+        size = _ex.chunk_size(n, workers,
+                              per_worker=2 if fused else GENERIC_CHUNKS_PER_WORKER,
                               smallest=16 if fused else 1)
         bounds = _ex.chunk_bounds(n, size)
         results, lost = _ex.run_chunks(run_rows, [make_rows(a, b, False) for a, b in bounds],
@@ -218,6 +264,7 @@ def run_all(make_rows, n, fused, kind, executor, desc, progress):
     finally:
         if bar is not None:
             bar.close()
+        _KEPT.entry = None      # chunks run in this process kept their design: let it go
     finished = np.zeros(n, bool)
     for (a, b), r in zip(bounds, results):
         if r is not None:

@@ -6,8 +6,13 @@
 3. 100 generic-path rollouts (the LQR with integral action, which has no compiled law) as a
    Monte Carlo: local processes against a Dask LocalCluster of 1 and 2 workers, the speed-up
    from 1 to 2 workers, and Dask's per-task overhead (no-op tasks).
+4. The MPC's Monte Carlo, exactly what ``cartpole robustness --controllers MPC`` computes
+   (the line-up's MPC, its solver compiled to C, over 100 sampled plants of 15 s in local
+   worker processes), against its 60 s target; with ``--mpc-interpreted`` also the same run
+   with the solver interpreted by CasADi (about four times slower).
 
-Run: ``python benchmarks/bench_robustness.py [--repeats N] [--generic N] [--no-dask]``.
+Run: ``python benchmarks/bench_robustness.py [--repeats N] [--generic N] [--no-dask]
+[--only-generic | --only-mpc] [--mpc-samples N] [--mpc-interpreted]``.
 Prints medians and ratios; the targets are for a 2-core machine.
 """
 from __future__ import annotations
@@ -29,6 +34,10 @@ from analysis.robustness import (
 )
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
+from reports.cli.robustness import MPC_SAMPLES, _lineup_factory
+
+#: Wall-time target (s) of the MPC's Monte Carlo of MPC_SAMPLES plants on 2 cores.
+MPC_TARGET = 60.0
 
 GAINS = PAPER_GAIN_SETS["RMSE"]
 S0 = (0.0, 0.0, math.pi / 4, 0.0)
@@ -68,14 +77,22 @@ def main(argv=None):
     ap.add_argument("--generic", type=int, default=100, help="generic-path rollouts")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--only-generic", action="store_true", help="run part 3 only")
+    ap.add_argument("--only-mpc", action="store_true", help="run part 4 only")
+    ap.add_argument("--mpc-samples", type=int, default=MPC_SAMPLES,
+                    help="samples of part 4 (default: %(default)s, the command's)")
+    ap.add_argument("--mpc-interpreted", action="store_true",
+                    help="part 4 also with the MPC's solver interpreted (no codegen)")
     args = ap.parse_args(argv)
     plant = CartPole(PAPER)
     print(f"cores: {os.cpu_count()}, load average at start {os.getloadavg()[0]:.1f} (other "
           "processes share the cores: wall times scale with it, ratios less)")
 
-    if not args.only_generic:
+    if not (args.only_generic or args.only_mpc):
         _fused(plant, args.repeats)
-    _generic(plant, args.generic, args.no_dask)
+    if not args.only_mpc:
+        _generic(plant, args.generic, args.no_dask)
+    if not args.only_generic:
+        _mpc(plant, args.mpc_samples, args.mpc_interpreted)
 
 
 def _fused(plant, repeats):
@@ -169,6 +186,44 @@ def _generic(plant, n, no_dask):
     chunks = math.ceil(n / size)
     print(f"   ({chunks} chunks of {size} rollouts for 2 workers: overhead "
           f"~{chunks * per * 1e3:.0f} ms against {walls[2]:.1f} s of work)")
+
+
+def _mpc(plant, n, interpreted):
+    """Part 4: ``cartpole robustness --controllers MPC --samples n``, run as the command."""
+    import contextlib
+    import io
+
+    from reports.cli import main as cli
+
+    print(f"\n4. the MPC's Monte Carlo: {n} sampled plants of 15 s through the generic harness "
+          "in local worker processes (cartpole robustness --controllers MPC)")
+    _lineup_factory("MPC", True)(plant)   # warm caches: the compiled solver (a cold compile
+    #                                       takes about a minute), CasADi's plugins
+    runs = [("compiled solver (the command)", [])]
+    if interpreted:
+        runs.append(("interpreted solver (--no-codegen)", ["--no-codegen"]))
+    first = None
+    for label, extra in runs:
+        out = io.StringIO()
+        t = time.perf_counter()
+        with contextlib.redirect_stdout(out):
+            code = cli(["robustness", "--controllers", "MPC", "--samples", str(n),
+                        "--no-progress", *extra])
+        t = time.perf_counter() - t
+        lines = out.getvalue().splitlines()
+        row = next(x for x in lines if x.startswith("MPC "))
+        timing = next(x.strip() for x in lines if x.strip().startswith("MPC ")
+                      and "samples in" in x)
+        same = "" if first is None else f"; same table row as compiled: {row == first}"
+        print(f"   {label:34s} {t:7.2f} s   ({1e3 * t / n:.0f} ms per sample, exit {code}{same})")
+        print(f"      row:    {' '.join(row.split())}")
+        print(f"      timing: {' '.join(timing.split()[1:])}")
+        if first is None:
+            first = row
+            target = MPC_TARGET * n / MPC_SAMPLES
+            print(f"   target <= {target:.0f} s wall on 2 cores: "
+                  f"{'met' if t <= target else 'MISSED'} (ratio {t / target:.2f})")
+    print(f"   load average now {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

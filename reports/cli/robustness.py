@@ -8,6 +8,14 @@ from . import UsageError, add_plant_options, plant_from_args
 #: --controllers choice -> name in analysis.robustness.default_controllers()
 CHOICES = {"pid-rmse": "PID (paper RMSE)", "pid-mae": "PID (paper MAE)", "lqr": "LQR",
            "lqr-integral": "LQR + integral"}
+#: --controllers choice -> entry of the standard line-up (analysis.lineup), run only when named
+LINEUP_CHOICES = {"mpc": "MPC"}
+#: Samples when --samples is not given (the MPC's rollouts, through the generic harness, cost
+#: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel).
+DEFAULT_SAMPLES = 200
+MPC_SAMPLES = 100
+#: The worst samples printed per controller.
+WORST = 3
 
 
 def add_parser(sub) -> None:
@@ -23,12 +31,22 @@ def add_parser(sub) -> None:
                     "over the last second and the cart within the track throughout. With "
                     "--out, figures (success rates, metric box plots, and with --roa the "
                     "regions of attraction) are written as PNG files.")
-    p.add_argument("--controllers", nargs="+", choices=sorted(CHOICES), default=None,
+    names = sorted(CHOICES) + sorted(LINEUP_CHOICES)
+    p.add_argument("--controllers", nargs="+", type=str.lower, choices=names, default=None,
                    metavar="NAME",
-                   help=f"controllers to study, from {', '.join(sorted(CHOICES))} "
-                        "(default: all)")
-    p.add_argument("--samples", type=int, default=200, metavar="N",
-                   help="sampled plants (default: %(default)s)")
+                   help=f"controllers to study, from {', '.join(names)} (any case; default: "
+                        f"all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
+                        "designed on the nominal plant and run through the generic harness in "
+                        "worker processes (or on the --scheduler cluster): 100 samples take "
+                        "about 30 s on 2 cores, its solver's functions compiled to C (see "
+                        "--no-codegen)")
+    p.add_argument("--samples", type=int, default=None, metavar="N",
+                   help=f"sampled plants (default: {DEFAULT_SAMPLES}, or {MPC_SAMPLES} when mpc "
+                        "is among the controllers); sample i is the same plant whatever N")
+    p.add_argument("--no-codegen", action="store_true",
+                   help="run the MPC's CasADi functions in CasADi's interpreter instead of "
+                        "compiling them to C (the same rows, about 4x slower; the C code is "
+                        "compiled once, about a minute, into a cache that later runs load)")
     p.add_argument("--spread", type=float, default=0.2, metavar="S",
                    help="relative spread of the parameters, 0.2 = +/-20 %% (default: "
                         "%(default)s)")
@@ -74,14 +92,24 @@ def _main(args) -> int:
         success_rate_figure,
     )
 
-    if args.samples < 1:
-        raise UsageError(f"--samples must be >= 1, got {args.samples}")
+    picked = list(dict.fromkeys(args.controllers or CHOICES))     # in order, once each
+    samples = args.samples
+    if samples is None:
+        samples = MPC_SAMPLES if set(picked) & set(LINEUP_CHOICES) else DEFAULT_SAMPLES
+    if samples < 1:
+        raise UsageError(f"--samples must be >= 1, got {samples}")
     if args.roa and args.roa_grid < 2:
         raise UsageError(f"--roa-grid must be >= 2, got {args.roa_grid}")
     plant = plant_from_args(args)
     every = default_controllers()
-    chosen = [CHOICES[c] for c in (args.controllers or sorted(CHOICES, key=list(CHOICES).index))]
-    controllers = {name: every[name] for name in chosen}
+    controllers = {}
+    for c in picked:
+        if c in CHOICES:
+            controllers[CHOICES[c]] = every[CHOICES[c]]
+        else:
+            controllers[LINEUP_CHOICES[c]] = _lineup_factory(LINEUP_CHOICES[c],
+                                                             not args.no_codegen)
+    chosen = list(controllers)
     client = None
     executor = None
     try:
@@ -93,10 +121,10 @@ def _main(args) -> int:
             from analysis.executors import connect
 
             client = executor = connect(args.scheduler)
-        mc = monte_carlo(controllers, plant, args.samples, spread=args.spread, seed=args.seed,
+        mc = monte_carlo(controllers, plant, samples, spread=args.spread, seed=args.seed,
                          distribution=args.distribution, track=args.track, executor=executor,
                          progress=not args.no_progress)
-        print(f"plant {plant.params.name}: {args.samples} samples, {args.distribution} spread "
+        print(f"plant {plant.params.name}: {samples} samples, {args.distribution} spread "
               f"{args.spread:g}, seed {args.seed}; success = "
               f"{describe(track=mc.settings.track)}\n")
         print(format_table(monte_carlo_rows(mc), MONTE_CARLO_HEADER, left={0}))
@@ -105,6 +133,13 @@ def _main(args) -> int:
             causes = ", ".join(f"{k} {v}" for k, v in
                                r.failure_reasons(mc.settings.track).items())
             print(f"  {name:20s} {causes}")
+        print("\nworst samples (failed first, then by max |theta| over the last second; "
+              "rerun one with analysis.robustness.rerun_sample):")
+        for name, r in mc.results.items():
+            print(f"  {name:20s} " + "; ".join(_sample_line(mc, r, i) for i in r.worst(WORST)))
+        print("\nwall time (design on the nominal plant included):")
+        for name, r in mc.results.items():
+            print(f"  {name:20s} {_timing_line(r)}")
         if mc.message:
             print(f"\nincomplete: {mc.message}")
         roas = {}
@@ -133,3 +168,39 @@ def _main(args) -> int:
             written.append(save_figure(roa_figure(roas), args.out / "roa.png"))
         print(f"\nwrote {len(written)} figures to {args.out}")
     return 0 if mc.complete else 1
+
+
+def _lineup_factory(name, codegen):
+    """The standard line-up's factory of ``name``; for an MPC, with its solver's functions
+    compiled to C where asked and a C compiler exists (the same rows: the generated code
+    evaluates the same expressions in the same order)."""
+    from dataclasses import replace
+
+    from analysis.lineup import MPCFactory, standard_controllers
+
+    factory = standard_controllers(None, names=[name])[name]
+    if codegen and isinstance(factory, MPCFactory) and "codegen" not in dict(factory.options):
+        from controllers._codegen import compiler
+
+        try:
+            compiler()
+        except RuntimeError:
+            return factory              # no C compiler: interpreted, slower, the same rows
+        return replace(factory, options=factory.options + (("codegen", True),))
+    return factory
+
+
+def _sample_line(mc, r, i) -> str:
+    """``#i ok|failed: max |theta| over the last second, max |x|`` of one sample."""
+    tail, x = r.metrics["tail_max_abs_theta"][i], r.metrics["max_abs_x"][i]
+    verdict = "ok" if r.success[i] else "failed"
+    return f"#{i} {verdict}, tail |theta| {tail:.3g} rad, max |x| {x:.3g} m"
+
+
+def _timing_line(r) -> str:
+    """Wall time, per-sample time and rate, the path and the workers of one controller."""
+    where = ("fused kernel in this process" if r.fused else
+             f"generic harness on {r.workers} worker{'s' if r.workers != 1 else ''}")
+    rate = 1.0 / r.seconds_per_sample if r.seconds_per_sample > 0 else float("inf")
+    return (f"{r.n} samples in {r.wall_time:.2f} s ({1e3 * r.seconds_per_sample:.1f} ms per "
+            f"sample, {rate:.3g} samples/s; {where})")
