@@ -428,10 +428,15 @@ def test_cli_on_a_local_dask_cluster_matches_the_local_run(capsys):
 
     argv = ["robustness", "--samples", "12", "--controllers", "pid-mae", "lqr",
             "--no-progress"]
+
+    def results(text):          # everything but the wall times
+        return text.split("\nwall time")[0]
+
     assert main(argv) == 0
     local = capsys.readouterr().out
     assert main(argv + ["--scheduler", "local"]) == 0
-    assert capsys.readouterr().out == local
+    dask = capsys.readouterr().out
+    assert "wall time" in local and results(dask) == results(local)
 
 
 def test_an_unpicklable_factory_runs_the_generic_path_in_processes_alike():
