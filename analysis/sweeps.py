@@ -49,11 +49,12 @@ METRICS = ("rmse", "mae", "max_abs_x", "peak_force", "settling_time", "control_e
 #: ``FIELD_METRICS`` on.
 FIELD_STATUS, FIELD_SUCCESS, FIELD_METRICS = 0, 1, 2
 N_FIELDS = FIELD_METRICS + len(METRICS)
-#: The fields of a :class:`~analysis.scenarios.Scenario` a sweep reads.
 #: Chunks per worker of the generic path (:func:`run_all`): small chunks keep every worker busy
-#: to the end of a sweep whose rollouts differ in cost (an MPC's solves), and cost little now
-#: that a worker keeps its controller from one chunk to the next (:func:`worker_controller`).
-GENERIC_CHUNKS_PER_WORKER = 8
+#: to the end of a sweep whose rollouts differ in cost (an MPC's failing samples cost four
+#: times its others), and cost little since a worker keeps its controller from one chunk to
+#: the next (:func:`worker_controller`): a task's overhead is about a millisecond.
+GENERIC_CHUNKS_PER_WORKER = 16
+#: The fields of a :class:`~analysis.scenarios.Scenario` a sweep reads.
 SWEEP_FIELDS = ("s0", "t_final", "dt", "integrator", "noise_std", "delay", "theta_limit",
                 "track", "params", "sensor", "compute_delay")
 

@@ -6,6 +6,7 @@ the standard line-up (its solver interpreted by CasADi), judged and measured her
 from __future__ import annotations
 
 import math
+import os
 import re
 
 import numpy as np
@@ -165,3 +166,20 @@ def test_worst_samples_are_the_failed_ones_then_the_largest_tail_angle():
         r.worst(3, "bogus")
     with pytest.raises(ValueError, match="k"):
         r.worst(-1)
+
+
+@pytest.mark.slow
+def test_the_mpc_on_a_local_dask_cluster_gives_the_local_rows(reference, capsys):
+    pytest.importorskip("distributed", reason="dask.distributed not installed")
+    from reports.cli import main
+
+    argv = ["robustness", "--controllers", "mpc", "--samples", str(N), "--no-progress"]
+    assert main(argv + ["--scheduler", "local"]) == 0
+    dask = capsys.readouterr().out
+    assert main(argv) == 0
+    local = capsys.readouterr().out
+    assert dask.split("\nwall time")[0] == local.split("\nwall time")[0]
+    timing = dask.split("\nwall time")[1]
+    workers = os.cpu_count() or 1           # the LocalCluster's worker processes
+    assert f"{N} samples in" in timing
+    assert f"generic harness on {workers} worker{'s' if workers > 1 else ''})" in timing
