@@ -205,17 +205,21 @@ def _mpc(plant, n, interpreted):
     first = None
     for label, extra in runs:
         out = io.StringIO()
+        c0 = _children_cpu()
         t = time.perf_counter()
         with contextlib.redirect_stdout(out):
             code = cli(["robustness", "--controllers", "MPC", "--samples", str(n),
                         "--no-progress", *extra])
         t = time.perf_counter() - t
+        cpu = _children_cpu() - c0
         lines = out.getvalue().splitlines()
         row = next(x for x in lines if x.startswith("MPC "))
         timing = next(x.strip() for x in lines if x.strip().startswith("MPC ")
                       and "samples in" in x)
         same = "" if first is None else f"; same table row as compiled: {row == first}"
         print(f"   {label:34s} {t:7.2f} s   ({1e3 * t / n:.0f} ms per sample, exit {code}{same})")
+        print(f"      CPU of the worker processes {cpu:.1f} s ({1e3 * cpu / n:.0f} ms per "
+              f"sample): at least {cpu / 2:.1f} s of wall on 2 idle cores")
         print(f"      row:    {' '.join(row.split())}")
         print(f"      timing: {' '.join(timing.split()[1:])}")
         if first is None:
@@ -224,6 +228,15 @@ def _mpc(plant, n, interpreted):
             print(f"   target <= {target:.0f} s wall on 2 cores: "
                   f"{'met' if t <= target else 'MISSED'} (ratio {t / target:.2f})")
     print(f"   load average now {os.getloadavg()[0]:.1f}")
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished child processes (a process
+    pool's workers, once it has shut down)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 if __name__ == "__main__":

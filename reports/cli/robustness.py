@@ -26,16 +26,18 @@ def add_parser(sub) -> None:
         description="Sample plants around the nominal one (M, m, l, mu, b each scaled by a "
                     "factor drawn uniformly from 1 +/- SPREAD), design every controller on "
                     "the nominal plant, run each sample 15 s from theta = pi/4 and print, per "
-                    "controller, the success rate with its Wilson 95 %% interval, the median "
-                    "RMSE and the median max |x|. Success: no divergence, |theta| < 0.01 rad "
-                    "over the last second and the cart within the track throughout. With "
+                    "controller, the success rate with its Wilson 95 % interval, the median "
+                    "RMSE and the median max |x|, the failures by cause, the worst samples and "
+                    "the wall time with the time per sample. Success: no divergence, "
+                    "|theta| < 0.01 rad over the last second and the cart within the track "
+                    "throughout. With "
                     "--out, figures (success rates, metric box plots, and with --roa the "
                     "regions of attraction) are written as PNG files.")
     names = sorted(CHOICES) + sorted(LINEUP_CHOICES)
     p.add_argument("--controllers", nargs="+", type=str.lower, choices=names, default=None,
                    metavar="NAME",
                    help=f"controllers to study, from {', '.join(names)} (any case; default: "
-                        f"all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
+                        "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
                         "designed on the nominal plant and run through the generic harness in "
                         "worker processes (or on the --scheduler cluster): 100 samples take "
                         "about 30 s on 2 cores, its solver's functions compiled to C (see "
@@ -60,8 +62,8 @@ def add_parser(sub) -> None:
     p.add_argument("--roa", action="store_true",
                    help="also map each controller's region of attraction over theta0 in "
                         "[-1.2, 1.2] rad and theta_dot0 in [-3, 3] rad/s (controllers "
-                        "without a compiled law, lqr-integral, take about 0.1-0.2 s of CPU "
-                        "per cell)")
+                        "without a compiled law take CPU per cell: lqr-integral about "
+                        "0.1-0.2 s, mpc about 0.6 s)")
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
                    help="points per axis of the region-of-attraction grid (default: "
                         "%(default)s)")
