@@ -40,14 +40,14 @@ def add_parser(sub) -> None:
                         "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
                         "designed on the nominal plant and run through the generic harness in "
                         "worker processes (or on the --scheduler cluster): 100 samples take "
-                        "about 30 s on 2 cores, its solver's functions compiled to C (see "
-                        "--no-codegen)")
+                        "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
+                        "compiled to C (see --no-codegen)")
     p.add_argument("--samples", type=int, default=None, metavar="N",
                    help=f"sampled plants (default: {DEFAULT_SAMPLES}, or {MPC_SAMPLES} when mpc "
                         "is among the controllers); sample i is the same plant whatever N")
     p.add_argument("--no-codegen", action="store_true",
                    help="run the MPC's CasADi functions in CasADi's interpreter instead of "
-                        "compiling them to C (the same rows, about 4x slower; the C code is "
+                        "compiling them to C (the same rows, 2-4x slower; the C code is "
                         "compiled once, about a minute, into a cache that later runs load)")
     p.add_argument("--spread", type=float, default=0.2, metavar="S",
                    help="relative spread of the parameters, 0.2 = +/-20 %% (default: "
@@ -109,8 +109,11 @@ def _main(args) -> int:
         if c in CHOICES:
             controllers[CHOICES[c]] = every[CHOICES[c]]
         else:
-            controllers[LINEUP_CHOICES[c]] = _lineup_factory(LINEUP_CHOICES[c],
-                                                             not args.no_codegen)
+            controllers[LINEUP_CHOICES[c]] = fac = _lineup_factory(LINEUP_CHOICES[c],
+                                                                   not args.no_codegen)
+            if not args.no_codegen and "codegen" not in dict(getattr(fac, "options", ())):
+                print(f"note: no C compiler found: the {LINEUP_CHOICES[c]}'s solver runs in "
+                      "CasADi's interpreter (the same rows, 2-4x slower)")
     chosen = list(controllers)
     client = None
     executor = None
@@ -138,7 +141,7 @@ def _main(args) -> int:
         print("\nworst samples (failed first, then by max |theta| over the last second; "
               "rerun one with analysis.robustness.rerun_sample):")
         for name, r in mc.results.items():
-            print(f"  {name:20s} " + "; ".join(_sample_line(mc, r, i) for i in r.worst(WORST)))
+            print(f"  {name:20s} " + "; ".join(_sample_line(r, i) for i in r.worst(WORST)))
         print("\nwall time (design on the nominal plant included):")
         for name, r in mc.results.items():
             print(f"  {name:20s} {_timing_line(r)}")
@@ -174,8 +177,9 @@ def _main(args) -> int:
 
 def _lineup_factory(name, codegen):
     """The standard line-up's factory of ``name``; for an MPC, with its solver's functions
-    compiled to C where asked and a C compiler exists (the same rows: the generated code
-    evaluates the same expressions in the same order)."""
+    compiled to C where asked and a C compiler exists. The generated code evaluates the same
+    expressions in the same order (compiled without fast-math), so the rows are those of the
+    interpreted solver; tests/test_robustness_mpc.py checks them against ``simulate``."""
     from dataclasses import replace
 
     from analysis.lineup import MPCFactory, standard_controllers
@@ -192,7 +196,7 @@ def _lineup_factory(name, codegen):
     return factory
 
 
-def _sample_line(mc, r, i) -> str:
+def _sample_line(r, i) -> str:
     """``#i ok|failed: max |theta| over the last second, max |x|`` of one sample."""
     tail, x = r.metrics["tail_max_abs_theta"][i], r.metrics["max_abs_x"][i]
     verdict = "ok" if r.success[i] else "failed"
