@@ -87,8 +87,9 @@ def test_cli_runs_the_mpc_and_prints_its_time_and_success_fraction(reference, ca
     wall, per = re.search(r"in ([\d.]+) s \(([\d.]+) ms per sample", timing).groups()
     assert float(per) == pytest.approx(1e3 * float(wall) / N, rel=0.02, abs=0.1)
     assert "generic harness" in timing
-    worst = next(s for s in text.splitlines() if s.strip().startswith("MPC ") and "#" in s)
-    assert len(re.findall(r"#\d+", worst)) == 3
+    worst = text.split("worst samples")[1].split("wall time")[0]
+    assert worst.splitlines()[1].strip().startswith("MPC ")
+    assert len(re.findall(r"#\d+ (?:ok|failed): tail", worst)) == 3
 
 
 def test_a_reused_mpc_gives_the_rows_of_fresh_ones():

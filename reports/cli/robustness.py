@@ -141,7 +141,8 @@ def _main(args) -> int:
         print("\nworst samples (failed first, then by max |theta| over the last second; "
               "rerun one with analysis.robustness.rerun_sample):")
         for name, r in mc.results.items():
-            print(f"  {name:20s} " + "; ".join(_sample_line(r, i) for i in r.worst(WORST)))
+            for j, i in enumerate(r.worst(WORST)):
+                print(f"  {name if j == 0 else '':20s} {_sample_line(mc, r, i)}")
         print("\nwall time (design on the nominal plant included):")
         for name, r in mc.results.items():
             print(f"  {name:20s} {_timing_line(r)}")
@@ -196,11 +197,14 @@ def _lineup_factory(name, codegen):
     return factory
 
 
-def _sample_line(r, i) -> str:
-    """``#i ok|failed: max |theta| over the last second, max |x|`` of one sample."""
+def _sample_line(mc, r, i) -> str:
+    """``#i ok|failed: max |theta| over the last second, max |x|; the plant's factors`` of
+    one sample."""
     tail, x = r.metrics["tail_max_abs_theta"][i], r.metrics["max_abs_x"][i]
     verdict = "ok" if r.success[i] else "failed"
-    return f"#{i} {verdict}, tail |theta| {tail:.3g} rad, max |x| {x:.3g} m"
+    f = mc.samples[i].factors
+    plant = ", ".join(f"{k} {100 * (f[k] - 1):+.0f} %" for k in ("M", "m", "l", "mu", "b"))
+    return f"#{i} {verdict}: tail |theta| {tail:.3g} rad, max |x| {x:.3g} m ({plant})"
 
 
 def _timing_line(r) -> str:
