@@ -1,22 +1,39 @@
-"""Benchmark: one optimal control problem solved by do-mpc (default settings) and by ours.
+"""Benchmark: one optimal control problem solved by ours, by plain CasADi scripts of the same
+problem, and (when installed) by do-mpc.
 
 The OCP, identical for every solver: the paper's plant from theta0 = pi/4, a 5 s closed loop
-(plant at 1 ms, RK4), N = 20 samples of 50 ms, Q = diag(10, 1, 100, 1) on
-[x, x_dot, theta, theta_dot], R = 1e-3 on the net force, terminal weight from the discrete
-Riccati equation, |u| <= 500 N with the net force planned and the dead zone inverted
-(so |F| <= 500 - 29.4 N). do-mpc gets the same frictionless CasADi model (the plant's own
-``casadi_dynamics``) and its own defaults otherwise (orthogonal collocation, IPOPT); only
-IPOPT's printing is silenced.
+(plant at 1 ms, RK4), N = 20 samples of 50 ms, :data:`SUBSTEPS` RK4 substeps per sample in
+the prediction, Q = diag(10, 1, 100, 1) on [x, x_dot, theta, theta_dot], R = 1e-3 on the net
+force, terminal weight from the discrete Riccati equation, |u| <= 500 N with the net force
+planned and the dead zone inverted outside the solver (so |F| <= 500 - 29.4 N).
 
-Reported: median and p95 wall time per controller call inside the closed loop, the
-closed-loop cost sum_k (s_k' Q s_k + R F_k^2) over the 100 samples, the real-time factor of a
-15 s closed loop (simulated seconds per wall-clock second), and cold starts (construction plus
-first call; for codegen with an empty and with a warm cache).
+The references, in the same process:
 
-Run: ``python benchmarks/bench_mpc.py`` (needs the ``bench`` extra: do-mpc).
+* ``plain SQP``: a plain multiple-shooting script (:class:`PlainSQP`, about 60 lines):
+  ``nlpsol("sqpmethod")`` with ``qrqp``, the exact Hessian and the same options as ours
+  (``max_iter``, ``tol_pr``, ``tol_du``), warm-started from its previous solution shifted one
+  sample (the new last stage under the LQR law, the multipliers shifted the same way), the
+  first call from the LQR rollout, as ours does.
+* ``plain RTI``: one Gauss-Newton QP per sample (:class:`PlainRTI`): the multiple-shooting
+  constraints linearised about the shifted guess after the measurement, one sparse QP solved
+  by ``ca.conic("qrqp")``, no condensing, no code generation.
+* do-mpc with its own defaults (orthogonal collocation, IPOPT), skipped with a note when
+  ``do_mpc`` is not importable.
+
+The timed closed loops are interleaved: :data:`ROUNDS` rounds, each running every
+controller's closed loop once; a ratio is the median over the rounds of the per-round ratio
+of the median per-call times (the machine is shared and noisy). Reported: median and p95 wall
+time per controller call (over all rounds), the ratios ours / plain, our RTI's feedback phase,
+the closed-loop cost sum_k (s_k' Q s_k + R F_k^2) over the 100 samples and its difference to
+the reference's, the first call's planned forces against the reference's, the real-time
+factor of a 15 s closed loop, and cold starts (construction plus first call; for codegen with
+an empty and with a warm cache).
+
+Run: ``python benchmarks/bench_mpc.py [--rounds R] [--substeps S]``.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
@@ -39,7 +56,19 @@ S0 = (0.0, 0.0, math.pi / 4, 0.0)
 Q = np.diag([10.0, 1.0, 100.0, 1.0])
 R = 1e-3
 N, DT = 20, 0.05
+SUBSTEPS = 1
 T_FINAL = 5.0
+ROUNDS = 7
+F_MAX = PAPER.force_limit - PAPER.coulomb_force
+#: The options our SQP passes to sqpmethod (controllers/mpc.py), given to the plain script.
+SQP_OPTIONS = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": 30,
+               "tol_pr": 1e-9, "tol_du": 1e-9, "print_header": False,
+               "print_iteration": False, "print_status": False, "print_time": False,
+               "error_on_fail": False, "show_eval_warnings": False,
+               "qpsol_options": {"print_iter": False, "print_header": False,
+                                 "print_info": False, "error_on_fail": False}}
+QP_OPTIONS = {"print_iter": False, "print_header": False, "print_info": False,
+              "error_on_fail": False, "max_iter": 1000}
 
 
 class Timed:
@@ -49,16 +78,14 @@ class Timed:
         self.ctrl = ctrl
         self.dt = ctrl.dt
         self.times = []
-        self.forces = []
 
     def reset(self):
         self.ctrl.reset()
         self.times = []
-        self.forces = []
 
     @property
     def last_info(self):
-        return {}
+        return getattr(self.ctrl, "last_info", {})
 
     def __call__(self, t, s):
         t0 = time.perf_counter()
@@ -67,10 +94,116 @@ class Timed:
         return u
 
 
+def plain_ocp(substeps):
+    """The OCP as a plain script writes it: w = [X_0, F_0, ..., X_{N-1}, F_{N-1}, X_N]."""
+    import casadi as ca
+    import control as ct
+
+    step = frictionless(PLANT).casadi_step("rk4", DT / substeps)
+    sysd = discretize(linearize(PLANT), DT)
+    K, P, _ = ct.dlqr(sysd.A, sysd.B, Q, R)
+    xs, fs = ca.SX.sym("xs", 4), ca.SX.sym("fs")
+    xk = xs
+    for _ in range(substeps):
+        xk = step(xk, fs)
+    sample = ca.Function("sample", [xs, fs], [xk])
+    X, F, p = ca.SX.sym("X", 4, N + 1), ca.SX.sym("F", N), ca.SX.sym("p", 4)
+    J, g, w = 0, [X[:, 0] - p], []
+    for k in range(N):
+        J += ca.bilin(ca.DM(Q), X[:, k], X[:, k]) + R * F[k] ** 2
+        g.append(X[:, k + 1] - sample(X[:, k], F[k]))
+        w += [X[:, k], F[k]]
+    J += ca.bilin(ca.DM(P), X[:, N], X[:, N])
+    lbw = np.r_[np.tile([-np.inf] * 4 + [-F_MAX], N), [-np.inf] * 4]
+    nlp = {"x": ca.vertcat(*w, X[:, N]), "p": p, "f": J, "g": ca.vertcat(*g)}
+    return nlp, sample, np.asarray(K).ravel(), lbw
+
+
+class PlainSQP:
+    """The plain CasADi script: sqpmethod + qrqp, shifted warm start, dead zone inverted."""
+
+    def __init__(self, substeps=SUBSTEPS):
+        import casadi as ca
+
+        nlp, self.sample, self.K, self.lbw = plain_ocp(substeps)
+        self.solver = ca.nlpsol("plain", "sqpmethod", nlp, SQP_OPTIONS)
+        self.comp, self.dt, self.last_info = FrictionCompensation(PAPER), DT, {}
+        self.reset()
+
+    def reset(self):
+        self.w = None
+        self.lam_x, self.lam_g = np.zeros(5 * N + 4), np.zeros(4 * N + 4)
+
+    def lqr(self, x):
+        e = np.array([x[0], x[1], (x[2] + math.pi) % (2 * math.pi) - math.pi, x[3]])
+        return min(max(-float(self.K @ e), -F_MAX), F_MAX)
+
+    def guess(self, s):
+        if self.w is None:                    # the LQR rollout, as ours starts
+            w, x = [], s
+            for _ in range(N):
+                f = self.lqr(x)
+                w += [*x, f]
+                x = np.array(self.sample(x, f)).ravel()
+            return np.array(w + list(x))
+        w = self.w.copy()
+        w[2::5] += 2 * math.pi * round((s[2] - w[2]) / (2 * math.pi))
+        w[:4] = s
+        return w
+
+    def shift(self, w, lam_x, lam_g):
+        xN = w[5 * N:]
+        f = self.lqr(xN)
+        self.w = np.r_[w[5:5 * N], xN, f, np.array(self.sample(xN, f)).ravel()]
+        self.lam_x = np.r_[lam_x[5:5 * N], lam_x[5 * N - 5:5 * N], lam_x[5 * N:]]
+        self.lam_g = np.r_[lam_g[4:8], lam_g[8:], lam_g[-4:]]
+
+    def solve(self, s):
+        w0 = self.guess(s)
+        sol = self.solver(x0=w0, p=s, lbx=self.lbw, ubx=-self.lbw, lbg=0, ubg=0,
+                          lam_x0=self.lam_x, lam_g0=self.lam_g)
+        w = np.array(sol["x"]).ravel()
+        self.shift(w, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+        return w
+
+    def __call__(self, t, s):
+        s = np.array(s, dtype=float)
+        s[2] = (s[2] + math.pi) % (2 * math.pi) - math.pi
+        f = self.solve(s)[4]
+        return min(max(self.comp(f, s[1]), -PAPER.force_limit), PAPER.force_limit)
+
+
+class PlainRTI(PlainSQP):
+    """The plain RTI: one Gauss-Newton QP (sparse, qrqp) per sample about the shifted guess."""
+
+    def __init__(self, substeps=SUBSTEPS):
+        import casadi as ca
+
+        nlp, self.sample, self.K, self.lbw = plain_ocp(substeps)
+        w, p, g = nlp["x"], nlp["p"], nlp["g"]
+        self.H = ca.DM(ca.hessian(nlp["f"], w)[0])           # constant: the cost is quadratic
+        jac = ca.jacobian(g, w)
+        self.lin = ca.Function("lin", [w, p], [g, jac, ca.gradient(nlp["f"], w)])
+        self.qp = ca.conic("plain_qp", "qrqp", {"h": self.H.sparsity(),
+                                                "a": jac.sparsity()}, QP_OPTIONS)
+        self.comp, self.dt, self.last_info = FrictionCompensation(PAPER), DT, {}
+        self.reset()
+
+    def solve(self, s):
+        w0 = self.guess(s)
+        g, A, gf = self.lin(w0, s)
+        sol = self.qp(h=self.H, g=gf, a=A, lba=-g, uba=-g, lbx=self.lbw - w0,
+                      ubx=-self.lbw - w0, lam_x0=self.lam_x, lam_a0=self.lam_g)
+        w = w0 + np.array(sol["x"]).ravel()
+        self.shift(w, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_a"]).ravel())
+        return w
+
+
 class DoMPC:
     """do-mpc with its default settings on the same OCP, with the same dead-zone inversion."""
 
     def __init__(self):
+        import casadi as ca
         import control as ct
         import do_mpc
 
@@ -85,12 +218,10 @@ class DoMPC:
         mpc.settings.n_horizon = N
         mpc.settings.t_step = DT
         mpc.settings.supress_ipopt_output()
-        import casadi as ca
         mpc.set_objective(lterm=ca.bilin(ca.DM(Q), s, s) + R * f ** 2,
                           mterm=ca.bilin(ca.DM(p_dare), s, s))
-        f_max = PAPER.force_limit - PAPER.coulomb_force
-        mpc.bounds["lower", "_u", "F"] = -f_max
-        mpc.bounds["upper", "_u", "F"] = f_max
+        mpc.bounds["lower", "_u", "F"] = -F_MAX
+        mpc.bounds["upper", "_u", "F"] = F_MAX
         mpc.setup()
         self._mpc = mpc
         self._comp = FrictionCompensation(PAPER)
@@ -123,24 +254,6 @@ def closed_loop_cost(tr):
     return float(np.einsum("ki,ij,kj->", s, Q, s) + R * np.sum(f ** 2))
 
 
-def ours(**kw):
-    return MPC(PLANT, N, DT, Q, R, **kw)
-
-
-def run(name, ctrl, rows, info_key=None):
-    timed = Timed(ctrl)
-    tr = simulate(PLANT, timed, S0, T_FINAL, integrator="rk4")
-    t = np.array(timed.times)
-    row = {"name": name, "median": np.median(t), "p95": np.percentile(t, 95),
-           "cost": closed_loop_cost(tr), "ok": tr.completed and abs(tr.s[-1, 2]) < 0.01}
-    if info_key is not None:   # our own feedback-phase timing, recorded by the harness
-        sim = simulate(PLANT, ctrl, S0, T_FINAL, integrator="rk4")
-        fb = sim.info[info_key][::int(round(DT / sim.dt))]
-        row["fb_median"], row["fb_p95"] = np.median(fb), np.percentile(fb, 95)
-    rows.append(row)
-    return row
-
-
 def cold(factory):
     t0 = time.perf_counter()
     ctrl = factory()
@@ -148,57 +261,116 @@ def cold(factory):
     return time.perf_counter() - t0, ctrl
 
 
-def main():
+def first_plan(ctrl):
+    """Planned net forces (N,) of a first call from S0."""
+    ctrl.reset()
+    if isinstance(ctrl, PlainSQP):
+        s = np.array(S0)
+        return ctrl.solve(s)[4:5 * N:5]
+    ctrl(0.0, np.array(S0))
+    return ctrl.predicted_inputs
+
+
+def closed_loops(ctrls, rounds):
+    """Interleaved timed closed loops: per controller, the per-call times of every round
+    (list of arrays), the trajectory and, for ours, the recorded feedback times."""
+    out = {name: {"times": [], "fb": []} for name in ctrls}
+    for _ in range(rounds):
+        for name, ctrl in ctrls.items():
+            timed = Timed(ctrl)
+            tr = simulate(PLANT, timed, S0, T_FINAL, integrator="rk4")
+            out[name]["times"].append(np.array(timed.times))
+            out[name]["tr"] = tr
+            if "feedback_time" in tr.info:
+                out[name]["fb"].append(tr.info["feedback_time"][::int(round(DT / tr.dt))])
+    return out
+
+
+def ratio(res, a, b):
+    """Median over the rounds of median(a) / median(b)."""
+    return float(np.median([np.median(x) / np.median(y)
+                            for x, y in zip(res[a]["times"], res[b]["times"])]))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=ROUNDS)
+    ap.add_argument("--substeps", type=int, default=SUBSTEPS)
+    args = ap.parse_args(argv)
+    ns = args.substeps
     warnings.filterwarnings("ignore")
-    rows = []
-    print(f"OCP: theta0 = pi/4, {T_FINAL:g} s closed loop, N = {N} x {DT * 1e3:g} ms, "
-          f"Q = diag(10, 1, 100, 1), R = {R:g}, terminal DARE, net-force dead-zone inversion, "
-          "|u| <= 500 N; plant at 1 ms, RK4\n")
+    print(f"OCP: theta0 = pi/4, {T_FINAL:g} s closed loop, N = {N} x {DT * 1e3:g} ms, {ns} RK4 "
+          f"substep(s), Q = diag(10, 1, 100, 1), R = {R:g}, terminal DARE, net-force dead-zone "
+          f"inversion, |u| <= 500 N; plant at 1 ms, RK4; {args.rounds} interleaved rounds\n")
     cache = tempfile.mkdtemp(prefix="cartpole-bench-cache-")
     os.environ["CARTPOLE_CACHE_DIR"] = cache
 
-    t_dm, dm = cold(DoMPC)
-    t_sqp, sqp = cold(ours)
-    t_ipopt, ipopt = cold(lambda: ours(solver="ipopt"))
-    t_rti, rti = cold(lambda: ours(solver="rti"))
-    t_cg_cold, cg = cold(lambda: ours(codegen=True))
-    t_cg_warm, cg = cold(lambda: ours(codegen=True))
-    t_rcg_cold, rcg = cold(lambda: ours(solver="rti", codegen=True))
-    t_rcg_warm, rcg = cold(lambda: ours(solver="rti", codegen=True))
+    def ours(**kw):
+        return MPC(PLANT, N, DT, Q, R, substeps=ns, **kw)
 
-    run("do-mpc (defaults: collocation + IPOPT)", dm, rows)
-    run("ours sqp (default)", sqp, rows)
-    run("ours sqp + codegen", cg, rows)
-    run("ours RTI", rti, rows, "feedback_time")
-    run("ours RTI + codegen", rcg, rows, "feedback_time")
-    run("ours IPOPT", ipopt, rows)
+    colds = {}
+    ctrls = {}
+    try:
+        colds["do-mpc"], ctrls["do-mpc (collocation + IPOPT)"] = cold(DoMPC)
+    except ImportError:
+        print("do-mpc is not installed: its row is skipped (pip install do-mpc)\n")
+    for name, factory in (("plain SQP", lambda: PlainSQP(ns)),
+                          ("plain RTI", lambda: PlainRTI(ns)),
+                          ("ours sqp", ours), ("ours IPOPT", lambda: ours(solver="ipopt")),
+                          ("ours RTI", lambda: ours(solver="rti"))):
+        colds[name], ctrls[name] = cold(factory)
+    colds["ours sqp + codegen, empty cache"], _ = cold(lambda: ours(codegen=True))
+    colds["ours sqp + codegen, warm cache"], ctrls["ours sqp + codegen"] = cold(
+        lambda: ours(codegen=True))
+    colds["ours RTI + codegen, empty cache"], _ = cold(lambda: ours(solver="rti", codegen=True))
+    colds["ours RTI + codegen, warm cache"], ctrls["ours RTI + codegen"] = cold(
+        lambda: ours(solver="rti", codegen=True))
 
-    ref_med = rows[0]["median"]
-    ref_cost = next(r for r in rows if r["name"] == "ours IPOPT")["cost"]
-    print(f"{'solver':40s} {'median ms':>10s} {'p95 ms':>9s} {'x do-mpc':>9s} "
-          f"{'cost':>10s} {'vs IPOPT':>9s}  caught")
-    for r in rows:
-        print(f"{r['name']:40s} {1e3 * r['median']:10.3f} {1e3 * r['p95']:9.3f} "
-              f"{ref_med / r['median']:9.1f} {r['cost']:10.3f} "
-              f"{100 * (r['cost'] / ref_cost - 1):+8.3f}%  {'yes' if r['ok'] else 'NO'}")
-        if "fb_median" in r:
-            print(f"{'  feedback phase only':40s} {1e3 * r['fb_median']:10.3f} "
-                  f"{1e3 * r['fb_p95']:9.3f} {ref_med / r['fb_median']:9.1f}")
+    res = closed_loops(ctrls, args.rounds)
+    ref_cost = closed_loop_cost(res["ours IPOPT"]["tr"])
+    print(f"{'solver':34s} {'median ms':>10s} {'p95 ms':>9s} {'cost':>10s} {'vs IPOPT':>9s}"
+          "  caught")
+    for name, r in res.items():
+        t = np.concatenate(r["times"])
+        tr = r["tr"]
+        r["cost"] = closed_loop_cost(tr)
+        ok = tr.completed and abs(tr.s[-1, 2]) < 0.01
+        print(f"{name:34s} {1e3 * np.median(t):10.3f} {1e3 * np.percentile(t, 95):9.3f} "
+              f"{r['cost']:10.3f} {100 * (r['cost'] / ref_cost - 1):+8.3f}%  "
+              f"{'yes' if ok else 'NO'}")
+        if r["fb"]:
+            fb = np.concatenate(r["fb"])
+            print(f"{'  feedback phase only':34s} {1e3 * np.median(fb):10.3f} "
+                  f"{1e3 * np.percentile(fb, 95):9.3f}")
+
+    print("\nratios (median over rounds of the per-round ratio of median per-call times):")
+    for a, b in (("ours sqp", "plain SQP"), ("ours sqp + codegen", "plain SQP"),
+                 ("ours RTI + codegen", "plain RTI"), ("ours RTI", "plain RTI")):
+        print(f"  {a:20s} / {b:10s} {ratio(res, a, b):6.2f}x")
+    for name in ("ours RTI + codegen", "ours RTI"):
+        fb = np.concatenate(res[name]["fb"])
+        print(f"  {name} feedback phase: median {1e3 * np.median(fb):.3f} ms, "
+              f"p95 {1e3 * np.percentile(fb, 95):.3f} ms")
+
+    print("\nsame problem? (closed-loop cost and first call's planned forces, ours - plain):")
+    for a, b in (("ours sqp", "plain SQP"), ("ours sqp + codegen", "plain SQP"),
+                 ("ours RTI", "plain RTI"), ("ours RTI + codegen", "plain RTI")):
+        dc = res[a]["cost"] - res[b]["cost"]
+        df = np.max(np.abs(first_plan(ctrls[a]) - first_plan(ctrls[b])))
+        print(f"  {a:20s} vs {b:10s} cost {dc:+.3e}, first plan max |dF| {df:.3e} N")
 
     print("\nreal-time factor, 15 s closed loop (simulated s per wall-clock s, incl. plant):")
-    for name, ctrl in (("do-mpc", dm), ("ours sqp", sqp), ("ours sqp + codegen", cg),
-                       ("ours RTI + codegen", rcg)):
+    for name in ctrls:
+        if name.startswith("ours IPOPT"):
+            continue
+        ctrl = ctrls[name]
         t0 = time.perf_counter()
         simulate(PLANT, ctrl, S0, 15.0, integrator="rk4")
-        print(f"  {name:25s} {15.0 / (time.perf_counter() - t0):8.1f}x")
+        print(f"  {name:34s} {15.0 / (time.perf_counter() - t0):8.1f}x")
 
     print("\ncold start (construction + first call):")
-    for name, t in (("do-mpc", t_dm), ("ours sqp", t_sqp), ("ours IPOPT", t_ipopt),
-                    ("ours RTI", t_rti), ("ours sqp + codegen, empty cache", t_cg_cold),
-                    ("ours sqp + codegen, warm cache", t_cg_warm),
-                    ("ours RTI + codegen, empty cache", t_rcg_cold),
-                    ("ours RTI + codegen, warm cache", t_rcg_warm)):
-        print(f"  {name:35s} {t:8.2f} s")
+    for name, t in colds.items():
+        print(f"  {name:34s} {t:8.2f} s")
 
 
 if __name__ == "__main__":
