@@ -15,8 +15,9 @@ The references, in the same process:
   sample (the new last stage under the LQR law, the multipliers shifted the same way), the
   first call from the LQR rollout, as ours does.
 * ``plain RTI``: one Gauss-Newton QP per sample (:class:`PlainRTI`): the multiple-shooting
-  constraints linearised about the shifted guess after the measurement, one sparse QP solved
-  by ``ca.conic("qrqp")``, no condensing, no code generation.
+  constraints linearised about the shifted guess (its predicted first state, as ours
+  prepares before the measurement), after the measurement, one sparse QP solved by
+  ``ca.conic("qrqp")``, no condensing, no code generation.
 * do-mpc with its own defaults (orthogonal collocation, IPOPT), skipped with a note when
   ``do_mpc`` is not importable.
 
@@ -138,7 +139,9 @@ class PlainSQP:
         e = np.array([x[0], x[1], (x[2] + math.pi) % (2 * math.pi) - math.pi, x[3]])
         return min(max(-float(self.K @ e), -F_MAX), F_MAX)
 
-    def guess(self, s):
+    def guess(self, s, measured=True):
+        """The shifted previous solution (its first state replaced by the measurement, or,
+        ``measured=False``, the predicted one), or the LQR rollout on the first call."""
         if self.w is None:                    # the LQR rollout, as ours starts
             w, x = [], s
             for _ in range(N):
@@ -148,7 +151,8 @@ class PlainSQP:
             return np.array(w + list(x))
         w = self.w.copy()
         w[2::5] += 2 * math.pi * round((s[2] - w[2]) / (2 * math.pi))
-        w[:4] = s
+        if measured:
+            w[:4] = s
         return w
 
     def shift(self, w, lam_x, lam_g):
@@ -190,7 +194,7 @@ class PlainRTI(PlainSQP):
         self.reset()
 
     def solve(self, s):
-        w0 = self.guess(s)
+        w0 = self.guess(s, measured=False)    # the QP's first row moves X_0 onto s
         g, A, gf = self.lin(w0, s)
         sol = self.qp(h=self.H, g=gf, a=A, lba=-g, uba=-g, lbx=self.lbw - w0,
                       ubx=-self.lbw - w0, lam_x0=self.lam_x, lam_a0=self.lam_g)

@@ -1,5 +1,8 @@
 """Compile CasADi-generated C code once, into a cache shared by later processes.
 
+:class:`Evaluator` runs a CasADi function (generated or not) in place on preallocated numpy
+arrays, without the conversion of every argument and result to and from ``casadi.DM``.
+
 The cache folder is ``$CARTPOLE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/cartpole-control``
 (``~/.cache/cartpole-control``). A library is named by a hash of everything that determines
 its code (the caller passes a key: the serialised CasADi functions, solver options, CasADi
@@ -15,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 #: Flags the generated code is compiled with (part of the cache key).
 CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
@@ -141,3 +145,43 @@ def dependencies_writer(solver):
     def generate(path):
         write_dependencies(solver, path)
     return generate
+
+
+class Evaluator:
+    """A CasADi function evaluated in place on preallocated numpy arrays.
+
+    ``args[i]`` and ``res[i]`` hold the nonzeros of input and output ``i`` (column-major for a
+    dense matrix). Write the inputs in place (``args[i][:] = ...``; an input keeps its value
+    until it is written again), call the evaluator, read the outputs; the next call overwrites
+    them. This is the same numeric evaluation as ``function(...)``, without converting every
+    argument and result to and from ``casadi.DM`` (for the MPC's solvers that conversion cost
+    more than a warm-started solve).
+
+    Parameters
+    ----------
+    function : casadi.Function
+        Any CasADi function: an SX or MX function, an ``nlpsol``, a ``conic`` or an
+        ``external`` (generated code).
+    """
+
+    def __init__(self, function):
+        self.function = function
+        self._buf, self._eval = function.buffer()
+        self.args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.res = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+        self.arg = dict(zip(function.name_in(), self.args))
+        self.out = dict(zip(function.name_out(), self.res))
+
+    def __call__(self):
+        """Evaluate; returns the list of outputs :attr:`res`."""
+        self._eval()
+        return self.res
+
+    def stats(self):
+        """The solver statistics of the last evaluation (``function.stats()`` of this
+        evaluator's own memory)."""
+        return self._buf.stats()

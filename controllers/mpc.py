@@ -335,8 +335,6 @@ class MPC(RealTimeIteration):
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        # the constant bounds as CasADi matrices once, not converted at every call
-        self._bounds = tuple(ca.DM(b) for b in (self._lbw, self._ubw, self._lbg, self._ubg))
         self._block = nt + 4 + nd           # constraints per stage (after the first 4)
         self._nw = self._w.shape[0]
         if self._deadline is not None and self._solver_name != "rti":
@@ -344,6 +342,8 @@ class MPC(RealTimeIteration):
         nlp = {"x": self._w, "p": par, "f": J, "g": self._g}
         self._nlp_function = ca.Function("mpc_nlp", [self._w, par], [J, self._g])
         self._cost_function = ca.Function("mpc_cost", [self._w, par], [J])   # no dynamics
+        self._cost_eval = _codegen.Evaluator(self._cost_function)
+        self._step_eval = _codegen.Evaluator(self._sample_step)
         self._build_time = 0.0
         self._compiled = False
         self._ipopt_solver = None
@@ -352,6 +352,7 @@ class MPC(RealTimeIteration):
             self._build_rti()
         else:
             self._solver = self._make_nlpsol(nlp, self._solver_name)
+            self._solver_eval = self._evaluator(self._solver)
             if self._deadline is not None and self._solver_name == "sqp" and self._retry:
                 self._ipopt()          # built now: building it inside a call takes ~0.1 s
         self._build_time = time.perf_counter() - t0
@@ -402,6 +403,7 @@ class MPC(RealTimeIteration):
         self._lam_g = np.zeros(self._lbg.size)
         self._plan_age = None            # samples since the last successful plan
         self._prepared = None            # RTI preparation for the next call
+        self._turns = 0
         if self._solver_name == "rti":
             self._lam_cx = np.zeros(self._N)
             self._lam_ca = np.zeros(self._rlo.size)
@@ -425,38 +427,10 @@ class MPC(RealTimeIteration):
         w0 = self._initial_guess(s)
         t0 = time.perf_counter()
         if self._solver_name == "rti":
-            w, ok, iters, t_fb, lam_x, lam_g = self._rti(w0, par)
+            status, f, iters, t_fb, cost = self._rti_call(s, w0, par)
         else:
-            ok, iters, w, lam_x, lam_g = self._solve(self._solver, w0, par)
-            if not ok and self._solver_name == "sqp" and self._retry and \
-                    time.perf_counter() < self._stop_at:
-                # the SQP's exact Hessian is indefinite far from upright and its QPs can fail
-                # from a poor (e.g. track-violating) guess; IPOPT is robust there
-                ok, more, w, lam_x, lam_g = self._solve(self._ipopt(), w0, par)
-                iters = (0.0 if math.isnan(iters) else iters) + more
+            status, f, iters, w_cost = self._nlp_call(s, w0, par)
             t_fb = None
-        ok = ok and bool(np.all(np.isfinite(w)))
-        if ok:
-            status = STATUS_SOLVED
-            self._store(w, lam_x, lam_g)
-            self._plan_age = 0
-            f = float(self._plan_inputs[0])
-        elif self._plan_age is not None and self._plan_age < self._N and self._guess_ok:
-            status = STATUS_SHIFTED          # keep the shifted previous plan (w0)
-            self._store(w0, self._lam_x, self._lam_g)
-            f = float(self._plan_inputs[0])
-        else:
-            status = STATUS_LQR
-            f = self._lqr_force(s)
-            self._plan_age = None
-            self._guess = None
-        if not math.isfinite(f):
-            f = self._lqr_force(s)
-            status = STATUS_LQR
-        f = min(max(f, -self._f_max), self._f_max)
-        self._f_prev = f
-        if self._solver_name == "rti":
-            self._prepare_next()
         elapsed = time.perf_counter() - t0
         if self._offset_free:   # the dead zone acts on u + d: invert it there (class notes)
             u = self._comp(f + self._d, s[1]) - self._d
@@ -468,7 +442,10 @@ class MPC(RealTimeIteration):
         info["iterations"] = iters
         info["solve_time"] = elapsed
         info["feedback_time"] = elapsed if t_fb is None else t_fb
-        info["cost"] = self._cost(w if ok else w0, par) if status != STATUS_LQR else math.nan
+        if t_fb is None:
+            info["cost"] = math.nan if w_cost is None else self._cost(w_cost, par)
+        else:
+            info["cost"] = cost
         info["net_force"] = f
         limit = self._dt if self._deadline is None else self._deadline
         info["deadline_missed"] = float(self._cut or elapsed > limit)
@@ -481,12 +458,56 @@ class MPC(RealTimeIteration):
         return self._info_view
 
     # -- internals -------------------------------------------------------------------------
-    def _solve(self, solver, w0, par):
+    def _nlp_call(self, s, w0, par):
+        """One SQP or IPOPT sample: ``(status, f, iterations, plan to cost or None)``; sets
+        the plan, the warm start and the previous force."""
+        ok, iters, w, lam_x, lam_g = self._solve(self._solver_eval, w0, par)
+        if not ok and self._solver_name == "sqp" and self._retry and \
+                time.perf_counter() < self._stop_at:
+            # the SQP's exact Hessian is indefinite far from upright and its QPs can fail
+            # from a poor (e.g. track-violating) guess; IPOPT is robust there
+            ok, more, w, lam_x, lam_g = self._solve(self._ipopt(), w0, par)
+            iters = (0.0 if math.isnan(iters) else iters) + more
+        ok = ok and bool(np.isfinite(w).all())
+        if ok:
+            status, w_cost = STATUS_SOLVED, w
+            self._store(w, lam_x, lam_g)
+            self._plan_age = 0
+            f = float(self._plan_inputs[0])
+        elif self._plan_age is not None and self._plan_age < self._N and self._guess_ok:
+            status, w_cost = STATUS_SHIFTED, w0        # keep the shifted previous plan (w0)
+            self._store(w0, self._lam_x, self._lam_g)
+            f = float(self._plan_inputs[0])
+        else:
+            status, w_cost = STATUS_LQR, None
+            f = self._lqr_force(s)
+            self._plan_age = None
+            self._guess = None
+        if not math.isfinite(f):
+            f = self._lqr_force(s)
+            status, w_cost = STATUS_LQR, None
+        f = min(max(f, -self._f_max), self._f_max)
+        self._f_prev = f
+        return status, f, iters, w_cost
+
+    def _evaluator(self, solver):
+        """An in-place :class:`controllers._codegen.Evaluator` of an NLP solver, its constant
+        bounds set once."""
+        ev = _codegen.Evaluator(solver)
+        for name, b in (("lbx", self._lbw), ("ubx", self._ubw), ("lbg", self._lbg),
+                        ("ubg", self._ubg)):
+            ev.arg[name][:] = b
+        return ev
+
+    def _solve(self, ev, w0, par):
+        arg = ev.arg
+        arg["x0"][:] = w0
+        arg["p"][:] = par
+        arg["lam_x0"][:] = self._lam_x
+        arg["lam_g0"][:] = self._lam_g
         try:
-            sol = solver(x0=w0, p=par, lbx=self._bounds[0], ubx=self._bounds[1],
-                         lbg=self._bounds[2], ubg=self._bounds[3], lam_x0=self._lam_x,
-                         lam_g0=self._lam_g)
-            st = solver.stats()
+            ev()
+            st = ev.stats()
         except RuntimeError:
             # CasADi raises on some internal failures (seen: reading the stats of an
             # sqpmethod solve that broke off); that is a failed solve, not a crash
@@ -496,18 +517,20 @@ class MPC(RealTimeIteration):
             # Near the optimum the SQP's absolute dual-infeasibility test can sit at
             # round-off level; a vanishing step at a primal-feasible point is then the
             # optimum (checked against IPOPT: costs agree to 1e-11). Accept it.
-            g = np.array(sol["g"]).ravel()
+            g = ev.out["g"]
             ok = bool(np.all(g >= self._lbg - 1e-8) and np.all(g <= self._ubg + 1e-8))
-        return (ok, float(st.get("iter_count", math.nan)),
-                np.array(sol["x"]).ravel(), np.array(sol["lam_x"]).ravel(),
-                np.array(sol["lam_g"]).ravel())
+        # the outputs are the evaluator's arrays (overwritten by its next solve)
+        out = ev.out
+        return (ok, float(st.get("iter_count", math.nan)), out["x"], out["lam_x"],
+                out["lam_g"])
 
     def _ipopt(self):
-        """The SQP's IPOPT fallback, built on first use."""
+        """The SQP's IPOPT fallback (its evaluator), built on first use."""
         if self._ipopt_solver is None:
             self._ipopt_solver = self._make_nlpsol(
                 {"x": self._w, "p": self._p, "f": self._J, "g": self._g}, "ipopt", extra=False)
-        return self._ipopt_solver
+            self._ipopt_eval = self._evaluator(self._ipopt_solver)
+        return self._ipopt_eval
 
     def _lqr_force(self, s) -> float:
         e = np.array([s[0] - self._x_ref, s[1], wrap_angle(s[2]), s[3]])
@@ -519,19 +542,23 @@ class MPC(RealTimeIteration):
         return min(max(f, -self._f_max), self._f_max)
 
     def _cost(self, w, par) -> float:
-        return float(self._cost_function(w, par))
+        ev = self._cost_eval
+        ev.args[0][:] = w
+        ev.args[1][:] = par
+        return float(ev()[0][0])
 
     def _initial_guess(self, s):
         """The shifted previous plan with its angles moved by whole turns to meet the new
         (wrapped) measurement, or else the prediction model rolled out under the (saturated)
         LQR law from the measured state."""
         self._guess_ok = False
+        self._turns = 0
         if self._guess is None or not np.all(np.isfinite(self._guess)):
             if self._offset_free:
                 return np.array(self._lqr_rollout(s, self._x_ref, self._d)).ravel()
             return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
         w0 = self._guess.copy()
-        turns = round((s[2] - w0[2]) / (2 * math.pi))
+        self._turns = turns = round((s[2] - w0[2]) / (2 * math.pi))
         if turns:
             w0[2::5] += 2 * math.pi * turns
         w0[:4] = s
@@ -546,7 +573,7 @@ class MPC(RealTimeIteration):
         self._plan_states = np.vstack([stages[:, :4], xN])
         self._plan_inputs = stages[:, 4].copy()
         fN = self._lqr_force(xN)
-        x_next = np.array(self._step_sample(xN, fN)).ravel()
+        x_next = self._step_sample(xN, fN)
         shifted = np.concatenate([w[5:5 * N], [*xN, fN], x_next])
         self._guess = shifted
         self._lam_x = np.concatenate([lam_x[5:5 * N], lam_x[5 * (N - 1):5 * N], lam_x[5 * N:]])
@@ -561,9 +588,13 @@ class MPC(RealTimeIteration):
             self._plan_age += 1
 
     def _step_sample(self, s, f):
+        """One sample of the prediction model from ``s`` under ``f`` (a new array)."""
+        ev = self._step_eval
+        ev.args[0][:] = s
+        ev.args[1][0] = f
         if self._offset_free:
-            return self._sample_step(s, f, self._d)
-        return self._sample_step(s, f)
+            ev.args[2][0] = self._d
+        return ev()[0].copy()
 
     # -- configuration and plan ------------------------------------------------------------
     @property

@@ -1,9 +1,17 @@
 """The MPC's real-time iteration (``solver="rti"``): condensed Gauss-Newton, one QP per sample.
 
 :class:`RealTimeIteration` holds the RTI half of :class:`controllers.mpc.MPC`: building the
-condensed preparation and QP functions (optionally as generated C code), the preparation
-phase run after each sample about the shifted guess, and the feedback phase run when the
-state is measured. It is a base class of ``MPC`` and reads the problem the MPC built.
+condensed preparation and QP functions (optionally as generated C code), the feedback phase
+run when the state is measured, and the preparation of the next sample run right after it.
+It is a base class of ``MPC`` and reads the problem the MPC built.
+
+A call is the feedback (a few numpy products of size ``N``, or one QP when a constraint is
+active) and then *one* evaluation of ``rti_next``: the plan expanded from the QP step, its
+cost, the guess shifted one sample and the whole preparation about that guess (linearisation,
+condensing and the unconstrained minimiser's affine law, a Cholesky solve in the same
+function), every result written in place into preallocated arrays
+(:class:`controllers._codegen.Evaluator`). With ``codegen=True`` ``rti_next`` and the QP are
+one generated C library.
 """
 from __future__ import annotations
 
@@ -16,6 +24,82 @@ import numpy as np
 
 from . import _codegen
 
+#: ``rti_prep`` and the preparation part of ``rti_next`` / ``rti_from_plan``, in this order.
+PREP_OUTPUTS = ("H", "g0", "G", "C", "C_dense", "D", "r0", "a", "B")
+
+
+def spd_solve(H, B):
+    """``H^-1 B`` for a symmetric positive definite ``H`` (``casadi.SX``), by Cholesky.
+
+    Where ``H`` is not positive definite a pivot's square root is NaN, and so are entries of
+    the result (all of them for a dense ``H``).
+
+    Parameters
+    ----------
+    H : casadi.SX (n, n)
+    B : casadi.SX (n, m)
+
+    Returns
+    -------
+    casadi.SX (n, m)
+    """
+    n = H.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = H[j, j]
+        for k in range(j):
+            d -= L[j][k] * L[j][k]
+        L[j][j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            v = H[i, j]
+            for k in range(j):
+                v -= L[i][k] * L[j][k]
+            L[i][j] = v / L[j][j]
+    y = [None] * n
+    for i in range(n):              # L y = B
+        v = B[i, :]
+        for k in range(i):
+            v -= L[i][k] * y[k]
+        y[i] = v / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):    # L' x = y
+        v = y[i]
+        for k in range(i + 1, n):
+            v -= L[k][i] * x[k]
+        x[i] = v / L[i][i]
+    return ca.vertcat(*x)
+
+
+def _wrap(a):
+    """:func:`controllers.pid.wrap_angle` on ``casadi.SX`` (Python's float ``%`` as fmod)."""
+    b = a + math.pi
+    r = ca.fmod(b, 2 * math.pi)
+    r = ca.if_else(r < 0, r + 2 * math.pi, r)
+    return ca.if_else(ca.logic_and(b >= 0, b < 2 * math.pi), b, r) - math.pi
+
+
+class _Prepared:
+    """Views of one evaluator's preparation outputs (dense ones reshaped, column-major),
+    valid until that evaluator runs again; ``wl`` is the guess they linearise about."""
+
+    def __init__(self, wl, res, N, nr):
+        H, g0, G, C, Cd, D, r0, a, B = res
+        self.wl, self.H, self.C = wl, H, C
+        self.g0, self.r0, self.a = g0, r0, a
+        self.G, self.B = G.reshape((N, 4), order="F"), B.reshape((N, 4), order="F")
+        self.Cd, self.D = Cd.reshape((nr, N), order="F"), D.reshape((nr, 4), order="F")
+        self.finite = self.free = False
+        self.x_ref = self.f_prev = math.nan
+
+    def check(self, x_ref, f_prev):
+        """Record what the preparation was made for and whether it is usable."""
+        self.x_ref, self.f_prev = x_ref, f_prev
+        self.finite = bool(np.isfinite(self.g0).all() and np.isfinite(self.G).all()
+                           and np.isfinite(self.r0).all())
+        # the unconstrained minimiser dF = a + B ds (NaN when H is not positive definite)
+        self.free = bool(np.isfinite(self.a).all() and np.isfinite(self.B).all())
+        return self
+
 
 class RealTimeIteration:
     """The RTI solver of :class:`controllers.mpc.MPC` (not used on its own)."""
@@ -23,21 +107,25 @@ class RealTimeIteration:
     def _build_rti(self):
         """Condensed Gauss-Newton RTI.
 
-        The preparation function ``prep(w, p)`` linearises the dynamics about the guess
-        ``w`` and eliminates the state deviations: with ``dX_0 = ds`` (measured minus
-        guessed initial state) and ``dX_{k+1} = A_k dX_k + B_k dF_k + c_k``, the cost and
-        the track and rate rows become functions of the force deviations ``dF`` (N) alone,
-        affine in ``ds``. The feedback phase then solves one dense N-variable QP:
-        ``min 1/2 dF' H dF + (g0 + G ds)' dF`` s.t. ``lb <= r0 + D ds + C dF <= ub``. The
-        cost is quadratic, so this is exactly the Gauss-Newton SQP step. The preparation
-        also inverts ``H``: when the unconstrained minimiser ``-H^-1 (g0 + G ds)`` meets every
+        The preparation ``rti_prep(w, p)`` linearises the dynamics about the guess ``w`` and
+        eliminates the state deviations: with ``dX_0 = ds`` (measured minus guessed initial
+        state) and ``dX_{k+1} = A_k dX_k + B_k dF_k + c_k``, the cost and the track and rate
+        rows become functions of the force deviations ``dF`` (N) alone, affine in ``ds``. The
+        feedback phase then solves one dense N-variable QP: ``min 1/2 dF' H dF + (g0 + G ds)'
+        dF`` s.t. ``lb <= r0 + D ds + C dF <= ub``. The cost is quadratic, so this is exactly
+        the Gauss-Newton SQP step. The preparation also gives the unconstrained minimiser
+        ``dF = a + B ds`` (``a = -H^-1 g0``, ``B = -H^-1 G``, by Cholesky): when it meets every
         constraint it is the QP's solution, and the feedback phase is two small products.
+        ``rti_next(wl, dF, ds, x_ref, f)`` expands the step into the plan, takes its cost,
+        shifts it one sample (as :meth:`MPC._store`) and prepares the next sample about the
+        shifted guess, in one function; ``rti_from_plan(w, x_ref, f)`` does the same from a
+        given plan (the fallback keeping the previous one).
         """
-        N, ns = self._N, self._ns
+        N, ns, nw = self._N, self._ns, self._nw
         track = self._x_max is not None
         xb = (self._x_max - self._margin) if track else math.inf
         nd = self._du_max is not None
-        wb = ca.SX.sym("w", self._nw)
+        wb = ca.SX.sym("w", nw)
         par = ca.SX.sym("p", 6)
         dF = ca.SX.sym("dF", N)
         ds = ca.SX.sym("ds", 4)
@@ -80,110 +168,178 @@ class RealTimeIteration:
         dws.append(dX)
         grad = ca.gradient(J, dF)
         r = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-        outs = [ca.jacobian(grad, dF), ca.substitute(grad, ca.vertcat(dF, ds), 0),
-                ca.jacobian(grad, ds), ca.jacobian(r, dF), ca.jacobian(r, ds),
-                ca.substitute(r, ca.vertcat(dF, ds), 0)]
-        self._prep = ca.Function("rti_prep", [wb, par], outs)
-        self._expand = ca.Function("rti_expand", [wb, dF, ds], [wb + ca.vertcat(*dws)])
+        H, g0 = ca.jacobian(grad, dF), ca.substitute(grad, ca.vertcat(dF, ds), 0)
+        G, C = ca.jacobian(grad, ds), ca.jacobian(r, dF)
+        law = -spd_solve(ca.densify(H), ca.densify(ca.horzcat(g0, G)))
+        outs = [H, ca.densify(g0), ca.densify(G), C, ca.densify(C),
+                ca.densify(ca.jacobian(r, ds)),
+                ca.densify(ca.substitute(r, ca.vertcat(dF, ds), 0)), law[:, 0], law[:, 1:]]
+        prep = ca.Function("rti_prep", [wb, par], outs, ["w", "p"], list(PREP_OUTPUTS))
+        expand = ca.Function("rti_expand", [wb, dF, ds], [wb + ca.vertcat(*dws)])
+        # the shift of MPC._store, the new last stage under the saturated LQR law
+        xr, fp = ca.SX.sym("x_ref"), ca.SX.sym("f_prev")
+        xN = wb[5 * N:]
+        err = ca.vertcat(xN[0] - xr, xN[1], _wrap(xN[2]), xN[3])
+        fN = ca.fmin(ca.fmax(-ca.mtimes(ca.DM(self._K), err), -self._f_max), self._f_max)
+        guess = ca.vertcat(wb[5:5 * N], xN, fN, self._sample_step(xN, fN))
+        cost = self._cost_function(wb, ca.vertcat(0, 0, 0, 0, xr, fp))
+        shift = ca.Function("rti_shift", [wb, xr, fp],
+                            [cost, guess, ca.vertcat(guess[:4], xr, fp)])
+        # the merged functions: MX, calling the SX ones (generated once, called twice)
+        W, WL, XR, FP = (ca.MX.sym(n, m) for n, m in (("w", nw), ("wl", nw), ("x_ref", 1),
+                                                       ("f_prev", 1)))
+        DF, DS = ca.MX.sym("dF", N), ca.MX.sym("ds", 4)
+
+        def merged(name, ins, names, w):
+            c, gs, pn = shift(w, XR, FP)
+            return ca.Function(name, ins, [w, c, gs, *prep(gs, pn)], names,
+                               ["plan", "cost", "guess", *PREP_OUTPUTS])
+
+        nxt = merged("rti_next", [WL, DF, DS, XR, FP], ["wl", "dF", "ds", "x_ref", "f_prev"],
+                     expand(WL, DF, DS))
+        plan = merged("rti_from_plan", [W, XR, FP], ["w", "x_ref", "f_prev"], W)
         self._rlo, self._rhi = np.array(lo), np.array(hi)
         self._nrow_stage = len(lo) // N if N else 0
-        h_sp, a_sp = outs[0].sparsity(), outs[3].sparsity()
         qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
                    "error_on_fail": False, "max_iter": 1000}
         qp_opts.update(self._solver_options)
-        self._qp = ca.conic("rti_qp", "qrqp", {"h": h_sp, "a": a_sp}, qp_opts)
-        self._lam_cx = np.zeros(N)
-        self._lam_ca = np.zeros(len(lo))
+        qp = ca.conic("rti_qp", "qrqp", {"h": H.sparsity(), "a": C.sparsity()}, qp_opts)
+        self._prep, self._expand, self._rti_next_fn, self._rti_plan_fn = prep, expand, nxt, plan
+        self._qp = qp
         if self._codegen:
-            key = _codegen.problem_key(self._prep.serialize(), self._qp.serialize(), "rti-c")
-            cg_prep, cg_qp = self._prep, self._qp
+            key = _codegen.problem_key(prep.serialize(), nxt.serialize(), plan.serialize(),
+                                       qp.serialize(), "rti-c2")
 
             def generate(path):
                 folder, name = os.path.split(path)
                 gen = ca.CodeGenerator(name)
-                gen.add(cg_prep)
-                gen.add(cg_qp)
+                for f in (prep, nxt, plan, qp):
+                    gen.add(f)
                 gen.generate(folder + os.sep)
 
             lib, self._compiled = _codegen.build("mpc_rti", key, generate)
-            self._prep = ca.external("rti_prep", str(lib))
-            self._qp = ca.external("rti_qp", str(lib))
+            prep, nxt, plan, qp = (ca.external(f.name(), str(lib))
+                                   for f in (prep, nxt, plan, qp))
+        nr = len(lo)
+        self._ev_prep, self._ev_next = _codegen.Evaluator(prep), _codegen.Evaluator(nxt)
+        self._ev_plan, self._ev_qp = _codegen.Evaluator(plan), _codegen.Evaluator(qp)
+        self._prep_views = {
+            "prep": _Prepared(self._ev_prep.args[0], self._ev_prep.res, N, nr),
+            "next": _Prepared(self._ev_next.out["guess"], self._ev_next.res[3:], N, nr),
+            "plan": _Prepared(self._ev_plan.out["guess"], self._ev_plan.res[3:], N, nr)}
+        self._lam_cx = np.zeros(N)
+        self._lam_ca = np.zeros(nr)
 
-    def _prepare(self, w0, par):
-        H, g0, G, C, D, r0 = self._prep(w0, par)
-        g0, G = np.array(g0).ravel(), np.array(G)
-        # the QP's unconstrained minimiser is affine in ds: dF = a + B ds (H is positive
-        # definite: R > 0); the feedback phase uses it whenever it satisfies every constraint
-        try:
-            Hi = np.linalg.inv(np.array(H))
-            free = (-(Hi @ g0), -(Hi @ G))
-        except np.linalg.LinAlgError:
-            free = None
-        return (w0, H, g0, G, C, np.array(D), np.array(r0).ravel(), np.array(C), free)
-
-    def _prepare_next(self):
-        """Preparation phase: linearise and condense about the shifted guess before the
-        next state is known (it enters the feedback QP only through ``ds``)."""
-        if self._guess is None:
-            self._prepared = None
-            return
-        w0 = self._guess
-        par = np.array([w0[0], w0[1], w0[2], w0[3], self._x_ref, self._f_prev])
-        self._prepared = (self._prepare(w0, par), self._x_ref, self._f_prev)
-
-    def _rti(self, w0, par):
-        prepared = self._prepared
-        if (prepared is None or prepared[1] != self._x_ref or prepared[2] != par[5]
-                or not self._guess_ok or np.any(prepared[0][0][2::5] != w0[2::5])):
+    # -- the call --------------------------------------------------------------------------
+    def _rti_call(self, s, w0, par):
+        """One RTI sample: ``(status, f, iterations, feedback_time, cost)``; sets the plan,
+        the next guess and its preparation."""
+        prep = self._prepared
+        if (prep is None or prep.x_ref != self._x_ref or prep.f_prev != par[5]
+                or not self._guess_ok or self._turns):
             # no preparation, or it is stale (new x_ref, or the guess moved by whole turns)
-            prep = self._prepare(w0, par)
-        else:
-            prep = prepared[0]
-        t0 = time.perf_counter()
-        wl, H, g0, G, C, D, r0, Cn, free = prep
-        ds = par[:4] - wl[:4]
+            ev = self._ev_prep
+            ev.args[0][:] = w0
+            ev.args[1][:] = par
+            ev()
+            prep = self._prep_views["prep"].check(self._x_ref, par[5])
+        dF, t_fb = self._feedback(prep, par)
+        self._prepared = None
+        if dF is not None:
+            f = min(max(prep.wl[4] + dF[0], -self._f_max), self._f_max)   # the plan's w[4]
+            ev = self._ev_next
+            a = ev.args
+            a[0][:] = prep.wl
+            a[1][:] = dF
+            a[2][:] = par[:4] - prep.wl[:4]
+            a[3][0] = self._x_ref
+            a[4][0] = f
+            ev()
+            w = ev.res[0]
+            if np.isfinite(w).all() and math.isfinite(f):
+                self._keep_plan(w, ev.res[2], "next", f)
+                self._plan_age = 0
+                return 0, f, 1.0, t_fb, float(ev.res[1][0])
+        if self._plan_age is not None and self._plan_age < self._N and self._guess_ok \
+                and math.isfinite(w0[4]):
+            # keep the shifted previous plan (w0) and prepare the next sample from its shift
+            f = min(max(float(w0[4]), -self._f_max), self._f_max)
+            ev = self._ev_plan
+            ev.args[0][:] = w0
+            ev.args[1][0] = self._x_ref
+            ev.args[2][0] = f
+            ev()
+            self._keep_plan(w0, ev.res[2], "plan", f)
+            self._plan_age += 1
+            return 1, f, 1.0, t_fb, float(ev.res[1][0])
+        self._plan_age = None
+        self._guess = None
+        self._f_prev = f = self._lqr_force(s)
+        return 2, f, 1.0, t_fb, math.nan
+
+    def _keep_plan(self, w, guess, which, f):
         N = self._N
-        fb = wl[4:5 * N:5]
-        fail = (wl, False, 1.0, 0.0, self._lam_x, self._lam_g)
-        if not (np.all(np.isfinite(g0)) and np.all(np.isfinite(G))
-                and np.all(np.isfinite(r0))):
-            return fail         # the linearisation point is numerically unusable
-        shift = r0 + D @ ds
+        stages = w[:5 * N].reshape(N, 5)
+        self._plan_states = np.vstack([stages[:, :4], w[5 * N:]])
+        self._plan_inputs = stages[:, 4].copy()
+        self._guess = guess                # overwritten only by the next evaluation
+        self._f_prev = f
+        self._prepared = self._prep_views[which].check(self._x_ref, f)
+
+    def _feedback(self, prep, par):
+        """The feedback phase: ``(dF, seconds)``, ``dF`` None when the step failed; on
+        success the QP's multipliers, shifted one stage, are the next warm start."""
+        t0 = time.perf_counter()
+        if not prep.finite:
+            return None, 0.0        # the linearisation point is numerically unusable
+        wl = prep.wl
+        ds = par[:4] - wl[:4]
+        fb = wl[4:5 * self._N:5]
+        shift = prep.r0 + prep.D @ ds
         lbx, ubx = -self._f_max - fb, self._f_max - fb
-        sol = None
-        if free is not None:
-            dF = free[0] + free[1] @ ds
-            ad = Cn @ dF + shift
-            if not (np.all(dF >= lbx) and np.all(dF <= ubx) and np.all(ad >= self._rlo)
-                    and np.all(ad <= self._rhi)):
+        dF = None
+        if prep.free:
+            dF = prep.a + prep.B @ ds
+            ad = prep.Cd @ dF + shift
+            if not ((dF >= lbx).all() and (dF <= ubx).all() and (ad >= self._rlo).all()
+                    and (ad <= self._rhi).all()):
                 dF = None       # a constraint is active: solve the QP
-        if free is None or dF is None:
+        qp = None
+        if dF is None:
+            qp = self._ev_qp
+            arg = qp.arg
+            arg["h"][:] = prep.H
+            arg["g"][:] = prep.g0 + prep.G @ ds
+            arg["a"][:] = prep.C
+            arg["lba"][:] = self._rlo - shift
+            arg["uba"][:] = self._rhi - shift
+            arg["lbx"][:] = lbx
+            arg["ubx"][:] = ubx
+            arg["lam_x0"][:] = self._lam_cx
+            arg["lam_a0"][:] = self._lam_ca
             try:
-                sol = self._qp(h=H, g=g0 + G @ ds, a=C, lba=self._rlo - shift,
-                               uba=self._rhi - shift, lbx=lbx, ubx=ubx, lam_x0=self._lam_cx,
-                               lam_a0=self._lam_ca)
+                qp()
             except RuntimeError:    # an ill-posed QP is a failed iteration, not a crash
-                return fail
-            dF = np.array(sol["x"]).ravel()
-        ok = bool(np.all(np.isfinite(dF)))
-        if ok and sol is not None and not self._codegen:
-            ok = bool(self._qp.stats().get("success", False))
-        if ok and sol is not None:
+                return None, time.perf_counter() - t0
+            dF = qp.out["x"]
+        ok = bool(np.isfinite(dF).all())
+        if ok and qp is not None and not self._codegen:
+            ok = bool(qp.stats().get("success", False))
+        if ok and qp is not None:
             # an infeasible QP can come back "solved": check its constraints (also the only
             # check for generated code, which reports no status)
-            ad = Cn @ dF + shift
-            ok = bool(np.all(ad >= self._rlo - 1e-6) and np.all(ad <= self._rhi + 1e-6)
-                      and np.all(dF >= lbx - 1e-6) and np.all(dF <= ubx + 1e-6))
+            ad = prep.Cd @ dF + shift
+            ok = bool((ad >= self._rlo - 1e-6).all() and (ad <= self._rhi + 1e-6).all()
+                      and (dF >= lbx - 1e-6).all() and (dF <= ubx + 1e-6).all())
         t_fb = time.perf_counter() - t0
         if not ok:
-            return fail[:3] + (t_fb,) + fail[4:]
-        w = np.array(self._expand(wl, dF, ds)).ravel()
-        if sol is None:         # unconstrained minimiser: every multiplier is zero
-            lx, la = np.zeros(N), np.zeros(self._rlo.size)
+            return None, t_fb
+        if qp is None:          # unconstrained minimiser: every multiplier is zero
+            self._lam_cx = np.zeros(self._N)
+            self._lam_ca = np.zeros(self._rlo.size)
         else:
-            lx = np.array(sol["lam_x"]).ravel()
-            la = np.array(sol["lam_a"]).ravel()
-        m = self._nrow_stage      # shift the duals one stage for the next warm start
-        self._lam_cx = np.r_[lx[1:], lx[-1:]]
-        self._lam_ca = np.r_[la[m:], la[len(la) - m:]] if m else la
-        return w, True, 1.0, t_fb, self._lam_x, self._lam_g
+            lx, la = qp.out["lam_x"], qp.out["lam_a"]
+            m = self._nrow_stage      # shift the duals one stage for the next warm start
+            self._lam_cx = np.r_[lx[1:], lx[-1:]]
+            self._lam_ca = np.r_[la[m:], la[len(la) - m:]] if m else la.copy()
+        return dF, t_fb
