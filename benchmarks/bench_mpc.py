@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -301,14 +302,21 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=ROUNDS)
     ap.add_argument("--substeps", type=int, default=SUBSTEPS)
     args = ap.parse_args(argv)
-    ns = args.substeps
     warnings.filterwarnings("ignore")
-    print(f"OCP: theta0 = pi/4, {T_FINAL:g} s closed loop, N = {N} x {DT * 1e3:g} ms, {ns} RK4 "
-          f"substep(s), Q = diag(10, 1, 100, 1), R = {R:g}, terminal DARE, net-force dead-zone "
-          f"inversion, |u| <= 500 N; plant at 1 ms, RK4; {args.rounds} interleaved rounds\n")
+    print(f"OCP: theta0 = pi/4, {T_FINAL:g} s closed loop, N = {N} x {DT * 1e3:g} ms, "
+          f"{args.substeps} RK4 substep(s), Q = diag(10, 1, 100, 1), R = {R:g}, terminal DARE, "
+          f"net-force dead-zone inversion, |u| <= 500 N; plant at 1 ms, RK4; {args.rounds} "
+          "interleaved rounds\n")
     cache = tempfile.mkdtemp(prefix="cartpole-bench-cache-")
-    os.environ["CARTPOLE_CACHE_DIR"] = cache
+    os.environ["CARTPOLE_CACHE_DIR"] = cache      # an empty cache: the cold compile timed
+    try:
+        _run(args.rounds, args.substeps)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
 
+
+def _run(rounds, ns):
+    """Build every controller (cold starts timed), run the interleaved rounds, print."""
     def ours(**kw):
         return MPC(PLANT, N, DT, Q, R, substeps=ns, **kw)
 
@@ -330,7 +338,7 @@ def main(argv=None):
     colds["ours RTI + codegen, warm cache"], ctrls["ours RTI + codegen"] = cold(
         lambda: ours(solver="rti", codegen=True))
 
-    res = closed_loops(ctrls, args.rounds)
+    res = closed_loops(ctrls, rounds)
     ref_cost = closed_loop_cost(res["ours IPOPT"]["tr"])
     print(f"{'solver':34s} {'median ms':>10s} {'p95 ms':>9s} {'cost':>10s} {'vs IPOPT':>9s}"
           "  caught")
@@ -342,7 +350,7 @@ def main(argv=None):
         print(f"{name:34s} {1e3 * np.median(t):10.3f} {1e3 * np.percentile(t, 95):9.3f} "
               f"{r['cost']:10.3f} {100 * (r['cost'] / ref_cost - 1):+8.3f}%  "
               f"{'yes' if ok else 'NO'}")
-        if r["fb"]:
+        if r["fb"] and "RTI" in name:         # ours: the feedback phase, from last_info
             fb = np.concatenate(r["fb"])
             print(f"{'  feedback phase only':34s} {1e3 * np.median(fb):10.3f} "
                   f"{1e3 * np.percentile(fb, 95):9.3f}")

@@ -116,7 +116,8 @@ class MPC(RealTimeIteration):
         QP when the state arrives).
     codegen : bool
         Generate C code for the solver's functions (``"sqp"``: the NLP's derivatives, loaded
-        by ``sqpmethod``; ``"rti"``: the preparation function and the QP solver), compile it
+        by ``sqpmethod``; ``"rti"``: the per-call function that expands, shifts and prepares,
+        the preparation alone and the QP solver, :mod:`controllers.mpc_rti`), compile it
         with the system C compiler into a cache (:mod:`controllers._codegen`) keyed by a hash
         of the problem, and reuse it in later processes. Not available for ``"ipopt"``.
     substeps : int or None
@@ -442,10 +443,9 @@ class MPC(RealTimeIteration):
         info["iterations"] = iters
         info["solve_time"] = elapsed
         info["feedback_time"] = elapsed if t_fb is None else t_fb
-        if t_fb is None:
-            info["cost"] = math.nan if w_cost is None else self._cost(w_cost, par)
-        else:
-            info["cost"] = cost
+        if t_fb is None:        # the RTI has its plan's cost from its merged function
+            cost = math.nan if w_cost is None else self._cost(w_cost, par)
+        info["cost"] = cost
         info["net_force"] = f
         limit = self._dt if self._deadline is None else self._deadline
         info["deadline_missed"] = float(self._cut or elapsed > limit)

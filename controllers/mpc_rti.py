@@ -246,7 +246,7 @@ class RealTimeIteration:
         dF, t_fb = self._feedback(prep, par)
         self._prepared = None
         if dF is not None:
-            f = min(max(prep.wl[4] + dF[0], -self._f_max), self._f_max)   # the plan's w[4]
+            f = min(max(float(prep.wl[4] + dF[0]), -self._f_max), self._f_max)  # plan w[4]
             ev = self._ev_next
             a = ev.args
             a[0][:] = prep.wl

@@ -275,3 +275,24 @@ def test_generated_code_is_written_to_its_folder_without_changing_the_working_fo
     assert os.getcwd() == str(tmp_path) and sorted(os.listdir(tmp_path)) == ["out", "ref"]
     assert os.listdir(out) == ["mpc_sqp.c"]
     assert filecmp.cmp(ref / "mpc_sqp.c", out / "mpc_sqp.c", shallow=False)
+
+
+def test_in_place_solve_is_the_solver_call():
+    """The SQP runs its nlpsol on preallocated arrays (controllers._codegen.Evaluator): the
+    same numbers, to the bit, as the solver called with the same inputs the usual way, on a
+    cold and on a warm-started solve."""
+    mpc = MPC(PLANT, horizon=8)
+    for s in ([0.1, 0.2, 0.3, 0.1], [0.12, 0.3, 0.25, -0.2]):
+        s = np.array(s)
+        w0 = mpc._initial_guess(s)
+        par = np.r_[s, mpc.x_ref, mpc._f_prev]
+        sol = mpc._solver(x0=w0, p=par, lbx=mpc._lbw, ubx=mpc._ubw, lbg=mpc._lbg,
+                          ubg=mpc._ubg, lam_x0=mpc._lam_x, lam_g0=mpc._lam_g)
+        iters = mpc._solver.stats()["iter_count"]
+        ok, n, w, lam_x, lam_g = mpc._solve(mpc._solver_eval, w0, par)
+        assert ok and n == iters > 0
+        for name, got in (("x", w), ("lam_x", lam_x), ("lam_g", lam_g)):
+            np.testing.assert_array_equal(got, np.array(sol[name]).ravel())
+        assert mpc._cost(w, par) == float(sol["f"])
+        mpc(0.0, s)                       # moves the warm start on
+        np.testing.assert_array_equal(mpc.predicted_inputs, w[4:40:5])
