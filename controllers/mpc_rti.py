@@ -8,7 +8,7 @@ It is a base class of ``MPC`` and reads the problem the MPC built.
 A call is the feedback (a few numpy products of size ``N``, or one QP when a constraint is
 active) and then *one* evaluation of ``rti_next``: the plan expanded from the QP step, its
 cost, the guess shifted one sample and the whole preparation about that guess (linearisation,
-condensing and the unconstrained minimiser's affine law, a Cholesky solve in the same
+condensing and the unconstrained minimiser's affine law, an LDL' solve in the same
 function), every result written in place into preallocated arrays
 (:class:`controllers._codegen.Evaluator`). With ``codegen=True`` ``rti_next`` and the QP are
 one generated C library.
@@ -25,49 +25,7 @@ import numpy as np
 from . import _codegen
 
 #: ``rti_prep`` and the preparation part of ``rti_next`` / ``rti_from_plan``, in this order.
-PREP_OUTPUTS = ("H", "g0", "G", "C", "C_dense", "D", "r0", "a", "B")
-
-
-def spd_solve(H, B):
-    """``H^-1 B`` for a symmetric positive definite ``H`` (``casadi.SX``), by Cholesky.
-
-    Where ``H`` is not positive definite a pivot's square root is NaN, and so are entries of
-    the result (all of them for a dense ``H``).
-
-    Parameters
-    ----------
-    H : casadi.SX (n, n)
-    B : casadi.SX (n, m)
-
-    Returns
-    -------
-    casadi.SX (n, m)
-    """
-    n = H.shape[0]
-    L = [[None] * n for _ in range(n)]
-    for j in range(n):
-        d = H[j, j]
-        for k in range(j):
-            d -= L[j][k] * L[j][k]
-        L[j][j] = ca.sqrt(d)
-        for i in range(j + 1, n):
-            v = H[i, j]
-            for k in range(j):
-                v -= L[i][k] * L[j][k]
-            L[i][j] = v / L[j][j]
-    y = [None] * n
-    for i in range(n):              # L y = B
-        v = B[i, :]
-        for k in range(i):
-            v -= L[i][k] * y[k]
-        y[i] = v / L[i][i]
-    x = [None] * n
-    for i in reversed(range(n)):    # L' x = y
-        v = y[i]
-        for k in range(i + 1, n):
-            v -= L[k][i] * x[k]
-        x[i] = v / L[i][i]
-    return ca.vertcat(*x)
+PREP_OUTPUTS = ("H", "g0", "G", "C", "C_dense", "D", "r0", "a", "B", "lin")
 
 
 def _wrap(a):
@@ -83,8 +41,8 @@ class _Prepared:
     valid until that evaluator runs again; ``wl`` is the guess they linearise about."""
 
     def __init__(self, wl, res, N, nr):
-        H, g0, G, C, Cd, D, r0, a, B = res
-        self.wl, self.H, self.C = wl, H, C
+        H, g0, G, C, Cd, D, r0, a, B, lin = res
+        self.wl, self.H, self.C, self.lin = wl, H, C, lin
         self.g0, self.r0, self.a = g0, r0, a
         self.G, self.B = G.reshape((N, 4), order="F"), B.reshape((N, 4), order="F")
         self.Cd, self.D = Cd.reshape((nr, N), order="F"), D.reshape((nr, 4), order="F")
@@ -96,7 +54,7 @@ class _Prepared:
         self.x_ref, self.f_prev = x_ref, f_prev
         self.finite = bool(np.isfinite(self.g0).all() and np.isfinite(self.G).all()
                            and np.isfinite(self.r0).all())
-        # the unconstrained minimiser dF = a + B ds (NaN when H is not positive definite)
+        # the unconstrained minimiser dF = a + B ds (H is positive definite: R > 0)
         self.free = bool(np.isfinite(self.a).all() and np.isfinite(self.B).all())
         return self
 
@@ -114,9 +72,10 @@ class RealTimeIteration:
         feedback phase then solves one dense N-variable QP: ``min 1/2 dF' H dF + (g0 + G ds)'
         dF`` s.t. ``lb <= r0 + D ds + C dF <= ub``. The cost is quadratic, so this is exactly
         the Gauss-Newton SQP step. The preparation also gives the unconstrained minimiser
-        ``dF = a + B ds`` (``a = -H^-1 g0``, ``B = -H^-1 G``, by Cholesky): when it meets every
-        constraint it is the QP's solution, and the feedback phase is two small products.
-        ``rti_next(wl, dF, ds, x_ref, f)`` expands the step into the plan, takes its cost,
+        ``dF = a + B ds`` (``a = -H^-1 g0``, ``B = -H^-1 G``, by a sparse LDL' solve): when it
+        meets every constraint it is the QP's solution, and the feedback is two products.
+        ``rti_next(wl, lin, dF, ds, x_ref, f)`` expands the step into the plan (with ``lin``,
+        the dynamics' linearisation the preparation at ``wl`` returned), takes its cost,
         shifts it one sample (as :meth:`MPC._store`) and prepares the next sample about the
         shifted guess, in one function; ``rti_from_plan(w, x_ref, f)`` does the same from a
         given plan (the fallback keeping the previous one).
@@ -143,9 +102,10 @@ class RealTimeIteration:
         ref = ca.vertcat(par[4], 0, 0, 0)
         Xb = [wb[5 * k:5 * k + 4] for k in range(N)] + [wb[5 * N:5 * N + 4]]
         Fb = [wb[5 * k + 4] for k in range(N)]
-        dX, J, rows, lo, hi, dws = ds, 0, [], [], [], []
+        dX, J, rows, lo, hi, dws, lins = ds, 0, [], [], [], [], []
         for k in range(N):
             phi, A, B, sb, Sx, Sf = lin(Xb[k], Fb[k])
+            lins += [phi, ca.vec(A), B]
             e = Xb[k] + dX - ref
             J += ca.bilin(Q, e, e) + R * (Fb[k] + dF[k]) ** 2
             dws += [dX, dF[k]]
@@ -170,12 +130,27 @@ class RealTimeIteration:
         r = ca.vertcat(*rows) if rows else ca.SX(0, 1)
         H, g0 = ca.jacobian(grad, dF), ca.substitute(grad, ca.vertcat(dF, ds), 0)
         G, C = ca.jacobian(grad, ds), ca.jacobian(r, dF)
-        law = -spd_solve(ca.densify(H), ca.densify(ca.horzcat(g0, G)))
-        outs = [H, ca.densify(g0), ca.densify(G), C, ca.densify(C),
-                ca.densify(ca.jacobian(r, ds)),
-                ca.densify(ca.substitute(r, ca.vertcat(dF, ds), 0)), law[:, 0], law[:, 1:]]
-        prep = ca.Function("rti_prep", [wb, par], outs, ["w", "p"], list(PREP_OUTPUTS))
+        core = ca.Function("rti_core", [wb, par], [
+            H, ca.densify(g0), ca.densify(G), C, ca.densify(C), ca.densify(ca.jacobian(r, ds)),
+            ca.densify(ca.substitute(r, ca.vertcat(dF, ds), 0)), ca.densify(ca.vertcat(*lins))])
+        # the affine law by a sparse LDL' solve (CasADi's "ldl": a loop in generated code,
+        # not thousands of unrolled operations)
+        Wm, Pm = ca.MX.sym("w", nw), ca.MX.sym("p", 6)
+        Hm, g0m, Gm, *rest, lnm = core(Wm, Pm)
+        law = -ca.solve(Hm, ca.horzcat(g0m, Gm), "ldl")
+        prep = ca.Function("rti_prep", [Wm, Pm], [Hm, g0m, Gm, *rest, law[:, 0], law[:, 1:], lnm],
+                           ["w", "p"], list(PREP_OUTPUTS))
         expand = ca.Function("rti_expand", [wb, dF, ds], [wb + ca.vertcat(*dws)])
+        # the same expansion from the dynamics' linearisation the preparation returned
+        ln = ca.SX.sym("lin", 24 * N)
+        dX, dws = ds, []
+        for k in range(N):
+            o = 24 * k
+            phi, A, B = ln[o:o + 4], ln[o + 4:o + 20], ln[o + 20:o + 24]
+            dws += [dX, dF[k]]
+            dX = phi + ca.mtimes(ca.reshape(A, 4, 4), dX) + B * dF[k] - Xb[k + 1]
+        expand_lin = ca.Function("rti_expand_lin", [wb, ln, dF, ds],
+                                 [wb + ca.vertcat(*dws, dX)])
         # the shift of MPC._store, the new last stage under the saturated LQR law
         xr, fp = ca.SX.sym("x_ref"), ca.SX.sym("f_prev")
         xN = wb[5 * N:]
@@ -186,8 +161,8 @@ class RealTimeIteration:
         shift = ca.Function("rti_shift", [wb, xr, fp],
                             [cost, guess, ca.vertcat(guess[:4], xr, fp)])
         # the merged functions: MX, calling the SX ones (generated once, called twice)
-        W, WL, XR, FP = (ca.MX.sym(n, m) for n, m in (("w", nw), ("wl", nw), ("x_ref", 1),
-                                                       ("f_prev", 1)))
+        W, WL, LN, XR, FP = (ca.MX.sym(n, m) for n, m in (
+            ("w", nw), ("wl", nw), ("lin", 24 * N), ("x_ref", 1), ("f_prev", 1)))
         DF, DS = ca.MX.sym("dF", N), ca.MX.sym("ds", 4)
 
         def merged(name, ins, names, w):
@@ -195,8 +170,8 @@ class RealTimeIteration:
             return ca.Function(name, ins, [w, c, gs, *prep(gs, pn)], names,
                                ["plan", "cost", "guess", *PREP_OUTPUTS])
 
-        nxt = merged("rti_next", [WL, DF, DS, XR, FP], ["wl", "dF", "ds", "x_ref", "f_prev"],
-                     expand(WL, DF, DS))
+        nxt = merged("rti_next", [WL, LN, DF, DS, XR, FP],
+                     ["wl", "lin_wl", "dF", "ds", "x_ref", "f_prev"], expand_lin(WL, LN, DF, DS))
         plan = merged("rti_from_plan", [W, XR, FP], ["w", "x_ref", "f_prev"], W)
         self._rlo, self._rhi = np.array(lo), np.array(hi)
         self._nrow_stage = len(lo) // N if N else 0
@@ -250,10 +225,11 @@ class RealTimeIteration:
             ev = self._ev_next
             a = ev.args
             a[0][:] = prep.wl
-            a[1][:] = dF
-            a[2][:] = par[:4] - prep.wl[:4]
-            a[3][0] = self._x_ref
-            a[4][0] = f
+            a[1][:] = prep.lin
+            a[2][:] = dF
+            a[3][:] = par[:4] - prep.wl[:4]
+            a[4][0] = self._x_ref
+            a[5][0] = f
             ev()
             w = ev.res[0]
             if np.isfinite(w).all() and math.isfinite(f):

@@ -14,7 +14,7 @@ import pytest
 
 from controllers import MPC
 from controllers import _codegen
-from controllers.mpc_rti import PREP_OUTPUTS, spd_solve
+from controllers.mpc_rti import PREP_OUTPUTS
 from plant import PAPER, CartPole
 
 PLANT = CartPole(PAPER)
@@ -42,8 +42,9 @@ def _dense(fn_out):
 
 @pytest.mark.parametrize("kw", VARIANTS)
 def test_merged_preparation_equals_expand_shift_prepare(kw):
-    """rti_next(wl, dF, ds, x_ref, f) = rti_prep(shift(expand(wl, dF, ds))) to 1e-12, where
-    the shift is MPC._store's numpy one (the SQP's warm start)."""
+    """rti_next(wl, lin, dF, ds, x_ref, f) = rti_prep(shift(expand(wl, dF, ds))) to 1e-12,
+    where the shift is MPC._store's numpy one (the SQP's warm start) and expand linearises
+    about wl again instead of reading the preparation's lin."""
     mpc = MPC(PLANT, solver="rti", **kw)
     ref = MPC(PLANT, solver="sqp", **kw)          # its _store: the numpy shift
     rng = np.random.default_rng(3)
@@ -52,9 +53,10 @@ def test_merged_preparation_equals_expand_shift_prepare(kw):
         dF = rng.normal(scale=5.0, size=mpc.horizon)
         ds = rng.normal(scale=1e-2, size=4)
         f = float(wl[4] + dF[0])
-        out = mpc._rti_next_fn(wl, dF, ds, 0.0, f)
-        w = np.array(mpc._expand(wl, dF, ds)).ravel()
-        np.testing.assert_array_equal(np.array(out[0]).ravel(), w)
+        lin = mpc._prep(wl, np.r_[wl[:4], 0.0, mpc._f_prev])[-1]
+        out = mpc._rti_next_fn(wl, lin, dF, ds, 0.0, f)
+        w = np.array(mpc._expand(wl, dF, ds)).ravel()    # linearised about wl itself
+        np.testing.assert_allclose(np.array(out[0]).ravel(), w, rtol=1e-13, atol=1e-12)
         ref._plan_age = None
         ref._store(w, np.zeros(ref._nw), np.zeros(ref._lbg.size))
         np.testing.assert_allclose(np.array(out[2]).ravel(), ref._guess, rtol=1e-12,
@@ -69,23 +71,17 @@ def test_merged_preparation_equals_expand_shift_prepare(kw):
 
 
 def test_affine_law_is_the_unconstrained_minimiser():
-    """a = -H^-1 g0 and B = -H^-1 G (the Cholesky solve inside rti_prep) against numpy's
-    LU solve, and NaN where H is not positive definite."""
+    """a = -H^-1 g0 and B = -H^-1 G (the LDL' solve inside rti_prep) against numpy's LU
+    solve."""
     mpc = MPC(PLANT, solver="rti", horizon=12)
     _states(mpc, 2)
-    H, g0, G, *_, a, B = mpc._prep(mpc._guess, np.r_[mpc._guess[:4], 0.0, 0.0])
+    H, g0, G, *_, a, B, _ = mpc._prep(mpc._guess, np.r_[mpc._guess[:4], 0.0, 0.0])
     H, g0, G = _dense(H), _dense(g0), _dense(G)
     want = -np.linalg.solve(H, np.column_stack([g0, G]))
     np.testing.assert_allclose(_dense(a).ravel(), want[:, 0], rtol=1e-9,
                                atol=1e-12 * np.abs(want[:, 0]).max())
     np.testing.assert_allclose(_dense(B), want[:, 1:], rtol=1e-9,
                                atol=1e-12 * np.abs(want[:, 1:]).max())
-    x = ca.SX.sym("x")
-    f = ca.Function("f", [x], [spd_solve(ca.vertcat(ca.horzcat(4.0, x), ca.horzcat(x, 1.0)),
-                                         ca.DM([1.0, 1.0]))])
-    # [[4, 1], [1, 1]] x = [1, 1]: x = [0, 1]; with 3 off the diagonal H is indefinite
-    np.testing.assert_allclose(np.array(f(1.0)).ravel(), [0.0, 1.0], atol=1e-15)
-    assert np.all(np.isnan(np.array(f(3.0))))
 
 
 def _sparse_gauss_newton_step(mpc, wl, s):
