@@ -14,24 +14,26 @@ harness give the same trajectory (tested bit for bit).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
+from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
 from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
-from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real,
-                              real_array)
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool,
+                              check_positive, check_real, real_array)
 
 from . import executors as _ex
-from .fused import (CHUNK_STEPS, N_STATS, SETTLING_BAND, ST_DONE, ST_LAST_OUTSIDE,
+from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, SETTLING_BAND, ST_DONE, ST_LAST_OUTSIDE,
                     ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
                     ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD, ST_X, ST_XD,
-                    kernels)
-from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_timing,
-                      sample_ratio)
+                    kernels, sensing_row)
+from .harness import (MAX_STEPS, STATUS_MESSAGES, _rng, _sensor_of, check_memory, check_run,
+                      check_reads, check_timing, sample_ratio)
 from .trajectory import Trajectory
 from .verdict import BALANCE_WINDOW, balance_window_start
 
@@ -179,6 +181,12 @@ class BatchResult:
 
 
 def _as_rows(name, a, width, n=None):
+    if type(a) is tuple and len(a) == width and n is None:
+        # a row of Python floats (the common call): the checks below, done on the floats
+        if all(type(v) is float and abs(v) <= MAGNITUDE_LIMIT for v in a) or (
+                name not in ("s0", "s_ref")
+                and all(type(v) is float and math.isfinite(v) for v in a)):
+            return np.array(a, dtype=float)[None, :]
     arr = real_array(name, a, f"an array of real numbers, shape ({width},) or (n, {width})")
     if arr.ndim == 1:
         arr = arr[None, :]
@@ -222,7 +230,7 @@ def _param_rows(plant, params):
 
 
 def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
-                params=None) -> "BatchResult":
+                params=None, sensing=()) -> "BatchResult":
     """Run a compiled ``law`` in the fused kernel with the gain rows ``G`` from the initial
     states ``s0`` on the plant rows ``params`` (rows of one are shared).
 
@@ -234,24 +242,41 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
         Gain rows (``k`` as ``law.gains``).
     s0, t_final, dt, integrator, theta_limit, record, parallel, params
         As in :func:`rollout_batch`.
+    sensing : sequence
+        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` (and
+        a ``compute_delay``, which must be ``None``: :func:`kernel_takes`), as
+        :func:`rollout_generic` takes them, or empty (the exact state). Each row measures as
+        :func:`analysis.simulate` with those arguments would, its noise drawn from the same
+        generator in the same order, so the rollouts are the same to the bit.
 
     Returns
     -------
     BatchResult
     """
     s0_rows = _as_rows("s0", s0, 4)
-    _, n_steps, icode, limit = check_run(plant, s0_rows[0], t_final, dt, integrator,
-                                         theta_limit)
-    ratio = sample_ratio(law.sample_time, dt)
-    P, flim, fcode = _param_rows(plant, params)
+    from plant import CartPole
+
+    if not isinstance(plant, CartPole):
+        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, integrator,
+                                                             theta_limit, law.sample_time)
+    if params is None:
+        P, flim, fcode = _plant_rows(plant.params)
+        P, flim = P.copy(), flim.copy()
+    else:
+        P, flim, fcode = _param_rows(plant, params)
     counts = {"gains": G.shape[0], "s0": s0_rows.shape[0], "params": P.shape[0]}
+    if sensing:
+        counts["sensing"] = len(sensing)
     n = max(counts.values())
     bad = {k: v for k, v in counts.items() if v not in (1, n)}
     if bad:
-        raise ValueError("gains, s0 and params must have the same number of rows, or one row "
-                         f"to share; got {counts}")
-    G = np.ascontiguousarray(np.broadcast_to(G, (n, G.shape[1])))
-    S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
+        raise ValueError("gains, s0, params and sensing must have the same number of rows, or "
+                         f"one row to share; got {counts}")
+    SE, seeds = _sensing_rows(sensing, float(dt))
+    n_samples = -(-n_steps // ratio)
+    G = _rows_of(G, n)
+    S0 = _rows_of(s0_rows, n)
     record = check_bool("record", record)
     parallel = check_optional_bool("parallel", parallel)
     if record:
@@ -270,22 +295,142 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     rows = np.arange(n) if record else np.zeros(n, dtype=np.int64)
     opts = np.array(law.options, dtype=float)
     flim = np.minimum(flim, MAGNITUDE_LIMIT)
-    P = np.ascontiguousarray(np.broadcast_to(P, (n, P.shape[1]))) if P.shape[0] > 1 else P
-    flim = np.ascontiguousarray(np.broadcast_to(flim, (n,))) if flim.shape[0] > 1 else flim
-    tail_from = balance_window_start(n_steps, dt)
+    P = _rows_of(P, n) if P.shape[0] > 1 else P
+    flim = _rows_of(flim, n) if flim.shape[0] > 1 else flim
     chunk = max(1, CHUNK_STEPS // n_steps)      # rows per call: Ctrl-C is seen in between
+    if seeds is not None:                       # the noise of a call's rows, at most 64 MiB
+        chunk = min(chunk, max(1, NOISE_CHUNK_BYTES // (32 * n_samples)))
+    no_noise, zrows0 = _NO_NOISE, np.zeros(min(chunk, n), dtype=np.int64)
     for a in range(0, n, chunk):
         b = min(n, a + chunk)
         Pa = P if P.shape[0] == 1 else P[a:b]
         fa = flim if flim.shape[0] == 1 else flim[a:b]
+        SEa = SE if SE.shape[0] == 1 else SE[a:b]
+        Z, zrows = no_noise, zrows0[:b - a]
+        if seeds is not None:
+            Z, zrows = _draw_noise(seeds, a, b, n_samples)
         fn(S0[a:b], G[a:b], opts, n_steps, float(dt), Pa, fcode, icode, ratio, fa, limit,
-           tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b])
+           tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b], SEa, Z, zrows)
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0,
                        completed=status == STATUS_COMPLETED,
                        status=status, n_done=stats[:, ST_DONE].astype(int), stats=stats,
                        dt=float(dt))
+
+
+def _rows_of(a, n):
+    """``a`` (rows first) as ``n`` contiguous, writeable rows (one row is repeated)."""
+    if a.shape[0] == n and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.repeat(a, n, axis=0) if a.shape[0] != n else np.array(a)
+
+
+_NO_NOISE = np.zeros((1, 1, 4))
+
+
+def _run_constants(t_final, dt, integrator, theta_limit, sample_time):
+    """:func:`analysis.harness.check_run` without the plant and the initial state (checked
+    apart), and the controller's sampling: ``(n_steps, integrator code, theta limit, plant
+    steps per sample, first state of the balance window)``; remembered for hashable
+    arguments (a batch entry point is called often with the same run)."""
+    try:
+        return _run_constants_cached(t_final, dt, integrator, theta_limit, sample_time)
+    except TypeError:           # unhashable: validate (and fail) without the cache
+        return _run_constants_of(t_final, dt, integrator, theta_limit, sample_time)
+
+
+def _run_constants_of(t_final, dt, integrator, theta_limit, sample_time):
+    _, _, n_steps = check_timing(t_final, dt)
+    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
+        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
+                         f"got {integrator!r}")
+    limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
+                                                                allow_inf=True)
+    return (n_steps, INTEGRATOR_CODES[integrator], limit, sample_ratio(sample_time, dt),
+            balance_window_start(n_steps, dt))
+
+
+_run_constants_cached = lru_cache(maxsize=64, typed=True)(_run_constants_of)
+
+
+@lru_cache(maxsize=64)
+def _plant_rows(params):
+    """:func:`_param_rows` of one plant, remembered (copy the arrays before use)."""
+    return _param_rows(None, params)
+
+
+#: Most bytes of noise draws one compiled call is handed (rows are cut to fit).
+NOISE_CHUNK_BYTES = 64 * 1024 ** 2
+
+
+def kernel_takes(sensing) -> bool:
+    """Whether the fused kernel runs these sensing rows (:func:`rollout_generic`'s format):
+    a measurement stage it applies (any :class:`plant.Sensor`: noise, bias, quantisation,
+    partial outputs, delay), but no computation delay (``compute_delay``: generic only).
+
+    Parameters
+    ----------
+    sensing : sequence
+    """
+    return all(len(e) < 5 or e[4] is None for e in sensing)
+
+
+def sensing_sensors(sensing, dt) -> list:
+    """The validated sensor of each sensing row, as :func:`analysis.simulate` builds it.
+
+    Parameters
+    ----------
+    sensing : sequence
+        Rows as :func:`rollout_generic` takes them.
+    dt : float
+        Plant step (s).
+    """
+    out = []
+    for j, entry in enumerate(sensing):
+        entry = tuple(entry)
+        if not 3 <= len(entry) <= 5:
+            raise ValueError(f"sensing[{j}] must be (noise_std, delay, noise_seed[, sensor[, "
+                             f"compute_delay]]), got {len(entry)} entries")
+        noise, delay, _ = entry[:3]
+        sensor = entry[3] if len(entry) > 3 else None
+        out.append(_sensor_of(sensor, noise, delay, dt))
+    return out
+
+
+def _sensing_rows(sensing, dt):
+    """``(measurement table (k, N_SENSING), per row (seed,) or None; or None when no row
+    draws noise)`` of sensing rows, validated
+    before any work (as :func:`analysis.simulate` validates its arguments)."""
+    if not sensing:
+        return EXACT_SENSING, None
+    if not kernel_takes(sensing):
+        raise ValueError("sensing: a compute_delay runs only through the generic harness "
+                         "(rollout_generic)")
+    sensors = sensing_sensors(sensing, dt)
+    SE = np.array([sensing_row(sn, dt) for sn in sensors])
+    seeds = [(tuple(e)[2],) if sn.noisy else None for e, sn in zip(sensing, sensors)]
+    for seed in seeds:
+        if seed is not None:
+            _rng(seed[0])                       # a bad seed fails here, before any work
+    if all(seed is None for seed in seeds):
+        seeds = None
+    if seeds is None and np.all(SE == SE[0]):
+        SE = SE[:1]
+    return SE, seeds
+
+
+def _draw_noise(seeds, a, b, n_samples):
+    """The standard normal draws of rows ``a..b``, 4 per controller sample, each row from its
+    own generator seeded as :func:`analysis.simulate` seeds it, in the order it draws them:
+    ``(Z (k, n_samples, 4), row of Z per rollout)``."""
+    noisy = [j for j in range(a, b) if seeds[j % len(seeds)] is not None]
+    Z = np.empty((max(1, len(noisy)), n_samples if noisy else 1, 4))
+    zrows = np.zeros(b - a, dtype=np.int64)
+    for i, j in enumerate(noisy):
+        Z[i] = _rng(seeds[j % len(seeds)][0]).standard_normal((n_samples, 4))
+        zrows[j - a] = i
+    return Z, zrows
 
 
 def check_pid_template(pid):
@@ -332,8 +477,9 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     check_timing(t_final, dt)                  # before the template's sample time uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
-        pid = PID(0.0, 0.0, 0.0, dt=dt)
-    law = check_pid_template(pid)
+        pid, law = _default_pid(float(dt))
+    else:
+        law = check_pid_template(pid)
     # the back-calculation gain goes with each row: its default follows that row's gains
     if pid.tracking_gain_is_default:
         kb = [default_tracking_gain(*row) for row in G]
@@ -343,9 +489,17 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         kb = [v if math.isfinite(v) else 0.0 for v in kb]
     else:
         kb = [pid.tracking_gain] * G.shape[0]
-    res = rollout_law(plant, law, np.column_stack([G, kb]), s0, t_final, dt,
-                      integrator, theta_limit, record, parallel, params)
-    return replace(res, gains=res.gains[:, :3])
+    res = rollout_law(plant, law, np.concatenate([G, np.array(kb)[:, None]], axis=1), s0,
+                      t_final, dt, integrator, theta_limit, record, parallel, params)
+    object.__setattr__(res, "gains", res.gains[:, :3])     # our own fresh result
+    return res
+
+
+@lru_cache(maxsize=16)
+def _default_pid(dt):
+    """The default PID template of a batch at the plant step ``dt`` and its compiled law."""
+    pid = PID(0.0, 0.0, 0.0, dt=dt)
+    return pid, pid.compiled_law()
 
 
 def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="paper", *,

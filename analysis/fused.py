@@ -18,13 +18,13 @@ import types
 
 import numba
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from controllers.base import CompiledLaw
 from controllers.pid import wrap_angle
 from plant import dynamics as _dynamics
 from plant import validation as _validation
 from plant._kernel_cache import invalidate_stale
-from plant.dynamics import step_kernel
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_NONFINITE,
                              STATUS_THETA_LIMIT)
 from plant.validation import MAGNITUDE_LIMIT
@@ -141,18 +141,74 @@ _MAG = MAGNITUDE_LIMIT
 #: much work (a fraction of a second), so that Ctrl-C is noticed between chunks.
 CHUNK_STEPS = MAX_STEPS
 
+# -- the measurement stage ----------------------------------------------------------------
+#: Layout of a row of the measurement table (:func:`sensing_row`): whether the row has a
+#: measurement stage at all (0: the law reads the exact state, as without a sensor), the
+#: delay in whole plant steps, whether noise is drawn, then per state entry the noise
+#: standard deviation, the bias, the quantum and whether it is measured
+#: (:meth:`plant.Sensor.kernel_args`).
+SE_ON, SE_DELAY, SE_NOISY, SE_SENSOR = range(4)
+N_SENSING = SE_SENSOR + 16
+#: The measurement table of the exact, undelayed state.
+EXACT_SENSING = np.zeros((1, N_SENSING))
+
+
+def sensing_row(sensor, dt: float) -> np.ndarray:
+    """The measurement table row (:data:`N_SENSING`) of a :class:`plant.Sensor` at the plant
+    step ``dt``: all zeros for the exact, undelayed state (:attr:`plant.Sensor.exact`).
+
+    Parameters
+    ----------
+    sensor : plant.Sensor
+    dt : float
+        Plant step (s); the delay is rounded to whole steps, as the harness does.
+    """
+    row = np.zeros(N_SENSING)
+    if sensor.exact:
+        return row
+    row[SE_ON] = 1.0
+    row[SE_DELAY] = int(round(sensor.delay / dt))
+    row[SE_NOISY] = 1.0 if sensor.noisy else 0.0
+    row[SE_SENSOR:] = sensor.kernel_args()
+    return row
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _measure(v, i, se, z, j):
+    """Entry ``i`` of the measurement of the state entry ``v`` (:meth:`plant.Sensor.measure`:
+    noise from ``z[j]``, bias, quantisation, NaN where not measured)."""
+    b = SE_SENSOR + i
+    if se[SE_NOISY] != 0.0:
+        v = v + se[b] * z[j, i]
+    if se[b + 4] != 0.0:
+        v += se[b + 4]
+    if se[b + 8] != 0.0:
+        v = se[b + 8] * np.rint(v / se[b + 8])
+    if se[b + 12] == 0.0:
+        v = np.nan
+    return v
+
+
 # the law a specialised copy of _rollout runs, and the rollout a copy of _batch runs: each
 # copy gets its own (see _kernels); the plain functions are never compiled themselves
 _LAW = None
 _ROLLOUT = None
 _MEM0 = (0.0,)
+_GAINS_OF = None
+_OPTIONS_OF = None
+_STEP = None
 
 
-def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
-             force_limit, theta_limit, tail_from, band, S, U, record, stats):
+def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
+             force_limit, theta_limit, tail_from, band, S, U, record, stats, se, z):
     """One rollout of the law ``_LAW``; writes ``stats`` (and ``S``, ``U`` when ``record``).
 
-    ``_LAW`` is a global of the per-law copy of this function (see :func:`_kernels`)."""
+    ``se`` is the row's measurement table (:data:`N_SENSING`; all zeros: the exact state)
+    and ``z`` its standard normal draws, 4 per controller sample. ``_LAW``, ``_STEP`` and
+    the lengths of the gains and options are globals of the per-law copy of this function
+    (see :func:`kernels`): the gains and options become tuples, held in registers."""
+    gains = _GAINS_OF(gains_in)
+    opts = _OPTIONS_OF(opts_in)
     x = s0[0]
     xd = s0[1]
     th = s0[2]
@@ -166,6 +222,12 @@ def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
         S[0, 1] = xd
         S[0, 2] = th
         S[0, 3] = thd
+    sensed = se[SE_ON] != 0.0
+    delay = int(se[SE_DELAY]) if sensed else 0
+    # the states of the last `delay` steps (a ring: write at w, the delayed state at w + 1)
+    ring = np.empty((delay + 1 if delay > 0 else 1, 4))
+    w = 0
+    sample = 0
     sum_tabs = 0.0
     sum_u2 = 0.0
     max_u = 0.0
@@ -179,9 +241,28 @@ def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
     pwq, pwf, pwbuf = _pw_start(n_steps, 2)
     pwn = 0
     for k in range(n_steps):
+        if delay > 0:
+            w = w + 1 if w < delay else 0
+            ring[w, 0] = x
+            ring[w, 1] = xd
+            ring[w, 2] = th
+            ring[w, 3] = thd
         if hold == 0:
             hold = ratio
-            uc, mem = _LAW(k * dt, x, xd, th, thd, gains, opts, mem)
+            mx, mxd, mth, mthd = x, xd, th, thd
+            if sensed:
+                if delay > 0:
+                    if k >= delay:
+                        r = w + 1 if w < delay else 0
+                        mx, mxd, mth, mthd = ring[r, 0], ring[r, 1], ring[r, 2], ring[r, 3]
+                    else:
+                        mx, mxd, mth, mthd = s0[0], s0[1], s0[2], s0[3]
+                mx = _measure(mx, 0, se, z, sample)
+                mxd = _measure(mxd, 1, se, z, sample)
+                mth = _measure(mth, 2, se, z, sample)
+                mthd = _measure(mthd, 3, se, z, sample)
+            sample += 1
+            uc, mem = _LAW(k * dt, mx, mxd, mth, mthd, gains, opts, mem)
             if not math.isfinite(uc):
                 status = STATUS_BAD_FORCE
                 done = k
@@ -189,8 +270,8 @@ def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
             u = min(max(uc, -force_limit), force_limit)
         hold -= 1
         px, pxd, pth, pthd = x, xd, th, thd
-        x, xd, th, thd, ax, ath = step_kernel(x, xd, th, thd, ax, ath, u, p, friction,
-                                              integrator, dt)
+        x, xd, th, thd, ax, ath = _STEP(x, xd, th, thd, ax, ath, u, p, friction, integrator,
+                                        dt)
         if not (abs(x) <= _MAG and abs(xd) <= _MAG and abs(th) <= _MAG and abs(thd) <= _MAG):
             status = STATUS_NONFINITE               # non-finite or beyond MAGNITUDE_LIMIT
             done = k
@@ -218,9 +299,9 @@ def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
         if a > settle_thr:
             last_out = k + 1
         if k + 1 >= tail_from:
-            w = abs(wrap_angle(th))
-            if w > tail_max:
-                tail_max = w
+            wr = abs(wrap_angle(th))
+            if wr > tail_max:
+                tail_max = wr
         if a > theta_limit:
             status = STATUS_THETA_LIMIT
             done = k + 1
@@ -247,13 +328,56 @@ def _rollout(s0, gains, opts, n_steps, dt, p, friction, integrator, ratio,
 
 
 def _batch(S0, G, opts, n_steps, dt, P, friction, integrator, ratio, force_limit,
-           theta_limit, tail_from, band, S, U, rows, record, stats):
+           theta_limit, tail_from, band, S, U, rows, record, stats, SE, Z, zrows):
     for j in numba.prange(G.shape[0]):
         pj = P[j % P.shape[0]]
         _ROLLOUT(S0[j], G[j], opts, n_steps, dt,
                  (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7]), friction,
                  integrator, ratio, force_limit[j % force_limit.shape[0]], theta_limit,
-                 tail_from, band, S[rows[j]], U[rows[j]], record, stats[j])
+                 tail_from, band, S[rows[j]], U[rows[j]], record, stats[j],
+                 SE[j % SE.shape[0]], Z[zrows[j]])
+
+
+def _inline_twin(fn, **env):
+    """``fn`` (one of :mod:`plant.dynamics`' functions, the same code object) compiled to be
+    inlined into the rollout loop, its globals naming the inlined twins ``env``: the loop then
+    hoists what does not change between steps (the parameters' combinations)."""
+    twin = types.FunctionType(fn.__code__, {**fn.__globals__, **env}, fn.__name__ + "_inline",
+                              fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = fn.__qualname__ + "_inline"
+    return numba.njit(nogil=True, inline="always")(twin)
+
+
+_accel_inline = _inline_twin(_dynamics.accelerations)
+_deriv_inline = _inline_twin(_dynamics.derivative, accelerations=_accel_inline)
+#: :func:`plant.dynamics.step` as the fused loop inlines it (the same source as
+#: :data:`plant.dynamics.step_kernel`, so the same arithmetic to the bit).
+step_inline = _inline_twin(_dynamics.step, accelerations=_accel_inline,
+                           derivative=_deriv_inline)
+
+#: Longest gains or options vector the kernel turns into a tuple (longer ones stay arrays).
+_MAX_TUPLE = 16
+
+
+@numba.njit(nogil=True, inline="always")
+def _as_array(a):
+    return a
+
+
+_TUPLE_OF: dict = {}
+
+
+def _as_tuple(n: int):
+    """A compiled ``a -> tuple(a)`` for arrays of ``n`` entries (``a`` itself when ``n`` is 0
+    or more than :data:`_MAX_TUPLE`): the law then reads its parameters from registers, not
+    from memory that the loop's stores might alias."""
+    if not 0 < n <= _MAX_TUPLE:
+        return _as_array
+    if n not in _TUPLE_OF:
+        def as_tuple(a):
+            return to_fixed_tuple(a, n)
+        _TUPLE_OF[n] = numba.njit(nogil=True, inline="always")(as_tuple)
+    return _TUPLE_OF[n]
 
 
 _KERNELS: dict = {}
@@ -271,16 +395,21 @@ def _specialise(fn, name, **env):
 
 
 def kernels(law: CompiledLaw):
-    """``(serial, parallel)`` batch kernels specialised to ``law.law``, compiled once (and
-    cached on disk); flushed when the law's or the plant's source changes."""
+    """``(serial, parallel)`` batch kernels specialised to ``law.law`` (and the lengths of its
+    gains and options), compiled once (and cached on disk); flushed when the law's or the
+    plant's source changes."""
     fn = law.law
-    if fn in _KERNELS:
-        return _KERNELS[fn]
+    n_g = law.gains.size if 0 < law.gains.size <= _MAX_TUPLE else 0
+    n_o = law.options.size if 0 < law.options.size <= _MAX_TUPLE else 0
+    key = (fn, n_g, n_o, law.memory_size)
+    if key in _KERNELS:
+        return _KERNELS[key]
     tag = f"{fn.__module__}_{fn.__qualname__}".replace(".", "_").replace("<", "").replace(">", "")
+    tag = f"{tag}__g{n_g}_o{n_o}_m{law.memory_size}"
     law_k = numba.njit(cache=True, nogil=True, inline="always")(fn)   # into the loop
-    roll = numba.njit(cache=True, nogil=True)(_specialise(_rollout, f"_rollout__{tag}",
-                                                          _LAW=law_k,
-                                                          _MEM0=(0.0,) * law.memory_size))
+    roll = numba.njit(cache=True, nogil=True)(_specialise(
+        _rollout, f"_rollout__{tag}", _LAW=law_k, _MEM0=(0.0,) * law.memory_size,
+        _GAINS_OF=_as_tuple(n_g), _OPTIONS_OF=_as_tuple(n_o), _STEP=step_inline))
     body = _specialise(_batch, f"_batch__{tag}", _ROLLOUT=roll)
     serial = numba.njit(cache=True, nogil=True)(body)
     parallel = numba.njit(cache=True, nogil=True, parallel=True)(
@@ -288,5 +417,5 @@ def kernels(law: CompiledLaw):
     # the kernels inline the physics and the law: recompile when either source changes
     invalidate_stale(f"analysis.fused.{tag}", [roll, serial, parallel],
                      [__file__, _dynamics.__file__, _validation.__file__, *law.sources])
-    _KERNELS[fn] = (serial, parallel)
-    return _KERNELS[fn]
+    _KERNELS[key] = (serial, parallel)
+    return _KERNELS[key]

@@ -260,6 +260,19 @@ class Sensor:
             y = out
         return y
 
+    def kernel_args(self) -> tuple:
+        """What :meth:`measure` does, as 16 floats in the state's layout for a compiled loop:
+        per state entry the noise standard deviation, then the bias, the quantum (0: none)
+        and 1.0 where measured (0.0 where :meth:`measure` gives NaN). Entries that are not
+        measured have no noise, bias or quantum; a compiled measurement that applies the
+        noise to all four entries (``s + std * n``, 4 draws a sample, when :attr:`noisy`),
+        then a non-zero bias, then a non-zero quantum (``q * rint(y / q)``) and NaN where
+        not measured gives :meth:`measure`'s result to the bit."""
+        noise, bias, res, meas = [0.0] * 4, [0.0] * 4, [0.0] * 4, [0.0] * 4
+        for i, sd, b, q in zip(self._index, self.noise_std, self.bias, self.resolution):
+            noise[i], bias[i], res[i], meas[i] = float(sd), float(b), float(q), 1.0
+        return (*noise, *bias, *res, *meas)
+
     # -- plain data ----------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The fields as plain lists and floats (the inline-table form of a scenario file);
