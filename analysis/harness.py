@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import chain
 
 import numpy as np
 
@@ -32,7 +33,8 @@ from plant import FULL_STATE, CartPole, Sensor
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
 from plant.sensors import STATE_NAMES, missing_outputs
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
-                             STATUS_NONFINITE, Simulator, advance)
+                             STATUS_NONFINITE, Simulator, advance, advance_packed,
+                             compiled_entry)
 from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_positive, check_real,
                               check_state)
 
@@ -355,19 +357,25 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
           lag=None):
     """Sensor -> controller -> plant step -> record, for ``n`` steps; returns the history
     ``(S, U, UC, D, table, keys, status, steps kept, last sample index)``."""
-    args, fcode, icode, _, limit = sim.advance_arguments
     flim = sim.force_limit
     measure = None if sensor.passthrough else sensor.measure
     delay_steps = int(round(sensor.delay / dt))
     n_samples = -(-n // ratio)              # controller calls: ceil(n / ratio)
     S = np.empty((n + 1, 4))
     S[0] = s0
-    U = np.empty(n)
-    UC = np.empty(n)
     D = np.zeros(n)
-    acc = np.zeros(2)
-    table = None            # the controller's last_info, one row per controller sample
+    # the plant step (the Simulator's, arguments packed), without the dispatcher's type
+    # resolution: S, c and the force are float64 arrays and floats, k an int
+    c = sim.packed_arguments()
+    step = compiled_entry(advance_packed, S, 0, 0.0, c)
+    dt = float(dt)
+    rows = []               # the controller's last_info, one row per controller sample
     keys = None
+    n_keys = 0
+    U = []                  # forces and commands per step (arrays at the end)
+    UC = []
+    u_append = U.append
+    uc_append = UC.append
 
     controller.reset()
     u = u_cmd = 0.0
@@ -377,28 +385,31 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     j = -1                  # index of the current controller sample
     pending = None if lag is None else deque()    # (step it applies at, force), in order
     for k in range(n):
-        t = k * dt
         if hold == 0:
             hold = ratio
             j += 1
+            t = k * dt
             meas = S[k - delay_steps] if k >= delay_steps else S[0]
             if measure is not None:
                 meas = measure(t, meas, rng)
             cmd = controller(t, meas)
-            try:
-                u_cmd = float(cmd)
-            except (TypeError, ValueError):
-                raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
-                    from None
+            if cmd.__class__ is float:
+                u_cmd = cmd
+            else:
+                try:
+                    u_cmd = float(cmd)
+                except (TypeError, ValueError):
+                    raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
+                        from None
             if record_info:
                 info = controller.last_info
-                if table is None:
+                if keys is None:
                     keys = tuple(info)
-                    table = np.empty((n_samples, len(keys)))
-                try:
-                    table[j] = tuple(info.values())
-                except (ValueError, TypeError):  # keys that vary per call, or not floats
-                    table[j] = _info_row(info, keys)
+                    n_keys = len(keys)
+                row = tuple(info.values())
+                if len(row) != n_keys:          # keys that vary per call
+                    row = tuple(_info_row(info, keys))
+                rows.append(row)
             if not math.isfinite(u_cmd):
                 status, done = STATUS_BAD_FORCE, k
                 break
@@ -413,19 +424,38 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
             while pending and pending[0][0] <= k:
                 u = pending.popleft()[1]
         hold -= 1
-        U[k] = u
-        UC[k] = u_cmd
+        u_append(u)
+        uc_append(u_cmd)
         if disturbance is not None:
+            t = k * dt
             f = disturbance(t)
             try:
                 D[k] = d = float(f)
             except (TypeError, ValueError):
                 raise TypeError(f"disturbance must return a real force (N), got {f!r}") \
                     from None
-            status = _advance(S, k, acc, u + d, args, fcode, icode, dt, limit)
+            status = step(S, k, u + d, c)
         else:
-            status = _advance(S, k, acc, u, args, fcode, icode, dt, limit)
+            status = step(S, k, u, c)
         if status:
             done = k if status == STATUS_NONFINITE else k + 1  # a non-finite state: not kept
             break
+    table = _info_table(rows, keys, n_samples) if keys is not None else None
+    U = np.array(U + [0.0] * (n - len(U)))
+    UC = np.array(UC + [0.0] * (n - len(UC)))
     return S, U, UC, D, table, keys, status, done, j
+
+
+def _info_table(rows, keys, n_samples) -> np.ndarray:
+    """The diagnostics rows as a float table (``n_samples`` rows, the unused ones
+    uninitialised), or a ``TypeError`` naming ``last_info`` for values that are not real
+    numbers."""
+    table = np.empty((n_samples, len(keys)))
+    try:
+        if rows:
+            table[:len(rows)] = np.fromiter(chain.from_iterable(rows), float,
+                                            len(rows) * len(keys)).reshape(len(rows), -1)
+    except (TypeError, ValueError):
+        for j, row in enumerate(rows):
+            table[j] = _info_row(dict(zip(keys, row)), keys)
+    return table

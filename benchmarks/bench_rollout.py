@@ -169,12 +169,18 @@ def main(argv=None):
             (lambda: simulate_pid_batch(plant, GAINS, S0, record=True), 20),
         "fast path, 256-rollout batch, per rollout":
             (lambda: simulate_pid_batch(plant, gains, S0, record=False), 1),
+        "fast path, 256-rollout batch, serial, per rollout":
+            (lambda: simulate_pid_batch(plant, gains, S0, record=False, parallel=False), 1),
+        "hand kernel, the same 256 rows, per rollout":
+            (lambda: [hand_rollout(g) for g in gains], 1),
         "generic path (PID object), info recorded":
             (lambda: simulate(plant, PID(*GAINS), S0, 15.0), 1),
         "generic path (PID object), no info":
             (lambda: simulate(plant, PID(*GAINS), S0, 15.0, record_info=False), 1),
     }
-    per_call = {"fast path, 256-rollout batch, per rollout": 256}
+    per_call = {"fast path, 256-rollout batch, per rollout": 256,
+                "fast path, 256-rollout batch, serial, per rollout": 256,
+                "hand kernel, the same 256 rows, per rollout": 256}
     # interleaved rounds: every path runs in every round, so all see the same machine load;
     # a round's ratios are paired, and the medians over rounds are reported
     times = {name: [] for name in paths}
@@ -186,12 +192,12 @@ def main(argv=None):
     ref_np = times["plain-Python loop, numpy scalar sin/cos"]
     print(f"\n15 s paper rollout (15 000 steps): medians over {args.repeats} interleaved "
           f"rounds; ratios are medians of the per-round ratios")
-    print(f"{'path':48s} {'median':>10s} {'min':>10s} {'vs math loop':>13s} "
+    print(f"{'path':52s} {'median':>10s} {'min':>10s} {'vs math loop':>13s} "
           f"{'vs numpy loop':>14s}")
     for name, ts in times.items():
         r_math = statistics.median(a / b for a, b in zip(ref, ts))
         r_np = statistics.median(a / b for a, b in zip(ref_np, ts))
-        print(f"{name:48s} {statistics.median(ts) * 1e3:7.3f} ms {min(ts) * 1e3:7.3f} ms "
+        print(f"{name:52s} {statistics.median(ts) * 1e3:7.3f} ms {min(ts) * 1e3:7.3f} ms "
               f"{r_math:12.1f}x {r_np:13.1f}x")
 
 
@@ -199,12 +205,16 @@ def main(argv=None):
         return statistics.median(a / b for a, b in zip(times[num], times[den]))
 
     print("\nTargets (median of per-round ratios, lower is better):")
-    for name in ("fast path, 1 rollout, no arrays kept", "fast path, 1 rollout, arrays kept",
-                 "fast path, 256-rollout batch, per rollout"):
-        print(f"  {name:46s} / hand kernel: {ratio(name, 'hand-specialised kernel (fused reference)'):5.2f}x"
+    hand1 = "hand-specialised kernel (fused reference)"
+    for name in ("fast path, 1 rollout, no arrays kept", "fast path, 1 rollout, arrays kept"):
+        print(f"  {name:50s} / hand kernel: {ratio(name, hand1):5.2f}x"
               + ("   (target <= 1.5x)" if "no arrays" in name else ""))
+    for name in ("fast path, 256-rollout batch, serial, per rollout",
+                 "fast path, 256-rollout batch, per rollout"):
+        print(f"  {name:50s} / hand kernel on the same rows: "
+              f"{ratio(name, 'hand kernel, the same 256 rows, per rollout'):5.2f}x")
     for name in ("generic path (PID object), no info", "generic path (PID object), info recorded"):
-        print(f"  {name:46s} / math loop:   "
+        print(f"  {name:50s} / math loop:   "
               f"{ratio(name, 'plain-Python loop, math module (reference)'):5.2f}x   (target <= 2x)")
 
 

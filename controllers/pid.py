@@ -9,8 +9,12 @@ from __future__ import annotations
 import math
 from types import MappingProxyType
 
+import numba
 import numpy as np
 from numba.extending import register_jitable
+
+from plant._kernel_cache import invalidate_stale
+from plant.simulator import compiled_entry
 
 from plant.validation import (check_bool, check_choice, check_int, check_positive, check_real,
                               real_array)
@@ -141,6 +145,58 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
         u = compensate(u, x_dot, o[_FRICTION_FORCE], int(o[_FRICTION_MODEL]),
                        o[_STICTION_VELOCITY])
     return u, (m[0], m[1], m[2], m[3], m[4], m[5], p_term, i_term, d_term, u_raw)
+
+
+#: Layout of a :class:`PID`'s compiled state, one float vector: the gains, the options
+#: (:data:`LAW_OPTIONS`), the memory (:data:`LAW_MEMORY` floats), and a flag set when the
+#: last call's measured state was not finite.
+_G0, _O0 = 0, 4
+_M0 = _O0 + len(LAW_OPTIONS)
+_BAD = _M0 + LAW_MEMORY
+_STATE_SIZE = _BAD + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _pid_sample(t, s, state):
+    """:func:`pid_rollout_law` on the state vector ``s``, with the gains, options and memory
+    of ``state`` (see ``_STATE_SIZE``), its memory updated in place; returns ``u``.
+
+    A non-finite measured entry leaves the memory as it was, sets the flag and returns NaN.
+    :meth:`PID.__call__` runs the law compiled (the same operations as in Python and in the
+    fused kernel, to the bit), so that a rollout through the generic harness pays little
+    for each sample."""
+    g = state[_G0:_O0]
+    o = state[_O0:_M0]
+    idx = int(o[_MEASURED_INDEX])
+    if not math.isfinite(s[idx]):
+        state[_BAD] = 1.0
+        return math.nan
+    m0 = _M0
+    u, m = pid_rollout_law(t, s[0], s[1], s[2], s[3], g, o,
+                           (state[m0], state[m0 + 1], state[m0 + 2], state[m0 + 3],
+                            state[m0 + 4], state[m0 + 5], state[m0 + 6], state[m0 + 7],
+                            state[m0 + 8], state[m0 + 9]))
+    for i in range(LAW_MEMORY):
+        state[m0 + i] = m[i]
+    return u
+
+
+# _pid_sample inlines the law, pid_law and the friction compensation
+invalidate_stale("controllers.pid", [_pid_sample], [__file__, _friction.__file__])
+_F64 = np.dtype(np.float64)
+_NDARRAY = np.ndarray
+
+
+def _first_sample(t, s, state):
+    """The first call: find ``_pid_sample``'s compiled entry for the argument types
+    :meth:`PID.__call__` passes it (a float, a float64 vector of any layout and the
+    contiguous state), which skips the dispatcher's type resolution on every later call."""
+    global _pid_sample_entry
+    _pid_sample_entry = compiled_entry(_pid_sample, 0.0, np.zeros(8)[::2], state)
+    return _pid_sample_entry(t, s, state)
+
+
+_pid_sample_entry = _first_sample
 
 
 def _state_arg(s) -> np.ndarray:
@@ -329,7 +385,10 @@ class PID:
         o = self._law_o
         self._law_args = (*self._law_g[:3], o[_DT], o[_N_FILTER], o[_LOW], o[_HIGH],
                           int(o[_ANTI_WINDUP]), self._law_g[3], int(o[_DERIVATIVE_ON]))
-        self._mem = (0.0,) * LAW_MEMORY
+        self._state = np.zeros(_STATE_SIZE)     # updated in place by the compiled law
+        self._state[_G0:_O0] = self._law_g
+        self._state[_O0:_M0] = self._law_o
+        self._mem = self._state[_M0:_BAD]       # the law's memory (a view)
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
@@ -343,11 +402,11 @@ class PID:
         e = error if type(error) is float and math.isfinite(error) else \
             check_real("error", error)
         y = e if measurement is None else check_real("measurement", measurement)
-        u, p, i, d, raw, new = pid_law(e, y, self._mem[:6], *self._law_args)
+        u, p, i, d, raw, new = pid_law(e, y, tuple(self._mem[:6].tolist()), *self._law_args)
         if not math.isfinite(u):
             raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
                              "the gains times the error overflow")
-        self._mem = (*new, p, i, d, raw)
+        self._mem[:] = (*new, p, i, d, raw)
         if self._comp is not None:
             u = self._comp(u, 0.0)
         info = self._info
@@ -365,32 +424,38 @@ class PID:
         ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
         not finite (the memory is then left as it was). A finite measurement whose command
         overflows returns the non-finite command: the rollout harness stops on it."""
-        try:        # cheap checks for the harness's float vector, the full ones otherwise
-            if len(s) != 4:
-                raise ValueError
-            x, xd, th, thd = s
-            if not (x.__class__ is xd.__class__ is th.__class__ is thd.__class__
-                    and (x.__class__ is _NPFLOAT or x.__class__ is float)):
-                raise ValueError
-        except (TypeError, ValueError, KeyError, IndexError):
-            x, xd, th, thd = _state_arg(s)
-        if not math.isfinite((x, xd, th, thd)[self._index]):
+        if not (s.__class__ is _NDARRAY and s.dtype is _F64 and s.shape == _SHAPE4):
+            try:    # cheap checks for a sequence of floats, the full ones otherwise
+                if len(s) != 4:
+                    raise ValueError
+                x, xd, th, thd = s
+                if not (x.__class__ is xd.__class__ is th.__class__ is thd.__class__
+                        and (x.__class__ is _NPFLOAT or x.__class__ is float)):
+                    raise ValueError
+                s = np.array((x, xd, th, thd), dtype=float)
+            except (TypeError, ValueError, KeyError, IndexError):
+                s = _state_arg(s)
+        state = self._state
+        if t.__class__ is not float:    # the PID's law does not read the time (any t runs)
+            t = float(t) if isinstance(t, (int, float, np.integer, np.floating)) \
+                and not isinstance(t, (bool, np.bool_)) else 0.0
+        u = _pid_sample_entry(t, s, state)
+        if u != u and state[_BAD]:              # NaN: the measured entry was not finite
+            state[_BAD] = 0.0
             raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
-                             f"{(x, xd, th, thd)[self._index]!r}")
-        u, mem = pid_rollout_law(t, float(x), float(xd), float(th), float(thd), self._law_g,
-                                 self._law_o, self._mem)
-        self._mem = mem
+                             f"{float(s[self._index])!r}")
+        m = self._mem.tolist()
         info = self._info
-        info["error"] = mem[1]
-        info["p"] = mem[6]
-        info["i"] = mem[7]
-        info["d"] = mem[8]
-        info["u_unsat"] = mem[9]
+        info["error"] = m[1]
+        info["p"] = m[6]
+        info["i"] = m[7]
+        info["d"] = m[8]
+        info["u_unsat"] = m[9]
         return u
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
-        self._mem = (0.0,) * LAW_MEMORY
+        self._mem[:] = 0.0
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     @property

@@ -25,7 +25,7 @@ from .dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
 from .model import CartPole
 from .validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
 
-__all__ = ["Simulator", "advance", "STATUS_MESSAGES", "STATUS_COMPLETED", "STATUS_NONFINITE",
+__all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES", "STATUS_COMPLETED", "STATUS_NONFINITE",
            "STATUS_THETA_LIMIT", "STATUS_BAD_FORCE"]
 
 #: Status of a run (or of a simulator) that has not diverged.
@@ -70,9 +70,41 @@ def advance(S, k, acc, u, p, friction, integrator, dt, theta_limit):
     return 0
 
 
+@numba.njit(cache=True, nogil=True)
+def advance_packed(S, k, u, c):
+    """:func:`advance` with its other arguments packed in one float vector ``c``:
+    ``[acc (2), p (8), friction, integrator, dt, theta_limit]`` (``acc`` updated in place
+    there; see :meth:`Simulator.packed_arguments`). Fewer arguments to hand over per call
+    from Python, the same step."""
+    return advance(S, k, c[0:2], u, c[2:10], int(c[10]), int(c[11]), c[12], c[13])
+
+
 # advance inlines the physics: recompile when its source changes
-invalidate_stale("plant.simulator", [advance],
+invalidate_stale("plant.simulator", [advance, advance_packed],
                  [__file__, _dynamics.__file__, _validation.__file__])
+
+
+def compiled_entry(dispatcher, *example):
+    """The compiled entry of a numba ``dispatcher`` for arguments typed as ``example``: a
+    callable that skips the dispatcher's per-call type resolution (a few microseconds, which
+    count in a loop that calls it once per plant step). The caller must pass arguments of
+    exactly those types (float64 C-contiguous arrays, ints and floats as in ``example``);
+    the dispatcher itself is returned where numba offers no such entry.
+
+    Parameters
+    ----------
+    dispatcher : numba.core.registry.CPUDispatcher
+    *example
+        Arguments of the types the caller will pass.
+    """
+    try:
+        sig = tuple(numba.typeof(a) for a in example)
+        if sig not in dispatcher.overloads:
+            dispatcher.compile(sig)
+        entry = dispatcher.overloads[sig].entry_point
+    except Exception:           # an interface numba may change: keep the dispatcher
+        return dispatcher
+    return entry if callable(entry) else dispatcher
 
 
 def check_integrator(integrator) -> int:
@@ -161,6 +193,13 @@ class Simulator:
         its own history array (the rollout harness) calls ``advance(S, k, acc, u, *args)``
         with them, so that it steps the plant exactly as this simulator does."""
         return self._args, self._fcode, self._icode, self._dt, self._theta_limit
+
+    def packed_arguments(self) -> np.ndarray:
+        """A fresh vector ``c`` for :func:`advance_packed` (``advance_packed(S, k, u, c)``
+        steps as :meth:`step` does), its accelerations cleared (a run's start)."""
+        return np.concatenate([np.zeros(2), self._args,
+                               [float(self._fcode), float(self._icode), self._dt,
+                                self._theta_limit]])
 
     # -- the run so far ----------------------------------------------------------------
     @property
