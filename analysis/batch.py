@@ -22,18 +22,19 @@ import numpy as np
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
-from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
 from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
-from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool,
-                              check_positive, check_real, real_array)
+from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
 
 from . import executors as _ex
-from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, SETTLING_BAND, ST_DONE, ST_LAST_OUTSIDE,
-                    ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
-                    ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD, ST_X, ST_XD,
-                    kernels, sensing_row)
-from .harness import (MAX_STEPS, STATUS_MESSAGES, _rng, _sensor_of, check_memory, check_run,
-                      check_reads, check_timing, sample_ratio)
+from .batch_rows import (_NO_NOISE, _as_rows, _param_list, _param_rows, _plant_rows,
+                         _rows_of, _run_constants)
+from .fused import (CHUNK_STEPS, N_STATS, NOISE_CHUNK_BYTES, SETTLING_BAND, ST_DONE,
+                    ST_LAST_OUTSIDE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
+                    ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD,
+                    ST_X, ST_XD,
+                    _draw_noise, _sensing_rows, kernel_takes, kernels, sensing_sensors)
+from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_reads,
+                      check_timing)
 from .trajectory import Trajectory
 from .verdict import BALANCE_WINDOW, balance_window_start
 
@@ -180,55 +181,6 @@ class BatchResult:
                           dt=self.dt, meta={"rollout_status": int(self.status[i])})
 
 
-def _as_rows(name, a, width, n=None):
-    if type(a) is tuple and len(a) == width and n is None:
-        # a row of Python floats (the common call): the checks below, done on the floats
-        if all(type(v) is float and abs(v) <= MAGNITUDE_LIMIT for v in a) or (
-                name not in ("s0", "s_ref")
-                and all(type(v) is float and math.isfinite(v) for v in a)):
-            return np.array(a, dtype=float)[None, :]
-    arr = real_array(name, a, f"an array of real numbers, shape ({width},) or (n, {width})")
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] == 0:
-        raise ValueError(f"{name} must have shape ({width},) or (n, {width}), got "
-                         f"{np.shape(a)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    if name in ("s0", "s_ref") and np.any(np.abs(arr) > MAGNITUDE_LIMIT):
-        raise ValueError(f"{name} entries must lie within +-{MAGNITUDE_LIMIT:g}")
-    if n is not None and arr.shape[0] not in (1, n):
-        raise ValueError(f"{name} must have 1 or {n} rows, got {arr.shape[0]}")
-    return arr
-
-
-def _param_rows(plant, params):
-    """``(P, force_limits, friction_code)`` for the kernel: one row per plant."""
-    from plant import PlantParams
-
-    if params is None:
-        rows = [plant.params]
-    elif isinstance(params, PlantParams):
-        rows = [params]
-    else:
-        try:
-            rows = list(params)
-        except TypeError:
-            raise TypeError("params must be a PlantParams, a sequence of them, or None; "
-                            f"got {type(params).__name__}") from None
-        if not rows:
-            raise ValueError("params must hold at least one PlantParams")
-        for i, r in enumerate(rows):
-            if not isinstance(r, PlantParams):
-                raise TypeError(f"params[{i}] must be a PlantParams, got {type(r).__name__}")
-    codes = {r.friction_code for r in rows}
-    if len(codes) != 1:
-        raise ValueError("params: every row must use the same friction model (one compiled "
-                         "loop per model); split the batch by friction model")
-    P = np.array([r.kernel_args() for r in rows], dtype=float)
-    return P, np.array([r.force_limit for r in rows], dtype=float), codes.pop()
-
-
 def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
                 params=None, sensing=()) -> "BatchResult":
     """Run a compiled ``law`` in the fused kernel with the gain rows ``G`` from the initial
@@ -317,120 +269,6 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
                        completed=status == STATUS_COMPLETED,
                        status=status, n_done=stats[:, ST_DONE].astype(int), stats=stats,
                        dt=float(dt))
-
-
-def _rows_of(a, n):
-    """``a`` (rows first) as ``n`` contiguous, writeable rows (one row is repeated)."""
-    if a.shape[0] == n and a.flags.c_contiguous and a.flags.writeable:
-        return a
-    return np.repeat(a, n, axis=0) if a.shape[0] != n else np.array(a)
-
-
-_NO_NOISE = np.zeros((1, 1, 4))
-
-
-def _run_constants(t_final, dt, integrator, theta_limit, sample_time):
-    """:func:`analysis.harness.check_run` without the plant and the initial state (checked
-    apart), and the controller's sampling: ``(n_steps, integrator code, theta limit, plant
-    steps per sample, first state of the balance window)``; remembered for hashable
-    arguments (a batch entry point is called often with the same run)."""
-    try:
-        return _run_constants_cached(t_final, dt, integrator, theta_limit, sample_time)
-    except TypeError:           # unhashable: validate (and fail) without the cache
-        return _run_constants_of(t_final, dt, integrator, theta_limit, sample_time)
-
-
-def _run_constants_of(t_final, dt, integrator, theta_limit, sample_time):
-    _, _, n_steps = check_timing(t_final, dt)
-    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
-        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
-                         f"got {integrator!r}")
-    limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
-                                                                allow_inf=True)
-    return (n_steps, INTEGRATOR_CODES[integrator], limit, sample_ratio(sample_time, dt),
-            balance_window_start(n_steps, dt))
-
-
-_run_constants_cached = lru_cache(maxsize=64, typed=True)(_run_constants_of)
-
-
-@lru_cache(maxsize=64)
-def _plant_rows(params):
-    """:func:`_param_rows` of one plant, remembered (copy the arrays before use)."""
-    return _param_rows(None, params)
-
-
-#: Most bytes of noise draws one compiled call is handed (rows are cut to fit).
-NOISE_CHUNK_BYTES = 64 * 1024 ** 2
-
-
-def kernel_takes(sensing) -> bool:
-    """Whether the fused kernel runs these sensing rows (:func:`rollout_generic`'s format):
-    a measurement stage it applies (any :class:`plant.Sensor`: noise, bias, quantisation,
-    partial outputs, delay), but no computation delay (``compute_delay``: generic only).
-
-    Parameters
-    ----------
-    sensing : sequence
-    """
-    return all(len(e) < 5 or e[4] is None for e in sensing)
-
-
-def sensing_sensors(sensing, dt) -> list:
-    """The validated sensor of each sensing row, as :func:`analysis.simulate` builds it.
-
-    Parameters
-    ----------
-    sensing : sequence
-        Rows as :func:`rollout_generic` takes them.
-    dt : float
-        Plant step (s).
-    """
-    out = []
-    for j, entry in enumerate(sensing):
-        entry = tuple(entry)
-        if not 3 <= len(entry) <= 5:
-            raise ValueError(f"sensing[{j}] must be (noise_std, delay, noise_seed[, sensor[, "
-                             f"compute_delay]]), got {len(entry)} entries")
-        noise, delay, _ = entry[:3]
-        sensor = entry[3] if len(entry) > 3 else None
-        out.append(_sensor_of(sensor, noise, delay, dt))
-    return out
-
-
-def _sensing_rows(sensing, dt):
-    """``(measurement table (k, N_SENSING), per row (seed,) or None; or None when no row
-    draws noise)`` of sensing rows, validated
-    before any work (as :func:`analysis.simulate` validates its arguments)."""
-    if not sensing:
-        return EXACT_SENSING, None
-    if not kernel_takes(sensing):
-        raise ValueError("sensing: a compute_delay runs only through the generic harness "
-                         "(rollout_generic)")
-    sensors = sensing_sensors(sensing, dt)
-    SE = np.array([sensing_row(sn, dt) for sn in sensors])
-    seeds = [(tuple(e)[2],) if sn.noisy else None for e, sn in zip(sensing, sensors)]
-    for seed in seeds:
-        if seed is not None:
-            _rng(seed[0])                       # a bad seed fails here, before any work
-    if all(seed is None for seed in seeds):
-        seeds = None
-    if seeds is None and np.all(SE == SE[0]):
-        SE = SE[:1]
-    return SE, seeds
-
-
-def _draw_noise(seeds, a, b, n_samples):
-    """The standard normal draws of rows ``a..b``, 4 per controller sample, each row from its
-    own generator seeded as :func:`analysis.simulate` seeds it, in the order it draws them:
-    ``(Z (k, n_samples, 4), row of Z per rollout)``."""
-    noisy = [j for j in range(a, b) if seeds[j % len(seeds)] is not None]
-    Z = np.empty((max(1, len(noisy)), n_samples if noisy else 1, 4))
-    zrows = np.zeros(b - a, dtype=np.int64)
-    for i, j in enumerate(noisy):
-        Z[i] = _rng(seeds[j % len(seeds)][0]).standard_normal((n_samples, 4))
-        zrows[j - a] = i
-    return Z, zrows
 
 
 def check_pid_template(pid):
@@ -727,8 +565,8 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
 
 
 def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                  gains=None, params=None, theta_limit=None, record=True, parallel=None,
-                  executor=None) -> BatchResult:
+                  gains=None, params=None, sensing=(), theta_limit=None, record=True,
+                  parallel=None, executor=None) -> BatchResult:
     """Many rollouts of one controller: the fused kernel where it offers a compiled law,
     else :func:`analysis.simulate` per row.
 
@@ -748,6 +586,13 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
         Rows replacing the law's own gains (the fused path only; ``k`` as the law's).
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared).
+    sensing : sequence
+        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` and
+        a ``compute_delay`` (:func:`analysis.simulate`'s arguments), one per rollout or one
+        shared (each rollout then draws from its own generator with that seed), or empty:
+        the exact state. The fused kernel applies the measurement (:func:`kernel_takes`:
+        anything but a computation delay), its noise drawn as :func:`analysis.simulate`
+        draws it, so both paths give the same rollouts to the bit.
     parallel : bool or None
         Use both cores (threads in the kernel, processes for the generic path).
     executor : None, concurrent.futures.Executor, dask.distributed.Client or object with map
@@ -764,23 +609,21 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     check_timing(t_final, dt)
+    sensing = tuple(sensing)
+    for sensor in {id(sn): sn for sn in sensing_sensors(sensing, dt)}.values():
+        check_reads(controller, sensor)          # before any work, on either path
     law = compiled_law_of(controller)
-    if law is not None:
+    if law is not None and kernel_takes(sensing):
         G = _as_rows("gains", law.gains if gains is None else gains, law.gains.size)
         return rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
-                           parallel, params)
+                           parallel, params, sensing)
     if gains is not None:
-        raise ValueError("gains: this controller offers no compiled law, so a batch cannot "
-                         "replace its gains; build one controller per gain set")
+        raise ValueError("gains: this controller offers no compiled law (or the sensing has "
+                         "a compute_delay), so a batch cannot replace its gains; build one "
+                         "controller per gain set")
+    if len(sensing) == 1:
+        sensing = sensing * max(_as_rows("s0", s0, 4).shape[0],
+                                1 if params is None else len(_param_list(params)))
     return rollout_generic(plant, controller, s0, t_final, dt, integrator, params=params,
-                           theta_limit=theta_limit, record=record, parallel=parallel,
-                           executor=executor)
-
-
-def _param_list(params) -> list:
-    from plant import PlantParams
-
-    if isinstance(params, PlantParams):
-        return [params]
-    _param_rows(None, params)          # the same validation as the fused path
-    return list(params)
+                           sensing=sensing, theta_limit=theta_limit, record=record,
+                           parallel=parallel, executor=executor)

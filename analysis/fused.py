@@ -29,7 +29,7 @@ from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_NONFINIT
                              STATUS_THETA_LIMIT)
 from plant.validation import MAGNITUDE_LIMIT
 
-from .harness import MAX_STEPS
+from .harness import MAX_STEPS, _rng, _sensor_of
 
 #: Layout of the per-rollout statistics vector (the kernel's only output besides the
 #: recorded arrays): steps done, rollout status (:data:`plant.simulator.STATUS_MESSAGES`),
@@ -419,3 +419,77 @@ def kernels(law: CompiledLaw):
                      [__file__, _dynamics.__file__, _validation.__file__, *law.sources])
     _KERNELS[key] = (serial, parallel)
     return _KERNELS[key]
+
+
+# -- the measurement tables of a batch (validated as analysis.simulate validates) ----------
+#: Most bytes of noise draws one compiled call is handed (rows are cut to fit).
+NOISE_CHUNK_BYTES = 64 * 1024 ** 2
+
+
+def kernel_takes(sensing) -> bool:
+    """Whether the fused kernel runs these sensing rows (:func:`rollout_generic`'s format):
+    a measurement stage it applies (any :class:`plant.Sensor`: noise, bias, quantisation,
+    partial outputs, delay), but no computation delay (``compute_delay``: generic only).
+
+    Parameters
+    ----------
+    sensing : sequence
+    """
+    return all(len(e) < 5 or e[4] is None for e in sensing)
+
+
+def sensing_sensors(sensing, dt) -> list:
+    """The validated sensor of each sensing row, as :func:`analysis.simulate` builds it.
+
+    Parameters
+    ----------
+    sensing : sequence
+        Rows as :func:`rollout_generic` takes them.
+    dt : float
+        Plant step (s).
+    """
+    out = []
+    for j, entry in enumerate(sensing):
+        entry = tuple(entry)
+        if not 3 <= len(entry) <= 5:
+            raise ValueError(f"sensing[{j}] must be (noise_std, delay, noise_seed[, sensor[, "
+                             f"compute_delay]]), got {len(entry)} entries")
+        noise, delay, _ = entry[:3]
+        sensor = entry[3] if len(entry) > 3 else None
+        out.append(_sensor_of(sensor, noise, delay, dt))
+    return out
+
+
+def _sensing_rows(sensing, dt):
+    """``(measurement table (k, N_SENSING), per row (seed,) or None; or None when no row
+    draws noise)`` of sensing rows, validated
+    before any work (as :func:`analysis.simulate` validates its arguments)."""
+    if not sensing:
+        return EXACT_SENSING, None
+    if not kernel_takes(sensing):
+        raise ValueError("sensing: a compute_delay runs only through the generic harness "
+                         "(rollout_generic)")
+    sensors = sensing_sensors(sensing, dt)
+    SE = np.array([sensing_row(sn, dt) for sn in sensors])
+    seeds = [(tuple(e)[2],) if sn.noisy else None for e, sn in zip(sensing, sensors)]
+    for seed in seeds:
+        if seed is not None:
+            _rng(seed[0])                       # a bad seed fails here, before any work
+    if all(seed is None for seed in seeds):
+        seeds = None
+    if seeds is None and np.all(SE == SE[0]):
+        SE = SE[:1]
+    return SE, seeds
+
+
+def _draw_noise(seeds, a, b, n_samples):
+    """The standard normal draws of rows ``a..b``, 4 per controller sample, each row from its
+    own generator seeded as :func:`analysis.simulate` seeds it, in the order it draws them:
+    ``(Z (k, n_samples, 4), row of Z per rollout)``."""
+    noisy = [j for j in range(a, b) if seeds[j % len(seeds)] is not None]
+    Z = np.empty((max(1, len(noisy)), n_samples if noisy else 1, 4))
+    zrows = np.zeros(b - a, dtype=np.int64)
+    for i, j in enumerate(noisy):
+        Z[i] = _rng(seeds[j % len(seeds)][0]).standard_normal((n_samples, 4))
+        zrows[j - a] = i
+    return Z, zrows

@@ -24,8 +24,8 @@ Limits (checked before any work, by every rollout path)
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
-from itertools import chain
 
 import numpy as np
 
@@ -360,7 +360,6 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     flim = sim.force_limit
     measure = None if sensor.passthrough else sensor.measure
     delay_steps = int(round(sensor.delay / dt))
-    n_samples = -(-n // ratio)              # controller calls: ceil(n / ratio)
     S = np.empty((n + 1, 4))
     S[0] = s0
     D = np.zeros(n)
@@ -369,11 +368,11 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     c = sim.packed_arguments()
     step = compiled_entry(advance_packed, S, 0, 0.0, c)
     dt = float(dt)
-    rows = []               # the controller's last_info, one row per controller sample
+    rows = array("d")       # the controller's last_info, one row per controller sample
     keys = None
     n_keys = 0
-    U = []                  # forces and commands per step (arrays at the end)
-    UC = []
+    U = array("d")          # forces and commands per step (8 bytes each; arrays at the end)
+    UC = array("d")
     u_append = U.append
     uc_append = UC.append
 
@@ -407,9 +406,14 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
                     keys = tuple(info)
                     n_keys = len(keys)
                 row = tuple(info.values())
-                if len(row) != n_keys:          # keys that vary per call
-                    row = tuple(_info_row(info, keys))
-                rows.append(row)
+                if len(row) == n_keys:
+                    try:
+                        rows.extend(row)
+                    except TypeError:           # not floats: convert (or refuse) by name
+                        del rows[j * n_keys:]
+                        rows.extend(_info_row(info, keys))
+                else:                           # keys that vary per call
+                    rows.extend(_info_row(info, keys))
             if not math.isfinite(u_cmd):
                 status, done = STATUS_BAD_FORCE, k
                 break
@@ -440,22 +444,15 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
         if status:
             done = k if status == STATUS_NONFINITE else k + 1  # a non-finite state: not kept
             break
-    table = _info_table(rows, keys, n_samples) if keys is not None else None
-    U = np.array(U + [0.0] * (n - len(U)))
-    UC = np.array(UC + [0.0] * (n - len(UC)))
-    return S, U, UC, D, table, keys, status, done, j
+    table = None
+    if keys is not None:
+        table = np.frombuffer(rows, dtype=float).reshape(-1, n_keys) if n_keys else \
+            np.empty((j + 1, 0))
+    return S, _filled(U, n), _filled(UC, n), D, table, keys, status, done, j
 
 
-def _info_table(rows, keys, n_samples) -> np.ndarray:
-    """The diagnostics rows as a float table (``n_samples`` rows, the unused ones
-    uninitialised), or a ``TypeError`` naming ``last_info`` for values that are not real
-    numbers."""
-    table = np.empty((n_samples, len(keys)))
-    try:
-        if rows:
-            table[:len(rows)] = np.fromiter(chain.from_iterable(rows), float,
-                                            len(rows) * len(keys)).reshape(len(rows), -1)
-    except (TypeError, ValueError):
-        for j, row in enumerate(rows):
-            table[j] = _info_row(dict(zip(keys, row)), keys)
-    return table
+def _filled(values, n) -> np.ndarray:
+    """``values`` (an ``array('d')``) as a float array of ``n`` entries (zeros after a run
+    that stopped early)."""
+    out = np.frombuffer(values, dtype=float)
+    return out if out.size == n else np.concatenate([out, np.zeros(n - out.size)])

@@ -370,11 +370,17 @@ class Scenario:
     @property
     def noisy(self) -> bool:
         """Whether the measurements are noisy, delayed or otherwise not the exact state, or
-        the computer has a latency (the fused kernel reads the exact state and applies the
-        force at once, so such a scenario runs through the generic harness)."""
+        the computer has a latency (the fused kernel applies a measurement stage itself)."""
         return (any(v > 0 for v in self.noise_std) or self.delay > 0
                 or (self.sensor is not None and not self.sensor.exact)
                 or self.compute_delay is not None)
+
+    @property
+    def needs_harness(self) -> bool:
+        """Whether even a controller with a compiled law needs the generic harness here: a
+        ``compute_delay`` or disturbances, which the fused kernel does not model (noise,
+        measurement delay and a sensor run fused, bit-identical to the harness)."""
+        return self.compute_delay is not None or bool(self.disturbances)
 
     def initial_state(self) -> tuple:
         """``s0``, or :data:`DEFAULT_S0` when unset."""

@@ -4,8 +4,9 @@ chunked runner.
 A sweep repeats one experiment (a :class:`~analysis.scenarios.Scenario`, resolved by
 :func:`sweep_settings`) over many rows (sampled plants, or initial states). Rows run in chunks
 (:class:`SweepRows`) through :func:`run_rows`: in the fused kernel where the controller offers
-a compiled law (and the experiment has no sensor noise or delay), otherwise through the generic
-harness (:func:`analysis.batch.rollout_generic`), the controller being designed in the task.
+a compiled law (its measurement stage included: sensor noise, delay, quantised or partial
+outputs; only a computation delay needs the harness), otherwise through the generic harness
+(:func:`analysis.batch.rollout_generic`), the controller being designed in the task.
 :func:`run_all` hands the chunks to :mod:`analysis.executors`.
 """
 from __future__ import annotations
@@ -16,12 +17,12 @@ from typing import Mapping
 
 import numpy as np
 
-from controllers.base import CompiledLaw
+from controllers.base import CompiledLaw, compiled_law_of
 from plant import CartPole, PlantParams
 from plant.validation import check_real
 
 from . import executors as _ex
-from .batch import ST_SUM_U2, BatchResult, rollout_generic, rollout_law
+from .batch import ST_SUM_U2, BatchResult, kernel_takes, rollout_generic, rollout_law
 from .scenarios import DEFAULT_S0, Scenario
 from .trajectory import Trajectory
 from .verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, Criterion, success, success_mask
@@ -133,8 +134,8 @@ class SweepRows:
     params : tuple of PlantParams or None
         One plant per row, or ``None`` (``nominal`` for all).
     sensing : tuple
-        Per row ``(noise_std, delay, noise_seed[, sensor, compute_delay])`` (generic path
-        only), or empty.
+        Per row ``(noise_std, delay, noise_seed[, sensor, compute_delay])``, or empty (the
+        exact state); both paths honour it.
     parallel : bool
         Let the fused kernel use the cores.
     """
@@ -176,13 +177,20 @@ def run_rows(rows: SweepRows) -> np.ndarray:
     """
     st = rows.settings
     plant = CartPole(rows.nominal)
-    if rows.law is not None:
-        res = rollout_law(plant, rows.law, rows.law.gains[None, :], rows.s0, st.t_final,
-                          st.dt, st.integrator, st.theta_limit, False, rows.parallel,
-                          rows.params)
-    else:       # designed in the task on the nominal plant, as in the parent
-        res = rollout_generic(plant, None, rows.s0, st.t_final, st.dt, st.integrator,
-                              factory=rows.factory, params=rows.params, sensing=rows.sensing,
+    law, controller = rows.law, None
+    if law is None and rows.factory is not None and kernel_takes(rows.sensing):
+        # designed in the task on the nominal plant, as in the parent; a compiled law runs
+        # in the fused kernel, its measurement stage included (noise, delay, a sensor)
+        controller = rows.factory(plant)
+        law = compiled_law_of(controller)
+    if law is not None and kernel_takes(rows.sensing):
+        res = rollout_law(plant, law, law.gains[None, :], rows.s0, st.t_final, st.dt,
+                          st.integrator, st.theta_limit, False, rows.parallel, rows.params,
+                          rows.sensing)
+    else:
+        res = rollout_generic(plant, controller, rows.s0, st.t_final, st.dt, st.integrator,
+                              factory=rows.factory if controller is None else None,
+                              params=rows.params, sensing=rows.sensing,
                               theta_limit=st.theta_limit, record=False, parallel=False)
     return _fields(res, st.track)
 

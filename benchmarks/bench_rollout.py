@@ -187,7 +187,6 @@ def main(argv=None):
     for _ in range(args.repeats):
         for name, (fn, inner) in paths.items():
             times[name].append(median_time(fn, inner) / per_call.get(name, 1))
-    hand = times["hand-specialised kernel (fused reference)"]
     ref = times["plain-Python loop, math module (reference)"]
     ref_np = times["plain-Python loop, numpy scalar sin/cos"]
     print(f"\n15 s paper rollout (15 000 steps): medians over {args.repeats} interleaved "
@@ -214,8 +213,8 @@ def main(argv=None):
         print(f"  {name:50s} / hand kernel on the same rows: "
               f"{ratio(name, 'hand kernel, the same 256 rows, per rollout'):5.2f}x")
     for name in ("generic path (PID object), no info", "generic path (PID object), info recorded"):
-        print(f"  {name:50s} / math loop:   "
-              f"{ratio(name, 'plain-Python loop, math module (reference)'):5.2f}x   (target <= 2x)")
+        r = ratio(name, "plain-Python loop, math module (reference)")
+        print(f"  {name:50s} / math loop:   {r:5.2f}x   (target <= 2x)")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ numba, so the fast path and the generic path run the same controller.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from types import MappingProxyType
 
 import numba
@@ -199,6 +200,38 @@ def _first_sample(t, s, state):
 _pid_sample_entry = _first_sample
 
 
+#: Where :data:`INFO_KEYS` live in a PID's compiled state (the memory's previous error,
+#: then the P, I and D terms and the unsaturated output of the last update).
+_INFO_AT = dict(zip(INFO_KEYS, (_M0 + 1, _M0 + 6, _M0 + 7, _M0 + 8, _M0 + 9)))
+_IE, _IP, _II, _ID, _IU = _INFO_AT.values()
+
+
+class _PIDInfo(Mapping):
+    """A PID's ``last_info``: a read-only, live view of the diagnostics in its compiled
+    state (nothing is copied per call; ``values()`` is a tuple of floats)."""
+
+    __slots__ = ("_s",)
+
+    def __init__(self, state):
+        self._s = state
+
+    def __getitem__(self, key):
+        return float(self._s[_INFO_AT[key]])
+
+    def __iter__(self):
+        return iter(INFO_KEYS)
+
+    def __len__(self):
+        return len(INFO_KEYS)
+
+    def values(self):
+        v = self._s.tolist()
+        return (v[_IE], v[_IP], v[_II], v[_ID], v[_IU])
+
+    def __repr__(self):
+        return f"mappingproxy({dict(self)!r})"
+
+
 def _state_arg(s) -> np.ndarray:
     """``s`` as a float vector of 4 entries, or a ``ValueError`` naming ``s``."""
     arr = real_array("s", s, "a state vector of 4 real numbers")
@@ -388,9 +421,7 @@ class PID:
         self._state = np.zeros(_STATE_SIZE)     # updated in place by the compiled law
         self._state[_G0:_O0] = self._law_g
         self._state[_O0:_M0] = self._law_o
-        self._mem = self._state[_M0:_BAD]       # the law's memory (a view)
-        self._info = dict.fromkeys(INFO_KEYS, 0.0)
-        self._info_view = MappingProxyType(self._info)
+        self._info_view = _PIDInfo(self._state)
 
     # -- the paper's call shape --------------------------------------------------------------
     def update(self, error: float, measurement: float | None = None) -> float:
@@ -406,15 +437,9 @@ class PID:
         if not math.isfinite(u):
             raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
                              "the gains times the error overflow")
-        self._mem[:] = (*new, p, i, d, raw)
+        self._mem[:] = (*new, p, i, d, raw)     # last_info reads e, p, i, d, raw from here
         if self._comp is not None:
             u = self._comp(u, 0.0)
-        info = self._info
-        info["error"] = e
-        info["p"] = p
-        info["i"] = i
-        info["d"] = d
-        info["u_unsat"] = raw
         return u
 
     # -- the shared Controller interface -----------------------------------------------------
@@ -444,19 +469,11 @@ class PID:
             state[_BAD] = 0.0
             raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
                              f"{float(s[self._index])!r}")
-        m = self._mem.tolist()
-        info = self._info
-        info["error"] = m[1]
-        info["p"] = m[6]
-        info["i"] = m[7]
-        info["d"] = m[8]
-        info["u_unsat"] = m[9]
         return u
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
         self._mem[:] = 0.0
-        self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     @property
     def reads(self) -> tuple:
@@ -470,12 +487,19 @@ class PID:
     @property
     def components(self) -> tuple[float, float, float]:
         """``(P, I, D)`` contributions of the last update (0 before the first)."""
-        return (self._info["p"], self._info["i"], self._info["d"])
+        info = self._info_view
+        return (info["p"], info["i"], info["d"])
 
     @property
     def last_info(self):
-        """Read-only mapping: ``error``, ``p``, ``i``, ``d``, ``u_unsat`` of the last call."""
+        """Read-only mapping: ``error``, ``p``, ``i``, ``d``, ``u_unsat`` of the last call
+        (a live view of the law's memory)."""
         return self._info_view
+
+    @property
+    def _mem(self) -> np.ndarray:
+        """The law's memory (:data:`LAW_MEMORY` floats), a view of the compiled state."""
+        return self._state[_M0:_BAD]
 
     # -- configuration (read-only: make a new PID to change it) --------------------------
     kp = property(lambda self: self._kp, doc="Proportional gain.")

@@ -25,7 +25,8 @@ from .dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
 from .model import CartPole
 from .validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
 
-__all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES", "STATUS_COMPLETED", "STATUS_NONFINITE",
+__all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
+           "STATUS_COMPLETED", "STATUS_NONFINITE",
            "STATUS_THETA_LIMIT", "STATUS_BAD_FORCE"]
 
 #: Status of a run (or of a simulator) that has not diverged.
