@@ -22,13 +22,14 @@ import numpy as np
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
+from plant import CartPole
 from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
 
 from . import executors as _ex
 from .batch_rows import (_NO_NOISE, _as_rows, _param_list, _param_rows, _plant_rows,
                          _rows_of, _run_constants)
-from .fused import (CHUNK_STEPS, N_STATS, NOISE_CHUNK_BYTES, SETTLING_BAND, ST_DONE,
+from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, NOISE_CHUNK_BYTES, SETTLING_BAND, ST_DONE,
                     ST_LAST_OUTSIDE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
                     ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD,
                     ST_X, ST_XD,
@@ -206,15 +207,12 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     BatchResult
     """
     s0_rows = _as_rows("s0", s0, 4)
-    from plant import CartPole
-
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, integrator,
                                                              theta_limit, law.sample_time)
     if params is None:
-        P, flim, fcode = _plant_rows(plant.params)
-        P, flim = P.copy(), flim.copy()
+        P, flim, fcode = _plant_rows(plant.params)   # remembered: the kernel only reads P
     else:
         P, flim, fcode = _param_rows(plant, params)
     counts = {"gains": G.shape[0], "s0": s0_rows.shape[0], "params": P.shape[0]}
@@ -242,7 +240,7 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     stats = np.empty((n, N_STATS))
     if parallel is None:
         parallel = n >= 4
-    serial_k, parallel_k = kernels(law)
+    serial_k, parallel_k = kernels(law) if SE is EXACT_SENSING else kernels(law, sensed=True)
     fn = parallel_k if parallel else serial_k
     rows = np.arange(n) if record else np.zeros(n, dtype=np.int64)
     opts = np.array(law.options, dtype=float)
@@ -312,7 +310,7 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     parallel : bool or None
         Spread rollouts over the cores (default: when there are 4 or more).
     """
-    check_timing(t_final, dt)                  # before the template's sample time uses dt
+    _run_constants(t_final, dt, integrator, theta_limit, None)   # before the template uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
         pid, law = _default_pid(float(dt))
@@ -320,15 +318,16 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         law = check_pid_template(pid)
     # the back-calculation gain goes with each row: its default follows that row's gains
     if pid.tracking_gain_is_default:
-        kb = [default_tracking_gain(*row) for row in G]
+        kb = [default_tracking_gain(*row) for row in G.tolist()]
         if pid.anti_windup == "back-calculation" and not all(map(math.isfinite, kb)):
             raise ValueError("gains give no finite default tracking_gain (Kp/Ki underflows); "
                              "give the pid template an explicit tracking_gain")
         kb = [v if math.isfinite(v) else 0.0 for v in kb]
     else:
         kb = [pid.tracking_gain] * G.shape[0]
-    res = rollout_law(plant, law, np.concatenate([G, np.array(kb)[:, None]], axis=1), s0,
-                      t_final, dt, integrator, theta_limit, record, parallel, params)
+    rows = np.array([[*g, b] for g, b in zip(G.tolist(), kb)])
+    res = rollout_law(plant, law, rows, s0, t_final, dt, integrator, theta_limit, record,
+                      parallel, params)
     object.__setattr__(res, "gains", res.gains[:, :3])     # our own fresh result
     return res
 

@@ -103,7 +103,7 @@ _run_constants_cached = lru_cache(maxsize=64, typed=True)(_run_constants_of)
 
 @lru_cache(maxsize=64)
 def _plant_rows(params):
-    """:func:`_param_rows` of one plant, remembered (copy the arrays before use)."""
+    """:func:`_param_rows` of one plant, remembered (never write into the arrays)."""
     return _param_rows(None, params)
 
 

@@ -197,6 +197,7 @@ _MEM0 = (0.0,)
 _GAINS_OF = None
 _OPTIONS_OF = None
 _STEP = None
+_SENSED = True
 
 
 def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
@@ -222,7 +223,7 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
         S[0, 1] = xd
         S[0, 2] = th
         S[0, 3] = thd
-    sensed = se[SE_ON] != 0.0
+    sensed = _SENSED and se[SE_ON] != 0.0      # a kernel without the stage folds it away
     delay = int(se[SE_DELAY]) if sensed else 0
     # the states of the last `delay` steps (a ring: write at w, the delayed state at w + 1)
     ring = np.empty((delay + 1 if delay > 0 else 1, 4))
@@ -394,22 +395,26 @@ def _specialise(fn, name, **env):
     return copy
 
 
-def kernels(law: CompiledLaw):
+def kernels(law: CompiledLaw, sensed: bool = False):
     """``(serial, parallel)`` batch kernels specialised to ``law.law`` (and the lengths of its
     gains and options), compiled once (and cached on disk); flushed when the law's or the
-    plant's source changes."""
+    plant's source changes. ``sensed``: the kernels with the measurement stage (a table row
+    per rollout, :data:`N_SENSING`); without it they read the exact state and ignore the
+    table (smaller and faster; each is compiled when first needed)."""
     fn = law.law
     n_g = law.gains.size if 0 < law.gains.size <= _MAX_TUPLE else 0
     n_o = law.options.size if 0 < law.options.size <= _MAX_TUPLE else 0
-    key = (fn, n_g, n_o, law.memory_size)
+    sensed = bool(sensed)
+    key = (fn, n_g, n_o, law.memory_size, sensed)
     if key in _KERNELS:
         return _KERNELS[key]
     tag = f"{fn.__module__}_{fn.__qualname__}".replace(".", "_").replace("<", "").replace(">", "")
-    tag = f"{tag}__g{n_g}_o{n_o}_m{law.memory_size}"
+    tag = f"{tag}__g{n_g}_o{n_o}_m{law.memory_size}{'_sensed' if sensed else ''}"
     law_k = numba.njit(cache=True, nogil=True, inline="always")(fn)   # into the loop
     roll = numba.njit(cache=True, nogil=True)(_specialise(
         _rollout, f"_rollout__{tag}", _LAW=law_k, _MEM0=(0.0,) * law.memory_size,
-        _GAINS_OF=_as_tuple(n_g), _OPTIONS_OF=_as_tuple(n_o), _STEP=step_inline))
+        _GAINS_OF=_as_tuple(n_g), _OPTIONS_OF=_as_tuple(n_o), _STEP=step_inline,
+        _SENSED=sensed))
     body = _specialise(_batch, f"_batch__{tag}", _ROLLOUT=roll)
     serial = numba.njit(cache=True, nogil=True)(body)
     parallel = numba.njit(cache=True, nogil=True, parallel=True)(
@@ -477,6 +482,8 @@ def _sensing_rows(sensing, dt):
             _rng(seed[0])                       # a bad seed fails here, before any work
     if all(seed is None for seed in seeds):
         seeds = None
+    if seeds is None and not SE.any():
+        return EXACT_SENSING, None              # the exact state on every row
     if seeds is None and np.all(SE == SE[0]):
         SE = SE[:1]
     return SE, seeds
