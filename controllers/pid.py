@@ -149,12 +149,13 @@ def pid_rollout_law(t, x, x_dot, theta, theta_dot, g, o, mem):
 
 
 #: Layout of a :class:`PID`'s compiled state, one float vector: the gains, the options
-#: (:data:`LAW_OPTIONS`), the memory (:data:`LAW_MEMORY` floats), and a flag set when the
-#: last call's measured state was not finite.
+#: (:data:`LAW_OPTIONS`), the memory (:data:`LAW_MEMORY` floats), a flag set when the
+#: last call's measured state was not finite, and the diagnostics (:data:`INFO_KEYS`).
 _G0, _O0 = 0, 4
 _M0 = _O0 + len(LAW_OPTIONS)
 _BAD = _M0 + LAW_MEMORY
-_STATE_SIZE = _BAD + 1
+_INFO0 = _BAD + 1               # the last call's INFO_KEYS, in order (what last_info reads)
+_STATE_SIZE = _INFO0 + len(INFO_KEYS)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -179,6 +180,9 @@ def _pid_sample(t, s, state):
                             state[m0 + 8], state[m0 + 9]))
     for i in range(LAW_MEMORY):
         state[m0 + i] = m[i]
+    state[_INFO0] = m[1]
+    for i in range(4):
+        state[_INFO0 + 1 + i] = m[6 + i]
     return u
 
 
@@ -200,10 +204,10 @@ def _first_sample(t, s, state):
 _pid_sample_entry = _first_sample
 
 
-#: Where :data:`INFO_KEYS` live in a PID's compiled state (the memory's previous error,
-#: then the P, I and D terms and the unsaturated output of the last update).
-_INFO_AT = dict(zip(INFO_KEYS, (_M0 + 1, _M0 + 6, _M0 + 7, _M0 + 8, _M0 + 9)))
-_IE, _IP, _II, _ID, _IU = _INFO_AT.values()
+#: Where :data:`INFO_KEYS` live in a PID's compiled state (copies of the memory's previous
+#: error, then the P, I and D terms and the unsaturated output of the last update).
+_INFO_AT = {key: _INFO0 + i for i, key in enumerate(INFO_KEYS)}
+_INFO1 = _INFO0 + len(INFO_KEYS)
 
 
 class _PIDInfo(Mapping):
@@ -225,8 +229,7 @@ class _PIDInfo(Mapping):
         return len(INFO_KEYS)
 
     def values(self):
-        v = self._s.tolist()
-        return (v[_IE], v[_IP], v[_II], v[_ID], v[_IU])
+        return tuple(self._s[_INFO0:_INFO1].tolist())
 
     def __repr__(self):
         return f"mappingproxy({dict(self)!r})"
@@ -437,7 +440,8 @@ class PID:
         if not math.isfinite(u):
             raise ValueError(f"error: the command is not finite ({u!r}) for error={e!r}: "
                              "the gains times the error overflow")
-        self._mem[:] = (*new, p, i, d, raw)     # last_info reads e, p, i, d, raw from here
+        self._mem[:] = (*new, p, i, d, raw)
+        self._state[_INFO0:_INFO1] = (e, p, i, d, raw)          # what last_info reads
         if self._comp is not None:
             u = self._comp(u, 0.0)
         return u
@@ -473,7 +477,7 @@ class PID:
 
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
-        self._mem[:] = 0.0
+        self._state[_M0:] = 0.0                 # memory, flag and diagnostics
 
     @property
     def reads(self) -> tuple:
