@@ -214,10 +214,14 @@ class _PIDInfo(Mapping):
     """A PID's ``last_info``: a read-only, live view of the diagnostics in its compiled
     state (nothing is copied per call; ``values()`` is a tuple of floats)."""
 
-    __slots__ = ("_s",)
+    __slots__ = ("_s", "_view")
 
     def __init__(self, state):
         self._s = state
+        self._view = memoryview(state)[_INFO0:_INFO1]     # a live window, read per sample
+
+    def __reduce__(self):
+        return (_PIDInfo, (self._s,))       # the window is rebuilt on the copy's own state
 
     def __getitem__(self, key):
         return float(self._s[_INFO_AT[key]])
@@ -229,7 +233,7 @@ class _PIDInfo(Mapping):
         return len(INFO_KEYS)
 
     def values(self):
-        return tuple(self._s[_INFO0:_INFO1].tolist())
+        return tuple(self._view.tolist())
 
     def __repr__(self):
         return f"mappingproxy({dict(self)!r})"
