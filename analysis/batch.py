@@ -262,11 +262,20 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
         fn(S0[a:b], G[a:b], opts, n_steps, float(dt), Pa, fcode, icode, ratio, fa, limit,
            tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b], SEa, Z, zrows)
     status = stats[:, ST_STATUS].astype(int)
-    return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
+    return BatchResult(t=_clock(n_steps, float(dt)), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0,
                        completed=status == STATUS_COMPLETED,
                        status=status, n_done=stats[:, ST_DONE].astype(int), stats=stats,
                        dt=float(dt))
+
+
+@lru_cache(maxsize=32)
+def _clock(n_steps, dt) -> np.ndarray:
+    """``t = k dt`` for ``k = 0 .. n_steps``, read-only and shared by the results of a run
+    (a tuner asks for the same clock thousands of times)."""
+    t = np.arange(n_steps + 1) * dt
+    t.setflags(write=False)
+    return t
 
 
 def check_pid_template(pid):

@@ -241,6 +241,7 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
     hold = 0
     pwq, pwf, pwbuf = _pw_start(n_steps, 2)
     pwn = 0
+    leaf = pwq[0]                           # length of the block being buffered
     for k in range(n_steps):
         if delay > 0:
             w = w + 1 if w < delay else 0
@@ -273,7 +274,7 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
         px, pxd, pth, pthd = x, xd, th, thd
         x, xd, th, thd, ax, ath = _STEP(x, xd, th, thd, ax, ath, u, p, friction, integrator,
                                         dt)
-        if not (abs(x) <= _MAG and abs(xd) <= _MAG and abs(th) <= _MAG and abs(thd) <= _MAG):
+        if not ((abs(x) <= _MAG) & (abs(xd) <= _MAG) & (abs(th) <= _MAG) & (abs(thd) <= _MAG)):
             status = STATUS_NONFINITE               # non-finite or beyond MAGNITUDE_LIMIT
             done = k
             x, xd, th, thd = px, pxd, pth, pthd     # report the last valid state
@@ -290,15 +291,13 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
         pwbuf[0, pwn] = th * th
         pwbuf[1, pwn] = a
         pwn += 1
-        if pwn == pwq[0]:
+        if pwn == leaf:
             _pw_flush(pwq, pwf, pwbuf, pwn)
             pwn = 0
-        if abs(u) > max_u:
-            max_u = abs(u)
-        if abs(x) > max_x:
-            max_x = abs(x)
-        if a > settle_thr:
-            last_out = k + 1
+            leaf = pwq[0]
+        max_u = max(max_u, abs(u))          # u and x are finite here: max is the branch
+        max_x = max(max_x, abs(x))
+        last_out = k + 1 if a > settle_thr else last_out
         if k + 1 >= tail_from:
             wr = abs(wrap_angle(th))
             if wr > tail_max:
