@@ -375,6 +375,9 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     UC = array("d")
     u_append = U.append
     uc_append = UC.append
+    rows_extend = rows.extend
+    isfinite = math.isfinite
+    lo = -flim
 
     controller.reset()
     u = u_cmd = 0.0
@@ -405,20 +408,19 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
                 if keys is None:
                     keys = tuple(info)
                     n_keys = len(keys)
-                row = tuple(info.values())
-                if len(row) == n_keys:
-                    try:
-                        rows.extend(row)
-                    except TypeError:           # not floats: convert (or refuse) by name
-                        del rows[j * n_keys:]
-                        rows.extend(_info_row(info, keys))
-                else:                           # keys that vary per call
-                    rows.extend(_info_row(info, keys))
-            if not math.isfinite(u_cmd):
+                try:
+                    rows_extend(info.values())
+                    ok = len(rows) == (j + 1) * n_keys
+                except (TypeError, OverflowError):     # not floats: convert (or refuse) by name
+                    ok = False
+                if not ok:                      # (or keys that vary per call)
+                    del rows[j * n_keys:]
+                    rows_extend(_info_row(info, keys))
+            if not isfinite(u_cmd):
                 status, done = STATUS_BAD_FORCE, k
                 break
-            if pending is None:
-                u = min(max(u_cmd, -flim), flim)
+            if pending is None:             # the actuator's saturation, as min(max(...))
+                u = u_cmd if lo <= u_cmd <= flim else (flim if u_cmd > flim else lo)
             else:
                 due = k + (_measured_steps(controller, dt) if lag == MEASURED else lag)
                 if pending and pending[-1][0] > due:
