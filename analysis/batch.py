@@ -14,24 +14,28 @@ harness give the same trajectory (tested bit for bit).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
+from plant import CartPole
 from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
-from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real,
-                              real_array)
+from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
 
 from . import executors as _ex
-from .fused import (CHUNK_STEPS, N_STATS, SETTLING_BAND, ST_DONE, ST_LAST_OUTSIDE,
-                    ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH,
-                    ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD, ST_X, ST_XD,
-                    kernels)
-from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_timing,
-                      sample_ratio)
+from .batch_rows import (_NO_NOISE, _as_rows, _param_list, _param_rows, _plant_rows,
+                         _rows_of, _run_constants)
+from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, NOISE_CHUNK_BYTES, SETTLING_BAND, ST_DONE,
+                    ST_LAST_OUTSIDE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
+                    ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD,
+                    ST_X, ST_XD,
+                    _draw_noise, _sensing_rows, kernel_takes, kernels, sensing_sensors)
+from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_reads,
+                      check_timing)
 from .trajectory import Trajectory
 from .verdict import BALANCE_WINDOW, balance_window_start
 
@@ -178,51 +182,8 @@ class BatchResult:
                           dt=self.dt, meta={"rollout_status": int(self.status[i])})
 
 
-def _as_rows(name, a, width, n=None):
-    arr = real_array(name, a, f"an array of real numbers, shape ({width},) or (n, {width})")
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] == 0:
-        raise ValueError(f"{name} must have shape ({width},) or (n, {width}), got "
-                         f"{np.shape(a)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    if name in ("s0", "s_ref") and np.any(np.abs(arr) > MAGNITUDE_LIMIT):
-        raise ValueError(f"{name} entries must lie within +-{MAGNITUDE_LIMIT:g}")
-    if n is not None and arr.shape[0] not in (1, n):
-        raise ValueError(f"{name} must have 1 or {n} rows, got {arr.shape[0]}")
-    return arr
-
-
-def _param_rows(plant, params):
-    """``(P, force_limits, friction_code)`` for the kernel: one row per plant."""
-    from plant import PlantParams
-
-    if params is None:
-        rows = [plant.params]
-    elif isinstance(params, PlantParams):
-        rows = [params]
-    else:
-        try:
-            rows = list(params)
-        except TypeError:
-            raise TypeError("params must be a PlantParams, a sequence of them, or None; "
-                            f"got {type(params).__name__}") from None
-        if not rows:
-            raise ValueError("params must hold at least one PlantParams")
-        for i, r in enumerate(rows):
-            if not isinstance(r, PlantParams):
-                raise TypeError(f"params[{i}] must be a PlantParams, got {type(r).__name__}")
-    codes = {r.friction_code for r in rows}
-    if len(codes) != 1:
-        raise ValueError("params: every row must use the same friction model (one compiled "
-                         "loop per model); split the batch by friction model")
-    P = np.array([r.kernel_args() for r in rows], dtype=float)
-    return P, np.array([r.force_limit for r in rows], dtype=float), codes.pop()
-
-
 def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
-                params=None) -> "BatchResult":
+                params=None, sensing=()) -> "BatchResult":
     """Run a compiled ``law`` in the fused kernel with the gain rows ``G`` from the initial
     states ``s0`` on the plant rows ``params`` (rows of one are shared).
 
@@ -234,24 +195,38 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
         Gain rows (``k`` as ``law.gains``).
     s0, t_final, dt, integrator, theta_limit, record, parallel, params
         As in :func:`rollout_batch`.
+    sensing : sequence
+        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` (and
+        a ``compute_delay``, which must be ``None``: :func:`kernel_takes`), as
+        :func:`rollout_generic` takes them, or empty (the exact state). Each row measures as
+        :func:`analysis.simulate` with those arguments would, its noise drawn from the same
+        generator in the same order, so the rollouts are the same to the bit.
 
     Returns
     -------
     BatchResult
     """
     s0_rows = _as_rows("s0", s0, 4)
-    _, n_steps, icode, limit = check_run(plant, s0_rows[0], t_final, dt, integrator,
-                                         theta_limit)
-    ratio = sample_ratio(law.sample_time, dt)
-    P, flim, fcode = _param_rows(plant, params)
+    if not isinstance(plant, CartPole):
+        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, integrator,
+                                                             theta_limit, law.sample_time)
+    if params is None:
+        P, flim, fcode = _plant_rows(plant.params)   # remembered: the kernel only reads P
+    else:
+        P, flim, fcode = _param_rows(plant, params)
     counts = {"gains": G.shape[0], "s0": s0_rows.shape[0], "params": P.shape[0]}
+    if sensing:
+        counts["sensing"] = len(sensing)
     n = max(counts.values())
     bad = {k: v for k, v in counts.items() if v not in (1, n)}
     if bad:
-        raise ValueError("gains, s0 and params must have the same number of rows, or one row "
-                         f"to share; got {counts}")
-    G = np.ascontiguousarray(np.broadcast_to(G, (n, G.shape[1])))
-    S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
+        raise ValueError("gains, s0, params and sensing must have the same number of rows, or "
+                         f"one row to share; got {counts}")
+    SE, seeds = _sensing_rows(sensing, float(dt))
+    n_samples = -(-n_steps // ratio)
+    G = _rows_of(G, n)
+    S0 = _rows_of(s0_rows, n)
     record = check_bool("record", record)
     parallel = check_optional_bool("parallel", parallel)
     if record:
@@ -265,27 +240,42 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     stats = np.empty((n, N_STATS))
     if parallel is None:
         parallel = n >= 4
-    serial_k, parallel_k = kernels(law)
+    serial_k, parallel_k = kernels(law) if SE is EXACT_SENSING else kernels(law, sensed=True)
     fn = parallel_k if parallel else serial_k
     rows = np.arange(n) if record else np.zeros(n, dtype=np.int64)
     opts = np.array(law.options, dtype=float)
     flim = np.minimum(flim, MAGNITUDE_LIMIT)
-    P = np.ascontiguousarray(np.broadcast_to(P, (n, P.shape[1]))) if P.shape[0] > 1 else P
-    flim = np.ascontiguousarray(np.broadcast_to(flim, (n,))) if flim.shape[0] > 1 else flim
-    tail_from = balance_window_start(n_steps, dt)
+    P = _rows_of(P, n) if P.shape[0] > 1 else P
+    flim = _rows_of(flim, n) if flim.shape[0] > 1 else flim
     chunk = max(1, CHUNK_STEPS // n_steps)      # rows per call: Ctrl-C is seen in between
+    if seeds is not None:                       # the noise of a call's rows, at most 64 MiB
+        chunk = min(chunk, max(1, NOISE_CHUNK_BYTES // (32 * n_samples)))
+    no_noise, zrows0 = _NO_NOISE, np.zeros(min(chunk, n), dtype=np.int64)
     for a in range(0, n, chunk):
         b = min(n, a + chunk)
         Pa = P if P.shape[0] == 1 else P[a:b]
         fa = flim if flim.shape[0] == 1 else flim[a:b]
+        SEa = SE if SE.shape[0] == 1 else SE[a:b]
+        Z, zrows = no_noise, zrows0[:b - a]
+        if seeds is not None:
+            Z, zrows = _draw_noise(seeds, a, b, n_samples)
         fn(S0[a:b], G[a:b], opts, n_steps, float(dt), Pa, fcode, icode, ratio, fa, limit,
-           tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b])
+           tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b], SEa, Z, zrows)
     status = stats[:, ST_STATUS].astype(int)
-    return BatchResult(t=np.arange(n_steps + 1) * float(dt), s=S if record else None,
+    return BatchResult(t=_clock(n_steps, float(dt)), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0,
                        completed=status == STATUS_COMPLETED,
                        status=status, n_done=stats[:, ST_DONE].astype(int), stats=stats,
                        dt=float(dt))
+
+
+@lru_cache(maxsize=32)
+def _clock(n_steps, dt) -> np.ndarray:
+    """``t = k dt`` for ``k = 0 .. n_steps``, read-only and shared by the results of a run
+    (a tuner asks for the same clock thousands of times)."""
+    t = np.arange(n_steps + 1) * dt
+    t.setflags(write=False)
+    return t
 
 
 def check_pid_template(pid):
@@ -329,23 +319,33 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     parallel : bool or None
         Spread rollouts over the cores (default: when there are 4 or more).
     """
-    check_timing(t_final, dt)                  # before the template's sample time uses dt
+    _run_constants(t_final, dt, integrator, theta_limit, None)   # before the template uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
-        pid = PID(0.0, 0.0, 0.0, dt=dt)
-    law = check_pid_template(pid)
+        pid, law = _default_pid(float(dt))
+    else:
+        law = check_pid_template(pid)
     # the back-calculation gain goes with each row: its default follows that row's gains
     if pid.tracking_gain_is_default:
-        kb = [default_tracking_gain(*row) for row in G]
+        kb = [default_tracking_gain(*row) for row in G.tolist()]
         if pid.anti_windup == "back-calculation" and not all(map(math.isfinite, kb)):
             raise ValueError("gains give no finite default tracking_gain (Kp/Ki underflows); "
                              "give the pid template an explicit tracking_gain")
         kb = [v if math.isfinite(v) else 0.0 for v in kb]
     else:
         kb = [pid.tracking_gain] * G.shape[0]
-    res = rollout_law(plant, law, np.column_stack([G, kb]), s0, t_final, dt,
-                      integrator, theta_limit, record, parallel, params)
-    return replace(res, gains=res.gains[:, :3])
+    rows = np.array([[*g, b] for g, b in zip(G.tolist(), kb)])
+    res = rollout_law(plant, law, rows, s0, t_final, dt, integrator, theta_limit, record,
+                      parallel, params)
+    object.__setattr__(res, "gains", res.gains[:, :3])     # our own fresh result
+    return res
+
+
+@lru_cache(maxsize=16)
+def _default_pid(dt):
+    """The default PID template of a batch at the plant step ``dt`` and its compiled law."""
+    pid = PID(0.0, 0.0, 0.0, dt=dt)
+    return pid, pid.compiled_law()
 
 
 def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
@@ -573,8 +573,8 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
 
 
 def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                  gains=None, params=None, theta_limit=None, record=True, parallel=None,
-                  executor=None) -> BatchResult:
+                  gains=None, params=None, sensing=(), theta_limit=None, record=True,
+                  parallel=None, executor=None) -> BatchResult:
     """Many rollouts of one controller: the fused kernel where it offers a compiled law,
     else :func:`analysis.simulate` per row.
 
@@ -594,6 +594,13 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
         Rows replacing the law's own gains (the fused path only; ``k`` as the law's).
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared).
+    sensing : sequence
+        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` and
+        a ``compute_delay`` (:func:`analysis.simulate`'s arguments), one per rollout or one
+        shared (each rollout then draws from its own generator with that seed), or empty:
+        the exact state. The fused kernel applies the measurement (:func:`kernel_takes`:
+        anything but a computation delay), its noise drawn as :func:`analysis.simulate`
+        draws it, so both paths give the same rollouts to the bit.
     parallel : bool or None
         Use both cores (threads in the kernel, processes for the generic path).
     executor : None, concurrent.futures.Executor, dask.distributed.Client or object with map
@@ -610,23 +617,21 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     if not isinstance(plant, CartPole):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     check_timing(t_final, dt)
+    sensing = tuple(sensing)
+    for sensor in {id(sn): sn for sn in sensing_sensors(sensing, dt)}.values():
+        check_reads(controller, sensor)          # before any work, on either path
     law = compiled_law_of(controller)
-    if law is not None:
+    if law is not None and kernel_takes(sensing):
         G = _as_rows("gains", law.gains if gains is None else gains, law.gains.size)
         return rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
-                           parallel, params)
+                           parallel, params, sensing)
     if gains is not None:
-        raise ValueError("gains: this controller offers no compiled law, so a batch cannot "
-                         "replace its gains; build one controller per gain set")
+        raise ValueError("gains: this controller offers no compiled law (or the sensing has "
+                         "a compute_delay), so a batch cannot replace its gains; build one "
+                         "controller per gain set")
+    if len(sensing) == 1:
+        sensing = sensing * max(_as_rows("s0", s0, 4).shape[0],
+                                1 if params is None else len(_param_list(params)))
     return rollout_generic(plant, controller, s0, t_final, dt, integrator, params=params,
-                           theta_limit=theta_limit, record=record, parallel=parallel,
-                           executor=executor)
-
-
-def _param_list(params) -> list:
-    from plant import PlantParams
-
-    if isinstance(params, PlantParams):
-        return [params]
-    _param_rows(None, params)          # the same validation as the fused path
-    return list(params)
+                           sensing=sensing, theta_limit=theta_limit, record=record,
+                           parallel=parallel, executor=executor)

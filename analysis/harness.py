@@ -24,6 +24,7 @@ Limits (checked before any work, by every rollout path)
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 
 import numpy as np
@@ -32,7 +33,8 @@ from plant import FULL_STATE, CartPole, Sensor
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
 from plant.sensors import STATE_NAMES, missing_outputs
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
-                             STATUS_NONFINITE, Simulator, advance)
+                             STATUS_NONFINITE, Simulator, advance, advance_packed,
+                             compiled_entry)
 from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_positive, check_real,
                               check_state)
 
@@ -355,19 +357,27 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
           lag=None):
     """Sensor -> controller -> plant step -> record, for ``n`` steps; returns the history
     ``(S, U, UC, D, table, keys, status, steps kept, last sample index)``."""
-    args, fcode, icode, _, limit = sim.advance_arguments
     flim = sim.force_limit
     measure = None if sensor.passthrough else sensor.measure
     delay_steps = int(round(sensor.delay / dt))
-    n_samples = -(-n // ratio)              # controller calls: ceil(n / ratio)
     S = np.empty((n + 1, 4))
     S[0] = s0
-    U = np.empty(n)
-    UC = np.empty(n)
     D = np.zeros(n)
-    acc = np.zeros(2)
-    table = None            # the controller's last_info, one row per controller sample
+    # the plant step (the Simulator's, arguments packed), without the dispatcher's type
+    # resolution: S, c and the force are float64 arrays and floats, k an int
+    c = sim.packed_arguments()
+    step = compiled_entry(advance_packed, S, 0, 0.0, c)
+    dt = float(dt)
+    rows = array("d")       # the controller's last_info, one row per controller sample
     keys = None
+    n_keys = 0
+    U = array("d")          # forces and commands per step (8 bytes each; arrays at the end)
+    UC = array("d")
+    u_append = U.append
+    uc_append = UC.append
+    rows_extend = rows.extend
+    isfinite = math.isfinite
+    lo = -flim
 
     controller.reset()
     u = u_cmd = 0.0
@@ -377,33 +387,40 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     j = -1                  # index of the current controller sample
     pending = None if lag is None else deque()    # (step it applies at, force), in order
     for k in range(n):
-        t = k * dt
         if hold == 0:
             hold = ratio
             j += 1
+            t = k * dt
             meas = S[k - delay_steps] if k >= delay_steps else S[0]
             if measure is not None:
                 meas = measure(t, meas, rng)
             cmd = controller(t, meas)
-            try:
-                u_cmd = float(cmd)
-            except (TypeError, ValueError):
-                raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
-                    from None
+            if cmd.__class__ is float:
+                u_cmd = cmd
+            else:
+                try:
+                    u_cmd = float(cmd)
+                except (TypeError, ValueError):
+                    raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
+                        from None
             if record_info:
                 info = controller.last_info
-                if table is None:
+                if keys is None:
                     keys = tuple(info)
-                    table = np.empty((n_samples, len(keys)))
+                    n_keys = len(keys)
                 try:
-                    table[j] = tuple(info.values())
-                except (ValueError, TypeError):  # keys that vary per call, or not floats
-                    table[j] = _info_row(info, keys)
-            if not math.isfinite(u_cmd):
+                    rows_extend(info.values())
+                    ok = len(rows) == (j + 1) * n_keys
+                except (TypeError, OverflowError):     # not floats: convert (or refuse) by name
+                    ok = False
+                if not ok:                      # (or keys that vary per call)
+                    del rows[j * n_keys:]
+                    rows_extend(_info_row(info, keys))
+            if not isfinite(u_cmd):
                 status, done = STATUS_BAD_FORCE, k
                 break
-            if pending is None:
-                u = min(max(u_cmd, -flim), flim)
+            if pending is None:             # the actuator's saturation, as min(max(...))
+                u = u_cmd if lo <= u_cmd <= flim else (flim if u_cmd > flim else lo)
             else:
                 due = k + (_measured_steps(controller, dt) if lag == MEASURED else lag)
                 if pending and pending[-1][0] > due:
@@ -413,19 +430,31 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
             while pending and pending[0][0] <= k:
                 u = pending.popleft()[1]
         hold -= 1
-        U[k] = u
-        UC[k] = u_cmd
+        u_append(u)
+        uc_append(u_cmd)
         if disturbance is not None:
+            t = k * dt
             f = disturbance(t)
             try:
                 D[k] = d = float(f)
             except (TypeError, ValueError):
                 raise TypeError(f"disturbance must return a real force (N), got {f!r}") \
                     from None
-            status = _advance(S, k, acc, u + d, args, fcode, icode, dt, limit)
+            status = step(S, k, u + d, c)
         else:
-            status = _advance(S, k, acc, u, args, fcode, icode, dt, limit)
+            status = step(S, k, u, c)
         if status:
             done = k if status == STATUS_NONFINITE else k + 1  # a non-finite state: not kept
             break
-    return S, U, UC, D, table, keys, status, done, j
+    table = None
+    if keys is not None:
+        table = np.frombuffer(rows, dtype=float).reshape(-1, n_keys) if n_keys else \
+            np.empty((j + 1, 0))
+    return S, _filled(U, n), _filled(UC, n), D, table, keys, status, done, j
+
+
+def _filled(values, n) -> np.ndarray:
+    """``values`` (an ``array('d')``) as a float array of ``n`` entries (zeros after a run
+    that stopped early)."""
+    out = np.frombuffer(values, dtype=float)
+    return out if out.size == n else np.concatenate([out, np.zeros(n - out.size)])

@@ -17,11 +17,12 @@ and the chunks run through :mod:`analysis.sweeps` and :mod:`analysis.executors`.
 Controllers that offer a compiled law (PID, LQR without integral action) run in the fused
 batch kernel with one plant-parameter row per rollout (a thousand plants in one compiled call);
 any other controller runs through :func:`analysis.simulate`, row by row, in processes. Sensor
-noise and delay, a sensor other than the exact full state (encoders: quantisation, partial
-outputs) and a computation delay exist only in the generic harness, so a scenario with any
-of them sends every controller there (with the scenario's sensor: a controller that reads
-more than it measures is then a failed row of every sample, unless it has an estimator). Every sweep takes ``executor=`` (see :mod:`analysis.executors`); the result
-does not depend on it.
+noise and delay and a sensor other than the exact full state (encoders: quantisation, partial
+outputs) run in the fused kernel too, drawn and applied as the harness does (the same rows
+to the bit); a computation delay or a disturbance exists only in the generic harness, so a
+scenario with one sends every controller there. A controller that reads more than the
+scenario's sensor measures is refused before any rollout. Every sweep takes ``executor=``
+(see :mod:`analysis.executors`); the result does not depend on it.
 """
 from __future__ import annotations
 
@@ -341,11 +342,13 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
             except ValueError as exc:
                 raise ValueError(f"controllers[{name!r}]: {exc}") from None
         law = compiled_law_of(ctrl)
-        fused = law is not None and not settings.noisy
+        # the fused kernel has the measurement stage (noise, delay, a sensor) too; only a
+        # computation delay or disturbances need the generic harness
+        fused = law is not None and not settings.needs_harness
 
         def rows(a, b, parallel, law=law, fused=fused, factory=factory):
             part = samples[a:b]
-            noise = () if fused else tuple(
+            noise = () if not settings.noisy else tuple(
                 (s.noise_std, s.delay, s.noise_seed, settings.sensor, settings.compute_delay)
                 for s in part)
             return SweepRows(law=law if fused else None, factory=None if fused else factory,
