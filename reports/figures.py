@@ -15,6 +15,12 @@ from matplotlib.figure import Figure
 
 from analysis.trajectory import Trajectory, atomic_writer
 
+from .pdf import render_workers, write_pdf  # noqa: F401 - the report's writer, public here
+
+#: The most points a plotted line keeps (:func:`envelope`): a 15 000-sample run drawn on a
+#: 7-inch axis is sub-pixel detail beyond this, and rendering time grows with the points.
+MAX_POINTS = 2000
+
 
 def response_figure(trajectories: Trajectory | Sequence[Trajectory],
                     labels: Sequence[str] | None = None, title: str = "") -> Figure:
@@ -36,7 +42,7 @@ def response_figure(trajectories: Trajectory | Sequence[Trajectory],
     return fig
 
 
-def envelope(t, y, max_points: int = 4000):
+def envelope(t, y, max_points: int = MAX_POINTS):
     """``(t, y)`` reduced to at most about ``max_points`` points that keep every extreme:
     each bucket of samples is replaced by its minimum and maximum, in time order (so a
     chattering force still shows its full band)."""
@@ -58,7 +64,7 @@ def envelope(t, y, max_points: int = 4000):
     return np.concatenate([tt, t[m * k:]]), np.concatenate([yy, y[m * k:]])
 
 
-def plot_response(target, trajectories, labels=None, *, max_points: int = 4000,
+def plot_response(target, trajectories, labels=None, *, max_points: int = MAX_POINTS,
                   legend_size: float = 7.0):
     """Draw theta, x and u against time into ``target`` (a Figure or SubFigure).
 
@@ -629,25 +635,3 @@ def number_pages(pages) -> None:
             engine.set(rect=(x0, bottom, w, y0 + h - bottom))
         fig.text(0.5, 0.008, f"page {i + 1} of {n}", fontsize=7, ha="center", va="bottom",
                  color="0.4")
-
-
-def write_pdf(path, pages, metadata=None) -> Path:
-    """Write figures as the pages of one PDF, atomically, with TrueType (type 42) text so
-    that every word can be searched and extracted.
-
-    Parameters
-    ----------
-    path : str or Path
-    pages : sequence of Figure
-    metadata : dict or None
-        PDF metadata (``Title``, ``Creator``, ...).
-    """
-    import matplotlib
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    def write(tmp):
-        with matplotlib.rc_context({"pdf.fonttype": 42}):
-            with PdfPages(tmp, metadata=metadata) as pdf:
-                for fig in pages:
-                    pdf.savefig(fig)
-    return atomic_writer(path, write)

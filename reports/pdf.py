@@ -1,0 +1,189 @@
+"""Figures into one PDF: the pages rendered in parallel over the cores, merged in page order.
+
+:func:`write_pdf` writes a report's pages atomically with TrueType (type 42) text, so that
+every word can be searched and extracted. With more than one core it forks render workers
+that share the parent's figures (nothing is pickled but page numbers and PDF bytes); every
+process, this one included, claims the next undrawn page whenever it is free and draws it
+into a PDF of its own (so its fonts are subset once), and ``pypdf`` merges the pages in page
+order, keeping matplotlib's metadata. On one core, where ``fork`` does not exist, or for a
+few pages, the pages go one by one into matplotlib's ``PdfPages``: the same pages and text.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from analysis.trajectory import atomic_writer
+
+__all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES"]
+
+#: Pages below which :func:`write_pdf` renders in this process (forking costs more).
+PARALLEL_MIN_PAGES = 8
+
+def render_workers(n_pages: int, workers=None) -> int:
+    """How many processes :func:`write_pdf` renders ``n_pages`` pages with: 1 (this process)
+    for fewer than :data:`PARALLEL_MIN_PAGES` pages, on one core, where ``fork`` is not
+    available, inside a daemonic worker or without ``pypdf``; else the cores this process
+    may use (or ``workers``).
+
+    Parameters
+    ----------
+    n_pages : int
+    workers : int or None
+        The most processes to use (``None``: every core this process may run on).
+    """
+    import multiprocessing
+    import os
+
+    if workers is None:
+        try:
+            workers = len(os.sched_getaffinity(0))
+        except AttributeError:                          # pragma: no cover - not Linux
+            workers = os.cpu_count() or 1
+    elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1 or None, got {workers!r}")
+    if (workers <= 1 or n_pages < PARALLEL_MIN_PAGES
+            or "fork" not in multiprocessing.get_all_start_methods()
+            or multiprocessing.current_process().daemon):
+        return 1
+    try:
+        import pypdf  # noqa: F401
+    except ImportError:                                 # pragma: no cover - a core dependency
+        return 1
+    return min(workers, n_pages)
+
+
+def _pdf_bytes(pages, metadata) -> bytes:
+    """The pages as one PDF (TrueType text), in memory."""
+    return _render_claimed(pages, metadata, None)[1]
+
+
+def _render_claimed(pages, metadata, counter):
+    """``(order, pdf)``: the pages this process claimed from ``counter`` (a shared
+    ``multiprocessing.Value``; ``None``: every page, in order) rendered into one PDF, and
+    their indices in the order drawn. Each process subsets its fonts once, at the end."""
+    import io
+
+    import matplotlib
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    def claim():
+        if counter is None:
+            yield from range(len(pages))
+            return
+        while True:
+            with counter.get_lock():
+                i = counter.value
+                counter.value += 1
+            if i >= len(pages):
+                return
+            yield i
+
+    order = []
+    buf = io.BytesIO()
+    with matplotlib.rc_context({"pdf.fonttype": 42}):
+        with PdfPages(buf, metadata=metadata) as pdf:
+            for i in claim():
+                pdf.savefig(pages[i])
+                order.append(i)
+    return order, buf.getvalue()
+
+
+def _worker(pages, metadata, counter, conn) -> None:
+    """A forked render process: its pages and their PDF to ``conn``, or ``None`` on any
+    error (the parent then draws what is missing)."""
+    try:
+        conn.send(_render_claimed(pages, metadata, counter))
+    except BaseException:                   # noqa: BLE001 - the parent redraws the pages
+        try:
+            conn.send(None)
+        except BaseException:               # noqa: BLE001
+            pass
+    finally:
+        conn.close()
+
+
+def _render_parallel(pages, metadata, workers) -> bytes:
+    """The pages drawn by this process and ``workers - 1`` forked ones, each claiming the
+    next undrawn page when it is free (the pages' costs differ tenfold), merged in page order
+    with ``pypdf``; this process's metadata is kept. A page a worker claimed but did not
+    deliver (it failed or died) is drawn here."""
+    import io
+    import multiprocessing
+
+    import pypdf
+
+    ctx = multiprocessing.get_context("fork")
+    counter = ctx.Value("l", 0)
+    procs = []
+    try:
+        for _ in range(workers - 1):
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_worker, args=(pages, metadata, counter, send),
+                               daemon=True)
+            proc.start()
+            send.close()
+            procs.append((proc, recv))
+        own_order, own_pdf = _render_claimed(pages, metadata, counter)
+        parts = [(own_order, own_pdf)]
+        for proc, recv in procs:
+            try:
+                got = recv.recv()
+            except (EOFError, OSError):
+                got = None
+            proc.join()
+            if got is not None:
+                parts.append(got)
+    finally:
+        for proc, recv in procs:
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            recv.close()
+    drawn = {i for order, _ in parts for i in order}
+    missing = [i for i in range(len(pages)) if i not in drawn]
+    if missing:
+        sub = [pages[i] for i in missing]
+        parts.append((missing, _render_claimed(sub, metadata, None)[1]))
+    readers = [(order, pypdf.PdfReader(io.BytesIO(pdf))) for order, pdf in parts]
+    where = {i: (reader, j) for order, reader in readers for j, i in enumerate(order)}
+    writer = pypdf.PdfWriter()
+    for i in range(len(pages)):
+        reader, j = where[i]
+        writer.add_page(reader.pages[j])
+    info = readers[0][1].metadata
+    if info:
+        writer.add_metadata(dict(info))
+    out = io.BytesIO()
+    writer.write(out)
+    return out.getvalue()
+
+
+def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
+    """Write figures as the pages of one PDF, atomically, with TrueType (type 42) text so
+    that every word can be searched and extracted.
+
+    The pages are rendered in parallel over the cores (:func:`render_workers`: this process
+    and forked ones, each drawing the next undrawn page) and merged in page order
+    (``pypdf``); with one process, the pages go one by one into matplotlib's ``PdfPages``.
+    Both give the same pages, text and metadata.
+
+    Parameters
+    ----------
+    path : str or Path
+    pages : sequence of Figure
+    metadata : dict or None
+        PDF metadata (``Title``, ``Creator``, ...).
+    workers : int or None
+        The most render processes (``None``: every core; 1: this process only).
+    """
+    pages = list(pages)
+    n = render_workers(len(pages), workers)
+
+    def write(tmp):
+        if n > 1:
+            data = _render_parallel(pages, metadata, n)
+        else:
+            data = _pdf_bytes(pages, metadata)
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    return atomic_writer(path, write)
