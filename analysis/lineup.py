@@ -32,7 +32,7 @@ from functools import partial
 from controllers.pid import PAPER_GAIN_SETS, PID
 
 __all__ = ["Entry", "LINEUP", "PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory",
-           "best_pid_gains", "standard_names", "standard_controllers", "quick_names",
+           "best_pid_gains", "best_pid_source", "standard_names", "standard_controllers", "quick_names",
            "robustness_names", "pid_gain_sets", "CONTROLLER_DESCRIPTIONS", "MPC_MAX_HORIZON",
            "paper_pid", "default_controllers", "LQGFactory", "OffsetFreeMPCFactory",
            "SwingUpEKFFactory", "resolve_controllers", "plugin_names", "controller_description",
@@ -243,25 +243,47 @@ class SwingUpEKFFactory:
 
 
 @functools.lru_cache(maxsize=8)
-def _best_pid_gains(params) -> tuple:
+def _best_pid_gains(params, use_cache) -> tuple:
     from plant import CartPole
 
+    from . import result_cache
     from .tuning import tune_pid
 
-    res = tune_pid(CartPole(params), method="differential_evolution", seed=0)
-    return tuple(float(g) for g in res.gains)
+    def search():
+        res = tune_pid(CartPole(params), method="differential_evolution", seed=0)
+        return tuple(float(g) for g in res.gains)
+
+    with result_cache.bypassed(not use_cache):
+        return result_cache.cached("best-pid", (params, "differential_evolution", 0), search,
+                                   encode=list, decode=lambda v: tuple(map(float, v[:3])))
 
 
 def best_pid_gains(plant) -> tuple:
     """"Our best PID": a global search on the paper's objective (eq. 32 from pi/4, 15 s),
-    ``tune_pid(plant, method="differential_evolution", seed=0)``, cached per parameter set
-    for the life of the process (a few seconds for the paper's plant).
+    ``tune_pid(plant, method="differential_evolution", seed=0)``, kept per parameter set for
+    the life of the process and between runs in the result cache
+    (:mod:`analysis.result_cache`; a few seconds for the paper's plant when computed).
 
     Parameters
     ----------
     plant : CartPole
     """
-    return _best_pid_gains(plant.params)
+    from .result_cache import enabled
+
+    return _best_pid_gains(plant.params, enabled())[0]
+
+
+def best_pid_source(plant):
+    """Where :func:`best_pid_gains` of ``plant`` came from: a
+    :class:`analysis.result_cache.CacheHit`, or ``None`` when it was computed in this run.
+
+    Parameters
+    ----------
+    plant : CartPole
+    """
+    from .result_cache import enabled
+
+    return _best_pid_gains(plant.params, enabled())[1]
 
 
 # ---------------------------------------------------------------------------------------------

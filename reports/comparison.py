@@ -52,7 +52,7 @@ from analysis.scenarios import Scenario, load_scenarios
 from analysis.metrics import describe_cost
 from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, describe
 from plant import PAPER, CartPole, PlantParams
-from plant.validation import check_int
+from plant.validation import check_bool, check_int
 
 from .figures import (MARGIN, PAGE_SIZE, number_pages, page_figure, plot_response, save_figure,
                       table_and_plot_page, table_height, table_pages, text_page, write_pdf)
@@ -283,11 +283,14 @@ def _reproduction_pages(quick, progress):
 
     tuning_rows = []
     more = []
+    cached = ""
     if not quick:
         from . import reproduce_tuning
 
-        tuned = []
-        tuning_rows = reproduce_tuning.run(None, progress=False, collect=tuned)
+        tuned, source = [], []
+        tuning_rows = reproduce_tuning.run(None, progress=False, collect=tuned, source=source)
+        if source and source[0] is not None:
+            cached = f"; the optimised gains {source[0].note}"
         header, body = tuning_table(tuning_rows)
         # on the cases' page when it fits (both objectives evaluated on this toolkit's
         # plant; times are wall times)
@@ -296,7 +299,7 @@ def _reproduction_pages(quick, progress):
         figs += [f for _, f in tuned]
     pages = table_and_plot_page(rows, HEADER, draw, title=f"Paper reproduction: {CASES_TITLE}",
                                 note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = 2 % "
-                                     "band of theta; 15 s from theta0 as the paper",
+                                     "band of theta; 15 s from theta0 as the paper" + cached,
                                 more=more)
     for fig in figs:
         title = fig.get_suptitle()
@@ -506,7 +509,8 @@ def _mpc_pages(cmp):
 
 def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
                  controllers=None, progress: bool = True, preview=None,
-                 executor=None, params=None, robustness_samples=None) -> ReportResult:
+                 executor=None, params=None, robustness_samples=None, cache: bool = True,
+                 render_workers=None) -> ReportResult:
     """Run the comparison and write the PDF report (atomically).
 
     Parameters
@@ -538,11 +542,27 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         Sampled plants of the robustness study of a user's controller without a compiled law
         (the generic path; its region of attraction has about as many cells); default
         ``ROBUSTNESS["generic_samples"]``, 0 leaves such controllers out of those pages.
+    cache : bool
+        Read and write the result cache (:mod:`analysis.result_cache`) for the best-PID
+        search and the paper's re-run optimisations; a page whose numbers came from it says
+        so. ``False`` computes both (and stores nothing).
+    render_workers : int or None
+        The most processes rendering the PDF's pages (:func:`reports.pdf.write_pdf`;
+        ``None``: every core, 1: this process only; the same pages either way).
 
     Returns
     -------
     ReportResult
     """
+    from analysis.result_cache import bypassed
+
+    with bypassed(not check_bool("cache", cache)):
+        return _build(out, scenarios, quick, controllers, progress, preview, executor, params,
+                      robustness_samples, render_workers)
+
+
+def _build(out, scenarios, quick, controllers, progress, preview, executor, params,
+           robustness_samples, render_workers) -> ReportResult:
     clock = _Clock()
     if robustness_samples is not None:
         robustness_samples = check_int("robustness_samples", robustness_samples, low=0)
@@ -570,7 +590,8 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
             repro_tables, repro_figs, _ = _reproduction_pages(quick, progress)
         bar.update(1)
         with clock.section("design data"):
-            design = design_pages(plant, factories, CONTROLLER_DESCRIPTIONS)
+            design = design_pages(plant, factories, CONTROLLER_DESCRIPTIONS,
+                                  note=_best_pid_note(plant, factories))
         with clock.section("scenario pages"):
             scen_pages = [p for sc in scenarios for p in _scenario_pages(cmp, sc)]
             scen_pages.append(graded_figure(cmp))
@@ -621,7 +642,8 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         if out is not None:
             with clock.section("render and write PDF"):
                 path = write_pdf(out, pages, {"Title": "cart-pole controller comparison",
-                                              "Creator": "cartpole report"})
+                                              "Creator": "cartpole report"},
+                                 workers=render_workers)
         preview_path = None
         if preview is not None:
             with clock.section("preview PNG"):
@@ -633,6 +655,16 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         bar.close()
     return ReportResult(path=path, pages=tuple(titles), timings=tuple(clock.times),
                         comparison=cmp, preview=preview_path)
+
+
+def _best_pid_note(plant, factories) -> str:
+    """The design page's word on the best-PID search when its gains came from the cache."""
+    if "PID-best" not in factories or not isinstance(factories["PID-best"], lineup.PIDFactory):
+        return ""
+    hit = lineup.best_pid_source(plant)
+    if hit is None or tuple(lineup.best_pid_gains(plant)) != factories["PID-best"].gains:
+        return ""
+    return f"PID-best's gains {hit.note}"
 
 
 def _page_title(fig) -> str:

@@ -47,8 +47,77 @@ def _fmt_gains(g) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in g) + ")"
 
 
-def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[dict]:
+def _optimisations(plant, progress: bool = False) -> dict:
+    """The numbers of :func:`run`'s three optimisations (JSON-ready): per case its gains,
+    objective, wall time, evaluations and message, and the paper gains' objective."""
+    # load the compiled kernels before timing (the paper's times exclude start-up too)
+    evaluate_objective(plant, PAPER_RMSE_GAINS, t_final=0.01)
+    out = {}
+    for kind in ("rmse", "mae"):
+        res = tune_pid(plant, objective=kind)
+        out[kind] = {"gains": [float(g) for g in res.gains], "fun": float(res.fun),
+                     "elapsed": float(res.elapsed), "nfev": int(res.nfev),
+                     "message": str(res.message),
+                     "paper_f": float(evaluate_objective(plant, PAPER_RUNS[kind]["gains"],
+                                                         objective=kind)[0])}
+    glob = tune_pid(plant, method="differential_evolution", seed=0, progress=progress,
+                    theta_limit=math.pi / 2)
+    out["global"] = {"gains": [float(g) for g in glob.gains], "fun": float(glob.fun),
+                     "elapsed": float(glob.elapsed), "nfev": int(glob.nfev),
+                     "message": str(glob.message),
+                     "paper_f": float(evaluate_objective(plant, PAPER_RMSE_GAINS)[0])}
+    return out
+
+
+def _decode(value) -> dict:
+    """A cached :func:`_optimisations` result, checked (a malformed one raises)."""
+    out = {}
+    for case in ("rmse", "mae", "global"):
+        v = value[case]
+        gains = [float(g) for g in v["gains"]]
+        if len(gains) != 3:
+            raise ValueError("three gains expected")
+        out[case] = {"gains": gains, "fun": float(v["fun"]), "elapsed": float(v["elapsed"]),
+                     "nfev": int(v["nfev"]), "message": str(v["message"]),
+                     "paper_f": float(v["paper_f"])}
+    return out
+
+
+def optimisations(plant=None, progress: bool = False):
+    """``(numbers, hit)``: the paper's two optimisations and the global search on ``plant``
+    (default the paper's), from the result cache (:mod:`analysis.result_cache`) when they
+    were run before with the same inputs and code, else run now (seconds) and stored.
+
+    Parameters
+    ----------
+    plant : CartPole or None
+    progress : bool
+        Show a progress bar for the global search when it runs.
+
+    Returns
+    -------
+    numbers : dict
+        ``"rmse"``, ``"mae"``, ``"global"`` -> ``gains``, ``fun``, ``elapsed`` (the wall time
+        of the run that computed them), ``nfev``, ``message``, ``paper_f``.
+    hit : analysis.result_cache.CacheHit or None
+        Where they came from (``None``: computed in this call).
+    """
+    from analysis import result_cache
+
+    plant = CartPole(PAPER) if plant is None else plant
+    inputs = (plant.params, PAPER_RUNS, PAPER_S0, "BFGS rmse, mae; differential_evolution "
+              "seed 0, theta_limit pi/2")
+    return result_cache.cached("paper-tuning", inputs, lambda: _optimisations(plant, progress),
+                               decode=_decode)
+
+
+def run(out_dir, *, progress: bool = True, collect: list | None = None,
+        source: list | None = None) -> list[dict]:
     """Rerun the paper's RMSE and MAE optimisations and a global search; write the figures.
+
+    The optimisations' numbers come from the result cache when they were computed before
+    with the same inputs and code (:func:`optimisations`; their wall times are then those of
+    that run).
 
     Parameters
     ----------
@@ -56,9 +125,12 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[
         Folder for ``fig5_tuned.png`` and ``fig7_tuned.png`` (written atomically); ``None``
         writes nothing (the figures still go to ``collect``, with ``None`` paths).
     progress : bool
-        Show a progress bar for the global search.
+        Show a progress bar for the global search (when it runs).
     collect : list, optional
         If given, ``(path, figure)`` of every figure written is appended to it (for a PDF).
+    source : list, optional
+        If given, the :class:`analysis.result_cache.CacheHit` the numbers came from (or
+        ``None`` when they were computed here) is appended to it.
 
     Returns
     -------
@@ -71,52 +143,53 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None) -> list[
     """
     out = None if out_dir is None else Path(out_dir)
     plant = CartPole(PAPER)
-    # load the compiled kernels before timing (the paper's times exclude start-up too)
-    evaluate_objective(plant, PAPER_RMSE_GAINS, t_final=0.01)
+    numbers, hit = optimisations(plant, progress)
+    if source is not None:
+        source.append(hit)
     rows = []
     for kind in ("rmse", "mae"):
         ref = PAPER_RUNS[kind]
-        res = tune_pid(plant, objective=kind)
-        paper_f = float(evaluate_objective(plant, ref["gains"], objective=kind)[0])
-        diffs = [abs(a - b) for a, b in zip(res.gains, ref["gains"])]
+        res = numbers[kind]
+        gains = tuple(res["gains"])
+        paper_f = res["paper_f"]
+        diffs = [abs(a - b) for a, b in zip(gains, ref["gains"])]
         rel = [100.0 * d / abs(b) for d, b in zip(diffs, ref["gains"])]
         rows.append({
             "case": f"{ref['figure']} {kind.upper()} ("
-                    f"{'BFGS + Nelder-Mead' if 'refined' in res.message else 'BFGS'})",
+                    f"{'BFGS + Nelder-Mead' if 'refined' in res['message'] else 'BFGS'})",
             "paper gains": _fmt_gains(ref["gains"]),
-            "our gains": _fmt_gains(res.gains),
+            "our gains": _fmt_gains(gains),
             "paper f": round(paper_f, 6),
-            "our f": round(res.fun, 6),
+            "our f": round(res["fun"], 6),
             "max |dK|": round(max(diffs), 4),
             "max |dK| %": round(max(rel), 2),
             "paper time (s)": ref["time"],
-            "our time (s)": round(res.elapsed, 3),
-            "nfev": res.nfev,
-            "speed-up": round(ref["time"] / res.elapsed),
+            "our time (s)": round(res["elapsed"], 3),
+            "nfev": res["nfev"],
+            "speed-up": round(ref["time"] / res["elapsed"]),
         })
         fig = response_figure(
-            [response(plant, ref["gains"], PAPER_S0), response(plant, res.gains, PAPER_S0)],
-            labels=[f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(res.gains)}"],
+            [response(plant, ref["gains"], PAPER_S0), response(plant, gains, PAPER_S0)],
+            labels=[f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(gains)}"],
             title=f"{ref['figure']}: {kind.upper()}-optimised PID, theta0 = pi/4 "
-                  f"(objective {paper_f:.5f} paper, {res.fun:.5f} ours)")
+                  f"(objective {paper_f:.5f} paper, {res['fun']:.5f} ours)")
         path = None if out is None else save_figure(fig, out / f"{ref['figure']}_tuned.png")
         if collect is not None:
             collect.append((path, fig))
-    glob = tune_pid(plant, method="differential_evolution", seed=0, progress=progress,
-                    theta_limit=math.pi / 2)
-    paper_f = float(evaluate_objective(plant, PAPER_RMSE_GAINS)[0])
+    glob = numbers["global"]
+    gains = tuple(glob["gains"])
     rows.append({
         "case": "eq. 32, differential evolution",
         "paper gains": _fmt_gains(PAPER_RMSE_GAINS),
-        "our gains": _fmt_gains(glob.gains),
-        "paper f": round(paper_f, 6),
-        "our f": round(glob.fun, 6),
-        "max |dK|": round(max(abs(a - b) for a, b in zip(glob.gains, PAPER_RMSE_GAINS)), 4),
+        "our gains": _fmt_gains(gains),
+        "paper f": round(glob["paper_f"], 6),
+        "our f": round(glob["fun"], 6),
+        "max |dK|": round(max(abs(a - b) for a, b in zip(gains, PAPER_RMSE_GAINS)), 4),
         "max |dK| %": round(max(100 * abs(a - b) / abs(b)
-                                for a, b in zip(glob.gains, PAPER_RMSE_GAINS)), 2),
+                                for a, b in zip(gains, PAPER_RMSE_GAINS)), 2),
         "paper time (s)": None,         # the paper ran no global search: nothing to compare
-        "our time (s)": round(glob.elapsed, 3),
-        "nfev": glob.nfev,
+        "our time (s)": round(glob["elapsed"], 3),
+        "nfev": glob["nfev"],
         "speed-up": None,
     })
     return rows

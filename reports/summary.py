@@ -231,6 +231,9 @@ def _draw_graded(ax, cmp):
     markers = "osD^v<>phX*Pd"
     scen = [s.name for s in cmp.scenarios]
     lo = 1e-3
+    # one collection per scenario (a marker each), its runs coloured by controller: a
+    # hundred one-point collections draw ten times slower than the same points in a few
+    groups = {}
     for r in cmp.rows:
         if r.same_as or math.isnan(r.tail_abs_theta):
             continue
@@ -239,10 +242,14 @@ def _draw_graded(ax, cmp):
         gx = max(r.tail_abs_theta / BALANCE_TOLERANCE, lo)
         gy = max(r.max_abs_x / track, lo)
         k = names.index(r.controller)
-        m = markers[scen.index(r.scenario) % len(markers)]
-        ax.scatter([gx], [gy], s=22, marker=m,
-                   facecolors="none" if not math.isfinite(sc.track) else colours[k],
-                   edgecolors=colours[k], linewidths=0.9)
+        g = groups.setdefault(scen.index(r.scenario), ([], [], [], []))
+        g[0].append(gx)
+        g[1].append(gy)
+        g[2].append((0.0, 0.0, 0.0, 0.0) if not math.isfinite(sc.track) else colours[k])
+        g[3].append(colours[k])
+    for i, (gx, gy, faces, edges) in groups.items():
+        ax.scatter(gx, gy, s=22, marker=markers[i % len(markers)], facecolors=faces,
+                   edgecolors=edges, linewidths=0.9)
     ax.set_xscale("log")
     ax.set_yscale("log")
     x0, x1 = ax.get_xlim()
@@ -375,7 +382,7 @@ def _zoh_acl(plant, mpc) -> np.ndarray:
     return Ad - Bd @ np.asarray(mpc.K).reshape(1, 4)
 
 
-def design_pages(plant, factories, descriptions=None) -> list:
+def design_pages(plant, factories, descriptions=None, note: str = "") -> list:
     """The design data pages: :func:`design_rows` as a table, then what each controller
     knows (its line-up description).
 
@@ -386,6 +393,8 @@ def design_pages(plant, factories, descriptions=None) -> list:
         Name -> factory.
     descriptions : mapping or None
         Name -> what it stands for (:data:`analysis.lineup.CONTROLLER_DESCRIPTIONS`).
+    note : str
+        Appended to the table's note (where a design's numbers came from).
 
     Returns
     -------
@@ -393,15 +402,18 @@ def design_pages(plant, factories, descriptions=None) -> list:
     """
     import textwrap
 
-    from .figures import table_height, text_page
+    from .figures import header_depth, table_height, text_page
 
     rows = design_rows(plant, factories)
     header = ("controller", "reads", "design", "gains", "closed-loop poles (1/s)")
-    pages = table_pages(rows, header, title="Design data of the controllers",
-                        note=f"designed on the {plant.params.name} plant; poles of the "
-                             "linearised closed loop, cart modes included (a PID leaves the "
-                             "cart's two modes at 0); the MPC's as s = ln(z)/dt",
-                        fontsize=7)
+    title = "Design data of the controllers"
+    base = (f"designed on the {plant.params.name} plant; poles of the linearised closed "
+            "loop, cart modes included (a PID leaves the cart's two modes at 0); the MPC's as "
+            "s = ln(z)/dt")
+    full = base + (f"; {note}" if note else "")
+    pages = table_pages(rows, header, title=title, note=full, fontsize=7)
+    # a longer note pushes the table down by its extra lines
+    deeper = header_depth(title, full) - header_depth(title, base)
     if not descriptions:
         return pages
     paragraphs = [f"{n}: {descriptions.get(n, n)}" for n in factories]
@@ -411,7 +423,7 @@ def design_pages(plant, factories, descriptions=None) -> list:
              for ln in textwrap.wrap(p, int((W - 2 * MARGIN) / (0.58 * size / 72))) + [""]]
     line_in = 1.4 * size / 72
     # under the table when it is on one page and the text fits below it, else a page of its own
-    y = H - MARGIN - 0.65 - table_height(header, rows, fontsize=7) - 0.5
+    y = H - MARGIN - 0.65 - table_height(header, rows, fontsize=7) - 0.5 - deeper
     if len(pages) == 1 and y - 0.35 - len(lines) * line_in >= MARGIN + 0.3:
         fig = pages[0]
         fig.text(MARGIN / W, y / H, "What each controller knows", fontsize=9.5,

@@ -39,6 +39,15 @@ def add_parser(sub) -> None:
                         "robustness pages); one with a compiled law runs the full study")
     p.add_argument("--preview", type=Path, default=None, metavar="FILE.png",
                    help="also render the first scenario page to FILE.png (a small preview)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="rerun the best-PID search and the paper's optimisations instead of "
+                        "reading them from the result cache (kept in $CARTPOLE_CACHE_DIR/"
+                        "results, default ~/.cache/cartpole-control/results, keyed by the "
+                        "inputs, the code and the package version), and store nothing; "
+                        "without it, a page whose numbers came from the cache says so")
+    p.add_argument("--render-workers", type=int, default=None, metavar="N",
+                   help="processes that render the PDF's pages (default: every core; 1 "
+                        "renders them in this process; the same PDF either way)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
@@ -58,11 +67,14 @@ def _main(args) -> int:
     choice = controllers_from_args(args, quick=args.quick)
     if args.robustness_samples is not None and args.robustness_samples < 0:
         raise UsageError(f"--robustness-samples must be >= 0; got {args.robustness_samples}")
+    if args.render_workers is not None and args.render_workers < 1:
+        raise UsageError(f"--render-workers must be >= 1; got {args.render_workers}")
     scenarios = load_suite(args.scenarios)
     res = build_report(args.out, scenarios=scenarios, quick=args.quick,
                        controllers=choice, progress=not args.quiet,
                        preview=args.preview, params=args.params,
-                       robustness_samples=args.robustness_samples)
+                       robustness_samples=args.robustness_samples,
+                       cache=not args.no_cache, render_workers=args.render_workers)
     print(timing_table(res))
     print(f"wrote {res.path} ({len(res.pages)} pages)")
     if res.preview is not None:
