@@ -21,6 +21,8 @@ from analysis.routh import pid_stability_region
 from analysis.stability import Margins, frequency_grid
 from controllers.pid import PAPER_GAIN_SETS
 
+from .figures import envelope
+
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
            "nyquist_label", "same_loop", "plot_sensitivity", "margin_rows", "margin_pages",
@@ -75,9 +77,9 @@ def bode_figure(mr: Margins, title: str = "") -> Figure:
         wc = mr.gain_crossovers[0][0]
         i = int(np.argmin(np.abs(w - wc)))
         phase -= 360.0 * round((phase[i] + 180.0 - mr.gain_crossovers[0][1]) / 360.0)
-    ax_m.semilogx(w, mag_db, lw=1.3)
+    ax_m.semilogx(*envelope(w, mag_db), lw=1.3)
     ax_m.axhline(0.0, color="k", lw=0.7)
-    ax_p.semilogx(w, phase, lw=1.3)
+    ax_p.semilogx(*envelope(w, phase), lw=1.3)
     fin = phase[np.isfinite(phase)]
     for k in range(int(np.floor((fin.min() + 180) / 360)), int(np.ceil((fin.max() + 180) / 360))
                    + 1):
@@ -406,9 +408,9 @@ def plot_sensitivity(ax_s, ax_t, results, labels=None, compact: bool = False) ->
             t = np.abs(lv / (1.0 + lv))
         s = np.where(np.isfinite(lv), s, 0.0)
         t = np.where(np.isfinite(lv), t, 1.0)
-        ax_s.loglog(w, s, lw=1.2, color=color, ls=ls,
+        ax_s.loglog(*envelope(w, s), lw=1.2, color=color, ls=ls,
                     label=lbl if compact else f"{lbl}: Ms = {mr.ms:.3g}")
-        ax_t.loglog(w, t, lw=1.2, color=color, ls=ls,
+        ax_t.loglog(*envelope(w, t), lw=1.2, color=color, ls=ls,
                     label=None if compact else f"{lbl}: Mt = {mr.mt:.3g}")
         if math.isfinite(mr.ms_frequency):
             ax_s.plot([mr.ms_frequency], [mr.ms], "o", color=color)

@@ -193,8 +193,9 @@ def roa_figure(roas, title: str = "") -> Figure:
     cmap = ListedColormap(["0.85", "tab:green", "tab:red"])
     for ax, r in zip(axes, roas):
         img = np.where(r.finished, r.success.astype(float), 2.0)
+        # rasterized: a 41 x 41 grid is 1681 vector cells per panel, slow to draw and print
         ax.pcolormesh(r.theta0, r.theta_dot0, img.T, cmap=cmap, vmin=0, vmax=2,
-                      shading="nearest")
+                      shading="nearest", rasterized=True)
         ax.set_xlim(th_lo, th_hi)
         ax.set_ylim(td_lo, td_hi)
         ax.set_title(f"{r.name}\narea {r.area:.3g} rad^2/s", fontsize=8)
