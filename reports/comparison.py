@@ -643,7 +643,8 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             with clock.section("render and write PDF"):
                 path = write_pdf(out, pages, {"Title": "cart-pole controller comparison",
                                               "Creator": "cartpole report"},
-                                 workers=render_workers)
+                                 **({} if render_workers is None
+                                    else {"workers": render_workers}))
         preview_path = None
         if preview is not None:
             with clock.section("preview PNG"):

@@ -200,9 +200,9 @@ def quick_pages(tmp_path_factory):
     captured = []
     real = comparison.write_pdf
 
-    def keep(path, pages, metadata=None):
+    def keep(path, pages, metadata=None, **options):
         captured.extend(pages)
-        return real(path, pages, metadata)
+        return real(path, pages, metadata, **options)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(comparison, "write_pdf", keep)
