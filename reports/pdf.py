@@ -19,6 +19,7 @@ __all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES"]
 #: Pages below which :func:`write_pdf` renders in this process (forking costs more).
 PARALLEL_MIN_PAGES = 8
 
+
 def render_workers(n_pages: int, workers=None) -> int:
     """How many processes :func:`write_pdf` renders ``n_pages`` pages with: 1 (this process)
     for fewer than :data:`PARALLEL_MIN_PAGES` pages, on one core, where ``fork`` is not

@@ -118,8 +118,11 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
         except ImportError:
             reproduce_tuning = None
         if reproduce_tuning is not None:
+            from analysis.result_cache import bypassed
+
             tuned = []
-            tuning_rows = reproduce_tuning.run(out, progress=progress, collect=tuned)
+            with bypassed():        # live, as the command promises (the report reads the cache)
+                tuning_rows = reproduce_tuning.run(out, progress=progress, collect=tuned)
             files += [path for path, _ in tuned]
             figs += [fig for _, fig in tuned]
             result["tuning_rows"] = tuning_rows

@@ -18,6 +18,10 @@ arrangement of the equations of motion, the summation order of the mean). This t
 evaluates eqs. 28-31 in the paper's operation order and the mean in numpy's order, and lands
 on the published RMSE gains to within 0.001; the flatter MAE optimum still ends a few per
 cent away in Ki and Kd. The table shows by how much.
+
+The optimisations' numbers are kept in the result cache (:func:`optimisations`,
+:mod:`analysis.result_cache`): the report reads them there when its inputs and code are
+unchanged; ``cartpole reproduce`` reruns them live.
 """
 from __future__ import annotations
 
