@@ -555,6 +555,9 @@ def table_and_plot_page(rows: Sequence[Sequence[str]], header: Sequence[str], dr
     header = [str(h) for h in header]
     W, H = PAGE_SIZE
     top = H - MARGIN - (0.65 if note else 0.45)
+    if note:            # a long title and note: the table starts below their last line
+        n_t, n_s = _header_lines(title, note)
+        top = min(top, H - MARGIN - 0.32 - (n_t - 1) * _TITLE_LINE - n_s * _SUBTITLE_LINE)
     need = table_height(header, rows)
     extra = [(t, [str(x) for x in h], [[str(c) for c in r] for r in b]) for t, h, b in more]
     need_more = sum(table_height(h, b) + 0.3 + 0.18 * len(textwrap.wrap(t, 95))

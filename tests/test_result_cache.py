@@ -141,6 +141,9 @@ def test_cached_reproduction_equals_the_computed_one(cache):
     tables, figs, _ = _reproduction_pages(False, False)
     words = " ".join(t.get_text() for t in tables[0].texts)
     assert hit.note in " ".join(words.split())
+    from tests.test_layout import layout
+
+    assert layout(tables[0])[0] == []               # the longer note pushes the table down
 
 
 def test_report_no_cache_flag_reaches_the_builder(monkeypatch, tmp_path):
