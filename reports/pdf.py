@@ -177,6 +177,8 @@ def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
     workers : int or None
         The most render processes (``None``: every core; 1: this process only).
     """
+    import gc
+
     pages = list(pages)
     n = render_workers(len(pages), workers)
 
@@ -187,4 +189,14 @@ def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
             data = _pdf_bytes(pages, metadata)
         with open(tmp, "wb") as fh:
             fh.write(data)
-    return atomic_writer(path, write)
+    # while the pages render, the collector leaves every object made before them alone
+    # (the report's trajectories, the compiled kernels' modules: hundreds of thousands, each
+    # rescanned by every full collection, and copied into a forked worker when it does)
+    freeze = gc.get_freeze_count() == 0
+    if freeze:
+        gc.freeze()
+    try:
+        return atomic_writer(path, write)
+    finally:
+        if freeze:
+            gc.unfreeze()

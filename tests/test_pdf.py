@@ -96,7 +96,7 @@ def test_a_page_a_worker_cannot_draw_is_drawn_by_the_parent(tmp_path):
     assert [t.split()[-1] for t in texts] == [str(i) for i in range(len(pages))]
 
 
-def test_few_pages_one_core_or_one_worker_render_serially():
+def test_few_pages_one_core_or_one_worker_render_serially(monkeypatch):
     assert render_workers(PARALLEL_MIN_PAGES - 1, 2) == 1
     assert render_workers(100, 1) == 1
     if FORK:
@@ -106,6 +106,8 @@ def test_few_pages_one_core_or_one_worker_render_serially():
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="workers"):
             render_workers(10, bad)
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    assert render_workers(100, 4) == 1                  # no fork here: this process only
 
 
 def test_an_error_while_rendering_leaves_no_file(tmp_path):
