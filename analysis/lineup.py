@@ -32,258 +32,61 @@ from functools import partial
 from controllers.pid import PAPER_GAIN_SETS, PID
 
 __all__ = ["Entry", "LINEUP", "PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory",
-           "best_pid_gains", "standard_names", "standard_controllers", "quick_names",
-           "robustness_names", "pid_gain_sets", "CONTROLLER_DESCRIPTIONS", "MPC_MAX_HORIZON", "LINEUP_QP_ITER",
+           "best_pid_gains", "best_pid_source", "standard_names", "standard_controllers",
+           "quick_names", "robustness_names", "pid_gain_sets", "CONTROLLER_DESCRIPTIONS",
+           "MPC_MAX_HORIZON", "LINEUP_QP_ITER",
            "paper_pid", "default_controllers", "LQGFactory", "OffsetFreeMPCFactory",
            "SwingUpEKFFactory", "resolve_controllers", "plugin_names", "controller_description",
            "only_on", "MPC_SWINGUP_OPTIONS", "default_names"]
 
 
-# ---------------------------------------------------------------------------------------------
-# the factories
-# ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class PIDFactory:
-    """Makes the paper's PID (on theta, error = theta) with fixed gains.
-
-    Attributes
-    ----------
-    gains : tuple of 3 floats
-        ``(Kp, Ki, Kd)``.
-    """
-
-    gains: tuple
-
-    def __call__(self, plant, dt=None):
-        """A fresh :class:`controllers.PID`; ``dt`` is its sample time (default 1 ms, the
-        paper's; the gains do not depend on ``plant``).
-
-        Parameters
-        ----------
-        plant : CartPole
-            Unused: the gains are fixed.
-        dt : float or None
-        """
-        return PID(*self.gains, dt=1e-3 if dt is None else dt)
-
-
-@dataclass(frozen=True)
-class LQRFactory:
-    """Designs :class:`controllers.LQR` on the design model (continuous, or discrete at
-    ``dt``).
-
-    Attributes
-    ----------
-    options : tuple of (str, object)
-        Keyword arguments of ``LQR`` (e.g. ``(("friction_compensation", True),)``).
-    """
-
-    options: tuple = ()
-
-    def __call__(self, plant, dt=None):
-        """A fresh LQR designed on ``plant``.
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-            ``None``: continuous design run every plant step; else a discrete design.
-        """
-        from controllers import LQR
-
-        return LQR(plant, dt=dt, **dict(self.options))
-
-
-#: Longest MPC horizon (steps) :class:`MPCFactory` builds when it rescales the horizon for a
-#: faster sample time (a solve's cost grows with the horizon: at 100 Hz, 100 steps are far
-#: slower than real time).
-MPC_MAX_HORIZON = 50
-
-#: Active-set iterations of one QP of the line-up's MPCs (``controllers.MPC``'s
-#: ``qp_max_iter``, the bound its ``deadline`` mode uses): a real-time MPC bounds its work per
-#: sample. Warm-started QPs need a few, so where the MPC works the runs are the same as with
-#: ``qrqp``'s own limit of 1000; the bound matters where the QPs fail from a poor guess (the
-#: balancing MPCs on the swing-up, hanging down), where one unbounded call took seconds.
-LINEUP_QP_ITER = 50
-
-
-@dataclass(frozen=True)
-class MPCFactory:
-    """Builds ``controllers.MPC`` on the design model.
-
-    Rebuilt for a scenario's ``controller_dt``, the MPC keeps its default prediction window
-    (:data:`controllers.mpc.DEFAULT_HORIZON` x :data:`controllers.mpc.DEFAULT_DT`, 20 x 50 ms
-    = 1 s) as far as :data:`MPC_MAX_HORIZON` steps allow: 1 s at 20 Hz, 0.5 s (50 steps) at
-    100 Hz. A fixed 20-step horizon at 100 Hz would look only 0.2 s ahead, too short to
-    catch the rod.
-
-    Attributes
-    ----------
-    options : tuple of (str, object)
-        Keyword arguments of ``MPC`` (e.g. ``(("x_max", 3.0),)``); a ``horizon`` given here
-        is kept as it is.
-    qp_max_iter : int or None
-        ``MPC``'s ``qp_max_iter`` unless ``options`` set it: :data:`LINEUP_QP_ITER`;
-        ``None``: the MPC's own default.
-    """
-
-    options: tuple = ()
-    qp_max_iter: int | None = LINEUP_QP_ITER
-    run_cost = 10.0         # relative cost of one run (analysis.compare runs costly ones first)
-    offers_linear_loop = False      # its controllers have no linear loop: no margins to build
-
-    def __call__(self, plant, dt=None):
-        """A fresh MPC; ``dt`` is its sample (and prediction) step, default the MPC's own.
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-        """
-        import controllers
-        from controllers.mpc import DEFAULT_DT, DEFAULT_HORIZON
-
-        kw = dict(self.options)
-        if self.qp_max_iter is not None:
-            kw.setdefault("qp_max_iter", self.qp_max_iter)
-        if dt is not None:
-            kw["dt"] = dt
-            if "horizon" not in kw:
-                window = DEFAULT_HORIZON * DEFAULT_DT
-                kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
-        return controllers.MPC(plant, **kw)
-
-
-@dataclass(frozen=True)
-class SwingUpFactory:
-    """Builds ``controllers.SwingUp`` on the design model."""
-
-    def __call__(self, plant, dt=None):
-        """A fresh swing-up controller.
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-            Its sample time (its balancing LQR is then a discrete design).
-        """
-        from controllers import SwingUp
-
-        return SwingUp(plant, dt=dt)
-
-
-@dataclass(frozen=True)
-class LQGFactory:
-    """Designs :class:`controllers.LQG` (a discrete LQR behind a Kalman filter on the
-    encoders, :data:`plant.ENCODERS`) on the design model.
-
-    Attributes
-    ----------
-    options : tuple of (str, object)
-        Keyword arguments of ``LQG`` (e.g. ``(("friction_compensation", True),)``).
-    """
-
-    options: tuple = ()
-
-    def __call__(self, plant, dt=None):
-        """A fresh LQG; ``dt`` is its sample time, default 10 ms (LQG's own).
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-        """
-        from controllers import LQG
-
-        return LQG(plant, dt=0.01 if dt is None else dt, **dict(self.options))
-
-
-@dataclass(frozen=True)
-class OffsetFreeMPCFactory:
-    """Builds :class:`controllers.OffsetFreeMPC` (the offset-free MPC behind its
-    disturbance-estimating EKF, on the encoders) on the design model.
-
-    Rebuilt for a scenario's ``controller_dt``, it keeps its 1 s prediction window as far as
-    :data:`MPC_MAX_HORIZON` steps allow (as :class:`MPCFactory`).
-
-    Attributes
-    ----------
-    options : tuple of (str, object)
-        Keyword arguments of ``OffsetFreeMPC``.
-    qp_max_iter : int or None
-        As :class:`MPCFactory`'s.
-    """
-
-    options: tuple = ()
-    qp_max_iter: int | None = LINEUP_QP_ITER
-    run_cost = 30.0         # an SQP solve at 50 Hz and an EKF step with it
-    offers_linear_loop = False
-
-    def __call__(self, plant, dt=None):
-        """A fresh offset-free MPC with its EKF; ``dt`` default its own (20 ms).
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-        """
-        from controllers.offset_free import (OFFSET_FREE_DT, OFFSET_FREE_HORIZON,
-                                             OffsetFreeMPC)
-
-        kw = dict(self.options)
-        if self.qp_max_iter is not None:
-            kw.setdefault("qp_max_iter", self.qp_max_iter)
-        if dt is not None:
-            kw["dt"] = dt
-            if "horizon" not in kw:
-                window = OFFSET_FREE_HORIZON * OFFSET_FREE_DT
-                kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
-        return OffsetFreeMPC(plant, **kw)
-
-
-@dataclass(frozen=True)
-class SwingUpEKFFactory:
-    """Builds ``Observed(SwingUp, ExtendedKalmanFilter)`` on the design model: the swing-up
-    controller from the encoders (x, theta), its state estimated by the EKF on the plant's
-    own nonlinear step (a Kalman filter linearised at upright is no estimator for a rod that
-    starts hanging; the EKF's angle innovation is wrapped, so it follows the rod round)."""
-
-    def __call__(self, plant, dt=None):
-        """A fresh observed swing-up controller; ``dt`` default 10 ms.
-
-        Parameters
-        ----------
-        plant : CartPole
-        dt : float or None
-        """
-        from controllers import ExtendedKalmanFilter, Observed, SwingUp
-        from plant import ENCODERS
-
-        dt = 0.01 if dt is None else dt
-        ekf = ExtendedKalmanFilter(plant, ENCODERS, dt, substeps=max(1, round(dt / 0.005)))
-        return Observed(SwingUp(plant, dt=dt), ekf)
+from .factories import (LINEUP_QP_ITER, MPC_MAX_HORIZON, LQGFactory, LQRFactory,
+                        MPCFactory, OffsetFreeMPCFactory, PIDFactory, SwingUpEKFFactory,
+                        SwingUpFactory)
 
 
 @functools.lru_cache(maxsize=8)
-def _best_pid_gains(params) -> tuple:
+def _best_pid_gains(params, use_cache) -> tuple:
     from plant import CartPole
 
+    from . import result_cache
     from .tuning import tune_pid
 
-    res = tune_pid(CartPole(params), method="differential_evolution", seed=0)
-    return tuple(float(g) for g in res.gains)
+    def search():
+        res = tune_pid(CartPole(params), method="differential_evolution", seed=0)
+        return tuple(float(g) for g in res.gains)
+
+    with result_cache.bypassed(not use_cache):
+        return result_cache.cached("best-pid", (params, "differential_evolution", 0), search,
+                                   encode=list, decode=lambda v: tuple(map(float, v[:3])))
 
 
 def best_pid_gains(plant) -> tuple:
     """"Our best PID": a global search on the paper's objective (eq. 32 from pi/4, 15 s),
-    ``tune_pid(plant, method="differential_evolution", seed=0)``, cached per parameter set
-    for the life of the process (a few seconds for the paper's plant).
+    ``tune_pid(plant, method="differential_evolution", seed=0)``, kept per parameter set for
+    the life of the process and between runs in the result cache
+    (:mod:`analysis.result_cache`; a few seconds for the paper's plant when computed).
 
     Parameters
     ----------
     plant : CartPole
     """
-    return _best_pid_gains(plant.params)
+    from .result_cache import enabled
+
+    return _best_pid_gains(plant.params, enabled())[0]
+
+
+def best_pid_source(plant):
+    """Where :func:`best_pid_gains` of ``plant`` came from: a
+    :class:`analysis.result_cache.CacheHit`, or ``None`` when it was computed in this run.
+
+    Parameters
+    ----------
+    plant : CartPole
+    """
+    from .result_cache import enabled
+
+    return _best_pid_gains(plant.params, enabled())[1]
 
 
 # ---------------------------------------------------------------------------------------------

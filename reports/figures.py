@@ -15,6 +15,12 @@ from matplotlib.figure import Figure
 
 from analysis.trajectory import Trajectory, atomic_writer
 
+from .pdf import render_workers, write_pdf  # noqa: F401 - the report's writer, public here
+
+#: The most points a plotted line keeps (:func:`envelope`): a 15 000-sample run drawn on a
+#: 7-inch axis is sub-pixel detail beyond this, and rendering time grows with the points.
+MAX_POINTS = 2000
+
 
 def response_figure(trajectories: Trajectory | Sequence[Trajectory],
                     labels: Sequence[str] | None = None, title: str = "") -> Figure:
@@ -36,7 +42,7 @@ def response_figure(trajectories: Trajectory | Sequence[Trajectory],
     return fig
 
 
-def envelope(t, y, max_points: int = 4000):
+def envelope(t, y, max_points: int = MAX_POINTS):
     """``(t, y)`` reduced to at most about ``max_points`` points that keep every extreme:
     each bucket of samples is replaced by its minimum and maximum, in time order (so a
     chattering force still shows its full band)."""
@@ -58,7 +64,7 @@ def envelope(t, y, max_points: int = 4000):
     return np.concatenate([tt, t[m * k:]]), np.concatenate([yy, y[m * k:]])
 
 
-def plot_response(target, trajectories, labels=None, *, max_points: int = 4000,
+def plot_response(target, trajectories, labels=None, *, max_points: int = MAX_POINTS,
                   legend_size: float = 7.0):
     """Draw theta, x and u against time into ``target`` (a Figure or SubFigure).
 
@@ -549,6 +555,9 @@ def table_and_plot_page(rows: Sequence[Sequence[str]], header: Sequence[str], dr
     header = [str(h) for h in header]
     W, H = PAGE_SIZE
     top = H - MARGIN - (0.65 if note else 0.45)
+    if note:            # a long title and note: the table starts below their last line
+        n_t, n_s = _header_lines(title, note)
+        top = min(top, H - MARGIN - 0.32 - (n_t - 1) * _TITLE_LINE - n_s * _SUBTITLE_LINE)
     need = table_height(header, rows)
     extra = [(t, [str(x) for x in h], [[str(c) for c in r] for r in b]) for t, h, b in more]
     need_more = sum(table_height(h, b) + 0.3 + 0.18 * len(textwrap.wrap(t, 95))
@@ -629,25 +638,3 @@ def number_pages(pages) -> None:
             engine.set(rect=(x0, bottom, w, y0 + h - bottom))
         fig.text(0.5, 0.008, f"page {i + 1} of {n}", fontsize=7, ha="center", va="bottom",
                  color="0.4")
-
-
-def write_pdf(path, pages, metadata=None) -> Path:
-    """Write figures as the pages of one PDF, atomically, with TrueType (type 42) text so
-    that every word can be searched and extracted.
-
-    Parameters
-    ----------
-    path : str or Path
-    pages : sequence of Figure
-    metadata : dict or None
-        PDF metadata (``Title``, ``Creator``, ...).
-    """
-    import matplotlib
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    def write(tmp):
-        with matplotlib.rc_context({"pdf.fonttype": 42}):
-            with PdfPages(tmp, metadata=metadata) as pdf:
-                for fig in pages:
-                    pdf.savefig(fig)
-    return atomic_writer(path, write)
