@@ -125,17 +125,19 @@ def test_a_failed_sample_rerun_from_its_seed_alone_fails_the_same_way():
     assert not mc.results["LQR + integral"].fused
 
 
-def test_noise_and_delay_are_sampled_and_run_through_the_harness():
+def test_noise_and_delay_are_sampled_and_run_fused_as_the_harness_runs_them():
     scen = {"t_final": 1.0, "noise_std": 1e-3, "delay": 0.004}
     mc = monte_carlo({"PID": partial(_pid, (-308.08, -63.55, -94.96))}, PAPER_PLANT, 3, seed=2,
                      scenario=scen, track=math.inf, progress=False)
     r = mc.results["PID"]
-    assert not r.fused                           # the fused kernel has no noise or delay
-    s = mc.samples[1]
-    tr = simulate(CartPole(s.params), PID(-308.08, -63.55, -94.96), (0, 0, math.pi / 4, 0),
-                  1.0, noise_std=s.noise_std, seed=s.noise_seed, delay=s.delay)
-    th = tr.s[1:, 2]
-    assert r.metrics["rmse"][1] == math.sqrt(np.sum(th * th) / th.size)
+    assert r.fused                  # the fused kernel has the measurement stage
+    for i, s in enumerate(mc.samples):      # each sample equals the harness's run of it
+        tr = simulate(CartPole(s.params), PID(-308.08, -63.55, -94.96),
+                      (0, 0, math.pi / 4, 0), 1.0, noise_std=s.noise_std, seed=s.noise_seed,
+                      delay=s.delay)
+        th = tr.s[1:, 2]
+        assert r.metrics["rmse"][i] == math.sqrt(np.sum(th * th) / th.size)
+        assert r.metrics["max_abs_x"][i] == np.max(np.abs(tr.s[:, 0]))
 
 
 def test_process_executor_gives_the_local_result():
