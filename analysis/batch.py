@@ -44,7 +44,7 @@ __all__ = ["BatchResult", "rollout_batch", "rollout_law", "rollout_generic", "ch
            "balance_window_start", "BALANCE_WINDOW", "N_STATS", "MAX_STEPS", "CHUNK_STEPS",
            "SETTLING_BAND", "ST_DONE", "ST_STATUS", "ST_SUM_TH2", "ST_SUM_ABS_TH",
            "ST_SUM_T_ABS_TH", "ST_SUM_U2", "ST_MAX_ABS_U", "ST_MAX_ABS_X", "ST_X", "ST_XD",
-           "ST_TH", "ST_THD", "ST_TAIL_MAX_ABS_TH", "ST_LAST_OUTSIDE"]
+           "ST_TH", "ST_THD", "ST_TAIL_MAX_ABS_TH", "ST_LAST_OUTSIDE", "simulate_compiled"]
 
 
 @dataclass(frozen=True)
@@ -635,3 +635,35 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     return rollout_generic(plant, controller, s0, t_final, dt, integrator, params=params,
                            sensing=sensing, theta_limit=theta_limit, record=record,
                            parallel=parallel, executor=executor)
+
+
+def simulate_compiled(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
+                      noise_std=0.0, seed=None, delay=0.0, theta_limit=None, sensor=None):
+    """:func:`analysis.simulate` with ``record_info=False``, run in the fused kernel for a
+    controller that offers a compiled law: the same ``t``, ``s``, ``u``, completion and
+    message to the bit, its measurement drawn as the harness draws it; ``info`` is empty (the
+    kernel records no diagnostics) and ``meta["path"]`` is ``"fused"``.
+
+    Parameters
+    ----------
+    plant, controller, s0, t_final, dt, integrator, noise_std, seed, delay, theta_limit, sensor
+        As in :func:`analysis.simulate` (no disturbance, no computation delay).
+
+    Returns
+    -------
+    Trajectory or None
+        ``None`` when the controller offers no compiled law (run :func:`analysis.simulate`).
+    """
+    if compiled_law_of(controller) is None:
+        return None
+    res = rollout_batch(plant, controller, s0, t_final, dt, integrator,
+                        sensing=[(noise_std, delay, seed, sensor)], theta_limit=theta_limit,
+                        record=True, parallel=False)
+    m, status = int(res.n_done[0]), int(res.status[0])
+    msg = STATUS_MESSAGES[status] + (f" at t = {m * dt:.6g} s" if status else "")
+    meta = {"integrator": integrator, "plant": plant.params.name, "rollout_status": status,
+            "controller": repr(controller), "path": "fused"}
+    if sensor is not None:
+        meta["sensor"] = sensor.name
+    return Trajectory(t=np.arange(m + 1) * dt, s=res.s[0, :m + 1], u=res.u[0, :m],
+                      completed=status == STATUS_COMPLETED, message=msg, dt=dt, meta=meta)

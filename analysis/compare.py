@@ -53,6 +53,8 @@ from types import MappingProxyType
 import numpy as np
 from tqdm import tqdm
 
+from controllers.base import compiled_law_of
+
 from . import executors as _ex
 from .lineup import (CONTROLLER_DESCRIPTIONS, MPC_MAX_HORIZON, LQRFactory, MPCFactory,
                      PIDFactory, SwingUpFactory, best_pid_gains, resolve_controllers,
@@ -440,7 +442,9 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
                    f"design failed: the factory ignored controller_dt = {cdt:g} s "
                    f"(controller dt = {own_dt})"), None
     try:
-        traj = scenario.simulate(ctrl)
+        # a compiled law runs in the fused kernel (the same states and forces; the rows read
+        # no per-step diagnostics but the solvers', which only controllers without one have)
+        traj = scenario.simulate(ctrl, record_info=compiled_law_of(ctrl) is None)
     except Exception as exc:
         return Row(scenario.name, name, False, f"run failed: {_error_text(exc)}"), None
     return row_from_trajectory(scenario, name, traj, own_dt), traj

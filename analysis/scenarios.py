@@ -1,14 +1,13 @@
 """Experiments as data: one :class:`Scenario` type, read from and written to TOML.
 
-A scenario is one experiment: which plant is simulated (a preset and parameter overrides),
-which plant the controller is designed on (model mismatch), the initial state, duration, plant
-step and integrator, the controller's sample time, the sensor (or sensor noise and delay),
-disturbance forces on the cart, and the limits of the success test (a finite track, a
-rod-angle limit).
+A scenario is one experiment: which plant is simulated (a preset and parameter overrides), which
+plant the controller is designed on (model mismatch), the initial state, duration, plant step and
+integrator, the controller's sample time, the sensor (or sensor noise and delay), disturbance
+forces on the cart, and the limits of the success test (a finite track, a rod-angle limit).
 
-The same type serves robust PID tuning (:func:`analysis.tuning.scenario_grid`), which reads
-only ``s0`` and ``params`` (applied to the plant being tuned) and takes the rollout settings
-from :func:`analysis.tune_pid`, and the robustness sweeps (:func:`analysis.sweeps.sweep_settings`),
+The same type serves robust PID tuning (:func:`analysis.tuning.scenario_grid`), which reads only
+``s0`` and ``params`` (applied to the plant being tuned) and takes the rollout settings from
+:func:`analysis.tune_pid`, and the robustness sweeps (:func:`analysis.sweeps.sweep_settings`),
 which apply ``params`` to their nominal plant and sample around it.
 
 TOML form (one scenario per file, or several under ``[[scenario]]``)::
@@ -51,122 +50,18 @@ from plant import CartPole, PlantParams, Sensor
 from plant.dynamics import INTEGRATORS
 from plant.params import PRESETS
 from plant.sensors import PRESET_SENSORS, sensor_from
-from plant.validation import check_positive, check_real, check_state
+from plant.validation import check_real, check_state
+from .disturbances import (DISTURBANCE_KINDS, Disturbance, DisturbanceForce, FrozenDict,
+                           _opt_positive, _real)
 from .verdict import DEFAULT_TRACK
 
 __all__ = ["Scenario", "Disturbance", "DisturbanceForce", "load_scenarios",
            "DISTURBANCE_KINDS", "DEFAULT_S0", "base_params", "on_plant"]
 
-#: Kinds of disturbance force on the cart.
-DISTURBANCE_KINDS = ("impulse", "step", "pulse")
 #: Initial state used where a scenario leaves ``s0`` unset (the paper's: theta0 = pi/4).
 DEFAULT_S0 = (0.0, 0.0, math.pi / 4, 0.0)
 #: Plant parameters a scenario may override (every PlantParams field but its label).
 PARAM_FIELDS = tuple(f.name for f in fields(PlantParams) if f.name != "name")
-
-
-class FrozenDict(dict):
-    """A read-only, hashable, picklable ``dict`` (the overrides of a frozen Scenario)."""
-
-    def _readonly(self, *args, **kwargs):
-        """Refuse: the overrides of a frozen scenario cannot change."""
-        raise TypeError("scenario overrides are read-only; use dataclasses.replace")
-
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _readonly
-    __ior__ = _readonly
-
-    def __hash__(self):
-        return hash(tuple(sorted(self.items())))
-
-    def __reduce__(self):
-        return (FrozenDict, (dict(self),))
-
-
-def _bad(key, message):
-    return ValueError(f"{key}: {message}")
-
-
-def _opt_positive(key, value, allow_inf=False):
-    if value is None:
-        return None
-    try:
-        return check_positive(key, value, allow_inf=allow_inf)
-    except TypeError as exc:
-        raise ValueError(str(exc)) from None
-
-
-def _real(key, value, **kw):
-    try:
-        return check_real(key, value, **kw)
-    except TypeError as exc:
-        raise ValueError(str(exc)) from None
-
-
-@dataclass(frozen=True)
-class Disturbance:
-    """One external force on the cart, added to the actuator's force (after saturation).
-
-    Attributes
-    ----------
-    kind : {"impulse", "step", "pulse"}
-        ``"impulse"``: ``magnitude`` is an impulse (N s) delivered as a constant force over
-        ``duration`` (0: over one plant step), so the momentum given is exact whatever the
-        step. ``"step"``: a force of ``magnitude`` N from ``time`` on (``duration`` must be 0).
-        ``"pulse"``: a force of ``magnitude`` N during ``[time, time + duration)``.
-    time : float
-        Start (s), >= 0.
-    magnitude : float
-        N s for an impulse, N otherwise; finite, any sign (positive pushes towards +x).
-    duration : float
-        Length (s), >= 0; > 0 for a pulse, 0 for a step.
-    """
-
-    kind: str
-    time: float
-    magnitude: float
-    duration: float = 0.0
-
-    def __post_init__(self):
-        if not isinstance(self.kind, str) or self.kind not in DISTURBANCE_KINDS:
-            raise ValueError(f"kind must be one of {', '.join(map(repr, DISTURBANCE_KINDS))};"
-                             f" got {self.kind!r}")
-        object.__setattr__(self, "time", _real("time", self.time, low=0.0))
-        object.__setattr__(self, "magnitude", _real("magnitude", self.magnitude))
-        object.__setattr__(self, "duration", _real("duration", self.duration, low=0.0))
-        if self.kind == "pulse" and self.duration == 0.0:
-            raise ValueError("duration: a pulse needs a duration > 0")
-        if self.kind == "step" and self.duration != 0.0:
-            raise ValueError("duration: a step lasts to the end of the run; leave duration 0")
-
-    def steps(self, dt: float) -> tuple[int, int, float]:
-        """``(k0, k1, force)``: the force acts during plant steps ``k0 <= k < k1``."""
-        k0 = int(math.ceil(self.time / dt - 1e-9))
-        if self.kind == "step":
-            return k0, 2 ** 62, self.magnitude
-        n = max(1, int(round(self.duration / dt)))
-        force = self.magnitude / (n * dt) if self.kind == "impulse" else self.magnitude
-        return k0, k0 + n, force
-
-    def to_dict(self) -> dict:
-        """The TOML/JSON table of this disturbance."""
-        return {"kind": self.kind, "time": self.time, "magnitude": self.magnitude,
-                "duration": self.duration}
-
-
-class DisturbanceForce:
-    """The callable ``disturbance(t) -> force`` that :func:`analysis.simulate` takes.
-
-    Built for one plant step ``dt``: the harness calls it at ``t = k dt`` and holds the value
-    over step ``k``. Picklable (a plain class), so scenarios run in worker processes.
-    """
-
-    def __init__(self, disturbances: Sequence[Disturbance], dt: float):
-        self.dt = check_positive("dt", dt)
-        self.windows = tuple(d.steps(self.dt) for d in disturbances)
-
-    def __call__(self, t: float) -> float:
-        k = int(round(t / self.dt))
-        return float(sum(f for k0, k1, f in self.windows if k0 <= k < k1))
 
 
 def _overrides(key, value, base: PlantParams) -> FrozenDict:
@@ -377,9 +272,8 @@ class Scenario:
 
     @property
     def needs_harness(self) -> bool:
-        """Whether even a controller with a compiled law needs the generic harness here: a
-        ``compute_delay`` or disturbances, which the fused kernel does not model (noise,
-        measurement delay and a sensor run fused, bit-identical to the harness)."""
+        """Whether even a compiled law needs the generic harness: a ``compute_delay`` or
+        disturbances, which the fused kernel does not model (it has the sensor stage)."""
         return self.compute_delay is not None or bool(self.disturbances)
 
     def initial_state(self) -> tuple:
@@ -390,18 +284,28 @@ class Scenario:
         """The ``disturbance(t)`` callable for :func:`analysis.simulate`, or ``None``."""
         return DisturbanceForce(self.disturbances, self.dt) if self.disturbances else None
 
-    def simulate(self, controller):
+    def simulate(self, controller, record_info: bool = True):
         """Roll ``controller`` out on :meth:`plant` with every setting of this scenario.
 
         The controller's own ``dt`` sets its sampling (see ``controller_dt``).
+        ``record_info=False`` records no diagnostics, and a controller that offers a compiled
+        law then runs in the fused kernel unless :attr:`needs_harness`
+        (:func:`analysis.batch.simulate_compiled`: the same states and forces to the bit).
         """
         from .harness import simulate
 
-        return simulate(self.plant(), controller, self.initial_state(), self.t_final,
-                        self.dt, self.integrator, disturbance=self.disturbance(),
-                        noise_std=self.noise_std, seed=self.noise_seed, delay=self.delay,
-                        theta_limit=self.theta_limit, sensor=self.sensor,
-                        compute_delay=self.compute_delay)
+        args = (self.plant(), controller, self.initial_state(), self.t_final, self.dt,
+                self.integrator)
+        kw = dict(noise_std=self.noise_std, seed=self.noise_seed, delay=self.delay,
+                  theta_limit=self.theta_limit, sensor=self.sensor)
+        if record_info is False and not self.needs_harness:
+            from .batch import simulate_compiled
+
+            traj = simulate_compiled(*args, **kw)
+            if traj is not None:
+                return traj
+        return simulate(*args, disturbance=self.disturbance(), record_info=record_info,
+                        compute_delay=self.compute_delay, **kw)
 
     # -- serialisation ---------------------------------------------------------------------
     def to_dict(self) -> dict:
