@@ -10,10 +10,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
-from plant.validation import MAGNITUDE_LIMIT, check_positive, real_array
+from plant.validation import MAGNITUDE_LIMIT, real_array
 
-from .harness import check_timing, sample_ratio
+from .harness import check_integrator_limit, check_timing, sample_ratio
 from .verdict import balance_window_start
 
 
@@ -89,12 +88,8 @@ def _run_constants(t_final, dt, integrator, theta_limit, sample_time):
 
 def _run_constants_of(t_final, dt, integrator, theta_limit, sample_time):
     _, _, n_steps = check_timing(t_final, dt)
-    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
-        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
-                         f"got {integrator!r}")
-    limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
-                                                                allow_inf=True)
-    return (n_steps, INTEGRATOR_CODES[integrator], limit, sample_ratio(sample_time, dt),
+    code, limit = check_integrator_limit(integrator, theta_limit)
+    return (n_steps, code, limit, sample_ratio(sample_time, dt),
             balance_window_start(n_steps, dt))
 
 

@@ -53,12 +53,18 @@ def check_run(plant, s0, t_final, dt, integrator, theta_limit):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
     s0 = check_state("s0", s0)
     _, _, n_steps = check_timing(t_final, dt)
+    return (s0, n_steps) + check_integrator_limit(integrator, theta_limit)
+
+
+def check_integrator_limit(integrator, theta_limit) -> tuple[int, float]:
+    """Validate a rollout's ``integrator`` and ``theta_limit``; return ``(integrator code,
+    limit)`` (``inf`` for ``None``)."""
     if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
         raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
                          f"got {integrator!r}")
     limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
                                                                 allow_inf=True)
-    return s0, n_steps, INTEGRATOR_CODES[integrator], limit
+    return INTEGRATOR_CODES[integrator], limit
 
 
 def check_timing(t_final, dt) -> tuple[float, float, int]:
