@@ -32,7 +32,7 @@ def test_a_sensor_scenario_runs_every_sample_with_its_sensor():
                      spread=0.1, progress=False)
     for name, factory in (("LQG", LQG), ("PID", _pid)):
         res = mc.results[name]
-        assert not res.fused                          # quantised encoders: generic path
+        assert res.fused                # quantised encoders: the kernel's sensor stage
         for i in range(4):
             tr = rerun_sample(factory, PLANT, 2, i, spread=0.1, scenario=ENC)
             assert tr.meta.get("sensor") == "encoders"
