@@ -469,10 +469,8 @@ class PID:
             except (TypeError, ValueError, KeyError, IndexError):
                 s = _state_arg(s)
         state = self._state
-        if t.__class__ is not float:    # the PID's law does not read the time (any t runs)
-            t = float(t) if isinstance(t, (int, float, np.integer, np.floating)) \
-                and not isinstance(t, (bool, np.bool_)) else 0.0
-        u = _pid_sample_entry(t, s, state)
+        # the PID's law does not read the time: any t runs (a huge int, a string) unconverted
+        u = _pid_sample_entry(t if t.__class__ is float else 0.0, s, state)
         if u != u and state[_BAD]:              # NaN: the measured entry was not finite
             state[_BAD] = 0.0
             raise ValueError(f"s[{self._index}], the measured state, must be finite, got "
