@@ -30,11 +30,10 @@ from collections import deque
 import numpy as np
 
 from plant import FULL_STATE, CartPole, Sensor
-from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS
 from plant.sensors import STATE_NAMES, missing_outputs
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
                              STATUS_NONFINITE, Simulator, advance, advance_packed,
-                             compiled_entry)
+                             check_integrator, compiled_entry)
 from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_positive, check_real,
                               check_state)
 
@@ -59,12 +58,10 @@ def check_run(plant, s0, t_final, dt, integrator, theta_limit):
 def check_integrator_limit(integrator, theta_limit) -> tuple[int, float]:
     """Validate a rollout's ``integrator`` and ``theta_limit``; return ``(integrator code,
     limit)`` (``inf`` for ``None``)."""
-    if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
-        raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
-                         f"got {integrator!r}")
+    code = check_integrator(integrator)
     limit = math.inf if theta_limit is None else check_positive("theta_limit", theta_limit,
                                                                 allow_inf=True)
-    return INTEGRATOR_CODES[integrator], limit
+    return code, limit
 
 
 def check_timing(t_final, dt) -> tuple[float, float, int]:
