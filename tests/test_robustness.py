@@ -350,6 +350,10 @@ def test_cli_prints_the_table_and_writes_figures(tmp_path, capsys):
     (["--samples", "0"], "--samples"), (["--spread", "-0.2"], "spread"),
     (["--controllers", "bogus"], "--controllers"),
     (["--samples", "2", "--scheduler", "tcp://127.0.0.1:9"], "executor"),
+    (["--controllers", "MPC", "--samples", "0"], "--samples"),
+    (["--controllers", "MPC", "--samples", "-3"], "--samples"),
+    (["--controllers", "MPC-fast"], "--controllers"),
+    (["--controllers", "lqr", "nmpc"], "--controllers"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
     from reports.cli import main

@@ -135,24 +135,6 @@ class _FreshEveryTime:
         return self.fac(plant)
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["--controllers", "MPC", "--samples", "0"], "--samples"),
-    (["--controllers", "MPC", "--samples", "-3"], "--samples"),
-    (["--controllers", "MPC-fast"], "--controllers"),
-    (["--controllers", "lqr", "nmpc"], "--controllers"),
-])
-def test_bad_mpc_options_are_one_line_errors_naming_the_option(argv, needle, capsys):
-    from reports.cli import main
-
-    try:
-        code = main(["robustness", "--no-progress", *argv])
-    except SystemExit as exc:               # argparse's own errors
-        code = exc.code
-    assert code == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and needle in err
-
-
 def test_worst_samples_are_the_failed_ones_then_the_largest_tail_angle():
     from analysis.robustness import default_controllers
 
