@@ -48,23 +48,21 @@ from analysis import lineup
 from analysis.compare import HEADLINE, compare
 from analysis.lineup import (CONTROLLER_DESCRIPTIONS, controller_description,  # noqa: F401
                              resolve_controllers, standard_controllers, standard_names)
-from analysis.scenarios import Scenario, load_scenarios
+from analysis.scenarios import load_scenarios
 from analysis.metrics import describe_cost
-from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, describe
+from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK
 from plant import PAPER, CartPole, PlantParams
 from plant.validation import check_bool, check_int
 
-from .figures import (MARGIN, PAGE_SIZE, number_pages, page_figure, plot_response, save_figure,
-                      table_and_plot_page, table_height, table_pages, text_page, write_pdf)
+from .document import Section, assemble
+from .figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
+                      table_height, table_pages, text_page, write_pdf)
 from .findings import findings  # noqa: F401 - public here since the report began
+from .scenario_pages import runs_page, scenario_pages, success_rule
 from .summary import design_pages, executive_pages, graded_figure
 
 #: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
 SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
-#: The report's sections, in page order (each page title starts with its section's name).
-SECTIONS = ("Title", "Executive summary", "Contents", "Paper reproduction", "Design data",
-            "Scenario", "Verdict", "Stability margins", "Routh-Hurwitz region",
-            "MPC solve times", "Robustness", "Findings")
 #: What ``--quick`` keeps (its controllers are the line-up's ``quick`` entries).
 QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
          "controllers": lineup.quick_names(), "routh_resolution": 121}
@@ -80,12 +78,6 @@ ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
 #: enough that the LQR's friction limit cycle (about 0.02 rad under the paper's dead zone)
 #: stays inside, so the map shows attraction rather than the 0.01 rad success tolerance.
 ROA_NEIGHBOURHOOD = 0.05
-#: Columns of each scenario's metrics table.
-SCENARIO_COLUMNS = ("controller", "success", "cost", "rmse", "settling_time",
-                    "tail_abs_theta", "peak_force", "control_energy", "time_saturated",
-                    "max_abs_x", "final_abs_x_dot", "same_as", "reason")
-
-
 @dataclass(frozen=True)
 class ReportResult:
     """What :func:`build_report` wrote.
@@ -101,6 +93,10 @@ class ReportResult:
     comparison : analysis.compare.Comparison
     preview : Path or None
         The PNG preview, if written.
+    main_pages : int
+        Pages of the main part (title and contents included), before the appendix.
+    sections : tuple of str
+        The section of each page, in order (its outline entry).
     """
 
     path: Path | None
@@ -108,6 +104,8 @@ class ReportResult:
     timings: tuple
     comparison: object
     preview: Path | None = None
+    main_pages: int = 0
+    sections: tuple = ()
 
 
 def quick_scenarios(scenarios) -> tuple:
@@ -161,46 +159,70 @@ def _versions() -> list:
             ("numba", numba.__version__)]
 
 
+#: The paper this toolkit reproduces, as the title page cites it.
+PAPER_CITATION = ("Ethan Kou and Majid Moghadam, \"PID Optimization Using Lagrangian "
+                  "Mechanics\" (Henry M Gunn High School, Palo Alto; University of "
+                  "California Santa Cruz)")
+
+
+def machine() -> str:
+    """The computer behind every wall and solve time: processor, cores this process may use,
+    and the load average at the time of the call."""
+    import os
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in fh
+                        if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:                              # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    try:
+        load = "load average {:.2f}, {:.2f}, {:.2f} (1, 5, 15 min)".format(*os.getloadavg())
+    except OSError:                                     # pragma: no cover
+        load = "load unknown"
+    return f"{cpu}, {cores} core(s), {load}"
+
+
 def _title_pages(plant, scenarios, names, quick):
+    """The title page and where its free space starts (in from the bottom), for the
+    contents."""
     p = plant.params
     fig = page_figure("Title: cart-pole controller comparison",
-                      "Controllers: " + ", ".join(names) + " on the Lagrangian cart-pole"
-                      + (" -- QUICK CHECK (reduced set, see the README)" if quick else ""))
-    from .figures import draw_table
+                      f"{len(names)} controllers on {len(scenarios)} scenarios of the "
+                      "Lagrangian cart-pole"
+                      + (" -- QUICK CHECK (fewer scenarios, shorter runs, fewer "
+                         "controllers)" if quick else "")
+                      + ". Reproduces and extends " + PAPER_CITATION + ".")
+    from .figures import draw_table, header_depth
 
     W, H = PAGE_SIZE
-    top = H - MARGIN - 0.9
+    top = H - header_depth("Title", "x" * 250) - 0.15
     label = f"Plant: {p.name}" + (" (the paper's cart-pole)" if p == PAPER else "")
     fig.text(MARGIN / W, top / H, label, fontsize=10, weight="bold", va="top")
     rows = [(k, f"{v:g}" if isinstance(v, float) else str(v), *_PARAM_UNITS.get(k, ("", "")))
-            for k, v in p.as_dict().items()]
+            for k, v in p.as_dict().items() if k != "name"]
     drawn = draw_table(fig, ("parameter", "value", "unit", "meaning"), rows, top - 0.3)
-    y = top - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.4
+    y = top - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.35
     fig.text(MARGIN / W, y / H, "Set-up", fontsize=10, weight="bold", va="top")
     setup = [
-        ("scenarios", str(len(scenarios))),
-        ("controllers", str(len(names))),
-        ("plant step", "dt = 1 ms unless a scenario says otherwise"),
-        ("integrator", "the paper's scheme unless a scenario says otherwise"),
+        ("plant step", "dt = 1 ms and the paper's update scheme unless a scenario says "
+                       "otherwise"),
         ("success", f"|theta| < {BALANCE_TOLERANCE:g} rad (wrapped) over the last "
                     f"{BALANCE_WINDOW:g} s, |x| <= track (+-{DEFAULT_TRACK:g} m unless the "
                     "scenario sets one; paper: the rod only), no divergence"),
         ("cost", describe_cost() + " (wrapped theta), the same for every controller"),
         ("mode", "quick check" if quick else "full report"),
+        ("computer", machine()),
+        ("packages", ", ".join(f"{name} {version}" for name, version in _versions())),
     ]
     drawn = draw_table(fig, ("item", "value"), setup, y - 0.3)
-    y = y - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.4
-    fig.text(MARGIN / W, y / H, "Package versions: " + ", ".join(
-        f"{name} {version}" for name, version in _versions()), fontsize=8, va="top")
-    y -= 0.45
-    header, rows, note = _overview_table(scenarios)
-    if table_height(header, rows) <= y - 0.55 - MARGIN:     # the scenarios fit here too
-        fig.text(MARGIN / W, y / H, "Scenarios", fontsize=10, weight="bold", va="top")
-        fig.text(MARGIN / W, (y - 0.25) / H, note, fontsize=7.5, va="top", color="0.25")
-        draw_table(fig, header, rows, y - 0.5)
-        return [fig]
-    return [fig] + table_pages(rows, header, title="Title: the scenarios and their settings",
-                               note=note)
+    y = y - 0.3 - table_height(("item", "value"), setup) - 0.3
+    return [fig], y
 
 
 #: Unit and meaning of each plant parameter on the title page.
@@ -251,14 +273,6 @@ def _overview_table(scenarios):
     return header, rows, note
 
 
-def _contents_pages(titles):
-    rows = [(str(i + 1), t) for i, t in enumerate(titles)]
-    # a contents that fits on one page in a larger type is set in it (easier to read, and
-    # the page is not left mostly empty)
-    size = 10.0 if table_height(("page", "title"), rows, 10.0) < PAGE_SIZE[1] - 2.5 else 7.5
-    return table_pages(rows, ("page", "title"), title="Contents", fontsize=size)
-
-
 def _reproduction_pages(quick, progress):
     from .reproduce import CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, tuning_table
 
@@ -305,66 +319,6 @@ def _reproduction_pages(quick, progress):
         title = fig.get_suptitle()
         fig.suptitle(f"Paper reproduction: {title}", fontsize=9)
     return pages, figs, tuning_rows
-
-
-def _scenario_pages(cmp, scenario: Scenario):
-    rows = cmp.rows_for(scenario.name)
-    runs = [(r.controller, cmp.trajectories[(scenario.name, r.controller)]) for r in rows]
-    runs = [(n, t) for n, t in runs if t is not None]
-    title = f"Scenario: {scenario.name}"
-    rule = ("Success: " + describe(track=scenario.track)
-            + (" (the paper's rod-only criterion: unlimited track)"
-               if not math.isfinite(scenario.track) else "") + ". ")
-    fig = page_figure(title, rule + _short(scenario.description, 490 - len(rule)))
-    W, H = PAGE_SIZE
-    titles, cells = cmp.cells(SCENARIO_COLUMNS, rows)
-    plot_top = H - MARGIN - 1.45
-    # the plots give up height (down to 3.6 in) so that the whole table fits on the page; a
-    # table that would not fit even then goes whole on pages of its own
-    room = plot_top - 5.3 - 0.55 - MARGIN
-    short = max(0.0, table_height(titles, cells, fontsize=7) + 0.05 - room)
-    plot_h = 5.3 - short if short <= 1.7 else 5.3
-    sub = fig.subfigures(1, 1)
-    sub.set_facecolor("none")
-    if runs:
-        axes = plot_response(sub, [t for _, t in runs], [n for n, _ in runs])
-        rect = (MARGIN / W + 0.06, (plot_top - plot_h) / H, 1 - 2 * MARGIN / W - 0.06,
-                plot_h / H)
-        for k, ax in enumerate(axes):
-            h = rect[3] / 3
-            ax.set_position((rect[0], rect[1] + (2 - k) * h + 0.012, rect[2], h - 0.024))
-            ax.tick_params(labelsize=7)
-            ax.yaxis.label.set_size(7.5)
-            ax.xaxis.label.set_size(7.5)
-        if axes[0].get_legend() is not None:
-            axes[0].get_legend().remove()
-        handles, labels = axes[0].get_legend_handles_labels()
-        width = max((len(lb) for lb in labels), default=1) + 5      # characters per entry
-        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.01), fontsize=7,
-                       ncol=max(1, min(6, len(labels), int(120 // width))), frameon=False)
-    failed = [r.controller for r in rows if cmp.trajectories[(scenario.name, r.controller)]
-              is None]
-    from .figures import draw_table
-
-    y = plot_top - plot_h - 0.45
-    if failed:
-        fig.text(MARGIN / W, (y + 0.2) / H, "not plotted (no run): " + ", ".join(failed),
-                 fontsize=7.5, va="top")
-    pages = [fig]
-    if short > 1.7:
-        fig.text(MARGIN / W, (y - 0.1) / H, "The metrics of these runs are on the next page.",
-                 fontsize=8, va="top")
-        return pages + table_pages(cells, titles, title=f"{title}: metrics", fontsize=7)
-    drawn = draw_table(fig, titles, cells, y - 0.1, fontsize=7)
-    if drawn < len(cells):
-        pages += table_pages(cells[drawn:], titles, title=f"{title}: metrics (continued)",
-                             fontsize=7)
-    return pages
-
-
-def _short(text, n):
-    text = " ".join(text.split())
-    return text if len(text) <= n else text[:n - 3].rsplit(" ", 1)[0] + " ..."
 
 
 def _linear_controllers(plant, factories, rates=()):
@@ -512,7 +466,7 @@ def _mpc_pages(cmp):
 def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
                  controllers=None, progress: bool = True, preview=None,
                  executor=None, params=None, robustness_samples=None, cache: bool = True,
-                 render_workers=None) -> ReportResult:
+                 render_workers=None, appendix=None) -> ReportResult:
     """Run the comparison and write the PDF report (atomically).
 
     Parameters
@@ -551,6 +505,9 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
     render_workers : int or None
         The most processes rendering the PDF's pages (:func:`reports.pdf.write_pdf`;
         ``None``: every core, 1: this process only; the same pages either way).
+    appendix : str or Path or None
+        Write the appendix to this PDF of its own (with its own contents and outline)
+        instead of after the main part's "Appendix" divider in ``out``.
 
     Returns
     -------
@@ -560,11 +517,11 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
 
     with bypassed(not check_bool("cache", cache)):
         return _build(out, scenarios, quick, controllers, progress, preview, executor, params,
-                      robustness_samples, render_workers)
+                      robustness_samples, render_workers, appendix)
 
 
 def _build(out, scenarios, quick, controllers, progress, preview, executor, params,
-           robustness_samples, render_workers) -> ReportResult:
+           robustness_samples, render_workers, appendix_out=None) -> ReportResult:
     clock = _Clock()
     if robustness_samples is not None:
         robustness_samples = check_int("robustness_samples", robustness_samples, low=0)
@@ -595,8 +552,13 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             design = design_pages(plant, factories, CONTROLLER_DESCRIPTIONS,
                                   note=_best_pid_note(plant, factories))
         with clock.section("scenario pages"):
-            scen_pages = [p for sc in scenarios for p in _scenario_pages(cmp, sc)]
-            scen_pages.append(graded_figure(cmp))
+            scen = [(sc.name, scenario_pages(cmp, sc)) for sc in scenarios]
+            paper_sc = next((sc for sc in scenarios if sc.name == "paper"), scenarios[0])
+            paper_run = runs_page(cmp, paper_sc, f"The paper's run: {paper_sc.name}, every "
+                                  "controller, a row per family",
+                                  success_rule(paper_sc) + " " + " ".join(
+                                      paper_sc.description.split()))
+            graded = [graded_figure(cmp)]
         bar.update(1)
         with clock.section("stability margins"):
             rates = [sc.controller_dt for sc in scenarios if sc.controller_dt is not None]
@@ -622,42 +584,143 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             find_pages = text_page("Findings", findings(cmp, plant, factories) + notes
                                    + ["", "Controllers:"] + legend)
         bar.update(1)
-        body = (repro_tables + repro_figs + design + scen_pages + margin_pages + routh_pages
-                + mpc_pages + robust_pages + find_pages)
-        body_titles = [_page_title(f) for f in body]
         with clock.section("title and contents"):
-            head = _title_pages(plant, scenarios, list(factories), quick) + executive_pages(cmp)
-            n_contents = 1      # lay the contents out until they list their own pages
-            for _ in range(5):
-                titles = [_page_title(f) for f in head] + \
-                    ["Contents"] * n_contents + body_titles
-                contents = _contents_pages(titles)
-                if len(contents) == n_contents:
-                    break
-                n_contents = len(contents)
-            else:                                       # pragma: no cover - page-count guard
-                raise RuntimeError("contents page count changed while laying it out")
-            pages = head + contents + body
-            titles = [_page_title(f) for f in pages]
-            number_pages(pages)
+            answer = executive_pages(cmp)
+            sections = [
+                Section("The answer", answer[:1] + answer[-1:] if len(answer) > 1
+                        else answer),
+                Section("Set-up: controllers and scenarios",
+                        _setup_pages(scenarios, factories)),
+                Section("Results matrix", answer[1:-1] if len(answer) > 2 else ()),
+                Section("The paper's run", paper_run),
+                Section("Robustness", robust_pages[:1]),
+                Section("Stability margins", margin_pages[:1]),
+                Section("MPC", mpc_pages[:1]),
+                Section("Paper reproduction", repro_tables[:1]),
+                Section("Limitations", _limitations_pages(quick)),
+                Section("Design data", design, appendix=True),
+                Section("Scenarios", [p for _, pages in scen for p in pages],
+                        entries=_entries(scen), appendix=True),
+                Section("Verdicts, graded", graded, appendix=True),
+                Section("Stability margins in detail", margin_pages[1:] + routh_pages,
+                        appendix=True),
+                Section("Robustness in detail", robust_pages[1:], appendix=True),
+                Section("MPC solve times in detail", mpc_pages[1:], appendix=True),
+                Section("Paper reproduction: figures", repro_tables[1:] + repro_figs,
+                        appendix=True),
+                Section("Findings", find_pages, appendix=True),
+            ]
+            sections = [sc for sc in sections if sc.pages]
+            title, free = _title_pages(plant, scenarios, list(factories), quick)
+            if appendix_out is None:
+                doc = assemble(title, sections, APPENDIX_NOTE, contents_top=free)
+            else:
+                doc = assemble(title, [sc for sc in sections if not sc.appendix],
+                               contents_top=free)
+                extra = assemble([], [replace(sc, appendix=False) for sc in sections
+                                      if sc.appendix])
         path = None
         if out is not None:
             with clock.section("render and write PDF"):
-                path = write_pdf(out, pages, {"Title": "cart-pole controller comparison",
-                                              "Creator": "cartpole report"},
-                                 **({} if render_workers is None
-                                    else {"workers": render_workers}))
+                meta = {"Title": "cart-pole controller comparison",
+                        "Creator": "cartpole report"}
+                workers = {} if render_workers is None else {"workers": render_workers}
+                path = write_pdf(out, doc.pages, meta, page_size=PAGE_SIZE,
+                                 bookmarks=doc.bookmarks, links=doc.links, **workers)
+                if appendix_out is not None:
+                    write_pdf(appendix_out, extra.pages,
+                              {**meta, "Title": "cart-pole controller comparison: appendix"},
+                              page_size=PAGE_SIZE, bookmarks=extra.bookmarks,
+                              links=extra.links, **workers)
         preview_path = None
         if preview is not None:
             with clock.section("preview PNG"):
-                first = next((f for f, t in zip(pages, titles) if t.startswith("Scenario")),
-                             pages[0])
-                preview_path = save_figure(first, preview, dpi=72)
+                preview_path = save_figure(paper_run[0] if paper_run else doc.pages[0],
+                                           preview, dpi=72)
         bar.update(1)
     finally:
         bar.close()
-    return ReportResult(path=path, pages=tuple(titles), timings=tuple(clock.times),
-                        comparison=cmp, preview=preview_path)
+    return ReportResult(path=path, pages=tuple(_page_title(f) for f in doc.pages),
+                        timings=tuple(clock.times), comparison=cmp, preview=preview_path,
+                        main_pages=doc.main_pages, sections=doc.titles)
+
+
+#: What the appendix's divider says it holds.
+APPENDIX_NOTE = ("The appendix holds what the main part summarises: the design data of every "
+                 "controller, each scenario once (its runs as small multiples and the metrics "
+                 "of every run), the graded verdicts, the stability margins with their Bode "
+                 "and Nyquist plots and the PID's Routh-Hurwitz region, the robustness study "
+                 "in detail, the MPC's solve times, the paper's figures 2-7 as reproduced, "
+                 "and the findings generated from the numbers.")
+
+
+def _entries(scen) -> tuple:
+    """``(scenario name, page index)`` of each scenario inside the "Scenarios" section."""
+    out, k = [], 0
+    for name, pages in scen:
+        out.append((name, k))
+        k += len(pages)
+    return tuple(out)
+
+
+def _setup_pages(scenarios, factories) -> list:
+    """The set-up: every controller with what it reads and knows, then the scenarios (on
+    the same page when they fit)."""
+    from .figures import draw_table, header_depth
+
+    header, rows, note = _overview_table(scenarios)
+    legend = [(n, controller_description(n, f)) for n, f in factories.items()]
+    title = "Set-up: controllers and scenarios"
+    sub = ("Every controller of a scenario drives the same actuator (the plant's force limit "
+           "saturates every command). Scenarios: " + note + ".")
+    fig = page_figure(title, sub)
+    W, H = PAGE_SIZE
+    y = H - header_depth(title, sub)
+    drawn = draw_table(fig, ("controller", "what it is, reads and knows"), legend, y)
+    pages = [fig]
+    if drawn < len(legend):
+        pages += table_pages(legend[drawn:], ("controller", "what it is, reads and knows"),
+                             title=f"{title} (continued)")
+        return pages + table_pages(rows, header, title="Set-up: the scenarios", note=note)
+    y -= table_height(("controller", "what it is, reads and knows"), legend) + 0.35
+    if table_height(header, rows) <= y - MARGIN - 0.1:
+        draw_table(fig, header, rows, y)
+        return pages
+    return pages + table_pages(rows, header, title="Set-up: the scenarios", note=note)
+
+
+#: What the numbers of the report do not show (the "Limitations" page).
+LIMITATIONS = (
+    "The plant is a model. A rigid rod on a cart driven by an ideal force actuator: no motor "
+    "dynamics, no amplifier limits but the force limit, no backlash, no belt or cable "
+    "compliance, no rod flexibility. The friction models are the ones the title page "
+    "states. A real rig differs in every one of these; identify it (cartpole identify) and "
+    "run the report on its plant file (cartpole report --params FILE).",
+    "Model knowledge is part of each result. The model-based controllers are designed on "
+    "the scenario's design model; where a scenario has a model mismatch it says so, and "
+    "every other scenario gives them the exact model. A controller's ranking under a "
+    "mismatch larger than the robustness study samples is not shown here.",
+    "Noise and quantisation are idealised: Gaussian white sensor noise and encoders that "
+    "round to their count. Real encoders add eccentricity, missed counts and latency; real "
+    "noise is coloured.",
+    "Every verdict holds for the stated duration, the stated success rule and tolerance; "
+    "a longer run or another tolerance may judge differently (the matrix marks verdicts "
+    "near their threshold).",
+    "Solve times, deadline misses and the compute-delay scenario's verdicts are this "
+    "computer's wall clock under its load at the time of the run (the title page names "
+    "both): another computer gives other numbers.",
+    "The common cost is one weighting of state and force among many; the answer says "
+    "whether the ranking holds under other weightings.",
+    "The stability margins are those of the loop linearised at upright, without the "
+    "saturation and the dry friction; the simulations include both.",
+)
+
+
+def _limitations_pages(quick) -> list:
+    """What the numbers of this report do not show."""
+    return text_page("Limitations", list(LIMITATIONS) + (
+        ["This is the quick check: fewer scenarios, shorter runs and fewer controllers; its "
+         "verdicts are not the full report's."] if quick else []), fontsize=10)
 
 
 def _best_pid_note(plant, factories) -> str:

@@ -131,10 +131,7 @@ def plot_response(target, trajectories, labels=None, *, max_points: int = MAX_PO
         ax_x.set_ylabel("cart position x (m, symlog)")
         # at most about three decades labelled on each side, so that the labels of a short
         # panel do not run into each other
-        top = int(math.ceil(math.log10(x_span)))
-        step = max(1, int(math.ceil((top + 1) / 3)))
-        ticks = [10.0 ** k for k in range(step if step > 1 else 0, top + 1, step)]
-        ax_x.set_yticks([-v for v in ticks[::-1]] + [0.0] + ticks)
+        _symlog_ticks(ax_x, x_span)
     else:
         ax_x.set_ylabel("cart position x (m)")
     if u_lim is not None:
@@ -148,6 +145,148 @@ def plot_response(target, trajectories, labels=None, *, max_points: int = MAX_PO
     if labels is not None:
         ax_th.legend(loc="upper right", fontsize=legend_size, ncol=2 if many else 1)
     return ax_th, ax_x, ax_u
+
+
+#: The rows of :func:`plot_families`, in order: a family and its heading.
+FAMILY_TITLES = {"pid": "PID family (theta only, no model)", "lqr": "LQR and LQG",
+                 "mpc": "MPC", "swingup": "swing-up", "other": "other controllers"}
+
+
+def _wrapped(t, theta):
+    """``(t, theta)`` with theta wrapped to ``[-pi, pi)`` and a NaN at each wrap-around, so
+    that a line drawn through it does not jump across the axis."""
+    from analysis.verdict import wrap
+
+    t = np.asarray(t, dtype=float)
+    w = np.asarray(wrap(np.asarray(theta, dtype=float)), dtype=float)
+    jumps = np.flatnonzero(np.abs(np.diff(w)) > np.pi) + 1
+    return np.insert(t, jumps, np.nan), np.insert(w, jumps, np.nan)
+
+
+def _symlog_ticks(ax, span: float) -> None:
+    """At most about three decades labelled on each side of a symlog axis."""
+    top = int(math.ceil(math.log10(span)))
+    step = max(1, int(math.ceil((top + 1) / 3)))
+    ticks = [10.0 ** k for k in range(step if step > 1 else 0, top + 1, step)]
+    ax.set_yticks([-v for v in ticks[::-1]] + [0.0] + ticks)
+    ax.set_yticks([], minor=True)
+
+
+def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
+                  fontsize: float = 7.0):
+    """Small multiples of a scenario's runs: a row per controller family (PIDs, LQR/LQG,
+    MPCs, swing-up, others), columns theta, x and u, each controller drawn in its own
+    colour and line style (:func:`reports.style.controller_style`).
+
+    The angle is drawn wrapped to ``[-pi, pi)`` when some run turns the rod over (a
+    swing-up), so that its axis stays in radians of one turn. A cart position beyond 20 m
+    goes to a symmetric log axis. A force axis clipped for brief spikes says so (and each
+    clipped run's peak is in its legend). Runs identical to an earlier one are drawn once
+    and named together (``"A = B"``). A run that ended early (diverged) ends in a cross.
+
+    Parameters
+    ----------
+    target : matplotlib.figure.Figure or SubFigure
+    trajectories : sequence of Trajectory
+    labels : sequence of str
+        The controllers' names (the same length).
+    max_points : int
+        Points per line (:func:`envelope`).
+    fontsize : float
+        Tick, label and legend size (pt).
+
+    Returns
+    -------
+    list of tuple of 3 Axes
+        One ``(theta, x, u)`` triple per family row drawn.
+
+    See Also
+    --------
+    plot_response : every run overlaid in one column.
+    """
+    from .style import controller_style, family
+
+    trajectories = list(trajectories)
+    if not trajectories or not all(isinstance(t, Trajectory) for t in trajectories):
+        raise TypeError("trajectories must be a non-empty sequence of Trajectory")
+    labels = list(labels)
+    if len(labels) != len(trajectories) or not all(isinstance(n, str) for n in labels):
+        raise ValueError(f"labels must be {len(trajectories)} names (str), got {labels!r}")
+    runs, names = [], []
+    for tr, label in zip(trajectories, labels):
+        twin = next((k for k, r in enumerate(runs) if same_run(r, tr)), None)
+        if twin is not None:
+            names[twin] = f"{names[twin]} = {label}"
+            continue
+        runs.append(tr)
+        names.append(label)
+    order = list(FAMILY_TITLES)
+    rows = {}
+    for tr, name in zip(runs, names):
+        rows.setdefault(family(name.split(" = ")[0]), []).append((name, tr))
+    fams = [f for f in order if f in rows]
+    turned = any(float(np.max(np.abs(tr.s[:, 2]))) > np.pi for tr in runs)
+    u_lim = force_axis_limit([tr.u for tr in runs])
+    # theta and u share their scales across the rows (comparable at a glance); x is scaled
+    # per row, so that one family's run-away cart does not flatten another's
+    axes = target.subplots(len(fams), 3, sharex=True, squeeze=False)
+    for c in (0, 2):
+        for ax in axes[1:, c]:
+            ax.sharey(axes[0, c])
+    out = []
+    for r, fam in enumerate(fams):
+        ax_th, ax_x, ax_u = axes[r]
+        x_span = max(float(np.max(np.abs(tr.s[:, 0]))) for _, tr in rows[fam])
+        for name, tr in rows[fam]:
+            style = {"lw": 1.0, **controller_style(name.split(" = ")[0])}
+            peak = float(np.max(np.abs(tr.u))) if tr.u.size else 0.0
+            label = name if u_lim is None or peak <= 1.1 * u_lim else \
+                f"{name} (peak {peak:.3g} N)"
+            if turned:
+                ax_th.plot(*_wrapped(*envelope(tr.t, tr.s[:, 2], max_points)), **style,
+                           label=label)
+            else:
+                ax_th.plot(*envelope(tr.t, tr.s[:, 2], max_points), **style, label=label)
+            ax_x.plot(*envelope(tr.t, tr.s[:, 0], max_points), **style)
+            band = chatter_band(tr.t[:-1], tr.u)
+            if band is None:
+                ax_u.plot(*envelope(tr.t[:-1], tr.u, max_points), **{**style, "lw": 0.8})
+            else:
+                tb, lo, hi, mean = band
+                ax_u.fill_between(tb, lo, hi, color=style["color"], alpha=0.15, lw=0)
+                ax_u.plot(tb, mean, **{**style, "lw": 0.9})
+            if not tr.completed:
+                for ax, y in ((ax_th, tr.s[-1, 2]), (ax_x, tr.s[-1, 0])):
+                    ax.plot([tr.t[-1]], [y if np.isfinite(y) else 0.0], "x",
+                            color=style["color"], ms=5, mew=1.5)
+        ax_th.axhline(0.0, color="0.6", lw=0.6)
+        if x_span > 20.0:
+            ax_x.set_yscale("symlog", linthresh=1.0)
+            _symlog_ticks(ax_x, x_span)
+        ax_th.set_ylabel("theta, wrapped (rad)" if turned else "theta (rad)",
+                         fontsize=fontsize)
+        ax_x.set_ylabel("x (m, symlog)" if x_span > 20.0 else "x (m)", fontsize=fontsize)
+        ax_u.set_ylabel("u (N)" if u_lim is None else
+                        f"u (N, clipped at {1.1 * u_lim:.3g})", fontsize=fontsize)
+        for ax in (ax_th, ax_x, ax_u):
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=fontsize - 0.5)
+        handles, labs = ax_th.get_legend_handles_labels()
+        ax_th.legend(handles, labs, loc="lower left", bbox_to_anchor=(0.0, 1.0),
+                     fontsize=fontsize - 0.5, frameon=False, borderaxespad=0.1,
+                     ncol=max(1, min(len(labs), int(120 // (max(map(len, labs)) + 6)))),
+                     title=FAMILY_TITLES[fam], title_fontsize=fontsize, alignment="left",
+                     handlelength=2.2, columnspacing=1.0)
+        out.append((ax_th, ax_x, ax_u))
+    if turned:
+        axes[0, 0].set_ylim(-np.pi * 1.05, np.pi * 1.05)
+        axes[0, 0].set_yticks([-np.pi, -np.pi / 2, 0.0, np.pi / 2, np.pi],
+                              ["-pi", "-pi/2", "0", "pi/2", "pi"])
+    if u_lim is not None:
+        axes[0, 2].set_ylim(-1.1 * u_lim, 1.1 * u_lim)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)", fontsize=fontsize)
+    return out
 
 
 def same_run(a: Trajectory, b: Trajectory) -> bool:
@@ -248,14 +387,17 @@ _LINE_H = 1.45         # line height per point of font size
 _GAP = 3               # characters between table columns
 
 
+#: The most lines a page's subtitle takes (a scenario's description is never cut shorter).
+SUBTITLE_LINES = 9
 _TITLE_LINE = 1.2 * 11 / 72         # in per title line (11 pt, line spacing 1.2)
 _SUBTITLE_LINE = 1.3 * 8 / 72       # in per subtitle line (8 pt, line spacing 1.3)
 
 
 def _header_lines(title: str, subtitle: str) -> tuple[int, int]:
-    """Lines of the title (at most 2) and of the subtitle (at most 4) as drawn."""
+    """Lines of the title (at most 2) and of the subtitle (at most :data:`SUBTITLE_LINES`) as
+    drawn."""
     return (min(2, len(textwrap.wrap(title, 80)) or 1),
-            min(4, len(textwrap.wrap(subtitle, 125))) if subtitle else 0)
+            min(SUBTITLE_LINES, len(textwrap.wrap(subtitle, 125))) if subtitle else 0)
 
 
 def header_depth(title: str, subtitle: str = "") -> float:
@@ -279,7 +421,7 @@ def page_figure(title: str, subtitle: str = "") -> Figure:
         n_t, _ = _header_lines(title, subtitle)
         fig.text(MARGIN / PAGE_SIZE[0],
                  1 - (MARGIN + 0.3 + (n_t - 1) * _TITLE_LINE) / PAGE_SIZE[1],
-                 "\n".join(textwrap.wrap(subtitle, 125)[:4]), fontsize=8, va="top",
+                 "\n".join(textwrap.wrap(subtitle, 125)[:SUBTITLE_LINES]), fontsize=8, va="top",
                  ha="left", color="0.25", linespacing=1.3)
     return fig
 

@@ -7,14 +7,60 @@ process, this one included, claims the next undrawn page whenever it is free and
 into a PDF of its own (so its fonts are subset once), and ``pypdf`` merges the pages in page
 order, keeping matplotlib's metadata. On one core, where ``fork`` does not exist, or for a
 few pages, the pages go one by one into matplotlib's ``PdfPages``: the same pages and text.
+
+A document is more than its pages: ``write_pdf(..., page_size=, bookmarks=, links=)`` gives
+every page one size (a figure drawn at another size is scaled to fit the page's width and
+height, never enlarged, and set at its top), an outline (:class:`Bookmark`: the PDF viewer's
+side panel) and links inside the document (:class:`Link`: a contents entry that jumps to its
+page).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from analysis.trajectory import atomic_writer
 
-__all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES"]
+__all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES", "Bookmark", "Link"]
+
+
+@dataclass(frozen=True)
+class Bookmark:
+    """One entry of the PDF's outline.
+
+    Attributes
+    ----------
+    title : str
+        What the outline shows.
+    page : int
+        The page it opens (0-based).
+    parent : int or None
+        The index, in the same sequence of bookmarks, of the entry it sits under (an earlier
+        one); ``None`` for a top-level entry.
+    """
+
+    title: str
+    page: int
+    parent: int | None = None
+
+
+@dataclass(frozen=True)
+class Link:
+    """A link inside the document: a rectangle of one page that opens another page.
+
+    Attributes
+    ----------
+    page : int
+        The page the rectangle is on (0-based).
+    rect : tuple of 4 floats
+        ``(x0, y0, x1, y1)`` in inches from the page's lower-left corner.
+    target : int
+        The page the link opens (0-based).
+    """
+
+    page: int
+    rect: tuple
+    target: int
 
 #: Pages below which :func:`write_pdf` renders in this process (forking costs more).
 PARALLEL_MIN_PAGES = 8
@@ -159,7 +205,76 @@ def _render_parallel(pages, metadata, workers) -> bytes:
     return out.getvalue()
 
 
-def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
+def _check_document(n_pages, page_size, bookmarks, links):
+    if page_size is not None:
+        if (not isinstance(page_size, (tuple, list)) or len(page_size) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           and 0 < v < 200 for v in page_size)):
+            raise ValueError(f"page_size must be (width, height) in inches, each in (0, 200), "
+                             f"got {page_size!r}")
+    bookmarks, links = tuple(bookmarks), tuple(links)
+    for k, b in enumerate(bookmarks):
+        if not isinstance(b, Bookmark):
+            raise TypeError(f"bookmarks[{k}] must be a Bookmark, got {type(b).__name__}")
+        if not 0 <= b.page < n_pages:
+            raise ValueError(f"bookmarks[{k}].page must be in [0, {n_pages}), got {b.page}")
+        if b.parent is not None and not 0 <= b.parent < k:
+            raise ValueError(f"bookmarks[{k}].parent must be an earlier entry's index, got "
+                             f"{b.parent}")
+    for k, ln in enumerate(links):
+        if not isinstance(ln, Link):
+            raise TypeError(f"links[{k}] must be a Link, got {type(ln).__name__}")
+        if not (0 <= ln.page < n_pages and 0 <= ln.target < n_pages):
+            raise ValueError(f"links[{k}]: page and target must be in [0, {n_pages}), got "
+                             f"{ln.page} and {ln.target}")
+    return bookmarks, links
+
+
+def _finish(data: bytes, page_size, bookmarks, links) -> bytes:
+    """The rendered PDF with every page at ``page_size`` (in; ``None``: as drawn), the
+    outline and the links added."""
+    import io
+
+    import pypdf
+    from pypdf.annotations import Link as PdfLink
+
+    reader = pypdf.PdfReader(io.BytesIO(data))
+    writer = pypdf.PdfWriter()
+    for page in reader.pages:
+        w, h = float(page.mediabox.width), float(page.mediabox.height)
+        if page_size is None:
+            writer.add_page(page)
+            continue
+        W, H = 72.0 * page_size[0], 72.0 * page_size[1]
+        if abs(w - W) < 0.5 and abs(h - H) < 0.5:
+            writer.add_page(page)
+            continue
+        # another size: scaled to fit (never enlarged), centred across, set at the top
+        scale = min(1.0, W / w, H / h)
+        blank = writer.add_blank_page(W, H)
+        dx, dy = (W - scale * w) / 2.0, H - scale * h - max(0.0, min(36.0, H - scale * h))
+        blank.merge_transformed_page(
+            page, pypdf.Transformation().scale(scale, scale).translate(dx, dy))
+    if reader.metadata:
+        writer.add_metadata(dict(reader.metadata))
+    items = []
+    for b in bookmarks:
+        parent = items[b.parent] if b.parent is not None else None
+        items.append(writer.add_outline_item(title=b.title, page_number=b.page, parent=parent))
+    for ln in links:
+        x0, y0, x1, y1 = (72.0 * v for v in ln.rect)
+        writer.add_annotation(page_number=ln.page,
+                              annotation=PdfLink(rect=(x0, y0, x1, y1),
+                                                 target_page_index=ln.target))
+    if bookmarks:
+        writer.page_mode = "/UseOutlines"
+    out = io.BytesIO()
+    writer.write(out)
+    return out.getvalue()
+
+
+def write_pdf(path, pages, metadata=None, *, workers=None, page_size=None, bookmarks=(),
+              links=()) -> Path:
     """Write figures as the pages of one PDF, atomically, with TrueType (type 42) text so
     that every word can be searched and extracted.
 
@@ -176,10 +291,26 @@ def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
         PDF metadata (``Title``, ``Creator``, ...).
     workers : int or None
         The most render processes (``None``: every core; 1: this process only).
+    page_size : tuple of 2 floats or None
+        Every page's size (in); a page drawn at another size is scaled to fit it (never
+        enlarged) and set at its top. ``None`` keeps each figure's own size.
+    bookmarks : sequence of Bookmark
+        The outline (the viewer's side panel), in order.
+    links : sequence of Link
+        Links inside the document (a contents entry to its page).
+
+    Returns
+    -------
+    Path
+
+    See Also
+    --------
+    Bookmark, Link
     """
     import gc
 
     pages = list(pages)
+    bookmarks, links = _check_document(len(pages), page_size, bookmarks, links)
     n = render_workers(len(pages), workers)
 
     def write(tmp):
@@ -187,6 +318,8 @@ def write_pdf(path, pages, metadata=None, *, workers=None) -> Path:
             data = _render_parallel(pages, metadata, n)
         else:
             data = _pdf_bytes(pages, metadata)
+        if page_size is not None or bookmarks or links:
+            data = _finish(data, page_size, bookmarks, links)
         with open(tmp, "wb") as fh:
             fh.write(data)
     # while the pages render, the collector leaves every object made before them alone

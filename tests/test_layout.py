@@ -222,8 +222,9 @@ def test_no_page_of_the_quick_report_has_overlapping_texts(quick_pages):
 
 
 def test_no_page_of_the_quick_report_is_more_than_two_thirds_empty(quick_pages):
+    # the appendix's divider is a divider: its contents of the quick report's few scenarios
     empty = {f"p{i + 1} {title}": round(layout(fig)[1], 2)
-             for i, (title, fig) in enumerate(quick_pages)}
+             for i, (title, fig) in enumerate(quick_pages) if title != "Appendix"}
     assert all(v <= MAX_EMPTY for v in empty.values()), \
         {k: v for k, v in empty.items() if v > MAX_EMPTY}
 

@@ -6,11 +6,13 @@ import pypdf
 import pytest
 from matplotlib.backends.backend_pdf import PdfPages
 
-import reports.comparison as comparison
 from analysis.compare import format_value
 from analysis.scenarios import Scenario
 from reports.cli import main
-from reports.comparison import SCENARIO_COLUMNS, build_report
+import reports.comparison as comparison
+from reports.comparison import build_report
+from reports.document import MAIN_PAGES
+from reports.scenario_pages import SCENARIO_COLUMNS
 from reports.figures import PAGE_SIZE, draw_table, page_figure, table_pages
 
 TINY = (Scenario(name="tiny upright", s0=(0.0, 0.0, 0.2, 0.0), t_final=1.5, track=3.0,
@@ -31,27 +33,53 @@ def report(tmp_path_factory):
     return res, pypdf.PdfReader(out)
 
 
-def test_page_count_and_titles_are_what_the_builder_declares(report):
+def test_pages_sections_contents_and_outline_are_what_the_builder_declares(report):
     res, pdf = report
-    assert len(pdf.pages) == len(res.pages)
+    assert len(pdf.pages) == len(res.pages) == len(res.sections)
     texts = [_norm(p.extract_text()) for p in pdf.pages]
     for i, (title, text) in enumerate(zip(res.pages, texts)):
         assert _norm(title) in text, f"page {i + 1}: {title!r} not found"
         assert f"page {i + 1} of {len(res.pages)}" in text
-    # the contents page lists every page with its number
-    contents = " ".join(t for t, name in zip(texts, res.pages) if name == "Contents")
-    for i, title in enumerate(res.pages):
-        assert f"{i + 1} {_norm(title)}" in contents
-    sections = [t.split(":")[0] for t in res.pages]
-    order = [s for s in comparison.SECTIONS if any(x.startswith(s) for x in sections)]
-    mpc = ["MPC solve times"] if any(n.startswith("MPC") for n in res.comparison.controllers) \
-        else []
-    assert order == ["Title", "Executive summary", "Contents", "Paper reproduction",
-                     "Design data", "Scenario", "Verdict", "Stability margins", "Routh-Hurwitz region", *mpc, "Robustness",
-                     "Findings"]
+        assert "Traceback" not in text and "Error:" not in text, f"page {i + 1}"
+    # the main part answers in at most MAIN_PAGES pages, then the appendix's divider
+    assert res.main_pages <= MAIN_PAGES
+    assert res.sections[res.main_pages] == "Appendix"
+    assert set(res.sections[:res.main_pages]) >= {"Title", "The answer", "Limitations"}
+    first = {}
+    for i, s in enumerate(res.sections):
+        first.setdefault(s, i)
+    # the contents (on the title page when they fit there) list the main part's sections,
+    # the appendix's divider the appendix's, each with its first page; each line links there
+    contents = [i for i, s in enumerate(res.sections) if s == "Contents"] or [0]
+    contents.append(res.main_pages)
+    text = " ".join(texts[i] for i in contents)
+    for s, i in first.items():
+        if s not in ("Title", "Contents"):
+            assert f"{s} {i + 1}" in text, s
+    refs = [p.indirect_reference for p in pdf.pages]
+    targets = {refs.index(annot.get_object()["/Dest"][0])
+               for i in contents for annot in pdf.pages[i].get("/Annots", [])}
+    assert targets >= {i for s, i in first.items() if s not in ("Title", "Contents")}
+    # the outline: every section, and every scenario under "Scenarios"
+    outline, names = {}, []
+
+    def walk(items, parent=None):
+        for it in items:
+            if isinstance(it, list):
+                walk(it, names[-1])
+            else:
+                names.append(it.title)
+                outline[it.title] = (pdf.get_destination_page_number(it), parent)
+    walk(pdf.outline)
+    for s, i in first.items():
+        assert outline[s][0] == i, s
+    for sc in TINY:
+        page, parent = outline[sc.name]
+        assert parent == "Scenarios" and res.pages[page] == f"Scenario: {sc.name}"
+    # each scenario once
     assert [t for t in res.pages if t.startswith("Scenario: ")
-            and not t.endswith("(continued)")] == ["Scenario: tiny upright",
-                                                   "Scenario: tiny hanging"]
+            and not t.endswith("metrics")] == ["Scenario: tiny upright",
+                                               "Scenario: tiny hanging"]
 
 
 def test_the_text_holds_every_metric_of_the_tables(report):
@@ -79,12 +107,10 @@ def test_the_text_holds_every_metric_of_the_tables(report):
 def test_table_pages_are_portrait_and_findings_are_generated(report):
     res, pdf = report
     w, h = (72 * v for v in PAGE_SIZE)
-    for page, title in zip(pdf.pages, res.pages):
+    for page in pdf.pages:                  # one page size, every page
         box = page.mediabox
-        if title.startswith(("Title", "Contents", "Scenario", "Stability margins of",
-                             "Findings")):
-            assert float(box.width) == pytest.approx(w, abs=1)
-            assert float(box.height) == pytest.approx(h, abs=1)
+        assert float(box.width) == pytest.approx(w, abs=1)
+        assert float(box.height) == pytest.approx(h, abs=1)
     findings = _norm(" ".join(p.extract_text() for p, t in zip(pdf.pages, res.pages)
                               if t.startswith("Findings")))
     counted = res.comparison.counted()

@@ -12,17 +12,22 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "report", help="write the comparison report (one PDF)",
         description="Run every controller on every scenario, rerun the paper's reproduction, "
-                    "and write one PDF: title page, contents, the paper's figures 2-7 and "
-                    "gains, one page per scenario (theta, x, force overlaid and its metrics), "
-                    "stability margins with Bode and Nyquist plots, the PID's Routh region, "
-                    "MPC solve times, robustness (Monte Carlo over sampled plants, regions "
-                    "of attraction) and findings generated from the numbers. Written "
-                    "atomically: an interrupted run leaves no partial file. Prints the wall "
-                    "time per section.")
+                    "and write one PDF: a main part of at most 12 pages that answers (the "
+                    "recommendation and its caveats, the set-up, one results matrix, the "
+                    "paper's run, robustness, stability margins, the MPC, the paper's "
+                    "reproduction, limitations), then an appendix (design data, each "
+                    "scenario once with its metrics, Bode and Nyquist plots, the Routh "
+                    "region, the robustness study in detail, the paper's figures 2-7, the "
+                    "findings). Every page has one size; the PDF has an outline and a "
+                    "contents page whose entries link. Written atomically: an interrupted "
+                    "run leaves no partial file. Prints the wall time per section.")
     add_scenario_option(p)
     add_params_option(p)
     p.add_argument("--out", type=Path, default=Path("reports/comparison.pdf"), metavar="FILE",
                    help="the PDF to write (default: %(default)s)")
+    p.add_argument("--appendix", type=Path, default=None, metavar="FILE",
+                   help="write the appendix to this PDF of its own instead of after the "
+                        "main part in --out")
     p.add_argument("--quick", action="store_true",
                    help="a fast check: only the scenarios 'paper', '3 m track' and "
                         "'swing-up' (or the first three of --scenarios), each cut to 5 s; "
@@ -61,6 +66,12 @@ def _main(args) -> int:
         raise UsageError(f"--preview must end in .png; got {args.preview}")
     check_output_path("--out", args.out)             # before the work, not after it
     check_output_path("--preview", args.preview)
+    if args.appendix is not None:
+        if args.appendix.suffix.lower() != ".pdf":
+            raise UsageError(f"--appendix must end in .pdf; got {args.appendix}")
+        if args.appendix.resolve() == args.out.resolve():
+            raise UsageError("--appendix must differ from --out")
+        check_output_path("--appendix", args.appendix)
     from .compare import load_suite
 
     params_from_args(args)                           # a bad plant file: before the work
@@ -74,9 +85,12 @@ def _main(args) -> int:
                        controllers=choice, progress=not args.quiet,
                        preview=args.preview, params=args.params,
                        robustness_samples=args.robustness_samples,
-                       cache=not args.no_cache, render_workers=args.render_workers)
+                       cache=not args.no_cache, render_workers=args.render_workers,
+                       appendix=args.appendix)
     print(timing_table(res))
-    print(f"wrote {res.path} ({len(res.pages)} pages)")
+    print(f"wrote {res.path} ({len(res.pages)} pages; main part {res.main_pages})")
+    if args.appendix is not None:
+        print(f"wrote {args.appendix}")
     if res.preview is not None:
         print(f"wrote {res.preview}")
     return 0
