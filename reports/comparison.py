@@ -274,9 +274,11 @@ def _overview_table(scenarios):
 
 
 def _reproduction_pages(quick, progress):
-    from .reproduce import CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, tuning_table
+    from .reproduce import (CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, run_grid_pages,
+                            tuning_table)
 
-    rows, figs = paper_cases(15.0, progress=False)
+    runs = []
+    rows, _ = paper_cases(15.0, progress=False, runs=runs)
 
     def draw(ax):
         import numpy as np
@@ -301,8 +303,8 @@ def _reproduction_pages(quick, progress):
     if not quick:
         from . import reproduce_tuning
 
-        tuned, source = [], []
-        tuning_rows = reproduce_tuning.run(None, progress=False, collect=tuned, source=source)
+        source = []
+        tuning_rows = reproduce_tuning.run(None, progress=False, source=source, runs=runs)
         if source and source[0] is not None:
             cached = f"; the optimised gains {source[0].note}"
         header, body = tuning_table(tuning_rows)
@@ -310,14 +312,12 @@ def _reproduction_pages(quick, progress):
         # plant; times are wall times)
         more = [(f"Paper reproduction: {TUNING_TITLE} -- both objectives on this toolkit's "
                  "plant, wall times", header, body)]
-        figs += [f for _, f in tuned]
     pages = table_and_plot_page(rows, HEADER, draw, title=f"Paper reproduction: {CASES_TITLE}",
                                 note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = 2 % "
                                      "band of theta; 15 s from theta0 as the paper" + cached,
                                 more=more)
-    for fig in figs:
-        title = fig.get_suptitle()
-        fig.suptitle(f"Paper reproduction: {title}", fontsize=9)
+    figs = run_grid_pages(runs, "Paper reproduction: figures 2-7 (and the re-run "
+                          "optimisations), theta, x and u")
     return pages, figs, tuning_rows
 
 

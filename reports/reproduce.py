@@ -69,9 +69,21 @@ def _row(case: PaperCase, m) -> tuple:
             f"{m.peak_force:.1f}", f"{m.settling_time:.2f}")
 
 
-def paper_cases(t_final: float = 15.0, progress: bool = True) -> tuple[list, list]:
+def paper_cases(t_final: float = 15.0, progress: bool = True,
+                runs: list | None = None) -> tuple[list, list]:
     """Run the paper's figures 2-7: ``(rows, figures)``, the metrics table rows (see
-    :data:`HEADER`) and one response figure per case (nothing written)."""
+    :data:`HEADER`) and one response figure per case (nothing written).
+
+    Parameters
+    ----------
+    t_final : float
+        Simulated time (s).
+    progress : bool
+        A progress bar over the cases.
+    runs : list, optional
+        If given, ``(title, [trajectory], [label])`` of every case is appended to it (for
+        :func:`run_grid_pages`).
+    """
     rows, figs = [], []
     for case in tqdm(PAPER_CASES, desc="paper cases", disable=not progress, leave=False):
         traj, m = run_case(case, t_final)
@@ -79,7 +91,60 @@ def paper_cases(t_final: float = 15.0, progress: bool = True) -> tuple[list, lis
         title = (f"{case.figure}: {case.name}, (Kp, Ki, Kd) = {case.gains}, "
                  f"theta0 = {case.theta0:.4f} rad\npaper: {case.paper_says}")
         figs.append(response_figure(traj, title=title))
+        if runs is not None:
+            runs.append((title, [traj], [case.name]))
     return rows, figs
+
+
+def run_grid_pages(runs, title: str, per_page: int = 3) -> list:
+    """Runs as small multiples on the report's pages: a row per run (its title above it),
+    columns theta, x and u, ``per_page`` rows a page.
+
+    Parameters
+    ----------
+    runs : sequence of (str, sequence of Trajectory, sequence of str)
+        Each row's title, trajectories and their labels.
+    title : str
+        The pages' title.
+    per_page : int
+        Rows per page (1 to 6).
+
+    Returns
+    -------
+    list of Figure
+    """
+    from .figures import MARGIN, PAGE_SIZE, envelope, page_figure
+
+    if isinstance(per_page, bool) or not isinstance(per_page, int) or not 1 <= per_page <= 6:
+        raise ValueError(f"per_page must be an integer in [1, 6], got {per_page!r}")
+    runs = list(runs)
+    W, H = PAGE_SIZE
+    pages = []
+    for start in range(0, len(runs), per_page):
+        chunk = runs[start:start + per_page]
+        fig = page_figure(title + (" (continued)" if start else ""))
+        top, bottom = H - MARGIN - 0.55, MARGIN + 0.35
+        row_h = (top - bottom) / per_page
+        col_w = (W - 2 * MARGIN - 0.45 - 2 * 0.55) / 3
+        for r, (head, trajs, labels) in enumerate(chunk):
+            y0 = top - (r + 1) * row_h
+            fig.text(MARGIN / W, (y0 + row_h - 0.14) / H, head, fontsize=7.5, va="top")
+            for c, (col, name) in enumerate(((2, "theta (rad)"), (0, "x (m)"),
+                                             (None, "u (N)"))):
+                ax = fig.add_axes(((MARGIN + 0.45 + c * (col_w + 0.55)) / W,
+                                   (y0 + 0.35) / H, col_w / W, (row_h - 0.98) / H))
+                for k, (tr, lab) in enumerate(zip(trajs, labels)):
+                    t, y = (tr.t[:-1], tr.u) if col is None else (tr.t, tr.s[:, col])
+                    ax.plot(*envelope(t, y), lw=0.9, color=f"C{k}",
+                            label=lab if c == 0 else None)
+                ax.set_ylabel(name, fontsize=7)
+                ax.set_xlabel("time (s)", fontsize=7)
+                ax.tick_params(labelsize=6.5)
+                ax.grid(True, alpha=0.3)
+                if c == 0 and len(trajs) > 1:
+                    ax.legend(fontsize=6.5, loc="upper right")
+        pages.append(fig)
+    return pages
 
 
 #: Title of the reproduction's metrics table.

@@ -116,7 +116,7 @@ def optimisations(plant=None, progress: bool = False):
 
 
 def run(out_dir, *, progress: bool = True, collect: list | None = None,
-        source: list | None = None) -> list[dict]:
+        source: list | None = None, runs: list | None = None) -> list[dict]:
     """Rerun the paper's RMSE and MAE optimisations and a global search; write the figures.
 
     The optimisations' numbers come from the result cache when they were computed before
@@ -135,6 +135,9 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
     source : list, optional
         If given, the :class:`analysis.result_cache.CacheHit` the numbers came from (or
         ``None`` when they were computed here) is appended to it.
+    runs : list, optional
+        If given, ``(title, trajectories, labels)`` of every figure is appended to it (for
+        :func:`reports.reproduce.run_grid_pages`).
 
     Returns
     -------
@@ -172,11 +175,13 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
             "nfev": res["nfev"],
             "speed-up": round(ref["time"] / res["elapsed"]),
         })
-        fig = response_figure(
-            [response(plant, ref["gains"], PAPER_S0), response(plant, gains, PAPER_S0)],
-            labels=[f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(gains)}"],
-            title=f"{ref['figure']}: {kind.upper()}-optimised PID, theta0 = pi/4 "
-                  f"(objective {paper_f:.5f} paper, {res['fun']:.5f} ours)")
+        trajs = [response(plant, ref["gains"], PAPER_S0), response(plant, gains, PAPER_S0)]
+        labels = [f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(gains)}"]
+        head = (f"{ref['figure']}: {kind.upper()}-optimised PID, theta0 = pi/4 "
+                f"(objective {paper_f:.5f} paper, {res['fun']:.5f} ours)")
+        fig = response_figure(trajs, labels=labels, title=head)
+        if runs is not None:
+            runs.append((head, trajs, labels))
         path = None if out is None else save_figure(fig, out / f"{ref['figure']}_tuned.png")
         if collect is not None:
             collect.append((path, fig))
