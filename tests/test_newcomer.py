@@ -1,5 +1,5 @@
 """The controller a newcomer writes first runs everywhere: three members, no ``last_info``,
-no ``reads``, no seams (the README's "Your own controller" class, verbatim)."""
+no ``reads``, no seams (the "Your own controller" class of docs/controllers.md, verbatim)."""
 from __future__ import annotations
 
 import math

@@ -35,7 +35,7 @@ MINE_SOURCE = textwrap.dedent('''
 
 
 class Mine:
-    """The README's controller (the file written by :func:`mine_file` holds the same)."""
+    """The controller of docs/controllers.md (the file written by :func:`mine_file` holds the same)."""
 
     dt = 0.01
 

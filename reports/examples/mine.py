@@ -1,4 +1,4 @@
-"""The README's "your own controller": save it as ``mine.py`` beside your plant file and run
+"""The "your own controller" of docs/controllers.md: save it as ``mine.py`` beside your plant file and run
 ``cartpole compare --params rig.toml --controller Mine=mine:Mine`` (or, from this package,
 ``--controller Mine=reports.examples.mine:Mine``)."""
 
