@@ -124,3 +124,10 @@ def test_relative_links_resolve(page):
         if path == DOCS / "gymnasium.md":
             continue
         assert path.exists(), f"{page_id(page)} links to {target}, which does not exist"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=page_id)
+def test_no_machine_paths(page):
+    """The documentation speaks of the project only: no absolute paths of one machine."""
+    hits = re.findall(r"(?<![\w.~])/(?:work|tmp|home|root|Users)/\S*", page.read_text())
+    assert not hits, f"{page_id(page)} names machine paths: {hits}"
