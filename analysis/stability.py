@@ -36,6 +36,22 @@ as the discrete loop ``L(z)`` on the zero-order-hold plant, its frequency axis u
 The PID loop sees only the pendulum: the cart's position (and, without viscous friction, its
 velocity) are modes at ``s = 0`` outside the loop (``uncontrolled_modes``), which is why the
 cart drifts under the paper's PID.
+
+"Stable" means *internal* stability: every closed-loop pole of the full linearised loop, the
+cart's included (``internal_poles``), strictly inside the stability region. A PD or PID on
+theta leaves the cart's double pole at ``s = 0`` (a Jordan pair: ``x`` drifts linearly) outside
+its loop, so it is not internally stable however good its rod loop is; the verdict says
+exactly that ("rod loop stable; cart modes 0, 0 uncontrolled: not internally stable"). The
+margins (GM, PM, delay margin, Ms, Mt) are properties of the loop broken at the plant input
+and are computed whenever that loop (``loop_stable``) is stable.
+
+The P loop on theta (``kd = 0``) is an undamped oscillator, ``5 s^2 + 102 = 0``: marginal in
+continuous time. Any phase lag destabilises it: sampled at ``dt`` (:class:`analysis.loops.
+SampledPID`) its poles sit at ``|z| = exp(sigma dt)`` with ``sigma ~ w0^2 dt / 2`` (0.010 /s at
+1 ms), which the simulation reproduces (``tests/test_margins.py``); the paper's integrator
+(positions from the previous step's acceleration) adds about another half step of lag (0.016
+/s measured). Analyse a controller as the sampled law it runs for a verdict that agrees with
+its simulation.
 """
 from __future__ import annotations
 
@@ -50,7 +66,7 @@ from .polynomials import (bilinear, cancel_s, jw_parts, real_positive_roots,
                           split_s, trim)
 
 __all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "margins_rows",
-           "frequency_grid", "disk_margins"]
+           "frequency_grid", "disk_margins", "short_verdict"]
 
 # relative distance below which a pole counts as on the stability boundary: a double pole
 # (the cart's s = 0, z = 1) is only known to ~sqrt(eps) from an eigenvalue solver
@@ -72,7 +88,8 @@ class Margins:
     gain_margins : (float, float)
         ``(lower, upper)``: the loop gain may be scaled by any ``k`` strictly between them
         before a closed-loop pole reaches the stability boundary. ``lower = 0`` and
-        ``upper = inf`` where there is none; NaN when the closed loop is not stable.
+        ``upper = inf`` where there is none; NaN when the loop is not stable
+        (``loop_stable``).
     gain_margins_db : (float, float)
         The same in dB (``-inf``/``inf`` where none).
     gain_margin_frequencies : (float, float)
@@ -108,9 +125,17 @@ class Margins:
         (the same values on the unit circle, with the contour indented around the cart's
         poles at ``z = 1`` on the side that keeps them out of the count).
     uncontrolled_modes : ndarray
-        Plant modes the loop does not see (for a PID on theta: the cart at ``s = 0``).
+        Plant modes the loop does not see (for a PID on theta: the cart at ``s = 0``, or
+        ``z = 1`` for a sampled loop).
+    internal_poles : ndarray
+        Every closed-loop pole of the full linearised loop: ``closed_loop_poles`` and the
+        ``uncontrolled_modes``.
+    loop_stable : bool
+        The loop broken at the plant input is stable: all ``closed_loop_poles`` strictly
+        inside the stability region (the margins are computed when it is).
     stable : bool
-        All closed-loop poles strictly inside the stability region.
+        Internal stability: all ``internal_poles`` strictly inside the stability region
+        (``loop_stable`` and no uncontrolled mode, which sits on the boundary).
     consistent : bool or None
         Whether ``nyquist_encirclements + open_loop_rhp_poles == closed_loop_rhp_poles``;
         ``None`` when closed-loop poles sit on the boundary (the Nyquist curve passes through
@@ -144,6 +169,8 @@ class Margins:
     closed_loop_poles: np.ndarray
     closed_loop_rhp_poles: int
     uncontrolled_modes: np.ndarray
+    internal_poles: np.ndarray
+    loop_stable: bool
     stable: bool
     consistent: object
     verdict: str
@@ -193,6 +220,8 @@ class Margins:
         if self.uncontrolled_modes.size:
             lines.append(f"  outside the loop      {_fmt_poles(self.uncontrolled_modes)} "
                          f"({dom}-plane: cart modes the controller does not see)")
+        lines.append(f"  internally stable     {'yes' if self.stable else 'no'} (all "
+                     f"{self.internal_poles.size} poles of the full loop, cart included)")
         return "\n".join(lines)
 
 
@@ -532,7 +561,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     cl_poles = np.asarray(lp.cl_poles, dtype=complex)
     p_ol, _ = _count_unstable(ol_poles, dt)
     z_cl, on_cl = _closed_loop_counts(lp)
-    stable = z_cl == 0 and on_cl == 0
+    loop_stable = z_cl == 0 and on_cl == 0
 
     # crossings, exact (polynomials); discrete loops through the bilinear map z <-> w
     if dt:
@@ -549,7 +578,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     pms = [(w, float(np.degrees(np.angle(-v)))) for w, v in gcs]    # angle(L) + 180, wrapped
 
     nan = math.nan
-    if stable:
+    if loop_stable:
         below = [(k, w) for w, k in pcs if k < 1.0]
         above = [(k, w) for w, k in pcs if k > 1.0]
         k_lo, w_lo = max(below) if below else (0.0, nan)
@@ -569,7 +598,7 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
                  20 * math.log10(k_hi) if not math.isnan(k_hi) else nan)
 
     grid = frequency_grid(rn, rd, cl_poles, [w for w, _ in pcs] + [w for w, _ in gcs], dt)
-    if stable:
+    if loop_stable:
         (ms, w_ms), (mt, w_mt) = _sensitivity_peaks(rn, rd, dt, grid)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -593,19 +622,28 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     consistent = None if (on_cl or count is None) else (count + p_ol == z_cl)
     if count is None:
         count = int(nyq.count)
+    boundary_name = "unit circle" if dt else "imaginary axis"
     if on_cl:
-        verdict = (f"marginally stable: {on_cl} closed-loop pole(s) on the "
-                   f"{'unit circle' if dt else 'imaginary axis'}")
-    elif stable:
-        verdict = "stable"
+        verdict = f"marginally stable: {on_cl} closed-loop pole(s) on the {boundary_name}"
+    elif loop_stable:
+        verdict = "stable" if not lp.hidden else "rod loop stable"
     else:
         verdict = f"unstable: {z_cl} closed-loop pole(s) in the " \
                   f"{'exterior of the unit circle' if dt else 'right half-plane'}"
+    if lp.hidden:
+        modes = ", ".join(["1" if dt else "0"] * lp.hidden)
+        verdict += (f"; cart modes {'z = ' if dt else ''}{modes} uncontrolled: not internally "
+                    "stable")
+    elif loop_stable:
+        verdict += (f" (internally: all {cl_poles.size} closed-loop poles "
+                    f"{'inside the unit circle' if dt else 'in the open left half-plane'})")
     verdict += ("; Nyquist consistent (N + P = Z)" if consistent
                 else "; Nyquist INCONSISTENT (N + P != Z)" if consistent is False
                 else "" if on_cl else
                 "; Nyquist count undecided (the contour passes through a root of 1 + L)")
     hidden = np.zeros(lp.hidden, dtype=complex) if not dt else np.ones(lp.hidden, dtype=complex)
+    # the uncontrolled modes sit on the boundary (s = 0, z = 1): never asymptotically stable
+    stable = loop_stable and lp.hidden == 0
     return Margins(
         controller=lp.label, loop=loop, dt=dt, gain_margins=(k_lo, k_hi),
         gain_margins_db=gm_db, gain_margin_frequencies=(w_lo, w_hi), phase_margin=pm,
@@ -614,7 +652,9 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
         phase_crossovers=tuple(pcs), gain_crossovers=tuple(pms),
         open_loop_poles=_frozen(ol_poles), open_loop_rhp_poles=p_ol,
         nyquist_encirclements=count, nyquist_response=nyq, closed_loop_poles=_frozen(cl_poles),
-        closed_loop_rhp_poles=z_cl, uncontrolled_modes=_frozen(hidden), stable=stable,
+        closed_loop_rhp_poles=z_cl, uncontrolled_modes=_frozen(hidden),
+        internal_poles=_frozen(np.concatenate([cl_poles, hidden])), loop_stable=loop_stable,
+        stable=stable,
         consistent=consistent, verdict=verdict)
 
 
@@ -622,6 +662,31 @@ def _frozen(a) -> np.ndarray:
     arr = np.array(a, dtype=complex)
     arr.setflags(write=False)
     return arr
+
+
+def short_verdict(mr: Margins) -> str:
+    """The stability verdict of ``mr`` in a few words, for a table cell: ``"stable"``
+    (internally), ``"not internally stable: cart s = 0, 0"`` (the rod loop stable, the cart's
+    modes outside it), ``"marginal: 2 poles on the axis"`` or ``"unstable: 2 poles |z| > 1"``.
+
+    Parameters
+    ----------
+    mr : Margins
+    """
+    if not isinstance(mr, Margins):
+        raise TypeError(f"mr must be a Margins, got {type(mr).__name__}")
+    if mr.stable:
+        return "stable"
+    n_free = mr.uncontrolled_modes.size
+    if mr.loop_stable:
+        at = ", ".join(["1" if mr.dt else "0"] * n_free)
+        return f"not internally stable: cart {'z' if mr.dt else 's'} = {at}"
+    n_on = _count_unstable(np.asarray(mr.closed_loop_poles), mr.dt)[1]
+    if mr.closed_loop_rhp_poles == 0 and n_on:
+        return f"marginal: {n_on} pole{'s' * (n_on > 1)} on the " \
+               f"{'unit circle' if mr.dt else 'axis'}"
+    z = mr.closed_loop_rhp_poles
+    return f"unstable: {z} pole{'s' * (z > 1)} {'|z| > 1' if mr.dt else 'Re s > 0'}"
 
 
 def margins_rows(results) -> tuple[tuple, list]:
@@ -642,7 +707,7 @@ def margins_rows(results) -> tuple[tuple, list]:
              f(r.gain_margins_db[0], fmt="{:.2f}"), f(r.gain_margins[1], fmt="{:.3g}"),
              f(r.phase_margin, fmt="{:.2f}"), f(r.delay_margin * 1e3, fmt="{:.2f}"),
              f(r.ms, fmt="{:.3f}"), f(r.mt, fmt="{:.3f}"), _nyquist_check(r),
-             r.verdict.split(";")[0])
+             short_verdict(r))
             for r in results]
     return header, rows
 

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from analysis.loops import loop_transfer_function
 from analysis.routh import pid_stability_region
-from analysis.stability import Margins, frequency_grid
+from analysis.stability import Margins, frequency_grid, short_verdict
 from controllers.pid import PAPER_GAIN_SETS
 
 from .figures import envelope
@@ -220,7 +220,7 @@ def nyquist_figure(mr: Margins, radius: float = 3.0, title: str = "") -> Figure:
     ax.set_xlabel(f"Re {name}  ({squeeze})")
     ax.set_ylabel(f"Im {name}  (outer ring = infinity)")
     ax.legend(loc="lower right", fontsize=8)
-    ax.text(0.02, 0.98, f"{nyquist_label(mr)}\n{mr.verdict.split(';')[0]}",
+    ax.text(0.02, 0.98, f"{nyquist_label(mr)}\n{short_verdict(mr)}",
             transform=ax.transAxes, va="top", fontsize=8)
     image = (f"; L_w(s) = L((1 + s dt/2) / (1 - s dt/2)), dt = {mr.dt:g} s" if mr.dt else "")
     fig.suptitle(title or f"Nyquist: {mr.controller}\n(|{name}| > {radius:g} squeezed into the "
@@ -510,7 +510,8 @@ def stability_region_figure(plant, ki_values, kp_range=(-800.0, 50.0), kd_range=
     for ax in axes[n:]:
         ax.axis("off")
     fig.suptitle(title or f"Routh-Hurwitz stability region of the PID on theta "
-                 f"({plant.params.name}{filt}); green = stable", fontsize=10)
+                 f"({plant.params.name}{filt}); green = rod loop stable (the cart's poles at "
+                 f"s = 0 stay outside: never internally stable)", fontsize=10)
     return fig
 
 
@@ -549,7 +550,8 @@ def _merged_region(plant, ki_values, KP, KD, gain_sets, derivative_filter, title
                for ki in ki_values]
     every = np.logical_and.reduce(regions)
     ax.contourf(KP, KD, every.astype(float), levels=[0.5, 1.5], colors=["#b8e0b8"])
-    handles = [Line2D([], [], color="#b8e0b8", lw=8, label="stable for every Ki shown")]
+    handles = [Line2D([], [], color="#b8e0b8", lw=8, label="rod loop stable for every Ki shown "
+                      "(cart modes 0, 0 outside: not internally stable)")]
     points = {}
     for k, (ki, region) in enumerate(zip(ki_values, regions)):
         color = f"C{k % 10}"
@@ -585,7 +587,9 @@ MARGIN_HEADER = ("controller", "Ts ms", "GM low", "GM high", "PM deg", "DM ms", 
 MARGIN_NOTE = ("Loop broken at the plant input, linearised about upright. GM = gain margins "
                "(factors), PM phase, DM delay margin; disk margins balanced (skew 0). 'outside "
                "the loop': plant modes the loop does not see (the PID's loop on theta leaves "
-               "the cart's two poles at s = 0 uncontrolled, so the cart drifts). Ms = 1 only "
+               "the cart's two poles at s = 0 uncontrolled, a Jordan pair, so the cart drifts). "
+               "'stable' = internally stable: every pole of the full linearised loop, cart "
+               "included; the margins are those of the loop at the plant input. Ms = 1 only "
                "for a loop of relative degree 1 (state feedback, or an ideal derivative) with "
                "a perfect measurement: a derivative filter, sampling, delay or an estimator "
                "raise it.")
@@ -630,7 +634,7 @@ def margin_rows(named) -> list[tuple[str, ...]]:
         if distance_to_minus_one(mr) < THROUGH_MINUS_ONE:
             verdict = "marginal: passes through -1"
         else:
-            verdict = mr.verdict.split(";")[0].split(":")[0]
+            verdict = short_verdict(mr)
         if twin is not None:
             verdict += f" (= {twin})"
         rows.append((name, _cell(mr.dt * 1e3, "{:g}") if mr.dt else "cont.",
@@ -671,7 +675,7 @@ def margin_pages(named, figures: bool = True, title: str = "Stability margins") 
     drawn = draw_table(fig, MARGIN_HEADER, rows, top, bottom=H / 2)
     low = min(t.get_position()[1] for t in fig.texts[n_text:]) * H - 1.45 * TABLE_FONT / 72
     pages = [fig]
-    stable = [(n, m) for n, m in named if m.stable]
+    stable = [(n, m) for n, m in named if m.loop_stable]
     if drawn < len(rows):
         pages += table_pages(rows[drawn:], MARGIN_HEADER, title=f"{head} (continued)")
     if stable:
@@ -688,8 +692,9 @@ def margin_pages(named, figures: bool = True, title: str = "Stability margins") 
             ax.tick_params(labelsize=7)
             ax.yaxis.label.set_size(8)
         ax_s.tick_params(labelbottom=False)
-        ax_s.set_title("|S| and |T| of the stable loops (dots: the peaks Ms and Mt; dashed: "
-                       "sampled, Ts < 20 ms; dotted: Ts >= 20 ms)", fontsize=8.5)
+        ax_s.set_title("|S| and |T| of the loops stable at the plant input (dots: the peaks "
+                       "Ms and Mt; dashed: sampled, Ts < 20 ms; dotted: Ts >= 20 ms)",
+                       fontsize=8.5)
     for (name, mr), row in zip(named, rows) if figures else ():
         if (row[-1].endswith(")") and " (= " in row[-1]) or " @ " in name:
             continue        # a repeated loop; a design rebuilt at a scenario's rate

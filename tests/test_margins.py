@@ -165,7 +165,7 @@ def test_pid_margins_agree_with_a_dense_sweep(name, n_filter):
     extra = [(0.0, L(np.array([0.0]))[0])] if gains[1] == 0.0 else []
     # L strictly proper: |S| -> 1, |T| -> 0 at w -> inf
     ref = sweep(L, 1e-3, 1e5, extra_candidates=extra, proper_limit=(1.0, 0.0))
-    assert mr.stable
+    assert mr.loop_stable and not mr.stable   # the cart stays outside
     assert rel(mr.gain_margins[0], ref["gm"][0]) < 1e-3
     assert mr.gain_margins[1] == ref["gm"][1] == math.inf
     assert rel(mr.phase_margin, ref["pm"]) < 1e-3
@@ -200,15 +200,16 @@ def test_verdict_for_the_paper_gain_sets(name):
     if name == "P":
         # u = kp theta: 5 s^2 + 102 = 0, poles +-j sqrt(20.4) -- the rod oscillates
         np.testing.assert_allclose(np.sort(poles.imag), [-math.sqrt(20.4), math.sqrt(20.4)])
-        assert not mr.stable and mr.consistent is None
-        assert mr.verdict.startswith("marginally stable")
+        assert not mr.loop_stable and not mr.stable and mr.consistent is None
+        assert mr.verdict.startswith("marginally stable") and "not internally stable" in mr.verdict
         assert mr.ms == math.inf and math.isnan(mr.gain_margins[0])
     else:
         assert np.all(poles.real < 0)
-        assert mr.stable and mr.consistent is True
+        assert mr.loop_stable and not mr.stable and mr.consistent is True
         assert mr.nyquist_encirclements == -1          # once counter-clockwise: Z = -1 + 1
         assert mr.closed_loop_rhp_poles == 0
-        assert mr.verdict.startswith("stable")
+        assert mr.verdict.startswith("rod loop stable; cart modes 0, 0 uncontrolled: "
+                                      "not internally stable")
 
 
 def test_wrong_sign_pid_is_reported_unstable():
@@ -495,7 +496,7 @@ def test_result_is_frozen_and_prints_a_table():
         assert key in text
     table = margins_table([mr, margins(CartPole(PAPER), LQR(CartPole(PAPER)))])
     assert len(table.splitlines()) == 4 and "LQR" in table
-    assert mr.as_dict()["stable"] is True
+    assert mr.as_dict()["loop_stable"] is True and mr.as_dict()["stable"] is False
 
 
 def test_margins_table_columns_and_the_undecided_nyquist_check():
@@ -513,7 +514,7 @@ def test_margins_table_columns_and_the_undecided_nyquist_check():
     col = header.index("N+P=Z")
     cells = [re.split(r"\s{2,}", ln) for ln in lines[2:]]
     assert [len(c) for c in cells] == [len(header)] * 3
-    assert cells[0][col] == "n/a" and cells[0][-1].startswith("marginally stable")
+    assert cells[0][col] == "n/a" and cells[0][-1].startswith("marginal: 2 poles")
     for c, r in zip(cells[1:], results[1:]):
         assert r.consistent is True
         assert c[col] == f"{r.nyquist_encirclements}+{r.open_loop_rhp_poles}=" \
@@ -680,7 +681,7 @@ def test_the_sampled_pid_loses_the_phase_of_its_hold_and_its_backward_difference
     mc = margins(plant, PID(*PAPER_SETS["PD"]))
     for dt in (0.01, 0.05):
         md = margins(plant, SampledPID(PID(*PAPER_SETS["PD"], dt=dt)))
-        assert md.dt == dt and md.stable
+        assert md.dt == dt and md.loop_stable and not md.stable
         assert md.uncontrolled_modes.size == 2 and np.allclose(md.uncontrolled_modes, 1.0)
         if dt == 0.01:
             expected = mc.phase_margin - math.degrees(mc.gain_crossover_frequency * dt)
@@ -688,7 +689,7 @@ def test_the_sampled_pid_loses_the_phase_of_its_hold_and_its_backward_difference
         assert md.ms > 1.0 and md.gain_margins[1] < math.inf
         assert np.max(np.abs(md.closed_loop_poles)) < 1.0     # inside the unit circle
     mp = margins(plant, SampledPID(PID(*PAPER_SETS["P"], dt=0.01)))
-    assert not mp.stable and mp.closed_loop_rhp_poles == 2
+    assert not mp.loop_stable and not mp.stable and mp.closed_loop_rhp_poles == 2
     with pytest.raises(TypeError, match="pid"):
         SampledPID(LQR(plant))
 
@@ -804,7 +805,8 @@ def test_verdict_is_consistent_whatever_the_scale(make):
     plant = CartPole(PAPER)
     ctrl = make(plant)
     m = margins(plant, ctrl)
-    assert m.stable and m.consistent is True, m.verdict
+    assert m.loop_stable and m.consistent is True, m.verdict
+    assert m.stable == (not isinstance(ctrl, PID))      # a PID on theta leaves the cart out
     assert m.nyquist_encirclements + m.open_loop_rhp_poles == m.closed_loop_rhp_poles == 0
     if isinstance(ctrl, PID):
         assert bool(pid_stability_region(plant, ctrl.kp, ctrl.ki, ctrl.kd))
@@ -818,7 +820,7 @@ def test_verdict_agrees_with_the_routh_region_on_random_gains():
     gains[::5] *= -1.0                                  # some destabilising sign choices
     for kp, ki, kd in gains:
         m = margins(plant, PID(kp, ki, kd))
-        assert m.stable == bool(pid_stability_region(plant, kp, ki, kd)), (kp, ki, kd, m.verdict)
+        assert m.loop_stable == bool(pid_stability_region(plant, kp, ki, kd)), (kp, ki, kd, m.verdict)
         assert m.consistent is not False, (kp, ki, kd, m.verdict)
 
 
