@@ -66,7 +66,7 @@ from .polynomials import (bilinear, cancel_s, jw_parts, real_positive_roots,
                           split_s, trim)
 
 __all__ = ["Margins", "margins", "sensitivity_peak", "margins_table", "margins_rows",
-           "frequency_grid", "disk_margins", "short_verdict"]
+           "frequency_grid", "disk_margins", "short_verdict", "sampled_margins"]
 
 # relative distance below which a pole counts as on the stability boundary: a double pole
 # (the cart's s = 0, z = 1) is only known to ~sqrt(eps) from an eigenvalue solver
@@ -731,3 +731,56 @@ def margins_table(results) -> str:
     return format_table(rows, header, left=(0, len(header) - 1))
 
 
+
+
+def sampled_margins(plant, factories, dt) -> dict:
+    """The margins of every controller of ``factories`` that offers a linear loop, built at
+    the sample time ``dt`` and analysed as the sampled law it runs there.
+
+    A controller whose seam is a continuous transfer function (a PID) is read through
+    :class:`analysis.loops.SampledPID` (its difference equation on the zero-order-hold
+    plant); a discrete design (LQR, LQG at ``dt``) is analysed as it is. So a verdict, a
+    delay margin and a simulation at that rate speak of the same loop.
+
+    Parameters
+    ----------
+    plant : CartPole
+        The design and analysis plant.
+    factories : Mapping[str, callable]
+        ``name -> factory``, called ``factory(plant, dt=dt)``.
+    dt : float
+        Controller sample time (s), > 0.
+
+    Returns
+    -------
+    dict
+        ``name -> Margins`` for the controllers that offer a linear loop, or ``name -> str``
+        (a one-line reason) for those that cannot be analysed (no linear loop, a design that
+        does not exist at that rate).
+    """
+    from controllers.base import OffersLinearLoop, OutputFeedbackLoop
+    from plant.validation import check_positive
+
+    from .loops import SampledPID
+
+    dt = check_positive("dt", dt)
+    out = {}
+    for name, fac in dict(factories).items():
+        if getattr(fac, "offers_linear_loop", True) is False:
+            out[name] = "no linear loop (a nonlinear controller)"
+            continue
+        try:
+            ctrl = fac(plant, dt=dt)
+        except Exception as exc:        # a design that does not exist at this rate
+            out[name] = f"not built at {1 / dt:g} Hz: {type(exc).__name__}"
+            continue
+        if not isinstance(ctrl, OffersLinearLoop):
+            out[name] = "no linear loop (a nonlinear controller)"
+            continue
+        try:
+            if isinstance(ctrl.linear_loop(None), OutputFeedbackLoop) and ctrl.dt is not None:
+                ctrl = SampledPID(ctrl)
+            out[name] = margins(plant, ctrl)
+        except (TypeError, ValueError):
+            out[name] = "no linear loop (its law or its estimator is nonlinear)"
+    return out
