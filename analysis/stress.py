@@ -43,9 +43,10 @@ from .batch import rollout_batch
 from .metrics import quadratic_cost, time_to_balance
 from .verdict import DEFAULT_TRACK, failure_masks, success
 
-__all__ = ["StressSweep", "delay_sweep", "noise_sweep", "push_sweep", "SWEEP_DT",
-           "SWEEP_T_FINAL", "SWEEP_THETA0", "DELAY_LEVELS", "NOISE_LEVELS", "NOISE_UNIT",
-           "PUSH_LEVELS", "N_SEEDS", "SPARSE_CONTROLLERS", "SPARSE_LEVELS", "push_state"]
+__all__ = ["StressSweep", "delay_sweep", "noise_sweep", "push_sweep", "stress_sweeps",
+           "SWEEP_DT", "SWEEP_T_FINAL", "SWEEP_THETA0", "DELAY_LEVELS", "NOISE_LEVELS", "NOISE_UNIT",
+           "PUSH_LEVELS", "N_SEEDS", "SPARSE_CONTROLLERS", "SPARSE_LEVELS", "SPARSE_SEEDS",
+           "push_state"]
 
 #: Controller sample time of every sweep (s): the line-up's 100 Hz.
 SWEEP_DT = 0.01
@@ -67,9 +68,10 @@ PUSH_LEVELS = (5.0, 10.0, 20.0, 40.0, 80.0)
 N_SEEDS = 5
 #: Controllers that run at :data:`SPARSE_LEVELS` only (their runs cost seconds each).
 SPARSE_CONTROLLERS = ("MPC", "MPC-track", "MPC-EKF", "MPC-swingup")
-#: The levels a sparse controller runs, per sweep kind (noise: with 2 seeds).
-SPARSE_LEVELS = {"delay": (0.0, 0.03), "noise": (1.0,), "push": (20.0,)}
-_SPARSE_SEEDS = 2
+#: The levels a sparse controller runs, per sweep kind (noise: :data:`SPARSE_SEEDS` seeds).
+SPARSE_LEVELS = {"delay": (0.03,), "noise": (1.0,), "push": (20.0,)}
+#: Noise seeds a sparse controller runs per noisy level.
+SPARSE_SEEDS = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,11 +223,12 @@ def _sweep(kind, unit, plant, factories, levels, rows_of, *, t_final, integrator
         pick = [li for li, lv in enumerate(levels)
                 if not is_sparse or any(math.isclose(lv, s) for s in sparse_levels)]
         if is_sparse:
-            notes.append(f"{name}: run at {', '.join(f'{levels[li]:g}' for li in pick)} "
-                         f"{unit} only (its runs cost seconds each)")
+            seeds = f", {SPARSE_SEEDS} seed" if kind == "noise" else ""
+            notes.append(f"{name} at {', '.join(f'{levels[li]:g}' for li in pick) or 'no'} "
+                         f"{unit} only{seeds} (a run costs seconds)")
         rows, owner = [], []
         for li in pick:
-            for r in rows_of(levels[li], _SPARSE_SEEDS if is_sparse else N_SEEDS):
+            for r in rows_of(levels[li], SPARSE_SEEDS if is_sparse else N_SEEDS):
                 rows.append(r)
                 owner.append(li)
         if not rows:
@@ -402,3 +405,26 @@ def push_sweep(plant, factories, levels=PUSH_LEVELS, *, t_final=SWEEP_T_FINAL,
     return _sweep("push", "N s", plant, dict(factories), levels, rows_of, t_final=t_final,
                   integrator=integrator, track=track, sparse=set(sparse),
                   sparse_levels=sparse_levels)
+
+
+def stress_sweeps(plant, factories, *, sparse=SPARSE_CONTROLLERS) -> tuple:
+    """The three sweeps of the report, with their default levels: ``(delay, noise, push)``.
+
+    Parameters
+    ----------
+    plant : CartPole
+        Simulated and design plant.
+    factories : Mapping[str, callable]
+        ``name -> factory(plant, dt=...)``. Measured warm on 2 shared cores: each controller
+        with a compiled law costs about 0.2-0.6 s per sweep, SwingUp-EKF about 1-2.5 s, the
+        MPC about 4-9 s at its one point per sweep, the MPC-EKF about 8-45 s.
+    sparse : collection of str
+        Controllers run at :data:`SPARSE_LEVELS` only.
+
+    Returns
+    -------
+    tuple of StressSweep
+    """
+    return (delay_sweep(plant, factories, sparse=sparse),
+            noise_sweep(plant, factories, sparse=sparse),
+            push_sweep(plant, factories, sparse=sparse))

@@ -22,6 +22,7 @@ from analysis.stability import Margins, frequency_grid, short_verdict
 from controllers.pid import PAPER_GAIN_SETS
 
 from .figures import envelope
+from .style import controller_style
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
@@ -388,19 +389,19 @@ def plot_sensitivity(ax_s, ax_t, results, labels=None, compact: bool = False) ->
     results : Margins or sequence of Margins
     labels : sequence of str or None
     compact : bool
-        One legend of names only (the peaks are in a table), in columns, for many loops; a
-        continuous loop solid, a sampled one dashed (dotted beyond 20 ms).
+        One legend of names only (the peaks are in a table), in columns, for many loops, each
+        in its controller's colour (:func:`reports.style.controller_style`); a continuous
+        loop solid, a sampled one dashed (dotted beyond 20 ms).
     """
     results = _check_results(results)
     if labels is not None and len(labels) != len(results):
         raise ValueError(f"labels must have {len(results)} entries, got {len(labels)}")
     results, labels = _distinct(results, labels if labels is not None
                                 else [r.controller for r in results])
-    colours = {}
     for i, mr in enumerate(results):
         lbl = labels[i]
         base = lbl.split(" @ ")[0]
-        color = colours.setdefault(base, f"C{len(colours) % 10}") if compact else f"C{i}"
+        color = controller_style(base.split(" = ")[0])["color"] if compact else f"C{i}"
         ls = "-" if not compact or not mr.dt else ("--" if mr.dt < 0.02 else ":")
         w, lv, _, _ = _freq(mr)
         with np.errstate(divide="ignore", invalid="ignore"):
