@@ -846,3 +846,65 @@ def test_disk_margins_equal_python_control(case):
     np.testing.assert_allclose(ours, [float(v) for v in ref], rtol=1e-9)
     assert 0 < ours[0] < 2 and ours[1] > 0 and 0 < ours[2] <= 90
     np.testing.assert_allclose(m.disk_margin, ours[0], rtol=1e-6)
+
+
+# -- a conditionally stable loop: several phase and gain crossovers ---------------------------
+def test_conditionally_stable_loop_takes_the_nearest_crossings_and_the_phase_mod_360():
+    """A hand-written controller on a unit pendulum (M = m = l = 1, J = 0, g = 2: theta/u =
+    1 / (s^2 - 4)) gives ``L = 1000 n / ((s^2 - 4) d)``, n = s^4 + 1.5 s^3 + 7.5 s^2 + 5.5 s
+    + 9, d = s^4 + 7.7 s^3 + 300 s^2 + 770 s + 780. By hand at w = 0: L(0) = 9000 / (-4 *
+    780), a phase crossing with k = 3120 / 9000 = 0.34667; a second one lies near 1 rad/s
+    with k ~ 0.95. The closed loop is stable for k = 1 and unstable between the two, so the
+    lower gain margin is the *largest* crossing below 1, not the smallest. Three gain
+    crossovers, one with a negative phase margin (-176.4 deg near 3.1 rad/s): the delay it
+    tolerates there is (PM mod 360) / w = 183.6 deg / w, about 1.03 s; the delay margin is the
+    smallest over the crossovers, 12.26 deg at 35.48 rad/s = 6.03 ms."""
+    plant = CartPole(dataclasses.replace(PAPER, M=1.0, m=1.0, l=1.0, J=0.0, g=2.0, mu=0.0,
+                                         b=0.0, friction="none", name="unit"))
+    n = np.array([1.0, 1.5, 7.5, 5.5, 9.0])
+    d = np.array([1.0, 7.7, 300.0, 770.0, 780.0])
+    den = np.polymul([1.0, 0.0, -4.0], d)
+    mr = margins(plant, ct.tf(-1000.0 * n, d))
+
+    def L(w):
+        s = 1j * np.asarray(w, dtype=float)
+        return 1000.0 * np.polyval(n, s) / np.polyval(den, s)
+
+    # the crossings, found here by bracketing sign changes on a dense grid (no polynomials)
+    w = np.logspace(-3, 3, 200_001)
+    lv = L(w)
+    pcs = [(0.0, -1.0 / L(0.0).real)]
+    for i in np.flatnonzero(np.sign(lv.imag[:-1]) != np.sign(lv.imag[1:])):
+        wc = brentq(lambda x: L(x).imag, w[i], w[i + 1], xtol=1e-14)
+        if L(wc).real < 0:
+            pcs.append((wc, -1.0 / L(wc).real))
+    gcs = []
+    mag = np.abs(lv) - 1.0
+    for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
+        wc = brentq(lambda x: abs(L(x)) - 1.0, w[i], w[i + 1], xtol=1e-14)
+        gcs.append((wc, math.degrees(np.angle(-L(wc)))))
+    assert pcs[0][1] == pytest.approx(3120.0 / 9000.0, rel=1e-12)
+    ks = sorted(k for _, k in pcs)
+    assert len(ks) == 2 and ks[0] < ks[1] < 1.0
+    assert mr.loop_stable
+    assert mr.gain_margins[0] == pytest.approx(ks[1], rel=1e-9)        # the largest below 1
+    assert mr.gain_margins[1] == math.inf
+    assert sorted(k for _, k in mr.phase_crossovers) == pytest.approx(ks, rel=1e-9)
+
+    def stable_at(k):
+        return bool(np.all(np.roots(np.polyadd(den, k * 1000.0 * n)).real < 0))
+
+    assert stable_at(1.0) and stable_at(ks[1] * 1.001) and not stable_at(ks[1] * 0.999)
+    assert not stable_at(0.5 * (ks[0] + ks[1]))          # unstable between the two crossings
+    # the delay margin: (PM mod 360) / w at each crossover, the smallest of them
+    assert len(gcs) == 3 and any(pm < -170.0 for _, pm in gcs)
+    taus = [math.radians(pm % 360.0) / wc for wc, pm in gcs]
+    neg = next(t for (wc, pm), t in zip(gcs, taus) if pm < 0)
+    assert neg == pytest.approx(math.radians(360.0 - 176.375) / 3.09686, rel=1e-3)
+    assert mr.delay_margin == pytest.approx(min(taus), rel=1e-9)
+    assert mr.delay_margin == pytest.approx(math.radians(12.2603) / 35.4789, rel=1e-4)
+    # and that delay is where the loop turns unstable (a 12th-order Pade approximation)
+    for factor, ok in ((0.98, True), (1.02, False)):
+        num_d, den_d = ct.pade(mr.delay_margin * factor, 12)
+        cl = np.polyadd(np.polymul(den, den_d), 1000.0 * np.polymul(n, num_d))
+        assert bool(np.all(np.roots(cl).real < 0)) is ok, factor
