@@ -322,3 +322,13 @@ def test_identical_runs_are_drawn_once_and_named_together():
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert labels == ["A = B", "C"]
     assert len(fig.axes[0].get_lines()) == 2 + 1              # two runs and the zero line
+
+
+def test_margins_summary_and_appendix_pages_have_no_overlap(paper_margins):
+    from reports.margin_summary import margin_appendix_pages, margins_summary_page
+
+    _, results = paper_margins
+    _check(margins_summary_page(results + [("MPC", "no linear loop (a nonlinear controller)")]),
+           "margins summary")
+    for page in margin_appendix_pages(results):
+        _check(page, "margins appendix")
