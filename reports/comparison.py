@@ -416,7 +416,7 @@ def _routh_pages(plant, gain_sets, resolution):
 
     kis = sorted({g[1] for g in gain_sets.values()})
     fig = stability_region_figure(plant, kis[:6], gain_sets=gain_sets, resolution=resolution,
-                                  title="Routh-Hurwitz region: PID on theta, stable "
+                                  title="Routh-Hurwitz region: PID on theta, rod loop stable "
                                         "(Kp, Kd) for each Ki of the gain sets", merge=True)
     return [fig]
 

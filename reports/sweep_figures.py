@@ -18,7 +18,8 @@ from analysis.stress import StressSweep
 
 from .style import controller_style, family
 
-__all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES"]
+__all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES", "estimator_note",
+           "ESTIMATOR_PAIRS"]
 
 #: Families of the panels, in page order, with their titles.
 FAMILIES = (("pid", "PID family"), ("lqr", "LQR and LQG"), ("mpc", "MPC"),
@@ -26,6 +27,9 @@ FAMILIES = (("pid", "PID family"), ("lqr", "LQR and LQG"), ("mpc", "MPC"),
 #: Columns of :func:`sweep_rows`.
 SWEEP_HEADER = ("controller", "predicted DM ms", "fails at ms", "F rms 0 N", "F rms x1 N",
                 "F rms x4 N", "largest push N s")
+#: (behind an estimator, its full-state twin) pairs the noise note compares.
+ESTIMATOR_PAIRS = (("LQG", "LQR"), ("LQG-fc", "LQR-fc"), ("SwingUp-EKF", "SwingUp"),
+                   ("MPC-EKF", "MPC"))
 _OFFSET = 0.025         # vertical offset between curves of one panel (success rates coincide)
 
 
@@ -116,7 +120,8 @@ def _fmt(v, fmt="{:.0f}"):
 
 def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> list:
     """One row of strings per controller (columns :data:`SWEEP_HEADER`): the predicted delay
-    margin and the delay at which the rod fails (``none``: it balanced at every delay run),
+    margin and the delay at which the rod fails (``> 30``: it balanced at every delay run, up
+    to 30 ms),
     the median force RMS under no noise, level 1 and level 4 (``-`` where not run), and the
     largest impulse after which every run succeeded.
 
@@ -130,9 +135,13 @@ def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> lis
     for name in delay.controllers:
         pred = delay.predicted_margin.get(name)
         fail = delay.failure_level.get(name)
-        cells = [name, _fmt(None if pred is None else pred * 1e3, "{:.1f}"),
-                 _fmt(None if fail is None else (fail * 1e3 if fail != math.inf else fail),
-                      "{:.0f}")]
+        i = delay.row(name)
+        ran = delay.levels[delay.runs[i] > 0]
+        if fail == math.inf and ran.size:       # balanced at every delay it ran
+            failed = f"> {ran[-1] * 1e3:.0f}"
+        else:
+            failed = _fmt(None if fail is None else fail * 1e3, "{:.0f}")
+        cells = [name, _fmt(None if pred is None else pred * 1e3, "{:.1f}"), failed]
         if name in noise.controllers:
             j = noise.row(name)
             for lv in (0.0, 1.0, 4.0):
@@ -150,6 +159,38 @@ def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> lis
             cells.append("-")
         rows.append(tuple(cells))
     return rows
+
+
+def estimator_note(noise: StressSweep, level: float = 1.0) -> str:
+    """A sentence comparing, at noise ``level``, the control energy (``sum u^2 dt``, from the
+    median RMS force) of each controller behind an estimator with its full-state twin
+    (:data:`ESTIMATOR_PAIRS`, those both run at that level); empty if none.
+
+    Parameters
+    ----------
+    noise : StressSweep
+        A noise sweep.
+    level : float
+        The noise level compared.
+    """
+    if not isinstance(noise, StressSweep) or noise.kind != "noise":
+        raise TypeError("noise must the StressSweep of a noise sweep")
+    hit = np.flatnonzero(np.isclose(noise.levels, level))
+    if not hit.size:
+        return ""
+    li = int(hit[0])
+    parts = []
+    for est, full in ESTIMATOR_PAIRS:
+        if est in noise.controllers and full in noise.controllers:
+            a, b = noise.row(est), noise.row(full)
+            if noise.runs[a, li] and noise.runs[b, li]:
+                fa, fb = noise.force_rms[a, li], noise.force_rms[b, li]
+                parts.append(f"{est} {fa:.0f} N vs {full} {fb:.0f} N "
+                             f"({(fa / fb) ** 2:.0f}x the energy)")
+    if not parts:
+        return ""
+    return (f"At noise x{level:g} the controllers behind an estimator spend far more control "
+            f"energy than their full-state twins (median RMS force): " + "; ".join(parts) + ".")
 
 
 def sweep_pages(delay: StressSweep, noise: StressSweep, push: StressSweep) -> list:
@@ -205,10 +246,9 @@ def sweep_pages(delay: StressSweep, noise: StressSweep, push: StressSweep) -> li
 
     fig = page_figure("Push, noise and delay sweeps: what each stress costs",
                       "Left: the common cost of the completed runs against the delay (log). "
-                      "Middle: the median RMS force against the sensor noise: a controller "
-                      "behind an estimator (LQG, the EKFs) turns the encoders' noise into "
-                      "force. Right: the median time to balance after the impulse (gaps: "
-                      "never balanced).")
+                      "Middle: the median RMS force against the sensor noise. Right: the "
+                      "median time to balance after the impulse (gaps: never balanced). "
+                      + estimator_note(noise))
     top, bottom = H - MARGIN - 1.0, MARGIN + 0.2
     h = (top - bottom) / max(n_r, 1)
     for ri, (fam, title) in enumerate(fams):

@@ -107,3 +107,19 @@ def test_appendix_draws_each_distinct_loop_once_on_two_pages():
     assert to_hex(line.get_color()) == controller_style("LQR")["color"]
     assert margin_appendix_pages([("MPC", "no linear loop")]) == []
     assert np.isfinite(bode.axes[0].get_lines()[0].get_ydata()).all()
+
+
+def test_estimator_note_compares_energy_with_the_full_state_twin():
+    from analysis.stress import noise_sweep
+    from controllers import LQG
+    from reports.sweep_figures import estimator_note
+
+    def lqg(plant, dt=None):
+        return LQG(plant, dt=dt)
+
+    r = noise_sweep(LINEAR, {"LQR": lqr, "LQG": lqg}, levels=(0.0, 1.0))
+    note = estimator_note(r)
+    a, b = r.force_rms[r.row("LQG"), 1], r.force_rms[r.row("LQR"), 1]
+    assert f"LQG {a:.0f} N vs LQR {b:.0f} N ({(a / b) ** 2:.0f}x the energy)" in note
+    assert a > b                       # the Kalman filter's gain on the encoders' noise
+    assert estimator_note(r, level=3.0) == ""
