@@ -15,6 +15,7 @@ import numpy as np
 
 from analysis.stability import Margins, short_verdict
 
+from .figures import envelope
 from .margin_figures import (_compress, _distinct, _freq, _nyquist_cell, nyquist_label,
                              plot_sensitivity)
 from .style import controller_style
@@ -146,12 +147,12 @@ def _bode_panel(fig, rect, name, mr):
     wv, lv = wv[ok], lv[ok]
     colour = controller_style(name.split(" = ")[0])
     with np.errstate(divide="ignore"):
-        ax_m.semilogx(wv, 20 * np.log10(np.abs(lv)), lw=1.1, **colour)
+        ax_m.semilogx(*envelope(wv, 20 * np.log10(np.abs(lv))), lw=1.1, **colour)
     phase = np.degrees(np.unwrap(np.angle(lv)))
     if mr.gain_crossovers:
         i = int(np.argmin(np.abs(wv - mr.gain_crossovers[0][0])))
         phase -= 360.0 * round((phase[i] + 180.0 - mr.gain_crossovers[0][1]) / 360.0)
-    ax_p.semilogx(wv, phase, lw=1.1, **colour)
+    ax_p.semilogx(*envelope(wv, phase), lw=1.1, **colour)
     ax_m.axhline(0.0, color="k", lw=0.6)
     for k in range(-3, 3):
         if phase.min() - 30 <= -180 + 360 * k <= phase.max() + 30:
