@@ -1,7 +1,7 @@
 """Benchmark: ``cartpole report`` end to end, each run in a fresh process.
 
-1. ``cartpole report --quick`` (target <= 8 s) and ``cartpole report`` (target <= 30 s on
-   2 cores), warm: the compiled kernels are already in numba's on-disk cache and the
+1. ``cartpole report --quick`` (target <= 8 s) and ``cartpole report`` (target <= 45 s on
+   2 cores, with the sweeps and every model-based controller's robustness), warm: the compiled kernels are already in numba's on-disk cache and the
    best-PID search and the paper's optimisations in the result cache (one untimed warm-up
    run of each fills them). The wall time is measured from the process start, so
    interpreter start-up and imports are included; the report's own per-section table shows
@@ -11,6 +11,8 @@
    is compiled and every search run first.
 3. The PDF of the quick report rendered in this process and in parallel over the cores
    (``render_workers`` 1 and default), as a ratio.
+
+Each run also prints its page count and the main part's (at most 12 pages).
 
 Run: ``python benchmarks/bench_report.py [--skip-cold] [--skip-render] [--repeats N]``.
 """
@@ -51,7 +53,7 @@ def main() -> None:
         pdf = os.path.join(tmp, "comparison.pdf")
         run(["--quick", "--out", pdf])                       # warm the numba cache
         run(["--out", pdf])                                  # ... and the result cache
-        for label, extra, target in (("quick", ["--quick"], 8.0), ("full", [], 30.0)):
+        for label, extra, target in (("quick", ["--quick"], 8.0), ("full", [], 45.0)):
             times, text = [], ""
             for _ in range(args.repeats):
                 wall, text = run([*extra, "--out", pdf])
@@ -77,6 +79,7 @@ def render(pdf) -> None:
     """Wall time of writing the quick report's pages serially and in parallel."""
     sys.path.insert(0, ROOT)
     import reports.comparison as comparison
+    from reports.figures import PAGE_SIZE
     from reports.pdf import render_workers, write_pdf
 
     captured = []
@@ -94,7 +97,8 @@ def render(pdf) -> None:
     times = {}
     for workers in (1, None):
         t0 = time.perf_counter()
-        write_pdf(pdf, captured, {"Title": "render benchmark"}, workers=workers)
+        write_pdf(pdf, captured, {"Title": "render benchmark"}, workers=workers,
+                  page_size=PAGE_SIZE)
         times[workers] = time.perf_counter() - t0
     n = render_workers(len(captured))
     print(f"render {len(captured)} pages: {times[1]:.2f} s in one process, {times[None]:.2f} s "
