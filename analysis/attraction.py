@@ -73,8 +73,24 @@ class ROA:
 
     @property
     def area(self) -> float:
-        """Area of the region (rad^2/s): the cell areas of the successful cells."""
+        """Area of the region (rad^2/s): the cell areas of the successful cells (a lower
+        bound of the true area when :attr:`touches_edge`)."""
         return float(np.sum(self.cell_area[self.success]))
+
+    @property
+    def touches_edge(self) -> bool:
+        """Whether a successful cell lies on the grid's border: the region may go on past the
+        grid, so :attr:`area` is then only a lower bound of its area."""
+        s = self.success
+        return bool(s[0, :].any() or s[-1, :].any() or s[:, 0].any() or s[:, -1].any())
+
+    @property
+    def area_label(self) -> str:
+        """The area as a page prints it: ``"area 1.23 rad^2/s"``, or ``"area >= 1.23
+        rad^2/s (region reaches the grid's edge: a lower bound)"``."""
+        if self.touches_edge:
+            return f"area >= {self.area:.3g} rad^2/s (reaches the grid's edge: a lower bound)"
+        return f"area {self.area:.3g} rad^2/s"
 
     @property
     def fraction(self) -> float:

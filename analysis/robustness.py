@@ -38,21 +38,24 @@ import numpy as np
 from controllers.base import compiled_law_of
 from plant import CartPole, PlantParams
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import check_int
+from plant.validation import check_int, check_real
 
 from . import executors as _ex
 from .attraction import ROA, region_of_attraction
 from .harness import check_reads, check_run, simulate
 from .lineup import default_controllers, paper_pid
-from .sampling import DISTRIBUTIONS, SAMPLED, Sample, check_spread, draw_sample
+from .sampling import (DISTRIBUTIONS, SAMPLED, Sample, check_spread, check_vary, draw_sample,
+                       sweepable_parameters)
 from .scenarios import Scenario
 from .sweeps import (FIELD_STATUS, FIELD_SUCCESS, METRICS, TRACK_HALF_LENGTH, SweepRows,
-                     check_controllers, is_success, metric_columns, run_all, sweep_settings)
+                     check_controllers, is_success, metric_columns, run_all_cached,
+                     sweep_settings)
 from .trajectory import Trajectory
 from .verdict import Criterion, failure_masks
 
 __all__ = ["monte_carlo", "rerun_sample", "MonteCarlo", "ControllerRobustness",
-           "wilson_interval",
+           "wilson_interval", "clopper_pearson_interval", "INTERVAL", "AtRate",
+           "one_at_a_time",
            # re-exported from their homes (analysis.sweeps, .sampling, .attraction, .lineup)
            "is_success", "sweep_settings", "SweepSettings", "TRACK_HALF_LENGTH", "METRICS",
            "Sample", "draw_sample", "SAMPLED", "DISTRIBUTIONS", "ROA", "region_of_attraction",
@@ -62,6 +65,8 @@ __all__ = ["monte_carlo", "rerun_sample", "MonteCarlo", "ControllerRobustness",
 #: for one release; :func:`sweep_settings` fills in what a sweep reads).
 SweepSettings = Scenario
 _Z95 = 1.959963984540054
+#: The confidence interval every success rate of the robustness study carries.
+INTERVAL = "Wilson score 95 % interval"
 
 
 def wilson_interval(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
@@ -85,6 +90,73 @@ def wilson_interval(successes: int, n: int, z: float = _Z95) -> tuple[float, flo
     lo = 0.0 if successes == 0 else max(0.0, centre - half)
     hi = 1.0 if successes == n else min(1.0, centre + half)
     return (lo, hi)
+
+
+def clopper_pearson_interval(successes: int, n: int, level: float = 0.95
+                             ) -> tuple[float, float]:
+    """Clopper-Pearson ("exact") interval of a binomial proportion: the quantiles of the
+    beta distributions, conservative (its coverage is at least ``level``).
+
+    Parameters
+    ----------
+    successes : int
+        0 <= successes <= n.
+    n : int
+        Trials (``(0, 1)`` when there are none).
+    level : float
+        Confidence level, in (0, 1).
+
+    Notes
+    -----
+    At ``successes = n`` the lower bound is ``(alpha / 2) ** (1 / n)``, at 0 the upper bound
+    is ``1 - (alpha / 2) ** (1 / n)``, ``alpha = 1 - level``.
+    """
+    from scipy.stats import beta
+
+    n = check_int("n", n, low=0)
+    successes = check_int("successes", successes, low=0)
+    if successes > n:
+        raise ValueError(f"successes must be <= n = {n}; got {successes}")
+    level = float(level)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1); got {level}")
+    if n == 0:
+        return (0.0, 1.0)
+    a = 1.0 - level
+    lo = 0.0 if successes == 0 else float(beta.ppf(a / 2, successes, n - successes + 1))
+    hi = 1.0 if successes == n else float(beta.ppf(1 - a / 2, successes + 1, n - successes))
+    return (lo, hi)
+
+
+@dataclass(frozen=True)
+class AtRate:
+    """A factory ``plant -> Controller`` at a fixed controller sample time: ``factory(plant,
+    dt=dt)`` (picklable, so it runs in worker processes; its ``repr`` names both).
+
+    Attributes
+    ----------
+    factory : callable
+        A line-up factory that takes ``dt=``.
+    dt : float
+        The controller's sample time (s), e.g. 0.01 for 100 Hz.
+    """
+
+    factory: object
+    dt: float
+
+    def __post_init__(self):
+        if not callable(self.factory):
+            raise TypeError("factory must be a factory plant -> Controller")
+        check_real("dt", self.dt, low=0.0, low_open=True)
+
+    def __call__(self, plant):
+        """The controller designed on ``plant`` at :attr:`dt`.
+
+        Parameters
+        ----------
+        plant : CartPole
+        """
+        return self.factory(plant, dt=self.dt)
 
 
 # --------------------------------------------------------------------------------------------
@@ -114,6 +186,9 @@ class ControllerRobustness:
     workers : int
         Tasks that could run at once (processes, or a Dask cluster's threads); 1 for the
         fused kernel in this process (which spreads over the cores itself).
+    cached : CacheHit or None
+        Where the rows came from when they were read from the result cache
+        (``monte_carlo(cache=True)``); ``None``: computed in this run.
     """
 
     name: str
@@ -124,6 +199,7 @@ class ControllerRobustness:
     fused: bool
     wall_time: float = math.nan
     workers: int = 1
+    cached: object = None
 
     @property
     def seconds_per_sample(self) -> float:
@@ -230,6 +306,9 @@ class MonteCarlo:
         False when chunks were lost with a worker (see ``message``).
     message : str
         What is missing, or ``""``.
+    vary : tuple of str or None
+        The quantities sampled (a one-at-a-time sweep: one name); ``None``: all of
+        :data:`SAMPLED` (the joint Monte Carlo).
     """
 
     results: Mapping[str, ControllerRobustness]
@@ -242,6 +321,7 @@ class MonteCarlo:
     settings: Scenario
     complete: bool = True
     message: str = ""
+    vary: tuple | None = None
 
     def factors(self) -> np.ndarray:
         """The sampled factors, shape (n, len(SAMPLED)), columns as :data:`SAMPLED`."""
@@ -253,18 +333,26 @@ def _check_common(plant):
         raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
 
 
-def _study(plant, seed, spread, distribution, scenario, track):
+def _study(plant, seed, spread, distribution, scenario, track, vary=None):
     """The validated sampling set-up shared by :func:`monte_carlo` and :func:`rerun_sample`:
     ``(seed, spread, distribution, settings, nominal parameters)``."""
     seed = check_int("seed", seed, low=0)
     spread, distribution = check_spread(spread, distribution)
     settings = sweep_settings(scenario, track)
     nominal = replace(plant.params, **settings.params) if settings.params else plant.params
-    return seed, spread, distribution, settings, nominal
+    if vary is not None:
+        vary = check_vary(vary)
+        flat = [k for k in vary if k in ("M", "m", "l", "mu", "b") and getattr(nominal, k) == 0.0]
+        if flat:
+            raise ValueError(f"vary: {', '.join(flat)} is 0 on the nominal plant, and a "
+                             f"relative spread leaves it 0 (no experiment); vary one of "
+                             f"{', '.join(sweepable_parameters(nominal))}")
+    return seed, spread, distribution, settings, nominal, vary
 
 
 def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="uniform",
-                scenario=None, track=None, executor=None, progress=True) -> MonteCarlo:
+                scenario=None, track=None, executor=None, progress=True, vary=None,
+                cache=False) -> MonteCarlo:
     """Success rates and metric distributions of controllers over sampled plants.
 
     Parameters
@@ -297,6 +385,15 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
         in a local process pool; a string is a Dask scheduler address.
     progress : bool
         Show a progress bar per controller.
+    vary : None or sequence of str
+        ``None``: sample every quantity (the joint Monte Carlo). Else only these (names of
+        :data:`SAMPLED`), the others at their nominal values: ``vary=("m",)`` is the
+        one-at-a-time sweep of the pendulum mass (:func:`one_at_a_time`). A plant parameter
+        whose nominal is 0 (the paper's ``b``) is refused: a relative spread leaves it 0.
+    cache : bool
+        Read and keep the rows of the controllers that run through the generic harness in
+        the result cache (:func:`analysis.sweeps.run_all_cached`); a controller whose rows
+        were read says so in ``ControllerRobustness.cached``.
 
     Raises
     ------
@@ -311,24 +408,24 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     controllers = check_controllers(controllers)
     _check_common(plant)
     n = check_int("n", n, low=1)
-    seed, spread, distribution, settings, nominal = _study(plant, seed, spread, distribution,
-                                                           scenario, track)
+    seed, spread, distribution, settings, nominal, vary = _study(
+        plant, seed, spread, distribution, scenario, track, vary)
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,
               settings.integrator, settings.theta_limit)
     owned = isinstance(executor, str)
     kind, executor = _ex.resolve(executor)
     try:
         return _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings,
-                            kind, executor, progress)
+                            kind, executor, progress, vary, bool(cache))
     finally:
         if owned:
             executor.close()
 
 
 def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, kind,
-                 executor, progress):
+                 executor, progress, vary=None, cache=False):
     samples = tuple(draw_sample(nominal, seed, i, spread=spread, distribution=distribution,
-                                noise_std=settings.noise_std, delay=settings.delay)
+                                noise_std=settings.noise_std, delay=settings.delay, vary=vary)
                     for i in range(n))
     s0 = np.array(settings.s0, dtype=float)[None, :]
     results = {}
@@ -357,25 +454,27 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
                              params=tuple(s.params for s in part), sensing=noise,
                              parallel=parallel)
 
-        out, finished, msg = run_all(rows, n, fused, kind, executor, name, progress)
+        out, finished, msg, hit = run_all_cached(
+            rows, n, fused, kind, executor, name, progress, cache=cache,
+            inputs=(factory, nominal, settings, seed, spread, distribution, vary))
         if msg:
             messages.append(msg)
         results[name] = ControllerRobustness(
             name=name, success=(out[:, FIELD_SUCCESS] == 1.0) & finished, finished=finished,
             status=out[:, FIELD_STATUS], fused=fused,
             metrics=MappingProxyType(metric_columns(out)),
-            wall_time=time.perf_counter() - started,
+            wall_time=time.perf_counter() - started, cached=hit,
             workers=1 if fused and kind == "local" else _ex.n_workers(kind, executor))
     message = "; ".join(messages)
     if message:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
     return MonteCarlo(results=MappingProxyType(results), samples=samples, nominal=nominal, n=n,
                       seed=seed, spread=spread, distribution=distribution, settings=settings,
-                      complete=not messages, message=message)
+                      complete=not messages, message=message, vary=vary)
 
 
 def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
-                 distribution="uniform", scenario=None, track=None) -> Trajectory:
+                 distribution="uniform", scenario=None, track=None, vary=None) -> Trajectory:
     """Replay one Monte Carlo sample by itself through :func:`analysis.simulate`.
 
     Parameters
@@ -386,7 +485,7 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
         The nominal plant of the run.
     seed, index : int
         The run's seed and the sample's index.
-    spread, distribution, scenario, track
+    spread, distribution, scenario, track, vary
         As given to :func:`monte_carlo`.
 
     Returns
@@ -396,12 +495,66 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
     """
     _check_common(plant)
     index = check_int("index", index, low=0)
-    seed, spread, distribution, st, nominal = _study(plant, seed, spread, distribution,
-                                                     scenario, track)
+    seed, spread, distribution, st, nominal, vary = _study(plant, seed, spread, distribution,
+                                                           scenario, track, vary)
     s = draw_sample(nominal, seed, index, spread=spread, distribution=distribution,
-                    noise_std=st.noise_std, delay=st.delay)
+                    noise_std=st.noise_std, delay=st.delay, vary=vary)
     controller = controller_factory(CartPole(nominal))
     return simulate(CartPole(s.params), controller, st.s0, st.t_final, st.dt, st.integrator,
                     noise_std=s.noise_std, seed=s.noise_seed, delay=s.delay,
                     theta_limit=st.theta_limit, record_info=False, sensor=st.sensor,
                     compute_delay=st.compute_delay)
+
+
+def one_at_a_time(controllers, plant, n, *, parameters=None, spread=0.2, seed=0,
+                  distribution="uniform", scenario=None, track=None, executor=None,
+                  progress=False, cache=False) -> dict:
+    """One Monte Carlo per plant parameter, that parameter alone sampled (the others
+    nominal): which parameter a controller is sensitive to, beside the joint run.
+
+    Parameters
+    ----------
+    controllers : Mapping[str, callable] or None
+        As :func:`monte_carlo`'s.
+    plant : CartPole
+        The nominal plant.
+    n : int or Mapping[str, int]
+        Samples per parameter (>= 1); a mapping gives each controller its own count (a
+        controller of the generic path costs a thousand times a fused one's rollout).
+    parameters : None or sequence of str
+        The parameters to vary, one at a time; default
+        :func:`analysis.sampling.sweepable_parameters` of the nominal plant (a parameter
+        whose nominal is 0, the paper's ``b``, is not offered; naming one is a
+        ``ValueError``).
+    spread, seed, distribution, scenario, track, executor, progress, cache
+        As :func:`monte_carlo`'s; sample ``i`` of the sweep of ``"M"`` has the ``M`` of
+        sample ``i`` of the joint run with the same seed.
+
+    Returns
+    -------
+    dict
+        ``parameter -> MonteCarlo`` (``vary == (parameter,)``), in the order of
+        ``parameters``; with a mapping ``n``, each result holds every controller, each with
+        its own number of finished samples (``MonteCarlo.n`` is then the largest).
+    """
+    controllers = check_controllers(controllers)
+    _check_common(plant)
+    settings = sweep_settings(scenario, track)
+    nominal = replace(plant.params, **settings.params) if settings.params else plant.params
+    params = sweepable_parameters(nominal) if parameters is None else check_vary(parameters)
+    if isinstance(n, Mapping):
+        counts = {k: check_int(f"n[{k!r}]", n.get(k, 0), low=1) for k in controllers}
+    else:
+        counts = dict.fromkeys(controllers, check_int("n", n, low=1))
+    out = {}
+    kw = dict(spread=spread, seed=seed, distribution=distribution, scenario=scenario,
+              track=track, executor=executor, progress=progress, cache=cache)
+    for p in params:
+        parts = [monte_carlo({k: f}, plant, counts[k], vary=(p,), **kw)
+                 for k, f in controllers.items()]
+        big = max(parts, key=lambda m: m.n)
+        out[p] = replace(big, results=MappingProxyType(
+            {k: r for m in parts for k, r in m.results.items()}),
+            complete=all(m.complete for m in parts),
+            message="; ".join(m.message for m in parts if m.message))
+    return out

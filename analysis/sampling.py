@@ -10,10 +10,13 @@ import numpy as np
 from plant import PlantParams
 from plant.validation import check_choice, check_real
 
-__all__ = ["Sample", "draw_sample", "SAMPLED", "DISTRIBUTIONS", "check_spread"]
+__all__ = ["Sample", "draw_sample", "SAMPLED", "PLANT_PARAMETERS", "DISTRIBUTIONS",
+           "check_spread", "sweepable_parameters", "check_vary"]
 
 #: The sampled quantities, in the order they are drawn from each sample's generator.
 SAMPLED = ("M", "m", "l", "mu", "b", "noise_std", "delay")
+#: The plant parameters among :data:`SAMPLED` (those a one-at-a-time sweep may vary).
+PLANT_PARAMETERS = ("M", "m", "l", "mu", "b")
 _MUST_BE_POSITIVE = {"M", "m", "l"}
 DISTRIBUTIONS = ("uniform", "normal")
 
@@ -57,7 +60,7 @@ def _factor(rng, spread, distribution, positive):
 
 
 def draw_sample(nominal, seed, index, *, spread=0.2, distribution="uniform",
-                noise_std=0.0, delay=0.0) -> Sample:
+                noise_std=0.0, delay=0.0, vary=None) -> Sample:
     """Sample ``index`` of a Monte Carlo run, from its own generator.
 
     Parameters
@@ -77,16 +80,24 @@ def draw_sample(nominal, seed, index, *, spread=0.2, distribution="uniform",
         Nominal sensor-noise standard deviation (a zero nominal stays zero).
     delay : float
         Nominal measurement delay (s).
+    vary : None or sequence of str
+        ``None``: every quantity of :data:`SAMPLED` is sampled (the joint Monte Carlo). Else
+        only these (names of :data:`SAMPLED`); every other factor is 1 (a one-at-a-time
+        sweep: ``vary=("m",)``).
 
     Notes
     -----
     The factors of :data:`SAMPLED` are drawn in that order, every one always drawn (so a
     sample does not depend on which are used), then the noise seed. A zero nominal (e.g.
-    ``b = 0``) stays zero under a relative spread.
+    ``b = 0``) stays zero under a relative spread. With ``vary``, the factors that are
+    varied are those of the joint sample of the same ``(seed, index)``.
     """
     rng = np.random.default_rng([seed, index])
     factors = {name: _factor(rng, spread, distribution, name in _MUST_BE_POSITIVE)
                for name in SAMPLED}
+    if vary is not None:
+        kept = set(check_vary(vary))
+        factors = {k: (v if k in kept else 1.0) for k, v in factors.items()}
     noise_seed = int(rng.integers(2 ** 32))
     params = replace(nominal, **{k: getattr(nominal, k) * factors[k]
                                  for k in ("M", "m", "l", "mu", "b")})
@@ -111,3 +122,40 @@ def check_spread(spread, distribution):
         raise ValueError(f"spread must be < 1 for a uniform distribution (a factor "
                          f"1 - spread would not be physical); got {spread}")
     return spread, distribution
+
+
+def check_vary(vary) -> tuple:
+    """``vary`` validated: a non-empty sequence of names of :data:`SAMPLED`, once each.
+
+    Parameters
+    ----------
+    vary : sequence of str
+    """
+    if isinstance(vary, str):
+        vary = (vary,)
+    try:
+        names = tuple(vary)
+    except TypeError:
+        raise TypeError(f"vary must be a sequence of names, got {type(vary).__name__}") from None
+    if not names:
+        raise ValueError(f"vary must name at least one of {', '.join(SAMPLED)}")
+    for n in names:
+        if n not in SAMPLED:
+            raise ValueError(f"vary: {n!r} is not one of {', '.join(SAMPLED)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"vary: a name is given twice in {names}")
+    return names
+
+
+def sweepable_parameters(nominal: PlantParams) -> tuple:
+    """The plant parameters (:data:`PLANT_PARAMETERS`) a relative spread changes: those
+    whose nominal value is not 0. A zero nominal (the paper's viscous ``b = 0``) stays 0
+    under ``1 +/- spread``, so "+/-20 % on b" is no experiment and is not offered.
+
+    Parameters
+    ----------
+    nominal : PlantParams
+    """
+    if not isinstance(nominal, PlantParams):
+        raise TypeError(f"nominal must be a PlantParams, got {type(nominal).__name__}")
+    return tuple(k for k in PLANT_PARAMETERS if getattr(nominal, k) != 0.0)

@@ -37,7 +37,10 @@ from .verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, Criterion, success, succe
 __all__ = ["TRACK_HALF_LENGTH", "METRICS", "SWEEP_FIELDS", "FIELD_STATUS", "FIELD_SUCCESS",
            "FIELD_METRICS", "N_FIELDS", "metric_columns", "is_success", "sweep_settings",
            "SweepRows", "run_rows", "run_all", "check_controllers", "worker_controller",
-           "GENERIC_CHUNKS_PER_WORKER"]
+           "GENERIC_CHUNKS_PER_WORKER", "run_all_cached", "CACHE_KIND"]
+
+#: The result-cache kind (:mod:`analysis.result_cache`) of a generic-path sweep's rows.
+CACHE_KIND = "sweep-rows"
 
 #: Half-length (m) of the track the cart must stay on (``|x| <= track`` throughout) when the
 #: experiment names none.
@@ -288,6 +291,40 @@ def run_all(make_rows, n, fused, kind, executor, desc, progress):
                    f"({why}); rows {ranges} are missing, the other {int(finished.sum())} of "
                    f"{n} were kept")
     return out, finished, message
+
+
+def _stable(obj) -> bool:
+    """Whether ``repr(obj)`` names the object by its content (no memory address)."""
+    return " at 0x" not in repr(obj)
+
+
+def run_all_cached(make_rows, n, fused, kind, executor, desc, progress, *, cache=False,
+                   inputs=()):
+    """:func:`run_all`, its generic-path rows read from and kept in the result cache
+    (:mod:`analysis.result_cache`) when ``cache`` is set; ``(fields, finished, message,
+    hit)``, ``hit`` the :class:`~analysis.result_cache.CacheHit` or ``None`` (computed).
+
+    Only a generic-path sweep whose ``inputs`` (factory, plant, experiment, rows) all have a
+    content ``repr`` is cached, and only when no chunk was lost; the fused kernel's rows
+    cost less than reading them back. The key holds a digest of the source of the packages
+    that compute the rows, so an edited controller or plant never returns stale rows.
+    """
+    if not cache or fused or not all(_stable(x) for x in inputs):
+        return (*run_all(make_rows, n, fused, kind, executor, desc, progress), None)
+    from . import result_cache
+
+    key = result_cache.result_key(CACHE_KIND, n, *inputs)
+    found = result_cache.load(CACHE_KIND, key)
+    if found is not None:
+        try:
+            out = np.array(found[0]["fields"], dtype=float).reshape(n, N_FIELDS)
+            return out, np.ones(n, bool), "", found[1]
+        except (KeyError, TypeError, ValueError):
+            pass                                # malformed: computed again below
+    out, finished, message = run_all(make_rows, n, fused, kind, executor, desc, progress)
+    if not message:
+        result_cache.store(CACHE_KIND, key, {"fields": out.tolist()})
+    return out, finished, message, None
 
 
 def check_controllers(controllers):
