@@ -21,7 +21,7 @@ from plant.validation import check_real
 from . import executors as _ex
 from .harness import check_run
 from .sweeps import (FIELD_STATUS, FIELD_SUCCESS, TRACK_HALF_LENGTH, SweepRows, metric_columns,
-                     run_all, sweep_settings)
+                     run_all_cached, sweep_settings)
 from .verdict import BALANCE_TOLERANCE, Criterion, success_mask
 
 __all__ = ["ROA", "region_of_attraction"]
@@ -56,6 +56,8 @@ class ROA:
     tail_max_abs_theta : ndarray (p, q) or None
         The last second's largest wrapped ``|theta|`` per cell (rad; NaN where missing): the
         final amplitude, to read beside the yes/no.
+    cached : CacheHit or None
+        Where the cells came from when read from the result cache; ``None``: computed.
     """
 
     theta0: np.ndarray
@@ -70,6 +72,7 @@ class ROA:
     message: str = ""
     tolerance: float = BALANCE_TOLERANCE
     tail_max_abs_theta: np.ndarray | None = None
+    cached: object = None
 
     @property
     def area(self) -> float:
@@ -133,7 +136,7 @@ def _cell_widths(g) -> np.ndarray:
 def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid, *, x0=0.0,
                          t_final=15.0, dt=1e-3, integrator="paper", track=TRACK_HALF_LENGTH,
                          theta_limit=None, executor=None, progress=True, name=None,
-                         tolerance=None) -> ROA:
+                         tolerance=None, cache=False) -> ROA:
     """Map success (:func:`is_success`) over initial rod angle and rate.
 
     Parameters
@@ -160,6 +163,9 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
         the success tolerance (:data:`analysis.verdict.BALANCE_TOLERANCE`): a neighbourhood
         that a limit cycle (the LQR's, about 0.02 rad, from the paper's friction dead zone)
         does not leave, so that the map shows attraction, not the tolerance.
+    cache : bool
+        Read and keep the cells of a controller that runs through the generic harness in
+        the result cache (:func:`analysis.sweeps.run_all_cached`); ``ROA.cached`` says so.
 
     Returns
     -------
@@ -181,14 +187,14 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     kind, executor = _ex.resolve(executor)
     try:
         return _region(controller_factory, plant, th, thd, x0, settings, kind, executor,
-                       progress, name, tol)
+                       progress, name, tol, bool(cache))
     finally:
         if owned:
             executor.close()
 
 
 def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, progress, name,
-            tol=BALANCE_TOLERANCE):
+            tol=BALANCE_TOLERANCE, cache=False):
     TH, THD = np.meshgrid(th, thd, indexing="ij")
     s0 = np.column_stack([np.full(TH.size, x0), np.zeros(TH.size), TH.ravel(), THD.ravel()])
     controller = controller_factory(plant)
@@ -206,8 +212,9 @@ def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, pr
                          nominal=plant.params, settings=settings, s0=s0[a:b], params=None,
                          sensing=sensing * (b - a) if sensing else (), parallel=parallel)
 
-    out, finished, msg = run_all(rows, TH.size, fused, kind, executor, f"ROA {label}",
-                                  progress)
+    out, finished, msg, hit = run_all_cached(
+        rows, TH.size, fused, kind, executor, f"ROA {label}", progress, cache=cache,
+        inputs=(controller_factory, plant.params, settings, th.tolist(), thd.tolist()))
     if msg:
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
     cols = metric_columns(out)
@@ -219,9 +226,9 @@ def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, pr
         ok = success_mask(out[:, FIELD_STATUS] == STATUS_COMPLETED, cols["tail_max_abs_theta"],
                           cols["max_abs_x"], crit)
     ok = (ok & finished).reshape(TH.shape)
-    tail = np.where(finished & (out[:, FIELD_STATUS] == STATUS_COMPLETED), cols["tail_max_abs_theta"],
-                    np.nan).reshape(TH.shape)
+    tail = np.where(finished & (out[:, FIELD_STATUS] == STATUS_COMPLETED),
+                    cols["tail_max_abs_theta"], np.nan).reshape(TH.shape)
     return ROA(theta0=th, theta_dot0=thd, success=ok, finished=finished.reshape(TH.shape),
                cell_area=np.outer(_cell_widths(th), _cell_widths(thd)), name=label, x0=x0,
                t_final=float(settings.t_final), track=settings.track, message=msg,
-               tolerance=tol, tail_max_abs_theta=tail)
+               tolerance=tol, tail_max_abs_theta=tail, cached=hit)

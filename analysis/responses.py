@@ -5,7 +5,9 @@
   reference step of ``step`` metres. Rise time (10-90 %), overshoot, 2 % settling time, the
   final error, the initial move the wrong way (the cart-pole is non-minimum-phase in ``x``)
   and the largest rod angle on the way. A controller that does not read ``x`` (the PIDs on
-  ``theta``) cannot track it: its response says so instead of numbers.
+  ``theta``) cannot track it, and one that reads only part of the state (behind an
+  estimator, which starts at the origin) would measure its estimator's start-up, not a
+  reference step: their responses say so instead of numbers.
 * :func:`push_response`: the rod upright at rest, an impulse on the cart; the largest
   ``|theta|`` and ``|x|`` after it and the recovery time: from the push until ``|theta|``
   stays below the success tolerance (:data:`analysis.verdict.BALANCE_TOLERANCE`) to the end.
@@ -24,6 +26,8 @@ from plant import CartPole
 from plant.validation import check_positive, check_real
 
 from .disturbances import Disturbance, DisturbanceForce
+from plant.sensors import STATE_NAMES
+
 from .harness import controller_reads, simulate
 from .metrics import settling_time
 from .verdict import BALANCE_TOLERANCE, wrap
@@ -157,6 +161,10 @@ def cart_step(factory, plant, *, step=0.5, t_final=10.0, dt=1e-3, integrator="pa
     if not tracks_x(controller):
         return StepResponse(name, step, False, False, nan, nan, nan, nan, nan, nan, t_final,
                             reason="does not read x: it cannot follow a cart reference")
+    if controller_reads(controller) != STATE_NAMES:
+        return StepResponse(name, step, True, False, nan, nan, nan, nan, nan, nan, t_final,
+                            reason="behind an estimator: a start away from the origin "
+                                   "would measure the estimator's start-up, not a step")
     tr = simulate(plant, controller, (-step, 0.0, 0.0, 0.0), t_final, dt, integrator,
                   record_info=False)
     if not tr.completed:

@@ -76,10 +76,6 @@ QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
 ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
               "spread": 0.2, "seed": 0, "grid": 41,
               "quick": {"samples": 40, "grid": 11}, "generic_samples": 16}
-#: The neighbourhood of upright (rad) the regions of attraction judge convergence to: wide
-#: enough that the LQR's friction limit cycle (about 0.02 rad under the paper's dead zone)
-#: stays inside, so the map shows attraction rather than the 0.01 rad success tolerance.
-ROA_NEIGHBOURHOOD = 0.05
 #: Columns of each scenario's metrics table.
 SCENARIO_COLUMNS = ("controller", "success", "cost", "rmse", "settling_time",
                     "tail_abs_theta", "peak_force", "control_energy", "time_saturated",
@@ -422,91 +418,53 @@ def _routh_pages(plant, gain_sets, resolution):
 
 
 def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None):
-    """Monte Carlo and region-of-attraction pages (:data:`ROBUSTNESS`), titled
-    ``Robustness: ...``; a user's controllers as :mod:`reports.user_pages` says (a sentence
-    per controller left out is appended to ``notes``)."""
+    """The robustness study's pages (:func:`analysis.robustness_study.robustness_study`,
+    :func:`reports.robustness_figures.robustness_pages`), titled ``Robustness: ...``, then a
+    user's controllers' as :mod:`reports.user_pages` says (a sentence per controller left out
+    is appended to ``notes``); ``(pages, study)``, the study ``None`` when it did not run."""
     import numpy as np
 
-    from analysis.robustness import monte_carlo, region_of_attraction
+    from analysis.robustness_study import (ROA_NEIGHBOURHOOD, STUDY, STUDY_CONTROLLERS,
+                                           robustness_study)
 
-    from .robustness_figures import robustness_pages
+    from .robustness_figures import robustness_pages, study_pages
     from .user_pages import is_user, user_robustness
 
-    names = [n for n in ROBUSTNESS["controllers"] if n in factories
-             and not is_user(factories[n])]
+    own = {n: f for n, f in factories.items() if not is_user(f)}
     users = {n: f for n, f in factories.items() if is_user(f)}
-    if not names and not users:
-        return []
+    pages, study = [], None
+    if any(n in own for n in STUDY_CONTROLLERS):
+        study = robustness_study(plant, own, quick=quick)
+        main, appendix = robustness_pages(study)
+        pages += main + appendix
+    if not users:
+        return pages, study
     size = ROBUSTNESS["quick"] if quick else ROBUSTNESS
-    chosen = {n: factories[n] for n in names}
-    grid_th = np.linspace(-1.2, 1.2, size["grid"])
-    grid_td = np.linspace(-3.0, 3.0, size["grid"])
-    mc, roas = None, []
-    if names:
-        mc = monte_carlo(chosen, plant, size["samples"], spread=ROBUSTNESS["spread"],
-                         seed=ROBUSTNESS["seed"], progress=False)
-        roas = [region_of_attraction(chosen[n], plant, grid_th, grid_td, progress=False,
-                                     name=n, tolerance=ROA_NEIGHBOURHOOD) for n in names]
+    (t_lo, t_hi), (d_lo, d_hi) = STUDY["roa_extent"]
+    grid_th = np.linspace(t_lo, t_hi, size["grid"])
+    grid_td = np.linspace(d_lo, d_hi, size["grid"])
     samples = ROBUSTNESS["generic_samples"] if generic_samples is None else generic_samples
     mc, fused_roas, (g_mc, g_roas), said = user_robustness(
-        users, plant, mc, grid_th, grid_td, samples,
+        users, plant, None, grid_th, grid_td, samples,
         {"samples": size["samples"], "spread": ROBUSTNESS["spread"],
          "seed": ROBUSTNESS["seed"]}, tolerance=ROA_NEIGHBOURHOOD)
     if notes is not None:
         notes.extend(said)
-    roas += fused_roas
     heads = ("success rate over sampled plants", "metrics over sampled plants",
              f"regions of attraction (convergence to |theta| < {ROA_NEIGHBOURHOOD:g} rad over "
-             f"the last second, a neighbourhood the LQR's friction limit cycle does not leave; "
-             f"cart within +-{DEFAULT_TRACK:g} m)")
-    pages = []
-    for study, regions, tag in ((mc, roas, ""),
-                                (g_mc, g_roas, f" (generic path, {samples} samples)")):
-        if study is None and not regions:
+             f"the last second; cart within +-{DEFAULT_TRACK:g} m)")
+    for study_, regions, tag in ((mc, fused_roas, " (your controllers)"),
+                                 (g_mc, g_roas, f" (your controllers, generic path, {samples} "
+                                                f"samples)")):
+        if study_ is None and not regions:
             continue
-        part = robustness_pages(study, regions or None)
-        for fig, head in zip(part, heads if study is not None else heads[2:]):
+        part = study_pages(study_, regions or None)
+        for fig, head in zip(part, heads if study_ is not None else heads[2:]):
             old = fig.get_suptitle()
             fig.suptitle(f"Robustness{tag}: {head}" + ("\n" + old if old else ""),
                          fontsize=9)
         pages += part
-    return pages
-
-
-def _mpc_pages(cmp):
-    rows = [r for r in cmp.rows if not math.isnan(r.solve_time_median)]
-    if not rows:
-        return []
-    titles, cells = cmp.cells(("scenario", "controller", "controller_dt", "solve_time_median",
-                               "solve_time_p95", "solve_time_max", "solver_failures",
-                               "deadline_misses"), rows)
-    def draw(ax):
-        import numpy as np
-
-        labels = [f"{r.scenario}: {r.controller}" for r in rows]
-        pos = np.arange(len(rows))
-        for k, (field, name) in enumerate((("solve_time_median", "median"),
-                                          ("solve_time_p95", "95th percentile"),
-                                          ("solve_time_max", "max"))):
-            ax.barh(pos + (k - 1) * 0.27, [1e3 * getattr(r, field) for r in rows], 0.27,
-                    label=name, color=f"C{k}")
-        for k, ts in enumerate(sorted({r.controller_dt for r in rows
-                                       if math.isfinite(r.controller_dt)})):
-            ax.axvline(1e3 * ts, color="k", ls="--", lw=0.8,
-                       label="controller sample time" if k == 0 else None)
-        ax.set_yticks(pos, labels, fontsize=7)
-        ax.invert_yaxis()
-        ax.set_xscale("log")
-        ax.set_xlabel("solve time per controller sample (ms, log scale)", fontsize=8)
-        ax.tick_params(axis="x", labelsize=7)
-        ax.grid(True, axis="x", which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-
-    return table_and_plot_page(cells, titles, draw, title="MPC solve times",
-                               note="per controller sample, in ms; fails = samples whose "
-                                    "solver status was not 0; misses = samples whose call took "
-                                    "longer than the MPC's deadline (its sample time when it "
-                                    "has none)")
+    return pages, study
 
 
 def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
@@ -610,12 +568,19 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                                        QUICK["routh_resolution"] if quick else 301) \
                 if sets else []
         bar.update(1)
-        with clock.section("MPC solve times"):
-            mpc_pages = _mpc_pages(cmp)
+        from analysis.machine import machine
+
+        ran_on = machine()          # the load behind the comparison's solve times
         with clock.section("robustness"):
             notes = []
-            robust_pages = _robustness_pages(plant, factories, quick, robustness_samples,
-                                             notes)
+            robust_pages, study = _robustness_pages(plant, factories, quick,
+                                                    robustness_samples, notes)
+        with clock.section("MPC solve times"):
+            from .mpc_pages import mpc_pages
+
+            mpc_main, mpc_appendix = mpc_pages(
+                cmp, None if study is None else study.head_to_head, ran_on)
+            mpc_pages = mpc_main + mpc_appendix
         bar.update(1)
         with clock.section("findings"):
             legend = [f"{n}: {controller_description(n, f)}" for n, f in factories.items()]

@@ -18,8 +18,9 @@ from matplotlib.figure import Figure
 from analysis.robustness import ROA, MonteCarlo
 from analysis.verdict import describe
 
-__all__ = ["success_rate_figure", "metric_boxplot_figure", "roa_figure", "robustness_pages",
-           "monte_carlo_rows", "constant_metrics", "MONTE_CARLO_HEADER"]
+__all__ = ["success_rate_figure", "metric_boxplot_figure", "roa_figure", "study_pages",
+           "robustness_pages", "monte_carlo_rows", "constant_metrics", "MONTE_CARLO_HEADER",
+           "robustness_rows", "ROBUSTNESS_HEADER", "response_rows", "RESPONSE_HEADER"]
 
 #: Box-plot panels: metric -> axis label.
 BOX_METRICS = {"rmse": "RMSE of theta (rad)", "max_abs_x": "max |x| (m)",
@@ -198,7 +199,7 @@ def roa_figure(roas, title: str = "") -> Figure:
                       shading="nearest", rasterized=True)
         ax.set_xlim(th_lo, th_hi)
         ax.set_ylim(td_lo, td_hi)
-        ax.set_title(f"{r.name}\narea {r.area:.3g} rad^2/s", fontsize=8)
+        ax.set_title(f"{r.name}\n{r.area_label}", fontsize=8)
         ax.set_xlabel("theta0 (rad)")
         ax.grid(True, alpha=0.2)
     axes[0].set_ylabel("theta_dot0 (rad/s)")
@@ -229,9 +230,10 @@ def _telltale(mc: MonteCarlo) -> str:
     return (" " + "; ".join(parts) + ".") if parts else ""
 
 
-def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
-    """Report pages: success rates, metric box plots and regions of attraction, each with a
-    findings sentence computed from the results.
+def study_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
+    """Pages of one Monte Carlo and its regions of attraction (a user's controllers): success
+    rates, metric box plots and regions of attraction, each with a findings sentence
+    computed from the results.
 
     Parameters
     ----------
@@ -290,5 +292,224 @@ def robustness_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
         _findings(fig, text)
         pages.append(fig)
     if not pages:
-        raise ValueError("robustness_pages needs mc or roas")
+        raise ValueError("study_pages needs mc or roas")
     return pages
+
+
+# --------------------------------------------------------------------------------------------
+# the report's robustness study (analysis.robustness_study): one main page, the rest appendix
+# --------------------------------------------------------------------------------------------
+#: Columns of :func:`robustness_rows`.
+ROBUSTNESS_HEADER = ("controller", "path", "joint: success [95 % CI]", "n", "failures",
+                     "median RMSE rad", "one at a time: success [95 % CI] (n)")
+#: Columns of :func:`response_rows`.
+RESPONSE_HEADER = ("controller", "step: rise s", "overshoot", "wrong way", "2 % settle s",
+                   "end |x| m", "peak |theta| rad", "push: peak |theta| rad", "peak |x| m",
+                   "recovery s", "end |x| m ")
+#: Marker of each swept parameter on the main page.
+_SWEEP_MARKERS = {"M": "s", "m": "o", "l": "^", "mu": "D", "b": "v"}
+
+
+def _ci(r) -> str:
+    lo, hi = r.interval
+    return f"{100 * r.rate:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]" if r.n else "n/a"
+
+
+def _check_study(study):
+    from analysis.robustness_study import RobustnessStudy
+
+    if not isinstance(study, RobustnessStudy):
+        raise TypeError(f"study must be a RobustnessStudy, got {type(study).__name__}")
+    return study
+
+
+def robustness_rows(study) -> list[tuple[str, ...]]:
+    """One row of strings per controller of the study (columns :data:`ROBUSTNESS_HEADER`).
+
+    Parameters
+    ----------
+    study : analysis.robustness_study.RobustnessStudy
+    """
+    study = _check_study(study)
+    rows = []
+    for name, r in study.joint.results.items():
+        why = ", ".join(f"{k} {v}" for k, v in r.failure_reasons(study.joint.settings.track)
+                        .items() if v) or "none"
+        one = "; ".join(f"{p} {_ci(m.results[name])} ({m.results[name].n})"
+                        for p, m in study.sweeps.items() if name in m.results) or \
+            "joint run only (generic harness)"
+        path = "fused kernel" if r.fused else "generic harness"
+        if r.cached is not None:
+            path += ", cached"
+        rows.append((name, path, _ci(r), str(r.n), why, _num(r.median("rmse")), one))
+    return rows
+
+
+def _fmt(v, pct=False):
+    if isinstance(v, float) and math.isnan(v):
+        return "-"
+    if pct:
+        return f"{100 * v:.0f} %"
+    return f"{v:.3g}" if math.isfinite(v) else "never"
+
+
+def response_rows(study) -> list[tuple[str, ...]]:
+    """The standard responses, one row per controller (columns :data:`RESPONSE_HEADER`): a
+    controller that cannot track ``x`` says so in place of the step's numbers.
+
+    Parameters
+    ----------
+    study : analysis.robustness_study.RobustnessStudy
+    """
+    study = _check_study(study)
+    rows = []
+    for s, p in zip(study.steps, study.pushes):
+        if s.tracks and s.completed:
+            step = (_fmt(s.rise_time), _fmt(s.overshoot, True), _fmt(s.undershoot, True),
+                    _fmt(s.settling_time), _fmt(s.final_error), _fmt(s.peak_abs_theta))
+        else:
+            step = (s.reason,) + ("",) * 5
+        push = ((_fmt(p.peak_abs_theta), _fmt(p.peak_abs_x), _fmt(p.recovery_time),
+                 _fmt(p.final_abs_x)) if p.completed else ("diverged", "", "", ""))
+        rows.append((s.name,) + step + push)
+    return rows
+
+
+def _roa_panel(ax, r, extent):
+    from .style import controller_style
+
+    colour = controller_style(r.name)["color"]
+    cmap = ListedColormap(["0.9", colour, "white"])
+    img = np.where(r.finished, r.success.astype(float), 2.0)
+    ax.pcolormesh(r.theta0, r.theta_dot0, img.T, cmap=cmap, vmin=0, vmax=2,
+                  shading="nearest", rasterized=True)
+    (t_lo, t_hi), (d_lo, d_hi) = extent
+    ax.set_xlim(t_lo, t_hi)
+    ax.set_ylim(d_lo, d_hi)
+    k = r.theta0.size
+    ax.set_title(f"{r.name} ({k} x {k})\n{r.area_label.replace(' (reaches', chr(10) + '(reaches')}",
+                 fontsize=6.5)
+    ax.tick_params(labelsize=6)
+    ax.grid(True, alpha=0.2)
+
+
+def _success_panel(ax, study):
+    from .style import controller_style
+
+    names = list(study.joint.results)
+    pos = np.arange(len(names))[::-1]
+    for y, name in zip(pos, names):
+        r = study.joint.results[name]
+        st = controller_style(name)
+        lo, hi = r.interval
+        ax.barh(y, 100 * r.rate, height=0.55, color=st["color"], alpha=0.85)
+        ax.errorbar(100 * r.rate, y, xerr=[[100 * (r.rate - lo)], [100 * (hi - r.rate)]],
+                    fmt="none", ecolor="k", capsize=3, lw=1)
+        ax.text(101, y, f"{100 * r.rate:.0f} % of {r.n}", va="center", fontsize=6.5)
+        for j, (p, m) in enumerate(study.sweeps.items()):
+            if name not in m.results:
+                continue
+            q = m.results[name]
+            ax.plot(100 * q.rate, y + 0.3, _SWEEP_MARKERS.get(p, "x"), ms=4, mfc="white",
+                    mec="k", mew=0.7, label=f"{p} alone" if y == pos[0] else None)
+    ax.set_yticks(pos, names, fontsize=7)
+    ax.set_xlim(0, 118)
+    ax.set_xlabel("success rate (%): bar = joint spread, whisker = its Wilson 95 % interval; "
+                  "markers = one parameter alone", fontsize=7)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(True, axis="x", alpha=0.3)
+    if study.sweeps:
+        ax.legend(fontsize=6.5, loc="lower left", ncol=len(study.sweeps), framealpha=0.9)
+
+
+def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
+    """The robustness study's pages: ``(main, appendix)``.
+
+    ``main`` is one page: the success rate of every controller over the jointly sampled
+    plants with its Wilson 95 % interval, the one-at-a-time sweeps beside it, and the
+    regions of attraction in small multiples (one panel per controller, its colour, one
+    scale), with the sample counts, the interval and the limits of a small sample stated.
+    ``appendix`` holds the numbers: the success table (failures by cause, each sweep's
+    interval) and the standard responses (cart step, push).
+
+    Parameters
+    ----------
+    study : analysis.robustness_study.RobustnessStudy
+    """
+    from analysis.robustness_study import ROA_NEIGHBOURHOOD, STUDY, interval_note
+
+    from .figures import MARGIN, PAGE_SIZE, page_figure, table_pages
+
+    study = _check_study(study)
+    mc = study.joint
+    fused_n = sorted({mc.results[n].n for n in study.fused}) if study.fused else []
+    gen = {n: mc.results[n].n for n in study.generic}
+    swept = ", ".join(study.sweeps) or "none"
+    sub = (f"Every controller at {1 / study.rate:g} Hz, designed on the nominal plant, run on "
+           f"plants with M, m, l, mu, b each scaled by a factor uniform on 1 +/- "
+           f"{100 * mc.spread:g} % (seed {mc.seed}), {mc.settings.t_final:g} s from theta = "
+           f"{mc.settings.s0[2]:.3g} rad. Success = {describe(track=mc.settings.track)}.")
+    fig = page_figure("Robustness: success over sampled plants and regions of attraction", sub)
+    W, H = PAGE_SIZE
+    top = 1 - 1.45 / H
+    n = len(mc.results)
+    h_bar = min(4.2, 0.32 * n + 0.9) / H
+    ax = fig.add_axes((MARGIN / W + 0.1, top - h_bar, 1 - 2 * MARGIN / W - 0.12, h_bar))
+    _success_panel(ax, study)
+    roas = list(study.roas)
+    cols = 3
+    rows_ = math.ceil(len(roas) / cols)
+    extent = STUDY["roa_extent"]
+    grid_top = top - h_bar - 0.75 / H
+    cell_h = min(2.0, (grid_top * H - 2.3) / max(rows_, 1)) / H
+    cell_w = (1 - 2 * MARGIN / W - 0.1) / cols
+    for i, r in enumerate(roas):
+        c, k = i % cols, i // cols
+        a = fig.add_axes((MARGIN / W + 0.07 + c * cell_w, grid_top - (k + 1) * cell_h,
+                          cell_w * 0.78, cell_h * 0.62))
+        _roa_panel(a, r, extent)
+        if k == rows_ - 1 or i + cols >= len(roas):
+            a.set_xlabel("theta0 (rad)", fontsize=6.5)
+        if c == 0:
+            a.set_ylabel("theta_dot0 (rad/s)", fontsize=6.5)
+    fig.text(MARGIN / W, grid_top + 0.12 / H,
+             f"Regions of attraction: coloured cells converge to |theta| < "
+             f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {STUDY['roa_t_final']:g} s "
+             f"(cart within +-{roas[0].track:g} m); grey cells do not.", fontsize=7.5)
+    notes = [
+        f"Samples: {'/'.join(map(str, fused_n)) or 'none'} plants for each controller with a "
+        f"compiled law (fused kernel); "
+        + ", ".join(f"{k} {v}" for k, v in gen.items())
+        + " for those without (generic harness, 100-1000x the cost of a fused rollout; "
+        + (interval_note(min(gen.values())) + "). " if gen else "none). "),
+        f"One at a time ({swept}; the others nominal): {STUDY['sweep_samples']} plants each, "
+        "the fused controllers." + (
+            f" Not swept: {', '.join(study.not_swept)} (0 on the nominal plant: a relative "
+            f"spread leaves it 0)." if study.not_swept else ""),
+        "An area marked >= reaches its grid's edge: the region goes on past the map. "
+        "Generic-path maps are coarser (fewer cells), so their areas are rougher.",
+    ]
+    hits = [r.name for r in mc.results.values() if r.cached is not None] + \
+        [f"{r.name} map" for r in roas if r.cached is not None]
+    if hits:
+        notes.append("Read from the result cache (computed by an earlier run of the same "
+                     "code): " + ", ".join(hits) + ".")
+    y = MARGIN + 1.55
+    for line in notes:
+        wrapped = textwrap.wrap(line, 120)
+        fig.text(MARGIN / W, y / H, "\n".join(wrapped), fontsize=7, va="top")
+        y -= 0.16 * len(wrapped) + 0.06
+    appendix = table_pages(robustness_rows(study), ROBUSTNESS_HEADER,
+                           title="Robustness: success by controller, joint and one at a time",
+                           note=f"95 % intervals: {'Wilson score'}; failures by cause over "
+                                "the joint run (a sample may fail several ways)")
+    appendix += table_pages(response_rows(study), RESPONSE_HEADER,
+                            title="Robustness: standard responses, a 0.5 m cart step and a 20 N s push",
+                            note="Step: the rod upright at rest, the cart at x = -0.5 m, the "
+                                 "reference x = 0 (a reference step for a law that reads x - "
+                                 "x_ref); rise 10-90 %, overshoot and the initial move the "
+                                 "wrong way as shares of the step. Push: 20 N s over 0.1 s at "
+                                 "t = 1 s on the upright rod; recovery = from the push until "
+                                 "|theta| stays below 0.01 rad. At "
+                                 f"{1 / study.rate:g} Hz, on the nominal plant.")
+    return [fig], appendix

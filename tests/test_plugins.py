@@ -344,14 +344,15 @@ def test_the_margins_take_a_users_linear_loop():
 
 
 def test_the_solve_time_page_takes_a_users_solve_time():
-    from reports.comparison import _mpc_pages
+    from reports.mpc_pages import mpc_pages
 
     res = compare({"solver": _Solver, "plain": Mine}, [SC], progress=False)
     row = res.row("short", "solver")
     assert row.solve_time_median == row.solve_time_max == 0.004
     assert row.solver_failures == 0.0
     assert math.isnan(res.row("short", "plain").solve_time_median)
-    text = " ".join(t.get_text() for t in _mpc_pages(res)[0].texts)
+    main, appendix = mpc_pages(res)
+    text = " ".join(t.get_text() for page in main + appendix for t in page.texts)
     assert "solver" in text and "plain" not in text
 
 

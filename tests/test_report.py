@@ -223,9 +223,11 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     sc = Scenario(name="solver run", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0)
     cmp = compare({"solver": _solver_factory, "PID": comparison.standard_controllers(
         None, names=["PID"])["PID"]}, [sc], progress=False)
-    pages = comparison._mpc_pages(cmp)
-    assert len(pages) == 1
-    text = " ".join(t.get_text() for t in pages[0].texts)
+    from reports.mpc_pages import mpc_pages
+
+    main, appendix = mpc_pages(cmp)
+    assert len(main) == 1 and len(appendix) == 1
+    text = " ".join(t.get_text() for page in main + appendix for t in page.texts)
     assert text.startswith("MPC solve times")
     row = cmp.row("solver run", "solver")
     for col in ("solve_time_median", "solve_time_p95", "solve_time_max", "solver_failures"):
@@ -233,5 +235,5 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     assert "PID" not in text.split("fails")[-1]           # only runs with a solve time
     said = " ".join(comparison.findings(cmp, None, {}))
     assert f"slowest solve took {1e3 * row.solve_time_max:.3g} ms (solver in solver run)" in said
-    assert comparison._mpc_pages(compare({"PID": comparison.standard_controllers(
-        None, names=["PID"])["PID"]}, [sc], progress=False)) == []
+    assert mpc_pages(compare({"PID": comparison.standard_controllers(
+        None, names=["PID"])["PID"]}, [sc], progress=False)) == ([], [])

@@ -368,13 +368,13 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
 
 
 def test_robustness_pages_state_findings_from_the_numbers():
-    from reports.robustness_figures import monte_carlo_rows, robustness_pages
+    from reports.robustness_figures import monte_carlo_rows, study_pages
 
     mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=1, progress=False)
     th, thd = np.linspace(-0.3, 0.3, 3), np.linspace(-0.5, 0.5, 3)
     roas = {k: region_of_attraction(f, FRICTIONLESS, th, thd, t_final=5.0, progress=False,
                                     name=k) for k, f in _fused_pair().items()}
-    pages = robustness_pages(mc, roas)
+    pages = study_pages(mc, roas)
     assert len(pages) == 3
     texts = [" ".join(t.get_text() for t in fig.texts) for fig in pages]
     lqr = mc.results["LQR"]
