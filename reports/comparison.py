@@ -20,10 +20,12 @@ Sections, in order (:data:`SECTIONS`):
   (how near the tolerance and the track each run ends);
 * stability margins of every linear controller (a table, then Bode and Nyquist figures);
 * the PID's Routh-Hurwitz stability region with the gain sets marked;
-* MPC solve-time statistics (only when an MPC ran);
-* robustness: a Monte Carlo over sampled plants (M, m, l, mu, b +-20 %, the controllers
-  designed on the nominal plant) with success rates and metric box plots, and the regions of
-  attraction of the controllers that run in the fused kernel (:data:`ROBUSTNESS`);
+* MPC solve times with the machine behind them, and MPC vs LQR-fc at 100 Hz
+  (:func:`reports.mpc_pages.mpc_pages`; only when an MPC ran);
+* robustness: every model-based controller at 100 Hz over sampled plants (jointly and one
+  parameter at a time), its regions of attraction and standard responses
+  (:mod:`analysis.robustness_study`, :func:`reports.robustness_figures.robustness_pages`);
+  a user's controllers as :mod:`reports.user_pages` says (sizes in :data:`ROBUSTNESS`);
 * findings: sentences generated from the numbers above.
 
 ``quick=True`` is a fast check (see :data:`QUICK`): only the scenarios named in
@@ -68,11 +70,10 @@ SECTIONS = ("Title", "Executive summary", "Contents", "Paper reproduction", "Des
 #: What ``--quick`` keeps (its controllers are the line-up's ``quick`` entries).
 QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
          "controllers": lineup.quick_names(), "routh_resolution": 121}
-#: The robustness pages: controllers (the line-up's ``robustness`` entries, those with a
-#: compiled law: one fused call per study), Monte Carlo samples, and the region-of-attraction
-#: grid (theta0 x theta_dot0 cells); the quick report runs a small version of the same. A
-#: user's controller without a compiled law runs ``generic_samples`` samples by default
-#: (:mod:`reports.user_pages`).
+#: The robustness pages of a user's controllers (the line-up's are
+#: :data:`analysis.robustness_study.STUDY`'s): Monte Carlo samples and the
+#: region-of-attraction grid of those with a compiled law (the quick report runs a small
+#: version), ``generic_samples`` for those without (:mod:`reports.user_pages`).
 ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
               "spread": 0.2, "seed": 0, "grid": 41,
               "quick": {"samples": 40, "grid": 11}, "generic_samples": 16}
@@ -453,9 +454,8 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
     heads = ("success rate over sampled plants", "metrics over sampled plants",
              f"regions of attraction (convergence to |theta| < {ROA_NEIGHBOURHOOD:g} rad over "
              f"the last second; cart within +-{DEFAULT_TRACK:g} m)")
-    for study_, regions, tag in ((mc, fused_roas, " (your controllers)"),
-                                 (g_mc, g_roas, f" (your controllers, generic path, {samples} "
-                                                f"samples)")):
+    for study_, regions, tag in ((mc, fused_roas, ""),
+                                 (g_mc, g_roas, f" (generic path, {samples} samples)")):
         if study_ is None and not regions:
             continue
         part = study_pages(study_, regions or None)

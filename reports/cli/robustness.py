@@ -178,23 +178,14 @@ def _main(args) -> int:
 
 def _lineup_factory(name, codegen):
     """The standard line-up's factory of ``name``; for an MPC, with its solver's functions
-    compiled to C where asked and a C compiler exists. The generated code evaluates the same
-    expressions in the same order (compiled without fast-math), so the rows are those of the
-    interpreted solver; tests/test_robustness_mpc.py checks them against ``simulate``."""
-    from dataclasses import replace
-
-    from analysis.lineup import MPCFactory, standard_controllers
+    compiled to C where asked and a C compiler exists
+    (:func:`analysis.robustness_study.with_codegen`: the same rows as the interpreted
+    solver; tests/test_robustness_mpc.py checks them against ``simulate``)."""
+    from analysis.lineup import standard_controllers
+    from analysis.robustness_study import with_codegen
 
     factory = standard_controllers(None, names=[name])[name]
-    if codegen and isinstance(factory, MPCFactory) and "codegen" not in dict(factory.options):
-        from controllers._codegen import compiler
-
-        try:
-            compiler()
-        except RuntimeError:
-            return factory              # no C compiler: interpreted, slower, the same rows
-        return replace(factory, options=factory.options + (("codegen", True),))
-    return factory
+    return with_codegen(factory) if codegen else factory
 
 
 def _sample_line(mc, r, i) -> str:
