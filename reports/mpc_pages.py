@@ -137,17 +137,16 @@ def _sweep_axes(ax_ok, x, h2h, sweep, xlabel):
         c = np.where(ok, cost, np.nan)
         ax_ok.plot(x, c, marker="o", ms=4, label=n, **st)
         bad = ~ok
-        if bad.any():
-            ax_ok.plot(x[bad], np.full(bad.sum(), np.nanmax(np.where(np.isfinite(c), c, np.nan))
-                                       if np.isfinite(c).any() else 1.0),
-                       "x", color=st["color"], ms=8, mew=2,
-                       label=f"{n} fails")
+        if bad.any():                   # a failed run has no cost to draw: a cross on top
+            ax_ok.plot(x[bad], np.full(bad.sum(), 0.96), "x", color=st["color"], ms=8,
+                       mew=2, transform=ax_ok.get_xaxis_transform(), clip_on=False,
+                       label=f"{n} fails (no cost)")
     ax_ok.set_yscale("log")
     ax_ok.set_xlabel(xlabel, fontsize=7)
     ax_ok.set_ylabel("common cost (success only)", fontsize=7)
     ax_ok.tick_params(labelsize=7)
     ax_ok.grid(True, which="both", alpha=0.3)
-    ax_ok.legend(fontsize=6.5)
+    ax_ok.legend(fontsize=6.5, loc="center right")
 
 
 def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, list]:

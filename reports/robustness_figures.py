@@ -387,8 +387,8 @@ def _roa_panel(ax, r, extent):
     ax.set_xlim(t_lo, t_hi)
     ax.set_ylim(d_lo, d_hi)
     k = r.theta0.size
-    ax.set_title(f"{r.name} ({k} x {k})\n{r.area_label.replace(' (reaches', chr(10) + '(reaches')}",
-                 fontsize=6.5)
+    area = f">= {r.area:.3g}" if r.touches_edge else f"{r.area:.3g}"
+    ax.set_title(f"{r.name} ({k} x {k})\narea {area} rad^2/s", fontsize=6.5)
     ax.tick_params(labelsize=6)
     ax.grid(True, alpha=0.2)
 
@@ -419,7 +419,8 @@ def _success_panel(ax, study):
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(True, axis="x", alpha=0.3)
     if study.sweeps:
-        ax.legend(fontsize=6.5, loc="lower left", ncol=len(study.sweeps), framealpha=0.9)
+        ax.legend(fontsize=6.5, loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                  ncol=len(study.sweeps), frameon=False)
 
 
 def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
@@ -445,36 +446,41 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
     fused_n = sorted({mc.results[n].n for n in study.fused}) if study.fused else []
     gen = {n: mc.results[n].n for n in study.generic}
     swept = ", ".join(study.sweeps) or "none"
+    sweep_n = "/".join(sorted({str(r.n) for m in study.sweeps.values()
+                               for r in m.results.values()})) or "0"
     sub = (f"Every controller at {1 / study.rate:g} Hz, designed on the nominal plant, run on "
            f"plants with M, m, l, mu, b each scaled by a factor uniform on 1 +/- "
            f"{100 * mc.spread:g} % (seed {mc.seed}), {mc.settings.t_final:g} s from theta = "
            f"{mc.settings.s0[2]:.3g} rad. Success = {describe(track=mc.settings.track)}.")
     fig = page_figure("Robustness: success over sampled plants and regions of attraction", sub)
     W, H = PAGE_SIZE
-    top = 1 - 1.45 / H
+    top = 1 - 1.75 / H
     n = len(mc.results)
-    h_bar = min(4.2, 0.32 * n + 0.9) / H
+    h_bar = min(3.6, 0.25 * n + 0.6) / H
     ax = fig.add_axes((MARGIN / W + 0.1, top - h_bar, 1 - 2 * MARGIN / W - 0.12, h_bar))
     _success_panel(ax, study)
     roas = list(study.roas)
     cols = 3
     rows_ = math.ceil(len(roas) / cols)
     extent = STUDY["roa_extent"]
-    grid_top = top - h_bar - 0.75 / H
-    cell_h = min(2.0, (grid_top * H - 2.3) / max(rows_, 1)) / H
+    grid_top = top - h_bar - 0.85 / H
+    notes_top = MARGIN + 1.75                   # in, from the bottom edge
+    row_h = (grid_top * H - notes_top) / max(rows_, 1)
+    ax_h = max(0.6, row_h - 0.62)
     cell_w = (1 - 2 * MARGIN / W - 0.1) / cols
     for i, r in enumerate(roas):
         c, k = i % cols, i // cols
-        a = fig.add_axes((MARGIN / W + 0.07 + c * cell_w, grid_top - (k + 1) * cell_h,
-                          cell_w * 0.78, cell_h * 0.62))
+        bottom = grid_top * H - (k + 1) * row_h + 0.42
+        a = fig.add_axes((MARGIN / W + 0.07 + c * cell_w, bottom / H, cell_w * 0.78,
+                          ax_h / H))
         _roa_panel(a, r, extent)
-        if k == rows_ - 1 or i + cols >= len(roas):
-            a.set_xlabel("theta0 (rad)", fontsize=6.5)
+        if i + cols >= len(roas):
+            a.set_xlabel("theta0 (rad)", fontsize=6.5, labelpad=1)
         if c == 0:
             a.set_ylabel("theta_dot0 (rad/s)", fontsize=6.5)
     fig.text(MARGIN / W, grid_top + 0.12 / H,
              f"Regions of attraction: coloured cells converge to |theta| < "
-             f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {STUDY['roa_t_final']:g} s "
+             f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {roas[0].t_final:g} s "
              f"(cart within +-{roas[0].track:g} m); grey cells do not.", fontsize=7.5)
     notes = [
         f"Samples: {'/'.join(map(str, fused_n)) or 'none'} plants for each controller with a "
@@ -482,19 +488,20 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
         + ", ".join(f"{k} {v}" for k, v in gen.items())
         + " for those without (generic harness, 100-1000x the cost of a fused rollout; "
         + (interval_note(min(gen.values())) + "). " if gen else "none). "),
-        f"One at a time ({swept}; the others nominal): {STUDY['sweep_samples']} plants each, "
-        "the fused controllers." + (
+        f"One at a time ({swept}; the others nominal): {sweep_n} plants each, for the "
+        "controllers with a compiled law." + (
             f" Not swept: {', '.join(study.not_swept)} (0 on the nominal plant: a relative "
             f"spread leaves it 0)." if study.not_swept else ""),
-        "An area marked >= reaches its grid's edge: the region goes on past the map. "
-        "Generic-path maps are coarser (fewer cells), so their areas are rougher.",
+        "An area marked >= reaches its grid's edge: the region goes on past the map, and the "
+        "area is a lower bound. Generic-path maps are coarser (fewer cells), so their areas "
+        "are rougher.",
     ]
     hits = [r.name for r in mc.results.values() if r.cached is not None] + \
         [f"{r.name} map" for r in roas if r.cached is not None]
     if hits:
         notes.append("Read from the result cache (computed by an earlier run of the same "
                      "code): " + ", ".join(hits) + ".")
-    y = MARGIN + 1.55
+    y = MARGIN + 1.45
     for line in notes:
         wrapped = textwrap.wrap(line, 120)
         fig.text(MARGIN / W, y / H, "\n".join(wrapped), fontsize=7, va="top")

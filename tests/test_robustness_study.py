@@ -215,3 +215,27 @@ def test_the_machine_note_names_cpu_cores_and_load():
     assert f"{m.cores} core" in m.note and m.cpu in m.note
     if m.load is not None:
         assert f"load average {m.load[0]:.1f}" in m.note
+
+
+# -- the pages -------------------------------------------------------------------------------
+def test_the_robustness_pages_state_counts_intervals_and_the_b_rule():
+    from analysis.robustness_study import robustness_study
+    from reports.figures import PAGE_SIZE
+    from reports.robustness_figures import robustness_pages
+
+    line = standard_controllers(PAPER_PLANT, names=["LQR-fc", "PID-RMSE"])
+    study = robustness_study(PAPER_PLANT, line, quick=True, cache=False)
+    assert study.fused == ("PID-RMSE", "LQR-fc") and study.generic == ()
+    assert study.not_swept == ("b",) and list(study.sweeps) == ["M", "m", "l", "mu"]
+    assert study.head_to_head is None            # no MPC in the line-up given
+    main, appendix = robustness_pages(study)
+    assert len(main) == 1 and appendix
+    assert all(tuple(p.get_size_inches()) == pytest.approx(PAGE_SIZE) for p in main + appendix)
+    text = " ".join(t.get_text() for t in main[0].texts)
+    assert "Not swept: b (0 on the nominal plant" in text
+    assert "100 Hz" in text and "40 plants" in text
+    table = " ".join(t.get_text() for p in appendix for t in p.texts)
+    r = study.joint.results["LQR-fc"]
+    lo, hi = wilson_interval(r.successes, r.n)
+    assert f"{100 * r.rate:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]" in table
+    assert "does not read x" in table            # the PID cannot take a cart step
