@@ -11,8 +11,14 @@
    worker processes), against its 60 s target; with ``--mpc-interpreted`` also the same run
    with the solver interpreted by CasADi (about four times slower).
 
+5. The report's robustness study (``analysis.robustness_study.robustness_study`` on the
+   default line-up, full or ``--study-quick`` sizes), warm: one untimed run fills the result
+   cache with the generic-path rows, then the median wall time and this process's and its
+   workers' CPU time, per part, with the machine and its load (``--only-study``).
+
 Run: ``python benchmarks/bench_robustness.py [--repeats N] [--generic N] [--no-dask]
-[--only-generic | --only-mpc] [--mpc-samples N] [--mpc-interpreted]``.
+[--only-generic | --only-mpc | --only-study] [--mpc-samples N] [--mpc-interpreted]
+[--study-quick]``.
 Prints medians and ratios; the targets are for a 2-core machine.
 """
 from __future__ import annotations
@@ -78,6 +84,9 @@ def main(argv=None):
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--only-generic", action="store_true", help="run part 3 only")
     ap.add_argument("--only-mpc", action="store_true", help="run part 4 only")
+    ap.add_argument("--only-study", action="store_true", help="run part 5 only")
+    ap.add_argument("--study-quick", action="store_true",
+                    help="part 5 with the --quick report's sizes")
     ap.add_argument("--mpc-samples", type=int, default=MPC_SAMPLES,
                     help="samples of part 4 (default: %(default)s, the command's)")
     ap.add_argument("--mpc-interpreted", action="store_true",
@@ -87,12 +96,42 @@ def main(argv=None):
     print(f"cores: {os.cpu_count()}, load average at start {os.getloadavg()[0]:.1f} (other "
           "processes share the cores: wall times scale with it, ratios less)")
 
+    if args.only_study:
+        _study(plant, args.repeats, args.study_quick)
+        return
     if not (args.only_generic or args.only_mpc):
         _fused(plant, args.repeats)
     if not args.only_mpc:
         _generic(plant, args.generic, args.no_dask)
     if not args.only_generic:
         _mpc(plant, args.mpc_samples, args.mpc_interpreted)
+    if not (args.only_generic or args.only_mpc):
+        _study(plant, args.repeats, args.study_quick)
+
+
+def _study(plant, repeats, quick):
+    """Part 5: the report's robustness study, warm."""
+    from analysis.lineup import resolve_controllers
+    from analysis.robustness_study import robustness_study
+
+    factories = resolve_controllers(None, plant)
+    t0, c0 = time.perf_counter(), time.process_time() + _children_cpu()
+    robustness_study(plant, factories, quick=quick)          # fills the result cache
+    print(f"5. robustness study ({'quick' if quick else 'full'} sizes): first run "
+          f"{time.perf_counter() - t0:.1f} s wall, "
+          f"{time.process_time() + _children_cpu() - c0:.1f} s CPU")
+    walls, cpus, parts = [], [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time() + _children_cpu()
+        st = robustness_study(plant, factories, quick=quick)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() + _children_cpu() - c0)
+        parts.append(st.timings)
+    print(f"   warm: median {statistics.median(walls):.2f} s wall, "
+          f"{statistics.median(cpus):.2f} s CPU (this process and its workers) over "
+          f"{repeats} runs; on {st.machine.note}")
+    for k in parts[0]:
+        print(f"   {k:24s} {statistics.median(p[k] for p in parts):7.2f} s wall")
 
 
 def _fused(plant, repeats):

@@ -454,34 +454,12 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
            f"{mc.settings.s0[2]:.3g} rad. Success = {describe(track=mc.settings.track)}.")
     fig = page_figure("Robustness: success over sampled plants and regions of attraction", sub)
     W, H = PAGE_SIZE
-    top = 1 - 1.75 / H
+    top = 1 - 1.7 / H
     n = len(mc.results)
-    h_bar = min(3.6, 0.25 * n + 0.6) / H
+    h_bar = min(3.2, 0.22 * n + 0.5) / H
     ax = fig.add_axes((MARGIN / W + 0.1, top - h_bar, 1 - 2 * MARGIN / W - 0.12, h_bar))
     _success_panel(ax, study)
     roas = list(study.roas)
-    cols = 3
-    rows_ = math.ceil(len(roas) / cols)
-    extent = STUDY["roa_extent"]
-    grid_top = top - h_bar - 0.85 / H
-    notes_top = MARGIN + 1.75                   # in, from the bottom edge
-    row_h = (grid_top * H - notes_top) / max(rows_, 1)
-    ax_h = max(0.6, row_h - 0.62)
-    cell_w = (1 - 2 * MARGIN / W - 0.1) / cols
-    for i, r in enumerate(roas):
-        c, k = i % cols, i // cols
-        bottom = grid_top * H - (k + 1) * row_h + 0.42
-        a = fig.add_axes((MARGIN / W + 0.07 + c * cell_w, bottom / H, cell_w * 0.78,
-                          ax_h / H))
-        _roa_panel(a, r, extent)
-        if i + cols >= len(roas):
-            a.set_xlabel("theta0 (rad)", fontsize=6.5, labelpad=1)
-        if c == 0:
-            a.set_ylabel("theta_dot0 (rad/s)", fontsize=6.5)
-    fig.text(MARGIN / W, grid_top + 0.12 / H,
-             f"Regions of attraction: coloured cells converge to |theta| < "
-             f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {roas[0].t_final:g} s "
-             f"(cart within +-{roas[0].track:g} m); grey cells do not.", fontsize=7.5)
     notes = [
         f"Samples: {'/'.join(map(str, fused_n)) or 'none'} plants for each controller with a "
         f"compiled law (fused kernel); "
@@ -496,16 +474,52 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
         "area is a lower bound. Generic-path maps are coarser (fewer cells), so their areas "
         "are rougher.",
     ]
+    weak = []
+    for name in study.fused:
+        alone = {p: m.results[name] for p, m in study.sweeps.items() if name in m.results}
+        if not alone:
+            continue
+        p, r = min(alone.items(), key=lambda kv: kv[1].rate)
+        if r.n and r.rate < 1.0 and mc.results[name].rate >= 0.5:
+            weak.append(f"{name}: {p} ({100 * r.rate:.0f} % of {r.n} alone, "
+                        f"{100 * mc.results[name].rate:.0f} % joint)")
+    if weak:
+        notes.insert(0, "Findings: the parameter each controller is most sensitive to, "
+                        "alone: " + "; ".join(weak) + ".")
     hits = [r.name for r in mc.results.values() if r.cached is not None] + \
         [f"{r.name} map" for r in roas if r.cached is not None]
     if hits:
         notes.append("Read from the result cache (computed by an earlier run of the same "
                      "code): " + ", ".join(hits) + ".")
-    y = MARGIN + 1.45
-    for line in notes:
-        wrapped = textwrap.wrap(line, 120)
-        fig.text(MARGIN / W, y / H, "\n".join(wrapped), fontsize=7, va="top")
-        y -= 0.16 * len(wrapped) + 0.06
+    wrapped = [textwrap.wrap(line, 120) for line in notes]
+    height = sum(0.16 * len(w) + 0.06 for w in wrapped)
+    y = MARGIN + height + 0.05
+    for w in wrapped:
+        fig.text(MARGIN / W, y / H, "\n".join(w), fontsize=7, va="top")
+        y -= 0.16 * len(w) + 0.06
+    roas = list(study.roas)
+    cols = 5 if len(roas) > 6 else 3
+    rows_ = math.ceil(len(roas) / cols)
+    extent = STUDY["roa_extent"]
+    grid_top = top - h_bar - 0.85 / H
+    notes_top = MARGIN + height + 0.4           # in, from the bottom edge
+    row_h = (grid_top * H - notes_top) / max(rows_, 1)
+    ax_h = max(0.6, row_h - 0.62)
+    cell_w = (1 - 2 * MARGIN / W - 0.1) / cols
+    for i, r in enumerate(roas):
+        c, k = i % cols, i // cols
+        bottom = grid_top * H - (k + 1) * row_h + 0.42
+        a = fig.add_axes((MARGIN / W + 0.07 + c * cell_w, bottom / H, cell_w * 0.74,
+                          ax_h / H))
+        _roa_panel(a, r, extent)
+        if i + cols >= len(roas):
+            a.set_xlabel("theta0 (rad)", fontsize=6.5, labelpad=1)
+        if c == 0:
+            a.set_ylabel("theta_dot0 (rad/s)", fontsize=6.5)
+    fig.text(MARGIN / W, grid_top + 0.12 / H,
+             f"Regions of attraction: coloured cells converge to |theta| < "
+             f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {roas[0].t_final:g} s "
+             f"(cart within +-{roas[0].track:g} m); grey cells do not.", fontsize=7.5)
     appendix = table_pages(robustness_rows(study), ROBUSTNESS_HEADER,
                            title="Robustness: success by controller, joint and one at a time",
                            note=f"95 % intervals: {'Wilson score'}; failures by cause over "

@@ -231,10 +231,10 @@ def test_the_robustness_pages_state_counts_intervals_and_the_b_rule():
     main, appendix = robustness_pages(study)
     assert len(main) == 1 and appendix
     assert all(tuple(p.get_size_inches()) == pytest.approx(PAGE_SIZE) for p in main + appendix)
-    text = " ".join(t.get_text() for t in main[0].texts)
+    text = " ".join(" ".join(t.get_text() for t in main[0].texts).split())
     assert "Not swept: b (0 on the nominal plant" in text
     assert "100 Hz" in text and "40 plants" in text
-    table = " ".join(t.get_text() for p in appendix for t in p.texts)
+    table = " ".join(" ".join(t.get_text() for p in appendix for t in p.texts).split())
     r = study.joint.results["LQR-fc"]
     lo, hi = wilson_interval(r.successes, r.n)
     assert f"{100 * r.rate:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]" in table
