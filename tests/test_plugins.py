@@ -408,7 +408,7 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
         assert res.comparison.row("short", name).reason == reason
     titles = res.pages
     assert "Stability margins of the linear controllers" in titles
-    assert "MPC solve times" in titles
+    assert any(t.startswith("MPC solve times") for t in titles)
     assert "Robustness: success rate over sampled plants" in titles
     assert any(t.startswith("Robustness (generic path, 3 samples): regions of attraction")
                for t in titles)
