@@ -409,7 +409,7 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
     titles = res.pages
     assert "Stability margins of the linear controllers" in titles
     assert any(t.startswith("MPC solve times") for t in titles)
-    assert "Robustness: success rate over sampled plants" in titles
+    assert "Robustness: success over sampled plants and regions of attraction" in titles
     assert any(t.startswith("Robustness (generic path, 3 samples): regions of attraction")
                for t in titles)
     findings = " ".join(t for t, title in zip(texts, titles) if title.startswith("Findings"))
