@@ -344,14 +344,15 @@ def test_the_margins_take_a_users_linear_loop():
 
 
 def test_the_solve_time_page_takes_a_users_solve_time():
-    from reports.comparison import _mpc_pages
+    from reports.mpc_pages import mpc_pages
 
     res = compare({"solver": _Solver, "plain": Mine}, [SC], progress=False)
     row = res.row("short", "solver")
     assert row.solve_time_median == row.solve_time_max == 0.004
     assert row.solver_failures == 0.0
     assert math.isnan(res.row("short", "plain").solve_time_median)
-    text = " ".join(t.get_text() for t in _mpc_pages(res)[0].texts)
+    main, appendix = mpc_pages(res)
+    text = " ".join(t.get_text() for page in main + appendix for t in page.texts)
     assert "solver" in text and "plain" not in text
 
 
@@ -407,8 +408,8 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
         assert res.comparison.row("short", name).reason == reason
     titles = res.pages
     assert "Stability margins of the linear controllers" in titles
-    assert "MPC solve times" in titles
-    assert "Robustness: success rate over sampled plants" in titles
+    assert any(t.startswith("MPC solve times") for t in titles)
+    assert "Robustness: success over sampled plants and regions of attraction" in titles
     assert any(t.startswith("Robustness (generic path, 3 samples): regions of attraction")
                for t in titles)
     findings = " ".join(t for t, title in zip(texts, titles) if title.startswith("Findings"))
