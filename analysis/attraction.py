@@ -14,9 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.base import compiled_law_of
-from plant import CartPole
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import check_real
+from plant.validation import check_plant, check_real
 
 from . import executors as _ex
 from .harness import check_run
@@ -151,8 +150,7 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     """
     if not callable(controller_factory):
         raise ValueError("controller_factory must be a factory plant -> Controller")
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     th = _grid("theta0_grid", theta0_grid)
     thd = _grid("theta_dot0_grid", theta_dot0_grid)
     x0 = check_real("x0", x0)

@@ -22,9 +22,9 @@ import numpy as np
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
-from plant import CartPole
 from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
-from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_plant,
+                              check_real)
 
 from . import executors as _ex
 from .batch_rows import (_NO_NOISE, _as_rows, _param_list, _param_rows, _plant_rows,
@@ -207,8 +207,7 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     BatchResult
     """
     s0_rows = _as_rows("s0", s0, 4)
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, integrator,
                                                              theta_limit, law.sample_time)
     if params is None:
@@ -612,10 +611,7 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     BatchResult
         ``gains`` holds the law's gain rows (fused) or an empty column (generic).
     """
-    from plant import CartPole
-
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     check_timing(t_final, dt)
     sensing = tuple(sensing)
     for sensor in {id(sn): sn for sn in sensing_sensors(sensing, dt)}.values():

@@ -29,13 +29,13 @@ from collections import deque
 
 import numpy as np
 
-from plant import FULL_STATE, CartPole, Sensor
+from plant import FULL_STATE, Sensor
 from plant.sensors import STATE_NAMES, missing_outputs
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
                              STATUS_NONFINITE, Simulator, advance, advance_packed,
                              check_integrator, compiled_entry)
-from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_positive, check_real,
-                              check_state)
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_mapping, check_number,
+                              check_plant, check_positive, check_real, check_state)
 
 from .trajectory import Trajectory
 
@@ -48,8 +48,7 @@ MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 def check_run(plant, s0, t_final, dt, integrator, theta_limit):
     """Validate the arguments every rollout takes; return ``(s0, n_steps, code, limit)``."""
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     s0 = check_state("s0", s0)
     _, _, n_steps = check_timing(t_final, dt)
     return (s0, n_steps) + check_integrator_limit(integrator, theta_limit)
@@ -111,11 +110,8 @@ _advance = advance      # the one compiled plant step (plant.simulator)
 
 def _info_row(info, keys) -> list[float]:
     """One row of diagnostics in the order of ``keys`` (NaN for a key missing this call)."""
-    try:
-        return [float(info.get(key, math.nan)) for key in keys]
-    except (TypeError, ValueError):
-        raise TypeError("controller.last_info values must be real numbers, got "
-                        f"{dict(info)!r}") from None
+    return [check_number(f"controller.last_info[{key!r}]", info.get(key, math.nan),
+                         "be a real number") for key in keys]
 
 
 def controller_reads(controller) -> tuple:
@@ -230,11 +226,9 @@ def _measured_steps(controller, dt) -> int:
     """Plant steps of the controller's last reported ``solve_time``, rounded up (0 when it
     reports none)."""
     info = getattr(controller, "last_info", None)
-    try:
-        st = float(info.get("solve_time", 0.0)) if info is not None else 0.0
-    except (TypeError, ValueError):
-        raise TypeError("controller.last_info['solve_time'] must be a real number (s)") \
-            from None
+    st = 0.0 if info is None else check_number(
+        "controller.last_info['solve_time']",
+        check_mapping("controller.last_info", info).get("solve_time", 0.0), "be a time (s)")
     if not math.isfinite(st) or st <= 0.0:
         return 0
     return int(math.ceil(min(st / dt, MAX_STEPS) - 1e-9))
@@ -398,18 +392,12 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
             if measure is not None:
                 meas = measure(t, meas, rng)
             cmd = controller(t, meas)
-            if cmd.__class__ is float:
-                u_cmd = cmd
-            else:
-                try:
-                    u_cmd = float(cmd)
-                except (TypeError, ValueError):
-                    raise TypeError(f"controller must return a real force (N), got {cmd!r}") \
-                        from None
+            u_cmd = cmd if cmd.__class__ is float else \
+                check_number("controller", cmd, "return a real force (N)")
             if record_info:
                 info = controller.last_info
                 if keys is None:
-                    keys = tuple(info)
+                    keys = tuple(check_mapping("controller.last_info", info))
                     n_keys = len(keys)
                 try:
                     rows_extend(info.values())
@@ -438,11 +426,8 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
         if disturbance is not None:
             t = k * dt
             f = disturbance(t)
-            try:
-                D[k] = d = float(f)
-            except (TypeError, ValueError):
-                raise TypeError(f"disturbance must return a real force (N), got {f!r}") \
-                    from None
+            D[k] = d = f if f.__class__ is float else \
+                check_number("disturbance", f, "return a real force (N)")
             status = step(S, k, u + d, c)
         else:
             status = step(S, k, u, c)

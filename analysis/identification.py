@@ -67,7 +67,7 @@ from plant import PAPER, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
 from plant.params import FRICTION_CODES, FRICTION_MODELS
 from plant.simulator import advance, check_integrator
-from plant.validation import check_int, check_positive
+from plant.validation import check_int, check_real
 
 from .logfile import (LOG_COLUMNS, MIN_ROWS, OPTIONAL_COLUMNS, check_log,  # noqa: F401
                       column, read_log)
@@ -86,6 +86,15 @@ MAX_RELATIVE_STDERR = 0.25
 MAX_NOISE_RATIO = 3.0
 
 _KERNEL_INDEX = {"M": 0, "m": 1, "l": 2, "J": 3, "b": 4, "mu": 5}
+#: Longest shooting segment (s) :func:`identify` accepts; one longer than the log is the
+#: whole log (single shooting).
+MAX_SEGMENT = 1000.0
+#: Most iterations of each least-squares pass.
+MAX_ITER = 10_000
+#: Most rows of a log :func:`identify` fits: a fit takes some 300 to 2 000 evaluations of
+#: the model, each about 1 us per row on one core, so 10^5 rows take up to a few minutes;
+#: decimate (or cut) a longer log.
+MAX_ROWS = 100_000
 _LOWER = {"M": 1e-6, "m": 1e-6, "l": 1e-6, "J": 0.0, "b": 0.0, "mu": 0.0}
 _BIG = 1e6      # a diverged segment's residual entries are held at this size (finite)
 
@@ -459,14 +468,15 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
         dead zone would hide more than a quarter of the logged forces starts lower, where
         three samples in four exceed it (otherwise the model sees no force to fit).
     segment : float
-        Length (s) of the shooting segments, > 0 (at least 10 samples each).
+        Length (s) of the shooting segments, in (0, :data:`MAX_SEGMENT`] (at least 10
+        samples each; one longer than the log is the whole log).
     integrator : {"rk4", "semi-implicit", "euler", "paper"}
         The scheme the model runs at the log's time steps.
     x_dot, theta_dot : array_like or None
         Measured velocities, if the log has them: first guesses of the segments' initial
         velocities only.
     max_iter : int
-        Most iterations of each of the two least-squares passes.
+        Most iterations of each of the two least-squares passes, in 1..:data:`MAX_ITER`.
     name : str
         The identified plant's name.
 
@@ -477,7 +487,9 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
     Raises
     ------
     ValueError
-        For a bad log (see :func:`check_log`) or bad options, before any work.
+        For a bad log (see :func:`check_log`), one of more than :data:`MAX_ROWS` rows, or
+        bad options, before any work; for a fit that reaches a degenerate plant (a mass at
+        its lower bound), with the arithmetic error as its cause.
 
     Warns
     -----
@@ -513,12 +525,15 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
         base_start = replace(base, **initial)
     else:
         base_start = base
-    segment = check_positive("segment", segment)
-    max_iter = check_int("max_iter", max_iter, 1)
+    segment = check_real("segment", segment, low=0.0, low_open=True, high=MAX_SEGMENT)
+    max_iter = check_int("max_iter", max_iter, 1, MAX_ITER)
     if not isinstance(name, str):
         raise TypeError(f"name must be a str, got {type(name).__name__}")
     check_integrator(integrator)
     n = len(t)
+    if n > MAX_ROWS:
+        raise ValueError(f"t: the log has {n} rows, more than identify fits ({MAX_ROWS}, a "
+                         "few minutes); decimate it or fit a part of it")
     step = float(np.median(np.diff(t)))
     per = max(10, int(round(segment / step)))
     starts = np.arange(0, n, per)
@@ -553,12 +568,17 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
     z0 = np.maximum(z0, lo)
     # pass 1: channels weighed by the size of their motion
     prob.w = 1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)])
-    fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
-    # pass 2: each channel weighed by its own residual RMS
-    s = prob.simulate(fit1.z)
-    rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
-    prob.w = 1.0 / np.maximum(rms, 1e-12)
-    res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
+    try:
+        fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
+        # pass 2: each channel weighed by its own residual RMS
+        s = prob.simulate(fit1.z)
+        rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
+        prob.w = 1.0 / np.maximum(rms, 1e-12)
+        res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
+    except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
+        raise ValueError(f"fit: the fit of {', '.join(fit)} reached a degenerate plant (a "
+                         f"parameter at its lower bound: {type(exc).__name__}: {exc}); fix a "
+                         "parameter through known or start nearer (initial=)") from exc
     nfev = fit1.nfev + res.nfev
     z = res.z
     s = prob.simulate(z)

@@ -380,12 +380,15 @@ _OWN_FACTORIES = (PIDFactory, LQRFactory, MPCFactory, SwingUpFactory)
 
 
 def _user_value(where, value):
-    from .plugins import UnloadableFactory, UserFactory, load_spec
+    from .plugins import ModuleImportError, UnloadableFactory, UserFactory, load_spec
 
     if isinstance(value, _OWN_FACTORIES + (UserFactory, UnloadableFactory)):
         return value
     if isinstance(value, str):
-        load_spec(value)                    # a bad spec is a ValueError before any work
+        try:
+            load_spec(value)                # a bad spec is a ValueError before any work
+        except ModuleImportError as exc:    # a broken module: its rows fail with the reason
+            return UnloadableFactory(value, str(exc))
         return UserFactory(spec=value)
     if callable(value):
         return UserFactory(target=value)

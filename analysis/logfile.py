@@ -49,6 +49,9 @@ def column(name, values) -> np.ndarray:
         a = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"column {name}: values must be numbers") from None
+    except OverflowError:
+        raise ValueError(f"column {name}: a value is too large for a float (beyond "
+                         f"{np.finfo(float).max:.4g})") from None
     if a.ndim != 1:
         raise ValueError(f"column {name}: must be one-dimensional, got shape {a.shape}")
     bad = np.flatnonzero(~np.isfinite(a))
@@ -125,8 +128,8 @@ def read_log(path) -> dict:
     Raises
     ------
     ValueError
-        A missing column, a row of the wrong length or a value that is not a number, naming
-        the column and the row (row 1 is the first data row).
+        A missing or repeated column, a row of the wrong length or a value that is not a
+        finite number, naming the column and the row (row 1 is the first data row).
     """
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
@@ -135,6 +138,12 @@ def read_log(path) -> dict:
         except StopIteration:
             raise ValueError(f"{path}: the file is empty; need a header "
                              f"{','.join(LOG_COLUMNS)}") from None
+        seen = set()
+        for name in header:
+            if name in seen:
+                raise ValueError(f"{path}: the header names column {name!r} twice; a log "
+                                 "has one column of each name")
+            seen.add(name)
         for name in LOG_COLUMNS:
             if name not in header:
                 raise ValueError(f"{path}: missing column {name!r} (the header must name "
@@ -151,10 +160,15 @@ def read_log(path) -> dict:
             for c in keep:
                 v = row[where[c]].strip()
                 try:
-                    data[c].append(float(v))
+                    f = float(v)
                 except ValueError:
                     raise ValueError(f"{path}, row {row_no}, column {c}: {v!r} is not a "
                                      "number") from None
+                if not math.isfinite(f):
+                    raise ValueError(f"{path}, row {row_no}, column {c}: {v!r} is not finite "
+                                     "(NaN, inf or beyond the float range); remove or fill "
+                                     "the row")
+                data[c].append(f)
     return {c: np.asarray(v, dtype=float) for c, v in data.items()}
 
 

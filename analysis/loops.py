@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant import CartPole
-from plant.validation import check_positive
+from plant.validation import check_plant, check_positive
 
 from .polynomials import cancel_s, split_s, structural_poles, trim
 
@@ -144,8 +144,7 @@ def build_loop(plant, controller, derivative_filter) -> Loop:
     from controllers.lqr import augment_integral
     from plant import discretize, linearize
 
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     loop = linear_loop_of(controller, derivative_filter)
     if isinstance(loop, DynamicOutputFeedbackLoop):
         return _dynamic_loop(plant, loop)
@@ -368,8 +367,7 @@ def closed_loop_system(plant, controller, derivative_filter=None):
     from controllers.base import DynamicOutputFeedbackLoop, OutputFeedbackLoop
     from plant import linearize
 
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     names = list(CartPole.STATE_NAMES)
     loop = linear_loop_of(controller, derivative_filter)
     if isinstance(loop, DynamicOutputFeedbackLoop):

@@ -24,10 +24,10 @@ from typing import Callable, Mapping
 import numpy as np
 
 from controllers.pid import PAPER_GAIN_SETS, PID
-from plant import INTEGRATORS, CartPole
+from plant import INTEGRATORS
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import (check_choice, check_optional_bool, check_positive, check_real,
-                              check_state, real_array)
+from plant.validation import (check_choice, check_optional_bool, check_plant, check_positive,
+                              check_real, check_state, real_array)
 
 from .batch import (
     ST_DONE,
@@ -181,8 +181,7 @@ def margins_ms(plant, pid=None) -> Callable:
     pid : PID or None
         Template for the options other than the gains (default ``PID(0, 0, 0)``).
     """
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     if pid is not None:
         check_pid_template(pid)
     n_filter = None if pid is None else pid.derivative_filter
@@ -268,8 +267,7 @@ class Objective:
     """
 
     def __init__(self, plant, settings, parallel=None):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         if not isinstance(settings, ObjectiveSettings):
             raise TypeError("settings must be an ObjectiveSettings, got "
                             f"{type(settings).__name__}")

@@ -28,8 +28,8 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ENTRY_POINT_GROUP", "UserFactory", "UnloadableFactory", "load_spec",
-           "parse_controller_option", "build_controller", "plugin_entry_points"]
+__all__ = ["ENTRY_POINT_GROUP", "ModuleImportError", "UserFactory", "UnloadableFactory",
+           "load_spec", "parse_controller_option", "build_controller", "plugin_entry_points"]
 
 #: The entry-point group through which installed packages add controllers to the line-up.
 ENTRY_POINT_GROUP = "cartpole.controllers"
@@ -65,18 +65,54 @@ def _import_module(where: str):
         sys.modules[name] = module          # so classes defined there pickle by reference
         try:
             loader_spec.loader.exec_module(module)
+        except (Exception, SystemExit) as exc:
+            del sys.modules[name]
+            raise ModuleImportError(where, exc) from exc
         except BaseException:
             del sys.modules[name]
             raise
         return module
     try:
-        return importlib.import_module(where)
+        return _run_import(where)
     except ModuleNotFoundError as exc:
         top = where.split(".")[0]
         if exc.name != top or os.getcwd() in sys.path:
             raise
     sys.path.append(os.getcwd())            # after the installed packages: never shadows one
-    return importlib.import_module(where)
+    return _run_import(where)
+
+
+def _run_import(where: str):
+    """``importlib.import_module(where)``; an error of the module's own code (not the
+    module missing) as a :class:`ModuleImportError`."""
+    try:
+        return importlib.import_module(where)
+    except ModuleNotFoundError as exc:
+        parts = where.split(".")
+        if exc.name in {".".join(parts[:i]) for i in range(1, len(parts) + 1)}:
+            raise                           # the module itself (or its package) is missing
+        raise ModuleImportError(where, exc) from exc
+    except (Exception, SystemExit) as exc:
+        raise ModuleImportError(where, exc) from exc
+
+
+class ModuleImportError(Exception):
+    """A user's module that raised while it was imported (a syntax error, an exception, a
+    call of ``sys.exit``): a failed row of its controller, not an error of the comparison.
+
+    Parameters
+    ----------
+    where : str
+        The module or file.
+    exc : BaseException
+        What its code raised (also the ``__cause__``).
+    """
+
+    def __init__(self, where: str, exc: BaseException):
+        what = (f"SystemExit({exc.code!r})" if isinstance(exc, SystemExit)
+                else f"{type(exc).__name__}: {exc}".splitlines()[0])
+        super().__init__(f"importing {where} failed: {what}")
+        self.where = where
 
 
 def load_spec(spec: str):
@@ -97,8 +133,10 @@ def load_spec(spec: str):
     ------
     ValueError
         A malformed spec, a module or file that does not exist, or a missing name (the
-        message names the spec). An exception raised by the module's own code while it is
-        imported propagates unchanged.
+        message names the spec).
+    ModuleImportError
+        The module's own code raised while it was imported (a syntax error, any exception,
+        ``sys.exit``), with that error as its cause.
     """
     if spec in _LOADED:
         return _LOADED[spec]

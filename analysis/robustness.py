@@ -38,7 +38,7 @@ import numpy as np
 from controllers.base import compiled_law_of
 from plant import CartPole, PlantParams
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import check_int
+from plant.validation import check_int, check_plant
 
 from . import executors as _ex
 from .attraction import ROA, region_of_attraction
@@ -249,8 +249,7 @@ class MonteCarlo:
 
 
 def _check_common(plant):
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
 
 
 def _study(plant, seed, spread, distribution, scenario, track):

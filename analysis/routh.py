@@ -4,8 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.pid import pid_coefficients
-from plant import CartPole
-from plant.validation import check_positive, real_array
+from plant.validation import check_plant, check_positive, real_array
 
 from .loops import build_loop, output_tf
 
@@ -104,8 +103,7 @@ def pid_stability_region(plant, kp, ki, kd, derivative_filter=None) -> np.ndarra
         in the right half-plane, and the integrator cancels that zero, leaving a closed-loop
         pole at 0, so the region is empty (the CTMS cart-pole needs the cart in the loop).
     """
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     n_f = None if derivative_filter is None else check_positive("derivative_filter",
                                                                 derivative_filter)
     arrays = [real_array(name, v, "a real number or an array of them")

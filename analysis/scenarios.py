@@ -50,7 +50,7 @@ from plant import CartPole, PlantParams, Sensor
 from plant.dynamics import INTEGRATORS
 from plant.params import PRESETS
 from plant.sensors import PRESET_SENSORS, sensor_from
-from plant.validation import check_real, check_state
+from plant.validation import check_plant, check_real, check_state
 from .disturbances import (DISTURBANCE_KINDS, Disturbance, DisturbanceForce, FrozenDict,
                            _opt_positive, _real)
 from .verdict import DEFAULT_TRACK
@@ -490,6 +490,9 @@ def _read_file(path: Path) -> list[Scenario]:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"{path}: {exc}") from None
+    except RecursionError as exc:
+        raise ValueError(f"{path}: not a scenario file (arrays or tables nested too deep to "
+                         "read)") from exc
     if "scenario" in data:
         tables = data.pop("scenario")
         if data:
@@ -568,8 +571,7 @@ def scenario_grid(plant, theta0=(math.pi / 4,), vary=(), spread=0.2,
     -------
     tuple of Scenario
     """
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     angles = np.atleast_1d(np.asarray(theta0, dtype=float))
     if angles.ndim != 1 or angles.size == 0 or not np.all(np.isfinite(angles)):
         raise ValueError("theta0 must be a non-empty sequence of finite angles (rad)")

@@ -24,8 +24,7 @@ import numpy as np
 import scipy.optimize as so
 from tqdm import tqdm
 
-from plant import CartPole
-from plant.validation import check_bool, check_int, check_real
+from plant.validation import check_bool, check_int, check_plant, check_real
 
 from .objective import (  # noqa: F401 - re-exported: they were defined here before
     FD_STEP,
@@ -159,8 +158,7 @@ def stabilising_bounds(plant, span=20.0) -> tuple[tuple[float, float], ...]:
     -------
     tuple of 3 (low, high) pairs
     """
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     span = check_real("span", span, low=1.0, low_open=True)
     p = plant.params
     scale = p.total_mass * p.g

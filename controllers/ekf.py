@@ -9,11 +9,10 @@ import numpy as np
 
 from plant import ENCODERS
 from plant.linearization import frictionless
-from plant.validation import check_int, check_positive, check_state
+from plant.validation import check_int, check_plant, check_positive, check_state
 
-from .estimators import (_MAG, KalmanFilter, _check_cov, _check_dt, _check_plant,
-                         _check_sensor, _InfoMixin, _measured, _noise, _saturate,
-                         _theta_position)
+from .estimators import (_MAG, KalmanFilter, _check_cov, _check_dt, _check_sensor,
+                         _InfoMixin, _measured, _noise, _saturate, _theta_position)
 
 __all__ = ["ExtendedKalmanFilter", "default_disturbance_variance", "DISTURBANCE_STD"]
 
@@ -33,7 +32,7 @@ def default_disturbance_variance(plant) -> float:
     -------
     float
     """
-    p = _check_plant(plant).params
+    p = check_plant(plant).params
     return (DISTURBANCE_STD * p.total_mass * p.g) ** 2
 
 
@@ -102,7 +101,7 @@ class ExtendedKalmanFilter(_InfoMixin):
                  disturbance=False, QD=None, D0=None):
         import casadi as ca
 
-        plant = _check_plant(plant)
+        plant = check_plant(plant)
         self._sensor = _check_sensor(sensor)
         self._dt = _check_dt(dt)
         if not isinstance(integrator, str) or integrator not in self.INTEGRATORS:
@@ -254,6 +253,13 @@ class ExtendedKalmanFilter(_InfoMixin):
         -------
         ndarray (4,) or (5,)
             The estimate (with the disturbance last when ``disturbance=True``).
+
+        Raises
+        ------
+        ValueError
+            For a measured output that is NaN, infinite or beyond
+            ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
+            so that no estimate leaves the filter non-finite).
         """
         z = _measured(y, self._ia)
         u = _saturate(u_prev, self._limit)

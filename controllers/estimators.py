@@ -76,10 +76,10 @@ from typing import Mapping, Protocol, runtime_checkable
 import numpy as np
 from numba.extending import register_jitable
 
-from plant import ENCODERS, CartPole, Sensor, discretize, linearize
+from plant import ENCODERS, Sensor, discretize, linearize
 from plant.sensors import STATE_NAMES
-from plant.validation import (MAGNITUDE_LIMIT, check_positive, check_real, check_state,
-                              real_array)
+from plant.validation import (MAGNITUDE_LIMIT, check_plant, check_positive, check_real,
+                              check_state, real_array)
 
 from .pid import wrap_angle
 
@@ -165,12 +165,6 @@ def _check_sensor(sensor) -> Sensor:
     return sensor
 
 
-def _check_plant(plant) -> CartPole:
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
-    return plant
-
-
 def _check_cov(name: str, value, n: int, *, definite: bool) -> np.ndarray:
     """A symmetric positive (semi-)definite ``(n, n)`` covariance; ``n`` variances are its
     diagonal (and a scalar is accepted when ``n == 1``)."""
@@ -210,7 +204,7 @@ def default_noise(plant, sensor=ENCODERS) -> tuple[np.ndarray, np.ndarray]:
         The variance (N^2) of the held force disturbance; the measurement covariance,
         ``diag(max(noise_std^2 + resolution^2 / 12, MIN_MEASUREMENT_STD^2))``.
     """
-    p = _check_plant(plant).params
+    p = check_plant(plant).params
     sensor = _check_sensor(sensor)
     weight = p.total_mass * p.g
     c = p.coulomb_force if p.friction != "none" else 0.0
@@ -244,10 +238,10 @@ def _measured(y, index, name="y") -> np.ndarray:
         raise ValueError(f"{name} must be a measurement of 4 entries in the state's layout "
                          f"(NaN where not measured), got {y!r}")
     z = arr[index]
-    if not np.isfinite(z).all():
-        bad = [STATE_NAMES[i] for i, v in zip(index, z) if not math.isfinite(v)]
-        raise ValueError(f"{name}: the measured output(s) {', '.join(bad)} must be finite, "
-                         f"got {z.tolist()}")
+    if not (np.abs(z) <= MAGNITUDE_LIMIT).all():     # False for NaN too
+        bad = [STATE_NAMES[i] for i, v in zip(index, z) if not abs(v) <= MAGNITUDE_LIMIT]
+        raise ValueError(f"{name}: the measured output(s) {', '.join(bad)} must be finite "
+                         f"and within +-{MAGNITUDE_LIMIT:g}, got {z.tolist()}")
     return z
 
 
@@ -260,7 +254,7 @@ def _measured_floats(y, index, name="y") -> tuple:
         raise ValueError(f"{name} must be a measurement of 4 entries in the state's layout "
                          f"(NaN where not measured), got {y!r}") from None
     for i in index:
-        if not math.isfinite(z[i]):
+        if not abs(z[i]) <= MAGNITUDE_LIMIT:
             _measured(z, np.array(index, dtype=np.intp), name)       # the message
     return z
 
@@ -443,7 +437,7 @@ class KalmanFilter(_InfoMixin):
                  x0=None, force_limit=None):
         import control as ct
 
-        plant = _check_plant(plant)
+        plant = check_plant(plant)
         self._sensor = _check_sensor(sensor)
         self._dt = _check_dt(dt)
         ref = np.zeros(4) if s_eq is None else check_state("s_eq", s_eq)
@@ -518,6 +512,13 @@ class KalmanFilter(_InfoMixin):
         -------
         ndarray (4,)
             The estimate of the absolute state.
+
+        Raises
+        ------
+        ValueError
+            For a measured output that is NaN, infinite or beyond
+            ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
+            so that no estimate leaves the filter non-finite).
         """
         z = _measured_floats(y, self._idx)
         u = _saturate(u_prev, self._limit)

@@ -21,8 +21,9 @@ from types import MappingProxyType
 import numpy as np
 from numba.extending import register_jitable
 
-from plant import CartPole, discretize, linearize
-from plant.validation import check_bool, check_positive, check_real, check_state, real_array
+from plant import discretize, linearize
+from plant.validation import (check_bool, check_plant, check_positive, check_real,
+                              check_state, real_array)
 
 from . import pid as _pid
 from . import friction as _friction
@@ -281,8 +282,7 @@ class LQR:
 
     def __init__(self, plant, Q=None, R=None, *, dt=None, s_ref=None, integral_action=False,
                  integral_weight=None, friction_compensation=False):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         p = plant.params
         self._Q = None if Q is None else _check_q(Q, 4)
         self._R = None if R is None else _check_r(R)

@@ -31,8 +31,9 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
-from plant import CartPole, discretize, linearize
-from plant.validation import check_choice, check_int, check_positive, check_real, check_state
+from plant import discretize, linearize
+from plant.validation import (check_choice, check_int, check_options, check_plant,
+                              check_positive, check_real, check_state)
 from plant.linearization import frictionless
 
 from . import _codegen
@@ -54,6 +55,10 @@ STATUS_SOLVED, STATUS_SHIFTED, STATUS_LQR = 0, 1, 2
 #: The longest integrator substep (s) of the default ``substeps`` (RK4 local error
 #: ~(w h)^5 / 120 ~ 1e-7 at the pendulum frequency w = sqrt((M+m) g / (M l)) = 4.4 rad/s).
 MAX_SUBSTEP = 0.025
+#: Bounds of the NLP's size: samples in the horizon, RK4 steps per sample and their product.
+MAX_HORIZON, MAX_SUBSTEPS, MAX_MODEL_STEPS = 1000, 100, 5000
+#: Most iterations of ``max_iter``, ``qp_max_iter`` and ``retry``.
+MAX_ITER = 100_000
 #: Default track margin (m): the position constraint is tightened by it, so that the plant,
 #: stepped at 1 ms between the prediction's substeps (h <= 25 ms), stays inside ``x_max``:
 #: between two constrained points the cart overshoots by up to a h^2 / 8 (3.9 mm at the
@@ -93,7 +98,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         Model and limits; only its parameters are kept (the frictionless part is the
         prediction model, the friction is inverted, module notes).
     horizon : int
-        Number of samples ``N`` (>= 1).
+        Number of samples ``N``, in 1..:data:`MAX_HORIZON`.
     dt : float
         Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
         whole multiple of the plant step).
@@ -123,8 +128,9 @@ class MPC(RealTimeIteration, NlpSolvers):
         with the system C compiler into a cache (:mod:`controllers._codegen`) keyed by a hash
         of the problem, and reuse it in later processes. Not available for ``"ipopt"``.
     substeps : int or None
-        RK4 steps per sample in the prediction model; default ``ceil(dt / 0.025)`` (substeps
-        of at most 25 ms: 2 for the default 50 ms sample).
+        RK4 steps per sample in the prediction model, in 1..:data:`MAX_SUBSTEPS`; default
+        ``ceil(dt / 0.025)`` (substeps of at most 25 ms: 2 for the default 50 ms sample).
+        ``horizon * substeps`` is at most :data:`MAX_MODEL_STEPS`.
     max_iter : int or None
         Iteration limit of ``"sqp"`` (default 30; warm-started solves take 1-3) and
         ``"ipopt"`` (default 200; the retry of a failed SQP solve: ``retry``); ``"rti"`` does
@@ -141,7 +147,8 @@ class MPC(RealTimeIteration, NlpSolvers):
         guess far from upright (e.g. a cold start against the track limit); IPOPT is slower
         and robust there. ``iterations`` then counts both. ``False``: no retry.
     solver_options : dict or None
-        Extra options merged into the CasADi solver's (e.g. tolerances).
+        Extra options merged into the CasADi solver's (e.g. tolerances); an option CasADi
+        does not know is a ``ValueError`` with CasADi's error as its cause.
     offset_free : bool
         Offset-free MPC (``"sqp"`` and ``"ipopt"``): the controller is handed ``[x, x_dot,
         theta, theta_dot, d]``, with ``d`` an estimate of a constant force (N) acting on the
@@ -200,10 +207,9 @@ class MPC(RealTimeIteration, NlpSolvers):
                  x_max=None, x_ref=0.0, du_max=None, solver="sqp", codegen=False,
                  substeps=None, max_iter=None, force_limit=None, margin=None, retry=True,
                  solver_options=None, offset_free=False, deadline=None, qp_max_iter=None):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         p = plant.params
-        self._N = check_int("horizon", horizon, 1)
+        self._N = check_int("horizon", horizon, 1, MAX_HORIZON)
         self._dt = dt = check_positive("dt", dt)
         q_def, r_def, _ = default_weights(p)
         self._Q = q_def if Q is None else _check_q(Q, 4)
@@ -223,11 +229,22 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._stop_at = math.inf          # perf_counter() time at which a solve is cut
         self._cut = False
         self._callback = None               # built with the NLP (it needs its sizes)
-        self._ns = ns = (max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9)) if substeps is None
-                         else check_int("substeps", substeps, 1))
+        if substeps is None:
+            ns = math.ceil(min(dt / MAX_SUBSTEP, 1e9) - 1e-9)
+            if ns > MAX_SUBSTEPS:
+                raise ValueError(f"dt must be at most {MAX_SUBSTEPS * MAX_SUBSTEP:g} s (the "
+                                 f"prediction's RK4 steps of at most {MAX_SUBSTEP} s, at most "
+                                 f"{MAX_SUBSTEPS} a sample), got {dt!r}")
+            self._ns = ns = max(1, ns)
+        else:
+            self._ns = ns = check_int("substeps", substeps, 1, MAX_SUBSTEPS)
+        if self._N * ns > MAX_MODEL_STEPS:
+            raise ValueError(f"horizon, substeps: horizon x substeps = {self._N * ns} model "
+                             f"steps, more than the {MAX_MODEL_STEPS} an NLP is built with "
+                             "(it would take minutes and gigabytes); shorten the horizon")
         if max_iter is None:
             max_iter = 200 if solver == "ipopt" else 30
-        self._max_iter = check_int("max_iter", max_iter, 1)
+        self._max_iter = check_int("max_iter", max_iter, 1, MAX_ITER)
         lim = (default_force_limit(p) if force_limit is None
                else check_positive("force_limit", force_limit))
         self._force_limit = lim
@@ -244,17 +261,16 @@ class MPC(RealTimeIteration, NlpSolvers):
                 raise ValueError(f"x_max must exceed the margin {self._margin} m, got {x_max}")
         self._x_max = x_max
         self._du_max = None if du_max is None else check_positive("du_max", du_max)
-        if solver_options is not None and not isinstance(solver_options, dict):
-            raise TypeError("solver_options must be a dict or None")
-        self._solver_options = dict(solver_options or {})
+        self._solver_options = ({} if solver_options is None
+                                else check_options("solver_options", solver_options))
         self._qp_max_iter = (None if qp_max_iter is None
-                             else check_int("qp_max_iter", qp_max_iter, 1))
+                             else check_int("qp_max_iter", qp_max_iter, 1, MAX_ITER))
         if self._qp_max_iter is None and self._deadline is not None and solver != "rti":
             self._qp_max_iter = DEADLINE_QP_ITER
         if isinstance(retry, bool):
             self._retry = 50 if retry else 0
         else:
-            self._retry = check_int("retry", retry, 1)
+            self._retry = check_int("retry", retry, 1, MAX_ITER)
         self._x_ref = check_real("x_ref", x_ref)
         self._plant_name = p.name
 
@@ -362,13 +378,20 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._compiled = False
         self._ipopt_solver = None
         t0 = time.perf_counter()
-        if self._solver_name == "rti":
-            self._build_rti()
-        else:
-            self._solver = self._make_nlpsol(nlp, self._solver_name)
-            self._solver_eval = self._evaluator(self._solver)
-            if self._deadline is not None and self._solver_name == "sqp" and self._retry:
-                self._ipopt()          # built now: building it inside a call takes ~0.1 s
+        try:
+            if self._solver_name == "rti":
+                self._build_rti()
+            else:
+                self._solver = self._make_nlpsol(nlp, self._solver_name)
+                self._solver_eval = self._evaluator(self._solver)
+                if self._deadline is not None and self._solver_name == "sqp" and self._retry:
+                    self._ipopt()      # built now: building it inside a call takes ~0.1 s
+        except (RuntimeError, NotImplementedError) as exc:
+            if not self._solver_options:
+                raise
+            first = str(exc).strip().splitlines()
+            raise ValueError(f"solver_options: CasADi refused them ("
+                             f"{first[0] if first else type(exc).__name__})") from exc
         self._build_time = time.perf_counter() - t0
 
     # -- the Controller interface ----------------------------------------------------------

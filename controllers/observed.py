@@ -33,7 +33,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from plant import ENCODERS, CartPole
+from plant import ENCODERS
+from plant.validation import check_plant
 
 from numba.extending import register_jitable
 
@@ -299,8 +300,7 @@ class LQG(Observed):
 
     def __init__(self, plant, sensor=ENCODERS, dt=0.01, Q=None, R=None, *, QN=None, RN=None,
                  friction_compensation=False, s_ref=None):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         if dt is None:
             raise ValueError("dt must be a sample time > 0 (s): the Kalman filter is discrete")
         lqr = LQR(plant, Q, R, dt=dt, s_ref=s_ref, friction_compensation=friction_compensation)

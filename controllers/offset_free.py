@@ -17,7 +17,8 @@ disturbance-model argument for offset-free MPC: Pannocchia and Rawlings, AIChE J
 """
 from __future__ import annotations
 
-from plant import ENCODERS, CartPole
+from plant import ENCODERS
+from plant.validation import check_plant
 
 from .ekf import ExtendedKalmanFilter
 from .mpc import MPC
@@ -63,8 +64,7 @@ class OffsetFreeMPC(Observed):
 
     def __init__(self, plant, sensor=ENCODERS, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
                  QD=None, **mpc_options):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         if "offset_free" in mpc_options:
             raise ValueError("offset_free: an OffsetFreeMPC is always offset-free")
         mpc_options.setdefault("horizon", OFFSET_FREE_HORIZON)

@@ -21,7 +21,7 @@ from types import MappingProxyType
 import numpy as np
 
 from plant.sensors import STATE_NAMES, Sensor, state_names
-from plant.validation import check_bool, check_positive
+from plant.validation import check_bool, check_number, check_positive, real_array
 
 __all__ = ["PolicyController", "PolicyFactory"]
 
@@ -67,7 +67,9 @@ class PolicyController:
     Notes
     -----
     ``last_info`` holds ``action``, the policy's raw output. A non-finite action is returned
-    as it is, and the harness stops the run, marked not completed.
+    as it is, and the harness stops the run, marked not completed. An action that is not a
+    number (``None``, a string, a bool) is a ``TypeError``, one too large for a float (an
+    integer such as ``10**400``) a ``ValueError``.
 
     Examples
     --------
@@ -117,10 +119,11 @@ class PolicyController:
         s : array_like, shape (4,)
             The measurement in the state's layout (NaN where not measured).
         """
-        s = np.asarray(s, dtype=np.float64)
+        s = s.copy() if s.__class__ is np.ndarray and s.dtype == np.float64 else \
+            real_array("s", s, "a state vector of 4 numbers")
         if s.shape != (4,):
             raise ValueError(f"s must be a state vector of 4 numbers, got shape {s.shape}")
-        return s.copy() if self._full else s[self._index]
+        return s if self._full else s[self._index]
 
     def __call__(self, t: float, s) -> float:
         obs = self.observation(s)
@@ -128,15 +131,14 @@ class PolicyController:
                else self.policy(obs))
         if self._predict and isinstance(out, tuple):
             out = out[0]
-        try:
-            a = np.asarray(out, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise TypeError(f"policy must return a number or an array of one, got {out!r}") \
-                from None
-        if a.size != 1:
-            raise TypeError(f"policy must return one action (a force), got shape "
-                            f"{np.shape(out)}")
-        act = float(a[0])
+        if isinstance(out, (np.ndarray, list, tuple)):
+            a = real_array("policy action", out, "a number or an array of one")
+            if a.size != 1:
+                raise TypeError(f"policy must return one action (a force), got shape "
+                                f"{a.shape}")
+            act = float(a.reshape(-1)[0])
+        else:       # None, a string or a bool is a TypeError; 10**400 a ValueError
+            act = check_number("policy", out, "return a number or an array of one")
         self._info["action"] = act
         return act * self.action_scale if math.isfinite(act) else act
 

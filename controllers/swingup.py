@@ -30,8 +30,7 @@ from __future__ import annotations
 import math
 from types import MappingProxyType
 
-from plant import CartPole
-from plant.validation import check_positive, check_real
+from plant.validation import check_plant, check_positive, check_real
 
 from .friction import FrictionCompensation
 from .lqr import LQR
@@ -92,8 +91,7 @@ class SwingUp:
     def __init__(self, plant, *, energy_gain=1.0, max_accel=None, cart_frequency=1.0,
                  cart_damping=0.7, x_ref=0.0, catch_angle=0.8, release_angle=1.2, lqr=None,
                  dt=None):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         p = plant.params
         self._p = p
         self._ke = check_positive("energy_gain", energy_gain)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from .validation import check_choice, check_positive, check_real
+from .validation import check_choice, check_name, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
 FRICTION_MODELS = ("none", "paper", "coulomb")
@@ -68,8 +68,7 @@ class PlantParams:
         object.__setattr__(self, "stiction_velocity",
                            check_positive("stiction_velocity", self.stiction_velocity))
         check_choice("friction", self.friction, FRICTION_MODELS)
-        if not isinstance(self.name, str):
-            raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        check_name("name", self.name)
         self._check_derived()
 
     def _check_derived(self) -> None:
@@ -148,13 +147,28 @@ class PlantParams:
         Parameters
         ----------
         path : str or os.PathLike
-            The file to write (replaced if it exists).
+            The file to write (replaced if it exists); missing folders are created, as
+            :func:`reports.animation.animate` creates them.
 
         Returns
         -------
         pathlib.Path
             The path written.
+
+        Raises
+        ------
+        ValueError
+            When ``path`` is a folder, or a folder on the way is a file.
         """
+        from pathlib import Path
+
+        path = Path(path)
+        if path.is_dir():
+            raise ValueError(f"path {str(path)!r} is a folder; give a file name")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError) as exc:
+            raise ValueError(f"path {str(path)!r}: cannot create its folder ({exc})") from exc
         return _atomic_write_text(path, self.toml())
 
     def toml(self) -> str:
@@ -201,6 +215,11 @@ class PlantParams:
                 doc = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{path}: not a valid TOML plant file ({exc})") from None
+        except RecursionError as exc:
+            raise ValueError(f"{path}: not a plant file (arrays or tables nested too deep "
+                             "to read)") from exc
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not a plant file (not UTF-8 text: {exc})") from exc
         if set(doc) == {"plant"} and isinstance(doc["plant"], dict):
             doc = doc["plant"]
         names = [f.name for f in fields(cls)]

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .validation import MAGNITUDE_LIMIT, check_real
+from .validation import MAGNITUDE_LIMIT, check_name, check_real, check_state
 
 __all__ = ["Sensor", "FULL_STATE", "ENCODERS", "STATE_NAMES", "PRESET_SENSORS",
            "missing_outputs", "state_names", "sensor_from", "ROD_ENCODER_RESOLUTION",
@@ -172,8 +172,7 @@ class Sensor:
             for o, b in zip(outputs, bias)))
         object.__setattr__(self, "delay", check_real("delay", self.delay, low=0.0,
                                                      high=MAGNITUDE_LIMIT))
-        if not isinstance(self.name, str):
-            raise TypeError(f"name must be a string, got {type(self.name).__name__}")
+        check_name("name", self.name)
         object.__setattr__(self, "_plan", self._make_plan())
 
     def _make_plan(self) -> tuple:
@@ -230,22 +229,40 @@ class Sensor:
         t : float
             Time (s); the presets do not depend on it.
         s : ndarray (4,)
-            The (already delayed) true state.
+            The (already delayed) true state: finite, each entry within
+            ``+-MAGNITUDE_LIMIT`` (:func:`plant.validation.check_state`).
         rng : numpy.random.Generator or None
-            Source of the noise; needed only when :attr:`noisy`.
+            Source of the noise; needed only when :attr:`noisy`. A seed (an int) is refused:
+            it would draw the same noise at every call.
 
         Returns
         -------
         ndarray (4,)
             In the state's layout, NaN where not measured. For a :attr:`passthrough`
-            sensor, ``s`` itself.
+            sensor, ``s`` itself (a float array (4,)).
+
+        Raises
+        ------
+        ValueError
+            For a state of another shape, a non-finite one or one beyond the magnitude
+            limit.
+            Also for a noisy sensor given ``rng=None``.
+        TypeError
+            For a noisy sensor given an ``rng`` that is not a ``numpy.random.Generator``.
         """
+        if s.__class__ is not np.ndarray or s.shape != (4,) or s.dtype != np.float64 or \
+                not np.abs(s).max() <= MAGNITUDE_LIMIT:     # False for NaN too
+            s = check_state("s", s)
         identity, noise, bias, quant, part = self._plan
         if identity:
             return s
         if noise is not None:
             if rng is None:
                 raise ValueError("rng must be a numpy Generator for a noisy sensor")
+            if not isinstance(rng, np.random.Generator):
+                raise TypeError("rng must be a numpy.random.Generator for a noisy sensor "
+                                "(e.g. numpy.random.default_rng(42)), got "
+                                f"{type(rng).__name__}")
             y = s + noise * rng.standard_normal(4)     # the harness's noise_std= arithmetic
         else:
             y = np.array(s, dtype=float)

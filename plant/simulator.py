@@ -23,7 +23,7 @@ from . import validation as _validation
 from ._kernel_cache import invalidate_stale
 from .dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
 from .model import CartPole
-from .validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
+from .validation import MAGNITUDE_LIMIT, check_plant, check_positive, check_real, check_state
 
 __all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
            "STATUS_COMPLETED", "STATUS_NONFINITE",
@@ -148,8 +148,7 @@ class Simulator:
 
     def __init__(self, plant, dt: float = 1e-3, integrator: str = "paper", *,
                  theta_limit: float | None = None):
-        if not isinstance(plant, CartPole):
-            raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+        check_plant(plant)
         self._plant = plant
         self._dt = check_positive("dt", dt)
         self._integrator = integrator

@@ -132,3 +132,153 @@ def check_state(name: str, value, n: int = 4) -> np.ndarray:
         raise ValueError(f"{name} entries must lie within +-{MAGNITUDE_LIMIT:g}, got "
                          f"{arr.tolist()}")
     return arr
+
+
+def check_number(name: str, value, must: str = "be a real number") -> float:
+    """A number someone else's code returned (a controller's force, a policy's action, a
+    disturbance, a diagnostic), as a float; NaN and inf pass (the caller judges them).
+
+    Accepts what :func:`check_real` accepts and a numpy array of one real entry (shape
+    ``()`` or ``(1,)``, as ``K @ s`` gives); refuses bools, strings, ``None`` and other
+    objects with ``TypeError`` and an integer too large for a float with ``ValueError``.
+
+    Parameters
+    ----------
+    name : str
+        Whose value it is, for the message (e.g. ``"controller"``).
+    value : object
+        The value.
+    must : str
+        What ``name`` must do, for the message: ``"{name} must {must}, got {value!r}"``.
+    """
+    if value.__class__ is float:
+        return value
+    if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iufO":
+        value = value.reshape(-1)[0]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, _SCALAR_TYPES):
+        shown = f"{value!r}"
+        shown = shown if len(shown) <= 80 else f"a {type(value).__name__}"
+        raise TypeError(f"{name} must {must}, got {shown}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise ValueError(f"{name} must {must}, got a number too large for a float "
+                         f"(beyond {np.finfo(float).max:.4g})") from None
+
+
+def check_name(name: str, value) -> str:
+    """A label (a plant's or a sensor's name): a string without control characters or
+    lone surrogates, which no file format the toolkit writes can hold as they are.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the message.
+    value : object
+        The label.
+    """
+    import unicodedata
+
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a str, got {type(value).__name__}")
+    for ch in value:
+        if unicodedata.category(ch) in ("Cc", "Cs"):
+            raise ValueError(f"{name} must not contain control characters or lone "
+                             f"surrogates, got {value!r}")
+    return value
+
+
+def check_mapping(name: str, value):
+    """A mapping of names to values (a controller's ``last_info``), refused with a
+    ``TypeError`` naming ``name`` when it is anything else (a list, ``None``).
+
+    Parameters
+    ----------
+    name : str
+        What it is, for the message.
+    value : object
+        The mapping.
+    """
+    from collections.abc import Mapping
+
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be a mapping of names to numbers, got "
+                        f"{type(value).__name__}")
+    return value
+
+
+def check_plant(value, name: str = "plant", *, params: bool = False):
+    """A :class:`plant.CartPole` (or, with ``params``, also a :class:`plant.PlantParams`,
+    returned as a ``CartPole``), else a ``TypeError`` naming ``name``.
+
+    Parameters
+    ----------
+    value : object
+        The plant.
+    name : str
+        The parameter's name, for the message.
+    params : bool
+        Accept a ``PlantParams`` too (wrapped in a ``CartPole``).
+
+    Returns
+    -------
+    CartPole
+    """
+    from .model import CartPole
+
+    if isinstance(value, CartPole):
+        return value
+    if params:
+        from .params import PlantParams
+
+        if isinstance(value, PlantParams):
+            return CartPole(value)
+        raise TypeError(f"{name} must be a CartPole or PlantParams, got "
+                        f"{type(value).__name__}")
+    raise TypeError(f"{name} must be a CartPole, got {type(value).__name__}")
+
+
+def check_options(name: str, value) -> dict:
+    """A dictionary of options for a library underneath (CasADi's ``solver_options``): string
+    keys, values that are bools, strings, finite floats, integers within 64 bits, or lists
+    and dictionaries of them. Returns a copy.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the message.
+    value : dict
+        The options.
+    """
+    if not isinstance(value, dict):
+        raise TypeError(f"{name} must be a dict of options, got {type(value).__name__}")
+
+    def check(where, v, depth):
+        if depth > 8:
+            raise ValueError(f"{where}: options nested deeper than 8 levels")
+        if isinstance(v, (bool, np.bool_, str)):
+            return
+        if isinstance(v, (int, np.integer)):
+            if not -2 ** 63 <= int(v) < 2 ** 63:
+                raise ValueError(f"{where} must be an integer within 64 bits, got an integer "
+                                 f"of {len(str(int(v)))} digits")
+            return
+        if isinstance(v, (float, np.floating)):
+            if not math.isfinite(v):
+                raise ValueError(f"{where} must be finite, got {v!r}")
+            return
+        if isinstance(v, (list, tuple)):
+            for i, item in enumerate(v):
+                check(f"{where}[{i}]", item, depth + 1)
+            return
+        if isinstance(v, dict):
+            for k, item in v.items():
+                if not isinstance(k, str):
+                    raise TypeError(f"{where}: option names must be strings, got {k!r}")
+                check(f"{where}[{k!r}]", item, depth + 1)
+            return
+        raise TypeError(f"{where} must be a bool, number, string, list or dict, got "
+                        f"{type(v).__name__}")
+
+    check(name, value, 0)
+    return dict(value)

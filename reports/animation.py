@@ -33,9 +33,9 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from analysis.trajectory import Trajectory, atomic_writer
-from plant import PRESETS, CartPole, PlantParams
+from plant import PRESETS
 from plant.render import COLORS, CartPoleCanvas
-from plant.validation import check_int, check_positive, check_real
+from plant.validation import check_int, check_plant, check_positive, check_real
 
 __all__ = ["animate", "render_frames", "frame_times", "Animation", "FORMATS", "MAX_FRAMES",
            "GIF_BYTES_PER_PANEL_FRAME"]
@@ -44,6 +44,9 @@ __all__ = ["animate", "render_frames", "frame_times", "Animation", "FORMATS", "M
 FORMATS = (".gif", ".mp4")
 #: Most frames one animation may have.
 MAX_FRAMES = 20_000
+#: Playback frame rates accepted (frames per s): a GIF stores a frame's delay in whole
+#: centiseconds up to 65 535, so below 0.1 fps it cannot hold the delay as asked.
+MIN_FPS, MAX_FPS = 0.1, 100.0
 #: Documented GIF size bound per panel and frame at the default panel size (bytes).
 GIF_BYTES_PER_PANEL_FRAME = 4096
 #: Height of the text strip above each panel (pixels).
@@ -90,12 +93,12 @@ def frame_times(duration: float, fps: float = 20.0, speed: float = 1.0) -> np.nd
     duration : float
         Simulated time to show (s), > 0.
     fps : float
-        Frames per second of playback, in (0, 100].
+        Frames per second of playback, in [:data:`MIN_FPS`, :data:`MAX_FPS`].
     speed : float
         Playback speed (simulated s per s), > 0: 0.5 is slow motion.
     """
     duration = check_positive("duration", duration)
-    fps = check_real("fps", fps, low=0.0, low_open=True, high=100.0)
+    fps = check_real("fps", fps, low=MIN_FPS, high=MAX_FPS)
     speed = check_real("speed", speed, low=0.0, low_open=True, high=1e6)
     n = duration * fps / speed
     if not n <= MAX_FRAMES:
@@ -127,15 +130,22 @@ def _runs(trajectories, labels) -> tuple[list, list]:
 
 
 def _rod_length(plant, trajs) -> float:
-    if isinstance(plant, CartPole):
-        return plant.params.l
-    if isinstance(plant, PlantParams):
-        return plant.l
     if plant is not None:
-        raise TypeError(f"plant must be a CartPole, a PlantParams or None, got "
-                        f"{type(plant).__name__}")
+        return check_plant(plant, params=True).params.l
     name = str(trajs[0].meta.get("plant", "paper")).lower()
     return PRESETS[name].l if name in PRESETS else PRESETS["paper"].l
+
+
+def _panel_size(panel_size) -> tuple:
+    """``(width, height or None)`` checked: a pair, the width in 64..2048 pixels, the height
+    ``None`` or in 48..2048."""
+    if isinstance(panel_size, (str, bytes)) or not hasattr(panel_size, "__len__") or \
+            len(panel_size) != 2:
+        raise TypeError(f"panel_size must be a pair (width, height or None) in pixels, got "
+                        f"{panel_size!r}")
+    w = check_int("panel_size[0]", panel_size[0], 64, 2048)
+    h = None if panel_size[1] is None else check_int("panel_size[1]", panel_size[1], 48, 2048)
+    return w, h
 
 
 def _font(size=13):
@@ -185,8 +195,7 @@ def render_frames(trajectories, *, fps: float = 20.0, speed: float = 1.0, labels
     l = _rod_length(plant, trajs)
     if track is not None:
         track = check_positive("track", track)
-    w = check_int("panel_size[0]", panel_size[0], 64, 2048)
-    h = panel_size[1]
+    w, h = _panel_size(panel_size)
     duration = max(float(t.t[-1]) for t in trajs)
     times = frame_times(duration if duration > 0 else 1.0 / fps, fps, speed)
     reach = max(float(np.max(np.abs(t.s[:, 0]))) for t in trajs) + 1.3 * l
@@ -244,7 +253,7 @@ def animate(trajectories, out, *, fps: float = 20.0, speed: float = 1.0, labels=
     out : str or Path
         The file; its suffix picks the format (:data:`FORMATS`).
     fps : float
-        Frames per second of playback, in (0, 100].
+        Frames per second of playback, in [:data:`MIN_FPS`, :data:`MAX_FPS`].
     speed : float
         Simulated seconds per second of playback (> 0).
     labels, plant, track, panel_size

@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="FILE",
                    help="the animation (.gif, or .mp4 with ffmpeg)")
     p.add_argument("--fps", type=float, default=20.0, metavar="N",
-                   help="frames per second of playback, at most 100; GIF frame times are "
+                   help="frames per second of playback, 0.1 to 100; GIF frame times are "
                         "whole centiseconds, so 10, 20, 25 or 50 keep time (default: "
                         "%(default)s)")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     from analysis.compare import standard_controllers, standard_names
     from plant import PAPER, CartPole
-    from reports.animation import FORMATS, animate
+    from reports.animation import FORMATS, MAX_FPS, MIN_FPS, animate
 
     from .compare import load_suite
 
@@ -58,8 +58,8 @@ def _main(args) -> int:
         if shutil.which("ffmpeg") is None:
             raise UsageError("--out: writing .mp4 needs ffmpeg on the PATH; use a .gif")
     check_output_path("--out", out)
-    if not 0 < args.fps <= 100:
-        raise UsageError(f"--fps must be in (0, 100]; got {args.fps:g}")
+    if not MIN_FPS <= args.fps <= MAX_FPS:
+        raise UsageError(f"--fps must be in [{MIN_FPS:g}, {MAX_FPS:g}]; got {args.fps:g}")
     if not 0 < args.speed <= 1e6:
         raise UsageError(f"--speed must be > 0; got {args.speed:g}")
     if not 64 <= args.width <= 2048:
