@@ -389,8 +389,8 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
             j += 1
             t = k * dt
             meas = S[k - delay_steps] if k >= delay_steps else S[0]
-            if measure is not None:
-                meas = measure(t, meas, rng)
+            if measure is not None:             # S holds finite states within the limit
+                meas = measure(t, meas, rng, checked=False)
             cmd = controller(t, meas)
             u_cmd = cmd if cmd.__class__ is float else \
                 check_number("controller", cmd, "return a real force (N)")

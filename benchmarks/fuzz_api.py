@@ -44,6 +44,7 @@ def _files(d):
         "syntax.py": "def f(:\n",
         "raises.py": "raise RuntimeError('broken at import')\n",
         "exits.py": "import sys\nsys.exit(3)\n",
+        "big.csv": log("t,x,theta,u", 1_000_001),
     }
     for name, text in files.items():
         with open(os.path.join(d, name), "w", encoding="utf-8") as fh:
@@ -57,56 +58,70 @@ ANIM = ["--scenario", "paper", "--controllers", "LQR"]
 
 
 def cli_runs(d):
-    """``(label, argv, expect)``: ``expect`` is ``"usage"`` (exit 2, one line) or
-    ``"row"`` (exit 0 or 1 with a failed row naming the reason)."""
+    """``(label, argv, expect)``: ``expect`` is a word the one line of an exit-2 run must
+    hold (naming what is wrong, before the work), ``"row"`` (exit 0 or 1 with a failed row
+    naming the reason) or ``"ok"`` (exit 0 or 1, no traceback)."""
     log = os.path.join(d, "log.csv")
-    out = os.path.join(d, "new", "sub", "r.toml")
+    out = os.path.join(d, "r.toml")
+    gif = os.path.join(d, "a.gif")
     usage = [
-        ("identify --segment 1e300", ["identify", log, "--out", out, "--segment", "1e300"]),
-        ("identify --segment nan", ["identify", log, "--out", out, "--segment", "nan"]),
-        ("identify --segment -1", ["identify", log, "--out", out, "--segment", "-1"]),
-        ("identify duplicated header", ["identify", os.path.join(d, "dup.csv"), "--out",
-                                        out]),
+        ("identify --segment 1e300", ["identify", log, "--out", out, "--segment", "1e300"],
+         "segment"),
+        ("identify --segment nan", ["identify", log, "--out", out, "--segment", "nan"],
+         "segment"),
+        ("identify --segment -1", ["identify", log, "--out", out, "--segment", "-1"],
+         "segment"),
+        ("identify duplicated header", ["identify", os.path.join(d, "dup.csv"), "--out", out],
+         "twice"),
+        ("identify 10^6 rows", ["identify", os.path.join(d, "big.csv"), "--out", out],
+         "rows"),
         ("identify --known deep", ["identify", log, "--out", out, "--known",
-                                   os.path.join(d, "deep.toml")]),
-        ("identify --out in a file", ["identify", log, "--out", os.path.join(log, "r.toml")]),
-        ("identify --out bad suffix", ["identify", log, "--out", os.path.join(d, "r.txt")]),
-        ("simulate --params deep", ["simulate", "--params", os.path.join(d, "deep.toml")]),
-        ("animate --fps 0.001", ["animate", *ANIM, "--out", os.path.join(d, "a.gif"), "--fps",
-                                 "0.001"]),
-        ("animate --fps 1e400", ["animate", *ANIM, "--out", os.path.join(d, "a.gif"), "--fps",
-                                 "1e400"]),
-        ("animate --width 0", ["animate", *ANIM, "--out", os.path.join(d, "a.gif"), "--width",
-                               "0"]),
-        ("animate --width huge", ["animate", *ANIM, "--out", os.path.join(d, "a.gif"), "--width",
-                                  "1" + "0" * 400]),
-        ("animate --t-final 1e300", ["animate", *ANIM, "--out", os.path.join(d, "a.gif"),
-                                     "--t-final", "1e300"]),
+                                   os.path.join(d, "deep.toml")], "nested"),
+        ("identify --out in a file", ["identify", log, "--out", os.path.join(log, "r.toml")],
+         "not a directory"),
+        ("identify --out bad suffix", ["identify", log, "--out", os.path.join(d, "r.txt")],
+         ".toml"),
+        ("simulate --params deep", ["simulate", "--params", os.path.join(d, "deep.toml")],
+         "nested"),
+        ("animate --fps 0.001", ["animate", *ANIM, "--out", gif, "--fps", "0.001"], "fps"),
+        ("animate --fps 1e400", ["animate", *ANIM, "--out", gif, "--fps", "1e400"], "fps"),
+        ("animate --width 0", ["animate", *ANIM, "--out", gif, "--width", "0"], "width"),
+        ("animate --width huge", ["animate", *ANIM, "--out", gif, "--width", "9" * 400],
+         "width"),
+        ("animate --t-final 1e300", ["animate", *ANIM, "--out", gif, "--t-final", "1e300"],
+         "--t-final"),
     ]
     rows = [(f"compare --controller X={m}", ["compare", "--scenarios", PAPER_SCENARIO,
                                              "--quiet", "--controllers", "LQR", "--controller",
-                                             f"X={os.path.join(d, m + '.py')}:f"])
+                                             f"X={os.path.join(d, m + '.py')}:f"], "row")
             for m in ("syntax", "raises", "exits")]
-    return [(a, b, "usage") for a, b in usage] + [(a, b, "row") for a, b in rows]
+    ok = [("identify --out new/sub/r.toml", ["identify", log, "--out",
+                                             os.path.join(d, "new", "sub", "r.toml"),
+                                             "--fit", "m"], "ok")]
+    return usage + rows + ok
 
 
 def judge(expect, proc, timeout):
     """``(outcome, detail)`` of one command-line run."""
-    err = proc.stderr.strip() if proc is not None else ""
     if proc is None:
         return "hang", f"no exit within {timeout} s"
+    err = proc.stderr.strip()
     if "Traceback" in err:
         return "other", "traceback: " + err.splitlines()[-1]
-    if expect == "usage":
-        lines = [ln for ln in err.splitlines() if ln.strip()]
-        if proc.returncode == 2 and lines:
-            return "clear", lines[-1]
+    lines = [ln for ln in err.splitlines() if ln.strip() and "%|" not in ln]
+    if expect == "ok":
+        if proc.returncode in (0, 1):
+            return "ok", f"exit {proc.returncode}"
         return "other", f"exit {proc.returncode}: {err[-300:]!r}"
-    text = proc.stdout + err
-    if proc.returncode in (0, 1) and "X" in proc.stdout and (
-            "could not" in text or "fail" in text.lower()):
-        return "clear", "a failed row"
-    return "other", f"exit {proc.returncode}: {text[-300:]!r}"
+    if expect == "row":
+        text = proc.stdout + err
+        if proc.returncode in (0, 1) and "could not be loaded" in text:
+            return "clear", "a failed row"
+        return "other", f"exit {proc.returncode}: {text[-300:]!r}"
+    if proc.returncode == 2 and lines and expect in lines[-1]:
+        return "clear", lines[-1]
+    return "other", f"exit {proc.returncode} (a message naming {expect!r} expected): " \
+        f"{err[-300:]!r}"
 
 
 def run_cli(timeout):
@@ -145,13 +160,15 @@ def main(argv=None):
                     help="generated calls per case (default: each case's test budget)")
     ap.add_argument("--case", action="append", default=None, help="only this case")
     ap.add_argument("--no-cli", action="store_true", help="skip the command-line runs")
+    ap.add_argument("--cli-only", action="store_true", help="only the command-line runs")
     ap.add_argument("--cli-timeout", type=float, default=120.0,
                     help="seconds a command-line run may take (default: %(default)s)")
     args = ap.parse_args(argv)
-    warm_up()
     rows, problems, total = [], [], Counter()
+    if not args.cli_only:
+        warm_up()
     for case in CASES:
-        if args.case and case.name not in args.case:
+        if args.cli_only or args.case and case.name not in args.case:
             continue
         case = dataclasses.replace(case, call=contained(case.call))
         counts, first = run_case(case, args.examples or case.max_examples)

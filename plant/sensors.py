@@ -220,8 +220,8 @@ class Sensor:
         """True when some output has noise (``measure`` then draws from ``rng``)."""
         return self._plan[1] is not None
 
-    def measure(self, t: float, s: np.ndarray, rng: np.random.Generator | None = None
-                ) -> np.ndarray:
+    def measure(self, t: float, s: np.ndarray, rng: np.random.Generator | None = None, *,
+                checked: bool = True) -> np.ndarray:
         """The measurement of the state ``s`` (shape (4,)) at time ``t``.
 
         Parameters
@@ -234,6 +234,9 @@ class Sensor:
         rng : numpy.random.Generator or None
             Source of the noise; needed only when :attr:`noisy`. A seed (an int) is refused:
             it would draw the same noise at every call.
+        checked : bool
+            ``False`` skips the check of ``s`` for a caller that guarantees it (a float64
+            array (4,) within the limit: the rollout harness's own states).
 
         Returns
         -------
@@ -250,9 +253,9 @@ class Sensor:
         TypeError
             For a noisy sensor given an ``rng`` that is not a ``numpy.random.Generator``.
         """
-        if s.__class__ is not np.ndarray or s.shape != (4,) or s.dtype != np.float64 or \
-                not np.abs(s).max() <= MAGNITUDE_LIMIT:     # False for NaN too
-            s = check_state("s", s)
+        if checked and (s.__class__ is not np.ndarray or s.shape != (4,) or
+                        s.dtype != np.float64 or not np.abs(s).max() <= MAGNITUDE_LIMIT):
+            s = check_state("s", s)         # a copy as floats, or the error (NaN too)
         identity, noise, bias, quant, part = self._plan
         if identity:
             return s

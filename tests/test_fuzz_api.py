@@ -27,7 +27,7 @@ from analysis.logfile import read_log
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor
 from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs,
-                             _names_in, classify, floats)
+                             classify, floats)
 
 PLANT = CartPole(PAPER)
 WORK = tempfile.mkdtemp(prefix="fuzz_api_")
@@ -256,7 +256,7 @@ CASES = [
                           [[0.0, 0.1]], [None], [[2e150, np.nan, 0, np.nan]]]),
                   "u_prev": (floats(-10, 10), BAD_SCALARS + HUGE)}, k=3),
          _estimate, _judged(_check_estimate), 80),
-    Case("PolicyController", ("policy", "s", "action", "dt", "action_scale", "name"),
+    Case("PolicyController", ("policy", "s", "action", "dt", "action_scale", "name", "reads"),
          _kwargs({"action": (st.sampled_from([0.5, [0.5], np.array([0.5])]), OUTPUTS),
                   "s": (st.just([0.0, 0.0, 0.1, 0.0]), BAD_VECTORS + HUGE_STATES),
                   "options": (st.just({}), [{"dt": 10 ** 400}, {"action_scale": 10 ** 400},
@@ -277,7 +277,7 @@ CASES = [
                            ["a\x01b", "a\x7fb", "a\nb", "\x00", "\ud800", "tab\there"]),
                   "path": (st.just("p.toml"), ["new/sub/p.toml", "", "."])}, k=3),
          _plant_file, _judged(lambda r: r), 60),
-    Case("PlantParams.from_toml", ("path", "M", "name", "friction", "x"),
+    Case("PlantParams.from_toml", ("path", "M", "name", "friction", "x", _path("read.toml")),
          _kwargs({"text": (st.just("M = 1.0\n"), TOML_TEXTS)}, k=2),
          _read_plant, _judged(lambda p: None if _finite([p.M, p.m, p.l]) else "non-finite"), 40),
     Case("read_log", ("path", "t", "x", "theta", "u"),

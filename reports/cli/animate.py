@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     from analysis.compare import standard_controllers, standard_names
     from plant import PAPER, CartPole
-    from reports.animation import FORMATS, MAX_FPS, MIN_FPS, animate
+    from reports.animation import FORMATS, MAX_FPS, MAX_FRAMES, MIN_FPS, animate
 
     from .compare import load_suite
 
@@ -76,6 +76,11 @@ def _main(args) -> int:
     if args.t_final is not None:
         if not args.t_final > 0:
             raise UsageError(f"--t-final must be > 0; got {args.t_final:g}")
+        frames = args.t_final * args.fps / args.speed
+        if not frames <= MAX_FRAMES:
+            raise UsageError(f"--t-final {args.t_final:g} s is {frames:.4g} frames at --fps "
+                             f"{args.fps:g} and --speed {args.speed:g}, more than "
+                             f"{MAX_FRAMES}; shorten it or raise --speed")
         scenario = replace(scenario, t_final=args.t_final)
     factories = standard_controllers(CartPole(PAPER), names=args.controllers)
     runs = {}
