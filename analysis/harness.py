@@ -90,11 +90,15 @@ def check_memory(n_rollouts: int, n_steps: int, bytes_per_step: int, what: str,
 
 
 def sample_ratio(controller_dt, dt) -> int:
-    """Plant steps per controller sample; ``controller_dt`` must be a multiple of ``dt``."""
+    """Plant steps per controller sample; ``controller_dt`` must be a multiple of ``dt``, at
+    most :data:`MAX_STEPS` of them."""
     if controller_dt is None:
         return 1
     cdt = check_positive("controller dt", controller_dt)
     ratio = cdt / dt
+    if ratio > MAX_STEPS:
+        raise ValueError(f"controller dt must be at most {MAX_STEPS} plant steps of dt={dt}, "
+                         f"got {cdt}")
     if not math.isfinite(ratio):
         raise ValueError(f"controller dt must be a whole multiple of the plant dt={dt}, "
                          f"got {cdt}")

@@ -305,3 +305,12 @@ def test_a_user_module_calling_sys_exit_does_not_end_the_command(tmp_path, capsy
                "--controllers", "LQR", "--controller", f"X={path}:f"])
     out = capsys.readouterr().out
     assert rc in (0, 1) and "SystemExit(3)" in out
+
+
+def test_a_controller_dt_of_more_steps_than_a_rollout_can_take():
+    """The fuzz suite drew it: the ratio reached the compiled kernel as an int too large."""
+    from analysis import simulate_feedback_batch
+    from controllers import LQR
+
+    with pytest.raises(ValueError, match="^controller dt must be at most 10000000 plant steps"):
+        simulate_feedback_batch(PLANT, np.asarray(LQR(PLANT).K), S, 0.02, controller_dt=1e300)
