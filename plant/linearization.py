@@ -36,7 +36,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .validation import check_bool, check_choice, check_positive, check_real, check_state
+from .validation import (check_bool, check_choice, check_plant, check_positive, check_real,
+                         check_state)
 from .model import CartPole
 from .params import PlantParams
 
@@ -53,11 +54,7 @@ __all__ = ["linearize", "jacobians", "frictionless", "equilibrium_residual", "is
 
 
 def _params_of(plant) -> PlantParams:
-    if isinstance(plant, CartPole):
-        return plant.params
-    if isinstance(plant, PlantParams):
-        return plant
-    raise TypeError(f"plant must be a CartPole or PlantParams, got {type(plant).__name__}")
+    return plant if isinstance(plant, PlantParams) else check_plant(plant, params=True).params
 
 
 def frictionless(plant) -> CartPole:
