@@ -68,6 +68,23 @@ def _check_measure(result):
     return None if _finite(np.asarray(y)[idx]) else f"measurement {y!r} is not finite"
 
 
+# -- the simulator --------------------------------------------------------------------------
+def _simulator(kw):
+    from plant import Simulator
+
+    sim = Simulator(kw.get("plant", PLANT), **kw.get("options", {}))
+    s = sim.reset(kw.get("s0", [0.0, 0.0, 0.1, 0.0]))
+    for _ in range(3):
+        if sim.completed:               # still running (a step that ends the run: False)
+            s = sim.step(kw.get("u", 1.0), kw.get("disturbance", 0.0))
+    return sim, s
+
+
+def _check_simulator(result):
+    sim, s = result
+    return None if _finite(s, sim.state, sim.t) else f"non-finite state {s!r}"
+
+
 # -- estimators -----------------------------------------------------------------------------
 KF = KalmanFilter(PLANT, dt=0.01)
 EKF = ExtendedKalmanFilter(PLANT, dt=0.01)
@@ -245,6 +262,14 @@ CASES = [
                           ["seed", 1.5, True, -1, 10 ** 400, np.random.RandomState(0)])},
                  k=3),
          _measure, _judged(_check_measure), 120),
+    Case("Simulator", ("plant", "dt", "integrator", "theta_limit", "s0", "u", "disturbance"),
+         _kwargs({"plant": (st.just(PLANT), [PAPER, None, "paper"]),
+                  "options": (st.sampled_from([{}, {"dt": 1e-3, "integrator": "rk4"}]),
+                              [{"dt": 10 ** 400}, {"dt": 0.0}, {"integrator": "RK4"},
+                               {"theta_limit": math.nan}, {"dt": 1e300}]),
+                  "s0": STATE, "u": (floats(-100, 100), OUTPUTS),
+                  "disturbance": (floats(-10, 10), BAD_SCALARS + HUGE)}, k=3),
+         _simulator, _judged(_check_simulator), 60),
     Case("KalmanFilter/EKF.update", ("y", "u_prev"),
          _kwargs({"ekf": (st.booleans(), [True]),
                   "ys": (st.lists(st.sampled_from([[0.0, np.nan, 0.1, np.nan],
