@@ -262,6 +262,10 @@ def _study(plant, seed, spread, distribution, scenario, track):
     return seed, spread, distribution, settings, nominal
 
 
+#: Most sampled plants of one :func:`monte_carlo` (each a rollout per controller).
+MAX_SAMPLES = 1_000_000
+
+
 def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="uniform",
                 scenario=None, track=None, executor=None, progress=True) -> MonteCarlo:
     """Success rates and metric distributions of controllers over sampled plants.
@@ -277,7 +281,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     plant : CartPole
         The nominal plant.
     n : int
-        Samples (>= 1).
+        Samples (>= 1). At most :data:`MAX_SAMPLES`.
     spread : float
         Relative spread (>= 0) of M, m, l, mu, b (and of the scenario's noise std and
         delay where nonzero): see :func:`draw_sample`.
@@ -309,7 +313,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     """
     controllers = check_controllers(controllers)
     _check_common(plant)
-    n = check_int("n", n, low=1)
+    n = check_int("n", n, 1, MAX_SAMPLES)
     seed, spread, distribution, settings, nominal = _study(plant, seed, spread, distribution,
                                                            scenario, track)
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,

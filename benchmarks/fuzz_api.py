@@ -88,6 +88,10 @@ def cli_runs(d):
         ("animate --width 0", ["animate", *ANIM, "--out", gif, "--width", "0"], "width"),
         ("animate --width huge", ["animate", *ANIM, "--out", gif, "--width", "9" * 400],
          "width"),
+        ("robustness --samples 10^12", ["robustness", "--samples", "1" + "0" * 12],
+         "--samples"),
+        ("robustness --roa-grid 10^8", ["robustness", "--roa", "--roa-grid", "1" + "0" * 8],
+         "--roa-grid"),
         ("animate --t-final 1e300", ["animate", *ANIM, "--out", gif, "--t-final", "1e300"],
          "--t-final"),
     ]

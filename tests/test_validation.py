@@ -314,3 +314,14 @@ def test_a_controller_dt_of_more_steps_than_a_rollout_can_take():
 
     with pytest.raises(ValueError, match="^controller dt must be at most 10000000 plant steps"):
         simulate_feedback_batch(PLANT, np.asarray(LQR(PLANT).K), S, 0.02, controller_dt=1e300)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--samples", "1000000000000"], "--samples must be in 1..1000000"),
+    (["--roa", "--roa-grid", "100000000"], "--roa-grid must be in 2..1000"),
+])
+def test_robustness_sizes_have_bounds(argv, match, capsys):
+    """Both ran until memory or patience ran out."""
+    assert main(["robustness", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err

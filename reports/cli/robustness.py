@@ -14,6 +14,8 @@ LINEUP_CHOICES = {"mpc": "MPC"}
 #: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel).
 DEFAULT_SAMPLES = 200
 MPC_SAMPLES = 100
+#: Most points per axis of --roa-grid (its square is the number of rollouts).
+MAX_ROA_GRID = 1000
 #: The worst samples printed per controller.
 WORST = 3
 
@@ -43,8 +45,9 @@ def add_parser(sub) -> None:
                         "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
                         "compiled to C (see --no-codegen)")
     p.add_argument("--samples", type=int, default=None, metavar="N",
-                   help=f"sampled plants (default: {DEFAULT_SAMPLES}, or {MPC_SAMPLES} when mpc "
-                        "is among the controllers); sample i is the same plant whatever N")
+                   help=f"sampled plants, at most 10^6 (default: {DEFAULT_SAMPLES}, or "
+                        f"{MPC_SAMPLES} when mpc is among the controllers); sample i is the "
+                        "same plant whatever N")
     p.add_argument("--no-codegen", action="store_true",
                    help="run the MPC's CasADi functions in CasADi's interpreter instead of "
                         "compiling them to C (the same rows, 2-4x slower; the C code is "
@@ -65,8 +68,8 @@ def add_parser(sub) -> None:
                         "without a compiled law take CPU per cell: lqr-integral about "
                         "0.1-0.2 s, mpc about 0.6 s)")
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
-                   help="points per axis of the region-of-attraction grid (default: "
-                        "%(default)s)")
+                   help="points per axis of the region-of-attraction grid, 2 to "
+                        f"{MAX_ROA_GRID} (default: %(default)s)")
     p.add_argument("--scheduler", default=None, metavar="ADDR|local",
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786), or "
                         "'local' to start a LocalCluster on this machine (needs the dask "
@@ -82,7 +85,7 @@ def _main(args) -> int:
     import numpy as np
 
     from analysis.lineup import default_controllers
-    from analysis.robustness import monte_carlo, region_of_attraction
+    from analysis.robustness import MAX_SAMPLES, monte_carlo, region_of_attraction
     from analysis.tables import format_table
     from analysis.verdict import describe
     from reports.figures import save_figure
@@ -98,10 +101,10 @@ def _main(args) -> int:
     samples = args.samples
     if samples is None:
         samples = MPC_SAMPLES if set(picked) & set(LINEUP_CHOICES) else DEFAULT_SAMPLES
-    if samples < 1:
-        raise UsageError(f"--samples must be >= 1, got {samples}")
-    if args.roa and args.roa_grid < 2:
-        raise UsageError(f"--roa-grid must be >= 2, got {args.roa_grid}")
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {samples}")
+    if args.roa and not 2 <= args.roa_grid <= MAX_ROA_GRID:
+        raise UsageError(f"--roa-grid must be in 2..{MAX_ROA_GRID}, got {args.roa_grid}")
     plant = plant_from_args(args)
     every = default_controllers()
     controllers = {}
