@@ -38,7 +38,7 @@ import numpy as np
 from controllers.base import compiled_law_of
 from plant import CartPole, PlantParams
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import check_int, check_real
+from plant.validation import check_int, check_plant, check_real
 
 from . import executors as _ex
 from .attraction import ROA, region_of_attraction
@@ -329,8 +329,7 @@ class MonteCarlo:
 
 
 def _check_common(plant):
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
 
 
 def _study(plant, seed, spread, distribution, scenario, track, vary=None):
@@ -350,6 +349,10 @@ def _study(plant, seed, spread, distribution, scenario, track, vary=None):
     return seed, spread, distribution, settings, nominal, vary
 
 
+#: Most sampled plants of one :func:`monte_carlo` (each a rollout per controller).
+MAX_SAMPLES = 1_000_000
+
+
 def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="uniform",
                 scenario=None, track=None, executor=None, progress=True, vary=None,
                 cache=False) -> MonteCarlo:
@@ -366,7 +369,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     plant : CartPole
         The nominal plant.
     n : int
-        Samples (>= 1).
+        Samples (>= 1). At most :data:`MAX_SAMPLES`.
     spread : float
         Relative spread (>= 0) of M, m, l, mu, b (and of the scenario's noise std and
         delay where nonzero): see :func:`draw_sample`.
@@ -407,7 +410,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     """
     controllers = check_controllers(controllers)
     _check_common(plant)
-    n = check_int("n", n, low=1)
+    n = check_int("n", n, 1, MAX_SAMPLES)
     seed, spread, distribution, settings, nominal, vary = _study(
         plant, seed, spread, distribution, scenario, track, vary)
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,
