@@ -32,36 +32,74 @@ counterpart for a policy. Alternatives:
 
 A cost-type reward (the default) with termination limits makes ending an episode early
 *pay*; the limits are therefore off by default and episodes end by truncation after
-``max_episode_steps`` (the paper's 15 s).
+``max_episode_steps`` (the paper's 15 s). A callable reward must return a finite real; any
+other value (NaN, an integer too large for a float, a string) raises ``ValueError`` or
+``TypeError`` naming ``reward``.
+
+Vector env
+----------
+:class:`CartPoleLagrangianVectorEnv` is Gymnasium's :class:`gymnasium.vector.VectorEnv`: it
+steps ``num_envs`` plants in one compiled call, a numba loop (parallel over the plants) around
+:func:`plant.simulator.advance`, the very compiled step :meth:`plant.Simulator.step` takes.
+It is the id's ``vector_entry_point``, so that::
+
+    envs = gymnasium.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=1024,
+                              vectorization_mode="vector_entry_point", preset="gym")
+
+builds it (``vectorization_mode=None`` does the same; ``"sync"`` builds Gymnasium's
+``SyncVectorEnv`` of single envs). It autoresets in Gymnasium's default ``NEXT_STEP`` mode,
+seeds sub-env ``i`` with ``seed + i`` as ``SyncVectorEnv`` does, and its observations,
+rewards, terminations and truncations equal those of ``SyncVectorEnv`` over
+:class:`CartPoleLagrangianEnv` to the bit (tests/test_env.py).
+
+A delayed sensor keeps the states of the last ``delay`` in a ring buffer that is written in
+place, never rolled; it holds at most ``min(delay, episode) / dt + 1`` states per plant (a
+delay longer than the episode shows the initial state throughout), and an env whose buffers
+would exceed :data:`MAX_DELAY_STATES` states is refused. A step after the episode's end
+(terminated or truncated) raises ``RuntimeError``: call ``reset()``.
 """
 from __future__ import annotations
 
 import math
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
+from . import dynamics as _dynamics
+from . import simulator as _simulator
+from . import validation as _validation
+from ._kernel_cache import invalidate_stale
 from .model import CartPole
 from .params import PlantParams, preset as _preset
 from .render import CartPoleCanvas
 from .sensors import FULL_STATE, STATE_NAMES, Sensor
-from .simulator import STATUS_COMPLETED, Simulator
-from .validation import check_int, check_positive, check_real, check_state
+from .simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance
+from .validation import check_int, check_positive, check_real, check_state, real_array
 
-__all__ = ["CartPoleLagrangianEnv", "ENV_ID", "REWARDS", "paper_step_cost",
-           "default_action_bound"]
+__all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "ENV_ID", "REWARDS",
+           "MAX_DELAY_STATES", "paper_step_cost", "default_action_bound"]
 
-#: The id under which importing this module registers the env.
+#: The id under which importing this module registers the env (and its vector form).
 ENV_ID = "CartPoleLagrangian-v0"
 #: The named rewards (see the module notes).
 REWARDS = ("paper", "alive")
 #: The paper's run: 15 s.
 PAPER_DURATION = 15.0
+#: Most delayed states an env keeps for its sensor, all its plants together (``2**22``
+#: states of 4 floats: 128 MiB).
+MAX_DELAY_STATES = 2 ** 22
+#: Most env steps an episode may last (``max_episode_steps``, also its 15 s default).
+MAX_EPISODE_STEPS = 2 ** 53
 
 
 def paper_step_cost(states) -> float:
-    """The paper's per-step cost summed over ``states``: ``sum theta_k^2`` (raw angle).
+    """The paper's per-step cost summed over ``states``: ``sum theta_k^2`` (raw angle),
+    added in time order (the order in which an env step reaches the states).
 
     Restated from the paper's eq. 32 (``analysis.metrics`` keeps the same sum for the RMSE,
     ``sqrt(sum theta_k^2 / N)``; the env may not import analysis, and a test checks that the
@@ -70,10 +108,12 @@ def paper_step_cost(states) -> float:
     Parameters
     ----------
     states : array_like, shape (k, 4)
-        Plant states, one per row.
+        Plant states, one per row (none: 0).
     """
     th = np.asarray(states, dtype=float)[:, 2]
-    return float(np.sum(th * th))
+    if th.size == 0:
+        return 0.0
+    return float(np.cumsum(th * th)[-1])     # a running sum: the vector env's kernel order
 
 
 def default_action_bound(params: PlantParams) -> float:
@@ -100,13 +140,48 @@ def _plant(preset) -> CartPole:
                     f"{type(preset).__name__}")
 
 
+def _delay_buffer(sensor: Sensor, dt: float, episode: int, plants: int) -> tuple:
+    """``(delay, capacity)`` in plant steps of a sensor's delay ring buffer: the delay ``D``
+    (capped at ``episode + 1``: any longer delay shows the initial state throughout an
+    episode of ``episode`` plant steps) and the ring's length ``min(D, episode) + 1`` (1
+    without delay). Refuses buffers of more than :data:`MAX_DELAY_STATES` states in all."""
+    ratio = sensor.delay / dt
+    if not ratio >= 0.5:                 # rounds to no delay (NaN cannot occur: both finite)
+        return 0, 1
+    delay = episode + 1 if not (math.isfinite(ratio) and ratio <= episode) \
+        else int(round(ratio))
+    capacity = min(delay, episode) + 1
+    if capacity * plants > MAX_DELAY_STATES:
+        raise ValueError(
+            f"sensor.delay = {sensor.delay:g} s needs a history of {capacity} states per plant "
+            f"({plants} plant{'s' if plants > 1 else ''}); the env keeps at most "
+            f"{MAX_DELAY_STATES} states in all: shorten the delay or max_episode_steps")
+    return delay, capacity
+
+
+def _force_command(action, bound: float) -> float:
+    """One force command from an action (a real number or shape (1,)), clipped to the
+    bound; a ``ValueError``/``TypeError`` naming ``action`` otherwise."""
+    if type(action) is np.ndarray and action.dtype == np.float64:
+        a = action.reshape(-1)
+    else:
+        a = real_array("action", action, "one force in N (a real number or shape (1,))"
+                       ).reshape(-1)
+    if a.size != 1:
+        raise ValueError(f"action must be one force (shape (1,)), got shape "
+                         f"{np.shape(action)}")
+    u = check_real("action", a[0])
+    return min(max(u, -bound), bound)
+
+
 class CartPoleLagrangianEnv(gym.Env):
     """The paper's Lagrangian cart-pole as a Gymnasium 1.x environment.
 
     ==========  ==================================================================
     action      ``Box([-F], [F], (1,), float64)``: the force on the cart (N), held
                 for ``control_dt``; ``F`` is :func:`default_action_bound`. Actions
-                outside are clipped.
+                outside are clipped; a non-numeric or non-finite action raises
+                ``ValueError``/``TypeError`` naming ``action``.
     observation ``Box(-inf, inf, (n,), float64)``: what ``sensor`` measures, in state
                 order, only the measured outputs (``n = 4`` for the full state
                 ``[x, x_dot, theta, theta_dot]``, ``n = 2``, ``[x, theta]``, for
@@ -132,7 +207,7 @@ class CartPoleLagrangianEnv(gym.Env):
     sensor : Sensor
         What the observation is (default :data:`plant.FULL_STATE`). Noise is drawn from
         the env's ``np_random``; a delay is honoured in whole plant steps (the initial
-        state before it).
+        state before it), kept in a ring buffer bounded by the episode's length.
     x_threshold, theta_threshold : float or None
         Termination limits on ``|x|`` (m) and ``|theta|`` (rad); ``None``: none.
     max_episode_steps : int or None
@@ -149,6 +224,11 @@ class CartPoleLagrangianEnv(gym.Env):
     render_mode : {"rgb_array"} or None
         ``"rgb_array"``: :meth:`render` returns the picture of :class:`plant.render.
         CartPoleCanvas` (track limits at ``x_threshold``).
+
+    See Also
+    --------
+    CartPoleLagrangianVectorEnv : ``num_envs`` of these stepped in one compiled call.
+    plant.Simulator : the plant step this env takes.
 
     Examples
     --------
@@ -167,6 +247,20 @@ class CartPoleLagrangianEnv(gym.Env):
                  max_episode_steps: int | None = None, reward="paper",
                  action_bound: float | None = None, reset_noise=0.05,
                  render_mode: str | None = None):
+        self._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
+                        theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
+                        render_mode, plants=1)
+        self._ring = np.zeros((self._ring_size, 4))
+        self._states = np.empty((self.hold, 4))
+        self._steps = 0
+        self._force = 0.0
+        self._canvas = None
+
+    def _configure(self, preset, dt, control_dt, integrator, sensor, x_threshold,
+                   theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
+                   render_mode, plants):
+        """Validate the options (every one before any work) and set the attributes that the
+        single and the vector env share; ``plants`` sizes the delay buffer's bound."""
         plant = _plant(preset)
         self.plant = plant
         self.dt = check_positive("dt", dt)
@@ -185,14 +279,23 @@ class CartPoleLagrangianEnv(gym.Env):
             raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.FULL_STATE or "
                             f"plant.ENCODERS), got {type(sensor).__name__}")
         self.sensor = sensor
-        self._delay_steps = int(round(sensor.delay / self.dt))
+        self._index = list(sensor.index)
+        self._passthrough = sensor.passthrough
         self.x_threshold = (None if x_threshold is None
                             else check_positive("x_threshold", x_threshold))
         self.theta_threshold = (None if theta_threshold is None
                                 else check_positive("theta_threshold", theta_threshold))
         if max_episode_steps is None:
-            max_episode_steps = max(1, int(round(PAPER_DURATION / self.control_dt)))
-        self.max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1)
+            default = PAPER_DURATION / self.control_dt
+            if not default <= MAX_EPISODE_STEPS:
+                raise ValueError(f"control_dt = {self.control_dt:g} s makes the default 15 s "
+                                 f"episode longer than {MAX_EPISODE_STEPS} steps: give "
+                                 "max_episode_steps")
+            max_episode_steps = max(1, int(round(default)))
+        self.max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1,
+                                           MAX_EPISODE_STEPS)
+        self._delay_steps, self._ring_size = _delay_buffer(
+            sensor, self.dt, self.max_episode_steps * self.hold, plants)
         if callable(reward):
             self._reward = reward
         elif isinstance(reward, str) and reward in REWARDS:
@@ -210,7 +313,7 @@ class CartPoleLagrangianEnv(gym.Env):
         try:
             noise = np.broadcast_to(np.asarray(reset_noise, dtype=float), (4,)) \
                 if np.ndim(reset_noise) <= 1 and np.size(reset_noise) in (1, 4) else None
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             noise = None
         if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ValueError(f"reset_noise must be one or 4 finite values >= 0, got "
@@ -221,12 +324,7 @@ class CartPoleLagrangianEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=max(1, int(round(1.0 / self.control_dt))))
         self.action_space = spaces.Box(np.array([-bound]), np.array([bound]), (1,), np.float64)
-        n = len(sensor.index)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float64)
-        self._history = np.zeros((self._delay_steps + 1, 4))
-        self._steps = 0
-        self._force = 0.0
-        self._canvas = None
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(self._index),), np.float64)
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -268,7 +366,7 @@ class CartPoleLagrangianEnv(gym.Env):
         else:
             s0 = self.np_random.uniform(-self.reset_noise, self.reset_noise)
         s = self._sim.reset(s0)
-        self._history[:] = s
+        self._ring[0] = s
         self._steps = 0
         self._force = 0.0
         return self._observe(s), {"state": s, "t": 0.0}
@@ -279,24 +377,31 @@ class CartPoleLagrangianEnv(gym.Env):
         Parameters
         ----------
         action : array_like, shape (1,) or float
-            The force command.
+            The force command: a finite real number (strings, booleans and integers too
+            large for a float are refused).
 
         Returns
         -------
         observation, reward, terminated, truncated, info
             ``info`` holds ``state`` (true), ``t``, ``force`` (applied) and ``message``
             (``"completed"`` or why the simulation stopped).
+
+        Raises
+        ------
+        ValueError, TypeError
+            For a bad ``action``, or a ``reward`` callable returning anything but a finite
+            real number.
+        RuntimeError
+            After the episode's end (terminated or truncated): call :meth:`reset`.
         """
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.size != 1:
-            raise ValueError(f"action must be one force (shape (1,)), got shape "
-                             f"{np.shape(action)}")
-        u = check_real("action", a[0])
-        u = min(max(u, -self.action_bound), self.action_bound)
+        u = _force_command(action, self.action_bound)
         sim = self._sim
         if not sim.completed:
             raise RuntimeError(f"the episode has terminated ({sim.message}); call reset()")
-        states = np.empty((self.hold, 4))
+        if self._steps >= self.max_episode_steps:
+            raise RuntimeError(f"the episode was truncated after max_episode_steps = "
+                               f"{self.max_episode_steps} steps; call reset()")
+        states, ring, size = self._states, self._ring, self._ring_size
         done = 0
         for j in range(self.hold):
             s = sim.step(u)
@@ -304,19 +409,18 @@ class CartPoleLagrangianEnv(gym.Env):
                 break
             states[j] = s
             done = j + 1
-            if self._delay_steps:
-                self._history = np.roll(self._history, -1, axis=0)
-                self._history[-1] = s
+            if size > 1:
+                ring[sim.steps % size] = s
         self._force = sim.applied_force
         self._steps += 1
         s = sim.state
-        reached = states[:done]
         if self._reward == "paper":
-            reward = -paper_step_cost(reached)
+            reward = -paper_step_cost(states[:done])
         elif self._reward == "alive":
             reward = 1.0
         else:
-            reward = float(self._reward(reached, self._force))
+            reward = check_real("reward(states, force)",
+                                self._reward(states[:done].copy(), self._force))
         x, th = s[0], s[2]
         terminated = (not sim.completed
                       or (self.x_threshold is not None and abs(x) > self.x_threshold)
@@ -334,19 +438,357 @@ class CartPoleLagrangianEnv(gym.Env):
         """
         if self.render_mode != "rgb_array":
             return None
+        return self._draw(self._sim.state, self._force)
+
+    # -- helpers -------------------------------------------------------------------------
+    def _draw(self, s, force) -> np.ndarray:
         if self._canvas is None:
             l = self.plant.params.l
             span = max(2.5 * l, 1.2 * (self.x_threshold or 0.0))
             self._canvas = CartPoleCanvas(320, 200, half_span=span, rod_length=l,
                                           track=self.x_threshold, force_scale=self.action_bound)
-        return self._canvas.draw(self._sim.state, self._force)
+        return self._canvas.draw(s, force)
+
+    def _observe(self, s) -> np.ndarray:
+        if self._delay_steps:
+            s = self._ring[max(0, self._sim.steps - self._delay_steps) % self._ring_size]
+        if self._passthrough:
+            return s.copy()
+        y = self.sensor.measure(self._sim.t, s, self.np_random)
+        return np.array(y, dtype=np.float64)[self._index]
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _hold_kernel(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, ring,
+                 states, cost, reached, status):
+    """One env step of every active plant ``i``: ``hold`` calls of :func:`advance` on
+    ``S[i]`` (shape (2, 4): the state in row 0, as :class:`Simulator` keeps it) with the force
+    ``u[i]``, stopping at a divergence as :meth:`CartPoleLagrangianEnv.step` does. Per plant
+    it counts the steps in ``k``, writes the delay ring ``ring[i]`` (length > 1 only with a
+    delay) and, when ``states`` has ``hold`` columns, the states reached; it returns in
+    ``cost`` the running sum of ``theta^2`` over the states reached (their number in
+    ``reached``) and the last step's status in ``status``."""
+    n = S.shape[0]
+    size = ring.shape[1]
+    keep = states.shape[1] > 0
+    for i in numba.prange(n):
+        c = 0.0
+        done = 0
+        st = 0
+        if active[i]:
+            Si = S[i]
+            ai = acc[i]
+            for j in range(hold):
+                st = advance(Si, 0, ai, u[i], p, friction, integrator, dt, theta_limit)
+                if st != STATUS_NONFINITE:      # Simulator.step keeps the last finite state
+                    Si[0, 0] = Si[1, 0]
+                    Si[0, 1] = Si[1, 1]
+                    Si[0, 2] = Si[1, 2]
+                    Si[0, 3] = Si[1, 3]
+                    k[i] += 1
+                if st != STATUS_COMPLETED:
+                    break
+                th = Si[0, 2]
+                c += th * th
+                if keep:
+                    states[i, j, :] = Si[0, :]
+                done = j + 1
+                if size > 1:
+                    ring[i, k[i] % size, :] = Si[0, :]
+        cost[i] = c
+        reached[i] = done
+        status[i] = st
+
+
+# the kernel inlines the plant's step: recompile when one of their sources changes
+invalidate_stale("plant.env", [_hold_kernel],
+                 [__file__, _simulator.__file__, _dynamics.__file__, _validation.__file__])
+
+
+class CartPoleLagrangianVectorEnv(VectorEnv):
+    """``num_envs`` :class:`CartPoleLagrangianEnv` plants as one Gymnasium ``VectorEnv``,
+    stepped in one compiled call.
+
+    Every sub-env has the single env's spaces, reward, termination and truncation; the
+    batched spaces are Gymnasium's ``batch_space`` of them (observations ``(num_envs, n)``,
+    actions ``(num_envs, 1)``, float64). Sub-env ``i`` draws its initial states (and sensor
+    noise) from its own generator, seeded ``seed + i`` by ``reset(seed=seed)`` as
+    ``SyncVectorEnv`` seeds its envs, so that the two give the same observations, rewards,
+    terminations and truncations to the bit. A sub-env that ended (terminated or truncated)
+    is reset by the next :meth:`step`, which ignores its action and returns its first
+    observation with reward 0 and both flags false (``AutoresetMode.NEXT_STEP``).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of plants, >= 1.
+    preset, dt, control_dt, integrator, sensor
+        As for :class:`CartPoleLagrangianEnv`.
+    x_threshold, theta_threshold, max_episode_steps, reward, action_bound, reset_noise
+        As for :class:`CartPoleLagrangianEnv` (a callable reward is called once per plant
+        and step, in Python).
+    render_mode : {"rgb_array"} or None
+        ``"rgb_array"``: :meth:`render` returns one picture per plant.
+
+    Notes
+    -----
+    The plant steps run compiled and in parallel; a sensor other than the exact full state
+    (noise, bias, quantisation or partial outputs) is applied per plant by
+    :meth:`plant.Sensor.measure`, in Python, and so is a callable reward. ``info`` holds
+    ``state`` ``(num_envs, 4)`` (true), ``t``, and after a step ``force`` (applied, 0 for a
+    sub-env reset) and ``status`` (0, or a code of :data:`plant.simulator.STATUS_MESSAGES`
+    for a plant whose simulation diverged).
+
+    See Also
+    --------
+    CartPoleLagrangianEnv : one plant.
+    gymnasium.make_vec : ``make_vec("plant.env:CartPoleLagrangian-v0", num_envs=N)`` builds
+        this class.
+
+    Examples
+    --------
+    >>> envs = CartPoleLagrangianVectorEnv(3, "gym", control_dt=None)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (3, 4)
+    >>> obs, rewards, terminated, truncated, info = envs.step(np.zeros((3, 1)))
+    >>> rewards.shape, terminated.dtype
+    ((3,), dtype('bool'))
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, preset="paper", dt: float = 1e-3,
+                 control_dt: float | None = 0.01, integrator: str = "paper",
+                 sensor: Sensor = FULL_STATE, *, x_threshold: float | None = None,
+                 theta_threshold: float | None = None, max_episode_steps: int | None = None,
+                 reward="paper", action_bound: float | None = None, reset_noise=0.05,
+                 render_mode: str | None = None):
+        n = check_int("num_envs", num_envs, 1, MAX_DELAY_STATES)
+        one = CartPoleLagrangianEnv.__new__(CartPoleLagrangianEnv)
+        one._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
+                       theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
+                       render_mode, plants=n)
+        self._one = one
+        self.num_envs = n
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=one.metadata["render_fps"])
+        self.single_action_space = one.action_space
+        self.single_observation_space = one.observation_space
+        self.action_space = batch_space(one.action_space, n)
+        self.observation_space = batch_space(one.observation_space, n)
+        sim = one.simulator
+        self._args = sim.advance_arguments      # (p, friction, integrator, dt, theta_limit)
+        self._flim = sim.force_limit
+        self._S = np.zeros((n, 2, 4))
+        self._acc = np.zeros((n, 2))
+        self._k = np.zeros(n, dtype=np.int64)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._status = np.zeros(n, dtype=np.int64)
+        self._force = np.zeros(n)
+        self._cost = np.zeros(n)
+        self._reached = np.zeros(n, dtype=np.int64)
+        self._ring = np.zeros((n, one._ring_size, 4))
+        self._states = np.zeros((n, one.hold if callable(one._reward) else 0, 4))
+        self._done = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+        self._rngs = [None] * n
+        self._started = False
+
+    # -- description ---------------------------------------------------------------------
+    @property
+    def single_env(self) -> CartPoleLagrangianEnv:
+        """A :class:`CartPoleLagrangianEnv` with this env's options (its settings and
+        spaces; it is never stepped)."""
+        return self._one
+
+    @property
+    def states(self) -> np.ndarray:
+        """A copy of the true plant states, shape ``(num_envs, 4)``."""
+        return self._S[:, 0].copy()
+
+    # -- the VectorEnv API ---------------------------------------------------------------
+    def reset(self, *, seed=None, options: dict | None = None):
+        """Reset every sub-env (or those of ``options["reset_mask"]``).
+
+        Parameters
+        ----------
+        seed : int, sequence of int/None, or None
+            ``seed``: sub-env ``i`` is seeded ``seed + i``; a sequence gives one seed (or
+            ``None``) per sub-env; ``None`` keeps each sub-env's generator.
+        options : dict or None
+            ``"state"``: the initial state, shape ``(4,)`` for all or ``(num_envs, 4)``;
+            without it each sub-env draws its own (as :meth:`CartPoleLagrangianEnv.reset`).
+            ``"reset_mask"``: a bool array ``(num_envs,)``, the sub-envs to reset.
+
+        Returns
+        -------
+        observations : ndarray (num_envs, n)
+        info : dict
+            ``state`` ``(num_envs, 4)``, ``t`` ``(num_envs,)``.
+        """
+        n = self.num_envs
+        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=None if seed is None else int(seed))
+            seeds = [None] * n if seed is None else [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple)) and len(seed) == n:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed must be None, an integer or {n} seeds, got {seed!r}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = self._all
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
+                  and mask.shape == (n,) and mask.any()):
+            raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) "
+                             f"with at least one True, got {mask!r}")
+        elif not self._started and not mask.all():
+            raise RuntimeError("reset every sub-env (no reset_mask) before a partial reset")
+        s0 = None
+        if "state" in options:
+            given = real_array("options['state']", options["state"])
+            rows = given.reshape(1, -1) if given.ndim == 1 else given
+            if rows.ndim != 2 or rows.shape[0] not in (1, n):
+                raise ValueError(f"options['state'] must have shape (4,) or ({n}, 4), got "
+                                 f"shape {given.shape}")
+            s0 = np.array([check_state("options['state']", r) for r in rows])
+            s0 = np.broadcast_to(s0, (n, 4))
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+            self._reset_one(i, None if s0 is None else s0[i])
+        self._done[mask] = False
+        self._started = True
+        return self._observe(), {"state": self._S[:, 0].copy(), "t": self._k * self._args[3]}
+
+    def step(self, actions):
+        """Hold each sub-env's action for ``control_dt``; reset the sub-envs that ended at
+        the previous step instead (their action is ignored).
+
+        Parameters
+        ----------
+        actions : array_like, shape (num_envs, 1) or (num_envs,)
+            Force commands (N), finite; clipped to the action bound.
+
+        Returns
+        -------
+        observations, rewards, terminations, truncations, info
+            Arrays over the sub-envs (see the class notes for ``info``).
+
+        Raises
+        ------
+        ValueError, TypeError
+            For bad ``actions`` (before any plant moves), or a ``reward`` callable returning
+            anything but a finite real number.
+        RuntimeError
+            Before the first :meth:`reset`.
+        """
+        n, one = self.num_envs, self._one
+        if type(actions) is np.ndarray and actions.dtype == np.float64:
+            a = actions
+        else:
+            a = real_array("actions", actions, "force commands in N, shape (num_envs, 1)")
+        if a.shape != (n, 1) and a.shape != (n,):
+            raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got shape "
+                             f"{np.shape(actions)}")
+        a = a.reshape(n)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"actions must be finite, got {a[~np.isfinite(a)][0]!r} at index "
+                             f"{int(np.flatnonzero(~np.isfinite(a))[0])}")
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        bound, flim = one.action_bound, self._flim
+        u = np.minimum(np.maximum(np.minimum(np.maximum(a, -bound), bound), -flim), flim)
+        resetting = self._done
+        any_reset = bool(resetting.any())
+        if any_reset:
+            for i in np.flatnonzero(resetting):
+                self._reset_one(i, None)
+            active = ~resetting
+        else:
+            active = self._all
+        p, friction, integrator, dt, theta_limit = self._args
+        _hold_kernel(self._S, self._acc, self._k, u, active, p, friction, integrator, dt,
+                     theta_limit, one.hold, self._ring, self._states, self._cost,
+                     self._reached, self._status)
+        status = self._status
+        S0 = self._S[:, 0]
+        if one._reward == "paper":
+            rewards = -self._cost
+        elif one._reward == "alive":
+            rewards = np.ones(n)
+        else:
+            rewards = np.zeros(n)
+            for i in np.flatnonzero(active):
+                rewards[i] = check_real("reward(states, force)", one._reward(
+                    self._states[i, :self._reached[i]].copy(), float(u[i])))
+        terminated = status != STATUS_COMPLETED
+        if one.x_threshold is not None:
+            terminated |= np.abs(S0[:, 0]) > one.x_threshold
+        if one.theta_threshold is not None:
+            terminated |= np.abs(S0[:, 2]) > one.theta_threshold
+        self._steps += 1
+        truncated = ~terminated & (self._steps >= one.max_episode_steps)
+        self._force = u
+        if any_reset:
+            rewards[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            self._steps[resetting] = 0
+            self._force = np.where(resetting, 0.0, u)
+        self._done = terminated | truncated
+        info = {"state": S0.copy(), "t": self._k * dt, "force": self._force.copy(),
+                "status": status.copy()}
+        return self._observe(), rewards, terminated, truncated, info
+
+    def render(self):
+        """One picture per plant (``render_mode="rgb_array"``), else ``None``.
+
+        Returns
+        -------
+        tuple of ndarray (200, 320, 3) uint8, or None
+        """
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(self._one._draw(s, f) for s, f in zip(self._S[:, 0], self._force))
 
     # -- helpers -------------------------------------------------------------------------
-    def _observe(self, s) -> np.ndarray:
-        measured = self._history[0] if self._delay_steps else s
-        y = self.sensor.measure(self._sim.t, measured, self.np_random)
-        return np.array(y, dtype=np.float64)[list(self.sensor.index)]
+    def _rng(self, i: int) -> np.random.Generator:
+        if self._rngs[i] is None:
+            self._rngs[i] = seeding.np_random()[0]
+        return self._rngs[i]
+
+    def _reset_one(self, i: int, s0) -> None:
+        """Sub-env ``i`` as :meth:`CartPoleLagrangianEnv.reset` leaves its env."""
+        if s0 is None:
+            noise = self._one.reset_noise
+            s0 = self._rng(i).uniform(-noise, noise)
+        self._S[i, 0] = s0
+        self._acc[i] = 0.0
+        self._k[i] = 0
+        self._steps[i] = 0
+        self._status[i] = STATUS_COMPLETED
+        self._force[i] = 0.0
+        self._ring[i, 0] = s0
+
+    def _observe(self) -> np.ndarray:
+        one = self._one
+        S0 = self._S[:, 0]
+        if one._delay_steps:
+            row = np.maximum(self._k - one._delay_steps, 0) % one._ring_size
+            S0 = self._ring[np.arange(self.num_envs), row]
+        if one._passthrough:
+            return S0.copy()
+        dt = self._args[3]
+        out = np.empty((self.num_envs, len(one._index)))
+        for i in range(self.num_envs):
+            y = one.sensor.measure(int(self._k[i]) * dt, S0[i], self._rng(i))
+            out[i] = np.array(y, dtype=np.float64)[one._index]
+        return out
 
 
 if ENV_ID not in gym.registry:
-    gym.register(ENV_ID, entry_point="plant.env:CartPoleLagrangianEnv")
+    gym.register(ENV_ID, entry_point="plant.env:CartPoleLagrangianEnv",
+                 vector_entry_point="plant.env:CartPoleLagrangianVectorEnv")
