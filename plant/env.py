@@ -254,7 +254,6 @@ class CartPoleLagrangianEnv(gym.Env):
         self._states = np.empty((self.hold, 4))
         self._steps = 0
         self._force = 0.0
-        self._canvas = None
 
     def _configure(self, preset, dt, control_dt, integrator, sensor, x_threshold,
                    theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
@@ -325,6 +324,7 @@ class CartPoleLagrangianEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=max(1, int(round(1.0 / self.control_dt))))
         self.action_space = spaces.Box(np.array([-bound]), np.array([bound]), (1,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (len(self._index),), np.float64)
+        self._canvas = None
 
     # -- description ---------------------------------------------------------------------
     @property

@@ -233,3 +233,215 @@ def test_render_draws_the_state():
     assert np.count_nonzero(np.any(a != b, axis=2)) > 200
     assert CartPoleLagrangianEnv("paper").render() is None
     assert ENV_ID in gym.registry
+
+
+# -- the vector env ------------------------------------------------------------------------
+from gymnasium.vector import AutoresetMode, SyncVectorEnv  # noqa: E402
+from gymnasium.vector.utils import batch_space  # noqa: E402
+
+from plant.env import MAX_DELAY_STATES, CartPoleLagrangianVectorEnv  # noqa: E402
+
+DIVERGING = CartPole(PAPER).with_params(force_limit=1e300)
+VECTOR_CASES = {
+    "gym-alive": dict(preset="gym", control_dt=None, x_threshold=2.4, theta_threshold=0.2,
+                      max_episode_steps=50, reward="alive"),
+    "paper-hold10": dict(preset="paper", control_dt=0.01, theta_threshold=0.3,
+                         max_episode_steps=30),
+    "rk4-noisy-delayed": dict(preset="paper", control_dt=0.005, integrator="rk4",
+                              sensor=Sensor(noise_std=0.01, bias=0.002, delay=0.013),
+                              theta_threshold=0.3, max_episode_steps=40),
+    "encoders-callable": dict(preset="ctms", control_dt=0.002, sensor=ENCODERS,
+                              x_threshold=0.05, max_episode_steps=40,
+                              reward=lambda st, f: float(np.sum(st[:, 0])) + 1e-3 * f),
+    "diverging": dict(preset=DIVERGING, dt=0.1, control_dt=0.2, integrator="euler",
+                      action_bound=1e300, max_episode_steps=25, reset_noise=0.5),
+}
+
+
+def _bits(a):
+    a = np.ascontiguousarray(a)
+    return a.dtype, a.shape, a.view(np.uint8).tobytes()
+
+
+@pytest.mark.parametrize("case", list(VECTOR_CASES))
+def test_vector_env_equals_sync_vector_env_of_single_envs_to_the_bit(case):
+    kw = VECTOR_CASES[case]
+    n = 6
+    vec = CartPoleLagrangianVectorEnv(n, **kw)
+    sync = SyncVectorEnv([lambda: CartPoleLagrangianEnv(**kw) for _ in range(n)])
+    assert sync.metadata["autoreset_mode"] == vec.metadata["autoreset_mode"] \
+        == AutoresetMode.NEXT_STEP
+    (ov, iv), (os_, is_) = vec.reset(seed=11), sync.reset(seed=11)
+    assert _bits(ov) == _bits(os_) and np.array_equal(iv["state"], is_["state"])
+    rng = np.random.default_rng(7)
+    bound = vec.single_env.action_bound
+    ends = diverged = 0
+    for k in range(240):
+        # actions beyond the bound (clipped) and, for the diverging plant, the largest pushes
+        a = rng.uniform(-1.5, 1.5, (n, 1)) * (bound if case != "diverging" else 1e300)
+        got, want = vec.step(a), sync.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated"), got, want):
+            assert _bits(x) == _bits(y), (case, k, name, x, y)
+        assert np.array_equal(got[4]["state"], want[4]["state"])
+        assert _bits(got[4]["t"]) == _bits(want[4]["t"])
+        ends += int(np.sum(got[2] | got[3]))
+        diverged += int(np.sum(got[4]["status"] != 0))
+    assert ends >= n                          # every sub-env autoreset at least once
+    if case == "diverging":
+        assert diverged > 0 and np.all(np.isfinite(got[0]))
+
+
+def test_make_vec_builds_the_vector_env_and_its_checks_pass():
+    envs = gym.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=5,
+                        vectorization_mode="vector_entry_point", preset="gym",
+                        control_dt=None)
+    assert isinstance(envs, CartPoleLagrangianVectorEnv) and envs.num_envs == 5
+    assert type(gym.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=2)) \
+        is CartPoleLagrangianVectorEnv                     # the default mode
+    assert isinstance(gym.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=2,
+                                   vectorization_mode="sync"), SyncVectorEnv)
+    # the checks Gymnasium's own vector envs pass (there is no vector check_env)
+    single = CartPoleLagrangianEnv("gym", control_dt=None)
+    assert envs.single_action_space == single.action_space
+    assert envs.single_observation_space == single.observation_space
+    assert envs.action_space == batch_space(single.action_space, 5)
+    assert envs.observation_space == batch_space(single.observation_space, 5)
+    obs, info = envs.reset(seed=3)
+    again, _ = envs.reset(seed=3)
+    assert np.array_equal(obs, again) and obs in envs.observation_space
+    assert not np.array_equal(obs[0], obs[1])               # seeds 3 + i differ
+    envs.action_space.seed(0)
+    for _ in range(5):
+        obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
+        assert obs in envs.observation_space and obs.dtype == np.float64
+        assert rew.shape == term.shape == trunc.shape == (5,)
+        assert rew.dtype == np.float64 and term.dtype == trunc.dtype == np.bool_
+        assert info["state"].shape == (5, 4) and info["t"].shape == (5,)
+    assert envs.spec.id == ENV_ID and envs.spec.kwargs["num_envs"] == 5
+    envs.close()
+    assert envs.closed
+
+
+def test_vector_reset_mask_seeds_and_given_states_as_sync():
+    kw = dict(preset="paper", control_dt=0.01, max_episode_steps=5)
+    n = 4
+    vec = CartPoleLagrangianVectorEnv(n, **kw)
+    sync = SyncVectorEnv([lambda: CartPoleLagrangianEnv(**kw) for _ in range(n)])
+    seeds = [5, 9, 7, 1]
+    assert np.array_equal(vec.reset(seed=seeds)[0], sync.reset(seed=seeds)[0])
+    seeds = [None, 9, None, None]           # None: each keeps drawing from its generator
+    assert np.array_equal(vec.reset(seed=seeds)[0], sync.reset(seed=seeds)[0])
+    for _ in range(3):
+        vec.step(np.ones((n, 1)))
+        sync.step(np.ones((n, 1)))
+    mask = np.array([True, False, True, False])
+    got = vec.reset(seed=20, options={"reset_mask": mask.copy()})[0]
+    want = sync.reset(seed=20, options={"reset_mask": mask.copy()})[0]
+    assert np.array_equal(got, want)
+    states = np.arange(16.0).reshape(4, 4) / 100
+    obs, info = vec.reset(options={"state": states})
+    assert np.array_equal(obs, states) and np.array_equal(info["state"], states)
+    obs, _ = vec.reset(options={"state": [0.0, 0.0, 0.2, 0.0]})
+    assert np.array_equal(obs, np.tile([0.0, 0.0, 0.2, 0.0], (4, 1)))
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.reset(options={"reset_mask": [True] * 4})
+    with pytest.raises(ValueError, match="seed"):
+        vec.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="options\\['state'\\]"):
+        vec.reset(options={"state": np.zeros((3, 4))})
+
+
+def test_vector_env_bad_actions_name_themselves_before_any_step():
+    vec = CartPoleLagrangianVectorEnv(3, "gym", control_dt=None)
+    with pytest.raises(RuntimeError, match="reset"):
+        vec.step(np.zeros((3, 1)))
+    vec.reset(seed=0)
+    before = vec.states
+    for bad in (["1.0", "2.0", "3.0"], np.zeros((2, 1)), [0.0, float("nan"), 0.0],
+                [[10 ** 400], [0], [0]], None, [True, False, True]):
+        with pytest.raises((TypeError, ValueError), match="actions"):
+            vec.step(bad)
+    assert np.array_equal(vec.states, before)
+    with pytest.raises(ValueError, match="num_envs"):
+        CartPoleLagrangianVectorEnv(0)
+
+
+def test_vector_env_renders_one_picture_per_plant():
+    vec = CartPoleLagrangianVectorEnv(2, "paper", render_mode="rgb_array", x_threshold=2.0)
+    vec.reset(options={"state": np.array([[0.0, 0, 0.0, 0], [0.5, 0, 1.0, 0]])})
+    a, b = vec.render()
+    assert a.shape == (200, 320, 3) and np.count_nonzero(np.any(a != b, axis=2)) > 200
+    assert CartPoleLagrangianVectorEnv(2).render() is None
+
+
+# -- the env's own bad inputs (issue 24, item 7) ------------------------------------------
+@pytest.mark.parametrize("bad", ["1.0", b"1", np.array(["1.0"]), True, None, 1j, [None]],
+                         ids=["str", "bytes", "str-array", "bool", "none", "complex",
+                              "none-list"])
+def test_non_numeric_action_is_refused_naming_action(bad):
+    env = CartPoleLagrangianEnv("paper")
+    env.reset(seed=0)
+    with pytest.raises((TypeError, ValueError), match="action"):
+        env.step(bad)
+    assert env.simulator.steps == 0
+
+
+@pytest.mark.parametrize("bad", [10 ** 400, [10 ** 400], np.array([10 ** 400], dtype=object)],
+                         ids=["int", "list", "object-array"])
+def test_integer_too_large_for_a_float_is_a_value_error(bad):
+    env = CartPoleLagrangianEnv("paper")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+    # an integer that is a float is an ordinary force, clipped to the bound
+    assert env.step(10 ** 300)[4]["force"] == env.action_bound
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 10 ** 400, "1.0", None],
+                         ids=["nan", "inf", "huge-int", "str", "none"])
+def test_reward_callable_returning_a_non_finite_or_non_number_is_refused(value):
+    env = CartPoleLagrangianEnv("paper", reward=lambda states, force: value)
+    env.reset(seed=0)
+    with pytest.raises((TypeError, ValueError), match="reward"):
+        env.step([0.0])
+    vec = CartPoleLagrangianVectorEnv(2, "paper", reward=lambda states, force: value)
+    vec.reset(seed=0)
+    with pytest.raises((TypeError, ValueError), match="reward"):
+        vec.step(np.zeros((2, 1)))
+
+
+def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state():
+    import time
+
+    t0 = time.perf_counter()
+    env = CartPoleLagrangianEnv("paper", control_dt=0.01, sensor=Sensor(delay=1e6),
+                                max_episode_steps=50)
+    obs0, _ = env.reset(options={"state": [0.0, 0.0, 0.2, 0.0]})
+    for k in range(50):
+        obs, _, term, trunc, info = env.step([0.0])
+        assert np.array_equal(obs, obs0)               # 1e6 s ago: before the episode
+    assert trunc and not np.array_equal(info["state"], obs0)
+    # a history of 50 env steps of 10 plant steps, not 1e9 states (32 GB)
+    assert env._ring.shape == (50 * 10 + 1, 4)
+    with pytest.raises(RuntimeError, match="truncated"):
+        env.step([0.0])                                # past its end the history is gone
+    assert time.perf_counter() - t0 < 5.0
+    # a history that would be too long is refused before any work, naming the option
+    with pytest.raises(ValueError, match="sensor.delay"):
+        CartPoleLagrangianEnv("paper", sensor=Sensor(delay=1e6),
+                              max_episode_steps=10 ** 9)
+    with pytest.raises(ValueError, match="sensor.delay"):
+        CartPoleLagrangianVectorEnv(1024, "paper", sensor=Sensor(delay=1e6))
+    assert (1500 * 10 + 1) * 1024 > MAX_DELAY_STATES >= 1500 * 10 + 1
+
+
+def test_delayed_ring_buffer_equals_a_plain_history():
+    # the ring buffer (written in place) against the full list of true states
+    n_delay = 7
+    env = CartPoleLagrangianEnv("paper", control_dt=0.001, sensor=Sensor(delay=0.007))
+    truth = [env.reset(options={"state": [0.0, 0.0, 0.4, 0.0]})[1]["state"]]
+    for k in range(40):
+        obs, *_ , info = env.step([30.0 * math.sin(k)])
+        truth.append(info["state"])
+        assert np.array_equal(obs, truth[max(0, len(truth) - 1 - n_delay)]), k
+    assert env._ring.shape == (n_delay + 1, 4)
