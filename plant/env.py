@@ -61,6 +61,7 @@ would exceed :data:`MAX_DELAY_STATES` states is refused. A step after the episod
 from __future__ import annotations
 
 import math
+import types
 
 import gymnasium as gym
 import numba
@@ -78,11 +79,12 @@ from .model import CartPole
 from .params import PlantParams, preset as _preset
 from .render import CartPoleCanvas
 from .sensors import FULL_STATE, STATE_NAMES, Sensor
-from .simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance
-from .validation import check_int, check_positive, check_real, check_state, real_array
+from .simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance, compiled_entry
+from .validation import (check_int, check_optional_bool, check_positive, check_real,
+                         check_state, real_array)
 
 __all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "ENV_ID", "REWARDS",
-           "MAX_DELAY_STATES", "paper_step_cost", "default_action_bound"]
+           "MAX_DELAY_STATES", "PARALLEL_MIN_PLANT_STEPS", "paper_step_cost", "default_action_bound"]
 
 #: The id under which importing this module registers the env (and its vector form).
 ENV_ID = "CartPoleLagrangian-v0"
@@ -93,6 +95,9 @@ PAPER_DURATION = 15.0
 #: Most delayed states an env keeps for its sensor, all its plants together (``2**22``
 #: states of 4 floats: 128 MiB).
 MAX_DELAY_STATES = 2 ** 22
+#: With ``parallel=None`` the vector env runs its plants on numba's threads when one env
+#: step takes at least this many plant steps in all (``num_envs * control_dt / dt``).
+PARALLEL_MIN_PLANT_STEPS = 1024
 #: Most env steps an episode may last (``max_episode_steps``, also its 15 s default).
 MAX_EPISODE_STEPS = 2 ** 53
 
@@ -458,8 +463,7 @@ class CartPoleLagrangianEnv(gym.Env):
         return np.array(y, dtype=np.float64)[self._index]
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
-def _hold_kernel(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, ring,
+def _hold(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, ring,
                  states, cost, reached, status):
     """One env step of every active plant ``i``: ``hold`` calls of :func:`advance` on
     ``S[i]`` (shape (2, 4): the state in row 0, as :class:`Simulator` keeps it) with the force
@@ -500,9 +504,27 @@ def _hold_kernel(S, acc, k, u, active, p, friction, integrator, dt, theta_limit,
         status[i] = st
 
 
-# the kernel inlines the plant's step: recompile when one of their sources changes
-invalidate_stale("plant.env", [_hold_kernel],
+def _twin(fn, name: str):
+    """A copy of the plain function ``fn`` under another name (so that numba caches its
+    compilations apart)."""
+    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
+                              fn.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = fn.__doc__
+    return twin
+
+
+#: :func:`_hold` compiled to run the plants on numba's threads (``prange``) ...
+_hold_parallel = numba.njit(parallel=True, cache=True, nogil=True)(_twin(_hold,
+                                                                         "_hold_parallel"))
+#: ... and on the calling thread alone (the same source; ``prange`` is ``range`` there).
+_hold_serial = numba.njit(cache=True, nogil=True)(_twin(_hold, "_hold_serial"))
+
+# the kernels inline the plant's step: recompile when one of their sources changes
+invalidate_stale("plant.env", [_hold_parallel, _hold_serial],
                  [__file__, _simulator.__file__, _dynamics.__file__, _validation.__file__])
+
+
 
 
 class CartPoleLagrangianVectorEnv(VectorEnv):
@@ -529,6 +551,12 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         and step, in Python).
     render_mode : {"rgb_array"} or None
         ``"rgb_array"``: :meth:`render` returns one picture per plant.
+    parallel : bool or None
+        Run the plants on numba's threads (``numba.set_num_threads`` sets how many) or on
+        the calling thread; ``None``: on the threads when an env step takes at least
+        :data:`PARALLEL_MIN_PLANT_STEPS` plant steps in all. The results are the same
+        to the bit; on a machine whose cores are busy with other work the threads wait for
+        each other and the calling thread alone is faster.
 
     Notes
     -----
@@ -564,8 +592,9 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
                  sensor: Sensor = FULL_STATE, *, x_threshold: float | None = None,
                  theta_threshold: float | None = None, max_episode_steps: int | None = None,
                  reward="paper", action_bound: float | None = None, reset_noise=0.05,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, parallel: bool | None = None):
         n = check_int("num_envs", num_envs, 1, MAX_DELAY_STATES)
+        parallel = check_optional_bool("parallel", parallel)
         one = CartPoleLagrangianEnv.__new__(CartPoleLagrangianEnv)
         one._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
                        theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
@@ -595,6 +624,15 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._all = np.ones(n, dtype=bool)
         self._rngs = [None] * n
         self._started = False
+        if parallel is None:
+            parallel = n * one.hold >= PARALLEL_MIN_PLANT_STEPS
+        self.parallel = parallel
+        p, friction, integrator, dt, theta_limit = self._args
+        self._kernel = compiled_entry(_hold_parallel if parallel else _hold_serial, self._S,
+                                      self._acc, self._k, self._force, self._done, p,
+                                      friction, integrator, dt, theta_limit, one.hold,
+                                      self._ring, self._states, self._cost, self._reached,
+                                      self._status)
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -710,7 +748,7 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         else:
             active = self._all
         p, friction, integrator, dt, theta_limit = self._args
-        _hold_kernel(self._S, self._acc, self._k, u, active, p, friction, integrator, dt,
+        self._kernel(self._S, self._acc, self._k, u, active, p, friction, integrator, dt,
                      theta_limit, one.hold, self._ring, self._states, self._cost,
                      self._reached, self._status)
         status = self._status

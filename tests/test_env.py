@@ -263,11 +263,13 @@ def _bits(a):
     return a.dtype, a.shape, a.view(np.uint8).tobytes()
 
 
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
 @pytest.mark.parametrize("case", list(VECTOR_CASES))
-def test_vector_env_equals_sync_vector_env_of_single_envs_to_the_bit(case):
+def test_vector_env_equals_sync_vector_env_of_single_envs_to_the_bit(case, parallel):
     kw = VECTOR_CASES[case]
     n = 6
-    vec = CartPoleLagrangianVectorEnv(n, **kw)
+    vec = CartPoleLagrangianVectorEnv(n, **kw, parallel=parallel)
+    assert vec.parallel is parallel
     sync = SyncVectorEnv([lambda: CartPoleLagrangianEnv(**kw) for _ in range(n)])
     assert sync.metadata["autoreset_mode"] == vec.metadata["autoreset_mode"] \
         == AutoresetMode.NEXT_STEP
