@@ -6,16 +6,18 @@ Measured in one process, each the median of ``--repeats`` timed runs after a war
   plant step per env step (``control_dt=None``), against ``CartPole-v1`` (both unwrapped,
   the bare ``step``; resetting when an episode ends), with a fixed action;
 * the vector env, :class:`plant.env.CartPoleLagrangianVectorEnv` with ``--num-envs`` plants
-  (plant steps per second: env steps times the number of plants), with numba's threads at
-  1 and at every core, against CartPole-v1's own vector form (``make_vec(...,
-  vectorization_mode="vector_entry_point")``, numpy) and Gymnasium's ``SyncVectorEnv`` of
-  CartPole-v1 (and of the single env).
+  (plant steps per second: env steps times the number of plants), on the calling thread
+  and on numba's threads (``parallel=False`` and ``True``), against CartPole-v1's own vector
+  form (``make_vec(..., vectorization_mode="vector_entry_point")``, numpy) and Gymnasium's
+  ``SyncVectorEnv`` of CartPole-v1 (and of the single env).
 
 The vector env is first checked equal to ``SyncVectorEnv`` of single envs to the bit on a
 short run with random actions and resets.
 
 Run: ``python benchmarks/bench_env.py [--repeats N] [--num-envs N]``. Prints medians and
-ratios; the machine's load changes the numbers, not much the ratios.
+ratios; the machine's load changes the numbers, not much the ratios, except for numba's
+threads: on cores busy with other work, OpenMP threads that spin while they wait for each
+other lose most of their time (``OMP_WAIT_POLICY=passive`` makes them sleep instead).
 """
 from __future__ import annotations
 
@@ -97,13 +99,12 @@ def main(argv=None) -> None:
     print(f"  CartPole-v1 / ours = {r_gym / r_ours:.2f}x   (the goal: <= 2x)")
 
     zeros = np.zeros((n, 1))
-    vec = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None)
     vsteps = max(50, 2_000_000 // n)
     rates = {}
-    for threads in sorted({1, cores}):
-        numba.set_num_threads(threads)
-        rates[threads] = median_rate(lambda: vector_rate(vec, zeros, vsteps), reps)
-    numba.set_num_threads(cores)
+    for parallel in (False, True):
+        vec = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None, parallel=parallel)
+        rates[parallel] = median_rate(lambda: vector_rate(vec, zeros, vsteps), reps)
+    auto = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None).parallel
     gvec = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
     r_gvec = median_rate(lambda: vector_rate(gvec, np.ones(n, dtype=np.int64), vsteps), reps)
     ssteps = max(5, 20_000 // n)
@@ -113,16 +114,18 @@ def main(argv=None) -> None:
     osync = gym.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=n,
                          vectorization_mode="sync", preset="gym", control_dt=None)
     r_osync = median_rate(lambda: vector_rate(osync, zeros, ssteps), reps)
-    print(f"\nvector envs, {n} plants (plant steps/s, median of {reps})")
-    for threads, r in rates.items():
-        print(f"  CartPoleLagrangianVectorEnv, {threads} thread{'s' if threads > 1 else ' '}"
-              f"       {r:14,.0f}")
+    print(f"\nvector envs, {n} plants (plant steps/s, median of {reps}); numba threading "
+          f"layer {numba.threading_layer()}, OMP_WAIT_POLICY="
+          f"{os.environ.get('OMP_WAIT_POLICY', '(unset)')}")
+    print(f"  CartPoleLagrangianVectorEnv, calling thread   {rates[False]:14,.0f}")
+    print(f"  CartPoleLagrangianVectorEnv, {cores} threads        {rates[True]:14,.0f}")
     print(f"  CartPole-v1 vector_entry_point (numpy)       {r_gvec:14,.0f}")
     print(f"  SyncVectorEnv of CartPole-v1                 {r_gsync:14,.0f}")
     print(f"  SyncVectorEnv of CartPoleLagrangianEnv       {r_osync:14,.0f}")
-    best = rates[cores]
-    print(f"  ours / CartPole-v1 vector = {best / r_gvec:.2f}x; ours / our SyncVectorEnv = "
-          f"{best / r_osync:.0f}x; goal 5e6 plant steps/s: {best / 5e6:.2f} of it")
+    best = rates[auto]
+    print(f"  default (parallel={auto}): {best / 5e6:.2f} x the goal of 5e6 plant steps/s; "
+          f"{best / r_gvec:.2f} x CartPole-v1's vector env; {best / r_osync:.0f} x our "
+          f"SyncVectorEnv; threads / calling thread = {rates[True] / rates[False]:.2f}")
 
 
 if __name__ == "__main__":
