@@ -464,44 +464,57 @@ class CartPoleLagrangianEnv(gym.Env):
 
 
 def _hold(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, ring,
-                 states, cost, reached, status):
-    """One env step of every active plant ``i``: ``hold`` calls of :func:`advance` on
-    ``S[i]`` (shape (2, 4): the state in row 0, as :class:`Simulator` keeps it) with the force
-    ``u[i]``, stopping at a divergence as :meth:`CartPoleLagrangianEnv.step` does. Per plant
-    it counts the steps in ``k``, writes the delay ring ``ring[i]`` (length > 1 only with a
-    delay) and, when ``states`` has ``hold`` columns, the states reached; it returns in
-    ``cost`` the running sum of ``theta^2`` over the states reached (their number in
-    ``reached``) and the last step's status in ``status``."""
+          states, cost, reached, status, blocks):
+    """One env step of every active plant ``i``: ``hold`` calls of :func:`advance` on the
+    plant's state ``S[i, 0]`` and accelerations ``acc[i]`` (copied into a ``(2, 4)`` work
+    array, laid out as :class:`Simulator` keeps its own) with the force ``u[i]``, stopping at
+    a divergence as :meth:`CartPoleLagrangianEnv.step` does. Per plant it counts the steps in
+    ``k``, writes the delay ring ``ring[i]`` (length > 1 only with a delay) and, when
+    ``states`` has ``hold`` columns, the states reached; it returns in ``cost`` the running
+    sum of ``theta^2`` over the states reached (their number in ``reached``) and the last
+    step's status in ``status``. The plants are dealt out in ``blocks`` contiguous blocks
+    (a few per thread; 1 on the calling thread)."""
     n = S.shape[0]
     size = ring.shape[1]
     keep = states.shape[1] > 0
-    for i in numba.prange(n):
-        c = 0.0
-        done = 0
-        st = 0
-        if active[i]:
-            Si = S[i]
-            ai = acc[i]
-            for j in range(hold):
-                st = advance(Si, 0, ai, u[i], p, friction, integrator, dt, theta_limit)
-                if st != STATUS_NONFINITE:      # Simulator.step keeps the last finite state
-                    Si[0, 0] = Si[1, 0]
-                    Si[0, 1] = Si[1, 1]
-                    Si[0, 2] = Si[1, 2]
-                    Si[0, 3] = Si[1, 3]
-                    k[i] += 1
-                if st != STATUS_COMPLETED:
-                    break
-                th = Si[0, 2]
-                c += th * th
-                if keep:
-                    states[i, j, :] = Si[0, :]
-                done = j + 1
-                if size > 1:
-                    ring[i, k[i] % size, :] = Si[0, :]
-        cost[i] = c
-        reached[i] = done
-        status[i] = st
+    blocks = max(1, min(n, blocks))
+    for b in numba.prange(blocks):
+        W = np.empty((2, 4))
+        a = np.empty(2)
+        for i in range(b * n // blocks, (b + 1) * n // blocks):
+            c = 0.0
+            done = 0
+            st = 0
+            if active[i]:
+                for e in range(4):
+                    W[0, e] = S[i, 0, e]
+                a[0] = acc[i, 0]
+                a[1] = acc[i, 1]
+                for j in range(hold):
+                    st = advance(W, 0, a, u[i], p, friction, integrator, dt, theta_limit)
+                    if st != STATUS_NONFINITE:  # Simulator.step keeps the last finite state
+                        for e in range(4):
+                            W[0, e] = W[1, e]
+                        k[i] += 1
+                    if st != STATUS_COMPLETED:
+                        break
+                    th = W[0, 2]
+                    c += th * th
+                    if keep:
+                        for e in range(4):
+                            states[i, j, e] = W[0, e]
+                    done = j + 1
+                    if size > 1:
+                        r = k[i] % size
+                        for e in range(4):
+                            ring[i, r, e] = W[0, e]
+                for e in range(4):
+                    S[i, 0, e] = W[0, e]
+                acc[i, 0] = a[0]
+                acc[i, 1] = a[1]
+            cost[i] = c
+            reached[i] = done
+            status[i] = st
 
 
 def _twin(fn, name: str):
@@ -632,7 +645,7 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
                                       self._acc, self._k, self._force, self._done, p,
                                       friction, integrator, dt, theta_limit, one.hold,
                                       self._ring, self._states, self._cost, self._reached,
-                                      self._status)
+                                      self._status, 1)
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -750,7 +763,8 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         p, friction, integrator, dt, theta_limit = self._args
         self._kernel(self._S, self._acc, self._k, u, active, p, friction, integrator, dt,
                      theta_limit, one.hold, self._ring, self._states, self._cost,
-                     self._reached, self._status)
+                     self._reached, self._status,
+                     4 * numba.get_num_threads() if self.parallel else 1)
         status = self._status
         S0 = self._S[:, 0]
         if one._reward == "paper":
