@@ -104,7 +104,7 @@ def main(argv=None) -> None:
     for parallel in (False, True):
         vec = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None, parallel=parallel)
         rates[parallel] = median_rate(lambda: vector_rate(vec, zeros, vsteps), reps)
-    auto = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None).parallel
+    auto = CartPoleLagrangianVectorEnv(n, "gym", control_dt=None).parallel   # the default
     gvec = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
     r_gvec = median_rate(lambda: vector_rate(gvec, np.ones(n, dtype=np.int64), vsteps), reps)
     ssteps = max(5, 20_000 // n)

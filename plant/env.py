@@ -39,9 +39,9 @@ other value (NaN, an integer too large for a float, a string) raises ``ValueErro
 Vector env
 ----------
 :class:`CartPoleLagrangianVectorEnv` is Gymnasium's :class:`gymnasium.vector.VectorEnv`: it
-steps ``num_envs`` plants in one compiled call, a numba loop (parallel over the plants) around
-:func:`plant.simulator.advance`, the very compiled step :meth:`plant.Simulator.step` takes.
-It is the id's ``vector_entry_point``, so that::
+steps ``num_envs`` plants in one compiled call, a numba loop (on the calling thread, or with
+``parallel=True`` on numba's threads) around :func:`plant.simulator.advance`, the very
+compiled step :meth:`plant.Simulator.step` takes. It is the id's ``vector_entry_point``, so that::
 
     envs = gymnasium.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=1024,
                               vectorization_mode="vector_entry_point", preset="gym")
@@ -80,11 +80,11 @@ from .params import PlantParams, preset as _preset
 from .render import CartPoleCanvas
 from .sensors import FULL_STATE, STATE_NAMES, Sensor
 from .simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance, compiled_entry
-from .validation import (check_int, check_optional_bool, check_positive, check_real,
+from .validation import (check_bool, check_int, check_positive, check_real,
                          check_state, real_array)
 
 __all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "ENV_ID", "REWARDS",
-           "MAX_DELAY_STATES", "PARALLEL_MIN_PLANT_STEPS", "paper_step_cost", "default_action_bound"]
+           "MAX_DELAY_STATES", "paper_step_cost", "default_action_bound"]
 
 #: The id under which importing this module registers the env (and its vector form).
 ENV_ID = "CartPoleLagrangian-v0"
@@ -95,9 +95,6 @@ PAPER_DURATION = 15.0
 #: Most delayed states an env keeps for its sensor, all its plants together (``2**22``
 #: states of 4 floats: 128 MiB).
 MAX_DELAY_STATES = 2 ** 22
-#: With ``parallel=None`` the vector env runs its plants on numba's threads when one env
-#: step takes at least this many plant steps in all (``num_envs * control_dt / dt``).
-PARALLEL_MIN_PLANT_STEPS = 1024
 #: Most env steps an episode may last (``max_episode_steps``, also its 15 s default).
 MAX_EPISODE_STEPS = 2 ** 53
 
@@ -564,16 +561,16 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         and step, in Python).
     render_mode : {"rgb_array"} or None
         ``"rgb_array"``: :meth:`render` returns one picture per plant.
-    parallel : bool or None
-        Run the plants on numba's threads (``numba.set_num_threads`` sets how many) or on
-        the calling thread; ``None``: on the threads when an env step takes at least
-        :data:`PARALLEL_MIN_PLANT_STEPS` plant steps in all. The results are the same
-        to the bit; on a machine whose cores are busy with other work the threads wait for
-        each other and the calling thread alone is faster.
+    parallel : bool
+        Run the plants on numba's threads (``numba.set_num_threads`` sets how many) instead
+        of the calling thread (the default); the results are the same to the bit. Threads
+        pay on idle cores; on cores busy with other work (a learner beside the env, other
+        jobs) OpenMP threads that spin while they wait for each other make a step many times
+        slower, unless ``OMP_WAIT_POLICY=passive`` is set before the first step.
 
     Notes
     -----
-    The plant steps run compiled and in parallel; a sensor other than the exact full state
+    The plant steps run compiled; a sensor other than the exact full state
     (noise, bias, quantisation or partial outputs) is applied per plant by
     :meth:`plant.Sensor.measure`, in Python, and so is a callable reward. ``info`` holds
     ``state`` ``(num_envs, 4)`` (true), ``t``, and after a step ``force`` (applied, 0 for a
@@ -605,9 +602,9 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
                  sensor: Sensor = FULL_STATE, *, x_threshold: float | None = None,
                  theta_threshold: float | None = None, max_episode_steps: int | None = None,
                  reward="paper", action_bound: float | None = None, reset_noise=0.05,
-                 render_mode: str | None = None, parallel: bool | None = None):
+                 render_mode: str | None = None, parallel: bool = False):
         n = check_int("num_envs", num_envs, 1, MAX_DELAY_STATES)
-        parallel = check_optional_bool("parallel", parallel)
+        parallel = check_bool("parallel", parallel)
         one = CartPoleLagrangianEnv.__new__(CartPoleLagrangianEnv)
         one._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
                        theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
@@ -637,8 +634,6 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._all = np.ones(n, dtype=bool)
         self._rngs = [None] * n
         self._started = False
-        if parallel is None:
-            parallel = n * one.hold >= PARALLEL_MIN_PLANT_STEPS
         self.parallel = parallel
         p, friction, integrator, dt, theta_limit = self._args
         self._kernel = compiled_entry(_hold_parallel if parallel else _hold_serial, self._S,

@@ -366,6 +366,8 @@ def test_vector_env_bad_actions_name_themselves_before_any_step():
     assert np.array_equal(vec.states, before)
     with pytest.raises(ValueError, match="num_envs"):
         CartPoleLagrangianVectorEnv(0)
+    with pytest.raises(TypeError, match="parallel"):
+        CartPoleLagrangianVectorEnv(2, parallel="yes")
 
 
 def test_vector_env_renders_one_picture_per_plant():
