@@ -43,6 +43,15 @@ def test_make_by_module_id_without_prior_import():
     assert res.stdout.split() == ["CartPoleLagrangianEnv", "10", "rk4", "500.0"]
 
 
+def test_make_vec_by_module_id_without_prior_import():
+    res = _run("import gymnasium as gym\n"
+               "envs = gym.make_vec('plant.env:CartPoleLagrangian-v0', num_envs=3, "
+               "vectorization_mode='vector_entry_point', preset='gym', control_dt=None)\n"
+               "print(type(envs).__name__, envs.reset(seed=0)[0].shape)")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["CartPoleLagrangianVectorEnv", "(3,", "4)"]
+
+
 @pytest.mark.parametrize("sensor", [FULL_STATE, ENCODERS], ids=["full", "encoders"])
 def test_check_env_passes(sensor):
     from gymnasium.utils.env_checker import check_env
