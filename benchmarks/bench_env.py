@@ -91,12 +91,17 @@ def main(argv=None) -> None:
 
     ours = CartPoleLagrangianEnv("gym", control_dt=None)
     theirs = gym.make("CartPole-v1").unwrapped
-    r_ours = median_rate(lambda: single_rate(ours, np.array([0.0]), args.steps), reps)
-    r_gym = median_rate(lambda: single_rate(theirs, 1, args.steps), reps)
-    print("\nsingle env (env steps/s, median of %d)" % reps)
+    run_ours = lambda: single_rate(ours, np.array([0.0]), args.steps)      # noqa: E731
+    run_theirs = lambda: single_rate(theirs, 1, args.steps)               # noqa: E731
+    run_ours(), run_theirs()                                              # warm-up
+    pairs = [(run_ours(), run_theirs()) for _ in range(reps)]   # interleaved: the same load
+    r_ours = statistics.median(p[0] for p in pairs)
+    r_gym = statistics.median(p[1] for p in pairs)
+    ratio = statistics.median(p[1] / p[0] for p in pairs)
+    print("\nsingle env (env steps/s, median of %d, interleaved)" % reps)
     print(f"  CartPoleLagrangianEnv('gym', control_dt=None)  {r_ours:12,.0f}")
     print(f"  CartPole-v1                                    {r_gym:12,.0f}")
-    print(f"  CartPole-v1 / ours = {r_gym / r_ours:.2f}x   (the goal: <= 2x)")
+    print(f"  CartPole-v1 / ours = {ratio:.2f}x (median of the runs' ratios; the goal: <= 2x)")
 
     zeros = np.zeros((n, 1))
     vsteps = max(50, 2_000_000 // n)

@@ -112,10 +112,10 @@ def paper_step_cost(states) -> float:
     states : array_like, shape (k, 4)
         Plant states, one per row (none: 0).
     """
-    th = np.asarray(states, dtype=float)[:, 2]
-    if th.size == 0:
-        return 0.0
-    return float(np.cumsum(th * th)[-1])     # a running sum: the vector env's kernel order
+    total = 0.0
+    for th in np.asarray(states, dtype=float)[:, 2].tolist():
+        total += th * th                     # a running sum: the vector env's kernel order
+    return total
 
 
 def default_action_bound(params: PlantParams) -> float:
@@ -164,15 +164,17 @@ def _delay_buffer(sensor: Sensor, dt: float, episode: int, plants: int) -> tuple
 def _force_command(action, bound: float) -> float:
     """One force command from an action (a real number or shape (1,)), clipped to the
     bound; a ``ValueError``/``TypeError`` naming ``action`` otherwise."""
-    if type(action) is np.ndarray and action.dtype == np.float64:
-        a = action.reshape(-1)
+    if type(action) is np.ndarray and action.dtype == np.float64 and action.size == 1:
+        u = action.item()                    # the common case, without the general checks
+        if not math.isfinite(u):
+            raise ValueError(f"action must be finite, got {u!r}")
     else:
         a = real_array("action", action, "one force in N (a real number or shape (1,))"
                        ).reshape(-1)
-    if a.size != 1:
-        raise ValueError(f"action must be one force (shape (1,)), got shape "
-                         f"{np.shape(action)}")
-    u = check_real("action", a[0])
+        if a.size != 1:
+            raise ValueError(f"action must be one force (shape (1,)), got shape "
+                             f"{np.shape(action)}")
+        u = check_real("action", a[0])
     return min(max(u, -bound), bound)
 
 
