@@ -621,7 +621,7 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self.observation_space = batch_space(one.observation_space, n)
         sim = one.simulator
         self._args = sim.advance_arguments      # (p, friction, integrator, dt, theta_limit)
-        self._flim = sim.force_limit
+        self._clip = min(one.action_bound, sim.force_limit)
         self._S = np.zeros((n, 2, 4))
         self._acc = np.zeros((n, 2))
         self._k = np.zeros(n, dtype=np.int64)
@@ -747,8 +747,8 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
                              f"{int(np.flatnonzero(~np.isfinite(a))[0])}")
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        bound, flim = one.action_bound, self._flim
-        u = np.minimum(np.maximum(np.minimum(np.maximum(a, -bound), bound), -flim), flim)
+        c = self._clip        # the action bound, then the actuator's saturation: the smaller
+        u = np.minimum(np.maximum(a, -c), c)
         resetting = self._done
         any_reset = bool(resetting.any())
         if any_reset:
