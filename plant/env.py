@@ -631,7 +631,12 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._cost = np.zeros(n)
         self._reached = np.zeros(n, dtype=np.int64)
         self._ring = np.zeros((n, one._ring_size, 4))
-        self._states = np.zeros((n, one.hold if callable(one._reward) else 0, 4))
+        kept = one.hold if callable(one._reward) else 0      # the states a callable reads
+        if n * kept > MAX_DELAY_STATES:
+            raise ValueError(f"a callable reward reads the {kept} states of each plant's step: "
+                             f"{n} plants make more than {MAX_DELAY_STATES} states; use fewer "
+                             "plants or a shorter control_dt, or reward='paper'/'alive'")
+        self._states = np.zeros((n, kept, 4))
         self._done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
         self._rngs = [None] * n

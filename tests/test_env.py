@@ -377,6 +377,8 @@ def test_vector_env_bad_actions_name_themselves_before_any_step():
         CartPoleLagrangianVectorEnv(0)
     with pytest.raises(TypeError, match="parallel"):
         CartPoleLagrangianVectorEnv(2, parallel="yes")
+    with pytest.raises(ValueError, match="callable reward"):    # 2**22 + states of 32 bytes
+        CartPoleLagrangianVectorEnv(4096, dt=1e-3, control_dt=1.1, reward=lambda s, f: 0.0)
 
 
 def test_vector_env_renders_one_picture_per_plant():
