@@ -33,32 +33,50 @@ import numpy as np
 from plant.env import CartPoleLagrangianEnv, CartPoleLagrangianVectorEnv
 
 
-def single_rate(env, action, steps: int) -> float:
+class Rate(float):
+    """Steps per second of wall-clock time, with :attr:`cpu`, steps per second of the
+    process's CPU time (all its threads): on a machine shared with other work, the rate a
+    core gives when the process has it."""
+
+    cpu: float
+
+
+def _rate(steps: int, wall: float, cpu: float) -> Rate:
+    r = Rate(steps / wall)
+    r.cpu = steps / cpu
+    return r
+
+
+def single_rate(env, action, steps: int) -> Rate:
     """Env steps per second of ``env.step(action)`` (reset at an episode's end)."""
     env.reset(seed=0)
     step, reset = env.step, env.reset
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         _, _, terminated, truncated, _ = step(action)
         if terminated or truncated:
             reset()
-    return steps / (time.perf_counter() - t0)
+    return _rate(steps, time.perf_counter() - t0, time.process_time() - c0)
 
 
-def vector_rate(envs, actions, steps: int) -> float:
+def vector_rate(envs, actions, steps: int) -> Rate:
     """Sub-env steps per second (vector steps times ``num_envs``); the vector env
     autoresets."""
     envs.reset(seed=0)
     step = envs.step
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         step(actions)
-    return steps * envs.num_envs / (time.perf_counter() - t0)
+    return _rate(steps * envs.num_envs, time.perf_counter() - t0, time.process_time() - c0)
 
 
-def median_rate(fn, repeats: int) -> float:
+def median_rate(fn, repeats: int) -> Rate:
+    """The medians of ``repeats`` runs of ``fn`` (after a warm-up), wall and CPU apart."""
     fn()                                     # warm-up (compilation, caches)
-    return statistics.median(fn() for _ in range(repeats))
+    runs = [fn() for _ in range(repeats)]
+    r = Rate(statistics.median(runs))
+    r.cpu = statistics.median(x.cpu for x in runs)
+    return r
 
 
 def check_equal(n: int = 16, steps: int = 300) -> None:
@@ -95,13 +113,16 @@ def main(argv=None) -> None:
     run_theirs = lambda: single_rate(theirs, 1, args.steps)               # noqa: E731
     run_ours(), run_theirs()                                              # warm-up
     pairs = [(run_ours(), run_theirs()) for _ in range(reps)]   # interleaved: the same load
-    r_ours = statistics.median(p[0] for p in pairs)
-    r_gym = statistics.median(p[1] for p in pairs)
-    ratio = statistics.median(p[1] / p[0] for p in pairs)
-    print("\nsingle env (env steps/s, median of %d, interleaved)" % reps)
-    print(f"  CartPoleLagrangianEnv('gym', control_dt=None)  {r_ours:12,.0f}")
-    print(f"  CartPole-v1                                    {r_gym:12,.0f}")
-    print(f"  CartPole-v1 / ours = {ratio:.2f}x (median of the runs' ratios; the goal: <= 2x)")
+    med = lambda xs: statistics.median(xs)                                # noqa: E731
+    print(f"\nsingle env (env steps/s, median of {reps}, interleaved; per wall-clock s | per "
+          "CPU s)")
+    print(f"  CartPoleLagrangianEnv('gym', control_dt=None)  {med(p[0] for p in pairs):12,.0f}"
+          f" | {med(p[0].cpu for p in pairs):12,.0f}")
+    print(f"  CartPole-v1                                    {med(p[1] for p in pairs):12,.0f}"
+          f" | {med(p[1].cpu for p in pairs):12,.0f}")
+    print(f"  CartPole-v1 / ours = {med(p[1] / p[0] for p in pairs):.2f}x | "
+          f"{med(p[1].cpu / p[0].cpu for p in pairs):.2f}x (medians of the runs' ratios; "
+          "the goal: <= 2x)")
 
     zeros = np.zeros((n, 1))
     vsteps = max(50, 2_000_000 // n)
@@ -119,18 +140,21 @@ def main(argv=None) -> None:
     osync = gym.make_vec("plant.env:CartPoleLagrangian-v0", num_envs=n,
                          vectorization_mode="sync", preset="gym", control_dt=None)
     r_osync = median_rate(lambda: vector_rate(osync, zeros, ssteps), reps)
-    print(f"\nvector envs, {n} plants (plant steps/s, median of {reps}); numba threading "
-          f"layer {numba.threading_layer()}, OMP_WAIT_POLICY="
-          f"{os.environ.get('OMP_WAIT_POLICY', '(unset)')}")
-    print(f"  CartPoleLagrangianVectorEnv, calling thread   {rates[False]:14,.0f}")
-    print(f"  CartPoleLagrangianVectorEnv, {cores} threads        {rates[True]:14,.0f}")
-    print(f"  CartPole-v1 vector_entry_point (numpy)       {r_gvec:14,.0f}")
-    print(f"  SyncVectorEnv of CartPole-v1                 {r_gsync:14,.0f}")
-    print(f"  SyncVectorEnv of CartPoleLagrangianEnv       {r_osync:14,.0f}")
+    print(f"\nvector envs, {n} plants (plant steps/s, median of {reps}; per wall-clock s | "
+          f"per CPU s of all threads); numba threading layer {numba.threading_layer()}, "
+          f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', '(unset)')}")
+    rows = [("CartPoleLagrangianVectorEnv, calling thread", rates[False]),
+            (f"CartPoleLagrangianVectorEnv, {cores} threads", rates[True]),
+            ("CartPole-v1 vector_entry_point (numpy)", r_gvec),
+            ("SyncVectorEnv of CartPole-v1", r_gsync),
+            ("SyncVectorEnv of CartPoleLagrangianEnv", r_osync)]
+    for label, r in rows:
+        print(f"  {label:44s} {r:14,.0f} | {r.cpu:14,.0f}")
     best = rates[auto]
-    print(f"  default (parallel={auto}): {best / 5e6:.2f} x the goal of 5e6 plant steps/s; "
-          f"{best / r_gvec:.2f} x CartPole-v1's vector env; {best / r_osync:.0f} x our "
-          f"SyncVectorEnv; threads / calling thread = {rates[True] / rates[False]:.2f}")
+    print(f"  default (parallel={auto}): {best / 5e6:.2f} x the goal of 5e6 plant steps/s "
+          f"({best.cpu / 5e6:.2f} x per CPU s); {best / r_gvec:.2f} x CartPole-v1's vector "
+          f"env; {best / r_osync:.0f} x our SyncVectorEnv; threads / calling thread = "
+          f"{rates[True] / rates[False]:.2f}")
 
 
 if __name__ == "__main__":
