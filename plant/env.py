@@ -462,17 +462,22 @@ class CartPoleLagrangianEnv(gym.Env):
         return np.array(y, dtype=np.float64)[self._index]
 
 
-def _hold(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, ring,
-          states, cost, reached, status, blocks):
-    """One env step of every active plant ``i``: ``hold`` calls of :func:`advance` on the
-    plant's state ``S[i, 0]`` and accelerations ``acc[i]`` (copied into a ``(2, 4)`` work
-    array, laid out as :class:`Simulator` keeps its own) with the force ``u[i]``, stopping at
-    a divergence as :meth:`CartPoleLagrangianEnv.step` does. Per plant it counts the steps in
-    ``k``, writes the delay ring ``ring[i]`` (length > 1 only with a delay) and, when
-    ``states`` has ``hold`` columns, the states reached; it returns in ``cost`` the running
-    sum of ``theta^2`` over the states reached (their number in ``reached``) and the last
-    step's status in ``status``. The plants are dealt out in ``blocks`` contiguous blocks
-    (a few per thread; 1 on the calling thread)."""
+def _env_step(S, acc, k, steps, actions, done, force, rewards, terminated, truncated, status,
+              reached, ring, states, p, friction, integrator, dt, theta_limit, hold, clip,
+              x_threshold, theta_threshold, max_steps, alive, blocks):
+    """:meth:`CartPoleLagrangianEnv.step` for every plant ``i`` of a vector env, compiled.
+
+    A plant with ``done[i]`` (reset by the caller) is not stepped: reward 0, both flags
+    false. Every other plant holds ``min(max(actions[i], -clip), clip)`` for ``hold`` calls
+    of :func:`advance` on its state ``S[i, 0]`` and accelerations ``acc[i]`` (copied into a
+    ``(2, 4)`` work array laid out as :class:`Simulator` keeps its own), stopping at a
+    divergence; counts plant steps in ``k`` and env steps in ``steps``; writes the delay ring
+    ``ring[i]`` (length > 1 only with a delay) and, when ``states`` has ``hold`` columns, the
+    states reached (their number in ``reached``); and sets ``force``, ``status``, the reward
+    (``-sum theta^2`` over the states reached, a running sum, or 1 with ``alive``),
+    ``terminated`` (diverged, or beyond a threshold: ``inf`` for none), ``truncated`` (after
+    ``max_steps``) and ``done``. The plants are dealt out in ``blocks`` contiguous blocks (a
+    few per thread; 1 on the calling thread)."""
     n = S.shape[0]
     size = ring.shape[1]
     keep = states.shape[1] > 0
@@ -481,39 +486,54 @@ def _hold(S, acc, k, u, active, p, friction, integrator, dt, theta_limit, hold, 
         W = np.empty((2, 4))
         a = np.empty(2)
         for i in range(b * n // blocks, (b + 1) * n // blocks):
+            if done[i]:
+                rewards[i] = 0.0
+                terminated[i] = False
+                truncated[i] = False
+                done[i] = False
+                reached[i] = 0
+                continue
+            u = min(max(actions[i], -clip), clip)
             c = 0.0
-            done = 0
+            got = 0
             st = 0
-            if active[i]:
-                for e in range(4):
-                    W[0, e] = S[i, 0, e]
-                a[0] = acc[i, 0]
-                a[1] = acc[i, 1]
-                for j in range(hold):
-                    st = advance(W, 0, a, u[i], p, friction, integrator, dt, theta_limit)
-                    if st != STATUS_NONFINITE:  # Simulator.step keeps the last finite state
-                        for e in range(4):
-                            W[0, e] = W[1, e]
-                        k[i] += 1
-                    if st != STATUS_COMPLETED:
-                        break
-                    th = W[0, 2]
-                    c += th * th
-                    if keep:
-                        for e in range(4):
-                            states[i, j, e] = W[0, e]
-                    done = j + 1
-                    if size > 1:
-                        r = k[i] % size
-                        for e in range(4):
-                            ring[i, r, e] = W[0, e]
-                for e in range(4):
-                    S[i, 0, e] = W[0, e]
-                acc[i, 0] = a[0]
-                acc[i, 1] = a[1]
-            cost[i] = c
-            reached[i] = done
+            for e in range(4):
+                W[0, e] = S[i, 0, e]
+            a[0] = acc[i, 0]
+            a[1] = acc[i, 1]
+            for j in range(hold):
+                st = advance(W, 0, a, u, p, friction, integrator, dt, theta_limit)
+                if st != STATUS_NONFINITE:      # Simulator.step keeps the last finite state
+                    for e in range(4):
+                        W[0, e] = W[1, e]
+                    k[i] += 1
+                if st != STATUS_COMPLETED:
+                    break
+                th = W[0, 2]
+                c += th * th
+                if keep:
+                    for e in range(4):
+                        states[i, j, e] = W[0, e]
+                got = j + 1
+                if size > 1:
+                    r = k[i] % size
+                    for e in range(4):
+                        ring[i, r, e] = W[0, e]
+            for e in range(4):
+                S[i, 0, e] = W[0, e]
+            acc[i, 0] = a[0]
+            acc[i, 1] = a[1]
+            force[i] = u
             status[i] = st
+            reached[i] = got
+            rewards[i] = 1.0 if alive else -c
+            term = (st != STATUS_COMPLETED or abs(W[0, 0]) > x_threshold
+                    or abs(W[0, 2]) > theta_threshold)
+            steps[i] += 1
+            trunc = not term and steps[i] >= max_steps
+            terminated[i] = term
+            truncated[i] = trunc
+            done[i] = term or trunc
 
 
 def _twin(fn, name: str):
@@ -526,14 +546,14 @@ def _twin(fn, name: str):
     return twin
 
 
-#: :func:`_hold` compiled to run the plants on numba's threads (``prange``) ...
-_hold_parallel = numba.njit(parallel=True, cache=True, nogil=True)(_twin(_hold,
-                                                                         "_hold_parallel"))
+#: :func:`_env_step` compiled to run the plants on numba's threads (``prange``) ...
+_env_step_parallel = numba.njit(parallel=True, cache=True, nogil=True)(
+    _twin(_env_step, "_env_step_parallel"))
 #: ... and on the calling thread alone (the same source; ``prange`` is ``range`` there).
-_hold_serial = numba.njit(cache=True, nogil=True)(_twin(_hold, "_hold_serial"))
+_env_step_serial = numba.njit(cache=True, nogil=True)(_twin(_env_step, "_env_step_serial"))
 
 # the kernels inline the plant's step: recompile when one of their sources changes
-invalidate_stale("plant.env", [_hold_parallel, _hold_serial],
+invalidate_stale("plant.env", [_env_step_parallel, _env_step_serial],
                  [__file__, _simulator.__file__, _dynamics.__file__, _validation.__file__])
 
 
@@ -628,7 +648,6 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._status = np.zeros(n, dtype=np.int64)
         self._force = np.zeros(n)
-        self._cost = np.zeros(n)
         self._reached = np.zeros(n, dtype=np.int64)
         self._ring = np.zeros((n, one._ring_size, 4))
         kept = one.hold if callable(one._reward) else 0      # the states a callable reads
@@ -643,11 +662,17 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._started = False
         self.parallel = parallel
         p, friction, integrator, dt, theta_limit = self._args
-        self._kernel = compiled_entry(_hold_parallel if parallel else _hold_serial, self._S,
-                                      self._acc, self._k, self._force, self._done, p,
-                                      friction, integrator, dt, theta_limit, one.hold,
-                                      self._ring, self._states, self._cost, self._reached,
-                                      self._status, 1)
+        inf = math.inf
+        self._limits = (self._clip,
+                        inf if one.x_threshold is None else one.x_threshold,
+                        inf if one.theta_threshold is None else one.theta_threshold,
+                        one.max_episode_steps, one._reward == "alive")
+        flags = np.zeros(n, dtype=bool)
+        self._kernel = compiled_entry(
+            _env_step_parallel if parallel else _env_step_serial, self._S, self._acc,
+            self._k, self._steps, self._force, self._done, self._force, np.zeros(n), flags,
+            flags, self._status, self._reached, self._ring, self._states, p, friction,
+            integrator, dt, theta_limit, one.hold, *self._limits, 1)
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -746,53 +771,33 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         if a.shape != (n, 1) and a.shape != (n,):
             raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got shape "
                              f"{np.shape(actions)}")
-        a = a.reshape(n)
+        a = np.ascontiguousarray(a.reshape(n))      # the compiled entry reads it as C-ordered
         if not np.all(np.isfinite(a)):
             raise ValueError(f"actions must be finite, got {a[~np.isfinite(a)][0]!r} at index "
                              f"{int(np.flatnonzero(~np.isfinite(a))[0])}")
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        c = self._clip        # the action bound, then the actuator's saturation: the smaller
-        u = np.minimum(np.maximum(a, -c), c)
         resetting = self._done
-        any_reset = bool(resetting.any())
-        if any_reset:
+        if resetting.any():
+            resetting = resetting.copy()
             for i in np.flatnonzero(resetting):
                 self._reset_one(i, None)
-            active = ~resetting
         else:
-            active = self._all
+            resetting = None
+        rewards = np.empty(n)
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
         p, friction, integrator, dt, theta_limit = self._args
-        self._kernel(self._S, self._acc, self._k, u, active, p, friction, integrator, dt,
-                     theta_limit, one.hold, self._ring, self._states, self._cost,
-                     self._reached, self._status,
-                     4 * numba.get_num_threads() if self.parallel else 1)
-        status = self._status
-        S0 = self._S[:, 0]
-        if one._reward == "paper":
-            rewards = -self._cost
-        elif one._reward == "alive":
-            rewards = np.ones(n)
-        else:
-            rewards = np.zeros(n)
-            for i in np.flatnonzero(active):
+        self._kernel(self._S, self._acc, self._k, self._steps, a, self._done, self._force,
+                     rewards, terminated, truncated, self._status, self._reached, self._ring,
+                     self._states, p, friction, integrator, dt, theta_limit, one.hold,
+                     *self._limits, 4 * numba.get_num_threads() if self.parallel else 1)
+        if callable(one._reward):
+            for i in range(n) if resetting is None else np.flatnonzero(~resetting):
                 rewards[i] = check_real("reward(states, force)", one._reward(
-                    self._states[i, :self._reached[i]].copy(), float(u[i])))
-        terminated = status != STATUS_COMPLETED
-        if one.x_threshold is not None:
-            terminated |= np.abs(S0[:, 0]) > one.x_threshold
-        if one.theta_threshold is not None:
-            terminated |= np.abs(S0[:, 2]) > one.theta_threshold
-        self._steps += 1
-        truncated = ~terminated & (self._steps >= one.max_episode_steps)
-        self._force = u
-        if any_reset:
-            rewards[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            self._steps[resetting] = 0
-            self._force = np.where(resetting, 0.0, u)
-        self._done = terminated | truncated
+                    self._states[i, :self._reached[i]].copy(), float(self._force[i])))
+        S0 = self._S[:, 0]
+        status = self._status
         info = {"state": S0.copy(), "t": self._k * dt, "force": self._force.copy(),
                 "status": status.copy()}
         return self._observe(), rewards, terminated, truncated, info
