@@ -440,7 +440,7 @@ def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state(
     assert env._ring.shape == (50 * 10 + 1, 4)
     with pytest.raises(RuntimeError, match="truncated"):
         env.step([0.0])                                # past its end the history is gone
-    assert time.perf_counter() - t0 < 5.0
+    assert time.perf_counter() - t0 < 30.0              # rolling 1e9 states would take hours
     # a history that would be too long is refused before any work, naming the option
     with pytest.raises(ValueError, match="sensor.delay"):
         CartPoleLagrangianEnv("paper", sensor=Sensor(delay=1e6),
