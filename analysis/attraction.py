@@ -201,7 +201,7 @@ def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, pr
         crit = Criterion(tolerance=tol, track=None if settings.track == math.inf
                          else settings.track)
         ok = success_mask(out[:, FIELD_STATUS] == STATUS_COMPLETED, cols["tail_max_abs_theta"],
-                          cols["max_abs_x"], crit)
+                          cols["max_abs_x"], cols["end_speed"], crit)
     ok = (ok & finished).reshape(TH.shape)
     tail = np.where(finished & (out[:, FIELD_STATUS] == STATUS_COMPLETED), cols["tail_max_abs_theta"],
                     np.nan).reshape(TH.shape)

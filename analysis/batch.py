@@ -29,22 +29,24 @@ from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, c
 from . import executors as _ex
 from .batch_rows import (_NO_NOISE, _as_rows, _param_list, _param_rows, _plant_rows,
                          _rows_of, _run_constants)
-from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, NOISE_CHUNK_BYTES, SETTLING_BAND, ST_DONE,
+from .fused import (CHUNK_STEPS, EXACT_SENSING, N_STATS, NOISE_CHUNK_BYTES, ST_DONE,
                     ST_LAST_OUTSIDE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
-                    ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_TH, ST_THD,
-                    ST_X, ST_XD,
+                    ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2, ST_TAIL_MAX_ABS_TH, ST_END_SPEED,
+                    ST_TH, ST_THD, ST_X, ST_XD,
                     _draw_noise, _sensing_rows, kernel_takes, kernels, sensing_sensors)
 from .harness import (MAX_STEPS, STATUS_MESSAGES, check_memory, check_run, check_reads,
                       check_timing)
 from .trajectory import Trajectory
-from .verdict import BALANCE_WINDOW, balance_window_start
+from .verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, balance_window_start, end_speed,
+                      wrap)
 
 __all__ = ["BatchResult", "rollout_batch", "rollout_law", "rollout_generic", "check_pid_template",
            "simulate_pid_batch", "simulate_feedback_batch", "trajectory_stats",
            "balance_window_start", "BALANCE_WINDOW", "N_STATS", "MAX_STEPS", "CHUNK_STEPS",
-           "SETTLING_BAND", "ST_DONE", "ST_STATUS", "ST_SUM_TH2", "ST_SUM_ABS_TH",
+           "ST_DONE", "ST_STATUS", "ST_SUM_TH2", "ST_SUM_ABS_TH",
            "ST_SUM_T_ABS_TH", "ST_SUM_U2", "ST_MAX_ABS_U", "ST_MAX_ABS_X", "ST_X", "ST_XD",
-           "ST_TH", "ST_THD", "ST_TAIL_MAX_ABS_TH", "ST_LAST_OUTSIDE", "simulate_compiled"]
+           "ST_TH", "ST_THD", "ST_TAIL_MAX_ABS_TH", "ST_LAST_OUTSIDE", "ST_END_SPEED",
+           "simulate_compiled"]
 
 
 @dataclass(frozen=True)
@@ -146,6 +148,13 @@ class BatchResult:
         return self.stats[:, ST_TAIL_MAX_ABS_TH]
 
     @property
+    def end_speed(self) -> np.ndarray:
+        """The cart's mean speed (m/s) over the closing window (0 when a rollout stopped
+        before the end): the verdict's settled-cart input,
+        :func:`analysis.verdict.end_speed`."""
+        return self.stats[:, ST_END_SPEED]
+
+    @property
     def max_abs_x(self) -> np.ndarray:
         """Largest ``|x|`` (m) over each rollout, ``s0`` included."""
         return self.stats[:, ST_MAX_ABS_X]
@@ -157,15 +166,13 @@ class BatchResult:
 
     @property
     def settling_time(self) -> np.ndarray:
-        """2 % settling time of theta (s), as :func:`analysis.metrics.settling_time` with
-        the reference ``|theta_0|``: ``inf`` when it never settles or the rollout stopped,
-        NaN where ``theta_0 = 0`` (that definition then needs the peak, which the kernel does
-        not keep)."""
+        """Settling time (s): the time to balance, as :func:`analysis.metrics.time_to_balance`
+        (wrapped ``|theta|`` below the success tolerance from then on); ``inf`` when it
+        never settles or the rollout stopped."""
         last = self.stats[:, ST_LAST_OUTSIDE]
         n = self.t.size - 1
         out = np.where(last < 0, 0.0, (last + 1) * self.dt)
-        out = np.where((last >= n) | ~self.completed, np.inf, out)
-        return np.where(self.s0[:, 2] == 0.0, np.nan, out)
+        return np.where((last >= n) | ~self.completed, np.inf, out)
 
     @property
     def final_state(self) -> np.ndarray:
@@ -260,7 +267,7 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
         if seeds is not None:
             Z, zrows = _draw_noise(seeds, a, b, n_samples)
         fn(S0[a:b], G[a:b], opts, n_steps, float(dt), Pa, fcode, icode, ratio, fa, limit,
-           tail_from, SETTLING_BAND, S, U, rows[a:b], record, stats[a:b], SEa, Z, zrows)
+           tail_from, BALANCE_TOLERANCE, S, U, rows[a:b], record, stats[a:b], SEa, Z, zrows)
     status = stats[:, ST_STATUS].astype(int)
     return BatchResult(t=_clock(n_steps, float(dt)), s=S if record else None,
                        u=U if record else None, gains=G, s0=S0,
@@ -398,7 +405,8 @@ def trajectory_stats(traj, n_steps) -> np.ndarray:
     tail = traj.s[balance_window_start(n_steps, traj.dt):, 2]
     # the kernel's own wrap (controllers.pid.wrap_angle), so both paths agree to the bit
     st[ST_TAIL_MAX_ABS_TH] = max((abs(wrap_angle(a)) for a in tail), default=0.0)
-    outside = np.nonzero(np.abs(traj.s[:, 2]) > SETTLING_BAND * abs(traj.s[0, 2]))[0]
+    st[ST_END_SPEED] = end_speed(traj, n_steps)
+    outside = np.nonzero(~(np.abs(wrap(traj.s[:, 2])) < BALANCE_TOLERANCE))[0]
     st[ST_LAST_OUTSIDE] = outside[-1] if outside.size else -1
     st[ST_DONE] = traj.n_steps
     fallback = STATUS_COMPLETED if traj.completed else STATUS_NONFINITE

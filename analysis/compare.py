@@ -21,12 +21,23 @@ Beside the yes/no, each row carries the graded inputs of the verdict (the last s
 limit. Angles are measured wrapped, and the settling time is the time to balance on the
 success tolerance (:func:`analysis.metrics.time_to_balance`).
 
-Identical runs
---------------
-Two controllers of one scenario whose trajectories agree to :data:`SAME_RUN_RTOL` (MPC-track
-when its track constraint never binds, SwingUp when it never has to swing) are the same run:
-the later row names the earlier in ``same_as``, and counts of successes leave it out
-(:meth:`Comparison.counted`).
+Scoring
+-------
+Every controller is scored on the same scenarios (:meth:`Comparison.score`):
+
+* Two controllers of one scenario whose trajectories agree to :data:`SAME_RUN_RTOL`
+  (MPC-track when its track constraint never binds, SwingUp when it never has to swing) are
+  the same run: the later row names the earlier in ``same_as``, and the run counts for both.
+* A scenario whose every run repeats an earlier scenario's (same trajectories, same
+  verdicts) is counted once, under the earlier name (:meth:`Comparison.repeated_scenarios`),
+  so that each counted comparison is independent.
+* A run that cannot be made (``Row.applicable`` False) is N/A: neither success nor failure.
+* A scenario with noise runs :data:`N_SEEDS` seeds per controller; the row keeps its own
+  seed's trajectory and says how many seeds succeed (``Row.seed_successes``).
+* The best run of a scenario is chosen by one criterion (:func:`winner_criterion`), and runs
+  within :data:`TIE_BAND` of the best tie with it (:meth:`Comparison.best`).
+* A verdict within :data:`analysis.verdict.MARGINAL_FRACTION` of a limit is marginal
+  (:meth:`Comparison.is_marginal`).
 
 Factories
 ---------
@@ -48,7 +59,9 @@ import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
@@ -59,11 +72,13 @@ from . import executors as _ex
 from .lineup import (CONTROLLER_DESCRIPTIONS, MPC_MAX_HORIZON, LQRFactory, MPCFactory,
                      PIDFactory, SwingUpFactory, best_pid_gains, resolve_controllers,
                      standard_controllers, standard_names)
-from .metrics import compute_metrics, quadratic_cost, time_saturated, time_to_balance
+from .metrics import (WEIGHTINGS, compute_metrics, quadratic_cost, time_saturated,
+                      time_to_balance)
 from .scenarios import Scenario
 from .tables import format_table
 from .trajectory import Trajectory, atomic_write_bytes
-from .verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, Verdict, success,
+from .verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, Criterion, Verdict, end_speed,
+                      is_marginal, limit_cycle_amplitude, margins, success,
                       tail_max_abs_theta)
 
 __all__ = ["compare", "Comparison", "Row", "run_pair", "row_from_trajectory", "success",
@@ -75,6 +90,145 @@ __all__ = ["compare", "Comparison", "Row", "run_pair", "row_from_trajectory", "s
 
 #: Fewest (scenario, controller) pairs for which :func:`compare` starts worker processes.
 PARALLEL_MIN_PAIRS = 4
+#: Noise seeds per scenario with noise (:func:`is_noisy`): :func:`compare` runs every
+#: controller once per seed, the scenario's own ``noise_seed`` first (its trajectory is the
+#: one kept and shown), then the next ``N_SEEDS - 1`` integers; the row reports how many
+#: succeed (:attr:`Row.seed_successes`).
+N_SEEDS = 5
+#: Relative band of a tie: on a scenario's criterion (:func:`winner_criterion`), successful
+#: runs within ``TIE_BAND`` of the best value (``value <= (1 + TIE_BAND) * best``) tie with
+#: it, and "best" is said only of a run that beats every other success by more. 2 % is
+#: wider than the MPC's solver tolerance and the spread of a seeded noise run's cost between
+#: neighbouring controllers that differ only in the rate of an inactive constraint.
+TIE_BAND = 0.02
+#: The cost column of each weighting of :data:`analysis.metrics.WEIGHTINGS`.
+COST_COLUMNS = MappingProxyType({"common": "cost", "cart x10": "cost_cart10",
+                                 "force x10": "cost_force10"})
+#: What each winner criterion ranks, in words.
+CRITERION_WORDS = MappingProxyType({"cost": "lowest cost J",
+                                    "settling_time": "shortest time to balance"})
+
+
+def is_noisy(scenario: Scenario) -> bool:
+    """Whether a scenario's measurements carry random noise (its runs then depend on the
+    seed).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    return any(scenario.noise_std) or (scenario.sensor is not None and scenario.sensor.noisy)
+
+
+def is_swing_up(scenario: Scenario) -> bool:
+    """Whether a scenario starts with the rod below the horizontal (``|theta0| > pi/2``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    return abs(scenario.initial_state()[2]) > math.pi / 2
+
+
+def winner_criterion(scenario: Scenario) -> str:
+    """The one criterion a scenario's best run is chosen by: ``"settling_time"`` (the time
+    to balance) for a swing-up (:func:`is_swing_up`), whose task is to get the rod up;
+    ``"cost"`` (the common cost) for every other scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    return "settling_time" if is_swing_up(scenario) else "cost"
+
+
+class Score(NamedTuple):
+    """A controller's score over the counted scenarios (:meth:`Comparison.score`).
+
+    Attributes
+    ----------
+    controller : str
+    successes, failures : int
+        Applicable runs that succeed / fail (a run repeating another controller's counts
+        for this one too).
+    not_applicable : int
+        Runs that cannot be made (N/A: neither).
+    not_run : int
+        Counted scenarios this controller was not run on (its own task elsewhere).
+    marginal : int
+        Verdicts within :data:`analysis.verdict.MARGINAL_FRACTION` of a limit.
+    seed_dependent : int
+        Verdicts that flip with the noise seed.
+    """
+
+    controller: str
+    successes: int
+    failures: int
+    not_applicable: int
+    not_run: int
+    marginal: int
+    seed_dependent: int
+
+    @property
+    def judged(self) -> int:
+        """Runs with a verdict (successes + failures): the denominator."""
+        return self.successes + self.failures
+
+    def text(self) -> str:
+        """``"12/15"``, with ``", 1 N/A"`` and ``", 2 not run"`` where there are any."""
+        out = f"{self.successes}/{self.judged}"
+        if self.not_applicable:
+            out += f", {self.not_applicable} N/A"
+        if self.not_run:
+            out += f", {self.not_run} not run"
+        return out
+
+
+class Best(NamedTuple):
+    """The best successful run(s) of one scenario on its criterion (:meth:`Comparison.best`).
+
+    Attributes
+    ----------
+    scenario : str
+    criterion : str
+        ``"cost"`` or ``"settling_time"`` (:func:`winner_criterion`).
+    weighting : str
+        The cost's weighting (:data:`analysis.metrics.WEIGHTINGS`).
+    winners : tuple of str
+        The controllers within :data:`TIE_BAND` of the best value, best first; empty when no
+        run succeeds; more than one is a tie.
+    value : float
+        The best value (NaN when none).
+    runner_up : str
+        The best controller outside the band ("" when none).
+    gap : float
+        ``runner_up / value - 1`` (NaN without a runner-up).
+    """
+
+    scenario: str
+    criterion: str
+    weighting: str
+    winners: tuple
+    value: float
+    runner_up: str
+    gap: float
+
+    @property
+    def tie(self) -> bool:
+        """Whether several runs tie for best."""
+        return len(self.winners) > 1
+
+    def text(self) -> str:
+        """The verdict in words: ``"MPC (J 41.7; next LQR-fc +3.1 %)"``, ``"tie of MPC, LQR-fc
+        (within 2 %, J 41.7)"`` or ``"no success"``."""
+        if not self.winners:
+            return "no success"
+        unit = "J" if self.criterion == "cost" else "t"
+        val = f"{unit} {self.value:.4g}" + (" s" if unit == "t" else "")
+        if self.tie:
+            return (f"tie of {', '.join(self.winners)} (within {100 * TIE_BAND:g} %, {val})")
+        nxt = (f"; next {self.runner_up} +{100 * self.gap:.1f} %" if self.runner_up else "")
+        return f"{self.winners[0]} ({val}{nxt})"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -129,6 +283,27 @@ class Row:
         Time at the force limit (s).
     same_as : str
         The earlier controller of this scenario whose run this one repeats ("" if none).
+        A repeated run keeps its own verdict and counts for its controller.
+    applicable : bool
+        False when the run cannot be made (N/A: ``reason`` says why in one line); an N/A
+        row is neither a success nor a failure.
+    end_speed : float
+        The cart's mean speed over the last second (m/s): the verdict's settled-cart input
+        (:func:`analysis.verdict.end_speed`), to read beside
+        :data:`analysis.verdict.SETTLED_SPEED`.
+    limit_cycle : float
+        Amplitude (rad) of a persistent oscillation of the rod over the last second
+        (:func:`analysis.verdict.limit_cycle_amplitude`), 0 when there is none, reported
+        apart from the verdict (a success may hold a cycle below the tolerance).
+    seeds : int
+        Noise seeds run (:data:`N_SEEDS` for a scenario with noise, the scenario's seed
+        first: this row's trajectory is that seed's); 0 without noise.
+    seed_successes : int
+        How many of those seeds' runs succeed (``0 < seed_successes < seeds``: a verdict
+        that flips with the seed).
+    cost_cart10, cost_force10 : float
+        The cost under the weightings ``"cart x10"`` and ``"force x10"`` of
+        :data:`analysis.metrics.WEIGHTINGS` (NaN unless completed).
     """
 
     scenario: str
@@ -156,6 +331,18 @@ class Row:
     cost: float = math.nan
     time_saturated: float = math.nan
     same_as: str = ""
+    applicable: bool = True
+    end_speed: float = math.nan
+    limit_cycle: float = math.nan
+    seeds: int = 0
+    seed_successes: int = 0
+    cost_cart10: float = math.nan
+    cost_force10: float = math.nan
+
+    @property
+    def seed_dependent(self) -> bool:
+        """Whether the verdict flips with the noise seed (some seeds succeed, some not)."""
+        return 0 < self.seed_successes < self.seeds
 
     def as_dict(self) -> dict:
         """The row as a plain dictionary (column name -> value)."""
@@ -219,7 +406,9 @@ TITLES = {
     "solve_time_max": "solve max ms", "solver_failures": "fails",
     "deadline_misses": "misses",
     "tail_abs_theta": "last-s max|th|", "cost": "cost J", "time_saturated": "sat s",
-    "same_as": "same run as",
+    "same_as": "same run as", "applicable": "made", "end_speed": "end v m/s",
+    "limit_cycle": "cycle rad", "seeds": "seeds", "seed_successes": "seeds ok",
+    "cost_cart10": "J cart x10", "cost_force10": "J force x10",
 }
 #: Columns of the headline table (:meth:`Comparison.table`'s default).
 HEADLINE = ("scenario", "controller", "success", "cost", "rmse", "settling_time",
@@ -231,6 +420,10 @@ def format_value(column: str, value) -> str:
     """How a cell is printed, in the text tables and in the report alike."""
     if column == "success":
         return "yes" if value else "NO"
+    if column == "applicable":
+        return "yes" if value else "N/A"
+    if column in ("seeds", "seed_successes"):
+        return f"{int(value)}" if value else "-"
     if column == "same_as":
         return f"= {value}" if value else ""
     if isinstance(value, str):
@@ -294,7 +487,11 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
                duration=float(traj.t[-1]),
                controller_dt=math.nan if controller_dt is None else float(controller_dt),
                tail_abs_theta=(tail_max_abs_theta(traj) if traj.completed else math.nan),
-               cost=quadratic_cost(traj),
+               end_speed=end_speed(traj) if traj.completed else math.nan,
+               limit_cycle=limit_cycle_amplitude(traj) if traj.completed else math.nan,
+               cost=quadratic_cost(traj, *WEIGHTINGS["common"]),
+               cost_cart10=quadratic_cost(traj, *WEIGHTINGS["cart x10"]),
+               cost_force10=quadratic_cost(traj, *WEIGHTINGS["force x10"]),
                time_saturated=time_saturated(traj, params.force_limit), **solve)
 
 
@@ -345,17 +542,182 @@ class Comparison:
         """
         return tuple(r for r in self.rows if r.scenario == scenario)
 
+    def scenario(self, name: str) -> Scenario:
+        """The scenario of that name.
+
+        Parameters
+        ----------
+        name : str
+        """
+        for sc in self.scenarios:
+            if sc.name == name:
+                return sc
+        raise KeyError(name)
+
+    @cached_property
+    def _repeats(self) -> dict:
+        out = {}
+        for j, b in enumerate(self.scenarios):
+            for a in self.scenarios[:j]:
+                if a.name not in out and self._same_scenario(a.name, b.name):
+                    out[b.name] = a.name
+                    break
+        return out
+
+    def _same_scenario(self, a: str, b: str) -> bool:
+        ra = {r.controller: r for r in self.rows_for(a)}
+        rb = {r.controller: r for r in self.rows_for(b)}
+        if set(ra) != set(rb) or not ra:
+            return False
+        made = 0
+        for name, x in ra.items():
+            y = rb[name]
+            if x.applicable != y.applicable or x.success != y.success:
+                return False
+            ta, tb = self.trajectories.get((a, name)), self.trajectories.get((b, name))
+            if (ta is None) != (tb is None) or (ta is not None and not same_run(ta, tb)):
+                return False
+            made += ta is not None
+        return made > 0
+
+    def repeated_scenarios(self) -> dict:
+        """``later scenario -> earlier scenario`` for each scenario whose every run repeats
+        the earlier one's (the same trajectory to :data:`SAME_RUN_RTOL` and the same verdict
+        for every controller, N/A alike): the scoring counts such a group once, under the
+        earlier name, so that each counted comparison is independent.
+
+        Returns
+        -------
+        dict
+        """
+        return dict(self._repeats)
+
+    def counted_scenarios(self) -> tuple:
+        """The names of the scenarios that count: all but the repeats
+        (:meth:`repeated_scenarios`), in order."""
+        return tuple(sc.name for sc in self.scenarios if sc.name not in self._repeats)
+
     def counted(self, controller: str | None = None, scenario: str | None = None) -> tuple:
-        """The rows that count (not repeating another controller's run, ``same_as`` empty),
-        optionally of one controller or one scenario.
+        """The rows that count: the applicable rows of the counted scenarios
+        (:meth:`counted_scenarios`), optionally of one controller or one scenario. A run
+        that repeats another controller's (``same_as``) counts for its own controller.
 
         Parameters
         ----------
         controller, scenario : str or None
         """
-        return tuple(r for r in self.rows if not r.same_as
+        keep = set(self.counted_scenarios())
+        return tuple(r for r in self.rows if r.applicable and r.scenario in keep
                      and (controller is None or r.controller == controller)
                      and (scenario is None or r.scenario == scenario))
+
+    def margins(self, row: Row) -> tuple:
+        """The graded tests of a row's verdict beside their limits
+        (:func:`analysis.verdict.margins`, on its scenario's track); empty for a run that
+        did not complete or could not be made.
+
+        Parameters
+        ----------
+        row : Row
+        """
+        if not row.applicable or math.isnan(row.tail_abs_theta):
+            return ()
+        track = self.scenario(row.scenario).track
+        return margins(row.tail_abs_theta, row.end_speed, row.max_abs_x,
+                       Criterion(track=None if track == math.inf else track))
+
+    def is_marginal(self, row: Row) -> bool:
+        """Whether a row's verdict is marginal (:func:`analysis.verdict.is_marginal`).
+
+        Parameters
+        ----------
+        row : Row
+        """
+        tests = self.margins(row)
+        return bool(tests) and is_marginal(tests)
+
+    def score(self, controller: str) -> Score:
+        """One controller's score over the counted scenarios: the same denominator for every
+        controller run on all of them.
+
+        Parameters
+        ----------
+        controller : str
+        """
+        if controller not in self.controllers:
+            raise ValueError(f"controller: {controller!r} is not in this comparison; have "
+                             f"{', '.join(self.controllers)}")
+        keep = self.counted_scenarios()
+        by = {r.scenario: r for r in self.rows if r.controller == controller}
+        rows = [by[n] for n in keep if n in by]
+        made = [r for r in rows if r.applicable]
+        return Score(controller, sum(r.success for r in made),
+                     sum(not r.success for r in made), len(rows) - len(made),
+                     len(keep) - len(rows), sum(self.is_marginal(r) for r in made),
+                     sum(r.seed_dependent for r in made))
+
+    def best(self, scenario: str, weighting: str = "common") -> Best:
+        """The best successful run(s) of a scenario on its one criterion
+        (:func:`winner_criterion`), ties within :data:`TIE_BAND` named as ties.
+
+        Parameters
+        ----------
+        scenario : str
+        weighting : str
+            A key of :data:`analysis.metrics.WEIGHTINGS` (the cost's weights; a swing-up's
+            time to balance does not depend on them).
+        """
+        if weighting not in COST_COLUMNS:
+            raise ValueError(f"weighting must be one of {', '.join(map(repr, COST_COLUMNS))}; "
+                             f"got {weighting!r}")
+        crit = winner_criterion(self.scenario(scenario))
+        column = COST_COLUMNS[weighting] if crit == "cost" else crit
+        good = sorted(((getattr(r, column), r.controller) for r in self.rows_for(scenario)
+                       if r.applicable and r.success and math.isfinite(getattr(r, column))),
+                      key=lambda vc: (vc[0], self.controllers.index(vc[1])))
+        if not good:
+            return Best(scenario, crit, weighting, (), math.nan, "", math.nan)
+        v0 = good[0][0]
+        limit = v0 + TIE_BAND * abs(v0)
+        winners = tuple(c for v, c in good if v <= limit)
+        rest = [(v, c) for v, c in good if v > limit]
+        if rest:
+            gap = rest[0][0] / v0 - 1 if v0 else math.inf
+            return Best(scenario, crit, weighting, winners, v0, rest[0][1], gap)
+        return Best(scenario, crit, weighting, winners, v0, "", math.nan)
+
+    def ranking(self, weighting: str = "common") -> tuple:
+        """The controllers in order: most successes first (:meth:`score`), then the lowest
+        median, over the counted scenarios where they succeed, of their value on the
+        scenario's criterion relative to the scenario's best (1 = best); controllers without
+        a success last, in line-up order.
+
+        Parameters
+        ----------
+        weighting : str
+            A key of :data:`analysis.metrics.WEIGHTINGS`.
+
+        Returns
+        -------
+        tuple of (str, int, float)
+            ``(controller, successes, median ratio)``.
+        """
+        ratios = {c: [] for c in self.controllers}
+        for name in self.counted_scenarios():
+            b = self.best(name, weighting)
+            if not b.winners or not b.value > 0:
+                continue
+            column = COST_COLUMNS[weighting] if b.criterion == "cost" else b.criterion
+            for r in self.counted(scenario=name):
+                if r.success and math.isfinite(getattr(r, column)):
+                    ratios[r.controller].append(getattr(r, column) / b.value)
+        out = []
+        for c in self.controllers:
+            s = self.score(c)
+            med = float(np.median(ratios[c])) if ratios[c] else math.inf
+            out.append((c, s.successes, med))
+        out.sort(key=lambda t: (-t[1], t[2], self.controllers.index(t[0])))
+        return tuple(out)
 
     def cells(self, columns: Sequence[str] = HEADLINE, rows=None):
         """``(titles, cells)``: the formatted table that :meth:`table` and the report print.
@@ -372,7 +734,8 @@ class Comparison:
             raise ValueError(f"columns: unknown column {bad[0]!r}; allowed {', '.join(COLUMNS)}")
         rows = self.rows if rows is None else rows
         return ([TITLES[c] for c in columns],
-                [[format_value(c, getattr(r, c)) for c in columns] for r in rows])
+                [[format_value(c, getattr(r, c)) if r.applicable or c != "success" else "N/A"
+                  for c in columns] for r in rows])
 
     def table(self, columns: Sequence[str] = HEADLINE, scenario: str | None = None) -> str:
         """The metrics as a plain-text table (:func:`analysis.tables.format_table`).
@@ -476,6 +839,29 @@ def _run_task(task):
     return run_pair(scenario, name, factory)
 
 
+def _extra_seeds(scenario: Scenario) -> list:
+    """The noise seeds after the scenario's own (:data:`N_SEEDS` in all; fresh noise each
+    when it has none)."""
+    base = scenario.noise_seed
+    return [None if base is None else base + k for k in range(1, N_SEEDS)]
+
+
+def _with_seeds(main: list, extra: list) -> list:
+    """The rows of the scenarios' own seeds, each with its scenario's seed count and
+    successes (the other seeds' rows are folded in and dropped)."""
+    ok = {}
+    for row, _ in extra:
+        key = (row.scenario, row.controller)
+        ok[key] = ok.get(key, 0) + bool(row.success)
+    out = []
+    for row, traj in main:
+        key = (row.scenario, row.controller)
+        if key in ok and row.applicable:
+            row = replace(row, seeds=N_SEEDS, seed_successes=ok[key] + bool(row.success))
+        out.append((row, traj))
+    return out
+
+
 def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True,
             executor=None, plant=None, only: Mapping | None = None) -> Comparison:
     """Run every controller on every scenario.
@@ -494,8 +880,9 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
     scenarios : sequence of Scenario
         Names must be unique.
     progress : bool or tqdm
-        Show a tqdm bar over the (scenario, controller) pairs; an existing bar (anything
-        with ``update``) is advanced by one per pair instead.
+        Show a tqdm bar over the runs; an existing bar (anything with ``update``) is
+        advanced by one per run instead (a scenario with noise runs :data:`N_SEEDS` times
+        per controller).
     executor : None, concurrent.futures.Executor, dask.distributed.Client or object with map
         Where the pairs run (:mod:`analysis.executors`). ``None``: local worker processes
         (one per core) when there are at least :data:`PARALLEL_MIN_PAIRS` pairs and more than
@@ -526,6 +913,9 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
     only = {} if only is None else dict(only)
     tasks = [(sc, name, fac) for sc in scenarios for name, fac in controllers.items()
              if name not in only or sc.name in only[name]]
+    n_main = len(tasks)
+    tasks += [(replace(sc, noise_seed=seed), name, fac) for sc, name, fac in tasks[:n_main]
+              if is_noisy(sc) for seed in _extra_seeds(sc)]
     if hasattr(progress, "update"):             # a caller's bar (one bar over a whole run)
         bar, own_bar = progress, False
     else:
@@ -554,7 +944,7 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
     finally:
         if own_bar:
             bar.close()
-    results = _mark_same_runs(results)
+    results = _mark_same_runs(_with_seeds(results[:n_main], results[n_main:]))
     rows = tuple(r for r, _ in results)
     trajs = {(r.scenario, r.controller): traj for r, traj in results}
     return Comparison(scenarios=scenarios, controllers=tuple(controllers), rows=rows,

@@ -35,15 +35,14 @@ from .harness import MAX_STEPS, _rng, _sensor_of
 #: recorded arrays): steps done, rollout status (:data:`plant.simulator.STATUS_MESSAGES`),
 #: the pairwise sums of theta^2 and |theta|, the sum of t |theta|, the sum of u^2, max |u|,
 #: max |x|, the final state, the largest wrapped |theta| over the closing balance window
-#: (:func:`analysis.verdict.balance_window_start`) and the last state outside the settling
-#: band.
+#: (:func:`analysis.verdict.balance_window_start`), the last state outside the settling
+#: band (:func:`analysis.metrics.time_to_balance`), and the cart's mean speed over the
+#: closing balance window (:func:`analysis.verdict.end_speed`).
 (ST_DONE, ST_STATUS, ST_SUM_TH2, ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_U2, ST_MAX_ABS_U,
- ST_MAX_ABS_X, ST_X, ST_XD, ST_TH, ST_THD, ST_TAIL_MAX_ABS_TH, ST_LAST_OUTSIDE) = range(14)
-N_STATS = 14
+ ST_MAX_ABS_X, ST_X, ST_XD, ST_TH, ST_THD, ST_TAIL_MAX_ABS_TH, ST_LAST_OUTSIDE,
+ ST_END_SPEED) = range(15)
+N_STATS = 15
 
-#: Band of the 2 % settling time (``ST_LAST_OUTSIDE``: the last state index with
-#: ``|theta| > SETTLING_BAND |theta_0|``), as :func:`analysis.metrics.settling_time`.
-SETTLING_BAND = 0.02
 
 # -- numpy's pairwise summation, streamed ---------------------------------------------------
 # np.sum over n values adds them in blocks of at most 128 (eight interleaved partial sums per
@@ -200,6 +199,18 @@ _STEP = None
 _SENSED = True
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _outside(th, band):
+    """Whether wrapped ``|theta|`` is not strictly below ``band`` (an angle in ``[-pi, pi)``
+    is taken as it is, as :func:`analysis.verdict.wrap` does)."""
+    a = abs(th)
+    if a < band:
+        return False
+    if -math.pi <= th < math.pi:
+        return True
+    return not abs(wrap_angle(th)) < band
+
+
 def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
              force_limit, theta_limit, tail_from, band, S, U, record, stats, se, z):
     """One rollout of the law ``_LAW``; writes ``stats`` (and ``S``, ``U`` when ``record``).
@@ -234,8 +245,10 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
     max_u = 0.0
     max_x = abs(x)
     tail_max = 0.0
-    settle_thr = band * abs(th)
-    last_out = 0 if abs(th) > settle_thr else -1
+    x_start = x                             # x of state tail_from - 1 (end_speed)
+    # the settling time is the time to balance (analysis.metrics.time_to_balance): the last
+    # state whose wrapped |theta| is not below the band (the success tolerance)
+    last_out = 0 if _outside(th, band) else -1
     status = STATUS_COMPLETED
     done = n_steps
     hold = 0
@@ -297,7 +310,9 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
             leaf = pwq[0]
         max_u = max(max_u, abs(u))          # u and x are finite here: max is the branch
         max_x = max(max_x, abs(x))
-        last_out = k + 1 if a > settle_thr else last_out
+        last_out = k + 1 if _outside(th, band) else last_out
+        if k + 1 == tail_from - 1:
+            x_start = x
         if k + 1 >= tail_from:
             wr = abs(wrap_angle(th))
             if wr > tail_max:
@@ -325,6 +340,9 @@ def _rollout(s0, gains_in, opts_in, n_steps, dt, p, friction, integrator, ratio,
     stats[ST_THD] = thd
     stats[ST_TAIL_MAX_ABS_TH] = tail_max
     stats[ST_LAST_OUTSIDE] = last_out
+    # analysis.verdict.end_speed's expression, to the bit (0.0 for a rollout that stopped)
+    stats[ST_END_SPEED] = (abs(x - x_start) / ((n_steps - tail_from + 1) * dt)
+                           if done == n_steps else 0.0)
 
 
 def _batch(S0, G, opts, n_steps, dt, P, friction, integrator, ratio, force_limit,

@@ -21,7 +21,7 @@ import numpy as np
 from .trajectory import Trajectory
 from .verdict import BALANCE_TOLERANCE, wrap as _wrap
 
-__all__ = ["Metrics", "compute_metrics", "settling_time", "time_to_balance",
+__all__ = ["Metrics", "compute_metrics", "time_to_balance", "WEIGHTINGS",
            "quadratic_cost", "time_saturated", "COST_Q", "COST_R", "describe_cost",
            "error_measure", "ERROR_MEASURES", "rmse_from_sums", "mae_from_sums",
            "ise_from_sums", "iae_from_sums", "itae_from_sums"]
@@ -33,6 +33,15 @@ COST_Q = (1.0, 1.0, 100.0, 1.0)
 #: Force weight of :func:`quadratic_cost` (1/N^2): 100 N held for 1 s costs 1, as 0.1 rad
 #: held for 1 s does.
 COST_R = 1e-4
+#: The weightings a ranking is checked under: name -> ``(Q, R)`` of :func:`quadratic_cost`.
+#: ``"common"`` is the comparison's cost; ``"cart x10"`` weights the cart's position and
+#: speed ten times; ``"force x10"`` weights the force ten times. A ranking that holds under
+#: all three does not hang on the choice of weights.
+WEIGHTINGS = {
+    "common": (COST_Q, COST_R),
+    "cart x10": ((10.0, 10.0, 100.0, 1.0), COST_R),
+    "force x10": (COST_Q, 10 * COST_R),
+}
 
 # --------------------------------------------------------------------------------------------
 # The error measures of theta, each defined once, from the sums every rollout path keeps:
@@ -145,8 +154,9 @@ class Metrics:
         Integral of squared, absolute and time-weighted absolute theta (rad^2 s, rad s,
         rad s^2).
     settling_time : float
-        First time after which ``|theta|`` stays within 2 % of its initial magnitude
-        (of its peak if it starts at 0); ``inf`` if it never settles.
+        The time to balance (:func:`time_to_balance`): the first time after which wrapped
+        ``|theta|`` stays below the success tolerance; ``inf`` if it never does. The
+        toolkit's one settling time.
     overshoot : float
         Largest excursion of theta past zero, opposite to its initial sign, in % of
         ``|theta0|`` (0 when theta0 = 0; ``inf`` only when that ratio exceeds the float
@@ -184,30 +194,12 @@ class Metrics:
         return asdict(self)
 
 
-def settling_time(t, y, band=0.02, reference=None) -> float:
-    """First time after which ``|y|`` stays within ``band * reference`` (``inf`` if never).
-
-    ``reference`` defaults to ``|y[0]|``, or ``max |y|`` if that is zero.
-    """
-    y = np.abs(np.asarray(y, dtype=float))
-    t = np.asarray(t, dtype=float)
-    ref = y[0] if reference is None else float(reference)
-    if ref == 0.0:
-        ref = float(y.max())
-    if ref == 0.0:
-        return 0.0
-    outside = np.nonzero(y > band * ref)[0]
-    if outside.size == 0:
-        return float(t[0])
-    last = outside[-1]
-    return math.inf if last == y.size - 1 else float(t[last + 1])
-
-
 def time_to_balance(traj: Trajectory, tolerance: float = BALANCE_TOLERANCE) -> float:
     """The first time after which ``|theta|`` (wrapped to ``[-pi, pi)``) stays strictly
     below ``tolerance`` to the end of the run: the comparison's settling time, on the same
     band as the success test (``inf`` if the last state is outside it, or the run stopped
-    early).
+    early). The toolkit's one settling time: the comparison's rows, :class:`Metrics` and
+    the batch kernels (:attr:`analysis.batch.BatchResult.settling_time`) all use it.
 
     Parameters
     ----------
@@ -345,7 +337,7 @@ def _metrics(traj, th, u, dt, t, a, n, overshoot) -> Metrics:
     err = {name: float(error_measure(name, sums, n, dt)) for name in ERROR_MEASURES}
     return Metrics(
         **err,
-        settling_time=settling_time(traj.t, traj.s[:, 2]),
+        settling_time=time_to_balance(traj),
         overshoot=overshoot,
         peak_force=float(np.max(np.abs(u))),
         rms_force=float(np.sqrt(np.mean(u * u))),

@@ -181,7 +181,8 @@ class ControllerRobustness:
 
     def failure_reasons(self, track: float = TRACK_HALF_LENGTH) -> dict[str, int]:
         """How many finished samples fail each part of :func:`is_success` (a sample may fail
-        several): ``"diverged"``, ``"off track"`` (``|x| > track``), ``"not balanced"``
+        several): ``"diverged"``, ``"off track"`` (``|x| > track``), ``"not balanced"``,
+        ``"not settled"``
         (:func:`analysis.verdict.failure_masks`).
 
         Parameters
@@ -192,9 +193,10 @@ class ControllerRobustness:
         f = self.finished
         masks = failure_masks(self.status == STATUS_COMPLETED,
                               self.metrics["tail_max_abs_theta"], self.metrics["max_abs_x"],
+                              self.metrics["end_speed"],
                               Criterion(track=None if track == math.inf else track))
         return {k: int(np.sum(f & masks[k])) for k in ("diverged", "off track",
-                                                       "not balanced")}
+                                                       "not balanced", "not settled")}
 
     def median(self, metric: str) -> float:
         """Median of a metric over the finished samples (a failed rollout's ``inf`` counts).

@@ -44,7 +44,7 @@ __all__ = ["TRACK_HALF_LENGTH", "METRICS", "SWEEP_FIELDS", "FIELD_STATUS", "FIEL
 TRACK_HALF_LENGTH = DEFAULT_TRACK
 #: Metrics kept per rollout (``inf`` RMSE/MAE and settling time for a rollout that stopped).
 METRICS = ("rmse", "mae", "max_abs_x", "peak_force", "settling_time", "control_energy",
-           "tail_max_abs_theta")
+           "tail_max_abs_theta", "end_speed")
 #: Columns of the per-row array a chunk returns (a flat float array, cheap to ship back from
 #: a worker): the rollout status, the verdict (1.0 or 0.0), then :data:`METRICS` from
 #: ``FIELD_METRICS`` on.
@@ -63,10 +63,12 @@ SWEEP_FIELDS = ("s0", "t_final", "dt", "integrator", "noise_std", "delay", "thet
 def is_success(result, *, track=TRACK_HALF_LENGTH, tol=BALANCE_TOLERANCE):
     """Whether a balancing rollout succeeded, by :mod:`analysis.verdict`'s rule.
 
-    Success means all three of: the rollout ran to the end without diverging (finite state
+    Success means all four of: the rollout ran to the end without diverging (finite state
     and command, no theta limit hit); it is balanced, the wrapped ``|theta|`` below ``tol``
-    over the last :data:`analysis.verdict.BALANCE_WINDOW` (1 s) of states; and the cart
-    stayed on the track, ``|x| <= track`` throughout (``s0`` included).
+    over the last :data:`analysis.verdict.BALANCE_WINDOW` (1 s) of states; the cart has
+    settled, its mean speed over the same window below
+    :data:`analysis.verdict.SETTLED_SPEED` (:func:`analysis.verdict.end_speed`);
+    and the cart stayed on the track, ``|x| <= track`` throughout (``s0`` included).
 
     Parameters
     ----------
@@ -81,7 +83,7 @@ def is_success(result, *, track=TRACK_HALF_LENGTH, tol=BALANCE_TOLERANCE):
     crit = Criterion(tolerance=tol, track=None if track == math.inf else track)
     if isinstance(result, BatchResult):
         return success_mask(result.completed, result.tail_max_abs_theta, result.max_abs_x,
-                            crit)
+                            result.end_speed, crit)
     if not isinstance(result, Trajectory):
         raise TypeError(f"result must be a Trajectory or a BatchResult, got "
                         f"{type(result).__name__}")
@@ -167,7 +169,8 @@ def _fields(res: BatchResult, track: float) -> np.ndarray:
     """Per row: status, success, then :data:`METRICS` (columns ``FIELD_*``)."""
     cols = [res.status.astype(float), is_success(res, track=track).astype(float),
             res.rmse, res.mae, res.max_abs_x, res.peak_force, res.settling_time,
-            res.stats[:, ST_SUM_U2] * res.dt, res.tail_max_abs_theta]
+            res.stats[:, ST_SUM_U2] * res.dt, res.tail_max_abs_theta,
+            res.end_speed]
     return np.column_stack(cols)
 
 

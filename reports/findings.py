@@ -20,10 +20,12 @@ __all__ = ["findings"]
 def findings(cmp, plant, factories) -> list:
     """Sentences generated from the comparison's numbers (the findings page).
 
-    Runs that repeat another controller's run of the same scenario (``Row.same_as``) are
-    named and left out of every count; scenarios are ranked by the common cost among their
-    successful runs, and a scenario that starts with the rod below the horizontal (a
-    swing-up) by the time to balance.
+    Every controller is scored on the same counted scenarios (:meth:`Comparison.score`): a
+    run that repeats another controller's (``Row.same_as``) is named and counts for each, a
+    scenario whose every run repeats another scenario's is counted once, and N/A runs count
+    as neither. Each scenario's best run is chosen by its one criterion
+    (:func:`analysis.compare.winner_criterion`: the common cost; a swing-up's time to
+    balance), runs within :data:`analysis.compare.TIE_BAND` of it tied.
 
     Parameters
     ----------
@@ -36,16 +38,26 @@ def findings(cmp, plant, factories) -> list:
     """
     from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective
 
+    from analysis.compare import N_SEEDS, TIE_BAND
+
     out = []
     counted = cmp.counted()
     same = [r for r in cmp.rows if r.same_as]
+    na = [r for r in cmp.rows if not r.applicable]
+    repeats = cmp.repeated_scenarios()
     out.append(f"{len(cmp.rows)} runs ({len(cmp.scenarios)} scenarios x "
                f"{len(cmp.controllers)} controllers, some run on their own task only); "
-               f"{len(same)} repeat another controller's run and are not counted; "
-               f"{sum(r.success for r in counted)} of the {len(counted)} counted runs succeed "
-               f"by the definition ({describe()}, |x| <= the scenario's track: "
-               f"+-{DEFAULT_TRACK:g} m unless it sets its own; only scenario paper keeps the "
-               "paper's rod-only criterion).")
+               f"{len(same)} repeat another controller's run and count for each; "
+               f"{len(na)} cannot be made (N/A); {sum(r.success for r in counted)} of the "
+               f"{len(counted)} judged runs of the {len(cmp.counted_scenarios())} counted "
+               f"scenarios succeed by the definition ({describe()}, |x| <= the scenario's "
+               f"track: +-{DEFAULT_TRACK:g} m unless it sets its own; only scenario paper "
+               "keeps the paper's rod-only criterion). A scenario with noise runs "
+               f"{N_SEEDS} seeds per controller.")
+    if repeats:
+        out.append("Scenarios counted once (every run and verdict repeats an earlier "
+                   "scenario's): " + "; ".join(f"{b} repeats {a}" for b, a in repeats.items())
+                   + ".")
     if same:
         pairs = {}
         for r in same:
@@ -53,7 +65,7 @@ def findings(cmp, plant, factories) -> list:
         why = {("MPC-track", "MPC"): "its track constraint never binds there",
                ("SwingUp", "LQR-fc"): "it never has to swing there",
                ("LQR-fc", "LQR"): "those plants have no dry friction"}
-        out.append("Identical runs (not counted): " + "; ".join(
+        out.append("Identical runs (each counts for its own controller): " + "; ".join(
             f"{a} repeats {b} in {len(v)} scenario(s)"
             + (f" ({why[(a, b)]})" if (a, b) in why else "") for (a, b), v in pairs.items())
             + ".")
@@ -86,35 +98,38 @@ def findings(cmp, plant, factories) -> list:
                    f"objective (eq. 32) from {f_paper:.5f} (the paper's RMSE optimum) to "
                    f"{f_best:.5f}, by {100 * (f_paper - f_best) / f_paper:.1f} %.")
     for name in cmp.controllers:
-        rows = cmp.counted(controller=name)
-        n_same = sum(1 for r in cmp.rows if r.controller == name and r.same_as)
-        extra = f" ({n_same} more repeat another controller's run)" if n_same else ""
-        if not rows:
-            out.append(f"{name} repeats another controller's run wherever it ran{extra}.")
+        s = cmp.score(name)
+        if not s.judged:
+            out.append(f"{name} has no judged run in the counted scenarios ({s.text()}).")
             continue
-        bad = [r for r in rows if not r.success]
+        bad = [r for r in cmp.counted(controller=name) if not r.success]
         if not bad:
-            out.append(f"{name} succeeds in all {len(rows)} counted scenarios{extra}.")
+            out.append(f"{name} succeeds in all {s.judged} judged counted scenarios "
+                       f"({s.text()}).")
         else:
-            out.append(f"{name} succeeds in {len(rows) - len(bad)} of {len(rows)} counted "
-                       f"scenarios{extra}; fails in " + "; ".join(
-                           f"{r.scenario} ({_kind(r.reason)})" for r in bad) + ".")
-    for sc in cmp.scenarios:
-        rows = [r for r in cmp.counted(scenario=sc.name) if r.success]
-        n_all = len(cmp.counted(scenario=sc.name))
-        if not rows:
-            out.append(f"No controller succeeds in scenario {sc.name}.")
+            out.append(f"{name} succeeds in {s.text()} counted scenarios; fails in "
+                       + "; ".join(f"{r.scenario} ({_kind(r.reason)})" for r in bad) + ".")
+    for name in cmp.counted_scenarios():
+        rows = cmp.counted(scenario=name)
+        b = cmp.best(name)
+        n_ok = sum(r.success for r in rows)
+        if not b.winners:
+            out.append(f"No controller succeeds in scenario {name}.")
             continue
-        if abs(sc.initial_state()[2]) > math.pi / 2:
-            best = min(rows, key=lambda r: r.settling_time)
-            out.append(f"Scenario {sc.name} (a swing-up, ranked by the time to balance, the "
-                       f"cart judged): fastest {best.controller} ({best.settling_time:.3g} s, "
-                       f"max |x| {best.max_abs_x:.3g} m); {len(rows)} of {n_all} succeed.")
-            continue
-        best = min(rows, key=lambda r: r.cost)
-        out.append(f"Scenario {sc.name}: lowest common cost among the successful runs is "
-                   f"{best.controller} (J = {best.cost:.4g}; RMSE {best.rmse:.4f} rad); "
-                   f"{len(rows)} of {n_all} succeed.")
+        how = ("a swing-up, ranked by the time to balance, the cart judged"
+               if b.criterion == "settling_time" else "ranked by the common cost")
+        top = cmp.row(name, b.winners[0])
+        detail = (f"{top.settling_time:.3g} s, max |x| {top.max_abs_x:.3g} m"
+                  if b.criterion == "settling_time" else
+                  f"J = {top.cost:.4g}; RMSE {top.rmse:.4f} rad")
+        if b.tie:
+            out.append(f"Scenario {name} ({how}): a tie within {100 * TIE_BAND:g} % of "
+                       f"{', '.join(b.winners)} ({b.winners[0]}: {detail}); {n_ok} of "
+                       f"{len(rows)} succeed.")
+        else:
+            nxt = (f", {100 * b.gap:.1f} % ahead of {b.runner_up}" if b.runner_up else "")
+            out.append(f"Scenario {name} ({how}): best {b.winners[0]} ({detail}{nxt}); "
+                       f"{n_ok} of {len(rows)} succeed.")
     out.append("Common cost: " + describe_cost() + ", on the wrapped angle, the same weights "
                "for every controller and scenario; RMSE and MAE are also on the wrapped "
                "angle, and the settling time is the time to balance on the success "

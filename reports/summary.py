@@ -28,8 +28,9 @@ __all__ = ["executive_pages", "key_findings", "graded_figure", "design_pages",
 
 def cost_cell(row) -> str:
     """One cell of the executive matrix: ``Y`` or ``N`` and the cost to two significant
-    figures at most (k = 1e3, M = 1e6), ``=`` for a run that repeats another controller's,
-    ``N div`` for a run that diverged.
+    figures at most (k = 1e3, M = 1e6), followed by ``=`` for a run that repeats another
+    controller's (it counts for both), ``N div`` for a run that diverged, ``N/A`` for a run
+    that cannot be made.
 
     Parameters
     ----------
@@ -45,82 +46,85 @@ def cost_cell(row) -> str:
     >>> cost_cell(Row("a", "b", True, "balanced", cost=0.01234))
     'Y 0.01'
     """
-    if row.same_as:
-        return "="
+    if not row.applicable:
+        return "N/A"
     j = row.cost
+    same = " =" if row.same_as else ""
     if math.isnan(j):
-        return "N div" if not row.success else "Y -"
-    text = (f"{j:.2f}" if j < 1 else f"{j:.1f}" if j < 10 else f"{j:.0f}" if j < 1e3
-            else f"{j / 1e3:.0f}k" if j < 1e6 else f"{j / 1e6:.0f}M" if j < 1e9
-            else f"{j:.0e}")
-    return ("Y " if row.success else "N ") + text
+        return ("N div" if not row.success else "Y -") + same
+    return ("Y " if row.success else "N ") + _fmt_value(j) + same
 
 
 def key_findings(cmp) -> list:
     """The three findings that matter most, generated from the comparison's numbers: the
-    success counts (repeated runs not counted), the controllers that balance the rod but not
-    the cart, and the cheapest successful run per scenario by the common cost.
+    scores (every controller on the same counted scenarios, :meth:`Comparison.score`), the
+    controllers that balance the rod but not the cart (scenarios with a track only), and the
+    best successful run per scenario on its criterion, ties within the band called ties.
 
     Parameters
     ----------
     cmp : analysis.compare.Comparison
     """
+    from analysis.compare import TIE_BAND
+
     out = []
-    counts = []
-    for name in cmp.controllers:
-        rows = cmp.counted(controller=name)
-        if rows:
-            counts.append((sum(r.success for r in rows), len(rows), name))
-    counts.sort(key=lambda c: (-c[0], -c[0] / c[1], cmp.controllers.index(c[2])))
-    out.append("1. Successes (" + describe() + ", on each scenario's track; runs that repeat "
-               "another controller's are not counted): " + ", ".join(
-                   f"{n} {k}/{m}" for k, m, n in counts) + ".")
+    n = len(cmp.counted_scenarios())
+    scores = [cmp.score(c) for c in cmp.controllers]
+    scores.sort(key=lambda s: (-s.successes, cmp.controllers.index(s.controller)))
+    out.append(f"1. Successes over the same {n} counted scenarios (" + describe()
+               + "; a run that repeats another controller's counts for each; N/A counts as "
+               "neither): " + ", ".join(f"{s.controller} {s.text()}" for s in scores) + ".")
     rod_only = {}
-    for r in cmp.rows:
-        if r.same_as or math.isnan(r.tail_abs_theta):
-            continue
-        sc = next(s for s in cmp.scenarios if s.name == r.scenario)
-        track = sc.track if math.isfinite(sc.track) else DEFAULT_TRACK
-        if r.tail_abs_theta < BALANCE_TOLERANCE and r.max_abs_x > track:
+    for r in cmp.counted():
+        sc = cmp.scenario(r.scenario)
+        if math.isnan(r.tail_abs_theta) or not math.isfinite(sc.track):
+            continue            # a scenario without a track judges the rod only
+        if r.tail_abs_theta < BALANCE_TOLERANCE and r.max_abs_x > sc.track:
             rod_only.setdefault(r.controller, []).append(r)
     if rod_only:
         worst = sorted(rod_only.items(), key=lambda kv: -len(kv[1]))
         out.append("2. Balancing the rod is not balancing the cart-pole: " + "; ".join(
-            f"{n} balances the rod but its cart leaves the track in {len(rs)} scenario(s) "
-            f"(up to {max(r.max_abs_x for r in rs):.3g} m)" for n, rs in worst[:4])
-            + ". Only the paper's rod-only criterion (scenario paper) counts such a run.")
+            f"{name} balances the rod but its cart leaves the track in {len(rs)} of the "
+            f"scenarios with a track (up to {max(r.max_abs_x for r in rs):.3g} m)"
+            for name, rs in worst[:4]) + ".")
     else:
         out.append("2. Every run that balances the rod also keeps the cart on its track.")
-    wins = {}
-    for sc in cmp.scenarios:
-        good = [r for r in cmp.counted(scenario=sc.name) if r.success
-                and not math.isnan(r.cost)]
-        if good:
-            best = min(good, key=lambda r: r.cost)
-            wins.setdefault(best.controller, []).append(sc.name)
+    wins, ties = {}, []
+    for name in cmp.counted_scenarios():
+        b = cmp.best(name)
+        if b.tie:
+            ties.append(f"{name} ({', '.join(b.winners)})")
+        elif b.winners:
+            wins.setdefault(b.winners[0], []).append(name)
     fair = _fair_pair(cmp, "MPC", "LQR-fc")
-    out.append("3. Lowest common cost (" + describe_cost() + ") among the successful runs: "
-               + "; ".join(f"{n} in {len(s)} ({', '.join(s)})" for n, s in
-                           sorted(wins.items(), key=lambda kv: -len(kv[1])))
-               + "." + fair)
+    out.append("3. Best successful run per scenario (lowest common cost " + describe_cost()
+               + "; a swing-up: the shortest time to balance), outside a "
+               f"{100 * TIE_BAND:g} % tie band: "
+               + ("; ".join(f"{name} in {len(s)} ({', '.join(s)})" for name, s in
+                            sorted(wins.items(), key=lambda kv: -len(kv[1]))) or "none")
+               + (f"; ties in {'; '.join(ties)}" if ties else "") + "." + fair)
     return out
 
 
 def _fair_pair(cmp, a, b) -> str:
-    """A sentence comparing ``a`` with its fair baseline ``b`` where both succeed."""
+    """A sentence comparing ``a`` with its fair baseline ``b`` where both succeed, ties
+    within the band called ties."""
+    from analysis.compare import TIE_BAND
+
     if a not in cmp.controllers or b not in cmp.controllers:
         return ""
     both = []
-    for sc in cmp.scenarios:
-        ra = [r for r in cmp.rows_for(sc.name) if r.controller == a]
-        rb = [r for r in cmp.rows_for(sc.name) if r.controller == b]
-        if ra and rb and ra[0].success and rb[0].success:
-            both.append((ra[0].cost, rb[0].cost))
+    for name in cmp.counted_scenarios():
+        rows = {r.controller: r for r in cmp.rows_for(name) if r.applicable}
+        if a in rows and b in rows and rows[a].success and rows[b].success:
+            both.append((rows[a].cost, rows[b].cost))
     if not both:
         return ""
-    lower = sum(ja < jb for ja, jb in both)
-    return (f" The MPC (friction inversion built in) against its fair baseline LQR-fc: lower "
-            f"cost in {lower} of the {len(both)} scenarios where both succeed.")
+    tie = sum(abs(ja - jb) <= TIE_BAND * min(ja, jb) for ja, jb in both)
+    lower = sum(ja < jb and abs(ja - jb) > TIE_BAND * min(ja, jb) for ja, jb in both)
+    return (f" The MPC (friction inversion built in) against its fair baseline LQR-fc, in the "
+            f"{len(both)} counted scenarios where both succeed: lower cost in {lower}, a tie "
+            f"(within {100 * TIE_BAND:g} %) in {tie}, higher in {len(both) - lower - tie}.")
 
 
 def executive_pages(cmp, descriptions=None) -> list:
@@ -141,14 +145,14 @@ def executive_pages(cmp, descriptions=None) -> list:
     body = []
     for c in cmp.controllers:
         by = {r.scenario: r for r in cmp.rows if r.controller == c}
-        counted = cmp.counted(controller=c)
-        body.append([c, f"{sum(r.success for r in counted)}/{len(counted)}"]
+        body.append([c, cmp.score(c).text()]
                     + [cost_cell(by[n]) if n in by else "" for n in names])
     title = "Executive summary: success and common cost per scenario and controller"
     note = ("Y/N = success by " + describe() + " on the scenario's track (paper: the rod "
             "only); the number is the common cost " + describe_cost() + " (k = 1e3); = "
-            "repeats the run of a controller above (not counted); blank = not run; ok = "
-            "successes of the counted runs")
+            "repeats the run of a controller above (it counts for both); N/A = cannot be "
+            "made (neither); blank = not run; ok = successes / judged over the counted "
+            "scenarios")
     key = "Scenarios: " + ", ".join(f"{i + 1} {n}" for i, n in enumerate(names)) + "."
     fig = page_figure(title, note)
     W, H = PAGE_SIZE
@@ -224,10 +228,10 @@ def graded_figure(cmp):
 def _draw_graded(ax, cmp):
     """Draw the graded verdict of every counted run on ``ax`` (see :func:`graded_figure`);
     return the legend handles ``(controllers, scenarios)``."""
-    import matplotlib.pyplot as plt
+    from .style import controller_style
 
     names = list(cmp.controllers)
-    colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(names), 2)))
+    colours = [controller_style(n)["color"] for n in names]
     markers = "osD^v<>phX*Pd"
     scen = [s.name for s in cmp.scenarios]
     lo = 1e-3
@@ -235,7 +239,7 @@ def _draw_graded(ax, cmp):
     # hundred one-point collections draw ten times slower than the same points in a few
     groups = {}
     for r in cmp.rows:
-        if r.same_as or math.isnan(r.tail_abs_theta):
+        if r.same_as or not r.applicable or math.isnan(r.tail_abs_theta):
             continue
         sc = cmp.scenarios[scen.index(r.scenario)]
         track = sc.track if math.isfinite(sc.track) else DEFAULT_TRACK
@@ -474,3 +478,401 @@ def _kind(reason: str) -> str:
             continue
         parts.append(piece.split(":")[0] if ":" in piece else piece)
     return ", ".join(parts)
+
+
+# ---------------------------------------------------------------------------------------------
+# the answer pages: the recommendation, and one results matrix
+# ---------------------------------------------------------------------------------------------
+#: Short failure codes of the results matrix, by the verdict's reason.
+FAILURE_CODES = (("limit cycle", "cyc"), ("not balanced", "bal"), ("cart not settled", "drift"),
+                 ("left the track", "track"))
+
+
+def failure_code(reason: str) -> str:
+    """The matrix's short code of a failed verdict: ``div`` (diverged or the run failed),
+    ``cyc`` (a limit cycle), ``bal`` (not balanced), ``drift`` (the cart not settled),
+    ``track`` (left the track), joined by ``+`` when several tests fail.
+
+    Parameters
+    ----------
+    reason : str
+        :attr:`analysis.compare.Row.reason`.
+
+    Examples
+    --------
+    >>> failure_code("cart not settled: it moves at 0.02 m/s; left the track: max |x| = 6 m")
+    'drift+track'
+    >>> failure_code("not balanced: limit cycle of 0.03 rad from the friction dead zone")
+    'cyc'
+    """
+    codes = []
+    for piece in reason.split("; "):
+        code = next((c for key, c in FAILURE_CODES if key in piece), "div")
+        if code not in codes:
+            codes.append(code)
+    return "+".join(codes)
+
+
+def _fmt_value(v: float) -> str:
+    return (f"{v:.2f}" if v < 1 else f"{v:.1f}" if v < 10 else f"{v:.0f}" if v < 1e3
+            else f"{v / 1e3:.0f}k" if v < 1e6 else f"{v / 1e6:.0f}M" if v < 1e9
+            else f"{v:.0e}")
+
+
+def matrix_cell(cmp, row, best=None) -> tuple:
+    """``(text, shade)`` of one run in the results matrix.
+
+    The text: ``Y`` and the scenario's criterion value (the cost J, or the time to balance
+    for a swing-up) or ``N`` and :func:`failure_code`; ``N/A`` for a run that cannot be made.
+    Marks: ``*`` best outside the tie band, ``=`` tied for best, ``~`` marginal (within
+    :data:`analysis.verdict.MARGINAL_FRACTION` of a limit), ``k/5`` the seeds that succeed
+    in a scenario with noise (a verdict that flips with the seed when ``0 < k < 5``). The
+    shade: the
+    smallest share of a limit to spare (:func:`analysis.verdict.margins`): ``+1`` far inside,
+    ``0`` on a limit, negative beyond; NaN for N/A or a run that did not complete.
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+    row : analysis.compare.Row
+    best : analysis.compare.Best or None
+        The scenario's best (default: computed).
+
+    Returns
+    -------
+    tuple of (str, float)
+    """
+    from analysis.compare import winner_criterion
+
+    if not row.applicable:
+        return "N/A", math.nan
+    best = cmp.best(row.scenario) if best is None else best
+    tests = cmp.margins(row)
+    spare = min((m.relative for m in tests), default=math.nan)
+    if not row.success:
+        failed = [m.relative for m in tests if not m.passed]
+        spare = min(failed, default=math.nan)
+    if row.success:
+        crit = winner_criterion(cmp.scenario(row.scenario))
+        v = getattr(row, crit)
+        text = "Y " + (_fmt_value(v) if math.isfinite(v) else "-")
+        if crit == "settling_time" and math.isfinite(v):
+            text += " s"
+        if row.controller in best.winners:
+            text += "=" if best.tie else "*"
+    else:
+        text = "N " + failure_code(row.reason)
+    marks = []
+    if cmp.is_marginal(row):
+        marks.append("~")
+    if row.seeds:
+        marks.append(f"{row.seed_successes}/{row.seeds}")
+    if marks:
+        text += "\n" + " ".join(marks)
+    return text, spare
+
+
+def _shade(spare: float, success: bool, marginal: bool):
+    """The colour of a matrix cell from its share of a limit to spare."""
+    if math.isnan(spare):
+        return (0.88, 0.88, 0.88) if not success else (0.80, 0.92, 0.80)
+    if marginal:
+        return (1.0, 0.85, 0.45)                      # amber: knife-edge
+    if success:
+        k = min(max(spare, 0.0), 1.0)                 # paler near the line
+        return (1.0 - 0.45 * k, 1.0 - 0.15 * k, 1.0 - 0.45 * k)
+    k = min(max(-spare, 0.0), 1.0)                    # redder the further beyond it
+    return (1.0, 0.85 - 0.35 * k, 0.85 - 0.35 * k)
+
+
+def _scenario_label(cmp, name: str) -> str:
+    repeats = [b for b, a in cmp.repeated_scenarios().items() if a == name]
+    return name + (f" (= {', '.join(repeats)})" if repeats else "")
+
+
+def matrix_pages(cmp) -> list:
+    """One results matrix on one page: a row per counted scenario (repeats collapsed into
+    the scenario they repeat, named beside it), a column per controller, each cell
+    :func:`matrix_cell` shaded by the margin to the nearest limit, N/A apart from failure,
+    marginal and seed-dependent verdicts marked; the scores (one denominator) underneath.
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+
+    Returns
+    -------
+    list of Figure
+        One page of :data:`reports.figures.PAGE_SIZE`.
+    """
+    import textwrap
+
+    from matplotlib.patches import Rectangle
+
+    from analysis.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND, winner_criterion
+    from analysis.verdict import MARGINAL_FRACTION
+
+    from .style import controller_style
+
+    names = list(cmp.controllers)
+    scen = list(cmp.counted_scenarios())
+    W, H = PAGE_SIZE
+    title = "Results: every controller on every scenario"
+    note = ("Success: " + describe() + " (scenario paper: the rod only). Y = success, with "
+            "the scenario's criterion (the common cost J; a swing-up: the time to balance); "
+            "N = failure: div diverged, bal not balanced, cyc limit cycle, drift cart not "
+            "settled, track left the track; N/A = the run cannot be made (neither); blank = "
+            "not run.")
+    fig = page_figure(title)
+    wrap_at = int((W - 2 * MARGIN) / (0.58 * 7.5 / 72))
+    y = H - MARGIN - 0.35
+    for line in textwrap.wrap(note, wrap_at):       # the whole note, never cut
+        fig.text(MARGIN / W, y / H, line, fontsize=7.5, va="top", color="0.25")
+        y -= 1.35 * 7.5 / 72
+    label_w = 1.75
+    top = y - 0.95
+    n_r = len(scen) + 1
+    col_w = (W - 2 * MARGIN - label_w) / max(len(names), 1)
+    fs = 6.0 if col_w >= 0.42 else 5.2
+    row_h = min(0.42, (top - MARGIN - 2.6) / n_r)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_xlim(0, W)
+    ax.set_ylim(0, H)
+    ax.axis("off")
+    x0 = MARGIN + label_w
+    for j, c in enumerate(names):
+        ax.text(x0 + (j + 0.5) * col_w, top + 0.05, c, rotation=60, ha="left", va="bottom",
+                fontsize=6.5, color=controller_style(c)["color"], rotation_mode="anchor")
+    for i, name in enumerate(scen):
+        y = top - (i + 1) * row_h
+        best = cmp.best(name)
+        crit = winner_criterion(cmp.scenario(name))
+        label = textwrap.wrap(_scenario_label(cmp, name), 30)
+        ax.text(MARGIN, y + row_h / 2, "\n".join(label[:2]), fontsize=6.5, va="center",
+                ha="left")
+        by = {r.controller: r for r in cmp.rows_for(name)}
+        for j, c in enumerate(names):
+            x = x0 + j * col_w
+            r = by.get(c)
+            if r is None:
+                ax.add_patch(Rectangle((x, y), col_w, row_h, fc="white", ec="0.7", lw=0.3))
+                continue
+            text, spare = matrix_cell(cmp, r, best)
+            face = _shade(spare, r.success, cmp.is_marginal(r))
+            ax.add_patch(Rectangle((x, y), col_w, row_h, fc=face, ec="0.7", lw=0.3,
+                                   hatch="///" if not r.applicable else None))
+            ax.text(x + col_w / 2, y + row_h / 2, text, fontsize=fs, ha="center",
+                    va="center", linespacing=1.1)
+        if crit != "cost":
+            ax.text(MARGIN, y + 0.02, f"  by {CRITERION_WORDS[crit]}", fontsize=5.5,
+                    va="bottom", ha="left", color="0.35")
+    y = top - n_r * row_h
+    ax.text(MARGIN, y + row_h / 2, "score (successes / judged)", fontsize=6.5, va="center",
+            weight="bold")
+    for j, c in enumerate(names):
+        s = cmp.score(c)
+        text = s.text().replace(", ", "\n", 1)
+        ax.text(x0 + (j + 0.5) * col_w, y + row_h / 2, text, fontsize=fs, ha="center",
+                va="center", weight="bold", linespacing=1.1)
+    repeats = cmp.repeated_scenarios()
+    legend = [
+        f"Scores: every controller on the same {len(scen)} counted scenarios; a run that "
+        "repeats another controller's counts for each of them; N/A counts as neither.",
+        ("Repeated scenarios counted once: " + "; ".join(
+            f"{b} repeats {a} (the same runs and verdicts for every controller)"
+            for b, a in repeats.items()) + ".") if repeats else
+        "No scenario repeats another's runs.",
+        f"* best on the scenario's criterion by more than the tie band ({100 * TIE_BAND:g} %"
+        f" of the best value); = tied for best within it. ~ marginal: within "
+        f"{100 * MARGINAL_FRACTION:g} % of a limit (amber). k/{N_SEEDS}: seeds of "
+        f"{N_SEEDS} that succeed in a scenario with noise (the shown run is the scenario's "
+        "own seed). Shade: green, paler the nearer the nearest limit; red, deeper the "
+        "further beyond it; grey: no graded value (diverged); hatched: N/A.",
+    ]
+    y -= 0.25
+    wrap_at = int((W - 2 * MARGIN) / (0.58 * 7 / 72))
+    for para in legend + [weighting_sentence(cmp)]:
+        for line in textwrap.wrap(para, wrap_at):
+            fig.text(MARGIN / W, y / H, line, fontsize=7, va="top")
+            y -= 1.4 * 7 / 72
+        y -= 0.05
+    return [fig]
+
+
+def weighting_sentence(cmp) -> str:
+    """Whether the ranking and the scenarios' winners hold under the other weightings of
+    :data:`analysis.metrics.WEIGHTINGS` (cart x10, force x10), in one sentence from the
+    numbers.
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+    """
+    from analysis.metrics import WEIGHTINGS
+
+    base = [c for c, _, _ in cmp.ranking("common")]
+    parts = []
+    for w in WEIGHTINGS:
+        if w == "common":
+            continue
+        order = [c for c, _, _ in cmp.ranking(w)]
+        changed = [n for n in cmp.counted_scenarios()
+                   if set(cmp.best(n, w).winners) != set(cmp.best(n).winners)]
+        top = 5
+        same_top = order[:top] == base[:top]
+        parts.append(f"with {w} the first {top} of the ranking "
+                     + ("stay the same" if same_top else
+                        "change to " + ", ".join(order[:top]))
+                     + ("" if not changed else
+                        f" and the best run changes in {len(changed)} scenario(s) ("
+                        + "; ".join(f"{n}: {cmp.best(n, w).text()}" for n in changed) + ")"))
+    return ("Under other weightings (" + "; ".join(
+        f"{w}: Q = diag({', '.join(f'{q:g}' for q in WEIGHTINGS[w][0])}), R = "
+        f"{WEIGHTINGS[w][1]:g}" for w in WEIGHTINGS) + "): " + "; ".join(parts) + ".")
+
+
+def _beats(cmp, a: str, b: str) -> dict:
+    """Scenario -> ratio ``J_a / J_b`` where both succeed and they differ by more than the
+    tie band, and the scenarios where ``a`` fails while ``b`` succeeds (ratio ``inf``)."""
+    from analysis.compare import TIE_BAND, winner_criterion
+
+    out = {}
+    for name in cmp.counted_scenarios():
+        rows = {r.controller: r for r in cmp.rows_for(name) if r.applicable}
+        if a not in rows or b not in rows:
+            continue
+        ra, rb = rows[a], rows[b]
+        col = winner_criterion(cmp.scenario(name))
+        if not ra.success and rb.success:
+            out[name] = math.inf
+        elif ra.success and rb.success:
+            va, vb = getattr(ra, col), getattr(rb, col)
+            if math.isfinite(va) and math.isfinite(vb) and vb > 0 \
+                    and abs(va - vb) > TIE_BAND * min(va, vb):
+                out[name] = va / vb
+    return out
+
+
+def answer_paragraphs(cmp) -> list:
+    """The answer in sentences computed from the comparison: the recommendation (the
+    ranking's first, its score and criterion), the caveats that change it (where it fails or
+    loses outside the tie band, marginal and seed-dependent verdicts, the MPC against its
+    fair baseline LQR-fc), and whether the order holds under other cost weightings.
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+
+    Returns
+    -------
+    list of str
+    """
+    from analysis.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND
+
+    rank = cmp.ranking("common")
+    out = []
+    if not rank or rank[0][1] == 0:
+        return ["No controller succeeds in any counted scenario: there is no recommendation."]
+    first, k, _ = rank[0]
+    level = [c for c, s, _ in rank if s == k]
+    s0 = cmp.score(first)
+    rec = (f"Recommendation: {first}. It succeeds in {s0.text()} counted scenarios"
+           + (f", as many as {', '.join(c for c in level if c != first)}" if len(level) > 1
+              else ", more than any other controller")
+           + ("; of those it has the lowest median ratio of its value to the scenario's "
+              "best where it succeeds (the common cost, or the time to balance for a "
+              "swing-up; 1 = best): " + ", ".join(
+                  f"{c} {m:.3g}" for c, s, m in rank if s == k and math.isfinite(m))
+              if len(level) > 1 else "") + ".")
+    out.append(rec)
+    out.append("Ranking (successes, then that median ratio; 1 = best): " + "; ".join(
+        f"{i + 1}. {c} {cmp.score(c).text()}" for i, (c, s, m) in enumerate(rank)) + ".")
+    caveats = []
+    bad = [r for r in cmp.counted(controller=first) if not r.success]
+    if bad:
+        caveats.append(f"{first} fails in " + "; ".join(
+            f"{r.scenario} ({_kind(r.reason)})" for r in bad) + ".")
+    losses = []
+    for name in cmp.counted_scenarios():
+        b = cmp.best(name)
+        if b.winners and first not in b.winners:
+            mine = next((r for r in cmp.rows_for(name) if r.controller == first), None)
+            if mine is not None and mine.success:
+                col = "cost" if b.criterion == "cost" else "settling_time"
+                losses.append(f"{name} ({', '.join(b.winners)} "
+                              f"{getattr(mine, col) / b.value:.2f}x better by "
+                              f"{CRITERION_WORDS[b.criterion]})")
+    if losses:
+        caveats.append(f"Where {first} succeeds but is not best outside the "
+                       f"{100 * TIE_BAND:g} % tie band: " + "; ".join(losses) + ".")
+    ties = [cmp.best(name) for name in cmp.counted_scenarios()]
+    ties = [b for b in ties if b.tie]
+    if ties:
+        caveats.append(f"Ties (within {100 * TIE_BAND:g} %): " + "; ".join(
+            f"{b.scenario}: {', '.join(b.winners)}" for b in ties) + ".")
+    if "MPC" in cmp.controllers and "LQR-fc" in cmp.controllers:
+        d = _beats(cmp, "MPC", "LQR-fc")
+        fails = [s for s, v in d.items() if v == math.inf]
+        worse = [(s, v) for s, v in d.items() if 1 < v < math.inf]
+        better = [(s, v) for s, v in d.items() if v < 1]
+        text = "The MPC against its fair baseline LQR-fc (the same friction knowledge): "
+        bits = []
+        if fails:
+            bits.append("it fails where LQR-fc succeeds in " + ", ".join(
+                f"{s} ({_kind(cmp.row(s, 'MPC').reason)})" for s in fails))
+        if worse:
+            bits.append("it costs more in " + ", ".join(f"{s} ({v:.2f}x)" for s, v in worse))
+        if better:
+            bits.append("it costs less in " + ", ".join(f"{s} ({v:.2f}x)" for s, v in better))
+        bits.append("elsewhere they tie or both fail")
+        caveats.append(text + "; ".join(bits) + ".")
+    marg = [r for r in cmp.counted() if cmp.is_marginal(r)]
+    if marg:
+        caveats.append("Marginal verdicts (within 5 % of a limit): " + "; ".join(
+            f"{r.controller} in {r.scenario} "
+            f"({'passes' if r.success else 'fails'}: "
+            f"{', '.join(m.text() for m in cmp.margins(r) if abs(m.relative) <= 0.05)})"
+            for r in marg) + ".")
+    flips = [r for r in cmp.counted() if r.seed_dependent]
+    if flips:
+        caveats.append(f"Verdicts that depend on the noise seed ({N_SEEDS} seeds): " + "; ".join(
+            f"{r.controller} in {r.scenario} {r.seed_successes}/{r.seeds}" for r in flips)
+            + ".")
+    drift = [r for r in cmp.counted() if not r.success and "cart not settled" in r.reason
+             and r.tail_abs_theta < BALANCE_TOLERANCE and "left the track" not in r.reason]
+    if drift:
+        caveats.append("Balanced rods whose carts still drift at the end (failures by the "
+                       "settled-cart test): " + "; ".join(
+                           f"{r.controller} in {r.scenario} ({r.end_speed:.3g} m/s)"
+                           for r in drift) + ".")
+    na = {}
+    for r in cmp.rows:
+        if not r.applicable:
+            na.setdefault((r.scenario, r.reason), []).append(r.controller)
+    if na:
+        caveats.append(f"{sum(map(len, na.values()))} run(s) cannot be made (N/A, neither "
+                       "success nor failure): " + "; ".join(
+                           f"{', '.join(cs)} in {s} ({why})" for (s, why), cs in na.items())
+                       + ".")
+    out.append("Caveats that change it:")
+    out += [f"- {c}" for c in caveats] or ["- none from these numbers."]
+    out.append(weighting_sentence(cmp))
+    return out
+
+
+def answer_pages(cmp) -> list:
+    """The answer: :func:`answer_paragraphs` on a page of its own (more pages only when
+    the caveats need them).
+
+    Parameters
+    ----------
+    cmp : analysis.compare.Comparison
+
+    Returns
+    -------
+    list of Figure
+    """
+    from .figures import text_page
+
+    return text_page("The answer: which controller, and what changes it",
+                     answer_paragraphs(cmp), fontsize=8.5)

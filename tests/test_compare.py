@@ -238,6 +238,12 @@ def test_table_and_csv(result, tmp_path):
             if col == "same_as":
                 continue
             want = getattr(r, col)
+            if col == "applicable":
+                assert got[col] == str(want)
+                continue
+            if col in ("seeds", "seed_successes"):
+                assert int(got[col]) == want
+                continue
             assert type(want) is float, col
             assert float(got[col]) == want or (math.isnan(want) and got[col] == "nan")
     assert [p.name for p in tmp_path.iterdir()] == ["cmp.csv"]      # no temporary left
@@ -402,9 +408,10 @@ def test_without_cloudpickle_an_unpicklable_chunk_runs_in_this_process(monkeypat
     assert results == [[4.0, 5.0], [8.0]] and lost == {}
 
 
-def test_identical_runs_are_marked_and_not_counted():
+def test_identical_runs_are_marked_and_credited_to_each_controller():
     """A controller whose run repeats an earlier one's (to SAME_RUN_RTOL) names it in
-    same_as; a different run does not; counted() leaves the repeat out."""
+    same_as; a different run does not; the repeat still counts for its own controller (one
+    denominator for all)."""
     from analysis.compare import same_run
 
     twins = {"LQR": LQRFactory(), "LQR again": LQRFactory(), "PID": TWO["PID"]}
@@ -413,8 +420,9 @@ def test_identical_runs_are_marked_and_not_counted():
     assert np.array_equal(a.s, b.s)                 # the same design: the same run
     assert cmp.row("short", "LQR again").same_as == "LQR"
     assert cmp.row("short", "LQR").same_as == "" and cmp.row("short", "PID").same_as == ""
-    assert [r.controller for r in cmp.counted()] == ["LQR", "PID"]
-    assert cmp.counted(controller="LQR again") == ()
+    assert [r.controller for r in cmp.counted()] == ["LQR", "LQR again", "PID"]
+    assert cmp.counted(controller="LQR again") == (cmp.row("short", "LQR again"),)
+    assert cmp.score("LQR again").judged == cmp.score("LQR").judged == 1
     # a run that differs by more than the tolerance is not the same run
     s = a.s.copy()
     s[-1, 0] += 1e-6 * (1 + np.max(np.abs(a.s)))
@@ -442,7 +450,8 @@ def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
     x_end = abs(traj.s[-1, 0])
     assert x_end > 5.0 and np.max(np.abs(traj.s[-1000:, 2])) < BALANCE_TOLERANCE
     r = cmp.row("judged", "PID-RMSE")
-    assert not r.success and r.reason.startswith("left the track")
+    assert not r.success and "; left the track: max |x| = 79.34 m > 5 m" in r.reason
+    assert r.reason.startswith("cart not settled: it moves at 5.391 m/s")
     r = cmp.row("free", "PID-RMSE")
     assert r.success and r.reason == (f"balances the rod; the cart ends {x_end:.3g} m away; "
                                       "a success by the paper's criterion only")
@@ -462,3 +471,177 @@ def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
     assert run_cost((sc, "MPC-EKF", OffsetFreeMPCFactory())) == 120.0
     assert run_cost((sc, "PID", lambda plant: None)) == 4.0
     assert run_cost((sc, "odd", Odd())) == 4.0
+
+
+# ---------------------------------------------------------------------------------------------
+# honest scoring: one denominator, repeats, N/A, ties, margins, seeds, weightings
+# ---------------------------------------------------------------------------------------------
+def _run(theta_end, n=2000, dt=1e-3, x_end=0.0):
+    """A hand-made run: the rod decays linearly to theta_end, the cart goes to x_end."""
+    s = np.zeros((n + 1, 4))
+    s[:, 2] = np.linspace(0.2, theta_end, n + 1)
+    s[:, 0] = np.linspace(0.0, x_end, n + 1)
+    return Trajectory(t=np.arange(n + 1) * dt, s=s, u=np.zeros(n), completed=True, dt=dt)
+
+
+def _row(sc, c, ok=True, cost=10.0, **kw):
+    base = dict(tail_abs_theta=0.001, end_speed=0.0, max_abs_x=0.5, cost=cost,
+                cost_cart10=cost, cost_force10=cost, settling_time=1.0)
+    base.update(kw)
+    return Row(sc, c, ok, "balanced" if ok else "not balanced: x", **base)
+
+
+def _cmp(rows, scenarios, trajectories=None, controllers=None):
+    names = controllers or tuple(dict.fromkeys(r.controller for r in rows))
+    return Comparison(scenarios=tuple(scenarios), controllers=tuple(names), rows=tuple(rows),
+                      trajectories=trajectories or {})
+
+
+A, B, C = (Scenario(name=n, t_final=2.0, track=3.0) for n in ("a", "b", "c"))
+
+
+def test_every_controller_is_scored_on_the_same_scenarios_repeats_credited():
+    """A run marked same_as counts for its own controller: 'Twin' (same run as 'LQR' in a
+    and b) scores 2/3 like LQR, not 0/1; an N/A run is neither success nor failure."""
+    rows = [_row("a", "LQR"), _row("a", "Twin", same_as="LQR"), _row("a", "PID", ok=False),
+            _row("b", "LQR"), _row("b", "Twin", same_as="LQR"), _row("b", "PID"),
+            _row("c", "LQR", ok=False), _row("c", "Twin", ok=False, same_as="LQR"),
+            Row("c", "PID", False, "the sensor gives no velocities", applicable=False)]
+    cmp = _cmp(rows, [A, B, C])
+    assert cmp.score("Twin")[1:] == cmp.score("LQR")[1:] == (2, 1, 0, 0, 0, 0)
+    pid = cmp.score("PID")
+    assert (pid.successes, pid.failures, pid.not_applicable, pid.judged) == (1, 1, 1, 2)
+    assert pid.text() == "1/2, 1 N/A" and cmp.score("LQR").text() == "2/3"
+    assert len(cmp.counted(controller="Twin")) == 3 and len(cmp.counted(controller="PID")) == 2
+    titles, cells = cmp.cells(("controller", "success"))
+    assert cells[-1] == ["PID", "N/A"] and cells[2] == ["PID", "NO"]
+    with pytest.raises(ValueError, match="controller"):
+        cmp.score("nobody")
+
+
+def test_a_scenario_whose_every_run_repeats_another_is_counted_once():
+    """b repeats a run for run (same trajectories, same verdicts): counted once; c differs
+    in one run, so it counts; the scores count a and c only."""
+    t1, t2, t3 = _run(0.001), _run(0.002), _run(0.003)
+    trajs = {("a", "P"): t1, ("a", "Q"): t2, ("b", "P"): t1, ("b", "Q"): t2,
+             ("c", "P"): t1, ("c", "Q"): t3}
+    rows = [_row(n, c) for n in "abc" for c in "PQ"]
+    cmp = _cmp(rows, [A, B, C], trajs)
+    assert cmp.repeated_scenarios() == {"b": "a"}
+    assert cmp.counted_scenarios() == ("a", "c")
+    assert cmp.score("P").judged == 2
+    # the same trajectories but another verdict (another track) is not a repeat
+    rows2 = [r if r.scenario != "b" or r.controller != "Q" else _row("b", "Q", ok=False)
+             for r in rows]
+    assert _cmp(rows2, [A, B, C], trajs).repeated_scenarios() == {}
+
+
+def test_ties_inside_the_band_are_ties_and_best_is_said_only_outside_it():
+    from analysis.compare import TIE_BAND
+
+    assert TIE_BAND == 0.02
+    cmp = _cmp([_row("a", "P", cost=100.0), _row("a", "Q", cost=101.9),
+                _row("a", "R", cost=150.0), _row("a", "S", ok=False, cost=1.0)], [A])
+    b = cmp.best("a")
+    assert b.tie and b.winners == ("P", "Q") and b.runner_up == "R"
+    assert b.gap == pytest.approx(0.5) and b.text().startswith("tie of P, Q (within 2 %")
+    cmp = _cmp([_row("a", "P", cost=100.0), _row("a", "Q", cost=102.1)], [A])
+    b = cmp.best("a")
+    assert not b.tie and b.winners == ("P",) and b.gap == pytest.approx(0.021)
+    assert b.text() == "P (J 100; next Q +2.1 %)"
+
+
+def test_the_cheapest_successful_run_is_the_minimum_of_the_successes():
+    """A failed run's lower cost does not win, and the best is the minimum, not the
+    maximum, of the successful runs' costs."""
+    from reports.summary import key_findings
+
+    cmp = _cmp([_row("a", "Dear", cost=40.0), _row("a", "Cheap", cost=10.0),
+                _row("a", "Failed", ok=False, cost=1.0)], [A])
+    b = cmp.best("a")
+    assert b.winners == ("Cheap",) and b.value == 10.0 and b.runner_up == "Dear"
+    assert "Cheap in 1 (a)" in key_findings(cmp)[2]
+
+
+def test_a_swing_up_has_one_criterion_the_time_to_balance():
+    from analysis.compare import winner_criterion
+
+    up = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
+    assert winner_criterion(up) == "settling_time" and winner_criterion(A) == "cost"
+    cmp = _cmp([_row("up", "Fast", cost=90.0, settling_time=3.0),
+                _row("up", "Cheap", cost=30.0, settling_time=6.0)], [up])
+    b = cmp.best("up")
+    assert b.criterion == "settling_time" and b.winners == ("Fast",)
+    assert cmp.best("up", "force x10").winners == ("Fast",)     # weights do not change it
+
+
+def test_verdicts_within_five_percent_of_a_limit_are_marginal():
+    """Margins as printed: 0.01003 vs 0.01 rad fails by 0.3 % (marginal); 0.0096 passes by
+    4 % (marginal); 0.009 passes by 10 % (not); 3.011 m on a 3 m track (marginal); a run
+    failing by 1 % on theta but 33 % on the track is not marginal."""
+    rows = [_row("a", "P", ok=False, tail_abs_theta=0.01003), _row("a", "Q", tail_abs_theta=0.0096),
+            _row("a", "R", tail_abs_theta=0.009), _row("a", "S", ok=False, max_abs_x=3.011),
+            _row("a", "T", ok=False, tail_abs_theta=0.0101, max_abs_x=4.0)]
+    cmp = _cmp(rows, [A])
+    assert [cmp.is_marginal(r) for r in rows] == [True, True, False, True, False]
+    assert [m.text() for m in cmp.margins(rows[0])] == ["0.01003 vs 0.01 rad",
+                                                       "0 vs 0.01 m/s", "0.5 vs 3 m"]
+    assert cmp.margins(rows[3])[2].relative == pytest.approx(-0.011 / 3)
+    assert cmp.score("P").marginal == 1 and cmp.score("T").marginal == 0
+
+
+def test_rankings_under_the_three_weightings():
+    """P is cheaper by the common cost and with the force weighted; Q with the cart
+    weighted: the winners and the order change with the weighting, and say so."""
+    from analysis.metrics import WEIGHTINGS
+
+    assert WEIGHTINGS["cart x10"] == ((10.0, 10.0, 100.0, 1.0), 1e-4)
+    assert WEIGHTINGS["force x10"] == ((1.0, 1.0, 100.0, 1.0), 1e-3)
+    rows = [_row("a", "P", cost=10.0, cost_cart10=50.0, cost_force10=12.0),
+            _row("a", "Q", cost=20.0, cost_cart10=25.0, cost_force10=30.0)]
+    cmp = _cmp(rows, [A])
+    assert cmp.best("a").winners == ("P",) and cmp.best("a", "cart x10").winners == ("Q",)
+    assert [c for c, _, _ in cmp.ranking()] == ["P", "Q"]
+    assert [(c, m) for c, _, m in cmp.ranking("cart x10")] == [("Q", 1.0), ("P", 2.0)]
+    with pytest.raises(ValueError, match="weighting"):
+        cmp.best("a", "cart")
+
+
+def test_the_costs_of_a_row_follow_the_weightings():
+    """A row's three costs are quadratic_cost of its trajectory under each weighting."""
+    from analysis.metrics import WEIGHTINGS, quadratic_cost
+
+    cmp = compare({"LQR": LQRFactory()}, [SHORT], progress=False, executor=_Serial())
+    r, tr = cmp.rows[0], cmp.trajectories[("short", "LQR")]
+    s = tr.s[1:]
+    for w, col in (("common", "cost"), ("cart x10", "cost_cart10"),
+                   ("force x10", "cost_force10")):
+        q, rr = WEIGHTINGS[w]
+        by_hand = float((np.sum(s * s * np.asarray(q)) + rr * np.sum(tr.u ** 2)) * tr.dt)
+        assert getattr(r, col) == pytest.approx(by_hand, rel=1e-12)
+        assert getattr(r, col) == quadratic_cost(tr, q, rr)
+    assert r.cost_cart10 > r.cost and r.cost_force10 > r.cost
+
+
+def test_a_noisy_scenario_runs_five_seeds_and_reports_the_success_rate():
+    """Each seed's run is the scenario run with that noise_seed; the row keeps the
+    scenario's own seed's trajectory and counts the seeds that succeed."""
+    from dataclasses import replace
+
+    from analysis.compare import N_SEEDS
+
+    noisy = Scenario(name="noisy", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0,
+                     noise_std=(0.0, 0.0, 0.004, 0.02), noise_seed=7)
+    facs = {"LQR": LQRFactory(), "PID": TWO["PID"]}
+    cmp = compare(facs, [noisy, SHORT], progress=False, executor=_Serial())
+    assert N_SEEDS == 5
+    for name, fac in facs.items():
+        r = cmp.row("noisy", name)
+        ok = [success(replace(noisy, noise_seed=7 + k).simulate(fac(noisy.controller_plant())),
+                      noisy.track).ok for k in range(N_SEEDS)]
+        assert r.seeds == N_SEEDS and r.seed_successes == sum(ok) and r.success == ok[0]
+        assert r.seed_dependent == (0 < sum(ok) < N_SEEDS)
+        own = noisy.simulate(fac(noisy.controller_plant()))
+        assert np.array_equal(cmp.trajectories[("noisy", name)].s, own.s)
+        assert cmp.row("short", name).seeds == 0             # no noise: one run
+    assert len(cmp.rows) == 4

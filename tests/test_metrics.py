@@ -8,7 +8,7 @@ import pytest
 
 from analysis import Trajectory, compute_metrics, simulate, simulate_pid_batch
 from analysis.batch import ST_SUM_T_ABS_TH
-from analysis.metrics import Metrics, settling_time
+from analysis.metrics import Metrics
 from controllers import PID
 from plant import PAPER, CartPole
 
@@ -43,8 +43,8 @@ def test_hand_built_trajectory():
     assert m.iae == pytest.approx(ab * DT, rel=1e-12)
     # t_k = k dt = 0.5, 1, 1.5, 2, 2.5, 3
     assert m.itae == pytest.approx((0.25 + 0.2 + 0.15 + 0.02 + 0.0125 + 0.0) * DT, rel=1e-12)
-    # 2 % of |theta0| = 0.02: |theta| > 0.02 last at t = 1.5 (0.1), inside from t = 2.0 on
-    assert m.settling_time == 2.0
+    # the time to balance: |theta| >= 0.01 rad last at t = 2.0 (0.01), below from t = 2.5 on
+    assert m.settling_time == 2.5
     # largest swing past zero: -0.2 against theta0 = +1 -> 20 %
     assert m.overshoot == pytest.approx(20.0, rel=1e-12)
     assert m.peak_force == 20.0
@@ -77,22 +77,22 @@ def test_negative_initial_angle_overshoot():
 
 
 def test_zero_initial_angle():
-    """theta0 = 0: no overshoot defined (0); the settling band is 2 % of the peak instead."""
-    m = compute_metrics(make_traj([0.0, 1.0, -0.5, 0.015, 0.01]))
+    """theta0 = 0: no overshoot defined (0); the settling band (0.01 rad) needs no reference."""
+    m = compute_metrics(make_traj([0.0, 1.0, -0.5, 0.015, 0.009, 0.0]))
     assert m.overshoot == 0.0
-    assert m.settling_time == 1.5                 # 0.015 and 0.01 are within 0.02 of peak 1.0
+    assert m.settling_time == 2.0                 # 0.015 at t = 1.5 is the last outside
 
 
 def test_settling_time_edge_cases():
-    t = np.arange(5) * 0.1
-    assert settling_time(t, [0.5, 0.4, 0.3, 0.2, 0.1]) == math.inf      # last sample outside
-    assert settling_time(t, [1.0, 0.01, 0.0, 0.0, 0.0]) == pytest.approx(0.1)
-    assert settling_time(t, [0.0, 0.0, 0.0, 0.0, 0.0]) == 0.0
-    assert settling_time(t, [1.0, 0.3, 0.2, 0.04, 0.0], band=0.05) == pytest.approx(0.3)
-    # band 2 % of 10 = 0.2: 0.3 is outside, 0.2 is not (the band is inclusive) -> t = 0.2
-    assert settling_time(t, [1.0, 0.3, 0.2, 0.04, 0.0], reference=10.0) == pytest.approx(0.2)
-    m = compute_metrics(make_traj([0.1, 0.05, 0.08, 0.09]))
-    assert m.settling_time == math.inf
+    """One settling time, the time to balance on 0.01 rad (strictly below), wrapped."""
+    assert compute_metrics(make_traj([0.5, 0.4, 0.3, 0.2, 0.1])).settling_time == math.inf
+    assert compute_metrics(make_traj([1.0, 0.01, 0.0, 0.0])).settling_time == 1.0  # 0.01 out
+    assert compute_metrics(make_traj([0.0, 0.0, 0.0])).settling_time == 0.0
+    assert compute_metrics(make_traj([0.1, 0.05, 0.08, 0.09])).settling_time == math.inf
+    # a rod that turned over once and stands at 2 pi has settled
+    up = compute_metrics(make_traj([3.0, 5.0, 2 * math.pi + 0.001, 2 * math.pi]), wrap=True)
+    assert up.settling_time == 1.0
+    assert compute_metrics(make_traj([0.0, 0.0], completed=False)).settling_time == math.inf
 
 
 def test_failed_run_is_reported():
@@ -168,8 +168,8 @@ def test_time_to_balance_uses_the_success_tolerance():
     assert time_to_balance(tr) == pytest.approx(math.log(2.0), abs=dt)
     assert time_to_balance(tr, tolerance=0.03) == 0.0
     assert math.isinf(time_to_balance(_rollout(np.full(n + 1, 0.01), np.zeros(n))))
-    # the 2 % band of compute_metrics is a different, looser band for this run
-    assert compute_metrics(tr).settling_time > time_to_balance(tr)
+    # one definition: the metrics' settling time is this time
+    assert compute_metrics(tr).settling_time == time_to_balance(tr)
 
 
 def test_time_saturated_counts_the_steps_at_the_limit():

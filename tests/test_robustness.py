@@ -190,11 +190,13 @@ def test_lqr_region_contains_the_pid_region_on_the_same_grid():
     assert near.tolerance == 0.01
     # the final amplitude says how near: the limit cycle, bounded near 0.02 rad
     assert np.all((near.tail_max_abs_theta > 0.01) & (near.tail_max_abs_theta < 0.05))
-    # judged on a neighbourhood the limit cycle does not leave, the same runs converge: the
-    # map then shows attraction, not the tolerance; the cells agree with the amplitudes
+    # judged on a neighbourhood the limit cycle does not leave, the rods pass; the carts rock
+    # with them (a mean speed over the last second of 1 cm/s or more), and a cart that has
+    # not settled fails the verdict (analysis.verdict.SETTLED_SPEED) on any tolerance
     wide = region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1],
                                 progress=False, tolerance=0.05)
-    assert wide.tolerance == 0.05 and wide.success.all()
+    assert wide.tolerance == 0.05 and np.all(wide.tail_max_abs_theta < 0.05)
+    assert not wide.success.any()
     np.testing.assert_array_equal(wide.tail_max_abs_theta, near.tail_max_abs_theta)
     with pytest.raises(ValueError, match="tolerance"):
         region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1],

@@ -592,8 +592,10 @@ def test_batch_params_are_validated():
 
 
 def test_batch_keeps_the_closing_window_and_settling_statistics():
-    from analysis.batch import BALANCE_WINDOW, ST_LAST_OUTSIDE, ST_TAIL_MAX_ABS_TH, _stats_of
-    from analysis.metrics import settling_time
+    from analysis.batch import (BALANCE_WINDOW, ST_END_SPEED, ST_LAST_OUTSIDE,
+                                ST_TAIL_MAX_ABS_TH, _stats_of)
+    from analysis.verdict import end_speed
+    from analysis.metrics import time_to_balance
     from analysis import rollout_batch
     from controllers import LQR
     from controllers.pid import PAPER_GAIN_SETS as SETS
@@ -611,16 +613,18 @@ def test_batch_keeps_the_closing_window_and_settling_statistics():
         done = res.completed[i]
         if done:
             assert res.tail_max_abs_theta[i] == pytest.approx(np.max(wrapped), abs=1e-15)
-            assert res.settling_time[i] == settling_time(tr.t, tr.s[:, 2])
+            assert res.settling_time[i] == time_to_balance(tr)
+            assert res.end_speed[i] == end_speed(tr, res.t.size - 1)
         else:
             assert res.settling_time[i] == math.inf
         # the generic path computes the same two statistics from a trajectory
         gen = _stats_of(simulate(plant, PID(*gains[i]), s0s[i], 4.0), res.t.size - 1)
         assert gen[ST_TAIL_MAX_ABS_TH] == res.stats[i, ST_TAIL_MAX_ABS_TH]
         assert gen[ST_LAST_OUTSIDE] == res.stats[i, ST_LAST_OUTSIDE]
+        assert gen[ST_END_SPEED] == res.stats[i, ST_END_SPEED]
     assert res.settling_time[2] == math.inf                   # Kp too small: it falls
     stopped = simulate_pid_batch(plant, gains[2], s0s[2], 4.0, theta_limit=1.0)
     assert not stopped.completed[0] and stopped.settling_time[0] == math.inf
-    # an LQR start at theta0 = 0 has no 2 % band of |theta0|: NaN, not a guess
-    lqr = rollout_batch(plant, LQR(plant), [0.5, 0, 0, 0], 2.0)
-    assert math.isnan(lqr.settling_time[0])
+    # an LQR start at theta0 = 0 needs no reference angle: the band is the tolerance
+    lqr = rollout_batch(plant, LQR(plant), [0.5, 0, 0, 0], 6.0, record=True)
+    assert lqr.settling_time[0] == time_to_balance(lqr.trajectory(0))

@@ -39,7 +39,7 @@ def test_a_criterion_changes_the_verdict_in_one_place():
     assert not success(tr).ok and "last 1 s" in success(tr).reason
     assert success(tr, criterion=Criterion(window=0.5)).ok
     assert success(_traj(np.full(3001, 0.02)), criterion=Criterion(tolerance=0.05)).ok
-    on = _traj(np.zeros(3001), x=np.linspace(0.0, 2.0, 3001))
+    on = _traj(np.zeros(3001), x=np.minimum(np.linspace(0.0, 3.0, 3001), 2.0))   # at rest
     assert success(on).ok and not success(on, criterion=Criterion(track=1.5)).ok
     assert success(on, 2.0).ok and not success(on, 1.99).ok     # |x| <= track
 
@@ -53,11 +53,17 @@ def test_a_bad_criterion_names_its_field(kw, name):
 
 
 def test_judge_names_every_failed_test():
-    v = judge(False, "diverged: x", math.nan, 9.0, Criterion(track=3.0))
+    v = judge(False, "diverged: x", math.nan, 9.0, math.nan, Criterion(track=3.0))
     assert not v.ok and v.reason == "diverged: x; left the track: max |x| = 9 m > 3 m"
-    v = judge(True, "completed", 0.5, 1.0, Criterion(track=3.0))
+    v = judge(True, "completed", 0.5, 1.0, 0.0, Criterion(track=3.0))
     assert not v.ok and v.reason.startswith("not balanced: max |theta| = 0.5 rad")
-    assert judge(True, "completed", 0.0099, 3.0, Criterion(track=3.0)) == (True, "balanced")
+    assert judge(True, "completed", 0.0099, 3.0, 0.0, Criterion(track=3.0)) == (True,
+                                                                                 "balanced")
+    # four significant figures: 0.01003 is not printed as 0.0100, 3.011 m not as 3.01
+    v = judge(True, "completed", 0.01003, 3.011, 0.02, Criterion(track=3.0))
+    assert v.reason == ("not balanced: max |theta| = 0.01003 rad in the last 1 s (needs < "
+                        "0.01); cart not settled: it moves at 0.02 m/s over the last 1 s "
+                        "(needs < 0.01); left the track: max |x| = 3.011 m > 3 m")
 
 
 def test_the_kernels_statistics_and_the_trajectory_are_judged_alike():
@@ -68,14 +74,15 @@ def test_the_kernels_statistics_and_the_trajectory_are_judged_alike():
                           4.0, theta_limit=1.2)
     for track in (None, 0.5, math.inf):
         crit = Criterion(track=track)
-        mask = success_mask(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x, crit)
+        mask = success_mask(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
+                            batch.end_speed, crit)
         expect = [success(batch.trajectory(i), criterion=crit).ok for i in range(3)]
         np.testing.assert_array_equal(mask, expect)
     assert [success(batch.trajectory(i)).reason.split(":")[0] for i in range(3)] == [
         "balanced", "diverged", "not balanced"]
     assert success(batch.trajectory(0), 0.5).reason.startswith("left the track")
     fails = failure_masks(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
-                          Criterion(track=0.5))
+                          batch.end_speed, Criterion(track=0.5))
     assert [list(fails[k]) for k in ("diverged", "not balanced", "off track")] == [
         [False, True, False], [False, False, True], [True, True, False]]
 
@@ -115,7 +122,9 @@ def test_every_experiment_judges_the_cart_on_the_default_track():
     assert Scenario().track == 5.0 and Scenario(track=None).track == math.inf
     t = np.arange(3001) * DT
     away = _traj(np.zeros(3001), x=2.0 * t)              # rod up, cart ends 6 m away
-    assert success(away, 5.0) == (False, "left the track: max |x| = 6 m > 5 m")
+    assert success(away, 5.0) == (False, "cart not settled: it moves at 2 m/s over the last "
+                                         "1 s (needs < 0.01); left the track: max |x| = 6 m "
+                                         "> 5 m")
     v = success(away, math.inf)
     assert v.ok and v.reason == ("balances the rod; the cart ends 6 m away; a success by the "
                                  "paper's criterion only")

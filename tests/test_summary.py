@@ -1,0 +1,118 @@
+"""The answer pages: the recommendation and its caveats written from the numbers, and one
+results matrix on one page (repeats collapsed, N/A apart from failure, marks for marginal
+and seed-dependent verdicts)."""
+import math
+
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+from analysis.compare import Comparison, Row
+from analysis.scenarios import Scenario
+from reports.figures import PAGE_SIZE
+from reports.summary import (answer_paragraphs, failure_code, matrix_cell, matrix_pages,
+                             weighting_sentence)
+
+
+def _row(sc, c, ok=True, cost=10.0, reason=None, **kw):
+    base = dict(tail_abs_theta=0.001, end_speed=0.0, max_abs_x=0.5, cost=cost,
+                cost_cart10=cost, cost_force10=cost, settling_time=1.0)
+    base.update(kw)
+    return Row(sc, c, ok, reason or ("balanced" if ok else "not balanced: x"), **base)
+
+
+SC = {n: Scenario(name=n, t_final=2.0, track=3.0)
+      for n in ("paper", "push", "model mismatch", "encoders", "noise")}
+NAMES = ("LQR-fc", "MPC", "PID")
+
+
+def _cmp():
+    rows = [
+        _row("paper", "LQR-fc", cost=50.0), _row("paper", "MPC", cost=50.4),
+        _row("paper", "PID", ok=False, reason="cart not settled: it moves at 0.08 m/s over "
+             "the last 1 s (needs < 0.01)", end_speed=0.08, tail_abs_theta=0.002),
+        _row("push", "LQR-fc", cost=1.58), _row("push", "MPC", cost=3.19),
+        _row("push", "PID", ok=False, reason="left the track: max |x| = 3.011 m > 3 m",
+             max_abs_x=3.011),
+        _row("model mismatch", "LQR-fc", cost=20.0),
+        _row("model mismatch", "MPC", ok=False, reason="not balanced: limit cycle of 0.11 rad",
+             tail_abs_theta=0.11),
+        _row("model mismatch", "PID", ok=False, tail_abs_theta=0.01003),
+        Row("encoders", "LQR-fc", False, "the sensor gives no velocities", applicable=False),
+        _row("encoders", "MPC", cost=7.0), _row("encoders", "PID", ok=False),
+        _row("noise", "LQR-fc", cost=9.0, seeds=5, seed_successes=5),
+        _row("noise", "MPC", cost=9.5, seeds=5, seed_successes=5),
+        _row("noise", "PID", cost=30.0, seeds=5, seed_successes=3),
+    ]
+    return Comparison(scenarios=tuple(SC.values()), controllers=NAMES, rows=tuple(rows),
+                      trajectories={})
+
+
+def test_failure_codes():
+    assert failure_code("diverged: |theta| > 1.2 rad") == "div"
+    assert failure_code("not balanced: max |theta| = 0.02 rad") == "bal"
+    assert failure_code("cart not settled: x; left the track: y") == "drift+track"
+
+
+def test_the_answer_is_written_from_the_numbers():
+    text = "\n".join(answer_paragraphs(_cmp()))
+    # LQR-fc 4/4 (1 N/A) and MPC 4/5 have 4 successes each; LQR-fc has the lower ratio
+    assert text.startswith("Recommendation: LQR-fc. It succeeds in 4/4, 1 N/A counted")
+    assert "as many as MPC" in text
+    # the MPC's losses to its fair baseline, from the numbers
+    assert "it fails where LQR-fc succeeds in model mismatch (not balanced)" in text \
+        or "it fails where LQR-fc succeeds in model mismatch (limit cycle of 0.11 rad)" in text
+    assert "it costs more in push (2.02x)" in text
+    assert "Ties (within 2 %): paper: LQR-fc, MPC" in text           # 0.8 % apart: a tie
+    assert "PID in noise 3/5" in text                                 # seed-dependent
+    assert "PID in push (fails: 3.011 vs 3 m)" in text               # marginal
+    assert "PID in model mismatch (fails: 0.01003 vs 0.01 rad)" in text
+    assert "PID in paper (0.08 m/s)" in text                          # the drifting cart
+    assert "LQR-fc in encoders (the sensor gives no velocities)" in text
+    assert "Under other weightings" in text
+
+
+def test_a_changed_number_changes_the_answer():
+    """Nothing is hard-coded: with the MPC cheaper on push, the sentence says so."""
+    cmp = _cmp()
+    rows = tuple(_row("push", "MPC", cost=0.79) if (r.scenario, r.controller) == ("push", "MPC")
+                 else r for r in cmp.rows)
+    cmp = Comparison(cmp.scenarios, cmp.controllers, rows, {})
+    text = "\n".join(answer_paragraphs(cmp))
+    assert "it costs less in push (0.50x)" in text and "costs more in push" not in text
+
+
+def test_matrix_cells_mark_na_ties_margins_and_seeds():
+    cmp = _cmp()
+    assert matrix_cell(cmp, cmp.row("encoders", "LQR-fc"))[0] == "N/A"
+    assert matrix_cell(cmp, cmp.row("paper", "LQR-fc"))[0] == "Y 50="      # tie
+    assert matrix_cell(cmp, cmp.row("push", "LQR-fc"))[0] == "Y 1.6*"      # best
+    assert matrix_cell(cmp, cmp.row("push", "PID"))[0] == "N track\n~"     # marginal
+    assert matrix_cell(cmp, cmp.row("noise", "PID"))[0] == "Y 30\n3/5"
+    text, spare = matrix_cell(cmp, cmp.row("push", "PID"))
+    assert spare == pytest.approx(-0.011 / 3)
+    # the nearest limit: 0.5 m of a 3 m track (0.001 rad of 0.01 leaves 90 %)
+    assert matrix_cell(cmp, cmp.row("paper", "MPC"))[1] == pytest.approx(1.0 - 0.5 / 3.0)
+
+
+def test_the_matrix_fits_one_page_and_cuts_no_description():
+    pages = matrix_pages(_cmp())
+    assert len(pages) == 1
+    fig = pages[0]
+    assert tuple(fig.get_size_inches()) == pytest.approx(PAGE_SIZE)
+    FigureCanvasAgg(fig).draw()
+    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+    joined = "\n".join(texts)
+    assert "..." not in joined and "N/A" in joined and "3/5" in joined
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    for t in fig.findobj(lambda a: hasattr(a, "get_window_extent") and hasattr(a, "get_text")):
+        if not t.get_text().strip():
+            continue
+        e = t.get_window_extent(renderer)
+        assert e.x0 >= box.x0 - 1 and e.x1 <= box.x1 + 1 and e.y0 >= box.y0 - 1, t.get_text()
+
+
+def test_the_weighting_sentence_says_whether_the_order_holds():
+    text = weighting_sentence(_cmp())
+    assert "cart x10: Q = diag(10, 10, 100, 1)" in text and "force x10" in text
+    assert "stay the same" in text
