@@ -23,7 +23,8 @@ __all__ = ["success_rate_figure", "metric_boxplot_figure", "roa_figure", "robust
 
 #: Box-plot panels: metric -> axis label.
 BOX_METRICS = {"rmse": "RMSE of theta (rad)", "max_abs_x": "max |x| (m)",
-               "peak_force": "peak |u| (N)", "settling_time": "2 % settling time (s)",
+               "peak_force": "peak |u| (N)",
+               "settling_time": "settling time (s), |theta| < 0.01 rad",
                "control_energy": "control energy (N^2 s)"}
 #: The panels of the report's box-plot page (those whose values all agree are left out).
 REPORT_METRICS = ("rmse", "max_abs_x", "peak_force", "control_energy", "settling_time")

@@ -90,16 +90,18 @@ def test_table_pages_are_portrait_and_findings_are_generated(report):
     counted = res.comparison.counted()
     n_ok = sum(r.success for r in counted)
     assert f"{len(res.comparison.rows)} runs" in findings
-    assert f"{n_ok} of the {len(counted)} counted runs succeed" in findings
-    # repeated runs are named and not counted: SwingUp never swings from 0.2 rad
+    n_sc = len(res.comparison.counted_scenarios())
+    assert (f"{n_ok} of the {len(counted)} judged runs of the {n_sc} counted scenarios "
+            "succeed") in findings
+    # repeated runs are named and count for each: SwingUp never swings from 0.2 rad
     assert res.comparison.row("tiny upright", "SwingUp").same_as == "LQR-fc"
     assert "SwingUp repeats LQR-fc in 1 scenario(s)" in findings
+    assert res.comparison.row("tiny upright", "SwingUp") in counted
     # the executive page: one matrix row per controller, its count over the counted runs
     exec_text = _norm(" ".join(p.extract_text() for p, t in zip(pdf.pages, res.pages)
                                if t.startswith("Executive summary")))
     for name in res.comparison.controllers:
-        rows = res.comparison.counted(controller=name)
-        assert f"{name} {sum(r.success for r in rows)}/{len(rows)}" in exec_text
+        assert f"{name} {res.comparison.score(name).text()}" in exec_text
     assert "What matters most" in exec_text
     assert "Scenario tiny upright (track |x| <= 3 m)" in findings
     assert res.preview.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -66,10 +66,12 @@ def _main(args) -> int:
     print(cmp.table(columns=COLUMNS if args.all_columns else HEADLINE))
     counted = cmp.counted()
     n_ok = sum(r.success for r in counted)
-    same = len(cmp.rows) - len(counted)
+    na = sum(not r.applicable for r in cmp.rows)
+    repeats = cmp.repeated_scenarios()
     print(f"{n_ok} of {len(counted)} runs succeed"
-          + (f" ({same} more repeat another controller's run and are not counted)"
-             if same else ""))
+          + (f"; {na} cannot be made (N/A)" if na else "")
+          + ("; counted once: " + ", ".join(f"{b} (repeats {a})" for b, a in repeats.items())
+             if repeats else ""))
     if args.csv is not None:
         print(f"wrote {cmp.to_csv(args.csv)}")
     return 0
