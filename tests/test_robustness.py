@@ -378,7 +378,7 @@ def test_robustness_pages_state_findings_from_the_numbers():
                                     name=k) for k, f in _fused_pair().items()}
     pages = robustness_pages(mc, roas)
     assert len(pages) == 3
-    texts = [" ".join(t.get_text() for t in fig.texts) for fig in pages]
+    texts = [" ".join(" ".join(t.get_text() for t in fig.texts).split()) for fig in pages]
     lqr = mc.results["LQR"]
     assert f"{100 * lqr.rate:.1f} %" in texts[0] and "LQR" in texts[0]
     assert f"{max(r.area for r in roas.values()):.3g} rad^2/s" in texts[2]

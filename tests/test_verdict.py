@@ -168,3 +168,32 @@ def test_wrap_keeps_angles_in_range_bit_for_bit():
     assert np.array_equal(w[:5], a[:5])
     assert w[5] == -math.pi and w[6] == pytest.approx(-0.01, abs=1e-15)
     assert w[7] == pytest.approx(-7.0 + 2 * math.pi, abs=1e-15)
+
+
+def test_a_drifting_cart_fails_alike_in_the_kernels_and_on_the_trajectory():
+    """The paper's PID balances the rod while its cart runs away at metres per second: on a
+    (long) track that is a failure by the settled-cart test, in the fused batch and on the
+    recorded trajectory alike; end_speed is the last second's displacement over 1 s."""
+    from analysis.verdict import SETTLED_SPEED, end_speed
+    from controllers import PID
+    from controllers.pid import PAPER_GAIN_SETS
+
+    plant = CartPole(PAPER)
+    batch = rollout_batch(plant, PID(*PAPER_GAIN_SETS["RMSE"]),
+                          [[0, 0, math.pi / 4, 0], [0, 0, -0.3, 0]], 12.0, record=True)
+    crit = Criterion(track=1e4)
+    mask = success_mask(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
+                        batch.end_speed, crit)
+    for i in range(2):
+        tr = batch.trajectory(i)
+        by_hand = abs(tr.s[12000, 0] - tr.s[11000, 0]) / (1000 * 1e-3)
+        assert batch.end_speed[i] == end_speed(tr) == pytest.approx(by_hand, rel=1e-12)
+        assert batch.end_speed[i] > SETTLED_SPEED and batch.tail_max_abs_theta[i] < 0.01
+        v = success(tr, criterion=crit)
+        assert not v.ok and v.reason.startswith("cart not settled: it moves at")
+        assert mask[i] == v.ok
+        assert success(tr).ok                     # no track: the rod-only rule passes it
+    fails = failure_masks(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
+                          batch.end_speed, crit)
+    assert list(fails["not settled"]) == [True, True]
+    assert not fails["not balanced"].any() and not fails["off track"].any()
