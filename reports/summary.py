@@ -483,15 +483,18 @@ def _kind(reason: str) -> str:
 # ---------------------------------------------------------------------------------------------
 # the answer pages: the recommendation, and one results matrix
 # ---------------------------------------------------------------------------------------------
-#: Short failure codes of the results matrix, by the verdict's reason.
-FAILURE_CODES = (("limit cycle", "cyc"), ("not balanced", "bal"), ("cart not settled", "drift"),
-                 ("left the track", "track"))
+#: Short failure codes of the results matrix, by the verdict's reason, in the order the
+#: matrix names the first: the run diverged, the rod cycles, is not balanced, the cart left
+#: the track, the cart has not settled.
+FAILURE_CODES = (("limit cycle", "cyc"), ("not balanced", "bal"), ("left the track", "track"),
+                 ("cart not settled", "drift"))
 
 
 def failure_code(reason: str) -> str:
     """The matrix's short code of a failed verdict: ``div`` (diverged or the run failed),
-    ``cyc`` (a limit cycle), ``bal`` (not balanced), ``drift`` (the cart not settled),
-    ``track`` (left the track), joined by ``+`` when several tests fail.
+    else ``cyc`` (a limit cycle), ``bal`` (not balanced), ``track`` (left the track) or
+    ``drift`` (the cart not settled), the first that applies, followed by ``+`` when other
+    tests fail too.
 
     Parameters
     ----------
@@ -501,16 +504,17 @@ def failure_code(reason: str) -> str:
     Examples
     --------
     >>> failure_code("cart not settled: it moves at 0.02 m/s; left the track: max |x| = 6 m")
-    'drift+track'
+    'track+'
     >>> failure_code("not balanced: limit cycle of 0.03 rad from the friction dead zone")
     'cyc'
     """
-    codes = []
-    for piece in reason.split("; "):
-        code = next((c for key, c in FAILURE_CODES if key in piece), "div")
-        if code not in codes:
-            codes.append(code)
-    return "+".join(codes)
+    pieces = reason.split("; ")
+    codes = set()
+    for piece in pieces:
+        codes.add(next((c for key, c in FAILURE_CODES if key in piece), "div"))
+    order = ["div"] + [c for _, c in FAILURE_CODES]
+    first = next(c for c in order if c in codes)
+    return first + ("+" if len(codes) > 1 else "")
 
 
 def _fmt_value(v: float) -> str:
@@ -524,7 +528,7 @@ def matrix_cell(cmp, row, best=None) -> tuple:
 
     The text: ``Y`` and the scenario's criterion value (the cost J, or the time to balance
     for a swing-up) or ``N`` and :func:`failure_code`; ``N/A`` for a run that cannot be made.
-    Marks: ``*`` best outside the tie band, ``=`` tied for best, ``~`` marginal (within
+    Marks: ``*`` best outside the tie band, ``=`` tied for best, ``edge`` marginal (within
     :data:`analysis.verdict.MARGINAL_FRACTION` of a limit), ``k/5`` the seeds that succeed
     in a scenario with noise (a verdict that flips with the seed when ``0 < k < 5``). The
     shade: the
@@ -564,7 +568,7 @@ def matrix_cell(cmp, row, best=None) -> tuple:
         text = "N " + failure_code(row.reason)
     marks = []
     if cmp.is_marginal(row):
-        marks.append("~")
+        marks.append("edge")
     if row.seeds:
         marks.append(f"{row.seed_successes}/{row.seeds}")
     if marks:
@@ -620,9 +624,9 @@ def matrix_pages(cmp) -> list:
     title = "Results: every controller on every scenario"
     note = ("Success: " + describe() + " (scenario paper: the rod only). Y = success, with "
             "the scenario's criterion (the common cost J; a swing-up: the time to balance); "
-            "N = failure: div diverged, bal not balanced, cyc limit cycle, drift cart not "
-            "settled, track left the track; N/A = the run cannot be made (neither); blank = "
-            "not run.")
+            "N = failure: div diverged, cyc limit cycle, bal not balanced, track left the "
+            "track, drift cart not settled (the first that applies; + other tests fail too); "
+            "N/A = the run cannot be made (neither); blank = not run.")
     fig = page_figure(title)
     wrap_at = int((W - 2 * MARGIN) / (0.58 * 7.5 / 72))
     y = H - MARGIN - 0.35
@@ -683,7 +687,7 @@ def matrix_pages(cmp) -> list:
             for b, a in repeats.items()) + ".") if repeats else
         "No scenario repeats another's runs.",
         f"* best on the scenario's criterion by more than the tie band ({100 * TIE_BAND:g} %"
-        f" of the best value); = tied for best within it. ~ marginal: within "
+        f" of the best value); = tied for best within it. edge: marginal, within "
         f"{100 * MARGINAL_FRACTION:g} % of a limit (amber). k/{N_SEEDS}: seeds of "
         f"{N_SEEDS} that succeed in a scenario with noise (the shown run is the scenario's "
         "own seed). Shade: green, paler the nearer the nearest limit; red, deeper the "
@@ -767,7 +771,7 @@ def answer_paragraphs(cmp) -> list:
     -------
     list of str
     """
-    from analysis.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND
+    from analysis.compare import N_SEEDS, TIE_BAND
 
     rank = cmp.ranking("common")
     out = []
@@ -799,9 +803,9 @@ def answer_paragraphs(cmp) -> list:
             mine = next((r for r in cmp.rows_for(name) if r.controller == first), None)
             if mine is not None and mine.success:
                 col = "cost" if b.criterion == "cost" else "settling_time"
-                losses.append(f"{name} ({', '.join(b.winners)} "
-                              f"{getattr(mine, col) / b.value:.2f}x better by "
-                              f"{CRITERION_WORDS[b.criterion]})")
+                losses.append(f"{name} (best {', '.join(b.winners)}; {first} at "
+                              f"{getattr(mine, col) / b.value:.2f}x the "
+                              f"{'cost' if b.criterion == 'cost' else 'time to balance'})")
     if losses:
         caveats.append(f"Where {first} succeeds but is not best outside the "
                        f"{100 * TIE_BAND:g} % tie band: " + "; ".join(losses) + ".")
@@ -854,6 +858,11 @@ def answer_paragraphs(cmp) -> list:
                        "success nor failure): " + "; ".join(
                            f"{', '.join(cs)} in {s} ({why})" for (s, why), cs in na.items())
                        + ".")
+    measured = [sc.name for sc in cmp.scenarios if sc.compute_delay == "measured"]
+    if measured:
+        caveats.append(f"Scenario(s) {', '.join(measured)} delay each command by the call's "
+                       "measured solve time: their verdicts depend on the machine and its "
+                       "load.")
     out.append("Caveats that change it:")
     out += [f"- {c}" for c in caveats] or ["- none from these numbers."]
     out.append(weighting_sentence(cmp))

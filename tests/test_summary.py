@@ -50,7 +50,8 @@ def _cmp():
 def test_failure_codes():
     assert failure_code("diverged: |theta| > 1.2 rad") == "div"
     assert failure_code("not balanced: max |theta| = 0.02 rad") == "bal"
-    assert failure_code("cart not settled: x; left the track: y") == "drift+track"
+    assert failure_code("cart not settled: x; left the track: y") == "track+"
+    assert failure_code("cart not settled: x") == "drift"
 
 
 def test_the_answer_is_written_from_the_numbers():
@@ -86,7 +87,7 @@ def test_matrix_cells_mark_na_ties_margins_and_seeds():
     assert matrix_cell(cmp, cmp.row("encoders", "LQR-fc"))[0] == "N/A"
     assert matrix_cell(cmp, cmp.row("paper", "LQR-fc"))[0] == "Y 50="      # tie
     assert matrix_cell(cmp, cmp.row("push", "LQR-fc"))[0] == "Y 1.6*"      # best
-    assert matrix_cell(cmp, cmp.row("push", "PID"))[0] == "N track\n~"     # marginal
+    assert matrix_cell(cmp, cmp.row("push", "PID"))[0] == "N track\nedge"  # marginal
     assert matrix_cell(cmp, cmp.row("noise", "PID"))[0] == "Y 30\n3/5"
     text, spare = matrix_cell(cmp, cmp.row("push", "PID"))
     assert spare == pytest.approx(-0.011 / 3)
