@@ -5,8 +5,9 @@ A run succeeds when all four hold:
 * it *completed* (no divergence: :attr:`analysis.trajectory.Trajectory.completed`);
 * the rod is *balanced*: the largest ``|theta|`` (wrapped to ``[-pi, pi)``) over the closing
   :attr:`Criterion.window` seconds is below :attr:`Criterion.tolerance`;
-* the cart has *settled* (judged with a track): its mean speed over the same window, ``|x(T) - x(T - window)| /
-  window`` (:func:`end_speed`), is below :attr:`Criterion.settled_speed`
+* the cart has *settled* (judged with a track): its mean speed over the same window,
+  ``|x(T) - x(T - window)| / window`` (:func:`end_speed`), is below
+  :attr:`Criterion.settled_speed`
   (:data:`SETTLED_SPEED`): a cart still creeping at the end is one a longer run would lose.
   The mean speed measures drift, not the jitter that sensor noise drives;
 * the cart stayed *on the track*: ``max |x| <= track`` throughout. Every experiment has a
@@ -26,8 +27,8 @@ of a limit is *marginal* (:func:`is_marginal`): a knife-edge pass or failure, pr
 The rule lives in :func:`judge` alone. :func:`success` applies it to a recorded
 :class:`~analysis.trajectory.Trajectory`; :func:`success_mask` applies it to the per-rollout
 statistics the batch kernels compute on the fly (the largest wrapped ``|theta|`` and the
-cart's mean speed over the window, and ``max |x|``), so that a comparison, a Monte Carlo and a region of attraction judge
-alike. To change the criterion, change :data:`DEFAULT_CRITERION` (or pass a
+cart's mean speed over the window, and ``max |x|``), so that a comparison, a Monte Carlo
+and a region of attraction judge alike. To change the criterion, change :data:`DEFAULT_CRITERION` (or pass a
 :class:`Criterion`).
 """
 from __future__ import annotations
@@ -133,8 +134,9 @@ def describe(criterion: Criterion = DEFAULT_CRITERION, track: float | None = Non
     --------
     >>> describe(track=math.inf)
     'no divergence, |theta| < 0.01 rad over the last second'
-    >>> describe(track=5.0)
-    'no divergence, |theta| < 0.01 rad and mean cart speed < 0.01 m/s over the last second, |x| <= 5 m throughout'
+    >>> describe(track=5.0)  # doctest: +NORMALIZE_WHITESPACE
+    'no divergence, |theta| < 0.01 rad and mean cart speed < 0.01 m/s over the last second,
+    |x| <= 5 m throughout'
     """
     track = criterion.track if track is None else track
     last = "second" if criterion.window == 1.0 else f"{criterion.window:g} s"
@@ -222,8 +224,7 @@ def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: f
             reasons.append(f"not balanced: max |theta| = {tail_max_abs_theta:.4g} rad in the "
                            f"last {criterion.window:g} s (needs < {criterion.tolerance:g})")
         if _judges_cart(criterion) and not end_speed < criterion.settled_speed:
-            reasons.append(f"cart not settled: it moves at {end_speed:.4g} m/s over the "
-                           f"last {criterion.window:g} s (needs < "
+            reasons.append(f"cart not settled: {end_speed:.4g} m/s (needs < "
                            f"{criterion.settled_speed:g})")
     track = criterion.track
     if track is not None and max_abs_x > track:

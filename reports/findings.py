@@ -50,8 +50,8 @@ def findings(cmp, plant, factories) -> list:
                f"{len(same)} repeat another controller's run and count for each; "
                f"{len(na)} cannot be made (N/A); {sum(r.success for r in counted)} of the "
                f"{len(counted)} judged runs of the {len(cmp.counted_scenarios())} counted "
-               f"scenarios succeed by the definition ({describe()}, |x| <= the scenario's "
-               f"track: +-{DEFAULT_TRACK:g} m unless it sets its own; only scenario paper "
+               f"scenarios succeed by the definition ({describe()}; the track is "
+               f"+-{DEFAULT_TRACK:g} m unless the scenario sets its own; only scenario paper "
                "keeps the paper's rod-only criterion). A scenario with noise runs "
                f"{N_SEEDS} seeds per controller.")
     if repeats:

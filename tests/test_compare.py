@@ -451,7 +451,7 @@ def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
     assert x_end > 5.0 and np.max(np.abs(traj.s[-1000:, 2])) < BALANCE_TOLERANCE
     r = cmp.row("judged", "PID-RMSE")
     assert not r.success and "; left the track: max |x| = 79.34 m > 5 m" in r.reason
-    assert r.reason.startswith("cart not settled: it moves at 5.391 m/s")
+    assert r.reason.startswith("cart not settled: 5.391 m/s (needs < 0.01)")
     r = cmp.row("free", "PID-RMSE")
     assert r.success and r.reason == (f"balances the rod; the cart ends {x_end:.3g} m away; "
                                       "a success by the paper's criterion only")
@@ -579,7 +579,8 @@ def test_verdicts_within_five_percent_of_a_limit_are_marginal():
     """Margins as printed: 0.01003 vs 0.01 rad fails by 0.3 % (marginal); 0.0096 passes by
     4 % (marginal); 0.009 passes by 10 % (not); 3.011 m on a 3 m track (marginal); a run
     failing by 1 % on theta but 33 % on the track is not marginal."""
-    rows = [_row("a", "P", ok=False, tail_abs_theta=0.01003), _row("a", "Q", tail_abs_theta=0.0096),
+    rows = [_row("a", "P", ok=False, tail_abs_theta=0.01003),
+            _row("a", "Q", tail_abs_theta=0.0096),
             _row("a", "R", tail_abs_theta=0.009), _row("a", "S", ok=False, max_abs_x=3.011),
             _row("a", "T", ok=False, tail_abs_theta=0.0101, max_abs_x=4.0)]
     cmp = _cmp(rows, [A])

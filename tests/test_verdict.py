@@ -62,8 +62,8 @@ def test_judge_names_every_failed_test():
     # four significant figures: 0.01003 is not printed as 0.0100, 3.011 m not as 3.01
     v = judge(True, "completed", 0.01003, 3.011, 0.02, Criterion(track=3.0))
     assert v.reason == ("not balanced: max |theta| = 0.01003 rad in the last 1 s (needs < "
-                        "0.01); cart not settled: it moves at 0.02 m/s over the last 1 s "
-                        "(needs < 0.01); left the track: max |x| = 3.011 m > 3 m")
+                        "0.01); cart not settled: 0.02 m/s (needs < 0.01); left the track: "
+                        "max |x| = 3.011 m > 3 m")
 
 
 def test_the_kernels_statistics_and_the_trajectory_are_judged_alike():
@@ -122,9 +122,8 @@ def test_every_experiment_judges_the_cart_on_the_default_track():
     assert Scenario().track == 5.0 and Scenario(track=None).track == math.inf
     t = np.arange(3001) * DT
     away = _traj(np.zeros(3001), x=2.0 * t)              # rod up, cart ends 6 m away
-    assert success(away, 5.0) == (False, "cart not settled: it moves at 2 m/s over the last "
-                                         "1 s (needs < 0.01); left the track: max |x| = 6 m "
-                                         "> 5 m")
+    assert success(away, 5.0) == (False, "cart not settled: 2 m/s (needs < 0.01); left the "
+                                         "track: max |x| = 6 m > 5 m")
     v = success(away, math.inf)
     assert v.ok and v.reason == ("balances the rod; the cart ends 6 m away; a success by the "
                                  "paper's criterion only")
@@ -190,7 +189,7 @@ def test_a_drifting_cart_fails_alike_in_the_kernels_and_on_the_trajectory():
         assert batch.end_speed[i] == end_speed(tr) == pytest.approx(by_hand, rel=1e-12)
         assert batch.end_speed[i] > SETTLED_SPEED and batch.tail_max_abs_theta[i] < 0.01
         v = success(tr, criterion=crit)
-        assert not v.ok and v.reason.startswith("cart not settled: it moves at")
+        assert not v.ok and v.reason.startswith("cart not settled: ")
         assert mask[i] == v.ok
         assert success(tr).ok                     # no track: the rod-only rule passes it
     fails = failure_masks(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
