@@ -298,8 +298,9 @@ def _reproduction_pages(quick, progress):
                  "plant, wall times", header, body)]
         figs += [f for _, f in tuned]
     pages = table_and_plot_page(rows, HEADER, draw, title=f"Paper reproduction: {CASES_TITLE}",
-                                note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = 2 % "
-                                     "band of theta; 15 s from theta0 as the paper" + cached,
+                                note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = time "
+                                     "to balance (|theta| < 0.01 rad from then on); 15 s "
+                                     "from theta0 as the paper" + cached,
                                 more=more)
     for fig in figs:
         title = fig.get_suptitle()

@@ -50,7 +50,7 @@ PAPER_CASES = (
 )
 
 HEADER = ("figure", "controller", "Kp", "Ki", "Kd", "theta0", "RMSE", "MAE", "eq.32",
-          "final x (m)", "final x_dot (m/s)", "peak |u| (N)", "2% settle (s)")
+          "final x (m)", "final x_dot (m/s)", "peak |u| (N)", "settle (s)")
 
 
 def run_case(case: PaperCase, t_final: float = 15.0):

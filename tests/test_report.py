@@ -49,8 +49,9 @@ def test_page_count_and_titles_are_what_the_builder_declares(report):
     assert order == ["Title", "Executive summary", "Contents", "Paper reproduction",
                      "Design data", "Scenario", "Verdict", "Stability margins", "Routh-Hurwitz region", *mpc, "Robustness",
                      "Findings"]
+    # (a scenario whose metrics table is too tall for its page puts it on the next one)
     assert [t for t in res.pages if t.startswith("Scenario: ")
-            and not t.endswith("(continued)")] == ["Scenario: tiny upright",
+            and not t.endswith(("(continued)", ": metrics"))] == ["Scenario: tiny upright",
                                                    "Scenario: tiny hanging"]
 
 
