@@ -310,8 +310,9 @@ def _reproduction_pages(quick, progress):
         more = [(f"Paper reproduction: {TUNING_TITLE} -- both objectives on this toolkit's "
                  "plant, wall times", header, body)]
     pages = table_and_plot_page(rows, HEADER, draw, title=f"Paper reproduction: {CASES_TITLE}",
-                                note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = 2 % "
-                                     "band of theta; 15 s from theta0 as the paper" + cached,
+                                note="eq.32 = RMSE + 1e-4 (|Kp| + |Ki| + |Kd|); settle = time "
+                                     "to balance (|theta| < 0.01 rad from then on); 15 s "
+                                     "from theta0 as the paper" + cached,
                                 more=more)
     figs = run_grid_pages(runs, "Paper reproduction: figures 2-7 (and the re-run "
                           "optimisations), theta, x and u")
