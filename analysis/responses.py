@@ -2,7 +2,7 @@
 
 * :func:`cart_step`: the rod upright at rest with the cart at ``x = -step``, the reference
   ``x = 0``: for a law that reads ``x - x_ref`` (LQR, MPC, their observed variants) this is a
-  reference step of ``step`` metres. Rise time (10-90 %), overshoot, 2 % settling time, the
+  reference step of ``step`` metres. Rise time (10-90 %), overshoot, the time into a 2 % band, the
   final error, the initial move the wrong way (the cart-pole is non-minimum-phase in ``x``)
   and the largest rod angle on the way. A controller that does not read ``x`` (the PIDs on
   ``theta``) cannot track it, and one that reads only part of the state (behind an
@@ -29,11 +29,24 @@ from .disturbances import Disturbance, DisturbanceForce
 from plant.sensors import STATE_NAMES
 
 from .harness import controller_reads, simulate
-from .metrics import settling_time
 from .verdict import BALANCE_TOLERANCE, wrap
 
 __all__ = ["StepResponse", "PushResponse", "cart_step", "push_response", "tracks_x"]
 
+
+
+#: The band (share of the step) of :attr:`StepResponse.x_band_time`.
+STEP_BAND = 0.02
+
+
+def _time_in_band(t, err, band) -> float:
+    """The first time after which ``err`` stays within ``band`` (inf if the last sample is
+    outside it)."""
+    outside = np.nonzero(np.asarray(err) > band)[0]
+    if outside.size == 0:
+        return float(t[0])
+    last = outside[-1]
+    return math.inf if last == len(err) - 1 else float(t[last + 1])
 
 def tracks_x(controller) -> bool:
     """Whether a controller can follow a cart-position reference: it reads ``x``
@@ -63,8 +76,10 @@ class StepResponse:
         10 % to 90 % of the step (s; inf if 90 % is never reached).
     overshoot : float
         Largest travel past the reference, as a share of the step (>= 0).
-    settling_time : float
-        Time after which the cart stays within 2 % of the step around the reference (s).
+    x_band_time : float
+        Time after which the cart stays within :data:`STEP_BAND` of the step around the
+        reference (s; inf if it never does): the step response's own measure, apart from
+        the comparison's settling time (the rod's time to balance).
     final_error : float
         ``|x|`` at the end (m).
     undershoot : float
@@ -82,7 +97,7 @@ class StepResponse:
     completed: bool
     rise_time: float
     overshoot: float
-    settling_time: float
+    x_band_time: float
     final_error: float
     undershoot: float
     peak_abs_theta: float
@@ -177,7 +192,7 @@ def cart_step(factory, plant, *, step=0.5, t_final=10.0, dt=1e-3, integrator="pa
     return StepResponse(
         name, step, True, True, rise_time=rise,
         overshoot=max(0.0, float(progress.max() - 1.0)),
-        settling_time=settling_time(t, x, band=0.02, reference=step),
+        x_band_time=_time_in_band(t, np.abs(x), STEP_BAND * step),
         final_error=float(abs(x[-1])), undershoot=max(0.0, float(-progress.min())),
         peak_abs_theta=float(np.abs(wrap(tr.s[:, 2])).max()), t_final=t_final)
 

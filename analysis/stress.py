@@ -194,7 +194,7 @@ def _balanced(res):
     from .batch import ST_MAX_ABS_X, ST_TAIL_MAX_ABS_TH
 
     f = failure_masks(res.completed, res.stats[:, ST_TAIL_MAX_ABS_TH],
-                      res.stats[:, ST_MAX_ABS_X])
+                      res.stats[:, ST_MAX_ABS_X], res.end_speed)
     return ~(f["diverged"] | f["not balanced"])
 
 

@@ -37,7 +37,6 @@ its Bode and Nyquist figures; a coarser Routh grid.
 """
 from __future__ import annotations
 
-import math
 import platform
 import time
 from dataclasses import dataclass, replace
@@ -61,10 +60,14 @@ from .figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plo
                       table_height, table_pages, text_page, write_pdf)
 from .findings import findings  # noqa: F401 - public here since the report began
 from .scenario_pages import runs_page, scenario_pages, success_rule
-from .summary import design_pages, executive_pages, graded_figure
+from .summary import answer_pages, design_pages, graded_figure, matrix_pages
+from .user_pages import is_user
 
 #: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
 SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
+#: The controller rate (s) the margins analyse: the line-up's one rate where a scenario sets
+#: none (the sweeps and the robustness study run at it too).
+LINEUP_RATE = 0.01
 #: What ``--quick`` keeps (its controllers are the line-up's ``quick`` entries).
 QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
          "controllers": lineup.quick_names(), "routh_resolution": 121}
@@ -319,48 +322,22 @@ def _reproduction_pages(quick, progress):
     return pages, figs, tuning_rows
 
 
-def _linear_controllers(plant, factories, rates=()):
-    """The margins of the controllers that offer a linear loop (the
-    :class:`controllers.base.OffersLinearLoop` seam), designed for ``plant``; then, for each
-    sample time in ``rates`` (the scenarios' ``controller_dt``), those of the designs rebuilt
-    at that rate, as the sampled loops they run (a PID through
-    :class:`analysis.loops.SampledPID`; named ``"LQR @ 20 Hz"``)."""
-    from analysis import margins
-    from analysis.loops import SampledPID
-    from controllers import PID
-    from controllers.base import OffersLinearLoop
+def _margins_of(plant, factories) -> dict:
+    """``name -> Margins or reason`` of every controller at :data:`LINEUP_RATE`
+    (:func:`analysis.stability.sampled_margins`); a user's loop that the analysis cannot take
+    is a one-line reason, never a stopped report (ours must work)."""
+    from analysis.stability import sampled_margins
 
-    from .user_pages import is_user
-
-    out = []
-    for cdt in (None, *sorted(set(rates))):
-        for name, fac in factories.items():
-            if getattr(fac, "offers_linear_loop", True) is False:
-                continue        # the factory says so: not built only to be asked (an MPC)
-            try:
-                ctrl = fac(plant) if cdt is None else fac(plant, dt=cdt)
-            except Exception:   # a design that does not exist: its scenario rows say why
-                continue
-            if not isinstance(ctrl, OffersLinearLoop):
-                continue        # no linear loop to analyse (MPC, swing-up)
-            if cdt is not None and isinstance(ctrl, PID):
-                ctrl = SampledPID(ctrl)     # the difference equation it runs at that rate
-            try:
-                m = margins(plant, ctrl)
-            except Exception as exc:    # a loop the analysis cannot take (e.g. improper)
-                if not (isinstance(exc, ValueError) or is_user(fac)):
-                    raise           # a user's loop never stops the report; ours must work
-                continue
-            if cdt is not None and not m.dt:
-                continue        # analysed in continuous time: the same row as above
-            out.append((name if cdt is None else f"{name} @ {1 / cdt:g} Hz", m))
+    out = {}
+    for name, fac in factories.items():
+        if not is_user(fac):
+            out.update(sampled_margins(plant, {name: fac}, LINEUP_RATE))
+            continue
+        try:
+            out.update(sampled_margins(plant, {name: fac}, LINEUP_RATE))
+        except Exception as exc:            # noqa: BLE001 - a user's loop, said in its row
+            out[name] = f"its loop cannot be analysed: {type(exc).__name__}"
     return out
-
-
-def _margin_pages(results, figures: bool = True):
-    from .margin_figures import margin_pages
-
-    return margin_pages(results, figures=figures)
 
 
 def _routh_pages(plant, gain_sets, resolution):
@@ -377,7 +354,8 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
     """The robustness study's pages (:func:`analysis.robustness_study.robustness_study`,
     :func:`reports.robustness_figures.robustness_pages`), titled ``Robustness: ...``, then a
     user's controllers' as :mod:`reports.user_pages` says (a sentence per controller left out
-    is appended to ``notes``); ``(pages, study)``, the study ``None`` when it did not run."""
+    is appended to ``notes``); ``((main pages, appendix pages), study)``, the study ``None``
+    when it did not run (a user's controllers' pages go to the appendix)."""
     import numpy as np
 
     from analysis.robustness_study import (ROA_NEIGHBOURHOOD, STUDY, STUDY_CONTROLLERS,
@@ -388,13 +366,13 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
 
     own = {n: f for n, f in factories.items() if not is_user(f)}
     users = {n: f for n, f in factories.items() if is_user(f)}
-    pages, study = [], None
+    main, pages, study = [], [], None
     if any(n in own for n in STUDY_CONTROLLERS):
         study = robustness_study(plant, own, quick=quick)
-        main, appendix = robustness_pages(study)
-        pages += main + appendix
+        main, pages = robustness_pages(study)
+        main, pages = list(main), list(pages)
     if not users:
-        return pages, study
+        return (main, pages), study
     size = ROBUSTNESS["quick"] if quick else ROBUSTNESS
     (t_lo, t_hi), (d_lo, d_hi) = STUDY["roa_extent"]
     grid_th = np.linspace(t_lo, t_hi, size["grid"])
@@ -419,7 +397,7 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
             fig.suptitle(f"Robustness{tag}: {head}" + ("\n" + old if old else ""),
                          fontsize=9)
         pages += part
-    return pages, study
+    return (main, pages), study
 
 
 def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
@@ -520,9 +498,19 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             graded = [graded_figure(cmp)]
         bar.update(1)
         with clock.section("stability margins"):
-            rates = [sc.controller_dt for sc in scenarios if sc.controller_dt is not None]
-            margin_pages = _margin_pages(_linear_controllers(plant, factories, rates),
-                                         figures=not quick)
+            from .margin_summary import margin_appendix_pages, margins_summary_page
+
+            named = _margins_of(plant, factories)
+            margin_pages = [margins_summary_page(named)] + (
+                [] if quick else margin_appendix_pages(named))
+        bar.update(1)
+        with clock.section("push, noise and delay sweeps"):
+            from analysis.stress import stress_sweeps
+
+            from .sweep_figures import sweep_pages
+
+            swept = {n: f for n, f in factories.items() if not is_user(f)}
+            sweep = sweep_pages(*stress_sweeps(plant, swept)) if swept else []
         bar.update(1)
         with clock.section("Routh-Hurwitz region"):
             sets = lineup.pid_gain_sets([n for n, f in factories.items()
@@ -536,14 +524,13 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         ran_on = machine()          # the load behind the comparison's solve times
         with clock.section("robustness"):
             notes = []
-            robust_pages, study = _robustness_pages(plant, factories, quick,
-                                                    robustness_samples, notes)
+            (robust_main, robust_appendix), study = _robustness_pages(
+                plant, factories, quick, robustness_samples, notes)
         with clock.section("MPC solve times"):
             from .mpc_pages import mpc_pages
 
             mpc_main, mpc_appendix = mpc_pages(
                 cmp, None if study is None else study.head_to_head, ran_on)
-            mpc_pages = mpc_main + mpc_appendix
         bar.update(1)
         with clock.section("findings"):
             legend = [f"{n}: {controller_description(n, f)}" for n, f in factories.items()]
@@ -551,17 +538,16 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                                    + ["", "Controllers:"] + legend)
         bar.update(1)
         with clock.section("title and contents"):
-            answer = executive_pages(cmp)
             sections = [
-                Section("The answer", answer[:1] + answer[-1:] if len(answer) > 1
-                        else answer),
+                Section("The answer", answer_pages(cmp)),
                 Section("Set-up: controllers and scenarios",
                         _setup_pages(scenarios, factories)),
-                Section("Results matrix", answer[1:-1] if len(answer) > 2 else ()),
+                Section("Results matrix", matrix_pages(cmp)),
                 Section("The paper's run", paper_run),
-                Section("Robustness", robust_pages[:1]),
+                Section("Push, noise and delay sweeps", sweep),
+                Section("Robustness", robust_main),
                 Section("Stability margins", margin_pages[:1]),
-                Section("MPC", mpc_pages[:1]),
+                Section("MPC against LQR-fc", mpc_main),
                 Section("Paper reproduction", repro_tables[:1]),
                 Section("Limitations", _limitations_pages(quick)),
                 Section("Design data", design, appendix=True),
@@ -570,8 +556,8 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("Verdicts, graded", graded, appendix=True),
                 Section("Stability margins in detail", margin_pages[1:] + routh_pages,
                         appendix=True),
-                Section("Robustness in detail", robust_pages[1:], appendix=True),
-                Section("MPC solve times in detail", mpc_pages[1:], appendix=True),
+                Section("Robustness in detail", robust_appendix, appendix=True),
+                Section("MPC solve times in detail", mpc_appendix, appendix=True),
                 Section("Paper reproduction: figures", repro_tables[1:] + repro_figs,
                         appendix=True),
                 Section("Findings", find_pages, appendix=True),

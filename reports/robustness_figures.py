@@ -304,7 +304,7 @@ def study_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
 ROBUSTNESS_HEADER = ("controller", "path", "joint: success [95 % CI]", "n", "failures",
                      "median RMSE rad", "one at a time: success [95 % CI] (n)")
 #: Columns of :func:`response_rows`.
-RESPONSE_HEADER = ("controller", "step: rise s", "overshoot", "wrong way", "2 % settle s",
+RESPONSE_HEADER = ("controller", "step: rise s", "overshoot", "wrong way", "x in 2 % band s",
                    "end |x| m", "peak |theta| rad", "push: peak |theta| rad", "peak |x| m",
                    "recovery s", "end |x| m ")
 #: Marker of each swept parameter on the main page.
@@ -367,7 +367,7 @@ def response_rows(study) -> list[tuple[str, ...]]:
     for s, p in zip(study.steps, study.pushes):
         if s.tracks and s.completed:
             step = (_fmt(s.rise_time), _fmt(s.overshoot, True), _fmt(s.undershoot, True),
-                    _fmt(s.settling_time), _fmt(s.final_error), _fmt(s.peak_abs_theta))
+                    _fmt(s.x_band_time), _fmt(s.final_error), _fmt(s.peak_abs_theta))
         else:
             step = (s.reason,) + ("",) * 5
         push = ((_fmt(p.peak_abs_theta), _fmt(p.peak_abs_x), _fmt(p.recovery_time),

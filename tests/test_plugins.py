@@ -333,14 +333,16 @@ class _Solver(_Base):
 
 def test_the_margins_take_a_users_linear_loop():
     from analysis import margins
-    from reports.comparison import _linear_controllers
+    from analysis.stability import Margins
+    from reports.comparison import _margins_of
 
-    got = _linear_controllers(PLANT, resolve_controllers(
+    got = _margins_of(PLANT, resolve_controllers(
         {"mine": _LinearUser, "broken": _BrokenLoop, "plain": Mine, **BAD}))
-    assert [n for n, _ in got] == ["mine"]
+    assert [n for n, m in got.items() if isinstance(m, Margins)] == ["mine"]
+    assert all(isinstance(m, str) and m for n, m in got.items() if n != "mine")
     want = margins(PLANT, LQR(PLANT))
-    assert got[0][1].gain_margins == pytest.approx(want.gain_margins, rel=1e-12)
-    assert got[0][1].phase_margin == pytest.approx(want.phase_margin, rel=1e-12)
+    assert got["mine"].gain_margins == pytest.approx(want.gain_margins, rel=1e-12)
+    assert got["mine"].phase_margin == pytest.approx(want.phase_margin, rel=1e-12)
 
 
 def test_the_solve_time_page_takes_a_users_solve_time():

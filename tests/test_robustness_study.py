@@ -164,7 +164,7 @@ def test_the_lqr_fc_cart_step_and_push_on_a_frictionless_plant():
     lqr = standard_controllers(plant, names=["LQR-fc"])["LQR-fc"]
     s = cart_step(AtRate(lqr, 0.01), plant, step=0.5, t_final=10.0)
     assert s.tracks and s.completed
-    assert s.final_error < 1e-3 and s.settling_time < 10.0
+    assert s.final_error < 1e-3 and s.x_band_time < 10.0
     assert s.undershoot > 0.0            # non-minimum phase: the cart first moves away
     p = push_response(AtRate(lqr, 0.01), plant, impulse=10.0, t_final=8.0)
     assert p.completed and 0.0 < p.recovery_time < 7.0 and p.peak_abs_theta > BALANCE_TOLERANCE
