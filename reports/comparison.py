@@ -510,7 +510,10 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             from .sweep_figures import sweep_pages
 
             swept = {n: f for n, f in factories.items() if not is_user(f)}
-            sweep = sweep_pages(*stress_sweeps(plant, swept)) if swept else []
+            # the quick check runs every controller at the sweeps' one sparse level each
+            sweep = sweep_pages(*stress_sweeps(
+                plant, swept, **({"sparse": tuple(swept)} if quick else {}))) \
+                if swept else []
         bar.update(1)
         with clock.section("Routh-Hurwitz region"):
             sets = lineup.pid_gain_sets([n for n, f in factories.items()
