@@ -67,6 +67,7 @@ from .verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, Verdict, success,
                       tail_max_abs_theta)
 
 __all__ = ["compare", "Comparison", "Row", "run_pair", "row_from_trajectory", "success",
+           "not_applicable",
            "Verdict", "SOLVER_STATUS", "SAME_RUN_RTOL", "same_run",
            # re-exported from analysis.lineup and analysis.verdict (their homes)
            "standard_controllers", "PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory",
@@ -89,9 +90,11 @@ class Row:
     scenario, controller : str
         Names.
     success : bool
-        :func:`analysis.verdict.success` of the run (False when the factory or the run raised).
+        :func:`analysis.verdict.success` of the run (False when the factory or the run raised,
+        and for a run that cannot be made, ``applicable`` False).
     reason : str
-        Why not (or ``"balanced"``); the error message of a factory that raised.
+        Why not (or ``"balanced"``); the error message of a factory that raised; for an N/A
+        row, one line saying why the run cannot be made.
     rmse, mae : float
         The paper's RMSE and MAE of theta over ``s[1:]`` (rad), on the angle wrapped to
         ``[-pi, pi)`` (the raw angle unless the rod turned over).
@@ -115,8 +118,10 @@ class Row:
     solve_time_median, solve_time_p95, solve_time_max : float
         Statistics of the controller's ``last_info["solve_time"]`` over its samples (s),
         where the controller reports one (MPC); NaN otherwise.
-    solver_failures : float
-        Samples whose ``last_info["solver_status"]`` was not 0 (NaN without one).
+    fallbacks : float
+        Samples whose command came from a fallback rather than a solved plan:
+        ``last_info["solver_status"]`` not 0 (the MPC's shifted previous plan or its LQR law,
+        after a failed solve or one cut at the deadline; NaN without a solver status).
     deadline_misses : float
         Samples whose ``last_info["deadline_missed"]`` was 1 (the MPC's call took longer
         than its deadline, or its sample time without one; NaN without the key).
@@ -129,6 +134,20 @@ class Row:
         Time at the force limit (s).
     same_as : str
         The earlier controller of this scenario whose run this one repeats ("" if none).
+    applicable : bool
+        False when the run cannot be made (N/A): the controller reads states that the
+        scenario's sensor does not measure and no estimator is put in front of it, its
+        factory refuses the scenario's plant, or it cannot run at the scenario's controller
+        rate; ``reason`` says why in one line. An N/A row is neither a success nor a failure.
+    estimator : str
+        The estimator :func:`run_pair` put in front of a full-state controller because the
+        scenario's sensor lacks what it reads (``"KF"`` or ``"EKF"``, see
+        :func:`analysis.factories.observe`; ``""`` none): the run is then
+        ``"<controller> + <estimator>"`` (:attr:`label`).
+    measures : str
+        What the controller was fed: ``"full state"``, or the measured outputs it reads
+        (``"theta"``, ``"x, theta"``), with the sensor's name when it is not the exact state;
+        ``""`` when no run was made.
     """
 
     scenario: str
@@ -150,12 +169,21 @@ class Row:
     solve_time_median: float = math.nan
     solve_time_p95: float = math.nan
     solve_time_max: float = math.nan
-    solver_failures: float = math.nan
+    fallbacks: float = math.nan
     deadline_misses: float = math.nan
     tail_abs_theta: float = math.nan
     cost: float = math.nan
     time_saturated: float = math.nan
     same_as: str = ""
+    applicable: bool = True
+    estimator: str = ""
+    measures: str = ""
+
+    @property
+    def label(self) -> str:
+        """The controller as it ran: its name, with the estimator put in front of it
+        (``"LQR + KF"``)."""
+        return f"{self.controller} + {self.estimator}" if self.estimator else self.controller
 
     def as_dict(self) -> dict:
         """The row as a plain dictionary (column name -> value)."""
@@ -216,10 +244,11 @@ TITLES = {
     "control_energy": "energy N2s", "max_abs_x": "max|x| m", "final_abs_x": "end|x| m",
     "final_abs_x_dot": "end|v| m/s", "duration": "t s", "controller_dt": "Ts s",
     "solve_time_median": "solve med ms", "solve_time_p95": "solve p95 ms",
-    "solve_time_max": "solve max ms", "solver_failures": "fails",
+    "solve_time_max": "solve max ms", "fallbacks": "fallbacks",
     "deadline_misses": "misses",
     "tail_abs_theta": "last-s max|th|", "cost": "cost J", "time_saturated": "sat s",
-    "same_as": "same run as",
+    "same_as": "same run as", "applicable": "applicable", "estimator": "estimator",
+    "measures": "measures",
 }
 #: Columns of the headline table (:meth:`Comparison.table`'s default).
 HEADLINE = ("scenario", "controller", "success", "cost", "rmse", "settling_time",
@@ -233,6 +262,8 @@ def format_value(column: str, value) -> str:
         return "yes" if value else "NO"
     if column == "same_as":
         return f"= {value}" if value else ""
+    if column == "applicable":
+        return "yes" if value else "N/A"
     if isinstance(value, str):
         return value
     v = float(value)
@@ -242,11 +273,21 @@ def format_value(column: str, value) -> str:
         return "inf" if v > 0 else "-inf"
     if column in _MS_COLUMNS:
         return f"{1e3 * v:.3g}"
-    if column in ("solver_failures", "deadline_misses"):
+    if column in ("fallbacks", "deadline_misses"):
         return f"{v:.0f}"
     if column in ("rmse", "mae", "tail_abs_theta"):
         return f"{v:.4f}"
     return f"{v:.4g}"
+
+
+def _cell(column: str, row: Row) -> str:
+    """One printed cell: the controller as it ran (:attr:`Row.label`), an N/A row's verdict
+    as "N/A", else :func:`format_value`."""
+    if column == "controller":
+        return row.label
+    if column == "success" and not row.applicable:
+        return "N/A"
+    return format_value(column, getattr(row, column))
 
 
 def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
@@ -280,7 +321,7 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
                      solve_time_p95=float(np.percentile(st, 95)),
                      solve_time_max=float(np.max(st)))
     if SOLVER_STATUS in traj.info and traj.n_steps:
-        solve["solver_failures"] = float(np.count_nonzero(
+        solve["fallbacks"] = float(np.count_nonzero(
             np.asarray(traj.info[SOLVER_STATUS])[::ratio] != 0))
     if DEADLINE_MISSED in traj.info and traj.n_steps:
         solve["deadline_misses"] = float(np.count_nonzero(
@@ -372,7 +413,7 @@ class Comparison:
             raise ValueError(f"columns: unknown column {bad[0]!r}; allowed {', '.join(COLUMNS)}")
         rows = self.rows if rows is None else rows
         return ([TITLES[c] for c in columns],
-                [[format_value(c, getattr(r, c)) for c in columns] for r in rows])
+                [[_cell(c, r) for c in columns] for r in rows])
 
     def table(self, columns: Sequence[str] = HEADLINE, scenario: str | None = None) -> str:
         """The metrics as a plain-text table (:func:`analysis.tables.format_table`).
@@ -417,9 +458,70 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _one_line(exc: BaseException, limit: int = 110) -> str:
+    """The first sentence of an exception's message, without its type, at most ``limit``
+    characters: a refusal's reason on a page."""
+    text = (str(exc).splitlines() or [""])[0].strip()
+    text = text.split(". ")[0].rstrip(".")
+    if not text:
+        return type(exc).__name__
+    return text if len(text) <= limit else text[:limit - 3].rstrip() + "..."
+
+
+def _rate(dt) -> str:
+    return "every plant step" if dt is None else f"{1.0 / dt:.4g} Hz"
+
+
+def not_applicable(scenario: Scenario, name: str, reason: str, **fields_) -> Row:
+    """The row of a run that cannot be made (N/A, :attr:`Row.applicable` False), with its
+    one-line ``reason``: the one place an N/A row is made.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : str
+        The controller's name.
+    reason : str
+        One line.
+    **fields_
+        Further :class:`Row` fields (``controller_dt``, ``estimator``).
+    """
+    reason = " ".join(str(reason).split())
+    return Row(scenario.name, name, False, f"N/A: {reason}", applicable=False, **fields_)
+
+
+def _measures(reads: tuple, scenario: Scenario) -> str:
+    """What a controller reading ``reads`` is fed by ``scenario`` (:attr:`Row.measures`)."""
+    from plant.sensors import STATE_NAMES
+
+    sensor = scenario.sensor
+    fed = reads if sensor is None else tuple(o for o in sensor.outputs if o in reads)
+    text = "full state" if set(fed) == set(STATE_NAMES) else ", ".join(fed)
+    if sensor is not None and not sensor.full_state:
+        return f"{text} ({sensor.name})"
+    if (sensor is not None and not sensor.exact) or any(scenario.noise_std) or scenario.delay:
+        return f"{text} (noisy)"
+    return text
+
+
 def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Trajectory | None]:
     """Design ``factory``'s controller for ``scenario`` and run it; never raises for a
     controller's failure (a failed :class:`Row` says what went wrong).
+
+    Equal conditions, decided here for every row:
+
+    * **Rate.** The controller is built at the scenario's ``controller_dt``
+      (``factory(plant, dt=...)``); a factory with its own ``sample_time`` (a named variant,
+      ``"MPC @ 20 Hz"``) is built at that. A controller that runs at another rate than the
+      one asked for is N/A.
+    * **Measurements.** When the scenario's sensor does not measure what the controller
+      reads, a factory that names an ``estimator`` (the line-up's full-state controllers:
+      ``"KF"`` for the linear laws, ``"EKF"`` for the MPC and the swing-up) has its controller
+      run behind it (:func:`analysis.factories.observe`) and the row says so
+      (:attr:`Row.estimator`, :attr:`Row.label` ``"LQR + KF"``); without one the run is N/A.
+    * **Refusals.** A factory that refuses the scenario's plant (``ValueError`` or
+      ``TypeError``: no design exists) is N/A with the first sentence of its message; any
+      other error of the factory, and any error of the run, is a failure.
 
     Parameters
     ----------
@@ -430,24 +532,58 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         ``factory(plant)``, or ``factory(plant, dt=...)`` when the scenario sets
         ``controller_dt``.
     """
+    from plant.sensors import missing_outputs
+
+    from .factories import observe
+    from .harness import controller_reads
+
     cdt = scenario.controller_dt
+    fixed = getattr(factory, "sample_time", None)
+    if not isinstance(fixed, (int, float)) or isinstance(fixed, bool):
+        fixed = None
     try:
         design = scenario.controller_plant()
-        ctrl = factory(design) if cdt is None else factory(design, dt=cdt)
-    except Exception as exc:           # a design that does not exist: a failed row
+        ctrl = factory(design) if cdt is None or fixed is not None else factory(design, dt=cdt)
+    except (ValueError, TypeError) as exc:      # a refusal: no design for this plant
+        return not_applicable(scenario, name, f"no design for this plant: {_one_line(exc)}"), None
+    except Exception as exc:           # a broken factory: a failed row
         return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None
     own_dt = getattr(ctrl, "dt", None)
-    if cdt is not None and (own_dt is None or not math.isclose(own_dt, cdt, rel_tol=1e-9)):
-        return Row(scenario.name, name, False,
-                   f"design failed: the factory ignored controller_dt = {cdt:g} s "
-                   f"(controller dt = {own_dt})"), None
+    want = fixed if fixed is not None else cdt
+    if want is not None and (own_dt is None or not math.isclose(own_dt, want, rel_tol=1e-9)):
+        return not_applicable(scenario, name, f"runs at its own rate ({_rate(own_dt)}), not "
+                              f"the scenario's {_rate(want)}"), None
+    row_dt = math.nan if own_dt is None else float(own_dt)
+    estimator = ""
+    try:
+        reads = controller_reads(ctrl)
+    except ValueError as exc:
+        return not_applicable(scenario, name, _one_line(exc), controller_dt=row_dt), None
+    sensor = scenario.sensor
+    missing = () if sensor is None or sensor.full_state else missing_outputs(reads, sensor)
+    if missing:
+        kind = getattr(factory, "estimator", None)
+        if not isinstance(kind, str) or not kind:
+            return not_applicable(scenario, name, f"reads {', '.join(missing)}, which the "
+                                  f"sensor {sensor.name!r} does not measure, and has no "
+                                  "estimator", controller_dt=row_dt), None
+        try:
+            ctrl = observe(ctrl, kind, design, sensor)
+        except (ValueError, TypeError) as exc:
+            return not_applicable(scenario, name, f"no {kind} for this plant and sensor: "
+                                  f"{_one_line(exc)}", controller_dt=row_dt,
+                                  estimator=kind), None
+        estimator = kind
+        reads = controller_reads(ctrl)
     try:
         # a compiled law runs in the fused kernel (the same states and forces; the rows read
         # no per-step diagnostics but the solvers', which only controllers without one have)
         traj = scenario.simulate(ctrl, record_info=compiled_law_of(ctrl) is None)
     except Exception as exc:
-        return Row(scenario.name, name, False, f"run failed: {_error_text(exc)}"), None
-    return row_from_trajectory(scenario, name, traj, own_dt), traj
+        return Row(scenario.name, name, False, f"run failed: {_error_text(exc)}",
+                   controller_dt=row_dt, estimator=estimator), None
+    row = row_from_trajectory(scenario, name, traj, own_dt)
+    return replace(row, estimator=estimator, measures=_measures(reads, scenario)), traj
 
 
 def run_cost(task) -> float:

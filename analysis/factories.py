@@ -9,7 +9,52 @@ from dataclasses import dataclass
 from controllers.pid import PID
 
 __all__ = ["PIDFactory", "LQRFactory", "MPCFactory", "SwingUpFactory", "LQGFactory",
-           "OffsetFreeMPCFactory", "SwingUpEKFFactory", "MPC_MAX_HORIZON", "LINEUP_QP_ITER"]
+           "OffsetFreeMPCFactory", "SwingUpEKFFactory", "MPC_MAX_HORIZON", "LINEUP_QP_ITER",
+           "ESTIMATORS", "observe"]
+
+#: The estimators :func:`observe` puts in front of a full-state controller whose sensor lacks
+#: what it reads: the line-up's Kalman filter (linear laws) and its EKF (the MPC, the
+#: swing-up), each by the short name a row carries.
+ESTIMATORS = ("KF", "EKF")
+
+
+def observe(controller, estimator: str, plant, sensor):
+    """``controllers.Observed(controller, filter)``: ``controller`` behind the line-up's
+    estimator of that name, reading ``sensor``'s outputs at the controller's sample time.
+
+    ``"KF"`` is the steady-state Kalman filter on the ZOH linearisation
+    (:class:`controllers.KalmanFilter`, as :class:`controllers.LQG` builds it); ``"EKF"`` the
+    extended Kalman filter on the plant's own nonlinear step
+    (:class:`controllers.ExtendedKalmanFilter`, with the MPC's prediction substeps, or 5 ms
+    substeps). Both keep their default covariances, sized to the sensor's resolution and
+    stated noise (:func:`controllers.estimators.default_noise`).
+
+    Parameters
+    ----------
+    controller : Controller
+        A full-state controller with a sample time (``dt`` not None).
+    estimator : {"KF", "EKF"}
+    plant : CartPole
+        The design model the filter predicts with.
+    sensor : plant.Sensor
+        What is measured.
+
+    Returns
+    -------
+    controllers.Observed
+    """
+    from controllers import ExtendedKalmanFilter, KalmanFilter, Observed
+
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    dt = getattr(controller, "dt", None)
+    if dt is None:
+        raise ValueError("controller: an estimator needs a controller with a sample time "
+                         "(dt is None)")
+    if estimator == "KF":
+        return Observed(controller, KalmanFilter(plant, sensor, dt))
+    substeps = getattr(controller, "substeps", None) or max(1, round(dt / 0.005))
+    return Observed(controller, ExtendedKalmanFilter(plant, sensor, dt, substeps=substeps))
 
 
 @dataclass(frozen=True)
@@ -49,6 +94,7 @@ class LQRFactory:
     """
 
     options: tuple = ()
+    estimator = "KF"     # in front of it where the sensor lacks a state (analysis.compare)
 
     def __call__(self, plant, dt=None):
         """A fresh LQR designed on ``plant``.
@@ -77,15 +123,32 @@ MPC_MAX_HORIZON = 50
 LINEUP_QP_ITER = 50
 
 
+def _mpc_options(options, qp_max_iter, deadline, sample_time, dt, window, own_dt):
+    """The keyword arguments of an MPC the line-up builds (:class:`MPCFactory`): ``window``
+    is its prediction window (s), ``own_dt`` its sample time when no rate is given."""
+    kw = dict(options)
+    if qp_max_iter is not None:
+        kw.setdefault("qp_max_iter", qp_max_iter)
+    if sample_time is not None:
+        dt = sample_time
+    if dt is not None:
+        kw["dt"] = dt
+        if "horizon" not in kw:
+            kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
+    if deadline and "deadline" not in kw:
+        kw["deadline"] = kw.get("dt", own_dt)
+    return kw
+
+
 @dataclass(frozen=True)
 class MPCFactory:
     """Builds ``controllers.MPC`` on the design model.
 
-    Rebuilt for a scenario's ``controller_dt``, the MPC keeps its default prediction window
-    (:data:`controllers.mpc.DEFAULT_HORIZON` x :data:`controllers.mpc.DEFAULT_DT`, 20 x 50 ms
-    = 1 s) as far as :data:`MPC_MAX_HORIZON` steps allow: 1 s at 20 Hz, 0.5 s (50 steps) at
-    100 Hz. A fixed 20-step horizon at 100 Hz would look only 0.2 s ahead, too short to
-    catch the rod.
+    Rebuilt for a scenario's ``controller_dt``, the MPC samples *and predicts* at that rate
+    and keeps its default prediction window (:data:`controllers.mpc.DEFAULT_HORIZON` x
+    :data:`controllers.mpc.DEFAULT_DT`, 20 x 50 ms = 1 s) as far as :data:`MPC_MAX_HORIZON`
+    steps allow: 1 s at 20 Hz, 0.5 s (50 steps) at 100 Hz. A fixed 20-step horizon at 100 Hz
+    would look only 0.2 s ahead, too short to catch the rod.
 
     Attributes
     ----------
@@ -95,12 +158,23 @@ class MPCFactory:
     qp_max_iter : int or None
         ``MPC``'s ``qp_max_iter`` unless ``options`` set it: :data:`LINEUP_QP_ITER`;
         ``None``: the MPC's own default.
+    deadline : bool
+        A real-time MPC: ``MPC(deadline=)`` equal to its sample time (unless ``options`` set
+        one), so a call that takes longer is counted as a miss (and, for the SQP, cut short
+        and replaced by its fallback).
+    sample_time : float or None
+        A variant with its own rate (s): built at it whatever the scenario's
+        ``controller_dt`` (:func:`analysis.compare.run_pair` reports its rate as it is);
+        ``None``: the scenario's rate.
     """
 
     options: tuple = ()
     qp_max_iter: int | None = LINEUP_QP_ITER
+    deadline: bool = True
+    sample_time: float | None = None
     run_cost = 10.0         # relative cost of one run (analysis.compare runs costly ones first)
     offers_linear_loop = False      # its controllers have no linear loop: no margins to build
+    estimator = "EKF"       # in front of it where the sensor lacks a state (analysis.compare)
 
     def __call__(self, plant, dt=None):
         """A fresh MPC; ``dt`` is its sample (and prediction) step, default the MPC's own.
@@ -109,24 +183,21 @@ class MPCFactory:
         ----------
         plant : CartPole
         dt : float or None
+            Ignored when :attr:`sample_time` is set.
         """
         import controllers
         from controllers.mpc import DEFAULT_DT, DEFAULT_HORIZON
 
-        kw = dict(self.options)
-        if self.qp_max_iter is not None:
-            kw.setdefault("qp_max_iter", self.qp_max_iter)
-        if dt is not None:
-            kw["dt"] = dt
-            if "horizon" not in kw:
-                window = DEFAULT_HORIZON * DEFAULT_DT
-                kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
-        return controllers.MPC(plant, **kw)
+        return controllers.MPC(plant, **_mpc_options(
+            self.options, self.qp_max_iter, self.deadline, self.sample_time, dt,
+            DEFAULT_HORIZON * DEFAULT_DT, DEFAULT_DT))
 
 
 @dataclass(frozen=True)
 class SwingUpFactory:
     """Builds ``controllers.SwingUp`` on the design model."""
+
+    estimator = "EKF"    # a rod that swings needs the nonlinear filter
 
     def __call__(self, plant, dt=None):
         """A fresh swing-up controller.
@@ -182,11 +253,18 @@ class OffsetFreeMPCFactory:
         Keyword arguments of ``OffsetFreeMPC``.
     qp_max_iter : int or None
         As :class:`MPCFactory`'s.
+    deadline : bool
+        As :class:`MPCFactory`'s: a deadline equal to its sample time (its SQP is then cut
+        at the deadline, so its runs depend on the machine and its load).
+    sample_time : float or None
+        As :class:`MPCFactory`'s.
     """
 
     options: tuple = ()
     qp_max_iter: int | None = LINEUP_QP_ITER
-    run_cost = 30.0         # an SQP solve at 50 Hz and an EKF step with it
+    deadline: bool = True
+    sample_time: float | None = None
+    run_cost = 30.0         # an SQP solve per sample and an EKF step with it
     offers_linear_loop = False
 
     def __call__(self, plant, dt=None):
@@ -196,18 +274,13 @@ class OffsetFreeMPCFactory:
         ----------
         plant : CartPole
         dt : float or None
+            Ignored when :attr:`sample_time` is set.
         """
         from controllers.offset_free import (OFFSET_FREE_DT, OFFSET_FREE_HORIZON,
                                              OffsetFreeMPC)
 
-        kw = dict(self.options)
-        if self.qp_max_iter is not None:
-            kw.setdefault("qp_max_iter", self.qp_max_iter)
-        if dt is not None:
-            kw["dt"] = dt
-            if "horizon" not in kw:
-                window = OFFSET_FREE_HORIZON * OFFSET_FREE_DT
-                kw["horizon"] = max(5, min(MPC_MAX_HORIZON, int(round(window / dt))))
+        kw = _mpc_options(self.options, self.qp_max_iter, self.deadline, self.sample_time,
+                          dt, OFFSET_FREE_HORIZON * OFFSET_FREE_DT, OFFSET_FREE_DT)
         return OffsetFreeMPC(plant, **kw)
 
 
@@ -226,9 +299,7 @@ class SwingUpEKFFactory:
         plant : CartPole
         dt : float or None
         """
-        from controllers import ExtendedKalmanFilter, Observed, SwingUp
+        from controllers import SwingUp
         from plant import ENCODERS
 
-        dt = 0.01 if dt is None else dt
-        ekf = ExtendedKalmanFilter(plant, ENCODERS, dt, substeps=max(1, round(dt / 0.005)))
-        return Observed(SwingUp(plant, dt=dt), ekf)
+        return observe(SwingUp(plant, dt=0.01 if dt is None else dt), "EKF", plant, ENCODERS)

@@ -37,7 +37,8 @@ __all__ = ["Entry", "LINEUP", "PIDFactory", "LQRFactory", "MPCFactory", "SwingUp
            "MPC_MAX_HORIZON", "LINEUP_QP_ITER",
            "paper_pid", "default_controllers", "LQGFactory", "OffsetFreeMPCFactory",
            "SwingUpEKFFactory", "resolve_controllers", "plugin_names", "controller_description",
-           "only_on", "MPC_SWINGUP_OPTIONS", "default_names"]
+           "only_on", "MPC_SWINGUP_OPTIONS", "default_names", "LINEUP_DT", "MPC_RTI_OPTIONS",
+           "Setup", "controller_setup"]
 
 
 from .factories import (LINEUP_QP_ITER, MPC_MAX_HORIZON, LQGFactory, LQRFactory,
@@ -121,6 +122,15 @@ class Entry:
     default : bool
         Part of the default set (:func:`default_names`: the report, ``cartpole compare``
         without ``--controllers``); ``False`` for an entry that runs only when named.
+    model : str
+        The model it is designed on: ``"none"``, ``"linearised"`` or ``"nonlinear"``.
+    friction : bool
+        It knows the dry-friction model (and compensates it).
+    force_limit : bool
+        It knows the force limit (plans within it); without, the actuator clips its output.
+    estimator : str
+        Its own estimator (``"KF"``, ``"EKF"``, ...; ``""`` none): the one it always runs
+        behind, whatever the sensor.
     """
 
     name: str
@@ -132,6 +142,10 @@ class Entry:
     tuned: bool = False
     scenarios: tuple = ()
     default: bool = True
+    model: str = "none"
+    friction: bool = False
+    force_limit: bool = False
+    estimator: str = ""
 
     def make(self, plant):
         """The factory (a PID's gains are read, and tuned where needed, on ``plant``).
@@ -147,16 +161,38 @@ def _paper(key):
     return lambda plant: PAPER_GAIN_SETS[key]
 
 
+#: The line-up's controller sample time (s) wherever a scenario sets none: every controller of
+#: a comparison runs at one rate, 100 Hz (the shipped suite states it, ``controller_dt`` in
+#: each scenario; the 20 Hz scenario runs everyone at 20 Hz). A controller that needs another
+#: rate is a named variant (``"MPC @ 20 Hz"``), outside the default set. The paper's own PID
+#: at every 1 ms plant step is on the reproduction pages, not in the comparison.
+LINEUP_DT = 0.01
+
 #: The MPC's documented swing-up settings (``controllers.MPC``'s docstring): a 3 s horizon
 #: (60 steps of 50 ms), a light cart-speed weight, the 3 m track and a 300-iteration IPOPT
 #: solve for the cold start from hanging.
 MPC_SWINGUP_OPTIONS = (("horizon", 60), ("dt", 0.05), ("Q", (10.0, 1.0, 100.0, 1.0)),
                        ("R", 1e-3), ("x_max", 3.0), ("retry", 300))
 
+#: The line-up's MPC solver: the real-time iteration (one Gauss-Newton SQP step per sample,
+#: :mod:`controllers.mpc_rti`) with generated C code. At 100 Hz on the paper's run it takes a
+#: fifth of the converged SQP's time per call (median 0.17 ms against 0.83 ms, same run, one
+#: process) and, as one QP per sample by design, is never cut at its deadline, so its runs do
+#: not depend on the machine's load (the SQP's, cut at a 10 ms deadline, do).
+MPC_RTI_OPTIONS = (("solver", "rti"), ("codegen", True))
+
 _PID_KNOWS = ("reads theta only; knows no model, no friction and no force limit (the "
               "actuator clips its output)")
 _LQR_KNOWS = ("reads the full state; designed on the linearised design model (M, m, l, J, "
               "viscous b), Bryson's-rule weights")
+_RATE = "at the scenario's controller rate"
+_MPC = (f"controllers.MPC, real-time iteration with generated code, {_RATE} (prediction step "
+        "= sample time; a 1 s window up to 50 steps: 0.5 s at 100 Hz, 1 s at 20 Hz), a "
+        "deadline equal to its sample time (misses and fallbacks counted), QPs bounded at "
+        f"{LINEUP_QP_ITER} iterations")
+_MPC_KNOWS = ("reads the full state; plans on the nonlinear design model within the force "
+              "limit and inverts the friction dead zone exactly (friction compensation built "
+              "in: compare it with LQR-fc)")
 
 #: The standard controllers, in report order.
 LINEUP = (
@@ -171,41 +207,56 @@ LINEUP = (
           _paper("MAE"), robustness=True),
     Entry("PID-best", "our best PID: differential evolution on the paper's eq. 32 (seed 0); "
           + _PID_KNOWS, best_pid_gains, tuned=True),
-    Entry("LQR", "LQR; " + _LQR_KNOWS + "; does not know the dry friction (its dead zone "
-          "leaves a limit cycle); saturates at the force limit",
-          factory=LQRFactory(), quick=True, robustness=True),
+    Entry("LQR", f"LQR, a discrete design {_RATE}; " + _LQR_KNOWS + "; does not know the dry "
+          "friction (its dead zone leaves a limit cycle); saturates at the force limit",
+          factory=LQRFactory(), quick=True, robustness=True, model="linearised"),
     Entry("LQR-fc", "the LQR plus dry-friction compensation: knows the friction model and "
           "adds mu (M+m) g in the direction of its command; " + _LQR_KNOWS + "; the fair "
           "baseline of the MPC", factory=LQRFactory((("friction_compensation", True),)),
-          quick=True, robustness=True),
-    Entry("LQG", "LQG: reads the encoders (x, theta) only; the discrete LQR (10 ms) behind a "
-          "steady-state Kalman filter; knows the linearised design model, not the dry "
-          "friction", factory=LQGFactory(), quick=True, robustness=True),
+          quick=True, robustness=True, model="linearised", friction=True),
+    Entry("LQG", f"LQG: reads the encoders (x, theta) only; the discrete LQR {_RATE} behind "
+          "a steady-state Kalman filter; knows the linearised design model, not the dry "
+          "friction (on an encoder sensor it is the LQR's row, LQR + KF)", factory=LQGFactory(),
+          quick=True, robustness=True, model="linearised", estimator="KF"),
     Entry("LQG-fc", "the LQG with the LQR's dry-friction compensation: reads the encoders "
-          "(x, theta) only, knows the friction model", factory=LQGFactory((("friction_compensation", True),)), robustness=True),
-    Entry("MPC", "controllers.MPC with its defaults (20 steps of 50 ms, 1 s ahead; QPs "
-          f"bounded at {LINEUP_QP_ITER} iterations, as a real-time MPC); reads the "
-          "full state; plans on the nonlinear design model within the force limit and "
-          "inverts the friction dead zone exactly (friction compensation built in: compare "
-          "it with LQR-fc)", factory=MPCFactory()),
+          "(x, theta) only, knows the friction model",
+          factory=LQGFactory((("friction_compensation", True),)), robustness=True,
+          model="linearised", friction=True, estimator="KF"),
+    Entry("MPC", f"{_MPC}; {_MPC_KNOWS}", factory=MPCFactory(MPC_RTI_OPTIONS),
+          model="nonlinear", friction=True, force_limit=True),
     Entry("MPC-track", "the MPC with the cart constrained to |x| <= 3 m (the same run as "
           "the MPC wherever the constraint never binds)",
-          factory=MPCFactory((("x_max", 3.0),)), quick=True),
-    Entry("MPC-EKF", "offset-free MPC (50 x 20 ms) behind an EKF that also estimates a "
-          "constant force on the cart; reads the encoders (x, theta) only; plans on the "
-          "nonlinear design model and inverts the dead zone", factory=OffsetFreeMPCFactory()),
+          factory=MPCFactory(MPC_RTI_OPTIONS + (("x_max", 3.0),)), quick=True,
+          model="nonlinear", friction=True, force_limit=True),
+    Entry("MPC @ 20 Hz", "the MPC at its own 20 Hz (20 steps of 50 ms, 1 s ahead) whatever the "
+          "scenario's rate, with a 50 ms deadline; run only when named",
+          factory=MPCFactory(MPC_RTI_OPTIONS, sample_time=0.05), default=False,
+          model="nonlinear", friction=True, force_limit=True),
+    Entry("MPC-EKF @ 50 Hz", "offset-free MPC (converged SQP, 50 x 20 ms) at its own 50 Hz "
+          "behind an EKF that also estimates a constant force on the cart; reads the "
+          "encoders (x, theta) only; plans on the nonlinear design model and inverts the dead "
+          "zone; a 20 ms deadline cuts its SQP, so its runs depend on the machine and its "
+          "load; run only when named (its SQP is too slow for 100 Hz in real time)",
+          factory=OffsetFreeMPCFactory(sample_time=0.02), default=False,
+          model="nonlinear", friction=True, force_limit=True, estimator="EKF + disturbance"),
     Entry("MPC-swingup", "the MPC with its documented swing-up settings (60 steps of 50 ms "
-          "= 3 s ahead, Q = diag(10, 1, 100, 1), R = 1e-3, |x| <= 3 m, 300 IPOPT iterations "
-          "for the cold start); friction inverted as the MPC; run on the swing-up only, and "
-          "only when named: its first samples from hanging need IPOPT solves of minutes",
-          factory=MPCFactory(MPC_SWINGUP_OPTIONS), scenarios=("swing-up",), default=False),
-    Entry("SwingUp", "controllers.SwingUp: energy pumping, then LQR-fc catches the rod "
-          "(below 0.8 rad); reads the full state, knows the friction model and the force "
+          "= 3 s ahead at its own 20 Hz, Q = diag(10, 1, 100, 1), R = 1e-3, |x| <= 3 m, 300 "
+          "IPOPT iterations for the cold start, no deadline); friction inverted as the MPC; "
+          "run on the swing-up only, and only when named: its first samples from hanging "
+          "need IPOPT solves of minutes",
+          factory=MPCFactory(MPC_SWINGUP_OPTIONS, deadline=False, sample_time=0.05),
+          scenarios=("swing-up",), default=False,
+          model="nonlinear", friction=True, force_limit=True),
+    Entry("SwingUp", f"controllers.SwingUp {_RATE}: energy pumping, then LQR-fc catches the "
+          "rod (below 0.8 rad); reads the full state, knows the friction model and the force "
           "limit (the same run as LQR-fc wherever it never has to swing)",
-          factory=SwingUpFactory(), quick=True),
+          factory=SwingUpFactory(), quick=True,
+          model="nonlinear", friction=True, force_limit=True),
     Entry("SwingUp-EKF", "the swing-up controller behind an EKF on the nonlinear design "
           "model; reads the encoders (x, theta) only, knows the friction model and the force "
-          "limit", factory=SwingUpEKFFactory()),
+          "limit; run only when named (on an encoder sensor it is the SwingUp's row, "
+          "SwingUp + EKF)", factory=SwingUpEKFFactory(), default=False,
+          model="nonlinear", friction=True, force_limit=True, estimator="EKF"),
 )
 
 
@@ -499,3 +550,105 @@ def controller_description(name: str, factory) -> str:
     if isinstance(own, str) and own:
         return own
     return CONTROLLER_DESCRIPTIONS.get(name, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# what each controller of a comparison is
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Setup:
+    """What one controller of a comparison is (:func:`controller_setup`).
+
+    Attributes
+    ----------
+    controller : str
+        Its name.
+    rate_hz : tuple of float
+        Its controller rates (Hz) over the scenarios it ran on, the most common first
+        (``inf``: every plant step).
+    rate : str
+        The same in words, with the scenarios of each exception (``"100 Hz; 20 Hz on 20 Hz"``).
+    measures : str
+        What it was fed (:attr:`analysis.compare.Row.measures`), with the scenarios of each
+        exception.
+    model : str
+        The model it is designed on (``"none"``, ``"linearised"``, ``"nonlinear"``;
+        ``"unknown"`` for a controller outside the line-up).
+    friction, force_limit : bool or None
+        It knows the dry-friction model, the force limit (``None``: unknown).
+    estimator : str
+        The estimator in front of it (``"none"``, ``"KF"``, ``"EKF"``, ...), with the scenarios
+        where the comparison put one there (:attr:`analysis.compare.Row.estimator`).
+    """
+
+    controller: str
+    rate_hz: tuple
+    rate: str
+    measures: str
+    model: str
+    friction: bool | None
+    force_limit: bool | None
+    estimator: str
+
+
+def _grouped(pairs) -> list:
+    """``[(value, [scenario, ...]), ...]`` of ``(scenario, value)`` pairs, the most common
+    value first (ties in order of appearance)."""
+    groups: dict = {}
+    for sc, v in pairs:
+        groups.setdefault(v, []).append(sc)
+    return sorted(groups.items(), key=lambda kv: -len(kv[1]))
+
+
+def _in_words(groups, fmt=str) -> str:
+    if not groups:
+        return "-"
+    head = fmt(groups[0][0])
+    rest = [f"{fmt(v)} on {', '.join(scs)}" for v, scs in groups[1:]]
+    return "; ".join([head] + rest)
+
+
+def _hz(dt) -> float:
+    import math
+
+    return math.inf if not (isinstance(dt, float) and dt == dt) else 1.0 / dt
+
+
+def _hz_text(hz) -> str:
+    return "every plant step" if hz == float("inf") else f"{hz:.4g} Hz"
+
+
+def controller_setup(comparison) -> tuple:
+    """Per controller of a comparison: its rate, what it measures, what it knows (model,
+    friction model, force limit) and the estimator in front of it, read from the
+    comparison's rows (what ran) and the line-up's entries (what it knows).
+
+    Parameters
+    ----------
+    comparison : analysis.compare.Comparison
+        Its rows that were run (``applicable``) give the rates, measurements and
+        estimators; N/A rows are left out.
+
+    Returns
+    -------
+    tuple of Setup
+        In the comparison's controller order.
+    """
+    by_name = _by_name()
+    out = []
+    for name in comparison.controllers:
+        rows = [r for r in comparison.rows if r.controller == name and r.applicable]
+        rates = _grouped((r.scenario, _hz(r.controller_dt)) for r in rows)
+        measures = _grouped((r.scenario, r.measures or "-") for r in rows)
+        e = by_name.get(name)
+        own = (e.estimator if e is not None else "") or "none"
+        est = _grouped((r.scenario, r.estimator or own) for r in rows)
+        if e is None:
+            model, friction, limit = "unknown", None, None
+        else:
+            model, friction, limit = e.model, e.friction, e.force_limit
+        out.append(Setup(controller=name, rate_hz=tuple(v for v, _ in rates),
+                         rate=_in_words(rates, _hz_text), measures=_in_words(measures),
+                         model=model, friction=friction, force_limit=limit,
+                         estimator=_in_words(est) if est else own))
+    return tuple(out)

@@ -1,0 +1,43 @@
+"""The page that states what each controller of a comparison is: its rate, what it measures,
+what it knows (model, friction model, force limit) and the estimator in front of it, as one
+table (the content is :func:`analysis.lineup.controller_setup`)."""
+from __future__ import annotations
+
+from analysis.lineup import controller_setup
+
+from .figures import table_pages
+
+__all__ = ["setup_page", "SETUP_HEADER"]
+
+#: Column titles of the set-up table.
+SETUP_HEADER = ("controller", "rate", "measures", "model", "friction model", "force limit",
+                "estimator")
+
+
+def _known(value) -> str:
+    return "?" if value is None else ("knows" if value else "no")
+
+
+def setup_page(comparison, title: str = "Controllers: rate, measurements, knowledge, "
+               "estimator") -> list:
+    """The set-up table of ``comparison``'s controllers on as many pages as it needs (one for
+    the line-up).
+
+    Parameters
+    ----------
+    comparison : analysis.compare.Comparison
+    title : str
+        Page title.
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+    """
+    rows = [(s.controller, s.rate, s.measures, s.model, _known(s.friction),
+             _known(s.force_limit), s.estimator) for s in controller_setup(comparison)]
+    note = ("Every controller drives the same actuator (the plant's force limit clips every "
+            "command). rate: the controller's sample rate, one per scenario for the whole "
+            "line-up; measures: what it is fed; model: what it is designed on; estimator: "
+            "the filter in front of it (put there by the comparison where the sensor lacks "
+            "what a full-state controller reads); \"X on A, B\": in scenarios A and B.")
+    return table_pages(rows, SETUP_HEADER, title=title, note=note)
