@@ -545,7 +545,7 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         design = scenario.controller_plant()
         ctrl = factory(design) if cdt is None or fixed is not None else factory(design, dt=cdt)
     except (ValueError, TypeError) as exc:      # a refusal: no design for this plant
-        return not_applicable(scenario, name, f"no design for this plant: {_one_line(exc)}"), None
+        return not_applicable(scenario, name, f"refused: {_one_line(exc)}"), None
     except Exception as exc:           # a broken factory: a failed row
         return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None
     own_dt = getattr(ctrl, "dt", None)

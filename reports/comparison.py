@@ -478,7 +478,7 @@ def _mpc_pages(cmp):
     if not rows:
         return []
     titles, cells = cmp.cells(("scenario", "controller", "controller_dt", "solve_time_median",
-                               "solve_time_p95", "solve_time_max", "solver_failures",
+                               "solve_time_p95", "solve_time_max", "fallbacks",
                                "deadline_misses"), rows)
     def draw(ax):
         import numpy as np

@@ -121,15 +121,26 @@ def _raising_factory(plant, dt=None):
     raise ValueError("no design exists for this plant\nsecond line")
 
 
-def test_a_factory_that_raises_is_a_failed_row_with_its_message():
-    res = compare({"broken": _raising_factory, "PID": PIDFactory(PAPER_GAIN_SETS["PID"])},
-                  [SHORT], progress=False)
-    r = res.row("short", "broken")
-    assert not r.success
-    assert r.reason == "design failed: ValueError: no design exists for this plant"
-    assert res.trajectories[("short", "broken")] is None
+def _broken_factory(plant, dt=None):
+    raise RuntimeError("a bug in the factory\nsecond line")
+
+
+def test_a_refusal_is_na_with_one_line_and_a_broken_factory_a_failed_row():
+    res = compare({"refused": _raising_factory, "broken": _broken_factory,
+                   "PID": PIDFactory(PAPER_GAIN_SETS["PID"])}, [SHORT], progress=False)
+    r = res.row("short", "refused")
+    assert not r.success and not r.applicable
+    assert r.reason == "N/A: refused: no design exists for this plant"
+    assert "\n" not in r.reason and "Error" not in r.reason          # no exception text
+    assert res.trajectories[("short", "refused")] is None
     assert math.isnan(r.rmse)
-    assert "design failed" in res.table()
+    b = res.row("short", "broken")
+    assert not b.success and b.applicable                # a failure stays a failure
+    assert b.reason == "design failed: RuntimeError: a bug in the factory"
+    assert res.row("short", "PID").applicable
+    titles, cells = res.cells(("controller", "success", "reason"))
+    pid_ok = "yes" if res.row("short", "PID").success else "NO"
+    assert [c[1] for c in cells] == ["N/A", "NO", pid_ok]
 
 
 def test_controller_dt_rebuilds_the_controller_and_is_checked():
@@ -139,11 +150,12 @@ def test_controller_dt_rebuilds_the_controller_and_is_checked():
     assert np.all(traj.u[:10] == traj.u[0])                   # held for 10 plant steps
     assert traj.u[10] != traj.u[0]
     ignored = partial(_fixed_rate_pid)
-    row, traj = run_pair(sc, "fixed", ignored)
-    assert not row.success and "ignored controller_dt" in row.reason and traj is None
+    row, traj = run_pair(sc, "fixed", ignored)      # not at the scenario's rate: N/A
+    assert not row.applicable and traj is None
+    assert row.reason == "N/A: runs at its own rate (1000 Hz), not the scenario's 100 Hz"  # PID's 1 ms
     plain = lambda plant: PID(-200.0, -20.0, -100.0)      # noqa: E731 - takes no dt
     row, _ = run_pair(sc, "plain", plain)
-    assert not row.success and row.reason.startswith("design failed: TypeError")
+    assert not row.applicable and row.reason.startswith("N/A: refused: ")
 
 
 def _fixed_rate_pid(plant, dt=None):
@@ -184,7 +196,7 @@ def test_solve_time_statistics_are_taken_once_per_sample():
     assert row.solve_time_median == pytest.approx(np.median(per_sample))
     assert row.solve_time_p95 == pytest.approx(np.percentile(per_sample, 95))
     assert row.solve_time_max == pytest.approx(0.1)
-    assert row.solver_failures == 25
+    assert row.fallbacks == 25                  # status 2 (a fallback) at every 4th sample
     assert np.median(np.asarray(traj.info["solve_time"])[::10]) == row.solve_time_median
 
 
@@ -234,8 +246,12 @@ def test_table_and_csv(result, tmp_path):
         assert got["controller"] == r.controller and got["reason"] == r.reason
         assert (got["success"] == "True") == r.success
         assert got["same_as"] == r.same_as
+        assert (got["applicable"] == "True") == r.applicable and r.applicable
+        assert got["estimator"] == r.estimator and got["measures"] == r.measures != ""
+        text_cols = ("same_as", "applicable", "estimator", "measures")
         for col in COLUMNS[4:]:                                  # every numeric column
-            if col == "same_as":
+            if col in text_cols:
+                assert not isinstance(getattr(r, col), float), col
                 continue
             want = getattr(r, col)
             assert type(want) is float, col
@@ -308,9 +324,11 @@ def test_standard_compensated_lqr_entry():
 class _FakeMPC:
     """Stands in for controllers.MPC's signature only, to test the factory's arguments."""
 
-    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None, qp_max_iter=None):
+    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None, qp_max_iter=None,
+                 deadline=None):
         self.args = {"horizon": horizon, "dt": dt, "x_max": x_max}
         self.qp_max_iter = qp_max_iter
+        self.deadline = deadline
 
 
 def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
@@ -330,6 +348,13 @@ def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeyp
     assert MPCFactory()(plant).qp_max_iter == LINEUP_QP_ITER == 50
     assert MPCFactory((("qp_max_iter", 7),))(plant).qp_max_iter == 7
     assert MPCFactory(qp_max_iter=None)(plant).qp_max_iter is None
+    # a real-time MPC: its deadline is its sample time, unless it says otherwise
+    assert MPCFactory()(plant).deadline == 0.05
+    assert MPCFactory()(plant, dt=0.01).deadline == 0.01
+    assert MPCFactory(deadline=False)(plant, dt=0.01).deadline is None
+    assert MPCFactory((("deadline", 0.003),))(plant, dt=0.01).deadline == 0.003
+    fixed = MPCFactory(sample_time=0.05)(plant, dt=0.01)       # a variant at its own rate
+    assert fixed.args["dt"] == 0.05 and fixed.deadline == 0.05 and fixed.args["horizon"] == 20
 
 
 # -- factories that the standard pickle cannot ship ------------------------------------------
@@ -462,3 +487,85 @@ def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
     assert run_cost((sc, "MPC-EKF", OffsetFreeMPCFactory())) == 120.0
     assert run_cost((sc, "PID", lambda plant: None)) == 4.0
     assert run_cost((sc, "odd", Odd())) == 4.0
+
+
+# -- equal conditions: one rate per scenario, the same measurements, N/A ---------------------
+def test_every_default_row_of_the_suite_runs_at_its_scenarios_rate():
+    """Each shipped scenario, shortened to two of its samples, with the default line-up (but
+    the tuned PID, whose factory is a PIDFactory as the others'): every row ran (none N/A) at
+    the scenario's controller rate, 100 Hz or the 20 Hz scenario's (the push's disturbance, which
+    comes later, is left out)."""
+    import dataclasses
+
+    from analysis.lineup import LINEUP_DT, default_names
+    from analysis.scenarios import load_scenarios
+    from reports.comparison import SUITE_DIR
+
+    suite = load_scenarios(SUITE_DIR)
+    short = [dataclasses.replace(sc, t_final=2 * sc.controller_dt, disturbances=())
+             for sc in suite]
+    names = [n for n in default_names() if n != "PID-best"]
+    res = compare(names, short, progress=False)
+    for sc in short:
+        assert sc.controller_dt == (0.05 if sc.name == "20 Hz" else LINEUP_DT), sc.name
+        rows = res.rows_for(sc.name)
+        assert [r.controller for r in rows] == names
+        for r in rows:
+            assert r.applicable, (sc.name, r.controller, r.reason)
+            assert r.controller_dt == sc.controller_dt, (sc.name, r.controller)
+
+
+def test_an_encoder_scenario_runs_every_full_state_controller_behind_an_estimator():
+    from analysis.scenarios import Scenario as Sc
+
+    enc = Sc(name="enc", s0=(0.0, 0.0, 0.1, 0.0), t_final=0.2, sensor="encoders",
+             controller_dt=0.01)
+    full = Sc(name="full", s0=(0.0, 0.0, 0.1, 0.0), t_final=0.2, controller_dt=0.01)
+    names = ["PID", "LQR", "LQR-fc", "LQG", "MPC", "SwingUp"]
+    res = compare(names, [enc, full], progress=False)
+    label = {r.controller: r.label for r in res.rows_for("enc")}
+    assert label == {"PID": "PID", "LQR": "LQR + KF", "LQR-fc": "LQR-fc + KF", "LQG": "LQG",
+                     "MPC": "MPC + EKF", "SwingUp": "SwingUp + EKF"}
+    assert all(r.applicable for r in res.rows)
+    enc_rows = {r.controller: r for r in res.rows_for("enc")}
+    assert enc_rows["LQR"].measures == "x, theta (encoders)"
+    assert enc_rows["PID"].measures == "theta (encoders)"
+    # the LQR behind the line-up's KF is the LQG: the same run, marked as such
+    assert enc_rows["LQG"].same_as == "LQR"
+    assert {r.controller: r.estimator for r in res.rows_for("full")} == dict.fromkeys(names, "")
+    assert res.row("full", "LQR").measures == "full state"
+    # the estimate feeds the controller: the KF's estimate is in the run's diagnostics
+    traj = res.trajectories[("enc", "MPC")]
+    assert "xhat[1]" in traj.info and np.all(np.isfinite(traj.info["xhat[1]"]))
+    titles, cells = res.cells(("controller",), res.rows_for("enc"))
+    assert [c[0] for c in cells] == list(label.values())
+
+
+class _FullState:
+    """A user's full-state controller (no estimator offered by its factory)."""
+
+    dt = 0.01
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, s):
+        return float(-LQR(CartPole(PAPER), dt=0.01).K[0] @ np.asarray(s))
+
+
+def _full_state(plant, dt=None):
+    return _FullState()
+
+
+def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path):
+    enc = Scenario(name="enc", s0=(0.0, 0.0, 0.1, 0.0), t_final=0.2, sensor="encoders",
+                   controller_dt=0.01)
+    row, traj = run_pair(enc, "mine", _full_state)
+    assert traj is None and not row.applicable and not row.success
+    assert row.reason == ("N/A: reads x_dot, theta_dot, which the sensor 'encoders' does not "
+                          "measure, and has no estimator")
+    cmp = Comparison(scenarios=(enc,), controllers=("mine",), rows=(row,), trajectories={})
+    path = cmp.to_csv(tmp_path / "na.csv")
+    with open(path) as f:
+        got = next(csv.DictReader(f))
+    assert got["applicable"] == "False" and got["estimator"] == "" and got["cost"] == "nan"

@@ -13,10 +13,13 @@ PLANT = CartPole(PAPER)
 
 def test_the_names_come_from_the_entries_in_report_order():
     assert standard_names() == ("P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best", "LQR",
-                                "LQR-fc", "LQG", "LQG-fc", "MPC", "MPC-track", "MPC-EKF",
-                                "MPC-swingup", "SwingUp", "SwingUp-EKF")
-    # the MPC's swing-up settings run only when named, and only on the swing-up
-    assert lineup.default_names() == tuple(n for n in standard_names() if n != "MPC-swingup")
+                                "LQR-fc", "LQG", "LQG-fc", "MPC", "MPC-track", "MPC @ 20 Hz",
+                                "MPC-EKF @ 50 Hz", "MPC-swingup", "SwingUp", "SwingUp-EKF")
+    # the variants with their own rate (and the MPC's swing-up settings, only on the
+    # swing-up) run only when named; SwingUp-EKF is the SwingUp's row on an encoder sensor
+    assert lineup.default_names() == tuple(
+        n for n in standard_names()
+        if n not in ("MPC @ 20 Hz", "MPC-EKF @ 50 Hz", "MPC-swingup", "SwingUp-EKF"))
     assert tuple(standard_controllers(PLANT, best_pid=False)) == tuple(
         n for n in lineup.default_names() if n != "PID-best")
     assert lineup.only_on(standard_names()) == {"MPC-swingup": ("swing-up",)}
@@ -63,15 +66,19 @@ def test_adding_a_controller_is_one_entry(monkeypatch):
 def test_the_estimating_entries_read_the_encoders():
     from controllers import LQG, OffsetFreeMPC, Observed
 
-    std = standard_controllers(PLANT, names=["LQG", "LQG-fc", "MPC-EKF", "SwingUp-EKF"])
+    std = standard_controllers(PLANT, names=["LQG", "LQG-fc", "MPC-EKF @ 50 Hz",
+                                             "SwingUp-EKF"])
     lqg, fc = std["LQG"](PLANT), std["LQG-fc"](PLANT)
     assert isinstance(lqg, LQG) and lqg.reads == ("x", "theta") and lqg.dt == 0.01
     assert fc.friction_compensation and not lqg.friction_compensation
     assert std["LQG"](PLANT, dt=0.02).dt == 0.02
-    mpc = std["MPC-EKF"](PLANT)
+    mpc = std["MPC-EKF @ 50 Hz"](PLANT)
     assert isinstance(mpc, OffsetFreeMPC) and mpc.reads == ("x", "theta")
     assert mpc.controller.horizon * mpc.dt == pytest.approx(1.0)
-    assert std["MPC-EKF"](PLANT, dt=0.05).controller.horizon == 20     # the 1 s window
+    # a variant with its own rate keeps it whatever rate it is asked for, deadline included
+    fixed = std["MPC-EKF @ 50 Hz"](PLANT, dt=0.01)
+    assert fixed.dt == 0.02 and fixed.controller.horizon == 50
+    assert fixed.controller.deadline == 0.02
     swing = std["SwingUp-EKF"](PLANT)
     assert isinstance(swing, Observed) and swing.reads == ("x", "theta")
 
@@ -81,7 +88,7 @@ def test_every_description_says_what_the_controller_reads_and_knows():
     they know; the MPC names LQR-fc as its fair baseline."""
     d = lineup.CONTROLLER_DESCRIPTIONS
     for name, text in d.items():
-        assert "reads" in text or name in ("MPC-track", "MPC-swingup"), name
+        assert "reads" in text or name in ("MPC-track", "MPC-swingup", "MPC @ 20 Hz"), name
     for name in ("P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best"):
         assert "reads theta only" in d[name] and "no friction" in d[name]
     assert "does not know the dry friction" in d["LQR"]
@@ -90,3 +97,48 @@ def test_every_description_says_what_the_controller_reads_and_knows():
     opts = dict(lineup.MPC_SWINGUP_OPTIONS)
     assert (opts["horizon"], opts["dt"], opts["Q"], opts["R"], opts["x_max"], opts["retry"]) == (
         60, 0.05, (10.0, 1.0, 100.0, 1.0), 1e-3, 3.0, 300)     # the MPC docstring's settings
+
+
+def test_the_line_up_mpcs_are_real_time_at_the_rate_they_are_built_for():
+    """Deadline = sample time (the MPC's own ``dt``), prediction step = sample time, a 1 s
+    window of at most MPC_MAX_HORIZON steps; the variants at their own rate."""
+    std = standard_controllers(PLANT, names=["MPC", "MPC-track", "MPC @ 20 Hz", "MPC-swingup"])
+    for dt, horizon in ((0.01, 50), (0.05, 20), (0.02, 50)):
+        for name in ("MPC", "MPC-track"):
+            mpc = std[name](PLANT, dt=dt)
+            assert mpc.dt == dt and mpc.deadline == dt and mpc.horizon == horizon, (name, dt)
+    assert std["MPC-track"](PLANT, dt=0.01).x_max == 3.0
+    slow = std["MPC @ 20 Hz"](PLANT, dt=0.01)
+    assert (slow.dt, slow.deadline, slow.horizon) == (0.05, 0.05, 20)
+    swing = std["MPC-swingup"](PLANT, dt=0.01)       # its documented settings, no deadline
+    assert (swing.dt, swing.horizon, swing.deadline) == (0.05, 60, None)
+
+
+def test_every_entry_states_what_it_knows_and_the_setup_reads_the_rows():
+    import dataclasses
+    import math
+
+    from analysis.compare import Comparison, Row
+
+    by = {e.name: e for e in LINEUP}
+    assert all(e.model in ("none", "linearised", "nonlinear") for e in LINEUP)
+    assert [n for n, e in by.items() if e.model == "none"] == [
+        "P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best"]
+    assert not by["LQR"].friction and by["LQR-fc"].friction and not by["LQR"].force_limit
+    assert by["MPC"].friction and by["MPC"].force_limit and by["LQG"].estimator == "KF"
+    rows = (Row("a", "LQR", True, "balanced", controller_dt=0.01, measures="full state"),
+            Row("b", "LQR", True, "balanced", controller_dt=0.01, measures="full state"),
+            Row("c", "LQR", True, "balanced", controller_dt=0.05, measures="full state"),
+            Row("d", "LQR", False, "x", controller_dt=0.01, estimator="KF",
+                measures="x, theta (encoders)"),
+            Row("e", "LQR", False, "N/A: y", applicable=False),
+            Row("a", "Mine", True, "balanced", measures="full state"))
+    cmp = Comparison(scenarios=(), controllers=("LQR", "Mine"), rows=rows, trajectories={})
+    lqr, mine = lineup.controller_setup(cmp)
+    assert lqr.rate_hz == (100.0, 20.0) and lqr.rate == "100 Hz; 20 Hz on c"
+    assert lqr.measures == "full state; x, theta (encoders) on d"
+    assert lqr.estimator == "none; KF on d"             # the N/A row "e" is left out
+    assert (lqr.model, lqr.friction, lqr.force_limit) == ("linearised", False, False)
+    assert mine.rate_hz == (math.inf,) and mine.rate == "every plant step"
+    assert (mine.model, mine.friction) == ("unknown", None)
+    assert dataclasses.is_dataclass(lqr)

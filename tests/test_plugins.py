@@ -349,7 +349,7 @@ def test_the_solve_time_page_takes_a_users_solve_time():
     res = compare({"solver": _Solver, "plain": Mine}, [SC], progress=False)
     row = res.row("short", "solver")
     assert row.solve_time_median == row.solve_time_max == 0.004
-    assert row.solver_failures == 0.0
+    assert row.fallbacks == 0.0
     assert math.isnan(res.row("short", "plain").solve_time_median)
     text = " ".join(t.get_text() for t in _mpc_pages(res)[0].texts)
     assert "solver" in text and "plain" not in text

@@ -228,9 +228,9 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     text = " ".join(t.get_text() for t in pages[0].texts)
     assert text.startswith("MPC solve times")
     row = cmp.row("solver run", "solver")
-    for col in ("solve_time_median", "solve_time_p95", "solve_time_max", "solver_failures"):
+    for col in ("solve_time_median", "solve_time_p95", "solve_time_max", "fallbacks"):
         assert format_value(col, getattr(row, col)) in text
-    assert "PID" not in text.split("fails")[-1]           # only runs with a solve time
+    assert "PID" not in text.split("fallbacks")[-1]           # only runs with a solve time
     said = " ".join(comparison.findings(cmp, None, {}))
     assert f"slowest solve took {1e3 * row.solve_time_max:.3g} ms (solver in solver run)" in said
     assert comparison._mpc_pages(compare({"PID": comparison.standard_controllers(

@@ -178,8 +178,9 @@ def test_scenario_simulate_applies_every_setting():
 
 def test_shipped_suite_loads_and_covers_the_issue():
     suite = {s.name: s for s in load_scenarios(SUITE)}
-    assert len(suite) == 15          # the eleven of the issue, three sensor/compute ones and
-    #                                  "track limit active"
+    assert len(suite) == 14          # the eleven of the issue but "100 Hz" (the comparison's
+    #                                  own rate now), three sensor/compute ones and "track
+    #                                  limit active"
     assert suite["encoders"].sensor.outputs == ("x", "theta")
     assert suite["encoders"].s0[2] == pytest.approx(0.3)
     assert suite["encoders + noise"].sensor.noise_std == (0.0005, 0.002)
@@ -193,7 +194,11 @@ def test_shipped_suite_loads_and_covers_the_issue():
     assert suite["push"].disturbances[0].kind == "impulse"
     assert any(v > 0 for v in suite["sensor noise"].noise_std)
     assert suite["sensor noise"].noise_seed is not None
-    assert {suite["100 Hz"].controller_dt, suite["20 Hz"].controller_dt} == {0.01, 0.05}
+    # one controller rate per scenario: 100 Hz, or the 20 Hz scenario's 50 ms
+    assert {n: sc.controller_dt for n, sc in suite.items() if sc.controller_dt != 0.01} == {
+        "20 Hz": 0.05}
+    assert "machine" in suite["compute delay"].description
+    assert "load" in suite["compute delay"].description
     mm = suite["model mismatch"]
     assert mm.plant().params.m == pytest.approx(1.3 * PAPER.m)
     assert mm.plant().params.mu == pytest.approx(2 * PAPER.mu)

@@ -7,6 +7,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from analysis.lineup import standard_names
+
 from . import UsageError, add_scenario_option, check_output_path
 
 
@@ -23,9 +25,8 @@ def add_parser(sub) -> None:
                    help="the scenario's name in the suite (e.g. swing-up, paper, '3 m track')")
     add_scenario_option(p)
     p.add_argument("--controllers", nargs="+", required=True, metavar="NAME",
-                   help="standard controllers by their line-up names, one panel each (P, "
-                        "PD, PID, PID-RMSE, PID-MAE, PID-best, LQR, LQR-fc, LQG, LQG-fc, MPC, "
-                        "MPC-track, MPC-EKF, MPC-swingup, SwingUp, SwingUp-EKF)")
+                   help="standard controllers by their line-up names, one panel each ("
+                        + ", ".join(standard_names()) + ")")
     p.add_argument("--out", type=Path, required=True, metavar="FILE",
                    help="the animation (.gif, or .mp4 with ffmpeg)")
     p.add_argument("--fps", type=float, default=20.0, metavar="N",
