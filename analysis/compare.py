@@ -3,8 +3,14 @@
 :func:`compare` runs controller *factories* (``factory(plant) -> Controller``) over
 :class:`~analysis.scenarios.Scenario` objects and returns a frozen :class:`Comparison`: the
 trajectories and one metrics row per (scenario, controller). Nothing is skipped: a controller
-that cannot do a scenario runs and fails with a reason, and a factory that raises (a design
-that does not exist for that plant) is a failed row carrying the error message.
+that cannot do a scenario runs and fails with a reason; a run that cannot be made at all (a
+refused design, a controller that cannot run at the scenario's rate, or one that reads what
+the sensor does not measure and has no estimator) is an N/A row (``applicable`` False) with a
+one-line reason; a factory that breaks is a failed row carrying the error's first line.
+
+Equal conditions (:func:`run_pair`): every controller of a scenario is built for its
+controller rate, and on a sensor that lacks states a full-state controller of the line-up runs
+behind the line-up's estimator (``"LQR + KF"``, ``"MPC + EKF"``: :attr:`Row.label`).
 
 Success is decided by :func:`analysis.verdict.success` (re-exported here):
 
