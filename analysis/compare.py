@@ -525,9 +525,10 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
       ``"KF"`` for the linear laws, ``"EKF"`` for the MPC and the swing-up) has its controller
       run behind it (:func:`analysis.factories.observe`) and the row says so
       (:attr:`Row.estimator`, :attr:`Row.label` ``"LQR + KF"``); without one the run is N/A.
-    * **Refusals.** A factory that refuses the scenario's plant (``ValueError`` or
-      ``TypeError``: no design exists) is N/A with the first sentence of its message; any
-      other error of the factory, and any error of the run, is a failure.
+    * **Refusals.** A factory that refuses the scenario's plant (a ``ValueError``: no design
+      exists for its values) is N/A with the first sentence of its message; any other error
+      of the factory (a ``TypeError`` included: a broken factory), and any error of the run,
+      is a failure.
 
     Parameters
     ----------
@@ -550,7 +551,7 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
     try:
         design = scenario.controller_plant()
         ctrl = factory(design) if cdt is None or fixed is not None else factory(design, dt=cdt)
-    except (ValueError, TypeError) as exc:      # a refusal: no design for this plant
+    except ValueError as exc:       # a refusal: no design for this plant (a bad value)
         return not_applicable(scenario, name, f"refused: {_one_line(exc)}"), None
     except Exception as exc:           # a broken factory: a failed row
         return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None

@@ -155,7 +155,8 @@ def test_controller_dt_rebuilds_the_controller_and_is_checked():
     assert row.reason == "N/A: runs at its own rate (1000 Hz), not the scenario's 100 Hz"  # PID's 1 ms
     plain = lambda plant: PID(-200.0, -20.0, -100.0)      # noqa: E731 - takes no dt
     row, _ = run_pair(sc, "plain", plain)
-    assert not row.applicable and row.reason.startswith("N/A: refused: ")
+    assert row.applicable and not row.success          # a broken factory: a failure
+    assert row.reason.startswith("design failed: TypeError")
 
 
 def _fixed_rate_pid(plant, dt=None):

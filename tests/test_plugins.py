@@ -175,7 +175,9 @@ def test_a_scenario_sample_time_reaches_a_factory_that_takes_it():
     ref = simulate(slow.plant(), LQR(PLANT, dt=0.02), slow.s0, 1.0)
     assert row.rmse == pytest.approx(_rmse(ref), rel=1e-12)
     mine = res.row("slow", "Mine")
-    assert not mine.success and "ignored controller_dt = 0.02 s" in mine.reason
+    assert not mine.success and not mine.applicable         # not at the scenario's rate: N/A
+    assert mine.reason == ("N/A: runs at its own rate (100 Hz), not the scenario's "
+                           "50 Hz")
 
 
 class _Base:
