@@ -207,7 +207,7 @@ LINEUP = (
           _paper("MAE"), robustness=True),
     Entry("PID-best", "our best PID: differential evolution on the paper's eq. 32 (seed 0); "
           + _PID_KNOWS, best_pid_gains, tuned=True),
-    Entry("LQR", f"LQR, a discrete design {_RATE}; " + _LQR_KNOWS + "; does not know the dry "
+    Entry("LQR", "LQR; " + _LQR_KNOWS + f"; a discrete design {_RATE}; does not know the dry "
           "friction (its dead zone leaves a limit cycle); saturates at the force limit",
           factory=LQRFactory(), quick=True, robustness=True, model="linearised"),
     Entry("LQR-fc", "the LQR plus dry-friction compensation: knows the friction model and "
