@@ -227,7 +227,8 @@ def test_compare_on_a_plant_file_designs_and_simulates_on_it(rig_file, capsys, t
                  "--controllers", "LQR", "--serial", "--quiet", "--csv", str(out)]) == 0
     rows = {r["scenario"]: r for r in csv.DictReader(out.open())}
     plant = CartPole(rig)
-    ref = compute_metrics(simulate(plant, LQR(plant), [0, 0, math.pi / 4, 0], 15.0))
+    # the paper scenario runs its controllers at the comparison's 100 Hz: a discrete LQR
+    ref = compute_metrics(simulate(plant, LQR(plant, dt=0.01), [0, 0, math.pi / 4, 0], 15.0))
     assert float(rows["paper"]["rmse"]) == pytest.approx(ref.rmse, rel=1e-9)
     assert float(rows["paper"]["max_abs_x"]) == pytest.approx(ref.max_cart_excursion, rel=1e-9)
     assert float(rows["CTMS"]["rmse"]) != pytest.approx(ref.rmse, rel=1e-3)   # own preset
