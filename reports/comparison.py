@@ -543,8 +543,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         with clock.section("title and contents"):
             sections = [
                 Section("The answer", answer_pages(cmp)),
-                Section("Set-up: controllers and scenarios",
-                        _setup_pages(scenarios, factories)),
+                Section("Set-up: controllers and scenarios", _setup_pages(cmp, scenarios)),
                 Section("Results matrix", matrix_pages(cmp)),
                 Section("The paper's run", paper_run),
                 Section("Push, noise and delay sweeps", sweep),
@@ -553,7 +552,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("MPC against LQR-fc", mpc_main),
                 Section("Paper reproduction", repro_tables[:1]),
                 Section("Limitations", _limitations_pages(quick)),
-                Section("Design data", design, appendix=True),
+                Section("Design data", _legend_pages(factories) + design, appendix=True),
                 Section("Scenarios", [p for _, pages in scen for p in pages],
                         entries=_entries(scen), appendix=True),
                 Section("Verdicts, graded", graded, appendix=True),
@@ -618,30 +617,38 @@ def _entries(scen) -> tuple:
     return tuple(out)
 
 
-def _setup_pages(scenarios, factories) -> list:
-    """The set-up: every controller with what it reads and knows, then the scenarios (on
-    the same page when they fit)."""
+def _setup_pages(cmp, scenarios) -> list:
+    """The set-up: every controller's rate, measurements, knowledge and estimator
+    (:mod:`reports.setup_page`), then the scenarios (on the same page when they fit)."""
     from .figures import draw_table, header_depth
+    from .setup_page import SETUP_HEADER, SETUP_NOTE, setup_rows
 
     header, rows, note = _overview_table(scenarios)
-    legend = [(n, controller_description(n, f)) for n, f in factories.items()]
+    ctrl = setup_rows(cmp)
     title = "Set-up: controllers and scenarios"
-    sub = ("Every controller of a scenario drives the same actuator (the plant's force limit "
-           "saturates every command). Scenarios: " + note + ".")
-    fig = page_figure(title, sub)
+    fig = page_figure(title, SETUP_NOTE)
     W, H = PAGE_SIZE
-    y = H - header_depth(title, sub)
-    drawn = draw_table(fig, ("controller", "what it is, reads and knows"), legend, y)
+    y = H - header_depth(title, SETUP_NOTE)
+    drawn = draw_table(fig, SETUP_HEADER, ctrl, y)
     pages = [fig]
-    if drawn < len(legend):
-        pages += table_pages(legend[drawn:], ("controller", "what it is, reads and knows"),
-                             title=f"{title} (continued)")
+    if drawn < len(ctrl):
+        pages += table_pages(ctrl[drawn:], SETUP_HEADER, title=f"{title} (continued)")
         return pages + table_pages(rows, header, title="Set-up: the scenarios", note=note)
-    y -= table_height(("controller", "what it is, reads and knows"), legend) + 0.35
-    if table_height(header, rows) <= y - MARGIN - 0.1:
-        draw_table(fig, header, rows, y)
+    y -= table_height(SETUP_HEADER, ctrl) + 0.3
+    if table_height(header, rows) + 0.3 <= y - MARGIN - 0.1:
+        fig.text(MARGIN / W, y / H, "Scenarios: " + note, fontsize=7.5, va="top",
+                 color="0.25")
+        draw_table(fig, header, rows, y - 0.25)
         return pages
     return pages + table_pages(rows, header, title="Set-up: the scenarios", note=note)
+
+
+def _legend_pages(factories) -> list:
+    """What each controller is, reads and knows, in its own words (the line-up's
+    descriptions)."""
+    legend = [(n, controller_description(n, f)) for n, f in factories.items()]
+    return table_pages(legend, ("controller", "what it is, reads and knows"),
+                       title="Design data: what each controller is, reads and knows")
 
 
 #: What the numbers of the report do not show (the "Limitations" page).

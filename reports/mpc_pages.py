@@ -23,11 +23,10 @@ __all__ = ["mpc_pages", "scenario_numbers", "solve_time_rows", "SOLVE_TIME_HEADE
 
 #: Columns of :func:`solve_time_rows`.
 SOLVE_TIME_HEADER = ("scenario", "controller", "Ts ms", "median ms", "p95 ms", "max ms",
-                     "misses", "fallbacks", "solver fails")
+                     "misses", "fallbacks")
 #: Columns of :func:`solve_time_summary`.
 SUMMARY_HEADER = ("controller", "runs", "Ts ms", "median ms (range over runs)",
-                  "worst p95 ms (run)", "worst call ms (run)", "misses", "fallbacks",
-                  "solver fails")
+                  "worst p95 ms (run)", "worst call ms (run)", "misses", "fallbacks")
 #: The scenarios whose MPC and LQR numbers the page quotes, and what it quotes of each.
 QUOTED = (("model mismatch", "tail_abs_theta", "last second's max |theta| (rad)"),
           ("push", "cost", "common cost"))
@@ -51,8 +50,8 @@ def _count(v):
 
 def solve_time_rows(cmp) -> list[tuple[str, ...]]:
     """Per MPC row of a comparison (a row with solve times): sample time, median, 95th
-    percentile and largest solve time (ms), deadline misses, fallbacks and solver failures
-    (columns :data:`SOLVE_TIME_HEADER`; ``-`` where the row has no such count).
+    percentile and largest solve time (ms), deadline misses and fallbacks (a failed solve
+    falls back, so the fallbacks count the failed solves too; columns :data:`SOLVE_TIME_HEADER`; ``-`` where the row has no such count).
 
     Parameters
     ----------
@@ -65,15 +64,15 @@ def solve_time_rows(cmp) -> list[tuple[str, ...]]:
         rows.append((r.scenario, r.controller, _ms(_val(r, "controller_dt")),
                      _ms(_val(r, "solve_time_median")), _ms(_val(r, "solve_time_p95")),
                      _ms(_val(r, "solve_time_max")), _count(_val(r, "deadline_misses")),
-                     _count(_val(r, "fallbacks")), _count(_val(r, "solver_failures"))))
+                     _count(_val(r, "fallbacks"))))
     return rows
 
 
 def solve_time_summary(cmp) -> list[tuple[str, ...]]:
     """One row per controller with solve times (columns :data:`SUMMARY_HEADER`): its runs,
     sample times, the range of the runs' median solve times, the worst run's 95th percentile
-    and largest call (with the run's scenario), and the misses, fallbacks and solver
-    failures summed over its runs (``-`` where the rows have no such count).
+    and largest call (with the run's scenario), and the misses and fallbacks summed over
+    its runs (``-`` where the rows have no such count).
 
     Parameters
     ----------
@@ -97,7 +96,7 @@ def solve_time_summary(cmp) -> list[tuple[str, ...]]:
         out.append((name, str(len(rs)), "/".join(ts), f"{_ms(min(med))}-{_ms(max(med))}",
                     f"{_ms(_val(p95, 'solve_time_p95'))} ({p95.scenario})",
                     f"{_ms(_val(top, 'solve_time_max'))} ({top.scenario})",
-                    total("deadline_misses"), total("fallbacks"), total("solver_failures")))
+                    total("deadline_misses"), total("fallbacks")))
     return out
 
 

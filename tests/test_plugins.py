@@ -175,7 +175,9 @@ def test_a_scenario_sample_time_reaches_a_factory_that_takes_it():
     ref = simulate(slow.plant(), LQR(PLANT, dt=0.02), slow.s0, 1.0)
     assert row.rmse == pytest.approx(_rmse(ref), rel=1e-12)
     mine = res.row("slow", "Mine")
-    assert not mine.success and "ignored controller_dt = 0.02 s" in mine.reason
+    assert not mine.success and not mine.applicable         # not at the scenario's rate: N/A
+    assert mine.reason == ("N/A: runs at its own rate (100 Hz), not the scenario's "
+                           "50 Hz")
 
 
 class _Base:
@@ -351,7 +353,7 @@ def test_the_solve_time_page_takes_a_users_solve_time():
     res = compare({"solver": _Solver, "plain": Mine}, [SC], progress=False)
     row = res.row("short", "solver")
     assert row.solve_time_median == row.solve_time_max == 0.004
-    assert row.solver_failures == 0.0
+    assert row.fallbacks == 0.0
     assert math.isnan(res.row("short", "plain").solve_time_median)
     main, appendix = mpc_pages(res)
     text = " ".join(t.get_text() for page in main + appendix for t in page.texts)
