@@ -290,6 +290,46 @@ def test_the_kf_predicts_with_the_saturated_force():
     np.testing.assert_array_equal(a, b)
 
 
+def test_the_kf_moves_the_angle_the_short_way_across_pi():
+    """An estimate just above -pi and a measurement just below +pi are 0.02 rad apart, not
+    2 pi - 0.02: the update is the filter form written out here with the innovation wrapped
+    by hand, and measuring the same angle as ``theta - 2 pi`` gives the same estimate."""
+    x0 = np.array([0.0, 0.0, -math.pi + 0.01, 0.0])
+    kf = KalmanFilter(PLANT, ENCODERS, DT, x0=x0)
+    M, Ad, Bd = np.asarray(kf.M), np.asarray(kf.A), np.asarray(kf.B)[:, 0]
+    z1 = np.array([0.001, math.pi - 0.01])                  # x, theta
+    z2 = np.array([0.002, math.pi - 0.03])
+    u = 5.0
+    e1 = np.array([z1[0] - x0[0], -0.02])                   # theta: -0.02, the short way
+    x1 = x0 + M @ e1
+    pred = Ad @ x1 + Bd * u
+    e2 = np.array([z2[0] - pred[0], (z2[1] - 2 * math.pi) - pred[2]])
+    assert abs(e2[1]) < 0.5                                 # near -pi: a small innovation
+    x2 = pred + M @ e2
+    for shift in (0.0, -2 * math.pi):                       # the same angle, two readings
+        kf.reset()
+        got1 = kf.update(0.0, np.array([z1[0], np.nan, z1[1] + shift, np.nan]), 0.0)
+        assert kf.last_info["innovation[2]"] == pytest.approx(-0.02, abs=1e-12)
+        got2 = kf.update(DT, np.array([z2[0], np.nan, z2[1] + shift, np.nan]), u)
+        np.testing.assert_allclose(got1, x1, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got2, x2, rtol=1e-12, atol=1e-12)
+        assert kf.last_info["innovation[2]"] == pytest.approx(e2[1], abs=1e-12)
+
+
+def test_the_ekf_moves_the_angle_the_short_way_across_pi():
+    """The EKF's first correction (no prediction) is ``x0 + K e`` with ``K = P0 C^T S^-1``;
+    the angle's innovation is the wrapped -0.02 rad, computed here."""
+    x0 = np.array([0.0, 0.0, -math.pi + 0.01, 0.0])
+    ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT, x0=x0)
+    P0 = ekf.P0
+    K = P0 @ C_XTH.T @ np.linalg.inv(C_XTH @ P0 @ C_XTH.T + ekf.RN)
+    z = np.array([0.001, math.pi - 0.01])
+    expected = x0 + K @ np.array([z[0], -0.02])
+    got = ekf.update(0.0, np.array([z[0], np.nan, z[1], np.nan]), 0.0)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    assert ekf.last_info["innovation[2]"] == pytest.approx(-0.02, abs=1e-12)
+
+
 # --- bad set-ups ----------------------------------------------------------------------------
 @pytest.mark.parametrize("make, match", [
     (lambda: KalmanFilter(PLANT, ENCODERS, DT, QN=-1.0), "QN"),

@@ -256,3 +256,29 @@ def test_defaults_that_leave_the_float_range_are_a_value_error():
     q, r, qi = default_weights(PAPER)
     assert r[0, 0] == pytest.approx(1.0 / (0.3 * 10.0 * 9.8) ** 2, rel=1e-15)
     assert qi == pytest.approx(1.0 / (0.1 * 1.0) ** 2, rel=1e-15)
+
+
+def test_the_integral_accumulates_the_previous_samples_error():
+    """The discrete augmented model is ``z[k+1] = z[k] + dt e[k]``: at sample k the law
+    uses ``z[k] = dt (e[0] + ... + e[k-1])``, not the current error. A changing state shows
+    the order (a constant one cannot): the expected forces are written out here."""
+    dt = 0.01
+    lqr = LQR(CartPole(PAPER), dt=dt, integral_action=True)
+    K, ki = np.asarray(lqr.K)[0], lqr.integral_gain
+    errors = [0.01, 0.03, -0.02, 0.05, 0.04]            # cart positions, x_ref = 0
+    z, expected_u, expected_z = 0.0, [], []
+    for k, e in enumerate(errors):
+        if k > 0:
+            z += dt * errors[k - 1]
+        s = np.array([e, 0.1 * k, 0.001 * k, -0.002 * k])
+        expected_z.append(z)
+        expected_u.append(-(K @ s) - ki * z)
+    got_u, got_z = [], []
+    for k, e in enumerate(errors):
+        got_u.append(lqr(k * dt, [e, 0.1 * k, 0.001 * k, -0.002 * k]))
+        got_z.append(lqr.last_info["integral"])
+    assert max(abs(u) for u in expected_u) < PAPER.force_limit      # no clamping here
+    np.testing.assert_allclose(got_z, expected_z, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(got_u, expected_u, rtol=1e-12, atol=1e-12)
+    # the current-error order would give z[1] = dt (e0 + e1) = 4e-4, not dt e0 = 1e-4
+    assert got_z[1] == pytest.approx(1e-4, rel=1e-12)
