@@ -220,7 +220,10 @@ class MPC(RealTimeIteration, NlpSolvers):
             raise ValueError("offset_free: available for solver='sqp' or 'ipopt', not 'rti'")
         self._offset_free = offset_free
         self._deadline = None if deadline is None else check_positive("deadline", deadline)
-        self._stop_at = math.inf          # perf_counter() time at which a solve is cut
+        # the clock of the deadline and of solve_time (a private seam: the tests drive the
+        # deadline logic with a clock of their own)
+        self._clock = time.perf_counter
+        self._stop_at = math.inf          # _clock() time at which a solve is cut
         self._cut = False
         self._callback = None               # built with the NLP (it needs its sizes)
         self._ns = ns = (max(1, math.ceil(dt / MAX_SUBSTEP - 1e-9)) if substeps is None
@@ -401,15 +404,15 @@ class MPC(RealTimeIteration, NlpSolvers):
         par = np.array(par + [self._d] if self._offset_free else par)
         self._cut = False
         if self._deadline is not None:     # the budget counts from the call's start
-            self._stop_at = time.perf_counter() + self._deadline
+            self._stop_at = self._clock() + self._deadline
         w0 = self._initial_guess(s)
-        t0 = time.perf_counter()
+        t0 = self._clock()
         if self._solver_name == "rti":
             status, f, iters, t_fb, cost = self._rti_call(s, w0, par)
         else:
             status, f, iters, w_cost = self._nlp_call(s, w0, par)
             t_fb = None
-        elapsed = time.perf_counter() - t0
+        elapsed = self._clock() - t0
         if self._offset_free:   # the dead zone acts on u + d: invert it there (class notes)
             u = self._comp(f + self._d, s[1]) - self._d
         else:
@@ -440,7 +443,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         the plan, the warm start and the previous force."""
         ok, iters, w, lam_x, lam_g = self._solve(self._solver_eval, w0, par)
         if not ok and self._solver_name == "sqp" and self._retry and \
-                time.perf_counter() < self._stop_at:
+                self._clock() < self._stop_at:
             # the SQP's exact Hessian is indefinite far from upright and its QPs can fail
             # from a poor (e.g. track-violating) guess; IPOPT is robust there
             ok, more, w, lam_x, lam_g = self._solve(self._ipopt(), w0, par)

@@ -7,7 +7,6 @@ the MPC built (as :class:`controllers.mpc_rti.RealTimeIteration` does for the RT
 from __future__ import annotations
 
 import math
-import time
 
 import casadi as ca
 import numpy as np
@@ -156,7 +155,7 @@ class _DeadlineCallback(ca.Callback):
 
     def eval(self, arg):
         m = self._mpc
-        if time.perf_counter() >= m._stop_at:
+        if m._clock() >= m._stop_at:
             m._cut = True
             return [1]
         return [0]
