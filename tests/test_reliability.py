@@ -132,10 +132,11 @@ def test_runs_beyond_the_step_limit_are_refused_before_work(t_final, dt):
                 lambda: simulate_pid_batch(PLANT, [-200, -20, -100], S0, t_final, dt,
                                            record=False),
                 lambda: simulate_feedback_batch(PLANT, k, S0, t_final, dt, record=False)):
-        t0 = time.perf_counter()
         with pytest.raises(ValueError) as exc:
             run()
-        assert time.perf_counter() - t0 < 1.0
+        # refused by the timing check itself, which every entry point runs before it
+        # allocates or steps (a structural check: a time bound would depend on the load)
+        assert exc.traceback[-1].name == "check_timing"
         msg = names(exc, "t_final", "dt")
         assert str(MAX_STEPS) in msg
 
@@ -193,12 +194,14 @@ def test_chunked_batch_equals_one_call(monkeypatch):
 def test_ctrl_c_interrupts_a_long_batch_between_chunks():
     """64 rollouts of the longest allowed run would take many seconds; Ctrl-C is seen
     after the current chunk (one rollout here)."""
+    seen = []
+
     def raise_interrupt(signum, frame):
+        seen.append((frame.f_code.co_name, dict(frame.f_locals)))
         raise KeyboardInterrupt
 
     simulate_pid_batch(PLANT, [-200, -20, -100], S0, 0.01, record=False, parallel=False)
     old = signal.signal(signal.SIGALRM, raise_interrupt)
-    t0 = time.perf_counter()
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.3)
         with pytest.raises(KeyboardInterrupt):
@@ -207,15 +210,23 @@ def test_ctrl_c_interrupts_a_long_batch_between_chunks():
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         signal.signal(signal.SIGALRM, old)
-    assert time.perf_counter() - t0 < 10.0
+    # seen between two chunks of the batch's loop, with rows left to run (not at its end)
+    (where, local), = seen
+    assert where == "rollout_law"
+    assert local["b"] - local["a"] == 1 and local["b"] < 64
 
 
-def test_cli_tune_with_a_huge_t_final_is_refused_at_once(capsys):
-    t0 = time.perf_counter()
+def test_cli_tune_with_a_huge_t_final_is_refused_at_once(capsys, monkeypatch):
+    import reports.cli.tune as tune_command
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the tuning started before the refusal")
+
+    for name in ("tune_pid", "response", "margins_ms"):
+        monkeypatch.setattr(tune_command, name, no_work)
     assert main(["tune", "--t-final", "1e9", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(MAX_STEPS) in err and "t_final" in err
-    assert time.perf_counter() - t0 < 5.0
 
 
 # -- 5. controllers called directly ----------------------------------------------------------
@@ -516,6 +527,7 @@ def swallowing(args):
         time.sleep(0.2)
     ctypes.CFUNCTYPE(None)(body)()    # the KeyboardInterrupt is swallowed by ctypes
     time.sleep(20)                    # the interrupt must still end the command
+    print("slept through", flush=True)
     return 0
 
 command._main = swallowing
@@ -527,10 +539,11 @@ sys.exit(cli.main())
 @pytest.mark.slow
 def test_interrupt_swallowed_by_a_c_callback_still_ends_the_command():
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    t0 = time.perf_counter()
     res = subprocess.run([sys.executable, "-c", SWALLOWING_COMMAND], capture_output=True,
                          text=True, env=env, timeout=60)
-    assert time.perf_counter() - t0 < 15.0
+    # the interrupt ended the command during its 20 s sleep (a time bound would depend on
+    # the load): nothing after the sleep ran
+    assert "slept through" not in res.stdout
     assert res.returncode == 130, res.stderr
     assert res.stderr.strip().splitlines() == \
         ["cartpole simulate: interrupted; no partial files were left"], res.stderr

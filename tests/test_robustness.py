@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from functools import partial
@@ -310,11 +309,14 @@ def test_bad_grid_names_the_argument(grids, name):
 
 def test_unreachable_scheduler_is_a_quick_value_error():
     pytest.importorskip("distributed", reason="dask.distributed not installed")
-    start = time.perf_counter()
-    with pytest.raises(ValueError, match="executor"):
+    from analysis.executors import CONNECT_TIMEOUT
+
+    with pytest.raises(ValueError, match="executor") as exc:
         monte_carlo(_fused_pair(), PAPER_PLANT, 4, executor="tcp://127.0.0.1:9",
                     progress=False)
-    assert time.perf_counter() - start < 15.0
+    # quick by construction: the connection is given up within the bounded timeout (a time
+    # bound on the test would depend on the machine's load)
+    assert f"within {CONNECT_TIMEOUT:g} s" in str(exc.value) and CONNECT_TIMEOUT <= 10.0
 
 
 def test_is_success_judges_a_trajectory_and_a_batch_alike():
