@@ -279,7 +279,6 @@ def test_best_pid_is_the_global_search_and_beats_the_paper():
     assert _best_pid_gains.cache_info().hits == hits + 1                     # not re-tuned
 
 
-@pytest.mark.skipif(not hasattr(controllers, "MPC"), reason="controllers.MPC not merged yet")
 def test_standard_mpc_entries_run_and_report_solve_times():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     assert std["MPC-track"](CartPole(PAPER)).dt == std["MPC"](CartPole(PAPER)).dt
@@ -290,16 +289,12 @@ def test_standard_mpc_entries_run_and_report_solve_times():
         assert r.solve_time_max >= r.solve_time_p95 >= r.solve_time_median > 0
 
 
-@pytest.mark.skipif(not hasattr(controllers, "SwingUp"),
-                    reason="controllers.SwingUp not merged yet")
 def test_standard_swingup_entry_runs_from_hanging():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     row, traj = run_pair(HANGING, "SwingUp", std["SwingUp"])
     assert traj is not None and row.reason
 
 
-@pytest.mark.skipif("friction_compensation" not in LQR.__init__.__code__.co_varnames,
-                    reason="LQR friction compensation not merged yet")
 def test_standard_compensated_lqr_entry():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     assert std["LQR-fc"](CartPole(PAPER)).friction_compensation

@@ -69,17 +69,24 @@ def test_public_object_has_docstring(qualname, obj):
     assert inspect.getdoc(obj), f"{qualname} has no docstring"
 
 
-@pytest.mark.parametrize("qualname,obj", OBJECTS, ids=[q for q, _ in OBJECTS])
+#: The objects whose docstring has a Parameters section: only those have one to check (an
+#: object without one is not a passed check, so it is not a test case).
+WITH_PARAMETERS = [(q, o) for q, o in OBJECTS if documented_parameters(o.__doc__ or "")
+                   is not None]
+
+
+def test_there_are_parameters_sections_to_check():
+    assert len(WITH_PARAMETERS) > 30
+
+
+@pytest.mark.parametrize("qualname,obj", WITH_PARAMETERS, ids=[q for q, _ in WITH_PARAMETERS])
 def test_documented_parameters_match_signature(qualname, obj):
-    doc = obj.__doc__ or ""
-    names = documented_parameters(doc)
-    if names is None:
-        return
+    names = documented_parameters(obj.__doc__)
     target = obj.__init__ if inspect.isclass(obj) else obj
     try:
         sig = inspect.signature(target)
-    except (TypeError, ValueError):
-        return
+    except (TypeError, ValueError) as exc:
+        pytest.skip(f"{qualname}: no signature to check its Parameters against ({exc})")
     actual = [p for p in sig.parameters if p not in ("self", "cls")]
     assert set(names) <= set(actual), f"{qualname} documents unknown {set(names) - set(actual)}"
     kinds = {p.name: p.kind for p in sig.parameters.values()}

@@ -3,7 +3,6 @@ no ``reads``, no seams (the README's "Your own controller" class, verbatim)."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,16 +79,6 @@ def test_it_runs_through_compare_in_this_process():
     assert result.row("paper 0.3", "LQR").success
 
 
-def _ships_unpicklable_factories() -> bool:
-    """Whether compare's executors ship factories with cloudpickle (the structure branch's
-    fix); without it a lambda factory in worker processes does not come back."""
-    import analysis.executors as ex
-
-    return "cloudpickle" in Path(ex.__file__).read_text()
-
-
-@pytest.mark.skipif(not _ships_unpicklable_factories(), reason="a lambda factory in worker "
-                    "processes needs compare's cloudpickle shipping (structure branch)")
 def test_it_runs_through_compare_in_worker_processes():
     scs = [Scenario(name=f"theta0 {th}", s0=(0.0, 0.0, th, 0.0), t_final=2.0)
            for th in (0.1, 0.2)]
