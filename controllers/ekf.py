@@ -37,6 +37,18 @@ def default_disturbance_variance(plant) -> float:
     return (DISTURBANCE_STD * p.total_mass * p.g) ** 2
 
 
+def _correlation_condition(p_flat, n) -> float:
+    """The condition number of the correlation matrix of the covariance ``p_flat`` (n x n,
+    flattened): 1 for uncorrelated errors, growing as the covariance nears singular (inf
+    for a zero variance)."""
+    P = p_flat.reshape(n, n)
+    d = np.sqrt(np.diag(P))
+    if not np.all(d > 0.0):
+        return float("inf")
+    ev = np.linalg.eigvalsh(P / np.outer(d, d))
+    return float(ev[-1] / ev[0]) if ev[0] > 0.0 else float("inf")
+
+
 class ExtendedKalmanFilter(_InfoMixin):
     """Extended Kalman filter on the plant's own CasADi step and its exact Jacobians.
 
@@ -92,7 +104,9 @@ class ExtendedKalmanFilter(_InfoMixin):
     A prediction that leaves the float range (a filter driven far outside its model's
     validity) restarts the filter at ``x0`` with the measured entries read from ``y`` and the
     covariance ``P0``; ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
-    ``xhat[i]`` and ``innovation[i]``.
+    ``xhat[i]`` and ``innovation[i]``. ``last_info["cov_condition"]`` is the condition number
+    of the covariance's correlation matrix after the update (1: uncorrelated errors; its
+    growth shows the covariance losing positive definiteness to rounding).
     """
 
     INTEGRATORS = ("rk4", "euler", "semi-implicit")
@@ -126,10 +140,11 @@ class ExtendedKalmanFilter(_InfoMixin):
         self._ia = np.array(idx, dtype=np.intp)
         self._jth = _theta_position(idx)
         self._C = np.eye(nx)[list(idx)]
+        if RN is None or P0 is None:     # the default RN is fixed on the KF's sampled model
+            kf = KalmanFilter(plant, self._sensor, self._dt, q, None if RN is None else r)
+            r = kf.RN
+            P0 = kf.P if P0 is None else P0
         self._QN, self._RN = q, r
-        if P0 is None:
-            kf = KalmanFilter(plant, self._sensor, self._dt, q, r)
-            P0 = kf.P
         self._P0 = _check_cov("P0", P0, 4, definite=False)
         self._x0 = np.zeros(4) if x0 is None else check_state("x0", x0)
         if disturbance:
@@ -202,6 +217,7 @@ class ExtendedKalmanFilter(_InfoMixin):
         self._started = False
         self._record(self._x, np.zeros(len(self._idx)))
         self._info["restarted"] = 0.0
+        self._info["cov_condition"] = _correlation_condition(self._Pk, self._nx)
 
     @staticmethod
     def _bind(fn, ins, outs):
@@ -279,6 +295,7 @@ class ExtendedKalmanFilter(_InfoMixin):
         self._x, self._Pk = outs[0].copy(), outs[1].copy()
         self._record(self._x, outs[2])
         self._info["restarted"] = restart
+        self._info["cov_condition"] = _correlation_condition(self._Pk, self._nx)
         return self._x.copy()
 
     sensor = property(lambda self: self._sensor, doc="The sensor it reads.")

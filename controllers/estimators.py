@@ -46,8 +46,24 @@ leaves out (29.4 N for ``PAPER``), and a frictionless plant keeps 1 % of its wei
 
 ``RN`` is the measurement-noise covariance of the measured outputs (in the sensor's order):
 a (p, p) matrix, or p variances. The default is diagonal, per output, the sensor's
-``noise_std^2`` plus the uniform quantisation's ``resolution^2 / 12``, and at least
+``noise_std^2`` plus the quantisation's ``k_i resolution^2 / 12``, and at least
 ``MIN_MEASUREMENT_STD^2`` (an exact sensor would make the Riccati equation singular).
+
+The factor ``k_i >= 1`` makes the model honest on quantised encoders. Rounding to a quantum
+``q`` has the variance ``q^2 / 12`` of a uniform error, but it is white only while the output
+moves many quanta per sample; a balanced rod moves one to three counts, and its quantisation
+error stays nearly the same for many samples. A filter that takes it as white averages it
+over its memory and believes it knows the output better than the quantiser allows: on
+:data:`plant.ENCODERS` its error on theta was 3.5 times the standard deviation it predicted.
+Its prediction carries the quantisation error of the samples before, which does not average
+away, so the default asks the prediction to claim no more than that error's variance:
+``k_i`` is the smallest factor at which the filter's predicted variance of each quantised
+output, given the other outputs (``1 / [(C P C^T)^-1]_ii``, ``P`` the steady-state prediction
+covariance), is at least ``q_i^2 / 12`` (a fixed point on the filter's own sampled model, to
+:data:`QUANTISATION_TOLERANCE`). An output already predicted no better than its quantum keeps
+``k_i = 1``; an unquantised output has nothing to inflate.
+:func:`default_noise` with a ``dt`` gives it; docs/estimation-consistency.md measures what it
+changes (NEES, the LQG loop's margins).
 
 For the ``PAPER`` plant, :data:`plant.ENCODERS` and ``dt = 10 ms`` the default filter's poles
 are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.915`` and one near 0: the cart's
@@ -85,13 +101,15 @@ from .pid import wrap_angle
 
 __all__ = ["Estimator", "FullStateEstimator", "KalmanFilter", "ExtendedKalmanFilter",
            "LinearEstimator", "default_noise", "kalman_filter_step", "KF_OPTIONS_SIZE",
-           "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD"]
+           "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD", "QUANTISATION_TOLERANCE"]
 
 #: The default process noise: a force (N) of this many times ``(M+m) g``, at least, or the
 #: dry-friction force ``mu (M+m) g`` when that is larger (see the module notes).
 DEFAULT_FORCE_STD = 0.01
 #: Smallest measurement standard deviation of the default ``RN`` (SI units of each output).
 MIN_MEASUREMENT_STD = 1e-6
+#: Relative change of the quantisation factors ``k_i`` at which their fixed point stops.
+QUANTISATION_TOLERANCE = 1e-4
 
 _THETA = 2
 _MAG = MAGNITUDE_LIMIT
@@ -196,39 +214,96 @@ def _check_cov(name: str, value, n: int, *, definite: bool) -> np.ndarray:
     return c
 
 
-def default_noise(plant, sensor=ENCODERS) -> tuple[np.ndarray, np.ndarray]:
+def default_noise(plant, sensor=ENCODERS, dt=None) -> tuple[np.ndarray, np.ndarray]:
     """The default ``(QN, RN)`` of the filters for a plant and a sensor (module notes).
 
     Parameters
     ----------
     plant : CartPole
     sensor : plant.Sensor
+    dt : float or None
+        Sample time (s) of the filter. With one, the quantisation variances are inflated to
+        the filter's own model sampled at ``dt`` about upright (module notes); ``None``: the
+        white model, ``k_i = 1``.
 
     Returns
     -------
     (QN, RN) : (ndarray (1, 1), ndarray (p, p))
         The variance (N^2) of the held force disturbance; the measurement covariance,
-        ``diag(max(noise_std^2 + resolution^2 / 12, MIN_MEASUREMENT_STD^2))``.
+        ``diag(max(noise_std^2 + k_i resolution^2 / 12, MIN_MEASUREMENT_STD^2))``.
     """
     p = _check_plant(plant).params
     sensor = _check_sensor(sensor)
     weight = p.total_mass * p.g
     c = p.coulomb_force if p.friction != "none" else 0.0
     sd = max(c, DEFAULT_FORCE_STD * weight)
-    rn = [max(n * n + q * q / 12.0, MIN_MEASUREMENT_STD ** 2)
-          for n, q in zip(sensor.noise_std, sensor.resolution)]
-    return np.array([[sd * sd]]), np.diag(rn)
+    qn = np.array([[sd * sd]])
+    if dt is None:
+        return qn, _measurement_cov(sensor, np.ones(len(sensor.index)))
+    sysd = discretize(linearize(plant), _check_dt(dt))
+    b = np.array(sysd.B, dtype=float)
+    return qn, _quantised_cov(np.array(sysd.A, dtype=float), b, sensor, qn)
 
 
-def _noise(plant, sensor, qn, rn):
+def _measurement_cov(sensor, k) -> np.ndarray:
+    """``diag(max(noise_std^2 + k resolution^2 / 12, MIN_MEASUREMENT_STD^2))``."""
+    return np.diag([max(n * n + ki * q * q / 12.0, MIN_MEASUREMENT_STD ** 2)
+                    for n, q, ki in zip(sensor.noise_std, sensor.resolution, k)])
+
+
+def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
+    """The default ``RN`` on the sampled model ``(a, g)`` with the process noise ``q``: the
+    quantisation factors ``k_i`` at their fixed point (module notes)."""
+    key = (a.tobytes(), g.tobytes(), q.tobytes(), sensor.index, sensor.resolution,
+           sensor.noise_std)
+    hit = _QUANTISED_CACHE.get(key)
+    if hit is not None:
+        return hit.copy()
+    from scipy.linalg import solve_discrete_are
+
+    quant = np.array([r * r / 12.0 for r in sensor.resolution])
+    c = np.eye(4)[list(sensor.index)]
+    gq = g @ q @ g.T if q.shape == (1, 1) else q
+    k = np.ones(len(quant))
+    for _ in range(max_iter):
+        r = _measurement_cov(sensor, k)
+        try:
+            P = solve_discrete_are(a.T, c.T, gq, r)
+        except (ValueError, np.linalg.LinAlgError):
+            break                            # the filter's own check names the problem
+        cond = 1.0 / np.diag(np.linalg.inv(c @ P @ c.T))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(quant > 0.0, quant / cond, 1.0)
+        new = np.maximum(1.0, k * ratio ** 1.5)  # over-relaxed: the plain step is slow
+        if not np.all(np.isfinite(new)):
+            break
+        done = np.all(np.abs(new / k - 1.0) < QUANTISATION_TOLERANCE)
+        k = new
+        if done:
+            break
+    out = _measurement_cov(sensor, k)
+    if len(_QUANTISED_CACHE) > 256:
+        _QUANTISED_CACHE.clear()
+    _QUANTISED_CACHE[key] = out
+    return out.copy()
+
+
+_QUANTISED_CACHE: dict = {}
+
+
+def _noise(plant, sensor, qn, rn, model=None):
+    """``(QN, RN)`` checked, the defaults where ``None``; ``model = (Ad, Bd)``: the sampled
+    model the default ``RN``'s quantisation factors are fixed on."""
     q_def, r_def = default_noise(plant, sensor)
     qn = q_def if qn is None else qn
-    rn = r_def if rn is None else rn
     arr = real_array("QN", qn, "a force variance (N^2) or a (4, 4) covariance")
     if arr.size == 1:
         q = _check_cov("QN", arr.reshape(1, 1), 1, definite=False)
     else:
         q = _check_cov("QN", arr, 4, definite=False)
+    if rn is None:
+        rn = r_def if model is None else _quantised_cov(
+            model[0], model[1] if q.shape == (1, 1) else np.eye(4), sensor, q)
     r = _check_cov("RN", rn, len(sensor.index), definite=True)
     return q, r
 
@@ -455,7 +530,7 @@ class KalmanFilter(_InfoMixin):
         a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
         idx = self._sensor.index
         c = np.eye(4)[list(idx)]
-        q, r = _noise(plant, self._sensor, QN, RN)
+        q, r = _noise(plant, self._sensor, QN, RN, model=(a, b))
         g = b if q.shape == (1, 1) else np.eye(4)
         try:
             L, P, E = ct.dlqe(a, g, c, q, r)

@@ -4,6 +4,7 @@ principle, LQG balancing the paper's plant from encoders, and bad set-ups refuse
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import control as ct
 import numpy as np
@@ -13,8 +14,8 @@ from scipy.linalg import expm
 from analysis import margins
 from controllers import (LQG, LQR, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
                          Observed)
-from controllers.estimators import Estimator
-from plant import ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
+from controllers.estimators import Estimator, default_noise
+from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
 from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION
 
 from .reference import linear_model
@@ -46,11 +47,16 @@ def test_kalman_gain_equals_python_controls_dlqe_on_the_zoh_model():
     A, B = linear_model(PAPER)
     Ad, Bd = zoh(A, B, DT)
     force_sd = PAPER.mu * (PAPER.M + PAPER.m) * PAPER.g          # 29.4 N, the dead zone
-    QN, RN = np.array([[force_sd ** 2]]), encoder_rn()
-    L, P, E = ct.dlqe(Ad, Bd, C_XTH, QN, RN)
+    QN = np.array([[force_sd ** 2]])
     kf = KalmanFilter(PLANT, ENCODERS, DT)
     np.testing.assert_allclose(kf.QN, QN, rtol=1e-12)
-    np.testing.assert_allclose(kf.RN, RN, rtol=1e-12)
+    # the white part is q^2 / 12 (default_noise without a sample time); the filter's RN
+    # inflates it to the fixed point checked by quantisation_factors
+    np.testing.assert_allclose(default_noise(PLANT, ENCODERS)[1], encoder_rn(), rtol=1e-12)
+    RN = kf.RN
+    k = quantisation_factors(Ad, Bd, QN, RN, np.diag(encoder_rn()), np.zeros(2))
+    assert k[1] > 10.0                       # the rod's encoder: its error is not white
+    L, P, E = ct.dlqe(Ad, Bd, C_XTH, QN, RN)
     np.testing.assert_allclose(kf.L, L, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(kf.P, P, rtol=1e-6, atol=1e-12)
     # the filter form: M = P C^T (C P C^T + R)^-1 and python-control's predictor L = Ad M
@@ -65,10 +71,33 @@ def test_kalman_gain_equals_python_controls_dlqe_on_the_zoh_model():
     np.testing.assert_allclose(kf2.L, L2, rtol=1e-6, atol=1e-12)
 
 
+def quantisation_factors(Ad, Bd, QN, RN, quant, white, tol=2e-3):
+    """Check the defining property of the default ``RN`` on the model ``(Ad, Bd)`` with
+    python-control's ``dlqe``, and return its factors ``k`` (``RN = diag(white + k quant)``):
+    each ``k_i >= 1``; the filter's predicted variance of each quantised output given the
+    others is at least ``quant_i``, and equal to it where ``k_i > 1``."""
+    quant, white = np.asarray(quant, dtype=float), np.asarray(white, dtype=float)
+    assert np.count_nonzero(RN - np.diag(np.diag(RN))) == 0
+    k = np.where(quant > 0, (np.diag(RN) - white) / np.where(quant > 0, quant, 1.0), 1.0)
+    assert np.all(k >= 1.0 - 1e-12), k
+    _, P, _ = ct.dlqe(Ad, Bd, C_XTH, QN, RN)
+    given_others = 1.0 / np.diag(np.linalg.inv(C_XTH @ P @ C_XTH.T))
+    for ki, v, q in zip(k, given_others, quant):
+        if q > 0:
+            assert v >= q * (1 - tol), (v, q)
+            if ki > 1.0 + 1e-9:
+                assert v == pytest.approx(q, rel=tol)
+    return k
+
+
 def test_default_measurement_noise_adds_the_sensor_noise_and_the_quantisation():
     noisy = Sensor(outputs=("x", "theta"), resolution=(1e-3, 2e-3), noise_std=(3e-3, 0.0))
-    rn = KalmanFilter(PLANT, noisy, DT).RN
-    np.testing.assert_allclose(np.diag(rn), [9e-6 + 1e-6 / 12, 4e-6 / 12], rtol=1e-12)
+    white = default_noise(PLANT, noisy)[1]
+    np.testing.assert_allclose(np.diag(white), [9e-6 + 1e-6 / 12, 4e-6 / 12], rtol=1e-12)
+    kf = KalmanFilter(PLANT, noisy, DT)
+    Ad, Bd = zoh(*linear_model(PAPER), DT)
+    quantisation_factors(Ad, Bd, kf.QN, kf.RN, np.array([1e-6, 4e-6]) / 12, [9e-6, 0.0])
+    np.testing.assert_allclose(default_noise(PLANT, noisy, DT)[1], kf.RN, rtol=1e-12)
     exact = Sensor(outputs=("x", "theta"))         # no noise, no quantisation: a floor
     np.testing.assert_allclose(np.diag(KalmanFilter(PLANT, exact, DT).RN), 1e-12, rtol=1e-12)
     with pytest.raises(ValueError, match="sensor"):   # theta alone cannot see the cart
@@ -408,3 +437,59 @@ def test_the_compiled_law_is_the_kf_and_the_lqr_written_once():
                     KalmanFilter(PLANT)).compiled_law() is None
     assert Observed(LQR(PLANT, dt=DT), KalmanFilter(PLANT, x0=[0.1, 0, 0, 0])
                     ).compiled_law() is None
+
+
+# --- consistency on quantised encoders (NEES) ------------------------------------------------
+def nees_samples(plant, est, n=20_000, skip=200, every=50, seed=0):
+    """The normalised estimation error squared ``e^T P^-1 e`` of ``est`` in a closed loop
+    (the discrete LQR on the estimate) on ``plant`` read by :data:`plant.ENCODERS`, driven by
+    the filter's own held force noise ``QN``; every ``every``-th sample after ``skip``, so
+    that the samples are nearly independent (0.5 s apart, the filter's error forgets in
+    about 0.3 s). ``P``: the covariance of the corrected estimate (the KF's ``(I - M C) P``,
+    the EKF's own)."""
+    K = np.asarray(LQR(plant, dt=DT).K)[0]
+    sim = Simulator(plant, DT, "rk4")
+    rng = np.random.default_rng(seed)
+    s = sim.reset([0.0, 0.0, 0.02, 0.0])
+    est.reset()
+    sd = math.sqrt(float(np.asarray(est.QN)[0, 0]))
+    u, out = 0.0, []
+    for k in range(n):
+        xh = est.update(k * DT, ENCODERS.measure(k * DT, s), u)
+        if k >= skip and (k - skip) % every == 0:
+            P = est.P - est.M @ C_XTH @ est.P if isinstance(est, KalmanFilter) else est.P
+            e = s - xh
+            out.append(float(e @ np.linalg.solve(P, e)))
+        u = float(-K @ xh)
+        s = sim.step(u, rng.normal(0.0, sd))
+    return np.array(out)
+
+
+def chi2_band(n, dof=4, level=0.95):
+    """The two-sided band of the mean of ``n`` independent chi-square(dof) samples."""
+    from scipy.stats import chi2
+
+    a = (1.0 - level) / 2.0
+    return chi2.ppf(a, dof * n) / n, chi2.ppf(1.0 - a, dof * n) / n
+
+
+FRICTIONLESS = CartPole(replace(CTMS, b=0.0))      # CTMS has no dry friction; no viscous
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("make", [KalmanFilter, ExtendedKalmanFilter], ids=["KF", "EKF"])
+def test_the_filters_are_consistent_on_the_encoders(make):
+    """The mean NEES (4 states) lies in the chi-square 95 % band for the sample count on a
+    frictionless plant measured by the quantised encoders with the default noise model."""
+    nees = nees_samples(FRICTIONLESS, make(FRICTIONLESS, ENCODERS, DT))
+    lo, hi = chi2_band(nees.size)
+    assert lo <= nees.mean() <= hi, (nees.mean(), lo, hi, nees.size)
+
+
+@pytest.mark.slow
+def test_the_white_quantisation_model_is_inconsistent_on_the_encoders():
+    """The same statistic with ``RN = q^2 / 12`` (quantisation taken as white noise): the
+    filter's NEES is more than twice the band's upper end (the default's reason)."""
+    kf = KalmanFilter(FRICTIONLESS, ENCODERS, DT, RN=encoder_rn())
+    nees = nees_samples(FRICTIONLESS, kf)
+    assert nees.mean() > 2.0 * chi2_band(nees.size)[1]
