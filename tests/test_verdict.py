@@ -159,3 +159,13 @@ def test_wrap_keeps_angles_in_range_bit_for_bit():
     assert np.array_equal(w[:5], a[:5])
     assert w[5] == -math.pi and w[6] == pytest.approx(-0.01, abs=1e-15)
     assert w[7] == pytest.approx(-7.0 + 2 * math.pi, abs=1e-15)
+
+
+@pytest.mark.parametrize("field", ["tolerance", "window", "track"])
+def test_the_criterion_stores_each_field_checked_as_a_float_and_names_it(field):
+    """An integer or numpy number is kept as the float the check returns (in the field
+    itself), and a bad value's message begins with the field's own name."""
+    c = Criterion(**{field: np.int64(2)})
+    assert type(getattr(c, field)) is float and getattr(c, field) == 2.0
+    with pytest.raises(ValueError, match=rf"^{field} must be > 0"):
+        Criterion(**{field: -1.0})
