@@ -493,3 +493,19 @@ def test_the_white_quantisation_model_is_inconsistent_on_the_encoders():
     kf = KalmanFilter(FRICTIONLESS, ENCODERS, DT, RN=encoder_rn())
     nees = nees_samples(FRICTIONLESS, kf)
     assert nees.mean() > 2.0 * chi2_band(nees.size)[1]
+
+
+def test_the_ekf_reports_the_condition_of_its_correlation_matrix():
+    """``cov_condition`` is the 2-norm condition number of the covariance's correlation
+    matrix, computed here with numpy's ``cond``; 1 for a diagonal covariance."""
+    diag = ExtendedKalmanFilter(PLANT, ENCODERS, DT, P0=np.diag([1.0, 4.0, 9.0, 16.0]))
+    assert diag.last_info["cov_condition"] == pytest.approx(1.0, rel=1e-12)
+    ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT)
+    y = np.array([0.001, np.nan, 0.01, np.nan])
+    for k in range(3):
+        ekf.update(k * DT, y, 1.0)
+    P = ekf.P
+    d = np.sqrt(np.diag(P))
+    assert ekf.last_info["cov_condition"] == pytest.approx(
+        np.linalg.cond(P / np.outer(d, d)), rel=1e-6)
+    assert ekf.last_info["cov_condition"] > 1.0
