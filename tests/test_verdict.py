@@ -196,3 +196,13 @@ def test_a_drifting_cart_fails_alike_in_the_kernels_and_on_the_trajectory():
                           batch.end_speed, crit)
     assert list(fails["not settled"]) == [True, True]
     assert not fails["not balanced"].any() and not fails["off track"].any()
+
+
+@pytest.mark.parametrize("field", ["tolerance", "window", "track"])
+def test_the_criterion_stores_each_field_checked_as_a_float_and_names_it(field):
+    """An integer or numpy number is kept as the float the check returns (in the field
+    itself), and a bad value's message begins with the field's own name."""
+    c = Criterion(**{field: np.int64(2)})
+    assert type(getattr(c, field)) is float and getattr(c, field) == 2.0
+    with pytest.raises(ValueError, match=rf"^{field} must be > 0"):
+        Criterion(**{field: -1.0})
