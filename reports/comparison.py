@@ -60,7 +60,7 @@ from .figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plo
                       table_height, table_pages, text_page, write_pdf)
 from .findings import findings  # noqa: F401 - public here since the report began
 from .scenario_pages import runs_page, scenario_pages, success_rule
-from .summary import answer_pages, design_pages, graded_figure, matrix_pages
+from .summary import answer_pages, design_pages, graded_figure, key_findings, matrix_pages
 from .user_pages import is_user
 
 #: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
@@ -537,7 +537,8 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         bar.update(1)
         with clock.section("findings"):
             legend = [f"{n}: {controller_description(n, f)}" for n, f in factories.items()]
-            find_pages = text_page("Findings", findings(cmp, plant, factories) + notes
+            find_pages = text_page("Findings", key_findings(cmp) + [""]
+                                   + findings(cmp, plant, factories) + notes
                                    + ["", "Controllers:"] + legend)
         bar.update(1)
         with clock.section("title and contents"):

@@ -3,8 +3,8 @@
 Bode with the margins marked, Nyquist with the -1 point and the encirclement count, the root
 locus of the PID loop against an overall gain, the pole-zero map of closed loops, ``|S|`` and
 ``|T|``, and slices of the PID's Routh-Hurwitz stability region in the Kp-Kd plane (one panel
-each, or merged into one); and the report's margin pages (:func:`margin_pages`: the table with
-what each loop leaves out, its disk margins and ``|S|``, ``|T|`` under it). Nothing
+each, or merged into one); and the rows of the margins table (:func:`margin_rows`: what each
+loop leaves out, its disk margins; the report's pages are :mod:`reports.margin_summary`). Nothing
 touches pyplot's global state: figures are :class:`matplotlib.figure.Figure` objects for the
 Agg canvas, saved by the caller (atomically).
 """
@@ -26,7 +26,7 @@ from .style import controller_style
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
-           "nyquist_label", "same_loop", "plot_sensitivity", "margin_rows", "margin_pages",
+           "nyquist_label", "same_loop", "plot_sensitivity", "margin_rows",
            "MARGIN_HEADER", "MARGIN_NOTE", "THROUGH_MINUS_ONE"]
 
 
@@ -647,58 +647,3 @@ def margin_rows(named) -> list[tuple[str, ...]]:
                      _outside(mr), verdict))
     return rows
 
-
-def margin_pages(named, figures: bool = True, title: str = "Stability margins") -> list:
-    """The report's margin pages: the table of :func:`margin_rows` with ``|S|`` and ``|T|``
-    of the stable loops under it on the same page, then (``figures``) a Bode and a Nyquist
-    figure per distinct loop (not for the designs rebuilt at a scenario's rate, named
-    ``"... @ 20 Hz"``: their margins are in the table, their ``|S|`` and ``|T|`` on its page).
-
-    Parameters
-    ----------
-    named : sequence of (str, Margins)
-    figures : bool
-        Also the Bode and Nyquist pages.
-    title : str
-        Start of every page title.
-    """
-    from .figures import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_pages
-
-    named = [(n, _check_one(m)) for n, m in named]
-    if not named:
-        return []
-    rows = margin_rows(named)
-    head = f"{title} of the linear controllers"
-    fig = page_figure(head, MARGIN_NOTE)
-    W, H = PAGE_SIZE
-    top = H - MARGIN - 1.05
-    n_text = len(fig.texts)
-    drawn = draw_table(fig, MARGIN_HEADER, rows, top, bottom=H / 2)
-    low = min(t.get_position()[1] for t in fig.texts[n_text:]) * H - 1.45 * TABLE_FONT / 72
-    pages = [fig]
-    stable = [(n, m) for n, m in named if m.loop_stable]
-    if drawn < len(rows):
-        pages += table_pages(rows[drawn:], MARGIN_HEADER, title=f"{head} (continued)")
-    if stable:
-        gap = 0.55
-        plot_h = (low - gap - MARGIN - 0.35) / 2
-        rect = [MARGIN / W + 0.07, 0, 1 - 2 * MARGIN / W - 0.07, (plot_h - 0.25) / H]
-        rect[1] = (MARGIN + 0.35 + plot_h) / H
-        ax_s = fig.add_axes(rect)
-        rect[1] = (MARGIN + 0.35) / H
-        ax_t = fig.add_axes(rect, sharex=ax_s)
-        plot_sensitivity(ax_s, ax_t, [m for _, m in stable], [n for n, _ in stable],
-                         compact=True)
-        for ax in (ax_s, ax_t):
-            ax.tick_params(labelsize=7)
-            ax.yaxis.label.set_size(8)
-        ax_s.tick_params(labelbottom=False)
-        ax_s.set_title("|S| and |T| of the loops stable at the plant input (dots: the peaks "
-                       "Ms and Mt; dashed: sampled, Ts < 20 ms; dotted: Ts >= 20 ms)",
-                       fontsize=8.5)
-    for (name, mr), row in zip(named, rows) if figures else ():
-        if (row[-1].endswith(")") and " (= " in row[-1]) or " @ " in name:
-            continue        # a repeated loop; a design rebuilt at a scenario's rate
-        for maker, kind in ((bode_figure, "Bode"), (nyquist_figure, "Nyquist")):
-            pages.append(maker(mr, title=f"{title}: {kind} of {name}"))
-    return pages

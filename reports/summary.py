@@ -1,9 +1,10 @@
-"""The report's summary pages: the executive page, the graded verdict figure and the design
-data of every controller.
+"""The report's summary pages: the answer, the results matrix, the findings that matter most,
+the graded verdict figure and the design data of every controller.
 
-* :func:`executive_pages`: the scenario x controller matrix (success and the common cost
-  :func:`analysis.metrics.quadratic_cost`), with the three findings that matter most
-  (:func:`key_findings`), right after the title.
+* :func:`answer_pages` and :func:`matrix_pages`: the main part's answer (a recommendation and
+  the caveats that change it) and its one results matrix.
+* :func:`key_findings`: the three findings that matter most (the appendix's findings open
+  with them).
 * :func:`graded_figure`: the two inputs of the verdict per run, the last second's
   ``max |theta|`` against the tolerance and ``max |x|`` against the scenario's track, so a
   reader sees how near the line each run is.
@@ -20,39 +21,9 @@ import numpy as np
 from analysis.metrics import describe_cost
 from analysis.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from .figures import MARGIN, PAGE_SIZE, draw_table, page_figure, table_pages
+from .figures import MARGIN, PAGE_SIZE, page_figure, table_pages
 
-__all__ = ["executive_pages", "key_findings", "graded_figure", "design_pages",
-           "design_rows", "cost_cell"]
-
-
-def cost_cell(row) -> str:
-    """One cell of the executive matrix: ``Y`` or ``N`` and the cost to two significant
-    figures at most (k = 1e3, M = 1e6), followed by ``=`` for a run that repeats another
-    controller's (it counts for both), ``N div`` for a run that diverged, ``N/A`` for a run
-    that cannot be made.
-
-    Parameters
-    ----------
-    row : analysis.compare.Row
-
-    Examples
-    --------
-    >>> from analysis.compare import Row
-    >>> cost_cell(Row("a", "b", True, "balanced", cost=41.734))
-    'Y 42'
-    >>> cost_cell(Row("a", "b", False, "x", cost=123456.0))
-    'N 123k'
-    >>> cost_cell(Row("a", "b", True, "balanced", cost=0.01234))
-    'Y 0.01'
-    """
-    if not row.applicable:
-        return "N/A"
-    j = row.cost
-    same = " =" if row.same_as else ""
-    if math.isnan(j):
-        return ("N div" if not row.success else "Y -") + same
-    return ("Y " if row.success else "N ") + _fmt_value(j) + same
+__all__ = ["key_findings", "graded_figure", "design_pages", "design_rows"]
 
 
 def key_findings(cmp) -> list:
@@ -125,75 +96,6 @@ def _fair_pair(cmp, a, b) -> str:
     return (f" The MPC (friction inversion built in) against its fair baseline LQR-fc, in the "
             f"{len(both)} counted scenarios where both succeed: lower cost in {lower}, a tie "
             f"(within {100 * TIE_BAND:g} %) in {tie}, higher in {len(both) - lower - tie}.")
-
-
-def executive_pages(cmp, descriptions=None) -> list:
-    """The executive page(s): the scenario x controller matrix and :func:`key_findings`.
-
-    Parameters
-    ----------
-    cmp : analysis.compare.Comparison
-    descriptions : mapping or None
-        Unused names are fine; kept for a legend line per controller (not drawn when None).
-
-    Returns
-    -------
-    list of Figure
-    """
-    names = [sc.name for sc in cmp.scenarios]
-    header = ["controller", "ok"] + [str(i + 1) for i in range(len(names))]
-    body = []
-    for c in cmp.controllers:
-        by = {r.scenario: r for r in cmp.rows if r.controller == c}
-        body.append([c, cmp.score(c).text()]
-                    + [cost_cell(by[n]) if n in by else "" for n in names])
-    title = "Executive summary: success and common cost per scenario and controller"
-    note = ("Y/N = success by " + describe() + " on the scenario's track (paper: the rod "
-            "only); the number is the common cost " + describe_cost() + " (k = 1e3); = "
-            "repeats the run of a controller above (it counts for both); N/A = cannot be "
-            "made (neither); blank = not run; ok = successes / judged over the counted "
-            "scenarios")
-    key = "Scenarios: " + ", ".join(f"{i + 1} {n}" for i, n in enumerate(names)) + "."
-    fig = page_figure(title, note)
-    W, H = PAGE_SIZE
-    top = H - MARGIN - 0.75
-    try:
-        drawn = draw_table(fig, header, body, top, fontsize=7)
-    except ValueError:               # too wide for one page: the generic split
-        return table_pages(body, header, title=title, note=note, fontsize=7) \
-            + _findings_page(cmp, key)
-    y = top - (drawn + 2) * 1.45 * 7 / 72 - 0.15
-    import textwrap
-
-    for line in textwrap.wrap(key, int((W - 2 * MARGIN) / (0.58 * 8 / 72))):
-        fig.text(MARGIN / W, y / H, line, fontsize=8, va="top")
-        y -= 1.4 * 8 / 72
-    y -= 0.3
-    fig.text(MARGIN / W, y / H, "What matters most", fontsize=10, weight="bold", va="top")
-    y -= 0.3
-    for para in key_findings(cmp):
-        lines = textwrap.wrap(para, int((W - 2 * MARGIN) / (0.58 * 8.5 / 72)))
-        for line in lines:
-            fig.text(MARGIN / W, y / H, line, fontsize=8.5, va="top")
-            y -= 1.4 * 8.5 / 72
-        y -= 0.1
-    room = y - MARGIN - 0.9          # below the findings: the graded verdict, when it fits
-    if room >= 2.5:
-        ax = fig.add_axes((MARGIN / W + 0.07, (MARGIN + 0.6) / H, 0.45, (room - 0.45) / H))
-        h1, h2 = _draw_graded(ax, cmp)
-        ax.set_title("how near the line each run is (success inside the shaded box)",
-                     fontsize=8)
-        ax.legend(handles=h1 + h2, loc="upper left", bbox_to_anchor=(1.03, 1.0), fontsize=7,
-                  frameon=False, title="controller (colour), scenario (marker)",
-                  title_fontsize=7)
-    return [fig]
-
-
-def _findings_page(cmp, key=None):
-    from .figures import text_page
-
-    return text_page("Executive summary: what matters most",
-                     ([key] if key else []) + key_findings(cmp))
 
 
 def graded_figure(cmp):

@@ -169,8 +169,6 @@ def test_margin_figures_have_no_overlap_and_fill_their_page(paper_margins):
         _check(mf.nyquist_figure(m), f"nyquist {name}")
     ms = [m for _, m in results if m.stable]
     _check(mf.sensitivity_figure(ms), "sensitivity")
-    for page in mf.margin_pages(results, figures=False):
-        _check(page, "margin table page")
     _check(mf.pole_zero_figure(ms), "pole-zero")
     _check(mf.root_locus_figure(plant, PID(-200.0, -20.0, -100.0)), "root locus")
     _check(mf.stability_region_figure(plant, [-20.0, -63.55], resolution=41), "Routh")

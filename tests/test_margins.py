@@ -642,7 +642,7 @@ def test_the_report_says_marginal_where_the_nyquist_curve_passes_through_minus_o
 
 
 def test_the_report_margin_rows_name_what_the_loop_leaves_out():
-    from reports.margin_figures import MARGIN_HEADER, margin_pages, margin_rows
+    from reports.margin_figures import MARGIN_HEADER, margin_rows
 
     plant = CartPole(PAPER)
     named = [("P", margins(plant, PID(*PAPER_SETS["P"]))),
@@ -662,12 +662,6 @@ def test_the_report_margin_rows_name_what_the_loop_leaves_out():
     assert float(rows["LQR @ 20 Hz"]["Ms"]) == pytest.approx(m20.ms, abs=5e-4) and m20.ms > 1
     # Kalman's inequality: the continuous LQR's |S| <= 1, so Ms = 1 to print precision
     assert rows["LQR"]["Ms"] == "1.000"
-    pages = margin_pages(named, figures=True)
-    # the table page, then Bode and Nyquist of each distinct loop (the repeated LQR once;
-    # the design rebuilt at 20 Hz only in the table and under it)
-    titles = [p.get_suptitle() for p in pages[1:]]
-    assert titles == [f"Stability margins: {kind} of {name}" for name in ("P", "PD", "LQR")
-                      for kind in ("Bode", "Nyquist")]
 
 
 def test_the_sampled_pid_loses_the_phase_of_its_hold_and_its_backward_difference():

@@ -123,12 +123,14 @@ def test_table_pages_are_portrait_and_findings_are_generated(report):
     assert res.comparison.row("tiny upright", "SwingUp").same_as == "LQR-fc"
     assert "SwingUp repeats LQR-fc in 1 scenario(s)" in findings
     assert res.comparison.row("tiny upright", "SwingUp") in counted
-    # the executive page: one matrix row per controller, its count over the counted runs
-    exec_text = _norm(" ".join(p.extract_text() for p, t in zip(pdf.pages, res.pages)
-                               if t.startswith("Executive summary")))
+    # the findings open with the three that matter most: every controller's score over the
+    # counted scenarios; the results matrix holds the same scores
     for name in res.comparison.controllers:
-        assert f"{name} {res.comparison.score(name).text()}" in exec_text
-    assert "What matters most" in exec_text
+        assert f"{name} {res.comparison.score(name).text()}" in findings
+    assert "1. Successes over the same" in findings
+    matrix = _norm(" ".join(p.extract_text() for p, s in zip(pdf.pages, res.sections)
+                            if s == "Results matrix"))
+    assert all(res.comparison.score(n).text() in matrix for n in res.comparison.controllers)
     assert "Scenario tiny upright (track |x| <= 3 m)" in findings
     assert res.preview.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     names = [n for n, _ in res.timings]
