@@ -7,8 +7,9 @@ import pytest
 
 from analysis import rollout_batch
 from analysis.trajectory import Trajectory
-from analysis.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, Criterion, balance_window_start,
-                              failure_masks, judge, success, success_mask)
+from analysis.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, Criterion,
+                              balance_window_start, failure_masks, judge, success, success_mask,
+                              tail_max_abs_theta)
 from controllers import LQR
 from plant import PAPER, CartPole
 
@@ -169,3 +170,21 @@ def test_the_criterion_stores_each_field_checked_as_a_float_and_names_it(field):
     assert type(getattr(c, field)) is float and getattr(c, field) == 2.0
     with pytest.raises(ValueError, match=rf"^{field} must be > 0"):
         Criterion(**{field: -1.0})
+
+
+def test_the_rod_must_stay_strictly_below_the_tolerance_and_the_cart_end_counts():
+    """The criterion is ``max |theta| < tolerance`` over the window: exactly at the tolerance
+    is not balanced, the next float below is. A balanced run on an unlimited track whose
+    cart ends beyond the default track (judged on the final state itself, not the one before
+    it; on the boundary is within) is a success by the paper's criterion only."""
+    at = _traj(np.full(3001, BALANCE_TOLERANCE))
+    below = _traj(np.full(3001, np.nextafter(BALANCE_TOLERANCE, 0.0)))
+    assert not success(at).ok and success(below).ok
+    assert tail_max_abs_theta(below, 5) == np.nextafter(BALANCE_TOLERANCE, 0.0)
+    x = np.zeros(3001)
+    x[-1] = DEFAULT_TRACK * 1.5                  # only the final state is off the track
+    assert success(_traj(np.zeros(3001), x=x)) == (
+        True, "balances the rod; the cart ends 7.5 m away; a success by the paper's "
+              "criterion only")
+    x[-1] = DEFAULT_TRACK                        # on the boundary: still on the track
+    assert success(_traj(np.zeros(3001), x=x)) == (True, "balanced")
