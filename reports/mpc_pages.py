@@ -129,7 +129,7 @@ def scenario_numbers(cmp, names=("MPC", "LQR-fc", "LQR")) -> list[str]:
 
 
 def _sweep_axes(ax_ok, x, h2h, sweep, xlabel):
-    for n in h2h.names:
+    for k, n in enumerate(h2h.names):
         st = controller_style(n)
         ok = (h2h.success_theta if sweep == "theta" else h2h.success_force)[n]
         cost = (h2h.cost_theta if sweep == "theta" else h2h.cost_force)[n]
@@ -137,7 +137,7 @@ def _sweep_axes(ax_ok, x, h2h, sweep, xlabel):
         ax_ok.plot(x, c, marker="o", ms=4, label=n, **st)
         bad = ~ok
         if bad.any():                   # a failed run has no cost to draw: a cross on top
-            ax_ok.plot(x[bad], np.full(bad.sum(), 0.96), "x", color=st["color"], ms=8,
+            ax_ok.plot(x[bad], np.full(bad.sum(), 0.96 - 0.07 * k), "x", color=st["color"], ms=8,
                        mew=2, transform=ax_ok.get_xaxis_transform(), clip_on=False,
                        label=f"{n} fails (no cost)")
     ax_ok.set_yscale("log")
@@ -189,9 +189,14 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
         for sweep, grid, unit in (("theta", h2h.theta0, "rad"), ("force", h2h.force_limits,
                                                                    "N")):
             w_ = h2h.wins(a, b, sweep)
-            lines.append(f"{a} wins at {', '.join(f'{v:g}' for v in grid[w_ > 0]) or 'none'} "
-                         f"{unit}, loses at {', '.join(f'{v:g}' for v in grid[w_ < 0]) or 'none'}"
-                         f", ties (2 % band) at {', '.join(f'{v:g}' for v in grid[w_ == 0]) or 'none'}")
+            ok = h2h.success_theta if sweep == "theta" else h2h.success_force
+            failed = ~ok[a] & ~ok[b]
+
+            def at(mask):
+                return ", ".join(f"{v:g}" for v in grid[mask]) or "none"
+            lines.append(f"{a} wins at {at(w_ > 0)} {unit}, loses at {at(w_ < 0)}, ties "
+                         f"(both succeed, costs within 2 %) at {at((w_ == 0) & ~failed)}, "
+                         f"both fail at {at(failed)}")
         lines += scenario_numbers(cmp)
         if h2h.cached is not None:
             lines.append(f"Head-to-head runs {h2h.cached.note}.")
@@ -202,11 +207,12 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
     if rows:
         from .figures import draw_table, table_pages
 
-        fig.text(MARGIN / W, y, "Solve time per controller sample, over the comparison's "
-                 "runs (misses: calls longer than the deadline, its sample time where it has "
-                 "none; fallbacks: samples that used the shifted plan or the LQR)",
-                 fontsize=7.5, va="top", weight="bold")
-        draw_table(fig, SUMMARY_HEADER, rows, y * H - 0.3)
+        fig.text(MARGIN / W, y, "\n".join(textwrap.wrap(
+            "Solve time per controller sample, over the comparison's runs (misses: calls "
+            "longer than the deadline, its sample time where it has none; fallbacks: samples "
+            "that used the shifted plan or the LQR)", 115)), fontsize=7.5, va="top",
+            weight="bold", linespacing=1.3)
+        draw_table(fig, SUMMARY_HEADER, rows, y * H - 0.45)
         appendix = table_pages(solve_time_rows(cmp), SOLVE_TIME_HEADER,
                                title="MPC solve times, every run",
                                note=f"per controller sample, in ms; measured on {prov.note}")

@@ -14,6 +14,19 @@ SETUP_HEADER = ("controller", "rate", "measures", "model", "friction model", "fo
                 "estimator")
 
 
+def _compact(measures: str) -> str:
+    """What a controller reads, without the scenarios' sensor qualifiers (the scenarios
+    table says which sensor each scenario has): ``"full state or x, theta"``."""
+    import re
+
+    seen = []
+    for part in measures.split("; "):
+        what = re.sub(r" \([^)]*\)$", "", part.split(" on ")[0])
+        if what not in seen:
+            seen.append(what)
+    return " or ".join(seen)
+
+
 def _known(value) -> str:
     return "?" if value is None else ("knows" if value else "no")
 
@@ -21,7 +34,8 @@ def _known(value) -> str:
 #: What the set-up table's columns mean.
 SETUP_NOTE = ("Every controller drives the same actuator (the plant's force limit clips every "
               "command). rate: the controller's sample rate, one per scenario for the whole "
-              "line-up; measures: what it is fed; model: what it is designed on; estimator: "
+              "line-up; measures: what it reads (the scenarios say which sensor gives "
+              "it); model: what it is designed on; estimator: "
               "the filter in front of it (put there by the comparison where the sensor lacks "
               "what a full-state controller reads); \"X on A, B\": in scenarios A and B.")
 
@@ -33,7 +47,7 @@ def setup_rows(comparison) -> list:
     ----------
     comparison : analysis.compare.Comparison
     """
-    return [(s.controller, s.rate, s.measures, s.model, _known(s.friction),
+    return [(s.controller, s.rate, _compact(s.measures), s.model, _known(s.friction),
              _known(s.force_limit), s.estimator) for s in controller_setup(comparison)]
 
 
