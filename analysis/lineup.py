@@ -569,8 +569,8 @@ class Setup:
     rate : str
         The same in words, with the scenarios of each exception (``"100 Hz; 20 Hz on 20 Hz"``).
     measures : str
-        What it was fed (:attr:`analysis.compare.Row.measures`), with the scenarios of each
-        exception.
+        The states it was fed (:attr:`analysis.compare.Row.measures` without the sensor's
+        name), with the scenarios of each exception (``"full state; x, theta on encoders"``).
     model : str
         The model it is designed on (``"none"``, ``"linearised"``, ``"nonlinear"``;
         ``"unknown"`` for a controller outside the line-up).
@@ -639,7 +639,8 @@ def controller_setup(comparison) -> tuple:
     for name in comparison.controllers:
         rows = [r for r in comparison.rows if r.controller == name and r.applicable]
         rates = _grouped((r.scenario, _hz(r.controller_dt)) for r in rows)
-        measures = _grouped((r.scenario, r.measures or "-") for r in rows)
+        # the states it is fed (the sensor's name and noise are the scenario's, stated there)
+        measures = _grouped((r.scenario, (r.measures or "-").split(" (")[0]) for r in rows)
         e = by_name.get(name)
         own = (e.estimator if e is not None else "") or "none"
         est = _grouped((r.scenario, r.estimator or own) for r in rows)

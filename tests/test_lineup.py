@@ -136,7 +136,7 @@ def test_every_entry_states_what_it_knows_and_the_setup_reads_the_rows():
     cmp = Comparison(scenarios=(), controllers=("LQR", "Mine"), rows=rows, trajectories={})
     lqr, mine = lineup.controller_setup(cmp)
     assert lqr.rate_hz == (100.0, 20.0) and lqr.rate == "100 Hz; 20 Hz on c"
-    assert lqr.measures == "full state; x, theta (encoders) on d"
+    assert lqr.measures == "full state; x, theta on d"
     assert lqr.estimator == "none; KF on d"             # the N/A row "e" is left out
     assert (lqr.model, lqr.friction, lqr.force_limit) == ("linearised", False, False)
     assert mine.rate_hz == (math.inf,) and mine.rate == "every plant step"

@@ -1,0 +1,23 @@
+"""The set-up page: one table of what each controller of a comparison is."""
+from analysis.compare import Comparison, Row
+from reports.setup_page import SETUP_HEADER, setup_page
+
+
+def test_the_setup_page_is_one_table_of_rate_measurements_knowledge_and_estimator():
+    rows = (Row("paper", "PID", True, "balanced", controller_dt=0.01, measures="theta"),
+            Row("20 Hz", "PID", True, "balanced", controller_dt=0.05, measures="theta"),
+            Row("paper", "MPC", True, "balanced", controller_dt=0.01, measures="full state"),
+            Row("20 Hz", "MPC", True, "balanced", controller_dt=0.05, measures="full state"),
+            Row("encoders", "MPC", True, "balanced", controller_dt=0.01, estimator="EKF",
+                measures="x, theta (encoders)"))
+    cmp = Comparison(scenarios=(), controllers=("PID", "MPC"), rows=rows, trajectories={})
+    pages = setup_page(cmp)
+    assert len(pages) == 1
+    text = " ".join(t.get_text() for t in pages[0].texts)
+    for title in SETUP_HEADER:
+        assert title.split()[0] in text
+    # the MPC: 100 Hz but 20 Hz in the 20 Hz scenario, the EKF in front of it on encoders,
+    # the nonlinear model, the friction model and the force limit known; the PID none of them
+    assert "100 Hz; 20 Hz on 20 Hz" in text
+    assert "EKF on encoders" in text and "nonlinear" in text
+    assert text.count("knows") == 2 and "theta" in text
