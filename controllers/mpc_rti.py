@@ -24,6 +24,14 @@ import numpy as np
 
 from . import _codegen
 
+#: Generated RTI libraries kept per process (most recently built last): an MPC of the same
+#: problem (model, sizes, weights, limits, QP options) loads the library instead of building
+#: its symbolic functions again (about 4 s for 50 steps).
+RTI_CACHE_SIZE = 32
+_BUILT: dict = {}
+#: The generated functions, by name, in the order of :meth:`RealTimeIteration._rti_evaluators`.
+_RTI_FUNCTIONS = ("rti_prep", "rti_next", "rti_from_plan", "rti_qp")
+
 #: ``rti_prep`` and the preparation part of ``rti_next`` / ``rti_from_plan``, in this order.
 PREP_OUTPUTS = ("H", "g0", "G", "C", "C_dense", "D", "r0", "a", "B", "lin")
 
@@ -80,6 +88,15 @@ class RealTimeIteration:
         shifted guess, in one function; ``rti_from_plan(w, x_ref, f)`` does the same from a
         given plan (the fallback keeping the previous one).
         """
+        memo = self._rti_memo_key() if self._codegen else None
+        if memo is not None and memo in _BUILT:
+            # the same problem was built (and compiled) in this process: load its library
+            (lo, hi, self._nrow_stage, self._prep, self._expand, self._rti_next_fn,
+             self._rti_plan_fn, self._qp, lib) = _BUILT[memo]
+            self._rlo, self._rhi = lo.copy(), hi.copy()
+            self._compiled = False
+            self._rti_evaluators(*(ca.external(n, str(lib)) for n in _RTI_FUNCTIONS), len(lo))
+            return
         N, ns, nw = self._N, self._ns, self._nw
         track = self._x_max is not None
         xb = (self._x_max - self._margin) if track else math.inf
@@ -194,9 +211,28 @@ class RealTimeIteration:
                 gen.generate(folder + os.sep)
 
             lib, self._compiled = _codegen.build("mpc_rti", key, generate)
+            if memo is not None:
+                while len(_BUILT) >= RTI_CACHE_SIZE:
+                    _BUILT.pop(next(iter(_BUILT)))
+                _BUILT[memo] = (self._rlo.copy(), self._rhi.copy(), self._nrow_stage,
+                                self._prep, self._expand, self._rti_next_fn,
+                                self._rti_plan_fn, self._qp, lib)
             prep, nxt, plan, qp = (ca.external(f.name(), str(lib))
                                    for f in (prep, nxt, plan, qp))
-        nr = len(lo)
+        self._rti_evaluators(prep, nxt, plan, qp, len(lo))
+
+    def _rti_memo_key(self) -> tuple:
+        """Everything the RTI's functions depend on: the model, the sizes, the weights, the
+        terminal weight and fallback gain, the limits and the QP options."""
+        return (repr(self._model.params), self._N, self._ns, float(self._dt),
+                self._Q.tobytes(), self._R.tobytes(), self._P.tobytes(), self._K.tobytes(),
+                float(self._f_max), self._x_max, float(self._margin), self._du_max,
+                self._qp_max_iter, repr(sorted(self._solver_options.items())))
+
+    def _rti_evaluators(self, prep, nxt, plan, qp, nr):
+        """This controller's own evaluators (and their preallocated arrays) of the four
+        functions."""
+        N = self._N
         self._ev_prep, self._ev_next = _codegen.Evaluator(prep), _codegen.Evaluator(nxt)
         self._ev_plan, self._ev_qp = _codegen.Evaluator(plan), _codegen.Evaluator(qp)
         self._prep_views = {

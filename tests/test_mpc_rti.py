@@ -181,3 +181,26 @@ def test_generated_rti_matches_the_interpreted_one(monkeypatch, tmp_path):
         np.testing.assert_allclose(gen.predicted_states, ref.predicted_states, rtol=1e-9,
                                    atol=1e-9)
         assert gen.last_info["solver_status"] == ref.last_info["solver_status"] == 0
+
+
+def test_an_rti_mpc_of_the_same_problem_reuses_the_library_built_in_this_process():
+    """The second MPC of one problem loads the generated library (no symbolic build) and runs
+    the same samples to the bit; another problem (a track limit) gets its own."""
+    import numpy as np
+
+    from analysis import simulate
+    from controllers import MPC
+    from controllers import mpc_rti
+    from plant import PAPER, CartPole
+
+    plant = CartPole(PAPER)
+    kw = dict(horizon=12, dt=0.02, solver="rti", codegen=True, qp_max_iter=40)
+    a = MPC(plant, **kw)
+    n = len(mpc_rti._BUILT)
+    b = MPC(plant, **kw)
+    assert len(mpc_rti._BUILT) == n and not b._compiled
+    ta = simulate(plant, a, [0.0, 0.0, 0.3, 0.0], 1.0)
+    tb = simulate(plant, b, [0.0, 0.0, 0.3, 0.0], 1.0)
+    assert np.array_equal(ta.s, tb.s) and np.array_equal(ta.u, tb.u)
+    MPC(plant, x_max=3.0, **kw)
+    assert len(mpc_rti._BUILT) == min(n + 1, mpc_rti.RTI_CACHE_SIZE)
