@@ -44,8 +44,7 @@ def success_rule(scenario) -> str:
 
 def _runs(cmp, scenario):
     rows = cmp.rows_for(scenario.name)
-    runs = [(r.controller, cmp.trajectories.get((scenario.name, r.controller)))
-            for r in rows]
+    runs = [(r.label, cmp.trajectories.get((scenario.name, r.controller))) for r in rows]
     return rows, [(n, t) for n, t in runs if t is not None]
 
 
@@ -54,7 +53,7 @@ def _reasons(rows) -> list:
     lines = []
     for r in rows:
         if r.reason and r.reason != "balanced":
-            lines += textwrap.wrap(f"{r.controller}: {r.reason}", _NOTE_CHARS,
+            lines += textwrap.wrap(f"{r.label}: {r.reason}", _NOTE_CHARS,
                                    subsequent_indent="    ")
     return lines
 
@@ -103,7 +102,7 @@ def scenario_pages(cmp, scenario) -> list:
     reasons = _reasons(rows)
     line_h = 1.35 * _NOTE_FONT / 72
     table_h = table_height(titles, cells, fontsize=7) + 0.15 + len(reasons) * line_h
-    failed = [r.controller for r in rows
+    failed = [r.label for r in rows
               if cmp.trajectories.get((scenario.name, r.controller)) is None]
     note_h = 0.25 if failed else 0.0
     n_fam = max(1, _families([n for n, _ in runs]))
