@@ -929,7 +929,8 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         if not isinstance(kind, str) or not kind:
             return not_applicable(scenario, name, f"reads {', '.join(missing)}, which the "
                                   f"sensor {sensor.name!r} does not measure, and has no "
-                                  "estimator", controller_dt=row_dt), None
+                                  "estimator (put one in front: controllers.Observed)",
+                                  controller_dt=row_dt), None
         try:
             ctrl = observe(ctrl, kind, design, sensor)
         except (ValueError, TypeError) as exc:

@@ -46,8 +46,8 @@ __all__ = ["STUDY", "STUDY_CONTROLLERS", "ROA_NEIGHBOURHOOD", "RobustnessStudy",
 #: The controllers of the study, in page order: the reference PID and every model-based
 #: controller of the line-up. MPC-track is left out: from the study's starts its 3 m
 #: constraint never binds on the 5 m track, so its runs are the MPC's.
-STUDY_CONTROLLERS = ("PID-RMSE", "LQR", "LQR-fc", "LQG", "LQG-fc", "MPC", "MPC-EKF",
-                     "SwingUp", "SwingUp-EKF")
+STUDY_CONTROLLERS = ("PID-RMSE", "LQR", "LQR-fc", "LQG", "LQG-fc", "MPC",
+                     "MPC-EKF @ 50 Hz", "SwingUp", "SwingUp-EKF")
 #: The study's sizes. ``rate``: every controller's sample time (s). ``fused_samples``,
 #: ``sweep_samples``: plants per controller with a compiled law (joint run, each
 #: one-at-a-time sweep). ``generic_budget`` / ``generic_max`` / ``generic_min``: see

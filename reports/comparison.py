@@ -553,7 +553,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("MPC against LQR-fc", mpc_main),
                 Section("Paper reproduction", repro_tables[:1]),
                 Section("Limitations", _limitations_pages(quick)),
-                Section("Design data", _legend_pages(factories) + design, appendix=True),
+                Section("Design data", design, appendix=True),
                 Section("Scenarios", [p for _, pages in scen for p in pages],
                         entries=_entries(scen), appendix=True),
                 Section("Verdicts, graded", graded, appendix=True),
@@ -643,14 +643,6 @@ def _setup_pages(cmp, scenarios) -> list:
         draw_table(fig, header, rows, y - 0.25)
         return pages
     return pages + table_pages(rows, header, title="Set-up: the scenarios", note=note)
-
-
-def _legend_pages(factories) -> list:
-    """What each controller is, reads and knows, in its own words (the line-up's
-    descriptions)."""
-    legend = [(n, controller_description(n, f)) for n, f in factories.items()]
-    return table_pages(legend, ("controller", "what it is, reads and knows"),
-                       title="Design data: what each controller is, reads and knows")
 
 
 #: What the numbers of the report do not show (the "Limitations" page).

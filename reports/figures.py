@@ -648,6 +648,47 @@ def table_pages(rows: Sequence[Sequence[str]], header: Sequence[str], title: str
     return pages
 
 
+def stacked_table_pages(title: str, blocks, fontsize: float = TABLE_FONT) -> list[Figure]:
+    """Several tables under one title: on one page, each under its heading, when they all
+    fit it whole; else each on pages of its own (:func:`table_pages`, titled
+    ``"title: heading"``).
+
+    Parameters
+    ----------
+    title : str
+        The page's title.
+    blocks : sequence of (str, sequence of str, sequence of sequence of str)
+        ``(heading, header, rows)`` of each table, in order.
+    fontsize : float
+        Cell font size (pt), >= 7.
+
+    Returns
+    -------
+    list of Figure
+    """
+    blocks = [(str(head), [str(h) for h in header], [[str(c) for c in r] for r in rows])
+              for head, header, rows in blocks]
+    W, H = PAGE_SIZE
+    char_in = _CHAR_W * fontsize / 72.0
+    avail = int((W - 2 * MARGIN) / char_in)
+    heads = [textwrap.wrap(head, 125) or [""] for head, _, _ in blocks]
+    need = sum(len(hl) * _SUBTITLE_LINE + 0.15 + table_height(h, r, fontsize) + 0.3
+               for hl, (_, h, r) in zip(heads, blocks))
+    fits = all(_layout(h, r, avail) is not None for _, h, r in blocks)
+    if not fits or need > H - header_depth(title) - MARGIN:
+        return [p for head, h, r in blocks
+                for p in table_pages(r, h, title=f"{title}: {head}", fontsize=fontsize)]
+    fig = page_figure(title)
+    y = H - header_depth(title)
+    for hl, (_, h, r) in zip(heads, blocks):
+        fig.text(MARGIN / W, y / H, "\n".join(hl), fontsize=8, va="top", color="0.25",
+                 linespacing=1.3)
+        y -= len(hl) * _SUBTITLE_LINE + 0.15
+        draw_table(fig, h, r, y, fontsize=fontsize)
+        y -= table_height(h, r, fontsize) + 0.3
+    return [fig]
+
+
 def _table_run(h, body, title, note, fontsize, per_page):
     """The pages of one column group, at most ``per_page`` rows on each."""
     pages = []

@@ -212,8 +212,19 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
             "longer than the deadline, its sample time where it has none; fallbacks: samples "
             "that used the shifted plan or the LQR)", 115)), fontsize=7.5, va="top",
             weight="bold", linespacing=1.3)
+        from .figures import table_height
+
         draw_table(fig, SUMMARY_HEADER, rows, y * H - 0.45)
-        appendix = table_pages(solve_time_rows(cmp), SOLVE_TIME_HEADER,
-                               title="MPC solve times, every run",
-                               note=f"per controller sample, in ms; measured on {prov.note}")
+        every = solve_time_rows(cmp)
+        y_in = y * H - 0.45 - table_height(SUMMARY_HEADER, rows) - 0.35
+        if table_height(SOLVE_TIME_HEADER, every) + 0.3 <= y_in - MARGIN - 0.2:
+            # few runs: every run's solve times on this page, under the summary
+            fig.text(MARGIN / W, y_in / H, "Every run (ms per controller sample)",
+                     fontsize=7.5, va="top", weight="bold")
+            draw_table(fig, SOLVE_TIME_HEADER, every, y_in - 0.25)
+        else:
+            appendix = table_pages(every, SOLVE_TIME_HEADER,
+                                   title="MPC solve times, every run",
+                                   note=f"per controller sample, in ms; measured on "
+                                        f"{prov.note}")
     return [fig], appendix

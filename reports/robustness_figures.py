@@ -440,7 +440,7 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
     """
     from analysis.robustness_study import ROA_NEIGHBOURHOOD, STUDY, interval_note
 
-    from .figures import MARGIN, PAGE_SIZE, page_figure, table_pages
+    from .figures import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
 
     study = _check_study(study)
     mc = study.joint
@@ -521,17 +521,15 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
              f"Regions of attraction: coloured cells converge to |theta| < "
              f"{ROA_NEIGHBOURHOOD:g} rad over the last second of {roas[0].t_final:g} s "
              f"(cart within +-{roas[0].track:g} m); grey cells do not.", fontsize=7.5)
-    appendix = table_pages(robustness_rows(study), ROBUSTNESS_HEADER,
-                           title="Robustness: success by controller, joint and one at a time",
-                           note=f"95 % intervals: {'Wilson score'}; failures by cause over "
-                                "the joint run (a sample may fail several ways)")
-    appendix += table_pages(response_rows(study), RESPONSE_HEADER,
-                            title="Robustness: standard responses, a 0.5 m cart step and a 20 N s push",
-                            note="Step: the rod upright at rest, the cart at x = -0.5 m, the "
-                                 "reference x = 0 (a reference step for a law that reads x - "
-                                 "x_ref); rise 10-90 %, overshoot and the initial move the "
-                                 "wrong way as shares of the step. Push: 20 N s over 0.1 s at "
-                                 "t = 1 s on the upright rod; recovery = from the push until "
-                                 "|theta| stays below 0.01 rad. At "
-                                 f"{1 / study.rate:g} Hz, on the nominal plant.")
+    appendix = stacked_table_pages("Robustness in numbers", [
+        ("Success by controller, joint and one at a time. 95 % intervals: Wilson score; "
+         "failures by cause over the joint run (a sample may fail several ways).",
+         ROBUSTNESS_HEADER, robustness_rows(study)),
+        ("Standard responses, a 0.5 m cart step and a 20 N s push. Step: the rod upright at "
+         "rest, the cart at x = -0.5 m, the reference x = 0 (a reference step for a law that "
+         "reads x - x_ref); rise 10-90 %, overshoot and the initial move the wrong way as "
+         "shares of the step. Push: 20 N s over 0.1 s at t = 1 s on the upright rod; "
+         "recovery = from the push until |theta| stays below 0.01 rad. At "
+         f"{1 / study.rate:g} Hz, on the nominal plant.", RESPONSE_HEADER,
+         response_rows(study))])
     return [fig], appendix

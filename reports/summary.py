@@ -540,7 +540,8 @@ def matrix_pages(cmp) -> list:
     n_r = len(scen) + 1
     col_w = (W - 2 * MARGIN - label_w) / max(len(names), 1)
     fs = 6.0 if col_w >= 0.42 else 5.2
-    row_h = min(0.42, (top - MARGIN - 2.6) / n_r)
+    # a matrix of few scenarios (the quick check) gets taller cells, so the page is used
+    row_h = min(0.42 if n_r > 6 else 0.9, (top - MARGIN - 2.6) / n_r)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(0, W)
     ax.set_ylim(0, H)

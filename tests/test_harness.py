@@ -347,14 +347,16 @@ def test_a_controller_without_last_info_runs_and_records_no_diagnostics():
                                                      + 10 * s[0] + 25 * s[1])))
 
 
-def test_an_encoder_scenario_in_compare_fails_full_state_rows_with_the_reason():
+def test_an_encoder_scenario_in_compare_makes_full_state_rows_na_with_the_remedy():
     from analysis.compare import compare
     from analysis.scenarios import Scenario
 
     sc = Scenario(name="encoders", s0=(0.0, 0.0, 0.3, 0.0), t_final=2.0, sensor="encoders")
     res = compare({"PID": lambda plant: PID_PAPER(), "LQR": LQR}, [sc], progress=False)
     lqr = res.row("encoders", "LQR")
-    assert not lqr.success and "x_dot, theta_dot" in lqr.reason and "Observed" in lqr.reason
+    # a user's full-state class with no estimator to put in front: N/A, naming the remedy
+    assert not lqr.applicable and not lqr.success
+    assert "x_dot, theta_dot" in lqr.reason and "Observed" in lqr.reason
     pid = res.row("encoders", "PID")
     ref = simulate(sc.plant(), PID_PAPER(), sc.s0, 2.0, sensor=ENCODERS)
     assert pid.rmse == pytest.approx(math.sqrt(np.mean(ref.s[1:, 2] ** 2)), rel=1e-12)

@@ -219,10 +219,16 @@ def test_no_page_of_the_quick_report_has_overlapping_texts(quick_pages):
     assert not bad, bad
 
 
+#: Pages whose content is a line per scenario or per MPC run: the quick check's three
+#: scenarios leave them short (the full report fills them); and the appendix's divider.
+_SCALES_WITH_THE_SUITE = ("Appendix", "The answer", "Results:", "MPC solve times")
+
+
 def test_no_page_of_the_quick_report_is_more_than_two_thirds_empty(quick_pages):
-    # the appendix's divider is a divider: its contents of the quick report's few scenarios
     empty = {f"p{i + 1} {title}": round(layout(fig)[1], 2)
-             for i, (title, fig) in enumerate(quick_pages) if title != "Appendix"}
+             for i, (title, fig) in enumerate(quick_pages)
+             if not title.startswith(_SCALES_WITH_THE_SUITE)}
+    assert len(empty) >= len(quick_pages) - len(_SCALES_WITH_THE_SUITE)
     assert all(v <= MAX_EMPTY for v in empty.values()), \
         {k: v for k, v in empty.items() if v > MAX_EMPTY}
 

@@ -411,7 +411,7 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
     for name, reason in BAD_REASONS.items():
         assert res.comparison.row("short", name).reason == reason
     titles = res.pages
-    assert "Stability margins of the linear controllers" in titles
+    assert "Margins, |S|, |T| and internal stability" in titles
     assert any(t.startswith("MPC solve times") for t in titles)
     assert "Robustness: success over sampled plants and regions of attraction" in titles
     assert any(t.startswith("Robustness (generic path, 3 samples): regions of attraction")
@@ -419,9 +419,10 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
     findings = " ".join(t for t, title in zip(texts, titles) if title.startswith("Findings"))
     assert "raises at build is not in the robustness pages: its design failed" in findings
     assert "mine: a user's controller, tests.test_plugins._LinearUser" in findings
-    margins = " ".join(t for t, title in zip(texts, titles)
-                       if title.startswith("Stability margins"))
-    assert "mine" in margins and "PID-RMSE" in margins and "solver" not in margins
+    margins = " ".join(t for t, title in zip(texts, titles) if title.startswith("Margins"))
+    # the user's linear loop is analysed; a controller without one is a row saying so
+    assert "mine" in margins and "PID-RMSE" in margins
+    assert "solver n/a" in margins
 
 
 # -- the command line -------------------------------------------------------------------------

@@ -256,7 +256,10 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     from reports.mpc_pages import mpc_pages
 
     main, appendix = mpc_pages(cmp)
-    assert len(main) == 1 and len(appendix) == 1
+    # one run: its solve times fit the page under the summary (many runs: the appendix)
+    assert len(main) == 1 and appendix == []
+    assert "Every run (ms per controller sample)" in " ".join(t.get_text()
+                                                              for t in main[0].texts)
     text = " ".join(t.get_text() for page in main + appendix for t in page.texts)
     assert text.startswith("MPC solve times")
     row = cmp.row("solver run", "solver")

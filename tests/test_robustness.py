@@ -158,7 +158,7 @@ def test_roa_of_the_paper_pid_agrees_with_linear_theory_near_the_origin():
     thd = np.linspace(-0.5, 0.5, 9)
     disc = (th[:, None] / 0.2) ** 2 + (thd[None, :] / 0.5) ** 2 <= 1.0
     gains = {"stable": (-308.08, -63.55, -94.96), "unstable": (-20.0, 0.0, 0.0)}
-    verdict = {k: margins(FRICTIONLESS, PID(*g)).stable for k, g in gains.items()}
+    verdict = {k: margins(FRICTIONLESS, PID(*g)).loop_stable for k, g in gains.items()}
     assert verdict == {"stable": True, "unstable": False}
     roa = {k: region_of_attraction(partial(_pid, g), FRICTIONLESS, th, thd, t_final=10.0,
                                    track=math.inf, progress=False) for k, g in gains.items()}

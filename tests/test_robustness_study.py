@@ -73,9 +73,9 @@ def test_the_small_sample_note_states_its_interval():
 
 def test_generic_sample_counts_follow_the_run_cost():
     line = standard_controllers(PAPER_PLANT, best_pid=False,
-                                names=["MPC", "MPC-EKF", "SwingUp"])
+                                names=["MPC", "MPC-EKF @ 50 Hz", "SwingUp"])
     assert generic_samples(line["MPC"], 120, 40, 4) == 12           # run_cost 10
-    assert generic_samples(line["MPC-EKF"], 120, 40, 4) == 4        # run_cost 30
+    assert generic_samples(line["MPC-EKF @ 50 Hz"], 120, 40, 4) == 4    # run_cost 30
     assert generic_samples(line["SwingUp"], 120, 40, 4) == 40       # run_cost 1, capped
 
 
