@@ -740,7 +740,8 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
     row, traj = run_pair(enc, "mine", _full_state)
     assert traj is None and not row.applicable and not row.success
     assert row.reason == ("N/A: reads x_dot, theta_dot, which the sensor 'encoders' does not "
-                          "measure, and has no estimator")
+                          "measure, and has no estimator (put one in front: "
+                          "controllers.Observed)")
     cmp = Comparison(scenarios=(enc,), controllers=("mine",), rows=(row,), trajectories={})
     path = cmp.to_csv(tmp_path / "na.csv")
     with open(path) as f:
