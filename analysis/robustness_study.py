@@ -89,15 +89,16 @@ def generic_samples(factory, budget: float = STUDY["generic_budget"],
 
 
 def interval_note(n: int) -> str:
-    """What ``n`` samples can say: the 95 % interval of an all-successful run, ``"12 of 12
-    succeed: 95 % Clopper-Pearson interval 73.5-100 %"``.
+    """What ``n`` samples can say at best: the 95 % interval if all of them succeeded,
+    ``"even 12 of 12 successes give a 95 % Clopper-Pearson interval of 73.5-100 %"``.
 
     Parameters
     ----------
     n : int
     """
     lo, _ = clopper_pearson_interval(n, n)
-    return f"{n} of {n} succeed: 95 % Clopper-Pearson interval {100 * lo:.1f}-100 %"
+    return (f"even {n} of {n} successes give a 95 % Clopper-Pearson interval of "
+            f"{100 * lo:.1f}-100 %")
 
 
 def with_codegen(factory):

@@ -674,15 +674,32 @@ def answer_paragraphs(cmp) -> list:
     -------
     list of str
     """
-    from analysis.compare import N_SEEDS, TIE_BAND
+    from analysis.compare import TIE_BAND
 
     rank = cmp.ranking("common")
     out = []
     if not rank or rank[0][1] == 0:
         return ["No controller succeeds in any counted scenario: there is no recommendation."]
-    first, k, _ = rank[0]
+    first, k, m0 = rank[0]
     level = [c for c, s, _ in rank if s == k]
     s0 = cmp.score(first)
+    tied = [c for c, s, m in rank if s == k and math.isfinite(m) and math.isfinite(m0)
+            and m <= m0 * (1.0 + TIE_BAND)]
+    if len(tied) > 1:
+        # no ranking inside the tie band: the recommendation says so, and where each fails
+        out.append(f"Recommendation: a tie between {', '.join(tied)}. Each succeeds in "
+                   f"{s0.text()} counted scenarios, and their median ratios to the "
+                   "scenario's best where they succeed (1 = best) lie within the "
+                   f"{100 * TIE_BAND:g} % tie band: " + ", ".join(
+                       f"{c} {m:.3g}" for c, s, m in rank if c in tied)
+                   + ". What separates them is where each fails: " + "; ".join(
+                       f"{c} in " + (", ".join(f"{r.scenario} ({_kind(r.reason)})"
+                                               for r in cmp.counted(controller=c)
+                                               if not r.success) or "none")
+                       for c in tied) + ".")
+        out.append("Ranking (successes, then that median ratio; 1 = best): " + "; ".join(
+            f"{i + 1}. {c} {cmp.score(c).text()}" for i, (c, s, m) in enumerate(rank)) + ".")
+        return out + _caveats(cmp, first)
     rec = (f"Recommendation: {first}. It succeeds in {s0.text()} counted scenarios"
            + (f", as many as {', '.join(c for c in level if c != first)}" if len(level) > 1
               else ", more than any other controller")
@@ -694,6 +711,14 @@ def answer_paragraphs(cmp) -> list:
     out.append(rec)
     out.append("Ranking (successes, then that median ratio; 1 = best): " + "; ".join(
         f"{i + 1}. {c} {cmp.score(c).text()}" for i, (c, s, m) in enumerate(rank)) + ".")
+    return out + _caveats(cmp, first)
+
+
+def _caveats(cmp, first) -> list:
+    """The caveats paragraph of :func:`answer_paragraphs`, for the ranking's first."""
+    from analysis.compare import N_SEEDS, TIE_BAND
+
+    out = []
     caveats = []
     bad = [r for r in cmp.counted(controller=first) if not r.success]
     if bad:
@@ -763,9 +788,8 @@ def answer_paragraphs(cmp) -> list:
                        + ".")
     measured = [sc.name for sc in cmp.scenarios if sc.compute_delay == "measured"]
     if measured:
-        caveats.append(f"Scenario(s) {', '.join(measured)} delay each command by the call's "
-                       "measured solve time: their verdicts depend on the machine and its "
-                       "load.")
+        caveats.append(f"In {', '.join(measured)} each command waits for the call's measured "
+                       "solve time: those verdicts depend on the machine and its load.")
     out.append("Caveats that change it:")
     out += [f"- {c}" for c in caveats] or ["- none from these numbers."]
     out.append(weighting_sentence(cmp))

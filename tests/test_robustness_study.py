@@ -67,8 +67,8 @@ def test_bad_interval_input_names_the_argument(args, name):
 
 
 def test_the_small_sample_note_states_its_interval():
-    assert interval_note(12) == ("12 of 12 succeed: 95 % Clopper-Pearson interval "
-                                 f"{100 * 0.025 ** (1 / 12):.1f}-100 %")
+    assert interval_note(12) == ("even 12 of 12 successes give a 95 % Clopper-Pearson "
+                                 f"interval of {100 * 0.025 ** (1 / 12):.1f}-100 %")
 
 
 def test_generic_sample_counts_follow_the_run_cost():

@@ -117,3 +117,16 @@ def test_the_weighting_sentence_says_whether_the_order_holds():
     text = weighting_sentence(_cmp())
     assert "cart x10: Q = diag(10, 10, 100, 1)" in text and "force x10" in text
     assert "stay the same" in text
+
+
+def test_equal_successes_and_ratios_within_the_band_are_a_tie_not_a_recommendation():
+    """Two controllers with the same successes whose median cost ratios lie within the tie
+    band: the answer names a tie and where each fails, and ranks neither first by name."""
+    rows = [_row("paper", "A", cost=10.0), _row("paper", "B", cost=10.1),
+            _row("push", "A", cost=5.0), _row("push", "B", ok=False),
+            _row("noise", "A", ok=False), _row("noise", "B", cost=7.0)]
+    cmp = Comparison(scenarios=(SC["paper"], SC["push"], SC["noise"]), controllers=("A", "B"),
+                     rows=tuple(rows), trajectories={})
+    text = "\n".join(answer_paragraphs(cmp))
+    assert text.startswith("Recommendation: a tie between A, B. Each succeeds in 2/3")
+    assert "A in noise (not balanced); B in push (not balanced)" in text
