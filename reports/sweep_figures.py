@@ -25,8 +25,8 @@ __all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES", "estimator_n
 FAMILIES = (("pid", "PID family"), ("lqr", "LQR and LQG"), ("mpc", "MPC"),
             ("swingup", "swing-up and others"))
 #: Columns of :func:`sweep_rows`.
-SWEEP_HEADER = ("controller", "predicted DM ms", "fails at ms", "F rms 0 N", "F rms x1 N",
-                "F rms x4 N", "largest push N s")
+SWEEP_HEADER = ("controller", "predicted DM ms", "rod lost at ms", "F rms noise 0 N",
+                "F rms noise x1 N", "F rms noise x4 N", "largest push N s")
 #: (behind an estimator, its full-state twin) pairs the noise note compares.
 ESTIMATOR_PAIRS = (("LQG", "LQR"), ("LQG-fc", "LQR-fc"), ("SwingUp-EKF", "SwingUp"),
                    ("MPC-EKF", "MPC"))
