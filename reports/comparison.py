@@ -243,6 +243,8 @@ _DISTURBANCE_UNITS = {"impulse": "N s", "step": "N", "pulse": "N"}
 def _overview_table(scenarios):
     """``(header, rows, note)`` of the scenario overview; the delay column only when a
     scenario has a delay."""
+    import numpy as np
+
     def fmt(v, unit=""):
         return "-" if v is None else f"{v:g}{unit}"
 
@@ -255,6 +257,12 @@ def _overview_table(scenarios):
                            f"at {d.time:g} s" + (f" for {d.duration:g} s" if d.duration else "")
                            for d in sc.disturbances) or "-"
         noise = "-" if not any(sc.noise_std) else ", ".join(f"{v:g}" for v in sc.noise_std)
+        sensor = sc.sensor
+        if noise == "-" and sensor is not None and np.any(np.asarray(sensor.noise_std)):
+            # the noise lives in the scenario's sensor: per measured output
+            std = np.broadcast_to(np.asarray(sensor.noise_std, dtype=float),
+                                  (len(sensor.outputs),))
+            noise = ", ".join(f"{o} {v:g}" for o, v in zip(sensor.outputs, std))
         plant = sc.preset + ("" if not sc.params else " (" + ", ".join(
             f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
             for k, v in sc.params.items()) + ")")
