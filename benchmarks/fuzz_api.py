@@ -185,13 +185,10 @@ def main(argv=None):
         total.update(counts)
         rows.append(("command line", sum(counts.values()), *(counts[o] for o in OUTCOMES)))
         problems.extend(cli_problems)
-    widths = [max(len(str(r[i])) for r in rows + [HEADER]) for i in range(len(HEADER))]
-    line = lambda r: "  ".join(str(v).rjust(w) if i else str(v).ljust(w)  # noqa: E731
-                               for i, (v, w) in enumerate(zip(r, widths)))
-    print(line(HEADER))
-    for r in rows:
-        print(line(r))
-    print(line(("total", sum(total.values()), *(total[o] for o in OUTCOMES))))
+    from analysis.tables import format_table
+
+    rows.append(("total", sum(total.values()), *(total[o] for o in OUTCOMES)))
+    print(format_table(rows, HEADER, left=(0,)))
     for p in problems:
         print("\n" + p[:1500])
     return 1 if problems else 0
