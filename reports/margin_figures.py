@@ -26,7 +26,7 @@ from .style import controller_style
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
-           "nyquist_label", "same_loop", "plot_sensitivity", "margin_rows",
+           "nyquist_label", "draw_nyquist", "same_loop", "plot_sensitivity", "margin_rows",
            "MARGIN_HEADER", "MARGIN_NOTE", "THROUGH_MINUS_ONE"]
 
 
@@ -179,6 +179,37 @@ def nyquist_label(mr: Margins) -> str:
             f"Z = {mr.closed_loop_rhp_poles}; min |1 + L| = {d:.3g}")
 
 
+def draw_nyquist(ax, mr: Margins, radius: float, color, *, lw=(1.1, 0.8), marker=(10, 1.6),
+                 grid_lw=(0.5, 0.4), labels=(None, None)) -> np.ndarray:
+    """The Nyquist curve of ``mr`` on ``ax``: ``w > 0`` solid, ``w < 0`` dashed, beyond
+    ``|L| = radius`` squeezed into the ring ``(radius, 2 radius)`` (:func:`_compress`), the
+    -1 point, the two rings and the axes; returns the squeezed curve.
+
+    Parameters
+    ----------
+    ax : Axes
+    mr : Margins
+    radius : float
+    color : colour of the curve
+    lw, marker, grid_lw : pairs
+        Line widths of the two branches, the -1 marker's size and edge width, the rings' and
+        the axes' line widths.
+    labels : pair of str or None
+        Legend labels of the two branches.
+    """
+    z = _compress(np.asarray(mr.nyquist_response.response), radius)
+    ax.plot(z.real, z.imag, lw=lw[0], color=color, label=labels[0])
+    ax.plot(z.real, -z.imag, lw=lw[1], ls="--", color=color, label=labels[1])
+    ax.plot([-1], [0], marker="+", ms=marker[0], mew=marker[1], color="C3")
+    t = np.linspace(0, 2 * np.pi, 200)
+    for r in (radius, 2 * radius):
+        ax.plot(r * np.cos(t), r * np.sin(t), color="0.8", lw=grid_lw[0])
+    ax.axhline(0, color="k", lw=grid_lw[1])
+    ax.axvline(0, color="k", lw=grid_lw[1])
+    ax.set_aspect("equal", adjustable="datalim")
+    return z
+
+
 def nyquist_figure(mr: Margins, radius: float = 3.0, title: str = "") -> Figure:
     """Nyquist curve of ``L`` along python-control's indented contour, with -1 marked.
 
@@ -199,23 +230,15 @@ def nyquist_figure(mr: Margins, radius: float = 3.0, title: str = "") -> Figure:
 
     mr = _check_one(mr)
     radius = check_positive("radius", radius)
-    z = _compress(np.asarray(mr.nyquist_response.response), radius)
     fig = Figure(figsize=(6.5, 6.0), layout="constrained")
     ax = fig.subplots()
-    ax.plot(z.real, z.imag, lw=1.3, color="C0", label="w > 0")
-    ax.plot(z.real, -z.imag, lw=1.0, ls="--", color="C0", label="w < 0")
+    z = draw_nyquist(ax, mr, radius, "C0", lw=(1.3, 1.0), marker=(14, 2), grid_lw=(0.6, 0.5),
+                     labels=("w > 0", "w < 0"))
     n = len(z)
     for i in (n // 4, n // 2, 3 * n // 4):
         if i + 1 < n:
             ax.annotate("", xy=(z[i + 1].real, z[i + 1].imag), xytext=(z[i].real, z[i].imag),
                         arrowprops={"arrowstyle": "->", "color": "C0"})
-    ax.plot([-1], [0], marker="+", ms=14, mew=2, color="C3")
-    t = np.linspace(0, 2 * np.pi, 200)
-    for r in (radius, 2 * radius):
-        ax.plot(r * np.cos(t), r * np.sin(t), color="0.8", lw=0.6)
-    ax.axhline(0, color="k", lw=0.5)
-    ax.axvline(0, color="k", lw=0.5)
-    ax.set_aspect("equal", adjustable="datalim")
     name = "L_w" if mr.dt else "L"
     squeeze = f"|{name}| > {radius:g} squeezed into ({radius:g}, {2 * radius:g})"
     ax.set_xlabel(f"Re {name}  ({squeeze})")

@@ -16,7 +16,7 @@ import numpy as np
 from analysis.stability import Margins, short_verdict
 
 from .figures import envelope
-from .margin_figures import (_compress, _distinct, _freq, _nyquist_cell, nyquist_label,
+from .margin_figures import (_distinct, draw_nyquist, _freq, _nyquist_cell, nyquist_label,
                              plot_sensitivity)
 from .style import controller_style
 
@@ -177,17 +177,7 @@ def _bode_panel(fig, rect, name, mr):
 
 def _nyquist_panel(fig, rect, name, mr, radius=3.0):
     ax = fig.add_axes(rect)
-    z = _compress(np.asarray(mr.nyquist_response.response), radius)
-    colour = controller_style(name.split(" = ")[0])["color"]
-    ax.plot(z.real, z.imag, lw=1.1, color=colour)
-    ax.plot(z.real, -z.imag, lw=0.8, ls="--", color=colour)
-    ax.plot([-1], [0], marker="+", ms=10, mew=1.6, color="C3")
-    t = np.linspace(0, 2 * np.pi, 200)
-    for r in (radius, 2 * radius):
-        ax.plot(r * np.cos(t), r * np.sin(t), color="0.8", lw=0.5)
-    ax.axhline(0, color="k", lw=0.4)
-    ax.axvline(0, color="k", lw=0.4)
-    ax.set_aspect("equal", adjustable="datalim")
+    draw_nyquist(ax, mr, radius, controller_style(name.split(" = ")[0])["color"])
     ax.set_title(name, fontsize=7.5)
     ax.text(0.02, 0.02, f"{nyquist_label(mr).split(';')[0]}\n{short_verdict(mr)}",
             transform=ax.transAxes, fontsize=6.5, va="bottom")
