@@ -1,23 +1,29 @@
-"""Rollouts, metrics, tuning, stability and robustness analysis of cart-pole controllers."""
-from .batch import (
-           BatchResult,
-           rollout_batch,
-           simulate_feedback_batch,
-           simulate_pid_batch,
-)
-from .harness import simulate
-from .identification import (IdentifiabilityWarning, Identification, ModelFitWarning,
-                             identify)
-from .metrics import Metrics, compute_metrics
-from .robustness import ROA, MonteCarlo, monte_carlo, region_of_attraction
-from .routh import pid_stability_region
-from .stability import Margins, margins
-from .trajectory import Trajectory
-from .tuning import TuningResult, tune_pid
+"""Computation only: closed-loop rollouts, their evaluation, linear analysis, tuning,
+experiments over scenarios, robustness and system identification, one subpackage per concept
+(bottom up: ``common``, ``evaluation``, ``simulation``, ``scenarios``, ``linear``, ``tuning``,
+``experiments``, ``robustness``, ``identification``). The names below are the stable API;
+paths inside the subpackages may change."""
+from analysis.evaluation.metrics import Metrics, compute_metrics
+from analysis.evaluation.trajectory import Trajectory
+from analysis.evaluation.verdict import DEFAULT_TRACK, Verdict, success
+from analysis.experiments.compare import Comparison, compare
+from analysis.experiments.lineup import standard_controllers
+from analysis.identification.fit import (IdentifiabilityWarning, Identification,
+                                         ModelFitWarning, identify)
+from analysis.linear.routh import pid_stability_region
+from analysis.linear.stability import Margins, margins
+from analysis.robustness.attraction import ROA, region_of_attraction
+from analysis.robustness.sampled import MonteCarlo, monte_carlo
+from analysis.scenarios.scenario import SUITE_DIR, Scenario, load_scenarios
+from analysis.simulation.batch import (BatchResult, rollout_batch, simulate_feedback_batch,
+                                       simulate_pid_batch)
+from analysis.simulation.harness import simulate
+from analysis.tuning.tune import TuningResult, tune_pid
 
 __all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch",
-           "BatchResult",
-           "Trajectory", "Metrics", "compute_metrics", "Margins", "margins",
-           "pid_stability_region", "TuningResult", "tune_pid", "monte_carlo",
-           "region_of_attraction", "MonteCarlo", "ROA", "identify", "Identification",
-           "IdentifiabilityWarning", "ModelFitWarning"]
+           "BatchResult", "Trajectory", "Metrics", "compute_metrics", "success", "Verdict",
+           "DEFAULT_TRACK", "Scenario",
+           "load_scenarios", "SUITE_DIR", "compare", "Comparison", "standard_controllers",
+           "Margins", "margins", "pid_stability_region", "TuningResult", "tune_pid",
+           "monte_carlo", "region_of_attraction", "MonteCarlo", "ROA", "identify",
+           "Identification", "IdentifiabilityWarning", "ModelFitWarning"]

@@ -12,7 +12,7 @@ command): the median wall time of
 
 each the median of ``REPEATS`` interleaved passes over the recorded samples, in
 microseconds, and their ratios to the LQR call. Then a Monte Carlo over ``MC_SAMPLES`` sampled plants
-(:func:`analysis.robustness.monte_carlo`, the paper's scenario) of the LQG and of the
+(:func:`analysis.robustness.sampled.monte_carlo`, the paper's scenario) of the LQG and of the
 discrete LQR at the same sample time, both in the fused kernel (LQG through its compiled
 law), as a ratio of median wall times over ``MC_REPEATS`` interleaved runs. The kernel has no sensor stage yet, so the filter there reads x
 and theta from the exact state. Run: ``python benchmarks/bench_estimation.py``.
@@ -114,7 +114,7 @@ def main():
 
 def monte_carlo_ratio():
     """Wall time and success rate of the fused Monte Carlo, LQG against LQR."""
-    from analysis.robustness import monte_carlo
+    from analysis.robustness.sampled import monte_carlo
 
     factories = {"LQR dt=10 ms": functools.partial(LQR, dt=DT), "LQG": LQG,
                  "LQR-fc dt=10 ms": functools.partial(LQR, dt=DT, friction_compensation=True),

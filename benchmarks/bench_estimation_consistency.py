@@ -4,7 +4,7 @@ For each plant (the paper's without its dry friction, the CTMS pendulum, the CTM
 without its viscous friction, the paper's as published) and :data:`plant.ENCODERS` at
 ``dt = 10 ms``, the steady-state Kalman filter with the quantisation taken as white noise
 (``RN = diag(q^2 / 12)``) beside the default model (its variances inflated, see
-:mod:`controllers.estimators`): the inflation factors ``k``, the NEES of the KF and the EKF
+:mod:`controllers.estimators.kalman`): the inflation factors ``k``, the NEES of the KF and the EKF
 (mean of ``e^T P^-1 e`` over ``N_SAMPLES`` samples of a closed loop driven by the filter's own
 force noise, the LQR on the estimate; every ``EVERY``-th sample after the first ``SKIP``,
 with the chi-square 95 % band of that count; 4 is consistent), the share of samples beyond

@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from analysis import identify
-from analysis.identification import _Problem
-from analysis.rig import excitation_log
+from analysis.identification.fit import _Problem
+from analysis.identification.excitation import excitation_log
 from plant import PAPER
 from reports.examples.rig_log import RIG
 

@@ -62,7 +62,7 @@ SUBSTEPS = 1
 T_FINAL = 5.0
 ROUNDS = 7
 F_MAX = PAPER.force_limit - PAPER.coulomb_force
-#: The options our SQP passes to sqpmethod (controllers/mpc.py), given to the plain script.
+#: The options our SQP passes to sqpmethod (controllers/mpc/controller.py), given to the plain script.
 SQP_OPTIONS = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": 30,
                "tol_pr": 1e-9, "tol_du": 1e-9, "print_header": False,
                "print_iteration": False, "print_status": False, "print_time": False,

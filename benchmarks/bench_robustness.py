@@ -11,7 +11,7 @@
    worker processes), against its 60 s target; with ``--mpc-interpreted`` also the same run
    with the solver interpreted by CasADi (about four times slower).
 
-5. The report's robustness study (``analysis.robustness_study.robustness_study`` on the
+5. The report's robustness study (``analysis.robustness.study.robustness_study`` on the
    default line-up, full or ``--study-quick`` sizes), warm: one untimed run fills the result
    cache with the generic-path rows, then the median wall time and this process's and its
    workers' CPU time, per part, with the machine and its load (``--only-study``).
@@ -31,13 +31,11 @@ import time
 import numpy as np
 
 from analysis import simulate_pid_batch
-from analysis.executors import chunk_size
-from analysis.robustness import (
-    default_controllers,
-    draw_sample,
-    monte_carlo,
-    region_of_attraction,
-)
+from analysis.common.executors import chunk_size
+from analysis.experiments.lineup import default_controllers
+from plant.sampling import draw_sample
+from analysis.robustness.sampled import monte_carlo
+from analysis.robustness.attraction import region_of_attraction
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 from reports.cli.robustness import MPC_SAMPLES, _lineup_factory
@@ -111,8 +109,8 @@ def main(argv=None):
 
 def _study(plant, repeats, quick):
     """Part 5: the report's robustness study, warm."""
-    from analysis.lineup import resolve_controllers
-    from analysis.robustness_study import robustness_study
+    from analysis.experiments.lineup import resolve_controllers
+    from analysis.robustness.study import robustness_study
 
     factories = resolve_controllers(None, plant)
     t0, c0 = time.perf_counter(), time.process_time() + _children_cpu()
@@ -189,7 +187,7 @@ def _generic(plant, n, no_dask):
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=":0") as cluster, Client(cluster) as client:
-            client.run(lambda: __import__("analysis.robustness"))     # warm the workers
+            client.run(lambda: __import__("analysis.robustness.sampled"))     # warm the workers
             monte_carlo(lqri, plant, 2 * workers, scenario={"t_final": 0.1},
                         executor=client, progress=False)               # load the kernels
             before = client.run(time.process_time)

@@ -32,7 +32,8 @@ import time
 import numpy as np
 import scipy.optimize as so
 
-from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective, tune_pid
+from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
+from analysis.tuning.tune import tune_pid
 from plant import PAPER, CartPole
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

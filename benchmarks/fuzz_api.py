@@ -185,7 +185,7 @@ def main(argv=None):
         total.update(counts)
         rows.append(("command line", sum(counts.values()), *(counts[o] for o in OUTCOMES)))
         problems.extend(cli_problems)
-    from analysis.tables import format_table
+    from analysis.common.tables import format_table
 
     rows.append(("total", sum(total.values()), *(total[o] for o in OUTCOMES)))
     print(format_table(rows, HEADER, left=(0,)))

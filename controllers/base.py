@@ -13,7 +13,7 @@ Analysis code asks for a seam; it never branches on a controller's class.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Mapping, Protocol, runtime_checkable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 

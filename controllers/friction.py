@@ -26,8 +26,7 @@ from plant import PlantParams
 from plant.dynamics import FRICTION_COULOMB, FRICTION_NONE, FRICTION_PAPER
 from plant.validation import check_real
 
-__all__ = ["compensate", "compensate_kernel", "FrictionCompensation", "FRICTION_NONE",
-           "FRICTION_PAPER", "FRICTION_COULOMB"]
+__all__ = ["compensate", "compensate_kernel", "FrictionCompensation"]
 
 
 @register_jitable

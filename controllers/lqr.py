@@ -22,14 +22,14 @@ import numpy as np
 from numba.extending import register_jitable
 
 from plant import discretize, linearize
-from plant.validation import (check_bool, check_plant, check_positive, check_real,
-                              check_state, real_array)
+from plant.validation import check_bool, check_positive, check_real, check_state, real_array
+from plant.model import check_plant
 
-from . import pid as _pid
-from . import friction as _friction
-from .base import CompiledLaw, StateFeedbackLoop
-from .friction import FrictionCompensation, compensate
-from .pid import wrap_angle
+from controllers import pid as _pid
+from controllers import friction as _friction
+from controllers.base import CompiledLaw, StateFeedbackLoop
+from controllers.friction import FrictionCompensation, compensate
+from controllers.pid import wrap_angle
 
 INFO_KEYS = ("u_unsat", "integral")
 

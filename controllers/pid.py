@@ -23,9 +23,9 @@ from plant.validation import (check_bool, check_choice, check_int, check_positiv
 from plant.dynamics import FRICTION_COULOMB
 from plant.sensors import STATE_NAMES
 
-from . import friction as _friction
-from .base import CompiledLaw, OutputFeedbackLoop
-from .friction import FrictionCompensation, compensate
+from controllers import friction as _friction
+from controllers.base import CompiledLaw, OutputFeedbackLoop
+from controllers.friction import FrictionCompensation, compensate
 
 _NPFLOAT = np.float64
 _FLOAT_MAX = 1.7976931348623157e308

@@ -1,7 +1,7 @@
 """Any observation -> action policy as a controller: :class:`PolicyController`.
 
 A policy trained on :mod:`plant.env` (or written by hand) runs wherever a controller runs:
-:func:`analysis.simulate`, :func:`analysis.compare.compare` (through
+:func:`analysis.simulate`, :func:`analysis.experiments.compare.compare` (through
 :class:`PolicyFactory`, which pickles) and the report. Two shapes of policy are accepted:
 
 * a callable ``policy(obs) -> action``;
@@ -156,7 +156,7 @@ class PolicyController:
 
 class PolicyFactory:
     """A picklable factory ``factory(plant, dt=None) -> PolicyController`` for
-    :func:`analysis.compare.compare` (which runs pairs in worker processes).
+    :func:`analysis.experiments.compare.compare` (which runs pairs in worker processes).
 
     Parameters
     ----------

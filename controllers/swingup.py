@@ -30,11 +30,12 @@ from __future__ import annotations
 import math
 from types import MappingProxyType
 
-from plant.validation import check_plant, check_positive, check_real
+from plant.validation import check_positive, check_real
+from plant.model import check_plant
 
-from .friction import FrictionCompensation
-from .lqr import LQR
-from .pid import wrap_angle
+from controllers.friction import FrictionCompensation
+from controllers.lqr import LQR
+from controllers.pid import wrap_angle
 
 INFO_KEYS = ("mode", "energy", "u_unsat")
 MODE_SWING, MODE_BALANCE = 0, 1

@@ -1,12 +1,12 @@
 """The cart-pole plant: parameters, equations of motion (written once), integrators,
 linearisation."""
-from .dynamics import INTEGRATORS, casadi_dynamics, casadi_step
-from .linearization import (cart_tf, check_equilibrium, discretize, is_equilibrium, linearize,
+from plant.dynamics import INTEGRATORS, casadi_dynamics, casadi_step
+from plant.linearization import (cart_tf, check_equilibrium, discretize, is_equilibrium, linearize,
                         pendulum_tf, tf_coefficients)
-from .model import CartPole
-from .params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset
-from .sensors import ENCODERS, FULL_STATE, Sensor
-from .simulator import Simulator
+from plant.model import CartPole
+from plant.params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset
+from plant.sensors import ENCODERS, FULL_STATE, Sensor
+from plant.simulator import Simulator
 
 __all__ = ["CartPole", "Simulator", "Sensor", "FULL_STATE", "ENCODERS", "PlantParams", "PAPER", "CTMS", "GYM", "PRESETS", "preset",
            "FRICTION_MODELS", "INTEGRATORS", "casadi_dynamics", "casadi_step", "linearize",

@@ -251,7 +251,7 @@ def casadi_step(params, integrator="rk4", dt=1e-3, name: str = "cartpole_step"):
 
     import casadi as ca
 
-    from .validation import check_positive
+    from plant.validation import check_positive
 
     if not isinstance(integrator, str) or integrator not in INTEGRATOR_CODES:
         raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "

@@ -22,7 +22,7 @@ plant step, ``sqrt(sum theta_k^2 / N)``; its additive per-step term is ``theta_k
 angle, target 0). An env step holds the action over ``r = control_dt / dt`` plant steps and
 earns ``-sum theta_k^2`` over the ``r`` states it reaches, so an episode's return ``G``
 gives the paper's RMSE as ``sqrt(-G / N)`` (:func:`paper_step_cost`; its agreement with
-:func:`analysis.metrics.rmse_from_sums` is a test). The gain penalty of eq. 32 has no
+:func:`analysis.evaluation.metrics.rmse_from_sums` is a test). The gain penalty of eq. 32 has no
 counterpart for a policy. Alternatives:
 
 * ``reward="alive"``: Gymnasium CartPole's ``+1`` per env step (use it with the termination
@@ -71,16 +71,16 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import dynamics as _dynamics
-from . import simulator as _simulator
-from . import validation as _validation
-from ._kernel_cache import invalidate_stale
-from .model import CartPole
-from .params import PlantParams, preset as _preset
-from .render import CartPoleCanvas
-from .sensors import FULL_STATE, STATE_NAMES, Sensor
-from .simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance, compiled_entry
-from .validation import (check_bool, check_int, check_positive, check_real,
+from plant import dynamics as _dynamics
+from plant import simulator as _simulator
+from plant import validation as _validation
+from plant._kernel_cache import invalidate_stale
+from plant.model import CartPole
+from plant.params import PlantParams, preset as _preset
+from plant.render import CartPoleCanvas
+from plant.sensors import FULL_STATE, STATE_NAMES, Sensor
+from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance, compiled_entry
+from plant.validation import (check_bool, check_int, check_positive, check_real,
                          check_state, real_array)
 
 __all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "ENV_ID", "REWARDS",
@@ -103,7 +103,7 @@ def paper_step_cost(states) -> float:
     """The paper's per-step cost summed over ``states``: ``sum theta_k^2`` (raw angle),
     added in time order (the order in which an env step reaches the states).
 
-    Restated from the paper's eq. 32 (``analysis.metrics`` keeps the same sum for the RMSE,
+    Restated from the paper's eq. 32 (``analysis.evaluation.metrics`` keeps the same sum for the RMSE,
     ``sqrt(sum theta_k^2 / N)``; the env may not import analysis, and a test checks that the
     two agree).
 

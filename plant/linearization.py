@@ -36,10 +36,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .validation import (check_bool, check_choice, check_plant, check_positive, check_real,
-                         check_state)
-from .model import CartPole
-from .params import PlantParams
+from plant.validation import check_bool, check_choice, check_positive, check_real, check_state
+from plant.model import check_plant
+from plant.model import CartPole
+from plant.params import PlantParams
 
 STATE_NAMES = CartPole.STATE_NAMES
 INPUT_NAME = "u"

@@ -7,9 +7,9 @@ from functools import cached_property
 
 import numpy as np
 
-from . import dynamics as _dyn
-from .validation import check_real, check_state
-from .params import PlantParams
+from plant import dynamics as _dyn
+from plant.validation import check_real, check_state
+from plant.params import PlantParams
 
 
 class CartPole:
@@ -113,3 +113,30 @@ class CartPole:
     def upright(self) -> np.ndarray:
         """The upright equilibrium state ``[0, 0, 0, 0]``."""
         return np.zeros(4)
+
+
+def check_plant(value, name: str = "plant", *, params: bool = False):
+    """A :class:`plant.CartPole` (or, with ``params``, also a :class:`plant.PlantParams`,
+    returned as a ``CartPole``), else a ``TypeError`` naming ``name``.
+
+    Parameters
+    ----------
+    value : object
+        The plant.
+    name : str
+        The parameter's name, for the message.
+    params : bool
+        Accept a ``PlantParams`` too (wrapped in a ``CartPole``).
+
+    Returns
+    -------
+    CartPole
+    """
+    if isinstance(value, CartPole):
+        return value
+    if params:
+        if isinstance(value, PlantParams):
+            return CartPole(value)
+        raise TypeError(f"{name} must be a CartPole or PlantParams, got "
+                        f"{type(value).__name__}")
+    raise TypeError(f"{name} must be a CartPole, got {type(value).__name__}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from .validation import check_choice, check_name, check_positive, check_real
+from plant.validation import check_choice, check_name, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
 FRICTION_MODELS = ("none", "paper", "coulomb")

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .validation import MAGNITUDE_LIMIT, check_int, check_positive, check_real, check_state
+from plant.validation import MAGNITUDE_LIMIT, check_int, check_positive, check_real, check_state
 
 __all__ = ["CartPoleCanvas", "COLORS"]
 

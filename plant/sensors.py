@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .validation import MAGNITUDE_LIMIT, check_name, check_real, check_state
+from plant.validation import MAGNITUDE_LIMIT, check_name, check_real, check_state
 
 __all__ = ["Sensor", "FULL_STATE", "ENCODERS", "STATE_NAMES", "PRESET_SENSORS",
            "missing_outputs", "state_names", "sensor_from", "ROD_ENCODER_RESOLUTION",

@@ -3,7 +3,7 @@
 Everything that advances the nonlinear plant in time goes through :func:`advance`, the one
 compiled step of the generic path: the rollout harness (:func:`analysis.simulate`), the
 Gymnasium environment (:mod:`plant.env`) and system identification drive it. The fused batch
-kernels of :mod:`analysis.batch` keep their own compiled loop around the same
+kernels of :mod:`analysis.simulation.batch` keep their own compiled loop around the same
 :data:`plant.dynamics.step_kernel`.
 
 A step applies the actuator's saturation (``params.force_limit``, and in any case
@@ -18,12 +18,13 @@ import math
 import numba
 import numpy as np
 
-from . import dynamics as _dynamics
-from . import validation as _validation
-from ._kernel_cache import invalidate_stale
-from .dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
-from .model import CartPole
-from .validation import MAGNITUDE_LIMIT, check_plant, check_positive, check_real, check_state
+from plant import dynamics as _dynamics
+from plant import validation as _validation
+from plant._kernel_cache import invalidate_stale
+from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
+from plant.model import CartPole
+from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
+from plant.model import check_plant
 
 __all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
            "STATUS_COMPLETED", "STATUS_NONFINITE",

@@ -207,37 +207,6 @@ def check_mapping(name: str, value):
     return value
 
 
-def check_plant(value, name: str = "plant", *, params: bool = False):
-    """A :class:`plant.CartPole` (or, with ``params``, also a :class:`plant.PlantParams`,
-    returned as a ``CartPole``), else a ``TypeError`` naming ``name``.
-
-    Parameters
-    ----------
-    value : object
-        The plant.
-    name : str
-        The parameter's name, for the message.
-    params : bool
-        Accept a ``PlantParams`` too (wrapped in a ``CartPole``).
-
-    Returns
-    -------
-    CartPole
-    """
-    from .model import CartPole
-
-    if isinstance(value, CartPole):
-        return value
-    if params:
-        from .params import PlantParams
-
-        if isinstance(value, PlantParams):
-            return CartPole(value)
-        raise TypeError(f"{name} must be a CartPole or PlantParams, got "
-                        f"{type(value).__name__}")
-    raise TypeError(f"{name} must be a CartPole, got {type(value).__name__}")
-
-
 def check_options(name: str, value) -> dict:
     """A dictionary of options for a library underneath (CasADi's ``solver_options``): string
     keys, values that are bools, strings, finite floats, integers within 64 bits, or lists

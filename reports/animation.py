@@ -18,7 +18,7 @@ Size: a GIF stays under :data:`GIF_BYTES_PER_PANEL_FRAME` (4 kB) per panel and f
 default panel size, e.g. under 1.3 MB for the README's 8 s two-panel swing-up at 20 fps
 (286 kB measured); :data:`MAX_FRAMES` bounds the count.
 
-Files are written atomically (:func:`analysis.trajectory.atomic_writer`: a temporary file in
+Files are written atomically (:func:`analysis.evaluation.trajectory.atomic_writer`: a temporary file in
 the target folder, then a rename, with the user's umask); Ctrl-C leaves no partial file.
 """
 from __future__ import annotations
@@ -28,14 +28,15 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 
-from analysis.trajectory import Trajectory, atomic_writer
+from analysis.evaluation.trajectory import Trajectory, atomic_writer
 from plant import PRESETS
 from plant.render import COLORS, CartPoleCanvas
-from plant.validation import check_int, check_plant, check_positive, check_real
+from plant.validation import check_int, check_positive, check_real
+from plant.model import check_plant
 
 __all__ = ["animate", "render_frames", "frame_times", "Animation", "FORMATS", "MAX_FRAMES",
            "GIF_BYTES_PER_PANEL_FRAME"]

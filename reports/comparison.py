@@ -1,7 +1,7 @@
 """``cartpole report``: the whole comparison as one printable PDF.
 
 :func:`build_report` runs every standard controller on every scenario of the suite
-(:func:`analysis.compare.compare`), reruns the paper's reproduction, and writes one PDF
+(:func:`analysis.experiments.compare.compare`), reruns the paper's reproduction, and writes one PDF
 (matplotlib's ``PdfPages``, Agg, no LaTeX, TrueType text so that the words can be searched and
 extracted), atomically: an interrupted run leaves neither a partial PDF nor a temporary file.
 
@@ -24,7 +24,7 @@ Sections, in order (:data:`SECTIONS`):
   (:func:`reports.mpc_pages.mpc_pages`; only when an MPC ran);
 * robustness: every model-based controller at 100 Hz over sampled plants (jointly and one
   parameter at a time), its regions of attraction and standard responses
-  (:mod:`analysis.robustness_study`, :func:`reports.robustness_figures.robustness_pages`);
+  (:mod:`analysis.robustness.study`, :func:`reports.robustness_figures.robustness_pages`);
   a user's controllers as :mod:`reports.user_pages` says (sizes in :data:`ROBUSTNESS`);
 * findings: sentences generated from the numbers above.
 
@@ -45,26 +45,25 @@ from pathlib import Path
 import matplotlib
 from tqdm import tqdm
 
-from analysis import lineup
-from analysis.compare import HEADLINE, compare
-from analysis.lineup import (CONTROLLER_DESCRIPTIONS, controller_description,  # noqa: F401
-                             resolve_controllers, standard_controllers, standard_names)
-from analysis.scenarios import load_scenarios
-from analysis.metrics import describe_cost
-from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK
+from analysis.experiments import lineup
+from analysis.experiments.compare import HEADLINE, compare
+from analysis.experiments.lineup import (CONTROLLER_DESCRIPTIONS, controller_description,
+                                         resolve_controllers)
+from analysis.scenarios.scenario import SUITE_DIR, load_scenarios
+from analysis.evaluation.metrics import describe_cost
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK
 from plant import PAPER, CartPole, PlantParams
 from plant.validation import check_bool, check_int
 
-from .document import Section, assemble
-from .figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
-                      table_height, table_pages, text_page, write_pdf)
-from .findings import findings  # noqa: F401 - public here since the report began
-from .scenario_pages import runs_page, scenario_pages, success_rule
-from .summary import answer_pages, design_pages, graded_figure, key_findings, matrix_pages
-from .user_pages import is_user
+from reports.document import Section, assemble
+from reports.figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
+                             table_height, table_pages, text_page)
+from reports.pdf import write_pdf
+from reports.findings import findings  # noqa: F401 - public here since the report began
+from reports.scenario_pages import runs_page, scenario_pages, success_rule
+from reports.summary import answer_pages, design_pages, graded_figure, key_findings, matrix_pages
+from reports.user_pages import is_user
 
-#: The standard scenario suite shipped with the package (``reports/scenarios/*.toml``).
-SUITE_DIR = Path(__file__).resolve().parent / "scenarios"
 #: The controller rate (s) the margins analyse: the line-up's one rate where a scenario sets
 #: none (the sweeps and the robustness study run at it too).
 LINEUP_RATE = 0.01
@@ -72,7 +71,7 @@ LINEUP_RATE = 0.01
 QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
          "controllers": lineup.quick_names(), "routh_resolution": 121}
 #: The robustness pages of a user's controllers (the line-up's are
-#: :data:`analysis.robustness_study.STUDY`'s): Monte Carlo samples and the
+#: :data:`analysis.robustness.study.STUDY`'s): Monte Carlo samples and the
 #: region-of-attraction grid of those with a compiled law (the quick report runs a small
 #: version), ``generic_samples`` for those without (:mod:`reports.user_pages`).
 ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
@@ -90,7 +89,7 @@ class ReportResult:
         Every page's title, in order (the contents page lists the same).
     timings : tuple of (str, float)
         Wall time (s) per section, in the order run.
-    comparison : analysis.compare.Comparison
+    comparison : analysis.experiments.compare.Comparison
     preview : Path or None
         The PNG preview, if written.
     main_pages : int
@@ -198,7 +197,7 @@ def _title_pages(plant, scenarios, names, quick):
                       + (" -- QUICK CHECK (fewer scenarios, shorter runs, fewer "
                          "controllers)" if quick else "")
                       + ". Reproduces and extends " + PAPER_CITATION + ".")
-    from .figures import draw_table, header_depth
+    from reports.figures import draw_table, header_depth
 
     W, H = PAGE_SIZE
     top = H - header_depth("Title", "x" * 250) - 0.15
@@ -282,7 +281,7 @@ def _overview_table(scenarios):
 
 
 def _reproduction_pages(quick, progress):
-    from .reproduce import (CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, run_grid_pages,
+    from reports.reproduce import (CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, run_grid_pages,
                             tuning_table)
 
     runs = []
@@ -309,7 +308,7 @@ def _reproduction_pages(quick, progress):
     more = []
     cached = ""
     if not quick:
-        from . import reproduce_tuning
+        from reports import reproduce_tuning
 
         source = []
         tuning_rows = reproduce_tuning.run(None, progress=False, source=source, runs=runs)
@@ -332,9 +331,9 @@ def _reproduction_pages(quick, progress):
 
 def _margins_of(plant, factories) -> dict:
     """``name -> Margins or reason`` of every controller at :data:`LINEUP_RATE`
-    (:func:`analysis.stability.sampled_margins`); a user's loop that the analysis cannot take
+    (:func:`analysis.linear.stability.sampled_margins`); a user's loop that the analysis cannot take
     is a one-line reason, never a stopped report (ours must work)."""
-    from analysis.stability import sampled_margins
+    from analysis.linear.stability import sampled_margins
 
     out = {}
     for name, fac in factories.items():
@@ -349,7 +348,7 @@ def _margins_of(plant, factories) -> dict:
 
 
 def _routh_pages(plant, gain_sets, resolution):
-    from .margin_figures import stability_region_figure
+    from reports.margin_figures import stability_region_figure
 
     kis = sorted({g[1] for g in gain_sets.values()})
     fig = stability_region_figure(plant, kis[:6], gain_sets=gain_sets, resolution=resolution,
@@ -359,18 +358,18 @@ def _routh_pages(plant, gain_sets, resolution):
 
 
 def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None):
-    """The robustness study's pages (:func:`analysis.robustness_study.robustness_study`,
+    """The robustness study's pages (:func:`analysis.robustness.study.robustness_study`,
     :func:`reports.robustness_figures.robustness_pages`), titled ``Robustness: ...``, then a
     user's controllers' as :mod:`reports.user_pages` says (a sentence per controller left out
     is appended to ``notes``); ``((main pages, appendix pages), study)``, the study ``None``
     when it did not run (a user's controllers' pages go to the appendix)."""
     import numpy as np
 
-    from analysis.robustness_study import (ROA_NEIGHBOURHOOD, STUDY, STUDY_CONTROLLERS,
+    from analysis.robustness.study import (ROA_NEIGHBOURHOOD, STUDY, STUDY_CONTROLLERS,
                                            robustness_study)
 
-    from .robustness_figures import robustness_pages, study_pages
-    from .user_pages import is_user, user_robustness
+    from reports.robustness_figures import robustness_pages, study_pages
+    from reports.user_pages import is_user, user_robustness
 
     own = {n: f for n, f in factories.items() if not is_user(f)}
     users = {n: f for n, f in factories.items() if is_user(f)}
@@ -426,7 +425,7 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         Default: the standard line-up (or its quick set) and the installed plugins. A
         sequence of names (standard, plugin, or ``"NAME=module:callable"``), or a mapping
         ``name -> factory``, Controller class or name/spec string
-        (:func:`analysis.lineup.resolve_controllers`): ``{"Mine": Mine, "LQR": "LQR"}``. A
+        (:func:`analysis.experiments.lineup.resolve_controllers`): ``{"Mine": Mine, "LQR": "LQR"}``. A
         user's controller goes through every page that applies (:mod:`reports.user_pages`);
         an error in it is a failed row with the reason, never a crashed report.
     progress : bool
@@ -434,17 +433,17 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
     preview : str or Path or None
         Also render the first scenario page to this PNG (small, for the README).
     executor : object or None
-        Passed to :func:`analysis.compare.compare`.
+        Passed to :func:`analysis.experiments.compare.compare`.
     params : str, Path or None
         A plant file (:meth:`plant.PlantParams.to_toml`): the controllers are designed on it
-        and every scenario on the paper's preset runs on it (``analysis.scenarios.on_plant``);
+        and every scenario on the paper's preset runs on it (``analysis.scenarios.scenario.on_plant``);
         default the paper's plant. The paper-reproduction pages stay on the paper's plant.
     robustness_samples : int or None
         Sampled plants of the robustness study of a user's controller without a compiled law
         (the generic path; its region of attraction has about as many cells); default
         ``ROBUSTNESS["generic_samples"]``, 0 leaves such controllers out of those pages.
     cache : bool
-        Read and write the result cache (:mod:`analysis.result_cache`) for the best-PID
+        Read and write the result cache (:mod:`analysis.common.result_cache`) for the best-PID
         search and the paper's re-run optimisations; a page whose numbers came from it says
         so. ``False`` computes both (and stores nothing).
     render_workers : int or None
@@ -458,7 +457,7 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
     -------
     ReportResult
     """
-    from analysis.result_cache import bypassed
+    from analysis.common.result_cache import bypassed
 
     with bypassed(not check_bool("cache", cache)):
         return _build(out, scenarios, quick, controllers, progress, preview, executor, params,
@@ -477,7 +476,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         scenarios = load_scenarios(scenarios)
     scenarios = tuple(scenarios)
     if params is not None:
-        from analysis.scenarios import on_plant
+        from analysis.scenarios.scenario import on_plant
 
         scenarios = on_plant(scenarios, params)
     if quick:
@@ -506,16 +505,16 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             graded = [graded_figure(cmp)]
         bar.update(1)
         with clock.section("stability margins"):
-            from .margin_summary import margin_appendix_pages, margins_summary_page
+            from reports.margin_summary import margin_appendix_pages, margins_summary_page
 
             named = _margins_of(plant, factories)
             margin_pages = [margins_summary_page(named)] + (
                 [] if quick else margin_appendix_pages(named))
         bar.update(1)
         with clock.section("push, noise and delay sweeps"):
-            from analysis.stress import stress_sweeps
+            from analysis.robustness.stress import stress_sweeps
 
-            from .sweep_figures import sweep_pages
+            from reports.sweep_figures import sweep_pages
 
             swept = {n: f for n, f in factories.items() if not is_user(f)}
             # the quick check runs every controller at the sweeps' one sparse level each
@@ -530,7 +529,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                                        QUICK["routh_resolution"] if quick else 301) \
                 if sets else []
         bar.update(1)
-        from analysis.machine import machine
+        from analysis.common.machine import machine
 
         ran_on = machine()          # the load behind the comparison's solve times
         with clock.section("robustness"):
@@ -538,7 +537,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             (robust_main, robust_appendix), study = _robustness_pages(
                 plant, factories, quick, robustness_samples, notes)
         with clock.section("MPC solve times"):
-            from .mpc_pages import mpc_pages
+            from reports.mpc_pages import mpc_pages
 
             mpc_main, mpc_appendix = mpc_pages(
                 cmp, None if study is None else study.head_to_head, ran_on)
@@ -630,8 +629,8 @@ def _entries(scen) -> tuple:
 def _setup_pages(cmp, scenarios) -> list:
     """The set-up: every controller's rate, measurements, knowledge and estimator
     (:mod:`reports.setup_page`), then the scenarios (on the same page when they fit)."""
-    from .figures import draw_table, header_depth
-    from .setup_page import SETUP_HEADER, SETUP_NOTE, setup_rows
+    from reports.figures import draw_table, header_depth
+    from reports.setup_page import SETUP_HEADER, SETUP_NOTE, setup_rows
 
     header, rows, note = _overview_table(scenarios)
     ctrl = setup_rows(cmp)
@@ -714,7 +713,7 @@ def timing_table(result: ReportResult) -> str:
     ----------
     result : ReportResult
     """
-    from analysis.tables import format_table
+    from analysis.common.tables import format_table
 
     total = sum(t for _, t in result.timings)
     rows = [(name, f"{t:.2f}", f"{100 * t / total:.0f}") for name, t in result.timings]

@@ -14,8 +14,8 @@ from __future__ import annotations
 import textwrap
 from dataclasses import dataclass
 
-from .figures import MARGIN, PAGE_SIZE, number_pages, page_figure
-from .pdf import Bookmark, Link
+from reports.figures import MARGIN, PAGE_SIZE, number_pages, page_figure
+from reports.pdf import Bookmark, Link
 
 __all__ = ["Section", "Document", "assemble", "MAIN_PAGES"]
 

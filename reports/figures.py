@@ -13,9 +13,8 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.trajectory import Trajectory, atomic_writer
+from analysis.evaluation.trajectory import Trajectory, atomic_writer
 
-from .pdf import render_workers, write_pdf  # noqa: F401 - the report's writer, public here
 
 #: The most points a plotted line keeps (:func:`envelope`): a 15 000-sample run drawn on a
 #: 7-inch axis is sub-pixel detail beyond this, and rendering time grows with the points.
@@ -155,7 +154,7 @@ FAMILY_TITLES = {"pid": "PID family (theta only, no model)", "lqr": "LQR and LQG
 def _wrapped(t, theta):
     """``(t, theta)`` with theta wrapped to ``[-pi, pi)`` and a NaN at each wrap-around, so
     that a line drawn through it does not jump across the axis."""
-    from analysis.verdict import wrap
+    from analysis.evaluation.verdict import wrap
 
     t = np.asarray(t, dtype=float)
     w = np.asarray(wrap(np.asarray(theta, dtype=float)), dtype=float)
@@ -204,7 +203,7 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
     --------
     plot_response : every run overlaid in one column.
     """
-    from .style import controller_style, family
+    from reports.style import controller_style, family
 
     trajectories = list(trajectories)
     if not trajectories or not all(isinstance(t, Trajectory) for t in trajectories):

@@ -1,6 +1,6 @@
 """The findings page of the comparison report: sentences generated from the numbers.
 
-Every sentence is computed from a :class:`analysis.compare.Comparison`: who stays on the
+Every sentence is computed from a :class:`analysis.experiments.compare.Comparison`: who stays on the
 track, by how much the best PID improves the paper's objective, who fails which scenario and
 why, the cheapest success per scenario by the common cost, the MPC's solve times.
 """
@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 
-from analysis import lineup
-from analysis.metrics import describe_cost
-from analysis.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
+from analysis.experiments import lineup
+from analysis.evaluation.metrics import describe_cost
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from .summary import _kind, _swingup_mpc
+from reports.summary import _kind, _swingup_mpc
 
 __all__ = ["findings"]
 
@@ -24,21 +24,21 @@ def findings(cmp, plant, factories) -> list:
     run that repeats another controller's (``Row.same_as``) is named and counts for each, a
     scenario whose every run repeats another scenario's is counted once, and N/A runs count
     as neither. Each scenario's best run is chosen by its one criterion
-    (:func:`analysis.compare.winner_criterion`: the common cost; a swing-up's time to
-    balance), runs within :data:`analysis.compare.TIE_BAND` of it tied.
+    (:func:`analysis.experiments.compare.winner_criterion`: the common cost; a swing-up's time to
+    balance), runs within :data:`analysis.experiments.compare.TIE_BAND` of it tied.
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     plant : CartPole
         The plant of the paper's objective.
     factories : mapping
-        The controllers that ran (names of :mod:`analysis.lineup`; "PID-best" adds the
+        The controllers that ran (names of :mod:`analysis.experiments.lineup`; "PID-best" adds the
         tuned PID's gains).
     """
-    from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective
+    from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
 
-    from analysis.compare import N_SEEDS, TIE_BAND
+    from analysis.experiments.compare import N_SEEDS, TIE_BAND
 
     out = []
     counted = cmp.counted()

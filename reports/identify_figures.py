@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.identification import Identification
+from analysis.identification.fit import Identification
 
-from .figures import envelope
+from reports.figures import envelope
 
 
 def identification_figure(ident: Identification, title: str = "",

@@ -16,13 +16,13 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.loops import loop_transfer_function
-from analysis.routh import pid_stability_region
-from analysis.stability import Margins, frequency_grid, short_verdict
+from analysis.linear.loops import loop_transfer_function
+from analysis.linear.routh import pid_stability_region
+from analysis.linear.stability import Margins, frequency_grid, short_verdict
 from controllers.pid import PAPER_GAIN_SETS
 
-from .figures import envelope
-from .style import controller_style
+from reports.figures import envelope
+from reports.style import controller_style
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
@@ -264,7 +264,7 @@ def root_locus_figure(plant, controller, gains=None, derivative_filter=None,
     gains : array_like or None
         Values of ``k`` (> 0); default ``logspace(-2, 2, 600)`` plus 1.
     derivative_filter : float or None
-        PID only, as in :func:`analysis.stability.margins`.
+        PID only, as in :func:`analysis.linear.stability.margins`.
     title : str
     """
     import control as ct

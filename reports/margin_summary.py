@@ -3,7 +3,7 @@
 :func:`margins_summary_page` is one page for the main part: per controller its sample time,
 both gain margins, the phase and delay margins, ``Ms`` and ``Mt``, the Nyquist check and the
 internal-stability verdict (every pole of the full linearised loop, the cart's included:
-:attr:`analysis.stability.Margins.stable`), with ``|S|`` and ``|T|`` of the loops under it.
+:attr:`analysis.linear.stability.Margins.stable`), with ``|S|`` and ``|T|`` of the loops under it.
 :func:`margin_appendix_pages` draws the Bode and Nyquist curves of every distinct loop as small
 multiples on two pages. Each controller keeps its :func:`reports.style.controller_style`.
 """
@@ -13,12 +13,12 @@ import math
 
 import numpy as np
 
-from analysis.stability import Margins, short_verdict
+from analysis.linear.stability import Margins, short_verdict
 
-from .figures import envelope
-from .margin_figures import (_distinct, draw_nyquist, _freq, _nyquist_cell, nyquist_label,
+from reports.figures import envelope
+from reports.margin_figures import (_distinct, draw_nyquist, _freq, _nyquist_cell, nyquist_label,
                              plot_sensitivity)
-from .style import controller_style
+from reports.style import controller_style
 
 __all__ = ["margins_summary_page", "margin_appendix_pages", "SUMMARY_HEADER", "SUMMARY_NOTE",
            "summary_rows"]
@@ -61,7 +61,7 @@ def summary_rows(named) -> list:
     Parameters
     ----------
     named : Mapping[str, Margins or str] or sequence of (str, Margins or str)
-        E.g. :func:`analysis.stability.sampled_margins`.
+        E.g. :func:`analysis.linear.stability.sampled_margins`.
     """
     rows = []
     for name, mr in _check_named(named):
@@ -90,7 +90,7 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
     matplotlib.figure.Figure
         Of :data:`reports.figures.PAGE_SIZE`.
     """
-    from .figures import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
+    from reports.figures import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
 
     items = _check_named(named)
     rows = summary_rows(items)
@@ -123,7 +123,7 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
 
 
 def _grid(fig, n, top, bottom, cols=2):
-    from .figures import MARGIN, PAGE_SIZE
+    from reports.figures import MARGIN, PAGE_SIZE
 
     W, H = PAGE_SIZE
     rows = max(1, math.ceil(n / cols))
@@ -203,7 +203,7 @@ def margin_appendix_pages(named, radius: float = 3.0) -> list:
     """
     from plant.validation import check_positive
 
-    from .figures import MARGIN, PAGE_SIZE, page_figure
+    from reports.figures import MARGIN, PAGE_SIZE, page_figure
 
     radius = check_positive("radius", radius)
     items = [(n, m) for n, m in _check_named(named) if isinstance(m, Margins)]

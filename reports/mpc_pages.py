@@ -1,9 +1,9 @@
 """The MPC page: when the MPC wins and when it loses against LQR-fc at the same rate, its
 solve times with the machine behind them, its deadline misses and fallbacks.
 
-:func:`mpc_pages` draws one page from a comparison (:func:`analysis.compare.compare`: the
+:func:`mpc_pages` draws one page from a comparison (:func:`analysis.experiments.compare.compare`: the
 solve times of every MPC row, the model-mismatch and push scenarios) and the robustness
-study's head-to-head (:func:`analysis.head_to_head.head_to_head`: success and cost over the
+study's head-to-head (:func:`analysis.experiments.head_to_head.head_to_head`: success and cost over the
 initial angle and the force limit).
 """
 from __future__ import annotations
@@ -13,10 +13,10 @@ import textwrap
 
 import numpy as np
 
-from analysis.machine import Machine, machine
+from analysis.common.machine import Machine, machine
 
-from .figures import MARGIN, PAGE_SIZE, page_figure
-from .style import controller_style
+from reports.figures import MARGIN, PAGE_SIZE, page_figure
+from reports.style import controller_style
 
 __all__ = ["mpc_pages", "scenario_numbers", "solve_time_rows", "SOLVE_TIME_HEADER",
            "solve_time_summary", "SUMMARY_HEADER"]
@@ -55,7 +55,7 @@ def solve_time_rows(cmp) -> list[tuple[str, ...]]:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     """
     rows = []
     for r in cmp.rows:
@@ -76,7 +76,7 @@ def solve_time_summary(cmp) -> list[tuple[str, ...]]:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     """
     by = {}
     for r in cmp.rows:
@@ -106,7 +106,7 @@ def scenario_numbers(cmp, names=("MPC", "LQR-fc", "LQR")) -> list[str]:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     names : sequence of str
     """
     out = []
@@ -155,11 +155,11 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
         The comparison whose MPC rows hold the solve times.
-    h2h : analysis.head_to_head.HeadToHead or None
+    h2h : analysis.experiments.head_to_head.HeadToHead or None
         The head-to-head over the initial angle and the force limit.
-    provenance : analysis.machine.Machine or None
+    provenance : analysis.common.machine.Machine or None
         The machine and its load when the comparison ran (default: now, which is right when
         the page is built just after the runs).
     """
@@ -205,14 +205,14 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
         y -= (0.16 * text.count("\n") + 0.45) / H
     appendix = []
     if rows:
-        from .figures import draw_table, table_pages
+        from reports.figures import draw_table, table_pages
 
         fig.text(MARGIN / W, y, "\n".join(textwrap.wrap(
             "Solve time per controller sample, over the comparison's runs (misses: calls "
             "longer than the deadline, its sample time where it has none; fallbacks: samples "
             "that used the shifted plan or the LQR)", 115)), fontsize=7.5, va="top",
             weight="bold", linespacing=1.3)
-        from .figures import table_height
+        from reports.figures import table_height
 
         draw_table(fig, SUMMARY_HEADER, rows, y * H - 0.45)
         every = solve_time_rows(cmp)

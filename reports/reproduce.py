@@ -19,7 +19,8 @@ from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 from plant.validation import check_bool
 
-from .figures import response_figure, save_figure, table_pages, write_pdf
+from reports.figures import response_figure, save_figure, table_pages
+from reports.pdf import write_pdf
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,7 @@ def run_grid_pages(runs, title: str, per_page: int = 3) -> list:
     -------
     list of Figure
     """
-    from .figures import MARGIN, PAGE_SIZE, envelope, page_figure
+    from reports.figures import MARGIN, PAGE_SIZE, envelope, page_figure
 
     if isinstance(per_page, bool) or not isinstance(per_page, int) or not 1 <= per_page <= 6:
         raise ValueError(f"per_page must be an integer in [1, 6], got {per_page!r}")
@@ -179,11 +180,11 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
     tables = [(CASES_TITLE, HEADER, rows)]
     if tuning:
         try:
-            from . import reproduce_tuning
+            from reports import reproduce_tuning
         except ImportError:
             reproduce_tuning = None
         if reproduce_tuning is not None:
-            from analysis.result_cache import bypassed
+            from analysis.common.result_cache import bypassed
 
             tuned = []
             with bypassed():        # live, as the command promises (the report reads the cache)

@@ -20,7 +20,7 @@ on the published RMSE gains to within 0.001; the flatter MAE optimum still ends 
 cent away in Ki and Kd. The table shows by how much.
 
 The optimisations' numbers are kept in the result cache (:func:`optimisations`,
-:mod:`analysis.result_cache`): the report reads them there when its inputs and code are
+:mod:`analysis.common.result_cache`): the report reads them there when its inputs and code are
 unchanged; ``cartpole reproduce`` reruns them live.
 """
 from __future__ import annotations
@@ -28,17 +28,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from analysis.tuning import (
-    PAPER_MAE_GAINS,
-    PAPER_RMSE_GAINS,
-    PAPER_S0,
-    evaluate_objective,
-    response,
-    tune_pid,
-)
+from analysis.tuning.objective import (PAPER_MAE_GAINS, PAPER_RMSE_GAINS, PAPER_S0,
+                                       evaluate_objective, response)
+from analysis.tuning.tune import tune_pid
 from plant import PAPER, CartPole
 
-from .figures import response_figure, save_figure
+from reports.figures import response_figure, save_figure
 
 #: What the paper reports: optimised gains and wall time on a 2017 MacBook Pro.
 PAPER_RUNS = {
@@ -89,7 +84,7 @@ def _decode(value) -> dict:
 
 def optimisations(plant=None, progress: bool = False):
     """``(numbers, hit)``: the paper's two optimisations and the global search on ``plant``
-    (default the paper's), from the result cache (:mod:`analysis.result_cache`) when they
+    (default the paper's), from the result cache (:mod:`analysis.common.result_cache`) when they
     were run before with the same inputs and code, else run now (seconds) and stored.
 
     Parameters
@@ -103,10 +98,10 @@ def optimisations(plant=None, progress: bool = False):
     numbers : dict
         ``"rmse"``, ``"mae"``, ``"global"`` -> ``gains``, ``fun``, ``elapsed`` (the wall time
         of the run that computed them), ``nfev``, ``message``, ``paper_f``.
-    hit : analysis.result_cache.CacheHit or None
+    hit : analysis.common.result_cache.CacheHit or None
         Where they came from (``None``: computed in this call).
     """
-    from analysis import result_cache
+    from analysis.common import result_cache
 
     plant = CartPole(PAPER) if plant is None else plant
     inputs = (plant.params, PAPER_RUNS, PAPER_S0, "BFGS rmse, mae; differential_evolution "
@@ -133,7 +128,7 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
     collect : list, optional
         If given, ``(path, figure)`` of every figure written is appended to it (for a PDF).
     source : list, optional
-        If given, the :class:`analysis.result_cache.CacheHit` the numbers came from (or
+        If given, the :class:`analysis.common.result_cache.CacheHit` the numbers came from (or
         ``None`` when they were computed here) is appended to it.
     runs : list, optional
         If given, ``(title, trajectories, labels)`` of every figure is appended to it (for

@@ -15,8 +15,9 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
-from analysis.robustness import ROA, MonteCarlo
-from analysis.verdict import describe
+from analysis.robustness.attraction import ROA
+from analysis.robustness.sampled import MonteCarlo
+from analysis.evaluation.verdict import describe
 
 __all__ = ["success_rate_figure", "metric_boxplot_figure", "roa_figure", "study_pages",
            "robustness_pages", "monte_carlo_rows", "constant_metrics", "MONTE_CARLO_HEADER",
@@ -212,7 +213,7 @@ def roa_figure(roas, title: str = "") -> Figure:
 def _telltale(mc: MonteCarlo) -> str:
     """For each controller with failures and successes, the sampled parameter whose mean
     differs most between the two groups (as a sentence, or ``""``)."""
-    from analysis.robustness import SAMPLED
+    from plant.sampling import SAMPLED
 
     factors = mc.factors()
     parts = []
@@ -298,7 +299,7 @@ def study_pages(mc: MonteCarlo | None = None, roas=None) -> list[Figure]:
 
 
 # --------------------------------------------------------------------------------------------
-# the report's robustness study (analysis.robustness_study): one main page, the rest appendix
+# the report's robustness study (analysis.robustness.study): one main page, the rest appendix
 # --------------------------------------------------------------------------------------------
 #: Columns of :func:`robustness_rows`.
 ROBUSTNESS_HEADER = ("controller", "path", "joint: success [95 % CI]", "n", "failures",
@@ -317,7 +318,7 @@ def _ci(r) -> str:
 
 
 def _check_study(study):
-    from analysis.robustness_study import RobustnessStudy
+    from analysis.robustness.study import RobustnessStudy
 
     if not isinstance(study, RobustnessStudy):
         raise TypeError(f"study must be a RobustnessStudy, got {type(study).__name__}")
@@ -329,7 +330,7 @@ def robustness_rows(study) -> list[tuple[str, ...]]:
 
     Parameters
     ----------
-    study : analysis.robustness_study.RobustnessStudy
+    study : analysis.robustness.study.RobustnessStudy
     """
     study = _check_study(study)
     rows = []
@@ -360,7 +361,7 @@ def response_rows(study) -> list[tuple[str, ...]]:
 
     Parameters
     ----------
-    study : analysis.robustness_study.RobustnessStudy
+    study : analysis.robustness.study.RobustnessStudy
     """
     study = _check_study(study)
     rows = []
@@ -377,7 +378,7 @@ def response_rows(study) -> list[tuple[str, ...]]:
 
 
 def _roa_panel(ax, r, extent):
-    from .style import controller_style
+    from reports.style import controller_style
 
     colour = controller_style(r.name)["color"]
     cmap = ListedColormap(["0.9", colour, "white"])
@@ -395,7 +396,7 @@ def _roa_panel(ax, r, extent):
 
 
 def _success_panel(ax, study):
-    from .style import controller_style
+    from reports.style import controller_style
 
     names = list(study.joint.results)
     pos = np.arange(len(names))[::-1]
@@ -436,11 +437,11 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
 
     Parameters
     ----------
-    study : analysis.robustness_study.RobustnessStudy
+    study : analysis.robustness.study.RobustnessStudy
     """
-    from analysis.robustness_study import ROA_NEIGHBOURHOOD, STUDY, interval_note
+    from analysis.robustness.study import ROA_NEIGHBOURHOOD, STUDY, interval_note
 
-    from .figures import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
+    from reports.figures import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
 
     study = _check_study(study)
     mc = study.joint

@@ -10,11 +10,11 @@ from __future__ import annotations
 import math
 import textwrap
 
-from analysis.verdict import describe
+from analysis.evaluation.verdict import describe
 
-from .figures import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
+from reports.figures import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
                       plot_families, table_height, table_pages)
-from .style import family
+from reports.style import family
 
 __all__ = ["SCENARIO_COLUMNS", "scenario_pages", "runs_page", "success_rule"]
 
@@ -35,7 +35,7 @@ def success_rule(scenario) -> str:
 
     Parameters
     ----------
-    scenario : analysis.scenarios.Scenario
+    scenario : analysis.scenarios.scenario.Scenario
     """
     return ("Success: " + describe(track=scenario.track)
             + ("" if math.isfinite(scenario.track)
@@ -85,8 +85,8 @@ def scenario_pages(cmp, scenario) -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
-    scenario : analysis.scenarios.Scenario
+    cmp : analysis.experiments.compare.Comparison
+    scenario : analysis.scenarios.scenario.Scenario
 
     Returns
     -------
@@ -140,8 +140,8 @@ def runs_page(cmp, scenario, title: str, note: str = "") -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
-    scenario : analysis.scenarios.Scenario
+    cmp : analysis.experiments.compare.Comparison
+    scenario : analysis.scenarios.scenario.Scenario
     title : str
         The page's title.
     note : str

@@ -1,11 +1,11 @@
 """The page that states what each controller of a comparison is: its rate, what it measures,
 what it knows (model, friction model, force limit) and the estimator in front of it, as one
-table (the content is :func:`analysis.lineup.controller_setup`)."""
+table (the content is :func:`analysis.experiments.lineup.controller_setup`)."""
 from __future__ import annotations
 
-from analysis.lineup import controller_setup
+from analysis.experiments.lineup import controller_setup
 
-from .figures import table_pages
+from reports.figures import table_pages
 
 __all__ = ["setup_page", "setup_rows", "SETUP_HEADER", "SETUP_NOTE"]
 
@@ -45,7 +45,7 @@ def setup_rows(comparison) -> list:
 
     Parameters
     ----------
-    comparison : analysis.compare.Comparison
+    comparison : analysis.experiments.compare.Comparison
     """
     return [(s.controller, s.rate, _compact(s.measures), s.model, _known(s.friction),
              _known(s.force_limit), s.estimator) for s in controller_setup(comparison)]
@@ -58,7 +58,7 @@ def setup_page(comparison, title: str = "Controllers: rate, measurements, knowle
 
     Parameters
     ----------
-    comparison : analysis.compare.Comparison
+    comparison : analysis.experiments.compare.Comparison
     title : str
         Page title.
 

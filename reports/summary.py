@@ -18,10 +18,10 @@ import math
 
 import numpy as np
 
-from analysis.metrics import describe_cost
-from analysis.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
+from analysis.evaluation.metrics import describe_cost
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from .figures import MARGIN, PAGE_SIZE, page_figure, table_pages
+from reports.figures import MARGIN, PAGE_SIZE, page_figure, table_pages
 
 __all__ = ["key_findings", "graded_figure", "design_pages", "design_rows"]
 
@@ -34,9 +34,9 @@ def key_findings(cmp) -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     """
-    from analysis.compare import TIE_BAND
+    from analysis.experiments.compare import TIE_BAND
 
     out = []
     n = len(cmp.counted_scenarios())
@@ -80,7 +80,7 @@ def key_findings(cmp) -> list:
 def _fair_pair(cmp, a, b) -> str:
     """A sentence comparing ``a`` with its fair baseline ``b`` where both succeed, ties
     within the band called ties."""
-    from analysis.compare import TIE_BAND
+    from analysis.experiments.compare import TIE_BAND
 
     if a not in cmp.controllers or b not in cmp.controllers:
         return ""
@@ -106,7 +106,7 @@ def graded_figure(cmp):
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
 
     Returns
     -------
@@ -130,7 +130,7 @@ def graded_figure(cmp):
 def _draw_graded(ax, cmp):
     """Draw the graded verdict of every counted run on ``ax`` (see :func:`graded_figure`);
     return the legend handles ``(controllers, scenarios)``."""
-    from .style import controller_style
+    from reports.style import controller_style
 
     names = list(cmp.controllers)
     colours = [controller_style(n)["color"] for n in names]
@@ -298,7 +298,7 @@ def design_pages(plant, factories, descriptions=None, note: str = "") -> list:
     factories : mapping
         Name -> factory.
     descriptions : mapping or None
-        Name -> what it stands for (:data:`analysis.lineup.CONTROLLER_DESCRIPTIONS`).
+        Name -> what it stands for (:data:`analysis.experiments.lineup.CONTROLLER_DESCRIPTIONS`).
     note : str
         Appended to the table's note (where a design's numbers came from).
 
@@ -308,7 +308,7 @@ def design_pages(plant, factories, descriptions=None, note: str = "") -> list:
     """
     import textwrap
 
-    from .figures import header_depth, table_height, text_page
+    from reports.figures import header_depth, table_height, text_page
 
     rows = design_rows(plant, factories)
     header = ("controller", "reads", "design", "gains", "closed-loop poles (1/s)")
@@ -401,7 +401,7 @@ def failure_code(reason: str) -> str:
     Parameters
     ----------
     reason : str
-        :attr:`analysis.compare.Row.reason`.
+        :attr:`analysis.experiments.compare.Row.reason`.
 
     Examples
     --------
@@ -431,24 +431,24 @@ def matrix_cell(cmp, row, best=None) -> tuple:
     The text: ``Y`` and the scenario's criterion value (the cost J, or the time to balance
     for a swing-up) or ``N`` and :func:`failure_code`; ``N/A`` for a run that cannot be made.
     Marks: ``*`` best outside the tie band, ``=`` tied for best, ``edge`` marginal (within
-    :data:`analysis.verdict.MARGINAL_FRACTION` of a limit), ``k/5`` the seeds that succeed
+    :data:`analysis.evaluation.verdict.MARGINAL_FRACTION` of a limit), ``k/5`` the seeds that succeed
     in a scenario with noise (a verdict that flips with the seed when ``0 < k < 5``). The
     shade: the
-    smallest share of a limit to spare (:func:`analysis.verdict.margins`): ``+1`` far inside,
+    smallest share of a limit to spare (:func:`analysis.evaluation.verdict.margins`): ``+1`` far inside,
     ``0`` on a limit, negative beyond; NaN for N/A or a run that did not complete.
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
-    row : analysis.compare.Row
-    best : analysis.compare.Best or None
+    cmp : analysis.experiments.compare.Comparison
+    row : analysis.experiments.compare.Row
+    best : analysis.experiments.compare.Best or None
         The scenario's best (default: computed).
 
     Returns
     -------
     tuple of (str, float)
     """
-    from analysis.compare import winner_criterion
+    from analysis.experiments.compare import winner_criterion
 
     if not row.applicable:
         return "N/A", math.nan
@@ -504,7 +504,7 @@ def matrix_pages(cmp) -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
 
     Returns
     -------
@@ -515,10 +515,10 @@ def matrix_pages(cmp) -> list:
 
     from matplotlib.patches import Rectangle
 
-    from analysis.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND, winner_criterion
-    from analysis.verdict import MARGINAL_FRACTION
+    from analysis.experiments.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND, winner_criterion
+    from analysis.evaluation.verdict import MARGINAL_FRACTION
 
-    from .style import controller_style
+    from reports.style import controller_style
 
     names = list(cmp.controllers)
     scen = list(cmp.counted_scenarios())
@@ -608,14 +608,14 @@ def matrix_pages(cmp) -> list:
 
 def weighting_sentence(cmp) -> str:
     """Whether the ranking and the scenarios' winners hold under the other weightings of
-    :data:`analysis.metrics.WEIGHTINGS` (cart x10, force x10), in one sentence from the
+    :data:`analysis.evaluation.metrics.WEIGHTINGS` (cart x10, force x10), in one sentence from the
     numbers.
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
     """
-    from analysis.metrics import WEIGHTINGS
+    from analysis.evaluation.metrics import WEIGHTINGS
 
     base = [c for c, _, _ in cmp.ranking("common")]
     parts = []
@@ -641,7 +641,7 @@ def weighting_sentence(cmp) -> str:
 def _beats(cmp, a: str, b: str) -> dict:
     """Scenario -> ratio ``J_a / J_b`` where both succeed and they differ by more than the
     tie band, and the scenarios where ``a`` fails while ``b`` succeeds (ratio ``inf``)."""
-    from analysis.compare import TIE_BAND, winner_criterion
+    from analysis.experiments.compare import TIE_BAND, winner_criterion
 
     out = {}
     for name in cmp.counted_scenarios():
@@ -668,13 +668,13 @@ def answer_paragraphs(cmp) -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
 
     Returns
     -------
     list of str
     """
-    from analysis.compare import TIE_BAND
+    from analysis.experiments.compare import TIE_BAND
 
     rank = cmp.ranking("common")
     out = []
@@ -716,7 +716,7 @@ def answer_paragraphs(cmp) -> list:
 
 def _caveats(cmp, first) -> list:
     """The caveats paragraph of :func:`answer_paragraphs`, for the ranking's first."""
-    from analysis.compare import N_SEEDS, TIE_BAND
+    from analysis.experiments.compare import N_SEEDS, TIE_BAND
 
     out = []
     caveats = []
@@ -802,13 +802,13 @@ def answer_pages(cmp) -> list:
 
     Parameters
     ----------
-    cmp : analysis.compare.Comparison
+    cmp : analysis.experiments.compare.Comparison
 
     Returns
     -------
     list of Figure
     """
-    from .figures import text_page
+    from reports.figures import text_page
 
     return text_page("The answer: which controller, and what changes it",
                      answer_paragraphs(cmp), fontsize=8.5)

@@ -1,4 +1,4 @@
-"""The report's push, noise and delay sweep pages (:mod:`analysis.stress` results in, figures
+"""The report's push, noise and delay sweep pages (:mod:`analysis.robustness.stress` results in, figures
 out): at most two portrait pages of small multiples, one panel per controller family and
 sweep, each controller in its :func:`reports.style.controller_style`.
 
@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from analysis.stress import StressSweep
+from analysis.robustness.stress import StressSweep
 
-from .style import controller_style, family
+from reports.style import controller_style, family
 
 __all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES", "estimator_note",
            "ESTIMATOR_PAIRS"]
@@ -128,7 +128,7 @@ def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> lis
     Parameters
     ----------
     delay, noise, push : StressSweep
-        The three sweeps (:mod:`analysis.stress`).
+        The three sweeps (:mod:`analysis.robustness.stress`).
     """
     _check(delay, noise, push)
     rows = []
@@ -199,15 +199,15 @@ def sweep_pages(delay: StressSweep, noise: StressSweep, push: StressSweep) -> li
     Parameters
     ----------
     delay, noise, push : StressSweep
-        From :func:`analysis.stress.delay_sweep`, :func:`~analysis.stress.noise_sweep` and
-        :func:`~analysis.stress.push_sweep`.
+        From :func:`analysis.robustness.stress.delay_sweep`, :func:`~analysis.robustness.stress.noise_sweep` and
+        :func:`~analysis.robustness.stress.push_sweep`.
 
     Returns
     -------
     list of matplotlib.figure.Figure
         Two pages of :data:`reports.figures.PAGE_SIZE`.
     """
-    from .figures import MARGIN, PAGE_SIZE, draw_table, page_figure
+    from reports.figures import MARGIN, PAGE_SIZE, draw_table, page_figure
 
     _check(delay, noise, push)
     sweeps = (delay, noise, push)

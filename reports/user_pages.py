@@ -1,6 +1,6 @@
 """The report's pages for a user's controllers (those outside the standard line-up).
 
-A user's controller (an :class:`analysis.plugins.UserFactory`: a ``--controller`` spec, a
+A user's controller (an :class:`analysis.experiments.plugins.UserFactory`: a ``--controller`` spec, a
 factory or class handed to ``build_report(controllers=...)``, or a plugin) goes through every
 page that applies to it: the scenario pages and the solve-time page read the comparison's rows;
 the margins take it when it offers a linear loop (``reports.comparison``); the robustness pages
@@ -21,7 +21,7 @@ import math
 from dataclasses import replace
 from types import MappingProxyType
 
-from analysis.plugins import UnloadableFactory, UserFactory
+from analysis.experiments.plugins import UnloadableFactory, UserFactory
 
 __all__ = ["USER_FACTORIES", "is_user", "generic_grid", "user_robustness"]
 
@@ -63,13 +63,13 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
         Name -> factory of the user's controllers.
     plant : CartPole
         The nominal plant.
-    mc : analysis.robustness.MonteCarlo or None
+    mc : analysis.robustness.sampled.MonteCarlo or None
         The standard controllers' Monte Carlo (``None``: none ran); the fused users join it.
     grid_th, grid_td : ndarray
         The standard region-of-attraction grid.
     tolerance : float or None
         The regions of attraction's neighbourhood of upright (rad), as the standard
-        controllers' (``None``: :func:`analysis.robustness.region_of_attraction`'s default).
+        controllers' (``None``: :func:`analysis.robustness.sampled.region_of_attraction`'s default).
     samples : int
         Samples of the generic path (0: none).
     settings : Mapping
@@ -88,7 +88,8 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
     """
     import numpy as np
 
-    from analysis.robustness import monte_carlo, region_of_attraction
+    from analysis.robustness.sampled import monte_carlo
+    from analysis.robustness.attraction import region_of_attraction
     from controllers.base import compiled_law_of
 
     from plant import CartPole

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from analysis.trajectory import Trajectory
+from analysis.evaluation.trajectory import Trajectory
 from reports.cli import build_parser, main
 
 
@@ -114,7 +114,8 @@ def test_simulate_controller_options_are_checked(argv, match, capsys):
 
 # -- cartpole identify ----------------------------------------------------------------------
 def _rig_csv(path, t_final=4.0):
-    from analysis.rig import excitation_log, write_log
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
     from plant import PAPER, PlantParams
 
     rig = PlantParams(M=6.0, m=4.0, l=0.9, b=1.0, mu=0.25, friction="paper",

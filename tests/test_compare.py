@@ -11,10 +11,12 @@ import pytest
 
 import controllers
 from analysis import compute_metrics
-from analysis.compare import (BALANCE_TOLERANCE, COLUMNS, Comparison, LQRFactory, PIDFactory,
-                              Row, compare, run_pair, standard_controllers, success)
-from analysis.scenarios import Scenario
-from analysis.trajectory import Trajectory
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, success
+from analysis.experiments.compare import COLUMNS, Comparison, Row, compare, run_pair
+from controllers.factories import LQRFactory, PIDFactory
+from analysis.experiments.lineup import standard_controllers
+from analysis.scenarios.scenario import Scenario
+from analysis.evaluation.trajectory import Trajectory
 from controllers import LQR, PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
@@ -285,14 +287,15 @@ def test_standard_controllers_hold_the_paper_sets_and_the_lqr():
 
 @pytest.mark.slow
 def test_best_pid_is_the_global_search_and_beats_the_paper():
-    from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective, tune_pid
+    from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
+    from analysis.tuning.tune import tune_pid
 
     plant = CartPole(PAPER)
     std = standard_controllers(plant)
     gains = std["PID-best"].gains
     assert gains == tune_pid(plant, method="differential_evolution", seed=0).gains
     assert evaluate_objective(plant, gains)[0] < evaluate_objective(plant, PAPER_RMSE_GAINS)[0]
-    from analysis.lineup import _best_pid_gains
+    from analysis.experiments.lineup import _best_pid_gains
 
     hits = _best_pid_gains.cache_info().hits
     assert standard_controllers(CartPole(PAPER))["PID-best"].gains == gains   # same params
@@ -331,7 +334,7 @@ class _FakeMPC:
 
 
 def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
-    from analysis.compare import MPC_MAX_HORIZON, MPCFactory
+    from controllers.factories import MPC_MAX_HORIZON, MPCFactory
 
     monkeypatch.setattr(controllers, "MPC", _FakeMPC, raising=False)
     plant = CartPole(PAPER)
@@ -342,7 +345,7 @@ def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeyp
     track = MPCFactory((("x_max", 3.0), ("horizon", 30)))(plant, dt=0.01).args
     assert track == {"horizon": 30, "dt": 0.01, "x_max": 3.0}
     # the line-up bounds each QP's iterations as a real-time MPC; options or None override
-    from analysis.lineup import LINEUP_QP_ITER
+    from controllers.factories import LINEUP_QP_ITER
 
     assert MPCFactory()(plant).qp_max_iter == LINEUP_QP_ITER == 50
     assert MPCFactory((("qp_max_iter", 7),))(plant).qp_max_iter == 7
@@ -416,7 +419,7 @@ def result_rmse_of_pid_rmse():
 def test_without_cloudpickle_an_unpicklable_chunk_runs_in_this_process(monkeypatch):
     import sys
 
-    from analysis import executors
+    from analysis.common import executors
 
     monkeypatch.setitem(sys.modules, "cloudpickle", None)      # import fails
     offset = 3.0
@@ -430,7 +433,7 @@ def test_identical_runs_are_marked_and_credited_to_each_controller():
     """A controller whose run repeats an earlier one's (to SAME_RUN_RTOL) names it in
     same_as; a different run does not; the repeat still counts for its own controller (one
     denominator for all)."""
-    from analysis.compare import same_run
+    from analysis.experiments.compare import same_run
 
     twins = {"LQR": LQRFactory(), "LQR again": LQRFactory(), "PID": TWO["PID"]}
     cmp = compare(twins, [SHORT], progress=False, executor=_Serial())
@@ -476,9 +479,9 @@ def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
 
 
 def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
-    from analysis.compare import run_cost
-    from analysis.lineup import MPCFactory, OffsetFreeMPCFactory
-    from analysis.scenarios import Scenario
+    from analysis.experiments.compare import run_cost
+    from controllers.factories import MPCFactory, OffsetFreeMPCFactory
+    from analysis.scenarios.scenario import Scenario
 
     sc = Scenario(name="s", t_final=4.0)
 
@@ -555,7 +558,7 @@ def test_a_scenario_whose_every_run_repeats_another_is_counted_once():
 
 
 def test_ties_inside_the_band_are_ties_and_best_is_said_only_outside_it():
-    from analysis.compare import TIE_BAND
+    from analysis.experiments.compare import TIE_BAND
 
     assert TIE_BAND == 0.02
     cmp = _cmp([_row("a", "P", cost=100.0), _row("a", "Q", cost=101.9),
@@ -582,7 +585,7 @@ def test_the_cheapest_successful_run_is_the_minimum_of_the_successes():
 
 
 def test_a_swing_up_has_one_criterion_the_time_to_balance():
-    from analysis.compare import winner_criterion
+    from analysis.experiments.compare import winner_criterion
 
     up = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
     assert winner_criterion(up) == "settling_time" and winner_criterion(A) == "cost"
@@ -612,7 +615,7 @@ def test_verdicts_within_five_percent_of_a_limit_are_marginal():
 def test_rankings_under_the_three_weightings():
     """P is cheaper by the common cost and with the force weighted; Q with the cart
     weighted: the winners and the order change with the weighting, and say so."""
-    from analysis.metrics import WEIGHTINGS
+    from analysis.evaluation.metrics import WEIGHTINGS
 
     assert WEIGHTINGS["cart x10"] == ((10.0, 10.0, 100.0, 1.0), 1e-4)
     assert WEIGHTINGS["force x10"] == ((1.0, 1.0, 100.0, 1.0), 1e-3)
@@ -628,7 +631,7 @@ def test_rankings_under_the_three_weightings():
 
 def test_the_costs_of_a_row_follow_the_weightings():
     """A row's three costs are quadratic_cost of its trajectory under each weighting."""
-    from analysis.metrics import WEIGHTINGS, quadratic_cost
+    from analysis.evaluation.metrics import WEIGHTINGS, quadratic_cost
 
     cmp = compare({"LQR": LQRFactory()}, [SHORT], progress=False, executor=_Serial())
     r, tr = cmp.rows[0], cmp.trajectories[("short", "LQR")]
@@ -647,7 +650,7 @@ def test_a_noisy_scenario_runs_five_seeds_and_reports_the_success_rate():
     scenario's own seed's trajectory and counts the seeds that succeed."""
     from dataclasses import replace
 
-    from analysis.compare import N_SEEDS
+    from analysis.experiments.compare import N_SEEDS
 
     noisy = Scenario(name="noisy", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0,
                      noise_std=(0.0, 0.0, 0.004, 0.02), noise_seed=7)
@@ -674,9 +677,9 @@ def test_every_default_row_of_the_suite_runs_at_its_scenarios_rate():
     comes later, is left out)."""
     import dataclasses
 
-    from analysis.lineup import LINEUP_DT, default_names
-    from analysis.scenarios import load_scenarios
-    from reports.comparison import SUITE_DIR
+    from analysis.experiments.lineup import LINEUP_DT, default_names
+    from analysis.scenarios.scenario import load_scenarios
+    from analysis import SUITE_DIR
 
     suite = load_scenarios(SUITE_DIR)
     short = [dataclasses.replace(sc, t_final=2 * sc.controller_dt, disturbances=())
@@ -693,7 +696,7 @@ def test_every_default_row_of_the_suite_runs_at_its_scenarios_rate():
 
 
 def test_an_encoder_scenario_runs_every_full_state_controller_behind_an_estimator():
-    from analysis.scenarios import Scenario as Sc
+    from analysis.scenarios.scenario import Scenario as Sc
 
     enc = Sc(name="enc", s0=(0.0, 0.0, 0.1, 0.0), t_final=0.2, sensor="encoders",
              controller_dt=0.01)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.scenarios import Scenario
+from analysis.scenarios.scenario import Scenario
 from controllers import LQR
 from plant import PAPER, CartPole
 

@@ -6,7 +6,7 @@ import numpy as np
 import pypdf
 import pytest
 
-from analysis.trajectory import Trajectory
+from analysis.evaluation.trajectory import Trajectory
 from reports.document import Section, assemble
 from reports.figures import PAGE_SIZE, page_figure, plot_families
 from reports.pdf import Bookmark, Link, write_pdf

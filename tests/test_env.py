@@ -11,7 +11,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 
 from analysis import compute_metrics, simulate  # noqa: E402
-from analysis.metrics import rmse_from_sums  # noqa: E402
+from analysis.evaluation.metrics import rmse_from_sums  # noqa: E402
 from controllers import LQR  # noqa: E402
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor  # noqa: E402
 from plant.env import (ENV_ID, CartPoleLagrangianEnv, default_action_bound,  # noqa: E402

@@ -14,7 +14,7 @@ from scipy.linalg import expm
 from analysis import margins
 from controllers import (LQG, LQR, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
                          Observed)
-from controllers.estimators import Estimator, default_noise
+from controllers.estimators.kalman import Estimator, default_noise
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
 from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION
 

@@ -14,12 +14,12 @@ import math
 import numpy as np
 import pytest
 
-import analysis.batch as batch_module
-import analysis.sweeps as sweeps_module
+import analysis.simulation.batch as batch_module
+import analysis.robustness.sweeps as sweeps_module
 from analysis import rollout_batch, simulate
-from analysis.batch import (ST_SUM_T_ABS_TH, ST_SUM_U2, kernel_takes, rollout_generic,
-                            rollout_law)
-from analysis.fused import N_SENSING, SE_DELAY, SE_NOISY, SE_ON, SE_SENSOR, sensing_row
+from analysis.simulation.fused import ST_SUM_T_ABS_TH, ST_SUM_U2, kernel_takes
+from analysis.simulation.batch import rollout_generic, rollout_law
+from analysis.simulation.fused import N_SENSING, SE_DELAY, SE_NOISY, SE_ON, SE_SENSOR, sensing_row
 from controllers import LQG, LQR, PID
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
 
@@ -196,8 +196,8 @@ class _InProcess:
 
 
 def test_a_monte_carlo_with_noise_runs_fused_and_equals_the_generic_rows(monkeypatch):
-    from analysis.robustness import monte_carlo, rerun_sample
-    from analysis.sweeps import is_success
+    from analysis.robustness.sampled import monte_carlo, rerun_sample
+    from analysis.robustness.sweeps import is_success
 
     def pid(plant):
         return PID(*GAINS)

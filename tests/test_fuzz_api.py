@@ -22,8 +22,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis import simulate
-from analysis.identification import identify
-from analysis.logfile import read_log
+from analysis.identification.fit import identify
+from analysis.identification.logfile import read_log
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor
 from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs,
@@ -237,7 +237,7 @@ PLUGIN_SOURCES = {"syntax": "def f(:\n", "raises": "raise RuntimeError('broken a
 
 
 def _plugin(kw):
-    from analysis.lineup import resolve_controllers
+    from analysis.experiments.lineup import resolve_controllers
 
     which = kw.get("module", "ok")
     path = _path(f"plug_{which}.py")

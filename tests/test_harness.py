@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from analysis import Trajectory, simulate
-from analysis.harness import (MAX_STEPS, _info_row, check_memory, check_run,
+from analysis.simulation.harness import (MAX_STEPS, _info_row, check_memory, check_run,
                               controller_reads, sample_ratio)
 from controllers import LQR, PID
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
@@ -338,7 +338,7 @@ def test_controller_reads_defaults_to_the_full_state_and_orders_names():
 
 def test_a_controller_without_last_info_runs_and_records_no_diagnostics():
     tr = simulate(PLANT, Mine(), [0, 0, 0.1, 0], 2.0)
-    assert tr.success
+    assert tr.completed
     assert set(tr.info) == {"u_cmd", "disturbance"}
     # the law by hand at the first samples: s0, then the state after 10 steps
     assert tr.u[0] == -900 * 0.1
@@ -348,8 +348,8 @@ def test_a_controller_without_last_info_runs_and_records_no_diagnostics():
 
 
 def test_an_encoder_scenario_in_compare_makes_full_state_rows_na_with_the_remedy():
-    from analysis.compare import compare
-    from analysis.scenarios import Scenario
+    from analysis.experiments.compare import compare
+    from analysis.scenarios.scenario import Scenario
 
     sc = Scenario(name="encoders", s0=(0.0, 0.0, 0.3, 0.0), t_final=2.0, sensor="encoders")
     res = compare({"PID": lambda plant: PID_PAPER(), "LQR": LQR}, [sc], progress=False)

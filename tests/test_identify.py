@@ -1,4 +1,4 @@
-"""System identification (analysis.identification): a rig's parameters come back from a
+"""System identification (analysis.identification.fit): a rig's parameters come back from a
 logged excitation experiment; bad logs are refused naming the row or column.
 
 The test data are simulated with the independent reference physics of ``conftest.py`` (the
@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from analysis import IdentifiabilityWarning, Identification, ModelFitWarning, identify
-from analysis.identification import noise_rms
-from analysis.logfile import MIN_ROWS, read_log
-from analysis.rig import excitation_log, write_log
+from analysis.identification.fit import noise_rms
+from analysis.identification.logfile import MIN_ROWS, read_log
+from analysis.identification.excitation import excitation_log
+from analysis.identification.logfile import write_log
 from controllers import LQR
 from plant import ENCODERS, PAPER, CartPole, PlantParams, Sensor
 from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from analysis import margins, simulate
-from analysis.loops import SampledPID
-from analysis.stability import margins_table, short_verdict
+from analysis.linear.loops import SampledPID
+from analysis.linear.stability import margins_table, short_verdict
 from controllers import LQR, PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import CTMS, PAPER, CartPole

@@ -1,9 +1,10 @@
 """The standard line-up: one entry per controller, read by compare, the report and robustness."""
 import pytest
 
-from analysis import lineup
-from analysis.lineup import (LINEUP, Entry, LQRFactory, PIDFactory, pid_gain_sets, quick_names,
-                             robustness_names, standard_controllers, standard_names)
+from analysis.experiments import lineup
+from analysis.experiments.lineup import (LINEUP, Entry, pid_gain_sets, quick_names,
+                                         robustness_names, standard_controllers, standard_names)
+from controllers.factories import LQRFactory
 from controllers.base import compiled_law_of
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
@@ -30,13 +31,10 @@ def test_the_names_come_from_the_entries_in_report_order():
 
 
 def test_the_report_and_compare_read_the_line_up():
-    import analysis.compare as compare_module
     from reports.comparison import QUICK, ROBUSTNESS
 
     assert QUICK["controllers"] == quick_names()
     assert ROBUSTNESS["controllers"] == robustness_names()
-    assert compare_module.standard_controllers is standard_controllers      # re-exported
-    assert compare_module.PIDFactory is PIDFactory
 
 
 def test_robustness_entries_run_in_the_fused_kernel():
@@ -118,7 +116,7 @@ def test_every_entry_states_what_it_knows_and_the_setup_reads_the_rows():
     import dataclasses
     import math
 
-    from analysis.compare import Comparison, Row
+    from analysis.experiments.compare import Comparison, Row
 
     by = {e.name: e for e in LINEUP}
     assert all(e.model in ("none", "linearised", "nonlinear") for e in LINEUP)

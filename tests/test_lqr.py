@@ -148,7 +148,7 @@ def test_balances_the_paper_plant_from_45_degrees_and_returns_the_cart():
     assert abs(free.s[-1, 0]) < 1e-6
     # ... whereas the paper's PID balances the rod but lets the cart run away
     pid = simulate_pid_batch(plant, PAPER_RMSE_GAINS, S45, 15.0, record=False)
-    assert pid.success[0] and abs(pid.final_state[0, 2]) < 1e-6
+    assert pid.completed[0] and abs(pid.final_state[0, 2]) < 1e-6
     assert abs(pid.final_state[0, 0]) > 10.0
     assert abs(pid.final_state[0, 1]) > 1.0
 

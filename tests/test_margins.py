@@ -12,9 +12,9 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from analysis import margins, pid_stability_region
-from analysis.loops import closed_loop_system, loop_transfer_function
-from analysis.routh import pid_characteristic_polynomial, routh_hurwitz
-from analysis.stability import margins_table
+from analysis.linear.loops import closed_loop_system, loop_transfer_function
+from analysis.linear.routh import pid_characteristic_polynomial, routh_hurwitz
+from analysis.linear.stability import margins_table
 from controllers import LQR, PID
 from plant import CTMS, GYM, PAPER, CartPole
 
@@ -31,7 +31,7 @@ WRONG_SIGN = (200.0, 20.0, 100.0)
 
 
 def test_the_paper_gain_sets_are_kept_once_with_the_published_values():
-    from analysis.tuning import PAPER_MAE_GAINS, PAPER_RMSE_GAINS
+    from analysis.tuning.objective import PAPER_MAE_GAINS, PAPER_RMSE_GAINS
     from controllers.pid import PAPER_GAIN_SETS
 
     assert dict(PAPER_GAIN_SETS) == PAPER_SETS and list(PAPER_GAIN_SETS) == list(PAPER_SETS)
@@ -342,7 +342,7 @@ def test_lqr_with_integral_action_is_analysed_on_the_augmented_loop():
 def test_discrete_frequency_grid_places_a_pole_at_its_own_frequency():
     """A pole z = exp(s0 dt) lies at |s0| rad/s, its angle included: for a lightly damped
     s0 = -0.05 + 5j the grid starts two decades below |s0|, not below |Re s0| = 0.05."""
-    from analysis.stability import frequency_grid
+    from analysis.linear.stability import frequency_grid
 
     dt, s0 = 1e-3, -0.05 + 5j
     z0 = np.exp(s0 * dt)
@@ -528,7 +528,7 @@ def test_margins_table_columns_and_the_undecided_nyquist_check():
 
 
 def test_format_table_aligns_numbers_right_and_chosen_columns_left():
-    from analysis.tables import format_table
+    from analysis.common.tables import format_table
 
     text = format_table([("a", "1.5", "ok"), ("bbb", "10", "no")], ("name", "x", "note"),
                         left=(0, 2))
@@ -669,7 +669,7 @@ def test_the_sampled_pid_loses_the_phase_of_its_hold_and_its_backward_difference
     derivative by another w dt / 2, so the sampled PD's phase margin is the continuous one
     less w_c dt (rad) at the crossover; the cart's two modes stay outside the loop at z = 1;
     the undamped P loop, marginal in continuous time, is unstable once sampled."""
-    from analysis.loops import SampledPID
+    from analysis.linear.loops import SampledPID
 
     plant = CartPole(PAPER)
     mc = margins(plant, PID(*PAPER_SETS["PD"]))
@@ -822,8 +822,8 @@ def test_verdict_agrees_with_the_routh_region_on_random_gains():
 def test_disk_margins_equal_python_control(case):
     """The vectorised disk margins equal python-control's ``disk_margins`` (SISO, skew 0)
     on the loop and grid ``margins`` uses, for continuous and discrete loops."""
-    from analysis.loops import build_loop
-    from analysis.stability import _proper_loop, disk_margins, frequency_grid
+    from analysis.linear.loops import build_loop
+    from analysis.linear.stability import _proper_loop, disk_margins, frequency_grid
 
     plant = CartPole(PAPER)
     ctrl = {"pid": PID(-308.08, -63.55, -94.96),

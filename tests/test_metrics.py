@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from analysis import Trajectory, compute_metrics, simulate, simulate_pid_batch
-from analysis.batch import ST_SUM_T_ABS_TH
-from analysis.metrics import Metrics
+from analysis.simulation.fused import ST_SUM_T_ABS_TH
+from analysis.evaluation.metrics import Metrics
 from controllers import PID
 from plant import PAPER, CartPole
 
@@ -137,7 +137,7 @@ def _rollout(theta, u, x=None, dt=1e-3):
 def test_the_common_cost_is_the_stated_quadratic_form():
     """J = sum over k >= 1 of (s'Qs + R u^2) dt, on the wrapped angle: a constant state and
     force give it in closed form."""
-    from analysis.metrics import COST_Q, COST_R, describe_cost, quadratic_cost
+    from analysis.evaluation.metrics import COST_Q, COST_R, describe_cost, quadratic_cost
 
     assert COST_Q == (1.0, 1.0, 100.0, 1.0) and COST_R == 1e-4
     n, dt = 2000, 1e-3
@@ -160,7 +160,7 @@ def test_the_common_cost_is_the_stated_quadratic_form():
 def test_time_to_balance_uses_the_success_tolerance():
     """The first time after which |theta| stays strictly below 0.01 rad: theta = 0.02 e^-t
     crosses 0.01 at t = ln 2."""
-    from analysis.metrics import time_to_balance
+    from analysis.evaluation.metrics import time_to_balance
 
     n, dt = 5000, 1e-3
     t = np.arange(n + 1) * dt
@@ -173,7 +173,7 @@ def test_time_to_balance_uses_the_success_tolerance():
 
 
 def test_time_saturated_counts_the_steps_at_the_limit():
-    from analysis.metrics import time_saturated
+    from analysis.evaluation.metrics import time_saturated
 
     u = np.array([500.0, -500.0, 499.0, 0.0, 500.0])
     tr = _rollout(np.zeros(6), u)

@@ -13,7 +13,7 @@ import pytest
 
 from analysis import simulate
 from controllers import LQR, MPC
-from controllers import _codegen
+from controllers.mpc import codegen as _codegen
 from plant import CTMS, PAPER, CartPole
 
 PLANT = CartPole(PAPER)
@@ -278,7 +278,7 @@ def test_generated_code_is_written_to_its_folder_without_changing_the_working_fo
 
 
 def test_in_place_solve_is_the_solver_call():
-    """The SQP runs its nlpsol on preallocated arrays (controllers._codegen.Evaluator): the
+    """The SQP runs its nlpsol on preallocated arrays (controllers.mpc.codegen.Evaluator): the
     same numbers, to the bit, as the solver called with the same inputs the usual way, on a
     cold and on a warm-started solve."""
     mpc = MPC(PLANT, horizon=8)

@@ -157,8 +157,8 @@ def _misses_factory(plant, dt=None):
 
 
 def test_comparison_rows_count_the_misses_once_per_sample():
-    from analysis.compare import format_value, run_pair
-    from analysis.scenarios import Scenario
+    from analysis.experiments.compare import format_value, run_pair
+    from analysis.scenarios.scenario import Scenario
 
     sc = Scenario(name="misses", s0=(0.0, 0.0, 0.0, 0.0), t_final=1.0)
     row, _ = run_pair(sc, "m", _misses_factory)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from controllers import MPC
-from controllers import _codegen
-from controllers.mpc_rti import PREP_OUTPUTS
+from controllers.mpc import codegen as _codegen
+from controllers.mpc.rti import PREP_OUTPUTS
 from plant import PAPER, CartPole
 
 PLANT = CartPole(PAPER)
@@ -190,7 +190,7 @@ def test_an_rti_mpc_of_the_same_problem_reuses_the_library_built_in_this_process
 
     from analysis import simulate
     from controllers import MPC
-    from controllers import mpc_rti
+    from controllers.mpc import rti as mpc_rti
     from plant import PAPER, CartPole
 
     plant = CartPole(PAPER)

@@ -8,7 +8,7 @@ import pytest
 
 from analysis import simulate
 from controllers import MPC
-from controllers import mpc as mpc_module
+from controllers.mpc import nlp as mpc_module
 from plant import PAPER, CartPole
 
 S0 = [0.0, 0.0, math.pi / 4, 0.0]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from analysis import rollout_batch, simulate
-from analysis.compare import compare
-from analysis.scenarios import Scenario
+from analysis.experiments.compare import compare
+from analysis.scenarios.scenario import Scenario
 from controllers import LQR
 from plant import ENCODERS, PAPER, CartPole
 
@@ -38,7 +38,7 @@ def test_it_is_a_controller():
 
 def test_it_runs_through_simulate():
     tr = simulate(PLANT, Mine(), S0, 15.0)
-    assert tr.success and tr.n_steps == 15000
+    assert tr.completed and tr.n_steps == 15000
     assert set(tr.info) == {"u_cmd", "disturbance"}          # no diagnostics of its own
     # held for 10 plant steps, computed from the state at each 10 ms sample
     for k in (0, 10, 500, 14990):
@@ -61,7 +61,7 @@ def test_it_runs_through_rollout_batch(parallel):
     s0 = np.array([[0, 0, 0.1, 0], [0, 0, -0.2, 0], [0.5, 0, 0.05, 0], [0, 0.3, 0, 0]])
     res = rollout_batch(PLANT, Mine(), s0, 3.0, parallel=parallel)
     assert res.gains.shape == (4, 0)                          # the generic path
-    assert res.success.all()
+    assert res.completed.all()
     for j in range(4):
         ref = simulate(PLANT, Mine(), s0[j], 3.0, record_info=False)
         np.testing.assert_array_equal(res.s[j], ref.s)
@@ -70,7 +70,7 @@ def test_it_runs_through_rollout_batch(parallel):
 
 
 def test_it_runs_through_compare_in_this_process():
-    """Two pairs run in this process (below analysis.compare.PARALLEL_MIN_PAIRS)."""
+    """Two pairs run in this process (below analysis.experiments.compare.PARALLEL_MIN_PAIRS)."""
     sc = Scenario(name="paper 0.3", s0=tuple(S0), t_final=5.0)
     result = compare({"Mine": lambda plant: Mine(), "LQR": LQR}, [sc], progress=False)
     row = result.row("paper 0.3", "Mine")

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.scenarios import load_scenarios
-from analysis.verdict import success, tail_max_abs_theta
+from analysis.scenarios.scenario import load_scenarios
+from analysis.evaluation.verdict import success, tail_max_abs_theta
 from controllers import MPC, ExtendedKalmanFilter, OffsetFreeMPC
-from controllers.ekf import default_disturbance_variance
+from controllers.estimators.ekf import default_disturbance_variance
 from plant import ENCODERS, PAPER, CartPole
-from reports.scenarios import __path__ as _suite_path
+from analysis import SUITE_DIR
 
 PLANT = CartPole(PAPER)
 PUSH = 60.0            # N, above the paper's dead zone c = 0.3 * 10 * 9.8 = 29.4 N
@@ -82,7 +82,7 @@ def test_no_steady_state_error_under_a_constant_push():
 
 @pytest.mark.slow
 def test_succeeds_on_model_mismatch_where_the_mpc_fails():
-    suite = load_scenarios(_suite_path[0])
+    suite = load_scenarios(SUITE_DIR)
     sc = next(s for s in suite if s.name == "model mismatch")
     tr = sc.simulate(OffsetFreeMPC(sc.controller_plant()))
     assert success(tr).ok, success(tr).reason

@@ -129,7 +129,7 @@ def test_long_lines_are_decimated_to_the_envelope_keeping_the_extremes():
     assert yy.max() == 5.0 and yy.min() == y.min()
     assert np.all(np.diff(tt) >= 0)
     fig = page_figure("x")
-    from analysis.trajectory import Trajectory
+    from analysis.evaluation.trajectory import Trajectory
 
     traj = Trajectory(t=t, s=np.column_stack([t, t, y, t]), u=y[:-1])
     axes = plot_response(fig.subfigures(1, 1), [traj])

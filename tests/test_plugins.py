@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis import lineup
-from analysis.compare import compare
-from analysis.lineup import (LQRFactory, PIDFactory, controller_description, plugin_names,
-                             quick_names, resolve_controllers)
-from analysis.plugins import (UserFactory, build_controller, load_spec,
+from analysis.experiments import lineup
+from analysis.experiments.compare import compare
+from controllers.factories import LQRFactory, PIDFactory
+from analysis.experiments.lineup import (controller_description, plugin_names, quick_names,
+                                         resolve_controllers)
+from analysis.experiments.plugins import (UserFactory, build_controller, load_spec,
                               parse_controller_option)
-from analysis.scenarios import Scenario
+from analysis.scenarios.scenario import Scenario
 from controllers import LQR, PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
@@ -60,9 +61,9 @@ def mine_file(tmp_path):
 # -- specs ------------------------------------------------------------------------------------
 def test_a_spec_names_a_module_a_file_or_a_module_in_the_current_directory(
         mine_file, tmp_path, monkeypatch):
-    import analysis.lineup
+    import analysis.experiments.lineup
 
-    assert load_spec("analysis.lineup:LQRFactory") is analysis.lineup.LQRFactory
+    assert load_spec("analysis.experiments.lineup:LQRFactory") is analysis.experiments.lineup.LQRFactory
     cls = load_spec(f"{mine_file}:Mine")
     assert cls.__name__ == "Mine" and cls.dt == 0.01
     (tmp_path / "plg_mine_cwd.py").write_text(MINE_SOURCE)
@@ -130,13 +131,13 @@ def test_the_shapes_of_a_choice(mine_file):
     assert got["LQR"] == LQRFactory() and got["PID-RMSE"] == PIDFactory(PAPER_GAIN_SETS["RMSE"])
     assert isinstance(got["Mine"], UserFactory) and got["Mine"].spec == f"{mine_file}:Mine"
     got = resolve_controllers({"Mine": Mine, "base": "LQR", "f": lambda plant: Mine(),
-                               "s": "analysis.lineup:LQRFactory"})
+                               "s": "analysis.experiments.lineup:LQRFactory"})
     assert list(got) == ["Mine", "base", "f", "s"]
     assert got["base"] == LQRFactory()
     assert all(isinstance(got[k], UserFactory) for k in ("Mine", "f", "s"))
     assert controller_description("LQR", LQRFactory()).startswith("LQR; reads the full state")
     assert controller_description("s", got["s"]) == \
-        "a user's controller, analysis.lineup:LQRFactory"
+        "a user's controller, analysis.experiments.lineup:LQRFactory"
 
 
 @pytest.mark.parametrize("choice,error,message", [
@@ -245,7 +246,7 @@ class _Serial:
 
 # -- plugins ----------------------------------------------------------------------------------
 PLUGIN_MODULE = MINE_SOURCE + textwrap.dedent('''
-    from analysis.lineup import Entry, LQRFactory
+    from analysis.experiments.lineup import Entry, LQRFactory
 
     ENTRY = Entry("Demo-entry", "a demo entry: the LQR again", factory=LQRFactory())
     NOT_CALLABLE = 3
@@ -335,7 +336,7 @@ class _Solver(_Base):
 
 def test_the_margins_take_a_users_linear_loop():
     from analysis import margins
-    from analysis.stability import Margins
+    from analysis.linear.stability import Margins
     from reports.comparison import _margins_of
 
     got = _margins_of(PLANT, resolve_controllers(
@@ -361,7 +362,8 @@ def test_the_solve_time_page_takes_a_users_solve_time():
 
 
 def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic():
-    from analysis.robustness import is_success, monte_carlo, rerun_sample
+    from analysis.robustness.sweeps import is_success
+    from analysis.robustness.sampled import monte_carlo, rerun_sample
     from reports.user_pages import user_robustness
 
     rmse = PAPER_GAIN_SETS["RMSE"]

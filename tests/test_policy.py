@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from analysis import compute_metrics, simulate
-from analysis.compare import compare
-from analysis.scenarios import Scenario
+from analysis.experiments.compare import compare
+from analysis.scenarios.scenario import Scenario
 from controllers import LQR, PolicyController, PolicyFactory, wrap_angle
 from plant import ENCODERS, PAPER, CartPole
 
@@ -62,7 +62,7 @@ def _lqr_run(t_final=6.0):
 def test_linear_policy_reproduces_the_lqr_to_1e_12():
     lqr, ref = _lqr_run()
     traj = simulate(PLANT, PolicyController(LinearPolicy(lqr.K), dt=CDT), S0, 6.0)
-    assert traj.success and ref.success
+    assert traj.completed and ref.completed
     # not bit-for-bit: numpy's dot product sums in its own order and the LQR wraps theta
     # as (theta + pi) - pi, which moves the angle by up to half an ulp of pi
     assert np.max(np.abs(traj.s - ref.s)) <= 1e-12
@@ -113,7 +113,7 @@ def test_action_scale_and_observation_is_a_copy():
 
 def test_non_finite_action_stops_the_run_marked_not_completed():
     traj = simulate(PLANT, PolicyController(lambda obs: float("nan")), S0, 1.0)
-    assert not traj.success and "non-finite force" in traj.message
+    assert not traj.completed and "non-finite force" in traj.message
 
 
 def test_policy_runs_in_compare_through_a_picklable_factory():

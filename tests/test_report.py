@@ -6,8 +6,9 @@ import pypdf
 import pytest
 from matplotlib.backends.backend_pdf import PdfPages
 
-from analysis.compare import format_value
-from analysis.scenarios import Scenario
+from analysis.experiments.compare import format_value
+from analysis.scenarios.scenario import Scenario
+from analysis.experiments.lineup import standard_controllers
 from reports.cli import main
 import reports.comparison as comparison
 from reports.comparison import build_report
@@ -247,11 +248,11 @@ def test_cli_report_quick(tmp_path, capsys):
 
 
 def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
-    from analysis.compare import compare
+    from analysis.experiments.compare import compare
     from tests.test_compare import _solver_factory
 
     sc = Scenario(name="solver run", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0)
-    cmp = compare({"solver": _solver_factory, "PID": comparison.standard_controllers(
+    cmp = compare({"solver": _solver_factory, "PID": standard_controllers(
         None, names=["PID"])["PID"]}, [sc], progress=False)
     from reports.mpc_pages import mpc_pages
 
@@ -268,5 +269,5 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     assert "PID" not in text.split("fallbacks")[-1]           # only runs with a solve time
     said = " ".join(comparison.findings(cmp, None, {}))
     assert f"slowest solve took {1e3 * row.solve_time_max:.3g} ms (solver in solver run)" in said
-    assert mpc_pages(compare({"PID": comparison.standard_controllers(
+    assert mpc_pages(compare({"PID": standard_controllers(
         None, names=["PID"])["PID"]}, [sc], progress=False)) == ([], [])

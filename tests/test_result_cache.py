@@ -7,8 +7,8 @@ import os
 
 import pytest
 
-from analysis import result_cache
-from analysis.lineup import _best_pid_gains, best_pid_gains, best_pid_source
+from analysis.common import result_cache
+from analysis.experiments.lineup import _best_pid_gains, best_pid_gains, best_pid_source
 from plant import PAPER, CartPole
 
 
@@ -88,7 +88,7 @@ def test_the_key_follows_inputs_code_and_version(monkeypatch):
 
 @pytest.mark.slow
 def test_cached_best_pid_equals_the_global_search(cache):
-    from analysis.tuning import tune_pid
+    from analysis.tuning.tune import tune_pid
 
     plant = CartPole(PAPER)
     computed = best_pid_gains(plant)
@@ -104,7 +104,7 @@ def test_cached_best_pid_equals_the_global_search(cache):
     with result_cache.bypassed():
         assert best_pid_gains(plant) == computed and best_pid_source(plant) is None
     # the design page says where the gains came from
-    from analysis.lineup import standard_controllers
+    from analysis.experiments.lineup import standard_controllers
     from reports.comparison import _best_pid_note
 
     factories = standard_controllers(plant, names=["PID", "PID-best"])
@@ -114,7 +114,8 @@ def test_cached_best_pid_equals_the_global_search(cache):
 
 @pytest.mark.slow
 def test_cached_reproduction_equals_the_computed_one(cache):
-    from analysis.tuning import PAPER_RMSE_GAINS, evaluate_objective, tune_pid
+    from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
+    from analysis.tuning.tune import tune_pid
     from reports import reproduce_tuning
     from reports.comparison import _reproduction_pages
 

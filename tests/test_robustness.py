@@ -11,17 +11,11 @@ import numpy as np
 import pytest
 
 from analysis import margins, simulate
-from analysis.robustness import (
-    METRICS,
-    ROA,
-    default_controllers,
-    draw_sample,
-    is_success,
-    monte_carlo,
-    region_of_attraction,
-    rerun_sample,
-    wilson_interval,
-)
+from analysis.robustness.sweeps import METRICS, is_success
+from analysis.robustness.attraction import ROA, region_of_attraction
+from analysis.experiments.lineup import default_controllers
+from plant.sampling import draw_sample
+from analysis.robustness.sampled import monte_carlo, rerun_sample, wilson_interval
 from controllers import LQR, PID
 from plant import PAPER, CartPole
 
@@ -191,7 +185,7 @@ def test_lqr_region_contains_the_pid_region_on_the_same_grid():
     assert np.all((near.tail_max_abs_theta > 0.01) & (near.tail_max_abs_theta < 0.05))
     # judged on a neighbourhood the limit cycle does not leave, the rods pass; the carts rock
     # with them (a mean speed over the last second of 1 cm/s or more), and a cart that has
-    # not settled fails the verdict (analysis.verdict.SETTLED_SPEED) on any tolerance
+    # not settled fails the verdict (analysis.evaluation.verdict.SETTLED_SPEED) on any tolerance
     wide = region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1],
                                 progress=False, tolerance=0.05)
     assert wide.tolerance == 0.05 and np.all(wide.tail_max_abs_theta < 0.05)
@@ -311,7 +305,7 @@ def test_bad_grid_names_the_argument(grids, name):
 
 def test_unreachable_scheduler_is_a_quick_value_error():
     pytest.importorskip("distributed", reason="dask.distributed not installed")
-    from analysis.executors import CONNECT_TIMEOUT
+    from analysis.common.executors import CONNECT_TIMEOUT
 
     with pytest.raises(ValueError, match="executor") as exc:
         monte_carlo(_fused_pair(), PAPER_PLANT, 4, executor="tcp://127.0.0.1:9",
@@ -450,7 +444,7 @@ def test_cli_on_a_local_dask_cluster_matches_the_local_run(capsys):
 
 
 def test_an_unpicklable_factory_runs_the_generic_path_in_processes_alike():
-    """A lambda (the standard pickle refuses it) is shipped by analysis.executors and gives
+    """A lambda (the standard pickle refuses it) is shipped by analysis.common.executors and gives
     the rows of the equivalent partial."""
     import pickle
 

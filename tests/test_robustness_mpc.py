@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.lineup import standard_controllers
-from analysis.robustness import draw_sample, monte_carlo, sweep_settings
-from analysis.sweeps import SweepRows, run_rows, worker_controller
-from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
+from analysis.experiments.lineup import standard_controllers
+from plant.sampling import draw_sample
+from analysis.robustness.sampled import monte_carlo
+from analysis.robustness.sweeps import sweep_settings
+from analysis.robustness.sweeps import SweepRows, run_rows, worker_controller
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
 from plant import PAPER, CartPole
 from reports.cli.robustness import _lineup_factory
 
@@ -136,7 +138,7 @@ class _FreshEveryTime:
 
 
 def test_worst_samples_are_the_failed_ones_then_the_largest_tail_angle():
-    from analysis.robustness import default_controllers
+    from analysis.experiments.lineup import default_controllers
 
     f = default_controllers()
     mc = monte_carlo({"LQR": f["LQR"]}, PAPER_PLANT, 40, seed=1, progress=False)

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.compare import compute_metrics
-from analysis.robustness import monte_carlo, rerun_sample
-from analysis.scenarios import Scenario
-from analysis.sweeps import is_success
+from analysis.evaluation.metrics import compute_metrics
+from analysis.robustness.sampled import monte_carlo, rerun_sample
+from analysis.scenarios.scenario import Scenario
+from analysis.robustness.sweeps import is_success
 from controllers import LQG, LQR, PID
 from controllers.base import compiled_law_of
 from controllers.pid import PAPER_GAIN_SETS

@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.attraction import ROA
-from analysis.head_to_head import HeadToHead
-from analysis.lineup import standard_controllers
-from analysis.machine import machine
-from analysis.responses import cart_step, push_response
-from analysis.robustness import (AtRate, clopper_pearson_interval, monte_carlo,
+from analysis.robustness.attraction import ROA
+from analysis.experiments.head_to_head import HeadToHead
+from analysis.experiments.lineup import standard_controllers
+from analysis.common.machine import machine
+from analysis.experiments.responses import cart_step, push_response
+from analysis.robustness.sampled import (AtRate, clopper_pearson_interval, monte_carlo,
                                  one_at_a_time, wilson_interval)
-from analysis.robustness_study import generic_samples, interval_note
-from analysis.sampling import draw_sample, sweepable_parameters
-from analysis.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
+from analysis.robustness.study import generic_samples, interval_note
+from plant.sampling import draw_sample, sweepable_parameters
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
 from controllers import PID
 from plant import PAPER, CartPole
 
@@ -219,7 +219,7 @@ def test_the_machine_note_names_cpu_cores_and_load():
 
 # -- the pages -------------------------------------------------------------------------------
 def test_the_robustness_pages_state_counts_intervals_and_the_b_rule():
-    from analysis.robustness_study import robustness_study
+    from analysis.robustness.study import robustness_study
     from reports.figures import PAGE_SIZE
     from reports.robustness_figures import robustness_pages
 

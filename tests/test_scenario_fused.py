@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from analysis.batch import simulate_compiled
-from analysis.compare import row_from_trajectory, run_pair
-from analysis.lineup import LQGFactory, LQRFactory, PIDFactory
-from analysis.scenarios import load_scenarios
+from analysis.simulation.batch import simulate_compiled
+from analysis.experiments.compare import row_from_trajectory, run_pair
+from controllers.factories import LQGFactory, LQRFactory, PIDFactory
+from analysis.scenarios.scenario import load_scenarios
 from plant import PAPER, CartPole
-from reports.comparison import SUITE_DIR
+from analysis import SUITE_DIR
 
 SUITE = {s.name: dataclasses.replace(s, t_final=min(s.t_final, 3.0))
          for s in load_scenarios(SUITE_DIR)}
@@ -51,7 +51,7 @@ def test_compare_runs_a_compiled_law_fused_and_keeps_the_mpc_diagnostics():
     sc = SUITE["paper"]
     row, traj = run_pair(sc, "PID", FACTORIES["PID"])
     assert traj.meta["path"] == "fused" and row.success is not None
-    from analysis.lineup import MPCFactory
+    from controllers.factories import MPCFactory
 
     sc_short = dataclasses.replace(sc, t_final=0.5)
     row, traj = run_pair(sc_short, "MPC", MPCFactory())

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.scenarios import (DEFAULT_S0, Disturbance, DisturbanceForce, Scenario,
-                                load_scenarios)
+from analysis.scenarios.scenario import DEFAULT_S0, Scenario, load_scenarios
+from plant.disturbances import Disturbance, DisturbanceForce
 from controllers import PID
 from plant import CTMS, PAPER, CartPole
 
-SUITE = Path(__file__).resolve().parent.parent / "reports" / "scenarios"
+SUITE = Path(__file__).resolve().parent.parent / "analysis" / "scenarios" / "suite"
 
 
 def full_scenario():
@@ -222,9 +222,9 @@ def test_shipped_suite_loads_and_covers_the_issue():
 
 
 def test_suite_is_package_data():
-    text = (SUITE.parent.parent / "pyproject.toml").read_text()
+    text = (SUITE.parent.parent.parent / "pyproject.toml").read_text()
     cfg = tomllib.loads(text)["tool"]["setuptools"]
-    assert "scenarios/*.toml" in cfg["package-data"]["reports"]
+    assert "scenarios/suite/*.toml" in cfg["package-data"]["analysis"]
 
 
 # -- the sensor key ---------------------------------------------------------------------------
@@ -300,7 +300,7 @@ def test_preset_may_name_a_plant_file_relative_to_the_scenario_file(tmp_path):
 
 
 def test_on_plant_moves_only_the_default_preset(tmp_path):
-    from analysis.scenarios import on_plant
+    from analysis.scenarios.scenario import on_plant
 
     rig = replace(PAPER, M=7.0, l=0.7, name="rig")
     path = rig.to_toml(tmp_path / "rig.toml")

@@ -177,7 +177,7 @@ def test_full_state_sensor_is_bit_identical_to_no_sensor():
 def test_pid_runs_from_encoders_and_sees_whole_counts():
     pid = PID(-308.08, -63.55, -94.96)
     tr = simulate(CartPole(PAPER), pid, [0, 0, math.pi / 4, 0], 2.0, sensor=ENCODERS)
-    assert tr.success
+    assert tr.completed
     q = ROD_ENCODER_RESOLUTION
     err = tr.info["error"]                  # the angle the PID saw, one per step (dt = 1 ms)
     assert np.all(np.abs(err / q - np.round(err / q)) < 1e-6)

@@ -1,5 +1,5 @@
 """The set-up page: one table of what each controller of a comparison is."""
-from analysis.compare import Comparison, Row
+from analysis.experiments.compare import Comparison, Row
 from reports.setup_page import SETUP_HEADER, setup_page
 
 

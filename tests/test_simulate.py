@@ -22,18 +22,9 @@ from analysis import (
     simulate_feedback_batch,
     simulate_pid_batch,
 )
-from analysis.batch import (
-    ST_DONE,
-    ST_MAX_ABS_U,
-    ST_MAX_ABS_X,
-    ST_STATUS,
-    ST_SUM_ABS_TH,
-    ST_SUM_T_ABS_TH,
-    ST_SUM_TH2,
-    ST_SUM_U2,
-    ST_THD,
-    ST_X,
-)
+from analysis.simulation.fused import (ST_DONE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS,
+                                       ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2,
+                                       ST_THD, ST_X)
 from controllers import PID
 from plant import CTMS, PAPER, CartPole
 
@@ -154,16 +145,9 @@ def test_trajectory_is_immutable():
         tr.meta["x"] = 1
 
 
-def test_success_is_a_deprecated_alias_of_completed(tmp_path):
-    with pytest.warns(DeprecationWarning, match="completed"):
-        old = small_traj(success=False)
-    assert old.completed is False
-    with pytest.warns(DeprecationWarning, match="completed"):
-        assert old.success is False
+def test_a_batch_marks_the_rollout_that_hit_the_angle_limit_as_not_completed():
     batch = simulate_pid_batch(CartPole(PAPER), [[-200, -20, -100], [-1, 0, 0]],
                                [0, 0, 0.1, 0], 1.0, theta_limit=0.5)
-    with pytest.warns(DeprecationWarning, match="completed"):
-        np.testing.assert_array_equal(batch.success, batch.completed)
     assert list(batch.completed) == [True, False]
 
 
@@ -592,10 +576,11 @@ def test_batch_params_are_validated():
 
 
 def test_batch_keeps_the_closing_window_and_settling_statistics():
-    from analysis.batch import (BALANCE_WINDOW, ST_END_SPEED, ST_LAST_OUTSIDE,
-                                ST_TAIL_MAX_ABS_TH, _stats_of)
-    from analysis.verdict import end_speed
-    from analysis.metrics import time_to_balance
+    from analysis.evaluation.verdict import BALANCE_WINDOW
+    from analysis.simulation.fused import ST_END_SPEED, ST_LAST_OUTSIDE, ST_TAIL_MAX_ABS_TH
+    from analysis.simulation.batch import _stats_of
+    from analysis.evaluation.verdict import end_speed
+    from analysis.evaluation.metrics import time_to_balance
     from analysis import rollout_batch
     from controllers import LQR
     from controllers.pid import PAPER_GAIN_SETS as SETS

@@ -1,4 +1,4 @@
-"""The push, noise and delay sweeps (:mod:`analysis.stress`)."""
+"""The push, noise and delay sweeps (:mod:`analysis.robustness.stress`)."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.stability import margins
-from analysis.stress import (SWEEP_DT, delay_sweep, noise_sweep, push_state, push_sweep)
-from analysis.verdict import success
+from analysis.linear.stability import margins
+from analysis.robustness.stress import (SWEEP_DT, delay_sweep, noise_sweep, push_state, push_sweep)
+from analysis.evaluation.verdict import success
 from controllers import LQR
 from plant import PAPER, CartPole
 

@@ -1,7 +1,7 @@
 """The report's one look per controller."""
 import pytest
 
-from analysis.lineup import standard_names
+from analysis.experiments.lineup import standard_names
 from reports.style import COLOURS, SPARE, controller_style, family
 
 

@@ -6,8 +6,8 @@ import math
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from analysis.compare import Comparison, Row
-from analysis.scenarios import Scenario
+from analysis.experiments.compare import Comparison, Row
+from analysis.scenarios.scenario import Scenario
 from reports.figures import PAGE_SIZE
 from reports.summary import (answer_paragraphs, failure_code, matrix_cell, matrix_pages,
                              weighting_sentence)

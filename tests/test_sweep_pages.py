@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_hex
 
-from analysis.stability import margins, sampled_margins
-from analysis.stress import delay_sweep, noise_sweep, push_sweep
+from analysis.linear.stability import margins, sampled_margins
+from analysis.robustness.stress import delay_sweep, noise_sweep, push_sweep
 from controllers import LQR, PID
 from plant import PAPER, CartPole
 from reports.figures import PAGE_SIZE
@@ -110,7 +110,7 @@ def test_appendix_draws_each_distinct_loop_once_on_two_pages():
 
 
 def test_estimator_note_compares_energy_with_the_full_state_twin():
-    from analysis.stress import noise_sweep
+    from analysis.robustness.stress import noise_sweep
     from controllers import LQG
     from reports.sweep_figures import estimator_note
 

@@ -80,7 +80,7 @@ def test_validation():
         SwingUp(PAPER)
 
 
-#: The MPC configuration that swings the rod up by itself (controllers.mpc notes): a 3 s
+#: The MPC configuration that swings the rod up by itself (controllers.mpc.controller notes): a 3 s
 #: horizon, the benchmark's weights (a light cart-speed weight leaves the cart free to pump)
 #: and a generous IPOPT budget for the cold start from hanging, where the SQP fails.
 SWING_MPC = dict(horizon=60, dt=0.05, Q=[10.0, 1.0, 100.0, 1.0], R=1e-3, x_max=3.0, retry=300)
@@ -104,7 +104,7 @@ def test_mpc_swings_up_by_itself():
 def test_catches_a_rod_released_tilted(theta0):
     """From a tilted start the LQR catches at once (catch_angle 0.8 rad): no swing phase,
     balanced on a 3 m track."""
-    from analysis.compare import success
+    from analysis.evaluation.verdict import success
 
     tr = simulate(PLANT, SwingUp(PLANT), [0.0, 0.0, theta0, 0.0], 15.0, integrator="rk4",
                   theta_limit=math.pi / 2)

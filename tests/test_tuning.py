@@ -1,4 +1,4 @@
-"""PID tuning (analysis.tuning, cartpole tune, the reproduction of the paper's optimisations).
+"""PID tuning (analysis.tuning.tune, cartpole tune, the reproduction of the paper's optimisations).
 
 Oracles: a plain-Python rollout written here (the paper's scheme with the reference physics
 of conftest.py, solved by LU), scipy's own finite differences and optimisers run on the same
@@ -16,19 +16,11 @@ import scipy.optimize as so
 from scipy.optimize._numdiff import approx_derivative
 
 from analysis import simulate, simulate_pid_batch, tune_pid
-from analysis.batch import ST_SUM_ABS_TH, ST_SUM_TH2
-from analysis.tuning import (
-    FD_STEP,
-    PAPER_MAE_GAINS,
-    PAPER_RMSE_GAINS,
-    Scenario,
-    TuningResult,
-    evaluate_objective,
-    fd_points,
-    margins_ms,
-    scenario_grid,
-    stabilising_bounds,
-)
+from analysis.simulation.fused import ST_SUM_ABS_TH, ST_SUM_TH2
+from analysis.tuning.objective import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAINS,
+                                       evaluate_objective, fd_points, margins_ms)
+from analysis.scenarios.scenario import Scenario, scenario_grid
+from analysis.tuning.tune import TuningResult, stabilising_bounds
 from controllers import PID
 from plant import PAPER, CartPole
 from plant.dynamics import accel_kernel

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from analysis.compare import compare
-from analysis.identification import MAX_ROWS, identify
-from analysis.lineup import resolve_controllers
-from analysis.logfile import read_log
-from analysis.scenarios import Scenario
+from analysis.experiments.compare import compare
+from analysis.identification.fit import MAX_ROWS, identify
+from analysis.experiments.lineup import resolve_controllers
+from analysis.identification.logfile import read_log
+from analysis.scenarios.scenario import Scenario
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, PAPER, CartPole, PlantParams, Sensor
-from plant.validation import (MAGNITUDE_LIMIT, check_name, check_number, check_options,
-                              check_plant)
+from plant.validation import MAGNITUDE_LIMIT, check_name, check_number, check_options
+from plant.model import check_plant
 from reports.cli import main
 
 PLANT = CartPole(PAPER)
@@ -197,7 +197,7 @@ def test_casadi_errors_are_ours_with_the_cause_kept():
 
 
 def test_a_degenerate_fit_is_a_value_error_with_the_cause(monkeypatch):
-    import analysis.identification as ident
+    import analysis.identification.fit as ident
 
     def degenerate(*args, **kwargs):
         return 1.0 / 0.0
@@ -260,7 +260,8 @@ def test_to_toml_creates_missing_folders_as_animate_does(tmp_path):
 
 
 def test_identify_out_into_new_folders(tmp_path, capsys):
-    from analysis.rig import excitation_log, write_log
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
 
     log = write_log(tmp_path / "log.csv", excitation_log(PAPER, t_final=2.0))
     out = tmp_path / "new" / "sub" / "r.toml"
@@ -299,7 +300,7 @@ def test_a_broken_user_module_is_a_failed_row_with_the_reason(what, tmp_path):
 def test_a_user_module_calling_sys_exit_does_not_end_the_command(tmp_path, capsys):
     path = tmp_path / "exits.py"
     path.write_text("import sys\nsys.exit(3)\n")
-    from reports.comparison import SUITE_DIR
+    from analysis import SUITE_DIR
 
     rc = main(["compare", "--scenarios", str(SUITE_DIR / "01_paper.toml"), "--quiet",
                "--controllers", "LQR", "--controller", f"X={path}:f"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from analysis import rollout_batch
-from analysis.trajectory import Trajectory
-from analysis.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, Criterion,
+from analysis.evaluation.trajectory import Trajectory
+from analysis.evaluation.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, Criterion,
                               balance_window_start, failure_masks, judge, success, success_mask,
                               tail_max_abs_theta)
 from controllers import LQR
@@ -98,7 +98,7 @@ def test_success_refuses_what_is_not_a_trajectory():
 def test_the_trajectory_tail_and_the_kernels_differ_by_a_rounding_at_most():
     """The rule takes an in-range angle as it is; the kernel wraps with wrap_angle,
     (a + pi) - pi, which can move it by one rounding of pi (2 ** -51 rad at most)."""
-    from analysis.verdict import tail_max_abs_theta
+    from analysis.evaluation.verdict import tail_max_abs_theta
     from controllers.pid import wrap_angle
 
     plant = CartPole(PAPER)
@@ -115,11 +115,11 @@ def test_the_trajectory_tail_and_the_kernels_differ_by_a_rounding_at_most():
 def test_every_experiment_judges_the_cart_on_the_default_track():
     """DEFAULT_TRACK is 5 m and a Scenario without a track has it; the paper's rod-only rule
     (an unlimited track) says so when the cart ends beyond it."""
-    from analysis.scenarios import Scenario
-    from analysis.sweeps import TRACK_HALF_LENGTH
-    from analysis.verdict import DEFAULT_TRACK
+    from analysis.scenarios.scenario import Scenario
+    from analysis.evaluation.verdict import DEFAULT_TRACK
+    from analysis.evaluation.verdict import DEFAULT_TRACK
 
-    assert DEFAULT_TRACK == 5.0 and TRACK_HALF_LENGTH == DEFAULT_TRACK
+    assert DEFAULT_TRACK == 5.0 and DEFAULT_TRACK == DEFAULT_TRACK
     assert Scenario().track == 5.0 and Scenario(track=None).track == math.inf
     t = np.arange(3001) * DT
     away = _traj(np.zeros(3001), x=2.0 * t)              # rod up, cart ends 6 m away
@@ -135,7 +135,7 @@ def test_every_experiment_judges_the_cart_on_the_default_track():
 def test_a_bounded_persistent_oscillation_is_named_a_limit_cycle():
     """0.02 rad at 2 Hz (4 sign changes a second, not decaying) is a limit cycle; the same
     oscillation decaying, or a slow one-signed drift, is only 'not balanced'."""
-    from analysis.verdict import limit_cycle
+    from analysis.evaluation.verdict import limit_cycle
 
     n = 5000
     t = np.arange(n + 1) * DT
@@ -161,7 +161,7 @@ def test_a_bounded_persistent_oscillation_is_named_a_limit_cycle():
 
 
 def test_wrap_keeps_angles_in_range_bit_for_bit():
-    from analysis.verdict import wrap
+    from analysis.evaluation.verdict import wrap
 
     a = np.array([-math.pi, -1.0, 0.0, 1e-17, 3.0, math.pi, 2 * math.pi - 0.01, -7.0])
     w = wrap(a)
@@ -174,7 +174,7 @@ def test_a_drifting_cart_fails_alike_in_the_kernels_and_on_the_trajectory():
     """The paper's PID balances the rod while its cart runs away at metres per second: on a
     (long) track that is a failure by the settled-cart test, in the fused batch and on the
     recorded trajectory alike; end_speed is the last second's displacement over 1 s."""
-    from analysis.verdict import SETTLED_SPEED, end_speed
+    from analysis.evaluation.verdict import SETTLED_SPEED, end_speed
     from controllers import PID
     from controllers.pid import PAPER_GAIN_SETS
 

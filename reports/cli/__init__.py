@@ -86,7 +86,7 @@ def check_output_path(option: str, path, *, directory: bool = False) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise UsageError(f"{option} {path}: {probe} is not a directory")
-    from analysis.trajectory import deferred_interrupts
+    from analysis.evaluation.trajectory import deferred_interrupts
 
     try:
         with deferred_interrupts():
@@ -103,7 +103,7 @@ def steps_note(t_final: float, dt: float) -> str | None:
     (the library takes ``N = ceil(t_final / dt)`` steps), else ``None``."""
     import math
 
-    from analysis.harness import check_timing
+    from analysis.simulation.harness import check_timing
 
     _, _, n = check_timing(t_final, dt)
     if math.isclose(n * dt, t_final, rel_tol=1e-9, abs_tol=0.0):
@@ -118,7 +118,7 @@ def add_scenario_option(parser) -> None:
 
     parser.add_argument("--scenarios", type=Path, default=None, metavar="PATH",
                         help="a scenario TOML file or a folder of them (default: the standard "
-                             "suite shipped in reports/scenarios)")
+                             "suite shipped in analysis/scenarios/suite)")
 
 
 def add_params_option(parser) -> None:
@@ -147,7 +147,7 @@ def scenarios_on_params(args, scenarios) -> tuple:
     overrides still apply; scenarios on other presets are left alone)."""
     if getattr(args, "params", None) is None:
         return tuple(scenarios)
-    from analysis.scenarios import on_plant
+    from analysis.scenarios.scenario import on_plant
 
     return on_plant(scenarios, args.params)
 
@@ -180,10 +180,10 @@ def add_controller_options(parser, default: str) -> None:
 
 def controllers_from_args(args, *, quick: bool = False):
     """The controller choice of :func:`add_controller_options` in the shape
-    :func:`analysis.lineup.resolve_controllers` reads: ``None`` (the default set), or a list
+    :func:`analysis.experiments.lineup.resolve_controllers` reads: ``None`` (the default set), or a list
     of names and ``"NAME=spec"`` items; a :class:`UsageError` for a malformed
     ``--controller``."""
-    from analysis.plugins import parse_controller_option
+    from analysis.experiments.plugins import parse_controller_option
 
     specs = list(getattr(args, "controller", None) or ())
     for text in specs:
@@ -195,7 +195,7 @@ def controllers_from_args(args, *, quick: bool = False):
     if not specs:
         return names
     if names is None:
-        from analysis.lineup import plugin_names, quick_names, standard_names
+        from analysis.experiments.lineup import plugin_names, quick_names, standard_names
 
         names = list(quick_names() if quick else standard_names()) + list(plugin_names())
     return list(names) + specs
@@ -293,7 +293,7 @@ def _on_signal(signum, frame):
         sys.stderr.flush()
         os._exit(EXIT_CODES[signum])
     exc = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
-    writer = sys.modules.get("analysis.trajectory")
+    writer = sys.modules.get("analysis.evaluation.trajectory")
     if writer is not None:
         writer.interrupt(exc)              # deferred while a temporary file is being named
     else:

@@ -7,9 +7,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from analysis.lineup import standard_names
+from analysis.experiments.lineup import standard_names
 
-from . import UsageError, add_scenario_option, check_output_path
+from reports.cli import UsageError, add_scenario_option, check_output_path
 
 
 def add_parser(sub) -> None:
@@ -44,11 +44,11 @@ def add_parser(sub) -> None:
 
 
 def _main(args) -> int:
-    from analysis.compare import standard_controllers, standard_names
+    from analysis.experiments.lineup import standard_controllers, standard_names
     from plant import PAPER, CartPole
     from reports.animation import FORMATS, MAX_FPS, MAX_FRAMES, MIN_FPS, animate
 
-    from .compare import load_suite
+    from reports.cli.compare import load_suite
 
     out = args.out
     if out.suffix.lower() not in FORMATS:

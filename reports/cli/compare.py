@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import (UsageError, add_controller_options, add_params_option, add_scenario_option,
+from reports.cli import (UsageError, add_controller_options, add_params_option, add_scenario_option,
                check_output_path, controllers_from_args, params_from_args, scenarios_on_params)
 
 
@@ -35,15 +35,15 @@ def add_parser(sub) -> None:
 
 def load_suite(path):
     """The scenarios at ``path`` (default: the shipped suite)."""
-    from analysis.scenarios import load_scenarios
-    from reports.comparison import SUITE_DIR
+    from analysis.scenarios.scenario import load_scenarios
+    from analysis import SUITE_DIR
 
     return load_scenarios(SUITE_DIR if path is None else path)
 
 
 def _main(args) -> int:
-    from analysis.compare import COLUMNS, HEADLINE, compare
-    from analysis.lineup import only_on, resolve_controllers
+    from analysis.experiments.compare import COLUMNS, HEADLINE, compare
+    from analysis.experiments.lineup import only_on, resolve_controllers
     from plant import PAPER, CartPole
 
     if args.csv is not None and args.csv.suffix.lower() != ".csv":

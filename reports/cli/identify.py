@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError, check_figure_path, check_output_path
+from reports.cli import UsageError, check_figure_path, check_output_path
 
 
 def add_parser(sub) -> None:
     """Register ``cartpole identify``."""
-    from analysis.identification import FITTABLE
-    from analysis.logfile import LOG_COLUMNS, OPTIONAL_COLUMNS
+    from analysis.identification.fit import FITTABLE
+    from analysis.identification.logfile import LOG_COLUMNS, OPTIONAL_COLUMNS
 
     p = sub.add_parser(
         "identify", help="fit the plant's parameters to a logged run; write a plant file",
@@ -51,9 +51,9 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     import warnings
 
-    from analysis.identification import IdentifiabilityWarning, ModelFitWarning, identify
-    from analysis.logfile import read_log
-    from analysis.tables import format_table
+    from analysis.identification.fit import IdentifiabilityWarning, ModelFitWarning, identify
+    from analysis.identification.logfile import read_log
+    from analysis.common.tables import format_table
     from plant import PlantParams
 
     if args.out.suffix.lower() != ".toml":

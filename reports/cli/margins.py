@@ -6,7 +6,7 @@ from pathlib import Path
 
 from controllers.pid import PAPER_GAIN_SETS
 
-from . import add_plant_options, check_output_path, plant_from_args
+from reports.cli import add_plant_options, check_output_path, plant_from_args
 
 
 def add_parser(sub) -> None:
@@ -50,7 +50,7 @@ def _slug(text: str) -> str:
 
 
 def _main(args) -> int:
-    from analysis.stability import margins, margins_table
+    from analysis.linear.stability import margins, margins_table
     from controllers import LQR, PID
     from reports.figures import save_figure
     from reports.margin_figures import (

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import (UsageError, add_controller_options, add_params_option, add_scenario_option,
+from reports.cli import (UsageError, add_controller_options, add_params_option, add_scenario_option,
                check_output_path, controllers_from_args, params_from_args)
 
 
@@ -72,7 +72,7 @@ def _main(args) -> int:
         if args.appendix.resolve() == args.out.resolve():
             raise UsageError("--appendix must differ from --out")
         check_output_path("--appendix", args.appendix)
-    from .compare import load_suite
+    from reports.cli.compare import load_suite
 
     params_from_args(args)                           # a bad plant file: before the work
     choice = controllers_from_args(args, quick=args.quick)

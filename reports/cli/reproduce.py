@@ -1,7 +1,7 @@
 """``cartpole reproduce``: the paper's figures 2-7, live re-tuning, metrics table and PDF."""
 from __future__ import annotations
 
-from analysis.tables import format_table
+from analysis.common.tables import format_table
 
 
 def add_parser(sub) -> None:
@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     from reports.reproduce import reproduce
 
-    from . import check_output_path, steps_note
+    from reports.cli import check_output_path, steps_note
 
     check_output_path("--out", args.out, directory=True)
     note = steps_note(args.t_final, 1e-3)

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import UsageError, add_plant_options, plant_from_args
+from reports.cli import UsageError, add_plant_options, plant_from_args
 
-#: --controllers choice -> name in analysis.robustness.default_controllers()
+#: --controllers choice -> name in analysis.robustness.sampled.default_controllers()
 CHOICES = {"pid-rmse": "PID (paper RMSE)", "pid-mae": "PID (paper MAE)", "lqr": "LQR",
            "lqr-integral": "LQR + integral"}
-#: --controllers choice -> entry of the standard line-up (analysis.lineup), run only when named
+#: --controllers choice -> entry of the standard line-up (analysis.experiments.lineup), run only when named
 LINEUP_CHOICES = {"mpc": "MPC"}
 #: Samples when --samples is not given (the MPC's rollouts, through the generic harness, cost
 #: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel).
@@ -84,10 +84,11 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     import numpy as np
 
-    from analysis.lineup import default_controllers
-    from analysis.robustness import MAX_SAMPLES, monte_carlo, region_of_attraction
-    from analysis.tables import format_table
-    from analysis.verdict import describe
+    from analysis.experiments.lineup import default_controllers
+    from analysis.robustness.sampled import MAX_SAMPLES, monte_carlo
+    from analysis.robustness.attraction import region_of_attraction
+    from analysis.common.tables import format_table
+    from analysis.evaluation.verdict import describe
     from reports.figures import save_figure
     from reports.robustness_figures import (
         MONTE_CARLO_HEADER,
@@ -122,11 +123,11 @@ def _main(args) -> int:
     executor = None
     try:
         if args.scheduler == "local":
-            from analysis.executors import local_cluster
+            from analysis.common.executors import local_cluster
 
             client = executor = local_cluster()
         elif args.scheduler is not None:
-            from analysis.executors import connect
+            from analysis.common.executors import connect
 
             client = executor = connect(args.scheduler)
         mc = monte_carlo(controllers, plant, samples, spread=args.spread, seed=args.seed,
@@ -142,7 +143,7 @@ def _main(args) -> int:
                                r.failure_reasons(mc.settings.track).items())
             print(f"  {name:20s} {causes}")
         print("\nworst samples (failed first, then by max |theta| over the last second; "
-              "rerun one with analysis.robustness.rerun_sample):")
+              "rerun one with analysis.robustness.sampled.rerun_sample):")
         for name, r in mc.results.items():
             for j, i in enumerate(r.worst(WORST)):
                 print(f"  {name if j == 0 else '':20s} {_sample_line(mc, r, i)}")
@@ -182,10 +183,10 @@ def _main(args) -> int:
 def _lineup_factory(name, codegen):
     """The standard line-up's factory of ``name``; for an MPC, with its solver's functions
     compiled to C where asked and a C compiler exists
-    (:func:`analysis.robustness_study.with_codegen`: the same rows as the interpreted
+    (:func:`analysis.robustness.study.with_codegen`: the same rows as the interpreted
     solver; tests/test_robustness_mpc.py checks them against ``simulate``)."""
-    from analysis.lineup import standard_controllers
-    from analysis.robustness_study import with_codegen
+    from analysis.experiments.lineup import standard_controllers
+    from analysis.robustness.study import with_codegen
 
     factory = standard_controllers(None, names=[name])[name]
     return with_codegen(factory) if codegen else factory

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from analysis.harness import simulate
-from analysis.metrics import compute_metrics
+from analysis.simulation.harness import simulate
+from analysis.evaluation.metrics import compute_metrics
 from controllers.pid import PAPER_GAIN_SETS
 
-from . import (UsageError, add_plant_options, add_rollout_options, check_figure_path,
+from reports.cli import (UsageError, add_plant_options, add_rollout_options, check_figure_path,
                check_output_path, plant_from_args, steps_note)
 
 CONTROLLERS = ("pid", "lqr", "mpc", "swingup")

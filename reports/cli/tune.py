@@ -4,22 +4,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from analysis.trajectory import atomic_write_bytes
-from analysis.tuning import (
-    LOCAL_METHODS,
-    METHODS,
-    OBJECTIVES,
-    PAPER_INITIAL_GAINS,
-    ROBUST_MODES,
-    VARIABLE_PARAMS,
-    margins_ms,
-    response,
-    scenario_grid,
-    tune_pid,
-)
+from analysis.evaluation.trajectory import atomic_write_bytes
+from analysis.tuning.tune import LOCAL_METHODS, METHODS, tune_pid
+from analysis.tuning.objective import (OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES, margins_ms,
+                                       response)
+from analysis.scenarios.scenario import VARIABLE_PARAMS, scenario_grid
 from controllers import PID
 
-from . import (add_plant_options, add_rollout_options, check_figure_path, check_output_path,
+from reports.cli import (add_plant_options, add_rollout_options, check_figure_path, check_output_path,
                plant_from_args, steps_note)
 
 
@@ -93,7 +85,7 @@ def add_parser(sub) -> None:
     s.add_argument("--corners", action="store_true",
                    help="every corner of the parameter box, not one parameter at a time")
     s.add_argument("--scenarios", type=Path, default=None, metavar="FILE",
-                   help="scenario TOML file or folder (analysis.scenarios: [[scenario]] "
+                   help="scenario TOML file or folder (analysis.scenarios.scenario: [[scenario]] "
                         "tables with name, s0 = [x, x_dot, theta, theta_dot] or theta0, and "
                         "plant parameters such as m = 6.0; robust tuning reads s0 and the "
                         "plant parameters); replaces the options above")
@@ -111,7 +103,7 @@ def add_parser(sub) -> None:
 
 
 def _read_scenarios(path: Path):
-    from analysis.scenarios import load_scenarios
+    from analysis.scenarios.scenario import load_scenarios
 
     return list(load_scenarios(path))
 
@@ -153,7 +145,7 @@ def _main(args) -> int:
                    refine=None if args.refine == "none" else args.refine, seed=args.seed,
                    progress=not args.quiet,
                    **extra)
-    from analysis.tables import format_table
+    from analysis.common.tables import format_table
 
     header = ("method", "objective", "Kp", "Ki", "Kd", "f", "nfev", "nit", "time (s)",
               "success")
@@ -181,8 +173,7 @@ def _main(args) -> int:
                           for sc in (scenarios or ())],
             "robust": args.robust, "seed": args.seed}
         doc["response"] = {"final_x": float(traj.s[-1, 0]), "final_x_dot": float(traj.s[-1, 1]),
-                           "final_theta": float(traj.s[-1, 2]), "completed": traj.completed,
-                           "success": traj.completed}     # the old key, one release
+                           "final_theta": float(traj.s[-1, 2]), "completed": traj.completed}
         atomic_write_bytes(args.json, (json.dumps(doc, indent=2) + "\n").encode())
         print(f"wrote {args.json}")
     if args.plot is not None:

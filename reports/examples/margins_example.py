@@ -11,7 +11,7 @@ import control as ct
 import numpy as np
 
 from analysis import margins, simulate
-from analysis.loops import closed_loop_system, loop_transfer_function
+from analysis.linear.loops import closed_loop_system, loop_transfer_function
 from controllers import LQR, PID
 from plant import PAPER, CartPole, cart_tf, discretize, linearize, pendulum_tf
 from reports.figures import save_figure

@@ -9,7 +9,8 @@ record x and theta at 1 kHz. On a real rig, log the same four columns: t, x, the
 """
 import sys
 
-from analysis.rig import excitation_log, write_log
+from analysis.identification.excitation import excitation_log
+from analysis.identification.logfile import write_log
 from plant import PAPER, PlantParams
 
 RIG = PlantParams(M=6.5, m=3.5, l=0.8, J=0.0, b=1.5, mu=0.22, g=9.8, friction="paper",

@@ -1,0 +1,632 @@
+"""System identification: fit the plant's parameters to a logged run (:func:`identify`).
+
+The log holds time, cart position, rod angle and the force the actuator applied (no
+velocities). The fit is grey-box on the plant's own model: every prediction is a run of the
+one compiled step, :func:`plant.simulator.advance`, with candidate parameters; the equations
+of motion are not restated here.
+
+Method: segmented output error (multiple shooting)
+--------------------------------------------------
+An upright cart-pole is open-loop unstable (and a hanging one barely damped), so a single
+simulation of a long log drifts away from it whatever the parameters. The log is therefore
+cut into segments of ``segment`` seconds (0.5 s by default). Each segment starts from its
+own free initial state ``[x, x_dot, theta, theta_dot]`` (velocities first guessed from
+differences of the measurements) and is simulated with the logged force held over each
+sample interval (zero-order hold, the log's own time steps). The residuals are the
+differences between simulated and measured ``x`` and ``theta`` at every sample. The
+physical parameters (shared by every segment) and the segments' initial states are fitted
+together by a Levenberg-Marquardt iteration (Marquardt's scaling; steps projected onto
+bounds keeping masses and length positive and friction non-negative), with a Jacobian from
+central differences grouped by segment: each segment's initial state moves only its own
+residuals, so the whole Jacobian costs ``2 (p + 4)`` runs of the log for ``p`` fitted
+parameters, and the normal equations are solved through the Schur complement of the
+segments' 4 x 4 blocks.
+
+Two passes: the first weighs ``x`` and ``theta`` by a scale of their motion, the second
+reweighs each by the first pass's residual RMS (so each channel counts by its own noise) and
+restarts from the first pass's estimate. Standard errors are the usual ``s^2 (J^T J)^-1``
+of the final pass (the physical block of it); with quantised, correlated errors they are
+indicative rather than exact.
+
+The dead zone
+-------------
+The paper's friction (``"paper"``, eq. 21) is a dead zone on the input: no force moves the
+cart while ``|u| < mu (M+m) g``. It depends on the logged ``u`` alone, never on the state,
+so the model stays continuous in every parameter and is piecewise smooth in ``mu`` (its
+derivative jumps only where a logged ``|u|`` crosses the threshold). It is fitted as a
+parameter of the exact model: the sum over many samples with different ``|u|`` is smooth in
+``mu``, and the central-difference step (1e-4 relative) is far larger than the spacing of
+those kinks. When the forces seldom exceed the dead zone (fewer than
+:data:`MIN_ABOVE_DEAD_ZONE` of the samples), ``mu`` (and, with no force reaching the cart,
+``M`` and ``m``) cannot be identified: :func:`identify` warns with
+:class:`IdentifiabilityWarning`.
+
+The Coulomb model (``"coulomb"``: friction opposing the cart's velocity, stiction below
+``stiction_velocity``) is discontinuous in the state, not in the input: it is run exactly
+too, but a fit from a distant start can stop in a local minimum (on the 20 s experiment of
+:mod:`analysis.identification.excitation` it does, from the paper's values). :class:`ModelFitWarning` says so
+whenever the residuals stay far above the log's own noise (:func:`noise_rms`).
+
+Log files
+---------
+:func:`analysis.identification.logfile.read_log` reads the CSV (header ``t,x,theta,u`` in SI units) and
+:func:`analysis.identification.logfile.check_log` checks a log's columns.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
+from typing import Mapping
+
+import numba
+import numpy as np
+
+from plant import PAPER, PlantParams
+from plant.dynamics import INTEGRATOR_CODES, accel_kernel
+from plant.params import FRICTION_CODES, FRICTION_MODELS
+from plant.simulator import advance, check_integrator
+from plant.validation import check_int, check_real
+
+from analysis.identification.logfile import check_log, column
+
+__all__ = ["identify", "Identification", "IdentifiabilityWarning", "ModelFitWarning", "noise_rms",
+           "FITTABLE", "MIN_ABOVE_DEAD_ZONE"]
+
+#: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
+FITTABLE = ("M", "m", "l", "J", "b", "mu")
+#: The smallest fraction of samples with ``|u|`` above the dead zone that identifies ``mu``.
+MIN_ABOVE_DEAD_ZONE = 0.02
+#: A fitted parameter whose relative standard error exceeds this is reported unidentified.
+MAX_RELATIVE_STDERR = 0.25
+#: Residuals above this many times the measurement noise's estimate are a poor fit.
+MAX_NOISE_RATIO = 3.0
+
+_KERNEL_INDEX = {"M": 0, "m": 1, "l": 2, "J": 3, "b": 4, "mu": 5}
+#: Longest shooting segment (s) :func:`identify` accepts; one longer than the log is the
+#: whole log (single shooting).
+MAX_SEGMENT = 1000.0
+#: Most iterations of each least-squares pass.
+MAX_ITER = 10_000
+#: Most rows of a log :func:`identify` fits: a fit takes some 300 to 2 000 evaluations of
+#: the model, each about 1 us per row on one core, so 10^5 rows take up to a few minutes;
+#: decimate (or cut) a longer log.
+MAX_ROWS = 100_000
+_LOWER = {"M": 1e-6, "m": 1e-6, "l": 1e-6, "J": 0.0, "b": 0.0, "mu": 0.0}
+_BIG = 1e6      # a diverged segment's residual entries are held at this size (finite)
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data cannot identify a parameter (no excitation of it, or a huge uncertainty)."""
+
+
+class ModelFitWarning(UserWarning):
+    """The fitted model does not explain the log: its residuals are far above the
+    measurement noise (a wrong friction model, units, or a command logged as ``u`` instead
+    of the applied force; or a local minimum from a poor start)."""
+
+
+# --------------------------------------------------------------------------- the model run
+@numba.njit(cache=True, nogil=True)
+def _shoot(p, X0, starts, t, u, friction, integrator, out):
+    """Simulate every segment ``k`` from ``X0[k]`` at sample ``starts[k]`` up to (not
+    including) ``starts[k+1]``, writing the states into ``out`` (N, 4). A diverged segment
+    keeps its last finite state."""
+    S = np.empty((2, 4))
+    acc = np.empty(2)
+    n_seg = starts.shape[0] - 1
+    for k in range(n_seg):
+        i0 = starts[k]
+        i1 = starts[k + 1]
+        for j in range(4):
+            S[0, j] = X0[k, j]
+            out[i0, j] = X0[k, j]
+        # the paper's scheme moves the state with the previous step's accelerations
+        ui = u[i0 - 1] if i0 > 0 else u[i0]
+        acc[0], acc[1] = accel_kernel(S[0, 1], S[0, 2], S[0, 3], ui, p[0], p[1], p[2], p[3],
+                                      p[4], p[5], p[6], p[7], friction)
+        dead = False
+        for i in range(i0, i1 - 1):
+            if not dead:
+                status = advance(S, 0, acc, u[i], p, friction, integrator, t[i + 1] - t[i],
+                                 np.inf)
+                if status == 0:
+                    for j in range(4):
+                        S[0, j] = S[1, j]
+                else:
+                    dead = True
+            for j in range(4):
+                out[i + 1, j] = S[0, j] if not dead else _BIG
+    return out
+
+
+class _Problem:
+    """The least-squares problem: parameter vector ``z = [fitted physical..., X0.ravel()]``."""
+
+    def __init__(self, base, fit, t, x, theta, u, starts, friction, integrator):
+        self.base = np.array(base.kernel_args(), dtype=float)
+        self.fit = fit
+        self.idx = [_KERNEL_INDEX[n] for n in fit]
+        self.t, self.x, self.theta, self.u = t, x, theta, u
+        self.starts = starts
+        self.n_seg = len(starts) - 1
+        self.friction = FRICTION_CODES[friction]
+        self.integrator = INTEGRATOR_CODES[integrator]
+        self.out = np.empty((len(t), 4))
+        self.w = np.ones(2)
+        self.jacobian_runs = 2 * (len(self.idx) + 4)
+
+    def unpack(self, z):
+        p = self.base.copy()
+        p[self.idx] = z[:len(self.idx)]
+        return p, z[len(self.idx):].reshape(self.n_seg, 4)
+
+    def simulate(self, z):
+        p, X0 = self.unpack(z)
+        return _shoot(p, X0, self.starts, self.t, self.u, self.friction, self.integrator,
+                      self.out).copy()
+
+    def residuals(self, z):
+        s = self.simulate(z)
+        return np.concatenate([(s[:, 0] - self.x) * self.w[0],
+                               (s[:, 2] - self.theta) * self.w[1]])
+
+    def jacobian(self, z):
+        """The Jacobian in its block form ``(Jp, D)``: ``Jp`` (2N, p) the derivatives by the
+        physical parameters, ``D`` (2N, 4) those by the initial state of the row's own
+        segment (zero for every other segment)."""
+        n_p = len(self.idx)
+        Jp = np.empty((2 * len(self.t), n_p))
+        for j in range(n_p):
+            h = 1e-4 * max(abs(z[j]), 1e-2)
+            zp, zm = z.copy(), z.copy()
+            zp[j] += h
+            zm[j] -= h
+            Jp[:, j] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
+        D = np.empty((2 * len(self.t), 4))
+        for c in range(4):
+            h = 1e-6 * max(1.0, np.max(np.abs(z[n_p + c::4])))
+            zp, zm = z.copy(), z.copy()
+            zp[n_p + c::4] += h
+            zm[n_p + c::4] -= h
+            D[:, c] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
+        return Jp, D
+
+    def normal_equations(self, jac, r):
+        """The blocks of ``J^T J`` and ``J^T r``, assembled from the block form without ever
+        forming ``J``: ``P`` (p, p), ``B`` (K, p, 4), ``S`` (K, 4, 4) for the K segments,
+        ``gp`` (p,) and ``gs`` (K, 4)."""
+        Jp, D = jac
+        n, n_p, K = len(self.t), Jp.shape[1], self.n_seg
+        at = self.starts[:-1]
+        S = np.zeros((K, 4, 4))
+        B = np.zeros((K, n_p, 4))
+        gs = np.zeros((K, 4))
+        for half in (slice(0, n), slice(n, 2 * n)):
+            d, jp, rr = D[half], Jp[half], r[half]
+            S += np.add.reduceat(d[:, :, None] * d[:, None, :], at, axis=0)
+            B += np.add.reduceat(jp[:, :, None] * d[:, None, :], at, axis=0)
+            gs += np.add.reduceat(d * rr[:, None], at, axis=0)
+        return Jp.T @ Jp, B, S, Jp.T @ r, gs
+
+
+def _solve_blocks(P, B, S, gp, gs, lam):
+    """Solve ``(A + lam diag(A)) dz = -g`` for the bordered block-diagonal ``A`` by the Schur
+    complement on the physical parameters (only 4 x 4 and p x p solves); return ``dz`` and
+    the Schur complement."""
+    # Marquardt's scaling, floored so that a parameter the log does not move (a zero
+    # column) stays put instead of making the system singular
+    i4 = range(4)
+    ds = S[:, i4, i4]
+    ds = np.maximum(ds, 1e-12 * max(float(ds.max()), 1e-300))
+    dp = np.diag(P)
+    dp = np.maximum(dp, 1e-12 * max(float(dp.max()), 1e-300))
+    Sd = S.copy()
+    Sd[:, i4, i4] += (lam if lam > 0 else 1e-12) * ds
+    Y = np.linalg.solve(Sd, np.transpose(B, (0, 2, 1)))        # (K, 4, p)
+    y = np.linalg.solve(Sd, gs[:, :, None])[:, :, 0]           # (K, 4)
+    schur = P + lam * np.diag(dp) - np.einsum("kpi,kiq->pq", B, Y)
+    rhs = -gp + np.einsum("kpi,ki->p", B, y)
+    step_p = np.linalg.solve(schur + (0.0 if lam > 0 else 1e-12) * np.diag(dp), rhs)
+    step_s = -y - np.einsum("kip,p->ki", Y, step_p)
+    return np.concatenate([step_p, step_s.ravel()]), schur
+
+
+@dataclass
+class _Fit:
+    z: np.ndarray
+    cost: float
+    schur: np.ndarray       # J^T J reduced to the physical parameters (inverse: covariance)
+    nfev: int
+    success: bool
+    message: str
+
+
+def _levenberg_marquardt(prob, z, lo, max_iter) -> _Fit:
+    """Minimise ``0.5 |r(z)|^2`` subject to ``z >= lo`` by Levenberg-Marquardt with
+    Marquardt's scaling (``J^T J + lambda diag(J^T J)``), steps projected onto the bounds.
+    The normal equations are small (fitted parameters plus four per segment) and assembled
+    from the Jacobian's block structure, so each iteration costs one grouped Jacobian and a
+    few trial runs of the log."""
+    r = prob.residuals(z)
+    cost = 0.5 * float(r @ r)
+    lam = 1e-3
+    nfev = 1
+    message = f"stopped after {max_iter} iterations"
+    success = False
+    for _ in range(max_iter):
+        blocks = prob.normal_equations(prob.jacobian(z), r)
+        nfev += prob.jacobian_runs
+        improved = False
+        while lam < 1e12:
+            try:
+                step, _ = _solve_blocks(*blocks, lam)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            zn = np.maximum(z + step, lo)
+            rn = prob.residuals(zn)
+            nfev += 1
+            cn = 0.5 * float(rn @ rn)
+            if np.isfinite(cn) and cn < cost:
+                improved = True
+                break
+            lam *= 10.0
+        if not improved:
+            success = True
+            message = "no step reduces the residuals further (converged)"
+            break
+        rel = (cost - cn) / max(cost, 1e-300)
+        z, r, cost = zn, rn, cn
+        lam = max(lam / 10.0, 1e-12)
+        if rel < 1e-10:
+            success = True
+            message = "relative reduction of the residuals below 1e-10 (converged)"
+            break
+    blocks = prob.normal_equations(prob.jacobian(z), r)
+    nfev += prob.jacobian_runs
+    try:
+        _, schur = _solve_blocks(*blocks, 0.0)
+    except np.linalg.LinAlgError:
+        schur = np.zeros_like(blocks[0])
+    return _Fit(z=z, cost=cost, schur=schur, nfev=nfev, success=success, message=message)
+
+
+# --------------------------------------------------------------------------- the result
+@dataclass(frozen=True)
+class Identification:
+    """The result of :func:`identify` (frozen).
+
+    Attributes
+    ----------
+    params : PlantParams
+        The identified plant: the fitted values, the others as given (``known``).
+    fit : tuple of str
+        The fitted parameter names.
+    estimates, stderr : mapping
+        Fitted value and standard error per fitted name.
+    residual_rms : mapping
+        RMS of the final residuals per channel, ``{"x": m, "theta": rad}``.
+    noise_rms : mapping
+        The measurement noise per channel as estimated from the log alone
+        (:func:`noise_rms`), the floor the residuals can reach.
+    t : ndarray (N,)
+        The log's time.
+    measured : ndarray (N, 2)
+        The logged ``x`` and ``theta``.
+    fitted : ndarray (N, 4)
+        The fitted model's state at each sample (segment by segment).
+    u : ndarray (N,)
+        The logged force.
+    segment_starts : ndarray
+        Sample index where each segment starts (and the log's length last).
+    nfev : int
+        Runs of the whole log the fit took.
+    success : bool
+        The optimiser's convergence flag.
+    message : str
+        The optimiser's message.
+    """
+
+    params: PlantParams
+    fit: tuple
+    estimates: Mapping
+    stderr: Mapping
+    residual_rms: Mapping
+    noise_rms: Mapping
+    t: np.ndarray = field(repr=False)
+    measured: np.ndarray = field(repr=False)
+    fitted: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    segment_starts: np.ndarray = field(repr=False)
+    nfev: int = 0
+    success: bool = True
+    message: str = ""
+
+    def interval(self, name: str, level: float = 0.95) -> tuple:
+        """The symmetric normal confidence interval ``(low, high)`` of a fitted parameter.
+
+        Parameters
+        ----------
+        name : str
+            A fitted parameter's name.
+        level : float
+            Confidence level in (0, 1).
+        """
+        if name not in self.estimates:
+            raise ValueError(f"name must be one of the fitted {', '.join(self.fit)}; got "
+                             f"{name!r}")
+        if not (isinstance(level, float) and 0.0 < level < 1.0):
+            raise ValueError(f"level must be a float in (0, 1), got {level!r}")
+        from statistics import NormalDist
+
+        z = NormalDist().inv_cdf(0.5 + level / 2.0)
+        e, s = self.estimates[name], self.stderr[name]
+        return (e - z * s, e + z * s)
+
+    @property
+    def intervals(self) -> dict:
+        """95 % confidence intervals of every fitted parameter."""
+        return {n: self.interval(n) for n in self.fit}
+
+    def table(self) -> list:
+        """Rows ``(name, estimate, stderr, low, high)`` of the fitted parameters (floats)."""
+        return [(n, self.estimates[n], self.stderr[n], *self.interval(n)) for n in self.fit]
+
+
+def _plant_base(known, friction) -> PlantParams:
+    if known is None:
+        base = PAPER
+    elif isinstance(known, PlantParams):
+        base = known
+    elif isinstance(known, Mapping):
+        names = {f for f in PlantParams.__dataclass_fields__}
+        extra = sorted(set(known) - names)
+        if extra:
+            raise ValueError(f"known: unknown parameter {extra[0]!r}; the fields are "
+                             f"{', '.join(sorted(names))}")
+        base = replace(PAPER, **known)
+    else:
+        raise TypeError(f"known must be a PlantParams, a mapping or None, got "
+                        f"{type(known).__name__}")
+    if friction is not None:
+        if not isinstance(friction, str) or friction not in FRICTION_MODELS:
+            raise ValueError(f"friction must be one of {', '.join(map(repr, FRICTION_MODELS))}"
+                             f" or None; got {friction!r}")
+        base = replace(base, friction=friction)
+    return base
+
+
+def noise_rms(y) -> float:
+    """The RMS of a measurement's noise estimated from the log alone: ``std(second
+    difference) / sqrt(6)``, exact for white noise on a signal that is smooth at the
+    sampling rate (too high for slow sampling), and at least ``q / sqrt(12)`` for a signal
+    quantised to a step ``q`` (an encoder).
+
+    Parameters
+    ----------
+    y : array_like (N,)
+        A measured signal at its sampling rate.
+
+    Returns
+    -------
+    float
+    """
+    y = np.asarray(y, dtype=float)
+    d2 = np.diff(y, 2)
+    est = float(np.sqrt(np.mean(d2 * d2) / 6.0)) if d2.size else 0.0
+    # a quantised signal (every step a whole number of one quantum q) moving less than q per
+    # sample is a staircase whose second differences undercount its error, RMS q / sqrt(12)
+    steps = np.abs(np.diff(y))
+    steps = steps[steps > 1e-12 * max(float(np.max(np.abs(y))), 1e-300)]
+    if steps.size >= 10:
+        q = float(np.min(steps))
+        k = steps / q
+        if np.all(np.abs(k - np.round(k)) < 1e-3):
+            est = max(est, q / math.sqrt(12.0))
+    return est
+
+
+def _velocity(t, y, window, at):
+    """Slope of ``y`` at the samples ``at`` by a least-squares line over about ``window``
+    samples each side."""
+    n = len(y)
+    v = np.empty(len(at))
+    for j, i in enumerate(at):
+        a, b = max(0, i - window), min(n, i + window + 1)
+        tt = t[a:b] - t[a:b].mean()
+        v[j] = np.dot(tt, y[a:b] - y[a:b].mean()) / max(np.dot(tt, tt), 1e-300)
+    return v
+
+
+# --------------------------------------------------------------------------- the fit
+def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, friction=None,
+             initial=None, segment=0.5, integrator="rk4", x_dot=None, theta_dot=None,
+             max_iter=100, name="identified") -> Identification:
+    """Fit the plant's parameters to a logged run (grey-box, the plant's own model).
+
+    Parameters
+    ----------
+    t, x, theta, u : array_like (N,)
+        The log: time (s, increasing), cart position (m), rod angle (rad, 0 upright) and
+        the force the actuator applied (N), held from each sample to the next.
+    fit : sequence of str
+        The parameters to fit, from :data:`FITTABLE` (``J`` only with ``m`` or ``l`` known:
+        the rod's equation sees ``l + J / (m l)`` alone). ``mu`` is dropped when the friction
+        model is ``"none"``.
+    known : PlantParams, mapping or None
+        The values of everything not fitted (``g``, ``J``, the friction model, the force
+        limit, ...) and the starting values of what is; a mapping overrides fields of
+        ``PAPER``; None: ``PAPER``.
+    friction : {"paper", "coulomb", "none"} or None
+        The friction model to fit (None: ``known``'s).
+    initial : mapping or None
+        Starting values of fitted parameters (default: ``known``'s). A fitted ``mu`` whose
+        dead zone would hide more than a quarter of the logged forces starts lower, where
+        three samples in four exceed it (otherwise the model sees no force to fit).
+    segment : float
+        Length (s) of the shooting segments, in (0, :data:`MAX_SEGMENT`] (at least 10
+        samples each; one longer than the log is the whole log).
+    integrator : {"rk4", "semi-implicit", "euler", "paper"}
+        The scheme the model runs at the log's time steps.
+    x_dot, theta_dot : array_like or None
+        Measured velocities, if the log has them: first guesses of the segments' initial
+        velocities only.
+    max_iter : int
+        Most iterations of each of the two least-squares passes, in 1..:data:`MAX_ITER`.
+    name : str
+        The identified plant's name.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    ValueError
+        For a bad log (see :func:`check_log`), one of more than :data:`MAX_ROWS` rows, or
+        bad options, before any work; for a fit that reaches a degenerate plant (a mass at
+        its lower bound), with the arithmetic error as its cause.
+
+    Warns
+    -----
+    IdentifiabilityWarning
+        When the forces seldom exceed the dead zone, or a parameter's relative standard
+        error exceeds :data:`MAX_RELATIVE_STDERR`.
+    ModelFitWarning
+        When a channel's residual RMS exceeds :data:`MAX_NOISE_RATIO` times its noise
+        (:func:`noise_rms`).
+    """
+    t, x, theta, u = check_log(t, x, theta, u)
+    if isinstance(fit, str) or not hasattr(fit, "__iter__"):
+        raise TypeError(f"fit must be a sequence of names from {FITTABLE}, got {fit!r}")
+    fit = tuple(fit)
+    for n in fit:
+        if n not in FITTABLE:
+            raise ValueError(f"fit: cannot fit {n!r}; choose from {', '.join(FITTABLE)}")
+    if len(set(fit)) != len(fit) or not fit:
+        raise ValueError(f"fit must name each parameter once (at least one), got {fit!r}")
+    base = _plant_base(known, friction)
+    if base.friction == "none":
+        fit = tuple(n for n in fit if n != "mu")
+    if "J" in fit and "m" in fit and "l" in fit:
+        raise ValueError("fit: J, m and l together are not identifiable (the rod's equation "
+                         "sees only l + J/(m l)); fix one of them through known")
+    if initial is not None:
+        if not isinstance(initial, Mapping):
+            raise TypeError(f"initial must be a mapping of names to values, got "
+                            f"{type(initial).__name__}")
+        bad = sorted(set(initial) - set(fit))
+        if bad:
+            raise ValueError(f"initial: {bad[0]!r} is not a fitted parameter ({fit})")
+        base_start = replace(base, **initial)
+    else:
+        base_start = base
+    segment = check_real("segment", segment, low=0.0, low_open=True, high=MAX_SEGMENT)
+    max_iter = check_int("max_iter", max_iter, 1, MAX_ITER)
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a str, got {type(name).__name__}")
+    check_integrator(integrator)
+    n = len(t)
+    if n > MAX_ROWS:
+        raise ValueError(f"t: the log has {n} rows, more than identify fits ({MAX_ROWS}, a "
+                         "few minutes); decimate it or fit a part of it")
+    step = float(np.median(np.diff(t)))
+    per = max(10, int(round(segment / step)))
+    starts = np.arange(0, n, per)
+    if n - starts[-1] < per // 2 and len(starts) > 1:
+        starts = starts[:-1]               # a short tail joins the last segment
+    starts = np.append(starts, n).astype(np.int64)
+    base_model = replace(base_start, force_limit=math.inf)
+
+    window = max(2, int(round(0.01 / step)))
+    i0 = starts[:-1]
+    vel = []
+    for nm, given, y in (("x_dot", x_dot, x), ("theta_dot", theta_dot, theta)):
+        if given is None:
+            vel.append(_velocity(t, y, window, i0))
+            continue
+        v = column(nm, given)
+        if len(v) != n:
+            raise ValueError(f"column {nm}: has {len(v)} rows, column t has {n}")
+        vel.append(v[i0])
+    X0 = np.column_stack([x[i0], vel[0], theta[i0], vel[1]])
+
+    prob = _Problem(base_model, fit, t, x, theta, u, starts, base.friction, integrator)
+    if "mu" in fit and base.friction == "paper":
+        # a starting dead zone above most logged forces hides the force from the model (no
+        # gradient to follow): start it where 3 in 4 samples pass it
+        cap = float(np.quantile(np.abs(u), 0.25)) / (base_start.total_mass * base_start.g)
+        if base_start.mu > cap:
+            base_start = replace(base_start, mu=cap)
+    p0 = np.array([getattr(base_start, nm) for nm in fit], dtype=float)
+    z0 = np.concatenate([p0, X0.ravel()])
+    lo = np.concatenate([[_LOWER[nm] for nm in fit], np.full(X0.size, -np.inf)])
+    z0 = np.maximum(z0, lo)
+    # pass 1: channels weighed by the size of their motion
+    prob.w = 1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)])
+    try:
+        fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
+        # pass 2: each channel weighed by its own residual RMS
+        s = prob.simulate(fit1.z)
+        rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
+        prob.w = 1.0 / np.maximum(rms, 1e-12)
+        res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
+    except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
+        raise ValueError(f"fit: the fit of {', '.join(fit)} reached a degenerate plant (a "
+                         f"parameter at its lower bound: {type(exc).__name__}: {exc}); fix a "
+                         "parameter through known or start nearer (initial=)") from exc
+    nfev = fit1.nfev + res.nfev
+    z = res.z
+    s = prob.simulate(z)
+    rms = {"x": float(np.sqrt(np.mean((s[:, 0] - x) ** 2))),
+           "theta": float(np.sqrt(np.mean((s[:, 2] - theta) ** 2)))}
+    dof = max(2 * n - len(z), 1)
+    sigma2 = float(2 * res.cost) / dof
+    with np.errstate(all="ignore"):
+        cov = np.linalg.pinv(res.schur) * sigma2
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se[np.diag(res.schur) <= 0.0] = np.inf        # a parameter the log does not move
+    est = {nm: float(v) for nm, v in zip(fit, z[:len(fit)])}
+    errs = {nm: float(v) for nm, v in zip(fit, se)}
+    values = dict(est)
+    params = replace(base, **values, name=name)
+
+    if params.friction == "paper" and ("mu" in fit or {"M", "m"} & set(fit)):
+        c = params.coulomb_force
+        above = float(np.mean(np.abs(u) > c))
+        if above < MIN_ABOVE_DEAD_ZONE:
+            affected = [nm for nm in ("mu", "M", "m") if nm in fit]
+            warnings.warn(
+                f"{', '.join(affected)}: only {100 * above:.2g} % of the samples have |u| "
+                f"above the dead zone mu (M+m) g = {c:.4g} N; excite the cart with larger "
+                "forces", IdentifiabilityWarning, stacklevel=2)
+    for nm in fit:
+        ref = max(abs(est[nm]), 1e-9)
+        if not np.isfinite(errs[nm]) or errs[nm] / ref > MAX_RELATIVE_STDERR:
+            warnings.warn(f"{nm}: not identified by this log (estimate {est[nm]:.4g}, "
+                          f"standard error {errs[nm]:.3g}); excite it more or fix it through "
+                          "known", IdentifiabilityWarning, stacklevel=2)
+    noise = {"x": noise_rms(x), "theta": noise_rms(theta)}
+    poor = [f"{ch} {rms[ch]:.3g} (noise {noise[ch]:.3g})" for ch in ("x", "theta")
+            if rms[ch] > MAX_NOISE_RATIO * noise[ch] + 1e-12]
+    if poor:
+        warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
+                      f"check the friction model ('{params.friction}'), the units, that u is "
+                      "the applied force, or start nearer (initial=, known=)",
+                      ModelFitWarning, stacklevel=2)
+    ro = lambda a: _frozen(a)                                           # noqa: E731
+    return Identification(
+        params=params, fit=fit, estimates=MappingProxyType(est),
+        stderr=MappingProxyType(errs), residual_rms=MappingProxyType(rms),
+        noise_rms=MappingProxyType(noise), t=ro(t),
+        measured=ro(np.column_stack([x, theta])), fitted=ro(s), u=ro(u),
+        segment_starts=ro(starts), nfev=int(nfev), success=bool(res.success),
+        message=res.message)
+
+
+def _frozen(a) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a

@@ -1,0 +1,234 @@
+"""Regions of attraction: success over a grid of initial ``(theta, theta_dot)``.
+
+:func:`region_of_attraction` runs one controller from every grid point (the cart at rest at
+``x0``) and judges each rollout with :func:`analysis.robustness.sweeps.is_success`; controllers with a
+compiled law run in the fused kernel, the others through the generic harness in processes
+(see :mod:`analysis.robustness.sweeps`).
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.base import compiled_law_of
+from plant.simulator import STATUS_COMPLETED
+from plant.validation import check_real
+from plant.model import check_plant
+
+from analysis.common import executors as _ex
+from analysis.simulation.harness import check_run
+from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, SweepRows, metric_columns,
+                                        run_all_cached, sweep_settings)
+from analysis.evaluation.verdict import DEFAULT_TRACK
+from analysis.evaluation.verdict import BALANCE_TOLERANCE, Criterion, success_mask
+
+__all__ = ["ROA", "region_of_attraction"]
+
+
+@dataclass(frozen=True)
+class ROA:
+    """Success over a grid of initial ``(theta, theta_dot)`` (the cart at rest at ``x0``).
+
+    Attributes
+    ----------
+    theta0 : ndarray (p,)
+        Initial angles (rad), increasing.
+    theta_dot0 : ndarray (q,)
+        Initial angular rates (rad/s), increasing.
+    success : ndarray of bool (p, q)
+        ``success[i, j]`` for ``(theta0[i], theta_dot0[j])`` (False where missing).
+    finished : ndarray of bool (p, q)
+        False for cells lost with a worker.
+    cell_area : ndarray (p, q)
+        Area (rad^2/s) of each cell around its grid point (uniform grids: ``dtheta *
+        dtheta_dot`` everywhere).
+    name : str
+    x0, t_final : float
+    track : float
+    message : str
+        What is missing, or ``""``.
+    tolerance : float
+        The neighbourhood of upright (rad) the rod must stay in over the last second
+        (:data:`analysis.evaluation.verdict.BALANCE_TOLERANCE` unless the map was asked for a wider one,
+        e.g. one that a friction limit cycle does not leave).
+    tail_max_abs_theta : ndarray (p, q) or None
+        The last second's largest wrapped ``|theta|`` per cell (rad; NaN where missing): the
+        final amplitude, to read beside the yes/no.
+    cached : CacheHit or None
+        Where the cells came from when read from the result cache; ``None``: computed.
+    """
+
+    theta0: np.ndarray
+    theta_dot0: np.ndarray
+    success: np.ndarray
+    finished: np.ndarray
+    cell_area: np.ndarray
+    name: str
+    x0: float
+    t_final: float
+    track: float
+    message: str = ""
+    tolerance: float = BALANCE_TOLERANCE
+    tail_max_abs_theta: np.ndarray | None = None
+    cached: object = None
+
+    @property
+    def area(self) -> float:
+        """Area of the region (rad^2/s): the cell areas of the successful cells (a lower
+        bound of the true area when :attr:`touches_edge`)."""
+        return float(np.sum(self.cell_area[self.success]))
+
+    @property
+    def touches_edge(self) -> bool:
+        """Whether a successful cell lies on the grid's border: the region may go on past the
+        grid, so :attr:`area` is then only a lower bound of its area."""
+        s = self.success
+        return bool(s[0, :].any() or s[-1, :].any() or s[:, 0].any() or s[:, -1].any())
+
+    @property
+    def area_label(self) -> str:
+        """The area as a page prints it: ``"area 1.23 rad^2/s"``, or ``"area >= 1.23
+        rad^2/s (region reaches the grid's edge: a lower bound)"``."""
+        if self.touches_edge:
+            return f"area >= {self.area:.3g} rad^2/s (reaches the grid's edge: a lower bound)"
+        return f"area {self.area:.3g} rad^2/s"
+
+    @property
+    def fraction(self) -> float:
+        """Share of the finished cells that succeed."""
+        n = int(self.finished.sum())
+        return float(self.success.sum() / n) if n else math.nan
+
+    def contains(self, other: "ROA") -> bool:
+        """Whether every successful cell of ``other`` (same grid) succeeds here too.
+
+        Parameters
+        ----------
+        other : ROA
+        """
+        if not (np.array_equal(self.theta0, other.theta0)
+                and np.array_equal(self.theta_dot0, other.theta_dot0)):
+            raise ValueError("other: regions on different grids cannot be compared")
+        return bool(np.all(self.success[other.success]))
+
+
+def _grid(name, values) -> np.ndarray:
+    try:
+        g = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of numbers") from None
+    if g.size < 2:
+        raise ValueError(f"{name} must hold at least 2 values (an empty or one-point grid "
+                         f"has no cells); got {g.size}")
+    if not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0):
+        raise ValueError(f"{name} must be finite and strictly increasing")
+    return g
+
+
+def _cell_widths(g) -> np.ndarray:
+    mid = (g[1:] + g[:-1]) / 2
+    edges = np.concatenate([[g[0] - (g[1] - g[0]) / 2], mid, [g[-1] + (g[-1] - g[-2]) / 2]])
+    return np.diff(edges)
+
+
+def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid, *, x0=0.0,
+                         t_final=15.0, dt=1e-3, integrator="paper", track=DEFAULT_TRACK,
+                         theta_limit=None, executor=None, progress=True, name=None,
+                         tolerance=None, cache=False) -> ROA:
+    """Map success (:func:`is_success`) over initial rod angle and rate.
+
+    Parameters
+    ----------
+    controller_factory : callable
+        Factory ``plant -> Controller``, designed on ``plant``.
+    plant : CartPole
+    theta0_grid, theta_dot0_grid : array_like
+        Increasing grids of initial theta (rad) and theta_dot (rad/s), 2 points or more.
+    x0 : float
+        Initial cart position (m); the cart starts at rest.
+    t_final, dt, integrator, theta_limit
+        As in :func:`analysis.simulate`.
+    track : float
+        Track half-length (m) of the success test.
+    executor : None, str, concurrent.futures.Executor or dask.distributed.Client
+        As in :func:`monte_carlo`.
+    progress : bool
+        Show a progress bar.
+    name : str or None
+        Label (default: the controller's repr, or its class name).
+    tolerance : float or None
+        Judge convergence to ``|theta| < tolerance`` over the last second (rad) instead of
+        the success tolerance (:data:`analysis.evaluation.verdict.BALANCE_TOLERANCE`): a neighbourhood
+        that a limit cycle (the LQR's, about 0.02 rad, from the paper's friction dead zone)
+        does not leave, so that the map shows attraction, not the tolerance.
+    cache : bool
+        Read and keep the cells of a controller that runs through the generic harness in
+        the result cache (:func:`analysis.robustness.sweeps.run_all_cached`); ``ROA.cached`` says so.
+
+    Returns
+    -------
+    ROA
+    """
+    if not callable(controller_factory):
+        raise ValueError("controller_factory must be a factory plant -> Controller")
+    check_plant(plant)
+    th = _grid("theta0_grid", theta0_grid)
+    thd = _grid("theta_dot0_grid", theta_dot0_grid)
+    x0 = check_real("x0", x0)
+    tol = BALANCE_TOLERANCE if tolerance is None else check_real(
+        "tolerance", tolerance, low=0.0, low_open=True)
+    settings = sweep_settings({"t_final": t_final, "dt": dt, "integrator": integrator,
+                               "theta_limit": theta_limit, "s0": (x0, 0.0, 0.0, 0.0)}, track)
+    check_run(plant, settings.s0, t_final, dt, integrator, theta_limit)
+    owned = isinstance(executor, str)
+    kind, executor = _ex.resolve(executor)
+    try:
+        return _region(controller_factory, plant, th, thd, x0, settings, kind, executor,
+                       progress, name, tol, bool(cache))
+    finally:
+        if owned:
+            executor.close()
+
+
+def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, progress, name,
+            tol=BALANCE_TOLERANCE, cache=False):
+    TH, THD = np.meshgrid(th, thd, indexing="ij")
+    s0 = np.column_stack([np.full(TH.size, x0), np.zeros(TH.size), TH.ravel(), THD.ravel()])
+    controller = controller_factory(plant)
+    law = compiled_law_of(controller)
+    fused = law is not None and not settings.noisy      # the fused kernel reads the exact state
+    sensing = () if not settings.noisy else \
+        ((settings.noise_std, settings.delay, settings.noise_seed, settings.sensor,
+          settings.compute_delay),)
+    label = repr(controller) if name is None else str(name)
+    if label.startswith("<"):                   # object.__repr__ says nothing useful
+        label = type(controller).__name__
+
+    def rows(a, b, parallel):
+        return SweepRows(law=law, factory=None if fused else controller_factory,
+                         nominal=plant.params, settings=settings, s0=s0[a:b], params=None,
+                         sensing=sensing * (b - a) if sensing else (), parallel=parallel)
+
+    out, finished, msg, hit = run_all_cached(
+        rows, TH.size, fused, kind, executor, f"ROA {label}", progress, cache=cache,
+        inputs=(controller_factory, plant.params, settings, th.tolist(), thd.tolist()))
+    if msg:
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+    cols = metric_columns(out)
+    if tol == BALANCE_TOLERANCE:
+        ok = out[:, FIELD_SUCCESS] == 1.0
+    else:
+        crit = Criterion(tolerance=tol, track=None if settings.track == math.inf
+                         else settings.track)
+        ok = success_mask(out[:, FIELD_STATUS] == STATUS_COMPLETED, cols["tail_max_abs_theta"],
+                          cols["max_abs_x"], cols["end_speed"], crit)
+    ok = (ok & finished).reshape(TH.shape)
+    tail = np.where(finished & (out[:, FIELD_STATUS] == STATUS_COMPLETED),
+                    cols["tail_max_abs_theta"], np.nan).reshape(TH.shape)
+    return ROA(theta0=th, theta_dot0=thd, success=ok, finished=finished.reshape(TH.shape),
+               cell_area=np.outer(_cell_widths(th), _cell_widths(thd)), name=label, x0=x0,
+               t_final=float(settings.t_final), track=settings.track, message=msg,
+               tolerance=tol, tail_max_abs_theta=tail, cached=hit)

@@ -1,0 +1,320 @@
+"""The extended Kalman filter: on the plant's own CasADi step and its exact Jacobians.
+
+Part of :mod:`controllers.estimators.kalman` (the interface, the noise defaults and the notes on
+the filter form live there); kept in a module of its own for its length.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from plant import ENCODERS
+from plant.linearization import frictionless
+from plant.validation import check_int, check_positive, check_state
+from plant.model import check_plant
+
+from controllers.estimators.kalman import (_MAG, KalmanFilter, _check_cov, _check_dt, _check_sensor,
+                         _InfoMixin, _measured, _noise, _saturate, _theta_position)
+
+__all__ = ["ExtendedKalmanFilter", "default_disturbance_variance", "DISTURBANCE_STD"]
+
+#: Default random-walk step of the disturbance estimate, per sample: this fraction of the
+#: plant's weight ``(M+m) g`` as a force (N).
+DISTURBANCE_STD = 0.1
+
+
+def default_disturbance_variance(plant) -> float:
+    """The default ``QD`` (N^2): ``(DISTURBANCE_STD (M+m) g)^2``.
+
+    Parameters
+    ----------
+    plant : CartPole
+
+    Returns
+    -------
+    float
+    """
+    p = check_plant(plant).params
+    return (DISTURBANCE_STD * p.total_mass * p.g) ** 2
+
+
+def _correlation_condition(p_flat, n) -> float:
+    """The condition number of the correlation matrix of the covariance ``p_flat`` (n x n,
+    flattened): 1 for uncorrelated errors, growing as the covariance nears singular (inf
+    for a zero variance)."""
+    P = p_flat.reshape(n, n)
+    d = np.sqrt(np.diag(P))
+    if not np.all(d > 0.0):
+        return float("inf")
+    ev = np.linalg.eigvalsh(P / np.outer(d, d))
+    return float(ev[-1] / ev[0]) if ev[0] > 0.0 else float("inf")
+
+
+class ExtendedKalmanFilter(_InfoMixin):
+    """Extended Kalman filter on the plant's own CasADi step and its exact Jacobians.
+
+    Parameters
+    ----------
+    plant : CartPole
+        Its model (friction included) predicts: ``substeps`` calls of
+        ``plant.casadi_step(integrator, dt / substeps)`` with the force held. The Jacobian
+        ``F = ds_next/ds`` comes from ``casadi.jacobian`` of that step; the process noise
+        enters through ``G = ds_next/du`` of the frictionless model's step (inside the dead
+        zone the friction model's ``ds_next/du`` is zero, yet a disturbance still moves the
+        cart).
+    sensor : plant.Sensor
+        Which outputs ``y`` holds; default :data:`plant.ENCODERS`.
+    dt : float
+        Sample time (s), > 0.
+    QN, RN : as in :class:`KalmanFilter`
+        Default :func:`default_noise`.
+    integrator : {"rk4", "euler", "semi-implicit"}
+        The step's scheme (the paper's scheme carries stored accelerations as extra state and
+        is not offered).
+    substeps : int
+        Steps per sample (>= 1).
+    x0 : array_like of 4 or None
+        Initial estimate, default upright at rest.
+    P0 : array_like (4, 4) or None
+        Initial covariance of ``x0``, positive semi-definite; default the steady-state
+        prediction covariance of the :class:`KalmanFilter` with the same ``QN``, ``RN``
+        (so near upright the EKF starts where the KF stays).
+    force_limit : float or None
+        Saturation applied to ``u_prev``; default the plant's force limit.
+    disturbance : bool
+        Augment the state with a constant force ``d`` (N) on the cart, added to the
+        commanded force *before* the plant's friction (as the harness adds a disturbance):
+        ``s_next = Phi(s, u + d)``, ``d_next = d`` (a random walk of variance ``QD`` per
+        sample). The estimate then has 5 entries ``[x, x_dot, theta, theta_dot, d]``
+        (``last_info`` gains ``xhat[4]``), which is what an offset-free
+        :class:`~controllers.MPC` reads. It absorbs a constant push, a mass or friction
+        mismatch as far as a force can stand for it.
+    QD : float or None
+        Variance (N^2) of the disturbance's change per sample, > 0; default
+        :func:`default_disturbance_variance`.
+    D0 : float or None
+        Variance (N^2) of the initial disturbance estimate ``d = 0``; default ``100 QD``.
+
+    Attributes
+    ----------
+    P : ndarray (4, 4) or (5, 5)
+        The covariance of the current estimate (after the last correction).
+
+    Notes
+    -----
+    A prediction that leaves the float range (a filter driven far outside its model's
+    validity) restarts the filter at ``x0`` with the measured entries read from ``y`` and the
+    covariance ``P0``; ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
+    ``xhat[i]`` and ``innovation[i]``. ``last_info["cov_condition"]`` is the condition number
+    of the covariance's correlation matrix after the update (1: uncorrelated errors; its
+    growth shows the covariance losing positive definiteness to rounding).
+    """
+
+    INTEGRATORS = ("rk4", "euler", "semi-implicit")
+
+    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *,
+                 integrator="rk4", substeps=1, x0=None, P0=None, force_limit=None,
+                 disturbance=False, QD=None, D0=None):
+        import casadi as ca
+
+        plant = check_plant(plant)
+        self._sensor = _check_sensor(sensor)
+        self._dt = _check_dt(dt)
+        if not isinstance(integrator, str) or integrator not in self.INTEGRATORS:
+            raise ValueError(f"integrator must be one of {', '.join(map(repr, self.INTEGRATORS))}"
+                             f"; got {integrator!r}")
+        n = check_int("substeps", substeps, 1, 10_000)
+        q, r = _noise(plant, self._sensor, QN, RN)
+        if not isinstance(disturbance, bool):
+            raise TypeError(f"disturbance must be True or False, got {disturbance!r}")
+        nx = 5 if disturbance else 4
+        self._nx = nx
+        if disturbance:
+            qd = (default_disturbance_variance(plant) if QD is None
+                  else check_positive("QD", QD))
+            d0 = 100.0 * qd if D0 is None else check_positive("D0", D0)
+            self._QD = qd
+        elif QD is not None or D0 is not None:
+            raise ValueError("QD, D0: only with disturbance=True")
+        idx = self._sensor.index
+        self._idx = idx
+        self._ia = np.array(idx, dtype=np.intp)
+        self._jth = _theta_position(idx)
+        self._C = np.eye(nx)[list(idx)]
+        if RN is None or P0 is None:     # the default RN is fixed on the KF's sampled model
+            kf = KalmanFilter(plant, self._sensor, self._dt, q, None if RN is None else r)
+            r = kf.RN
+            P0 = kf.P if P0 is None else P0
+        self._QN, self._RN = q, r
+        self._P0 = _check_cov("P0", P0, 4, definite=False)
+        self._x0 = np.zeros(4) if x0 is None else check_state("x0", x0)
+        if disturbance:
+            self._P0 = np.block([[self._P0, np.zeros((4, 1))], [np.zeros((1, 4)), d0]])
+            self._x0 = np.append(self._x0, 0.0)
+        lim = plant.params.force_limit if force_limit is None else \
+            check_positive("force_limit", force_limit, allow_inf=True)
+        self._limit = float(lim)
+        h = self._dt / n
+        step = plant.casadi_step(integrator, h)
+        step_free = frictionless(plant).casadi_step(integrator, h)
+        s = ca.SX.sym("s", nx)
+        u = ca.SX.sym("u", 1)
+        uf = u + s[4] if disturbance else u          # the force on the cart, before friction
+        xs, xf = s[:4], s[:4]
+        for _ in range(n):
+            xs = step(xs, uf)
+            xf = step_free(xf, uf)
+        G = ca.jacobian(xf, u) if q.shape == (1, 1) else ca.DM.eye(4)
+        Q = ca.DM(q)
+        jac = ca.jacobian(xs, s)
+        if disturbance:                              # d: a random walk of variance QD
+            # d's column from the frictionless step, as G's (inside the dead zone the
+            # friction model's sensitivity to the force is zero: d would never move)
+            jac = ca.vertcat(ca.horzcat(jac[:, :4], ca.jacobian(xf, u)),
+                             ca.horzcat(ca.DM.zeros(1, 4), ca.DM(1.0)))
+            xs = ca.vertcat(xs, s[4])
+            G = ca.diagcat(G, ca.DM(1.0))
+            Q = ca.diagcat(Q, ca.DM(self._QD))
+        outs = [xs, jac, G]
+        self._f = ca.Function("ekf_predict", [s, u], outs, ["s", "u"], ["s_next", "F", "G"])
+        # the whole update as one CasADi function (one call per sample): predict, correct
+        P = ca.SX.sym("P", nx, nx)
+        z = ca.SX.sym("z", len(idx))
+        C, R = ca.DM(self._C), ca.DM(r)
+        F, G = outs[1], outs[2]
+        full = self._correct(ca, xs, F @ P @ F.T + G @ Q @ G.T, z, C, R)
+        first = self._correct(ca, s, P, z, C, R)
+        names_in, names_out = ["s", "P", "u", "z"], ["s_new", "P_new", "innovation"]
+        self._full = ca.Function("ekf_update", [s, P, u, z], list(full), names_in, names_out)
+        self._first = ca.Function("ekf_correct", [s, P, z], list(first), ["s", "P", "z"],
+                                  names_out)
+        # evaluated through CasADi's buffer interface on arrays kept here (P column-major,
+        # flattened): a tenth of the cost of a call that converts numpy arguments
+        p = len(idx)
+        self._io_full = ([np.zeros(nx), np.zeros(nx * nx), np.zeros(1), np.zeros(p)],
+                         [np.zeros(nx), np.zeros(nx * nx), np.zeros(p)])
+        self._io_first = ([np.zeros(nx), np.zeros(nx * nx), np.zeros(p)],
+                          [np.zeros(nx), np.zeros(nx * nx), np.zeros(p)])
+        self._eval_full = self._bind(self._full, *self._io_full)
+        self._eval_first = self._bind(self._first, *self._io_first)
+        self._integrator, self._substeps = integrator, n
+        self._init_info(idx)
+        if disturbance:
+            self._keys_x.append("xhat[4]")
+            self._info["xhat[4]"] = 0.0
+        self.reset()
+
+    dt = property(lambda self: self._dt, doc="Sample time (s).")
+
+    @property
+    def reads(self) -> tuple:
+        """The sensor outputs the filter reads."""
+        return self._sensor.outputs
+
+    def reset(self) -> None:
+        """Back to ``x0`` and ``P0``; the next update only corrects."""
+        self._x = self._x0.copy()
+        self._Pk = self._P0.ravel(order="F")          # column-major, as CasADi stores it
+        self._started = False
+        self._record(self._x, np.zeros(len(self._idx)))
+        self._info["restarted"] = 0.0
+        self._info["cov_condition"] = _correlation_condition(self._Pk, self._nx)
+
+    @staticmethod
+    def _bind(fn, ins, outs):
+        """``fn`` evaluated in place on the arrays ``ins`` -> ``outs``: returns a callable."""
+        buf, run = fn.buffer()
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        return lambda: (buf, run())[1]         # keeps the buffer object alive
+
+    def _correct(self, ca, x, P, z, C, R):
+        """Symbolic correction of the prediction ``(x, P)`` by ``z``: Joseph form (stays
+        symmetric positive semi-definite), the angle innovation wrapped to [-pi, pi)."""
+        e = z - C @ x
+        if self._jth >= 0:
+            b = e[self._jth] + np.pi
+            e[self._jth] = b - 2 * np.pi * ca.floor(b / (2 * np.pi)) - np.pi
+        S = C @ P @ C.T + R
+        K = ca.solve(S, C @ P).T                     # P C^T S^-1 (S, P symmetric)
+        ikc = ca.DM.eye(self._nx) - K @ C
+        return x + K @ e, ikc @ P @ ikc.T + K @ R @ K.T, e
+
+    def predict(self, x, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One model step: ``(x_next, F, G)`` from ``x`` under the held force ``u``.
+
+        Parameters
+        ----------
+        x : array_like (4,)
+        u : float
+            Force (N), already saturated.
+        """
+        xn, F, G = self._f(x, u)
+        return (np.asarray(xn, dtype=float).ravel(), np.asarray(F, dtype=float),
+                np.asarray(G, dtype=float).reshape(self._nx, -1))
+
+    def update(self, t, y, u_prev=0.0) -> np.ndarray:
+        """Predict with the plant's step under ``u_prev`` (saturated), correct with ``y``.
+
+        Parameters
+        ----------
+        t : float
+            Time (s), unused (the model is time-invariant).
+        y : array_like (4,)
+            Measurement in the state's layout, NaN where not measured.
+        u_prev : float
+            Force (N) commanded at the previous update; ignored at the first.
+
+        Returns
+        -------
+        ndarray (4,) or (5,)
+            The estimate (with the disturbance last when ``disturbance=True``).
+
+        Raises
+        ------
+        ValueError
+            For a measured output that is NaN, infinite or beyond
+            ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
+            so that no estimate leaves the filter non-finite).
+        """
+        z = _measured(y, self._ia)
+        u = _saturate(u_prev, self._limit)
+        restart = 0.0
+        if self._started:
+            ins, outs = self._io_full
+            ins[0][:] = self._x
+            ins[1][:] = self._Pk
+            ins[2][0] = u
+            ins[3][:] = z
+            self._eval_full()
+            if not (np.all(np.abs(outs[0]) <= _MAG) and np.all(np.abs(outs[1]) <= _MAG)):
+                restart = 1.0                          # diverged: start again from y
+        if not self._started or restart:
+            ins, outs = self._io_first
+            ins[0][:] = self._x0
+            if restart:
+                ins[0][self._ia] = z
+            ins[1][:] = self._P0.ravel(order="F")
+            ins[2][:] = z
+            self._eval_first()
+        self._started = True
+        self._x, self._Pk = outs[0].copy(), outs[1].copy()
+        self._record(self._x, outs[2])
+        self._info["restarted"] = restart
+        self._info["cov_condition"] = _correlation_condition(self._Pk, self._nx)
+        return self._x.copy()
+
+    sensor = property(lambda self: self._sensor, doc="The sensor it reads.")
+    P = property(lambda self: self._Pk.reshape(self._nx, self._nx, order="F").copy(),
+                 doc="Covariance of the current estimate.")
+    P0 = property(lambda self: self._P0.copy(), doc="Initial covariance.")
+    QN = property(lambda self: self._QN, doc="Process-noise covariance.")
+    RN = property(lambda self: self._RN, doc="Measurement covariance.")
+    force_limit = property(lambda self: self._limit, doc="Saturation of ``u_prev`` (N).")
+    disturbance = property(lambda self: self._nx == 5,
+                           doc="Whether the estimate carries a force disturbance.")
+
+    def __repr__(self) -> str:
+        return (f"ExtendedKalmanFilter(dt={self._dt!r}, reads={self.reads}, "
+                f"integrator={self._integrator!r}, substeps={self._substeps})")

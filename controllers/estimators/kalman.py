@@ -1,0 +1,655 @@
+"""State estimators: what turns a rig's measurement into the state a controller needs.
+
+An estimator runs on the controller's computer, at the controller's sample time. It
+implements :class:`Estimator`::
+
+    x_hat = estimator.update(t, y, u_prev)
+
+``y`` is the sensor's measurement at time ``t`` in the state's layout ``[x, x_dot, theta,
+theta_dot]`` with NaN where the sensor measures nothing (:meth:`plant.Sensor.measure`); the
+estimator reads only the entries ``sensor.index``. ``u_prev`` is the force commanded at the
+previous sample, which the actuator held since (the estimator saturates it at the force limit
+the way the actuator does). The first call after :meth:`Estimator.reset` has no previous
+sample: it corrects the initial estimate with ``y`` and does not predict.
+
+Three estimators:
+
+* :class:`FullStateEstimator` -- the identity, for a sensor that measures the whole state (so
+  "no estimator" is just another estimator);
+* :class:`KalmanFilter` -- discrete, steady state, on the zero-order-hold linearisation
+  (:func:`plant.discretize` of :func:`plant.linearize`), its gain from python-control's
+  ``dlqe``;
+* :class:`ExtendedKalmanFilter` -- on the plant's own CasADi integrator step
+  (:meth:`plant.CartPole.casadi_step`) and its exact Jacobians (``casadi.jacobian``): no copy
+  of the model.
+
+Both filters are in the *filter* (current-estimator) form: predict with the held force, then
+correct with the measurement of the same instant,
+
+    x_pred = f(x_hat, u_prev)                  (KF: Ad x_hat + Bd u_prev)
+    x_hat  = x_pred + M (z - C x_pred)         (z = y[sensor.index]; angle innovation wrapped)
+
+python-control's ``dlqe`` returns the *predictor* gain ``L = Ad M`` of
+``x[n+1|n] = Ad x[n|n-1] + Bd u[n] + L (y[n] - C x[n|n-1])``, and ``P``, the covariance of
+the prediction ``x[n|n-1]``; the filter gain is ``M = P C^T (C P C^T + RN)^-1``. Both forms
+have the estimation-error poles ``eig(Ad - L C)`` (``(I - M C) Ad`` and ``Ad (I - M C) =
+Ad - L C`` have the same eigenvalues).
+
+Noise model and defaults
+------------------------
+``QN`` is the process-noise covariance. A scalar (or (1, 1)) is the variance (N^2) of a random
+force added to the actuator's and held over each sample, ``G = Bd``; a (4, 4) matrix is a
+covariance on the sampled state itself (``G = I``). The default is a force of standard
+deviation ``max(c, 0.01 (M+m) g)`` with ``c = mu (M+m) g`` the plant's dry-friction force
+(:data:`DEFAULT_FORCE_STD`): the paper's dead zone is the largest force the linear model
+leaves out (29.4 N for ``PAPER``), and a frictionless plant keeps 1 % of its weight.
+
+``RN`` is the measurement-noise covariance of the measured outputs (in the sensor's order):
+a (p, p) matrix, or p variances. The default is diagonal, per output, the sensor's
+``noise_std^2`` plus the quantisation's ``k_i resolution^2 / 12``, and at least
+``MIN_MEASUREMENT_STD^2`` (an exact sensor would make the Riccati equation singular).
+
+The factor ``k_i >= 1`` makes the model honest on quantised encoders. Rounding to a quantum
+``q`` has the variance ``q^2 / 12`` of a uniform error, but it is white only while the output
+moves many quanta per sample; a balanced rod moves one to three counts, and its quantisation
+error stays nearly the same for many samples. A filter that takes it as white averages it
+over its memory and believes it knows the output better than the quantiser allows: on
+:data:`plant.ENCODERS` its error on theta was 3.5 times the standard deviation it predicted.
+Its prediction carries the quantisation error of the samples before, which does not average
+away, so the default asks the prediction to claim no more than that error's variance:
+``k_i`` is the smallest factor at which the filter's predicted variance of each quantised
+output, given the other outputs (``1 / [(C P C^T)^-1]_ii``, ``P`` the steady-state prediction
+covariance), is at least ``q_i^2 / 12`` (a fixed point on the filter's own sampled model, to
+:data:`QUANTISATION_TOLERANCE`). An output already predicted no better than its quantum keeps
+``k_i = 1``; an unquantised output has nothing to inflate.
+:func:`default_noise` with a ``dt`` gives it; docs/estimation-consistency.md measures what it
+changes (NEES, the LQG loop's margins).
+
+For the ``PAPER`` plant, :data:`plant.ENCODERS` and ``dt = 10 ms`` the default filter's poles
+are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.915`` and one near 0: the cart's
+encoder is so much finer than the force noise that the filter all but inverts the sampled
+``x/u``, whose zero-order hold puts a sampling zero near ``z = -1`` (the estimate then rings
+at the Nyquist frequency for a few tens of samples after a kick). With a noise model at the
+plant input and near-exact outputs the LQG nearly recovers the LQR's loop (loop transfer
+recovery); smaller ``QN`` or noisier outputs slow the filter and cost margin.
+
+Friction
+--------
+The paper's dead zone (no net force while ``|u| < mu (M+m) g``) is in the EKF's model (the
+plant's own step), not in the KF's linear one: the KF takes every commanded newton as a net
+force, so inside the dead zone it expects motion that does not come, and with the dead zone
+inverted by a controller's friction compensation (``u = F + c sign(F)``) it sees ``c`` more
+than the cart does. Its innovation corrects both; the force noise ``QN`` above is sized to
+that model error.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+from numba.extending import register_jitable
+
+from plant import ENCODERS, Sensor, discretize, linearize
+from plant.sensors import STATE_NAMES
+from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state, real_array
+from plant.model import check_plant
+
+from controllers.pid import wrap_angle
+
+__all__ = ["Estimator", "FullStateEstimator", "KalmanFilter", "LinearEstimator", "default_noise",
+           "kalman_filter_step", "KF_OPTIONS_SIZE", "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD",
+           "QUANTISATION_TOLERANCE"]
+
+#: The default process noise: a force (N) of this many times ``(M+m) g``, at least, or the
+#: dry-friction force ``mu (M+m) g`` when that is larger (see the module notes).
+DEFAULT_FORCE_STD = 0.01
+#: Smallest measurement standard deviation of the default ``RN`` (SI units of each output).
+MIN_MEASUREMENT_STD = 1e-6
+#: Relative change of the quantisation factors ``k_i`` at which their fixed point stops.
+QUANTISATION_TOLERANCE = 1e-4
+
+_THETA = 2
+_MAG = MAGNITUDE_LIMIT
+_ALL = np.arange(4)
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """A state estimator, ``x_hat = estimator.update(t, y, u_prev)``.
+
+    Attributes
+    ----------
+    dt : float or None
+        Sample time (s) it is designed for; ``None``: any (the identity).
+    reads : tuple of str
+        The sensor outputs it needs (names of :data:`plant.sensors.STATE_NAMES`).
+    last_info : Mapping[str, float]
+        Optional: the estimate ``xhat[i]`` and the innovation ``innovation[i]`` (``i`` the
+        state index of a measured output) of the last update.
+    """
+
+    dt: float | None
+    reads: tuple
+
+    def reset(self) -> None:
+        """Forget the past: the next update starts from the initial estimate."""
+
+    def update(self, t: float, y: np.ndarray, u_prev: float) -> np.ndarray:
+        """The state estimate (4,) at time ``t`` from the measurement ``y`` and the force
+        ``u_prev`` held since the previous update."""
+
+
+@dataclass(frozen=True, eq=False)
+class LinearEstimator:
+    """A linear current estimator, the seam the margin analysis of an observed controller
+    reads: ``x_hat = x_pred + M (y - C x_pred)``, ``x_pred = A x_hat_prev + B u_prev`` on
+    deviations from ``s_eq``.
+
+    Attributes
+    ----------
+    A, B : ndarray (4, 4), (4, 1)
+        The sampled model.
+    C : ndarray (p, 4)
+        Rows of the measured outputs.
+    M : ndarray (4, p)
+        Filter gain (python-control's predictor gain is ``A M``).
+    dt : float
+        Sample time (s).
+    index : tuple of int
+        State indices of the measured outputs.
+    s_eq : ndarray (4,)
+        Operating point of the linear model.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    M: np.ndarray
+    dt: float
+    index: tuple
+    s_eq: np.ndarray
+
+
+# --------------------------------------------------------------------------------------------
+# shared checks
+# --------------------------------------------------------------------------------------------
+def _check_sensor(sensor) -> Sensor:
+    if not isinstance(sensor, Sensor):
+        raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.ENCODERS), got "
+                        f"{type(sensor).__name__}")
+    return sensor
+
+
+def _check_cov(name: str, value, n: int, *, definite: bool) -> np.ndarray:
+    """A symmetric positive (semi-)definite ``(n, n)`` covariance; ``n`` variances are its
+    diagonal (and a scalar is accepted when ``n == 1``)."""
+    what = f"a ({n}, {n}) covariance matrix or {n} variances"
+    c = real_array(name, value, what)
+    if c.ndim == 0 or (c.ndim == 1 and c.shape == (n,)):
+        c = np.diag(np.atleast_1d(c))
+    if c.shape != (n, n):
+        raise ValueError(f"{name} must be {what}, got shape {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"{name} must be finite")
+    if not np.allclose(c, c.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(c).max())):
+        raise ValueError(f"{name} must be symmetric")
+    c = 0.5 * (c + c.T)
+    ev = np.linalg.eigvalsh(c)
+    scale = max(1.0, float(np.abs(ev).max()))
+    if definite and ev.min() <= 1e-15 * scale:
+        raise ValueError(f"{name} must be positive definite (every variance > 0), its "
+                         f"smallest eigenvalue is {ev.min():.3g}")
+    if ev.min() < -1e-12 * scale:
+        raise ValueError(f"{name} must be positive semi-definite (variances >= 0), its "
+                         f"smallest eigenvalue is {ev.min():.3g}")
+    return c
+
+
+def default_noise(plant, sensor=ENCODERS, dt=None) -> tuple[np.ndarray, np.ndarray]:
+    """The default ``(QN, RN)`` of the filters for a plant and a sensor (module notes).
+
+    Parameters
+    ----------
+    plant : CartPole
+    sensor : plant.Sensor
+    dt : float or None
+        Sample time (s) of the filter. With one, the quantisation variances are inflated to
+        the filter's own model sampled at ``dt`` about upright (module notes); ``None``: the
+        white model, ``k_i = 1``.
+
+    Returns
+    -------
+    (QN, RN) : (ndarray (1, 1), ndarray (p, p))
+        The variance (N^2) of the held force disturbance; the measurement covariance,
+        ``diag(max(noise_std^2 + k_i resolution^2 / 12, MIN_MEASUREMENT_STD^2))``.
+    """
+    p = check_plant(plant).params
+    sensor = _check_sensor(sensor)
+    weight = p.total_mass * p.g
+    c = p.coulomb_force if p.friction != "none" else 0.0
+    sd = max(c, DEFAULT_FORCE_STD * weight)
+    qn = np.array([[sd * sd]])
+    if dt is None:
+        return qn, _measurement_cov(sensor, np.ones(len(sensor.index)))
+    sysd = discretize(linearize(plant), _check_dt(dt))
+    b = np.array(sysd.B, dtype=float)
+    return qn, _quantised_cov(np.array(sysd.A, dtype=float), b, sensor, qn)
+
+
+def _measurement_cov(sensor, k) -> np.ndarray:
+    """``diag(max(noise_std^2 + k resolution^2 / 12, MIN_MEASUREMENT_STD^2))``."""
+    return np.diag([max(n * n + ki * q * q / 12.0, MIN_MEASUREMENT_STD ** 2)
+                    for n, q, ki in zip(sensor.noise_std, sensor.resolution, k)])
+
+
+def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
+    """The default ``RN`` on the sampled model ``(a, g)`` with the process noise ``q``: the
+    quantisation factors ``k_i`` at their fixed point (module notes)."""
+    key = (a.tobytes(), g.tobytes(), q.tobytes(), sensor.index, sensor.resolution,
+           sensor.noise_std)
+    hit = _QUANTISED_CACHE.get(key)
+    if hit is not None:
+        return hit.copy()
+    from scipy.linalg import solve_discrete_are
+
+    quant = np.array([r * r / 12.0 for r in sensor.resolution])
+    c = np.eye(4)[list(sensor.index)]
+    gq = g @ q @ g.T if q.shape == (1, 1) else q
+    k = np.ones(len(quant))
+    for _ in range(max_iter):
+        r = _measurement_cov(sensor, k)
+        try:
+            P = solve_discrete_are(a.T, c.T, gq, r)
+        except (ValueError, np.linalg.LinAlgError):
+            break                            # the filter's own check names the problem
+        cond = 1.0 / np.diag(np.linalg.inv(c @ P @ c.T))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(quant > 0.0, quant / cond, 1.0)
+        new = np.maximum(1.0, k * ratio ** 1.5)  # over-relaxed: the plain step is slow
+        if not np.all(np.isfinite(new)):
+            break
+        done = np.all(np.abs(new / k - 1.0) < QUANTISATION_TOLERANCE)
+        k = new
+        if done:
+            break
+    out = _measurement_cov(sensor, k)
+    if len(_QUANTISED_CACHE) > 256:
+        _QUANTISED_CACHE.clear()
+    _QUANTISED_CACHE[key] = out
+    return out.copy()
+
+
+_QUANTISED_CACHE: dict = {}
+
+
+def _noise(plant, sensor, qn, rn, model=None):
+    """``(QN, RN)`` checked, the defaults where ``None``; ``model = (Ad, Bd)``: the sampled
+    model the default ``RN``'s quantisation factors are fixed on."""
+    q_def, r_def = default_noise(plant, sensor)
+    qn = q_def if qn is None else qn
+    arr = real_array("QN", qn, "a force variance (N^2) or a (4, 4) covariance")
+    if arr.size == 1:
+        q = _check_cov("QN", arr.reshape(1, 1), 1, definite=False)
+    else:
+        q = _check_cov("QN", arr, 4, definite=False)
+    if rn is None:
+        rn = r_def if model is None else _quantised_cov(
+            model[0], model[1] if q.shape == (1, 1) else np.eye(4), sensor, q)
+    r = _check_cov("RN", rn, len(sensor.index), definite=True)
+    return q, r
+
+
+def _measured(y, index, name="y") -> np.ndarray:
+    """``y[index]`` as floats, finite, or a ValueError naming the outputs (``index`` an
+    integer array)."""
+    try:
+        arr = np.asarray(y, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.shape != (4,):
+        raise ValueError(f"{name} must be a measurement of 4 entries in the state's layout "
+                         f"(NaN where not measured), got {y!r}")
+    z = arr[index]
+    if not (np.abs(z) <= MAGNITUDE_LIMIT).all():     # False for NaN too
+        bad = [STATE_NAMES[i] for i, v in zip(index, z) if not abs(v) <= MAGNITUDE_LIMIT]
+        raise ValueError(f"{name}: the measured output(s) {', '.join(bad)} must be finite "
+                         f"and within +-{MAGNITUDE_LIMIT:g}, got {z.tolist()}")
+    return z
+
+
+def _measured_floats(y, index, name="y") -> tuple:
+    """The 4 entries of ``y`` as floats (the measured ones finite), or a ValueError."""
+    try:
+        y0, y1, y2, y3 = y
+        z = (float(y0), float(y1), float(y2), float(y3))
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be a measurement of 4 entries in the state's layout "
+                         f"(NaN where not measured), got {y!r}") from None
+    for i in index:
+        if not abs(z[i]) <= MAGNITUDE_LIMIT:
+            _measured(z, np.array(index, dtype=np.intp), name)       # the message
+    return z
+
+
+def _theta_position(index) -> int:
+    """Where the angle sits among the measured outputs (-1: not measured)."""
+    return list(index).index(_THETA) if _THETA in index else -1
+
+
+class _InfoMixin:
+    """``last_info``: ``xhat[0..3]`` and ``innovation[i]`` per measured state index ``i``."""
+
+    def _init_info(self, index):
+        self._keys_x = [f"xhat[{i}]" for i in range(4)]
+        self._keys_e = [f"innovation[{i}]" for i in index]
+        self._info = dict.fromkeys(self._keys_x + self._keys_e, 0.0)
+        self._info_view = MappingProxyType(self._info)
+
+    def _record(self, x, e):
+        info = self._info
+        for k, v in zip(self._keys_x, x.tolist()):
+            info[k] = v
+        for k, v in zip(self._keys_e, e.tolist() if isinstance(e, np.ndarray) else e):
+            info[k] = v
+
+    @property
+    def last_info(self) -> Mapping[str, float]:
+        """Read-only: the estimate ``xhat[i]`` and the innovation ``innovation[i]`` (``i``
+        the state index of each measured output) of the last update."""
+        return self._info_view
+
+
+def _check_dt(dt):
+    return check_positive("dt", dt)
+
+
+def _saturate(u, limit) -> float:
+    if not (type(u) is float and math.isfinite(u)):
+        u = check_real("u_prev", u)
+    return min(max(u, -limit), limit)
+
+
+# --------------------------------------------------------------------------------------------
+# the identity
+# --------------------------------------------------------------------------------------------
+class FullStateEstimator(_InfoMixin):
+    """The estimate is the measurement: for a sensor that measures the whole state.
+
+    Parameters
+    ----------
+    dt : float or None
+        Sample time (s); ``None`` (the default) fits any controller.
+
+    Notes
+    -----
+    ``reads`` is the full state; ``last_info`` holds ``xhat[0..3]`` (no innovation).
+    """
+
+    reads = STATE_NAMES
+
+    def __init__(self, dt=None):
+        self._dt = None if dt is None else _check_dt(dt)
+        self._init_info(())
+
+    dt = property(lambda self: self._dt, doc="Sample time (s) or ``None`` (any).")
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+        self._record(np.zeros(4), ())
+
+    def update(self, t, y, u_prev=0.0) -> np.ndarray:
+        """``y`` itself, as a float array (4,).
+
+        Parameters
+        ----------
+        t : float
+            Time (s), unused.
+        y : array_like (4,)
+            The full state.
+        u_prev : float
+            Unused.
+        """
+        x = _measured(y, _ALL)
+        self._record(x, ())
+        return x
+
+    def __repr__(self) -> str:
+        return f"FullStateEstimator(dt={self._dt!r})"
+
+
+# --------------------------------------------------------------------------------------------
+# the steady-state Kalman filter
+# --------------------------------------------------------------------------------------------
+#: Layout of :func:`kalman_filter_step`'s parameters ``o`` (from offset ``base``): ``Ad`` row
+#: by row (16), ``Bd`` (4), the filter gain in the state's layout ``M4`` (16, zero columns
+#: for unmeasured outputs), ``s_eq`` (4), the measured mask (4), the force limit (1).
+KF_OPTIONS_SIZE = 45
+#: Offsets in that layout: ``Ad``, ``Bd``, ``M4``, ``s_eq``, the mask, the force limit.
+KF_AD, KF_BD, KF_GAIN, KF_S_EQ, KF_MASK, KF_FORCE_LIMIT = 0, 16, 20, 36, 40, 44
+
+
+@register_jitable
+def kalman_filter_step(x0, x1, x2, x3, z0, z1, z2, z3, u, started, o, base):
+    """One filter-form Kalman update on floats, written once: :class:`KalmanFilter` calls it
+    and a fused kernel can compile it (the numba-compilable law of an observed controller).
+
+    ``x0..x3``: the previous estimate (deviation from ``s_eq``); ``z0..z3``: the measurement
+    in the state's layout (entries outside the mask are not read); ``u``: the held force
+    (saturated here); ``started``: 0 at the first update (no prediction); ``o[base:]``:
+    :data:`KF_OPTIONS_SIZE` parameters. Returns the new estimate (deviation) and the
+    innovation in the state's layout (0 where not measured), the angle's wrapped.
+    """
+    A, b, M, r, mk = base + KF_AD, base + KF_BD, base + KF_GAIN, base + KF_S_EQ, base + KF_MASK
+    lim = o[base + KF_FORCE_LIMIT]
+    u = min(max(u, -lim), lim)
+    if started > 0.0:
+        p0 = o[A] * x0 + o[A + 1] * x1 + o[A + 2] * x2 + o[A + 3] * x3 + o[b] * u
+        p1 = o[A + 4] * x0 + o[A + 5] * x1 + o[A + 6] * x2 + o[A + 7] * x3 + o[b + 1] * u
+        p2 = o[A + 8] * x0 + o[A + 9] * x1 + o[A + 10] * x2 + o[A + 11] * x3 + o[b + 2] * u
+        p3 = o[A + 12] * x0 + o[A + 13] * x1 + o[A + 14] * x2 + o[A + 15] * x3 + o[b + 3] * u
+    else:
+        p0, p1, p2, p3 = x0, x1, x2, x3
+    e0 = z0 - o[r] - p0 if o[mk] > 0.0 else 0.0
+    e1 = z1 - o[r + 1] - p1 if o[mk + 1] > 0.0 else 0.0
+    e2 = wrap_angle(z2 - o[r + 2] - p2) if o[mk + 2] > 0.0 else 0.0
+    e3 = z3 - o[r + 3] - p3 if o[mk + 3] > 0.0 else 0.0
+    n0 = p0 + (o[M] * e0 + o[M + 1] * e1 + o[M + 2] * e2 + o[M + 3] * e3)
+    n1 = p1 + (o[M + 4] * e0 + o[M + 5] * e1 + o[M + 6] * e2 + o[M + 7] * e3)
+    n2 = p2 + (o[M + 8] * e0 + o[M + 9] * e1 + o[M + 10] * e2 + o[M + 11] * e3)
+    n3 = p3 + (o[M + 12] * e0 + o[M + 13] * e1 + o[M + 14] * e2 + o[M + 15] * e3)
+    return n0, n1, n2, n3, e0, e1, e2, e3
+
+
+class KalmanFilter(_InfoMixin):
+    """Discrete steady-state Kalman filter on the zero-order-hold linearisation.
+
+    Parameters
+    ----------
+    plant : CartPole
+        Linearised about ``s_eq`` (frictionless part, :func:`plant.linearize`) and sampled
+        with a zero-order hold at ``dt`` (:func:`plant.discretize`). Only the matrices and
+        the force limit are kept.
+    sensor : plant.Sensor
+        Which outputs ``y`` holds (``sensor.index``); its resolution and noise give the
+        default ``RN``. Default :data:`plant.ENCODERS` (x and theta).
+    dt : float
+        Sample time (s), > 0.
+    QN : float or array_like or None
+        Process noise: the variance (N^2) of a held force disturbance, or a (4, 4) state
+        covariance. Default :func:`default_noise`.
+    RN : array_like or None
+        Measurement covariance (p, p), or p variances, positive definite. Default
+        :func:`default_noise`.
+    s_eq : array_like of 4 or None
+        Operating point (an equilibrium), default upright at ``x = 0``.
+    x0 : array_like of 4 or None
+        Initial estimate (absolute state), default ``s_eq``.
+    force_limit : float or None
+        Saturation applied to ``u_prev`` before predicting (the actuator's); default the
+        plant's force limit.
+
+    Attributes
+    ----------
+    L : ndarray (4, p)
+        python-control's ``dlqe`` gain, predictor form.
+    M : ndarray (4, p)
+        Filter gain used by :meth:`update`.
+    P : ndarray (4, 4)
+        Steady-state covariance of the prediction.
+    poles : ndarray
+        ``eig(Ad - L C)``, the estimation-error poles.
+
+    Notes
+    -----
+    The linear model leaves the dry friction out (module notes). The angle innovation is
+    wrapped to ``[-pi, pi)``.
+    """
+
+    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *, s_eq=None,
+                 x0=None, force_limit=None):
+        import control as ct
+
+        plant = check_plant(plant)
+        self._sensor = _check_sensor(sensor)
+        self._dt = _check_dt(dt)
+        ref = np.zeros(4) if s_eq is None else check_state("s_eq", s_eq)
+        try:
+            sysc = linearize(plant, s_eq=ref)
+        except ValueError as exc:
+            raise ValueError(f"s_eq must be an equilibrium: {exc}") from None
+        sysd = discretize(sysc, self._dt)
+        a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
+        idx = self._sensor.index
+        c = np.eye(4)[list(idx)]
+        q, r = _noise(plant, self._sensor, QN, RN, model=(a, b))
+        g = b if q.shape == (1, 1) else np.eye(4)
+        try:
+            L, P, E = ct.dlqe(a, g, c, q, r)
+        except Exception as exc:    # python-control / slycot raise several types
+            raise ValueError(f"QN, RN, sensor: no stabilising Kalman gain ({exc}); the "
+                             f"outputs {self._sensor.outputs} must make every unstable or "
+                             "marginal mode observable (the cart's position needs x)") from exc
+        L, P = np.asarray(L, dtype=float), np.asarray(P, dtype=float)
+        if not (np.all(np.isfinite(L)) and np.max(np.abs(E)) < 1.0):
+            raise ValueError("QN, RN: the estimator is not asymptotically stable (poles "
+                             f"{np.round(E, 6).tolist()})")
+        M = P @ c.T @ np.linalg.inv(c @ P @ c.T + r)
+        self._A, self._B, self._C, self._M, self._L, self._P = a, b, c, M, L, P
+        self._E = np.asarray(E)
+        self._QN, self._RN, self._G = q, r, g
+        for arr in (a, b, c, M, L, P, self._E, q, r, ref):
+            arr.setflags(write=False)
+        self._ref = ref
+        self._idx = idx
+        self._x0 = (ref.copy() if x0 is None else check_state("x0", x0)) - ref
+        lim = plant.params.force_limit if force_limit is None else \
+            check_positive("force_limit", force_limit, allow_inf=True)
+        self._limit = float(lim)
+        m4 = np.zeros((4, 4))
+        m4[:, list(idx)] = M
+        mask = np.zeros(4)
+        mask[list(idx)] = 1.0
+        self._o = tuple(float(v) for v in np.concatenate(
+            [a.ravel(), b.ravel(), m4.ravel(), ref, mask, [self._limit]]))
+        self._init_info(idx)
+        self.reset()
+
+    # -- the Estimator interface ----------------------------------------------------------
+    dt = property(lambda self: self._dt, doc="Sample time (s).")
+
+    @property
+    def reads(self) -> tuple:
+        """The sensor outputs the filter reads."""
+        return self._sensor.outputs
+
+    def reset(self) -> None:
+        """Back to the initial estimate; the next update only corrects."""
+        self._x = tuple(float(v) for v in self._x0)
+        self._started = 0.0
+        self._record(self._x0 + self._ref, np.zeros(len(self._idx)))
+
+    def update(self, t, y, u_prev=0.0) -> np.ndarray:
+        """Predict with the held force ``u_prev`` (saturated), correct with ``y``.
+
+        Parameters
+        ----------
+        t : float
+            Time (s), unused (the filter is time-invariant).
+        y : array_like (4,)
+            Measurement in the state's layout, NaN where not measured.
+        u_prev : float
+            Force (N) commanded at the previous update; ignored at the first.
+
+        Returns
+        -------
+        ndarray (4,)
+            The estimate of the absolute state.
+
+        Raises
+        ------
+        ValueError
+            For a measured output that is NaN, infinite or beyond
+            ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
+            so that no estimate leaves the filter non-finite).
+        """
+        z = _measured_floats(y, self._idx)
+        u = _saturate(u_prev, self._limit)
+        x = self._x
+        r = kalman_filter_step(x[0], x[1], x[2], x[3], z[0], z[1], z[2], z[3], u,
+                               self._started, self._o, 0)
+        self._started = 1.0
+        self._x = r[:4]
+        ref = self._o[36:40]
+        out = [ref[0] + r[0], ref[1] + r[1], ref[2] + r[2], ref[3] + r[3]]
+        info = self._info
+        for k, v in zip(self._keys_x, out):
+            info[k] = v
+        for k, i in zip(self._keys_e, self._idx):
+            info[k] = r[4 + i]
+        return np.array(out)
+
+    # -- configuration (read-only) ------------------------------------------------------
+    sensor = property(lambda self: self._sensor, doc="The sensor it reads.")
+    L = property(lambda self: self._L, doc="``dlqe`` gain (predictor form) (4, p).")
+    M = property(lambda self: self._M, doc="Filter gain (4, p), ``L = Ad M``.")
+    P = property(lambda self: self._P, doc="Steady-state prediction covariance (4, 4).")
+    poles = property(lambda self: self._E, doc="Estimator poles ``eig(Ad - L C)``.")
+    QN = property(lambda self: self._QN, doc="Process-noise covariance (1x1 force or 4x4).")
+    RN = property(lambda self: self._RN, doc="Measurement covariance (p, p).")
+    G = property(lambda self: self._G, doc="Process-noise input matrix (``Bd`` or ``I``).")
+    A = property(lambda self: self._A, doc="Sampled state matrix ``Ad`` (4, 4).")
+    B = property(lambda self: self._B, doc="Sampled input matrix ``Bd`` (4, 1).")
+    C = property(lambda self: self._C, doc="Output rows (p, 4).")
+    s_eq = property(lambda self: self._ref, doc="Operating point (4,).")
+    force_limit = property(lambda self: self._limit, doc="Saturation of ``u_prev`` (N).")
+
+    @property
+    def x0(self) -> np.ndarray:
+        """The initial estimate (absolute state)."""
+        return self._x0 + self._ref
+
+    @property
+    def step_options(self) -> tuple:
+        """The parameters of :func:`kalman_filter_step` (:data:`KF_OPTIONS_SIZE` floats)."""
+        return self._o
+
+    @property
+    def label(self) -> str:
+        """Short description for tables: what it reads and its slowest pole."""
+        return (f"KF({', '.join(self._sensor.outputs)} from {self._sensor.name}, "
+                f"max|z|={np.max(np.abs(self._E)):.4g})")
+
+    def linear_estimator(self) -> LinearEstimator:
+        """The filter as a :class:`LinearEstimator` (the margin analysis' seam)."""
+        return LinearEstimator(np.array(self._A), np.array(self._B), np.array(self._C),
+                               np.array(self._M), self._dt, self._idx, np.array(self._ref))
+
+    def __repr__(self) -> str:
+        return (f"KalmanFilter(dt={self._dt!r}, reads={self.reads}, "
+                f"poles |z| <= {np.max(np.abs(self._E)):.4g})")
+
+
+# the EKF lives in its own module; it is part of this one's interface

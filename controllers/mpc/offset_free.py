@@ -1,0 +1,84 @@
+"""Offset-free MPC: the MPC fed by an EKF that also estimates a constant force on the cart.
+
+``OffsetFreeMPC(plant, ...)`` is ``Observed(MPC(plant, offset_free=True, ...),
+ExtendedKalmanFilter(plant, ..., disturbance=True))``: at each sample the filter estimates
+``[x, x_dot, theta, theta_dot, d]`` from the measurement (by default the encoders, x and
+theta) and the force commanded at the previous sample, and the MPC plans with the
+disturbance estimate ``d`` as a parameter of its NLP (:class:`controllers.MPC`,
+``offset_free``). Both use the plant's own CasADi step, with ``d`` added to the force; there
+is no second model.
+
+Why it removes the offset: a constant force ``d_true`` on the cart, or a model error that a
+force can stand for (a heavier rod, more dry friction than designed for), makes the filter's
+innovation non-zero until ``d`` has absorbed it; the MPC's steady-state force target is then
+``-d``, so the equilibrium it steers to is the reference itself (the standard
+disturbance-model argument for offset-free MPC: Pannocchia and Rawlings, AIChE J. 49(2),
+2003; Maeder, Borrelli and Morari, Automatica 45(10), 2009).
+"""
+from __future__ import annotations
+
+from plant import ENCODERS
+from plant.model import check_plant
+
+from controllers.estimators.ekf import ExtendedKalmanFilter
+from controllers.mpc.controller import MPC
+
+#: Default sample time (s) and horizon (steps): a 1 s window at 50 Hz. At the MPC's own 20 Hz
+#: the dead-zone mismatch of the model-mismatch scenario (twice the designed dry friction)
+#: leaves a limit cycle of about 0.1 rad; at 50 Hz the rod settles (tests/test_offset_free.py).
+OFFSET_FREE_DT = 0.02
+OFFSET_FREE_HORIZON = 50
+from controllers.estimators.observed import Observed
+
+__all__ = ["OffsetFreeMPC", "OFFSET_FREE_DT", "OFFSET_FREE_HORIZON"]
+
+
+class OffsetFreeMPC(Observed):
+    """The offset-free MPC behind its disturbance-estimating EKF (module notes).
+
+    Parameters
+    ----------
+    plant : CartPole
+        The design model of both parts.
+    sensor : plant.Sensor
+        What the filter reads; default :data:`plant.ENCODERS`.
+    dt : float
+        Sample time (s) of both, > 0; default :data:`OFFSET_FREE_DT`.
+    QN, RN : as in :class:`~controllers.ExtendedKalmanFilter`
+        The filter's noise covariances (defaults from the plant and the sensor).
+    QD : float or None
+        Variance (N^2) of the disturbance's change per sample (default
+        :func:`controllers.estimators.ekf.default_disturbance_variance`).
+    **mpc_options
+        Keyword arguments of :class:`controllers.MPC` (``horizon``, default
+        :data:`OFFSET_FREE_HORIZON`; ``x_max``, ``deadline``, ...); ``offset_free`` is always
+        True.
+
+    Examples
+    --------
+    >>> from plant import CartPole, PAPER
+    >>> c = OffsetFreeMPC(CartPole(PAPER), horizon=10)
+    >>> c.reads, c.dt, c.controller.offset_free
+    (('x', 'theta'), 0.02, True)
+    """
+
+    def __init__(self, plant, sensor=ENCODERS, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
+                 QD=None, **mpc_options):
+        check_plant(plant)
+        if "offset_free" in mpc_options:
+            raise ValueError("offset_free: an OffsetFreeMPC is always offset-free")
+        mpc_options.setdefault("horizon", OFFSET_FREE_HORIZON)
+        mpc = MPC(plant, dt=dt, offset_free=True, **mpc_options)
+        ekf = ExtendedKalmanFilter(plant, sensor, dt, QN, RN, substeps=mpc.substeps,
+                                   disturbance=True, QD=QD)
+        super().__init__(mpc, ekf)
+
+    sensor = property(lambda self: self._est.sensor, doc="The sensor the filter reads.")
+
+    @property
+    def disturbance(self) -> float:
+        """The current disturbance estimate (N)."""
+        return float(self._info.get("xhat[4]", 0.0))
+
+    def __repr__(self) -> str:
+        return f"OffsetFreeMPC({self._ctrl!r}, reads={self.reads})"
