@@ -78,9 +78,9 @@ def main() -> None:
 def render(pdf) -> None:
     """Wall time of writing the quick report's pages serially and in parallel."""
     sys.path.insert(0, ROOT)
-    import reports.comparison as comparison
-    from reports.figures import PAGE_SIZE
-    from reports.pdf import render_workers, write_pdf
+    import reports.pages.comparison as comparison
+    from reports.figures.plots import PAGE_SIZE
+    from reports.document.writer import render_workers, write_pdf
 
     captured = []
     real = comparison.write_pdf

@@ -575,7 +575,7 @@ def test_ties_inside_the_band_are_ties_and_best_is_said_only_outside_it():
 def test_the_cheapest_successful_run_is_the_minimum_of_the_successes():
     """A failed run's lower cost does not win, and the best is the minimum, not the
     maximum, of the successful runs' costs."""
-    from reports.summary import key_findings
+    from reports.pages.summary import key_findings
 
     cmp = _cmp([_row("a", "Dear", cost=40.0), _row("a", "Cheap", cost=10.0),
                 _row("a", "Failed", ok=False, cost=1.0)], [A])

@@ -7,10 +7,10 @@ import pypdf
 import pytest
 
 from analysis.evaluation.trajectory import Trajectory
-from reports.document import Section, assemble
-from reports.figures import PAGE_SIZE, page_figure, plot_families
-from reports.pdf import Bookmark, Link, write_pdf
-from reports.style import controller_style
+from reports.document.outline import Section, assemble
+from reports.figures.plots import PAGE_SIZE, page_figure, plot_families
+from reports.document.writer import Bookmark, Link, write_pdf
+from reports.figures.style import controller_style
 
 
 def _pages(n, name):

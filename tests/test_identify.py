@@ -285,7 +285,7 @@ def test_noise_rms_of_white_noise_and_of_an_encoder():
 
 
 def test_identification_figure_draws_the_log_and_the_fit(rig_log):
-    from reports.identify_figures import identification_figure
+    from reports.figures.identification import identification_figure
 
     t, x, th, u, _ = rig_log
     r = identify(t[:3001], x[:3001], th[:3001], u[:3001], fit=("l",),

@@ -7,7 +7,7 @@ and :class:`matplotlib.axes.Axes` drawing recorded, so only what was actually dr
 * **overlap**: the window extents (pixels) of two drawn, non-empty texts of one figure may
   not intersect by more than ``OVERLAP_PX`` in both directions (texts of different axes, of
   the figure and of axes alike: a findings line running over a tick label is caught);
-* **emptiness**: the printable area (the page less :data:`reports.figures.MARGIN` on each
+* **emptiness**: the printable area (the page less :data:`reports.figures.plots.MARGIN` on each
   side) is cut into square cells of ``CELL_IN`` inches; a cell is *used* when it meets the
   extent of a drawn text, of a drawn axes with its axis on (a plot fills its box), of a
   legend, or of a figure-level patch or line (a table's rules and bands). The emptiness is
@@ -23,7 +23,7 @@ import pytest
 from matplotlib.axes import Axes
 from matplotlib.text import Text
 
-from reports.figures import MARGIN
+from reports.figures.plots import MARGIN
 
 #: Tolerated overlap of two text extents (pixels at the figure's dpi, in each direction).
 OVERLAP_PX = 1.0
@@ -112,7 +112,7 @@ def layout(fig):
 # the measure itself, on pages built to pass and to fail
 # --------------------------------------------------------------------------------------------
 def test_the_measure_sees_an_overlap_and_an_empty_page():
-    from reports.figures import page_figure, text_page
+    from reports.figures.plots import page_figure, text_page
 
     fig = page_figure("a title")
     fig.text(0.3, 0.5, "some words here", fontsize=10)
@@ -161,7 +161,7 @@ def paper_margins():
 
 def test_margin_figures_have_no_overlap_and_fill_their_page(paper_margins):
     from controllers import PID
-    from reports import margin_figures as mf
+    from reports.figures import margins as mf
 
     plant, results = paper_margins
     for name, m in results:
@@ -180,7 +180,7 @@ def test_response_figure_has_no_overlap():
     from analysis import simulate
     from controllers import LQR, PID
     from plant import PAPER, CartPole
-    from reports.figures import response_figure
+    from reports.figures.plots import response_figure
 
     plant = CartPole(PAPER)
     runs = [simulate(plant, c, (0.0, 0.0, 0.3, 0.0), 2.0) for c in
@@ -193,7 +193,7 @@ def test_response_figure_has_no_overlap():
 # --------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def quick_pages(tmp_path_factory):
-    import reports.comparison as comparison
+    import reports.pages.comparison as comparison
 
     captured = []
     real = comparison.write_pdf
@@ -237,7 +237,7 @@ def test_no_page_of_the_quick_report_is_more_than_two_thirds_empty(quick_pages):
 # the helpers the layout relies on
 # --------------------------------------------------------------------------------------------
 def test_table_cells_wrap_at_spaces_and_hyphens_never_inside_a_word():
-    from reports.figures import _wrap, draw_table, page_figure
+    from reports.figures.plots import _wrap, draw_table, page_figure
 
     cell = "PID RMSE-optimised by differential evolution, seed 0"
     for width in (6, 9, 12, 20):
@@ -259,7 +259,7 @@ def test_table_cells_wrap_at_spaces_and_hyphens_never_inside_a_word():
 
 
 def test_table_height_is_the_height_draw_table_uses():
-    from reports.figures import PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
+    from reports.figures.plots import PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
 
     header = ("controller", "why not")
     rows = [("PID", "not balanced: max |theta| = 0.07311 rad in the last 1 s (needs < 0.01); "
@@ -273,7 +273,7 @@ def test_table_height_is_the_height_draw_table_uses():
 
 
 def test_a_table_over_two_pages_splits_its_rows_evenly():
-    from reports.figures import table_pages
+    from reports.figures.plots import table_pages
 
     rows = [(str(i), f"entry {i}") for i in range(80)]     # one page holds about 70
     pages = table_pages(rows, ("n", "text"), title="t")
@@ -282,7 +282,7 @@ def test_a_table_over_two_pages_splits_its_rows_evenly():
 
 
 def test_force_axis_limit_clips_only_brief_spikes():
-    from reports.figures import force_axis_limit
+    from reports.figures.plots import force_axis_limit
 
     t = np.arange(10000) * 1e-3
     calm = 40.0 * np.sin(t)
@@ -300,7 +300,7 @@ def test_force_axis_limit_clips_only_brief_spikes():
 
 
 def test_chatter_band_for_a_chattering_force_only():
-    from reports.figures import chatter_band
+    from reports.figures.plots import chatter_band
 
     t = np.arange(15000) * 1e-3
     square = 500.0 * np.where(np.arange(t.size) % 2 == 0, 1.0, -1.0)   # +-500 N at 1 kHz
@@ -316,7 +316,7 @@ def test_identical_runs_are_drawn_once_and_named_together():
     from analysis import simulate
     from controllers import PID
     from plant import PAPER, CartPole
-    from reports.figures import response_figure, same_run
+    from reports.figures.plots import response_figure, same_run
 
     plant = CartPole(PAPER)
     a = simulate(plant, PID(-200.0, -20.0, -100.0), (0.0, 0.0, 0.3, 0.0), 1.0)
@@ -330,7 +330,7 @@ def test_identical_runs_are_drawn_once_and_named_together():
 
 
 def test_margins_summary_and_appendix_pages_have_no_overlap(paper_margins):
-    from reports.margin_summary import margin_appendix_pages, margins_summary_page
+    from reports.pages.margins import margin_appendix_pages, margins_summary_page
 
     _, results = paper_margins
     _check(margins_summary_page(results + [("MPC", "no linear loop (a nonlinear controller)")]),

@@ -31,7 +31,7 @@ def test_the_names_come_from_the_entries_in_report_order():
 
 
 def test_the_report_and_compare_read_the_line_up():
-    from reports.comparison import QUICK, ROBUSTNESS
+    from reports.pages.comparison import QUICK, ROBUSTNESS
 
     assert QUICK["controllers"] == quick_names()
     assert ROBUSTNESS["controllers"] == robustness_names()

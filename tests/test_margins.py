@@ -566,7 +566,7 @@ def test_bad_input():
 def test_figures_are_pure_and_mark_the_margins():
     from matplotlib.figure import Figure
 
-    from reports.margin_figures import (
+    from reports.figures.margins import (
         bode_figure,
         nyquist_figure,
         pole_zero_figure,
@@ -620,7 +620,7 @@ def test_the_report_says_marginal_where_the_nyquist_curve_passes_through_minus_o
     """P's closed-loop poles sit on the imaginary axis, so 1 + L(jw) = 0 there: its label
     says so instead of an N, P, Z that break Z = N + P. For a stable loop the distance of
     the curve to -1 is min |1 + L| = 1 / Ms."""
-    from reports.margin_figures import (THROUGH_MINUS_ONE, distance_to_minus_one,
+    from reports.figures.margins import (THROUGH_MINUS_ONE, distance_to_minus_one,
                                         nyquist_figure, nyquist_label)
 
     plant = CartPole(PAPER)
@@ -642,7 +642,7 @@ def test_the_report_says_marginal_where_the_nyquist_curve_passes_through_minus_o
 
 
 def test_the_report_margin_rows_name_what_the_loop_leaves_out():
-    from reports.margin_figures import MARGIN_HEADER, margin_rows
+    from reports.figures.margins import MARGIN_HEADER, margin_rows
 
     plant = CartPole(PAPER)
     named = [("P", margins(plant, PID(*PAPER_SETS["P"]))),
@@ -703,7 +703,7 @@ def test_nyquist_figure_draws_the_curve_the_count_is_made_on(dt):
     """For a discrete LQR a z-plane contour indented around the cart's double pole at z = 1
     circles -1 three times; the figure must show the curve N is counted on, and N + P = Z
     with P and Z from eigenvalues computed here."""
-    from reports.margin_figures import nyquist_figure
+    from reports.figures.margins import nyquist_figure
 
     plant = CartPole(PAPER)
     lqr = LQR(plant, dt=dt)
@@ -754,8 +754,8 @@ def test_cli_takes_the_shared_plant_options_and_leaves_its_arguments_alone(capsy
 
 
 def test_saved_figure_format_follows_the_suffix(tmp_path):
-    from reports.figures import save_figure
-    from reports.margin_figures import bode_figure
+    from reports.figures.plots import save_figure
+    from reports.figures.margins import bode_figure
 
     fig = bode_figure(margins(CartPole(PAPER), PID(*PAPER_SETS["RMSE"])))
     assert save_figure(fig, tmp_path / "b.pdf").read_bytes()[:5] == b"%PDF-"

@@ -90,7 +90,7 @@ def test_it_runs_through_compare_in_worker_processes():
 
 
 def test_it_runs_through_the_quick_report(tmp_path):
-    from reports.comparison import build_report
+    from reports.pages.comparison import build_report
 
     out = tmp_path / "r.pdf"
     res = build_report(out, quick=True, controllers={"Mine": lambda plant: Mine()},

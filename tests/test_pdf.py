@@ -10,8 +10,8 @@ import pypdf
 import pytest
 from matplotlib.lines import Line2D
 
-from reports.figures import page_figure, plot_response, table_pages, text_page
-from reports.pdf import PARALLEL_MIN_PAGES, render_workers, write_pdf
+from reports.figures.plots import page_figure, plot_response, table_pages, text_page
+from reports.document.writer import PARALLEL_MIN_PAGES, render_workers, write_pdf
 
 FORK = "fork" in multiprocessing.get_all_start_methods()
 META = {"Title": "cart-pole controller comparison", "Creator": "cartpole report"}
@@ -119,7 +119,7 @@ def test_an_error_while_rendering_leaves_no_file(tmp_path):
 
 
 def test_long_lines_are_decimated_to_the_envelope_keeping_the_extremes():
-    from reports.figures import MAX_POINTS, envelope
+    from reports.figures.plots import MAX_POINTS, envelope
 
     t = np.linspace(0.0, 15.0, 15001)
     y = np.sin(3 * t) + 0.01 * np.cos(400 * t)

@@ -337,7 +337,7 @@ class _Solver(_Base):
 def test_the_margins_take_a_users_linear_loop():
     from analysis import margins
     from analysis.linear.stability import Margins
-    from reports.comparison import _margins_of
+    from reports.pages.comparison import _margins_of
 
     got = _margins_of(PLANT, resolve_controllers(
         {"mine": _LinearUser, "broken": _BrokenLoop, "plain": Mine, **BAD}))
@@ -349,7 +349,7 @@ def test_the_margins_take_a_users_linear_loop():
 
 
 def test_the_solve_time_page_takes_a_users_solve_time():
-    from reports.mpc_pages import mpc_pages
+    from reports.pages.mpc import mpc_pages
 
     res = compare({"solver": _Solver, "plain": Mine}, [SC], progress=False)
     row = res.row("short", "solver")
@@ -364,7 +364,7 @@ def test_the_solve_time_page_takes_a_users_solve_time():
 def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic():
     from analysis.robustness.sweeps import is_success
     from analysis.robustness.sampled import monte_carlo, rerun_sample
-    from reports.user_pages import user_robustness
+    from reports.pages.user import user_robustness
 
     rmse = PAPER_GAIN_SETS["RMSE"]
     std = monte_carlo({"PID-RMSE": PIDFactory(rmse)}, PLANT, 12, spread=0.2, seed=0,
@@ -396,7 +396,7 @@ def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    from reports.comparison import build_report
+    from reports.pages.comparison import build_report
 
     out = tmp_path_factory.mktemp("plugins") / "r.pdf"
     res = build_report(out, scenarios=(SC,), quick=True, progress=False,

@@ -28,7 +28,7 @@ from controllers import LQR, PID
 from plant import PAPER, CartPole, PlantParams, linearize, pendulum_tf
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_real, check_state
 from reports.cli import main
-from reports.figures import response_figure, save_figure
+from reports.figures.plots import response_figure, save_figure
 
 PLANT = CartPole(PAPER)
 S0 = [0.0, 0.0, 0.1, 0.0]

@@ -10,11 +10,11 @@ from analysis.experiments.compare import format_value
 from analysis.scenarios.scenario import Scenario
 from analysis.experiments.lineup import standard_controllers
 from reports.cli import main
-import reports.comparison as comparison
-from reports.comparison import build_report
-from reports.document import MAIN_PAGES
-from reports.scenario_pages import SCENARIO_COLUMNS
-from reports.figures import PAGE_SIZE, draw_table, page_figure, table_pages
+import reports.pages.comparison as comparison
+from reports.pages.comparison import build_report
+from reports.document.outline import MAIN_PAGES
+from reports.pages.scenarios import SCENARIO_COLUMNS
+from reports.figures.plots import PAGE_SIZE, draw_table, page_figure, table_pages
 
 TINY = (Scenario(name="tiny upright", s0=(0.0, 0.0, 0.2, 0.0), t_final=1.5, track=3.0,
                  description="A short balancing run for the tests."),
@@ -254,7 +254,7 @@ def test_mpc_solve_time_page_and_finding_appear_when_a_solver_ran():
     sc = Scenario(name="solver run", s0=(0.0, 0.0, 0.1, 0.0), t_final=1.0)
     cmp = compare({"solver": _solver_factory, "PID": standard_controllers(
         None, names=["PID"])["PID"]}, [sc], progress=False)
-    from reports.mpc_pages import mpc_pages
+    from reports.pages.mpc import mpc_pages
 
     main, appendix = mpc_pages(cmp)
     # one run: its solve times fit the page under the summary (many runs: the appendix)

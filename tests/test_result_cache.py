@@ -105,7 +105,7 @@ def test_cached_best_pid_equals_the_global_search(cache):
         assert best_pid_gains(plant) == computed and best_pid_source(plant) is None
     # the design page says where the gains came from
     from analysis.experiments.lineup import standard_controllers
-    from reports.comparison import _best_pid_note
+    from reports.pages.comparison import _best_pid_note
 
     factories = standard_controllers(plant, names=["PID", "PID-best"])
     assert _best_pid_note(plant, factories) == f"PID-best's gains {hit.note}"
@@ -116,8 +116,8 @@ def test_cached_best_pid_equals_the_global_search(cache):
 def test_cached_reproduction_equals_the_computed_one(cache):
     from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
     from analysis.tuning.tune import tune_pid
-    from reports import reproduce_tuning
-    from reports.comparison import _reproduction_pages
+    from reports.pages import reproduction_tuning as reproduce_tuning
+    from reports.pages.comparison import _reproduction_pages
 
     computed, hit = reproduce_tuning.optimisations()
     assert hit is None and _entries(cache) == ["paper-tuning"]
@@ -148,7 +148,7 @@ def test_cached_reproduction_equals_the_computed_one(cache):
 
 
 def test_report_no_cache_flag_reaches_the_builder(monkeypatch, tmp_path):
-    import reports.comparison as comparison
+    import reports.pages.comparison as comparison
     from reports.cli import main
 
     seen = {}

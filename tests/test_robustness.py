@@ -366,7 +366,7 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
 
 
 def test_robustness_pages_state_findings_from_the_numbers():
-    from reports.robustness_figures import monte_carlo_rows, study_pages
+    from reports.figures.robustness import monte_carlo_rows, study_pages
 
     mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=1, progress=False)
     th, thd = np.linspace(-0.3, 0.3, 3), np.linspace(-0.5, 0.5, 3)

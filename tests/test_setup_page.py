@@ -1,6 +1,6 @@
 """The set-up page: one table of what each controller of a comparison is."""
 from analysis.experiments.compare import Comparison, Row
-from reports.setup_page import SETUP_HEADER, setup_page
+from reports.pages.setup import SETUP_HEADER, setup_page
 
 
 def test_the_setup_page_is_one_table_of_rate_measurements_knowledge_and_estimator():

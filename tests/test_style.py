@@ -2,7 +2,7 @@
 import pytest
 
 from analysis.experiments.lineup import standard_names
-from reports.style import COLOURS, SPARE, controller_style, family
+from reports.figures.style import COLOURS, SPARE, controller_style, family
 
 
 def test_every_standard_controller_has_its_own_colour():

@@ -8,8 +8,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from analysis.experiments.compare import Comparison, Row
 from analysis.scenarios.scenario import Scenario
-from reports.figures import PAGE_SIZE
-from reports.summary import (answer_paragraphs, failure_code, matrix_cell, matrix_pages,
+from reports.figures.plots import PAGE_SIZE
+from reports.pages.summary import (answer_paragraphs, failure_code, matrix_cell, matrix_pages,
                              weighting_sentence)
 
 

@@ -12,10 +12,10 @@ from analysis.linear.stability import margins, sampled_margins
 from analysis.robustness.stress import delay_sweep, noise_sweep, push_sweep
 from controllers import LQR, PID
 from plant import PAPER, CartPole
-from reports.figures import PAGE_SIZE
-from reports.margin_summary import margin_appendix_pages, margins_summary_page, summary_rows
-from reports.style import controller_style
-from reports.sweep_figures import SWEEP_HEADER, sweep_pages, sweep_rows
+from reports.figures.plots import PAGE_SIZE
+from reports.pages.margins import margin_appendix_pages, margins_summary_page, summary_rows
+from reports.figures.style import controller_style
+from reports.figures.sweeps import SWEEP_HEADER, sweep_pages, sweep_rows
 
 LINEAR = CartPole(dataclasses.replace(PAPER, friction="none", mu=0.0, name="no friction"))
 
@@ -112,7 +112,7 @@ def test_appendix_draws_each_distinct_loop_once_on_two_pages():
 def test_estimator_note_compares_energy_with_the_full_state_twin():
     from analysis.robustness.stress import noise_sweep
     from controllers import LQG
-    from reports.sweep_figures import estimator_note
+    from reports.figures.sweeps import estimator_note
 
     def lqg(plant, dt=None):
         return LQG(plant, dt=dt)

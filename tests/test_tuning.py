@@ -505,7 +505,7 @@ def test_cli_tune_bad_arguments_exit_2(argv, capsys):
 
 
 def test_reproduce_tuning_rows_and_figures(tmp_path):
-    from reports.reproduce_tuning import run
+    from reports.pages.reproduction_tuning import run
 
     rows = run(tmp_path, progress=False)
     assert len(rows) == 3 and all(r.keys() == rows[0].keys() for r in rows)

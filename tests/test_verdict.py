@@ -117,9 +117,8 @@ def test_every_experiment_judges_the_cart_on_the_default_track():
     (an unlimited track) says so when the cart ends beyond it."""
     from analysis.scenarios.scenario import Scenario
     from analysis.evaluation.verdict import DEFAULT_TRACK
-    from analysis.evaluation.verdict import DEFAULT_TRACK
 
-    assert DEFAULT_TRACK == 5.0 and DEFAULT_TRACK == DEFAULT_TRACK
+    assert DEFAULT_TRACK == 5.0
     assert Scenario().track == 5.0 and Scenario(track=None).track == math.inf
     t = np.arange(3001) * DT
     away = _traj(np.zeros(3001), x=2.0 * t)              # rod up, cart ends 6 m away

@@ -88,8 +88,8 @@ def _main(args) -> int:
             print(f"warning: {w.message}")
     print(f"wrote {ident.params.to_toml(args.out)}")
     if args.plot is not None:
-        from reports.figures import save_figure
-        from reports.identify_figures import identification_figure
+        from reports.figures.plots import save_figure
+        from reports.figures.identification import identification_figure
 
         save_figure(identification_figure(ident), args.plot)
         print(f"wrote {args.plot}")

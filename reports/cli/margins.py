@@ -52,8 +52,8 @@ def _slug(text: str) -> str:
 def _main(args) -> int:
     from analysis.linear.stability import margins, margins_table
     from controllers import LQR, PID
-    from reports.figures import save_figure
-    from reports.margin_figures import (
+    from reports.figures.plots import save_figure
+    from reports.figures.margins import (
         bode_figure,
         nyquist_figure,
         pole_zero_figure,

@@ -58,7 +58,7 @@ def add_parser(sub) -> None:
 
 
 def _main(args) -> int:
-    from reports.comparison import build_report, timing_table
+    from reports.pages.comparison import build_report, timing_table
 
     if args.out.suffix.lower() != ".pdf":
         raise UsageError(f"--out must end in .pdf; got {args.out}")

@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
 
 
 def _main(args) -> int:
-    from reports.reproduce import reproduce
+    from reports.pages.reproduction import reproduce
 
     from reports.cli import check_output_path, steps_note
 

@@ -89,8 +89,8 @@ def _main(args) -> int:
     from analysis.robustness.attraction import region_of_attraction
     from analysis.common.tables import format_table
     from analysis.evaluation.verdict import describe
-    from reports.figures import save_figure
-    from reports.robustness_figures import (
+    from reports.figures.plots import save_figure
+    from reports.figures.robustness import (
         MONTE_CARLO_HEADER,
         metric_boxplot_figure,
         monte_carlo_rows,

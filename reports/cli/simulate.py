@@ -117,7 +117,7 @@ def _main(args) -> int:
         print(f"  {'mpc solve time':22s} median {np.median(st) * 1e3:.3f} ms, "
               f"max {st.max() * 1e3:.3f} ms")
     if args.plot is not None:
-        from reports.figures import response_figure, save_figure
+        from reports.figures.plots import response_figure, save_figure
         save_figure(response_figure(traj, title=label), args.plot)
         print(f"wrote {args.plot}")
     if args.npz is not None:

@@ -177,7 +177,7 @@ def _main(args) -> int:
         atomic_write_bytes(args.json, (json.dumps(doc, indent=2) + "\n").encode())
         print(f"wrote {args.json}")
     if args.plot is not None:
-        from reports.figures import response_figure, save_figure
+        from reports.figures.plots import response_figure, save_figure
 
         title = (f"{res.method} on {res.objective}: (Kp, Ki, Kd) = "
                  f"({res.gains[0]:.2f}, {res.gains[1]:.2f}, {res.gains[2]:.2f}), "

@@ -14,8 +14,8 @@ from analysis import margins, simulate
 from analysis.linear.loops import closed_loop_system, loop_transfer_function
 from controllers import LQR, PID
 from plant import PAPER, CartPole, cart_tf, discretize, linearize, pendulum_tf
-from reports.figures import save_figure
-from reports.margin_figures import bode_figure, nyquist_figure
+from reports.figures.plots import save_figure
+from reports.figures.margins import bode_figure, nyquist_figure
 
 plant = CartPole(PAPER)
 

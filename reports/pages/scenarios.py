@@ -12,9 +12,9 @@ import textwrap
 
 from analysis.evaluation.verdict import describe
 
-from reports.figures import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
+from reports.figures.plots import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
                       plot_families, table_height, table_pages)
-from reports.style import family
+from reports.figures.style import family
 
 __all__ = ["SCENARIO_COLUMNS", "scenario_pages", "runs_page", "success_rule"]
 

@@ -175,7 +175,7 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
                   fontsize: float = 7.0):
     """Small multiples of a scenario's runs: a row per controller family (PIDs, LQR/LQG,
     MPCs, swing-up, others), columns theta, x and u, each controller drawn in its own
-    colour and line style (:func:`reports.style.controller_style`).
+    colour and line style (:func:`reports.figures.style.controller_style`).
 
     The angle is drawn wrapped to ``[-pi, pi)`` when some run turns the rod over (a
     swing-up), so that its axis stays in radians of one turn. A cart position beyond 20 m
@@ -203,7 +203,7 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
     --------
     plot_response : every run overlaid in one column.
     """
-    from reports.style import controller_style, family
+    from reports.figures.style import controller_style, family
 
     trajectories = list(trajectories)
     if not trajectories or not all(isinstance(t, Trajectory) for t in trajectories):

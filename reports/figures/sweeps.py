@@ -1,6 +1,6 @@
 """The report's push, noise and delay sweep pages (:mod:`analysis.robustness.stress` results in, figures
 out): at most two portrait pages of small multiples, one panel per controller family and
-sweep, each controller in its :func:`reports.style.controller_style`.
+sweep, each controller in its :func:`reports.figures.style.controller_style`.
 
 Page 1: the success rate against each stress level, with each controller's predicted delay
 margin marked on the delay panels, and a table of the delay at failure beside the margin,
@@ -16,7 +16,7 @@ import numpy as np
 
 from analysis.robustness.stress import StressSweep
 
-from reports.style import controller_style, family
+from reports.figures.style import controller_style, family
 
 __all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES", "estimator_note",
            "ESTIMATOR_PAIRS"]
@@ -205,9 +205,9 @@ def sweep_pages(delay: StressSweep, noise: StressSweep, push: StressSweep) -> li
     Returns
     -------
     list of matplotlib.figure.Figure
-        Two pages of :data:`reports.figures.PAGE_SIZE`.
+        Two pages of :data:`reports.figures.plots.PAGE_SIZE`.
     """
-    from reports.figures import MARGIN, PAGE_SIZE, draw_table, page_figure
+    from reports.figures.plots import MARGIN, PAGE_SIZE, draw_table, page_figure
 
     _check(delay, noise, push)
     sweeps = (delay, noise, push)

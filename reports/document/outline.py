@@ -6,7 +6,7 @@ outline entry) and, optionally, entries below it (a scenario's page inside the a
 "Scenarios"). :func:`assemble` lays them out behind the title pages: the main part's
 contents (on the title page when they fit; one line per section, each a link to its page),
 the main part, an "Appendix" divider that lists the appendix's own contents the same way,
-the appendix; it numbers the pages and returns what :func:`reports.pdf.write_pdf` needs for
+the appendix; it numbers the pages and returns what :func:`reports.document.writer.write_pdf` needs for
 the outline and the links.
 """
 from __future__ import annotations
@@ -14,8 +14,8 @@ from __future__ import annotations
 import textwrap
 from dataclasses import dataclass
 
-from reports.figures import MARGIN, PAGE_SIZE, number_pages, page_figure
-from reports.pdf import Bookmark, Link
+from reports.figures.plots import MARGIN, PAGE_SIZE, number_pages, page_figure
+from reports.document.writer import Bookmark, Link
 
 __all__ = ["Section", "Document", "assemble", "MAIN_PAGES"]
 
@@ -132,7 +132,7 @@ def assemble(title_pages, sections, appendix_note: str = "", contents_top=None) 
 
     See Also
     --------
-    reports.pdf.write_pdf : writes the pages with ``bookmarks`` and ``links``.
+    reports.document.writer.write_pdf : writes the pages with ``bookmarks`` and ``links``.
     """
     W, H = PAGE_SIZE
     title_pages = list(title_pages)

@@ -33,7 +33,7 @@ from analysis.tuning.objective import (PAPER_MAE_GAINS, PAPER_RMSE_GAINS, PAPER_
 from analysis.tuning.tune import tune_pid
 from plant import PAPER, CartPole
 
-from reports.figures import response_figure, save_figure
+from reports.figures.plots import response_figure, save_figure
 
 #: What the paper reports: optimised gains and wall time on a 2017 MacBook Pro.
 PAPER_RUNS = {
@@ -132,7 +132,7 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
         ``None`` when they were computed here) is appended to it.
     runs : list, optional
         If given, ``(title, trajectories, labels)`` of every figure is appended to it (for
-        :func:`reports.reproduce.run_grid_pages`).
+        :func:`reports.pages.reproduction.run_grid_pages`).
 
     Returns
     -------

@@ -4,7 +4,7 @@ Bode with the margins marked, Nyquist with the -1 point and the encirclement cou
 locus of the PID loop against an overall gain, the pole-zero map of closed loops, ``|S|`` and
 ``|T|``, and slices of the PID's Routh-Hurwitz stability region in the Kp-Kd plane (one panel
 each, or merged into one); and the rows of the margins table (:func:`margin_rows`: what each
-loop leaves out, its disk margins; the report's pages are :mod:`reports.margin_summary`). Nothing
+loop leaves out, its disk margins; the report's pages are :mod:`reports.pages.margins`). Nothing
 touches pyplot's global state: figures are :class:`matplotlib.figure.Figure` objects for the
 Agg canvas, saved by the caller (atomically).
 """
@@ -21,8 +21,8 @@ from analysis.linear.routh import pid_stability_region
 from analysis.linear.stability import Margins, frequency_grid, short_verdict
 from controllers.pid import PAPER_GAIN_SETS
 
-from reports.figures import envelope
-from reports.style import controller_style
+from reports.figures.plots import envelope
+from reports.figures.style import controller_style
 
 __all__ = ["bode_figure", "nyquist_figure", "root_locus_figure", "pole_zero_figure",
            "sensitivity_figure", "stability_region_figure", "distance_to_minus_one",
@@ -413,7 +413,7 @@ def plot_sensitivity(ax_s, ax_t, results, labels=None, compact: bool = False) ->
     labels : sequence of str or None
     compact : bool
         One legend of names only (the peaks are in a table), in columns, for many loops, each
-        in its controller's colour (:func:`reports.style.controller_style`); a continuous
+        in its controller's colour (:func:`reports.figures.style.controller_style`); a continuous
         loop solid, a sampled one dashed (dotted beyond 20 ms).
     """
     results = _check_results(results)

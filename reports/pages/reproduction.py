@@ -19,8 +19,8 @@ from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 from plant.validation import check_bool
 
-from reports.figures import response_figure, save_figure, table_pages
-from reports.pdf import write_pdf
+from reports.figures.plots import response_figure, save_figure, table_pages
+from reports.document.writer import write_pdf
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def run_grid_pages(runs, title: str, per_page: int = 3) -> list:
     -------
     list of Figure
     """
-    from reports.figures import MARGIN, PAGE_SIZE, envelope, page_figure
+    from reports.figures.plots import MARGIN, PAGE_SIZE, envelope, page_figure
 
     if isinstance(per_page, bool) or not isinstance(per_page, int) or not 1 <= per_page <= 6:
         raise ValueError(f"per_page must be an integer in [1, 6], got {per_page!r}")
@@ -157,7 +157,7 @@ TUNING_TITLE = ("Optimised gains: paper vs this toolkit (paper times as publishe
 
 def tuning_table(tuning_rows) -> tuple:
     """``(header, rows)`` of the paper-vs-ours gains table from
-    :func:`reports.reproduce_tuning.run`'s rows (a cell with nothing to compare is "-")."""
+    :func:`reports.pages.reproduction_tuning.run`'s rows (a cell with nothing to compare is "-")."""
     header = tuple(tuning_rows[0].keys())
     return header, [tuple("-" if v is None else str(v) for v in r.values())
                     for r in tuning_rows]
@@ -180,7 +180,7 @@ def reproduce(out_dir="reports", *, t_final: float = 15.0, pdf: bool = True,
     tables = [(CASES_TITLE, HEADER, rows)]
     if tuning:
         try:
-            from reports import reproduce_tuning
+            from reports.pages import reproduction_tuning as reproduce_tuning
         except ImportError:
             reproduce_tuning = None
         if reproduce_tuning is not None:

@@ -6,7 +6,7 @@ from matplotlib.figure import Figure
 
 from analysis.identification.fit import Identification
 
-from reports.figures import envelope
+from reports.figures.plots import envelope
 
 
 def identification_figure(ident: Identification, title: str = "",
@@ -23,7 +23,7 @@ def identification_figure(ident: Identification, title: str = "",
     title : str
         Figure title (default: the estimates with their 95 % intervals).
     max_points : int
-        Points per line after :func:`reports.figures.envelope`.
+        Points per line after :func:`reports.figures.plots.envelope`.
 
     Returns
     -------

@@ -378,7 +378,7 @@ def response_rows(study) -> list[tuple[str, ...]]:
 
 
 def _roa_panel(ax, r, extent):
-    from reports.style import controller_style
+    from reports.figures.style import controller_style
 
     colour = controller_style(r.name)["color"]
     cmap = ListedColormap(["0.9", colour, "white"])
@@ -396,7 +396,7 @@ def _roa_panel(ax, r, extent):
 
 
 def _success_panel(ax, study):
-    from reports.style import controller_style
+    from reports.figures.style import controller_style
 
     names = list(study.joint.results)
     pos = np.arange(len(names))[::-1]
@@ -441,7 +441,7 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
     """
     from analysis.robustness.study import ROA_NEIGHBOURHOOD, STUDY, interval_note
 
-    from reports.figures import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
+    from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
 
     study = _check_study(study)
     mc = study.joint

@@ -3,7 +3,7 @@
 A user's controller (an :class:`analysis.experiments.plugins.UserFactory`: a ``--controller`` spec, a
 factory or class handed to ``build_report(controllers=...)``, or a plugin) goes through every
 page that applies to it: the scenario pages and the solve-time page read the comparison's rows;
-the margins take it when it offers a linear loop (``reports.comparison``); the robustness pages
+the margins take it when it offers a linear loop (``reports.pages.comparison``); the robustness pages
 are built here:
 
 * a controller that offers a compiled law joins the standard Monte Carlo (the same samples)

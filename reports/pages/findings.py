@@ -12,7 +12,7 @@ from analysis.experiments import lineup
 from analysis.evaluation.metrics import describe_cost
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from reports.summary import _kind, _swingup_mpc
+from reports.pages.summary import _kind, _swingup_mpc
 
 __all__ = ["findings"]
 

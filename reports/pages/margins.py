@@ -5,7 +5,7 @@ both gain margins, the phase and delay margins, ``Ms`` and ``Mt``, the Nyquist c
 internal-stability verdict (every pole of the full linearised loop, the cart's included:
 :attr:`analysis.linear.stability.Margins.stable`), with ``|S|`` and ``|T|`` of the loops under it.
 :func:`margin_appendix_pages` draws the Bode and Nyquist curves of every distinct loop as small
-multiples on two pages. Each controller keeps its :func:`reports.style.controller_style`.
+multiples on two pages. Each controller keeps its :func:`reports.figures.style.controller_style`.
 """
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ import numpy as np
 
 from analysis.linear.stability import Margins, short_verdict
 
-from reports.figures import envelope
-from reports.margin_figures import (_distinct, draw_nyquist, _freq, _nyquist_cell, nyquist_label,
+from reports.figures.plots import envelope
+from reports.figures.margins import (_distinct, draw_nyquist, _freq, _nyquist_cell, nyquist_label,
                              plot_sensitivity)
-from reports.style import controller_style
+from reports.figures.style import controller_style
 
 __all__ = ["margins_summary_page", "margin_appendix_pages", "SUMMARY_HEADER", "SUMMARY_NOTE",
            "summary_rows"]
@@ -88,9 +88,9 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
     Returns
     -------
     matplotlib.figure.Figure
-        Of :data:`reports.figures.PAGE_SIZE`.
+        Of :data:`reports.figures.plots.PAGE_SIZE`.
     """
-    from reports.figures import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
+    from reports.figures.plots import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
 
     items = _check_named(named)
     rows = summary_rows(items)
@@ -123,7 +123,7 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
 
 
 def _grid(fig, n, top, bottom, cols=2):
-    from reports.figures import MARGIN, PAGE_SIZE
+    from reports.figures.plots import MARGIN, PAGE_SIZE
 
     W, H = PAGE_SIZE
     rows = max(1, math.ceil(n / cols))
@@ -203,7 +203,7 @@ def margin_appendix_pages(named, radius: float = 3.0) -> list:
     """
     from plant.validation import check_positive
 
-    from reports.figures import MARGIN, PAGE_SIZE, page_figure
+    from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure
 
     radius = check_positive("radius", radius)
     items = [(n, m) for n, m in _check_named(named) if isinstance(m, Margins)]

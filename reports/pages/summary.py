@@ -21,7 +21,7 @@ import numpy as np
 from analysis.evaluation.metrics import describe_cost
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from reports.figures import MARGIN, PAGE_SIZE, page_figure, table_pages
+from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure, table_pages
 
 __all__ = ["key_findings", "graded_figure", "design_pages", "design_rows"]
 
@@ -130,7 +130,7 @@ def graded_figure(cmp):
 def _draw_graded(ax, cmp):
     """Draw the graded verdict of every counted run on ``ax`` (see :func:`graded_figure`);
     return the legend handles ``(controllers, scenarios)``."""
-    from reports.style import controller_style
+    from reports.figures.style import controller_style
 
     names = list(cmp.controllers)
     colours = [controller_style(n)["color"] for n in names]
@@ -308,7 +308,7 @@ def design_pages(plant, factories, descriptions=None, note: str = "") -> list:
     """
     import textwrap
 
-    from reports.figures import header_depth, table_height, text_page
+    from reports.figures.plots import header_depth, table_height, text_page
 
     rows = design_rows(plant, factories)
     header = ("controller", "reads", "design", "gains", "closed-loop poles (1/s)")
@@ -509,7 +509,7 @@ def matrix_pages(cmp) -> list:
     Returns
     -------
     list of Figure
-        One page of :data:`reports.figures.PAGE_SIZE`.
+        One page of :data:`reports.figures.plots.PAGE_SIZE`.
     """
     import textwrap
 
@@ -518,7 +518,7 @@ def matrix_pages(cmp) -> list:
     from analysis.experiments.compare import CRITERION_WORDS, N_SEEDS, TIE_BAND, winner_criterion
     from analysis.evaluation.verdict import MARGINAL_FRACTION
 
-    from reports.style import controller_style
+    from reports.figures.style import controller_style
 
     names = list(cmp.controllers)
     scen = list(cmp.counted_scenarios())
@@ -808,7 +808,7 @@ def answer_pages(cmp) -> list:
     -------
     list of Figure
     """
-    from reports.figures import text_page
+    from reports.figures.plots import text_page
 
     return text_page("The answer: which controller, and what changes it",
                      answer_paragraphs(cmp), fontsize=8.5)

@@ -9,7 +9,7 @@ Sections, in order (:data:`SECTIONS`):
 
 * title page: plant, its parameters, the set-up, package versions;
 * executive summary: the scenario x controller matrix (success and the common cost) with the
-  three findings that matter most (:mod:`reports.summary`);
+  three findings that matter most (:mod:`reports.pages.summary`);
 * contents: every page with its number;
 * paper reproduction: the metrics of the paper's gain sets, the paper-vs-ours optimised gains
   (rerun live) and figures 2-7;
@@ -21,11 +21,11 @@ Sections, in order (:data:`SECTIONS`):
 * stability margins of every linear controller (a table, then Bode and Nyquist figures);
 * the PID's Routh-Hurwitz stability region with the gain sets marked;
 * MPC solve times with the machine behind them, and MPC vs LQR-fc at 100 Hz
-  (:func:`reports.mpc_pages.mpc_pages`; only when an MPC ran);
+  (:func:`reports.pages.mpc.mpc_pages`; only when an MPC ran);
 * robustness: every model-based controller at 100 Hz over sampled plants (jointly and one
   parameter at a time), its regions of attraction and standard responses
-  (:mod:`analysis.robustness.study`, :func:`reports.robustness_figures.robustness_pages`);
-  a user's controllers as :mod:`reports.user_pages` says (sizes in :data:`ROBUSTNESS`);
+  (:mod:`analysis.robustness.study`, :func:`reports.figures.robustness.robustness_pages`);
+  a user's controllers as :mod:`reports.pages.user` says (sizes in :data:`ROBUSTNESS`);
 * findings: sentences generated from the numbers above.
 
 ``quick=True`` is a fast check (see :data:`QUICK`): only the scenarios named in
@@ -55,14 +55,14 @@ from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAU
 from plant import PAPER, CartPole, PlantParams
 from plant.validation import check_bool, check_int
 
-from reports.document import Section, assemble
-from reports.figures import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
+from reports.document.outline import Section, assemble
+from reports.figures.plots import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
                              table_height, table_pages, text_page)
-from reports.pdf import write_pdf
-from reports.findings import findings  # noqa: F401 - public here since the report began
-from reports.scenario_pages import runs_page, scenario_pages, success_rule
-from reports.summary import answer_pages, design_pages, graded_figure, key_findings, matrix_pages
-from reports.user_pages import is_user
+from reports.document.writer import write_pdf
+from reports.pages.findings import findings  # noqa: F401 - public here since the report began
+from reports.pages.scenarios import runs_page, scenario_pages, success_rule
+from reports.pages.summary import answer_pages, design_pages, graded_figure, key_findings, matrix_pages
+from reports.pages.user import is_user
 
 #: The controller rate (s) the margins analyse: the line-up's one rate where a scenario sets
 #: none (the sweeps and the robustness study run at it too).
@@ -73,7 +73,7 @@ QUICK = {"scenarios": ("paper", "3 m track", "swing-up"), "t_final": 5.0,
 #: The robustness pages of a user's controllers (the line-up's are
 #: :data:`analysis.robustness.study.STUDY`'s): Monte Carlo samples and the
 #: region-of-attraction grid of those with a compiled law (the quick report runs a small
-#: version), ``generic_samples`` for those without (:mod:`reports.user_pages`).
+#: version), ``generic_samples`` for those without (:mod:`reports.pages.user`).
 ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
               "spread": 0.2, "seed": 0, "grid": 41,
               "quick": {"samples": 40, "grid": 11}, "generic_samples": 16}
@@ -197,7 +197,7 @@ def _title_pages(plant, scenarios, names, quick):
                       + (" -- QUICK CHECK (fewer scenarios, shorter runs, fewer "
                          "controllers)" if quick else "")
                       + ". Reproduces and extends " + PAPER_CITATION + ".")
-    from reports.figures import draw_table, header_depth
+    from reports.figures.plots import draw_table, header_depth
 
     W, H = PAGE_SIZE
     top = H - header_depth("Title", "x" * 250) - 0.15
@@ -281,7 +281,7 @@ def _overview_table(scenarios):
 
 
 def _reproduction_pages(quick, progress):
-    from reports.reproduce import (CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, run_grid_pages,
+    from reports.pages.reproduction import (CASES_TITLE, HEADER, TUNING_TITLE, paper_cases, run_grid_pages,
                             tuning_table)
 
     runs = []
@@ -308,7 +308,7 @@ def _reproduction_pages(quick, progress):
     more = []
     cached = ""
     if not quick:
-        from reports import reproduce_tuning
+        from reports.pages import reproduction_tuning as reproduce_tuning
 
         source = []
         tuning_rows = reproduce_tuning.run(None, progress=False, source=source, runs=runs)
@@ -348,7 +348,7 @@ def _margins_of(plant, factories) -> dict:
 
 
 def _routh_pages(plant, gain_sets, resolution):
-    from reports.margin_figures import stability_region_figure
+    from reports.figures.margins import stability_region_figure
 
     kis = sorted({g[1] for g in gain_sets.values()})
     fig = stability_region_figure(plant, kis[:6], gain_sets=gain_sets, resolution=resolution,
@@ -359,8 +359,8 @@ def _routh_pages(plant, gain_sets, resolution):
 
 def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None):
     """The robustness study's pages (:func:`analysis.robustness.study.robustness_study`,
-    :func:`reports.robustness_figures.robustness_pages`), titled ``Robustness: ...``, then a
-    user's controllers' as :mod:`reports.user_pages` says (a sentence per controller left out
+    :func:`reports.figures.robustness.robustness_pages`), titled ``Robustness: ...``, then a
+    user's controllers' as :mod:`reports.pages.user` says (a sentence per controller left out
     is appended to ``notes``); ``((main pages, appendix pages), study)``, the study ``None``
     when it did not run (a user's controllers' pages go to the appendix)."""
     import numpy as np
@@ -368,8 +368,8 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
     from analysis.robustness.study import (ROA_NEIGHBOURHOOD, STUDY, STUDY_CONTROLLERS,
                                            robustness_study)
 
-    from reports.robustness_figures import robustness_pages, study_pages
-    from reports.user_pages import is_user, user_robustness
+    from reports.figures.robustness import robustness_pages, study_pages
+    from reports.pages.user import is_user, user_robustness
 
     own = {n: f for n, f in factories.items() if not is_user(f)}
     users = {n: f for n, f in factories.items() if is_user(f)}
@@ -426,7 +426,7 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         sequence of names (standard, plugin, or ``"NAME=module:callable"``), or a mapping
         ``name -> factory``, Controller class or name/spec string
         (:func:`analysis.experiments.lineup.resolve_controllers`): ``{"Mine": Mine, "LQR": "LQR"}``. A
-        user's controller goes through every page that applies (:mod:`reports.user_pages`);
+        user's controller goes through every page that applies (:mod:`reports.pages.user`);
         an error in it is a failed row with the reason, never a crashed report.
     progress : bool
         One tqdm bar over the whole run.
@@ -447,7 +447,7 @@ def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = 
         search and the paper's re-run optimisations; a page whose numbers came from it says
         so. ``False`` computes both (and stores nothing).
     render_workers : int or None
-        The most processes rendering the PDF's pages (:func:`reports.pdf.write_pdf`;
+        The most processes rendering the PDF's pages (:func:`reports.document.writer.write_pdf`;
         ``None``: every core, 1: this process only; the same pages either way).
     appendix : str or Path or None
         Write the appendix to this PDF of its own (with its own contents and outline)
@@ -505,7 +505,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             graded = [graded_figure(cmp)]
         bar.update(1)
         with clock.section("stability margins"):
-            from reports.margin_summary import margin_appendix_pages, margins_summary_page
+            from reports.pages.margins import margin_appendix_pages, margins_summary_page
 
             named = _margins_of(plant, factories)
             margin_pages = [margins_summary_page(named)] + (
@@ -514,7 +514,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         with clock.section("push, noise and delay sweeps"):
             from analysis.robustness.stress import stress_sweeps
 
-            from reports.sweep_figures import sweep_pages
+            from reports.figures.sweeps import sweep_pages
 
             swept = {n: f for n, f in factories.items() if not is_user(f)}
             # the quick check runs every controller at the sweeps' one sparse level each
@@ -537,7 +537,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
             (robust_main, robust_appendix), study = _robustness_pages(
                 plant, factories, quick, robustness_samples, notes)
         with clock.section("MPC solve times"):
-            from reports.mpc_pages import mpc_pages
+            from reports.pages.mpc import mpc_pages
 
             mpc_main, mpc_appendix = mpc_pages(
                 cmp, None if study is None else study.head_to_head, ran_on)
@@ -628,9 +628,9 @@ def _entries(scen) -> tuple:
 
 def _setup_pages(cmp, scenarios) -> list:
     """The set-up: every controller's rate, measurements, knowledge and estimator
-    (:mod:`reports.setup_page`), then the scenarios (on the same page when they fit)."""
-    from reports.figures import draw_table, header_depth
-    from reports.setup_page import SETUP_HEADER, SETUP_NOTE, setup_rows
+    (:mod:`reports.pages.setup`), then the scenarios (on the same page when they fit)."""
+    from reports.figures.plots import draw_table, header_depth
+    from reports.pages.setup import SETUP_HEADER, SETUP_NOTE, setup_rows
 
     header, rows, note = _overview_table(scenarios)
     ctrl = setup_rows(cmp)
