@@ -1,1 +1,3 @@
-"""Report builders and their output (figures, PDFs)."""
+"""Talking to the user: figures as pure functions (``figures/``), the report's pages
+(``pages/``), the PDF document (``document/``), animations (``animation``) and the ``cartpole``
+command line (``cli/``, a module per subcommand)."""
