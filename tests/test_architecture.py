@@ -61,7 +61,11 @@ def _packages():
             yield ".".join(init.parent.relative_to(ROOT).parts)
 
 
-@pytest.mark.parametrize("package", list(_packages()))
+#: Packages of scripts, which run when imported (the examples the docs point to).
+SCRIPT_PACKAGES = ("reports.examples",)
+
+
+@pytest.mark.parametrize("package", [p for p in _packages() if p not in SCRIPT_PACKAGES])
 def test_no_submodule_is_shadowed_by_a_package_attribute(package):
     pkg = importlib.import_module(package)
     for info in pkgutil.iter_modules(pkg.__path__):
