@@ -172,9 +172,9 @@ def read_log(path) -> dict:
     return {c: np.asarray(v, dtype=float) for c, v in data.items()}
 
 
-def write_log(path, log) -> object:
-    """Write a log as CSV (header ``t,x,theta,u`` plus any optional column present), every
-    value in full precision, atomically.
+def write_log(path, log, extra=()) -> object:
+    """Write a log as CSV (header ``t,x,theta,u`` plus any optional column present, then the
+    ``extra`` columns), every value in full precision, atomically.
 
     Parameters
     ----------
@@ -182,6 +182,9 @@ def write_log(path, log) -> object:
         The file to write.
     log : mapping
         Column name -> array; needs ``t``, ``x``, ``theta`` and ``u`` of one length.
+    extra : sequence of str
+        Further columns of ``log`` to write after those (:func:`read_log` ignores them: a
+        rig's lateness and solve time, :data:`analysis.rig.runner.RIG_COLUMNS`).
 
     Returns
     -------
@@ -189,7 +192,8 @@ def write_log(path, log) -> object:
         The path written.
     """
     cols = [c for c in LOG_COLUMNS + OPTIONAL_COLUMNS if c in log]
-    missing = [c for c in LOG_COLUMNS if c not in log]
+    cols += [c for c in extra if c not in cols]
+    missing = [c for c in LOG_COLUMNS + tuple(extra) if c not in log]
     if missing:
         raise ValueError(f"log: missing column {missing[0]!r}")
     arrays = [np.asarray(log[c], dtype=float) for c in cols]

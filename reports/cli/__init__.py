@@ -31,6 +31,7 @@ SUBCOMMANDS = {
     "robustness": "reports.cli.robustness",
     "animate": "reports.cli.animate",
     "identify": "reports.cli.identify",
+    "rig": "reports.cli.rig",
 }
 
 
