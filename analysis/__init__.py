@@ -1,7 +1,8 @@
 """Computation only: closed-loop rollouts, their evaluation, linear analysis, tuning,
-experiments over scenarios, robustness and system identification, one subpackage per concept
-(bottom up: ``common``, ``evaluation``, ``simulation``, ``scenarios``, ``linear``, ``tuning``,
-``experiments``, ``robustness``, ``identification``). The names below are the stable API;
+experiments over scenarios, robustness, system identification and real-time runs on a rig,
+one subpackage per concept (bottom up: ``common``, ``evaluation``, ``simulation``,
+``scenarios``, ``linear``, ``tuning``, ``experiments``, ``robustness``, and beside them
+``identification`` and ``rig``). The names below are the stable API;
 paths inside the subpackages may change."""
 from analysis.evaluation.metrics import Metrics, compute_metrics
 from analysis.evaluation.trajectory import Trajectory
@@ -11,6 +12,8 @@ from analysis.experiments.lineup import standard_controllers
 from analysis.identification.fit import (IdentifiabilityWarning, Identification,
                                          ModelFitWarning, identify)
 from analysis.linear.routh import pid_stability_region
+from analysis.rig.links import RigLink
+from analysis.rig.runner import run_on_rig
 from analysis.linear.stability import Margins, margins
 from analysis.robustness.attraction import ROA, region_of_attraction
 from analysis.robustness.sampled import MonteCarlo, monte_carlo
@@ -26,4 +29,5 @@ __all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback
            "load_scenarios", "SUITE_DIR", "compare", "Comparison", "standard_controllers",
            "Margins", "margins", "pid_stability_region", "TuningResult", "tune_pid",
            "monte_carlo", "region_of_attraction", "MonteCarlo", "ROA", "identify",
-           "Identification", "IdentifiabilityWarning", "ModelFitWarning"]
+           "Identification", "IdentifiabilityWarning", "ModelFitWarning", "run_on_rig",
+           "RigLink"]

@@ -73,7 +73,7 @@ def main():
         prio = ("real-time priority" if run.realtime else
                 "normal priority" + (" (real-time refused)" if realtime else ""))
         print(f"{prio}: {run.ended}; {len(run.t)} samples of {r['samples']}; lateness median "
-              f"{1e6 * r['late_med']:.0f} us, 99th percentile {1e6 * r['late_p99']:.0f} us; "
+              f"{1e6 * r['late_med']:.1f} us, 99th percentile {1e6 * r['late_p99']:.1f} us; "
               f"round trip median {1e3 * r['read_med']:.3f} ms; solve median "
               f"{1e3 * r['solve_med']:.3f} ms; ticks skipped {run.overruns}; deadline misses "
               f"{r['misses']}; no measurement {run.missed}; dropped {dict(run.dropped)}")

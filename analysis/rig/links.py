@@ -39,11 +39,26 @@ class RigLink(Protocol):
 
     counts: dict
 
-    def read(self, timeout: float): ...
+    def read(self, timeout: float):
+        """A measurement ``(t, y)``, or ``None`` when none came in time.
 
-    def write(self, command: float) -> None: ...
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait for it.
+        """
 
-    def close(self) -> None: ...
+    def write(self, command: float) -> None:
+        """Send the force command.
+
+        Parameters
+        ----------
+        command : float
+            The force (N) to apply until the next command.
+        """
+
+    def close(self) -> None:
+        """End the session (zero force held) and release the transport."""
 
 
 def _check_timeout(timeout) -> float:
