@@ -516,7 +516,8 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
     assert len(run.t) >= 0.9 * run.samples
     last = run.t > run.t[-1] - 1.0
     assert np.abs(run.theta[last]).max() < BALANCE_TOLERANCE and np.abs(run.x).max() < 0.5
-    assert len(read_log(tmp_path / "lqg.csv")["t"]) == len(run.t)
+    log = read_log(tmp_path / "lqg.csv")
+    assert len(log["t"]) == len(run.t)
 
     # (1) the rig is the plant, the log its encoders
     sim = Simulator(plant, 1e-3, "rk4")
@@ -541,6 +542,14 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
         bound = 2 * q + 2 * envelope
         assert gap <= bound, (f"{'x' if i == 0 else 'theta'}: {gap:.3g} > {bound:.3g} "
                               f"(timing error {timing:.3g} s)")
+
+    # (3) the log goes straight back into identify, and the plant's own model explains it
+    # to within the encoders' counts
+    from analysis.identification.fit import identify
+
+    ident = identify(log["t"], log["x"], log["theta"], log["u"], fit=["M", "m", "l"],
+                     known=plant.params, friction="none")
+    assert ident.residual_rms["x"] < QX and ident.residual_rms["theta"] < QT
 
 
 @pytest.mark.slow
@@ -611,3 +620,33 @@ def test_rig_run_bad_arguments_are_one_line_and_exit_2(tmp_path, capsys, argv, w
     rc = main(["rig", "run", *[v for kv in args.items() for v in kv]])
     err = capsys.readouterr().err
     assert rc == 2 and len(err.strip().splitlines()) == 1 and word in err
+
+
+@pytest.mark.slow
+def test_rig_run_stops_on_sigint_with_zero_force_and_the_log(tmp_path):
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from analysis.rig.simulated import SimulatedRig
+    from plant import ENCODERS, PAPER, CartPole
+
+    root = Path(__file__).resolve().parent.parent
+    log = tmp_path / "run.csv"
+    with SimulatedRig(CartPole(PAPER), ENCODERS) as rig:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "reports.cli", "rig", "run", "--controller", "LQR",
+             "--link", rig.url, "--duration", "60", "--log", str(log), "--deadline", "0.5",
+             "--watchdog", "50"], cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True)
+        while rig.commands < 20 and proc.poll() is None:       # the run is under way
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        time.sleep(0.05)
+        assert rig.runs == 1 and rig.state[2] == 0.05      # the stop command came: set up
+    assert proc.returncode == 130, out + err
+    assert err.strip().splitlines() == ["cartpole rig run: interrupted; zero force sent, "
+                                        "the log written"]
+    assert len(read_log(log)["t"]) >= 19

@@ -152,6 +152,10 @@ def _run(args) -> int:
           + ", ".join(f"{k} {v}" for k, v in run.dropped.items()))
     print(f"wrote {run.log_path}")
     if run.ended == "signal":
+        import sys
+
         signum = signal.SIGINT if "SIGINT" in run.message else signal.SIGTERM
+        print(f"cartpole rig run: {'interrupted' if signum == signal.SIGINT else 'terminated'}"
+              "; zero force sent, the log written", file=sys.stderr)
         return EXIT_CODES[signum]
     return 0 if run.completed else 1
