@@ -25,7 +25,8 @@ def add_parser(sub) -> None:
                     "or a serial line, see docs/rig.md): 'serve' runs a plant in real time "
                     "as a simulated rig, 'run' paces a controller of the line-up on a rig "
                     "(simulated or real) and logs every sample for cartpole identify.")
-    rig = p.add_subparsers(dest="rig_command", metavar="ACTION", parser_class=OneLineParser)
+    rig = p.add_subparsers(dest="rig_command", metavar="ACTION", parser_class=OneLineParser,
+                           help="serve (a simulated rig) or run (a controller on a rig)")
     rig.required = True
 
     s = rig.add_parser(
