@@ -6,7 +6,7 @@ LQG from the encoders at 10 ms) runs here for ``duration`` seconds, once at norm
 and once asking for a real-time one (``realtime=True``, granted to root or ``CAP_SYS_NICE``;
 the server is asked for the same in the second run). Printed per run: the median and
 99th-percentile lateness (a sample's start after its tick), the answer's round trip, the
-controller's solve time, the ticks skipped (overruns: woken a whole period late) and the
+controller's solve time, the time from the tick to the command sent, the ticks skipped (overruns: woken a whole period late) and the
 deadline misses (commands later than their 10 ms deadline; the benchmark's deadline is set
 to 1 s so that a miss is counted rather than ending the run), and the machine's load.
 Target: median lateness under 1 ms.
@@ -59,7 +59,8 @@ def one_run(duration: float, realtime: bool) -> dict:
     work = late + run.read_time + run.solve_time           # from the tick to the command
     return {"run": run, "late_med": np.median(late), "late_p99": np.percentile(late, 99),
             "read_med": np.median(run.read_time), "solve_med": np.median(run.solve_time),
-            "misses": int(np.sum(work > DT)), "samples": run.samples}
+            "misses": int(np.sum(work > DT)), "samples": run.samples,
+            "work_med": np.median(work), "work_p99": np.percentile(work, 99)}
 
 
 def main():
@@ -75,7 +76,9 @@ def main():
         print(f"{prio}: {run.ended}; {len(run.t)} samples of {r['samples']}; lateness median "
               f"{1e6 * r['late_med']:.1f} us, 99th percentile {1e6 * r['late_p99']:.1f} us; "
               f"round trip median {1e3 * r['read_med']:.3f} ms; solve median "
-              f"{1e3 * r['solve_med']:.3f} ms; ticks skipped {run.overruns}; deadline misses "
+              f"{1e3 * r['solve_med']:.3f} ms; tick to command median "
+              f"{1e3 * r['work_med']:.3f} ms, 99th percentile {1e3 * r['work_p99']:.3f} ms; "
+              f"ticks skipped {run.overruns}; deadline misses "
               f"{r['misses']}; no measurement {run.missed}; dropped {dict(run.dropped)}")
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())} on "
           f"{os.cpu_count()} cores")
