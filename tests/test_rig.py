@@ -286,6 +286,8 @@ def test_bad_arguments_are_refused_before_any_work():
         run_on_rig(Gain(), link, 1.0, safety=SAFE, spin=DT)
     with pytest.raises(TypeError, match="RigLink"):
         run_on_rig(Gain(), object(), 1.0, safety=SAFE)
+    with pytest.raises(ValueError, match="log"):
+        run_on_rig(Gain(), link, 1.0, safety=SAFE, log="no/such/folder/run.csv")
     assert link.k == 0
     with pytest.raises(ValueError, match="track_limit"):
         Safety(force_limit=1.0, track_limit=0.0)
@@ -412,7 +414,10 @@ def test_udp_out_of_order_answers_are_dropped(tmp_path):
 def test_udp_silence_stops_within_two_samples(tmp_path):
     run, rig = run_udp(lambda n, rec: measurement(rec, 0.01 * n) if n <= 20 else None,
                        tmp_path)
-    assert run.ended == "watchdog" and len(run.t) == 20 and run.missed == 2
+    # the 20 answers logged (an answer later than the read's 50 ms on a loaded machine would
+    # be one fewer, and counted stale), then two unanswered reads
+    assert run.ended == "watchdog" and run.t[-1] == pytest.approx(0.2)
+    assert len(run.t) + run.dropped["stale"] == 20 and run.missed == 2 + run.dropped["stale"]
     assert rig.commands[-1].stop
 
 

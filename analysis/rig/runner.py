@@ -299,7 +299,7 @@ def run_on_rig(controller, link, duration: float, *, safety: Safety, log=None,
     ------
     ValueError, TypeError
         Before any work, for a controller without a positive ``dt``, a bad ``duration``,
-        ``spin`` or ``safety``.
+        ``spin`` or ``safety``, or a ``log`` in a folder that does not exist.
     """
     from analysis.identification.logfile import write_log
     from analysis.simulation.harness import controller_reads
@@ -321,6 +321,8 @@ def run_on_rig(controller, link, duration: float, *, safety: Safety, log=None,
         if not callable(getattr(link, name, None)):
             raise TypeError(f"link must have read, write and close (a RigLink); it has no "
                             f"{name}")
+    if log is not None and not Path(log).parent.is_dir():
+        raise ValueError(f"log: the folder {Path(log).parent} does not exist")
     reads = [STATE_NAMES.index(n) for n in controller_reads(controller)]
     n_samples = max(1, math.ceil(duration / dt - 1e-9))
     deadline = safety.deadline if safety.deadline is not None else dt

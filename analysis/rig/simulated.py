@@ -189,8 +189,10 @@ class SimulatedRig:
         """Serve in a background thread; return the rig."""
         self._thread = threading.Thread(target=self.serve, name="simulated-rig", daemon=True)
         self._thread.start()
-        while self._t0 is None:
+        while self._t0 is None and self._thread.is_alive():
             time.sleep(1e-4)
+        if self._t0 is None:
+            raise RuntimeError("the simulated rig's serving thread ended before it began")
         return self
 
     def stop(self) -> None:
