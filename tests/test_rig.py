@@ -227,16 +227,17 @@ def test_a_track_overrun_stops_at_once(tmp_path):
     assert len(read_log(path)["t"]) == 11
 
 
-def test_sigint_commands_zero_and_keeps_the_log(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_commands_zero_and_keeps_the_log(tmp_path, signum):
     def interrupt(k, clock):
         if k == 4:
-            signal.raise_signal(signal.SIGINT)
+            signal.raise_signal(signum)
         return upright(k, clock)
-    before = signal.getsignal(signal.SIGINT)
+    before = signal.getsignal(signum)
     run, link, path = run_scripted(interrupt, tmp_path)
-    assert run.ended == "signal" and "SIGINT" in run.message
+    assert run.ended == "signal" and signal.Signals(signum).name in run.message
     assert run.samples == 5 and link.writes[-1][1] == 0.0
-    assert signal.getsignal(signal.SIGINT) is before
+    assert signal.getsignal(signum) is before
     assert len(read_log(path)["t"]) == 4
 
 
@@ -608,6 +609,27 @@ def test_rig_run_on_the_simulated_rig(tmp_path, capsys):
     assert rc == 0, out
     assert "ran the whole 0.5 s" in out and log.exists()
     assert len(read_log(log)["t"]) >= 40
+
+
+def test_rig_serve_serves_and_says_where(capsys):
+    from reports.cli import main
+
+    assert main(["rig", "serve", "--port", "0", "--duration", "0.2"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("serving paper on udp://127.0.0.1:") and "encoders" in out[0]
+    assert out[1] == "served 0 requests and 0 commands; dropped 0 malformed records"
+
+
+@pytest.mark.parametrize("argv", [["--port", "70000"], ["--duration", "nan"],
+                                  ["--theta0", "nan"], ["--sensor", "sonar"]])
+def test_rig_serve_bad_arguments_are_one_line_and_exit_2(capsys, argv):
+    from reports.cli import main
+
+    try:
+        rc = main(["rig", "serve", "--duration", "0.1", *argv])
+    except SystemExit as exc:               # argparse's own refusal (a bad choice)
+        rc = exc.code
+    assert rc == 2 and len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("argv,word", [

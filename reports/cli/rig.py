@@ -134,7 +134,10 @@ def _run(args) -> int:
     force = plant.params.force_limit if args.force_limit is None else args.force_limit
     safety = Safety(force_limit=force, track_limit=args.track_limit, watchdog=args.watchdog,
                     deadline=args.deadline)
-    link = open_link(args.link)
+    try:
+        link = open_link(args.link)
+    except ImportError as exc:             # a serial link without pyserial
+        raise UsageError(str(exc)) from None
     try:
         ctrl = rig_controller(args.controller, plant, _sensor(args.sensor), args.dt)
         run = run_on_rig(ctrl, link, args.duration, safety=safety, log=args.log,
