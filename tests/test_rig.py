@@ -256,6 +256,15 @@ def test_a_failing_controller_is_a_safe_stop(tmp_path, bad):
     assert path.exists()
 
 
+def test_a_controller_failing_before_the_run_sends_nothing_but_zero(tmp_path):
+    class Broken(Gain):
+        def __call__(self, t, y):
+            raise RuntimeError("not built")
+    run, link, path = run_scripted(upright, tmp_path, ctrl=Broken())
+    assert run.ended == "controller" and "before the run" in run.message
+    assert link.writes == [(0, 0.0)] and run.samples == 0 and path.exists()
+
+
 def test_a_failing_link_keeps_the_log(tmp_path):
     def broken(k, clock):
         if k == 6:

@@ -337,14 +337,18 @@ def run_on_rig(controller, link, duration: float, *, safety: Safety, log=None,
         # a first call on a measurement before the clock starts: the controller's first call
         # may compile code (seconds), which no sample's deadline could absorb
         got = link.read(max(timeout, 0.5))
-        if got is not None and all(math.isfinite(got[1][i]) for i in reads):
+        try:
+            if got is not None and all(math.isfinite(got[1][i]) for i in reads):
+                controller.reset()
+                controller(0.0, np.asarray(got[1], dtype=float))
             controller.reset()
-            controller(0.0, np.asarray(got[1], dtype=float))
-        controller.reset()
+        except Exception as exc:               # a controller's failure is a safe stop
+            ended = "controller"
+            message = f"the controller raised {type(exc).__name__} before the run: {exc}"
         priority.__enter__()
         t0 = last_good = clock()
         k = -1
-        while k + 1 < n_samples:
+        while k + 1 < n_samples and ended == "duration":
             k += 1
             tick = t0 + k * dt
             woke = wait_until(tick, clock, sleep, spin)
