@@ -602,6 +602,18 @@ def test_the_simulated_rig_holds_the_rod_until_the_first_command():
         assert rig.state[2] == 0.2 and rig.runs == 1
 
 
+def test_the_simulated_rig_refuses_bad_settings():
+    from analysis.rig.simulated import SimulatedRig
+    from plant import PAPER, CartPole, Sensor
+
+    with pytest.raises(ValueError, match="delay"):
+        SimulatedRig(CartPole(PAPER), Sensor(outputs=("x", "theta"), delay=0.01))
+    with pytest.raises(ValueError, match="port"):
+        SimulatedRig(CartPole(PAPER), port=70000)
+    with pytest.raises(TypeError, match="sensor"):
+        SimulatedRig(CartPole(PAPER), "encoders")
+
+
 # --------------------------------------------------------------------------------------------
 # cartpole rig
 # --------------------------------------------------------------------------------------------

@@ -38,7 +38,8 @@ class SimulatedRig:
     plant : CartPole
         The simulated rig (an identified plant file, ``PlantParams.from_toml``).
     sensor : plant.Sensor
-        What the rig measures (default :data:`plant.ENCODERS`).
+        What the rig measures (default :data:`plant.ENCODERS`), without a delay: the rig's
+        latency is the real one.
     s0 : array_like (4,)
         The state when the rig starts (default: the rod 0.05 rad from upright, at rest).
     host : str
@@ -69,6 +70,9 @@ class SimulatedRig:
         self.sensor = ENCODERS if sensor is None else sensor
         if not isinstance(self.sensor, Sensor):
             raise TypeError(f"sensor must be a plant.Sensor, got {type(sensor).__name__}")
+        if self.sensor.delay:
+            raise ValueError(f"sensor: delay must be 0 on the simulated rig (got "
+                             f"{self.sensor.delay:g} s): its latency is the real one")
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port < 65536:
             raise ValueError(f"port must be an integer in 0..65535, got {port!r}")
         warm = Simulator(plant, dt, integrator)      # compile the step before serving
