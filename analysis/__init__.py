@@ -9,7 +9,8 @@ from analysis.evaluation.verdict import DEFAULT_TRACK, Verdict, success
 from analysis.experiments.compare import Comparison, compare
 from analysis.experiments.lineup import standard_controllers
 from analysis.identification.fit import (IdentifiabilityWarning, Identification,
-                                         ModelFitWarning, identify)
+                                         IdentificationSettings, ModelFitWarning, Validation,
+                                         identify, validate)
 from analysis.linear.routh import pid_stability_region
 from analysis.linear.stability import Margins, margins
 from analysis.robustness.attraction import ROA, region_of_attraction
@@ -26,4 +27,5 @@ __all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback
            "load_scenarios", "SUITE_DIR", "compare", "Comparison", "standard_controllers",
            "Margins", "margins", "pid_stability_region", "TuningResult", "tune_pid",
            "monte_carlo", "region_of_attraction", "MonteCarlo", "ROA", "identify",
-           "Identification", "IdentifiabilityWarning", "ModelFitWarning"]
+           "Identification", "IdentificationSettings", "validate", "Validation",
+           "IdentifiabilityWarning", "ModelFitWarning"]

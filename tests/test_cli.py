@@ -142,7 +142,29 @@ def test_identify_writes_a_plant_file_and_a_figure(tmp_path, capsys):
     assert rc == 0 and "parameter" in capsys.readouterr().out
 
 
+def test_identify_validates_on_a_held_out_log(tmp_path, capsys):
+    """Fit on one run, validate on another of the same rig: the table shows the residual at
+    the log's noise (ratio near 1) and a fit near 100 %, and the figure is written."""
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+
+    rig, log = _rig_csv(tmp_path / "a.csv")
+    held = write_log(tmp_path / "b.csv", excitation_log(rig, t_final=3.0, seed=5))
+    fig = tmp_path / "val.png"
+    rc = main(["identify", str(log), "--out", str(tmp_path / "rig.toml"), "--validate",
+               str(held), "--validate-plot", str(fig)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "validation on" in text and "fit %" in text and fig.stat().st_size > 10_000
+    rows = {ln.split()[0]: ln.split() for ln in text.splitlines()
+            if ln.split() and ln.split()[0] in ("x", "theta") and len(ln.split()) == 6}
+    assert float(rows["x"][4]) < 1.5 and float(rows["x"][5]) > 99.0, text
+
+
 @pytest.mark.parametrize("argv,match", [
+    (["--out", "r.toml", "--validate-plot", "v.png"], "--validate-plot needs --validate"),
+    (["--out", "r.toml", "--theta-offset", "half"], "--theta-offset must be a number"),
+    (["--out", "r.toml", "--validate", "none.csv"], "--validate none.csv: no such file"),
     (["--out", "rig.json"], "--out must end in .toml"),
     (["--out", "r.toml", "--plot", "f.gif"], "--plot must end in"),
     (["--out", "r.toml", "--fit", "M", "M"], "--fit names a parameter twice"),

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis import simulate
-from analysis.identification.fit import identify
+from analysis.identification.fit import IdentificationSettings, identify
 from analysis.identification.logfile import read_log
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor
@@ -209,8 +209,8 @@ def _identify(kw):
     for k in ("x", "theta", "u"):
         if k in kw:
             log[k] = kw.pop(k)
-    return identify(log["t"], log["x"], log["theta"], log["u"],
-                    **{"fit": ("m",), "max_iter": 3, **kw})
+    settings = IdentificationSettings(**{"fit": ("m",), "max_iter": 3, **kw})
+    return identify(log["t"], log["x"], log["theta"], log["u"], settings=settings)
 
 
 def _check_identification(ident):

@@ -15,7 +15,9 @@ import warnings
 import numpy as np
 import pytest
 
-from analysis import IdentifiabilityWarning, Identification, ModelFitWarning, identify
+from analysis import (IdentifiabilityWarning, Identification, ModelFitWarning, identify,
+                      validate)
+from analysis import IdentificationSettings as Settings
 from analysis.identification.fit import noise_rms
 from analysis.identification.logfile import MIN_ROWS, read_log
 from analysis.identification.excitation import excitation_log
@@ -142,7 +144,7 @@ def test_no_force_beyond_the_dead_zone_warns_that_mu_is_not_identified():
     assert np.max(np.abs(u)) < c
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
-        r = identify(t, x, th, u, segment=1.0)
+        r = identify(t, x, th, u, settings=Settings(segment=1.0))
     said = " ".join(str(w.message) for w in caught if w.category is IdentifiabilityWarning)
     assert "mu, M, m: only 0 % of the samples have |u| above the dead zone" in said
     assert abs(r.estimates["l"] / RIG.l - 1) < 0.03
@@ -185,19 +187,19 @@ def test_a_log_too_short_or_of_unequal_columns_is_refused():
 def test_bad_options_are_refused_before_any_work():
     t, x, th, u = _good()
     with pytest.raises(ValueError, match="fit: cannot fit 'g'"):
-        identify(t, x, th, u, fit=("M", "g"))
+        Settings(fit=("M", "g"))
     with pytest.raises(ValueError, match="J, m and l together"):
-        identify(t, x, th, u, fit=("J", "m", "l"))
+        identify(t, x, th, u, settings=Settings(fit=("J", "m", "l")))
     with pytest.raises(ValueError, match="friction must be one of"):
-        identify(t, x, th, u, friction="sticky")
+        Settings(friction="sticky")
     with pytest.raises(ValueError, match="known: unknown parameter 'mass'"):
         identify(t, x, th, u, known={"mass": 1.0})
     with pytest.raises(ValueError, match="segment must be > 0"):
-        identify(t, x, th, u, segment=0.0)
+        Settings(segment=0.0)
     with pytest.raises(ValueError, match="initial: 'g' is not a fitted parameter"):
-        identify(t, x, th, u, initial={"g": 9.81})
+        Settings(initial={"g": 9.81})
     with pytest.raises(ValueError, match="integrator must be one of"):
-        identify(t, x, th, u, integrator="leapfrog")
+        Settings(integrator="leapfrog")
     with pytest.raises(TypeError, match="name must be a str"):
         identify(t, x, th, u, name=3)
 
@@ -231,7 +233,8 @@ def test_warnings_are_not_raised_for_a_well_excited_rig(rig_log):
     with warnings.catch_warnings():
         warnings.simplefilter("error", IdentifiabilityWarning)
         warnings.simplefilter("error", ModelFitWarning)
-        r = identify(t[:8001], x[:8001], th[:8001], u[:8001], fit=("l", "mu"),
+        r = identify(t[:8001], x[:8001], th[:8001], u[:8001],
+                     settings=Settings(fit=("l", "mu")),
                      known=dataclasses.replace(RIG, l=1.0, mu=0.3))
     assert abs(r.estimates["l"] / RIG.l - 1) < 0.03
     assert abs(r.estimates["mu"] / RIG.mu - 1) < 0.10
@@ -269,7 +272,8 @@ def test_a_wrong_friction_model_is_a_poor_fit_warning(rig_log):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)     # m runs to its bound too
         with pytest.warns(ModelFitWarning, match="does not explain the log.*'none'"):
-            r = identify(t[:3001], x[:3001], th[:3001], u[:3001], friction="none")
+            r = identify(t[:3001], x[:3001], th[:3001], u[:3001],
+                         settings=Settings(friction="none"))
     assert r.residual_rms["x"] > 3 * r.noise_rms["x"]
 
 
@@ -288,7 +292,7 @@ def test_identification_figure_draws_the_log_and_the_fit(rig_log):
     from reports.figures.identification import identification_figure
 
     t, x, th, u, _ = rig_log
-    r = identify(t[:3001], x[:3001], th[:3001], u[:3001], fit=("l",),
+    r = identify(t[:3001], x[:3001], th[:3001], u[:3001], settings=Settings(fit=("l",)),
                  known=dataclasses.replace(RIG, l=1.0))
     fig = identification_figure(r)
     axes = fig.axes
@@ -317,3 +321,74 @@ def test_rig_and_log_writer_refuse_bad_input(tmp_path):
     with pytest.raises(ValueError, match="column x has shape"):
         write_log(tmp_path / "l.csv", {"t": [0.0, 1.0], "x": [0.0], "theta": [0, 0], "u": [0, 0]})
     assert not list(tmp_path.iterdir())
+
+
+# -- validation on a held-out run -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def held_out():
+    """A second run of the rig: another excitation (phases from another seed), 6 s."""
+    return _experiment(RIG, t_final=6.0, seed=11)
+
+
+def _nrmse_fit(y, y_hat):
+    return 100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - np.mean(y)))
+
+
+def test_the_true_model_validates_to_the_encoders_noise(held_out):
+    """The rig's own parameters on a held-out log: only the quantisation is left, so the
+    residual is one count / sqrt(12) and the fit is ``100 (1 - (q / sqrt 12) / std(y))``."""
+    t, x, th, u, _ = held_out
+    v = validate(RIG, t, x, th, u)
+    q = {"x": CART_ENCODER_RESOLUTION, "theta": ROD_ENCODER_RESOLUTION}
+    meas = {"x": x, "theta": th}
+    for ch, col in (("x", 0), ("theta", 2)):
+        floor = q[ch] / math.sqrt(12)
+        assert v.residual_rms[ch] == pytest.approx(floor, rel=0.25), ch
+        assert v.noise_ratio[ch] < 1.5, ch
+        expected = 100.0 * (1.0 - floor / np.std(meas[ch]))
+        assert v.fit_percent[ch] == pytest.approx(expected, abs=1.0), ch
+        assert v.fit_percent[ch] == pytest.approx(_nrmse_fit(meas[ch], v.predicted[:, col]),
+                                                  abs=1e-9)
+    assert v.fit_percent["x"] > 99.5 and v.fit_percent["theta"] > 90.0
+    assert v.params is RIG and v.predicted.shape == (len(t), 4) and v.success
+
+
+def test_a_wrong_mass_validates_clearly_worse(held_out):
+    t, x, th, u, _ = held_out
+    good = validate(RIG, t, x, th, u)
+    bad = validate(dataclasses.replace(RIG, M=1.3 * RIG.M), t, x, th, u)
+    print(f"\nfit % true model {dict(good.fit_percent)}, M + 30 % {dict(bad.fit_percent)}")
+    for ch in ("x", "theta"):
+        assert bad.fit_percent[ch] < good.fit_percent[ch] - 1.0, ch
+        assert bad.noise_ratio[ch] > 3.0, ch
+    # the heavier cart moves less for the logged force: its prediction misses the motion
+    assert bad.fit_percent["theta"] < good.fit_percent["theta"] - 5.0
+
+
+def test_an_identified_model_validates_on_another_run(rig_fit, held_out):
+    t, x, th, u, _ = held_out
+    v = validate(rig_fit.params, t, x, th, u)
+    assert v.noise_ratio["x"] < 1.5 and v.noise_ratio["theta"] < 1.5
+    assert v.fit_percent["x"] > 99.5
+
+
+def test_validate_refuses_bad_input_before_any_work(held_out):
+    t, x, th, u, _ = held_out
+    with pytest.raises(TypeError, match="params must be a PlantParams"):
+        validate({"M": 1.0}, t, x, th, u)
+    with pytest.raises(TypeError, match="settings must be an IdentificationSettings"):
+        validate(RIG, t, x, th, u, settings={"segment": 1.0})
+    with pytest.raises(ValueError, match=r"column theta, row 4 \(sample index 3\)"):
+        validate(RIG, t, x, np.where(np.arange(len(t)) == 3, np.nan, th), u)
+
+
+def test_fit_percent_is_matlab_compare_s_normalised_fit():
+    y = np.array([0.0, 1.0, 2.0, 3.0])                    # mean 1.5, |y - mean| = sqrt(5)
+    from analysis.identification.fit import fit_percent
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, np.full(4, 1.5)) == pytest.approx(0.0, abs=1e-12)
+    assert fit_percent(y, y + 1.0) == pytest.approx(100.0 * (1 - 2 / math.sqrt(5)))
+    # two runs end to end: each run's own mean
+    two = np.concatenate([y, y + 10.0])
+    assert fit_percent(two, np.concatenate([y, y + 10.0]) + 1.0, [0, 4, 8]) == pytest.approx(
+        100.0 * (1 - math.sqrt(8) / math.sqrt(10)))

@@ -10,7 +10,7 @@ import pytest
 
 from analysis import simulate
 from analysis.experiments.compare import compare
-from analysis.identification.fit import MAX_ROWS, identify
+from analysis.identification.fit import MAX_ROWS, IdentificationSettings, identify
 from analysis.experiments.lineup import resolve_controllers
 from analysis.identification.logfile import read_log
 from analysis.scenarios.scenario import Scenario
@@ -206,7 +206,8 @@ def test_a_degenerate_fit_is_a_value_error_with_the_cause(monkeypatch):
     t = np.arange(300) * 0.01
     with pytest.raises(ValueError, match="^fit: the fit of m reached a degenerate plant") \
             as exc:
-        identify(t, 0.01 * np.sin(t), 0.1 * np.cos(3 * t), np.sin(t), fit=("m",))
+        identify(t, 0.01 * np.sin(t), 0.1 * np.cos(3 * t), np.sin(t),
+                 settings=IdentificationSettings(fit=("m",)))
     assert isinstance(exc.value.__cause__, ZeroDivisionError)
 
 

@@ -1,8 +1,11 @@
-"""System identification from a logged run: the grey-box fit on the plant's own model
-(:func:`identify`, :mod:`~analysis.identification.fit`), the log format
-(:mod:`~analysis.identification.logfile`) and a simulated excitation experiment that writes
-such a log (:mod:`~analysis.identification.excitation`)."""
+"""System identification from logged runs: the grey-box fit on the plant's own model and
+its check on a held-out run (:func:`identify`, :func:`validate`,
+:mod:`~analysis.identification.fit`), the log format (:mod:`~analysis.identification.logfile`)
+and a simulated excitation experiment that writes such a log
+(:mod:`~analysis.identification.excitation`)."""
 from analysis.identification.fit import (IdentifiabilityWarning, Identification,
-                                         ModelFitWarning, identify)
+                                         IdentificationSettings, ModelFitWarning, Validation,
+                                         identify, validate)
 
-__all__ = ["identify", "Identification", "IdentifiabilityWarning", "ModelFitWarning"]
+__all__ = ["identify", "validate", "Identification", "IdentificationSettings", "Validation",
+           "IdentifiabilityWarning", "ModelFitWarning"]

@@ -71,8 +71,9 @@ from plant.validation import check_int, check_real
 
 from analysis.identification.logfile import check_log, column
 
-__all__ = ["identify", "Identification", "IdentifiabilityWarning", "ModelFitWarning", "noise_rms",
-           "FITTABLE", "MIN_ABOVE_DEAD_ZONE"]
+__all__ = ["identify", "validate", "Identification", "IdentificationSettings", "Validation",
+           "IdentifiabilityWarning", "ModelFitWarning", "noise_rms", "fit_percent", "FITTABLE",
+           "MIN_ABOVE_DEAD_ZONE"]
 
 #: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
 FITTABLE = ("M", "m", "l", "J", "b", "mu")
@@ -109,10 +110,11 @@ class ModelFitWarning(UserWarning):
 
 # --------------------------------------------------------------------------- the model run
 @numba.njit(cache=True, nogil=True)
-def _shoot(p, X0, starts, t, u, friction, integrator, out):
+def _shoot(p, X0, starts, uprev, t, u, friction, integrator, out):
     """Simulate every segment ``k`` from ``X0[k]`` at sample ``starts[k]`` up to (not
-    including) ``starts[k+1]``, writing the states into ``out`` (N, 4). A diverged segment
-    keeps its last finite state."""
+    including) ``starts[k+1]``, writing the states into ``out`` (N, 4); ``uprev[k]`` is the
+    force before the segment (the paper's scheme starts from that step's accelerations). A
+    diverged segment keeps its last finite state."""
     S = np.empty((2, 4))
     acc = np.empty(2)
     n_seg = starts.shape[0] - 1
@@ -122,10 +124,8 @@ def _shoot(p, X0, starts, t, u, friction, integrator, out):
         for j in range(4):
             S[0, j] = X0[k, j]
             out[i0, j] = X0[k, j]
-        # the paper's scheme moves the state with the previous step's accelerations
-        ui = u[i0 - 1] if i0 > 0 else u[i0]
-        acc[0], acc[1] = accel_kernel(S[0, 1], S[0, 2], S[0, 3], ui, p[0], p[1], p[2], p[3],
-                                      p[4], p[5], p[6], p[7], friction)
+        acc[0], acc[1] = accel_kernel(S[0, 1], S[0, 2], S[0, 3], uprev[k], p[0], p[1], p[2],
+                                      p[3], p[4], p[5], p[6], p[7], friction)
         dead = False
         for i in range(i0, i1 - 1):
             if not dead:
@@ -144,12 +144,15 @@ def _shoot(p, X0, starts, t, u, friction, integrator, out):
 class _Problem:
     """The least-squares problem: parameter vector ``z = [fitted physical..., X0.ravel()]``."""
 
-    def __init__(self, base, fit, t, x, theta, u, starts, friction, integrator):
+    def __init__(self, base, fit, t, x, theta, u, starts, friction, integrator, uprev=None):
         self.base = np.array(base.kernel_args(), dtype=float)
         self.fit = fit
         self.idx = [_KERNEL_INDEX[n] for n in fit]
         self.t, self.x, self.theta, self.u = t, x, theta, u
         self.starts = starts
+        # the force before each segment: the sample before it, or its own at a run's start
+        self.uprev = (np.asarray(uprev, dtype=float) if uprev is not None
+                      else u[np.maximum(starts[:-1] - 1, 0)])
         self.n_seg = len(starts) - 1
         self.friction = FRICTION_CODES[friction]
         self.integrator = INTEGRATOR_CODES[integrator]
@@ -164,8 +167,8 @@ class _Problem:
 
     def simulate(self, z):
         p, X0 = self.unpack(z)
-        return _shoot(p, X0, self.starts, self.t, self.u, self.friction, self.integrator,
-                      self.out).copy()
+        return _shoot(p, X0, self.starts, self.uprev, self.t, self.u, self.friction,
+                      self.integrator, self.out).copy()
 
     def residuals(self, z):
         s = self.simulate(z)
@@ -221,7 +224,7 @@ def _solve_blocks(P, B, S, gp, gs, lam):
     ds = S[:, i4, i4]
     ds = np.maximum(ds, 1e-12 * max(float(ds.max()), 1e-300))
     dp = np.diag(P)
-    dp = np.maximum(dp, 1e-12 * max(float(dp.max()), 1e-300))
+    dp = np.maximum(dp, 1e-12 * max(float(dp.max()) if dp.size else 0.0, 1e-300))
     Sd = S.copy()
     Sd[:, i4, i4] += (lam if lam > 0 else 1e-12) * ds
     Y = np.linalg.solve(Sd, np.transpose(B, (0, 2, 1)))        # (K, 4, p)
@@ -321,6 +324,9 @@ class Identification:
         The logged force.
     segment_starts : ndarray
         Sample index where each segment starts (and the log's length last).
+    run_starts : ndarray
+        Sample index where each run starts (and the log's length last); ``t``,
+        ``measured``, ``fitted`` and ``u`` hold the runs end to end.
     nfev : int
         Runs of the whole log the fit took.
     success : bool
@@ -340,6 +346,7 @@ class Identification:
     fitted: np.ndarray = field(repr=False)
     u: np.ndarray = field(repr=False)
     segment_starts: np.ndarray = field(repr=False)
+    run_starts: np.ndarray = field(repr=False)
     nfev: int = 0
     success: bool = True
     message: str = ""
@@ -440,41 +447,265 @@ def _velocity(t, y, window, at):
     return v
 
 
-# --------------------------------------------------------------------------- the fit
-def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, friction=None,
-             initial=None, segment=0.5, integrator="rk4", x_dot=None, theta_dot=None,
-             max_iter=100, name="identified") -> Identification:
-    """Fit the plant's parameters to a logged run (grey-box, the plant's own model).
+# --------------------------------------------------------------------------- the settings
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """How :func:`identify` and :func:`validate` read and fit a log, validated once.
 
-    Parameters
+    Attributes
     ----------
-    t, x, theta, u : array_like (N,)
-        The log: time (s, increasing), cart position (m), rod angle (rad, 0 upright) and
-        the force the actuator applied (N), held from each sample to the next.
-    fit : sequence of str
+    fit : tuple of str
         The parameters to fit, from :data:`FITTABLE` (``J`` only with ``m`` or ``l`` known:
         the rod's equation sees ``l + J / (m l)`` alone). ``mu`` is dropped when the friction
-        model is ``"none"``.
-    known : PlantParams, mapping or None
-        The values of everything not fitted (``g``, ``J``, the friction model, the force
-        limit, ...) and the starting values of what is; a mapping overrides fields of
-        ``PAPER``; None: ``PAPER``.
+        model is ``"none"``. :func:`validate` fits none.
     friction : {"paper", "coulomb", "none"} or None
-        The friction model to fit (None: ``known``'s).
+        The friction model to fit (None: ``known``'s). :func:`validate` runs the given
+        plant's.
     initial : mapping or None
         Starting values of fitted parameters (default: ``known``'s). A fitted ``mu`` whose
         dead zone would hide more than a quarter of the logged forces starts lower, where
         three samples in four exceed it (otherwise the model sees no force to fit).
     segment : float
         Length (s) of the shooting segments, in (0, :data:`MAX_SEGMENT`] (at least 10
-        samples each; one longer than the log is the whole log).
+        samples each; one longer than a run is the whole run).
     integrator : {"rk4", "semi-implicit", "euler", "paper"}
         The scheme the model runs at the log's time steps.
-    x_dot, theta_dot : array_like or None
-        Measured velocities, if the log has them: first guesses of the segments' initial
-        velocities only.
     max_iter : int
         Most iterations of each of the two least-squares passes, in 1..:data:`MAX_ITER`.
+    theta_offset : float
+        The logged angle (rad) at which the rod stands upright, in [-2 pi, 2 pi]: the model's
+        angle is ``theta_sign * (theta_logged - theta_offset)`` (``pi`` for a log whose rod
+        hangs at 0, ``2 pi`` for one that hangs at pi and balances at 2 pi).
+    theta_sign : {1, -1}
+        -1 for a log whose angle grows the other way (a positive force on the cart lowers
+        it while the rod is up).
+    """
+
+    fit: tuple = ("M", "m", "l", "mu", "b")
+    friction: str | None = None
+    initial: Mapping | None = None
+    segment: float = 0.5
+    integrator: str = "rk4"
+    max_iter: int = 100
+    theta_offset: float = 0.0
+    theta_sign: int = 1
+
+    def __post_init__(self):
+        def set_(name, value):                     # frozen: set once, validated
+            object.__setattr__(self, name, value)
+
+        fit = self.fit
+        if isinstance(fit, str) or not hasattr(fit, "__iter__"):
+            raise TypeError(f"fit must be a sequence of names from {FITTABLE}, got {fit!r}")
+        fit = tuple(fit)
+        for n in fit:
+            if n not in FITTABLE:
+                raise ValueError(f"fit: cannot fit {n!r}; choose from {', '.join(FITTABLE)}")
+        if len(set(fit)) != len(fit) or not fit:
+            raise ValueError(f"fit must name each parameter once (at least one), got {fit!r}")
+        set_("fit", fit)
+        if self.friction is not None and (not isinstance(self.friction, str)
+                                          or self.friction not in FRICTION_MODELS):
+            raise ValueError(f"friction must be one of {', '.join(map(repr, FRICTION_MODELS))}"
+                             f" or None; got {self.friction!r}")
+        if self.initial is not None:
+            if not isinstance(self.initial, Mapping):
+                raise TypeError(f"initial must be a mapping of names to values, got "
+                                f"{type(self.initial).__name__}")
+            bad = sorted(set(self.initial) - set(fit))
+            if bad:
+                raise ValueError(f"initial: {bad[0]!r} is not a fitted parameter ({fit})")
+            set_("initial", MappingProxyType(
+                {k: check_real(f"initial[{k!r}]", v) for k, v in self.initial.items()}))
+        set_("segment", check_real("segment", self.segment, low=0.0, low_open=True,
+                                   high=MAX_SEGMENT))
+        check_integrator(self.integrator)
+        set_("max_iter", check_int("max_iter", self.max_iter, 1, MAX_ITER))
+        set_("theta_offset", check_real("theta_offset", self.theta_offset, low=-2 * math.pi,
+                                        high=2 * math.pi))
+        if isinstance(self.theta_sign, (bool, np.bool_)) or self.theta_sign not in (1, -1):
+            raise ValueError(f"theta_sign must be 1 or -1, got {self.theta_sign!r}")
+        set_("theta_sign", int(self.theta_sign))
+
+
+def _check_settings(settings) -> IdentificationSettings:
+    if settings is None:
+        return IdentificationSettings()
+    if not isinstance(settings, IdentificationSettings):
+        raise TypeError(f"settings must be an IdentificationSettings or None, got "
+                        f"{type(settings).__name__}")
+    return settings
+
+
+# --------------------------------------------------------------------------- the log's runs
+@dataclass(frozen=True)
+class _Runs:
+    """One or several logged runs laid end to end: the columns concatenated, ``bounds``
+    the sample index where each run starts (and the total last)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    theta: np.ndarray
+    u: np.ndarray
+    x_dot: list
+    theta_dot: list
+    bounds: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.t)
+
+    def pieces(self, a):
+        return [a[i:j] for i, j in zip(self.bounds[:-1], self.bounds[1:])]
+
+
+def _is_runs(value) -> bool:
+    """A list or tuple of columns (several runs) rather than one column of numbers."""
+    return (isinstance(value, (list, tuple)) and len(value) > 0
+            and all(np.ndim(v) == 1 for v in value))
+
+
+def _read_runs(t, x, theta, u, x_dot, theta_dot, settings) -> _Runs:
+    """Check the log (one run, or a list of runs per column) and put the angle in the
+    model's convention; the errors name the run when there are several."""
+    several = _is_runs(t)
+    cols = {"t": t, "x": x, "theta": theta, "u": u, "x_dot": x_dot, "theta_dot": theta_dot}
+    if several:
+        k = len(t)
+        for nm, v in cols.items():
+            if v is None and nm in ("x_dot", "theta_dot"):
+                continue
+            if not _is_runs(v) or len(v) != k:
+                raise ValueError(f"{nm}: t is a list of {k} runs, so {nm} must be a list of "
+                                 f"{k} columns too")
+        per = [{nm: (None if v is None else v[i]) for nm, v in cols.items()} for i in range(k)]
+    else:
+        for nm, v in cols.items():
+            if v is not None and _is_runs(v) and nm != "t":
+                raise ValueError(f"{nm} is a list of runs but t is one column; give t as a "
+                                 "list of runs too")
+        per = [cols]
+    out = {nm: [] for nm in cols}
+    for i, run in enumerate(per):
+        where = f"run {i + 1}: " if several else ""
+        try:
+            th = settings.theta_sign * (column("theta", run["theta"]) - settings.theta_offset)
+            tt, xx, th, uu = check_log(run["t"], run["x"], th, run["u"])
+            vel = {}
+            for nm in ("x_dot", "theta_dot"):
+                if run[nm] is None:
+                    vel[nm] = None
+                    continue
+                v = column(nm, run[nm])
+                if len(v) != len(tt):
+                    raise ValueError(f"column {nm}: has {len(v)} rows, column t has {len(tt)}")
+                vel[nm] = settings.theta_sign * v if nm == "theta_dot" else v
+        except ValueError as exc:
+            raise ValueError(f"{where}{exc}") from None
+        for nm, a in (("t", tt), ("x", xx), ("theta", th), ("u", uu)):
+            out[nm].append(a)
+        out["x_dot"].append(vel["x_dot"])
+        out["theta_dot"].append(vel["theta_dot"])
+    bounds = np.cumsum([0] + [len(a) for a in out["t"]]).astype(np.int64)
+    if bounds[-1] > MAX_ROWS:
+        raise ValueError(f"t: the log has {bounds[-1]} rows, more than identify fits "
+                         f"({MAX_ROWS}, a few minutes); decimate it or fit a part of it")
+    return _Runs(t=np.concatenate(out["t"]), x=np.concatenate(out["x"]),
+                 theta=np.concatenate(out["theta"]), u=np.concatenate(out["u"]),
+                 x_dot=out["x_dot"], theta_dot=out["theta_dot"], bounds=bounds)
+
+
+def _segments(runs: _Runs, segment: float) -> np.ndarray:
+    """Segment starts over all runs (a run always starts a segment), the total last."""
+    starts = []
+    for a, b in zip(runs.bounds[:-1], runs.bounds[1:]):
+        tt = runs.t[a:b]
+        n = b - a
+        step = float(np.median(np.diff(tt)))
+        per = max(10, int(round(segment / step)))
+        s = np.arange(0, n, per)
+        if n - s[-1] < per // 2 and len(s) > 1:
+            s = s[:-1]                     # a short tail joins the last segment
+        starts.append(a + s)
+    return np.append(np.concatenate(starts), runs.n).astype(np.int64)
+
+
+def _initial_states(runs: _Runs, starts: np.ndarray) -> np.ndarray:
+    """First guesses of each segment's initial state: the measured position and angle, the
+    velocities measured or from local slopes."""
+    X0 = np.empty((len(starts) - 1, 4))
+    for r, (a, b) in enumerate(zip(runs.bounds[:-1], runs.bounds[1:])):
+        k = np.flatnonzero((starts[:-1] >= a) & (starts[:-1] < b))
+        local = starts[k] - a
+        tt = runs.t[a:b]
+        window = max(2, int(round(0.01 / float(np.median(np.diff(tt))))))
+        for c, (y, given) in enumerate(((runs.x[a:b], runs.x_dot[r]),
+                                        (runs.theta[a:b], runs.theta_dot[r]))):
+            X0[k, 2 * c] = y[local]
+            X0[k, 2 * c + 1] = (_velocity(tt, y, window, local) if given is None
+                                else given[local])
+    return X0
+
+
+def _uprev(runs: _Runs, starts: np.ndarray) -> np.ndarray:
+    """The force before each segment: the previous sample's inside a run, the segment's own
+    at a run's start."""
+    i0 = starts[:-1]
+    first = np.isin(i0, runs.bounds[:-1])
+    return np.where(first, runs.u[i0], runs.u[np.maximum(i0 - 1, 0)])
+
+
+def _noise(runs: _Runs) -> dict:
+    """:func:`noise_rms` per channel, pooled over the runs (each estimated on its own)."""
+    out = {}
+    for ch, a in (("x", runs.x), ("theta", runs.theta)):
+        pieces = runs.pieces(a)
+        n = np.array([len(p) for p in pieces], dtype=float)
+        r = np.array([noise_rms(p) for p in pieces])
+        out[ch] = float(np.sqrt(np.sum(n * r * r) / np.sum(n)))
+    return out
+
+
+def _two_passes(prob, z0, lo, x, theta, max_iter):
+    """The two least-squares passes: channels weighed by the size of their motion, then
+    each by its own residual RMS (restarting from the first pass); returns ``(fit,
+    nfev)``."""
+    prob.w = 1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)])
+    fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
+    s = prob.simulate(fit1.z)
+    rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
+    prob.w = 1.0 / np.maximum(rms, 1e-12)
+    res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
+    return res, fit1.nfev + res.nfev
+
+
+def _rms(s, x, theta) -> dict:
+    return {"x": float(np.sqrt(np.mean((s[:, 0] - x) ** 2))),
+            "theta": float(np.sqrt(np.mean((s[:, 2] - theta) ** 2)))}
+
+
+# --------------------------------------------------------------------------- the fit
+def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot=None,
+             name="identified") -> Identification:
+    """Fit the plant's parameters to one or several logged runs (grey-box, the plant's own
+    model).
+
+    Parameters
+    ----------
+    t, x, theta, u : array_like (N,), or lists of them (one per run)
+        The log: time (s, increasing), cart position (m), rod angle (rad, 0 upright unless
+        ``settings`` says otherwise) and the force the actuator applied (N), held from each
+        sample to the next. Several runs (each column a list, one array per run) share the
+        physical parameters; each run has its own segments and initial states.
+    known : PlantParams, mapping or None
+        The values of everything not fitted (``g``, ``J``, the friction model, the force
+        limit, ...) and the starting values of what is; a mapping overrides fields of
+        ``PAPER``; None: ``PAPER``.
+    settings : IdentificationSettings or None
+        What to fit and how (None: the defaults, the fit of ``M, m, l, mu, b``).
+    x_dot, theta_dot : array_like, list of them, or None
+        Measured velocities, if the log has them: first guesses of the segments' initial
+        velocities only (for several runs, a list with an array or None per run).
     name : str
         The identified plant's name.
 
@@ -485,9 +716,10 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
     Raises
     ------
     ValueError
-        For a bad log (see :func:`check_log`), one of more than :data:`MAX_ROWS` rows, or
-        bad options, before any work; for a fit that reaches a degenerate plant (a mass at
-        its lower bound), with the arithmetic error as its cause.
+        For a bad log (see :func:`check_log`; with several runs the message names the run),
+        more than :data:`MAX_ROWS` rows in all, or bad options, before any work; for a fit
+        that reaches a degenerate plant (a mass at its lower bound), with the arithmetic
+        error as its cause.
 
     Warns
     -----
@@ -498,62 +730,26 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
         When a channel's residual RMS exceeds :data:`MAX_NOISE_RATIO` times its noise
         (:func:`noise_rms`).
     """
-    t, x, theta, u = check_log(t, x, theta, u)
-    if isinstance(fit, str) or not hasattr(fit, "__iter__"):
-        raise TypeError(f"fit must be a sequence of names from {FITTABLE}, got {fit!r}")
-    fit = tuple(fit)
-    for n in fit:
-        if n not in FITTABLE:
-            raise ValueError(f"fit: cannot fit {n!r}; choose from {', '.join(FITTABLE)}")
-    if len(set(fit)) != len(fit) or not fit:
-        raise ValueError(f"fit must name each parameter once (at least one), got {fit!r}")
-    base = _plant_base(known, friction)
+    settings = _check_settings(settings)
+    runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
+    fit = settings.fit
+    base = _plant_base(known, settings.friction)
     if base.friction == "none":
         fit = tuple(n for n in fit if n != "mu")
     if "J" in fit and "m" in fit and "l" in fit:
         raise ValueError("fit: J, m and l together are not identifiable (the rod's equation "
                          "sees only l + J/(m l)); fix one of them through known")
-    if initial is not None:
-        if not isinstance(initial, Mapping):
-            raise TypeError(f"initial must be a mapping of names to values, got "
-                            f"{type(initial).__name__}")
-        bad = sorted(set(initial) - set(fit))
-        if bad:
-            raise ValueError(f"initial: {bad[0]!r} is not a fitted parameter ({fit})")
-        base_start = replace(base, **initial)
-    else:
-        base_start = base
-    segment = check_real("segment", segment, low=0.0, low_open=True, high=MAX_SEGMENT)
-    max_iter = check_int("max_iter", max_iter, 1, MAX_ITER)
+    if not fit:
+        raise ValueError("fit: nothing left to fit (mu alone with friction 'none')")
+    base_start = replace(base, **settings.initial) if settings.initial else base
     if not isinstance(name, str):
         raise TypeError(f"name must be a str, got {type(name).__name__}")
-    check_integrator(integrator)
-    n = len(t)
-    if n > MAX_ROWS:
-        raise ValueError(f"t: the log has {n} rows, more than identify fits ({MAX_ROWS}, a "
-                         "few minutes); decimate it or fit a part of it")
-    step = float(np.median(np.diff(t)))
-    per = max(10, int(round(segment / step)))
-    starts = np.arange(0, n, per)
-    if n - starts[-1] < per // 2 and len(starts) > 1:
-        starts = starts[:-1]               # a short tail joins the last segment
-    starts = np.append(starts, n).astype(np.int64)
+    starts = _segments(runs, settings.segment)
     base_model = replace(base_start, force_limit=math.inf)
-
-    window = max(2, int(round(0.01 / step)))
-    i0 = starts[:-1]
-    vel = []
-    for nm, given, y in (("x_dot", x_dot, x), ("theta_dot", theta_dot, theta)):
-        if given is None:
-            vel.append(_velocity(t, y, window, i0))
-            continue
-        v = column(nm, given)
-        if len(v) != n:
-            raise ValueError(f"column {nm}: has {len(v)} rows, column t has {n}")
-        vel.append(v[i0])
-    X0 = np.column_stack([x[i0], vel[0], theta[i0], vel[1]])
-
-    prob = _Problem(base_model, fit, t, x, theta, u, starts, base.friction, integrator)
+    X0 = _initial_states(runs, starts)
+    x, theta, u = runs.x, runs.theta, runs.u
+    prob = _Problem(base_model, fit, runs.t, x, theta, u, starts, base.friction,
+                    settings.integrator, uprev=_uprev(runs, starts))
     if "mu" in fit and base.friction == "paper":
         # a starting dead zone above most logged forces hides the force from the model (no
         # gradient to follow): start it where 3 in 4 samples pass it
@@ -564,24 +760,16 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
     z0 = np.concatenate([p0, X0.ravel()])
     lo = np.concatenate([[_LOWER[nm] for nm in fit], np.full(X0.size, -np.inf)])
     z0 = np.maximum(z0, lo)
-    # pass 1: channels weighed by the size of their motion
-    prob.w = 1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)])
     try:
-        fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
-        # pass 2: each channel weighed by its own residual RMS
-        s = prob.simulate(fit1.z)
-        rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
-        prob.w = 1.0 / np.maximum(rms, 1e-12)
-        res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
+        res, nfev = _two_passes(prob, z0, lo, x, theta, settings.max_iter)
     except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
         raise ValueError(f"fit: the fit of {', '.join(fit)} reached a degenerate plant (a "
                          f"parameter at its lower bound: {type(exc).__name__}: {exc}); fix a "
                          "parameter through known or start nearer (initial=)") from exc
-    nfev = fit1.nfev + res.nfev
     z = res.z
     s = prob.simulate(z)
-    rms = {"x": float(np.sqrt(np.mean((s[:, 0] - x) ** 2))),
-           "theta": float(np.sqrt(np.mean((s[:, 2] - theta) ** 2)))}
+    rms = _rms(s, x, theta)
+    n = runs.n
     dof = max(2 * n - len(z), 1)
     sigma2 = float(2 * res.cost) / dof
     with np.errstate(all="ignore"):
@@ -608,22 +796,170 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
             warnings.warn(f"{nm}: not identified by this log (estimate {est[nm]:.4g}, "
                           f"standard error {errs[nm]:.3g}); excite it more or fix it through "
                           "known", IdentifiabilityWarning, stacklevel=2)
-    noise = {"x": noise_rms(x), "theta": noise_rms(theta)}
+    noise = _noise(runs)
     poor = [f"{ch} {rms[ch]:.3g} (noise {noise[ch]:.3g})" for ch in ("x", "theta")
             if rms[ch] > MAX_NOISE_RATIO * noise[ch] + 1e-12]
     if poor:
         warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
-                      f"check the friction model ('{params.friction}'), the units, that u is "
-                      "the applied force, or start nearer (initial=, known=)",
-                      ModelFitWarning, stacklevel=2)
-    ro = lambda a: _frozen(a)                                           # noqa: E731
+                      f"check the friction model ('{params.friction}'), the units, the angle's "
+                      "convention (theta_offset, theta_sign), that u is the applied force, or "
+                      "start nearer (initial=, known=)", ModelFitWarning, stacklevel=2)
+    ro = _frozen
     return Identification(
         params=params, fit=fit, estimates=MappingProxyType(est),
         stderr=MappingProxyType(errs), residual_rms=MappingProxyType(rms),
-        noise_rms=MappingProxyType(noise), t=ro(t),
+        noise_rms=MappingProxyType(noise), t=ro(runs.t),
         measured=ro(np.column_stack([x, theta])), fitted=ro(s), u=ro(u),
-        segment_starts=ro(starts), nfev=int(nfev), success=bool(res.success),
-        message=res.message)
+        segment_starts=ro(starts), run_starts=ro(runs.bounds), nfev=int(nfev),
+        success=bool(res.success), message=res.message)
+
+
+# --------------------------------------------------------------------------- validation
+def fit_percent(y, y_hat, bounds=None) -> float:
+    """The normalised fit of a prediction, in percent (MATLAB ``compare``'s NRMSE fit):
+    ``100 (1 - |y - y_hat| / |y - mean(y)|)`` with 2-norms; 100 is a perfect prediction, 0
+    one no better than the mean, and it is negative for a worse one.
+
+    Parameters
+    ----------
+    y, y_hat : array_like (N,)
+        The measured and the predicted signal.
+    bounds : array_like of int or None
+        Where each run starts (and the total last) when ``y`` holds several runs end to end:
+        each run's own mean is subtracted. None: one run.
+
+    Returns
+    -------
+    float
+        ``-inf`` for a constant ``y`` that the prediction misses, 100 when it meets it.
+    """
+    y = np.asarray(y, dtype=float)
+    y_hat = np.asarray(y_hat, dtype=float)
+    if y.shape != y_hat.shape or y.ndim != 1:
+        raise ValueError(f"y and y_hat must be 1-D of one length, got {y.shape} and "
+                         f"{y_hat.shape}")
+    bounds = np.array([0, len(y)]) if bounds is None else np.asarray(bounds)
+    centred = np.concatenate([y[a:b] - np.mean(y[a:b])
+                              for a, b in zip(bounds[:-1], bounds[1:])])
+    num = float(np.linalg.norm(y - y_hat))
+    den = float(np.linalg.norm(centred))
+    if den == 0.0:
+        return 100.0 if num == 0.0 else -math.inf
+    return 100.0 * (1.0 - num / den)
+
+
+@dataclass(frozen=True)
+class Validation:
+    """The result of :func:`validate` (frozen): a fixed model against a held-out log.
+
+    Attributes
+    ----------
+    params : PlantParams
+        The model validated (held fixed).
+    residual_rms : mapping
+        RMS of the prediction's error per channel, ``{"x": m, "theta": rad}``.
+    noise_rms : mapping
+        The log's measurement noise per channel (:func:`noise_rms`).
+    fit_percent : mapping
+        The normalised fit per channel (:func:`fit_percent`, in percent, 100 = perfect).
+    t : ndarray (N,)
+        The log's time (several runs end to end).
+    measured : ndarray (N, 2)
+        The logged ``x`` and ``theta`` (in the model's angle convention).
+    predicted : ndarray (N, 4)
+        The model's state at each sample, each segment from its own fitted initial state.
+    u : ndarray (N,)
+        The logged force.
+    segment_starts : ndarray
+        Sample index where each segment starts (and the log's length last).
+    run_starts : ndarray
+        Sample index where each run starts (and the log's length last).
+    nfev : int
+        Runs of the whole log the fit of the initial states took.
+    success : bool
+        The optimiser's convergence flag.
+    message : str
+        The optimiser's message.
+    """
+
+    params: PlantParams
+    residual_rms: Mapping
+    noise_rms: Mapping
+    fit_percent: Mapping
+    t: np.ndarray = field(repr=False)
+    measured: np.ndarray = field(repr=False)
+    predicted: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    segment_starts: np.ndarray = field(repr=False)
+    run_starts: np.ndarray = field(repr=False)
+    nfev: int = 0
+    success: bool = True
+    message: str = ""
+
+    @property
+    def noise_ratio(self) -> dict:
+        """Residual RMS over the log's noise per channel (1: the model explains the log to
+        its noise; :data:`MAX_NOISE_RATIO` and beyond: it does not)."""
+        return {ch: (self.residual_rms[ch] / self.noise_rms[ch] if self.noise_rms[ch] > 0
+                     else math.inf) for ch in ("x", "theta")}
+
+
+def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
+             theta_dot=None) -> Validation:
+    """Check a model on a held-out log: the parameters held fixed, only each segment's
+    initial state fitted, so the numbers measure the model, not a fit of it.
+
+    The log is cut into segments as :func:`identify` cuts it (``settings.segment``), each
+    simulated from its own initial state with the logged force; the initial states are
+    fitted to the measured ``x`` and ``theta`` (the same two weighted least-squares
+    passes), nothing else. Shorter segments flatter any model: compare models at one
+    segment length.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The model to validate (an :attr:`Identification.params`, a plant file, a preset).
+    t, x, theta, u : array_like (N,), or lists of them (one per run)
+        The held-out log, as :func:`identify` takes it.
+    settings : IdentificationSettings or None
+        The segment length, integrator, iterations and angle convention (``fit``,
+        ``friction`` and ``initial`` are not used: the model is ``params``).
+    x_dot, theta_dot : array_like, list of them, or None
+        Measured velocities, first guesses of the initial velocities only.
+
+    Returns
+    -------
+    Validation
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is not a :class:`plant.PlantParams`.
+    ValueError
+        For a bad log (see :func:`check_log`) or bad settings, before any work.
+    """
+    if not isinstance(params, PlantParams):
+        raise TypeError(f"params must be a PlantParams, got {type(params).__name__}")
+    settings = _check_settings(settings)
+    runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
+    starts = _segments(runs, settings.segment)
+    X0 = _initial_states(runs, starts)
+    prob = _Problem(replace(params, force_limit=math.inf), (), runs.t, runs.x, runs.theta,
+                    runs.u, starts, params.friction, settings.integrator,
+                    uprev=_uprev(runs, starts))
+    z0 = X0.ravel()
+    res, nfev = _two_passes(prob, z0, np.full(z0.size, -np.inf), runs.x, runs.theta,
+                            settings.max_iter)
+    s = prob.simulate(res.z)
+    fits = {"x": fit_percent(runs.x, s[:, 0], runs.bounds),
+            "theta": fit_percent(runs.theta, s[:, 2], runs.bounds)}
+    ro = _frozen
+    return Validation(
+        params=params, residual_rms=MappingProxyType(_rms(s, runs.x, runs.theta)),
+        noise_rms=MappingProxyType(_noise(runs)), fit_percent=MappingProxyType(fits),
+        t=ro(runs.t), measured=ro(np.column_stack([runs.x, runs.theta])), predicted=ro(s),
+        u=ro(runs.u), segment_starts=ro(starts), run_starts=ro(runs.bounds),
+        nfev=int(nfev), success=bool(res.success), message=res.message)
 
 
 def _frozen(a) -> np.ndarray:
