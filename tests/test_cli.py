@@ -161,6 +161,22 @@ def test_identify_validates_on_a_held_out_log(tmp_path, capsys):
     assert float(rows["x"][4]) < 1.5 and float(rows["x"][5]) > 99.0, text
 
 
+def test_identify_fits_two_logs_together(tmp_path, capsys):
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+    from plant import PlantParams
+
+    rig, a = _rig_csv(tmp_path / "a.csv", t_final=2.0)
+    b = write_log(tmp_path / "b.csv", excitation_log(rig, t_final=2.0, seed=4))
+    out = tmp_path / "rig.toml"
+    rc = main(["identify", str(a), str(b), "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "2 runs" in text and "4002 samples" in text, text
+    got = PlantParams.from_toml(out)
+    for n in ("M", "m", "l"):
+        assert abs(getattr(got, n) / getattr(rig, n) - 1) < 0.03, text
+
+
 @pytest.mark.parametrize("argv,match", [
     (["--out", "r.toml", "--validate-plot", "v.png"], "--validate-plot needs --validate"),
     (["--out", "r.toml", "--theta-offset", "half"], "--theta-offset must be a number"),

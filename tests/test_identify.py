@@ -392,3 +392,43 @@ def test_fit_percent_is_matlab_compare_s_normalised_fit():
     two = np.concatenate([y, y + 10.0])
     assert fit_percent(two, np.concatenate([y, y + 10.0]) + 1.0, [0, 4, 8]) == pytest.approx(
         100.0 * (1 - math.sqrt(8) / math.sqrt(10)))
+
+
+# -- several runs in one fit ----------------------------------------------------------------
+def _rel_error(r):
+    return math.sqrt(np.mean([(r.estimates[n] / getattr(RIG, n) - 1) ** 2 for n in r.fit]))
+
+
+def test_two_runs_identify_the_rig_better_than_either():
+    """Two 3 s runs of one rig with different excitations (the multisine's phases): fitted
+    together (shared parameters, each run its own initial states) every standard error is
+    below both single runs' (the information adds) and the estimate is nearer the truth
+    than either run's alone."""
+    a = _experiment(RIG, t_final=3.0, seed=3)
+    b = _experiment(RIG, t_final=3.0, seed=7)
+    ra, rb = identify(*a[:4]), identify(*b[:4])
+    both = identify(*[[a[i], b[i]] for i in range(4)])
+    print(f"\nRMS relative error: run a {_rel_error(ra):.2e}, run b {_rel_error(rb):.2e}, "
+          f"both {_rel_error(both):.2e}")
+    for n in both.fit:
+        assert both.stderr[n] < min(ra.stderr[n], rb.stderr[n]), n
+        assert abs(both.estimates[n] - getattr(RIG, n)) < 6 * both.stderr[n], n
+    assert _rel_error(both) <= min(_rel_error(ra), _rel_error(rb))
+    n_a = len(a[0])
+    assert list(both.run_starts) == [0, n_a, n_a + len(b[0])]
+    assert n_a in both.segment_starts                  # no segment runs across two runs
+    assert np.array_equal(both.measured[n_a:, 0], b[1])
+
+
+def test_several_runs_need_a_list_per_column_and_name_the_bad_run():
+    t, x, th, u = _good()
+    with pytest.raises(ValueError, match="t is a list of 2 runs, so u must be a list of 2"):
+        identify([t, t], [x, x], [th, th], u)
+    with pytest.raises(ValueError, match="x is a list of runs but t is one column"):
+        identify(t, [x, x], th, u)
+    bad = th.copy()
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match=r"^run 2: column theta, row 6 \(sample index 5\)"):
+        identify([t, t], [x, x], [th, bad], [u, u])
+    with pytest.raises(ValueError, match="x_dot: t is a list of 2 runs"):
+        identify([t, t], [x, x], [th, th], [u, u], x_dot=x)
