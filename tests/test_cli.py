@@ -161,6 +161,31 @@ def test_identify_validates_on_a_held_out_log(tmp_path, capsys):
     assert float(rows["x"][4]) < 1.5 and float(rows["x"][5]) > 99.0, text
 
 
+def test_identify_reads_another_angle_convention(tmp_path, capsys):
+    """A log whose rod hangs at 0 (the angle shifted by pi): identify says which convention
+    it looks like; with --theta-offset pi it reads the log and says nothing."""
+    import math
+
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+    from plant import PAPER, PlantParams
+
+    rig = PlantParams(M=6.0, m=4.0, l=0.9, b=1.0, mu=0.25, friction="paper",
+                      force_limit=500.0, name="rig")
+    log = excitation_log(rig, t_final=2.0, design=PAPER)
+    log["theta"] = log["theta"] + math.pi
+    path = write_log(tmp_path / "hang0.csv", log)
+    main(["identify", str(path), "--out", str(tmp_path / "a.toml"), "--fit", "l"])
+    text = capsys.readouterr().out
+    assert "warning: column theta: the log looks like a rod upright at +-pi" in text, text
+    assert "--theta-offset pi --theta-sign 1" in text
+    rc = main(["identify", str(path), "--out", str(tmp_path / "b.toml"), "--theta-offset",
+               "pi"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "looks like" not in text, text
+    assert abs(PlantParams.from_toml(tmp_path / "b.toml").l / rig.l - 1) < 0.03, text
+
+
 def test_identify_fits_two_logs_together(tmp_path, capsys):
     from analysis.identification.excitation import excitation_log
     from analysis.identification.logfile import write_log

@@ -432,3 +432,84 @@ def test_several_runs_need_a_list_per_column_and_name_the_bad_run():
         identify([t, t], [x, x], [th, bad], [u, u])
     with pytest.raises(ValueError, match="x_dot: t is a list of 2 runs"):
         identify([t, t], [x, x], [th, th], [u, u], x_dot=x)
+
+
+# -- angle conventions ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def swing_log():
+    """The rod hanging and swinging (no feedback) while forces of twice the dead zone shake
+    the cart: 5 s."""
+    return _experiment(RIG, t_final=5.0, amplitude=2.0 * RIG.coulomb_force, feedback=False,
+                       s0=(0.0, 0.0, math.pi - 0.4, 0.0))
+
+
+@pytest.mark.parametrize("name,logged,convention", [
+    ("the toolkit's", lambda th: th, (0.0, 1)),
+    ("growing the other way", lambda th: -th, (0.0, -1)),
+    ("hanging at 0", lambda th: th - math.pi, (math.pi, 1)),
+    ("hanging at 0, the other way", lambda th: math.pi - th, (math.pi, -1)),
+])
+def test_angle_convention_is_read_from_the_rod_s_own_equation(swing_log, name, logged,
+                                                              convention):
+    from analysis.identification.logfile import angle_convention
+
+    t, x, th, u, _ = swing_log
+    assert angle_convention(t, x, logged(th)) == convention, name
+    assert angle_convention(t[::10], x[::10], logged(th)[::10]) == convention, "at 100 Hz"
+    offset, sign = convention          # reading it back gives the toolkit's angle (mod 2 pi)
+    back = sign * (logged(th) - offset)
+    assert np.allclose(np.angle(np.exp(1j * (back - th))), 0.0, atol=1e-12)
+
+
+def test_a_log_that_shows_no_rod_dynamics_has_no_convention():
+    from analysis.identification.logfile import angle_convention
+
+    assert angle_convention(*_good()[:3]) is None
+
+
+def test_check_log_says_which_convention_and_identify_reads_it(swing_log):
+    from analysis.identification.logfile import LogConventionWarning, check_log
+
+    t, x, th, u, _ = swing_log
+    with pytest.warns(LogConventionWarning, match="upright at \\+-pi .*theta_offset = pi, "
+                                                  "theta_sign = 1"):
+        check_log(t, x, th - math.pi, u)
+    with pytest.warns(LogConventionWarning, match="growing the other way.*theta_sign = -1"):
+        check_log(t, x, -th, u)
+    start = dataclasses.replace(RIG, l=1.0, mu=0.3)
+    right = identify(t, x, th, u, known=start, settings=Settings(fit=("l", "mu")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LogConventionWarning)
+        read = identify(t, x, math.pi - th, u, known=start,
+                        settings=Settings(fit=("l", "mu"), theta_offset=math.pi,
+                                          theta_sign=-1))
+    for n in ("l", "mu"):
+        assert read.estimates[n] == pytest.approx(right.estimates[n], rel=1e-6), n
+    assert abs(read.estimates["l"] / RIG.l - 1) < 0.03
+
+
+def test_a_rod_balancing_at_2_pi_is_named_not_taken_for_degrees(rig_log, swing_log):
+    from analysis.identification.logfile import check_log
+
+    t, x, th, u, _ = rig_log
+    with pytest.raises(ValueError, match="upright at 2 pi \\(hanging at pi\\): read it with "
+                                         "theta_offset = 2pi, theta_sign = 1"):
+        check_log(t, x, th + 2 * math.pi, u)
+    ts, xs, ths, us, _ = swing_log
+    with pytest.raises(ValueError, match="looks like degrees"):
+        check_log(ts, xs, np.degrees(ths), us)
+    r = identify(t[:3001], x[:3001], th[:3001] + 2 * math.pi, u[:3001],
+                 known=dataclasses.replace(RIG, l=1.0),
+                 settings=Settings(fit=("l",), theta_offset=2 * math.pi))
+    assert abs(r.estimates["l"] / RIG.l - 1) < 0.03
+
+
+def test_angle_settings_are_checked():
+    with pytest.raises(ValueError, match="theta_sign must be 1 or -1"):
+        Settings(theta_sign=0)
+    with pytest.raises(ValueError, match="theta_sign must be 1 or -1"):
+        Settings(theta_sign=True)
+    with pytest.raises(ValueError, match="theta_offset must be <= 6.28"):
+        Settings(theta_offset=10.0)
+    with pytest.raises(TypeError, match="settings must be an IdentificationSettings"):
+        identify(*_good(), settings={"fit": ("l",)})

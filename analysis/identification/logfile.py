@@ -1,11 +1,30 @@
 """Log files of experiments on a rig: the CSV format, its checks, reading and writing.
 
 A log holds one row per sample with the header ``t,x,theta,u`` in SI units: time (s,
-strictly increasing), cart position (m), rod angle (rad, 0 upright) and the force (N) the
-actuator applied from that row's time until the next row's. Optional columns ``x_dot`` and
+strictly increasing), cart position (m), rod angle (rad, 0 upright, growing as a positive
+force on the cart raises it while the rod is up) and the force (N) the actuator applied from
+that row's time until the next row's. Optional columns ``x_dot`` and
 ``theta_dot`` (m/s, rad/s) are measured velocities (:func:`analysis.identify` uses them only
 as first guesses); any other column is ignored. Rows are counted from 1, the first line
 after the header.
+
+Angle conventions
+-----------------
+Rigs log the angle their own way: the rod hanging at 0 and upright at +-pi, hanging at pi and
+balancing at 2 pi, or growing the other way. The rod's own equation tells them apart without
+any parameter: for every cart-pole (any mass, length or inertia of the rod, any cart
+friction)
+
+    theta_ddot = a sin(theta) + b cos(theta) x_ddot,   a / b = g,   a, b > 0
+
+in this toolkit's convention. :func:`angle_convention` fits ``a`` and ``b`` (with a pivot
+damping term) to the log by least squares on smoothed derivatives; their signs give the
+convention (``a < 0``: the logged angle is 0 where the rod hangs; ``b < 0``: it grows the
+other way), and it answers only when both are clear (t-statistic beyond
+:data:`CONVENTION_T_MIN`) and ``a / b`` is near ``g`` (a cart-pole at all). :func:`check_log`
+warns with :class:`LogConventionWarning` when the log looks like another convention, naming
+the ``theta_offset`` and ``theta_sign`` that read it (``analysis.IdentificationSettings``,
+``cartpole identify --theta-offset --theta-sign``).
 """
 from __future__ import annotations
 
@@ -13,12 +32,14 @@ import csv
 import io
 import math
 
+import warnings
+
 import numpy as np
 
 from analysis.evaluation.trajectory import atomic_write_bytes
 
-__all__ = ["LOG_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "check_log", "read_log",
-           "write_log", "column"]
+__all__ = ["LOG_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "CONVENTION_T_MIN", "check_log",
+           "read_log", "write_log", "column", "angle_convention", "LogConventionWarning"]
 
 #: The columns a log must have, in SI units.
 LOG_COLUMNS = ("t", "x", "theta", "u")
@@ -26,6 +47,18 @@ LOG_COLUMNS = ("t", "x", "theta", "u")
 OPTIONAL_COLUMNS = ("x_dot", "theta_dot")
 #: The fewest rows a log may have.
 MIN_ROWS = 200
+
+
+#: The t-statistic both coefficients of the rod's equation must pass before
+#: :func:`angle_convention` names a convention.
+CONVENTION_T_MIN = 4.0
+_G_EARTH = 9.80665
+
+
+class LogConventionWarning(UserWarning):
+    """The log's angle looks like another convention than the toolkit's (0 upright, growing
+    as a positive force raises it): the message names the ``theta_offset`` and
+    ``theta_sign`` that read it."""
 
 
 def _row(i) -> str:
@@ -80,7 +113,16 @@ def check_log(t, x, theta, u) -> tuple:
         the header, and the sample's index in the arrays): lengths that differ, a
         non-finite value, a log shorter than :data:`MIN_ROWS`, time not increasing, or
         values that look like the wrong units (an angle beyond 2 pi, as in degrees; a cart
-        beyond 100 m, as in mm; a time step beyond 0.1 s, as in ms).
+        beyond 100 m, as in mm; a time step beyond 0.1 s, as in ms). An angle beyond 2 pi
+        that centres beyond pi / 2 and stays within 3 pi is a rod logged at 2 pi instead:
+        the message says which convention the log looks like and the ``theta_offset`` and
+        ``theta_sign`` that read it.
+
+    Warns
+    -----
+    LogConventionWarning
+        When the rod's motion says the angle is logged in another convention
+        (:func:`angle_convention`): hanging at 0, or growing the other way.
     """
     cols = {n: column(n, v) for n, v in zip(LOG_COLUMNS, (t, x, theta, u))}
     n = len(cols["t"])
@@ -102,6 +144,14 @@ def check_log(t, x, theta, u) -> tuple:
     th = np.abs(cols["theta"])
     if th.max() > 2 * math.pi:
         i = int(np.argmax(th))
+        if th.max() < 3 * math.pi and np.median(cols["theta"]) > math.pi / 2:
+            # not degrees (those reach far beyond 3 pi, or centre on 0): a rod whose upright
+            # or hanging position is logged at 2 pi; the rod's equation says which
+            seen = angle_convention(cols["t"], cols["x"], cols["theta"] - 2 * math.pi)
+            offset, sign = (0.0, 1) if seen is None else seen
+            offset = (2 * math.pi + offset) % (2 * math.pi) or 2 * math.pi
+            raise ValueError(f"column theta, {_row(i)}: |theta| = {th[i]:g} exceeds 2 pi; the "
+                             f"log looks like {_describe(offset, sign)}: {_remedy(offset, sign)}")
         raise ValueError(f"column theta, {_row(i)}: |theta| = {th[i]:g} exceeds 2 pi; the angle "
                          "looks like degrees (give radians, 0 upright)")
     xs = np.abs(cols["x"])
@@ -109,7 +159,84 @@ def check_log(t, x, theta, u) -> tuple:
         i = int(np.argmax(xs))
         raise ValueError(f"column x, {_row(i)}: |x| = {xs[i]:g} m exceeds 100 m; the position "
                          "looks like millimetres or counts (give metres)")
+    seen = angle_convention(cols["t"], cols["x"], cols["theta"])
+    if seen is not None and seen != (0.0, 1):
+        warnings.warn(f"column theta: the log looks like {_describe(*seen)}: "
+                      f"{_remedy(*seen)}", LogConventionWarning, stacklevel=2)
     return cols["t"], cols["x"], cols["theta"], cols["u"]
+
+
+def _pi(offset: float) -> str:
+    k = offset / math.pi
+    return "0" if k == 0 else "pi" if k == 1 else f"{k:g}pi"
+
+
+def _describe(offset: float, sign: int) -> str:
+    """A convention in words: where the logged angle has the rod upright, and which way it
+    grows."""
+    if offset == 0.0 and sign == 1:
+        return "the toolkit's convention (0 upright, growing as a positive force raises it)"
+    where = {0.0: "0 (hanging at +-pi)", math.pi: "+-pi (hanging at 0 or 2 pi)",
+             2 * math.pi: "2 pi (hanging at pi)"}[offset]
+    way = (", its angle growing the other way (a positive force on the cart lowers it while "
+           "the rod is up)" if sign == -1 else "")
+    return f"a rod upright at {where}{way}"
+
+
+def _remedy(offset: float, sign: int) -> str:
+    return (f"read it with theta_offset = {_pi(offset)}, theta_sign = {sign} "
+            f"(--theta-offset {_pi(offset)} --theta-sign {sign})")
+
+
+def angle_convention(t, x, theta) -> tuple | None:
+    """Which angle convention a log looks like, from the rod's own equation.
+
+    Fits ``theta_ddot = a sin(theta) + b cos(theta) x_ddot + c theta_dot`` by least squares
+    (derivatives from cubic Savitzky-Golay filters over about 50 ms); in the toolkit's
+    convention ``a, b > 0`` and ``a / b = g`` for every cart-pole.
+
+    Parameters
+    ----------
+    t, x, theta : array_like (N,)
+        A log's time (s), cart position (m) and logged angle (rad), already checked.
+
+    Returns
+    -------
+    tuple or None
+        ``(theta_offset, theta_sign)`` that reads the log in the toolkit's convention
+        (``(0.0, 1)`` when it is in it already; ``theta_offset`` is 0 or pi), or None when
+        the log does not tell (too little motion of the rod, or ``a / b`` not within a
+        factor 2 of ``g``: not the motion of a cart-pole).
+    """
+    from scipy.signal import savgol_filter
+
+    t, x, theta = (np.asarray(a, dtype=float) for a in (t, x, theta))
+    h = float(np.median(np.diff(t)))
+    w = max(7, int(round(0.05 / h)) | 1)
+    if len(t) < 4 * w + 10:
+        return None
+    xdd = savgol_filter(x, w, 3, deriv=2, delta=h)
+    thd = savgol_filter(theta, w, 3, deriv=1, delta=h)
+    thdd = savgol_filter(theta, w, 3, deriv=2, delta=h)
+    keep = slice(w, -w)
+    A = np.column_stack([np.sin(theta), np.cos(theta) * xdd, thd])[keep]
+    y = thdd[keep]
+    with np.errstate(all="ignore"):
+        ata = A.T @ A
+        if not np.all(np.isfinite(ata)) or np.linalg.cond(ata) > 1e12:
+            return None
+        coef = np.linalg.solve(ata, A.T @ y)
+        r = y - A @ coef
+        s2 = float(r @ r) / max(len(r) - 3, 1)
+        se = np.sqrt(np.maximum(np.diag(np.linalg.inv(ata)) * s2, 0.0))
+    a, b = coef[0], coef[1]
+    if not (np.all(np.isfinite(coef)) and np.all(se[:2] > 0)):
+        return None
+    if min(abs(a) / se[0], abs(b) / se[1]) < CONVENTION_T_MIN:
+        return None
+    if not 0.5 * _G_EARTH < abs(a / b) < 2.0 * _G_EARTH:
+        return None
+    return (0.0 if a > 0 else math.pi, 1 if a * b > 0 else -1)
 
 
 def read_log(path) -> dict:

@@ -110,6 +110,7 @@ def _main(args) -> int:
     from analysis.common.tables import format_table
     from analysis.identification.fit import (IdentifiabilityWarning, IdentificationSettings,
                                              ModelFitWarning, identify, validate)
+    from analysis.identification.logfile import LogConventionWarning
     from plant import PlantParams
 
     if args.out.suffix.lower() != ".toml":
@@ -129,9 +130,10 @@ def _main(args) -> int:
     held = _read(args.validate, "--validate") if args.validate is not None else None
     known = PlantParams.from_toml(args.known) if args.known is not None else None
     name = args.name if args.name is not None else args.out.stem
+    kinds = (IdentifiabilityWarning, ModelFitWarning, LogConventionWarning)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", IdentifiabilityWarning)
-        warnings.simplefilter("always", ModelFitWarning)
+        for kind in kinds:
+            warnings.simplefilter("always", kind)
         ident = identify(**_columns(logs), known=known, settings=settings, name=name)
     rows = [(n, f"{e:.6g}", f"{s:.3g}", f"[{lo:.6g}, {hi:.6g}]")
             for n, e, s, lo, hi in ident.table()]
@@ -146,7 +148,7 @@ def _main(args) -> int:
           f"{ident.residual_rms['theta']:.3g} rad (the log's noise: "
           f"{ident.noise_rms['x']:.3g} m, {ident.noise_rms['theta']:.3g} rad); {ident.message}")
     for w in caught:
-        if issubclass(w.category, (IdentifiabilityWarning, ModelFitWarning)):
+        if issubclass(w.category, kinds):
             print(f"warning: {w.message}")
     print(f"wrote {ident.params.to_toml(args.out)}")
     if args.plot is not None:
@@ -157,7 +159,9 @@ def _main(args) -> int:
         print(f"wrote {args.plot}")
     ok = ident.success
     if held is not None:
-        val = validate(ident.params, **_columns(held), settings=settings)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", LogConventionWarning)
+            val = validate(ident.params, **_columns(held), settings=settings)
         ratio = val.noise_ratio
         rows = [(ch, unit, f"{val.residual_rms[ch]:.3g}", f"{val.noise_rms[ch]:.3g}",
                  f"{ratio[ch]:.3g}", f"{val.fit_percent[ch]:.2f}")
@@ -166,6 +170,9 @@ def _main(args) -> int:
               f"segment's initial state fitted, {len(val.segment_starts) - 1} segments):")
         print(format_table(rows, ("channel", "unit", "residual RMS", "noise RMS",
                                   "residual/noise", "fit %"), left={0, 1}))
+        for w in caught:
+            if issubclass(w.category, LogConventionWarning):
+                print(f"warning: {w.message}")
         if args.validate_plot is not None:
             from reports.figures.identification import validation_figure
             from reports.figures.plots import save_figure
