@@ -17,6 +17,9 @@ from plant.validation import check_choice, check_name, check_positive, check_rea
 #: Friction models understood by the equations of motion, with their kernel codes.
 FRICTION_MODELS = ("none", "paper", "coulomb")
 FRICTION_CODES = {name: code for code, name in enumerate(FRICTION_MODELS)}
+#: What a rig's actuator takes (:mod:`plant.actuator`): the force itself, a motor voltage,
+#: or a normalised command in [-1, 1].
+ACTUATORS = ("force", "voltage", "command")
 
 
 @dataclass(frozen=True)
@@ -36,8 +39,18 @@ class PlantParams:
     ``friction``          -      ``"paper"`` (eq. 21 dead zone), ``"coulomb"``, or ``"none"``
     ``force_limit``       N      actuator saturation, ``|u| <= force_limit`` (> 0, may be inf)
     ``stiction_velocity`` m/s    Coulomb model only: below this speed the cart may stick
+    ``actuator``          -      what the rig's actuator takes: ``"force"`` (N, the default),
+                                 ``"voltage"`` (V) or ``"command"`` (normalised, [-1, 1])
+    ``k_v``               N/V    the actuator's gain: N per V, or N at full command (> 0;
+                                 1 for ``"force"``)
+    ``k_e``               N s/m  the motor's back-EMF damping, ``F = k_v V - k_e x_dot``
+                                 (>= 0; 0 for ``"force"``)
     ``name``              -      label used in reports
     ===================== ====== =============================================================
+
+    The actuator fields say how a rig's command becomes the force ``u`` (:mod:`plant.actuator`:
+    a DC motor and rack ``F = k_v V - k_e x_dot``, or ``F = k_v sat(c) - k_e x_dot`` for a
+    normalised command); the equations of motion, and every controller, work in force.
 
     Friction models: ``"paper"`` applies no force at all while ``|u| < mu (M+m) g`` and
     otherwise ``u - sign(u) mu (M+m) g``, regardless of the cart's velocity (the paper's
@@ -56,6 +69,9 @@ class PlantParams:
     friction: str = "none"
     force_limit: float = math.inf
     stiction_velocity: float = 1e-3
+    actuator: str = "force"
+    k_v: float = 1.0
+    k_e: float = 0.0
     name: str = field(default="custom", compare=False)
 
     def __post_init__(self):
@@ -68,6 +84,13 @@ class PlantParams:
         object.__setattr__(self, "stiction_velocity",
                            check_positive("stiction_velocity", self.stiction_velocity))
         check_choice("friction", self.friction, FRICTION_MODELS)
+        check_choice("actuator", self.actuator, ACTUATORS)
+        object.__setattr__(self, "k_v", check_positive("k_v", self.k_v))
+        object.__setattr__(self, "k_e", check_real("k_e", self.k_e, low=0.0))
+        if self.actuator == "force" and (self.k_v != 1.0 or self.k_e != 0.0):
+            raise ValueError(f"k_v, k_e: a force actuator has k_v = 1 and k_e = 0 (the command "
+                             f"is the force); got k_v={self.k_v!r}, k_e={self.k_e!r}; set "
+                             "actuator to 'voltage' or 'command'")
         check_name("name", self.name)
         self._check_derived()
 

@@ -296,3 +296,30 @@ def test_compare_on_a_plant_file_designs_and_simulates_on_it(rig_file, capsys, t
     assert float(rows["paper"]["rmse"]) == pytest.approx(ref.rmse, rel=1e-9)
     assert float(rows["paper"]["max_abs_x"]) == pytest.approx(ref.max_cart_excursion, rel=1e-9)
     assert float(rows["CTMS"]["rmse"]) != pytest.approx(ref.rmse, rel=1e-3)   # own preset
+
+
+def test_identify_reads_a_voltage_log_and_records_the_actuator(tmp_path, capsys):
+    """A log with a voltage column: the actuator goes into the plant file, k_v and k_e are
+    fitted (the cart's mass given in --known)."""
+    from dataclasses import replace
+
+    from analysis.identification.logfile import read_log, write_log
+    from plant import PlantParams
+    from tests.test_identify import MOTOR_RIG, _actuator_experiment
+
+    t, x, th, v = _actuator_experiment(MOTOR_RIG, t_final=3.0)
+    log = write_log(tmp_path / "volt.csv", {"t": t, "x": x, "theta": th, "voltage": v})
+    assert log.read_text().splitlines()[0] == "t,x,theta,voltage"
+    assert np.array_equal(read_log(log)["voltage"], v)
+    known = replace(MOTOR_RIG, k_v=6.0, k_e=9.0).to_toml(tmp_path / "known.toml")
+    out = tmp_path / "motor.toml"
+    rc = main(["identify", str(log), "--out", str(out), "--known", str(known), "--fit",
+               "m", "l", "k_v", "k_e"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    got = PlantParams.from_toml(out)
+    assert got.actuator == "voltage"
+    assert abs(got.k_v / 8.0 - 1) < 5e-3 and abs(got.k_e / 12.0 - 1) < 5e-3, text
+    (tmp_path / "two.csv").write_text("t,x,theta,u,voltage\n0,0,0,0,0\n")
+    assert main(["identify", str(tmp_path / "two.csv"), "--out", str(out)]) == 2
+    assert "one actuator column" in capsys.readouterr().err

@@ -513,3 +513,91 @@ def test_angle_settings_are_checked():
         Settings(theta_offset=10.0)
     with pytest.raises(TypeError, match="settings must be an IdentificationSettings"):
         identify(*_good(), settings={"fit": ("l",)})
+
+
+# -- the actuator as logged -----------------------------------------------------------------
+#: A rig driven by a DC motor and rack (F = k_v V - k_e x_dot), viscous friction only.
+MOTOR_RIG = PlantParams(M=6.5, m=3.5, l=0.8, b=0.5, mu=0.0, friction="none",
+                        actuator="voltage", k_v=8.0, k_e=12.0, force_limit=500.0, name="motor")
+
+
+def _actuator_experiment(params, t_final=6.0, dt=1e-3, amplitude=3.0, seed=3):
+    """The excitation experiment logged at the actuator: an LQR designed on PAPER asks for a
+    force, converted to the command by inverting the actuator at the true cart speed, plus a
+    multisine of RMS ``amplitude`` in the command's units. The back-EMF acts continuously
+    (inside every RK4 stage); a normalised command is saturated to [-1, 1]."""
+    rng = np.random.default_rng(seed)
+    phases = rng.uniform(0, 2 * np.pi, len(TONES_HZ))
+    lqr = LQR(CartPole(PAPER))
+    scale = amplitude / math.sqrt(len(TONES_HZ) / 2)
+    k_v, k_e = params.k_v, params.k_e
+
+    def deriv(s, c):
+        c = min(max(c, -1.0), 1.0) if params.actuator == "command" else c
+        return ref_deriv(params, s, k_v * c - k_e * s[1])
+
+    s = np.zeros(4)
+    T, X, TH, C = [], [], [], []
+    for k in range(int(round(t_final / dt)) + 1):
+        t = k * dt
+        c = scale * float(np.sum(np.sin(2 * np.pi * TONES_HZ * t + phases)))
+        c += (lqr(t, s) + k_e * s[1]) / k_v
+        y = ENCODERS.measure(t, s, rng)
+        T.append(t)
+        X.append(y[0])
+        TH.append(y[2])
+        C.append(c)
+        k1 = deriv(s, c)
+        k2 = deriv(s + 0.5 * dt * k1, c)
+        k3 = deriv(s + 0.5 * dt * k2, c)
+        k4 = deriv(s + dt * k3, c)
+        s = s + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.array(T), np.array(X), np.array(TH), np.array(C)
+
+
+def test_a_voltage_log_identifies_the_motor_s_k_v_and_k_e():
+    """The cart weighed (M known), b known; m, l, k_v and k_e fitted from a start 25-35 %
+    off: the motor's k_v and k_e come back within 0.5 %, m and l within 2 % (the encoders'
+    quantisation, as above)."""
+    t, x, th, v = _actuator_experiment(MOTOR_RIG)
+    start = dataclasses.replace(MOTOR_RIG, m=3.0, l=1.0, k_v=6.0, k_e=8.0)
+    r = identify(t, x, th, v, known=start, settings=Settings(fit=("m", "l", "k_v", "k_e")))
+    print("\n" + ", ".join(f"{n} {r.estimates[n]:.4f} (true {getattr(MOTOR_RIG, n)})"
+                           for n in r.fit))
+    for n in r.fit:
+        tol = 5e-3 if n in ("k_v", "k_e") else 2e-2
+        assert r.estimates[n] == pytest.approx(getattr(MOTOR_RIG, n), rel=tol), n
+    assert r.params.actuator == "voltage" and r.params.k_v == r.estimates["k_v"]
+    assert r.residual_rms["x"] < 1.5 * r.noise_rms["x"]
+
+
+def test_a_normalised_command_identifies_the_gain_through_its_saturation():
+    """A command that often exceeds full scale (saturated to +-1): the gain comes back."""
+    rig = dataclasses.replace(MOTOR_RIG, actuator="command", k_v=25.0, k_e=0.0)
+    t, x, th, c = _actuator_experiment(rig, amplitude=3.0)
+    assert np.mean(np.abs(c) > 1.0) > 0.1
+    r = identify(t, x, th, c, known=dataclasses.replace(rig, k_v=20.0, l=1.0),
+                 settings=Settings(fit=("l", "k_v")))
+    assert r.estimates["k_v"] == pytest.approx(25.0, rel=5e-3)
+    assert r.estimates["l"] == pytest.approx(0.8, rel=2e-2)
+
+
+def test_the_identified_actuator_goes_into_the_plant_file(tmp_path):
+    path = MOTOR_RIG.to_toml(tmp_path / "motor.toml")
+    text = path.read_text()
+    assert 'actuator = "voltage"' in text and "k_v = 8.0" in text and "k_e = 12.0" in text
+    assert PlantParams.from_toml(path) == MOTOR_RIG
+
+
+def test_actuator_parameters_a_log_cannot_identify_are_refused():
+    t, x, th, u = _good()
+    with pytest.raises(ValueError, match="k_v only with a voltage or command log"):
+        identify(t, x, th, u, settings=Settings(fit=("m", "k_v")))
+    with pytest.raises(ValueError, match="M, m and k_v together are not identifiable"):
+        identify(t, x, th, u, known=MOTOR_RIG, settings=Settings(fit=("M", "m", "k_v")))
+    with pytest.raises(ValueError, match="b and k_e together are not identifiable"):
+        identify(t, x, th, u, settings=Settings(fit=("b", "k_e"), actuator="voltage"))
+    with pytest.raises(ValueError, match="actuator must be one of"):
+        Settings(actuator="pwm")
+    with pytest.raises(ValueError, match="settings.actuator: the log holds a voltage"):
+        validate(RIG, t, x, th, u, settings=Settings(actuator="voltage"))

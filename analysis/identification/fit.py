@@ -65,9 +65,9 @@ import numpy as np
 
 from plant import PAPER, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
-from plant.params import FRICTION_CODES, FRICTION_MODELS
+from plant.params import ACTUATORS, FRICTION_CODES, FRICTION_MODELS
 from plant.simulator import advance, check_integrator
-from plant.validation import check_int, check_real
+from plant.validation import check_choice, check_int, check_real
 
 from analysis.identification.logfile import check_log, column
 
@@ -76,7 +76,7 @@ __all__ = ["identify", "validate", "Identification", "IdentificationSettings", "
            "MIN_ABOVE_DEAD_ZONE"]
 
 #: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
-FITTABLE = ("M", "m", "l", "J", "b", "mu")
+FITTABLE = ("M", "m", "l", "J", "b", "mu", "k_v", "k_e")
 #: The smallest fraction of samples with ``|u|`` above the dead zone that identifies ``mu``.
 MIN_ABOVE_DEAD_ZONE = 0.02
 #: A fitted parameter whose relative standard error exceeds this is reported unidentified.
@@ -94,7 +94,8 @@ MAX_ITER = 10_000
 #: the model, each about 1 us per row on one core, so 10^5 rows take up to a few minutes;
 #: decimate (or cut) a longer log.
 MAX_ROWS = 100_000
-_LOWER = {"M": 1e-6, "m": 1e-6, "l": 1e-6, "J": 0.0, "b": 0.0, "mu": 0.0}
+_LOWER = {"M": 1e-6, "m": 1e-6, "l": 1e-6, "J": 0.0, "b": 0.0, "mu": 0.0, "k_v": 1e-9,
+          "k_e": 0.0}
 _BIG = 1e6      # a diverged segment's residual entries are held at this size (finite)
 
 
@@ -142,12 +143,17 @@ def _shoot(p, X0, starts, uprev, t, u, friction, integrator, out):
 
 
 class _Problem:
-    """The least-squares problem: parameter vector ``z = [fitted physical..., X0.ravel()]``."""
+    """The least-squares problem: parameter vector ``z = [fitted physical..., X0.ravel()]``.
+
+    ``u`` is the logged drive: the force, or the actuator's command (a normalised one
+    already saturated); the model's force is ``k_v u`` and the back-EMF ``k_e`` joins the
+    viscous friction ``b`` (both damp the cart by its velocity)."""
 
     def __init__(self, base, fit, t, x, theta, u, starts, friction, integrator, uprev=None):
         self.base = np.array(base.kernel_args(), dtype=float)
+        self.k_v, self.k_e = float(base.k_v), float(base.k_e)
         self.fit = fit
-        self.idx = [_KERNEL_INDEX[n] for n in fit]
+        self.idx = [_KERNEL_INDEX.get(n, -1) for n in fit]
         self.t, self.x, self.theta, self.u = t, x, theta, u
         self.starts = starts
         # the force before each segment: the sample before it, or its own at a run's start
@@ -161,13 +167,23 @@ class _Problem:
         self.jacobian_runs = 2 * (len(self.idx) + 4)
 
     def unpack(self, z):
+        """The kernel's parameters, the actuator's gain and the segments' initial states."""
         p = self.base.copy()
-        p[self.idx] = z[:len(self.idx)]
-        return p, z[len(self.idx):].reshape(self.n_seg, 4)
+        k_v, k_e = self.k_v, self.k_e
+        for name, i, v in zip(self.fit, self.idx, z[:len(self.idx)]):
+            if name == "k_v":
+                k_v = v
+            elif name == "k_e":
+                k_e = v
+            else:
+                p[i] = v
+        p[4] += k_e
+        return p, k_v, z[len(self.idx):].reshape(self.n_seg, 4)
 
     def simulate(self, z):
-        p, X0 = self.unpack(z)
-        return _shoot(p, X0, self.starts, self.uprev, self.t, self.u, self.friction,
+        p, k_v, X0 = self.unpack(z)
+        u, uprev = (self.u, self.uprev) if k_v == 1.0 else (k_v * self.u, k_v * self.uprev)
+        return _shoot(p, X0, self.starts, uprev, self.t, u, self.friction,
                       self.integrator, self.out).copy()
 
     def residuals(self, z):
@@ -321,7 +337,7 @@ class Identification:
     fitted : ndarray (N, 4)
         The fitted model's state at each sample (segment by segment).
     u : ndarray (N,)
-        The logged force.
+        The logged force (or the actuator's command, in its units).
     segment_starts : ndarray
         Sample index where each segment starts (and the log's length last).
     run_starts : ndarray
@@ -479,6 +495,12 @@ class IdentificationSettings:
     theta_sign : {1, -1}
         -1 for a log whose angle grows the other way (a positive force on the cart lowers
         it while the rod is up).
+    actuator : {"force", "voltage", "command"} or None
+        What the log's ``u`` column holds (:mod:`plant.actuator`): the force (N), a motor
+        voltage (V, ``F = k_v V - k_e x_dot``) or a normalised command (saturated to
+        [-1, 1], ``F = k_v sat(c) - k_e x_dot``); None: ``known``'s (for :func:`validate`,
+        the model's). ``k_v`` and ``k_e`` are fitted when named in ``fit``, otherwise
+        given by ``known``.
     """
 
     fit: tuple = ("M", "m", "l", "mu", "b")
@@ -489,6 +511,7 @@ class IdentificationSettings:
     max_iter: int = 100
     theta_offset: float = 0.0
     theta_sign: int = 1
+    actuator: str | None = None
 
     def __post_init__(self):
         def set_(name, value):                     # frozen: set once, validated
@@ -526,6 +549,8 @@ class IdentificationSettings:
         if isinstance(self.theta_sign, (bool, np.bool_)) or self.theta_sign not in (1, -1):
             raise ValueError(f"theta_sign must be 1 or -1, got {self.theta_sign!r}")
         set_("theta_sign", int(self.theta_sign))
+        if self.actuator is not None:
+            check_choice("actuator", self.actuator, ACTUATORS)
 
 
 def _check_settings(settings) -> IdentificationSettings:
@@ -647,12 +672,42 @@ def _initial_states(runs: _Runs, starts: np.ndarray) -> np.ndarray:
     return X0
 
 
-def _uprev(runs: _Runs, starts: np.ndarray) -> np.ndarray:
-    """The force before each segment: the previous sample's inside a run, the segment's own
+def _uprev(runs: _Runs, starts: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The drive before each segment: the previous sample's inside a run, the segment's own
     at a run's start."""
     i0 = starts[:-1]
     first = np.isin(i0, runs.bounds[:-1])
-    return np.where(first, runs.u[i0], runs.u[np.maximum(i0 - 1, 0)])
+    return np.where(first, u[i0], u[np.maximum(i0 - 1, 0)])
+
+
+def _drive(u: np.ndarray, actuator: str) -> np.ndarray:
+    """The logged command as the model takes it: a normalised command saturated."""
+    return np.clip(u, -1.0, 1.0) if actuator == "command" else u
+
+
+def _with_actuator(base: PlantParams, actuator) -> PlantParams:
+    """``base`` with the log's actuator (None: its own)."""
+    if actuator is None or actuator == base.actuator:
+        return base
+    if actuator == "force":
+        return replace(base, actuator="force", k_v=1.0, k_e=0.0)
+    return replace(base, actuator=actuator)
+
+
+def _check_actuator_fit(fit, base) -> None:
+    """Refuse actuator parameters a log cannot identify."""
+    act = [n for n in ("k_v", "k_e") if n in fit]
+    if act and base.actuator == "force":
+        raise ValueError(f"fit: {', '.join(act)} only with a voltage or command log (the "
+                         "actuator is 'force': the log's u is the force); set actuator")
+    if {"M", "m", "k_v"} <= set(fit):
+        raise ValueError("fit: M, m and k_v together are not identifiable (scaling the masses, "
+                         "the friction and the actuator's gain alike leaves the motion "
+                         "unchanged); weigh the cart (M through known) or give k_v")
+    if {"b", "k_e"} <= set(fit):
+        raise ValueError("fit: b and k_e together are not identifiable (the back-EMF damps the "
+                         "cart as viscous friction does: the log sees b + k_e); give one "
+                         "through known")
 
 
 def _noise(runs: _Runs) -> dict:
@@ -733,9 +788,10 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     fit = settings.fit
-    base = _plant_base(known, settings.friction)
+    base = _with_actuator(_plant_base(known, settings.friction), settings.actuator)
     if base.friction == "none":
         fit = tuple(n for n in fit if n != "mu")
+    _check_actuator_fit(fit, base)
     if "J" in fit and "m" in fit and "l" in fit:
         raise ValueError("fit: J, m and l together are not identifiable (the rod's equation "
                          "sees only l + J/(m l)); fix one of them through known")
@@ -747,13 +803,14 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     starts = _segments(runs, settings.segment)
     base_model = replace(base_start, force_limit=math.inf)
     X0 = _initial_states(runs, starts)
-    x, theta, u = runs.x, runs.theta, runs.u
+    x, theta, u = runs.x, runs.theta, _drive(runs.u, base.actuator)
     prob = _Problem(base_model, fit, runs.t, x, theta, u, starts, base.friction,
-                    settings.integrator, uprev=_uprev(runs, starts))
+                    settings.integrator, uprev=_uprev(runs, starts, u))
     if "mu" in fit and base.friction == "paper":
         # a starting dead zone above most logged forces hides the force from the model (no
         # gradient to follow): start it where 3 in 4 samples pass it
-        cap = float(np.quantile(np.abs(u), 0.25)) / (base_start.total_mass * base_start.g)
+        cap = (float(np.quantile(np.abs(base_start.k_v * u), 0.25))
+               / (base_start.total_mass * base_start.g))
         if base_start.mu > cap:
             base_start = replace(base_start, mu=cap)
     p0 = np.array([getattr(base_start, nm) for nm in fit], dtype=float)
@@ -783,7 +840,7 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
 
     if params.friction == "paper" and ("mu" in fit or {"M", "m"} & set(fit)):
         c = params.coulomb_force
-        above = float(np.mean(np.abs(u) > c))
+        above = float(np.mean(np.abs(params.k_v * u) > c))
         if above < MIN_ABOVE_DEAD_ZONE:
             affected = [nm for nm in ("mu", "M", "m") if nm in fit]
             warnings.warn(
@@ -869,7 +926,7 @@ class Validation:
     predicted : ndarray (N, 4)
         The model's state at each sample, each segment from its own fitted initial state.
     u : ndarray (N,)
-        The logged force.
+        The logged force (or the actuator's command, in its units).
     segment_starts : ndarray
         Sample index where each segment starts (and the log's length last).
     run_starts : ndarray
@@ -942,11 +999,15 @@ def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
         raise TypeError(f"params must be a PlantParams, got {type(params).__name__}")
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
+    if settings.actuator is not None and settings.actuator != params.actuator:
+        raise ValueError(f"settings.actuator: the log holds a {settings.actuator} but the model's "
+                         f"actuator is {params.actuator!r}; validate a model of that actuator")
     starts = _segments(runs, settings.segment)
     X0 = _initial_states(runs, starts)
+    drive = _drive(runs.u, params.actuator)
     prob = _Problem(replace(params, force_limit=math.inf), (), runs.t, runs.x, runs.theta,
-                    runs.u, starts, params.friction, settings.integrator,
-                    uprev=_uprev(runs, starts))
+                    drive, starts, params.friction, settings.integrator,
+                    uprev=_uprev(runs, starts, drive))
     z0 = X0.ravel()
     res, nfev = _two_passes(prob, z0, np.full(z0.size, -np.inf), runs.x, runs.theta,
                             settings.max_iter)

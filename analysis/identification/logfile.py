@@ -3,7 +3,9 @@
 A log holds one row per sample with the header ``t,x,theta,u`` in SI units: time (s,
 strictly increasing), cart position (m), rod angle (rad, 0 upright, growing as a positive
 force on the cart raises it while the rod is up) and the force (N) the actuator applied from
-that row's time until the next row's. Optional columns ``x_dot`` and
+that row's time until the next row's. A rig that logs its actuator's command instead has a
+column ``voltage`` (V, a DC motor) or ``command`` (normalised, saturated to [-1, 1]) in place
+of ``u`` (:data:`ACTUATOR_COLUMNS`; :mod:`plant.actuator` says how each becomes the force). Optional columns ``x_dot`` and
 ``theta_dot`` (m/s, rad/s) are measured velocities (:func:`analysis.identify` uses them only
 as first guesses); any other column is ignored. Rows are counted from 1, the first line
 after the header.
@@ -38,11 +40,15 @@ import numpy as np
 
 from analysis.evaluation.trajectory import atomic_write_bytes
 
-__all__ = ["LOG_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "CONVENTION_T_MIN", "check_log",
+__all__ = ["LOG_COLUMNS", "ACTUATOR_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "actuator_of", "CONVENTION_T_MIN", "check_log",
            "read_log", "write_log", "column", "angle_convention", "LogConventionWarning"]
 
-#: The columns a log must have, in SI units.
+#: The columns a log must have, in SI units (a ``voltage`` or ``command`` column may stand
+#: for ``u``).
 LOG_COLUMNS = ("t", "x", "theta", "u")
+#: The actuator's column a log may have in place of ``u``, and the actuator it names
+#: (:data:`plant.params.ACTUATORS`).
+ACTUATOR_COLUMNS = {"u": "force", "voltage": "voltage", "command": "command"}
 #: Columns a log may have besides (first guesses of the velocities only).
 OPTIONAL_COLUMNS = ("x_dot", "theta_dot")
 #: The fewest rows a log may have.
@@ -239,8 +245,33 @@ def angle_convention(t, x, theta) -> tuple | None:
     return (0.0 if a > 0 else math.pi, 1 if a * b > 0 else -1)
 
 
+def actuator_of(log) -> str:
+    """The actuator a log's columns name: ``"force"`` for ``u``, ``"voltage"`` or
+    ``"command"`` (:data:`ACTUATOR_COLUMNS`).
+
+    Parameters
+    ----------
+    log : mapping
+        Column name -> values, as :func:`read_log` returns it.
+
+    Returns
+    -------
+    str
+    """
+    have = [c for c in ACTUATOR_COLUMNS if c in log]
+    if len(have) != 1:
+        raise ValueError(f"log: needs exactly one actuator column of "
+                         f"{', '.join(ACTUATOR_COLUMNS)}; it has {', '.join(have) or 'none'}")
+    return ACTUATOR_COLUMNS[have[0]]
+
+
+def _actuator_column(log) -> str:
+    return next(c for c, a in ACTUATOR_COLUMNS.items() if a == actuator_of(log))
+
+
 def read_log(path) -> dict:
-    """Read a log CSV (header ``t,x,theta,u``, SI units, optional ``x_dot,theta_dot``).
+    """Read a log CSV (header ``t,x,theta,u``, SI units, optional ``x_dot,theta_dot``; a
+    ``voltage`` or ``command`` column in place of ``u``).
 
     Parameters
     ----------
@@ -250,13 +281,15 @@ def read_log(path) -> dict:
     Returns
     -------
     dict
-        Column name -> float array, for the required and the optional columns present.
+        Column name -> float array, for the required and the optional columns present
+        (the actuator's under its own name: :func:`actuator_of` says which).
 
     Raises
     ------
     ValueError
-        A missing or repeated column, a row of the wrong length or a value that is not a
-        finite number, naming the column and the row (row 1 is the first data row).
+        A missing or repeated column (or not exactly one actuator column), a row of the
+        wrong length or a value that is not a finite number, naming the column and the row
+        (row 1 is the first data row).
     """
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
@@ -271,11 +304,16 @@ def read_log(path) -> dict:
                 raise ValueError(f"{path}: the header names column {name!r} twice; a log "
                                  "has one column of each name")
             seen.add(name)
-        for name in LOG_COLUMNS:
+        acts = [c for c in ACTUATOR_COLUMNS if c in header]
+        if len(acts) > 1:
+            raise ValueError(f"{path}: the header names {' and '.join(acts)}; a log has one "
+                             "actuator column (u in N, voltage in V or command)")
+        for name in LOG_COLUMNS[:3] + (tuple(acts) or ("u",)):
             if name not in header:
                 raise ValueError(f"{path}: missing column {name!r} (the header must name "
-                                 f"{', '.join(LOG_COLUMNS)}; it has {', '.join(header)})")
-        keep = [c for c in LOG_COLUMNS + OPTIONAL_COLUMNS if c in header]
+                                 f"{', '.join(LOG_COLUMNS)}, with voltage or command in place "
+                                 f"of u; it has {', '.join(header)})")
+        keep = [c for c in LOG_COLUMNS[:3] + tuple(acts) + OPTIONAL_COLUMNS if c in header]
         where = {c: header.index(c) for c in keep}
         data = {c: [] for c in keep}
         for row_no, row in enumerate(reader, start=1):
@@ -300,25 +338,29 @@ def read_log(path) -> dict:
 
 
 def write_log(path, log) -> object:
-    """Write a log as CSV (header ``t,x,theta,u`` plus any optional column present), every
-    value in full precision, atomically.
+    """Write a log as CSV (header ``t,x,theta,u`` plus any optional column present; the
+    actuator's column under its own name), every value in full precision, atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         The file to write.
     log : mapping
-        Column name -> array; needs ``t``, ``x``, ``theta`` and ``u`` of one length.
+        Column name -> array; needs ``t``, ``x``, ``theta`` and one actuator column
+        (``u``, ``voltage`` or ``command``) of one length.
 
     Returns
     -------
     pathlib.Path
         The path written.
     """
-    cols = [c for c in LOG_COLUMNS + OPTIONAL_COLUMNS if c in log]
-    missing = [c for c in LOG_COLUMNS if c not in log]
+    missing = [c for c in LOG_COLUMNS[:3] if c not in log]
     if missing:
         raise ValueError(f"log: missing column {missing[0]!r}")
+    if not any(c in log for c in ACTUATOR_COLUMNS):
+        raise ValueError("log: missing column 'u' (or voltage, command)")
+    cols = [c for c in LOG_COLUMNS[:3] + (_actuator_column(log),) + OPTIONAL_COLUMNS
+            if c in log]
     arrays = [np.asarray(log[c], dtype=float) for c in cols]
     n = len(arrays[0])
     for c, a in zip(cols, arrays):

@@ -27,7 +27,11 @@ def add_parser(sub) -> None:
                     "prints the residual, its ratio to the log's noise and the normalised fit "
                     "in percent per channel. A log is a "
                     f"CSV with the header {','.join(LOG_COLUMNS)} in SI units (s, m, rad "
-                    "with 0 upright, N applied from that row until the next); optional "
+                    "with 0 upright, N applied from that row until the next), or with a "
+                    "column voltage (V, a DC motor: F = k_v V - k_e x_dot) or command "
+                    "(normalised, saturated to [-1, 1]: F = k_v sat(c) - k_e x_dot) in place "
+                    "of u, the actuator recorded in the plant file (fit k_v, k_e with --fit, "
+                    "or give them in --known); optional "
                     f"columns {', '.join(OPTIONAL_COLUMNS)} only seed the velocities; other "
                     "columns are ignored. A parameter the log cannot identify, or residuals "
                     "far above the log's noise, are printed as warnings; the exit code is 1 "
@@ -91,10 +95,26 @@ def _read(paths, option):
     return logs
 
 
+def _actuator(logs, option) -> str:
+    """The actuator every log names by its column (u, voltage or command), one for all."""
+    from analysis.identification.logfile import actuator_of
+
+    kinds = {actuator_of(log) for log in logs}
+    if len(kinds) > 1:
+        raise UsageError(f"{option}: the logs mix actuator columns ({', '.join(sorted(kinds))}); "
+                         "fit logs of one actuator together")
+    return kinds.pop()
+
+
 def _columns(logs) -> dict:
     """The log arguments of ``identify`` and ``validate``: one run as arrays, several as
-    lists."""
-    cols = {c: [log.get(c) for log in logs]
+    lists; the actuator's column (u, voltage or command) as ``u``."""
+    from analysis.identification.logfile import ACTUATOR_COLUMNS
+
+    def drive(log):
+        return next(log[c] for c in ACTUATOR_COLUMNS if c in log)
+
+    cols = {c: [drive(log) if c == "u" else log.get(c) for log in logs]
             for c in ("t", "x", "theta", "u", "x_dot", "theta_dot")}
     if len(logs) == 1:
         return {c: v[0] for c, v in cols.items()}
@@ -122,12 +142,13 @@ def _main(args) -> int:
         raise UsageError("--validate-plot needs --validate HELD.csv")
     if len(set(args.fit)) != len(args.fit):
         raise UsageError(f"--fit names a parameter twice: {' '.join(args.fit)}")
+    logs = _read(args.log, "LOG.csv")
+    held = _read(args.validate, "--validate") if args.validate is not None else None
+    actuator = _actuator(logs + (held or []), "LOG.csv")
     settings = IdentificationSettings(fit=tuple(args.fit), friction=args.friction,
                                       segment=args.segment,
                                       theta_offset=_angle(args.theta_offset),
-                                      theta_sign=args.theta_sign)
-    logs = _read(args.log, "LOG.csv")
-    held = _read(args.validate, "--validate") if args.validate is not None else None
+                                      theta_sign=args.theta_sign, actuator=actuator)
     known = PlantParams.from_toml(args.known) if args.known is not None else None
     name = args.name if args.name is not None else args.out.stem
     kinds = (IdentifiabilityWarning, ModelFitWarning, LogConventionWarning)

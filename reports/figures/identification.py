@@ -22,8 +22,12 @@ def _run_time(t, run_starts) -> np.ndarray:
     return out
 
 
-def _draw(t, measured, model, u, residual_rms, starts, runs, label, title,
-          max_points) -> Figure:
+_DRIVE_LABEL = {"force": "applied force u (N)", "voltage": "motor voltage (V)",
+                "command": "normalised command"}
+
+
+def _draw(t, measured, model, u, residual_rms, starts, runs, label, title, max_points,
+          actuator="force") -> Figure:
     """Five panels: ``x`` and ``theta`` measured and modelled with their residuals below
     each, and the logged force; thin grey lines mark the segments, dashed ones the runs."""
     t = _run_time(t, runs)
@@ -43,7 +47,7 @@ def _draw(t, measured, model, u, residual_rms, starts, runs, label, title,
         ax.plot(*envelope(t, res, max_points), color="C3", lw=0.6)
         ax.set_ylabel(f"residual\n(RMS {residual_rms[name]:.2g})", fontsize=8)
     ax_u.plot(*envelope(t, u, max_points), color="C2", lw=0.6)
-    ax_u.set_ylabel("applied force u (N)")
+    ax_u.set_ylabel(_DRIVE_LABEL[actuator])
     ax_u.set_xlabel("time (s)" if len(runs) <= 2 else "time (s; runs end to end)")
     inner = np.asarray(starts[1:-1])
     for ax in (ax_x, ax_rx, ax_th, ax_rth, ax_u):
@@ -88,7 +92,8 @@ def identification_figure(ident: Identification, title: str = "",
         title = ("identified (95 % intervals): " + ", ".join(parts[:half]) + "\n"
                  + ", ".join(parts[half:]))
     return _draw(ident.t, ident.measured, ident.fitted, ident.u, ident.residual_rms,
-                 ident.segment_starts, ident.run_starts, "fitted model", title, max_points)
+                 ident.segment_starts, ident.run_starts, "fitted model", title, max_points,
+                 ident.params.actuator)
 
 
 def validation_figure(val: Validation, title: str = "", max_points: int = 4000) -> Figure:
@@ -121,4 +126,4 @@ def validation_figure(val: Validation, title: str = "", max_points: int = 4000) 
                  f"residual / noise x {ratio['x']:.3g}, theta {ratio['theta']:.3g}")
     return _draw(val.t, val.measured, val.predicted, val.u, val.residual_rms,
                  val.segment_starts, val.run_starts, "predicted (model fixed)", title,
-                 max_points)
+                 max_points, val.params.actuator)

@@ -204,7 +204,8 @@ def _title_pages(plant, scenarios, names, quick):
     label = f"Plant: {p.name}" + (" (the paper's cart-pole)" if p == PAPER else "")
     fig.text(MARGIN / W, top / H, label, fontsize=10, weight="bold", va="top")
     rows = [(k, f"{v:g}" if isinstance(v, float) else str(v), *_PARAM_UNITS.get(k, ("", "")))
-            for k, v in p.as_dict().items() if k != "name"]
+            for k, v in p.as_dict().items()
+            if k != "name" and not (p.actuator == "force" and k in ("actuator", "k_v", "k_e"))]
     drawn = draw_table(fig, ("parameter", "value", "unit", "meaning"), rows, top - 0.3)
     y = top - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.35
     fig.text(MARGIN / W, y / H, "Set-up", fontsize=10, weight="bold", va="top")
@@ -233,6 +234,9 @@ _PARAM_UNITS = {"M": ("kg", "cart mass"), "m": ("kg", "pendulum mass"),
                 "g": ("m/s^2", "gravity"), "friction": ("-", "friction model"),
                 "force_limit": ("N", "actuator saturation |u| <= force_limit"),
                 "stiction_velocity": ("m/s", "Coulomb model: below it the cart may stick"),
+                "actuator": ("-", "what the rig's actuator takes (voltage, command)"),
+                "k_v": ("N/V", "actuator gain (N per V, or N at full command)"),
+                "k_e": ("N s/m", "back-EMF damping, F = k_v V - k_e x_dot"),
                 "name": ("-", "label")}
 
 
