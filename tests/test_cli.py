@@ -323,3 +323,16 @@ def test_identify_reads_a_voltage_log_and_records_the_actuator(tmp_path, capsys)
     (tmp_path / "two.csv").write_text("t,x,theta,u,voltage\n0,0,0,0,0\n")
     assert main(["identify", str(tmp_path / "two.csv"), "--out", str(out)]) == 2
     assert "one actuator column" in capsys.readouterr().err
+
+
+def test_identify_friction_best_prints_the_models_and_keeps_the_best(tmp_path, capsys):
+    from plant import PlantParams
+
+    rig, log = _rig_csv(tmp_path / "log.csv", t_final=2.0)
+    out = tmp_path / "rig.toml"
+    rc = main(["identify", str(log), "--out", str(out), "--friction", "best"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "friction models compared" in text, text
+    line = next(ln for ln in text.splitlines() if ln.startswith("paper "))
+    assert line.rstrip().endswith("best"), text
+    assert PlantParams.from_toml(out).friction == "paper"

@@ -601,3 +601,56 @@ def test_actuator_parameters_a_log_cannot_identify_are_refused():
         Settings(actuator="pwm")
     with pytest.raises(ValueError, match="settings.actuator: the log holds a voltage"):
         validate(RIG, t, x, th, u, settings=Settings(actuator="voltage"))
+
+
+# -- which friction model explains the log --------------------------------------------------
+def test_compare_friction_names_the_rig_s_dead_zone():
+    """The rig has the paper's dead zone: under it the residuals reach the encoders' noise
+    (score near 1), under Coulomb or no friction they stay orders of magnitude above."""
+    from analysis.identification.friction import compare_friction
+
+    t, x, th, u, _ = _experiment(RIG, t_final=3.0)
+    start = dataclasses.replace(RIG, M=6.0, m=3.0, l=0.9, mu=0.26, b=1.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        warnings.simplefilter("error", ModelFitWarning)
+        c = compare_friction(t, x, th, u, known=start)
+    print("\n" + ", ".join(f"{m} {s:.3g}" for m, s in c.scores.items()))
+    assert c.best == "paper" and c.explained
+    assert c.scores["paper"] < 1.5
+    assert min(c.scores["none"], c.scores["coulomb"]) > 100 * c.scores["paper"]
+    assert c.fits["paper"].estimates["mu"] == pytest.approx(RIG.mu, rel=0.02)
+    assert c.table()[0][0] == "paper" and c.table()[0][4]
+
+
+def test_a_tie_goes_to_the_model_with_fewer_parameters():
+    """A rig without dry friction: the dead zone fits with mu near 0, as well as no friction
+    at all (within the tie band), so the simpler model is named."""
+    from analysis.identification.friction import TIE, compare_friction
+
+    rig = dataclasses.replace(RIG, friction="none", mu=0.0)
+    t, x, th, u, _ = _experiment(rig, t_final=2.0)
+    c = compare_friction(t, x, th, u, known=dataclasses.replace(rig, M=6.0, m=3.0, l=0.9,
+                                                                 b=1.2, mu=0.1),
+                         models=("paper", "none"))
+    assert abs(c.scores["paper"] / c.scores["none"] - 1) < TIE
+    assert c.best == "none" and c.explained
+    assert c.fits["paper"].estimates["mu"] < 1e-3
+
+
+def test_the_log_is_unexplained_only_when_no_model_explains_it():
+    """The angle logged the other way (and not read so): no friction model explains it, and
+    that is said once, naming every model's score."""
+    from analysis.identification.friction import compare_friction
+    from analysis.identification.logfile import LogConventionWarning
+
+    t, x, th, u, _ = _experiment(RIG, t_final=2.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        c = compare_friction(t, x, -th, u, known=RIG, models=("paper", "none"))
+    said = [str(w.message) for w in caught if w.category is ModelFitWarning]
+    assert len(said) == 1 and "under any friction model (paper " in said[0]
+    assert not c.explained
+    assert any(w.category is LogConventionWarning for w in caught)
+    with pytest.raises(ValueError, match="models must name each of"):
+        compare_friction(t, x, th, u, models=("sticky",))

@@ -47,9 +47,10 @@ def add_parser(sub) -> None:
                    help="a plant file with the values of what is not fitted (g, J, friction "
                         "model, force limit) and the starting values of what is (default: "
                         "the paper's plant)")
-    p.add_argument("--friction", choices=("paper", "coulomb", "none"), default=None,
+    p.add_argument("--friction", choices=("paper", "coulomb", "none", "best"), default=None,
                    help="friction model to fit (default: that of --known, else the paper's "
-                        "dead zone)")
+                        "dead zone); best fits each model, prints their residuals and keeps "
+                        "the one that explains the log best")
     p.add_argument("--segment", type=float, default=0.5, metavar="S",
                    help="length of the shooting segments in s (default: %(default)s)")
     p.add_argument("--theta-offset", default="0", metavar="RAD",
@@ -145,7 +146,9 @@ def _main(args) -> int:
     logs = _read(args.log, "LOG.csv")
     held = _read(args.validate, "--validate") if args.validate is not None else None
     actuator = _actuator(logs + (held or []), "LOG.csv")
-    settings = IdentificationSettings(fit=tuple(args.fit), friction=args.friction,
+    best = args.friction == "best"
+    settings = IdentificationSettings(fit=tuple(args.fit),
+                                      friction=None if best else args.friction,
                                       segment=args.segment,
                                       theta_offset=_angle(args.theta_offset),
                                       theta_sign=args.theta_sign, actuator=actuator)
@@ -155,7 +158,14 @@ def _main(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         for kind in kinds:
             warnings.simplefilter("always", kind)
-        ident = identify(**_columns(logs), known=known, settings=settings, name=name)
+        if best:
+            from analysis.identification.friction import compare_friction
+
+            compared = compare_friction(**_columns(logs), known=known, settings=settings,
+                                        name=name)
+            ident = compared.fits[compared.best]
+        else:
+            ident = identify(**_columns(logs), known=known, settings=settings, name=name)
     rows = [(n, f"{e:.6g}", f"{s:.3g}", f"[{lo:.6g}, {hi:.6g}]")
             for n, e, s, lo, hi in ident.table()]
     n = len(ident.t)
@@ -168,6 +178,12 @@ def _main(args) -> int:
     print(f"residual RMS: x {ident.residual_rms['x']:.3g} m, theta "
           f"{ident.residual_rms['theta']:.3g} rad (the log's noise: "
           f"{ident.noise_rms['x']:.3g} m, {ident.noise_rms['theta']:.3g} rad); {ident.message}")
+    if best:
+        rows = [(m, f"{sc:.4g}", f"{rx:.3g}", f"{rt:.3g}", "best" if b else "")
+                for m, sc, rx, rt, b in compared.table()]
+        print("friction models compared (score: mean (residual / noise)^2, 1 = at the noise):")
+        print(format_table(rows, ("friction", "score", "residual x m", "residual theta rad",
+                                  ""), left={0, 4}))
     for w in caught:
         if issubclass(w.category, kinds):
             print(f"warning: {w.message}")
