@@ -1,8 +1,8 @@
 """System identification from logged runs: the grey-box fit on the plant's own model and
 its check on a held-out run (:func:`identify`, :func:`validate`,
-:mod:`~analysis.identification.fit`), the log format (:mod:`~analysis.identification.logfile`)
-and a simulated excitation experiment that writes such a log
-(:mod:`~analysis.identification.excitation`)."""
+:mod:`~analysis.identification.fit`), the log format (:mod:`~analysis.identification.logfile`),
+the comparison of friction models (:mod:`~analysis.identification.friction`) and a simulated
+excitation experiment that writes such a log (:mod:`~analysis.identification.excitation`)."""
 from analysis.identification.fit import (IdentifiabilityWarning, Identification,
                                          IdentificationSettings, ModelFitWarning, Validation,
                                          identify, validate)

@@ -1,7 +1,11 @@
-"""System identification: fit the plant's parameters to a logged run (:func:`identify`).
+"""System identification: fit the plant's parameters to logged runs (:func:`identify`) and
+check a model on a held-out run (:func:`validate`).
 
-The log holds time, cart position, rod angle and the force the actuator applied (no
-velocities). The fit is grey-box on the plant's own model: every prediction is a run of the
+The log holds time, cart position, rod angle and the force the actuator applied, or the
+actuator's command (a voltage or a normalised command, :mod:`plant.actuator`; no
+velocities); several runs are fitted together, sharing the physical parameters, each with
+its own segments. What to fit and how is one frozen record, :class:`IdentificationSettings`
+(with the log's angle convention: ``theta_offset``, ``theta_sign``). The fit is grey-box on the plant's own model: every prediction is a run of the
 one compiled step, :func:`plant.simulator.advance`, with candidate parameters; the equations
 of motion are not restated here.
 
@@ -46,6 +50,13 @@ The Coulomb model (``"coulomb"``: friction opposing the cart's velocity, stictio
 too, but a fit from a distant start can stop in a local minimum (on the 20 s experiment of
 :mod:`analysis.identification.excitation` it does, from the paper's values). :class:`ModelFitWarning` says so
 whenever the residuals stay far above the log's own noise (:func:`noise_rms`).
+
+Validation
+----------
+:func:`validate` holds a model's parameters fixed and fits only each segment's initial state
+to a held-out log, so its residuals measure the model; :func:`fit_percent` is MATLAB
+``compare``'s normalised fit of the prediction. Which friction model explains a log best is
+:func:`analysis.identification.friction.compare_friction`.
 
 Log files
 ---------
