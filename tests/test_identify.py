@@ -654,3 +654,19 @@ def test_the_log_is_unexplained_only_when_no_model_explains_it():
     assert any(w.category is LogConventionWarning for w in caught)
     with pytest.raises(ValueError, match="models must name each of"):
         compare_friction(t, x, th, u, models=("sticky",))
+
+
+def test_validation_figure_draws_the_held_out_log_and_the_prediction(held_out):
+    from reports.figures.identification import validation_figure
+
+    t, x, th, u, _ = held_out
+    v = validate(RIG, t, x, th, u)
+    fig = validation_figure(v)
+    measured, predicted = fig.axes[2].lines[:2]          # theta, decimated keeping extrema
+    assert len(measured.get_ydata()) <= 4000 < len(th)
+    assert measured.get_ydata().max() == th.max() and measured.get_ydata().min() == th.min()
+    assert predicted.get_ydata().max() == v.predicted[:, 2].max()
+    assert predicted.get_label() == "predicted (model fixed)"
+    assert f"theta {v.fit_percent['theta']:.1f} %" in fig._suptitle.get_text()
+    with pytest.raises(TypeError, match="val must be a Validation"):
+        validation_figure(RIG)
