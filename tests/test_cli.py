@@ -142,7 +142,70 @@ def test_identify_writes_a_plant_file_and_a_figure(tmp_path, capsys):
     assert rc == 0 and "parameter" in capsys.readouterr().out
 
 
+def test_identify_validates_on_a_held_out_log(tmp_path, capsys):
+    """Fit on one run, validate on another of the same rig: the table shows the residual at
+    the log's noise (ratio near 1) and a fit near 100 %, and the figure is written."""
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+
+    rig, log = _rig_csv(tmp_path / "a.csv")
+    held = write_log(tmp_path / "b.csv", excitation_log(rig, t_final=3.0, seed=5))
+    fig = tmp_path / "val.png"
+    rc = main(["identify", str(log), "--out", str(tmp_path / "rig.toml"), "--validate",
+               str(held), "--validate-plot", str(fig)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "validation on" in text and "fit %" in text and fig.stat().st_size > 10_000
+    rows = {ln.split()[0]: ln.split() for ln in text.splitlines()
+            if ln.split() and ln.split()[0] in ("x", "theta") and len(ln.split()) == 6}
+    assert float(rows["x"][4]) < 1.5 and float(rows["x"][5]) > 99.0, text
+
+
+def test_identify_reads_another_angle_convention(tmp_path, capsys):
+    """A log whose rod hangs at 0 (the angle shifted by pi): identify says which convention
+    it looks like; with --theta-offset pi it reads the log and says nothing."""
+    import math
+
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+    from plant import PAPER, PlantParams
+
+    rig = PlantParams(M=6.0, m=4.0, l=0.9, b=1.0, mu=0.25, friction="paper",
+                      force_limit=500.0, name="rig")
+    log = excitation_log(rig, t_final=2.0, design=PAPER)
+    log["theta"] = log["theta"] + math.pi
+    path = write_log(tmp_path / "hang0.csv", log)
+    main(["identify", str(path), "--out", str(tmp_path / "a.toml"), "--fit", "l"])
+    text = capsys.readouterr().out
+    assert "warning: column theta: the log looks like a rod upright at +-pi" in text, text
+    assert "--theta-offset pi --theta-sign 1" in text
+    rc = main(["identify", str(path), "--out", str(tmp_path / "b.toml"), "--theta-offset",
+               "pi"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "looks like" not in text, text
+    assert abs(PlantParams.from_toml(tmp_path / "b.toml").l / rig.l - 1) < 0.03, text
+
+
+def test_identify_fits_two_logs_together(tmp_path, capsys):
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.logfile import write_log
+    from plant import PlantParams
+
+    rig, a = _rig_csv(tmp_path / "a.csv", t_final=2.0)
+    b = write_log(tmp_path / "b.csv", excitation_log(rig, t_final=2.0, seed=4))
+    out = tmp_path / "rig.toml"
+    rc = main(["identify", str(a), str(b), "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "2 runs" in text and "4002 samples" in text, text
+    got = PlantParams.from_toml(out)
+    for n in ("M", "m", "l"):
+        assert abs(getattr(got, n) / getattr(rig, n) - 1) < 0.03, text
+
+
 @pytest.mark.parametrize("argv,match", [
+    (["--out", "r.toml", "--validate-plot", "v.png"], "--validate-plot needs --validate"),
+    (["--out", "r.toml", "--theta-offset", "half"], "--theta-offset must be a number"),
+    (["--out", "r.toml", "--validate", "none.csv"], "--validate none.csv: no such file"),
     (["--out", "rig.json"], "--out must end in .toml"),
     (["--out", "r.toml", "--plot", "f.gif"], "--plot must end in"),
     (["--out", "r.toml", "--fit", "M", "M"], "--fit names a parameter twice"),
@@ -233,3 +296,43 @@ def test_compare_on_a_plant_file_designs_and_simulates_on_it(rig_file, capsys, t
     assert float(rows["paper"]["rmse"]) == pytest.approx(ref.rmse, rel=1e-9)
     assert float(rows["paper"]["max_abs_x"]) == pytest.approx(ref.max_cart_excursion, rel=1e-9)
     assert float(rows["CTMS"]["rmse"]) != pytest.approx(ref.rmse, rel=1e-3)   # own preset
+
+
+def test_identify_reads_a_voltage_log_and_records_the_actuator(tmp_path, capsys):
+    """A log with a voltage column: the actuator goes into the plant file, k_v and k_e are
+    fitted (the cart's mass given in --known)."""
+    from dataclasses import replace
+
+    from analysis.identification.logfile import read_log, write_log
+    from plant import PlantParams
+    from tests.test_identify import MOTOR_RIG, _actuator_experiment
+
+    t, x, th, v = _actuator_experiment(MOTOR_RIG, t_final=3.0)
+    log = write_log(tmp_path / "volt.csv", {"t": t, "x": x, "theta": th, "voltage": v})
+    assert log.read_text().splitlines()[0] == "t,x,theta,voltage"
+    assert np.array_equal(read_log(log)["voltage"], v)
+    known = replace(MOTOR_RIG, k_v=6.0, k_e=9.0).to_toml(tmp_path / "known.toml")
+    out = tmp_path / "motor.toml"
+    rc = main(["identify", str(log), "--out", str(out), "--known", str(known), "--fit",
+               "m", "l", "k_v", "k_e"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    got = PlantParams.from_toml(out)
+    assert got.actuator == "voltage"
+    assert abs(got.k_v / 8.0 - 1) < 5e-3 and abs(got.k_e / 12.0 - 1) < 5e-3, text
+    (tmp_path / "two.csv").write_text("t,x,theta,u,voltage\n0,0,0,0,0\n")
+    assert main(["identify", str(tmp_path / "two.csv"), "--out", str(out)]) == 2
+    assert "one actuator column" in capsys.readouterr().err
+
+
+def test_identify_friction_best_prints_the_models_and_keeps_the_best(tmp_path, capsys):
+    from plant import PlantParams
+
+    rig, log = _rig_csv(tmp_path / "log.csv", t_final=2.0)
+    out = tmp_path / "rig.toml"
+    rc = main(["identify", str(log), "--out", str(out), "--friction", "best"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "friction models compared" in text, text
+    line = next(ln for ln in text.splitlines() if ln.startswith("paper "))
+    assert line.rstrip().endswith("best"), text
+    assert PlantParams.from_toml(out).friction == "paper"
