@@ -7,6 +7,7 @@ Closed loops run on the plant at 1 ms with ``integrator="rk4"`` through
 from __future__ import annotations
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from plant import CTMS, PAPER, CartPole
 
 PLANT = CartPole(PAPER)
 S0 = [0.0, 0.0, math.pi / 4, 0.0]
-HAS_GCC = _codegen.shutil.which("gcc") is not None
+HAS_GCC = shutil.which("gcc") is not None
 
 
 def run(ctrl, s0=S0, t_final=5.0):

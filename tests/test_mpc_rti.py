@@ -7,19 +7,19 @@ code against the interpreted functions.
 from __future__ import annotations
 
 import math
+import shutil
 
 import casadi as ca
 import numpy as np
 import pytest
 
 from controllers import MPC
-from controllers.mpc import codegen as _codegen
 from controllers.mpc.rti import PREP_OUTPUTS
 from plant import PAPER, CartPole
 
 PLANT = CartPole(PAPER)
 S0 = [0.0, 0.0, math.pi / 4, 0.0]
-HAS_GCC = _codegen.shutil.which("gcc") is not None
+HAS_GCC = shutil.which("gcc") is not None
 #: Small problems with every kind of constraint row: none, the track (substep rows too)
 #: and the force rate.
 VARIANTS = [dict(horizon=8), dict(horizon=8, x_max=2.0, substeps=3),

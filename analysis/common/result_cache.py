@@ -2,7 +2,7 @@
 between runs: the report's best-PID search and the paper's re-run optimisations.
 
 An entry lives in ``<cache>/results/<kind>/<key>.json``, where ``<cache>`` is the folder the
-generated MPC code is compiled into (:func:`controllers.mpc.codegen.cache_dir`:
+generated MPC code is compiled into (:func:`plant._codegen.cache_dir`:
 ``$CARTPOLE_CACHE_DIR``, else ``$XDG_CACHE_HOME/cartpole-control``). Its key
 (:func:`result_key`) is a SHA-256 over the caller's inputs (plant parameters, tuning
 settings, scenario), the package's version, the versions of the numerical libraries and a
@@ -65,7 +65,7 @@ class CacheHit:
 
 def cache_root() -> Path:
     """The folder of the cached results (not created here)."""
-    from controllers.mpc.codegen import cache_dir
+    from plant._codegen import cache_dir
 
     return cache_dir() / SUBFOLDER
 

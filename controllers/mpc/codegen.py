@@ -1,116 +1,18 @@
-"""Compile CasADi-generated C code once, into a cache shared by later processes.
+"""The MPC's generated solvers: their C code, and their evaluation in place.
 
-:class:`Evaluator` runs a CasADi function (generated or not) in place on preallocated numpy
-arrays, without the conversion of every argument and result to and from ``casadi.DM``.
-
-The cache folder is ``$CARTPOLE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/cartpole-control``
-(``~/.cache/cartpole-control``). A library is named by a hash of everything that determines
-its code (the caller passes a key: the serialised CasADi functions, solver options, CasADi
-version and compiler flags), so a changed problem never loads stale machine code.
+:func:`write_dependencies` writes the C code of an NLP solver's functions, which
+:func:`plant._codegen.build` compiles into the cache shared by later processes (its folder
+and hashing live there, beside the mechanisms' generated kernels). :class:`Evaluator` runs a
+CasADi function (generated or not) in place on preallocated numpy arrays, without the
+conversion of every argument and result to and from ``casadi.DM``.
 """
 from __future__ import annotations
 
-import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
-
-#: Flags the generated code is compiled with (part of the cache key).
-CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
-
-
-def cache_dir() -> Path:
-    """The folder compiled solvers are kept in (created on demand)."""
-    env = os.environ.get("CARTPOLE_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cartpole-control"
-
-
-def compiler() -> str:
-    """Path of the C compiler (``$CC`` or ``gcc``).
-
-    Raises
-    ------
-    RuntimeError
-        When no compiler is found.
-    """
-    name = os.environ.get("CC", "gcc")
-    path = shutil.which(name)
-    if path is None:
-        raise RuntimeError(f"codegen=True needs a C compiler, but {name!r} is not on PATH; "
-                           "install gcc (or set CC), or use codegen=False")
-    return path
-
-
-def problem_key(*parts) -> str:
-    """SHA-256 (hex, first 24 digits) over ``parts`` (bytes or str) and the CasADi version
-    and compiler flags."""
-    h = hashlib.sha256()
-    for part in (ca.__version__, " ".join(CFLAGS), *parts):
-        h.update(part if isinstance(part, bytes) else str(part).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:24]
-
-
-def build(name: str, key: str, generate) -> tuple[Path, bool]:
-    """The shared library ``name_key.so`` from the cache, compiling it first if needed.
-
-    Parameters
-    ----------
-    name : str
-        Stem of the library file.
-    key : str
-        :func:`problem_key` of the code.
-    generate : callable
-        ``generate(c_file_path)`` writes the C source (called only on a cache miss).
-
-    Returns
-    -------
-    (path, compiled) : (pathlib.Path, bool)
-        The library, and whether it was compiled in this call.
-
-    Raises
-    ------
-    RuntimeError
-        Without a C compiler, or when compilation fails (the compiler's message included).
-    """
-    folder = cache_dir()
-    lib = folder / f"{name}_{key}.so"
-    if lib.exists():
-        return lib, False
-    cc = compiler()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RuntimeError(f"cannot create the codegen cache folder {folder}: {exc}; set "
-                           "CARTPOLE_CACHE_DIR to a writable folder") from exc
-    with tempfile.TemporaryDirectory(prefix="cartpole-codegen-") as tmp:
-        src = Path(tmp) / f"{name}.c"
-        generate(str(src))
-        out = Path(tmp) / lib.name
-        res = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
-                             capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"compiling the generated solver failed:\n{res.stderr[-2000:]}")
-        fd, part = tempfile.mkstemp(dir=folder, prefix=f".{lib.name}.", suffix=".tmp")
-        os.close(fd)
-        shutil.copyfile(out, part)
-        os.chmod(part, 0o755 & ~_umask())
-        os.replace(part, lib)       # atomic: a concurrent process sees all or nothing
-    return lib, True
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def write_dependencies(solver, path) -> Path:

@@ -125,7 +125,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         Generate C code for the solver's functions (``"sqp"``: the NLP's derivatives, loaded
         by ``sqpmethod``; ``"rti"``: the per-call function that expands, shifts and prepares,
         the preparation alone and the QP solver, :mod:`controllers.mpc.rti`), compile it
-        with the system C compiler into a cache (:mod:`controllers.mpc.codegen`) keyed by a hash
+        with the system C compiler into a cache (:mod:`plant._codegen`) keyed by a hash
         of the problem, and reuse it in later processes. Not available for ``"ipopt"``.
     substeps : int or None
         RK4 steps per sample in the prediction model, in 1..:data:`MAX_SUBSTEPS`; default

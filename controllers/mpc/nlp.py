@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.mpc import codegen as _codegen
+from plant import _codegen as _cache
 
 #: Built CasADi solvers of this process, keyed by the problem (its NLP function serialised),
 #: the method and the options: an MPC built again on the same design model, horizon, weights
@@ -58,12 +59,12 @@ class NlpSolvers:
                                  {**opts, "iteration_callback": self._callback})
             return self._shared_nlpsol("sqpmethod", nlp, opts)
         solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
-        key = _codegen.problem_key(self._nlp_function.serialize(), "sqp", repr(sorted(
+        key = _cache.problem_key(self._nlp_function.serialize(), "sqp", repr(sorted(
             (k, repr(v)) for k, v in opts.items())))
         if self._callback is not None:
             opts["iteration_callback"] = self._callback
-        lib, self._compiled = _codegen.build("mpc_sqp", key,
-                                             _codegen.dependencies_writer(solver))
+        lib, self._compiled = _cache.build("mpc_sqp", key,
+                                           _codegen.dependencies_writer(solver))
         return ca.nlpsol("mpc", "sqpmethod", str(lib), opts)
 
     def _shared_nlpsol(self, method, nlp, opts):

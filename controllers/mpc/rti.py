@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.mpc import codegen as _codegen
+from plant import _codegen as _cache
 
 #: Generated RTI libraries kept per process (most recently built last): an MPC of the same
 #: problem (model, sizes, weights, limits, QP options) loads the library instead of building
@@ -200,8 +201,8 @@ class RealTimeIteration:
         self._prep, self._expand, self._rti_next_fn, self._rti_plan_fn = prep, expand, nxt, plan
         self._qp = qp
         if self._codegen:
-            key = _codegen.problem_key(prep.serialize(), nxt.serialize(), plan.serialize(),
-                                       qp.serialize(), "rti-c2")
+            key = _cache.problem_key(prep.serialize(), nxt.serialize(), plan.serialize(),
+                                     qp.serialize(), "rti-c2")
 
             def generate(path):
                 folder, name = os.path.split(path)
@@ -210,7 +211,7 @@ class RealTimeIteration:
                     gen.add(f)
                 gen.generate(folder + os.sep)
 
-            lib, self._compiled = _codegen.build("mpc_rti", key, generate)
+            lib, self._compiled = _cache.build("mpc_rti", key, generate)
             if memo is not None:
                 while len(_BUILT) >= RTI_CACHE_SIZE:
                     _BUILT.pop(next(iter(_BUILT)))

@@ -1,0 +1,158 @@
+"""Generated code, compiled once into a cache shared by later processes.
+
+The cache folder is ``$CARTPOLE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/cartpole-control``
+(``~/.cache/cartpole-control``). A file is named by a hash of everything that determines
+its code (the caller passes a key: the serialised CasADi functions or the generated source,
+solver options, CasADi version and compiler flags), so a changed problem never loads stale
+machine code. Files enter the folder atomically (written aside, then renamed), with the
+user's umask, so a concurrent process sees all of a file or none of it.
+
+:func:`build` compiles CasADi-generated C code with the system compiler (the MPC's solvers);
+:func:`cached_source` keeps generated Python source (the mechanisms' numba kernels, which
+numba then caches next to it).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+#: Flags the generated code is compiled with (part of the cache key).
+CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
+
+
+def cache_dir() -> Path:
+    """The folder compiled code is kept in (created on demand)."""
+    env = os.environ.get("CARTPOLE_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "cartpole-control"
+
+
+def compiler() -> str:
+    """Path of the C compiler (``$CC`` or ``gcc``).
+
+    Raises
+    ------
+    RuntimeError
+        When no compiler is found.
+    """
+    name = os.environ.get("CC", "gcc")
+    path = shutil.which(name)
+    if path is None:
+        raise RuntimeError(f"codegen=True needs a C compiler, but {name!r} is not on PATH; "
+                           "install gcc (or set CC), or use codegen=False")
+    return path
+
+
+def problem_key(*parts) -> str:
+    """SHA-256 (hex, first 24 digits) over ``parts`` (bytes or str) and the CasADi version
+    and compiler flags."""
+    h = hashlib.sha256()
+    for part in (ca.__version__, " ".join(CFLAGS), *parts):
+        h.update(part if isinstance(part, bytes) else str(part).encode())
+        h.update(b"\0")
+    return h.hexdigest()[:24]
+
+
+def _folder() -> Path:
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RuntimeError(f"cannot create the codegen cache folder {folder}: {exc}; set "
+                           "CARTPOLE_CACHE_DIR to a writable folder") from exc
+    return folder
+
+
+def _install(made: Path, target: Path, mode: int) -> None:
+    """Copy the file ``made`` into the cache as ``target``, atomically."""
+    fd, part = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    shutil.copyfile(made, part)
+    os.chmod(part, mode & ~_umask())
+    os.replace(part, target)       # atomic: a concurrent process sees all or nothing
+
+
+def build(name: str, key: str, generate) -> tuple[Path, bool]:
+    """The shared library ``name_key.so`` from the cache, compiling it first if needed.
+
+    Parameters
+    ----------
+    name : str
+        Stem of the library file.
+    key : str
+        :func:`problem_key` of the code.
+    generate : callable
+        ``generate(c_file_path)`` writes the C source (called only on a cache miss).
+
+    Returns
+    -------
+    (path, compiled) : (pathlib.Path, bool)
+        The library, and whether it was compiled in this call.
+
+    Raises
+    ------
+    RuntimeError
+        Without a C compiler, or when compilation fails (the compiler's message included).
+    """
+    lib = cache_dir() / f"{name}_{key}.so"
+    if lib.exists():
+        return lib, False
+    cc = compiler()
+    folder = _folder()
+    with tempfile.TemporaryDirectory(prefix="cartpole-codegen-") as tmp:
+        src = Path(tmp) / f"{name}.c"
+        generate(str(src))
+        out = Path(tmp) / lib.name
+        res = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+                             capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"compiling the generated solver failed:\n{res.stderr[-2000:]}")
+        _install(out, folder / lib.name, 0o755)
+    return lib, True
+
+
+def cached_source(name: str, key: str, text: str) -> tuple[Path, bool]:
+    """The Python module ``name_key.py`` holding ``text``, from the cache or written now.
+
+    Parameters
+    ----------
+    name : str
+        Stem of the file (a valid Python identifier, so the file imports as a module).
+    key : str
+        :func:`problem_key` of the source.
+    text : str
+        The module's source (written only on a cache miss).
+
+    Returns
+    -------
+    (path, written) : (pathlib.Path, bool)
+        The file, and whether it was written in this call.
+
+    Raises
+    ------
+    RuntimeError
+        When the cache folder cannot be created.
+    """
+    path = cache_dir() / f"{name}_{key}.py"
+    if path.exists():
+        return path, False
+    folder = _folder()
+    with tempfile.TemporaryDirectory(prefix="cartpole-codegen-") as tmp:
+        made = Path(tmp) / path.name
+        made.write_text(text)
+        _install(made, folder / path.name, 0o644)
+    return path, True
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
