@@ -172,6 +172,23 @@ def test_double_cart_pole_linearisation_is_the_hand_derivation():
     np.testing.assert_allclose(mech.mass_matrix([0.0, 0.0, 0.0]), M0, rtol=1e-14)
 
 
+def test_double_cart_pole_energy_is_that_of_its_rods():
+    """The library writes T collected by hand; here it is summed rod by rod from the
+    centres' velocities and the rotations (inertia m L^2 / 12 about each centre)."""
+    M, m1, L1, m2, L2, g = 1.5, 0.5, 0.5, 0.75, 0.75, 9.81
+    mech = double_cart_pole()
+    for x, xd, t1, w1, t2, w2 in random_states(mech, 50, np.random.default_rng(11)):
+        v1 = np.array([xd - L1 / 2 * math.cos(t1) * w1, -L1 / 2 * math.sin(t1) * w1])
+        v2 = np.array([xd - L1 * math.cos(t1) * w1 - L2 / 2 * math.cos(t2) * w2,
+                       -L1 * math.sin(t1) * w1 - L2 / 2 * math.sin(t2) * w2])
+        kinetic = (0.5 * M * xd ** 2 + 0.5 * m1 * v1 @ v1 + 0.5 * m2 * v2 @ v2
+                   + 0.5 * m1 * L1 ** 2 / 12 * w1 ** 2 + 0.5 * m2 * L2 ** 2 / 12 * w2 ** 2)
+        potential = g * (m1 * L1 / 2 * math.cos(t1)
+                         + m2 * (L1 * math.cos(t1) + L2 / 2 * math.cos(t2)))
+        assert mech.energy([x, xd, t1, w1, t2, w2]) == pytest.approx(kinetic + potential,
+                                                                     rel=1e-13, abs=1e-13)
+
+
 def test_double_cart_pole_jacobians_match_finite_differences_of_derivative():
     mech = double_cart_pole(b=0.2)
     rng = np.random.default_rng(3)

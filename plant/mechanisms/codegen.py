@@ -15,6 +15,11 @@ A generated module holds
 * ``rollout(S, U, p, dt)``: steps ``S[k] -> S[k+1]`` under ``U[k]`` for every ``k``, stopping
   at a non-finite state (or one beyond :data:`plant.validation.MAGNITUDE_LIMIT`); returns the
   number of steps taken.
+
+``s``, ``out``, ``S`` and ``U`` are float arrays; the parameters ``p`` of ``derivative`` and
+``step`` are a tuple of floats (``rollout`` takes an array and makes the tuple once), so that
+in the loop the compiler keeps the parameters, and every expression of them alone, out of
+the per-step work, as it does for the hand-written kernel.
 """
 from __future__ import annotations
 
@@ -73,8 +78,9 @@ def step(s, u, p, dt, out):
 @numba.njit(cache=True, nogil=True)
 def rollout(S, U, p, dt):
     n = S.shape[1]
+    pt = {unpack}
     for k in range(U.shape[0]):
-        step(S[k], U[k], p, dt, S[k + 1])
+        step(S[k], U[k], pt, dt, S[k + 1])
         for i in range(n):
             if not abs(S[k + 1, i]) <= {limit!r}:
                 return k
@@ -156,7 +162,9 @@ def numba_source(name: str, model, step) -> str:
     -------
     str
     """
-    return _TEMPLATE.format(name=name, limit=MAGNITUDE_LIMIT,
+    n_p = model.nnz_in(2)
+    unpack = "(" + "".join(f"p[{i}], " for i in range(n_p)) + ")" if n_p else "()"
+    return _TEMPLATE.format(name=name, limit=MAGNITUDE_LIMIT, unpack=unpack,
                             derivative=function_body(model, ("s", "u!", "p")),
                             step=function_body(step, ("s", "u!", "p", "dt!")))
 

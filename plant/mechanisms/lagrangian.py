@@ -172,6 +172,55 @@ def _trace(what, fn, *args):
                          f"{type(out).__name__}") from exc
 
 
+#: Options of the derived functions: common subexpressions evaluated once (the generated
+#: code follows the function's algorithm, so it shares them too).
+_CSE = {"cse": True}
+
+
+def ldl_solve(mass, rhs):
+    """``mass^-1 rhs`` for a symmetric positive definite ``mass``, written out symbolically
+    as an LDL^T factorisation and two triangular solves (fewer operations than the QR of
+    ``casadi.solve``, and no square roots).
+
+    Parameters
+    ----------
+    mass : casadi.SX
+        Symmetric (n, n), positive definite wherever it is evaluated.
+    rhs : casadi.SX
+        (n, 1).
+
+    Returns
+    -------
+    casadi.SX
+        (n, 1).
+    """
+    import casadi as ca
+
+    n = mass.shape[0]
+    low = [[None] * n for _ in range(n)]
+    d = [None] * n
+    for j in range(n):
+        d[j] = mass[j, j]
+        for k in range(j):
+            d[j] = d[j] - low[j][k] * low[j][k] * d[k]
+        for i in range(j + 1, n):
+            v = mass[i, j]
+            for k in range(j):
+                v = v - low[i][k] * low[j][k] * d[k]
+            low[i][j] = v / d[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = rhs[i]
+        for k in range(i):
+            y[i] = y[i] - low[i][k] * y[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / d[i]
+        for k in range(i + 1, n):
+            x[i] = x[i] - low[k][i] * x[k]
+    return ca.vertcat(*x)
+
+
 class _Derivation:
     """The symbolic equations of motion of one mechanism structure (parameters symbolic)."""
 
@@ -207,7 +256,7 @@ class _Derivation:
         e_a = ca.SX.zeros(n, 1)
         e_a[coordinates.index(actuated)] = 1.0
         force = force + e_a * gain * u
-        qdd = ca.solve(mass, force)
+        qdd = ldl_solve(mass, force)
         s = ca.SX.sym("s", 2 * n)
         qs, qds = s[0::2], s[1::2]
         ds = ca.SX.zeros(2 * n, 1)
@@ -216,7 +265,8 @@ class _Derivation:
         sub = lambda e: ca.substitute([e], [q, qd], [qs, qds])[0]     # noqa: E731
         ds_s = ca.densify(sub(ds))
         self.n = n
-        self.model = ca.Function(f"{name}_model", [s, u, p], [ds_s], ["s", "u", "p"], ["ds"])
+        self.model = ca.Function(f"{name}_model", [s, u, p], [ds_s], ["s", "u", "p"], ["ds"],
+                                 _CSE)
         self.energy = ca.Function(f"{name}_energy", [s, p], [sub(T + V)], ["s", "p"], ["E"])
         self.kinetic = ca.Function(f"{name}_kinetic", [s, p], [sub(T)], ["s", "p"], ["T"])
         self.mass = ca.Function(f"{name}_mass", [q, p], [ca.densify(mass)], ["q", "p"], ["M"])
@@ -254,7 +304,7 @@ class _Derivation:
                 nxt = s + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             self._steps[integrator] = ca.Function(f"step_{integrator.replace('-', '_')}",
                                                   [s, u, p, dt], [ca.densify(nxt)],
-                                                  ["s", "u", "p", "dt"], ["s_next"])
+                                                  ["s", "u", "p", "dt"], ["s_next"], _CSE)
         return self._steps[integrator]
 
     def compiled(self, name: str, integrator: str):
@@ -497,7 +547,7 @@ class Mechanism:
         s = check_state("s", s, self.n_states)
         u = check_real("u", u)
         out = np.empty(self.n_states)
-        self._compiled().derivative(s, u, self._params.vector(), out)
+        self._compiled().derivative(s, u, tuple(self._params.vector()), out)
         return out
 
     def energy(self, s) -> float:
@@ -561,7 +611,7 @@ class Mechanism:
         dt = check_positive("dt", dt)
         check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
         out = np.empty(self.n_states)
-        self._compiled(integrator).step(s, u, self._params.vector(), dt, out)
+        self._compiled(integrator).step(s, u, tuple(self._params.vector()), dt, out)
         return out
 
     def rollout(self, s0, u, dt, integrator="rk4") -> np.ndarray:

@@ -72,15 +72,19 @@ def cart_pole(*, M=5.0, m=5.0, l=1.0, J=0.0, b=0.0, g=9.8, force_limit=500.0) ->
 
 
 def _double_kinetic(q, qd, p):
+    # the rods' centres move at (x_dot - h1 c1 th1_dot, -h1 s1 th1_dot) and (x_dot - L1 c1
+    # th1_dot - h2 c2 th2_dot, -L1 s1 th1_dot - h2 s2 th2_dot), h_i = L_i / 2; with
+    # sin^2 + cos^2 = 1 their energy collects into (c1 c2 + s1 s2 = cos(theta1 - theta2),
+    # kept as a product: no third angle to take the sine and cosine of)
     c1, s1, c2, s2 = np.cos(q.theta1), np.sin(q.theta1), np.cos(q.theta2), np.sin(q.theta2)
     h1, h2 = 0.5 * p.L1, 0.5 * p.L2
-    v1x = qd.x - h1 * c1 * qd.theta1
-    v1y = -h1 * s1 * qd.theta1
-    v2x = qd.x - p.L1 * c1 * qd.theta1 - h2 * c2 * qd.theta2
-    v2y = -p.L1 * s1 * qd.theta1 - h2 * s2 * qd.theta2
-    return (0.5 * p.M * qd.x ** 2
-            + 0.5 * p.m1 * (v1x ** 2 + v1y ** 2) + 0.5 * (p.m1 * p.L1 ** 2 / 12) * qd.theta1 ** 2
-            + 0.5 * p.m2 * (v2x ** 2 + v2y ** 2) + 0.5 * (p.m2 * p.L2 ** 2 / 12) * qd.theta2 ** 2)
+    a1 = p.m1 * h1 + p.m2 * p.L1
+    i1 = p.m1 * h1 ** 2 + p.m1 * p.L1 ** 2 / 12 + p.m2 * p.L1 ** 2
+    i2 = p.m2 * h2 ** 2 + p.m2 * p.L2 ** 2 / 12
+    return (0.5 * (p.M + p.m1 + p.m2) * qd.x ** 2
+            - a1 * c1 * qd.x * qd.theta1 - p.m2 * h2 * c2 * qd.x * qd.theta2
+            + 0.5 * i1 * qd.theta1 ** 2 + 0.5 * i2 * qd.theta2 ** 2
+            + p.m2 * p.L1 * h2 * (c1 * c2 + s1 * s2) * qd.theta1 * qd.theta2)
 
 
 def _double_potential(q, p):
