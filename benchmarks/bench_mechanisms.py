@@ -115,7 +115,7 @@ def main(argv=None):
                                               INTEGRATOR_CODES["rk4"], DT), args.repeat)
 
     def numba_run(mech):
-        mod = mech._compiled("rk4")
+        mod = mech.kernels("rk4")
         S = np.zeros((N + 1, mech.n_states))
         S[0] = mech.target + 0.05 * (np.arange(mech.n_states) % 2 == 0)
         p = mech.params.vector()

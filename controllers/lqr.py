@@ -22,6 +22,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from plant import discretize, linearize
+from plant.mechanisms.lagrangian import Mechanism
 from plant.validation import check_bool, check_positive, check_real, check_state, real_array
 from plant.model import check_plant
 
@@ -219,15 +220,31 @@ def _check_r(R) -> np.ndarray:
     return r
 
 
+def _check_mechanism_options(Q, R, integral_action, friction_compensation) -> None:
+    """What an LQR on a :class:`plant.Mechanism` needs and cannot take, as one-line errors."""
+    if Q is None or R is None:
+        raise ValueError("Q, R: give both for a Mechanism (the default weights are Bryson's "
+                         "rule on the cart-pole's own scales)")
+    if check_bool("integral_action", integral_action):
+        raise ValueError("integral_action: the integral of the cart position applies to a "
+                         "CartPole, not to a Mechanism")
+    if check_bool("friction_compensation", friction_compensation):
+        raise ValueError("friction_compensation: a Mechanism has no dry friction to invert")
+
+
 class LQR:
     """Linear-quadratic regulator, ``u = u_ref - K (s - s_ref) [- k_i z]``, saturated.
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
         The gain is designed on ``plant.linearize`` about ``s_ref`` (frictionless part:
         the paper's dead zone is not in the design model). Only the linear model and the
-        force limit are kept, not the plant.
+        force limit are kept, not the plant. A :class:`plant.Mechanism` is held at its
+        target by default, needs ``Q`` and ``R`` (the default weights are the cart-pole's),
+        wraps the deviation of each of its angles, and takes neither integral action nor
+        friction compensation (both are the cart's); its law runs on the generic path only
+        (no compiled law, no linear loop for the margins).
     Q : array_like (4, 4) or (4,) or None
         State weight, symmetric positive semi-definite (a vector is its diagonal). Default:
         :func:`default_weights` (Bryson's rule on the plant's own scales).
@@ -282,9 +299,14 @@ class LQR:
 
     def __init__(self, plant, Q=None, R=None, *, dt=None, s_ref=None, integral_action=False,
                  integral_weight=None, friction_compensation=False):
-        check_plant(plant)
+        self._mechanism = mech = isinstance(plant, Mechanism)
+        if mech:
+            _check_mechanism_options(Q, R, integral_action, friction_compensation)
+        else:
+            check_plant(plant)
+        n_s = plant.n_states if mech else 4
         p = plant.params
-        self._Q = None if Q is None else _check_q(Q, 4)
+        self._Q = None if Q is None else _check_q(Q, n_s)
         self._R = None if R is None else _check_r(R)
         self._dt = None if dt is None else check_positive("dt", dt)
         self._integral = check_bool("integral_action", integral_action)
@@ -298,20 +320,25 @@ class LQR:
             self._Q = q_def if self._Q is None else self._Q
             self._R = r_def if self._R is None else self._R
             self._qi = qi_def if self._qi is None else self._qi
-        if self._qi is None:            # unused without integral action
+        if self._qi is None and not mech:       # unused without integral action
             self._qi = _inverse_square(DEFAULT_SCALES["integral"] * p.l)
-        ref = np.zeros(4) if s_ref is None else check_state("s_ref", s_ref)
+        if s_ref is None:
+            ref = plant.target if mech else np.zeros(4)
+        else:
+            ref = check_state("s_ref", s_ref, n_s)
         try:
             sys = linearize(plant, s_eq=ref)
         except ValueError as exc:
             raise ValueError(f"s_ref must be an equilibrium: {exc}") from None
         self._ref = ref
         self._u_ref = 0.0
-        self._force_limit = p.force_limit
-        self._plant_name = p.name
+        self._force_limit = plant.force_limit if mech else p.force_limit
+        self._plant_name = plant.name if mech else p.name
+        self._angle_rows = (np.array([plant.state_index(a) for a in plant.angles], dtype=int)
+                            if mech else None)
         self._sys = sys if self._dt is None else discretize(sys, self._dt)
         a, b = self._sys.A, self._sys.B
-        q, n = self._Q, 4
+        q, n = self._Q, n_s
         if self._integral:
             n = 5
             a, b = augment_integral(a, b, self._dt)
@@ -333,25 +360,43 @@ class LQR:
                              "is not stable by itself, e.g. the cart position")
         self._design = (np.array(a, dtype=float), np.array(b, dtype=float))
         k = np.asarray(k, dtype=float).reshape(1, n)
-        self._K = k[:, :4].copy()
+        self._K = k[:, :n_s].copy()
         self._ki = float(k[0, 4]) if self._integral else 0.0
         self._S = np.asarray(s, dtype=float)
         self._E = np.asarray(e)
         for arr in (self._K, self._S, self._Q, self._R, self._E, self._ref, *self._design):
             arr.setflags(write=False)
         self._gains = tuple(float(v) for v in self._K[0])
-        self._law_o = state_feedback_compiled_law(self._gains, self._ref, self._u_ref,
-                                                  self._dt, self._force_limit,
-                                                  self._comp).options
-        self._law_o_free = tuple(self._law_o[:5]) + (math.inf, 0.0, 0.0, 0.0)
+        if mech:
+            self._law_o = self._law_o_free = None
+        else:
+            self._init_compiled_law()
         self._z = 0.0
         self._t_prev = None
         self._e_prev = 0.0
         self._info = dict.fromkeys(INFO_KEYS, 0.0)
         self._info_view = MappingProxyType(self._info)
 
+    def _init_compiled_law(self):
+        self._law_o = state_feedback_compiled_law(self._gains, self._ref, self._u_ref,
+                                                  self._dt, self._force_limit,
+                                                  self._comp).options
+        self._law_o_free = tuple(self._law_o[:5]) + (math.inf, 0.0, 0.0, 0.0)
+
+    def _mechanism_law(self, s) -> float:
+        """``u_ref - K (s - s_ref)`` for a mechanism, each angle's deviation wrapped."""
+        e = check_state("s", s, self._ref.size) - self._ref
+        for i in self._angle_rows:
+            e[i] = wrap_angle(e[i])
+        u = self._u_ref - float(self._K[0] @ e)
+        self._info["u_unsat"] = u
+        lim = self._force_limit
+        return min(max(u, -lim), lim)
+
     # -- the Controller interface ----------------------------------------------------------
     def __call__(self, t: float, s) -> float:
+        if self._mechanism:
+            return self._mechanism_law(s)
         # the static part is the compiled law itself (unclipped here: u_unsat is recorded)
         try:
             if len(s) != 4:
@@ -432,7 +477,7 @@ class LQR:
     def compiled_law(self) -> CompiledLaw | None:
         """The static law :func:`state_feedback_law` for the fused batch kernel; ``None``
         under integral action (which keeps a time-stamped integral the kernel does not run)."""
-        if self._integral:
+        if self._integral or self._mechanism:
             return None
         return state_feedback_compiled_law(self._gains, self._ref, self._u_ref, self._dt,
                                            self._force_limit, self._comp)
@@ -447,6 +492,9 @@ class LQR:
         """
         if derivative_filter is not None:
             raise ValueError("derivative_filter applies to a PID controller only")
+        if self._mechanism:
+            raise ValueError(f"linear_loop: the margin analysis takes the cart-pole's loop; "
+                             f"this LQR holds the {self._plant_name} mechanism")
         k = self._K
         label = (f"LQR(K={np.array2string(k[0], precision=4, separator=', ')}"
                  f"{'' if self._dt is None else f', dt={self._dt:g}'})")
@@ -465,6 +513,9 @@ class LQR:
             :func:`analysis.rollout_batch` runs the compensated law through
             :meth:`compiled_law`.
         """
+        if self._mechanism:
+            raise ValueError(f"feedback_args: the fused fast path runs the cart-pole; this "
+                             f"LQR holds the {self._plant_name} mechanism")
         if self._integral:
             raise ValueError("integral_action: the fused fast path runs static state "
                              "feedback only; use analysis.simulate for this LQR")

@@ -37,6 +37,7 @@ from functools import lru_cache
 import numpy as np
 
 from plant.validation import check_bool, check_choice, check_positive, check_real, check_state
+from plant.mechanisms.lagrangian import Mechanism
 from plant.model import check_plant
 from plant.model import CartPole
 from plant.params import PlantParams
@@ -180,42 +181,46 @@ def jacobians(plant, s_eq=None, u_eq=0.0) -> tuple[np.ndarray, np.ndarray]:
     return np.array(a, dtype=float) + 0.0, np.array(b, dtype=float).reshape(4, 1) + 0.0
 
 
-def _output_rows(outputs) -> list[int]:
+def _output_rows(outputs, names=STATE_NAMES) -> list[int]:
     if isinstance(outputs, (str, int, np.integer)):
         outputs = [outputs]
+    last = len(names) - 1
     try:
         items = list(outputs)
     except TypeError as exc:
         raise ValueError("outputs must be a sequence of state names "
-                         f"{', '.join(STATE_NAMES)} or indices 0..3") from exc
+                         f"{', '.join(names)} or indices 0..{last}") from exc
     rows = []
     for item in items:
-        if isinstance(item, str) and item in STATE_NAMES:
-            rows.append(STATE_NAMES.index(item))
+        if isinstance(item, str) and item in names:
+            rows.append(names.index(item))
         elif isinstance(item, (int, np.integer)) and not isinstance(item, bool) \
-                and 0 <= item <= 3:
+                and 0 <= item <= last:
             rows.append(int(item))
         else:
-            raise ValueError(f"outputs must name states among {', '.join(STATE_NAMES)} "
-                             f"(or indices 0..3); got {item!r}")
+            raise ValueError(f"outputs must name states among {', '.join(names)} "
+                             f"(or indices 0..{last}); got {item!r}")
     if not rows:
         raise ValueError("outputs must name at least one state")
     return rows
 
 
-def linearize(plant, s_eq=None, u_eq=0.0, outputs=STATE_NAMES, *, check=True):
+def linearize(plant, s_eq=None, u_eq=0.0, outputs=None, *, check=True):
     """The linearised plant ``d(ds)/dt = A ds + B du``, ``y = C ds`` as a ``control.StateSpace``.
 
     Parameters
     ----------
-    plant : CartPole or PlantParams
+    plant : CartPole or PlantParams or Mechanism
+        A :class:`plant.Mechanism` is linearised on its own derivation
+        (:meth:`~plant.Mechanism.jacobians`), about its target by default, with its state
+        and input names.
     s_eq : array_like of 4, optional
         Operating point; default upright ``[0, 0, 0, 0]``.
     u_eq : float
         Force at the operating point (N).
-    outputs : sequence of str or int
+    outputs : sequence of str or int or None
         Measured states (names ``x``, ``x_dot``, ``theta``, ``theta_dot`` or indices); default
-        all four (``C = I``).
+        (``None``) all of them (``C = I``).
     check : bool
         Require ``(s_eq, u_eq)`` to be an equilibrium (:func:`check_equilibrium`); a
         linearisation elsewhere drops the drift term ``f(s_eq, u_eq)``.
@@ -235,8 +240,10 @@ def linearize(plant, s_eq=None, u_eq=0.0, outputs=STATE_NAMES, *, check=True):
     """
     import control as ct
 
+    if isinstance(plant, Mechanism):
+        return _linearize_mechanism(plant, s_eq, u_eq, outputs, check)
     p = _params_of(plant)
-    rows = _output_rows(outputs)
+    rows = _output_rows(STATE_NAMES if outputs is None else outputs)
     s0, u0 = _point(s_eq, u_eq)
     if check_bool("check", check):
         check_equilibrium(p, s0, u0)
@@ -248,6 +255,27 @@ def linearize(plant, s_eq=None, u_eq=0.0, outputs=STATE_NAMES, *, check=True):
     d = np.zeros((len(rows), 1))
     return ct.ss(a, b, c, d, states=list(STATE_NAMES), inputs=[INPUT_NAME],
                  outputs=[STATE_NAMES[i] for i in rows], name=f"{p.name}_lin")
+
+
+def _linearize_mechanism(mech, s_eq, u_eq, outputs, check):
+    import control as ct
+
+    names = mech.state_names
+    rows = _output_rows(names if outputs is None else outputs, names)
+    s0 = mech.target if s_eq is None else check_state("s_eq", s_eq, mech.n_states)
+    u0 = check_real("u_eq", u_eq)
+    if check_bool("check", check):
+        res = mech.derivative(s0, u0)
+        if np.max(np.abs(res)) > 1e-9:
+            raise ValueError(f"s_eq, u_eq must be an equilibrium of {mech.name}: ds/dt = "
+                             f"{res.tolist()}")
+    a, b = mech.jacobians(s0, u0)
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError(f"s_eq, u_eq: the Jacobians overflow at s_eq={s0.tolist()}, "
+                         f"u_eq={u0!r}")
+    return ct.ss(a, b, np.eye(mech.n_states)[rows], np.zeros((len(rows), 1)),
+                 states=list(names), inputs=[mech.input_name],
+                 outputs=[names[i] for i in rows], name=f"{mech.name}_lin")
 
 
 def tf_coefficients(plant) -> dict:

@@ -22,8 +22,9 @@ from plant import dynamics as _dynamics
 from plant import validation as _validation
 from plant._kernel_cache import invalidate_stale
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
+from plant.mechanisms.lagrangian import MECHANISM_INTEGRATORS, Mechanism
 from plant.model import CartPole
-from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
+from plant.validation import MAGNITUDE_LIMIT, check_choice, check_positive, check_real, check_state
 from plant.model import check_plant
 
 __all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
@@ -118,18 +119,24 @@ def check_integrator(integrator) -> int:
 
 
 class Simulator:
-    """Advance a :class:`CartPole` one plant step at a time.
+    """Advance a :class:`CartPole` (or a :class:`plant.Mechanism`) one plant step at a time.
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
+        A mechanism is stepped by its compiled step (:meth:`plant.Mechanism.kernels`), its
+        state as long as its :attr:`~plant.Mechanism.state_names`; the input is saturated at
+        its ``force_limit`` and a ``disturbance`` adds to it (a force or torque on the
+        actuated coordinate).
     dt : float
         Plant step (s), > 0.
     integrator : {"paper", "euler", "semi-implicit", "rk4"}
-        ``"paper"`` is the paper's scheme (accelerations act one step late).
+        ``"paper"`` is the paper's scheme (accelerations act one step late); it is the
+        cart-pole's own, not offered for a mechanism.
     theta_limit : float or None
         A step that leaves ``|theta| <= theta_limit`` ends the run (status 2); ``None``: no
-        limit. A non-finite state (or one beyond ``+-1e150``) always ends it (status 1).
+        limit. For a mechanism: every angle's distance from its target. A non-finite state
+        (or one beyond ``+-1e150``) always ends it (status 1).
 
     Notes
     -----
@@ -149,7 +156,11 @@ class Simulator:
 
     def __init__(self, plant, dt: float = 1e-3, integrator: str = "paper", *,
                  theta_limit: float | None = None):
-        check_plant(plant)
+        self._mechanism = isinstance(plant, Mechanism)
+        if self._mechanism:
+            check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
+        else:
+            check_plant(plant)
         self._plant = plant
         self._dt = check_positive("dt", dt)
         self._integrator = integrator
@@ -157,10 +168,20 @@ class Simulator:
         self._theta_limit = (math.inf if theta_limit is None
                              else check_positive("theta_limit", theta_limit, allow_inf=True))
         p = plant.params
-        self._args = np.array(p.kernel_args())
-        self._fcode = p.friction_code
-        self._flim = min(p.force_limit, MAGNITUDE_LIMIT)
-        self._S = np.zeros((2, 4))
+        if self._mechanism:
+            self._args = tuple(p.vector())
+            self._fcode = 0
+            self._flim = min(plant.force_limit, MAGNITUDE_LIMIT)
+            self._kernel = plant.kernels(integrator).step
+            self._angles = np.array([plant.state_index(a) for a in plant.angles], dtype=int)
+            self._target_angles = plant.target[self._angles]
+            self._n = plant.n_states
+        else:
+            self._args = np.array(p.kernel_args())
+            self._fcode = p.friction_code
+            self._flim = min(p.force_limit, MAGNITUDE_LIMIT)
+            self._n = 4
+        self._S = np.zeros((2, self._n))
         self._acc = np.zeros(2)
         self._k = 0
         self._status = STATUS_COMPLETED
@@ -187,17 +208,35 @@ class Simulator:
         """The actuator's saturation (N) a step applies."""
         return self._flim
 
+    def _cart_pole_only(self, what: str) -> None:
+        if self._mechanism:
+            raise ValueError(f"{what}: the compiled cart-pole step runs a CartPole only; "
+                             f"step a {self._plant.name} mechanism with Simulator.step")
+
+    def _advance_mechanism(self, u: float) -> int:
+        """One compiled mechanism step from ``S[0]`` into ``S[1]``; the status."""
+        S = self._S
+        self._kernel(S[0], u, self._args, self._dt, S[1])
+        if not np.all(np.abs(S[1]) <= _MAG):
+            return STATUS_NONFINITE
+        if self._angles.size and np.max(np.abs(S[1, self._angles] - self._target_angles)) \
+                > self._theta_limit:
+            return STATUS_THETA_LIMIT
+        return STATUS_COMPLETED
+
     @property
     def advance_arguments(self) -> tuple:
         """``(p, friction, integrator, dt, theta_limit)``: the arguments after
         ``(S, k, acc, u)`` with which :meth:`step` calls :func:`advance`. A loop that keeps
         its own history array (the rollout harness) calls ``advance(S, k, acc, u, *args)``
         with them, so that it steps the plant exactly as this simulator does."""
+        self._cart_pole_only("advance_arguments")
         return self._args, self._fcode, self._icode, self._dt, self._theta_limit
 
     def packed_arguments(self) -> np.ndarray:
         """A fresh vector ``c`` for :func:`advance_packed` (``advance_packed(S, k, u, c)``
         steps as :meth:`step` does), its accelerations cleared (a run's start)."""
+        self._cart_pole_only("packed_arguments")
         return np.concatenate([np.zeros(2), self._args,
                                [float(self._fcode), float(self._icode), self._dt,
                                 self._theta_limit]])
@@ -205,7 +244,8 @@ class Simulator:
     # -- the run so far ----------------------------------------------------------------
     @property
     def state(self) -> np.ndarray:
-        """A copy of the current state ``[x, x_dot, theta, theta_dot]``."""
+        """A copy of the current state ``[x, x_dot, theta, theta_dot]`` (a mechanism's:
+        in the order of its ``state_names``)."""
         return self._S[0].copy()
 
     @property
@@ -241,9 +281,9 @@ class Simulator:
 
     # -- stepping ----------------------------------------------------------------------
     def reset(self, s0) -> np.ndarray:
-        """Start a run from ``s0`` (shape (4,)); clear the remembered accelerations.
-        Returns a copy of the state."""
-        self._S[0] = check_state("s0", s0)
+        """Start a run from ``s0`` (shape (4,), or a mechanism's state); clear the
+        remembered accelerations. Returns a copy of the state."""
+        self._S[0] = check_state("s0", s0, self._n)
         self._acc[:] = 0.0
         self._k = 0
         self._status = STATUS_COMPLETED
@@ -272,8 +312,11 @@ class Simulator:
         d = check_real("disturbance", disturbance) if disturbance else 0.0
         self._u = self.saturate(u)
         S = self._S
-        status = advance(S, 0, self._acc, self._u + d, self._args, self._fcode, self._icode,
-                         self._dt, self._theta_limit)
+        if self._mechanism:
+            status = self._advance_mechanism(self._u + d)
+        else:
+            status = advance(S, 0, self._acc, self._u + d, self._args, self._fcode,
+                             self._icode, self._dt, self._theta_limit)
         self._status = status
         if status == STATUS_NONFINITE:
             return S[0].copy()

@@ -531,7 +531,18 @@ class Mechanism:
         return f"Mechanism({self._name!r}, {self.state_names}, {self._params!r})"
 
     # -- evaluation ----------------------------------------------------------------------
-    def _compiled(self, integrator: str = "rk4"):
+    def kernels(self, integrator: str = "rk4"):
+        """The compiled functions generated from this mechanism's derivation for
+        ``integrator`` (:mod:`plant.mechanisms.codegen`): a module with ``derivative(s, u,
+        p, out)``, ``step(s, u, p, dt, out)`` (``p`` the parameter values as a tuple) and
+        ``rollout(S, U, p, dt)`` (``p`` an array). Compiled on first use, cached on disk.
+
+        Parameters
+        ----------
+        integrator : {"euler", "semi-implicit", "rk4"}
+            The scheme of ``step`` and ``rollout``.
+        """
+        check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
         return self._derivation.compiled(self._name, integrator)
 
     def derivative(self, s, u) -> np.ndarray:
@@ -547,7 +558,7 @@ class Mechanism:
         s = check_state("s", s, self.n_states)
         u = check_real("u", u)
         out = np.empty(self.n_states)
-        self._compiled().derivative(s, u, tuple(self._params.vector()), out)
+        self.kernels().derivative(s, u, tuple(self._params.vector()), out)
         return out
 
     def energy(self, s) -> float:
@@ -611,7 +622,7 @@ class Mechanism:
         dt = check_positive("dt", dt)
         check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
         out = np.empty(self.n_states)
-        self._compiled(integrator).step(s, u, tuple(self._params.vector()), dt, out)
+        self.kernels(integrator).step(s, u, tuple(self._params.vector()), dt, out)
         return out
 
     def rollout(self, s0, u, dt, integrator="rk4") -> np.ndarray:
@@ -645,7 +656,7 @@ class Mechanism:
         check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
         S = np.empty((u.size + 1, self.n_states))
         S[0] = s0
-        k = self._compiled(integrator).rollout(S, u, self._params.vector(), dt)
+        k = self.kernels(integrator).rollout(S, u, self._params.vector(), dt)
         return S[:k + 1]
 
     # -- symbolic forms ------------------------------------------------------------------
