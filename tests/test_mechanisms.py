@@ -345,7 +345,7 @@ def test_bad_call_arguments_are_refused_by_name():
         mech.rollout([0.0] * 4, [0.0], 0.0)
     with pytest.raises(ValueError, match="unknown parameter 'mass'"):
         mech.with_params(mass=1.0)
-    with pytest.raises(ValueError, match="parameter Mr must be finite"):
+    with pytest.raises(ValueError, match="Mr must be finite"):
         furuta(Mr=math.nan)
     with pytest.raises(ValueError, match="input must be one of"):
         furuta(input="current")

@@ -316,6 +316,22 @@ class _Derivation:
         return self._compiled[integrator]
 
 
+def _positive_definite(m) -> bool:
+    """Whether the symmetric ``m`` is positive definite, each pivot of its LDL^T
+    factorisation above ``1e-12`` of its diagonal entry (a test blind to the scale of each
+    coordinate: a heavy cart beside a light rod is fine, a massless rod's row is not)."""
+    n = m.shape[0]
+    low = np.zeros((n, n))
+    d = np.zeros(n)
+    for j in range(n):
+        d[j] = m[j, j] - np.sum(low[j, :j] ** 2 * d[:j])
+        if not (m[j, j] > 0 and d[j] > 1e-12 * m[j, j]):
+            return False
+        for i in range(j + 1, n):
+            low[i, j] = (m[i, j] - np.sum(low[i, :j] * low[j, :j] * d[:j])) / d[j]
+    return True
+
+
 class Mechanism:
     """A planar mechanism with one actuated input, from its Lagrangian (module notes).
 
@@ -427,14 +443,26 @@ class Mechanism:
         return check_state("target", target, n)
 
     def _check_model(self) -> None:
-        """The mass matrix is positive definite and the target an equilibrium."""
+        """The mass matrix is positive definite and the target an equilibrium: its residual
+        ``ds/dt`` is below ``1e-9`` times the model's own scale there (the largest entry of
+        its Jacobian, at least 1), so that a large ``g`` times the rounding of ``sin(pi)``
+        is not taken for a force."""
         q = self._target_q
-        m = np.array(self._derivation.mass(q, self._params.vector()), dtype=float)
-        if not np.all(np.isfinite(m)) or np.any(np.linalg.eigvalsh(0.5 * (m + m.T)) <= 0):
-            raise ValueError(f"kinetic: the mass matrix d2T/dq_dot2 must be positive definite; "
-                             f"at the target it is {m.tolist()}")
-        res = self._model_value(self.target, 0.0)
-        if not np.all(np.abs(res) <= 1e-9):
+        overflow = ValueError(f"parameters: the model overflows at the target with "
+                              f"{self._params!r}")
+        with np.errstate(all="ignore"):
+            m = np.array(self._derivation.mass(q, self._params.vector()), dtype=float)
+            if not np.all(np.isfinite(m)):
+                raise overflow
+            if not _positive_definite(m):
+                raise ValueError(f"kinetic: the mass matrix d2T/dq_dot2 must be positive "
+                                 f"definite; at the target it is {m.tolist()} (parameters "
+                                 f"{self._params!r})")
+            res = self._model_value(self.target, 0.0)
+            a, _ = self.jacobians()
+            if not (np.all(np.isfinite(res)) and np.all(np.isfinite(a))):
+                raise overflow
+        if not np.all(np.abs(res) <= 1e-9 * max(1.0, float(np.abs(a).max()))):
             raise ValueError(f"target must be an equilibrium (zero velocities, zero input), "
                              f"but there ds/dt = {res.tolist()}")
 
@@ -558,7 +586,10 @@ class Mechanism:
         s = check_state("s", s, self.n_states)
         u = check_real("u", u)
         out = np.empty(self.n_states)
-        self.kernels().derivative(s, u, tuple(self._params.vector()), out)
+        with np.errstate(all="ignore"):
+            self.kernels().derivative(s, u, tuple(self._params.vector()), out)
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"s, u: the accelerations overflow at s={s.tolist()}, u={u!r}")
         return out
 
     def energy(self, s) -> float:
@@ -570,7 +601,10 @@ class Mechanism:
             The state.
         """
         s = check_state("s", s, self.n_states)
-        return float(self._derivation.energy(s, self._params.vector()))
+        e = float(self._derivation.energy(s, self._params.vector()))
+        if not math.isfinite(e):
+            raise ValueError(f"s: the energy overflows at s={s.tolist()}")
+        return e
 
     def mass_matrix(self, q) -> np.ndarray:
         """``M(q) = d2T/dq_dot2`` at the coordinates ``q``.
@@ -622,7 +656,11 @@ class Mechanism:
         dt = check_positive("dt", dt)
         check_choice("integrator", integrator, MECHANISM_INTEGRATORS)
         out = np.empty(self.n_states)
-        self.kernels(integrator).step(s, u, tuple(self._params.vector()), dt, out)
+        with np.errstate(all="ignore"):
+            self.kernels(integrator).step(s, u, tuple(self._params.vector()), dt, out)
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"s, u, dt: the step overflows from s={s.tolist()}, u={u!r}, "
+                             f"dt={dt!r}")
         return out
 
     def rollout(self, s0, u, dt, integrator="rk4") -> np.ndarray:

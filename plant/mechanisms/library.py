@@ -24,8 +24,19 @@ import math
 
 import numpy as np
 
-from ..validation import check_choice
+from ..validation import check_choice, check_positive, check_real
 from .lagrangian import Mechanism
+
+
+def _values(positive, nonnegative=()) -> dict:
+    """The parameters by name: masses, lengths and constants > 0, the rest (inertias about a
+    centre, damping, gravity) >= 0; a bad value is a ``ValueError`` naming it."""
+    out = {}
+    for name, value in positive.items():
+        out[name] = check_positive(name, value)
+    for name, value in dict(nonnegative).items():
+        out[name] = check_real(name, value, low=0.0)
+    return out
 
 
 def _cart_pole_kinetic(q, qd, p):
@@ -64,7 +75,8 @@ def cart_pole(*, M=5.0, m=5.0, l=1.0, J=0.0, b=0.0, g=9.8, force_limit=500.0) ->
     return Mechanism(
         "cart_pole", ("x", "theta"), _cart_pole_kinetic,
         lambda q, p: p.m * p.g * p.l * np.cos(q.theta),
-        {"M": M, "m": m, "l": l, "J": J, "b": b, "g": g}, actuated="x", angles=("theta",),
+        _values({"M": M, "m": m, "l": l}, {"J": J, "b": b, "g": g}), actuated="x",
+        angles=("theta",),
         dissipation=lambda q, qd, p: 0.5 * p.b * qd.x ** 2,
         geometry=lambda q, p: [(q.x, 0.0), (q.x - p.l * np.sin(q.theta),
                                             p.l * np.cos(q.theta))],
@@ -127,7 +139,8 @@ def double_cart_pole(*, M=1.5, m1=0.5, L1=0.5, m2=0.75, L2=0.75, b=0.0, g=9.81,
     """
     return Mechanism(
         "double_cart_pole", ("x", "theta1", "theta2"), _double_kinetic, _double_potential,
-        {"M": M, "m1": m1, "L1": L1, "m2": m2, "L2": L2, "b": b, "g": g}, actuated="x",
+        _values({"M": M, "m1": m1, "L1": L1, "m2": m2, "L2": L2}, {"b": b, "g": g}),
+        actuated="x",
         angles=("theta1", "theta2"), dissipation=lambda q, qd, p: 0.5 * p.b * qd.x ** 2,
         geometry=_double_geometry, force_limit=force_limit)
 
@@ -187,9 +200,10 @@ def furuta(*, input="torque", Mr=0.095, Lr=0.085, Mp=0.024, Lp=0.129, Dr=0.0015,
     """
     check_choice("input", input, ("torque", "voltage"))
     voltage = input == "voltage"
-    params = {"Mr": Mr, "Lr": Lr, "Mp": Mp, "Lp": Lp, "Dr": Dr, "Dp": Dp, "g": g}
+    params = _values({"Mr": Mr, "Lr": Lr, "Mp": Mp, "Lp": Lp}, {"Dr": Dr, "Dp": Dp, "g": g})
+    motor = _values({"Rm": Rm, "kt": kt, "km": km})
     if voltage:
-        params.update(Rm=Rm, kt=kt, km=km)
+        params.update(motor)
 
     def dissipation(q, qd, p):
         arm = p.Dr + (p.kt * p.km / p.Rm if voltage else 0.0)
@@ -256,7 +270,8 @@ def acrobot(*, m1=1.0, m2=1.0, l1=1.0, l2=1.0, lc1=0.5, lc2=0.5, I1=1.0, I2=1.0,
     """
     return Mechanism(
         "acrobot", ("theta1", "theta2"), _acrobot_kinetic, _acrobot_potential,
-        {"m1": m1, "m2": m2, "l1": l1, "l2": l2, "lc1": lc1, "lc2": lc2, "I1": I1, "I2": I2,
-         "g": g}, actuated="theta2", angles=("theta1", "theta2"),
+        _values({"m1": m1, "m2": m2, "l1": l1, "l2": l2}, {"lc1": lc1, "lc2": lc2, "I1": I1,
+                                                           "I2": I2, "g": g}),
+        actuated="theta2", angles=("theta1", "theta2"),
         target={"theta1": math.pi, "theta2": 0.0}, geometry=_acrobot_geometry,
         input_name="tau", force_limit=force_limit)
