@@ -53,14 +53,23 @@ def hand_rollout(S, U, p, friction, integrator, dt):
     return U.shape[0]
 
 
-def median_time(fn, repeat):
-    fn()                                    # compile / warm
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def interleaved_times(fns, repeat):
+    """Per round, each of ``fns`` timed once, in turn (so a busy machine slows all alike);
+    returns an array (repeat, len(fns)) of seconds."""
+    for fn in fns:
+        fn()                                # compile / warm
+    times = np.empty((repeat, len(fns)))
+    for r in range(repeat):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[r, i] = time.perf_counter() - t0
+    return times
+
+
+def ratio(times, i, j):
+    """Median over rounds of the time of ``i`` over that of ``j`` in the same round."""
+    return float(np.median(times[:, i] / times[:, j]))
 
 
 def c_rollout(mech):
@@ -111,8 +120,8 @@ def main(argv=None):
     S_hand = np.zeros((N + 1, 4))
     S_hand[0] = [0.0, 0.0, 0.05, 0.0]
     p_hand = hand.kernel_args()
-    t_hand = median_time(lambda: hand_rollout(S_hand, u, p_hand, hand.friction_code,
-                                              INTEGRATOR_CODES["rk4"], DT), args.repeat)
+    hand_run = lambda: hand_rollout(S_hand, u, p_hand, hand.friction_code,  # noqa: E731
+                                    INTEGRATOR_CODES["rk4"], DT)
 
     def numba_run(mech):
         mod = mech.kernels("rk4")
@@ -121,25 +130,30 @@ def main(argv=None):
         p = mech.params.vector()
         return lambda: mod.rollout(S, u, p, DT)
 
-    t_cp = median_time(numba_run(derived), args.repeat)
-    t_dp = median_time(numba_run(double), args.repeat)
+    runs = [hand_run, numba_run(derived), numba_run(double)]
+    names = ["hand-written cart-pole kernel", "derived cart-pole (numba)",
+             "derived double pendulum (numba)"]
+    c_runs = [c_rollout(derived), c_rollout(double)]
+    if all(run is not None for run in c_runs):
+        runs += c_runs
+        names += ["derived cart-pole (generated C)", "derived double pendulum (generated C)"]
+    times = interleaved_times(runs, args.repeat)
     S_chk = derived.rollout([0.0, 0.0, 0.05, 0.0], u, DT)
-    print(f"15 s at 1 ms, RK4 ({N} steps), medians of {args.repeat}:")
-    print(f"  hand-written cart-pole kernel      {t_hand * 1e3:8.2f} ms")
-    print(f"  derived cart-pole (numba)          {t_cp * 1e3:8.2f} ms   "
-          f"ratio to hand-written {t_cp / t_hand:5.2f}  (target <= 1.3)")
-    print(f"  derived double pendulum (numba)    {t_dp * 1e3:8.2f} ms   "
-          f"ratio to cart-pole    {t_dp / t_cp:5.2f}  (target <= 2)")
+    print(f"15 s at 1 ms, RK4 ({N} steps); {args.repeat} rounds, each rollout once per round; "
+          "medians:")
+    for i, name in enumerate(names):
+        print(f"  {name:40s} {np.median(times[:, i]) * 1e3:8.2f} ms")
+    print(f"  derived cart-pole / hand-written kernel     {ratio(times, 1, 0):5.2f}  "
+          "(target <= 1.3)")
+    print(f"  double pendulum / derived cart-pole         {ratio(times, 2, 1):5.2f}  "
+          "(target <= 2)")
+    if len(runs) == 5:
+        print(f"  generated C / numba: cart-pole {ratio(times, 3, 1):5.2f}, double pendulum "
+              f"{ratio(times, 4, 2):5.2f}")
+    else:
+        print("  generated C: skipped (no C compiler on PATH)")
     print(f"  same run, largest state difference derived vs hand-written: "
           f"{np.max(np.abs(S_chk - S_hand)):.2e}")
-    for mech, t_nb in ((derived, t_cp), (double, t_dp)):
-        run = c_rollout(mech)
-        if run is None:
-            print(f"  {mech.name} as generated C: skipped (no C compiler on PATH)")
-            continue
-        t_c = median_time(run, args.repeat)
-        print(f"  {mech.name} as generated C (mapaccum) {t_c * 1e3:8.2f} ms   "
-              f"ratio to numba {t_c / t_nb:5.2f}")
     print("derivation and compilation, in a new process (first: empty caches):")
     for name in ("cart_pole", "double_cart_pole", "furuta", "acrobot"):
         with tempfile.TemporaryDirectory(prefix="bench-mech-") as tmp:

@@ -16,6 +16,10 @@ A generated module holds
   at a non-finite state (or one beyond :data:`plant.validation.MAGNITUDE_LIMIT`); returns the
   number of steps taken.
 
+The functions use numpy's error model: a division by zero or the square root of a negative
+number gives inf or NaN (which ``rollout`` stops at, and the callers report) instead of
+raising inside the compiled loop, and no check is paid for on every division.
+
 ``s``, ``out``, ``S`` and ``U`` are float arrays; the parameters ``p`` of ``derivative`` and
 ``step`` are a tuple of floats (``rollout`` takes an array and makes the tuple once), so that
 in the loop the compiler keeps the parameters, and every expression of them alone, out of
@@ -65,17 +69,17 @@ import math
 import numba
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def derivative(s, u, p, out):
 {derivative}
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def step(s, u, p, dt, out):
 {step}
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def rollout(S, U, p, dt):
     n = S.shape[1]
     pt = {unpack}
