@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from plant import PlantParams  # noqa: E402
 from plant.dynamics import INTEGRATOR_CODES, step_kernel  # noqa: E402
-from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta  # noqa: E402
+from plant.mechanisms import cart_pole, double_cart_pole  # noqa: E402
 
 T_FINAL, DT = 15.0, 1e-3
 N = int(round(T_FINAL / DT))

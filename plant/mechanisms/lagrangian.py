@@ -161,6 +161,7 @@ def _trace(what, fn, *args):
             raise ValueError(f"{what} failed on symbolic arguments ({type(exc).__name__}: "
                              f"{exc}); write it with arithmetic, np.sin/np.cos or casadi "
                              "functions") from exc
+
     def flat(v):
         return [e for item in v for e in flat(item)] if isinstance(v, (list, tuple)) \
             else [ca.SX(v)]
@@ -241,8 +242,6 @@ class _Derivation:
         for what, e in (("kinetic", T), ("potential", V)):
             if e.shape != (1, 1):
                 raise ValueError(f"{what} must return a scalar, got shape {e.shape}")
-        if ca.depends_on(V, qd):
-            raise ValueError("potential must depend on q only")
         L = T - V
         dl_dqd = ca.gradient(L, qd)
         mass = ca.jacobian(dl_dqd, qd)
@@ -306,6 +305,19 @@ class _Derivation:
                                                   [s, u, p, dt], [ca.densify(nxt)],
                                                   ["s", "u", "p", "dt"], ["s_next"], _CSE)
         return self._steps[integrator]
+
+    @cached_property
+    def jacobians(self):
+        """``(s, u, p) -> (A, B)``, the model's exact Jacobians (``casadi.jacobian``)."""
+        import casadi as ca
+
+        s = ca.SX.sym("s", 2 * self.n)
+        u = ca.SX.sym("u")
+        p = ca.SX.sym("p", self.model.size1_in(2))
+        ds = self.model(s, u, p)
+        return ca.Function(f"{self.model.name()}_jacobians", [s, u, p],
+                           [ca.jacobian(ds, s), ca.jacobian(ds, u)], ["s", "u", "p"],
+                           ["A", "B"])
 
     def compiled(self, name: str, integrator: str):
         """The generated module (:mod:`plant.mechanisms.codegen`) for ``integrator``."""
@@ -748,14 +760,8 @@ class Mechanism:
         u_eq : float
             The input there.
         """
-        import casadi as ca
-
         s0 = self.target if s_eq is None else check_state("s_eq", s_eq, self.n_states)
         u0 = check_real("u_eq", u_eq)
-        s = ca.SX.sym("s", self.n_states)
-        u = ca.SX.sym("u")
-        ds = self.casadi_dynamics(s, u)
-        jac = ca.Function(f"{self._name}_jacobians", [s, u], [ca.jacobian(ds, s), ca.jacobian(ds, u)])
-        a, b = jac(s0, u0)
+        a, b = self._derivation.jacobians(s0, u0, self._params.vector())
         return (np.array(a, dtype=float) + 0.0,
                 np.array(b, dtype=float).reshape(self.n_states, 1) + 0.0)
