@@ -115,7 +115,7 @@ def with_codegen(factory):
 
     if not isinstance(factory, MPCFactory) or "codegen" in dict(factory.options):
         return factory
-    from controllers.mpc.codegen import compiler
+    from plant._codegen import compiler
 
     try:
         compiler()

@@ -7,6 +7,6 @@ step and a compiled step generated from it (:mod:`plant.mechanisms.codegen`). Th
 (:mod:`plant.mechanisms.library`) builds the classic ones: :func:`cart_pole`,
 :func:`double_cart_pole`, :func:`furuta` and :func:`acrobot`.
 """
-from .library import acrobot, cart_pole, double_cart_pole, furuta
+from plant.mechanisms.library import acrobot, cart_pole, double_cart_pole, furuta
 
 __all__ = ["cart_pole", "double_cart_pole", "furuta", "acrobot"]

@@ -34,8 +34,8 @@ import sys
 import casadi as ca
 import numba
 
-from .. import _codegen
-from ..validation import MAGNITUDE_LIMIT
+from plant import _codegen
+from plant.validation import MAGNITUDE_LIMIT
 
 _BINARY = {
     ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}",

@@ -33,8 +33,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..dynamics import INTEGRATORS
-from ..validation import (check_choice, check_name, check_positive, check_real, check_state)
+from plant.dynamics import INTEGRATORS
+from plant.validation import check_choice, check_name, check_positive, check_real, check_state
 
 #: Integrators a mechanism is stepped with (the paper's scheme is the cart-pole's own).
 MECHANISM_INTEGRATORS = tuple(i for i in INTEGRATORS if i != "paper")
@@ -322,7 +322,7 @@ class _Derivation:
     def compiled(self, name: str, integrator: str):
         """The generated module (:mod:`plant.mechanisms.codegen`) for ``integrator``."""
         if integrator not in self._compiled:
-            from .codegen import load
+            from plant.mechanisms.codegen import load
 
             self._compiled[integrator] = load(name, self.model, self.step(integrator))
         return self._compiled[integrator]
@@ -696,7 +696,7 @@ class Mechanism:
             non-finite (or left +-1e150) at step ``K + 1``: the rows end at the last valid
             state.
         """
-        from ..validation import real_array
+        from plant.validation import real_array
 
         s0 = check_state("s0", s0, self.n_states)
         u = real_array("u", u)

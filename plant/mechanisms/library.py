@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from ..validation import check_choice, check_positive, check_real
-from .lagrangian import Mechanism
+from plant.validation import check_choice, check_positive, check_real
+from plant.mechanisms.lagrangian import Mechanism
 
 
 def _values(positive, nonnegative=()) -> dict:
