@@ -280,7 +280,7 @@ def test_link_points_follow_the_rods():
 
 
 # -- a user's mechanism and bad input ----------------------------------------------------
-def spring_pendulum(**changes):
+def spring_pendulum(potential_scale=1.0, **changes):
     """A user's mechanism: a pendulum on a cart held by a spring to x = 0."""
     kw = dict(parameters={"M": 1.0, "m": 0.5, "l": 0.4, "k": 20.0, "g": 9.81},
               actuated="x", angles=["theta"])
@@ -292,7 +292,8 @@ def spring_pendulum(**changes):
         return 0.5 * p.M * qd.x ** 2 + 0.5 * p.m * (vx ** 2 + vy ** 2)
 
     return Mechanism("spring", ["x", "theta"], kinetic,
-                     lambda q, p: 0.5 * p.k * q.x ** 2 + p.m * p.g * p.l * np.cos(q.theta),
+                     lambda q, p: potential_scale * (0.5 * p.k * q.x ** 2
+                                                     + p.m * p.g * p.l * np.cos(q.theta)),
                      **kw)
 
 
@@ -353,3 +354,21 @@ def test_bad_call_arguments_are_refused_by_name():
         mech.state_index("x")
     with pytest.raises(TypeError, match="parameters must be a mapping"):
         MechanismParams([1.0])
+
+
+def test_generated_kernels_are_cached_by_a_hash_of_their_source(monkeypatch, tmp_path):
+    """The generated module is written once into the cache folder, named by its source's
+    hash: new parameter values reuse it, a changed mechanism gets another."""
+    monkeypatch.setenv("CARTPOLE_CACHE_DIR", str(tmp_path))
+    # a structure no other test compiles (the process keeps the modules it loaded)
+    mech = spring_pendulum(potential_scale=1.234567)
+    mech.derivative(mech.target, 0.0)
+    first = sorted(tmp_path.glob("mechanism_*.py"))
+    assert len(first) == 1
+    stamp = first[0].stat().st_mtime_ns
+    mech.with_params(k=30.0).derivative(mech.target, 0.0)
+    assert sorted(tmp_path.glob("mechanism_*.py")) == first
+    assert first[0].stat().st_mtime_ns == stamp
+    other = spring_pendulum(potential_scale=2.345678)
+    other.derivative(other.target, 0.0)
+    assert len(list(tmp_path.glob("mechanism_*.py"))) == 2
