@@ -10,9 +10,10 @@ repeated runs in this one process, as ratios):
 * the same rollouts as CasADi-generated C (the step ``mapaccum``-ed over the run, compiled
   with gcc into the shared cache), over the numba ones, where gcc exists;
 * derivation plus compilation of each library mechanism in a fresh process with empty
-  caches (first time, target <= 10 s) and again with the caches filled.
+  caches (first time, target <= 10 s) and again with the caches filled, wall and CPU time
+  (the rollouts are timed in CPU time of this process, see :func:`interleaved_times`).
 
-Run: ``python benchmarks/bench_mechanisms.py [--repeat 15]``.
+Run: ``python benchmarks/bench_mechanisms.py [--repeat 15] [--no-cold]``.
 """
 from __future__ import annotations
 
@@ -54,16 +55,18 @@ def hand_rollout(S, U, p, friction, integrator, dt):
 
 
 def interleaved_times(fns, repeat):
-    """Per round, each of ``fns`` timed once, in turn (so a busy machine slows all alike);
-    returns an array (repeat, len(fns)) of seconds."""
+    """Per round, each of ``fns`` timed once, in turn; returns an array (repeat, len(fns))
+    of seconds of this process's CPU time (``time.process_time``: on a machine shared with
+    other work a rollout preempted mid-run is not charged for the wait, which wall time
+    would charge the longer rollouts more often)."""
     for fn in fns:
         fn()                                # compile / warm
     times = np.empty((repeat, len(fns)))
     for r in range(repeat):
         for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            times[r, i] = time.perf_counter() - t0
+            times[r, i] = time.process_time() - t0
     return times
 
 
@@ -97,21 +100,26 @@ def c_rollout(mech):
     return lambda: f(s0, u)
 
 
-def cold_start(factory: str, caches: Path) -> float:
-    """Seconds to derive and compile ``factory()`` and take one step, in a new process."""
-    code = ("import time; t0 = time.perf_counter(); import plant.mechanisms as pm; "
+def cold_start(factory: str, caches: Path) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds to import the package, derive and compile ``factory()`` and
+    take one step and one derivative, in a new process."""
+    code = ("import time; t0, c0 = time.perf_counter(), time.process_time(); "
+            "import plant.mechanisms as pm; "
             f"m = pm.{factory}(); m.rollout(m.target, [0.0], 1e-3); m.derivative(m.target, 0.0); "
-            "print(time.perf_counter() - t0)")
+            "print(time.perf_counter() - t0, time.process_time() - c0)")
     env = dict(os.environ, CARTPOLE_CACHE_DIR=str(caches / "cartpole"),
                NUMBA_CACHE_DIR=str(caches / "numba"))
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
                          capture_output=True, text=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    wall, cpu = out.stdout.strip().splitlines()[-1].split()
+    return float(wall), float(cpu)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=15, help="timed runs per rollout")
+    ap.add_argument("--repeat", type=int, default=15, help="timed rounds of the rollouts")
+    ap.add_argument("--no-cold", action="store_true",
+                    help="skip the derivation and compilation timings in fresh processes")
     args = ap.parse_args(argv)
 
     hand = PlantParams(M=5.0, m=5.0, l=1.0, J=0.0, g=9.8, friction="none")
@@ -140,7 +148,7 @@ def main(argv=None):
     times = interleaved_times(runs, args.repeat)
     S_chk = derived.rollout([0.0, 0.0, 0.05, 0.0], u, DT)
     print(f"15 s at 1 ms, RK4 ({N} steps); {args.repeat} rounds, each rollout once per round; "
-          "medians:")
+          "medians of CPU time:")
     for i, name in enumerate(names):
         print(f"  {name:40s} {np.median(times[:, i]) * 1e3:8.2f} ms")
     print(f"  derived cart-pole / hand-written kernel     {ratio(times, 1, 0):5.2f}  "
@@ -154,12 +162,15 @@ def main(argv=None):
         print("  generated C: skipped (no C compiler on PATH)")
     print(f"  same run, largest state difference derived vs hand-written: "
           f"{np.max(np.abs(S_chk - S_hand)):.2e}")
+    if args.no_cold:
+        return
     print("derivation and compilation, in a new process (first: empty caches):")
     for name in ("cart_pole", "double_cart_pole", "furuta", "acrobot"):
         with tempfile.TemporaryDirectory(prefix="bench-mech-") as tmp:
             first = cold_start(name, Path(tmp))
             again = cold_start(name, Path(tmp))
-        print(f"  {name:17s} first {first:6.2f} s   cached {again:6.2f} s  (target <= 10 s)")
+        print(f"  {name:17s} first {first[0]:6.2f} s (CPU {first[1]:5.2f} s)   cached "
+              f"{again[0]:6.2f} s (CPU {again[1]:5.2f} s)  (target <= 10 s)")
 
 
 if __name__ == "__main__":
