@@ -8,18 +8,9 @@ from, next to numba's own index files, and flushes the kernels' cache when it di
 """
 from __future__ import annotations
 
-import hashlib
-import os
-import tempfile
 from pathlib import Path
 
-
-def source_digest(files) -> str:
-    """SHA-256 over the contents of ``files`` (in the given order)."""
-    h = hashlib.sha256()
-    for f in files:
-        h.update(Path(f).read_bytes())
-    return h.hexdigest()
+from plant.storage import atomic_write_text, digest
 
 
 def invalidate_stale(name: str, dispatchers, sources) -> bool:
@@ -27,25 +18,21 @@ def invalidate_stale(name: str, dispatchers, sources) -> bool:
     are now. Returns True when a flush happened. Best effort: an unwritable cache folder is
     left alone (numba then does not cache there either)."""
     dispatchers = list(dispatchers)
-    digest = source_digest(sources)
+    stamped = digest(*(Path(f).read_bytes() for f in sources))
     try:
         folder = Path(dispatchers[0]._cache.cache_path)
     except AttributeError:      # caching disabled
         return False
     stamp = folder / f"{name}.sources.sha256"
     try:
-        if stamp.read_text() == digest:
+        if stamp.read_text() == stamped:
             return False
     except OSError:
         pass
     for d in dispatchers:
         d._cache.flush()
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(digest)
-        os.replace(tmp, stamp)
+        atomic_write_text(stamp, stamped)
     except OSError:
         pass
     return True

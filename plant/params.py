@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from plant.storage import atomic_write_text, read_toml, toml_document
 from plant.validation import check_choice, check_name, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
@@ -169,21 +170,14 @@ class PlantParams:
             path.parent.mkdir(parents=True, exist_ok=True)
         except (FileExistsError, NotADirectoryError) as exc:
             raise ValueError(f"path {str(path)!r}: cannot create its folder ({exc})") from exc
-        return _atomic_write_text(path, self.toml())
+        return atomic_write_text(path, self.toml())
 
     def toml(self) -> str:
         """The TOML text :meth:`to_toml` writes: one ``key = value`` line per field."""
-        lines = ["# cart-pole plant parameters (SI units; see plant.PlantParams)"]
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, str):
-                text = _toml_string(v)
-            elif math.isinf(v):
-                text = "inf" if v > 0 else "-inf"
-            else:
-                text = repr(float(v))
-            lines.append(f"{f.name} = {text}")
-        return "\n".join(lines) + "\n"
+        return toml_document({k: v if isinstance(v, str) else float(v)
+                              for k, v in self.as_dict().items()},
+                             comment="cart-pole plant parameters (SI units; see "
+                                     "plant.PlantParams)")
 
     @classmethod
     def from_toml(cls, path) -> "PlantParams":
@@ -206,20 +200,10 @@ class PlantParams:
             For a file that is not TOML, an unknown key or a bad value, naming the file and
             the key.
         """
-        import tomllib
         from pathlib import Path
 
         path = Path(path)
-        try:
-            with open(path, "rb") as fh:
-                doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not a valid TOML plant file ({exc})") from None
-        except RecursionError as exc:
-            raise ValueError(f"{path}: not a plant file (arrays or tables nested too deep "
-                             "to read)") from exc
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"{path}: not a plant file (not UTF-8 text: {exc})") from exc
+        doc = read_toml(path, "plant file")
         if set(doc) == {"plant"} and isinstance(doc["plant"], dict):
             doc = doc["plant"]
         names = [f.name for f in fields(cls)]
@@ -250,34 +234,6 @@ GYM = PlantParams(M=1.0, m=0.1, l=0.5, J=0.1 * 1.0 ** 2 / 12.0, b=0.0, mu=0.0, g
                   friction="none", force_limit=10.0, name="gym")
 
 PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}
-
-
-def _toml_string(text: str) -> str:
-    """A TOML basic string (JSON's escapes are TOML's)."""
-    import json
-
-    return json.dumps(text, ensure_ascii=False)
-
-
-def _atomic_write_text(path, text: str):
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place; the file
-    gets the mode a plain ``open()`` would give it (the umask applies)."""
-    import os
-    from pathlib import Path
-
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
 
 
 def preset(name: str) -> PlantParams:

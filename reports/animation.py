@@ -18,7 +18,7 @@ Size: a GIF stays under :data:`GIF_BYTES_PER_PANEL_FRAME` (4 kB) per panel and f
 default panel size, e.g. under 1.3 MB for the README's 8 s two-panel swing-up at 20 fps
 (286 kB measured); :data:`MAX_FRAMES` bounds the count.
 
-Files are written atomically (:func:`analysis.evaluation.trajectory.atomic_writer`: a temporary file in
+Files are written atomically (:func:`plant.storage.atomic_writer`: a temporary file in
 the target folder, then a rename, with the user's umask); Ctrl-C leaves no partial file.
 """
 from __future__ import annotations
@@ -32,7 +32,8 @@ from typing import Mapping
 
 import numpy as np
 
-from analysis.evaluation.trajectory import Trajectory, atomic_writer
+from analysis.evaluation.trajectory import Trajectory
+from plant.storage import atomic_writer
 from plant import PRESETS
 from plant.render import COLORS, CartPoleCanvas
 from plant.validation import check_int, check_positive, check_real

@@ -23,7 +23,7 @@ import analysis.tuning.objective as objective_module
 from analysis import (Trajectory, compute_metrics, simulate, simulate_feedback_batch,
                       simulate_pid_batch, tune_pid)
 from analysis.simulation.harness import MAX_RECORD_BYTES, MAX_STEPS
-from analysis.evaluation.trajectory import atomic_write_bytes
+from plant.storage import atomic_write_bytes
 from controllers import LQR, PID
 from plant import PAPER, CartPole, PlantParams, linearize, pendulum_tf
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_real, check_state

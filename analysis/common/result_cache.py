@@ -2,7 +2,7 @@
 between runs: the report's best-PID search and the paper's re-run optimisations.
 
 An entry lives in ``<cache>/results/<kind>/<key>.json``, where ``<cache>`` is the folder the
-generated MPC code is compiled into (:func:`controllers.mpc.codegen.cache_dir`:
+generated MPC code is compiled into (:func:`plant.storage.cache_dir`:
 ``$CARTPOLE_CACHE_DIR``, else ``$XDG_CACHE_HOME/cartpole-control``). Its key
 (:func:`result_key`) is a SHA-256 over the caller's inputs (plant parameters, tuning
 settings, scenario), the package's version, the versions of the numerical libraries and a
@@ -21,10 +21,11 @@ import contextlib
 import contextvars
 import datetime
 import functools
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
+
+from plant.storage import atomic_write_bytes, cache_dir, digest
 
 __all__ = ["CacheHit", "cache_root", "result_key", "code_digest", "package_version", "load",
            "store", "cached", "bypassed", "enabled", "SUBFOLDER"]
@@ -65,8 +66,6 @@ class CacheHit:
 
 def cache_root() -> Path:
     """The folder of the cached results (not created here)."""
-    from controllers.mpc.codegen import cache_dir
-
     return cache_dir() / SUBFOLDER
 
 
@@ -84,15 +83,10 @@ def package_version() -> str:
 def code_digest() -> str:
     """SHA-256 (hex) over the source files of :data:`CODE_PACKAGES`, in path order (read
     once per process)."""
-    h = hashlib.sha256()
     root = Path(__file__).resolve().parent.parent
-    for package in CODE_PACKAGES:
-        for path in sorted((root / package).rglob("*.py")):
-            h.update(str(path.relative_to(root)).encode())
-            h.update(b"\0")
-            h.update(path.read_bytes())
-            h.update(b"\0")
-    return h.hexdigest()
+    return digest(*(part for package in CODE_PACKAGES
+                     for path in sorted((root / package).rglob("*.py"))
+                     for part in (str(path.relative_to(root)), path.read_bytes())))
 
 
 def _library_versions() -> str:
@@ -115,12 +109,8 @@ def result_key(kind: str, *inputs) -> str:
         scenario); the package version, the numerical libraries' versions and
         :func:`code_digest` are added here.
     """
-    h = hashlib.sha256()
-    for part in (kind, package_version(), _library_versions(), code_digest(),
-                 *(repr(x) for x in inputs)):
-        h.update(str(part).encode())
-        h.update(b"\0")
-    return h.hexdigest()
+    return digest(kind, package_version(), _library_versions(), code_digest(),
+                  *(repr(x) for x in inputs))
 
 
 def enabled() -> bool:
@@ -186,8 +176,6 @@ def store(kind: str, key: str, value) -> Path | None:
     """
     if not enabled():
         return None
-    from analysis.evaluation.trajectory import atomic_write_bytes
-
     created = datetime.datetime.now(datetime.timezone.utc).replace(tzinfo=None)
     entry = {"kind": kind, "key": key, "created": created.isoformat(timespec="seconds"),
              "version": package_version(), "value": value}

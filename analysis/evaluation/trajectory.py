@@ -1,10 +1,7 @@
-"""The record of one rollout, and atomic file writing."""
+"""The record of one rollout."""
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
@@ -12,98 +9,8 @@ from typing import Mapping
 
 import numpy as np
 
+from plant.storage import atomic_write_bytes
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_positive, real_array
-
-
-def current_umask() -> int:
-    """The process's umask, read without changing it where the system allows
-    (``/proc/self/status``), else by setting and restoring it."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-class _Critical:
-    """Whether the temporary file of :func:`atomic_writer` is being created, so that a
-    signal handler using :func:`interrupt` defers its exception until the file's name is
-    known (and it can be removed)."""
-
-    depth = 0
-    pending: BaseException | None = None
-
-
-def interrupt(exc: BaseException) -> None:
-    """Raise ``exc`` from a signal handler, unless :func:`atomic_writer` is creating its
-    temporary file; then it is raised as soon as the file can be cleaned up."""
-    if _Critical.depth:
-        _Critical.pending = exc
-        return
-    raise exc
-
-
-@contextmanager
-def deferred_interrupts():
-    """A block during which a signal handler that uses :func:`interrupt` does not raise; its
-    exception is raised when the (outermost) block ends. For the few statements between
-    creating a file and knowing its name."""
-    _Critical.depth += 1
-    try:
-        yield
-    finally:
-        _Critical.depth -= 1
-    if _Critical.pending is not None and not _Critical.depth:
-        exc, _Critical.pending = _Critical.pending, None
-        raise exc
-
-
-def atomic_writer(path, write) -> Path:
-    """Call ``write(tmp_path)`` to produce the file at a temporary path in the target folder,
-    then rename it to ``path``, so that an interrupted write never leaves a broken file
-    behind. Works for libraries that insist on writing to a file name (matplotlib, PdfPages).
-
-    The file gets the mode a plain ``open()`` would give it (``0666`` less the umask, so
-    ``0644`` under umask 022), not ``mkstemp``'s private ``0600``. The temporary file is
-    removed on any exception, ``KeyboardInterrupt`` and ``SystemExit`` included (the command
-    line turns SIGTERM into one, through :func:`interrupt`).
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = None
-    try:
-        with deferred_interrupts():
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
-                                       dir=path.parent)
-            try:
-                os.fchmod(fd, 0o666 & ~current_umask())
-            finally:
-                os.close(fd)
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-        raise
-    return path
-
-
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (see :func:`atomic_writer`), synced to disk."""
-    def write(tmp):
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-    return atomic_writer(path, write)
 
 
 def _frozen(a, name="array") -> np.ndarray:

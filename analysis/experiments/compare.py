@@ -80,7 +80,8 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, quadratic_
                       time_to_balance)
 from analysis.scenarios.scenario import Scenario
 from analysis.common.tables import format_table
-from analysis.evaluation.trajectory import Trajectory, atomic_write_bytes
+from analysis.evaluation.trajectory import Trajectory
+from plant.storage import atomic_write_bytes
 from analysis.evaluation.verdict import (Criterion, end_speed, is_marginal, limit_cycle_amplitude,
                                          margins, success, tail_max_abs_theta)
 

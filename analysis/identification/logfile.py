@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from analysis.evaluation.trajectory import atomic_write_bytes
+from plant.storage import atomic_write_bytes
 
 __all__ = ["LOG_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "check_log", "read_log",
            "write_log", "column"]

@@ -37,9 +37,7 @@ Plant parameter names (``m = 6.0``) at the top level of a table are shorthand fo
 """
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -50,6 +48,7 @@ from plant import CartPole, PlantParams, Sensor
 from plant.dynamics import INTEGRATORS
 from plant.params import PRESETS
 from plant.sensors import PRESET_SENSORS, sensor_from
+from plant.storage import read_toml, toml_document
 from plant.validation import check_real, check_state
 from plant.model import check_plant
 from plant.disturbances import Disturbance, DisturbanceForce, FrozenDict, _opt_positive, _real
@@ -335,16 +334,10 @@ class Scenario:
         tables = {k: d.pop(k) for k in ("params", "model_params") if d[k]}
         if isinstance(d.get("sensor"), dict):
             tables["sensor"] = d.pop("sensor")
-        dist = d.pop("disturbances")
+        arrays = {"disturbances": d.pop("disturbances")}
         d.pop("params", None)
         d.pop("model_params", None)
-        lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
-        for k, table in tables.items():
-            lines += ["", f"[{k}]"] + [f"{p} = {_toml_value(v)}" for p, v in table.items()]
-        for item in dist:
-            lines += ["", "[[disturbances]]"] + [f"{k} = {_toml_value(v)}"
-                                                 for k, v in item.items()]
-        return "\n".join(lines) + "\n"
+        return toml_document(d, tables, arrays)
 
     @classmethod
     def from_mapping(cls, table: Mapping, source=None) -> "Scenario":
@@ -474,28 +467,8 @@ def on_plant(scenarios, plant_file, default: str = "paper") -> tuple:
                  for sc in scenarios)
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)                  # 'inf', 'nan', '1e-05' and '0.5' are TOML floats
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ValueError(f"cannot write {v!r} to TOML")
-
-
 def _read_file(path: Path) -> list[Scenario]:
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"{path}: {exc}") from None
-    except RecursionError as exc:
-        raise ValueError(f"{path}: not a scenario file (arrays or tables nested too deep to "
-                         "read)") from exc
+    data = read_toml(path, "scenario file")
     if "scenario" in data:
         tables = data.pop("scenario")
         if data:

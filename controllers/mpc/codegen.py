@@ -3,14 +3,12 @@
 :class:`Evaluator` runs a CasADi function (generated or not) in place on preallocated numpy
 arrays, without the conversion of every argument and result to and from ``casadi.DM``.
 
-The cache folder is ``$CARTPOLE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/cartpole-control``
-(``~/.cache/cartpole-control``). A library is named by a hash of everything that determines
+The libraries live in the toolkit's cache folder (:func:`plant.storage.cache_dir`). A library is named by a hash of everything that determines
 its code (the caller passes a key: the serialised CasADi functions, solver options, CasADi
 version and compiler flags), so a changed problem never loads stale machine code.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import subprocess
@@ -20,17 +18,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from plant.storage import atomic_writer, cache_dir, digest
+
 #: Flags the generated code is compiled with (part of the cache key).
 CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
-
-
-def cache_dir() -> Path:
-    """The folder compiled solvers are kept in (created on demand)."""
-    env = os.environ.get("CARTPOLE_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cartpole-control"
 
 
 def compiler() -> str:
@@ -52,11 +43,7 @@ def compiler() -> str:
 def problem_key(*parts) -> str:
     """SHA-256 (hex, first 24 digits) over ``parts`` (bytes or str) and the CasADi version
     and compiler flags."""
-    h = hashlib.sha256()
-    for part in (ca.__version__, " ".join(CFLAGS), *parts):
-        h.update(part if isinstance(part, bytes) else str(part).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:24]
+    return digest(ca.__version__, " ".join(CFLAGS), *parts)[:24]
 
 
 def build(name: str, key: str, generate) -> tuple[Path, bool]:
@@ -99,18 +86,9 @@ def build(name: str, key: str, generate) -> tuple[Path, bool]:
                              capture_output=True, text=True)
         if res.returncode != 0:
             raise RuntimeError(f"compiling the generated solver failed:\n{res.stderr[-2000:]}")
-        fd, part = tempfile.mkstemp(dir=folder, prefix=f".{lib.name}.", suffix=".tmp")
-        os.close(fd)
-        shutil.copyfile(out, part)
-        os.chmod(part, 0o755 & ~_umask())
-        os.replace(part, lib)       # atomic: a concurrent process sees all or nothing
+        # atomic: a concurrent process sees all or nothing
+        atomic_writer(lib, lambda part: shutil.copyfile(out, part), mode=0o755)
     return lib, True
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def write_dependencies(solver, path) -> Path:

@@ -86,7 +86,7 @@ def check_output_path(option: str, path, *, directory: bool = False) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise UsageError(f"{option} {path}: {probe} is not a directory")
-    from analysis.evaluation.trajectory import deferred_interrupts
+    from plant.storage import deferred_interrupts
 
     try:
         with deferred_interrupts():
@@ -293,7 +293,7 @@ def _on_signal(signum, frame):
         sys.stderr.flush()
         os._exit(EXIT_CODES[signum])
     exc = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
-    writer = sys.modules.get("analysis.evaluation.trajectory")
+    writer = sys.modules.get("plant.storage")
     if writer is not None:
         writer.interrupt(exc)              # deferred while a temporary file is being named
     else:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from analysis.evaluation.trajectory import atomic_write_bytes
+from plant.storage import atomic_write_bytes
 from analysis.tuning.tune import LOCAL_METHODS, METHODS, tune_pid
 from analysis.tuning.objective import (OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES, margins_ms,
                                        response)

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from analysis.evaluation.trajectory import atomic_writer
+from plant.storage import atomic_writer
 
 __all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES", "Bookmark", "Link"]
 

@@ -13,7 +13,8 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.evaluation.trajectory import Trajectory, atomic_writer
+from analysis.evaluation.trajectory import Trajectory
+from plant.storage import atomic_writer
 
 
 #: The most points a plotted line keeps (:func:`envelope`): a 15 000-sample run drawn on a
