@@ -20,6 +20,7 @@ from typing import Mapping
 import numpy as np
 
 from plant import CartPole
+from plant.model import check_plant
 from plant.validation import check_positive
 
 from analysis.common import executors as _ex
@@ -171,8 +172,7 @@ def head_to_head(controllers, plant, *, theta0=(0.2, 0.4, 0.6, 0.8, 1.0),
     for k, f in controllers.items():
         if not callable(f):
             raise ValueError(f"controllers[{k!r}] must be a factory plant -> Controller")
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     th = _grid("theta0", theta0)
     fl = _grid("force_limits", force_limits, positive=True)
     theta0_force = float(_grid("theta0_force", [theta0_force])[0])

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant import CartPole
+from plant.model import check_plant
 from plant.validation import check_positive, check_real
 
 from plant.disturbances import Disturbance, DisturbanceForce
@@ -140,8 +140,7 @@ class PushResponse:
 def _check(factory, plant):
     if not callable(factory):
         raise TypeError("factory must be a factory plant -> Controller")
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
 
 
 def cart_step(factory, plant, *, step=0.5, t_final=10.0, dt=1e-3, integrator="paper",

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.base import compiled_law_of
-from plant import CartPole
+from plant.model import check_plant
 from plant.validation import check_int, check_positive, check_real
 
 from analysis.simulation.batch import rollout_batch
@@ -151,8 +151,7 @@ def push_state(plant, impulse) -> np.ndarray:
     """
     from plant import linearize
 
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     j = check_real("impulse", impulse)
     b = np.array(linearize(plant).B, dtype=float).ravel()
     return np.array([0.0, j * b[1], 0.0, j * b[3]])
@@ -167,8 +166,7 @@ def _check_levels(name, levels, low=0.0):
 
 
 def _check_common(plant, factories, t_final, theta0):
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     if not hasattr(factories, "items") or not factories:
         raise TypeError("factories must be a non-empty mapping name -> factory(plant, dt=...)")
     for name, fac in factories.items():

@@ -32,7 +32,7 @@ from typing import Mapping
 import numpy as np
 
 from controllers.base import compiled_law_of
-from plant import CartPole
+from plant.model import check_plant
 
 from analysis.robustness.sampled import AtRate, clopper_pearson_interval, monte_carlo, one_at_a_time
 from analysis.robustness.attraction import region_of_attraction
@@ -201,8 +201,7 @@ def robustness_study(plant, factories, *, quick=False, cache=True, executor=None
     -------
     RobustnessStudy
     """
-    if not isinstance(plant, CartPole):
-        raise TypeError(f"plant must be a CartPole, got {type(plant).__name__}")
+    check_plant(plant)
     if not isinstance(factories, Mapping):
         raise TypeError("factories must be a mapping name -> factory")
     size = dict(STUDY)
