@@ -3,8 +3,9 @@ cluster.
 
 Every sweep (:func:`analysis.experiments.compare.compare`, :func:`analysis.rollout_batch`'s generic path,
 :func:`analysis.robustness.sampled.monte_carlo`, :func:`analysis.robustness.sampled.region_of_attraction`)
-cuts its rows into chunks and hands :func:`run_chunks` a function and the chunks; this module
-is the only place that makes a worker pool. Results come back keyed by chunk, so they do not
+cuts its rows into chunks and hands :func:`run_chunks` a function and the chunks; the PDF
+renderer hands :func:`run_forked` its pages, which forked workers inherit. This module is the
+only place that makes a worker pool. Results come back keyed by chunk, so they do not
 depend on the executor, the number of workers or the order in which chunks finish. A chunk
 whose worker died is reported, not fatal: the finished chunks are kept and the caller says
 what is missing.
@@ -169,6 +170,112 @@ def chunk_size(n: int, workers: int, *, per_worker: int = 4, smallest: int = 1,
     """
     size = max(smallest, math.ceil(n / max(1, workers * per_worker)))
     return size if largest is None else min(size, largest)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system reports it).
+
+    Returns
+    -------
+    int
+    """
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:                          # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def can_fork() -> bool:
+    """Whether :func:`run_forked` can fork workers here: the ``fork`` start method exists
+    and this process is not itself a daemonic worker.
+
+    Returns
+    -------
+    bool
+    """
+    import multiprocessing
+
+    return ("fork" in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)
+
+
+def _forked_worker(work, claim, conn) -> None:
+    """A forked process: ``work(claim())`` to ``conn``, or ``None`` on any error (the parent
+    then does what is missing)."""
+    try:
+        conn.send(work(claim()))
+    except BaseException:                   # noqa: BLE001 - the parent redoes the items
+        try:
+            conn.send(None)
+        except BaseException:               # noqa: BLE001
+            pass
+    finally:
+        conn.close()
+
+
+def run_forked(work, n_items: int, workers: int) -> list:
+    """Run ``work(indices)`` in this process and in ``workers - 1`` forked ones, each taking
+    the next unclaimed item of ``range(n_items)`` when it is free (for items whose costs
+    differ widely and that cannot be pickled, such as matplotlib figures: a forked process
+    inherits them).
+
+    Parameters
+    ----------
+    work : callable
+        ``work(indices) -> result``, where ``indices`` is an iterator of the item indices
+        this process claims; the result must pickle (it comes back through a pipe).
+    n_items : int
+        How many items there are.
+    workers : int
+        Processes in all, this one included (see :func:`can_fork`).
+
+    Returns
+    -------
+    list
+        This process's result first, then each forked worker's, ``None`` where a worker
+        failed or died (its claimed items are then missing from every result).
+
+    See Also
+    --------
+    run_chunks : the pool for picklable chunks.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    counter = ctx.Value("l", 0)
+
+    def claim():
+        while True:
+            with counter.get_lock():
+                i = counter.value
+                counter.value += 1
+            if i >= n_items:
+                return
+            yield i
+
+    procs = []
+    try:
+        for _ in range(workers - 1):
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_forked_worker, args=(work, claim, send), daemon=True)
+            proc.start()
+            send.close()
+            procs.append((proc, recv))
+        results = [work(claim())]
+        for proc, recv in procs:
+            try:
+                got = recv.recv()
+            except (EOFError, OSError):
+                got = None
+            proc.join()
+            results.append(got)
+    finally:
+        for proc, recv in procs:
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            recv.close()
+    return results
 
 
 def _picklable(obj) -> bool:

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from analysis.common.executors import can_fork, run_forked, usable_cores
 from plant.storage import atomic_writer
 
 __all__ = ["write_pdf", "render_workers", "PARALLEL_MIN_PAGES", "Bookmark", "Link"]
@@ -78,19 +79,11 @@ def render_workers(n_pages: int, workers=None) -> int:
     workers : int or None
         The most processes to use (``None``: every core this process may run on).
     """
-    import multiprocessing
-    import os
-
     if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:                          # pragma: no cover - not Linux
-            workers = os.cpu_count() or 1
+        workers = usable_cores()
     elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1 or None, got {workers!r}")
-    if (workers <= 1 or n_pages < PARALLEL_MIN_PAGES
-            or "fork" not in multiprocessing.get_all_start_methods()
-            or multiprocessing.current_process().daemon):
+    if workers <= 1 or n_pages < PARALLEL_MIN_PAGES or not can_fork():
         return 1
     try:
         import pypdf  # noqa: F401
@@ -101,96 +94,44 @@ def render_workers(n_pages: int, workers=None) -> int:
 
 def _pdf_bytes(pages, metadata) -> bytes:
     """The pages as one PDF (TrueType text), in memory."""
-    return _render_claimed(pages, metadata, None)[1]
+    return _render(pages, metadata, range(len(pages)))[1]
 
 
-def _render_claimed(pages, metadata, counter):
-    """``(order, pdf)``: the pages this process claimed from ``counter`` (a shared
-    ``multiprocessing.Value``; ``None``: every page, in order) rendered into one PDF, and
-    their indices in the order drawn. Each process subsets its fonts once, at the end."""
+def _render(pages, metadata, indices):
+    """``(order, pdf)``: the pages at ``indices`` (an iterator, consumed as they are drawn)
+    rendered into one PDF, and their indices in the order drawn. Each process subsets its
+    fonts once, at the end."""
     import io
 
     import matplotlib
     from matplotlib.backends.backend_pdf import PdfPages
 
-    def claim():
-        if counter is None:
-            yield from range(len(pages))
-            return
-        while True:
-            with counter.get_lock():
-                i = counter.value
-                counter.value += 1
-            if i >= len(pages):
-                return
-            yield i
-
     order = []
     buf = io.BytesIO()
     with matplotlib.rc_context({"pdf.fonttype": 42}):
         with PdfPages(buf, metadata=metadata) as pdf:
-            for i in claim():
+            for i in indices:
                 pdf.savefig(pages[i])
                 order.append(i)
     return order, buf.getvalue()
 
 
-def _worker(pages, metadata, counter, conn) -> None:
-    """A forked render process: its pages and their PDF to ``conn``, or ``None`` on any
-    error (the parent then draws what is missing)."""
-    try:
-        conn.send(_render_claimed(pages, metadata, counter))
-    except BaseException:                   # noqa: BLE001 - the parent redraws the pages
-        try:
-            conn.send(None)
-        except BaseException:               # noqa: BLE001
-            pass
-    finally:
-        conn.close()
-
-
 def _render_parallel(pages, metadata, workers) -> bytes:
-    """The pages drawn by this process and ``workers - 1`` forked ones, each claiming the
-    next undrawn page when it is free (the pages' costs differ tenfold), merged in page order
-    with ``pypdf``; this process's metadata is kept. A page a worker claimed but did not
-    deliver (it failed or died) is drawn here."""
+    """The pages drawn by this process and ``workers - 1`` forked ones
+    (:func:`analysis.common.executors.run_forked`), each claiming the next undrawn page when
+    it is free (the pages' costs differ tenfold), merged in page order with ``pypdf``; this
+    process's metadata is kept. A page a worker claimed but did not deliver (it failed or
+    died) is drawn here."""
     import io
-    import multiprocessing
 
     import pypdf
 
-    ctx = multiprocessing.get_context("fork")
-    counter = ctx.Value("l", 0)
-    procs = []
-    try:
-        for _ in range(workers - 1):
-            recv, send = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_worker, args=(pages, metadata, counter, send),
-                               daemon=True)
-            proc.start()
-            send.close()
-            procs.append((proc, recv))
-        own_order, own_pdf = _render_claimed(pages, metadata, counter)
-        parts = [(own_order, own_pdf)]
-        for proc, recv in procs:
-            try:
-                got = recv.recv()
-            except (EOFError, OSError):
-                got = None
-            proc.join()
-            if got is not None:
-                parts.append(got)
-    finally:
-        for proc, recv in procs:
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
-            recv.close()
+    parts = [got for got in run_forked(lambda indices: _render(pages, metadata, indices),
+                                       len(pages), workers) if got is not None]
     drawn = {i for order, _ in parts for i in order}
     missing = [i for i in range(len(pages)) if i not in drawn]
     if missing:
-        sub = [pages[i] for i in missing]
-        parts.append((missing, _render_claimed(sub, metadata, None)[1]))
+        parts.append((missing, _render(pages, metadata, iter(missing))[1]))
     readers = [(order, pypdf.PdfReader(io.BytesIO(pdf))) for order, pdf in parts]
     where = {i: (reader, j) for order, reader in readers for j, i in enumerate(order)}
     writer = pypdf.PdfWriter()
