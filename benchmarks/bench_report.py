@@ -79,7 +79,7 @@ def render(pdf) -> None:
     """Wall time of writing the quick report's pages serially and in parallel."""
     sys.path.insert(0, ROOT)
     import reports.pages.comparison as comparison
-    from reports.figures.plots import PAGE_SIZE
+    from reports.document.layout import PAGE_SIZE
     from reports.document.writer import render_workers, write_pdf
 
     captured = []

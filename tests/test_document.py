@@ -8,7 +8,8 @@ import pytest
 
 from analysis.evaluation.trajectory import Trajectory
 from reports.document.outline import Section, assemble
-from reports.figures.plots import PAGE_SIZE, page_figure, plot_families
+from reports.figures.plots import plot_families
+from reports.document.layout import PAGE_SIZE, page_figure
 from reports.document.writer import Bookmark, Link, write_pdf
 from reports.figures.style import controller_style
 

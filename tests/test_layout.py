@@ -7,7 +7,7 @@ and :class:`matplotlib.axes.Axes` drawing recorded, so only what was actually dr
 * **overlap**: the window extents (pixels) of two drawn, non-empty texts of one figure may
   not intersect by more than ``OVERLAP_PX`` in both directions (texts of different axes, of
   the figure and of axes alike: a findings line running over a tick label is caught);
-* **emptiness**: the printable area (the page less :data:`reports.figures.plots.MARGIN` on each
+* **emptiness**: the printable area (the page less :data:`reports.document.layout.MARGIN` on each
   side) is cut into square cells of ``CELL_IN`` inches; a cell is *used* when it meets the
   extent of a drawn text, of a drawn axes with its axis on (a plot fills its box), of a
   legend, or of a figure-level patch or line (a table's rules and bands). The emptiness is
@@ -23,7 +23,7 @@ import pytest
 from matplotlib.axes import Axes
 from matplotlib.text import Text
 
-from reports.figures.plots import MARGIN
+from reports.document.layout import MARGIN
 
 #: Tolerated overlap of two text extents (pixels at the figure's dpi, in each direction).
 OVERLAP_PX = 1.0
@@ -112,7 +112,7 @@ def layout(fig):
 # the measure itself, on pages built to pass and to fail
 # --------------------------------------------------------------------------------------------
 def test_the_measure_sees_an_overlap_and_an_empty_page():
-    from reports.figures.plots import page_figure, text_page
+    from reports.document.layout import page_figure, text_page
 
     fig = page_figure("a title")
     fig.text(0.3, 0.5, "some words here", fontsize=10)
@@ -237,7 +237,7 @@ def test_no_page_of_the_quick_report_is_more_than_two_thirds_empty(quick_pages):
 # the helpers the layout relies on
 # --------------------------------------------------------------------------------------------
 def test_table_cells_wrap_at_spaces_and_hyphens_never_inside_a_word():
-    from reports.figures.plots import _wrap, draw_table, page_figure
+    from reports.document.layout import _wrap, draw_table, page_figure
 
     cell = "PID RMSE-optimised by differential evolution, seed 0"
     for width in (6, 9, 12, 20):
@@ -259,7 +259,8 @@ def test_table_cells_wrap_at_spaces_and_hyphens_never_inside_a_word():
 
 
 def test_table_height_is_the_height_draw_table_uses():
-    from reports.figures.plots import PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
+    from reports.document.layout import (PAGE_SIZE, TABLE_FONT, draw_table, page_figure,
+                                         table_height)
 
     header = ("controller", "why not")
     rows = [("PID", "not balanced: max |theta| = 0.07311 rad in the last 1 s (needs < 0.01); "
@@ -273,7 +274,7 @@ def test_table_height_is_the_height_draw_table_uses():
 
 
 def test_a_table_over_two_pages_splits_its_rows_evenly():
-    from reports.figures.plots import table_pages
+    from reports.document.layout import table_pages
 
     rows = [(str(i), f"entry {i}") for i in range(80)]     # one page holds about 70
     pages = table_pages(rows, ("n", "text"), title="t")

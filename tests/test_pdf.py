@@ -10,7 +10,8 @@ import pypdf
 import pytest
 from matplotlib.lines import Line2D
 
-from reports.figures.plots import page_figure, plot_response, table_pages, text_page
+from reports.figures.plots import plot_response
+from reports.document.layout import page_figure, table_pages, text_page
 from reports.document.writer import PARALLEL_MIN_PAGES, render_workers, write_pdf
 
 FORK = "fork" in multiprocessing.get_all_start_methods()

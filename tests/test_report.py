@@ -14,7 +14,7 @@ import reports.pages.comparison as comparison
 from reports.pages.comparison import build_report
 from reports.document.outline import MAIN_PAGES
 from reports.pages.scenarios import SCENARIO_COLUMNS
-from reports.figures.plots import PAGE_SIZE, draw_table, page_figure, table_pages
+from reports.document.layout import PAGE_SIZE, draw_table, page_figure, table_pages
 
 TINY = (Scenario(name="tiny upright", s0=(0.0, 0.0, 0.2, 0.0), t_final=1.5, track=3.0,
                  description="A short balancing run for the tests."),

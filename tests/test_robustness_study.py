@@ -220,7 +220,7 @@ def test_the_machine_note_names_cpu_cores_and_load():
 # -- the pages -------------------------------------------------------------------------------
 def test_the_robustness_pages_state_counts_intervals_and_the_b_rule():
     from analysis.robustness.study import robustness_study
-    from reports.figures.plots import PAGE_SIZE
+    from reports.document.layout import PAGE_SIZE
     from reports.figures.robustness import robustness_pages
 
     line = standard_controllers(PAPER_PLANT, names=["LQR-fc", "PID-RMSE"])

@@ -8,7 +8,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from analysis.experiments.compare import Comparison, Row
 from analysis.scenarios.scenario import Scenario
-from reports.figures.plots import PAGE_SIZE
+from reports.document.layout import PAGE_SIZE
 from reports.pages.summary import (answer_paragraphs, failure_code, matrix_cell, matrix_pages,
                              weighting_sentence)
 

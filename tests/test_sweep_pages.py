@@ -12,7 +12,7 @@ from analysis.linear.stability import margins, sampled_margins
 from analysis.robustness.stress import delay_sweep, noise_sweep, push_sweep
 from controllers import LQR, PID
 from plant import PAPER, CartPole
-from reports.figures.plots import PAGE_SIZE
+from reports.document.layout import PAGE_SIZE
 from reports.pages.margins import margin_appendix_pages, margins_summary_page, summary_rows
 from reports.figures.style import controller_style
 from reports.figures.sweeps import SWEEP_HEADER, sweep_pages, sweep_rows

@@ -14,7 +14,7 @@ from __future__ import annotations
 import textwrap
 from dataclasses import dataclass
 
-from reports.figures.plots import MARGIN, PAGE_SIZE, number_pages, page_figure
+from reports.document.layout import MARGIN, PAGE_SIZE, number_pages, page_figure
 from reports.document.writer import Bookmark, Link
 
 __all__ = ["Section", "Document", "assemble", "MAIN_PAGES"]

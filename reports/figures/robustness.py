@@ -441,7 +441,7 @@ def robustness_pages(study) -> tuple[list[Figure], list[Figure]]:
     """
     from analysis.robustness.study import ROA_NEIGHBOURHOOD, STUDY, interval_note
 
-    from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
+    from reports.document.layout import MARGIN, PAGE_SIZE, page_figure, stacked_table_pages
 
     study = _check_study(study)
     mc = study.joint

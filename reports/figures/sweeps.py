@@ -205,9 +205,9 @@ def sweep_pages(delay: StressSweep, noise: StressSweep, push: StressSweep) -> li
     Returns
     -------
     list of matplotlib.figure.Figure
-        Two pages of :data:`reports.figures.plots.PAGE_SIZE`.
+        Two pages of :data:`reports.document.layout.PAGE_SIZE`.
     """
-    from reports.figures.plots import MARGIN, PAGE_SIZE, draw_table, page_figure
+    from reports.document.layout import MARGIN, PAGE_SIZE, draw_table, page_figure
 
     _check(delay, noise, push)
     sweeps = (delay, noise, push)

@@ -56,8 +56,9 @@ from plant import PAPER, CartPole, PlantParams
 from plant.validation import check_bool, check_int
 
 from reports.document.outline import Section, assemble
-from reports.figures.plots import (MARGIN, PAGE_SIZE, page_figure, save_figure, table_and_plot_page,
-                             table_height, table_pages, text_page)
+from reports.figures.plots import save_figure
+from reports.document.layout import (MARGIN, PAGE_SIZE, page_figure, table_and_plot_page,
+                                     table_height, table_pages, text_page)
 from reports.document.writer import write_pdf
 from reports.pages.findings import findings  # noqa: F401 - public here since the report began
 from reports.pages.scenarios import runs_page, scenario_pages, success_rule
@@ -197,7 +198,7 @@ def _title_pages(plant, scenarios, names, quick):
                       + (" -- QUICK CHECK (fewer scenarios, shorter runs, fewer "
                          "controllers)" if quick else "")
                       + ". Reproduces and extends " + PAPER_CITATION + ".")
-    from reports.figures.plots import draw_table, header_depth
+    from reports.document.layout import draw_table, header_depth
 
     W, H = PAGE_SIZE
     top = H - header_depth("Title", "x" * 250) - 0.15
@@ -629,7 +630,7 @@ def _entries(scen) -> tuple:
 def _setup_pages(cmp, scenarios) -> list:
     """The set-up: every controller's rate, measurements, knowledge and estimator
     (:mod:`reports.pages.setup`), then the scenarios (on the same page when they fit)."""
-    from reports.figures.plots import draw_table, header_depth
+    from reports.document.layout import draw_table, header_depth
     from reports.pages.setup import SETUP_HEADER, SETUP_NOTE, setup_rows
 
     header, rows, note = _overview_table(scenarios)

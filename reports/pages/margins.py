@@ -88,9 +88,10 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
     Returns
     -------
     matplotlib.figure.Figure
-        Of :data:`reports.figures.plots.PAGE_SIZE`.
+        Of :data:`reports.document.layout.PAGE_SIZE`.
     """
-    from reports.figures.plots import MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure, table_height
+    from reports.document.layout import (MARGIN, PAGE_SIZE, TABLE_FONT, draw_table, page_figure,
+                                         table_height)
 
     items = _check_named(named)
     rows = summary_rows(items)
@@ -123,7 +124,7 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
 
 
 def _grid(fig, n, top, bottom, cols=2):
-    from reports.figures.plots import MARGIN, PAGE_SIZE
+    from reports.document.layout import MARGIN, PAGE_SIZE
 
     W, H = PAGE_SIZE
     rows = max(1, math.ceil(n / cols))
@@ -203,7 +204,7 @@ def margin_appendix_pages(named, radius: float = 3.0) -> list:
     """
     from plant.validation import check_positive
 
-    from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure
+    from reports.document.layout import MARGIN, PAGE_SIZE, page_figure
 
     radius = check_positive("radius", radius)
     items = [(n, m) for n, m in _check_named(named) if isinstance(m, Margins)]

@@ -15,7 +15,7 @@ import numpy as np
 
 from analysis.common.machine import Machine, machine
 
-from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure
+from reports.document.layout import MARGIN, PAGE_SIZE, page_figure
 from reports.figures.style import controller_style
 
 __all__ = ["mpc_pages", "scenario_numbers", "solve_time_rows", "SOLVE_TIME_HEADER",
@@ -205,14 +205,14 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
         y -= (0.16 * text.count("\n") + 0.45) / H
     appendix = []
     if rows:
-        from reports.figures.plots import draw_table, table_pages
+        from reports.document.layout import draw_table, table_pages
 
         fig.text(MARGIN / W, y, "\n".join(textwrap.wrap(
             "Solve time per controller sample, over the comparison's runs (misses: calls "
             "longer than the deadline, its sample time where it has none; fallbacks: samples "
             "that used the shifted plan or the LQR)", 115)), fontsize=7.5, va="top",
             weight="bold", linespacing=1.3)
-        from reports.figures.plots import table_height
+        from reports.document.layout import table_height
 
         draw_table(fig, SUMMARY_HEADER, rows, y * H - 0.45)
         every = solve_time_rows(cmp)

@@ -19,7 +19,8 @@ from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 from plant.validation import check_bool
 
-from reports.figures.plots import response_figure, save_figure, table_pages
+from reports.figures.plots import response_figure, save_figure
+from reports.document.layout import table_pages
 from reports.document.writer import write_pdf
 
 
@@ -114,7 +115,8 @@ def run_grid_pages(runs, title: str, per_page: int = 3) -> list:
     -------
     list of Figure
     """
-    from reports.figures.plots import MARGIN, PAGE_SIZE, envelope, page_figure
+    from reports.figures.plots import envelope
+    from reports.document.layout import MARGIN, PAGE_SIZE, page_figure
 
     if isinstance(per_page, bool) or not isinstance(per_page, int) or not 1 <= per_page <= 6:
         raise ValueError(f"per_page must be an integer in [1, 6], got {per_page!r}")

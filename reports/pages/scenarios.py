@@ -12,8 +12,9 @@ import textwrap
 
 from analysis.evaluation.verdict import describe
 
-from reports.figures.plots import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
-                      plot_families, table_height, table_pages)
+from reports.figures.plots import plot_families
+from reports.document.layout import (MARGIN, PAGE_SIZE, draw_table, header_depth, page_figure,
+                                     table_height, table_pages)
 from reports.figures.style import family
 
 __all__ = ["SCENARIO_COLUMNS", "scenario_pages", "runs_page", "success_rule"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from analysis.experiments.lineup import controller_setup
 
-from reports.figures.plots import table_pages
+from reports.document.layout import table_pages
 
 __all__ = ["setup_page", "setup_rows", "SETUP_HEADER", "SETUP_NOTE"]
 

@@ -21,7 +21,7 @@ import numpy as np
 from analysis.evaluation.metrics import describe_cost
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, describe
 
-from reports.figures.plots import MARGIN, PAGE_SIZE, page_figure, table_pages
+from reports.document.layout import MARGIN, PAGE_SIZE, page_figure, table_pages
 
 __all__ = ["key_findings", "graded_figure", "design_pages", "design_rows"]
 
@@ -308,7 +308,7 @@ def design_pages(plant, factories, descriptions=None, note: str = "") -> list:
     """
     import textwrap
 
-    from reports.figures.plots import header_depth, table_height, text_page
+    from reports.document.layout import header_depth, table_height, text_page
 
     rows = design_rows(plant, factories)
     header = ("controller", "reads", "design", "gains", "closed-loop poles (1/s)")
@@ -509,7 +509,7 @@ def matrix_pages(cmp) -> list:
     Returns
     -------
     list of Figure
-        One page of :data:`reports.figures.plots.PAGE_SIZE`.
+        One page of :data:`reports.document.layout.PAGE_SIZE`.
     """
     import textwrap
 
@@ -808,7 +808,7 @@ def answer_pages(cmp) -> list:
     -------
     list of Figure
     """
-    from reports.figures.plots import text_page
+    from reports.document.layout import text_page
 
     return text_page("The answer: which controller, and what changes it",
                      answer_paragraphs(cmp), fontsize=8.5)
