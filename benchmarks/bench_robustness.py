@@ -246,7 +246,7 @@ def _mpc(plant, n, interpreted):
         t = time.perf_counter()
         with contextlib.redirect_stdout(out):
             code = cli(["robustness", "--controllers", "MPC", "--samples", str(n),
-                        "--no-progress", *extra])
+                        "--quiet", *extra])
         t = time.perf_counter() - t
         cpu = _children_cpu() - c0
         lines = out.getvalue().splitlines()

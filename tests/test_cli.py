@@ -27,6 +27,44 @@ def test_every_option_has_help_text():
                 assert action.help, f"cartpole {name} {action.option_strings} has no help"
 
 
+def _options():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    return {name: {o for a in p._actions for o in a.option_strings}
+            for name, p in sub.choices.items()}
+
+
+def test_one_spelling_for_progress_and_parallelism():
+    """--quiet wherever progress bars are shown, --workers wherever work runs in parallel,
+    and none of the other spellings anywhere."""
+    opts = _options()
+    for name, flags in opts.items():
+        assert not flags & {"--serial", "--no-progress", "--scheduler", "--render-workers"}, name
+    assert {n for n, f in opts.items() if "--quiet" in f} == {
+        "report", "compare", "reproduce", "tune", "robustness"}
+    assert {n for n, f in opts.items() if "--workers" in f} == {"report", "compare",
+                                                                 "robustness"}
+
+
+@pytest.mark.parametrize("argv, allowed", [
+    (["compare", "--workers", "0"], "1..1024"),
+    (["compare", "--workers", "two"], "an integer"),
+    (["compare", "--workers", "dask"], "an integer"),          # no Dask for compare
+    (["robustness", "--workers", "2000"], "1..1024"),
+    (["robustness", "--workers", "many"], "'dask' or a scheduler address"),
+])
+def test_bad_workers_are_one_line_exit_2(argv, allowed, capsys):
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--workers" in err and allowed in err, err
+
+
+def test_report_writes_into_the_current_folder_by_default():
+    parser = build_parser()
+    args = parser.parse_args(["report"])
+    assert str(args.out) == "comparison.pdf"       # relative: the folder it is run from
+
+
 def test_bad_argument_is_one_line_and_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--gains", "1", "2", "x"])
@@ -198,7 +236,7 @@ def test_params_file_is_the_plant_of_simulate_and_margins(rig_file, capsys):
     assert main(["margins", "--lqr", "--params", str(path)]) == 0
     assert "plant rig:" in capsys.readouterr().out
     assert main(["robustness", "--params", str(path), "--samples", "2", "--controllers", "lqr",
-                 "--no-progress"]) in (0, 1)
+                 "--quiet"]) in (0, 1)
     assert capsys.readouterr().out.startswith("plant rig: 2 samples")
 
 
@@ -225,7 +263,7 @@ def test_compare_on_a_plant_file_designs_and_simulates_on_it(rig_file, capsys, t
     rig, path = rig_file
     out = tmp_path / "c.csv"
     assert main(["compare", "--params", str(path), "--only", "paper", "CTMS",
-                 "--controllers", "LQR", "--serial", "--quiet", "--csv", str(out)]) == 0
+                 "--controllers", "LQR", "--workers", "1", "--quiet", "--csv", str(out)]) == 0
     rows = {r["scenario"]: r for r in csv.DictReader(out.open())}
     plant = CartPole(rig)
     # the paper scenario runs its controllers at the comparison's 100 Hz: a discrete LQR

@@ -32,24 +32,41 @@ def test_every_item_is_claimed_once_and_an_unpicklable_item_reaches_the_workers(
 
 
 @pytest.mark.skipif(not FORK, reason="needs fork")
-def test_a_failing_worker_gives_none_and_its_items_are_missing():
+def test_a_failing_worker_gives_none():
     parent = os.getpid()
 
     def work(indices):
-        got = []
-        for i in indices:
-            if os.getpid() != parent:
-                raise RuntimeError("refused in a worker")
-            got.append(i)
-        return got
+        if os.getpid() != parent:
+            raise RuntimeError("refused in a worker")
+        return list(indices)
 
-    results = run_forked(work, 30, 2)
-    assert results[1] is None
-    assert len(results[0]) in (29, 30)           # the worker claimed at most one, then failed
-    assert set(results[0]) <= set(range(30)) and len(set(results[0])) == len(results[0])
+    results = run_forked(work, 30, 3)
+    assert results[1:] == [None, None]
+    assert results[0] == list(range(30))     # the workers claimed nothing before failing
 
 
 def test_one_process_runs_here_and_the_core_count_is_the_affinity():
     assert run_forked(lambda idx: list(idx), 5, 1) == [[0, 1, 2, 3, 4]]
     assert usable_cores() == len(os.sched_getaffinity(0))
     assert can_fork() == FORK
+
+
+def _square(chunk):
+    return [v * v for v in chunk]
+
+
+def test_a_number_of_processes_is_an_executor():
+    from analysis.common.executors import InProcess, n_workers, resolve, run_chunks
+
+    kind, ex = resolve(1)
+    assert kind == "map" and isinstance(ex, InProcess)
+    assert resolve(3) == ("local", 3) and n_workers("local", 3) == 3
+    assert n_workers("local", None) == (os.cpu_count() or 1)
+    chunks = [list(range(k, k + 3)) for k in range(0, 12, 3)]
+    expected = [[v * v for v in c] for c in chunks]
+    for executor in (None, 1, 2):
+        assert run_chunks(_square, chunks, executor) == (expected, {})
+    with pytest.raises(ValueError, match="executor: a number of worker processes must be >= 1"):
+        resolve(0)
+    with pytest.raises(TypeError, match="executor must be"):
+        resolve(True)

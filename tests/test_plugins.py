@@ -430,7 +430,7 @@ def test_the_report_is_written_with_every_error_as_a_row(report):
 # -- the command line -------------------------------------------------------------------------
 def test_cli_compare_takes_a_controller_spec(mine_file, capsys):
     rc = main(["compare", "--only", "paper", "--controllers", "LQR", "--controller",
-               f"Mine={mine_file}:Mine", "--quiet", "--serial"])
+               f"Mine={mine_file}:Mine", "--quiet", "--workers", "1"])
     out = capsys.readouterr().out
     assert rc == 0
     lines = [line for line in out.splitlines() if line.startswith("paper")]

@@ -198,7 +198,7 @@ def _suite(tmp_path):
 def test_cli_compare_prints_the_table_and_writes_csv(tmp_path, capsys):
     csv_path = tmp_path / "out.csv"
     rc = main(["compare", "--scenarios", str(_suite(tmp_path)), "--controllers", "PID",
-               "LQR", "--csv", str(csv_path), "--quiet", "--serial"])
+               "LQR", "--csv", str(csv_path), "--quiet", "--workers", "1"])
     out = capsys.readouterr().out
     assert rc == 0
     assert "tiny upright" in out and "tiny hanging" in out and "RMSE" in out

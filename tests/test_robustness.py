@@ -335,7 +335,7 @@ def test_cli_prints_the_table_and_writes_figures(tmp_path, capsys):
 
     out = tmp_path / "rob"
     assert main(["robustness", "--samples", "6", "--controllers", "pid-rmse", "lqr", "--roa",
-                 "--roa-grid", "5", "--out", str(out), "--no-progress"]) == 0
+                 "--roa-grid", "5", "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "PID (paper RMSE)" in text and "95 % interval" in text and "area" in text
     lqr_line = next(line for line in text.splitlines() if line.startswith("LQR "))
@@ -347,7 +347,7 @@ def test_cli_prints_the_table_and_writes_figures(tmp_path, capsys):
 @pytest.mark.parametrize("argv,needle", [
     (["--samples", "0"], "--samples"), (["--spread", "-0.2"], "spread"),
     (["--controllers", "bogus"], "--controllers"),
-    (["--samples", "2", "--scheduler", "tcp://127.0.0.1:9"], "executor"),
+    (["--samples", "2", "--workers", "tcp://127.0.0.1:9"], "executor"),
     (["--controllers", "MPC", "--samples", "0"], "--samples"),
     (["--controllers", "MPC", "--samples", "-3"], "--samples"),
     (["--controllers", "MPC-fast"], "--controllers"),
@@ -357,7 +357,7 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
     from reports.cli import main
 
     try:
-        code = main(["robustness", "--no-progress", *argv])
+        code = main(["robustness", "--quiet", *argv])
     except SystemExit as exc:               # argparse's own errors
         code = exc.code
     assert code == 2
@@ -431,14 +431,14 @@ def test_cli_on_a_local_dask_cluster_matches_the_local_run(capsys):
     from reports.cli import main
 
     argv = ["robustness", "--samples", "12", "--controllers", "pid-mae", "lqr",
-            "--no-progress"]
+            "--quiet"]
 
     def results(text):          # everything but the wall times
         return text.split("\nwall time")[0]
 
     assert main(argv) == 0
     local = capsys.readouterr().out
-    assert main(argv + ["--scheduler", "local"]) == 0
+    assert main(argv + ["--workers", "dask"]) == 0
     dask = capsys.readouterr().out
     assert "wall time" in local and results(dask) == results(local)
 

@@ -78,7 +78,7 @@ def test_cli_runs_the_mpc_and_prints_its_time_and_success_fraction(reference, ca
     from reports.cli import main
 
     assert main(["robustness", "--controllers", "MPC", "--samples", str(N),
-                 "--no-progress"]) == 0
+                 "--quiet"]) == 0
     text = capsys.readouterr().out
     assert f"{N} samples" in text and "success = " in text
     line = next(s for s in text.splitlines() if s.startswith("MPC "))
@@ -158,8 +158,8 @@ def test_the_mpc_on_a_local_dask_cluster_gives_the_local_rows(reference, capsys)
     pytest.importorskip("distributed", reason="dask.distributed not installed")
     from reports.cli import main
 
-    argv = ["robustness", "--controllers", "mpc", "--samples", str(N), "--no-progress"]
-    assert main(argv + ["--scheduler", "local"]) == 0
+    argv = ["robustness", "--controllers", "mpc", "--samples", str(N), "--quiet"]
+    assert main(argv + ["--workers", "dask"]) == 0
     dask = capsys.readouterr().out
     assert main(argv) == 0
     local = capsys.readouterr().out

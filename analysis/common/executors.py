@@ -86,7 +86,7 @@ def local_cluster(n_workers: int | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError("--scheduler local needs dask.distributed "
+        raise ValueError("a Dask LocalCluster (--workers dask) needs dask.distributed "
                          "(pip install -e \".[dask]\")") from None
     cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
                            processes=True, dashboard_address=":0")
@@ -99,12 +99,18 @@ def resolve(executor):
 
     Parameters
     ----------
-    executor : None, str, concurrent.futures.Executor, dask.distributed.Client or object
-        ``None``: a local process pool; any other object with a ``map(fn, items)`` method
-        (kind ``"map"``) runs the chunks through it, in order.
+    executor : None, int, str, concurrent.futures.Executor, dask.distributed.Client or object
+        ``None``: a local process pool over the cores; an int N >= 2: a local pool of N
+        processes; 1: this process (an :class:`InProcess`); any other object with a
+        ``map(fn, items)`` method (kind ``"map"``) runs the chunks through it, in order.
     """
     if executor is None:
         return "local", None
+    if isinstance(executor, int) and not isinstance(executor, bool):
+        if executor < 1:
+            raise ValueError(f"executor: a number of worker processes must be >= 1, got "
+                             f"{executor}")
+        return ("map", InProcess()) if executor == 1 else ("local", executor)
     if isinstance(executor, str):
         return "dask", connect(executor)
     if isinstance(executor, Executor):
@@ -113,8 +119,9 @@ def resolve(executor):
         return "dask", executor
     if callable(getattr(executor, "map", None)):
         return "map", executor
-    raise TypeError("executor must be None, a concurrent.futures.Executor, a "
-                    f"dask.distributed.Client, a scheduler address or an object with map(); "
+    raise TypeError("executor must be None, a number of processes, a "
+                    "concurrent.futures.Executor, a dask.distributed.Client, a scheduler "
+                    "address or an object with map(); "
                     f"got {type(executor).__name__}")
 
 
@@ -137,7 +144,7 @@ def n_workers(kind: str, executor) -> int:
         return max(1, getattr(executor, "_max_workers", None) or os.cpu_count() or 1)
     if kind == "map":
         return 1
-    return os.cpu_count() or 1
+    return executor or os.cpu_count() or 1
 
 
 def chunk_bounds(n: int, chunk: int) -> list[tuple[int, int]]:
@@ -363,12 +370,12 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
     if kind == "local" or isinstance(executor, ProcessPoolExecutor):
         fn, chunks, in_parent = shippable(fn, chunks)
         if in_parent:
-            return run_chunks(fn, chunks, _InProcess(), kind="map", progress=progress,
+            return run_chunks(fn, chunks, InProcess(), kind="map", progress=progress,
                               sizes=sizes)
     own = None
     if kind == "local":
         own = executor = ProcessPoolExecutor(max_workers=min(len(chunks),
-                                                             os.cpu_count() or 1))
+                                                             executor or os.cpu_count() or 1))
         kind = "futures"
     try:
         if kind == "dask":
@@ -400,8 +407,16 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
     return results, lost
 
 
-class _InProcess:
-    """Runs the chunks one after the other in this process."""
+class InProcess:
+    """An executor that runs the chunks one after the other in this process (what a single
+    worker means)."""
 
     def map(self, fn, items):
+        """``fn`` of each item, in order, lazily.
+
+        Parameters
+        ----------
+        fn : callable
+        items : iterable
+        """
         return map(fn, items)

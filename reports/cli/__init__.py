@@ -12,6 +12,7 @@ temporary or partial file is left behind.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import re
@@ -246,6 +247,76 @@ def add_rollout_options(parser, what: str = "simulated time") -> None:
     parser.add_argument("--theta-limit", type=float, default=None, metavar="RAD",
                         help="count a rollout as failed once |theta| exceeds this "
                              "(default: no limit)")
+
+
+def add_quiet_option(parser) -> None:
+    """``--quiet``: no progress bars (every subcommand that shows them)."""
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+#: The largest ``--workers`` count.
+MAX_WORKERS = 1024
+
+
+def add_workers_option(parser, *, dask: bool = False) -> None:
+    """``--workers``: where the work runs (read back by :func:`executor_from_args`).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    dask : bool
+        Also accept ``dask`` (a Dask ``LocalCluster`` on this machine) and a Dask scheduler
+        address (``tcp://host:8786``).
+    """
+    extra = ("; 'dask' starts a Dask LocalCluster on this machine and a scheduler address "
+             "(tcp://host:8786) runs on that cluster (both need the dask extra)") if dask else ""
+    parser.add_argument("--workers", default=None, metavar="N|ADDR|dask" if dask else "N",
+                        help="worker processes (default: one per core; 1 runs everything in "
+                             f"this process; the same results either way){extra}")
+
+
+def workers_from_args(args, *, dask: bool = False):
+    """The ``--workers`` value: ``None`` (the default), an ``int`` in 1..MAX_WORKERS, or,
+    with ``dask``, ``"dask"`` or a scheduler address (a ``str`` with ``://``)."""
+    value = args.workers
+    if value is None:
+        return None
+    if dask and (value == "dask" or "://" in value):
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        allowed = "an integer >= 1, 'dask' or a scheduler address" if dask else "an integer"
+        raise UsageError(f"--workers must be {allowed}; got {value!r}") from None
+    if not 1 <= n <= MAX_WORKERS:
+        raise UsageError(f"--workers must be in 1..{MAX_WORKERS}; got {n}")
+    return n
+
+
+@contextlib.contextmanager
+def executor_from_args(workers):
+    """The executor for a ``--workers`` value (:func:`workers_from_args`), closed at the end:
+    the value itself for the default (``None``) and a number of processes (see
+    :func:`analysis.common.executors.resolve`), a Dask ``LocalCluster``'s client for
+    ``"dask"``, or a client of the scheduler at an address.
+
+    Parameters
+    ----------
+    workers : None, int or str
+    """
+    if workers is None or isinstance(workers, int):
+        yield workers
+        return
+    from analysis.common import executors
+
+    client = executors.local_cluster() if workers == "dask" else executors.connect(workers)
+    try:
+        yield client
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None and workers == "dask":
+            cluster.close()
 
 
 def build_parser() -> argparse.ArgumentParser:

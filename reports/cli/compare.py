@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import (UsageError, add_controller_options, add_params_option, add_scenario_option,
-               check_output_path, controllers_from_args, params_from_args, scenarios_on_params)
+from reports.cli import (UsageError, add_controller_options, add_params_option, add_quiet_option,
+                         add_scenario_option, add_workers_option, check_output_path,
+                         controllers_from_args, executor_from_args, params_from_args,
+                         scenarios_on_params, workers_from_args)
 
 
 def add_parser(sub) -> None:
@@ -27,9 +29,8 @@ def add_parser(sub) -> None:
     p.add_argument("--all-columns", action="store_true",
                    help="print every metric (MAE, overshoot, RMS force, energy, final |x|, "
                         "solver statistics), not only the headline columns")
-    p.add_argument("--serial", action="store_true",
-                   help="run in this process instead of one worker process per core")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_workers_option(p)
+    add_quiet_option(p)
     p.set_defaults(func=_main)
 
 
@@ -49,6 +50,7 @@ def _main(args) -> int:
     if args.csv is not None and args.csv.suffix.lower() != ".csv":
         raise UsageError(f"--csv must end in .csv; got {args.csv}")
     check_output_path("--csv", args.csv)             # before the work, not after it
+    workers = workers_from_args(args)
     choice = controllers_from_args(args)
     params = params_from_args(args)
     scenarios = scenarios_on_params(args, load_suite(args.scenarios))
@@ -60,9 +62,9 @@ def _main(args) -> int:
                              f"{', '.join(repr(s.name) for s in scenarios)}")
         scenarios = tuple(s for s in scenarios if s.name in args.only)
     factories = resolve_controllers(choice, CartPole(PAPER if params is None else params))
-    executor = _Serial() if args.serial else None
-    cmp = compare(factories, scenarios, progress=not args.quiet, executor=executor,
-                  only=only_on(factories))
+    with executor_from_args(workers) as executor:
+        cmp = compare(factories, scenarios, progress=not args.quiet, executor=executor,
+                      only=only_on(factories))
     print(cmp.table(columns=COLUMNS if args.all_columns else HEADLINE))
     counted = cmp.counted()
     n_ok = sum(r.success for r in counted)
@@ -76,9 +78,3 @@ def _main(args) -> int:
         print(f"wrote {cmp.to_csv(args.csv)}")
     return 0
 
-
-class _Serial:
-    """Runs the pairs one after the other in this process."""
-
-    def map(self, fn, items):
-        return map(fn, items)

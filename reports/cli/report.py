@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import (UsageError, add_controller_options, add_params_option, add_scenario_option,
-               check_output_path, controllers_from_args, params_from_args)
+from reports.cli import (UsageError, add_controller_options, add_params_option, add_quiet_option,
+                         add_scenario_option, add_workers_option, check_output_path,
+                         controllers_from_args, executor_from_args, params_from_args,
+                         workers_from_args)
 
 
 def add_parser(sub) -> None:
@@ -23,8 +25,8 @@ def add_parser(sub) -> None:
                     "run leaves no partial file. Prints the wall time per section.")
     add_scenario_option(p)
     add_params_option(p)
-    p.add_argument("--out", type=Path, default=Path("reports/comparison.pdf"), metavar="FILE",
-                   help="the PDF to write (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=Path("comparison.pdf"), metavar="FILE",
+                   help="the PDF to write (default: %(default)s in the current folder)")
     p.add_argument("--appendix", type=Path, default=None, metavar="FILE",
                    help="write the appendix to this PDF of its own instead of after the "
                         "main part in --out")
@@ -50,10 +52,8 @@ def add_parser(sub) -> None:
                         "results, default ~/.cache/cartpole-control/results, keyed by the "
                         "inputs, the code and the package version), and store nothing; "
                         "without it, a page whose numbers came from the cache says so")
-    p.add_argument("--render-workers", type=int, default=None, metavar="N",
-                   help="processes that render the PDF's pages (default: every core; 1 "
-                        "renders them in this process; the same PDF either way)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_workers_option(p)
+    add_quiet_option(p)
     p.set_defaults(func=_main)
 
 
@@ -78,15 +78,15 @@ def _main(args) -> int:
     choice = controllers_from_args(args, quick=args.quick)
     if args.robustness_samples is not None and args.robustness_samples < 0:
         raise UsageError(f"--robustness-samples must be >= 0; got {args.robustness_samples}")
-    if args.render_workers is not None and args.render_workers < 1:
-        raise UsageError(f"--render-workers must be >= 1; got {args.render_workers}")
+    workers = workers_from_args(args)
     scenarios = load_suite(args.scenarios)
-    res = build_report(args.out, scenarios=scenarios, quick=args.quick,
-                       controllers=choice, progress=not args.quiet,
-                       preview=args.preview, params=args.params,
-                       robustness_samples=args.robustness_samples,
-                       cache=not args.no_cache, render_workers=args.render_workers,
-                       appendix=args.appendix)
+    with executor_from_args(workers) as executor:
+        res = build_report(args.out, scenarios=scenarios, quick=args.quick,
+                           controllers=choice, progress=not args.quiet,
+                           preview=args.preview, params=args.params,
+                           robustness_samples=args.robustness_samples,
+                           cache=not args.no_cache, executor=executor,
+                           render_workers=workers, appendix=args.appendix)
     print(timing_table(res))
     print(f"wrote {res.path} ({len(res.pages)} pages; main part {res.main_pages})")
     if args.appendix is not None:

@@ -6,6 +6,8 @@ from analysis.common.tables import format_table
 
 def add_parser(sub) -> None:
     """Register ``cartpole reproduce``."""
+    from reports.cli import add_quiet_option
+
     p = sub.add_parser(
         "reproduce", help="regenerate the paper's figures and metrics table",
         description="Run the paper's gain sets (figures 2-7) on the paper's plant with its "
@@ -19,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--skip-tuning", action="store_true",
                    help="do not rerun the paper's optimisations (figures 5 and 7 then use the "
                         "paper's published gains only)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet_option(p)
     p.set_defaults(func=_main)
 
 

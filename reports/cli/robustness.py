@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import UsageError, add_plant_options, plant_from_args
+from reports.cli import (UsageError, add_plant_options, add_quiet_option, add_workers_option,
+                         executor_from_args, plant_from_args, workers_from_args)
 
 #: --controllers choice -> name in analysis.robustness.sampled.default_controllers()
 CHOICES = {"pid-rmse": "PID (paper RMSE)", "pid-mae": "PID (paper MAE)", "lqr": "LQR",
@@ -41,7 +42,7 @@ def add_parser(sub) -> None:
                    help=f"controllers to study, from {', '.join(names)} (any case; default: "
                         "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
                         "designed on the nominal plant and run through the generic harness in "
-                        "worker processes (or on the --scheduler cluster): 100 samples take "
+                        "worker processes (or on the --workers cluster): 100 samples take "
                         "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
                         "compiled to C (see --no-codegen)")
     p.add_argument("--samples", type=int, default=None, metavar="N",
@@ -70,14 +71,11 @@ def add_parser(sub) -> None:
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
                    help="points per axis of the region-of-attraction grid, 2 to "
                         f"{MAX_ROA_GRID} (default: %(default)s)")
-    p.add_argument("--scheduler", default=None, metavar="ADDR|local",
-                   help="run on a Dask cluster: a scheduler address (tcp://host:8786), or "
-                        "'local' to start a LocalCluster on this machine (needs the dask "
-                        "extra); default: local processes")
+    add_workers_option(p, dask=True)
     add_plant_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write the figures as PNG into DIR")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    add_quiet_option(p)
     p.set_defaults(func=_main)
 
 
@@ -106,6 +104,7 @@ def _main(args) -> int:
         raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {samples}")
     if args.roa and not 2 <= args.roa_grid <= MAX_ROA_GRID:
         raise UsageError(f"--roa-grid must be in 2..{MAX_ROA_GRID}, got {args.roa_grid}")
+    workers = workers_from_args(args, dask=True)
     plant = plant_from_args(args)
     every = default_controllers()
     controllers = {}
@@ -119,20 +118,10 @@ def _main(args) -> int:
                 print(f"note: no C compiler found: the {LINEUP_CHOICES[c]}'s solver runs in "
                       "CasADi's interpreter (the same rows, 2-4x slower)")
     chosen = list(controllers)
-    client = None
-    executor = None
-    try:
-        if args.scheduler == "local":
-            from analysis.common.executors import local_cluster
-
-            client = executor = local_cluster()
-        elif args.scheduler is not None:
-            from analysis.common.executors import connect
-
-            client = executor = connect(args.scheduler)
+    with executor_from_args(workers) as executor:
         mc = monte_carlo(controllers, plant, samples, spread=args.spread, seed=args.seed,
                          distribution=args.distribution, track=args.track, executor=executor,
-                         progress=not args.no_progress)
+                         progress=not args.quiet)
         print(f"plant {plant.params.name}: {samples} samples, {args.distribution} spread "
               f"{args.spread:g}, seed {args.seed}; success = "
               f"{describe(track=mc.settings.track)}\n")
@@ -159,18 +148,12 @@ def _main(args) -> int:
             for name in chosen:
                 roas[name] = region_of_attraction(
                     controllers[name], plant, th, thd, track=mc.settings.track,
-                    executor=executor, progress=not args.no_progress, name=name)
+                    executor=executor, progress=not args.quiet, name=name)
             print("\nregion of attraction (theta0 x theta_dot0 grid "
                   f"{args.roa_grid} x {args.roa_grid}):")
             for name, r in roas.items():
                 print(f"  {name:20s} area {r.area:.4g} rad^2/s ({100 * r.fraction:.1f} % of "
                       "the cells)" + (f"; {r.message}" if r.message else ""))
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None and args.scheduler == "local":
-                cluster.close()
     if args.out is not None:
         written = [save_figure(success_rate_figure(mc), args.out / "success_rate.png"),
                    save_figure(metric_boxplot_figure(mc), args.out / "metrics_boxplot.png")]

@@ -11,8 +11,8 @@ from analysis.tuning.objective import (OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_M
 from analysis.scenarios.scenario import VARIABLE_PARAMS, scenario_grid
 from controllers import PID
 
-from reports.cli import (add_plant_options, add_rollout_options, check_figure_path, check_output_path,
-               plant_from_args, steps_note)
+from reports.cli import (add_plant_options, add_quiet_option, add_rollout_options,
+                         check_figure_path, check_output_path, plant_from_args, steps_note)
 
 
 def add_parser(sub) -> None:
@@ -98,7 +98,7 @@ def add_parser(sub) -> None:
     out.add_argument("--plot", type=Path, default=None, metavar="FILE",
                      help="write the tuned response (angle, cart position, force) to FILE "
                           "(.png, .pdf or .svg)")
-    out.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_option(out)
     p.set_defaults(func=_main)
 
 

@@ -408,7 +408,7 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
     return (main, pages), study
 
 
-def build_report(out="reports/comparison.pdf", *, scenarios=None, quick: bool = False,
+def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
                  controllers=None, progress: bool = True, preview=None,
                  executor=None, params=None, robustness_samples=None, cache: bool = True,
                  render_workers=None, appendix=None) -> ReportResult:
