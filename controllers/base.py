@@ -34,6 +34,13 @@ class Controller(Protocol):
         The state names the controller needs (from ``plant.sensors.STATE_NAMES``); absent
         means the full state. The harness refuses a sensor that does not measure them.
 
+    See Also
+    --------
+    PID : the paper's controller
+    LQR : state feedback
+    MPC : model predictive control
+    analysis.simulate : runs any Controller in closed loop
+
     Notes
     -----
     Time is passed in; nothing reads a wall clock. A controller holds no plant object for

@@ -50,6 +50,10 @@ def compensate(force, x_dot, c, model, v_stick):
     -------
     float
         ``u`` (before the actuator limit).
+
+    See Also
+    --------
+    FrictionCompensation : the same rule as a controller option
     """
     if model == FRICTION_PAPER or (model == FRICTION_COULOMB and abs(x_dot) <= v_stick):
         if force > 0.0:
@@ -75,6 +79,11 @@ class FrictionCompensation:
     spec : PlantParams or float
         A parameter set (its friction model, ``mu (M+m) g`` and stiction velocity are used),
         or a dead-zone force ``c`` in N (>= 0, the paper's friction rule).
+
+    See Also
+    --------
+    compensate : the compensation of one command
+    LQR : a controller that uses it
 
     Examples
     --------

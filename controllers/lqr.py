@@ -264,6 +264,12 @@ class LQR:
     closed_loop_poles : ndarray
         Eigenvalues of the linear closed loop (``z``-plane for a discrete design).
 
+    See Also
+    --------
+    LQG : the same gain behind a Kalman filter
+    MPC : the constrained counterpart
+    FrictionCompensation : cancels the dead zone it meets
+
     Notes
     -----
     The integral is the rectangle rule over the times passed to ``__call__`` (the sample

@@ -64,6 +64,11 @@ class PolicyController:
     reads : tuple of str
         What the controller reads (the convention of :mod:`plant.sensors`).
 
+    See Also
+    --------
+    PolicyFactory : a picklable factory of it
+    Controller : the protocol it implements
+
     Notes
     -----
     ``last_info`` holds ``action``, the policy's raw output. A non-finite action is returned
@@ -167,6 +172,10 @@ class PolicyFactory:
         The policy's sample time, used when the scenario does not set ``controller_dt``.
     **options
         Further :class:`PolicyController` options (``reads``, ``action_scale``, ...).
+
+    See Also
+    --------
+    PolicyController : the controller it makes
 
     Notes
     -----

@@ -73,6 +73,11 @@ class SwingUp:
         Sample time (s): ``None`` runs every plant step (continuous LQR design); a sample
         time makes the default LQR a discrete design and the harness holds the output.
 
+    See Also
+    --------
+    LQR : the balancing controller it hands over to
+    MPC : swings up by optimisation
+
     Notes
     -----
     ``last_info``: ``mode``

@@ -206,7 +206,13 @@ step_kernel = _compile(step, accelerations=accel_kernel, derivative=deriv_kernel
 
 
 def casadi_dynamics(params, name: str = "cartpole"):
-    """``casadi.Function`` ``(s[4], u[1]) -> ds/dt[4]`` built from :func:`accelerations`."""
+    """``casadi.Function`` ``(s[4], u[1]) -> ds/dt[4]`` built from :func:`accelerations`.
+
+    See Also
+    --------
+    casadi_step : one integrator step on the same symbols
+    linearize : its Jacobians at an equilibrium
+    """
     import warnings
 
     import casadi as ca
@@ -246,6 +252,11 @@ def casadi_step(params, integrator="rk4", dt=1e-3, name: str = "cartpole_step"):
     -------
     casadi.Function
         Inputs ``s`` (4 or 6) and ``u`` (1), output ``s_next`` (same size as ``s``).
+
+    See Also
+    --------
+    casadi_dynamics : the continuous-time dynamics it integrates
+    Simulator : the compiled step of the same scheme
     """
     import warnings
 

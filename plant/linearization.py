@@ -124,6 +124,11 @@ def is_equilibrium(plant, s_eq=None, u_eq=0.0, *, atol=1e-9) -> bool:
     Returns
     -------
     bool
+
+    See Also
+    --------
+    check_equilibrium : the same test, raising on failure
+    linearize : the model about an equilibrium
     """
     atol = check_positive("atol", atol)
     return bool(np.max(np.abs(equilibrium_residual(plant, s_eq, u_eq))) <= atol)
@@ -143,6 +148,10 @@ def check_equilibrium(plant, s_eq=None, u_eq=0.0, *, atol=1e-9) -> None:
     ------
     ValueError
         With the residual ``ds/dt`` in the message.
+
+    See Also
+    --------
+    is_equilibrium : the same test as a bool
     """
     atol = check_positive("atol", atol)
     res = equilibrium_residual(plant, s_eq, u_eq)
@@ -226,6 +235,12 @@ def linearize(plant, s_eq=None, u_eq=0.0, outputs=STATE_NAMES, *, check=True):
         States ``x, x_dot, theta, theta_dot`` (deviations from ``s_eq``), input ``u``,
         outputs as chosen. The dry friction is left out (module notes); viscous ``b`` is in.
 
+    See Also
+    --------
+    discretize : its zero-order-hold discretisation
+    pendulum_tf : the angle's transfer function
+    is_equilibrium : whether a state is an equilibrium
+
     Examples
     --------
     >>> from plant import CartPole, PAPER
@@ -263,6 +278,10 @@ def tf_coefficients(plant) -> dict:
     dict
         ``{"theta": (num, den), "x": (num, den)}`` as lists of floats; see the module notes
         for the formulas (the exact cancellation of ``s`` in ``theta/u`` when ``b = 0``).
+
+    See Also
+    --------
+    pendulum_tf : the same model as a transfer function
     """
     p = _params_of(plant)
     ml = p.m * p.l
@@ -291,6 +310,12 @@ def pendulum_tf(plant):
     control.TransferFunction
         ``m l s / (D s^3 + b a s^2 - c s - b m g l)`` made monic, or its exact reduction
         ``m l / (D s^2 - c)`` for ``b = 0`` (module notes).
+
+    See Also
+    --------
+    cart_tf : the cart position's transfer function
+    tf_coefficients : its polynomial coefficients
+    linearize : the state-space model
     """
     import control as ct
 
@@ -310,6 +335,11 @@ def cart_tf(plant):
     -------
     control.TransferFunction
         ``(a s^2 - m g l) / (s (D s^3 + b a s^2 - c s - b m g l))``, denominator monic.
+
+    See Also
+    --------
+    pendulum_tf : the angle's transfer function
+    linearize : the state-space model
     """
     import control as ct
 
@@ -336,6 +366,10 @@ def discretize(sys, dt, method="zoh"):
     control.StateSpace or control.TransferFunction
         Discrete-time model with ``dt`` set and the signal names kept. For ``"zoh"``,
         ``Ad = expm(A dt)`` and ``Bd = int_0^dt expm(A t) dt B``.
+
+    See Also
+    --------
+    linearize : the continuous-time model
     """
     import control as ct
 

@@ -32,6 +32,12 @@ class CartPole:
     params : PlantParams
         The physical parameters; use :func:`dataclasses.replace` for variants, or
         :meth:`with_params`.
+
+    See Also
+    --------
+    PlantParams : its parameters
+    Simulator : steps it in time
+    linearize : its linearisation about upright
     """
 
     STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")

@@ -45,6 +45,12 @@ class PlantParams:
     eq. 21). ``"coulomb"`` opposes the cart's velocity with ``mu (M+m) g`` and, below
     ``stiction_velocity``, holds the cart with up to that force (Karnopp's stick-slip model).
     Viscous friction ``-b x_dot`` is added in every model.
+
+    See Also
+    --------
+    preset : the published plants
+    CartPole : the plant built on them
+    analysis.identify : fits them to a logged run
     """
 
     M: float = 1.0
@@ -237,7 +243,12 @@ PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}
 
 
 def preset(name: str) -> PlantParams:
-    """Look a preset up by (case-insensitive) name: ``"paper"``, ``"ctms"`` or ``"gym"``."""
+    """Look a preset up by (case-insensitive) name: ``"paper"``, ``"ctms"`` or ``"gym"``.
+
+    See Also
+    --------
+    PlantParams : the parameters a preset holds
+    """
     if not isinstance(name, str) or name.lower() not in PRESETS:
         raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
     return PRESETS[name.lower()]

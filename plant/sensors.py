@@ -129,6 +129,11 @@ class Sensor:
     ValueError
         For an unknown, repeated or out-of-order output, or a negative, NaN or infinite
         resolution, noise or delay, naming the field.
+
+    See Also
+    --------
+    Simulator : the plant it measures
+    controllers.KalmanFilter : estimates the state from its output
     """
 
     outputs: tuple = STATE_NAMES

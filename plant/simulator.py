@@ -131,6 +131,12 @@ class Simulator:
         A step that leaves ``|theta| <= theta_limit`` ends the run (status 2); ``None``: no
         limit. A non-finite state (or one beyond ``+-1e150``) always ends it (status 1).
 
+    See Also
+    --------
+    CartPole : the plant it steps
+    Sensor : what a controller measures of it
+    analysis.simulate : the closed loop that drives it
+
     Notes
     -----
     After a step that ends the run, :attr:`completed` is False, :attr:`message` says why and

@@ -171,6 +171,10 @@ class Metrics:
         The last state's x, x_dot and theta.
     success : bool
         Whether the rollout completed.
+
+    See Also
+    --------
+    compute_metrics : computes them
     """
 
     rmse: float
@@ -297,6 +301,11 @@ def compute_metrics(traj: Trajectory, *, wrap: bool = False) -> Metrics:
         Measure theta wrapped to ``[-pi, pi)`` (for a rod that may turn over: a rod that ends
         near 2 pi is upright). Angles already in that range are unchanged, so a run that never
         turns over gives the same numbers either way.
+
+    See Also
+    --------
+    Metrics : the record it returns
+    success : the verdict on the same run
     """
     if not isinstance(traj, Trajectory):
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")

@@ -48,6 +48,11 @@ class Trajectory:
     meta : Mapping[str, object]
         Free-form description (integrator, plant, controller, and ``"rollout_status"``: the
         code of :data:`plant.simulator.STATUS_MESSAGES` the run ended with).
+
+    See Also
+    --------
+    simulate : makes one
+    compute_metrics : reads one
     """
 
     t: np.ndarray

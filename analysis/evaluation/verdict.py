@@ -114,7 +114,12 @@ DEFAULT_CRITERION = Criterion()
 
 
 class Verdict(NamedTuple):
-    """Outcome of :func:`success`: ``ok`` and, when not, why (``reason``)."""
+    """Outcome of :func:`success`: ``ok`` and, when not, why (``reason``).
+
+    See Also
+    --------
+    success : makes one
+    """
 
     ok: bool
     reason: str
@@ -234,7 +239,7 @@ def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: f
 
 def wrap(theta):
     """``theta`` wrapped to ``[-pi, pi)``; values already there are returned unchanged (bit
-    for bit), so a rod that never turns over is measured exactly as before.
+    for bit), so a rod that never turns over is measured on its raw angle.
 
     Parameters
     ----------
@@ -521,6 +526,11 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
         oscillation is named (:func:`limit_cycle`); a success on an unlimited track whose
         cart ends beyond :data:`DEFAULT_TRACK` says it is one by the paper's rod-only
         criterion only (:func:`paper_only_reason`).
+
+    See Also
+    --------
+    Verdict : the record it returns
+    compute_metrics : the metrics of the same run
     """
     from analysis.evaluation.trajectory import Trajectory
 

@@ -544,6 +544,10 @@ class Comparison:
     trajectories : Mapping[(str, str), Trajectory or None]
         ``(scenario name, controller name) -> Trajectory``; ``None`` where the factory or the
         run raised.
+
+    See Also
+    --------
+    compare : makes one
     """
 
     scenarios: tuple
@@ -1029,6 +1033,12 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
     Returns
     -------
     Comparison
+
+    See Also
+    --------
+    Comparison : the record it returns
+    standard_controllers : the standard line-up
+    Scenario : one experiment
     """
     if isinstance(controllers, Mapping) and not controllers:
         raise ValueError("controllers must be a non-empty mapping of name -> factory")

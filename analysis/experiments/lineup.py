@@ -311,6 +311,10 @@ def standard_controllers(plant, *, best_pid: bool = True, names=None) -> dict:
     -------
     dict
         Name -> factory, in the order of the report's tables.
+
+    See Also
+    --------
+    compare : runs them over scenarios
     """
     by_name = _by_name()
     if names is None:

@@ -98,13 +98,25 @@ _BIG = 1e6      # a diverged segment's residual entries are held at this size (f
 
 
 class IdentifiabilityWarning(UserWarning):
-    """The data cannot identify a parameter (no excitation of it, or a huge uncertainty)."""
+    """The data cannot identify a parameter (no excitation of it, or a huge uncertainty).
+
+    See Also
+    --------
+    identify : warns with it
+    ModelFitWarning : the other warning of a fit
+    """
 
 
 class ModelFitWarning(UserWarning):
     """The fitted model does not explain the log: its residuals are far above the
     measurement noise (a wrong friction model, units, or a command logged as ``u`` instead
-    of the applied force; or a local minimum from a poor start)."""
+    of the applied force; or a local minimum from a poor start).
+
+    See Also
+    --------
+    identify : warns with it
+    IdentifiabilityWarning : the other warning of a fit
+    """
 
 
 # --------------------------------------------------------------------------- the model run
@@ -327,6 +339,10 @@ class Identification:
         The optimiser's convergence flag.
     message : str
         The optimiser's message.
+
+    See Also
+    --------
+    identify : makes one
     """
 
     params: PlantParams
@@ -497,6 +513,11 @@ def identify(t, x, theta, u, *, fit=("M", "m", "l", "mu", "b"), known=None, fric
     ModelFitWarning
         When a channel's residual RMS exceeds :data:`MAX_NOISE_RATIO` times its noise
         (:func:`noise_rms`).
+
+    See Also
+    --------
+    Identification : the record it returns
+    plant.PlantParams : the parameters it fits
     """
     t, x, theta, u = check_log(t, x, theta, u)
     if isinstance(fit, str) or not hasattr(fit, "__iter__"):

@@ -103,6 +103,11 @@ def pid_stability_region(plant, kp, ki, kd, derivative_filter=None) -> np.ndarra
         the plant has a zero at ``s = 0``: without ``ki`` the closed loop keeps a real pole
         in the right half-plane, and the integrator cancels that zero, leaving a closed-loop
         pole at 0, so the region is empty (the CTMS cart-pole needs the cart in the loop).
+
+    See Also
+    --------
+    margins : the margins of one loop
+    tune_pid : tunes within the region
     """
     check_plant(plant)
     n_f = None if derivative_filter is None else check_positive("derivative_filter",

@@ -142,6 +142,10 @@ class Margins:
         -1, or a controller pole cancels a plant zero there): the count does not decide.
     verdict : str
         One line summarising the above.
+
+    See Also
+    --------
+    margins : computes them
     """
 
     controller: str
@@ -545,6 +549,11 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
         For an unknown controller kind, a ``derivative_filter`` with a non-PID, or a loop
         ``L`` that is improper (naming ``derivative_filter``: Ms, Mt and the delay margin
         need a proper loop).
+
+    See Also
+    --------
+    Margins : the record it returns
+    pid_stability_region : the PID gains that stabilise the loop
     """
     import control as ct
 

@@ -59,6 +59,10 @@ class ROA:
         final amplitude, to read beside the yes/no.
     cached : CacheHit or None
         Where the cells came from when read from the result cache; ``None``: computed.
+
+    See Also
+    --------
+    region_of_attraction : makes one
     """
 
     theta0: np.ndarray
@@ -171,6 +175,11 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     Returns
     -------
     ROA
+
+    See Also
+    --------
+    ROA : the record it returns
+    monte_carlo : success over sampled plants
     """
     if not callable(controller_factory):
         raise ValueError("controller_factory must be a factory plant -> Controller")

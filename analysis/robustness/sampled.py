@@ -302,6 +302,10 @@ class MonteCarlo:
     vary : tuple of str or None
         The quantities sampled (a one-at-a-time sweep: one name); ``None``: all of
         :data:`SAMPLED` (the joint Monte Carlo).
+
+    See Also
+    --------
+    monte_carlo : makes one
     """
 
     results: Mapping[str, ControllerRobustness]
@@ -400,6 +404,11 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     Returns
     -------
     MonteCarlo
+
+    See Also
+    --------
+    MonteCarlo : the record it returns
+    region_of_attraction : the initial states a controller recovers from
     """
     controllers = check_controllers(controllers)
     _check_common(plant)

@@ -33,7 +33,7 @@ TOML form (one scenario per file, or several under ``[[scenario]]``)::
     duration = 0.1
 
 Plant parameter names (``m = 6.0``) at the top level of a table are shorthand for entries of
-``[params]``: the flat form the robust-tuning command line has always read.
+``[params]`` (the flat form of the robust-tuning scenario files).
 """
 from __future__ import annotations
 
@@ -146,6 +146,11 @@ class Scenario:
     compute_delay : float, "measured" or None
         The controller computer's latency (:func:`analysis.simulate`'s ``compute_delay``):
         seconds, or ``"measured"`` (each call's own ``solve_time``); ``None``: none.
+
+    See Also
+    --------
+    load_scenarios : reads scenarios from TOML
+    compare : runs controllers over scenarios
     """
 
     name: str = ""
@@ -499,6 +504,11 @@ def load_scenarios(path) -> tuple[Scenario, ...]:
     ValueError
         For a missing path, an empty folder, unparsable TOML, an unknown key, a bad value or
         a repeated scenario name, naming the file (and the key).
+
+    See Also
+    --------
+    Scenario : one experiment
+    compare : runs controllers over them
     """
     path = Path(path)
     if path.is_dir():

@@ -73,6 +73,11 @@ class BatchResult:
         over the last :data:`BALANCE_WINDOW` seconds and the last state outside the 2 %
         settling band.
     dt : float
+
+    See Also
+    --------
+    rollout_batch : the batch that returns it
+    Trajectory : one rollout's record
     """
 
     t: np.ndarray
@@ -310,6 +315,12 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         Keep the states and forces (False: only the running statistics, much less memory).
     parallel : bool or None
         Spread rollouts over the cores (default: when there are 4 or more).
+
+    See Also
+    --------
+    rollout_batch : the batch entry point for any controller
+    simulate_feedback_batch : the same for state feedback
+    tune_pid : searches gains with it
     """
     _run_constants(t_final, dt, integrator, theta_limit, None)   # before the template uses dt
     G = _as_rows("gains", gains, 3)
@@ -363,6 +374,11 @@ def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="pap
         Sample time of the law (``None``: every plant step).
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared), as in :func:`simulate_pid_batch`.
+
+    See Also
+    --------
+    rollout_batch : the batch entry point for any controller
+    simulate_pid_batch : the same for PID gains
     """
     check_timing(t_final, dt)                  # before controller_dt is compared with dt
     G = _as_rows("K", K, 4)
@@ -604,6 +620,13 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     -------
     BatchResult
         ``gains`` holds the law's gain rows (fused) or an empty column (generic).
+
+    See Also
+    --------
+    simulate : one rollout of any controller
+    simulate_pid_batch : PID gains in the fused kernel
+    simulate_feedback_batch : state-feedback gains in the fused kernel
+    BatchResult : the record it returns
     """
     check_plant(plant)
     check_timing(t_final, dt)

@@ -312,6 +312,13 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     Returns
     -------
     Trajectory
+
+    See Also
+    --------
+    rollout_batch : many rollouts at once
+    Trajectory : the record it returns
+    compute_metrics : the metrics of a run
+    success : the verdict on a run
     """
     s0, n, _, _ = check_run(plant, s0, t_final, dt, integrator, theta_limit)
     record_info = check_bool("record_info", record_info)

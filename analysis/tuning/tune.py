@@ -84,6 +84,10 @@ class TuningResult:
         Rollouts actually simulated (scenarios and batched gradient points included).
     runs : tuple of TuningResult
         The individual local runs of a multi-start search (empty otherwise).
+
+    See Also
+    --------
+    tune_pid : makes one
     """
 
     gains: tuple[float, float, float]
@@ -317,6 +321,12 @@ def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method=
     Returns
     -------
     TuningResult
+
+    See Also
+    --------
+    TuningResult : the record it returns
+    simulate_pid_batch : the rollouts it evaluates
+    margins : the tuned loop's margins
     """
     settings = _settings(settings, objective_options)     # bad options fail first
     method = _method_name(method)

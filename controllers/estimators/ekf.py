@@ -99,6 +99,11 @@ class ExtendedKalmanFilter(_InfoMixin):
     P : ndarray (4, 4) or (5, 5)
         The covariance of the current estimate (after the last correction).
 
+    See Also
+    --------
+    KalmanFilter : on the linearised model
+    Observed : a controller behind an estimator
+
     Notes
     -----
     A prediction that leaves the float range (a filter driven far outside its model's

@@ -383,6 +383,11 @@ class FullStateEstimator(_InfoMixin):
     dt : float or None
         Sample time (s); ``None`` (the default) fits any controller.
 
+    See Also
+    --------
+    Observed : a controller behind an estimator
+    KalmanFilter : an estimator for a partial sensor
+
     Notes
     -----
     ``reads`` is the full state; ``last_info`` holds ``xhat[0..3]`` (no innovation).
@@ -501,6 +506,12 @@ class KalmanFilter(_InfoMixin):
         Steady-state covariance of the prediction.
     poles : ndarray
         ``eig(Ad - L C)``, the estimation-error poles.
+
+    See Also
+    --------
+    ExtendedKalmanFilter : on the nonlinear model
+    Observed : a controller behind an estimator
+    LQG : LQR behind this filter
 
     Notes
     -----

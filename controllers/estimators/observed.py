@@ -130,6 +130,12 @@ class Observed:
         When the estimator's and the controller's sample times differ (an estimator without
         one, ``dt = None``, fits any controller).
 
+    See Also
+    --------
+    KalmanFilter : a linear estimator
+    ExtendedKalmanFilter : a nonlinear estimator
+    LQG : LQR behind a Kalman filter
+
     Notes
     -----
     ``last_info`` merges the estimator's (``xhat[0..3]``, ``innovation[i]``) with the
@@ -289,6 +295,12 @@ class LQG(Observed):
         Estimator gain, python-control's ``dlqe`` (predictor) convention.
     M : ndarray (4, p)
         The filter gain actually used (``L = Ad M``).
+
+    See Also
+    --------
+    LQR : the state-feedback gain
+    KalmanFilter : the estimator
+    Observed : the composition it is made of
 
     Examples
     --------

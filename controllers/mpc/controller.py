@@ -175,6 +175,11 @@ class MPC(RealTimeIteration, NlpSolvers):
         from a poor guess far from upright can run into the hundreds (about 0.1 s each for
         the default problem), so a bound makes the worst call deterministic and short.
 
+    See Also
+    --------
+    OffsetFreeMPC : with a disturbance estimate
+    LQR : the unconstrained counterpart and its fallback
+
     Notes
     -----
     ``last_info`` (floats): ``status`` 0 solved, 1 not converged or failed with a previous

@@ -54,6 +54,10 @@ class OffsetFreeMPC(Observed):
         :data:`OFFSET_FREE_HORIZON`; ``x_max``, ``deadline``, ...); ``offset_free`` is always
         True.
 
+    See Also
+    --------
+    MPC : the controller it extends
+
     Examples
     --------
     >>> from plant import CartPole, PAPER
