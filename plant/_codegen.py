@@ -1,7 +1,7 @@
 """Generated code, compiled once into a cache shared by later processes.
 
 The cache folder is ``$CARTPOLE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/cartpole-control``
-(``~/.cache/cartpole-control``). A file is named by a hash of everything that determines
+(``~/.cache/cartpole-control``; :func:`plant.storage.cache_dir`). A file is named by a hash of everything that determines
 its code (the caller passes a key: the serialised CasADi functions or the generated source,
 solver options, CasADi version and compiler flags), so a changed problem never loads stale
 machine code. Files enter the folder atomically (written aside, then renamed), with the
@@ -13,7 +13,6 @@ numba then caches next to it).
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import subprocess
@@ -22,17 +21,10 @@ from pathlib import Path
 
 import casadi as ca
 
+from plant.storage import atomic_write_text, atomic_writer, cache_dir, digest
+
 #: Flags the generated code is compiled with (part of the cache key).
 CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
-
-
-def cache_dir() -> Path:
-    """The folder compiled code is kept in (created on demand)."""
-    env = os.environ.get("CARTPOLE_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cartpole-control"
 
 
 def compiler() -> str:
@@ -54,11 +46,7 @@ def compiler() -> str:
 def problem_key(*parts) -> str:
     """SHA-256 (hex, first 24 digits) over ``parts`` (bytes or str) and the CasADi version
     and compiler flags."""
-    h = hashlib.sha256()
-    for part in (ca.__version__, " ".join(CFLAGS), *parts):
-        h.update(part if isinstance(part, bytes) else str(part).encode())
-        h.update(b"\0")
-    return h.hexdigest()[:24]
+    return digest(ca.__version__, " ".join(CFLAGS), *parts)[:24]
 
 
 def _folder() -> Path:
@@ -69,15 +57,6 @@ def _folder() -> Path:
         raise RuntimeError(f"cannot create the codegen cache folder {folder}: {exc}; set "
                            "CARTPOLE_CACHE_DIR to a writable folder") from exc
     return folder
-
-
-def _install(made: Path, target: Path, mode: int) -> None:
-    """Copy the file ``made`` into the cache as ``target``, atomically."""
-    fd, part = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    shutil.copyfile(made, part)
-    os.chmod(part, mode & ~_umask())
-    os.replace(part, target)       # atomic: a concurrent process sees all or nothing
 
 
 def build(name: str, key: str, generate) -> tuple[Path, bool]:
@@ -115,7 +94,8 @@ def build(name: str, key: str, generate) -> tuple[Path, bool]:
                              capture_output=True, text=True)
         if res.returncode != 0:
             raise RuntimeError(f"compiling the generated solver failed:\n{res.stderr[-2000:]}")
-        _install(out, folder / lib.name, 0o755)
+        # atomic: a concurrent process sees all or nothing
+        atomic_writer(folder / lib.name, lambda part: shutil.copyfile(out, part), mode=0o755)
     return lib, True
 
 
@@ -145,14 +125,5 @@ def cached_source(name: str, key: str, text: str) -> tuple[Path, bool]:
     if path.exists():
         return path, False
     folder = _folder()
-    with tempfile.TemporaryDirectory(prefix="cartpole-codegen-") as tmp:
-        made = Path(tmp) / path.name
-        made.write_text(text)
-        _install(made, folder / path.name, 0o644)
+    atomic_write_text(folder / path.name, text)
     return path, True
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from plant.storage import atomic_write_text, read_toml, toml_document
 from plant.validation import check_choice, check_name, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
@@ -57,6 +58,12 @@ class PlantParams:
     eq. 21). ``"coulomb"`` opposes the cart's velocity with ``mu (M+m) g`` and, below
     ``stiction_velocity``, holds the cart with up to that force (Karnopp's stick-slip model).
     Viscous friction ``-b x_dot`` is added in every model.
+
+    See Also
+    --------
+    preset : the published plants
+    CartPole : the plant built on them
+    analysis.identify : fits them to a logged run
     """
 
     M: float = 1.0
@@ -192,21 +199,14 @@ class PlantParams:
             path.parent.mkdir(parents=True, exist_ok=True)
         except (FileExistsError, NotADirectoryError) as exc:
             raise ValueError(f"path {str(path)!r}: cannot create its folder ({exc})") from exc
-        return _atomic_write_text(path, self.toml())
+        return atomic_write_text(path, self.toml())
 
     def toml(self) -> str:
         """The TOML text :meth:`to_toml` writes: one ``key = value`` line per field."""
-        lines = ["# cart-pole plant parameters (SI units; see plant.PlantParams)"]
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, str):
-                text = _toml_string(v)
-            elif math.isinf(v):
-                text = "inf" if v > 0 else "-inf"
-            else:
-                text = repr(float(v))
-            lines.append(f"{f.name} = {text}")
-        return "\n".join(lines) + "\n"
+        return toml_document({k: v if isinstance(v, str) else float(v)
+                              for k, v in self.as_dict().items()},
+                             comment="cart-pole plant parameters (SI units; see "
+                                     "plant.PlantParams)")
 
     @classmethod
     def from_toml(cls, path) -> "PlantParams":
@@ -229,20 +229,10 @@ class PlantParams:
             For a file that is not TOML, an unknown key or a bad value, naming the file and
             the key.
         """
-        import tomllib
         from pathlib import Path
 
         path = Path(path)
-        try:
-            with open(path, "rb") as fh:
-                doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not a valid TOML plant file ({exc})") from None
-        except RecursionError as exc:
-            raise ValueError(f"{path}: not a plant file (arrays or tables nested too deep "
-                             "to read)") from exc
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"{path}: not a plant file (not UTF-8 text: {exc})") from exc
+        doc = read_toml(path, "plant file")
         if set(doc) == {"plant"} and isinstance(doc["plant"], dict):
             doc = doc["plant"]
         names = [f.name for f in fields(cls)]
@@ -275,36 +265,13 @@ GYM = PlantParams(M=1.0, m=0.1, l=0.5, J=0.1 * 1.0 ** 2 / 12.0, b=0.0, mu=0.0, g
 PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}
 
 
-def _toml_string(text: str) -> str:
-    """A TOML basic string (JSON's escapes are TOML's)."""
-    import json
-
-    return json.dumps(text, ensure_ascii=False)
-
-
-def _atomic_write_text(path, text: str):
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place; the file
-    gets the mode a plain ``open()`` would give it (the umask applies)."""
-    import os
-    from pathlib import Path
-
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
 def preset(name: str) -> PlantParams:
-    """Look a preset up by (case-insensitive) name: ``"paper"``, ``"ctms"`` or ``"gym"``."""
+    """Look a preset up by (case-insensitive) name: ``"paper"``, ``"ctms"`` or ``"gym"``.
+
+    See Also
+    --------
+    PlantParams : the parameters a preset holds
+    """
     if not isinstance(name, str) or name.lower() not in PRESETS:
         raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}; got {name!r}")
     return PRESETS[name.lower()]

@@ -14,7 +14,7 @@ import reports.pages.comparison as comparison
 from reports.pages.comparison import build_report
 from reports.document.outline import MAIN_PAGES
 from reports.pages.scenarios import SCENARIO_COLUMNS
-from reports.figures.plots import PAGE_SIZE, draw_table, page_figure, table_pages
+from reports.document.layout import PAGE_SIZE, draw_table, page_figure, table_pages
 
 TINY = (Scenario(name="tiny upright", s0=(0.0, 0.0, 0.2, 0.0), t_final=1.5, track=3.0,
                  description="A short balancing run for the tests."),
@@ -198,7 +198,7 @@ def _suite(tmp_path):
 def test_cli_compare_prints_the_table_and_writes_csv(tmp_path, capsys):
     csv_path = tmp_path / "out.csv"
     rc = main(["compare", "--scenarios", str(_suite(tmp_path)), "--controllers", "PID",
-               "LQR", "--csv", str(csv_path), "--quiet", "--serial"])
+               "LQR", "--csv", str(csv_path), "--quiet", "--workers", "1"])
     out = capsys.readouterr().out
     assert rc == 0
     assert "tiny upright" in out and "tiny hanging" in out and "RMSE" in out

@@ -3,8 +3,9 @@ cluster.
 
 Every sweep (:func:`analysis.experiments.compare.compare`, :func:`analysis.rollout_batch`'s generic path,
 :func:`analysis.robustness.sampled.monte_carlo`, :func:`analysis.robustness.sampled.region_of_attraction`)
-cuts its rows into chunks and hands :func:`run_chunks` a function and the chunks; this module
-is the only place that makes a worker pool. Results come back keyed by chunk, so they do not
+cuts its rows into chunks and hands :func:`run_chunks` a function and the chunks; the PDF
+renderer hands :func:`run_forked` its pages, which forked workers inherit. This module is the
+only place that makes a worker pool. Results come back keyed by chunk, so they do not
 depend on the executor, the number of workers or the order in which chunks finish. A chunk
 whose worker died is reported, not fatal: the finished chunks are kept and the caller says
 what is missing.
@@ -85,7 +86,7 @@ def local_cluster(n_workers: int | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError("--scheduler local needs dask.distributed "
+        raise ValueError("a Dask LocalCluster (--workers dask) needs dask.distributed "
                          "(pip install -e \".[dask]\")") from None
     cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
                            processes=True, dashboard_address=":0")
@@ -98,12 +99,18 @@ def resolve(executor):
 
     Parameters
     ----------
-    executor : None, str, concurrent.futures.Executor, dask.distributed.Client or object
-        ``None``: a local process pool; any other object with a ``map(fn, items)`` method
-        (kind ``"map"``) runs the chunks through it, in order.
+    executor : None, int, str, concurrent.futures.Executor, dask.distributed.Client or object
+        ``None``: a local process pool over the cores; an int N >= 2: a local pool of N
+        processes; 1: this process (an :class:`InProcess`); any other object with a
+        ``map(fn, items)`` method (kind ``"map"``) runs the chunks through it, in order.
     """
     if executor is None:
         return "local", None
+    if isinstance(executor, int) and not isinstance(executor, bool):
+        if executor < 1:
+            raise ValueError(f"executor: a number of worker processes must be >= 1, got "
+                             f"{executor}")
+        return ("map", InProcess()) if executor == 1 else ("local", executor)
     if isinstance(executor, str):
         return "dask", connect(executor)
     if isinstance(executor, Executor):
@@ -112,8 +119,9 @@ def resolve(executor):
         return "dask", executor
     if callable(getattr(executor, "map", None)):
         return "map", executor
-    raise TypeError("executor must be None, a concurrent.futures.Executor, a "
-                    f"dask.distributed.Client, a scheduler address or an object with map(); "
+    raise TypeError("executor must be None, a number of processes, a "
+                    "concurrent.futures.Executor, a dask.distributed.Client, a scheduler "
+                    "address or an object with map(); "
                     f"got {type(executor).__name__}")
 
 
@@ -136,7 +144,7 @@ def n_workers(kind: str, executor) -> int:
         return max(1, getattr(executor, "_max_workers", None) or os.cpu_count() or 1)
     if kind == "map":
         return 1
-    return os.cpu_count() or 1
+    return executor or os.cpu_count() or 1
 
 
 def chunk_bounds(n: int, chunk: int) -> list[tuple[int, int]]:
@@ -169,6 +177,112 @@ def chunk_size(n: int, workers: int, *, per_worker: int = 4, smallest: int = 1,
     """
     size = max(smallest, math.ceil(n / max(1, workers * per_worker)))
     return size if largest is None else min(size, largest)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system reports it).
+
+    Returns
+    -------
+    int
+    """
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:                          # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def can_fork() -> bool:
+    """Whether :func:`run_forked` can fork workers here: the ``fork`` start method exists
+    and this process is not itself a daemonic worker.
+
+    Returns
+    -------
+    bool
+    """
+    import multiprocessing
+
+    return ("fork" in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)
+
+
+def _forked_worker(work, claim, conn) -> None:
+    """A forked process: ``work(claim())`` to ``conn``, or ``None`` on any error (the parent
+    then does what is missing)."""
+    try:
+        conn.send(work(claim()))
+    except BaseException:                   # noqa: BLE001 - the parent redoes the items
+        try:
+            conn.send(None)
+        except BaseException:               # noqa: BLE001
+            pass
+    finally:
+        conn.close()
+
+
+def run_forked(work, n_items: int, workers: int) -> list:
+    """Run ``work(indices)`` in this process and in ``workers - 1`` forked ones, each taking
+    the next unclaimed item of ``range(n_items)`` when it is free (for items whose costs
+    differ widely and that cannot be pickled, such as matplotlib figures: a forked process
+    inherits them).
+
+    Parameters
+    ----------
+    work : callable
+        ``work(indices) -> result``, where ``indices`` is an iterator of the item indices
+        this process claims; the result must pickle (it comes back through a pipe).
+    n_items : int
+        How many items there are.
+    workers : int
+        Processes in all, this one included (see :func:`can_fork`).
+
+    Returns
+    -------
+    list
+        This process's result first, then each forked worker's, ``None`` where a worker
+        failed or died (its claimed items are then missing from every result).
+
+    See Also
+    --------
+    run_chunks : the pool for picklable chunks.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    counter = ctx.Value("l", 0)
+
+    def claim():
+        while True:
+            with counter.get_lock():
+                i = counter.value
+                counter.value += 1
+            if i >= n_items:
+                return
+            yield i
+
+    procs = []
+    try:
+        for _ in range(workers - 1):
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_forked_worker, args=(work, claim, send), daemon=True)
+            proc.start()
+            send.close()
+            procs.append((proc, recv))
+        results = [work(claim())]
+        for proc, recv in procs:
+            try:
+                got = recv.recv()
+            except (EOFError, OSError):
+                got = None
+            proc.join()
+            results.append(got)
+    finally:
+        for proc, recv in procs:
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            recv.close()
+    return results
 
 
 def _picklable(obj) -> bool:
@@ -256,12 +370,12 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
     if kind == "local" or isinstance(executor, ProcessPoolExecutor):
         fn, chunks, in_parent = shippable(fn, chunks)
         if in_parent:
-            return run_chunks(fn, chunks, _InProcess(), kind="map", progress=progress,
+            return run_chunks(fn, chunks, InProcess(), kind="map", progress=progress,
                               sizes=sizes)
     own = None
     if kind == "local":
         own = executor = ProcessPoolExecutor(max_workers=min(len(chunks),
-                                                             os.cpu_count() or 1))
+                                                             executor or os.cpu_count() or 1))
         kind = "futures"
     try:
         if kind == "dask":
@@ -293,8 +407,16 @@ def run_chunks(fn, chunks, executor=None, *, kind=None, progress=None, sizes=Non
     return results, lost
 
 
-class _InProcess:
-    """Runs the chunks one after the other in this process."""
+class InProcess:
+    """An executor that runs the chunks one after the other in this process (what a single
+    worker means)."""
 
     def map(self, fn, items):
+        """``fn`` of each item, in order, lazily.
+
+        Parameters
+        ----------
+        fn : callable
+        items : iterable
+        """
         return map(fn, items)

@@ -80,7 +80,8 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, quadratic_
                       time_to_balance)
 from analysis.scenarios.scenario import Scenario
 from analysis.common.tables import format_table
-from analysis.evaluation.trajectory import Trajectory, atomic_write_bytes
+from analysis.evaluation.trajectory import Trajectory
+from plant.storage import atomic_write_bytes
 from analysis.evaluation.verdict import (Criterion, end_speed, is_marginal, limit_cycle_amplitude,
                                          margins, success, tail_max_abs_theta)
 
@@ -543,6 +544,10 @@ class Comparison:
     trajectories : Mapping[(str, str), Trajectory or None]
         ``(scenario name, controller name) -> Trajectory``; ``None`` where the factory or the
         run raised.
+
+    See Also
+    --------
+    compare : makes one
     """
 
     scenarios: tuple
@@ -1028,6 +1033,12 @@ def compare(controllers, scenarios: Sequence[Scenario], *, progress: bool = True
     Returns
     -------
     Comparison
+
+    See Also
+    --------
+    Comparison : the record it returns
+    standard_controllers : the standard line-up
+    Scenario : one experiment
     """
     if isinstance(controllers, Mapping) and not controllers:
         raise ValueError("controllers must be a non-empty mapping of name -> factory")

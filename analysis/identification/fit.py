@@ -111,13 +111,25 @@ _BIG = 1e6      # a diverged segment's residual entries are held at this size (f
 
 
 class IdentifiabilityWarning(UserWarning):
-    """The data cannot identify a parameter (no excitation of it, or a huge uncertainty)."""
+    """The data cannot identify a parameter (no excitation of it, or a huge uncertainty).
+
+    See Also
+    --------
+    identify : warns with it
+    ModelFitWarning : the other warning of a fit
+    """
 
 
 class ModelFitWarning(UserWarning):
     """The fitted model does not explain the log: its residuals are far above the
     measurement noise (a wrong friction model, units, or a command logged as ``u`` instead
-    of the applied force; or a local minimum from a poor start)."""
+    of the applied force; or a local minimum from a poor start).
+
+    See Also
+    --------
+    identify : warns with it
+    IdentifiabilityWarning : the other warning of a fit
+    """
 
 
 # --------------------------------------------------------------------------- the model run
@@ -360,6 +372,10 @@ class Identification:
         The optimiser's convergence flag.
     message : str
         The optimiser's message.
+
+    See Also
+    --------
+    identify : makes one
     """
 
     params: PlantParams
@@ -795,6 +811,11 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     ModelFitWarning
         When a channel's residual RMS exceeds :data:`MAX_NOISE_RATIO` times its noise
         (:func:`noise_rms`).
+
+    See Also
+    --------
+    Identification : the record it returns
+    plant.PlantParams : the parameters it fits
     """
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)

@@ -38,7 +38,7 @@ import warnings
 
 import numpy as np
 
-from analysis.evaluation.trajectory import atomic_write_bytes
+from plant.storage import atomic_write_bytes
 
 __all__ = ["LOG_COLUMNS", "ACTUATOR_COLUMNS", "OPTIONAL_COLUMNS", "MIN_ROWS", "actuator_of", "CONVENTION_T_MIN", "check_log",
            "read_log", "write_log", "column", "angle_convention", "LogConventionWarning"]
