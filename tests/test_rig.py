@@ -698,3 +698,73 @@ def test_rig_run_stops_on_sigint_with_zero_force_and_the_log(tmp_path):
     assert err.strip().splitlines() == ["cartpole rig run: interrupted; zero force sent, "
                                         "the log written"]
     assert len(read_log(log)["t"]) >= 19
+
+
+# --- a rig whose actuator takes a voltage ----------------------------------------------------
+
+
+def _voltage_params():
+    from dataclasses import replace
+
+    from plant import PAPER
+
+    return replace(PAPER, friction="none", mu=0.0, b=0.5, actuator="voltage", k_v=8.0,
+                   k_e=12.0)
+
+
+def test_the_actuator_link_sends_the_voltage_that_applies_the_force():
+    """F = k_v V - k_e x_dot (the plant file's actuator), so V = (F + k_e x_dot) / k_v with
+    x_dot the backward difference of the last two positions read; zero force is 0 V."""
+    from analysis.rig.links import ActuatorLink
+
+    clock = Clock()
+    reads = iter([(0.00, np.array([0.10, math.nan, 0.0, math.nan])),
+                  (0.01, np.array([0.13, math.nan, 0.0, math.nan]))])
+    inner = ScriptedLink(clock, lambda k, c: next(reads))
+    link = ActuatorLink(inner, _voltage_params())
+    link.read(0.01)
+    link.write(40.0)                                # no velocity yet: (40 + 0) / 8
+    link.read(0.01)                                 # x_dot = 0.03 / 0.01 = 3 m/s
+    link.write(40.0)                                # (40 + 12 * 3) / 8 = 9.5 V
+    link.write(0.0)
+    assert [u for _, u in inner.writes] == [5.0, pytest.approx(9.5, abs=1e-12), 0.0]
+    assert link.counts is inner.counts
+    with pytest.raises(TypeError, match="params"):
+        ActuatorLink(inner, "rig.toml")
+
+
+def test_a_force_rig_behind_the_actuator_link_gets_the_force_unchanged():
+    from dataclasses import replace
+
+    from analysis.rig.links import ActuatorLink
+    from plant import PAPER
+
+    clock = Clock()
+    inner = ScriptedLink(clock, upright)
+    link = ActuatorLink(inner, replace(PAPER))
+    link.read(0.01)
+    link.write(-12.5)
+    assert inner.writes[-1][1] == -12.5
+
+
+def test_the_simulated_rig_applies_a_voltage_through_the_motor_law():
+    """A voltage rig held at 2 V with the rod upright and the cart at rest: the first plant
+    step's applied force is k_v V - k_e * 0 = 16 N."""
+    from analysis.rig.simulated import SimulatedRig
+    from plant import ENCODERS, CartPole
+
+    with SimulatedRig(CartPole(_voltage_params()), ENCODERS, s0=(0.0, 0.0, 0.0, 0.0),
+                      record=True) as rig:
+        link = UdpLink(*rig.address, timeout=0.5)
+        link.read()
+        link.write(2.0)
+        import time
+
+        time.sleep(0.05)
+        link.read()
+        hist = rig.history()
+        link.close()
+    assert hist.shape[0] > 2
+    assert hist[1, 5] == pytest.approx(16.0, abs=1e-9)          # x_dot = 0 at the first step
+    k = hist.shape[0] - 1                                       # later: the back-EMF acts
+    assert hist[k, 5] == pytest.approx(16.0 - 12.0 * hist[k - 1, 2], abs=1e-9)

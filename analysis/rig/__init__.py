@@ -6,9 +6,9 @@ deadline, signals) and logs every sample in the identification log format
 (:mod:`~analysis.rig.runner`); and :class:`SimulatedRig`, a plant served in real time over
 the same protocol, so that all of it runs, and is tested, without hardware
 (:mod:`~analysis.rig.simulated`)."""
-from analysis.rig.links import RigLink, SerialLink, UdpLink, open_link
+from analysis.rig.links import ActuatorLink, RigLink, SerialLink, UdpLink, open_link
 from analysis.rig.runner import RigRun, Safety, rig_controller, run_on_rig
 from analysis.rig.simulated import SimulatedRig
 
-__all__ = ["RigLink", "UdpLink", "SerialLink", "open_link", "run_on_rig", "Safety", "RigRun",
+__all__ = ["RigLink", "UdpLink", "SerialLink", "ActuatorLink", "open_link", "run_on_rig", "Safety", "RigRun",
            "rig_controller", "SimulatedRig"]

@@ -17,8 +17,10 @@ from typing import Protocol, runtime_checkable
 from urllib.parse import parse_qs, urlsplit
 
 from analysis.rig import protocol
+from plant.actuator import actuator_command
+from plant.params import PlantParams
 
-__all__ = ["RigLink", "UdpLink", "SerialLink", "open_link", "DROP_REASONS"]
+__all__ = ["RigLink", "UdpLink", "SerialLink", "ActuatorLink", "open_link", "DROP_REASONS"]
 
 #: Why a received record was dropped, the keys of a link's ``counts``.
 DROP_REASONS = ("malformed", "stale", "out_of_order")
@@ -277,3 +279,80 @@ def open_link(url: str, *, timeout: float | None = None) -> RigLink:
             raise ValueError(f"link {url!r}: baud must be an integer") from None
         return SerialLink(device, baudrate=baud, **kw)
     raise ValueError(f"link {url!r}: the scheme must be udp:// or serial://")
+
+
+class ActuatorLink:
+    """A rig whose actuator takes a voltage or a normalised command, behind the force the
+    controllers compute: :meth:`write` sends :func:`plant.actuator.actuator_command` of the
+    force, with the back-EMF term's cart velocity taken as the backward difference of the
+    last two positions read (the rig measures no velocity). Zero force, the safe stop, is
+    sent as a zero command (no current), not as the command that would hold zero force
+    against the back-EMF.
+
+    Parameters
+    ----------
+    link : RigLink
+        The rig's link (its ``read``, ``close`` and ``counts`` are passed through).
+    params : plant.PlantParams
+        The rig's plant file: its ``actuator``, ``k_v`` and ``k_e`` (an identified plant
+        records them; ``"force"`` sends the force unchanged).
+
+    See Also
+    --------
+    plant.actuator.actuator_command : the force-to-command conversion.
+    analysis.rig.runner.run_on_rig : what drives a link.
+    """
+
+    def __init__(self, link, params):
+        if not isinstance(link, RigLink):
+            raise TypeError(f"link must be a RigLink (read, write, close, counts), got "
+                            f"{type(link).__name__}")
+        if not isinstance(params, PlantParams):
+            raise TypeError(f"params must be a PlantParams, got {type(params).__name__}")
+        self.link, self.params = link, params
+        self._last = None                  # (t, x) of the last measurement read
+        self.x_dot = 0.0                   # the velocity estimate the next command uses
+        self.last_command = 0.0            # in the actuator's units
+
+    @property
+    def counts(self) -> dict:
+        """The wrapped link's counts of dropped records."""
+        return self.link.counts
+
+    def read(self, timeout: float):
+        """The wrapped link's measurement; its position updates the velocity estimate.
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait for it.
+        """
+        got = self.link.read(timeout)
+        if got is not None:
+            t, y = float(got[0]), float(got[1][0])
+            if self._last is not None and t > self._last[0] and math.isfinite(y):
+                self.x_dot = (y - self._last[1]) / (t - self._last[0])
+            if math.isfinite(y):
+                self._last = (t, y)
+        return got
+
+    def write(self, command: float) -> None:
+        """Send the command that applies the force ``command`` (N).
+
+        Parameters
+        ----------
+        command : float
+            The force (N); 0 sends a zero command.
+        """
+        force = float(command)
+        out = 0.0 if force == 0.0 else float(actuator_command(self.params, force, self.x_dot))
+        self.last_command = out
+        self.link.write(out)
+
+    def close(self) -> None:
+        """Close the wrapped link."""
+        self.link.close()
+
+    def __repr__(self):
+        return f"ActuatorLink({self.link!r}, actuator={self.params.actuator!r})"
+

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from analysis.rig import protocol
+from plant.actuator import applied_force
 
 __all__ = ["SimulatedRig"]
 
@@ -36,7 +37,11 @@ class SimulatedRig:
     Parameters
     ----------
     plant : CartPole
-        The simulated rig (an identified plant file, ``PlantParams.from_toml``).
+        The simulated rig (an identified plant file, ``PlantParams.from_toml``). A plant
+        whose ``actuator`` is ``"voltage"`` or ``"command"`` takes its commands in those
+        units (:func:`plant.actuator.applied_force` of the command and the cart's velocity
+        at each plant step), as the hardware would; drive it through
+        :class:`analysis.rig.links.ActuatorLink`.
     sensor : plant.Sensor
         What the rig measures (default :data:`plant.ENCODERS`), without a delay: the rig's
         latency is the real one.
@@ -86,6 +91,8 @@ class SimulatedRig:
         self._realtime = realtime
         self._history = []
         self._u = 0.0
+        self._params = plant.params
+        self._actuator = plant.params.actuator != "force"
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((host, port))
         self._stop = threading.Event()
@@ -130,7 +137,10 @@ class SimulatedRig:
             return
         target = math.floor((self._now() - self._run_start) / self._sim.dt + 1e-9)
         while self._sim.steps < target and self._sim.completed:
-            s = self._sim.step(self._u)
+            u = self._u
+            if self._actuator:             # the command is a voltage or a normalised one
+                u = applied_force(self._params, u, self._sim.state[1])
+            s = self._sim.step(u)
             if self._record:
                 self._history.append((self._time(), *s, self._sim.applied_force))
 

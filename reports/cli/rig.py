@@ -58,7 +58,10 @@ def add_parser(sub) -> None:
         description="Design the controller on the plant (--params, --preset) at --dt, put "
                     "the line-up's estimator in front when the sensor does not measure what "
                     "it reads, and run it on the rig behind --link for --duration seconds, "
-                    "paced on a monotonic clock. Safety: commands clipped to --force-limit; "
+                    "paced on a monotonic clock. The controller computes a force; when the "
+                    "plant file's actuator is a voltage or a normalised command, the force is "
+                    "sent in those units (back-EMF from the measured cart velocity). "
+                    "Safety: commands clipped to --force-limit; "
                     "zero force and stop when |x| passes --track-limit, when no measurement "
                     "comes for --watchdog samples, when a command misses its deadline, or on "
                     "Ctrl-C/SIGTERM. The log (--log) is written however the run ends. Exit "
@@ -121,7 +124,7 @@ def _serve(args) -> int:
 def _run(args) -> int:
     import signal
 
-    from analysis.rig.links import open_link
+    from analysis.rig.links import ActuatorLink, open_link
     from analysis.rig.runner import Safety, rig_controller, run_on_rig
     from reports.cli import EXIT_CODES
 
@@ -138,6 +141,8 @@ def _run(args) -> int:
         link = open_link(args.link)
     except ImportError as exc:             # a serial link without pyserial
         raise UsageError(str(exc)) from None
+    if plant.params.actuator != "force":   # the plant file says the rig takes V or a command
+        link = ActuatorLink(link, plant.params)
     try:
         ctrl = rig_controller(args.controller, plant, _sensor(args.sensor), args.dt)
         run = run_on_rig(ctrl, link, args.duration, safety=safety, log=args.log,
