@@ -333,25 +333,11 @@ class PID:
     default), and ``"x_dot"`` as well under Coulomb friction compensation. So the PID on
     theta runs from :data:`plant.ENCODERS` unchanged, and its derivative is then the paper's
     finite difference of a quantised angle: zero while the count stands still, and
-    ``Kd q / dt`` per count changed (q = 1.534e-3 rad). Measured on the paper's run (RMSE
-    gains, theta0 = pi/4, 15 s, dt = 1 ms), full state vs encoders:
-
-    ========================================  ==============  ===============
-    D term                                    full state      encoders
-    ========================================  ==============  ===============
-    RMS over the run (first-sample kick)      609.2 N         609.7 N
-    peak (Kd theta0 / dt at the first sample) 74 581 N        74 581 N
-    RMS from t = 1 s                          3.20 N          17.1 N
-    RMS over the last 5 s                     3.5e-7 N        20.0 N
-    peak over the last 5 s                    7.4e-7 N        145.7 N (1 count)
-    samples with D != 0 in the last 5 s       5000 of 5000    94 of 5000
-    ========================================  ==============  ===============
-
-    The run still completes and its RMSE is about the same (0.1172 rad against 0.1194: the
-    first second dominates), but the rod no longer settles: ``max |theta|`` over the last
-    5 s is 0.118 rad from encoders against 1.9e-8 rad with the exact angle. A derivative
-    filter (``derivative_filter=100``) spreads the 145.7 N kicks (peak 41.8 N) but does not
-    settle the rod either (0.226 rad).
+    ``Kd q / dt`` per count changed (q = 1.534e-3 rad). On the paper's run (RMSE gains,
+    theta0 = pi/4, 15 s) the run still completes and its RMSE is about the same (the first
+    second dominates), but the rod no longer settles; a derivative filter
+    (``derivative_filter=100``) spreads the kicks but does not settle the rod either. The
+    measured D term, full state against encoders, is in docs/results.md.
 
     Examples
     --------

@@ -415,9 +415,8 @@ def stress_sweeps(plant, factories, *, sparse=SPARSE_CONTROLLERS) -> tuple:
     plant : CartPole
         Simulated and design plant.
     factories : Mapping[str, callable]
-        ``name -> factory(plant, dt=...)``. Measured warm on 2 shared cores: each controller
-        with a compiled law costs about 0.2-0.6 s per sweep, SwingUp-EKF about 1-2.5 s, the
-        MPC about 4-9 s at its one point per sweep, the MPC-EKF about 8-45 s.
+        ``name -> factory(plant, dt=...)``. A controller without a compiled law runs
+        through the generic harness, slower (the report prints the sweeps' wall time).
     sparse : collection of str
         Controllers run at :data:`SPARSE_LEVELS` only.
 

@@ -188,10 +188,11 @@ class MPC(RealTimeIteration, NlpSolvers):
     ``+-force_limit``.
 
     Swing-up: ``MPC(plant, horizon=60, dt=0.05, Q=[10, 1, 100, 1], R=1e-3, x_max=3.0,
-    retry=300)`` swings the paper's rod up from hanging at rest and balances it (|theta| <
-    0.01 rad after 5.6 s, cart within 1.53 m): the 3 s horizon sees the whole manoeuvre, the
-    light cart-speed weight lets the cart pump, and the cold start from hanging (where the
-    SQP fails) gets a 300-iteration IPOPT solve; later samples are warm-started SQP solves.
+    retry=300)`` swings the paper's rod up from hanging at rest and balances it (the
+    line-up's run of these settings, MPC-swingup, is measured in docs/results.md): the 3 s
+    horizon sees the whole manoeuvre, the light cart-speed weight lets the cart pump, and the
+    cold start from hanging (where the SQP fails) gets a 300-iteration IPOPT solve; later
+    samples are warm-started SQP solves.
     With the default weights it stays in the local minimum hanging down.
 
     Examples

@@ -41,9 +41,9 @@ def add_parser(sub) -> None:
                    help=f"controllers to study, from {', '.join(names)} (any case; default: "
                         "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
                         "designed on the nominal plant and run through the generic harness in "
-                        "worker processes (or on the --scheduler cluster): 100 samples take "
-                        "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
-                        "compiled to C (see --no-codegen)")
+                        "worker processes (or on the --scheduler cluster), its solver's "
+                        "functions compiled to C (see --no-codegen); the wall time of "
+                        "100 samples, measured, is in docs/results.md")
     p.add_argument("--samples", type=int, default=None, metavar="N",
                    help=f"sampled plants, at most 10^6 (default: {DEFAULT_SAMPLES}, or "
                         f"{MPC_SAMPLES} when mpc is among the controllers); sample i is the "

@@ -1,0 +1,188 @@
+"""Every result the documentation states is tied to the run that produces it.
+
+``benchmarks/doc_results.py`` runs what produces each result and writes ``docs/results.md``.
+Here the fast part is run again and compared with the page, digit for digit as the page
+prints it; and every number another page (or the README) states inline is parsed from that
+page with a precise pattern and compared with the result it quotes, at the precision it is
+stated with (``5.59`` must be the result to within 0.005). A result that changes therefore
+fails here, instead of leaving a stale claim behind. The slow part (minutes) is compared with
+the pages that quote it; timings are measured, not tested.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import re
+import sys
+from decimal import Decimal
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("doc_results",
+                                               ROOT / "benchmarks" / "doc_results.py")
+doc_results = importlib.util.module_from_spec(_spec)
+sys.modules["doc_results"] = doc_results          # dataclasses look their module up there
+_spec.loader.exec_module(doc_results)
+
+PAGE = ROOT / "docs" / "results.md"
+NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
+
+#: (page, pattern, keys, how): each group of ``pattern`` (a number as the page states it,
+#: found exactly once) against the result of that key. ``how``: "equal" (to the stated
+#: precision), "abs" (the magnitude, to the stated precision), "below" (the result is below
+#: the stated bound), "percent below" (the result, as a percentage, is below it).
+CLAIMS = (
+    ("README.md", rf"BFGS tuning: \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/controllers.md", rf"for good \({NUMBER}\)", ("swingup.rk4.balance_time",), "equal"),
+    ("docs/controllers.md", rf"the cart stays within {NUMBER} m", ("swingup.rk4.max_abs_x",),
+     "equal"),
+    ("docs/controllers.md", rf"the force reaches the plant's {NUMBER} N limit",
+     ("swingup.rk4.peak_force",), "equal"),
+    ("docs/estimation.md", rf"0 N, or {NUMBER} N per count", ("pid.d_per_count",), "equal"),
+    ("docs/estimation.md", rf"N per count of the D term: {NUMBER}", ("pid.d_per_count",),
+     "equal"),
+    ("docs/estimation.md", rf"# {NUMBER} / {NUMBER} rad; {NUMBER} / {NUMBER} rad",
+     ("pid.full.rmse", "pid.full.late_max_theta", "pid.encoders.rmse",
+      "pid.encoders.late_max_theta"), "equal"),
+    ("docs/estimation.md", rf"\({NUMBER} against {NUMBER} degrees of phase margin\)",
+     ("margins.lqg.phase_margin", "margins.lqr_10ms.phase_margin"), "equal"),
+    ("docs/report.md", rf"max \|x\| = {NUMBER} m > 3 m", ("paper.pid_max_abs_x",), "equal"),
+    ("docs/report.md", rf"the cart ends {NUMBER} m away", ("paper.pid_end_abs_x",), "equal"),
+    ("docs/stability.md", rf"\({NUMBER} /s at 1 ms\)", ("sampled_p.predicted_rate",), "equal"),
+    ("docs/stability.md", rf"an RK4 simulation reproduces to {NUMBER} %",
+     ("sampled_p.rk4.rate_error",), "percent below"),
+    ("docs/stability.md", rf"grows at {NUMBER} /s", ("sampled_p.paper.rate",), "equal"),
+    ("docs/stability.md", rf"\(peaks {NUMBER} -> {NUMBER} rad\)",
+     ("sampled_p.paper.first_peak", "sampled_p.paper.last_peak"), "equal"),
+    ("docs/stability.md", rf"decays slightly \({NUMBER} -> {NUMBER} rad\)",
+     ("sampled_p.semi-implicit.first_peak", "sampled_p.semi-implicit.last_peak"), "equal"),
+    ("docs/stability.md", rf"fails at {NUMBER} ms against a predicted {NUMBER} ms",
+     ("stress.lqr_fc.delay_failure", "stress.lqr_fc.delay_margin"), "equal"),
+    ("docs/stability.md", rf"spends {NUMBER} N RMS at level 1 where the full-state LQR-fc "
+                          rf"spends {NUMBER} N",
+     ("stress.lqg.noise1_force_rms", "stress.lqr_fc.noise1_force_rms"), "equal"),
+    ("docs/reproduction.md", rf"returns \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/reproduction.md", rf"rmse\.fun\) +# \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/reproduction.md", rf"brings the cart to rest {NUMBER} m from the origin",
+     ("paper.lqr_rest_x",), "abs"),
+    ("docs/reproduction.md", rf"# {NUMBER} m, {NUMBER} m\n",
+     ("paper.lqr_rest_x", "paper.lqr_dead_zone_x"), "equal"),
+    ("docs/reproduction.md", rf"stops the cart within {NUMBER} m", ("paper.lqr_fc_rest_x",),
+     "below"),
+)
+
+#: The same for the slow part, compared with the page's printed values.
+SLOW_CLAIMS = (
+    ("docs/mpc.md", rf"from {NUMBER} s, the cart within\n{NUMBER} m, the force at the "
+                    rf"{NUMBER} N limit",
+     ("mpc_swingup.balance_time", "mpc_swingup.max_abs_x", "mpc_swingup.peak_force"),
+     "equal"),
+    ("docs/reproduction.md", rf"ends at \({NUMBER}, {NUMBER}, {NUMBER}\), objective {NUMBER},",
+     ("mae.paper_kp", "mae.paper_ki", "mae.paper_kd", "mae.paper_fun"), "equal"),
+    ("docs/reproduction.md", rf"Nelder-Mead pass from the BFGS end point: \({NUMBER}, "
+                             rf"{NUMBER}, {NUMBER}\), objective {NUMBER},",
+     ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
+)
+
+
+def half_unit(stated: str) -> float:
+    """Half a unit in the last place of a number as written: ``"5.59"`` -> 0.005,
+    ``"2e-8"`` -> 5e-9, ``"24"`` -> 0.5."""
+    return 0.5 * 10.0 ** Decimal(stated).as_tuple().exponent
+
+
+def test_half_unit():
+    assert half_unit("5.59") == pytest.approx(0.005)
+    assert half_unit("2e-8") == pytest.approx(5e-9)
+    assert half_unit("1.9e-8") == pytest.approx(5e-10)
+    assert half_unit("24") == 0.5
+    assert half_unit("-308.0823") == pytest.approx(5e-5)
+
+
+def holds(how: str, stated: str, value: float) -> bool:
+    """Whether ``value`` is what ``stated`` claims, read as ``how`` (see :data:`CLAIMS`)."""
+    claim = float(stated)
+    if how == "below":
+        return value < claim
+    if how == "percent below":
+        return 100.0 * value < claim
+    if how == "abs":
+        value = abs(value)
+    return abs(value - claim) <= half_unit(stated) * (1 + 1e-9)
+
+
+def stated(page: str, pattern: str) -> tuple:
+    """The numbers ``pattern`` captures on ``page``, where it matches exactly once."""
+    found = re.findall(pattern, (ROOT / page).read_text())
+    assert len(found) == 1, (f"{page}: the claim /{pattern}/ is found {len(found)} times "
+                             "(exactly once expected: reword the test with the page)")
+    return found[0] if isinstance(found[0], tuple) else (found[0],)
+
+
+@pytest.fixture(scope="module")
+def fresh():
+    """The fast results, run now."""
+    return doc_results.results()
+
+
+def test_results_page_is_the_generators_output_now(fresh):
+    """Every key of the page's results part, and only those, printed as a run prints it
+    now (rerun ``python benchmarks/doc_results.py`` after a change of a result)."""
+    part = doc_results.split_parts(PAGE.read_text())["results"]
+    printed = doc_results.page_values(part)
+    now = {k: r.text for k, r in doc_results.by_key(fresh).items()}
+    assert set(printed) == set(now), (sorted(set(printed) ^ set(now)))
+    stale = {k: (printed[k], now[k]) for k in now if printed[k] != now[k]}
+    assert not stale, f"docs/results.md (page, run now): {stale}"
+
+
+@pytest.mark.parametrize("page, pattern, keys, how", CLAIMS,
+                         ids=[f"{c[0]}:{c[2][0]}" for c in CLAIMS])
+def test_inline_claim_is_the_result(fresh, page, pattern, keys, how):
+    numbers = stated(page, pattern)
+    results = doc_results.by_key(fresh)
+    assert len(numbers) == len(keys)
+    for text, key in zip(numbers, keys):
+        assert holds(how, text, results[key].value), \
+            f"{page} states {text} ({how}) where the run gives {key} = {results[key].value!r}"
+
+
+def test_claims_name_existing_results(fresh):
+    """Every key a claim quotes is a result the generator produces (the slow ones too)."""
+    fast = set(doc_results.by_key(fresh))
+    slow_keys = {k for c in SLOW_CLAIMS for k in c[2]}
+    assert {k for c in CLAIMS for k in c[2]} <= fast
+    assert not slow_keys & fast
+
+
+def test_independent_values(fresh):
+    """Results with a hand calculation: the D term per count is |Kd| q / dt with q = 2 pi /
+    4096 (the IP02's rod encoder) and dt = 1 ms; the dead zone's reach is mu (M+m) g / |K_x|
+    = 0.3 * 10 * 9.8 / |K_x| and equals the LQR's rest offset; the paper's run starts at
+    pi/4, so its first peak from rest is pi/4 where the run decays."""
+    r = doc_results.by_key(fresh)
+    assert r["pid.d_per_count"].value == pytest.approx(94.96 * 2 * math.pi / 4096 / 1e-3,
+                                                       rel=1e-12)
+    assert r["paper.lqr_rest_x"].value == pytest.approx(-r["paper.lqr_dead_zone_x"].value,
+                                                        abs=1e-5)
+    assert r["sampled_p.semi-implicit.first_peak"].value == pytest.approx(math.pi / 4,
+                                                                          abs=1e-12)
+    assert r["swingup.rk4.peak_force"].value == 500.0       # the PAPER preset's limit
+    # the D term's first-sample kick is Kd theta0 / dt, whatever the sensor
+    kick = 94.96 * (math.pi / 4) / 1e-3
+    assert r["pid.full.d_peak"].value == pytest.approx(kick, rel=1e-3)
+    assert r["pid.encoders.d_peak"].value == pytest.approx(kick, rel=1e-3)
+
+
+def test_page_round_trip():
+    """What the page prints is what the parser reads back, pipes in the text included."""
+    rows = (doc_results.Result("a.b", "max |x| (rk4)", 1.23456, "m", ".3f"),
+            doc_results.Result("c-d.e", "count", 94.0, "", ".0f"))
+    text = doc_results.render_sections([doc_results.Section("S", "a run", rows)])
+    assert "max \\|x\\|" in text
+    assert doc_results.page_values(text) == {"a.b": "1.235", "c-d.e": "94"}
