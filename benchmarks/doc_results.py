@@ -323,6 +323,51 @@ def stress() -> Section:
                    "factories, their default levels", tuple(out))
 
 
+def kalman_poles() -> Section:
+    """The default Kalman filter's error poles on the paper's plant from encoders at 10 ms.
+
+    Returns
+    -------
+    Section
+    """
+    from plant import ENCODERS
+    from controllers import KalmanFilter
+
+    kf = KalmanFilter(_paper_plant(), ENCODERS, 0.01)
+    pair = max(kf.poles, key=abs)                     # the slow complex pair
+    real = [z.real for z in kf.poles if z.imag == 0.0]
+    out = (Result("kalman.pair_abs", "|z| of the slow pair", abs(pair), "", ".3f"),
+           Result("kalman.pair_time_constant", "its time constant -dt / ln|z|",
+                  -0.01 / math.log(abs(pair)), "s", ".2f"),
+           Result("kalman.negative_pole", "the real pole near z = -1", min(real), "", ".3f"),
+           Result("kalman.fast_pole", "the pole near 0, |z|", min(abs(z) for z in real), "",
+                  ".1e"))
+    return Section("Kalman filter", "`KalmanFilter(CartPole(PAPER), ENCODERS, 0.01).poles`, "
+                   "the default noise model", out)
+
+
+def policy_match() -> Section:
+    """A linear policy against the LQR it copies, 6 s from pi/4.
+
+    Returns
+    -------
+    Section
+    """
+    from controllers import LQR, PolicyController
+
+    from analysis import simulate
+
+    plant = _paper_plant()
+    lqr = LQR(plant, dt=0.01)
+    policy = PolicyController(lambda obs: -lqr.K @ obs, dt=0.01)
+    s0 = [0, 0, math.pi / 4, 0]
+    a, b = simulate(plant, lqr, s0, 6.0), simulate(plant, policy, s0, 6.0)
+    return Section("Policy controller", "`PolicyController(lambda obs: -lqr.K @ obs, dt=0.01)` "
+                   "beside `LQR(plant, dt=0.01)`, `CartPole(PAPER)`, 6 s from pi/4",
+                   (Result("policy.max_state_difference", "largest state difference",
+                           float(np.abs(a.s - b.s).max()), "", ".1e"),))
+
+
 def mpc_swing_up() -> Section:
     """The line-up's MPC-swingup on the swing-up scenario (minutes).
 
@@ -376,7 +421,8 @@ def mae_tunings() -> Section:
 
 
 #: The fast sections (the test reruns them) and the slow ones, in page order.
-FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, stress)
+FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, stress,
+        kalman_poles, policy_match)
 SLOW = (mpc_swing_up, mae_tunings)
 
 

@@ -32,7 +32,8 @@ NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
 #: (page, pattern, keys, how): each group of ``pattern`` (a number as the page states it,
 #: found exactly once) against the result of that key. ``how``: "equal" (to the stated
 #: precision), "abs" (the magnitude, to the stated precision), "below" (the result is below
-#: the stated bound), "percent below" (the result, as a percentage, is below it).
+#: the stated bound), "percent below" (the result, as a percentage, is below it), "order"
+#: ("about 1e-14": within a factor of ten).
 CLAIMS = (
     ("README.md", rf"BFGS tuning: \({NUMBER}, {NUMBER}, {NUMBER}\)",
      ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
@@ -74,6 +75,13 @@ CLAIMS = (
      ("paper.lqr_rest_x", "paper.lqr_dead_zone_x"), "equal"),
     ("docs/reproduction.md", rf"stops the cart within {NUMBER} m", ("paper.lqr_fc_rest_x",),
      "below"),
+    ("docs/controllers.md", rf"print\(np.abs\(a.s - b.s\).max\(\)\) +# about {NUMBER}\n",
+     ("policy.max_state_difference",), "order"),
+    ("docs/controllers.md", rf"trajectory to about {NUMBER} \(states\)",
+     ("policy.max_state_difference",), "order"),
+    ("controllers/estimators/kalman.py", rf"are a pair at ``\|z\| = {NUMBER}`` \(about {NUMBER} s\)"
+                                         rf", one at ``z = {NUMBER}``",
+     ("kalman.pair_abs", "kalman.pair_time_constant", "kalman.negative_pole"), "equal"),
 )
 
 #: The same for the slow part, compared with the page's printed values.
@@ -111,6 +119,8 @@ def holds(how: str, stated: str, value: float) -> bool:
         return value < claim
     if how == "percent below":
         return 100.0 * value < claim
+    if how == "order":
+        return abs(math.log10(value / claim)) <= 1.0
     if how == "abs":
         value = abs(value)
     return abs(value - claim) <= half_unit(stated) * (1 + 1e-9)
@@ -150,6 +160,30 @@ def test_inline_claim_is_the_result(fresh, page, pattern, keys, how):
     for text, key in zip(numbers, keys):
         assert holds(how, text, results[key].value), \
             f"{page} states {text} ({how}) where the run gives {key} = {results[key].value!r}"
+
+
+@pytest.mark.parametrize("page, pattern, keys, how", SLOW_CLAIMS,
+                         ids=[f"{c[0]}:{c[2][0]}" for c in SLOW_CLAIMS])
+def test_slow_claim_quotes_the_results_page(page, pattern, keys, how):
+    """A claim of the slow part is the page's printed value, to the precision stated."""
+    printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
+    for text, key in zip(stated(page, pattern), keys):
+        assert key in printed, f"docs/results.md has no {key}: run the generator with --slow"
+        assert holds(how, text, float(printed[key])), \
+            f"{page} states {text} where docs/results.md has {key} = {printed[key]}"
+
+
+@pytest.mark.slow
+def test_slow_results_page_is_the_generators_output_now():
+    """The slow part (the MPC's swing-up, the MAE tunings: minutes) as a run prints it now."""
+    printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
+    now = {k: r.text for k, r in doc_results.by_key(doc_results.results(doc_results.SLOW)).items()}
+    assert printed == now
+
+
+def test_the_mpc_swing_up_is_a_success_on_the_page():
+    printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
+    assert printed["mpc_swingup.success"] == "1"
 
 
 def test_claims_name_existing_results(fresh):

@@ -34,8 +34,8 @@ def swing_run():
 
 
 def test_swings_up_and_balances(swing_run):
-    """Measured: the LQR takes over at 4.8 s and |theta| stays below 0.01 rad from 6.3 s on;
-    the cart stays within 1.33 m; at most 179 N is used. The bounds below leave margin."""
+    """Balanced well before the end, the cart on a 3 m track, the force within the limit;
+    docs/results.md has the run's measured numbers. The bounds below leave margin."""
     tr = swing_run
     assert tr.completed, tr.message
     t_bal = balanced_since(tr)
@@ -88,8 +88,8 @@ SWING_MPC = dict(horizon=60, dt=0.05, Q=[10.0, 1.0, 100.0, 1.0], R=1e-3, x_max=3
 
 @pytest.mark.slow
 def test_mpc_swings_up_by_itself():
-    """Measured: |theta| < 0.01 rad from 5.6 s on, the cart within 1.53 m of a 3 m track,
-    every sample solved (6-20 s of wall time, depending on the load of a 2-core machine)."""
+    """Balanced (|theta| < 0.01 rad) before 6 s, the cart on a 3 m track, every sample
+    solved (the line-up's run of these settings is measured in docs/results.md)."""
     mpc = MPC(PLANT, **SWING_MPC)
     tr = simulate(PLANT, mpc, HANGING, 7.0, integrator="rk4")
     assert tr.completed, tr.message

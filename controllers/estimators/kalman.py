@@ -66,7 +66,7 @@ covariance), is at least ``q_i^2 / 12`` (a fixed point on the filter's own sampl
 changes (NEES, the LQG loop's margins).
 
 For the ``PAPER`` plant, :data:`plant.ENCODERS` and ``dt = 10 ms`` the default filter's poles
-are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.915`` and one near 0: the cart's
+are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.914`` and one near 0: the cart's
 encoder is so much finer than the force noise that the filter all but inverts the sampled
 ``x/u``, whose zero-order hold puts a sampling zero near ``z = -1`` (the estimate then rings
 at the Nyquist frequency for a few tens of samples after a kick). With a noise model at the

@@ -50,7 +50,9 @@ def add_parser(sub) -> None:
                         "same plant whatever N")
     p.add_argument("--no-codegen", action="store_true",
                    help="run the MPC's CasADi functions in CasADi's interpreter instead of "
-                        "compiling them to C (the same rows, 2-4x slower; the C code is "
+                        "compiling them to C (the same rows, slower: python "
+                        "benchmarks/bench_robustness.py --only-mpc --mpc-interpreted "
+                        "measures by how much; the C code is "
                         "compiled once, about a minute, into a cache that later runs load)")
     p.add_argument("--spread", type=float, default=0.2, metavar="S",
                    help="relative spread of the parameters, 0.2 = +/-20 %% (default: "
