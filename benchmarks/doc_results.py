@@ -426,6 +426,78 @@ FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, s
 SLOW = (mpc_swing_up, mae_tunings)
 
 
+NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
+
+#: Where other pages state a result inline: ``(page, pattern, keys, how)``. Each group of
+#: ``pattern`` (a number as the page states it; the pattern matches exactly once) is the
+#: result of its key, as ``tests/test_doc_results.py`` checks. ``how``: "equal" (to the
+#: stated precision), "abs" (the magnitude, to the stated precision), "below" (the result is
+#: below the stated bound), "percent below" (the result, as a percentage, is below it),
+#: "order" ("about 1e-14": within a factor of ten).
+CLAIMS = (
+    ("README.md", rf"BFGS tuning: \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/controllers.md", rf"for good \({NUMBER}\)", ("swingup.rk4.balance_time",), "equal"),
+    ("docs/controllers.md", rf"the cart stays within {NUMBER} m", ("swingup.rk4.max_abs_x",),
+     "equal"),
+    ("docs/controllers.md", rf"the force reaches the plant's {NUMBER} N limit",
+     ("swingup.rk4.peak_force",), "equal"),
+    ("docs/estimation.md", rf"0 N, or {NUMBER} N per count", ("pid.d_per_count",), "equal"),
+    ("docs/estimation.md", rf"N per count of the D term: {NUMBER}", ("pid.d_per_count",),
+     "equal"),
+    ("docs/estimation.md", rf"# {NUMBER} / {NUMBER} rad; {NUMBER} / {NUMBER} rad",
+     ("pid.full.rmse", "pid.full.late_max_theta", "pid.encoders.rmse",
+      "pid.encoders.late_max_theta"), "equal"),
+    ("docs/estimation.md", rf"\({NUMBER} against {NUMBER} degrees of phase margin\)",
+     ("margins.lqg.phase_margin", "margins.lqr_10ms.phase_margin"), "equal"),
+    ("docs/report.md", rf"max \|x\| = {NUMBER} m > 3 m", ("paper.pid_max_abs_x",), "equal"),
+    ("docs/report.md", rf"the cart ends {NUMBER} m away", ("paper.pid_end_abs_x",), "equal"),
+    ("docs/stability.md", rf"\({NUMBER} /s at 1 ms\)", ("sampled_p.predicted_rate",), "equal"),
+    ("docs/stability.md", rf"an RK4 simulation reproduces to {NUMBER} %",
+     ("sampled_p.rk4.rate_error",), "percent below"),
+    ("docs/stability.md", rf"grows at {NUMBER} /s", ("sampled_p.paper.rate",), "equal"),
+    ("docs/stability.md", rf"\(peaks {NUMBER} -> {NUMBER} rad\)",
+     ("sampled_p.paper.first_peak", "sampled_p.paper.last_peak"), "equal"),
+    ("docs/stability.md", rf"decays slightly \({NUMBER} -> {NUMBER} rad\)",
+     ("sampled_p.semi-implicit.first_peak", "sampled_p.semi-implicit.last_peak"), "equal"),
+    ("docs/stability.md", rf"fails at {NUMBER} ms against a predicted {NUMBER} ms",
+     ("stress.lqr_fc.delay_failure", "stress.lqr_fc.delay_margin"), "equal"),
+    ("docs/stability.md", rf"spends {NUMBER} N RMS at level 1 where the full-state LQR-fc "
+                          rf"spends {NUMBER} N",
+     ("stress.lqg.noise1_force_rms", "stress.lqr_fc.noise1_force_rms"), "equal"),
+    ("docs/reproduction.md", rf"returns \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/reproduction.md", rf"rmse\.fun\) +# \({NUMBER}, {NUMBER}, {NUMBER}\)",
+     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
+    ("docs/reproduction.md", rf"brings the cart to rest {NUMBER} m from the origin",
+     ("paper.lqr_rest_x",), "abs"),
+    ("docs/reproduction.md", rf"# {NUMBER} m, {NUMBER} m\n",
+     ("paper.lqr_rest_x", "paper.lqr_dead_zone_x"), "equal"),
+    ("docs/reproduction.md", rf"stops the cart within {NUMBER} m", ("paper.lqr_fc_rest_x",),
+     "below"),
+    ("docs/controllers.md", rf"print\(np.abs\(a.s - b.s\).max\(\)\) +# about {NUMBER}\n",
+     ("policy.max_state_difference",), "order"),
+    ("docs/controllers.md", rf"trajectory to about {NUMBER} \(states\)",
+     ("policy.max_state_difference",), "order"),
+    ("controllers/estimators/kalman.py", rf"are a pair at ``\|z\| = {NUMBER}`` \(about {NUMBER} s\)"
+                                         rf", one at ``z = {NUMBER}``",
+     ("kalman.pair_abs", "kalman.pair_time_constant", "kalman.negative_pole"), "equal"),
+)
+
+#: The same for the slow part, compared with this page's printed values.
+SLOW_CLAIMS = (
+    ("docs/mpc.md", rf"from {NUMBER} s, the cart within\n{NUMBER} m, the force at the "
+                    rf"{NUMBER} N limit",
+     ("mpc_swingup.balance_time", "mpc_swingup.max_abs_x", "mpc_swingup.peak_force"),
+     "equal"),
+    ("docs/reproduction.md", rf"ends at \({NUMBER}, {NUMBER}, {NUMBER}\), objective {NUMBER},",
+     ("mae.paper_kp", "mae.paper_ki", "mae.paper_kd", "mae.paper_fun"), "equal"),
+    ("docs/reproduction.md", rf"Nelder-Mead pass from the BFGS end point: \({NUMBER}, "
+                             rf"{NUMBER}, {NUMBER}\), objective {NUMBER},",
+     ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
+)
+
+
 def results(sections=FAST) -> list[Section]:
     """Run ``sections`` (default: the fast ones).
 
@@ -508,20 +580,63 @@ the first part and compares it with this page.
 """
 
 
+def quoted_in(claims) -> dict:
+    """``key -> pages`` that state the result of ``key`` inline, from ``claims``.
+
+    Parameters
+    ----------
+    claims : iterable of (page, pattern, keys, how)
+    """
+    out = {}
+    for page, _, keys, _ in claims:
+        for key in keys:
+            out.setdefault(key, [])
+            if page not in out[key]:
+                out[key].append(page)
+    return out
+
+
+def render_quotes(claims) -> str:
+    """Markdown table of where other pages state the results inline.
+
+    Parameters
+    ----------
+    claims : iterable of (page, pattern, keys, how)
+    """
+    lines = ["## Where other pages state these", "",
+             "Each of these pages states the result inline; `tests/test_doc_results.py` "
+             "parses the number from the page and compares it with the run.", "",
+             "| key | stated in |", "| --- | --- |"]
+    lines += [f"| `{k}` | {', '.join(f'`{p}`' for p in pages)} |"
+              for k, pages in quoted_in(claims).items()]
+    return "\n".join(lines) + "\n"
+
+
 def results_part(sections) -> str:
-    """The fast results' part of the page."""
-    return (PART_MARK.format("results") + "\n\n" + render_sections(sections))
+    """The fast results' part of the page.
+
+    Parameters
+    ----------
+    sections : iterable of Section
+    """
+    return (PART_MARK.format("results") + "\n\n" + render_sections(sections) + "\n"
+            + render_quotes(CLAIMS + SLOW_CLAIMS))
 
 
 def slow_part(sections) -> str:
-    """The slow results' part of the page."""
+    """The slow results' part of the page.
+
+    Parameters
+    ----------
+    sections : iterable of Section
+    """
     return (PART_MARK.format("slow") + "\n\n# Slow results\n\nMinutes each: checked by "
             "`tests/test_doc_results.py` only against the pages that quote them; rerun by "
             f"`{COMMAND} --slow`.\n\n" + render_sections(sections))
 
 
-def measure_timings(repeats: int = 1) -> str:
-    """Measure the wall times the docs quote and render them as the timings part.
+def measure_timings(repeats: int = 1) -> list:
+    """Measure the wall times the docs point to.
 
     The report (``--quick`` and full, warm: one untimed run of each first fills the numba
     and result caches) through ``benchmarks/bench_report.py``'s runner, and the MPC's Monte
@@ -532,11 +647,14 @@ def measure_timings(repeats: int = 1) -> str:
     ----------
     repeats : int
         Timed runs per case.
+
+    Returns
+    -------
+    list of (str, float, str)
+        What was run, its wall time (s), and the benchmark that also measures it.
     """
     import statistics
     import tempfile
-
-    from analysis.common.machine import machine
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_report import run as run_report
@@ -549,7 +667,7 @@ def measure_timings(repeats: int = 1) -> str:
             run_report([*extra, "--out", pdf])
             walls = [run_report([*extra, "--out", pdf])[0] for _ in range(repeats)]
             rows.append((label, statistics.median(walls),
-                         f"`python benchmarks/bench_report.py --skip-cold --skip-render`"))
+                         "`python benchmarks/bench_report.py --skip-cold --skip-render`"))
         env = dict(os.environ)
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         cmd = [sys.executable, "-m", "reports.cli", "robustness", "--controllers", "mpc",
@@ -559,14 +677,29 @@ def measure_timings(repeats: int = 1) -> str:
             t0 = time.perf_counter()
             subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True)
             walls.append(time.perf_counter() - t0)
-        rows.append(("`cartpole robustness --controllers mpc` (100 samples, C code cached)",
-                     statistics.median(walls), "the command itself, timed from outside"))
-    note = machine().note
+        rows.append(("`cartpole robustness --controllers mpc`, 100 sampled plants",
+                     statistics.median(walls), "`python benchmarks/bench_robustness.py "
+                     "--only-mpc`"))
+    return rows
+
+
+def render_timings(rows, note: str, repeats: int) -> str:
+    """The timings' part of the page.
+
+    Parameters
+    ----------
+    rows : sequence of (str, float, str)
+        From :func:`measure_timings`.
+    note : str
+        The machine and its load (:attr:`analysis.common.machine.Machine.note`).
+    repeats : int
+        Timed runs per case.
+    """
     lines = [PART_MARK.format("timings"), "", "# Timings", "",
              f"Wall times, measured on {note} by `{COMMAND} --timings` (each a fresh "
              f"process, median of {repeats}). They depend on the machine and its load, so "
              "no test checks them; rerun the command on yours.", "",
-             "| what | wall time | measured by |", "| --- | ---: | --- |"]
+             "| what | wall time | also measured by |", "| --- | ---: | --- |"]
     lines += [f"| {label} | {wall:.1f} s | {how} |" for label, wall, how in rows]
     return "\n".join(lines) + "\n"
 
@@ -592,7 +725,13 @@ def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
     old = split_parts(path.read_text()) if path.exists() else {}
     parts = {"results": results_part(results())}
     parts["slow"] = slow_part(results(SLOW)) if slow else old.get("slow", "")
-    parts["timings"] = measure_timings(repeats) if timings else old.get("timings", "")
+    if timings:
+        from analysis.common.machine import machine
+
+        rows = measure_timings(repeats)
+        parts["timings"] = render_timings(rows, machine().note, repeats)
+    else:
+        parts["timings"] = old.get("timings", "")
     text = HEADER + "\n" + "\n".join(p.rstrip("\n") + "\n" for p in
                                      (parts[k] for k in PARTS) if p)
     return atomic_write_bytes(path, text.encode())

@@ -27,77 +27,6 @@ sys.modules["doc_results"] = doc_results          # dataclasses look their modul
 _spec.loader.exec_module(doc_results)
 
 PAGE = ROOT / "docs" / "results.md"
-NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
-
-#: (page, pattern, keys, how): each group of ``pattern`` (a number as the page states it,
-#: found exactly once) against the result of that key. ``how``: "equal" (to the stated
-#: precision), "abs" (the magnitude, to the stated precision), "below" (the result is below
-#: the stated bound), "percent below" (the result, as a percentage, is below it), "order"
-#: ("about 1e-14": within a factor of ten).
-CLAIMS = (
-    ("README.md", rf"BFGS tuning: \({NUMBER}, {NUMBER}, {NUMBER}\)",
-     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
-    ("docs/controllers.md", rf"for good \({NUMBER}\)", ("swingup.rk4.balance_time",), "equal"),
-    ("docs/controllers.md", rf"the cart stays within {NUMBER} m", ("swingup.rk4.max_abs_x",),
-     "equal"),
-    ("docs/controllers.md", rf"the force reaches the plant's {NUMBER} N limit",
-     ("swingup.rk4.peak_force",), "equal"),
-    ("docs/estimation.md", rf"0 N, or {NUMBER} N per count", ("pid.d_per_count",), "equal"),
-    ("docs/estimation.md", rf"N per count of the D term: {NUMBER}", ("pid.d_per_count",),
-     "equal"),
-    ("docs/estimation.md", rf"# {NUMBER} / {NUMBER} rad; {NUMBER} / {NUMBER} rad",
-     ("pid.full.rmse", "pid.full.late_max_theta", "pid.encoders.rmse",
-      "pid.encoders.late_max_theta"), "equal"),
-    ("docs/estimation.md", rf"\({NUMBER} against {NUMBER} degrees of phase margin\)",
-     ("margins.lqg.phase_margin", "margins.lqr_10ms.phase_margin"), "equal"),
-    ("docs/report.md", rf"max \|x\| = {NUMBER} m > 3 m", ("paper.pid_max_abs_x",), "equal"),
-    ("docs/report.md", rf"the cart ends {NUMBER} m away", ("paper.pid_end_abs_x",), "equal"),
-    ("docs/stability.md", rf"\({NUMBER} /s at 1 ms\)", ("sampled_p.predicted_rate",), "equal"),
-    ("docs/stability.md", rf"an RK4 simulation reproduces to {NUMBER} %",
-     ("sampled_p.rk4.rate_error",), "percent below"),
-    ("docs/stability.md", rf"grows at {NUMBER} /s", ("sampled_p.paper.rate",), "equal"),
-    ("docs/stability.md", rf"\(peaks {NUMBER} -> {NUMBER} rad\)",
-     ("sampled_p.paper.first_peak", "sampled_p.paper.last_peak"), "equal"),
-    ("docs/stability.md", rf"decays slightly \({NUMBER} -> {NUMBER} rad\)",
-     ("sampled_p.semi-implicit.first_peak", "sampled_p.semi-implicit.last_peak"), "equal"),
-    ("docs/stability.md", rf"fails at {NUMBER} ms against a predicted {NUMBER} ms",
-     ("stress.lqr_fc.delay_failure", "stress.lqr_fc.delay_margin"), "equal"),
-    ("docs/stability.md", rf"spends {NUMBER} N RMS at level 1 where the full-state LQR-fc "
-                          rf"spends {NUMBER} N",
-     ("stress.lqg.noise1_force_rms", "stress.lqr_fc.noise1_force_rms"), "equal"),
-    ("docs/reproduction.md", rf"returns \({NUMBER}, {NUMBER}, {NUMBER}\)",
-     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
-    ("docs/reproduction.md", rf"rmse\.fun\) +# \({NUMBER}, {NUMBER}, {NUMBER}\)",
-     ("paper.tuned_kp", "paper.tuned_ki", "paper.tuned_kd"), "equal"),
-    ("docs/reproduction.md", rf"brings the cart to rest {NUMBER} m from the origin",
-     ("paper.lqr_rest_x",), "abs"),
-    ("docs/reproduction.md", rf"# {NUMBER} m, {NUMBER} m\n",
-     ("paper.lqr_rest_x", "paper.lqr_dead_zone_x"), "equal"),
-    ("docs/reproduction.md", rf"stops the cart within {NUMBER} m", ("paper.lqr_fc_rest_x",),
-     "below"),
-    ("docs/controllers.md", rf"print\(np.abs\(a.s - b.s\).max\(\)\) +# about {NUMBER}\n",
-     ("policy.max_state_difference",), "order"),
-    ("docs/controllers.md", rf"trajectory to about {NUMBER} \(states\)",
-     ("policy.max_state_difference",), "order"),
-    ("controllers/estimators/kalman.py", rf"are a pair at ``\|z\| = {NUMBER}`` \(about {NUMBER} s\)"
-                                         rf", one at ``z = {NUMBER}``",
-     ("kalman.pair_abs", "kalman.pair_time_constant", "kalman.negative_pole"), "equal"),
-)
-
-#: The same for the slow part, compared with the page's printed values.
-SLOW_CLAIMS = (
-    ("docs/mpc.md", rf"from {NUMBER} s, the cart within\n{NUMBER} m, the force at the "
-                    rf"{NUMBER} N limit",
-     ("mpc_swingup.balance_time", "mpc_swingup.max_abs_x", "mpc_swingup.peak_force"),
-     "equal"),
-    ("docs/reproduction.md", rf"ends at \({NUMBER}, {NUMBER}, {NUMBER}\), objective {NUMBER},",
-     ("mae.paper_kp", "mae.paper_ki", "mae.paper_kd", "mae.paper_fun"), "equal"),
-    ("docs/reproduction.md", rf"Nelder-Mead pass from the BFGS end point: \({NUMBER}, "
-                             rf"{NUMBER}, {NUMBER}\), objective {NUMBER},",
-     ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
-)
-
-
 def half_unit(stated: str) -> float:
     """Half a unit in the last place of a number as written: ``"5.59"`` -> 0.005,
     ``"2e-8"`` -> 5e-9, ``"24"`` -> 0.5."""
@@ -113,7 +42,7 @@ def test_half_unit():
 
 
 def holds(how: str, stated: str, value: float) -> bool:
-    """Whether ``value`` is what ``stated`` claims, read as ``how`` (see :data:`CLAIMS`)."""
+    """Whether ``value`` is what ``stated`` claims, read as ``how`` (``doc_results.CLAIMS``)."""
     claim = float(stated)
     if how == "below":
         return value < claim
@@ -151,8 +80,8 @@ def test_results_page_is_the_generators_output_now(fresh):
     assert not stale, f"docs/results.md (page, run now): {stale}"
 
 
-@pytest.mark.parametrize("page, pattern, keys, how", CLAIMS,
-                         ids=[f"{c[0]}:{c[2][0]}" for c in CLAIMS])
+@pytest.mark.parametrize("page, pattern, keys, how", doc_results.CLAIMS,
+                         ids=[f"{c[0]}:{c[2][0]}" for c in doc_results.CLAIMS])
 def test_inline_claim_is_the_result(fresh, page, pattern, keys, how):
     numbers = stated(page, pattern)
     results = doc_results.by_key(fresh)
@@ -162,8 +91,8 @@ def test_inline_claim_is_the_result(fresh, page, pattern, keys, how):
             f"{page} states {text} ({how}) where the run gives {key} = {results[key].value!r}"
 
 
-@pytest.mark.parametrize("page, pattern, keys, how", SLOW_CLAIMS,
-                         ids=[f"{c[0]}:{c[2][0]}" for c in SLOW_CLAIMS])
+@pytest.mark.parametrize("page, pattern, keys, how", doc_results.SLOW_CLAIMS,
+                         ids=[f"{c[0]}:{c[2][0]}" for c in doc_results.SLOW_CLAIMS])
 def test_slow_claim_quotes_the_results_page(page, pattern, keys, how):
     """A claim of the slow part is the page's printed value, to the precision stated."""
     printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
@@ -177,7 +106,8 @@ def test_slow_claim_quotes_the_results_page(page, pattern, keys, how):
 def test_slow_results_page_is_the_generators_output_now():
     """The slow part (the MPC's swing-up, the MAE tunings: minutes) as a run prints it now."""
     printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
-    now = {k: r.text for k, r in doc_results.by_key(doc_results.results(doc_results.SLOW)).items()}
+    slow = doc_results.results(doc_results.SLOW)
+    now = {k: r.text for k, r in doc_results.by_key(slow).items()}
     assert printed == now
 
 
@@ -189,8 +119,8 @@ def test_the_mpc_swing_up_is_a_success_on_the_page():
 def test_claims_name_existing_results(fresh):
     """Every key a claim quotes is a result the generator produces (the slow ones too)."""
     fast = set(doc_results.by_key(fresh))
-    slow_keys = {k for c in SLOW_CLAIMS for k in c[2]}
-    assert {k for c in CLAIMS for k in c[2]} <= fast
+    slow_keys = {k for c in doc_results.SLOW_CLAIMS for k in c[2]}
+    assert {k for c in doc_results.CLAIMS for k in c[2]} <= fast
     assert not slow_keys & fast
 
 
