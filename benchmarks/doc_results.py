@@ -696,9 +696,10 @@ def render_timings(rows, note: str, repeats: int) -> str:
         Timed runs per case.
     """
     lines = [PART_MARK.format("timings"), "", "# Timings", "",
-             f"Wall times, measured on {note} by `{COMMAND} --timings` (each a fresh "
-             f"process, median of {repeats}). They depend on the machine and its load, so "
-             "no test checks them; rerun the command on yours.", "",
+             f"Wall times, measured on {note} (the load when the last run ended) by "
+             f"`{COMMAND} --timings`, each in a fresh process, median of {repeats}. They "
+             "depend on the machine and its load, so no test checks them; rerun the command "
+             "on yours.", "",
              "| what | wall time | also measured by |", "| --- | ---: | --- |"]
     lines += [f"| {label} | {wall:.1f} s | {how} |" for label, wall, how in rows]
     return "\n".join(lines) + "\n"

@@ -150,3 +150,12 @@ def test_page_round_trip():
     text = doc_results.render_sections([doc_results.Section("S", "a run", rows)])
     assert "max \\|x\\|" in text
     assert doc_results.page_values(text) == {"a.b": "1.235", "c-d.e": "94"}
+
+
+def test_page_says_it_is_generated_and_names_the_timings_machine():
+    text = PAGE.read_text()
+    parts = doc_results.split_parts(text)
+    assert set(parts) == set(doc_results.PARTS)
+    assert text.startswith(doc_results.HEADER)
+    assert "python benchmarks/doc_results.py --timings" in parts["timings"]
+    assert re.search(r"measured on .+ cores?, load average", parts["timings"])
