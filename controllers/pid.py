@@ -343,10 +343,11 @@ class PID:
     default), and ``"x_dot"`` as well under Coulomb friction compensation. So the PID on
     theta runs from :data:`plant.ENCODERS` unchanged, and its derivative is then the paper's
     finite difference of a quantised angle: zero while the count stands still, and
-    ``Kd q / dt`` per count changed (q = 1.534e-3 rad). The run still completes, but the
-    rod does not settle on whole counts, with or without a derivative filter; the measured
-    D term, full state against encoders, is in the estimation page of the documentation
-    (``docs/estimation.md``).
+    ``Kd q / dt`` per count changed (q = 1.534e-3 rad). On the paper's run (RMSE gains,
+    theta0 = pi/4, 15 s) the run still completes and its RMSE is about the same (the first
+    second dominates), but the rod no longer settles; a derivative filter
+    (``derivative_filter=100``) spreads the kicks but does not settle the rod either. The
+    measured D term, full state against encoders, is in docs/results.md.
 
     Examples
     --------

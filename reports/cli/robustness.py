@@ -42,16 +42,18 @@ def add_parser(sub) -> None:
                    help=f"controllers to study, from {', '.join(names)} (any case; default: "
                         "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
                         "designed on the nominal plant and run through the generic harness in "
-                        "worker processes (or on the --workers cluster): 100 samples take "
-                        "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
-                        "compiled to C (see --no-codegen)")
+                        "worker processes (or on the --workers cluster), its solver's "
+                        "functions compiled to C (see --no-codegen); the wall time of "
+                        "100 samples, measured, is in docs/results.md")
     p.add_argument("--samples", type=int, default=None, metavar="N",
                    help=f"sampled plants, at most 10^6 (default: {DEFAULT_SAMPLES}, or "
                         f"{MPC_SAMPLES} when mpc is among the controllers); sample i is the "
                         "same plant whatever N")
     p.add_argument("--no-codegen", action="store_true",
                    help="run the MPC's CasADi functions in CasADi's interpreter instead of "
-                        "compiling them to C (the same rows, 2-4x slower; the C code is "
+                        "compiling them to C (the same rows, slower: python "
+                        "benchmarks/bench_robustness.py --only-mpc --mpc-interpreted "
+                        "measures by how much; the C code is "
                         "compiled once, about a minute, into a cache that later runs load)")
     p.add_argument("--spread", type=float, default=0.2, metavar="S",
                    help="relative spread of the parameters, 0.2 = +/-20 %% (default: "
