@@ -720,7 +720,7 @@ def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
     repeats : int
         Timed runs per timing.
     """
-    from analysis.evaluation.trajectory import atomic_write_bytes
+    from plant.storage import atomic_write_bytes
 
     path = Path(path)
     old = split_parts(path.read_text()) if path.exists() else {}

@@ -560,10 +560,10 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
 
     # (3) the log goes straight back into identify, and the plant's own model explains it
     # to within the encoders' counts
-    from analysis.identification.fit import identify
+    from analysis.identification.fit import IdentificationSettings, identify
 
-    ident = identify(log["t"], log["x"], log["theta"], log["u"], fit=["M", "m", "l"],
-                     known=plant.params, friction="none")
+    ident = identify(log["t"], log["x"], log["theta"], log["u"], known=plant.params,
+                     settings=IdentificationSettings(fit=("M", "m", "l"), friction="none"))
     assert ident.residual_rms["x"] < QX and ident.residual_rms["theta"] < QT
 
 

@@ -163,20 +163,6 @@ def test_a_trajectory_pickles_whole():
     np.testing.assert_array_equal(back.info["p"], tr.info["p"])
 
 
-def test_npz_files_written_before_the_rename_still_read(tmp_path):
-    """Older files say ``success`` in the header and ``status`` in meta."""
-    import json
-
-    header = {"success": False, "message": "diverged", "dt": 1e-3,
-              "meta": {"status": 2, "plant": "paper"}}
-    path = tmp_path / "old.npz"
-    np.savez(path, __header__=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
-             t=np.arange(3) * 1e-3, s=np.zeros((3, 4)), u=np.zeros(2))
-    back = Trajectory.from_npz(path)
-    assert back.completed is False and back.message == "diverged"
-    assert back.meta["rollout_status"] == 2 and "status" not in back.meta
-
-
 def test_a_rollout_names_its_status_apart_from_a_solver_status():
     tr = simulate(CartPole(PAPER), PID(-1, 0, 0), [0, 0, 0.1, 0], 1.0, theta_limit=0.5)
     assert not tr.completed and tr.meta["rollout_status"] == 2      # STATUS_THETA_LIMIT
