@@ -12,18 +12,21 @@ from analysis.identification.fit import (IdentifiabilityWarning, Identification,
                                          ModelFitWarning, identify)
 from analysis.linear.routh import pid_stability_region
 from analysis.linear.stability import Margins, margins
-from analysis.robustness.attraction import ROA, region_of_attraction
+from analysis.robustness.attraction import ROA, AttractionSettings, region_of_attraction
 from analysis.robustness.sampled import MonteCarlo, monte_carlo
 from analysis.scenarios.scenario import SUITE_DIR, Scenario, load_scenarios
 from analysis.simulation.batch import (BatchResult, rollout_batch, simulate_feedback_batch,
                                        simulate_pid_batch)
 from analysis.simulation.harness import simulate
-from analysis.tuning.tune import TuningResult, tune_pid
+from analysis.tuning.objective import ObjectiveSettings
+from analysis.tuning.tune import SearchSettings, TuningResult, tune_pid
 
 __all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch",
            "BatchResult", "Trajectory", "Metrics", "compute_metrics", "success", "Verdict",
            "DEFAULT_TRACK", "Scenario",
            "load_scenarios", "SUITE_DIR", "compare", "Comparison", "standard_controllers",
            "Margins", "margins", "pid_stability_region", "TuningResult", "tune_pid",
-           "monte_carlo", "region_of_attraction", "MonteCarlo", "ROA", "identify",
+           "ObjectiveSettings", "SearchSettings",
+           "monte_carlo", "region_of_attraction", "AttractionSettings", "MonteCarlo", "ROA",
+           "identify",
            "Identification", "IdentifiabilityWarning", "ModelFitWarning"]

@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from analysis import simulate  # noqa: E402
-from controllers import MPC  # noqa: E402
+from controllers import MPC, MPCSettings  # noqa: E402
 from plant import PAPER, CartPole  # noqa: E402
 
 NOMINAL = CartPole(PAPER)
@@ -89,7 +89,7 @@ def stress(deadline, n, t_final=2.0, seed=0):
     t_final : float
     seed : int
     """
-    timed = Timed(MPC(NOMINAL, deadline=deadline))
+    timed = Timed(MPC(NOMINAL, settings=MPCSettings(deadline=deadline)))
     up = 0
     for plant, s0 in hard_starts(n, seed):
         tr = simulate(plant, timed, s0, t_final, integrator="rk4", theta_limit=math.pi / 2)

@@ -48,7 +48,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from analysis import simulate  # noqa: E402
-from controllers import MPC  # noqa: E402
+from controllers import MPC, MPCSettings  # noqa: E402
 from controllers.friction import FrictionCompensation  # noqa: E402
 from plant import PAPER, CartPole, discretize, linearize  # noqa: E402
 from plant.linearization import frictionless  # noqa: E402
@@ -318,7 +318,7 @@ def main(argv=None):
 def _run(rounds, ns):
     """Build every controller (cold starts timed), run the interleaved rounds, print."""
     def ours(**kw):
-        return MPC(PLANT, N, DT, Q, R, substeps=ns, **kw)
+        return MPC(PLANT, N, DT, Q, R, **kw, settings=MPCSettings(substeps=ns))
 
     colds = {}
     ctrls = {}

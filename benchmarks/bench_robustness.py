@@ -32,13 +32,14 @@ import numpy as np
 
 from analysis import simulate_pid_batch
 from analysis.common.executors import chunk_size
-from analysis.experiments.lineup import default_controllers
+from analysis.experiments.lineup import standard_controllers, study_controllers
 from plant.sampling import draw_sample
 from analysis.robustness.sampled import monte_carlo
 from analysis.robustness.attraction import region_of_attraction
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
-from reports.cli.robustness import MPC_SAMPLES, _lineup_factory
+from analysis.robustness.study import with_codegen
+from reports.cli.robustness import MPC_SAMPLES
 
 #: Wall-time target (s) of the MPC's Monte Carlo of MPC_SAMPLES plants on 2 cores.
 MPC_TARGET = 60.0
@@ -141,7 +142,7 @@ def _fused(plant, repeats):
                                       record=False)
     one = lambda: simulate_pid_batch(plant, [GAINS] * 1000, S0, 15.0,  # noqa: E731
                                      record=False)
-    pid = {"PID": default_controllers()["PID (paper RMSE)"]}
+    pid = {"PID": study_controllers()["PID-RMSE"]}
     whole = lambda: monte_carlo(pid, plant, 1000, progress=False)  # noqa: E731
     t_many, res = _median_time(many, repeats)
     t_one, _ = _median_time(one, repeats)
@@ -170,7 +171,7 @@ def _fused(plant, repeats):
 def _generic(plant, n, no_dask):
     """Part 3."""
     # -- 3. generic path --------------------------------------------------------------------
-    lqri = {"LQR + integral": default_controllers()["LQR + integral"]}
+    lqri = {"LQR + integral": study_controllers()["LQR-integral"]}
     print(f"\n3. {n} generic-path rollouts of 15 s (LQR with integral action, no compiled "
           "law) as a Monte Carlo")
     t_local, ref = _median_time(lambda: monte_carlo(lqri, plant, n, progress=False), 1)
@@ -234,8 +235,8 @@ def _mpc(plant, n, interpreted):
 
     print(f"\n4. the MPC's Monte Carlo: {n} sampled plants of 15 s through the generic harness "
           "in local worker processes (cartpole robustness --controllers MPC)")
-    _lineup_factory("MPC", True)(plant)   # warm caches: the compiled solver (a cold compile
-    #                                       takes about a minute), CasADi's plugins
+    # warm caches: the compiled solver (a cold compile takes about a minute), CasADi's plugins
+    with_codegen(standard_controllers(None, names=["MPC"])["MPC"])(plant)
     runs = [("compiled solver (the command)", [])]
     if interpreted:
         runs.append(("interpreted solver (--no-codegen)", ["--no-codegen"]))

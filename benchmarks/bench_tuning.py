@@ -33,7 +33,7 @@ import numpy as np
 import scipy.optimize as so
 
 from analysis.tuning.objective import PAPER_RMSE_GAINS, evaluate_objective
-from analysis.tuning.tune import tune_pid
+from analysis.tuning.tune import SearchSettings, tune_pid
 from plant import PAPER, CartPole
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -122,7 +122,7 @@ def main(argv=None) -> int:
 
     # -- 2. the global search ------------------------------------------------------------------
     print("\n2. differential evolution over the stabilising box (vectorised batched rollouts)")
-    tune_pid(plant, method="differential_evolution", seed=0, maxiter=2)
+    tune_pid(plant, method="differential_evolution", seed=0, search=SearchSettings(maxiter=2))
     de_times, de_vals = [], []
     for seed in range(args.seeds):
         r = tune_pid(plant, method="differential_evolution", seed=seed,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import numba
@@ -283,6 +284,55 @@ def pid_coefficients(kp, ki, kd, n_filter, integral):
 
 
 
+@dataclass(frozen=True)
+class PIDSettings:
+    """How a :class:`PID` forms its error and protects its integrator (frozen; validated when
+    made). The defaults are the paper's law: error = theta, unwrapped set-point 0, no
+    anti-windup.
+
+    Attributes
+    ----------
+    setpoint : float
+        Target of the measured state (rad for the angle).
+    anti_windup : {"none", "clamp", "back-calculation"}
+        Integrator protection while the output saturates; needs ``output_limits``.
+    tracking_gain : float or None
+        Back-calculation gain ``kb`` (1/s); default ``1 / sqrt(Ti Td)`` with ``Ti = Kp/Ki`` and
+        ``Td = Kd/Kp`` (Astrom & Hagglund), or ``1 / Ti`` without derivative action. With
+        back-calculation it must satisfy ``0 <= kb < 2 / dt``: each sample moves the I term by
+        ``dt kb (u_sat - u)``, so the excess over the limit shrinks by ``1 - dt kb`` per
+        sample and diverges beyond that bound.
+    derivative_on : {"error", "measurement"}
+        Differentiate the error (paper) or the measurement (no set-point kick).
+    measured_index : int
+        Which state entry is measured (0..3, default 2 = theta).
+    wrap : bool
+        Wrap the error to ``[-pi, pi)`` (paper, for angles).
+
+    Examples
+    --------
+    >>> PIDSettings(anti_windup="clamp").measured_index
+    2
+    """
+
+    setpoint: float = 0.0
+    anti_windup: str = "none"
+    tracking_gain: float | None = None
+    derivative_on: str = "error"
+    measured_index: int = 2
+    wrap: bool = True
+
+    def __post_init__(self):
+        put = object.__setattr__
+        put(self, "setpoint", check_real("setpoint", self.setpoint))
+        check_choice("anti_windup", self.anti_windup, ANTI_WINDUP)
+        if self.tracking_gain is not None:
+            put(self, "tracking_gain", check_real("tracking_gain", self.tracking_gain, low=0.0))
+        check_choice("derivative_on", self.derivative_on, DERIVATIVE_ON)
+        put(self, "measured_index", check_int("measured_index", self.measured_index, 0, 3))
+        put(self, "wrap", check_bool("wrap", self.wrap))
+
+
 class PID:
     """PID on one measured state (the rod angle by default), the paper's sign convention.
 
@@ -296,27 +346,11 @@ class PID:
         Proportional, integral (1/s) and derivative (s) gains, finite.
     dt : float
         Sample period (s), > 0. The harness calls the controller every ``dt`` seconds.
-    setpoint : float
-        Target of the measured state (rad for the angle).
     output_limits : (float or None, float or None) or None
         Output clip ``(low, high)``; ``None`` or a ``None`` side means unlimited. The plant's
         own actuator limit applies in the harness as well.
-    anti_windup : {"none", "clamp", "back-calculation"}
-        Integrator protection while the output saturates; needs ``output_limits``.
-    tracking_gain : float or None
-        Back-calculation gain ``kb`` (1/s); default ``1 / sqrt(Ti Td)`` with ``Ti = Kp/Ki`` and
-        ``Td = Kd/Kp`` (Astrom & Hagglund), or ``1 / Ti`` without derivative action. With
-        back-calculation it must satisfy ``0 <= kb < 2 / dt``: each sample moves the I term by
-        ``dt kb (u_sat - u)``, so the excess over the limit shrinks by ``1 - dt kb`` per
-        sample and diverges beyond that bound.
     derivative_filter : float or None
         Filter coefficient N (rad/s) of ``Kd N s / (s + N)``; ``None`` = unfiltered (paper).
-    derivative_on : {"error", "measurement"}
-        Differentiate the error (paper) or the measurement (no set-point kick).
-    measured_index : int
-        Which state entry is measured (0..3, default 2 = theta).
-    wrap : bool
-        Wrap the error to ``[-pi, pi)`` (paper, for angles).
     friction_compensation : PlantParams or float or None
         ``None`` (default, the paper's law): the output goes to the actuator as it is.
         Otherwise the law's output is the wanted *net* force and the dry friction is inverted
@@ -326,6 +360,10 @@ class PID:
         dead-zone force ``c`` (N) of the paper's rule. With ``output_limits`` the law's own
         limits shrink by ``c`` so the compensated output stays within them. The compiled law
         includes the compensation, so the fused batch kernel runs it too.
+    settings : PIDSettings or None
+        The set-point, the anti-windup scheme and its gain, what is differentiated, which
+        state is measured and whether its error is wrapped; default ``PIDSettings()`` (the
+        paper's law on theta).
 
     Notes
     -----
@@ -360,10 +398,17 @@ class PID:
     -10020.002
     """
 
-    def __init__(self, kp, ki, kd, dt=0.001, *, setpoint=0.0, output_limits=None,
-                 anti_windup="none", tracking_gain=None, derivative_filter=None,
-                 derivative_on="error", measured_index=2, wrap=True,
-                 friction_compensation=None):
+    def __init__(self, kp, ki, kd, dt=0.001, *, output_limits=None, derivative_filter=None,
+                 friction_compensation=None, settings=None):
+        if settings is None:
+            settings = PIDSettings()
+        elif not isinstance(settings, PIDSettings):
+            raise TypeError(f"settings must be a PIDSettings, got {type(settings).__name__}")
+        setpoint, anti_windup, tracking_gain = (settings.setpoint, settings.anti_windup,
+                                                settings.tracking_gain)
+        derivative_on, measured_index, wrap = (settings.derivative_on, settings.measured_index,
+                                               settings.wrap)
+        self._settings = settings
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)

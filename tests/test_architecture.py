@@ -61,3 +61,117 @@ def test_no_submodule_is_shadowed_by_a_package_attribute(package):
         attr = getattr(pkg, info.name)
         assert attr is mod, (f"{package}.{info.name} is {attr!r}, not the module: a name "
                              "exported by the package shadows it")
+
+
+# -- short signatures -------------------------------------------------------------------------
+#: Most parameters a public function or a public class's ``__init__`` takes (``self`` not
+#: counted; ``*args`` and ``**kwargs`` count one each). Options beyond it go into a settings
+#: object (``MPCSettings``, ``PIDSettings``, ``EKFSettings``, ``SearchSettings``,
+#: ``AttractionSettings``, ``ObjectiveSettings``).
+MAX_PARAMETERS = 10
+
+#: Signatures another branch is reducing at the same time (the harness's ``simulate``, the
+#: Gymnasium envs' constructors, and ``identify`` with the identification rework); remove each
+#: entry when that work lands.
+OTHER_BRANCHES = {
+    "analysis/simulation/harness.py:simulate",             # the one-closed-loop rework
+    "plant/env.py:CartPoleLagrangianEnv.__init__",         # the one-closed-loop rework
+    "plant/env.py:CartPoleLagrangianVectorEnv.__init__",   # the one-closed-loop rework
+    "analysis/identification/fit.py:identify",             # the identification rework
+}
+
+#: Signatures above the bound that this branch has not reduced yet (the batch entry points, the
+#: sampled studies, the report builder, the push response): settings objects still to come.
+NOT_YET_REDUCED = {
+    "analysis/simulation/batch.py:rollout_law",
+    "analysis/simulation/batch.py:simulate_pid_batch",
+    "analysis/simulation/batch.py:simulate_feedback_batch",
+    "analysis/simulation/batch.py:rollout_generic",
+    "analysis/simulation/batch.py:rollout_batch",
+    "analysis/simulation/batch.py:simulate_compiled",
+    "analysis/robustness/sampled.py:monte_carlo",
+    "analysis/robustness/sampled.py:one_at_a_time",
+    "analysis/experiments/responses.py:push_response",
+    "reports/pages/comparison.py:build_report",
+}
+
+_NUMBA_DECORATORS = {"njit", "jit", "register_jitable", "generated_jit", "vectorize",
+                     "guvectorize", "cfunc"}
+
+
+def _numba_call(node) -> bool:
+    """``node`` is a numba decorator, bare or called: ``numba.njit``, ``njit(cache=True)``,
+    ``register_jitable``."""
+    if isinstance(node, ast.Call):
+        node = node.func
+    name = node.attr if isinstance(node, ast.Attribute) else getattr(node, "id", None)
+    return name in _NUMBA_DECORATORS
+
+
+def _numba_kernels(tree) -> set:
+    """Names of the module's functions that numba compiles: decorated with a numba
+    decorator, or handed to one (``numba.njit(...)(fn)``) or to a module function that applies
+    one (``_compile(fn, ...)``)."""
+    defs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+    kernels = {name for name, n in defs.items() if any(map(_numba_call, n.decorator_list))}
+    compilers = {name for name, n in defs.items()
+                 if any(isinstance(c, ast.Call) and _numba_call(c.func) for c in ast.walk(n))}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Name):
+            func = node.func
+            if _numba_call(func) or (isinstance(func, ast.Name) and func.id in compilers):
+                kernels.add(node.args[0].id)
+    return kernels & set(defs)
+
+
+def _long_signatures():
+    """``(where, count)`` of every public function, method and public class ``__init__`` in
+    the four packages above :data:`MAX_PARAMETERS`, numba kernels left out."""
+    out = []
+    for _, path in _modules():
+        tree = ast.parse(path.read_text(), filename=str(path))
+        kernels = _numba_kernels(tree)
+        rel = path.relative_to(ROOT).as_posix()
+
+        def visit(body, owner):
+            for n in body:
+                if isinstance(n, ast.ClassDef) and not n.name.startswith("_"):
+                    visit(n.body, n.name)
+                elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    public = n.name == "__init__" or not n.name.startswith("_")
+                    if not public or (owner is None and n.name in kernels):
+                        continue
+                    a = n.args
+                    names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+                    if owner and names and names[0] in ("self", "cls"):
+                        names = names[1:]
+                    count = len(names) + (a.vararg is not None) + (a.kwarg is not None)
+                    if count > MAX_PARAMETERS:
+                        out.append((f"{rel}:{owner + '.' if owner else ''}{n.name}", count))
+
+        visit(tree.body, None)
+    return out
+
+
+def test_no_public_signature_takes_more_than_ten_parameters():
+    long = dict(_long_signatures())
+    found = {w: c for w, c in long.items() if w not in OTHER_BRANCHES | NOT_YET_REDUCED}
+    assert not found, f"more than {MAX_PARAMETERS} parameters (use a settings object): {found}"
+    stale = (OTHER_BRANCHES | NOT_YET_REDUCED) - set(long)
+    assert not stale, f"no longer above the bound, remove from the lists: {sorted(stale)}"
+
+
+def test_the_signature_rule_sees_long_signatures_and_exempts_numba_kernels():
+    tree = ast.parse(
+        "import numba\n"
+        "@numba.njit(cache=True)\n"
+        "def kernel(a, b, c, d, e, f, g, h, i, j, k): pass\n"
+        "def plain(a, b, c, d, e, f, g, h, i, j, k): pass\n"
+        "def _compile(fn): return numba.njit(fn)\n"
+        "def traced(a, b, c, d, e, f, g, h, i, j, k): pass\n"
+        "traced_kernel = _compile(traced)\n")
+    assert _numba_kernels(tree) == {"kernel", "traced"}
+    from controllers import MPC
+    import inspect
+
+    assert len(inspect.signature(MPC.__init__).parameters) - 1 <= MAX_PARAMETERS

@@ -13,8 +13,8 @@ import controllers
 from analysis import compute_metrics
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, success
 from analysis.experiments.compare import COLUMNS, Comparison, Row, compare, run_pair
-from controllers.factories import LQRFactory, PIDFactory
-from analysis.experiments.lineup import standard_controllers
+from controllers.factories import Factory
+from analysis.experiments.lineup import pid_factory, standard_controllers
 from analysis.scenarios.scenario import Scenario
 from analysis.evaluation.trajectory import Trajectory
 from controllers import LQR, PID
@@ -23,7 +23,7 @@ from plant import PAPER, CartPole
 
 SHORT = Scenario(name="short", s0=(0.0, 0.0, 0.3, 0.0), t_final=4.0, track=3.0)
 HANGING = Scenario(name="hanging", s0=(0.0, 0.0, math.pi, 0.0), t_final=3.0)
-TWO = {"PID": PIDFactory(PAPER_GAIN_SETS["PID"]), "LQR": LQRFactory()}
+TWO = {"PID": pid_factory(PAPER_GAIN_SETS["PID"]), "LQR": Factory(LQR, estimator="KF")}
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +129,7 @@ def _broken_factory(plant, dt=None):
 
 def test_a_refusal_is_na_with_one_line_and_a_broken_factory_a_failed_row():
     res = compare({"refused": _raising_factory, "broken": _broken_factory,
-                   "PID": PIDFactory(PAPER_GAIN_SETS["PID"])}, [SHORT], progress=False)
+                   "PID": pid_factory(PAPER_GAIN_SETS["PID"])}, [SHORT], progress=False)
     r = res.row("short", "refused")
     assert not r.success and not r.applicable
     assert r.reason == "N/A: refused: no design exists for this plant"
@@ -147,7 +147,7 @@ def test_a_refusal_is_na_with_one_line_and_a_broken_factory_a_failed_row():
 
 def test_controller_dt_rebuilds_the_controller_and_is_checked():
     sc = Scenario(name="slow", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, controller_dt=0.01)
-    row, traj = run_pair(sc, "PID", PIDFactory(PAPER_GAIN_SETS["RMSE"]))
+    row, traj = run_pair(sc, "PID", pid_factory(PAPER_GAIN_SETS["RMSE"]))
     assert row.controller_dt == 0.01
     assert np.all(traj.u[:10] == traj.u[0])                   # held for 10 plant steps
     assert traj.u[10] != traj.u[0]
@@ -280,7 +280,7 @@ def test_standard_controllers_hold_the_paper_sets_and_the_lqr():
     std = standard_controllers(CartPole(PAPER), best_pid=False)
     for name, key in (("P", "P"), ("PD", "PD"), ("PID", "PID"), ("PID-RMSE", "RMSE"),
                       ("PID-MAE", "MAE")):
-        assert std[name] == PIDFactory(PAPER_GAIN_SETS[key])
+        assert std[name] == pid_factory(PAPER_GAIN_SETS[key])
     assert isinstance(std["LQR"](CartPole(PAPER)), LQR)
     assert "PID-best" not in std
 
@@ -298,7 +298,7 @@ def test_best_pid_is_the_global_search_and_beats_the_paper():
     from analysis.experiments.lineup import _best_pid_gains
 
     hits = _best_pid_gains.cache_info().hits
-    assert standard_controllers(CartPole(PAPER))["PID-best"].gains == gains   # same params
+    assert standard_controllers(CartPole(PAPER))["PID-best"].options["gains"] == gains   # same params
     assert _best_pid_gains.cache_info().hits == hits + 1                     # not re-tuned
 
 
@@ -326,36 +326,39 @@ def test_standard_compensated_lqr_entry():
 class _FakeMPC:
     """Stands in for controllers.MPC's signature only, to test the factory's arguments."""
 
-    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None, qp_max_iter=None,
-                 deadline=None):
+    def __init__(self, plant, horizon=20, dt=0.05, *, x_max=None, settings=None):
         self.args = {"horizon": horizon, "dt": dt, "x_max": x_max}
-        self.qp_max_iter = qp_max_iter
-        self.deadline = deadline
+        self.qp_max_iter = settings.qp_max_iter
+        self.deadline = settings.deadline
 
 
 def test_mpc_factory_keeps_the_prediction_window_when_rebuilt_for_a_rate(monkeypatch):
-    from controllers.factories import MPC_MAX_HORIZON, MPCFactory
+    from controllers.factories import MPC_MAX_HORIZON, Factory, lineup_mpc
+    from controllers.mpc.controller import MPCSettings
+
+    def mpc(**options):
+        return Factory(lineup_mpc, options)
 
     monkeypatch.setattr(controllers, "MPC", _FakeMPC, raising=False)
     plant = CartPole(PAPER)
-    assert MPCFactory()(plant).args == {"horizon": 20, "dt": 0.05, "x_max": None}
-    assert MPCFactory()(plant, dt=0.05).args["horizon"] == 20
-    assert MPCFactory()(plant, dt=0.1).args["horizon"] == 10              # 1 s window
-    assert MPCFactory()(plant, dt=0.01).args["horizon"] == MPC_MAX_HORIZON   # capped
-    track = MPCFactory((("x_max", 3.0), ("horizon", 30)))(plant, dt=0.01).args
+    assert mpc()(plant).args == {"horizon": 20, "dt": 0.05, "x_max": None}
+    assert mpc()(plant, dt=0.05).args["horizon"] == 20
+    assert mpc()(plant, dt=0.1).args["horizon"] == 10              # 1 s window
+    assert mpc()(plant, dt=0.01).args["horizon"] == MPC_MAX_HORIZON   # capped
+    track = mpc(x_max=3.0, horizon=30)(plant, dt=0.01).args
     assert track == {"horizon": 30, "dt": 0.01, "x_max": 3.0}
-    # the line-up bounds each QP's iterations as a real-time MPC; options or None override
+    # the line-up bounds each QP's iterations as a real-time MPC; settings or None override
     from controllers.factories import LINEUP_QP_ITER
 
-    assert MPCFactory()(plant).qp_max_iter == LINEUP_QP_ITER == 50
-    assert MPCFactory((("qp_max_iter", 7),))(plant).qp_max_iter == 7
-    assert MPCFactory(qp_max_iter=None)(plant).qp_max_iter is None
+    assert mpc()(plant).qp_max_iter == LINEUP_QP_ITER == 50
+    assert mpc(settings=MPCSettings(qp_max_iter=7))(plant).qp_max_iter == 7
+    assert mpc(qp_max_iter=None)(plant).qp_max_iter is None
     # a real-time MPC: its deadline is its sample time, unless it says otherwise
-    assert MPCFactory()(plant).deadline == 0.05
-    assert MPCFactory()(plant, dt=0.01).deadline == 0.01
-    assert MPCFactory(deadline=False)(plant, dt=0.01).deadline is None
-    assert MPCFactory((("deadline", 0.003),))(plant, dt=0.01).deadline == 0.003
-    fixed = MPCFactory(sample_time=0.05)(plant, dt=0.01)       # a variant at its own rate
+    assert mpc()(plant).deadline == 0.05
+    assert mpc()(plant, dt=0.01).deadline == 0.01
+    assert mpc(deadline=False)(plant, dt=0.01).deadline is None
+    assert mpc(settings=MPCSettings(deadline=0.003))(plant, dt=0.01).deadline == 0.003
+    fixed = Factory(lineup_mpc, sample_time=0.05)(plant, dt=0.01)   # a variant at its own rate
     assert fixed.args["dt"] == 0.05 and fixed.deadline == 0.05 and fixed.args["horizon"] == 20
 
 
@@ -387,7 +390,7 @@ def test_unpicklable_factories_run_in_worker_processes_with_the_same_rows():
     gains = PAPER_GAIN_SETS["RMSE"]
     factories = {"lambda PID": lambda plant, dt=None: PID(*gains, dt=1e-3 if dt is None
                                                           else dt),
-                 "module PID": PIDFactory(gains),
+                 "module PID": pid_factory(gains),
                  "local class": lambda plant, dt=None: Mine(),
                  "module class": _module_mine}
     for name in ("lambda PID", "local class"):
@@ -412,7 +415,7 @@ def test_unpicklable_factories_run_in_worker_processes_with_the_same_rows():
 
 def result_rmse_of_pid_rmse():
     """The same pair run in this process, by run_pair directly (the reference)."""
-    row, _ = run_pair(SHORT, "PID-RMSE", PIDFactory(PAPER_GAIN_SETS["RMSE"]))
+    row, _ = run_pair(SHORT, "PID-RMSE", pid_factory(PAPER_GAIN_SETS["RMSE"]))
     return row.rmse
 
 
@@ -435,7 +438,7 @@ def test_identical_runs_are_marked_and_credited_to_each_controller():
     denominator for all)."""
     from analysis.experiments.compare import same_run
 
-    twins = {"LQR": LQRFactory(), "LQR again": LQRFactory(), "PID": TWO["PID"]}
+    twins = {"LQR": Factory(LQR, estimator="KF"), "LQR again": Factory(LQR, estimator="KF"), "PID": TWO["PID"]}
     cmp = compare(twins, [SHORT], progress=False, executor=_Serial())
     a, b = (cmp.trajectories[("short", n)] for n in ("LQR", "LQR again"))
     assert np.array_equal(a.s, b.s)                 # the same design: the same run
@@ -461,7 +464,7 @@ def test_only_runs_a_controller_on_its_named_scenarios():
 def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
     """The default track is +-5 m; on an unlimited track (the paper's rod-only criterion) a
     balanced run whose cart ends beyond it says it succeeds by that criterion only."""
-    pid = {"PID-RMSE": PIDFactory(PAPER_GAIN_SETS["RMSE"])}
+    pid = {"PID-RMSE": pid_factory(PAPER_GAIN_SETS["RMSE"])}
     judged = Scenario(name="judged", s0=(0.0, 0.0, math.pi / 4, 0.0), t_final=15.0)
     free = Scenario(name="free", s0=(0.0, 0.0, math.pi / 4, 0.0), t_final=15.0,
                     track=math.inf)
@@ -480,7 +483,7 @@ def test_every_scenario_judges_the_cart_unless_its_track_is_unlimited():
 
 def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
     from analysis.experiments.compare import run_cost
-    from controllers.factories import MPCFactory, OffsetFreeMPCFactory
+    from analysis.experiments.lineup import standard_controllers
     from analysis.scenarios.scenario import Scenario
 
     sc = Scenario(name="s", t_final=4.0)
@@ -488,8 +491,9 @@ def test_run_cost_orders_the_costly_runs_first_and_ignores_nonsense():
     class Odd:
         run_cost = float("nan")
 
-    assert run_cost((sc, "MPC", MPCFactory())) == 40.0
-    assert run_cost((sc, "MPC-EKF", OffsetFreeMPCFactory())) == 120.0
+    std = standard_controllers(None, names=["MPC", "MPC-EKF @ 50 Hz"])
+    assert run_cost((sc, "MPC", std["MPC"])) == 40.0
+    assert run_cost((sc, "MPC-EKF", std["MPC-EKF @ 50 Hz"])) == 120.0
     assert run_cost((sc, "PID", lambda plant: None)) == 4.0
     assert run_cost((sc, "odd", Odd())) == 4.0
 
@@ -633,7 +637,7 @@ def test_the_costs_of_a_row_follow_the_weightings():
     """A row's three costs are quadratic_cost of its trajectory under each weighting."""
     from analysis.evaluation.metrics import WEIGHTINGS, quadratic_cost
 
-    cmp = compare({"LQR": LQRFactory()}, [SHORT], progress=False, executor=_Serial())
+    cmp = compare({"LQR": Factory(LQR, estimator="KF")}, [SHORT], progress=False, executor=_Serial())
     r, tr = cmp.rows[0], cmp.trajectories[("short", "LQR")]
     s = tr.s[1:]
     for w, col in (("common", "cost"), ("cart x10", "cost_cart10"),
@@ -654,7 +658,7 @@ def test_a_noisy_scenario_runs_five_seeds_and_reports_the_success_rate():
 
     noisy = Scenario(name="noisy", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0,
                      noise_std=(0.0, 0.0, 0.004, 0.02), noise_seed=7)
-    facs = {"LQR": LQRFactory(), "PID": TWO["PID"]}
+    facs = {"LQR": Factory(LQR, estimator="KF"), "PID": TWO["PID"]}
     cmp = compare(facs, [noisy, SHORT], progress=False, executor=_Serial())
     assert N_SEEDS == 5
     for name, fac in facs.items():
@@ -672,7 +676,7 @@ def test_a_noisy_scenario_runs_five_seeds_and_reports_the_success_rate():
 # -- equal conditions: one rate per scenario, the same measurements, N/A ---------------------
 def test_every_default_row_of_the_suite_runs_at_its_scenarios_rate():
     """Each shipped scenario, shortened to two of its samples, with the default line-up (but
-    the tuned PID, whose factory is a PIDFactory as the others'): every row ran (none N/A) at
+    the tuned PID, whose factory is a pid_factory as the others'): every row ran (none N/A) at
     the scenario's controller rate, 100 Hz or the 20 Hz scenario's (the push's disturbance, which
     comes later, is left out)."""
     import dataclasses

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from analysis import margins, rollout_batch, simulate
-from controllers import (LQG, LQR, MPC, PID, Controller, ExtendedKalmanFilter,
+from controllers import (LQG, LQR, MPC, PID, Controller, ExtendedKalmanFilter, MPCSettings,
+                         PIDSettings,
                          FullStateEstimator, Observed, OffsetFreeMPC, PolicyController,
                          SwingUp)
 from controllers.base import CompiledLaw, StateFeedbackLoop
@@ -76,11 +77,12 @@ CONTROLLER_FACTORIES = {
     "pid-rmse-optimum": lambda: PID(-308.08, -63.55, -94.96),
     "pid-limited": lambda: PID(-308.08, -63.55, -94.96, output_limits=(-300.0, 300.0)),
     "pid-clamp": lambda: PID(-200.0, -20.0, -100.0, output_limits=(-250.0, 250.0),
-                             anti_windup="clamp"),
+                             settings=PIDSettings(anti_windup="clamp")),
     "pid-back-calculation": lambda: PID(-200.0, -20.0, -100.0, output_limits=(-250.0, 250.0),
-                                        anti_windup="back-calculation"),
+                                        settings=PIDSettings(anti_windup="back-calculation")),
     "pid-filtered": lambda: PID(-308.08, -63.55, -94.96, derivative_filter=100.0),
-    "pid-on-measurement": lambda: PID(-308.08, -63.55, -94.96, derivative_on="measurement"),
+    "pid-on-measurement": lambda: PID(-308.08, -63.55, -94.96,
+                                      settings=PIDSettings(derivative_on="measurement")),
     "pid-slow-sample": lambda: PID(-300.0, -30.0, -90.0, dt=0.005),
     "lqr": lambda: LQR(CartPole(PAPER)),
     "lqr-integral": lambda: LQR(CartPole(PAPER), integral_action=True),
@@ -88,12 +90,11 @@ CONTROLLER_FACTORIES = {
     "lqr-friction-compensated": lambda: LQR(CartPole(PAPER), friction_compensation=True),
     "pid-friction-compensated": lambda: PID(-308.08, -63.55, -94.96,
                                             friction_compensation=PAPER),
-    "pid-compensated-limited": lambda: PID(-200.0, -20.0, -100.0,
-                                           output_limits=(-250.0, 250.0), anti_windup="clamp",
-                                           friction_compensation=PAPER.coulomb_force),
+    "pid-compensated-limited": lambda: PID(-200.0, -20.0, -100.0, output_limits=(-250.0, 250.0), friction_compensation=PAPER.coulomb_force,
+                                           settings=PIDSettings(anti_windup="clamp")),
     "mpc": lambda: MPC(CartPole(PAPER)),
     "mpc-track": lambda: MPC(CartPole(PAPER), x_max=3.0),
-    "mpc-rti": lambda: MPC(CartPole(PAPER), solver="rti"),
+    "mpc-rti": lambda: MPC(CartPole(PAPER), settings=MPCSettings(solver="rti")),
     "swingup": lambda: SwingUp(CartPole(PAPER)),
     "policy-linear": lambda: PolicyController(_LinearPolicy(LQR(CartPole(PAPER), dt=0.01).K),
                                               dt=0.01),

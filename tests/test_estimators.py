@@ -12,7 +12,7 @@ import pytest
 from scipy.linalg import expm
 
 from analysis import margins
-from controllers import (LQG, LQR, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
+from controllers import (LQG, LQR, EKFSettings, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
                          Observed)
 from controllers.estimators.kalman import Estimator, default_noise
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
@@ -372,8 +372,10 @@ def test_the_ekf_moves_the_angle_the_short_way_across_pi():
     (lambda: KalmanFilter(PLANT, ENCODERS, DT, s_eq=[0, 0, 0.3, 0]), "s_eq"),
     (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT, QN=[[-1.0]]), "QN"),
     (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT, P0=-np.eye(4)), "P0"),
-    (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT, integrator="paper"), "integrator"),
-    (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT, substeps=0), "substeps"),
+    (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT,
+                                  settings=EKFSettings(integrator="paper")), "integrator"),
+    (lambda: ExtendedKalmanFilter(PLANT, ENCODERS, DT,
+                                  settings=EKFSettings(substeps=0)), "substeps"),
     (lambda: Observed(LQR(PLANT, dt=0.02), KalmanFilter(PLANT, ENCODERS, DT)), "dt"),
     (lambda: Observed(LQR(PLANT), KalmanFilter(PLANT, ENCODERS, DT)), "dt"),
     (lambda: LQG(PLANT, dt=None), "dt"),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate, simulate_pid_batch
-from controllers import LQR, PID
+from controllers import LQR, PID, PIDSettings
 from controllers.friction import FrictionCompensation, compensate, compensate_kernel
 from plant import CTMS, PAPER, CartPole
 from tests.conftest import net_force
@@ -98,10 +98,10 @@ def test_compensated_controllers_run_in_the_fused_path_bit_for_bit():
 
 
 def test_pid_compensation_keeps_the_output_limits():
-    pid = PID(-200.0, -20.0, -100.0, output_limits=(-250.0, 250.0), anti_windup="clamp",
-              friction_compensation=PAPER)
+    pid = PID(-200.0, -20.0, -100.0, output_limits=(-250.0, 250.0), friction_compensation=PAPER,
+              settings=PIDSettings(anti_windup="clamp"))
     plain = PID(-200.0, -20.0, -100.0, output_limits=(-250.0 + 29.4, 250.0 - 29.4),
-                anti_windup="clamp")
+                settings=PIDSettings(anti_windup="clamp"))
     rng = np.random.default_rng(2)
     for k in range(200):
         s = np.array([0.0, rng.normal(), rng.normal(0, 0.3), rng.normal()])

@@ -30,9 +30,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from analysis import (Trajectory, compute_metrics, margins, pid_stability_region, simulate,
+from analysis import (SearchSettings, Trajectory, compute_metrics, margins, pid_stability_region, simulate,
                       simulate_feedback_batch, simulate_pid_batch, tune_pid)
 from controllers import LQR, PID
+from tests.flat_options import pid as make_pid
+from tests.flat_options import tune
 from plant import (CTMS, ENCODERS, FULL_STATE, GYM, PAPER, CartPole, PlantParams, Sensor,
                    cart_tf, discretize, linearize, pendulum_tf, preset)
 
@@ -269,7 +271,7 @@ class Case:
 
 
 def _pid_update(kw):
-    pid = PID(-200.0, -20.0, -100.0, **kw.get("pid", {}))
+    pid = make_pid(-200.0, -20.0, -100.0, **kw.get("pid", {}))
     args = {k: v for k, v in kw.items() if k != "pid"}
     return pid.update(**args)
 
@@ -284,8 +286,8 @@ def _pid_call(kw):
 def _pid_calls(kw):
     """A PID under back-calculation (by default) called six times with one state."""
     s = kw.pop("s", np.array([0, 0, 0.1, 0], dtype=object))
-    pid = PID(**{"kp": -300.0, "ki": -1e-300, "kd": -100.0, "output_limits": (-1.0, 1.0),
-                 "anti_windup": "back-calculation", **kw})
+    pid = make_pid(**{"kp": -300.0, "ki": -1e-300, "kd": -100.0, "output_limits": (-1.0, 1.0),
+                      "anti_windup": "back-calculation", **kw})
     calls = []
     for k in range(6):
         u = pid(-0.0 if k == 0 else k * 1e-3, s)
@@ -404,7 +406,7 @@ CASES = [
                   "measured_index": (st.integers(0, 3), [4, -1, 2.0, True, "2", None,
                                                          10 ** 400, np.int64(2)]),
                   "wrap": FLAG}, k=10),
-         lambda kw: PID(**{"kp": -200.0, "ki": -20.0, "kd": -100.0, **kw}), _check_pid, 120),
+         lambda kw: make_pid(**{"kp": -200.0, "ki": -20.0, "kd": -100.0, **kw}), _check_pid, 120),
     Case("PID.update", ("error", "measurement", "dt", "kp", "ki", "kd"),
          _kwargs({"error": real(-1, 1), "measurement": (st.one_of(st.none(), floats(-1, 1)),
                                                         BAD_SCALARS),
@@ -553,7 +555,7 @@ CASES = [
                   "seed": (st.sampled_from([None, 0, 3]), BAD_SCALARS + [-1, 2 ** 40]),
                   "popsize": (st.just(2), [0, -1, 2.0, 10 ** 9, True, None]),
                   "polish": FLAG, "progress": (st.just(False), ["no", 1, None])}, k=12),
-         lambda kw: tune_pid(**{"plant": PLANT, "t_final": 0.05, "maxiter": 2,
+         lambda kw: tune(**{"plant": PLANT, "t_final": 0.05, "maxiter": 2,
                                 "options": {"maxiter": 2}, **kw}),
          _check_tuning, 50),
     Case("margins", ("plant", "controller", "derivative_filter"),
@@ -587,7 +589,7 @@ def warm_up() -> None:
             simulate_feedback_batch(PLANT, np.vstack([k] * 4), [0, 0, 0.1, 0], 0.01,
                                     record=record, parallel=parallel)
     simulate(PLANT, PID(-200, -20, -100), [0, 0, 0.1, 0], 0.01)
-    tune_pid(PLANT, t_final=0.01, options={"maxiter": 1})
+    tune_pid(PLANT, t_final=0.01, search=SearchSettings(options={"maxiter": 1}))
 
 
 @pytest.fixture(scope="module", autouse=True)

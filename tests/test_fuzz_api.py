@@ -24,8 +24,9 @@ from hypothesis import strategies as st
 from analysis import simulate
 from analysis.identification.fit import identify
 from analysis.identification.logfile import read_log
-from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
+from controllers import ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor
+from tests.flat_options import mpc
 from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs,
                              classify, floats)
 
@@ -219,7 +220,7 @@ def _check_identification(ident):
 
 # -- MPC, animation, plugins ----------------------------------------------------------------
 def _mpc(kw):
-    return MPC(PLANT, **{"horizon": 5, **kw})
+    return mpc(PLANT, **{"horizon": 5, **kw})
 
 
 def _animate(kw):

@@ -16,7 +16,7 @@ import pytest
 from analysis import Trajectory, simulate
 from analysis.simulation.harness import (MAX_STEPS, _info_row, check_memory, check_run,
                               controller_reads, sample_ratio)
-from controllers import LQR, PID
+from controllers import LQR, PID, PIDSettings
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
 from plant.simulator import STATUS_MESSAGES
 from plant.simulator import advance as _advance
@@ -331,7 +331,7 @@ def test_controller_reads_defaults_to_the_full_state_and_orders_names():
     assert controller_reads(Mine()) == ("x", "x_dot", "theta", "theta_dot")
     assert controller_reads(Recorder(reads=["theta", "x"])) == ("x", "theta")
     assert PID_PAPER().reads == ("theta",)
-    assert PID(1, 0, 0, measured_index=0).reads == ("x",)
+    assert PID(1, 0, 0, settings=PIDSettings(measured_index=0)).reads == ("x",)
     assert PID(*PAPER_GAINS, friction_compensation=replace(PAPER, friction="coulomb")
                ).reads == ("x_dot", "theta")
 

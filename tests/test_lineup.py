@@ -4,7 +4,8 @@ import pytest
 from analysis.experiments import lineup
 from analysis.experiments.lineup import (LINEUP, Entry, pid_gain_sets, quick_names,
                                          robustness_names, standard_controllers, standard_names)
-from controllers.factories import LQRFactory
+from controllers.factories import Factory
+from controllers.lqr import LQR
 from controllers.base import compiled_law_of
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
@@ -14,13 +15,14 @@ PLANT = CartPole(PAPER)
 
 def test_the_names_come_from_the_entries_in_report_order():
     assert standard_names() == ("P", "PD", "PID", "PID-RMSE", "PID-MAE", "PID-best", "LQR",
-                                "LQR-fc", "LQG", "LQG-fc", "MPC", "MPC-track", "MPC @ 20 Hz",
-                                "MPC-EKF @ 50 Hz", "MPC-swingup", "SwingUp", "SwingUp-EKF")
+                                "LQR-fc", "LQR-integral", "LQG", "LQG-fc", "MPC", "MPC-track",
+                                "MPC @ 20 Hz", "MPC-EKF @ 50 Hz", "MPC-swingup", "SwingUp", "SwingUp-EKF")
     # the variants with their own rate (and the MPC's swing-up settings, only on the
     # swing-up) run only when named; SwingUp-EKF is the SwingUp's row on an encoder sensor
     assert lineup.default_names() == tuple(
         n for n in standard_names()
-        if n not in ("MPC @ 20 Hz", "MPC-EKF @ 50 Hz", "MPC-swingup", "SwingUp-EKF"))
+        if n not in ("LQR-integral", "MPC @ 20 Hz", "MPC-EKF @ 50 Hz", "MPC-swingup",
+                     "SwingUp-EKF"))
     assert tuple(standard_controllers(PLANT, best_pid=False)) == tuple(
         n for n in lineup.default_names() if n != "PID-best")
     assert lineup.only_on(standard_names()) == {"MPC-swingup": ("swing-up",)}
@@ -55,10 +57,10 @@ def test_unknown_names_and_the_tuned_entry():
 
 
 def test_adding_a_controller_is_one_entry(monkeypatch):
-    extra = Entry("LQR-slow", "an LQR designed for 50 ms", factory=LQRFactory(), quick=True)
+    extra = Entry("LQR-slow", "an LQR designed for 50 ms", factory=Factory(LQR), quick=True)
     monkeypatch.setattr(lineup, "LINEUP", LINEUP + (extra,))
     assert standard_names()[-1] == "LQR-slow" and quick_names()[-1] == "LQR-slow"
-    assert standard_controllers(PLANT, names=["LQR-slow"])["LQR-slow"] == LQRFactory()
+    assert standard_controllers(PLANT, names=["LQR-slow"])["LQR-slow"] == Factory(LQR)
 
 
 def test_the_estimating_entries_read_the_encoders():
@@ -92,8 +94,11 @@ def test_every_description_says_what_the_controller_reads_and_knows():
     assert "does not know the dry friction" in d["LQR"]
     assert "knows the friction model" in d["LQR-fc"]
     assert "LQR-fc" in d["MPC"] and "dead zone" in d["MPC"]
-    opts = dict(lineup.MPC_SWINGUP_OPTIONS)
-    assert (opts["horizon"], opts["dt"], opts["Q"], opts["R"], opts["x_max"], opts["retry"]) == (
+    from controllers.mpc.controller import SWINGUP_OPTIONS
+
+    opts = dict(SWINGUP_OPTIONS)
+    assert (opts["horizon"], opts["dt"], opts["Q"], opts["R"], opts["x_max"],
+            opts["settings"].retry) == (
         60, 0.05, (10.0, 1.0, 100.0, 1.0), 1e-3, 3.0, 300)     # the MPC docstring's settings
 
 
@@ -140,3 +145,52 @@ def test_every_entry_states_what_it_knows_and_the_setup_reads_the_rows():
     assert mine.rate_hz == (math.inf,) and mine.rate == "every plant step"
     assert (mine.model, mine.friction) == ("unknown", None)
     assert dataclasses.is_dataclass(lqr)
+
+
+# -- the one factory and the one list of names -----------------------------------------------
+def test_every_line_up_factory_is_one_generic_picklable_factory():
+    import pickle
+
+    from controllers.factories import Factory
+
+    std = standard_controllers(PLANT, best_pid=False, names=[
+        n for n in standard_names() if n != "PID-best"])
+    for name, factory in std.items():
+        assert type(factory) is Factory, name
+        assert pickle.loads(pickle.dumps(factory)) == factory, name
+    with pytest.raises(TypeError, match="read-only"):
+        std["LQR-fc"].options["friction_compensation"] = False
+
+
+def test_the_generic_factory_builds_what_the_design_call_builds():
+    """Gains and sample times against the controllers built by hand."""
+    import numpy as np
+
+    from controllers import LQG, LQR, PID, SwingUp
+
+    std = standard_controllers(PLANT, best_pid=False, names=[
+        "PID-RMSE", "LQR", "LQR-fc", "LQR-integral", "LQG", "SwingUp"])
+    pid = std["PID-RMSE"](PLANT)
+    assert (pid.kp, pid.ki, pid.kd, pid.dt) == (-308.08, -63.55, -94.96, 1e-3)
+    assert std["PID-RMSE"](PLANT, dt=0.01).dt == 0.01
+    for name, kw in (("LQR", {}), ("LQR-fc", {"friction_compensation": True}),
+                     ("LQR-integral", {"integral_action": True})):
+        for dt in (None, 0.01):
+            got = std[name](PLANT) if dt is None else std[name](PLANT, dt=dt)
+            want = LQR(PLANT, dt=dt, **kw)
+            assert got.dt == dt
+            np.testing.assert_array_equal(np.asarray(got.K), np.asarray(want.K))
+    assert std["LQG"](PLANT).dt == 0.01 == LQG(PLANT).dt      # LQG's own 10 ms
+    assert std["SwingUp"](PLANT, dt=0.01).dt == SwingUp(PLANT, dt=0.01).dt == 0.01
+    assert isinstance(std["PID-RMSE"](PLANT), PID)
+
+
+def test_names_match_in_any_case_and_unknown_ones_list_the_line_up():
+    assert lineup.canonical_name("pid-rmse") == "PID-RMSE"
+    assert lineup.canonical_name("mpc @ 20 hz") == "MPC @ 20 Hz"
+    with pytest.raises(ValueError, match="PID-RMSE, PID-MAE"):
+        lineup.canonical_name("PID (paper RMSE)")
+    with pytest.raises(TypeError, match="string"):
+        lineup.canonical_name(3)
+    assert set(lineup.STUDY_NAMES) <= set(standard_names())
+    assert tuple(lineup.study_controllers()) == lineup.STUDY_NAMES

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from controllers import LQR, MPC
+from controllers import LQR, MPC, MPCSettings
 from controllers.mpc import codegen as _codegen
 from plant import CTMS, PAPER, CartPole
+
+from tests.flat_options import mpc
 
 PLANT = CartPole(PAPER)
 S0 = [0.0, 0.0, math.pi / 4, 0.0]
@@ -70,7 +72,7 @@ def test_set_point_step():
 
 
 def test_rti_catches_and_reports_feedback_time():
-    tr = run(MPC(PLANT, solver="rti"))
+    tr = run(MPC(PLANT, settings=MPCSettings(solver="rti")))
     assert tr.completed
     assert abs(tr.s[-1, 2]) < 0.01 and abs(tr.s[-1, 0]) < 0.05
     assert np.all(tr.info["iterations"] == 1)
@@ -83,7 +85,7 @@ def test_rti_step_is_the_qp_solution():
     nearly linear problem; same tolerance reasoning as the SQP test). From pi/4 the force
     bound is active and the QP itself gives the bound."""
     lqr = LQR(PLANT, dt=0.05)
-    rti = MPC(PLANT, solver="rti", substeps=5)
+    rti = MPC(PLANT, settings=MPCSettings(solver="rti", substeps=5))
     s = np.array([1e-3, -2e-3, 1.5e-3, 1e-3])
     rti(0.0, s)
     f_lqr = float(-(lqr.K @ s)[0])
@@ -99,7 +101,7 @@ def test_force_rate_limit():
     """Slow: with the rate limit binding the exact-Hessian SQP often fails and the IPOPT
     retry solves the sample."""
     du_max = 2000.0           # N/s: 100 N per 50 ms sample
-    mpc = MPC(PLANT, du_max=du_max)
+    mpc = MPC(PLANT, settings=MPCSettings(du_max=du_max))
     tr = run(mpc, s0=[0.0, 0.0, 0.3, 0.0], t_final=1.5)
     assert tr.completed
     f = tr.info["net_force"][::50]
@@ -118,7 +120,8 @@ def test_first_move_near_upright_is_the_discrete_lqr_law():
     of |s|. Checked: the relative gap is below 1e-5 at |s| ~ 1e-3 and, dividing |s| by 10,
     shrinks by the quadratic factor 100 (with a 2x allowance) down to that 1.4e-7 floor."""
     lqr = LQR(PLANT, dt=0.05)
-    mpc = MPC(PLANT, substeps=5)          # 10 ms RK4 substeps: a low discretisation floor
+    mpc = MPC(PLANT,
+              settings=MPCSettings(substeps=5))          # 10 ms RK4 substeps: a low discretisation floor
     np.testing.assert_allclose(mpc.K, lqr.K, rtol=1e-12)
     rng = np.random.default_rng(4)
     for _ in range(5):
@@ -138,7 +141,7 @@ def test_first_move_near_upright_is_the_discrete_lqr_law():
 
 def test_sqp_and_ipopt_agree_on_random_states():
     sqp = MPC(PLANT)
-    ipopt = MPC(PLANT, solver="ipopt")
+    ipopt = MPC(PLANT, settings=MPCSettings(solver="ipopt"))
     rng = np.random.default_rng(5)
     for _ in range(20):
         s = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5),
@@ -178,7 +181,7 @@ def test_plan_properties_and_warm_start():
 @pytest.mark.parametrize("solver", ["sqp", "rti"])
 def test_injected_failure_gives_a_bounded_force(solver):
     """Cart 1 m out on a 0.1 m track: infeasible from the first node on."""
-    mpc = MPC(PLANT, x_max=0.1, max_iter=1, solver=solver)
+    mpc = MPC(PLANT, x_max=0.1, settings=MPCSettings(max_iter=1, solver=solver))
     for k, s in enumerate([[1.0, 0.5, 0.3, 0.0], [1.0, 2.0, -0.3, 1.0], [5.0, 0.0, 2.0, 0.0]]):
         u = mpc(0.05 * k, s)
         assert math.isfinite(u) and abs(u) <= PAPER.force_limit
@@ -188,7 +191,7 @@ def test_injected_failure_gives_a_bounded_force(solver):
 def test_not_converged_uses_the_shifted_plan():
     """At rest upright the guess is optimal (0 iterations); far away one SQP iteration (and
     no IPOPT retry) is not enough, so the previous plan's next force is applied."""
-    mpc = MPC(PLANT, max_iter=1, retry=False)
+    mpc = MPC(PLANT, settings=MPCSettings(max_iter=1, retry=False))
     mpc(0.0, [0.0, 0.0, 0.0, 0.0])
     plan = mpc.predicted_inputs
     assert mpc.last_info["solver_status"] == 0
@@ -216,7 +219,7 @@ def test_unlimited_plant_uses_the_default_force_bound():
 ])
 def test_bad_arguments_name_the_parameter(kwargs, name):
     with pytest.raises((ValueError, TypeError), match=name):
-        MPC(PLANT, **kwargs)
+        mpc(PLANT, **kwargs)
 
 
 def test_sample_time_must_be_a_multiple_of_the_plant_step():
@@ -234,7 +237,7 @@ def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CARTPOLE_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "no-such-compiler-xyz")
     with pytest.raises(RuntimeError, match="compiler"):
-        MPC(PLANT, horizon=3, codegen=True)
+        MPC(PLANT, horizon=3, settings=MPCSettings(codegen=True))
 
 
 @pytest.mark.slow
@@ -244,16 +247,16 @@ def test_codegen_matches_and_is_cached(solver, monkeypatch, tmp_path):
     monkeypatch.setenv("CARTPOLE_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("CC", raising=False)
     kw = dict(horizon=5, dt=0.05, substeps=2, solver=solver)
-    gen = MPC(PLANT, codegen=True, **kw)
+    gen = mpc(PLANT, codegen=True, **kw)
     assert gen.compiled and len(list(tmp_path.glob("*.so"))) == 1
-    again = MPC(PLANT, codegen=True, **kw)
+    again = mpc(PLANT, codegen=True, **kw)
     assert not again.compiled                      # served from the cache
-    ref = MPC(PLANT, **kw)
+    ref = mpc(PLANT, **kw)
     for k, s in enumerate([[0.0, 0.0, 0.3, 0.0], [0.1, -0.2, 0.2, -0.5], [0.2, 0.1, 0.0, 0.1]]):
         u_ref = ref(0.05 * k, s)
         assert gen(0.05 * k, s) == pytest.approx(u_ref, rel=1e-7, abs=1e-7)
         assert again(0.05 * k, s) == pytest.approx(u_ref, rel=1e-7, abs=1e-7)
-    other = MPC(PLANT, codegen=True, **dict(kw, horizon=4))
+    other = mpc(PLANT, codegen=True, **dict(kw, horizon=4))
     assert other.compiled                          # a different problem, a different key
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from controllers import MPC
+from controllers import MPC, MPCSettings
 from plant import PAPER, CartPole
 
 NOMINAL = CartPole(PAPER)
@@ -59,7 +59,7 @@ def hard_starts(n, seed=0):
 
 def test_a_frozen_clock_never_cuts_the_solve():
     # the clock never passes the deadline: the cold far-off solve runs to convergence
-    mpc, clock = on_clock(MPC(NOMINAL, deadline=4 * TICK), 0.0)
+    mpc, clock = on_clock(MPC(NOMINAL, settings=MPCSettings(deadline=4 * TICK)), 0.0)
     u = mpc(0.0, FAR_OFF)
     info = mpc.last_info
     assert info["solver_status"] == 0 and info["deadline_missed"] == 0.0
@@ -74,7 +74,7 @@ def test_the_deadline_cuts_the_solve_at_the_first_callback_past_it():
     ticks), the solve's start (2), the iteration callbacks at 3, 4 and 5 (the third finds the
     clock at the deadline and stops the SQP after its iterations 0, 1, 2), the check before
     an IPOPT retry (6: past the deadline, so no retry) and the end (7): 5 ticks of solve."""
-    mpc, clock = on_clock(MPC(NOMINAL, deadline=4 * TICK), TICK)
+    mpc, clock = on_clock(MPC(NOMINAL, settings=MPCSettings(deadline=4 * TICK)), TICK)
     u = mpc(0.0, FAR_OFF)
     info = mpc.last_info
     assert clock.readings == 7
@@ -100,7 +100,8 @@ def test_deadline_misses_are_counted_against_dt_without_one(ticks, missed):
 @pytest.mark.parametrize("tick, missed", [(0.0, 0.0), (TICK, 0.0), (8 * TICK, 1.0)])
 def test_rti_is_not_cut_and_reports_misses(tick, missed):
     # the RTI's one QP is never cut; a call longer than its deadline (4 ticks) is a miss
-    mpc, clock = on_clock(MPC(NOMINAL, solver="rti", deadline=4 * TICK), tick)
+    mpc, clock = on_clock(MPC(NOMINAL,
+                              settings=MPCSettings(solver="rti", deadline=4 * TICK)), tick)
     mpc(0.0, [0.0, 0.0, 0.05, 0.0])
     assert mpc.last_info["solver_status"] == 0
     assert mpc.last_info["solve_time"] == tick
@@ -113,7 +114,7 @@ def test_every_call_ends_within_a_tick_of_the_deadline_under_hard_starts():
     and the end are read, so no solve lasts longer than ``deadline + TICK`` on this clock
     (the solve's own start is a tick after the budget's)."""
     deadline = 8 * TICK
-    mpc, _ = on_clock(MPC(NOMINAL, deadline=deadline), TICK)
+    mpc, _ = on_clock(MPC(NOMINAL, settings=MPCSettings(deadline=deadline)), TICK)
     missed, cut_solves, times = 0, 0, []
     for plant, s0 in hard_starts(8):
         tr = simulate(plant, mpc, s0, 1.0, integrator="rk4", theta_limit=math.pi / 2)
@@ -131,7 +132,7 @@ def test_every_call_ends_within_a_tick_of_the_deadline_under_hard_starts():
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf])
 def test_bad_deadline_is_named(bad):
     with pytest.raises(ValueError, match="deadline"):
-        MPC(NOMINAL, deadline=bad)
+        MPC(NOMINAL, settings=MPCSettings(deadline=bad))
 
 
 class _Misses:

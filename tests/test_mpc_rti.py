@@ -12,10 +12,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controllers import MPC
+from controllers import MPC, MPCSettings
 from controllers.mpc import codegen as _codegen
 from controllers.mpc.rti import PREP_OUTPUTS
 from plant import PAPER, CartPole
+
+from tests.flat_options import mpc as make_mpc
 
 PLANT = CartPole(PAPER)
 S0 = [0.0, 0.0, math.pi / 4, 0.0]
@@ -45,8 +47,8 @@ def test_merged_preparation_equals_expand_shift_prepare(kw):
     """rti_next(wl, lin, dF, ds, x_ref, f) = rti_prep(shift(expand(wl, dF, ds))) to 1e-12,
     where the shift is MPC._store's numpy one (the SQP's warm start) and expand linearises
     about wl again instead of reading the preparation's lin."""
-    mpc = MPC(PLANT, solver="rti", **kw)
-    ref = MPC(PLANT, solver="sqp", **kw)          # its _store: the numpy shift
+    mpc = make_mpc(PLANT, solver="rti", **kw)
+    ref = make_mpc(PLANT, solver="sqp", **kw)          # its _store: the numpy shift
     rng = np.random.default_rng(3)
     for s in _states(mpc):
         wl = mpc._guess.copy()
@@ -73,7 +75,7 @@ def test_merged_preparation_equals_expand_shift_prepare(kw):
 def test_affine_law_is_the_unconstrained_minimiser():
     """a = -H^-1 g0 and B = -H^-1 G (the LDL' solve inside rti_prep) against numpy's LU
     solve."""
-    mpc = MPC(PLANT, solver="rti", horizon=12)
+    mpc = MPC(PLANT, horizon=12, settings=MPCSettings(solver="rti"))
     _states(mpc, 2)
     H, g0, G, *_, a, B, _ = mpc._prep(mpc._guess, np.r_[mpc._guess[:4], 0.0, 0.0])
     H, g0, G = _dense(H), _dense(g0), _dense(G)
@@ -105,7 +107,7 @@ def test_condensed_step_is_the_sparse_gauss_newton_step_about_the_shifted_guess(
     """Each call's plan is one Gauss-Newton QP about the guess prepared before the
     measurement (the previous plan shifted, its *predicted* first state), solved here
     uncondensed: same forces to 1e-6 N (the QP solvers' tolerance; forces of ~400 N)."""
-    mpc = MPC(PLANT, solver="rti", **kw)
+    mpc = make_mpc(PLANT, solver="rti", **kw)
     for k, s in enumerate([np.array(S0), np.array([0.05, 0.2, 0.5, -0.3]),
                            np.array([0.1, 0.3, 0.3, -0.6])]):
         wl = (np.array(mpc._lqr_rollout(s, 0.0)).ravel() if mpc._guess is None
@@ -120,7 +122,7 @@ def test_the_preparation_is_made_before_the_measurement_and_used():
     """In a closed loop only the first call prepares at the measured state; every later one
     uses the preparation made after the previous call. A new x_ref or a guess moved by a
     whole turn makes it stale, and the call prepares again."""
-    mpc = MPC(PLANT, solver="rti", horizon=10)
+    mpc = MPC(PLANT, horizon=10, settings=MPCSettings(solver="rti"))
     count = [0]
     ev = mpc._ev_prep
     run = ev.__call__
@@ -155,7 +157,7 @@ def test_the_preparation_is_made_before_the_measurement_and_used():
 def test_failed_step_keeps_the_shifted_plan_and_prepares_from_it():
     """A QP that cannot meet the track (cart far out) keeps the previous plan shifted
     (status 1) and the next preparation is made from its shift (rti_from_plan)."""
-    mpc = MPC(PLANT, solver="rti", horizon=8, x_max=0.5)
+    mpc = MPC(PLANT, horizon=8, x_max=0.5, settings=MPCSettings(solver="rti"))
     mpc(0.0, [0.0, 0.0, 0.05, 0.0])
     plan = mpc.predicted_inputs
     assert mpc.last_info["solver_status"] == 0
@@ -174,7 +176,7 @@ def test_generated_rti_matches_the_interpreted_one(monkeypatch, tmp_path):
     (relative; measured 1e-13) and the same plans along a short loop."""
     monkeypatch.setenv("CARTPOLE_CACHE_DIR", str(tmp_path))
     kw = dict(solver="rti", horizon=6, x_max=2.0, substeps=2)
-    gen, ref = MPC(PLANT, codegen=True, **kw), MPC(PLANT, **kw)
+    gen, ref = make_mpc(PLANT, codegen=True, **kw), make_mpc(PLANT, **kw)
     assert gen(0.0, S0) == pytest.approx(ref(0.0, S0), rel=1e-9)
     for k, s in enumerate([[0.1, 0.5, 0.6, -1.0], [0.2, 0.6, 0.4, -1.5]]):
         assert gen(0.05 * (k + 1), s) == pytest.approx(ref(0.05 * (k + 1), s), rel=1e-9)
@@ -189,18 +191,17 @@ def test_an_rti_mpc_of_the_same_problem_reuses_the_library_built_in_this_process
     import numpy as np
 
     from analysis import simulate
-    from controllers import MPC
     from controllers.mpc import rti as mpc_rti
     from plant import PAPER, CartPole
 
     plant = CartPole(PAPER)
     kw = dict(horizon=12, dt=0.02, solver="rti", codegen=True, qp_max_iter=40)
-    a = MPC(plant, **kw)
+    a = make_mpc(plant, **kw)
     n = len(mpc_rti._BUILT)
-    b = MPC(plant, **kw)
+    b = make_mpc(plant, **kw)
     assert len(mpc_rti._BUILT) == n and not b._compiled
     ta = simulate(plant, a, [0.0, 0.0, 0.3, 0.0], 1.0)
     tb = simulate(plant, b, [0.0, 0.0, 0.3, 0.0], 1.0)
     assert np.array_equal(ta.s, tb.s) and np.array_equal(ta.u, tb.u)
-    MPC(plant, x_max=3.0, **kw)
+    make_mpc(plant, x_max=3.0, **kw)
     assert len(mpc_rti._BUILT) == min(n + 1, mpc_rti.RTI_CACHE_SIZE)

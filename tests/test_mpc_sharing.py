@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from analysis import simulate
-from controllers import MPC
+from controllers import MPC, MPCSettings
 from controllers.mpc import nlp as mpc_module
 from plant import PAPER, CartPole
 
@@ -41,20 +41,21 @@ def test_the_cache_is_bounded():
     plant = CartPole(PAPER)
     mpc_module._SOLVERS.clear()
     for n in range(2, 2 + mpc_module.SOLVER_CACHE_SIZE + 3):
-        MPC(plant, horizon=n, retry=False)
+        MPC(plant, horizon=n, settings=MPCSettings(retry=False))
     assert len(mpc_module._SOLVERS) == mpc_module.SOLVER_CACHE_SIZE
 
 
 def test_a_deadline_solver_is_never_shared():
     plant = CartPole(PAPER)
-    a = MPC(plant, horizon=10, deadline=0.5)
-    b = MPC(plant, horizon=10, deadline=0.5)
+    a = MPC(plant, horizon=10, settings=MPCSettings(deadline=0.5))
+    b = MPC(plant, horizon=10, settings=MPCSettings(deadline=0.5))
     assert a._solver is not b._solver                # its callback holds its own MPC
 
 
 def test_qp_max_iter_bounds_the_qp_and_leaves_warm_started_runs_alone():
     plant = CartPole(PAPER)
-    free, capped = MPC(plant, horizon=10), MPC(plant, horizon=10, qp_max_iter=50)
+    free, capped = MPC(plant, horizon=10), MPC(plant, horizon=10,
+                                               settings=MPCSettings(qp_max_iter=50))
     assert capped._solver is not free._solver
     # from pi/4 every QP needs far fewer than 50 iterations: the same run
     s1, u1 = _run(free)
@@ -63,13 +64,13 @@ def test_qp_max_iter_bounds_the_qp_and_leaves_warm_started_runs_alone():
     # far from upright a cold QP takes many iterations: one is not enough (the solve fails
     # and the LQR fallback acts), 50 reach the same optimum as qrqp's own 1000
     far = [0.0, 0.0, math.pi - 0.3, 0.0]
-    ref = MPC(plant, horizon=10, retry=False)
+    ref = MPC(plant, horizon=10, settings=MPCSettings(retry=False))
     u_ref = ref(0.0, far)
     assert ref.last_info["solver_status"] == 0
-    one = MPC(plant, horizon=10, qp_max_iter=1, retry=False)
+    one = MPC(plant, horizon=10, settings=MPCSettings(qp_max_iter=1, retry=False))
     one(0.0, far)
     assert one.last_info["solver_status"] != 0
-    fifty = MPC(plant, horizon=10, qp_max_iter=50, retry=False)
+    fifty = MPC(plant, horizon=10, settings=MPCSettings(qp_max_iter=50, retry=False))
     assert fifty(0.0, far) == pytest.approx(u_ref, rel=1e-9)
     assert fifty.last_info["solver_status"] == 0
 
@@ -77,4 +78,4 @@ def test_qp_max_iter_bounds_the_qp_and_leaves_warm_started_runs_alone():
 @pytest.mark.parametrize("bad", [0, -3, 2.5, "10"])
 def test_qp_max_iter_is_checked(bad):
     with pytest.raises((ValueError, TypeError), match="qp_max_iter"):
-        MPC(CartPole(PAPER), horizon=5, qp_max_iter=bad)
+        MPC(CartPole(PAPER), horizon=5, settings=MPCSettings(qp_max_iter=bad))

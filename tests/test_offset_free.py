@@ -12,10 +12,11 @@ import pytest
 from analysis import simulate
 from analysis.scenarios.scenario import load_scenarios
 from analysis.evaluation.verdict import success, tail_max_abs_theta
-from controllers import MPC, ExtendedKalmanFilter, OffsetFreeMPC
+from controllers import MPC, EKFSettings, ExtendedKalmanFilter, MPCSettings, OffsetFreeMPC
 from controllers.estimators.ekf import default_disturbance_variance
 from plant import ENCODERS, PAPER, CartPole
 from analysis import SUITE_DIR
+from tests.flat_options import mpc
 
 PLANT = CartPole(PAPER)
 PUSH = 60.0            # N, above the paper's dead zone c = 0.3 * 10 * 9.8 = 29.4 N
@@ -29,7 +30,8 @@ def test_the_disturbance_is_a_force_in_the_prediction():
     # unconstrained near upright: the plan with d is the plan without it shifted by -d
     # (the cost weighs F + d, the model steps F + d), so the net forces differ by d exactly
     s = [0.0, 0.0, 0.05, 0.0]
-    plain, of = MPC(PLANT, horizon=10), MPC(PLANT, horizon=10, offset_free=True)
+    plain, of = MPC(PLANT, horizon=10), MPC(PLANT, horizon=10,
+                                            settings=MPCSettings(offset_free=True))
     plain(0.0, s)
     of(0.0, [*s, 7.5])
     assert of.last_info["solver_status"] == 0
@@ -44,8 +46,8 @@ def test_ekf_estimates_a_constant_push_in_open_loop():
     # the rod hanging, no dry friction: a 5 N push swings it and moves the cart; with no
     # command the only force is the push, so the filter's fifth state must find 5 N
     plant = CartPole(PAPER).with_params(mu=0.0)
-    ekf = ExtendedKalmanFilter(plant, ENCODERS, 0.02, disturbance=True, QD=1.0,
-                               x0=[0.0, 0.0, math.pi, 0.0])
+    ekf = ExtendedKalmanFilter(plant, ENCODERS, 0.02, x0=[0.0, 0.0, math.pi, 0.0],
+                               settings=EKFSettings(disturbance=True, QD=1.0))
     tr = simulate(plant, _Zero(), [0.0, 0.0, math.pi, 0.0], 3.0, integrator="rk4",
                   disturbance=lambda t: 5.0)
     for k in range(0, 3001, 20):
@@ -97,16 +99,16 @@ def test_succeeds_on_model_mismatch_where_the_mpc_fails():
 ])
 def test_bad_mpc_arguments(kwargs, name):
     with pytest.raises((TypeError, ValueError), match=name):
-        MPC(PLANT, **kwargs)
+        mpc(PLANT, **kwargs)
 
 
 def test_bad_filter_arguments():
     with pytest.raises(ValueError, match="QD"):
-        ExtendedKalmanFilter(PLANT, disturbance=True, QD=-1.0)
+        ExtendedKalmanFilter(PLANT, settings=EKFSettings(disturbance=True, QD=-1.0))
     with pytest.raises(ValueError, match="QD"):
-        ExtendedKalmanFilter(PLANT, QD=1.0)
-    with pytest.raises(ValueError, match="offset_free"):
+        ExtendedKalmanFilter(PLANT, settings=EKFSettings(QD=1.0))
+    with pytest.raises(TypeError, match="offset_free"):     # its settings always say True
         OffsetFreeMPC(PLANT, offset_free=False)
     with pytest.raises(ValueError, match="disturbance"):
-        MPC(PLANT, offset_free=True)(0.0, [0.0, 0.0, 0.0, 0.0, math.nan])
+        MPC(PLANT, settings=MPCSettings(offset_free=True))(0.0, [0.0, 0.0, 0.0, 0.0, math.nan])
     assert default_disturbance_variance(PLANT) == pytest.approx((0.1 * 10 * 9.8) ** 2)

@@ -7,7 +7,8 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
-from controllers import PID, wrap_angle
+from controllers import PID, PIDSettings, wrap_angle
+from tests.flat_options import pid as make_pid
 
 
 def state(theta=0.0, x=0.0, x_dot=0.0, theta_dot=0.0):
@@ -86,7 +87,8 @@ def test_without_anti_windup_the_integral_winds_up():
 
 def test_clamp_anti_windup():
     """Clamping: no integration while saturated and the error pushes further into saturation."""
-    pid = PID(1.0, 10.0, 0.0, dt=0.1, output_limits=(-1.0, 1.0), anti_windup="clamp")
+    pid = PID(1.0, 10.0, 0.0, dt=0.1, output_limits=(-1.0, 1.0),
+              settings=PIDSettings(anti_windup="clamp"))
     out = run(pid, [2.0, 2.0, -0.5])
     # steps 1-2: P = 2 alone saturates and Ki e > 0 pushes further: I stays 0.
     # step 3: I = 0 + 0.1 (-0.5) = -0.05, u = -0.5 + 10 (-0.05) = -1.0 (at, not past, the limit)
@@ -96,7 +98,8 @@ def test_clamp_anti_windup():
 
 def test_clamp_keeps_integrating_when_it_unsaturates():
     """Saturated high by P while the integral moves the output back: integrate normally."""
-    pid = PID(-10.0, 1.0, 0.0, dt=0.1, output_limits=(-1.0, 1.0), anti_windup="clamp")
+    pid = PID(-10.0, 1.0, 0.0, dt=0.1, output_limits=(-1.0, 1.0),
+              settings=PIDSettings(anti_windup="clamp"))
     u = pid.update(-1.0)                 # P = 10, I term = 1 * 0.1 * (-1) = -0.1
     assert u == 1.0
     assert pid.components[1] == pytest.approx(-0.1)
@@ -106,7 +109,7 @@ def test_clamp_keeps_integrating_when_it_unsaturates():
 def test_back_calculation_anti_windup():
     """I_k = I_{k-1} + dt e_k + dt kb (u_sat - u_raw)_{k-1} / Ki (tracking the saturation)."""
     pid = PID(1.0, 10.0, 0.0, dt=0.1, output_limits=(-1.0, 1.0),
-              anti_windup="back-calculation", tracking_gain=2.0)
+              settings=PIDSettings(anti_windup="back-calculation", tracking_gain=2.0))
     assert pid.tracking_gain == 2.0
     out = run(pid, [2.0, 2.0, -0.5])
     # k=0: I = 0.2, u_raw = 2 + 2 = 4, excess u - u_raw = -3
@@ -121,7 +124,7 @@ def test_back_calculation_unwinds_faster_than_no_anti_windup():
     errors = [2.0] * 20 + [-0.5] * 120
     plain = run(PID(1.0, 10.0, 0.0, dt=0.1, output_limits=(-1, 1)), errors)
     bc = run(PID(1.0, 10.0, 0.0, dt=0.1, output_limits=(-1, 1),
-                 anti_windup="back-calculation", tracking_gain=5.0), errors)
+                 settings=PIDSettings(anti_windup="back-calculation", tracking_gain=5.0)), errors)
 
     def first_unsaturated(out):
         return next(k for k, (u, _) in enumerate(out) if k >= 20 and u < 1.0)
@@ -179,30 +182,31 @@ def test_huge_filter_is_unfiltered():
 
 # -- derivative on measurement, set-point, wrap, measured index -------------------------------
 def test_derivative_on_measurement():
-    pid = PID(0.0, 0.0, 1.0, dt=0.1, setpoint=0.5, derivative_on="measurement", wrap=False)
+    pid = PID(0.0, 0.0, 1.0, dt=0.1,
+              settings=PIDSettings(setpoint=0.5, derivative_on="measurement", wrap=False))
     out = [pid(0.0, state(theta=y)) for y in (1.0, 1.2, 1.1)]
     # no first-step kick; then (1.2 - 1.0) / 0.1 and (1.1 - 1.2) / 0.1
     assert out == pytest.approx([0.0, 2.0, -1.0], rel=1e-12)
-    on_error = PID(0.0, 0.0, 1.0, dt=0.1, setpoint=0.5, wrap=False)
+    on_error = PID(0.0, 0.0, 1.0, dt=0.1, settings=PIDSettings(setpoint=0.5, wrap=False))
     assert on_error(0.0, state(theta=1.0)) == pytest.approx(5.0)     # (0.5 - 0) / 0.1 kick
     # update(error, measurement): the paper's call shape with a separate measurement
-    pid2 = PID(0.0, 0.0, 1.0, dt=0.1, derivative_on="measurement")
+    pid2 = PID(0.0, 0.0, 1.0, dt=0.1, settings=PIDSettings(derivative_on="measurement"))
     assert pid2.update(0.5, 1.0) == 0.0
     assert pid2.update(0.7, 1.2) == pytest.approx(2.0, rel=1e-12)
 
 
 def test_setpoint():
-    pid = PID(2.0, 0.0, 0.0, setpoint=0.3)
+    pid = PID(2.0, 0.0, 0.0, settings=PIDSettings(setpoint=0.3))
     assert pid.setpoint == 0.3
     assert pid(0.0, state(theta=0.5)) == pytest.approx(2.0 * (0.5 - 0.3), rel=1e-12)
     assert pid.last_info["error"] == pytest.approx(0.2, rel=1e-12)
 
 
 def test_measured_index():
-    pid = PID(2.0, 0.0, 0.0, setpoint=1.0, measured_index=0, wrap=False)
+    pid = PID(2.0, 0.0, 0.0, settings=PIDSettings(setpoint=1.0, measured_index=0, wrap=False))
     assert pid.measured_index == 0
     assert pid(0.0, state(x=1.5, theta=9.0)) == pytest.approx(1.0)
-    pid = PID(1.0, 0.0, 0.0, measured_index=3)
+    pid = PID(1.0, 0.0, 0.0, settings=PIDSettings(measured_index=3))
     assert pid(0.0, state(theta=0.1, theta_dot=-0.7)) == pytest.approx(-0.7)
 
 
@@ -212,7 +216,7 @@ def test_wrap():
     assert pid(0.0, state(theta=0.1 + 2 * math.pi)) == pytest.approx(0.1, abs=1e-12)
     assert pid(0.0, state(theta=-4.0)) == pytest.approx(2 * math.pi - 4.0, abs=1e-12)
     assert pid(0.0, state(theta=math.pi)) == pytest.approx(-math.pi, abs=1e-12)
-    raw = PID(1.0, 0.0, 0.0, wrap=False)
+    raw = PID(1.0, 0.0, 0.0, settings=PIDSettings(wrap=False))
     assert raw(0.0, state(theta=0.1 + 2 * math.pi)) == pytest.approx(0.1 + 2 * math.pi)
 
 
@@ -249,7 +253,7 @@ def test_components_and_last_info():
 
 def test_reset_restores_the_initial_behaviour():
     pid = PID(-200.0, -20.0, -100.0, derivative_filter=100.0, output_limits=(-500, 500),
-              anti_windup="back-calculation")
+              settings=PIDSettings(anti_windup="back-calculation"))
     thetas = [0.3, 0.25, 0.2, -0.1, 0.05]
     first = [pid(k * 1e-3, state(theta=th)) for k, th in enumerate(thetas)]
     pid.reset()
@@ -257,7 +261,7 @@ def test_reset_restores_the_initial_behaviour():
     second = [pid(k * 1e-3, state(theta=th)) for k, th in enumerate(thetas)]
     assert first == second
     fresh = PID(-200.0, -20.0, -100.0, derivative_filter=100.0, output_limits=(-500, 500),
-                anti_windup="back-calculation")
+                settings=PIDSettings(anti_windup="back-calculation"))
     assert [fresh(0.0, state(theta=th)) for th in thetas] == first
 
 
@@ -286,7 +290,7 @@ def test_bad_input_raises_value_error_naming_it(kwargs, name):
     args = dict(kp=1.0, ki=0.0, kd=0.0)
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
-        PID(**args)
+        make_pid(**args)
 
 
 @pytest.mark.parametrize("kwargs, name", [(dict(kp="1"), "kp"), (dict(ki=None), "ki"),
@@ -312,24 +316,25 @@ def test_degenerate_gains_do_not_break_the_default_tracking_gain():
     pid = PID(5e-324, 2.0, 0.0)
     assert pid.update(1.0) == pytest.approx(2.0 * 1e-3, rel=1e-12)
     with pytest.raises(ValueError, match="tracking_gain"):
-        PID(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation")
-    assert PID(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation",
-               tracking_gain=1.0).tracking_gain == 1.0
+        PID(5e-324, 2.0, 0.0, output_limits=(-1, 1),
+            settings=PIDSettings(anti_windup="back-calculation"))
+    assert PID(5e-324, 2.0, 0.0, output_limits=(-1, 1),
+               settings=PIDSettings(anti_windup="back-calculation", tracking_gain=1.0)).tracking_gain == 1.0
 
 
 # -- back-calculation at its limits (the adversarial findings) --------------------------------
 def test_a_tracking_gain_whose_anti_windup_loop_diverges_is_refused():
     """The reported shape: kb = 1e300 made the third call return NaN silently."""
     with pytest.raises(ValueError, match="tracking_gain must be < 2 / dt = 2000"):
-        PID(-300, -1e-300, -100, output_limits=(-1, 1), anti_windup="back-calculation",
-            tracking_gain=1e300)
+        PID(-300, -1e-300, -100, output_limits=(-1, 1),
+            settings=PIDSettings(anti_windup="back-calculation", tracking_gain=1e300))
     with pytest.raises(ValueError, match="tracking_gain"):
-        PID(-300, -20, -100, output_limits=(-1, 1), anti_windup="back-calculation",
-            tracking_gain=2000.0)
-    PID(-300, -20, -100, output_limits=(-1, 1), anti_windup="back-calculation",
-        tracking_gain=1999.0)
+        PID(-300, -20, -100, output_limits=(-1, 1),
+            settings=PIDSettings(anti_windup="back-calculation", tracking_gain=2000.0))
+    PID(-300, -20, -100, output_limits=(-1, 1),
+        settings=PIDSettings(anti_windup="back-calculation", tracking_gain=1999.0))
     # the bound is only about back-calculation: unused otherwise
-    assert PID(-300, -20, -100, tracking_gain=1e300).tracking_gain == 1e300
+    assert PID(-300, -20, -100, settings=PIDSettings(tracking_gain=1e300)).tracking_gain == 1e300
 
 
 def test_back_calculation_excess_shrinks_by_one_minus_dt_kb():
@@ -338,7 +343,7 @@ def test_back_calculation_excess_shrinks_by_one_minus_dt_kb():
     its distance to the fixed point -Ki dt e / (dt kb) shrinks by (1 - dt kb) per sample."""
     dt, kb, ki, e = 1e-3, 500.0, -50.0, 0.1           # 1 - dt kb = 0.5
     pid = PID(-20.0, ki, 0.0, dt, output_limits=(-1.0, 1.0),
-              anti_windup="back-calculation", tracking_gain=kb)
+              settings=PIDSettings(anti_windup="back-calculation", tracking_gain=kb))
     excess = []
     for _ in range(8):
         pid.update(e)
@@ -351,8 +356,8 @@ def test_back_calculation_excess_shrinks_by_one_minus_dt_kb():
 
 
 def test_a_subnormal_ki_keeps_the_integral_finite():
-    pid = PID(-300, -1e-300, -100, output_limits=(-1, 1), anti_windup="back-calculation",
-              tracking_gain=1000.0)
+    pid = PID(-300, -1e-300, -100, output_limits=(-1, 1),
+              settings=PIDSettings(anti_windup="back-calculation", tracking_gain=1000.0))
     s = np.array([0, 0, 0.1, 0], dtype=object)
     for k in range(20):
         u = pid(k * 1e-3, s)

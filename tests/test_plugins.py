@@ -13,9 +13,9 @@ import pytest
 from analysis import simulate
 from analysis.experiments import lineup
 from analysis.experiments.compare import compare
-from controllers.factories import LQRFactory, PIDFactory
-from analysis.experiments.lineup import (controller_description, plugin_names, quick_names,
-                                         resolve_controllers)
+from controllers.factories import Factory
+from analysis.experiments.lineup import (controller_description, pid_factory, plugin_names,
+                                         quick_names, resolve_controllers)
 from analysis.experiments.plugins import (UserFactory, build_controller, load_spec,
                               parse_controller_option)
 from analysis.scenarios.scenario import Scenario
@@ -61,9 +61,9 @@ def mine_file(tmp_path):
 # -- specs ------------------------------------------------------------------------------------
 def test_a_spec_names_a_module_a_file_or_a_module_in_the_current_directory(
         mine_file, tmp_path, monkeypatch):
-    import analysis.experiments.lineup
+    import controllers.lqr
 
-    assert load_spec("analysis.experiments.lineup:LQRFactory") is analysis.experiments.lineup.LQRFactory
+    assert load_spec("controllers.lqr:LQR") is controllers.lqr.LQR
     cls = load_spec(f"{mine_file}:Mine")
     assert cls.__name__ == "Mine" and cls.dt == 0.01
     (tmp_path / "plg_mine_cwd.py").write_text(MINE_SOURCE)
@@ -128,16 +128,17 @@ def test_the_shapes_of_a_choice(mine_file):
     assert tuple(resolve_controllers(None, quick=True))[:len(quick_names())] == quick_names()
     got = resolve_controllers(["LQR", f"Mine={mine_file}:Mine", "PID-RMSE"])
     assert list(got) == ["LQR", "Mine", "PID-RMSE"]
-    assert got["LQR"] == LQRFactory() and got["PID-RMSE"] == PIDFactory(PAPER_GAIN_SETS["RMSE"])
+    assert got["LQR"] == Factory(LQR, estimator="KF") and got["PID-RMSE"] == pid_factory(
+        PAPER_GAIN_SETS["RMSE"])
     assert isinstance(got["Mine"], UserFactory) and got["Mine"].spec == f"{mine_file}:Mine"
     got = resolve_controllers({"Mine": Mine, "base": "LQR", "f": lambda plant: Mine(),
-                               "s": "analysis.experiments.lineup:LQRFactory"})
+                               "s": "controllers.lqr:LQR"})
     assert list(got) == ["Mine", "base", "f", "s"]
-    assert got["base"] == LQRFactory()
+    assert got["base"] == Factory(LQR, estimator="KF")
     assert all(isinstance(got[k], UserFactory) for k in ("Mine", "f", "s"))
-    assert controller_description("LQR", LQRFactory()).startswith("LQR; reads the full state")
+    assert controller_description("LQR", Factory(LQR)).startswith("LQR; reads the full state")
     assert controller_description("s", got["s"]) == \
-        "a user's controller, analysis.experiments.lineup:LQRFactory"
+        "a user's controller, controllers.lqr:LQR"
 
 
 @pytest.mark.parametrize("choice,error,message", [
@@ -246,9 +247,11 @@ class _Serial:
 
 # -- plugins ----------------------------------------------------------------------------------
 PLUGIN_MODULE = MINE_SOURCE + textwrap.dedent('''
-    from analysis.experiments.lineup import Entry, LQRFactory
+    from analysis.experiments.lineup import Entry
+    from controllers.factories import Factory
+    from controllers.lqr import LQR
 
-    ENTRY = Entry("Demo-entry", "a demo entry: the LQR again", factory=LQRFactory())
+    ENTRY = Entry("Demo-entry", "a demo entry: the LQR again", factory=Factory(LQR))
     NOT_CALLABLE = 3
 ''')
 
@@ -279,7 +282,7 @@ def test_plugins_join_the_line_up_by_name(plugins):
     assert "LQR" not in plugin_names() and "Other" not in plugin_names()
     every = resolve_controllers(None, best_pid=False)
     assert tuple(every)[-len(plugins):] == plugins
-    assert every["LQR"] == LQRFactory()                       # the standard name wins
+    assert every["LQR"] == Factory(LQR, estimator="KF")                       # the standard name wins
     quick = resolve_controllers(None, quick=True)
     assert "Demo" in quick and "Demo-entry" not in quick      # its Entry is not quick
     got = resolve_controllers(["Demo-entry"])
@@ -367,7 +370,7 @@ def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic
     from reports.pages.user import user_robustness
 
     rmse = PAPER_GAIN_SETS["RMSE"]
-    std = monte_carlo({"PID-RMSE": PIDFactory(rmse)}, PLANT, 12, spread=0.2, seed=0,
+    std = monte_carlo({"PID-RMSE": pid_factory(rmse)}, PLANT, 12, spread=0.2, seed=0,
                       progress=False)
     users = resolve_controllers({"my PID": lambda plant: PID(*rmse), "Mine": Mine, **BAD})
     grid = np.linspace(-1.2, 1.2, 5), np.linspace(-3.0, 3.0, 5)

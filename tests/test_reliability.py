@@ -24,7 +24,8 @@ from analysis import (Trajectory, compute_metrics, simulate, simulate_feedback_b
                       simulate_pid_batch, tune_pid)
 from analysis.simulation.harness import MAX_RECORD_BYTES, MAX_STEPS
 from analysis.evaluation.trajectory import atomic_write_bytes
-from controllers import LQR, PID
+from controllers import LQR, PID, PIDSettings
+from analysis import SearchSettings
 from plant import PAPER, CartPole, PlantParams, linearize, pendulum_tf
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_real, check_state
 from reports.cli import main
@@ -246,7 +247,7 @@ def test_pid_update_and_saturate_refuse_nan():
     with pytest.raises(ValueError, match="error"):
         pid.update(math.nan)
     with pytest.raises(ValueError, match="measurement"):
-        PID(1, 0, 1, derivative_on="measurement").update(0.1, math.nan)
+        PID(1, 0, 1, settings=PIDSettings(derivative_on="measurement")).update(0.1, math.nan)
     with pytest.raises(ValueError) as exc:
         PLANT.saturate(math.nan)
     names(exc, "u")
@@ -358,7 +359,7 @@ def test_tune_pid_seed_range():
 # -- 8. flags ---------------------------------------------------------------------------------
 def test_flags_accept_bools_only():
     with pytest.raises(TypeError, match="wrap"):
-        PID(0, 0, 0, wrap="False")
+        PID(0, 0, 0, settings=PIDSettings(wrap="False"))
     with pytest.raises(TypeError, match="integral_action"):
         LQR(PLANT, integral_action="no")
     with pytest.raises(TypeError, match="record_info"):
@@ -368,8 +369,8 @@ def test_flags_accept_bools_only():
     with pytest.raises(TypeError, match="parallel"):
         simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, parallel=1)
     with pytest.raises(TypeError, match="polish"):
-        tune_pid(PLANT, polish="no")
-    assert PID(0, 0, 0, wrap=np.bool_(False)).wrap is False
+        tune_pid(PLANT, search=SearchSettings(polish="no"))
+    assert PID(0, 0, 0, settings=PIDSettings(wrap=np.bool_(False))).wrap is False
     assert check_bool("flag", np.bool_(True)) is True
     assert simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, record=np.bool_(False)).s is None
 

@@ -12,8 +12,8 @@ import pytest
 
 from analysis import margins, simulate
 from analysis.robustness.sweeps import METRICS, is_success
-from analysis.robustness.attraction import ROA, region_of_attraction
-from analysis.experiments.lineup import default_controllers
+from analysis.robustness.attraction import ROA, AttractionSettings, region_of_attraction
+from analysis.experiments.lineup import study_controllers
 from plant.sampling import draw_sample
 from analysis.robustness.sampled import monte_carlo, rerun_sample, wilson_interval
 from controllers import LQR, PID
@@ -30,8 +30,8 @@ def _pid(gains, plant):
 
 
 def _fused_pair():
-    f = default_controllers()
-    return {"PID (paper RMSE)": f["PID (paper RMSE)"], "LQR": f["LQR"]}
+    f = study_controllers()
+    return {"PID (paper RMSE)": f["PID-RMSE"], "LQR": f["LQR"]}
 
 
 def _assert_same_mc(a, b):
@@ -101,9 +101,9 @@ def test_monte_carlo_findings_on_the_paper_plant():
 
 
 def test_a_failed_sample_rerun_from_its_seed_alone_fails_the_same_way():
-    f = default_controllers()
-    controllers = {"PID (paper RMSE)": f["PID (paper RMSE)"],
-                   "LQR + integral": f["LQR + integral"]}      # fused and generic paths
+    f = study_controllers()
+    controllers = {"PID (paper RMSE)": f["PID-RMSE"],
+                   "LQR + integral": f["LQR-integral"]}      # fused and generic paths
     mc = monte_carlo(controllers, PAPER_PLANT, 6, seed=11, scenario=SHORT, track=1.0,
                      progress=False)
     for name, res in mc.results.items():
@@ -134,9 +134,9 @@ def test_noise_and_delay_are_sampled_and_run_fused_as_the_harness_runs_them():
 
 
 def test_process_executor_gives_the_local_result():
-    f = default_controllers()
-    controllers = {"PID (paper MAE)": f["PID (paper MAE)"],
-                   "LQR + integral": f["LQR + integral"]}
+    f = study_controllers()
+    controllers = {"PID (paper MAE)": f["PID-MAE"],
+                   "LQR + integral": f["LQR-integral"]}
     local = monte_carlo(controllers, PAPER_PLANT, 8, seed=4, scenario=SHORT, progress=False)
     with ProcessPoolExecutor(max_workers=2) as pool:
         other = monte_carlo(controllers, PAPER_PLANT, 8, seed=4, scenario=SHORT,
@@ -154,8 +154,8 @@ def test_roa_of_the_paper_pid_agrees_with_linear_theory_near_the_origin():
     gains = {"stable": (-308.08, -63.55, -94.96), "unstable": (-20.0, 0.0, 0.0)}
     verdict = {k: margins(FRICTIONLESS, PID(*g)).loop_stable for k, g in gains.items()}
     assert verdict == {"stable": True, "unstable": False}
-    roa = {k: region_of_attraction(partial(_pid, g), FRICTIONLESS, th, thd, t_final=10.0,
-                                   track=math.inf, progress=False) for k, g in gains.items()}
+    roa = {k: region_of_attraction(partial(_pid, g), FRICTIONLESS, th, thd, progress=False,
+                                   settings=AttractionSettings(t_final=10.0, track=math.inf)) for k, g in gains.items()}
     assert np.all(roa["stable"].success[disc])
     origin = np.zeros_like(disc)
     origin[4, 4] = True                           # at rest upright nothing ever moves
@@ -167,8 +167,8 @@ def test_roa_of_the_paper_pid_agrees_with_linear_theory_near_the_origin():
 def test_lqr_region_contains_the_pid_region_on_the_same_grid():
     th = np.linspace(-0.6, 0.6, 13)
     thd = np.linspace(-1.5, 1.5, 13)
-    f = default_controllers()
-    pid = region_of_attraction(f["PID (paper RMSE)"], FRICTIONLESS, th, thd, progress=False)
+    f = study_controllers()
+    pid = region_of_attraction(f["PID-RMSE"], FRICTIONLESS, th, thd, progress=False)
     lqr = region_of_attraction(f["LQR"], FRICTIONLESS, th, thd, progress=False)
     assert isinstance(pid, ROA) and pid.success.shape == (13, 13)
     assert pid.success[6, 6] and pid.area > 0
@@ -186,14 +186,14 @@ def test_lqr_region_contains_the_pid_region_on_the_same_grid():
     # judged on a neighbourhood the limit cycle does not leave, the rods pass; the carts rock
     # with them (a mean speed over the last second of 1 cm/s or more), and a cart that has
     # not settled fails the verdict (analysis.evaluation.verdict.SETTLED_SPEED) on any tolerance
-    wide = region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1],
-                                progress=False, tolerance=0.05)
+    wide = region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1], progress=False,
+                                settings=AttractionSettings(tolerance=0.05))
     assert wide.tolerance == 0.05 and np.all(wide.tail_max_abs_theta < 0.05)
     assert not wide.success.any()
     np.testing.assert_array_equal(wide.tail_max_abs_theta, near.tail_max_abs_theta)
     with pytest.raises(ValueError, match="tolerance"):
-        region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1],
-                             progress=False, tolerance=0.0)
+        region_of_attraction(f["LQR"], PAPER_PLANT, [-0.05, 0.05], [-0.1, 0.1], progress=False,
+                             settings=AttractionSettings(tolerance=0.0))
 
 
 def _dying(plant):
@@ -231,12 +231,12 @@ def test_a_worker_that_dies_is_reported_and_the_finished_chunks_kept():
     thd = np.array([-0.2, 0.2])
     with ProcessPoolExecutor(max_workers=2) as pool, pytest.warns(RuntimeWarning,
                                                                    match="missing"):
-        roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, t_final=1.0,
-                                   track=math.inf, executor=pool, progress=False)
+        roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, executor=pool, progress=False,
+                                   settings=AttractionSettings(t_final=1.0, track=math.inf))
     assert "lost" in roa.message and "missing" in roa.message
     assert not roa.finished[th > 0.5].any()
-    full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, t_final=1.0,
-                                track=math.inf, progress=False)
+    full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, progress=False,
+                                settings=AttractionSettings(t_final=1.0, track=math.inf))
     assert full.finished.all()
     np.testing.assert_array_equal(roa.success[roa.finished], full.success[roa.finished])
 
@@ -256,9 +256,9 @@ def dask_client():
 
 @pytest.mark.slow
 def test_dask_cluster_gives_the_local_monte_carlo(dask_client):
-    f = default_controllers()
-    controllers = {"PID (paper RMSE)": f["PID (paper RMSE)"], "LQR": f["LQR"],
-                   "LQR + integral": f["LQR + integral"]}
+    f = study_controllers()
+    controllers = {"PID (paper RMSE)": f["PID-RMSE"], "LQR": f["LQR"],
+                   "LQR + integral": f["LQR-integral"]}
     local = monte_carlo(controllers, PAPER_PLANT, 40, seed=9, scenario=SHORT, progress=False)
     remote = monte_carlo(controllers, PAPER_PLANT, 40, seed=9, scenario=SHORT,
                          executor=dask_client, progress=False)
@@ -270,13 +270,13 @@ def test_dask_cluster_gives_the_local_monte_carlo(dask_client):
 def test_dask_cluster_gives_the_local_region_of_attraction(dask_client):
     th = np.linspace(-0.6, 0.6, 9)
     thd = np.linspace(-1.5, 1.5, 9)
-    f = default_controllers()
-    for factory in (f["PID (paper RMSE)"], f["LQR + integral"]):
-        t_final = 15.0 if factory is f["PID (paper RMSE)"] else 2.0
-        local = region_of_attraction(factory, FRICTIONLESS, th, thd, t_final=t_final,
-                                     progress=False)
-        remote = region_of_attraction(factory, FRICTIONLESS, th, thd, t_final=t_final,
-                                      executor=dask_client, progress=False)
+    f = study_controllers()
+    for factory in (f["PID-RMSE"], f["LQR-integral"]):
+        t_final = 15.0 if factory is f["PID-RMSE"] else 2.0
+        local = region_of_attraction(factory, FRICTIONLESS, th, thd, progress=False,
+                                     settings=AttractionSettings(t_final=t_final))
+        remote = region_of_attraction(factory, FRICTIONLESS, th, thd, executor=dask_client, progress=False,
+                                      settings=AttractionSettings(t_final=t_final))
         np.testing.assert_array_equal(local.success, remote.success)
         assert remote.finished.all() and local.area == remote.area
 
@@ -337,7 +337,7 @@ def test_cli_prints_the_table_and_writes_figures(tmp_path, capsys):
     assert main(["robustness", "--samples", "6", "--controllers", "pid-rmse", "lqr", "--roa",
                  "--roa-grid", "5", "--out", str(out), "--no-progress"]) == 0
     text = capsys.readouterr().out
-    assert "PID (paper RMSE)" in text and "95 % interval" in text and "area" in text
+    assert "PID-RMSE" in text and "95 % interval" in text and "area" in text
     lqr_line = next(line for line in text.splitlines() if line.startswith("LQR "))
     assert "6/6" in lqr_line
     assert sorted(p.name for p in out.iterdir()) == ["metrics_boxplot.png", "roa.png",
@@ -370,8 +370,8 @@ def test_robustness_pages_state_findings_from_the_numbers():
 
     mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=1, progress=False)
     th, thd = np.linspace(-0.3, 0.3, 3), np.linspace(-0.5, 0.5, 3)
-    roas = {k: region_of_attraction(f, FRICTIONLESS, th, thd, t_final=5.0, progress=False,
-                                    name=k) for k, f in _fused_pair().items()}
+    roas = {k: region_of_attraction(f, FRICTIONLESS, th, thd, progress=False, name=k,
+                                    settings=AttractionSettings(t_final=5.0)) for k, f in _fused_pair().items()}
     pages = study_pages(mc, roas)
     assert len(pages) == 3
     texts = [" ".join(" ".join(t.get_text() for t in fig.texts).split()) for fig in pages]
@@ -391,8 +391,8 @@ def test_robustness_pages_state_findings_from_the_numbers():
 
 
 def test_failure_reasons_add_up_with_the_success_test():
-    f = default_controllers()
-    mc = monte_carlo({"PID": f["PID (paper RMSE)"], "LQR": f["LQR"]}, PAPER_PLANT, 30,
+    f = study_controllers()
+    mc = monte_carlo({"PID": f["PID-RMSE"], "LQR": f["LQR"]}, PAPER_PLANT, 30,
                      seed=3, progress=False)
     for r in mc.results.values():
         why = r.failure_reasons(mc.settings.track)
@@ -416,12 +416,12 @@ def test_a_dask_worker_that_dies_is_reported_and_the_finished_chunks_kept():
                                      dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client, \
             pytest.warns(RuntimeWarning, match="missing"):
-        roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, t_final=1.0,
-                                   track=math.inf, executor=client, progress=False)
+        roa = region_of_attraction(_dying, FRICTIONLESS, th, thd, executor=client, progress=False,
+                                   settings=AttractionSettings(t_final=1.0, track=math.inf))
     assert "KilledWorker" in roa.message and roa.name == "_DiesAbove"
     assert not roa.finished[th > 0.5].any() and roa.finished.any()
-    full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, t_final=1.0,
-                                track=math.inf, progress=False)
+    full = region_of_attraction(_pd_generic, FRICTIONLESS, th, thd, progress=False,
+                                settings=AttractionSettings(t_final=1.0, track=math.inf))
     np.testing.assert_array_equal(roa.success[roa.finished], full.success[roa.finished])
 
 

@@ -20,7 +20,7 @@ from analysis.robustness.sweeps import sweep_settings
 from analysis.robustness.sweeps import SweepRows, run_rows, worker_controller
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
 from plant import PAPER, CartPole
-from reports.cli.robustness import _lineup_factory
+from analysis.robustness.study import with_codegen
 
 PAPER_PLANT = CartPole(PAPER)
 N = 4
@@ -66,7 +66,7 @@ def _assert_rows(r, ref):
 
 def test_the_mpc_monte_carlo_gives_the_rows_of_simulate_sample_by_sample(reference):
     """Through worker processes, chunked, the solver compiled and re-used across samples."""
-    fac = _lineup_factory("MPC", True)
+    fac = with_codegen(_lineup_mpc())
     mc = monte_carlo({"MPC": fac}, PAPER_PLANT, N, progress=False)
     r = mc.results["MPC"]
     assert not r.fused and r.workers >= 1
@@ -138,9 +138,9 @@ class _FreshEveryTime:
 
 
 def test_worst_samples_are_the_failed_ones_then_the_largest_tail_angle():
-    from analysis.experiments.lineup import default_controllers
+    from analysis.experiments.lineup import study_controllers
 
-    f = default_controllers()
+    f = study_controllers()
     mc = monte_carlo({"LQR": f["LQR"]}, PAPER_PLANT, 40, seed=1, progress=False)
     r = mc.results["LQR"]
     tail = r.metrics["tail_max_abs_theta"]

@@ -9,15 +9,19 @@ import pytest
 
 from analysis.simulation.batch import simulate_compiled
 from analysis.experiments.compare import row_from_trajectory, run_pair
-from controllers.factories import LQGFactory, LQRFactory, PIDFactory
+from analysis.experiments.lineup import pid_factory
+from controllers.estimators.observed import LQG
+from controllers.factories import Factory
+from controllers.lqr import LQR
 from analysis.scenarios.scenario import load_scenarios
 from plant import PAPER, CartPole
 from analysis import SUITE_DIR
 
 SUITE = {s.name: dataclasses.replace(s, t_final=min(s.t_final, 3.0))
          for s in load_scenarios(SUITE_DIR)}
-FACTORIES = {"PID": PIDFactory((-308.08, -63.55, -94.96)), "LQR": LQRFactory(),
-             "LQR-fc": LQRFactory((("friction_compensation", True),)), "LQG": LQGFactory()}
+FACTORIES = {"PID": pid_factory((-308.08, -63.55, -94.96)), "LQR": Factory(LQR, estimator="KF"),
+             "LQR-fc": Factory(LQR, {"friction_compensation": True}, estimator="KF"),
+             "LQG": Factory(LQG, default_dt=0.01)}
 
 
 def _design(sc, factory):
@@ -51,10 +55,11 @@ def test_compare_runs_a_compiled_law_fused_and_keeps_the_mpc_diagnostics():
     sc = SUITE["paper"]
     row, traj = run_pair(sc, "PID", FACTORIES["PID"])
     assert traj.meta["path"] == "fused" and row.success is not None
-    from controllers.factories import MPCFactory
+    from controllers.factories import lineup_mpc
 
     sc_short = dataclasses.replace(sc, t_final=0.5)
-    row, traj = run_pair(sc_short, "MPC", MPCFactory())
+    row, traj = run_pair(sc_short, "MPC", Factory(lineup_mpc, run_cost=10.0,
+                                                  offers_linear_loop=False, estimator="EKF"))
     assert "path" not in traj.meta and "solve_time" in traj.info
     assert row.solve_time_median > 0
 

@@ -25,7 +25,8 @@ from analysis import (
 from analysis.simulation.fused import (ST_DONE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_STATUS,
                                        ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2,
                                        ST_THD, ST_X)
-from controllers import PID
+from controllers import PID, PIDSettings
+from tests.flat_options import pid as make_pid
 from plant import CTMS, PAPER, CartPole
 
 PAPER_GAINS = [(-200.0, 0.0, 0.0), (-200.0, 0.0, -100.0), (-200.0, -20.0, -100.0),
@@ -382,9 +383,9 @@ def test_fused_pid_equals_generic_with_options(integrator, option):
     s0s = np.array([[0.0, 0.0, math.pi / 4, 0.0], [0.5, -0.2, 0.1, 0.3]])
     gains = np.array([PAPER_GAINS[2], PAPER_GAINS[3]])
     batch = simulate_pid_batch(plant, gains, s0s, 3.0, integrator=integrator,
-                               pid=PID(0.0, 0.0, 0.0, **opts))
+                               pid=make_pid(0.0, 0.0, 0.0, **opts))
     for i in range(2):
-        tr = simulate(plant, PID(*gains[i], **opts), s0s[i], 3.0, integrator=integrator)
+        tr = simulate(plant, make_pid(*gains[i], **opts), s0s[i], 3.0, integrator=integrator)
         assert tr.completed == batch.completed[i]
         np.testing.assert_allclose(batch.s[i], tr.s, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(batch.u[i], tr.u, rtol=1e-12, atol=1e-12)
@@ -394,11 +395,13 @@ def test_fused_pid_equals_generic_with_options(integrator, option):
 
 def test_fused_pid_other_plants_and_measured_index():
     plant = CartPole(CTMS)
-    pid = PID(0.0, 0.0, 0.0, measured_index=0, setpoint=0.1, wrap=False, dt=0.002)
+    pid = PID(0.0, 0.0, 0.0, dt=0.002,
+              settings=PIDSettings(measured_index=0, setpoint=0.1, wrap=False))
     gains = [(20.0, 1.0, 5.0), (5.0, 0.0, 1.0)]
     batch = simulate_pid_batch(plant, gains, [0, 0, 0, 0], 1.0, integrator="rk4", pid=pid)
     for i, g in enumerate(gains):
-        tr = simulate(plant, PID(*g, measured_index=0, setpoint=0.1, wrap=False, dt=0.002),
+        tr = simulate(plant, PID(*g, dt=0.002,
+                                 settings=PIDSettings(measured_index=0, setpoint=0.1, wrap=False)),
                       np.zeros(4), 1.0, integrator="rk4")
         np.testing.assert_allclose(batch.s[i], tr.s, rtol=1e-12, atol=1e-12)
 

@@ -11,6 +11,7 @@ import pytest
 
 from analysis import simulate
 from controllers import LQR, MPC, SwingUp, wrap_angle
+from controllers.mpc.controller import SWINGUP_OPTIONS
 from plant import PAPER, CartPole
 
 PLANT = CartPole(PAPER)
@@ -83,14 +84,13 @@ def test_validation():
 #: The MPC configuration that swings the rod up by itself (controllers.mpc.controller notes): a 3 s
 #: horizon, the benchmark's weights (a light cart-speed weight leaves the cart free to pump)
 #: and a generous IPOPT budget for the cold start from hanging, where the SQP fails.
-SWING_MPC = dict(horizon=60, dt=0.05, Q=[10.0, 1.0, 100.0, 1.0], R=1e-3, x_max=3.0, retry=300)
 
 
 @pytest.mark.slow
 def test_mpc_swings_up_by_itself():
     """Measured: |theta| < 0.01 rad from 5.6 s on, the cart within 1.53 m of a 3 m track,
     every sample solved (6-20 s of wall time, depending on the load of a 2-core machine)."""
-    mpc = MPC(PLANT, **SWING_MPC)
+    mpc = MPC(PLANT, **SWINGUP_OPTIONS)
     tr = simulate(PLANT, mpc, HANGING, 7.0, integrator="rk4")
     assert tr.completed, tr.message
     t_bal = balanced_since(tr)

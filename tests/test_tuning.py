@@ -15,12 +15,13 @@ import pytest
 import scipy.optimize as so
 from scipy.optimize._numdiff import approx_derivative
 
-from analysis import simulate, simulate_pid_batch, tune_pid
+from analysis import SearchSettings, simulate, simulate_pid_batch, tune_pid
 from analysis.simulation.fused import ST_SUM_ABS_TH, ST_SUM_TH2
 from analysis.tuning.objective import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAINS,
                                        evaluate_objective, fd_points, margins_ms)
 from analysis.scenarios.scenario import Scenario, scenario_grid
 from analysis.tuning.tune import TuningResult, stabilising_bounds
+from tests.flat_options import tune
 from controllers import PID
 from plant import PAPER, CartPole
 from plant.dynamics import accel_kernel
@@ -115,7 +116,7 @@ def rmse_run():
 @pytest.fixture(scope="module")
 def mae_run():
     """The paper's exact MAE procedure: BFGS alone."""
-    return tune_pid(PLANT, objective="mae", refine=None)
+    return tune_pid(PLANT, objective="mae", search=SearchSettings(refine=None))
 
 
 @pytest.fixture(scope="module")
@@ -177,7 +178,7 @@ def test_refine_leaves_the_papers_rmse_tuning_alone(rmse_run):
 @pytest.mark.parametrize("bad", ["nm", 1, True])
 def test_refine_refuses_unknown_values(bad):
     with pytest.raises(ValueError, match="refine"):
-        tune_pid(PLANT, refine=bad)
+        tune_pid(PLANT, search=SearchSettings(refine=bad))
 
 
 def test_batched_gradient_follows_scipys_own_finite_differences(rmse_run):
@@ -194,7 +195,8 @@ def test_bounded_lbfgsb_follows_scipys_own_finite_differences():
     # start on the upper bound of Ki so that scipy's bound-adjusted steps are exercised
     bounds = [(-600.0, -150.0), (-100.0, 0.0), (-150.0, -20.0)]
     kw = dict(t_final=3.0, objective="iae")
-    res = tune_pid(PLANT, method="L-BFGS-B", bounds=bounds, refine=None, **kw)
+    res = tune_pid(PLANT, method="L-BFGS-B", bounds=bounds, search=SearchSettings(refine=None),
+                   **kw)
     f = lambda g: float(evaluate_objective(PLANT, g, **kw)[0])  # noqa: E731
     ref = so.minimize(f, np.array([-300.0, 0.0, -100.0]), method="L-BFGS-B", bounds=bounds)
     assert np.array_equal(ref.x, np.array(res.gains))
@@ -343,7 +345,8 @@ def test_robust_tuning_improves_the_worst_case():
     scen = scenario_grid(PLANT, theta0=(math.pi / 4, math.pi / 6), vary=("m", "l"),
                          spread=0.2)
     kw = dict(t_final=5.0, scenarios=scen, robust="worst")
-    res = tune_pid(PLANT, method="Nelder-Mead", options={"maxfev": 150}, **kw)
+    res = tune_pid(PLANT, method="Nelder-Mead", search=SearchSettings(options={"maxfev": 150}),
+                   **kw)
     start = evaluate_objective(PLANT, (-300.0, 0.0, -100.0), **kw)[0]
     assert res.fun < start
     assert res.n_rollouts == len(scen) * res.nfev
@@ -388,8 +391,8 @@ def test_multi_start_keeps_the_best_local_run():
     assert res.n_rollouts == sum(r.n_rollouts for r in res.runs)
     for r, x0 in zip(res.runs, starts):
         assert r.fun <= evaluate_objective(PLANT, x0, t_final=5.0)[0]
-    filled = tune_pid(PLANT, method="multi-start", n_starts=3, seed=3, t_final=1.0,
-                      local_method="Powell", options={"maxfev": 30})
+    filled = tune_pid(PLANT, method="multi-start", seed=3, t_final=1.0,
+                      search=SearchSettings(n_starts=3, local_method="Powell", options={"maxfev": 30}))
     assert len(filled.runs) == 3
     box = np.array(stabilising_bounds(PLANT))
     assert all(np.all((box[:, 0] <= r.gains) & (r.gains <= box[:, 1])) for r in filled.runs)
@@ -397,7 +400,8 @@ def test_multi_start_keeps_the_best_local_run():
 
 @pytest.mark.parametrize("method", ["Nelder-Mead", "Powell", "L-BFGS-B"])
 def test_local_methods_improve_on_the_start(method):
-    res = tune_pid(PLANT, method=method, t_final=3.0, options={"maxiter": 20})
+    res = tune_pid(PLANT, method=method, t_final=3.0,
+                   search=SearchSettings(options={"maxiter": 20}))
     assert res.fun < evaluate_objective(PLANT, (-300.0, 0.0, -100.0), t_final=3.0)[0]
     box = stabilising_bounds(PLANT)
     assert all(lo <= g <= hi for g, (lo, hi) in zip(res.gains, box))
@@ -445,7 +449,7 @@ def test_stabilising_bounds_are_the_linear_necessary_conditions():
 ])
 def test_bad_input_raises_value_error_naming_it(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        tune_pid(PLANT, **kwargs)
+        tune(PLANT, **kwargs)
 
 
 def test_bad_input_fails_before_any_rollout():

@@ -14,7 +14,7 @@ from analysis.identification.fit import MAX_ROWS, identify
 from analysis.experiments.lineup import resolve_controllers
 from analysis.identification.logfile import read_log
 from analysis.scenarios.scenario import Scenario
-from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
+from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, MPCSettings, PolicyController
 from plant import ENCODERS, PAPER, CartPole, PlantParams, Sensor
 from plant.validation import MAGNITUDE_LIMIT, check_name, check_number, check_options
 from plant.model import check_plant
@@ -124,7 +124,7 @@ def test_mpc_substeps_and_animate_fps_have_bounds():
 
     with pytest.raises(ValueError, match="^substeps must be an integer in 1..100, got an "
                                          "integer of 401 digits"):
-        MPC(PLANT, substeps=HUGE)
+        MPC(PLANT, settings=MPCSettings(substeps=HUGE))
     tr = simulate(PLANT, User(), S, 0.05)
     with pytest.raises(ValueError, match=f"^fps must be >= {MIN_FPS}"):
         animate(tr, "never-written.gif", fps=0.001)
@@ -166,7 +166,7 @@ def test_mpc_horizon_has_a_bound():
     with pytest.raises(ValueError, match="^horizon must be an integer in 1..1000"):
         MPC(PLANT, horizon=HUGE)
     with pytest.raises(ValueError, match="horizon x substeps = 6000 model steps"):
-        MPC(PLANT, horizon=1000, substeps=6)
+        MPC(PLANT, horizon=1000, settings=MPCSettings(substeps=6))
 
 
 def test_identify_refuses_a_log_beyond_its_row_bound_before_any_work():
@@ -190,10 +190,10 @@ def test_identify_segment_has_a_bound(tmp_path, capsys):
 def test_casadi_errors_are_ours_with_the_cause_kept():
     with pytest.raises(ValueError, match="^solver_options: CasADi refused them .*bogus_key") \
             as exc:
-        MPC(PLANT, horizon=3, solver_options={"bogus_key": 1})
+        MPC(PLANT, horizon=3, settings=MPCSettings(solver_options={"bogus_key": 1}))
     assert isinstance(exc.value.__cause__, RuntimeError)
     with pytest.raises(ValueError, match="^qp_max_iter must be an integer in 1..100000"):
-        MPC(PLANT, horizon=3, qp_max_iter=HUGE)
+        MPC(PLANT, horizon=3, settings=MPCSettings(qp_max_iter=HUGE))
 
 
 def test_a_degenerate_fit_is_a_value_error_with_the_cause(monkeypatch):

@@ -27,20 +27,23 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 
-from controllers.pid import PAPER_GAIN_SETS, PID
+from controllers.pid import PAPER_GAIN_SETS
 
 __all__ = ["Entry", "LINEUP", "best_pid_gains", "best_pid_source", "standard_names",
            "standard_controllers", "quick_names", "robustness_names", "pid_gain_sets",
-           "CONTROLLER_DESCRIPTIONS", "paper_pid", "default_controllers", "resolve_controllers",
-           "plugin_names", "controller_description", "only_on", "MPC_SWINGUP_OPTIONS",
-           "default_names", "LINEUP_DT", "MPC_RTI_OPTIONS", "Setup", "controller_setup"]
+           "CONTROLLER_DESCRIPTIONS", "resolve_controllers",
+           "plugin_names", "controller_description", "only_on", "pid_factory",
+           "default_names", "canonical_name", "LINEUP_DT", "MPC_RTI", "STUDY_NAMES",
+           "study_controllers", "Setup", "controller_setup"]
 
 
-from controllers.factories import (LINEUP_QP_ITER, LQGFactory, LQRFactory, MPCFactory,
-                                   OffsetFreeMPCFactory, PIDFactory, SwingUpEKFFactory,
-                                   SwingUpFactory)
+from controllers.factories import (LINEUP_QP_ITER, Factory, fixed_pid, lineup_mpc,
+                                   lineup_offset_free_mpc, observed_swing_up)
+from controllers.estimators.observed import LQG
+from controllers.lqr import LQR
+from controllers.mpc.controller import SWINGUP_OPTIONS, MPCSettings
+from controllers.swingup import SwingUp
 
 
 @functools.lru_cache(maxsize=8)
@@ -102,7 +105,7 @@ class Entry:
         What it stands for (the report's legend).
     gains : callable or None
         ``gains(plant) -> (Kp, Ki, Kd)`` for a fixed-gain PID on theta (its factory is then a
-        :class:`PIDFactory`, and the report marks it in the Routh-Hurwitz region); ``None``
+        :func:`pid_factory`, and the report marks it in the Routh-Hurwitz region); ``None``
         for a controller designed per scenario.
     factory : object or None
         The factory of a controller designed per scenario (``None`` for a PID).
@@ -151,7 +154,7 @@ class Entry:
         ----------
         plant : CartPole
         """
-        return PIDFactory(tuple(self.gains(plant))) if self.gains is not None else self.factory
+        return pid_factory(self.gains(plant)) if self.gains is not None else self.factory
 
 
 def _paper(key):
@@ -165,18 +168,29 @@ def _paper(key):
 #: at every 1 ms plant step is on the reproduction pages, not in the comparison.
 LINEUP_DT = 0.01
 
-#: The MPC's documented swing-up settings (``controllers.MPC``'s docstring): a 3 s horizon
-#: (60 steps of 50 ms), a light cart-speed weight, the 3 m track and a 300-iteration IPOPT
-#: solve for the cold start from hanging.
-MPC_SWINGUP_OPTIONS = (("horizon", 60), ("dt", 0.05), ("Q", (10.0, 1.0, 100.0, 1.0)),
-                       ("R", 1e-3), ("x_max", 3.0), ("retry", 300))
 
 #: The line-up's MPC solver: the real-time iteration (one Gauss-Newton SQP step per sample,
 #: :mod:`controllers.mpc.rti`) with generated C code. At 100 Hz on the paper's run it takes a
 #: fifth of the converged SQP's time per call (median 0.17 ms against 0.83 ms, same run, one
 #: process) and, as one QP per sample by design, is never cut at its deadline, so its runs do
 #: not depend on the machine's load (the SQP's, cut at a 10 ms deadline, do).
-MPC_RTI_OPTIONS = (("solver", "rti"), ("codegen", True))
+MPC_RTI = MPCSettings(solver="rti", codegen=True)
+
+
+def pid_factory(gains) -> Factory:
+    """The factory of the paper's PID on theta with fixed gains (:func:`fixed_pid`).
+
+    Parameters
+    ----------
+    gains : sequence of 3 floats
+        ``(Kp, Ki, Kd)``.
+    """
+    return Factory(fixed_pid, {"gains": tuple(float(g) for g in gains)})
+
+
+def _mpc(options=None, **kw) -> Factory:
+    return Factory(lineup_mpc, options or {}, run_cost=10.0, offers_linear_loop=False,
+                   estimator="EKF", **kw)
 
 _PID_KNOWS = ("reads theta only; knows no model, no friction and no force limit (the "
               "actuator clips its output)")
@@ -206,53 +220,62 @@ LINEUP = (
           + _PID_KNOWS, best_pid_gains, tuned=True),
     Entry("LQR", "LQR; " + _LQR_KNOWS + f"; a discrete design {_RATE}; does not know the dry "
           "friction (its dead zone leaves a limit cycle); saturates at the force limit",
-          factory=LQRFactory(), quick=True, robustness=True, model="linearised"),
+          factory=Factory(LQR, estimator="KF"), quick=True, robustness=True,
+          model="linearised"),
     Entry("LQR-fc", "the LQR plus dry-friction compensation: knows the friction model and "
           "adds mu (M+m) g in the direction of its command; " + _LQR_KNOWS + "; the fair "
-          "baseline of the MPC", factory=LQRFactory((("friction_compensation", True),)),
-          quick=True, robustness=True, model="linearised", friction=True),
+          "baseline of the MPC",
+          factory=Factory(LQR, {"friction_compensation": True}, estimator="KF"), quick=True,
+          robustness=True, model="linearised", friction=True),
+    Entry("LQR-integral", "the LQR with integral action on the cart position (an integrator "
+          "state on x, so the cart returns to x = 0 against a constant force); "
+          + _LQR_KNOWS + f"; a discrete design {_RATE}; run only when named",
+          factory=Factory(LQR, {"integral_action": True}), default=False,
+          model="linearised"),
     Entry("LQG", f"LQG: reads the encoders (x, theta) only; the discrete LQR {_RATE} behind "
           "a steady-state Kalman filter; knows the linearised design model, not the dry "
-          "friction (on an encoder sensor it is the LQR's row, LQR + KF)", factory=LQGFactory(),
-          quick=True, robustness=True, model="linearised", estimator="KF"),
+          "friction (on an encoder sensor it is the LQR's row, LQR + KF)",
+          factory=Factory(LQG, default_dt=0.01), quick=True, robustness=True,
+          model="linearised", estimator="KF"),
     Entry("LQG-fc", "the LQG with the LQR's dry-friction compensation: reads the encoders "
           "(x, theta) only, knows the friction model",
-          factory=LQGFactory((("friction_compensation", True),)), robustness=True,
-          model="linearised", friction=True, estimator="KF"),
-    Entry("MPC", f"{_MPC}; {_MPC_KNOWS}", factory=MPCFactory(MPC_RTI_OPTIONS),
+          factory=Factory(LQG, {"friction_compensation": True}, default_dt=0.01),
+          robustness=True, model="linearised", friction=True, estimator="KF"),
+    Entry("MPC", f"{_MPC}; {_MPC_KNOWS}", factory=_mpc({"settings": MPC_RTI}),
           model="nonlinear", friction=True, force_limit=True),
     Entry("MPC-track", "the MPC with the cart constrained to |x| <= 3 m (the same run as "
           "the MPC wherever the constraint never binds)",
-          factory=MPCFactory(MPC_RTI_OPTIONS + (("x_max", 3.0),)), quick=True,
+          factory=_mpc({"settings": MPC_RTI, "x_max": 3.0}), quick=True,
           model="nonlinear", friction=True, force_limit=True),
     Entry("MPC @ 20 Hz", "the MPC at its own 20 Hz (20 steps of 50 ms, 1 s ahead) whatever the "
           "scenario's rate, with a 50 ms deadline; run only when named",
-          factory=MPCFactory(MPC_RTI_OPTIONS, sample_time=0.05), default=False,
+          factory=_mpc({"settings": MPC_RTI}, sample_time=0.05), default=False,
           model="nonlinear", friction=True, force_limit=True),
     Entry("MPC-EKF @ 50 Hz", "offset-free MPC (converged SQP, 50 x 20 ms) at its own 50 Hz "
           "behind an EKF that also estimates a constant force on the cart; reads the "
           "encoders (x, theta) only; plans on the nonlinear design model and inverts the dead "
           "zone; a 20 ms deadline cuts its SQP, so its runs depend on the machine and its "
           "load; run only when named (its SQP is too slow for 100 Hz in real time)",
-          factory=OffsetFreeMPCFactory(sample_time=0.02), default=False,
+          factory=Factory(lineup_offset_free_mpc, sample_time=0.02,
+                          run_cost=30.0, offers_linear_loop=False), default=False,
           model="nonlinear", friction=True, force_limit=True, estimator="EKF + disturbance"),
     Entry("MPC-swingup", "the MPC with its documented swing-up settings (60 steps of 50 ms "
           "= 3 s ahead at its own 20 Hz, Q = diag(10, 1, 100, 1), R = 1e-3, |x| <= 3 m, 300 "
           "IPOPT iterations for the cold start, no deadline); friction inverted as the MPC; "
           "run on the swing-up only, and only when named: its first samples from hanging "
           "need IPOPT solves of minutes",
-          factory=MPCFactory(MPC_SWINGUP_OPTIONS, deadline=False, sample_time=0.05),
+          factory=_mpc({**SWINGUP_OPTIONS, "deadline": False}, sample_time=0.05),
           scenarios=("swing-up",), default=False,
           model="nonlinear", friction=True, force_limit=True),
     Entry("SwingUp", f"controllers.SwingUp {_RATE}: energy pumping, then LQR-fc catches the "
           "rod (below 0.8 rad); reads the full state, knows the friction model and the force "
           "limit (the same run as LQR-fc wherever it never has to swing)",
-          factory=SwingUpFactory(), quick=True,
+          factory=Factory(SwingUp, estimator="EKF"), quick=True,
           model="nonlinear", friction=True, force_limit=True),
     Entry("SwingUp-EKF", "the swing-up controller behind an EKF on the nonlinear design "
           "model; reads the encoders (x, theta) only, knows the friction model and the force "
           "limit; run only when named (on an encoder sensor it is the SwingUp's row, "
-          "SwingUp + EKF)", factory=SwingUpEKFFactory(), default=False,
+          "SwingUp + EKF)", factory=Factory(observed_swing_up), default=False,
           model="nonlinear", friction=True, force_limit=True, estimator="EKF"),
 )
 
@@ -271,6 +294,32 @@ def standard_names() -> tuple:
     return tuple(e.name for e in LINEUP)
 
 
+def canonical_name(name: str) -> str:
+    """The line-up's spelling of a controller name, matched without regard to case
+    (``"pid-rmse"`` -> ``"PID-RMSE"``).
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`LINEUP`, in any case.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is no line-up name (the message lists them).
+    TypeError
+        ``name`` is not a string.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"controller name must be a string, got {type(name).__name__}")
+    folded = {n.casefold(): n for n in standard_names()}
+    try:
+        return folded[name.casefold()]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; the line-up's names are "
+                         f"{', '.join(standard_names())} (any case)") from None
+
+
 def default_names() -> tuple:
     """Names of the default set (every entry but those run only when named), in report
     order."""
@@ -285,6 +334,18 @@ def quick_names() -> tuple:
 def robustness_names() -> tuple:
     """Names of the controllers of the report's robustness pages, in report order."""
     return tuple(e.name for e in LINEUP if e.robustness)
+
+
+#: The robustness study's default set (:func:`analysis.monte_carlo`, the sweeps and
+#: ``cartpole robustness`` without ``--controllers``): the paper's RMSE and MAE PIDs, the LQR
+#: and the LQR with integral action on the cart position.
+STUDY_NAMES = ("PID-RMSE", "PID-MAE", "LQR", "LQR-integral")
+
+
+def study_controllers() -> dict:
+    """Name -> factory of the robustness study's default set (:data:`STUDY_NAMES`),
+    picklable, so they also run in worker processes."""
+    return standard_controllers(None, names=STUDY_NAMES)
 
 
 def standard_controllers(plant, *, best_pid: bool = True, names=None) -> dict:
@@ -353,34 +414,6 @@ def pid_gain_sets(names, plant) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# the robustness study's own set
-# ---------------------------------------------------------------------------------------------
-def paper_pid(gain_set: str, plant) -> PID:
-    """The paper's PID with one of its gain sets (:data:`controllers.pid.PAPER_GAIN_SETS`).
-
-    Parameters
-    ----------
-    gain_set : str
-        ``"RMSE"``, ``"MAE"``, ...
-    plant : CartPole
-        Unused (the gains are the paper's); a factory's signature.
-    """
-    return PID(*PAPER_GAIN_SETS[gain_set])
-
-
-def default_controllers() -> dict:
-    """Name -> factory ``plant -> Controller`` of the robustness study (picklable, so they
-    also run in worker processes): the paper's RMSE and MAE PIDs, the default LQR and the
-    LQR with integral action on the cart position."""
-    from controllers.lqr import LQR
-
-    return {"PID (paper RMSE)": partial(paper_pid, "RMSE"),
-            "PID (paper MAE)": partial(paper_pid, "MAE"),
-            "LQR": LQR,
-            "LQR + integral": partial(LQR, integral_action=True)}
-
-
-# ---------------------------------------------------------------------------------------------
 # a caller's choice of controllers: names, plugins, specs, factories
 # ---------------------------------------------------------------------------------------------
 def plugin_names() -> tuple:
@@ -424,13 +457,12 @@ def _plugin_factory(name, ep, plant):
     return UserFactory(target=obj, description=f"plugin {ep.value}"), None
 
 
-_OWN_FACTORIES = (PIDFactory, LQRFactory, MPCFactory, SwingUpFactory)
 
 
 def _user_value(where, value):
     from analysis.experiments.plugins import ModuleImportError, UnloadableFactory, UserFactory, load_spec
 
-    if isinstance(value, _OWN_FACTORIES + (UserFactory, UnloadableFactory)):
+    if isinstance(value, (Factory, UserFactory, UnloadableFactory)):
         return value
     if isinstance(value, str):
         try:
@@ -509,7 +541,12 @@ def resolve_controllers(controllers=None, plant=None, *, quick: bool = False,
             if not isinstance(item, str):
                 raise TypeError(f"controllers: a sequence holds names (str), got "
                                 f"{type(item).__name__}; give a mapping for factories")
-            pairs.append(parse_controller_option(item) if "=" in item else (item, item))
+            if "=" in item:
+                pairs.append(parse_controller_option(item))
+            else:
+                known = {n.casefold(): n for n in by_name}
+                item = known.get(item.casefold(), item) if item not in eps else item
+                pairs.append((item, item))
     if not pairs:
         raise ValueError("controllers must name at least one controller")
     out = {}

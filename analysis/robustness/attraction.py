@@ -15,7 +15,8 @@ import numpy as np
 
 from controllers.base import compiled_law_of
 from plant.simulator import STATUS_COMPLETED
-from plant.validation import check_real
+from plant.dynamics import INTEGRATORS
+from plant.validation import check_choice, check_positive, check_real
 from plant.model import check_plant
 
 from analysis.common import executors as _ex
@@ -25,7 +26,7 @@ from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, SweepRows, 
 from analysis.evaluation.verdict import DEFAULT_TRACK
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, Criterion, success_mask
 
-__all__ = ["ROA", "region_of_attraction"]
+__all__ = ["ROA", "region_of_attraction", "AttractionSettings"]
 
 
 @dataclass(frozen=True)
@@ -134,10 +135,58 @@ def _cell_widths(g) -> np.ndarray:
     return np.diff(edges)
 
 
-def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid, *, x0=0.0,
-                         t_final=15.0, dt=1e-3, integrator="paper", track=DEFAULT_TRACK,
-                         theta_limit=None, executor=None, progress=True, name=None,
-                         tolerance=None, cache=False) -> ROA:
+@dataclass(frozen=True)
+class AttractionSettings:
+    """What each cell of a region-of-attraction map runs and how it is judged
+    (:func:`region_of_attraction`; frozen, validated when made).
+
+    Attributes
+    ----------
+    x0 : float
+        Initial cart position (m); the cart starts at rest.
+    t_final, dt, integrator, theta_limit
+        As in :func:`analysis.simulate` (15 s at 1 ms with the paper's scheme by default).
+    track : float
+        Track half-length (m) of the success test.
+    tolerance : float or None
+        Judge convergence to ``|theta| < tolerance`` over the last second (rad) instead of
+        the success tolerance (:data:`analysis.evaluation.verdict.BALANCE_TOLERANCE`): a
+        neighbourhood that a limit cycle (the LQR's, about 0.02 rad, from the paper's
+        friction dead zone) does not leave, so that the map shows attraction, not the
+        tolerance.
+
+    Examples
+    --------
+    >>> AttractionSettings(t_final=5.0, tolerance=0.05).track
+    5.0
+    """
+
+    x0: float = 0.0
+    t_final: float = 15.0
+    dt: float = 1e-3
+    integrator: str = "paper"
+    track: float = DEFAULT_TRACK
+    theta_limit: float | None = None
+    tolerance: float | None = None
+
+    def __post_init__(self):
+        put = object.__setattr__
+        put(self, "x0", check_real("x0", self.x0))
+        put(self, "t_final", check_positive("t_final", self.t_final))
+        put(self, "dt", check_positive("dt", self.dt))
+        check_choice("integrator", self.integrator, INTEGRATORS)
+        put(self, "track", check_positive("track", self.track, allow_inf=True))
+        if self.theta_limit is not None:
+            put(self, "theta_limit", check_positive("theta_limit", self.theta_limit,
+                                                    allow_inf=True))
+        if self.tolerance is not None:
+            put(self, "tolerance", check_real("tolerance", self.tolerance, low=0.0,
+                                              low_open=True))
+
+
+def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid, *,
+                         settings=None, executor=None, progress=True, name=None,
+                         cache=False) -> ROA:
     """Map success (:func:`is_success`) over initial rod angle and rate.
 
     Parameters
@@ -147,23 +196,15 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     plant : CartPole
     theta0_grid, theta_dot0_grid : array_like
         Increasing grids of initial theta (rad) and theta_dot (rad/s), 2 points or more.
-    x0 : float
-        Initial cart position (m); the cart starts at rest.
-    t_final, dt, integrator, theta_limit
-        As in :func:`analysis.simulate`.
-    track : float
-        Track half-length (m) of the success test.
+    settings : AttractionSettings or None
+        The run of each cell and its verdict (the initial cart position, duration, step,
+        scheme, track and convergence tolerance); default ``AttractionSettings()``.
     executor : None, str, concurrent.futures.Executor or dask.distributed.Client
         As in :func:`monte_carlo`.
     progress : bool
         Show a progress bar.
     name : str or None
         Label (default: the controller's repr, or its class name).
-    tolerance : float or None
-        Judge convergence to ``|theta| < tolerance`` over the last second (rad) instead of
-        the success tolerance (:data:`analysis.evaluation.verdict.BALANCE_TOLERANCE`): a neighbourhood
-        that a limit cycle (the LQR's, about 0.02 rad, from the paper's friction dead zone)
-        does not leave, so that the map shows attraction, not the tolerance.
     cache : bool
         Read and keep the cells of a controller that runs through the generic harness in
         the result cache (:func:`analysis.robustness.sweeps.run_all_cached`); ``ROA.cached`` says so.
@@ -177,12 +218,18 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     check_plant(plant)
     th = _grid("theta0_grid", theta0_grid)
     thd = _grid("theta_dot0_grid", theta_dot0_grid)
-    x0 = check_real("x0", x0)
-    tol = BALANCE_TOLERANCE if tolerance is None else check_real(
-        "tolerance", tolerance, low=0.0, low_open=True)
-    settings = sweep_settings({"t_final": t_final, "dt": dt, "integrator": integrator,
-                               "theta_limit": theta_limit, "s0": (x0, 0.0, 0.0, 0.0)}, track)
-    check_run(plant, settings.s0, t_final, dt, integrator, theta_limit)
+    if settings is None:
+        settings = AttractionSettings()
+    elif not isinstance(settings, AttractionSettings):
+        raise TypeError(f"settings must be an AttractionSettings, got "
+                        f"{type(settings).__name__}")
+    st = settings
+    x0 = st.x0
+    tol = BALANCE_TOLERANCE if st.tolerance is None else st.tolerance
+    settings = sweep_settings({"t_final": st.t_final, "dt": st.dt, "integrator": st.integrator,
+                               "theta_limit": st.theta_limit, "s0": (x0, 0.0, 0.0, 0.0)},
+                              st.track)
+    check_run(plant, settings.s0, st.t_final, st.dt, st.integrator, st.theta_limit)
     owned = isinstance(executor, str)
     kind, executor = _ex.resolve(executor)
     try:

@@ -355,7 +355,8 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     ----------
     controllers : Mapping[str, callable] or None
         Name -> factory ``plant -> Controller``; each is called once, on the nominal plant
-        (the controllers do not know the sample). ``None``: :func:`default_controllers`.
+        (the controllers do not know the sample). ``None``:
+        :func:`analysis.experiments.lineup.study_controllers`.
         Factories that run in worker processes (controllers without a compiled law) are
         shipped by :mod:`analysis.common.executors` (with cloudpickle where the standard pickle
         cannot: a lambda, a class defined in a function).

@@ -35,7 +35,7 @@ from controllers.base import compiled_law_of
 from plant import CartPole
 
 from analysis.robustness.sampled import AtRate, clopper_pearson_interval, monte_carlo, one_at_a_time
-from analysis.robustness.attraction import region_of_attraction
+from analysis.robustness.attraction import AttractionSettings, region_of_attraction
 from analysis.experiments.head_to_head import head_to_head
 from analysis.common.machine import machine
 from analysis.experiments.responses import PushResponse, StepResponse, cart_step, push_response
@@ -103,7 +103,8 @@ def interval_note(n: int) -> str:
 
 def with_codegen(factory):
     """``factory`` with its MPC solver's functions compiled to C, where it builds an MPC that
-    can (a line-up :class:`~controllers.factories.MPCFactory`) and a C compiler exists; else
+    can (a line-up :class:`~controllers.factories.Factory` of
+    :func:`~controllers.factories.lineup_mpc`) and a C compiler exists; else
     ``factory`` itself. The generated code evaluates the same expressions in the same order,
     so the runs are the interpreted solver's, 2-4 times faster.
 
@@ -111,9 +112,13 @@ def with_codegen(factory):
     ----------
     factory : callable
     """
-    from controllers.factories import MPCFactory
+    from controllers.factories import Factory, lineup_mpc
+    from controllers.mpc.controller import MPCSettings
 
-    if not isinstance(factory, MPCFactory) or "codegen" in dict(factory.options):
+    if not isinstance(factory, Factory) or factory.design is not lineup_mpc:
+        return factory
+    settings = factory.options.get("settings") or MPCSettings()
+    if settings.codegen or settings.solver == "ipopt":
         return factory
     from controllers.mpc.codegen import compiler
 
@@ -121,7 +126,7 @@ def with_codegen(factory):
         compiler()
     except RuntimeError:
         return factory
-    return replace(factory, options=factory.options + (("codegen", True),))
+    return factory.with_options(settings=replace(settings, codegen=True))
 
 
 @dataclass(frozen=True)
@@ -248,9 +253,9 @@ def robustness_study(plant, factories, *, quick=False, cache=True, executor=None
     for n, f in chosen.items():
         k = size["grid"] if n in fused else size["generic_grid"]
         roas.append(region_of_attraction(
-            f, plant, np.linspace(t_lo, t_hi, k), np.linspace(d_lo, d_hi, k),
-            t_final=STUDY["roa_t_final"], progress=False, name=n,
-            tolerance=ROA_NEIGHBOURHOOD, executor=executor, cache=cache))
+            f, plant, np.linspace(t_lo, t_hi, k), np.linspace(d_lo, d_hi, k), progress=False,
+            name=n, executor=executor, cache=cache, settings=AttractionSettings(
+                t_final=STUDY["roa_t_final"], tolerance=ROA_NEIGHBOURHOOD)))
     timings["regions of attraction"] = time.perf_counter() - started
 
     started = time.perf_counter()

@@ -330,11 +330,11 @@ def run_all_cached(make_rows, n, fused, kind, executor, desc, progress, *, cache
 
 def check_controllers(controllers):
     """The validated name -> factory mapping of a sweep (``None``: the robustness study's
-    :func:`analysis.experiments.lineup.default_controllers`)."""
+    :func:`analysis.experiments.lineup.study_controllers`)."""
     if controllers is None:
-        from analysis.experiments.lineup import default_controllers
+        from analysis.experiments.lineup import study_controllers
 
-        return default_controllers()
+        return study_controllers()
     if not isinstance(controllers, Mapping) or not controllers:
         raise ValueError("controllers must be a non-empty mapping name -> factory "
                          "(plant -> Controller)")

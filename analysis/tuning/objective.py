@@ -23,7 +23,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from controllers.pid import PAPER_GAIN_SETS, PID
+from controllers.pid import PAPER_GAIN_SETS, PID, PIDSettings
 from plant import INTEGRATORS
 from plant.simulator import STATUS_COMPLETED
 from plant.validation import (check_choice, check_optional_bool, check_positive, check_real,
@@ -184,7 +184,7 @@ def margins_ms(plant, pid=None) -> Callable:
         from analysis.linear.stability import sensitivity_peak
 
         return sensitivity_peak(plant, PID(*gains, derivative_filter=n_filter,
-                                           measured_index=index))
+                                           settings=PIDSettings(measured_index=index)))
 
     return ms
 

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.optimize as so
 from tqdm import tqdm
 
+from plant.disturbances import FrozenDict
 from plant.validation import check_bool, check_int, check_real
 from plant.model import check_plant
 
@@ -251,10 +252,77 @@ def _starts(initial, n_starts, bounds, seed) -> np.ndarray:
     return np.vstack([initial, extra])
 
 
+@dataclass(frozen=True)
+class SearchSettings:
+    """How :func:`tune_pid` searches (frozen; validated when made): the local method and
+    starts of a multi-start search, differential evolution's population, generations and
+    tolerance, its polish, the Nelder-Mead refinement and scipy's own options.
+
+    Attributes
+    ----------
+    local_method : str
+        Local method of a multi-start search (one of ``LOCAL_METHODS``).
+    n_starts : int or None
+        Number of starts of a multi-start search (at most 10 000): the ``initial_gains``
+        rows, filled up with a Latin-hypercube sample of the bounds (default: the rows
+        given, or 8 for one row).
+    popsize, maxiter, tol : int, int, float
+        Differential evolution's population multiplier (at most 10 000), generations and
+        relative tolerance.
+    polish : bool
+        Finish differential evolution with L-BFGS-B inside the bounds.
+    options : dict or None
+        Passed to ``scipy.optimize.minimize`` (e.g. ``{"gtol": 1e-6}``) or, for
+        differential evolution, to ``differential_evolution``.
+    refine : {"auto", "nelder-mead", None}
+        A derivative-free Nelder-Mead pass from the end point of a gradient method (BFGS,
+        L-BFGS-B), kept when it lowers the objective. ``"auto"`` (default) refines only on a
+        non-smooth measure (:data:`NONSMOOTH_OBJECTIVES`: MAE, IAE, ITAE), where BFGS with
+        finite differences stops on "precision loss" wherever rounding sends it; the
+        paper's RMSE tuning is then untouched. ``None`` is the paper's exact procedure for
+        every measure (its MAE run included); ``"nelder-mead"`` always refines.
+
+    Examples
+    --------
+    >>> SearchSettings(refine=None, popsize=20).local_method
+    'BFGS'
+    """
+
+    local_method: str = "BFGS"
+    n_starts: int | None = None
+    popsize: int = 15
+    maxiter: int = 1000
+    tol: float = 0.01
+    polish: bool = True
+    options: Mapping | None = None
+    refine: str | None = "auto"
+
+    def __post_init__(self):
+        put = object.__setattr__
+        local = _method_name(self.local_method)
+        if local not in LOCAL_METHODS:
+            raise ValueError(f"local_method must be one of {', '.join(map(repr, LOCAL_METHODS))}"
+                             f"; got {self.local_method!r}")
+        put(self, "local_method", local)
+        if self.n_starts is not None:
+            put(self, "n_starts", check_int("n_starts", self.n_starts, 1, 10_000))
+        put(self, "popsize", check_int("popsize", self.popsize, 1, 10_000))
+        put(self, "maxiter", check_int("maxiter", self.maxiter, 1))
+        put(self, "tol", check_real("tol", self.tol, low=0.0))
+        put(self, "polish", check_bool("polish", self.polish))
+        if self.options is not None:
+            if not isinstance(self.options, Mapping):
+                raise TypeError("options must be a dict or None")
+            put(self, "options", FrozenDict(self.options))
+        if not (self.refine is None or (isinstance(self.refine, str)
+                                        and self.refine in REFINE_CHOICES)):
+            raise ValueError(f"refine must be one of {', '.join(map(repr, REFINE_CHOICES))}; "
+                             f"got {self.refine!r}")
+
+
 def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method="BFGS",
-             bounds=None, local_method="BFGS", n_starts=None, popsize=15, maxiter=1000,
-             tol=0.01, polish=True, seed=None, options=None, progress=False, parallel=None,
-             refine="auto", **objective_options) -> TuningResult:
+             bounds=None, seed=None, search=None, progress=False, parallel=None,
+             **objective_options) -> TuningResult:
     """Tune the PID's gains by minimising a rollout objective (the paper's eq. 32 by default).
 
     The default call ``tune_pid(CartPole(PAPER))`` is the paper's optimisation: RMSE of the
@@ -285,34 +353,17 @@ def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method=
     bounds : sequence of 3 (low, high) pairs or None
         Gain bounds for the methods that take them; default :func:`stabilising_bounds`.
         ``BFGS`` takes none (use ``L-BFGS-B``).
-    local_method : str
-        Local method of a multi-start search (one of ``LOCAL_METHODS``).
-    n_starts : int or None
-        Number of starts of a multi-start search (at most 10 000): the ``initial_gains``
-        rows, filled up with a Latin-hypercube sample of the bounds (default: the rows
-        given, or 8 for one row).
-    popsize, maxiter, tol : int, int, float
-        Differential evolution's population multiplier (at most 10 000), generations and
-        relative tolerance.
-    polish : bool
-        Finish differential evolution with L-BFGS-B inside the bounds.
     seed : int or None
         Seed of the random parts (multi-start sample, differential evolution), in
         ``0 .. 2**32 - 1``.
-    options : dict or None
-        Passed to ``scipy.optimize.minimize`` (e.g. ``{"gtol": 1e-6}``) or, for
-        differential evolution, to ``differential_evolution``.
+    search : SearchSettings or None
+        How the optimisers search (multi-start's local method and starts, differential
+        evolution's population, generations and tolerance, the polish and the Nelder-Mead
+        refinement, scipy's options); default ``SearchSettings()``.
     progress : bool
         Show a tqdm progress bar for multi-start and differential evolution.
     parallel : bool or None
         Spread the rollouts of a batch over the cores (default: batches of 4 or more).
-    refine : {"auto", "nelder-mead", None}
-        A derivative-free Nelder-Mead pass from the end point of a gradient method (BFGS,
-        L-BFGS-B), kept when it lowers the objective. ``"auto"`` (default) refines only on a
-        non-smooth measure (:data:`NONSMOOTH_OBJECTIVES`: MAE, IAE, ITAE), where BFGS with
-        finite differences stops on "precision loss" wherever rounding sends it; the
-        paper's RMSE tuning is then untouched. ``None`` is the paper's exact procedure for
-        every measure (its MAE run included); ``"nelder-mead"`` always refines.
 
     Returns
     -------
@@ -321,27 +372,22 @@ def tune_pid(plant, settings=None, *, initial_gains=PAPER_INITIAL_GAINS, method=
     settings = _settings(settings, objective_options)     # bad options fail first
     method = _method_name(method)
     initial = check_gains("initial_gains", initial_gains)
-    local_method = _method_name(local_method)
-    if local_method not in LOCAL_METHODS:
-        raise ValueError(f"local_method must be one of {', '.join(map(repr, LOCAL_METHODS))}; "
-                         f"got {local_method!r}")
+    if search is None:
+        search = SearchSettings()
+    elif not isinstance(search, SearchSettings):
+        raise TypeError(f"search must be a SearchSettings, got {type(search).__name__}")
+    local_method, popsize, maxiter, tol = (search.local_method, search.popsize,
+                                           search.maxiter, search.tol)
+    polish, refine = search.polish, search.refine
+    options = None if search.options is None else dict(search.options)
+    n_starts = search.n_starts
     if n_starts is None:
         n_starts = initial.shape[0] if initial.shape[0] > 1 else 8
-    n_starts = check_int("n_starts", n_starts, 1, 10_000)
-    popsize = check_int("popsize", popsize, 1, 10_000)
-    maxiter = check_int("maxiter", maxiter, 1)
-    tol = check_real("tol", tol, low=0.0)
-    if options is not None and not isinstance(options, Mapping):
-        raise TypeError("options must be a dict or None")
-    polish = check_bool("polish", polish)
     progress = check_bool("progress", progress)
     if seed is not None:
         seed = check_int("seed", seed, 0, 2 ** 32 - 1)
     if method == "BFGS" and bounds is not None:
         raise ValueError("bounds: BFGS takes no bounds; use method='L-BFGS-B'")
-    if not (refine is None or (isinstance(refine, str) and refine in REFINE_CHOICES)):
-        raise ValueError(f"refine must be one of {', '.join(map(repr, REFINE_CHOICES))}; "
-                         f"got {refine!r}")
     problem = Objective(plant, settings, parallel)
     uses_bounds = method in BOUNDED_METHODS or (method == "multi-start"
                                                  and local_method in BOUNDED_METHODS)

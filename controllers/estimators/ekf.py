@@ -5,21 +5,29 @@ the filter form live there); kept in a module of its own for its length.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from plant import ENCODERS
 from plant.linearization import frictionless
-from plant.validation import check_int, check_positive, check_state
+from plant.validation import check_bool, check_choice, check_int, check_positive, check_state
 from plant.model import check_plant
 
 from controllers.estimators.kalman import (_MAG, KalmanFilter, _check_cov, _check_dt, _check_sensor,
                          _InfoMixin, _measured, _noise, _saturate, _theta_position)
 
-__all__ = ["ExtendedKalmanFilter", "default_disturbance_variance", "DISTURBANCE_STD"]
+__all__ = ["ExtendedKalmanFilter", "EKFSettings", "default_disturbance_variance",
+           "DISTURBANCE_STD", "INTEGRATORS"]
 
 #: Default random-walk step of the disturbance estimate, per sample: this fraction of the
 #: plant's weight ``(M+m) g`` as a force (N).
 DISTURBANCE_STD = 0.1
+
+
+#: The EKF's prediction schemes (the paper's scheme carries stored accelerations as extra
+#: state and is not offered).
+INTEGRATORS = ("rk4", "euler", "semi-implicit")
 
 
 def default_disturbance_variance(plant) -> float:
@@ -49,6 +57,63 @@ def _correlation_condition(p_flat, n) -> float:
     return float(ev[-1] / ev[0]) if ev[0] > 0.0 else float("inf")
 
 
+@dataclass(frozen=True)
+class EKFSettings:
+    """How an :class:`ExtendedKalmanFilter` predicts: its integration scheme and substeps,
+    the force limit it saturates the previous command with, and the optional disturbance
+    state (frozen; validated when made).
+
+    Attributes
+    ----------
+    integrator : {"rk4", "euler", "semi-implicit"}
+        The step's scheme (the paper's scheme carries stored accelerations as extra state and
+        is not offered).
+    substeps : int
+        Steps per sample (>= 1).
+    force_limit : float or None
+        Saturation applied to ``u_prev``; default the plant's force limit.
+    disturbance : bool
+        Augment the state with a constant force ``d`` (N) on the cart, added to the
+        commanded force *before* the plant's friction (as the harness adds a disturbance):
+        ``s_next = Phi(s, u + d)``, ``d_next = d`` (a random walk of variance ``QD`` per
+        sample). The estimate then has 5 entries ``[x, x_dot, theta, theta_dot, d]``
+        (``last_info`` gains ``xhat[4]``), which is what an offset-free
+        :class:`~controllers.MPC` reads. It absorbs a constant push, a mass or friction
+        mismatch as far as a force can stand for it.
+    QD : float or None
+        Variance (N^2) of the disturbance's change per sample, > 0; default
+        :func:`default_disturbance_variance`.
+    D0 : float or None
+        Variance (N^2) of the initial disturbance estimate ``d = 0``; default ``100 QD``.
+
+    Examples
+    --------
+    >>> EKFSettings(substeps=2, disturbance=True).QD is None     # the plant's default
+    True
+    """
+
+    integrator: str = "rk4"
+    substeps: int = 1
+    force_limit: float | None = None
+    disturbance: bool = False
+    QD: float | None = None
+    D0: float | None = None
+
+    def __post_init__(self):
+        put = object.__setattr__
+        check_choice("integrator", self.integrator, INTEGRATORS)
+        put(self, "substeps", check_int("substeps", self.substeps, 1, 10_000))
+        if self.force_limit is not None:
+            put(self, "force_limit", check_positive("force_limit", self.force_limit,
+                                                    allow_inf=True))
+        put(self, "disturbance", check_bool("disturbance", self.disturbance))
+        if not self.disturbance and (self.QD is not None or self.D0 is not None):
+            raise ValueError("QD, D0: only with disturbance=True")
+        for name in ("QD", "D0"):
+            if getattr(self, name) is not None:
+                put(self, name, check_positive(name, getattr(self, name)))
+
+
 class ExtendedKalmanFilter(_InfoMixin):
     """Extended Kalman filter on the plant's own CasADi step and its exact Jacobians.
 
@@ -67,32 +132,15 @@ class ExtendedKalmanFilter(_InfoMixin):
         Sample time (s), > 0.
     QN, RN : as in :class:`KalmanFilter`
         Default :func:`default_noise`.
-    integrator : {"rk4", "euler", "semi-implicit"}
-        The step's scheme (the paper's scheme carries stored accelerations as extra state and
-        is not offered).
-    substeps : int
-        Steps per sample (>= 1).
     x0 : array_like of 4 or None
         Initial estimate, default upright at rest.
     P0 : array_like (4, 4) or None
         Initial covariance of ``x0``, positive semi-definite; default the steady-state
         prediction covariance of the :class:`KalmanFilter` with the same ``QN``, ``RN``
         (so near upright the EKF starts where the KF stays).
-    force_limit : float or None
-        Saturation applied to ``u_prev``; default the plant's force limit.
-    disturbance : bool
-        Augment the state with a constant force ``d`` (N) on the cart, added to the
-        commanded force *before* the plant's friction (as the harness adds a disturbance):
-        ``s_next = Phi(s, u + d)``, ``d_next = d`` (a random walk of variance ``QD`` per
-        sample). The estimate then has 5 entries ``[x, x_dot, theta, theta_dot, d]``
-        (``last_info`` gains ``xhat[4]``), which is what an offset-free
-        :class:`~controllers.MPC` reads. It absorbs a constant push, a mass or friction
-        mismatch as far as a force can stand for it.
-    QD : float or None
-        Variance (N^2) of the disturbance's change per sample, > 0; default
-        :func:`default_disturbance_variance`.
-    D0 : float or None
-        Variance (N^2) of the initial disturbance estimate ``d = 0``; default ``100 QD``.
+    settings : EKFSettings or None
+        The prediction's scheme and substeps, the force limit and the disturbance state;
+        default ``EKFSettings()``.
 
     Attributes
     ----------
@@ -109,32 +157,28 @@ class ExtendedKalmanFilter(_InfoMixin):
     growth shows the covariance losing positive definiteness to rounding).
     """
 
-    INTEGRATORS = ("rk4", "euler", "semi-implicit")
+    INTEGRATORS = INTEGRATORS
 
-    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *,
-                 integrator="rk4", substeps=1, x0=None, P0=None, force_limit=None,
-                 disturbance=False, QD=None, D0=None):
+    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *, x0=None,
+                 P0=None, settings=None):
         import casadi as ca
 
+        if settings is None:
+            settings = EKFSettings()
+        elif not isinstance(settings, EKFSettings):
+            raise TypeError(f"settings must be an EKFSettings, got {type(settings).__name__}")
+        self._settings = settings
+        integrator, n, disturbance = settings.integrator, settings.substeps, settings.disturbance
         plant = check_plant(plant)
         self._sensor = _check_sensor(sensor)
         self._dt = _check_dt(dt)
-        if not isinstance(integrator, str) or integrator not in self.INTEGRATORS:
-            raise ValueError(f"integrator must be one of {', '.join(map(repr, self.INTEGRATORS))}"
-                             f"; got {integrator!r}")
-        n = check_int("substeps", substeps, 1, 10_000)
         q, r = _noise(plant, self._sensor, QN, RN)
-        if not isinstance(disturbance, bool):
-            raise TypeError(f"disturbance must be True or False, got {disturbance!r}")
         nx = 5 if disturbance else 4
         self._nx = nx
         if disturbance:
-            qd = (default_disturbance_variance(plant) if QD is None
-                  else check_positive("QD", QD))
-            d0 = 100.0 * qd if D0 is None else check_positive("D0", D0)
+            qd = default_disturbance_variance(plant) if settings.QD is None else settings.QD
+            d0 = 100.0 * qd if settings.D0 is None else settings.D0
             self._QD = qd
-        elif QD is not None or D0 is not None:
-            raise ValueError("QD, D0: only with disturbance=True")
         idx = self._sensor.index
         self._idx = idx
         self._ia = np.array(idx, dtype=np.intp)
@@ -150,8 +194,7 @@ class ExtendedKalmanFilter(_InfoMixin):
         if disturbance:
             self._P0 = np.block([[self._P0, np.zeros((4, 1))], [np.zeros((1, 4)), d0]])
             self._x0 = np.append(self._x0, 0.0)
-        lim = plant.params.force_limit if force_limit is None else \
-            check_positive("force_limit", force_limit, allow_inf=True)
+        lim = plant.params.force_limit if settings.force_limit is None else settings.force_limit
         self._limit = float(lim)
         h = self._dt / n
         step = plant.casadi_step(integrator, h)

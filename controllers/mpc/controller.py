@@ -26,14 +26,17 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
 
 from plant import discretize, linearize
-from plant.validation import (check_choice, check_int, check_options, check_positive, check_real,
-                              check_state)
+from plant.disturbances import FrozenDict
+from plant.validation import (check_bool, check_choice, check_int, check_options, check_positive,
+                              check_real, check_state)
 from plant.model import check_plant
 from plant.linearization import frictionless
 
@@ -89,29 +92,14 @@ def default_force_limit(params) -> float:
     return params.total_mass * params.g
 
 
-class MPC(RealTimeIteration, NlpSolvers):
-    """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
+@dataclass(frozen=True)
+class MPCSettings:
+    """How an :class:`MPC` solves its problem: the solver, its iterations and time budget,
+    and the force and track limits beside the weights (frozen; validated when made, so a bad
+    value is refused before any NLP is built).
 
-    Parameters
+    Attributes
     ----------
-    plant : CartPole
-        Model and limits; only its parameters are kept (the frictionless part is the
-        prediction model, the friction is inverted, module notes).
-    horizon : int
-        Number of samples ``N``, in 1..:data:`MAX_HORIZON`.
-    dt : float
-        Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
-        whole multiple of the plant step).
-    Q : array_like (4, 4) or (4,) or None
-        State weight (symmetric positive semi-definite); default
-        :func:`controllers.lqr.default_weights`.
-    R : float or array_like (1, 1) or None
-        Weight of the net force, > 0; default :func:`controllers.lqr.default_weights`.
-    x_max : float or None
-        Track half-length (m), > ``margin``: ``|x| <= x_max - margin`` at every prediction
-        node after the first and at every integrator substep. ``None``: no track limit.
-    x_ref : float
-        Cart position to hold (m); settable later through :attr:`x_ref`.
     du_max : float or None
         Limit on the rate of the net force (N/s), ``|F_k - F_{k-1}| <= du_max dt`` (the
         first against the previous call's force); ``None``: none.
@@ -175,6 +163,93 @@ class MPC(RealTimeIteration, NlpSolvers):
         from a poor guess far from upright can run into the hundreds (about 0.1 s each for
         the default problem), so a bound makes the worst call deterministic and short.
 
+    Examples
+    --------
+    >>> MPCSettings(solver="rti", qp_max_iter=50).solver
+    'rti'
+    """
+
+    du_max: float | None = None
+    solver: str = "sqp"
+    codegen: bool = False
+    substeps: int | None = None
+    max_iter: int | None = None
+    force_limit: float | None = None
+    margin: float | None = None
+    retry: bool | int = True
+    solver_options: Mapping = FrozenDict()
+    offset_free: bool = False
+    deadline: float | None = None
+    qp_max_iter: int | None = None
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        solver = check_choice("solver", self.solver, SOLVERS)
+        put("codegen", check_bool("codegen", self.codegen))
+        if self.codegen and solver == "ipopt":
+            raise ValueError("codegen: not available for solver='ipopt' (use 'sqp' or 'rti')")
+        put("offset_free", check_bool("offset_free", self.offset_free))
+        if self.offset_free and solver == "rti":
+            raise ValueError("offset_free: available for solver='sqp' or 'ipopt', not 'rti'")
+        if self.deadline is not None:
+            put("deadline", check_positive("deadline", self.deadline))
+        if self.substeps is not None:
+            put("substeps", check_int("substeps", self.substeps, 1, MAX_SUBSTEPS))
+        if self.max_iter is not None:
+            put("max_iter", check_int("max_iter", self.max_iter, 1, MAX_ITER))
+        if self.force_limit is not None:
+            put("force_limit", check_positive("force_limit", self.force_limit))
+        if self.margin is not None:
+            put("margin", check_real("margin", self.margin, low=0.0))
+        if self.du_max is not None:
+            put("du_max", check_positive("du_max", self.du_max))
+        opts = self.solver_options
+        put("solver_options", FrozenDict(check_options("solver_options",
+                                                       {} if opts is None else opts)))
+        if self.qp_max_iter is not None:
+            put("qp_max_iter", check_int("qp_max_iter", self.qp_max_iter, 1, MAX_ITER))
+        if not isinstance(self.retry, (bool, np.bool_)):
+            put("retry", check_int("retry", self.retry, 1, MAX_ITER))
+        else:
+            put("retry", bool(self.retry))
+
+
+#: The MPC's swing-up settings (keyword arguments of :class:`MPC`, see its notes): a 3 s
+#: horizon (60 steps of 50 ms), a light cart-speed weight, the 3 m track and a 300-iteration
+#: IPOPT solve for the cold start from hanging.
+SWINGUP_OPTIONS = FrozenDict(horizon=60, dt=0.05, Q=(10.0, 1.0, 100.0, 1.0), R=1e-3,
+                             x_max=3.0, settings=MPCSettings(retry=300))
+
+
+class MPC(RealTimeIteration, NlpSolvers):
+    """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
+
+    Parameters
+    ----------
+    plant : CartPole
+        Model and limits; only its parameters are kept (the frictionless part is the
+        prediction model, the friction is inverted, module notes).
+    horizon : int
+        Number of samples ``N``, in 1..:data:`MAX_HORIZON`.
+    dt : float
+        Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
+        whole multiple of the plant step).
+    Q : array_like (4, 4) or (4,) or None
+        State weight (symmetric positive semi-definite); default
+        :func:`controllers.lqr.default_weights`.
+    R : float or array_like (1, 1) or None
+        Weight of the net force, > 0; default :func:`controllers.lqr.default_weights`.
+    x_max : float or None
+        Track half-length (m), > ``margin``: ``|x| <= x_max - margin`` at every prediction
+        node after the first and at every integrator substep. ``None``: no track limit.
+    x_ref : float
+        Cart position to hold (m); settable later through :attr:`x_ref`.
+    settings : MPCSettings or None
+        The solver and its limits (solver, generated code, substeps, iterations, retry,
+        deadline, force and rate limits, offset-free form); default ``MPCSettings()``.
+
     Notes
     -----
     ``last_info`` (floats): ``status`` 0 solved, 1 not converged or failed with a previous
@@ -187,9 +262,10 @@ class MPC(RealTimeIteration, NlpSolvers):
     or its solve was cut at the deadline; else 0). The output is always finite and within
     ``+-force_limit``.
 
-    Swing-up: ``MPC(plant, horizon=60, dt=0.05, Q=[10, 1, 100, 1], R=1e-3, x_max=3.0,
-    retry=300)`` swings the paper's rod up from hanging at rest and balances it (|theta| <
-    0.01 rad after 5.6 s, cart within 1.53 m): the 3 s horizon sees the whole manoeuvre, the
+    Swing-up: ``MPC(plant, **SWINGUP_OPTIONS)`` (:data:`SWINGUP_OPTIONS`: ``horizon=60,
+    dt=0.05, Q=[10, 1, 100, 1], R=1e-3, x_max=3.0`` and a 300-iteration retry) swings the
+    paper's rod up from hanging at rest and balances it (|theta| < 0.01 rad after 5.6 s,
+    cart within 1.53 m): the 3 s horizon sees the whole manoeuvre, the
     light cart-speed weight lets the cart pump, and the cold start from hanging (where the
     SQP fails) gets a 300-iteration IPOPT solve; later samples are warm-started SQP solves.
     With the default weights it stays in the local minimum hanging down.
@@ -204,28 +280,27 @@ class MPC(RealTimeIteration, NlpSolvers):
     """
 
     def __init__(self, plant, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, Q=None, R=None, *,
-                 x_max=None, x_ref=0.0, du_max=None, solver="sqp", codegen=False,
-                 substeps=None, max_iter=None, force_limit=None, margin=None, retry=True,
-                 solver_options=None, offset_free=False, deadline=None, qp_max_iter=None):
+                 x_max=None, x_ref=0.0, settings=None):
         check_plant(plant)
+        if settings is None:
+            settings = MPCSettings()
+        elif not isinstance(settings, MPCSettings):
+            raise TypeError(f"settings must be an MPCSettings, got {type(settings).__name__}")
+        self._settings = settings
+        solver, substeps, max_iter = settings.solver, settings.substeps, settings.max_iter
+        force_limit, margin, retry = settings.force_limit, settings.margin, settings.retry
+        deadline, qp_max_iter, offset_free = (settings.deadline, settings.qp_max_iter,
+                                              settings.offset_free)
         p = plant.params
         self._N = check_int("horizon", horizon, 1, MAX_HORIZON)
         self._dt = dt = check_positive("dt", dt)
         q_def, r_def, _ = default_weights(p)
         self._Q = q_def if Q is None else _check_q(Q, 4)
         self._R = r_def if R is None else _check_r(R)
-        self._solver_name = check_choice("solver", solver, SOLVERS)
-        if not isinstance(codegen, bool):
-            raise TypeError(f"codegen must be True or False, got {codegen!r}")
-        if codegen and solver == "ipopt":
-            raise ValueError("codegen: not available for solver='ipopt' (use 'sqp' or 'rti')")
-        self._codegen = codegen
-        if not isinstance(offset_free, bool):
-            raise TypeError(f"offset_free must be True or False, got {offset_free!r}")
-        if offset_free and solver == "rti":
-            raise ValueError("offset_free: available for solver='sqp' or 'ipopt', not 'rti'")
+        self._solver_name = solver
+        self._codegen = settings.codegen
         self._offset_free = offset_free
-        self._deadline = None if deadline is None else check_positive("deadline", deadline)
+        self._deadline = deadline
         # the clock of the deadline and of solve_time (a private seam: the tests drive the
         # deadline logic with a clock of their own)
         self._clock = time.perf_counter
@@ -240,40 +315,33 @@ class MPC(RealTimeIteration, NlpSolvers):
                                  f"{MAX_SUBSTEPS} a sample), got {dt!r}")
             self._ns = ns = max(1, ns)
         else:
-            self._ns = ns = check_int("substeps", substeps, 1, MAX_SUBSTEPS)
+            self._ns = ns = substeps
         if self._N * ns > MAX_MODEL_STEPS:
             raise ValueError(f"horizon, substeps: horizon x substeps = {self._N * ns} model "
                              f"steps, more than the {MAX_MODEL_STEPS} an NLP is built with "
                              "(it would take minutes and gigabytes); shorten the horizon")
         if max_iter is None:
             max_iter = 200 if solver == "ipopt" else 30
-        self._max_iter = check_int("max_iter", max_iter, 1, MAX_ITER)
-        lim = (default_force_limit(p) if force_limit is None
-               else check_positive("force_limit", force_limit))
+        self._max_iter = max_iter
+        lim = default_force_limit(p) if force_limit is None else force_limit
         self._force_limit = lim
         self._comp = FrictionCompensation(p)
         c = self._comp.force
         if lim <= c:
             raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
         self._f_max = lim - c
-        self._margin = (DEFAULT_MARGIN if margin is None
-                        else check_real("margin", margin, low=0.0))
+        self._margin = DEFAULT_MARGIN if margin is None else margin
         if x_max is not None:
             x_max = check_positive("x_max", x_max)
             if x_max <= self._margin:
                 raise ValueError(f"x_max must exceed the margin {self._margin} m, got {x_max}")
         self._x_max = x_max
-        self._du_max = None if du_max is None else check_positive("du_max", du_max)
-        self._solver_options = ({} if solver_options is None
-                                else check_options("solver_options", solver_options))
-        self._qp_max_iter = (None if qp_max_iter is None
-                             else check_int("qp_max_iter", qp_max_iter, 1, MAX_ITER))
+        self._du_max = settings.du_max
+        self._solver_options = dict(settings.solver_options)
+        self._qp_max_iter = qp_max_iter
         if self._qp_max_iter is None and self._deadline is not None and solver != "rti":
             self._qp_max_iter = DEADLINE_QP_ITER
-        if isinstance(retry, bool):
-            self._retry = 50 if retry else 0
-        else:
-            self._retry = check_int("retry", retry, 1, MAX_ITER)
+        self._retry = (50 if retry else 0) if isinstance(retry, bool) else retry
         self._x_ref = check_real("x_ref", x_ref)
         self._plant_name = p.name
 

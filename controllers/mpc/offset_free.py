@@ -1,8 +1,9 @@
 """Offset-free MPC: the MPC fed by an EKF that also estimates a constant force on the cart.
 
-``OffsetFreeMPC(plant, ...)`` is ``Observed(MPC(plant, offset_free=True, ...),
-ExtendedKalmanFilter(plant, ..., disturbance=True))``: at each sample the filter estimates
-``[x, x_dot, theta, theta_dot, d]`` from the measurement (by default the encoders, x and
+``OffsetFreeMPC(plant, ...)`` is ``Observed(MPC(plant, ...,
+settings=MPCSettings(offset_free=True)), ExtendedKalmanFilter(plant, ...,
+settings=EKFSettings(disturbance=True)))``: at each sample the filter estimates ``[x, x_dot,
+theta, theta_dot, d]`` from the measurement (by default the encoders, x and
 theta) and the force commanded at the previous sample, and the MPC plans with the
 disturbance estimate ``d`` as a parameter of its NLP (:class:`controllers.MPC`,
 ``offset_free``). Both use the plant's own CasADi step, with ``d`` added to the force; there
@@ -17,11 +18,13 @@ disturbance-model argument for offset-free MPC: Pannocchia and Rawlings, AIChE J
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from plant import ENCODERS
 from plant.model import check_plant
 
-from controllers.estimators.ekf import ExtendedKalmanFilter
-from controllers.mpc.controller import MPC
+from controllers.estimators.ekf import EKFSettings, ExtendedKalmanFilter
+from controllers.mpc.controller import MPC, MPCSettings
 
 #: Default sample time (s) and horizon (steps): a 1 s window at 50 Hz. At the MPC's own 20 Hz
 #: the dead-zone mismatch of the model-mismatch scenario (twice the designed dry friction)
@@ -51,8 +54,8 @@ class OffsetFreeMPC(Observed):
         :func:`controllers.estimators.ekf.default_disturbance_variance`).
     **mpc_options
         Keyword arguments of :class:`controllers.MPC` (``horizon``, default
-        :data:`OFFSET_FREE_HORIZON`; ``x_max``, ``deadline``, ...); ``offset_free`` is always
-        True.
+        :data:`OFFSET_FREE_HORIZON`; ``x_max``, ``settings``, ...); the settings'
+        ``offset_free`` is always True.
 
     Examples
     --------
@@ -65,12 +68,15 @@ class OffsetFreeMPC(Observed):
     def __init__(self, plant, sensor=ENCODERS, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
                  QD=None, **mpc_options):
         check_plant(plant)
-        if "offset_free" in mpc_options:
-            raise ValueError("offset_free: an OffsetFreeMPC is always offset-free")
+        settings = mpc_options.pop("settings", None)
+        if settings is None:
+            settings = MPCSettings()
+        elif not isinstance(settings, MPCSettings):
+            raise TypeError(f"settings must be an MPCSettings, got {type(settings).__name__}")
         mpc_options.setdefault("horizon", OFFSET_FREE_HORIZON)
-        mpc = MPC(plant, dt=dt, offset_free=True, **mpc_options)
-        ekf = ExtendedKalmanFilter(plant, sensor, dt, QN, RN, substeps=mpc.substeps,
-                                   disturbance=True, QD=QD)
+        mpc = MPC(plant, dt=dt, settings=replace(settings, offset_free=True), **mpc_options)
+        ekf = ExtendedKalmanFilter(plant, sensor, dt, QN, RN, settings=EKFSettings(
+            substeps=mpc.substeps, disturbance=True, QD=QD))
         super().__init__(mpc, ekf)
 
     sensor = property(lambda self: self._est.sensor, doc="The sensor the filter reads.")

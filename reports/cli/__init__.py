@@ -152,6 +152,29 @@ def scenarios_on_params(args, scenarios) -> tuple:
     return on_plant(scenarios, args.params)
 
 
+def lineup_names(option: str, names) -> list:
+    """``names`` in the line-up's spelling (matched in any case,
+    :func:`analysis.experiments.lineup.canonical_name`), each once, in the order given; a
+    :class:`UsageError` naming ``option`` for a name outside the line-up.
+
+    Parameters
+    ----------
+    option : str
+        The command-line option, for the message.
+    names : iterable of str
+        The names given.
+    """
+    from analysis.experiments.lineup import canonical_name
+
+    out = []
+    for name in names:
+        try:
+            out.append(canonical_name(name))
+        except ValueError as exc:
+            raise UsageError(f"{option}: {exc}") from None
+    return list(dict.fromkeys(out))
+
+
 def add_controller_options(parser, default: str) -> None:
     """``--controllers NAME ...`` and ``--controller NAME=module:callable`` (repeatable), read
     back by :func:`controllers_from_args`.
@@ -162,11 +185,13 @@ def add_controller_options(parser, default: str) -> None:
     default : str
         What runs when neither is given (for the help text).
     """
+    from analysis.experiments.lineup import standard_names
+
     parser.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
-                        help="which controllers, by name: the standard ones (P, PD, PID, "
-                             "PID-RMSE, PID-MAE, PID-best, LQR, LQR-fc, MPC, MPC-track, "
-                             "SwingUp) and those installed packages add through the "
-                             f"'cartpole.controllers' entry points (default: {default})")
+                        help="which controllers, by name: the line-up's ("
+                             + ", ".join(standard_names()) + "; any case) and those "
+                             "installed packages add through the 'cartpole.controllers' "
+                             f"entry points (default: {default})")
     parser.add_argument("--controller", action="append", default=None,
                         metavar="NAME=MODULE:CALLABLE",
                         help="add your own controller, repeatable: NAME=module:callable "

@@ -3,15 +3,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import UsageError, add_plant_options, plant_from_args
+from analysis.experiments.lineup import STUDY_NAMES, standard_names
 
-#: --controllers choice -> name in analysis.robustness.sampled.default_controllers()
-CHOICES = {"pid-rmse": "PID (paper RMSE)", "pid-mae": "PID (paper MAE)", "lqr": "LQR",
-           "lqr-integral": "LQR + integral"}
-#: --controllers choice -> entry of the standard line-up (analysis.experiments.lineup), run only when named
-LINEUP_CHOICES = {"mpc": "MPC"}
+from reports.cli import UsageError, add_plant_options, lineup_names, plant_from_args
+
 #: Samples when --samples is not given (the MPC's rollouts, through the generic harness, cost
-#: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel).
+#: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel): the
+#: smaller number when a costly controller (a factory's ``run_cost`` above 1) is chosen.
 DEFAULT_SAMPLES = 200
 MPC_SAMPLES = 100
 #: Most points per axis of --roa-grid (its square is the number of rollouts).
@@ -35,15 +33,15 @@ def add_parser(sub) -> None:
                     "throughout. With "
                     "--out, figures (success rates, metric box plots, and with --roa the "
                     "regions of attraction) are written as PNG files.")
-    names = sorted(CHOICES) + sorted(LINEUP_CHOICES)
-    p.add_argument("--controllers", nargs="+", type=str.lower, choices=names, default=None,
-                   metavar="NAME",
-                   help=f"controllers to study, from {', '.join(names)} (any case; default: "
-                        "all but mpc). mpc is the standard line-up's MPC (20 steps of 50 ms), "
-                        "designed on the nominal plant and run through the generic harness in "
-                        "worker processes (or on the --scheduler cluster): 100 samples take "
-                        "about 75 s of CPU, 40 s on 2 idle cores, its solver's functions "
-                        "compiled to C (see --no-codegen)")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
+                   help="controllers to study, by their line-up names ("
+                        f"{', '.join(standard_names())}; "
+                        f"any case; default: {', '.join(STUDY_NAMES)}). Each is designed on "
+                        "the nominal plant; one with a compiled law runs in the fused kernel, "
+                        "the others (the MPCs) through the generic harness in worker processes "
+                        "(or on the --scheduler cluster): 100 samples of the MPC take about "
+                        "75 s of CPU, 40 s on 2 idle cores, its solver's functions compiled "
+                        "to C (see --no-codegen)")
     p.add_argument("--samples", type=int, default=None, metavar="N",
                    help=f"sampled plants, at most 10^6 (default: {DEFAULT_SAMPLES}, or "
                         f"{MPC_SAMPLES} when mpc is among the controllers); sample i is the "
@@ -65,7 +63,7 @@ def add_parser(sub) -> None:
     p.add_argument("--roa", action="store_true",
                    help="also map each controller's region of attraction over theta0 in "
                         "[-1.2, 1.2] rad and theta_dot0 in [-3, 3] rad/s (controllers "
-                        "without a compiled law take CPU per cell: lqr-integral about "
+                        "without a compiled law take CPU per cell: LQR-integral about "
                         "0.1-0.2 s, mpc about 0.6 s)")
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
                    help="points per axis of the region-of-attraction grid, 2 to "
@@ -84,9 +82,10 @@ def add_parser(sub) -> None:
 def _main(args) -> int:
     import numpy as np
 
-    from analysis.experiments.lineup import default_controllers
+    from analysis.experiments.lineup import standard_controllers
     from analysis.robustness.sampled import MAX_SAMPLES, monte_carlo
-    from analysis.robustness.attraction import region_of_attraction
+    from analysis.robustness.attraction import AttractionSettings, region_of_attraction
+    from analysis.robustness.study import with_codegen
     from analysis.common.tables import format_table
     from analysis.evaluation.verdict import describe
     from reports.figures.plots import save_figure
@@ -98,26 +97,19 @@ def _main(args) -> int:
         success_rate_figure,
     )
 
-    picked = list(dict.fromkeys(args.controllers or CHOICES))     # in order, once each
+    picked = lineup_names("--controllers", args.controllers or STUDY_NAMES)
+    controllers = {}
+    for name, fac in standard_controllers(None, names=picked).items():
+        controllers[name] = _with_codegen(name, fac, not args.no_codegen, with_codegen)
     samples = args.samples
     if samples is None:
-        samples = MPC_SAMPLES if set(picked) & set(LINEUP_CHOICES) else DEFAULT_SAMPLES
+        costly = any(getattr(f, "run_cost", 1.0) > 1.0 for f in controllers.values())
+        samples = MPC_SAMPLES if costly else DEFAULT_SAMPLES
     if not 1 <= samples <= MAX_SAMPLES:
         raise UsageError(f"--samples must be in 1..{MAX_SAMPLES}, got {samples}")
     if args.roa and not 2 <= args.roa_grid <= MAX_ROA_GRID:
         raise UsageError(f"--roa-grid must be in 2..{MAX_ROA_GRID}, got {args.roa_grid}")
     plant = plant_from_args(args)
-    every = default_controllers()
-    controllers = {}
-    for c in picked:
-        if c in CHOICES:
-            controllers[CHOICES[c]] = every[CHOICES[c]]
-        else:
-            controllers[LINEUP_CHOICES[c]] = fac = _lineup_factory(LINEUP_CHOICES[c],
-                                                                   not args.no_codegen)
-            if not args.no_codegen and "codegen" not in dict(getattr(fac, "options", ())):
-                print(f"note: no C compiler found: the {LINEUP_CHOICES[c]}'s solver runs in "
-                      "CasADi's interpreter (the same rows, 2-4x slower)")
     chosen = list(controllers)
     client = None
     executor = None
@@ -158,8 +150,9 @@ def _main(args) -> int:
             thd = np.linspace(-3.0, 3.0, args.roa_grid)
             for name in chosen:
                 roas[name] = region_of_attraction(
-                    controllers[name], plant, th, thd, track=mc.settings.track,
-                    executor=executor, progress=not args.no_progress, name=name)
+                    controllers[name], plant, th, thd, executor=executor,
+                    progress=not args.no_progress, name=name,
+                    settings=AttractionSettings(track=mc.settings.track))
             print("\nregion of attraction (theta0 x theta_dot0 grid "
                   f"{args.roa_grid} x {args.roa_grid}):")
             for name, r in roas.items():
@@ -180,16 +173,26 @@ def _main(args) -> int:
     return 0 if mc.complete else 1
 
 
-def _lineup_factory(name, codegen):
-    """The standard line-up's factory of ``name``; for an MPC, with its solver's functions
-    compiled to C where asked and a C compiler exists
-    (:func:`analysis.robustness.study.with_codegen`: the same rows as the interpreted
-    solver; tests/test_robustness_mpc.py checks them against ``simulate``)."""
-    from analysis.experiments.lineup import standard_controllers
-    from analysis.robustness.study import with_codegen
+def _with_codegen(name, factory, codegen, with_codegen):
+    """``factory`` with its MPC solver's functions compiled to C where asked and a C compiler
+    exists (:func:`analysis.robustness.study.with_codegen`: the same rows as the interpreted
+    solver; tests/test_robustness_mpc.py checks them against ``simulate``), or interpreted
+    with ``--no-codegen``; a factory that builds no MPC is returned as it is."""
+    from dataclasses import replace
 
-    factory = standard_controllers(None, names=[name])[name]
-    return with_codegen(factory) if codegen else factory
+    from controllers.factories import lineup_mpc
+    from controllers.mpc.controller import MPCSettings
+
+    if getattr(factory, "design", None) is not lineup_mpc:
+        return factory
+    settings = factory.options.get("settings") or MPCSettings()
+    if not codegen:
+        return factory.with_options(settings=replace(settings, codegen=False))
+    out = with_codegen(factory)
+    if not out.options["settings"].codegen:
+        print(f"note: no C compiler found: the {name}'s solver runs in CasADi's interpreter "
+              "(the same rows, 2-4x slower)")
+    return out
 
 
 def _sample_line(mc, r, i) -> str:

@@ -64,7 +64,7 @@ def add_parser(sub) -> None:
 
 def _build(args, plant):
     """The controller the options describe, and a label for the output."""
-    from controllers import LQR, MPC, PID, SwingUp
+    from controllers import LQR, MPC, PID, MPCSettings, SwingUp
 
     kind = args.controller
     mpc_only = [opt for opt, on in (("--x-max", args.x_max is not None),
@@ -84,7 +84,7 @@ def _build(args, plant):
         return ctrl, "LQR" + (" + friction compensation" if args.friction_compensation else "")
     if kind == "mpc":
         ctrl = MPC(plant, horizon=args.horizon, dt=args.mpc_dt, x_max=args.x_max,
-                   solver=args.solver, codegen=args.codegen)
+                   settings=MPCSettings(solver=args.solver, codegen=args.codegen))
         track = "" if args.x_max is None else f", |x| <= {args.x_max:g} m"
         return ctrl, (f"MPC ({args.solver}, N = {args.horizon} x {args.mpc_dt:g} s{track}"
                       f"{', codegen' if args.codegen else ''})")

@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 from analysis.evaluation.trajectory import atomic_write_bytes
-from analysis.tuning.tune import LOCAL_METHODS, METHODS, tune_pid
+from analysis.tuning.tune import LOCAL_METHODS, METHODS, SearchSettings, tune_pid
 from analysis.tuning.objective import (OBJECTIVES, PAPER_INITIAL_GAINS, ROBUST_MODES, margins_ms,
                                        response)
 from analysis.scenarios.scenario import VARIABLE_PARAMS, scenario_grid
@@ -134,17 +134,16 @@ def _main(args) -> int:
     note = steps_note(args.t_final, args.dt)
     if note:
         print(note)
+    search = SearchSettings(local_method=args.local_method, n_starts=args.n_starts,
+                            popsize=args.popsize, maxiter=args.maxiter, tol=args.tol,
+                            polish=not args.no_polish,
+                            refine=None if args.refine == "none" else args.refine)
     res = tune_pid(plant, s0=s0, t_final=args.t_final, dt=args.dt, objective=args.objective,
                    gain_weight=args.gain_weight, initial_gains=initial, method=args.method,
                    bounds=bounds, integrator=args.integrator, theta_limit=args.theta_limit,
                    effort_weight=args.effort_weight, cart_weight=args.cart_weight, pid=pid,
                    ms_weight=args.ms_weight, scenarios=scenarios, robust=args.robust,
-                   local_method=args.local_method, n_starts=args.n_starts,
-                   popsize=args.popsize, maxiter=args.maxiter, tol=args.tol,
-                   polish=not args.no_polish,
-                   refine=None if args.refine == "none" else args.refine, seed=args.seed,
-                   progress=not args.quiet,
-                   **extra)
+                   seed=args.seed, search=search, progress=not args.quiet, **extra)
     from analysis.common.tables import format_table
 
     header = ("method", "objective", "Kp", "Ki", "Kd", "f", "nfev", "nit", "time (s)",

@@ -524,7 +524,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         bar.update(1)
         with clock.section("Routh-Hurwitz region"):
             sets = lineup.pid_gain_sets([n for n, f in factories.items()
-                                         if isinstance(f, lineup.PIDFactory)], plant)
+                                         if _is_pid(f)], plant)
             routh_pages = _routh_pages(plant, sets or {"PID": (-200.0, -20.0, -100.0)},
                                        QUICK["routh_resolution"] if quick else 301) \
                 if sets else []
@@ -686,12 +686,19 @@ def _limitations_pages(quick) -> list:
          "verdicts are not the full report's."] if quick else []), fontsize=10)
 
 
+def _is_pid(factory) -> bool:
+    """``factory`` is the line-up's fixed-gain PID (:func:`analysis.experiments.lineup.pid_factory`)."""
+    from controllers.factories import Factory, fixed_pid
+
+    return isinstance(factory, Factory) and factory.design is fixed_pid
+
+
 def _best_pid_note(plant, factories) -> str:
     """The design page's word on the best-PID search when its gains came from the cache."""
-    if "PID-best" not in factories or not isinstance(factories["PID-best"], lineup.PIDFactory):
+    if "PID-best" not in factories or not _is_pid(factories["PID-best"]):
         return ""
     hit = lineup.best_pid_source(plant)
-    if hit is None or tuple(lineup.best_pid_gains(plant)) != factories["PID-best"].gains:
+    if hit is None or tuple(lineup.best_pid_gains(plant)) != factories["PID-best"].options["gains"]:
         return ""
     return f"PID-best's gains {hit.note}"
 

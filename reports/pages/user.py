@@ -69,7 +69,7 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
         The standard region-of-attraction grid.
     tolerance : float or None
         The regions of attraction's neighbourhood of upright (rad), as the standard
-        controllers' (``None``: :func:`analysis.robustness.sampled.region_of_attraction`'s default).
+        controllers' (``None``: :func:`analysis.robustness.attraction.AttractionSettings`'s default).
     samples : int
         Samples of the generic path (0: none).
     settings : Mapping
@@ -89,7 +89,7 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
     import numpy as np
 
     from analysis.robustness.sampled import monte_carlo
-    from analysis.robustness.attraction import region_of_attraction
+    from analysis.robustness.attraction import AttractionSettings, region_of_attraction
     from controllers.base import compiled_law_of
 
     from plant import CartPole
@@ -105,12 +105,12 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
         (fused if law is not None else generic)[name] = fac
     fused_roas = []
     kw = dict(spread=settings["spread"], seed=settings["seed"], progress=False)
-    roa_kw = {} if tolerance is None else {"tolerance": tolerance}
+    roa_settings = AttractionSettings(tolerance=tolerance)
     for name, fac in fused.items():
         try:
             one = monte_carlo({name: fac}, plant, settings["samples"], **kw)
             roa = region_of_attraction(fac, plant, grid_th, grid_td, progress=False, name=name,
-                                       **roa_kw)
+                                       settings=roa_settings)
         except Exception as exc:
             notes.append(f"{name} is not in the robustness pages: its study failed "
                          f"({_why(exc)}).")
@@ -130,7 +130,7 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
             try:
                 one = monte_carlo({name: fac}, plant, samples, **kw)
                 roa = region_of_attraction(fac, plant, th, td, progress=False, name=name,
-                                           **roa_kw)
+                                           settings=roa_settings)
             except Exception as exc:
                 notes.append(f"{name} is not in the robustness pages: its study failed "
                              f"({_why(exc)}).")
