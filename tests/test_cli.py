@@ -87,7 +87,11 @@ def test_console_script_runs():
     (["--controller", "pid", "--friction-compensation", "--t-final", "2"],
      "+ friction compensation"),
     (["--controller", "mpc", "--t-final", "1", "--integrator", "rk4", "--x-max", "3",
-      "--horizon", "10", "--mpc-dt", "0.05"], "MPC (sqp, N = 10 x 0.05 s, |x| <= 3 m"),
+      "--horizon", "10", "--mpc-dt", "0.05", "--solver", "sqp"],
+     "MPC (sqp, N = 10 x 0.05 s, |x| <= 3 m"),
+    (["--controller", "MPC-track", "--t-final", "0.5"], "MPC-track (rti, N = 20 x 0.05 s, "
+                                                        "|x| <= 3 m, codegen"),
+    (["--controller", "LQR-fc", "--t-final", "2"], "LQR-fc"),
     (["--controller", "swingup", "--theta0", "3.14159", "--t-final", "1"], "SwingUp"),
 ])
 def test_simulate_runs_every_controller(argv, label, capsys, tmp_path):
@@ -100,9 +104,10 @@ def test_simulate_runs_every_controller(argv, label, capsys, tmp_path):
 
 
 @pytest.mark.parametrize("argv,match", [
-    (["--controller", "pid", "--x-max", "3"], "--x-max applies to --controller mpc only"),
+    (["--controller", "pid", "--x-max", "3"], "--x-max applies to the MPCs"),
     (["--controller", "lqr", "--codegen"], "--codegen applies"),
-    (["--controller", "mpc", "--filter", "100"], "--filter applies to --controller pid only"),
+    (["--controller", "mpc", "--filter", "100"], "--filter applies to the PIDs"),
+    (["--controller", "PID (paper RMSE)"], "--controller: unknown controller"),
     (["--controller", "mpc", "--horizon", "0"], "horizon"),
     (["--controller", "mpc", "--mpc-dt", "0.0015"], "dt"),
 ])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from analysis.experiments.lineup import standard_names
 
-from reports.cli import UsageError, add_scenario_option, check_output_path
+from reports.cli import UsageError, add_scenario_option, check_output_path, lineup_names
 
 
 def add_parser(sub) -> None:
@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
     add_scenario_option(p)
     p.add_argument("--controllers", nargs="+", required=True, metavar="NAME",
                    help="standard controllers by their line-up names, one panel each ("
-                        + ", ".join(standard_names()) + ")")
+                        + ", ".join(standard_names()) + "; any case)")
     p.add_argument("--out", type=Path, required=True, metavar="FILE",
                    help="the animation (.gif, or .mp4 with ffmpeg)")
     p.add_argument("--fps", type=float, default=20.0, metavar="N",
@@ -44,7 +44,7 @@ def add_parser(sub) -> None:
 
 
 def _main(args) -> int:
-    from analysis.experiments.lineup import standard_controllers, standard_names
+    from analysis.experiments.lineup import standard_controllers
     from plant import PAPER, CartPole
     from reports.animation import FORMATS, MAX_FPS, MAX_FRAMES, MIN_FPS, animate
 
@@ -65,10 +65,7 @@ def _main(args) -> int:
         raise UsageError(f"--speed must be > 0; got {args.speed:g}")
     if not 64 <= args.width <= 2048:
         raise UsageError(f"--width must be in 64..2048; got {args.width}")
-    unknown = [n for n in args.controllers if n not in standard_names()]
-    if unknown:
-        raise UsageError(f"--controllers: unknown controller {unknown[0]!r}; available: "
-                         f"{', '.join(standard_names())}")
+    names = lineup_names("--controllers", args.controllers)
     suite = {s.name: s for s in load_suite(args.scenarios)}
     if args.scenario not in suite:
         raise UsageError(f"--scenario: no scenario named {args.scenario!r}; have "
@@ -83,7 +80,7 @@ def _main(args) -> int:
                              f"{args.fps:g} and --speed {args.speed:g}, more than "
                              f"{MAX_FRAMES}; shorten it or raise --speed")
         scenario = replace(scenario, t_final=args.t_final)
-    factories = standard_controllers(CartPole(PAPER), names=args.controllers)
+    factories = standard_controllers(CartPole(PAPER), names=names)
     runs = {}
     cdt = scenario.controller_dt
     for name, factory in factories.items():
