@@ -81,7 +81,7 @@ OTHER_BRANCHES = {
 }
 
 #: Signatures above the bound that this branch has not reduced yet (the batch entry points, the
-#: sampled studies, the report builder, the push response): settings objects still to come.
+#: sampled studies, the report builder): settings objects still to come.
 NOT_YET_REDUCED = {
     "analysis/simulation/batch.py:rollout_law",
     "analysis/simulation/batch.py:simulate_pid_batch",
@@ -91,7 +91,6 @@ NOT_YET_REDUCED = {
     "analysis/simulation/batch.py:simulate_compiled",
     "analysis/robustness/sampled.py:monte_carlo",
     "analysis/robustness/sampled.py:one_at_a_time",
-    "analysis/experiments/responses.py:push_response",
     "reports/pages/comparison.py:build_report",
 }
 

@@ -28,6 +28,7 @@ from plant.sampling import draw_sample, sweepable_parameters
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
 from controllers import PID
 from plant import PAPER, CartPole
+from plant.disturbances import Disturbance
 
 PAPER_PLANT = CartPole(PAPER)
 
@@ -166,7 +167,8 @@ def test_the_lqr_fc_cart_step_and_push_on_a_frictionless_plant():
     assert s.tracks and s.completed
     assert s.final_error < 1e-3 and s.x_band_time < 10.0
     assert s.undershoot > 0.0            # non-minimum phase: the cart first moves away
-    p = push_response(AtRate(lqr, 0.01), plant, impulse=10.0, t_final=8.0)
+    p = push_response(AtRate(lqr, 0.01), plant, push=Disturbance("impulse", 1.0, 10.0, 0.1),
+                      t_final=8.0)
     assert p.completed and 0.0 < p.recovery_time < 7.0 and p.peak_abs_theta > BALANCE_TOLERANCE
 
 
@@ -181,7 +183,8 @@ def test_no_control_does_not_recover_from_a_push():
             return 0.0
 
     p = push_response(lambda plant: Zero(), CartPole(replace(PAPER, friction="none")),
-                      impulse=5.0, t_final=3.0, theta_limit=1.5)
+                      push=Disturbance("impulse", 1.0, 5.0, 0.1), t_final=3.0,
+                      theta_limit=1.5)
     assert p.recovery_time == math.inf
 
 

@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from analysis import simulate
+from analysis import AttractionSettings, SearchSettings, simulate
 from analysis.experiments.compare import compare
 from analysis.identification.fit import MAX_ROWS, identify
 from analysis.experiments.lineup import resolve_controllers
 from analysis.identification.logfile import read_log
 from analysis.scenarios.scenario import Scenario
-from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, MPCSettings, PolicyController
+from controllers import (MPC, EKFSettings, ExtendedKalmanFilter, KalmanFilter, MPCSettings,
+                         PIDSettings, PolicyController)
 from plant import ENCODERS, PAPER, CartPole, PlantParams, Sensor
 from plant.validation import MAGNITUDE_LIMIT, check_name, check_number, check_options
 from plant.model import check_plant
@@ -326,3 +327,39 @@ def test_robustness_sizes_have_bounds(argv, match, capsys):
     assert main(["robustness", *argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match in err
+
+
+# -- settings objects: frozen, picklable, checked when made ------------------------------------
+@pytest.mark.parametrize("make, name", [
+    (lambda: MPCSettings(qp_max_iter=10 ** 400), "qp_max_iter"),
+    (lambda: MPCSettings(solver="osqp"), "solver"),
+    (lambda: MPCSettings(codegen="yes"), "codegen"),
+    (lambda: MPCSettings(solver_options={1: 2}), "solver_options"),
+    (lambda: MPCSettings(retry=0), "retry"),
+    (lambda: PIDSettings(measured_index=4), "measured_index"),
+    (lambda: PIDSettings(anti_windup="integrate-less"), "anti_windup"),
+    (lambda: PIDSettings(tracking_gain=-1.0), "tracking_gain"),
+    (lambda: EKFSettings(QD=1.0), "QD"),
+    (lambda: EKFSettings(integrator="paper"), "integrator"),
+    (lambda: SearchSettings(refine="always"), "refine"),
+    (lambda: SearchSettings(popsize=0), "popsize"),
+    (lambda: AttractionSettings(tolerance=0.0), "tolerance"),
+    (lambda: AttractionSettings(track=-1.0), "track"),
+])
+def test_a_settings_object_refuses_a_bad_field_when_made(make, name):
+    with pytest.raises((ValueError, TypeError), match=name):
+        make()
+
+
+def test_settings_objects_are_frozen_and_pickle():
+    import dataclasses
+    import pickle
+
+    for obj in (MPCSettings(solver="rti", solver_options={"print_time": False}),
+                PIDSettings(anti_windup="clamp"), EKFSettings(disturbance=True, QD=2.0),
+                SearchSettings(options={"maxfev": 10}), AttractionSettings(t_final=5.0)):
+        assert pickle.loads(pickle.dumps(obj)) == obj
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            obj.__setattr__(dataclasses.fields(obj)[0].name, None)
+    with pytest.raises(TypeError, match="settings"):
+        MPC(PLANT, settings={"solver": "rti"})

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant import CartPole
-from plant.validation import check_positive, check_real
+from plant.validation import check_positive
 
 from plant.disturbances import Disturbance, DisturbanceForce
 from plant.sensors import STATE_NAMES
@@ -31,7 +31,7 @@ from plant.sensors import STATE_NAMES
 from analysis.simulation.harness import controller_reads, simulate
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, wrap
 
-__all__ = ["StepResponse", "PushResponse", "cart_step", "push_response", "tracks_x"]
+__all__ = ["StepResponse", "PushResponse", "cart_step", "push_response", "tracks_x", "DEFAULT_PUSH"]
 
 
 
@@ -197,8 +197,12 @@ def cart_step(factory, plant, *, step=0.5, t_final=10.0, dt=1e-3, integrator="pa
         peak_abs_theta=float(np.abs(wrap(tr.s[:, 2])).max()), t_final=t_final)
 
 
-def push_response(factory, plant, *, impulse=20.0, duration=0.1, t_push=1.0, t_final=10.0,
-                  dt=1e-3, integrator="paper", tolerance=BALANCE_TOLERANCE, theta_limit=None,
+#: The push of :func:`push_response` by default: 20 N s over 0.1 s from t = 1 s.
+DEFAULT_PUSH = Disturbance("impulse", 1.0, 20.0, 0.1)
+
+
+def push_response(factory, plant, *, push=DEFAULT_PUSH, t_final=10.0, dt=1e-3,
+                  integrator="paper", tolerance=BALANCE_TOLERANCE, theta_limit=None,
                   name="") -> PushResponse:
     """The response to an impulse on the cart, the rod upright at rest before it.
 
@@ -207,12 +211,10 @@ def push_response(factory, plant, *, impulse=20.0, duration=0.1, t_push=1.0, t_f
     factory : callable
         ``factory(plant) -> Controller``, designed on ``plant``.
     plant : CartPole
-    impulse : float
-        N s (any sign but 0), delivered as a constant force over ``duration``.
-    duration : float
-        s, >= 0 (0: one plant step).
-    t_push : float
-        When the push starts (s), >= 0 and before ``t_final``.
+    push : plant.disturbances.Disturbance
+        The impulse (``kind="impulse"``; its ``magnitude`` in N s, any sign but 0, delivered
+        as a constant force over its ``duration``, 0: one plant step), starting at its
+        ``time``, before ``t_final``; default :data:`DEFAULT_PUSH`.
     t_final, dt, integrator, theta_limit
         As in :func:`analysis.simulate`.
     tolerance : float
@@ -225,17 +227,18 @@ def push_response(factory, plant, *, impulse=20.0, duration=0.1, t_push=1.0, t_f
     PushResponse
     """
     _check(factory, plant)
-    impulse = check_real("impulse", impulse)
+    if not isinstance(push, Disturbance) or push.kind != "impulse":
+        raise TypeError(f"push must be a Disturbance of kind 'impulse', got {push!r}")
+    impulse, t_push = push.magnitude, push.time
     if impulse == 0.0:
-        raise ValueError("impulse must not be 0")
+        raise ValueError("push: its impulse (magnitude) must not be 0")
     t_final = check_positive("t_final", t_final)
-    t_push = check_real("t_push", t_push, low=0.0)
     if t_push >= t_final:
-        raise ValueError(f"t_push must be before t_final = {t_final}; got {t_push}")
+        raise ValueError(f"push: its time must be before t_final = {t_final}; got {t_push}")
     tolerance = check_positive("tolerance", tolerance)
-    push = DisturbanceForce([Disturbance("impulse", t_push, impulse, duration)], dt)
+    force = DisturbanceForce([push], dt)
     tr = simulate(plant, factory(plant), (0.0, 0.0, 0.0, 0.0), t_final, dt, integrator,
-                  disturbance=push, theta_limit=theta_limit, record_info=False)
+                  disturbance=force, theta_limit=theta_limit, record_info=False)
     after = tr.t >= t_push - 1e-12
     th = np.abs(wrap(tr.s[:, 2]))
     x = np.abs(tr.s[:, 0])
