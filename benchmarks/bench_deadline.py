@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from analysis import simulate  # noqa: E402
 from controllers import MPC  # noqa: E402
-from plant import PAPER, CartPole  # noqa: E402
+from plant import PAPER, CartPole, Loop  # noqa: E402
 
 NOMINAL = CartPole(PAPER)
 LOW = np.array([-1.0, -2.0, -1.2, -3.0])
@@ -92,7 +92,8 @@ def stress(deadline, n, t_final=2.0, seed=0):
     timed = Timed(MPC(NOMINAL, deadline=deadline))
     up = 0
     for plant, s0 in hard_starts(n, seed):
-        tr = simulate(plant, timed, s0, t_final, integrator="rk4", theta_limit=math.pi / 2)
+        tr = simulate(plant, timed, s0, t_final, integrator="rk4",
+                      loop=Loop(theta_limit=math.pi / 2))
         up += int(tr.completed)
     return np.array(timed.wall), np.array(timed.cpu), up
 

@@ -6,9 +6,9 @@ from plant.linearization import (cart_tf, check_equilibrium, discretize, is_equi
 from plant.model import CartPole
 from plant.params import CTMS, FRICTION_MODELS, GYM, PAPER, PRESETS, PlantParams, preset
 from plant.sensors import ENCODERS, FULL_STATE, Sensor
-from plant.simulator import Simulator
+from plant.simulator import Loop, Simulator
 
-__all__ = ["CartPole", "Simulator", "Sensor", "FULL_STATE", "ENCODERS", "PlantParams", "PAPER", "CTMS", "GYM", "PRESETS", "preset",
+__all__ = ["CartPole", "Simulator", "Loop", "Sensor", "FULL_STATE", "ENCODERS", "PlantParams", "PAPER", "CTMS", "GYM", "PRESETS", "preset",
            "FRICTION_MODELS", "INTEGRATORS", "casadi_dynamics", "casadi_step", "linearize",
            "pendulum_tf", "cart_tf",
            "tf_coefficients", "discretize", "is_equilibrium", "check_equilibrium"]

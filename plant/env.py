@@ -78,8 +78,9 @@ from plant._kernel_cache import invalidate_stale
 from plant.model import CartPole
 from plant.params import PlantParams, preset as _preset
 from plant.render import CartPoleCanvas
-from plant.sensors import FULL_STATE, STATE_NAMES, Sensor
-from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance, compiled_entry
+from plant.sensors import FULL_STATE, STATE_NAMES, DelayLine, Sensor, check_sensor
+from plant.simulator import (STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance,
+                             compiled_entry, hold_steps)
 from plant.validation import (check_bool, check_int, check_positive, check_real,
                          check_state, real_array)
 
@@ -151,7 +152,7 @@ def _delay_buffer(sensor: Sensor, dt: float, episode: int, plants: int) -> tuple
     if not ratio >= 0.5:                 # rounds to no delay (NaN cannot occur: both finite)
         return 0, 1
     delay = episode + 1 if not (math.isfinite(ratio) and ratio <= episode) \
-        else int(round(ratio))
+        else sensor.delay_steps(dt)
     capacity = min(delay, episode) + 1
     if capacity * plants > MAX_DELAY_STATES:
         raise ValueError(
@@ -254,7 +255,7 @@ class CartPoleLagrangianEnv(gym.Env):
         self._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
                         theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
                         render_mode, plants=1)
-        self._ring = np.zeros((self._ring_size, 4))
+        self._line = DelayLine(self._delay_steps, np.zeros((self._ring_size, 4)))
         self._states = np.empty((self.hold, 4))
         self._steps = 0
         self._force = 0.0
@@ -267,21 +268,10 @@ class CartPoleLagrangianEnv(gym.Env):
         plant = _plant(preset)
         self.plant = plant
         self.dt = check_positive("dt", dt)
-        if control_dt is None:
-            self.control_dt, self.hold = self.dt, 1
-        else:
-            cdt = check_positive("control_dt", control_dt)
-            ratio = cdt / self.dt
-            r = int(round(ratio)) if math.isfinite(ratio) else 0
-            if r < 1 or abs(ratio - r) > 1e-6 * max(1.0, ratio):
-                raise ValueError(f"control_dt must be a whole multiple of dt = {self.dt:g} s, "
-                                 f"got {cdt:g} s ({ratio:.6g} steps)")
-            self.control_dt, self.hold = cdt, r
+        self.hold = hold_steps("control_dt", control_dt, self.dt)
+        self.control_dt = self.dt if control_dt is None else float(control_dt)
         self._sim = Simulator(plant, self.dt, integrator)
-        if not isinstance(sensor, Sensor):
-            raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.FULL_STATE or "
-                            f"plant.ENCODERS), got {type(sensor).__name__}")
-        self.sensor = sensor
+        self.sensor = check_sensor(sensor, self.dt)
         self._index = list(sensor.index)
         self._passthrough = sensor.passthrough
         self.x_threshold = (None if x_threshold is None
@@ -370,7 +360,7 @@ class CartPoleLagrangianEnv(gym.Env):
         else:
             s0 = self.np_random.uniform(-self.reset_noise, self.reset_noise)
         s = self._sim.reset(s0)
-        self._ring[0] = s
+        self._line.reset(s)
         self._steps = 0
         self._force = 0.0
         return self._observe(s), {"state": s, "t": 0.0}
@@ -405,7 +395,8 @@ class CartPoleLagrangianEnv(gym.Env):
         if self._steps >= self.max_episode_steps:
             raise RuntimeError(f"the episode was truncated after max_episode_steps = "
                                f"{self.max_episode_steps} steps; call reset()")
-        states, ring, size = self._states, self._ring, self._ring_size
+        states = self._states
+        record = self._line.record if self._delay_steps else None   # else: the state itself
         done = 0
         for j in range(self.hold):
             s = sim.step(u)
@@ -413,8 +404,8 @@ class CartPoleLagrangianEnv(gym.Env):
                 break
             states[j] = s
             done = j + 1
-            if size > 1:
-                ring[sim.steps % size] = s
+            if record is not None:
+                record(sim.steps, s)
         self._force = sim.applied_force
         self._steps += 1
         s = sim.state
@@ -455,7 +446,7 @@ class CartPoleLagrangianEnv(gym.Env):
 
     def _observe(self, s) -> np.ndarray:
         if self._delay_steps:
-            s = self._ring[max(0, self._sim.steps - self._delay_steps) % self._ring_size]
+            s = self._line.at(self._sim.steps)
         if self._passthrough:
             return s.copy()
         y = self.sensor.measure(self._sim.t, s, self.np_random)
@@ -649,7 +640,8 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         self._status = np.zeros(n, dtype=np.int64)
         self._force = np.zeros(n)
         self._reached = np.zeros(n, dtype=np.int64)
-        self._ring = np.zeros((n, one._ring_size, 4))
+        self._line = DelayLine(one._delay_steps, np.zeros((n, one._ring_size, 4)))
+        self._ring = self._line.ring        # written by the compiled step
         kept = one.hold if callable(one._reward) else 0      # the states a callable reads
         if n * kept > MAX_DELAY_STATES:
             raise ValueError(f"a callable reward reads the {kept} states of each plant's step: "
@@ -836,8 +828,7 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         one = self._one
         S0 = self._S[:, 0]
         if one._delay_steps:
-            row = np.maximum(self._k - one._delay_steps, 0) % one._ring_size
-            S0 = self._ring[np.arange(self.num_envs), row]
+            S0 = self._ring[np.arange(self.num_envs), self._line.row(self._k)]
         if one._passthrough:
             return S0.copy()
         dt = self._args[3]

@@ -8,10 +8,12 @@ work (see :func:`missing_outputs`).
 
 Each measured output ``i`` is ``q_i(s_i + bias_i + noise_std_i * n_i)`` with ``n_i`` a
 standard normal draw from ``rng`` (drawn only when some ``noise_std`` is non-zero, one draw per
-state entry, so that noise is reproducible and identical to the harness's ``noise_std=``
-option) and ``q_i`` rounding to the nearest multiple of ``resolution_i`` (0: no
-quantisation). ``delay`` (s) is honoured by the harness, which owns the history: the sensor is
-handed the state of ``delay`` earlier.
+state entry, so that noise is reproducible and the fused kernel's compiled measurement draws
+the same) and ``q_i`` rounding to the nearest multiple of ``resolution_i`` (0: no
+quantisation). ``delay`` (s) is the loop's part: every loop that runs a sensor (the rollout
+harness, the Gymnasium env, a :class:`plant.Simulator` driven by hand) keeps the states of the
+last ``delay`` in one :class:`DelayLine` and hands the sensor the state of
+:meth:`Sensor.delay_steps` plant steps earlier (the initial state before that).
 
 Presets
 -------
@@ -41,9 +43,9 @@ import numpy as np
 
 from plant.validation import MAGNITUDE_LIMIT, check_name, check_real, check_state
 
-__all__ = ["Sensor", "FULL_STATE", "ENCODERS", "STATE_NAMES", "PRESET_SENSORS",
-           "missing_outputs", "state_names", "sensor_from", "ROD_ENCODER_RESOLUTION",
-           "CART_ENCODER_RESOLUTION"]
+__all__ = ["Sensor", "DelayLine", "FULL_STATE", "ENCODERS", "STATE_NAMES", "PRESET_SENSORS",
+           "check_sensor", "noise_sensor", "missing_outputs", "state_names", "sensor_from",
+           "ROD_ENCODER_RESOLUTION", "CART_ENCODER_RESOLUTION"]
 
 #: Names of the state entries, in order: the outputs a sensor may measure.
 STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
@@ -220,6 +222,16 @@ class Sensor:
         """True when some output has noise (``measure`` then draws from ``rng``)."""
         return self._plan[1] is not None
 
+    def delay_steps(self, dt: float) -> int:
+        """The delay in whole plant steps of ``dt``: ``round(delay / dt)`` (ties to even).
+
+        Parameters
+        ----------
+        dt : float
+            Plant step (s), > 0.
+        """
+        return int(round(self.delay / dt))
+
     def measure(self, t: float, s: np.ndarray, rng: np.random.Generator | None = None, *,
                 checked: bool = True) -> np.ndarray:
         """The measurement of the state ``s`` (shape (4,)) at time ``t``.
@@ -266,7 +278,7 @@ class Sensor:
                 raise TypeError("rng must be a numpy.random.Generator for a noisy sensor "
                                 "(e.g. numpy.random.default_rng(42)), got "
                                 f"{type(rng).__name__}")
-            y = s + noise * rng.standard_normal(4)     # the harness's noise_std= arithmetic
+            y = s + noise * rng.standard_normal(4)     # 4 draws a sample, in state order
         else:
             y = np.array(s, dtype=float)
         if bias is not None:
@@ -331,6 +343,101 @@ class Sensor:
             return cls(**kw)
         except TypeError as exc:
             raise ValueError(f"sensor: {exc}") from None
+
+
+def check_sensor(sensor, dt: float, most_steps: int | None = None) -> Sensor:
+    """``sensor`` itself when it is a :class:`Sensor` whose delay is at most ``most_steps``
+    plant steps of ``dt``; else a ``TypeError`` or ``ValueError`` naming ``sensor``. The one
+    check of the sensor every loop (harness, batch, env) runs before any work.
+
+    Parameters
+    ----------
+    sensor : Sensor
+    dt : float
+        Plant step (s), > 0.
+    most_steps : int or None
+        Longest delay in plant steps (``None``: any; a loop that keeps a bounded history
+        checks its own capacity, :class:`DelayLine`).
+    """
+    if not isinstance(sensor, Sensor):
+        raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.FULL_STATE or "
+                        f"plant.ENCODERS), got {type(sensor).__name__}")
+    if most_steps is not None and not sensor.delay / dt <= most_steps:
+        raise ValueError(f"sensor.delay must be at most {most_steps} steps of dt={dt}, got "
+                         f"{sensor.delay}")
+    return sensor
+
+
+def noise_sensor(noise_std=0.0, delay=0.0) -> Sensor | None:
+    """The full-state sensor with Gaussian ``noise_std`` per state entry and a ``delay`` (s),
+    named ``"noise_std/delay"``; ``None`` (the exact, undelayed state) when both are zero.
+    The one reading of a scenario's (or a sampled plant's) ``noise_std`` and ``delay``.
+
+    Parameters
+    ----------
+    noise_std : float or sequence of 4 floats
+        Standard deviation per state entry, >= 0.
+    delay : float
+        Measurement delay (s), >= 0.
+
+    Raises
+    ------
+    ValueError, TypeError
+        For a bad value, naming ``noise_std`` or ``delay`` (as :class:`Sensor` does).
+    """
+    sensor = Sensor(noise_std=noise_std, delay=delay, name="noise_std/delay")
+    return sensor if sensor.noisy or sensor.delay else None
+
+
+class DelayLine:
+    """The delay stage of a sensor: the state ``steps`` plant steps ago (the initial state
+    before that), kept in a ring of the last states that is written in place, never rolled.
+
+    Parameters
+    ----------
+    steps : int
+        The delay in plant steps, >= 0 (:meth:`Sensor.delay_steps`).
+    ring : ndarray (size, 4), optional
+        Where the states live; by default ``steps + 1`` rows of zeros. A loop that keeps
+        every state anyway (the harness's history, ``size`` above the run's length) passes
+        that array and never calls :meth:`record`. A delay that the ring cannot hold (more
+        than ``size - 1`` steps) reads row 0 throughout a run shorter than ``size`` steps:
+        the initial state, as a longer delay would.
+
+    Notes
+    -----
+    :meth:`record` writes the state after plant step ``k`` to row ``k % size`` and
+    :meth:`at` reads row ``max(0, k - steps) % size``; the vector env's compiled step writes
+    its rings (one per plant) with the same arithmetic.
+    """
+
+    __slots__ = ("steps", "ring", "size")
+
+    def __init__(self, steps: int, ring: np.ndarray | None = None):
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+        self.steps = int(steps)
+        self.ring = np.zeros((self.steps + 1, 4)) if ring is None else ring
+        self.size = self.ring.shape[-2]
+
+    def reset(self, s0) -> None:
+        """Start a run from ``s0`` (its state at step 0)."""
+        self.ring[..., 0, :] = s0
+
+    def record(self, k: int, s) -> None:
+        """Keep ``s``, the state after plant step ``k``."""
+        self.ring[k % self.size] = s
+
+    def row(self, k):
+        """The ring's row that holds the delayed state at step ``k`` (an int, or an int
+        array for rings stacked along a first axis)."""
+        if isinstance(k, np.ndarray):
+            return np.maximum(k - self.steps, 0) % self.size
+        return max(0, k - self.steps) % self.size
+
+    def at(self, k: int) -> np.ndarray:
+        """The state the sensor is handed at plant step ``k`` (a view into the ring)."""
+        return self.ring[max(0, k - self.steps) % self.size]
 
 
 def missing_outputs(reads, sensor: Sensor) -> tuple:

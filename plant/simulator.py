@@ -1,4 +1,22 @@
-"""The plant's own stepping object: :class:`Simulator` (``reset(s0)``, ``step(u) -> s``).
+"""The plant's own stepping object, :class:`Simulator` (``reset(s0)``, ``step(u) -> s``), and
+the stages of the closed loop around it.
+
+The closed loop, stage by stage, each written once here or in :mod:`plant.sensors` and read
+by every loop (the rollout harness :func:`analysis.simulate`, the Gymnasium env
+:mod:`plant.env`, a :class:`Simulator` driven by hand):
+
+1. the sensor: :meth:`plant.Sensor.measure` (noise, bias, quantisation, outputs) on the
+   state of :class:`plant.sensors.DelayLine` (the measurement delay);
+2. the zero-order hold: a command is held for :func:`hold_steps` plant steps;
+3. the compute delay: :class:`CommandQueue` applies each command whole plant steps after
+   its sample, in order;
+4. the saturation: :meth:`Simulator.saturate` (the force limit);
+5. the disturbance: an external force added to the saturated one for a step;
+6. the plant step and the divergence check: :func:`advance` (status codes
+   :data:`STATUS_MESSAGES`).
+
+The fused batch kernel (:mod:`analysis.simulation.fused`) and the vector env's kernel keep a
+compiled copy of the stages they run; tests hold each equal to these to the bit.
 
 Everything that advances the nonlinear plant in time goes through :func:`advance`, the one
 compiled step of the generic path: the rollout harness (:func:`analysis.simulate`), the
@@ -14,6 +32,8 @@ the simulator's state, cleared by :meth:`Simulator.reset`.
 from __future__ import annotations
 
 import math
+from collections import deque
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -24,9 +44,12 @@ from plant._kernel_cache import invalidate_stale
 from plant.dynamics import INTEGRATOR_CODES, INTEGRATORS, step_kernel
 from plant.model import CartPole
 from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state
+
+#: ``Loop(compute_delay="measured")``: each command's latency is the controller's own report.
+MEASURED = "measured"
 from plant.model import check_plant
 
-__all__ = ["Simulator", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
+__all__ = ["Simulator", "Loop", "CommandQueue", "hold_steps", "MEASURED", "advance", "advance_packed", "compiled_entry", "STATUS_MESSAGES",
            "STATUS_COMPLETED", "STATUS_NONFINITE",
            "STATUS_THETA_LIMIT", "STATUS_BAD_FORCE"]
 
@@ -115,6 +138,128 @@ def check_integrator(integrator) -> int:
         raise ValueError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}; "
                          f"got {integrator!r}")
     return INTEGRATOR_CODES[integrator]
+
+
+def hold_steps(name: str, period, dt: float, most: int | None = None) -> int:
+    """The zero-order hold's length: plant steps of ``dt`` per sample of ``period`` (1 for
+    ``None``: a sample every plant step). ``period`` must be a whole multiple of ``dt`` (to a
+    relative 1e-6), at most ``most`` of them; else a ``ValueError`` naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter, for the message (``"controller dt"``, ``"control_dt"``).
+    period : float or None
+        The sample period (s).
+    dt : float
+        The plant step (s), > 0.
+    most : int or None
+        Most plant steps per sample (``None``: no bound).
+    """
+    if period is None:
+        return 1
+    period = check_positive(name, period)
+    ratio = period / dt
+    if most is not None and ratio > most:
+        raise ValueError(f"{name} must be at most {most} plant steps of dt={dt}, got {period}")
+    r = int(round(ratio)) if math.isfinite(ratio) else 0
+    if r < 1 or abs(ratio - r) > 1e-6 * max(1.0, ratio):
+        raise ValueError(f"{name} must be a whole multiple of the plant step dt={dt:g} s, got "
+                         f"{period:g} s ({ratio:.6g} steps)")
+    return r
+
+
+@dataclass(frozen=True)
+class Loop:
+    """The closed loop's stages between the controller's command and the plant, and its
+    stop rule: what a rollout (:func:`analysis.simulate`) runs besides the sensor (its own
+    argument), the zero-order hold (the controller's ``dt``) and the saturation (the
+    plant's force limit). Frozen and validated.
+
+    Parameters
+    ----------
+    compute_delay : None, float or "measured"
+        The computer's latency between a sample and its new force (:class:`CommandQueue`):
+        ``None``, the force applies at once; a number ``L >= 0`` (s), each command applies
+        ``ceil(L / dt)`` plant steps after its sample; ``"measured"`` (:data:`MEASURED`),
+        ``L`` is the controller's own ``last_info["solve_time"]`` of that call.
+    disturbance : callable or None
+        ``disturbance(t) -> float``: an external force (N) on the cart added to the
+        saturated actuator force, held over each plant step.
+    theta_limit : float or None
+        The divergence limit: a run stops once ``|theta|`` exceeds it (rad, > 0; ``None``:
+        no limit). A non-finite state always stops it.
+
+    Raises
+    ------
+    ValueError
+        For a negative or non-finite compute delay, an unknown word, or a theta limit that
+        is not > 0, naming the field.
+    TypeError
+        For a ``disturbance`` that is not callable.
+
+    Examples
+    --------
+    >>> Loop(compute_delay=0.004, theta_limit=1.0)
+    Loop(compute_delay=0.004, disturbance=None, theta_limit=1.0)
+    """
+
+    compute_delay: float | str | None = None
+    disturbance: object = None
+    theta_limit: float | None = None
+
+    def __post_init__(self):
+        lag = self.compute_delay
+        if lag is not None and not (isinstance(lag, str) and lag == MEASURED):
+            if isinstance(lag, str):
+                raise ValueError(f"compute_delay must be None, a latency (s) >= 0 or "
+                                 f"'measured', got {lag!r}")
+            object.__setattr__(self, "compute_delay",
+                               check_real("compute_delay", lag, low=0.0))
+        if self.disturbance is not None and not callable(self.disturbance):
+            raise TypeError("disturbance must be a callable disturbance(t) -> force, or None")
+        if self.theta_limit is not None:
+            object.__setattr__(self, "theta_limit",
+                               check_positive("theta_limit", self.theta_limit,
+                                              allow_inf=True))
+
+
+class CommandQueue:
+    """The compute-delay stage: force commands that apply whole plant steps after their
+    sample, in the order they were computed (a command never overtakes an older one).
+
+    Examples
+    --------
+    >>> q = CommandQueue()
+    >>> q.submit(0, 3, 5.0)          # computed at step 0, applies from step 3
+    >>> q.applied(2, 0.0), q.applied(3, 0.0)
+    (0.0, 5.0)
+    """
+
+    __slots__ = ("_pending",)
+
+    def __init__(self):
+        self._pending = deque()
+
+    def __bool__(self) -> bool:
+        return bool(self._pending)
+
+    def submit(self, k: int, lag: int, u: float) -> None:
+        """Queue the command ``u`` computed at plant step ``k`` to apply ``lag`` steps later
+        (or with the newest queued command, if that one is due later)."""
+        pending = self._pending
+        due = k + lag
+        if pending and pending[-1][0] > due:
+            due = pending[-1][0]
+        pending.append((due, u))
+
+    def applied(self, k: int, u: float) -> float:
+        """The force at plant step ``k``: the newest queued command due by then, else ``u``
+        (the one applied so far); the commands it passes leave the queue."""
+        pending = self._pending
+        while pending and pending[0][0] <= k:
+            u = pending.popleft()[1]
+        return u
 
 
 class Simulator:

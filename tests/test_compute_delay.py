@@ -10,7 +10,7 @@ import pytest
 from analysis import simulate
 from analysis.scenarios.scenario import Scenario
 from controllers import LQR
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Loop
 
 PLANT = CartPole(PAPER)
 
@@ -51,14 +51,14 @@ def test_none_and_zero_latency_are_the_harness_as_before():
     s0 = [0.0, 0.0, 0.3, 0.0]
     ctrl = LQR(PLANT, dt=0.01)
     a = simulate(PLANT, ctrl, s0, 3.0)
-    b = simulate(PLANT, ctrl, s0, 3.0, compute_delay=0.0)
-    c = simulate(PLANT, ctrl, s0, 3.0, compute_delay=None)
+    b = simulate(PLANT, ctrl, s0, 3.0, loop=Loop(compute_delay=0.0))
+    c = simulate(PLANT, ctrl, s0, 3.0, loop=Loop(compute_delay=None))
     assert np.array_equal(a.s, b.s) and np.array_equal(a.u, b.u)
     assert np.array_equal(a.s, c.s) and "compute_delay" not in c.meta
 
 
 def test_fixed_latency_is_rounded_up_to_plant_steps():
-    tr = simulate(PLANT, Counter(), [0.0, 0.0, 0.0, 0.0], 0.2, compute_delay=0.0035)
+    tr = simulate(PLANT, Counter(), [0.0, 0.0, 0.0, 0.0], 0.2, loop=Loop(compute_delay=0.0035))
     assert np.array_equal(tr.u, expected_forces(200, 10, [4]))
     assert tr.u[3] == 0.0 and tr.u[4] == 1.0 and tr.u[14] == 2.0
     assert tr.info["u_cmd"][5] == 1.0 and tr.info["u_cmd"][10] == 2.0   # the latest command
@@ -70,7 +70,7 @@ def test_fixed_latency_is_rounded_up_to_plant_steps():
 ])
 def test_measured_latency_is_the_controllers_solve_time(times, lags):
     tr = simulate(PLANT, Counter(solve_times=times), [0.0, 0.0, 0.0, 0.0], 0.3,
-                  compute_delay="measured")
+                  loop=Loop(compute_delay="measured"))
     assert np.array_equal(tr.u, expected_forces(300, 10, lags))
 
 
@@ -84,14 +84,14 @@ def test_measured_latency_without_a_report_is_none():
         def __call__(self, t, s):
             return 2.0
 
-    tr = simulate(PLANT, Plain(), [0.0, 0.0, 0.0, 0.0], 0.05, compute_delay="measured")
+    tr = simulate(PLANT, Plain(), [0.0, 0.0, 0.0, 0.0], 0.05, loop=Loop(compute_delay="measured"))
     assert np.all(tr.u == 2.0)
 
 
 @pytest.mark.parametrize("bad", [-1e-3, math.nan, "later", math.inf])
 def test_bad_compute_delay_is_named(bad):
     with pytest.raises(ValueError, match="compute_delay"):
-        simulate(PLANT, Counter(), [0.0, 0.0, 0.0, 0.0], 0.05, compute_delay=bad)
+        simulate(PLANT, Counter(), [0.0, 0.0, 0.0, 0.0], 0.05, loop=Loop(compute_delay=bad))
 
 
 def test_scenario_key_round_trips_and_leaves_the_fused_kernel():

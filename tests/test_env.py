@@ -437,7 +437,7 @@ def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state(
         assert np.array_equal(obs, obs0)               # 1e6 s ago: before the episode
     assert trunc and not np.array_equal(info["state"], obs0)
     # a history of 50 env steps of 10 plant steps, not 1e9 states (32 GB)
-    assert env._ring.shape == (50 * 10 + 1, 4)
+    assert env._line.ring.shape == (50 * 10 + 1, 4)
     with pytest.raises(RuntimeError, match="truncated"):
         env.step([0.0])                                # past its end the history is gone
     assert time.perf_counter() - t0 < 30.0              # rolling 1e9 states would take hours
@@ -459,4 +459,4 @@ def test_delayed_ring_buffer_equals_a_plain_history():
         obs, *_ , info = env.step([30.0 * math.sin(k)])
         truth.append(info["state"])
         assert np.array_equal(obs, truth[max(0, len(truth) - 1 - n_delay)]), k
-    assert env._ring.shape == (n_delay + 1, 4)
+    assert env._line.ring.shape == (n_delay + 1, 4)

@@ -22,6 +22,7 @@ from analysis.simulation.batch import rollout_generic, rollout_law
 from analysis.simulation.fused import N_SENSING, SE_DELAY, SE_NOISY, SE_ON, SE_SENSOR, sensing_row
 from controllers import LQG, LQR, PID
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
+from plant.sensors import noise_sensor
 
 PLANT = CartPole(PAPER)
 CTMS_PLANT = CartPole(CTMS)
@@ -29,11 +30,11 @@ GAINS = (-308.08, -63.55, -94.96)
 S0 = (0.0, 0.0, math.pi / 4, 0.0)
 
 SENSINGS = {
-    "noise": dict(noise_std=0.002, seed=3),
-    "noise per state": dict(noise_std=[0.0, 0.01, 0.003, 0.0], seed=11),
-    "delay": dict(delay=0.0031),
+    "noise": dict(sensor=noise_sensor(0.002), seed=3),
+    "noise per state": dict(sensor=noise_sensor([0.0, 0.01, 0.003, 0.0]), seed=11),
+    "delay": dict(sensor=noise_sensor(delay=0.0031)),
     "encoders": dict(sensor=ENCODERS),
-    "noise and delay": dict(noise_std=1e-3, seed=5, delay=0.004),
+    "noise and delay": dict(sensor=noise_sensor(1e-3, 0.004), seed=5),
     "a noisy, biased, quantised, delayed angle": dict(
         sensor=Sensor(outputs=("theta",), resolution=1e-3, noise_std=0.01, bias=2e-3,
                       delay=0.002), seed=4),
@@ -42,7 +43,7 @@ SENSINGS = {
 
 def entry(kw):
     """The sensing row of :func:`rollout_law` for ``simulate``'s keyword arguments."""
-    return (kw.get("noise_std", 0.0), kw.get("delay", 0.0), kw.get("seed"), kw.get("sensor"))
+    return (kw.get("sensor"), kw.get("seed"))
 
 
 def fused_one(plant, controller, s0, t_final, kw, **opts):
@@ -94,10 +95,10 @@ def test_the_noise_is_the_simulate_draw_and_moves_the_run():
     kw = SENSINGS["noise"]
     a = fused_one(PLANT, PID(*GAINS), S0, 1.0, kw)
     b = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(kw, seed=4))
-    exact = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(noise_std=0.0))
+    exact = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(sensor=noise_sensor(0.0)))
     assert not np.array_equal(a.s, b.s) and not np.array_equal(a.s, exact.s)
-    c = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(noise_std=0.002, seed=None))
-    d = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(noise_std=0.002, seed=None))
+    c = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(sensor=noise_sensor(0.002), seed=None))
+    d = fused_one(PLANT, PID(*GAINS), S0, 1.0, dict(sensor=noise_sensor(0.002), seed=None))
     assert not np.array_equal(c.s, d.s)
     # the first command is the PID's on the first noisy angle, drawn here by hand
     z = np.random.default_rng(3).standard_normal(4)
@@ -108,10 +109,10 @@ def test_the_noise_is_the_simulate_draw_and_moves_the_run():
 
 def test_a_delayed_sensor_hands_the_law_the_old_state():
     """With a delay of d steps the first d samples see s0: the force is the one of s0."""
-    res = fused_one(PLANT, PID(*GAINS), S0, 0.05, dict(delay=0.005))
+    res = fused_one(PLANT, PID(*GAINS), S0, 0.05, dict(sensor=Sensor(delay=0.005)))
     u0 = res.u[0, 0]
     assert u0 == -500.0                     # saturated on theta0 = pi/4
-    tr = simulate(PLANT, PID(*GAINS), S0, 0.05, delay=0.005)
+    tr = simulate(PLANT, PID(*GAINS), S0, 0.05, sensor=Sensor(delay=0.005))
     assert np.array_equal(res.u[0], tr.u)
     # the derivative of a standing measurement is zero: samples 1..4 give Kp e + Ki I alone
     e = S0[2]
@@ -132,28 +133,33 @@ def test_sensing_rows_of_the_kernel():
 
 
 def test_only_a_compute_delay_needs_the_harness():
-    assert kernel_takes(()) and kernel_takes([(0.1, 0.0, 1)]) and \
-        kernel_takes([(0.0, 0.0, None, ENCODERS, None)])
-    assert not kernel_takes([(0.0, 0.0, None, None, 0.01)])
+    assert kernel_takes(()) and kernel_takes([(noise_sensor(0.1), 1)]) and \
+        kernel_takes([(ENCODERS, None, None)])
+    assert not kernel_takes([(None, None, 0.01)])
     with pytest.raises(ValueError, match="compute_delay"):
         law = PID(*GAINS).compiled_law()
         rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3, "paper", None, True, False,
-                    None, [(0.0, 0.0, None, None, 0.01)])
+                    None, [(None, None, 0.01)])
 
 
-@pytest.mark.parametrize("bad, match", [((0.1, 0.0, -1), "seed"), ((0.1, 0.0, 1.5), "seed"),
-                                        ((-0.1, 0.0, 1), "noise_std"),
-                                        ((0.0, -1.0, 1), "delay"),
-                                        ((0.1, 0.0, 1, ENCODERS), "noise_std, delay")])
-def test_bad_sensing_is_refused_before_any_work(bad, match, monkeypatch):
+@pytest.mark.parametrize("bad, error, match", [
+    (lambda: (noise_sensor(0.1), -1), ValueError, "seed"),
+    (lambda: (noise_sensor(0.1), 1.5), ValueError, "seed"),
+    (lambda: (noise_sensor(-0.1), 1), ValueError, "noise_std"),
+    (lambda: (noise_sensor(0.0, -1.0), 1), ValueError, "delay"),
+    (lambda: (Sensor(delay=2e4), 1), ValueError, "sensor.delay"),
+    (lambda: (0.1, 0.0, 1), TypeError, "sensor"),
+    (lambda: (ENCODERS,), ValueError, "sensing"),
+])
+def test_bad_sensing_is_refused_before_any_work(bad, error, match, monkeypatch):
     def no_kernel(law):
         raise AssertionError("the kernel ran")
 
     monkeypatch.setattr(batch_module, "kernels", no_kernel)
     law = PID(*GAINS).compiled_law()
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(error, match=match):
         rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3, "paper", None, True, False,
-                    None, [bad])
+                    None, [bad()])
 
 
 def _no_generic(*args, **kwargs):
@@ -162,7 +168,7 @@ def _no_generic(*args, **kwargs):
 
 def test_rollout_batch_keeps_sensed_rows_compiled_and_equal_to_the_generic_rows(monkeypatch):
     s0 = np.array([[0.0, 0.0, 0.3, 0.0], [0.0, 0.0, -0.2, 0.1], [0.1, 0.0, 0.5, 0.0]])
-    sensing = [(0.002, 0.0, 1), (0.0, 0.003, None), (0.0, 0.0, 2, ENCODERS)]
+    sensing = [(noise_sensor(0.002), 1), (noise_sensor(delay=0.003), None), (ENCODERS, 2)]
     generic = rollout_generic(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing, parallel=False)
     monkeypatch.setattr(batch_module, "rollout_generic", _no_generic)
     fused = rollout_batch(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing, parallel=False)
@@ -176,16 +182,16 @@ def test_rollout_batch_keeps_sensed_rows_compiled_and_equal_to_the_generic_rows(
                                   np.delete(generic.stats, seq, 1))
     np.testing.assert_allclose(fused.stats[:, seq], generic.stats[:, seq], rtol=1e-12)
     # one shared row: every rollout draws its own noise from that seed, as simulate would
-    shared = rollout_batch(PLANT, PID(*GAINS), s0, 1.0, sensing=[(0.002, 0.0, 7)])
+    shared = rollout_batch(PLANT, PID(*GAINS), s0, 1.0, sensing=[(noise_sensor(0.002), 7)])
     for i in range(3):
-        tr = simulate(PLANT, PID(*GAINS), s0[i], 1.0, noise_std=0.002, seed=7)
+        tr = simulate(PLANT, PID(*GAINS), s0[i], 1.0, sensor=noise_sensor(0.002), seed=7)
         assert_rollout_equals(shared, i, tr)
 
 
 def test_rollout_batch_refuses_a_sensor_the_controller_cannot_read():
     with pytest.raises(ValueError, match="x_dot, theta_dot"):
         rollout_batch(CTMS_PLANT, LQR(CTMS_PLANT), [0, 0, 0.1, 0], 0.1,
-                      sensing=[(0.0, 0.0, None, ENCODERS)])
+                      sensing=[(ENCODERS, None)])
 
 
 class _InProcess:

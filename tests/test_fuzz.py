@@ -33,7 +33,7 @@ from hypothesis import strategies as st
 from analysis import (Trajectory, compute_metrics, margins, pid_stability_region, simulate,
                       simulate_feedback_batch, simulate_pid_batch, tune_pid)
 from controllers import LQR, PID
-from plant import (CTMS, ENCODERS, FULL_STATE, GYM, PAPER, CartPole, PlantParams, Sensor,
+from plant import (CTMS, ENCODERS, FULL_STATE, GYM, PAPER, CartPole, Loop, PlantParams, Sensor,
                    cart_tf, discretize, linearize, pendulum_tf, preset)
 
 #: Seconds a single call may take (the harness refuses runs that would take longer).
@@ -99,6 +99,14 @@ def _kwargs(spec: dict, k: int | None = None):
     return st.fixed_dictionaries({name: _arg(good, bad, k) for name, (good, bad) in
                                   spec.items()}).map(
         lambda d: {n: v for n, v in d.items() if v is not OMIT})
+
+
+def _simulate_call(kw):
+    """``simulate`` with the fuzzed ``disturbance`` and ``theta_limit`` in its ``Loop``."""
+    kw = dict(kw)
+    stages = {k: kw.pop(k) for k in ("disturbance", "theta_limit") if k in kw}
+    return simulate(**{"plant": PLANT, "controller": PID(-200, -20, -100, dt=1e-3),
+                       "s0": [0, 0, 0.1, 0], "t_final": 0.02, "loop": Loop(**stages), **kw})
 
 
 def floats(lo, hi):
@@ -470,8 +478,8 @@ CASES = [
          _kwargs({"s": STATE, "t": (floats(0, 10), BAD_SCALARS)}, k=3),
          _lqr_call, _check_command, 40),
     Case("simulate", ("plant", "controller", "s0", "t_final", "dt", "integrator",
-                      "disturbance", "noise_std", "seed", "delay", "theta_limit",
-                      "record_info", "sensor", "sensor.delay"),
+                      "disturbance", "seed", "theta_limit", "record_info", "sensor",
+                      "sensor.delay"),
          _kwargs({"plant": (GOOD_PLANT, BAD_PLANTS),
                   "controller": (st.sampled_from([PID(-200, -20, -100), LQR_PAPER]),
                                  [None, PLANT, "pid", lambda t, s: 0.0,
@@ -479,16 +487,13 @@ CASES = [
                                   PID(1e308, 1e308, 1e308)]),
                   "s0": STATE, "t_final": T_FINAL, "dt": DT, "integrator": INTEGRATOR,
                   "disturbance": (st.sampled_from([None, lambda t: 1.0]), [3.0, "f"]),
-                  "noise_std": (st.sampled_from([0.0, 1e-3, [0, 0, 1e-3, 0]]),
-                                BAD_SCALARS + BAD_VECTORS),
                   "seed": (st.sampled_from([None, 0, 7]), BAD_SCALARS + [-1, 2 ** 70]),
-                  "delay": (st.sampled_from([0.0, 0.002]), BAD_SCALARS + [1e300]),
                   "theta_limit": THETA_LIMIT, "record_info": FLAG,
                   "sensor": (st.sampled_from([None, FULL_STATE, ENCODERS,
-                                              Sensor(outputs=("theta",), noise_std=1e-3)]),
-                             ["encoders", 3, Sensor(delay=1e6)])}, k=13),
-         lambda kw: simulate(**{"plant": PLANT, "controller": PID(-200, -20, -100, dt=1e-3),
-                                "s0": [0, 0, 0.1, 0], "t_final": 0.02, **kw}),
+                                              Sensor(outputs=("theta",), noise_std=1e-3),
+                                              Sensor(noise_std=[0, 0, 1e-3, 0], delay=0.002)]),
+                             ["encoders", 3, Sensor(delay=1e6)])}, k=11),
+         lambda kw: _simulate_call(kw),
          _check_traj, 150),
     Case("simulate_pid_batch", ("plant", "gains", "s0", "t_final", "dt", "integrator", "pid",
                                 "theta_limit", "record", "parallel"),

@@ -25,7 +25,7 @@ from analysis import simulate
 from analysis.identification.fit import identify
 from analysis.identification.logfile import read_log
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
-from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor
+from plant import ENCODERS, FULL_STATE, PAPER, CartPole, Loop, PlantParams, Sensor
 from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs,
                              classify, floats)
 
@@ -140,8 +140,8 @@ def _check_action(u):
 
 def _loop(kw):
     ctrl = _User(kw.get("output", 1.0), kw.get("info", {"a": 1.0}))
-    return simulate(PLANT, ctrl, [0, 0, 0.1, 0], 0.01, disturbance=kw.get("disturbance"),
-                    record_info=True, compute_delay=kw.get("compute_delay", 0.0))
+    loop = Loop(disturbance=kw.get("disturbance"), compute_delay=kw.get("compute_delay", 0.0))
+    return simulate(PLANT, ctrl, [0, 0, 0.1, 0], 0.01, loop=loop, record_info=True)
 
 
 def _check_traj(tr):

@@ -15,10 +15,11 @@ import pytest
 
 from analysis import Trajectory, simulate
 from analysis.simulation.harness import (MAX_STEPS, _info_row, check_memory, check_run,
-                              controller_reads, sample_ratio)
+                                         controller_reads)
 from controllers import LQR, PID
-from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
-from plant.simulator import STATUS_MESSAGES
+from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Loop, Sensor
+from plant.sensors import noise_sensor
+from plant.simulator import STATUS_MESSAGES, hold_steps
 from plant.simulator import advance as _advance
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_real
 
@@ -35,7 +36,7 @@ def legacy_simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper",
     if not callable(controller) or not hasattr(controller, "reset"):
         raise TypeError("controller must implement the Controller interface "
                         "(__call__(t, s), reset(), dt)")
-    ratio = sample_ratio(getattr(controller, "dt", None), dt)
+    ratio = hold_steps("controller dt", getattr(controller, "dt", None), dt, MAX_STEPS)
     if disturbance is not None and not callable(disturbance):
         raise TypeError("disturbance must be a callable disturbance(t) -> force, or None")
     try:
@@ -231,21 +232,31 @@ def test_trajectories_are_bit_identical_to_the_loop_they_replaced(case, integrat
     plant, make, kw = CASES[case]
     t_final = 3.0 if case in ("paper", "disturbance", "controller dt", "lqr") else 1.0
     s0 = [0.0, 0.0, math.pi / 4 if plant is PLANT else 0.1, 0.0]
-    new = simulate(plant, make(), s0, t_final, 1e-3, integrator, **kw)
+    # the old loop's noise_std/delay are a sensor of the new one (the one spelling), its
+    # disturbance and theta_limit stages of the Loop
+    new_kw = {k: v for k, v in kw.items() if k in ("seed", "record_info")}
+    sensor = noise_sensor(kw.get("noise_std", 0.0), kw.get("delay", 0.0))
+    loop = Loop(disturbance=kw.get("disturbance"), theta_limit=kw.get("theta_limit"))
+    new = simulate(plant, make(), s0, t_final, 1e-3, integrator, sensor=sensor, loop=loop,
+                   **new_kw)
     old = legacy_simulate(plant, make(), s0, t_final, 1e-3, integrator, **kw)
+    if sensor is not None:
+        assert new.meta["sensor"] == "noise_std/delay"
+        new = replace(new, meta={k: v for k, v in new.meta.items() if k != "sensor"})
     assert_same(new, old)
     if case in ("theta limit", "bad command", "overflow"):
         assert not new.completed
 
 
-def test_the_shortcuts_equal_the_sensor_they_build():
+def test_noise_sensor_is_the_full_state_sensor_with_that_noise_and_delay():
     kw = dict(seed=9)
-    a = simulate(PLANT, PID_PAPER(dt=0.002), [0, 0, 0.3, 0], 1.0, noise_std=[0, 0, 2e-3, 0],
-                 delay=0.003, **kw)
+    a = simulate(PLANT, PID_PAPER(dt=0.002), [0, 0, 0.3, 0], 1.0,
+                 sensor=noise_sensor([0, 0, 2e-3, 0], 0.003), **kw)
     b = simulate(PLANT, PID_PAPER(dt=0.002), [0, 0, 0.3, 0], 1.0,
                  sensor=Sensor(noise_std=[0, 0, 2e-3, 0], delay=0.003), **kw)
     np.testing.assert_array_equal(a.s, b.s)
     np.testing.assert_array_equal(a.u, b.u)
+    assert noise_sensor(0.0, 0.0) is None and noise_sensor([0.0] * 4) is None
     # FULL_STATE is no sensor at all, to the bit; the trajectory names a sensor given
     plain = simulate(PLANT, PID_PAPER(), [0, 0, 0.3, 0], 1.0)
     full = simulate(PLANT, PID_PAPER(), [0, 0, 0.3, 0], 1.0, sensor=FULL_STATE)
@@ -254,13 +265,10 @@ def test_the_shortcuts_equal_the_sensor_they_build():
                                            if k != "sensor"}))
 
 
-def test_a_sensor_beside_the_shortcuts_is_refused():
-    for kw in (dict(noise_std=0.01), dict(delay=0.01), dict(noise_std=[0, 0, 1e-3, 0])):
-        with pytest.raises(ValueError, match="noise_std, delay"):
+def test_the_sensor_is_the_one_spelling_of_noise_and_delay():
+    for kw in (dict(noise_std=0.01), dict(delay=0.01), dict(noise_std=0.0, delay=0.0)):
+        with pytest.raises(TypeError, match="noise_std|delay"):
             simulate(PLANT, PID_PAPER(), [0, 0, 0.1, 0], 0.1, sensor=ENCODERS, **kw)
-    # the defaults given explicitly are fine
-    simulate(PLANT, PID_PAPER(), [0, 0, 0.1, 0], 0.01, sensor=ENCODERS, noise_std=0.0,
-             delay=0.0)
     with pytest.raises(TypeError, match="sensor"):
         simulate(PLANT, PID_PAPER(), [0, 0, 0.1, 0], 0.01, sensor="encoders")
     with pytest.raises(ValueError, match="sensor.delay"):

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from analysis import Trajectory, simulate, simulate_feedback_batch, simulate_pid_batch
 from controllers import PID
-from plant import PAPER, CartPole, PlantParams, preset
+from plant import PAPER, CartPole, Loop, PlantParams, Sensor, preset
 
 PLANT = CartPole(PAPER)
 GOOD_S0 = [0.0, 0.0, 0.1, 0.0]
@@ -49,29 +49,49 @@ def names_in(message: str, names) -> bool:
     (dict(integrator="RK4"), "integrator"),
     (dict(theta_limit=0.0), "theta_limit"), (dict(theta_limit=-1.0), "theta_limit"),
     (dict(theta_limit=math.nan), "theta_limit"),
-    (dict(noise_std=-0.1), "noise_std"), (dict(noise_std=math.nan), "noise_std"),
-    (dict(noise_std=[0.1, 0.1]), "noise_std"), (dict(noise_std=np.zeros((2, 4))), "noise_std"),
-    (dict(noise_std="loud"), "noise_std"),
-    (dict(delay=-1e-3), "delay"), (dict(delay=math.nan), "delay"),
+    (dict(sensor=Sensor(delay=20.0), dt=1e-6), "sensor.delay"),
     (dict(seed=-1), "seed"), (dict(seed="abc"), "seed"),
 ])
 def test_simulate_rejects_bad_input_before_work(kwargs, name):
     args = dict(plant=PLANT, controller=Untouchable(), s0=GOOD_S0, t_final=0.01)
     args.update(kwargs)
     with pytest.raises(ValueError) as exc:
+        _with_loop(args)
         simulate(**args)
     assert names_in(str(exc.value), [name]), str(exc.value)
 
 
 @pytest.mark.parametrize("kwargs, name", [
+    (dict(noise_std=-0.1), "noise_std"), (dict(noise_std=math.nan), "noise_std"),
+    (dict(noise_std=[0.1, 0.1]), "noise_std"), (dict(noise_std=np.zeros((2, 4))), "noise_std"),
+    (dict(noise_std="loud"), "noise_std"),
+    (dict(delay=-1e-3), "delay"), (dict(delay=math.nan), "delay"),
+])
+def test_the_sensor_of_a_simulation_rejects_bad_noise_and_delay(kwargs, name):
+    with pytest.raises((ValueError, TypeError)) as exc:
+        simulate(PLANT, Untouchable(), GOOD_S0, 0.01, sensor=Sensor(**kwargs))
+    assert names_in(str(exc.value), [name]), str(exc.value)
+
+
+@pytest.mark.parametrize("kwargs, name", [
     (dict(plant=PAPER), "plant"), (dict(controller=lambda t, s: 0.0), "controller"),
-    (dict(disturbance=3.0), "disturbance"),
+    (dict(disturbance=3.0), "disturbance"), (dict(loop="fast"), "loop"),
+    (dict(sensor="encoders"), "sensor"),
 ])
 def test_simulate_rejects_wrong_kinds_of_object(kwargs, name):
     args = dict(plant=PLANT, controller=Untouchable(), s0=GOOD_S0, t_final=0.01)
     args.update(kwargs)
     with pytest.raises(TypeError, match=name):
+        _with_loop(args)
         simulate(**args)
+
+
+def _with_loop(args):
+    """Move the loop's stages among ``args`` into ``args["loop"]`` (a Loop checks them)."""
+    stages = {k: args.pop(k) for k in ("compute_delay", "disturbance", "theta_limit")
+              if k in args}
+    if stages:
+        args["loop"] = Loop(**stages)
 
 
 def test_controller_with_bad_dt():

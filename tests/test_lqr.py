@@ -15,7 +15,7 @@ from analysis import (
     simulate_pid_batch,
 )
 from controllers import LQR
-from plant import CTMS, GYM, PAPER, CartPole
+from plant import CTMS, GYM, PAPER, CartPole, Loop
 
 from .reference import linear_model
 
@@ -156,9 +156,9 @@ def test_balances_the_paper_plant_from_45_degrees_and_returns_the_cart():
 def test_integral_action_rejects_a_constant_push():
     plant = CartPole(PAPER).with_params(friction="none")
     push = 20.0
-    plain = simulate(plant, LQR(plant), [0, 0, 0, 0], 40.0, disturbance=lambda t: push)
+    plain = simulate(plant, LQR(plant), [0, 0, 0, 0], 40.0, loop=Loop(disturbance=lambda t: push))
     lqr_i = LQR(plant, integral_action=True)
-    integ = simulate(plant, lqr_i, [0, 0, 0, 0], 40.0, disturbance=lambda t: push)
+    integ = simulate(plant, lqr_i, [0, 0, 0, 0], 40.0, loop=Loop(disturbance=lambda t: push))
     # without integral: at rest u = -K_x x must cancel the push, x = push / K_x
     assert plain.s[-1, 0] == pytest.approx(push / LQR(plant).K[0, 0], rel=1e-4)
     assert abs(integ.s[-1, 0]) < 1e-4

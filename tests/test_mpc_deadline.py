@@ -18,7 +18,7 @@ import pytest
 
 from analysis import simulate
 from controllers import MPC
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Loop
 
 NOMINAL = CartPole(PAPER)
 TICK = 2.0 ** -8            # s per clock reading: binary fractions keep the sums exact
@@ -116,7 +116,7 @@ def test_every_call_ends_within_a_tick_of_the_deadline_under_hard_starts():
     mpc, _ = on_clock(MPC(NOMINAL, deadline=deadline), TICK)
     missed, cut_solves, times = 0, 0, []
     for plant, s0 in hard_starts(8):
-        tr = simulate(plant, mpc, s0, 1.0, integrator="rk4", theta_limit=math.pi / 2)
+        tr = simulate(plant, mpc, s0, 1.0, integrator="rk4", loop=Loop(theta_limit=math.pi / 2))
         r = round(mpc.dt / tr.dt)
         st, dm = tr.info["solve_time"][::r], tr.info["deadline_missed"][::r]
         assert np.all(dm[st > deadline] == 1.0)             # every slow call is reported

@@ -14,7 +14,7 @@ from analysis.scenarios.scenario import load_scenarios
 from analysis.evaluation.verdict import success, tail_max_abs_theta
 from controllers import MPC, ExtendedKalmanFilter, OffsetFreeMPC
 from controllers.estimators.ekf import default_disturbance_variance
-from plant import ENCODERS, PAPER, CartPole
+from plant import ENCODERS, PAPER, CartPole, Loop
 from analysis import SUITE_DIR
 
 PLANT = CartPole(PAPER)
@@ -47,7 +47,7 @@ def test_ekf_estimates_a_constant_push_in_open_loop():
     ekf = ExtendedKalmanFilter(plant, ENCODERS, 0.02, disturbance=True, QD=1.0,
                                x0=[0.0, 0.0, math.pi, 0.0])
     tr = simulate(plant, _Zero(), [0.0, 0.0, math.pi, 0.0], 3.0, integrator="rk4",
-                  disturbance=lambda t: 5.0)
+                  loop=Loop(disturbance=lambda t: 5.0))
     for k in range(0, 3001, 20):
         x = ekf.update(k * 1e-3, [tr.s[k, 0], np.nan, tr.s[k, 2], np.nan], 0.0)
     assert x.shape == (5,) and ekf.P.shape == (5, 5)
@@ -68,7 +68,7 @@ class _Zero:
 @pytest.mark.slow
 def test_no_steady_state_error_under_a_constant_push():
     tr = simulate(PLANT, OffsetFreeMPC(PLANT), [0.0, 0.0, 0.1, 0.0], 15.0,
-                  disturbance=_push)
+                  loop=Loop(disturbance=_push))
     assert tr.completed, tr.message
     last = slice(-1000, None)
     assert np.max(np.abs(tr.s[last, 0])) < 1e-4          # cart back at x_ref = 0
@@ -76,7 +76,7 @@ def test_no_steady_state_error_under_a_constant_push():
     assert tr.info["xhat[4]"][-1] == pytest.approx(PUSH, rel=1e-3)
     # without the disturbance state the same MPC is left oscillating about an offset
     plain = simulate(PLANT, MPC(PLANT, dt=0.02, horizon=50), [0.0, 0.0, 0.1, 0.0], 15.0,
-                     disturbance=_push)
+                     loop=Loop(disturbance=_push))
     assert np.max(np.abs(plain.s[last, 0])) > 100 * np.max(np.abs(tr.s[last, 0]))
 
 

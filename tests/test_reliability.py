@@ -25,7 +25,7 @@ from analysis import (Trajectory, compute_metrics, simulate, simulate_feedback_b
 from analysis.simulation.harness import MAX_RECORD_BYTES, MAX_STEPS
 from analysis.evaluation.trajectory import atomic_write_bytes
 from controllers import LQR, PID
-from plant import PAPER, CartPole, PlantParams, linearize, pendulum_tf
+from plant import PAPER, CartPole, Loop, PlantParams, linearize, pendulum_tf
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_real, check_state
 from reports.cli import main
 from reports.figures.plots import response_figure, save_figure
@@ -285,7 +285,7 @@ def test_harness_names_a_controller_or_disturbance_returning_no_number():
     with pytest.raises(TypeError, match="controller"):
         simulate(PLANT, Silent(), S0, 0.01)
     with pytest.raises(TypeError, match="disturbance"):
-        simulate(PLANT, PID(0, 0, 0), S0, 0.01, disturbance=lambda t: "1 N")
+        simulate(PLANT, PID(0, 0, 0), S0, 0.01, loop=Loop(disturbance=lambda t: "1 N"))
 
 
 # -- 6. Trajectory and metrics ---------------------------------------------------------------

@@ -15,6 +15,7 @@ from analysis.robustness.sweeps import METRICS, is_success
 from analysis.robustness.attraction import ROA, region_of_attraction
 from analysis.experiments.lineup import default_controllers
 from plant.sampling import draw_sample
+from plant.sensors import noise_sensor
 from analysis.robustness.sampled import monte_carlo, rerun_sample, wilson_interval
 from controllers import LQR, PID
 from plant import PAPER, CartPole
@@ -126,8 +127,8 @@ def test_noise_and_delay_are_sampled_and_run_fused_as_the_harness_runs_them():
     assert r.fused                  # the fused kernel has the measurement stage
     for i, s in enumerate(mc.samples):      # each sample equals the harness's run of it
         tr = simulate(CartPole(s.params), PID(-308.08, -63.55, -94.96),
-                      (0, 0, math.pi / 4, 0), 1.0, noise_std=s.noise_std, seed=s.noise_seed,
-                      delay=s.delay)
+                      (0, 0, math.pi / 4, 0), 1.0, sensor=noise_sensor(s.noise_std, s.delay),
+                      seed=s.noise_seed)
         th = tr.s[1:, 2]
         assert r.metrics["rmse"][i] == math.sqrt(np.sum(th * th) / th.size)
         assert r.metrics["max_abs_x"][i] == np.max(np.abs(tr.s[:, 0]))

@@ -16,7 +16,7 @@ from analysis.robustness.sweeps import is_success
 from controllers import LQG, LQR, PID
 from controllers.base import compiled_law_of
 from controllers.pid import PAPER_GAIN_SETS
-from plant import ENCODERS, PAPER, CartPole
+from plant import ENCODERS, PAPER, CartPole, Loop
 
 PLANT = CartPole(PAPER)
 ENC = Scenario(name="enc", s0=(0.0, 0.0, 0.3, 0.0), t_final=4.0, sensor=ENCODERS,
@@ -39,7 +39,7 @@ def test_a_sensor_scenario_runs_every_sample_with_its_sensor():
             # the same run, by hand: the sample's plant under the scenario's sensor
             by_hand = simulate(CartPole(mc.samples[i].params), factory(PLANT), ENC.s0,
                                ENC.t_final, sensor=ENCODERS, seed=mc.samples[i].noise_seed,
-                               theta_limit=ENC.theta_limit)
+                               loop=Loop(theta_limit=ENC.theta_limit))
             assert np.array_equal(tr.s, by_hand.s)
             assert res.metrics["rmse"][i] == pytest.approx(compute_metrics(tr).rmse,
                                                            rel=1e-12)
@@ -60,5 +60,5 @@ def test_lqg_runs_fused_with_per_row_plants_and_matches_the_harness():
     assert res.fused
     for i in (0, 5):
         tr = simulate(CartPole(mc.samples[i].params), LQG(PLANT), paper.s0, paper.t_final,
-                      theta_limit=paper.theta_limit)
+                      loop=Loop(theta_limit=paper.theta_limit))
         assert res.metrics["rmse"][i] == pytest.approx(compute_metrics(tr).rmse, rel=1e-9)

@@ -12,8 +12,9 @@ import pytest
 from analysis import simulate
 from analysis.scenarios.scenario import DEFAULT_S0, Scenario, load_scenarios
 from plant.disturbances import Disturbance, DisturbanceForce
+from plant.sensors import noise_sensor
 from controllers import PID
-from plant import CTMS, PAPER, CartPole
+from plant import CTMS, PAPER, CartPole, Loop
 
 SUITE = Path(__file__).resolve().parent.parent / "analysis" / "scenarios" / "suite"
 
@@ -170,8 +171,8 @@ def test_scenario_simulate_applies_every_setting():
                                  "duration": 0.1}])
     pid = PID(-200.0, -20.0, -100.0, dt=0.005)
     got = sc.simulate(pid)
-    want = simulate(CartPole(PAPER), PID(-200.0, -20.0, -100.0, dt=0.005), sc.s0, 1.0,
-                    disturbance=sc.disturbance(), noise_std=0.001, seed=3, delay=0.002)
+    want = simulate(CartPole(PAPER), PID(-200.0, -20.0, -100.0, dt=0.005), sc.s0, 1.0, sensor=noise_sensor(0.001, 0.002), seed=3,
+                    loop=Loop(disturbance=sc.disturbance()))
     assert np.array_equal(got.s, want.s)
     assert np.sum(got.info["disturbance"]) * sc.dt == pytest.approx(5.0)
 

@@ -13,6 +13,7 @@ import pytest
 from analysis import simulate
 from controllers import PID
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
+from plant.sensors import noise_sensor
 from plant.sensors import (CART_ENCODER_RESOLUTION, PRESET_SENSORS, ROD_ENCODER_RESOLUTION,
                            STATE_NAMES, missing_outputs, sensor_from)
 
@@ -144,9 +145,9 @@ class Seen:
         return -200.0 * y[2]
 
 
-def test_noise_in_the_loop_is_identical_to_noise_std():
+def test_noise_in_the_loop_is_identical_to_noise_sensor():
     a, b = Seen(), Seen()
-    ta = simulate(CartPole(PAPER), a, [0, 0, 0.1, 0], 0.5, noise_std=0.01, seed=3)
+    ta = simulate(CartPole(PAPER), a, [0, 0, 0.1, 0], 0.5, sensor=noise_sensor(0.01), seed=3)
     tb = simulate(CartPole(PAPER), b, [0, 0, 0.1, 0], 0.5, sensor=Sensor(noise_std=0.01),
                   seed=3)
     np.testing.assert_array_equal(ta.s, tb.s)

@@ -26,7 +26,8 @@ from analysis.simulation.fused import (ST_DONE, ST_MAX_ABS_U, ST_MAX_ABS_X, ST_S
                                        ST_SUM_ABS_TH, ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2,
                                        ST_THD, ST_X)
 from controllers import PID
-from plant import CTMS, PAPER, CartPole
+from plant import CTMS, PAPER, CartPole, Loop, Sensor
+from plant.sensors import noise_sensor
 
 PAPER_GAINS = [(-200.0, 0.0, 0.0), (-200.0, 0.0, -100.0), (-200.0, -20.0, -100.0),
                (-308.08, -63.55, -94.96)]
@@ -178,7 +179,7 @@ def test_npz_files_written_before_the_rename_still_read(tmp_path):
 
 
 def test_a_rollout_names_its_status_apart_from_a_solver_status():
-    tr = simulate(CartPole(PAPER), PID(-1, 0, 0), [0, 0, 0.1, 0], 1.0, theta_limit=0.5)
+    tr = simulate(CartPole(PAPER), PID(-1, 0, 0), [0, 0, 0.1, 0], 1.0, loop=Loop(theta_limit=0.5))
     assert not tr.completed and tr.meta["rollout_status"] == 2      # STATUS_THETA_LIMIT
     assert "status" not in tr.meta
 
@@ -260,7 +261,7 @@ def test_force_saturates_at_the_plant_limit():
 def test_disturbance_is_an_external_force_added_after_saturation():
     d = lambda t: 100.0 + 30.0 * math.sin(7 * t)       # noqa: E731
     plant = CartPole(PAPER)
-    a = simulate(plant, Recorder(lambda t, s: 1e4), [0, 0, 0.1, 0], 0.5, disturbance=d)
+    a = simulate(plant, Recorder(lambda t, s: 1e4), [0, 0, 0.1, 0], 0.5, loop=Loop(disturbance=d))
     # same net force from an unlimited actuator that pushes 500 + d(t)
     unlimited = CartPole(replace(PAPER, force_limit=math.inf))
     b = simulate(unlimited, Recorder(lambda t, s: 500.0 + d(t)), [0, 0, 0.1, 0], 0.5)
@@ -272,7 +273,7 @@ def test_disturbance_is_an_external_force_added_after_saturation():
 def test_disturbance_moves_a_cart_at_rest():
     plant = CartPole(replace(CTMS, b=0.0))
     tr = simulate(plant, Recorder(), np.zeros(4), 0.001, dt=0.001, integrator="euler",
-                  disturbance=lambda t: 2.0)
+                  loop=Loop(disturbance=lambda t: 2.0))
     # at theta = 0 the cart equation gives x'' = F J' / (J' (M+m) - m^2 l^2), J' = J + m l^2
     jp = 0.006 + 0.2 * 0.3 ** 2
     assert tr.s[1, 1] == pytest.approx(1e-3 * 2.0 * jp / (jp * 0.7 - (0.2 * 0.3) ** 2), rel=1e-12)
@@ -281,7 +282,8 @@ def test_disturbance_moves_a_cart_at_rest():
 def test_sensor_noise_reproducible_and_with_the_right_spread():
     def run(seed, std):
         ctrl = Recorder(lambda t, s: -50.0 * s[2])
-        tr = simulate(CartPole(CTMS), ctrl, [0, 0, 0.01, 0], 2.0, noise_std=std, seed=seed)
+        tr = simulate(CartPole(CTMS), ctrl, [0, 0, 0.01, 0], 2.0, sensor=noise_sensor(std),
+                      seed=seed)
         meas = np.array([s for _, s in ctrl.calls])
         return tr, meas
 
@@ -307,7 +309,8 @@ def test_sensor_noise_reproducible_and_with_the_right_spread():
 
 def test_measurement_delay():
     ctrl = Recorder(lambda t, s: -30.0 * s[2] - 5.0 * s[3])
-    tr = simulate(CartPole(CTMS), ctrl, [0, 0, 0.1, 0], 0.05, dt=1e-3, delay=0.0031)
+    tr = simulate(CartPole(CTMS), ctrl, [0, 0, 0.1, 0], 0.05, dt=1e-3,
+                  sensor=Sensor(delay=0.0031))
     for k, (_, s) in enumerate(ctrl.calls):      # 0.0031 s rounds to 3 steps
         np.testing.assert_array_equal(s, tr.s[max(k - 3, 0)])
     assert not np.array_equal(tr.s, simulate(CartPole(CTMS), ctrl, [0, 0, 0.1, 0], 0.05).s)
@@ -316,7 +319,7 @@ def test_measurement_delay():
 # -- divergence -----------------------------------------------------------------------------
 def test_theta_limit_stops_the_run():
     plant = CartPole(replace(PAPER, friction="none"))
-    tr = simulate(plant, Recorder(), [0, 0, 0.1, 0], 5.0, theta_limit=1.0)
+    tr = simulate(plant, Recorder(), [0, 0, 0.1, 0], 5.0, loop=Loop(theta_limit=1.0))
     assert not tr.completed
     assert "theta_limit" in tr.message
     assert abs(tr.s[-1, 2]) > 1.0 and np.all(np.abs(tr.s[:-1, 2]) <= 1.0)
@@ -407,7 +410,7 @@ def test_fused_pid_divergence_matches_generic():
     plant = CartPole(PAPER)
     g = (-20.0, 0.0, 0.0)                       # too weak: the rod falls
     batch = simulate_pid_batch(plant, [g], [0, 0, 0.3, 0], 5.0, theta_limit=1.2)
-    tr = simulate(plant, PID(*g), [0, 0, 0.3, 0], 5.0, theta_limit=1.2)
+    tr = simulate(plant, PID(*g), [0, 0, 0.3, 0], 5.0, loop=Loop(theta_limit=1.2))
     assert not tr.completed and not batch.completed[0] and batch.status[0] == 2
     assert batch.n_done[0] == tr.n_steps
     assert batch.messages[0] in tr.message

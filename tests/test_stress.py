@@ -12,7 +12,7 @@ from analysis.linear.stability import margins
 from analysis.robustness.stress import (SWEEP_DT, delay_sweep, noise_sweep, push_state, push_sweep)
 from analysis.evaluation.verdict import success
 from controllers import LQR
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Loop
 
 #: The paper plant without dry friction: the linear loop's own assumptions.
 LINEAR = CartPole(dataclasses.replace(PAPER, friction="none", mu=0.0, name="paper, no friction"))
@@ -52,8 +52,8 @@ def test_the_lqr_fails_near_its_predicted_delay_margin():
     assert np.all(r.runs[i] == 1)
     s0 = (0.0, 0.0, 0.1, 0.0)
     for lag, ok in ((fail - 0.003, True), (fail + 0.003, False)):
-        tr = simulate(LINEAR, LQR(LINEAR, dt=SWEEP_DT), s0, 10.0, compute_delay=lag,
-                      theta_limit=math.pi / 2, record_info=False)
+        tr = simulate(LINEAR, LQR(LINEAR, dt=SWEEP_DT), s0, 10.0, record_info=False,
+                      loop=Loop(compute_delay=lag, theta_limit=math.pi / 2))
         assert success(tr, track=5.0).ok is ok, lag
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from analysis import simulate
 from controllers import LQR, MPC, SwingUp, wrap_angle
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Loop
 
 PLANT = CartPole(PAPER)
 HANGING = [0.0, 0.0, math.pi, 0.0]
@@ -107,7 +107,7 @@ def test_catches_a_rod_released_tilted(theta0):
     from analysis.evaluation.verdict import success
 
     tr = simulate(PLANT, SwingUp(PLANT), [0.0, 0.0, theta0, 0.0], 15.0, integrator="rk4",
-                  theta_limit=math.pi / 2)
+                  loop=Loop(theta_limit=math.pi / 2))
     assert success(tr, 3.0).ok
     assert np.all(tr.info["mode"] == 1.0)
 

@@ -22,7 +22,7 @@ from analysis.tuning.objective import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAIN
 from analysis.scenarios.scenario import Scenario, scenario_grid
 from analysis.tuning.tune import TuningResult, stabilising_bounds
 from controllers import PID
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Loop
 from plant.dynamics import accel_kernel
 from plant.linearization import jacobians
 from reports.cli import main
@@ -262,7 +262,7 @@ def test_a_callable_objective_sees_the_recorded_rollout():
 
 def test_failed_rollouts_get_a_finite_penalty():
     gains = (50.0, 0.0, 0.0)                       # positive gain: the rod falls
-    traj = simulate(PLANT, PID(*gains), S0, 5.0, theta_limit=1.2)
+    traj = simulate(PLANT, PID(*gains), S0, 5.0, loop=Loop(theta_limit=1.2))
     assert not traj.completed
     done = traj.n_steps
     got = evaluate_objective(PLANT, gains, t_final=5.0, theta_limit=1.2,

@@ -15,7 +15,7 @@ from analysis.experiments.lineup import resolve_controllers
 from analysis.identification.logfile import read_log
 from analysis.scenarios.scenario import Scenario
 from controllers import MPC, ExtendedKalmanFilter, KalmanFilter, PolicyController
-from plant import ENCODERS, PAPER, CartPole, PlantParams, Sensor
+from plant import ENCODERS, PAPER, CartPole, Loop, PlantParams, Sensor
 from plant.validation import MAGNITUDE_LIMIT, check_name, check_number, check_options
 from plant.model import check_plant
 from reports.cli import main
@@ -101,8 +101,10 @@ def test_a_policy_action_or_observation_too_large_for_a_float():
      r"^controller.last_info\['a'\] must be a real number"),
 ])
 def test_an_output_too_large_for_a_float_in_the_loop(kwargs, match):
+    kwargs = dict(kwargs)
+    loop = Loop(**{k: kwargs.pop(k) for k in ("compute_delay", "disturbance") if k in kwargs})
     with pytest.raises(ValueError, match=match) as exc:
-        simulate(PLANT, s0=S, t_final=0.01, **kwargs)
+        simulate(PLANT, s0=S, t_final=0.01, loop=loop, **kwargs)
     assert "too large for a float" in one_line(exc)
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant import CartPole
+from plant import CartPole, Loop
 from plant.validation import check_positive, check_real
 
 from plant.disturbances import Disturbance, DisturbanceForce
@@ -235,7 +235,7 @@ def push_response(factory, plant, *, impulse=20.0, duration=0.1, t_push=1.0, t_f
     tolerance = check_positive("tolerance", tolerance)
     push = DisturbanceForce([Disturbance("impulse", t_push, impulse, duration)], dt)
     tr = simulate(plant, factory(plant), (0.0, 0.0, 0.0, 0.0), t_final, dt, integrator,
-                  disturbance=push, theta_limit=theta_limit, record_info=False)
+                  loop=Loop(disturbance=push, theta_limit=theta_limit), record_info=False)
     after = tr.t >= t_push - 1e-12
     th = np.abs(wrap(tr.s[:, 2]))
     x = np.abs(tr.s[:, 0])

@@ -201,8 +201,7 @@ def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, pr
     law = compiled_law_of(controller)
     fused = law is not None and not settings.noisy      # the fused kernel reads the exact state
     sensing = () if not settings.noisy else \
-        ((settings.noise_std, settings.delay, settings.noise_seed, settings.sensor,
-          settings.compute_delay),)
+        ((settings.run_sensor, settings.noise_seed, settings.compute_delay),)
     label = repr(controller) if name is None else str(name)
     if label.startswith("<"):                   # object.__repr__ says nothing useful
         label = type(controller).__name__

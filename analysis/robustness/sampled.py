@@ -37,7 +37,8 @@ import numpy as np
 
 from controllers.base import compiled_law_of
 from plant import CartPole, PlantParams
-from plant.simulator import STATUS_COMPLETED
+from plant.sensors import noise_sensor
+from plant.simulator import STATUS_COMPLETED, Loop
 from plant.validation import check_int, check_real
 from plant.model import check_plant
 
@@ -442,7 +443,7 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
         def rows(a, b, parallel, law=law, fused=fused, factory=factory):
             part = samples[a:b]
             noise = () if not settings.noisy else tuple(
-                (s.noise_std, s.delay, s.noise_seed, settings.sensor, settings.compute_delay)
+                (_sample_sensor(s, settings), s.noise_seed, settings.compute_delay)
                 for s in part)
             return SweepRows(law=law if fused else None, factory=None if fused else factory,
                              nominal=nominal, settings=settings,
@@ -497,9 +498,17 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
                     noise_std=st.noise_std, delay=st.delay, vary=vary)
     controller = controller_factory(CartPole(nominal))
     return simulate(CartPole(s.params), controller, st.s0, st.t_final, st.dt, st.integrator,
-                    noise_std=s.noise_std, seed=s.noise_seed, delay=s.delay,
-                    theta_limit=st.theta_limit, record_info=False, sensor=st.sensor,
-                    compute_delay=st.compute_delay)
+                    sensor=_sample_sensor(s, st), seed=s.noise_seed,
+                    loop=Loop(compute_delay=st.compute_delay, theta_limit=st.theta_limit),
+                    record_info=False)
+
+
+def _sample_sensor(sample, settings):
+    """The sensor of a sample's rollout: the scenario's sensor, or the full state with the
+    sample's own (scaled) noise and delay (a scenario with a sensor has neither)."""
+    if settings.sensor is not None:
+        return settings.sensor
+    return noise_sensor(sample.noise_std, sample.delay)
 
 
 def one_at_a_time(controllers, plant, n, *, parameters=None, spread=0.2, seed=0,

@@ -37,6 +37,7 @@ import numpy as np
 
 from controllers.base import compiled_law_of
 from plant import CartPole
+from plant.sensors import noise_sensor
 from plant.validation import check_int, check_positive, check_real
 
 from analysis.simulation.batch import rollout_batch
@@ -307,15 +308,15 @@ def delay_sweep(plant, factories, levels=DELAY_LEVELS, *, t_final=SWEEP_T_FINAL,
     levels = _check_levels("levels", levels)
     design = plant if design_plant is None else design_plant
     s0 = (0.0, 0.0, theta0, 0.0)
-    nothing = (0.0, 0.0, 0.0, 0.0)
 
     def rows_of(level, _):
-        return [(s0, (nothing, float(level), None))]
+        return [(s0, (noise_sensor(delay=float(level)), None))]
 
     def refine(ctrl, lo, hi):
         steps = np.arange(round(lo * 1e3) + 1, round(hi * 1e3) + 1) * 1e-3
         res = rollout_batch(plant, ctrl, np.tile(s0, (steps.size, 1)), t_final, 1e-3,
-                            integrator, sensing=[(nothing, float(d), None) for d in steps],
+                            integrator, sensing=[(noise_sensor(delay=float(d)), None)
+                                                 for d in steps],
                             theta_limit=math.pi / 2, record=False, parallel=False)
         bad = np.flatnonzero(~_balanced(res))
         return float(steps[bad[0]]) if bad.size else hi
@@ -360,10 +361,10 @@ def noise_sweep(plant, factories, levels=NOISE_LEVELS, *, t_final=SWEEP_T_FINAL,
     unit = np.asarray(NOISE_UNIT)
 
     def rows_of(level, n_seeds):
-        std = tuple(float(v) for v in level * unit)
+        sensor = noise_sensor(tuple(float(v) for v in level * unit))
         if level == 0.0:
-            return [(s0, (std, 0.0, None))]
-        return [(s0, (std, 0.0, seed + k)) for k in range(n_seeds)]
+            return [(s0, (sensor, None))]
+        return [(s0, (sensor, seed + k)) for k in range(n_seeds)]
 
     note = (f"noise std per level 1: {', '.join(f'{v:g}' for v in NOISE_UNIT)} "
             f"(m, m/s, rad, rad/s); {N_SEEDS} seeds per noisy level",)
@@ -397,10 +398,8 @@ def push_sweep(plant, factories, levels=PUSH_LEVELS, *, t_final=SWEEP_T_FINAL,
     levels = _check_levels("levels", levels, low=0.0)
     if levels[0] <= 0.0:
         raise ValueError(f"levels must be impulses > 0 (N s), got {tuple(levels)!r}")
-    nothing = (0.0, 0.0, 0.0, 0.0)
-
     def rows_of(level, _):
-        return [(tuple(push_state(plant, level)), (nothing, 0.0, None))]
+        return [(tuple(push_state(plant, level)), (None, None))]
 
     return _sweep("push", "N s", plant, dict(factories), levels, rows_of, t_final=t_final,
                   integrator=integrator, track=track, sparse=set(sparse),

@@ -150,8 +150,8 @@ class SweepRows:
     params : tuple of PlantParams or None
         One plant per row, or ``None`` (``nominal`` for all).
     sensing : tuple
-        Per row ``(noise_std, delay, noise_seed[, sensor, compute_delay])``, or empty (the
-        exact state); both paths honour it.
+        Per row ``(sensor, seed[, compute_delay])`` (:func:`analysis.simulation.batch.
+        rollout_batch`'s), or empty (the exact state); both paths honour it.
     parallel : bool
         Let the fused kernel use the cores.
     """

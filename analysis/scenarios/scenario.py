@@ -49,7 +49,8 @@ import numpy as np
 from plant import CartPole, PlantParams, Sensor
 from plant.dynamics import INTEGRATORS
 from plant.params import PRESETS
-from plant.sensors import PRESET_SENSORS, sensor_from
+from plant.sensors import PRESET_SENSORS, noise_sensor, sensor_from
+from plant.simulator import Loop
 from plant.validation import check_real, check_state
 from plant.model import check_plant
 from plant.disturbances import Disturbance, DisturbanceForce, FrozenDict, _opt_positive, _real
@@ -279,6 +280,15 @@ class Scenario:
         disturbances, which the fused kernel does not model (it has the sensor stage)."""
         return self.compute_delay is not None or bool(self.disturbances)
 
+    @property
+    def run_sensor(self):
+        """The :class:`plant.Sensor` a run of this scenario measures with: ``sensor``, or the
+        full state with ``noise_std`` and ``delay`` (:func:`plant.sensors.noise_sensor`), or
+        ``None`` for the exact, undelayed state."""
+        if self.sensor is not None:
+            return self.sensor
+        return noise_sensor(self.noise_std, self.delay)
+
     def initial_state(self) -> tuple:
         """``s0``, or :data:`DEFAULT_S0` when unset."""
         return self.s0 if self.s0 is not None else DEFAULT_S0
@@ -299,16 +309,16 @@ class Scenario:
 
         args = (self.plant(), controller, self.initial_state(), self.t_final, self.dt,
                 self.integrator)
-        kw = dict(noise_std=self.noise_std, seed=self.noise_seed, delay=self.delay,
-                  theta_limit=self.theta_limit, sensor=self.sensor)
+        kw = dict(sensor=self.run_sensor, seed=self.noise_seed)
         if record_info is False and not self.needs_harness:
             from analysis.simulation.batch import simulate_compiled
 
-            traj = simulate_compiled(*args, **kw)
+            traj = simulate_compiled(*args, **kw, loop=Loop(theta_limit=self.theta_limit))
             if traj is not None:
                 return traj
-        return simulate(*args, disturbance=self.disturbance(), record_info=record_info,
-                        compute_delay=self.compute_delay, **kw)
+        loop = Loop(compute_delay=self.compute_delay, disturbance=self.disturbance(),
+                    theta_limit=self.theta_limit)
+        return simulate(*args, **kw, loop=loop, record_info=record_info)
 
     # -- serialisation ---------------------------------------------------------------------
     def to_dict(self) -> dict:

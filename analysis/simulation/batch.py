@@ -22,7 +22,7 @@ import numpy as np
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
-from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE
+from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE, Loop
 from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
 from plant.model import check_plant
 
@@ -189,8 +189,8 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     s0, t_final, dt, integrator, theta_limit, record, parallel, params
         As in :func:`rollout_batch`.
     sensing : sequence
-        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` (and
-        a ``compute_delay``, which must be ``None``: :func:`kernel_takes`), as
+        Per row ``(sensor, seed)``, optionally followed by a ``compute_delay`` (which must be
+        ``None``: :func:`kernel_takes`), as
         :func:`rollout_generic` takes them, or empty (the exact state). Each row measures as
         :func:`analysis.simulate` with those arguments would, its noise drawn from the same
         generator in the same order, so the rollouts are the same to the bit.
@@ -426,9 +426,8 @@ class GenericChunk:
     params : tuple of PlantParams or None
         One plant per row, or ``None`` (``plant`` for all).
     sensing : tuple
-        Per row ``(noise_std, delay, noise_seed)`` of :func:`analysis.simulate`, optionally
-        followed by its ``sensor`` and ``compute_delay``, or empty (exact, undelayed
-        measurements).
+        Per row ``(sensor, seed)`` of :func:`analysis.simulate`, optionally followed by its
+        ``compute_delay``, or empty (exact, undelayed measurements).
     t_final, dt : float
     integrator : str
     theta_limit : float or None
@@ -467,12 +466,12 @@ def run_generic_chunk(chunk: GenericChunk):
     stats, trajs = [], []
     for j in range(chunk.s0.shape[0]):
         p = chunk.plant if chunk.params is None else CartPole(chunk.params[j])
-        entry = tuple(chunk.sensing[j]) if chunk.sensing else (0.0, 0.0, None)
-        noise, delay, seed = entry[:3]
-        sensor, lag = (entry[3:] + (None, None))[:2]
+        entry = tuple(chunk.sensing[j]) if chunk.sensing else (None, None)
+        sensor, seed, lag = (entry + (None,))[:3]
         tr = simulate(p, ctrl, chunk.s0[j], chunk.t_final, chunk.dt, chunk.integrator,
-                      noise_std=noise, seed=seed, delay=delay, theta_limit=chunk.theta_limit,
-                      record_info=False, sensor=sensor, compute_delay=lag)
+                      sensor=sensor, seed=seed,
+                      loop=Loop(compute_delay=lag, theta_limit=chunk.theta_limit),
+                      record_info=False)
         stats.append(trajectory_stats(tr, chunk.n_steps))
         if chunk.record:
             trajs.append(tr)
@@ -497,8 +496,9 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared).
     sensing : sequence
-        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` and
-        a ``compute_delay`` (:func:`analysis.simulate`'s), or empty.
+        Per row ``(sensor, seed)`` (a :class:`plant.Sensor` or ``None`` for the exact state,
+        and the seed of its noise), optionally followed by a ``compute_delay``
+        (:func:`analysis.simulate`'s arguments), or empty.
     parallel : bool or None
         Run the chunks in worker processes (default: 4 or more rows).
     executor : None, str, concurrent.futures.Executor, dask.distributed.Client or object with map
@@ -519,7 +519,7 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
         raise ValueError("s0 and params must have the same number of rows, or one row to "
                          f"share; got {s0_rows.shape[0]} and {n_p}")
     if sensing and len(sensing) != n:
-        raise ValueError(f"sensing must have one (noise_std, delay, noise_seed) per row "
+        raise ValueError(f"sensing must have one (sensor, seed) per row "
                          f"({n}), got {len(sensing)}")
     record = check_bool("record", record)
     if record:
@@ -588,8 +588,9 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared).
     sensing : sequence
-        Per row ``(noise_std, delay, noise_seed)``, optionally followed by a ``sensor`` and
-        a ``compute_delay`` (:func:`analysis.simulate`'s arguments), one per rollout or one
+        Per row ``(sensor, seed)`` (a :class:`plant.Sensor` or ``None`` for the exact state,
+        and the seed of its noise), optionally followed by a ``compute_delay``
+        (:func:`analysis.simulate`'s arguments), one per rollout or one
         shared (each rollout then draws from its own generator with that seed), or empty:
         the exact state. The fused kernel applies the measurement (:func:`kernel_takes`:
         anything but a computation delay), its noise drawn as :func:`analysis.simulate`
@@ -628,7 +629,7 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
 
 
 def simulate_compiled(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
-                      noise_std=0.0, seed=None, delay=0.0, theta_limit=None, sensor=None):
+                      sensor=None, seed=None, loop=None):
     """:func:`analysis.simulate` with ``record_info=False``, run in the fused kernel for a
     controller that offers a compiled law: the same ``t``, ``s``, ``u``, completion and
     message to the bit, its measurement drawn as the harness draws it; ``info`` is empty (the
@@ -636,18 +637,34 @@ def simulate_compiled(plant, controller, s0, t_final, dt=1e-3, integrator="paper
 
     Parameters
     ----------
-    plant, controller, s0, t_final, dt, integrator, noise_std, seed, delay, theta_limit, sensor
-        As in :func:`analysis.simulate` (no disturbance, no computation delay).
+    plant, controller, s0, t_final, dt, integrator, sensor, seed
+        As in :func:`analysis.simulate`.
+    loop : plant.simulator.Loop or None
+        As in :func:`analysis.simulate`, with no disturbance and no compute delay (the
+        fused kernel has neither): its ``theta_limit`` alone.
+
+    Raises
+    ------
+    ValueError
+        For a ``loop`` with a disturbance or a compute delay, or a bad argument (as
+        :func:`analysis.simulate`).
 
     Returns
     -------
     Trajectory or None
         ``None`` when the controller offers no compiled law (run :func:`analysis.simulate`).
     """
+    loop = Loop() if loop is None else loop
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a plant.simulator.Loop or None, got "
+                        f"{type(loop).__name__}")
+    if loop.disturbance is not None or loop.compute_delay is not None:
+        raise ValueError("loop: the fused kernel runs no disturbance and no compute_delay; "
+                         "run analysis.simulate")
     if compiled_law_of(controller) is None:
         return None
     res = rollout_batch(plant, controller, s0, t_final, dt, integrator,
-                        sensing=[(noise_std, delay, seed, sensor)], theta_limit=theta_limit,
+                        sensing=[(sensor, seed)], theta_limit=loop.theta_limit,
                         record=True, parallel=False)
     m, status = int(res.n_done[0]), int(res.status[0])
     msg = STATUS_MESSAGES[status] + (f" at t = {m * dt:.6g} s" if status else "")

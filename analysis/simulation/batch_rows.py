@@ -10,9 +10,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from plant.simulator import hold_steps
 from plant.validation import MAGNITUDE_LIMIT, real_array
 
-from analysis.simulation.harness import check_integrator_limit, check_timing, sample_ratio
+from analysis.simulation.harness import MAX_STEPS, check_integrator_limit, check_timing
 from analysis.evaluation.verdict import balance_window_start
 
 
@@ -89,7 +90,7 @@ def _run_constants(t_final, dt, integrator, theta_limit, sample_time):
 def _run_constants_of(t_final, dt, integrator, theta_limit, sample_time):
     _, _, n_steps = check_timing(t_final, dt)
     code, limit = check_integrator_limit(integrator, theta_limit)
-    return (n_steps, code, limit, sample_ratio(sample_time, dt),
+    return (n_steps, code, limit, hold_steps("controller dt", sample_time, dt, MAX_STEPS),
             balance_window_start(n_steps, dt))
 
 

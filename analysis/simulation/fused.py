@@ -27,9 +27,10 @@ from plant import validation as _validation
 from plant._kernel_cache import invalidate_stale
 from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_NONFINITE,
                              STATUS_THETA_LIMIT)
+from plant.sensors import FULL_STATE, check_sensor
 from plant.validation import MAGNITUDE_LIMIT
 
-from analysis.simulation.harness import MAX_STEPS, _rng, _sensor_of
+from analysis.simulation.harness import MAX_STEPS, _rng
 
 #: Layout of the per-rollout statistics vector (the kernel's only output besides the
 #: recorded arrays): steps done, rollout status (:data:`plant.simulator.STATUS_MESSAGES`),
@@ -166,7 +167,7 @@ def sensing_row(sensor, dt: float) -> np.ndarray:
     if sensor.exact:
         return row
     row[SE_ON] = 1.0
-    row[SE_DELAY] = int(round(sensor.delay / dt))
+    row[SE_DELAY] = sensor.delay_steps(dt)
     row[SE_NOISY] = 1.0 if sensor.noisy else 0.0
     row[SE_SENSOR:] = sensor.kernel_args()
     return row
@@ -449,15 +450,16 @@ NOISE_CHUNK_BYTES = 64 * 1024 ** 2
 
 
 def kernel_takes(sensing) -> bool:
-    """Whether the fused kernel runs these sensing rows (:func:`rollout_generic`'s format):
-    a measurement stage it applies (any :class:`plant.Sensor`: noise, bias, quantisation,
-    partial outputs, delay), but no computation delay (``compute_delay``: generic only).
+    """Whether the fused kernel runs these sensing rows (:func:`rollout_generic`'s format,
+    ``(sensor, seed[, compute_delay])``): a measurement stage it applies (any
+    :class:`plant.Sensor`: noise, bias, quantisation, partial outputs, delay), but no
+    computation delay (``compute_delay``: generic only).
 
     Parameters
     ----------
     sensing : sequence
     """
-    return all(len(e) < 5 or e[4] is None for e in sensing)
+    return all(len(e) < 3 or e[2] is None for e in sensing)
 
 
 def sensing_sensors(sensing, dt) -> list:
@@ -466,19 +468,18 @@ def sensing_sensors(sensing, dt) -> list:
     Parameters
     ----------
     sensing : sequence
-        Rows as :func:`rollout_generic` takes them.
+        Rows ``(sensor, seed[, compute_delay])`` as :func:`rollout_generic` takes them
+        (``sensor`` a :class:`plant.Sensor` or ``None``, the exact state).
     dt : float
         Plant step (s).
     """
     out = []
     for j, entry in enumerate(sensing):
         entry = tuple(entry)
-        if not 3 <= len(entry) <= 5:
-            raise ValueError(f"sensing[{j}] must be (noise_std, delay, noise_seed[, sensor[, "
-                             f"compute_delay]]), got {len(entry)} entries")
-        noise, delay, _ = entry[:3]
-        sensor = entry[3] if len(entry) > 3 else None
-        out.append(_sensor_of(sensor, noise, delay, dt))
+        if not 2 <= len(entry) <= 3:
+            raise ValueError(f"sensing[{j}] must be (sensor, seed[, compute_delay]), got "
+                             f"{len(entry)} entries")
+        out.append(FULL_STATE if entry[0] is None else check_sensor(entry[0], dt, MAX_STEPS))
     return out
 
 
@@ -488,12 +489,12 @@ def _sensing_rows(sensing, dt):
     before any work (as :func:`analysis.simulate` validates its arguments)."""
     if not sensing:
         return EXACT_SENSING, None
+    sensors = sensing_sensors(sensing, dt)
     if not kernel_takes(sensing):
         raise ValueError("sensing: a compute_delay runs only through the generic harness "
                          "(rollout_generic)")
-    sensors = sensing_sensors(sensing, dt)
     SE = np.array([sensing_row(sn, dt) for sn in sensors])
-    seeds = [(tuple(e)[2],) if sn.noisy else None for e, sn in zip(sensing, sensors)]
+    seeds = [(tuple(e)[1],) if sn.noisy else None for e, sn in zip(sensing, sensors)]
     for seed in seeds:
         if seed is not None:
             _rng(seed[0])                       # a bad seed fails here, before any work

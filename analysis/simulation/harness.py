@@ -1,11 +1,13 @@
 """The generic rollout harness: any :class:`controllers.Controller` on a :class:`plant.CartPole`.
 
-One loop of four parts, each usable on its own: a :class:`plant.Sensor` measures the state,
-the controller maps ``(t, y)`` to a force, the plant's one compiled step
-(:func:`plant.simulator.advance`, with the arguments of a :class:`plant.Simulator`) moves the
-plant, and the harness records. The harness owns the clock, the zero-order hold between
-controller samples, the measurement delay (it keeps the history the sensor is handed),
-disturbance forces and all history. A controller that declares ``reads`` (the state names it
+The loop runs the closed loop's stages as :mod:`plant.simulator` describes them, each from
+its one home: the sensor (:meth:`plant.Sensor.measure`) on the state of its
+:class:`plant.sensors.DelayLine` (which reads the harness's own history), the controller
+every :func:`plant.simulator.hold_steps` plant steps (the zero-order hold), the compute delay
+(:class:`plant.simulator.CommandQueue`), the saturation (:meth:`plant.Simulator.saturate`),
+the disturbance force and the plant's one compiled step with its divergence check
+(:func:`plant.simulator.advance`, with the arguments of a :class:`plant.Simulator`). The
+harness owns the clock and all history. A controller that declares ``reads`` (the state names it
 needs; absent = the full state) is checked against the sensor before any work
 (:func:`check_reads`); ``last_info`` is optional (absent: no diagnostics).
 
@@ -25,17 +27,16 @@ from __future__ import annotations
 
 import math
 from array import array
-from collections import deque
 
 import numpy as np
 
 from plant import FULL_STATE, Sensor
-from plant.sensors import STATE_NAMES, missing_outputs
-from plant.simulator import (STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
-                             STATUS_NONFINITE, Simulator, advance, advance_packed,
-                             check_integrator, compiled_entry)
-from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_mapping, check_number,
-                              check_positive, check_real, check_state)
+from plant.sensors import STATE_NAMES, DelayLine, check_sensor, missing_outputs
+from plant.simulator import (MEASURED, STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
+                             STATUS_NONFINITE, CommandQueue, Loop, Simulator, advance_packed,
+                             check_integrator, compiled_entry, hold_steps)
+from plant.validation import (check_bool, check_mapping, check_number, check_positive,
+                              check_real, check_state)
 from plant.model import check_plant
 
 from analysis.evaluation.trajectory import Trajectory
@@ -88,29 +89,6 @@ def check_memory(n_rollouts: int, n_steps: int, bytes_per_step: int, what: str,
         raise ValueError(f"{what}: keeping {n_rollouts} rollout(s) of {n_steps} steps needs "
                          f"{need / 1024 ** 3:.3g} GiB, more than the limit of "
                          f"{MAX_RECORD_BYTES / 1024 ** 3:g} GiB; {hint}")
-
-
-def sample_ratio(controller_dt, dt) -> int:
-    """Plant steps per controller sample; ``controller_dt`` must be a multiple of ``dt``, at
-    most :data:`MAX_STEPS` of them."""
-    if controller_dt is None:
-        return 1
-    cdt = check_positive("controller dt", controller_dt)
-    ratio = cdt / dt
-    if ratio > MAX_STEPS:
-        raise ValueError(f"controller dt must be at most {MAX_STEPS} plant steps of dt={dt}, "
-                         f"got {cdt}")
-    if not math.isfinite(ratio):
-        raise ValueError(f"controller dt must be a whole multiple of the plant dt={dt}, "
-                         f"got {cdt}")
-    r = int(round(ratio))
-    if r < 1 or abs(ratio - r) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"controller dt must be a whole multiple of the plant dt={dt}, "
-                         f"got {cdt}")
-    return r
-
-
-_advance = advance      # the one compiled plant step (plant.simulator)
 
 
 def _info_row(info, keys) -> list[float]:
@@ -169,58 +147,21 @@ def check_reads(controller, sensor: Sensor) -> None:
             "(declare its `reads`)")
 
 
-def _sensor_of(sensor, noise_std, delay, dt) -> Sensor:
-    """The run's sensor: ``sensor``, or the one the ``noise_std=``/``delay=`` shortcuts
-    build (:data:`plant.FULL_STATE` without either), validated."""
-    try:
-        noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (4,)).copy() \
-            if np.ndim(noise_std) <= 1 else None
-    except (TypeError, ValueError, OverflowError):     # wrong length or not numbers
-        noise = None
-    if noise is None or noise.shape != (4,) or not np.all(np.isfinite(noise)) \
-            or np.any(noise < 0) or np.any(noise > MAGNITUDE_LIMIT):
-        raise ValueError("noise_std must be a finite non-negative scalar or 4 values")
-    delay = check_real("delay", delay, low=0.0)
-    noisy = bool(np.any(noise > 0))
-    if sensor is not None:
-        if not isinstance(sensor, Sensor):
-            raise TypeError(f"sensor must be a plant.Sensor or None, got "
-                            f"{type(sensor).__name__}")
-        if noisy or delay != 0.0:
-            raise ValueError("noise_std, delay: with a sensor, give its noise and delay in "
-                             "the Sensor (Sensor(noise_std=..., delay=...)), not beside it")
-        what, delay = "sensor.delay", sensor.delay
-    else:
-        what = "delay"
-        sensor = FULL_STATE
-        if noisy or delay:
-            sensor = Sensor(noise_std=tuple(noise), delay=delay, name="noise_std/delay")
-    if delay / dt > MAX_STEPS:
-        raise ValueError(f"{what} must be at most {MAX_STEPS} steps of dt={dt}, got {delay}")
-    return sensor
-
-
-#: ``compute_delay="measured"``: the latency of each call is the controller's own report.
-MEASURED = "measured"
-
-
-def check_compute_delay(compute_delay, dt):
-    """Validate ``compute_delay``; return ``None``, :data:`MEASURED` or the latency in whole
-    plant steps, ``ceil(compute_delay / dt)`` (up to a relative 1e-9).
+def check_compute_delay(loop: Loop, dt):
+    """The compute delay of ``loop`` (validated by :class:`plant.simulator.Loop`) for the
+    plant step ``dt``: ``None``, :data:`plant.simulator.MEASURED` or the latency in whole
+    plant steps, ``ceil(compute_delay / dt)`` (up to a relative 1e-9), at most
+    :data:`MAX_STEPS`.
 
     Parameters
     ----------
-    compute_delay : None, float or "measured"
+    loop : plant.simulator.Loop
     dt : float
         Plant step (s).
     """
-    if compute_delay is None or (isinstance(compute_delay, str)
-                                 and compute_delay == MEASURED):
-        return compute_delay
-    if isinstance(compute_delay, str):
-        raise ValueError(f"compute_delay must be None, a latency (s) >= 0 or 'measured', got "
-                         f"{compute_delay!r}")
-    lag = check_real("compute_delay", compute_delay, low=0.0)
+    lag = loop.compute_delay
+    if lag is None or isinstance(lag, str):
+        return lag
     if lag / dt > MAX_STEPS:
         raise ValueError(f"compute_delay must be at most {MAX_STEPS} steps of dt={dt}, got "
                          f"{lag}")
@@ -249,8 +190,7 @@ def _rng(seed) -> np.random.Generator:
 
 
 def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
-             disturbance=None, noise_std=0.0, seed=None, delay=0.0, theta_limit=None,
-             record_info=True, sensor=None, compute_delay=None) -> Trajectory:
+             sensor=None, seed=None, loop=None, record_info=True) -> Trajectory:
     """Roll a controller out on the nonlinear plant.
 
     Parameters
@@ -270,37 +210,27 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         Plant step (s), > 0.
     integrator : {"paper", "euler", "semi-implicit", "rk4"}
         ``"paper"`` is the paper's scheme (accelerations act one step late, REPRODUCTION.md).
-    disturbance : callable or None
-        ``disturbance(t) -> float``, an external force (N) on the cart added to the actuator's,
-        held over each step.
-    noise_std : float or array_like of 4
-        Shortcut for ``sensor=Sensor(noise_std=...)``: standard deviation of additive
-        Gaussian sensor noise on each state entry.
+    sensor : plant.Sensor or None
+        What the controller is given at each sample (:meth:`plant.Sensor.measure`: noise,
+        bias, quantisation, the outputs it measures), on the state of ``sensor.delay``
+        earlier (rounded to whole steps; s0 before that). ``None``: :data:`plant.FULL_STATE`
+        (the exact state, undelayed), and the trajectory names no sensor.
     seed : int or None
         Seed of the sensor's noise generator (reproducible runs).
-    delay : float
-        Shortcut for ``sensor=Sensor(delay=...)``: measurement delay (s), rounded to whole
-        steps; before t = delay the sensor reads s0.
-    theta_limit : float or None
-        Stop (``completed=False``) once ``|theta|`` exceeds it (None: no limit). Non-finite
-        states always stop the run.
+    loop : plant.simulator.Loop or None
+        The stages between the command and the plant, and the stop rule (``None``: none of
+        them): ``compute_delay``, the computer's latency (each new command applies
+        ``ceil(L / dt)`` plant steps after its sample, the previous one held until then;
+        ``"measured"``: ``L`` is the controller's own ``last_info["solve_time"]`` of that
+        call, 0 when it reports none, so a slow solve hurts the loop as on a rig; commands
+        apply in the order they were computed, and before the first the force is 0);
+        ``disturbance(t)``, an external force (N) on the cart added to the actuator's, held
+        over each step; ``theta_limit``, stop (``completed=False``) once ``|theta|``
+        exceeds it (non-finite states always stop the run). ``u_cmd`` records the latest
+        command, ``u`` the force applied, ``disturbance`` the external force.
     record_info : bool
         Record the controller's ``last_info`` per step (stored once per controller sample
         and expanded to steps at the end); a controller without ``last_info`` records none.
-    sensor : plant.Sensor or None
-        What the controller is given at each sample (:meth:`plant.Sensor.measure`, its noise
-        drawn from the generator seeded by ``seed``; its ``delay`` honoured here). ``None``:
-        :data:`plant.FULL_STATE`, or the sensor the ``noise_std``/``delay`` shortcuts build;
-        giving a non-zero ``noise_std`` or ``delay`` beside a sensor is a ``ValueError``.
-    compute_delay : None, float or "measured"
-        The computer's latency between a sample and its new force. ``None`` (default): the
-        force applies at once. A number ``L >= 0`` (s): each new command applies
-        ``ceil(L / dt)`` plant steps after its sample, the previous one held until then.
-        ``"measured"``: the same with ``L`` the controller's own ``last_info["solve_time"]``
-        of that call (0 when it reports none), so a slow solve hurts the loop as on a rig.
-        Commands apply in the order they were computed (a command never overtakes an
-        older one); before the first applies the force is 0. ``u_cmd`` records the latest
-        command, ``u`` the force applied.
 
     Raises
     ------
@@ -308,22 +238,35 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         For a bad argument (naming it), a controller that reads outputs the sensor does not
         measure (:func:`check_reads`), or a run beyond :data:`MAX_STEPS` or
         :data:`MAX_RECORD_BYTES`, before any step is taken.
+    TypeError
+        For a ``sensor`` that is not a :class:`plant.Sensor`, a ``loop`` that is not a
+        :class:`plant.simulator.Loop`, or a controller without the Controller interface.
 
     Returns
     -------
     Trajectory
+
+    See Also
+    --------
+    plant.Simulator : the plant step and the loop's stages (:mod:`plant.simulator`).
+    plant.Sensor : the measurement.
+    analysis.simulation.batch.rollout_batch : many rollouts, compiled where a controller
+        offers a law.
     """
-    s0, n, _, _ = check_run(plant, s0, t_final, dt, integrator, theta_limit)
+    if loop is None:
+        loop = Loop()
+    elif not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a plant.simulator.Loop or None, got "
+                        f"{type(loop).__name__}")
+    s0, n, _, _ = check_run(plant, s0, t_final, dt, integrator, loop.theta_limit)
     record_info = check_bool("record_info", record_info)
     if not callable(controller) or not hasattr(controller, "reset"):
         raise TypeError("controller must implement the Controller interface "
                         "(__call__(t, s), reset(), dt)")
-    ratio = sample_ratio(getattr(controller, "dt", None), dt)
-    if disturbance is not None and not callable(disturbance):
-        raise TypeError("disturbance must be a callable disturbance(t) -> force, or None")
+    ratio = hold_steps("controller dt", getattr(controller, "dt", None), dt, MAX_STEPS)
     given = sensor
-    sensor = _sensor_of(sensor, noise_std, delay, dt)
-    lag = check_compute_delay(compute_delay, dt)
+    sensor = FULL_STATE if sensor is None else check_sensor(sensor, dt, MAX_STEPS)
+    lag = check_compute_delay(loop, dt)
     check_reads(controller, sensor)
     rng = _rng(seed)
     info_now = getattr(controller, "last_info", None) if record_info else None
@@ -332,9 +275,10 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     # Trajectory's own copies of t, s, u and every info array
     check_memory(1, n, 8 * (15 + 2 * n_keys), "t_final, dt",
                  "use record_info=False, a larger dt or a shorter t_final")
-    sim = Simulator(plant, dt, integrator, theta_limit=theta_limit)
+    sim = Simulator(plant, dt, integrator, theta_limit=loop.theta_limit)
     S, U, UC, D, table, keys, status, m, j = _loop(
-        sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, info_now is not None, lag)
+        sim, controller, s0, n, ratio, sensor, rng, loop.disturbance, info_now is not None,
+        lag)
     info_arrays = {}
     if keys:
         per_step = np.repeat(table[:j + 1], ratio, axis=0)[:m] if ratio > 1 else table[:m]
@@ -349,27 +293,30 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
             "controller": repr(controller)}
     if given is not None:
         meta["sensor"] = sensor.name
-    if compute_delay is not None:
-        meta["compute_delay"] = str(compute_delay)
+    if loop.compute_delay is not None:
+        meta["compute_delay"] = str(loop.compute_delay)
     return Trajectory(t=np.arange(m + 1) * dt, s=S[:m + 1], u=U[:m], info=info_arrays,
                       completed=status == STATUS_COMPLETED, message=msg, dt=dt, meta=meta)
 
 
-def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_info,
-          lag=None):
-    """Sensor -> controller -> plant step -> record, for ``n`` steps; returns the history
-    ``(S, U, UC, D, table, keys, status, steps kept, last sample index)``."""
-    flim = sim.force_limit
-    measure = None if sensor.passthrough else sensor.measure
-    delay_steps = int(round(sensor.delay / dt))
+def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, lag=None):
+    """The closed loop's stages (:mod:`plant.simulator`) for ``n`` plant steps of ``sim``:
+    the sensor on its delay line, the controller every ``ratio`` steps (the zero-order
+    hold), the compute delay, the saturation, the disturbance and the plant step with its
+    divergence check; returns the history ``(S, U, UC, D, table, keys, status, steps kept,
+    last sample index)``."""
+    dt = sim.dt
     S = np.empty((n + 1, 4))
     S[0] = s0
+    # the delay stage reads the history itself (every state is kept: nothing to record)
+    delayed = DelayLine(sensor.delay_steps(dt), ring=S).at
+    measure = None if sensor.passthrough else sensor.measure
     D = np.zeros(n)
     # the plant step (the Simulator's, arguments packed), without the dispatcher's type
     # resolution: S, c and the force are float64 arrays and floats, k an int
     c = sim.packed_arguments()
     step = compiled_entry(advance_packed, S, 0, 0.0, c)
-    dt = float(dt)
+    saturate = sim.saturate
     rows = array("d")       # the controller's last_info, one row per controller sample
     keys = None
     n_keys = 0
@@ -379,7 +326,6 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     uc_append = UC.append
     rows_extend = rows.extend
     isfinite = math.isfinite
-    lo = -flim
 
     controller.reset()
     u = u_cmd = 0.0
@@ -387,13 +333,13 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
     done = n
     hold = 0
     j = -1                  # index of the current controller sample
-    pending = None if lag is None else deque()    # (step it applies at, force), in order
+    queue = None if lag is None else CommandQueue()
     for k in range(n):
         if hold == 0:
             hold = ratio
             j += 1
             t = k * dt
-            meas = S[k - delay_steps] if k >= delay_steps else S[0]
+            meas = delayed(k)
             if measure is not None:             # S holds finite states within the limit
                 meas = measure(t, meas, rng, checked=False)
             cmd = controller(t, meas)
@@ -415,16 +361,13 @@ def _loop(sim, controller, s0, n, dt, ratio, sensor, rng, disturbance, record_in
             if not isfinite(u_cmd):
                 status, done = STATUS_BAD_FORCE, k
                 break
-            if pending is None:             # the actuator's saturation, as min(max(...))
-                u = u_cmd if lo <= u_cmd <= flim else (flim if u_cmd > flim else lo)
+            if queue is None:
+                u = saturate(u_cmd)
             else:
-                due = k + (_measured_steps(controller, dt) if lag == MEASURED else lag)
-                if pending and pending[-1][0] > due:
-                    due = pending[-1][0]
-                pending.append((due, min(max(u_cmd, -flim), flim)))
-        if pending:
-            while pending and pending[0][0] <= k:
-                u = pending.popleft()[1]
+                queue.submit(k, _measured_steps(controller, dt) if lag == MEASURED else lag,
+                             saturate(u_cmd))
+        if queue:
+            u = queue.applied(k, u)
         hold -= 1
         u_append(u)
         uc_append(u_cmd)

@@ -25,7 +25,7 @@ import numpy as np
 
 from controllers.pid import PAPER_GAIN_SETS, PID
 from plant import INTEGRATORS
-from plant.simulator import STATUS_COMPLETED
+from plant.simulator import STATUS_COMPLETED, hold_steps
 from plant.validation import (check_choice, check_optional_bool, check_positive, check_real,
                               check_state, real_array)
 from plant.model import check_plant
@@ -33,7 +33,7 @@ from plant.model import check_plant
 from analysis.simulation.fused import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
                                        ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2)
 from analysis.simulation.batch import check_pid_template, simulate_pid_batch
-from analysis.simulation.harness import check_run, sample_ratio
+from analysis.simulation.harness import MAX_STEPS, check_run
 from analysis.evaluation.metrics import ERROR_MEASURES, error_measure
 from analysis.scenarios.scenario import Scenario
 from analysis.evaluation.trajectory import Trajectory
@@ -271,7 +271,7 @@ class Objective:
         self.t_final, self.dt, self.integrator = st.t_final, st.dt, st.integrator
         self.theta_limit = st.theta_limit
         self.pid = PID(0.0, 0.0, 0.0, dt=st.dt) if st.pid is None else st.pid
-        sample_ratio(self.pid.dt, self.dt)    # the template's sample time, before any rollout
+        hold_steps("controller dt", self.pid.dt, self.dt, MAX_STEPS)   # before any rollout
         if callable(st.objective) and not isinstance(st.objective, str):
             self.kind, self.user_fn = "callable", st.objective
         else:

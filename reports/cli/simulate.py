@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from plant import Loop
+
 from analysis.simulation.harness import simulate
 from analysis.evaluation.metrics import compute_metrics
 from controllers.pid import PAPER_GAIN_SETS
@@ -104,7 +106,7 @@ def _main(args) -> int:
     if note:
         print(note)
     traj = simulate(plant, ctrl, [args.x0, 0.0, args.theta0, 0.0], args.t_final, dt=args.dt,
-                    integrator=args.integrator, theta_limit=args.theta_limit)
+                    integrator=args.integrator, loop=Loop(theta_limit=args.theta_limit))
     m = compute_metrics(traj)
     print(f"plant {params.name}, integrator {args.integrator}, {label}, "
           f"theta0 {args.theta0:.4f} rad: {traj.message}")
