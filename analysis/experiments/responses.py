@@ -24,6 +24,7 @@ import numpy as np
 
 from plant.model import check_plant
 from plant.validation import check_positive
+from plant import Loop
 
 from plant.disturbances import Disturbance, DisturbanceForce
 from plant.sensors import STATE_NAMES
@@ -237,7 +238,7 @@ def push_response(factory, plant, *, push=DEFAULT_PUSH, t_final=10.0, dt=1e-3,
     tolerance = check_positive("tolerance", tolerance)
     force = DisturbanceForce([push], dt)
     tr = simulate(plant, factory(plant), (0.0, 0.0, 0.0, 0.0), t_final, dt, integrator,
-                  disturbance=force, theta_limit=theta_limit, record_info=False)
+                  loop=Loop(disturbance=force, theta_limit=theta_limit), record_info=False)
     after = tr.t >= t_push - 1e-12
     th = np.abs(wrap(tr.s[:, 2]))
     x = np.abs(tr.s[:, 0])
