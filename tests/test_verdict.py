@@ -224,3 +224,37 @@ def test_the_rod_must_stay_strictly_below_the_tolerance_and_the_cart_end_counts(
               "criterion only")
     x[-1] = DEFAULT_TRACK                        # on the boundary: still on the track
     assert success(_traj(np.zeros(3001), x=x)) == (True, "balanced")
+
+
+def test_the_batch_masks_judge_the_tolerance_strictly_as_the_verdict_does():
+    """Three hand-built runs whose window holds ``|theta|`` exactly at the tolerance, one
+    float below it and one float above it: by the rule's definition (``max |theta| <
+    tolerance``) only the one below is balanced. Their statistics, computed by hand from the
+    constant angle (the window's maximum is the constant itself), go through the batch masks,
+    which must say the same as the rule on the recorded runs; the same at the settled speed's
+    and the track's boundaries (``speed < settled_speed``, ``|x| <= track``)."""
+    tol = BALANCE_TOLERANCE
+    angles = [tol, np.nextafter(tol, 0.0), np.nextafter(tol, 1.0)]
+    runs = [_traj(np.full(3001, a)) for a in angles]
+    completed = np.ones(3, dtype=bool)
+    tail = np.array(angles)                       # a constant angle is its own maximum
+    zeros = np.zeros(3)
+    fails = failure_masks(completed, tail, zeros, zeros)
+    assert fails["not balanced"].tolist() == [True, False, True]
+    ok = success_mask(completed, tail, zeros, zeros)
+    assert ok.tolist() == [False, True, False]
+    assert ok.tolist() == [success(r).ok for r in runs]
+    # the settled speed: exactly at it is not settled (strict), as judge says
+    crit = Criterion(track=5.0)
+    speed = np.array([crit.settled_speed, np.nextafter(crit.settled_speed, 0.0)])
+    fails = failure_masks([True, True], [0.0, 0.0], [0.0, 0.0], speed, crit)
+    assert fails["not settled"].tolist() == [True, False]
+    assert [judge(True, "", 0.0, 0.0, v, crit).ok for v in speed] == [False, True]
+    # the track: on the boundary is on it, the next float beyond is off
+    x = np.array([5.0, np.nextafter(5.0, 6.0)])
+    fails = failure_masks([True, True], [0.0, 0.0], x, [0.0, 0.0], crit)
+    assert fails["off track"].tolist() == [False, True]
+    # completion given as integers 1/0 is read as booleans (not a bitwise not of 1 and 0)
+    fails = failure_masks([1, 0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    assert fails["diverged"].dtype == bool and fails["diverged"].tolist() == [False, True]
+    assert fails["not balanced"].tolist() == [False, False]
