@@ -426,9 +426,6 @@ def test_reward_callable_returning_a_non_finite_or_non_number_is_refused(value):
 
 
 def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state():
-    import time
-
-    t0 = time.perf_counter()
     env = CartPoleLagrangianEnv("paper", control_dt=0.01, sensor=Sensor(delay=1e6),
                                 max_episode_steps=50)
     obs0, _ = env.reset(options={"state": [0.0, 0.0, 0.2, 0.0]})
@@ -436,11 +433,11 @@ def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state(
         obs, _, term, trunc, info = env.step([0.0])
         assert np.array_equal(obs, obs0)               # 1e6 s ago: before the episode
     assert trunc and not np.array_equal(info["state"], obs0)
-    # a history of 50 env steps of 10 plant steps, not 1e9 states (32 GB)
+    # a history of 50 env steps of 10 plant steps, not 1e9 states (32 GB, hours to roll):
+    # the bound is the history's size, not a wall-clock time
     assert env._ring.shape == (50 * 10 + 1, 4)
     with pytest.raises(RuntimeError, match="truncated"):
         env.step([0.0])                                # past its end the history is gone
-    assert time.perf_counter() - t0 < 30.0              # rolling 1e9 states would take hours
     # a history that would be too long is refused before any work, naming the option
     with pytest.raises(ValueError, match="sensor.delay"):
         CartPoleLagrangianEnv("paper", sensor=Sensor(delay=1e6),
