@@ -258,3 +258,87 @@ def test_the_batch_masks_judge_the_tolerance_strictly_as_the_verdict_does():
     fails = failure_masks([1, 0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
     assert fails["diverged"].dtype == bool and fails["diverged"].tolist() == [False, True]
     assert fails["not balanced"].tolist() == [False, False]
+
+
+def _square(n, amp, flips=(3200, 3400), before=None):
+    """``theta`` over states ``0 .. n``: ``+amp`` with the states ``flips[0] .. flips[1] - 1``
+    at ``-amp`` (two sign changes there); ``before`` (when given) is the peak put at state 1,
+    inside the span before the closing window."""
+    th = np.full(n + 1, amp)
+    if flips:
+        th[flips[0]:flips[1]] = -amp
+    if before is not None:
+        th[1] = before
+    return th
+
+
+def test_the_limit_cycle_rule_at_each_of_its_boundaries():
+    """Hand-built square waves against each clause of the limit-cycle rule (``dt`` = 1 ms,
+    a 1 s window of 1000 states, a 3 s span of 3000): the run must hold the window and the
+    span before it (n >= 4000 steps); the window's peak must be in ``[LIMIT_CYCLE_FLOOR,
+    LIMIT_CYCLE_BOUND)``; at least two sign changes over the last 3 s (a zero sample is no
+    sign); the window's peak at least 0.8 of the span before's (0.05 against 0.0625 is
+    exactly 0.8); the text only from the tolerance up, with the dead zone's share counted
+    strictly inside it."""
+    from analysis.evaluation.verdict import (LIMIT_CYCLE_BOUND, LIMIT_CYCLE_FLOOR, limit_cycle,
+                                             limit_cycle_amplitude)
+
+    amp = 0.05
+    assert limit_cycle_amplitude(_traj(_square(4000, amp))) == amp       # just long enough
+    assert limit_cycle_amplitude(_traj(_square(3999, amp, (3199, 3399)))) == 0.0
+    assert limit_cycle(_traj(_square(4000, amp))) == (
+        "limit cycle of 0.05 rad (2 sign changes in the last 3 s, not decaying)")
+    assert limit_cycle_amplitude(_traj(_square(4000, amp, (3200, 4001)))) == 0.0  # one change
+    minus = _square(4000, -amp, None)
+    minus[3500] = 0.0                                    # a zero between two negatives
+    assert limit_cycle_amplitude(_traj(minus)) == 0.0
+    # the window's peak against the span before: 0.8 exactly is not decaying
+    assert limit_cycle_amplitude(_traj(_square(4000, amp, before=0.0625))) == amp
+    assert limit_cycle_amplitude(_traj(_square(4000, amp, before=np.nextafter(0.0625, 1.0)))) \
+        == 0.0
+    # the bound (excluded) and the floor (included)
+    assert limit_cycle_amplitude(_traj(_square(4000, LIMIT_CYCLE_BOUND))) == 0.0
+    below = np.nextafter(LIMIT_CYCLE_BOUND, 0.0)
+    assert limit_cycle_amplitude(_traj(_square(4000, below))) == below
+    assert limit_cycle_amplitude(_traj(_square(4000, LIMIT_CYCLE_FLOOR))) == LIMIT_CYCLE_FLOOR
+    assert limit_cycle_amplitude(_traj(_square(4000, np.nextafter(LIMIT_CYCLE_FLOOR, 0.0)))) \
+        == 0.0
+    # below the tolerance a cycle is reported by its amplitude but is no failure's reason
+    assert limit_cycle(_traj(_square(4000, BALANCE_TOLERANCE))) is not None
+    small = np.nextafter(BALANCE_TOLERANCE, 0.0)
+    assert limit_cycle(_traj(_square(4000, small))) is None
+    assert limit_cycle_amplitude(_traj(_square(4000, small))) == small
+    # a run that did not complete has no cycle
+    assert limit_cycle_amplitude(_traj(_square(4000, amp), completed=False)) == 0.0
+    # the dead zone's share: |u| strictly inside it over the window's 1000 forces
+    tr = _traj(_square(4000, amp))
+    u = np.full(4000, 29.4)                              # on the dead zone's edge: outside
+    u[-250:] = 10.0                                      # a quarter of the window inside
+    with_u = Trajectory(t=tr.t, s=tr.s, u=u, completed=True, dt=DT)
+    assert limit_cycle(with_u, dead_zone=29.4) == (
+        "limit cycle of 0.05 rad from the friction dead zone (2 sign changes in the last 3 s, "
+        "not decaying, |u| inside the 29.4 N dead zone 25 % of the time)")
+    u[-250:] = 29.4
+    assert limit_cycle(Trajectory(t=tr.t, s=tr.s, u=u, completed=True, dt=DT),
+                       dead_zone=29.4) == limit_cycle(tr)
+    # a longer window (2 s) moves both the window and the span before it
+    crit = Criterion(window=2.0)
+    assert limit_cycle_amplitude(_traj(_square(5000, amp, (4200, 4400))), crit) == amp
+    assert limit_cycle_amplitude(_traj(_square(4999, amp, (4200, 4400))), crit) == 0.0
+
+
+def test_the_masks_read_the_speed_and_the_criterion_settled_speed_field():
+    """``success_mask`` judges the speed it is given (exactly at the settled speed: not
+    settled) on a track; an unlimited settled speed is accepted and stored as ``inf``, and a
+    bad one is named. The ``dtype=float`` conversions of ``failure_masks``' statistics are
+    equivalent to none for what callers pass (numbers compare the same as integers or
+    floats): their mutants are equivalent."""
+    crit = Criterion(track=5.0)
+    speed = [crit.settled_speed, np.nextafter(crit.settled_speed, 0.0)]
+    ok = success_mask([True, True], [0.0, 0.0], [0.0, 0.0], speed, crit)
+    assert ok.tolist() == [False, True]
+    assert Criterion(settled_speed=math.inf).settled_speed == math.inf
+    c = Criterion(settled_speed=np.int64(2))
+    assert type(c.settled_speed) is float and c.settled_speed == 2.0
+    with pytest.raises(ValueError, match=r"^settled_speed must be > 0"):
+        Criterion(settled_speed=-1.0)
