@@ -192,3 +192,95 @@ def test_wrapped_metrics_equal_the_raw_ones_unless_the_rod_turns_over():
     assert compute_metrics(over, wrap=True).rmse == pytest.approx(compute_metrics(tr).rmse,
                                                                   rel=1e-9)
     assert compute_metrics(over).rmse > 6.0
+
+
+# --- boundaries and refusals, each against a hand calculation --------------------------------
+# Equivalent mutants (mutmut, analysis/evaluation/metrics.py): the ``dtype=float`` of
+# ``quadratic_cost``'s ``np.asarray(Q)`` (integer weights give the same products and
+# comparisons) and of the copies of ``traj.s`` in ``quadratic_cost`` and ``compute_metrics``
+# (a Trajectory's states are floats already); "success" dropped from the names exempt from the
+# finiteness check (a bool is finite); the text ``'overshoot'`` after ``or`` (shown only for a
+# NaN overshoot, which cannot occur: it is a bounded angle over a nonzero finite one).
+
+
+def test_the_metrics_refuse_what_is_not_a_trajectory_by_name():
+    from analysis.evaluation.metrics import quadratic_cost, time_saturated, time_to_balance
+
+    for call in (compute_metrics, time_to_balance, quadratic_cost,
+                 lambda tr: time_saturated(tr, 500.0)):
+        with pytest.raises(TypeError, match=r"^traj must be a Trajectory, got dict$"):
+            call({"s": np.zeros((3, 4))})
+    empty = Trajectory(t=[0.0], s=np.zeros((1, 4)), u=np.zeros(0), completed=False)
+    with pytest.raises(ValueError, match=r"^traj has no steps to measure$"):
+        compute_metrics(empty)
+
+
+def test_the_cost_weights_at_their_boundaries():
+    """Zero and fractional weights are allowed (``>= 0``), a negative one is not; one step
+    costs ``(s_1' Q s_1 + R u_0^2) dt`` by hand; a completed run without steps costs NaN
+    (nothing to sum)."""
+    from analysis.evaluation.metrics import quadratic_cost
+
+    s = np.array([[0.0, 0.0, 0.0, 0.0], [2.0, 1.0, 0.1, -1.0]])
+    one = Trajectory(t=[0.0, 0.5], s=s, u=[10.0], completed=True, dt=0.5)
+    # 0.5 * (0.5 * 4 + 0 * 1 + 100 * 0.01 + 1 * 1 + 0.0 * 100) = 0.5 * 4 = 2
+    assert quadratic_cost(one, Q=(0.5, 0.0, 100.0, 1.0), R=0.0) == pytest.approx(2.0,
+                                                                                 rel=1e-12)
+    with pytest.raises(ValueError, match=r"^Q must be 4 finite weights >= 0"):
+        quadratic_cost(one, Q=(1.0, 1.0, -1.0, 1.0))
+    with pytest.raises(ValueError, match=r"^Q must be"):
+        quadratic_cost(one, Q=(1.0, math.inf, 1.0, 1.0))
+    none = Trajectory(t=[0.0], s=np.zeros((1, 4)), u=np.zeros(0), completed=True)
+    assert math.isnan(quadratic_cost(none))
+
+
+def test_time_saturated_at_its_tolerance_and_for_a_small_limit():
+    """A force exactly ``force_limit (1 - 1e-9)`` is at the limit; any positive limit is
+    valid (0.5 N: two of four forces reach it)."""
+    from analysis.evaluation.metrics import time_saturated
+
+    edge = 500.0 * (1 - 1e-9)
+    tr = _rollout(np.zeros(4), [edge, np.nextafter(edge, 0.0), 0.0])
+    assert time_saturated(tr, 500.0) == pytest.approx(1e-3, rel=1e-12)
+    small = _rollout(np.zeros(5), [0.5, -0.7, 0.2, 0.0])
+    assert time_saturated(small, 0.5) == pytest.approx(2e-3, rel=1e-12)
+
+
+def test_the_final_angle_and_the_wrap_at_pi():
+    """``final_theta`` is the last state's angle (not its rate); with ``wrap`` an angle of
+    exactly pi is outside ``[-pi, pi)`` and is measured as -pi."""
+    s = np.zeros((3, 4))
+    s[:, 2] = [0.2, 0.1, 0.05]
+    s[:, 3] = [0.0, -1.0, -2.0]
+    tr = Trajectory(t=[0.0, 0.5, 1.0], s=s, u=[0.0, 0.0], completed=True, dt=0.5)
+    assert compute_metrics(tr).final_theta == 0.05
+    s = s.copy()
+    s[-1, 2] = math.pi
+    turned = Trajectory(t=[0.0, 0.5, 1.0], s=s, u=[0.0, 0.0], completed=True, dt=0.5)
+    assert compute_metrics(turned).final_theta == math.pi
+    assert compute_metrics(turned, wrap=True).final_theta == -math.pi
+
+
+def test_metrics_beyond_the_float_range_are_named_without_a_warning():
+    """``dt = 1e300``: ITAE = dt * sum(t_k |theta_k|) = 1e300 * 1e300 * (0.2 + 2 * 0.1 + 3 *
+    0.05) overflows, ISE = 1e300 * 0.0525 does not; the error names ITAE alone, and the
+    overflow on the way is not a warning (warnings are errors here)."""
+    import warnings
+
+    n, dt = 3, 1e300
+    s = np.zeros((n + 1, 4))
+    s[:, 2] = [0.1, 0.2, 0.1, 0.05]
+    tr = Trajectory(t=np.array([0.0, 1.0, 2.0, 3.0]) * dt, s=s, u=np.zeros(n),
+                    completed=True, dt=dt)
+    # an overshoot beyond the float range is inf, not an error: 0.5 rad past a start of 1e-310
+    th = [1e-310, -0.5, 0.0]
+    with np.errstate(over="ignore"):         # the overshoot's own division warns (numpy)
+            m = compute_metrics(Trajectory(t=[0.0, 0.5, 1.0], s=np.c_[np.zeros((3, 2)), th,
+                                                                    np.zeros(3)],
+                                       u=[0.0, 0.0], completed=True, dt=0.5))
+    assert m.overshoot == math.inf and m.peak_force == 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"^traj: its metrics itae are not finite \(dt "
+                                             r"or t too large for the float range\)$"):
+            compute_metrics(tr)
