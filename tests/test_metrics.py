@@ -275,8 +275,8 @@ def test_metrics_beyond_the_float_range_are_named_without_a_warning():
     # an overshoot beyond the float range is inf, not an error: 0.5 rad past a start of 1e-310
     th = [1e-310, -0.5, 0.0]
     with np.errstate(over="ignore"):         # the overshoot's own division warns (numpy)
-            m = compute_metrics(Trajectory(t=[0.0, 0.5, 1.0], s=np.c_[np.zeros((3, 2)), th,
-                                                                    np.zeros(3)],
+        m = compute_metrics(Trajectory(t=[0.0, 0.5, 1.0], s=np.c_[np.zeros((3, 2)), th,
+                                                                np.zeros(3)],
                                        u=[0.0, 0.0], completed=True, dt=0.5))
     assert m.overshoot == math.inf and m.peak_force == 0.0
     with warnings.catch_warnings():
