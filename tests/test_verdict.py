@@ -342,3 +342,75 @@ def test_the_masks_read_the_speed_and_the_criterion_settled_speed_field():
     assert type(c.settled_speed) is float and c.settled_speed == 2.0
     with pytest.raises(ValueError, match=r"^settled_speed must be > 0"):
         Criterion(settled_speed=-1.0)
+
+
+def test_the_rule_in_words_for_each_kind_of_track():
+    """The caption's sentence, written out for each case: the rod-only rule (unlimited
+    track), a finite track (speed and track named), the rule in general (no track known),
+    without a speed test, with a window that is not a second, and the criterion's own track."""
+    from analysis.evaluation.verdict import describe
+
+    rod = "no divergence, |theta| < 0.01 rad"
+    assert describe(track=math.inf) == rod + " over the last second"
+    assert describe(track=5.0) == (rod + " and mean cart speed < 0.01 m/s over the last "
+                                   "second, |x| <= 5 m throughout")
+    assert describe() == (rod + " over the last second; on a track also a settled cart (mean "
+                          "speed < 0.01 m/s over the last second) and |x| <= track throughout")
+    no_speed = Criterion(settled_speed=math.inf)
+    assert describe(no_speed) == rod + " over the last second; on a track also |x| <= track " \
+                                       "throughout"
+    assert describe(no_speed, track=3.0) == rod + " over the last second, |x| <= 3 m throughout"
+    assert describe(Criterion(window=0.5, tolerance=0.02), track=math.inf) == (
+        "no divergence, |theta| < 0.02 rad over the last 0.5 s")
+    assert describe(Criterion(track=2.0)) == (rod + " and mean cart speed < 0.01 m/s over the "
+                                              "last second, |x| <= 2 m throughout")
+
+
+def test_the_margins_of_a_verdict_beside_their_limits():
+    """Each graded test with its value, limit and unit; the speed only where the cart is
+    judged (a finite track and a finite settled speed), the track only where finite, NaN
+    values left out; ``passed`` strictly below the limit except on the track (``<=``) and
+    ``relative`` the share of the limit to spare, by hand."""
+    from analysis.evaluation.verdict import Margin, margins
+
+    got = margins(0.01003, 0.002, 3.011, Criterion(track=3.0))
+    assert got == (Margin("balanced", 0.01003, 0.01, "rad"),
+                   Margin("settled", 0.002, 0.01, "m/s"), Margin("on track", 3.011, 3.0, "m"))
+    assert [m.text() for m in got] == ["0.01003 vs 0.01 rad", "0.002 vs 0.01 m/s",
+                                       "3.011 vs 3 m"]
+    assert margins(0.005, 0.002, 3.0) == (Margin("balanced", 0.005, 0.01, "rad"),)
+    assert margins(0.005, 0.002, 3.0, Criterion(track=math.inf)) == (
+        Margin("balanced", 0.005, 0.01, "rad"),)
+    assert margins(0.005, 0.002, 3.0, Criterion(track=4.0, settled_speed=math.inf)) == (
+        Margin("balanced", 0.005, 0.01, "rad"), Margin("on track", 3.0, 4.0, "m"))
+    assert margins(math.nan, math.nan, math.nan, Criterion(track=3.0)) == ()
+    assert margins(math.nan, 0.002, 1.0, Criterion(track=3.0))[0].test == "settled"
+    assert all(type(v) is float for m in got for v in (m.value, m.limit))
+    assert Margin("on track", 3.0, 3.0, "m").passed and not Margin("on track", 3.5, 3.0,
+                                                                   "m").passed
+    assert not Margin("balanced", 0.01, 0.01, "rad").passed
+    assert Margin("balanced", 0.0075, 0.01, "rad").passed
+    assert Margin("on track", 3.75, 3.0, "m").relative == -0.25      # (3 - 3.75) / 3
+
+
+def test_a_verdict_is_marginal_within_the_fraction_of_a_limit():
+    """With values exact in binary (relative 0.25 of a limit of 1): a success is marginal
+    when one of its tests is within the fraction (on the boundary counts), a failure when
+    every test it fails is; the fraction must lie in (0, 1)."""
+    from analysis.evaluation.verdict import Margin, is_marginal
+
+    near_pass = Margin("balanced", 0.75, 1.0, "rad")            # relative 0.25
+    far_pass = Margin("on track", 0.25, 1.0, "m")               # relative 0.75
+    near_fail = Margin("balanced", 1.25, 1.0, "rad")            # relative -0.25
+    far_fail = Margin("on track", 2.0, 1.0, "m")                # relative -1
+    assert is_marginal([near_pass], 0.25) and not is_marginal([near_pass], 0.125)
+    assert is_marginal([far_pass, near_pass], 0.25)
+    assert not is_marginal([far_pass], 0.5)
+    assert is_marginal([near_fail, far_pass], 0.25)             # the only failure is near
+    assert not is_marginal([near_fail, far_fail], 0.25)         # one failure is far
+    assert is_marginal([near_fail, Margin("settled", 1.25, 1.0, "m/s")], 0.25)
+    assert not is_marginal([], 0.25)
+    assert is_marginal([Margin("balanced", 0.0096, 0.01, "rad")])  # 4 % < the default 5 %
+    for bad in (0.0, 1.0, -0.1, "0.1", None):
+        with pytest.raises(ValueError, match=r"^fraction must be in \(0, 1\)"):
+            is_marginal([near_pass], bad)
