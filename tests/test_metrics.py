@@ -200,7 +200,10 @@ def test_wrapped_metrics_equal_the_raw_ones_unless_the_rod_turns_over():
 # comparisons) and of the copies of ``traj.s`` in ``quadratic_cost`` and ``compute_metrics``
 # (a Trajectory's states are floats already); "success" dropped from the names exempt from the
 # finiteness check (a bool is finite); the text ``'overshoot'`` after ``or`` (shown only for a
-# NaN overshoot, which cannot occur: it is a bounded angle over a nonzero finite one).
+# NaN overshoot, which cannot occur: it is a bounded angle over a nonzero finite one); the
+# ``invalid="ignore"`` of the ``np.errstate`` around the measures (no operation there makes a
+# NaN from finite states and a finite ``dt``: sums of squares and of absolute values times a
+# positive step overflow to inf, never to NaN).
 
 
 def test_the_metrics_refuse_what_is_not_a_trajectory_by_name():
@@ -284,3 +287,9 @@ def test_metrics_beyond_the_float_range_are_named_without_a_warning():
         with pytest.raises(ValueError, match=r"^traj: its metrics itae are not finite \(dt "
                                              r"or t too large for the float range\)$"):
             compute_metrics(tr)
+        # theta = 1e5 at state 2: ISE = 1e300 * (0.04 + 1e10 + 0.0025) overflows too, IAE =
+        # 1e300 * (0.2 + 1e5 + 0.05) does not; both named, in the order of the measures
+        s[2, 2] = 1e5
+        big = Trajectory(t=tr.t, s=s, u=np.zeros(n), completed=True, dt=dt)
+        with pytest.raises(ValueError, match=r"^traj: its metrics ise, itae are not finite"):
+            compute_metrics(big)
