@@ -358,3 +358,67 @@ def test_a_subnormal_ki_keeps_the_integral_finite():
         u = pid(k * 1e-3, s)
         assert math.isfinite(u) and -1.0 <= u <= 1.0
         assert all(map(math.isfinite, pid.components))
+
+
+# --- refusals by their exact words and the paper's call shape's branches ----------------------
+@pytest.mark.parametrize("make, exc, message", [
+    (lambda: PID("a", 0, 0), TypeError, r"^kp must be a real number, got str$"),
+    (lambda: PID(1, "a", 0), TypeError, r"^ki must be a real number"),
+    (lambda: PID(1, 0, "a"), TypeError, r"^kd must be a real number"),
+    (lambda: PID(1, 0, 0, dt="a"), TypeError, r"^dt must be"),
+    (lambda: PID(1, 0, 0, dt=1e-320), ValueError,
+     r"^dt must be large enough for 1/dt to be finite, got 1e-320$"),
+    (lambda: PID(1, 0, 0, setpoint="a"), TypeError, r"^setpoint must be a real number"),
+    (lambda: PID(1, 0, 0, output_limits=5), ValueError,
+     r"^output_limits must be a pair \(low, high\) or None$"),
+    (lambda: PID(1, 0, 0, output_limits=("a", 1)), TypeError, r"^output_limits\[0\] must"),
+    (lambda: PID(1, 0, 0, output_limits=(0, "b")), TypeError, r"^output_limits\[1\] must"),
+    (lambda: PID(1, 0, 0).update("x"), TypeError, r"^error must be a real number, got str$"),
+    (lambda: PID(1, 0, 0).update(math.nan), ValueError, r"^error must be finite, got nan$"),
+    (lambda: PID(1, 0, 0).update(1.0, "x"), TypeError, r"^measurement must be a real number"),
+    (lambda: PID(1e308, 0, 0).update(1e308), ValueError,
+     r"^error: the command is not finite \(.+\) for error=1e\+308: the gains times the error "
+     r"overflow$"),
+    (lambda: PID(1, 0, 0)(0.0, "abc"), ValueError,
+     r"^s must be a state vector of 4 real numbers, got 'abc'$"),
+    (lambda: PID(1, 0, 0)(0.0, [1.0, 2.0, 3.0]), ValueError,
+     r"^s must be a state vector of shape \(4,\), got shape \(3,\)$"),
+])
+def test_the_pid_refuses_bad_input_by_its_exact_words(make, exc, message):
+    with pytest.raises(exc, match=message):
+        make()
+
+
+def test_the_smallest_step_whose_rate_is_finite_is_accepted():
+    """``1 / dt`` finite is the rule: dt = 1 / 1.5e308 has 1/dt = 1.5e308 (finite), though
+    2/dt would not be."""
+    dt = 1.0 / 1.5e308
+    assert math.isfinite(1.0 / dt) and not math.isfinite(2.0 / dt)
+    assert PID(1.0, 0.0, 0.0, dt=dt).update(0.5) == 0.5
+
+
+def test_update_uses_the_measurement_for_the_derivative_and_compensates_friction():
+    """Derivative on measurement: the D term is kd (y_k - y_{k-1}) / dt of the measurement,
+    whatever the error (2 * (2 - 1) / 1e-3 = 2000; none on the first sample); friction
+    compensation adds c sign(u) to the law's output (the paper's rule, c = 29.4 N)."""
+    pid = PID(1.0, 0.0, 2.0, dt=1e-3, derivative_on="measurement")
+    assert pid.update(0.0, 1.0) == 0.0
+    assert pid.update(0.0, 2.0) == pytest.approx(2000.0, rel=1e-12)
+    assert pid.components == pytest.approx((0.0, 0.0, 2000.0), rel=1e-12)
+    info = pid.last_info
+    assert tuple(info.values()) == tuple(info[k] for k in info) == pytest.approx(
+        (0.0, 0.0, 0.0, 2000.0, 2000.0), rel=1e-12)
+    comp = PID(1.0, 0.0, 0.0, friction_compensation=29.4)
+    assert comp.update(10.0) == pytest.approx(39.4, rel=1e-15)
+    assert comp.update(-5.0) == pytest.approx(-34.4, rel=1e-15)
+
+
+def test_the_default_tracking_gain_is_one_over_sqrt_ti_td():
+    """Astrom & Hagglund's ``Tt = sqrt(Ti Td)``, here with ``Ti Td`` below 1: kp = 1, ki = 1,
+    kd = 0.25 give Ti = 1, Td = 0.25, Tt = 0.5, a gain of 2 (not 1 / Ti = 1); without
+    derivative action 1 / |Ti|; without integral action 0."""
+    from controllers.pid import default_tracking_gain
+
+    assert default_tracking_gain(1.0, 1.0, 0.25) == 2.0
+    assert default_tracking_gain(2.0, -4.0, 0.0) == 2.0            # Ti = -0.5
+    assert default_tracking_gain(1.0, 0.0, 1.0) == 0.0
