@@ -422,3 +422,23 @@ def test_the_default_tracking_gain_is_one_over_sqrt_ti_td():
     assert default_tracking_gain(1.0, 1.0, 0.25) == 2.0
     assert default_tracking_gain(2.0, -4.0, 0.0) == 2.0            # Ti = -0.5
     assert default_tracking_gain(1.0, 0.0, 1.0) == 0.0
+
+
+def test_the_call_takes_any_form_of_a_state_and_any_time():
+    """The same command (kp * theta = 2 * 0.1 on the first sample, no I or D yet) for a
+    float64 array, a list of floats, a tuple of numpy floats and a list of integers, at a
+    float, an integer or a string time (the law does not read the time); a measured entry
+    that is not finite is named with its index."""
+    states = [np.array([0.0, 0.0, 0.1, 0.0]), [0.0, 0.0, 0.1, 0.0],
+              tuple(np.float64(v) for v in (0.0, 0.0, 0.1, 0.0)), np.array([0.0, 0.0, 0.1,
+                                                                            0.0])[::1]]
+    for s in states:
+        for t in (0.0, 3, "t"):
+            pid = PID(2.0, 0.0, 0.0)
+            assert pid(t, s) == pytest.approx(0.2, rel=1e-15)
+    assert PID(2.0, 0.0, 0.0)(0.0, [0, 0, 1, 0]) == 2.0
+    pid = PID(2.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match=r"^s\[2\], the measured state, must be finite, got "
+                                         r"nan$"):
+        pid(0.0, [0.0, 0.0, math.nan, 0.0])
+    assert pid(0.0, [0.0, 0.0, 0.25, 0.0]) == 0.5        # the memory was left as it was
