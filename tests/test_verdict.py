@@ -414,3 +414,72 @@ def test_a_verdict_is_marginal_within_the_fraction_of_a_limit():
     for bad in (0.0, 1.0, -0.1, "0.1", None):
         with pytest.raises(ValueError, match=r"^fraction must be in \(0, 1\)"):
             is_marginal([near_pass], bad)
+
+
+def test_the_window_statistics_count_back_from_the_steps_asked_for():
+    """``end_speed`` and ``tail_max_abs_theta`` by hand on ``x = t^2`` and ``theta = t /
+    100`` over 3 s at 1 ms: the window of the last 1000 steps starts after state 2000, so the
+    speed is ``(3^2 - 2^2) / 1 = 5``; over 0.5 s it is ``(9 - 2.5^2) / 0.5 = 5.5``; asked for
+    2000 steps, ``(2^2 - 1^2) / 1 = 3``; a run asked for more steps than it took, or for none,
+    has no window (0.0)."""
+    from analysis.evaluation.verdict import end_speed
+
+    t = np.arange(3001) * DT
+    tr = _traj(t / 100.0, x=t * t)
+    assert end_speed(tr) == pytest.approx(5.0, rel=1e-12)
+    assert end_speed(tr, window=0.5) == pytest.approx(5.5, rel=1e-12)
+    assert end_speed(tr, n_steps=2000) == pytest.approx(3.0, rel=1e-12)
+    assert end_speed(tr, n_steps=np.int64(2000)) == pytest.approx(3.0, rel=1e-12)
+    assert end_speed(tr, n_steps=4000) == 0.0
+    assert end_speed(tr, n_steps=0) == 0.0
+    assert tail_max_abs_theta(tr) == pytest.approx(0.03, rel=1e-12)
+    assert tail_max_abs_theta(tr, n_steps=5000) == 0.0            # the window is past the end
+    assert tail_max_abs_theta(tr, n_steps=3999) == pytest.approx(0.03, rel=1e-12)  # one state
+
+
+def test_the_limit_cycle_windows_are_the_ones_stated():
+    """Which states each part of the rule reads (n = 4000, a window of k = 1000 states
+    ``n-k+1 .. n``, the span before it ``n-k-span+1 .. n-k``, the sign changes over the last
+    ``span`` states ``n-span+1 .. n``): a peak on the window's first state counts, one on the
+    state before it is the span's; the sign changes are counted from state 1001 on, in the
+    text. Equivalent: extending the span before into the window (its peak is then the larger
+    of the two, and the window's peak is at least 0.8 of itself)."""
+    from analysis.evaluation.verdict import limit_cycle, limit_cycle_amplitude
+
+    n, k = 4000, 1000
+    first = _square(n, 0.05)
+    first[n - k + 1] = 0.06                          # the window's first state
+    assert limit_cycle_amplitude(_traj(first)) == 0.06
+    before = _square(n, 0.05)
+    before[n - k] = 0.0625                           # the span's last state: 0.05 / 0.0625 = 0.8
+    assert limit_cycle_amplitude(_traj(before)) == 0.05
+    before[n - k] = np.nextafter(0.0625, 1.0)        # beyond 0.8: decaying
+    assert limit_cycle_amplitude(_traj(before)) == 0.0
+    assert limit_cycle_amplitude(_traj(_square(n, 0.05, before=0.0625))) == 0.05   # state 1
+    count = _square(n, 0.05, flips=(3500, 3501))
+    count[1001] = -0.05                              # the span's first state: one more change
+    assert "3 sign changes" in limit_cycle(_traj(count))
+    count[1001] = 0.05
+    count[999:1001] = -0.05                          # before the span: not counted
+    assert "2 sign changes" in limit_cycle(_traj(count))
+    # a window of two states is enough to judge, of one is not
+    two = _square(3002, 0.05, flips=(2000, 2100))
+    assert limit_cycle_amplitude(_traj(two), Criterion(window=0.002)) == 0.05
+    assert limit_cycle_amplitude(_traj(two), Criterion(window=0.001)) == 0.0
+    # a dead zone below 1 N is still named (a zero one never is: |u| < 0 cannot hold, so
+    # ``dead_zone >= 0`` for ``> 0`` is equivalent)
+    cyc = _traj(_square(n, 0.05))
+    u = Trajectory(t=cyc.t, s=cyc.s, u=np.full(n, 0.1), completed=True, dt=DT)
+    assert "from the friction dead zone" in limit_cycle(u, dead_zone=0.5)
+
+
+def test_a_track_given_beside_a_criterion_keeps_its_other_fields():
+    """``success(traj, track, criterion=...)``: the track replaces the criterion's own, its
+    settled speed stays (a cart at 0.1 m/s passes 0.5 m/s and fails the default 0.01); a
+    criterion that is not one is named by its type."""
+    t = np.arange(3001) * DT
+    tr = _traj(np.zeros(3001), x=0.1 * t)            # 0.1 m/s throughout
+    assert success(tr, 5.0, criterion=Criterion(settled_speed=0.5)).ok
+    assert not success(tr, 5.0).ok
+    with pytest.raises(TypeError, match=r"^criterion must be a Criterion or None, got float$"):
+        success(tr, criterion=0.01)
