@@ -483,3 +483,33 @@ def test_a_track_given_beside_a_criterion_keeps_its_other_fields():
     assert not success(tr, 5.0).ok
     with pytest.raises(TypeError, match=r"^criterion must be a Criterion or None, got float$"):
         success(tr, criterion=0.01)
+
+
+# Equivalent mutants of ``success`` (mutmut): computing the window's statistics or ``max |x|``
+# also for a run that did not complete or has no track (``judge`` reads them only when
+# completed, and ``max |x|`` only with a track), and looking for a limit cycle also when the
+# rod is balanced (``limit_cycle`` returns None below the tolerance: its amplitude is the same
+# window maximum as the balance input).
+def test_the_verdict_on_a_recorded_run_names_each_failure_in_order():
+    """``success`` on hand-built runs: a diverged run's reason is its message; a cycle of
+    exactly the tolerance is a limit cycle (not balanced, ``max |theta| < tolerance`` fails),
+    named before the track's failure and without a dead zone unless one is given; the speed
+    is judged over the criterion's own window (a cart that stops 0.6 s before the end is
+    settled over 0.5 s, not over 1 s)."""
+    diverged = _traj(np.zeros(11), completed=False)
+    assert success(diverged) == (False, "diverged: test")
+    with pytest.raises(TypeError, match=r"^traj must be a Trajectory, got ndarray$"):
+        success(np.zeros((3, 4)))
+    n = 4000
+    s = _traj(_square(n, BALANCE_TOLERANCE)).s.copy()
+    s[:, 0] = 6.0                                          # off a 5 m track throughout
+    cyc = Trajectory(t=np.arange(n + 1) * DT, s=s, u=np.full(n, 0.1), completed=True, dt=DT)
+    v = success(cyc, 5.0)
+    assert v.ok is False
+    assert v.reason == ("not balanced: limit cycle of 0.01 rad (2 sign changes in the last "
+                        "3 s, not decaying); left the track: max |x| = 6 m > 5 m")
+    t = np.arange(3001) * DT
+    x = np.minimum(t, 2.4)                                 # 1 m/s until 2.4 s, then still
+    stops = _traj(np.zeros(3001), x=x)
+    assert success(stops, 5.0, criterion=Criterion(window=0.5)).ok
+    assert not success(stops, 5.0).ok
