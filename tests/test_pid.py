@@ -442,3 +442,34 @@ def test_the_call_takes_any_form_of_a_state_and_any_time():
                                          r"nan$"):
         pid(0.0, [0.0, 0.0, math.nan, 0.0])
     assert pid(0.0, [0.0, 0.0, 0.25, 0.0]) == 0.5        # the memory was left as it was
+
+
+@pytest.mark.parametrize("kw, exc, message", [
+    ({"anti_windup": "x"}, ValueError,
+     r"^anti_windup must be one of 'none', 'clamp', 'back-calculation'; got 'x'$"),
+    ({"anti_windup": "clamp"}, ValueError,
+     r"^anti_windup needs finite output_limits to know when it saturates$"),
+    ({"tracking_gain": "a"}, TypeError, r"^tracking_gain must be a real number"),
+    ({"derivative_filter": -1.0}, ValueError, r"^derivative_filter must be > 0"),
+    ({"derivative_on": "x"}, ValueError, r"^derivative_on must be one of"),
+    ({"measured_index": 7}, ValueError, r"^measured_index must be an integer in 0\.\.3"),
+    ({"wrap": "yes"}, TypeError, r"^wrap must be True or False"),
+    ({"anti_windup": "back-calculation", "output_limits": (-1, 1), "tracking_gain": 5000.0},
+     ValueError, r"^tracking_gain must be < 2 / dt = 2000 1/s for back-calculation \(beyond it "
+                 r"the discrete anti-windup loop diverges\), got 5000\.0$"),
+])
+def test_the_pid_options_are_refused_by_their_exact_words(kw, exc, message):
+    with pytest.raises(exc, match=message):
+        PID(1.0, 1000.0, 1.0, **kw)
+
+
+def test_one_finite_limit_is_enough_for_anti_windup_and_compensation_keeps_the_limits():
+    """Anti-windup needs to know when the output saturates: one finite limit is enough.
+    With friction compensation c = 30 N inside limits of +-100 N the law is limited to
+    +-70 N, so the actuator's command stays within +-100 N (70 + 30) on both sides."""
+    PID(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(None, 5.0))
+    PID(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(-5.0, None))
+    pid = PID(1.0, 0.0, 0.0, output_limits=(-100.0, 100.0), friction_compensation=30.0)
+    assert pid.update(1000.0) == 100.0
+    assert pid.update(50.0) == 80.0
+    assert pid.update(-1000.0) == -100.0
