@@ -404,11 +404,12 @@ def mae_tunings() -> Section:
     -------
     Section
     """
-    from analysis import tune_pid
+    from analysis import SearchSettings, tune_pid
 
     plant = _paper_plant()
     out = []
-    for key, name, kwargs in (("paper", 'refine=None', {"refine": None}),
+    for key, name, kwargs in (("paper", 'search=SearchSettings(refine=None)',
+                               {"search": SearchSettings(refine=None)}),
                               ("refined", 'refine="auto"', {})):
         r = tune_pid(plant, objective="mae", **kwargs)
         out += [Result(f"mae.{key}_{k}", f'tune_pid(plant, objective="mae", {name}).gains: '

@@ -292,7 +292,7 @@ def test_best_pid_is_the_global_search_and_beats_the_paper():
 
     plant = CartPole(PAPER)
     std = standard_controllers(plant)
-    gains = std["PID-best"].gains
+    gains = std["PID-best"].options["gains"]
     assert gains == tune_pid(plant, method="differential_evolution", seed=0).gains
     assert evaluate_objective(plant, gains)[0] < evaluate_objective(plant, PAPER_RMSE_GAINS)[0]
     from analysis.experiments.lineup import _best_pid_gains

@@ -14,6 +14,8 @@ import zlib
 import numpy as np
 import pytest
 
+from plant import Loop
+
 from analysis.identification.logfile import read_log
 from analysis.rig import protocol
 from analysis.rig.links import UdpLink, open_link
@@ -547,7 +549,8 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
     # (2) the logged closed loop against simulate's
     def rollout(delay=None):
         return simulate(plant, rig_controller("LQG", plant, ENCODERS, DT), S0, 5.0, dt=1e-3,
-                        integrator="rk4", sensor=ENCODERS, compute_delay=delay)
+                        integrator="rk4", sensor=ENCODERS,
+                        loop=Loop(compute_delay=delay))
     t_run = run.t - hist[0, 0]
     timing = np.abs(t_run - DT * np.round(t_run / DT)).max() + run.read_time.max()
     traj, late = rollout(), rollout(max(timing, 1e-3))
