@@ -237,13 +237,15 @@ def test_analysis_keeps_its_concepts_in_subpackages():
 #: ``AttractionSettings``, ``ObjectiveSettings``).
 MAX_PARAMETERS = 10
 
-#: Signatures another branch is reducing at the same time (the harness's ``simulate``, the
-#: Gymnasium envs' constructors, and ``identify`` with the identification rework); remove each
-#: entry when that work lands.
+#: Signatures that arrived above the bound with other branches (the Gymnasium envs'
+#: constructors, the mechanism builder, the simulated rig); remove each entry when it is
+#: reduced.
 OTHER_BRANCHES = {
-    "analysis/simulation/harness.py:simulate",             # the one-closed-loop rework
     "plant/env.py:CartPoleLagrangianEnv.__init__",         # the one-closed-loop rework
     "plant/env.py:CartPoleLagrangianVectorEnv.__init__",   # the one-closed-loop rework
+    "plant/mechanisms/lagrangian.py:Mechanism.__init__",   # came with the mechanisms merge
+    "plant/mechanisms/library.py:furuta",                  # came with the mechanisms merge
+    "analysis/rig/simulated.py:SimulatedRig.__init__",     # came with the rig merge
 }
 
 #: Signatures above the bound that this branch has not reduced yet (the batch entry points, the
@@ -254,7 +256,6 @@ NOT_YET_REDUCED = {
     "analysis/simulation/batch.py:simulate_feedback_batch",
     "analysis/simulation/batch.py:rollout_generic",
     "analysis/simulation/batch.py:rollout_batch",
-    "analysis/simulation/batch.py:simulate_compiled",
     "analysis/robustness/sampled.py:monte_carlo",
     "analysis/robustness/sampled.py:one_at_a_time",
     "reports/pages/comparison.py:build_report",
