@@ -17,20 +17,22 @@ from analysis.rig.links import RigLink
 from analysis.rig.runner import run_on_rig
 from analysis.linear.stability import Margins, margins
 from analysis.robustness.attraction import ROA, AttractionSettings, region_of_attraction
-from analysis.robustness.sampled import MonteCarlo, monte_carlo
+from analysis.robustness.sampled import MonteCarlo, SamplingSettings, monte_carlo
 from analysis.scenarios.scenario import SUITE_DIR, Scenario, load_scenarios
-from analysis.simulation.batch import (BatchResult, rollout_batch, simulate_feedback_batch,
-                                       simulate_pid_batch)
+from analysis.simulation.batch import (BatchResult, BatchSettings, rollout_batch,
+                                       simulate_feedback_batch, simulate_pid_batch)
 from analysis.simulation.harness import simulate
 from analysis.tuning.objective import ObjectiveSettings
 from analysis.tuning.tune import SearchSettings, TuningResult, tune_pid
 
-__all__ = ["simulate", "rollout_batch", "simulate_pid_batch", "simulate_feedback_batch",
+__all__ = ["simulate", "BatchSettings", "rollout_batch", "simulate_pid_batch",
+           "simulate_feedback_batch",
            "BatchResult", "Trajectory", "Metrics", "compute_metrics", "success", "Verdict",
            "DEFAULT_TRACK", "Scenario",
            "load_scenarios", "SUITE_DIR", "compare", "Comparison", "standard_controllers",
            "Margins", "margins", "pid_stability_region", "TuningResult", "tune_pid",
            "ObjectiveSettings", "SearchSettings",
-           "monte_carlo", "region_of_attraction", "AttractionSettings", "MonteCarlo", "ROA",
+           "monte_carlo", "SamplingSettings", "region_of_attraction", "AttractionSettings",
+           "MonteCarlo", "ROA",
            "identify", "Identification", "IdentificationSettings", "validate", "Validation",
            "IdentifiabilityWarning", "ModelFitWarning", "run_on_rig", "RigLink"]

@@ -25,12 +25,13 @@ from plant import PAPER, CartPole
 t1 = time.perf_counter()
 plant = CartPole(PAPER)
 s0 = [0.0, 0.0, math.pi / 4, 0.0]
-analysis.simulate_pid_batch(plant, [[-308.08, -63.55, -94.96]], s0, record=False)
+analysis.simulate_pid_batch(plant, [[-308.08, -63.55, -94.96]], s0,
+                            settings=analysis.BatchSettings(record=False))
 t2 = time.perf_counter()
 analysis.simulate(plant, PID(-308.08, -63.55, -94.96), s0, 1.0)
 t3 = time.perf_counter()
 lqr = LQR(plant)
-analysis.simulate_feedback_batch(plant, lqr.K, s0, record=False)
+analysis.simulate_feedback_batch(plant, lqr.K, s0, settings=analysis.BatchSettings(record=False))
 t4 = time.perf_counter()
 print(json.dumps({"import": t1 - t0, "pid batch": t2 - t1, "simulate": t3 - t2,
                   "lqr design + batch": t4 - t3, "total": t4 - t0}))

@@ -30,7 +30,7 @@ import statistics
 import time
 import numpy as np
 
-from analysis import simulate_pid_batch
+from analysis import BatchSettings, simulate_pid_batch
 from analysis.common.executors import chunk_size
 from analysis.experiments.lineup import standard_controllers, study_controllers
 from plant.sampling import draw_sample
@@ -137,11 +137,12 @@ def _fused(plant, repeats):
     """Parts 1 and 2."""
     # -- 1. fused Monte Carlo ---------------------------------------------------------------
     params = [draw_sample(PAPER, 0, i, spread=0.2).params for i in range(1000)]
-    simulate_pid_batch(plant, GAINS, S0, 15.0, params=params[:8], record=False)  # compile
+    simulate_pid_batch(plant, GAINS, S0, 15.0, params=params[:8],
+                       settings=BatchSettings(record=False))  # compile
     many = lambda: simulate_pid_batch(plant, GAINS, S0, 15.0, params=params,  # noqa: E731
-                                      record=False)
+                                      settings=BatchSettings(record=False))
     one = lambda: simulate_pid_batch(plant, [GAINS] * 1000, S0, 15.0,  # noqa: E731
-                                     record=False)
+                                     settings=BatchSettings(record=False))
     pid = {"PID": study_controllers()["PID-RMSE"]}
     whole = lambda: monte_carlo(pid, plant, 1000, progress=False)  # noqa: E731
     t_many, res = _median_time(many, repeats)

@@ -26,7 +26,7 @@ import time
 import numba
 import numpy as np
 
-from analysis import simulate, simulate_pid_batch
+from analysis import BatchSettings, simulate, simulate_pid_batch
 from controllers import PID
 from plant import PAPER, CartPole
 
@@ -139,7 +139,7 @@ def main(argv=None):
     plant = CartPole(PAPER)
 
     # warm up (compile or load the cached kernels)
-    fast = simulate_pid_batch(plant, GAINS, S0, record=False)
+    fast = simulate_pid_batch(plant, GAINS, S0, settings=BatchSettings(record=False))
     simulate(plant, PID(*GAINS), S0, 15.0)
     rmse_fast = float(fast.rmse[0])
     rmse_math = math.sqrt(np.mean(np.square(paper_loop(*GAINS)[0])))
@@ -155,7 +155,7 @@ def main(argv=None):
     assert hand_stats[4] == fast.tail_max_abs_theta[0] and hand_stats[3] == fast.max_abs_x[0]
 
     gains = np.random.default_rng(0).uniform([-400, -100, -150], [-250, -10, -50], (256, 3))
-    simulate_pid_batch(plant, gains, S0, record=False)
+    simulate_pid_batch(plant, gains, S0, settings=BatchSettings(record=False))
     latency_floor(10)
     paths = {
         "latency floor: sin+cos+div chain, 15 000 steps": (lambda: latency_floor(15000), 20),
@@ -164,13 +164,17 @@ def main(argv=None):
         "plain-Python loop, numpy scalar sin/cos":
             (lambda: paper_loop(*GAINS, sin=np.sin, cos=np.cos), 1),
         "fast path, 1 rollout, no arrays kept":
-            (lambda: simulate_pid_batch(plant, GAINS, S0, record=False), 20),
+            (lambda: simulate_pid_batch(plant, GAINS, S0,
+                                        settings=BatchSettings(record=False)), 20),
         "fast path, 1 rollout, arrays kept":
-            (lambda: simulate_pid_batch(plant, GAINS, S0, record=True), 20),
+            (lambda: simulate_pid_batch(plant, GAINS, S0,
+                                        settings=BatchSettings(record=True)), 20),
         "fast path, 256-rollout batch, per rollout":
-            (lambda: simulate_pid_batch(plant, gains, S0, record=False), 1),
+            (lambda: simulate_pid_batch(plant, gains, S0,
+                                        settings=BatchSettings(record=False)), 1),
         "fast path, 256-rollout batch, serial, per rollout":
-            (lambda: simulate_pid_batch(plant, gains, S0, record=False, parallel=False), 1),
+            (lambda: simulate_pid_batch(plant, gains, S0,
+                                        settings=BatchSettings(record=False, parallel=False)), 1),
         "hand kernel, the same 256 rows, per rollout":
             (lambda: [hand_rollout(g) for g in gains], 1),
         "generic path (PID object), info recorded":

@@ -248,16 +248,9 @@ OTHER_BRANCHES = {
     "analysis/rig/simulated.py:SimulatedRig.__init__",     # came with the rig merge
 }
 
-#: Signatures above the bound that this branch has not reduced yet (the batch entry points, the
-#: sampled studies, the report builder): settings objects still to come.
+#: Signatures above the bound that this branch has not reduced yet (the report builder): a
+#: settings object still to come.
 NOT_YET_REDUCED = {
-    "analysis/simulation/batch.py:rollout_law",
-    "analysis/simulation/batch.py:simulate_pid_batch",
-    "analysis/simulation/batch.py:simulate_feedback_batch",
-    "analysis/simulation/batch.py:rollout_generic",
-    "analysis/simulation/batch.py:rollout_batch",
-    "analysis/robustness/sampled.py:monte_carlo",
-    "analysis/robustness/sampled.py:one_at_a_time",
     "reports/pages/comparison.py:build_report",
 }
 

@@ -12,7 +12,7 @@ from numbers import Real
 import numpy as np
 import pytest
 
-from analysis import margins, rollout_batch, simulate
+from analysis import BatchSettings, margins, rollout_batch, simulate
 from controllers import (LQG, LQR, MPC, PID, Controller, ExtendedKalmanFilter, MPCSettings,
                          PIDSettings,
                          FullStateEstimator, Observed, OffsetFreeMPC, PolicyController,
@@ -220,7 +220,8 @@ def test_batch_entry_point_equals_the_generic_harness(name):
     """rollout_batch takes every controller: the fused kernel where a compiled law is
     offered (bit-identical to simulate), simulate per row otherwise."""
     s0 = np.array([[0.0, 0.0, math.pi / 12, 0.0], [0.1, 0.0, -math.pi / 16, 0.2]])
-    batch = rollout_batch(PLANT, CONTROLLER_FACTORIES[name](), s0, 2.0, parallel=False)
+    batch = rollout_batch(PLANT, CONTROLLER_FACTORIES[name](), s0, 2.0,
+                          settings=BatchSettings(parallel=False))
     for j in range(2):
         tr = simulate(PLANT, CONTROLLER_FACTORIES[name](), s0[j], 2.0)
         bt = batch.trajectory(j)

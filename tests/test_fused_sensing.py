@@ -16,7 +16,7 @@ import pytest
 
 import analysis.simulation.batch as batch_module
 import analysis.robustness.sweeps as sweeps_module
-from analysis import rollout_batch, simulate
+from analysis import BatchSettings, rollout_batch, simulate
 from analysis.simulation.fused import ST_SUM_T_ABS_TH, ST_SUM_U2, kernel_takes
 from analysis.simulation.batch import rollout_generic, rollout_law
 from analysis.simulation.fused import N_SENSING, SE_DELAY, SE_NOISY, SE_ON, SE_SENSOR, sensing_row
@@ -49,8 +49,8 @@ def entry(kw):
 def fused_one(plant, controller, s0, t_final, kw, **opts):
     law = controller.compiled_law()
     assert law is not None
-    res = rollout_law(plant, law, law.gains[None, :], s0, t_final, 1e-3, "paper", None, True,
-                      False, None, (entry(kw),), **opts)
+    res = rollout_law(plant, law, law.gains[None, :], s0, t_final, 1e-3,
+                      BatchSettings(record=True, parallel=False), None, (entry(kw),), **opts)
     return res
 
 
@@ -138,8 +138,8 @@ def test_only_a_compute_delay_needs_the_harness():
     assert not kernel_takes([(None, None, 0.01)])
     with pytest.raises(ValueError, match="compute_delay"):
         law = PID(*GAINS).compiled_law()
-        rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3, "paper", None, True, False,
-                    None, [(None, None, 0.01)])
+        rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3,
+                    BatchSettings(record=True, parallel=False), None, [(None, None, 0.01)])
 
 
 @pytest.mark.parametrize("bad, error, match", [
@@ -158,8 +158,8 @@ def test_bad_sensing_is_refused_before_any_work(bad, error, match, monkeypatch):
     monkeypatch.setattr(batch_module, "kernels", no_kernel)
     law = PID(*GAINS).compiled_law()
     with pytest.raises(error, match=match):
-        rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3, "paper", None, True, False,
-                    None, [bad()])
+        rollout_law(PLANT, law, law.gains[None, :], S0, 0.1, 1e-3,
+                    BatchSettings(record=True, parallel=False), None, [bad()])
 
 
 def _no_generic(*args, **kwargs):
@@ -169,9 +169,11 @@ def _no_generic(*args, **kwargs):
 def test_rollout_batch_keeps_sensed_rows_compiled_and_equal_to_the_generic_rows(monkeypatch):
     s0 = np.array([[0.0, 0.0, 0.3, 0.0], [0.0, 0.0, -0.2, 0.1], [0.1, 0.0, 0.5, 0.0]])
     sensing = [(noise_sensor(0.002), 1), (noise_sensor(delay=0.003), None), (ENCODERS, 2)]
-    generic = rollout_generic(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing, parallel=False)
+    generic = rollout_generic(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing,
+                              settings=BatchSettings(parallel=False))
     monkeypatch.setattr(batch_module, "rollout_generic", _no_generic)
-    fused = rollout_batch(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing, parallel=False)
+    fused = rollout_batch(PLANT, PID(*GAINS), s0, 1.0, sensing=sensing,
+                          settings=BatchSettings(parallel=False))
     assert fused.gains.shape == (3, 4)           # the law's gain rows: the fused path ran
     np.testing.assert_array_equal(fused.s, generic.s)
     np.testing.assert_array_equal(fused.u, generic.u)
@@ -202,7 +204,7 @@ class _InProcess:
 
 
 def test_a_monte_carlo_with_noise_runs_fused_and_equals_the_generic_rows(monkeypatch):
-    from analysis.robustness.sampled import monte_carlo, rerun_sample
+    from analysis.robustness.sampled import SamplingSettings, monte_carlo, rerun_sample
     from analysis.robustness.sweeps import is_success
 
     def pid(plant):
@@ -218,14 +220,14 @@ def test_a_monte_carlo_with_noise_runs_fused_and_equals_the_generic_rows(monkeyp
 
     monkeypatch.setattr(sweeps_module, "rollout_law", counting)
     monkeypatch.setattr(sweeps_module, "rollout_generic", _no_generic)
-    mc = monte_carlo({"PID": pid}, PLANT, 6, seed=2, scenario=scenario,
+    mc = monte_carlo({"PID": pid}, PLANT, 6, sampling=SamplingSettings(seed=2), scenario=scenario,
                      executor=_InProcess(), progress=False)
     assert calls and all(n > 0 for n in calls), "the fused kernel did not run the noise"
     res = mc.results["PID"]
     assert res.finished.all()
     monkeypatch.undo()
     for i in range(6):
-        tr = rerun_sample(pid, PLANT, 2, i, scenario=scenario)
+        tr = rerun_sample(pid, PLANT, i, sampling=SamplingSettings(seed=2), scenario=scenario)
         assert tr.completed
         assert res.metrics["rmse"][i] == math.sqrt(np.sum(tr.s[1:, 2] ** 2) / tr.n_steps)
         assert res.metrics["max_abs_x"][i] == np.max(np.abs(tr.s[:, 0]))

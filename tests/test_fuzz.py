@@ -30,8 +30,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from analysis import (SearchSettings, Trajectory, compute_metrics, margins, pid_stability_region, simulate,
-                      simulate_feedback_batch, simulate_pid_batch, tune_pid)
+from analysis import (BatchSettings, SearchSettings, Trajectory, compute_metrics, margins,
+                      pid_stability_region, simulate, simulate_feedback_batch,
+                      simulate_pid_batch, tune_pid)
 from controllers import LQR, PID
 from tests.flat_options import pid as make_pid
 from tests.flat_options import tune
@@ -109,6 +110,15 @@ def _simulate_call(kw):
     stages = {k: kw.pop(k) for k in ("disturbance", "theta_limit") if k in kw}
     return simulate(**{"plant": PLANT, "controller": PID(-200, -20, -100, dt=1e-3),
                        "s0": [0, 0, 0.1, 0], "t_final": 0.02, "loop": Loop(**stages), **kw})
+
+
+def _batch_call(fn, kw):
+    """``fn`` with the fuzzed integrator, angle limit, recording and parallelism in its
+    :class:`BatchSettings`."""
+    kw = dict(kw)
+    fields = {k: kw.pop(k) for k in ("integrator", "theta_limit", "record", "parallel")
+              if k in kw}
+    return fn(**kw, settings=BatchSettings(**fields))
 
 
 def floats(lo, hi):
@@ -507,8 +517,9 @@ CASES = [
                   "pid": (st.sampled_from([None, PID(0, 0, 0, dt=2e-3)]),
                           [PID(0, 0, 0), PID(0, 0, 0, dt=1.5e-3), "pid", LQR_PAPER]),
                   "theta_limit": THETA_LIMIT, "record": FLAG, "parallel": OPT_FLAG}, k=10),
-         lambda kw: simulate_pid_batch(**{"plant": PLANT, "gains": [-200, -20, -100],
-                                          "s0": [0, 0, 0.1, 0], "t_final": 0.02, **kw}),
+         lambda kw: _batch_call(simulate_pid_batch, {"plant": PLANT, "gains": [-200, -20, -100],
+                                                     "s0": [0, 0, 0.1, 0], "t_final": 0.02,
+                                                     **kw}),
          _check_batch, 150),
     Case("simulate_feedback_batch", ("plant", "K", "s0", "t_final", "dt", "integrator",
                                      "s_ref", "u_ref", "controller_dt", "controller dt",
@@ -522,9 +533,9 @@ CASES = [
                   "controller_dt": (st.sampled_from([None, 0.01]),
                                     BAD_SCALARS + [1e300, 1.5e-3]),
                   "theta_limit": THETA_LIMIT, "record": FLAG, "parallel": OPT_FLAG}, k=10),
-         lambda kw: simulate_feedback_batch(**{"plant": PLANT, "K": np.asarray(LQR_PAPER.K),
-                                               "s0": [0, 0, 0.1, 0], "t_final": 0.02,
-                                               **kw}),
+         lambda kw: _batch_call(simulate_feedback_batch,
+                                {"plant": PLANT, "K": np.asarray(LQR_PAPER.K),
+                                 "s0": [0, 0, 0.1, 0], "t_final": 0.02, **kw}),
          _check_batch, 100),
     Case("Trajectory", ("t", "s", "u", "info", "completed", "message", "dt", "meta"),
          _kwargs({"s": (st.just(np.zeros((4, 4)) + 0.1), TRAJ_STATES),
@@ -590,9 +601,9 @@ def warm_up() -> None:
     for parallel in (False, True):
         for record in (False, True):
             simulate_pid_batch(PLANT, [[-200, -20, -100]] * 4, [0, 0, 0.1, 0], 0.01,
-                               record=record, parallel=parallel)
+                               settings=BatchSettings(record=record, parallel=parallel))
             simulate_feedback_batch(PLANT, np.vstack([k] * 4), [0, 0, 0.1, 0], 0.01,
-                                    record=record, parallel=parallel)
+                                    settings=BatchSettings(record=record, parallel=parallel))
     simulate(PLANT, PID(-200, -20, -100), [0, 0, 0.1, 0], 0.01)
     tune_pid(PLANT, t_final=0.01, search=SearchSettings(options={"maxiter": 1}))
 

@@ -11,7 +11,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from analysis import Trajectory, simulate, simulate_feedback_batch, simulate_pid_batch
+from analysis import (BatchSettings, Trajectory, simulate, simulate_feedback_batch,
+                      simulate_pid_batch)
 from controllers import PID
 from plant import PAPER, CartPole, Loop, PlantParams, Sensor, preset
 
@@ -102,6 +103,13 @@ def test_controller_with_bad_dt():
 
 
 # -- the fused paths ----------------------------------------------------------------------------
+def _batch_call(fn, args):
+    """``fn(**args)`` with the batch settings among ``args`` in a :class:`BatchSettings`."""
+    fields = {k: args.pop(k) for k in ("integrator", "theta_limit", "record", "parallel")
+              if k in args}
+    return fn(**args, settings=BatchSettings(**fields))
+
+
 @pytest.mark.parametrize("kwargs, name", [
     (dict(gains=[-200.0, math.nan, -100.0]), "gains"), (dict(gains=[1.0, math.inf, 0]), "gains"),
     (dict(gains=[1.0, 2.0]), "gains"), (dict(gains=[]), "gains"), (dict(gains="abc"), "gains"),
@@ -116,7 +124,7 @@ def test_pid_batch_rejects_bad_input(kwargs, name):
     args = dict(plant=PLANT, gains=[-200.0, -20.0, -100.0], s0=GOOD_S0, t_final=0.01)
     args.update(kwargs)
     with pytest.raises(ValueError) as exc:
-        simulate_pid_batch(**args)
+        _batch_call(simulate_pid_batch, args)
     assert names_in(str(exc.value), [name]), str(exc.value)
 
 
@@ -140,7 +148,7 @@ def test_feedback_batch_rejects_bad_input(kwargs, name):
     args = dict(plant=PLANT, K=[1.0, 2.0, 3.0, 4.0], s0=GOOD_S0, t_final=0.01)
     args.update(kwargs)
     with pytest.raises(ValueError) as exc:
-        simulate_feedback_batch(**args)
+        _batch_call(simulate_feedback_batch, args)
     assert names_in(str(exc.value), [name]), str(exc.value)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from analysis import (
+from analysis import (BatchSettings,
     compute_metrics,
     simulate,
     simulate_feedback_batch,
@@ -147,7 +147,8 @@ def test_balances_the_paper_plant_from_45_degrees_and_returns_the_cart():
     free = simulate(plant.with_params(friction="none"), lqr, S45, 15.0)
     assert abs(free.s[-1, 0]) < 1e-6
     # ... whereas the paper's PID balances the rod but lets the cart run away
-    pid = simulate_pid_batch(plant, PAPER_RMSE_GAINS, S45, 15.0, record=False)
+    pid = simulate_pid_batch(plant, PAPER_RMSE_GAINS, S45, 15.0,
+                             settings=BatchSettings(record=False))
     assert pid.completed[0] and abs(pid.final_state[0, 2]) < 1e-6
     assert abs(pid.final_state[0, 0]) > 10.0
     assert abs(pid.final_state[0, 1]) > 1.0

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import rollout_batch, simulate
+from analysis import BatchSettings, rollout_batch, simulate
 from analysis.experiments.compare import compare
 from analysis.scenarios.scenario import Scenario
 from controllers import LQR
@@ -59,7 +59,7 @@ def test_it_is_refused_under_encoders_with_the_remedy():
 @pytest.mark.parametrize("parallel", [False, True])
 def test_it_runs_through_rollout_batch(parallel):
     s0 = np.array([[0, 0, 0.1, 0], [0, 0, -0.2, 0], [0.5, 0, 0.05, 0], [0, 0.3, 0, 0]])
-    res = rollout_batch(PLANT, Mine(), s0, 3.0, parallel=parallel)
+    res = rollout_batch(PLANT, Mine(), s0, 3.0, settings=BatchSettings(parallel=parallel))
     assert res.gains.shape == (4, 0)                          # the generic path
     assert res.completed.all()
     for j in range(4):

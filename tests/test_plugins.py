@@ -366,12 +366,12 @@ def test_the_solve_time_page_takes_a_users_solve_time():
 
 def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic():
     from analysis.robustness.sweeps import is_success
-    from analysis.robustness.sampled import monte_carlo, rerun_sample
+    from analysis.robustness.sampled import SamplingSettings, monte_carlo, rerun_sample
     from reports.pages.user import user_robustness
 
     rmse = PAPER_GAIN_SETS["RMSE"]
-    std = monte_carlo({"PID-RMSE": pid_factory(rmse)}, PLANT, 12, spread=0.2, seed=0,
-                      progress=False)
+    std = monte_carlo({"PID-RMSE": pid_factory(rmse)}, PLANT, 12,
+                      sampling=SamplingSettings(spread=0.2, seed=0), progress=False)
     users = resolve_controllers({"my PID": lambda plant: PID(*rmse), "Mine": Mine, **BAD})
     grid = np.linspace(-1.2, 1.2, 5), np.linspace(-3.0, 3.0, 5)
     mc, fused_roas, (g_mc, g_roas), notes = user_robustness(
@@ -385,7 +385,8 @@ def test_robustness_takes_a_compiled_law_into_the_fused_study_and_others_generic
     assert g_mc.n == 3 and set(g_mc.results) == {"Mine", "NaN", "NaN later"}
     assert not g_mc.results["Mine"].fused
     for i in range(3):
-        tr = rerun_sample(lambda plant: Mine(), PLANT, 0, i, spread=0.2)
+        tr = rerun_sample(lambda plant: Mine(), PLANT, i,
+                          sampling=SamplingSettings(spread=0.2, seed=0))
         assert bool(g_mc.results["Mine"].success[i]) == bool(is_success(tr))
     assert not g_mc.results["NaN"].success.any()
     assert [r.name for r in g_roas] == ["Mine", "NaN", "NaN later"]

@@ -20,8 +20,8 @@ import pytest
 
 import analysis.simulation.batch as batch_module
 import analysis.tuning.objective as objective_module
-from analysis import (Trajectory, compute_metrics, simulate, simulate_feedback_batch,
-                      simulate_pid_batch, tune_pid)
+from analysis import (BatchSettings, Trajectory, compute_metrics, simulate,
+                      simulate_feedback_batch, simulate_pid_batch, tune_pid)
 from analysis.simulation.harness import MAX_RECORD_BYTES, MAX_STEPS
 from plant.storage import atomic_write_bytes
 from controllers import LQR, PID, PIDSettings
@@ -131,8 +131,9 @@ def test_runs_beyond_the_step_limit_are_refused_before_work(t_final, dt):
     k = LQR(PLANT).K
     for run in (lambda: simulate(PLANT, pid, S0, t_final, dt),
                 lambda: simulate_pid_batch(PLANT, [-200, -20, -100], S0, t_final, dt,
-                                           record=False),
-                lambda: simulate_feedback_batch(PLANT, k, S0, t_final, dt, record=False)):
+                                           settings=BatchSettings(record=False)),
+                lambda: simulate_feedback_batch(PLANT, k, S0, t_final, dt,
+                                                settings=BatchSettings(record=False))):
         with pytest.raises(ValueError) as exc:
             run()
         # refused by the timing check itself, which every entry point runs before it
@@ -147,7 +148,7 @@ def test_recorded_memory_beyond_the_limit_is_refused():
     steps = MAX_RECORD_BYTES // (40 * n) + 1000
     with pytest.raises(ValueError) as exc:
         simulate_pid_batch(PLANT, np.tile([-200, -20, -100], (n, 1)), S0, steps * 1e-3,
-                           record=True)
+                           settings=BatchSettings(record=True))
     assert "GiB" in names(exc, "record")
 
 
@@ -170,7 +171,7 @@ def test_generic_path_refuses_a_record_beyond_the_memory_limit():
 def test_chunked_batch_equals_one_call(monkeypatch):
     gains = np.array([[-200, -20, -100], [-300, -60, -90], [-250, 0, -80], [-220, -5, -70],
                       [-210, -30, -110]], dtype=float)
-    whole = simulate_pid_batch(PLANT, gains, S0, 0.5, record=True)
+    whole = simulate_pid_batch(PLANT, gains, S0, 0.5, settings=BatchSettings(record=True))
     monkeypatch.setattr(batch_module, "CHUNK_STEPS", 1000)     # two rows per call
     calls = []
     real_kernels = batch_module.kernels
@@ -185,7 +186,8 @@ def test_chunked_batch_equals_one_call(monkeypatch):
         return counting, parallel
 
     monkeypatch.setattr(batch_module, "kernels", counting_kernels)
-    parts = simulate_pid_batch(PLANT, gains, S0, 0.5, record=True, parallel=False)
+    parts = simulate_pid_batch(PLANT, gains, S0, 0.5,
+                               settings=BatchSettings(record=True, parallel=False))
     assert calls == [2, 2, 1]
     np.testing.assert_array_equal(parts.stats, whole.stats)
     np.testing.assert_array_equal(parts.s, whole.s)
@@ -201,13 +203,14 @@ def test_ctrl_c_interrupts_a_long_batch_between_chunks():
         seen.append((frame.f_code.co_name, dict(frame.f_locals)))
         raise KeyboardInterrupt
 
-    simulate_pid_batch(PLANT, [-200, -20, -100], S0, 0.01, record=False, parallel=False)
+    simulate_pid_batch(PLANT, [-200, -20, -100], S0, 0.01,
+                       settings=BatchSettings(record=False, parallel=False))
     old = signal.signal(signal.SIGALRM, raise_interrupt)
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.3)
         with pytest.raises(KeyboardInterrupt):
-            simulate_pid_batch(PLANT, np.tile([-200, -20, -100], (64, 1)), S0,
-                               MAX_STEPS * 1e-3, record=False, parallel=False)
+            simulate_pid_batch(PLANT, np.tile([-200, -20, -100], (64, 1)), S0, MAX_STEPS * 1e-3,
+                               settings=BatchSettings(record=False, parallel=False))
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         signal.signal(signal.SIGALRM, old)
@@ -365,14 +368,15 @@ def test_flags_accept_bools_only():
     with pytest.raises(TypeError, match="record_info"):
         simulate(PLANT, PID(0, 0, 0), S0, 0.01, record_info="False")
     with pytest.raises(TypeError, match="record"):
-        simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, record="no")
+        simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, settings=BatchSettings(record="no"))
     with pytest.raises(TypeError, match="parallel"):
-        simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, parallel=1)
+        simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, settings=BatchSettings(parallel=1))
     with pytest.raises(TypeError, match="polish"):
         tune_pid(PLANT, search=SearchSettings(polish="no"))
     assert PID(0, 0, 0, settings=PIDSettings(wrap=np.bool_(False))).wrap is False
     assert check_bool("flag", np.bool_(True)) is True
-    assert simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01, record=np.bool_(False)).s is None
+    assert simulate_pid_batch(PLANT, [0, 0, 0], S0, 0.01,
+                              settings=BatchSettings(record=np.bool_(False))).s is None
 
 
 # -- 10. command line ------------------------------------------------------------------------

@@ -16,7 +16,8 @@ from analysis.robustness.attraction import ROA, AttractionSettings, region_of_at
 from analysis.experiments.lineup import study_controllers
 from plant.sampling import draw_sample
 from plant.sensors import noise_sensor
-from analysis.robustness.sampled import monte_carlo, rerun_sample, wilson_interval
+from analysis.robustness.sampled import (SamplingSettings, monte_carlo, rerun_sample,
+                                         wilson_interval)
 from controllers import LQR, PID
 from plant import PAPER, CartPole
 
@@ -73,13 +74,17 @@ def test_samples_follow_the_stated_distributions():
 
 # -- Monte Carlo -----------------------------------------------------------------------------
 def test_monte_carlo_is_reproducible_from_the_seed():
-    a = monte_carlo(_fused_pair(), PAPER_PLANT, 24, seed=5, progress=False)
-    b = monte_carlo(_fused_pair(), PAPER_PLANT, 24, seed=5, progress=False)
-    c = monte_carlo(_fused_pair(), PAPER_PLANT, 24, seed=6, progress=False)
+    a = monte_carlo(_fused_pair(), PAPER_PLANT, 24, sampling=SamplingSettings(seed=5),
+                    progress=False)
+    b = monte_carlo(_fused_pair(), PAPER_PLANT, 24, sampling=SamplingSettings(seed=5),
+                    progress=False)
+    c = monte_carlo(_fused_pair(), PAPER_PLANT, 24, sampling=SamplingSettings(seed=6),
+                    progress=False)
     _assert_same_mc(a, b)
     assert not np.array_equal(a.factors(), c.factors())
     # each sample depends on (seed, index) alone: a longer run starts with the same plants
-    longer = monte_carlo(_fused_pair(), PAPER_PLANT, 30, seed=5, progress=False)
+    longer = monte_carlo(_fused_pair(), PAPER_PLANT, 30, sampling=SamplingSettings(seed=5),
+                         progress=False)
     np.testing.assert_array_equal(longer.factors()[:24], a.factors())
     np.testing.assert_array_equal(longer.results["LQR"].metrics["rmse"][:24],
                                   a.results["LQR"].metrics["rmse"])
@@ -90,7 +95,8 @@ def test_monte_carlo_is_reproducible_from_the_seed():
 
 
 def test_monte_carlo_findings_on_the_paper_plant():
-    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=0, progress=False)
+    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, sampling=SamplingSettings(seed=0),
+                     progress=False)
     pid, lqr = mc.results["PID (paper RMSE)"], mc.results["LQR"]
     # the paper's PID keeps the rod up (balanced within 0.01 rad on most samples, never
     # diverging) but its cart leaves a 5 m track on every sample
@@ -105,12 +111,13 @@ def test_a_failed_sample_rerun_from_its_seed_alone_fails_the_same_way():
     f = study_controllers()
     controllers = {"PID (paper RMSE)": f["PID-RMSE"],
                    "LQR + integral": f["LQR-integral"]}      # fused and generic paths
-    mc = monte_carlo(controllers, PAPER_PLANT, 6, seed=11, scenario=SHORT, track=1.0,
-                     progress=False)
+    mc = monte_carlo(controllers, PAPER_PLANT, 6, sampling=SamplingSettings(seed=11),
+                     scenario=SHORT, track=1.0, progress=False)
     for name, res in mc.results.items():
         assert res.failed, name
         i = res.failed[-1]
-        traj = rerun_sample(controllers[name], PAPER_PLANT, 11, i, scenario=SHORT, track=1.0)
+        traj = rerun_sample(controllers[name], PAPER_PLANT, i, sampling=SamplingSettings(seed=11),
+                            scenario=SHORT, track=1.0)
         assert not is_success(traj, track=1.0)
         assert np.max(np.abs(traj.s[:, 0])) == res.metrics["max_abs_x"][i]
         th = traj.s[1:, 2]
@@ -121,8 +128,9 @@ def test_a_failed_sample_rerun_from_its_seed_alone_fails_the_same_way():
 
 def test_noise_and_delay_are_sampled_and_run_fused_as_the_harness_runs_them():
     scen = {"t_final": 1.0, "noise_std": 1e-3, "delay": 0.004}
-    mc = monte_carlo({"PID": partial(_pid, (-308.08, -63.55, -94.96))}, PAPER_PLANT, 3, seed=2,
-                     scenario=scen, track=math.inf, progress=False)
+    mc = monte_carlo({"PID": partial(_pid, (-308.08, -63.55, -94.96))}, PAPER_PLANT, 3,
+                     sampling=SamplingSettings(seed=2), scenario=scen, track=math.inf,
+                     progress=False)
     r = mc.results["PID"]
     assert r.fused                  # the fused kernel has the measurement stage
     for i, s in enumerate(mc.samples):      # each sample equals the harness's run of it
@@ -138,10 +146,11 @@ def test_process_executor_gives_the_local_result():
     f = study_controllers()
     controllers = {"PID (paper MAE)": f["PID-MAE"],
                    "LQR + integral": f["LQR-integral"]}
-    local = monte_carlo(controllers, PAPER_PLANT, 8, seed=4, scenario=SHORT, progress=False)
+    local = monte_carlo(controllers, PAPER_PLANT, 8, sampling=SamplingSettings(seed=4),
+                        scenario=SHORT, progress=False)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        other = monte_carlo(controllers, PAPER_PLANT, 8, seed=4, scenario=SHORT,
-                            executor=pool, progress=False)
+        other = monte_carlo(controllers, PAPER_PLANT, 8, sampling=SamplingSettings(seed=4),
+                            scenario=SHORT, executor=pool, progress=False)
     _assert_same_mc(local, other)
 
 
@@ -260,9 +269,10 @@ def test_dask_cluster_gives_the_local_monte_carlo(dask_client):
     f = study_controllers()
     controllers = {"PID (paper RMSE)": f["PID-RMSE"], "LQR": f["LQR"],
                    "LQR + integral": f["LQR-integral"]}
-    local = monte_carlo(controllers, PAPER_PLANT, 40, seed=9, scenario=SHORT, progress=False)
-    remote = monte_carlo(controllers, PAPER_PLANT, 40, seed=9, scenario=SHORT,
-                         executor=dask_client, progress=False)
+    local = monte_carlo(controllers, PAPER_PLANT, 40, sampling=SamplingSettings(seed=9),
+                        scenario=SHORT, progress=False)
+    remote = monte_carlo(controllers, PAPER_PLANT, 40, sampling=SamplingSettings(seed=9),
+                         scenario=SHORT, executor=dask_client, progress=False)
     _assert_same_mc(local, remote)
     assert remote.complete
 
@@ -291,8 +301,9 @@ def test_dask_cluster_gives_the_local_region_of_attraction(dask_client):
 def test_bad_monte_carlo_input_names_the_argument(kwargs, name):
     args = {"controllers": _fused_pair(), "n": 4, **kwargs}
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
-        monte_carlo(args.pop("controllers"), PAPER_PLANT, args.pop("n"), progress=False,
-                    **args)
+        controllers, n = args.pop("controllers"), args.pop("n")
+        monte_carlo(controllers, PAPER_PLANT, n, progress=False,
+                    sampling=SamplingSettings(**args) if args else None)
 
 
 @pytest.mark.parametrize("grids,name", [
@@ -369,7 +380,8 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, capsys):
 def test_robustness_pages_state_findings_from_the_numbers():
     from reports.figures.robustness import monte_carlo_rows, study_pages
 
-    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, seed=1, progress=False)
+    mc = monte_carlo(_fused_pair(), PAPER_PLANT, 40, sampling=SamplingSettings(seed=1),
+                     progress=False)
     th, thd = np.linspace(-0.3, 0.3, 3), np.linspace(-0.5, 0.5, 3)
     roas = {k: region_of_attraction(f, FRICTIONLESS, th, thd, progress=False, name=k,
                                     settings=AttractionSettings(t_final=5.0)) for k, f in _fused_pair().items()}
@@ -394,7 +406,7 @@ def test_robustness_pages_state_findings_from_the_numbers():
 def test_failure_reasons_add_up_with_the_success_test():
     f = study_controllers()
     mc = monte_carlo({"PID": f["PID-RMSE"], "LQR": f["LQR"]}, PAPER_PLANT, 30,
-                     seed=3, progress=False)
+                     sampling=SamplingSettings(seed=3), progress=False)
     for r in mc.results.values():
         why = r.failure_reasons(mc.settings.track)
         ok = ((r.status == 0) & (r.metrics["max_abs_x"] <= 5.0)
@@ -452,8 +464,9 @@ def test_an_unpicklable_factory_runs_the_generic_path_in_processes_alike():
     lam = lambda plant: LQR(plant, integral_action=True)          # noqa: E731
     with pytest.raises((pickle.PicklingError, AttributeError)):
         pickle.dumps(lam)
-    mc = monte_carlo({"lambda": lam, "partial": partial(LQR, integral_action=True)},
-                     PAPER_PLANT, 4, seed=2, scenario={"t_final": 0.5}, progress=False)
+    mc = monte_carlo({"lambda": lam, "partial": partial(LQR, integral_action=True)}, PAPER_PLANT,
+                     4, sampling=SamplingSettings(seed=2), scenario={"t_final": 0.5},
+                     progress=False)
     a, b = mc.results["lambda"], mc.results["partial"]
     assert not a.fused and a.finished.all() and b.finished.all()
     for m in METRICS:

@@ -15,7 +15,7 @@ import pytest
 from analysis import simulate
 from analysis.experiments.lineup import standard_controllers
 from plant.sampling import draw_sample
-from analysis.robustness.sampled import monte_carlo
+from analysis.robustness.sampled import SamplingSettings, monte_carlo
 from analysis.robustness.sweeps import sweep_settings
 from analysis.robustness.sweeps import SweepRows, run_rows, worker_controller
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
@@ -141,7 +141,8 @@ def test_worst_samples_are_the_failed_ones_then_the_largest_tail_angle():
     from analysis.experiments.lineup import study_controllers
 
     f = study_controllers()
-    mc = monte_carlo({"LQR": f["LQR"]}, PAPER_PLANT, 40, seed=1, progress=False)
+    mc = monte_carlo({"LQR": f["LQR"]}, PAPER_PLANT, 40, sampling=SamplingSettings(seed=1),
+                     progress=False)
     r = mc.results["LQR"]
     tail = r.metrics["tail_max_abs_theta"]
     expect = sorted(range(40), key=lambda i: (bool(r.success[i]), -tail[i], i))[:5]

@@ -10,7 +10,7 @@ import pytest
 
 from analysis import simulate
 from analysis.evaluation.metrics import compute_metrics
-from analysis.robustness.sampled import monte_carlo, rerun_sample
+from analysis.robustness.sampled import SamplingSettings, monte_carlo, rerun_sample
 from analysis.scenarios.scenario import Scenario
 from analysis.robustness.sweeps import is_success
 from controllers import LQG, LQR, PID
@@ -28,13 +28,14 @@ def _pid(plant):
 
 
 def test_a_sensor_scenario_runs_every_sample_with_its_sensor():
-    mc = monte_carlo({"LQG": LQG, "PID": _pid}, PLANT, 4, seed=2, scenario=ENC,
-                     spread=0.1, progress=False)
+    mc = monte_carlo({"LQG": LQG, "PID": _pid}, PLANT, 4,
+                     sampling=SamplingSettings(spread=0.1, seed=2), scenario=ENC, progress=False)
     for name, factory in (("LQG", LQG), ("PID", _pid)):
         res = mc.results[name]
         assert res.fused                # quantised encoders: the kernel's sensor stage
         for i in range(4):
-            tr = rerun_sample(factory, PLANT, 2, i, spread=0.1, scenario=ENC)
+            tr = rerun_sample(factory, PLANT, i, sampling=SamplingSettings(spread=0.1, seed=2),
+                              scenario=ENC)
             assert tr.meta.get("sensor") == "encoders"
             # the same run, by hand: the sample's plant under the scenario's sensor
             by_hand = simulate(CartPole(mc.samples[i].params), factory(PLANT), ENC.s0,
@@ -55,7 +56,8 @@ def test_lqg_runs_fused_with_per_row_plants_and_matches_the_harness():
     lqg = LQG(PLANT)
     assert compiled_law_of(lqg) is not None
     paper = Scenario(name="p", s0=(0.0, 0.0, 0.3, 0.0), t_final=4.0, theta_limit=1.5)
-    mc = monte_carlo({"LQG": LQG}, PLANT, 6, seed=4, scenario=paper, progress=False)
+    mc = monte_carlo({"LQG": LQG}, PLANT, 6, sampling=SamplingSettings(seed=4), scenario=paper,
+                     progress=False)
     res = mc.results["LQG"]
     assert res.fused
     for i in (0, 5):

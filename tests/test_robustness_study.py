@@ -21,8 +21,8 @@ from analysis.experiments.head_to_head import HeadToHead
 from analysis.experiments.lineup import standard_controllers
 from analysis.common.machine import machine
 from analysis.experiments.responses import cart_step, push_response
-from analysis.robustness.sampled import (AtRate, clopper_pearson_interval, monte_carlo,
-                                 one_at_a_time, wilson_interval)
+from analysis.robustness.sampled import (AtRate, SamplingSettings, clopper_pearson_interval,
+                                         monte_carlo, one_at_a_time, wilson_interval)
 from analysis.robustness.study import generic_samples, interval_note
 from plant.sampling import draw_sample, sweepable_parameters
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
@@ -112,7 +112,7 @@ def test_the_mpc_at_100_hz_in_the_monte_carlo_is_simulate_one_plant_at_a_time():
     rows of ``simulate`` run here on plants redrawn from the documented generator."""
     mpc = AtRate(standard_controllers(PAPER_PLANT, names=["MPC"])["MPC"], 0.01)
     t_final, n = 3.0, 3
-    mc = monte_carlo({"MPC": mpc}, PAPER_PLANT, n, seed=2, vary=("m",),
+    mc = monte_carlo({"MPC": mpc}, PAPER_PLANT, n, sampling=SamplingSettings(seed=2), vary=("m",),
                      scenario={"t_final": t_final}, progress=False)
     r = mc.results["MPC"]
     assert not r.fused and r.n == n

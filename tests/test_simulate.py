@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from analysis import (
+from analysis import (BatchSettings,
     BatchResult,
     Trajectory,
     simulate,
@@ -148,8 +148,8 @@ def test_trajectory_is_immutable():
 
 
 def test_a_batch_marks_the_rollout_that_hit_the_angle_limit_as_not_completed():
-    batch = simulate_pid_batch(CartPole(PAPER), [[-200, -20, -100], [-1, 0, 0]],
-                               [0, 0, 0.1, 0], 1.0, theta_limit=0.5)
+    batch = simulate_pid_batch(CartPole(PAPER), [[-200, -20, -100], [-1, 0, 0]], [0, 0, 0.1, 0],
+                               1.0, settings=BatchSettings(theta_limit=0.5))
     assert list(batch.completed) == [True, False]
 
 
@@ -371,8 +371,8 @@ def test_fused_pid_equals_generic_with_options(integrator, option):
     plant = CartPole(PAPER)
     s0s = np.array([[0.0, 0.0, math.pi / 4, 0.0], [0.5, -0.2, 0.1, 0.3]])
     gains = np.array([PAPER_GAINS[2], PAPER_GAINS[3]])
-    batch = simulate_pid_batch(plant, gains, s0s, 3.0, integrator=integrator,
-                               pid=make_pid(0.0, 0.0, 0.0, **opts))
+    batch = simulate_pid_batch(plant, gains, s0s, 3.0, pid=make_pid(0.0, 0.0, 0.0, **opts),
+                               settings=BatchSettings(integrator=integrator))
     for i in range(2):
         tr = simulate(plant, make_pid(*gains[i], **opts), s0s[i], 3.0, integrator=integrator)
         assert tr.completed == batch.completed[i]
@@ -387,7 +387,8 @@ def test_fused_pid_other_plants_and_measured_index():
     pid = PID(0.0, 0.0, 0.0, dt=0.002,
               settings=PIDSettings(measured_index=0, setpoint=0.1, wrap=False))
     gains = [(20.0, 1.0, 5.0), (5.0, 0.0, 1.0)]
-    batch = simulate_pid_batch(plant, gains, [0, 0, 0, 0], 1.0, integrator="rk4", pid=pid)
+    batch = simulate_pid_batch(plant, gains, [0, 0, 0, 0], 1.0, pid=pid,
+                               settings=BatchSettings(integrator="rk4"))
     for i, g in enumerate(gains):
         tr = simulate(plant, PID(*g, dt=0.002,
                                  settings=PIDSettings(measured_index=0, setpoint=0.1, wrap=False)),
@@ -398,7 +399,8 @@ def test_fused_pid_other_plants_and_measured_index():
 def test_fused_pid_divergence_matches_generic():
     plant = CartPole(PAPER)
     g = (-20.0, 0.0, 0.0)                       # too weak: the rod falls
-    batch = simulate_pid_batch(plant, [g], [0, 0, 0.3, 0], 5.0, theta_limit=1.2)
+    batch = simulate_pid_batch(plant, [g], [0, 0, 0.3, 0], 5.0,
+                               settings=BatchSettings(theta_limit=1.2))
     tr = simulate(plant, PID(*g), [0, 0, 0.3, 0], 5.0, loop=Loop(theta_limit=1.2))
     assert not tr.completed and not batch.completed[0] and batch.status[0] == 2
     assert batch.n_done[0] == tr.n_steps
@@ -448,7 +450,7 @@ def test_batch_stats_equal_sums_over_the_recorded_arrays():
     s0s = np.array([[0, 0, math.pi / 4, 0], [0.3, 0, math.pi / 6, -0.2], [0, 0, 0.3, 0],
                     [0, 0, 0.5, 0]])
     gains = np.array(PAPER_GAINS[:3] + [(-20.0, 0.0, 0.0)])   # the last one falls
-    res = simulate_pid_batch(plant, gains, s0s, 5.0, theta_limit=1.5)
+    res = simulate_pid_batch(plant, gains, s0s, 5.0, settings=BatchSettings(theta_limit=1.5))
     assert list(res.completed) == [True, True, True, False]
     dt = res.dt
     for i in range(4):
@@ -481,9 +483,10 @@ def test_batch_without_recording_and_in_parallel():
     rng = np.random.default_rng(0)
     gains = np.column_stack([rng.uniform(-400, -150, 8), rng.uniform(-80, 0, 8),
                              rng.uniform(-120, -40, 8)])
-    full = simulate_pid_batch(plant, gains, [0, 0, math.pi / 4, 0], 2.0, parallel=False)
-    lean = simulate_pid_batch(plant, gains, [0, 0, math.pi / 4, 0], 2.0, record=False,
-                              parallel=True)
+    full = simulate_pid_batch(plant, gains, [0, 0, math.pi / 4, 0], 2.0,
+                              settings=BatchSettings(parallel=False))
+    lean = simulate_pid_batch(plant, gains, [0, 0, math.pi / 4, 0], 2.0,
+                              settings=BatchSettings(record=False, parallel=True))
     assert lean.s is None and lean.u is None
     np.testing.assert_array_equal(lean.stats, full.stats)
     with pytest.raises(ValueError, match="record"):
@@ -504,8 +507,8 @@ def test_feedback_batch_equals_generic(params, s_ref, u_ref, cdt, integrator):
     K = lqr_gain(params)
     Ks = np.array([K, 0.7 * K])
     s0s = np.array([[0.0, 0.0, 0.2, 0.0], [0.1, 0.0, -0.1, 0.2]])
-    res = simulate_feedback_batch(plant, Ks, s0s, 3.0, integrator=integrator, s_ref=s_ref,
-                                  u_ref=u_ref, controller_dt=cdt)
+    res = simulate_feedback_batch(plant, Ks, s0s, 3.0, s_ref=s_ref, u_ref=u_ref, controller_dt=cdt,
+                                  settings=BatchSettings(integrator=integrator))
     for i in range(2):
         tr = simulate(plant, LinearFeedback(Ks[i], s_ref, u_ref, dt=cdt), s0s[i], 3.0,
                       integrator=integrator)
@@ -541,7 +544,8 @@ def test_batch_with_a_plant_per_row_equals_simulate_row_by_row(friction):
             for f1, f2, f3, f4 in rng.uniform(0.8, 1.2, (4, 4))]
     s0 = [0.0, 0.0, math.pi / 8, 0.0]
     gains = [-308.08, -63.55, -94.96]
-    pid_batch = simulate_pid_batch(base, gains, s0, 3.0, params=rows, parallel=True)
+    pid_batch = simulate_pid_batch(base, gains, s0, 3.0, params=rows,
+                                   settings=BatchSettings(parallel=True))
     lqr = LQR(base)
     fb_batch = simulate_feedback_batch(base, lqr.K, s0, 3.0, params=rows)
     for j, row in enumerate(rows):
@@ -600,8 +604,10 @@ def test_batch_keeps_the_closing_window_and_settling_statistics():
         assert gen[ST_LAST_OUTSIDE] == res.stats[i, ST_LAST_OUTSIDE]
         assert gen[ST_END_SPEED] == res.stats[i, ST_END_SPEED]
     assert res.settling_time[2] == math.inf                   # Kp too small: it falls
-    stopped = simulate_pid_batch(plant, gains[2], s0s[2], 4.0, theta_limit=1.0)
+    stopped = simulate_pid_batch(plant, gains[2], s0s[2], 4.0,
+                                 settings=BatchSettings(theta_limit=1.0))
     assert not stopped.completed[0] and stopped.settling_time[0] == math.inf
     # an LQR start at theta0 = 0 needs no reference angle: the band is the tolerance
-    lqr = rollout_batch(plant, LQR(plant), [0.5, 0, 0, 0], 6.0, record=True)
+    lqr = rollout_batch(plant, LQR(plant), [0.5, 0, 0, 0], 6.0,
+                        settings=BatchSettings(record=True))
     assert lqr.settling_time[0] == time_to_balance(lqr.trajectory(0))

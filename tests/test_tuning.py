@@ -15,7 +15,7 @@ import pytest
 import scipy.optimize as so
 from scipy.optimize._numdiff import approx_derivative
 
-from analysis import SearchSettings, simulate, simulate_pid_batch, tune_pid
+from analysis import BatchSettings, SearchSettings, simulate, simulate_pid_batch, tune_pid
 from analysis.simulation.fused import ST_SUM_ABS_TH, ST_SUM_TH2
 from analysis.tuning.objective import (FD_STEP, PAPER_MAE_GAINS, PAPER_RMSE_GAINS,
                                        evaluate_objective, fd_points, margins_ms)
@@ -237,8 +237,8 @@ def test_objectives_match_a_plain_python_loop(ref, kind):
 def test_pairwise_statistics_equal_numpys_sums():
     # several lengths (leaf sizes of numpy's pairwise tree) and a rollout stopped early
     for t_final in (0.005, 0.128, 0.129, 1.0, 15.0):
-        res = simulate_pid_batch(PLANT, [PAPER_RMSE_GAINS, (-50.0, 0.0, 0.0)], S0,
-                                 t_final=t_final, theta_limit=1.0)
+        res = simulate_pid_batch(PLANT, [PAPER_RMSE_GAINS, (-50.0, 0.0, 0.0)], S0, t_final=t_final,
+                                 settings=BatchSettings(theta_limit=1.0))
         for i in range(2):
             th = res.s[i, 1:res.n_done[i] + 1, 2]
             if res.completed[i]:

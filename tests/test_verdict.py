@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import rollout_batch
+from analysis import BatchSettings, rollout_batch
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK, Criterion,
                               balance_window_start, failure_masks, judge, success, success_mask,
@@ -72,7 +72,7 @@ def test_the_kernels_statistics_and_the_trajectory_are_judged_alike():
     and 0.05 rad (rocks in the friction dead zone by about 0.02 rad), in one fused batch."""
     plant = CartPole(PAPER)
     batch = rollout_batch(plant, LQR(plant), [[0, 0, 0.3, 0], [0, 0, 1.0, 0], [0, 0, 0.05, 0]],
-                          4.0, theta_limit=1.2)
+                          4.0, settings=BatchSettings(theta_limit=1.2))
     for track in (None, 0.5, math.inf):
         crit = Criterion(track=track)
         mask = success_mask(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
@@ -179,7 +179,8 @@ def test_a_drifting_cart_fails_alike_in_the_kernels_and_on_the_trajectory():
 
     plant = CartPole(PAPER)
     batch = rollout_batch(plant, PID(*PAPER_GAIN_SETS["RMSE"]),
-                          [[0, 0, math.pi / 4, 0], [0, 0, -0.3, 0]], 12.0, record=True)
+                          [[0, 0, math.pi / 4, 0], [0, 0, -0.3, 0]], 12.0,
+                          settings=BatchSettings(record=True))
     crit = Criterion(track=1e4)
     mask = success_mask(batch.completed, batch.tail_max_abs_theta, batch.max_abs_x,
                         batch.end_speed, crit)

@@ -4,6 +4,6 @@ attraction (:mod:`~analysis.robustness.attraction`), the chunked sweep runner th
 (:mod:`~analysis.robustness.stress`) and the report's robustness study
 (:mod:`~analysis.robustness.study`)."""
 from analysis.robustness.attraction import ROA, region_of_attraction
-from analysis.robustness.sampled import MonteCarlo, monte_carlo
+from analysis.robustness.sampled import MonteCarlo, SamplingSettings, monte_carlo
 
-__all__ = ["monte_carlo", "region_of_attraction", "MonteCarlo", "ROA"]
+__all__ = ["monte_carlo", "SamplingSettings", "region_of_attraction", "MonteCarlo", "ROA"]

@@ -53,7 +53,8 @@ from analysis.evaluation.verdict import DEFAULT_TRACK
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import Criterion, failure_masks
 
-__all__ = ["monte_carlo", "rerun_sample", "MonteCarlo", "ControllerRobustness", "wilson_interval",
+__all__ = ["monte_carlo", "rerun_sample", "SamplingSettings", "MonteCarlo",
+           "ControllerRobustness", "wilson_interval",
            "clopper_pearson_interval", "INTERVAL", "AtRate", "one_at_a_time"]
 
 _Z95 = 1.959963984540054
@@ -326,15 +327,54 @@ class MonteCarlo:
         return np.array([[s.factors[k] for k in SAMPLED] for s in self.samples])
 
 
+@dataclass(frozen=True)
+class SamplingSettings:
+    """How the plants of a Monte Carlo are drawn around the nominal one, validated once.
+
+    Attributes
+    ----------
+    spread : float
+        Relative spread (>= 0; < 1 for the uniform distribution) of M, m, l, mu, b (and of
+        the scenario's noise std and delay where nonzero): see
+        :func:`plant.sampling.draw_sample`.
+    seed : int
+        Sample ``i`` is drawn from ``numpy.random.default_rng([seed, i])`` alone (>= 0).
+    distribution : {"uniform", "normal"}
+        ``"uniform"`` on ``1 +/- spread``, or ``"normal"`` with standard deviation ``spread``
+        truncated to physical values.
+    """
+
+    spread: float = 0.2
+    seed: int = 0
+    distribution: str = "uniform"
+
+    def __post_init__(self):
+        spread, distribution = check_spread(self.spread, self.distribution)
+        object.__setattr__(self, "spread", spread)
+        object.__setattr__(self, "distribution", distribution)
+        object.__setattr__(self, "seed", check_int("seed", self.seed, low=0))
+
+
+def _sampling(sampling) -> SamplingSettings:
+    """``sampling`` as a :class:`SamplingSettings` (``None``: the defaults), or a
+    ``TypeError``."""
+    if sampling is None:
+        return SamplingSettings()
+    if not isinstance(sampling, SamplingSettings):
+        raise TypeError("sampling must be an analysis.robustness.sampled.SamplingSettings or "
+                        f"None, got {type(sampling).__name__}")
+    return sampling
+
+
 def _check_common(plant):
     check_plant(plant)
 
 
-def _study(plant, seed, spread, distribution, scenario, track, vary=None):
+def _study(plant, sampling, scenario, track, vary=None):
     """The validated sampling set-up shared by :func:`monte_carlo` and :func:`rerun_sample`:
-    ``(seed, spread, distribution, settings, nominal parameters)``."""
-    seed = check_int("seed", seed, low=0)
-    spread, distribution = check_spread(spread, distribution)
+    ``(seed, spread, distribution, settings, nominal parameters, vary)``."""
+    sampling = _sampling(sampling)
+    seed, spread, distribution = sampling.seed, sampling.spread, sampling.distribution
     settings = sweep_settings(scenario, track)
     nominal = replace(plant.params, **settings.params) if settings.params else plant.params
     if vary is not None:
@@ -351,9 +391,8 @@ def _study(plant, seed, spread, distribution, scenario, track, vary=None):
 MAX_SAMPLES = 1_000_000
 
 
-def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="uniform",
-                scenario=None, track=None, executor=None, progress=True, vary=None,
-                cache=False) -> MonteCarlo:
+def monte_carlo(controllers, plant, n, *, sampling=None, scenario=None, track=None,
+                executor=None, progress=True, vary=None, cache=False) -> MonteCarlo:
     """Success rates and metric distributions of controllers over sampled plants.
 
     Parameters
@@ -369,14 +408,8 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
         The nominal plant.
     n : int
         Samples (>= 1). At most :data:`MAX_SAMPLES`.
-    spread : float
-        Relative spread (>= 0) of M, m, l, mu, b (and of the scenario's noise std and
-        delay where nonzero): see :func:`draw_sample`.
-    seed : int
-        Sample ``i`` is drawn from ``numpy.random.default_rng([seed, i])`` alone.
-    distribution : {"uniform", "normal"}
-        ``"uniform"`` on ``1 +/- spread``, or ``"normal"`` with standard deviation ``spread``
-        truncated to physical values.
+    sampling : SamplingSettings or None
+        Spread, seed and distribution of the samples (``None``: uniform, 20 %, seed 0).
     scenario : None, Mapping or object
         The experiment (see :func:`sweep_settings`); default the paper's, 15 s from pi/4.
     track : float or None
@@ -416,7 +449,7 @@ def monte_carlo(controllers, plant, n, *, spread=0.2, seed=0, distribution="unif
     _check_common(plant)
     n = check_int("n", n, 1, MAX_SAMPLES)
     seed, spread, distribution, settings, nominal, vary = _study(
-        plant, seed, spread, distribution, scenario, track, vary)
+        plant, sampling, scenario, track, vary)
     check_run(CartPole(nominal), settings.s0, settings.t_final, settings.dt,
               settings.integrator, settings.theta_limit)
     owned = isinstance(executor, str)
@@ -480,8 +513,8 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
                       complete=not messages, message=message, vary=vary)
 
 
-def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
-                 distribution="uniform", scenario=None, track=None, vary=None) -> Trajectory:
+def rerun_sample(controller_factory, plant, index, *, sampling=None, scenario=None, track=None,
+                 vary=None) -> Trajectory:
     """Replay one Monte Carlo sample by itself through :func:`analysis.simulate`.
 
     Parameters
@@ -490,10 +523,10 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
         Factory ``plant -> Controller`` (designed on the nominal plant, as in the run).
     plant : CartPole
         The nominal plant of the run.
-    seed, index : int
-        The run's seed and the sample's index.
-    spread, distribution, scenario, track, vary
-        As given to :func:`monte_carlo`.
+    index : int
+        The sample's index (>= 0).
+    sampling, scenario, track, vary
+        As given to :func:`monte_carlo` (``sampling`` carries the run's seed).
 
     Returns
     -------
@@ -502,8 +535,8 @@ def rerun_sample(controller_factory, plant, seed, index, *, spread=0.2,
     """
     _check_common(plant)
     index = check_int("index", index, low=0)
-    seed, spread, distribution, st, nominal, vary = _study(plant, seed, spread, distribution,
-                                                           scenario, track, vary)
+    seed, spread, distribution, st, nominal, vary = _study(plant, sampling, scenario, track,
+                                                           vary)
     s = draw_sample(nominal, seed, index, spread=spread, distribution=distribution,
                     noise_std=st.noise_std, delay=st.delay, vary=vary)
     controller = controller_factory(CartPole(nominal))
@@ -521,9 +554,8 @@ def _sample_sensor(sample, settings):
     return noise_sensor(sample.noise_std, sample.delay)
 
 
-def one_at_a_time(controllers, plant, n, *, parameters=None, spread=0.2, seed=0,
-                  distribution="uniform", scenario=None, track=None, executor=None,
-                  progress=False, cache=False) -> dict:
+def one_at_a_time(controllers, plant, n, *, parameters=None, sampling=None, scenario=None,
+                  track=None, executor=None, progress=False, cache=False) -> dict:
     """One Monte Carlo per plant parameter, that parameter alone sampled (the others
     nominal): which parameter a controller is sensitive to, beside the joint run.
 
@@ -541,7 +573,7 @@ def one_at_a_time(controllers, plant, n, *, parameters=None, spread=0.2, seed=0,
         :func:`plant.sampling.sweepable_parameters` of the nominal plant (a parameter
         whose nominal is 0, the paper's ``b``, is not offered; naming one is a
         ``ValueError``).
-    spread, seed, distribution, scenario, track, executor, progress, cache
+    sampling, scenario, track, executor, progress, cache
         As :func:`monte_carlo`'s; sample ``i`` of the sweep of ``"M"`` has the ``M`` of
         sample ``i`` of the joint run with the same seed.
 
@@ -562,8 +594,8 @@ def one_at_a_time(controllers, plant, n, *, parameters=None, spread=0.2, seed=0,
     else:
         counts = dict.fromkeys(controllers, check_int("n", n, low=1))
     out = {}
-    kw = dict(spread=spread, seed=seed, distribution=distribution, scenario=scenario,
-              track=track, executor=executor, progress=progress, cache=cache)
+    kw = dict(sampling=_sampling(sampling), scenario=scenario, track=track,
+              executor=executor, progress=progress, cache=cache)
     for p in params:
         parts = [monte_carlo({k: f}, plant, counts[k], vary=(p,), **kw)
                  for k, f in controllers.items()]

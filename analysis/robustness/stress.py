@@ -40,7 +40,7 @@ from plant.model import check_plant
 from plant.sensors import noise_sensor
 from plant.validation import check_int, check_positive, check_real
 
-from analysis.simulation.batch import rollout_batch
+from analysis.simulation.batch import BatchSettings, rollout_batch
 from analysis.evaluation.metrics import quadratic_cost, time_to_balance
 from analysis.evaluation.verdict import DEFAULT_TRACK, failure_masks, success
 
@@ -234,8 +234,8 @@ def _sweep(kind, unit, plant, factories, levels, rows_of, *, t_final, integrator
             continue
         try:
             res = rollout_batch(plant, ctrl, np.array([r[0] for r in rows]), t_final,
-                                1e-3, integrator, sensing=[r[1] for r in rows],
-                                theta_limit=theta_limit, record=True, parallel=False)
+                                1e-3, sensing=[r[1] for r in rows],
+                                settings=BatchSettings(integrator, theta_limit, True, False))
         except ValueError as exc:       # e.g. a controller reading what the sensor lacks
             notes.append(f"{name}: N/A ({str(exc).split(';')[0]})")
             continue
@@ -313,9 +313,8 @@ def delay_sweep(plant, factories, levels=DELAY_LEVELS, *, t_final=SWEEP_T_FINAL,
     def refine(ctrl, lo, hi):
         steps = np.arange(round(lo * 1e3) + 1, round(hi * 1e3) + 1) * 1e-3
         res = rollout_batch(plant, ctrl, np.tile(s0, (steps.size, 1)), t_final, 1e-3,
-                            integrator, sensing=[(noise_sensor(delay=float(d)), None)
-                                                 for d in steps],
-                            theta_limit=math.pi / 2, record=False, parallel=False)
+                            sensing=[(noise_sensor(delay=float(d)), None) for d in steps],
+                            settings=BatchSettings(integrator, math.pi / 2, False, False))
         bad = np.flatnonzero(~_balanced(res))
         return float(steps[bad[0]]) if bad.size else hi
 

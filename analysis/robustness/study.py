@@ -34,7 +34,8 @@ import numpy as np
 from controllers.base import compiled_law_of
 from plant.model import check_plant
 
-from analysis.robustness.sampled import AtRate, clopper_pearson_interval, monte_carlo, one_at_a_time
+from analysis.robustness.sampled import (AtRate, SamplingSettings, clopper_pearson_interval,
+                                         monte_carlo, one_at_a_time)
 from analysis.robustness.attraction import AttractionSettings, region_of_attraction
 from analysis.experiments.head_to_head import head_to_head
 from analysis.common.machine import machine
@@ -222,8 +223,8 @@ def robustness_study(plant, factories, *, quick=False, cache=True, executor=None
     for n, f in chosen.items():
         (fused if compiled_law_of(f(plant)) is not None else generic).append(n)
     timings = {}
-    kw = dict(spread=STUDY["spread"], seed=STUDY["seed"], progress=False, executor=executor,
-              cache=cache)
+    kw = dict(sampling=SamplingSettings(spread=STUDY["spread"], seed=STUDY["seed"]),
+              progress=False, executor=executor, cache=cache)
 
     started = time.perf_counter()
     parts = [monte_carlo({n: chosen[n]}, plant,

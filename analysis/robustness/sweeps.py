@@ -30,7 +30,7 @@ from plant.validation import check_real
 
 from analysis.common import executors as _ex
 from analysis.simulation.fused import ST_SUM_U2, kernel_takes
-from analysis.simulation.batch import BatchResult, rollout_generic, rollout_law
+from analysis.simulation.batch import BatchResult, BatchSettings, rollout_generic, rollout_law
 from analysis.scenarios.scenario import DEFAULT_S0, Scenario
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, Criterion, success, success_mask
@@ -204,13 +204,14 @@ def run_rows(rows: SweepRows) -> np.ndarray:
             law = compiled_law_of(controller)
     if law is not None and kernel_takes(rows.sensing):
         res = rollout_law(plant, law, law.gains[None, :], rows.s0, st.t_final, st.dt,
-                          st.integrator, st.theta_limit, False, rows.parallel, rows.params,
-                          rows.sensing)
+                          BatchSettings(st.integrator, st.theta_limit, False, rows.parallel),
+                          rows.params, rows.sensing)
     else:
-        res = rollout_generic(plant, controller, rows.s0, st.t_final, st.dt, st.integrator,
+        res = rollout_generic(plant, controller, rows.s0, st.t_final, st.dt,
                               factory=rows.factory if controller is None else None,
                               params=rows.params, sensing=rows.sensing,
-                              theta_limit=st.theta_limit, record=False, parallel=False)
+                              settings=BatchSettings(st.integrator, st.theta_limit, False,
+                                                     False))
     return _fields(res, st.track)
 
 

@@ -6,7 +6,9 @@ compiled kernel (:mod:`analysis.simulation.fused`), otherwise through :func:`ana
 row (:func:`rollout_generic`, chunked over :mod:`analysis.common.executors`). Both return a
 :class:`BatchResult` with the same per-rollout statistics, so tuning, Monte Carlo and regions
 of attraction read them alike. :func:`simulate_pid_batch` and :func:`simulate_feedback_batch`
-are the PID's and linear state feedback's shortcuts (gains per row).
+are the PID's and linear state feedback's shortcuts (gains per row). What every entry point
+shares (the integrator, the angle limit, recording, parallelism, the executor) is one
+:class:`BatchSettings`.
 
 The same law runs in the controller's own ``__call__``, so the fused path and the generic
 harness give the same trajectory (tested bit for bit).
@@ -22,8 +24,9 @@ import numpy as np
 from controllers.base import compiled_law_of
 from controllers.lqr import state_feedback_compiled_law
 from controllers.pid import PID, default_tracking_gain, pid_rollout_law, wrap_angle
-from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE, Loop
-from plant.validation import MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_real
+from plant.simulator import STATUS_COMPLETED, STATUS_NONFINITE, Loop, check_integrator
+from plant.validation import (MAGNITUDE_LIMIT, check_bool, check_optional_bool, check_positive,
+                              check_real)
 from plant.model import check_plant
 
 from analysis.common import executors as _ex
@@ -40,9 +43,59 @@ from plant.simulator import STATUS_MESSAGES
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, balance_window_start, end_speed, wrap
 
-__all__ = ["BatchResult", "rollout_batch", "rollout_law", "rollout_generic", "check_pid_template",
+__all__ = ["BatchSettings", "BatchResult", "rollout_batch", "rollout_law", "rollout_generic",
+           "check_pid_template",
            "simulate_pid_batch", "simulate_feedback_batch", "trajectory_stats",
            "simulate_compiled"]
+
+
+@dataclass(frozen=True)
+class BatchSettings:
+    """How a batch of rollouts runs, shared by every batch entry point, validated once.
+
+    Attributes
+    ----------
+    integrator : str
+        Update scheme (:data:`plant.INTEGRATORS`; default the paper's).
+    theta_limit : float or None
+        Stop a rollout as failed once ``|theta|`` exceeds it (> 0; ``None``: no limit).
+    record : bool
+        Keep the states and forces (False: only the running statistics, much less memory).
+    parallel : bool or None
+        Use both cores: threads in the fused kernel, processes for the generic path
+        (``None``: when there are 4 or more rollouts).
+    executor : None, str, concurrent.futures.Executor, dask.distributed.Client or object with map
+        Generic path only: where the rows run (see :mod:`analysis.common.executors`; a string
+        is a Dask scheduler address); ``None`` with ``parallel``: a local process pool. The
+        fused kernel runs in this process whatever it is.
+    """
+
+    integrator: str = "paper"
+    theta_limit: float | None = None
+    record: bool = True
+    parallel: bool | None = None
+    executor: object = None
+
+    def __post_init__(self):
+        check_integrator(self.integrator)
+        if self.theta_limit is not None:
+            object.__setattr__(self, "theta_limit",
+                               check_positive("theta_limit", self.theta_limit, allow_inf=True))
+        object.__setattr__(self, "record", check_bool("record", self.record))
+        object.__setattr__(self, "parallel", check_optional_bool("parallel", self.parallel))
+
+
+def _settings(settings) -> BatchSettings:
+    """``settings`` as a :class:`BatchSettings` (``None``: the defaults), or a ``TypeError``."""
+    if settings is None:
+        return _DEFAULT_SETTINGS
+    if not isinstance(settings, BatchSettings):
+        raise TypeError("settings must be an analysis.simulation.batch.BatchSettings or None, "
+                        f"got {type(settings).__name__}")
+    return settings
+
+
+_DEFAULT_SETTINGS = BatchSettings()
 
 
 @dataclass(frozen=True)
@@ -180,8 +233,8 @@ class BatchResult:
                           dt=self.dt, meta={"rollout_status": int(self.status[i])})
 
 
-def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record, parallel,
-                params=None, sensing=()) -> "BatchResult":
+def rollout_law(plant, law, G, s0, t_final, dt, settings=None, params=None,
+                sensing=()) -> "BatchResult":
     """Run a compiled ``law`` in the fused kernel with the gain rows ``G`` from the initial
     states ``s0`` on the plant rows ``params`` (rows of one are shared).
 
@@ -191,8 +244,11 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     law : controllers.base.CompiledLaw
     G : ndarray (n, k)
         Gain rows (``k`` as ``law.gains``).
-    s0, t_final, dt, integrator, theta_limit, record, parallel, params
+    s0, t_final, dt, params
         As in :func:`rollout_batch`.
+    settings : BatchSettings or None
+        Integrator, angle limit, recording and parallelism (``None``: the defaults); its
+        ``executor`` is not used (the kernel runs in this process).
     sensing : sequence
         Per row ``(sensor, seed)``, optionally followed by a ``compute_delay`` (which must be
         ``None``: :func:`kernel_takes`), as
@@ -204,10 +260,11 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     -------
     BatchResult
     """
+    st = _settings(settings)
     s0_rows = _as_rows("s0", s0, 4)
     check_plant(plant)
-    n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, integrator,
-                                                             theta_limit, law.sample_time)
+    n_steps, icode, limit, ratio, tail_from = _run_constants(t_final, dt, st.integrator,
+                                                             st.theta_limit, law.sample_time)
     if params is None:
         P, flim, fcode = _plant_rows(plant.params)   # remembered: the kernel only reads P
     else:
@@ -224,8 +281,7 @@ def rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
     n_samples = -(-n_steps // ratio)
     G = _rows_of(G, n)
     S0 = _rows_of(s0_rows, n)
-    record = check_bool("record", record)
-    parallel = check_optional_bool("parallel", parallel)
+    record, parallel = st.record, st.parallel
     if record:
         check_memory(n, n_steps, 40, "record",
                      "use record=False, fewer rollouts or fewer steps")
@@ -291,9 +347,8 @@ def check_pid_template(pid):
     return law
 
 
-def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                       pid=None, params=None, theta_limit=None, record=True,
-                       parallel=None) -> BatchResult:
+def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, *, pid=None, params=None,
+                       settings=None) -> BatchResult:
     """Roll the PID out for many gain sets and/or initial states in one compiled call.
 
     Parameters
@@ -303,7 +358,7 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
         ``(kp, ki, kd)`` rows.
     s0 : array_like, shape (4,) or (n, 4)
         Initial states; a single row is shared by all gain sets (and vice versa).
-    t_final, dt, integrator, theta_limit
+    t_final, dt
         As in :func:`analysis.simulate`.
     pid : PID or None
         Template for every option other than the gains (sample time, filter, limits,
@@ -311,10 +366,8 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     params : PlantParams, sequence of PlantParams, or None
         One plant per rollout (or one shared); default ``plant.params``. Every row must use
         the same friction model.
-    record : bool
-        Keep the states and forces (False: only the running statistics, much less memory).
-    parallel : bool or None
-        Spread rollouts over the cores (default: when there are 4 or more).
+    settings : BatchSettings or None
+        Integrator, angle limit, recording and parallelism (``None``: the defaults).
 
     See Also
     --------
@@ -322,7 +375,8 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     simulate_feedback_batch : the same for state feedback
     tune_pid : searches gains with it
     """
-    _run_constants(t_final, dt, integrator, theta_limit, None)   # before the template uses dt
+    st = _settings(settings)
+    _run_constants(t_final, dt, st.integrator, st.theta_limit, None)  # before the template uses dt
     G = _as_rows("gains", gains, 3)
     if pid is None:
         pid, law = _default_pid(float(dt))
@@ -338,8 +392,7 @@ def simulate_pid_batch(plant, gains, s0, t_final=15.0, dt=1e-3, integrator="pape
     else:
         kb = [pid.tracking_gain] * G.shape[0]
     rows = np.array([[*g, b] for g, b in zip(G.tolist(), kb)])
-    res = rollout_law(plant, law, rows, s0, t_final, dt, integrator, theta_limit, record,
-                      parallel, params)
+    res = rollout_law(plant, law, rows, s0, t_final, dt, st, params)
     object.__setattr__(res, "gains", res.gains[:, :3])     # our own fresh result
     return res
 
@@ -351,9 +404,8 @@ def _default_pid(dt):
     return pid, pid.compiled_law()
 
 
-def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                            s_ref=None, u_ref=0.0, controller_dt=None, params=None,
-                            theta_limit=None, record=True, parallel=None) -> BatchResult:
+def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, *, s_ref=None, u_ref=0.0,
+                            controller_dt=None, params=None, settings=None) -> BatchResult:
     """Roll out linear state feedback ``u = u_ref - K (s - s_ref)`` (the angle deviation
     wrapped to ``[-pi, pi)``), for many gain rows ``K`` (n, 4) and/or initial states.
 
@@ -364,7 +416,7 @@ def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="pap
         Gain rows.
     s0 : array_like, shape (4,) or (n, 4)
         Initial states.
-    t_final, dt, integrator, theta_limit, record, parallel
+    t_final, dt, settings
         As in :func:`simulate_pid_batch`.
     s_ref : array_like of 4 or None
         Reference state (default 0).
@@ -380,16 +432,13 @@ def simulate_feedback_batch(plant, K, s0, t_final=15.0, dt=1e-3, integrator="pap
     rollout_batch : the batch entry point for any controller
     simulate_pid_batch : the same for PID gains
     """
+    st = _settings(settings)
     check_timing(t_final, dt)                  # before controller_dt is compared with dt
     G = _as_rows("K", K, 4)
     ref = np.zeros(4) if s_ref is None else _as_rows("s_ref", s_ref, 4)[0]
     u0 = check_real("u_ref", u_ref)
     law = state_feedback_compiled_law(G[0], ref, u0, controller_dt)
-    return rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
-                       parallel, params)
-
-
-_run = rollout_law          # the name the entry points used before
+    return rollout_law(plant, law, G, s0, t_final, dt, st, params)
 
 
 def trajectory_stats(traj, n_steps) -> np.ndarray:
@@ -494,9 +543,8 @@ def run_generic_chunk(chunk: GenericChunk):
     return np.array(stats).reshape(-1, N_STATS), (trajs if chunk.record else None)
 
 
-def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                    factory=None, params=None, sensing=(), theta_limit=None, record=True,
-                    parallel=None, executor=None) -> "BatchResult":
+def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, *, factory=None,
+                    params=None, sensing=(), settings=None) -> "BatchResult":
     """Many rollouts through :func:`analysis.simulate`, one per row, in chunks.
 
     Parameters
@@ -505,7 +553,7 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
     controller : Controller or None
         Any controller (``None`` with ``factory``).
     s0 : array_like, shape (4,) or (n, 4)
-    t_final, dt, integrator, theta_limit, record
+    t_final, dt
         As in :func:`rollout_batch`.
     factory : callable or None
         Build the controller in each task, ``factory(plant)``, instead of shipping one.
@@ -515,17 +563,18 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
         Per row ``(sensor, seed)`` (a :class:`plant.Sensor` or ``None`` for the exact state,
         and the seed of its noise), optionally followed by a ``compute_delay``
         (:func:`analysis.simulate`'s arguments), or empty.
-    parallel : bool or None
-        Run the chunks in worker processes (default: 4 or more rows).
-    executor : None, str, concurrent.futures.Executor, dask.distributed.Client or object with map
-        Where the chunks run (see :mod:`analysis.common.executors`; a string is a Dask scheduler
-        address); ``None`` with ``parallel``: a local process pool.
+    settings : BatchSettings or None
+        Integrator, angle limit, recording, parallelism (worker processes, by default for 4
+        or more rows) and the executor the chunks run on (``None``: the defaults).
 
     Returns
     -------
     BatchResult
         ``gains`` is an empty column.
     """
+    st = _settings(settings)
+    integrator, theta_limit, record = st.integrator, st.theta_limit, st.record
+    parallel, executor = st.parallel, st.executor
     s0_rows = _as_rows("s0", s0, 4)
     _, n_steps, _, _ = check_run(plant, s0_rows[0], t_final, dt, integrator, theta_limit)
     P_rows = None if params is None else _param_list(params)
@@ -537,7 +586,6 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
     if sensing and len(sensing) != n:
         raise ValueError(f"sensing must have one (sensor, seed) per row "
                          f"({n}), got {len(sensing)}")
-    record = check_bool("record", record)
     if record:
         check_memory(n, n_steps, 40, "record", "use record=False, fewer rollouts or fewer steps")
     S0 = np.ascontiguousarray(np.broadcast_to(s0_rows, (n, 4)))
@@ -581,9 +629,8 @@ def rollout_generic(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pa
                        n_done=stats[:, ST_DONE].astype(int), stats=stats, dt=float(dt))
 
 
-def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="paper", *,
-                  gains=None, params=None, sensing=(), theta_limit=None, record=True,
-                  parallel=None, executor=None) -> BatchResult:
+def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, *, gains=None, params=None,
+                  sensing=(), settings=None) -> BatchResult:
     """Many rollouts of one controller: the fused kernel where it offers a compiled law,
     else :func:`analysis.simulate` per row.
 
@@ -594,10 +641,10 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
         Any controller. One that offers ``compiled_law()`` (PID, LQR without integral
         action, ...) runs in the fused compiled kernel; any other runs through the generic
         harness, one :func:`analysis.simulate` per row (:func:`rollout_generic`), in
-        parallel processes when ``parallel`` (default: 4 or more rows).
+        parallel processes when ``settings.parallel`` (default: 4 or more rows).
     s0 : array_like, shape (4,) or (n, 4)
         Initial states.
-    t_final, dt, integrator, theta_limit, record
+    t_final, dt
         As in :func:`simulate_pid_batch`.
     gains : array_like (n, k) or None
         Rows replacing the law's own gains (the fused path only; ``k`` as the law's).
@@ -611,11 +658,9 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
         the exact state. The fused kernel applies the measurement (:func:`kernel_takes`:
         anything but a computation delay), its noise drawn as :func:`analysis.simulate`
         draws it, so both paths give the same rollouts to the bit.
-    parallel : bool or None
-        Use both cores (threads in the kernel, processes for the generic path).
-    executor : None, concurrent.futures.Executor, dask.distributed.Client or object with map
-        Generic path only: where the rows run (default: a local process pool when parallel;
-        see :mod:`analysis.common.executors`).
+    settings : BatchSettings or None
+        Integrator, angle limit, recording, parallelism (threads in the kernel, processes for
+        the generic path) and the generic path's executor (``None``: the defaults).
 
     Returns
     -------
@@ -629,6 +674,7 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     simulate_feedback_batch : state-feedback gains in the fused kernel
     BatchResult : the record it returns
     """
+    settings = _settings(settings)
     check_plant(plant)
     check_timing(t_final, dt)
     sensing = tuple(sensing)
@@ -637,8 +683,7 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     law = compiled_law_of(controller)
     if law is not None and kernel_takes(sensing):
         G = _as_rows("gains", law.gains if gains is None else gains, law.gains.size)
-        return rollout_law(plant, law, G, s0, t_final, dt, integrator, theta_limit, record,
-                           parallel, params, sensing)
+        return rollout_law(plant, law, G, s0, t_final, dt, settings, params, sensing)
     if gains is not None:
         raise ValueError("gains: this controller offers no compiled law (or the sensing has "
                          "a compute_delay), so a batch cannot replace its gains; build one "
@@ -646,9 +691,8 @@ def rollout_batch(plant, controller, s0, t_final=15.0, dt=1e-3, integrator="pape
     if len(sensing) == 1:
         sensing = sensing * max(_as_rows("s0", s0, 4).shape[0],
                                 1 if params is None else len(_param_list(params)))
-    return rollout_generic(plant, controller, s0, t_final, dt, integrator, params=params,
-                           sensing=sensing, theta_limit=theta_limit, record=record,
-                           parallel=parallel, executor=executor)
+    return rollout_generic(plant, controller, s0, t_final, dt, params=params, sensing=sensing,
+                           settings=settings)
 
 
 def simulate_compiled(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
@@ -686,9 +730,10 @@ def simulate_compiled(plant, controller, s0, t_final, dt=1e-3, integrator="paper
                          "run analysis.simulate")
     if compiled_law_of(controller) is None:
         return None
-    res = rollout_batch(plant, controller, s0, t_final, dt, integrator,
-                        sensing=[(sensor, seed)], theta_limit=loop.theta_limit,
-                        record=True, parallel=False)
+    res = rollout_batch(plant, controller, s0, t_final, dt, sensing=[(sensor, seed)],
+                        settings=BatchSettings(integrator=integrator,
+                                               theta_limit=loop.theta_limit, record=True,
+                                               parallel=False))
     m, status = int(res.n_done[0]), int(res.status[0])
     msg = STATUS_MESSAGES[status] + (f" at t = {m * dt:.6g} s" if status else "")
     meta = {"integrator": integrator, "plant": plant.params.name, "rollout_status": status,

@@ -32,7 +32,7 @@ from plant.model import check_plant
 
 from analysis.simulation.fused import (ST_DONE, ST_MAX_ABS_X, ST_STATUS, ST_SUM_ABS_TH,
                                        ST_SUM_T_ABS_TH, ST_SUM_TH2, ST_SUM_U2)
-from analysis.simulation.batch import check_pid_template, simulate_pid_batch
+from analysis.simulation.batch import BatchSettings, check_pid_template, simulate_pid_batch
 from analysis.simulation.harness import MAX_STEPS, check_run
 from analysis.evaluation.metrics import ERROR_MEASURES, error_measure
 from analysis.scenarios.scenario import Scenario
@@ -318,9 +318,9 @@ class Objective:
         n_rows = G.shape[0]
         s0_arg = S0[0] if S0.shape[0] == 1 else S0
         if self.user_fn is None:
-            res = simulate_pid_batch(sub, G, s0_arg, self.t_final, self.dt, self.integrator,
-                                     pid=self.pid, theta_limit=self.theta_limit, record=False,
-                                     parallel=self.parallel)
+            res = simulate_pid_batch(sub, G, s0_arg, self.t_final, self.dt, pid=self.pid,
+                                     settings=BatchSettings(self.integrator, self.theta_limit,
+                                                            False, self.parallel))
             st = res.stats
             err = self._error_from_stats(st)
             ok = res.completed
@@ -333,9 +333,10 @@ class Objective:
                 b = min(n_rows, a + chunk)
                 s_chunk = s0_arg if S0.shape[0] == 1 else S0[a:b]
                 res = simulate_pid_batch(sub, G[a:b], s_chunk, self.t_final, self.dt,
-                                         self.integrator, pid=self.pid,
-                                         theta_limit=self.theta_limit, record=True,
-                                         parallel=self.parallel)
+                                         pid=self.pid,
+                                         settings=BatchSettings(self.integrator,
+                                                                self.theta_limit, True,
+                                                                self.parallel))
                 stats.append(res.stats)
                 for i in range(b - a):
                     good = bool(res.completed[i])
@@ -513,6 +514,6 @@ def response(plant, gains, s0=PAPER_S0, t_final=15.0, dt=1e-3, *, integrator="pa
         As in :class:`ObjectiveSettings`.
     """
     G = check_gains("gains", gains)
-    res = simulate_pid_batch(plant, G[:1], s0, t_final, dt, integrator, pid=pid, record=True,
-                             parallel=False)
+    res = simulate_pid_batch(plant, G[:1], s0, t_final, dt, pid=pid,
+                             settings=BatchSettings(integrator, record=True, parallel=False))
     return res.trajectory(0)

@@ -84,7 +84,7 @@ def _main(args) -> int:
     import numpy as np
 
     from analysis.experiments.lineup import standard_controllers
-    from analysis.robustness.sampled import MAX_SAMPLES, monte_carlo
+    from analysis.robustness.sampled import MAX_SAMPLES, SamplingSettings, monte_carlo
     from analysis.robustness.attraction import AttractionSettings, region_of_attraction
     from analysis.robustness.study import with_codegen
     from analysis.common.tables import format_table
@@ -114,9 +114,10 @@ def _main(args) -> int:
     plant = plant_from_args(args)
     chosen = list(controllers)
     with executor_from_args(workers) as executor:
-        mc = monte_carlo(controllers, plant, samples, spread=args.spread, seed=args.seed,
-                         distribution=args.distribution, track=args.track, executor=executor,
-                         progress=not args.quiet)
+        mc = monte_carlo(controllers, plant, samples,
+                         sampling=SamplingSettings(spread=args.spread, seed=args.seed,
+                                                   distribution=args.distribution),
+                         track=args.track, executor=executor, progress=not args.quiet)
         print(f"plant {plant.params.name}: {samples} samples, {args.distribution} spread "
               f"{args.spread:g}, seed {args.seed}; success = "
               f"{describe(track=mc.settings.track)}\n")

@@ -88,7 +88,7 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
     """
     import numpy as np
 
-    from analysis.robustness.sampled import monte_carlo
+    from analysis.robustness.sampled import SamplingSettings, monte_carlo
     from analysis.robustness.attraction import AttractionSettings, region_of_attraction
     from controllers.base import compiled_law_of
 
@@ -104,7 +104,8 @@ def user_robustness(users, plant, mc, grid_th, grid_td, samples, settings, toler
             continue
         (fused if law is not None else generic)[name] = fac
     fused_roas = []
-    kw = dict(spread=settings["spread"], seed=settings["seed"], progress=False)
+    kw = dict(sampling=SamplingSettings(spread=settings["spread"], seed=settings["seed"]),
+              progress=False)
     roa_settings = AttractionSettings(tolerance=tolerance)
     for name, fac in fused.items():
         try:
