@@ -248,11 +248,8 @@ OTHER_BRANCHES = {
     "analysis/rig/simulated.py:SimulatedRig.__init__",     # came with the rig merge
 }
 
-#: Signatures above the bound that this branch has not reduced yet (the report builder): a
-#: settings object still to come.
-NOT_YET_REDUCED = {
-    "reports/pages/comparison.py:build_report",
-}
+#: Signatures above the bound that this branch has not reduced yet.
+NOT_YET_REDUCED = set()
 
 _NUMBA_DECORATORS = {"njit", "jit", "register_jitable", "generated_jit", "vectorize",
                      "guvectorize", "cfunc"}

@@ -58,7 +58,7 @@ def add_parser(sub) -> None:
 
 
 def _main(args) -> int:
-    from reports.pages.comparison import build_report, timing_table
+    from reports.pages.comparison import BuildSettings, build_report, timing_table
 
     if args.out.suffix.lower() != ".pdf":
         raise UsageError(f"--out must end in .pdf; got {args.out}")
@@ -85,8 +85,9 @@ def _main(args) -> int:
                            controllers=choice, progress=not args.quiet,
                            preview=args.preview, params=args.params,
                            robustness_samples=args.robustness_samples,
-                           cache=not args.no_cache, executor=executor,
-                           render_workers=workers, appendix=args.appendix)
+                           appendix=args.appendix,
+                           settings=BuildSettings(executor=executor, cache=not args.no_cache,
+                                                  render_workers=workers))
     print(timing_table(res))
     print(f"wrote {res.path} ({len(res.pages)} pages; main part {res.main_pages})")
     if args.appendix is not None:

@@ -79,6 +79,37 @@ ROBUSTNESS = {"controllers": lineup.robustness_names(), "samples": 500,
               "spread": 0.2, "seed": 0, "grid": 41,
               "quick": {"samples": 40, "grid": 11}, "generic_samples": 16}
 @dataclass(frozen=True)
+class BuildSettings:
+    """How :func:`build_report` computes and renders, not what it shows (the same pages
+    either way), validated once.
+
+    Attributes
+    ----------
+    executor : object or None
+        Where the comparison's runs go: passed to
+        :func:`analysis.experiments.compare.compare` (``None``: this machine).
+    cache : bool
+        Read and write the result cache (:mod:`analysis.common.result_cache`) for the
+        best-PID search and the paper's re-run optimisations; a page whose numbers came from
+        it says so. ``False`` computes both (and stores nothing).
+    render_workers : int or None
+        The most processes rendering the PDF's pages (>= 1;
+        :func:`reports.document.writer.write_pdf`; ``None``: every core, 1: this process
+        only).
+    """
+
+    executor: object = None
+    cache: bool = True
+    render_workers: int | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "cache", check_bool("cache", self.cache))
+        w = self.render_workers
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise ValueError(f"render_workers must be an integer >= 1 or None, got {w!r}")
+
+
+@dataclass(frozen=True)
 class ReportResult:
     """What :func:`build_report` wrote.
 
@@ -413,9 +444,8 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
 
 
 def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
-                 controllers=None, progress: bool = True, preview=None,
-                 executor=None, params=None, robustness_samples=None, cache: bool = True,
-                 render_workers=None, appendix=None) -> ReportResult:
+                 controllers=None, progress: bool = True, preview=None, params=None,
+                 robustness_samples=None, appendix=None, settings=None) -> ReportResult:
     """Run the comparison and write the PDF report (atomically).
 
     Parameters
@@ -437,8 +467,6 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
         One tqdm bar over the whole run.
     preview : str or Path or None
         Also render the first scenario page to this PNG (small, for the README).
-    executor : object or None
-        Passed to :func:`analysis.experiments.compare.compare`.
     params : str, Path or None
         A plant file (:meth:`plant.PlantParams.to_toml`): the controllers are designed on it
         and every scenario on the paper's preset runs on it (``analysis.scenarios.scenario.on_plant``);
@@ -447,16 +475,12 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
         Sampled plants of the robustness study of a user's controller without a compiled law
         (the generic path; its region of attraction has about as many cells); default
         ``ROBUSTNESS["generic_samples"]``, 0 leaves such controllers out of those pages.
-    cache : bool
-        Read and write the result cache (:mod:`analysis.common.result_cache`) for the best-PID
-        search and the paper's re-run optimisations; a page whose numbers came from it says
-        so. ``False`` computes both (and stores nothing).
-    render_workers : int or None
-        The most processes rendering the PDF's pages (:func:`reports.document.writer.write_pdf`;
-        ``None``: every core, 1: this process only; the same pages either way).
     appendix : str or Path or None
         Write the appendix to this PDF of its own (with its own contents and outline)
         instead of after the main part's "Appendix" divider in ``out``.
+    settings : BuildSettings or None
+        The executor, the result cache and the rendering processes (``None``: this machine,
+        the cache on, every core).
 
     Returns
     -------
@@ -464,9 +488,14 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
     """
     from analysis.common.result_cache import bypassed
 
-    with bypassed(not check_bool("cache", cache)):
-        return _build(out, scenarios, quick, controllers, progress, preview, executor, params,
-                      robustness_samples, render_workers, appendix)
+    if settings is None:
+        settings = BuildSettings()
+    elif not isinstance(settings, BuildSettings):
+        raise TypeError("settings must be a reports.pages.comparison.BuildSettings or None, "
+                        f"got {type(settings).__name__}")
+    with bypassed(not settings.cache):
+        return _build(out, scenarios, quick, controllers, progress, preview, settings.executor,
+                      params, robustness_samples, settings.render_workers, appendix)
 
 
 def _build(out, scenarios, quick, controllers, progress, preview, executor, params,
