@@ -165,8 +165,9 @@ def test_report_no_cache_flag_reaches_the_builder(monkeypatch, tmp_path):
                                  (["--workers", "1"], True, 1), (["--workers", "3"], True, 3)):
         with pytest.raises(Stop):
             main(["report", "--quick", "--quiet", "--out", str(tmp_path / "r.pdf"), *argv])
-        assert seen["cache"] is cache and seen["render_workers"] == workers
-        assert seen["executor"] == workers               # the scenarios run on as many
+        settings = seen["settings"]
+        assert settings.cache is cache and settings.render_workers == workers
+        assert settings.executor == workers              # the scenarios run on as many
     for bad in ("0", "two", "dask", "tcp://host:8786"):   # no Dask for the report
         assert main(["report", "--workers", bad, "--out", str(tmp_path / "r.pdf")]) == 2
     assert not os.path.exists(tmp_path / "r.pdf")
