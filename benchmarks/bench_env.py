@@ -30,7 +30,7 @@ import gymnasium as gym
 import numba
 import numpy as np
 
-from plant.env import CartPoleLagrangianEnv, CartPoleLagrangianVectorEnv
+from plant.env import CartPoleLagrangianEnv, CartPoleLagrangianVectorEnv, EpisodeSettings
 
 
 class Rate(float):
@@ -81,8 +81,9 @@ def median_rate(fn, repeats: int) -> Rate:
 
 def check_equal(n: int = 16, steps: int = 300) -> None:
     """The vector env against SyncVectorEnv of single envs, to the bit."""
-    kw = dict(preset="gym", control_dt=None, x_threshold=2.4, theta_threshold=0.21,
-              max_episode_steps=60)
+    kw = dict(preset="gym", control_dt=None,
+              episode=EpisodeSettings(x_threshold=2.4, theta_threshold=0.21,
+                                      max_episode_steps=60))
     vec = CartPoleLagrangianVectorEnv(n, **kw)
     sync = gym.vector.SyncVectorEnv([lambda: CartPoleLagrangianEnv(**kw)] * n)
     a, b = vec.reset(seed=1)[0], sync.reset(seed=1)[0]

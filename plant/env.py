@@ -16,6 +16,10 @@ compiled step :func:`analysis.simulate` takes, so an LQR run through the env equ
 
 Reward
 ------
+The episode's options (reward, termination limits, truncation, action bound, reset noise)
+are one :class:`EpisodeSettings`, the env's ``episode=`` keyword (also through
+``gymnasium.make(..., episode=EpisodeSettings(...))``).
+
 ``reward="paper"`` (the default) is the per-step term of the paper's objective (eq. 32),
 negated. The paper scores a run by the RMSE of ``theta`` over the ``N`` states after each
 plant step, ``sqrt(sum theta_k^2 / N)``; its additive per-step term is ``theta_k^2`` (raw
@@ -60,6 +64,7 @@ would exceed :data:`MAX_DELAY_STATES` states is refused. A step after the episod
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import types
 
@@ -84,7 +89,8 @@ from plant.simulator import (STATUS_COMPLETED, STATUS_NONFINITE, Simulator, adva
 from plant.validation import (check_bool, check_int, check_positive, check_real,
                          check_state, real_array)
 
-__all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "ENV_ID", "REWARDS",
+__all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "EpisodeSettings", "ENV_ID",
+           "REWARDS",
            "MAX_DELAY_STATES", "paper_step_cost", "default_action_bound"]
 
 #: The id under which importing this module registers the env (and its vector form).
@@ -130,6 +136,74 @@ def default_action_bound(params: PlantParams) -> float:
     if math.isfinite(params.force_limit):
         return float(params.force_limit)
     return 10.0 * (params.M + params.m) * params.g
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSettings:
+    """What ends an episode, what it earns and how it starts, validated once (the limits
+    that depend on the plant, the action bound's force limit and the default length's
+    ``control_dt``, are checked by the env).
+
+    Attributes
+    ----------
+    x_threshold, theta_threshold : float or None
+        Termination limits on ``|x|`` (m) and ``|theta|`` (rad), > 0; ``None``: none.
+    max_episode_steps : int or None
+        Truncation (>= 1); ``None``: the paper's 15 s, ``round(15 / control_dt)``.
+    reward : {"paper", "alive"} or callable
+        See the module notes.
+    action_bound : float or None
+        The action's bound (N, > 0), default :func:`default_action_bound`; it may not
+        exceed a finite force limit.
+    reset_noise : float or sequence of 4 floats
+        Half-widths (>= 0) of the uniform draw of the initial state about upright at rest
+        when ``reset`` gets no ``options={"state": ...}`` (default 0.05 on each entry, as
+        Gymnasium's CartPole); kept as 4 floats.
+    """
+
+    x_threshold: float | None = None
+    theta_threshold: float | None = None
+    max_episode_steps: int | None = None
+    reward: object = "paper"
+    action_bound: float | None = None
+    reset_noise: object = 0.05
+
+    def __post_init__(self):
+        def set_(name, value):                     # frozen: set once, validated
+            object.__setattr__(self, name, value)
+
+        for name in ("x_threshold", "theta_threshold", "action_bound"):
+            value = getattr(self, name)
+            if value is not None:
+                set_(name, check_positive(name, value))
+        if self.max_episode_steps is not None:
+            set_("max_episode_steps", check_int("max_episode_steps", self.max_episode_steps,
+                                                1, MAX_EPISODE_STEPS))
+        reward = self.reward
+        if not (callable(reward) or (isinstance(reward, str) and reward in REWARDS)):
+            raise ValueError(f"reward must be one of {', '.join(map(repr, REWARDS))} or a "
+                             f"callable reward(states, force), got {reward!r}")
+        reset_noise = self.reset_noise
+        try:
+            noise = np.broadcast_to(np.asarray(reset_noise, dtype=float), (4,)) \
+                if np.ndim(reset_noise) <= 1 and np.size(reset_noise) in (1, 4) else None
+        except (TypeError, ValueError, OverflowError):
+            noise = None
+        if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise ValueError(f"reset_noise must be one or 4 finite values >= 0, got "
+                             f"{reset_noise!r}")
+        set_("reset_noise", tuple(float(v) for v in noise))
+
+
+def _episode(episode) -> EpisodeSettings:
+    """``episode`` as an :class:`EpisodeSettings` (``None``: the defaults), or a
+    ``TypeError``."""
+    if episode is None:
+        return EpisodeSettings()
+    if not isinstance(episode, EpisodeSettings):
+        raise TypeError("episode must be a plant.env.EpisodeSettings or None, got "
+                        f"{type(episode).__name__}")
+    return episode
 
 
 def _plant(preset) -> CartPole:
@@ -213,19 +287,9 @@ class CartPoleLagrangianEnv(gym.Env):
         What the observation is (default :data:`plant.FULL_STATE`). Noise is drawn from
         the env's ``np_random``; a delay is honoured in whole plant steps (the initial
         state before it), kept in a ring buffer bounded by the episode's length.
-    x_threshold, theta_threshold : float or None
-        Termination limits on ``|x|`` (m) and ``|theta|`` (rad); ``None``: none.
-    max_episode_steps : int or None
-        Truncation (>= 1); ``None``: the paper's 15 s, ``round(15 / control_dt)``.
-    reward : {"paper", "alive"} or callable
-        See the module notes.
-    action_bound : float or None
-        The action's bound (N, > 0), default :func:`default_action_bound`; it may not
-        exceed a finite force limit.
-    reset_noise : float or sequence of 4 floats
-        Half-widths of the uniform draw of the initial state about upright at rest when
-        ``reset`` gets no ``options={"state": ...}`` (default 0.05 on each entry, as
-        Gymnasium's CartPole).
+    episode : EpisodeSettings or None
+        Termination limits, truncation, reward, action bound and reset noise (``None``: the
+        defaults: no limits, the paper's 15 s, the paper's reward).
     render_mode : {"rgb_array"} or None
         ``"rgb_array"``: :meth:`render` returns the picture of :class:`plant.render.
         CartPoleCanvas` (track limits at ``x_threshold``).
@@ -248,23 +312,20 @@ class CartPoleLagrangianEnv(gym.Env):
 
     def __init__(self, preset="paper", dt: float = 1e-3, control_dt: float | None = 0.01,
                  integrator: str = "paper", sensor: Sensor = FULL_STATE, *,
-                 x_threshold: float | None = None, theta_threshold: float | None = None,
-                 max_episode_steps: int | None = None, reward="paper",
-                 action_bound: float | None = None, reset_noise=0.05,
-                 render_mode: str | None = None):
-        self._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
-                        theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
-                        render_mode, plants=1)
+                 episode: EpisodeSettings | None = None, render_mode: str | None = None):
+        self._configure(preset, dt, control_dt, integrator, sensor, episode, render_mode,
+                        plants=1)
         self._line = DelayLine(self._delay_steps, np.zeros((self._ring_size, 4)))
         self._states = np.empty((self.hold, 4))
         self._steps = 0
         self._force = 0.0
 
-    def _configure(self, preset, dt, control_dt, integrator, sensor, x_threshold,
-                   theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
-                   render_mode, plants):
+    def _configure(self, preset, dt, control_dt, integrator, sensor, episode, render_mode,
+                   plants):
         """Validate the options (every one before any work) and set the attributes that the
         single and the vector env share; ``plants`` sizes the delay buffer's bound."""
+        episode = _episode(episode)
+        self.episode = episode
         plant = _plant(preset)
         self.plant = plant
         self.dt = check_positive("dt", dt)
@@ -274,10 +335,9 @@ class CartPoleLagrangianEnv(gym.Env):
         self.sensor = check_sensor(sensor, self.dt)
         self._index = list(sensor.index)
         self._passthrough = sensor.passthrough
-        self.x_threshold = (None if x_threshold is None
-                            else check_positive("x_threshold", x_threshold))
-        self.theta_threshold = (None if theta_threshold is None
-                                else check_positive("theta_threshold", theta_threshold))
+        self.x_threshold = episode.x_threshold
+        self.theta_threshold = episode.theta_threshold
+        max_episode_steps = episode.max_episode_steps
         if max_episode_steps is None:
             default = PAPER_DURATION / self.control_dt
             if not default <= MAX_EPISODE_STEPS:
@@ -289,29 +349,15 @@ class CartPoleLagrangianEnv(gym.Env):
                                            MAX_EPISODE_STEPS)
         self._delay_steps, self._ring_size = _delay_buffer(
             sensor, self.dt, self.max_episode_steps * self.hold, plants)
-        if callable(reward):
-            self._reward = reward
-        elif isinstance(reward, str) and reward in REWARDS:
-            self._reward = reward
-        else:
-            raise ValueError(f"reward must be one of {', '.join(map(repr, REWARDS))} or a "
-                             f"callable reward(states, force), got {reward!r}")
+        self._reward = episode.reward
         p = plant.params
-        bound = default_action_bound(p) if action_bound is None else \
-            check_positive("action_bound", action_bound)
+        bound = default_action_bound(p) if episode.action_bound is None else \
+            episode.action_bound
         if bound > p.force_limit:
             raise ValueError(f"action_bound must be <= the force limit {p.force_limit:g} N, "
                              f"got {bound:g}")
         self.action_bound = bound
-        try:
-            noise = np.broadcast_to(np.asarray(reset_noise, dtype=float), (4,)) \
-                if np.ndim(reset_noise) <= 1 and np.size(reset_noise) in (1, 4) else None
-        except (TypeError, ValueError, OverflowError):
-            noise = None
-        if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(f"reset_noise must be one or 4 finite values >= 0, got "
-                             f"{reset_noise!r}")
-        self.reset_noise = noise.copy()
+        self.reset_noise = np.array(episode.reset_noise)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -569,7 +615,7 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
         Number of plants, >= 1.
     preset, dt, control_dt, integrator, sensor
         As for :class:`CartPoleLagrangianEnv`.
-    x_threshold, theta_threshold, max_episode_steps, reward, action_bound, reset_noise
+    episode : EpisodeSettings or None
         As for :class:`CartPoleLagrangianEnv` (a callable reward is called once per plant
         and step, in Python).
     render_mode : {"rgb_array"} or None
@@ -612,16 +658,13 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, preset="paper", dt: float = 1e-3,
                  control_dt: float | None = 0.01, integrator: str = "paper",
-                 sensor: Sensor = FULL_STATE, *, x_threshold: float | None = None,
-                 theta_threshold: float | None = None, max_episode_steps: int | None = None,
-                 reward="paper", action_bound: float | None = None, reset_noise=0.05,
+                 sensor: Sensor = FULL_STATE, *, episode: EpisodeSettings | None = None,
                  render_mode: str | None = None, parallel: bool = False):
         n = check_int("num_envs", num_envs, 1, MAX_DELAY_STATES)
         parallel = check_bool("parallel", parallel)
         one = CartPoleLagrangianEnv.__new__(CartPoleLagrangianEnv)
-        one._configure(preset, dt, control_dt, integrator, sensor, x_threshold,
-                       theta_threshold, max_episode_steps, reward, action_bound, reset_noise,
-                       render_mode, plants=n)
+        one._configure(preset, dt, control_dt, integrator, sensor, episode, render_mode,
+                       plants=n)
         self._one = one
         self.num_envs = n
         self.render_mode = render_mode

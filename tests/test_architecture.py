@@ -237,12 +237,9 @@ def test_analysis_keeps_its_concepts_in_subpackages():
 #: ``AttractionSettings``, ``ObjectiveSettings``).
 MAX_PARAMETERS = 10
 
-#: Signatures that arrived above the bound with other branches (the Gymnasium envs'
-#: constructors, the mechanism builder, the simulated rig); remove each entry when it is
-#: reduced.
+#: Signatures that arrived above the bound with other branches (the mechanism builder, the
+#: simulated rig); remove each entry when it is reduced.
 OTHER_BRANCHES = {
-    "plant/env.py:CartPoleLagrangianEnv.__init__",         # the one-closed-loop rework
-    "plant/env.py:CartPoleLagrangianVectorEnv.__init__",   # the one-closed-loop rework
     "plant/mechanisms/lagrangian.py:Mechanism.__init__",   # came with the mechanisms merge
     "plant/mechanisms/library.py:furuta",                  # came with the mechanisms merge
     "analysis/rig/simulated.py:SimulatedRig.__init__",     # came with the rig merge

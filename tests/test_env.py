@@ -14,7 +14,8 @@ from analysis import compute_metrics, simulate  # noqa: E402
 from analysis.evaluation.metrics import rmse_from_sums  # noqa: E402
 from controllers import LQR  # noqa: E402
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor  # noqa: E402
-from plant.env import (ENV_ID, CartPoleLagrangianEnv, default_action_bound,  # noqa: E402
+from plant.env import (ENV_ID, CartPoleLagrangianEnv, EpisodeSettings,  # noqa: E402
+                       default_action_bound,
                        paper_step_cost)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -56,8 +57,8 @@ def test_make_vec_by_module_id_without_prior_import():
 def test_check_env_passes(sensor):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("plant.env:CartPoleLagrangian-v0", sensor=sensor,
-                   render_mode="rgb_array", x_threshold=2.4).unwrapped
+    env = gym.make("plant.env:CartPoleLagrangian-v0", sensor=sensor, render_mode="rgb_array",
+                   episode=EpisodeSettings(x_threshold=2.4)).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env)
@@ -93,7 +94,8 @@ def test_lqr_through_env_equals_simulate(integrator):
 
 def test_paper_reward_is_the_papers_rmse():
     plant = CartPole(PAPER)
-    env = CartPoleLagrangianEnv(plant, control_dt=0.01, max_episode_steps=200)
+    env = CartPoleLagrangianEnv(plant, control_dt=0.01,
+                                episode=EpisodeSettings(max_episode_steps=200))
     lqr = LQR(plant, dt=0.01)
     obs, _ = env.reset(options={"state": [0, 0, math.pi / 6, 0]})
     ret, states = 0.0, []
@@ -114,7 +116,8 @@ def test_paper_reward_is_the_papers_rmse():
 
 
 def test_alive_and_callable_rewards_and_termination():
-    env = CartPoleLagrangianEnv("paper", reward="alive", theta_threshold=0.2)
+    env = CartPoleLagrangianEnv("paper",
+                                episode=EpisodeSettings(reward="alive", theta_threshold=0.2))
     env.reset(options={"state": [0, 0, 0.15, 0]})
     steps, term = 0, False
     while not term:
@@ -124,11 +127,13 @@ def test_alive_and_callable_rewards_and_termination():
     assert abs(info["state"][2]) > 0.2 and steps < 100
     seen = []
     env = CartPoleLagrangianEnv("paper", control_dt=0.005,
-                                reward=lambda states, f: seen.append((states.shape, f)) or 2.5)
+                                episode=EpisodeSettings(
+                                    reward=lambda states, f: seen.append((states.shape, f))
+                                    or 2.5))
     env.reset(options={"state": [0, 0, 0, 0]})
     _, r, *_ = env.step([600.0])
     assert r == 2.5 and seen == [((5, 4), 500.0)]      # clipped to the action bound
-    env = CartPoleLagrangianEnv("paper", x_threshold=0.01)
+    env = CartPoleLagrangianEnv("paper", episode=EpisodeSettings(x_threshold=0.01))
     env.reset(options={"state": [0, 0, 0, 0]})
     for _ in range(100):
         _, _, term, _, info = env.step([500.0])
@@ -140,7 +145,7 @@ def test_alive_and_callable_rewards_and_termination():
 def test_truncation_at_max_episode_steps_and_paper_default():
     env = CartPoleLagrangianEnv("paper", control_dt=0.05)
     assert env.max_episode_steps == 300                 # 15 s
-    env = CartPoleLagrangianEnv("paper", max_episode_steps=3)
+    env = CartPoleLagrangianEnv("paper", episode=EpisodeSettings(max_episode_steps=3))
     env.reset(seed=0)
     flags = [env.step([0.0])[3] for _ in range(3)]
     assert flags == [False, False, True]
@@ -149,7 +154,7 @@ def test_truncation_at_max_episode_steps_and_paper_default():
 def test_divergence_terminates_with_a_message():
     plant = CartPole(PAPER).with_params(force_limit=1e300)
     env = CartPoleLagrangianEnv(plant, dt=0.1, control_dt=0.1, integrator="euler",
-                                action_bound=1e300)
+                                episode=EpisodeSettings(action_bound=1e300))
     env.reset(options={"state": [0, 0, 0, 0]})
     for _ in range(50):
         obs, r, term, _, info = env.step([1e300])
@@ -188,7 +193,8 @@ def test_delayed_sensor_sees_the_state_of_delay_earlier():
 
 
 def test_random_reset_is_seeded_and_bounded():
-    env = CartPoleLagrangianEnv("paper", reset_noise=[0.1, 0.0, 0.05, 0.0])
+    env = CartPoleLagrangianEnv("paper",
+                                episode=EpisodeSettings(reset_noise=[0.1, 0.0, 0.05, 0.0]))
     a, _ = env.reset(seed=3)
     b, _ = env.reset(seed=3)
     c, _ = env.reset(seed=4)
@@ -214,7 +220,9 @@ def test_action_bound_of_a_plant_without_force_limit():
 ])
 def test_bad_options_name_themselves(kwargs, word):
     with pytest.raises(ValueError, match=word):
-        CartPoleLagrangianEnv("paper", **kwargs)
+        episode = {k: kwargs.pop(k) for k in [k for k in kwargs
+                                              if k in EpisodeSettings.__dataclass_fields__]}
+        CartPoleLagrangianEnv("paper", episode=EpisodeSettings(**episode), **kwargs)
 
 
 def test_bad_plant_and_sensor_types():
@@ -233,7 +241,8 @@ def test_bad_plant_and_sensor_types():
 
 
 def test_render_draws_the_state():
-    env = CartPoleLagrangianEnv("paper", render_mode="rgb_array", x_threshold=2.0)
+    env = CartPoleLagrangianEnv("paper", render_mode="rgb_array",
+                                episode=EpisodeSettings(x_threshold=2.0))
     env.reset(options={"state": [0, 0, 0.0, 0]})
     a = env.render()
     env.reset(options={"state": [0.5, 0, 1.0, 0]})
@@ -252,18 +261,21 @@ from plant.env import MAX_DELAY_STATES, CartPoleLagrangianVectorEnv  # noqa: E40
 
 DIVERGING = CartPole(PAPER).with_params(force_limit=1e300)
 VECTOR_CASES = {
-    "gym-alive": dict(preset="gym", control_dt=None, x_threshold=2.4, theta_threshold=0.2,
-                      max_episode_steps=50, reward="alive"),
-    "paper-hold10": dict(preset="paper", control_dt=0.01, theta_threshold=0.3,
-                         max_episode_steps=30),
+    "gym-alive": dict(preset="gym", control_dt=None,
+                      episode=EpisodeSettings(x_threshold=2.4, theta_threshold=0.2,
+                                              max_episode_steps=50, reward="alive")),
+    "paper-hold10": dict(preset="paper", control_dt=0.01,
+                         episode=EpisodeSettings(theta_threshold=0.3, max_episode_steps=30)),
     "rk4-noisy-delayed": dict(preset="paper", control_dt=0.005, integrator="rk4",
                               sensor=Sensor(noise_std=0.01, bias=0.002, delay=0.013),
-                              theta_threshold=0.3, max_episode_steps=40),
+                              episode=EpisodeSettings(theta_threshold=0.3, max_episode_steps=40)),
     "encoders-callable": dict(preset="ctms", control_dt=0.002, sensor=ENCODERS,
-                              x_threshold=0.05, max_episode_steps=40,
-                              reward=lambda st, f: float(np.sum(st[:, 0])) + 1e-3 * f),
+                              episode=EpisodeSettings(
+                                  x_threshold=0.05, max_episode_steps=40,
+                                  reward=lambda st, f: float(np.sum(st[:, 0])) + 1e-3 * f)),
     "diverging": dict(preset=DIVERGING, dt=0.1, control_dt=0.2, integrator="euler",
-                      action_bound=1e300, max_episode_steps=25, reset_noise=0.5),
+                      episode=EpisodeSettings(action_bound=1e300, max_episode_steps=25,
+                                              reset_noise=0.5)),
 }
 
 
@@ -334,7 +346,7 @@ def test_make_vec_builds_the_vector_env_and_its_checks_pass():
 
 
 def test_vector_reset_mask_seeds_and_given_states_as_sync():
-    kw = dict(preset="paper", control_dt=0.01, max_episode_steps=5)
+    kw = dict(preset="paper", control_dt=0.01, episode=EpisodeSettings(max_episode_steps=5))
     n = 4
     vec = CartPoleLagrangianVectorEnv(n, **kw)
     sync = SyncVectorEnv([lambda: CartPoleLagrangianEnv(**kw) for _ in range(n)])
@@ -378,11 +390,13 @@ def test_vector_env_bad_actions_name_themselves_before_any_step():
     with pytest.raises(TypeError, match="parallel"):
         CartPoleLagrangianVectorEnv(2, parallel="yes")
     with pytest.raises(ValueError, match="callable reward"):    # 2**22 + states of 32 bytes
-        CartPoleLagrangianVectorEnv(4096, dt=1e-3, control_dt=1.1, reward=lambda s, f: 0.0)
+        CartPoleLagrangianVectorEnv(4096, dt=1e-3, control_dt=1.1,
+                                    episode=EpisodeSettings(reward=lambda s, f: 0.0))
 
 
 def test_vector_env_renders_one_picture_per_plant():
-    vec = CartPoleLagrangianVectorEnv(2, "paper", render_mode="rgb_array", x_threshold=2.0)
+    vec = CartPoleLagrangianVectorEnv(2, "paper", render_mode="rgb_array",
+                                      episode=EpisodeSettings(x_threshold=2.0))
     vec.reset(options={"state": np.array([[0.0, 0, 0.0, 0], [0.5, 0, 1.0, 0]])})
     a, b = vec.render()
     assert a.shape == (200, 320, 3) and np.count_nonzero(np.any(a != b, axis=2)) > 200
@@ -415,11 +429,13 @@ def test_integer_too_large_for_a_float_is_a_value_error(bad):
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), 10 ** 400, "1.0", None],
                          ids=["nan", "inf", "huge-int", "str", "none"])
 def test_reward_callable_returning_a_non_finite_or_non_number_is_refused(value):
-    env = CartPoleLagrangianEnv("paper", reward=lambda states, force: value)
+    env = CartPoleLagrangianEnv("paper",
+                                episode=EpisodeSettings(reward=lambda states, force: value))
     env.reset(seed=0)
     with pytest.raises((TypeError, ValueError), match="reward"):
         env.step([0.0])
-    vec = CartPoleLagrangianVectorEnv(2, "paper", reward=lambda states, force: value)
+    vec = CartPoleLagrangianVectorEnv(2, "paper",
+                                      episode=EpisodeSettings(reward=lambda states, force: value))
     vec.reset(seed=0)
     with pytest.raises((TypeError, ValueError), match="reward"):
         vec.step(np.zeros((2, 1)))
@@ -430,7 +446,7 @@ def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state(
 
     t0 = time.perf_counter()
     env = CartPoleLagrangianEnv("paper", control_dt=0.01, sensor=Sensor(delay=1e6),
-                                max_episode_steps=50)
+                                episode=EpisodeSettings(max_episode_steps=50))
     obs0, _ = env.reset(options={"state": [0.0, 0.0, 0.2, 0.0]})
     for k in range(50):
         obs, _, term, trunc, info = env.step([0.0])
@@ -444,7 +460,7 @@ def test_a_delay_longer_than_the_episode_is_bounded_and_shows_the_initial_state(
     # a history that would be too long is refused before any work, naming the option
     with pytest.raises(ValueError, match="sensor.delay"):
         CartPoleLagrangianEnv("paper", sensor=Sensor(delay=1e6),
-                              max_episode_steps=10 ** 9)
+                              episode=EpisodeSettings(max_episode_steps=10 ** 9))
     with pytest.raises(ValueError, match="sensor.delay"):
         CartPoleLagrangianVectorEnv(1024, "paper", sensor=Sensor(delay=1e6))
     assert (1500 * 10 + 1) * 1024 > MAX_DELAY_STATES >= 1500 * 10 + 1

@@ -22,7 +22,7 @@ from analysis.simulation.batch import simulate_compiled
 from analysis.simulation.fused import _measure, sensing_row
 from controllers import LQR, PID
 from plant import ENCODERS, PAPER, CartPole, Sensor, Simulator
-from plant.env import CartPoleLagrangianEnv
+from plant.env import CartPoleLagrangianEnv, EpisodeSettings
 from plant.sensors import DelayLine
 from plant.simulator import CommandQueue, hold_steps
 
@@ -95,8 +95,10 @@ def through_env(plant, controller, s0, n, dt, integrator, sensor, seed):
     ratio = hold_steps("controller dt", controller.dt, dt)
     reached = []
     env = CartPoleLagrangianEnv(plant, dt=dt, control_dt=controller.dt, integrator=integrator,
-                                sensor=sensor, max_episode_steps=n // ratio,
-                                reward=lambda st, f: (reached.append(st), 0.0)[1])
+                                sensor=sensor,
+                                episode=EpisodeSettings(
+                                    max_episode_steps=n // ratio,
+                                    reward=lambda st, f: (reached.append(st), 0.0)[1]))
     obs, info = env.reset(seed=seed, options={"state": s0})
     controller.reset()
     forces, seen = [], []
