@@ -237,12 +237,11 @@ def test_analysis_keeps_its_concepts_in_subpackages():
 #: ``AttractionSettings``, ``ObjectiveSettings``).
 MAX_PARAMETERS = 10
 
-#: Signatures that arrived above the bound with other branches (the mechanism builder, the
-#: simulated rig); remove each entry when it is reduced.
+#: Signatures that arrived above the bound with other branches (the mechanism builder);
+#: remove each entry when it is reduced.
 OTHER_BRANCHES = {
     "plant/mechanisms/lagrangian.py:Mechanism.__init__",   # came with the mechanisms merge
     "plant/mechanisms/library.py:furuta",                  # came with the mechanisms merge
-    "analysis/rig/simulated.py:SimulatedRig.__init__",     # came with the rig merge
 }
 
 #: Signatures above the bound that this branch has not reduced yet.

@@ -609,7 +609,9 @@ def test_the_simulated_rig_refuses_bad_settings():
     with pytest.raises(ValueError, match="delay"):
         SimulatedRig(CartPole(PAPER), Sensor(outputs=("x", "theta"), delay=0.01))
     with pytest.raises(ValueError, match="port"):
-        SimulatedRig(CartPole(PAPER), port=70000)
+        SimulatedRig(CartPole(PAPER), address=("127.0.0.1", 70000))
+    with pytest.raises(TypeError, match="address"):
+        SimulatedRig(CartPole(PAPER), address=8786)
     with pytest.raises(TypeError, match="sensor"):
         SimulatedRig(CartPole(PAPER), "encoders")
 

@@ -47,10 +47,9 @@ class SimulatedRig:
         latency is the real one.
     s0 : array_like (4,)
         The state when the rig starts (default: the rod 0.05 rad from upright, at rest).
-    host : str
-        The address to listen on (default ``127.0.0.1``).
-    port : int
-        The UDP port, 0 for one the system picks (default 0; :attr:`address` tells).
+    address : tuple of (str, int)
+        ``(host, port)`` to listen on: the host (default ``127.0.0.1``) and the UDP port in
+        0..65535, 0 for one the system picks (default 0; :attr:`address` tells).
     dt : float
         The plant step (s, default 1 ms).
     integrator : str
@@ -66,9 +65,9 @@ class SimulatedRig:
         (:class:`analysis.rig.runner.RealTimePriority`).
     """
 
-    def __init__(self, plant, sensor=None, *, s0=(0.0, 0.0, 0.05, 0.0), host="127.0.0.1",
-                 port=0, dt=1e-3, integrator="rk4", seed=0, clock=time.perf_counter,
-                 record=False, realtime=False):
+    def __init__(self, plant, sensor=None, *, s0=(0.0, 0.0, 0.05, 0.0),
+                 address=("127.0.0.1", 0), dt=1e-3, integrator="rk4", seed=0,
+                 clock=time.perf_counter, record=False, realtime=False):
         from plant import ENCODERS, Simulator
         from plant.sensors import Sensor
 
@@ -78,8 +77,12 @@ class SimulatedRig:
         if self.sensor.delay:
             raise ValueError(f"sensor: delay must be 0 on the simulated rig (got "
                              f"{self.sensor.delay:g} s): its latency is the real one")
+        if not isinstance(address, tuple) or len(address) != 2 \
+                or not isinstance(address[0], str):
+            raise TypeError(f"address must be a (host, port) tuple, got {address!r}")
+        host, port = address
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port < 65536:
-            raise ValueError(f"port must be an integer in 0..65535, got {port!r}")
+            raise ValueError(f"address: port must be an integer in 0..65535, got {port!r}")
         warm = Simulator(plant, dt, integrator)      # compile the step before serving
         warm.reset(s0)
         warm.step(0.0)

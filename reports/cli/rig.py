@@ -108,7 +108,7 @@ def _serve(args) -> int:
         raise UsageError(f"--duration must be > 0, got {args.duration}")
     plant = plant_from_args(args)
     rig = SimulatedRig(plant, _sensor(args.sensor), s0=(0.0, 0.0, args.theta0, 0.0),
-                       host=args.host, port=args.port, seed=args.seed,
+                       address=(args.host, args.port), seed=args.seed,
                        realtime=args.realtime)
     print(f"serving {plant.params.name} on {rig.url}, sensor {args.sensor}; Ctrl-C stops",
           flush=True)
