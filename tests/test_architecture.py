@@ -237,28 +237,15 @@ def test_analysis_keeps_its_concepts_in_subpackages():
 #: ``AttractionSettings``, ``ObjectiveSettings``).
 MAX_PARAMETERS = 10
 
-#: Signatures another branch is reducing at the same time (the harness's ``simulate``, the
-#: Gymnasium envs' constructors, and ``identify`` with the identification rework); remove each
-#: entry when that work lands.
+#: Signatures that arrived above the bound with other branches (the mechanism builder);
+#: remove each entry when it is reduced.
 OTHER_BRANCHES = {
-    "analysis/simulation/harness.py:simulate",             # the one-closed-loop rework
-    "plant/env.py:CartPoleLagrangianEnv.__init__",         # the one-closed-loop rework
-    "plant/env.py:CartPoleLagrangianVectorEnv.__init__",   # the one-closed-loop rework
+    "plant/mechanisms/lagrangian.py:Mechanism.__init__",   # came with the mechanisms merge
+    "plant/mechanisms/library.py:furuta",                  # came with the mechanisms merge
 }
 
-#: Signatures above the bound that this branch has not reduced yet (the batch entry points, the
-#: sampled studies, the report builder): settings objects still to come.
-NOT_YET_REDUCED = {
-    "analysis/simulation/batch.py:rollout_law",
-    "analysis/simulation/batch.py:simulate_pid_batch",
-    "analysis/simulation/batch.py:simulate_feedback_batch",
-    "analysis/simulation/batch.py:rollout_generic",
-    "analysis/simulation/batch.py:rollout_batch",
-    "analysis/simulation/batch.py:simulate_compiled",
-    "analysis/robustness/sampled.py:monte_carlo",
-    "analysis/robustness/sampled.py:one_at_a_time",
-    "reports/pages/comparison.py:build_report",
-}
+#: Signatures above the bound that this branch has not reduced yet.
+NOT_YET_REDUCED = set()
 
 _NUMBA_DECORATORS = {"njit", "jit", "register_jitable", "generated_jit", "vectorize",
                      "guvectorize", "cfunc"}
