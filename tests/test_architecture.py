@@ -230,22 +230,14 @@ def test_analysis_keeps_its_concepts_in_subpackages():
     for package in _packages():
         doc = importlib.import_module(package).__doc__
         assert doc and len(doc.split()) >= 8, f"{package}/__init__.py says what it holds"
+
+
 # -- short signatures -------------------------------------------------------------------------
 #: Most parameters a public function or a public class's ``__init__`` takes (``self`` not
 #: counted; ``*args`` and ``**kwargs`` count one each). Options beyond it go into a settings
 #: object (``MPCSettings``, ``PIDSettings``, ``EKFSettings``, ``SearchSettings``,
 #: ``AttractionSettings``, ``ObjectiveSettings``).
 MAX_PARAMETERS = 10
-
-#: Signatures that arrived above the bound with other branches (the mechanism builder);
-#: remove each entry when it is reduced.
-OTHER_BRANCHES = {
-    "plant/mechanisms/lagrangian.py:Mechanism.__init__",   # came with the mechanisms merge
-    "plant/mechanisms/library.py:furuta",                  # came with the mechanisms merge
-}
-
-#: Signatures above the bound that this branch has not reduced yet.
-NOT_YET_REDUCED = set()
 
 _NUMBA_DECORATORS = {"njit", "jit", "register_jitable", "generated_jit", "vectorize",
                      "guvectorize", "cfunc"}
@@ -307,10 +299,7 @@ def _long_signatures():
 
 def test_no_public_signature_takes_more_than_ten_parameters():
     long = dict(_long_signatures())
-    found = {w: c for w, c in long.items() if w not in OTHER_BRANCHES | NOT_YET_REDUCED}
-    assert not found, f"more than {MAX_PARAMETERS} parameters (use a settings object): {found}"
-    stale = (OTHER_BRANCHES | NOT_YET_REDUCED) - set(long)
-    assert not stale, f"no longer above the bound, remove from the lists: {sorted(stale)}"
+    assert not long, f"more than {MAX_PARAMETERS} parameters (use a settings object): {long}"
 
 
 def test_the_signature_rule_sees_long_signatures_and_exempts_numba_kernels():

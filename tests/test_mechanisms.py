@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from plant import CartPole, Mechanism, PlantParams
+from plant import Actuation, CartPole, Mechanism, PlantParams
 from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta
 from plant.mechanisms.lagrangian import MECHANISM_INTEGRATORS, MechanismParams
 
@@ -325,11 +325,22 @@ def test_a_singular_mass_matrix_is_refused():
      "parameter m must be a real"),
     (dict(parameters={"M": 1.0, "m": 1.0, "l": 0.4, "g": 9.81}), "potential.*'k'"),
     (dict(target={"theta": 1.0}), "target must be an equilibrium"),
-    (dict(force_limit=-1.0), "force_limit must be > 0"),
+    (dict(actuated=42), "actuated must be a coordinate"),
 ])
 def test_bad_mechanism_arguments_are_refused_by_name(changes, match):
     with pytest.raises((ValueError, TypeError), match=match):
         spring_pendulum(**changes)
+
+
+def test_a_bad_actuation_is_refused_by_name():
+    with pytest.raises(ValueError, match="force_limit must be > 0"):
+        Actuation("x", limit=-1.0)
+    with pytest.raises(ValueError, match="name must be a Python identifier"):
+        Actuation("x", name="two words")
+    with pytest.raises(TypeError, match="gain must be a callable"):
+        Actuation("x", gain=2.0)
+    limited = spring_pendulum(actuated=Actuation("x", name="F", limit=20.0))
+    assert limited.input_name == "F" and limited.force_limit == 20.0
 
 
 def test_bad_call_arguments_are_refused_by_name():

@@ -27,7 +27,8 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from functools import cached_property
 from types import MappingProxyType
 
@@ -344,6 +345,44 @@ def _positive_definite(m) -> bool:
     return True
 
 
+@dataclass(frozen=True)
+class Actuation:
+    """The mechanism's one input: the coordinate its generalised force (or torque) acts on,
+    how much of it one unit of input gives, the input's name and its saturation.
+
+    Parameters
+    ----------
+    coordinate : str
+        The actuated coordinate.
+    gain : callable or None
+        ``gain(p)``: the generalised force per unit of input (default 1: the input is the
+        force or torque itself; e.g. ``kt / Rm`` for a motor's voltage).
+    name : str
+        The input's name (``"u"`` for a force, ``"tau"`` for a torque, ``"V"``, ...).
+    limit : float
+        The actuator's saturation (input units), > 0; default unlimited.
+
+    Examples
+    --------
+    >>> Actuation("theta", name="tau", limit=2.0).limit
+    2.0
+    """
+
+    coordinate: str
+    gain: Callable | None = None
+    name: str = "u"
+    limit: float = math.inf
+
+    def __post_init__(self):
+        if not isinstance(self.coordinate, str):
+            raise TypeError(f"coordinate must be a str, got {type(self.coordinate).__name__}")
+        if self.gain is not None and not callable(self.gain):
+            raise TypeError(f"gain must be a callable or None, got {type(self.gain).__name__}")
+        object.__setattr__(self, "name", _identifier("name", self.name))
+        object.__setattr__(self, "limit", check_positive("force_limit", self.limit,
+                                                         allow_inf=True))
+
+
 class Mechanism:
     """A planar mechanism with one actuated input, from its Lagrangian (module notes).
 
@@ -362,17 +401,16 @@ class Mechanism:
         ``potential(q, p)``: the potential energy (J).
     parameters : Mapping[str, float] or MechanismParams
         Every parameter the energies read, with its value.
-    actuated : str
-        The coordinate the input's generalised force (or torque) acts on.
+    actuated : str or Actuation
+        The coordinate the input's generalised force (or torque) acts on, or an
+        :class:`Actuation` that also gives the input's gain, name and saturation (a name
+        alone: gain 1, input ``"u"``, unlimited).
     angles : sequence of str
         The coordinates that are angles (rad); the others are positions (m).
     dissipation : callable or None
         ``dissipation(q, q_dot, p)``: Rayleigh's dissipation function (W / 2, e.g.
         ``0.5 * p.b * q_dot.x ** 2`` for viscous friction ``b`` on ``x``); its velocity
         gradient is the friction's generalised force.
-    input_gain : callable or None
-        ``input_gain(p)``: the generalised force per unit of input (default 1: the input is
-        the force or torque itself; e.g. ``kt / Rm`` for a motor's voltage).
     target : Mapping[str, float] or sequence of float or None
         The equilibrium to balance at, as coordinate values (velocities are zero, the input
         is zero): a mapping (coordinates left out are 0) or one value per coordinate.
@@ -380,10 +418,6 @@ class Mechanism:
     geometry : callable or None
         ``geometry(q, p)``: the points to draw, as a list of ``(horizontal, vertical)``
         pairs (m), joined in order by the links (e.g. the cart, then each link's end).
-    input_name : str
-        The input's name (``"u"`` for a force, ``"tau"`` for a torque, ...).
-    force_limit : float
-        The actuator's saturation (input units), > 0; default unlimited.
 
     Examples
     --------
@@ -400,8 +434,7 @@ class Mechanism:
     """
 
     def __init__(self, name, coordinates, kinetic, potential, parameters, *, actuated,
-                 angles=(), dissipation=None, input_gain=None, target=None, geometry=None,
-                 input_name="u", force_limit=math.inf):
+                 angles=(), dissipation=None, target=None, geometry=None):
         name = check_name("name", name)
         if isinstance(coordinates, str):
             coordinates = (coordinates,)
@@ -419,26 +452,31 @@ class Mechanism:
         for what, fn in (("kinetic", kinetic), ("potential", potential)):
             if not callable(fn):
                 raise TypeError(f"{what} must be a callable, got {type(fn).__name__}")
-        for what, fn in (("dissipation", dissipation), ("input_gain", input_gain),
-                         ("geometry", geometry)):
+        if isinstance(actuated, str):
+            actuated = Actuation(actuated)
+        if not isinstance(actuated, Actuation):
+            raise TypeError("actuated must be a coordinate's name or an Actuation, got "
+                            f"{type(actuated).__name__}")
+        for what, fn in (("dissipation", dissipation), ("geometry", geometry)):
             if fn is not None and not callable(fn):
                 raise TypeError(f"{what} must be a callable or None, got {type(fn).__name__}")
         params = parameters if isinstance(parameters, MechanismParams) \
             else MechanismParams(parameters)
-        check_choice("actuated", actuated, coords)
+        check_choice("actuated", actuated.coordinate, coords)
         angles = (angles,) if isinstance(angles, str) else tuple(angles)
         for a in angles:
             check_choice("angles", a, coords)
         self._name = name
         self._coords = coords
         self._angles = tuple(c for c in coords if c in angles)
-        self._actuated = actuated
-        self._input_name = _identifier("input_name", input_name)
-        self._force_limit = check_positive("force_limit", force_limit, allow_inf=True)
+        self._actuated = actuated.coordinate
+        self._input_name = actuated.name
+        self._force_limit = actuated.limit
         self._params = params
         self._target_q = self._check_target(target)
         self._derivation = _Derivation(name, coords, tuple(params), kinetic, potential,
-                                       dissipation, actuated, input_gain, geometry)
+                                       dissipation, actuated.coordinate, actuated.gain,
+                                       geometry)
         self._check_model()
 
     def _check_target(self, target) -> np.ndarray:

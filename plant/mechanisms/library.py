@@ -21,11 +21,13 @@ Gymnasium's coordinates (``theta1`` from hanging, ``theta2`` relative to link 1)
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
 
 import numpy as np
 
 from plant.validation import check_choice, check_positive, check_real
-from plant.mechanisms.lagrangian import Mechanism
+from plant.mechanisms.lagrangian import Actuation, Mechanism
 
 
 def _values(positive, nonnegative=()) -> dict:
@@ -75,12 +77,11 @@ def cart_pole(*, M=5.0, m=5.0, l=1.0, J=0.0, b=0.0, g=9.8, force_limit=500.0) ->
     return Mechanism(
         "cart_pole", ("x", "theta"), _cart_pole_kinetic,
         lambda q, p: p.m * p.g * p.l * np.cos(q.theta),
-        _values({"M": M, "m": m, "l": l}, {"J": J, "b": b, "g": g}), actuated="x",
-        angles=("theta",),
+        _values({"M": M, "m": m, "l": l}, {"J": J, "b": b, "g": g}),
+        actuated=Actuation("x", limit=force_limit), angles=("theta",),
         dissipation=lambda q, qd, p: 0.5 * p.b * qd.x ** 2,
         geometry=lambda q, p: [(q.x, 0.0), (q.x - p.l * np.sin(q.theta),
-                                            p.l * np.cos(q.theta))],
-        force_limit=force_limit)
+                                            p.l * np.cos(q.theta))])
 
 
 def _double_kinetic(q, qd, p):
@@ -140,9 +141,9 @@ def double_cart_pole(*, M=1.5, m1=0.5, L1=0.5, m2=0.75, L2=0.75, b=0.0, g=9.81,
     return Mechanism(
         "double_cart_pole", ("x", "theta1", "theta2"), _double_kinetic, _double_potential,
         _values({"M": M, "m1": m1, "L1": L1, "m2": m2, "L2": L2}, {"b": b, "g": g}),
-        actuated="x",
+        actuated=Actuation("x", limit=force_limit),
         angles=("theta1", "theta2"), dissipation=lambda q, qd, p: 0.5 * p.b * qd.x ** 2,
-        geometry=_double_geometry, force_limit=force_limit)
+        geometry=_double_geometry)
 
 
 def _furuta_kinetic(q, qd, p):
@@ -164,8 +165,13 @@ def _furuta_geometry(q, p):
             (tip - p.Lp * np.sin(q.theta) * np.cos(q.phi), p.Lp * np.cos(q.theta))]
 
 
+#: The QUBE-Servo 2's motor: resistance (ohm), torque constant (N m/A), back-EMF constant
+#: (V s/rad).
+QUBE_MOTOR = MappingProxyType({"Rm": 8.4, "kt": 0.042, "km": 0.042})
+
+
 def furuta(*, input="torque", Mr=0.095, Lr=0.085, Mp=0.024, Lp=0.129, Dr=0.0015, Dp=0.0005,
-           g=9.81, Rm=8.4, kt=0.042, km=0.042, force_limit=None) -> Mechanism:
+           g=9.81, motor=QUBE_MOTOR, force_limit=None) -> Mechanism:
     """The rotary inverted (Furuta) pendulum, with the Quanser QUBE-Servo 2's parameters.
 
     The arm (angle ``phi`` about the vertical motor axis) has inertia ``Mr Lr^2 / 12`` about
@@ -188,8 +194,9 @@ def furuta(*, input="torque", Mr=0.095, Lr=0.085, Mp=0.024, Lp=0.129, Dr=0.0015,
         Viscous damping of the arm and the pendulum (N m s/rad); Quanser's values.
     g : float
         Gravity (m/s^2).
-    Rm, kt, km : float
-        Motor resistance (ohm), torque constant (N m/A), back-EMF constant (V s/rad).
+    motor : Mapping[str, float]
+        The motor's ``Rm`` (ohm), ``kt`` (N m/A) and ``km`` (V s/rad); default
+        :data:`QUBE_MOTOR` (a mapping with some of them overrides those).
     force_limit : float or None
         Input saturation; default unlimited for a torque, 10 V for the voltage.
 
@@ -201,7 +208,12 @@ def furuta(*, input="torque", Mr=0.095, Lr=0.085, Mp=0.024, Lp=0.129, Dr=0.0015,
     check_choice("input", input, ("torque", "voltage"))
     voltage = input == "voltage"
     params = _values({"Mr": Mr, "Lr": Lr, "Mp": Mp, "Lp": Lp}, {"Dr": Dr, "Dp": Dp, "g": g})
-    motor = _values({"Rm": Rm, "kt": kt, "km": km})
+    if not isinstance(motor, Mapping):
+        raise TypeError(f"motor must be a mapping of Rm, kt, km, got {type(motor).__name__}")
+    unknown = sorted(set(motor) - set(QUBE_MOTOR))
+    if unknown:
+        raise ValueError(f"motor: unknown parameter(s) {unknown}; allowed Rm, kt, km")
+    motor = _values({**QUBE_MOTOR, **motor})
     if voltage:
         params.update(motor)
 
@@ -212,10 +224,10 @@ def furuta(*, input="torque", Mr=0.095, Lr=0.085, Mp=0.024, Lp=0.129, Dr=0.0015,
     limit = (10.0 if voltage else math.inf) if force_limit is None else force_limit
     return Mechanism(
         "furuta", ("phi", "theta"), _furuta_kinetic,
-        lambda q, p: p.Mp * p.g * 0.5 * p.Lp * np.cos(q.theta), params, actuated="phi",
-        angles=("phi", "theta"), dissipation=dissipation,
-        input_gain=(lambda p: p.kt / p.Rm) if voltage else None, geometry=_furuta_geometry,
-        input_name="V" if voltage else "tau", force_limit=limit)
+        lambda q, p: p.Mp * p.g * 0.5 * p.Lp * np.cos(q.theta), params,
+        actuated=Actuation("phi", gain=(lambda p: p.kt / p.Rm) if voltage else None,
+                           name="V" if voltage else "tau", limit=limit),
+        angles=("phi", "theta"), dissipation=dissipation, geometry=_furuta_geometry)
 
 
 def _acrobot_kinetic(q, qd, p):
@@ -272,6 +284,6 @@ def acrobot(*, m1=1.0, m2=1.0, l1=1.0, l2=1.0, lc1=0.5, lc2=0.5, I1=1.0, I2=1.0,
         "acrobot", ("theta1", "theta2"), _acrobot_kinetic, _acrobot_potential,
         _values({"m1": m1, "m2": m2, "l1": l1, "l2": l2}, {"lc1": lc1, "lc2": lc2, "I1": I1,
                                                            "I2": I2, "g": g}),
-        actuated="theta2", angles=("theta1", "theta2"),
-        target={"theta1": math.pi, "theta2": 0.0}, geometry=_acrobot_geometry,
-        input_name="tau", force_limit=force_limit)
+        actuated=Actuation("theta2", name="tau", limit=force_limit),
+        angles=("theta1", "theta2"), target={"theta1": math.pi, "theta2": 0.0},
+        geometry=_acrobot_geometry)
