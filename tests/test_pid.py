@@ -373,7 +373,7 @@ def test_a_subnormal_ki_keeps_the_integral_finite():
     (lambda: PID(1, 0, 0, dt="a"), TypeError, r"^dt must be"),
     (lambda: PID(1, 0, 0, dt=1e-320), ValueError,
      r"^dt must be large enough for 1/dt to be finite, got 1e-320$"),
-    (lambda: PID(1, 0, 0, setpoint="a"), TypeError, r"^setpoint must be a real number"),
+    (lambda: make_pid(1, 0, 0, setpoint="a"), TypeError, r"^setpoint must be a real number"),
     (lambda: PID(1, 0, 0, output_limits=5), ValueError,
      r"^output_limits must be a pair \(low, high\) or None$"),
     (lambda: PID(1, 0, 0, output_limits=("a", 1)), TypeError, r"^output_limits\[0\] must"),
@@ -406,7 +406,7 @@ def test_update_uses_the_measurement_for_the_derivative_and_compensates_friction
     """Derivative on measurement: the D term is kd (y_k - y_{k-1}) / dt of the measurement,
     whatever the error (2 * (2 - 1) / 1e-3 = 2000; none on the first sample); friction
     compensation adds c sign(u) to the law's output (the paper's rule, c = 29.4 N)."""
-    pid = PID(1.0, 0.0, 2.0, dt=1e-3, derivative_on="measurement")
+    pid = make_pid(1.0, 0.0, 2.0, dt=1e-3, derivative_on="measurement")
     assert pid.update(0.0, 1.0) == 0.0
     assert pid.update(0.0, 2.0) == pytest.approx(2000.0, rel=1e-12)
     assert pid.components == pytest.approx((0.0, 0.0, 2000.0), rel=1e-12)
@@ -465,15 +465,15 @@ def test_the_call_takes_any_form_of_a_state_and_any_time():
 ])
 def test_the_pid_options_are_refused_by_their_exact_words(kw, exc, message):
     with pytest.raises(exc, match=message):
-        PID(1.0, 1000.0, 1.0, **kw)
+        make_pid(1.0, 1000.0, 1.0, **kw)
 
 
 def test_one_finite_limit_is_enough_for_anti_windup_and_compensation_keeps_the_limits():
     """Anti-windup needs to know when the output saturates: one finite limit is enough.
     With friction compensation c = 30 N inside limits of +-100 N the law is limited to
     +-70 N, so the actuator's command stays within +-100 N (70 + 30) on both sides."""
-    PID(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(None, 5.0))
-    PID(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(-5.0, None))
+    make_pid(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(None, 5.0))
+    make_pid(1.0, 1.0, 0.0, anti_windup="clamp", output_limits=(-5.0, None))
     pid = PID(1.0, 0.0, 0.0, output_limits=(-100.0, 100.0), friction_compensation=30.0)
     assert pid.update(1000.0) == 100.0
     assert pid.update(50.0) == 80.0
