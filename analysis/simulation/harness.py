@@ -272,7 +272,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     check_reads(controller, sensor)
     rng = _rng(seed)
     info_now = getattr(controller, "last_info", None) if record_info else None
-    n_keys = len(info_now) if info_now is not None else 0
+    n_keys = 0 if info_now is None else len(check_mapping("controller.last_info", info_now))
     # per step: states, forces, command, disturbance and the info table, then the
     # Trajectory's own copies of t, s, u and every info array
     check_memory(1, n, 8 * (15 + 2 * n_keys), "t_final, dt",
