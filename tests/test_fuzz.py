@@ -651,7 +651,8 @@ def classify(case: Case, kwargs: dict) -> tuple[str, str]:
     return ("nonfinite", problem) if problem else ("ok", "")
 
 
-def _make_test(case: Case):
+def make_test(case: Case):
+    """The property-based test of one case: every draw ends ``ok`` or ``clear``."""
     strategy = case.strategy
     if case.known is not None:
         strategy = strategy.filter(lambda kw: not any(map(case.known, kw.values())))
@@ -664,12 +665,17 @@ def _make_test(case: Case):
         outcome, detail = classify(case, kwargs)
         assert outcome in ("ok", "clear"), f"{case.name}(**{kwargs!r}) -> {outcome}: {detail}"
 
-    test.__name__ = f"test_fuzz_{re.sub(r'[^A-Za-z0-9]+', '_', case.name)}"
+    test.__name__ = f"test_fuzz_{re.sub(r'[^A-Za-z0-9]+', '_', case.name).strip('_')}"
     test.__doc__ = f"{case.name}: only clear errors naming an argument, finite results."
     return test
 
 
-for _case in CASES:
-    _t = _make_test(_case)
-    globals()[_t.__name__] = _t
-del _case, _t
+def install_tests(cases, namespace) -> None:
+    """Put the test of each case (:func:`make_test`) into ``namespace``, a test module's
+    globals, under its name."""
+    for case in cases:
+        test = make_test(case)
+        namespace[test.__name__] = test
+
+
+install_tests(CASES, globals())

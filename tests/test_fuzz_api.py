@@ -12,13 +12,10 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import tempfile
 from fractions import Fraction
 
 import numpy as np
-import pytest
-from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis import simulate
@@ -27,8 +24,8 @@ from analysis.identification.logfile import read_log
 from controllers import ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor, Loop
 from tests.flat_options import mpc
-from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs,
-                             classify, floats)
+from tests.test_fuzz import (BAD_SCALARS, BAD_VECTORS, STATE, Case, _finite, _kwargs, floats,
+                             install_tests)
 
 PLANT = CartPole(PAPER)
 WORK = tempfile.mkdtemp(prefix="fuzz_api_")
@@ -343,21 +340,4 @@ CASES = [
 ]
 
 
-def _make_test(case: Case):
-    @pytest.mark.slow
-    @settings(max_examples=case.max_examples, deadline=None, database=None,
-              suppress_health_check=list(HealthCheck))
-    @given(kwargs=case.strategy)
-    def test(kwargs):
-        outcome, detail = classify(case, kwargs)
-        assert outcome in ("ok", "clear"), f"{case.name}(**{kwargs!r}) -> {outcome}: {detail}"
-
-    test.__name__ = f"test_fuzz_{re.sub(r'[^A-Za-z0-9]+', '_', case.name).strip('_')}"
-    test.__doc__ = f"{case.name}: only clear errors naming an argument, finite results."
-    return test
-
-
-for _case in CASES:
-    _t = _make_test(_case)
-    globals()[_t.__name__] = _t
-del _case, _t
+install_tests(CASES, globals())

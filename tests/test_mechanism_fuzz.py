@@ -5,17 +5,15 @@ a ``ValueError``/``TypeError`` naming an argument (:func:`tests.test_fuzz.classi
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
-import pytest
-from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from controllers import LQR
 from plant import Simulator
 from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta
-from tests.test_fuzz import BAD_SCALARS, BAD_STRINGS, Case, _finite, _kwargs, classify, floats
+from tests.test_fuzz import (BAD_SCALARS, BAD_STRINGS, Case, _finite, _kwargs, floats,
+                             install_tests)
 
 MECHANISMS = {"cart_pole": cart_pole(), "double_cart_pole": double_cart_pole(),
               "furuta": furuta(), "acrobot": acrobot()}
@@ -134,21 +132,4 @@ CASES = [
 ]
 
 
-def _make_test(case: Case):
-    @pytest.mark.slow
-    @settings(max_examples=case.max_examples, deadline=None, database=None,
-              suppress_health_check=list(HealthCheck))
-    @given(kwargs=case.strategy)
-    def test(kwargs):
-        outcome, detail = classify(case, kwargs)
-        assert outcome in ("ok", "clear"), f"{case.name}(**{kwargs!r}) -> {outcome}: {detail}"
-
-    test.__name__ = f"test_fuzz_{re.sub(r'[^A-Za-z0-9]+', '_', case.name)}"
-    test.__doc__ = f"{case.name}: only clear errors naming an argument, finite results."
-    return test
-
-
-for _case in CASES:
-    _t = _make_test(_case)
-    globals()[_t.__name__] = _t
-del _case, _t
+install_tests(CASES, globals())
