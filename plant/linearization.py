@@ -41,8 +41,8 @@ from plant.mechanisms.lagrangian import Mechanism
 from plant.model import check_plant
 from plant.model import CartPole
 from plant.params import PlantParams
+from plant.sensors import STATE_NAMES
 
-STATE_NAMES = CartPole.STATE_NAMES
 INPUT_NAME = "u"
 #: Methods :func:`discretize` can pass to ``control.sample_system`` (``"gbt"`` needs an
 #: ``alpha`` it does not take; ``"matched"`` is for transfer functions only).
@@ -51,7 +51,7 @@ DISCRETIZE_METHODS = ("zoh", "foh", "impulse", "bilinear", "tustin", "euler", "f
 
 __all__ = ["linearize", "jacobians", "frictionless", "equilibrium_residual", "is_equilibrium",
            "check_equilibrium", "pendulum_tf", "cart_tf", "tf_coefficients", "discretize",
-           "STATE_NAMES", "INPUT_NAME", "DISCRETIZE_METHODS"]
+           "INPUT_NAME", "DISCRETIZE_METHODS"]
 
 
 def _params_of(plant) -> PlantParams:

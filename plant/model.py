@@ -8,8 +8,9 @@ from functools import cached_property
 import numpy as np
 
 from plant import dynamics as _dyn
-from plant.validation import check_real, check_state
+from plant.validation import check_choice, check_real, check_state
 from plant.params import PlantParams
+from plant.sensors import STATE_NAMES
 
 
 class CartPole:
@@ -40,8 +41,6 @@ class CartPole:
     linearize : its linearisation about upright
     """
 
-    STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
-
     def __init__(self, params: PlantParams):
         if not isinstance(params, PlantParams):
             raise TypeError(f"params must be a PlantParams, got {type(params).__name__}")
@@ -59,6 +58,79 @@ class CartPole:
     def __repr__(self) -> str:
         return f"CartPole({self._params!r})"
 
+    # -- description: the plant protocol it shares with plant.Mechanism ---------------
+    @property
+    def name(self) -> str:
+        """The parameter set's label."""
+        return self._params.name
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        """The generalised coordinates' names: ``("x", "theta")``."""
+        return ("x", "theta")
+
+    @property
+    def angles(self) -> tuple[str, ...]:
+        """The coordinates that are angles: ``("theta",)``."""
+        return ("theta",)
+
+    @property
+    def positions(self) -> tuple[str, ...]:
+        """The coordinates that are positions: ``("x",)`` (the cart on its track)."""
+        return ("x",)
+
+    @property
+    def actuated(self) -> str:
+        """The coordinate the force acts on: ``"x"``."""
+        return "x"
+
+    @property
+    def input_name(self) -> str:
+        """The input's name: ``"u"`` (force on the cart, N)."""
+        return "u"
+
+    @property
+    def force_limit(self) -> float:
+        """The actuator's saturation (N)."""
+        return self._params.force_limit
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """``("x", "x_dot", "theta", "theta_dot")``."""
+        return STATE_NAMES
+
+    @property
+    def n_states(self) -> int:
+        """Length of the state vector: 4."""
+        return 4
+
+    @property
+    def target(self) -> np.ndarray:
+        """The upright equilibrium state ``[0, 0, 0, 0]`` (a new array)."""
+        return np.zeros(4)
+
+    def state_index(self, name: str) -> int:
+        """The index of a state in the state vector.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`state_names`.
+        """
+        return STATE_NAMES.index(check_choice("name", name, STATE_NAMES))
+
+    def link_points(self, s) -> np.ndarray:
+        """The cart and the ball ``(2, 2)`` (horizontal, vertical; m) at state ``s``.
+
+        Parameters
+        ----------
+        s : array_like
+            The state.
+        """
+        s = check_state("s", s)
+        l = self._params.l
+        return np.array([[s[0], 0.0], [s[0] - l * math.sin(s[2]), l * math.cos(s[2])]])
+
     def saturate(self, u: float) -> float:
         """Clip a force command to ``[-force_limit, force_limit]`` (``u`` must be finite:
         clipping cannot make a NaN command safe)."""
@@ -75,8 +147,16 @@ class CartPole:
             raise ValueError(f"s, u: the accelerations overflow at s={s.tolist()}, u={u!r}")
         return xdd, thdd
 
-    def dynamics(self, s, u) -> np.ndarray:
-        """Continuous-time ``ds/dt`` at state ``s`` under actuator force ``u``."""
+    def derivative(self, s, u) -> np.ndarray:
+        """Continuous-time ``ds/dt`` at state ``s`` under actuator force ``u``.
+
+        Parameters
+        ----------
+        s : array_like
+            The state ``[x, x_dot, theta, theta_dot]``.
+        u : float
+            The force (N; not saturated here).
+        """
         xdd, thdd = self.accelerations(s, u)
         s = np.asarray(s, dtype=float)
         return np.array([s[1], xdd, s[3], thdd])
@@ -115,10 +195,6 @@ class CartPole:
         if key not in cache:
             cache[key] = _dyn.casadi_step(self._params, integrator, dt)
         return cache[key]
-
-    def upright(self) -> np.ndarray:
-        """The upright equilibrium state ``[0, 0, 0, 0]``."""
-        return np.zeros(4)
 
 
 def check_plant(value, name: str = "plant", *, params: bool = False):

@@ -49,7 +49,7 @@ def test_derived_cart_pole_equals_hand_written_dynamics(values):
         exact = exact_cart_pole(values, s, u)
         worst_exact = max(worst_exact, relative_error(got, exact))
         if abs(math.cos(s[2])) > 0.01:
-            worst = max(worst, relative_error(got, hand.dynamics(s, u)))
+            worst = max(worst, relative_error(got, hand.derivative(s, u)))
     assert worst <= 1e-12
     assert worst_exact <= 1e-13
 

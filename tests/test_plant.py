@@ -100,7 +100,7 @@ def test_kernel_matches_casadi(name, friction):
     np.testing.assert_allclose(kern[:, 0], sym[:, 1], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(kern[:, 1], sym[:, 3], rtol=1e-12, atol=1e-12)
     # the public method is that same kernel
-    dyn = np.array([plant.dynamics(si, ui) for si, ui in zip(s, u)])
+    dyn = np.array([plant.derivative(si, ui) for si, ui in zip(s, u)])
     np.testing.assert_allclose(dyn[:, [1, 3]], kern, rtol=0, atol=0)
 
 
@@ -128,8 +128,8 @@ def test_casadi_function_signature():
 @pytest.mark.parametrize("name, friction", ALL_VARIANTS)
 def test_upright_equilibrium(name, friction):
     plant = CartPole(variant(PRESETS[name], friction))
-    np.testing.assert_array_equal(plant.dynamics(np.zeros(4), 0.0), np.zeros(4))
-    np.testing.assert_array_equal(plant.upright(), np.zeros(4))
+    np.testing.assert_array_equal(plant.derivative(np.zeros(4), 0.0), np.zeros(4))
+    np.testing.assert_array_equal(plant.target, np.zeros(4))
 
 
 @pytest.mark.parametrize("name, friction", ALL_VARIANTS)
@@ -139,7 +139,7 @@ def test_mirror_symmetry(name, friction):
     plant = CartPole(params)
     s, u = random_inputs(params, 200, seed=3)
     for si, ui in zip(s, u):
-        np.testing.assert_allclose(plant.dynamics(-si, -ui), -plant.dynamics(si, ui),
+        np.testing.assert_allclose(plant.derivative(-si, -ui), -plant.derivative(si, ui),
                                    rtol=1e-14, atol=1e-14)
 
 
@@ -147,7 +147,7 @@ def test_hanging_equilibrium():
     """The rod hanging straight down (theta = pi) is also at rest without force."""
     for params in PRESETS.values():
         plant = CartPole(replace(params, friction="none"))
-        d = plant.dynamics([0.3, 0.0, math.pi, 0.0], 0.0)
+        d = plant.derivative([0.3, 0.0, math.pi, 0.0], 0.0)
         np.testing.assert_allclose(d, 0.0, atol=1e-14)
 
 
@@ -230,7 +230,7 @@ def test_paper_dead_zone_eq21():
                                        rtol=1e-12, atol=1e-12)
     # upright and at rest, a push inside the dead zone moves nothing, even for a moving cart
     for x_dot in (0.0, 3.0):
-        np.testing.assert_array_equal(plant.dynamics([0.0, x_dot, 0.0, 0.0], 0.9 * c),
+        np.testing.assert_array_equal(plant.derivative([0.0, x_dot, 0.0, 0.0], 0.9 * c),
                                       [x_dot, 0.0, 0.0, 0.0])
     # just past the threshold the cart accelerates as a point mass cart would: x'' = F / M
     xdd, thdd = plant.accelerations([0, 0, 0, 0], c + 2.0)
@@ -414,11 +414,11 @@ def test_cartpole_input_checks():
         CartPole({"M": 1.0})
     plant = CartPole(PAPER)
     with pytest.raises(ValueError, match=r"\bs\b"):
-        plant.dynamics([0.0, 0.0, 0.1], 0.0)
+        plant.derivative([0.0, 0.0, 0.1], 0.0)
     with pytest.raises(ValueError, match=r"\bs\b"):
-        plant.dynamics([0.0, 0.0, math.nan, 0.0], 0.0)
+        plant.derivative([0.0, 0.0, math.nan, 0.0], 0.0)
     with pytest.raises(ValueError, match=r"\bu\b"):
-        plant.dynamics(np.zeros(4), math.inf)
+        plant.derivative(np.zeros(4), math.inf)
 
 
 def test_saturate():

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant import CartPole
 from plant.validation import check_positive
 from plant.model import check_plant
 
@@ -369,7 +368,7 @@ def closed_loop_system(plant, controller, derivative_filter=None):
     from plant import linearize
 
     check_plant(plant)
-    names = list(CartPole.STATE_NAMES)
+    names = list(plant.state_names)
     loop = linear_loop_of(controller, derivative_filter)
     if isinstance(loop, DynamicOutputFeedbackLoop):
         raise ValueError("controller: closed_loop_system takes a PID or a continuous state "
