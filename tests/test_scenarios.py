@@ -186,7 +186,10 @@ def test_shipped_suite_loads_and_covers_the_issue():
     assert suite["encoders"].s0[2] == pytest.approx(0.3)
     assert suite["encoders + noise"].sensor.noise_std == (0.0005, 0.002)
     assert suite["encoders + noise"].noise_seed is not None
-    assert suite["compute delay"].compute_delay == "measured"
+    # a stated latency, the same for every controller: no verdict of the suite reads the
+    # wall clock (a "measured" one would depend on the machine's load)
+    assert suite["compute delay"].compute_delay == pytest.approx(0.005)
+    assert all(sc.compute_delay != "measured" for sc in suite.values())
     assert all(suite[n].noisy for n in ("encoders", "encoders + noise", "compute delay"))
     paper = suite["paper"]
     assert paper.s0 == (0.0, 0.0, math.pi / 4, 0.0) and paper.t_final == 15.0
@@ -198,8 +201,7 @@ def test_shipped_suite_loads_and_covers_the_issue():
     # one controller rate per scenario: 100 Hz, or the 20 Hz scenario's 50 ms
     assert {n: sc.controller_dt for n, sc in suite.items() if sc.controller_dt != 0.01} == {
         "20 Hz": 0.05}
-    assert "machine" in suite["compute delay"].description
-    assert "load" in suite["compute delay"].description
+    assert "same for every controller" in suite["compute delay"].description
     mm = suite["model mismatch"]
     assert mm.plant().params.m == pytest.approx(1.3 * PAPER.m)
     assert mm.plant().params.mu == pytest.approx(2 * PAPER.mu)

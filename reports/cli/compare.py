@@ -17,7 +17,10 @@ def add_parser(sub) -> None:
                     "and print one row per pair: success (balanced, |theta| < 0.01 rad over "
                     "the last second, on the track, no divergence) and why not, the paper's "
                     "RMSE, 2 %% settling time, peak force, largest |x| and final cart speed. "
-                    "A controller that cannot do a scenario is shown failing, never skipped.")
+                    "A controller that cannot do a scenario runs and fails with its reason; a run "
+                    "that cannot be made (a refused design, a rate or a measurement the "
+                    "controller cannot work with) is N/A with a one-line reason, neither "
+                    "success nor failure. Nothing is skipped.")
     add_scenario_option(p)
     add_params_option(p)
     add_controller_options(p, "all standard ones and the installed plugins")
