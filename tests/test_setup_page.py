@@ -21,3 +21,20 @@ def test_the_setup_page_is_one_table_of_rate_measurements_knowledge_and_estimato
     assert "100 Hz; 20 Hz on 20 Hz" in text
     assert "EKF on encoders" in text and "nonlinear" in text
     assert text.count("knows") == 2 and "theta" in text
+
+
+def test_the_scenario_overview_states_every_delay_of_the_measurement_and_the_command():
+    from analysis.scenarios.scenario import Scenario
+    from reports.pages.comparison import _overview_table
+
+    plain = Scenario(name="plain")
+    late = Scenario(name="late", compute_delay=0.005)
+    stale = Scenario(name="stale", delay=0.02)
+    header, rows, note = _overview_table((plain, late, stale))
+    k = header.index("delays")
+    assert [r[k] for r in rows] == ["-", "command 0.005 s", "measurement 0.02 s"]
+    assert "latency" in note
+    # no delay anywhere: no column of dashes, and the note says so
+    header, rows, note = _overview_table((plain,))
+    assert "delays" not in header and len(rows[0]) == len(header)
+    assert note.endswith("no scenario delays its measurement or command")

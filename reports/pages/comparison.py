@@ -276,12 +276,21 @@ _DISTURBANCE_UNITS = {"impulse": "N s", "step": "N", "pulse": "N"}
 
 
 def _overview_table(scenarios):
-    """``(header, rows, note)`` of the scenario overview; the delay column only when a
-    scenario has a delay."""
+    """``(header, rows, note)`` of the scenario overview; the delays column only when a
+    scenario delays its measurement or its command."""
     import numpy as np
 
     def fmt(v, unit=""):
         return "-" if v is None else f"{v:g}{unit}"
+
+    def delays(sc):
+        out = [f"measurement {sc.delay:g} s"] if sc.delay else []
+        lag = sc.compute_delay
+        if lag == "measured":
+            out.append("command: each call's measured solve time")
+        elif lag:
+            out.append(f"command {lag:g} s")
+        return "; ".join(out) or "-"
 
     rows = []
     for sc in scenarios:
@@ -302,17 +311,18 @@ def _overview_table(scenarios):
             f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
             for k, v in sc.params.items()) + ")")
         rows.append((sc.name, plant, "yes" if sc.mismatch else "no", start,
-                     fmt(sc.t_final), fmt(sc.controller_dt), noise, fmt(sc.delay),
+                     fmt(sc.t_final), fmt(sc.controller_dt), noise, delays(sc),
                      pushes, fmt(sc.track), fmt(sc.theta_limit)))
     header = ("scenario", "plant", "model mismatch", "start (rad)", "t s", "Ts s",
-              "noise std", "delay s", "disturbances", "track m", "theta limit rad")
+              "noise std", "delays", "disturbances", "track m", "theta limit rad")
     note = ("Ts = controller sample time (- = every plant step); noise std per state x, "
-            "x_dot, theta, theta_dot")
-    if not any(sc.delay for sc in scenarios):           # a column of zeros says nothing
-        k = header.index("delay s")
+            "x_dot, theta, theta_dot; delays: of the measurement, and of the command (the "
+            "controller computer's latency, the previous force held meanwhile)")
+    if all(r[7] == "-" for r in rows):           # a column of dashes says nothing
+        k = header.index("delays")
         header = header[:k] + header[k + 1:]
         rows = [r[:k] + r[k + 1:] for r in rows]
-        note += "; no scenario delays its measurement"
+        note = note[:note.index("; delays")] + "; no scenario delays its measurement or command"
     return header, rows, note
 
 
