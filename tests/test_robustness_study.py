@@ -78,6 +78,10 @@ def test_generic_sample_counts_follow_the_run_cost():
     assert generic_samples(line["MPC"], 120, 40, 4) == 12           # run_cost 10
     assert generic_samples(line["MPC-EKF @ 50 Hz"], 120, 40, 4) == 4    # run_cost 30
     assert generic_samples(line["SwingUp"], 120, 40, 4) == 40       # run_cost 1, capped
+    # the study's own budget, as docs/robustness.md states it: the MPC gets as many plants
+    # as the swing-up controllers (the cap), the MPC-EKF 400 / 30 of them
+    assert generic_samples(line["MPC"]) == generic_samples(line["SwingUp"]) == 40
+    assert generic_samples(line["MPC-EKF @ 50 Hz"]) == 13
 
 
 # -- one at a time, and b = 0 ----------------------------------------------------------------

@@ -58,7 +58,7 @@ STUDY_CONTROLLERS = ("PID-RMSE", "LQR", "LQR-fc", "LQG", "LQG-fc", "MPC",
 STUDY = MappingProxyType({
     "rate": 0.01, "spread": 0.2, "seed": 0,
     "fused_samples": 300, "sweep_samples": 100,
-    "generic_budget": 120.0, "generic_max": 40, "generic_min": 4,
+    "generic_budget": 400.0, "generic_max": 40, "generic_min": 4,
     "grid": 25, "generic_grid": 5, "roa_extent": ((-1.2, 1.2), (-3.0, 3.0)),
     "roa_t_final": 10.0,
     "head_to_head": ("MPC", "LQR-fc"),
