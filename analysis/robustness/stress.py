@@ -67,8 +67,10 @@ NOISE_LEVELS = (0.0, 1.0, 2.0, 4.0)
 PUSH_LEVELS = (5.0, 10.0, 20.0, 40.0, 80.0)
 #: Noise seeds per noisy level.
 N_SEEDS = 5
-#: Controllers that run at :data:`SPARSE_LEVELS` only (their runs cost seconds each).
-SPARSE_CONTROLLERS = ("MPC", "MPC-track", "MPC-EKF", "MPC-swingup")
+#: Controllers that run at :data:`SPARSE_LEVELS` only (their runs cost seconds each: the MPC
+#: behind an EKF, the swing-up MPC). The MPC and MPC-track sweep every level with every seed,
+#: as the other controllers do (a 10 s run with generated code costs about a second).
+SPARSE_CONTROLLERS = ("MPC-EKF", "MPC-swingup")
 #: The levels a sparse controller runs, per sweep kind (noise: :data:`SPARSE_SEEDS` seeds).
 SPARSE_LEVELS = {"delay": (0.03,), "noise": (1.0,), "push": (20.0,)}
 #: Noise seeds a sparse controller runs per noisy level.
