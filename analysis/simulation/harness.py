@@ -37,6 +37,7 @@ from plant.simulator import (MEASURED, STATUS_BAD_FORCE, STATUS_COMPLETED, STATU
                              check_integrator, compiled_entry, hold_steps)
 from plant.validation import (check_bool, check_mapping, check_number, check_positive,
                               check_state)
+from plant.mechanisms.lagrangian import Mechanism
 from plant.model import check_plant
 
 from analysis.evaluation.trajectory import Trajectory
@@ -195,14 +196,16 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
+        A :class:`plant.Mechanism` is stepped by :class:`plant.Simulator` (its compiled
+        step, ``integrator`` one of its schemes), its state as long as its ``state_names``.
     controller : Controller
         Called as ``controller(t, y)`` every ``controller.dt`` seconds (every step if
         ``None``), with ``y`` the sensor's measurement; its output is held in between and
         saturated at the plant's force limit. ``last_info`` (diagnostics) and ``reads`` (the
         state names it needs) are optional.
-    s0 : array_like, shape (4,)
-        Initial state ``[x, x_dot, theta, theta_dot]``.
+    s0 : array_like, shape (4,) or (n_states,)
+        Initial state ``[x, x_dot, theta, theta_dot]`` (a mechanism's, by its ``state_names``).
     t_final : float
         Duration (s), > 0; ``N = ceil(t_final / dt)`` steps (so ``N dt`` may exceed
         ``t_final`` by less than a step), at most :data:`MAX_STEPS`.
@@ -260,7 +263,12 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     elif not isinstance(loop, Loop):
         raise TypeError(f"loop must be a plant.simulator.Loop or None, got "
                         f"{type(loop).__name__}")
-    s0, n, _, _ = check_run(plant, s0, t_final, dt, integrator, loop.theta_limit)
+    if isinstance(plant, Mechanism):   # stepped by its own compiled step (plant.Simulator)
+        check_integrator_limit(integrator, loop.theta_limit)
+        s0 = check_state("s0", s0, plant.n_states)
+        _, _, n = check_timing(t_final, dt)
+    else:
+        s0, n, _, _ = check_run(plant, s0, t_final, dt, integrator, loop.theta_limit)
     record_info = check_bool("record_info", record_info)
     if not callable(controller) or not hasattr(controller, "reset"):
         raise TypeError("controller must implement the Controller interface "
@@ -291,7 +299,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     msg = STATUS_MESSAGES[status]
     if status:
         msg += f" at t = {m * dt:.6g} s"
-    meta = {"integrator": integrator, "plant": plant.params.name, "rollout_status": status,
+    meta = {"integrator": integrator, "plant": plant.name, "rollout_status": status,
             "controller": repr(controller)}
     if given is not None:
         meta["sensor"] = sensor.name
@@ -308,7 +316,7 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     divergence check; returns the history ``(S, U, UC, D, table, keys, status, steps kept,
     last sample index)``."""
     dt = sim.dt
-    S = np.empty((n + 1, 4))
+    S = np.empty((n + 1, s0.size))
     S[0] = s0
     # the delay stage reads the history itself (every state is kept: nothing to record)
     delayed = DelayLine(sensor.delay_steps(dt), ring=S).at
@@ -316,8 +324,13 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     D = np.zeros(n)
     # the plant step (the Simulator's, arguments packed), without the dispatcher's type
     # resolution: S, c and the force are float64 arrays and floats, k an int
-    c = sim.packed_arguments()
-    step = compiled_entry(advance_packed, S, 0, 0.0, c)
+    if isinstance(sim.plant, Mechanism):
+        c = sim
+        step = _mechanism_step
+        sim.reset(s0)
+    else:
+        c = sim.packed_arguments()
+        step = compiled_entry(advance_packed, S, 0, 0.0, c)
     saturate = sim.saturate
     rows = array("d")       # the controller's last_info, one row per controller sample
     keys = None
@@ -389,6 +402,15 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
         table = np.frombuffer(rows, dtype=float).reshape(-1, n_keys) if n_keys else \
             np.empty((j + 1, 0))
     return S, _filled(U, n), _filled(UC, n), D, table, keys, status, done, j
+
+
+def _mechanism_step(S, k, u, sim) -> int:
+    """One step of a mechanism's :class:`plant.Simulator` (already at ``S[k]``) into
+    ``S[k + 1]`` under the force ``u`` (saturated by the harness); the step's status."""
+    nxt = sim.step(u)
+    if sim.status != STATUS_NONFINITE:         # a non-finite state is not kept
+        S[k + 1] = nxt
+    return sim.status
 
 
 def _filled(values, n) -> np.ndarray:
