@@ -25,6 +25,7 @@ from plant import discretize, linearize
 from plant.mechanisms.lagrangian import Mechanism
 from plant.validation import check_bool, check_positive, check_real, check_state, real_array
 from plant.model import check_plant
+from plant.params import PlantParams
 
 from controllers import pid as _pid
 from controllers import friction as _friction
@@ -97,28 +98,51 @@ def state_feedback_compiled_law(K, s_ref, u_ref=0.0, dt=None, force_limit=math.i
 
 
 
-def default_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
-    """The default ``(Q, R, integral_weight)`` for a parameter set (Bryson's rule).
+def default_weights(plant) -> tuple[np.ndarray, np.ndarray, float]:
+    """The default ``(Q, R, integral_weight)`` of a plant (Bryson's rule on its own scales).
 
-    ``Q = diag(1 / s_i^2)``, ``R = 1 / u_max^2`` with the maxima
-    ``x_max = l / 10``, ``x_dot_max = sqrt(g l) / 30``, ``theta_max = 0.1 rad``,
-    ``theta_dot_max = sqrt(g / l)``, ``u_max = 0.3 (M+m) g``; the integral of the cart
-    position is weighted with ``1 / (0.1 l s)^2``.
+    ``Q = diag(1 / s_i^2)``, ``R = 1 / u_max^2``, ``integral_weight = 1 / z_max^2``, with the
+    maxima in units of a length ``L``, a time ``T`` and a force ``F`` of the plant
+    (:data:`DEFAULT_SCALES`): an angle ``0.1 rad``, an angular rate ``1 rad / T``, a position
+    ``L / 10``, a speed ``L / (30 T)``, the input ``u_max = 0.3 F``, the integral of the
+    actuated position ``0.1 L s``.
+
+    * A cart-pole (:class:`plant.CartPole` or its :class:`plant.PlantParams`): ``L = l``,
+      ``T = sqrt(l / g)``, ``F = (M+m) g`` (so ``x_max = l / 10``, ``x_dot_max = sqrt(g l)
+      / 30``, ``theta_dot_max = sqrt(g / l)``, ``u_max = 0.3 (M+m) g``), in closed form.
+    * Any other plant of the plant protocol (a :class:`plant.Mechanism`), derived from its
+      model, nothing tuned per mechanism: ``T = 1 / lambda`` with ``lambda`` the fastest
+      unstable pole of its linearisation at the target (the time in which a deflection grows
+      e-fold; without an unstable pole, the largest pole magnitude); ``L`` the extent of its
+      geometry at the target (the largest distance of a :meth:`link_points` point from the
+      first, the base), needed only when it has position coordinates; ``F = lambda^2 /
+      |b|``, the input whose angular acceleration is ``1 rad / T^2`` (``b``: the input
+      column's rows of the angular rates, or of every rate without angles). For the
+      cart-pole's linearisation ``lambda^2 / |b| = (M+m) g`` exactly, the cart-pole's ``F``;
+      its ``T`` differs (``sqrt(M l / ((M+m) g))`` against ``sqrt(l / g)``), so the derived
+      :func:`plant.mechanisms.cart_pole` has weights of the same size, not the same bits.
+      The force limit is not a scale: saturation is the controller's clip (and the MPC's
+      constraint).
 
     Parameters
     ----------
-    params : PlantParams
+    plant : CartPole or PlantParams or Mechanism
+        The plant (a :class:`plant.PlantParams` stands for its cart-pole).
 
     Returns
     -------
-    (Q, R, integral_weight) : (ndarray (4, 4), ndarray (1, 1), float)
+    (Q, R, integral_weight) : (ndarray (n, n), ndarray (1, 1), float)
+        ``n = plant.n_states``; ``integral_weight`` is NaN for a plant without a position
+        coordinate (no integral to weight).
 
     Raises
     ------
     ValueError
         When a weight is not positive and finite (an extreme ``g``, ``l`` or mass: ``g =
-        1e-300`` underflows ``u_max^2`` to 0); an :class:`LQR` given ``Q``, ``R`` (and
-        ``integral_weight`` with integral action) never computes these defaults.
+        1e-300`` underflows ``u_max^2`` to 0), or a scale cannot be had (a linearisation
+        with only zero poles, an input that moves no angle, a mechanism with positions but no
+        geometry); an :class:`LQR` given ``Q``, ``R`` (and ``integral_weight`` with integral
+        action) never computes these defaults.
 
     Notes
     -----
@@ -130,7 +154,22 @@ def default_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
     ``mu (M+m) g``, and ``|K_x| = sqrt(q_x / R) = u_max / x_max``, so the offset is
     ``mu (M+m) g x_max / u_max`` (0.1 m for ``PAPER``) while the delay margin is about
     23 ms; with ``u_max = (M+m) g`` the offset would be 3 cm but the delay margin 8 ms.
+
+    Examples
+    --------
+    >>> from plant.mechanisms import double_cart_pole
+    >>> Q, R, qi = default_weights(double_cart_pole())
+    >>> Q.shape, round(float(Q[2, 2]), 6)       # an angle: 1 / 0.1^2
+    ((6, 6), 100.0)
     """
+    if isinstance(plant, PlantParams) or isinstance(getattr(plant, "params", None),
+                                                    PlantParams):
+        return _cart_pole_weights(plant if isinstance(plant, PlantParams) else plant.params)
+    return _protocol_weights(plant)
+
+
+def _cart_pole_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`default_weights` of a cart-pole's parameters, in closed form."""
     l, g = params.l, params.g
     sc = DEFAULT_SCALES
     maxima = np.array([sc["x"] * l, sc["x_dot"] * math.sqrt(g * l), sc["theta"],
@@ -149,6 +188,71 @@ def default_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
     return np.diag(q), np.array([[r]]), qi
 
 
+def plant_scales(plant) -> tuple[float, float, float]:
+    """The time ``T`` (s), length ``L`` (m; NaN without position coordinates) and input
+    ``F`` scales :func:`default_weights` derives from a plant's model (its notes).
+
+    Parameters
+    ----------
+    plant : Mechanism
+        Any plant of the plant protocol with ``jacobians``.
+
+    Returns
+    -------
+    (T, L, F) : (float, float, float)
+    """
+    a, b = plant.jacobians(plant.target, 0.0)
+    poles = np.linalg.eigvals(a)
+    lam = float(np.max(poles.real)) if np.max(poles.real) > 0.0 else float(np.max(np.abs(poles)))
+    if not (0.0 < lam < math.inf):
+        raise ValueError(f"plant: the default weights need a time scale, and the "
+                         f"linearisation of {plant.name} at its target has only zero poles "
+                         f"({poles.tolist()}); give Q and R explicitly")
+    names = plant.angles or plant.coordinates
+    rows = [plant.state_index(f"{c}_dot") for c in names]
+    gain = float(np.linalg.norm(np.asarray(b, dtype=float).ravel()[rows]))
+    if not (0.0 < gain < math.inf):
+        raise ValueError(f"plant: the default weights need an input scale, and the input "
+                         f"of {plant.name} moves none of {', '.join(names)} at the target; "
+                         "give Q and R explicitly")
+    length = math.nan
+    if plant.positions:
+        try:
+            pts = np.asarray(plant.link_points(plant.target), dtype=float)
+        except ValueError as exc:
+            raise ValueError(f"plant: the default weights take a length scale from the "
+                             f"geometry ({exc}); give Q and R explicitly") from None
+        length = float(np.max(np.linalg.norm(pts - pts[0], axis=1)))
+        if not (0.0 < length < math.inf):
+            raise ValueError(f"plant: the geometry of {plant.name} at its target has no "
+                             f"extent ({pts.tolist()}) to scale positions by; give Q and R "
+                             "explicitly")
+    return 1.0 / lam, length, lam ** 2 / gain
+
+
+def _protocol_weights(plant) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`default_weights` of any plant of the protocol, from :func:`plant_scales`."""
+    T, L, F = plant_scales(plant)
+    sc = DEFAULT_SCALES
+    maxima = np.empty(plant.n_states)
+    for c in plant.coordinates:
+        i = plant.state_index(c)
+        if c in plant.angles:
+            maxima[i], maxima[i + 1] = sc["theta"], sc["theta_dot"] / T
+        else:
+            maxima[i], maxima[i + 1] = sc["x"] * L, sc["x_dot"] * L / T
+    with np.errstate(divide="ignore", over="ignore"):
+        q = 1.0 / maxima ** 2
+    r = _inverse_square(sc["u"] * F)
+    qi = _inverse_square(sc["integral"] * L) if plant.positions else math.nan
+    weights = (*q, r) + ((qi,) if plant.positions else ())
+    if not all(0.0 < w < math.inf for w in weights):
+        raise ValueError(f"plant parameters: the default LQR weights of {plant.name} are not "
+                         f"positive and finite (T={T!r} s, L={L!r} m, F={F!r}: Q diag "
+                         f"{q.tolist()}, R {r!r}); give Q, R and integral_weight explicitly")
+    return np.diag(q), np.array([[r]]), qi
+
+
 def _inverse_square(v: float) -> float:
     """``1 / v**2``; 0 when the square overflows, ``inf`` when it underflows to 0."""
     try:
@@ -158,28 +262,34 @@ def _inverse_square(v: float) -> float:
     return 1.0 / sq if sq > 0.0 else math.inf
 
 
-def augment_integral(a, b, dt=None) -> tuple[np.ndarray, np.ndarray]:
-    """The model with the integral of the cart position as a fifth state ``z``.
+def augment_integral(a, b, dt=None, row=0) -> tuple[np.ndarray, np.ndarray]:
+    """The model with the integral of a position (by default the cart's, state 0) as one
+    more state ``z``.
 
-    Continuous: ``z' = x``; discrete (sample time ``dt``): ``z_{k+1} = z_k + dt x_k``, the
-    rectangle rule :class:`LQR` integrates with. (``x`` is the deviation from ``x_ref``.)
+    Continuous: ``z' = s[row]``; discrete (sample time ``dt``): ``z_{k+1} = z_k + dt
+    s[row]_k``, the rectangle rule :class:`LQR` integrates with. (``s`` is the deviation from
+    the reference.)
 
     Parameters
     ----------
-    a : array_like (4, 4)
+    a : array_like (n, n)
         State matrix (continuous, or the sampled one for a discrete model).
-    b : array_like (4, 1)
+    b : array_like (n, 1)
         Input matrix.
     dt : float or None
         ``None`` for a continuous model, else its sample time (s).
+    row : int
+        The state whose integral is added (``0``: the cart position ``x``).
 
     Returns
     -------
-    (A, B) : (ndarray (5, 5), ndarray (5, 1))
+    (A, B) : (ndarray (n+1, n+1), ndarray (n+1, 1))
     """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0]
     h, z_self = (1.0, 0.0) if dt is None else (dt, 1.0)
-    a = np.block([[np.asarray(a, dtype=float), np.zeros((4, 1))],
-                  [h * np.eye(1, 4), np.full((1, 1), z_self)]])
+    a = np.block([[a, np.zeros((n, 1))],
+                  [h * np.eye(1, n, row), np.full((1, 1), z_self)]])
     return a, np.vstack([np.asarray(b, dtype=float), np.zeros((1, 1))])
 
 
@@ -220,14 +330,11 @@ def _check_r(R) -> np.ndarray:
     return r
 
 
-def _check_mechanism_options(Q, R, integral_action, friction_compensation) -> None:
-    """What an LQR on a :class:`plant.Mechanism` needs and cannot take, as one-line errors."""
-    if Q is None or R is None:
-        raise ValueError("Q, R: give both for a Mechanism (the default weights are Bryson's "
-                         "rule on the cart-pole's own scales)")
-    if check_bool("integral_action", integral_action):
-        raise ValueError("integral_action: the integral of the cart position applies to a "
-                         "CartPole, not to a Mechanism")
+def _check_mechanism_options(plant, integral_action, friction_compensation) -> None:
+    """What an LQR on a :class:`plant.Mechanism` cannot take, as one-line errors."""
+    if check_bool("integral_action", integral_action) and plant.actuated not in plant.positions:
+        raise ValueError(f"integral_action: the integral is of the actuated position, and "
+                         f"the input of {plant.name} acts on the angle {plant.actuated!r}")
     if check_bool("friction_compensation", friction_compensation):
         raise ValueError("friction_compensation: a Mechanism has no dry friction to invert")
 
@@ -241,13 +348,16 @@ class LQR:
         The gain is designed on ``plant.linearize`` about ``s_ref`` (frictionless part:
         the paper's dead zone is not in the design model). Only the linear model and the
         force limit are kept, not the plant. A :class:`plant.Mechanism` is held at its
-        target by default, needs ``Q`` and ``R`` (the default weights are the cart-pole's),
-        wraps the deviation of each of its angles, and takes neither integral action nor
-        friction compensation (both are the cart's); its law runs on the generic path only
-        (no compiled law, no linear loop for the margins).
-    Q : array_like (4, 4) or (4,) or None
-        State weight, symmetric positive semi-definite (a vector is its diagonal). Default:
-        :func:`default_weights` (Bryson's rule on the plant's own scales).
+        target by default, with the default weights of its own scales
+        (:func:`default_weights`),
+        wraps the deviation of each of its angles, integrates its actuated coordinate under
+        integral action (when that is a position) and takes no friction compensation (a
+        mechanism has no dry friction); its law runs on the generic path only (no compiled
+        law, no linear loop for the margins).
+    Q : array_like (n, n) or (n,) or None
+        State weight, symmetric positive semi-definite (a vector is its diagonal; ``n =
+        plant.n_states``). Default: :func:`default_weights` (Bryson's rule on the plant's own
+        scales).
     R : float or array_like (1, 1) or None
         Input weight, > 0. Default: :func:`default_weights`.
     dt : float or None
@@ -258,7 +368,8 @@ class LQR:
         Equilibrium to hold, default upright at ``x = 0``; any ``x`` is allowed, ``theta``
         must be a multiple of pi and the velocities zero.
     integral_action : bool
-        Add the integral of the cart-position error as a fifth state, so a constant push
+        Add the integral of the cart-position error (a mechanism's actuated position) as one
+        more state, so a constant push
         cannot leave the cart away from ``x_ref``. It does not cure the paper's dead zone:
         there it turns the rest point into a hunting limit cycle (a few cm from 30 degrees),
         and from 45 degrees its larger gains make the saturated first swing diverge.
@@ -272,7 +383,7 @@ class LQR:
 
     Attributes
     ----------
-    K : ndarray (1, 4)
+    K : ndarray (1, n)
         State gain, ``u = -K (s - s_ref)``.
     integral_gain : float
         ``k_i`` (0 without integral action).
@@ -307,7 +418,7 @@ class LQR:
                  integral_weight=None, friction_compensation=False):
         self._mechanism = mech = isinstance(plant, Mechanism)
         if mech:
-            _check_mechanism_options(Q, R, integral_action, friction_compensation)
+            _check_mechanism_options(plant, integral_action, friction_compensation)
         else:
             check_plant(plant)
         n_s = plant.n_states if mech else 4
@@ -322,7 +433,7 @@ class LQR:
         self._qi = (None if integral_weight is None
                     else check_positive("integral_weight", integral_weight))
         if self._Q is None or self._R is None or (self._integral and self._qi is None):
-            q_def, r_def, qi_def = default_weights(p)    # only the defaults that are used
+            q_def, r_def, qi_def = default_weights(plant)    # only the defaults that are used
             self._Q = q_def if self._Q is None else self._Q
             self._R = r_def if self._R is None else self._R
             self._qi = qi_def if self._qi is None else self._qi
@@ -345,10 +456,12 @@ class LQR:
         self._sys = sys if self._dt is None else discretize(sys, self._dt)
         a, b = self._sys.A, self._sys.B
         q, n = self._Q, n_s
+        self._int_row = plant.state_index(plant.actuated) if mech else 0
         if self._integral:
-            n = 5
-            a, b = augment_integral(a, b, self._dt)
-            q = np.block([[q, np.zeros((4, 1))], [np.zeros((1, 4)), np.full((1, 1), self._qi)]])
+            n = n_s + 1
+            a, b = augment_integral(a, b, self._dt, self._int_row)
+            q = np.block([[q, np.zeros((n_s, 1))],
+                          [np.zeros((1, n_s)), np.full((1, 1), self._qi)]])
         import control as ct  # lazily: importing python-control is slow, PID users skip it
 
         try:
@@ -367,7 +480,7 @@ class LQR:
         self._design = (np.array(a, dtype=float), np.array(b, dtype=float))
         k = np.asarray(k, dtype=float).reshape(1, n)
         self._K = k[:, :n_s].copy()
-        self._ki = float(k[0, 4]) if self._integral else 0.0
+        self._ki = float(k[0, n_s]) if self._integral else 0.0
         self._S = np.asarray(s, dtype=float)
         self._E = np.asarray(e)
         for arr in (self._K, self._S, self._Q, self._R, self._E, self._ref, *self._design):
@@ -391,32 +504,32 @@ class LQR:
 
     def _mechanism_law(self, s) -> float:
         """``u_ref - K (s - s_ref)`` for a mechanism, each angle's deviation wrapped."""
-        e = check_state("s", s, self._ref.size) - self._ref
+        e = s - self._ref
         for i in self._angle_rows:
             e[i] = wrap_angle(e[i])
-        u = self._u_ref - float(self._K[0] @ e)
-        self._info["u_unsat"] = u
-        lim = self._force_limit
-        return min(max(u, -lim), lim)
+        return self._u_ref - float(self._K[0] @ e)
 
     # -- the Controller interface ----------------------------------------------------------
     def __call__(self, t: float, s) -> float:
         if self._mechanism:
-            return self._mechanism_law(s)
-        # the static part is the compiled law itself (unclipped here: u_unsat is recorded)
-        try:
-            if len(s) != 4:
-                raise ValueError
-            u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
-                                   self._gains, self._law_o_free, _NO_MEMORY)[0]
-        except (TypeError, ValueError, IndexError, KeyError, OverflowError):
-            raise ValueError("s must be a state vector of 4 real numbers, got "
-                             f"{s!r}") from None
-        if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which
-            check_state("s", s)
+            s = check_state("s", s, self._ref.size)
+            u = self._mechanism_law(s)
+        else:
+            # the static part is the compiled law itself (unclipped here: u_unsat is recorded)
+            try:
+                if len(s) != 4:
+                    raise ValueError
+                u = state_feedback_law(t, float(s[0]), float(s[1]), float(s[2]), float(s[3]),
+                                       self._gains, self._law_o_free, _NO_MEMORY)[0]
+            except (TypeError, ValueError, IndexError, KeyError, OverflowError):
+                raise ValueError("s must be a state vector of 4 real numbers, got "
+                                 f"{s!r}") from None
+            if not math.isfinite(u):        # NaN/inf in, NaN/inf out: say which
+                check_state("s", s)
         if self._integral:
             t = check_real("t", t)
-            e = float(s[0] - self._ref[0])
+            row = self._int_row
+            e = float(s[row] - self._ref[row])
             if self._t_prev is not None:
                 h = self._dt if self._dt is not None else float(t) - self._t_prev
                 z_new = self._z + h * self._e_prev
@@ -450,17 +563,17 @@ class LQR:
 
     # -- configuration (read-only) ---------------------------------------------------------
     dt = property(lambda self: self._dt, doc="Sample time (s), ``None`` for continuous.")
-    K = property(lambda self: self._K, doc="State gain (1, 4), ``u = -K (s - s_ref)``.")
+    K = property(lambda self: self._K, doc="State gain (1, n), ``u = -K (s - s_ref)``.")
     integral_gain = property(lambda self: self._ki, doc="Gain on the position integral.")
     integral_action = property(lambda self: self._integral, doc="Whether z is used.")
     integral_weight = property(lambda self: self._qi, doc="Cost weight of z.")
     friction_compensation = property(lambda self: self._comp is not None,
                                      doc="Whether the plant's dry friction is inverted.")
-    Q = property(lambda self: self._Q, doc="State weight (4, 4).")
+    Q = property(lambda self: self._Q, doc="State weight (n, n).")
     R = property(lambda self: self._R, doc="Input weight (1, 1).")
     S = property(lambda self: self._S, doc="Riccati solution.")
     closed_loop_poles = property(lambda self: self._E, doc="Eigenvalues of A - B K.")
-    s_ref = property(lambda self: self._ref, doc="Equilibrium held (4,).")
+    s_ref = property(lambda self: self._ref, doc="Equilibrium held (n,).")
     u_ref = property(lambda self: self._u_ref, doc="Force at the equilibrium (0).")
     force_limit = property(lambda self: self._force_limit, doc="Output saturation (N).")
     linearization = property(lambda self: self._sys,

@@ -80,10 +80,11 @@ def test_lqr_wraps_each_angle_of_a_mechanism():
 
 def test_lqr_on_a_mechanism_refuses_what_is_the_cart_poles():
     mech = double_cart_pole()
-    with pytest.raises(ValueError, match="Q, R: give both for a Mechanism"):
-        LQR(mech)
-    with pytest.raises(ValueError, match="integral_action"):
-        LQR(mech, Q=np.eye(6), R=1.0, integral_action=True)
+    with pytest.raises(ValueError, match="integral_action: the integral is of the actuated "
+                                         "position, and the input of furuta acts on the angle"):
+        LQR(furuta(), integral_action=True)
+    with pytest.raises(ValueError, match="friction_compensation"):
+        LQR(mech, friction_compensation=True)
     with pytest.raises(ValueError, match=r"Q must be \(6, 6\)"):
         LQR(mech, Q=np.eye(4), R=1.0)
     lqr = LQR(mech, Q=np.eye(6), R=1.0)

@@ -67,10 +67,12 @@ class Trajectory:
 
     def __post_init__(self):
         t, s, u = _frozen(self.t, "t"), _frozen(self.s, "s"), _frozen(self.u, "u")
-        if t.ndim != 1 or s.ndim != 2 or s.shape[0] != t.size or s.shape[1] < 1 \
-                or u.shape != (t.size - 1,):
+        # a state interleaves each coordinate with its velocity: an even, positive width
+        if t.ndim != 1 or s.ndim != 2 or s.shape[0] != t.size or s.shape[1] < 2 \
+                or s.shape[1] % 2 or u.shape != (t.size - 1,):
             raise ValueError(f"inconsistent shapes: t {t.shape}, s {s.shape}, u {u.shape}; "
-                             "need (N+1,), (N+1, n_states) (4 for the cart-pole), (N,)")
+                             "need (N+1,), (N+1, n_states) (n_states even: 4 for the "
+                             "cart-pole), (N,)")
         dt = check_positive("dt", self.dt)
         completed = check_bool("completed", self.completed)
         if not isinstance(self.message, str):
