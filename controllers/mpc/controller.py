@@ -37,14 +37,16 @@ from plant import discretize, linearize
 from plant.disturbances import FrozenDict
 from plant.validation import (check_bool, check_choice, check_int, check_options, check_positive,
                               check_real, check_state)
-from plant.model import check_plant
+from plant.mechanisms.lagrangian import Mechanism
+from plant.model import CartPole, check_plant
+from plant.params import PlantParams
 from plant.linearization import frictionless
 
 from controllers.mpc import codegen as _codegen
 from controllers.mpc.nlp import NlpSolvers, _DeadlineCallback
 from controllers.mpc.rti import RealTimeIteration
 from controllers.friction import FrictionCompensation
-from controllers.lqr import _check_q, _check_r, default_weights
+from controllers.lqr import _check_q, _check_r, default_weights, plant_scales
 from controllers.pid import wrap_angle
 
 SOLVERS = ("sqp", "ipopt", "rti")
@@ -75,21 +77,28 @@ DEFAULT_MARGIN = 0.01
 DEADLINE_QP_ITER = 50
 
 
-def default_force_limit(params) -> float:
-    """Force bound the MPC plans with: the plant's ``force_limit``, or ``(M+m) g`` (the
-    plant's weight, as a force) when the plant has none.
+def default_force_limit(plant) -> float:
+    """Force bound the MPC plans with: the plant's ``force_limit``, or, when it has none,
+    its input scale ``F`` of :func:`controllers.lqr.default_weights` (a cart-pole's weight
+    ``(M+m) g`` as a force; a mechanism's ``lambda^2 / |b|``, the input that accelerates its
+    angles by ``1 rad / T^2``: :func:`controllers.lqr.plant_scales`).
 
     Parameters
     ----------
-    params : PlantParams
+    plant : CartPole or PlantParams or Mechanism
 
     Returns
     -------
     float
     """
-    if math.isfinite(params.force_limit):
-        return params.force_limit
-    return params.total_mass * params.g
+    if isinstance(plant, PlantParams) or isinstance(plant, CartPole):
+        params = plant if isinstance(plant, PlantParams) else plant.params
+        if math.isfinite(params.force_limit):
+            return params.force_limit
+        return params.total_mass * params.g
+    if math.isfinite(plant.force_limit):
+        return plant.force_limit
+    return plant_scales(plant)[2]
 
 
 @dataclass(frozen=True)
@@ -223,6 +232,16 @@ SWINGUP_OPTIONS = FrozenDict(horizon=60, dt=0.05, Q=(10.0, 1.0, 100.0, 1.0), R=1
                              x_max=3.0, settings=MPCSettings(retry=300))
 
 
+def _track_row(plant):
+    """The state index of the coordinate ``x_ref`` and ``x_max`` apply to: the actuated one
+    if it is a position (the cart), else the first position, else ``None`` (all angles)."""
+    if plant.actuated in plant.positions:
+        return plant.state_index(plant.actuated)
+    if plant.positions:
+        return plant.state_index(plant.positions[0])
+    return None
+
+
 class MPC(RealTimeIteration, NlpSolvers):
     """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
 
@@ -287,7 +306,9 @@ class MPC(RealTimeIteration, NlpSolvers):
 
     def __init__(self, plant, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, Q=None, R=None, *,
                  x_max=None, x_ref=0.0, settings=None):
-        check_plant(plant)
+        mech = isinstance(plant, Mechanism)
+        if not mech:
+            check_plant(plant)
         if settings is None:
             settings = MPCSettings()
         elif not isinstance(settings, MPCSettings):
@@ -297,12 +318,19 @@ class MPC(RealTimeIteration, NlpSolvers):
         force_limit, margin, retry = settings.force_limit, settings.margin, settings.retry
         deadline, qp_max_iter, offset_free = (settings.deadline, settings.qp_max_iter,
                                               settings.offset_free)
-        p = plant.params
+        self._n = n = plant.n_states
+        self._angle_rows = tuple(plant.state_index(a) for a in plant.angles)
+        self._target = plant.target
+        self._target.setflags(write=False)
+        self._track_row = _track_row(plant)
         self._N = check_int("horizon", horizon, 1, MAX_HORIZON)
         self._dt = dt = check_positive("dt", dt)
-        q_def, r_def, _ = default_weights(p)
-        self._Q = q_def if Q is None else _check_q(Q, 4)
-        self._R = r_def if R is None else _check_r(R)
+        self._Q = None if Q is None else _check_q(Q, n)
+        self._R = None if R is None else _check_r(R)
+        if self._Q is None or self._R is None:
+            q_def, r_def, _ = default_weights(plant)
+            self._Q = q_def if self._Q is None else self._Q
+            self._R = r_def if self._R is None else self._R
         self._solver_name = solver
         self._codegen = settings.codegen
         self._offset_free = offset_free
@@ -329,14 +357,19 @@ class MPC(RealTimeIteration, NlpSolvers):
         if max_iter is None:
             max_iter = 200 if solver == "ipopt" else 30
         self._max_iter = max_iter
-        lim = default_force_limit(p) if force_limit is None else force_limit
+        lim = default_force_limit(plant) if force_limit is None else force_limit
         self._force_limit = lim
-        self._comp = FrictionCompensation(p)
+        # a mechanism's dissipation is smooth (in its model): no dry friction to invert
+        self._comp = FrictionCompensation(0.0 if mech else plant.params)
         c = self._comp.force
         if lim <= c:
             raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
         self._f_max = lim - c
         self._margin = DEFAULT_MARGIN if margin is None else margin
+        if self._track_row is None and (x_max is not None or x_ref != 0.0):
+            raise ValueError(f"x_max, x_ref: a track limit and a position set-point apply to "
+                             f"a position coordinate, and {plant.name} has none (coordinates "
+                             f"{', '.join(plant.coordinates)} are angles)")
         if x_max is not None:
             x_max = check_positive("x_max", x_max)
             if x_max <= self._margin:
@@ -349,24 +382,24 @@ class MPC(RealTimeIteration, NlpSolvers):
             self._qp_max_iter = DEADLINE_QP_ITER
         self._retry = (50 if retry else 0) if isinstance(retry, bool) else retry
         self._x_ref = check_real("x_ref", x_ref)
-        self._plant_name = p.name
+        self._plant_name = plant.name
 
         # terminal weight and fallback law: the discrete LQR on the ZOH model
         import control as ct
 
-        sysd = discretize(linearize(plant), dt)
+        sysd = discretize(linearize(plant, s_eq=self._target), dt)
         try:
             k, s, _ = ct.dlqr(sysd.A, sysd.B, self._Q, self._R)
         except Exception as exc:   # python-control / slycot raise several types
             raise ValueError(f"Q, R: no stabilising discrete LQR solution ({exc})") from exc
-        self._K = np.asarray(k, dtype=float).reshape(1, 4)
+        self._K = np.asarray(k, dtype=float).reshape(1, n)
         self._P = np.asarray(s, dtype=float)
         for arr in (self._K, self._P, self._Q, self._R):
             arr.setflags(write=False)
 
-        self._model = frictionless(plant)
+        self._model = plant if mech else frictionless(plant)
         self._step = self._model.casadi_step("rk4", dt / ns)
-        xs, fs = ca.SX.sym("s", 4), ca.SX.sym("u")
+        xs, fs = ca.SX.sym("s", n), ca.SX.sym("u")
         ds = [ca.SX.sym("d")] if offset_free else []
         fd = fs + ds[0] if offset_free else fs
         xk = xs
@@ -380,57 +413,77 @@ class MPC(RealTimeIteration, NlpSolvers):
         self.reset()
 
     # -- problem construction --------------------------------------------------------------
+    def _reference(self, x_ref):
+        """The reference state (CasADi): the target, ``x_ref`` added on the track's
+        position coordinate (a zero target entry is the symbol itself, not ``0 + x_ref``)."""
+        entries = []
+        for i, v in enumerate(self._target):
+            if i == self._track_row:
+                entries.append(x_ref if v == 0.0 else x_ref + float(v))
+            else:
+                entries.append(float(v))
+        return ca.vertcat(*entries)
+
+    def _state_bounds(self, xb):
+        """``(lower, upper)`` bounds of one node's state: ``+-xb`` on the track row."""
+        lo, hi = [-math.inf] * self._n, [math.inf] * self._n
+        if self._track_row is not None:
+            lo[self._track_row], hi[self._track_row] = -xb, xb
+        return lo, hi
+
     def _build(self):
-        N, ns = self._N, self._ns
+        N, ns, n = self._N, self._ns, self._n
         track = self._x_max is not None
         xb = (self._x_max - self._margin) if track else math.inf
         nt = (ns - 1) if track else 0
         nd = 1 if self._du_max is not None else 0
-        X = [ca.SX.sym(f"X{k}", 4) for k in range(N + 1)]
+        tr = self._track_row
+        X = [ca.SX.sym(f"X{k}", n) for k in range(N + 1)]
         F = [ca.SX.sym(f"F{k}") for k in range(N)]
-        # measured state (4), x_ref, previous net force[, the disturbance estimate]
-        par = ca.SX.sym("p", 7 if self._offset_free else 6)
-        ref = ca.vertcat(par[4], 0, 0, 0)
+        # measured state (n), x_ref, previous net force[, the disturbance estimate]
+        par = ca.SX.sym("p", n + 3 if self._offset_free else n + 2)
+        ref = self._reference(par[n])
         Q, R, P = ca.DM(self._Q), float(self._R[0, 0]), ca.DM(self._P)
         w, lbw, ubw = [], [], []
-        g, lbg, ubg = [X[0] - par[:4]], [0.0] * 4, [0.0] * 4
+        g, lbg, ubg = [X[0] - par[:n]], [0.0] * n, [0.0] * n
         J = 0
+        first_lo, first_hi = self._state_bounds(math.inf)
+        node_lo, node_hi = self._state_bounds(xb)
         for k in range(N):
             w += [X[k], F[k]]
-            xlo = -xb if k > 0 else -math.inf
-            lbw += [xlo, -math.inf, -math.inf, -math.inf, -self._f_max]
-            ubw += [-xlo, math.inf, math.inf, math.inf, self._f_max]
+            lbw += (node_lo if k > 0 else first_lo) + [-self._f_max]
+            ubw += (node_hi if k > 0 else first_hi) + [self._f_max]
             e = X[k] - ref
-            fk = F[k] + par[6] if self._offset_free else F[k]   # the force on the cart
+            fk = F[k] + par[n + 2] if self._offset_free else F[k]   # the actuator's force
             J += ca.bilin(Q, e, e) + R * fk ** 2
             xk = X[k]
             for j in range(ns):
                 xk = self._step(xk, fk)
                 if track and j < ns - 1:
-                    g.append(xk[0])
+                    g.append(xk[tr])
                     lbg.append(-xb)
                     ubg.append(xb)
             g.append(X[k + 1] - xk)
-            lbg += [0.0] * 4
-            ubg += [0.0] * 4
+            lbg += [0.0] * n
+            ubg += [0.0] * n
             if nd:
-                g.append(F[k] - (par[5] if k == 0 else F[k - 1]))
+                g.append(F[k] - (par[n + 1] if k == 0 else F[k - 1]))
                 lbg.append(-self._du_max * self._dt)
                 ubg.append(self._du_max * self._dt)
         w.append(X[N])
-        lbw += [-xb, -math.inf, -math.inf, -math.inf]
-        ubw += [xb, math.inf, math.inf, math.inf]
+        lbw += node_lo
+        ubw += node_hi
         e = X[N] - ref
         J += ca.bilin(P, e, e)
         self._w = ca.vertcat(*w)
         self._g = ca.vertcat(*g)
         # initial guess without a previous plan: the model under the saturated LQR law
-        s0, xr = ca.SX.sym("s0", 4), ca.SX.sym("xr")
+        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
         ds = [ca.SX.sym("d")] if self._offset_free else []
         xs, roll = s0, []
         K = ca.DM(self._K)
         for k in range(N):
-            e = xs - ca.vertcat(xr, 0, 0, 0)
+            e = xs - self._reference(xr)
             fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
             fk = ca.fmin(ca.fmax(fk, -self._f_max), self._f_max)
             roll += [xs, fk]
@@ -442,7 +495,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._block = nt + 4 + nd           # constraints per stage (after the first 4)
+        self._block = nt + n + nd           # constraints per stage (after the first n)
         self._nw = self._w.shape[0]
         if self._deadline is not None and self._solver_name != "rti":
             self._callback = _DeadlineCallback(self)
@@ -486,18 +539,21 @@ class MPC(RealTimeIteration, NlpSolvers):
             self._lam_cx = np.zeros(self._N)
             self._lam_ca = np.zeros(self._rlo.size)
         self._f_prev = 0.0
-        self._plan_states = np.full((self._N + 1, 4), np.nan)
+        self._plan_states = np.full((self._N + 1, self._n), np.nan)
         self._plan_inputs = np.full(self._N, np.nan)
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     def __call__(self, t: float, s) -> float:
-        if self._offset_free and np.size(s) == 5:
+        n = self._n
+        if self._offset_free and np.size(s) == n + 1:
             s = np.asarray(s, dtype=float).ravel()
-            self._d = check_real("s[4] (the disturbance estimate)", s[4])
-            s = s[:4]
-        s = check_state("s", s).copy()
-        s[2] = wrap_angle(s[2])
-        par = [s[0], s[1], s[2], s[3], self._x_ref, self._f_prev]
+            self._d = check_real(f"s[{n}] (the disturbance estimate)", s[n])
+            s = s[:n]
+        s = check_state("s", s, n).copy()
+        for i in self._angle_rows:       # each angle within half a turn of its target
+            c = self._target[i]
+            s[i] = wrap_angle(s[i]) if c == 0.0 else c + wrap_angle(s[i] - c)
+        par = [*s, self._x_ref, self._f_prev]
         par = np.array(par + [self._d] if self._offset_free else par)
         self._cut = False
         if self._deadline is not None:     # the budget counts from the call's start
@@ -568,7 +624,11 @@ class MPC(RealTimeIteration, NlpSolvers):
         return status, f, iters, w_cost
 
     def _lqr_force(self, s) -> float:
-        e = np.array([s[0] - self._x_ref, s[1], wrap_angle(s[2]), s[3]])
+        e = np.asarray(s, dtype=float) - self._target
+        if self._track_row is not None:
+            e[self._track_row] -= self._x_ref
+        for i in self._angle_rows:
+            e[i] = wrap_angle(e[i])
         f = float(-(self._K @ e)[0])
         if self._offset_free:
             f -= self._d                     # cancel the estimated disturbance
@@ -583,7 +643,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         return float(ev()[0][0])
 
     def _initial_guess(self, s):
-        """The shifted previous plan with its angles moved by whole turns to meet the new
+        """The shifted previous plan with each angle moved by whole turns to meet the new
         (wrapped) measurement, or else the prediction model rolled out under the (saturated)
         LQR law from the measured state."""
         self._guess_ok = False
@@ -593,31 +653,36 @@ class MPC(RealTimeIteration, NlpSolvers):
                 return np.array(self._lqr_rollout(s, self._x_ref, self._d)).ravel()
             return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
         w0 = self._guess.copy()
-        self._turns = turns = round((s[2] - w0[2]) / (2 * math.pi))
-        if turns:
-            w0[2::5] += 2 * math.pi * turns
-        w0[:4] = s
+        stride = self._n + 1
+        for i in self._angle_rows:
+            turns = round((s[i] - w0[i]) / (2 * math.pi))
+            if turns:
+                w0[i::stride] += 2 * math.pi * turns
+                self._turns += abs(turns)
+        w0[:self._n] = s
         self._guess_ok = True
         return w0
 
     def _store(self, w, lam_x, lam_g):
         """Keep the plan ``w`` and prepare the warm start: everything shifted one sample."""
-        N = self._N
-        stages = w[:5 * N].reshape(N, 5)
-        xN = w[5 * N:]
-        self._plan_states = np.vstack([stages[:, :4], xN])
-        self._plan_inputs = stages[:, 4].copy()
+        N, n = self._N, self._n
+        m = n + 1                           # one stage: the state and the force
+        stages = w[:m * N].reshape(N, m)
+        xN = w[m * N:]
+        self._plan_states = np.vstack([stages[:, :n], xN])
+        self._plan_inputs = stages[:, n].copy()
         fN = self._lqr_force(xN)
         x_next = self._step_sample(xN, fN)
-        shifted = np.concatenate([w[5:5 * N], [*xN, fN], x_next])
+        shifted = np.concatenate([w[m:m * N], [*xN, fN], x_next])
         self._guess = shifted
-        self._lam_x = np.concatenate([lam_x[5:5 * N], lam_x[5 * (N - 1):5 * N], lam_x[5 * N:]])
+        self._lam_x = np.concatenate([lam_x[m:m * N], lam_x[m * (N - 1):m * N],
+                                      lam_x[m * N:]])
         b = self._block
-        body = lam_g[4:]
-        nt = b - 4 - (1 if self._du_max is not None else 0)
+        body = lam_g[n:]
+        nt = b - n - (1 if self._du_max is not None else 0)
         # the new first node is the old second one: its multiplier (the costate) is that of
         # the old first continuity constraint, which has the same +I on that node
-        head = body[nt:nt + 4]
+        head = body[nt:nt + n]
         self._lam_g = np.concatenate([head, body[b:], body[-b:]])
         if self._plan_age is not None:
             self._plan_age += 1
@@ -653,8 +718,8 @@ class MPC(RealTimeIteration, NlpSolvers):
 
     @property
     def predicted_states(self) -> np.ndarray:
-        """States of the last plan, (N+1, 4), angles wrapped as the measurement (NaN before
-        the first successful plan)."""
+        """States of the last plan, (N+1, n_states), angles wrapped as the measurement (NaN
+        before the first successful plan)."""
         return self._plan_states.copy()
 
     @property
@@ -677,10 +742,11 @@ class MPC(RealTimeIteration, NlpSolvers):
     force_limit = property(lambda self: self._force_limit, doc="Actuator bound (N).")
     net_force_limit = property(lambda self: self._f_max,
                                doc="Bound of the planned net force (N), limit minus friction.")
-    Q = property(lambda self: self._Q, doc="State weight (4, 4).")
+    Q = property(lambda self: self._Q, doc="State weight (n_states, n_states).")
     R = property(lambda self: self._R, doc="Input weight (1, 1).")
     P = property(lambda self: self._P, doc="Terminal weight: the discrete Riccati solution.")
-    K = property(lambda self: self._K, doc="Discrete LQR gain (1, 4) of the same Q, R, dt.")
+    K = property(lambda self: self._K,
+                 doc="Discrete LQR gain (1, n_states) of the same Q, R, dt.")
     offset_free = property(lambda self: self._offset_free,
                            doc="Whether the state carries a disturbance estimate (5 entries).")
     deadline = property(lambda self: self._deadline, doc="Budget (s) of a solve, or None.")

@@ -49,12 +49,12 @@ class _Prepared:
     """Views of one evaluator's preparation outputs (dense ones reshaped, column-major),
     valid until that evaluator runs again; ``wl`` is the guess they linearise about."""
 
-    def __init__(self, wl, res, N, nr):
+    def __init__(self, wl, res, N, nr, n):
         H, g0, G, C, Cd, D, r0, a, B, lin = res
         self.wl, self.H, self.C, self.lin = wl, H, C, lin
         self.g0, self.r0, self.a = g0, r0, a
-        self.G, self.B = G.reshape((N, 4), order="F"), B.reshape((N, 4), order="F")
-        self.Cd, self.D = Cd.reshape((nr, N), order="F"), D.reshape((nr, 4), order="F")
+        self.G, self.B = G.reshape((N, n), order="F"), B.reshape((N, n), order="F")
+        self.Cd, self.D = Cd.reshape((nr, N), order="F"), D.reshape((nr, n), order="F")
         self.finite = self.free = False
         self.x_ref = self.f_prev = math.nan
 
@@ -98,28 +98,31 @@ class RealTimeIteration:
             self._compiled = False
             self._rti_evaluators(*(ca.external(n, str(lib)) for n in _RTI_FUNCTIONS), len(lo))
             return
-        N, ns, nw = self._N, self._ns, self._nw
+        N, ns, nw, n = self._N, self._ns, self._nw, self._n
+        m = n + 1                           # one stage of the plan: the state and the force
+        nl = n + n * n + n                  # one stage of the linearisation: phi, A, B
         track = self._x_max is not None
+        tr = self._track_row
         xb = (self._x_max - self._margin) if track else math.inf
         nd = self._du_max is not None
         wb = ca.SX.sym("w", nw)
-        par = ca.SX.sym("p", 6)
+        par = ca.SX.sym("p", n + 2)
         dF = ca.SX.sym("dF", N)
-        ds = ca.SX.sym("ds", 4)
-        xs, fs = ca.SX.sym("x", 4), ca.SX.sym("f")
+        ds = ca.SX.sym("ds", n)
+        xs, fs = ca.SX.sym("x", n), ca.SX.sym("f")
         xk, subs = xs, []
         for j in range(ns):
             xk = self._step(xk, fs)
-            if j < ns - 1:
-                subs.append(xk[0])
+            if j < ns - 1:          # the track row's substeps (used with a track limit)
+                subs.append(xk[0 if tr is None else tr])
         sub = ca.vertcat(*subs) if subs else ca.SX(0, 1)
         lin = ca.Function("rti_lin", [xs, fs], [xk, ca.jacobian(xk, xs), ca.jacobian(xk, fs),
                                                   sub, ca.jacobian(sub, xs),
                                                   ca.jacobian(sub, fs)])
         Q, R, P = ca.DM(self._Q), float(self._R[0, 0]), ca.DM(self._P)
-        ref = ca.vertcat(par[4], 0, 0, 0)
-        Xb = [wb[5 * k:5 * k + 4] for k in range(N)] + [wb[5 * N:5 * N + 4]]
-        Fb = [wb[5 * k + 4] for k in range(N)]
+        ref = self._reference(par[n])
+        Xb = [wb[m * k:m * k + n] for k in range(N)] + [wb[m * N:m * N + n]]
+        Fb = [wb[m * k + n] for k in range(N)]
         dX, J, rows, lo, hi, dws, lins = ds, 0, [], [], [], [], []
         for k in range(N):
             phi, A, B, sb, Sx, Sf = lin(Xb[k], Fb[k])
@@ -133,11 +136,11 @@ class RealTimeIteration:
                 hi += [xb] * (ns - 1)
             dX = phi + ca.mtimes(A, dX) + B * dF[k] - Xb[k + 1]
             if track:
-                rows.append(Xb[k + 1][0] + dX[0])
+                rows.append(Xb[k + 1][tr] + dX[tr])
                 lo.append(-xb)
                 hi.append(xb)
             if nd:
-                prev = par[5] if k == 0 else Fb[k - 1] + dF[k - 1]
+                prev = par[n + 1] if k == 0 else Fb[k - 1] + dF[k - 1]
                 rows.append(Fb[k] + dF[k] - prev)
                 lo.append(-self._du_max * self._dt)
                 hi.append(self._du_max * self._dt)
@@ -153,35 +156,35 @@ class RealTimeIteration:
             ca.densify(ca.substitute(r, ca.vertcat(dF, ds), 0)), ca.densify(ca.vertcat(*lins))])
         # the affine law by a sparse LDL' solve (CasADi's "ldl": a loop in generated code,
         # not thousands of unrolled operations)
-        Wm, Pm = ca.MX.sym("w", nw), ca.MX.sym("p", 6)
+        Wm, Pm = ca.MX.sym("w", nw), ca.MX.sym("p", n + 2)
         Hm, g0m, Gm, *rest, lnm = core(Wm, Pm)
         law = -ca.solve(Hm, ca.horzcat(g0m, Gm), "ldl")
         prep = ca.Function("rti_prep", [Wm, Pm], [Hm, g0m, Gm, *rest, law[:, 0], law[:, 1:], lnm],
                            ["w", "p"], list(PREP_OUTPUTS))
         expand = ca.Function("rti_expand", [wb, dF, ds], [wb + ca.vertcat(*dws)])
         # the same expansion from the dynamics' linearisation the preparation returned
-        ln = ca.SX.sym("lin", 24 * N)
+        ln = ca.SX.sym("lin", nl * N)
         dX, dws = ds, []
         for k in range(N):
-            o = 24 * k
-            phi, A, B = ln[o:o + 4], ln[o + 4:o + 20], ln[o + 20:o + 24]
+            o = nl * k
+            phi, A, B = ln[o:o + n], ln[o + n:o + n + n * n], ln[o + n + n * n:o + nl]
             dws += [dX, dF[k]]
-            dX = phi + ca.mtimes(ca.reshape(A, 4, 4), dX) + B * dF[k] - Xb[k + 1]
+            dX = phi + ca.mtimes(ca.reshape(A, n, n), dX) + B * dF[k] - Xb[k + 1]
         expand_lin = ca.Function("rti_expand_lin", [wb, ln, dF, ds],
                                  [wb + ca.vertcat(*dws, dX)])
         # the shift of MPC._store, the new last stage under the saturated LQR law
         xr, fp = ca.SX.sym("x_ref"), ca.SX.sym("f_prev")
-        xN = wb[5 * N:]
-        err = ca.vertcat(xN[0] - xr, xN[1], _wrap(xN[2]), xN[3])
+        xN = wb[m * N:]
+        err = ca.vertcat(*(self._deviation(xN, i, xr) for i in range(n)))
         fN = ca.fmin(ca.fmax(-ca.mtimes(ca.DM(self._K), err), -self._f_max), self._f_max)
-        guess = ca.vertcat(wb[5:5 * N], xN, fN, self._sample_step(xN, fN))
-        cost = self._cost_function(wb, ca.vertcat(0, 0, 0, 0, xr, fp))
+        guess = ca.vertcat(wb[m:m * N], xN, fN, self._sample_step(xN, fN))
+        cost = self._cost_function(wb, ca.vertcat(*([0] * n), xr, fp))
         shift = ca.Function("rti_shift", [wb, xr, fp],
-                            [cost, guess, ca.vertcat(guess[:4], xr, fp)])
+                            [cost, guess, ca.vertcat(guess[:n], xr, fp)])
         # the merged functions: MX, calling the SX ones (generated once, called twice)
         W, WL, LN, XR, FP = (ca.MX.sym(n, m) for n, m in (
-            ("w", nw), ("wl", nw), ("lin", 24 * N), ("x_ref", 1), ("f_prev", 1)))
-        DF, DS = ca.MX.sym("dF", N), ca.MX.sym("ds", 4)
+            ("w", nw), ("wl", nw), ("lin", nl * N), ("x_ref", 1), ("f_prev", 1)))
+        DF, DS = ca.MX.sym("dF", N), ca.MX.sym("ds", n)
 
         def merged(name, ins, names, w):
             c, gs, pn = shift(w, XR, FP)
@@ -222,10 +225,20 @@ class RealTimeIteration:
                                    for f in (prep, nxt, plan, qp))
         self._rti_evaluators(prep, nxt, plan, qp, len(lo))
 
+    def _deviation(self, x, i, x_ref):
+        """Entry ``i`` of ``x`` minus the reference (CasADi), an angle's wrapped (as
+        :meth:`MPC._lqr_force`); a zero target entry is not subtracted."""
+        c = float(self._target[i])
+        if i == self._track_row:
+            return x[i] - (x_ref if c == 0.0 else x_ref + c)
+        e = x[i] if c == 0.0 else x[i] - c
+        return _wrap(e) if i in self._angle_rows else e
+
     def _rti_memo_key(self) -> tuple:
-        """Everything the RTI's functions depend on: the model, the sizes, the weights, the
-        terminal weight and fallback gain, the limits and the QP options."""
-        return (repr(self._model.params), self._N, self._ns, float(self._dt),
+        """Everything the RTI's functions depend on: the model (its name, parameters and
+        integrator step), the sizes, the weights, the terminal weight and fallback gain, the
+        limits and the QP options."""
+        return (self._model.name, repr(self._model.params), self._step.serialize(), self._N, self._ns, float(self._dt),
                 self._Q.tobytes(), self._R.tobytes(), self._P.tobytes(), self._K.tobytes(),
                 float(self._f_max), self._x_max, float(self._margin), self._du_max,
                 self._qp_max_iter, repr(sorted(self._solver_options.items())))
@@ -233,13 +246,13 @@ class RealTimeIteration:
     def _rti_evaluators(self, prep, nxt, plan, qp, nr):
         """This controller's own evaluators (and their preallocated arrays) of the four
         functions."""
-        N = self._N
+        N, n = self._N, self._n
         self._ev_prep, self._ev_next = _codegen.Evaluator(prep), _codegen.Evaluator(nxt)
         self._ev_plan, self._ev_qp = _codegen.Evaluator(plan), _codegen.Evaluator(qp)
         self._prep_views = {
-            "prep": _Prepared(self._ev_prep.args[0], self._ev_prep.res, N, nr),
-            "next": _Prepared(self._ev_next.out["guess"], self._ev_next.res[3:], N, nr),
-            "plan": _Prepared(self._ev_plan.out["guess"], self._ev_plan.res[3:], N, nr)}
+            "prep": _Prepared(self._ev_prep.args[0], self._ev_prep.res, N, nr, n),
+            "next": _Prepared(self._ev_next.out["guess"], self._ev_next.res[3:], N, nr, n),
+            "plan": _Prepared(self._ev_plan.out["guess"], self._ev_plan.res[3:], N, nr, n)}
         self._lam_cx = np.zeros(N)
         self._lam_ca = np.zeros(nr)
 
@@ -248,24 +261,25 @@ class RealTimeIteration:
         """One RTI sample: ``(status, f, iterations, feedback_time, cost)``; sets the plan,
         the next guess and its preparation."""
         prep = self._prepared
-        if (prep is None or prep.x_ref != self._x_ref or prep.f_prev != par[5]
+        n = self._n
+        if (prep is None or prep.x_ref != self._x_ref or prep.f_prev != par[n + 1]
                 or not self._guess_ok or self._turns):
             # no preparation, or it is stale (new x_ref, or the guess moved by whole turns)
             ev = self._ev_prep
             ev.args[0][:] = w0
             ev.args[1][:] = par
             ev()
-            prep = self._prep_views["prep"].check(self._x_ref, par[5])
+            prep = self._prep_views["prep"].check(self._x_ref, par[n + 1])
         dF, t_fb = self._feedback(prep, par)
         self._prepared = None
         if dF is not None:
-            f = min(max(float(prep.wl[4] + dF[0]), -self._f_max), self._f_max)  # plan w[4]
+            f = min(max(float(prep.wl[n] + dF[0]), -self._f_max), self._f_max)  # plan w[n]
             ev = self._ev_next
             a = ev.args
             a[0][:] = prep.wl
             a[1][:] = prep.lin
             a[2][:] = dF
-            a[3][:] = par[:4] - prep.wl[:4]
+            a[3][:] = par[:n] - prep.wl[:n]
             a[4][0] = self._x_ref
             a[5][0] = f
             ev()
@@ -275,9 +289,9 @@ class RealTimeIteration:
                 self._plan_age = 0
                 return 0, f, 1.0, t_fb, float(ev.res[1][0])
         if self._plan_age is not None and self._plan_age < self._N and self._guess_ok \
-                and math.isfinite(w0[4]):
+                and math.isfinite(w0[n]):
             # keep the shifted previous plan (w0) and prepare the next sample from its shift
-            f = min(max(float(w0[4]), -self._f_max), self._f_max)
+            f = min(max(float(w0[n]), -self._f_max), self._f_max)
             ev = self._ev_plan
             ev.args[0][:] = w0
             ev.args[1][0] = self._x_ref
@@ -292,10 +306,10 @@ class RealTimeIteration:
         return 2, f, 1.0, t_fb, math.nan
 
     def _keep_plan(self, w, guess, which, f):
-        N = self._N
-        stages = w[:5 * N].reshape(N, 5)
-        self._plan_states = np.vstack([stages[:, :4], w[5 * N:]])
-        self._plan_inputs = stages[:, 4].copy()
+        N, n = self._N, self._n
+        stages = w[:(n + 1) * N].reshape(N, n + 1)
+        self._plan_states = np.vstack([stages[:, :n], w[(n + 1) * N:]])
+        self._plan_inputs = stages[:, n].copy()
         self._guess = guess                # overwritten only by the next evaluation
         self._f_prev = f
         self._prepared = self._prep_views[which].check(self._x_ref, f)
@@ -307,8 +321,9 @@ class RealTimeIteration:
         if not prep.finite:
             return None, 0.0        # the linearisation point is numerically unusable
         wl = prep.wl
-        ds = par[:4] - wl[:4]
-        fb = wl[4:5 * self._N:5]
+        n = self._n
+        ds = par[:n] - wl[:n]
+        fb = wl[n:(n + 1) * self._N:n + 1]
         shift = prep.r0 + prep.D @ ds
         lbx, ubx = -self._f_max - fb, self._f_max - fb
         dF = None
