@@ -195,3 +195,40 @@ def test_mpc_on_a_mechanism_refuses_what_it_cannot_take():
         MPC(double_cart_pole(), Q=np.eye(4))
     with pytest.raises(ValueError, match=r"s must have shape \(4,\)"):
         MPC(furuta(), horizon=5, dt=0.02)(0.0, [0.0] * 6)
+
+
+class _KnownDisturbance:
+    """The offset-free MPC handed the true constant disturbance beside the exact state (an
+    oracle in place of the estimator: the MPC's own part of the offset-free scheme)."""
+
+    def __init__(self, mpc, d):
+        self.mpc, self.d, self.dt = mpc, d, mpc.dt
+
+    def reset(self):
+        self.mpc.reset()
+
+    def __call__(self, t, s):
+        return self.mpc(t, np.append(s, self.d))
+
+
+def test_offset_free_mpc_on_a_mechanism_cancels_a_known_constant_push():
+    """A constant 10 N push on the double pendulum's cart: the MPC planning without it
+    settles the cart off its reference (where the command cancels the push, the links
+    upright); given the push as its disturbance parameter, it holds x = 0."""
+    mech = double_cart_pole()
+    push = Loop(disturbance=lambda t: 10.0)
+    s0 = [0.0, 0.0, 0.05, 0.0, 0.05, 0.0]
+    plain = MPC(mech, horizon=20, dt=0.02)
+    informed = MPC(mech, horizon=20, dt=0.02, settings=MPCSettings(offset_free=True))
+    tr_p = simulate(mech, plain, s0, 10.0, integrator="rk4", loop=push)
+    tr_i = simulate(mech, _KnownDisturbance(informed, 10.0), s0, 10.0, integrator="rk4",
+                    loop=push)
+    assert tr_p.completed and tr_i.completed
+    assert abs(tr_p.s[-1, 0]) > 0.05
+    assert tr_p.u[-1] == pytest.approx(-10.0, abs=1e-3)          # it cancels the push
+    assert abs(tr_i.s[-1, 0]) < 1e-3
+    assert angles_settled(mech, tr_i, 0.01) < 1e-3
+    # a state without d means d = 0: the same first move as the plain MPC
+    s = np.array([0.0, 0.0, 0.02, 0.0, 0.01, 0.0])
+    assert MPC(mech, horizon=20, dt=0.02, settings=MPCSettings(offset_free=True))(0.0, s) \
+        == pytest.approx(MPC(mech, horizon=20, dt=0.02)(0.0, s), abs=1e-9)

@@ -10,7 +10,17 @@ Optimal control problem (multiple shooting, ``casadi.SX``), solved at every samp
 with ``r = [x_ref, 0, 0, 0]``. ``Phi`` is ``substeps`` steps of the plant's own RK4
 (:meth:`plant.CartPole.casadi_step`, the same source as the compiled rollout step) on its
 *frictionless* part (:func:`plant.linearization.frictionless`: dry friction removed, viscous ``b``
-kept). The decision variable is the *net* force ``F`` on the cart; the dry friction is
+kept).
+
+Any plant of the plant protocol is taken the same way: a :class:`plant.Mechanism`'s state
+has ``n_states`` entries, ``Phi`` is its own :meth:`~plant.Mechanism.casadi_step` (the step its
+compiled code is generated from; its dissipation is smooth, so there is no dry friction to
+invert and ``F`` is its input), ``r`` is its ``target`` with ``x_ref`` added on its track
+coordinate (the actuated coordinate if it is a position, else its first position; a
+mechanism of angles only takes neither ``x_ref`` nor ``x_max``), every angle of the
+measurement is wrapped to within half a turn of its target, and the default weights and
+force bound come from the plant's own scales (:func:`controllers.lqr.default_weights`,
+:func:`default_force_limit`). The decision variable is the *net* force ``F`` on the cart; the dry friction is
 inverted exactly afterwards (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the
 paper's dead zone), so ``F_max = force_limit - c`` keeps ``|u| <= force_limit``. ``P`` is the
 discrete Riccati solution (python-control ``dlqr`` on the ZOH discretisation of the
@@ -18,7 +28,7 @@ linearisation), so near upright with inactive constraints the first move is the 
 law with the same ``Q``, ``R``, ``dt``.
 
 The NLP is built once in ``__init__``; each call sets the measured state (its angle wrapped to
-``[-pi, pi)``), ``x_ref`` and the previous force as parameters and warm-starts from the
+``[-pi, pi)`` about the target), ``x_ref`` and the previous force as parameters and warm-starts from the
 previous solution shifted one sample (primal and both multipliers; the new last stage is the
 LQR law applied to the old last state).
 """
@@ -148,14 +158,16 @@ class MPCSettings:
         does not know is a ``ValueError`` with CasADi's error as its cause.
     offset_free : bool
         Offset-free MPC (``"sqp"`` and ``"ipopt"``): the controller is handed ``[x, x_dot,
-        theta, theta_dot, d]``, with ``d`` an estimate of a constant force (N) acting on the
-        cart beside the actuator (e.g. from :class:`controllers.ExtendedKalmanFilter` with
+        theta, theta_dot, d]`` (a mechanism's state and ``d``), with ``d`` an estimate of a
+        constant force (N) acting on the cart (a mechanism's actuated coordinate) beside the
+        actuator (e.g. from :class:`controllers.ExtendedKalmanFilter` with
         ``disturbance=True``; :class:`controllers.OffsetFreeMPC` composes the two). ``d`` is a
         parameter of the NLP: the prediction steps the plant's own model under ``F_k + d``,
         and the force is weighted about its steady-state target, ``R (F_k + d)^2``, so that a
         constant ``d`` leaves no steady-state error. ``d`` acts before the dry friction (as
         the harness adds a disturbance), so the dead zone is inverted on the cart's whole
-        force: ``u = comp(F + d) - d``. A 4-entry state means ``d = 0``.
+        force: ``u = comp(F + d) - d``. A state without ``d`` (4 entries, or ``n_states``)
+        means ``d = 0``.
     deadline : float or None
         Wall-clock budget (s) of one call's optimisation. ``"sqp"``: a CasADi iteration
         callback stops the SQP once the clock passes the deadline (checked after every
@@ -243,28 +255,32 @@ def _track_row(plant):
 
 
 class MPC(RealTimeIteration, NlpSolvers):
-    """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
+    """Nonlinear MPC of the cart-pole or any mechanism (multiple shooting, CasADi,
+    warm-started).
 
     Parameters
     ----------
-    plant : CartPole
-        Model and limits; only its parameters are kept (the frictionless part is the
-        prediction model, the friction is inverted, module notes).
+    plant : CartPole or Mechanism
+        Model and limits; only its model is kept (a cart-pole's frictionless part is the
+        prediction model and its friction is inverted; a mechanism's own step; module
+        notes).
     horizon : int
         Number of samples ``N``, in 1..:data:`MAX_HORIZON`.
     dt : float
         Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
         whole multiple of the plant step).
-    Q : array_like (4, 4) or (4,) or None
-        State weight (symmetric positive semi-definite); default
+    Q : array_like (n, n) or (n,) or None
+        State weight (symmetric positive semi-definite, ``n = plant.n_states``); default
         :func:`controllers.lqr.default_weights`.
     R : float or array_like (1, 1) or None
         Weight of the net force, > 0; default :func:`controllers.lqr.default_weights`.
     x_max : float or None
         Track half-length (m), > ``margin``: ``|x| <= x_max - margin`` at every prediction
-        node after the first and at every integrator substep. ``None``: no track limit.
+        node after the first and at every integrator substep (``x``: a mechanism's track
+        coordinate, module notes). ``None``: no track limit.
     x_ref : float
-        Cart position to hold (m); settable later through :attr:`x_ref`.
+        Cart position to hold (m), added to the target's; settable later through
+        :attr:`x_ref`.
     settings : MPCSettings or None
         The solver and its limits (solver, generated code, substeps, iterations, retry,
         deadline, force and rate limits, offset-free form); default ``MPCSettings()``.
@@ -748,7 +764,8 @@ class MPC(RealTimeIteration, NlpSolvers):
     K = property(lambda self: self._K,
                  doc="Discrete LQR gain (1, n_states) of the same Q, R, dt.")
     offset_free = property(lambda self: self._offset_free,
-                           doc="Whether the state carries a disturbance estimate (5 entries).")
+                           doc="Whether the state carries a disturbance estimate (one more "
+                               "entry).")
     deadline = property(lambda self: self._deadline, doc="Budget (s) of a solve, or None.")
 
     def __repr__(self) -> str:
