@@ -194,14 +194,16 @@ def plant_scales(plant) -> tuple[float, float, float]:
 
     Parameters
     ----------
-    plant : Mechanism
-        Any plant of the plant protocol with ``jacobians``.
+    plant : Mechanism or CartPole
+        Any plant of the plant protocol (its linearisation :func:`plant.linearize` at its
+        target, its geometry :meth:`link_points`).
 
     Returns
     -------
     (T, L, F) : (float, float, float)
     """
-    a, b = plant.jacobians(plant.target, 0.0)
+    sys = linearize(plant, s_eq=plant.target)
+    a, b = np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float)
     poles = np.linalg.eigvals(a)
     lam = float(np.max(poles.real)) if np.max(poles.real) > 0.0 else float(np.max(np.abs(poles)))
     if not (0.0 < lam < math.inf):
@@ -209,8 +211,8 @@ def plant_scales(plant) -> tuple[float, float, float]:
                          f"linearisation of {plant.name} at its target has only zero poles "
                          f"({poles.tolist()}); give Q and R explicitly")
     names = plant.angles or plant.coordinates
-    rows = [plant.state_index(f"{c}_dot") for c in names]
-    gain = float(np.linalg.norm(np.asarray(b, dtype=float).ravel()[rows]))
+    rows = [plant.state_index(c) + 1 for c in names]       # each velocity follows its coordinate
+    gain = float(np.linalg.norm(b.ravel()[rows]))
     if not (0.0 < gain < math.inf):
         raise ValueError(f"plant: the default weights need an input scale, and the input "
                          f"of {plant.name} moves none of {', '.join(names)} at the target; "

@@ -75,6 +75,10 @@ def test_the_derived_input_scale_of_a_cart_pole_is_its_weight():
         assert L == pytest.approx(p.l, rel=1e-15)
         D = (p.M + p.m) * (p.J + p.m * p.l ** 2) - (p.m * p.l) ** 2
         assert T == pytest.approx(math.sqrt(D / ((p.M + p.m) * p.m * p.g * p.l)), rel=1e-12)
+    # the hand-written cart-pole's model yields the same scales as its derivation
+    from plant import PAPER, CartPole
+
+    assert plant_scales(CartPole(PAPER)) == pytest.approx(plant_scales(cart_pole()), rel=1e-12)
 
 
 def test_angles_only_plants_have_no_position_scale_and_no_integral_weight():
