@@ -236,3 +236,17 @@ def test_offset_free_mpc_on_a_mechanism_cancels_a_known_constant_push():
     s = np.array([0.0, 0.0, 0.02, 0.0, 0.01, 0.0])
     assert MPC(mech, horizon=20, dt=0.02, settings=MPCSettings(offset_free=True))(0.0, s) \
         == pytest.approx(MPC(mech, horizon=20, dt=0.02)(0.0, s), abs=1e-9)
+
+
+@pytest.mark.slow
+def test_generated_rti_code_of_a_mechanism_is_the_same_controller():
+    """The RTI's generated C (sized by the mechanism's state, compiled once into the cache)
+    gives the forces of its CasADi functions over a closed loop, to round-off."""
+    mech = acrobot()
+    s0 = CASES["acrobot"][1]
+    runs = [simulate(mech, MPC(mech, horizon=10, dt=0.02,
+                               settings=MPCSettings(solver="rti", codegen=code)),
+                     s0, 1.0, integrator="rk4") for code in (False, True)]
+    assert all(tr.completed for tr in runs)
+    np.testing.assert_allclose(runs[1].u, runs[0].u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs[1].s, runs[0].s, rtol=0, atol=1e-9)

@@ -1,4 +1,5 @@
-"""The generic rollout harness: any :class:`controllers.Controller` on a :class:`plant.CartPole`.
+"""The generic rollout harness: any :class:`controllers.Controller` on a :class:`plant.CartPole`
+(or a :class:`plant.Mechanism`, stepped by its :class:`plant.Simulator`).
 
 The loop runs the closed loop's stages as :mod:`plant.simulator` describes them, each from
 its one home: the sensor (:meth:`plant.Sensor.measure`) on the state of its
