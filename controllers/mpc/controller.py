@@ -244,6 +244,32 @@ SWINGUP_OPTIONS = FrozenDict(horizon=60, dt=0.05, Q=(10.0, 1.0, 100.0, 1.0), R=1
                              x_max=3.0, settings=MPCSettings(retry=300))
 
 
+def prediction_substeps(dt, substeps=None) -> int:
+    """RK4 steps per sample of the MPC's prediction: ``substeps``, or by default
+    ``ceil(dt / MAX_SUBSTEP)`` (substeps of at most :data:`MAX_SUBSTEP`).
+
+    Parameters
+    ----------
+    dt : float
+        Sample time (s), > 0.
+    substeps : int or None
+        Given substeps (validated by :class:`MPCSettings`), or ``None`` for the default.
+
+    Returns
+    -------
+    int
+    """
+    dt = check_positive("dt", dt)
+    if substeps is not None:
+        return substeps
+    ns = math.ceil(min(dt / MAX_SUBSTEP, 1e9) - 1e-9)
+    if ns > MAX_SUBSTEPS:
+        raise ValueError(f"dt must be at most {MAX_SUBSTEPS * MAX_SUBSTEP:g} s (the "
+                         f"prediction's RK4 steps of at most {MAX_SUBSTEP} s, at most "
+                         f"{MAX_SUBSTEPS} a sample), got {dt!r}")
+    return max(1, ns)
+
+
 def _track_row(plant):
     """The state index of the coordinate ``x_ref`` and ``x_max`` apply to: the actuated one
     if it is a position (the cart), else the first position, else ``None`` (all angles)."""
@@ -357,15 +383,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._stop_at = math.inf          # _clock() time at which a solve is cut
         self._cut = False
         self._callback = None               # built with the NLP (it needs its sizes)
-        if substeps is None:
-            ns = math.ceil(min(dt / MAX_SUBSTEP, 1e9) - 1e-9)
-            if ns > MAX_SUBSTEPS:
-                raise ValueError(f"dt must be at most {MAX_SUBSTEPS * MAX_SUBSTEP:g} s (the "
-                                 f"prediction's RK4 steps of at most {MAX_SUBSTEP} s, at most "
-                                 f"{MAX_SUBSTEPS} a sample), got {dt!r}")
-            self._ns = ns = max(1, ns)
-        else:
-            self._ns = ns = substeps
+        self._ns = ns = prediction_substeps(dt, substeps)
         if self._N * ns > MAX_MODEL_STEPS:
             raise ValueError(f"horizon, substeps: horizon x substeps = {self._N * ns} model "
                              f"steps, more than the {MAX_MODEL_STEPS} an NLP is built with "

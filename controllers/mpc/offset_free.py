@@ -21,10 +21,9 @@ from __future__ import annotations
 from dataclasses import replace
 
 from plant import ENCODERS
-from plant.model import check_plant
 
 from controllers.estimators.ekf import EKFSettings, ExtendedKalmanFilter
-from controllers.mpc.controller import MPC, MPCSettings
+from controllers.mpc.controller import MPC, MPCSettings, prediction_substeps
 
 #: Default sample time (s) and horizon (steps): a 1 s window at 50 Hz. At the MPC's own 20 Hz
 #: the dead-zone mismatch of the model-mismatch scenario (twice the designed dry friction)
@@ -41,8 +40,9 @@ class OffsetFreeMPC(Observed):
 
     Parameters
     ----------
-    plant : CartPole
-        The design model of both parts.
+    plant : CartPole or Mechanism
+        The design model of both parts; a plant the filter (and its ``sensor``) cannot take
+        is refused by the filter, which is built first, before the NLP.
     sensor : plant.Sensor
         What the filter reads; default :data:`plant.ENCODERS`.
     dt : float
@@ -71,16 +71,17 @@ class OffsetFreeMPC(Observed):
 
     def __init__(self, plant, sensor=ENCODERS, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
                  QD=None, **mpc_options):
-        check_plant(plant)
         settings = mpc_options.pop("settings", None)
         if settings is None:
             settings = MPCSettings()
         elif not isinstance(settings, MPCSettings):
             raise TypeError(f"settings must be an MPCSettings, got {type(settings).__name__}")
         mpc_options.setdefault("horizon", OFFSET_FREE_HORIZON)
-        mpc = MPC(plant, dt=dt, settings=replace(settings, offset_free=True), **mpc_options)
+        # the filter first: it checks the plant and the sensor in moments, the NLP takes
+        # seconds to build; both predict with the MPC's substeps
         ekf = ExtendedKalmanFilter(plant, sensor, dt, QN, RN, settings=EKFSettings(
-            substeps=mpc.substeps, disturbance=True, QD=QD))
+            substeps=prediction_substeps(dt, settings.substeps), disturbance=True, QD=QD))
+        mpc = MPC(plant, dt=dt, settings=replace(settings, offset_free=True), **mpc_options)
         super().__init__(mpc, ekf)
 
     sensor = property(lambda self: self._est.sensor, doc="The sensor the filter reads.")
