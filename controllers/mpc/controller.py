@@ -10,7 +10,17 @@ Optimal control problem (multiple shooting, ``casadi.SX``), solved at every samp
 with ``r = [x_ref, 0, 0, 0]``. ``Phi`` is ``substeps`` steps of the plant's own RK4
 (:meth:`plant.CartPole.casadi_step`, the same source as the compiled rollout step) on its
 *frictionless* part (:func:`plant.linearization.frictionless`: dry friction removed, viscous ``b``
-kept). The decision variable is the *net* force ``F`` on the cart; the dry friction is
+kept).
+
+Any plant of the plant protocol is taken the same way: a :class:`plant.Mechanism`'s state
+has ``n_states`` entries, ``Phi`` is its own :meth:`~plant.Mechanism.casadi_step` (the step its
+compiled code is generated from; its dissipation is smooth, so there is no dry friction to
+invert and ``F`` is its input), ``r`` is its ``target`` with ``x_ref`` added on its track
+coordinate (the actuated coordinate if it is a position, else its first position; a
+mechanism of angles only takes neither ``x_ref`` nor ``x_max``), every angle of the
+measurement is wrapped to within half a turn of its target, and the default weights and
+force bound come from the plant's own scales (:func:`controllers.lqr.default_weights`,
+:func:`default_force_limit`). The decision variable is the *net* force ``F`` on the cart; the dry friction is
 inverted exactly afterwards (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the
 paper's dead zone), so ``F_max = force_limit - c`` keeps ``|u| <= force_limit``. ``P`` is the
 discrete Riccati solution (python-control ``dlqr`` on the ZOH discretisation of the
@@ -18,7 +28,7 @@ linearisation), so near upright with inactive constraints the first move is the 
 law with the same ``Q``, ``R``, ``dt``.
 
 The NLP is built once in ``__init__``; each call sets the measured state (its angle wrapped to
-``[-pi, pi)``), ``x_ref`` and the previous force as parameters and warm-starts from the
+``[-pi, pi)`` about the target), ``x_ref`` and the previous force as parameters and warm-starts from the
 previous solution shifted one sample (primal and both multipliers; the new last stage is the
 LQR law applied to the old last state).
 """
@@ -37,14 +47,16 @@ from plant import discretize, linearize
 from plant.disturbances import FrozenDict
 from plant.validation import (check_bool, check_choice, check_int, check_options, check_positive,
                               check_real, check_state)
-from plant.model import check_plant
+from plant.mechanisms.lagrangian import Mechanism
+from plant.model import CartPole, check_plant
+from plant.params import PlantParams
 from plant.linearization import frictionless
 
 from controllers.mpc import codegen as _codegen
 from controllers.mpc.nlp import NlpSolvers, _DeadlineCallback
 from controllers.mpc.rti import RealTimeIteration
 from controllers.friction import FrictionCompensation
-from controllers.lqr import _check_q, _check_r, default_weights
+from controllers.lqr import _check_q, _check_r, default_weights, plant_scales
 from controllers.pid import wrap_angle
 
 SOLVERS = ("sqp", "ipopt", "rti")
@@ -75,21 +87,28 @@ DEFAULT_MARGIN = 0.01
 DEADLINE_QP_ITER = 50
 
 
-def default_force_limit(params) -> float:
-    """Force bound the MPC plans with: the plant's ``force_limit``, or ``(M+m) g`` (the
-    plant's weight, as a force) when the plant has none.
+def default_force_limit(plant) -> float:
+    """Force bound the MPC plans with: the plant's ``force_limit``, or, when it has none,
+    its input scale ``F`` of :func:`controllers.lqr.default_weights` (a cart-pole's weight
+    ``(M+m) g`` as a force; a mechanism's ``lambda^2 / |b|``, the input that accelerates its
+    angles by ``1 rad / T^2``: :func:`controllers.lqr.plant_scales`).
 
     Parameters
     ----------
-    params : PlantParams
+    plant : CartPole or PlantParams or Mechanism
 
     Returns
     -------
     float
     """
-    if math.isfinite(params.force_limit):
-        return params.force_limit
-    return params.total_mass * params.g
+    if isinstance(plant, PlantParams) or isinstance(plant, CartPole):
+        params = plant if isinstance(plant, PlantParams) else plant.params
+        if math.isfinite(params.force_limit):
+            return params.force_limit
+        return params.total_mass * params.g
+    if math.isfinite(plant.force_limit):
+        return plant.force_limit
+    return plant_scales(plant)[2]
 
 
 @dataclass(frozen=True)
@@ -139,14 +158,16 @@ class MPCSettings:
         does not know is a ``ValueError`` with CasADi's error as its cause.
     offset_free : bool
         Offset-free MPC (``"sqp"`` and ``"ipopt"``): the controller is handed ``[x, x_dot,
-        theta, theta_dot, d]``, with ``d`` an estimate of a constant force (N) acting on the
-        cart beside the actuator (e.g. from :class:`controllers.ExtendedKalmanFilter` with
+        theta, theta_dot, d]`` (a mechanism's state and ``d``), with ``d`` an estimate of a
+        constant force (N) acting on the cart (a mechanism's actuated coordinate) beside the
+        actuator (e.g. from :class:`controllers.ExtendedKalmanFilter` with
         ``disturbance=True``; :class:`controllers.OffsetFreeMPC` composes the two). ``d`` is a
         parameter of the NLP: the prediction steps the plant's own model under ``F_k + d``,
         and the force is weighted about its steady-state target, ``R (F_k + d)^2``, so that a
         constant ``d`` leaves no steady-state error. ``d`` acts before the dry friction (as
         the harness adds a disturbance), so the dead zone is inverted on the cart's whole
-        force: ``u = comp(F + d) - d``. A 4-entry state means ``d = 0``.
+        force: ``u = comp(F + d) - d``. A state without ``d`` (4 entries, or ``n_states``)
+        means ``d = 0``.
     deadline : float or None
         Wall-clock budget (s) of one call's optimisation. ``"sqp"``: a CasADi iteration
         callback stops the SQP once the clock passes the deadline (checked after every
@@ -223,29 +244,69 @@ SWINGUP_OPTIONS = FrozenDict(horizon=60, dt=0.05, Q=(10.0, 1.0, 100.0, 1.0), R=1
                              x_max=3.0, settings=MPCSettings(retry=300))
 
 
-class MPC(RealTimeIteration, NlpSolvers):
-    """Nonlinear MPC of the cart-pole (multiple shooting, CasADi, warm-started).
+def prediction_substeps(dt, substeps=None) -> int:
+    """RK4 steps per sample of the MPC's prediction: ``substeps``, or by default
+    ``ceil(dt / MAX_SUBSTEP)`` (substeps of at most :data:`MAX_SUBSTEP`).
 
     Parameters
     ----------
-    plant : CartPole
-        Model and limits; only its parameters are kept (the frictionless part is the
-        prediction model, the friction is inverted, module notes).
+    dt : float
+        Sample time (s), > 0.
+    substeps : int or None
+        Given substeps (validated by :class:`MPCSettings`), or ``None`` for the default.
+
+    Returns
+    -------
+    int
+    """
+    dt = check_positive("dt", dt)
+    if substeps is not None:
+        return substeps
+    ns = math.ceil(min(dt / MAX_SUBSTEP, 1e9) - 1e-9)
+    if ns > MAX_SUBSTEPS:
+        raise ValueError(f"dt must be at most {MAX_SUBSTEPS * MAX_SUBSTEP:g} s (the "
+                         f"prediction's RK4 steps of at most {MAX_SUBSTEP} s, at most "
+                         f"{MAX_SUBSTEPS} a sample), got {dt!r}")
+    return max(1, ns)
+
+
+def _track_row(plant):
+    """The state index of the coordinate ``x_ref`` and ``x_max`` apply to: the actuated one
+    if it is a position (the cart), else the first position, else ``None`` (all angles)."""
+    if plant.actuated in plant.positions:
+        return plant.state_index(plant.actuated)
+    if plant.positions:
+        return plant.state_index(plant.positions[0])
+    return None
+
+
+class MPC(RealTimeIteration, NlpSolvers):
+    """Nonlinear MPC of the cart-pole or any mechanism (multiple shooting, CasADi,
+    warm-started).
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+        Model and limits; only its model is kept (a cart-pole's frictionless part is the
+        prediction model and its friction is inverted; a mechanism's own step; module
+        notes).
     horizon : int
         Number of samples ``N``, in 1..:data:`MAX_HORIZON`.
     dt : float
         Sample time (s), > 0; the harness calls the controller every ``dt`` (it must be a
         whole multiple of the plant step).
-    Q : array_like (4, 4) or (4,) or None
-        State weight (symmetric positive semi-definite); default
+    Q : array_like (n, n) or (n,) or None
+        State weight (symmetric positive semi-definite, ``n = plant.n_states``); default
         :func:`controllers.lqr.default_weights`.
     R : float or array_like (1, 1) or None
         Weight of the net force, > 0; default :func:`controllers.lqr.default_weights`.
     x_max : float or None
         Track half-length (m), > ``margin``: ``|x| <= x_max - margin`` at every prediction
-        node after the first and at every integrator substep. ``None``: no track limit.
+        node after the first and at every integrator substep (``x``: a mechanism's track
+        coordinate, module notes). ``None``: no track limit.
     x_ref : float
-        Cart position to hold (m); settable later through :attr:`x_ref`.
+        Cart position to hold (m), added to the target's; settable later through
+        :attr:`x_ref`.
     settings : MPCSettings or None
         The solver and its limits (solver, generated code, substeps, iterations, retry,
         deadline, force and rate limits, offset-free form); default ``MPCSettings()``.
@@ -287,7 +348,9 @@ class MPC(RealTimeIteration, NlpSolvers):
 
     def __init__(self, plant, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, Q=None, R=None, *,
                  x_max=None, x_ref=0.0, settings=None):
-        check_plant(plant)
+        mech = isinstance(plant, Mechanism)
+        if not mech:
+            check_plant(plant)
         if settings is None:
             settings = MPCSettings()
         elif not isinstance(settings, MPCSettings):
@@ -297,12 +360,19 @@ class MPC(RealTimeIteration, NlpSolvers):
         force_limit, margin, retry = settings.force_limit, settings.margin, settings.retry
         deadline, qp_max_iter, offset_free = (settings.deadline, settings.qp_max_iter,
                                               settings.offset_free)
-        p = plant.params
+        self._n = n = plant.n_states
+        self._angle_rows = tuple(plant.state_index(a) for a in plant.angles)
+        self._target = plant.target
+        self._target.setflags(write=False)
+        self._track_row = _track_row(plant)
         self._N = check_int("horizon", horizon, 1, MAX_HORIZON)
         self._dt = dt = check_positive("dt", dt)
-        q_def, r_def, _ = default_weights(p)
-        self._Q = q_def if Q is None else _check_q(Q, 4)
-        self._R = r_def if R is None else _check_r(R)
+        self._Q = None if Q is None else _check_q(Q, n)
+        self._R = None if R is None else _check_r(R)
+        if self._Q is None or self._R is None:
+            q_def, r_def, _ = default_weights(plant)
+            self._Q = q_def if self._Q is None else self._Q
+            self._R = r_def if self._R is None else self._R
         self._solver_name = solver
         self._codegen = settings.codegen
         self._offset_free = offset_free
@@ -313,15 +383,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._stop_at = math.inf          # _clock() time at which a solve is cut
         self._cut = False
         self._callback = None               # built with the NLP (it needs its sizes)
-        if substeps is None:
-            ns = math.ceil(min(dt / MAX_SUBSTEP, 1e9) - 1e-9)
-            if ns > MAX_SUBSTEPS:
-                raise ValueError(f"dt must be at most {MAX_SUBSTEPS * MAX_SUBSTEP:g} s (the "
-                                 f"prediction's RK4 steps of at most {MAX_SUBSTEP} s, at most "
-                                 f"{MAX_SUBSTEPS} a sample), got {dt!r}")
-            self._ns = ns = max(1, ns)
-        else:
-            self._ns = ns = substeps
+        self._ns = ns = prediction_substeps(dt, substeps)
         if self._N * ns > MAX_MODEL_STEPS:
             raise ValueError(f"horizon, substeps: horizon x substeps = {self._N * ns} model "
                              f"steps, more than the {MAX_MODEL_STEPS} an NLP is built with "
@@ -329,14 +391,19 @@ class MPC(RealTimeIteration, NlpSolvers):
         if max_iter is None:
             max_iter = 200 if solver == "ipopt" else 30
         self._max_iter = max_iter
-        lim = default_force_limit(p) if force_limit is None else force_limit
+        lim = default_force_limit(plant) if force_limit is None else force_limit
         self._force_limit = lim
-        self._comp = FrictionCompensation(p)
+        # a mechanism's dissipation is smooth (in its model): no dry friction to invert
+        self._comp = FrictionCompensation(0.0 if mech else plant.params)
         c = self._comp.force
         if lim <= c:
             raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
         self._f_max = lim - c
         self._margin = DEFAULT_MARGIN if margin is None else margin
+        if self._track_row is None and (x_max is not None or x_ref != 0.0):
+            raise ValueError(f"x_max, x_ref: a track limit and a position set-point apply to "
+                             f"a position coordinate, and {plant.name} has none (coordinates "
+                             f"{', '.join(plant.coordinates)} are angles)")
         if x_max is not None:
             x_max = check_positive("x_max", x_max)
             if x_max <= self._margin:
@@ -349,24 +416,24 @@ class MPC(RealTimeIteration, NlpSolvers):
             self._qp_max_iter = DEADLINE_QP_ITER
         self._retry = (50 if retry else 0) if isinstance(retry, bool) else retry
         self._x_ref = check_real("x_ref", x_ref)
-        self._plant_name = p.name
+        self._plant_name = plant.name
 
         # terminal weight and fallback law: the discrete LQR on the ZOH model
         import control as ct
 
-        sysd = discretize(linearize(plant), dt)
+        sysd = discretize(linearize(plant, s_eq=self._target), dt)
         try:
             k, s, _ = ct.dlqr(sysd.A, sysd.B, self._Q, self._R)
         except Exception as exc:   # python-control / slycot raise several types
             raise ValueError(f"Q, R: no stabilising discrete LQR solution ({exc})") from exc
-        self._K = np.asarray(k, dtype=float).reshape(1, 4)
+        self._K = np.asarray(k, dtype=float).reshape(1, n)
         self._P = np.asarray(s, dtype=float)
         for arr in (self._K, self._P, self._Q, self._R):
             arr.setflags(write=False)
 
-        self._model = frictionless(plant)
+        self._model = plant if mech else frictionless(plant)
         self._step = self._model.casadi_step("rk4", dt / ns)
-        xs, fs = ca.SX.sym("s", 4), ca.SX.sym("u")
+        xs, fs = ca.SX.sym("s", n), ca.SX.sym("u")
         ds = [ca.SX.sym("d")] if offset_free else []
         fd = fs + ds[0] if offset_free else fs
         xk = xs
@@ -380,57 +447,77 @@ class MPC(RealTimeIteration, NlpSolvers):
         self.reset()
 
     # -- problem construction --------------------------------------------------------------
+    def _reference(self, x_ref):
+        """The reference state (CasADi): the target, ``x_ref`` added on the track's
+        position coordinate (a zero target entry is the symbol itself, not ``0 + x_ref``)."""
+        entries = []
+        for i, v in enumerate(self._target):
+            if i == self._track_row:
+                entries.append(x_ref if v == 0.0 else x_ref + float(v))
+            else:
+                entries.append(float(v))
+        return ca.vertcat(*entries)
+
+    def _state_bounds(self, xb):
+        """``(lower, upper)`` bounds of one node's state: ``+-xb`` on the track row."""
+        lo, hi = [-math.inf] * self._n, [math.inf] * self._n
+        if self._track_row is not None:
+            lo[self._track_row], hi[self._track_row] = -xb, xb
+        return lo, hi
+
     def _build(self):
-        N, ns = self._N, self._ns
+        N, ns, n = self._N, self._ns, self._n
         track = self._x_max is not None
         xb = (self._x_max - self._margin) if track else math.inf
         nt = (ns - 1) if track else 0
         nd = 1 if self._du_max is not None else 0
-        X = [ca.SX.sym(f"X{k}", 4) for k in range(N + 1)]
+        tr = self._track_row
+        X = [ca.SX.sym(f"X{k}", n) for k in range(N + 1)]
         F = [ca.SX.sym(f"F{k}") for k in range(N)]
-        # measured state (4), x_ref, previous net force[, the disturbance estimate]
-        par = ca.SX.sym("p", 7 if self._offset_free else 6)
-        ref = ca.vertcat(par[4], 0, 0, 0)
+        # measured state (n), x_ref, previous net force[, the disturbance estimate]
+        par = ca.SX.sym("p", n + 3 if self._offset_free else n + 2)
+        ref = self._reference(par[n])
         Q, R, P = ca.DM(self._Q), float(self._R[0, 0]), ca.DM(self._P)
         w, lbw, ubw = [], [], []
-        g, lbg, ubg = [X[0] - par[:4]], [0.0] * 4, [0.0] * 4
+        g, lbg, ubg = [X[0] - par[:n]], [0.0] * n, [0.0] * n
         J = 0
+        first_lo, first_hi = self._state_bounds(math.inf)
+        node_lo, node_hi = self._state_bounds(xb)
         for k in range(N):
             w += [X[k], F[k]]
-            xlo = -xb if k > 0 else -math.inf
-            lbw += [xlo, -math.inf, -math.inf, -math.inf, -self._f_max]
-            ubw += [-xlo, math.inf, math.inf, math.inf, self._f_max]
+            lbw += (node_lo if k > 0 else first_lo) + [-self._f_max]
+            ubw += (node_hi if k > 0 else first_hi) + [self._f_max]
             e = X[k] - ref
-            fk = F[k] + par[6] if self._offset_free else F[k]   # the force on the cart
+            fk = F[k] + par[n + 2] if self._offset_free else F[k]   # the actuator's force
             J += ca.bilin(Q, e, e) + R * fk ** 2
             xk = X[k]
             for j in range(ns):
                 xk = self._step(xk, fk)
                 if track and j < ns - 1:
-                    g.append(xk[0])
+                    g.append(xk[tr])
                     lbg.append(-xb)
                     ubg.append(xb)
             g.append(X[k + 1] - xk)
-            lbg += [0.0] * 4
-            ubg += [0.0] * 4
+            lbg += [0.0] * n
+            ubg += [0.0] * n
             if nd:
-                g.append(F[k] - (par[5] if k == 0 else F[k - 1]))
+                g.append(F[k] - (par[n + 1] if k == 0 else F[k - 1]))
                 lbg.append(-self._du_max * self._dt)
                 ubg.append(self._du_max * self._dt)
         w.append(X[N])
-        lbw += [-xb, -math.inf, -math.inf, -math.inf]
-        ubw += [xb, math.inf, math.inf, math.inf]
+        lbw += node_lo
+        ubw += node_hi
         e = X[N] - ref
         J += ca.bilin(P, e, e)
         self._w = ca.vertcat(*w)
         self._g = ca.vertcat(*g)
         # initial guess without a previous plan: the model under the saturated LQR law
-        s0, xr = ca.SX.sym("s0", 4), ca.SX.sym("xr")
+        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
         ds = [ca.SX.sym("d")] if self._offset_free else []
         xs, roll = s0, []
         K = ca.DM(self._K)
         for k in range(N):
-            e = xs - ca.vertcat(xr, 0, 0, 0)
+            e = xs - self._reference(xr)
             fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
             fk = ca.fmin(ca.fmax(fk, -self._f_max), self._f_max)
             roll += [xs, fk]
@@ -442,7 +529,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._block = nt + 4 + nd           # constraints per stage (after the first 4)
+        self._block = nt + n + nd           # constraints per stage (after the first n)
         self._nw = self._w.shape[0]
         if self._deadline is not None and self._solver_name != "rti":
             self._callback = _DeadlineCallback(self)
@@ -486,18 +573,21 @@ class MPC(RealTimeIteration, NlpSolvers):
             self._lam_cx = np.zeros(self._N)
             self._lam_ca = np.zeros(self._rlo.size)
         self._f_prev = 0.0
-        self._plan_states = np.full((self._N + 1, 4), np.nan)
+        self._plan_states = np.full((self._N + 1, self._n), np.nan)
         self._plan_inputs = np.full(self._N, np.nan)
         self._info.update(dict.fromkeys(INFO_KEYS, 0.0))
 
     def __call__(self, t: float, s) -> float:
-        if self._offset_free and np.size(s) == 5:
+        n = self._n
+        if self._offset_free and np.size(s) == n + 1:
             s = np.asarray(s, dtype=float).ravel()
-            self._d = check_real("s[4] (the disturbance estimate)", s[4])
-            s = s[:4]
-        s = check_state("s", s).copy()
-        s[2] = wrap_angle(s[2])
-        par = [s[0], s[1], s[2], s[3], self._x_ref, self._f_prev]
+            self._d = check_real(f"s[{n}] (the disturbance estimate)", s[n])
+            s = s[:n]
+        s = check_state("s", s, n).copy()
+        for i in self._angle_rows:       # each angle within half a turn of its target
+            c = self._target[i]
+            s[i] = wrap_angle(s[i]) if c == 0.0 else c + wrap_angle(s[i] - c)
+        par = [*s, self._x_ref, self._f_prev]
         par = np.array(par + [self._d] if self._offset_free else par)
         self._cut = False
         if self._deadline is not None:     # the budget counts from the call's start
@@ -568,7 +658,11 @@ class MPC(RealTimeIteration, NlpSolvers):
         return status, f, iters, w_cost
 
     def _lqr_force(self, s) -> float:
-        e = np.array([s[0] - self._x_ref, s[1], wrap_angle(s[2]), s[3]])
+        e = np.asarray(s, dtype=float) - self._target
+        if self._track_row is not None:
+            e[self._track_row] -= self._x_ref
+        for i in self._angle_rows:
+            e[i] = wrap_angle(e[i])
         f = float(-(self._K @ e)[0])
         if self._offset_free:
             f -= self._d                     # cancel the estimated disturbance
@@ -583,7 +677,7 @@ class MPC(RealTimeIteration, NlpSolvers):
         return float(ev()[0][0])
 
     def _initial_guess(self, s):
-        """The shifted previous plan with its angles moved by whole turns to meet the new
+        """The shifted previous plan with each angle moved by whole turns to meet the new
         (wrapped) measurement, or else the prediction model rolled out under the (saturated)
         LQR law from the measured state."""
         self._guess_ok = False
@@ -593,31 +687,36 @@ class MPC(RealTimeIteration, NlpSolvers):
                 return np.array(self._lqr_rollout(s, self._x_ref, self._d)).ravel()
             return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
         w0 = self._guess.copy()
-        self._turns = turns = round((s[2] - w0[2]) / (2 * math.pi))
-        if turns:
-            w0[2::5] += 2 * math.pi * turns
-        w0[:4] = s
+        stride = self._n + 1
+        for i in self._angle_rows:
+            turns = round((s[i] - w0[i]) / (2 * math.pi))
+            if turns:
+                w0[i::stride] += 2 * math.pi * turns
+                self._turns += abs(turns)
+        w0[:self._n] = s
         self._guess_ok = True
         return w0
 
     def _store(self, w, lam_x, lam_g):
         """Keep the plan ``w`` and prepare the warm start: everything shifted one sample."""
-        N = self._N
-        stages = w[:5 * N].reshape(N, 5)
-        xN = w[5 * N:]
-        self._plan_states = np.vstack([stages[:, :4], xN])
-        self._plan_inputs = stages[:, 4].copy()
+        N, n = self._N, self._n
+        m = n + 1                           # one stage: the state and the force
+        stages = w[:m * N].reshape(N, m)
+        xN = w[m * N:]
+        self._plan_states = np.vstack([stages[:, :n], xN])
+        self._plan_inputs = stages[:, n].copy()
         fN = self._lqr_force(xN)
         x_next = self._step_sample(xN, fN)
-        shifted = np.concatenate([w[5:5 * N], [*xN, fN], x_next])
+        shifted = np.concatenate([w[m:m * N], [*xN, fN], x_next])
         self._guess = shifted
-        self._lam_x = np.concatenate([lam_x[5:5 * N], lam_x[5 * (N - 1):5 * N], lam_x[5 * N:]])
+        self._lam_x = np.concatenate([lam_x[m:m * N], lam_x[m * (N - 1):m * N],
+                                      lam_x[m * N:]])
         b = self._block
-        body = lam_g[4:]
-        nt = b - 4 - (1 if self._du_max is not None else 0)
+        body = lam_g[n:]
+        nt = b - n - (1 if self._du_max is not None else 0)
         # the new first node is the old second one: its multiplier (the costate) is that of
         # the old first continuity constraint, which has the same +I on that node
-        head = body[nt:nt + 4]
+        head = body[nt:nt + n]
         self._lam_g = np.concatenate([head, body[b:], body[-b:]])
         if self._plan_age is not None:
             self._plan_age += 1
@@ -653,8 +752,8 @@ class MPC(RealTimeIteration, NlpSolvers):
 
     @property
     def predicted_states(self) -> np.ndarray:
-        """States of the last plan, (N+1, 4), angles wrapped as the measurement (NaN before
-        the first successful plan)."""
+        """States of the last plan, (N+1, n_states), angles wrapped as the measurement (NaN
+        before the first successful plan)."""
         return self._plan_states.copy()
 
     @property
@@ -677,12 +776,14 @@ class MPC(RealTimeIteration, NlpSolvers):
     force_limit = property(lambda self: self._force_limit, doc="Actuator bound (N).")
     net_force_limit = property(lambda self: self._f_max,
                                doc="Bound of the planned net force (N), limit minus friction.")
-    Q = property(lambda self: self._Q, doc="State weight (4, 4).")
+    Q = property(lambda self: self._Q, doc="State weight (n_states, n_states).")
     R = property(lambda self: self._R, doc="Input weight (1, 1).")
     P = property(lambda self: self._P, doc="Terminal weight: the discrete Riccati solution.")
-    K = property(lambda self: self._K, doc="Discrete LQR gain (1, 4) of the same Q, R, dt.")
+    K = property(lambda self: self._K,
+                 doc="Discrete LQR gain (1, n_states) of the same Q, R, dt.")
     offset_free = property(lambda self: self._offset_free,
-                           doc="Whether the state carries a disturbance estimate (5 entries).")
+                           doc="Whether the state carries a disturbance estimate (one more "
+                               "entry).")
     deadline = property(lambda self: self._deadline, doc="Budget (s) of a solve, or None.")
 
     def __repr__(self) -> str:
