@@ -18,13 +18,15 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from analysis.evaluation.coordinates import Coordinates, angle_error, is_cart_pole
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, wrap as _wrap
 
 __all__ = ["Metrics", "compute_metrics", "time_to_balance", "WEIGHTINGS",
            "quadratic_cost", "time_saturated", "COST_Q", "COST_R", "describe_cost",
            "error_measure", "ERROR_MEASURES", "rmse_from_sums", "mae_from_sums",
-           "ise_from_sums", "iae_from_sums", "itae_from_sums"]
+           "ise_from_sums", "iae_from_sums", "itae_from_sums", "CoordinateMetrics",
+           "coordinate_metrics", "cost_weights"]
 
 #: State weights of the comparison's common cost :func:`quadratic_cost`, on ``[x, x_dot,
 #: theta, theta_dot]``: Bryson's rule with 1 m of cart, 1 m/s, 0.1 rad of rod and 1 rad/s as
@@ -198,7 +200,8 @@ class Metrics:
         return asdict(self)
 
 
-def time_to_balance(traj: Trajectory, tolerance: float = BALANCE_TOLERANCE) -> float:
+def time_to_balance(traj: Trajectory, tolerance: float = BALANCE_TOLERANCE,
+                    coordinates: Coordinates | None = None) -> float:
     """The first time after which ``|theta|`` (wrapped to ``[-pi, pi)``) stays strictly
     below ``tolerance`` to the end of the run: the comparison's settling time, on the same
     band as the success test (``inf`` if the last state is outside it, or the run stopped
@@ -210,19 +213,28 @@ def time_to_balance(traj: Trajectory, tolerance: float = BALANCE_TOLERANCE) -> f
     traj : Trajectory
     tolerance : float
         Band (rad), default :data:`analysis.evaluation.verdict.BALANCE_TOLERANCE`.
+    coordinates : analysis.evaluation.coordinates.Coordinates or None
+        On a plant other than the cart-pole, the band holds every angle's wrapped deviation
+        from its target (:func:`analysis.evaluation.coordinates.angle_error`), as the
+        verdict judges it.
     """
     if not isinstance(traj, Trajectory):
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
     if not traj.completed:
         return math.inf
-    outside = np.nonzero(~(np.abs(_wrap(traj.s[:, 2])) < tolerance))[0]
+    if coordinates is not None and not is_cart_pole(coordinates):
+        error = angle_error(traj.s, coordinates)
+    else:
+        error = np.abs(_wrap(traj.s[:, 2]))
+    outside = np.nonzero(~(error < tolerance))[0]
     if outside.size == 0:
         return float(traj.t[0])
     last = outside[-1]
     return math.inf if last == traj.s.shape[0] - 1 else float(traj.t[last + 1])
 
 
-def quadratic_cost(traj: Trajectory, Q=COST_Q, R: float = COST_R) -> float:
+def quadratic_cost(traj: Trajectory, Q=COST_Q, R: float = COST_R,
+                   coordinates: Coordinates | None = None) -> float:
     """The common cost ``J = sum_k (s_k' Q s_k + R u_{k-1}^2) dt`` over k = 1..N, the
     rectangle rule of ``integral of s'Qs + R u^2 dt`` on the same samples as the paper's
     errors (theta wrapped to ``[-pi, pi)``; ``u`` the applied force).
@@ -230,10 +242,14 @@ def quadratic_cost(traj: Trajectory, Q=COST_Q, R: float = COST_R) -> float:
     Parameters
     ----------
     traj : Trajectory
-    Q : sequence of 4 floats
-        Diagonal state weights (default :data:`COST_Q`).
+    Q : sequence of floats
+        Diagonal state weights, one per state (default :data:`COST_Q`; a mechanism's from
+        :func:`cost_weights`).
     R : float
         Force weight (default :data:`COST_R`).
+    coordinates : analysis.evaluation.coordinates.Coordinates or None
+        On a plant other than the cart-pole, ``s`` is the deviation from the target, each
+        angle's wrapped.
 
     Returns
     -------
@@ -243,13 +259,18 @@ def quadratic_cost(traj: Trajectory, Q=COST_Q, R: float = COST_R) -> float:
     """
     if not isinstance(traj, Trajectory):
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
+    n_states = traj.s.shape[1]
     q = np.asarray(Q, dtype=float)
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.any(q < 0):
-        raise ValueError(f"Q must be 4 finite weights >= 0, got {Q!r}")
+    if q.shape != (n_states,) or not np.all(np.isfinite(q)) or np.any(q < 0):
+        raise ValueError(f"Q must be {n_states} finite weights >= 0, got {Q!r}")
     if not (isinstance(R, (int, float)) and math.isfinite(R) and R >= 0):
         raise ValueError(f"R must be a finite weight >= 0, got {R!r}")
     if not traj.completed or traj.n_steps == 0:
         return math.nan
+    if coordinates is not None and not is_cart_pole(coordinates):
+        s = np.stack([coordinates.deviation(traj.s[1:], name)
+                      for name in coordinates.state_names], axis=1)
+        return float((np.sum(s * s * q) + R * np.sum(traj.u * traj.u)) * traj.dt)
     s = np.array(traj.s[1:], dtype=float)
     s[:, 2] = _wrap(s[:, 2])
     return float((np.sum(s * s * q) + R * np.sum(traj.u * traj.u)) * traj.dt)
@@ -357,3 +378,119 @@ def _metrics(traj, th, u, dt, t, a, n, overshoot) -> Metrics:
         final_theta=float(traj.s[-1, 2]),
         success=traj.completed,
     )
+
+
+def cost_weights(coordinates: Coordinates, force_limit: float,
+                 weighting: str = "common") -> tuple:
+    """The weights ``(Q, R)`` of :func:`quadratic_cost` on a plant's named coordinates, by
+    the rule :data:`COST_Q` and :data:`COST_R` follow for the cart-pole: Bryson's rule with
+    0.1 rad of every angle, 1 m of every position and 1 unit/s of every velocity costing 1
+    per second, and a fifth of the actuator's limit held for 1 s costing 1 (100 N of the
+    paper's 500 N; :data:`COST_R` for an unlimited actuator). On the cart-pole's coordinates
+    this is :data:`WEIGHTINGS` itself.
+
+    Parameters
+    ----------
+    coordinates : analysis.evaluation.coordinates.Coordinates
+    force_limit : float
+        The plant's input limit (> 0, may be inf).
+    weighting : str
+        A key of :data:`WEIGHTINGS`: ``"cart x10"`` weights every position and its velocity
+        ten times, ``"force x10"`` the input ten times.
+
+    Returns
+    -------
+    tuple
+        ``(Q, R)``, ``Q`` one weight per state.
+    """
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}; got "
+                         f"{weighting!r}")
+    if is_cart_pole(coordinates):
+        return WEIGHTINGS[weighting]
+    if not (isinstance(force_limit, (int, float)) and force_limit > 0):
+        raise ValueError(f"force_limit must be > 0, got {force_limit!r}")
+    cart = 10.0 if weighting == "cart x10" else 1.0
+    q = []
+    for name in coordinates.state_names:
+        coord = name[:-4] if name.endswith("_dot") and name[:-4] in coordinates.coordinates \
+            else name
+        if name == coord and coord in coordinates.angles:
+            q.append(100.0)
+        else:
+            q.append(cart if coord in coordinates.positions else 1.0)
+    r = COST_R if not math.isfinite(force_limit) else (5.0 / force_limit) ** 2
+    return tuple(q), (10.0 * r if weighting == "force x10" else r)
+
+
+@dataclass(frozen=True)
+class CoordinateMetrics:
+    """Measures of one named coordinate's deviation from its target over a run (an angle's
+    wrapped to ``[-pi, pi)``), on the samples ``s[1:]`` as the paper's errors.
+
+    Attributes
+    ----------
+    name : str
+        The coordinate.
+    kind : str
+        ``"angle"`` (rad) or ``"position"`` (m).
+    rms : float
+        Root-mean-square deviation.
+    iae : float
+        Integral of the absolute deviation, ``sum |e_k| dt``.
+    max_abs : float
+        Largest ``|e|`` over the run.
+    tail_max_abs : float
+        Largest ``|e|`` over the closing :data:`analysis.evaluation.verdict.BALANCE_WINDOW`.
+    final : float
+        The deviation at the last state.
+    """
+
+    name: str
+    kind: str
+    rms: float
+    iae: float
+    max_abs: float
+    tail_max_abs: float
+    final: float
+
+
+def coordinate_metrics(traj: Trajectory, coordinates: Coordinates) -> tuple:
+    """:class:`CoordinateMetrics` of every named coordinate of a run, in state order. On
+    the cart-pole, ``theta``'s ``rms`` and ``iae`` are :class:`Metrics`' ``rmse`` and
+    ``iae``.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    coordinates : analysis.evaluation.coordinates.Coordinates
+        Of the plant the run was made on (its number of states).
+
+    Returns
+    -------
+    tuple of CoordinateMetrics
+    """
+    from analysis.evaluation.verdict import balance_window_start
+
+    if not isinstance(traj, Trajectory):
+        raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
+    if not isinstance(coordinates, Coordinates):
+        raise TypeError(f"coordinates must be a Coordinates, got {type(coordinates).__name__}")
+    if traj.s.shape[1] != coordinates.n_states:
+        raise ValueError(f"traj has {traj.s.shape[1]} states, but {coordinates.plant} has "
+                         f"{coordinates.n_states}")
+    if traj.n_steps == 0:
+        raise ValueError("traj has no steps to measure")
+    start = balance_window_start(traj.n_steps, traj.dt)
+    out = []
+    for name in coordinates.coordinates:
+        e = coordinates.deviation(traj.s, name)
+        after = e[1:]
+        out.append(CoordinateMetrics(
+            name=name, kind="angle" if name in coordinates.angles else "position",
+            rms=float(np.sqrt(np.sum(after * after) / after.size)),
+            iae=float(np.sum(np.abs(after)) * traj.dt),
+            max_abs=float(np.max(np.abs(e))),
+            tail_max_abs=float(np.max(np.abs(e[start:]))),
+            final=float(e[-1])))
+    return tuple(out)

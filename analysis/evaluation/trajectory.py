@@ -29,8 +29,10 @@ class Trajectory:
     ----------
     t : ndarray, shape (N+1,)
         Sample times, ``t[0] = 0``.
-    s : ndarray, shape (N+1, 4)
-        States ``[x, x_dot, theta, theta_dot]``, including the initial state ``s[0]``.
+    s : ndarray, shape (N+1, n_states)
+        States ``[x, x_dot, theta, theta_dot]`` (a mechanism's in the order of its
+        ``state_names``: each coordinate followed by its velocity), including the initial
+        state ``s[0]``.
     u : ndarray, shape (N,)
         Force applied by the actuator during step k (after saturation, before friction).
     info : Mapping[str, ndarray]
@@ -66,9 +68,12 @@ class Trajectory:
 
     def __post_init__(self):
         t, s, u = _frozen(self.t, "t"), _frozen(self.s, "s"), _frozen(self.u, "u")
-        if t.ndim != 1 or s.shape != (t.size, 4) or u.shape != (t.size - 1,):
+        # a state interleaves each coordinate with its velocity: an even, positive length
+        if t.ndim != 1 or s.ndim != 2 or s.shape[0] != t.size or s.shape[1] < 2 \
+                or s.shape[1] % 2 or u.shape != (t.size - 1,):
             raise ValueError(f"inconsistent shapes: t {t.shape}, s {s.shape}, u {u.shape}; "
-                             "need (N+1,), (N+1, 4), (N,)")
+                             "need (N+1,), (N+1, n_states) with n_states = 2 per "
+                             "coordinate, (N,)")
         dt = check_positive("dt", self.dt)
         completed = check_bool("completed", self.completed)
         if not isinstance(self.message, str):

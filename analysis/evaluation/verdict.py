@@ -41,12 +41,14 @@ import numpy as np
 
 from plant.validation import check_positive
 
+from analysis.evaluation.coordinates import is_cart_pole
+
 __all__ = ["Criterion", "DEFAULT_CRITERION", "Verdict", "success", "judge", "success_mask",
            "failure_masks", "tail_max_abs_theta", "describe", "balance_window_start",
            "BALANCE_TOLERANCE", "BALANCE_WINDOW", "DEFAULT_TRACK", "wrap", "limit_cycle",
            "LIMIT_CYCLE_BOUND", "LIMIT_CYCLE_SPAN", "paper_only_reason", "SETTLED_SPEED",
            "end_speed", "MARGINAL_FRACTION", "Margin", "margins", "is_marginal",
-           "limit_cycle_amplitude", "LIMIT_CYCLE_FLOOR"]
+           "limit_cycle_amplitude", "LIMIT_CYCLE_FLOOR", "coordinate_inputs"]
 
 #: |theta| (rad, wrapped) the rod must stay below over the last :data:`BALANCE_WINDOW` s.
 BALANCE_TOLERANCE = 0.01
@@ -197,7 +199,8 @@ def _judges_cart(criterion: Criterion) -> bool:
 
 
 def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: float,
-          end_speed: float, criterion: Criterion = DEFAULT_CRITERION) -> Verdict:
+          end_speed: float, criterion: Criterion = DEFAULT_CRITERION, *,
+          names: tuple = ("theta", "cart", "x")) -> Verdict:
     """The rule itself, on its inputs.
 
     Parameters
@@ -214,6 +217,10 @@ def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: f
         The cart's mean speed (m/s) over the closing window (:func:`end_speed`; read only
         when completed).
     criterion : Criterion
+    names : tuple of 3 str
+        How the reasons name the angle, the settling coordinate and the position (the
+        cart-pole's ``theta``, ``cart`` and ``x``; on a mechanism the worst angle's deviation,
+        the actuated coordinate and the worst position, :func:`success`).
 
     Returns
     -------
@@ -221,19 +228,20 @@ def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: f
         ``reason`` names every test that failed (``"balanced"`` on success), each with its
         value and limit to four significant figures (0.01003 is not printed "0.0100").
     """
+    angle, cart, position = names
     reasons = []
     if not completed:
         reasons.append(message)
     else:
         if not tail_max_abs_theta < criterion.tolerance:
-            reasons.append(f"not balanced: max |theta| = {tail_max_abs_theta:.4g} rad in the "
+            reasons.append(f"not balanced: max |{angle}| = {tail_max_abs_theta:.4g} rad in the "
                            f"last {criterion.window:g} s (needs < {criterion.tolerance:g})")
         if _judges_cart(criterion) and not end_speed < criterion.settled_speed:
-            reasons.append(f"cart not settled: {end_speed:.4g} m/s (needs < "
+            reasons.append(f"{cart} not settled: {end_speed:.4g} m/s (needs < "
                            f"{criterion.settled_speed:g})")
     track = criterion.track
     if track is not None and max_abs_x > track:
-        reasons.append(f"left the track: max |x| = {max_abs_x:.4g} m > {track:g} m")
+        reasons.append(f"left the track: max |{position}| = {max_abs_x:.4g} m > {track:g} m")
     return Verdict(not reasons, "; ".join(reasons) if reasons else "balanced")
 
 
@@ -502,7 +510,7 @@ def is_marginal(tests, fraction: float = MARGINAL_FRACTION) -> bool:
 
 
 def success(traj, track: float | None = None, *, criterion: Criterion | None = None,
-            dead_zone: float = 0.0) -> Verdict:
+            dead_zone: float = 0.0, coordinates=None) -> Verdict:
     """The toolkit's one definition of a successful run, on a recorded trajectory.
 
     Parameters
@@ -516,6 +524,16 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
     dead_zone : float
         The plant's dry-friction dead zone (N), named in a limit cycle's reason
         (:func:`limit_cycle`).
+    coordinates : analysis.evaluation.coordinates.Coordinates or None
+        What the state's columns are (:func:`analysis.evaluation.coordinates.coordinates_of`
+        of the plant); ``None`` or the cart-pole's: the cart-pole's rule as below. On another
+        plant the same rule (:func:`judge`) reads every named coordinate: *balanced* when
+        every angle's wrapped deviation from its target stays below the tolerance over the
+        window (the reason names the worst angle), *settled* when the actuated coordinate
+        is a position whose mean speed over the window is below the limit (an actuated
+        angle is judged as an angle), and *on the track* when every position coordinate
+        keeps ``|q| <= track`` throughout; a plant without positions has no track (the
+        verdict judges its angles alone).
 
     Returns
     -------
@@ -537,6 +555,8 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
     if not isinstance(traj, Trajectory):
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
     crit = _criterion(criterion, track)
+    if coordinates is not None and not is_cart_pole(coordinates):
+        return _success_on(traj, crit, coordinates)
     tail = tail_max_abs_theta(traj, window=crit.window) if traj.completed else math.nan
     speed = end_speed(traj, window=crit.window) if traj.completed else math.nan
     x_max = float(np.max(np.abs(traj.s[:, 0]))) if crit.track is not None else math.nan
@@ -552,6 +572,66 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
             pieces = verdict.reason.split("; ")
             pieces[0] = "not balanced: " + cycle
             return Verdict(False, "; ".join(pieces))
+    return verdict
+
+
+def coordinate_inputs(traj, coordinates, window: float = BALANCE_WINDOW) -> dict:
+    """The graded inputs of the verdict on a plant's named coordinates (see :func:`success`):
+    ``tail`` (the largest wrapped angle deviation over the closing window) and ``angle`` (whose),
+    ``max_abs_x`` (the largest ``|q|`` of a position coordinate over the run) and
+    ``position`` (whose), ``end_speed`` (the actuated position's mean speed over the window,
+    :func:`end_speed` on its column; NaN when the actuated coordinate is an angle).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    coordinates : analysis.evaluation.coordinates.Coordinates
+    window : float
+        Length of the closing window (s).
+
+    Returns
+    -------
+    dict
+    """
+    from analysis.evaluation.coordinates import worst
+
+    if traj.s.shape[1] != coordinates.n_states:
+        raise ValueError(f"traj has {traj.s.shape[1]} states, but {coordinates.plant} has "
+                         f"{coordinates.n_states} ({', '.join(coordinates.state_names)})")
+    n = traj.n_steps
+    out = {"tail": math.nan, "angle": "", "max_abs_x": math.nan, "position": "",
+           "end_speed": math.nan}
+    if traj.completed:
+        tail, angle = worst(traj.s[balance_window_start(n, traj.dt, window):], coordinates,
+                            coordinates.angles)
+        out.update(tail=0.0 if math.isnan(tail) else tail, angle=angle)
+        if coordinates.settles:
+            j = balance_window_start(n, traj.dt, window) - 1
+            col = coordinates.index(coordinates.actuated)
+            out["end_speed"] = (0.0 if n <= j else
+                                float(abs(traj.s[n, col] - traj.s[j, col]) / ((n - j) * traj.dt)))
+    for name in coordinates.positions:
+        v = float(np.max(np.abs(traj.s[:, coordinates.index(name)])))
+        if math.isnan(out["max_abs_x"]) or v > out["max_abs_x"]:
+            out.update(max_abs_x=v, position=name)
+    return out
+
+
+def _success_on(traj, crit: Criterion, coords) -> Verdict:
+    """:func:`success` on a plant's named coordinates (not the cart-pole's)."""
+    if not coords.positions:            # nothing runs on a track: the angles alone
+        crit = Criterion(crit.tolerance, crit.window, None, crit.settled_speed)
+    elif not coords.settles:            # an actuated angle is judged as an angle
+        crit = Criterion(crit.tolerance, crit.window, crit.track, math.inf)
+    got = coordinate_inputs(traj, coords, crit.window)
+    angle = coords.label(got["angle"]) if got["angle"] else "angle"
+    names = (angle, coords.actuated, got["position"] or "x")
+    verdict = judge(traj.completed, traj.message, got["tail"], got["max_abs_x"],
+                    got["end_speed"], crit, names=names)
+    if verdict.ok and (crit.track is None or crit.track == math.inf) and coords.settles:
+        x_end = abs(float(traj.s[-1, coords.index(coords.actuated)]))
+        if crit.track == math.inf and x_end > DEFAULT_TRACK:
+            return Verdict(True, paper_only_reason(x_end))
     return verdict
 
 

@@ -37,13 +37,13 @@ ENTRY_POINT_GROUP = "cartpole.controllers"
 _LOADED: dict = {}          # spec -> object, per process (a worker loads a spec once)
 
 
-def _split(spec: str) -> tuple[str, str]:
+def _split(spec: str, what: str = "controller") -> tuple[str, str]:
     if not isinstance(spec, str):
-        raise TypeError(f"controller spec must be a string 'module:callable', got "
+        raise TypeError(f"{what} spec must be a string 'module:callable', got "
                         f"{type(spec).__name__}")
     where, sep, attr = spec.rpartition(":")
     if not sep or not where or not attr or not all(p.isidentifier() for p in attr.split(".")):
-        raise ValueError(f"controller spec {spec!r} must be 'module:callable' or "
+        raise ValueError(f"{what} spec {spec!r} must be 'module:callable' or "
                          "'path/to/file.py:callable'")
     return where, attr
 
@@ -52,11 +52,11 @@ def _is_file(where: str) -> bool:
     return where.endswith(".py") or os.sep in where or "/" in where
 
 
-def _import_module(where: str):
+def _import_module(where: str, what: str = "controller"):
     if _is_file(where):
         path = Path(where).expanduser().resolve()
         if not path.is_file():
-            raise ValueError(f"controller spec: no such file {where!r}")
+            raise ValueError(f"{what} spec: no such file {where!r}")
         name = f"cartpole_user_{zlib.crc32(str(path).encode()):08x}_{path.stem}"
         if name in sys.modules:
             return sys.modules[name]
@@ -115,7 +115,7 @@ class ModuleImportError(Exception):
         self.where = where
 
 
-def load_spec(spec: str):
+def load_spec(spec: str, what: str = "controller"):
     """The object a ``"module:callable"`` spec names (imported once per process).
 
     Parameters
@@ -124,6 +124,8 @@ def load_spec(spec: str):
         ``"package.module:name"`` (``name`` may be dotted, ``Class.factory``), or
         ``"path/to/file.py:name"``. A module not found on ``sys.path`` is looked up in the
         current directory.
+    what : str
+        What the object is for, named in the messages (``"controller"``, ``"plant"``).
 
     Returns
     -------
@@ -140,20 +142,21 @@ def load_spec(spec: str):
     """
     if spec in _LOADED:
         return _LOADED[spec]
-    where, attr = _split(spec)
+    where, attr = _split(spec, what)
     try:
-        obj = _import_module(where)
+        obj = _import_module(where, what)
     except ModuleNotFoundError as exc:
-        raise ValueError(f"controller spec {spec!r}: no module named {exc.name!r} (not on "
+        raise ValueError(f"{what} spec {spec!r}: no module named {exc.name!r} (not on "
                          "sys.path nor in the current directory)") from None
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
         except AttributeError:
-            raise ValueError(f"controller spec {spec!r}: {where!r} has no {part!r}") from None
+            raise ValueError(f"{what} spec {spec!r}: {where!r} has no {part!r}") from None
     if not callable(obj):
-        raise ValueError(f"controller spec {spec!r} names a {type(obj).__name__}, not a "
-                         "factory or a Controller class")
+        kind = ("a factory or a Controller class" if what == "controller"
+                else "a function")
+        raise ValueError(f"{what} spec {spec!r} names a {type(obj).__name__}, not {kind}")
     _LOADED[spec] = obj
     return obj
 

@@ -15,6 +15,7 @@ TOML form (one scenario per file, or several under ``[[scenario]]``)::
     name = "push"
     description = "why this experiment, and why this duration"
     preset = "paper"                     # or a plant file beside this one: "rig.toml"
+    # plant = "double_cart_pole"         # or a mechanism: a library name or "module:function"
     s0 = [0.0, 0.0, 0.05, 0.0]          # or theta0 = 0.05 (cart at rest at x = 0)
     t_final = 15.0
     track = 3.0
@@ -34,6 +35,22 @@ TOML form (one scenario per file, or several under ``[[scenario]]``)::
 
 Plant parameter names (``m = 6.0``) at the top level of a table are shorthand for entries of
 ``[params]`` (the flat form of the robust-tuning scenario files).
+
+A scenario on a mechanism names it with ``plant`` instead of a ``preset``: a function of the
+library :mod:`plant.mechanisms` (``"cart_pole"``, ``"double_cart_pole"``, ``"furuta"``,
+``"acrobot"``) or a user's ``"module:function"`` (or ``"path/to/file.py:function"``)
+returning a plant. ``[params]`` and ``[model_params]`` then name that plant's own parameters
+(``m1 = 0.6``), ``s0`` holds its whole state (in the order of its ``state_names``) or a table
+of named entries, the others at the target (``s0 = {theta1 = 0.1, theta2 = 0.1}``), and the
+integrator is ``"rk4"`` unless given (the paper's scheme is the cart-pole's own)::
+
+    name = "balance"
+    plant = "double_cart_pole"
+    s0 = {theta1 = 0.1, theta2 = 0.1}
+    t_final = 10.0
+
+    [params]
+    m2 = 0.9
 """
 from __future__ import annotations
 
@@ -55,7 +72,8 @@ from plant.model import check_plant
 from plant.disturbances import Disturbance, DisturbanceForce, FrozenDict, _opt_positive, _real
 from analysis.evaluation.verdict import DEFAULT_TRACK
 
-__all__ = ["Scenario", "load_scenarios", "DEFAULT_S0", "base_params", "on_plant"]
+__all__ = ["Scenario", "load_scenarios", "DEFAULT_S0", "base_params", "on_plant",
+           "named_plant", "LIBRARY_PLANTS"]
 
 #: Initial state used where a scenario leaves ``s0`` unset (the paper's: theta0 = pi/4).
 DEFAULT_S0 = (0.0, 0.0, math.pi / 4, 0.0)
@@ -65,6 +83,100 @@ DEFAULT_S0 = (0.0, 0.0, math.pi / 4, 0.0)
 SUITE_DIR = Path(__file__).resolve().parent / "suite"
 
 PARAM_FIELDS = tuple(f.name for f in fields(PlantParams) if f.name != "name")
+#: The mechanisms a scenario's ``plant`` may name by itself: the functions of
+#: :mod:`plant.mechanisms`' library.
+LIBRARY_PLANTS = ("cart_pole", "double_cart_pole", "furuta", "acrobot")
+#: The integrator of a scenario on a mechanism that names none.
+MECHANISM_INTEGRATOR = "rk4"
+
+_PLANTS: dict = {}          # spec -> plant, per process (a derivation is made once)
+
+
+def named_plant(spec: str):
+    """The plant a scenario's ``plant`` names: a library mechanism (:data:`LIBRARY_PLANTS`,
+    built with its default parameters) or what a user's ``"module:function"`` (or
+    ``"path/to/file.py:function"``) returns, called without arguments; made once per process.
+
+    Parameters
+    ----------
+    spec : str
+
+    Returns
+    -------
+    plant.Mechanism or plant.CartPole
+        Anything that speaks the plant protocol (``state_names``, ``angles``, ``positions``,
+        ``actuated``, ``target``, ``with_params``, ``derivative``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, a spec that cannot be loaded, a function that raises or returns
+        something that is not a plant, naming ``plant`` and the spec.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"plant must be a mechanism's name ({', '.join(LIBRARY_PLANTS)}) or "
+                         f"'module:function', got {spec!r}")
+    if spec in _PLANTS:
+        return _PLANTS[spec]
+    if spec in LIBRARY_PLANTS:
+        import plant.mechanisms as library
+
+        made = getattr(library, spec)()
+    elif ":" in spec:
+        from analysis.experiments.plugins import ModuleImportError, load_spec
+
+        try:
+            fn = load_spec(spec, what="plant")
+        except (ValueError, ModuleImportError) as exc:
+            raise ValueError(f"plant: {exc}") from None
+        try:
+            made = fn()
+        except Exception as exc:
+            raise ValueError(f"plant: {spec} raised {type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else ''}") from None
+        missing = [a for a in ("state_names", "angles", "positions", "actuated", "target",
+                               "with_params", "derivative") if not hasattr(made, a)]
+        if missing:
+            raise ValueError(f"plant: {spec} returned a {type(made).__name__}, not a plant "
+                             f"(it lacks {', '.join(missing)}; return a plant.Mechanism)")
+    else:
+        raise ValueError(f"plant: unknown plant {spec!r}; the library has "
+                         f"{', '.join(LIBRARY_PLANTS)} (or give 'module:function')")
+    _PLANTS[spec] = made
+    return made
+
+
+def _mechanism_overrides(key, value, base) -> FrozenDict:
+    """``params``/``model_params`` of a scenario on a mechanism: its own parameter names,
+    checked by applying them (``base.with_params``)."""
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key} must be a table of plant parameters, got "
+                         f"{type(value).__name__}")
+    names = tuple(base.params)
+    for k in value:
+        if k not in names:
+            raise ValueError(f"{key}: unknown parameter {k!r} of {base.name}; allowed "
+                             f"{', '.join(names)}")
+    try:
+        base.with_params(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{key}: {exc}") from None
+    return FrozenDict({k: float(v) for k, v in value.items()})
+
+
+def _mechanism_state(value, plant) -> tuple:
+    """``s0`` of a scenario on a mechanism: its whole state, or a table of named entries
+    (the others at the target)."""
+    names = tuple(plant.state_names)
+    if isinstance(value, Mapping):
+        s = np.array(plant.target, dtype=float)
+        for k, v in value.items():
+            if k not in names:
+                raise ValueError(f"s0: unknown state {k!r} of {plant.name}; the states are "
+                                 f"{', '.join(names)}")
+            s[names.index(k)] = check_real(f"s0[{k!r}]", v)
+        value = s
+    return tuple(float(v) for v in check_state("s0", value, len(names)))
 
 
 def _overrides(key, value, base: PlantParams) -> FrozenDict:
@@ -96,7 +208,13 @@ class Scenario:
     preset : {"paper", "ctms", "gym"} or str
         The published parameter set the simulated plant starts from (:data:`plant.PRESETS`),
         or the path of a plant file (``*.toml``, :meth:`plant.PlantParams.to_toml`; in a
-        scenario file, relative to that file's folder).
+        scenario file, relative to that file's folder). Left at ``"paper"`` when
+        ``mechanism`` is set.
+    mechanism : str or None
+        The plant when it is not a cart-pole preset (TOML key ``plant``): a library
+        mechanism (:data:`LIBRARY_PLANTS`) or a user's ``"module:function"`` returning a
+        plant (:func:`named_plant`); ``params`` and ``model_params`` then name its
+        parameters and ``s0`` its state. ``None``: the cart-pole of ``preset``.
     params : Mapping[str, float or str]
         Plant parameters replaced in the simulated plant (absolute values), e.g.
         ``{"m": 6.5, "mu": 0.6}``. Robust tuning applies them to the plant being tuned.
@@ -104,24 +222,27 @@ class Scenario:
         Parameters replaced in the controller's design model, on top of the simulated plant:
         empty means the controller knows the plant exactly; ``{"m": 5.0}`` with
         ``params = {"m": 6.5}`` designs for 5 kg what is simulated with 6.5 kg.
-    s0 : tuple of 4 floats or None
-        Initial state ``[x, x_dot, theta, theta_dot]``; ``None`` leaves it to the caller
-        (:func:`analysis.tune_pid`'s ``s0``; :data:`DEFAULT_S0` elsewhere).
+    s0 : tuple of floats or None
+        Initial state ``[x, x_dot, theta, theta_dot]`` (a mechanism's in the order of its
+        ``state_names``; given as a mapping, named entries with the others at the target);
+        ``None`` leaves it to the caller (:func:`analysis.tune_pid`'s ``s0``;
+        :data:`DEFAULT_S0` elsewhere). A scenario on a mechanism needs one.
     t_final : float
         Simulated time (s), > 0.
     dt : float
         Plant step (s), > 0 and <= ``t_final``.
-    integrator : {"paper", "euler", "semi-implicit", "rk4"}
-        Update scheme of the simulated plant (``"paper"``: the paper's).
+    integrator : {"paper", "euler", "semi-implicit", "rk4"} or None
+        Update scheme of the simulated plant (``"paper"``: the paper's, the cart-pole's
+        only); ``None``: ``"paper"`` on a cart-pole preset, ``"rk4"`` on a mechanism.
     controller_dt : float or None
         Controller sample time (s), a whole multiple of ``dt``; ``None`` keeps each
         controller's own. Applied by *rebuilding*: :func:`analysis.experiments.compare.compare` calls the
         controller factory with ``dt=controller_dt``, so a PID integrates and differentiates
         with its real sample time and an LQR is designed in discrete time for it; the harness
         then holds each output for that long.
-    noise_std : tuple of 4 floats
+    noise_std : tuple of floats
         Standard deviation of additive Gaussian sensor noise per state entry (>= 0; a single
-        number in TOML applies to all four).
+        number applies to every entry).
     noise_seed : int or None
         Seed of the noise generator (reproducible runs); ``None`` for fresh noise.
     delay : float
@@ -157,14 +278,15 @@ class Scenario:
     name: str = ""
     description: str = ""
     preset: str = "paper"
+    mechanism: str | None = None
     params: Mapping = field(default_factory=dict)
     model_params: Mapping = field(default_factory=dict)
     s0: tuple | None = None
     t_final: float = 15.0
     dt: float = 1e-3
-    integrator: str = "paper"
+    integrator: str | None = None
     controller_dt: float | None = None
-    noise_std: tuple = (0.0, 0.0, 0.0, 0.0)
+    noise_std: tuple = (0.0,)
     noise_seed: int | None = None
     delay: float = 0.0
     sensor: Sensor | None = None
@@ -184,12 +306,35 @@ class Scenario:
                              f"plant file (*.toml); got {self.preset!r}")
         if not _is_plant_file(self.preset):
             set_("preset", self.preset.lower())
-        base = base_params(self.preset)
-        set_("params", _overrides("params", self.params, base))
-        set_("model_params", _overrides("model_params", self.model_params,
-                                        replace(base, **self.params)))
-        if self.s0 is not None:
-            set_("s0", tuple(float(v) for v in check_state("s0", self.s0)))
+        if self.mechanism is not None:
+            if self.preset != "paper":
+                raise ValueError(f"plant: give either a cart-pole preset ({self.preset!r}) "
+                                 f"or a plant ({self.mechanism!r}), not both")
+            base = named_plant(self.mechanism)
+            set_("params", _mechanism_overrides("params", self.params, base))
+            set_("model_params", _mechanism_overrides(
+                "model_params", self.model_params, base.with_params(**self.params)))
+            if self.s0 is None:
+                raise ValueError(f"s0: a scenario on {self.mechanism!r} needs its initial "
+                                 f"state ({len(base.state_names)} values: "
+                                 f"{', '.join(base.state_names)}, or a table of them)")
+            set_("s0", _mechanism_state(self.s0, base))
+            if self.integrator is None:
+                set_("integrator", MECHANISM_INTEGRATOR)
+            elif self.integrator == "paper":
+                raise ValueError("integrator: 'paper' is the cart-pole's own scheme; a "
+                                 "mechanism takes 'euler', 'semi-implicit' or 'rk4'")
+            n_states = len(base.state_names)
+        else:
+            base = base_params(self.preset)
+            set_("params", _overrides("params", self.params, base))
+            set_("model_params", _overrides("model_params", self.model_params,
+                                            replace(base, **self.params)))
+            if self.s0 is not None:
+                set_("s0", tuple(float(v) for v in check_state("s0", self.s0)))
+            if self.integrator is None:
+                set_("integrator", "paper")
+            n_states = 4
         set_("t_final", _opt_positive("t_final", self.t_final))
         set_("dt", _opt_positive("dt", self.dt))
         if self.t_final is None or self.dt is None:
@@ -208,9 +353,9 @@ class Scenario:
                                  f"got {cdt}")
         set_("controller_dt", cdt)
         try:
-            noise = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (4,))
+            noise = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (n_states,))
         except (TypeError, ValueError):
-            raise ValueError(f"noise_std must be one number or 4 numbers, got "
+            raise ValueError(f"noise_std must be one number or {n_states} numbers, got "
                              f"{self.noise_std!r}") from None
         if isinstance(self.noise_std, (bool, str)) or not np.all(np.isfinite(noise)) \
                 or np.any(noise < 0):
@@ -222,6 +367,12 @@ class Scenario:
             raise ValueError(f"noise_seed must be a non-negative integer, got {seed!r}")
         set_("delay", _real("delay", self.delay, low=0.0))
         set_("sensor", _scenario_sensor(self.sensor, self.noise_std, self.delay))
+        if self.mechanism is not None and self.sensor is None:
+            try:
+                self.run_sensor
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"noise_std: the full-state noise sensor of "
+                                 f"{self.mechanism!r} cannot be made: {exc}") from None
         if isinstance(self.disturbances, (str, Mapping)) or not isinstance(
                 self.disturbances, Sequence):
             raise ValueError("disturbances must be a list of tables (kind, time, magnitude, "
@@ -251,8 +402,12 @@ class Scenario:
             set_("compute_delay", _real("compute_delay", self.compute_delay, low=0.0))
 
     # -- the plants ------------------------------------------------------------------------
-    def plant(self) -> CartPole:
-        """The simulated :class:`plant.CartPole`: the preset with ``params`` applied."""
+    def plant(self):
+        """The simulated plant: the preset's :class:`plant.CartPole` with ``params``
+        applied, or the named mechanism's (:func:`named_plant`) with its ``params``."""
+        if self.mechanism is not None:
+            base = named_plant(self.mechanism)
+            return base.with_params(**self.params) if self.params else base
         base = base_params(self.preset)
         p = replace(base, **self.params)
         if self.params:       # a plain label: python-control rejects '.' in system names
@@ -260,7 +415,7 @@ class Scenario:
             p = replace(p, name=f"{label}-modified")
         return CartPole(p)
 
-    def controller_plant(self) -> CartPole:
+    def controller_plant(self):
         """The design model of the controllers: the simulated plant with ``model_params``."""
         plant = self.plant()
         return plant.with_params(**self.model_params) if self.model_params else plant
@@ -291,6 +446,8 @@ class Scenario:
         ``None`` for the exact, undelayed state."""
         if self.sensor is not None:
             return self.sensor
+        if not any(self.noise_std) and not self.delay:
+            return None                 # the exact state (as noise_sensor says), any plant
         return noise_sensor(self.noise_std, self.delay)
 
     def initial_state(self) -> tuple:
@@ -314,7 +471,7 @@ class Scenario:
         args = (self.plant(), controller, self.initial_state(), self.t_final, self.dt,
                 self.integrator)
         kw = dict(sensor=self.run_sensor, seed=self.noise_seed)
-        if record_info is False and not self.needs_harness:
+        if record_info is False and not self.needs_harness and self.mechanism is None:
             from analysis.simulation.batch import simulate_compiled
 
             traj = simulate_compiled(*args, **kw, loop=Loop(theta_limit=self.theta_limit))
@@ -331,6 +488,9 @@ class Scenario:
         for f in fields(self):
             v = getattr(self, f.name)
             if v is None:
+                continue
+            if f.name == "mechanism":
+                out["plant"] = v
                 continue
             if f.name in ("params", "model_params"):
                 v = dict(v)
@@ -378,14 +538,16 @@ class Scenario:
         t = dict(table)
         label = t.get("name", "")
         where += f"scenario {label!r}: " if label else ""
-        names = {f.name for f in fields(cls)}
+        names = {f.name for f in fields(cls)} - {"mechanism"} | {"plant"}
+        if "plant" in t:
+            t["mechanism"] = t.pop("plant")
         params = t.pop("params", {})
         if isinstance(params, Mapping):
             params = dict(params)
         for key in list(t):
-            if key in names or key == "theta0":
+            if key in names or key in ("theta0", "mechanism"):
                 continue
-            if key in PARAM_FIELDS:
+            if key in PARAM_FIELDS and "mechanism" not in t:
                 if isinstance(params, dict):
                     if key in params:
                         raise ValueError(f"{where}{key}: given both at the top level and in "
@@ -399,6 +561,9 @@ class Scenario:
         if isinstance(preset, str) and _is_plant_file(preset) and source is not None \
                 and not Path(preset).is_absolute():
             t["preset"] = str(Path(source).parent / preset)    # beside the scenario file
+        if "theta0" in t and "mechanism" in t:
+            raise ValueError(f"{where}theta0: the cart-pole's shorthand; a scenario on a plant "
+                             "gives s0 (its whole state, or a table of named entries)")
         if "theta0" in t:
             th = t.pop("theta0")
             if "s0" in t:

@@ -38,6 +38,7 @@ from plant.simulator import (MEASURED, STATUS_BAD_FORCE, STATUS_COMPLETED, STATU
 from plant.validation import (check_bool, check_mapping, check_number, check_positive,
                               check_state)
 from plant.model import check_plant
+from plant.mechanisms.lagrangian import Mechanism
 
 from analysis.evaluation.trajectory import Trajectory
 
@@ -49,9 +50,13 @@ MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 
 def check_run(plant, s0, t_final, dt, integrator, theta_limit):
-    """Validate the arguments every rollout takes; return ``(s0, n_steps, code, limit)``."""
-    check_plant(plant)
-    s0 = check_state("s0", s0)
+    """Validate the arguments every rollout takes; return ``(s0, n_steps, code, limit)``.
+    A :class:`plant.Mechanism` takes a state as long as its ``state_names``."""
+    if isinstance(plant, Mechanism):
+        s0 = check_state("s0", s0, plant.n_states)
+    else:
+        check_plant(plant)
+        s0 = check_state("s0", s0)
     _, _, n_steps = check_timing(t_final, dt)
     return (s0, n_steps) + check_integrator_limit(integrator, theta_limit)
 
@@ -291,7 +296,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     msg = STATUS_MESSAGES[status]
     if status:
         msg += f" at t = {m * dt:.6g} s"
-    meta = {"integrator": integrator, "plant": plant.params.name, "rollout_status": status,
+    meta = {"integrator": integrator, "plant": plant.name, "rollout_status": status,
             "controller": repr(controller)}
     if given is not None:
         meta["sensor"] = sensor.name
@@ -308,7 +313,7 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     divergence check; returns the history ``(S, U, UC, D, table, keys, status, steps kept,
     last sample index)``."""
     dt = sim.dt
-    S = np.empty((n + 1, 4))
+    S = np.empty((n + 1, s0.size))
     S[0] = s0
     # the delay stage reads the history itself (every state is kept: nothing to record)
     delayed = DelayLine(sensor.delay_steps(dt), ring=S).at
@@ -316,8 +321,12 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     D = np.zeros(n)
     # the plant step (the Simulator's, arguments packed), without the dispatcher's type
     # resolution: S, c and the force are float64 arrays and floats, k an int
-    c = sim.packed_arguments()
-    step = compiled_entry(advance_packed, S, 0, 0.0, c)
+    if isinstance(sim.plant, Mechanism):
+        c = None
+        step = _mechanism_step(sim, s0)
+    else:
+        c = sim.packed_arguments()
+        step = compiled_entry(advance_packed, S, 0, 0.0, c)
     saturate = sim.saturate
     rows = array("d")       # the controller's last_info, one row per controller sample
     keys = None
@@ -389,6 +398,23 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
         table = np.frombuffer(rows, dtype=float).reshape(-1, n_keys) if n_keys else \
             np.empty((j + 1, 0))
     return S, _filled(U, n), _filled(UC, n), D, table, keys, status, done, j
+
+
+def _mechanism_step(sim, s0):
+    """``step(S, k, u, c)`` for a mechanism: the simulator's own compiled step and divergence
+    check from ``S[k]`` into ``S[k + 1]`` with the net input ``u`` (already saturated, plus
+    any disturbance); the status."""
+    sim.reset(s0)
+    row = sim._S                    # the simulator's two-row work array: S[0] -> S[1]
+    advance = sim._advance_mechanism
+
+    def step(S, k, u, c):
+        row[0] = S[k]
+        status = advance(u)
+        S[k + 1] = row[1]
+        return status
+
+    return step
 
 
 def _filled(values, n) -> np.ndarray:
