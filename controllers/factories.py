@@ -174,13 +174,19 @@ def fixed_pid(plant, *, gains, dt=1e-3):
 
     Parameters
     ----------
-    plant : CartPole
-        Unused: the gains are fixed (a design function's signature).
+    plant : CartPole or Mechanism
+        The gains are fixed; the plant must have the state the PID measures, ``theta``, where
+        the PID reads it (a mechanism without one, the double pendulum's ``theta1`` and
+        ``theta2``, is refused with a ``ValueError`` saying so).
     gains : tuple of 3 floats
         ``(Kp, Ki, Kd)``.
     dt : float
         Its sample time (s), default 1 ms (the paper's).
     """
+    names = tuple(getattr(plant, "state_names", ()))
+    if len(names) > 2 and names[2] != "theta":
+        raise ValueError(f"the paper's PID acts on theta; {plant.name} has no state theta "
+                         f"where the PID reads it")
     return PID(*gains, dt=dt)
 
 

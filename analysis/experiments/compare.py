@@ -81,6 +81,7 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, quadratic_
 from analysis.scenarios.scenario import Scenario
 from analysis.common.tables import format_table
 from analysis.evaluation.trajectory import Trajectory
+from analysis.evaluation.coordinates import angle_error, coordinates_of, is_cart_pole
 from plant.storage import atomic_write_bytes
 from analysis.evaluation.verdict import (Criterion, end_speed, is_marginal, limit_cycle_amplitude,
                                          margins, success, tail_max_abs_theta)
@@ -121,12 +122,17 @@ def is_noisy(scenario: Scenario) -> bool:
 
 
 def is_swing_up(scenario: Scenario) -> bool:
-    """Whether a scenario starts with the rod below the horizontal (``|theta0| > pi/2``).
+    """Whether a scenario starts with the rod below the horizontal (``|theta0| > pi/2``; on
+    a mechanism, an angle more than pi/2 from its target).
 
     Parameters
     ----------
     scenario : Scenario
     """
+    if scenario.mechanism is not None:
+        coords = coordinates_of(scenario.plant())
+        s0 = np.atleast_2d(scenario.initial_state())
+        return bool(angle_error(s0, coords)[0] > math.pi / 2)
     return abs(scenario.initial_state()[2]) > math.pi / 2
 
 
@@ -476,6 +482,65 @@ def _cell(column: str, row: Row) -> str:
     return format_value(column, getattr(row, column))
 
 
+def _solver_statistics(traj: Trajectory, controller_dt) -> dict:
+    """The :class:`Row` fields of the controller's solver diagnostics, once per sample."""
+    ratio = 1 if controller_dt is None else max(1, int(round(controller_dt / traj.dt)))
+    solve = {}
+    if "solve_time" in traj.info and traj.n_steps:
+        st = np.asarray(traj.info["solve_time"])[::ratio]
+        solve = dict(solve_time_median=float(np.median(st)),
+                     solve_time_p95=float(np.percentile(st, 95)),
+                     solve_time_max=float(np.max(st)))
+    if SOLVER_STATUS in traj.info and traj.n_steps:
+        solve["fallbacks"] = float(np.count_nonzero(
+            np.asarray(traj.info[SOLVER_STATUS])[::ratio] != 0))
+    if DEADLINE_MISSED in traj.info and traj.n_steps:
+        solve["deadline_misses"] = float(np.count_nonzero(
+            np.asarray(traj.info[DEADLINE_MISSED])[::ratio] == 1.0))
+    return solve
+
+
+def _mechanism_row(scenario, controller, traj, controller_dt, coords) -> Row:
+    """:func:`row_from_trajectory` on a mechanism's named coordinates: the verdict reads
+    every coordinate (:func:`analysis.evaluation.verdict.success` with ``coordinates``); the
+    theta columns (RMSE, MAE, settling time, last-second max) are those of the largest
+    wrapped angle deviation from the target at each sample
+    (:func:`analysis.evaluation.coordinates.angle_error`), the x columns those of the
+    position coordinates (the end ones of the actuated position; NaN without one), the cost
+    :func:`analysis.evaluation.metrics.quadratic_cost` with
+    :func:`analysis.evaluation.metrics.cost_weights`. The overshoot and the limit cycle are
+    the cart-pole's measures (NaN here)."""
+    from analysis.evaluation.metrics import cost_weights
+    from analysis.evaluation.verdict import coordinate_inputs
+
+    plant = scenario.plant()
+    cdt = math.nan if controller_dt is None else float(controller_dt)
+    verdict = success(traj, scenario.track, coordinates=coords)
+    if not traj.n_steps:
+        return Row(scenario=scenario.name, controller=controller, success=False,
+                   reason=verdict.reason, duration=float(traj.t[-1]), controller_dt=cdt)
+    e = angle_error(traj.s[1:], coords)
+    u = traj.u
+    got = coordinate_inputs(traj, coords)
+    end = {}
+    if coords.settles:
+        i = coords.index(coords.actuated)
+        end = dict(final_abs_x=abs(float(traj.s[-1, i])),
+                   final_abs_x_dot=abs(float(traj.s[-1, i + 1])))
+    costs = {column: quadratic_cost(traj, *cost_weights(coords, plant.force_limit, w),
+                                    coordinates=coords)
+             for w, column in COST_COLUMNS.items()}
+    return Row(scenario=scenario.name, controller=controller, success=verdict.ok,
+               reason=verdict.reason, rmse=float(np.sqrt(np.mean(e * e))),
+               mae=float(np.mean(e)), settling_time=time_to_balance(traj, coordinates=coords),
+               peak_force=float(np.max(np.abs(u))), rms_force=float(np.sqrt(np.mean(u * u))),
+               control_energy=float(np.sum(u * u) * traj.dt), max_abs_x=got["max_abs_x"],
+               duration=float(traj.t[-1]), controller_dt=cdt,
+               tail_abs_theta=got["tail"], end_speed=got["end_speed"],
+               time_saturated=time_saturated(traj, plant.force_limit),
+               **end, **costs, **_solver_statistics(traj, controller_dt))
+
+
 def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
                         controller_dt: float | None = None) -> Row:
     """The :class:`Row` of one run, computed from its trajectory alone.
@@ -491,27 +556,24 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
         The controller's sample time (``None``: every plant step), to take the solver
         statistics once per sample rather than once per held plant step.
     """
-    params = scenario.plant().params
-    verdict = success(traj, scenario.track, dead_zone=params.coulomb_force
-                      if params.friction != "none" else 0.0)
+    if scenario.mechanism is not None:
+        coords = coordinates_of(scenario.plant())
+        if not is_cart_pole(coords):
+            return _mechanism_row(scenario, controller, traj, controller_dt, coords)
+    plant = scenario.plant()
+    if scenario.mechanism is None:
+        params = plant.params
+        dead_zone = params.coulomb_force if params.friction != "none" else 0.0
+        force_limit = params.force_limit
+    else:                   # a derived cart-pole: the cart-pole's rule, without dry friction
+        dead_zone, force_limit = 0.0, plant.force_limit
+    verdict = success(traj, scenario.track, dead_zone=dead_zone)
     if not traj.n_steps:        # stopped at its first step (a non-finite first command)
         return Row(scenario=scenario.name, controller=controller, success=False,
                    reason=verdict.reason, duration=float(traj.t[-1]),
                    controller_dt=math.nan if controller_dt is None else float(controller_dt))
     m = compute_metrics(traj, wrap=True)
-    ratio = 1 if controller_dt is None else max(1, int(round(controller_dt / traj.dt)))
-    solve = {}
-    if "solve_time" in traj.info and traj.n_steps:
-        st = np.asarray(traj.info["solve_time"])[::ratio]
-        solve = dict(solve_time_median=float(np.median(st)),
-                     solve_time_p95=float(np.percentile(st, 95)),
-                     solve_time_max=float(np.max(st)))
-    if SOLVER_STATUS in traj.info and traj.n_steps:
-        solve["fallbacks"] = float(np.count_nonzero(
-            np.asarray(traj.info[SOLVER_STATUS])[::ratio] != 0))
-    if DEADLINE_MISSED in traj.info and traj.n_steps:
-        solve["deadline_misses"] = float(np.count_nonzero(
-            np.asarray(traj.info[DEADLINE_MISSED])[::ratio] == 1.0))
+    solve = _solver_statistics(traj, controller_dt)
     return Row(scenario=scenario.name, controller=controller, success=verdict.ok,
                reason=verdict.reason, rmse=m.rmse, mae=m.mae,
                settling_time=time_to_balance(traj),
@@ -526,7 +588,7 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
                cost=quadratic_cost(traj, *WEIGHTINGS["common"]),
                cost_cart10=quadratic_cost(traj, *WEIGHTINGS["cart x10"]),
                cost_force10=quadratic_cost(traj, *WEIGHTINGS["force x10"]),
-               time_saturated=time_saturated(traj, params.force_limit), **solve)
+               time_saturated=time_saturated(traj, force_limit), **solve)
 
 
 @dataclass(frozen=True)
@@ -881,7 +943,10 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
     * **Refusals.** A factory that refuses the scenario's plant (a ``ValueError``: no design
       exists for its values) is N/A with the first sentence of its message; any other error
       of the factory (a ``TypeError`` included: a broken factory), and any error of the run,
-      is a failure.
+      is a failure. On a scenario that names a mechanism, a ``TypeError`` or ``ValueError``
+      of the design is the controller saying it does not apply to that plant (the
+      cart-pole's swing-up energy law, a controller that takes a ``CartPole`` only): N/A,
+      ``"not applicable to <plant>: <its first sentence>"``.
 
     Parameters
     ----------
@@ -905,7 +970,15 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         design = scenario.controller_plant()
         ctrl = factory(design) if cdt is None or fixed is not None else factory(design, dt=cdt)
     except ValueError as exc:       # a refusal: no design for this plant (a bad value)
+        if scenario.mechanism is not None:
+            return not_applicable(scenario, name, f"not applicable to {design.name}: "
+                                  f"{_one_line(exc)}"), None
         return not_applicable(scenario, name, f"refused: {_one_line(exc)}"), None
+    except TypeError as exc:        # on a mechanism: a controller made for another plant
+        if scenario.mechanism is None:
+            return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None
+        return not_applicable(scenario, name, f"not applicable to {design.name}: "
+                              f"{_one_line(exc)}"), None
     except Exception as exc:           # a broken factory: a failed row
         return Row(scenario.name, name, False, f"design failed: {_error_text(exc)}"), None
     own_dt = getattr(ctrl, "dt", None)

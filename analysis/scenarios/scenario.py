@@ -73,7 +73,7 @@ from plant.disturbances import Disturbance, DisturbanceForce, FrozenDict, _opt_p
 from analysis.evaluation.verdict import DEFAULT_TRACK
 
 __all__ = ["Scenario", "load_scenarios", "DEFAULT_S0", "base_params", "on_plant",
-           "named_plant", "LIBRARY_PLANTS"]
+           "named_plant", "LIBRARY_PLANTS", "mechanism_suite"]
 
 #: Initial state used where a scenario leaves ``s0`` unset (the paper's: theta0 = pi/4).
 DEFAULT_S0 = (0.0, 0.0, math.pi / 4, 0.0)
@@ -645,6 +645,44 @@ def on_plant(scenarios, plant_file, default: str = "paper") -> tuple:
     base_params(path)                       # a bad file fails here, before any run
     return tuple(replace(sc, preset=path) if sc.preset == default else sc
                  for sc in scenarios)
+
+
+#: The deflection (rad) of the generated balance scenario of a user's plant
+#: (:func:`mechanism_suite`): every angle not actuated starts this far from its target.
+BALANCE_DEFLECTION = 0.1
+
+
+def mechanism_suite(spec: str) -> tuple:
+    """The scenarios ``cartpole compare --plant`` and ``cartpole report --plant`` run on a
+    plant: the shipped suite of a library mechanism (``suite/<name>/*.toml``: balance from
+    a small angle, a push, sensor noise where the sensor model measures the plant's states,
+    a model mismatch), or, for a user's ``"module:function"``, one generated scenario:
+    balance for 10 s from :data:`BALANCE_DEFLECTION` rad on every angle that is not
+    actuated (on every angle when all are), controllers at 100 Hz, stopped when an angle
+    leaves its target by more than pi/2.
+
+    Parameters
+    ----------
+    spec : str
+        As :func:`named_plant` takes it.
+
+    Returns
+    -------
+    tuple of Scenario
+    """
+    plant = named_plant(spec)
+    if spec in LIBRARY_PLANTS:
+        return load_scenarios(SUITE_DIR / spec)
+    free = [a for a in plant.angles if a != plant.actuated] or list(plant.angles)
+    s0 = np.array(plant.target, dtype=float)
+    for a in free:
+        s0[plant.state_index(a)] += BALANCE_DEFLECTION
+    return (Scenario(name="balance", mechanism=spec, s0=tuple(s0), t_final=10.0,
+                     controller_dt=0.01, theta_limit=math.pi / 2,
+                     description=f"The generated balance task of {plant.name}: "
+                                 f"{', '.join(free) or 'no angle'} {BALANCE_DEFLECTION:g} rad "
+                                 "from the target, at rest; controllers at 100 Hz, RK4 at "
+                                 "1 ms, 10 s."),)
 
 
 def _read_file(path: Path) -> list[Scenario]:
