@@ -235,3 +235,166 @@ def test_an_lqr_balances_the_double_pendulum_in_its_scenario():
     assert tr.s.shape == (8001, 6) and tr.meta["plant"] == "double_cart_pole"
     assert success(tr, sc.track, coordinates=coordinates_of(sc.plant())) == (True, "balanced")
     assert np.max(np.abs(tr.s[-1000:, [2, 4]])) < 0.01
+
+
+# -- the line-up on a mechanism ---------------------------------------------------------------
+DP_Q = [10.0, 1.0, 100.0, 1.0, 100.0, 1.0]
+
+
+class StateFeedback:
+    """A user's controller: a discrete LQR from the plant's own linearisation, through
+    python-control's ``c2d`` and ``dlqr``, on any mechanism (what a newcomer writes)."""
+
+    def __init__(self, plant, dt=0.01):
+        import control
+
+        from plant import linearize
+
+        sysd = control.c2d(linearize(plant), dt)
+        self.K, _, _ = control.dlqr(sysd.A, sysd.B, np.diag(DP_Q), 0.1)
+        self.target = np.asarray(plant.target)
+        self.dt = dt
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, s):
+        return float(-(self.K @ (np.asarray(s) - self.target))[0])
+
+
+def short(sc, t_final=5.0):
+    from dataclasses import replace
+
+    return replace(sc, t_final=t_final, disturbances=tuple(
+        d for d in sc.disturbances if d.time < t_final))
+
+
+def test_the_line_up_on_a_mechanism_runs_what_applies_and_says_why_the_rest_does_not():
+    from analysis.experiments.compare import compare
+    from analysis.experiments.lineup import resolve_controllers
+    from analysis.scenarios.scenario import mechanism_suite
+    from controllers import LQR
+    from controllers.factories import Factory
+
+    suite = mechanism_suite("double_cart_pole")
+    assert [s.name for s in suite] == ["balance", "push", "model mismatch"]
+    factories = resolve_controllers(["PID", "SwingUp", "LQG"])
+    factories["LQR (Q, R)"] = Factory(LQR, {"Q": DP_Q, "R": 0.1}, estimator="KF")
+    factories["mine"] = StateFeedback
+    cmp = compare(factories, [short(suite[0]), short(suite[2])], progress=False,
+                  executor=None)
+    for sc in ("balance", "model mismatch"):
+        for name in ("PID", "SwingUp", "LQG"):
+            r = cmp.row(sc, name)
+            assert not r.applicable and not r.success
+            assert r.reason.startswith("N/A: not applicable to double_cart_pole: ")
+        for name in ("LQR (Q, R)", "mine"):
+            r = cmp.row(sc, name)
+            assert r.applicable and r.success, r.reason
+            assert r.controller_dt == 0.01 and r.measures == "full state"
+            # the row's columns are the verdict's inputs on the named coordinates
+            traj = cmp.trajectories[(sc, name)]
+            assert r.tail_abs_theta == pytest.approx(
+                np.max(np.abs(traj.s[-1000:, [2, 4]])), rel=1e-12)
+            assert r.max_abs_x == pytest.approx(np.max(np.abs(traj.s[:, 0])), rel=1e-12)
+            assert np.isfinite(r.cost) and r.cost > 0
+    assert "PID acts on theta" in cmp.row("balance", "PID").reason
+    score = cmp.score("mine")
+    assert (score.successes, score.failures, score.not_applicable) == (2, 0, 0)
+    assert cmp.score("SwingUp").not_applicable == 2 and cmp.score("SwingUp").judged == 0
+    # the same discrete design through controllers.LQR and through python-control's dlqr
+    a = cmp.trajectories[("balance", "LQR (Q, R)")]
+    b = cmp.trajectories[("balance", "mine")]
+    np.testing.assert_allclose(a.s, b.s, atol=1e-9)
+
+
+def test_a_controller_that_breaks_on_the_cart_pole_still_fails_there():
+    """The N/A for a refusing design is a mechanism's: on the cart-pole a TypeError of a
+    factory is a broken factory, a failed row, as before."""
+    from analysis.experiments.compare import run_pair
+
+    def broken(plant, dt=None):
+        raise TypeError("boom")
+
+    row, traj = run_pair(Scenario(name="paper", t_final=1.0), "broken", broken)
+    assert traj is None and row.applicable and not row.success
+    assert row.reason == "design failed: TypeError: boom"
+    row, _ = run_pair(Scenario(name="b", mechanism="furuta", s0=[0, 0, 0.1, 0],
+                               t_final=1.0), "broken", broken)
+    assert not row.applicable and row.reason == "N/A: not applicable to furuta: boom"
+
+
+def test_a_users_plant_gets_a_generated_balance_scenario(tmp_path, monkeypatch):
+    from analysis.scenarios.scenario import mechanism_suite
+
+    (tmp_path / "rig.py").write_text("from plant.mechanisms import acrobot\n"
+                                     "def mine():\n    return acrobot()\n")
+    monkeypatch.chdir(tmp_path)
+    (sc,) = mechanism_suite("rig:mine")
+    # the acrobot's elbow is actuated: the shoulder starts 0.1 rad off its target (pi)
+    assert sc.mechanism == "rig:mine" and sc.s0 == pytest.approx((math.pi + 0.1, 0, 0, 0))
+
+
+def test_every_shipped_mechanism_suite_loads_on_its_plant():
+    from analysis.scenarios.scenario import LIBRARY_PLANTS, mechanism_suite
+
+    for name in LIBRARY_PLANTS:
+        suite = mechanism_suite(name)
+        assert {"balance", "push", "model mismatch"} <= {s.name for s in suite}
+        for sc in suite:
+            assert sc.mechanism == name and sc.integrator == "rk4"
+            assert sc.controller_dt == 0.01 and len(sc.s0) == len(sc.plant().state_names)
+        assert next(s for s in suite if s.name == "model mismatch").mismatch
+
+
+# -- the command line and the report ----------------------------------------------------------
+def test_cartpole_compare_on_a_plant(capsys):
+    from reports.cli import main
+
+    rc = main(["compare", "--plant", "furuta", "--only", "balance", "--controllers", "PID",
+               "LQG", "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "N/A: not applicable to furuta: plant must be a CartPole" in out
+    assert "diverged" in out                # the paper's PID on the Furuta's theta: a run
+    assert "0 of 1 runs succeed; 1 cannot be made (N/A)" in out
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["compare", "--plant", "triple"], "--plant: unknown plant 'triple'"),
+    (["compare", "--plant", "furuta", "--params", "rig.toml"], "--params is a cart-pole"),
+    (["report", "--plant", "furuta", "--preview", "p.png"], "--preview is a page of the "
+                                                               "cart-pole report"),
+])
+def test_cartpole_refuses_a_bad_plant_in_one_line(argv, words, capsys):
+    from reports.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_the_report_on_the_double_pendulum(tmp_path):
+    import pypdf
+
+    from controllers import LQR
+    from controllers.factories import Factory
+    from reports.pages.mechanism import build_mechanism_report
+
+    controllers = {"PID": "PID", "LQR": "LQR", "SwingUp": "SwingUp",
+                   "LQR (Q, R)": Factory(LQR, {"Q": DP_Q, "R": 0.1})}
+    res = build_mechanism_report(tmp_path / "dp.pdf", "double_cart_pole", quick=True,
+                                 controllers=controllers, progress=False)
+    text = "\n".join(p.extract_text() for p in pypdf.PdfReader(res.path).pages)
+    assert "Scenario: balance" in res.pages and "Verdicts on double_cart_pole" in res.pages
+    assert "What does not apply to double_cart_pole" in res.pages
+    assert "|theta1|, |theta2| < 0.01 rad over the last second" in text
+    assert "not applicable to double_cart_pole" in text
+    assert "theta2 (rad)" in text                      # a metric row per named coordinate
+    assert "The paper's reproduction: not applicable to double_cart_pole" in text
+    cmp = res.comparison
+    assert cmp.row("balance", "LQR (Q, R)").success
+    assert cmp.row("model mismatch", "LQR (Q, R)").success
+    # cut to 5 s, the push at 2 s leaves 3 s: not yet settled (the full run succeeds)
+    assert not cmp.row("push", "LQR (Q, R)").success

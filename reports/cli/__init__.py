@@ -123,6 +123,44 @@ def add_scenario_option(parser) -> None:
                              "suite shipped in analysis/scenarios/suite)")
 
 
+def add_mechanism_option(parser) -> None:
+    """``--plant NAME``: run on a mechanism instead of the cart-pole (read back by
+    :func:`mechanism_scenarios`)."""
+    from analysis.scenarios.scenario import LIBRARY_PLANTS
+
+    parser.add_argument("--plant", default=None, metavar="NAME",
+                        help="run on a mechanism instead of the cart-pole: one of the "
+                             f"library's {', '.join(LIBRARY_PLANTS)}, or a function of "
+                             "yours returning a plant.Mechanism, module:function or "
+                             "path/to/file.py:function; its shipped suite runs (a function "
+                             "of yours: a generated balance scenario) unless --scenarios "
+                             "names scenarios on that plant; a controller that does not "
+                             "apply to it shows as not applicable, with why")
+
+
+def mechanism_scenarios(args) -> tuple:
+    """The scenarios of ``--plant``: ``--scenarios`` (each must name that plant) or
+    :func:`analysis.scenarios.scenario.mechanism_suite`; a :class:`UsageError` for options
+    that name a cart-pole beside it (``--params``)."""
+    from analysis.scenarios.scenario import load_scenarios, mechanism_suite, named_plant
+
+    if getattr(args, "params", None) is not None:
+        raise UsageError("--params is a cart-pole plant file; with --plant give the "
+                         "mechanism's parameters in a scenario's [params] table")
+    try:
+        named_plant(args.plant)
+    except ValueError as exc:
+        raise UsageError(f"--{exc}") from None
+    if args.scenarios is None:
+        return mechanism_suite(args.plant)
+    scenarios = load_scenarios(args.scenarios)
+    other = [s for s in scenarios if s.mechanism != args.plant]
+    if other:
+        raise UsageError(f"--scenarios: scenario {other[0].name!r} is not on --plant "
+                         f"{args.plant} (its plant: {other[0].mechanism or other[0].preset})")
+    return scenarios
+
+
 def add_params_option(parser) -> None:
     """``--params FILE``: a plant file (read back by :func:`params_from_args`)."""
     parser.add_argument("--params", type=Path, default=None, metavar="FILE.toml",

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import (UsageError, add_controller_options, add_params_option, add_quiet_option,
-                         add_scenario_option, add_workers_option, check_output_path,
-                         controllers_from_args, executor_from_args, params_from_args,
+from reports.cli import (UsageError, add_controller_options, add_mechanism_option,
+                         add_params_option, add_quiet_option, add_scenario_option,
+                         add_workers_option, check_output_path, controllers_from_args,
+                         executor_from_args, mechanism_scenarios, params_from_args,
                          scenarios_on_params, workers_from_args)
 
 
@@ -20,7 +21,10 @@ def add_parser(sub) -> None:
                     "A controller that cannot do a scenario is shown failing, never skipped.")
     add_scenario_option(p)
     add_params_option(p)
-    add_controller_options(p, "all standard ones and the installed plugins")
+    add_mechanism_option(p)
+    add_controller_options(p, "all standard ones and the installed plugins (on a --plant, "
+                              "without PID-best, whose gains are tuned on the paper's "
+                              "cart-pole)")
     p.add_argument("--only", nargs="+", default=None, metavar="SCENARIO",
                    help="run only the scenarios with these names (e.g. --only paper "
                         "'3 m track')")
@@ -52,8 +56,12 @@ def _main(args) -> int:
     check_output_path("--csv", args.csv)             # before the work, not after it
     workers = workers_from_args(args)
     choice = controllers_from_args(args)
-    params = params_from_args(args)
-    scenarios = scenarios_on_params(args, load_suite(args.scenarios))
+    if args.plant is not None:
+        scenarios = mechanism_scenarios(args)
+        params = None
+    else:
+        params = params_from_args(args)
+        scenarios = scenarios_on_params(args, load_suite(args.scenarios))
     if args.only:
         names = {s.name for s in scenarios}
         missing = [n for n in args.only if n not in names]
@@ -61,7 +69,10 @@ def _main(args) -> int:
             raise UsageError(f"--only: no scenario named {missing[0]!r}; have "
                              f"{', '.join(repr(s.name) for s in scenarios)}")
         scenarios = tuple(s for s in scenarios if s.name in args.only)
-    factories = resolve_controllers(choice, CartPole(PAPER if params is None else params))
+    if args.plant is not None:
+        factories = resolve_controllers(choice, None, best_pid=False)
+    else:
+        factories = resolve_controllers(choice, CartPole(PAPER if params is None else params))
     with executor_from_args(workers) as executor:
         cmp = compare(factories, scenarios, progress=not args.quiet, executor=executor,
                       only=only_on(factories))

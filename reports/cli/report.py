@@ -3,9 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reports.cli import (UsageError, add_controller_options, add_params_option, add_quiet_option,
-                         add_scenario_option, add_workers_option, check_output_path,
-                         controllers_from_args, executor_from_args, params_from_args,
+from reports.cli import (UsageError, add_controller_options, add_mechanism_option,
+                         add_params_option, add_quiet_option, add_scenario_option,
+                         add_workers_option, check_output_path, controllers_from_args,
+                         executor_from_args, mechanism_scenarios, params_from_args,
                          workers_from_args)
 
 
@@ -25,6 +26,7 @@ def add_parser(sub) -> None:
                     "run leaves no partial file. Prints the wall time per section.")
     add_scenario_option(p)
     add_params_option(p)
+    add_mechanism_option(p)
     p.add_argument("--out", type=Path, default=Path("comparison.pdf"), metavar="FILE",
                    help="the PDF to write (default: %(default)s in the current folder)")
     p.add_argument("--appendix", type=Path, default=None, metavar="FILE",
@@ -72,6 +74,8 @@ def _main(args) -> int:
         if args.appendix.resolve() == args.out.resolve():
             raise UsageError("--appendix must differ from --out")
         check_output_path("--appendix", args.appendix)
+    if args.plant is not None:
+        return _mechanism_main(args)
     from reports.cli.compare import load_suite
 
     params_from_args(args)                           # a bad plant file: before the work
@@ -94,4 +98,27 @@ def _main(args) -> int:
         print(f"wrote {args.appendix}")
     if res.preview is not None:
         print(f"wrote {res.preview}")
+    return 0
+
+
+def _mechanism_main(args) -> int:
+    """``cartpole report --plant NAME``: the pages that apply to a mechanism
+    (:func:`reports.pages.mechanism.build_mechanism_report`)."""
+    from reports.pages.comparison import timing_table
+    from reports.pages.mechanism import build_mechanism_report
+
+    for option, value in (("--appendix", args.appendix), ("--preview", args.preview),
+                          ("--robustness-samples", args.robustness_samples)):
+        if value is not None:
+            raise UsageError(f"{option} is a page of the cart-pole report; it does not apply "
+                             f"with --plant")
+    scenarios = mechanism_scenarios(args)
+    choice = controllers_from_args(args, quick=args.quick)
+    workers = workers_from_args(args)
+    with executor_from_args(workers) as executor:
+        res = build_mechanism_report(args.out, args.plant, scenarios=scenarios,
+                                     quick=args.quick, controllers=choice,
+                                     progress=not args.quiet, executor=executor)
+    print(timing_table(res))
+    print(f"wrote {res.path} ({len(res.pages)} pages)")
     return 0
