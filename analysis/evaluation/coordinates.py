@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from analysis.evaluation.verdict import wrap
+
 __all__ = ["Coordinates", "CART_POLE", "coordinates_of", "angle_error"]
 
 
@@ -64,6 +66,14 @@ class Coordinates:
         object.__setattr__(self, "angles", tuple(self.angles))
         object.__setattr__(self, "positions", tuple(self.positions))
         object.__setattr__(self, "target", tuple(float(v) for v in self.target))
+
+    @property
+    def is_cart_pole(self) -> bool:
+        """Whether these are laid out as the cart-pole's (:data:`CART_POLE`, whatever the
+        plant's name): such a run is judged and measured by the cart-pole's own rule."""
+        return (self.state_names, self.angles, self.positions, self.actuated,
+                self.target) == (CART_POLE.state_names, CART_POLE.angles, CART_POLE.positions,
+                                 CART_POLE.actuated, CART_POLE.target)
 
     @property
     def n_states(self) -> int:
@@ -114,8 +124,6 @@ class Coordinates:
         states : ndarray
         name : str
         """
-        from analysis.evaluation.verdict import wrap
-
         i = self.index(name)
         column = np.asarray(states)[:, i]
         target = self.target[i]
@@ -156,20 +164,7 @@ def coordinates_of(plant) -> Coordinates:
         raise TypeError(f"plant must speak the plant protocol (state_names, angles, "
                         f"positions, actuated, target), got {type(plant).__name__}: "
                         f"{exc}") from None
-    return CART_POLE if is_cart_pole(out) else out
-
-
-def is_cart_pole(coords: Coordinates) -> bool:
-    """Whether ``coords`` are laid out as the cart-pole's (:data:`CART_POLE`, whatever the
-    plant's name).
-
-    Parameters
-    ----------
-    coords : Coordinates
-    """
-    return (coords.state_names, coords.angles, coords.positions, coords.actuated,
-            coords.target) == (CART_POLE.state_names, CART_POLE.angles, CART_POLE.positions,
-                               CART_POLE.actuated, CART_POLE.target)
+    return CART_POLE if out.is_cart_pole else out
 
 
 def angle_error(states, coords: Coordinates) -> np.ndarray:
@@ -191,24 +186,3 @@ def angle_error(states, coords: Coordinates) -> np.ndarray:
         return np.zeros(states.shape[0])
     dev = [np.abs(coords.deviation(states, a)) for a in coords.angles]
     return dev[0] if len(dev) == 1 else np.max(np.stack(dev), axis=0)
-
-
-def worst(states, coords: Coordinates, names) -> tuple:
-    """``(largest |deviation|, name)`` over ``states`` among the coordinates ``names``
-    (``(nan, "")`` when there are none or no states).
-
-    Parameters
-    ----------
-    states : ndarray
-    coords : Coordinates
-    names : sequence of str
-    """
-    best = (math.nan, "")
-    states = np.asarray(states)
-    if states.shape[0] == 0:
-        return best
-    for name in names:
-        v = float(np.max(np.abs(coords.deviation(states, name))))
-        if math.isnan(best[0]) or v > best[0]:
-            best = (v, name)
-    return best

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from analysis.evaluation.coordinates import Coordinates, angle_error, is_cart_pole
+from analysis.evaluation.coordinates import Coordinates, angle_error
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, wrap as _wrap
 
@@ -222,7 +222,7 @@ def time_to_balance(traj: Trajectory, tolerance: float = BALANCE_TOLERANCE,
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
     if not traj.completed:
         return math.inf
-    if coordinates is not None and not is_cart_pole(coordinates):
+    if coordinates is not None and not coordinates.is_cart_pole:
         error = angle_error(traj.s, coordinates)
     else:
         error = np.abs(_wrap(traj.s[:, 2]))
@@ -267,7 +267,7 @@ def quadratic_cost(traj: Trajectory, Q=COST_Q, R: float = COST_R,
         raise ValueError(f"R must be a finite weight >= 0, got {R!r}")
     if not traj.completed or traj.n_steps == 0:
         return math.nan
-    if coordinates is not None and not is_cart_pole(coordinates):
+    if coordinates is not None and not coordinates.is_cart_pole:
         s = np.stack([coordinates.deviation(traj.s[1:], name)
                       for name in coordinates.state_names], axis=1)
         return float((np.sum(s * s * q) + R * np.sum(traj.u * traj.u)) * traj.dt)
@@ -406,7 +406,7 @@ def cost_weights(coordinates: Coordinates, force_limit: float,
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}; got "
                          f"{weighting!r}")
-    if is_cart_pole(coordinates):
+    if coordinates.is_cart_pole:
         return WEIGHTINGS[weighting]
     if not (isinstance(force_limit, (int, float)) and force_limit > 0):
         raise ValueError(f"force_limit must be > 0, got {force_limit!r}")

@@ -41,8 +41,6 @@ import numpy as np
 
 from plant.validation import check_positive
 
-from analysis.evaluation.coordinates import is_cart_pole
-
 __all__ = ["Criterion", "DEFAULT_CRITERION", "Verdict", "success", "judge", "success_mask",
            "failure_masks", "tail_max_abs_theta", "describe", "balance_window_start",
            "BALANCE_TOLERANCE", "BALANCE_WINDOW", "DEFAULT_TRACK", "wrap", "limit_cycle",
@@ -526,7 +524,8 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
         (:func:`limit_cycle`).
     coordinates : analysis.evaluation.coordinates.Coordinates or None
         What the state's columns are (:func:`analysis.evaluation.coordinates.coordinates_of`
-        of the plant); ``None`` or the cart-pole's: the cart-pole's rule as below. On another
+        of the plant); ``None`` or the cart-pole's (``is_cart_pole``): the cart-pole's rule
+        as below. On another
         plant the same rule (:func:`judge`) reads every named coordinate: *balanced* when
         every angle's wrapped deviation from its target stays below the tolerance over the
         window (the reason names the worst angle), *settled* when the actuated coordinate
@@ -555,7 +554,7 @@ def success(traj, track: float | None = None, *, criterion: Criterion | None = N
     if not isinstance(traj, Trajectory):
         raise TypeError(f"traj must be a Trajectory, got {type(traj).__name__}")
     crit = _criterion(criterion, track)
-    if coordinates is not None and not is_cart_pole(coordinates):
+    if coordinates is not None and not coordinates.is_cart_pole:
         return _success_on(traj, crit, coordinates)
     tail = tail_max_abs_theta(traj, window=crit.window) if traj.completed else math.nan
     speed = end_speed(traj, window=crit.window) if traj.completed else math.nan
@@ -593,8 +592,6 @@ def coordinate_inputs(traj, coordinates, window: float = BALANCE_WINDOW) -> dict
     -------
     dict
     """
-    from analysis.evaluation.coordinates import worst
-
     if traj.s.shape[1] != coordinates.n_states:
         raise ValueError(f"traj has {traj.s.shape[1]} states, but {coordinates.plant} has "
                          f"{coordinates.n_states} ({', '.join(coordinates.state_names)})")
@@ -602,9 +599,13 @@ def coordinate_inputs(traj, coordinates, window: float = BALANCE_WINDOW) -> dict
     out = {"tail": math.nan, "angle": "", "max_abs_x": math.nan, "position": "",
            "end_speed": math.nan}
     if traj.completed:
-        tail, angle = worst(traj.s[balance_window_start(n, traj.dt, window):], coordinates,
-                            coordinates.angles)
-        out.update(tail=0.0 if math.isnan(tail) else tail, angle=angle)
+        window_states = traj.s[balance_window_start(n, traj.dt, window):]
+        tail, angle = 0.0, ""
+        for name in coordinates.angles:
+            v = float(np.max(np.abs(coordinates.deviation(window_states, name))))
+            if not angle or v > tail:
+                tail, angle = v, name
+        out.update(tail=tail, angle=angle)
         if coordinates.settles:
             j = balance_window_start(n, traj.dt, window) - 1
             col = coordinates.index(coordinates.actuated)

@@ -81,7 +81,7 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, quadratic_
 from analysis.scenarios.scenario import Scenario
 from analysis.common.tables import format_table
 from analysis.evaluation.trajectory import Trajectory
-from analysis.evaluation.coordinates import angle_error, coordinates_of, is_cart_pole
+from analysis.evaluation.coordinates import angle_error, coordinates_of
 from plant.storage import atomic_write_bytes
 from analysis.evaluation.verdict import (Criterion, end_speed, is_marginal, limit_cycle_amplitude,
                                          margins, success, tail_max_abs_theta)
@@ -558,7 +558,7 @@ def row_from_trajectory(scenario: Scenario, controller: str, traj: Trajectory,
     """
     if scenario.mechanism is not None:
         coords = coordinates_of(scenario.plant())
-        if not is_cart_pole(coords):
+        if not coords.is_cart_pole:
             return _mechanism_row(scenario, controller, traj, controller_dt, coords)
     plant = scenario.plant()
     if scenario.mechanism is None:

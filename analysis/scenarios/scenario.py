@@ -92,14 +92,19 @@ MECHANISM_INTEGRATOR = "rk4"
 _PLANTS: dict = {}          # spec -> plant, per process (a derivation is made once)
 
 
-def named_plant(spec: str):
+_PROTOCOL = ("state_names", "angles", "positions", "actuated", "target", "with_params",
+             "derivative")
+
+
+def named_plant(spec):
     """The plant a scenario's ``plant`` names: a library mechanism (:data:`LIBRARY_PLANTS`,
     built with its default parameters) or what a user's ``"module:function"`` (or
     ``"path/to/file.py:function"``) returns, called without arguments; made once per process.
+    A plant object (a :class:`plant.Mechanism` built in Python) is returned as it is.
 
     Parameters
     ----------
-    spec : str
+    spec : str or plant
 
     Returns
     -------
@@ -113,6 +118,8 @@ def named_plant(spec: str):
         For an unknown name, a spec that cannot be loaded, a function that raises or returns
         something that is not a plant, naming ``plant`` and the spec.
     """
+    if not isinstance(spec, str) and all(hasattr(spec, a) for a in _PROTOCOL):
+        return spec
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"plant must be a mechanism's name ({', '.join(LIBRARY_PLANTS)}) or "
                          f"'module:function', got {spec!r}")
@@ -134,8 +141,7 @@ def named_plant(spec: str):
         except Exception as exc:
             raise ValueError(f"plant: {spec} raised {type(exc).__name__}: "
                              f"{str(exc).splitlines()[0] if str(exc) else ''}") from None
-        missing = [a for a in ("state_names", "angles", "positions", "actuated", "target",
-                               "with_params", "derivative") if not hasattr(made, a)]
+        missing = [a for a in _PROTOCOL if not hasattr(made, a)]
         if missing:
             raise ValueError(f"plant: {spec} returned a {type(made).__name__}, not a plant "
                              f"(it lacks {', '.join(missing)}; return a plant.Mechanism)")
@@ -210,11 +216,13 @@ class Scenario:
         or the path of a plant file (``*.toml``, :meth:`plant.PlantParams.to_toml`; in a
         scenario file, relative to that file's folder). Left at ``"paper"`` when
         ``mechanism`` is set.
-    mechanism : str or None
+    mechanism : str, plant or None
         The plant when it is not a cart-pole preset (TOML key ``plant``): a library
         mechanism (:data:`LIBRARY_PLANTS`) or a user's ``"module:function"`` returning a
-        plant (:func:`named_plant`); ``params`` and ``model_params`` then name its
-        parameters and ``s0`` its state. ``None``: the cart-pole of ``preset``.
+        plant (:func:`named_plant`), or in Python the plant object itself (a scenario that
+        then has no TOML form, and whose runs stay in this process when the plant does not
+        pickle); ``params`` and ``model_params`` then name its parameters and ``s0`` its
+        state. ``None``: the cart-pole of ``preset``.
     params : Mapping[str, float or str]
         Plant parameters replaced in the simulated plant (absolute values), e.g.
         ``{"m": 6.5, "mu": 0.6}``. Robust tuning applies them to the plant being tuned.
@@ -278,7 +286,7 @@ class Scenario:
     name: str = ""
     description: str = ""
     preset: str = "paper"
-    mechanism: str | None = None
+    mechanism: object = None
     params: Mapping = field(default_factory=dict)
     model_params: Mapping = field(default_factory=dict)
     s0: tuple | None = None
@@ -307,15 +315,15 @@ class Scenario:
         if not _is_plant_file(self.preset):
             set_("preset", self.preset.lower())
         if self.mechanism is not None:
+            base = named_plant(self.mechanism)
             if self.preset != "paper":
                 raise ValueError(f"plant: give either a cart-pole preset ({self.preset!r}) "
-                                 f"or a plant ({self.mechanism!r}), not both")
-            base = named_plant(self.mechanism)
+                                 f"or a plant ({base.name!r}), not both")
             set_("params", _mechanism_overrides("params", self.params, base))
             set_("model_params", _mechanism_overrides(
                 "model_params", self.model_params, base.with_params(**self.params)))
             if self.s0 is None:
-                raise ValueError(f"s0: a scenario on {self.mechanism!r} needs its initial "
+                raise ValueError(f"s0: a scenario on {base.name!r} needs its initial "
                                  f"state ({len(base.state_names)} values: "
                                  f"{', '.join(base.state_names)}, or a table of them)")
             set_("s0", _mechanism_state(self.s0, base))
@@ -372,7 +380,7 @@ class Scenario:
                 self.run_sensor
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"noise_std: the full-state noise sensor of "
-                                 f"{self.mechanism!r} cannot be made: {exc}") from None
+                                 f"{base.name!r} cannot be made: {exc}") from None
         if isinstance(self.disturbances, (str, Mapping)) or not isinstance(
                 self.disturbances, Sequence):
             raise ValueError("disturbances must be a list of tables (kind, time, magnitude, "
@@ -490,6 +498,9 @@ class Scenario:
             if v is None:
                 continue
             if f.name == "mechanism":
+                if not isinstance(v, str):
+                    raise ValueError(f"plant: a scenario on a plant object ({v.name}) has no "
+                                     "TOML form; name the plant as 'module:function'")
                 out["plant"] = v
                 continue
             if f.name in ("params", "model_params"):
@@ -671,7 +682,7 @@ def mechanism_suite(spec: str) -> tuple:
     tuple of Scenario
     """
     plant = named_plant(spec)
-    if spec in LIBRARY_PLANTS:
+    if isinstance(spec, str) and spec in LIBRARY_PLANTS:
         return load_scenarios(SUITE_DIR / spec)
     free = [a for a in plant.angles if a != plant.actuated] or list(plant.angles)
     s0 = np.array(plant.target, dtype=float)

@@ -225,9 +225,10 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
     ----------
     out : str or Path
         The PDF to write.
-    plant : str
-        A library mechanism (``"double_cart_pole"``, ...) or a user's ``"module:function"``
-        (:func:`analysis.scenarios.scenario.named_plant`).
+    plant : str or plant
+        A library mechanism (``"double_cart_pole"``, ...), a user's ``"module:function"``
+        (:func:`analysis.scenarios.scenario.named_plant`) or a plant object (the scenarios'
+        ``mechanism``).
     scenarios : str, Path, sequence of Scenario or None
         Scenarios on that plant; default :func:`analysis.scenarios.scenario.mechanism_suite`.
     quick : bool
@@ -261,7 +262,8 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
         scenarios = load_scenarios(scenarios)
     scenarios = tuple(scenarios)
     for sc in scenarios:
-        if not isinstance(sc, Scenario) or sc.mechanism != plant:
+        if not isinstance(sc, Scenario) or not (sc.mechanism is plant or (
+                isinstance(plant, str) and sc.mechanism == plant)):
             raise ValueError(f"scenarios: {getattr(sc, 'name', sc)!r} is not a scenario on "
                              f"{plant!r} (its plant: {getattr(sc, 'mechanism', None)!r})")
     if quick:
