@@ -398,3 +398,19 @@ def test_the_report_on_the_double_pendulum(tmp_path):
     assert cmp.row("model mismatch", "LQR (Q, R)").success
     # cut to 5 s, the push at 2 s leaves 3 s: not yet settled (the full run succeeds)
     assert not cmp.row("push", "LQR (Q, R)").success
+
+
+@pytest.mark.slow
+def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
+    import pypdf
+
+    from reports.cli import main
+
+    out = tmp_path / "acrobot.pdf"
+    assert main(["report", "--plant", "acrobot", "--quick", "--out", str(out),
+                 "--controllers", "PID", "LQR", "--quiet"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    text = "\n".join(p.extract_text() for p in pypdf.PdfReader(out).pages)
+    assert "controller comparison on acrobot" in text
+    assert "|theta1 - 3.142|, |theta2| < 0.01 rad" in text
+    assert "No run: no controller of this comparison applies to acrobot" in text

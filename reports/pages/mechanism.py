@@ -159,13 +159,19 @@ def _scenario_pages(cmp, scenario, coords, plant):
                           f"{m.final:.3g}"))
     not_run = [r for r in rows if cmp.trajectories.get((scenario.name, r.controller)) is None]
     table_h = table_height(header, table) if table else 0.0
-    plot_h = max(3.0, top - MARGIN - table_h - 0.9)
+    plot_h = max(3.0, top - MARGIN - table_h - 0.9) if runs else 0.0
+    if not runs:
+        top -= 0.2
+        fig.text(MARGIN / W, top / H, f"No run: no controller of this comparison applies to "
+                 f"{plant.name} on this scenario (the verdict table and the last page say why "
+                 "for each).", fontsize=9, va="top")
+        top -= 0.3
     if runs:
         plot_coordinates(_Region(fig, (MARGIN / W, (top - plot_h) / H,
                                        1 - 2 * MARGIN / W, plot_h / H)),
                          [tr for _, tr in runs], [lab for lab, _ in runs], coords,
                          plant.input_name)
-    y = top - plot_h - 0.55
+    y = top - plot_h - (0.55 if runs else 0.0)
     pages = [fig]
     if table:
         drawn = draw_table(fig, header, table, y, fontsize=7) if y - table_h > MARGIN else 0
@@ -211,8 +217,8 @@ def _not_applicable_pages(plant, cmp):
         if not r.applicable:
             na.setdefault(r.controller, r.reason)
     if na:
-        lines += ["", "Controllers of the line-up that do not apply here (the same on every "
-                      "scenario):"]
+        lines += ["", "Controllers that do not apply here (each with the reason of the first "
+                      "scenario it was refused on):"]
         lines += [f"{name}: {reason}" for name, reason in na.items()]
     return text_page(f"What does not apply to {plant.name}", lines)
 
