@@ -113,12 +113,13 @@ class Trajectory:
     # convenient views
     @property
     def x(self) -> np.ndarray:
-        """Cart position (m), shape (N+1,)."""
+        """Cart position (m), shape (N+1,): the cart-pole's column 0 (a mechanism's
+        coordinates are read by name, :mod:`analysis.evaluation.coordinates`)."""
         return self.s[:, 0]
 
     @property
     def theta(self) -> np.ndarray:
-        """Rod angle (rad), shape (N+1,)."""
+        """Rod angle (rad), shape (N+1,): the cart-pole's column 2."""
         return self.s[:, 2]
 
     @property

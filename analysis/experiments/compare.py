@@ -21,6 +21,12 @@ Success is decided by :func:`analysis.evaluation.verdict.success`:
   scenario sets its own; an unlimited track, ``inf``, is the paper's rod-only criterion and
   its reason says so).
 
+On a scenario that names a mechanism (``Scenario.mechanism``) the same rule reads every
+named coordinate (:func:`analysis.evaluation.verdict.success` with its
+:class:`~analysis.evaluation.coordinates.Coordinates`): every angle near its target, every
+position on the track, the actuated position settled; a controller whose design refuses the
+plant is N/A, ``"not applicable to <plant>: <why>"``.
+
 Beside the yes/no, each row carries the graded inputs of the verdict (the last second's
 ``max |theta|`` and the run's ``max |x|``), the common cost
 (:func:`analysis.evaluation.metrics.quadratic_cost`), the control energy and the time at the force

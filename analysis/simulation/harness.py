@@ -200,14 +200,17 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
+        A mechanism is stepped by its compiled step (its state as long as its
+        ``state_names``; its integrator ``"euler"``, ``"semi-implicit"`` or ``"rk4"``).
     controller : Controller
         Called as ``controller(t, y)`` every ``controller.dt`` seconds (every step if
         ``None``), with ``y`` the sensor's measurement; its output is held in between and
         saturated at the plant's force limit. ``last_info`` (diagnostics) and ``reads`` (the
         state names it needs) are optional.
-    s0 : array_like, shape (4,)
-        Initial state ``[x, x_dot, theta, theta_dot]``.
+    s0 : array_like, shape (4,) or (n_states,)
+        Initial state ``[x, x_dot, theta, theta_dot]`` (a mechanism's in the order of its
+        ``state_names``).
     t_final : float
         Duration (s), > 0; ``N = ceil(t_final / dt)`` steps (so ``N dt`` may exceed
         ``t_final`` by less than a step), at most :data:`MAX_STEPS`.
