@@ -147,14 +147,16 @@ def _scenario_pages(cmp, scenario, coords, plant):
     fig = page_figure(title, sub)
     W, H = PAGE_SIZE
     top = H - header_depth(title, sub) - 0.1
-    header = ("controller", "coordinate", "RMS", "IAE", "max |e|", "last-s max |e|", "end e")
+    header = ("controller", "run", "coordinate", "RMS", "IAE", "max |e|", "last-s max |e|",
+              "end e")
     table = []
     for label, tr in runs:
         if tr.n_steps == 0:
             continue
+        run = "completed" if tr.completed else f"stopped at {tr.t[-1]:.4g} s"
         for m in coordinate_metrics(tr, coords):
             unit = "rad" if m.kind == "angle" else "m"
-            table.append((label, f"{coords.label(m.name)} ({unit})", f"{m.rms:.4g}",
+            table.append((label, run, f"{coords.label(m.name)} ({unit})", f"{m.rms:.4g}",
                           f"{m.iae:.4g}", f"{m.max_abs:.4g}", f"{m.tail_max_abs:.4g}",
                           f"{m.final:.3g}"))
     not_run = [r for r in rows if cmp.trajectories.get((scenario.name, r.controller)) is None]
