@@ -29,10 +29,9 @@ class Trajectory:
     ----------
     t : ndarray, shape (N+1,)
         Sample times, ``t[0] = 0``.
-    s : ndarray, shape (N+1, n_states)
+    s : ndarray, shape (N+1, 4) or (N+1, n_states)
         States ``[x, x_dot, theta, theta_dot]`` (a mechanism's in the order of its
-        ``state_names``: each coordinate followed by its velocity), including the initial
-        state ``s[0]``.
+        ``state_names``), including the initial state ``s[0]``.
     u : ndarray, shape (N,)
         Force applied by the actuator during step k (after saturation, before friction).
     info : Mapping[str, ndarray]
@@ -68,12 +67,12 @@ class Trajectory:
 
     def __post_init__(self):
         t, s, u = _frozen(self.t, "t"), _frozen(self.s, "s"), _frozen(self.u, "u")
-        # a state interleaves each coordinate with its velocity: an even, positive length
+        # a state interleaves each coordinate with its velocity: an even, positive width
         if t.ndim != 1 or s.ndim != 2 or s.shape[0] != t.size or s.shape[1] < 2 \
                 or s.shape[1] % 2 or u.shape != (t.size - 1,):
             raise ValueError(f"inconsistent shapes: t {t.shape}, s {s.shape}, u {u.shape}; "
-                             "need (N+1,), (N+1, n_states) with n_states = 2 per "
-                             "coordinate, (N,)")
+                             "need (N+1,), (N+1, n_states) (n_states even: 4 for the "
+                             "cart-pole), (N,)")
         dt = check_positive("dt", self.dt)
         completed = check_bool("completed", self.completed)
         if not isinstance(self.message, str):
