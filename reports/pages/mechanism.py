@@ -41,7 +41,7 @@ __all__ = ["build_mechanism_report", "success_rule_on", "NOT_APPLICABLE",
 
 #: The verdict table's columns (:meth:`analysis.experiments.compare.Comparison.cells`).
 VERDICT_COLUMNS = ("scenario", "controller", "success", "cost", "rmse", "settling_time",
-                   "tail_abs_theta", "peak_force", "max_abs_x", "reason")
+                   "tail_abs_theta", "peak_force", "max_abs_x", "solve_time_median", "reason")
 
 #: The cart-pole report's pages that do not apply to another plant, each with why.
 NOT_APPLICABLE = (
@@ -292,7 +292,8 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
     verdicts = table_pages(cells, titles, title=f"Verdicts on {mech.name}",
                            note=success_rule_on(coords, 5.0) + " RMSE, settle and last-s "
                            "max|th| are those of the largest angle deviation from the target; "
-                           "max|x| of the positions; N/A: the controller does not apply.",
+                           "max|x| of the positions; solve med ms the median of a solver's "
+                           "reported time per call; N/A: the controller does not apply.",
                            fontsize=7)
     scen = [(sc.name, _scenario_pages(cmp, sc, coords, mech)) for sc in scenarios]
     sections = [
