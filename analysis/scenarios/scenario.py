@@ -135,7 +135,8 @@ def named_plant(spec):
         try:
             fn = load_spec(spec, what="plant")
         except (ValueError, ModuleImportError) as exc:
-            raise ValueError(f"plant: {exc}") from None
+            text = str(exc)             # "plant spec ...: why" already names the key
+            raise ValueError(text if text.startswith("plant") else f"plant: {text}") from None
         try:
             made = fn()
         except Exception as exc:
