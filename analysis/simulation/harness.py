@@ -51,9 +51,13 @@ MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 
 def check_run(plant, s0, t_final, dt, integrator, theta_limit):
-    """Validate the arguments every rollout takes; return ``(s0, n_steps, code, limit)``."""
-    check_plant(plant)
-    s0 = check_state("s0", s0)
+    """Validate the arguments every rollout takes; return ``(s0, n_steps, code, limit)``.
+    A :class:`plant.Mechanism` takes a state as long as its ``state_names``."""
+    if isinstance(plant, Mechanism):
+        s0 = check_state("s0", s0, plant.n_states)
+    else:
+        check_plant(plant)
+        s0 = check_state("s0", s0)
     _, _, n_steps = check_timing(t_final, dt)
     return (s0, n_steps) + check_integrator_limit(integrator, theta_limit)
 
@@ -198,15 +202,16 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
     Parameters
     ----------
     plant : CartPole or Mechanism
-        A :class:`plant.Mechanism` is stepped by :class:`plant.Simulator` (its compiled
-        step, ``integrator`` one of its schemes), its state as long as its ``state_names``.
+        A mechanism is stepped by its compiled step (its state as long as its
+        ``state_names``; its integrator ``"euler"``, ``"semi-implicit"`` or ``"rk4"``).
     controller : Controller
         Called as ``controller(t, y)`` every ``controller.dt`` seconds (every step if
         ``None``), with ``y`` the sensor's measurement; its output is held in between and
         saturated at the plant's force limit. ``last_info`` (diagnostics) and ``reads`` (the
         state names it needs) are optional.
     s0 : array_like, shape (4,) or (n_states,)
-        Initial state ``[x, x_dot, theta, theta_dot]`` (a mechanism's, by its ``state_names``).
+        Initial state ``[x, x_dot, theta, theta_dot]`` (a mechanism's in the order of its
+        ``state_names``).
     t_final : float
         Duration (s), > 0; ``N = ceil(t_final / dt)`` steps (so ``N dt`` may exceed
         ``t_final`` by less than a step), at most :data:`MAX_STEPS`.
@@ -326,9 +331,8 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     # the plant step (the Simulator's, arguments packed), without the dispatcher's type
     # resolution: S, c and the force are float64 arrays and floats, k an int
     if isinstance(sim.plant, Mechanism):
-        c = sim
-        step = _mechanism_step
-        sim.reset(s0)
+        c = None
+        step = _mechanism_step(sim, s0)
     else:
         c = sim.packed_arguments()
         step = compiled_entry(advance_packed, S, 0, 0.0, c)
@@ -405,13 +409,21 @@ def _loop(sim, controller, s0, n, ratio, sensor, rng, disturbance, record_info, 
     return S, _filled(U, n), _filled(UC, n), D, table, keys, status, done, j
 
 
-def _mechanism_step(S, k, u, sim) -> int:
-    """One step of a mechanism's :class:`plant.Simulator` (already at ``S[k]``) into
-    ``S[k + 1]`` under the force ``u`` (saturated by the harness); the step's status."""
-    nxt = sim.step(u)
-    if sim.status != STATUS_NONFINITE:         # a non-finite state is not kept
-        S[k + 1] = nxt
-    return sim.status
+def _mechanism_step(sim, s0):
+    """``step(S, k, u, c)`` for a mechanism: the simulator's own compiled step and divergence
+    check from ``S[k]`` into ``S[k + 1]`` with the net input ``u`` (already saturated, plus
+    any disturbance); the status."""
+    sim.reset(s0)
+    row = sim._S                    # the simulator's two-row work array: S[0] -> S[1]
+    advance = sim._advance_mechanism
+
+    def step(S, k, u, c):
+        row[0] = S[k]
+        status = advance(u)
+        S[k + 1] = row[1]
+        return status
+
+    return step
 
 
 def _filled(values, n) -> np.ndarray:
