@@ -498,9 +498,6 @@ class LQR:
         """
         if derivative_filter is not None:
             raise ValueError("derivative_filter applies to a PID controller only")
-        if self._mechanism:
-            raise ValueError(f"linear_loop: the margin analysis takes the cart-pole's loop; "
-                             f"this LQR holds the {self._plant_name} mechanism")
         k = self._K
         label = (f"LQR(K={np.array2string(k[0], precision=4, separator=', ')}"
                  f"{'' if self._dt is None else f', dt={self._dt:g}'})")

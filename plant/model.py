@@ -197,9 +197,10 @@ class CartPole:
         return cache[key]
 
 
-def check_plant(value, name: str = "plant", *, params: bool = False):
+def check_plant(value, name: str = "plant", *, params: bool = False, mechanism: bool = False):
     """A :class:`plant.CartPole` (or, with ``params``, also a :class:`plant.PlantParams`,
-    returned as a ``CartPole``), else a ``TypeError`` naming ``name``.
+    returned as a ``CartPole``; with ``mechanism``, also a :class:`plant.Mechanism`), else a
+    ``TypeError`` naming ``name``.
 
     Parameters
     ----------
@@ -209,13 +210,23 @@ def check_plant(value, name: str = "plant", *, params: bool = False):
         The parameter's name, for the message.
     params : bool
         Accept a ``PlantParams`` too (wrapped in a ``CartPole``).
+    mechanism : bool
+        Accept a :class:`plant.Mechanism` too (code written against the plant protocol).
 
     Returns
     -------
-    CartPole
+    CartPole or Mechanism
     """
     if isinstance(value, CartPole):
         return value
+    if mechanism:
+        from plant.mechanisms.lagrangian import Mechanism
+
+        if isinstance(value, Mechanism):
+            return value
+        if not params:
+            raise TypeError(f"{name} must be a CartPole or a Mechanism, got "
+                            f"{type(value).__name__}")
     if params:
         if isinstance(value, PlantParams):
             return CartPole(value)

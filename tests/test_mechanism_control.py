@@ -88,8 +88,9 @@ def test_lqr_on_a_mechanism_refuses_what_is_the_cart_poles():
         LQR(mech, Q=np.eye(4), R=1.0)
     lqr = LQR(mech, Q=np.eye(6), R=1.0)
     assert lqr.compiled_law() is None
-    with pytest.raises(ValueError, match="linear_loop"):
-        lqr.linear_loop()
+    loop = lqr.linear_loop()            # the margin analysis reads a mechanism's loop
+    np.testing.assert_array_equal(loop.K, lqr.K)
+    np.testing.assert_array_equal(loop.s_ref, mech.target)
     with pytest.raises(ValueError, match=r"s must have shape \(6,\)"):
         lqr(0.0, [0.0] * 4)
 

@@ -1,4 +1,4 @@
-"""The linear loop of a controller on the linearised cart-pole, broken at the plant input.
+"""The linear loop of a controller on the linearised plant, broken at the plant input.
 
 A controller offers its linear loop through the optional ``linear_loop`` seam
 (:class:`controllers.base.OutputFeedbackLoop` or :class:`controllers.base.StateFeedbackLoop`);
@@ -7,6 +7,14 @@ For the paper's PID on the angle (error = theta, ``u = C(s) theta``) ``L = -C P`
 ``P = theta/u``; for a state feedback ``u = -K s``, ``L = K (sI - A)^{-1} B``; for a dynamic
 output feedback on several measured states (LQG: ``u = C(z) y``, ``y = (x, theta)``),
 ``L = -C P`` with ``P`` the plant from ``u`` to ``y``, a SISO loop.
+
+Any plant of the plant protocol serves: a :class:`plant.Mechanism` is linearised about the
+loop's ``s_ref`` by :func:`plant.linearize` (its own Jacobians), and its state feedback
+``u = -K s`` over all its states gives ``L = K (sI - A)^{-1} B`` as for the cart-pole. The
+closed forms of a measured state's transfer function (:func:`output_tf`) are the
+cart-pole's: on a mechanism a dynamic output feedback is analysed on the full linearised
+state (no plant mode is left out of its loop), and a transfer-function controller on one
+state (the PID) is refused with the reason.
 """
 from __future__ import annotations
 
@@ -130,12 +138,42 @@ class Loop:
     delta_cl: np.ndarray | None = None
 
 
+def _is_cart_pole(plant) -> bool:
+    from plant import CartPole
+
+    return isinstance(plant, CartPole)
+
+
+def _cart_pole_output(plant, what: str) -> None:
+    """Refuse a loop whose plant transfer function comes from the cart-pole's closed forms
+    on another plant, saying so in one line."""
+    if not _is_cart_pole(plant):
+        raise ValueError(f"controller: {what} is analysed on the cart-pole's closed-form "
+                         f"transfer functions; on the {plant.name} mechanism analyse a state "
+                         "feedback (LQR) or an observer-based controller")
+
+
+def _check_loop_size(plant, loop) -> None:
+    """The loop's gain and reference have one entry per plant state."""
+    from controllers.base import OutputFeedbackLoop
+
+    if isinstance(loop, OutputFeedbackLoop):
+        return
+    n = plant.n_states
+    ref = np.asarray(loop.s_ref, dtype=float).ravel()
+    k = None if not hasattr(loop, "K") else np.asarray(loop.K, dtype=float).ravel()
+    if ref.size != n or (k is not None and k.size != n):
+        raise ValueError(f"controller: its loop is for a plant of {ref.size} states, the plant "
+                         f"{plant.name!r} has {n} ({', '.join(plant.state_names)}); design "
+                         "the controller on this plant")
+
+
 def build_loop(plant, controller, derivative_filter) -> Loop:
     """The :class:`Loop` of ``controller`` on the linearised ``plant``.
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
     controller : Controller offering ``linear_loop``, or control.TransferFunction
     derivative_filter : float or None
         PID only: filter N (rad/s) overriding the PID's own.
@@ -144,11 +182,13 @@ def build_loop(plant, controller, derivative_filter) -> Loop:
     from controllers.lqr import augment_integral
     from plant import discretize, linearize
 
-    check_plant(plant)
+    check_plant(plant, mechanism=True)
     loop = linear_loop_of(controller, derivative_filter)
+    _check_loop_size(plant, loop)
     if isinstance(loop, DynamicOutputFeedbackLoop):
         return _dynamic_loop(plant, loop)
     if isinstance(loop, OutputFeedbackLoop):       # u = C(s) y: L = -C P
+        _cart_pole_output(plant, "a transfer-function controller on one state")
         n_p, d_p, hidden = output_tf(plant.params, loop.measured_index)
         n_c, d_c = trim(loop.num), trim(loop.den)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -227,9 +267,10 @@ def _dynamic_loop(plant, loop) -> Loop:
         raise ValueError(f"dt: the dynamic loop's controller has dt={css.dt!r}, the loop "
                          f"says {dt!r}")
     sys_c = linearize(plant, s_eq=loop.s_ref)
-    cy = np.eye(4)[idx]
+    cy = np.eye(plant.n_states)[idx]
     hidden = 0
-    if len(idx) == 1:           # one output: the plant modes it does not see stay outside
+    if len(idx) == 1 and _is_cart_pole(plant):   # one output: the modes it does not see
+        # stay outside (from the cart-pole's closed forms; a mechanism keeps its full state)
         n_p, d_p, hidden = output_tf(plant.params, idx[0])
         if hidden:
             sys_c = ct.tf2ss(ct.tf(n_p, d_p))
@@ -317,8 +358,9 @@ def loop_transfer_function(plant, controller, derivative_filter=None):
 
     Parameters
     ----------
-    plant : CartPole
-        Linearised about the upright point (the LQR's ``s_ref``), frictionless part.
+    plant : CartPole or Mechanism
+        Linearised about the upright point (the LQR's ``s_ref``; a mechanism about its
+        target), frictionless part.
     controller : controllers.PID, controllers.LQR, controllers.LQG or control.TransferFunction
         A PID gives ``L = -C P`` (``P`` the measured state over ``u``); an LQR gives
         ``L = K (sI - A)^{-1} B`` (``L(z)`` for a discrete design); an LQG ``L(z) = -C P``
@@ -350,7 +392,8 @@ def closed_loop_system(plant, controller, derivative_filter=None):
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
+        A mechanism takes a continuous state feedback only.
     controller : Controller offering ``linear_loop``
         A transfer function on one state (PID) or a continuous state feedback without
         integral action (LQR).
@@ -367,9 +410,11 @@ def closed_loop_system(plant, controller, derivative_filter=None):
     from controllers.base import DynamicOutputFeedbackLoop, OutputFeedbackLoop
     from plant import linearize
 
-    check_plant(plant)
+    check_plant(plant, mechanism=True)
     names = list(plant.state_names)
+    n = plant.n_states
     loop = linear_loop_of(controller, derivative_filter)
+    _check_loop_size(plant, loop)
     if isinstance(loop, DynamicOutputFeedbackLoop):
         raise ValueError("controller: closed_loop_system takes a PID or a continuous state "
                          "feedback; for an observer-based controller use margins() (its "
@@ -379,10 +424,11 @@ def closed_loop_system(plant, controller, derivative_filter=None):
             raise ValueError("controller: closed_loop_system takes a continuous state "
                              "feedback without integral action")
         sys = linearize(plant, s_eq=loop.s_ref)
-        a, b, k = np.array(sys.A), np.array(sys.B), np.array(loop.K).reshape(1, 4)
-        return ct.ss(a - b @ k, b, np.vstack([np.eye(4), -k]), np.vstack([np.zeros((4, 1)),
+        a, b, k = np.array(sys.A), np.array(sys.B), np.array(loop.K).reshape(1, n)
+        return ct.ss(a - b @ k, b, np.vstack([np.eye(n), -k]), np.vstack([np.zeros((n, 1)),
                                                                           [[0.0]]]),
                      states=names, inputs=["d"], outputs=names + ["u"], name="closed_loop")
+    _cart_pole_output(plant, "a transfer-function controller on one state")
     if trim(loop.num).size > trim(loop.den).size:
         raise ValueError("derivative_filter: an unfiltered PID (kd != 0) is improper and has "
                          "no state-space realisation; give a derivative_filter N > 0")

@@ -1,4 +1,6 @@
-"""Stability margins of a linear controller on the linearised cart-pole.
+"""Stability margins of a linear controller on the linearised plant (the cart-pole, or any
+:class:`plant.Mechanism` under a state feedback or an observer-based controller: its
+``L = K (sI - A)^{-1} B`` on its own linearisation, :mod:`analysis.linear.loops`).
 
 The loop is broken at the plant input (the force). For the paper's PID on the angle (error =
 theta, negative gains, ``u = C(s) theta``) the loop transfer function is ``L = -C P`` with
@@ -225,7 +227,7 @@ class Margins:
             lines.append(f"  outside the loop      {_fmt_poles(self.uncontrolled_modes)} "
                          f"({dom}-plane: cart modes the controller does not see)")
         lines.append(f"  internally stable     {'yes' if self.stable else 'no'} (all "
-                     f"{self.internal_poles.size} poles of the full loop, cart included)")
+                     f"{self.internal_poles.size} poles of the full loop, every plant mode included)")
         return "\n".join(lines)
 
 
@@ -527,9 +529,9 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
 
     Parameters
     ----------
-    plant : CartPole
-        Linearised about upright (the LQR's ``s_ref``); the dry friction is not in the
-        linear model (:mod:`plant.linearization`).
+    plant : CartPole or Mechanism
+        Linearised about upright (the LQR's ``s_ref``; a mechanism about its target); the
+        dry friction is not in the linear model (:mod:`plant.linearization`).
     controller : controllers.PID, controllers.LQR, controllers.LQG or control.TransferFunction
         See :func:`loop_transfer_function`. The PID is analysed in continuous time with its
         gains, its measured state and its derivative filter; an LQG (any controller whose
