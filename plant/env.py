@@ -56,6 +56,21 @@ seeds sub-env ``i`` with ``seed + i`` as ``SyncVectorEnv`` does, and its observa
 rewards, terminations and truncations equal those of ``SyncVectorEnv`` over
 :class:`CartPoleLagrangianEnv` to the bit (tests/test_env.py).
 
+Any mechanism
+-------------
+``preset`` may be a :class:`plant.Mechanism` (e.g. ``plant.mechanisms.furuta()``), through
+the same plant protocol: the action is its input (``input_name``, within its
+``force_limit``, or ``action_bound`` for an unlimited one), the observation its full state
+named by its ``state_names`` (a sensor that measures a mechanism's outputs by name is
+:mod:`plant.sensors`' to offer; until then the env observes the whole state and refuses
+another sensor), the default integrator ``"rk4"`` (the paper's scheme is the cart-pole's
+own), the reset draws about its :attr:`~plant.Mechanism.target`, the ``"paper"`` reward is
+``-sum`` over the plant steps of the squared deviations of every angle from its target
+(wrapped to ``[-pi, pi)``; :func:`angle_step_cost`), ``theta_threshold`` bounds every angle's
+deviation and ``x_threshold`` every position coordinate's, and ``render()`` draws its links
+from :meth:`~plant.Mechanism.link_points` (:class:`plant.render.LinkCanvas`). The vector env
+steps the cart-pole's compiled kernel only.
+
 A delayed sensor keeps the states of the last ``delay`` in a ring buffer that is written in
 place, never rolled; it holds at most ``min(delay, episode) / dt + 1`` states per plant (a
 delay longer than the episode shows the initial state throughout), and an env whose buffers
@@ -82,7 +97,8 @@ from plant import validation as _validation
 from plant._kernel_cache import invalidate_stale
 from plant.model import CartPole
 from plant.params import PlantParams, preset as _preset
-from plant.render import CartPoleCanvas
+from plant.mechanisms.lagrangian import Mechanism
+from plant.render import CartPoleCanvas, LinkCanvas
 from plant.sensors import FULL_STATE, STATE_NAMES, DelayLine, Sensor, check_sensor
 from plant.simulator import (STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance,
                              compiled_entry, hold_steps)
@@ -91,7 +107,7 @@ from plant.validation import (check_bool, check_int, check_positive, check_real,
 
 __all__ = ["CartPoleLagrangianEnv", "CartPoleLagrangianVectorEnv", "EpisodeSettings", "ENV_ID",
            "REWARDS",
-           "MAX_DELAY_STATES", "paper_step_cost", "default_action_bound"]
+           "MAX_DELAY_STATES", "paper_step_cost", "angle_step_cost", "default_action_bound"]
 
 #: The id under which importing this module registers the env (and its vector form).
 ENV_ID = "CartPoleLagrangian-v0"
@@ -122,6 +138,33 @@ def paper_step_cost(states) -> float:
     total = 0.0
     for th in np.asarray(states, dtype=float)[:, 2].tolist():
         total += th * th                     # a running sum: the vector env's kernel order
+    return total
+
+
+def angle_step_cost(states, angle_index, target) -> float:
+    """A mechanism's per-step cost summed over ``states``: the squared deviation of every
+    angle from its target, wrapped to ``[-pi, pi)``, summed over the angles and the states
+    (in time order): the cart-pole's :func:`paper_step_cost` with every link's angle in
+    place of ``theta``.
+
+    Parameters
+    ----------
+    states : array_like, shape (k, n)
+        Plant states, one per row (none: 0).
+    angle_index : sequence of int
+        The angles' indices in the state.
+    target : array_like, shape (n,)
+        The target state.
+    """
+    s = np.asarray(states, dtype=float)
+    idx = np.asarray(angle_index, dtype=int)
+    if s.size == 0 or idx.size == 0:
+        return 0.0
+    e = s[:, idx] - np.asarray(target, dtype=float)[idx]
+    e = (e + math.pi) % (2.0 * math.pi) - math.pi
+    total = 0.0
+    for v in (e * e).sum(axis=1).tolist():
+        total += v
     return total
 
 
@@ -206,15 +249,37 @@ def _episode(episode) -> EpisodeSettings:
     return episode
 
 
-def _plant(preset) -> CartPole:
-    if isinstance(preset, CartPole):
+def _plant(preset):
+    if isinstance(preset, (CartPole, Mechanism)):
         return preset
     if isinstance(preset, PlantParams):
         return CartPole(preset)
     if isinstance(preset, str):
         return CartPole(_preset(preset))
-    raise TypeError(f"preset must be a preset name, a PlantParams or a CartPole, got "
-                    f"{type(preset).__name__}")
+    raise TypeError(f"preset must be a preset name, a PlantParams, a CartPole or a Mechanism, "
+                    f"got {type(preset).__name__}")
+
+
+def _mechanism_options(plant, sensor, episode) -> tuple:
+    """What a mechanism's env needs and cannot take, as one-line errors; returns
+    ``(action bound, reset noise per state)``."""
+    if sensor is not FULL_STATE:
+        raise ValueError(f"sensor: the env on the {plant.name} mechanism observes its full "
+                         f"state ({', '.join(plant.state_names)}); pass plant.FULL_STATE")
+    bound = plant.force_limit if episode.action_bound is None else episode.action_bound
+    if not math.isfinite(bound):
+        raise ValueError(f"action_bound: the {plant.name} mechanism's input is unlimited; "
+                         "give EpisodeSettings(action_bound=...) in its units")
+    if bound > plant.force_limit:
+        raise ValueError(f"action_bound must be <= the force limit {plant.force_limit:g}, "
+                         f"got {bound:g}")
+    noise = np.array(episode.reset_noise)
+    if np.all(noise == noise[0]):
+        noise = np.full(plant.n_states, noise[0])
+    elif noise.size != plant.n_states:
+        raise ValueError(f"reset_noise: the {plant.name} mechanism has {plant.n_states} "
+                         "states; give one half-width for all of them")
+    return float(bound), noise
 
 
 def _delay_buffer(sensor: Sensor, dt: float, episode: int, plants: int) -> tuple:
@@ -272,17 +337,22 @@ class CartPoleLagrangianEnv(gym.Env):
     truncated   after ``max_episode_steps`` env steps.
     ==========  ==================================================================
 
+    On a :class:`plant.Mechanism` the action is its input and the observation its full
+    state (:attr:`observation_names` = its ``state_names``); see the module notes.
+
     Parameters
     ----------
-    preset : str, PlantParams or CartPole
-        The plant: a preset name (``"paper"``, ``"ctms"``, ``"gym"``) or parameters.
+    preset : str, PlantParams, CartPole or Mechanism
+        The plant: a preset name (``"paper"``, ``"ctms"``, ``"gym"``), parameters, or any
+        mechanism.
     dt : float
         Plant step (s), > 0.
     control_dt : float or None
         Env step (s): the action is held (zero-order hold) for ``control_dt / dt`` plant
         steps, which must be a whole number; ``None``: one plant step.
-    integrator : {"paper", "euler", "semi-implicit", "rk4"}
-        The plant's update scheme.
+    integrator : {"paper", "euler", "semi-implicit", "rk4"} or None
+        The plant's update scheme; ``None``: ``"paper"`` for the cart-pole, ``"rk4"`` for a
+        mechanism.
     sensor : Sensor
         What the observation is (default :data:`plant.FULL_STATE`). Noise is drawn from
         the env's ``np_random``; a delay is honoured in whole plant steps (the initial
@@ -311,12 +381,13 @@ class CartPoleLagrangianEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, preset="paper", dt: float = 1e-3, control_dt: float | None = 0.01,
-                 integrator: str = "paper", sensor: Sensor = FULL_STATE, *,
+                 integrator: str | None = None, sensor: Sensor = FULL_STATE, *,
                  episode: EpisodeSettings | None = None, render_mode: str | None = None):
         self._configure(preset, dt, control_dt, integrator, sensor, episode, render_mode,
                         plants=1)
-        self._line = DelayLine(self._delay_steps, np.zeros((self._ring_size, 4)))
-        self._states = np.empty((self.hold, 4))
+        n = self.plant.n_states
+        self._line = DelayLine(self._delay_steps, np.zeros((self._ring_size, n)))
+        self._states = np.empty((self.hold, n))
         self._steps = 0
         self._force = 0.0
 
@@ -328,12 +399,20 @@ class CartPoleLagrangianEnv(gym.Env):
         self.episode = episode
         plant = _plant(preset)
         self.plant = plant
+        mech = self._mechanism = isinstance(plant, Mechanism)
+        if mech:
+            bound, noise = _mechanism_options(plant, sensor, episode)
+            self._angle_index = [plant.state_index(a) for a in plant.angles]
+            self._position_index = [plant.state_index(c) for c in plant.positions]
+            self._target = plant.target
         self.dt = check_positive("dt", dt)
         self.hold = hold_steps("control_dt", control_dt, self.dt)
         self.control_dt = self.dt if control_dt is None else float(control_dt)
+        if integrator is None:
+            integrator = "rk4" if mech else "paper"
         self._sim = Simulator(plant, self.dt, integrator)
         self.sensor = check_sensor(sensor, self.dt)
-        self._index = list(sensor.index)
+        self._index = list(range(plant.n_states)) if mech else list(sensor.index)
         self._passthrough = sensor.passthrough
         self.x_threshold = episode.x_threshold
         self.theta_threshold = episode.theta_threshold
@@ -350,14 +429,16 @@ class CartPoleLagrangianEnv(gym.Env):
         self._delay_steps, self._ring_size = _delay_buffer(
             sensor, self.dt, self.max_episode_steps * self.hold, plants)
         self._reward = episode.reward
-        p = plant.params
-        bound = default_action_bound(p) if episode.action_bound is None else \
-            episode.action_bound
-        if bound > p.force_limit:
-            raise ValueError(f"action_bound must be <= the force limit {p.force_limit:g} N, "
-                             f"got {bound:g}")
+        if not mech:
+            p = plant.params
+            bound = default_action_bound(p) if episode.action_bound is None else \
+                episode.action_bound
+            if bound > p.force_limit:
+                raise ValueError(f"action_bound must be <= the force limit "
+                                 f"{p.force_limit:g} N, got {bound:g}")
+            noise = np.array(episode.reset_noise)
         self.action_bound = bound
-        self.reset_noise = np.array(episode.reset_noise)
+        self.reset_noise = noise
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -369,7 +450,10 @@ class CartPoleLagrangianEnv(gym.Env):
     # -- description ---------------------------------------------------------------------
     @property
     def observation_names(self) -> tuple:
-        """Names of the observation's entries (the sensor's outputs, in state order)."""
+        """Names of the observation's entries (the sensor's outputs, in state order; a
+        mechanism's ``state_names``)."""
+        if self._mechanism:
+            return tuple(self.plant.state_names)
         return tuple(STATE_NAMES[i] for i in self.sensor.index)
 
     @property
@@ -391,8 +475,9 @@ class CartPoleLagrangianEnv(gym.Env):
         seed : int or None
             Seeds ``np_random`` (initial-state draw and sensor noise).
         options : dict or None
-            ``{"state": [x, x_dot, theta, theta_dot]}`` for an exact initial state; without
-            it, each entry is drawn uniformly within ``+-reset_noise`` of upright at rest.
+            ``{"state": [x, x_dot, theta, theta_dot]}`` for an exact initial state (a
+            mechanism's in its ``state_names`` order); without it, each entry is drawn
+            uniformly within ``+-reset_noise`` of upright at rest (a mechanism's target).
 
         Returns
         -------
@@ -402,9 +487,11 @@ class CartPoleLagrangianEnv(gym.Env):
         """
         super().reset(seed=seed)
         if options and "state" in options:
-            s0 = check_state("options['state']", options["state"])
+            s0 = check_state("options['state']", options["state"], self.plant.n_states)
         else:
             s0 = self.np_random.uniform(-self.reset_noise, self.reset_noise)
+            if self._mechanism:
+                s0 = s0 + self._target
         s = self._sim.reset(s0)
         self._line.reset(s)
         self._steps = 0
@@ -456,16 +543,17 @@ class CartPoleLagrangianEnv(gym.Env):
         self._steps += 1
         s = sim.state
         if self._reward == "paper":
-            reward = -paper_step_cost(states[:done])
+            reward = (-angle_step_cost(states[:done], self._angle_index, self._target)
+                      if self._mechanism else -paper_step_cost(states[:done]))
         elif self._reward == "alive":
             reward = 1.0
         else:
             reward = check_real("reward(states, force)",
                                 self._reward(states[:done].copy(), self._force))
-        x, th = s[0], s[2]
+        x, th = self._excursions(s)
         terminated = (not sim.completed
-                      or (self.x_threshold is not None and abs(x) > self.x_threshold)
-                      or (self.theta_threshold is not None and abs(th) > self.theta_threshold))
+                      or (self.x_threshold is not None and x > self.x_threshold)
+                      or (self.theta_threshold is not None and th > self.theta_threshold))
         truncated = not terminated and self._steps >= self.max_episode_steps
         info = {"state": s, "t": sim.t, "force": self._force, "message": sim.message}
         return self._observe(s), reward, bool(terminated), bool(truncated), info
@@ -482,7 +570,27 @@ class CartPoleLagrangianEnv(gym.Env):
         return self._draw(self._sim.state, self._force)
 
     # -- helpers -------------------------------------------------------------------------
+    def _excursions(self, s) -> tuple:
+        """``(|x|, |theta|)``; a mechanism's largest position and (wrapped) angle deviation
+        from its target (0 where it has none)."""
+        if not self._mechanism:
+            return abs(s[0]), abs(s[2])
+        e = s - self._target
+        x = float(np.max(np.abs(e[self._position_index]))) if self._position_index else 0.0
+        a = (e[self._angle_index] + math.pi) % (2.0 * math.pi) - math.pi
+        return x, float(np.max(np.abs(a))) if a.size else 0.0
+
     def _draw(self, s, force) -> np.ndarray:
+        if self._mechanism:
+            if self._canvas is None:
+                pts = self.plant.link_points(self._target)
+                reach = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) or 1.0
+                span = max(1.5 * reach, 1.2 * (self.x_threshold or 0.0))
+                self._canvas = LinkCanvas(320, 200, half_span=span, reach=reach,
+                                          cart=bool(self._position_index),
+                                          track=self.x_threshold,
+                                          force_scale=self.action_bound)
+            return self._canvas.draw(self.plant.link_points(s), force, center=None)
         if self._canvas is None:
             l = self.plant.params.l
             span = max(2.5 * l, 1.2 * (self.x_threshold or 0.0))
@@ -662,6 +770,10 @@ class CartPoleLagrangianVectorEnv(VectorEnv):
                  render_mode: str | None = None, parallel: bool = False):
         n = check_int("num_envs", num_envs, 1, MAX_DELAY_STATES)
         parallel = check_bool("parallel", parallel)
+        if isinstance(preset, Mechanism):
+            raise ValueError(f"preset: the vector env steps the cart-pole's compiled kernel; "
+                             f"for the {preset.name} mechanism use CartPoleLagrangianEnv (or "
+                             "gymnasium's SyncVectorEnv of it)")
         one = CartPoleLagrangianEnv.__new__(CartPoleLagrangianEnv)
         one._configure(preset, dt, control_dt, integrator, sensor, episode, render_mode,
                        plants=n)

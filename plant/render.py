@@ -1,4 +1,6 @@
-"""Pictures of the cart-pole: :class:`CartPoleCanvas` draws one state as an RGB image.
+"""Pictures of the cart-pole: :class:`CartPoleCanvas` draws one state as an RGB image, and
+:class:`LinkCanvas` draws any mechanism's links from its geometry
+(:meth:`plant.Mechanism.link_points`).
 
 Pure numpy, no drawing library and no text: the Gymnasium environment
 (:mod:`plant.env`, ``render_mode="rgb_array"``) and the animations of
@@ -21,7 +23,7 @@ import numpy as np
 
 from plant.validation import MAGNITUDE_LIMIT, check_int, check_positive, check_real, check_state
 
-__all__ = ["CartPoleCanvas", "COLORS"]
+__all__ = ["CartPoleCanvas", "LinkCanvas", "COLORS"]
 
 #: Colours (RGB, 0-255) of the picture's parts.
 COLORS = {
@@ -182,6 +184,157 @@ class CartPoleCanvas:
         _segment(img, (cx, cy), (bx, by), max(1.0, 0.025 * l * k), COLORS["rod"])
         _disc(img, bx, by, max(2.0, 0.08 * l * k), COLORS["bob"])
         _disc(img, cx, cy, max(1.0, 0.03 * l * k), COLORS["pivot"])
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class LinkCanvas:
+    """The geometry of a picture of a planar mechanism; :meth:`draw` renders the points of
+    one state (:meth:`plant.Mechanism.link_points`), joined in order by its links.
+
+    The first point is the base: a cart on its rail when the mechanism has a position
+    coordinate (``cart=True``), else a fixed pivot. Each link is a capsule, each joint a
+    disc, the last point a bob; the input is an arrow under the base, its length
+    proportional to the input (full length at ``force_scale``).
+
+    Parameters
+    ----------
+    width, height : int
+        Picture size in pixels (16 to 4096).
+    half_span : float
+        Metres visible on each side of the view's centre (> 0).
+    reach : float
+        The links' total length (m, > 0): the picture's height fits the links upright and
+        hanging; it also sizes the base and the arrow.
+    cart : bool
+        Draw the base as a cart on a rail (else a pivot).
+    track : float or None
+        Draw the track limits at ``+-track`` (m, cart only); ``None``: none.
+    force_scale : float
+        The input drawn as an arrow of ``0.5 reach`` (> 0).
+
+    Examples
+    --------
+    >>> canvas = LinkCanvas(160, 100, half_span=1.5, reach=1.0)
+    >>> canvas.draw([[0.0, 0.0], [0.3, 0.5], [0.2, 0.9]]).shape
+    (100, 160, 3)
+    """
+
+    width: int = 320
+    height: int = 200
+    half_span: float = 2.5
+    reach: float = 1.0
+    cart: bool = False
+    track: float | None = None
+    force_scale: float = 1.0
+    _scale: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        put = object.__setattr__
+        put(self, "width", check_int("width", self.width, 16, 4096))
+        put(self, "height", check_int("height", self.height, 16, 4096))
+        put(self, "half_span", check_real("half_span", self.half_span, low=1e-9, high=1e9))
+        put(self, "reach", check_real("reach", self.reach, low=1e-9, high=1e9))
+        if not isinstance(self.cart, bool):
+            raise TypeError(f"cart must be a bool, got {type(self.cart).__name__}")
+        if self.track is not None:
+            put(self, "track", check_positive("track", self.track))
+        put(self, "force_scale", check_real("force_scale", self.force_scale, low=1e-300,
+                                            high=MAGNITUDE_LIMIT))
+        put(self, "_scale", min(self.width / (2.0 * self.half_span),
+                                self.height / (2.0 * 1.2 * self.reach)))
+
+    @property
+    def pixels_per_metre(self) -> float:
+        """The picture's scale (pixels per metre, both directions)."""
+        return self._scale
+
+    def to_pixels(self, x: float, y: float, center: float = 0.0) -> tuple[float, float]:
+        """Pixel coordinates (column, row; row 0 at the top) of the world point ``(x, y)``
+        (m; up is positive, ``y = 0`` at the picture's middle).
+
+        Parameters
+        ----------
+        x, y : float
+            World coordinates (m).
+        center : float
+            The world ``x`` at the picture's centre (m).
+        """
+        return (self.width / 2.0 + (x - center) * self._scale,
+                self.height / 2.0 - y * self._scale)
+
+    def follow(self, x: float) -> float:
+        """The view's centre (m) that keeps a base at ``x`` in the picture (0 while it is
+        within the visible span less the reach).
+
+        Parameters
+        ----------
+        x : float
+            The base's horizontal position (m).
+        """
+        room = self.width / (2.0 * self._scale) - self.reach
+        return 0.0 if abs(x) <= max(room, 0.0) else x - math.copysign(max(room, 0.0), x)
+
+    def draw(self, points, force: float = 0.0, center: float | None = 0.0) -> np.ndarray:
+        """The picture of the points ``(k, 2)`` (horizontal, vertical; m) with ``force``.
+
+        Parameters
+        ----------
+        points : array_like, shape (k, 2)
+            The base, then each joint or link end (k >= 1), finite.
+        force : float
+            The input (its units) drawn as an arrow (positive: to the right).
+        center : float or None
+            The world ``x`` (m) at the picture's centre; ``None``: :meth:`follow` the base.
+
+        Returns
+        -------
+        ndarray, shape (height, width, 3), uint8
+        """
+        try:
+            pts = np.asarray(points, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("points must be an array of (horizontal, vertical) pairs") \
+                from None
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1 or \
+                not np.all(np.isfinite(pts)):
+            raise ValueError(f"points must be a finite array of shape (k, 2), k >= 1; got "
+                             f"shape {pts.shape}")
+        force = check_real("force", force)
+        bx, by = float(pts[0, 0]), float(pts[0, 1])
+        center = self.follow(bx) if center is None else check_real("center", center)
+        img = np.empty((self.height, self.width, 3), dtype=np.float32)
+        img[:] = COLORS["background"]
+        k, r = self._scale, self.reach
+        cx, cy = self.to_pixels(bx, by, center)
+        if self.cart:
+            _box(img, self.width / 2.0, cy + 0.1 * r * k, self.width,
+                 max(1.0, 0.012 * r * k), COLORS["rail"])
+            if self.track is not None:
+                for side in (-1.0, 1.0):
+                    px, _ = self.to_pixels(side * self.track, by, center)
+                    _box(img, px, cy, max(2.0, 0.03 * r * k), 0.5 * r * k, COLORS["limit"])
+        frac = max(-1.0, min(1.0, force / self.force_scale))
+        if frac != 0.0:
+            ay = cy + 0.3 * r * k
+            length = frac * 0.5 * r * k
+            head = math.copysign(min(abs(length), 0.08 * r * k + 3.0), length)
+            _segment(img, (cx, ay), (cx + length - head, ay), max(1.0, 0.015 * r * k),
+                     COLORS["force"])
+            hw = min(0.04 * r * k + 2.0, 0.8 * abs(head) + 1.0)
+            _triangle(img, ((cx + length, ay), (cx + length - head, ay - hw),
+                            (cx + length - head, ay + hw)), COLORS["force"])
+        if self.cart:
+            _box(img, cx, cy, 0.4 * r * k, 0.16 * r * k, COLORS["cart"])
+        pix = [self.to_pixels(float(x), float(y), center) for x, y in pts]
+        for p0, p1 in zip(pix[:-1], pix[1:]):
+            _segment(img, p0, p1, max(1.0, 0.02 * r * k), COLORS["rod"])
+        for p in pix[1:-1]:
+            _disc(img, p[0], p[1], max(1.5, 0.03 * r * k), COLORS["pivot"])
+        if len(pix) > 1:
+            _disc(img, pix[-1][0], pix[-1][1], max(2.0, 0.05 * r * k), COLORS["bob"])
+        _disc(img, cx, cy, max(1.5, 0.03 * r * k), COLORS["pivot"] if self.cart
+              else COLORS["rail"])
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 

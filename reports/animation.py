@@ -1,7 +1,13 @@
 """Animations of runs: :func:`animate` writes a GIF (Pillow) or an MP4 (ffmpeg) of one or more
 trajectories, one panel per run side by side on one time base.
 
-Each panel is :class:`plant.render.CartPoleCanvas`'s picture (the cart, the rod, the track
+A run of a :class:`plant.Mechanism` (``plant=`` the mechanism) is drawn from its geometry:
+:class:`plant.render.LinkCanvas` joins the points of :meth:`plant.Mechanism.link_points` by
+its links, the base a cart on its rail when the mechanism has a position coordinate (else a
+fixed pivot), the input an arrow under it; the view spans the links' reach and follows a
+base that travels.
+
+Each cart-pole panel is :class:`plant.render.CartPoleCanvas`'s picture (the cart, the rod, the track
 limits, the force as an arrow; the same frames as the Gymnasium env's ``render()``) under a
 strip with the run's label and the time stamp. All panels share one scale (and one force
 scale, the largest |u| of all runs), so the runs compare at a glance: the view spans at most
@@ -35,7 +41,8 @@ import numpy as np
 from analysis.evaluation.trajectory import Trajectory
 from plant.storage import atomic_writer
 from plant import PRESETS
-from plant.render import COLORS, CartPoleCanvas
+from plant.mechanisms.lagrangian import Mechanism
+from plant.render import COLORS, CartPoleCanvas, LinkCanvas
 from plant.validation import check_int, check_positive, check_real
 from plant.model import check_plant
 
@@ -138,6 +145,38 @@ def _rod_length(plant, trajs) -> float:
     return PRESETS[name].l if name in PRESETS else PRESETS["paper"].l
 
 
+def _link_canvas(mech, trajs, track, w, h, force_scale) -> tuple:
+    """``(canvas, height, picture)`` for runs of a mechanism: a :class:`LinkCanvas` whose
+    span covers the links' reach about the base's travel (at most 4 reaches: a base beyond
+    is followed), and ``picture(s, force, center)`` drawing a state's link points."""
+    for i, tr in enumerate(trajs):
+        if tr.s.shape[1] != mech.n_states:
+            raise ValueError(f"plant: run {i + 1} has {tr.s.shape[1]} states, the "
+                             f"{mech.name} mechanism {mech.n_states}; animate runs of it")
+    base = mech.link_points(mech.target)
+    reach = float(np.sum(np.hypot(*np.diff(base, axis=0).T))) or 1.0
+    cart = bool(mech.positions)
+    travel = 0.0
+    if cart:
+        col = mech.state_index(mech.positions[0])
+        for tr in trajs:
+            ends = (tr.s[0], tr.s[-1], tr.s[int(np.argmax(np.abs(tr.s[:, col])))])
+            travel = max(travel, *(abs(float(mech.link_points(s)[0, 0])) for s in ends))
+    span = min(max(travel + 1.2 * reach, 1.5 * reach), 4.0 * reach)
+    if track is not None and cart:
+        span = max(span, 1.15 * track)
+    if h is None:                          # the links upright and hanging
+        h = min(2048, max(48, int(math.ceil(2.0 * 1.2 * reach * w / (2.0 * span)))))
+    h = check_int("panel_size[1]", h, 48, 2048)
+    canvas = LinkCanvas(w, h, half_span=span, reach=reach, cart=cart,
+                        track=track if cart else None, force_scale=force_scale)
+
+    def picture(s, force, center=None):
+        return canvas.draw(mech.link_points(s), force, center=center)
+
+    return canvas, h, picture
+
+
 def _panel_size(panel_size) -> tuple:
     """``(width, height or None)`` checked: a pair, the width in 64..2048 pixels, the height
     ``None`` or in 48..2048."""
@@ -180,8 +219,10 @@ def render_frames(trajectories, *, fps: float = 20.0, speed: float = 1.0, labels
         See :func:`frame_times`.
     labels : sequence of str or None
         Panel titles (default: the mapping's keys, or each run's controller).
-    plant : CartPole, PlantParams or None
-        Sizes the rod (default: the preset named in the first run's ``meta["plant"]``).
+    plant : CartPole, PlantParams, Mechanism or None
+        Sizes the rod (default: the preset named in the first run's ``meta["plant"]``); a
+        :class:`plant.Mechanism` draws its links from its geometry (every run must be of
+        it: as many states as it has).
     track : float or None
         Draw the track limits at ``+-track`` (m).
     panel_size : (int, int or None)
@@ -194,22 +235,26 @@ def render_frames(trajectories, *, fps: float = 20.0, speed: float = 1.0, labels
         The frames, in order.
     """
     trajs, labels = _runs(trajectories, labels)
-    l = _rod_length(plant, trajs)
     if track is not None:
         track = check_positive("track", track)
     w, h = _panel_size(panel_size)
     duration = max(float(t.t[-1]) for t in trajs)
     times = frame_times(duration if duration > 0 else 1.0 / fps, fps, speed)
-    reach = max(float(np.max(np.abs(t.s[:, 0]))) for t in trajs) + 1.3 * l
-    span = min(max(reach, 2.5 * l), 4.0 * l)       # a cart beyond: the view follows it
-    if track is not None:
-        span = max(span, 1.15 * track)
-    if h is None:                          # the rod, upright and hanging, and the arrow
-        h = min(2048, max(48, int(math.ceil(2.0 * 1.3 * l * w / (2.0 * span)))))
-    h = check_int("panel_size[1]", h, 48, 2048)
     peak = max((float(np.max(np.abs(t.u))) for t in trajs if t.u.size), default=1.0)
-    canvas = CartPoleCanvas(w, h, half_span=span, rod_length=l, track=track,
-                            force_scale=max(peak, 1e-9))
+    if isinstance(plant, Mechanism):
+        canvas, h, picture = _link_canvas(plant, trajs, track, w, h, max(peak, 1e-9))
+    else:
+        l = _rod_length(plant, trajs)
+        reach = max(float(np.max(np.abs(t.s[:, 0]))) for t in trajs) + 1.3 * l
+        span = min(max(reach, 2.5 * l), 4.0 * l)       # a cart beyond: the view follows it
+        if track is not None:
+            span = max(span, 1.15 * track)
+        if h is None:                          # the rod, upright and hanging, and the arrow
+            h = min(2048, max(48, int(math.ceil(2.0 * 1.3 * l * w / (2.0 * span)))))
+        h = check_int("panel_size[1]", h, 48, 2048)
+        canvas = CartPoleCanvas(w, h, half_span=span, rod_length=l, track=track,
+                                force_scale=max(peak, 1e-9))
+        picture = canvas.draw
     from PIL import Image, ImageDraw
 
     font = _font()
@@ -226,7 +271,7 @@ def render_frames(trajectories, *, fps: float = 20.0, speed: float = 1.0, labels
             k = min(int(round(t / tr.dt)), tr.u.size)
             force = float(tr.u[min(k, tr.u.size - 1)]) if tr.u.size else 0.0
             x0 = j * (w + _GAP)
-            frame[HEADER:HEADER + h, x0:x0 + w] = canvas.draw(tr.s[k], force, center=None)
+            frame[HEADER:HEADER + h, x0:x0 + w] = picture(tr.s[k], force, center=None)
             if j:
                 frame[:, x0 - _GAP:x0] = 180
             ended.append(t > tr.t[-1] + 0.5 * tr.dt and not tr.success)

@@ -118,3 +118,147 @@ def test_margins_refuse_a_controller_designed_on_another_plant(double, rotary):
         margins(double, LQR(rotary, Q=FURUTA_Q, R=400.0))
     with pytest.raises(TypeError, match="plant must be a CartPole or a Mechanism"):
         margins("furuta", LQR(rotary, Q=FURUTA_Q, R=400.0))
+
+
+# --------------------------------------------------------------------------- the env
+def _wrapped(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_env_on_a_mechanism_holds_the_input_and_earns_the_angles_cost(rotary):
+    """Each env step equals ten compiled plant steps of the mechanism with the action held
+    (clipped to its bound), and its reward is minus the sum over those steps of every
+    angle's squared deviation from the target."""
+    from plant.env import CartPoleLagrangianEnv, EpisodeSettings
+
+    env = CartPoleLagrangianEnv(rotary, dt=1e-3, control_dt=0.01,
+                                episode=EpisodeSettings(action_bound=0.05,
+                                                        max_episode_steps=50))
+    assert env.observation_names == rotary.state_names
+    assert env.action_space.high[0] == 0.05 and env.observation_space.shape == (4,)
+    s = np.array([0.2, 0.0, 0.15, -0.3])
+    obs, _ = env.reset(seed=0, options={"state": s})
+    np.testing.assert_array_equal(obs, s)
+    lqr = LQR(rotary, Q=FURUTA_Q, R=400.0)
+    angles = [rotary.state_index(a) for a in rotary.angles]
+    for _ in range(20):
+        u = lqr(0.0, obs)
+        obs, reward, terminated, truncated, info = env.step(np.array([u]))
+        held = min(max(u, -0.05), 0.05)
+        cost = 0.0
+        for _ in range(10):
+            s = rotary.step(s, held, 1e-3, "rk4")
+            cost += float(np.sum(_wrapped(s[angles] - rotary.target[angles]) ** 2))
+        np.testing.assert_array_equal(obs, s)
+        assert reward == pytest.approx(-cost, rel=1e-12)
+        assert info["force"] == held and not (terminated or truncated)
+
+
+def test_env_on_the_acrobot_judges_angles_from_its_target():
+    """The acrobot balances at theta1 = pi: there it is not terminated by an angle limit,
+    0.6 rad away from it it is; the reset draws about the target."""
+    from gymnasium.utils.env_checker import check_env
+
+    from plant.env import CartPoleLagrangianEnv, EpisodeSettings
+    from plant.mechanisms import acrobot
+
+    mech = acrobot()
+    episode = EpisodeSettings(theta_threshold=0.5, action_bound=1.0, reset_noise=0.01,
+                              max_episode_steps=20)
+    env = CartPoleLagrangianEnv(mech, episode=episode)
+    obs, _ = env.reset(seed=3)
+    assert np.max(np.abs(obs - mech.target)) <= 0.01 and obs[0] > 3.0
+    assert not env.step(np.array([0.0]))[2]
+    env.reset(options={"state": mech.target + np.array([0.6, 0.0, 0.0, 0.0])})
+    assert env.step(np.array([0.0]))[2]
+    env.reset(options={"state": mech.target + np.array([2 * math.pi, 0.0, 0.0, 0.0])})
+    assert not env.step(np.array([0.0]))[2]          # one turn away is the target itself
+    check_env(CartPoleLagrangianEnv(mech, episode=episode), skip_render_check=True)
+
+
+def test_env_on_a_mechanism_says_what_it_cannot_take(double):
+    from plant import ENCODERS
+    from plant.env import CartPoleLagrangianEnv, CartPoleLagrangianVectorEnv, EpisodeSettings
+
+    with pytest.raises(ValueError, match="action_bound: the double_cart_pole mechanism's "
+                                         "input is unlimited"):
+        CartPoleLagrangianEnv(double)
+    bounded = EpisodeSettings(action_bound=10.0)
+    with pytest.raises(ValueError, match="sensor: the env on the double_cart_pole mechanism "
+                                         "observes its full state"):
+        CartPoleLagrangianEnv(double, sensor=ENCODERS, episode=bounded)
+    with pytest.raises(ValueError, match="reset_noise: the double_cart_pole mechanism has 6"):
+        CartPoleLagrangianEnv(double, episode=EpisodeSettings(action_bound=10.0,
+                                                              reset_noise=[0.1, 0, 0, 0]))
+    with pytest.raises(ValueError, match="preset: the vector env steps the cart-pole's"):
+        CartPoleLagrangianVectorEnv(2, double, episode=bounded)
+    with pytest.raises(ValueError, match=r"options\['state'\] must have shape \(6,\)"):
+        CartPoleLagrangianEnv(double, episode=bounded).reset(options={"state": [0.0] * 4})
+
+
+def _pixel(img, canvas, x, y, center=0.0):
+    c, r = canvas.to_pixels(x, y, center)
+    return tuple(int(v) for v in img[int(r), int(c)])
+
+
+def test_env_renders_a_mechanism_from_its_link_points():
+    """The acrobot upright: the bob is drawn 2 m (l1 + l2) above the pivot; bent, at the
+    end point of Gymnasium's geometry."""
+    from plant.env import CartPoleLagrangianEnv, EpisodeSettings
+    from plant.mechanisms import acrobot
+    from plant.render import COLORS
+
+    mech = acrobot()
+    env = CartPoleLagrangianEnv(mech, episode=EpisodeSettings(action_bound=1.0),
+                                render_mode="rgb_array")
+    env.reset(options={"state": mech.target})
+    img = env.render()
+    assert img.shape == (200, 320, 3)
+    canvas = env._canvas
+    assert _pixel(img, canvas, 0.0, 2.0) == COLORS["bob"]
+    assert _pixel(img, canvas, 0.0, -1.5) == COLORS["background"]
+    th1, th2 = 0.5, 0.7                  # Gymnasium: p2 = (l1 sin t1 + l2 sin(t1 + t2), ...)
+    env.reset(options={"state": [th1, 0.0, th2, 0.0]})
+    img = env.render()
+    end = (math.sin(th1) + math.sin(th1 + th2), -math.cos(th1) - math.cos(th1 + th2))
+    assert _pixel(img, canvas, *end) == COLORS["bob"]
+
+
+# --------------------------------------------------------------------------- the animation
+def test_animation_draws_a_mechanisms_links(rotary, tmp_path):
+    from analysis.evaluation.trajectory import Trajectory
+    from plant import Simulator
+    from plant.render import COLORS
+    from reports.animation import animate, frame_times, render_frames
+
+    lqr = LQR(rotary, Q=FURUTA_Q, R=400.0)
+    sim = Simulator(rotary, 1e-3, "rk4")
+    S, U = [sim.reset([0.5, 0.0, 0.3, 0.0])], []
+    for _ in range(1000):
+        S.append(sim.step(lqr(sim.t, S[-1])))
+        U.append(sim.applied_force)
+    tr = Trajectory(t=np.arange(1001) * 1e-3, s=np.array(S), u=np.array(U), info={},
+                    completed=True, message="completed", dt=1e-3, meta={})
+    frames = list(render_frames(tr, plant=rotary, fps=10))
+    assert len(frames) == frame_times(1.0, 10.0).size
+    from reports.animation import HEADER
+
+    panel = frames[0][HEADER:, :320]
+    # the pendulum's end at the first state, seen from the front (the geometry's last point),
+    # from the pivot: the same direction and, against the arm's tip, the same proportions
+    phi, th = 0.5, 0.3
+    tip = 0.085 * math.sin(phi)
+    end = np.array([tip - 0.129 * math.sin(th) * math.cos(phi), 0.129 * math.cos(th)])
+
+    def centroid(color):
+        rows, cols = np.nonzero(np.all(panel == np.array(color, dtype=np.uint8), axis=2))
+        assert rows.size > 0, color
+        return np.array([cols.mean() + 0.5, -(rows.mean() + 0.5)])
+
+    seen = centroid(COLORS["bob"]) - centroid(COLORS["rail"])     # the fixed pivot's disc
+    assert math.atan2(seen[1], seen[0]) == pytest.approx(math.atan2(end[1], end[0]), abs=0.02)
+    out = animate({"LQR": tr}, tmp_path / "furuta.gif", plant=rotary, fps=10)
+    assert out.frames == len(frames) and out.path.stat().st_size == out.bytes
+    with pytest.raises(ValueError, match="plant: run 1 has 4 states, the double_cart_pole "
+                                         "mechanism 6"):
+        next(render_frames(tr, plant=double_cart_pole()))
