@@ -1,4 +1,6 @@
-"""Sampled plants of a Monte Carlo run, each reproducible from ``(seed, index)`` alone."""
+"""Sampled plants of a Monte Carlo run, each reproducible from ``(seed, index)`` alone: the
+cart-pole's (:func:`draw_sample`) and any mechanism's (:func:`draw_mechanism_sample`, over its
+own parameters by name)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -11,7 +13,8 @@ from plant import PlantParams
 from plant.validation import check_choice, check_real
 
 __all__ = ["Sample", "draw_sample", "SAMPLED", "PLANT_PARAMETERS", "DISTRIBUTIONS",
-           "check_spread", "sweepable_parameters", "check_vary"]
+           "check_spread", "sweepable_parameters", "check_vary", "draw_mechanism_sample",
+           "mechanism_parameters", "check_mechanism_vary"]
 
 #: The sampled quantities, in the order they are drawn from each sample's generator.
 SAMPLED = ("M", "m", "l", "mu", "b", "noise_std", "delay")
@@ -31,8 +34,9 @@ class Sample:
         Its generator is ``numpy.random.default_rng([seed, index])``.
     factors : Mapping[str, float]
         Relative factor of each quantity of :data:`SAMPLED` (value = factor * nominal).
-    params : PlantParams
-        The sampled plant.
+    params : PlantParams or MechanismParams
+        The sampled plant (a mechanism's parameter values for
+        :func:`draw_mechanism_sample`).
     noise_std : float or tuple
         Sensor-noise standard deviation of this sample.
     delay : float
@@ -159,3 +163,93 @@ def sweepable_parameters(nominal: PlantParams) -> tuple:
     if not isinstance(nominal, PlantParams):
         raise TypeError(f"nominal must be a PlantParams, got {type(nominal).__name__}")
     return tuple(k for k in PLANT_PARAMETERS if getattr(nominal, k) != 0.0)
+
+
+def mechanism_parameters(mech) -> tuple:
+    """The parameters of a :class:`plant.Mechanism` a Monte Carlo varies by default: every
+    one whose nominal value is not 0 (a relative spread leaves a 0 at 0), except the
+    gravity ``g``, a constant of the place rather than of the build.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    """
+    return tuple(k for k, v in mech.params.items() if v != 0.0 and k != "g")
+
+
+def check_mechanism_vary(mech, vary) -> tuple:
+    """``vary`` validated against a mechanism's parameters: a non-empty sequence of their
+    names, once each, none with a nominal value of 0; ``None``: :func:`mechanism_parameters`.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    vary : sequence of str or None
+    """
+    if vary is None:
+        names = mechanism_parameters(mech)
+        if not names:
+            raise ValueError(f"vary: the {mech.name} mechanism has no nonzero parameter to "
+                             "sample")
+        return names
+    if isinstance(vary, str):
+        vary = (vary,)
+    try:
+        names = tuple(vary)
+    except TypeError:
+        raise TypeError(f"vary must be a sequence of names, got {type(vary).__name__}") from None
+    params = mech.params
+    if not names:
+        raise ValueError(f"vary must name at least one of {', '.join(params)}")
+    for n in names:
+        if n not in params:
+            raise ValueError(f"vary: {n!r} is not a parameter of the {mech.name} mechanism "
+                             f"({', '.join(params)})")
+        if params[n] == 0.0:
+            raise ValueError(f"vary: {n} is 0 on the nominal {mech.name} mechanism, and a "
+                             "relative spread leaves it 0 (no experiment)")
+    if len(set(names)) != len(names):
+        raise ValueError(f"vary: a name is given twice in {names}")
+    return names
+
+
+def draw_mechanism_sample(mech, seed, index, *, spread=0.2, distribution="uniform",
+                          vary=None) -> Sample:
+    """Sample ``index`` of a Monte Carlo run over a mechanism's parameters, from its own
+    generator ``numpy.random.default_rng([seed, index])``.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The nominal mechanism.
+    seed, index : int
+        The run's seed and the sample's index (>= 0).
+    spread, distribution
+        As in :func:`draw_sample` (the normal distribution redrawn until the factor is
+        > 0, so no parameter changes sign or vanishes).
+    vary : sequence of str or None
+        The parameters sampled (:func:`check_mechanism_vary`); the others keep their
+        nominal values.
+
+    Returns
+    -------
+    Sample
+        ``params`` the sampled :class:`~plant.mechanisms.lagrangian.MechanismParams`,
+        ``factors`` one per parameter of the mechanism (1 for those not varied), no sensor
+        noise and no delay.
+
+    Notes
+    -----
+    A factor is drawn for every parameter in the mechanism's order, varied or not (so a
+    sample does not depend on which are), then the noise seed.
+    """
+    spread, distribution = check_spread(spread, distribution)
+    kept = set(check_mechanism_vary(mech, vary))
+    rng = np.random.default_rng([seed, index])
+    drawn = {name: _factor(rng, spread, distribution, True) for name in mech.params}
+    factors = {k: (v if k in kept else 1.0) for k, v in drawn.items()}
+    noise_seed = int(rng.integers(2 ** 32))
+    params = mech.params.replace(**{k: mech.params[k] * f for k, f in factors.items()
+                                    if k in kept})
+    return Sample(index=index, seed=seed, factors=MappingProxyType(factors), params=params,
+                  noise_std=0.0, delay=0.0, noise_seed=noise_seed)

@@ -4,12 +4,20 @@
 ``x0``) and judges each rollout with :func:`analysis.robustness.sweeps.is_success`; controllers with a
 compiled law run in the fused kernel, the others through the generic harness in processes
 (see :mod:`analysis.robustness.sweeps`).
+
+Any :class:`plant.Mechanism` is mapped on a 2-D slice of its state named by the user
+(``axes``, e.g. ``("theta1", "theta2")`` or ``("theta", "theta_dot")``): each cell starts at
+the mechanism's target with those two states moved by the grid's values (deviations from the
+target), the rest at the target, and is judged on the whole state
+(:mod:`analysis.robustness.mechanism_runs`: every angle within the tolerance of its target
+over the last second, every position on its track and settled). Its cells run in this
+process.
 """
 from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,6 +26,7 @@ from plant.simulator import STATUS_COMPLETED
 from plant.dynamics import INTEGRATORS
 from plant.validation import check_choice, check_positive, check_real
 from plant.model import check_plant
+from plant.mechanisms.lagrangian import Mechanism
 
 from analysis.common import executors as _ex
 from analysis.simulation.harness import check_run
@@ -25,20 +34,23 @@ from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, SweepRows, 
                                         run_all_cached, sweep_settings)
 from analysis.evaluation.verdict import DEFAULT_TRACK
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, Criterion, success_mask
+from analysis.robustness.mechanism_runs import MechanismExperiment, mechanism_rows
 
 __all__ = ["ROA", "region_of_attraction", "AttractionSettings"]
 
 
 @dataclass(frozen=True)
 class ROA:
-    """Success over a grid of initial ``(theta, theta_dot)`` (the cart at rest at ``x0``).
+    """Success over a grid of initial ``(theta, theta_dot)`` (the cart at rest at ``x0``), or
+    over a mechanism's slice of two named states (``axes``).
 
     Attributes
     ----------
     theta0 : ndarray (p,)
-        Initial angles (rad), increasing.
+        Initial angles (rad), increasing (on a mechanism: the first axis's deviations from
+        the target).
     theta_dot0 : ndarray (q,)
-        Initial angular rates (rad/s), increasing.
+        Initial angular rates (rad/s), increasing (on a mechanism: the second axis's).
     success : ndarray of bool (p, q)
         ``success[i, j]`` for ``(theta0[i], theta_dot0[j])`` (False where missing).
     finished : ndarray of bool (p, q)
@@ -57,9 +69,12 @@ class ROA:
         e.g. one that a friction limit cycle does not leave).
     tail_max_abs_theta : ndarray (p, q) or None
         The last second's largest wrapped ``|theta|`` per cell (rad; NaN where missing): the
-        final amplitude, to read beside the yes/no.
+        final amplitude, to read beside the yes/no (on a mechanism: the largest deviation of
+        any angle from its target).
     cached : CacheHit or None
         Where the cells came from when read from the result cache; ``None``: computed.
+    axes : (str, str)
+        The two states the grid spans (``("theta", "theta_dot")`` on the cart-pole).
 
     See Also
     --------
@@ -79,11 +94,13 @@ class ROA:
     tolerance: float = BALANCE_TOLERANCE
     tail_max_abs_theta: np.ndarray | None = None
     cached: object = None
+    axes: tuple = ("theta", "theta_dot")
 
     @property
     def area(self) -> float:
-        """Area of the region (rad^2/s): the cell areas of the successful cells (a lower
-        bound of the true area when :attr:`touches_edge`)."""
+        """Area of the region (rad^2/s; on a mechanism in the units of its two axes): the
+        cell areas of the successful cells (a lower bound of the true area when
+        :attr:`touches_edge`)."""
         return float(np.sum(self.cell_area[self.success]))
 
     @property
@@ -97,9 +114,11 @@ class ROA:
     def area_label(self) -> str:
         """The area as a page prints it: ``"area 1.23 rad^2/s"``, or ``"area >= 1.23
         rad^2/s (region reaches the grid's edge: a lower bound)"``."""
+        unit = "rad^2/s" if self.axes == ("theta", "theta_dot") else \
+            f"({self.axes[0]} x {self.axes[1]})"
         if self.touches_edge:
-            return f"area >= {self.area:.3g} rad^2/s (reaches the grid's edge: a lower bound)"
-        return f"area {self.area:.3g} rad^2/s"
+            return f"area >= {self.area:.3g} {unit} (reaches the grid's edge: a lower bound)"
+        return f"area {self.area:.3g} {unit}"
 
     @property
     def fraction(self) -> float:
@@ -149,7 +168,9 @@ class AttractionSettings:
     x0 : float
         Initial cart position (m); the cart starts at rest.
     t_final, dt, integrator, theta_limit
-        As in :func:`analysis.simulate` (15 s at 1 ms with the paper's scheme by default).
+        As in :func:`analysis.simulate` (15 s at 1 ms by default; ``integrator=None``: the
+        paper's scheme on the cart-pole, ``"rk4"`` on a mechanism, where ``theta_limit``
+        bounds every angle's distance from its target).
     track : float
         Track half-length (m) of the success test.
     tolerance : float or None
@@ -168,7 +189,7 @@ class AttractionSettings:
     x0: float = 0.0
     t_final: float = 15.0
     dt: float = 1e-3
-    integrator: str = "paper"
+    integrator: str | None = None
     track: float = DEFAULT_TRACK
     theta_limit: float | None = None
     tolerance: float | None = None
@@ -178,7 +199,8 @@ class AttractionSettings:
         put(self, "x0", check_real("x0", self.x0))
         put(self, "t_final", check_positive("t_final", self.t_final))
         put(self, "dt", check_positive("dt", self.dt))
-        check_choice("integrator", self.integrator, INTEGRATORS)
+        if self.integrator is not None:
+            check_choice("integrator", self.integrator, INTEGRATORS)
         put(self, "track", check_positive("track", self.track, allow_inf=True))
         if self.theta_limit is not None:
             put(self, "theta_limit", check_positive("theta_limit", self.theta_limit,
@@ -190,16 +212,18 @@ class AttractionSettings:
 
 def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid, *,
                          settings=None, executor=None, progress=True, name=None,
-                         cache=False) -> ROA:
+                         cache=False, axes=None) -> ROA:
     """Map success (:func:`is_success`) over initial rod angle and rate.
 
     Parameters
     ----------
     controller_factory : callable
         Factory ``plant -> Controller``, designed on ``plant``.
-    plant : CartPole
+    plant : CartPole or Mechanism
+        A mechanism is mapped on the slice ``axes`` (module notes).
     theta0_grid, theta_dot0_grid : array_like
-        Increasing grids of initial theta (rad) and theta_dot (rad/s), 2 points or more.
+        Increasing grids of initial theta (rad) and theta_dot (rad/s), 2 points or more; on
+        a mechanism, of the two ``axes`` states' deviations from its target.
     settings : AttractionSettings or None
         The run of each cell and its verdict (the initial cart position, duration, step,
         scheme, track and convergence tolerance); default ``AttractionSettings()``.
@@ -212,6 +236,9 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     cache : bool
         Read and keep the cells of a controller that runs through the generic harness in
         the result cache (:func:`analysis.robustness.sweeps.run_all_cached`); ``ROA.cached`` says so.
+    axes : (str, str) or None
+        The two states of the slice, by name: required for a mechanism (two different
+        ``state_names``); the cart-pole's is ``("theta", "theta_dot")`` (``None``).
 
     Returns
     -------
@@ -224,7 +251,7 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     """
     if not callable(controller_factory):
         raise ValueError("controller_factory must be a factory plant -> Controller")
-    check_plant(plant)
+    check_plant(plant, mechanism=True)
     th = _grid("theta0_grid", theta0_grid)
     thd = _grid("theta_dot0_grid", theta_dot0_grid)
     if settings is None:
@@ -232,7 +259,13 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     elif not isinstance(settings, AttractionSettings):
         raise TypeError(f"settings must be an AttractionSettings, got "
                         f"{type(settings).__name__}")
-    st = settings
+    if isinstance(plant, Mechanism):
+        return _mechanism_region(controller_factory, plant, th, thd, settings, executor,
+                                 name, cache, axes)
+    if axes is not None and tuple(axes) != ("theta", "theta_dot"):
+        raise ValueError(f"axes: the cart-pole's map spans ('theta', 'theta_dot'), got "
+                         f"{axes!r}")
+    st = replace(settings, integrator=settings.integrator or "paper")
     x0 = st.x0
     tol = BALANCE_TOLERANCE if st.tolerance is None else st.tolerance
     settings = sweep_settings({"t_final": st.t_final, "dt": st.dt, "integrator": st.integrator,
@@ -247,6 +280,54 @@ def region_of_attraction(controller_factory, plant, theta0_grid, theta_dot0_grid
     finally:
         if owned:
             executor.close()
+
+
+def _check_axes(mech, axes) -> tuple:
+    """The slice's two state names, checked against the mechanism's."""
+    if axes is None:
+        raise ValueError(f"axes: name the two states of the {mech.name} mechanism the map "
+                         f"spans, e.g. {mech.state_names[2:4] or mech.state_names[:2]} (of "
+                         f"{', '.join(mech.state_names)})")
+    if isinstance(axes, str) or len(tuple(axes)) != 2:
+        raise ValueError(f"axes must be two state names, got {axes!r}")
+    a, b = (check_choice("axes", v, mech.state_names) for v in axes)
+    if a == b:
+        raise ValueError(f"axes must name two different states, got {axes!r}")
+    return a, b
+
+
+def _mechanism_region(controller_factory, mech, th, thd, st, executor, name, cache,
+                      axes) -> ROA:
+    """:func:`region_of_attraction` on a mechanism's slice ``axes`` (module notes)."""
+    axes = _check_axes(mech, axes)
+    if st.x0 != 0.0:
+        raise ValueError(f"x0: the {mech.name} mechanism's cells start at its target; put a "
+                         "position among the axes to move it")
+    if executor is not None:
+        raise ValueError(f"executor: a map of the {mech.name} mechanism runs in this process; "
+                         "pass None")
+    if cache:
+        raise ValueError(f"cache: the result cache keeps cart-pole maps; the {mech.name} "
+                         "mechanism's cells are computed each time")
+    tol = BALANCE_TOLERANCE if st.tolerance is None else st.tolerance
+    experiment = MechanismExperiment(t_final=st.t_final, dt=st.dt,
+                                     integrator=st.integrator or "rk4", track=st.track,
+                                     tolerance=tol, angle_limit=st.theta_limit)
+    TH, THD = np.meshgrid(th, thd, indexing="ij")
+    s0 = np.repeat(mech.target[None, :], TH.size, axis=0)
+    s0[:, mech.state_index(axes[0])] += TH.ravel()
+    s0[:, mech.state_index(axes[1])] += THD.ravel()
+    controller = controller_factory(mech)
+    label = repr(controller) if name is None else str(name)
+    if label.startswith("<"):
+        label = type(controller).__name__
+    ok, status, metrics = mechanism_rows(controller, [mech] * TH.size, s0, experiment)
+    tail = np.where(status == STATUS_COMPLETED, metrics["tail_max_abs_angle"], np.nan)
+    return ROA(theta0=th, theta_dot0=thd, success=ok.reshape(TH.shape),
+               finished=np.ones(TH.shape, dtype=bool),
+               cell_area=np.outer(_cell_widths(th), _cell_widths(thd)), name=label, x0=0.0,
+               t_final=float(st.t_final), track=st.track, tolerance=tol,
+               tail_max_abs_theta=tail.reshape(TH.shape), axes=axes)
 
 
 def _region(controller_factory, plant, th, thd, x0, settings, kind, executor, progress, name,

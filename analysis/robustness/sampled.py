@@ -10,6 +10,16 @@
 * :func:`region_of_attraction` maps success over a grid of initial ``(theta, theta_dot)``
   (:mod:`analysis.robustness.attraction`).
 
+Any :class:`plant.Mechanism` is taken too, through the plant protocol: its parameters are
+sampled by name (``vary``: names of ``plant.params``; default every nonzero one but ``g``,
+:func:`plant.sampling.draw_mechanism_sample`), each sample is ``plant.with_params(...)``,
+each controller is designed once on the nominal mechanism, and every row is a balancing run
+judged on the whole state (:mod:`analysis.robustness.mechanism_runs`: every angle near its
+target, every position on its track and settled). Its experiment is a
+:class:`~analysis.robustness.mechanism_runs.MechanismExperiment` (``scenario=``), its rows
+run in this process (no executor), and its metrics are
+:data:`~analysis.robustness.mechanism_runs.MECHANISM_METRICS`.
+
 The experiment is a :class:`~analysis.scenarios.scenario.Scenario` (:func:`analysis.robustness.sweeps.sweep_settings`),
 success is :mod:`analysis.evaluation.verdict`'s rule, the samples come from :mod:`plant.sampling`
 and the chunks run through :mod:`analysis.robustness.sweeps` and :mod:`analysis.common.executors`.
@@ -36,7 +46,7 @@ from typing import Mapping
 import numpy as np
 
 from controllers.base import compiled_law_of
-from plant import CartPole, PlantParams
+from plant import CartPole, Mechanism, PlantParams
 from plant.sensors import noise_sensor
 from plant.simulator import STATUS_COMPLETED, Loop
 from plant.validation import check_int, check_real
@@ -44,7 +54,8 @@ from plant.model import check_plant
 
 from analysis.common import executors as _ex
 from analysis.simulation.harness import check_reads, check_run, simulate
-from plant.sampling import SAMPLED, check_spread, check_vary, draw_sample, sweepable_parameters
+from plant.sampling import (SAMPLED, check_mechanism_vary, check_spread, check_vary,
+                            draw_mechanism_sample, draw_sample, sweepable_parameters)
 from analysis.scenarios.scenario import Scenario
 from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, METRICS, SweepRows,
                                         check_controllers, metric_columns, run_all_cached,
@@ -52,6 +63,8 @@ from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, METRICS, Sw
 from analysis.evaluation.verdict import DEFAULT_TRACK
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import Criterion, failure_masks
+from analysis.robustness.mechanism_runs import (MechanismExperiment, mechanism_experiment,
+                                                mechanism_failures, mechanism_rows)
 
 __all__ = ["monte_carlo", "rerun_sample", "SamplingSettings", "MonteCarlo",
            "ControllerRobustness", "wilson_interval",
@@ -169,7 +182,8 @@ class ControllerRobustness:
     status : ndarray (n,)
         Rollout status (see :data:`plant.simulator.STATUS_MESSAGES`), NaN where missing.
     metrics : Mapping[str, ndarray]
-        Per sample, each of :data:`METRICS` (NaN where missing).
+        Per sample, each of :data:`METRICS` (NaN where missing); on a mechanism each of
+        :data:`~analysis.robustness.mechanism_runs.MECHANISM_METRICS`.
     fused : bool
         Whether the fused compiled kernel ran it (else the generic harness).
     wall_time : float
@@ -199,7 +213,20 @@ class ControllerRobustness:
         """Wall-clock seconds per finished sample (``wall_time / n``)."""
         return self.wall_time / self.n if self.n else math.nan
 
-    def worst(self, k: int = 3, metric: str = "tail_max_abs_theta") -> tuple[int, ...]:
+    @property
+    def _on_mechanism(self) -> bool:
+        return "tail_max_abs_angle" in self.metrics
+
+    def _metric(self, metric) -> str:
+        """``metric`` checked against the recorded metrics (``None``: the balance one)."""
+        names = tuple(self.metrics)
+        if metric is None:
+            return "tail_max_abs_angle" if self._on_mechanism else "tail_max_abs_theta"
+        if metric not in names:
+            raise ValueError(f"metric must be one of {names}; got {metric!r}")
+        return metric
+
+    def worst(self, k: int = 3, metric: str | None = None) -> tuple[int, ...]:
         """Indices of the ``k`` finished samples that did worst: the failed ones first, then
         by ``metric``, largest first (ties by index).
 
@@ -207,12 +234,13 @@ class ControllerRobustness:
         ----------
         k : int
             How many (>= 0).
-        metric : str
-            One of :data:`METRICS` (larger is worse).
+        metric : str or None
+            One of the recorded metrics (:data:`METRICS`; larger is worse); ``None``: the
+            closing second's largest angle (``tail_max_abs_theta``, or on a mechanism
+            ``tail_max_abs_angle``).
         """
         k = check_int("k", k, low=0)
-        if metric not in METRICS:
-            raise ValueError(f"metric must be one of {METRICS}; got {metric!r}")
+        metric = self._metric(metric)
         idx = np.nonzero(self.finished)[0]
         vals = np.nan_to_num(self.metrics[metric][idx], nan=math.inf)
         order = np.lexsort((idx, -vals, self.success[idx]))
@@ -260,6 +288,11 @@ class ControllerRobustness:
             The run's track half-length (``MonteCarlo.settings.track``).
         """
         f = self.finished
+        if self._on_mechanism:
+            masks = mechanism_failures(self.status, self.metrics,
+                                       MechanismExperiment(track=track))
+            return {k: int(np.sum(f & masks[k])) for k in ("diverged", "off track",
+                                                           "not balanced", "not settled")}
         masks = failure_masks(self.status == STATUS_COMPLETED,
                               self.metrics["tail_max_abs_theta"], self.metrics["max_abs_x"],
                               self.metrics["end_speed"],
@@ -273,10 +306,9 @@ class ControllerRobustness:
         Parameters
         ----------
         metric : str
-            One of :data:`METRICS`.
+            One of the recorded metrics (:data:`METRICS`).
         """
-        if metric not in METRICS:
-            raise ValueError(f"metric must be one of {METRICS}; got {metric!r}")
+        metric = self._metric(metric)
         vals = self.metrics[metric][self.finished]
         return float(np.median(vals)) if vals.size else math.nan
 
@@ -290,20 +322,22 @@ class MonteCarlo:
     results : Mapping[str, ControllerRobustness]
         Per controller, in the order given.
     samples : tuple of Sample
-        The sampled plants (sample ``i`` is ``draw_sample(nominal, seed, i, ...)``).
-    nominal : PlantParams
+        The sampled plants (sample ``i`` is ``draw_sample(nominal, seed, i, ...)``, on a
+        mechanism ``draw_mechanism_sample``).
+    nominal : PlantParams or MechanismParams
         The plant the controllers were designed on.
     n, seed : int
     spread : float
     distribution : str
-    settings : Scenario
+    settings : Scenario or MechanismExperiment
     complete : bool
         False when chunks were lost with a worker (see ``message``).
     message : str
         What is missing, or ``""``.
     vary : tuple of str or None
         The quantities sampled (a one-at-a-time sweep: one name); ``None``: all of
-        :data:`SAMPLED` (the joint Monte Carlo).
+        :data:`SAMPLED` (the joint Monte Carlo). On a mechanism, the names of the
+        parameters sampled.
 
     See Also
     --------
@@ -323,8 +357,10 @@ class MonteCarlo:
     vary: tuple | None = None
 
     def factors(self) -> np.ndarray:
-        """The sampled factors, shape (n, len(SAMPLED)), columns as :data:`SAMPLED`."""
-        return np.array([[s.factors[k] for k in SAMPLED] for s in self.samples])
+        """The sampled factors, shape (n, len(SAMPLED)), columns as :data:`SAMPLED` (on a
+        mechanism: one column per parameter, in its order)."""
+        names = tuple(self.samples[0].factors) if self.samples else SAMPLED
+        return np.array([[s.factors[k] for k in names] for s in self.samples])
 
 
 @dataclass(frozen=True)
@@ -404,14 +440,16 @@ def monte_carlo(controllers, plant, n, *, sampling=None, scenario=None, track=No
         Factories that run in worker processes (controllers without a compiled law) are
         shipped by :mod:`analysis.common.executors` (with cloudpickle where the standard pickle
         cannot: a lambda, a class defined in a function).
-    plant : CartPole
-        The nominal plant.
+    plant : CartPole or Mechanism
+        The nominal plant (a mechanism: see the module notes).
     n : int
         Samples (>= 1). At most :data:`MAX_SAMPLES`.
     sampling : SamplingSettings or None
         Spread, seed and distribution of the samples (``None``: uniform, 20 %, seed 0).
     scenario : None, Mapping or object
         The experiment (see :func:`sweep_settings`); default the paper's, 15 s from pi/4.
+        On a mechanism a :class:`~analysis.robustness.mechanism_runs.MechanismExperiment`
+        or a mapping of its fields (default: 10 s from every angle 0.05 rad off target).
     track : float or None
         Track half-length (m) of the success test (default: the scenario's, else
         :data:`DEFAULT_TRACK`).
@@ -425,6 +463,7 @@ def monte_carlo(controllers, plant, n, *, sampling=None, scenario=None, track=No
         :data:`SAMPLED`), the others at their nominal values: ``vary=("m",)`` is the
         one-at-a-time sweep of the pendulum mass (:func:`one_at_a_time`). A plant parameter
         whose nominal is 0 (the paper's ``b``) is refused: a relative spread leaves it 0.
+        On a mechanism: names of its parameters (default every nonzero one but ``g``).
     cache : bool
         Read and keep the rows of the controllers that run through the generic harness in
         the result cache (:func:`analysis.robustness.sweeps.run_all_cached`); a controller whose rows
@@ -445,6 +484,9 @@ def monte_carlo(controllers, plant, n, *, sampling=None, scenario=None, track=No
     MonteCarlo : the record it returns
     region_of_attraction : the initial states a controller recovers from
     """
+    if isinstance(plant, Mechanism):
+        return _mechanism_monte_carlo(controllers, plant, n, sampling, scenario, track,
+                                      executor, vary, cache)
     controllers = check_controllers(controllers)
     _check_common(plant)
     n = check_int("n", n, 1, MAX_SAMPLES)
@@ -511,6 +553,44 @@ def _monte_carlo(controllers, nominal, n, seed, spread, distribution, settings, 
     return MonteCarlo(results=MappingProxyType(results), samples=samples, nominal=nominal, n=n,
                       seed=seed, spread=spread, distribution=distribution, settings=settings,
                       complete=not messages, message=message, vary=vary)
+
+
+def _mechanism_monte_carlo(controllers, mech, n, sampling, scenario, track, executor, vary,
+                           cache) -> MonteCarlo:
+    """:func:`monte_carlo` on a mechanism (module notes): every option checked first."""
+    if controllers is None:
+        raise ValueError(f"controllers: the robustness line-up is the cart-pole's; give the "
+                         f"factories for the {mech.name} mechanism")
+    controllers = check_controllers(controllers)
+    n = check_int("n", n, 1, MAX_SAMPLES)
+    if executor is not None:
+        raise ValueError(f"executor: a Monte Carlo on the {mech.name} mechanism runs in this "
+                         "process (its rows are not shipped to workers); pass None")
+    if cache:
+        raise ValueError(f"cache: the result cache keeps cart-pole sweeps; the {mech.name} "
+                         "mechanism's rows are computed each time")
+    sampling = _sampling(sampling)
+    experiment = mechanism_experiment(scenario)
+    if track is not None:
+        experiment = replace(experiment, track=track)
+    vary = check_mechanism_vary(mech, vary)
+    s0 = experiment.initial_state(mech)
+    samples = tuple(draw_mechanism_sample(mech, sampling.seed, i, spread=sampling.spread,
+                                          distribution=sampling.distribution, vary=vary)
+                    for i in range(n))
+    plants = [mech.with_params(**s.params) for s in samples]
+    s0s = np.repeat(s0[None, :], n, axis=0)
+    results = {}
+    for name, factory in controllers.items():
+        started = time.perf_counter()
+        success, status, metrics = mechanism_rows(factory(mech), plants, s0s, experiment)
+        results[name] = ControllerRobustness(
+            name=name, success=success, finished=np.ones(n, dtype=bool), status=status,
+            metrics=MappingProxyType(dict(metrics)), fused=False,
+            wall_time=time.perf_counter() - started, workers=1)
+    return MonteCarlo(results=MappingProxyType(results), samples=samples, nominal=mech.params,
+                      n=n, seed=sampling.seed, spread=sampling.spread,
+                      distribution=sampling.distribution, settings=experiment, vary=vary)
 
 
 def rerun_sample(controller_factory, plant, index, *, sampling=None, scenario=None, track=None,
