@@ -67,6 +67,39 @@ def test_lqr_margins_on_mechanisms_match_python_control(double, rotary):
         assert mr.nyquist_encirclements == -p_ol and mr.closed_loop_rhp_poles == 0
 
 
+def test_discrete_lqr_margins_on_a_mechanism_match_python_control(rotary):
+    """A discrete LQR at 200 Hz: L(z) = K (zI - Ad)^-1 Bd on the zero-order-hold
+    linearisation, built directly; the lower gain margin and the phase margin are
+    python-control's, and an upper gain margin exists (the sampled loop has one)."""
+    import control as ct
+
+    from analysis.linear import margins
+    from plant import discretize
+
+    lqr = LQR(rotary, Q=FURUTA_Q, R=400.0, dt=0.005)
+    sd = discretize(linearize(rotary), 0.005)
+    gm, pm, _, _, wgc, _ = ct.stability_margins(ct.ss(sd.A, sd.B, lqr.K, 0.0, 0.005),
+                                                returnall=True)
+    mr = margins(rotary, lqr)
+    assert mr.stable and mr.dt == 0.005
+    # python-control's frequency search finds it to ~1e-6; at the exact margin a pole of
+    # Ad - k Bd K sits on the unit circle (to 1e-9 here)
+    assert mr.gain_margins[0] == pytest.approx(min(gm), rel=1e-5)
+    assert 1.0 < mr.gain_margins[1] < math.inf
+    a, b, k = np.array(sd.A), np.array(sd.B), np.array(lqr.K)
+    for gain, limit in ((mr.gain_margins[0], 0.0), (mr.gain_margins[1], math.inf)):
+        assert abs(np.max(np.abs(np.linalg.eigvals(a - gain * b @ k))) - 1.0) < 1e-9
+        for factor, stable in ((1.01, limit == 0.0), (0.99, limit == math.inf)):
+            radius = np.max(np.abs(np.linalg.eigvals(a - factor * gain * b @ k)))
+            assert bool(radius < 1.0) is stable, (gain, factor)
+    i = int(np.argmin(np.abs(pm)))
+    assert mr.phase_margin == pytest.approx(pm[i], rel=1e-6)
+    assert mr.gain_crossover_frequency == pytest.approx(wgc[i], rel=1e-6)
+    np.testing.assert_allclose(np.sort_complex(mr.closed_loop_poles),
+                               np.sort_complex(np.linalg.eigvals(sd.A - sd.B @ lqr.K)),
+                               rtol=1e-8)
+
+
 def test_lqr_margins_on_mechanisms_obey_the_kalman_inequality(double, rotary):
     """A continuous LQR has |1 + L(jw)| >= 1: Ms <= 1, the lower gain margin <= 1/2 and the
     phase margin >= 60 degrees, whatever the mechanism."""
@@ -262,3 +295,197 @@ def test_animation_draws_a_mechanisms_links(rotary, tmp_path):
     with pytest.raises(ValueError, match="plant: run 1 has 4 states, the double_cart_pole "
                                          "mechanism 6"):
         next(render_frames(tr, plant=double_cart_pole()))
+
+
+# --------------------------------------------------------------------------- robustness
+def _furuta_lqr(plant):
+    return LQR(plant, Q=FURUTA_Q, R=400.0)
+
+
+def test_monte_carlo_samples_a_mechanisms_parameters_by_name(rotary):
+    """Sample i's factors are those of numpy.random.default_rng([seed, i]) drawn in the
+    parameters' order (uniform on 1 +- spread), only the named ones applied; a sample whose
+    linearised closed loop A_i - B_i K (the nominal design) is unstable fails, one whose
+    slowest pole decays fast succeeds: the verdict agrees with the linear prediction."""
+    from analysis import monte_carlo
+    from analysis.robustness.sampled import SamplingSettings
+
+    mc = monte_carlo({"LQR": _furuta_lqr}, rotary, 12,
+                     sampling=SamplingSettings(spread=0.3, seed=1),
+                     scenario={"t_final": 5.0, "dt": 2e-3}, vary=("Mr", "Lr", "Mp", "Lp"))
+    names = tuple(rotary.params)
+    assert mc.vary == ("Mr", "Lr", "Mp", "Lp") and mc.nominal == rotary.params
+    k = np.array(_furuta_lqr(rotary).K)
+    verdict = mc.results["LQR"].success
+    stable_seen = unstable_seen = 0
+    for i, sample in enumerate(mc.samples):
+        rng = np.random.default_rng([1, i])
+        drawn = 1.0 + 0.3 * rng.uniform(-1.0, 1.0, size=len(names))
+        for j, name in enumerate(names):
+            expected = drawn[j] if name in mc.vary else 1.0
+            assert sample.factors[name] == pytest.approx(expected, rel=1e-15)
+            assert sample.params[name] == pytest.approx(rotary.params[name] * expected,
+                                                        rel=1e-15)
+        sys = linearize(rotary.with_params(**sample.params))
+        worst = float(np.max(np.linalg.eigvals(np.array(sys.A) - np.array(sys.B) @ k).real))
+        if worst > 0.0:
+            unstable_seen += 1
+            assert not verdict[i], i
+        elif worst < -1.0:
+            stable_seen += 1
+            assert verdict[i], i
+    assert stable_seen >= 5 and unstable_seen >= 1
+    r = mc.results["LQR"]
+    reasons = r.failure_reasons()
+    assert reasons["diverged"] + reasons["not balanced"] >= r.n - r.successes > 0
+    assert reasons["off track"] == 0 and reasons["not settled"] == 0   # no position to judge
+    assert mc.factors().shape == (12, len(names))
+    assert r.median("tail_max_abs_angle") < 0.01
+    assert r.worst(1)[0] in r.failed
+
+
+def test_monte_carlo_on_a_mechanism_says_what_it_cannot_take(double, rotary):
+    from analysis import monte_carlo
+
+    f = {"LQR": _furuta_lqr}
+    with pytest.raises(ValueError, match="vary: 'm' is not a parameter of the furuta"):
+        monte_carlo(f, rotary, 2, vary=("m",))
+    with pytest.raises(ValueError, match="vary: b is 0 on the nominal double_cart_pole"):
+        monte_carlo({"LQR": lambda p: LQR(p, Q=DOUBLE_Q, R=0.1)}, double, 2, vary=("b",))
+    with pytest.raises(ValueError, match="executor: a Monte Carlo on the furuta mechanism"):
+        monte_carlo(f, rotary, 2, executor="threads")
+    with pytest.raises(ValueError, match="controllers: the robustness line-up is the "
+                                         "cart-pole's"):
+        monte_carlo(None, rotary, 2)
+    with pytest.raises(ValueError, match="scenario: unknown field 'theta0'"):
+        monte_carlo(f, rotary, 2, scenario={"theta0": 0.1})
+    with pytest.raises(ValueError, match=r"s0 must have shape \(4,\)"):
+        monte_carlo(f, rotary, 2, scenario={"s0": [0.0] * 6})
+
+
+def test_region_of_attraction_on_a_slice_of_the_double_pendulum(double):
+    """The slice (theta1, theta2) about upright: the origin is attracted, the corners of
+    +-0.3 rad with the force limited to 20 N are not, the map is symmetric under the
+    mirror s -> -s (the mechanism's and the linear law's symmetry), and a cell's verdict is
+    that of its own run judged here."""
+    from analysis import region_of_attraction
+    from analysis.robustness.attraction import AttractionSettings
+    from plant import Simulator
+
+    mech = double_cart_pole(force_limit=20.0)
+    grid = np.array([-0.3, 0.0, 0.3])
+    settings = AttractionSettings(t_final=6.0, dt=2e-3, theta_limit=1.5)
+    factory = lambda p: LQR(p, Q=DOUBLE_Q, R=0.1)            # noqa: E731
+    roa = region_of_attraction(factory, mech, grid, grid, settings=settings,
+                               axes=("theta1", "theta2"), progress=False)
+    assert roa.axes == ("theta1", "theta2") and roa.success.shape == (3, 3)
+    assert roa.success[1, 1] and not roa.success[2, 2] and not roa.success[0, 0]
+    np.testing.assert_array_equal(roa.success, roa.success[::-1, ::-1])
+    assert "theta1 x theta2" in roa.area_label
+    # one cell, judged here: every angle within 0.01 rad of upright over the last second,
+    # the cart within 5 m and at rest (under 1 cm/s) at the end
+    lqr = factory(mech)
+    for i, j in ((2, 1), (1, 2)):
+        sim = Simulator(mech, 2e-3, "rk4", theta_limit=1.5)
+        S = [sim.reset([0.0, 0.0, grid[i], 0.0, grid[j], 0.0])]
+        while sim.completed and len(S) <= 3000:
+            S.append(sim.step(lqr(sim.t, S[-1])))
+        S = np.array(S)
+        ok = (sim.completed and np.max(np.abs(S[-500:, [2, 4]])) < 0.01
+              and np.max(np.abs(S[:, 0])) <= 5.0 and abs(S[-1, 0] - S[-501, 0]) < 0.01)
+        assert roa.success[i, j] == ok, (i, j)
+    with pytest.raises(ValueError, match="axes: name the two states of the double_cart_pole"):
+        region_of_attraction(factory, mech, grid, grid, settings=settings)
+    with pytest.raises(ValueError, match="axes must be one of"):
+        region_of_attraction(factory, mech, grid, grid, settings=settings,
+                             axes=("theta1", "phi"))
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        region_of_attraction(factory, mech, grid, grid, axes=("theta1", "theta2"),
+                             settings=AttractionSettings(integrator="paper"))
+
+
+# --------------------------------------------------------------------------- identification
+def _furuta_log(mech, sigma, seed, n=5000, dt=2e-3):
+    """A 10 s log of the Furuta pendulum balanced by an LQR with a sum of sines added to
+    its torque, the encoders' angles with white noise of ``sigma`` rad."""
+    from plant import Simulator
+
+    lqr = LQR(mech, Q=FURUTA_Q, R=400.0)
+    t = np.arange(n) * dt
+    excitation = 0.01 * (np.sin(2 * np.pi * 0.7 * t) + np.sin(2 * np.pi * 2.3 * t + 1.0)
+                         + np.sin(2 * np.pi * 5.1 * t + 2.0))
+    sim = Simulator(mech, dt, "rk4")
+    S, U = [sim.reset([0.0, 0.0, 0.05, 0.0])], []
+    for k in range(n - 1):
+        S.append(sim.step(lqr(k * dt, S[-1]) + excitation[k]))
+        U.append(sim.applied_force)
+    S = np.array(S)
+    rng = np.random.default_rng(seed)
+    return {"t": t, "phi": S[:, 0] + sigma * rng.standard_normal(n),
+            "theta": S[:, 2] + sigma * rng.standard_normal(n), "tau": np.array(U + [0.0])}
+
+
+def test_identify_recovers_a_mechanisms_parameters_from_a_noisy_log(rotary):
+    """From a start 25 % off, the pendulum's mass and length and the arm's damping come back
+    within four standard errors, the standard errors are a fraction of a percent (the noise
+    is small and the log rich), and the residuals are the encoders' noise itself."""
+    from analysis import IdentificationSettings, identify
+
+    sigma = 2e-4
+    log = _furuta_log(rotary, sigma, seed=7)
+    start = rotary.with_params(Mp=0.03, Lp=0.11, Dr=0.002)
+    r = identify(log, known=start, settings=IdentificationSettings(fit=("Mp", "Lp", "Dr"),
+                                                                   segment=0.2))
+    assert r.success and r.fit == ("Mp", "Lp", "Dr")
+    for name in r.fit:
+        true = rotary.params[name]
+        assert abs(r.estimates[name] - true) < 4.0 * r.stderr[name], name
+        assert r.stderr[name] < 0.01 * true, name
+        assert r.params[name] == r.estimates[name]
+    for c in ("phi", "theta"):
+        assert r.residual_rms[c] == pytest.approx(sigma, rel=0.1)
+    assert r.params["Mr"] == rotary.params["Mr"]             # not fitted: as known
+    assert r.measured.shape == (5000, 2) and r.fitted.shape == (5000, 4)
+
+
+def test_identify_on_a_mechanism_checks_its_log_and_names(rotary):
+    from analysis import IdentificationSettings, identify
+
+    log = _furuta_log(rotary, 1e-4, seed=1, n=400)
+    fit = IdentificationSettings(fit=("Mp",))
+    with pytest.raises(ValueError, match="settings: name the parameters of the furuta"):
+        identify(log, known=rotary)
+    with pytest.raises(ValueError, match="fit: 'Rm' is not a parameter of the furuta"):
+        identify(log, known=rotary, settings=IdentificationSettings(fit=("Rm",)))
+    with pytest.raises(ValueError, match="the log lacks column 'tau'"):
+        identify({k: v for k, v in log.items() if k != "tau"}, known=rotary, settings=fit)
+    bad_t = dict(log, t=np.cumsum(np.r_[0.0, np.full(399, 2e-3) * (1 + 0.1 * (np.arange(399) % 2))]))
+    with pytest.raises(ValueError, match="uniformly sampled"):
+        identify(bad_t, known=rotary, settings=fit)
+    with pytest.raises(ValueError, match="column theta: has 399 rows"):
+        identify(dict(log, theta=log["theta"][:-1]), known=rotary, settings=fit)
+    with pytest.raises(ValueError, match="theta_offset: a cart-pole option"):
+        identify(log, known=rotary, settings=IdentificationSettings(fit=("Mp",),
+                                                                    theta_offset=1.0))
+    with pytest.raises(ValueError, match="fit: cannot fit 'Mp'"):
+        IdentificationSettings(fit=("M", "Mp"))             # a cart-pole name beside another
+    with pytest.raises(ValueError, match="give the whole log as t"):
+        identify(log, log["phi"], known=rotary, settings=fit)
+
+
+def test_one_at_a_time_on_a_mechanism_varies_each_parameter_alone(rotary):
+    """The sweep of ``Lp`` draws the ``Lp`` factor of the joint sample of the same seed and
+    index and leaves every other parameter nominal."""
+    from analysis.robustness.sampled import SamplingSettings, one_at_a_time
+
+    sweeps = one_at_a_time({"LQR": _furuta_lqr}, rotary, 3, parameters=("Lp", "Dr"),
+                           sampling=SamplingSettings(spread=0.2, seed=4),
+                           scenario={"t_final": 2.0, "dt": 2e-3})
+    names = tuple(rotary.params)
+    assert tuple(sweeps) == ("Lp", "Dr")
+    for p, mc in sweeps.items():
+        assert mc.vary == (p,)
+        for i, sample in enumerate(mc.samples):
+            joint = 1.0 + 0.2 * np.random.default_rng([4, i]).uniform(-1, 1, len(names))
+            for j, name in enumerate(names):
+                assert sample.factors[name] == (joint[j] if name == p else 1.0)

@@ -58,6 +58,19 @@ to a held-out log, so its residuals measure the model; :func:`fit_percent` is MA
 ``compare``'s normalised fit of the prediction. Which friction model explains a log best is
 :func:`analysis.identification.friction.compare_friction`.
 
+Any mechanism
+-------------
+``identify(log, known=mechanism, settings=IdentificationSettings(fit=(...)))`` fits the
+named parameters of a :class:`plant.Mechanism` (names of its ``params``) to one logged run:
+``log`` maps column names to arrays, ``"t"`` the time (s, uniformly sampled), one column
+per coordinate named as in the mechanism's ``state_names`` (velocities ``<name>_dot``
+optional: first guesses only) and the input under its ``input_name``. The method is the
+one above on the mechanism's own generated step (:meth:`plant.Mechanism.kernels`,
+``rollout``): segments of free initial states, every coordinate's residual, two passes
+weighing each coordinate by its own residual, the standard errors from the final pass. The
+friction models, the actuator and the angle conventions are the cart-pole's options and do
+not apply (a mechanism's dissipation and input gain are parameters of its own).
+
 Log files
 ---------
 :func:`analysis.identification.logfile.read_log` reads the CSV (header ``t,x,theta,u`` in SI units) and
@@ -74,7 +87,7 @@ from typing import Mapping
 import numba
 import numpy as np
 
-from plant import PAPER, PlantParams
+from plant import PAPER, Mechanism, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
 from plant.params import ACTUATORS, FRICTION_CODES, FRICTION_MODELS
 from plant.simulator import advance, check_integrator
@@ -259,7 +272,7 @@ def _solve_blocks(P, B, S, gp, gs, lam):
     the Schur complement."""
     # Marquardt's scaling, floored so that a parameter the log does not move (a zero
     # column) stays put instead of making the system singular
-    i4 = range(4)
+    i4 = range(S.shape[1])
     ds = S[:, i4, i4]
     ds = np.maximum(ds, 1e-12 * max(float(ds.max()), 1e-300))
     dp = np.diag(P)
@@ -342,21 +355,23 @@ class Identification:
 
     Attributes
     ----------
-    params : PlantParams
-        The identified plant: the fitted values, the others as given (``known``).
+    params : PlantParams or MechanismParams
+        The identified plant: the fitted values, the others as given (``known``; for a
+        mechanism its parameter values, ``mechanism.with_params(**params)``).
     fit : tuple of str
         The fitted parameter names.
     estimates, stderr : mapping
         Fitted value and standard error per fitted name.
     residual_rms : mapping
-        RMS of the final residuals per channel, ``{"x": m, "theta": rad}``.
+        RMS of the final residuals per channel, ``{"x": m, "theta": rad}`` (for a
+        mechanism, per coordinate).
     noise_rms : mapping
         The measurement noise per channel as estimated from the log alone
         (:func:`noise_rms`), the floor the residuals can reach.
     t : ndarray (N,)
         The log's time.
     measured : ndarray (N, 2)
-        The logged ``x`` and ``theta``.
+        The logged ``x`` and ``theta`` (a mechanism's coordinates, in order).
     fitted : ndarray (N, 4)
         The fitted model's state at each sample (segment by segment).
     u : ndarray (N,)
@@ -500,7 +515,10 @@ class IdentificationSettings:
     fit : tuple of str
         The parameters to fit, from :data:`FITTABLE` (``J`` only with ``m`` or ``l`` known:
         the rod's equation sees ``l + J / (m l)`` alone). ``mu`` is dropped when the friction
-        model is ``"none"``. :func:`validate` fits none.
+        model is ``"none"``. :func:`validate` fits none. For a :class:`plant.Mechanism`
+        (``identify(..., known=mechanism)``), names of its parameters, checked by
+        :func:`identify`; a fit may not mix a name of :data:`FITTABLE` with one outside it
+        (the cart-pole cannot fit the other).
     friction : {"paper", "coulomb", "none"} or None
         The friction model to fit (None: ``known``'s). :func:`validate` runs the given
         plant's.
@@ -548,9 +566,14 @@ class IdentificationSettings:
         if isinstance(fit, str) or not hasattr(fit, "__iter__"):
             raise TypeError(f"fit must be a sequence of names from {FITTABLE}, got {fit!r}")
         fit = tuple(fit)
+        # a cart-pole fit names FITTABLE parameters; one naming none of them is a mechanism's,
+        # checked against it by identify
+        cart_pole = any(n in FITTABLE for n in fit)
         for n in fit:
-            if n not in FITTABLE:
-                raise ValueError(f"fit: cannot fit {n!r}; choose from {', '.join(FITTABLE)}")
+            if not isinstance(n, str) or not n.isidentifier() or \
+                    (cart_pole and n not in FITTABLE):
+                raise ValueError(f"fit: cannot fit {n!r}; choose from {', '.join(FITTABLE)} "
+                                 "(or, for a mechanism, names of its parameters)")
         if len(set(fit)) != len(fit) or not fit:
             raise ValueError(f"fit must name each parameter once (at least one), got {fit!r}")
         set_("fit", fit)
@@ -767,8 +790,8 @@ def _rms(s, x, theta) -> dict:
 
 
 # --------------------------------------------------------------------------- the fit
-def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot=None,
-             name="identified") -> Identification:
+def identify(t, x=None, theta=None, u=None, *, known=None, settings=None, x_dot=None,
+             theta_dot=None, name="identified") -> Identification:
     """Fit the plant's parameters to one or several logged runs (grey-box, the plant's own
     model).
 
@@ -778,11 +801,16 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
         The log: time (s, increasing), cart position (m), rod angle (rad, 0 upright unless
         ``settings`` says otherwise) and the force the actuator applied (N), held from each
         sample to the next. Several runs (each column a list, one array per run) share the
-        physical parameters; each run has its own segments and initial states.
-    known : PlantParams, mapping or None
+        physical parameters; each run has its own segments and initial states. For a
+        mechanism (``known`` a :class:`plant.Mechanism`), ``t`` is the whole log, a mapping
+        of columns (module notes), and ``x``, ``theta``, ``u`` are not given.
+    known : PlantParams, mapping, Mechanism or None
         The values of everything not fitted (``g``, ``J``, the friction model, the force
         limit, ...) and the starting values of what is; a mapping overrides fields of
-        ``PAPER``; None: ``PAPER``.
+        ``PAPER``; None: ``PAPER``. A :class:`plant.Mechanism`: its parameters are fitted
+        (``settings.fit`` names them; ``settings`` is required), its values the known ones
+        and the starting point; ``Identification.params`` is then its fitted
+        ``MechanismParams``.
     settings : IdentificationSettings or None
         What to fit and how (None: the defaults, the fit of ``M, m, l, mu, b``).
     x_dot, theta_dot : array_like, list of them, or None
@@ -817,6 +845,16 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     Identification : the record it returns
     plant.PlantParams : the parameters it fits
     """
+    if isinstance(known, Mechanism):
+        if not (x is None and theta is None and u is None and x_dot is None
+                and theta_dot is None):
+            raise ValueError(f"t: for the {known.name} mechanism give the whole log as t (a "
+                             "mapping of columns by state name and input name), without x, "
+                             "theta, u, x_dot, theta_dot")
+        return _identify_mechanism(t, known, settings, name)
+    if x is None or theta is None or u is None:
+        raise TypeError("identify() needs the log's t, x, theta and u (or, for a mechanism, "
+                        "the log as t with known=mechanism)")
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     fit = settings.fit
@@ -901,6 +939,210 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
         measured=ro(np.column_stack([x, theta])), fitted=ro(s), u=ro(u),
         segment_starts=ro(starts), run_starts=ro(runs.bounds), nfev=int(nfev),
         success=bool(res.success), message=res.message)
+
+
+# --------------------------------------------------------------------------- any mechanism
+class _MechanismProblem:
+    """The least-squares problem of a mechanism: ``z = [fitted parameters..., X0.ravel()]``,
+    residuals every coordinate's simulated minus measured value at every sample (weighed per
+    coordinate by ``w``), each segment run by the mechanism's compiled ``rollout``."""
+
+    def __init__(self, mech, fit, integrator, dt, y, u, starts):
+        self.rollout = mech.kernels(integrator).rollout
+        self.base = mech.params.vector()
+        names = tuple(mech.params)
+        self.idx = [names.index(n) for n in fit]
+        self.n_s = mech.n_states
+        self.rows = [2 * i for i in range(self.n_s // 2)]      # the coordinates
+        self.dt, self.y, self.u, self.starts = dt, y, u, starts
+        self.n_seg = len(starts) - 1
+        self.w = np.ones(len(self.rows))
+        self.jacobian_runs = 2 * (len(self.idx) + self.n_s)
+        self.out = np.empty((len(y), self.n_s))
+
+    def unpack(self, z):
+        p = self.base.copy()
+        p[self.idx] = z[:len(self.idx)]
+        return p, z[len(self.idx):].reshape(self.n_seg, self.n_s)
+
+    def simulate(self, z):
+        p, X0 = self.unpack(z)
+        out = self.out
+        for k in range(self.n_seg):
+            i0, i1 = self.starts[k], self.starts[k + 1]
+            seg = out[i0:i1]
+            seg[0] = X0[k]
+            with np.errstate(all="ignore"):
+                last = self.rollout(seg, self.u[i0:i1 - 1], p, self.dt)
+            seg[last + 1:] = _BIG               # a diverged segment: held large (finite)
+        return out.copy()
+
+    def residuals(self, z):
+        s = self.simulate(z)
+        return np.concatenate([(s[:, r] - self.y[:, c]) * self.w[c]
+                               for c, r in enumerate(self.rows)])
+
+    def jacobian(self, z):
+        """``(Jp, D)``: by the physical parameters, and by the initial state of each row's
+        own segment (grouped: each segment moves only its own rows)."""
+        n_p = len(self.idx)
+        m = len(self.rows) * len(self.y)
+        Jp = np.empty((m, n_p))
+        for j in range(n_p):
+            h = 1e-4 * max(abs(z[j]), 1e-2 * abs(self.base[self.idx[j]]), 1e-9)
+            zp, zm = z.copy(), z.copy()
+            zp[j] += h
+            zm[j] -= h
+            Jp[:, j] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
+        D = np.empty((m, self.n_s))
+        for c in range(self.n_s):
+            h = 1e-6 * max(1.0, np.max(np.abs(z[n_p + c::self.n_s])))
+            zp, zm = z.copy(), z.copy()
+            zp[n_p + c::self.n_s] += h
+            zm[n_p + c::self.n_s] -= h
+            D[:, c] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
+        return Jp, D
+
+    def normal_equations(self, jac, r):
+        """The blocks of ``J^T J`` and ``J^T r`` (see :meth:`_Problem.normal_equations`),
+        over every coordinate's rows."""
+        Jp, D = jac
+        n, n_p, K, n_s = len(self.y), Jp.shape[1], self.n_seg, self.n_s
+        at = self.starts[:-1]
+        S = np.zeros((K, n_s, n_s))
+        B = np.zeros((K, n_p, n_s))
+        gs = np.zeros((K, n_s))
+        for c in range(len(self.rows)):
+            half = slice(c * n, (c + 1) * n)
+            d, jp, rr = D[half], Jp[half], r[half]
+            S += np.add.reduceat(d[:, :, None] * d[:, None, :], at, axis=0)
+            B += np.add.reduceat(jp[:, :, None] * d[:, None, :], at, axis=0)
+            gs += np.add.reduceat(d * rr[:, None], at, axis=0)
+        return Jp.T @ Jp, B, S, Jp.T @ r, gs
+
+
+def _mechanism_log(log, mech):
+    """``(t, dt, y (N, coordinates), u, velocities or None per coordinate)`` of a
+    mechanism's log, checked: every column finite, as long as ``t``, ``t`` increasing and
+    uniformly sampled (to 1e-6 of its step)."""
+    if not hasattr(log, "keys"):
+        raise TypeError(f"t: for the {mech.name} mechanism give the log as a mapping of "
+                        f"columns, got {type(log).__name__}")
+    need = ("t",) + mech.coordinates + (mech.input_name,)
+    missing = [c for c in need if c not in log]
+    if missing:
+        raise ValueError(f"t: the log lacks column {missing[0]!r}; a log of the {mech.name} "
+                         f"mechanism has {', '.join(need)} (velocities "
+                         f"{', '.join(c + '_dot' for c in mech.coordinates)} optional)")
+    t = column("t", log["t"])
+    if t.size < MIN_SEGMENT_ROWS * 2:
+        raise ValueError(f"column t: has {t.size} rows; a fit needs at least "
+                         f"{2 * MIN_SEGMENT_ROWS}")
+    if t.size > MAX_ROWS:
+        raise ValueError(f"t: the log has {t.size} rows, more than identify fits "
+                         f"({MAX_ROWS}); decimate it or fit a part of it")
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if not (dt > 0 and np.all(np.abs(steps - dt) <= 1e-6 * dt)):
+        raise ValueError("column t: a mechanism's log must be uniformly sampled (every step "
+                         f"within 1e-6 of {dt:.6g} s) and increasing")
+    cols = {}
+    for c in mech.coordinates + (mech.input_name,) + tuple(
+            c + "_dot" for c in mech.coordinates if c + "_dot" in log):
+        v = column(c, log[c])
+        if v.size != t.size:
+            raise ValueError(f"column {c}: has {v.size} rows, column t has {t.size}")
+        cols[c] = v
+    y = np.column_stack([cols[c] for c in mech.coordinates])
+    vel = [cols.get(c + "_dot") for c in mech.coordinates]
+    return t, dt, y, cols[mech.input_name], vel
+
+
+#: Fewest samples of a shooting segment of a mechanism's fit.
+MIN_SEGMENT_ROWS = 10
+
+
+def _identify_mechanism(log, mech, settings, name) -> Identification:
+    """:func:`identify` on a :class:`plant.Mechanism` (module notes)."""
+    if settings is None:
+        raise ValueError(f"settings: name the parameters of the {mech.name} mechanism to fit, "
+                         f"IdentificationSettings(fit=(...)) from {', '.join(mech.params)}")
+    settings = _check_settings(settings)
+    fit = settings.fit
+    for nm in fit:
+        if nm not in mech.params:
+            raise ValueError(f"fit: {nm!r} is not a parameter of the {mech.name} mechanism "
+                             f"({', '.join(mech.params)})")
+    if settings.integrator not in ("euler", "semi-implicit", "rk4"):
+        raise ValueError(f"integrator: a mechanism runs euler, semi-implicit or rk4, got "
+                         f"{settings.integrator!r}")
+    changed = [f for f, default in (("friction", None), ("theta_offset", 0.0),
+                                    ("theta_sign", 1), ("actuator", None))
+               if getattr(settings, f) != default]
+    if changed:
+        raise ValueError(f"{changed[0]}: a cart-pole option; the {mech.name} mechanism's "
+                         "friction and input gain are parameters of its own")
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a str, got {type(name).__name__}")
+    t, dt, y, u, vel = _mechanism_log(log, mech)
+    start = mech.params.replace(**settings.initial) if settings.initial else mech.params
+    n = t.size
+    per = max(MIN_SEGMENT_ROWS, int(round(settings.segment / dt)))
+    starts = np.arange(0, n, per)
+    if n - starts[-1] < per // 2 and len(starts) > 1:
+        starts = starts[:-1]
+    starts = np.append(starts, n).astype(np.int64)
+    window = max(2, int(round(0.01 / dt)))
+    X0 = np.empty((len(starts) - 1, mech.n_states))
+    for c in range(y.shape[1]):
+        X0[:, 2 * c] = y[starts[:-1], c]
+        X0[:, 2 * c + 1] = (_velocity(t, y[:, c], window, starts[:-1]) if vel[c] is None
+                            else vel[c][starts[:-1]])
+    prob = _MechanismProblem(mech, fit, settings.integrator, dt, y, u, starts)
+    prob.base = start.vector()
+    p0 = np.array([start[nm] for nm in fit], dtype=float)
+    lo = np.concatenate([[1e-6 * v if v > 0 else -np.inf for v in p0],
+                         np.full(X0.size, -np.inf)])
+    z0 = np.concatenate([p0, X0.ravel()])
+    # two passes: every coordinate weighed by its motion, then by its own residual RMS
+    prob.w = 1.0 / np.maximum(np.std(y, axis=0), 1e-3)
+    first = _levenberg_marquardt(prob, z0, lo, settings.max_iter)
+    sim = prob.simulate(first.z)[:, prob.rows]
+    prob.w = 1.0 / np.maximum(np.sqrt(np.mean((sim - y) ** 2, axis=0)), 1e-12)
+    res = _levenberg_marquardt(prob, first.z, lo, settings.max_iter)
+    z = res.z
+    s = prob.simulate(z)
+    resid = s[:, prob.rows] - y
+    rms = {c: float(np.sqrt(np.mean(resid[:, i] ** 2)))
+           for i, c in enumerate(mech.coordinates)}
+    dof = max(y.size - len(z), 1)
+    sigma2 = float(2 * res.cost) / dof
+    with np.errstate(all="ignore"):
+        cov = np.linalg.pinv(res.schur) * sigma2
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se[np.diag(res.schur) <= 0.0] = np.inf
+    est = {nm: float(v) for nm, v in zip(fit, z[:len(fit)])}
+    errs = {nm: float(v) for nm, v in zip(fit, se)}
+    for nm in fit:
+        if not np.isfinite(errs[nm]) or errs[nm] / max(abs(est[nm]), 1e-300) > \
+                MAX_RELATIVE_STDERR:
+            warnings.warn(f"{nm}: not identified by this log (estimate {est[nm]:.4g}, "
+                          f"standard error {errs[nm]:.3g}); excite it more or fix it",
+                          IdentifiabilityWarning, stacklevel=3)
+    noise = {c: noise_rms(y[:, i]) for i, c in enumerate(mech.coordinates)}
+    poor = [f"{c} {rms[c]:.3g} (noise {noise[c]:.3g})" for c in mech.coordinates
+            if rms[c] > MAX_NOISE_RATIO * noise[c] + 1e-12]
+    if poor:
+        warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
+                      "check the units, that the input column is the applied input, or start "
+                      "nearer (initial=)", ModelFitWarning, stacklevel=3)
+    ro = _frozen
+    return Identification(
+        params=mech.params.replace(**est), fit=fit, estimates=MappingProxyType(est),
+        stderr=MappingProxyType(errs), residual_rms=MappingProxyType(rms),
+        noise_rms=MappingProxyType(noise), t=ro(t), measured=ro(y), fitted=ro(s), u=ro(u),
+        segment_starts=ro(starts), run_starts=ro(np.array([0, n], dtype=np.int64)),
+        nfev=int(first.nfev + res.nfev), success=bool(res.success), message=res.message)
 
 
 # --------------------------------------------------------------------------- validation

@@ -643,8 +643,8 @@ def one_at_a_time(controllers, plant, n, *, parameters=None, sampling=None, scen
     ----------
     controllers : Mapping[str, callable] or None
         As :func:`monte_carlo`'s.
-    plant : CartPole
-        The nominal plant.
+    plant : CartPole or Mechanism
+        The nominal plant (a mechanism's parameters by name, as :func:`monte_carlo`'s).
     n : int or Mapping[str, int]
         Samples per parameter (>= 1); a mapping gives each controller its own count (a
         controller of the generic path costs a thousand times a fused one's rollout).
@@ -652,7 +652,8 @@ def one_at_a_time(controllers, plant, n, *, parameters=None, sampling=None, scen
         The parameters to vary, one at a time; default
         :func:`plant.sampling.sweepable_parameters` of the nominal plant (a parameter
         whose nominal is 0, the paper's ``b``, is not offered; naming one is a
-        ``ValueError``).
+        ``ValueError``). On a mechanism: names of its parameters (default every nonzero one
+        but ``g``).
     sampling, scenario, track, executor, progress, cache
         As :func:`monte_carlo`'s; sample ``i`` of the sweep of ``"M"`` has the ``M`` of
         sample ``i`` of the joint run with the same seed.
@@ -664,11 +665,20 @@ def one_at_a_time(controllers, plant, n, *, parameters=None, sampling=None, scen
         ``parameters``; with a mapping ``n``, each result holds every controller, each with
         its own number of finished samples (``MonteCarlo.n`` is then the largest).
     """
-    controllers = check_controllers(controllers)
-    _check_common(plant)
-    settings = sweep_settings(scenario, track)
-    nominal = replace(plant.params, **settings.params) if settings.params else plant.params
-    params = sweepable_parameters(nominal) if parameters is None else check_vary(parameters)
+    if isinstance(plant, Mechanism):
+        if controllers is None:
+            raise ValueError(f"controllers: the robustness line-up is the cart-pole's; give "
+                             f"the factories for the {plant.name} mechanism")
+        controllers = check_controllers(controllers)
+        params = check_mechanism_vary(plant, parameters)
+    else:
+        controllers = check_controllers(controllers)
+        _check_common(plant)
+        settings = sweep_settings(scenario, track)
+        nominal = replace(plant.params, **settings.params) if settings.params else \
+            plant.params
+        params = sweepable_parameters(nominal) if parameters is None else \
+            check_vary(parameters)
     if isinstance(n, Mapping):
         counts = {k: check_int(f"n[{k!r}]", n.get(k, 0), low=1) for k in controllers}
     else:
