@@ -489,3 +489,39 @@ def test_one_at_a_time_on_a_mechanism_varies_each_parameter_alone(rotary):
             joint = 1.0 + 0.2 * np.random.default_rng([4, i]).uniform(-1, 1, len(names))
             for j, name in enumerate(names):
                 assert sample.factors[name] == (joint[j] if name == p else 1.0)
+
+
+def test_observer_based_loop_on_a_mechanism_obeys_the_separation_principle(rotary):
+    """An LQR on a Kalman estimate from the two encoders (phi, theta), offered as a dynamic
+    output feedback: its closed-loop poles are eig(A - B K) and eig(A - L C) together, and
+    its loop L = -C P is that of the output feedback evaluated directly."""
+    import control as ct
+
+    from analysis.linear import margins
+    from analysis.linear.loops import loop_transfer_function
+    from controllers.base import DynamicOutputFeedbackLoop
+
+    sys = linearize(rotary)
+    a, b = np.array(sys.A), np.array(sys.B)
+    c = np.eye(4)[[0, 2]]
+    k = np.array(LQR(rotary, Q=FURUTA_Q, R=400.0).K)
+    gain, _, _ = ct.lqe(a, np.eye(4), c, np.eye(4) * 1e-2, np.eye(2) * 1e-6)
+    observer = ct.ss(a - b @ k - gain @ c, gain, -k, np.zeros((1, 2)))
+
+    class Estimated:
+        dt = None
+
+        def linear_loop(self, derivative_filter=None):
+            return DynamicOutputFeedbackLoop(observer, (0, 2), rotary.target, None, "LQG")
+
+    mr = margins(rotary, Estimated())
+    expected = np.concatenate([np.linalg.eigvals(a - b @ k), np.linalg.eigvals(a - gain @ c)])
+    np.testing.assert_allclose(np.sort_complex(mr.closed_loop_poles),
+                               np.sort_complex(expected), rtol=1e-7)
+    assert mr.stable and mr.consistent
+    w = 5.0
+    plant_jw = c @ np.linalg.solve(1j * w * np.eye(4) - a, b)
+    ctrl_jw = -k @ np.linalg.solve(1j * w * np.eye(4) - observer.A, gain)
+    direct = -(ctrl_jw @ plant_jw)[0, 0]
+    L = loop_transfer_function(rotary, Estimated())
+    assert complex(L(1j * w)) == pytest.approx(direct, rel=1e-7)
