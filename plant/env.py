@@ -190,18 +190,22 @@ class EpisodeSettings:
     Attributes
     ----------
     x_threshold, theta_threshold : float or None
-        Termination limits on ``|x|`` (m) and ``|theta|`` (rad), > 0; ``None``: none.
+        Termination limits on ``|x|`` (m) and ``|theta|`` (rad), > 0; ``None``: none. On a
+        mechanism: on every position coordinate's and every angle's (wrapped) deviation
+        from its target.
     max_episode_steps : int or None
         Truncation (>= 1); ``None``: the paper's 15 s, ``round(15 / control_dt)``.
     reward : {"paper", "alive"} or callable
         See the module notes.
     action_bound : float or None
         The action's bound (N, > 0), default :func:`default_action_bound`; it may not
-        exceed a finite force limit.
+        exceed a finite force limit. On a mechanism (its input's units) the default is its
+        force limit, and an unlimited input needs one.
     reset_noise : float or sequence of 4 floats
         Half-widths (>= 0) of the uniform draw of the initial state about upright at rest
         when ``reset`` gets no ``options={"state": ...}`` (default 0.05 on each entry, as
-        Gymnasium's CartPole); kept as 4 floats.
+        Gymnasium's CartPole); kept as 4 floats. On a mechanism one value (4 equal ones)
+        spreads over every state; 4 different ones need a mechanism of 4 states.
     """
 
     x_threshold: float | None = None

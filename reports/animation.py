@@ -7,12 +7,13 @@ its links, the base a cart on its rail when the mechanism has a position coordin
 fixed pivot), the input an arrow under it; the view spans the links' reach and follows a
 base that travels.
 
-Each cart-pole panel is :class:`plant.render.CartPoleCanvas`'s picture (the cart, the rod, the track
-limits, the force as an arrow; the same frames as the Gymnasium env's ``render()``) under a
-strip with the run's label and the time stamp. All panels share one scale (and one force
-scale, the largest |u| of all runs), so the runs compare at a glance: the view spans at most
-+-4 rod lengths (or the track), and follows a cart that goes further, the rail's tick marks
-showing where it is. A run that ended early keeps its last picture and says why.
+Each cart-pole panel is :class:`plant.render.CartPoleCanvas`'s picture (the cart, the rod,
+the track limits, the force as an arrow; the same frames as the Gymnasium env's
+``render()``) under a strip with the run's label and the time stamp. All panels share one
+scale (and one force scale, the largest |u| of all runs), so the runs compare at a glance:
+the view spans at most +-4 rod lengths (or the track), and follows a cart that goes further,
+the rail's tick marks showing where it is. A run that ended early keeps its last picture
+and says why.
 
 Frames: ``n = round(duration * fps / speed)`` of them (at least 1), frame ``i`` showing the
 runs at ``t_i = i * speed / fps`` (the state of the nearest plant step), where ``duration``

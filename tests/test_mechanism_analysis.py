@@ -459,7 +459,8 @@ def test_identify_on_a_mechanism_checks_its_log_and_names(rotary):
         identify(log, known=rotary, settings=IdentificationSettings(fit=("Rm",)))
     with pytest.raises(ValueError, match="the log lacks column 'tau'"):
         identify({k: v for k, v in log.items() if k != "tau"}, known=rotary, settings=fit)
-    bad_t = dict(log, t=np.cumsum(np.r_[0.0, np.full(399, 2e-3) * (1 + 0.1 * (np.arange(399) % 2))]))
+    uneven = np.full(399, 2e-3) * (1 + 0.1 * (np.arange(399) % 2))
+    bad_t = dict(log, t=np.cumsum(np.r_[0.0, uneven]))
     with pytest.raises(ValueError, match="uniformly sampled"):
         identify(bad_t, known=rotary, settings=fit)
     with pytest.raises(ValueError, match="column theta: has 399 rows"):

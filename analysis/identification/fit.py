@@ -817,7 +817,7 @@ def identify(t, x=None, theta=None, u=None, *, known=None, settings=None, x_dot=
         Measured velocities, if the log has them: first guesses of the segments' initial
         velocities only (for several runs, a list with an array or None per run).
     name : str
-        The identified plant's name.
+        The identified plant's name (a cart-pole's; a mechanism's parameters carry none).
 
     Returns
     -------

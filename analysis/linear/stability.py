@@ -227,7 +227,8 @@ class Margins:
             lines.append(f"  outside the loop      {_fmt_poles(self.uncontrolled_modes)} "
                          f"({dom}-plane: cart modes the controller does not see)")
         lines.append(f"  internally stable     {'yes' if self.stable else 'no'} (all "
-                     f"{self.internal_poles.size} poles of the full loop, every plant mode included)")
+                     f"{self.internal_poles.size} poles of the full loop, every plant mode "
+                     "included)")
         return "\n".join(lines)
 
 
