@@ -526,3 +526,20 @@ def test_observer_based_loop_on_a_mechanism_obeys_the_separation_principle(rotar
     direct = -(ctrl_jw @ plant_jw)[0, 0]
     L = loop_transfer_function(rotary, Estimated())
     assert complex(L(1j * w)) == pytest.approx(direct, rel=1e-7)
+
+
+def test_validate_holds_a_mechanisms_parameters_on_a_held_out_log(rotary):
+    """On a held-out log (another noise draw) the true model predicts to the noise itself
+    (fit above 99 %), one with the pendulum 20 % longer does not: its residuals are many
+    times the noise."""
+    from analysis import validate
+
+    sigma = 2e-4
+    log = _furuta_log(rotary, sigma, seed=11, n=2500)
+    right = validate(rotary, log)
+    wrong = validate(rotary.with_params(Lp=1.2 * rotary.params["Lp"]), log)
+    for c in ("phi", "theta"):
+        assert right.residual_rms[c] == pytest.approx(sigma, rel=0.15)
+        assert right.fit_percent[c] > 99.0
+        assert wrong.noise_ratio[c] > 5.0
+    assert right.params == rotary.params and right.predicted.shape == (2500, 4)

@@ -70,6 +70,7 @@ one above on the mechanism's own generated step (:meth:`plant.Mechanism.kernels`
 weighing each coordinate by its own residual, the standard errors from the final pass. The
 friction models, the actuator and the angle conventions are the cart-pole's options and do
 not apply (a mechanism's dissipation and input gain are parameters of its own).
+``validate(mechanism, log)`` holds the mechanism's parameters on a held-out log the same way.
 
 Log files
 ---------
@@ -1062,17 +1063,9 @@ def _mechanism_log(log, mech):
 MIN_SEGMENT_ROWS = 10
 
 
-def _identify_mechanism(log, mech, settings, name) -> Identification:
-    """:func:`identify` on a :class:`plant.Mechanism` (module notes)."""
-    if settings is None:
-        raise ValueError(f"settings: name the parameters of the {mech.name} mechanism to fit, "
-                         f"IdentificationSettings(fit=(...)) from {', '.join(mech.params)}")
+def _mechanism_settings(mech, settings) -> IdentificationSettings:
+    """``settings`` checked for a mechanism: an integrator it runs, no cart-pole option."""
     settings = _check_settings(settings)
-    fit = settings.fit
-    for nm in fit:
-        if nm not in mech.params:
-            raise ValueError(f"fit: {nm!r} is not a parameter of the {mech.name} mechanism "
-                             f"({', '.join(mech.params)})")
     if settings.integrator not in ("euler", "semi-implicit", "rk4"):
         raise ValueError(f"integrator: a mechanism runs euler, semi-implicit or rk4, got "
                          f"{settings.integrator!r}")
@@ -1082,10 +1075,13 @@ def _identify_mechanism(log, mech, settings, name) -> Identification:
     if changed:
         raise ValueError(f"{changed[0]}: a cart-pole option; the {mech.name} mechanism's "
                          "friction and input gain are parameters of its own")
-    if not isinstance(name, str):
-        raise TypeError(f"name must be a str, got {type(name).__name__}")
+    return settings
+
+
+def _mechanism_fit(mech, log, fit, settings) -> tuple:
+    """The segmented output-error fit of ``fit`` (names, possibly none) and every segment's
+    initial state to a mechanism's log: ``(problem, result, nfev, t, y, u, starts)``."""
     t, dt, y, u, vel = _mechanism_log(log, mech)
-    start = mech.params.replace(**settings.initial) if settings.initial else mech.params
     n = t.size
     per = max(MIN_SEGMENT_ROWS, int(round(settings.segment / dt)))
     starts = np.arange(0, n, per)
@@ -1099,8 +1095,7 @@ def _identify_mechanism(log, mech, settings, name) -> Identification:
         X0[:, 2 * c + 1] = (_velocity(t, y[:, c], window, starts[:-1]) if vel[c] is None
                             else vel[c][starts[:-1]])
     prob = _MechanismProblem(mech, fit, settings.integrator, dt, y, u, starts)
-    prob.base = start.vector()
-    p0 = np.array([start[nm] for nm in fit], dtype=float)
+    p0 = np.array([mech.params[nm] for nm in fit], dtype=float)
     lo = np.concatenate([[1e-6 * v if v > 0 else -np.inf for v in p0],
                          np.full(X0.size, -np.inf)])
     z0 = np.concatenate([p0, X0.ravel()])
@@ -1110,6 +1105,25 @@ def _identify_mechanism(log, mech, settings, name) -> Identification:
     sim = prob.simulate(first.z)[:, prob.rows]
     prob.w = 1.0 / np.maximum(np.sqrt(np.mean((sim - y) ** 2, axis=0)), 1e-12)
     res = _levenberg_marquardt(prob, first.z, lo, settings.max_iter)
+    return prob, res, first.nfev + res.nfev, t, y, u, starts
+
+
+def _identify_mechanism(log, mech, settings, name) -> Identification:
+    """:func:`identify` on a :class:`plant.Mechanism` (module notes)."""
+    if settings is None:
+        raise ValueError(f"settings: name the parameters of the {mech.name} mechanism to fit, "
+                         f"IdentificationSettings(fit=(...)) from {', '.join(mech.params)}")
+    settings = _mechanism_settings(mech, settings)
+    fit = settings.fit
+    for nm in fit:
+        if nm not in mech.params:
+            raise ValueError(f"fit: {nm!r} is not a parameter of the {mech.name} mechanism "
+                             f"({', '.join(mech.params)})")
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a str, got {type(name).__name__}")
+    if settings.initial:
+        mech = mech.with_params(**settings.initial)
+    prob, res, nfev, t, y, u, starts = _mechanism_fit(mech, log, fit, settings)
     z = res.z
     s = prob.simulate(z)
     resid = s[:, prob.rows] - y
@@ -1134,15 +1148,36 @@ def _identify_mechanism(log, mech, settings, name) -> Identification:
             if rms[c] > MAX_NOISE_RATIO * noise[c] + 1e-12]
     if poor:
         warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
-                      "check the units, that the input column is the applied input, or start "
-                      "nearer (initial=)", ModelFitWarning, stacklevel=3)
+                      "check the units, that the input column is the applied input, shorten "
+                      "the segments, or start nearer (initial=)", ModelFitWarning,
+                      stacklevel=3)
     ro = _frozen
     return Identification(
         params=mech.params.replace(**est), fit=fit, estimates=MappingProxyType(est),
         stderr=MappingProxyType(errs), residual_rms=MappingProxyType(rms),
         noise_rms=MappingProxyType(noise), t=ro(t), measured=ro(y), fitted=ro(s), u=ro(u),
-        segment_starts=ro(starts), run_starts=ro(np.array([0, n], dtype=np.int64)),
-        nfev=int(first.nfev + res.nfev), success=bool(res.success), message=res.message)
+        segment_starts=ro(starts), run_starts=ro(np.array([0, t.size], dtype=np.int64)),
+        nfev=int(nfev), success=bool(res.success), message=res.message)
+
+
+def _validate_mechanism(mech, log, settings) -> "Validation":
+    """:func:`validate` of a :class:`plant.Mechanism` (its parameters held) on a log."""
+    settings = _mechanism_settings(mech, settings)
+    prob, res, nfev, t, y, u, starts = _mechanism_fit(mech, log, (), settings)
+    s = prob.simulate(res.z)
+    rms, fits, noise = {}, {}, {}
+    for i, c in enumerate(mech.coordinates):
+        pred = s[:, prob.rows[i]]
+        rms[c] = float(np.sqrt(np.mean((pred - y[:, i]) ** 2)))
+        fits[c] = fit_percent(y[:, i], pred)
+        noise[c] = noise_rms(y[:, i])
+    ro = _frozen
+    return Validation(
+        params=mech.params, residual_rms=MappingProxyType(rms),
+        noise_rms=MappingProxyType(noise), fit_percent=MappingProxyType(fits), t=ro(t),
+        measured=ro(y), predicted=ro(s), u=ro(u), segment_starts=ro(starts),
+        run_starts=ro(np.array([0, t.size], dtype=np.int64)), nfev=int(nfev),
+        success=bool(res.success), message=res.message)
 
 
 # --------------------------------------------------------------------------- validation
@@ -1185,10 +1220,11 @@ class Validation:
 
     Attributes
     ----------
-    params : PlantParams
+    params : PlantParams or MechanismParams
         The model validated (held fixed).
     residual_rms : mapping
-        RMS of the prediction's error per channel, ``{"x": m, "theta": rad}``.
+        RMS of the prediction's error per channel, ``{"x": m, "theta": rad}`` (a
+        mechanism's: per coordinate).
     noise_rms : mapping
         The log's measurement noise per channel (:func:`noise_rms`).
     fit_percent : mapping
@@ -1232,10 +1268,10 @@ class Validation:
         """Residual RMS over the log's noise per channel (1: the model explains the log to
         its noise; :data:`MAX_NOISE_RATIO` and beyond: it does not)."""
         return {ch: (self.residual_rms[ch] / self.noise_rms[ch] if self.noise_rms[ch] > 0
-                     else math.inf) for ch in ("x", "theta")}
+                     else math.inf) for ch in self.residual_rms}
 
 
-def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
+def validate(params, t, x=None, theta=None, u=None, *, settings=None, x_dot=None,
              theta_dot=None) -> Validation:
     """Check a model on a held-out log: the parameters held fixed, only each segment's
     initial state fitted, so the numbers measure the model, not a fit of it.
@@ -1248,10 +1284,13 @@ def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
 
     Parameters
     ----------
-    params : PlantParams
-        The model to validate (an :attr:`Identification.params`, a plant file, a preset).
+    params : PlantParams or Mechanism
+        The model to validate (an :attr:`Identification.params`, a plant file, a preset),
+        or a :class:`plant.Mechanism` with the values to hold
+        (``mechanism.with_params(**identification.params)``).
     t, x, theta, u : array_like (N,), or lists of them (one per run)
-        The held-out log, as :func:`identify` takes it.
+        The held-out log, as :func:`identify` takes it (for a mechanism ``t`` is the whole
+        log, a mapping of columns, and ``x``, ``theta``, ``u`` are not given).
     settings : IdentificationSettings or None
         The segment length, integrator, iterations and angle convention (``fit``,
         ``friction`` and ``initial`` are not used: the model is ``params``).
@@ -1265,12 +1304,23 @@ def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
     Raises
     ------
     TypeError
-        When ``params`` is not a :class:`plant.PlantParams`.
+        When ``params`` is not a :class:`plant.PlantParams` or a :class:`plant.Mechanism`.
     ValueError
         For a bad log (see :func:`check_log`) or bad settings, before any work.
     """
+    if isinstance(params, Mechanism):
+        if not (x is None and theta is None and u is None and x_dot is None
+                and theta_dot is None):
+            raise ValueError(f"t: for the {params.name} mechanism give the whole log as t (a "
+                             "mapping of columns by state name and input name), without x, "
+                             "theta, u, x_dot, theta_dot")
+        return _validate_mechanism(params, t, settings)
     if not isinstance(params, PlantParams):
-        raise TypeError(f"params must be a PlantParams, got {type(params).__name__}")
+        raise TypeError(f"params must be a PlantParams or a Mechanism, got "
+                        f"{type(params).__name__}")
+    if x is None or theta is None or u is None:
+        raise TypeError("validate() needs the log's t, x, theta and u (or, for a mechanism, "
+                        "the log as t)")
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     if settings.actuator is not None and settings.actuator != params.actuator:
