@@ -1,10 +1,24 @@
 """What a rig measures: :class:`Sensor` and the presets :data:`FULL_STATE` and :data:`ENCODERS`.
 
 A sensor maps the true state to a measurement, ``y = sensor.measure(t, s, rng)``. The
-measurement keeps the state's layout ``[x, x_dot, theta, theta_dot]``: an entry the sensor
-does not measure is NaN, so a controller that reads only what is measured (the paper's PID
-reads theta) runs unchanged, and one that needs more is refused by the harness before any
-work (see :func:`missing_outputs`).
+measurement keeps the state's layout (the cart-pole's ``[x, x_dot, theta, theta_dot]``, or a
+mechanism's :attr:`~plant.Mechanism.state_names`): an entry the sensor does not measure is
+NaN, so a controller that reads only what is measured (the paper's PID reads theta) runs
+unchanged, and one that needs more is refused by the harness before any work (see
+:func:`missing_outputs`).
+
+Outputs by name, on any plant
+-----------------------------
+A sensor's outputs are names of its plant's ``state_names``. A sensor made without a plant
+speaks the cart-pole's names (:data:`STATE_NAMES`) where it can; one whose outputs name
+another plant's states (``Sensor(outputs=("x", "theta1", "theta2"))``) is checked when it
+meets its plant: :meth:`Sensor.on` (which the rollout harness, the estimators and
+:func:`check_sensor` call) gives the sensor as it measures that plant, or a ``ValueError``
+naming the unknown outputs and the plant's state names. A sensor made without ``outputs``
+(:data:`FULL_STATE`, :func:`noise_sensor`) measures *every* state of whatever plant it meets;
+:meth:`Sensor.encoders` gives a plant's encoders: every coordinate, none of the velocities,
+angles quantised at the rod encoder's and positions at the cart encoder's resolution (on the
+cart-pole: :data:`ENCODERS` itself).
 
 Each measured output ``i`` is ``q_i(s_i + bias_i + noise_std_i * n_i)`` with ``n_i`` a
 standard normal draw from ``rng`` (drawn only when some ``noise_std`` is non-zero, one draw per
@@ -19,7 +33,7 @@ Presets
 -------
 :data:`FULL_STATE`
     The exact state, undelayed: ``measure`` returns ``s`` unchanged (today's default, every
-    result bit-identical).
+    result bit-identical), on any plant.
 :data:`ENCODERS`
     Cart position and rod angle only, quantised as on a common teaching rig, the Quanser
     IP02 linear servo with its single pendulum (Quanser, *IP01 and IP02 User Manual*, and
@@ -32,7 +46,9 @@ Presets
     ``93.2 mm / 4096 = 2.275e-5 m`` per count. No velocity is measured.
 
 Scenario files and the command line name a sensor by :data:`PRESET_SENSORS` key or give an
-inline table, read by :meth:`Sensor.from_mapping` (:func:`sensor_from` takes either).
+inline table, read by :meth:`Sensor.from_mapping` (:func:`sensor_from` takes either, and with
+a plant gives the preset as it measures that plant: ``"encoders"`` on a mechanism is
+:meth:`Sensor.encoders` of it).
 """
 from __future__ import annotations
 
@@ -45,6 +61,7 @@ from plant.validation import MAGNITUDE_LIMIT, check_name, check_real, check_stat
 
 __all__ = ["Sensor", "DelayLine", "FULL_STATE", "ENCODERS", "STATE_NAMES", "PRESET_SENSORS",
            "check_sensor", "noise_sensor", "missing_outputs", "state_names", "sensor_from",
+           "plant_state_names",
            "ROD_ENCODER_RESOLUTION", "CART_ENCODER_RESOLUTION"]
 
 #: Names of the state entries, in order: the outputs a sensor may measure.
@@ -80,7 +97,7 @@ def _per_output(name: str, value, n: int, outputs) -> tuple:
 
 
 def state_names(name: str, names, item: str = "state", choices: str = "the states",
-                entry: str = "state") -> tuple:
+                entry: str = "state", states: tuple = STATE_NAMES) -> tuple:
     """``names`` as a tuple of state names, each once and in state order, or a
     ``ValueError`` naming ``name`` (what a sensor measures, what a controller reads).
 
@@ -91,17 +108,59 @@ def state_names(name: str, names, item: str = "state", choices: str = "the state
     names : iterable of str
     item, choices, entry : str
         Words of the message: an unknown ``item``, the allowed ``choices``, each ``entry``.
+    states : tuple of str
+        The plant's state names, in order (default the cart-pole's :data:`STATE_NAMES`).
     """
     names = tuple(names)
     for n in names:
-        if n not in STATE_NAMES:
+        if n not in states:
             raise ValueError(f"{name}: unknown {item} {n!r}; {choices} are "
-                             f"{', '.join(STATE_NAMES)}")
-    index = [STATE_NAMES.index(n) for n in names]
+                             f"{', '.join(states)}")
+    index = [states.index(n) for n in names]
     if not names or index != sorted(set(index)):
-        raise ValueError(f"{name} must name each {entry} once, in state order {STATE_NAMES}, "
+        raise ValueError(f"{name} must name each {entry} once, in state order {states}, "
                          f"got {names!r}")
     return names
+
+
+def _names(name: str, value, what: str) -> tuple:
+    """``value`` as a non-empty tuple of distinct non-empty strings, or a ``TypeError`` /
+    ``ValueError`` naming ``name``."""
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
+    names = tuple(value)
+    for n in names:
+        if not isinstance(n, str) or not n:
+            raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"{name} must name each {what[:-1] if what.endswith('s') else what} "
+                         f"once, got {names!r}")
+    return names
+
+
+def plant_state_names(plant) -> tuple:
+    """The state names of ``plant`` (its ``state_names``, the plant protocol), or a
+    ``TypeError`` naming ``plant``.
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    """
+    names = getattr(plant, "state_names", None)
+    if names is None or isinstance(names, str) or not hasattr(names, "__iter__"):
+        raise TypeError(f"plant must be a plant with state_names (a CartPole or a "
+                        f"Mechanism), got {type(plant).__name__}")
+    return tuple(names)
+
+
+def _one_or_each(name: str, values: tuple, outputs: tuple, plant_name: str):
+    """A per-output setting of a sensor that measures every state, for a plant with other
+    states: its one value when all are equal, else a ``ValueError`` naming ``name``."""
+    if len(set(values)) <= 1:
+        return values[0] if values else 0.0
+    raise ValueError(f"{name}: {len(values)} values, one per {', '.join(outputs)}, do not fit "
+                     f"the {plant_name} plant; give one value for every state (or a sensor "
+                     "with that plant's outputs)")
 
 
 @dataclass(frozen=True)
@@ -110,9 +169,11 @@ class Sensor:
 
     Parameters
     ----------
-    outputs : tuple of str
-        The measured entries, any of ``"x"``, ``"x_dot"``, ``"theta"``, ``"theta_dot"``, in
-        state order, each once (a list is accepted and stored as a tuple).
+    outputs : tuple of str or None
+        The measured entries, names of the plant's ``state_names`` in state order, each once
+        (a list is accepted and stored as a tuple); on the cart-pole any of ``"x"``,
+        ``"x_dot"``, ``"theta"``, ``"theta_dot"``. ``None`` (the default): every state of
+        the plant it meets (stored as the cart-pole's four names until it meets another).
     resolution : float or sequence of float
         Quantisation step per output (its unit: m, m/s, rad, rad/s); 0 for none, else at
         least :data:`MIN_RESOLUTION` (1e-150).
@@ -125,46 +186,74 @@ class Sensor:
         earlier (rounded to whole plant steps; the initial state before that).
     name : str
         A label for tables and legends.
+    states : tuple of str or None
+        The state names of the plant the outputs index into (what :meth:`on` sets);
+        ``None``: the cart-pole's :data:`STATE_NAMES` where the outputs are among them, else
+        not yet known (the sensor is checked when it meets its plant).
 
     Raises
     ------
     ValueError
-        For an unknown, repeated or out-of-order output, or a negative, NaN or infinite
+        For a repeated output, one out of order or unknown (among ``states``, or among the
+        cart-pole's names when every output is one of them), or a negative, NaN or infinite
         resolution, noise or delay, naming the field.
 
     See Also
     --------
     Simulator : the plant it measures
     controllers.KalmanFilter : estimates the state from its output
+
+    Examples
+    --------
+    >>> from plant.mechanisms import double_cart_pole
+    >>> Sensor.encoders(double_cart_pole()).outputs
+    ('x', 'theta1', 'theta2')
+    >>> FULL_STATE.on(double_cart_pole()).full_state
+    True
     """
 
-    outputs: tuple = STATE_NAMES
+    outputs: tuple | None = None
     resolution: tuple | float = 0.0
     noise_std: tuple | float = 0.0
     bias: tuple | float = 0.0
     delay: float = 0.0
     name: str = "sensor"
+    states: tuple | None = None
     _index: tuple = field(init=False, repr=False, compare=False)
     _plan: tuple = field(init=False, repr=False, compare=False)
+    _every: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        if isinstance(self.outputs, str) or not hasattr(self.outputs, "__iter__"):
-            raise TypeError(f"outputs must be a sequence of names from {STATE_NAMES}, got "
-                            f"{self.outputs!r}")
-        outputs = state_names("outputs", self.outputs, "output", "the measurable outputs",
-                              "measured entry")
-        index = tuple(STATE_NAMES.index(o) for o in outputs)
+        put = object.__setattr__
+        states = self.states
+        named = states is not None
+        if named:
+            states = _names("states", states, "state names")
+            if states == STATE_NAMES:
+                states = None               # the cart-pole's: the default
+        put(self, "states", states)
+        every = self.outputs is None
+        put(self, "_every", every)
+        known = STATE_NAMES if states is None else states
+        if every:
+            outputs = known
+        else:
+            outputs = _names("outputs", self.outputs, "state names")
+            if named or all(o in STATE_NAMES for o in outputs):
+                outputs = state_names("outputs", outputs, "output", "the measurable outputs",
+                                      "measured entry", known)
+        index = (tuple(known.index(o) for o in outputs)
+                 if all(o in known for o in outputs) else None)
         n = len(outputs)
-        object.__setattr__(self, "outputs", outputs)
-        object.__setattr__(self, "_index", index)
+        put(self, "outputs", outputs)
+        put(self, "_index", index)
         resolution = _per_output("resolution", self.resolution, n, outputs)
         for o, q in zip(outputs, resolution):
             if 0.0 < q < MIN_RESOLUTION:     # |y| / q would overflow: no rig resolves that
                 raise ValueError(f"resolution[{o}] must be 0 (none) or at least "
                                  f"{MIN_RESOLUTION:g}, got {q!r}")
-        object.__setattr__(self, "resolution", resolution)
-        object.__setattr__(self, "noise_std", _per_output("noise_std", self.noise_std, n,
-                                                          outputs))
+        put(self, "resolution", resolution)
+        put(self, "noise_std", _per_output("noise_std", self.noise_std, n, outputs))
         if isinstance(self.bias, (str, bytes)):
             raise TypeError(f"bias must be a number or {n} numbers, got {self.bias!r}")
         bias = np.ravel(np.asarray(self.bias, dtype=object)) if np.ndim(self.bias) \
@@ -174,58 +263,153 @@ class Sensor:
         if len(bias) != n:
             raise ValueError(f"bias must be one value or one per output {outputs}, got "
                              f"{len(bias)} values")
-        object.__setattr__(self, "bias", tuple(
+        put(self, "bias", tuple(
             check_real(f"bias[{o}]", b, low=-MAGNITUDE_LIMIT, high=MAGNITUDE_LIMIT)
             for o, b in zip(outputs, bias)))
-        object.__setattr__(self, "delay", check_real("delay", self.delay, low=0.0,
-                                                     high=MAGNITUDE_LIMIT))
+        put(self, "delay", check_real("delay", self.delay, low=0.0, high=MAGNITUDE_LIMIT))
         check_name("name", self.name)
-        object.__setattr__(self, "_plan", self._make_plan())
+        put(self, "_plan", None if index is None else self._make_plan(len(known)))
 
-    def _make_plan(self) -> tuple:
-        """What :meth:`measure` does, worked out once: ``(identity, noise (4,) or None,
-        (bias index, bias) or None, (quantised index, quantum) or None, measured index or
-        None for the full state)``."""
+    # -- the plant it meets --------------------------------------------------------------
+    @classmethod
+    def encoders(cls, plant, *, angle_resolution: float = None,
+                 position_resolution: float = None, name: str = "encoders") -> "Sensor":
+        """The encoders of ``plant``: every generalised coordinate, quantised, no velocity.
+
+        Parameters
+        ----------
+        plant : CartPole or Mechanism
+            Its ``coordinates``, ``angles`` and ``positions`` (the plant protocol).
+        angle_resolution : float or None
+            Quantum (rad) of an angle's encoder; default :data:`ROD_ENCODER_RESOLUTION`
+            (4096 counts per revolution).
+        position_resolution : float or None
+            Quantum (m) of a position's encoder; default :data:`CART_ENCODER_RESOLUTION`
+            (the IP02 cart's).
+        name : str
+            The sensor's label.
+
+        Returns
+        -------
+        Sensor
+            On the cart-pole, equal to :data:`ENCODERS`.
+
+        Raises
+        ------
+        TypeError
+            For a ``plant`` without the plant protocol's coordinates.
+        """
+        names = plant_state_names(plant)
+        try:
+            coords, angles = tuple(plant.coordinates), set(plant.angles)
+        except AttributeError:
+            raise TypeError(f"plant must be a plant with coordinates and angles (a CartPole "
+                            f"or a Mechanism), got {type(plant).__name__}") from None
+        qa = ROD_ENCODER_RESOLUTION if angle_resolution is None else angle_resolution
+        qp = CART_ENCODER_RESOLUTION if position_resolution is None else position_resolution
+        qa = check_real("angle_resolution", qa, low=0.0)
+        qp = check_real("position_resolution", qp, low=0.0)
+        return cls(outputs=coords, resolution=tuple(qa if c in angles else qp for c in coords),
+                   name=name, states=names)
+
+    def on(self, plant) -> "Sensor":
+        """This sensor as it measures ``plant``: its outputs among the plant's
+        ``state_names`` (itself when it already speaks them).
+
+        Parameters
+        ----------
+        plant : CartPole or Mechanism
+
+        Raises
+        ------
+        ValueError
+            For an output that is not one of the plant's states, or out of the plant's
+            state order, naming the outputs and the plant's states; for a sensor of every
+            state whose per-output settings differ (one per cart-pole state) on a plant with
+            other states.
+        TypeError
+            For a ``plant`` without ``state_names``.
+        """
+        names = plant_state_names(plant)
+        if names == (STATE_NAMES if self.states is None else self.states) and \
+                self._index is not None:
+            return self
+        label = getattr(plant, "name", type(plant).__name__)
+        if self._every:
+            fields = {key: _one_or_each(key, getattr(self, key), self.outputs, label)
+                      for key in ("resolution", "noise_std", "bias")}
+            return Sensor(outputs=None, delay=self.delay, name=self.name, states=names,
+                          **fields)
+        unknown = [o for o in self.outputs if o not in names]
+        if unknown:
+            raise ValueError(f"sensor {self.name!r}: the output(s) {', '.join(unknown)} are "
+                             f"not states of the {label} plant, whose states are "
+                             f"{', '.join(names)} (a plant's encoders: Sensor.encoders(plant))")
+        return Sensor(outputs=self.outputs, resolution=self.resolution,
+                      noise_std=self.noise_std, bias=self.bias, delay=self.delay,
+                      name=self.name, states=names)
+
+    def _bound(self) -> None:
+        if self._index is None:
+            raise ValueError(f"sensor {self.name!r}: its outputs {', '.join(self.outputs)} "
+                             "are not the cart-pole's states; give it its plant first, "
+                             "sensor.on(plant)")
+
+    def _make_plan(self, n: int) -> tuple:
+        """What :meth:`measure` does, worked out once for a state of ``n`` entries:
+        ``(identity, noise (n,) or None, (bias index, bias) or None, (quantised index,
+        quantum) or None, measured index or None for the full state)``."""
         idx = self._index
         noise = None
         if any(self.noise_std):
-            noise = np.zeros(4)
+            noise = np.zeros(n)
             noise[list(idx)] = self.noise_std
         pick = lambda vals: [(i, v) for i, v in zip(idx, vals) if v != 0.0]  # noqa: E731
         b = pick(self.bias)
         q = pick(self.resolution)
         bias = (np.array([i for i, _ in b]), np.array([v for _, v in b])) if b else None
         quant = (np.array([i for i, _ in q]), np.array([v for _, v in q])) if q else None
-        part = None if len(idx) == 4 else np.array(idx)
+        part = None if len(idx) == n else np.array(idx)
         identity = noise is None and bias is None and quant is None and part is None
-        return identity, noise, bias, quant, part
+        return identity, noise, bias, quant, part, n
 
     # -- what it measures ----------------------------------------------------------------
     @property
     def index(self) -> tuple:
-        """State indices of the measured outputs."""
+        """State indices of the measured outputs (in the order of its plant's
+        ``state_names``); a ``ValueError`` before the sensor knows its plant (:meth:`on`)."""
+        self._bound()
         return self._index
+
+    @property
+    def state_names(self) -> tuple:
+        """The state names its outputs index into: its plant's (the cart-pole's by
+        default)."""
+        return STATE_NAMES if self.states is None else self.states
 
     @property
     def full_state(self) -> bool:
         """True when every state entry is measured."""
-        return len(self._index) == 4
+        return self._every or (self._index is not None and
+                               len(self._index) == len(self.state_names))
 
     @property
     def exact(self) -> bool:
         """True for the exact full state: no noise, bias, quantisation or delay."""
-        return self._plan[0] and self.delay == 0.0
+        return self.passthrough and self.delay == 0.0
 
     @property
     def passthrough(self) -> bool:
         """True when :meth:`measure` returns the state it is handed unchanged: the full
         state with no noise, bias or quantisation (a delay is the harness's part)."""
+        if self._plan is None:
+            return False
         return self._plan[0]
 
     @property
     def noisy(self) -> bool:
         """True when some output has noise (``measure`` then draws from ``rng``)."""
-        return self._plan[1] is not None
+        return any(self.noise_std)
 
     def delay_steps(self, dt: float) -> int:
         """The delay in whole plant steps of ``dt``: ``round(delay / dt)`` (ties to even).
@@ -239,41 +423,48 @@ class Sensor:
 
     def measure(self, t: float, s: np.ndarray, rng: np.random.Generator | None = None, *,
                 checked: bool = True) -> np.ndarray:
-        """The measurement of the state ``s`` (shape (4,)) at time ``t``.
+        """The measurement of the state ``s`` (shape (4,), or the plant's ``(n,)``) at
+        time ``t``.
 
         Parameters
         ----------
         t : float
             Time (s); the presets do not depend on it.
-        s : ndarray (4,)
-            The (already delayed) true state: finite, each entry within
+        s : ndarray (4,) or (n,)
+            The (already delayed) true state, in the order of :attr:`state_names`: finite,
+            each entry within
             ``+-MAGNITUDE_LIMIT`` (:func:`plant.validation.check_state`).
         rng : numpy.random.Generator or None
             Source of the noise; needed only when :attr:`noisy`. A seed (an int) is refused:
             it would draw the same noise at every call.
         checked : bool
             ``False`` skips the check of ``s`` for a caller that guarantees it (a float64
-            array (4,) within the limit: the rollout harness's own states).
+            array of the state's length within the limit: the rollout harness's own
+            states).
 
         Returns
         -------
-        ndarray (4,)
+        ndarray (4,) or (n,)
             In the state's layout, NaN where not measured. For a :attr:`passthrough`
-            sensor, ``s`` itself (a float array (4,)).
+            sensor, ``s`` itself.
 
         Raises
         ------
         ValueError
             For a state of another shape, a non-finite one or one beyond the magnitude
             limit.
-            Also for a noisy sensor given ``rng=None``.
+            Also for a noisy sensor given ``rng=None``, and for a sensor that does not know
+            its plant yet (:meth:`on`).
         TypeError
             For a noisy sensor given an ``rng`` that is not a ``numpy.random.Generator``.
         """
-        if checked and (s.__class__ is not np.ndarray or s.shape != (4,) or
+        plan = self._plan
+        if plan is None:
+            self._bound()
+        identity, noise, bias, quant, part, n = plan
+        if checked and (s.__class__ is not np.ndarray or s.shape != (n,) or
                         s.dtype != np.float64 or not np.abs(s).max() <= MAGNITUDE_LIMIT):
-            s = check_state("s", s)         # a copy as floats, or the error (NaN too)
-        identity, noise, bias, quant, part = self._plan
+            s = check_state("s", s, n)      # a copy as floats, or the error (NaN too)
         if identity:
             return s
         if noise is not None:
@@ -283,7 +474,7 @@ class Sensor:
                 raise TypeError("rng must be a numpy.random.Generator for a noisy sensor "
                                 "(e.g. numpy.random.default_rng(42)), got "
                                 f"{type(rng).__name__}")
-            y = s + noise * rng.standard_normal(4)     # 4 draws a sample, in state order
+            y = s + noise * rng.standard_normal(n)     # n draws a sample, in state order
         else:
             y = np.array(s, dtype=float)
         if bias is not None:
@@ -292,7 +483,7 @@ class Sensor:
             qi, qv = quant
             y[qi] = qv * np.round(y[qi] / qv)
         if part is not None:
-            out = np.full(4, np.nan)
+            out = np.full(n, np.nan)
             out[part] = y[part]
             y = out
         return y
@@ -313,15 +504,22 @@ class Sensor:
     # -- plain data ----------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The fields as plain lists and floats (the inline-table form of a scenario file);
-        :meth:`from_mapping` reads it back equal."""
-        return {"outputs": list(self.outputs), "resolution": list(self.resolution),
-                "noise_std": list(self.noise_std), "bias": list(self.bias),
-                "delay": self.delay, "name": self.name}
+        :meth:`from_mapping` reads it back equal. A sensor of every state has no
+        ``outputs`` key; one bound to a plant other than the cart-pole has ``states``."""
+        out = {"outputs": list(self.outputs), "resolution": list(self.resolution),
+               "noise_std": list(self.noise_std), "bias": list(self.bias),
+               "delay": self.delay, "name": self.name}
+        if self._every:
+            del out["outputs"]
+        if self.states is not None:
+            out["states"] = list(self.states)
+        return out
 
     @classmethod
     def from_mapping(cls, table) -> "Sensor":
         """A sensor from a table with any of the keys ``outputs``, ``resolution``,
-        ``noise_std``, ``bias``, ``delay`` and ``name`` (the others keep their defaults).
+        ``noise_std``, ``bias``, ``delay``, ``name`` and ``states`` (the others keep their
+        defaults).
 
         Parameters
         ----------
@@ -337,7 +535,7 @@ class Sensor:
 
         if not isinstance(table, Mapping):
             raise ValueError(f"sensor must be a table, got {type(table).__name__}")
-        allowed = ("outputs", "resolution", "noise_std", "bias", "delay", "name")
+        allowed = ("outputs", "resolution", "noise_std", "bias", "delay", "name", "states")
         for key in table:
             if key not in allowed:
                 raise ValueError(f"sensor: unknown key {key!r}; allowed: {', '.join(allowed)}")
@@ -350,10 +548,11 @@ class Sensor:
             raise ValueError(f"sensor: {exc}") from None
 
 
-def check_sensor(sensor, dt: float, most_steps: int | None = None) -> Sensor:
-    """``sensor`` itself when it is a :class:`Sensor` whose delay is at most ``most_steps``
-    plant steps of ``dt``; else a ``TypeError`` or ``ValueError`` naming ``sensor``. The one
-    check of the sensor every loop (harness, batch, env) runs before any work.
+def check_sensor(sensor, dt: float, most_steps: int | None = None, plant=None) -> Sensor:
+    """``sensor`` (as it measures ``plant``, :meth:`Sensor.on`) when it is a :class:`Sensor`
+    whose delay is at most ``most_steps`` plant steps of ``dt``; else a ``TypeError`` or
+    ``ValueError`` naming ``sensor``. The one check of the sensor every loop (harness,
+    batch, env) runs before any work.
 
     Parameters
     ----------
@@ -363,6 +562,8 @@ def check_sensor(sensor, dt: float, most_steps: int | None = None) -> Sensor:
     most_steps : int or None
         Longest delay in plant steps (``None``: any; a loop that keeps a bounded history
         checks its own capacity, :class:`DelayLine`).
+    plant : CartPole, Mechanism or None
+        The plant it measures (``None``: the sensor as it is, the cart-pole's names).
     """
     if not isinstance(sensor, Sensor):
         raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.FULL_STATE or "
@@ -451,15 +652,16 @@ def missing_outputs(reads, sensor: Sensor) -> tuple:
     Parameters
     ----------
     reads : sequence of str
-        State names a controller reads (:data:`STATE_NAMES`).
+        State names a controller reads (of the sensor's plant, :attr:`Sensor.state_names`).
     sensor : Sensor
     """
     return tuple(r for r in reads if r not in sensor.outputs)
 
 
-#: The exact full state, undelayed (bit-identical to a run without a sensor).
+#: The exact full state, undelayed (bit-identical to a run without a sensor), of any plant.
 FULL_STATE = Sensor(name="full state")
-#: Cart and rod encoders of a Quanser IP02-class rig: x and theta only, quantised.
+#: Cart and rod encoders of a Quanser IP02-class rig: x and theta only, quantised (a
+#: mechanism's encoders: :meth:`Sensor.encoders`).
 ENCODERS = Sensor(outputs=("x", "theta"),
                   resolution=(CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION),
                   name="encoders")
@@ -467,25 +669,33 @@ ENCODERS = Sensor(outputs=("x", "theta"),
 PRESET_SENSORS = {"full_state": FULL_STATE, "encoders": ENCODERS}
 
 
-def sensor_from(value) -> Sensor | None:
+def sensor_from(value, plant=None) -> Sensor | None:
     """A :class:`Sensor` from a preset name (:data:`PRESET_SENSORS`), a table
     (:meth:`Sensor.from_mapping`), a sensor (returned as it is) or ``None``.
 
     Parameters
     ----------
     value : None, str, Mapping or Sensor
+    plant : CartPole, Mechanism or None
+        The plant it will measure: the sensor is returned as it measures that plant
+        (:meth:`Sensor.on`); the preset ``"encoders"`` is then the plant's encoders
+        (:meth:`Sensor.encoders`, :data:`ENCODERS` on the cart-pole). ``None``: as it is.
 
     Raises
     ------
     ValueError
-        For an unknown preset name (listing the names) or a bad table.
+        For an unknown preset name (listing the names), a bad table, or outputs that are
+        not the plant's states.
     """
-    if value is None or isinstance(value, Sensor):
-        return value
+    if value is None:
+        return None
     if isinstance(value, str):
         key = value.lower().replace("-", "_").replace(" ", "_")
         if key not in PRESET_SENSORS:
             raise ValueError(f"sensor must be one of {', '.join(map(repr, PRESET_SENSORS))} "
                              f"or a table, got {value!r}")
-        return PRESET_SENSORS[key]
-    return Sensor.from_mapping(value)
+        if key == "encoders" and plant is not None:
+            return Sensor.encoders(plant)
+        value = PRESET_SENSORS[key]
+    sensor = value if isinstance(value, Sensor) else Sensor.from_mapping(value)
+    return sensor if plant is None else sensor.on(plant)

@@ -22,7 +22,7 @@ S = np.array([0.123456789, -0.5, 0.0123456789, 2.5])
 
 # -- validation -------------------------------------------------------------------------------
 @pytest.mark.parametrize("kwargs, name", [
-    (dict(outputs=("x", "phi")), "outputs"),
+    (dict(outputs=("x", "phi"), states=STATE_NAMES), "outputs"),
     (dict(outputs=("theta", "x")), "outputs"),            # not in state order
     (dict(outputs=("x", "x")), "outputs"),
     (dict(outputs=()), "outputs"),
@@ -40,6 +40,20 @@ S = np.array([0.123456789, -0.5, 0.0123456789, 2.5])
 def test_a_bad_sensor_is_a_value_error_naming_the_field(kwargs, name):
     with pytest.raises(ValueError, match=name.replace("[", r"\[").replace("]", r"\]")):
         Sensor(**kwargs)
+
+
+def test_outputs_of_another_plant_are_checked_when_the_sensor_meets_its_plant():
+    """("x", "phi") names no cart-pole state: the sensor is made (it may measure another
+    plant), and meeting the cart-pole is a ValueError naming the output and the states."""
+    sensor = Sensor(outputs=("x", "phi"))
+    with pytest.raises(ValueError, match=r"phi are not states of the .* x, x_dot, theta, "
+                                         r"theta_dot"):
+        sensor.on(CartPole(PAPER))
+    with pytest.raises(ValueError, match=r"sensor\.on\(plant\)"):
+        sensor.measure(0.0, S)
+    with pytest.raises(ValueError, match="phi"):
+        simulate(CartPole(PAPER), PID(-200.0, 0.0, 0.0), [0.0, 0.0, 0.1, 0.0], 0.01,
+                 sensor=sensor)
 
 
 @pytest.mark.parametrize("kwargs", [dict(outputs="theta"), dict(outputs=3),

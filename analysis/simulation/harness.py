@@ -97,45 +97,49 @@ def _info_row(info, keys) -> list[float]:
                          "be a real number") for key in keys]
 
 
-def controller_reads(controller) -> tuple:
+def controller_reads(controller, states: tuple = STATE_NAMES) -> tuple:
     """The state names ``controller`` declares it reads (its ``reads`` attribute, in state
     order), or every state name when it declares none.
 
     Parameters
     ----------
     controller : Controller
+    states : tuple of str
+        The plant's state names (its ``state_names``; default the cart-pole's).
 
     Raises
     ------
     ValueError
-        When ``reads`` is not a sequence of names from :data:`plant.sensors.STATE_NAMES`.
+        When ``reads`` is not a sequence of names from ``states``.
     """
     reads = getattr(controller, "reads", None)
     if reads is None:
-        return STATE_NAMES
+        return tuple(states)
     if isinstance(reads, str) or not hasattr(reads, "__iter__"):
         raise ValueError(f"controller.reads must be a tuple of state names from "
-                         f"{STATE_NAMES}, got {reads!r}")
+                         f"{tuple(states)}, got {reads!r}")
     reads = tuple(reads)
-    bad = [r for r in reads if r not in STATE_NAMES]
+    bad = [r for r in reads if r not in states]
     if bad:
         raise ValueError(f"controller.reads: unknown state name {bad[0]!r}; the names are "
-                         f"{', '.join(STATE_NAMES)}")
-    return tuple(n for n in STATE_NAMES if n in reads)
+                         f"{', '.join(states)}")
+    return tuple(n for n in states if n in reads)
 
 
 def check_reads(controller, sensor: Sensor) -> None:
     """A ``ValueError`` when ``sensor`` does not measure everything ``controller`` reads
-    (:func:`controller_reads`), naming the missing outputs and the remedy.
+    (:func:`controller_reads`, among the sensor's plant's state names), naming the missing
+    outputs and the remedy.
 
     Parameters
     ----------
     controller : Controller
     sensor : plant.Sensor
+        As it measures the plant (:meth:`plant.Sensor.on`).
     """
+    reads = controller_reads(controller, sensor.state_names)
     if sensor.full_state:
         return
-    reads = controller_reads(controller)
     missing = missing_outputs(reads, sensor)
     if missing:
         who = type(controller).__name__
@@ -267,7 +271,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
                         "(__call__(t, s), reset(), dt)")
     ratio = hold_steps("controller dt", getattr(controller, "dt", None), dt, MAX_STEPS)
     given = sensor
-    sensor = FULL_STATE if sensor is None else check_sensor(sensor, dt, MAX_STEPS)
+    sensor = FULL_STATE if sensor is None else check_sensor(sensor, dt, MAX_STEPS, plant)
     lag = check_compute_delay(loop, dt)
     check_reads(controller, sensor)
     rng = _rng(seed)

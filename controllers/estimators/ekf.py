@@ -9,13 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant import ENCODERS
 from plant.linearization import frictionless
 from plant.validation import check_bool, check_choice, check_int, check_positive, check_state
-from plant.model import check_plant
 
 from controllers.estimators.kalman import (_MAG, KalmanFilter, _check_cov, _check_dt, _check_sensor,
-                         _InfoMixin, _measured, _noise, _saturate, _theta_position)
+                         _InfoMixin, _is_cart_pole, _measured, _noise, _saturate, angle_rows,
+                         check_design_plant, input_scale)
 
 __all__ = ["ExtendedKalmanFilter", "EKFSettings", "default_disturbance_variance",
            "DISTURBANCE_STD", "INTEGRATORS"]
@@ -31,18 +30,23 @@ INTEGRATORS = ("rk4", "euler", "semi-implicit")
 
 
 def default_disturbance_variance(plant) -> float:
-    """The default ``QD`` (N^2): ``(DISTURBANCE_STD (M+m) g)^2``.
+    """The default ``QD`` (N^2): ``(DISTURBANCE_STD (M+m) g)^2`` on the cart-pole;
+    ``(DISTURBANCE_STD s)^2`` with ``s`` the :func:`~controllers.estimators.kalman.input_scale`
+    of another plant (the weight's counterpart).
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
 
     Returns
     -------
     float
     """
-    p = check_plant(plant).params
-    return (DISTURBANCE_STD * p.total_mass * p.g) ** 2
+    plant = check_design_plant(plant)
+    if _is_cart_pole(plant):
+        p = plant.params
+        return (DISTURBANCE_STD * p.total_mass * p.g) ** 2
+    return (DISTURBANCE_STD * input_scale(plant)) ** 2
 
 
 def _correlation_condition(p_flat, n) -> float:
@@ -119,22 +123,23 @@ class ExtendedKalmanFilter(_InfoMixin):
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
         Its model (friction included) predicts: ``substeps`` calls of
         ``plant.casadi_step(integrator, dt / substeps)`` with the force held. The Jacobian
         ``F = ds_next/ds`` comes from ``casadi.jacobian`` of that step; the process noise
         enters through ``G = ds_next/du`` of the frictionless model's step (inside the dead
         zone the friction model's ``ds_next/du`` is zero, yet a disturbance still moves the
-        cart).
-    sensor : plant.Sensor
-        Which outputs ``y`` holds; default :data:`plant.ENCODERS`.
+        cart; a mechanism has no dry friction, its own step serves).
+    sensor : plant.Sensor or None
+        Which outputs ``y`` holds, by the plant's state names; default the plant's encoders
+        (:meth:`plant.Sensor.encoders`, :data:`plant.ENCODERS` on the cart-pole).
     dt : float
         Sample time (s), > 0.
     QN, RN : as in :class:`KalmanFilter`
         Default :func:`default_noise`.
-    x0 : array_like of 4 or None
-        Initial estimate, default upright at rest.
-    P0 : array_like (4, 4) or None
+    x0 : array_like of n or None
+        Initial estimate, default the plant's target at rest (the cart-pole: upright).
+    P0 : array_like (n, n) or None
         Initial covariance of ``x0``, positive semi-definite; default the steady-state
         prediction covariance of the :class:`KalmanFilter` with the same ``QN``, ``RN``
         (so near upright the EKF starts where the KF stays).
@@ -164,7 +169,7 @@ class ExtendedKalmanFilter(_InfoMixin):
 
     INTEGRATORS = INTEGRATORS
 
-    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *, x0=None,
+    def __init__(self, plant, sensor=None, dt=0.01, QN=None, RN=None, *, x0=None,
                  P0=None, settings=None):
         import casadi as ca
 
@@ -174,11 +179,14 @@ class ExtendedKalmanFilter(_InfoMixin):
             raise TypeError(f"settings must be an EKFSettings, got {type(settings).__name__}")
         self._settings = settings
         integrator, n, disturbance = settings.integrator, settings.substeps, settings.disturbance
-        plant = check_plant(plant)
-        self._sensor = _check_sensor(sensor)
+        plant = check_design_plant(plant)
+        names = tuple(plant.state_names)
+        ns = len(names)
+        self._names = names
+        self._sensor = _check_sensor(sensor, plant)
         self._dt = _check_dt(dt)
         q, r = _noise(plant, self._sensor, QN, RN)
-        nx = 5 if disturbance else 4
+        nx = ns + 1 if disturbance else ns
         self._nx = nx
         if disturbance:
             qd = default_disturbance_variance(plant) if settings.QD is None else settings.QD
@@ -187,39 +195,41 @@ class ExtendedKalmanFilter(_InfoMixin):
         idx = self._sensor.index
         self._idx = idx
         self._ia = np.array(idx, dtype=np.intp)
-        self._jth = _theta_position(idx)
+        self._wrap = angle_rows(plant, idx)
         self._C = np.eye(nx)[list(idx)]
         if RN is None or P0 is None:     # the default RN is fixed on the KF's sampled model
             kf = KalmanFilter(plant, self._sensor, self._dt, q, None if RN is None else r)
             r = kf.RN
             P0 = kf.P if P0 is None else P0
         self._QN, self._RN = q, r
-        self._P0 = _check_cov("P0", P0, 4, definite=False)
-        self._x0 = np.zeros(4) if x0 is None else check_state("x0", x0)
+        self._P0 = _check_cov("P0", P0, ns, definite=False)
+        self._x0 = np.array(plant.target, dtype=float) if x0 is None else \
+            check_state("x0", x0, ns)
         if disturbance:
-            self._P0 = np.block([[self._P0, np.zeros((4, 1))], [np.zeros((1, 4)), d0]])
+            self._P0 = np.block([[self._P0, np.zeros((ns, 1))], [np.zeros((1, ns)), d0]])
             self._x0 = np.append(self._x0, 0.0)
-        lim = plant.params.force_limit if settings.force_limit is None else settings.force_limit
+        lim = plant.force_limit if settings.force_limit is None else settings.force_limit
         self._limit = float(lim)
         h = self._dt / n
         step = plant.casadi_step(integrator, h)
-        step_free = frictionless(plant).casadi_step(integrator, h)
+        step_free = frictionless(plant).casadi_step(integrator, h) if _is_cart_pole(plant) \
+            else step
         s = ca.SX.sym("s", nx)
         u = ca.SX.sym("u", 1)
-        uf = u + s[4] if disturbance else u          # the force on the cart, before friction
-        xs, xf = s[:4], s[:4]
+        uf = u + s[ns] if disturbance else u         # the force on the cart, before friction
+        xs, xf = s[:ns], s[:ns]
         for _ in range(n):
             xs = step(xs, uf)
             xf = step_free(xf, uf)
-        G = ca.jacobian(xf, u) if q.shape == (1, 1) else ca.DM.eye(4)
+        G = ca.jacobian(xf, u) if q.shape == (1, 1) else ca.DM.eye(ns)
         Q = ca.DM(q)
         jac = ca.jacobian(xs, s)
         if disturbance:                              # d: a random walk of variance QD
             # d's column from the frictionless step, as G's (inside the dead zone the
             # friction model's sensitivity to the force is zero: d would never move)
-            jac = ca.vertcat(ca.horzcat(jac[:, :4], ca.jacobian(xf, u)),
-                             ca.horzcat(ca.DM.zeros(1, 4), ca.DM(1.0)))
-            xs = ca.vertcat(xs, s[4])
+            jac = ca.vertcat(ca.horzcat(jac[:, :ns], ca.jacobian(xf, u)),
+                             ca.horzcat(ca.DM.zeros(1, ns), ca.DM(1.0)))
+            xs = ca.vertcat(xs, s[ns])
             G = ca.diagcat(G, ca.DM(1.0))
             Q = ca.diagcat(Q, ca.DM(self._QD))
         outs = [xs, jac, G]
@@ -245,10 +255,10 @@ class ExtendedKalmanFilter(_InfoMixin):
         self._eval_full = self._bind(self._full, *self._io_full)
         self._eval_first = self._bind(self._first, *self._io_first)
         self._integrator, self._substeps = integrator, n
-        self._init_info(idx)
+        self._init_info(idx, ns)
         if disturbance:
-            self._keys_x.append("xhat[4]")
-            self._info["xhat[4]"] = 0.0
+            self._keys_x.append(f"xhat[{ns}]")
+            self._info[f"xhat[{ns}]"] = 0.0
         self.reset()
 
     dt = property(lambda self: self._dt, doc="Sample time (s).")
@@ -279,11 +289,11 @@ class ExtendedKalmanFilter(_InfoMixin):
 
     def _correct(self, ca, x, P, z, C, R):
         """Symbolic correction of the prediction ``(x, P)`` by ``z``: Joseph form (stays
-        symmetric positive semi-definite), the angle innovation wrapped to [-pi, pi)."""
+        symmetric positive semi-definite), every angle's innovation wrapped to [-pi, pi)."""
         e = z - C @ x
-        if self._jth >= 0:
-            b = e[self._jth] + np.pi
-            e[self._jth] = b - 2 * np.pi * ca.floor(b / (2 * np.pi)) - np.pi
+        for j in self._wrap:
+            b = e[j] + np.pi
+            e[j] = b - 2 * np.pi * ca.floor(b / (2 * np.pi)) - np.pi
         S = C @ P @ C.T + R
         K = ca.solve(S, C @ P).T                     # P C^T S^-1 (S, P symmetric)
         ikc = ca.DM.eye(self._nx) - K @ C
@@ -294,7 +304,7 @@ class ExtendedKalmanFilter(_InfoMixin):
 
         Parameters
         ----------
-        x : array_like (4,)
+        x : array_like (n,)
         u : float
             Force (N), already saturated.
         """
@@ -309,14 +319,14 @@ class ExtendedKalmanFilter(_InfoMixin):
         ----------
         t : float
             Time (s), unused (the model is time-invariant).
-        y : array_like (4,)
+        y : array_like (n,)
             Measurement in the state's layout, NaN where not measured.
         u_prev : float
             Force (N) commanded at the previous update; ignored at the first.
 
         Returns
         -------
-        ndarray (4,) or (5,)
+        ndarray (n,) or (n + 1,)
             The estimate (with the disturbance last when ``disturbance=True``).
 
         Raises
@@ -326,7 +336,7 @@ class ExtendedKalmanFilter(_InfoMixin):
             ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
             so that no estimate leaves the filter non-finite).
         """
-        z = _measured(y, self._ia)
+        z = _measured(y, self._ia, names=self._names)
         u = _saturate(u_prev, self._limit)
         restart = 0.0
         if self._started:
@@ -360,7 +370,7 @@ class ExtendedKalmanFilter(_InfoMixin):
     QN = property(lambda self: self._QN, doc="Process-noise covariance.")
     RN = property(lambda self: self._RN, doc="Measurement covariance.")
     force_limit = property(lambda self: self._limit, doc="Saturation of ``u_prev`` (N).")
-    disturbance = property(lambda self: self._nx == 5,
+    disturbance = property(lambda self: self._nx == len(self._names) + 1,
                            doc="Whether the estimate carries a force disturbance.")
 
     def __repr__(self) -> str:

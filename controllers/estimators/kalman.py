@@ -92,14 +92,15 @@ from typing import Mapping, Protocol, runtime_checkable
 import numpy as np
 from numba.extending import register_jitable
 
-from plant import ENCODERS, Sensor, discretize, linearize
+from plant import Mechanism, Sensor, discretize, linearize
 from plant.sensors import STATE_NAMES
 from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state, real_array
-from plant.model import check_plant
+from plant.model import CartPole, check_plant
 
 from controllers.pid import wrap_angle
 
 __all__ = ["Estimator", "FullStateEstimator", "KalmanFilter", "LinearEstimator", "default_noise",
+           "default_force_std", "input_scale", "angle_rows", "check_design_plant",
            "kalman_filter_step", "KF_OPTIONS_SIZE", "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD",
            "QUANTISATION_TOLERANCE"]
 
@@ -162,6 +163,8 @@ class LinearEstimator:
         State indices of the measured outputs.
     s_eq : ndarray (4,)
         Operating point of the linear model.
+    state_names : tuple of str
+        Names of the state entries (the plant's; default the cart-pole's).
     """
 
     A: np.ndarray
@@ -171,16 +174,83 @@ class LinearEstimator:
     dt: float
     index: tuple
     s_eq: np.ndarray
+    state_names: tuple = STATE_NAMES
 
 
 # --------------------------------------------------------------------------------------------
 # shared checks
 # --------------------------------------------------------------------------------------------
-def _check_sensor(sensor) -> Sensor:
+def check_design_plant(plant):
+    """``plant`` when it is a :class:`plant.CartPole` or a :class:`plant.Mechanism` (the
+    plants an estimator is designed on), else a ``TypeError`` naming ``plant``.
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    """
+    if isinstance(plant, Mechanism):
+        return plant
+    return check_plant(plant)
+
+
+def _check_sensor(sensor, plant) -> Sensor:
+    """``sensor`` as it measures ``plant`` (``None``: the plant's encoders)."""
+    if sensor is None:
+        return Sensor.encoders(plant)
     if not isinstance(sensor, Sensor):
         raise TypeError(f"sensor must be a plant.Sensor (e.g. plant.ENCODERS), got "
                         f"{type(sensor).__name__}")
-    return sensor
+    return sensor.on(plant)
+
+
+def _is_cart_pole(plant) -> bool:
+    """True for the hand-written cart-pole, whose friction and weight give the defaults."""
+    return isinstance(plant, CartPole)
+
+
+def _fused_layout(plant) -> bool:
+    """True when the plant's state is the cart-pole's ``[x, x_dot, theta, theta_dot]`` with
+    theta its one angle: the compiled 4-state filter step serves it."""
+    return tuple(plant.state_names) == STATE_NAMES and tuple(plant.angles) == ("theta",)
+
+
+def angle_rows(plant, index) -> tuple:
+    """Positions in ``index`` (state indices of measured outputs) of the plant's angle
+    coordinates: the innovations a filter wraps to ``[-pi, pi)``.
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    index : sequence of int
+    """
+    angles = {plant.state_index(a) for a in plant.angles}
+    return tuple(j for j, i in enumerate(index) if i in angles)
+
+
+def input_scale(plant) -> float:
+    """The input (N or N m) whose acceleration of some coordinate equals the stiffness
+    acceleration of a unit deflection, on the linearisation about the target:
+    ``max |A[v, q]| / |B[v]|`` over the velocity rows ``v`` the input drives and the
+    coordinates ``q`` (angles, per radian; positions, per metre, only when no angle
+    couples). On the cart-pole it is its weight ``(M+m) g`` (the theta row). ``1`` when no
+    coordinate is stiff (a free mass): there is no scale to take.
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    """
+    sys = linearize(plant)
+    a, b = np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float)[:, 0]
+    coords = [plant.state_index(c) for c in plant.coordinates]
+    angles = {plant.state_index(c) for c in plant.angles}
+    best = {True: 0.0, False: 0.0}
+    rates = [q + 1 for q in coords]        # the state interleaves coordinates and rates
+    for q in coords:
+        for row in rates:
+            if b[row] != 0.0:
+                best[q in angles] = max(best[q in angles], abs(a[row, q]) / abs(b[row]))
+    scale = best[True] or best[False]
+    return float(scale) if scale > 0.0 else 1.0
 
 
 def _check_cov(name: str, value, n: int, *, definite: bool) -> np.ndarray:
@@ -208,13 +278,33 @@ def _check_cov(name: str, value, n: int, *, definite: bool) -> np.ndarray:
     return c
 
 
-def default_noise(plant, sensor=ENCODERS, dt=None) -> tuple[np.ndarray, np.ndarray]:
+def default_force_std(plant) -> float:
+    """The default process noise's standard deviation (N, or N m for a torque): the
+    cart-pole's ``max(mu (M+m) g, DEFAULT_FORCE_STD (M+m) g)`` (module notes); for another
+    plant ``DEFAULT_FORCE_STD`` times its :func:`input_scale` (its weight's counterpart; a
+    mechanism has no dry friction).
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    """
+    if _is_cart_pole(plant):
+        p = plant.params
+        weight = p.total_mass * p.g
+        c = p.coulomb_force if p.friction != "none" else 0.0
+        return max(c, DEFAULT_FORCE_STD * weight)
+    return DEFAULT_FORCE_STD * input_scale(plant)
+
+
+def default_noise(plant, sensor=None, dt=None) -> tuple[np.ndarray, np.ndarray]:
     """The default ``(QN, RN)`` of the filters for a plant and a sensor (module notes).
 
     Parameters
     ----------
-    plant : CartPole
-    sensor : plant.Sensor
+    plant : CartPole or Mechanism
+    sensor : plant.Sensor or None
+        Default the plant's encoders (:meth:`plant.Sensor.encoders`; :data:`plant.ENCODERS`
+        on the cart-pole).
     dt : float or None
         Sample time (s) of the filter. With one, the quantisation variances are inflated to
         the filter's own model sampled at ``dt`` about upright (module notes); ``None``: the
@@ -223,14 +313,13 @@ def default_noise(plant, sensor=ENCODERS, dt=None) -> tuple[np.ndarray, np.ndarr
     Returns
     -------
     (QN, RN) : (ndarray (1, 1), ndarray (p, p))
-        The variance (N^2) of the held force disturbance; the measurement covariance,
-        ``diag(max(noise_std^2 + k_i resolution^2 / 12, MIN_MEASUREMENT_STD^2))``.
+        The variance (N^2) of the held force disturbance (:func:`default_force_std`); the
+        measurement covariance, ``diag(max(noise_std^2 + k_i resolution^2 / 12,
+        MIN_MEASUREMENT_STD^2))`` in each output's unit (m or rad).
     """
-    p = check_plant(plant).params
-    sensor = _check_sensor(sensor)
-    weight = p.total_mass * p.g
-    c = p.coulomb_force if p.friction != "none" else 0.0
-    sd = max(c, DEFAULT_FORCE_STD * weight)
+    plant = check_design_plant(plant)
+    sensor = _check_sensor(sensor, plant)
+    sd = default_force_std(plant)
     qn = np.array([[sd * sd]])
     if dt is None:
         return qn, _measurement_cov(sensor, np.ones(len(sensor.index)))
@@ -256,7 +345,7 @@ def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
     from scipy.linalg import solve_discrete_are
 
     quant = np.array([r * r / 12.0 for r in sensor.resolution])
-    c = np.eye(4)[list(sensor.index)]
+    c = np.eye(a.shape[0])[list(sensor.index)]
     gq = g @ q @ g.T if q.shape == (1, 1) else q
     k = np.ones(len(quant))
     for _ in range(max_iter):
@@ -289,32 +378,34 @@ def _noise(plant, sensor, qn, rn, model=None):
     """``(QN, RN)`` checked, the defaults where ``None``; ``model = (Ad, Bd)``: the sampled
     model the default ``RN``'s quantisation factors are fixed on."""
     q_def, r_def = default_noise(plant, sensor)
+    n = len(plant.state_names)
     qn = q_def if qn is None else qn
-    arr = real_array("QN", qn, "a force variance (N^2) or a (4, 4) covariance")
+    arr = real_array("QN", qn, f"a force variance (N^2) or a ({n}, {n}) covariance")
     if arr.size == 1:
         q = _check_cov("QN", arr.reshape(1, 1), 1, definite=False)
     else:
-        q = _check_cov("QN", arr, 4, definite=False)
+        q = _check_cov("QN", arr, n, definite=False)
     if rn is None:
         rn = r_def if model is None else _quantised_cov(
-            model[0], model[1] if q.shape == (1, 1) else np.eye(4), sensor, q)
+            model[0], model[1] if q.shape == (1, 1) else np.eye(n), sensor, q)
     r = _check_cov("RN", rn, len(sensor.index), definite=True)
     return q, r
 
 
-def _measured(y, index, name="y") -> np.ndarray:
+def _measured(y, index, name="y", names=STATE_NAMES) -> np.ndarray:
     """``y[index]`` as floats, finite, or a ValueError naming the outputs (``index`` an
-    integer array)."""
+    integer array; ``names`` the plant's state names)."""
+    n = len(names)
     try:
         arr = np.asarray(y, dtype=float)
     except (TypeError, ValueError, OverflowError):
         arr = None
-    if arr is None or arr.shape != (4,):
-        raise ValueError(f"{name} must be a measurement of 4 entries in the state's layout "
+    if arr is None or arr.shape != (n,):
+        raise ValueError(f"{name} must be a measurement of {n} entries in the state's layout "
                          f"(NaN where not measured), got {y!r}")
     z = arr[index]
     if not (np.abs(z) <= MAGNITUDE_LIMIT).all():     # False for NaN too
-        bad = [STATE_NAMES[i] for i, v in zip(index, z) if not abs(v) <= MAGNITUDE_LIMIT]
+        bad = [names[i] for i, v in zip(index, z) if not abs(v) <= MAGNITUDE_LIMIT]
         raise ValueError(f"{name}: the measured output(s) {', '.join(bad)} must be finite "
                          f"and within +-{MAGNITUDE_LIMIT:g}, got {z.tolist()}")
     return z
@@ -334,16 +425,11 @@ def _measured_floats(y, index, name="y") -> tuple:
     return z
 
 
-def _theta_position(index) -> int:
-    """Where the angle sits among the measured outputs (-1: not measured)."""
-    return list(index).index(_THETA) if _THETA in index else -1
-
-
 class _InfoMixin:
-    """``last_info``: ``xhat[0..3]`` and ``innovation[i]`` per measured state index ``i``."""
+    """``last_info``: ``xhat[0..n-1]`` and ``innovation[i]`` per measured state index ``i``."""
 
-    def _init_info(self, index):
-        self._keys_x = [f"xhat[{i}]" for i in range(4)]
+    def _init_info(self, index, n=4):
+        self._keys_x = [f"xhat[{i}]" for i in range(n)]
         self._keys_e = [f"innovation[{i}]" for i in index]
         self._info = dict.fromkeys(self._keys_x + self._keys_e, 0.0)
         self._info_view = MappingProxyType(self._info)
@@ -473,24 +559,27 @@ class KalmanFilter(_InfoMixin):
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
         Linearised about ``s_eq`` (frictionless part, :func:`plant.linearize`) and sampled
-        with a zero-order hold at ``dt`` (:func:`plant.discretize`). Only the matrices and
-        the force limit are kept.
-    sensor : plant.Sensor
-        Which outputs ``y`` holds (``sensor.index``); its resolution and noise give the
-        default ``RN``. Default :data:`plant.ENCODERS` (x and theta).
+        with a zero-order hold at ``dt`` (:func:`plant.discretize`). Only the matrices, the
+        state names, the angles and the force limit are kept.
+    sensor : plant.Sensor or None
+        Which outputs ``y`` holds (``sensor.index``, by the plant's state names,
+        :meth:`plant.Sensor.on`); its resolution and noise give the default ``RN``.
+        Default the plant's encoders (:meth:`plant.Sensor.encoders`: every coordinate; on
+        the cart-pole :data:`plant.ENCODERS`, x and theta).
     dt : float
         Sample time (s), > 0.
     QN : float or array_like or None
-        Process noise: the variance (N^2) of a held force disturbance, or a (4, 4) state
-        covariance. Default :func:`default_noise`.
+        Process noise: the variance (N^2, or (N m)^2 for a torque) of a held input
+        disturbance, or an (n, n) state covariance. Default :func:`default_noise`.
     RN : array_like or None
         Measurement covariance (p, p), or p variances, positive definite. Default
         :func:`default_noise`.
-    s_eq : array_like of 4 or None
-        Operating point (an equilibrium), default upright at ``x = 0``.
-    x0 : array_like of 4 or None
+    s_eq : array_like of n or None
+        Operating point (an equilibrium), default the plant's target (the cart-pole's:
+        upright at ``x = 0``).
+    x0 : array_like of n or None
         Initial estimate (absolute state), default ``s_eq``.
     force_limit : float or None
         Saturation applied to ``u_prev`` before predicting (the actuator's); default the
@@ -515,18 +604,32 @@ class KalmanFilter(_InfoMixin):
 
     Notes
     -----
-    The linear model leaves the dry friction out (module notes). The angle innovation is
-    wrapped to ``[-pi, pi)``.
+    The linear model leaves the dry friction out (module notes). The innovation of every
+    measured angle is wrapped to ``[-pi, pi)``. On a plant whose state is the cart-pole's
+    ``[x, x_dot, theta, theta_dot]`` the update is the compiled :func:`kalman_filter_step`
+    (which an observed controller's compiled law runs too); on another it is the same
+    arithmetic on arrays, and :attr:`step_options` is ``None``.
+
+    Examples
+    --------
+    >>> from plant.mechanisms import double_cart_pole
+    >>> kf = KalmanFilter(double_cart_pole(), dt=0.01)
+    >>> kf.reads, kf.M.shape
+    (('x', 'theta1', 'theta2'), (6, 3))
     """
 
-    def __init__(self, plant, sensor=ENCODERS, dt=0.01, QN=None, RN=None, *, s_eq=None,
+    def __init__(self, plant, sensor=None, dt=0.01, QN=None, RN=None, *, s_eq=None,
                  x0=None, force_limit=None):
         import control as ct
 
-        plant = check_plant(plant)
-        self._sensor = _check_sensor(sensor)
+        plant = check_design_plant(plant)
+        names = tuple(plant.state_names)
+        n = len(names)
+        self._names = names
+        self._sensor = _check_sensor(sensor, plant)
         self._dt = _check_dt(dt)
-        ref = np.zeros(4) if s_eq is None else check_state("s_eq", s_eq)
+        ref = np.array(plant.target, dtype=float) if s_eq is None else \
+            check_state("s_eq", s_eq, n)
         try:
             sysc = linearize(plant, s_eq=ref)
         except ValueError as exc:
@@ -534,7 +637,7 @@ class KalmanFilter(_InfoMixin):
         sysd = discretize(sysc, self._dt)
         a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
         idx = self._sensor.index
-        c = np.eye(4)[list(idx)]
+        c = np.eye(n)[list(idx)]
         q, r = _noise(plant, self._sensor, QN, RN, model=(a, b))
         g = b if q.shape == (1, 1) else np.eye(4)
         try:
@@ -555,17 +658,21 @@ class KalmanFilter(_InfoMixin):
             arr.setflags(write=False)
         self._ref = ref
         self._idx = idx
-        self._x0 = (ref.copy() if x0 is None else check_state("x0", x0)) - ref
-        lim = plant.params.force_limit if force_limit is None else \
+        self._x0 = (ref.copy() if x0 is None else check_state("x0", x0, n)) - ref
+        lim = plant.force_limit if force_limit is None else \
             check_positive("force_limit", force_limit, allow_inf=True)
         self._limit = float(lim)
-        m4 = np.zeros((4, 4))
-        m4[:, list(idx)] = M
-        mask = np.zeros(4)
-        mask[list(idx)] = 1.0
-        self._o = tuple(float(v) for v in np.concatenate(
-            [a.ravel(), b.ravel(), m4.ravel(), ref, mask, [self._limit]]))
-        self._init_info(idx)
+        self._wrap = np.array(angle_rows(plant, idx), dtype=np.intp)
+        self._ia = np.array(idx, dtype=np.intp)
+        self._o = None
+        if _fused_layout(plant):
+            m4 = np.zeros((4, 4))
+            m4[:, list(idx)] = M
+            mask = np.zeros(4)
+            mask[list(idx)] = 1.0
+            self._o = tuple(float(v) for v in np.concatenate(
+                [a.ravel(), b.ravel(), m4.ravel(), ref, mask, [self._limit]]))
+        self._init_info(idx, n)
         self.reset()
 
     # -- the Estimator interface ----------------------------------------------------------
@@ -582,6 +689,23 @@ class KalmanFilter(_InfoMixin):
         self._started = 0.0
         self._record(self._x0 + self._ref, np.zeros(len(self._idx)))
 
+    def _update_arrays(self, y, u) -> np.ndarray:
+        """The filter's update on arrays (a plant of any state length): the same steps as
+        :func:`kalman_filter_step`."""
+        z = _measured(y, self._ia, names=self._names)
+        x = np.array(self._x)
+        if self._started > 0.0:
+            x = self._A @ x + self._B[:, 0] * u
+        e = z - self._ref[self._ia] - x[self._ia]
+        for j in self._wrap:
+            e[j] = wrap_angle(float(e[j]))
+        x = x + self._M @ e
+        self._started = 1.0
+        self._x = tuple(x.tolist())
+        out = self._ref + x
+        self._record(out, e)
+        return out
+
     def update(self, t, y, u_prev=0.0) -> np.ndarray:
         """Predict with the held force ``u_prev`` (saturated), correct with ``y``.
 
@@ -589,14 +713,14 @@ class KalmanFilter(_InfoMixin):
         ----------
         t : float
             Time (s), unused (the filter is time-invariant).
-        y : array_like (4,)
+        y : array_like (n,)
             Measurement in the state's layout, NaN where not measured.
         u_prev : float
             Force (N) commanded at the previous update; ignored at the first.
 
         Returns
         -------
-        ndarray (4,)
+        ndarray (n,)
             The estimate of the absolute state.
 
         Raises
@@ -606,8 +730,10 @@ class KalmanFilter(_InfoMixin):
             ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
             so that no estimate leaves the filter non-finite).
         """
-        z = _measured_floats(y, self._idx)
         u = _saturate(u_prev, self._limit)
+        if self._o is None:
+            return self._update_arrays(y, u)
+        z = _measured_floats(y, self._idx)
         x = self._x
         r = kalman_filter_step(x[0], x[1], x[2], x[3], z[0], z[1], z[2], z[3], u,
                                self._started, self._o, 0)
@@ -642,9 +768,12 @@ class KalmanFilter(_InfoMixin):
         """The initial estimate (absolute state)."""
         return self._x0 + self._ref
 
+    state_names = property(lambda self: self._names, doc="The plant's state names.")
+
     @property
-    def step_options(self) -> tuple:
-        """The parameters of :func:`kalman_filter_step` (:data:`KF_OPTIONS_SIZE` floats)."""
+    def step_options(self) -> tuple | None:
+        """The parameters of :func:`kalman_filter_step` (:data:`KF_OPTIONS_SIZE` floats);
+        ``None`` for a plant whose state is not the cart-pole's (no compiled step)."""
         return self._o
 
     @property
@@ -656,7 +785,8 @@ class KalmanFilter(_InfoMixin):
     def linear_estimator(self) -> LinearEstimator:
         """The filter as a :class:`LinearEstimator` (the margin analysis' seam)."""
         return LinearEstimator(np.array(self._A), np.array(self._B), np.array(self._C),
-                               np.array(self._M), self._dt, self._idx, np.array(self._ref))
+                               np.array(self._M), self._dt, self._idx, np.array(self._ref),
+                               self._names)
 
     def __repr__(self) -> str:
         return (f"KalmanFilter(dt={self._dt!r}, reads={self.reads}, "

@@ -33,8 +33,6 @@ from types import MappingProxyType
 
 import numpy as np
 
-from plant import ENCODERS
-from plant.model import check_plant
 
 from numba.extending import register_jitable
 
@@ -43,7 +41,8 @@ from controllers import friction as _friction
 from controllers import lqr as _lqr
 from controllers import pid as _pid
 from controllers.base import CompiledLaw, DynamicOutputFeedbackLoop, StateFeedbackLoop
-from controllers.estimators.kalman import KF_OPTIONS_SIZE, KF_S_EQ, KalmanFilter, kalman_filter_step
+from controllers.estimators.kalman import (KF_OPTIONS_SIZE, KF_S_EQ, KalmanFilter,
+                                          check_design_plant, kalman_filter_step)
 from controllers.lqr import LQR, state_feedback_law
 
 __all__ = ["Observed", "LQG", "observer_controller", "observed_state_feedback_law",
@@ -234,11 +233,10 @@ class Observed:
         if not np.allclose(loop.s_ref, est.s_eq, rtol=0.0, atol=1e-12):
             raise ValueError("s_ref: the controller's reference and the estimator's operating "
                              "point must be the same")
-        from plant.sensors import STATE_NAMES
-
+        names = est.state_names
         ss = observer_controller(est.A, est.B, est.C, est.M, loop.K, est.dt,
-                                 [STATE_NAMES[i] for i in est.index])
-        outs = ", ".join(STATE_NAMES[i] for i in est.index)
+                                 [names[i] for i in est.index])
+        outs = ", ".join(names[i] for i in est.index)
         name = getattr(self._est, "label", f"estimator({outs})")
         return DynamicOutputFeedbackLoop(ss, tuple(est.index), np.array(loop.s_ref),
                                          float(est.dt), f"{loop.label} + {name}")
@@ -272,28 +270,30 @@ class LQG(Observed):
 
     Parameters
     ----------
-    plant : CartPole
+    plant : CartPole or Mechanism
         Design model of both parts (linearised, frictionless part).
-    sensor : plant.Sensor
-        What the filter reads; default :data:`plant.ENCODERS` (x and theta).
+    sensor : plant.Sensor or None
+        What the filter reads, by the plant's state names; default the plant's encoders
+        (:meth:`plant.Sensor.encoders`: every coordinate, no velocity; on the cart-pole
+        :data:`plant.ENCODERS`, x and theta).
     dt : float
         Sample time (s) of the discrete LQR and the filter, > 0.
     Q, R : as in :class:`~controllers.lqr.LQR`
-        Regulator weights (default Bryson's rule).
+        Regulator weights (default Bryson's rule, where the LQR offers one for the plant).
     QN, RN : as in :class:`~controllers.estimators.kalman.KalmanFilter`
         Noise covariances (default from the plant and the sensor).
     friction_compensation : bool
         Passed to the LQR (the filter still predicts with the commanded force).
-    s_ref : array_like of 4 or None
-        Equilibrium held, default upright at ``x = 0``.
+    s_ref : array_like of n or None
+        Equilibrium held, default the plant's target (the cart-pole: upright at ``x = 0``).
 
     Attributes
     ----------
-    K : ndarray (1, 4)
+    K : ndarray (1, n)
         Regulator gain, ``u = -K (x_hat - s_ref)``.
-    L : ndarray (4, p)
+    L : ndarray (n, p)
         Estimator gain, python-control's ``dlqe`` (predictor) convention.
-    M : ndarray (4, p)
+    M : ndarray (n, p)
         The filter gain actually used (``L = Ad M``).
 
     See Also
@@ -310,18 +310,18 @@ class LQG(Observed):
     ((1, 4), (4, 2), 0.01, ('x', 'theta'))
     """
 
-    def __init__(self, plant, sensor=ENCODERS, dt=0.01, Q=None, R=None, *, QN=None, RN=None,
+    def __init__(self, plant, sensor=None, dt=0.01, Q=None, R=None, *, QN=None, RN=None,
                  friction_compensation=False, s_ref=None):
-        check_plant(plant)
+        check_design_plant(plant)
         if dt is None:
             raise ValueError("dt must be a sample time > 0 (s): the Kalman filter is discrete")
         lqr = LQR(plant, Q, R, dt=dt, s_ref=s_ref, friction_compensation=friction_compensation)
         kf = KalmanFilter(plant, sensor, dt, QN, RN, s_eq=s_ref)
         super().__init__(lqr, kf)
 
-    K = property(lambda self: self._ctrl.K, doc="Regulator gain (1, 4).")
-    L = property(lambda self: self._est.L, doc="``dlqe`` estimator gain (4, p).")
-    M = property(lambda self: self._est.M, doc="Filter gain (4, p).")
+    K = property(lambda self: self._ctrl.K, doc="Regulator gain (1, n).")
+    L = property(lambda self: self._est.L, doc="``dlqe`` estimator gain (n, p).")
+    M = property(lambda self: self._est.M, doc="Filter gain (n, p).")
     sensor = property(lambda self: self._est.sensor, doc="The sensor the filter reads.")
     friction_compensation = property(lambda self: self._ctrl.friction_compensation,
                                      doc="Whether the LQR inverts the dry friction.")
