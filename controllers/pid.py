@@ -22,7 +22,7 @@ from plant.validation import (check_bool, check_choice, check_int, check_positiv
                               real_array)
 
 from plant.dynamics import FRICTION_COULOMB
-from plant.sensors import STATE_NAMES
+from plant.sensors import STATE_NAMES, plant_state_names
 
 from controllers import friction as _friction
 from controllers.base import CompiledLaw, OutputFeedbackLoop
@@ -288,6 +288,41 @@ def pid_coefficients(kp, ki, kd, n_filter, integral):
 
 
 
+_THETA = STATE_NAMES.index("theta")
+
+
+def _named_output(output, plant, measured_index) -> tuple:
+    """``(index, state names, reference)`` of the PID's measured state: ``output`` by name
+    among the plant's state names (the cart-pole's without a plant), the default when
+    ``None`` (see :class:`PID`), and the plant's target of it (0 without a plant)."""
+    names = STATE_NAMES if plant is None else plant_state_names(plant)
+    default_index = PIDSettings.measured_index
+    if output is None:
+        if names == STATE_NAMES:
+            index = measured_index
+        else:
+            actuated = getattr(plant, "actuated", None)
+            free = [a for a in plant.angles if a != actuated]
+            if not free:
+                raise ValueError(f"output: the {plant.name} plant has no unactuated angle to "
+                                 f"default to; name one of {', '.join(names)}")
+            index = names.index(free[0])
+    else:
+        if not isinstance(output, str):
+            raise TypeError(f"output must be a state name (one of {', '.join(names)}), got "
+                            f"{output!r}")
+        if output not in names:
+            hint = (" (another plant's state: pass plant=)" if plant is None else "")
+            raise ValueError(f"output must be one of the plant's states {', '.join(names)}, "
+                             f"got {output!r}{hint}")
+        index = names.index(output)
+        if measured_index != default_index and index != measured_index:
+            raise ValueError(f"output {output!r} and settings.measured_index="
+                             f"{measured_index} name different states; give one of them")
+    reference = 0.0 if plant is None else float(np.asarray(plant.target)[index])
+    return index, names, reference
+
+
 @dataclass(frozen=True)
 class PIDSettings:
     """How a :class:`PID` forms its error and protects its integrator (frozen; validated when
@@ -309,7 +344,9 @@ class PIDSettings:
     derivative_on : {"error", "measurement"}
         Differentiate the error (paper) or the measurement (no set-point kick).
     measured_index : int
-        Which state entry is measured (0..3, default 2 = theta).
+        Which state entry of the cart-pole's ``[x, x_dot, theta, theta_dot]`` is measured
+        (0..3, default 2 = theta); a PID on another plant names its output instead
+        (``PID(..., output=..., plant=...)``).
     wrap : bool
         Wrap the error to ``[-pi, pi)`` (paper, for angles).
 
@@ -368,6 +405,17 @@ class PID:
         The set-point, the anti-windup scheme and its gain, what is differentiated, which
         state is measured and whether its error is wrapped; default ``PIDSettings()`` (the
         paper's law on theta).
+    output : str or None
+        The measured state by name, one of the plant's ``state_names`` (``"theta1"`` of
+        :func:`plant.mechanisms.double_cart_pole`). ``None``: ``settings.measured_index``
+        on the cart-pole (theta by default); on another plant its first angle that is not
+        the actuated coordinate (the pendulum: ``theta1`` of the double pendulum,
+        ``theta`` of the Furuta pendulum, ``theta1`` of the acrobot).
+    plant : CartPole, Mechanism or None
+        The plant whose state the PID reads (only its state names, angles, actuated
+        coordinate and target are kept); ``None``: the cart-pole. On a plant, the
+        set-point is measured from the plant's target of the output (``theta1 = pi`` on
+        the acrobot), so ``settings.setpoint = 0`` holds the target.
 
     See Also
     --------
@@ -387,23 +435,35 @@ class PID:
     (``derivative_filter=100``) spreads the kicks but does not settle the rod either. The
     measured D term, full state against encoders, is in docs/results.md.
 
+    A PID on another plant (``plant=`` a :class:`plant.Mechanism`) reads its state vector
+    by the output's name; the fused batch kernel runs the cart-pole, so it offers no
+    :meth:`compiled_law` there, and dry-friction compensation (the cart-pole's) is refused.
+
     Examples
     --------
     >>> pid = PID(-200.0, -20.0, -100.0)          # the paper's manual gains
     >>> round(pid.update(0.1), 6)                 # e = 0.1: P + I + D with e_{-1} = 0
     -10020.002
+    >>> from plant.mechanisms import double_cart_pole
+    >>> PID(-200.0, -20.0, -100.0, plant=double_cart_pole()).reads
+    ('theta1',)
     """
 
     def __init__(self, kp, ki, kd, dt=0.001, *, output_limits=None, derivative_filter=None,
-                 friction_compensation=None, settings=None):
+                 friction_compensation=None, settings=None, output=None, plant=None):
         if settings is None:
             settings = PIDSettings()
         elif not isinstance(settings, PIDSettings):
             raise TypeError(f"settings must be a PIDSettings, got {type(settings).__name__}")
+        index, names, reference = _named_output(output, plant, settings.measured_index)
+        self._names = names
+        self._cart_layout = names == STATE_NAMES
+        if not self._cart_layout and friction_compensation is not None:
+            raise ValueError("friction_compensation: the dry-friction compensation is the "
+                             f"cart-pole's; this PID reads the {plant.name} plant")
         setpoint, anti_windup, tracking_gain = (settings.setpoint, settings.anti_windup,
                                                 settings.tracking_gain)
-        derivative_on, measured_index, wrap = (settings.derivative_on, settings.measured_index,
-                                               settings.wrap)
+        derivative_on, wrap = settings.derivative_on, settings.wrap
         self._settings = settings
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
@@ -412,6 +472,8 @@ class PID:
         if not math.isfinite(1.0 / self._dt):
             raise ValueError(f"dt must be large enough for 1/dt to be finite, got {dt!r}")
         self._setpoint = check_real("setpoint", setpoint)
+        if reference:                   # measured from the plant's target of the output
+            self._setpoint += reference
         lo, hi = -math.inf, math.inf
         if output_limits is not None:
             try:
@@ -444,7 +506,7 @@ class PID:
         self._n = (None if derivative_filter is None
                    else check_positive("derivative_filter", derivative_filter))
         self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
-        self._index = check_int("measured_index", measured_index, 0, 3)
+        self._index = index
         self._wrap = check_bool("wrap", wrap)
         comp = (None if friction_compensation is None
                 else FrictionCompensation(friction_compensation))
@@ -461,7 +523,8 @@ class PID:
         self._law_g = (self._kp, self._ki, self._kd, self._kb)
         self._law_o = (self._dt, self.kernel_filter, law_lo, law_hi,
                        float(_AW_CODE[self._anti_windup]), float(_DON_CODE[self._d_on]),
-                       self._setpoint, float(self._index), 1.0 if self._wrap else 0.0, *c)
+                       self._setpoint, float(self._index if self._cart_layout else _THETA),
+                       1.0 if self._wrap else 0.0, *c)
         # pid_law's arguments after the memory, for update(): read off the compiled law's
         o = self._law_o
         self._law_args = (*self._law_g[:3], o[_DT], o[_N_FILTER], o[_LOW], o[_HIGH],
@@ -497,7 +560,10 @@ class PID:
 
         ``ValueError`` for an ``s`` that is not 4 real numbers or whose measured entry is
         not finite (the memory is then left as it was). A finite measurement whose command
-        overflows returns the non-finite command: the rollout harness stops on it."""
+        overflows returns the non-finite command: the rollout harness stops on it. On
+        another plant ``s`` is its state (``len(state_names)`` entries)."""
+        if not self._cart_layout:
+            return self._call_named(t, s)
         if not (s.__class__ is _NDARRAY and s.dtype is _F64 and s.shape == _SHAPE4):
             try:    # cheap checks for a sequence of floats, the full ones otherwise
                 if len(s) != 4:
@@ -518,6 +584,21 @@ class PID:
                              f"{float(s[self._index])!r}")
         return u
 
+    def _call_named(self, t, s) -> float:
+        """:meth:`__call__` on another plant's state: its output, by name, is handed to the
+        same compiled law in the angle's slot."""
+        n = len(self._names)
+        arr = real_array("s", s, f"a state vector of {n} real numbers")
+        if arr.shape != (n,):
+            raise ValueError(f"s must be a state vector of shape ({n},) "
+                             f"({', '.join(self._names)}), got shape {arr.shape}")
+        y = float(arr[self._index])
+        if not math.isfinite(y):
+            raise ValueError(f"s[{self._index}] ({self._names[self._index]}), the measured "
+                             f"state, must be finite, got {y!r}")
+        s4 = np.array((0.0, 0.0, y, 0.0))
+        return _pid_sample_entry(t if t.__class__ is float else 0.0, s4, self._state)
+
     def reset(self) -> None:
         """Forget the integral, the previous error and the derivative filter state."""
         self._state[_M0:] = 0.0                 # memory, flag and diagnostics
@@ -526,10 +607,10 @@ class PID:
     def reads(self) -> tuple:
         """State names this PID reads (see the class notes): its measured state, and the
         cart speed when it compensates Coulomb friction."""
-        names = {STATE_NAMES[self._index]}
+        names = {self._names[self._index]}
         if self._comp is not None and self._comp.model == FRICTION_COULOMB:
             names.add("x_dot")
-        return tuple(n for n in STATE_NAMES if n in names)
+        return tuple(n for n in self._names if n in names)
 
     @property
     def components(self) -> tuple[float, float, float]:
@@ -563,6 +644,7 @@ class PID:
     derivative_filter = property(lambda self: self._n, doc="Derivative filter N or None.")
     derivative_on = property(lambda self: self._d_on, doc="``'error'`` or ``'measurement'``.")
     measured_index = property(lambda self: self._index, doc="Index of the measured state.")
+    output = property(lambda self: self._names[self._index], doc="Name of the measured state.")
     wrap = property(lambda self: self._wrap, doc="Whether the error is wrapped to [-pi, pi).")
 
     @property
@@ -596,8 +678,11 @@ class PID:
                 self._kb, _DON_CODE[self._d_on])
 
     # -- optional seams ---------------------------------------------------------------------
-    def compiled_law(self) -> CompiledLaw:
-        """This PID as the fused batch kernel runs it (:func:`pid_rollout_law`)."""
+    def compiled_law(self) -> CompiledLaw | None:
+        """This PID as the fused batch kernel runs it (:func:`pid_rollout_law`); ``None``
+        for a PID on another plant than the cart-pole (the kernel runs the cart-pole)."""
+        if not self._cart_layout:
+            return None
         return CompiledLaw(pid_rollout_law, self._law_g, self._law_o, LAW_MEMORY, self._dt,
                            (__file__, _friction.__file__))
 
@@ -618,9 +703,8 @@ class PID:
         nz = np.flatnonzero(np.asarray(num, dtype=float) != 0.0)
         num = np.asarray(num, dtype=float)[nz[0]:] if nz.size else np.zeros(1)
         filt = "" if n_f is None else f", N={n_f:g}"
-        names = ("x", "x_dot", "theta", "theta_dot")
         label = (f"PID(kp={self._kp:g}, ki={self._ki:g}, kd={self._kd:g}{filt}) on "
-                 f"{names[self._index]}")
+                 f"{self._names[self._index]}")
         return OutputFeedbackLoop(num, np.array(den, dtype=float), self._index, label)
 
     def __repr__(self) -> str:

@@ -20,22 +20,24 @@ from types import MappingProxyType
 
 import numpy as np
 
-from plant.sensors import STATE_NAMES, Sensor, state_names
+from plant.sensors import STATE_NAMES, Sensor, plant_state_names, state_names
 from plant.validation import check_bool, check_number, check_positive, real_array
 
 __all__ = ["PolicyController", "PolicyFactory"]
 
 
-def _reads(reads) -> tuple:
-    """``reads`` (names, or a Sensor's outputs) as a tuple of state names in state order."""
+def _reads(reads, plant=None) -> tuple:
+    """``reads`` (names, or a Sensor's outputs) as a tuple of state names of ``plant`` (the
+    cart-pole's without one) in state order."""
+    names = STATE_NAMES if plant is None else plant_state_names(plant)
     if reads is None:
-        return STATE_NAMES
+        return names
     if isinstance(reads, Sensor):
-        return tuple(reads.outputs)
+        return tuple(reads.outputs if plant is None else reads.on(plant).outputs)
     if isinstance(reads, str) or not hasattr(reads, "__iter__"):
-        raise TypeError(f"reads must be a sequence of names from {STATE_NAMES} or a "
+        raise TypeError(f"reads must be a sequence of names from {names} or a "
                         f"plant.Sensor, got {reads!r}")
-    return state_names("reads", reads)
+    return state_names("reads", reads, states=names)
 
 
 class PolicyController:
@@ -52,6 +54,9 @@ class PolicyController:
     reads : sequence of str, Sensor or None
         The observed state entries, in state order (``None``: the full state). A Sensor
         stands for its outputs, e.g. ``reads=plant.ENCODERS`` for ``("x", "theta")``.
+    plant : CartPole, Mechanism or None
+        The plant whose state names ``reads`` are among and whose state the observation is
+        taken from (only its ``state_names`` are kept); ``None``: the cart-pole.
     action_scale : float
         Force (N) per unit of action (> 0), for a policy whose actions are normalised.
     deterministic : bool
@@ -84,7 +89,8 @@ class PolicyController:
     """
 
     def __init__(self, policy, dt: float | None = None, *, reads=None,
-                 action_scale: float = 1.0, deterministic: bool = True, name=None):
+                 action_scale: float = 1.0, deterministic: bool = True, name=None,
+                 plant=None):
         predict = getattr(policy, "predict", None)
         if callable(predict):
             self._predict = True
@@ -95,9 +101,11 @@ class PolicyController:
                             f"predict(obs, deterministic=True); got {type(policy).__name__}")
         self.policy = policy
         self._dt = None if dt is None else check_positive("dt", dt)
-        self.reads = _reads(reads)
-        self._index = [STATE_NAMES.index(n) for n in self.reads]
-        self._full = len(self._index) == 4
+        names = STATE_NAMES if plant is None else plant_state_names(plant)
+        self.reads = _reads(reads, plant)
+        self._index = [names.index(n) for n in self.reads]
+        self._n = len(names)
+        self._full = len(self._index) == self._n
         self.action_scale = check_positive("action_scale", action_scale)
         self.deterministic = check_bool("deterministic", deterministic)
         if name is not None and not isinstance(name, str):
@@ -121,13 +129,14 @@ class PolicyController:
 
         Parameters
         ----------
-        s : array_like, shape (4,)
+        s : array_like, shape (4,) or (n,)
             The measurement in the state's layout (NaN where not measured).
         """
+        n = self._n
         s = s.copy() if s.__class__ is np.ndarray and s.dtype == np.float64 else \
-            real_array("s", s, "a state vector of 4 numbers")
-        if s.shape != (4,):
-            raise ValueError(f"s must be a state vector of 4 numbers, got shape {s.shape}")
+            real_array("s", s, f"a state vector of {n} numbers")
+        if s.shape != (n,):
+            raise ValueError(f"s must be a state vector of {n} numbers, got shape {s.shape}")
         return s if self._full else s[self._index]
 
     def __call__(self, t: float, s) -> float:
@@ -179,7 +188,8 @@ class PolicyFactory:
 
     Notes
     -----
-    The plant is ignored: a policy is not designed per scenario. A scenario's
+    A policy is not designed per scenario: the plant only names the states the observation
+    is taken from (a plant with ``state_names``; the cart-pole's otherwise). A scenario's
     ``controller_dt`` replaces ``dt``.
     """
 
@@ -188,4 +198,7 @@ class PolicyFactory:
         self.policy, self.dt, self.options = policy, dt, dict(options)
 
     def __call__(self, plant=None, dt=None) -> PolicyController:
-        return PolicyController(self.policy, self.dt if dt is None else dt, **self.options)
+        options = dict(self.options)
+        if plant is not None and hasattr(plant, "state_names") and "plant" not in options:
+            options["plant"] = plant
+        return PolicyController(self.policy, self.dt if dt is None else dt, **options)

@@ -31,7 +31,7 @@ import math
 from types import MappingProxyType
 
 from plant.validation import check_positive, check_real
-from plant.model import check_plant
+from plant.model import CartPole, check_plant
 
 from controllers.friction import FrictionCompensation
 from controllers.lqr import LQR
@@ -48,7 +48,9 @@ class SwingUp:
     ----------
     plant : CartPole
         Parameters for the energy, the force conversion, the friction compensation, the
-        force limit and the LQR design (the plant object itself is not kept).
+        force limit and the LQR design (the plant object itself is not kept). Another
+        plant (a :class:`plant.Mechanism`) is a ``TypeError`` saying so: the energy law is
+        the cart-pole's.
     energy_gain : float
         ``k_E`` (> 0), dimensionless: the pump acceleration per unit of missing normalised
         energy ``(E_0 - E) / (m g l)``, in units of ``g``.
@@ -97,6 +99,11 @@ class SwingUp:
     def __init__(self, plant, *, energy_gain=1.0, max_accel=None, cart_frequency=1.0,
                  cart_damping=0.7, x_ref=0.0, catch_angle=0.8, release_angle=1.2, lqr=None,
                  dt=None):
+        if not isinstance(plant, CartPole) and hasattr(plant, "state_names"):
+            name = getattr(plant, "name", type(plant).__name__)
+            raise TypeError(f"plant: SwingUp's energy law is the cart-pole's (one rod's "
+                            f"energy pumped by the cart's force); it does not apply to the "
+                            f"{name} plant")
         check_plant(plant)
         p = plant.params
         self._p = p

@@ -495,7 +495,12 @@ class Sensor:
         measured have no noise, bias or quantum; a compiled measurement that applies the
         noise to all four entries (``s + std * n``, 4 draws a sample, when :attr:`noisy`),
         then a non-zero bias, then a non-zero quantum (``q * rint(y / q)``) and NaN where
-        not measured gives :meth:`measure`'s result to the bit."""
+        not measured gives :meth:`measure`'s result to the bit. The compiled loop is the
+        cart-pole's: a sensor of another plant's states is a ``ValueError``."""
+        if self.states is not None or self._index is None:
+            raise ValueError(f"sensor {self.name!r}: the compiled measurement is the "
+                             f"cart-pole's; this sensor measures {', '.join(self.outputs)} "
+                             f"of a plant with states {', '.join(self.state_names)}")
         noise, bias, res, meas = [0.0] * 4, [0.0] * 4, [0.0] * 4, [0.0] * 4
         for i, sd, b, q in zip(self._index, self.noise_std, self.bias, self.resolution):
             noise[i], bias[i], res[i], meas[i] = float(sd), float(b), float(q), 1.0
