@@ -5,8 +5,9 @@ implements :class:`Estimator`::
 
     x_hat = estimator.update(t, y, u_prev)
 
-``y`` is the sensor's measurement at time ``t`` in the state's layout ``[x, x_dot, theta,
-theta_dot]`` with NaN where the sensor measures nothing (:meth:`plant.Sensor.measure`); the
+``y`` is the sensor's measurement at time ``t`` in the state's layout (the cart-pole's
+``[x, x_dot, theta, theta_dot]``, a mechanism's ``state_names``) with NaN where the sensor
+measures nothing (:meth:`plant.Sensor.measure`); the
 estimator reads only the entries ``sensor.index``. ``u_prev`` is the force commanded at the
 previous sample, which the actuator held since (the estimator saturates it at the force limit
 the way the actuator does). The first call after :meth:`Estimator.reset` has no previous
@@ -73,6 +74,18 @@ at the Nyquist frequency for a few tens of samples after a kick). With a noise m
 plant input and near-exact outputs the LQG nearly recovers the LQR's loop (loop transfer
 recovery); smaller ``QN`` or noisier outputs slow the filter and cost margin.
 
+Any plant
+---------
+The filters take a :class:`plant.Mechanism` as they take the cart-pole, through the plant
+protocol: the state is the plant's (``state_names``, ``n`` entries), the default operating
+point its ``target``, the default sensor its encoders (:meth:`plant.Sensor.encoders`: every
+coordinate), and the innovation of every measured angle is wrapped. The default process
+noise is a held input of :func:`default_force_std`: on the cart-pole the rule above; on
+another plant ``DEFAULT_FORCE_STD`` times its :func:`input_scale`, the input whose
+acceleration matches gravity's stiffness at one radian of deflection (the counterpart of the
+cart-pole's weight, which it equals there). The default ``RN`` is per output in its own unit
+(m or rad), from the sensor's noise and resolution as above.
+
 Friction
 --------
 The paper's dead zone (no net force while ``|u| < mu (M+m) g``) is in the EKF's model (the
@@ -93,7 +106,7 @@ import numpy as np
 from numba.extending import register_jitable
 
 from plant import Mechanism, Sensor, discretize, linearize
-from plant.sensors import STATE_NAMES
+from plant.sensors import STATE_NAMES, plant_state_names
 from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state, real_array
 from plant.model import CartPole, check_plant
 
@@ -112,9 +125,7 @@ MIN_MEASUREMENT_STD = 1e-6
 #: Relative change of the quantisation factors ``k_i`` at which their fixed point stops.
 QUANTISATION_TOLERANCE = 1e-4
 
-_THETA = 2
 _MAG = MAGNITUDE_LIMIT
-_ALL = np.arange(4)
 
 
 @runtime_checkable
@@ -468,6 +479,9 @@ class FullStateEstimator(_InfoMixin):
     ----------
     dt : float or None
         Sample time (s); ``None`` (the default) fits any controller.
+    plant : CartPole, Mechanism or None
+        Whose state it passes on (only its state names are kept); ``None``: the
+        cart-pole's.
 
     See Also
     --------
@@ -476,20 +490,21 @@ class FullStateEstimator(_InfoMixin):
 
     Notes
     -----
-    ``reads`` is the full state; ``last_info`` holds ``xhat[0..3]`` (no innovation).
+    ``reads`` is the full state; ``last_info`` holds ``xhat[0..n-1]`` (no innovation).
     """
 
-    reads = STATE_NAMES
-
-    def __init__(self, dt=None):
+    def __init__(self, dt=None, *, plant=None):
         self._dt = None if dt is None else _check_dt(dt)
-        self._init_info(())
+        self._names = STATE_NAMES if plant is None else plant_state_names(plant)
+        self._all = np.arange(len(self._names))
+        self._init_info((), len(self._names))
 
     dt = property(lambda self: self._dt, doc="Sample time (s) or ``None`` (any).")
+    reads = property(lambda self: self._names, doc="Every state name of its plant.")
 
     def reset(self) -> None:
         """Nothing to forget."""
-        self._record(np.zeros(4), ())
+        self._record(np.zeros(len(self._names)), ())
 
     def update(self, t, y, u_prev=0.0) -> np.ndarray:
         """``y`` itself, as a float array (4,).
@@ -498,12 +513,12 @@ class FullStateEstimator(_InfoMixin):
         ----------
         t : float
             Time (s), unused.
-        y : array_like (4,)
+        y : array_like (n,)
             The full state.
         u_prev : float
             Unused.
         """
-        x = _measured(y, _ALL)
+        x = _measured(y, self._all, names=self._names)
         self._record(x, ())
         return x
 
