@@ -683,8 +683,10 @@ def sensor_from(value, plant=None) -> Sensor | None:
     value : None, str, Mapping or Sensor
     plant : CartPole, Mechanism or None
         The plant it will measure: the sensor is returned as it measures that plant
-        (:meth:`Sensor.on`); the preset ``"encoders"`` is then the plant's encoders
-        (:meth:`Sensor.encoders`, :data:`ENCODERS` on the cart-pole). ``None``: as it is.
+        (:meth:`Sensor.on`), a table's outputs checked against its state names; the preset
+        ``"encoders"`` is then the plant's encoders (:meth:`Sensor.encoders`,
+        :data:`ENCODERS` on the cart-pole). ``None``: the cart-pole (a table's outputs are
+        checked against its names; a preset or a sensor is returned as it is).
 
     Raises
     ------
@@ -702,5 +704,11 @@ def sensor_from(value, plant=None) -> Sensor | None:
         if key == "encoders" and plant is not None:
             return Sensor.encoders(plant)
         value = PRESET_SENSORS[key]
-    sensor = value if isinstance(value, Sensor) else Sensor.from_mapping(value)
-    return sensor if plant is None else sensor.on(plant)
+    if not isinstance(value, Sensor):
+        from collections.abc import Mapping
+
+        if isinstance(value, Mapping) and "states" not in value:
+            names = STATE_NAMES if plant is None else plant_state_names(plant)
+            value = {**value, "states": names}      # checked on the plant's names now
+        value = Sensor.from_mapping(value)
+    return value if plant is None else value.on(plant)

@@ -88,6 +88,10 @@ def test_the_encoders_of_a_plant_are_its_coordinates_quantised_by_kind():
     np.testing.assert_allclose(y, expected, rtol=1e-15)
     assert sensor_from("encoders", plant=ACROBOT) == Sensor.encoders(ACROBOT)
     assert sensor_from("encoders") is ENCODERS
+    table = {"outputs": ["x", "theta1"], "resolution": [1e-4, 1e-3]}
+    assert sensor_from(table, plant=DOUBLE).index == (0, 2)
+    with pytest.raises(ValueError, match="unknown output 'theta1'"):
+        sensor_from(table)                     # a scenario file's table: the cart-pole's
 
 
 def test_a_sensor_of_every_state_measures_every_state_of_the_plant_it_meets():
@@ -114,6 +118,28 @@ def test_outputs_unknown_to_the_plant_are_refused_by_name():
         KalmanFilter(ACROBOT, Sensor(outputs=("x", "theta1")))
     with pytest.raises(ValueError, match=r"compiled measurement is the cart-pole's"):
         Sensor.encoders(DOUBLE).kernel_args()
+
+
+def test_a_sensor_of_a_mechanism_reads_back_from_its_table():
+    enc = Sensor.encoders(DOUBLE)
+    assert Sensor.from_mapping(enc.to_dict()) == enc
+    back = Sensor.from_mapping(FULL_STATE.to_dict())
+    assert back == FULL_STATE and back.on(DOUBLE).full_state
+
+
+def test_the_derived_cart_pole_gets_the_hand_written_cart_poles_filter():
+    """cart_pole() (derived from its Lagrangian) and CartPole(PAPER) share M, m, l, J, g; the
+    filter's linear model leaves the paper's dry friction out, so with the same noise model
+    both filters have the same gain (the derivation equals the hand-written physics)."""
+    from plant.mechanisms import cart_pole
+
+    kw = dict(dt=0.01, QN=4.0, RN=[1e-8, 1e-6])
+    derived, hand = KalmanFilter(cart_pole(), ENCODERS, **kw), KalmanFilter(CartPole(PAPER),
+                                                                             ENCODERS, **kw)
+    np.testing.assert_allclose(derived.M, hand.M, rtol=1e-8, atol=1e-12)
+    assert derived.step_options is not None        # the cart-pole's layout: compiled step
+    y = np.array([0.01, math.nan, 0.05, math.nan])
+    np.testing.assert_allclose(derived.update(0.0, y), hand.update(0.0, y), rtol=1e-8)
 
 
 def test_reads_are_checked_against_the_plants_names():
