@@ -244,6 +244,31 @@ def test_the_filters_estimation_error_is_consistent_with_its_covariance():
     assert abs(np.mean(nees) - n) < half_width, (np.mean(nees), half_width)
 
 
+def test_the_ekfs_disturbance_state_finds_a_constant_torque_on_the_furuta_arm():
+    """A constant torque on the arm, the loop closed by an LQR on the true state, the EKF
+    (disturbance augmented) fed the encoders and the commanded torque: the integrating
+    disturbance model has no steady-state bias, so its estimate settles at the torque."""
+    from controllers.estimators.ekf import EKFSettings
+
+    d, dt = 0.002, 0.01
+    lqr = LQR(FURUTA, *WEIGHTS["furuta"], dt=dt)
+    ekf = ExtendedKalmanFilter(FURUTA, dt=dt, settings=EKFSettings(disturbance=True))
+    assert ekf.disturbance and len(ekf.update(0.0, FURUTA.target)) == 5
+    enc = Sensor.encoders(FURUTA)
+    sim = Simulator(FURUTA, 1e-3, "rk4")
+    s = sim.reset(FURUTA.target)
+    ekf.reset()
+    u = 0.0
+    for k in range(8000):
+        if k % 10 == 0:
+            xh = ekf.update(k * 1e-3, enc.measure(k * 1e-3, s), u)
+            u = lqr(k * 1e-3, s)
+        s = sim.step(u, d)
+    assert sim.completed
+    assert xh[4] == pytest.approx(d, rel=0.01)
+    assert ekf.last_info["xhat[4]"] == xh[4]
+
+
 # -- LQG from angle and position measurements only -----------------------------------------
 @pytest.mark.parametrize("mech, s0", [
     (DOUBLE, [0.0, 0.0, 0.1, 0.0, 0.1, 0.0]),
