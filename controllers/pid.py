@@ -669,8 +669,12 @@ class PID:
         ------
         ValueError
             Under friction compensation, whose law is :meth:`compiled_law` (not these
-            options alone).
+            options alone), and for a PID on another plant than the cart-pole (the kernels
+            that take these options run the cart-pole).
         """
+        if not self._cart_layout:
+            raise ValueError(f"kernel_options: the compiled kernels run the cart-pole; this "
+                             f"PID reads {self.output} of another plant")
         if self._comp is not None:
             raise ValueError("friction_compensation: the plain PID options do not describe "
                              "this PID; use compiled_law()")

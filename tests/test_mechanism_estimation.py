@@ -325,6 +325,8 @@ def test_the_pid_reads_its_output_by_name():
     assert pid.reads == ("theta2",) and pid.measured_index == 4
     assert pid(0.0, np.array([9.0, 9.0, 9.0, 9.0, 0.2, 9.0])) == pytest.approx(-0.6)
     assert pid.compiled_law() is None
+    with pytest.raises(ValueError, match="compiled kernels run the cart-pole"):
+        pid.kernel_options()
     assert pid.linear_loop().label.endswith("on theta2")
 
 

@@ -704,10 +704,11 @@ class KalmanFilter(_InfoMixin):
         self._started = 0.0
         self._record(self._x0 + self._ref, np.zeros(len(self._idx)))
 
-    def _update_arrays(self, y, u) -> np.ndarray:
+    def _update_arrays(self, y, u_prev) -> np.ndarray:
         """The filter's update on arrays (a plant of any state length): the same steps as
         :func:`kalman_filter_step`."""
         z = _measured(y, self._ia, names=self._names)
+        u = _saturate(u_prev, self._limit)
         x = np.array(self._x)
         if self._started > 0.0:
             x = self._A @ x + self._B[:, 0] * u
@@ -745,10 +746,10 @@ class KalmanFilter(_InfoMixin):
             ``+-plant.validation.MAGNITUDE_LIMIT`` (refused before the estimate changes,
             so that no estimate leaves the filter non-finite).
         """
-        u = _saturate(u_prev, self._limit)
         if self._o is None:
-            return self._update_arrays(y, u)
+            return self._update_arrays(y, u_prev)
         z = _measured_floats(y, self._idx)
+        u = _saturate(u_prev, self._limit)
         x = self._x
         r = kalman_filter_step(x[0], x[1], x[2], x[3], z[0], z[1], z[2], z[3], u,
                                self._started, self._o, 0)
