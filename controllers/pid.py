@@ -301,6 +301,10 @@ def _named_output(output, plant, measured_index) -> tuple:
         if names == STATE_NAMES:
             index = measured_index
         else:
+            if measured_index != default_index:
+                raise ValueError(f"settings.measured_index indexes the cart-pole's state; on "
+                                 f"the {plant.name} plant name the output (one of "
+                                 f"{', '.join(names)})")
             actuated = getattr(plant, "actuated", None)
             free = [a for a in plant.angles if a != actuated]
             if not free:

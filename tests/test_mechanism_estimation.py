@@ -348,6 +348,8 @@ def test_a_named_output_the_plant_lacks_is_refused():
         PID(1.0, 0.0, 0.0, output="theta1")
     with pytest.raises(ValueError, match="states phi, phi_dot, theta, theta_dot, got 'x'"):
         PID(1.0, 0.0, 0.0, output="x", plant=FURUTA)
+    with pytest.raises(ValueError, match="measured_index indexes the cart-pole's state"):
+        PID(1.0, 0.0, 0.0, plant=DOUBLE, settings=PIDSettings(measured_index=0))
     with pytest.raises(ValueError, match="dry-friction compensation is the cart-pole's"):
         PID(1.0, 0.0, 0.0, plant=DOUBLE, friction_compensation=10.0)
     with pytest.raises(ValueError, match="shape \\(6,\\)"):
