@@ -533,6 +533,7 @@ class PID:
         o = self._law_o
         self._law_args = (*self._law_g[:3], o[_DT], o[_N_FILTER], o[_LOW], o[_HIGH],
                           int(o[_ANTI_WINDUP]), self._law_g[3], int(o[_DERIVATIVE_ON]))
+        self._slot = np.zeros(4)    # another plant's output, in the law's angle slot
         self._state = np.zeros(_STATE_SIZE)     # updated in place by the compiled law
         self._state[_G0:_O0] = self._law_g
         self._state[_O0:_M0] = self._law_o
@@ -592,15 +593,17 @@ class PID:
         """:meth:`__call__` on another plant's state: its output, by name, is handed to the
         same compiled law in the angle's slot."""
         n = len(self._names)
-        arr = real_array("s", s, f"a state vector of {n} real numbers")
-        if arr.shape != (n,):
-            raise ValueError(f"s must be a state vector of shape ({n},) "
-                             f"({', '.join(self._names)}), got shape {arr.shape}")
-        y = float(arr[self._index])
+        if not (s.__class__ is _NDARRAY and s.dtype is _F64 and s.shape == (n,)):
+            s = real_array("s", s, f"a state vector of {n} real numbers")
+            if s.shape != (n,):
+                raise ValueError(f"s must be a state vector of shape ({n},) "
+                                 f"({', '.join(self._names)}), got shape {s.shape}")
+        y = float(s[self._index])
         if not math.isfinite(y):
             raise ValueError(f"s[{self._index}] ({self._names[self._index]}), the measured "
                              f"state, must be finite, got {y!r}")
-        s4 = np.array((0.0, 0.0, y, 0.0))
+        s4 = self._slot
+        s4[_THETA] = y
         return _pid_sample_entry(t if t.__class__ is float else 0.0, s4, self._state)
 
     def reset(self) -> None:
