@@ -81,7 +81,8 @@ class EKFSettings:
         commanded force *before* the plant's friction (as the harness adds a disturbance):
         ``s_next = Phi(s, u + d)``, ``d_next = d`` (a random walk of variance ``QD`` per
         sample). The estimate then has 5 entries ``[x, x_dot, theta, theta_dot, d]``
-        (``last_info`` gains ``xhat[4]``), which is what an offset-free
+        (``last_info`` gains ``xhat[4]``; on a mechanism of ``n`` states, ``d`` is the
+        input's disturbance, entry ``n``), which is what an offset-free
         :class:`~controllers.MPC` reads. It absorbs a constant push, a mass or friction
         mismatch as far as a force can stand for it.
     QD : float or None

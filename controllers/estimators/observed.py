@@ -137,8 +137,8 @@ class Observed:
 
     Notes
     -----
-    ``last_info`` merges the estimator's (``xhat[0..3]``, ``innovation[i]``) with the
-    controller's. The command remembered for the next prediction is the controller's output
+    ``last_info`` merges the estimator's (``xhat[i]`` per state entry, ``innovation[i]``)
+    with the controller's. The command remembered for the next prediction is the controller's output
     (the estimator saturates it at its force limit, as the actuator does).
     """
 
