@@ -576,7 +576,7 @@ def check_sensor(sensor, dt: float, most_steps: int | None = None, plant=None) -
     if most_steps is not None and not sensor.delay / dt <= most_steps:
         raise ValueError(f"sensor.delay must be at most {most_steps} steps of dt={dt}, got "
                          f"{sensor.delay}")
-    return sensor
+    return sensor if plant is None else sensor.on(plant)
 
 
 def noise_sensor(noise_std=0.0, delay=0.0) -> Sensor | None:

@@ -142,6 +142,20 @@ def test_the_derived_cart_pole_gets_the_hand_written_cart_poles_filter():
     np.testing.assert_allclose(derived.update(0.0, y), hand.update(0.0, y), rtol=1e-8)
 
 
+def test_the_harness_checks_a_sensor_against_the_plant_it_runs():
+    from analysis import simulate
+
+    with pytest.raises(ValueError, match=r"theta1, theta2 are not states of the .* x, x_dot, "
+                                         r"theta, theta_dot"):
+        simulate(CartPole(PAPER), PID(-200.0, 0.0, 0.0), [0.0, 0.0, 0.1, 0.0], 0.01,
+                 sensor=Sensor.encoders(DOUBLE))
+    traj = simulate(CartPole(PAPER), PID(-200.0, 0.0, -100.0), [0.0, 0.0, 0.1, 0.0], 0.05,
+                    sensor=Sensor.encoders(CartPole(PAPER)))
+    ref = simulate(CartPole(PAPER), PID(-200.0, 0.0, -100.0), [0.0, 0.0, 0.1, 0.0], 0.05,
+                   sensor=ENCODERS)
+    np.testing.assert_array_equal(traj.s, ref.s)
+
+
 def test_reads_are_checked_against_the_plants_names():
     enc = Sensor.encoders(DOUBLE)
     pid = PID(-1.0, 0.0, 0.0, plant=DOUBLE, output="theta2")
