@@ -288,7 +288,7 @@ def test_the_ekfs_disturbance_state_finds_a_constant_torque_on_the_furuta_arm():
     (DOUBLE, [0.0, 0.0, 0.1, 0.0, 0.1, 0.0]),
     (FURUTA, [0.0, 0.0, 0.1, 0.0]),
     (ACROBOT, [math.pi + 0.05, 0.0, -0.05, 0.0]),
-], ids=lambda v: getattr(v, "name", ""))
+], ids=["double_cart_pole", "furuta", "acrobot"])
 def test_lqg_from_encoders_balances_the_library_mechanisms(mech, s0):
     """Encoders only (every coordinate quantised, no velocity): every angle within 0.01 rad
     of its target throughout the last second, positions on a +-5 m track; the loop's poles
