@@ -9,6 +9,9 @@ the plant's dry friction takes away exactly the surplus:
 * ``"coulomb"`` (friction ``-c sign(x_dot)`` while the cart moves, stiction at rest):
   ``u = F + c sign(x_dot)`` while ``|x_dot| > v_stick``, else ``u = F + c sign(F)`` (just
   enough to break away in the wanted direction).
+* ``"stiction"``, ``"stribeck"``: compensated as ``"coulomb"`` with the Coulomb level;
+  the breakaway surplus (``stiction_ratio``), the Stribeck decay and an asymmetry
+  (``mu_asymmetry``, whose mean level ``c`` is compensated) are left to the feedback.
 * ``"none"``: ``u = F``.
 
 Here ``c = mu (M+m) g`` (:attr:`plant.PlantParams.coulomb_force`). :func:`compensate` is a
@@ -95,7 +98,8 @@ class FrictionCompensation:
 
     def __init__(self, spec):
         if isinstance(spec, PlantParams):
-            self._model = spec.friction_code
+            # the breakaway and Stribeck models are compensated at their Coulomb level
+            self._model = min(spec.friction_code, FRICTION_COULOMB)
             self._c = spec.coulomb_force if spec.friction != "none" else 0.0
             self._v = spec.stiction_velocity
         elif isinstance(spec, bool) or spec is None:

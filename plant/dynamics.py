@@ -32,12 +32,15 @@ import numpy as np
 FRICTION_NONE = 0
 FRICTION_PAPER = 1
 FRICTION_COULOMB = 2
+FRICTION_STICTION = 3
+FRICTION_STRIBECK = 4
 
 INTEGRATORS = ("paper", "euler", "semi-implicit", "rk4")
 INTEGRATOR_CODES = {name: code for code, name in enumerate(INTEGRATORS)}
 
 
-def accelerations(x_dot, theta, theta_dot, u, M, m, l, J, b, mu, g, v_stick, friction):
+def accelerations(x_dot, theta, theta_dot, u, M, m, l, J, b, mu, g, v_stick, r_s, v_s, asym,
+                  friction):
     """Cart and pendulum accelerations ``(x'', theta'')``.
 
     Parameters
@@ -47,14 +50,42 @@ def accelerations(x_dot, theta, theta_dot, u, M, m, l, J, b, mu, g, v_stick, fri
         The cart position does not enter the dynamics.
     u : float or casadi.SX
         Force applied by the actuator to the cart (N), before friction.
-    M, m, l, J, b, mu, g, v_stick : float
-        Parameters as in :class:`plant.PlantParams` (``v_stick`` is its ``stiction_velocity``).
+    M, m, l, J, b, mu, g, v_stick, r_s, v_s, asym : float
+        Parameters as in :class:`plant.PlantParams` (``v_stick`` is its
+        ``stiction_velocity``, ``r_s`` its ``stiction_ratio``, ``v_s`` its
+        ``stribeck_velocity``, ``asym`` its ``mu_asymmetry``).
     friction : int
-        0 none, 1 the paper's eq. (21) dead zone, 2 Coulomb with Karnopp stiction.
+        0 none, 1 the paper's eq. (21) dead zone, 2 Coulomb, 3 Coulomb with a breakaway
+        force above it, 4 Stribeck (2 to 4 stick-slip in Karnopp's form, below).
 
     Returns
     -------
     (x_ddot, theta_ddot) : tuple
+
+    Notes
+    -----
+    The dry-friction models 2 to 4 share one stick-slip form (Karnopp's): with ``c = mu
+    (M+m) g`` and the Coulomb level ``c (1 + asym)`` while the cart moves in ``+x`` and
+    ``c (1 - asym)`` while it moves in ``-x``,
+
+    * moving (``|x_dot| > v_stick``): the friction opposes the velocity with the kinetic
+      level: the Coulomb level (2, 3), or for Stribeck (4) ``level (1 + (r_s - 1)
+      exp(-|x_dot| / v_s))``, which decays from the breakaway force at rest to the Coulomb
+      level with the Stribeck velocity ``v_s``;
+    * sticking (``|x_dot| <= v_stick``): the friction is whatever force keeps ``x'' = 0``,
+      up to the breakaway force (``r_s`` times the level in the direction the cart is
+      pushed; ``r_s`` is 1 for model 2); a larger push breaks the cart away.
+
+    Stick-slip rather than a smooth ``tanh`` form: a smooth law lets the cart creep under
+    any force below the breakaway force, which is the very behaviour stiction is about,
+    and its slope ``c / v`` at rest makes the equations stiff for a fixed step. The
+    stick-slip form is discontinuous in the velocity; a fixed-step integrator handles it
+    honestly as long as the band ``2 v_stick`` is wider than the change of velocity in one
+    step (``|x''| dt``), otherwise a cart that should stick chatters through the band at
+    that amplitude. The switch of the friction's sign at a reversal then lands on the step
+    (or the RK4 stage) where the velocity enters the band, not at the exact instant of
+    ``x_dot = 0``: an error of up to ``2 c`` over one stage, which matters to a fit of a
+    fine encoder's log (see :mod:`analysis.identification.fit`).
     """
     sn = np.sin(theta)
     cs = np.cos(theta)
@@ -72,12 +103,21 @@ def accelerations(x_dot, theta, theta_dot, u, M, m, l, J, b, mu, g, v_stick, fri
     if friction == FRICTION_PAPER:
         # eq. (21): no net force while |u| < c, else u -/+ c (a dead zone on u)
         force = np.sign(u) * np.fmax(np.abs(u) - c, 0.0) - b * x_dot
-    elif friction == FRICTION_COULOMB:
+    elif friction >= FRICTION_COULOMB:
+        # Karnopp's stick-slip form (see Notes); with asym = 0 the Coulomb model's arithmetic
+        # is unchanged (c + 0 sgn = c, 1.0 * c = c)
         free = u - b * x_dot
         hold = h - B * F / E - free          # friction that keeps x'' = 0 (sticking)
         moving = np.abs(x_dot) > v_stick
-        force = (moving * (free - c * np.sign(x_dot))
-                 + (1 - moving) * (free + np.fmin(np.fmax(hold, -c), c)))
+        sgn = np.sign(x_dot)
+        skew = c * asym
+        kinetic = c + skew * sgn             # the Coulomb level in the direction of motion
+        peak = 1.0 if friction == FRICTION_COULOMB else r_s
+        if friction == FRICTION_STRIBECK:
+            kinetic = kinetic * (1.0 + (r_s - 1.0) * np.exp(-np.abs(x_dot) / v_s))
+        force = (moving * (free - sgn * kinetic)
+                 + (1 - moving) * (free + np.fmin(np.fmax(hold, -peak * (c + skew)),
+                                                  peak * (c - skew))))
     else:
         force = u - b * x_dot
     C = h - force
@@ -107,7 +147,7 @@ def derivative(x, x_dot, theta, theta_dot, u, p, friction):
         The state (``x`` does not enter the dynamics; it is here for a uniform signature).
     u : float or casadi.SX
         Actuator force (N), before friction.
-    p : tuple of 8 floats
+    p : tuple of 11 floats
         :meth:`plant.PlantParams.kernel_args`.
     friction : int
         Friction model code.
@@ -117,7 +157,7 @@ def derivative(x, x_dot, theta, theta_dot, u, p, friction):
     tuple of 4
     """
     xdd, thdd = accelerations(x_dot, theta, theta_dot, u, p[0], p[1], p[2], p[3], p[4], p[5],
-                              p[6], p[7], friction)
+                              p[6], p[7], p[8], p[9], p[10], friction)
     return x_dot, xdd, theta_dot, thdd
 
 
@@ -139,7 +179,7 @@ def step(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
         and return the accelerations at the old state for the record.
     u : float or casadi.SX
         Actuator force (N), held over the step.
-    p : tuple of 8 floats
+    p : tuple of 11 floats
         :meth:`plant.PlantParams.kernel_args`.
     friction : int
         Friction model code (:attr:`plant.PlantParams.friction_code`).
@@ -160,7 +200,7 @@ def step(x, xd, th, thd, ax, ath, u, p, friction, integrator, dt):
         nth = th + thd * dt + 0.5 * ath * dt2
         nthd = thd + ath * dt
         nax, nath = accelerations(xd, th, thd, u, p[0], p[1], p[2], p[3], p[4], p[5], p[6],
-                                  p[7], friction)
+                                  p[7], p[8], p[9], p[10], friction)
         return nx, nxd, nth, nthd, nax, nath
     k1 = derivative(x, xd, th, thd, u, p, friction)
     if integrator == 1:      # explicit Euler

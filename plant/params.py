@@ -16,11 +16,13 @@ from plant.storage import atomic_write_text, read_toml, toml_document
 from plant.validation import check_choice, check_name, check_positive, check_real
 
 #: Friction models understood by the equations of motion, with their kernel codes.
-FRICTION_MODELS = ("none", "paper", "coulomb")
+FRICTION_MODELS = ("none", "paper", "coulomb", "stiction", "stribeck")
 FRICTION_CODES = {name: code for code, name in enumerate(FRICTION_MODELS)}
 #: What a rig's actuator takes (:mod:`plant.actuator`): the force itself, a motor voltage,
 #: or a normalised command in [-1, 1].
 ACTUATORS = ("force", "voltage", "command")
+#: The largest breakaway force, in Coulomb levels, a plant may have (``stiction_ratio``).
+STICTION_RATIO_MAX = 100.0
 
 
 @dataclass(frozen=True)
@@ -37,9 +39,17 @@ class PlantParams:
     ``b``                 N s/m  viscous cart friction (>= 0)
     ``mu``                -      Coulomb friction coefficient (>= 0), normal force (M+m) g
     ``g``                 m/s2   gravity (> 0)
-    ``friction``          -      ``"paper"`` (eq. 21 dead zone), ``"coulomb"``, or ``"none"``
+    ``friction``          -      ``"paper"`` (eq. 21 dead zone), ``"coulomb"``,
+                                 ``"stiction"``, ``"stribeck"`` or ``"none"``
     ``force_limit``       N      actuator saturation, ``|u| <= force_limit`` (> 0, may be inf)
-    ``stiction_velocity`` m/s    Coulomb model only: below this speed the cart may stick
+    ``stiction_velocity`` m/s    dry-friction models: below this speed the cart may stick
+    ``stiction_ratio``    -      breakaway force over the Coulomb level (>= 1); read by
+                                 ``"stiction"`` and ``"stribeck"``
+    ``stribeck_velocity`` m/s    the Stribeck velocity (> 0); read by ``"stribeck"``
+    ``mu_asymmetry``      -      asymmetry of the dry friction, in [-1, 1]: the Coulomb level
+                                 is ``mu (1 + a) (M+m) g`` moving in ``+x``, ``mu (1 - a)
+                                 (M+m) g`` moving in ``-x``; read by ``"coulomb"``,
+                                 ``"stiction"`` and ``"stribeck"``
     ``actuator``          -      what the rig's actuator takes: ``"force"`` (N, the default),
                                  ``"voltage"`` (V) or ``"command"`` (normalised, [-1, 1])
     ``k_v``               N/V    the actuator's gain: N per V, or N at full command (> 0;
@@ -57,7 +67,14 @@ class PlantParams:
     otherwise ``u - sign(u) mu (M+m) g``, regardless of the cart's velocity (the paper's
     eq. 21). ``"coulomb"`` opposes the cart's velocity with ``mu (M+m) g`` and, below
     ``stiction_velocity``, holds the cart with up to that force (Karnopp's stick-slip model).
-    Viscous friction ``-b x_dot`` is added in every model.
+    ``"stiction"`` is the same with a breakaway force ``stiction_ratio`` times the Coulomb
+    level: a cart at rest needs that much to start, then slides at the Coulomb level.
+    ``"stribeck"`` lets the sliding friction decay from the breakaway force at rest to the
+    Coulomb level, ``c (1 + (stiction_ratio - 1) exp(-|x_dot| / stribeck_velocity))``. In
+    the three dry-friction models ``mu_asymmetry`` skews the levels by direction (the
+    breakaway force with them); ``mu`` is their mean. Viscous friction ``-b x_dot`` is
+    added in every model. Why stick-slip and not a smooth law, and what a fixed step makes
+    of it: :func:`plant.dynamics.accelerations`.
 
     See Also
     --------
@@ -76,6 +93,9 @@ class PlantParams:
     friction: str = "none"
     force_limit: float = math.inf
     stiction_velocity: float = 1e-3
+    stiction_ratio: float = 1.0
+    stribeck_velocity: float = 0.01
+    mu_asymmetry: float = 0.0
     actuator: str = "force"
     k_v: float = 1.0
     k_e: float = 0.0
@@ -90,6 +110,13 @@ class PlantParams:
                            check_positive("force_limit", self.force_limit, allow_inf=True))
         object.__setattr__(self, "stiction_velocity",
                            check_positive("stiction_velocity", self.stiction_velocity))
+        object.__setattr__(self, "stiction_ratio",
+                           check_real("stiction_ratio", self.stiction_ratio, low=1.0,
+                                      high=STICTION_RATIO_MAX))
+        object.__setattr__(self, "stribeck_velocity",
+                           check_positive("stribeck_velocity", self.stribeck_velocity))
+        object.__setattr__(self, "mu_asymmetry",
+                           check_real("mu_asymmetry", self.mu_asymmetry, low=-1.0, high=1.0))
         check_choice("friction", self.friction, FRICTION_MODELS)
         check_choice("actuator", self.actuator, ACTUATORS)
         object.__setattr__(self, "k_v", check_positive("k_v", self.k_v))
@@ -163,8 +190,9 @@ class PlantParams:
         return FRICTION_CODES[self.friction]
 
     def kernel_args(self) -> tuple:
-        """The float parameters in the order the equations of motion take them."""
-        return (self.M, self.m, self.l, self.J, self.b, self.mu, self.g, self.stiction_velocity)
+        """The float parameters in the order the equations of motion take them (11)."""
+        return (self.M, self.m, self.l, self.J, self.b, self.mu, self.g, self.stiction_velocity,
+                self.stiction_ratio, self.stribeck_velocity, self.mu_asymmetry)
 
     def as_dict(self) -> dict:
         """All fields as a plain dictionary (for reports and JSON)."""

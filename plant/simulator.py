@@ -82,7 +82,7 @@ def advance(S, k, acc, u, p, friction, integrator, dt, theta_limit):
     updated in place; ``p`` is :meth:`plant.PlantParams.kernel_args` as an array and ``u`` the
     net force on the cart before friction (already saturated).
     """
-    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7])
+    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
     x, xd, th, thd, acc[0], acc[1] = step_kernel(S[k, 0], S[k, 1], S[k, 2], S[k, 3], acc[0],
                                                  acc[1], u, pt, friction, integrator, dt)
     S[k + 1, 0] = x
@@ -99,10 +99,10 @@ def advance(S, k, acc, u, p, friction, integrator, dt, theta_limit):
 @numba.njit(cache=True, nogil=True)
 def advance_packed(S, k, u, c):
     """:func:`advance` with its other arguments packed in one float vector ``c``:
-    ``[acc (2), p (8), friction, integrator, dt, theta_limit]`` (``acc`` updated in place
+    ``[acc (2), p (11), friction, integrator, dt, theta_limit]`` (``acc`` updated in place
     there; see :meth:`Simulator.packed_arguments`). Fewer arguments to hand over per call
     from Python, the same step."""
-    return advance(S, k, c[0:2], u, c[2:10], int(c[10]), int(c[11]), c[12], c[13])
+    return advance(S, k, c[0:2], u, c[2:13], int(c[13]), int(c[14]), c[15], c[16])
 
 
 # advance inlines the physics: recompile when its source changes

@@ -149,7 +149,8 @@ def _shoot(p, X0, starts, uprev, t, u, friction, integrator, out):
             S[0, j] = X0[k, j]
             out[i0, j] = X0[k, j]
         acc[0], acc[1] = accel_kernel(S[0, 1], S[0, 2], S[0, 3], uprev[k], p[0], p[1], p[2],
-                                      p[3], p[4], p[5], p[6], p[7], friction)
+                                      p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10],
+                                      friction)
         dead = False
         for i in range(i0, i1 - 1):
             if not dead:

@@ -351,7 +351,8 @@ def _batch(S0, G, opts, n_steps, dt, P, friction, integrator, ratio, force_limit
     for j in numba.prange(G.shape[0]):
         pj = P[j % P.shape[0]]
         _ROLLOUT(S0[j], G[j], opts, n_steps, dt,
-                 (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7]), friction,
+                 (pj[0], pj[1], pj[2], pj[3], pj[4], pj[5], pj[6], pj[7], pj[8], pj[9],
+                  pj[10]), friction,
                  integrator, ratio, force_limit[j % force_limit.shape[0]], theta_limit,
                  tail_from, band, S[rows[j]], U[rows[j]], record, stats[j],
                  SE[j % SE.shape[0]], Z[zrows[j]])
