@@ -25,7 +25,8 @@ BASE = PlantParams(M=1.2, m=0.25, l=0.4, J=0.002, b=0.3, mu=0.08, g=9.81,
 
 
 def ref_net_force(p, x_dot, theta, theta_dot, u):
-    """Horizontal force on the cart after friction, from the definitions: Coulomb level
+    """Horizontal force on the cart after friction ("none" and the three velocity-dependent
+    dry-friction models), from the definitions: viscous ``-b x_dot``; Coulomb level
     ``mu (1 +- a) (M+m) g`` by the direction of motion; breakaway ``stiction_ratio`` times
     it ("stiction", "stribeck"; 1 for "coulomb"); Stribeck's sliding level decays from the
     breakaway force to the Coulomb level as ``exp(-|v| / v_s)``; sticking below
@@ -35,6 +36,8 @@ def ref_net_force(p, x_dot, theta, theta_dot, u):
     up, down = c * (1 + p.mu_asymmetry), c * (1 - p.mu_asymmetry)
     ratio = 1.0 if p.friction == "coulomb" else p.stiction_ratio
     visc = -b * x_dot
+    if p.friction == "none":
+        return u + visc
     if abs(x_dot) > p.stiction_velocity:
         level = up if x_dot > 0 else down
         if p.friction == "stribeck":
@@ -190,3 +193,150 @@ def test_new_parameters_are_validated(field, value, words):
 def test_plant_file_round_trip_keeps_the_friction(tmp_path):
     path = BASE.to_toml(tmp_path / "rig.toml")
     assert PlantParams.from_toml(path) == BASE
+
+
+# -- the comparison of friction models on logs simulated with each ------------------------
+#: A rig of the size of the identification tests' (every parameter away from PAPER).
+RIG = PlantParams(M=6.5, m=3.5, l=0.8, J=0.0, b=1.5, mu=0.05, g=9.8, friction="none",
+                  force_limit=500.0, name="rig")
+TONES_HZ = np.array([0.25, 0.45, 0.7, 1.1, 1.9, 3.1, 4.7])
+
+
+def _rk4(p, s, u, dt):
+    def f(s):
+        xdd, thdd = ref_accel(p, s[1], s[2], s[3], u)
+        return np.array([s[1], xdd, s[3], thdd])
+
+    k1 = f(s)
+    k2 = f(s + 0.5 * dt * k1)
+    k3 = f(s + 0.5 * dt * k2)
+    k4 = f(s + dt * k3)
+    return s + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def experiment(p, t_final=2.0, dt=1e-3, amplitude=30.0, seed=3):
+    """An LQR (designed on the frictionless rig) holds the rod up while a multisine force
+    shakes the cart; the encoders log x and theta every step. Returns ``t, x, theta, u``."""
+    from controllers import LQR
+    from plant import ENCODERS, CartPole
+
+    rng = np.random.default_rng(seed)
+    phases = rng.uniform(0, 2 * np.pi, len(TONES_HZ))
+    lqr = LQR(CartPole(dataclasses.replace(p, friction="none", mu=0.0)))
+    scale = amplitude / math.sqrt(len(TONES_HZ) / 2)
+    s = np.zeros(4)
+    rows = []
+    for k in range(int(round(t_final / dt)) + 1):
+        t = k * dt
+        u = scale * float(np.sum(np.sin(2 * np.pi * TONES_HZ * t + phases))) + lqr(t, s)
+        u = min(max(u, -p.force_limit), p.force_limit)
+        y = ENCODERS.measure(t, s, rng)
+        rows.append((t, y[0], y[2], u))
+        s = _rk4(p, s, u, dt)
+    return tuple(np.array(c) for c in zip(*rows))
+
+
+def _start(p, off=0.05):
+    """The owner's first guess: every physical parameter ``off`` away from the rig's, the
+    dry friction at its neutral values."""
+    return dataclasses.replace(p, M=p.M * (1 - off), m=p.m * (1 - off), l=p.l * (1 + off),
+                               b=p.b * (1 - off), mu=p.mu * (1 + off), stiction_ratio=1.0,
+                               mu_asymmetry=0.0, friction="none")
+
+
+def _compare(p, **kw):
+    from analysis import IdentificationSettings
+    from analysis.identification.fit import IdentifiabilityWarning
+    from analysis.identification.friction import compare_friction
+
+    t, x, th, u = experiment(p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        c = compare_friction(t, x, th, u, known=_start(p),
+                             settings=IdentificationSettings(segment=0.25), **kw)
+    print("\n" + "\n".join(f"{k}: score {c.scores[k]:.3g}, BIC {c.bic[k] - c.bic[c.best]:+.1f}, "
+                           f"{dict(c.fits[k].estimates)}" for k in c.fits))
+    return c, len(t)
+
+
+@pytest.mark.slow
+def test_a_viscous_log_is_not_called_stribeck():
+    """No dry friction on the rig: Stribeck (three more parameters, containing it at mu = 0)
+    fits no better than viscous friction alone, and the information criterion's penalty
+    names the viscous model, its parameters within three standard errors (the fit reaches
+    the encoders' noise)."""
+    c, n = _compare(RIG, models=("none", "stribeck"), asymmetric=False)
+    assert c.best == "none" and c.explained
+    assert c.scores["none"] < 1.1
+    assert c.bic["stribeck"] - c.bic["none"] > 2 * math.log(2 * n)   # at least 2 of the 3
+    f = c.fits["none"]
+    for name in ("M", "m", "b"):
+        assert abs(f.estimates[name] - getattr(RIG, name)) < 3 * f.stderr[name] + 1e-3 * getattr(RIG, name)
+
+
+@pytest.mark.slow
+def test_a_breakaway_log_is_named_stiction():
+    """A cart that needs 1.8 times its Coulomb force to start: the breakaway model is named
+    over Coulomb by a wide margin. The stick-slip fits stop some 2-3 times above the
+    encoders' noise (analysis.identification.fit, 'Stick-slip friction'), so the
+    tolerances are an engineer's, not the noise's: mu within 5 %, the ratio within 12 %."""
+    rig = dataclasses.replace(RIG, friction="stiction", stiction_ratio=1.8)
+    c, n = _compare(rig, models=("coulomb", "stiction"), asymmetric=False)
+    assert c.best == "stiction"
+    assert c.bic["coulomb"] - c.bic["stiction"] > 1000 * math.log(2 * n)
+    assert c.scores["stiction"] < 0.2 * c.scores["coulomb"]
+    est = c.fits["stiction"].estimates
+    assert est["mu"] == pytest.approx(rig.mu, rel=0.05)
+    assert est["stiction_ratio"] == pytest.approx(rig.stiction_ratio, rel=0.12)
+    assert est["M"] == pytest.approx(rig.M, rel=0.02)
+
+
+@pytest.mark.slow
+def test_an_asymmetric_log_is_named_asymmetric():
+    """Coulomb levels 30 % apart by direction: the asymmetric variant is named, the skew
+    within 0.05 and the mean level within 5 %."""
+    rig = dataclasses.replace(RIG, friction="coulomb", mu_asymmetry=0.3)
+    c, n = _compare(rig, models=("coulomb",), asymmetric=True)
+    assert c.best == "coulomb asymmetric"
+    assert c.scores["coulomb asymmetric"] < 0.1 * c.scores["coulomb"]
+    est = c.fits["coulomb asymmetric"].estimates
+    assert est["mu_asymmetry"] == pytest.approx(0.3, abs=0.05)
+    assert est["mu"] == pytest.approx(rig.mu, rel=0.05)
+
+
+@pytest.mark.slow
+def test_a_stribeck_log_is_named_stribeck():
+    """Sliding friction decaying from twice the Coulomb level with a Stribeck velocity of
+    2 cm/s: Stribeck is named over the breakaway model. Its parameters are not asserted:
+    from this log the fit leaves residuals some 10 times the noise and the Stribeck
+    velocity near 0 (a limitation of the stick-slip fit, reported, not hidden here)."""
+    rig = dataclasses.replace(RIG, friction="stribeck", stiction_ratio=2.0,
+                              stribeck_velocity=0.02)
+    c, n = _compare(rig, models=("stiction", "stribeck"), asymmetric=False)
+    assert c.best == "stribeck"
+    assert c.bic["stiction"] - c.bic["stribeck"] > 100 * math.log(2 * n)
+
+
+def test_compare_friction_refuses_bad_options_before_any_fit():
+    from analysis.identification.friction import compare_friction
+
+    t, x, th, u = (np.arange(50) * 1e-2, np.zeros(50), np.zeros(50), np.zeros(50))
+    with pytest.raises(TypeError, match="asymmetric must be a bool"):
+        compare_friction(t, x, th, u, asymmetric="yes")
+    with pytest.raises(ValueError, match="models must name each of none, paper, coulomb, "
+                                         "stiction, stribeck"):
+        compare_friction(t, x, th, u, models=("coulomb", "coulomb"))
+
+
+def test_a_fit_of_a_parameter_the_model_does_not_read_is_refused():
+    from analysis import IdentificationSettings, identify
+
+    t, x, th, u = experiment(RIG, t_final=0.3)
+    with pytest.raises(ValueError, match="fit: stribeck_velocity is read only by the friction "
+                                         "models 'stribeck', not by 'stiction'"):
+        identify(t, x, th, u, known=RIG,
+                 settings=IdentificationSettings(friction="stiction",
+                                                 fit=("M", "stribeck_velocity")))
+    with pytest.raises(ValueError, match="fit: mu_asymmetry is read only by"):
+        identify(t, x, th, u, known=RIG,
+                 settings=IdentificationSettings(friction="paper", fit=("M", "mu_asymmetry")))

@@ -625,17 +625,21 @@ def test_compare_friction_names_the_rig_s_dead_zone():
 
 def test_a_tie_goes_to_the_model_with_fewer_parameters():
     """A rig without dry friction: the dead zone fits with mu near 0, as well as no friction
-    at all (within the tie band), so the simpler model is named."""
-    from analysis.identification.friction import TIE, compare_friction
+    at all, so the information criterion's penalty for mu names the simpler model."""
+    import math
+
+    from analysis.identification.friction import compare_friction
 
     rig = dataclasses.replace(RIG, friction="none", mu=0.0)
     t, x, th, u, _ = _experiment(rig, t_final=2.0)
     c = compare_friction(t, x, th, u, known=dataclasses.replace(rig, M=6.0, m=3.0, l=0.9,
                                                                  b=1.2, mu=0.1),
                          models=("paper", "none"))
-    assert abs(c.scores["paper"] / c.scores["none"] - 1) < TIE
+    assert abs(c.scores["paper"] / c.scores["none"] - 1) < 0.02
     assert c.best == "none" and c.explained
     assert c.fits["paper"].estimates["mu"] < 1e-3
+    # the dead zone's chi2 is no lower by the penalty of one parameter, ln(2 N)
+    assert c.bic["paper"] - c.bic["none"] > 0.5 * math.log(2 * len(t))
 
 
 def test_the_log_is_unexplained_only_when_no_model_explains_it():

@@ -45,11 +45,38 @@ those kinks. When the forces seldom exceed the dead zone (fewer than
 ``M`` and ``m``) cannot be identified: :func:`identify` warns with
 :class:`IdentifiabilityWarning`.
 
-The Coulomb model (``"coulomb"``: friction opposing the cart's velocity, stiction below
-``stiction_velocity``) is discontinuous in the state, not in the input: it is run exactly
-too, but a fit from a distant start can stop in a local minimum (on the 20 s experiment of
-:mod:`analysis.identification.excitation` it does, from the paper's values). :class:`ModelFitWarning` says so
-whenever the residuals stay far above the log's own noise (:func:`noise_rms`).
+Stick-slip friction
+-------------------
+The velocity-dependent dry-friction models (``"coulomb"``, ``"stiction"``, ``"stribeck"``,
+each optionally asymmetric: Karnopp's stick-slip form, :func:`plant.dynamics.accelerations`)
+are discontinuous in the state, not in the input: they are run exactly too, but their cost
+is rough and a fit can stop in a local minimum. Measured on a 3 s log of a Coulomb cart
+(the test rig of ``tests/test_identify.py`` with ``mu = 0.05``, 1 kHz, the encoders):
+
+* the model is not the cause: at the true parameters and the true initial states the
+  model's trajectory equals the log's reference physics to 1e-16 m, and its residuals are
+  1.00 (x) and 1.02 (theta) times the noise;
+* the cost is narrow: 0.2 % off in ``mu`` or ``M`` (the initial states held) is 6 times
+  the noise in ``x``; a 6.6 um encoder resolves a friction force of some 0.01 N;
+* the first pass's weights lead away: from the truth, the motion-weighted first pass (where
+  ``theta``'s residuals outweigh ``x``'s some 10^5 times, so the channel that shows the
+  friction hardly counts) ends at 2.1 times the noise, a pass weighed by the noise stays
+  at 0.99;
+* the segments' first velocities are the rest: from the truth but the guessed initial
+  states (the first segment's velocity guess 12.8 mm/s off, a cart starting at rest under
+  28 N) the fit stops at 4.1 times the noise, and the cost in one segment's initial
+  velocity is not convex (1.02 at the truth, 10.0 at +1 mm/s, 5.8 at -1 mm/s, 13.5 at +2,
+  10.7 at +3): each reversal of the cart switches the friction's sign at the step where
+  the velocity enters the stiction band, and a stuck phase forgets the velocity before it.
+
+So for these models the passes run twice, the first pass weighed by the motion and by the
+log's noise, and the fit with the lower ``sum((residual / noise)^2)`` is kept (on that log,
+from a start 8 to 40 % off: 10.6 times the noise in ``x`` for the motion-weighted passes, 2.35 for the
+noise-weighted ones). Shorter segments help most: 0.25 s segments bring the same fit to 1.8
+to 2.0 times the noise from either start (0.5 s: 4.1 and 10.6); the friction's parameters
+come back within some 5 % (``mu``) to 12 % (a breakaway ratio), not to their standard
+errors. :class:`ModelFitWarning` says so whenever the residuals stay far above the log's own
+noise (:func:`noise_rms`).
 
 Validation
 ----------
@@ -76,7 +103,7 @@ import numpy as np
 
 from plant import PAPER, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
-from plant.params import ACTUATORS, FRICTION_CODES, FRICTION_MODELS
+from plant.params import ACTUATORS, FRICTION_CODES, FRICTION_MODELS, STICTION_RATIO_MAX
 from plant.simulator import advance, check_integrator
 from plant.validation import check_choice, check_int, check_real
 
@@ -84,10 +111,18 @@ from analysis.identification.logfile import check_log, column
 
 __all__ = ["identify", "validate", "Identification", "IdentificationSettings", "Validation",
            "IdentifiabilityWarning", "ModelFitWarning", "noise_rms", "fit_percent", "FITTABLE",
+           "FRICTION_PARAMETERS",
            "MIN_ABOVE_DEAD_ZONE"]
 
 #: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
-FITTABLE = ("M", "m", "l", "J", "b", "mu", "k_v", "k_e")
+FITTABLE = ("M", "m", "l", "J", "b", "mu", "k_v", "k_e", "stiction_ratio",
+            "stribeck_velocity", "mu_asymmetry")
+#: The friction parameters each model reads (a fit of one the model does not read is
+#: refused; ``mu`` alone is dropped, for ``"none"``).
+FRICTION_PARAMETERS = {"none": (), "paper": ("mu",), "coulomb": ("mu", "mu_asymmetry"),
+                       "stiction": ("mu", "mu_asymmetry", "stiction_ratio"),
+                       "stribeck": ("mu", "mu_asymmetry", "stiction_ratio",
+                                    "stribeck_velocity")}
 #: The smallest fraction of samples with ``|u|`` above the dead zone that identifies ``mu``.
 MIN_ABOVE_DEAD_ZONE = 0.02
 #: A fitted parameter whose relative standard error exceeds this is reported unidentified.
@@ -95,7 +130,8 @@ MAX_RELATIVE_STDERR = 0.25
 #: Residuals above this many times the measurement noise's estimate are a poor fit.
 MAX_NOISE_RATIO = 3.0
 
-_KERNEL_INDEX = {"M": 0, "m": 1, "l": 2, "J": 3, "b": 4, "mu": 5}
+_KERNEL_INDEX = {"M": 0, "m": 1, "l": 2, "J": 3, "b": 4, "mu": 5, "stiction_ratio": 8,
+                 "stribeck_velocity": 9, "mu_asymmetry": 10}
 #: Longest shooting segment (s) :func:`identify` accepts; one longer than the log is the
 #: whole log (single shooting).
 MAX_SEGMENT = 1000.0
@@ -106,7 +142,9 @@ MAX_ITER = 10_000
 #: decimate (or cut) a longer log.
 MAX_ROWS = 100_000
 _LOWER = {"M": 1e-6, "m": 1e-6, "l": 1e-6, "J": 0.0, "b": 0.0, "mu": 0.0, "k_v": 1e-9,
-          "k_e": 0.0}
+          "k_e": 0.0, "stiction_ratio": 1.0, "stribeck_velocity": 1e-5, "mu_asymmetry": -1.0}
+_UPPER = {"stiction_ratio": STICTION_RATIO_MAX, "mu_asymmetry": 1.0}
+_FRICTION_ONLY = ("stiction_ratio", "stribeck_velocity", "mu_asymmetry")
 _BIG = 1e6      # a diverged segment's residual entries are held at this size (finite)
 
 
@@ -286,8 +324,8 @@ class _Fit:
     message: str
 
 
-def _levenberg_marquardt(prob, z, lo, max_iter) -> _Fit:
-    """Minimise ``0.5 |r(z)|^2`` subject to ``z >= lo`` by Levenberg-Marquardt with
+def _levenberg_marquardt(prob, z, bounds, max_iter) -> _Fit:
+    """Minimise ``0.5 |r(z)|^2`` subject to ``lo <= z <= hi`` (``bounds``) by Levenberg-Marquardt with
     Marquardt's scaling (``J^T J + lambda diag(J^T J)``), steps projected onto the bounds.
     The normal equations are small (fitted parameters plus four per segment) and assembled
     from the Jacobian's block structure, so each iteration costs one grouped Jacobian and a
@@ -308,7 +346,7 @@ def _levenberg_marquardt(prob, z, lo, max_iter) -> _Fit:
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
-            zn = np.maximum(z + step, lo)
+            zn = np.clip(z + step, *bounds)
             rn = prob.residuals(zn)
             nfev += 1
             cn = 0.5 * float(rn @ rn)
@@ -502,9 +540,11 @@ class IdentificationSettings:
         The parameters to fit, from :data:`FITTABLE` (``J`` only with ``m`` or ``l`` known:
         the rod's equation sees ``l + J / (m l)`` alone). ``mu`` is dropped when the friction
         model is ``"none"``. :func:`validate` fits none.
-    friction : {"paper", "coulomb", "none"} or None
+    friction : {"paper", "coulomb", "stiction", "stribeck", "none"} or None
         The friction model to fit (None: ``known``'s). :func:`validate` runs the given
-        plant's.
+        plant's. The parameters of the dry-friction models (``stiction_ratio``,
+        ``stribeck_velocity``, ``mu_asymmetry``) are fitted only when named in ``fit``, and
+        only by a model that reads them (:data:`FRICTION_PARAMETERS`).
     initial : mapping or None
         Starting values of fitted parameters (default: ``known``'s). A fitted ``mu`` whose
         dead zone would hide more than a quarter of the logged forces starts lower, where
@@ -749,17 +789,47 @@ def _noise(runs: _Runs) -> dict:
     return out
 
 
-def _two_passes(prob, z0, lo, x, theta, max_iter):
+def _two_passes(prob, z0, bounds, x, theta, max_iter, warm=False, noise=None):
     """The two least-squares passes: channels weighed by the size of their motion, then
     each by its own residual RMS (restarting from the first pass); returns ``(fit,
-    nfev)``."""
-    prob.w = 1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)])
-    fit1 = _levenberg_marquardt(prob, z0, lo, max_iter)
-    s = prob.simulate(fit1.z)
-    rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
-    prob.w = 1.0 / np.maximum(rms, 1e-12)
-    res = _levenberg_marquardt(prob, fit1.z, lo, max_iter)
-    return res, fit1.nfev + res.nfev
+    nfev)``.
+
+    ``warm``: ``z0`` is already a fit's solution (a simpler model's), so only the second
+    pass runs, weighed by the residuals at ``z0``: the first pass's weights (the motion,
+    where ``theta`` outweighs a fine encoder's ``x`` some 10^5 times) would lead it away
+    from a solution that the second pass, on a stick-slip model's rough landscape, need not
+    find again. ``noise`` (the log's noise per channel, for a stick-slip friction model):
+    the two passes run a second time with the first weighed by the noise (so the friction
+    that ``x`` shows counts from the start), and the fit with the lower ``sum((residual /
+    noise)^2)`` is kept."""
+    def run(w1):
+        if warm:
+            z1, n1 = z0, 0
+        else:
+            prob.w = w1
+            fit1 = _levenberg_marquardt(prob, z0, bounds, max_iter)
+            z1, n1 = fit1.z, fit1.nfev
+        s = prob.simulate(z1)
+        rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
+        prob.w = 1.0 / np.maximum(rms, 1e-12)
+        res = _levenberg_marquardt(prob, z1, bounds, max_iter)
+        return res, n1 + res.nfev, prob.w
+
+    res, nfev, w = run(1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)]))
+    if noise is None or warm:
+        return res, nfev
+    floor = 1.0 / np.maximum(noise, 1e-12)
+
+    def chi2(z):
+        s = prob.simulate(z)
+        return float(np.sum(((s[:, 0] - x) * floor[0]) ** 2
+                            + ((s[:, 2] - theta) * floor[1]) ** 2))
+
+    other, n2, w2 = run(floor)
+    if chi2(other.z) < chi2(res.z):
+        res, w = other, w2
+    prob.w = w                       # the weights of the fit kept (its covariance reads them)
+    return res, nfev + n2
 
 
 def _rms(s, x, theta) -> dict:
@@ -818,12 +888,26 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     Identification : the record it returns
     plant.PlantParams : the parameters it fits
     """
+    return _identify(t, x, theta, u, known=known, settings=settings, x_dot=x_dot,
+                     theta_dot=theta_dot, name=name, states=None)
+
+
+def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states):
+    """:func:`identify`, its segments started from ``states`` ((K, 4), the segments' initial
+    states of an earlier fit of the same log and segments) when given: a richer friction
+    model fitted from a simpler one's solution starts where the simpler one ended."""
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     fit = settings.fit
     base = _with_actuator(_plant_base(known, settings.friction), settings.actuator)
     if base.friction == "none":
         fit = tuple(n for n in fit if n != "mu")
+    unread = [n for n in fit
+              if n in _FRICTION_ONLY and n not in FRICTION_PARAMETERS[base.friction]]
+    if unread:
+        readers = [m for m, names in FRICTION_PARAMETERS.items() if unread[0] in names]
+        raise ValueError(f"fit: {unread[0]} is read only by the friction models "
+                         f"{', '.join(map(repr, readers))}, not by {base.friction!r}")
     _check_actuator_fit(fit, base)
     if "J" in fit and "m" in fit and "l" in fit:
         raise ValueError("fit: J, m and l together are not identifiable (the rod's equation "
@@ -836,6 +920,8 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     starts = _segments(runs, settings.segment)
     base_model = replace(base_start, force_limit=math.inf)
     X0 = _initial_states(runs, starts)
+    if states is not None:
+        X0 = np.array(states, dtype=float).reshape(X0.shape)
     x, theta, u = runs.x, runs.theta, _drive(runs.u, base.actuator)
     prob = _Problem(base_model, fit, runs.t, x, theta, u, starts, base.friction,
                     settings.integrator, uprev=_uprev(runs, starts, u))
@@ -849,9 +935,14 @@ def identify(t, x, theta, u, *, known=None, settings=None, x_dot=None, theta_dot
     p0 = np.array([getattr(base_start, nm) for nm in fit], dtype=float)
     z0 = np.concatenate([p0, X0.ravel()])
     lo = np.concatenate([[_LOWER[nm] for nm in fit], np.full(X0.size, -np.inf)])
-    z0 = np.maximum(z0, lo)
+    hi = np.concatenate([[_UPPER.get(nm, np.inf) for nm in fit], np.full(X0.size, np.inf)])
+    z0 = np.clip(z0, lo, hi)
     try:
-        res, nfev = _two_passes(prob, z0, lo, x, theta, settings.max_iter)
+        stick_slip = "mu_asymmetry" in FRICTION_PARAMETERS[base.friction]
+        res, nfev = _two_passes(prob, z0, (lo, hi), x, theta, settings.max_iter,
+                                warm=states is not None,
+                                noise=(np.array(list(_noise(runs).values()))
+                                       if stick_slip else None))
     except (ZeroDivisionError, FloatingPointError, OverflowError) as exc:
         raise ValueError(f"fit: the fit of {', '.join(fit)} reached a degenerate plant (a "
                          f"parameter at its lower bound: {type(exc).__name__}: {exc}); fix a "
@@ -1042,7 +1133,8 @@ def validate(params, t, x, theta, u, *, settings=None, x_dot=None,
                     drive, starts, params.friction, settings.integrator,
                     uprev=_uprev(runs, starts, drive))
     z0 = X0.ravel()
-    res, nfev = _two_passes(prob, z0, np.full(z0.size, -np.inf), runs.x, runs.theta,
+    free = np.full(z0.size, np.inf)
+    res, nfev = _two_passes(prob, z0, (-free, free), runs.x, runs.theta,
                             settings.max_iter)
     s = prob.simulate(res.z)
     fits = {"x": fit_percent(runs.x, s[:, 0], runs.bounds),

@@ -47,10 +47,13 @@ def add_parser(sub) -> None:
                    help="a plant file with the values of what is not fitted (g, J, friction "
                         "model, force limit) and the starting values of what is (default: "
                         "the paper's plant)")
-    p.add_argument("--friction", choices=("paper", "coulomb", "none", "best"), default=None,
+    from plant.params import FRICTION_MODELS
+
+    p.add_argument("--friction", choices=(*FRICTION_MODELS, "best"), default=None,
                    help="friction model to fit (default: that of --known, else the paper's "
-                        "dead zone); best fits each model, prints their residuals and keeps "
-                        "the one that explains the log best")
+                        "dead zone); best fits each model (and the asymmetric variants), "
+                        "prints their residuals and keeps the one the information "
+                        "criterion (BIC) names")
     p.add_argument("--segment", type=float, default=0.5, metavar="S",
                    help="length of the shooting segments in s (default: %(default)s)")
     p.add_argument("--theta-offset", default="0", metavar="RAD",
