@@ -21,6 +21,12 @@ FRICTION_CODES = {name: code for code, name in enumerate(FRICTION_MODELS)}
 #: What a rig's actuator takes (:mod:`plant.actuator`): the force itself, a motor voltage,
 #: or a normalised command in [-1, 1].
 ACTUATORS = ("force", "voltage", "command")
+#: The dry-friction parameters each friction model reads (viscous ``b`` is read by all;
+#: ``stiction_velocity`` by the three stick-slip models too).
+FRICTION_PARAMETERS = {"none": (), "paper": ("mu",), "coulomb": ("mu", "mu_asymmetry"),
+                       "stiction": ("mu", "mu_asymmetry", "stiction_ratio"),
+                       "stribeck": ("mu", "mu_asymmetry", "stiction_ratio",
+                                    "stribeck_velocity")}
 #: The largest breakaway force, in Coulomb levels, a plant may have (``stiction_ratio``).
 STICTION_RATIO_MAX = 100.0
 

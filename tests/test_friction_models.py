@@ -246,16 +246,19 @@ def _start(p, off=0.05):
 
 def _compare(p, **kw):
     from analysis import IdentificationSettings
-    from analysis.identification.fit import IdentifiabilityWarning
+    from analysis.identification.fit import IdentifiabilityWarning, ModelFitWarning
     from analysis.identification.friction import compare_friction
 
     t, x, th, u = experiment(p)
     with warnings.catch_warnings():
+        # a stick-slip fit that stays above the noise says so; the tests assert the scores
         warnings.simplefilter("ignore", IdentifiabilityWarning)
+        warnings.simplefilter("ignore", ModelFitWarning)
         c = compare_friction(t, x, th, u, known=_start(p),
                              settings=IdentificationSettings(segment=0.25), **kw)
-    print("\n" + "\n".join(f"{k}: score {c.scores[k]:.3g}, BIC {c.bic[k] - c.bic[c.best]:+.1f}, "
-                           f"{dict(c.fits[k].estimates)}" for k in c.fits))
+    print("\n" + "\n".join(f"{k}: score {c.scores[k]:.3g}, "
+                           f"BIC {c.bic[k] - c.bic[c.best]:+.1f}, {dict(c.fits[k].estimates)}"
+                           for k in c.fits))
     return c, len(t)
 
 
@@ -265,13 +268,14 @@ def test_a_viscous_log_is_not_called_stribeck():
     fits no better than viscous friction alone, and the information criterion's penalty
     names the viscous model, its parameters within three standard errors (the fit reaches
     the encoders' noise)."""
-    c, n = _compare(RIG, models=("none", "stribeck"), asymmetric=False)
+    c, n = _compare(RIG, models=("none", "stribeck"))
     assert c.best == "none" and c.explained
     assert c.scores["none"] < 1.1
     assert c.bic["stribeck"] - c.bic["none"] > 2 * math.log(2 * n)   # at least 2 of the 3
     f = c.fits["none"]
     for name in ("M", "m", "b"):
-        assert abs(f.estimates[name] - getattr(RIG, name)) < 3 * f.stderr[name] + 1e-3 * getattr(RIG, name)
+        true = getattr(RIG, name)
+        assert abs(f.estimates[name] - true) < 3 * f.stderr[name] + 1e-3 * true
 
 
 @pytest.mark.slow
@@ -281,7 +285,7 @@ def test_a_breakaway_log_is_named_stiction():
     encoders' noise (analysis.identification.fit, 'Stick-slip friction'), so the
     tolerances are an engineer's, not the noise's: mu within 5 %, the ratio within 12 %."""
     rig = dataclasses.replace(RIG, friction="stiction", stiction_ratio=1.8)
-    c, n = _compare(rig, models=("coulomb", "stiction"), asymmetric=False)
+    c, n = _compare(rig, models=("coulomb", "stiction"))
     assert c.best == "stiction"
     assert c.bic["coulomb"] - c.bic["stiction"] > 1000 * math.log(2 * n)
     assert c.scores["stiction"] < 0.2 * c.scores["coulomb"]
@@ -296,7 +300,7 @@ def test_an_asymmetric_log_is_named_asymmetric():
     """Coulomb levels 30 % apart by direction: the asymmetric variant is named, the skew
     within 0.05 and the mean level within 5 %."""
     rig = dataclasses.replace(RIG, friction="coulomb", mu_asymmetry=0.3)
-    c, n = _compare(rig, models=("coulomb",), asymmetric=True)
+    c, n = _compare(rig, models=("coulomb", "coulomb asymmetric"))
     assert c.best == "coulomb asymmetric"
     assert c.scores["coulomb asymmetric"] < 0.1 * c.scores["coulomb"]
     est = c.fits["coulomb asymmetric"].estimates
@@ -312,7 +316,7 @@ def test_a_stribeck_log_is_named_stribeck():
     velocity near 0 (a limitation of the stick-slip fit, reported, not hidden here)."""
     rig = dataclasses.replace(RIG, friction="stribeck", stiction_ratio=2.0,
                               stribeck_velocity=0.02)
-    c, n = _compare(rig, models=("stiction", "stribeck"), asymmetric=False)
+    c, n = _compare(rig, models=("stiction", "stribeck"))
     assert c.best == "stribeck"
     assert c.bic["stiction"] - c.bic["stribeck"] > 100 * math.log(2 * n)
 
@@ -321,11 +325,14 @@ def test_compare_friction_refuses_bad_options_before_any_fit():
     from analysis.identification.friction import compare_friction
 
     t, x, th, u = (np.arange(50) * 1e-2, np.zeros(50), np.zeros(50), np.zeros(50))
-    with pytest.raises(TypeError, match="asymmetric must be a bool"):
-        compare_friction(t, x, th, u, asymmetric="yes")
+    with pytest.raises(TypeError, match="models must be a sequence"):
+        compare_friction(t, x, th, u, models="coulomb")
     with pytest.raises(ValueError, match="models must name each of none, paper, coulomb, "
-                                         "stiction, stribeck"):
+                                         "stiction, stribeck, coulomb asymmetric, "
+                                         "stiction asymmetric, stribeck asymmetric"):
         compare_friction(t, x, th, u, models=("coulomb", "coulomb"))
+    with pytest.raises(ValueError, match="models must name each of"):
+        compare_friction(t, x, th, u, models=("paper asymmetric",))
 
 
 def test_a_fit_of_a_parameter_the_model_does_not_read_is_refused():

@@ -71,12 +71,12 @@ is rough and a fit can stop in a local minimum. Measured on a 3 s log of a Coulo
 
 So for these models the passes run twice, the first pass weighed by the motion and by the
 log's noise, and the fit with the lower ``sum((residual / noise)^2)`` is kept (on that log,
-from a start 8 to 40 % off: 10.6 times the noise in ``x`` for the motion-weighted passes, 2.35 for the
-noise-weighted ones). Shorter segments help most: 0.25 s segments bring the same fit to 1.8
-to 2.0 times the noise from either start (0.5 s: 4.1 and 10.6); the friction's parameters
-come back within some 5 % (``mu``) to 12 % (a breakaway ratio), not to their standard
-errors. :class:`ModelFitWarning` says so whenever the residuals stay far above the log's own
-noise (:func:`noise_rms`).
+from a start 8 to 40 % off: 10.6 times the noise in ``x`` for the motion-weighted passes,
+2.35 for the noise-weighted ones). Shorter segments help most: 0.25 s segments bring the
+same fit to 1.8 to 2.0 times the noise from either start (0.5 s: 4.1 and 10.6); the
+friction's parameters come back within some 5 % (``mu``) to 12 % (a breakaway ratio), not
+to their standard errors. :class:`ModelFitWarning` says so whenever the residuals stay far
+above the log's own noise (:func:`noise_rms`).
 
 Validation
 ----------
@@ -103,7 +103,8 @@ import numpy as np
 
 from plant import PAPER, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
-from plant.params import ACTUATORS, FRICTION_CODES, FRICTION_MODELS, STICTION_RATIO_MAX
+from plant.params import (ACTUATORS, FRICTION_CODES, FRICTION_MODELS, FRICTION_PARAMETERS,
+                          STICTION_RATIO_MAX)
 from plant.simulator import advance, check_integrator
 from plant.validation import check_choice, check_int, check_real
 
@@ -111,18 +112,11 @@ from analysis.identification.logfile import check_log, column
 
 __all__ = ["identify", "validate", "Identification", "IdentificationSettings", "Validation",
            "IdentifiabilityWarning", "ModelFitWarning", "noise_rms", "fit_percent", "FITTABLE",
-           "FRICTION_PARAMETERS",
            "MIN_ABOVE_DEAD_ZONE"]
 
 #: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
 FITTABLE = ("M", "m", "l", "J", "b", "mu", "k_v", "k_e", "stiction_ratio",
             "stribeck_velocity", "mu_asymmetry")
-#: The friction parameters each model reads (a fit of one the model does not read is
-#: refused; ``mu`` alone is dropped, for ``"none"``).
-FRICTION_PARAMETERS = {"none": (), "paper": ("mu",), "coulomb": ("mu", "mu_asymmetry"),
-                       "stiction": ("mu", "mu_asymmetry", "stiction_ratio"),
-                       "stribeck": ("mu", "mu_asymmetry", "stiction_ratio",
-                                    "stribeck_velocity")}
 #: The smallest fraction of samples with ``|u|`` above the dead zone that identifies ``mu``.
 MIN_ABOVE_DEAD_ZONE = 0.02
 #: A fitted parameter whose relative standard error exceeds this is reported unidentified.
@@ -325,8 +319,9 @@ class _Fit:
 
 
 def _levenberg_marquardt(prob, z, bounds, max_iter) -> _Fit:
-    """Minimise ``0.5 |r(z)|^2`` subject to ``lo <= z <= hi`` (``bounds``) by Levenberg-Marquardt with
-    Marquardt's scaling (``J^T J + lambda diag(J^T J)``), steps projected onto the bounds.
+    """Minimise ``0.5 |r(z)|^2`` subject to ``lo <= z <= hi`` (``bounds``) by
+    Levenberg-Marquardt with Marquardt's scaling (``J^T J + lambda diag(J^T J)``), steps
+    projected onto the bounds.
     The normal equations are small (fitted parameters plus four per segment) and assembled
     from the Jacobian's block structure, so each iteration costs one grouped Jacobian and a
     few trial runs of the log."""
@@ -544,7 +539,8 @@ class IdentificationSettings:
         The friction model to fit (None: ``known``'s). :func:`validate` runs the given
         plant's. The parameters of the dry-friction models (``stiction_ratio``,
         ``stribeck_velocity``, ``mu_asymmetry``) are fitted only when named in ``fit``, and
-        only by a model that reads them (:data:`FRICTION_PARAMETERS`).
+        only by a model that reads them (:data:`plant.params.FRICTION_PARAMETERS`; a fit of
+        one the model does not read is refused, ``mu`` alone is dropped for ``"none"``).
     initial : mapping or None
         Starting values of fitted parameters (default: ``known``'s). A fitted ``mu`` whose
         dead zone would hide more than a quarter of the logged forces starts lower, where

@@ -5,9 +5,10 @@ information criterion.
 candidate: each friction model of the plant (:data:`plant.params.FRICTION_MODELS`: none, the
 paper's dead zone, Coulomb, Coulomb with a breakaway force, Stribeck; each with viscous
 ``b``) and, for the three velocity-dependent dry-friction models, its asymmetric variant
-(``mu_asymmetry`` fitted too, named ``"<model> asymmetric"``). Each candidate fits the
+(``mu_asymmetry`` fitted too, named ``"<model> asymmetric"``; :data:`CANDIDATES`). Each
+candidate fits the
 settings' parameters and the friction parameters its model reads
-(:data:`~analysis.identification.fit.FRICTION_PARAMETERS`).
+(:data:`plant.params.FRICTION_PARAMETERS`).
 
 Every candidate is fitted from ``known`` (a breakaway ratio of 1 there, where the ratio moves
 nothing, starts at :data:`FRESH_STICTION_RATIO`); a candidate that contains a simpler one
@@ -39,20 +40,24 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Mapping
 
-from plant.params import FRICTION_MODELS
+from plant.params import FRICTION_MODELS, FRICTION_PARAMETERS
 
-from analysis.identification.fit import (FRICTION_PARAMETERS, MAX_NOISE_RATIO,
-                                         IdentificationSettings, ModelFitWarning,
-                                         _check_settings, _identify, _plant_base)
+from analysis.identification.fit import (MAX_NOISE_RATIO, ModelFitWarning, _check_settings,
+                                         _identify, _plant_base)
 
-__all__ = ["compare_friction", "FrictionComparison", "bic", "ASYMMETRIC", "FRESH_STICTION_RATIO"]
+__all__ = ["compare_friction", "FrictionComparison", "bic", "CANDIDATES", "ASYMMETRIC",
+           "FRESH_STICTION_RATIO"]
 
 #: The suffix of an asymmetric candidate's name (``"coulomb asymmetric"``).
 ASYMMETRIC = " asymmetric"
+#: The candidates :func:`compare_friction` can fit: every friction model, then the
+#: asymmetric variant of each model that reads ``mu_asymmetry``.
+CANDIDATES = FRICTION_MODELS + tuple(m + ASYMMETRIC for m in FRICTION_MODELS
+                                     if "mu_asymmetry" in FRICTION_PARAMETERS[m])
 #: The models each model contains (fitted first), with the values at which the richer one
 #: is (about) the simpler one: it also starts from their solutions. Stribeck is Coulomb at a
 #: breakaway ratio of 1, and about the breakaway model when its Stribeck velocity is a third
@@ -87,6 +92,9 @@ class FrictionComparison:
         Whether the best candidate's residuals are within
         :data:`~analysis.identification.fit.MAX_NOISE_RATIO` times the noise on both
         channels.
+    failed : mapping
+        Candidate -> why it has no fit: every start of it reached a degenerate plant (a
+        mass or length at its bound); such a candidate is in none of the other mappings.
     """
 
     fits: Mapping
@@ -94,6 +102,7 @@ class FrictionComparison:
     bic: Mapping
     best: str
     explained: bool
+    failed: Mapping = field(default_factory=lambda: MappingProxyType({}))
 
     def table(self) -> list:
         """Rows ``(candidate, score, residual x, residual theta, best)``, by BIC, best
@@ -132,23 +141,15 @@ def _explains(ident) -> bool:
                for c in ("x", "theta"))
 
 
-def _candidates(models, asymmetric):
-    """``(name, model, asymmetric)`` in fitting order: each after the candidate it
-    contains."""
-    out = []
-    for model in FRICTION_MODELS:                 # the library's order puts parents first
-        if model in models:
-            out.append((model, model, False))
-    if asymmetric:
-        for model in FRICTION_MODELS:
-            if model in models and "mu_asymmetry" in FRICTION_PARAMETERS[model]:
-                out.append((model + ASYMMETRIC, model, True))
-    return out
+def _candidates(models):
+    """``(name, model, asymmetric)`` of the candidates ``models`` in fitting order
+    (:data:`CANDIDATES`'): each after the candidates it contains."""
+    return [(c, c.removesuffix(ASYMMETRIC), c.endswith(ASYMMETRIC)) for c in CANDIDATES
+            if c in models]
 
 
-def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTION_MODELS,
-                     asymmetric=True, x_dot=None, theta_dot=None,
-                     name="identified") -> FrictionComparison:
+def compare_friction(t, x, theta, u, *, known=None, settings=None, models=CANDIDATES,
+                     x_dot=None, theta_dot=None, name="identified") -> FrictionComparison:
     """Fit a log under each friction model and name the one that explains it best, by BIC.
 
     Parameters
@@ -162,12 +163,12 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTI
     settings : IdentificationSettings or None
         The fit's settings; its ``friction`` is replaced by each model in turn, and the
         friction parameters of its ``fit`` by those the model reads
-        (:data:`~analysis.identification.fit.FRICTION_PARAMETERS`).
+        (:data:`plant.params.FRICTION_PARAMETERS`).
     models : sequence of str
-        The friction models to compare, from :data:`plant.params.FRICTION_MODELS`.
-    asymmetric : bool
-        Also fit ``"coulomb"``, ``"stiction"`` and ``"stribeck"`` (those of ``models``) with
-        ``mu_asymmetry`` free, as the candidates ``"<model> asymmetric"``.
+        The candidates to compare, from :data:`CANDIDATES`: a friction model of
+        :data:`plant.params.FRICTION_MODELS`, or ``"coulomb asymmetric"``, ``"stiction
+        asymmetric"``, ``"stribeck asymmetric"`` (the model with ``mu_asymmetry`` fitted
+        too). Default: all of them.
     x_dot, theta_dot : array_like, list of them, or None
         Measured velocities (first guesses only).
     name : str
@@ -180,9 +181,9 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTI
     Raises
     ------
     TypeError
-        For ``models`` that is not a sequence, or ``asymmetric`` that is not a bool.
+        For ``models`` that is not a sequence.
     ValueError
-        For an unknown or repeated model, or what ``identify`` refuses, before any fit.
+        For an unknown or repeated candidate, or what ``identify`` refuses, before any fit.
 
     Warns
     -----
@@ -193,16 +194,14 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTI
     if isinstance(models, str) or not hasattr(models, "__iter__"):
         raise TypeError(f"models must be a sequence of friction models, got {models!r}")
     models = tuple(models)
-    bad = [m for m in models if m not in FRICTION_MODELS]
+    bad = [m for m in models if m not in CANDIDATES]
     if bad or not models or len(set(models)) != len(models):
-        raise ValueError(f"models must name each of {', '.join(FRICTION_MODELS)} at most once "
+        raise ValueError(f"models must name each of {', '.join(CANDIDATES)} at most once "
                          f"(at least one); got {models!r}")
-    if not isinstance(asymmetric, bool):
-        raise TypeError(f"asymmetric must be a bool, got {asymmetric!r}")
     start = _plant_base(known, None)
     physical = tuple(n for n in settings.fit if n not in _OWN)
-    fits = {}
-    for cand, model, asym in _candidates(models, asymmetric):
+    fits, failed = {}, {}
+    for cand, model, asym in _candidates(models):
         own = tuple(n for n in FRICTION_PARAMETERS[model] if asym or n != "mu_asymmetry")
         fit = physical + own
         fresh = replace(start, friction=model)
@@ -219,18 +218,30 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTI
                            for k, v in neutral.items()}
                 starts.append((replace(p.params, friction=model, **neutral),
                                p.fitted[p.segment_starts[:-1]]))
-        tried = []
+        tried, why = [], []
         for known_c, states in starts:
             initial = ({k: v for k, v in settings.initial.items() if k in fit}
                        if settings.initial and states is None else None)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ModelFitWarning)
-                tried.append(_identify(t, x, theta, u, known=known_c,
-                                       settings=replace(settings, friction=model, fit=fit,
-                                                        initial=initial or None),
-                                       x_dot=x_dot, theta_dot=theta_dot, name=name,
-                                       states=states))
-        fits[cand] = min(tried, key=_score)
+                try:
+                    tried.append(_identify(t, x, theta, u, known=known_c,
+                                           settings=replace(settings, friction=model,
+                                                            fit=fit, initial=initial or None),
+                                           x_dot=x_dot, theta_dot=theta_dot, name=name,
+                                           states=states))
+                except ValueError as exc:
+                    if exc.__cause__ is None:      # a bad log or option: the caller's error
+                        raise
+                    why.append(str(exc))           # this start reached a degenerate plant
+        if tried:
+            fits[cand] = min(tried, key=_score)
+        else:
+            failed[cand] = why[0]
+    if not fits:
+        raise ValueError(f"models: every candidate's fit reached a degenerate plant "
+                         f"({'; '.join(f'{c}: {w}' for c, w in failed.items())})")
+    fits = {c: fits[c] for c in models if c in fits}   # in the caller's order
     scores = {c: _score(f) for c, f in fits.items()}
     crit = {c: bic(f) for c, f in fits.items()}
     best = min(crit, key=lambda c: (crit[c], len(fits[c].fit)))
@@ -245,4 +256,5 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=FRICTI
             f"{f.noise_rms['theta']:.3g}); check the units, the angle's convention, the "
             "actuator, or start nearer", ModelFitWarning, stacklevel=2)
     return FrictionComparison(fits=MappingProxyType(fits), scores=MappingProxyType(scores),
-                              bic=MappingProxyType(crit), best=best, explained=explained)
+                              bic=MappingProxyType(crit), best=best, explained=explained,
+                              failed=MappingProxyType(failed))

@@ -53,6 +53,7 @@ from analysis.scenarios.scenario import SUITE_DIR, load_scenarios
 from analysis.evaluation.metrics import describe_cost
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK
 from plant import PAPER, CartPole, PlantParams
+from plant.params import FRICTION_PARAMETERS
 from plant.validation import check_bool, check_int
 
 from reports.document.outline import Section, assemble
@@ -237,7 +238,8 @@ def _title_pages(plant, scenarios, names, quick):
     fig.text(MARGIN / W, top / H, label, fontsize=10, weight="bold", va="top")
     rows = [(k, f"{v:g}" if isinstance(v, float) else str(v), *_PARAM_UNITS.get(k, ("", "")))
             for k, v in p.as_dict().items()
-            if k != "name" and not (p.actuator == "force" and k in ("actuator", "k_v", "k_e"))]
+            if k != "name" and not (p.actuator == "force" and k in ("actuator", "k_v", "k_e"))
+            and not (k in _DRY_ONLY and k not in FRICTION_PARAMETERS[p.friction])]
     drawn = draw_table(fig, ("parameter", "value", "unit", "meaning"), rows, top - 0.3)
     y = top - 0.3 - (drawn + 1) * 1.45 * 7.5 / 72 - 0.35
     fig.text(MARGIN / W, y / H, "Set-up", fontsize=10, weight="bold", va="top")
@@ -257,6 +259,8 @@ def _title_pages(plant, scenarios, names, quick):
     return [fig], y
 
 
+#: Friction parameters the title page lists only for a model that reads them.
+_DRY_ONLY = ("stiction_ratio", "stribeck_velocity", "mu_asymmetry")
 #: Unit and meaning of each plant parameter on the title page.
 _PARAM_UNITS = {"M": ("kg", "cart mass"), "m": ("kg", "pendulum mass"),
                 "l": ("m", "pivot to the pendulum's centre of mass"),
@@ -266,6 +270,9 @@ _PARAM_UNITS = {"M": ("kg", "cart mass"), "m": ("kg", "pendulum mass"),
                 "g": ("m/s^2", "gravity"), "friction": ("-", "friction model"),
                 "force_limit": ("N", "actuator saturation |u| <= force_limit"),
                 "stiction_velocity": ("m/s", "Coulomb model: below it the cart may stick"),
+                "stiction_ratio": ("-", "breakaway force over the Coulomb level"),
+                "stribeck_velocity": ("m/s", "decay of the breakaway surplus with speed"),
+                "mu_asymmetry": ("-", "Coulomb levels mu (1 +- a) by direction"),
                 "actuator": ("-", "what the rig's actuator takes (voltage, command)"),
                 "k_v": ("N/V", "actuator gain (N per V, or N at full command)"),
                 "k_e": ("N s/m", "back-EMF damping, F = k_v V - k_e x_dot"),
