@@ -70,13 +70,13 @@ is rough and a fit can stop in a local minimum. Measured on a 3 s log of a Coulo
   the velocity enters the stiction band, and a stuck phase forgets the velocity before it.
 
 So for these models the passes run twice, the first pass weighed by the motion and by the
-log's noise, and the fit with the lower ``sum((residual / noise)^2)`` is kept (on that log,
-from a start 8 to 40 % off: 10.6 times the noise in ``x`` for the motion-weighted passes,
-2.35 for the noise-weighted ones). Shorter segments help most: 0.25 s segments bring the
-same fit to 1.8 to 2.0 times the noise from either start (0.5 s: 4.1 and 10.6); the
-friction's parameters come back within some 5 % (``mu``) to 12 % (a breakaway ratio), not
-to their standard errors. :class:`ModelFitWarning` says so whenever the residuals stay far
-above the log's own noise (:func:`noise_rms`).
+log's noise, and the fit with the lower ``sum((residual / noise)^2)`` is kept. On that log,
+with 0.5 s segments: from the true parameters 4.1 times the noise in ``x``; from a start 8
+to 40 % off 2.35 (``theta`` 1.53), where the motion-weighted passes alone stopped at 10.6.
+Shorter segments help most: with 0.25 s segments 1.8 and 2.0 times the noise from the two
+starts. The friction's parameters come back within some 5 % (``mu``) to 12 % (a breakaway
+ratio), not to their standard errors. :class:`ModelFitWarning` says so whenever the
+residuals stay far above the log's own noise (:func:`noise_rms`).
 
 Validation
 ----------
