@@ -269,7 +269,7 @@ def _actuator_column(log) -> str:
     return next(c for c, a in ACTUATOR_COLUMNS.items() if a == actuator_of(log))
 
 
-def read_log(path) -> dict:
+def read_log(path, extra=()) -> dict:
     """Read a log CSV (header ``t,x,theta,u``, SI units, optional ``x_dot,theta_dot``; a
     ``voltage`` or ``command`` column in place of ``u``).
 
@@ -277,6 +277,9 @@ def read_log(path) -> dict:
     ----------
     path : str or os.PathLike
         The CSV file.
+    extra : sequence of str
+        Further columns to read where the header has them (a rig run's ``lateness`` and
+        ``solve_time``, :data:`analysis.rig.runner.RIG_COLUMNS`); other columns are ignored.
 
     Returns
     -------
@@ -313,7 +316,8 @@ def read_log(path) -> dict:
                 raise ValueError(f"{path}: missing column {name!r} (the header must name "
                                  f"{', '.join(LOG_COLUMNS)}, with voltage or command in place "
                                  f"of u; it has {', '.join(header)})")
-        keep = [c for c in LOG_COLUMNS[:3] + tuple(acts) + OPTIONAL_COLUMNS if c in header]
+        keep = [c for c in LOG_COLUMNS[:3] + tuple(acts) + OPTIONAL_COLUMNS + tuple(extra)
+                if c in header]
         where = {c: header.index(c) for c in keep}
         data = {c: [] for c in keep}
         for row_no, row in enumerate(reader, start=1):
