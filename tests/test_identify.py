@@ -674,3 +674,14 @@ def test_validation_figure_draws_the_held_out_log_and_the_prediction(held_out):
     assert f"theta {v.fit_percent['theta']:.1f} %" in fig._suptitle.get_text()
     with pytest.raises(TypeError, match="val must be a Validation"):
         validation_figure(RIG)
+
+
+def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
+    # IdentificationSettings cannot tell a mechanism's parameter from a typo without the
+    # plant; identify on the cart-pole refuses it before any work, naming it
+    from analysis import identify
+    from analysis.identification.fit import IdentificationSettings
+
+    t = np.arange(0.0, 2.0, 0.01)
+    with pytest.raises(ValueError, match=r"fit: cannot fit 'q' on the cart-pole"):
+        identify(t, 0 * t, 0 * t, 0 * t, settings=IdentificationSettings(fit=("q",)))

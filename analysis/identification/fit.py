@@ -932,6 +932,11 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
     states of an earlier fit of the same log and segments) when given: a richer friction
     model fitted from a simpler one's solution starts where the simpler one ended."""
     settings = _check_settings(settings)
+    other = [n for n in settings.fit if n not in FITTABLE]
+    if other:          # a mechanism's names (IdentificationSettings cannot tell without it)
+        raise ValueError(f"fit: cannot fit {', '.join(map(repr, other))} on the cart-pole; "
+                         f"choose from {', '.join(FITTABLE)} (a mechanism's parameters need "
+                         "known=mechanism)")
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     fit = settings.fit
     base = _with_actuator(_plant_base(known, settings.friction), settings.actuator)
@@ -1189,10 +1194,11 @@ def _mechanism_fit(mech, log, fit, settings) -> tuple:
     z0 = np.concatenate([p0, X0.ravel()])
     # two passes: every coordinate weighed by its motion, then by its own residual RMS
     prob.w = 1.0 / np.maximum(np.std(y, axis=0), 1e-3)
-    first = _levenberg_marquardt(prob, z0, lo, settings.max_iter)
+    bounds = (lo, np.full(lo.size, np.inf))
+    first = _levenberg_marquardt(prob, z0, bounds, settings.max_iter)
     sim = prob.simulate(first.z)[:, prob.rows]
     prob.w = 1.0 / np.maximum(np.sqrt(np.mean((sim - y) ** 2, axis=0)), 1e-12)
-    res = _levenberg_marquardt(prob, first.z, lo, settings.max_iter)
+    res = _levenberg_marquardt(prob, first.z, bounds, settings.max_iter)
     return prob, res, first.nfev + res.nfev, t, y, u, starts
 
 
