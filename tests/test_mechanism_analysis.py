@@ -217,8 +217,9 @@ def test_env_on_a_mechanism_says_what_it_cannot_take(double):
                                          "input is unlimited"):
         CartPoleLagrangianEnv(double)
     bounded = EpisodeSettings(action_bound=10.0)
-    with pytest.raises(ValueError, match="sensor: the env on the double_cart_pole mechanism "
-                                         "observes its full state"):
+    # the cart-pole's encoders (x, theta) name a state the double pendulum does not have
+    with pytest.raises(ValueError, match="output.s. theta are not states of the "
+                                         "double_cart_pole plant"):
         CartPoleLagrangianEnv(double, sensor=ENCODERS, episode=bounded)
     with pytest.raises(ValueError, match="reset_noise: the double_cart_pole mechanism has 6"):
         CartPoleLagrangianEnv(double, episode=EpisodeSettings(action_bound=10.0,
@@ -361,6 +362,45 @@ def test_monte_carlo_on_a_mechanism_says_what_it_cannot_take(double, rotary):
         monte_carlo(f, rotary, 2, scenario={"theta0": 0.1})
     with pytest.raises(ValueError, match=r"s0 must have shape \(4,\)"):
         monte_carlo(f, rotary, 2, scenario={"s0": [0.0] * 6})
+
+
+def test_rerun_sample_on_a_mechanism_replays_its_row(rotary):
+    """Each row replayed by itself: its verdict is the row's, its closing-second angle is the
+    largest wrapped deviation of phi or theta over the last 500 states (computed here), and
+    a sample drawn unstable (A_i - B_i K) is the one that fails."""
+    from analysis import monte_carlo
+    from analysis.robustness.sampled import SamplingSettings, rerun_sample
+
+    kw = dict(sampling=SamplingSettings(spread=0.3, seed=1),
+              scenario={"t_final": 3.0, "dt": 2e-3}, vary=("Mr", "Lr", "Mp", "Lp"))
+    mc = monte_carlo({"LQR": _furuta_lqr}, rotary, 6, **kw)
+    r = mc.results["LQR"]
+    assert 0 < r.successes < r.n
+    for i in range(6):
+        tr = rerun_sample(_furuta_lqr, rotary, i, **kw)
+        np.testing.assert_array_equal(tr.s[0], [0.05, 0.0, 0.05, 0.0])
+        assert tr.meta["plant"] == "furuta" and tr.s.shape[1] == 4
+        if tr.completed:
+            tail = np.max(np.abs(_wrapped(tr.s[-500:, [0, 2]])))
+            assert r.metrics["tail_max_abs_angle"][i] == pytest.approx(tail, rel=1e-12)
+            assert bool(r.success[i]) == bool(tail < 0.01), i
+        else:
+            assert not r.success[i] and r.metrics["tail_max_abs_angle"][i] == math.inf
+    with pytest.raises(ValueError, match="index must be"):
+        rerun_sample(_furuta_lqr, rotary, -1, **kw)
+
+
+def test_verdict_leaves_an_unjudged_speed_unjudged():
+    """A criterion that does not judge the speed (settled_speed = inf, as on a plant whose
+    actuated coordinate is an angle, whose speed is NaN) passes a balanced run on its track,
+    in the rule and in its per-row masks alike."""
+    from analysis.evaluation.verdict import Criterion, failure_masks, judge
+
+    crit = Criterion(track=5.0, settled_speed=math.inf)
+    assert judge(True, "completed", 0.001, 1.0, math.nan, crit).ok
+    masks = failure_masks([True], [0.001], [1.0], [math.nan], crit)
+    assert not masks["not settled"][0]
+    assert not judge(True, "completed", 0.001, 1.0, 0.02, Criterion(track=5.0)).ok
 
 
 def test_region_of_attraction_on_a_slice_of_the_double_pendulum(double):

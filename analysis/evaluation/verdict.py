@@ -46,7 +46,7 @@ __all__ = ["Criterion", "DEFAULT_CRITERION", "Verdict", "success", "judge", "suc
            "BALANCE_TOLERANCE", "BALANCE_WINDOW", "DEFAULT_TRACK", "wrap", "limit_cycle",
            "LIMIT_CYCLE_BOUND", "LIMIT_CYCLE_SPAN", "paper_only_reason", "SETTLED_SPEED",
            "end_speed", "MARGINAL_FRACTION", "Margin", "margins", "is_marginal",
-           "limit_cycle_amplitude", "LIMIT_CYCLE_FLOOR", "coordinate_inputs"]
+           "limit_cycle_amplitude", "LIMIT_CYCLE_FLOOR", "coordinate_inputs", "criterion_on"]
 
 #: |theta| (rad, wrapped) the rod must stay below over the last :data:`BALANCE_WINDOW` s.
 BALANCE_TOLERANCE = 0.01
@@ -196,6 +196,13 @@ def _judges_cart(criterion: Criterion) -> bool:
     return criterion.track is not None and criterion.track != math.inf
 
 
+def _judges_speed(criterion: Criterion) -> bool:
+    """Whether the criterion judges the cart's speed: on a finite track, with a finite
+    :attr:`Criterion.settled_speed` (``inf``: not judged, whatever the speed measured, NaN
+    for a plant whose actuated coordinate is an angle)."""
+    return _judges_cart(criterion) and criterion.settled_speed != math.inf
+
+
 def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: float,
           end_speed: float, criterion: Criterion = DEFAULT_CRITERION, *,
           names: tuple = ("theta", "cart", "x")) -> Verdict:
@@ -234,7 +241,7 @@ def judge(completed: bool, message: str, tail_max_abs_theta: float, max_abs_x: f
         if not tail_max_abs_theta < criterion.tolerance:
             reasons.append(f"not balanced: max |{angle}| = {tail_max_abs_theta:.4g} rad in the "
                            f"last {criterion.window:g} s (needs < {criterion.tolerance:g})")
-        if _judges_cart(criterion) and not end_speed < criterion.settled_speed:
+        if _judges_speed(criterion) and not end_speed < criterion.settled_speed:
             reasons.append(f"{cart} not settled: {end_speed:.4g} m/s (needs < "
                            f"{criterion.settled_speed:g})")
     track = criterion.track
@@ -468,8 +475,7 @@ def margins(tail_max_abs_theta: float, end_speed: float, max_abs_x: float,
     out = []
     if not math.isnan(tail_max_abs_theta):
         out.append(Margin("balanced", float(tail_max_abs_theta), criterion.tolerance, "rad"))
-    if criterion.settled_speed != math.inf and _judges_cart(criterion) \
-            and not math.isnan(end_speed):
+    if _judges_speed(criterion) and not math.isnan(end_speed):
         out.append(Margin("settled", float(end_speed), criterion.settled_speed,
                           "m/s"))
     track = criterion.track
@@ -618,12 +624,27 @@ def coordinate_inputs(traj, coordinates, window: float = BALANCE_WINDOW) -> dict
     return out
 
 
+def criterion_on(criterion: Criterion, coordinates) -> Criterion:
+    """``criterion`` as it applies to a plant's named coordinates: without a position
+    coordinate nothing runs on a track (no track, the angles alone); with an actuated angle
+    nothing is to settle (the speed unjudged, the angle judged as every angle); otherwise
+    ``criterion`` itself.
+
+    Parameters
+    ----------
+    criterion : Criterion
+    coordinates : analysis.evaluation.coordinates.Coordinates
+    """
+    if not coordinates.positions:       # nothing runs on a track: the angles alone
+        return Criterion(criterion.tolerance, criterion.window, None, criterion.settled_speed)
+    if not coordinates.settles:         # an actuated angle is judged as an angle
+        return Criterion(criterion.tolerance, criterion.window, criterion.track, math.inf)
+    return criterion
+
+
 def _success_on(traj, crit: Criterion, coords) -> Verdict:
     """:func:`success` on a plant's named coordinates (not the cart-pole's)."""
-    if not coords.positions:            # nothing runs on a track: the angles alone
-        crit = Criterion(crit.tolerance, crit.window, None, crit.settled_speed)
-    elif not coords.settles:            # an actuated angle is judged as an angle
-        crit = Criterion(crit.tolerance, crit.window, crit.track, math.inf)
+    crit = criterion_on(crit, coords)
     got = coordinate_inputs(traj, coords, crit.window)
     angle = coords.label(got["angle"]) if got["angle"] else "angle"
     names = (angle, coords.actuated, got["position"] or "x")
@@ -661,7 +682,7 @@ def failure_masks(completed, tail_max_abs_theta, max_abs_x, end_speed,
     return {"diverged": ~completed,
             "not balanced": completed & ~(tail < criterion.tolerance),
             "not settled": completed & ~(speed < criterion.settled_speed)
-            & _judges_cart(criterion),
+            & _judges_speed(criterion),
             "off track": ~(x <= track)}
 
 

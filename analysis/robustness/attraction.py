@@ -8,10 +8,10 @@ compiled law run in the fused kernel, the others through the generic harness in 
 Any :class:`plant.Mechanism` is mapped on a 2-D slice of its state named by the user
 (``axes``, e.g. ``("theta1", "theta2")`` or ``("theta", "theta_dot")``): each cell starts at
 the mechanism's target with those two states moved by the grid's values (deviations from the
-target), the rest at the target, and is judged on the whole state
-(:mod:`analysis.robustness.mechanism_runs`: every angle within the tolerance of its target
-over the last second, every position on its track and settled). Its cells run in this
-process.
+target), the rest at the target, run by :func:`analysis.simulate` and judged by the verdict
+on the mechanism's named coordinates (:mod:`analysis.robustness.mechanism_runs`: every angle
+within the tolerance of its target over the last second, every position coordinate on the
+track, the actuated one settled when it is a position). Its cells run in this process.
 """
 from __future__ import annotations
 

@@ -1,23 +1,21 @@
 """The rows of a robustness sweep on a :class:`plant.Mechanism`: one closed-loop balancing run
-per row and its verdict on the mechanism's whole state.
+per row, judged by the toolkit's verdict on the mechanism's named coordinates.
 
-:func:`analysis.robustness.sampled.monte_carlo` and
-:func:`analysis.robustness.attraction.region_of_attraction` take any mechanism through the
-plant protocol (``state_names``, ``angles``, ``positions``, ``target``, ``params``,
-``with_params``); this module runs their rows. Each run is the mechanism's own compiled step
-(:class:`plant.Simulator`), the controller called every ``controller.dt`` (every step for
-``None``) on the exact state, its command held in between and saturated at the force limit:
-the closed loop of :func:`analysis.simulate`, which does not take a mechanism yet (when it
-does, the rows should call it).
-
-The verdict is the toolkit's rule (:func:`analysis.evaluation.verdict.success_mask`) read on
-the whole state: the run completed; *every* angle's deviation from its target, wrapped to
-``[-pi, pi)``, stays below the tolerance over the closing second; *every* position
-coordinate stays within the track of its target throughout; and every position
-coordinate's mean speed over the closing second is below
-:data:`analysis.evaluation.verdict.SETTLED_SPEED` (a mechanism without a position, the
-Furuta pendulum or the acrobot, has nothing to settle or keep on a track). The statistics
-(:data:`MECHANISM_METRICS`) are recorded per row.
+:func:`analysis.robustness.sampled.monte_carlo` (and its :func:`~analysis.robustness.sampled.
+rerun_sample`) and :func:`analysis.robustness.attraction.region_of_attraction` take any
+mechanism through the plant protocol (``state_names``, ``angles``, ``positions``,
+``target``, ``params``, ``with_params``); this module describes their experiment
+(:class:`MechanismExperiment`) and runs their rows. Each run is :func:`analysis.simulate` on
+the mechanism (:func:`mechanism_run`), and its verdict is
+:func:`analysis.evaluation.verdict.success` with the mechanism's
+:func:`~analysis.evaluation.coordinates.coordinates_of`: the run completed; every angle's
+deviation from its target, wrapped to ``[-pi, pi)``, stays below the tolerance over the
+closing second; every position coordinate keeps ``|q| <= track`` throughout; and the
+actuated coordinate, when it is a position, has settled (its mean speed over the closing
+second below :data:`analysis.evaluation.verdict.SETTLED_SPEED`). A mechanism without a
+position (the Furuta pendulum, the acrobot) is judged on its angles alone. The statistics
+(:data:`MECHANISM_METRICS`) are the verdict's own inputs
+(:func:`analysis.evaluation.verdict.coordinate_inputs`), recorded per row.
 """
 from __future__ import annotations
 
@@ -27,20 +25,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant.mechanisms.lagrangian import MECHANISM_INTEGRATORS
-from plant.simulator import STATUS_BAD_FORCE, STATUS_COMPLETED, Simulator, hold_steps
+from plant.simulator import Loop
 from plant.validation import check_choice, check_positive, check_real, check_state
 
+from analysis.evaluation.coordinates import coordinates_of
 from analysis.evaluation.verdict import (BALANCE_TOLERANCE, BALANCE_WINDOW, DEFAULT_TRACK,
-                                         Criterion, failure_masks, success_mask)
+                                         Criterion, coordinate_inputs, success)
+from analysis.simulation.harness import simulate
 
 __all__ = ["MechanismExperiment", "MECHANISM_METRICS", "mechanism_experiment",
-           "mechanism_rollout", "run_statistics", "mechanism_rows", "mechanism_failures",
-           "DEFAULT_OFFSET"]
+           "mechanism_run", "mechanism_rows", "DEFAULT_OFFSET"]
 
-#: The statistics of one run (per row): the closing second's largest wrapped deviation of
-#: any angle from its target (rad), the largest deviation of any position coordinate from
-#: its target over the run (m), the largest mean speed of a position coordinate over the
-#: closing second (m/s), and the largest |input| applied.
+#: The statistics of one run (per row), the verdict's inputs on the mechanism's coordinates:
+#: the closing second's largest wrapped deviation of any angle from its target (rad), the
+#: largest ``|q|`` of any position coordinate over the run (m; 0 for a mechanism without
+#: one), the actuated position's mean speed over the closing second (m/s; NaN where the
+#: actuated coordinate is an angle: not judged), and the largest |input| applied.
 MECHANISM_METRICS = ("tail_max_abs_angle", "max_abs_position", "end_speed", "peak_input")
 #: The default initial state's offset of every angle from its target (rad).
 DEFAULT_OFFSET = 0.05
@@ -63,7 +63,7 @@ class MechanismExperiment:
     integrator : {"euler", "semi-implicit", "rk4"}
         The plant's scheme.
     track : float
-        Half-length (m) each position coordinate must stay within of its target
+        Half-length (m) of the track: every position coordinate keeps ``|q| <= track``
         (``inf``: unlimited).
     tolerance : float
         Wrapped deviation (rad) every angle must stay below over the closing second.
@@ -147,86 +147,33 @@ def mechanism_experiment(scenario) -> MechanismExperiment:
                     f"{type(scenario).__name__}")
 
 
-def mechanism_rollout(mech, controller, s0, experiment: MechanismExperiment) -> tuple:
-    """One closed-loop run of ``controller`` on ``mech`` from ``s0``.
+def mechanism_run(controller, mech, s0, experiment: MechanismExperiment):
+    """One closed-loop run of ``controller`` on ``mech`` from ``s0``: :func:`analysis.simulate`
+    with the experiment's duration, step, scheme and angle limit (the exact state, no
+    recorded diagnostics).
 
     Parameters
     ----------
-    mech : Mechanism
     controller : Controller
-        Reset first; called ``controller(t, s)`` on the exact state every ``controller.dt``
-        (``None``: every step), its command held in between.
+        Reset by the run; called every ``controller.dt`` (``None``: every step).
+    mech : Mechanism
     s0 : array_like
-        Initial state.
+        Initial state (``mech.state_names`` order).
     experiment : MechanismExperiment
-        Duration, step and scheme.
 
     Returns
     -------
-    S : ndarray (K+1, n)
-        The states (``K`` steps taken; fewer than asked when the run diverged).
-    U : ndarray (K,)
-        The applied (saturated) inputs.
-    status : int
-        0 (completed) or the code of :data:`plant.simulator.STATUS_MESSAGES` it ended with.
+    Trajectory
     """
-    dt = experiment.dt
-    n = int(math.ceil(experiment.t_final / dt - 1e-9))
-    ratio = hold_steps("controller dt", getattr(controller, "dt", None), dt)
-    sim = Simulator(mech, dt, experiment.integrator, theta_limit=experiment.angle_limit)
-    S = np.empty((n + 1, mech.n_states))
-    U = np.empty(n)
-    S[0] = sim.reset(s0)
-    controller.reset()
-    u = 0.0
-    k = 0
-    while k < n:
-        if k % ratio == 0:
-            u = float(controller(k * dt, S[k]))
-            if not math.isfinite(u):
-                return S[:k + 1], U[:k], STATUS_BAD_FORCE
-        S[k + 1] = sim.step(u)
-        if not sim.completed:
-            return S[:k + 1], U[:k], sim.status
-        U[k] = sim.applied_force
-        k += 1
-    return S, U, STATUS_COMPLETED
-
-
-def run_statistics(mech, S, U, dt) -> dict:
-    """The :data:`MECHANISM_METRICS` of one run.
-
-    Parameters
-    ----------
-    mech : Mechanism
-    S : ndarray (K+1, n)
-        The run's states.
-    U : ndarray (K,)
-        Its inputs.
-    dt : float
-        Its step (s).
-    """
-    target = mech.target
-    window = max(1, int(round(BALANCE_WINDOW / dt)))
-    tail = S[-window:]
-    ang = [mech.state_index(a) for a in mech.angles]
-    pos = [mech.state_index(c) for c in mech.positions]
-    dev = (tail[:, ang] - target[ang] + math.pi) % (2 * math.pi) - math.pi
-    out = {"tail_max_abs_angle": float(np.max(np.abs(dev))) if ang else 0.0,
-           "max_abs_position": float(np.max(np.abs(S[:, pos] - target[pos]))) if pos else 0.0,
-           "end_speed": 0.0,
-           "peak_input": float(np.max(np.abs(U))) if U.size else 0.0}
-    if pos and S.shape[0] > window:
-        moved = np.abs(S[-1, pos] - S[-1 - window, pos]) / (window * dt)
-        out["end_speed"] = float(np.max(moved))
-    elif pos:
-        out["end_speed"] = math.inf
-    return out
+    return simulate(mech, controller, s0, experiment.t_final, experiment.dt,
+                    experiment.integrator, loop=Loop(theta_limit=experiment.angle_limit),
+                    record_info=False)
 
 
 def mechanism_rows(controller, plants, s0s, experiment: MechanismExperiment) -> tuple:
-    """Run ``controller`` on each of ``plants`` from the matching row of ``s0s`` and judge
-    every run.
+    """Run ``controller`` on each of ``plants`` from the matching row of ``s0s``
+    (:func:`mechanism_run`) and judge every run by
+    :func:`analysis.evaluation.verdict.success` on the plant's coordinates.
 
     Parameters
     ----------
@@ -242,38 +189,25 @@ def mechanism_rows(controller, plants, s0s, experiment: MechanismExperiment) -> 
     -------
     success : ndarray of bool (rows,)
     status : ndarray (rows,)
+        The rollout status (:data:`plant.simulator.STATUS_MESSAGES`).
     metrics : dict of ndarray (rows,)
         Each of :data:`MECHANISM_METRICS`; a diverged run's closing-window statistics are
         ``inf``, its excursion and peak input those of the states it reached.
     """
     rows = len(plants)
     status = np.zeros(rows)
+    ok = np.zeros(rows, dtype=bool)
     metrics = {k: np.full(rows, math.inf) for k in MECHANISM_METRICS}
+    criterion = experiment.criterion
     for i, (mech, s0) in enumerate(zip(plants, s0s)):
-        S, U, st = mechanism_rollout(mech, controller, s0, experiment)
-        status[i] = st
-        for k, v in run_statistics(mech, S, U, experiment.dt).items():
-            # a diverged run: how far it went on the states it reached, no closing window
-            metrics[k][i] = v if st == STATUS_COMPLETED or k in ("max_abs_position",
-                                                                  "peak_input") else math.inf
-    success = success_mask(status == STATUS_COMPLETED, metrics["tail_max_abs_angle"],
-                           metrics["max_abs_position"], metrics["end_speed"],
-                           experiment.criterion)
-    return success, status, metrics
-
-
-def mechanism_failures(status, metrics, experiment: MechanismExperiment) -> dict:
-    """Which rows fail which test of the verdict (:func:`~analysis.evaluation.verdict.
-    failure_masks` on the whole-state statistics): ``"diverged"``, ``"off track"``, ``"not
-    balanced"``, ``"not settled"`` boolean arrays.
-
-    Parameters
-    ----------
-    status : array_like (rows,)
-    metrics : Mapping of array_like (rows,)
-        :data:`MECHANISM_METRICS`.
-    experiment : MechanismExperiment
-    """
-    return failure_masks(np.asarray(status) == STATUS_COMPLETED, metrics["tail_max_abs_angle"],
-                         metrics["max_abs_position"], metrics["end_speed"],
-                         experiment.criterion)
+        traj = mechanism_run(controller, mech, s0, experiment)
+        coords = coordinates_of(mech)
+        ok[i] = success(traj, criterion=criterion, coordinates=coords).ok
+        status[i] = traj.meta["rollout_status"]
+        got = coordinate_inputs(traj, coords, criterion.window)
+        metrics["max_abs_position"][i] = got["max_abs_x"] if coords.positions else 0.0
+        metrics["peak_input"][i] = float(np.max(np.abs(traj.u))) if traj.u.size else 0.0
+        if traj.completed:          # a diverged run has no closing window: inf, as before
+            metrics["tail_max_abs_angle"][i] = got["tail"] if coords.angles else 0.0
+            metrics["end_speed"][i] = got["end_speed"]
+    return ok, status, metrics

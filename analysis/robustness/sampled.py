@@ -14,11 +14,13 @@ Any :class:`plant.Mechanism` is taken too, through the plant protocol: its param
 sampled by name (``vary``: names of ``plant.params``; default every nonzero one but ``g``,
 :func:`plant.sampling.draw_mechanism_sample`), each sample is ``plant.with_params(...)``,
 each controller is designed once on the nominal mechanism, and every row is a balancing run
-judged on the whole state (:mod:`analysis.robustness.mechanism_runs`: every angle near its
-target, every position on its track and settled). Its experiment is a
-:class:`~analysis.robustness.mechanism_runs.MechanismExperiment` (``scenario=``), its rows
-run in this process (no executor), and its metrics are
-:data:`~analysis.robustness.mechanism_runs.MECHANISM_METRICS`.
+:func:`analysis.simulate` judged by the verdict on the mechanism's named coordinates
+(:mod:`analysis.robustness.mechanism_runs`: every angle near its target, every position
+coordinate on the track, the actuated one settled when it is a position). Its experiment
+is a :class:`~analysis.robustness.mechanism_runs.MechanismExperiment` (``scenario=``), its
+rows run in this process (no executor), its metrics are
+:data:`~analysis.robustness.mechanism_runs.MECHANISM_METRICS`, and :func:`rerun_sample`
+replays any row to the bit.
 
 The experiment is a :class:`~analysis.scenarios.scenario.Scenario` (:func:`analysis.robustness.sweeps.sweep_settings`),
 success is :mod:`analysis.evaluation.verdict`'s rule, the samples come from :mod:`plant.sampling`
@@ -62,9 +64,10 @@ from analysis.robustness.sweeps import (FIELD_STATUS, FIELD_SUCCESS, METRICS, Sw
                                         sweep_settings)
 from analysis.evaluation.verdict import DEFAULT_TRACK
 from analysis.evaluation.trajectory import Trajectory
-from analysis.evaluation.verdict import Criterion, failure_masks
-from analysis.robustness.mechanism_runs import (MechanismExperiment, mechanism_experiment,
-                                                mechanism_failures, mechanism_rows)
+from analysis.evaluation.coordinates import coordinates_of
+from analysis.evaluation.verdict import Criterion, criterion_on, failure_masks
+from analysis.robustness.mechanism_runs import (mechanism_experiment, mechanism_rows,
+                                                mechanism_run)
 
 __all__ = ["monte_carlo", "rerun_sample", "SamplingSettings", "MonteCarlo",
            "ControllerRobustness", "wilson_interval",
@@ -196,6 +199,9 @@ class ControllerRobustness:
     cached : CacheHit or None
         Where the rows came from when they were read from the result cache
         (``monte_carlo(cache=True)``); ``None``: computed in this run.
+    coordinates : Coordinates or None
+        The mechanism's named coordinates its rows were judged on
+        (:func:`analysis.evaluation.coordinates.coordinates_of`); ``None`` on the cart-pole.
     """
 
     name: str
@@ -207,6 +213,7 @@ class ControllerRobustness:
     wall_time: float = math.nan
     workers: int = 1
     cached: object = None
+    coordinates: object = None
 
     @property
     def seconds_per_sample(self) -> float:
@@ -215,7 +222,7 @@ class ControllerRobustness:
 
     @property
     def _on_mechanism(self) -> bool:
-        return "tail_max_abs_angle" in self.metrics
+        return self.coordinates is not None
 
     def _metric(self, metric) -> str:
         """``metric`` checked against the recorded metrics (``None``: the balance one)."""
@@ -288,15 +295,17 @@ class ControllerRobustness:
             The run's track half-length (``MonteCarlo.settings.track``).
         """
         f = self.finished
-        if self._on_mechanism:
-            masks = mechanism_failures(self.status, self.metrics,
-                                       MechanismExperiment(track=track))
+        criterion = Criterion(track=None if track == math.inf else track)
+        if self._on_mechanism:      # the same rule on the mechanism's coordinates
+            masks = failure_masks(self.status == STATUS_COMPLETED,
+                                  self.metrics["tail_max_abs_angle"],
+                                  self.metrics["max_abs_position"], self.metrics["end_speed"],
+                                  criterion_on(criterion, self.coordinates))
             return {k: int(np.sum(f & masks[k])) for k in ("diverged", "off track",
                                                            "not balanced", "not settled")}
         masks = failure_masks(self.status == STATUS_COMPLETED,
                               self.metrics["tail_max_abs_theta"], self.metrics["max_abs_x"],
-                              self.metrics["end_speed"],
-                              Criterion(track=None if track == math.inf else track))
+                              self.metrics["end_speed"], criterion)
         return {k: int(np.sum(f & masks[k])) for k in ("diverged", "off track",
                                                        "not balanced", "not settled")}
 
@@ -570,9 +579,7 @@ def _mechanism_monte_carlo(controllers, mech, n, sampling, scenario, track, exec
         raise ValueError(f"cache: the result cache keeps cart-pole sweeps; the {mech.name} "
                          "mechanism's rows are computed each time")
     sampling = _sampling(sampling)
-    experiment = mechanism_experiment(scenario)
-    if track is not None:
-        experiment = replace(experiment, track=track)
+    experiment = _mechanism_experiment(scenario, track)
     vary = check_mechanism_vary(mech, vary)
     s0 = experiment.initial_state(mech)
     samples = tuple(draw_mechanism_sample(mech, sampling.seed, i, spread=sampling.spread,
@@ -587,7 +594,8 @@ def _mechanism_monte_carlo(controllers, mech, n, sampling, scenario, track, exec
         results[name] = ControllerRobustness(
             name=name, success=success, finished=np.ones(n, dtype=bool), status=status,
             metrics=MappingProxyType(dict(metrics)), fused=False,
-            wall_time=time.perf_counter() - started, workers=1)
+            wall_time=time.perf_counter() - started, workers=1,
+            coordinates=coordinates_of(mech))
     return MonteCarlo(results=MappingProxyType(results), samples=samples, nominal=mech.params,
                       n=n, seed=sampling.seed, spread=sampling.spread,
                       distribution=sampling.distribution, settings=experiment, vary=vary)
@@ -601,7 +609,7 @@ def rerun_sample(controller_factory, plant, index, *, sampling=None, scenario=No
     ----------
     controller_factory : callable
         Factory ``plant -> Controller`` (designed on the nominal plant, as in the run).
-    plant : CartPole
+    plant : CartPole or Mechanism
         The nominal plant of the run.
     index : int
         The sample's index (>= 0).
@@ -611,8 +619,14 @@ def rerun_sample(controller_factory, plant, index, *, sampling=None, scenario=No
     Returns
     -------
     Trajectory
-        Judge it with :func:`is_success` (``track`` as in the run).
+        Judge it with :func:`is_success` (``track`` as in the run); on a mechanism, the
+        row's own run (:func:`analysis.robustness.mechanism_runs.mechanism_run`), judged with
+        :func:`analysis.evaluation.verdict.success` on ``coordinates_of(plant)`` and the
+        experiment's ``criterion``.
     """
+    if isinstance(plant, Mechanism):
+        return _mechanism_rerun(controller_factory, plant, index, sampling, scenario, track,
+                                vary)
     _check_common(plant)
     index = check_int("index", index, low=0)
     seed, spread, distribution, st, nominal, vary = _study(plant, sampling, scenario, track,
@@ -624,6 +638,27 @@ def rerun_sample(controller_factory, plant, index, *, sampling=None, scenario=No
                     sensor=_sample_sensor(s, st), seed=s.noise_seed,
                     loop=Loop(compute_delay=st.compute_delay, theta_limit=st.theta_limit),
                     record_info=False)
+
+
+def _mechanism_experiment(scenario, track):
+    """The experiment of a sweep on a mechanism, ``track`` overriding the scenario's."""
+    experiment = mechanism_experiment(scenario)
+    return experiment if track is None else replace(experiment, track=track)
+
+
+def _mechanism_rerun(controller_factory, mech, index, sampling, scenario, track, vary):
+    """:func:`rerun_sample` on a mechanism: the sample drawn and run as its row was."""
+    if not callable(controller_factory):
+        raise TypeError("controller_factory must be a factory plant -> Controller")
+    index = check_int("index", index, low=0)
+    sampling = _sampling(sampling)
+    experiment = _mechanism_experiment(scenario, track)
+    vary = check_mechanism_vary(mech, vary)
+    s0 = experiment.initial_state(mech)
+    sample = draw_mechanism_sample(mech, sampling.seed, index, spread=sampling.spread,
+                                   distribution=sampling.distribution, vary=vary)
+    return mechanism_run(controller_factory(mech), mech.with_params(**sample.params), s0,
+                         experiment)
 
 
 def _sample_sensor(sample, settings):
