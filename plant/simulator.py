@@ -326,6 +326,7 @@ class Simulator:
             self._kernel = plant.kernels(integrator).step
             self._angles = np.array([plant.state_index(a) for a in plant.angles], dtype=int)
             self._target_angles = plant.target[self._angles]
+            self._angle_names = tuple(plant.angles)
             self._n = plant.n_states
         else:
             self._args = np.array(p.kernel_args())
@@ -337,6 +338,7 @@ class Simulator:
         self._k = 0
         self._status = STATUS_COMPLETED
         self._u = 0.0
+        self._crossed = ""          # the angle whose limit the last mechanism step crossed
 
     # -- read-only description ---------------------------------------------------------
     @property
@@ -370,10 +372,27 @@ class Simulator:
         self._kernel(S[0], u, self._args, self._dt, S[1])
         if not np.all(np.abs(S[1]) <= _MAG):
             return STATUS_NONFINITE
-        if self._angles.size and np.max(np.abs(S[1, self._angles] - self._target_angles)) \
-                > self._theta_limit:
-            return STATUS_THETA_LIMIT
+        if self._angles.size:
+            dev = np.abs(S[1, self._angles] - self._target_angles)
+            worst = int(np.argmax(dev))
+            if dev[worst] > self._theta_limit:
+                self._crossed = self._angle_names[worst]
+                return STATUS_THETA_LIMIT
         return STATUS_COMPLETED
+
+    def describe(self, status: int) -> str:
+        """The words of a run-ending ``status`` on this plant: :data:`STATUS_MESSAGES`'s,
+        except that on a mechanism the angle limit names the angle that crossed it in the
+        last step (``"diverged: |theta2 - target| exceeded theta_limit"``).
+
+        Parameters
+        ----------
+        status : int
+            A code of :data:`STATUS_MESSAGES`.
+        """
+        if status == STATUS_THETA_LIMIT and self._mechanism and self._crossed:
+            return f"diverged: |{self._crossed} - target| exceeded theta_limit"
+        return STATUS_MESSAGES[status]
 
     @property
     def advance_arguments(self) -> tuple:
@@ -427,7 +446,7 @@ class Simulator:
     @property
     def message(self) -> str:
         """Why the run ended, or ``"completed"``."""
-        msg = STATUS_MESSAGES[self._status]
+        msg = self.describe(self._status)
         return msg if self.completed else f"{msg} at t = {self._k * self._dt:.6g} s"
 
     # -- stepping ----------------------------------------------------------------------
@@ -439,6 +458,7 @@ class Simulator:
         self._k = 0
         self._status = STATUS_COMPLETED
         self._u = 0.0
+        self._crossed = ""
         return self._S[0].copy()
 
     def saturate(self, u: float) -> float:

@@ -86,3 +86,56 @@ def test_simulator_refuses_bad_input():
         sim.step(math.inf)
     with pytest.raises(TypeError):
         Simulator("plant")
+
+
+@pytest.mark.parametrize("start", [(0.0, 0.0, 0.05, 0.0, -0.3, 0.0),
+                                   (0.0, 0.0, 0.3, 0.0, 0.0, 0.0)])
+def test_a_mechanisms_run_ends_naming_the_angle_that_crossed_the_limit(start):
+    """Uncontrolled, the double pendulum falls; the run ends at the first step where an
+    angle is further than theta_limit from its target (found here by stepping the
+    mechanism's own derivative with RK4), and the message names that angle; simulate's
+    trajectory says the same."""
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole()
+    dt, limit = 1e-3, 0.5
+    s, k = np.array(start), 0
+    while True:
+        k1 = mech.derivative(s, 0.0)
+        k2 = mech.derivative(s + dt / 2 * k1, 0.0)
+        k3 = mech.derivative(s + dt / 2 * k2, 0.0)
+        k4 = mech.derivative(s + dt * k3, 0.0)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k += 1
+        dev = {"theta1": abs(s[2]), "theta2": abs(s[4])}
+        if max(dev.values()) > limit:
+            break
+    crossed = max(dev, key=dev.get)
+    sim = Simulator(mech, dt, "rk4", theta_limit=limit)
+    sim.reset(start)
+    while sim.completed:
+        sim.step(0.0)
+    assert sim.steps == k and sim.status == 2
+    assert sim.message == (f"diverged: |{crossed} - target| exceeded theta_limit at "
+                           f"t = {k * dt:.6g} s")
+    from plant.simulator import Loop
+
+    class Zero:
+        dt = None
+
+        def reset(self):
+            pass
+
+        def __call__(self, t, y):
+            return 0.0
+
+    tr = simulate(mech, Zero(), start, 5.0, dt, "rk4", loop=Loop(theta_limit=limit))
+    assert not tr.completed and tr.message == sim.message
+
+
+def test_the_cart_poles_run_ending_message_is_unchanged():
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4", theta_limit=0.2)
+    sim.reset([0, 0, 0.19, 0])
+    while sim.completed:
+        sim.step(0.0)
+    assert sim.message.startswith("diverged: |theta| exceeded theta_limit at t = ")

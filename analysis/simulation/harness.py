@@ -33,7 +33,7 @@ import numpy as np
 
 from plant import FULL_STATE, Sensor
 from plant.sensors import STATE_NAMES, DelayLine, check_sensor, missing_outputs
-from plant.simulator import (MEASURED, STATUS_BAD_FORCE, STATUS_COMPLETED, STATUS_MESSAGES,
+from plant.simulator import (MEASURED, STATUS_BAD_FORCE, STATUS_COMPLETED,
                              STATUS_NONFINITE, CommandQueue, Loop, Simulator, advance_packed,
                              check_integrator, compiled_entry, hold_steps)
 from plant.validation import (check_bool, check_mapping, check_number, check_positive,
@@ -306,7 +306,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
         info_arrays = {key: per_step[:, c] for c, key in enumerate(keys)}
     info_arrays["u_cmd"] = UC[:m]
     info_arrays["disturbance"] = D[:m]
-    msg = STATUS_MESSAGES[status]
+    msg = sim.describe(status)
     if status:
         msg += f" at t = {m * dt:.6g} s"
     meta = {"integrator": integrator, "plant": plant.name, "rollout_status": status,
