@@ -60,10 +60,10 @@ Any mechanism
 -------------
 ``preset`` may be a :class:`plant.Mechanism` (e.g. ``plant.mechanisms.furuta()``), through
 the same plant protocol: the action is its input (``input_name``, within its
-``force_limit``, or ``action_bound`` for an unlimited one), the observation its full state
-named by its ``state_names`` (a sensor that measures a mechanism's outputs by name is
-:mod:`plant.sensors`' to offer; until then the env observes the whole state and refuses
-another sensor), the default integrator ``"rk4"`` (the paper's scheme is the cart-pole's
+``force_limit``, or ``action_bound`` for an unlimited one), the observation what the sensor
+measures of it by its ``state_names`` (:func:`plant.sensors.check_sensor` with the plant:
+the full state by default, ``Sensor.encoders(mechanism)`` for its quantised coordinates),
+the default integrator ``"rk4"`` (the paper's scheme is the cart-pole's
 own), the reset draws about its :attr:`~plant.Mechanism.target`, the ``"paper"`` reward is
 ``-sum`` over the plant steps of the squared deviations of every angle from its target
 (wrapped to ``[-pi, pi)``; :func:`angle_step_cost`), ``theta_threshold`` bounds every angle's
@@ -99,7 +99,7 @@ from plant.model import CartPole
 from plant.params import PlantParams, preset as _preset
 from plant.mechanisms.lagrangian import Mechanism
 from plant.render import CartPoleCanvas, LinkCanvas
-from plant.sensors import FULL_STATE, STATE_NAMES, DelayLine, Sensor, check_sensor
+from plant.sensors import FULL_STATE, DelayLine, Sensor, check_sensor
 from plant.simulator import (STATUS_COMPLETED, STATUS_NONFINITE, Simulator, advance,
                              compiled_entry, hold_steps)
 from plant.validation import (check_bool, check_int, check_positive, check_real,
@@ -264,12 +264,9 @@ def _plant(preset):
                     f"got {type(preset).__name__}")
 
 
-def _mechanism_options(plant, sensor, episode) -> tuple:
+def _mechanism_options(plant, episode) -> tuple:
     """What a mechanism's env needs and cannot take, as one-line errors; returns
     ``(action bound, reset noise per state)``."""
-    if sensor is not FULL_STATE:
-        raise ValueError(f"sensor: the env on the {plant.name} mechanism observes its full "
-                         f"state ({', '.join(plant.state_names)}); pass plant.FULL_STATE")
     bound = plant.force_limit if episode.action_bound is None else episode.action_bound
     if not math.isfinite(bound):
         raise ValueError(f"action_bound: the {plant.name} mechanism's input is unlimited; "
@@ -341,8 +338,10 @@ class CartPoleLagrangianEnv(gym.Env):
     truncated   after ``max_episode_steps`` env steps.
     ==========  ==================================================================
 
-    On a :class:`plant.Mechanism` the action is its input and the observation its full
-    state (:attr:`observation_names` = its ``state_names``); see the module notes.
+    On a :class:`plant.Mechanism` the action is its input and the observation what
+    ``sensor`` measures of it, by its ``state_names`` (the full state by default,
+    ``Sensor.encoders(mechanism)`` for its coordinates; :attr:`observation_names`); see the
+    module notes.
 
     Parameters
     ----------
@@ -358,7 +357,8 @@ class CartPoleLagrangianEnv(gym.Env):
         The plant's update scheme; ``None``: ``"paper"`` for the cart-pole, ``"rk4"`` for a
         mechanism.
     sensor : Sensor
-        What the observation is (default :data:`plant.FULL_STATE`). Noise is drawn from
+        What the observation is (default :data:`plant.FULL_STATE`), as it measures the
+        plant (:meth:`plant.Sensor.on`: outputs by the plant's state names). Noise is drawn from
         the env's ``np_random``; a delay is honoured in whole plant steps (the initial
         state before it), kept in a ring buffer bounded by the episode's length.
     episode : EpisodeSettings or None
@@ -405,7 +405,7 @@ class CartPoleLagrangianEnv(gym.Env):
         self.plant = plant
         mech = self._mechanism = isinstance(plant, Mechanism)
         if mech:
-            bound, noise = _mechanism_options(plant, sensor, episode)
+            bound, noise = _mechanism_options(plant, episode)
             self._angle_index = [plant.state_index(a) for a in plant.angles]
             self._position_index = [plant.state_index(c) for c in plant.positions]
             self._target = plant.target
@@ -415,8 +415,9 @@ class CartPoleLagrangianEnv(gym.Env):
         if integrator is None:
             integrator = "rk4" if mech else "paper"
         self._sim = Simulator(plant, self.dt, integrator)
-        self.sensor = check_sensor(sensor, self.dt)
-        self._index = list(range(plant.n_states)) if mech else list(sensor.index)
+        # the sensor as it measures this plant (the cart-pole's own sensors are themselves)
+        sensor = self.sensor = check_sensor(sensor, self.dt, plant=plant)
+        self._index = list(sensor.index)
         self._passthrough = sensor.passthrough
         self.x_threshold = episode.x_threshold
         self.theta_threshold = episode.theta_threshold
@@ -454,11 +455,9 @@ class CartPoleLagrangianEnv(gym.Env):
     # -- description ---------------------------------------------------------------------
     @property
     def observation_names(self) -> tuple:
-        """Names of the observation's entries (the sensor's outputs, in state order; a
-        mechanism's ``state_names``)."""
-        if self._mechanism:
-            return tuple(self.plant.state_names)
-        return tuple(STATE_NAMES[i] for i in self.sensor.index)
+        """Names of the observation's entries (the sensor's outputs, in the order of the
+        plant's ``state_names``)."""
+        return tuple(self.sensor.state_names[i] for i in self.sensor.index)
 
     @property
     def simulator(self) -> Simulator:

@@ -473,3 +473,32 @@ def test_delayed_ring_buffer_equals_a_plain_history():
         truth.append(info["state"])
         assert np.array_equal(obs, truth[max(0, len(truth) - 1 - n_delay)]), k
     assert env._line.ring.shape == (n_delay + 1, 4)
+
+
+def test_env_on_a_mechanism_observes_through_its_encoders():
+    """The double pendulum seen by its encoders: the observation is (x, theta1, theta2) of
+    the true state, each rounded to its encoder's quantum (computed here), no velocity; the
+    env is a valid Gymnasium env."""
+    from gymnasium.utils.env_checker import check_env
+
+    from plant.mechanisms import double_cart_pole
+    from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION
+
+    mech = double_cart_pole()
+    episode = EpisodeSettings(action_bound=20.0, max_episode_steps=30)
+    env = CartPoleLagrangianEnv(mech, control_dt=0.01, sensor=Sensor.encoders(mech),
+                                episode=episode)
+    assert env.observation_names == ("x", "theta1", "theta2")
+    assert env.observation_space.shape == (3,)
+    q = np.array([CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION])
+    obs, _ = env.reset(options={"state": [0.01, 0.0, 0.0123, 0.0, -0.02, 0.0]})
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        s = env.state
+        np.testing.assert_array_equal(obs, q * np.round(s[[0, 2, 4]] / q))
+        assert np.all(np.abs(obs - s[[0, 2, 4]]) <= q / 2)
+        obs, _, terminated, truncated, _ = env.step(rng.uniform(-1.0, 1.0, 1))
+        if terminated or truncated:
+            break
+    check_env(CartPoleLagrangianEnv(mech, sensor=Sensor.encoders(mech), episode=episode),
+              skip_render_check=True)
