@@ -112,3 +112,42 @@ def test_bad_filter_arguments():
     with pytest.raises(ValueError, match="disturbance"):
         MPC(PLANT, settings=MPCSettings(offset_free=True))(0.0, [0.0, 0.0, 0.0, 0.0, math.nan])
     assert default_disturbance_variance(PLANT) == pytest.approx((0.1 * 10 * 9.8) ** 2)
+
+
+def test_on_the_double_pendulum_a_constant_push_leaves_no_cart_offset():
+    """A constant 5 N push on the double pendulum's cart. The plain MPC (exact state) comes
+    to rest at its exact rest point: the links upright and the cart where the MPC's own
+    command cancels the push, MPC(x*, 0, ..., 0) = -5 N, solved here by root finding on
+    the controller alone; it is 5 cm off. The offset-free MPC, from the encoders
+    (Sensor.encoders, its default), estimates the push and holds the cart at the target
+    (0) to within the encoders' limit cycle of a few millimetres, and both links upright."""
+    from scipy.optimize import brentq
+
+    from plant import Sensor
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole()
+    push = 5.0
+    s0 = [0.0, 0.0, 0.02, 0.0, -0.02, 0.0]
+    loop = Loop(disturbance=lambda t: push)
+    plain = MPC(mech, dt=0.02, horizon=20)
+
+    def command_at_rest(x):
+        plain.reset()
+        return plain(0.0, [x, 0.0, 0.0, 0.0, 0.0, 0.0]) + push
+
+    x_rest = brentq(command_at_rest, 0.0, 0.5, xtol=1e-12)
+    assert x_rest > 0.04
+    tr = simulate(mech, plain, s0, 10.0, 1e-3, "rk4", loop=loop)
+    assert tr.completed
+    np.testing.assert_allclose(tr.s[-1], [x_rest, 0, 0, 0, 0, 0], atol=1e-5)
+
+    of = OffsetFreeMPC(mech, horizon=20)
+    assert of.sensor == Sensor.encoders(mech) and of.reads == ("x", "theta1", "theta2")
+    tr = simulate(mech, of, s0, 10.0, 1e-3, "rk4", sensor=of.sensor, loop=loop)
+    assert tr.completed
+    last = tr.s[-2000:]                       # the closing 2 s
+    assert np.max(np.abs(last[:, 0])) < 0.2 * x_rest
+    assert abs(np.mean(last[:, 0])) < 0.1 * x_rest
+    assert np.max(np.abs(last[:, [2, 4]])) < 0.01
+    assert of.disturbance == pytest.approx(push, rel=0.1)

@@ -7,7 +7,10 @@ theta, theta_dot, d]`` from the measurement (by default the encoders, x and
 theta) and the force commanded at the previous sample, and the MPC plans with the
 disturbance estimate ``d`` as a parameter of its NLP (:class:`controllers.MPC`,
 ``offset_free``). Both use the plant's own CasADi step, with ``d`` added to the force; there
-is no second model.
+is no second model. On a :class:`plant.Mechanism` the same holds with its state and ``d``
+added to its input (the filter reads ``Sensor.encoders(mechanism)`` by default): the double
+pendulum under a constant push on its cart holds the cart at its target, where the plain
+MPC comes to rest off it (tests/test_offset_free.py).
 
 Why it removes the offset: a constant force ``d_true`` on the cart, or a model error that a
 force can stand for (a heavier rod, more dry friction than designed for), makes the filter's
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from plant import ENCODERS
+from plant import Sensor
 
 from controllers.estimators.ekf import EKFSettings, ExtendedKalmanFilter
 from controllers.mpc.controller import MPC, MPCSettings, prediction_substeps
@@ -43,8 +46,9 @@ class OffsetFreeMPC(Observed):
     plant : CartPole or Mechanism
         The design model of both parts; a plant the filter (and its ``sensor``) cannot take
         is refused by the filter, which is built first, before the NLP.
-    sensor : plant.Sensor
-        What the filter reads; default :data:`plant.ENCODERS`.
+    sensor : plant.Sensor or None
+        What the filter reads; default ``Sensor.encoders(plant)``, the plant's encoders
+        (:data:`plant.ENCODERS` on the cart-pole: its x and theta).
     dt : float
         Sample time (s) of both, > 0; default :data:`OFFSET_FREE_DT`.
     QN, RN : as in :class:`~controllers.ExtendedKalmanFilter`
@@ -69,8 +73,10 @@ class OffsetFreeMPC(Observed):
     (('x', 'theta'), 0.02, True)
     """
 
-    def __init__(self, plant, sensor=ENCODERS, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
+    def __init__(self, plant, sensor=None, dt=OFFSET_FREE_DT, *, QN=None, RN=None,
                  QD=None, **mpc_options):
+        if sensor is None:
+            sensor = Sensor.encoders(plant)
         settings = mpc_options.pop("settings", None)
         if settings is None:
             settings = MPCSettings()
@@ -83,13 +89,15 @@ class OffsetFreeMPC(Observed):
             substeps=prediction_substeps(dt, settings.substeps), disturbance=True, QD=QD))
         mpc = MPC(plant, dt=dt, settings=replace(settings, offset_free=True), **mpc_options)
         super().__init__(mpc, ekf)
+        # the estimate's last entry, after the plant's states (xhat[4] on the cart-pole)
+        self._disturbance_key = f"xhat[{len(plant.state_names)}]"
 
     sensor = property(lambda self: self._est.sensor, doc="The sensor the filter reads.")
 
     @property
     def disturbance(self) -> float:
-        """The current disturbance estimate (N)."""
-        return float(self._info.get("xhat[4]", 0.0))
+        """The current disturbance estimate (N; on a mechanism in its input's units)."""
+        return float(self._info.get(self._disturbance_key, 0.0))
 
     def __repr__(self) -> str:
         return f"OffsetFreeMPC({self._ctrl!r}, reads={self.reads})"
