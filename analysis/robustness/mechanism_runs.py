@@ -208,6 +208,6 @@ def mechanism_rows(controller, plants, s0s, experiment: MechanismExperiment) -> 
         metrics["max_abs_position"][i] = got["max_abs_x"] if coords.positions else 0.0
         metrics["peak_input"][i] = float(np.max(np.abs(traj.u))) if traj.u.size else 0.0
         if traj.completed:          # a diverged run has no closing window: inf, as before
-            metrics["tail_max_abs_angle"][i] = got["tail"] if coords.angles else 0.0
+            metrics["tail_max_abs_angle"][i] = got["tail"]
             metrics["end_speed"][i] = got["end_speed"]
     return ok, status, metrics
