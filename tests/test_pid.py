@@ -478,3 +478,169 @@ def test_one_finite_limit_is_enough_for_anti_windup_and_compensation_keeps_the_l
     assert pid.update(1000.0) == 100.0
     assert pid.update(50.0) == 80.0
     assert pid.update(-1000.0) == -100.0
+
+
+# -- the seams other modules call: linear loop, coefficients, compiled law, options, repr ------
+def _poly(coeffs, s):
+    """A polynomial, highest power first, at ``s`` (Horner by hand, no numpy)."""
+    out = 0.0
+    for c in coeffs:
+        out = out * s + c
+    return out
+
+
+@pytest.mark.parametrize("n_filter", [None, 40.0])
+@pytest.mark.parametrize("integral", [True, False])
+def test_pid_coefficients_are_the_controllers_transfer_function(n_filter, integral):
+    """``C(s) = Kp + Ki/s + Kd s`` (or ``Kd N s / (s + N)``) evaluated directly at points
+    of the complex plane equals the ratio of the coefficient lists there."""
+    from controllers.pid import pid_coefficients
+
+    kp, ki, kd = -3.0, (-7.0 if integral else 0.0), -0.5
+    num, den = pid_coefficients(kp, ki, kd, n_filter, integral)
+    for s in (0.3 + 2.0j, -1.5 + 0.7j, 5.0j, 11.0 - 3.0j):
+        deriv = kd * s if n_filter is None else kd * n_filter * s / (s + n_filter)
+        direct = kp + (ki / s if integral else 0.0) + deriv
+        assert _poly(num, s) / _poly(den, s) == pytest.approx(direct, rel=1e-13)
+    # the degrees: an integrator adds a pole at 0, the filter a pole at -N
+    assert len(den) - 1 == int(integral) + (n_filter is not None)
+    assert _poly(den, 0.0) == (0.0 if integral else (1.0 if n_filter is None else n_filter))
+
+
+def test_pid_coefficients_by_hand():
+    """Kd s^2 + Kp s + Ki over s; filtered: (Kp + Kd N) s^2 + (Kp N + Ki) s + Ki N over
+    s^2 + N s (the sum over the common denominator, written out)."""
+    from controllers.pid import pid_coefficients
+
+    assert pid_coefficients(2.0, 3.0, 5.0, None, True) == ([5.0, 2.0, 3.0], [1.0, 0.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, None, False) == ([5.0, 2.0], [1.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, 10.0, True) == ([52.0, 23.0, 30.0],
+                                                           [1.0, 10.0, 0.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, 10.0, False) == ([52.0, 20.0], [1.0, 10.0])
+
+
+def test_the_linear_loop_is_the_pid_on_its_measured_state():
+    """The paper's PID: ``C(s) = (-100 s^2 - 200 s - 20) / s`` on theta; the filter N = 50
+    gives ``(-200 - 5000) s^2 + (-10000 - 20) s - 1000`` over ``s^2 + 50 s``; the loop's
+    own override of the filter wins; a zero leading coefficient is trimmed."""
+    loop = PID(-200.0, -20.0, -100.0).linear_loop()
+    np.testing.assert_array_equal(loop.num, [-100.0, -200.0, -20.0])
+    np.testing.assert_array_equal(loop.den, [1.0, 0.0])
+    assert loop.measured_index == 2
+    assert loop.label == "PID(kp=-200, ki=-20, kd=-100) on theta"
+    filt = PID(-200.0, -20.0, -100.0).linear_loop(derivative_filter=50.0)
+    np.testing.assert_array_equal(filt.num, [-5200.0, -10020.0, -1000.0])
+    np.testing.assert_array_equal(filt.den, [1.0, 50.0, 0.0])
+    assert filt.label == "PID(kp=-200, ki=-20, kd=-100, N=50) on theta"
+    own = PID(-200.0, -20.0, -100.0, derivative_filter=50.0)
+    np.testing.assert_array_equal(own.linear_loop().num, filt.num)
+    np.testing.assert_array_equal(own.linear_loop(derivative_filter=10.0).den, [1.0, 10.0, 0.0])
+    # no derivative: no filter pole, whatever filter is asked for
+    pi_loop = make_pid(2.0, 3.0, 0.0, measured_index=0, wrap=False).linear_loop(
+        derivative_filter=50.0)
+    np.testing.assert_array_equal(pi_loop.num, [2.0, 3.0])
+    np.testing.assert_array_equal(pi_loop.den, [1.0, 0.0])
+    assert pi_loop.measured_index == 0 and pi_loop.label == "PID(kp=2, ki=3, kd=0) on x"
+    # P alone on theta_dot: a constant; a pure I: the leading zeros trimmed to [Ki]
+    p_loop = make_pid(4.0, 0.0, 0.0, measured_index=3).linear_loop()
+    np.testing.assert_array_equal(p_loop.num, [4.0])
+    np.testing.assert_array_equal(p_loop.den, [1.0])
+    assert p_loop.label.endswith(" on theta_dot")
+    i_loop = PID(0.0, 3.0, 0.0).linear_loop()
+    np.testing.assert_array_equal(i_loop.num, [3.0])
+    np.testing.assert_array_equal(i_loop.den, [1.0, 0.0])
+    zero = PID(0.0, 0.0, 0.0).linear_loop()
+    np.testing.assert_array_equal(zero.num, [0.0])
+    assert zero.label == "PID(kp=0, ki=0, kd=0) on theta"
+    assert make_pid(1.0, 0.0, 0.0, measured_index=1).linear_loop().label.endswith(" on x_dot")
+    with pytest.raises(ValueError, match="^derivative_filter must be > 0"):
+        PID(1.0, 0.0, 1.0).linear_loop(derivative_filter=-1.0)
+
+
+def test_kernel_options_are_the_laws_arguments_after_the_gains():
+    """(dt, N, low, high, anti-windup code, kb, derivative code) in pid_law's order: codes
+    by their position in ANTI_WINDUP and DERIVATIVE_ON, inf for an unfiltered derivative."""
+    pid = make_pid(1.0, 2.0, 3.0, dt=0.01, output_limits=(-5.0, 6.0), derivative_filter=40.0,
+                   anti_windup="clamp", tracking_gain=0.5, derivative_on="measurement")
+    assert pid.kernel_options() == (0.01, 40.0, -5.0, 6.0, 1, 0.5, 1)
+    plain = PID(1.0, 2.0, 3.0)
+    assert plain.kernel_options() == (0.001, math.inf, -math.inf, math.inf, 0,
+                                      plain.tracking_gain, 0)
+    bc = make_pid(1.0, 2.0, 0.0, output_limits=(None, 1.0), anti_windup="back-calculation",
+                  tracking_gain=3.0)
+    assert bc.kernel_options()[4:] == (2, 3.0, 0)
+    with pytest.raises(ValueError, match=r"^friction_compensation: the plain PID options do not "
+                                         r"describe this PID; use compiled_law\(\)$"):
+        PID(1.0, 0.0, 0.0, friction_compensation=10.0).kernel_options()
+
+
+def test_the_compiled_law_carries_the_pids_settings_by_name():
+    """The options named by LAW_OPTIONS hold the PID's settings as given, the law's limits
+    shrunk by the compensated force (limits +-100 N, c = 30 N: +-70 N), and one call of the
+    law gives the hand-computed first command."""
+    from controllers.pid import LAW_MEMORY, LAW_OPTIONS, pid_rollout_law
+
+    pid = make_pid(-20.0, -4.0, -2.0, dt=0.01, output_limits=(-100.0, 100.0),
+                   derivative_filter=25.0, anti_windup="back-calculation", tracking_gain=7.0,
+                   derivative_on="measurement", setpoint=0.05, measured_index=2, wrap=False,
+                   friction_compensation=30.0)
+    law = pid.compiled_law()
+    assert law.law is pid_rollout_law and law.memory_size == LAW_MEMORY == 10
+    assert law.sample_time == 0.01
+    assert tuple(law.gains) == (-20.0, -4.0, -2.0, 7.0)
+    got = dict(zip(LAW_OPTIONS, law.options))
+    assert len(law.options) == len(LAW_OPTIONS)
+    assert got == {"dt": 0.01, "n_filter": 25.0, "low": -70.0, "high": 70.0,
+                   "anti_windup": 2.0, "derivative_on": 1.0, "setpoint": 0.05,
+                   "measured_index": 2.0, "wrap": 0.0, "friction_force": 30.0,
+                   "friction_model": got["friction_model"], "stiction_velocity":
+                   got["stiction_velocity"]}
+    assert any(src.endswith("pid.py") for src in law.sources)
+    assert any(src.endswith("friction.py") for src in law.sources)
+    # first sample at theta = 0.15: e = 0.1, P = -2, I = -4 * 0.01 * 0.1 = -0.004, no D on
+    # the first measurement; -2.004 N wanted net, plus the 30 N dead zone against it
+    u, mem = law.law(0.0, 0.0, 0.0, 0.15, 0.0, tuple(law.gains), tuple(law.options),
+                     (0.0,) * LAW_MEMORY)
+    assert u == pytest.approx(-32.004, rel=1e-14)
+    assert mem[0] == pytest.approx(0.001, rel=1e-14) and mem[1] == pytest.approx(0.1)
+    assert mem[6:] == pytest.approx((-2.0, -0.004, 0.0, -2.004), rel=1e-14)
+    plain = PID(1.0, 0.0, 0.0).compiled_law()
+    assert dict(zip(LAW_OPTIONS, plain.options))["wrap"] == 1.0
+    assert dict(zip(LAW_OPTIONS, plain.options))["friction_force"] == 0.0
+
+
+def test_repr_names_the_gains_the_step_and_the_compensation():
+    assert repr(PID(-200.0, -20.0, -100.0)) == "PID(kp=-200.0, ki=-20.0, kd=-100.0, dt=0.001)"
+    assert repr(PID(1, 2, 3, dt=0.01, friction_compensation=29.4)) == \
+        "PID(kp=1.0, ki=2.0, kd=3.0, dt=0.01, friction_compensation=29.4)"
+
+
+def test_last_info_is_a_live_copyable_view_of_five_floats():
+    """``len`` 5, the repr of a read-only mapping, and a copy (deepcopy, pickle) whose view
+    reads the copy's own state, not the original's."""
+    import copy
+    import pickle
+
+    pid = PID(2.0, 0.0, 0.0)
+    pid.update(0.25)
+    info = pid.last_info
+    assert len(info) == 5 and list(info) == ["error", "p", "i", "d", "u_unsat"]
+    assert repr(info) == ("mappingproxy({'error': 0.25, 'p': 0.5, 'i': 0.0, 'd': 0.0, "
+                          "'u_unsat': 0.5})")
+    for twin in (copy.deepcopy(pid), pickle.loads(pickle.dumps(pid))):
+        twin.update(1.0)
+        assert twin.last_info["p"] == 2.0 and twin.last_info.values()[1] == 2.0
+        assert pid.last_info["p"] == 0.5 and pid.last_info.values()[1] == 0.5
+
+
+def test_the_configuration_properties():
+    """What the PID was given, read back: the friction force, the kernels' filter value."""
+    pid = PID(1.0, 0.0, 1.0, derivative_filter=30.0, friction_compensation=12.5)
+    assert pid.friction_compensation == 12.5 and pid.kernel_filter == 30.0
+    plain = PID(1.0, 0.0, 1.0)
+    assert plain.friction_compensation == 0.0 and plain.kernel_filter == math.inf
+    assert plain.derivative_filter is None and plain.derivative_on == "error"
+    assert plain.anti_windup == "none" and plain.tracking_gain_is_default
+    assert not make_pid(1.0, 1.0, 0.0, tracking_gain=1.0).tracking_gain_is_default
+    assert plain.reads == ("theta",)
+    assert make_pid(1.0, 0.0, 0.0, measured_index=0).reads == ("x",)
