@@ -2,7 +2,8 @@
 
 Runs every case for ``--examples`` generated calls (default: each case's own test budget
 times ``--scale``) and prints a table of outcomes: clear errors (``ValueError``/``TypeError``
-naming an argument), other exceptions, hangs (no return within the time bound), silent
+naming an argument), other exceptions, hangs (no return within ``TIME_BOUND`` seconds of
+wall-clock time: a measurement of this machine, which the tests do not make), silent
 non-finite results, and successful calls; then one example of each bad outcome.
 
 Run: ``python benchmarks/fuzz_report.py [--scale 1] [--case NAME] [--examples N]``.
@@ -18,7 +19,7 @@ from collections import Counter
 from hypothesis import HealthCheck, given, settings
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from tests.test_fuzz import CASES, classify, warm_up  # noqa: E402  (the tests' cases)
+from tests.test_fuzz import CASES, TIME_BOUND, classify, warm_up  # noqa: E402
 
 OUTCOMES = ("clear", "other", "hang", "nonfinite", "ok")
 HEADER = ("function", "calls", "clear errors", "other exceptions", "hangs",
@@ -33,7 +34,7 @@ def run_case(case, n_examples):
               suppress_health_check=list(HealthCheck))
     @given(kwargs=case.strategy)
     def probe(kwargs):
-        outcome, detail = classify(case, kwargs)
+        outcome, detail = classify(case, kwargs, TIME_BOUND)
         counts[outcome] += 1
         if outcome not in ("ok", "clear") and outcome not in first:
             first[outcome] = f"{case.name}(**{kwargs!r}): {detail}"

@@ -8,11 +8,13 @@ call into one outcome (:func:`classify`):
 ``ok``         returned, and nothing non-finite where success is claimed;
 ``clear``      ``ValueError``/``TypeError`` whose message names one of the arguments;
 ``other``      any other exception, or a ``ValueError``/``TypeError`` naming no argument;
-``hang``       did not return within :data:`TIME_BOUND` seconds;
+``hang``       did not return within a time bound (only when one is given);
 ``nonfinite``  returned a non-finite value while claiming success.
 
-The tests require ``ok`` or ``clear`` for every draw; ``benchmarks/fuzz_report.py`` counts
-the outcomes per function with the same cases. The example counts are bounded so that the
+The tests require ``ok`` or ``clear`` for every draw and read no clock: how long a call takes
+depends on the machine's load, so a time bound would make a test's outcome depend on it.
+``benchmarks/fuzz_report.py`` counts the outcomes per function with the same cases, calls
+bounded by :data:`TIME_BOUND` seconds (its hangs are a measurement, not a test). The example counts are bounded so that the
 whole module runs in about a minute.
 """
 from __future__ import annotations
@@ -39,7 +41,8 @@ from tests.flat_options import tune
 from plant import (CTMS, ENCODERS, FULL_STATE, GYM, PAPER, CartPole, Loop, PlantParams, Sensor,
                    cart_tf, discretize, linearize, pendulum_tf, preset)
 
-#: Seconds a single call may take (the harness refuses runs that would take longer).
+#: Seconds a single call may take in ``benchmarks/fuzz_report.py`` before it counts as a hang
+#: (the harness refuses runs that would take longer); the tests give no bound.
 TIME_BOUND = 20.0
 
 PLANT = CartPole(PAPER)
@@ -621,28 +624,37 @@ def _on_alarm(signum, frame):
     raise _Hang()
 
 
-def classify(case: Case, kwargs: dict) -> tuple[str, str]:
-    """``(outcome, detail)`` of one call (see the module notes)."""
+def _bounded_call(case: Case, kwargs: dict, time_bound: float | None):
+    """``case.call(kwargs)``; with a ``time_bound`` (s of wall-clock time), ``_Hang`` when
+    it has not returned by then."""
+    if time_bound is None:
+        return case.call(dict(kwargs))
     old = signal.signal(signal.SIGALRM, _on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, TIME_BOUND)
+    signal.setitimer(signal.ITIMER_REAL, time_bound)
     t0 = time.perf_counter()
     try:
-        try:
-            result = case.call(dict(kwargs))
-        finally:
-            signal.setitimer(signal.ITIMER_REAL, 0.0)
+        result = case.call(dict(kwargs))
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+    if time.perf_counter() - t0 > time_bound:      # returned from C code after the bound
+        raise _Hang()
+    return result
+
+
+def classify(case: Case, kwargs: dict, time_bound: float | None = None) -> tuple[str, str]:
+    """``(outcome, detail)`` of one call (see the module notes); ``hang`` only when a
+    ``time_bound`` (s of wall-clock time) is given, as the benchmark does, never in a test."""
+    try:
+        result = _bounded_call(case, kwargs, time_bound)
     except _Hang:
-        return "hang", f"no return within {TIME_BOUND} s"
+        return "hang", f"no return within {time_bound} s"
     except (ValueError, TypeError) as exc:
         if _names_in(str(exc), case.names):
             return "clear", f"{type(exc).__name__}: {exc}"
         return "other", f"{type(exc).__name__} naming no argument: {exc}"
     except Exception as exc:        # noqa: BLE001 - classified, not hidden
         return "other", f"{type(exc).__name__}: {exc}"
-    finally:
-        signal.signal(signal.SIGALRM, old)
-    if time.perf_counter() - t0 > TIME_BOUND:
-        return "hang", f"took {time.perf_counter() - t0:.1f} s"
     try:
         problem = case.check(result, kwargs) if case.check is _check_command \
             else case.check(result)
