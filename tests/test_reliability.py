@@ -194,26 +194,38 @@ def test_chunked_batch_equals_one_call(monkeypatch):
 
 
 @pytest.mark.slow
-def test_ctrl_c_interrupts_a_long_batch_between_chunks():
+def test_ctrl_c_interrupts_a_long_batch_between_chunks(monkeypatch):
     """64 rollouts of the longest allowed run would take many seconds; Ctrl-C is seen
-    after the current chunk (one rollout here)."""
+    after the current chunk (one rollout here).
+
+    The interrupt comes from the process's own CPU-time clock (``ITIMER_PROF``), armed when
+    the kernels are looked up just before the loop: 0.3 s of this process's CPU is well
+    inside the first chunk's 10^7 steps on any machine, and the machine's load does not
+    move it (a wall-clock timer would land before the loop on a busy machine)."""
     seen = []
 
     def raise_interrupt(signum, frame):
         seen.append((frame.f_code.co_name, dict(frame.f_locals)))
         raise KeyboardInterrupt
 
+    real_kernels = batch_module.kernels
+
+    def arming_kernels(*args, **kwargs):
+        found = real_kernels(*args, **kwargs)
+        signal.setitimer(signal.ITIMER_PROF, 0.3)
+        return found
+
     simulate_pid_batch(PLANT, [-200, -20, -100], S0, 0.01,
                        settings=BatchSettings(record=False, parallel=False))
-    old = signal.signal(signal.SIGALRM, raise_interrupt)
+    monkeypatch.setattr(batch_module, "kernels", arming_kernels)
+    old = signal.signal(signal.SIGPROF, raise_interrupt)
     try:
-        signal.setitimer(signal.ITIMER_REAL, 0.3)
         with pytest.raises(KeyboardInterrupt):
             simulate_pid_batch(PLANT, np.tile([-200, -20, -100], (64, 1)), S0, MAX_STEPS * 1e-3,
                                settings=BatchSettings(record=False, parallel=False))
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0.0)
+        signal.signal(signal.SIGPROF, old)
     # seen between two chunks of the batch's loop, with rows left to run (not at its end)
     (where, local), = seen
     assert where == "rollout_law"
@@ -506,19 +518,43 @@ def _wait_for_handlers(p, timeout=60.0):
         time.sleep(0.005)
 
 
+STARTING_COMMAND = """
+import sys, time
+import reports.cli as cli
+
+class SlowImport:
+    # the first subcommand's import takes a minute (numba's, scipy's and matplotlib's first
+    # imports are where a start-up spends its time): it says so, then the signal comes
+    def find_spec(self, name, path=None, target=None):
+        if name.startswith("reports.cli."):
+            sys.meta_path.remove(self)
+            print("importing", name, flush=True)
+            time.sleep(60)
+        return None
+
+sys.meta_path.insert(0, SlowImport())
+sys.argv = ["cartpole", "simulate", "--t-final", "0.05"]
+sys.exit(cli.main())
+"""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_during_start_up_is_one_line(sig, code):
-    p = _cli(["simulate", "--t-final", "0.05"])
-    _wait_for_handlers(p)
-    time.sleep(0.05)                    # now importing numba, scipy and matplotlib
+    """A signal while the command imports its modules, after main() installed its handlers:
+    the import blocks until the signal (the command says when it is importing), so the signal
+    always arrives during start-up, whatever the machine's load."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    p = subprocess.Popen([sys.executable, "-c", STARTING_COMMAND], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, env=env)
+    assert p.stdout.readline().decode().startswith("importing reports.cli.")
     p.send_signal(sig)
     out, err = p.communicate(timeout=60)
-    if p.returncode == 0:
-        pytest.skip("the command finished before the signal")
     assert p.returncode == code, err.decode()
     lines = err.decode().strip().splitlines()
-    assert len(lines) == 1 and ("interrupted" in lines[0] or "terminated" in lines[0]), lines
+    # the parser is being built: the subcommand is not known yet
+    word = "interrupted" if sig == signal.SIGINT else "terminated"
+    assert lines == [f"cartpole: {word}; no partial files were left"], lines
 
 
 SWALLOWING_COMMAND = """
