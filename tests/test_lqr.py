@@ -283,3 +283,196 @@ def test_the_integral_accumulates_the_previous_samples_error():
     np.testing.assert_allclose(got_u, expected_u, rtol=1e-12, atol=1e-12)
     # the current-error order would give z[1] = dt (e0 + e1) = 4e-4, not dt e0 = 1e-4
     assert got_z[1] == pytest.approx(1e-4, rel=1e-12)
+
+
+# --- refusals by their exact words, the weights' tolerances, the seams ------------------------
+PLANT = CartPole(PAPER)
+
+
+@pytest.mark.parametrize("kw, exc, message", [
+    ({"Q": "a"}, ValueError, r"^Q must be a square \(4, 4\) matrix of real numbers, got 'a'$"),
+    ({"Q": np.ones((2, 2, 2))}, ValueError,
+     r"^Q must be a square \(4, 4\) matrix \(or 4 diagonal entries\), got shape \(2, 2, 2\)$"),
+    ({"Q": np.ones((4, 3))}, ValueError,
+     r"^Q must be a square \(4, 4\) matrix \(or 4 diagonal entries\), got shape \(4, 3\)$"),
+    ({"Q": np.ones(3)}, ValueError,
+     r"^Q must be a square \(4, 4\) matrix \(or 4 diagonal entries\), got shape \(3,\)$"),
+    ({"Q": np.eye(3)}, ValueError,
+     r"^Q must be \(4, 4\) for the state \[x, x_dot, theta, theta_dot\], got shape \(3, 3\)$"),
+    ({"Q": np.diag([1.0, math.inf, 1.0, 1.0])}, ValueError, r"^Q must be finite$"),
+    ({"Q": np.diag([1.0, math.nan, 1.0, 1.0])}, ValueError, r"^Q must be finite$"),
+    ({"Q": np.full((4, 4), 1e308)}, ValueError,
+     r"^Q must be a positive semi-definite matrix of moderate size \(.+\)$"),
+    ({"Q": np.diag([1.0, -1e-3, 1.0, 1.0])}, ValueError,
+     r"^Q must be positive semi-definite, its smallest eigenvalue is -0\.001$"),
+    ({"R": "a"}, ValueError, r"^R must be a positive number or a \(1, 1\) matrix, got 'a'$"),
+    ({"R": [1.0, 2.0]}, ValueError,
+     r"^R must be a positive number or a \(1, 1\) matrix \(one input\), got shape \(2,\)$"),
+    ({"R": np.ones((1, 1, 1))}, ValueError,
+     r"^R must be a positive number or a \(1, 1\) matrix \(one input\), got shape \(1, 1, 1\)$"),
+    ({"R": math.nan}, ValueError, r"^R must be positive definite \(> 0\), got .*nan"),
+    ({"R": math.inf}, ValueError, r"^R must be positive definite \(> 0\), got .*inf"),
+    ({"R": 0.0}, ValueError, r"^R must be positive definite \(> 0\), got .*0\.0"),
+    ({"Q": np.zeros((4, 4))}, ValueError,
+     r"^Q, R: the LQR closed loop is not asymptotically stable \(poles .+\); Q must weight "
+     r"every state whose mode is not stable by itself, e.g\. the cart position$"),
+    ({"s_ref": [0.0, 0.0, 0.3, 0.0]}, ValueError, r"^s_ref must be an equilibrium: "),
+    ({"integral_action": "yes"}, TypeError, r"^integral_action must be True or False"),
+    ({"friction_compensation": 1}, TypeError, r"^friction_compensation must be True or False"),
+])
+def test_the_lqr_refuses_bad_input_by_its_exact_words(kw, exc, message):
+    with pytest.raises(exc, match=message):
+        LQR(PLANT, **kw)
+
+
+def test_q_is_symmetric_within_a_relative_tolerance_and_made_exactly_symmetric():
+    """An asymmetry of 0.5 in entries of size 2 is refused (relative or absolute alike); one
+    of 1e-14 is rounding, accepted, and Q is stored as (Q + Q^T) / 2; a negative eigenvalue
+    of -1e-13 next to eigenvalues of 20 is rounding too (the bound is 1e-12 of the largest)."""
+    q = np.array(Q_TEST)
+    q[0, 1], q[1, 0] = 2.0, 1.5
+    with pytest.raises(ValueError, match="^Q must be symmetric$"):
+        LQR(PLANT, q, R_TEST)
+    q = np.array(Q_TEST)
+    q[0, 1], q[1, 0] = 0.3 + 1e-14, 0.3
+    lqr = LQR(PLANT, q, R_TEST)
+    assert lqr.Q[0, 1] == lqr.Q[1, 0] == pytest.approx(0.3 + 5e-15, abs=1e-16)
+    assert LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-13]), R_TEST).Q[3, 3] == -1e-13
+    with pytest.raises(ValueError, match="positive semi-definite"):
+        LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-10]), R_TEST)
+    # four diagonal entries are the diagonal matrix; a (1, 1) R is the number
+    a, b = LQR(PLANT, np.diag(Q_TEST), [[R_TEST]]), LQR(PLANT, Q_TEST, R_TEST)
+    np.testing.assert_array_equal(a.K, b.K)
+    np.testing.assert_array_equal(a.Q, Q_TEST)
+    assert a.R.shape == (1, 1) and a.R[0, 0] == R_TEST
+
+
+def test_augment_integral_by_hand():
+    """Continuous ``z' = x``: a row (1, 0, 0, 0, 0); discrete ``z+ = z + dt x``: a row
+    (dt, 0, 0, 0, 1); B gains a zero row."""
+    from controllers.lqr import augment_integral
+
+    A = np.arange(16.0).reshape(4, 4)
+    B = np.array([[1.0], [2.0], [3.0], [4.0]])
+    Ac, Bc = augment_integral(A, B)
+    np.testing.assert_array_equal(Ac[:4, :4], A)
+    np.testing.assert_array_equal(Ac[:4, 4], 0.0)
+    np.testing.assert_array_equal(Ac[4], [1.0, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(Bc, [[1.0], [2.0], [3.0], [4.0], [0.0]])
+    Ad, Bd = augment_integral(A, B, dt=0.01)
+    np.testing.assert_array_equal(Ad[4], [0.01, 0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(Ad[:4], Ac[:4])
+    np.testing.assert_array_equal(Bd, Bc)
+
+
+def test_repr_names_the_plant_the_design_and_the_options():
+    """K as the continuous Riccati solution gives it, rounded to 4 decimals."""
+    A, B = linear_model(PAPER)
+    K = np.linalg.solve([[R_TEST]], B.T @ solve_continuous_are(A, B, Q_TEST, R_TEST))
+    assert repr(LQR(PLANT, Q_TEST, R_TEST)) == \
+        f"LQR(paper, continuous, K={np.round(K, 4).tolist()})"
+    assert repr(LQR(PLANT, Q_TEST, R_TEST, dt=0.01)).startswith("LQR(paper, dt=0.01, K=[[")
+    assert repr(LQR(PLANT, Q_TEST, R_TEST, integral_action=True)).endswith(
+        "]], integral_action=True)")
+    assert repr(LQR(PLANT, Q_TEST, R_TEST, friction_compensation=True)).endswith(
+        "]], friction_compensation=True)")
+    assert repr(LQR(CartPole(CTMS), Q_TEST, R_TEST)).startswith("LQR(ctms, continuous, K=")
+
+
+def test_feedback_args_reproduce_the_static_law_and_refuse_what_it_cannot_run():
+    lqr = LQR(PLANT, Q_TEST, R_TEST, dt=0.02, s_ref=[0.5, 0.0, 0.0, 0.0])
+    args = lqr.feedback_args()
+    assert set(args) == {"K", "s_ref", "u_ref", "controller_dt"}
+    np.testing.assert_array_equal(args["K"], lqr.K)
+    np.testing.assert_array_equal(args["s_ref"], [0.5, 0.0, 0.0, 0.0])
+    assert args["u_ref"] == 0.0 and args["controller_dt"] == 0.02
+    assert LQR(PLANT, Q_TEST, R_TEST).feedback_args()["controller_dt"] is None
+    with pytest.raises(ValueError, match=r"^integral_action: the fused fast path runs static "
+                                         r"state feedback only; use analysis\.simulate"):
+        LQR(PLANT, integral_action=True).feedback_args()
+    with pytest.raises(ValueError, match=r"^friction_compensation: simulate_feedback_batch runs "
+                                         r"linear state feedback only; use "
+                                         r"analysis\.rollout_batch for this LQR$"):
+        LQR(PLANT, friction_compensation=True).feedback_args()
+
+
+def test_the_compiled_law_and_the_linear_loop_carry_the_design():
+    """The compiled law's options by name (the reference, the force limit, the paper's dead
+    zone mu (M+m) g = 29.4 N under compensation), one call of it by hand; the loop's gain,
+    reference, sample time, integral gain and label."""
+    from controllers.lqr import LAW_OPTIONS, state_feedback_law
+
+    lqr = LQR(PLANT, Q_TEST, R_TEST, dt=0.02, s_ref=[0.5, 0.0, 0.0, 0.0],
+              friction_compensation=True)
+    law = lqr.compiled_law()
+    assert law.law is state_feedback_law and law.sample_time == 0.02
+    np.testing.assert_array_equal(law.gains, lqr.K[0])
+    opts = dict(zip(LAW_OPTIONS, law.options))
+    assert (opts["x_ref"], opts["x_dot_ref"], opts["theta_ref"], opts["theta_dot_ref"],
+            opts["u_ref"], opts["force_limit"]) == (0.5, 0.0, 0.0, 0.0, 0.0, 500.0)
+    assert opts["friction_force"] == pytest.approx(0.3 * 10.0 * 9.8, rel=1e-15)
+    K = lqr.K[0]
+    s = (0.6, 0.1, 0.01, -0.02)
+    net = -(K[0] * 0.1 + K[1] * 0.1 + K[2] * 0.01 + K[3] * -0.02)
+    u, _ = law.law(0.0, *s, tuple(law.gains), tuple(law.options), (0.0,))
+    assert u == pytest.approx(min(max(net + math.copysign(29.4, net), -500.0), 500.0),
+                              rel=1e-12)
+    assert lqr(0.0, s) == pytest.approx(u, rel=1e-12)
+    assert LQR(PLANT, integral_action=True).compiled_law() is None
+    loop = LQR(PLANT, Q_TEST, R_TEST, dt=0.02).linear_loop()
+    np.testing.assert_array_equal(loop.K, LQR(PLANT, Q_TEST, R_TEST, dt=0.02).K)
+    np.testing.assert_array_equal(loop.s_ref, np.zeros(4))
+    assert loop.dt == 0.02 and loop.integral_gain is None
+    assert loop.label.startswith("LQR(K=[") and loop.label.endswith("], dt=0.02)")
+    cont = LQR(PLANT, Q_TEST, R_TEST).linear_loop()
+    assert cont.dt is None and cont.label.endswith("])")
+    integ = LQR(PLANT, Q_TEST, R_TEST, integral_action=True, integral_weight=7.0)
+    assert integ.linear_loop().integral_gain == integ.integral_gain != 0.0
+    with pytest.raises(ValueError, match="^derivative_filter applies to a PID controller only$"):
+        LQR(PLANT).linear_loop(derivative_filter=10.0)
+
+
+def test_the_call_refuses_a_state_that_is_not_four_finite_numbers():
+    lqr = LQR(PLANT)
+    with pytest.raises(ValueError, match=r"^s must be a state vector of 4 real numbers, got "
+                                         r"\[1, 2, 3\]$"):
+        lqr(0.0, [1, 2, 3])
+    with pytest.raises(ValueError, match=r"^s must be a state vector of 4 real numbers, got "
+                                         r"'abcd'$"):
+        lqr(0.0, "abcd")
+    with pytest.raises(ValueError, match=r"^s must be finite, got \[1\.0, 2\.0, nan, 0\.0\]$"):
+        lqr(0.0, [1, 2, math.nan, 0])
+    with pytest.raises(TypeError, match="^t must be a real number"):
+        LQR(PLANT, integral_action=True)("a", [0.0, 0.0, 0.0, 0.0])
+
+
+def test_the_integral_is_clamped_only_when_it_would_push_deeper_into_saturation():
+    """A continuous design sampled at 1 s, the cart 2 m off with the rod upright: the static
+    law asks |K_x| 2 m, beyond the 500 N limit, so a step that would grow the integral's push
+    is skipped; one that brings the command back towards the limit is taken. Expected values
+    written out from z += h e_prev (h the time since the last call) and u = -K s - k_i z."""
+    lqr = LQR(PLANT, integral_action=True)
+    K, ki = lqr.K[0], lqr.integral_gain
+    assert K[0] < -500.0 / 2.0 and ki < 0.0       # -K_x 2 m beyond +500 N; k_i pushes along
+    zs, raws = [], []
+    for t, x in ((0.0, 2.0), (1.0, 2.0), (2.0, -2.0), (3.0, -2.0)):
+        assert abs(lqr(t, [x, 0.0, 0.0, 0.0])) == 500.0
+        zs.append(lqr.last_info["integral"])
+        raws.append(lqr.last_info["u_unsat"])
+    # t = 1: z would be 2 and push from -2 K_x further out: skipped; t = 2: z = 2 brings the
+    # command from -(-2 K_x) towards 0: taken; t = 3: back to 0 would push deeper: skipped
+    assert zs == [0.0, 0.0, 2.0, 2.0]
+    assert raws == pytest.approx([-2.0 * K[0], -2.0 * K[0], 2.0 * K[0] - 2.0 * ki,
+                                  2.0 * K[0] - 2.0 * ki], rel=1e-12)
+    lqr.reset()
+    near = [0.01, 0.0, 0.0, 0.0]
+    lqr(0.0, near)
+    u = lqr(1.0, near)     # z = 0.01, |u| well inside the limit: integrated
+    assert lqr.last_info["integral"] == pytest.approx(0.01, rel=1e-15)
+    assert u == pytest.approx(-K[0] * 0.01 - ki * 0.01, rel=1e-12)
+    lqr(3.0, near)         # h = 3 - 1 = 2 s of the previous error
+    assert lqr.last_info["integral"] == pytest.approx(0.01 + 2 * 0.01, rel=1e-15)
+    lqr.reset()
+    assert (lqr.last_info["u_unsat"], lqr.last_info["integral"]) == (0.0, 0.0)
+    lqr(5.0, near)         # after a reset: the first sample integrates nothing
+    assert lqr.last_info["integral"] == 0.0
