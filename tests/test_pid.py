@@ -644,3 +644,44 @@ def test_the_configuration_properties():
     assert not make_pid(1.0, 1.0, 0.0, tracking_gain=1.0).tracking_gain_is_default
     assert plain.reads == ("theta",)
     assert make_pid(1.0, 0.0, 0.0, measured_index=0).reads == ("x",)
+
+
+def test_the_first_call_finds_the_compiled_entry_once(monkeypatch):
+    """The first call of any PID replaces the module's entry (``_first_sample``) by the
+    compiled entry of ``_pid_sample`` for the types the call passes (a float time, a float64
+    vector of any layout, the contiguous state): not the dispatcher (which would resolve the
+    types on every call) and not itself again. Every later call, a strided state included,
+    runs that entry and gives the hand-computed command."""
+    import controllers.pid as pid_module
+
+    monkeypatch.setattr(pid_module, "_pid_sample_entry", pid_module._first_sample)
+    pid = PID(2.0, 1.0, 0.0, dt=0.1)
+    assert pid(0.0, np.array([0.0, 0.0, 0.1, 0.0])) == pytest.approx(0.2 + 0.1 * 0.1,
+                                                                      rel=1e-15)
+    entry = pid_module._pid_sample_entry
+    assert entry is not pid_module._first_sample and entry is not pid_module._pid_sample
+    assert callable(entry)
+    strided = np.array([0.0, 9.0, 0.0, 9.0, 0.3, 9.0, 0.0, 9.0])[::2]
+    # e = 0.3: P = 0.6, I = 1.0 * (0.01 + 0.1 * 0.3) = 0.04
+    assert pid(0.1, strided) == pytest.approx(0.6 + 0.04, rel=1e-15)
+    assert pid_module._pid_sample_entry is entry
+
+
+def test_update_compensates_coulomb_friction_with_the_cart_at_rest():
+    """``update`` has no state to read the cart's speed from: it assumes the cart at rest,
+    where Coulomb compensation breaks away in the wanted direction (u = F + c sign(F), c =
+    mu (M+m) g = 29.4 N); were the cart taken to move forwards, -5 N would become
+    -5 + 29.4. ``__call__`` reads the speed: moving forwards, the same F gets +c. The PID
+    then reads x_dot as well as theta."""
+    from dataclasses import replace
+
+    from plant import PAPER
+
+    coulomb = replace(PAPER, friction="coulomb")
+    pid = PID(1.0, 0.0, 0.0, friction_compensation=coulomb)
+    assert pid.update(-5.0) == pytest.approx(-5.0 - 29.4, rel=1e-14)
+    assert pid.update(5.0) == pytest.approx(5.0 + 29.4, rel=1e-14)
+    moving = PID(1.0, 0.0, 0.0, friction_compensation=coulomb)
+    assert moving(0.0, state(theta=-0.5, x_dot=1.0)) == pytest.approx(-0.5 + 29.4, rel=1e-14)
+    assert pid.reads == ("x_dot", "theta")
+    assert PID(1.0, 0.0, 0.0, friction_compensation=29.4).reads == ("theta",)
