@@ -685,3 +685,31 @@ def test_update_compensates_coulomb_friction_with_the_cart_at_rest():
     assert moving(0.0, state(theta=-0.5, x_dot=1.0)) == pytest.approx(-0.5 + 29.4, rel=1e-14)
     assert pid.reads == ("x_dot", "theta")
     assert PID(1.0, 0.0, 0.0, friction_compensation=29.4).reads == ("theta",)
+
+
+@pytest.mark.parametrize("s, message", [
+    (["0", "0", "0.1", "0"], r"^s must be a state vector of 4 real numbers, got an array of "
+                             r"dtype <U3$"),
+    ([0.0, "0", "0.1", "0"], r"^s must be a state vector of 4 real numbers"),
+    ([0.0, 0.0, "0.1", "0"], r"^s must be a state vector of 4 real numbers"),
+    ([0.0, 0.0, 0.1, "0"], r"^s must be a state vector of 4 real numbers"),
+    ([True, False, True, False], r"^s must be a state vector of 4 real numbers, got an array "
+                                 r"of dtype bool$"),
+    (np.zeros(5), r"^s must be a state vector of shape \(4,\), got shape \(5,\)$"),
+    (np.zeros(3), r"^s must be a state vector of shape \(4,\), got shape \(3,\)$"),
+    (np.zeros((4, 1)), r"^s must be a state vector of shape \(4,\), got shape \(4, 1\)$"),
+])
+def test_the_calls_fast_path_takes_only_what_the_full_check_takes(s, message):
+    """The fast path (a float64 vector of 4, or four floats of one class) must not accept
+    what the full check refuses: strings that numpy would convert, booleans, float64
+    vectors of another length."""
+    with pytest.raises(ValueError, match=message):
+        PID(2.0, 0.0, 0.0)(0.0, s)
+
+
+def test_the_call_converts_other_dtypes_before_the_compiled_law():
+    """A float32 or an integer vector is converted to float64 (the compiled entry reads
+    float64): 2 * float32(0.1) and 2 * 1."""
+    assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 0.1, 0], dtype=np.float32)) == \
+        2.0 * float(np.float32(0.1))
+    assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 1, 0])) == 2.0
