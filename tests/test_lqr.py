@@ -476,3 +476,42 @@ def test_the_integral_is_clamped_only_when_it_would_push_deeper_into_saturation(
     assert (lqr.last_info["u_unsat"], lqr.last_info["integral"]) == (0.0, 0.0)
     lqr(5.0, near)         # after a reset: the first sample integrates nothing
     assert lqr.last_info["integral"] == 0.0
+
+
+# --- the LQR on a mechanism ----------------------------------------------------------------
+def test_the_lqr_on_a_mechanism_refuses_by_its_exact_words():
+    """Either weight missing is refused (not only both); the flags are checked by name
+    before they are refused as the cart-pole's."""
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole()
+    both = (r"^Q, R: give both for a Mechanism \(the default weights are Bryson's rule on the "
+            r"cart-pole's own scales\)$")
+    for kw in ({}, {"Q": np.eye(6)}, {"R": 1.0}):
+        with pytest.raises(ValueError, match=both):
+            LQR(mech, **kw)
+    with pytest.raises(ValueError, match=r"^integral_action: the integral of the cart position "
+                                         r"applies to a CartPole, not to a Mechanism$"):
+        LQR(mech, np.eye(6), 1.0, integral_action=True)
+    with pytest.raises(ValueError, match=r"^friction_compensation: a Mechanism has no dry "
+                                         r"friction to invert$"):
+        LQR(mech, np.eye(6), 1.0, friction_compensation=True)
+    with pytest.raises(TypeError, match=r"^integral_action must be True or False"):
+        LQR(mech, np.eye(6), 1.0, integral_action="no")
+    with pytest.raises(TypeError, match=r"^friction_compensation must be True or False"):
+        LQR(mech, np.eye(6), 1.0, friction_compensation="no")
+
+
+def test_the_lqr_on_a_mechanism_holds_a_reference_off_the_origin():
+    """The law is u = -K (s - s_ref): with the cart held at x = 0.5 m the deviation, not the
+    state plus the reference, is fed back; the command is recorded (this mechanism has no
+    force limit)."""
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole()
+    ref = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    lqr = LQR(mech, np.eye(6), 1.0, s_ref=ref)
+    s = np.array([0.52, 0.01, 0.003, -0.002, 0.001, 0.0])
+    expected = -float(lqr.K[0] @ (s - ref))
+    assert lqr(0.0, s) == pytest.approx(expected, rel=1e-12)
+    assert lqr.last_info["u_unsat"] == pytest.approx(expected, rel=1e-12)
