@@ -337,6 +337,19 @@ def test_q_is_symmetric_within_a_relative_tolerance_and_made_exactly_symmetric()
     q[0, 1], q[1, 0] = 0.3 + 1e-14, 0.3
     lqr = LQR(PLANT, q, R_TEST)
     assert lqr.Q[0, 1] == lqr.Q[1, 0] == pytest.approx(0.3 + 5e-15, abs=1e-16)
+    # the bounds: 1e-12 relative plus 1e-12 of the largest entry (20) absolute, 2.03e-11 here
+    for upper, lower, accepted in ((0.3 + 1e-12, 0.3, True),       # within both
+                                   (0.3 * (1 + 1e-7), 0.3, False),   # 3e-8: beyond
+                                   (3e-9, 0.0, False),               # beyond the absolute
+                                   (1.5e-11, 0.0, True)):            # within the absolute
+        q = np.array(Q_TEST)
+        q[0, 1], q[1, 0] = upper, lower
+        if accepted:
+            assert LQR(PLANT, q, R_TEST).Q[0, 1] == pytest.approx((upper + lower) / 2,
+                                                                  rel=1e-15, abs=1e-25)
+        else:
+            with pytest.raises(ValueError, match="^Q must be symmetric$"):
+                LQR(PLANT, q, R_TEST)
     assert LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-13]), R_TEST).Q[3, 3] == -1e-13
     with pytest.raises(ValueError, match="positive semi-definite"):
         LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-10]), R_TEST)
@@ -423,7 +436,13 @@ def test_the_compiled_law_and_the_linear_loop_carry_the_design():
     np.testing.assert_array_equal(loop.K, LQR(PLANT, Q_TEST, R_TEST, dt=0.02).K)
     np.testing.assert_array_equal(loop.s_ref, np.zeros(4))
     assert loop.dt == 0.02 and loop.integral_gain is None
-    assert loop.label.startswith("LQR(K=[") and loop.label.endswith("], dt=0.02)")
+    A, B = linear_model(PAPER)
+    Ad, Bd = zoh(A, B, 0.02)
+    P = solve_discrete_are(Ad, Bd, Q_TEST, R_TEST)
+    K = np.linalg.solve(R_TEST + Bd.T @ P @ Bd, Bd.T @ P @ Ad)[0]
+    # four decimals (numpy pads the columns to one width: compared with single spaces)
+    assert " ".join(loop.label.split()) == \
+        f"LQR(K=[{', '.join(f'{v:.4f}'.rstrip('0') for v in K)}], dt=0.02)"
     cont = LQR(PLANT, Q_TEST, R_TEST).linear_loop()
     assert cont.dt is None and cont.label.endswith("])")
     integ = LQR(PLANT, Q_TEST, R_TEST, integral_action=True, integral_weight=7.0)
