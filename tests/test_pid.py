@@ -713,3 +713,31 @@ def test_the_call_converts_other_dtypes_before_the_compiled_law():
     assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 0.1, 0], dtype=np.float32)) == \
         2.0 * float(np.float32(0.1))
     assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 1, 0])) == 2.0
+
+
+def test_settings_must_be_a_pid_settings_and_degenerate_gains_track_with_zero():
+    """A mapping of options is not a PIDSettings (named by its type); with Kp / Ki
+    underflowing (Ti = 0) and no back-calculation the unused tracking gain is 0, not inf."""
+    with pytest.raises(TypeError, match=r"^settings must be a PIDSettings, got dict$"):
+        PID(1.0, 0.0, 0.0, settings={"wrap": False})
+    assert PID(5e-324, 2.0, 0.0).tracking_gain == 0.0
+    assert PID(5e-324, 2.0, 0.0).tracking_gain_is_default is True
+
+
+# Equivalent mutants of controllers/pid.py (no input tells them from the code):
+# - PID.__init__: the second checks of setpoint and anti_windup by name (check_real,
+#   check_choice) and the tracking gain's ``low=0.0``: a PIDSettings has validated them
+#   already (it is frozen), so the checks never raise, whatever their names or bounds; the
+#   default tracking gain is >= 0 by construction (1 / sqrt or 1 / |Ti|). ``self._settings``
+#   is stored and never read (dropping it changes nothing).
+# - PID.update: the fast path's ``type(error) is float and isfinite`` made always false: the
+#   full check_real returns the same float. The Coulomb compensation's cart speed is pinned
+#   (test_update_compensates_coulomb_friction_with_the_cart_at_rest); under the paper's rule
+#   it is not read.
+# - PID.__call__: the cheap checks for a sequence (length 4, unpacking, one class that is
+#   float or numpy float) only choose between np.array(..., dtype=float) and the full check,
+#   which give the same vector whenever both accept it; the mutants that would let the fast
+#   path accept what the full check refuses are caught by
+#   test_the_calls_fast_path_takes_only_what_the_full_check_takes.
+# - _first_sample: the example arguments' values (0.0 for 1.0, np.zeros(8)[::2] for
+#   np.zeros(9)[::3]) have the same numba types, so the same compiled entry is found.
