@@ -353,6 +353,17 @@ def test_q_is_symmetric_within_a_relative_tolerance_and_made_exactly_symmetric()
     assert LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-13]), R_TEST).Q[3, 3] == -1e-13
     with pytest.raises(ValueError, match="positive semi-definite"):
         LQR(PLANT, np.diag([3.0, 0.5, 20.0, -1e-10]), R_TEST)
+    # with every entry and eigenvalue below 1 the bounds are 1e-12 themselves: an asymmetry
+    # of 1.5e-12 is refused, a smallest eigenvalue of exactly -1e-12 accepted (the bound is
+    # strict), one of -1.5e-12 refused
+    q = np.eye(4)
+    q[0, 1] = 1.5e-12
+    with pytest.raises(ValueError, match="^Q must be symmetric$"):
+        LQR(PLANT, q, R_TEST)
+    assert LQR(PLANT, np.diag([1.0, -1e-12, 1.0, 1.0]), R_TEST).Q[1, 1] == -1e-12
+    with pytest.raises(ValueError, match=r"^Q must be positive semi-definite, its smallest "
+                                         r"eigenvalue is -1\.5e-12$"):
+        LQR(PLANT, np.diag([1.0, -1.5e-12, 1.0, 1.0]), R_TEST)
     # four diagonal entries are the diagonal matrix; a (1, 1) R is the number
     a, b = LQR(PLANT, np.diag(Q_TEST), [[R_TEST]]), LQR(PLANT, Q_TEST, R_TEST)
     np.testing.assert_array_equal(a.K, b.K)
@@ -401,7 +412,8 @@ def test_feedback_args_reproduce_the_static_law_and_refuse_what_it_cannot_run():
     assert args["u_ref"] == 0.0 and args["controller_dt"] == 0.02
     assert LQR(PLANT, Q_TEST, R_TEST).feedback_args()["controller_dt"] is None
     with pytest.raises(ValueError, match=r"^integral_action: the fused fast path runs static "
-                                         r"state feedback only; use analysis\.simulate"):
+                                         r"state feedback only; use analysis\.simulate for "
+                                         r"this LQR$"):
         LQR(PLANT, integral_action=True).feedback_args()
     with pytest.raises(ValueError, match=r"^friction_compensation: simulate_feedback_batch runs "
                                          r"linear state feedback only; use "
@@ -534,3 +546,21 @@ def test_the_lqr_on_a_mechanism_holds_a_reference_off_the_origin():
     expected = -float(lqr.K[0] @ (s - ref))
     assert lqr(0.0, s) == pytest.approx(expected, rel=1e-12)
     assert lqr.last_info["u_unsat"] == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match=r"^feedback_args: the fused fast path runs the "
+                                         r"cart-pole; this LQR holds the double_cart_pole "
+                                         r"mechanism$"):
+        lqr.feedback_args()
+    with pytest.raises(ValueError, match=r"^linear_loop: the margin analysis takes the "
+                                         r"cart-pole's loop; this LQR holds the "
+                                         r"double_cart_pole mechanism$"):
+        lqr.linear_loop()
+
+
+# Equivalent mutants of controllers/lqr.py (no input tells them from the code):
+# - augment_integral: ``np.asarray(a, dtype=float)`` (and b's) without the dtype: np.block
+#   and np.vstack with the float zeros give a float matrix whatever the input's dtype.
+# - LQR.__call__: the time and the memory passed to state_feedback_law (None for t or for
+#   _NO_MEMORY): the static law reads neither and returns the memory it was given, of which
+#   only the force is used.
+# - LQR.reset: the previous error's reset value (None, 1.0): the first call after a reset
+#   has no previous time, so it stores the current error before any read.
