@@ -724,6 +724,59 @@ def test_settings_must_be_a_pid_settings_and_degenerate_gains_track_with_zero():
     assert PID(5e-324, 2.0, 0.0).tracking_gain_is_default is True
 
 
+def test_a_default_tracking_gain_beyond_the_bound_is_refused_naming_its_origin():
+    """kp = 1, ki = 1e7, kd = 1e-7: Ti = Td = 1e-7, the default 1 / sqrt(Ti Td) = 1e7 1/s, far
+    beyond 2 / dt = 2000: the refusal says the gain is the default and how to choose one;
+    the degenerate gains' default (inf) is refused by the tracking gain's own name."""
+    with pytest.raises(ValueError, match=(
+            r"^tracking_gain must be < 2 / dt = 2000 1/s for back-calculation \(beyond it the "
+            r"discrete anti-windup loop diverges\), got 10000000\.0 \(the default "
+            r"1/sqrt\(Ti Td\) of these gains; give tracking_gain explicitly\)$")):
+        make_pid(1.0, 1e7, 1e-7, output_limits=(-1, 1), anti_windup="back-calculation")
+    with pytest.raises(ValueError, match=r"^tracking_gain must be finite, got inf$"):
+        make_pid(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation")
+
+
+def test_limits_that_leave_no_room_for_the_compensation_are_refused():
+    """Limits +-30 N and a 30 N dead zone leave the law the single value 0: refused (the
+    law's range must be open); +-30.5 N leaves +-0.5 N."""
+    with pytest.raises(ValueError, match=r"^output_limits \(-30\.0, 30\.0\) leave no room for "
+                                         r"the friction_compensation force 30\.0 N$"):
+        PID(1.0, 0.0, 0.0, output_limits=(-30, 30), friction_compensation=30.0)
+    pid = PID(1.0, 0.0, 0.0, output_limits=(-30.5, 30.5), friction_compensation=30.0)
+    assert pid.update(10.0) == 30.5
+
+
+def test_a_zero_compensation_is_no_compensation():
+    """friction_compensation=0 (or a plant without dry friction) changes nothing: no
+    compensation in the repr, the plain kernel options, zero friction options."""
+    from dataclasses import replace
+
+    from controllers.pid import LAW_OPTIONS
+    from plant import PAPER
+
+    for spec in (0.0, replace(PAPER, friction="none")):
+        pid = PID(1.0, 2.0, 3.0, friction_compensation=spec)
+        assert repr(pid) == "PID(kp=1.0, ki=2.0, kd=3.0, dt=0.001)"
+        assert pid.friction_compensation == 0.0
+        assert pid.kernel_options()[0] == 0.001
+        opts = dict(zip(LAW_OPTIONS, pid.compiled_law().options))
+        assert (opts["friction_force"], opts["friction_model"], opts["stiction_velocity"]) == \
+            (0.0, 0.0, 0.0)
+
+
+def test_an_overflowing_command_from_a_finite_measurement_is_returned_not_refused():
+    """P = 1e308 * 1e308 = inf and D = -1e308 * 1e308 / dt = -inf: the command is NaN from a
+    finite measurement, which the harness stops on (the call does not raise), also after a
+    call that was refused for a non-finite measurement."""
+    pid = make_pid(1e308, 0.0, -1e308, wrap=False)
+    assert math.isnan(pid(0.0, state(theta=1e308)))
+    pid = make_pid(1e308, 0.0, -1e308, wrap=False)
+    with pytest.raises(ValueError, match="measured state, must be finite"):
+        pid(0.0, state(theta=math.nan))
+    assert math.isnan(pid(0.0, state(theta=1e308)))
+
+
 # Equivalent mutants of controllers/pid.py (no input tells them from the code):
 # - PID.__init__: the second checks of setpoint and anti_windup by name (check_real,
 #   check_choice) and the tracking gain's ``low=0.0``: a PIDSettings has validated them
@@ -738,6 +791,14 @@ def test_settings_must_be_a_pid_settings_and_degenerate_gains_track_with_zero():
 #   float or numpy float) only choose between np.array(..., dtype=float) and the full check,
 #   which give the same vector whenever both accept it; the mutants that would let the fast
 #   path accept what the full check refuses are caught by
-#   test_the_calls_fast_path_takes_only_what_the_full_check_takes.
+#   test_the_calls_fast_path_takes_only_what_the_full_check_takes. The np.array's dtype
+#   (four floats of one class give float64 anyway; np.array without its object raises a
+#   TypeError that sends the state to the full check) and the time passed to the law
+#   (0.0 or 1.0 for a time that is not a float: the law does not read it).
+# - PIDSettings-validated options checked again in PID.__init__ (derivative_on,
+#   measured_index with its bounds, wrap): as for setpoint and anti_windup above.
 # - _first_sample: the example arguments' values (0.0 for 1.0, np.zeros(8)[::2] for
-#   np.zeros(9)[::3]) have the same numba types, so the same compiled entry is found.
+#   np.zeros(9)[::3]) have the same numba types, so the same compiled entry is found; None
+#   for the time compiles an entry whose unused time argument is not read.
+# - PID.linear_loop: the ``dtype=float`` of the coefficient lists, whose entries are floats
+#   (the gains and N are checked floats) so the arrays are float64 without it.
