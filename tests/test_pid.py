@@ -777,6 +777,20 @@ def test_an_overflowing_command_from_a_finite_measurement_is_returned_not_refuse
     assert math.isnan(pid(0.0, state(theta=1e308)))
 
 
+def test_pid_settings_store_their_checked_values_and_refuse_on_their_own():
+    """A PIDSettings holds the checked, plain Python values (numpy scalars made float, int,
+    bool), and refuses a negative tracking gain or an index beyond 3 itself, not only when a
+    PID reads it."""
+    s = PIDSettings(setpoint=np.int64(1), tracking_gain=np.float32(2.0),
+                    measured_index=np.int64(0), wrap=np.bool_(True))
+    assert [(type(v), v) for v in (s.setpoint, s.tracking_gain, s.measured_index, s.wrap)] == \
+        [(float, 1.0), (float, 2.0), (int, 0), (bool, True)]
+    with pytest.raises(ValueError, match=r"^tracking_gain must be >= 0\.0, got -1\.0$"):
+        PIDSettings(tracking_gain=-1.0)
+    with pytest.raises(ValueError, match=r"^measured_index must be an integer in 0\.\.3, got 4$"):
+        PIDSettings(measured_index=4)
+
+
 # Equivalent mutants of controllers/pid.py (no input tells them from the code):
 # - PID.__init__: the second checks of setpoint and anti_windup by name (check_real,
 #   check_choice) and the tracking gain's ``low=0.0``: a PIDSettings has validated them
