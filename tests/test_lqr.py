@@ -556,6 +556,99 @@ def test_the_lqr_on_a_mechanism_holds_a_reference_off_the_origin():
         lqr.linear_loop()
 
 
+def test_default_weights_scale_with_the_plants_own_length_speed_and_force():
+    """Bryson's rule on the plant's scales, written out for CTMS (l = 0.3 m, M + m = 0.7 kg,
+    g = 9.8; a length other than 1 m shows where l multiplies and where it divides):
+    x_max = s_x l, x_dot_max = s_v sqrt(g l), theta_max = s_theta, theta_dot_max =
+    s_w sqrt(g / l), u_max = s_u (M+m) g, integral max = s_i l, each weight 1 / max^2."""
+    from controllers.lqr import DEFAULT_SCALES as sc
+    from controllers.lqr import default_weights
+
+    l, g, mass = 0.3, 9.8, 0.7
+    q, r, qi = default_weights(CTMS)
+    expected = [1.0 / (sc["x"] * l) ** 2, 1.0 / (sc["x_dot"] ** 2 * g * l),
+                1.0 / sc["theta"] ** 2, l / (sc["theta_dot"] ** 2 * g)]
+    np.testing.assert_allclose(np.diag(q), expected, rtol=1e-14)
+    np.testing.assert_array_equal(q, np.diag(np.diag(q)))
+    assert r.shape == (1, 1) and r[0, 0] == pytest.approx(1.0 / (sc["u"] * mass * g) ** 2,
+                                                          rel=1e-14)
+    assert qi == pytest.approx(1.0 / (sc["integral"] * l) ** 2, rel=1e-14)
+
+
+def test_default_weights_beyond_the_float_range_warn_nothing_and_name_the_remedy():
+    """g = 5e-324: g l underflows to 0 (a zero maximum, 1/0) and g / l's maximum squared
+    underflows (1/x overflows): no RuntimeWarning, one ValueError saying what to give."""
+    import warnings
+
+    from controllers.lqr import default_weights
+    from plant import PlantParams
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"^plant parameters: the default LQR weights are "
+                                             r"not positive and finite for g=5e-324, .+; give "
+                                             r"Q, R and integral_weight explicitly$"):
+            default_weights(PlantParams(g=5e-324))
+
+
+def test_the_state_feedback_compiled_law_defaults():
+    """No feed-forward force and no friction: u_ref 0, the three friction options 0."""
+    from controllers.lqr import LAW_OPTIONS, state_feedback_compiled_law
+
+    law = state_feedback_compiled_law([1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 0.0])
+    opts = dict(zip(LAW_OPTIONS, law.options))
+    assert opts == {"x_ref": 0.0, "x_dot_ref": 0.0, "theta_ref": 0.0, "theta_dot_ref": 0.0,
+                    "u_ref": 0.0, "force_limit": math.inf, "friction_force": 0.0,
+                    "friction_model": 0.0, "stiction_velocity": 0.0}
+    assert law.sample_time is None and law.memory_size == 1
+
+
+def test_the_integral_integrates_the_deviation_from_the_reference_over_the_sample_time():
+    """x_ref = 0.5 m: the error is x - 0.5 (not x + 0.5, not x_dot); a discrete design
+    integrates with its own dt whatever times the calls carry (0, 0.5 and 0.7 s here),
+    z = dt (e0 + e1) = 0.01 (0.1 + 0.2)."""
+    lqr = LQR(PLANT, Q_TEST, R_TEST, dt=0.01, s_ref=[0.5, 0.0, 0.0, 0.0],
+              integral_action=True, integral_weight=7.0)
+    for t, x in ((0.0, 0.6), (0.5, 0.7), (0.7, 0.55)):
+        lqr(t, [x, 0.3, 0.0, 0.0])
+    assert lqr.last_info["integral"] == pytest.approx(0.01 * (0.1 + 0.2), rel=1e-12)
+
+
+def test_the_clamp_takes_a_step_that_ends_exactly_at_the_limit():
+    """The step is skipped only when it ends beyond the limit: a continuous design, the
+    first call at x0 = 500 / -k_i (nudged to the float where -k_i x0 is exactly 500), the
+    second at the origin one second later: z = x0 and u = -k_i x0 = 500 N, at the limit,
+    so the step is taken."""
+    lqr = LQR(PLANT, integral_action=True)
+    ki = lqr.integral_gain
+    x0 = 500.0 / -ki
+    while -ki * x0 > 500.0:
+        x0 = np.nextafter(x0, 0.0)
+    while -ki * x0 < 500.0:
+        x0 = np.nextafter(x0, math.inf)
+    assert 0.0 - ki * x0 == 500.0
+    lqr(0.0, [x0, 0.0, 0.0, 0.0])
+    assert lqr(1.0, [0.0, 0.0, 0.0, 0.0]) == 500.0
+    assert lqr.last_info["integral"] == x0 and lqr.last_info["u_unsat"] == 500.0
+
+
+def test_coulomb_compensation_reads_the_cart_speed():
+    """Coulomb friction (c = mu (M+m) g = 29.4 N): with the cart moving forwards at 1 m/s the
+    law adds +c whatever the sign of the wanted force, at rest c sign(F). The state has the
+    rod tilted so that F < 0 and the speed in s[1], not s[2]."""
+    from dataclasses import replace
+
+    plant = CartPole(replace(PAPER, friction="coulomb"))
+    lqr = LQR(plant, Q_TEST, R_TEST, friction_compensation=True)
+    K = lqr.K[0]
+    for x_dot in (1.0, 0.0):
+        s = np.array([0.0, x_dot, 0.2, 0.0])
+        net = -float(K @ s)
+        assert net < 0.0
+        expected = net + 29.4 if x_dot > 0.0 else net - 29.4
+        assert lqr(0.0, s) == pytest.approx(expected, rel=1e-12)
+
+
 # Equivalent mutants of controllers/lqr.py (no input tells them from the code):
 # - augment_integral: ``np.asarray(a, dtype=float)`` (and b's) without the dtype: np.block
 #   and np.vstack with the float zeros give a float matrix whatever the input's dtype.
@@ -564,3 +657,5 @@ def test_the_lqr_on_a_mechanism_holds_a_reference_off_the_origin():
 #   only the force is used.
 # - LQR.reset: the previous error's reset value (None, 1.0): the first call after a reset
 #   has no previous time, so it stores the current error before any read.
+# - LQR.__call__: the clamp's ``abs(u_new) > abs(u - k_i z)`` made ``>=``: equality means
+#   z_new = z (no error to add), so skipping the step or taking it leaves the same z.
