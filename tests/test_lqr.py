@@ -649,6 +649,57 @@ def test_coulomb_compensation_reads_the_cart_speed():
         assert lqr(0.0, s) == pytest.approx(expected, rel=1e-12)
 
 
+def test_given_weights_are_kept_and_the_defaults_fill_only_what_is_missing():
+    """R given with Q left to the default stays R; an integral weight given stays; without
+    integral action the (unused) integral weight is the default 1 / (s_i l)^2, here on CTMS
+    (l = 0.3 m) and PAPER (l = 1 m); a plant whose defaults leave the float range is not
+    asked for them when Q, R and the integral weight are given."""
+    from controllers.lqr import DEFAULT_SCALES
+    from plant import PlantParams
+
+    assert LQR(PLANT, R=0.5).R[0, 0] == 0.5
+    assert LQR(PLANT, integral_action=True, integral_weight=7.0).integral_weight == 7.0
+    assert LQR(PLANT, Q_TEST, R_TEST, integral_action=True,
+               integral_weight=7.0).integral_weight == 7.0
+    si = DEFAULT_SCALES["integral"]
+    assert LQR(CartPole(CTMS), Q_TEST, R_TEST).integral_weight == pytest.approx(
+        1.0 / (si * 0.3) ** 2, rel=1e-14)
+    assert LQR(PLANT, Q_TEST, R_TEST).integral_weight == pytest.approx(1.0 / si ** 2,
+                                                                       rel=1e-14)
+    with pytest.raises(ValueError) as refused:
+        LQR(CartPole(PlantParams(g=1e-300)), Q_TEST, R_TEST, integral_action=True,
+            integral_weight=7.0)
+    assert "default LQR weights" not in str(refused.value)
+
+
+def test_compensation_of_a_plant_without_dry_friction_is_none():
+    """friction_compensation=True on a frictionless plant changes nothing: not reported, the
+    plain fused path's arguments offered, no ``friction_compensation`` in the repr."""
+    plant = CartPole(PAPER).with_params(friction="none")
+    lqr = LQR(plant, Q_TEST, R_TEST, friction_compensation=True)
+    assert lqr.friction_compensation is False
+    assert set(lqr.feedback_args()) == {"K", "s_ref", "u_ref", "controller_dt"}
+    assert "friction_compensation" not in repr(lqr)
+
+
+def test_the_step_and_the_integral_weight_are_refused_by_their_own_names():
+    with pytest.raises(ValueError, match=r"^dt must be > 0"):
+        LQR(PLANT, dt=-0.01)
+    with pytest.raises(ValueError, match=r"^integral_weight must be > 0"):
+        LQR(PLANT, integral_action=True, integral_weight=0.0)
+
+
+def test_the_compiled_laws_gains_are_floats_and_its_sources_named():
+    """Integer gains become a float64 row (the kernel is compiled for it); the sources are
+    the law's own file and those it inlines (wrap_angle, the compensation)."""
+    from controllers.lqr import state_feedback_compiled_law
+
+    law = state_feedback_compiled_law([1, 2, 3, 4], [0, 0, 0, 0])
+    assert law.gains.dtype == np.float64 and law.gains.tolist() == [1.0, 2.0, 3.0, 4.0]
+    names = sorted(src.replace("\\", "/").rsplit("/", 1)[-1] for src in law.sources)
+    assert names == ["friction.py", "lqr.py", "pid.py"]
+
+
 # Equivalent mutants of controllers/lqr.py (no input tells them from the code):
 # - augment_integral: ``np.asarray(a, dtype=float)`` (and b's) without the dtype: np.block
 #   and np.vstack with the float zeros give a float matrix whatever the input's dtype.
@@ -657,5 +708,12 @@ def test_coulomb_compensation_reads_the_cart_speed():
 #   only the force is used.
 # - LQR.reset: the previous error's reset value (None, 1.0): the first call after a reset
 #   has no previous time, so it stores the current error before any read.
+# - LQR.__init__: ``n_s`` and ``ref`` read from the plant protocol for a CartPole too
+#   (n_states is 4, target the zero state); the default integral weight's first assignment
+#   dropped (None): the line after it assigns the same 1 / (s_i l)^2.
+# - LQR._init_compiled_law: the gains, the step and the compensation passed to build the
+#   options, and the friction entries of the free options (a force with model 0, or a model
+#   or stiction speed with force 0): __call__ reads only the first five options (the
+#   references and u_ref) and compensates after the law, so the rest is never read.
 # - LQR.__call__: the clamp's ``abs(u_new) > abs(u - k_i z)`` made ``>=``: equality means
 #   z_new = z (no error to add), so skipping the step or taking it leaves the same z.
