@@ -700,6 +700,32 @@ def test_the_compiled_laws_gains_are_floats_and_its_sources_named():
     assert names == ["friction.py", "lqr.py", "pid.py"]
 
 
+def test_an_unweighted_cart_leaves_its_poles_on_the_boundary_and_is_refused():
+    """Q = 0: the cart's double pole stays at s = 0 (z = 1) and the rod's unstable pole
+    sqrt((M+m) g / (M l)) = sqrt(19.6) is mirrored to -4.427189 (z = exp(-4.427189 dt)):
+    the design is refused, its poles named to six decimals, continuous and discrete."""
+    mirrored = math.sqrt((PAPER.M + PAPER.m) * PAPER.g / (PAPER.M * PAPER.l))
+    assert round(mirrored, 6) == 4.427189
+    with pytest.raises(ValueError, match=r"^Q, R: the LQR closed loop is not asymptotically "
+                                         r"stable \(poles \[-4\.427189, -4\.427189, -?0\.0, "
+                                         r"-?0\.0\]\)"):
+        LQR(PLANT, Q=np.zeros((4, 4)))
+    z = round(math.exp(-mirrored * 0.01), 6)
+    assert z == 0.956694
+    with pytest.raises(ValueError, match=r"^Q, R: the LQR closed loop is not asymptotically "
+                                         r"stable \(poles \[\(1\+0j\), \(1\+0j\), "
+                                         r"\(0\.956694\+0j\), \(0\.956694-0j\)\]\)"):
+        LQR(PLANT, Q=np.zeros((4, 4)), dt=0.01)
+
+
+def test_a_fresh_lqr_reports_zeros_and_no_integral_gain():
+    lqr = LQR(PLANT, Q_TEST, R_TEST)
+    assert dict(lqr.last_info) == {"u_unsat": 0.0, "integral": 0.0}
+    assert lqr.integral_gain == 0.0 and lqr.linear_loop().integral_gain is None
+    with pytest.raises(ValueError, match=r"^s_ref must have shape \(4,\), got shape \(3,\)$"):
+        LQR(PLANT, s_ref=[0.0, 0.0, 0.0])
+
+
 # Equivalent mutants of controllers/lqr.py (no input tells them from the code):
 # - augment_integral: ``np.asarray(a, dtype=float)`` (and b's) without the dtype: np.block
 #   and np.vstack with the float zeros give a float matrix whatever the input's dtype.
@@ -715,5 +741,15 @@ def test_the_compiled_laws_gains_are_floats_and_its_sources_named():
 #   options, and the friction entries of the free options (a force with model 0, or a model
 #   or stiction speed with force 0): __call__ reads only the first five options (the
 #   references and u_ref) and compensates after the law, so the rest is never read.
+# - LQR.__init__ on a CartPole: the force limit, the name and the angle rows read from the
+#   plant protocol (the same values; the rows are not used on the cart-pole's path), the
+#   dtype of the design matrices, K and S (python-control returns float arrays), the
+#   mechanism's "" for None as its unused compiled options, the previous error's initial
+#   value (as for reset).
+# - Left, not equivalent but not reachable by any plant of the library: the stability
+#   margin's ``/ max(1, |e|)`` made ``* max(1, |e|)`` or ``/ max(2, |e|)``, and its
+#   ``<= 1e-9`` made ``< 1e-9``: they differ only for a pole within 1e-9 of the boundary
+#   that is also far (|e| > 1) from the origin, an undamped fast mode left out of Q; the
+#   cart-pole's unweighted modes sit at s = 0 (z = 1) and are refused either way.
 # - LQR.__call__: the clamp's ``abs(u_new) > abs(u - k_i z)`` made ``>=``: equality means
 #   z_new = z (no error to add), so skipping the step or taking it leaves the same z.
