@@ -736,11 +736,13 @@ def test_a_fresh_lqr_reports_zeros_and_no_integral_gain():
 #   has no previous time, so it stores the current error before any read.
 # - LQR.__init__: ``n_s`` and ``ref`` read from the plant protocol for a CartPole too
 #   (n_states is 4, target the zero state); the default integral weight's first assignment
-#   dropped (None): the line after it assigns the same 1 / (s_i l)^2.
+#   dropped (None, or the given None kept): the line after it assigns the same 1 / (s_i l)^2.
 # - LQR._init_compiled_law: the gains, the step and the compensation passed to build the
 #   options, and the friction entries of the free options (a force with model 0, or a model
 #   or stiction speed with force 0): __call__ reads only the first five options (the
 #   references and u_ref) and compensates after the law, so the rest is never read.
+# - state_feedback_compiled_law: ``np.asarray(K, dtype=float)`` without the dtype: the
+#   CompiledLaw makes its gains a float64 row itself.
 # - LQR.__init__ on a CartPole: the force limit, the name and the angle rows read from the
 #   plant protocol (the same values; the rows are not used on the cart-pole's path), the
 #   dtype of the design matrices, K and S (python-control returns float arrays), the
