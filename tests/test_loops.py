@@ -1,0 +1,182 @@
+"""The linear loops of analysis.linear.loops against the plant's matrices and the controllers'
+laws written out here: ``L = -C P`` for a PID, ``L = K (sI - A)^-1 B`` for a state feedback,
+the sampled PID's ``C(z)`` from its difference equation, and the closed loop's names and
+matrices. The plant's ``A`` and ``B`` come from ``tests/reference.py``."""
+from __future__ import annotations
+
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from analysis.linear.loops import (SampledPID, closed_loop_system, loop_transfer_function,
+                                   pid_transfer_function)
+from controllers import LQG, LQR, PID
+from plant import CTMS, PAPER, CartPole
+
+from .reference import linear_model
+
+PLANT = CartPole(PAPER)
+POINTS_S = (0.3 + 2.0j, -1.5 + 0.7j, 5.0j, 11.0 - 3.0j)
+POINTS_Z = (0.5 + 0.5j, -0.3 + 0.8j, 1.2 - 0.1j, 0.9j)
+
+
+def plant_response(A, B, s, row):
+    """``e_row (sI - A)^-1 B`` at the complex point ``s``."""
+    return complex(np.linalg.solve(s * np.eye(4) - A, B)[row, 0])
+
+
+def zoh(A, B, dt):
+    n = A.shape[0]
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = A, B
+    e = expm(big * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def pid_c(kp, ki, kd, s, n_filter=None):
+    deriv = kd * s if n_filter is None else kd * n_filter * s / (s + n_filter)
+    return kp + ki / s + deriv
+
+
+def test_the_pids_transfer_function_is_kp_plus_ki_over_s_plus_kd_s():
+    c = pid_transfer_function(PID(-200.0, -20.0, -100.0))
+    assert (c.input_labels, c.output_labels, c.name) == (["e"], ["u"], "pid")
+    for s in POINTS_S:
+        assert complex(c(s)) == pytest.approx(pid_c(-200.0, -20.0, -100.0, s), rel=1e-12)
+    filt = pid_transfer_function(PID(-200.0, -20.0, -100.0), derivative_filter=50.0)
+    for s in POINTS_S:
+        assert complex(filt(s)) == pytest.approx(pid_c(-200.0, -20.0, -100.0, s, 50.0),
+                                                 rel=1e-12)
+    with pytest.raises(TypeError, match=r"^pid must offer an output-feedback linear loop "
+                                        r"\(linear_loop\(\), e\.g\. a controllers\.PID\), got "
+                                        r"LQR$"):
+        pid_transfer_function(LQR(PLANT))
+
+
+@pytest.mark.parametrize("params", [PAPER, CTMS], ids=["paper", "ctms"])
+def test_a_pids_loop_is_minus_c_times_the_angle_over_the_force(params):
+    """``L(s) = -C(s) P(s)``, ``P = theta / u = e_3 (sI - A)^-1 B``; the filter N asked for
+    overrides the PID's own; continuous, with the names of a loop broken at the input."""
+    A, B = linear_model(params)
+    plant = CartPole(params)
+    gains = (-300.0, -60.0, -90.0)
+    for n_filter in (None, 40.0):
+        L = loop_transfer_function(plant, PID(*gains, derivative_filter=10.0),
+                                   derivative_filter=n_filter)
+        assert L.isctime(strict=True)
+        assert (L.input_labels, L.output_labels, L.name) == (["u_in"], ["u_out"], "L")
+        for s in POINTS_S:
+            expected = -pid_c(*gains, s, 10.0 if n_filter is None else n_filter) * \
+                plant_response(A, B, s, 2)
+            assert complex(L(s)) == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_state_feedbacks_loop_is_k_times_the_resolvent_times_b():
+    """Continuous: ``L(s) = K (sI - A)^-1 B``; discrete at 10 ms: ``L(z) = K (zI - Ad)^-1 Bd``
+    on the zero-order-hold model, with that sample time."""
+    A, B = linear_model(PAPER)
+    lqr = LQR(PLANT)
+    L = loop_transfer_function(PLANT, lqr)
+    assert L.isctime(strict=True)
+    for s in POINTS_S:
+        expected = complex((lqr.K @ np.linalg.solve(s * np.eye(4) - A, B))[0, 0])
+        assert complex(L(s)) == pytest.approx(expected, rel=1e-8)
+    Ad, Bd = zoh(A, B, 0.01)
+    dlqr = LQR(PLANT, dt=0.01)
+    Lz = loop_transfer_function(PLANT, dlqr)
+    assert Lz.dt == 0.01 and (Lz.input_labels, Lz.output_labels) == (["u_in"], ["u_out"])
+    for z in POINTS_Z:
+        expected = complex((dlqr.K @ np.linalg.solve(z * np.eye(4) - Ad, Bd))[0, 0])
+        assert complex(Lz(z)) == pytest.approx(expected, rel=1e-7)
+
+
+def test_the_sampled_pid_is_its_difference_equation():
+    """``C(z) = Kp + Ki dt z / (z - 1) + Kd (z - 1) / (dt z)``, filtered
+    ``Kd N (z - 1) / ((1 + N dt) z - 1)`` (pid_law's backward Euler), at the PID's own dt, on
+    its measured state, with the reference at the origin; its label says so."""
+    kp, ki, kd, dt = -200.0, -20.0, -100.0, 0.01
+    for n_filter, own in ((None, None), (50.0, None), (30.0, 30.0)):
+        pid = PID(kp, ki, kd, dt=dt, derivative_filter=own)
+        sampled = SampledPID(pid)
+        assert sampled.pid is pid and sampled.dt == dt
+        loop = sampled.linear_loop(None if own else n_filter)
+        assert tuple(loop.measured_index) == (2,) and loop.dt == dt
+        np.testing.assert_array_equal(loop.s_ref, np.zeros(4))
+        c = loop.controller
+        assert c.dt == dt
+        for z in POINTS_Z:
+            d = (z - 1.0) / (dt * z) if n_filter is None else \
+                n_filter * (z - 1.0) / ((1.0 + n_filter * dt) * z - 1.0)
+            expected = kp + ki * dt * z / (z - 1.0) + kd * d
+            assert complex(c(z)) == pytest.approx(expected, rel=1e-9)
+        filt = "" if n_filter is None else f", N={n_filter:g}"
+        assert loop.label == f"PID(kp=-200, ki=-20, kd=-100{filt}, dt=0.01) on theta, sampled"
+    # P alone, on the cart position: a constant; PI: no derivative part
+    p_loop = SampledPID(PID(4.0, 0.0, 0.0, dt=0.02)).linear_loop(derivative_filter=5.0)
+    assert p_loop.label == "PID(kp=4, ki=0, kd=0, dt=0.02) on theta, sampled"
+    assert complex(p_loop.controller(0.3 + 0.2j)) == pytest.approx(4.0, rel=1e-12)
+    pi_loop = SampledPID(PID(4.0, 3.0, 0.0, dt=0.02)).linear_loop()
+    z = 0.3 + 0.2j
+    assert complex(pi_loop.controller(z)) == pytest.approx(4.0 + 3.0 * 0.02 * z / (z - 1.0),
+                                                           rel=1e-12)
+    pd_loop = SampledPID(PID(4.0, 0.0, 2.0, dt=0.02)).linear_loop()
+    assert complex(pd_loop.controller(z)) == pytest.approx(
+        4.0 + 2.0 * (z - 1.0) / (0.02 * z), rel=1e-12)
+    with pytest.raises(ValueError, match=r"^derivative_filter must be > 0"):
+        SampledPID(PID(1.0, 0.0, 1.0)).linear_loop(derivative_filter=-1.0)
+    with pytest.raises(TypeError, match=r"^pid must be a controllers\.PID, got LQR$"):
+        SampledPID(LQR(PLANT))
+
+
+def test_the_closed_loop_of_a_state_feedback_names_its_signals_and_outputs_the_force():
+    """``x' = (A - B K) x + B d``; outputs the four states and ``u = -K x`` (the disturbance
+    is not part of u: the D matrix is zero)."""
+    A, B = linear_model(PAPER)
+    lqr = LQR(PLANT)
+    cl = closed_loop_system(PLANT, lqr)
+    assert cl.name == "closed_loop"
+    assert cl.state_labels == ["x", "x_dot", "theta", "theta_dot"]
+    assert cl.input_labels == ["d"]
+    assert cl.output_labels == ["x", "x_dot", "theta", "theta_dot", "u"]
+    np.testing.assert_allclose(cl.A, A - B @ lqr.K, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(cl.B, B, rtol=1e-12)
+    np.testing.assert_allclose(cl.C, np.vstack([np.eye(4), -lqr.K]), rtol=1e-15)
+    np.testing.assert_array_equal(cl.D, np.zeros((5, 1)))
+
+
+def test_the_closed_loop_of_a_filtered_pid_gives_the_force_the_loop_predicts():
+    """``u = C P (u + d)``, so ``u / d = C P / (1 - C P)`` and ``theta / d = P / (1 - C P)``
+    with ``P = theta / u``; one controller state per pole of C (s and s + N)."""
+    A, B = linear_model(PAPER)
+    gains, n_filter = (-300.0, -60.0, -90.0), 20.0
+    cl = closed_loop_system(PLANT, PID(*gains, derivative_filter=n_filter))
+    assert cl.state_labels == ["x", "x_dot", "theta", "theta_dot", "c0", "c1"]
+    assert cl.input_labels == ["d"] and cl.output_labels[-1] == "u"
+    np.testing.assert_array_equal(cl.D, np.zeros((5, 1)))
+    for s in POINTS_S:
+        p = plant_response(A, B, s, 2)
+        c = pid_c(*gains, s, n_filter)
+        response = np.linalg.solve(s * np.eye(6) - cl.A, cl.B)
+        y = cl.C @ response
+        assert complex(y[4, 0]) == pytest.approx(c * p / (1.0 - c * p), rel=1e-8)
+        assert complex(y[2, 0]) == pytest.approx(p / (1.0 - c * p), rel=1e-8)
+    p_only = closed_loop_system(PLANT, PID(-300.0, 0.0, 0.0))
+    assert p_only.state_labels == ["x", "x_dot", "theta", "theta_dot"]
+    np.testing.assert_allclose(p_only.A, A + B @ (-300.0 * np.eye(4)[[2]]), rtol=1e-12)
+
+
+def test_the_closed_loop_refuses_what_it_cannot_realise_by_its_words():
+    with pytest.raises(ValueError, match=r"^derivative_filter: an unfiltered PID \(kd != 0\) is "
+                                         r"improper and has no state-space realisation; give a "
+                                         r"derivative_filter N > 0$"):
+        closed_loop_system(PLANT, PID(-300.0, -60.0, -90.0))
+    for lqr in (LQR(PLANT, dt=0.01), LQR(PLANT, integral_action=True)):
+        with pytest.raises(ValueError, match=r"^controller: closed_loop_system takes a "
+                                             r"continuous state feedback without integral "
+                                             r"action$"):
+            closed_loop_system(PLANT, lqr)
+    with pytest.raises(ValueError, match=r"^controller: closed_loop_system takes a PID or a "
+                                         r"continuous state feedback; for an observer-based "
+                                         r"controller use margins\(\)"):
+        closed_loop_system(PLANT, LQG(PLANT, dt=0.01))
