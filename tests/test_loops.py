@@ -4,7 +4,6 @@ the sampled PID's ``C(z)`` from its difference equation, and the closed loop's n
 matrices. The plant's ``A`` and ``B`` come from ``tests/reference.py``."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from scipy.linalg import expm
