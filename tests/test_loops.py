@@ -4,6 +4,8 @@ the sampled PID's ``C(z)`` from its difference equation, and the closed loop's n
 matrices. The plant's ``A`` and ``B`` come from ``tests/reference.py``."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -177,5 +179,67 @@ def test_the_closed_loop_refuses_what_it_cannot_realise_by_its_words():
             closed_loop_system(PLANT, lqr)
     with pytest.raises(ValueError, match=r"^controller: closed_loop_system takes a PID or a "
                                          r"continuous state feedback; for an observer-based "
-                                         r"controller use margins\(\)"):
+                                         r"controller use margins\(\) \(its "
+                                         r"closed_loop_poles\) or the loop from "
+                                         r"loop_transfer_function$"):
         closed_loop_system(PLANT, LQG(PLANT, dt=0.01))
+
+
+def test_the_sampled_pids_loop_keeps_its_poles_in_both_operators():
+    """The paper's PID at 10 ms on theta: the loop on theta hides the cart's two modes; its
+    open-loop poles are the rod's exp(+-sqrt(19.6) dt) and the controller's z = 1 (integral)
+    and z = 0 (derivative), and in the delta operator (z - 1) / dt: expm1(+-sqrt(19.6) dt)
+    / dt, 0 and -1 / dt."""
+    from analysis.linear.loops import build_loop
+
+    dt = 0.01
+    lam = math.sqrt((PAPER.M + PAPER.m) * PAPER.g / (PAPER.M * PAPER.l))
+    pid = PID(-200.0, -20.0, -100.0, dt=dt)
+    lp = build_loop(PLANT, SampledPID(pid), None)
+    assert (lp.kind, lp.hidden, lp.dt, lp.n_boundary) == ("dynamic", 2, dt, 0)
+    assert lp.label == "PID(kp=-200, ki=-20, kd=-100, dt=0.01) on theta, sampled"
+    np.testing.assert_allclose(np.sort(np.roots(lp.den_rest).real),
+                               [0.0, math.exp(-lam * dt), 1.0, math.exp(lam * dt)],
+                               atol=1e-9)
+    np.testing.assert_allclose(np.sort(np.roots(lp.delta_den_rest).real),
+                               [-1.0 / dt, math.expm1(-lam * dt) / dt, 0.0,
+                                math.expm1(lam * dt) / dt], rtol=1e-7, atol=1e-7)
+
+
+@pytest.mark.parametrize("index, name", [(0, "x"), (1, "x_dot"), (3, "theta_dot")])
+def test_the_sampled_pid_names_its_measured_state(index, name):
+    from controllers import PIDSettings
+
+    pid = PID(1.0, 0.0, 0.0, dt=0.01, settings=PIDSettings(measured_index=index, wrap=False))
+    loop = SampledPID(pid).linear_loop()
+    assert loop.label == f"PID(kp=1, ki=0, kd=0, dt=0.01) on {name}, sampled"
+    assert tuple(loop.measured_index) == (index,)
+
+
+def test_a_loop_sampled_at_one_second_stays_discrete_and_the_filter_reaches_the_closed_loop():
+    """An LQR designed at dt = 1 s gives L(z) with that sample time (not a continuous L); the
+    closed loop of an unfiltered PID is realised with the filter asked for; a hanging
+    reference is linearised about hanging (the closed loop is that A - B K)."""
+    from plant import linearize
+
+    assert loop_transfer_function(PLANT, LQR(PLANT, dt=1.0)).dt == 1.0
+    cl = closed_loop_system(PLANT, PID(-300.0, -60.0, -90.0), derivative_filter=20.0)
+    assert cl.name == "closed_loop" and cl.nstates == 6
+    hanging = LQR(PLANT, s_ref=[0.0, 0.0, math.pi, 0.0])
+    sys = linearize(PLANT, s_eq=[0.0, 0.0, math.pi, 0.0])
+    np.testing.assert_allclose(closed_loop_system(PLANT, hanging).A,
+                               np.asarray(sys.A) - np.asarray(sys.B) @ hanging.K,
+                               rtol=1e-12, atol=1e-12)
+    with pytest.raises(TypeError, match=r"^pid must offer an output-feedback linear loop .+, "
+                                        r"got object$"):
+        pid_transfer_function(object())
+
+
+# Equivalent mutants of analysis/linear/loops.py (no input tells them from the code):
+# - SampledPID.linear_loop: ``dt`` of the integral's and the derivative's tf made None (an
+#   unspecified time base takes the sum's discrete dt); the ``minreal`` of C(z) dropped,
+#   forced, or its verbosity changed: C(z)'s numerator has no root at z = 1 (it is Ki dt^2
+#   there) nor at z = 0 (Kd there), so there is nothing to cancel.
+# - loop_transfer_function: a continuous loop given ``dt=0.0`` explicitly (continuous too).
+# - closed_loop_system: the dtype of python-control's float matrices, the controller's state
+#   count from its square A's other dimension, and the stack of an empty controller block.
