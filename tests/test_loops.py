@@ -235,11 +235,95 @@ def test_a_loop_sampled_at_one_second_stays_discrete_and_the_filter_reaches_the_
         pid_transfer_function(object())
 
 
+@pytest.mark.parametrize("index", [0, 1, 3])
+def test_a_pid_on_another_state_sees_that_states_response(index):
+    """``L = -C P`` with ``P = e_index (sI - A)^-1 B``: the cart's position, its speed, the
+    rod's rate (the speed's and the rate's responses are s times the position's and the
+    angle's)."""
+    from controllers import PIDSettings
+
+    A, B = linear_model(PAPER)
+    gains = (3.0, 0.5, 0.2)
+    pid = PID(*gains, derivative_filter=15.0,
+              settings=PIDSettings(measured_index=index, wrap=False))
+    L = loop_transfer_function(PLANT, pid)
+    for s in POINTS_S:
+        expected = -pid_c(*gains, s, 15.0) * plant_response(A, B, s, index)
+        assert complex(L(s)) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("index", [2, 3])
+def test_the_sampled_pids_loop_is_minus_c_of_z_times_the_sampled_plant(index):
+    """``L(z) = -C(z) e_index (zI - Ad)^-1 Bd`` on the zero-order-hold plant at the PID's dt
+    (the rod's angle or its rate), and the delta-operator closed loop is the z-domain one
+    mapped by (z - 1) / dt."""
+    from analysis.linear.loops import build_loop
+    from controllers import PIDSettings
+
+    dt = 0.01
+    A, B = linear_model(PAPER)
+    Ad, Bd = zoh(A, B, dt)
+    kp, ki, kd = (-200.0, -20.0, -100.0) if index == 2 else (-50.0, 0.0, -1.0)
+    pid = PID(kp, ki, kd, dt=dt, settings=PIDSettings(measured_index=index))
+    lp = build_loop(PLANT, SampledPID(pid), None)
+    for z in POINTS_Z:
+        c = kp + ki * dt * z / (z - 1.0) + kd * (z - 1.0) / (dt * z)
+        p = complex(np.linalg.solve(z * np.eye(4) - Ad, Bd)[index, 0])
+        assert complex(np.polyval(lp.num, z) / np.polyval(lp.den, z)) == \
+            pytest.approx(-c * p, rel=1e-7)
+    cl = np.roots(np.polyadd(lp.den, lp.num))
+    np.testing.assert_allclose(np.sort_complex(np.roots(lp.delta_cl)),
+                               np.sort_complex((cl - 1.0) / dt), rtol=1e-6, atol=1e-6)
+
+
+class _Dynamic:
+    """A controller offering a hand-made dynamic loop (a user's observer-based law)."""
+
+    def __init__(self, controller, index=(2,), dt=0.01):
+        from controllers.base import DynamicOutputFeedbackLoop
+
+        self.loop = DynamicOutputFeedbackLoop(controller, index, np.zeros(4), dt, "user")
+
+    def linear_loop(self, derivative_filter=None):
+        return self.loop
+
+
+def test_a_malformed_dynamic_loop_is_refused_by_its_words():
+    """The controller must be a StateSpace from the measured outputs to u, on the loop's
+    own time base (equal sample times to 1e-12 relative)."""
+    import control as ct
+
+    from analysis.linear.loops import build_loop
+
+    gain = ct.ss([], [], [], [[2.0]], 0.01)
+    shape = (r"^controller: the dynamic loop's controller must be a control\.StateSpace from "
+             r"the {} measured outputs to u$")
+    for bad, index in ((ct.tf([2.0], [1.0], 0.01), (2,)), (ct.ss([], [], [], [[1.0], [2.0]],
+                                                                  0.01), (2,)),
+                       (gain, (0, 2))):
+        with pytest.raises(ValueError, match=shape.format(len(index))):
+            build_loop(PLANT, _Dynamic(bad, index), None)
+    with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt=0\.02, the "
+                                         r"loop says 0\.01$"):
+        build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.02)), None)
+    with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt=0, the loop "
+                                         r"says 0\.01$"):
+        build_loop(PLANT, _Dynamic(ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])), None)
+    near = build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.01 * (1 + 1e-13))), None)
+    assert near.kind == "dynamic" and near.label == "user" and near.dt == 0.01
+
+
 # Equivalent mutants of analysis/linear/loops.py (no input tells them from the code):
 # - SampledPID.linear_loop: ``dt`` of the integral's and the derivative's tf made None (an
 #   unspecified time base takes the sum's discrete dt); the ``minreal`` of C(z) dropped,
 #   forced, or its verbosity changed: C(z)'s numerator has no root at z = 1 (it is Ki dt^2
 #   there) nor at z = 0 (Kd there), so there is nothing to cancel.
 # - loop_transfer_function: a continuous loop given ``dt=0.0`` explicitly (continuous too).
+# - _structural_polynomials: the branches for a loop without poles other than the
+#   structural ones (np.poly of no roots is [1.0] already): every cart-pole loop has the
+#   rod's poles.
+# - _dynamic_loop: the dtype of float matrices, the empty controller blocks stacked anyway
+#   (a static C), and the plant linearised about the default upright point where the loop's
+#   reference is that point.
 # - closed_loop_system: the dtype of python-control's float matrices, the controller's state
 #   count from its square A's other dimension, and the stack of an empty controller block.
