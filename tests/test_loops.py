@@ -309,6 +309,8 @@ def test_a_malformed_dynamic_loop_is_refused_by_its_words():
     with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt=0, the loop "
                                          r"says 0\.01$"):
         build_loop(PLANT, _Dynamic(ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])), None)
+    with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt="):
+        build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.01 * (1 + 1e-10))), None)
     near = build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.01 * (1 + 1e-13))), None)
     assert near.kind == "dynamic" and near.label == "user" and near.dt == 0.01
 
@@ -325,5 +327,12 @@ def test_a_malformed_dynamic_loop_is_refused_by_its_words():
 # - _dynamic_loop: the dtype of float matrices, the empty controller blocks stacked anyway
 #   (a static C), and the plant linearised about the default upright point where the loop's
 #   reference is that point.
+# - Left, not reachable by the library's controllers (every dynamic loop they offer is
+#   discrete): the continuous branches of _dynamic_loop (its dt, its rest_d, the
+#   discretisation skipped) and the time-base test with ``bool(None)``; and ``isctime``'s
+#   ``strict=True`` made ``None``/``False``, which differ only for a controller with an
+#   unspecified time base (dt=None), where the code itself raises a TypeError from
+#   ``float(None)`` rather than the ValueError (a bug left to the module's owner).
+# - output_tf: the dtype of the closed forms' coefficient lists, which are floats.
 # - closed_loop_system: the dtype of python-control's float matrices, the controller's state
 #   count from its square A's other dimension, and the stack of an empty controller block.
