@@ -315,6 +315,82 @@ def test_a_malformed_dynamic_loop_is_refused_by_its_words():
     assert near.kind == "dynamic" and near.label == "user" and near.dt == 0.01
 
 
+def test_a_transfer_function_controller_is_read_as_u_equals_c_of_s_theta():
+    """A SISO continuous ``C(s)`` is the PID's convention: the same L as the PID with those
+    coefficients; anything else is refused by its words."""
+    import control as ct
+
+    from analysis.linear.loops import build_loop, linear_loop_of
+
+    c = ct.tf([-100.0, -200.0, -20.0], [1.0, 0.0], name="paper")
+    A, B = linear_model(PAPER)
+    L = loop_transfer_function(PLANT, c)
+    for s in POINTS_S:
+        expected = -pid_c(-200.0, -20.0, -100.0, s) * plant_response(A, B, s, 2)
+        assert complex(L(s)) == pytest.approx(expected, rel=1e-9)
+    loop = linear_loop_of(c)
+    np.testing.assert_array_equal(loop.num, [-100.0, -200.0, -20.0])
+    np.testing.assert_array_equal(loop.den, [1.0, 0.0])
+    assert loop.measured_index == 2 and loop.label == "C(s) = paper on theta"
+    lp = build_loop(PLANT, c, None)
+    assert (lp.kind, lp.hidden, lp.dt, lp.label) == ("output", 2, 0.0, "C(s) = paper on theta")
+    np.testing.assert_allclose(np.sort_complex(lp.cl_poles),
+                               np.sort_complex(np.roots(np.polyadd(lp.den, lp.num))))
+    with pytest.raises(ValueError, match=r"^derivative_filter applies to a PID controller only$"):
+        linear_loop_of(c, 10.0)
+    with pytest.raises(ValueError, match=r"^controller: a transfer-function controller must be "
+                                         r"SISO \(theta -> u\)$"):
+        linear_loop_of(ct.tf([[[1.0], [2.0]]], [[[1.0, 1.0], [1.0, 2.0]]]))
+    with pytest.raises(ValueError, match=r"^controller: a transfer-function controller must be "
+                                         r"continuous-time$"):
+        linear_loop_of(ct.tf([1.0], [1.0, 0.5], 0.01))
+    with pytest.raises(ValueError, match=r"^controller must offer a linear loop \(linear_loop\(\), "
+                                         r"e\.g\. a controllers\.PID or controllers\.LQR\) or be "
+                                         r"a SISO control\.TransferFunction \(u = C\(s\) theta\); "
+                                         r"got str$"):
+        linear_loop_of("PID")
+    with pytest.raises(ValueError, match=r"^derivative_filter must be > 0"):
+        linear_loop_of(PID(1.0, 0.0, 1.0), -1.0)
+
+
+@pytest.mark.parametrize("dt", [None, 0.01])
+def test_an_lqr_with_integral_action_is_analysed_on_the_augmented_model(dt):
+    """``L = [K k_i] (sI - Aa)^-1 Ba`` with ``z' = x`` (``z+ = z + dt x`` on the ZOH model);
+    its closed-loop poles are the augmented ``Aa - Ba [K k_i]``'s; the cart's double pole and
+    the integral's are the loop's three structural ones."""
+    from analysis.linear.loops import build_loop
+
+    A, B = linear_model(PAPER)
+    lqr = LQR(PLANT, dt=dt, integral_action=True)
+    if dt is None:
+        Aa = np.block([[A, np.zeros((4, 1))], [np.eye(1, 4), np.zeros((1, 1))]])
+        Ba = np.vstack([B, [[0.0]]])
+        points = POINTS_S
+    else:
+        Ad, Bd = zoh(A, B, dt)
+        Aa = np.block([[Ad, np.zeros((4, 1))], [dt * np.eye(1, 4), np.ones((1, 1))]])
+        Ba = np.vstack([Bd, [[0.0]]])
+        points = POINTS_Z
+    gain = np.hstack([lqr.K, [[lqr.integral_gain]]])
+    L = loop_transfer_function(PLANT, lqr)
+    for p in points:
+        expected = complex((gain @ np.linalg.solve(p * np.eye(5) - Aa, Ba))[0, 0])
+        assert complex(L(p)) == pytest.approx(expected, rel=1e-6)
+    lp = build_loop(PLANT, lqr, None)
+    assert (lp.kind, lp.hidden, lp.n_boundary) == ("state", 0, 3)
+    assert lp.label == lqr.linear_loop().label
+    np.testing.assert_allclose(np.sort_complex(lp.cl_poles),
+                               np.sort_complex(np.linalg.eigvals(Aa - Ba @ gain)),
+                               rtol=1e-8, atol=1e-10)
+
+
+def test_loop_polynomials_beyond_the_float_range_are_refused_by_their_words():
+    with pytest.raises(ValueError, match=r"^derivative_filter / controller gains: the loop's "
+                                         r"polynomial coefficients overflow the float range; use "
+                                         r"gains and a filter N of moderate size$"):
+        loop_transfer_function(PLANT, PID(-1e300, -1e300, -1e300, derivative_filter=1e300))
+
+
 # Equivalent mutants of analysis/linear/loops.py (no input tells them from the code):
 # - SampledPID.linear_loop: ``dt`` of the integral's and the derivative's tf made None (an
 #   unspecified time base takes the sum's discrete dt); the ``minreal`` of C(z) dropped,
