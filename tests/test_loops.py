@@ -385,10 +385,53 @@ def test_an_lqr_with_integral_action_is_analysed_on_the_augmented_model(dt):
 
 
 def test_loop_polynomials_beyond_the_float_range_are_refused_by_their_words():
-    with pytest.raises(ValueError, match=r"^derivative_filter / controller gains: the loop's "
+    """Refused as a ValueError, not as an overflow warning on the way."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"^derivative_filter / controller gains: the loop's "
                                          r"polynomial coefficients overflow the float range; use "
-                                         r"gains and a filter N of moderate size$"):
-        loop_transfer_function(PLANT, PID(-1e300, -1e300, -1e300, derivative_filter=1e300))
+                                             r"gains and a filter N of moderate size$"):
+            loop_transfer_function(PLANT, PID(-1e300, -1e300, -1e300, derivative_filter=1e300))
+
+
+def test_the_loops_structural_and_other_poles_are_kept_apart():
+    """The PID on theta: one exact s (its integrator) beside the rod's +-sqrt(19.6); the LQR:
+    the cart's double s beside them, and at 10 ms the rod's in the delta operator,
+    expm1(+-sqrt(19.6) dt) / dt; a hanging reference's loop is K (sI - A_hanging)^-1 B."""
+    from analysis.linear.loops import build_loop
+    from plant import linearize
+
+    lam = math.sqrt((PAPER.M + PAPER.m) * PAPER.g / (PAPER.M * PAPER.l))
+    pid_lp = build_loop(PLANT, PID(-200.0, -20.0, -100.0), None)
+    assert pid_lp.n_boundary == 1
+    np.testing.assert_allclose(np.sort(np.roots(pid_lp.den_rest).real), [-lam, lam], rtol=1e-9)
+    lqr_lp = build_loop(PLANT, LQR(PLANT), None)
+    assert lqr_lp.n_boundary == 2
+    np.testing.assert_allclose(np.sort(np.roots(lqr_lp.den_rest).real), [-lam, lam], rtol=1e-9)
+    dt = 0.01
+    d_lp = build_loop(PLANT, LQR(PLANT, dt=dt), None)
+    np.testing.assert_allclose(np.sort(np.roots(d_lp.delta_den_rest).real),
+                               [math.expm1(-lam * dt) / dt, math.expm1(lam * dt) / dt],
+                               rtol=1e-7)
+    assert d_lp.delta_cl is not None
+    hanging = LQR(PLANT, s_ref=[0.0, 0.0, math.pi, 0.0])
+    sys = linearize(PLANT, s_eq=[0.0, 0.0, math.pi, 0.0])
+    A, B = np.asarray(sys.A), np.asarray(sys.B)
+    L = loop_transfer_function(PLANT, hanging)
+    for s in POINTS_S:
+        expected = complex((hanging.K @ np.linalg.solve(s * np.eye(4) - A, B))[0, 0])
+        assert complex(L(s)) == pytest.approx(expected, rel=1e-8)
+
+
+def test_a_transfer_function_without_a_time_base_is_not_taken_for_continuous():
+    import control as ct
+
+    from analysis.linear.loops import linear_loop_of
+
+    with pytest.raises(ValueError, match=r"must be continuous-time$"):
+        linear_loop_of(ct.tf([1.0], [1.0, 1.0], None))
 
 
 # Equivalent mutants of analysis/linear/loops.py (no input tells them from the code):
@@ -409,6 +452,12 @@ def test_loop_polynomials_beyond_the_float_range_are_refused_by_their_words():
 #   ``strict=True`` made ``None``/``False``, which differ only for a controller with an
 #   unspecified time base (dt=None), where the code itself raises a TypeError from
 #   ``float(None)`` rather than the ValueError (a bug left to the module's owner).
+# - build_loop: the dtype of K and of python-control's coefficient arrays, K reshaped with
+#   -2 for -1 (numpy takes any negative as the unknown dimension), the augmented B of the
+#   continuous structure (only its A is read).
+# - Left: build_loop's ``isfinite(cl_poly) and isfinite(num)`` made ``or``: they differ only
+#   when the numerator is finite and the closed-loop sum overflows, at coefficients within a
+#   factor 2 of the float range.
 # - output_tf: the dtype of the closed forms' coefficient lists, which are floats.
 # - closed_loop_system: the dtype of python-control's float matrices, the controller's state
 #   count from its square A's other dimension, and the stack of an empty controller block.
