@@ -457,7 +457,10 @@ def test_a_transfer_function_without_a_time_base_is_not_taken_for_continuous():
 #   continuous structure (only its A is read).
 # - Left: build_loop's ``isfinite(cl_poly) and isfinite(num)`` made ``or``: they differ only
 #   when the numerator is finite and the closed-loop sum overflows, at coefficients within a
-#   factor 2 of the float range.
+#   factor 2 of the float range; and its ``np.errstate(over=..., invalid=...)`` dropped or
+#   changed: no test makes the polynomial arithmetic warn (numpy's convolution does not, and
+#   the overflowing gains above stay of one sign).
+# - linear_loop_of: the dtype of a transfer function's coefficients (floats already).
 # - output_tf: the dtype of the closed forms' coefficient lists, which are floats.
 # - closed_loop_system: the dtype of python-control's float matrices, the controller's state
 #   count from its square A's other dimension, and the stack of an empty controller block.
