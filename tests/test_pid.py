@@ -478,3 +478,341 @@ def test_one_finite_limit_is_enough_for_anti_windup_and_compensation_keeps_the_l
     assert pid.update(1000.0) == 100.0
     assert pid.update(50.0) == 80.0
     assert pid.update(-1000.0) == -100.0
+
+
+# -- the seams other modules call: linear loop, coefficients, compiled law, options, repr ------
+def _poly(coeffs, s):
+    """A polynomial, highest power first, at ``s`` (Horner by hand, no numpy)."""
+    out = 0.0
+    for c in coeffs:
+        out = out * s + c
+    return out
+
+
+@pytest.mark.parametrize("n_filter", [None, 40.0])
+@pytest.mark.parametrize("integral", [True, False])
+def test_pid_coefficients_are_the_controllers_transfer_function(n_filter, integral):
+    """``C(s) = Kp + Ki/s + Kd s`` (or ``Kd N s / (s + N)``) evaluated directly at points
+    of the complex plane equals the ratio of the coefficient lists there."""
+    from controllers.pid import pid_coefficients
+
+    kp, ki, kd = -3.0, (-7.0 if integral else 0.0), -0.5
+    num, den = pid_coefficients(kp, ki, kd, n_filter, integral)
+    for s in (0.3 + 2.0j, -1.5 + 0.7j, 5.0j, 11.0 - 3.0j):
+        deriv = kd * s if n_filter is None else kd * n_filter * s / (s + n_filter)
+        direct = kp + (ki / s if integral else 0.0) + deriv
+        assert _poly(num, s) / _poly(den, s) == pytest.approx(direct, rel=1e-13)
+    # the degrees: an integrator adds a pole at 0, the filter a pole at -N
+    assert len(den) - 1 == int(integral) + (n_filter is not None)
+    assert _poly(den, 0.0) == (0.0 if integral else (1.0 if n_filter is None else n_filter))
+
+
+def test_pid_coefficients_by_hand():
+    """Kd s^2 + Kp s + Ki over s; filtered: (Kp + Kd N) s^2 + (Kp N + Ki) s + Ki N over
+    s^2 + N s (the sum over the common denominator, written out)."""
+    from controllers.pid import pid_coefficients
+
+    assert pid_coefficients(2.0, 3.0, 5.0, None, True) == ([5.0, 2.0, 3.0], [1.0, 0.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, None, False) == ([5.0, 2.0], [1.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, 10.0, True) == ([52.0, 23.0, 30.0],
+                                                           [1.0, 10.0, 0.0])
+    assert pid_coefficients(2.0, 3.0, 5.0, 10.0, False) == ([52.0, 20.0], [1.0, 10.0])
+
+
+def test_the_linear_loop_is_the_pid_on_its_measured_state():
+    """The paper's PID: ``C(s) = (-100 s^2 - 200 s - 20) / s`` on theta; the filter N = 50
+    gives ``(-200 - 5000) s^2 + (-10000 - 20) s - 1000`` over ``s^2 + 50 s``; the loop's
+    own override of the filter wins; a zero leading coefficient is trimmed."""
+    loop = PID(-200.0, -20.0, -100.0).linear_loop()
+    np.testing.assert_array_equal(loop.num, [-100.0, -200.0, -20.0])
+    np.testing.assert_array_equal(loop.den, [1.0, 0.0])
+    assert loop.measured_index == 2
+    assert loop.label == "PID(kp=-200, ki=-20, kd=-100) on theta"
+    filt = PID(-200.0, -20.0, -100.0).linear_loop(derivative_filter=50.0)
+    np.testing.assert_array_equal(filt.num, [-5200.0, -10020.0, -1000.0])
+    np.testing.assert_array_equal(filt.den, [1.0, 50.0, 0.0])
+    assert filt.label == "PID(kp=-200, ki=-20, kd=-100, N=50) on theta"
+    own = PID(-200.0, -20.0, -100.0, derivative_filter=50.0)
+    np.testing.assert_array_equal(own.linear_loop().num, filt.num)
+    np.testing.assert_array_equal(own.linear_loop(derivative_filter=10.0).den, [1.0, 10.0, 0.0])
+    # no derivative: no filter pole, whatever filter is asked for
+    pi_loop = make_pid(2.0, 3.0, 0.0, measured_index=0, wrap=False).linear_loop(
+        derivative_filter=50.0)
+    np.testing.assert_array_equal(pi_loop.num, [2.0, 3.0])
+    np.testing.assert_array_equal(pi_loop.den, [1.0, 0.0])
+    assert pi_loop.measured_index == 0 and pi_loop.label == "PID(kp=2, ki=3, kd=0) on x"
+    # P alone on theta_dot: a constant; a pure I: the leading zeros trimmed to [Ki]
+    p_loop = make_pid(4.0, 0.0, 0.0, measured_index=3).linear_loop()
+    np.testing.assert_array_equal(p_loop.num, [4.0])
+    np.testing.assert_array_equal(p_loop.den, [1.0])
+    assert p_loop.label.endswith(" on theta_dot")
+    i_loop = PID(0.0, 3.0, 0.0).linear_loop()
+    np.testing.assert_array_equal(i_loop.num, [3.0])
+    np.testing.assert_array_equal(i_loop.den, [1.0, 0.0])
+    zero = PID(0.0, 0.0, 0.0).linear_loop()
+    np.testing.assert_array_equal(zero.num, [0.0])
+    assert zero.label == "PID(kp=0, ki=0, kd=0) on theta"
+    assert make_pid(1.0, 0.0, 0.0, measured_index=1).linear_loop().label.endswith(" on x_dot")
+    with pytest.raises(ValueError, match="^derivative_filter must be > 0"):
+        PID(1.0, 0.0, 1.0).linear_loop(derivative_filter=-1.0)
+
+
+def test_kernel_options_are_the_laws_arguments_after_the_gains():
+    """(dt, N, low, high, anti-windup code, kb, derivative code) in pid_law's order: codes
+    by their position in ANTI_WINDUP and DERIVATIVE_ON, inf for an unfiltered derivative."""
+    pid = make_pid(1.0, 2.0, 3.0, dt=0.01, output_limits=(-5.0, 6.0), derivative_filter=40.0,
+                   anti_windup="clamp", tracking_gain=0.5, derivative_on="measurement")
+    assert pid.kernel_options() == (0.01, 40.0, -5.0, 6.0, 1, 0.5, 1)
+    plain = PID(1.0, 2.0, 3.0)
+    assert plain.kernel_options() == (0.001, math.inf, -math.inf, math.inf, 0,
+                                      plain.tracking_gain, 0)
+    bc = make_pid(1.0, 2.0, 0.0, output_limits=(None, 1.0), anti_windup="back-calculation",
+                  tracking_gain=3.0)
+    assert bc.kernel_options()[4:] == (2, 3.0, 0)
+    with pytest.raises(ValueError, match=r"^friction_compensation: the plain PID options do not "
+                                         r"describe this PID; use compiled_law\(\)$"):
+        PID(1.0, 0.0, 0.0, friction_compensation=10.0).kernel_options()
+
+
+def test_the_compiled_law_carries_the_pids_settings_by_name():
+    """The options named by LAW_OPTIONS hold the PID's settings as given, the law's limits
+    shrunk by the compensated force (limits +-100 N, c = 30 N: +-70 N), and one call of the
+    law gives the hand-computed first command."""
+    from controllers.pid import LAW_MEMORY, LAW_OPTIONS, pid_rollout_law
+
+    pid = make_pid(-20.0, -4.0, -2.0, dt=0.01, output_limits=(-100.0, 100.0),
+                   derivative_filter=25.0, anti_windup="back-calculation", tracking_gain=7.0,
+                   derivative_on="measurement", setpoint=0.05, measured_index=2, wrap=False,
+                   friction_compensation=30.0)
+    law = pid.compiled_law()
+    assert law.law is pid_rollout_law and law.memory_size == LAW_MEMORY == 10
+    assert law.sample_time == 0.01
+    assert tuple(law.gains) == (-20.0, -4.0, -2.0, 7.0)
+    got = dict(zip(LAW_OPTIONS, law.options))
+    assert len(law.options) == len(LAW_OPTIONS)
+    assert got == {"dt": 0.01, "n_filter": 25.0, "low": -70.0, "high": 70.0,
+                   "anti_windup": 2.0, "derivative_on": 1.0, "setpoint": 0.05,
+                   "measured_index": 2.0, "wrap": 0.0, "friction_force": 30.0,
+                   "friction_model": got["friction_model"], "stiction_velocity":
+                   got["stiction_velocity"]}
+    assert any(src.endswith("pid.py") for src in law.sources)
+    assert any(src.endswith("friction.py") for src in law.sources)
+    # first sample at theta = 0.15: e = 0.1, P = -2, I = -4 * 0.01 * 0.1 = -0.004, no D on
+    # the first measurement; -2.004 N wanted net, plus the 30 N dead zone against it
+    u, mem = law.law(0.0, 0.0, 0.0, 0.15, 0.0, tuple(law.gains), tuple(law.options),
+                     (0.0,) * LAW_MEMORY)
+    assert u == pytest.approx(-32.004, rel=1e-14)
+    assert mem[0] == pytest.approx(0.001, rel=1e-14) and mem[1] == pytest.approx(0.1)
+    assert mem[6:] == pytest.approx((-2.0, -0.004, 0.0, -2.004), rel=1e-14)
+    plain = PID(1.0, 0.0, 0.0).compiled_law()
+    assert dict(zip(LAW_OPTIONS, plain.options))["wrap"] == 1.0
+    assert dict(zip(LAW_OPTIONS, plain.options))["friction_force"] == 0.0
+
+
+def test_repr_names_the_gains_the_step_and_the_compensation():
+    assert repr(PID(-200.0, -20.0, -100.0)) == "PID(kp=-200.0, ki=-20.0, kd=-100.0, dt=0.001)"
+    assert repr(PID(1, 2, 3, dt=0.01, friction_compensation=29.4)) == \
+        "PID(kp=1.0, ki=2.0, kd=3.0, dt=0.01, friction_compensation=29.4)"
+
+
+def test_last_info_is_a_live_copyable_view_of_five_floats():
+    """``len`` 5, the repr of a read-only mapping, and a copy (deepcopy, pickle) whose view
+    reads the copy's own state, not the original's."""
+    import copy
+    import pickle
+
+    pid = PID(2.0, 0.0, 0.0)
+    pid.update(0.25)
+    info = pid.last_info
+    assert len(info) == 5 and list(info) == ["error", "p", "i", "d", "u_unsat"]
+    assert repr(info) == ("mappingproxy({'error': 0.25, 'p': 0.5, 'i': 0.0, 'd': 0.0, "
+                          "'u_unsat': 0.5})")
+    for twin in (copy.deepcopy(pid), pickle.loads(pickle.dumps(pid))):
+        twin.update(1.0)
+        assert twin.last_info["p"] == 2.0 and twin.last_info.values()[1] == 2.0
+        assert pid.last_info["p"] == 0.5 and pid.last_info.values()[1] == 0.5
+
+
+def test_the_configuration_properties():
+    """What the PID was given, read back: the friction force, the kernels' filter value."""
+    pid = PID(1.0, 0.0, 1.0, derivative_filter=30.0, friction_compensation=12.5)
+    assert pid.friction_compensation == 12.5 and pid.kernel_filter == 30.0
+    plain = PID(1.0, 0.0, 1.0)
+    assert plain.friction_compensation == 0.0 and plain.kernel_filter == math.inf
+    assert plain.derivative_filter is None and plain.derivative_on == "error"
+    assert plain.anti_windup == "none" and plain.tracking_gain_is_default
+    assert not make_pid(1.0, 1.0, 0.0, tracking_gain=1.0).tracking_gain_is_default
+    assert plain.reads == ("theta",)
+    assert make_pid(1.0, 0.0, 0.0, measured_index=0).reads == ("x",)
+
+
+def test_the_first_call_finds_the_compiled_entry_once(monkeypatch):
+    """The first call of any PID replaces the module's entry (``_first_sample``) by the
+    compiled entry of ``_pid_sample`` for the types the call passes (a float time, a float64
+    vector of any layout, the contiguous state): not the dispatcher (which would resolve the
+    types on every call) and not itself again. Every later call, a strided state included,
+    runs that entry and gives the hand-computed command."""
+    import controllers.pid as pid_module
+
+    monkeypatch.setattr(pid_module, "_pid_sample_entry", pid_module._first_sample)
+    pid = PID(2.0, 1.0, 0.0, dt=0.1)
+    assert pid(0.0, np.array([0.0, 0.0, 0.1, 0.0])) == pytest.approx(0.2 + 0.1 * 0.1,
+                                                                      rel=1e-15)
+    entry = pid_module._pid_sample_entry
+    assert entry is not pid_module._first_sample and entry is not pid_module._pid_sample
+    assert callable(entry)
+    strided = np.array([0.0, 9.0, 0.0, 9.0, 0.3, 9.0, 0.0, 9.0])[::2]
+    # e = 0.3: P = 0.6, I = 1.0 * (0.01 + 0.1 * 0.3) = 0.04
+    assert pid(0.1, strided) == pytest.approx(0.6 + 0.04, rel=1e-15)
+    assert pid_module._pid_sample_entry is entry
+
+
+def test_update_compensates_coulomb_friction_with_the_cart_at_rest():
+    """``update`` has no state to read the cart's speed from: it assumes the cart at rest,
+    where Coulomb compensation breaks away in the wanted direction (u = F + c sign(F), c =
+    mu (M+m) g = 29.4 N); were the cart taken to move forwards, -5 N would become
+    -5 + 29.4. ``__call__`` reads the speed: moving forwards, the same F gets +c. The PID
+    then reads x_dot as well as theta."""
+    from dataclasses import replace
+
+    from plant import PAPER
+
+    coulomb = replace(PAPER, friction="coulomb")
+    pid = PID(1.0, 0.0, 0.0, friction_compensation=coulomb)
+    assert pid.update(-5.0) == pytest.approx(-5.0 - 29.4, rel=1e-14)
+    assert pid.update(5.0) == pytest.approx(5.0 + 29.4, rel=1e-14)
+    moving = PID(1.0, 0.0, 0.0, friction_compensation=coulomb)
+    assert moving(0.0, state(theta=-0.5, x_dot=1.0)) == pytest.approx(-0.5 + 29.4, rel=1e-14)
+    assert pid.reads == ("x_dot", "theta")
+    assert PID(1.0, 0.0, 0.0, friction_compensation=29.4).reads == ("theta",)
+
+
+@pytest.mark.parametrize("s, message", [
+    (["0", "0", "0.1", "0"], r"^s must be a state vector of 4 real numbers, got an array of "
+                             r"dtype <U3$"),
+    ([0.0, "0", "0.1", "0"], r"^s must be a state vector of 4 real numbers"),
+    ([0.0, 0.0, "0.1", "0"], r"^s must be a state vector of 4 real numbers"),
+    ([0.0, 0.0, 0.1, "0"], r"^s must be a state vector of 4 real numbers"),
+    ([True, False, True, False], r"^s must be a state vector of 4 real numbers, got an array "
+                                 r"of dtype bool$"),
+    (np.zeros(5), r"^s must be a state vector of shape \(4,\), got shape \(5,\)$"),
+    (np.zeros(3), r"^s must be a state vector of shape \(4,\), got shape \(3,\)$"),
+    (np.zeros((4, 1)), r"^s must be a state vector of shape \(4,\), got shape \(4, 1\)$"),
+])
+def test_the_calls_fast_path_takes_only_what_the_full_check_takes(s, message):
+    """The fast path (a float64 vector of 4, or four floats of one class) must not accept
+    what the full check refuses: strings that numpy would convert, booleans, float64
+    vectors of another length."""
+    with pytest.raises(ValueError, match=message):
+        PID(2.0, 0.0, 0.0)(0.0, s)
+
+
+def test_the_call_converts_other_dtypes_before_the_compiled_law():
+    """A float32 or an integer vector is converted to float64 (the compiled entry reads
+    float64): 2 * float32(0.1) and 2 * 1."""
+    assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 0.1, 0], dtype=np.float32)) == \
+        2.0 * float(np.float32(0.1))
+    assert PID(2.0, 0.0, 0.0)(0.0, np.array([0, 0, 1, 0])) == 2.0
+
+
+def test_settings_must_be_a_pid_settings_and_degenerate_gains_track_with_zero():
+    """A mapping of options is not a PIDSettings (named by its type); with Kp / Ki
+    underflowing (Ti = 0) and no back-calculation the unused tracking gain is 0, not inf."""
+    with pytest.raises(TypeError, match=r"^settings must be a PIDSettings, got dict$"):
+        PID(1.0, 0.0, 0.0, settings={"wrap": False})
+    assert PID(5e-324, 2.0, 0.0).tracking_gain == 0.0
+    assert PID(5e-324, 2.0, 0.0).tracking_gain_is_default is True
+
+
+def test_a_default_tracking_gain_beyond_the_bound_is_refused_naming_its_origin():
+    """kp = 1, ki = 1e7, kd = 1e-7: Ti = Td = 1e-7, the default 1 / sqrt(Ti Td) = 1e7 1/s, far
+    beyond 2 / dt = 2000: the refusal says the gain is the default and how to choose one;
+    the degenerate gains' default (inf) is refused by the tracking gain's own name."""
+    with pytest.raises(ValueError, match=(
+            r"^tracking_gain must be < 2 / dt = 2000 1/s for back-calculation \(beyond it the "
+            r"discrete anti-windup loop diverges\), got 10000000\.0 \(the default "
+            r"1/sqrt\(Ti Td\) of these gains; give tracking_gain explicitly\)$")):
+        make_pid(1.0, 1e7, 1e-7, output_limits=(-1, 1), anti_windup="back-calculation")
+    with pytest.raises(ValueError, match=r"^tracking_gain must be finite, got inf$"):
+        make_pid(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation")
+
+
+def test_limits_that_leave_no_room_for_the_compensation_are_refused():
+    """Limits +-30 N and a 30 N dead zone leave the law the single value 0: refused (the
+    law's range must be open); +-30.5 N leaves +-0.5 N."""
+    with pytest.raises(ValueError, match=r"^output_limits \(-30\.0, 30\.0\) leave no room for "
+                                         r"the friction_compensation force 30\.0 N$"):
+        PID(1.0, 0.0, 0.0, output_limits=(-30, 30), friction_compensation=30.0)
+    pid = PID(1.0, 0.0, 0.0, output_limits=(-30.5, 30.5), friction_compensation=30.0)
+    assert pid.update(10.0) == 30.5
+
+
+def test_a_zero_compensation_is_no_compensation():
+    """friction_compensation=0 (or a plant without dry friction) changes nothing: no
+    compensation in the repr, the plain kernel options, zero friction options."""
+    from dataclasses import replace
+
+    from controllers.pid import LAW_OPTIONS
+    from plant import PAPER
+
+    for spec in (0.0, replace(PAPER, friction="none")):
+        pid = PID(1.0, 2.0, 3.0, friction_compensation=spec)
+        assert repr(pid) == "PID(kp=1.0, ki=2.0, kd=3.0, dt=0.001)"
+        assert pid.friction_compensation == 0.0
+        assert pid.kernel_options()[0] == 0.001
+        opts = dict(zip(LAW_OPTIONS, pid.compiled_law().options))
+        assert (opts["friction_force"], opts["friction_model"], opts["stiction_velocity"]) == \
+            (0.0, 0.0, 0.0)
+
+
+def test_an_overflowing_command_from_a_finite_measurement_is_returned_not_refused():
+    """P = 1e308 * 1e308 = inf and D = -1e308 * 1e308 / dt = -inf: the command is NaN from a
+    finite measurement, which the harness stops on (the call does not raise), also after a
+    call that was refused for a non-finite measurement."""
+    pid = make_pid(1e308, 0.0, -1e308, wrap=False)
+    assert math.isnan(pid(0.0, state(theta=1e308)))
+    pid = make_pid(1e308, 0.0, -1e308, wrap=False)
+    with pytest.raises(ValueError, match="measured state, must be finite"):
+        pid(0.0, state(theta=math.nan))
+    assert math.isnan(pid(0.0, state(theta=1e308)))
+
+
+def test_pid_settings_store_their_checked_values_and_refuse_on_their_own():
+    """A PIDSettings holds the checked, plain Python values (numpy scalars made float, int,
+    bool), and refuses a negative tracking gain or an index beyond 3 itself, not only when a
+    PID reads it."""
+    s = PIDSettings(setpoint=np.int64(1), tracking_gain=np.float32(2.0),
+                    measured_index=np.int64(0), wrap=np.bool_(True))
+    assert [(type(v), v) for v in (s.setpoint, s.tracking_gain, s.measured_index, s.wrap)] == \
+        [(float, 1.0), (float, 2.0), (int, 0), (bool, True)]
+    with pytest.raises(ValueError, match=r"^tracking_gain must be >= 0\.0, got -1\.0$"):
+        PIDSettings(tracking_gain=-1.0)
+    with pytest.raises(ValueError, match=r"^measured_index must be an integer in 0\.\.3, got 4$"):
+        PIDSettings(measured_index=4)
+
+
+# Equivalent mutants of controllers/pid.py (no input tells them from the code):
+# - PID.__init__: the second checks of setpoint and anti_windup by name (check_real,
+#   check_choice) and the tracking gain's ``low=0.0``: a PIDSettings has validated them
+#   already (it is frozen), so the checks never raise, whatever their names or bounds; the
+#   default tracking gain is >= 0 by construction (1 / sqrt or 1 / |Ti|). ``self._settings``
+#   is stored and never read (dropping it changes nothing).
+# - PID.update: the fast path's ``type(error) is float and isfinite`` made always false: the
+#   full check_real returns the same float. The Coulomb compensation's cart speed is pinned
+#   (test_update_compensates_coulomb_friction_with_the_cart_at_rest); under the paper's rule
+#   it is not read.
+# - PID.__call__: the cheap checks for a sequence (length 4, unpacking, one class that is
+#   float or numpy float) only choose between np.array(..., dtype=float) and the full check,
+#   which give the same vector whenever both accept it; the mutants that would let the fast
+#   path accept what the full check refuses are caught by
+#   test_the_calls_fast_path_takes_only_what_the_full_check_takes. The np.array's dtype
+#   (four floats of one class give float64 anyway; np.array without its object raises a
+#   TypeError that sends the state to the full check) and the time passed to the law
+#   (0.0 or 1.0 for a time that is not a float: the law does not read it).
+# - PIDSettings-validated options checked again in PID.__init__ (derivative_on,
+#   measured_index with its bounds, wrap): as for setpoint and anti_windup above.
+# - _first_sample: the example arguments' values (0.0 for 1.0, np.zeros(8)[::2] for
+#   np.zeros(9)[::3]) have the same numba types, so the same compiled entry is found; None
+#   for the time compiles an entry whose unused time argument is not read.
+# - PID.linear_loop: the ``dtype=float`` of the coefficient lists, whose entries are floats
+#   (the gains and N are checked floats) so the arrays are float64 without it.
