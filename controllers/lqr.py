@@ -355,7 +355,7 @@ class LQR:
         wraps the deviation of each of its angles, integrates its actuated coordinate under
         integral action (when that is a position) and takes no friction compensation (a
         mechanism has no dry friction); its law runs on the generic path only (no compiled
-        law, no linear loop for the margins).
+        law; its linear loop for the margins is over all its states).
     Q : array_like (n, n) or (n,) or None
         State weight, symmetric positive semi-definite (a vector is its diagonal; ``n =
         plant.n_states``). Default: :func:`default_weights` (Bryson's rule on the plant's own

@@ -511,19 +511,21 @@ def test_the_integral_is_clamped_only_when_it_would_push_deeper_into_saturation(
 
 # --- the LQR on a mechanism ----------------------------------------------------------------
 def test_the_lqr_on_a_mechanism_refuses_by_its_exact_words():
-    """Either weight missing is refused (not only both); the flags are checked by name
-    before they are refused as the cart-pole's."""
-    from plant.mechanisms import double_cart_pole
+    """What a mechanism's LQR cannot take is refused by name: integral action where the
+    input acts on an angle (the Furuta arm), friction compensation (no dry friction), and
+    flags that are not booleans, checked before they are refused. Either weight alone is
+    completed by the default (its own scales), so a missing one is no refusal."""
+    from controllers.lqr import default_weights
+    from plant.mechanisms import double_cart_pole, furuta
 
     mech = double_cart_pole()
-    both = (r"^Q, R: give both for a Mechanism \(the default weights are Bryson's rule on the "
-            r"cart-pole's own scales\)$")
-    for kw in ({}, {"Q": np.eye(6)}, {"R": 1.0}):
-        with pytest.raises(ValueError, match=both):
-            LQR(mech, **kw)
-    with pytest.raises(ValueError, match=r"^integral_action: the integral of the cart position "
-                                         r"applies to a CartPole, not to a Mechanism$"):
-        LQR(mech, np.eye(6), 1.0, integral_action=True)
+    q_def, r_def, _ = default_weights(mech)
+    np.testing.assert_array_equal(LQR(mech, Q=np.eye(6)).R, r_def)
+    np.testing.assert_array_equal(LQR(mech, R=1.0).Q, q_def)
+    with pytest.raises(ValueError, match=r"^integral_action: the integral is of the actuated "
+                                         r"position, and the input of furuta acts on the "
+                                         r"angle 'phi'$"):
+        LQR(furuta(), integral_action=True)
     with pytest.raises(ValueError, match=r"^friction_compensation: a Mechanism has no dry "
                                          r"friction to invert$"):
         LQR(mech, np.eye(6), 1.0, friction_compensation=True)
@@ -550,10 +552,9 @@ def test_the_lqr_on_a_mechanism_holds_a_reference_off_the_origin():
                                          r"cart-pole; this LQR holds the double_cart_pole "
                                          r"mechanism$"):
         lqr.feedback_args()
-    with pytest.raises(ValueError, match=r"^linear_loop: the margin analysis takes the "
-                                         r"cart-pole's loop; this LQR holds the "
-                                         r"double_cart_pole mechanism$"):
-        lqr.linear_loop()
+    loop = lqr.linear_loop()           # the margins take a mechanism's loop about s_ref
+    np.testing.assert_array_equal(loop.K, lqr.K)
+    np.testing.assert_array_equal(loop.s_ref, ref)
 
 
 def test_default_weights_scale_with_the_plants_own_length_speed_and_force():
