@@ -41,10 +41,11 @@ def observe(controller, estimator: str, plant, sensor):
     controller : Controller
         A full-state controller with a sample time (``dt`` not None).
     estimator : {"KF", "EKF"}
-    plant : CartPole
+    plant : CartPole or Mechanism
         The design model the filter predicts with.
     sensor : plant.Sensor
-        What is measured.
+        What is measured, by the plant's state names (it is bound to ``plant``,
+        :meth:`plant.Sensor.on`).
 
     Returns
     -------
@@ -58,6 +59,7 @@ def observe(controller, estimator: str, plant, sensor):
     if dt is None:
         raise ValueError("controller: an estimator needs a controller with a sample time "
                          "(dt is None)")
+    sensor = sensor.on(plant)
     if estimator == "KF":
         return Observed(controller, KalmanFilter(plant, sensor, dt))
     substeps = getattr(controller, "substeps", None) or max(1, round(dt / 0.005))
@@ -170,24 +172,30 @@ class Factory:
 
 
 def fixed_pid(plant, *, gains, dt=1e-3):
-    """The paper's PID on theta (error = theta) with fixed gains: ``PID(*gains, dt=dt)``.
+    """The paper's PID with fixed gains on the plant's pendulum angle: ``PID(*gains, dt=dt)``
+    on the cart-pole's theta (error = theta), and on another plant
+    ``PID(*gains, dt=dt, plant=plant)``, on its first angle that is not actuated (the
+    double pendulum's ``theta1``, the Furuta's ``theta``, the acrobot's ``theta1``), its
+    error measured from the plant's target of it.
+
+    The gains are the paper's, tuned on its cart-pole: on another mechanism the run is a
+    valid experiment (a single-angle PID does not balance a double pendulum), not a refusal.
 
     Parameters
     ----------
     plant : CartPole or Mechanism
-        The gains are fixed; the plant must have the state the PID measures, ``theta``, where
-        the PID reads it (a mechanism without one, the double pendulum's ``theta1`` and
-        ``theta2``, is refused with a ``ValueError`` saying so).
+        The plant whose state the PID reads (a plant with no unactuated angle is refused
+        with a ``ValueError`` saying so).
     gains : tuple of 3 floats
         ``(Kp, Ki, Kd)``.
     dt : float
         Its sample time (s), default 1 ms (the paper's).
     """
-    names = tuple(getattr(plant, "state_names", ()))
-    if len(names) > 2 and names[2] != "theta":
-        raise ValueError(f"the paper's PID acts on theta; {plant.name} has no state theta "
-                         f"where the PID reads it")
-    return PID(*gains, dt=dt)
+    from plant.sensors import STATE_NAMES, plant_state_names
+
+    if plant_state_names(plant) == STATE_NAMES:
+        return PID(*gains, dt=dt)
+    return PID(*gains, dt=dt, plant=plant)
 
 
 #: Longest MPC horizon (steps) :func:`lineup_mpc` builds when it rescales the horizon for a

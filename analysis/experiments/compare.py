@@ -917,13 +917,11 @@ def not_applicable(scenario: Scenario, name: str, reason: str, **fields_) -> Row
     return Row(scenario.name, name, False, f"N/A: {reason}", applicable=False, **fields_)
 
 
-def _measures(reads: tuple, scenario: Scenario) -> str:
-    """What a controller reading ``reads`` is fed by ``scenario`` (:attr:`Row.measures`)."""
-    from plant.sensors import STATE_NAMES
-
-    sensor = scenario.sensor
+def _measures(reads: tuple, scenario: Scenario, states: tuple, sensor) -> str:
+    """What a controller reading ``reads`` (of the plant's ``states``) is fed by
+    ``scenario``'s ``sensor`` (as it measures that plant; :attr:`Row.measures`)."""
     fed = reads if sensor is None else tuple(o for o in sensor.outputs if o in reads)
-    text = "full state" if set(fed) == set(STATE_NAMES) else ", ".join(fed)
+    text = "full state" if set(fed) == set(states) else ", ".join(fed)
     if sensor is not None and not sensor.full_state:
         return f"{text} ({sensor.name})"
     if (sensor is not None and not sensor.exact) or any(scenario.noise_std) or scenario.delay:
@@ -963,7 +961,7 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         ``factory(plant)``, or ``factory(plant, dt=...)`` when the scenario sets
         ``controller_dt``.
     """
-    from plant.sensors import missing_outputs
+    from plant.sensors import missing_outputs, plant_state_names
 
     from controllers.factories import observe
     from analysis.simulation.harness import controller_reads
@@ -994,11 +992,16 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
                               f"the scenario's {_rate(want)}"), None
     row_dt = math.nan if own_dt is None else float(own_dt)
     estimator = ""
+    states = plant_state_names(design)          # the scenario plant's names, read by name
     try:
-        reads = controller_reads(ctrl)
+        reads = controller_reads(ctrl, states)
     except ValueError as exc:
         return not_applicable(scenario, name, _one_line(exc), controller_dt=row_dt), None
-    sensor = scenario.sensor
+    try:
+        sensor = None if scenario.sensor is None else scenario.sensor.on(design)
+    except (TypeError, ValueError) as exc:
+        return not_applicable(scenario, name, f"sensor {scenario.sensor.name!r}: "
+                              f"{_one_line(exc)}", controller_dt=row_dt), None
     missing = () if sensor is None or sensor.full_state else missing_outputs(reads, sensor)
     if missing:
         kind = getattr(factory, "estimator", None)
@@ -1014,7 +1017,7 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
                                   f"{_one_line(exc)}", controller_dt=row_dt,
                                   estimator=kind), None
         estimator = kind
-        reads = controller_reads(ctrl)
+        reads = controller_reads(ctrl, states)
     try:
         # a compiled law runs in the fused kernel (the same states and forces; the rows read
         # no per-step diagnostics but the solvers', which only controllers without one have)
@@ -1023,7 +1026,8 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
         return Row(scenario.name, name, False, f"run failed: {_error_text(exc)}",
                    controller_dt=row_dt, estimator=estimator), None
     row = row_from_trajectory(scenario, name, traj, own_dt)
-    return replace(row, estimator=estimator, measures=_measures(reads, scenario)), traj
+    return replace(row, estimator=estimator,
+                   measures=_measures(reads, scenario, states, sensor)), traj
 
 
 def run_cost(task) -> float:

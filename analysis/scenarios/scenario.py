@@ -375,7 +375,8 @@ class Scenario:
                                  or seed < 0):
             raise ValueError(f"noise_seed must be a non-negative integer, got {seed!r}")
         set_("delay", _real("delay", self.delay, low=0.0))
-        set_("sensor", _scenario_sensor(self.sensor, self.noise_std, self.delay))
+        set_("sensor", _scenario_sensor(self.sensor, self.noise_std, self.delay,
+                                        base if self.mechanism is not None else None))
         if self.mechanism is not None and self.sensor is None:
             try:
                 self.run_sensor
@@ -451,13 +452,18 @@ class Scenario:
     @property
     def run_sensor(self):
         """The :class:`plant.Sensor` a run of this scenario measures with: ``sensor``, or the
-        full state with ``noise_std`` and ``delay`` (:func:`plant.sensors.noise_sensor`), or
-        ``None`` for the exact, undelayed state."""
+        full state with ``noise_std`` and ``delay`` (:func:`plant.sensors.noise_sensor`; on
+        a mechanism the same sensor of its own states, one ``noise_std`` entry per state),
+        or ``None`` for the exact, undelayed state."""
         if self.sensor is not None:
             return self.sensor
         if not any(self.noise_std) and not self.delay:
             return None                 # the exact state (as noise_sensor says), any plant
-        return noise_sensor(self.noise_std, self.delay)
+        if self.mechanism is None:
+            return noise_sensor(self.noise_std, self.delay)
+        states = named_plant(self.mechanism).state_names
+        return Sensor(noise_std=self.noise_std, delay=self.delay, name="noise_std/delay",
+                      states=states)
 
     def initial_state(self) -> tuple:
         """``s0``, or :data:`DEFAULT_S0` when unset."""
@@ -509,7 +515,9 @@ class Scenario:
             elif f.name == "disturbances":
                 v = [d.to_dict() for d in v]
             elif f.name == "sensor":
-                v = next((k for k, p in PRESET_SENSORS.items() if p == v), None) or v.to_dict()
+                on = None if self.mechanism is None else named_plant(self.mechanism)
+                v = next((k for k in PRESET_SENSORS if sensor_from(k, plant=on) == v),
+                         None) or v.to_dict()
             elif isinstance(v, tuple):
                 v = list(v)
             out[f.name] = v
@@ -590,11 +598,12 @@ class Scenario:
             raise ValueError(f"{where}{exc}") from None
 
 
-def _scenario_sensor(value, noise_std, delay):
+def _scenario_sensor(value, noise_std, delay, plant=None):
     """The ``sensor`` field: a :class:`plant.Sensor` from a preset name or a table (or
-    ``None``), refused beside a non-zero ``noise_std`` or ``delay``."""
+    ``None``), refused beside a non-zero ``noise_std`` or ``delay``; on a mechanism
+    (``plant``), as it measures that plant (``"encoders"``: its own encoders)."""
     try:
-        sensor = sensor_from(value)
+        sensor = sensor_from(value, plant=plant)
     except (TypeError, ValueError) as exc:
         msg = str(exc)
         raise ValueError(msg if msg.startswith("sensor") else f"sensor: {msg}") from None
