@@ -14,7 +14,7 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, coordinate
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import success
 from analysis.scenarios.scenario import Scenario
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Sensor
 from plant.mechanisms import acrobot, double_cart_pole, furuta
 
 DT = 0.01
@@ -278,17 +278,23 @@ def test_the_line_up_on_a_mechanism_runs_what_applies_and_says_why_the_rest_does
     from controllers.factories import Factory
 
     suite = mechanism_suite("double_cart_pole")
-    assert [s.name for s in suite] == ["balance", "push", "model mismatch"]
+    assert [s.name for s in suite] == ["balance", "push", "model mismatch", "sensor noise",
+                                       "encoders"]
     factories = resolve_controllers(["PID", "SwingUp", "LQG"])
     factories["LQR (Q, R)"] = Factory(LQR, {"Q": DP_Q, "R": 0.1}, estimator="KF")
     factories["mine"] = StateFeedback
     cmp = compare(factories, [short(suite[0]), short(suite[2])], progress=False,
                   executor=None)
     for sc in ("balance", "model mismatch"):
-        for name in ("PID", "SwingUp", "LQG"):
-            r = cmp.row(sc, name)
-            assert not r.applicable and not r.success
-            assert r.reason.startswith("N/A: not applicable to double_cart_pole: ")
+        r = cmp.row(sc, "SwingUp")              # the cart-pole's energy law
+        assert not r.applicable and not r.success
+        assert r.reason.startswith("N/A: not applicable to double_cart_pole: ")
+        # the paper's PID runs on the lower link's angle (a valid experiment: one angle's
+        # PID cannot hold two links), and the LQG reads the encoders' coordinates
+        pid = cmp.row(sc, "PID")
+        assert pid.applicable and not pid.success and pid.measures == "theta1"
+        lqg = cmp.row(sc, "LQG")
+        assert lqg.applicable and lqg.measures == "x, theta1, theta2"
         for name in ("LQR (Q, R)", "mine"):
             r = cmp.row(sc, name)
             assert r.applicable and r.success, r.reason
@@ -299,7 +305,6 @@ def test_the_line_up_on_a_mechanism_runs_what_applies_and_says_why_the_rest_does
                 np.max(np.abs(traj.s[-1000:, [2, 4]])), rel=1e-12)
             assert r.max_abs_x == pytest.approx(np.max(np.abs(traj.s[:, 0])), rel=1e-12)
             assert np.isfinite(r.cost) and r.cost > 0
-    assert "PID acts on theta" in cmp.row("balance", "PID").reason
     score = cmp.score("mine")
     assert (score.successes, score.failures, score.not_applicable) == (2, 0, 0)
     assert cmp.score("SwingUp").not_applicable == 2 and cmp.score("SwingUp").judged == 0
@@ -341,11 +346,50 @@ def test_every_shipped_mechanism_suite_loads_on_its_plant():
 
     for name in LIBRARY_PLANTS:
         suite = mechanism_suite(name)
-        assert {"balance", "push", "model mismatch"} <= {s.name for s in suite}
+        assert {"balance", "push", "model mismatch", "sensor noise", "encoders"} <= {
+            s.name for s in suite}
         for sc in suite:
             assert sc.mechanism == name and sc.integrator == "rk4"
             assert sc.controller_dt == 0.01 and len(sc.s0) == len(sc.plant().state_names)
-        assert next(s for s in suite if s.name == "model mismatch").mismatch
+        by = {s.name: s for s in suite}
+        assert by["model mismatch"].mismatch
+        plant = by["encoders"].plant()
+        # the plant's own encoders: every coordinate (no velocity), quantised
+        assert by["encoders"].sensor == Sensor.encoders(plant)
+        assert by["encoders"].sensor.outputs == plant.state_names[::2]
+        # the noise sensor speaks the plant's states, one std per state, so the loop that
+        # binds it to the plant takes it as it is
+        noise = by["sensor noise"].run_sensor
+        assert noise.outputs == plant.state_names and noise.on(plant) == noise
+        assert len(noise.noise_std) == len(plant.state_names) and all(noise.noise_std)
+
+
+def test_a_mechanism_noise_run_measures_the_plants_own_states():
+    """Sensor noise on a mechanism reaches the controller on every state, by the plant's
+    names (a zero-force run: the measured states minus the true ones have the stated std)."""
+    from analysis.simulation.harness import simulate
+
+    class Probe:
+        dt = 0.01
+
+        def __init__(self):
+            self.seen = []
+
+        def reset(self):
+            self.seen.clear()
+
+        def __call__(self, t, s):
+            self.seen.append(np.array(s))
+            return 0.0
+
+    sc = Scenario(mechanism="furuta", s0={"theta": 0.0}, t_final=4.0, controller_dt=0.01,
+                  noise_std=[0.001, 0.01, 0.002, 0.02], noise_seed=3)
+    probe = Probe()
+    tr = simulate(sc.plant(), probe, sc.initial_state(), 4.0, sc.dt, sc.integrator,
+                  sensor=sc.run_sensor, seed=3)
+    seen = np.array(probe.seen)
+    err = seen - tr.s[:-1:10][:len(seen)]
+    np.testing.assert_allclose(err.std(axis=0), [0.001, 0.01, 0.002, 0.02], rtol=0.15)
 
 
 # -- the command line and the report ----------------------------------------------------------
