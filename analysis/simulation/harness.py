@@ -285,7 +285,7 @@ def simulate(plant, controller, s0, t_final, dt=1e-3, integrator="paper", *,
                         "(__call__(t, s), reset(), dt)")
     ratio = hold_steps("controller dt", getattr(controller, "dt", None), dt, MAX_STEPS)
     given = sensor
-    sensor = FULL_STATE if sensor is None else check_sensor(sensor, dt, MAX_STEPS, plant)
+    sensor = check_sensor(FULL_STATE if sensor is None else sensor, dt, MAX_STEPS, plant)
     lag = check_compute_delay(loop, dt)
     check_reads(controller, sensor)
     rng = _rng(seed)
