@@ -397,12 +397,15 @@ def test_cartpole_compare_on_a_plant(capsys):
     from reports.cli import main
 
     rc = main(["compare", "--plant", "furuta", "--only", "balance", "--controllers", "PID",
-               "LQG", "--quiet"])
+               "SwingUp", "LQG", "--quiet"])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "N/A: not applicable to furuta: plant must be a CartPole" in out
-    assert "diverged" in out                # the paper's PID on the Furuta's theta: a run
-    assert "0 of 1 runs succeed; 1 cannot be made (N/A)" in out
+    # the cart-pole's energy law refuses the rotary pendulum in one line
+    assert "N/A: not applicable to furuta: plant: SwingUp's energy law is the cart-pole's" in out
+    lines = {ln.split()[1]: ln for ln in out.splitlines() if ln.startswith("balance")}
+    assert "diverged" in lines["PID"]       # the paper's PID on the Furuta's theta: a run
+    assert "balanced" in lines["LQG"]       # LQG from the arm and pendulum encoders
+    assert "1 of 2 runs succeed; 1 cannot be made (N/A)" in out
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -459,3 +462,42 @@ def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
     assert "controller comparison on acrobot" in text
     assert "|theta1 - 3.142|, |theta2| < 0.01 rad" in text
     assert "No run: no controller of this comparison applies to acrobot" in text
+
+
+#: Per library mechanism: the angle the line-up's PID reads (its first unactuated one) and
+#: whether it has a position on a track (MPC-track's constraint applies only there).
+LINEUP_ON = {"cart_pole": ("theta", True), "double_cart_pole": ("theta1", True),
+             "furuta": ("theta", False), "acrobot": ("theta1", False)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(LINEUP_ON))
+def test_the_line_up_applies_by_the_mechanisms_coordinates_and_balances_it(name):
+    """On each library mechanism's shipped balance scenario: the PID runs on its angle, LQR,
+    LQG and MPC apply and balance it, MPC-track applies where there is a track position and
+    says why not in one line elsewhere, SwingUp (the cart-pole's energy law) is N/A."""
+    from analysis.experiments.compare import compare
+    from analysis.scenarios.scenario import mechanism_suite
+
+    angle, has_track = LINEUP_ON[name]
+    balance = next(s for s in mechanism_suite(name) if s.name == "balance")
+    plant = balance.plant()
+    assert (plant.state_names[::2].count("x") == 1) == has_track
+    cmp = compare(["PID", "LQR", "LQG", "MPC", "MPC-track", "SwingUp"], [balance],
+                  progress=False, executor=None)
+    pid = cmp.row("balance", "PID")
+    assert pid.applicable and pid.measures == angle
+    for ctrl in ("LQR", "LQG", "MPC") + (("MPC-track",) if has_track else ()):
+        r = cmp.row("balance", ctrl)
+        assert r.applicable and r.success, (ctrl, r.reason)
+        traj = cmp.trajectories[("balance", ctrl)]
+        err = np.abs(traj.s[-1001:, 0::2] - np.asarray(plant.target)[0::2])
+        angles = [plant.state_names[::2].index(a) for a in plant.angles]
+        assert np.max(err[:, angles]) < 0.01           # every angle, the last second
+    assert cmp.row("balance", "LQG").measures == ", ".join(plant.state_names[::2])
+    refused = ("SwingUp",) + (() if has_track else ("MPC-track",))
+    for ctrl in refused:
+        r = cmp.row("balance", ctrl)
+        assert not r.applicable and not r.success
+        assert r.reason.startswith(f"N/A: not applicable to {name}: ")
+        assert "\n" not in r.reason and len(r.reason) < 160
