@@ -26,7 +26,8 @@ from analysis.evaluation.metrics import coordinate_metrics, cost_weights
 from analysis.evaluation.verdict import BALANCE_TOLERANCE, BALANCE_WINDOW
 from analysis.experiments import lineup
 from analysis.experiments.compare import compare
-from analysis.experiments.lineup import controller_description, resolve_controllers
+from analysis.experiments.lineup import (controller_description, controller_setup,
+                                         resolve_controllers)
 from analysis.scenarios.scenario import Scenario, load_scenarios, mechanism_suite, named_plant
 from tqdm import tqdm
 
@@ -122,10 +123,11 @@ def _overview(scenarios):
         rows.append((sc.name, params, model, ", ".join(f"{v:.4g}" for v in sc.initial_state()),
                      f"{sc.t_final:g}", "-" if sc.controller_dt is None
                      else f"{sc.controller_dt:g}", sc.integrator,
+                     "full state" if sc.sensor is None else sc.sensor.name,
                      ", ".join(f"{v:g}" for v in sc.noise_std) if any(sc.noise_std) else "-",
                      pushes, f"{sc.track:g}"))
     header = ("scenario", "plant params", "design model", "s0", "t s", "Ts s", "integrator",
-              "noise std", "disturbances", "track m")
+              "sensor", "noise std", "disturbances", "track m")
     return header, rows
 
 
@@ -134,7 +136,16 @@ def _setup_pages(cmp, scenarios, factories, plant):
     pages = table_pages(rows, header, title="Set-up: the scenarios",
                         note=f"s0 in the order {', '.join(plant.state_names)}; Ts = "
                              "controller sample time")
-    legend = [f"{n}: {controller_description(n, f)}" for n, f in factories.items()]
+    setups = {st.controller: st for st in controller_setup(cmp)}
+    legend = []
+    for n, f in factories.items():
+        st = setups.get(n)
+        ran = st is not None and st.rate_hz
+        # what it was fed on this plant, by its state names (the description is the
+        # line-up's, written for the cart-pole)
+        here = (f" On {plant.name} it measures {st.measures}, at {st.rate}, estimator "
+                f"{st.estimator}." if ran else f" It does not apply to {plant.name}.")
+        legend.append(f"{n}: {controller_description(n, f).rstrip('.')}.{here}")
     return pages + text_page("Set-up: the controllers", legend)
 
 
@@ -289,8 +300,16 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
     timings.append(("simulations (compare)", time.perf_counter() - t0))
     t0 = time.perf_counter()
     titles, cells = cmp.cells(VERDICT_COLUMNS)
+    ok = VERDICT_COLUMNS.index("success")
+    for row, line in zip(cmp.rows, cells):
+        if row.seeds:                   # a noise scenario: every seed's verdict counts
+            line[ok] = f"{line[ok]} ({row.seed_successes}/{row.seeds} seeds)"
+    if coords.actuated in mech.angles:  # a torque on a joint, not a force on a cart
+        titles[VERDICT_COLUMNS.index("peak_force")] = "peak|u| N m"
     verdicts = table_pages(cells, titles, title=f"Verdicts on {mech.name}",
-                           note=success_rule_on(coords, 5.0) + " RMSE, settle and last-s "
+                           note=success_rule_on(coords, 5.0) + " ok: the verdict of the run "
+                           "shown (with noise: its first seed, then how many of the seeds "
+                           "succeed); RMSE, settle and last-s "
                            "max|th| are those of the largest angle deviation from the target; "
                            "max|x| of the positions; solve med ms the median of a solver's "
                            "reported time per call; N/A: the controller does not apply.",
