@@ -325,3 +325,20 @@ def test_an_unlimited_track_and_noisy_measurements_are_part_of_the_experiment():
     assert not sc.noisy
     assert Scenario(noise_std=1e-3).noisy and Scenario(delay=0.002).noisy
     assert not Scenario(noise_std=(0.0, 0.0, 0.0, 0.0)).noisy
+
+
+def test_encoders_on_a_mechanism_are_its_own_and_round_trip():
+    """``sensor = "encoders"`` on a mechanism is that plant's encoders (every coordinate,
+    quantised, no velocity), written back as the preset's name; on the cart-pole it stays
+    plant.ENCODERS."""
+    from plant import ENCODERS, Sensor
+    from plant.mechanisms import furuta
+
+    sc = Scenario.from_mapping({"name": "e", "plant": "furuta", "s0": {"theta": 0.1},
+                                "t_final": 1.0, "sensor": "encoders"})
+    assert sc.sensor == Sensor.encoders(furuta())
+    assert sc.sensor.outputs == ("phi", "theta")
+    assert 'sensor = "encoders"' in sc.to_toml()
+    assert Scenario.from_mapping(tomllib.loads(sc.to_toml())) == sc
+    cart = Scenario.from_mapping({"name": "c", "t_final": 1.0, "sensor": "encoders"})
+    assert cart.sensor == ENCODERS and 'sensor = "encoders"' in cart.to_toml()
