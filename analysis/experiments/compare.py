@@ -939,8 +939,10 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
       (``factory(plant, dt=...)``); a factory with its own ``sample_time`` (a named variant,
       ``"MPC @ 20 Hz"``) is built at that. A controller that runs at another rate than the
       one asked for is N/A.
-    * **Measurements.** When the scenario's sensor does not measure what the controller
-      reads, a factory that names an ``estimator`` (the line-up's full-state controllers:
+    * **Measurements.** What the controller reads and what the sensor measures are named
+      by the design plant's ``state_names`` (the sensor bound to that plant,
+      :meth:`plant.Sensor.on`). When the scenario's sensor does not measure what the
+      controller reads, a factory that names an ``estimator`` (the line-up's full-state controllers:
       ``"KF"`` for the linear laws, ``"EKF"`` for the MPC and the swing-up) has its controller
       run behind it (:func:`controllers.factories.observe`) and the row says so
       (:attr:`Row.estimator`, :attr:`Row.label` ``"LQR + KF"``); without one the run is N/A.
