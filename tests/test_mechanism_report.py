@@ -455,8 +455,10 @@ def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
     from reports.cli import main
 
     out = tmp_path / "acrobot.pdf"
+    # neither applies to the acrobot (the cart-pole's energy law, its dry-friction
+    # compensation): every scenario page says so instead of plotting
     assert main(["report", "--plant", "acrobot", "--quick", "--out", str(out),
-                 "--controllers", "PID", "LQR", "--quiet"]) == 0
+                 "--controllers", "SwingUp", "LQR-fc", "--quiet"]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
     text = "\n".join(p.extract_text() for p in pypdf.PdfReader(out).pages)
     assert "controller comparison on acrobot" in text
