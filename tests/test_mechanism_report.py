@@ -14,7 +14,7 @@ from analysis.evaluation.metrics import (WEIGHTINGS, compute_metrics, coordinate
 from analysis.evaluation.trajectory import Trajectory
 from analysis.evaluation.verdict import success
 from analysis.scenarios.scenario import Scenario
-from plant import PAPER, CartPole
+from plant import PAPER, CartPole, Sensor
 from plant.mechanisms import acrobot, double_cart_pole, furuta
 
 DT = 0.01
@@ -278,17 +278,23 @@ def test_the_line_up_on_a_mechanism_runs_what_applies_and_says_why_the_rest_does
     from controllers.factories import Factory
 
     suite = mechanism_suite("double_cart_pole")
-    assert [s.name for s in suite] == ["balance", "push", "model mismatch"]
+    assert [s.name for s in suite] == ["balance", "push", "model mismatch", "sensor noise",
+                                       "encoders"]
     factories = resolve_controllers(["PID", "SwingUp", "LQG"])
     factories["LQR (Q, R)"] = Factory(LQR, {"Q": DP_Q, "R": 0.1}, estimator="KF")
     factories["mine"] = StateFeedback
     cmp = compare(factories, [short(suite[0]), short(suite[2])], progress=False,
                   executor=None)
     for sc in ("balance", "model mismatch"):
-        for name in ("PID", "SwingUp", "LQG"):
-            r = cmp.row(sc, name)
-            assert not r.applicable and not r.success
-            assert r.reason.startswith("N/A: not applicable to double_cart_pole: ")
+        r = cmp.row(sc, "SwingUp")              # the cart-pole's energy law
+        assert not r.applicable and not r.success
+        assert r.reason.startswith("N/A: not applicable to double_cart_pole: ")
+        # the paper's PID runs on the lower link's angle (a valid experiment: one angle's
+        # PID cannot hold two links), and the LQG reads the encoders' coordinates
+        pid = cmp.row(sc, "PID")
+        assert pid.applicable and not pid.success and pid.measures == "theta1"
+        lqg = cmp.row(sc, "LQG")
+        assert lqg.applicable and lqg.measures == "x, theta1, theta2"
         for name in ("LQR (Q, R)", "mine"):
             r = cmp.row(sc, name)
             assert r.applicable and r.success, r.reason
@@ -299,7 +305,6 @@ def test_the_line_up_on_a_mechanism_runs_what_applies_and_says_why_the_rest_does
                 np.max(np.abs(traj.s[-1000:, [2, 4]])), rel=1e-12)
             assert r.max_abs_x == pytest.approx(np.max(np.abs(traj.s[:, 0])), rel=1e-12)
             assert np.isfinite(r.cost) and r.cost > 0
-    assert "PID acts on theta" in cmp.row("balance", "PID").reason
     score = cmp.score("mine")
     assert (score.successes, score.failures, score.not_applicable) == (2, 0, 0)
     assert cmp.score("SwingUp").not_applicable == 2 and cmp.score("SwingUp").judged == 0
@@ -341,11 +346,50 @@ def test_every_shipped_mechanism_suite_loads_on_its_plant():
 
     for name in LIBRARY_PLANTS:
         suite = mechanism_suite(name)
-        assert {"balance", "push", "model mismatch"} <= {s.name for s in suite}
+        assert {"balance", "push", "model mismatch", "sensor noise", "encoders"} <= {
+            s.name for s in suite}
         for sc in suite:
             assert sc.mechanism == name and sc.integrator == "rk4"
             assert sc.controller_dt == 0.01 and len(sc.s0) == len(sc.plant().state_names)
-        assert next(s for s in suite if s.name == "model mismatch").mismatch
+        by = {s.name: s for s in suite}
+        assert by["model mismatch"].mismatch
+        plant = by["encoders"].plant()
+        # the plant's own encoders: every coordinate (no velocity), quantised
+        assert by["encoders"].sensor == Sensor.encoders(plant)
+        assert by["encoders"].sensor.outputs == plant.state_names[::2]
+        # the noise sensor speaks the plant's states, one std per state, so the loop that
+        # binds it to the plant takes it as it is
+        noise = by["sensor noise"].run_sensor
+        assert noise.outputs == plant.state_names and noise.on(plant) == noise
+        assert len(noise.noise_std) == len(plant.state_names) and all(noise.noise_std)
+
+
+def test_a_mechanism_noise_run_measures_the_plants_own_states():
+    """Sensor noise on a mechanism reaches the controller on every state, by the plant's
+    names (a zero-force run: the measured states minus the true ones have the stated std)."""
+    from analysis.simulation.harness import simulate
+
+    class Probe:
+        dt = 0.01
+
+        def __init__(self):
+            self.seen = []
+
+        def reset(self):
+            self.seen.clear()
+
+        def __call__(self, t, s):
+            self.seen.append(np.array(s))
+            return 0.0
+
+    sc = Scenario(mechanism="furuta", s0={"theta": 0.0}, t_final=4.0, controller_dt=0.01,
+                  noise_std=[0.001, 0.01, 0.002, 0.02], noise_seed=3)
+    probe = Probe()
+    tr = simulate(sc.plant(), probe, sc.initial_state(), 4.0, sc.dt, sc.integrator,
+                  sensor=sc.run_sensor, seed=3)
+    seen = np.array(probe.seen)
+    err = seen - tr.s[:-1:10][:len(seen)]
+    np.testing.assert_allclose(err.std(axis=0), [0.001, 0.01, 0.002, 0.02], rtol=0.15)
 
 
 # -- the command line and the report ----------------------------------------------------------
@@ -353,12 +397,15 @@ def test_cartpole_compare_on_a_plant(capsys):
     from reports.cli import main
 
     rc = main(["compare", "--plant", "furuta", "--only", "balance", "--controllers", "PID",
-               "LQG", "--quiet"])
+               "SwingUp", "LQG", "--quiet"])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "N/A: not applicable to furuta: plant must be a CartPole" in out
-    assert "diverged" in out                # the paper's PID on the Furuta's theta: a run
-    assert "0 of 1 runs succeed; 1 cannot be made (N/A)" in out
+    # the cart-pole's energy law refuses the rotary pendulum in one line
+    assert "N/A: not applicable to furuta: plant: SwingUp's energy law is the cart-pole's" in out
+    lines = {ln.split()[1]: ln for ln in out.splitlines() if ln.startswith("balance")}
+    assert "diverged" in lines["PID"]       # the paper's PID on the Furuta's theta: a run
+    assert "balanced" in lines["LQG"]       # LQG from the arm and pendulum encoders
+    assert "1 of 2 runs succeed; 1 cannot be made (N/A)" in out
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -408,10 +455,51 @@ def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
     from reports.cli import main
 
     out = tmp_path / "acrobot.pdf"
+    # neither applies to the acrobot (the cart-pole's energy law, its dry-friction
+    # compensation): every scenario page says so instead of plotting
     assert main(["report", "--plant", "acrobot", "--quick", "--out", str(out),
-                 "--controllers", "PID", "LQR", "--quiet"]) == 0
+                 "--controllers", "SwingUp", "LQR-fc", "--quiet"]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
     text = "\n".join(p.extract_text() for p in pypdf.PdfReader(out).pages)
     assert "controller comparison on acrobot" in text
     assert "|theta1 - 3.142|, |theta2| < 0.01 rad" in text
     assert "No run: no controller of this comparison applies to acrobot" in text
+
+
+#: Per library mechanism: the angle the line-up's PID reads (its first unactuated one) and
+#: whether it has a position on a track (MPC-track's constraint applies only there).
+LINEUP_ON = {"cart_pole": ("theta", True), "double_cart_pole": ("theta1", True),
+             "furuta": ("theta", False), "acrobot": ("theta1", False)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(LINEUP_ON))
+def test_the_line_up_applies_by_the_mechanisms_coordinates_and_balances_it(name):
+    """On each library mechanism's shipped balance scenario: the PID runs on its angle, LQR,
+    LQG and MPC apply and balance it, MPC-track applies where there is a track position and
+    says why not in one line elsewhere, SwingUp (the cart-pole's energy law) is N/A."""
+    from analysis.experiments.compare import compare
+    from analysis.scenarios.scenario import mechanism_suite
+
+    angle, has_track = LINEUP_ON[name]
+    balance = next(s for s in mechanism_suite(name) if s.name == "balance")
+    plant = balance.plant()
+    assert (plant.state_names[::2].count("x") == 1) == has_track
+    cmp = compare(["PID", "LQR", "LQG", "MPC", "MPC-track", "SwingUp"], [balance],
+                  progress=False, executor=None)
+    pid = cmp.row("balance", "PID")
+    assert pid.applicable and pid.measures == angle
+    for ctrl in ("LQR", "LQG", "MPC") + (("MPC-track",) if has_track else ()):
+        r = cmp.row("balance", ctrl)
+        assert r.applicable and r.success, (ctrl, r.reason)
+        traj = cmp.trajectories[("balance", ctrl)]
+        err = np.abs(traj.s[-1001:, 0::2] - np.asarray(plant.target)[0::2])
+        angles = [plant.state_names[::2].index(a) for a in plant.angles]
+        assert np.max(err[:, angles]) < 0.01           # every angle, the last second
+    assert cmp.row("balance", "LQG").measures == ", ".join(plant.state_names[::2])
+    refused = ("SwingUp",) + (() if has_track else ("MPC-track",))
+    for ctrl in refused:
+        r = cmp.row("balance", ctrl)
+        assert not r.applicable and not r.success
+        assert r.reason.startswith(f"N/A: not applicable to {name}: ")
+        assert "\n" not in r.reason and len(r.reason) < 160
