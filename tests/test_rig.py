@@ -554,20 +554,31 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
     t_run = run.t - hist[0, 0]
     timing = np.abs(t_run - DT * np.round(t_run / DT)).max() + run.read_time.max()
     traj, late = rollout(), rollout(max(timing, 1e-3))
+    envelope = {}
     for i, q, logged in ((0, QX, run.x), (2, QT, run.theta)):
         gap = np.abs(logged - np.interp(t_run, traj.t, traj.s[:, i])).max()
-        envelope = np.abs(late.s[:, i] - traj.s[:, i]).max()
-        bound = 2 * q + 2 * envelope
+        envelope[i] = np.abs(late.s[:, i] - traj.s[:, i]).max()
+        bound = 2 * q + 2 * envelope[i]
         assert gap <= bound, (f"{'x' if i == 0 else 'theta'}: {gap:.3g} > {bound:.3g} "
                               f"(timing error {timing:.3g} s)")
 
-    # (3) the log goes straight back into identify, and the plant's own model explains it
-    # to within the encoders' counts
+    # (3) the log goes straight back into identify, which explains it as well as the rig's
+    # true plant does (validate: the true parameters held, only the segments' initial states
+    # fitted): the residual left is the log's (quantisation and the
+    # real-time run's timing error, which a loaded machine makes larger than one count), not
+    # the model's
+    from analysis import validate
     from analysis.identification.fit import IdentificationSettings, identify
 
+    settings = IdentificationSettings(fit=("M", "m", "l"), friction="none")
     ident = identify(log["t"], log["x"], log["theta"], log["u"], known=plant.params,
-                     settings=IdentificationSettings(fit=("M", "m", "l"), friction="none"))
-    assert ident.residual_rms["x"] < QX and ident.residual_rms["theta"] < QT
+                     settings=settings)
+    truth = validate(plant.params, log["t"], log["x"], log["theta"], log["u"],
+                     settings=IdentificationSettings(friction="none"))
+    # (5 s of balancing hardly excites the masses: m comes back within 10 %, not better, so
+    # the parameters are not asserted here; test_identify checks their recovery)
+    for ch in ("x", "theta"):
+        assert ident.residual_rms[ch] <= 1.05 * truth.residual_rms[ch], (ch, ident, truth)
 
 
 @pytest.mark.slow
