@@ -503,3 +503,20 @@ def test_the_line_up_applies_by_the_mechanisms_coordinates_and_balances_it(name)
         assert not r.applicable and not r.success
         assert r.reason.startswith(f"N/A: not applicable to {name}: ")
         assert "\n" not in r.reason and len(r.reason) < 160
+
+
+def test_the_report_says_which_analyses_take_the_mechanism_but_are_not_drawn():
+    # "not applicable" is kept for what cannot apply; what the API does on a mechanism (the
+    # margins of its LQR, here checked to run) is "not drawn yet", never called inapplicable
+    import math
+
+    from analysis import margins
+    from controllers import LQR
+    from plant.mechanisms import furuta
+    from reports.pages.mechanism import NOT_APPLICABLE, NOT_DRAWN
+
+    mech = furuta()
+    assert math.isfinite(margins(mech, LQR(mech)).phase_margin)
+    drawn_later = " ".join(w for w, _ in NOT_DRAWN)
+    assert "margins" in drawn_later and "Monte Carlo" in drawn_later
+    assert not any("margins" in w or "Monte Carlo" in w for w, _ in NOT_APPLICABLE)

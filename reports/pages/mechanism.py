@@ -37,7 +37,7 @@ from reports.document.outline import Section, assemble
 from reports.document.writer import write_pdf
 from reports.figures.coordinates import plot_coordinates
 
-__all__ = ["build_mechanism_report", "success_rule_on", "NOT_APPLICABLE",
+__all__ = ["build_mechanism_report", "success_rule_on", "NOT_APPLICABLE", "NOT_DRAWN",
            "VERDICT_COLUMNS"]
 
 #: The verdict table's columns (:meth:`analysis.experiments.compare.Comparison.cells`).
@@ -48,17 +48,23 @@ VERDICT_COLUMNS = ("scenario", "controller", "success", "cost", "rmse", "settlin
 NOT_APPLICABLE = (
     ("The paper's reproduction", "the paper's runs are the hand-written cart-pole's (its "
      "preset, dry friction and update scheme); they are reproduced in the cart-pole report"),
-    ("Stability margins and the PID's Routh-Hurwitz region", "the margin analysis breaks "
-     "the cart-pole's loop theta/u at the plant input; no controller here offers a linear "
-     "loop on {plant}"),
-    ("Push, noise and delay sweeps; robustness (Monte Carlo, regions of attraction)",
-     "they sample the cart-pole's parameters (M, m, l, mu, ...) in its fused kernel"),
-    ("MPC solve times and MPC against LQR-fc", "they read the cart-pole's robustness study "
-     "(the MPC's head-to-head with LQR-fc on sampled cart-poles)"),
-    ("Design data (gains and closed-loop poles)", "computed on the cart-pole's "
-     "linearisation and its PID loop"),
+    ("MPC against LQR-fc", "LQR-fc, the MPC's fair baseline, compensates the cart-pole's dry "
+     "friction, and a mechanism has none"),
     ("Swing-up", "no controller of the line-up swings {plant} up (SwingUp's energy law is "
      "the cart-pole's), so its suite has no swing-up scenario"),
+)
+
+#: Analyses that take a mechanism in the API but that this report does not draw yet.
+NOT_DRAWN = (
+    ("Stability margins", "analysis.margins takes an LQR's or an LQG's loop on {plant} "
+     "(docs/mechanism-analysis.md); the report's margin pages are the cart-pole's (its PID "
+     "loop theta/u, its Routh-Hurwitz region)"),
+    ("Robustness (Monte Carlo, regions of attraction) and the push, noise and delay sweeps",
+     "analysis.monte_carlo and analysis.region_of_attraction take {plant} (its parameters "
+     "by name, a 2-D slice of its states); the report's robustness pages and sweeps run the "
+     "cart-pole's fused kernel"),
+    ("Design data (gains and closed-loop poles)", "the page is computed on the cart-pole's "
+     "linearisation and its PID loop"),
 )
 
 
@@ -225,6 +231,8 @@ class _Region:
 def _not_applicable_pages(plant, cmp):
     lines = [f"{what}: not applicable to {plant.name}: {why.format(plant=plant.name)}."
              for what, why in NOT_APPLICABLE]
+    lines += ["", "Not drawn in this report yet (the analysis itself takes the mechanism):"]
+    lines += [f"{what}: {why.format(plant=plant.name)}." for what, why in NOT_DRAWN]
     na = {}
     for r in cmp.rows:
         if not r.applicable:
