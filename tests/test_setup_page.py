@@ -37,4 +37,4 @@ def test_the_scenario_overview_states_every_delay_of_the_measurement_and_the_com
     # no delay anywhere: no column of dashes, and the note says so
     header, rows, note = _overview_table((plain,))
     assert "delays" not in header and len(rows[0]) == len(header)
-    assert note.endswith("no scenario delays its measurement or command")
+    assert note.endswith("no scenario has a delay")

@@ -319,9 +319,9 @@ def _overview_table(scenarios):
             for k, v in sc.params.items()) + ")")
         rows.append((sc.name, plant, "yes" if sc.mismatch else "no", start,
                      fmt(sc.t_final), fmt(sc.controller_dt), noise, delays(sc),
-                     pushes, fmt(sc.track), fmt(sc.theta_limit)))
+                     pushes, f"{fmt(sc.track)}; {fmt(sc.theta_limit)}"))
     header = ("scenario", "plant", "model mismatch", "start (rad)", "t s", "Ts s",
-              "noise std", "delays", "disturbances", "track m", "theta limit rad")
+              "noise std", "delays", "disturbances", "track m; theta limit rad")
     note = ("Ts = controller sample time (- = every plant step); noise std per state x, "
             "x_dot, theta, theta_dot; delays: of the measurement, and of the command (the "
             "controller computer's latency, the previous force held meanwhile)")
@@ -329,7 +329,7 @@ def _overview_table(scenarios):
         k = header.index("delays")
         header = header[:k] + header[k + 1:]
         rows = [r[:k] + r[k + 1:] for r in rows]
-        note = note[:note.index("; delays")] + "; no scenario delays its measurement or command"
+        note = note[:note.index("; delays")] + "; no scenario has a delay"
     return header, rows, note
 
 
