@@ -82,3 +82,32 @@ def test_bad_logs_are_refused_naming_the_problem(tmp_path):
         measured_run({"t": t, "x": t, "theta": t, "voltage": t}, CTMS, "LQG")
     with pytest.raises(TypeError, match="params must be a PlantParams"):
         measured_run({"t": t, "x": t, "theta": t, "u": t}, "ctms", "LQG")
+
+
+def test_cartpole_rig_check_writes_the_page_and_prints_the_differences(tmp_path, capsys):
+    """The command line's 'rig check': the same numbers as measured_run, one PDF page; bad
+    arguments are one-line refusals (exit 2) before any simulation."""
+    import pypdf
+
+    from reports.cli import main
+    from reports.pages.measured import measured_run
+
+    log = _log(tmp_path / "run.csv", t_final=1.0)
+    plant_file = tmp_path / "rig.toml"
+    CTMS.to_toml(plant_file)
+    out = tmp_path / "m.pdf"
+    assert main(["rig", "check", str(log), "--params", str(plant_file), "--controller", "LQG",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    want = measured_run(log, CTMS, "LQG").difference_rms
+    assert f"x {1e3 * want['x']:.3g} mm" in printed and f"theta {want['theta']:.3g} rad" in printed
+    pages = pypdf.PdfReader(out).pages
+    assert len(pages) == 1 and "Measured run on the rig" in pages[0].extract_text()
+    for bad in (["--out", str(tmp_path / "m.png")], ["--controller", "Nope"]):
+        args = ["rig", "check", str(log), "--params", str(plant_file), "--controller", "LQG",
+                "--out", str(tmp_path / "n.pdf")]
+        for k in range(0, len(bad), 2):
+            args[args.index(bad[k]) + 1] = bad[k + 1]
+        assert main(args) == 2
+    assert main(["rig", "check", str(tmp_path / "none.csv"), "--params", str(plant_file),
+                 "--controller", "LQG"]) == 2

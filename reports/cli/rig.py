@@ -1,5 +1,5 @@
-"""``cartpole rig``: serve a simulated rig (``rig serve``) and run a controller on a rig in
-real time (``rig run``)."""
+"""``cartpole rig``: serve a simulated rig (``rig serve``), run a controller on a rig in
+real time (``rig run``), and check a logged run against the model (``rig check``)."""
 from __future__ import annotations
 
 import math
@@ -15,7 +15,7 @@ def _sensor(name):
 
 
 def add_parser(sub) -> None:
-    """Register ``cartpole rig serve`` and ``cartpole rig run``."""
+    """Register ``cartpole rig serve``, ``cartpole rig run`` and ``cartpole rig check``."""
     from plant.sensors import PRESET_SENSORS
     from reports.cli import OneLineParser
 
@@ -24,9 +24,12 @@ def add_parser(sub) -> None:
         description="Real-time runs on a rig over the rig protocol (binary records over UDP "
                     "or a serial line, see docs/rig.md): 'serve' runs a plant in real time "
                     "as a simulated rig, 'run' paces a controller of the line-up on a rig "
-                    "(simulated or real) and logs every sample for cartpole identify.")
+                    "(simulated or real) and logs every sample for cartpole identify, "
+                    "'check' draws such a log beside simulate of the identified plant with "
+                    "the same controller.")
     rig = p.add_subparsers(dest="rig_command", metavar="ACTION", parser_class=OneLineParser,
-                           help="serve (a simulated rig) or run (a controller on a rig)")
+                           help="serve (a simulated rig), run (a controller on a rig) or check (a "
+                                "logged run against the model)")
     rig.required = True
 
     s = rig.add_parser(
@@ -98,6 +101,26 @@ def add_parser(sub) -> None:
                         "loaded machine, what keeps the deadline")
     r.set_defaults(func=_run)
 
+    c = rig.add_parser(
+        "check", help="a rig run's log beside simulate of the identified plant (a PDF page)",
+        description="Simulate the identified plant (--params) with the controller the rig "
+                    "ran, built as 'rig run' builds it, from the log's first state, and "
+                    "write the page 'Measured run on the rig': the log's x, theta and u "
+                    "against the simulation's, their RMS differences and the log's median "
+                    "lateness and solve time (reports.pages.measured).")
+    c.add_argument("log", type=Path, metavar="LOG.csv",
+                   help="the log 'cartpole rig run --log' wrote (t, x, theta, u; lateness "
+                        "and solve_time when present)")
+    c.add_argument("--params", type=Path, required=True, metavar="FILE.toml",
+                   help="the identified plant (cartpole identify --out)")
+    c.add_argument("--controller", required=True, metavar="NAME",
+                   help="the controller the rig ran (a line-up name, as for 'rig run')")
+    c.add_argument("--sensor", choices=sorted(PRESET_SENSORS), default="encoders",
+                   help="what the rig measured (default: encoders)")
+    c.add_argument("--out", type=Path, default=Path("measured.pdf"), metavar="FILE.pdf",
+                   help="the PDF to write (default: measured.pdf)")
+    c.set_defaults(func=_check)
+
 
 def _serve(args) -> int:
     from analysis.rig.simulated import SimulatedRig
@@ -168,3 +191,30 @@ def _run(args) -> int:
               "; zero force sent, the log written", file=sys.stderr)
         return EXIT_CODES[signum]
     return 0 if run.completed else 1
+
+
+def _check(args) -> int:
+    from plant import PlantParams
+    from reports.document.writer import write_pdf
+    from reports.pages.measured import measured_run, measured_run_page
+
+    if args.out.suffix.lower() != ".pdf":
+        raise UsageError(f"--out must end in .pdf; got {args.out}")
+    check_output_path("--out", args.out)
+    if not args.log.is_file():
+        raise UsageError(f"LOG: no such file {args.log}")
+    try:
+        params = PlantParams.from_toml(args.params)
+    except (OSError, ValueError, TypeError) as exc:
+        raise UsageError(f"--params: {exc}") from None
+    try:
+        run = measured_run(args.log, params, args.controller, sensor=_sensor(args.sensor))
+    except (ValueError, TypeError) as exc:
+        raise UsageError(str(exc).splitlines()[0]) from None
+    d = run.difference_rms
+    print(f"{args.controller} on the rig against simulate of {params.name}: RMS difference "
+          f"x {1e3 * d['x']:.3g} mm, theta {d['theta']:.3g} rad, u {d['u']:.3g} N")
+    write_pdf(args.out, [measured_run_page(run)],
+              {"Title": f"measured run on the rig: {args.controller}"}, workers=1)
+    print(f"wrote {args.out}")
+    return 0
