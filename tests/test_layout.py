@@ -219,9 +219,11 @@ def test_no_page_of_the_quick_report_has_overlapping_texts(quick_pages):
     assert not bad, bad
 
 
-#: Pages whose content is a line per scenario or per MPC run: the quick check's three
-#: scenarios leave them short (the full report fills them); and the appendix's divider.
-_SCALES_WITH_THE_SUITE = ("Appendix", "The answer", "Results:", "MPC solve times")
+#: Pages whose content is a line per scenario, per controller or per MPC run: the quick
+#: check's three scenarios and seven controllers leave them short (the full report fills
+#: them: its controllers and its scenarios take a page each); and the appendix's divider.
+_SCALES_WITH_THE_SUITE = ("Appendix", "The answer", "Results:", "MPC solve times",
+                          "Set-up: controllers and scenarios")
 
 
 def test_no_page_of_the_quick_report_is_more_than_two_thirds_empty(quick_pages):
