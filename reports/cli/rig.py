@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
     from reports.cli import OneLineParser
 
     p = sub.add_parser(
-        "rig", help="serve a simulated rig, or run a controller on a rig in real time",
+        "rig", help="serve a simulated rig, run a controller on a rig, check a logged run",
         description="Real-time runs on a rig over the rig protocol (binary records over UDP "
                     "or a serial line, see docs/rig.md): 'serve' runs a plant in real time "
                     "as a simulated rig, 'run' paces a controller of the line-up on a rig "
