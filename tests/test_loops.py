@@ -304,13 +304,18 @@ def test_a_malformed_dynamic_loop_is_refused_by_its_words():
         with pytest.raises(ValueError, match=shape.format(len(index))):
             build_loop(PLANT, _Dynamic(bad, index), None)
     with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt=0\.02, the "
-                                         r"loop says 0\.01$"):
+                                         r"loop says 0\.01 \("):
         build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.02)), None)
     with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt=0, the loop "
-                                         r"says 0\.01$"):
+                                         r"says 0\.01 \("):
         build_loop(PLANT, _Dynamic(ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])), None)
     with pytest.raises(ValueError, match=r"^dt: the dynamic loop's controller has dt="):
         build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.01 * (1 + 1e-10))), None)
+    for unstated in (None, True):       # python-control's unspecified time bases
+        with pytest.raises(ValueError, match=rf"^dt: the dynamic loop's controller has "
+                                             rf"dt={unstated}, the loop says 0\.01 \(a "
+                                             r"controller's time base must be stated"):
+            build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], unstated)), None)
     near = build_loop(PLANT, _Dynamic(ct.ss([], [], [], [[2.0]], 0.01 * (1 + 1e-13))), None)
     assert near.kind == "dynamic" and near.label == "user" and near.dt == 0.01
 
@@ -448,10 +453,9 @@ def test_a_transfer_function_without_a_time_base_is_not_taken_for_continuous():
 #   reference is that point.
 # - Left, not reachable by the library's controllers (every dynamic loop they offer is
 #   discrete): the continuous branches of _dynamic_loop (its dt, its rest_d, the
-#   discretisation skipped) and the time-base test with ``bool(None)``; and ``isctime``'s
-#   ``strict=True`` made ``None``/``False``, which differ only for a controller with an
-#   unspecified time base (dt=None), where the code itself raises a TypeError from
-#   ``float(None)`` rather than the ValueError (a bug left to the module's owner).
+#   discretisation skipped). (A controller with an unspecified time base, dt=None, met a
+#   TypeError from ``float(None)``; the time base is now checked by ``_same_time_base``
+#   and refused by its words, tested above.)
 # - build_loop: the dtype of K and of python-control's coefficient arrays, K reshaped with
 #   -2 for -1 (numpy takes any negative as the unknown dimension), the augmented B of the
 #   continuous structure (only its A is read).

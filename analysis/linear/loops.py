@@ -246,6 +246,17 @@ def _structural_polynomials(acl, rest, n_b, dt, rest_d):
     return num, den, den_rest, delta
 
 
+def _same_time_base(controller_dt, dt) -> bool:
+    """Whether a python-control time base ``controller_dt`` is the loop's ``dt`` (``None``:
+    continuous, else the sample time, equal to 1e-12 relative). An unspecified time base
+    (``None`` or ``True``) is none of them."""
+    if controller_dt is None or isinstance(controller_dt, bool):
+        return False
+    if dt is None:
+        return controller_dt == 0
+    return controller_dt > 0 and math.isclose(float(controller_dt), dt, rel_tol=1e-12)
+
+
 def _dynamic_loop(plant, loop) -> Loop:
     """The :class:`Loop` of a dynamic output feedback ``u = C y`` on several measured states:
     ``L = -C P`` with ``P`` the plant from ``u`` to ``y = s[index]`` (continuous, or ZOH at
@@ -262,10 +273,10 @@ def _dynamic_loop(plant, loop) -> Loop:
         raise ValueError(f"controller: the dynamic loop's controller must be a "
                          f"control.StateSpace from the {len(idx)} measured outputs to u")
     dt = loop.dt
-    if (dt is None) != bool(css.isctime(strict=True)) or \
-            (dt is not None and not math.isclose(float(css.dt), dt, rel_tol=1e-12)):
+    if not _same_time_base(css.dt, dt):
         raise ValueError(f"dt: the dynamic loop's controller has dt={css.dt!r}, the loop "
-                         f"says {dt!r}")
+                         f"says {dt!r} (a controller's time base must be stated: 0 for a "
+                         f"continuous loop, the sample time for a sampled one)")
     sys_c = linearize(plant, s_eq=loop.s_ref)
     cy = np.eye(plant.n_states)[idx]
     hidden = 0
