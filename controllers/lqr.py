@@ -177,7 +177,7 @@ def _cart_pole_weights(params) -> tuple[np.ndarray, np.ndarray, float]:
     u_max = sc["u"] * params.total_mass * g
     with np.errstate(divide="ignore", over="ignore"):
         q = 1.0 / maxima ** 2
-    r, qi = _inverse_square(u_max), _inverse_square(sc["integral"] * l)
+    r, qi = _inverse_square(u_max), _integral_weight(l)
     weights = (*q, r, qi)
     if not all(0.0 < w < math.inf for w in weights):
         # e.g. g = 1e-300: u_max ** 2 underflows to 0 and sqrt(g l) leaves the float range
@@ -246,13 +246,19 @@ def _protocol_weights(plant) -> tuple[np.ndarray, np.ndarray, float]:
     with np.errstate(divide="ignore", over="ignore"):
         q = 1.0 / maxima ** 2
     r = _inverse_square(sc["u"] * F)
-    qi = _inverse_square(sc["integral"] * L) if plant.positions else math.nan
+    qi = _integral_weight(L) if plant.positions else math.nan
     weights = (*q, r) + ((qi,) if plant.positions else ())
     if not all(0.0 < w < math.inf for w in weights):
         raise ValueError(f"plant parameters: the default LQR weights of {plant.name} are not "
                          f"positive and finite (T={T!r} s, L={L!r} m, F={F!r}: Q diag "
                          f"{q.tolist()}, R {r!r}); give Q, R and integral_weight explicitly")
     return np.diag(q), np.array([[r]]), qi
+
+
+def _integral_weight(length: float) -> float:
+    """Bryson's weight of the integral of the position error: ``1 / z_max^2`` with ``z_max``
+    the scale ``DEFAULT_SCALES["integral"]`` times the plant's length (m s)."""
+    return _inverse_square(DEFAULT_SCALES["integral"] * length)
 
 
 def _inverse_square(v: float) -> float:
@@ -328,7 +334,7 @@ def _check_r(R) -> np.ndarray:
                          f"shape {r.shape}")
     r = r.reshape(1, 1)
     if not np.isfinite(r[0, 0]) or r[0, 0] <= 0.0:
-        raise ValueError(f"R must be positive definite (> 0), got {r[0, 0]!r}")
+        raise ValueError(f"R must be positive definite (> 0), got {float(r[0, 0])!r}")
     return r
 
 
@@ -440,7 +446,7 @@ class LQR:
             self._R = r_def if self._R is None else self._R
             self._qi = qi_def if self._qi is None else self._qi
         if self._qi is None and not mech:       # unused without integral action
-            self._qi = _inverse_square(DEFAULT_SCALES["integral"] * p.l)
+            self._qi = _integral_weight(p.l)
         if s_ref is None:
             ref = plant.target if mech else np.zeros(4)
         else:

@@ -465,17 +465,15 @@ class PID:
         if not self._cart_layout and friction_compensation is not None:
             raise ValueError("friction_compensation: the dry-friction compensation is the "
                              f"cart-pole's; this PID reads the {plant.name} plant")
-        setpoint, anti_windup, tracking_gain = (settings.setpoint, settings.anti_windup,
-                                                settings.tracking_gain)
-        derivative_on, wrap = settings.derivative_on, settings.wrap
-        self._settings = settings
+        # the options a frozen PIDSettings has validated already are taken as they are
+        anti_windup, tracking_gain = settings.anti_windup, settings.tracking_gain
         self._kp = check_real("kp", kp)
         self._ki = check_real("ki", ki)
         self._kd = check_real("kd", kd)
         self._dt = check_positive("dt", dt)
         if not math.isfinite(1.0 / self._dt):
             raise ValueError(f"dt must be large enough for 1/dt to be finite, got {dt!r}")
-        self._setpoint = check_real("setpoint", setpoint)
+        self._setpoint = settings.setpoint
         if reference:                   # measured from the plant's target of the output
             self._setpoint += reference
         lo, hi = -math.inf, math.inf
@@ -489,15 +487,21 @@ class PID:
             if lo >= hi:
                 raise ValueError(f"output_limits must have low < high, got ({lo}, {hi})")
         self._limits = (lo, hi)
-        self._anti_windup = check_choice("anti_windup", anti_windup, ANTI_WINDUP)
+        self._anti_windup = anti_windup
         if anti_windup != "none" and not (math.isfinite(lo) or math.isfinite(hi)):
             raise ValueError("anti_windup needs finite output_limits to know when it saturates")
         self._kb_default = tracking_gain is None
         if tracking_gain is None:
             tracking_gain = default_tracking_gain(self._kp, self._ki, self._kd)
-            if not math.isfinite(tracking_gain) and anti_windup != "back-calculation":
+            if not math.isfinite(tracking_gain):
+                if anti_windup == "back-calculation":
+                    raise ValueError(
+                        f"tracking_gain: the default 1/sqrt(Ti Td) of kp={self._kp!r}, "
+                        f"ki={self._ki!r} is infinite (Ti = kp/ki underflows to 0); give "
+                        f"tracking_gain explicitly, 0 <= tracking_gain < 2 / dt = "
+                        f"{2.0 / self._dt:.6g} 1/s")
                 tracking_gain = 0.0     # degenerate gains (Ti -> 0); unused without it
-        self._kb = check_real("tracking_gain", tracking_gain, low=0.0)
+        self._kb = tracking_gain
         if self._anti_windup == "back-calculation" and not self._kb * self._dt < 2.0:
             # each sample moves the I term by dt kb (u_sat - u): the excess over the limit
             # shrinks by (1 - dt kb) per sample, and grows without bound (to inf, then NaN)
@@ -509,9 +513,9 @@ class PID:
                              f"diverges), got {self._kb!r}{origin}")
         self._n = (None if derivative_filter is None
                    else check_positive("derivative_filter", derivative_filter))
-        self._d_on = check_choice("derivative_on", derivative_on, DERIVATIVE_ON)
+        self._d_on = settings.derivative_on
         self._index = index
-        self._wrap = check_bool("wrap", wrap)
+        self._wrap = settings.wrap
         comp = (None if friction_compensation is None
                 else FrictionCompensation(friction_compensation))
         self._comp = comp if comp is not None and comp.active else None

@@ -310,9 +310,9 @@ PLANT = CartPole(PAPER)
      r"^R must be a positive number or a \(1, 1\) matrix \(one input\), got shape \(2,\)$"),
     ({"R": np.ones((1, 1, 1))}, ValueError,
      r"^R must be a positive number or a \(1, 1\) matrix \(one input\), got shape \(1, 1, 1\)$"),
-    ({"R": math.nan}, ValueError, r"^R must be positive definite \(> 0\), got .*nan"),
-    ({"R": math.inf}, ValueError, r"^R must be positive definite \(> 0\), got .*inf"),
-    ({"R": 0.0}, ValueError, r"^R must be positive definite \(> 0\), got .*0\.0"),
+    ({"R": math.nan}, ValueError, r"^R must be positive definite \(> 0\), got nan$"),
+    ({"R": math.inf}, ValueError, r"^R must be positive definite \(> 0\), got inf$"),
+    ({"R": 0.0}, ValueError, r"^R must be positive definite \(> 0\), got 0\.0$"),
     ({"Q": np.zeros((4, 4))}, ValueError,
      r"^Q, R: the LQR closed loop is not asymptotically stable \(poles .+\); Q must weight "
      r"every state whose mode is not stable by itself, e.g\. the cart position$"),

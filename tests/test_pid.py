@@ -733,8 +733,16 @@ def test_a_default_tracking_gain_beyond_the_bound_is_refused_naming_its_origin()
             r"discrete anti-windup loop diverges\), got 10000000\.0 \(the default "
             r"1/sqrt\(Ti Td\) of these gains; give tracking_gain explicitly\)$")):
         make_pid(1.0, 1e7, 1e-7, output_limits=(-1, 1), anti_windup="back-calculation")
-    with pytest.raises(ValueError, match=r"^tracking_gain must be finite, got inf$"):
+    with pytest.raises(ValueError, match=(
+            r"^tracking_gain: the default 1/sqrt\(Ti Td\) of kp=5e-324, ki=2\.0 is infinite "
+            r"\(Ti = kp/ki underflows to 0\); give tracking_gain explicitly, 0 <= "
+            r"tracking_gain < 2 / dt = 2000 1/s$")):
         make_pid(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation")
+    # the same gains with an explicit tracking gain inside the bound are a law: e = 1 for
+    # one sample, I = e dt = 0.001, u = Kp e + Ki I = 5e-324 + 0.002, inside the limits
+    pid = make_pid(5e-324, 2.0, 0.0, output_limits=(-1, 1), anti_windup="back-calculation",
+                   tracking_gain=100.0)
+    assert pid.update(1.0) == pytest.approx(0.002, rel=1e-12)
 
 
 def test_limits_that_leave_no_room_for_the_compensation_are_refused():
@@ -792,11 +800,9 @@ def test_pid_settings_store_their_checked_values_and_refuse_on_their_own():
 
 
 # Equivalent mutants of controllers/pid.py (no input tells them from the code):
-# - PID.__init__: the second checks of setpoint and anti_windup by name (check_real,
-#   check_choice) and the tracking gain's ``low=0.0``: a PIDSettings has validated them
-#   already (it is frozen), so the checks never raise, whatever their names or bounds; the
-#   default tracking gain is >= 0 by construction (1 / sqrt or 1 / |Ti|). ``self._settings``
-#   is stored and never read (dropping it changes nothing).
+# - (PID.__init__ checked setpoint, anti_windup, derivative_on, the tracking gain and wrap a
+#   second time, after PIDSettings, and stored the settings unread: 22 equivalent mutants
+#   of the table in docs/testing.md. Those second checks and the unread attribute are gone.)
 # - PID.update: the fast path's ``type(error) is float and isfinite`` made always false: the
 #   full check_real returns the same float. The Coulomb compensation's cart speed is pinned
 #   (test_update_compensates_coulomb_friction_with_the_cart_at_rest); under the paper's rule
@@ -809,8 +815,6 @@ def test_pid_settings_store_their_checked_values_and_refuse_on_their_own():
 #   (four floats of one class give float64 anyway; np.array without its object raises a
 #   TypeError that sends the state to the full check) and the time passed to the law
 #   (0.0 or 1.0 for a time that is not a float: the law does not read it).
-# - PIDSettings-validated options checked again in PID.__init__ (derivative_on,
-#   measured_index with its bounds, wrap): as for setpoint and anti_windup above.
 # - _first_sample: the example arguments' values (0.0 for 1.0, np.zeros(8)[::2] for
 #   np.zeros(9)[::3]) have the same numba types, so the same compiled entry is found; None
 #   for the time compiles an entry whose unused time argument is not read.
