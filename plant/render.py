@@ -163,21 +163,10 @@ class CartPoleCanvas:
         for i in range(math.floor((center - half) / tick), math.ceil((center + half) / tick) + 1):
             px, _ = self.to_pixels(i * tick, 0.0, center)
             _box(img, px, rail_y + 0.04 * l * k, 1.0, 0.08 * l * k, COLORS["rail"])
-        if self.track is not None:
-            for side in (-1.0, 1.0):
-                px, _ = self.to_pixels(side * self.track, 0.0, center)
-                _box(img, px, cy, max(2.0, 0.03 * l * k), 0.5 * l * k, COLORS["limit"])
+        _track_limits(img, self, 0.0, cy, l, k, center)
         # the force under the cart
-        frac = max(-1.0, min(1.0, force / self.force_scale))
-        if frac != 0.0:
-            ay = cy + 0.3 * l * k
-            length = frac * 0.8 * l * k
-            head = math.copysign(min(abs(length), 0.12 * l * k + 3.0), length)
-            _segment(img, (cx, ay), (cx + length - head, ay), max(1.0, 0.02 * l * k),
-                     COLORS["force"])
-            hw = min(0.06 * l * k + 2.0, 0.8 * abs(head) + 1.0)
-            _triangle(img, ((cx + length, ay), (cx + length - head, ay - hw),
-                            (cx + length - head, ay + hw)), COLORS["force"])
+        _force_arrow(img, force / self.force_scale, cx, cy, l, k, reach=0.8, head=0.12,
+                     width=0.02, half_width=0.06)
         # cart, rod, bob, pivot
         _box(img, cx, cy, 0.5 * l * k, 0.2 * l * k, COLORS["cart"])
         bx, by = self.to_pixels(x - l * math.sin(theta), l * math.cos(theta), center)
@@ -310,20 +299,9 @@ class LinkCanvas:
         if self.cart:
             _box(img, self.width / 2.0, cy + 0.1 * r * k, self.width,
                  max(1.0, 0.012 * r * k), COLORS["rail"])
-            if self.track is not None:
-                for side in (-1.0, 1.0):
-                    px, _ = self.to_pixels(side * self.track, by, center)
-                    _box(img, px, cy, max(2.0, 0.03 * r * k), 0.5 * r * k, COLORS["limit"])
-        frac = max(-1.0, min(1.0, force / self.force_scale))
-        if frac != 0.0:
-            ay = cy + 0.3 * r * k
-            length = frac * 0.5 * r * k
-            head = math.copysign(min(abs(length), 0.08 * r * k + 3.0), length)
-            _segment(img, (cx, ay), (cx + length - head, ay), max(1.0, 0.015 * r * k),
-                     COLORS["force"])
-            hw = min(0.04 * r * k + 2.0, 0.8 * abs(head) + 1.0)
-            _triangle(img, ((cx + length, ay), (cx + length - head, ay - hw),
-                            (cx + length - head, ay + hw)), COLORS["force"])
+            _track_limits(img, self, by, cy, r, k, center)
+        _force_arrow(img, force / self.force_scale, cx, cy, r, k, reach=0.5, head=0.08,
+                     width=0.015, half_width=0.04)
         if self.cart:
             _box(img, cx, cy, 0.4 * r * k, 0.16 * r * k, COLORS["cart"])
         pix = [self.to_pixels(float(x), float(y), center) for x, y in pts]
@@ -336,6 +314,33 @@ class LinkCanvas:
         _disc(img, cx, cy, max(1.5, 0.03 * r * k), COLORS["pivot"] if self.cart
               else COLORS["rail"])
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _track_limits(img, canvas, y, cy, size, k, center):
+    """The red bars at ``+-canvas.track`` (m) on a canvas's rail (none without a track),
+    sized by the canvas's length ``size`` (m) at ``k`` pixels per metre."""
+    if canvas.track is None:
+        return
+    for side in (-1.0, 1.0):
+        px, _ = canvas.to_pixels(side * canvas.track, y, center)
+        _box(img, px, cy, max(2.0, 0.03 * size * k), 0.5 * size * k, COLORS["limit"])
+
+
+def _force_arrow(img, ratio, cx, cy, size, k, *, reach, head, width, half_width):
+    """The actuator's input as an arrow under the base at ``(cx, cy)`` (pixels): ``ratio``
+    of the full scale (clipped to +-1) times ``reach`` of the canvas's length ``size`` (m),
+    its head, shaft width and head half-width as fractions of that length."""
+    frac = max(-1.0, min(1.0, ratio))
+    if frac == 0.0:
+        return
+    ay = cy + 0.3 * size * k
+    length = frac * reach * size * k
+    tip = math.copysign(min(abs(length), head * size * k + 3.0), length)
+    _segment(img, (cx, ay), (cx + length - tip, ay), max(1.0, width * size * k),
+             COLORS["force"])
+    hw = min(half_width * size * k + 2.0, 0.8 * abs(tip) + 1.0)
+    _triangle(img, ((cx + length, ay), (cx + length - tip, ay - hw),
+                    (cx + length - tip, ay + hw)), COLORS["force"])
 
 
 # ---------------------------------------------------------------------------------------------
