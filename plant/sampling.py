@@ -135,6 +135,16 @@ def check_vary(vary) -> tuple:
     ----------
     vary : sequence of str
     """
+    names = _names(vary, SAMPLED)
+    for n in names:
+        if n not in SAMPLED:
+            raise ValueError(f"vary: {n!r} is not one of {', '.join(SAMPLED)}")
+    return names
+
+
+def _names(vary, allowed) -> tuple:
+    """``vary`` as a tuple of names (one name alone allowed), non-empty and without a name
+    twice; which names are ``allowed`` each caller checks with its own words."""
     if isinstance(vary, str):
         vary = (vary,)
     try:
@@ -142,10 +152,7 @@ def check_vary(vary) -> tuple:
     except TypeError:
         raise TypeError(f"vary must be a sequence of names, got {type(vary).__name__}") from None
     if not names:
-        raise ValueError(f"vary must name at least one of {', '.join(SAMPLED)}")
-    for n in names:
-        if n not in SAMPLED:
-            raise ValueError(f"vary: {n!r} is not one of {', '.join(SAMPLED)}")
+        raise ValueError(f"vary must name at least one of {', '.join(allowed)}")
     if len(set(names)) != len(names):
         raise ValueError(f"vary: a name is given twice in {names}")
     return names
@@ -192,15 +199,8 @@ def check_mechanism_vary(mech, vary) -> tuple:
             raise ValueError(f"vary: the {mech.name} mechanism has no nonzero parameter to "
                              "sample")
         return names
-    if isinstance(vary, str):
-        vary = (vary,)
-    try:
-        names = tuple(vary)
-    except TypeError:
-        raise TypeError(f"vary must be a sequence of names, got {type(vary).__name__}") from None
     params = mech.params
-    if not names:
-        raise ValueError(f"vary must name at least one of {', '.join(params)}")
+    names = _names(vary, params)
     for n in names:
         if n not in params:
             raise ValueError(f"vary: {n!r} is not a parameter of the {mech.name} mechanism "
@@ -208,8 +208,6 @@ def check_mechanism_vary(mech, vary) -> tuple:
         if params[n] == 0.0:
             raise ValueError(f"vary: {n} is 0 on the nominal {mech.name} mechanism, and a "
                              "relative spread leaves it 0 (no experiment)")
-    if len(set(names)) != len(names):
-        raise ValueError(f"vary: a name is given twice in {names}")
     return names
 
 
