@@ -61,6 +61,19 @@ def test_a_section_entry_must_point_inside_it():
         Section("", _pages(1, "x"))
 
 
+def test_a_section_of_groups_points_each_entry_at_its_groups_first_page():
+    """Groups of 2 and 3 pages: the pages in order, entries at 0 and 2; an empty group in the
+    middle points at the next group's first page, an empty last one is refused (it would
+    point past the section)."""
+    a, c = _pages(2, "a"), _pages(3, "c")
+    sec = Section.of_groups("Scenarios", [("a", a), ("c", c)], appendix=True)
+    assert sec.pages == tuple(a + c) and sec.entries == (("a", 0), ("c", 2)) and sec.appendix
+    assert Section.of_groups("S", [("a", a), ("b", []), ("c", c)]).entries == (
+        ("a", 0), ("b", 2), ("c", 2))
+    with pytest.raises(ValueError, match="entries: 'b' points at page 2 of a section of 2"):
+        Section.of_groups("S", [("a", a), ("b", [])])
+
+
 def test_written_pdf_has_one_page_size_the_outline_and_working_links(tmp_path):
     from matplotlib.figure import Figure
 

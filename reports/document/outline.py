@@ -55,6 +55,26 @@ class Section:
                 raise ValueError(f"entries: {name!r} points at page {k} of a section of "
                                  f"{len(self.pages)} pages")
 
+    @classmethod
+    def of_groups(cls, title: str, groups, *, appendix: bool = False) -> "Section":
+        """A section of named groups of pages, one entry below it at each group's first
+        page (the scenarios: each scenario's pages under its name).
+
+        Parameters
+        ----------
+        title : str
+            The section's entry.
+        groups : iterable of (str, list of Figure)
+            Each group's name and pages, in order.
+        appendix : bool
+            Part of the appendix.
+        """
+        pages, entries = [], []
+        for name, group in groups:
+            entries.append((name, len(pages)))
+            pages.extend(group)
+        return cls(title, pages, entries=entries, appendix=appendix)
+
 
 @dataclass(frozen=True)
 class Document:

@@ -612,8 +612,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("Paper reproduction", repro_tables[:1]),
                 Section("Limitations", _limitations_pages(quick)),
                 Section("Design data", design, appendix=True),
-                Section("Scenarios", [p for _, pages in scen for p in pages],
-                        entries=_entries(scen), appendix=True),
+                Section.of_groups("Scenarios", scen, appendix=True),
                 Section("Verdicts, graded", graded, appendix=True),
                 Section("Stability margins in detail", margin_pages[1:] + routh_pages,
                         appendix=True),
@@ -666,15 +665,6 @@ APPENDIX_NOTE = ("The appendix holds what the main part summarises: the design d
                  "and Nyquist plots and the PID's Routh-Hurwitz region, the robustness study "
                  "in detail, the MPC's solve times, the paper's figures 2-7 as reproduced, "
                  "and the findings generated from the numbers.")
-
-
-def _entries(scen) -> tuple:
-    """``(scenario name, page index)`` of each scenario inside the "Scenarios" section."""
-    out, k = [], 0
-    for name, pages in scen:
-        out.append((name, k))
-        k += len(pages)
-    return tuple(out)
 
 
 def _setup_pages(cmp, scenarios) -> list:

@@ -327,8 +327,7 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
         Section("Set-up: controllers and scenarios", _setup_pages(cmp, scenarios, factories,
                                                                   mech)),
         Section("Verdicts", verdicts),
-        Section("Scenarios", [p for _, pages in scen for p in pages],
-                entries=_entries(scen)),
+        Section.of_groups("Scenarios", scen),
         Section("What does not apply", _not_applicable_pages(mech, cmp)),
     ]
     doc = assemble(_title_page(mech, coords, scenarios, list(factories), quick), sections)
@@ -341,11 +340,3 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
     return ReportResult(path=path, pages=tuple(_page_title(f) for f in doc.pages),
                         timings=tuple(timings), comparison=cmp, main_pages=doc.main_pages,
                         sections=doc.titles)
-
-
-def _entries(scen) -> tuple:
-    out, k = [], 0
-    for name, pages in scen:
-        out.append((name, k))
-        k += len(pages)
-    return tuple(out)
