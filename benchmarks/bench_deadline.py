@@ -27,6 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from analysis import simulate  # noqa: E402
 from controllers import MPC, MPCSettings  # noqa: E402
 from plant import PAPER, CartPole, Loop  # noqa: E402
+from timing import Timed  # noqa: E402
 
 NOMINAL = CartPole(PAPER)
 LOW = np.array([-1.0, -2.0, -1.2, -3.0])
@@ -48,35 +49,6 @@ def hard_starts(n, seed=0):
         plant = NOMINAL.with_params(M=PAPER.M * f[0], m=PAPER.m * f[1], l=PAPER.l * f[2])
         out.append((plant, s0))
     return out
-
-
-class Timed:
-    """A controller wrapper that records each call's wall-clock and CPU (thread) time.
-
-    Parameters
-    ----------
-    controller : Controller
-    """
-
-    def __init__(self, controller):
-        self.controller, self.dt = controller, controller.dt
-        self.wall, self.cpu = [], []
-
-    def reset(self):
-        """Reset the wrapped controller (the records are kept)."""
-        self.controller.reset()
-
-    @property
-    def last_info(self):
-        """The wrapped controller's."""
-        return self.controller.last_info
-
-    def __call__(self, t, s):
-        w, c = time.perf_counter(), time.thread_time()
-        u = self.controller(t, s)
-        self.cpu.append(time.thread_time() - c)
-        self.wall.append(time.perf_counter() - w)
-        return u
 
 
 def stress(deadline, n, t_final=2.0, seed=0):

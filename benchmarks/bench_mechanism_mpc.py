@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 
@@ -35,6 +33,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from analysis import simulate  # noqa: E402
 from controllers import MPC, MPCSettings  # noqa: E402
 from plant.mechanisms import double_cart_pole  # noqa: E402
+from timing import Timed, empty_result_cache  # noqa: E402
 
 PLANT = double_cart_pole()
 S0 = (0.0, 0.0, 0.1, 0.0, 0.1, 0.0)
@@ -43,30 +42,6 @@ T_FINAL = 10.0
 ROUNDS = 5
 #: The issue's targets (s): a whole call, and the feedback phase, median.
 CALL_TARGET, FEEDBACK_TARGET = 1e-3, 1e-4
-
-
-class Timed:
-    """Wraps a controller and records the wall and thread CPU time of every call."""
-
-    def __init__(self, ctrl):
-        self.ctrl = ctrl
-        self.dt = ctrl.dt
-        self.wall, self.cpu = [], []
-
-    def reset(self):
-        self.ctrl.reset()
-        self.wall, self.cpu = [], []
-
-    @property
-    def last_info(self):
-        return self.ctrl.last_info
-
-    def __call__(self, t, s):
-        w0, c0 = time.perf_counter(), time.thread_time()
-        u = self.ctrl(t, s)
-        self.cpu.append(time.thread_time() - c0)
-        self.wall.append(time.perf_counter() - w0)
-        return u
 
 
 def build(**settings):
@@ -86,12 +61,8 @@ def main(argv=None):
           f"N = {N} x {DT * 1e3:g} ms, default weights, plant at 1 ms (RK4); "
           f"{args.rounds} interleaved rounds; load average {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} cores\n")
-    cache = tempfile.mkdtemp(prefix="cartpole-bench-cache-")
-    os.environ["CARTPOLE_CACHE_DIR"] = cache      # an empty cache: the cold compile timed
-    try:
+    with empty_result_cache():          # the cold compile timed
         _run(args.rounds, args.t_final)
-    finally:
-        shutil.rmtree(cache, ignore_errors=True)
 
 
 def _run(rounds, t_final):

@@ -37,9 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 
@@ -52,6 +50,7 @@ from controllers import MPC, MPCSettings  # noqa: E402
 from controllers.friction import FrictionCompensation  # noqa: E402
 from plant import PAPER, CartPole, discretize, linearize  # noqa: E402
 from plant.linearization import frictionless  # noqa: E402
+from timing import Timed, empty_result_cache  # noqa: E402
 
 PLANT = CartPole(PAPER)
 S0 = (0.0, 0.0, math.pi / 4, 0.0)
@@ -71,29 +70,6 @@ SQP_OPTIONS = {"qpsol": "qrqp", "hessian_approximation": "exact", "max_iter": 30
                                  "print_info": False, "error_on_fail": False}}
 QP_OPTIONS = {"print_iter": False, "print_header": False, "print_info": False,
               "error_on_fail": False, "max_iter": 1000}
-
-
-class Timed:
-    """Wraps a controller and records the wall time of every call."""
-
-    def __init__(self, ctrl):
-        self.ctrl = ctrl
-        self.dt = ctrl.dt
-        self.times = []
-
-    def reset(self):
-        self.ctrl.reset()
-        self.times = []
-
-    @property
-    def last_info(self):
-        return getattr(self.ctrl, "last_info", {})
-
-    def __call__(self, t, s):
-        t0 = time.perf_counter()
-        u = self.ctrl(t, s)
-        self.times.append(time.perf_counter() - t0)
-        return u
 
 
 def plain_ocp(substeps):
@@ -284,7 +260,7 @@ def closed_loops(ctrls, rounds):
         for name, ctrl in ctrls.items():
             timed = Timed(ctrl)
             tr = simulate(PLANT, timed, S0, T_FINAL, integrator="rk4")
-            out[name]["times"].append(np.array(timed.times))
+            out[name]["times"].append(np.array(timed.wall))
             out[name]["tr"] = tr
             if "feedback_time" in tr.info:
                 out[name]["fb"].append(tr.info["feedback_time"][::int(round(DT / tr.dt))])
@@ -307,18 +283,14 @@ def main(argv=None):
           f"{args.substeps} RK4 substep(s), Q = diag(10, 1, 100, 1), R = {R:g}, terminal DARE, "
           f"net-force dead-zone inversion, |u| <= 500 N; plant at 1 ms, RK4; {args.rounds} "
           "interleaved rounds\n")
-    cache = tempfile.mkdtemp(prefix="cartpole-bench-cache-")
-    os.environ["CARTPOLE_CACHE_DIR"] = cache      # an empty cache: the cold compile timed
-    try:
+    with empty_result_cache():          # the cold compile timed
         _run(args.rounds, args.substeps)
-    finally:
-        shutil.rmtree(cache, ignore_errors=True)
 
 
 def _run(rounds, ns):
     """Build every controller (cold starts timed), run the interleaved rounds, print."""
     def ours(**kw):
-        return MPC(PLANT, N, DT, Q, R, **kw, settings=MPCSettings(substeps=ns))
+        return MPC(PLANT, N, DT, Q, R, settings=MPCSettings(substeps=ns, **kw))
 
     colds = {}
     ctrls = {}
