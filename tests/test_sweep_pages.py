@@ -123,3 +123,22 @@ def test_estimator_note_compares_energy_with_the_full_state_twin():
     assert f"LQG {a:.0f} N vs LQR {b:.0f} N ({(a / b) ** 2:.0f}x the energy)" in note
     assert a > b                       # the Kalman filter's gain on the encoders' noise
     assert estimator_note(r, level=3.0) == ""
+
+
+def test_a_cost_panel_without_a_completed_run_is_drawn_and_says_so(sweeps):
+    """Every delay run failed (its cost NaN, as on a plant where no PID completes): the log
+    axis would have no value to place its ticks on (matplotlib raises when it draws); the
+    panel stays linear and says why it is empty, and the page renders."""
+    import io
+
+    delay, noise, push = sweeps
+    failed = dataclasses.replace(delay, cost=np.full_like(delay.cost, np.nan))
+    cost_page = sweep_pages(failed, noise, push)[1]
+    cost_page.savefig(io.BytesIO(), format="pdf")
+    panels = [ax for ax in cost_page.axes if ax.get_title().endswith(": delay")]
+    assert len(panels) == 2
+    for ax in panels:
+        assert ax.get_yscale() == "linear"
+        assert [t.get_text() for t in ax.texts] == ["no completed run to draw"]
+    noise_panels = [ax for ax in cost_page.axes if ax.get_title().endswith(": noise")]
+    assert all(ax.get_yscale() == "log" and not ax.texts for ax in noise_panels)

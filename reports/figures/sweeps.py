@@ -64,6 +64,7 @@ def _draw(ax, r: StressSweep, fam, values, ylabel, *, offset=False, log=False,
           margins=False):
     x, xlabel = _x(r)
     k = 0
+    positive = False            # a log axis needs a value > 0 to place its ticks
     for i, name in enumerate(r.controllers):
         if _family_of(name) != fam:
             continue
@@ -72,6 +73,7 @@ def _draw(ax, r: StressSweep, fam, values, ylabel, *, offset=False, log=False,
         if not ran.any():
             continue
         y = np.where(np.isfinite(y), y, np.nan)
+        positive = positive or bool(np.any(y[ran] > 0.0))
         if offset:
             y = y + _OFFSET * k
         style = controller_style(name)
@@ -92,7 +94,10 @@ def _draw(ax, r: StressSweep, fam, values, ylabel, *, offset=False, log=False,
     span = (x[-1] - x[0]) or 1.0
     ax.set_xlim((x[0] / 1.3, x[-1] * 1.3) if r.kind == "push" else
                 (x[0] - 0.04 * span, x[-1] + 0.04 * span))
-    if log:
+    if log and not positive:    # no run of the panel completed (no value to draw)
+        ax.text(0.5, 0.5, "no completed run to draw", transform=ax.transAxes, ha="center",
+                va="center", fontsize=7, color="0.4")
+    elif log:
         ax.set_yscale("log")
         ax.yaxis.set_major_locator(LogLocator(base=10.0))
         ax.yaxis.set_minor_formatter(NullFormatter())
