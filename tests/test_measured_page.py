@@ -111,3 +111,66 @@ def test_cartpole_rig_check_writes_the_page_and_prints_the_differences(tmp_path,
         assert main(args) == 2
     assert main(["rig", "check", str(tmp_path / "none.csv"), "--params", str(plant_file),
                  "--controller", "LQG"]) == 2
+
+
+@pytest.mark.slow
+def test_cartpole_report_log_opens_the_appendix_with_the_measured_run(tmp_path, capsys):
+    """``cartpole report --log``: the page is the appendix's first section (after the
+    divider, by the outline), with measured_run's own RMS differences."""
+    import pypdf
+
+    from reports.cli import main
+    from reports.pages.measured import measured_run
+    from tests.test_report import _suite
+
+    log = _log(tmp_path / "run.csv", t_final=1.0)
+    plant_file = tmp_path / "rig.toml"
+    CTMS.to_toml(plant_file)
+    out = tmp_path / "r.pdf"
+    assert main(["report", "--quick", "--scenarios", str(_suite(tmp_path)), "--controllers",
+                 "PID", "LQR", "--params", str(plant_file), "--log", str(log),
+                 "--log-controller", "LQG", "--out", str(out), "--quiet",
+                 "--workers", "1"]) == 0
+    capsys.readouterr()
+    reader = pypdf.PdfReader(out)
+    def flat(items):
+        for d in items:
+            yield from flat(d) if isinstance(d, list) else (d,)
+
+    marks = {d.title: reader.get_destination_page_number(d) for d in flat(reader.outline)}
+    assert "Measured run on the rig" in marks, list(marks)
+    page = marks["Measured run on the rig"]
+    later = [t for t, k in marks.items() if k > page]
+    assert all(k < page for t, k in marks.items() if t in ("The answer", "Limitations"))
+    assert later and "Design data" in later
+    text = reader.pages[page].extract_text()
+    want = measured_run(log, CTMS, "LQG").difference_rms
+    assert "Measured run on the rig" in text and f"{want['theta']:.3g}" in text
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--log", "run.csv", "--log-controller", "LQG"], "--log needs --params FILE.toml"),
+    (["--params", "rig.toml", "--log", "run.csv"], "--log needs --log-controller NAME"),
+    (["--log-controller", "LQG"], "--log-controller names the controller of a --log run"),
+    (["--params", "rig.toml", "--log", "none.csv", "--log-controller", "LQG"],
+     "--log: no such file"),
+    (["--plant", "furuta", "--log", "run.csv"], "--log is a page of the cart-pole report"),
+])
+def test_cartpole_report_log_refusals_come_before_the_work(tmp_path, capsys, monkeypatch,
+                                                          argv, words):
+    """Each is a one-line usage error (exit 2); the report is never built (its builders are
+    replaced by ones that fail if called)."""
+    import reports.pages.comparison as comparison
+    import reports.pages.mechanism as mechanism
+    from reports.cli import main
+
+    def never(*args, **kwargs):
+        raise AssertionError("the report was built")
+
+    monkeypatch.setattr(comparison, "build_report", never)
+    monkeypatch.setattr(mechanism, "build_mechanism_report", never)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "run.csv").write_text("t,x,theta,u\n")
+    CTMS.to_toml(tmp_path / "rig.toml")
+    assert main(["report", *argv, "--out", "r.pdf", "--quiet"]) == 2
+    assert words in capsys.readouterr().err

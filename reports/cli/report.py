@@ -12,6 +12,8 @@ from reports.cli import (UsageError, add_controller_options, add_mechanism_optio
 
 def add_parser(sub) -> None:
     """Register ``cartpole report``."""
+    from plant.sensors import PRESET_SENSORS
+
     p = sub.add_parser(
         "report", help="write the comparison report (one PDF)",
         description="Run every controller on every scenario, rerun the paper's reproduction, "
@@ -48,6 +50,15 @@ def add_parser(sub) -> None:
                         "robustness pages); one with a compiled law runs the full study")
     p.add_argument("--preview", type=Path, default=None, metavar="FILE.png",
                    help="also render the first scenario page to FILE.png (a small preview)")
+    p.add_argument("--log", type=Path, default=None, metavar="LOG.csv",
+                   help="a rig run's log (cartpole rig run --log): the appendix opens with "
+                        "the page 'Measured run on the rig', the log beside simulate of the "
+                        "--params plant (the identified rig, required) with --log-controller, "
+                        "as 'cartpole rig check' draws it")
+    p.add_argument("--log-controller", default=None, metavar="NAME",
+                   help="the controller the rig ran for --log (a line-up name)")
+    p.add_argument("--log-sensor", choices=sorted(PRESET_SENSORS), default="encoders",
+                   help="what the rig measured for --log (default: %(default)s)")
     p.add_argument("--no-cache", action="store_true",
                    help="rerun the best-PID search and the paper's optimisations instead of "
                         "reading them from the result cache (kept in $CARTPOLE_CACHE_DIR/"
@@ -76,6 +87,7 @@ def _main(args) -> int:
         check_output_path("--appendix", args.appendix)
     if args.plant is not None:
         return _mechanism_main(args)
+    measured = _measured_from_args(args)             # a bad log: before the work
     from reports.cli.compare import load_suite
 
     params_from_args(args)                           # a bad plant file: before the work
@@ -89,7 +101,7 @@ def _main(args) -> int:
                            controllers=choice, progress=not args.quiet,
                            preview=args.preview, params=args.params,
                            robustness_samples=args.robustness_samples,
-                           appendix=args.appendix,
+                           appendix=args.appendix, measured=measured,
                            settings=BuildSettings(executor=executor, cache=not args.no_cache,
                                                   render_workers=workers))
     print(timing_table(res))
@@ -101,6 +113,32 @@ def _main(args) -> int:
     return 0
 
 
+def _measured_from_args(args):
+    """The rig run of ``--log`` beside simulate of the ``--params`` plant
+    (:func:`reports.pages.measured.measured_run`), or ``None`` without ``--log``."""
+    if args.log is None:
+        if args.log_controller is not None:
+            raise UsageError("--log-controller names the controller of a --log run; give "
+                             "--log LOG.csv")
+        return None
+    if args.params is None:
+        raise UsageError("--log needs --params FILE.toml: the identified plant the logged "
+                         "run is simulated on")
+    if args.log_controller is None:
+        raise UsageError("--log needs --log-controller NAME: the controller the rig ran")
+    if not args.log.is_file():
+        raise UsageError(f"--log: no such file {args.log}")
+    from plant import PlantParams
+    from plant.sensors import PRESET_SENSORS
+    from reports.pages.measured import measured_run
+
+    try:
+        return measured_run(args.log, PlantParams.from_toml(args.params), args.log_controller,
+                            sensor=PRESET_SENSORS[args.log_sensor])
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"--log: {str(exc).splitlines()[0]}") from None
+
+
 def _mechanism_main(args) -> int:
     """``cartpole report --plant NAME``: the pages that apply to a mechanism
     (:func:`reports.pages.mechanism.build_mechanism_report`)."""
@@ -108,7 +146,8 @@ def _mechanism_main(args) -> int:
     from reports.pages.mechanism import build_mechanism_report
 
     for option, value in (("--appendix", args.appendix), ("--preview", args.preview),
-                          ("--robustness-samples", args.robustness_samples)):
+                          ("--robustness-samples", args.robustness_samples),
+                          ("--log", args.log), ("--log-controller", args.log_controller)):
         if value is not None:
             raise UsageError(f"{option} is a page of the cart-pole report; it does not apply "
                              f"with --plant")

@@ -462,7 +462,8 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
 
 def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
                  controllers=None, progress: bool = True, preview=None, params=None,
-                 robustness_samples=None, appendix=None, settings=None) -> ReportResult:
+                 robustness_samples=None, appendix=None, settings=None,
+                 measured=None) -> ReportResult:
     """Run the comparison and write the PDF report (atomically).
 
     Parameters
@@ -498,25 +499,35 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
     settings : BuildSettings or None
         The executor, the result cache and the rendering processes (``None``: this machine,
         the cache on, every core).
+    measured : MeasuredRun or None
+        A rig run beside simulate of the identified plant
+        (:func:`reports.pages.measured.measured_run`): the appendix opens with its page
+        "Measured run on the rig". ``None``: no such page.
 
     Returns
     -------
     ReportResult
     """
     from analysis.common.result_cache import bypassed
+    from reports.pages.measured import MeasuredRun
 
     if settings is None:
         settings = BuildSettings()
     elif not isinstance(settings, BuildSettings):
         raise TypeError("settings must be a reports.pages.comparison.BuildSettings or None, "
                         f"got {type(settings).__name__}")
+    if measured is not None and not isinstance(measured, MeasuredRun):
+        raise TypeError("measured must be a reports.pages.measured.MeasuredRun or None, got "
+                        f"{type(measured).__name__}")
     with bypassed(not settings.cache):
         return _build(out, scenarios, quick, controllers, progress, preview, settings.executor,
-                      params, robustness_samples, settings.render_workers, appendix)
+                      params, robustness_samples, settings.render_workers, appendix,
+                      measured)
 
 
 def _build(out, scenarios, quick, controllers, progress, preview, executor, params,
-           robustness_samples, render_workers, appendix_out=None) -> ReportResult:
+           robustness_samples, render_workers, appendix_out=None,
+           measured=None) -> ReportResult:
     clock = _Clock()
     if robustness_samples is not None:
         robustness_samples = check_int("robustness_samples", robustness_samples, low=0)
@@ -599,6 +610,12 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                                    + findings(cmp, plant, factories) + notes
                                    + ["", "Controllers:"] + legend)
         bar.update(1)
+        measured_pages = []
+        if measured is not None:
+            with clock.section("measured run on the rig"):
+                from reports.pages.measured import measured_run_page
+
+                measured_pages = [measured_run_page(measured)]
         with clock.section("title and contents"):
             sections = [
                 Section("The answer", answer_pages(cmp)),
@@ -611,6 +628,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("MPC against LQR-fc", mpc_main),
                 Section("Paper reproduction", repro_tables[:1]),
                 Section("Limitations", _limitations_pages(quick)),
+                Section("Measured run on the rig", measured_pages, appendix=True),
                 Section("Design data", design, appendix=True),
                 Section.of_groups("Scenarios", scen, appendix=True),
                 Section("Verdicts, graded", graded, appendix=True),
