@@ -3,8 +3,11 @@ decay against the spectral radius, the EKF against the KF to first order, the se
 principle, LQG balancing the paper's plant from encoders, and bad set-ups refused."""
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -442,61 +445,73 @@ def test_the_compiled_law_is_the_kf_and_the_lqr_written_once():
 
 
 # --- consistency on quantised encoders (NEES) ------------------------------------------------
-def start_up_samples(plant, e0, threshold=0.04):
-    """Samples until the filter's start-up error has decayed below ``threshold`` of NEES (1 %
-    of its mean 4): the steady-state filter's covariance is that of its steady state, not of
-    its first seconds, whose error is the initial estimate's. On the linear model the error
-    after the first correction evolves as ``e[n+1] = (I - M C) Ad e[n]`` plus noise terms, so
-    the initial error's share at sample n is ``e_n^T P^-1 e_n`` with ``e_n = Phi^n e0``:
-    ``Ad`` from the reference model (:func:`tests.reference.linear_model` through
-    :func:`zoh`), ``M`` and ``P`` of the default steady-state KF. The paper's plant without
-    friction keeps its start-up error for about 4 s (its slowest error pole, ``|z| = 0.969``
-    at 10 ms, forgets the 0.02 rad start in about 370 samples), the CTMS pendulum for about
-    2 s."""
-    kf = KalmanFilter(plant, ENCODERS, DT)
-    A, B = linear_model(plant.params)
-    Ad = zoh(A, B, DT)[0]
-    phi = (np.eye(4) - kf.M @ C_XTH) @ Ad
-    P = kf.P - kf.M @ C_XTH @ kf.P
-    e, n = np.asarray(e0, dtype=float), 0
-    while float(e @ np.linalg.solve(P, e)) > threshold:
-        e, n = phi @ e, n + 1
-    return n
+# The run and the statistic are benchmarks/bench_estimation_consistency.py's (one home: the
+# documented table is its output): the NEES at every sample after the filter's start-up, and
+# its time average's 95 % band with the effective sample size of the series' own
+# autocorrelation (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4.2; Geyer 1992, sec. 3.3).
+_spec = importlib.util.spec_from_file_location(
+    "bench_estimation_consistency",
+    Path(__file__).resolve().parent.parent / "benchmarks" / "bench_estimation_consistency.py")
+nees_bench = importlib.util.module_from_spec(_spec)
+sys.modules["bench_estimation_consistency"] = nees_bench   # dataclasses look it up there
+_spec.loader.exec_module(nees_bench)
 
 
-def nees_samples(plant, est, n=20_000, every=50, seed=0):
-    """The normalised estimation error squared ``e^T P^-1 e`` of ``est`` in a closed loop
-    (the discrete LQR on the estimate) on ``plant`` read by :data:`plant.ENCODERS`, driven by
-    the filter's own held force noise ``QN``; every ``every``-th sample after the start-up
-    (:func:`start_up_samples`, from the first sample's error), so that the samples are nearly
-    independent (0.5 s apart, the filter's error forgets in about 0.3 s). ``P``: the
-    covariance of the corrected estimate (the KF's ``(I - M C) P``, the EKF's own)."""
-    K = np.asarray(LQR(plant, dt=DT).K)[0]
-    sim = Simulator(plant, DT, "rk4")
+def ar1(a, n, seed=0):
+    """An AR(1) series ``x[k] = a x[k-1] + w[k]`` of standard normal ``w``, stationary from
+    its first sample (``x[0]`` of variance ``1 / (1 - a^2)``)."""
     rng = np.random.default_rng(seed)
-    s = sim.reset([0.0, 0.0, 0.02, 0.0])
-    est.reset()
-    sd = math.sqrt(float(np.asarray(est.QN)[0, 0]))
-    u, out, skip = 0.0, [], None
-    for k in range(n):
-        xh = est.update(k * DT, ENCODERS.measure(k * DT, s), u)
-        if skip is None:
-            skip = start_up_samples(plant, s - xh)
-        if k >= skip and (k - skip) % every == 0:
-            P = est.P - est.M @ C_XTH @ est.P if isinstance(est, KalmanFilter) else est.P
-            e = s - xh
-            out.append(float(e @ np.linalg.solve(P, e)))
-        u = float(-K @ xh)
-        s = sim.step(u, rng.normal(0.0, sd))
-    return np.array(out)
+    w = rng.normal(size=n)
+    x = np.empty(n)
+    x[0] = w[0] / math.sqrt(1.0 - a * a)
+    for k in range(1, n):
+        x[k] = a * x[k - 1] + w[k]
+    return x
 
 
-def chi2_band(n, dof=4, level=0.95):
-    """The two-sided band of the mean of ``n`` independent chi-square(dof) samples."""
+@pytest.mark.parametrize("a", [0.0, 0.5, 0.8])
+def test_autocorrelation_time_of_an_ar1_series_is_its_closed_form(a):
+    """The integrated autocorrelation time of AR(1) is ``sum_k a^|k| = (1 + a) / (1 - a)``
+    (1, 3 and 9 here); Geyer's estimator over 100 000 samples is within 5 % of it."""
+    tau = nees_bench.autocorrelation_time(ar1(a, 100_000))
+    assert tau == pytest.approx((1.0 + a) / (1.0 - a), rel=0.05)
+
+
+def test_consistency_band_of_independent_samples_is_the_chi_square_band():
+    """On independent chi-square(4) samples ``tau`` is 1 (to 5 %), so the band is scipy's
+    ``chi2.ppf((0.025, 0.975), 4 n) / n`` for nearly ``n`` samples; the mean lies in it and
+    about 5 % of the samples lie beyond chi2.ppf(0.95, 4) = 9.488 (a table value)."""
     from scipy.stats import chi2
 
-    a = (1.0 - level) / 2.0
-    return chi2.ppf(a, dof * n) / n, chi2.ppf(1.0 - a, dof * n) / n
+    n = 20_000
+    c = nees_bench.consistency(np.random.default_rng(3).chisquare(4, n))
+    assert c.tau == pytest.approx(1.0, abs=0.05) and c.n == n
+    assert c.n_eff == pytest.approx(n / c.tau, rel=1e-12)
+    assert (c.lo, c.hi) == pytest.approx((chi2.ppf(0.025, 4 * c.n_eff) / c.n_eff,
+                                          chi2.ppf(0.975, 4 * c.n_eff) / c.n_eff), rel=1e-12)
+    # the band's half width is about 1.96 sqrt(8 / n_eff) (chi-square's variance 2 dof)
+    assert (c.hi - c.lo) / 2 == pytest.approx(1.96 * math.sqrt(8.0 / c.n_eff), rel=0.01)
+    assert c.consistent and c.beyond == pytest.approx(0.05, abs=0.005)
+    assert chi2.ppf(0.95, 4) == pytest.approx(9.488, abs=1e-3)
+
+
+def test_consistency_band_widens_with_the_autocorrelation():
+    """A correlated series of the same mean is worth fewer samples: the chi-square(4)
+    samples each held for 10 samples have ``tau`` near 10 (the band that of n / 10)."""
+    held = np.repeat(np.random.default_rng(4).chisquare(4, 5_000), 10)
+    c = nees_bench.consistency(held)
+    assert c.tau == pytest.approx(10.0, rel=0.1)
+    assert c.hi - c.lo == pytest.approx(
+        2 * 1.96 * math.sqrt(8.0 / (held.size / c.tau)), rel=0.02)
+
+
+def test_consistency_refuses_a_bad_series_or_level():
+    with pytest.raises(ValueError, match="series"):
+        nees_bench.consistency([4.0, 4.0])
+    with pytest.raises(ValueError, match="constant"):
+        nees_bench.consistency(np.full(10, 4.0))
+    with pytest.raises(ValueError, match="level"):
+        nees_bench.consistency(np.arange(10.0), level=1.0)
 
 
 FRICTIONLESS = CartPole(replace(CTMS, b=0.0))      # CTMS has no dry friction; no viscous
@@ -507,12 +522,13 @@ PAPER_FRICTIONLESS = CartPole(replace(PAPER, mu=0.0))
 _NEES = {}
 
 
-def encoder_nees(make, plant):
-    """:func:`nees_samples` of the default filter ``make`` on ``plant``, computed once per
-    pair for the tests below."""
-    key = (make.__name__, id(plant))
+def encoder_nees(make, plant, rn=None):
+    """:func:`consistency` of the NEES series of the filter ``make`` (measurement covariance
+    ``rn``, None: the default) on ``plant``, computed once per case for the tests below."""
+    key = (make.__name__, id(plant), None if rn is None else tuple(np.ravel(rn)))
     if key not in _NEES:
-        _NEES[key] = nees_samples(plant, make(plant, ENCODERS, DT))
+        series = nees_bench.nees_series(plant, make(plant, ENCODERS, DT, RN=rn), rn)[0]
+        _NEES[key] = nees_bench.consistency(series)
     return _NEES[key]
 
 
@@ -525,41 +541,54 @@ PLANTS = pytest.mark.parametrize("plant", [FRICTIONLESS, PAPER_FRICTIONLESS],
 @FILTERS
 @PLANTS
 def test_the_filters_are_not_over_confident_on_the_encoders(make, plant):
-    """The mean NEES (4 states) is at most the upper end of the chi-square 95 % band for the
-    sample count: the filter's errors are no larger than its covariance says (the white
-    quantisation model breaks this by a factor of 2-5)."""
-    nees = encoder_nees(make, plant)
-    assert nees.mean() <= chi2_band(nees.size)[1], (nees.mean(), chi2_band(nees.size))
+    """The time-averaged NEES (4 states) is at most the upper end of its 95 % band: the
+    filter's errors are no larger than its covariance says."""
+    c = encoder_nees(make, plant)
+    assert c.mean <= c.hi, c
+
+
+def _conservative(reason):
+    return pytest.mark.xfail(strict=True, reason="slightly conservative: " + reason)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("make, plant", [
-    pytest.param(KalmanFilter, FRICTIONLESS, id="KF-CTMS", marks=pytest.mark.xfail(
-        strict=True, reason="slightly conservative on CTMS: mean NEES 3.65 (3.71-3.76 over "
-        "all samples, two seeds) against the band's lower end 3.73")),
-    pytest.param(ExtendedKalmanFilter, FRICTIONLESS, id="EKF-CTMS"),
+    pytest.param(KalmanFilter, FRICTIONLESS, id="KF-CTMS", marks=_conservative(
+        "mean NEES 3.71 against the band 3.85-4.15 (n_eff 1393 of 19785 samples)")),
+    pytest.param(ExtendedKalmanFilter, FRICTIONLESS, id="EKF-CTMS", marks=_conservative(
+        "mean NEES 3.82 against the band 3.85-4.15 (n_eff 1388 of 19785 samples)")),
     pytest.param(KalmanFilter, PAPER_FRICTIONLESS, id="KF-PAPER"),
-    pytest.param(ExtendedKalmanFilter, PAPER_FRICTIONLESS, id="EKF-PAPER")])
+    pytest.param(ExtendedKalmanFilter, PAPER_FRICTIONLESS, id="EKF-PAPER", marks=_conservative(
+        "mean NEES 3.80 against the band 3.81-4.19 (n_eff 840 of 19624 samples)"))])
 def test_the_filters_are_consistent_on_the_encoders(make, plant):
-    """The mean NEES (4 states) lies in the chi-square 95 % band for the sample count on a
-    frictionless plant measured by the quantised encoders with the default noise model,
-    counted from the end of the filter's start-up (:func:`start_up_samples`). The default
-    inflation is a bound (the prediction claims no better than the quantum), so it may err
-    on the conservative side: on CTMS the KF's errors are a few per cent smaller than it
-    predicts, below the band (marked: a strict expected failure, so a change that cures it
-    is seen)."""
-    nees = encoder_nees(make, plant)
-    lo, hi = chi2_band(nees.size)
-    assert lo <= nees.mean() <= hi, (nees.mean(), lo, hi, nees.size)
+    """The time-averaged NEES (4 states) lies in its 95 % band on a frictionless plant
+    measured by the quantised encoders with the default noise model, counted from the end of
+    the filter's start-up. The band is that of the mean of chi-square(4) samples, with the
+    effective sample size ``n / tau`` of the NEES series' own integrated autocorrelation
+    time (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking and
+    Navigation*, 2001, sec. 5.4.2; Geyer, *Practical Markov chain Monte Carlo*, 1992,
+    sec. 3.3). The default inflation is a bound (the prediction claims no better than the
+    quantum), so it may err on the conservative side: where the filter's errors are a few
+    per cent smaller than it predicts, the mean falls below the band (marked: a strict
+    expected failure, so a change that cures it is seen)."""
+    c = encoder_nees(make, plant)
+    assert c.consistent, c
 
 
 @pytest.mark.slow
-def test_the_white_quantisation_model_is_inconsistent_on_the_encoders():
-    """The same statistic with ``RN = q^2 / 12`` (quantisation taken as white noise): the
-    filter's NEES is more than twice the band's upper end (the default's reason)."""
-    kf = KalmanFilter(FRICTIONLESS, ENCODERS, DT, RN=encoder_rn())
-    nees = nees_samples(FRICTIONLESS, kf)
-    assert nees.mean() > 2.0 * chi2_band(nees.size)[1]
+@pytest.mark.parametrize("model", ["white", "RN / 4"])
+@PLANTS
+def test_the_consistency_test_rejects_an_over_confident_filter(model, plant):
+    """The same statistic rejects a filter that claims to know more than it does: the
+    quantisation taken as white noise of variance ``q^2 / 12`` (:func:`encoder_rn`, from the
+    encoders' resolutions), and the default ``RN`` divided by 4. Their mean NEES is above
+    the band's upper end; the white model's by more than twice (the default's reason)."""
+    default = KalmanFilter(plant, ENCODERS, DT).RN
+    rn = encoder_rn() if model == "white" else default / 4.0
+    c = encoder_nees(KalmanFilter, plant, rn)
+    assert not c.consistent and c.mean > c.hi, c
+    if model == "white":
+        assert c.mean > 2.0 * c.hi, c
 
 
 def test_the_ekf_reports_the_condition_of_its_correlation_matrix():
