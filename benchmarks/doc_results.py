@@ -13,11 +13,13 @@ Three parts, each regenerated only when asked (a part not asked for is kept from
 it stands):
 
 * the results (fast, about half a minute: the test reruns them), always;
-* the slow results (``--slow``: minutes; the MPC's swing-up and the MAE tunings);
+* the slow results (``--slow``: minutes; the MPC's swing-up, the MAE tunings and the
+  filters' consistency on encoders; ``--slow NAME ...`` reruns only the sections of those
+  function names and keeps the others from the page);
 * the timings (``--timings``: wall times of ``cartpole report`` and of the MPC's Monte Carlo,
   measured on the machine that runs this, named on the page; not tested).
 
-Run: ``python benchmarks/doc_results.py [--slow] [--timings] [--out docs/results.md]``.
+Run: ``python benchmarks/doc_results.py [--slow [NAME ...]] [--timings] [--out docs/results.md]``.
 """
 from __future__ import annotations
 
@@ -34,6 +36,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))                     # this checkout's packages, run as a script
+sys.path.insert(1, str(ROOT / "benchmarks"))
+
+import bench_estimation_consistency as consistency_bench  # noqa: E402
 PAGE = ROOT / "docs" / "results.md"
 COMMAND = "python benchmarks/doc_results.py"
 #: Marks the start of each part on the page (the text up to the next mark is the part).
@@ -368,6 +374,78 @@ def policy_match() -> Section:
                            float(np.abs(a.s - b.s).max()), "", ".1e"),))
 
 
+def mechanism_models() -> Section:
+    """The library mechanisms' scales and poles that the mechanism pages quote.
+
+    Returns
+    -------
+    Section
+    """
+    from controllers.lqr import plant_scales
+    from plant import linearize
+    from plant.mechanisms import double_cart_pole, furuta
+
+    double = double_cart_pole()
+    T, L, F = plant_scales(double)
+    p = double.params
+    weight = (p["M"] + p["m1"] + p["m2"]) * p["g"]
+    upright = max(z.real for z in np.asarray(linearize(furuta()).poles()))
+    return Section("Mechanisms", "`controllers.lqr.plant_scales(double_cart_pole())` and the "
+                   "poles of `plant.linearize(furuta())`", (
+                       Result("mechanism.double.T", "double pendulum: the time scale T",
+                              T, "s", ".4f"),
+                       Result("mechanism.double.L", "double pendulum: the length scale L",
+                              L, "m", ".2f"),
+                       Result("mechanism.double.F", "double pendulum: the input scale F",
+                              F, "N", ".1f"),
+                       Result("mechanism.double.F_over_weight", "double pendulum: F over "
+                              "the weight (M + m1 + m2) g", F / weight, "", ".1f"),
+                       Result("mechanism.furuta.upright_pole", "Furuta pendulum: the "
+                              "unstable pole of the upright linearisation", upright, "1/s",
+                              ".1f")))
+
+
+def measured_run_section() -> Section:
+    """``measured_run`` on simulated rig logs: the model's rig and a longer rod.
+
+    Returns
+    -------
+    Section
+    """
+    from analysis import simulate
+    from analysis.rig.runner import rig_controller
+    from plant import CTMS, ENCODERS, PAPER, CartPole
+    from reports.pages.measured import measured_run
+
+    dt, out = 0.01, []
+    for key, name, rig in (("same", "a rig the model describes", CTMS),
+                           ("longer", "a rig whose rod is 1.5 times as long",
+                            replace(CTMS, l=1.5 * CTMS.l))):
+        ctrl = rig_controller("LQG", CartPole(CTMS), ENCODERS, dt)
+        tr = simulate(CartPole(rig), ctrl, [0.0, 0.0, 0.08, 0.0], 3.0, dt=1e-3,
+                      integrator="rk4", sensor=ENCODERS, seed=1)
+        k = np.arange(0, len(tr.u), int(round(dt / 1e-3)))
+        rng = np.random.default_rng(0)
+        y = np.array([ENCODERS.measure(tr.t[i], tr.s[i], rng) for i in k])
+        log = {"t": tr.t[k], "x": y[:, 0], "theta": y[:, 2], "u": tr.u[k]}
+        diff = measured_run(log, CTMS, "LQG").difference_rms
+        out += [Result(f"measured.{key}.x_rms", f"RMS of log minus simulation, x ({name})",
+                       1e3 * diff["x"], "mm", ".3g"),
+                Result(f"measured.{key}.theta_rms", f"RMS of log minus simulation, theta "
+                       f"({name})", 1e3 * diff["theta"], "mrad", ".3g")]
+    ctrl = rig_controller("LQG", CartPole(PAPER), ENCODERS, dt)
+    tr = simulate(CartPole(PAPER), ctrl, [0.0, 0.0, 0.08, 0.0], 10.0, dt=1e-3,
+                  integrator="rk4", sensor=ENCODERS, seed=1)
+    out.append(Result("measured.paper.limit_cycle", "the paper's plant (dry friction): max "
+                      "|theta| over the last 5 of 10 s", float(np.abs(tr.s[tr.t >= 5.0, 2]).max()),
+                      "rad", ".2f"))
+    return Section("Measured run beside its simulation", "a 3 s log of `rig_controller(\"LQG\", "
+                   "CartPole(CTMS), ENCODERS, 0.01)` from 0.08 rad on CTMS and on CTMS with a "
+                   "rod 1.5 times as long (RK4, the encoders' samples at 100 Hz), read by "
+                   "`reports.pages.measured.measured_run(log, CTMS, \"LQG\")`; and the same "
+                   "LQG on the paper's plant for 10 s", tuple(out))
+
+
 def mpc_swing_up() -> Section:
     """The line-up's MPC-swingup on the swing-up scenario (minutes).
 
@@ -421,13 +499,233 @@ def mae_tunings() -> Section:
                    tuple(out))
 
 
+def identification_validation() -> Section:
+    """``identify`` on 8 s of the simulated rig and ``validate`` on a held-out 3 s run, as
+    docs/identification.md runs them (tens of seconds).
+
+    Returns
+    -------
+    Section
+    """
+    from analysis import identify, validate
+    from analysis.identification.excitation import excitation_log
+    from plant import ENCODERS, PAPER
+    from reports.examples.rig_log import RIG
+
+    log = excitation_log(RIG, t_final=8.0, design=PAPER, seed=0)
+    fit = identify(log["t"], log["x"], log["theta"], log["u"], known=PAPER)
+    held = excitation_log(RIG, t_final=3.0, design=PAPER, seed=1)
+    out = []
+    for key, name, params in (("fit", "the identified model", fit.params),
+                              ("heavier", "the cart 1.3 times as heavy",
+                               replace(fit.params, M=1.3 * fit.params.M))):
+        val = validate(params, held["t"], held["x"], held["theta"], held["u"])
+        for ch in ("x", "theta"):
+            out += [Result(f"validate.{key}.{ch}.fit_percent", f"fit of {ch}, % ({name})",
+                           val.fit_percent[ch], "%", ".2f" if ch == "x" else ".1f"),
+                    Result(f"validate.{key}.{ch}.noise_ratio", f"residual over the log's "
+                           f"noise, {ch} ({name})", val.noise_ratio[ch], "",
+                           ".2f" if key == "fit" else ".3g")]
+    theta = held["theta"]
+    quantum = ENCODERS.resolution[ENCODERS.outputs.index("theta")]
+    out.append(Result("validate.theta_rms_counts", "the held-out run's theta, RMS about its "
+                      "mean, in counts of the rod's encoder",
+                      float(np.sqrt(np.mean((theta - theta.mean()) ** 2)) / quantum), "",
+                      ".1f"))
+    return Section("Identification and validation",
+                   "`identify` on `excitation_log(RIG, t_final=8.0, design=PAPER, seed=0)` "
+                   "with `known=PAPER`, then `validate` of its parameters (and of a cart 1.3 "
+                   "times as heavy) on the held-out `seed=1` run of 3 s", tuple(out))
+
+
+#: The worked example's commands (docs/identification.md), run in a fresh folder holding a
+#: copy of ``reports/examples/mine.py``.
+WORKED_EXAMPLE = (
+    ("-m", "reports.examples.rig_log", "log.csv"),
+    ("-m", "reports.cli", "identify", "log.csv", "--out", "rig.toml"),
+    ("-m", "reports.cli", "compare", "--params", "rig.toml", "--only", "paper", "3 m track",
+     "--controllers", "PID-RMSE", "LQR", "LQR-fc", "MPC-track", "--controller",
+     "Mine=mine:Mine"),
+)
+#: The worked example's comparison: its scenarios and controllers, in the order printed.
+WORKED_SCENARIOS = ("paper", "3 m track")
+WORKED_CONTROLLERS = ("PID-RMSE", "LQR", "LQR-fc", "MPC-track", "Mine")
+
+
+def _worked_key(scenario: str, controller: str) -> str:
+    return ("worked." + scenario.replace(" ", "_") + "." + controller.lower()
+            .replace("-", "_") + ".")
+
+
+def worked_example() -> Section:
+    """The worked example of docs/identification.md, its commands run as a user runs them
+    and their printed numbers read back (minutes).
+
+    Returns
+    -------
+    Section
+    """
+    import shutil
+    import tempfile
+
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as tmp:
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), tmp, env.get("PYTHONPATH", "")])
+        shutil.copy(ROOT / "reports" / "examples" / "mine.py", tmp)
+        printed = "".join(subprocess.run([sys.executable, *cmd], env=env, cwd=tmp, check=True,
+                                         capture_output=True, text=True).stdout
+                          for cmd in WORKED_EXAMPLE)
+
+    def one(pattern):
+        found = re.findall(pattern, printed, flags=re.M)
+        if len(found) != 1:
+            raise RuntimeError(f"worked example: /{pattern}/ found {len(found)} times in "
+                               f"the output:\n{printed}")
+        return found[0]
+
+    out = [Result("worked.log_max_abs_x", "the rig log's cart excursion",
+                  float(one(rf"cart within {NUMBER} m")), "m", ".3f"),
+           Result("worked.segments", "segments of the fit",
+                  float(one(rf"samples, {NUMBER} segments")), "", ".0f")]
+    for name in ("M", "m", "l", "mu", "b"):
+        est, err = one(rf"^{name} +{NUMBER} +{NUMBER} ")
+        out += [Result(f"worked.{name}.estimate", f"identified {name}", float(est), "",
+                       ".6g"),
+                Result(f"worked.{name}.stderr", f"its standard error", float(err), "",
+                       ".3g")]
+    res = one(rf"residual RMS: x {NUMBER} m, theta {NUMBER} rad \(the log's noise: {NUMBER} m, "
+              rf"{NUMBER} rad\)")
+    out += [Result(f"worked.{k}", what, float(v), unit, ".3g") for (k, what, unit), v in zip(
+        (("residual_x", "residual RMS of x", "m"), ("residual_theta", "residual RMS of theta",
+                                                    "rad"),
+         ("noise_x", "the log's noise in x", "m"), ("noise_theta", "the log's noise in theta",
+                                                     "rad")), res)]
+    for sc in WORKED_SCENARIOS:
+        for ctrl in WORKED_CONTROLLERS:
+            ok, cost, rmse, max_x = one(rf"^{re.escape(sc)} +{re.escape(ctrl)} +(yes|NO) +"
+                                        rf"{_NUM} +{_NUM} +\S+ +\S+ +\S+ +{_NUM} ")
+            key, name = _worked_key(sc, ctrl), f"({sc}, {ctrl})"
+            out += [Result(key + "success", f"a success (1) or not (0) {name}",
+                           float(ok == "yes"), "", ".0f"),
+                    Result(key + "cost", f"cost J {name}", float(cost), "", ".4g"),
+                    Result(key + "rmse", f"RMSE of theta {name}", float(rmse), "rad", ".4g"),
+                    Result(key + "max_abs_x", f"max |x| {name}", float(max_x), "m", ".4g")]
+    out.append(Result("worked.successes", "runs that succeed, of "
+                      f"{len(WORKED_SCENARIOS) * len(WORKED_CONTROLLERS)}",
+                      float(one(rf"^{NUMBER} of \d+ runs succeed")), "", ".0f"))
+    return Section("Worked example", "the commands of docs/identification.md's worked example "
+                   "(`python -m reports.examples.rig_log log.csv`, `cartpole identify log.csv "
+                   "--out rig.toml`, `cartpole compare --params rig.toml --only paper \"3 m "
+                   "track\" --controllers PID-RMSE LQR LQR-fc MPC-track --controller "
+                   "Mine=mine:Mine`), their printed numbers", tuple(out))
+
+
+def _worked_claims(page: str) -> tuple:
+    """The worked example's printed output on ``page``, each number tied to its result."""
+    claims = [(page, rf"cart within {NUMBER} m of the centre", ("worked.log_max_abs_x",),
+               "equal"),
+              (page, rf"log.csv: 20001 samples, {NUMBER} segments", ("worked.segments",),
+               "equal"),
+              (page, rf"residual RMS: x {NUMBER} m, theta {NUMBER} rad \(the log's noise: "
+                     rf"{NUMBER} m, {NUMBER} rad\)",
+               ("worked.residual_x", "worked.residual_theta", "worked.noise_x",
+                "worked.noise_theta"), "equal"),
+              (page, rf"(?m)^{NUMBER} of 10 runs succeed", ("worked.successes",), "equal")]
+    claims += [(page, rf"(?m)^{name} +{NUMBER} +{NUMBER} ",
+                (f"worked.{name}.estimate", f"worked.{name}.stderr"), "equal")
+               for name in ("M", "m", "l", "mu", "b")]
+    for sc in WORKED_SCENARIOS:
+        for ctrl in WORKED_CONTROLLERS:
+            key = _worked_key(sc, ctrl)
+            claims.append((page, rf"(?m)^{re.escape(sc)} +{re.escape(ctrl)} +\S+ +{_NUM} +"
+                                 rf"{_NUM} +\S+ +\S+ +\S+ +{_NUM} ",
+                           (key + "cost", key + "rmse", key + "max_abs_x"), "equal"))
+    return tuple(claims)
+
+
+#: Key of each plant and measurement model of the consistency table.
+_NEES_PLANT_KEYS = {"PAPER, mu = 0": "paper_mu0", "CTMS": "ctms", "CTMS, b = 0": "ctms_b0",
+                    "PAPER": "paper"}
+_NEES_MODEL_KEYS = {"white": "white", "default": "default", "RN / 4": "rn4"}
+
+
+def _nees_key(plant: str, model: str) -> str:
+    return f"nees.{_NEES_PLANT_KEYS[plant]}.{_NEES_MODEL_KEYS[model]}."
+
+
+def estimation_consistency() -> Section:
+    """The filters' NEES on quantised encoders: ``bench_estimation_consistency``'s table
+    (minutes).
+
+    Returns
+    -------
+    Section
+    """
+    out = []
+    for r in consistency_bench.rows():
+        key, name = _nees_key(r.plant, r.model), f"({r.plant}, {r.model})"
+        out += [Result(key + "k_x", f"RN over the white model, x {name}", r.k[0], "", ".2f"),
+                Result(key + "k_theta", f"RN over the white model, theta {name}", r.k[1], "",
+                       ".2f")]
+        if r.kf is not None:
+            out.append(Result(key + "start_up", f"the KF's start-up {name}", r.start_up, "s",
+                              ".2f"))
+            for f, c in (("kf", r.kf), ("ekf", r.ekf)):
+                label = f.upper()
+                out += [Result(f"{key}{f}.mean", f"{label}: time-averaged NEES {name}",
+                               c.mean, "", ".2f"),
+                        Result(f"{key}{f}.n_eff", f"{label}: effective samples, of {c.n} "
+                               f"{name}", c.n_eff, "", ".0f"),
+                        Result(f"{key}{f}.lo", f"{label}: the 95 % band's lower end {name}",
+                               c.lo, "", ".2f"),
+                        Result(f"{key}{f}.hi", f"{label}: the 95 % band's upper end {name}",
+                               c.hi, "", ".2f")]
+            out.append(Result(key + "kf.beyond", f"KF: samples beyond chi2(4)'s 95 % bound "
+                              f"{name}", 100.0 * r.kf.beyond, "%", ".1f"))
+        out.append(Result(key + "phase_margin", f"LQG's phase margin {name}", r.phase_margin,
+                          "deg", ".1f"))
+    return Section("Estimation consistency on encoders",
+                   "`python benchmarks/bench_estimation_consistency.py`: the KF and the EKF on "
+                   f"`ENCODERS` at {consistency_bench.DT * 1e3:g} ms, "
+                   f"{consistency_bench.N_SAMPLES} samples of a closed loop driven by the "
+                   "filter's own force noise", tuple(out))
+
+
+def _consistency_claims(page: str) -> tuple:
+    """A claim per line of the consistency table on ``page``, as the benchmark prints it
+    (:func:`bench_estimation_consistency.table`), each number tied to its result."""
+    claims = []
+    for name, params in consistency_bench.PLANTS.items():
+        frictionless = params.friction == "none" or params.mu == 0.0
+        for model in consistency_bench.MODELS:
+            if not frictionless and model == "RN / 4":
+                continue
+            key = _nees_key(name, model)
+            head = rf"(?m)^{re.escape(name)}\s+{re.escape(model)}\s+{NUMBER}\s+{NUMBER}\s+"
+            keys = [key + "k_x", key + "k_theta"]
+            if frictionless:
+                band = rf"{NUMBER}\s+{NUMBER}\s+{NUMBER}-{NUMBER}\s+"
+                pattern = head + rf"{NUMBER}s\s+" + band + band + rf"{NUMBER}%\s+{NUMBER}$"
+                keys += [key + "start_up"]
+                keys += [f"{key}{f}.{v}" for f in ("kf", "ekf") for v in ("mean", "n_eff", "lo",
+                                                                           "hi")]
+                keys += [key + "kf.beyond"]
+            else:
+                pattern = head + rf"\(dry friction: not a Gaussian model\)\s+{NUMBER}$"
+            claims.append((page, pattern, tuple(keys + [key + "phase_margin"]), "equal"))
+    return tuple(claims)
+
+
 #: The fast sections (the test reruns them) and the slow ones, in page order.
 FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, stress,
-        kalman_poles, policy_match)
-SLOW = (mpc_swing_up, mae_tunings)
+        kalman_poles, policy_match, mechanism_models, measured_run_section)
+SLOW = (mpc_swing_up, mae_tunings, estimation_consistency, identification_validation,
+        worked_example)
 
 
 NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
+#: A number as a table of the command line prints it (``2.959e+04`` too).
+_NUM = r"(-?\d+(?:\.\d+)?(?:e[-+]?\d+)?)"
 
 #: Where other pages state a result inline: ``(page, pattern, keys, how)``. Each group of
 #: ``pattern`` (a number as the page states it; the pattern matches exactly once) is the
@@ -483,6 +781,20 @@ CLAIMS = (
     ("controllers/estimators/kalman.py", rf"are a pair at ``\|z\| = {NUMBER}`` \(about {NUMBER} s\)"
                                          rf", one at ``z = {NUMBER}``",
      ("kalman.pair_abs", "kalman.pair_time_constant", "kalman.negative_pole"), "equal"),
+    ("docs/mechanism-control.md", rf"This prints `T = {NUMBER} s, L = {NUMBER} m, F = "
+                                  rf"{NUMBER} N`",
+     ("mechanism.double.T", "mechanism.double.L", "mechanism.double.F"), "equal"),
+    ("docs/mechanism-control.md", rf"end to end, about {NUMBER} times the whole mechanism's",
+     ("mechanism.double.F_over_weight",), "equal"),
+    ("docs/mechanism-analysis.md", rf"upright pole is near {NUMBER} /s",
+     ("mechanism.furuta.upright_pole",), "equal"),
+    ("docs/rig.md", rf"the simulation of that plant stays within {NUMBER} mm and {NUMBER} mrad"
+                    rf" RMS of the\s+log; on a rig whose rod is 1.5 times as long as the "
+                    rf"model's, {NUMBER} mm and {NUMBER} mrad",
+     ("measured.same.x_rms", "measured.same.theta_rms", "measured.longer.x_rms",
+      "measured.longer.theta_rms"), "equal"),
+    ("docs/rig.md", rf"limit cycle \(about\s+{NUMBER} rad\)", ("measured.paper.limit_cycle",),
+     "equal"),
 )
 
 #: The same for the slow part, compared with this page's printed values.
@@ -496,7 +808,17 @@ SLOW_CLAIMS = (
     ("docs/reproduction.md", rf"Nelder-Mead pass from the BFGS end point: \({NUMBER}, "
                              rf"{NUMBER}, {NUMBER}\), objective {NUMBER},",
      ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
-)
+    ("docs/identification.md", rf"\(noise ratio {NUMBER} and\s+{NUMBER}\): x fits to {NUMBER} "
+                               rf"%, theta to {NUMBER} %",
+     ("validate.fit.x.noise_ratio", "validate.fit.theta.noise_ratio",
+      "validate.fit.x.fit_percent", "validate.fit.theta.fit_percent"), "equal"),
+    ("docs/identification.md", rf"an RMS of\s+only {NUMBER} counts of its encoder",
+     ("validate.theta_rms_counts",), "equal"),
+    ("docs/identification.md", rf"drops the fits to {NUMBER} % and\s+{NUMBER} %, its residuals "
+                               rf"{NUMBER} and {NUMBER} times the noise",
+     ("validate.heavier.x.fit_percent", "validate.heavier.theta.fit_percent",
+      "validate.heavier.x.noise_ratio", "validate.heavier.theta.noise_ratio"), "equal"),
+) + _consistency_claims("docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
 
 
 def results(sections=FAST) -> list[Section]:
@@ -629,11 +951,56 @@ def slow_part(sections) -> str:
 
     Parameters
     ----------
-    sections : iterable of Section
+    sections : iterable of Section or str
+        A section, or the Markdown of one kept from the page (:func:`split_sections`).
     """
+    body = "\n".join(s if isinstance(s, str) else render_sections([s]) for s in sections)
     return (PART_MARK.format("slow") + "\n\n# Slow results\n\nMinutes each: checked by "
             "`tests/test_doc_results.py` only against the pages that quote them; rerun by "
-            f"`{COMMAND} --slow`.\n\n" + render_sections(sections))
+            f"`{COMMAND} --slow` (or `--slow NAME ...`, the sections of those names: "
+            f"{', '.join(f.__name__ for f in SLOW)}).\n\n" + body)
+
+
+def split_sections(part: str) -> dict:
+    """``heading -> its Markdown`` of the sections of a part, in page order.
+
+    Parameters
+    ----------
+    part : str
+        A part of the page (:func:`split_parts`).
+    """
+    starts = [m.start() for m in re.finditer(r"^## ", part, flags=re.M)]
+    chunks = [part[a:b] for a, b in zip(starts, starts[1:] + [len(part)])]
+    return {c.splitlines()[0][3:]: c.rstrip("\n") + "\n" for c in chunks}
+
+
+def rerun_slow(old_part: str, names) -> list:
+    """The slow part's sections with those of ``names`` rerun: each rerun section replaces
+    the page's section of its heading, or follows the kept ones if the page has none.
+
+    Parameters
+    ----------
+    old_part : str
+        The slow part as the page has it ("" for none).
+    names : collection of str
+        Names of functions of :data:`SLOW`; empty: all of them.
+
+    Returns
+    -------
+    list of Section or str
+        For :func:`slow_part`.
+    """
+    known = {f.__name__: f for f in SLOW}
+    unknown = sorted(set(names) - set(known))
+    if unknown:
+        raise ValueError(f"slow sections: unknown {unknown}; known: {sorted(known)}")
+    fresh = results([known[n] for n in (names or known)])
+    if not names:
+        return fresh
+    kept = split_sections(old_part)
+    by_anchor = {s.anchor: s for s in fresh}
+    out = [by_anchor.pop(a, text) for a, text in kept.items()]
+    return out + list(by_anchor.values())
 
 
 def measure_timings(repeats: int = 1) -> list:
@@ -706,7 +1073,7 @@ def render_timings(rows, note: str, repeats: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
+def write_page(path=PAGE, *, slow=False, timings: bool = False,
                repeats: int = 1) -> Path:
     """Run the results (and, when asked, the slow ones and the timings) and write the page
     atomically; a part not rerun is kept from the page at ``path``.
@@ -714,8 +1081,9 @@ def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
     Parameters
     ----------
     path : path-like
-    slow : bool
-        Rerun the slow results.
+    slow : bool or collection of str
+        Rerun the slow results: all of them (True), or the sections of :data:`SLOW` of
+        these function names (the others kept from the page).
     timings : bool
         Measure the timings.
     repeats : int
@@ -726,7 +1094,11 @@ def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
     path = Path(path)
     old = split_parts(path.read_text()) if path.exists() else {}
     parts = {"results": results_part(results())}
-    parts["slow"] = slow_part(results(SLOW)) if slow else old.get("slow", "")
+    if slow is False:
+        parts["slow"] = old.get("slow", "")
+    else:
+        names = () if slow is True else tuple(slow)
+        parts["slow"] = slow_part(rerun_slow(old.get("slow", ""), names))
     if timings:
         from analysis.common.machine import machine
 
@@ -742,14 +1114,21 @@ def write_page(path=PAGE, *, slow: bool = False, timings: bool = False,
 def main() -> None:
     """Command line: ``python benchmarks/doc_results.py [--slow] [--timings] [--out]``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--slow", action="store_true", help="also rerun the slow results")
+    parser.add_argument("--slow", nargs="*", default=None, metavar="NAME",
+                        help="also rerun the slow results (or only the sections of these "
+                             f"names: {', '.join(f.__name__ for f in SLOW)})")
     parser.add_argument("--timings", action="store_true", help="also measure the timings")
     parser.add_argument("--repeats", type=int, default=1, help="timed runs per timing")
     parser.add_argument("--out", type=Path, default=PAGE, help="the page to write")
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be at least 1, got {args.repeats}")
-    out = write_page(args.out, slow=args.slow, timings=args.timings, repeats=args.repeats)
+    known = [f.__name__ for f in SLOW]
+    unknown = sorted(set(args.slow or ()) - set(known))
+    if unknown:
+        parser.error(f"--slow: unknown sections {unknown}; known: {', '.join(known)}")
+    slow = False if args.slow is None else (args.slow or True)
+    out = write_page(args.out, slow=slow, timings=args.timings, repeats=args.repeats)
     print(f"wrote {out}")
 
 

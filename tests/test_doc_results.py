@@ -159,3 +159,70 @@ def test_page_says_it_is_generated_and_names_the_timings_machine():
     assert text.startswith(doc_results.HEADER)
     assert "python benchmarks/doc_results.py --timings" in parts["timings"]
     assert re.search(r"measured on .+ cores?, load average", parts["timings"])
+
+
+def test_split_sections_gives_back_each_rendered_section():
+    """A part's sections by heading, each as :func:`render_sections` wrote it."""
+    a = doc_results.Section("First", "run a", (doc_results.Result("a.x", "x", 1.0, "m", ".1f"),))
+    b = doc_results.Section("Second", "run b", (doc_results.Result("b.y", "y", 2.0, "", ".0f"),))
+    part = doc_results.slow_part([a, b])
+    sections = doc_results.split_sections(part)
+    assert list(sections) == ["First", "Second"]
+    assert sections["Second"] == doc_results.render_sections([b])
+    assert doc_results.page_values(sections["First"]) == {"a.x": "1.0"}
+    # a kept section is printed back unchanged
+    assert doc_results.slow_part([sections["First"], b]) == part
+
+
+def test_rerun_slow_refuses_an_unknown_section_before_any_run():
+    with pytest.raises(ValueError, match="unknown.*'nonsense'"):
+        doc_results.rerun_slow("", ["nonsense"])
+
+
+def test_every_line_of_the_consistency_table_is_a_claim():
+    """One claim per plant and model of ``bench_estimation_consistency`` (the dry-friction
+    plants without the over-confident model), each naming every number of its line."""
+    bench = doc_results.consistency_bench
+    claims = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"]
+    dry = sum(1 for p in bench.PLANTS.values() if not (p.friction == "none" or p.mu == 0.0))
+    assert len(claims) == len(bench.PLANTS) * len(bench.MODELS) - dry
+    assert {len(c[2]) for c in claims} == {3, 13}
+
+
+def test_the_consistency_tests_marks_agree_with_the_page():
+    """``test_the_filters_are_consistent_on_the_encoders`` expects a failure exactly where
+    the page's default model is outside its band (the frictionless plants of the test)."""
+    printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
+    from tests import test_estimators as te
+
+    marks = {}
+    parametrize = next(m for m in te.test_the_filters_are_consistent_on_the_encoders.pytestmark
+                       if m.name == "parametrize")
+    for param in parametrize.args[1]:
+        make, plant = param.values
+        key = "paper_mu0" if plant is te.PAPER_FRICTIONLESS else "ctms_b0"
+        f = "kf" if make is te.KalmanFilter else "ekf"
+        marks[(key, f)] = any(m.name == "xfail" for m in param.marks)
+    for (key, f), expected_failure in marks.items():
+        p = f"nees.{key}.default.{f}."
+        inside = float(printed[p + "lo"]) <= float(printed[p + "mean"]) <= float(printed[p + "hi"])
+        assert inside != expected_failure, (key, f, printed[p + "mean"])
+
+
+def test_the_worked_example_states_its_fit_as_the_page_has_it():
+    """docs/identification.md's worked example: every parameter within the share it states
+    of the simulated rig's (``reports.examples.rig_log.RIG``), and the true ``l`` and ``b``
+    outside their 95 % intervals (the intervals assume white noise), from the page's printed
+    estimates and standard errors."""
+    from reports.examples.rig_log import RIG
+
+    printed = doc_results.page_values(doc_results.split_parts(PAGE.read_text())["slow"])
+    (share,) = stated("docs/identification.md", r"Every parameter comes back within "
+                                                 rf"{doc_results.NUMBER} %")
+    errors = {n: abs(float(printed[f"worked.{n}.estimate"]) / getattr(RIG, n) - 1.0)
+              for n in ("M", "m", "l", "mu", "b")}
+    assert max(errors.values()) < float(share) / 100.0, errors
+    assert max(errors.values()) > 0.5 * float(share) / 100.0     # and not loosely so
+    for n in ("l", "b"):
+        off = abs(float(printed[f"worked.{n}.estimate"]) - getattr(RIG, n))
+        assert off > 1.96 * float(printed[f"worked.{n}.stderr"]), n

@@ -107,7 +107,8 @@ def with_codegen(factory):
     can (a line-up :class:`~controllers.factories.Factory` of
     :func:`~controllers.factories.lineup_mpc`) and a C compiler exists; else
     ``factory`` itself. The generated code evaluates the same expressions in the same order,
-    so the runs are the interpreted solver's, 2-4 times faster.
+    so the runs are the interpreted solver's, faster (by a ratio that
+    ``python benchmarks/bench_robustness.py --only-mpc --mpc-interpreted`` measures).
 
     Parameters
     ----------

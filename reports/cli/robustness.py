@@ -9,9 +9,10 @@ from reports.cli import (UsageError, add_plant_options, add_quiet_option, add_wo
                          executor_from_args, lineup_names, plant_from_args,
                          workers_from_args)
 
-#: Samples when --samples is not given (the MPC's rollouts, through the generic harness, cost
-#: about 0.6 s of CPU each, its solver compiled; the others' run in the fused kernel): the
-#: smaller number when a costly controller (a factory's ``run_cost`` above 1) is chosen.
+#: Samples when --samples is not given (the MPC's rollouts run through the generic harness,
+#: the costliest of the line-up, its solver compiled; the others' run in the fused kernel;
+#: docs/results.md has the measured wall time of 100): the smaller number when a costly
+#: controller (a factory's ``run_cost`` above 1) is chosen.
 DEFAULT_SAMPLES = 200
 MPC_SAMPLES = 100
 #: Most points per axis of --roa-grid (its square is the number of rollouts).
@@ -67,8 +68,8 @@ def add_parser(sub) -> None:
     p.add_argument("--roa", action="store_true",
                    help="also map each controller's region of attraction over theta0 in "
                         "[-1.2, 1.2] rad and theta_dot0 in [-3, 3] rad/s (controllers "
-                        "without a compiled law take CPU per cell: LQR-integral about "
-                        "0.1-0.2 s, mpc about 0.6 s)")
+                        "without a compiled law run each cell through the generic harness, "
+                        "one rollout of theirs per cell: the MPCs' cost most)")
     p.add_argument("--roa-grid", type=int, default=41, metavar="K",
                    help="points per axis of the region-of-attraction grid, 2 to "
                         f"{MAX_ROA_GRID} (default: %(default)s)")
@@ -178,7 +179,7 @@ def _with_codegen(name, factory, codegen, with_codegen):
     out = with_codegen(factory)
     if not out.options["settings"].codegen:
         print(f"note: no C compiler found: the {name}'s solver runs in CasADi's interpreter "
-              "(the same rows, 2-4x slower)")
+              "(the same rows, slower)")
     return out
 
 
