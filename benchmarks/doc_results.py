@@ -591,7 +591,7 @@ def worked_example() -> Section:
         est, err = one(rf"^{name} +{NUMBER} +{NUMBER} ")
         out += [Result(f"worked.{name}.estimate", f"identified {name}", float(est), "",
                        ".6g"),
-                Result(f"worked.{name}.stderr", f"its standard error", float(err), "",
+                Result(f"worked.{name}.stderr", f"standard error of {name}", float(err), "",
                        ".3g")]
     res = one(rf"residual RMS: x {NUMBER} m, theta {NUMBER} rad \(the log's noise: {NUMBER} m, "
               rf"{NUMBER} rad\)")

@@ -226,3 +226,34 @@ def test_the_worked_example_states_its_fit_as_the_page_has_it():
     for n in ("l", "b"):
         off = abs(float(printed[f"worked.{n}.estimate"]) - getattr(RIG, n))
         assert off > 1.96 * float(printed[f"worked.{n}.stderr"]), n
+
+
+def test_the_consistency_claims_read_the_benchmarks_own_table():
+    """The claims' patterns read the table as ``bench_estimation_consistency.table`` prints
+    it: on a table of made-up rows, each claim finds its line once and reads back every
+    number of it, in the order of its keys."""
+    bench = doc_results.consistency_bench
+    rows, values = [], {}
+    for i, (name, params) in enumerate(bench.PLANTS.items()):
+        frictionless = params.friction == "none" or params.mu == 0.0
+        for j, model in enumerate(bench.MODELS):
+            if not frictionless and model == "RN / 4":
+                continue
+            v = 10 * i + j
+            kf = bench.Consistency(3.0 + v / 100, 1000, 10.0, 100.0 + v, 3.5, 4.5, 0.01 * j)
+            ekf = bench.Consistency(4.0 + v / 100, 1000, 10.0, 200.0 + v, 3.6, 4.4, 0.0)
+            rows.append(bench.Row(name, model, (1.0, 2.0 + v), 50.0 + v, 1.5 if frictionless
+                                  else None, kf if frictionless else None,
+                                  ekf if frictionless else None))
+            values[(name, model)] = ([1.0, 2.0 + v] + ([1.5, kf.mean, kf.n_eff, 3.5, 4.5,
+                                                         ekf.mean, ekf.n_eff, 3.6, 4.4,
+                                                         100 * kf.beyond]
+                                                        if frictionless else []) + [50.0 + v])
+    text = bench.table(rows)
+    claims = doc_results._consistency_claims("page")
+    expected = list(values.values())
+    assert len(claims) == len(expected)
+    for (_, pattern, keys, _), want in zip(claims, expected):
+        found = re.findall(pattern, text)
+        assert len(found) == 1, pattern
+        assert [float(x) for x in found[0]] == pytest.approx(want, abs=0.051), keys
