@@ -449,12 +449,15 @@ def test_the_compiled_law_is_the_kf_and_the_lqr_written_once():
 # documented table is its output): the NEES at every sample after the filter's start-up, and
 # its time average's 95 % band with the effective sample size of the series' own
 # autocorrelation (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4.2; Geyer 1992, sec. 3.3).
-_spec = importlib.util.spec_from_file_location(
-    "bench_estimation_consistency",
-    Path(__file__).resolve().parent.parent / "benchmarks" / "bench_estimation_consistency.py")
-nees_bench = importlib.util.module_from_spec(_spec)
-sys.modules["bench_estimation_consistency"] = nees_bench   # dataclasses look it up there
-_spec.loader.exec_module(nees_bench)
+if "bench_estimation_consistency" in sys.modules:        # loaded by benchmarks/doc_results.py
+    nees_bench = sys.modules["bench_estimation_consistency"]
+else:
+    _spec = importlib.util.spec_from_file_location(
+        "bench_estimation_consistency",
+        Path(__file__).resolve().parent.parent / "benchmarks" / "bench_estimation_consistency.py")
+    nees_bench = importlib.util.module_from_spec(_spec)
+    sys.modules["bench_estimation_consistency"] = nees_bench   # dataclasses look it up there
+    _spec.loader.exec_module(nees_bench)
 
 
 def ar1(a, n, seed=0):
