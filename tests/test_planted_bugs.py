@@ -50,7 +50,7 @@ BUGS = (
      "test_conditionally_stable_loop_takes_the_nearest_crossings_and_the_phase_mod_360"),
 )
 
-_COPIED = ("plant", "controllers", "analysis", "reports", "tests")
+_COPIED = ("plant", "controllers", "analysis", "reports", "tests", "benchmarks")
 
 
 def _copy_tree(dest: Path) -> None:
