@@ -108,9 +108,11 @@ def test_the_default_disturbance_variance_is_a_tenth_of_the_weight_squared():
     assert ekf_module.DISTURBANCE_STD == 0.1
     assert ekf_module.default_disturbance_variance(PLANT) == pytest.approx(
         (0.1 * weight) ** 2, rel=1e-12)
+    # exactly the weight's formula, not the linearisation's input scale (which on CTMS
+    # rounds the weight to 6.859999999999994 N)
     p = CTMS
-    assert ekf_module.default_disturbance_variance(CartPole(CTMS)) == pytest.approx(
-        (0.1 * (p.M + p.m) * p.g) ** 2, rel=1e-12)
+    assert ekf_module.default_disturbance_variance(CartPole(CTMS)) == \
+        (0.1 * (p.M + p.m) * p.g) ** 2
 
 
 def test_the_default_disturbance_variance_of_a_mechanism_is_from_its_stiffest_coordinate():
@@ -462,6 +464,29 @@ def test_reset_returns_to_x0_and_p0_and_the_next_update_only_corrects():
     np.testing.assert_allclose(ekf.P, P1, rtol=1e-10, atol=1e-16)
 
 
+def test_the_default_previous_command_is_zero():
+    """``update(t, y)`` predicts under no force: as ``u_prev=0.0``, not as 1 N (on the
+    frictionless plant, where 1 N is not lost in a dead zone)."""
+    make = lambda: ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH,  # noqa: E731
+                                        P0=P0_XTH)
+    got = []
+    for u in (None, 0.0, 1.0):
+        ekf = make()
+        ekf.update(0.0, y_of([0.01, 0.02]))
+        y = y_of([0.011, 0.021])
+        got.append(ekf.update(DT, y) if u is None else ekf.update(DT, y, u))
+    np.testing.assert_array_equal(got[0], got[1])
+    assert not np.allclose(got[0], got[2], rtol=1e-9, atol=0.0)
+
+
+def test_a_mechanisms_refused_measurement_names_its_own_output():
+    ekf = ExtendedKalmanFilter(FURUTA, dt=DT)
+    with pytest.raises(ValueError) as err:
+        ekf.update(0.0, y_of([math.nan, 0.0]))
+    assert str(err.value) == ("y: the measured output(s) phi must be finite and within "
+                              "+-1e+150, got [nan, 0.0]")
+
+
 def test_the_estimate_returned_is_a_copy():
     ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH, P0=P0_XTH)
     a = ekf.update(0.0, y_of([0.01, 0.02]))
@@ -519,6 +544,25 @@ def test_a_covariance_beyond_the_float_range_restarts_too():
     assert ekf.last_info["restarted"] == 1.0
     np.testing.assert_array_equal(got, [0.01, 0.0, 0.02, 0.0])
     assert np.all(np.abs(ekf.P) < 1.0)
+
+
+def test_a_state_beyond_the_float_range_restarts_alone():
+    """An Euler step from theta = 0.5, theta_dot = 1e80 with covariances of 1e-200: the
+    centripetal term ``m l theta_dot^2 sin(theta)`` puts the cart's speed near 1e157, beyond
+    the +-1e150 range and still finite, while the covariance (``F``'s entries of the same
+    size, squared, times 1e-200: about 1e114) stays inside it: the state alone triggers the
+    restart."""
+    x0 = np.array([0.0, 0.0, 0.5, 1e80])
+    ekf = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=1e-200, RN=RN_XTH, x0=x0,
+                               P0=1e-200 * np.eye(4), settings=EKFSettings(integrator="euler"))
+    x1 = ekf.update(0.0, y_of([0.0, 0.5]))
+    xp, F, _ = ekf.predict(x1, 0.0)
+    assert np.all(np.isfinite(xp)) and not np.all(np.abs(xp) <= 1e150)
+    Pp = (F @ ekf.P) @ F.T
+    assert np.all(np.isfinite(Pp)) and np.max(np.abs(Pp)) < 1e140
+    got = ekf.update(DT, y_of([0.25, -0.5]))
+    assert ekf.last_info["restarted"] == 1.0
+    np.testing.assert_array_equal(got, [0.25, 0.0, -0.5, 1e80])
 
 
 def test_a_healthy_run_after_a_restart_is_not_marked():
