@@ -11,21 +11,29 @@ from ``(0.1 (M+m) g)^2``, and the refusals are checked by their exact words.
 
 Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the code:
 
-- ``reset``/``update``: ``ravel(order="F")`` made ``ravel(order=None)`` (row-major): ``P0``
-  is symmetric (``_check_cov`` symmetrises it, the disturbance block is symmetric), so both
-  orders give the same vector.
-- ``update``'s divergence test ``np.abs(...) <= _MAG`` made ``< _MAG``: they differ only
-  for an entry exactly ``1e150``, which no prediction produces from a state and covariance
-  within the range (the values around it are not representable by a step's arithmetic
-  landing on that float).
-- ``__init__``: ``np.array(plant.target, dtype=float)`` without ``dtype``: every plant's
-  target is a float array already.
+- ``reset`` and ``update``'s restart: ``P0.ravel(order="F")`` made ``order=None`` or
+  ``order="f"``: ``P0`` is symmetric (``_check_cov`` symmetrises it, the disturbance block
+  is symmetric), so the row-major vector is the column-major one; numpy reads ``"f"`` as
+  ``"F"``.
+- ``reset``: ``self._started = False`` made ``None``: only its truth is read.
+- ``update``: the divergence test's ``np.abs(...) <= _MAG`` made ``< _MAG`` (either of its
+  two): they differ only for an entry exactly ``1e150``, which a step and a correction
+  of in-range values land on by no arithmetic the tests or the harness can set up (the
+  restart tests sit at 1e157 and 1e198 against values below 1e140).
+- ``predict``: ``np.asarray(..., dtype=float)`` made ``dtype=None`` or dropped (for ``x``,
+  ``F`` and ``G``): CasADi's ``DM`` converts to a float64 array either way; ``G``'s
+  ``reshape(nx, -1)`` made ``reshape(nx, -2)``: numpy takes any negative size as the one
+  to infer.
+- ``_correct``: the wrap's ``b = e + pi`` made ``b = e - pi``: the two shifts differ by
+  ``2 pi``, which the floor's modulo removes (the interval ``[-pi, pi)`` and its end points
+  are the same).
 - ``_correlation_condition``: ``float("inf")`` made ``float("INF")`` (Python parses the
   spelling case-insensitively: the same infinity).
 """
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -589,6 +597,19 @@ def test_the_correlation_condition_by_hand():
     ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH,
                                P0=np.diag([0.0, 1.0, 1e-2, 1.0]))
     assert ekf.last_info["cov_condition"] == math.inf
+
+
+def test_a_perfect_correlation_is_infinitely_ill_conditioned_without_a_warning():
+    """The all-ones correlation matrix is singular: its smallest eigenvalue is 0 in exact
+    arithmetic, computed as 0 (2 x 2) or a rounding error of either sign (3 x 3, about
+    -6e-16 with LAPACK here). The condition is infinite (or, for a positive rounding error,
+    beyond 1e15), never negative, and no division by zero warns."""
+    cond = ekf_module._correlation_condition
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert cond(np.outer([0.3, 0.7], [0.3, 0.7]).ravel(), 2) == math.inf
+        c3 = cond(np.outer([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]).ravel(), 3)
+    assert c3 == math.inf or c3 > 1e15
 
 
 def test_the_condition_is_reported_after_each_update():
