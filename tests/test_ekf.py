@@ -40,7 +40,7 @@ import pytest
 
 from controllers import EKFSettings, ExtendedKalmanFilter, KalmanFilter
 from controllers.estimators import ekf as ekf_module
-from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole
+from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
 from plant.linearization import frictionless, linearize
 from plant.mechanisms import furuta
 
@@ -211,6 +211,32 @@ def test_the_noise_defaults_are_the_kalman_filters():
     ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH, P0=P0_XTH)
     np.testing.assert_array_equal(ekf.RN, RN_XTH)
     np.testing.assert_allclose(ekf.P0, P0_XTH, rtol=1e-15)
+
+
+def test_the_default_rn_is_the_kalman_filters_for_the_sensor_read():
+    sensor = Sensor(("x", "x_dot", "theta"), resolution=(1e-4, 1e-3, 2 * math.pi / 4096))
+    kf = KalmanFilter(PLANT, sensor, DT)
+    ekf = ExtendedKalmanFilter(PLANT, sensor, DT)
+    assert ekf.reads == kf.reads == sensor.outputs
+    np.testing.assert_array_equal(ekf.RN, kf.RN)
+    np.testing.assert_array_equal(ekf.P0, kf.P)
+
+
+def test_a_bad_initial_covariance_is_refused_by_its_name():
+    with pytest.raises(ValueError) as info:
+        ExtendedKalmanFilter(PLANT, ENCODERS, DT, P0=-np.eye(4))
+    assert str(info.value) == ("P0 must be positive semi-definite (variances >= 0), its "
+                               "smallest eigenvalue is -1")
+    with pytest.raises(ValueError) as info:
+        ExtendedKalmanFilter(PLANT, ENCODERS, DT, P0=np.eye(3))
+    assert str(info.value) == ("P0 must be a (4, 4) covariance matrix or 4 variances, got "
+                               "shape (3, 3)")
+    # semi-definite is enough (a variance may be zero)
+    assert ExtendedKalmanFilter(PLANT, ENCODERS, DT, RN=RN_XTH,
+                                P0=np.diag([0.0, 1.0, 0.0, 1.0])).P0[0, 0] == 0.0
+    with pytest.raises(ValueError) as info:
+        ExtendedKalmanFilter(PLANT, ENCODERS, DT, x0=[0.0, 0.0, 0.0])
+    assert str(info.value) == "x0 must have shape (4,), got shape (3,)"
 
 
 def test_the_properties_and_repr():

@@ -318,8 +318,9 @@ def test_a_loop_the_observer_cannot_take_is_refused_in_words():
     assert Observed(Offer(near), kf).linear_loop().measured_index == (0, 2)
     far = replace(lqr_loop, s_ref=np.array([2e-12, 0.0, 0.0, 0.0]))
     assert words(Offer(far)).startswith("s_ref:")
-    assert words(LQG(PLANT), derivative_filter=0.01) == \
-        "derivative_filter applies to a PID controller only"
+    with pytest.raises(ValueError) as info:
+        LQG(PLANT).linear_loop(derivative_filter=0.01)
+    assert str(info.value) == "derivative_filter applies to a PID controller only"
 
 
 # --- the compiled law ------------------------------------------------------------------------
