@@ -42,7 +42,7 @@ from controllers import EKFSettings, ExtendedKalmanFilter, KalmanFilter
 from controllers.estimators import ekf as ekf_module
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor
 from plant.linearization import frictionless, linearize
-from plant.mechanisms import furuta
+from plant.mechanisms import double_cart_pole, furuta
 
 PLANT = CartPole(PAPER)
 FREE = frictionless(PLANT)
@@ -237,6 +237,17 @@ def test_a_bad_initial_covariance_is_refused_by_its_name():
     with pytest.raises(ValueError) as info:
         ExtendedKalmanFilter(PLANT, ENCODERS, DT, x0=[0.0, 0.0, 0.0])
     assert str(info.value) == "x0 must have shape (4,), got shape (3,)"
+
+
+def test_a_six_state_mechanism_takes_an_x0_of_six():
+    """The double pendulum on a cart: ``x0`` is checked against its own 6 states."""
+    x0 = [0.1, 0.0, 0.02, 0.0, -0.01, 0.0]
+    noise = {"RN": 1e-4 * np.eye(3), "P0": 1e-2 * np.eye(6)}
+    ekf = ExtendedKalmanFilter(double_cart_pole(), dt=DT, x0=x0, **noise)
+    assert [ekf.last_info[f"xhat[{i}]"] for i in range(6)] == x0
+    with pytest.raises(ValueError) as info:
+        ExtendedKalmanFilter(double_cart_pole(), dt=DT, x0=x0[:4], **noise)
+    assert str(info.value) == "x0 must have shape (6,), got shape (4,)"
 
 
 def test_the_properties_and_repr():
