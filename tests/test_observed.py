@@ -318,6 +318,12 @@ def test_a_loop_the_observer_cannot_take_is_refused_in_words():
     assert Observed(Offer(near), kf).linear_loop().measured_index == (0, 2)
     far = replace(lqr_loop, s_ref=np.array([2e-12, 0.0, 0.0, 0.0]))
     assert words(Offer(far)).startswith("s_ref:")
+    # the tolerance is absolute, also away from the origin: 1e-9 m off at x = 0.3 m differs
+    kf_off = KalmanFilter(PLANT, ENCODERS, DT, s_eq=[0.3, 0.0, 0.0, 0.0])
+    off = replace(lqr_loop, s_ref=np.array([0.3 + 1e-9, 0.0, 0.0, 0.0]))
+    assert words(Offer(off), kf_off).startswith("s_ref:")
+    on = replace(lqr_loop, s_ref=np.array([0.3, 0.0, 0.0, 0.0]))
+    assert Observed(Offer(on), kf_off).linear_loop().measured_index == (0, 2)
     with pytest.raises(ValueError) as info:
         LQG(PLANT).linear_loop(derivative_filter=0.01)
     assert str(info.value) == "derivative_filter applies to a PID controller only"
