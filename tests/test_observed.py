@@ -13,6 +13,9 @@ Equivalent mutants of ``observed.py`` (mutmut 3.8.1), no input tells them from t
 - ``_same_dt``'s ``max(abs(a), abs(b))`` made ``min(...)``: the two differ by a factor
   within ``1 + 1e-12`` wherever the test ``|a - b| <= 1e-12 max`` is close, so the tolerance
   moves by ``1e-24`` relative, below a float's resolution of ``|a - b|``.
+- ``observer_controller``: ``np.asarray(v, dtype=float)`` made ``dtype=None`` or dropped:
+  integer or float inputs give the same products (``np.eye`` makes every result float);
+  ``n = A.shape[0]`` made ``A.shape[1]``: ``A`` is square.
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from controllers.estimators import observed as observed_module
 from controllers.estimators.observed import (OBSERVED_MEMORY, observed_state_feedback_law,
                                              observer_controller)
 from controllers.lqr import state_feedback_law
-from plant import ENCODERS, PAPER, CartPole
+from plant import ENCODERS, PAPER, CartPole, Sensor
 
 from .reference import linear_model
 
@@ -234,6 +237,7 @@ def test_the_lqg_loop_is_the_observer_controller_on_the_kalman_filter():
     assert loop.measured_index == (0, 2)
     np.testing.assert_array_equal(loop.s_ref, np.zeros(4))
     assert loop.dt == DT and type(loop.dt) is float
+    assert loop.controller.dt == DT                       # a discrete controller
     L = ct.dlqe(Ad, Bd, C_XTH, kf.QN, kf.RN)[0]
     slow = np.max(np.abs(np.linalg.eigvals(Ad - L @ C_XTH)))
     assert loop.label == f"LQG(dt=0.01, encoders, estimator max|z|={slow:.4g})"
@@ -408,6 +412,15 @@ def test_lqg_passes_its_weights_and_reference_on():
     shifted = LQG(PLANT, s_ref=ref)
     np.testing.assert_array_equal(shifted.estimator.linear_estimator().s_eq, ref)
     np.testing.assert_array_equal(shifted.linear_loop().s_ref, ref)
+
+
+def test_lqg_reads_the_sensor_it_is_given():
+    sensor = Sensor(("x", "x_dot", "theta"), resolution=(1e-4, 1e-3, 2 * math.pi / 4096))
+    lqg = LQG(PLANT, sensor)
+    kf = KalmanFilter(PLANT, sensor, DT)
+    assert lqg.reads == ("x", "x_dot", "theta")
+    np.testing.assert_array_equal(lqg.M, kf.M)
+    assert lqg.linear_loop().measured_index == (0, 1, 2)
 
 
 def test_lqg_refuses_in_words():
