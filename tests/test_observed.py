@@ -16,6 +16,10 @@ Equivalent mutants of ``observed.py`` (mutmut 3.8.1), no input tells them from t
 - ``observer_controller``: ``np.asarray(v, dtype=float)`` made ``dtype=None`` or dropped:
   integer or float inputs give the same products (``np.eye`` makes every result float);
   ``n = A.shape[0]`` made ``A.shape[1]``: ``A`` is square.
+- ``Observed.__init__``: ``self._u = 0.0`` made ``None`` or ``1.0``: the ``reset()`` that
+  ends the constructor sets it to ``0.0``; ``self._dt = c_dt if c_dt is not None else
+  e_dt`` made ``c_dt`` always: a controller without a sample time behind an estimator
+  with one is refused above, so ``c_dt is None`` leaves ``e_dt`` None too.
 """
 from __future__ import annotations
 
@@ -89,7 +93,7 @@ def test_same_dt_is_a_relative_tolerance_of_1e_12_and_none_fits_any():
     same = observed_module._same_dt
     assert observed_module._DT_RTOL == 1e-12
     assert same(None, 0.01) and same(0.01, None) and same(None, None)
-    assert same(0.01, 0.01)
+    assert same(0.01, 0.01) and same(0.0, 0.0)           # equal values, even at zero
     assert same(0.01, 0.01 * (1 + 5e-13)) and same(0.01 * (1 + 5e-13), 0.01)
     assert not same(0.01, 0.01 * (1 + 3e-12)) and not same(0.01 * (1 + 3e-12), 0.01)
     assert not same(0.01, 0.02)
@@ -145,6 +149,43 @@ def test_what_is_not_a_controller_or_an_estimator_is_refused_by_type():
             Observed(Law([0.0]), without(name))
         assert str(info.value) == ("estimator must be an Estimator (dt, reads, reset(), "
                                    "update(t, y, u_prev)), got Recorder")
+    for missing in (NoUpdate(), NoEstimatorReset()):            # absent, not only None
+        with pytest.raises(TypeError) as info:
+            Observed(Law([0.0]), missing)
+        assert str(info.value) == ("estimator must be an Estimator (dt, reads, reset(), "
+                                   f"update(t, y, u_prev)), got {type(missing).__name__}")
+
+
+class NoUpdate:
+    dt, reads = DT, ("x", "theta")
+
+    def reset(self):
+        pass
+
+
+class NoEstimatorReset:
+    dt, reads = DT, ("x", "theta")
+
+    def update(self, t, y, u_prev):
+        return np.zeros(4)
+
+
+class NoDt:
+    """A controller without a ``dt`` attribute at all: continuous."""
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, x):
+        return 0.0
+
+
+def test_a_controller_without_dt_is_continuous():
+    assert Observed(NoDt(), Recorder(dt=None)).dt is None
+    with pytest.raises(ValueError) as info:
+        Observed(NoDt(), Recorder(dt=0.01))
+    assert str(info.value) == ("dt: the estimator's sample time (0.01 s) and the "
+                               "controller's (None s) must agree")
 
 
 # --- the composition -------------------------------------------------------------------------
