@@ -28,9 +28,11 @@ Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the co
   ``2 pi``, which the floor's modulo removes (the interval ``[-pi, pi)`` and its end points
   are the same).
 - ``__init__``: the settings stored as ``self._settings`` made ``None``: the attribute is
-  never read (each setting is read from the argument); the CasADi symbols' names ``"s"``,
-  ``"u"`` made other names (a symbol's name is a label; the functions name their inputs
-  apart) and ``SX.sym("u", 1)`` without its size (a scalar by default);
+  never read (each setting is read from the argument); every name string handed to CasADi
+  made another (the symbols ``"s"``, ``"u"``, ``"P"``, ``"z"``, the functions
+  ``"ekf_predict"``, ``"ekf_update"``, ``"ekf_correct"`` and their input and output names):
+  they label the graph, which the filter evaluates by position through its buffers; and
+  ``SX.sym("u", 1)`` without its size (a scalar by default);
   ``np.array(idx, dtype=np.intp)`` with ``dtype=None`` or without it (a tuple of Python
   ints is an ``intp`` array on a 64-bit platform) and ``np.array(plant.target,
   dtype=float)`` without ``dtype`` (every plant's target is a float array);
