@@ -591,14 +591,21 @@ def test_a_prediction_beyond_the_float_range_restarts_from_the_measurement():
 
 
 def test_a_covariance_beyond_the_float_range_restarts_too():
-    """A process noise of 1e300 N^2 puts ``G Q G^T`` beyond 1e150 while the state stays in
-    range: the covariance alone triggers the restart."""
-    ekf = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=1e300, RN=RN_XTH, P0=P0_XTH)
-    ekf.update(0.0, y_of([0.0, 0.0]))
+    """An unmeasured cart speed of variance 1e200: the prediction and correction keep the
+    state near 1 and its innovation at 0.02, while the corrected covariance's entries are
+    the rounding residue of 1e200-sized terms (about 1e184, computed here with numpy the
+    same way: ``P0 = diag(0.01, 1e200, 0.01, 0.01)``, one step), beyond the +-1e150 range:
+    the covariance alone triggers the restart."""
+    P0 = np.diag([1e-2, 1e200, 1e-2, 1e-2])
+    ekf = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=1.0, RN=RN_XTH, P0=P0)
+    x1 = ekf.update(0.0, y_of([0.0, 0.0]))
+    xp, Pp = predict(step_of(FREE), step_of(FREE), x1, ekf.P, 0.0, np.array([[1.0]]))
+    x2, P2, e2 = correct(xp, Pp, np.array([0.01, 0.02]), C_XTH, RN_XTH, (1,))
+    assert np.all(np.abs(x2) < 10.0) and np.all(np.abs(e2) < 0.1)
+    assert np.max(np.abs(P2)) > 1e170
     got = ekf.update(DT, y_of([0.01, 0.02]))
     assert ekf.last_info["restarted"] == 1.0
     np.testing.assert_array_equal(got, [0.01, 0.0, 0.02, 0.0])
-    assert np.all(np.abs(ekf.P) < 1.0)
 
 
 def test_a_state_beyond_the_float_range_restarts_alone():
