@@ -36,7 +36,10 @@ Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the co
   ``np.array(idx, dtype=np.intp)`` with ``dtype=None`` or without it (a tuple of Python
   ints is an ``intp`` array on a 64-bit platform) and ``np.array(plant.target,
   dtype=float)`` without ``dtype`` (every plant's target is a float array);
-  ``_check_cov(..., definite=False)`` made ``definite=None`` (only its truth is read).
+  ``_check_cov(..., definite=False)`` made ``definite=None`` (only its truth is read);
+  the command's buffer ``np.zeros(1)`` made ``np.zeros(2)`` (CasADi reads its first entry,
+  the only one written); the disturbance's ``last_info["xhat[n]"]`` started at ``None`` or
+  ``1.0`` (the ``reset()`` ending the constructor records ``x0``'s ``0.0`` over it).
 - ``_correlation_condition``: ``float("inf")`` made ``float("INF")`` (Python parses the
   spelling case-insensitively: the same infinity).
 """
