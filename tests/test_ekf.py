@@ -637,7 +637,7 @@ def test_a_healthy_run_after_a_restart_is_not_marked():
         assert ekf.last_info["restarted"] == 0.0
 
 
-# --- the conditioning ------------------------------------------------------------------------------
+# --- the conditioning --------------------------------------------------------------------------
 def test_the_correlation_condition_by_hand():
     """A 2 x 2 correlation matrix [[1, r], [r, 1]] has the eigenvalues 1 -+ r: condition
     (1 + r) / (1 - r); variances below 1 do not change it; a zero variance or a perfect
