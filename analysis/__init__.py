@@ -10,8 +10,8 @@ from analysis.evaluation.verdict import DEFAULT_TRACK, Verdict, success
 from analysis.experiments.compare import Comparison, compare
 from analysis.experiments.lineup import standard_controllers
 from analysis.identification.fit import (IdentifiabilityWarning, Identification,
-                                         IdentificationSettings, ModelFitWarning, Validation,
-                                         identify, validate)
+                                         IdentificationSettings, ModelFitWarning, Validation)
+from analysis.identification.grey_box import identify, validate
 from analysis.linear.routh import pid_stability_region
 from analysis.rig.links import RigLink
 from analysis.rig.runner import run_on_rig

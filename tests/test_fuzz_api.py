@@ -19,7 +19,8 @@ import numpy as np
 from hypothesis import strategies as st
 
 from analysis import simulate
-from analysis.identification.fit import IdentificationSettings, identify
+from analysis.identification.fit import IdentificationSettings
+from analysis.identification.grey_box import identify
 from analysis.identification.logfile import read_log
 from controllers import ExtendedKalmanFilter, KalmanFilter, PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, PlantParams, Sensor, Loop

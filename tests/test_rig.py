@@ -568,7 +568,8 @@ def test_lqg_from_encoders_balances_the_simulated_rig_and_agrees_with_simulate(t
     # real-time run's timing error, which a loaded machine makes larger than one count), not
     # the model's
     from analysis import validate
-    from analysis.identification.fit import IdentificationSettings, identify
+    from analysis.identification.fit import IdentificationSettings
+    from analysis.identification.grey_box import identify
 
     settings = IdentificationSettings(fit=("M", "m", "l"), friction="none")
     ident = identify(log["t"], log["x"], log["theta"], log["u"], known=plant.params,

@@ -10,7 +10,8 @@ import pytest
 
 from analysis import AttractionSettings, SearchSettings, simulate
 from analysis.experiments.compare import compare
-from analysis.identification.fit import MAX_ROWS, IdentificationSettings, identify
+from analysis.identification.fit import MAX_ROWS, IdentificationSettings
+from analysis.identification.grey_box import identify
 from analysis.experiments.lineup import resolve_controllers
 from analysis.identification.logfile import read_log
 from analysis.scenarios.scenario import Scenario

@@ -1,5 +1,9 @@
-"""System identification: fit the plant's parameters to logged runs (:func:`identify`) and
-check a model on a held-out run (:func:`validate`).
+"""The cart-pole's fit: its parameters fitted to logged runs and a model checked on a
+held-out run (what :func:`~analysis.identification.grey_box.identify` and
+:func:`~analysis.identification.grey_box.validate` run for a cart-pole), and the method
+that a mechanism's fit (:mod:`analysis.identification.mechanism_fit`) shares with it: the
+segments and their first guesses, the two weighted passes of the Levenberg-Marquardt
+iteration, the standard errors, the settings and the records.
 
 The log holds time, cart position, rod angle and the force the actuator applied, or the
 actuator's command (a voltage or a normalised command, :mod:`plant.actuator`; no
@@ -87,17 +91,8 @@ to a held-out log, so its residuals measure the model; :func:`fit_percent` is MA
 
 Any mechanism
 -------------
-``identify(log, known=mechanism, settings=IdentificationSettings(fit=(...)))`` fits the
-named parameters of a :class:`plant.Mechanism` (names of its ``params``) to one logged run:
-``log`` maps column names to arrays, ``"t"`` the time (s, uniformly sampled), one column
-per coordinate named as in the mechanism's ``state_names`` (velocities ``<name>_dot``
-optional: first guesses only) and the input under its ``input_name``. The method is the
-one above on the mechanism's own generated step (:meth:`plant.Mechanism.kernels`,
-``rollout``): segments of free initial states, every coordinate's residual, two passes
-weighing each coordinate by its own residual, the standard errors from the final pass. The
-friction models, the actuator and the angle conventions are the cart-pole's options and do
-not apply (a mechanism's dissipation and input gain are parameters of its own).
-``validate(mechanism, log)`` holds the mechanism's parameters on a held-out log the same way.
+A :class:`plant.Mechanism`'s log is fitted by the same method on the mechanism's own step:
+:mod:`analysis.identification.mechanism_fit`.
 
 Log files
 ---------
@@ -115,7 +110,7 @@ from typing import Mapping
 import numba
 import numpy as np
 
-from plant import PAPER, Mechanism, PlantParams
+from plant import PAPER, PlantParams
 from plant.dynamics import INTEGRATOR_CODES, accel_kernel
 from plant.params import (ACTUATORS, FRICTION_CODES, FRICTION_MODELS, FRICTION_PARAMETERS,
                           STICTION_RATIO_MAX)
@@ -124,9 +119,8 @@ from plant.validation import check_choice, check_int, check_real
 
 from analysis.identification.logfile import check_log, column
 
-__all__ = ["identify", "validate", "Identification", "IdentificationSettings", "Validation",
-           "IdentifiabilityWarning", "ModelFitWarning", "noise_rms", "fit_percent", "FITTABLE",
-           "MIN_ABOVE_DEAD_ZONE"]
+__all__ = ["Identification", "IdentificationSettings", "Validation", "IdentifiabilityWarning",
+           "ModelFitWarning", "noise_rms", "fit_percent", "FITTABLE", "MIN_ABOVE_DEAD_ZONE"]
 
 #: Parameters :func:`identify` can fit (fields of :class:`plant.PlantParams`).
 FITTABLE = ("M", "m", "l", "J", "b", "mu", "k_v", "k_e", "stiction_ratio",
@@ -145,6 +139,8 @@ _KERNEL_INDEX = {"M": 0, "m": 1, "l": 2, "J": 3, "b": 4, "mu": 5, "stiction_rati
 MAX_SEGMENT = 1000.0
 #: Most iterations of each least-squares pass.
 MAX_ITER = 10_000
+#: Fewest samples of a shooting segment.
+MIN_SEGMENT_ROWS = 10
 #: Most rows of a log :func:`identify` fits: a fit takes some 300 to 2 000 evaluations of
 #: the model, each about 1 us per row on one core, so 10^5 rows take up to a few minutes;
 #: decimate (or cut) a longer log.
@@ -233,6 +229,7 @@ class _Problem:
         self.friction = FRICTION_CODES[friction]
         self.integrator = INTEGRATOR_CODES[integrator]
         self.out = np.empty((len(t), 4))
+        self.rows = (0, 2)                 # the state columns of the measured x and theta
         self.w = np.ones(2)
         self.jacobian_runs = 2 * (len(self.idx) + 4)
 
@@ -650,6 +647,31 @@ def _check_settings(settings) -> IdentificationSettings:
     return settings
 
 
+# --------------------------------------------------------------------------- the segments
+def _segment_starts(n: int, step: float, segment: float) -> np.ndarray:
+    """Where the shooting segments of one run of ``n`` samples at time step ``step`` start:
+    every ``segment / step`` samples (rounded, at least :data:`MIN_SEGMENT_ROWS`), a short
+    tail (under half a segment) joining the last segment."""
+    per = max(MIN_SEGMENT_ROWS, int(round(segment / step)))
+    s = np.arange(0, n, per)
+    if n - s[-1] < per // 2 and len(s) > 1:
+        s = s[:-1]
+    return s
+
+
+def _first_states(t, channels, velocities, at) -> np.ndarray:
+    """First guesses of the initial states of the segments starting at the samples ``at``
+    of one run: each measured coordinate (``channels``), then its velocity, measured
+    (``velocities``, an array or None per coordinate) or the local slope over 10 ms each
+    side (:func:`_velocity`); ``(len(at), 2 len(channels))``."""
+    window = max(2, int(round(0.01 / float(np.median(np.diff(t))))))
+    X0 = np.empty((len(at), 2 * len(channels)))
+    for c, (y, given) in enumerate(zip(channels, velocities)):
+        X0[:, 2 * c] = y[at]
+        X0[:, 2 * c + 1] = _velocity(t, y, window, at) if given is None else given[at]
+    return X0
+
+
 # --------------------------------------------------------------------------- the log's runs
 @dataclass(frozen=True)
 class _Runs:
@@ -730,33 +752,18 @@ def _read_runs(t, x, theta, u, x_dot, theta_dot, settings) -> _Runs:
 
 def _segments(runs: _Runs, segment: float) -> np.ndarray:
     """Segment starts over all runs (a run always starts a segment), the total last."""
-    starts = []
-    for a, b in zip(runs.bounds[:-1], runs.bounds[1:]):
-        tt = runs.t[a:b]
-        n = b - a
-        step = float(np.median(np.diff(tt)))
-        per = max(10, int(round(segment / step)))
-        s = np.arange(0, n, per)
-        if n - s[-1] < per // 2 and len(s) > 1:
-            s = s[:-1]                     # a short tail joins the last segment
-        starts.append(a + s)
+    starts = [a + _segment_starts(b - a, float(np.median(np.diff(runs.t[a:b]))), segment)
+              for a, b in zip(runs.bounds[:-1], runs.bounds[1:])]
     return np.append(np.concatenate(starts), runs.n).astype(np.int64)
 
 
 def _initial_states(runs: _Runs, starts: np.ndarray) -> np.ndarray:
-    """First guesses of each segment's initial state: the measured position and angle, the
-    velocities measured or from local slopes."""
+    """:func:`_first_states` of every segment, run by run."""
     X0 = np.empty((len(starts) - 1, 4))
     for r, (a, b) in enumerate(zip(runs.bounds[:-1], runs.bounds[1:])):
         k = np.flatnonzero((starts[:-1] >= a) & (starts[:-1] < b))
-        local = starts[k] - a
-        tt = runs.t[a:b]
-        window = max(2, int(round(0.01 / float(np.median(np.diff(tt))))))
-        for c, (y, given) in enumerate(((runs.x[a:b], runs.x_dot[r]),
-                                        (runs.theta[a:b], runs.theta_dot[r]))):
-            X0[k, 2 * c] = y[local]
-            X0[k, 2 * c + 1] = (_velocity(tt, y, window, local) if given is None
-                                else given[local])
+        X0[k] = _first_states(runs.t[a:b], (runs.x[a:b], runs.theta[a:b]),
+                              (runs.x_dot[r], runs.theta_dot[r]), starts[k] - a)
     return X0
 
 
@@ -809,10 +816,11 @@ def _noise(runs: _Runs) -> dict:
     return out
 
 
-def _two_passes(prob, z0, bounds, x, theta, max_iter, warm=False, noise=None):
-    """The two least-squares passes: channels weighed by the size of their motion, then
-    each by its own residual RMS (restarting from the first pass); returns ``(fit,
-    nfev)``.
+def _two_passes(prob, z0, bounds, measured, max_iter, warm=False, noise=None):
+    """The two least-squares passes: the measured channels (``measured``, one array per
+    channel, the problem's state columns ``prob.rows``; ``prob.w`` their weights) weighed by
+    the size of their motion, then each by its own residual RMS (restarting from the first
+    pass); returns ``(fit, nfev)``.
 
     ``warm``: ``z0`` is already a fit's solution (a simpler model's), so only the second
     pass runs, weighed by the residuals at ``z0``: the first pass's weights (the motion,
@@ -830,20 +838,20 @@ def _two_passes(prob, z0, bounds, x, theta, max_iter, warm=False, noise=None):
             fit1 = _levenberg_marquardt(prob, z0, bounds, max_iter)
             z1, n1 = fit1.z, fit1.nfev
         s = prob.simulate(z1)
-        rms = np.sqrt([np.mean((s[:, 0] - x) ** 2), np.mean((s[:, 2] - theta) ** 2)])
+        rms = np.sqrt([np.mean((s[:, r] - y) ** 2) for r, y in zip(prob.rows, measured)])
         prob.w = 1.0 / np.maximum(rms, 1e-12)
         res = _levenberg_marquardt(prob, z1, bounds, max_iter)
         return res, n1 + res.nfev, prob.w
 
-    res, nfev, w = run(1.0 / np.array([max(np.std(x), 1e-3), max(np.std(theta), 1e-3)]))
+    res, nfev, w = run(1.0 / np.array([max(np.std(y), 1e-3) for y in measured]))
     if noise is None or warm:
         return res, nfev
     floor = 1.0 / np.maximum(noise, 1e-12)
 
     def chi2(z):
         s = prob.simulate(z)
-        return float(np.sum(((s[:, 0] - x) * floor[0]) ** 2
-                            + ((s[:, 2] - theta) * floor[1]) ** 2))
+        return float(np.sum(sum(((s[:, r] - y) * f) ** 2
+                                for r, y, f in zip(prob.rows, measured, floor))))
 
     other, n2, w2 = run(floor)
     if chi2(other.z) < chi2(res.z):
@@ -852,85 +860,30 @@ def _two_passes(prob, z0, bounds, x, theta, max_iter, warm=False, noise=None):
     return res, nfev + n2
 
 
+def _standard_errors(res: _Fit, n_residuals: int) -> np.ndarray:
+    """The fitted physical parameters' standard errors, ``s^2 (J^T J)^-1`` of the final
+    pass reduced to them (its Schur complement), ``s^2`` the residuals' sum of squares over
+    their degrees of freedom; infinite for a parameter the log does not move."""
+    dof = max(n_residuals - len(res.z), 1)
+    sigma2 = float(2 * res.cost) / dof
+    with np.errstate(all="ignore"):
+        cov = np.linalg.pinv(res.schur) * sigma2
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se[np.diag(res.schur) <= 0.0] = np.inf
+    return se
+
+
 def _rms(s, x, theta) -> dict:
     return {"x": float(np.sqrt(np.mean((s[:, 0] - x) ** 2))),
             "theta": float(np.sqrt(np.mean((s[:, 2] - theta) ** 2)))}
 
 
 # --------------------------------------------------------------------------- the fit
-def identify(t, x=None, theta=None, u=None, *, known=None, settings=None, x_dot=None,
-             theta_dot=None, name="identified") -> Identification:
-    """Fit the plant's parameters to one or several logged runs (grey-box, the plant's own
-    model).
-
-    Parameters
-    ----------
-    t, x, theta, u : array_like (N,), or lists of them (one per run)
-        The log: time (s, increasing), cart position (m), rod angle (rad, 0 upright unless
-        ``settings`` says otherwise) and the force the actuator applied (N), held from each
-        sample to the next. Several runs (each column a list, one array per run) share the
-        physical parameters; each run has its own segments and initial states. For a
-        mechanism (``known`` a :class:`plant.Mechanism`), ``t`` is the whole log, a mapping
-        of columns (module notes), and ``x``, ``theta``, ``u`` are not given.
-    known : PlantParams, mapping, Mechanism or None
-        The values of everything not fitted (``g``, ``J``, the friction model, the force
-        limit, ...) and the starting values of what is; a mapping overrides fields of
-        ``PAPER``; None: ``PAPER``. A :class:`plant.Mechanism`: its parameters are fitted
-        (``settings.fit`` names them; ``settings`` is required), its values the known ones
-        and the starting point; ``Identification.params`` is then its fitted
-        ``MechanismParams``.
-    settings : IdentificationSettings or None
-        What to fit and how (None: the defaults, the fit of ``M, m, l, mu, b``).
-    x_dot, theta_dot : array_like, list of them, or None
-        Measured velocities, if the log has them: first guesses of the segments' initial
-        velocities only (for several runs, a list with an array or None per run).
-    name : str
-        The identified plant's name (a cart-pole's; a mechanism's parameters carry none).
-
-    Returns
-    -------
-    Identification
-
-    Raises
-    ------
-    ValueError
-        For a bad log (see :func:`check_log`; with several runs the message names the run),
-        more than :data:`MAX_ROWS` rows in all, or bad options, before any work; for a fit
-        that reaches a degenerate plant (a mass at its lower bound), with the arithmetic
-        error as its cause.
-
-    Warns
-    -----
-    IdentifiabilityWarning
-        When the forces seldom exceed the dead zone, or a parameter's relative standard
-        error exceeds :data:`MAX_RELATIVE_STDERR`.
-    ModelFitWarning
-        When a channel's residual RMS exceeds :data:`MAX_NOISE_RATIO` times its noise
-        (:func:`noise_rms`).
-
-    See Also
-    --------
-    Identification : the record it returns
-    plant.PlantParams : the parameters it fits
-    """
-    if isinstance(known, Mechanism):
-        if not (x is None and theta is None and u is None and x_dot is None
-                and theta_dot is None):
-            raise ValueError(f"t: for the {known.name} mechanism give the whole log as t (a "
-                             "mapping of columns by state name and input name), without x, "
-                             "theta, u, x_dot, theta_dot")
-        return _identify_mechanism(t, known, settings, name)
-    if x is None or theta is None or u is None:
-        raise TypeError("identify() needs the log's t, x, theta and u (or, for a mechanism, "
-                        "the log as t with known=mechanism)")
-    return _identify(t, x, theta, u, known=known, settings=settings, x_dot=x_dot,
-                     theta_dot=theta_dot, name=name, states=None)
-
-
 def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states):
-    """:func:`identify`, its segments started from ``states`` ((K, 4), the segments' initial
-    states of an earlier fit of the same log and segments) when given: a richer friction
-    model fitted from a simpler one's solution starts where the simpler one ended."""
+    """:func:`~analysis.identification.grey_box.identify` on a cart-pole's log, its segments
+    started from ``states`` ((K, 4), the segments' initial states of an earlier fit of the
+    same log and segments) when given: a richer friction model fitted from a simpler one's
+    solution starts where the simpler one ended."""
     settings = _check_settings(settings)
     other = [n for n in settings.fit if n not in FITTABLE]
     if other:          # a mechanism's names (IdentificationSettings cannot tell without it)
@@ -979,7 +932,7 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
     z0 = np.clip(z0, lo, hi)
     try:
         stick_slip = "mu_asymmetry" in FRICTION_PARAMETERS[base.friction]
-        res, nfev = _two_passes(prob, z0, (lo, hi), x, theta, settings.max_iter,
+        res, nfev = _two_passes(prob, z0, (lo, hi), (x, theta), settings.max_iter,
                                 warm=states is not None,
                                 noise=(np.array(list(_noise(runs).values()))
                                        if stick_slip else None))
@@ -990,13 +943,7 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
     z = res.z
     s = prob.simulate(z)
     rms = _rms(s, x, theta)
-    n = runs.n
-    dof = max(2 * n - len(z), 1)
-    sigma2 = float(2 * res.cost) / dof
-    with np.errstate(all="ignore"):
-        cov = np.linalg.pinv(res.schur) * sigma2
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    se[np.diag(res.schur) <= 0.0] = np.inf        # a parameter the log does not move
+    se = _standard_errors(res, 2 * runs.n)
     est = {nm: float(v) for nm, v in zip(fit, z[:len(fit)])}
     errs = {nm: float(v) for nm, v in zip(fit, se)}
     values = dict(est)
@@ -1032,245 +979,6 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
         noise_rms=MappingProxyType(noise), t=ro(runs.t),
         measured=ro(np.column_stack([x, theta])), fitted=ro(s), u=ro(u),
         segment_starts=ro(starts), run_starts=ro(runs.bounds), nfev=int(nfev),
-        success=bool(res.success), message=res.message)
-
-
-# --------------------------------------------------------------------------- any mechanism
-class _MechanismProblem:
-    """The least-squares problem of a mechanism: ``z = [fitted parameters..., X0.ravel()]``,
-    residuals every coordinate's simulated minus measured value at every sample (weighed per
-    coordinate by ``w``), each segment run by the mechanism's compiled ``rollout``."""
-
-    def __init__(self, mech, fit, integrator, dt, y, u, starts):
-        self.rollout = mech.kernels(integrator).rollout
-        self.base = mech.params.vector()
-        names = tuple(mech.params)
-        self.idx = [names.index(n) for n in fit]
-        self.n_s = mech.n_states
-        self.rows = [2 * i for i in range(self.n_s // 2)]      # the coordinates
-        self.dt, self.y, self.u, self.starts = dt, y, u, starts
-        self.n_seg = len(starts) - 1
-        self.w = np.ones(len(self.rows))
-        self.jacobian_runs = 2 * (len(self.idx) + self.n_s)
-        self.out = np.empty((len(y), self.n_s))
-
-    def unpack(self, z):
-        p = self.base.copy()
-        p[self.idx] = z[:len(self.idx)]
-        return p, z[len(self.idx):].reshape(self.n_seg, self.n_s)
-
-    def simulate(self, z):
-        p, X0 = self.unpack(z)
-        out = self.out
-        for k in range(self.n_seg):
-            i0, i1 = self.starts[k], self.starts[k + 1]
-            seg = out[i0:i1]
-            seg[0] = X0[k]
-            with np.errstate(all="ignore"):
-                last = self.rollout(seg, self.u[i0:i1 - 1], p, self.dt)
-            seg[last + 1:] = _BIG               # a diverged segment: held large (finite)
-        return out.copy()
-
-    def residuals(self, z):
-        s = self.simulate(z)
-        return np.concatenate([(s[:, r] - self.y[:, c]) * self.w[c]
-                               for c, r in enumerate(self.rows)])
-
-    def jacobian(self, z):
-        """``(Jp, D)``: by the physical parameters, and by the initial state of each row's
-        own segment (grouped: each segment moves only its own rows)."""
-        n_p = len(self.idx)
-        m = len(self.rows) * len(self.y)
-        Jp = np.empty((m, n_p))
-        for j in range(n_p):
-            h = 1e-4 * max(abs(z[j]), 1e-2 * abs(self.base[self.idx[j]]), 1e-9)
-            zp, zm = z.copy(), z.copy()
-            zp[j] += h
-            zm[j] -= h
-            Jp[:, j] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
-        D = np.empty((m, self.n_s))
-        for c in range(self.n_s):
-            h = 1e-6 * max(1.0, np.max(np.abs(z[n_p + c::self.n_s])))
-            zp, zm = z.copy(), z.copy()
-            zp[n_p + c::self.n_s] += h
-            zm[n_p + c::self.n_s] -= h
-            D[:, c] = (self.residuals(zp) - self.residuals(zm)) / (2 * h)
-        return Jp, D
-
-    def normal_equations(self, jac, r):
-        """The blocks of ``J^T J`` and ``J^T r`` (see :meth:`_Problem.normal_equations`),
-        over every coordinate's rows."""
-        Jp, D = jac
-        n, n_p, K, n_s = len(self.y), Jp.shape[1], self.n_seg, self.n_s
-        at = self.starts[:-1]
-        S = np.zeros((K, n_s, n_s))
-        B = np.zeros((K, n_p, n_s))
-        gs = np.zeros((K, n_s))
-        for c in range(len(self.rows)):
-            half = slice(c * n, (c + 1) * n)
-            d, jp, rr = D[half], Jp[half], r[half]
-            S += np.add.reduceat(d[:, :, None] * d[:, None, :], at, axis=0)
-            B += np.add.reduceat(jp[:, :, None] * d[:, None, :], at, axis=0)
-            gs += np.add.reduceat(d * rr[:, None], at, axis=0)
-        return Jp.T @ Jp, B, S, Jp.T @ r, gs
-
-
-def _mechanism_log(log, mech):
-    """``(t, dt, y (N, coordinates), u, velocities or None per coordinate)`` of a
-    mechanism's log, checked: every column finite, as long as ``t``, ``t`` increasing and
-    uniformly sampled (to 1e-6 of its step)."""
-    if not hasattr(log, "keys"):
-        raise TypeError(f"t: for the {mech.name} mechanism give the log as a mapping of "
-                        f"columns, got {type(log).__name__}")
-    need = ("t",) + mech.coordinates + (mech.input_name,)
-    missing = [c for c in need if c not in log]
-    if missing:
-        raise ValueError(f"t: the log lacks column {missing[0]!r}; a log of the {mech.name} "
-                         f"mechanism has {', '.join(need)} (velocities "
-                         f"{', '.join(c + '_dot' for c in mech.coordinates)} optional)")
-    t = column("t", log["t"])
-    if t.size < MIN_SEGMENT_ROWS * 2:
-        raise ValueError(f"column t: has {t.size} rows; a fit needs at least "
-                         f"{2 * MIN_SEGMENT_ROWS}")
-    if t.size > MAX_ROWS:
-        raise ValueError(f"t: the log has {t.size} rows, more than identify fits "
-                         f"({MAX_ROWS}); decimate it or fit a part of it")
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if not (dt > 0 and np.all(np.abs(steps - dt) <= 1e-6 * dt)):
-        raise ValueError("column t: a mechanism's log must be uniformly sampled (every step "
-                         f"within 1e-6 of {dt:.6g} s) and increasing")
-    cols = {}
-    for c in mech.coordinates + (mech.input_name,) + tuple(
-            c + "_dot" for c in mech.coordinates if c + "_dot" in log):
-        v = column(c, log[c])
-        if v.size != t.size:
-            raise ValueError(f"column {c}: has {v.size} rows, column t has {t.size}")
-        cols[c] = v
-    y = np.column_stack([cols[c] for c in mech.coordinates])
-    vel = [cols.get(c + "_dot") for c in mech.coordinates]
-    return t, dt, y, cols[mech.input_name], vel
-
-
-#: Fewest samples of a shooting segment of a mechanism's fit.
-MIN_SEGMENT_ROWS = 10
-
-
-def _mechanism_settings(mech, settings) -> IdentificationSettings:
-    """``settings`` checked for a mechanism: an integrator it runs, no cart-pole option."""
-    settings = _check_settings(settings)
-    if settings.integrator not in ("euler", "semi-implicit", "rk4"):
-        raise ValueError(f"integrator: a mechanism runs euler, semi-implicit or rk4, got "
-                         f"{settings.integrator!r}")
-    changed = [f for f, default in (("friction", None), ("theta_offset", 0.0),
-                                    ("theta_sign", 1), ("actuator", None))
-               if getattr(settings, f) != default]
-    if changed:
-        raise ValueError(f"{changed[0]}: a cart-pole option; the {mech.name} mechanism's "
-                         "friction and input gain are parameters of its own")
-    return settings
-
-
-def _mechanism_fit(mech, log, fit, settings) -> tuple:
-    """The segmented output-error fit of ``fit`` (names, possibly none) and every segment's
-    initial state to a mechanism's log: ``(problem, result, nfev, t, y, u, starts)``."""
-    t, dt, y, u, vel = _mechanism_log(log, mech)
-    n = t.size
-    per = max(MIN_SEGMENT_ROWS, int(round(settings.segment / dt)))
-    starts = np.arange(0, n, per)
-    if n - starts[-1] < per // 2 and len(starts) > 1:
-        starts = starts[:-1]
-    starts = np.append(starts, n).astype(np.int64)
-    window = max(2, int(round(0.01 / dt)))
-    X0 = np.empty((len(starts) - 1, mech.n_states))
-    for c in range(y.shape[1]):
-        X0[:, 2 * c] = y[starts[:-1], c]
-        X0[:, 2 * c + 1] = (_velocity(t, y[:, c], window, starts[:-1]) if vel[c] is None
-                            else vel[c][starts[:-1]])
-    prob = _MechanismProblem(mech, fit, settings.integrator, dt, y, u, starts)
-    p0 = np.array([mech.params[nm] for nm in fit], dtype=float)
-    lo = np.concatenate([[1e-6 * v if v > 0 else -np.inf for v in p0],
-                         np.full(X0.size, -np.inf)])
-    z0 = np.concatenate([p0, X0.ravel()])
-    # two passes: every coordinate weighed by its motion, then by its own residual RMS
-    prob.w = 1.0 / np.maximum(np.std(y, axis=0), 1e-3)
-    bounds = (lo, np.full(lo.size, np.inf))
-    first = _levenberg_marquardt(prob, z0, bounds, settings.max_iter)
-    sim = prob.simulate(first.z)[:, prob.rows]
-    prob.w = 1.0 / np.maximum(np.sqrt(np.mean((sim - y) ** 2, axis=0)), 1e-12)
-    res = _levenberg_marquardt(prob, first.z, bounds, settings.max_iter)
-    return prob, res, first.nfev + res.nfev, t, y, u, starts
-
-
-def _identify_mechanism(log, mech, settings, name) -> Identification:
-    """:func:`identify` on a :class:`plant.Mechanism` (module notes)."""
-    if settings is None:
-        raise ValueError(f"settings: name the parameters of the {mech.name} mechanism to fit, "
-                         f"IdentificationSettings(fit=(...)) from {', '.join(mech.params)}")
-    settings = _mechanism_settings(mech, settings)
-    fit = settings.fit
-    for nm in fit:
-        if nm not in mech.params:
-            raise ValueError(f"fit: {nm!r} is not a parameter of the {mech.name} mechanism "
-                             f"({', '.join(mech.params)})")
-    if not isinstance(name, str):
-        raise TypeError(f"name must be a str, got {type(name).__name__}")
-    if settings.initial:
-        mech = mech.with_params(**settings.initial)
-    prob, res, nfev, t, y, u, starts = _mechanism_fit(mech, log, fit, settings)
-    z = res.z
-    s = prob.simulate(z)
-    resid = s[:, prob.rows] - y
-    rms = {c: float(np.sqrt(np.mean(resid[:, i] ** 2)))
-           for i, c in enumerate(mech.coordinates)}
-    dof = max(y.size - len(z), 1)
-    sigma2 = float(2 * res.cost) / dof
-    with np.errstate(all="ignore"):
-        cov = np.linalg.pinv(res.schur) * sigma2
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    se[np.diag(res.schur) <= 0.0] = np.inf
-    est = {nm: float(v) for nm, v in zip(fit, z[:len(fit)])}
-    errs = {nm: float(v) for nm, v in zip(fit, se)}
-    for nm in fit:
-        if not np.isfinite(errs[nm]) or errs[nm] / max(abs(est[nm]), 1e-300) > \
-                MAX_RELATIVE_STDERR:
-            warnings.warn(f"{nm}: not identified by this log (estimate {est[nm]:.4g}, "
-                          f"standard error {errs[nm]:.3g}); excite it more or fix it",
-                          IdentifiabilityWarning, stacklevel=3)
-    noise = {c: noise_rms(y[:, i]) for i, c in enumerate(mech.coordinates)}
-    poor = [f"{c} {rms[c]:.3g} (noise {noise[c]:.3g})" for c in mech.coordinates
-            if rms[c] > MAX_NOISE_RATIO * noise[c] + 1e-12]
-    if poor:
-        warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
-                      "check the units, that the input column is the applied input, shorten "
-                      "the segments, or start nearer (initial=)", ModelFitWarning,
-                      stacklevel=3)
-    ro = _frozen
-    return Identification(
-        params=mech.params.replace(**est), fit=fit, estimates=MappingProxyType(est),
-        stderr=MappingProxyType(errs), residual_rms=MappingProxyType(rms),
-        noise_rms=MappingProxyType(noise), t=ro(t), measured=ro(y), fitted=ro(s), u=ro(u),
-        segment_starts=ro(starts), run_starts=ro(np.array([0, t.size], dtype=np.int64)),
-        nfev=int(nfev), success=bool(res.success), message=res.message)
-
-
-def _validate_mechanism(mech, log, settings) -> "Validation":
-    """:func:`validate` of a :class:`plant.Mechanism` (its parameters held) on a log."""
-    settings = _mechanism_settings(mech, settings)
-    prob, res, nfev, t, y, u, starts = _mechanism_fit(mech, log, (), settings)
-    s = prob.simulate(res.z)
-    rms, fits, noise = {}, {}, {}
-    for i, c in enumerate(mech.coordinates):
-        pred = s[:, prob.rows[i]]
-        rms[c] = float(np.sqrt(np.mean((pred - y[:, i]) ** 2)))
-        fits[c] = fit_percent(y[:, i], pred)
-        noise[c] = noise_rms(y[:, i])
-    ro = _frozen
-    return Validation(
-        params=mech.params, residual_rms=MappingProxyType(rms),
-        noise_rms=MappingProxyType(noise), fit_percent=MappingProxyType(fits), t=ro(t),
-        measured=ro(y), predicted=ro(s), u=ro(u), segment_starts=ro(starts),
-        run_starts=ro(np.array([0, t.size], dtype=np.int64)), nfev=int(nfev),
         success=bool(res.success), message=res.message)
 
 
@@ -1365,56 +1073,9 @@ class Validation:
                      else math.inf) for ch in self.residual_rms}
 
 
-def validate(params, t, x=None, theta=None, u=None, *, settings=None, x_dot=None,
-             theta_dot=None) -> Validation:
-    """Check a model on a held-out log: the parameters held fixed, only each segment's
-    initial state fitted, so the numbers measure the model, not a fit of it.
-
-    The log is cut into segments as :func:`identify` cuts it (``settings.segment``), each
-    simulated from its own initial state with the logged force; the initial states are
-    fitted to the measured ``x`` and ``theta`` (the same two weighted least-squares
-    passes), nothing else. Shorter segments flatter any model: compare models at one
-    segment length.
-
-    Parameters
-    ----------
-    params : PlantParams or Mechanism
-        The model to validate (an :attr:`Identification.params`, a plant file, a preset),
-        or a :class:`plant.Mechanism` with the values to hold
-        (``mechanism.with_params(**identification.params)``).
-    t, x, theta, u : array_like (N,), or lists of them (one per run)
-        The held-out log, as :func:`identify` takes it (for a mechanism ``t`` is the whole
-        log, a mapping of columns, and ``x``, ``theta``, ``u`` are not given).
-    settings : IdentificationSettings or None
-        The segment length, integrator, iterations and angle convention (``fit``,
-        ``friction`` and ``initial`` are not used: the model is ``params``).
-    x_dot, theta_dot : array_like, list of them, or None
-        Measured velocities, first guesses of the initial velocities only.
-
-    Returns
-    -------
-    Validation
-
-    Raises
-    ------
-    TypeError
-        When ``params`` is not a :class:`plant.PlantParams` or a :class:`plant.Mechanism`.
-    ValueError
-        For a bad log (see :func:`check_log`) or bad settings, before any work.
-    """
-    if isinstance(params, Mechanism):
-        if not (x is None and theta is None and u is None and x_dot is None
-                and theta_dot is None):
-            raise ValueError(f"t: for the {params.name} mechanism give the whole log as t (a "
-                             "mapping of columns by state name and input name), without x, "
-                             "theta, u, x_dot, theta_dot")
-        return _validate_mechanism(params, t, settings)
-    if not isinstance(params, PlantParams):
-        raise TypeError(f"params must be a PlantParams or a Mechanism, got "
-                        f"{type(params).__name__}")
-    if x is None or theta is None or u is None:
-        raise TypeError("validate() needs the log's t, x, theta and u (or, for a mechanism, "
-                        "the log as t)")
+def _validate(params, t, x, theta, u, *, settings, x_dot, theta_dot) -> Validation:
+    """:func:`~analysis.identification.grey_box.validate` on a cart-pole's log (module
+    notes): ``params`` held, each segment's initial state fitted by the two passes."""
     settings = _check_settings(settings)
     runs = _read_runs(t, x, theta, u, x_dot, theta_dot, settings)
     if settings.actuator is not None and settings.actuator != params.actuator:
@@ -1428,7 +1089,7 @@ def validate(params, t, x=None, theta=None, u=None, *, settings=None, x_dot=None
                     uprev=_uprev(runs, starts, drive))
     z0 = X0.ravel()
     free = np.full(z0.size, np.inf)
-    res, nfev = _two_passes(prob, z0, (-free, free), runs.x, runs.theta,
+    res, nfev = _two_passes(prob, z0, (-free, free), (runs.x, runs.theta),
                             settings.max_iter)
     s = prob.simulate(res.z)
     fits = {"x": fit_percent(runs.x, s[:, 0], runs.bounds),

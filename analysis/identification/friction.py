@@ -1,7 +1,7 @@
 """Which friction model explains a log: the same fit under each model, compared by an
 information criterion.
 
-:func:`compare_friction` runs :func:`~analysis.identification.fit.identify` once per
+:func:`compare_friction` runs :func:`~analysis.identification.grey_box.identify` once per
 candidate: each friction model of the plant (:data:`plant.params.FRICTION_MODELS`: none, the
 paper's dead zone, Coulomb, Coulomb with a breakaway force, Stribeck; each with viscous
 ``b``) and, for the three velocity-dependent dry-friction models, its asymmetric variant
@@ -155,7 +155,7 @@ def compare_friction(t, x, theta, u, *, known=None, settings=None, models=CANDID
     Parameters
     ----------
     t, x, theta, u : array_like (N,), or lists of them (one per run)
-        The log, as :func:`~analysis.identification.fit.identify` takes it.
+        The log, as :func:`~analysis.identification.grey_box.identify` takes it.
     known : PlantParams, mapping or None
         The values of what is not fitted and the start of what is (as for ``identify``);
         its ``stiction_ratio``, ``stribeck_velocity`` and ``mu_asymmetry`` start the

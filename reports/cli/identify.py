@@ -133,7 +133,8 @@ def _main(args) -> int:
 
     from analysis.common.tables import format_table
     from analysis.identification.fit import (IdentifiabilityWarning, IdentificationSettings,
-                                             ModelFitWarning, identify, validate)
+                                             ModelFitWarning)
+    from analysis.identification.grey_box import identify, validate
     from analysis.identification.logfile import LogConventionWarning
     from plant import PlantParams
 
