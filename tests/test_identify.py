@@ -81,6 +81,7 @@ def rig_fit(rig_log):
     return identify(t, x, th, u)
 
 
+@pytest.mark.slow
 def test_the_experiment_stays_on_a_1p5_m_track_and_passes_the_dead_zone(rig_log):
     t, x, th, u, S = rig_log
     assert t[-1] == pytest.approx(20.0)
@@ -89,6 +90,7 @@ def test_the_experiment_stays_on_a_1p5_m_track_and_passes_the_dead_zone(rig_log)
     assert np.mean(np.abs(u) > RIG.mu * (RIG.M + RIG.m) * RIG.g) > 0.3
 
 
+@pytest.mark.slow
 def test_identify_recovers_every_parameter_of_the_rig(rig_fit):
     r = rig_fit
     assert isinstance(r, Identification)
@@ -112,6 +114,7 @@ def test_identify_recovers_every_parameter_of_the_rig(rig_fit):
     assert r.params.M == r.estimates["M"]
 
 
+@pytest.mark.slow
 def test_residuals_are_the_encoders_quantisation_noise(rig_fit):
     """With the right model only the quantisation is left: uniform on one count, RMS
     q / sqrt(12)."""
@@ -125,6 +128,7 @@ def test_residuals_are_the_encoders_quantisation_noise(rig_fit):
     assert r.segment_starts[0] == 0 and r.segment_starts[-1] == n
 
 
+@pytest.mark.slow
 def test_identification_is_frozen(rig_fit):
     with pytest.raises(dataclasses.FrozenInstanceError):
         rig_fit.params = PAPER
@@ -134,6 +138,7 @@ def test_identification_is_frozen(rig_fit):
         rig_fit.fitted[0, 0] = 1.0
 
 
+@pytest.mark.slow
 def test_no_force_beyond_the_dead_zone_warns_that_mu_is_not_identified():
     """A hanging rod swinging freely under forces inside the dead zone: the cart never moves,
     so mu, M and m cannot be told apart; l still comes from the rod's period."""
@@ -219,6 +224,7 @@ def test_log_csv_round_trip_and_missing_column(tmp_path):
         read_log(tmp_path / "bad2.csv")
 
 
+@pytest.mark.slow
 def test_the_simulated_rig_keeps_its_cart_on_a_1p5_m_track():
     log = excitation_log(RIG, t_final=20.0, design=PAPER)
     assert log["completed"] and log["max_abs_x"] <= 0.75
@@ -228,6 +234,7 @@ def test_the_simulated_rig_keeps_its_cart_on_a_1p5_m_track():
     assert np.mean(np.abs(log["u"]) > RIG.coulomb_force) > 0.3
 
 
+@pytest.mark.slow
 def test_warnings_are_not_raised_for_a_well_excited_rig(rig_log):
     t, x, th, u, _ = rig_log
     with warnings.catch_warnings():
@@ -240,6 +247,7 @@ def test_warnings_are_not_raised_for_a_well_excited_rig(rig_log):
     assert abs(r.estimates["mu"] / RIG.mu - 1) < 0.10
 
 
+@pytest.mark.slow
 def test_without_quantisation_the_fit_is_exact():
     """The model is the reference physics itself: with exact measurements the parameters come
     back to rounding (the 0.1-0.2 % errors above are the encoders' quantisation)."""
@@ -251,6 +259,7 @@ def test_without_quantisation_the_fit_is_exact():
     assert r.residual_rms["theta"] < 1e-9 and r.residual_rms["x"] < 1e-9
 
 
+@pytest.mark.slow
 def test_a_rig_ten_times_smaller_than_the_start_is_found():
     """Started from PAPER (5 kg + 5 kg, dead zone 29 N) on a 0.6 kg cart whose forces stay
     below 3 N: the dead zone's start is lowered under the logged forces and the fit finds
@@ -265,6 +274,7 @@ def test_a_rig_ten_times_smaller_than_the_start_is_found():
     assert abs(r.estimates["mu"] / small.mu - 1) < 0.10, r.estimates
 
 
+@pytest.mark.slow
 def test_a_wrong_friction_model_is_a_poor_fit_warning(rig_log):
     """The rig's dead zone fitted as no friction at all: the residuals stay far above the
     encoders' noise, and identify says so."""
@@ -288,6 +298,7 @@ def test_noise_rms_of_white_noise_and_of_an_encoder():
     assert noise_rms(smooth) < 1e-6
 
 
+@pytest.mark.slow
 def test_identification_figure_draws_the_log_and_the_fit(rig_log):
     from reports.figures.identification import identification_figure
 
@@ -334,6 +345,7 @@ def _nrmse_fit(y, y_hat):
     return 100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - np.mean(y)))
 
 
+@pytest.mark.slow
 def test_the_true_model_validates_to_the_encoders_noise(held_out):
     """The rig's own parameters on a held-out log: only the quantisation is left, so the
     residual is one count / sqrt(12) and the fit is ``100 (1 - (q / sqrt 12) / std(y))``."""
@@ -353,6 +365,7 @@ def test_the_true_model_validates_to_the_encoders_noise(held_out):
     assert v.params is RIG and v.predicted.shape == (len(t), 4) and v.success
 
 
+@pytest.mark.slow
 def test_a_wrong_mass_validates_clearly_worse(held_out):
     t, x, th, u, _ = held_out
     good = validate(RIG, t, x, th, u)
@@ -365,6 +378,7 @@ def test_a_wrong_mass_validates_clearly_worse(held_out):
     assert bad.fit_percent["theta"] < good.fit_percent["theta"] - 5.0
 
 
+@pytest.mark.slow
 def test_an_identified_model_validates_on_another_run(rig_fit, held_out):
     t, x, th, u, _ = held_out
     v = validate(rig_fit.params, t, x, th, u)
@@ -372,6 +386,7 @@ def test_an_identified_model_validates_on_another_run(rig_fit, held_out):
     assert v.fit_percent["x"] > 99.5
 
 
+@pytest.mark.slow
 def test_validate_refuses_bad_input_before_any_work(held_out):
     t, x, th, u, _ = held_out
     with pytest.raises(TypeError, match="params must be a PlantParams"):
@@ -399,6 +414,7 @@ def _rel_error(r):
     return math.sqrt(np.mean([(r.estimates[n] / getattr(RIG, n) - 1) ** 2 for n in r.fit]))
 
 
+@pytest.mark.slow
 def test_two_runs_identify_the_rig_better_than_either():
     """Two 3 s runs of one rig with different excitations (the multisine's phases): fitted
     together (shared parameters, each run its own initial states) every standard error is
@@ -443,6 +459,7 @@ def swing_log():
                        s0=(0.0, 0.0, math.pi - 0.4, 0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,logged,convention", [
     ("the toolkit's", lambda th: th, (0.0, 1)),
     ("growing the other way", lambda th: -th, (0.0, -1)),
@@ -467,6 +484,7 @@ def test_a_log_that_shows_no_rod_dynamics_has_no_convention():
     assert angle_convention(*_good()[:3]) is None
 
 
+@pytest.mark.slow
 def test_check_log_says_which_convention_and_identify_reads_it(swing_log):
     from analysis.identification.logfile import LogConventionWarning, check_log
 
@@ -488,6 +506,7 @@ def test_check_log_says_which_convention_and_identify_reads_it(swing_log):
     assert abs(read.estimates["l"] / RIG.l - 1) < 0.03
 
 
+@pytest.mark.slow
 def test_a_rod_balancing_at_2_pi_is_named_not_taken_for_degrees(rig_log, swing_log):
     from analysis.identification.logfile import check_log
 
@@ -555,6 +574,7 @@ def _actuator_experiment(params, t_final=6.0, dt=1e-3, amplitude=3.0, seed=3):
     return np.array(T), np.array(X), np.array(TH), np.array(C)
 
 
+@pytest.mark.slow
 def test_a_voltage_log_identifies_the_motor_s_k_v_and_k_e():
     """The cart weighed (M known), b known; m, l, k_v and k_e fitted from a start 25-35 %
     off: the motor's k_v and k_e come back within 0.5 %, m and l within 2 % (the encoders'
@@ -571,6 +591,7 @@ def test_a_voltage_log_identifies_the_motor_s_k_v_and_k_e():
     assert r.residual_rms["x"] < 1.5 * r.noise_rms["x"]
 
 
+@pytest.mark.slow
 def test_a_normalised_command_identifies_the_gain_through_its_saturation():
     """A command that often exceeds full scale (saturated to +-1): the gain comes back."""
     rig = dataclasses.replace(MOTOR_RIG, actuator="command", k_v=25.0, k_e=0.0)
@@ -604,6 +625,7 @@ def test_actuator_parameters_a_log_cannot_identify_are_refused():
 
 
 # -- which friction model explains the log --------------------------------------------------
+@pytest.mark.slow
 def test_compare_friction_names_the_rig_s_dead_zone():
     """The rig has the paper's dead zone: under it the residuals reach the encoders' noise
     (score near 1), under Coulomb or no friction they stay orders of magnitude above."""
@@ -623,6 +645,7 @@ def test_compare_friction_names_the_rig_s_dead_zone():
     assert c.table()[0][0] == "paper" and c.table()[0][4]
 
 
+@pytest.mark.slow
 def test_a_tie_goes_to_the_model_with_fewer_parameters():
     """A rig without dry friction: the dead zone fits with mu near 0, as well as no friction
     at all, so the information criterion's penalty for mu names the simpler model."""
@@ -642,6 +665,7 @@ def test_a_tie_goes_to_the_model_with_fewer_parameters():
     assert c.bic["paper"] - c.bic["none"] > 0.5 * math.log(2 * len(t))
 
 
+@pytest.mark.slow
 def test_the_log_is_unexplained_only_when_no_model_explains_it():
     """The angle logged the other way (and not read so): no friction model explains it, and
     that is said once, naming every model's score."""
@@ -660,6 +684,7 @@ def test_the_log_is_unexplained_only_when_no_model_explains_it():
         compare_friction(t, x, th, u, models=("sticky",))
 
 
+@pytest.mark.slow
 def test_validation_figure_draws_the_held_out_log_and_the_prediction(held_out):
     from reports.figures.identification import validation_figure
 
@@ -685,3 +710,541 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
     t = np.arange(0.0, 2.0, 0.01)
     with pytest.raises(ValueError, match=r"fit: cannot fit 'q' on the cart-pole"):
         identify(t, 0 * t, 0 * t, 0 * t, settings=IdentificationSettings(fit=("q",)))
+
+
+# -- short logs: the method pinned by hand values (the mutation run's selection) ------------
+# These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
+# the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
+# model is the log's physics itself and every expected value below is the rig's own or a
+# hand calculation written in the test.
+def _hanging_log(params=RIG, n=241, dt=5e-3, amplitude=45.0, seed=3,
+                 s0=(0.0, 0.0, math.pi - 0.3, 0.0), drive=None):
+    """``(t, x, theta, u, states)``: ``n`` samples at ``dt`` of the rod hanging and swinging
+    under a multisine force of RMS ``amplitude`` (N) held over each step; ``drive(s, u)``,
+    if given, maps the logged ``u`` and the state to the force (an actuator)."""
+    rng = np.random.default_rng(seed)
+    phases = rng.uniform(0, 2 * np.pi, len(TONES_HZ))
+    t = np.arange(n) * dt
+    u = amplitude / math.sqrt(len(TONES_HZ) / 2) * np.sin(
+        2 * np.pi * TONES_HZ * t[:, None] + phases).sum(axis=1)
+    S = np.empty((n, 4))
+    S[0] = s0
+    for k in range(n - 1):
+        if drive is None:
+            S[k + 1] = _rk4(params, S[k], u[k], dt)
+        else:
+            def f(s, c=u[k]):
+                return ref_deriv(params, s, drive(s, c))
+            k1 = f(S[k])
+            k2 = f(S[k] + 0.5 * dt * k1)
+            k3 = f(S[k] + 0.5 * dt * k2)
+            k4 = f(S[k] + dt * k3)
+            S[k + 1] = S[k] + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return t, S[:, 0].copy(), S[:, 2].copy(), u, S
+
+
+@pytest.fixture(scope="module")
+def short_log():
+    return _hanging_log()
+
+
+def test_a_short_exact_log_gives_the_rig_back_to_rounding(short_log):
+    """From PAPER (every parameter 20-100 % off, b = 0) the five parameters come back to
+    1e-10 and the residuals to rounding; 241 samples of 5 ms cut into 0.5 s segments start
+    at 0 and 100 (the 41-sample tail, under half a segment, joins the second)."""
+    t, x, th, u, S = short_log
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = identify(t, x, th, u)
+    for n in ("M", "m", "l", "mu", "b"):
+        assert r.estimates[n] == pytest.approx(getattr(RIG, n), rel=1e-10), n
+    assert r.residual_rms["x"] < 1e-12 and r.residual_rms["theta"] < 1e-12
+    assert r.success and "(converged)" in r.message
+    assert list(r.segment_starts) == [0, 100, 241] and list(r.run_starts) == [0, 241]
+    assert r.params == dataclasses.replace(PAPER, **r.estimates, name="identified")
+    assert np.array_equal(r.measured, np.column_stack([x, th]))
+    assert np.array_equal(r.u, u) and np.array_equal(r.t, t)
+    assert np.allclose(r.fitted, S, rtol=0, atol=1e-9)       # every state, velocities too
+    # the parameters are pinned far below their standard errors' 25 % warning
+    assert all(0 < r.stderr[n] < 1e-6 * getattr(RIG, n) for n in r.fit)
+
+
+def test_the_segments_start_every_segment_length_and_a_short_tail_joins_the_last():
+    from analysis.identification.fit import MIN_SEGMENT_ROWS, _segment_starts
+
+    assert MIN_SEGMENT_ROWS == 10
+    assert list(_segment_starts(1001, 1e-3, 0.3)) == [0, 300, 600]     # tail 101 < 150
+    assert list(_segment_starts(1049, 1e-3, 0.3)) == [0, 300, 600]     # tail 149 < 150
+    assert list(_segment_starts(1050, 1e-3, 0.3)) == [0, 300, 600, 900]   # 150: its own
+    assert list(_segment_starts(1001, 1e-3, 0.35)) == [0, 350, 700]    # 301 >= 175
+    assert list(_segment_starts(1001, 1e-3, 0.3496)) == [0, 350, 700]  # 349.6 rounds up
+    assert list(_segment_starts(120, 1e-3, 0.3)) == [0]            # shorter than a segment
+    assert list(_segment_starts(35, 1e-3, 0.001)) == [0, 10, 20, 30]   # at least 10; 5: own
+    assert list(_segment_starts(34, 1e-3, 0.001)) == [0, 10, 20]   # 4 < 5: joins
+
+
+def test_first_guesses_are_the_measurements_and_least_squares_slopes():
+    """Each coordinate as measured at the segment's start; its velocity the slope of a line
+    fitted over 10 ms each side (10 samples at 1 kHz, 2 at most coarse rates), or the
+    measured velocity when given. On a cubic ``y = (k h)^3`` about sample ``k = 0`` the
+    fitted slope is ``h^2 sum k^4 / sum k^2`` over the window, 0 is ``-w..w``."""
+    from analysis.identification.fit import _first_states
+
+    h = 1e-3
+    t = np.arange(100) * h
+    line = 3.0 * t + 1.0
+    k = np.arange(100) - 50
+    cubic = (k * h) ** 3
+    given = np.linspace(-1.0, 1.0, 100)
+    X0 = _first_states(t, (line, cubic), (None, None), np.array([0, 50, 99]))
+    assert X0.shape == (3, 4)
+    assert np.array_equal(X0[:, 0], line[[0, 50, 99]])
+    assert np.allclose(X0[:, 1], 3.0, rtol=1e-9)                  # edges too: a line
+    w = np.arange(-10, 11)
+    assert X0[1, 3] == pytest.approx(h ** 2 * np.sum(w ** 4.0) / np.sum(w ** 2.0), rel=1e-9)
+    # at the first sample the window is the 11 samples 0..10 (k = -50..-40) alone
+    kk = np.arange(-50, -39) * h
+    tt = kk - kk.mean()
+    assert X0[0, 3] == pytest.approx(np.dot(tt, kk ** 3) / np.dot(tt, tt), rel=1e-9)
+    X1 = _first_states(t, (line, cubic), (given, None), np.array([7]))
+    assert X1[0, 1] == given[7] and X1[0, 0] == line[7]
+    # at 10 ms a sample the window is 2 samples each side (10 ms would be 1)
+    t10 = np.arange(100) * 1e-2
+    X2 = _first_states(t10, ((k * 1e-2) ** 3,), (None,), np.array([50]))
+    w2 = np.arange(-2, 3)
+    assert X2[0, 1] == pytest.approx(1e-4 * np.sum(w2 ** 4.0) / np.sum(w2 ** 2.0), rel=1e-9)
+
+
+def test_the_drive_before_each_segment_is_the_previous_sample_inside_a_run():
+    from analysis.identification.fit import _Runs, _uprev
+
+    t = np.arange(200) * 1e-3
+    runs = _Runs(t=t, x=t, theta=t, u=t, x_dot=[None, None], theta_dot=[None, None],
+                 bounds=np.array([0, 100, 200]))
+    starts = np.array([0, 50, 100, 150, 200])
+    u = np.arange(200.0) + 1.0
+    # a run's start has no sample before it in the run: its own drive
+    assert list(_uprev(runs, starts, u)) == [1.0, 50.0, 101.0, 150.0]
+    assert runs.n == 200 and [list(p) for p in runs.pieces(np.arange(4 * 50))[:1]][0][-1] == 99
+
+
+def test_noise_rms_by_hand():
+    """``std(second difference) / sqrt(6)``, and one quantum over sqrt(12) as a floor only
+    for a staircase of at least 10 steps each a whole number of the smallest."""
+    spike = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])     # d2 = 0 1 -2 1 0: 6/5
+    assert noise_rms(spike) == pytest.approx(math.sqrt(6.0 / 5.0 / 6.0), rel=1e-12)
+    assert noise_rms([1.0, 2.0]) == 0.0                      # no second difference
+    q = 1e-3
+    nine = q * (np.arange(50) // 5)          # 9 steps of q: 18 of 48 d2 are +-q, no floor
+    assert noise_rms(nine) == pytest.approx(q * math.sqrt(18 / 48 / 6), rel=1e-12)
+    ten = q * (np.arange(55) // 5)           # 10 steps: sqrt(20/53/6) q < q / sqrt(12)
+    assert noise_rms(ten) == pytest.approx(q / math.sqrt(12.0), rel=1e-12)
+    # steps of 1 and 1.5 quanta are no staircase of one quantum: no floor
+    gap = np.zeros(9)
+    odd = np.cumsum(np.r_[0.0, np.tile(np.r_[q, gap, 1.5 * q, gap], 6)])     # 12 steps
+    d2 = np.diff(odd, 2)
+    assert noise_rms(odd) == pytest.approx(math.sqrt(np.mean(d2 ** 2) / 6), rel=1e-12)
+    assert noise_rms(odd) < q / math.sqrt(12.0)
+    # steps of 1.0005 quanta are whole to 1e-3: a staircase
+    near = np.cumsum(np.r_[0.0, np.tile(np.r_[q, gap, 1.0005 * q, gap], 6)])
+    assert noise_rms(near) == pytest.approx(q / math.sqrt(12.0), rel=1e-12)
+    # jitter a 1e-13 of the signal's size is no step: the staircase keeps its quantum
+    jitter = ten + 1e-16 * (np.arange(55) % 2)
+    assert noise_rms(jitter) == pytest.approx(q / math.sqrt(12.0), rel=1e-9)
+
+
+def test_fit_percent_refuses_and_meets_a_constant_signal():
+    from analysis.identification.fit import fit_percent
+
+    y = np.full(4, 2.0)
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, y + 1e-9) == -math.inf
+    with pytest.raises(ValueError, match=r"^y and y_hat must be 1-D of one length, got \(4,\) "
+                                         r"and \(3,\)$"):
+        fit_percent(y, y[:3])
+    with pytest.raises(ValueError, match=r"got \(2, 2\) and \(2, 2\)$"):
+        fit_percent(np.eye(2), np.eye(2))
+    ramp = np.arange(4.0)                  # |ramp - 1.5| = sqrt(5), error 0.5 everywhere: 1
+    assert fit_percent(ramp, ramp + 0.5) == pytest.approx(100 * (1 - 1 / math.sqrt(5)))
+
+
+def test_the_settings_keep_their_defaults_and_refuse_by_their_words():
+    from analysis.identification.fit import FITTABLE, MAX_ITER, MAX_SEGMENT
+
+    s = Settings()
+    assert (s.fit, s.friction, s.initial, s.segment, s.integrator, s.max_iter,
+            s.theta_offset, s.theta_sign, s.actuator) == (
+        ("M", "m", "l", "mu", "b"), None, None, 0.5, "rk4", 100, 0.0, 1, None)
+    assert FITTABLE == ("M", "m", "l", "J", "b", "mu", "k_v", "k_e", "stiction_ratio",
+                        "stribeck_velocity", "mu_asymmetry")
+    assert MAX_SEGMENT == 1000.0 and MAX_ITER == 10_000
+    s = Settings(fit=["l", "mu"], initial={"l": 1}, segment=2, max_iter=7, theta_sign=-1,
+                 theta_offset=1, actuator="voltage")
+    assert s.fit == ("l", "mu") and dict(s.initial) == {"l": 1.0}
+    assert type(s.initial["l"]) is float and type(s.segment) is float and s.segment == 2.0
+    assert s.max_iter == 7 and s.theta_sign == -1 and type(s.theta_offset) is float
+    with pytest.raises(TypeError):
+        s.initial["l"] = 2.0                                       # read-only
+    assert Settings(fit=("Mp", "Lp")).fit == ("Mp", "Lp")         # a mechanism's names
+    assert Settings(segment=MAX_SEGMENT).segment == MAX_SEGMENT
+    assert Settings(max_iter=MAX_ITER).max_iter == MAX_ITER
+    assert Settings(theta_offset=2 * math.pi).theta_offset == 2 * math.pi
+    assert Settings(theta_offset=-2 * math.pi).theta_offset == -2 * math.pi
+    names = ", ".join(FITTABLE)
+    cases = [
+        (dict(fit="M"), TypeError, f"fit must be a sequence of names from {FITTABLE}, got 'M'"),
+        (dict(fit=3), TypeError, f"fit must be a sequence of names from {FITTABLE}, got 3"),
+        (dict(fit=("M", "g")), ValueError,
+         f"fit: cannot fit 'g'; choose from {names} (or, for a mechanism, names of its "
+         "parameters)"),
+        (dict(fit=("M", 3)), ValueError, "fit: cannot fit 3; choose from"),
+        (dict(fit=("a b",)), ValueError, "fit: cannot fit 'a b'; choose from"),
+        (dict(fit=("M", "M")), ValueError,
+         "fit must name each parameter once (at least one), got ('M', 'M')"),
+        (dict(fit=()), ValueError, "fit must name each parameter once (at least one), got ()"),
+        (dict(friction="sticky"), ValueError,
+         "friction must be one of 'none', 'paper', 'coulomb', 'stiction', 'stribeck' or None; "
+         "got 'sticky'"),
+        (dict(friction=3), ValueError, "friction must be one of"),
+        (dict(initial=[("M", 1.0)]), TypeError,
+         "initial must be a mapping of names to values, got list"),
+        (dict(initial={"g": 1.0}), ValueError,
+         "initial: 'g' is not a fitted parameter (('M', 'm', 'l', 'mu', 'b'))"),
+        (dict(initial={"M": float("nan")}), ValueError, "initial['M'] must be finite"),
+        (dict(segment=0.0), ValueError, "segment must be > 0.0, got 0.0"),
+        (dict(segment=MAX_SEGMENT * 1.01), ValueError, "segment must be <= 1000.0"),
+        (dict(integrator="leapfrog"), ValueError, "integrator must be one of"),
+        (dict(max_iter=0), ValueError, "max_iter must be an integer in 1..10000, got 0"),
+        (dict(max_iter=MAX_ITER + 1), ValueError, "max_iter must be an integer in 1..10000"),
+        (dict(theta_offset=7.0), ValueError, "theta_offset must be <= 6.28"),
+        (dict(theta_offset=-7.0), ValueError, "theta_offset must be >= -6.28"),
+        (dict(theta_sign=2), ValueError, "theta_sign must be 1 or -1, got 2"),
+        (dict(theta_sign=True), ValueError, "theta_sign must be 1 or -1, got True"),
+        (dict(theta_sign=np.bool_(True)), ValueError, "theta_sign must be 1 or -1, got "),
+        (dict(actuator="pwm"), ValueError, "actuator must be one of"),
+    ]
+    for kwargs, kind, words in cases:
+        with pytest.raises(kind) as info:
+            Settings(**kwargs)
+        assert str(info.value).startswith(words), (kwargs, str(info.value))
+    with pytest.raises(TypeError, match="^settings must be an IdentificationSettings or None, "
+                                        "got dict$"):
+        identify(*_good(), settings={"fit": ("l",)})
+
+
+def test_known_is_paper_a_plant_or_a_mapping_over_paper():
+    from analysis.identification.fit import _plant_base
+
+    assert _plant_base(None, None) is PAPER
+    assert _plant_base(RIG, None) is RIG
+    assert _plant_base({"M": 2.0}, None) == dataclasses.replace(PAPER, M=2.0)
+    assert _plant_base(RIG, "coulomb") == dataclasses.replace(RIG, friction="coulomb")
+    fields = ", ".join(sorted(PlantParams.__dataclass_fields__))
+    with pytest.raises(ValueError) as info:
+        _plant_base({"M": 1.0, "mass": 1.0, "zeta": 0.0}, None)
+    assert str(info.value) == f"known: unknown parameter 'mass'; the fields are {fields}"
+    with pytest.raises(TypeError, match="^known must be a PlantParams, a mapping or None, got "
+                                        "list$"):
+        _plant_base([1.0], None)
+    with pytest.raises(ValueError, match="^friction must be one of 'none', 'paper', "
+                                         "'coulomb', 'stiction', 'stribeck' or None; got 3$"):
+        _plant_base(None, 3)
+
+
+def test_the_actuator_as_logged_drives_the_model():
+    from analysis.identification.fit import _drive, _with_actuator
+
+    c = np.array([-3.0, -1.0, 0.5, 1.0, 2.0])
+    assert list(_drive(c, "command")) == [-1.0, -1.0, 0.5, 1.0, 1.0]
+    assert _drive(c, "voltage") is c and _drive(c, "force") is c
+    motor = MOTOR_RIG
+    assert _with_actuator(motor, None) is motor and _with_actuator(motor, "voltage") is motor
+    assert _with_actuator(motor, "force") == dataclasses.replace(motor, actuator="force",
+                                                                  k_v=1.0, k_e=0.0)
+    assert _with_actuator(RIG, "command") == dataclasses.replace(RIG, actuator="command")
+
+
+def test_actuator_fits_a_log_cannot_identify_are_refused_by_their_words():
+    t, x, th, u = _good()
+    cases = [
+        (dict(settings=Settings(fit=("m", "k_v", "k_e"))),
+         "fit: k_v, k_e only with a voltage or command log (the actuator is 'force': the "
+         "log's u is the force); set actuator"),
+        (dict(settings=Settings(fit=("m", "k_e"))), "fit: k_e only with a voltage"),
+        (dict(known=MOTOR_RIG, settings=Settings(fit=("M", "m", "k_v"))),
+         "fit: M, m and k_v together are not identifiable (scaling the masses, the friction "
+         "and the actuator's gain alike leaves the motion unchanged); weigh the cart (M "
+         "through known) or give k_v"),
+        (dict(known=MOTOR_RIG, settings=Settings(fit=("b", "k_e"))),
+         "fit: b and k_e together are not identifiable (the back-EMF damps the cart as "
+         "viscous friction does: the log sees b + k_e); give one through known"),
+        (dict(settings=Settings(fit=("J", "m", "l"))),
+         "fit: J, m and l together are not identifiable (the rod's equation sees only l + "
+         "J/(m l)); fix one of them through known"),
+        (dict(settings=Settings(fit=("mu",), friction="none")),
+         "fit: nothing left to fit (mu alone with friction 'none')"),
+        (dict(settings=Settings(fit=("l", "stiction_ratio"), friction="coulomb")),
+         "fit: stiction_ratio is read only by the friction models 'stiction', 'stribeck', "
+         "not by 'coulomb'"),
+        (dict(settings=Settings(fit=("Mp",))),
+         "fit: cannot fit 'Mp' on the cart-pole; choose from M, m, l, J, b, mu, k_v, k_e, "
+         "stiction_ratio, stribeck_velocity, mu_asymmetry (a mechanism's parameters need "
+         "known=mechanism)"),
+    ]
+    for kwargs, words in cases:
+        with pytest.raises(ValueError) as info:
+            identify(t, x, th, u, **kwargs)
+        assert str(info.value).startswith(words), (kwargs, str(info.value))
+    # each of the pair alone is fitted (refused by nothing): M and m with a given k_v
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert identify(t, x, th, u, known=MOTOR_RIG,
+                        settings=Settings(fit=("m", "k_v"), max_iter=1)).fit == ("m", "k_v")
+
+
+def test_the_noise_of_several_runs_is_pooled_by_their_lengths():
+    from analysis.identification.fit import _noise, _Runs
+
+    rng = np.random.default_rng(4)
+    a, b = 0.01 * rng.standard_normal(300), 0.03 * rng.standard_normal(100)
+    ta = np.arange(400) * 1e-3
+    runs = _Runs(t=ta, x=np.r_[a, b], theta=np.r_[b[:50], a, b[50:]], u=ta,
+                 x_dot=[None, None], theta_dot=[None, None], bounds=np.array([0, 300, 400]))
+    ra, rb = noise_rms(a), noise_rms(b)
+    assert _noise(runs)["x"] == pytest.approx(math.sqrt((300 * ra ** 2 + 100 * rb ** 2) / 400),
+                                              rel=1e-12)
+    ta_, tb_ = noise_rms(np.r_[b[:50], a[:250]]), noise_rms(np.r_[a[250:], b[50:]])
+    assert _noise(runs)["theta"] == pytest.approx(
+        math.sqrt((300 * ta_ ** 2 + 100 * tb_ ** 2) / 400), rel=1e-12)
+
+
+def test_a_fit_that_runs_out_of_iterations_says_so(short_log):
+    t, x, th, u, _ = short_log
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(t, x, th, u, settings=Settings(max_iter=1))
+    assert not r.success and r.message == "stopped after 1 iterations"
+    assert r.estimates["M"] != PAPER.M                    # one step was taken in each pass
+
+
+def test_the_standard_error_is_the_least_squares_covariance_written_out():
+    """One segment over the whole log (single shooting) and ``l`` fitted alone: ``z`` is
+    ``l`` and the initial state, and the standard error of ``l`` is ``sqrt(s^2 [(J^T
+    J)^-1]_ll)`` with ``s^2 = |r|^2 / (2 N - 5)``, the residuals weighed per channel by the
+    inverse of their RMS. J is built here by central differences of the reference physics,
+    r from the noisy log."""
+    from scipy.optimize import least_squares
+
+    t, x0, th0, u, _ = _hanging_log(n=201, dt=1e-2, amplitude=40.0, seed=5)
+    rng = np.random.default_rng(8)
+    x = x0 + 1e-4 * rng.standard_normal(x0.size)
+    th = th0 + 1e-3 * rng.standard_normal(th0.size)
+    r = identify(t, x, th, u, known=dataclasses.replace(RIG, l=0.9),
+                 settings=Settings(fit=("l",), segment=10.0))
+    assert list(r.segment_starts) == [0, 201]
+
+    def simulate(z):
+        p = dataclasses.replace(RIG, l=z[0])
+        s = np.empty((len(t), 4))
+        s[0] = z[1:]
+        for k in range(len(t) - 1):
+            s[k + 1] = _rk4(p, s[k], u[k], 1e-2)
+        return s
+
+    def residuals(z, w):
+        s = simulate(z)
+        return np.concatenate([(s[:, 0] - x) * w[0], (s[:, 2] - th) * w[1]])
+
+    # the two passes by SciPy: weighed by the motion, then by the first pass's RMS
+    w1 = 1.0 / np.array([np.std(x), np.std(th)])
+    first = least_squares(residuals, np.r_[0.9, x[0], 0.0, th[0], 0.0], args=(w1,),
+                          xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    s1 = simulate(first.x)
+    w = 1.0 / np.sqrt([np.mean((s1[:, 0] - x) ** 2), np.mean((s1[:, 2] - th) ** 2)])
+    second = least_squares(residuals, first.x, args=(w,), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    assert r.estimates["l"] == pytest.approx(second.x[0], rel=1e-7)
+    assert r.estimates["l"] == pytest.approx(RIG.l, rel=5e-3)
+    z = second.x
+    res = residuals(z, w)
+    J = np.empty((res.size, 5))
+    for j in range(5):
+        h = 1e-6 * max(abs(z[j]), 1.0)
+        zp, zm = z.copy(), z.copy()
+        zp[j] += h
+        zm[j] -= h
+        J[:, j] = (residuals(zp, w) - residuals(zm, w)) / (2 * h)
+    s2 = float(res @ res) / (2 * len(t) - 5)
+    expected = math.sqrt(s2 * np.linalg.inv(J.T @ J)[0, 0])
+    assert r.stderr["l"] == pytest.approx(expected, rel=1e-5)
+    lo, hi = r.interval("l")
+    assert (lo, hi) == pytest.approx((r.estimates["l"] - 1.959963984540054 * r.stderr["l"],
+                                      r.estimates["l"] + 1.959963984540054 * r.stderr["l"]),
+                                     rel=1e-12)
+    lo90 = r.interval("l", 0.9)[0]
+    assert lo90 == pytest.approx(r.estimates["l"] - 1.6448536269514722 * r.stderr["l"],
+                                 rel=1e-12)
+    assert r.intervals == {"l": (lo, hi)}
+    assert r.table() == [("l", r.estimates["l"], r.stderr["l"], lo, hi)]
+    with pytest.raises(ValueError, match=r"^name must be one of the fitted l; got 'M'$"):
+        r.interval("M")
+    for level in (0.0, 1.0, 1, "0.9"):
+        with pytest.raises(ValueError, match=r"^level must be a float in \(0, 1\), got "):
+            r.interval("l", level)
+
+
+def test_too_few_samples_beyond_the_dead_zone_are_named_with_their_fraction():
+    """Fitting a mass with fewer than 2 % of the samples beyond the dead zone says so, with
+    their fraction; at 2 % it does not."""
+    c = RIG.coulomb_force
+    t, x, th, u, S = _hanging_log(amplitude=0.3 * c)
+    assert np.max(np.abs(u)) < c
+    # four samples of 60 N among 241 (1.7 %): too few to identify the masses
+    spikes = u.copy()
+    spikes[[20, 80, 140, 200]] = 60.0
+    t2, x2, th2, u2, _ = _spiked_log(spikes)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        identify(t2, x2, th2, u2, known=dataclasses.replace(RIG, M=6.0),
+                 settings=Settings(fit=("M", "l")))
+    dead = [str(w.message) for w in caught if "dead zone" in str(w.message)]
+    assert dead == [f"M: only 1.7 % of the samples have |u| above the dead zone mu (M+m) g = "
+                    f"{RIG.coulomb_force:.4g} N; excite the cart with larger forces"]
+    spikes[230] = -60.0                                 # five: 2.07 % >= 2 %
+    t2, x2, th2, u2, _ = _spiked_log(spikes)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        identify(t2, x2, th2, u2, known=dataclasses.replace(RIG, M=6.0),
+                 settings=Settings(fit=("M", "l")))
+    assert not [w for w in caught if "dead zone" in str(w.message)]
+
+
+def _spiked_log(u, params=RIG, dt=5e-3, s0=(0.0, 0.0, math.pi - 0.3, 0.0)):
+    """The rod hanging under the given force sequence (reference physics, exact)."""
+    S = np.empty((len(u), 4))
+    S[0] = s0
+    for k in range(len(u) - 1):
+        S[k + 1] = _rk4(params, S[k], u[k], dt)
+    return np.arange(len(u)) * dt, S[:, 0].copy(), S[:, 2].copy(), u, S
+
+
+def test_a_wrong_friction_model_on_a_short_log_is_named_in_the_warning(short_log):
+    t, x, th, u, _ = short_log
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = identify(t, x, th, u, settings=Settings(fit=("M", "l"), friction="none"),
+                     known=RIG)
+    poor = [str(w.message) for w in caught if w.category is ModelFitWarning]
+    words = (f"the model does not explain the log: residual RMS x {r.residual_rms['x']:.3g} "
+             f"(noise {r.noise_rms['x']:.3g}), theta {r.residual_rms['theta']:.3g} (noise "
+             f"{r.noise_rms['theta']:.3g}); check the friction model ('none'), the units, the "
+             "angle's convention (theta_offset, theta_sign), that u is the applied force, or "
+             "start nearer (initial=, known=)")
+    assert poor == [words]
+    assert r.params.friction == "none" and r.fit == ("M", "l")
+    assert r.noise_rms == {"x": noise_rms(x), "theta": noise_rms(th)}
+    s = r.fitted
+    assert r.residual_rms["x"] == pytest.approx(math.sqrt(np.mean((s[:, 0] - x) ** 2)),
+                                                rel=1e-12)
+    assert r.residual_rms["theta"] == pytest.approx(math.sqrt(np.mean((s[:, 2] - th) ** 2)),
+                                                    rel=1e-12)
+
+
+def test_the_true_model_validates_a_short_exact_log_to_rounding(short_log):
+    t, x, th, u, S = short_log
+    v = validate(RIG, t, x, th, u)
+    assert v.params is RIG and v.success and "(converged)" in v.message
+    assert v.residual_rms["x"] < 1e-12 and v.residual_rms["theta"] < 1e-12
+    assert np.allclose(v.predicted, S, rtol=0, atol=1e-9)
+    assert v.fit_percent["x"] == pytest.approx(100.0, abs=1e-9)
+    assert v.fit_percent["theta"] == pytest.approx(100.0, abs=1e-9)
+    assert list(v.segment_starts) == [0, 100, 241] and list(v.run_starts) == [0, 241]
+    assert np.array_equal(v.measured, np.column_stack([x, th])) and np.array_equal(v.u, u)
+    assert np.array_equal(v.t, t) and v.nfev > 0
+    assert v.noise_rms == {"x": noise_rms(x), "theta": noise_rms(th)}
+    assert v.noise_ratio == {ch: v.residual_rms[ch] / v.noise_rms[ch] for ch in ("x", "theta")}
+    wrong = validate(dataclasses.replace(RIG, l=0.7), t, x, th, u,
+                     settings=Settings(segment=0.25))
+    assert list(wrong.segment_starts) == [0, 50, 100, 150, 200, 241]     # 41 >= 25
+    assert wrong.residual_rms["theta"] > 1e-4
+    fits = {ch: 100 * (1 - np.linalg.norm(m - wrong.predicted[:, c]) / np.linalg.norm(m - m.mean()))
+            for ch, m, c in (("x", x, 0), ("theta", th, 2))}
+    assert wrong.fit_percent == pytest.approx(fits, rel=1e-12)
+    none = dataclasses.replace(v, noise_rms={"x": 0.0, "theta": 1.0})
+    assert none.noise_ratio == {"x": math.inf, "theta": v.residual_rms["theta"]}
+
+
+def test_a_voltage_and_a_command_log_drive_the_model_through_the_actuator():
+    """Noise-free logs of the motor rig (``F = k_v V - k_e x_dot``): k_v and k_e come back
+    to rounding; a command saturated at +-1 validates to rounding on its own model."""
+    motor = MOTOR_RIG
+    t, x, th, v, S = _hanging_log(motor, amplitude=2.0,
+                                  drive=lambda s, c: motor.k_v * c - motor.k_e * s[1])
+    r = identify(t, x, th, v, known=dataclasses.replace(motor, k_v=6.0, k_e=8.0),
+                 settings=Settings(fit=("k_v", "k_e")))
+    assert r.estimates["k_v"] == pytest.approx(8.0, rel=1e-9)
+    assert r.estimates["k_e"] == pytest.approx(12.0, rel=1e-9)
+    assert r.params.k_v == r.estimates["k_v"] and r.params.actuator == "voltage"
+    cmd = dataclasses.replace(motor, actuator="command", k_v=25.0, k_e=3.0)
+    t, x, th, c, S = _hanging_log(cmd, amplitude=1.5,
+                                  drive=lambda s, c: 25.0 * min(max(c, -1.0), 1.0) - 3.0 * s[1])
+    assert np.mean(np.abs(c) > 1.0) > 0.1
+    val = validate(cmd, t, x, th, c)
+    assert val.residual_rms["x"] < 1e-12 and val.residual_rms["theta"] < 1e-12
+    r = identify(t, x, th, c, known=dataclasses.replace(cmd, k_v=20.0),
+                 settings=Settings(fit=("k_v",)))
+    assert r.estimates["k_v"] == pytest.approx(25.0, rel=1e-9)
+    assert np.array_equal(r.u, np.clip(c, -1.0, 1.0))            # the drive as modelled
+    # the force the log holds, read as a voltage of gain 1 and no back-EMF
+    t, x, th, u, S = _hanging_log()
+    forced = validate(dataclasses.replace(RIG, actuator="voltage", k_v=1.0, k_e=0.0),
+                      t, x, th, u)
+    assert forced.residual_rms["x"] < 1e-12
+
+
+def test_two_short_runs_share_the_parameters_and_keep_their_own_segments():
+    a = _hanging_log(seed=3)
+    b = _hanging_log(n=301, seed=9, s0=(0.1, 0.0, math.pi + 0.2, 0.5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = identify(*[[a[i], b[i]] for i in range(4)], known=dataclasses.replace(RIG, M=6.0),
+                     settings=Settings(fit=("M", "l", "b")))
+    for n in r.fit:
+        assert r.estimates[n] == pytest.approx(getattr(RIG, n), rel=1e-9), n
+    assert list(r.run_starts) == [0, 241, 542]
+    assert list(r.segment_starts) == [0, 100, 241, 341, 441, 542]   # b: tail 101 >= 50
+    assert np.allclose(r.fitted, np.r_[a[4], b[4]], rtol=0, atol=1e-9)
+    assert np.array_equal(r.t, np.r_[a[0], b[0]])
+    v = validate(RIG, *[[a[i], b[i]] for i in range(4)],
+                 x_dot=[a[4][:, 1], None], theta_dot=[None, b[4][:, 3]])
+    assert v.residual_rms["x"] < 1e-12 and list(v.run_starts) == [0, 241, 542]
+
+
+def test_the_log_is_read_in_the_model_s_angle_convention():
+    from analysis.identification.fit import _read_runs
+
+    t, x, th, u = _good()
+    xd, thd = np.cos(t), np.sin(t)
+    s = Settings(theta_offset=math.pi, theta_sign=-1)
+    runs = _read_runs(t, x, math.pi - th, u, xd, thd, s)
+    assert np.allclose(runs.theta, th, rtol=0, atol=1e-15)
+    assert np.array_equal(runs.x, x) and np.array_equal(runs.u, u) and np.array_equal(runs.t, t)
+    assert np.array_equal(runs.x_dot[0], xd) and np.array_equal(runs.theta_dot[0], -thd)
+    assert list(runs.bounds) == [0, 400] and runs.bounds.dtype == np.int64
+    two = _read_runs([t, t[:300]], [x, x[:300]], [th, th[:300]], [u, u[:300]], None, None,
+                     Settings())
+    assert list(two.bounds) == [0, 400, 700] and two.x_dot == [None, None]
+    assert two.theta_dot == [None, None] and np.array_equal(two.theta, np.r_[th, th[:300]])
+    with pytest.raises(ValueError, match=r"^column theta_dot: has 399 rows, column t has 400$"):
+        _read_runs(t, x, th, u, None, thd[:-1], Settings())
+    with pytest.raises(ValueError, match=r"^run 2: column x_dot: has 299 rows, column t has "
+                                         r"300$"):
+        _read_runs([t, t[:300]], [x, x[:300]], [th, th[:300]], [u, u[:300]],
+                   [None, xd[:299]], None, Settings())
+    with pytest.raises(ValueError, match=r"^u: t is a list of 2 runs, so u must be a list of 2 "
+                                         r"columns too$"):
+        _read_runs([t, t], [x, x], [th, th], [u], None, None, Settings())
+    with pytest.raises(ValueError, match=r"^theta is a list of runs but t is one column; give t "
+                                         r"as a list of runs too$"):
+        _read_runs(t, x, [th, th], u, None, None, Settings())
+    with pytest.raises(ValueError, match=r"^x_dot is a list of runs but t is one column"):
+        _read_runs(t, x, th, u, [xd, xd], None, Settings())

@@ -710,7 +710,12 @@ def _read_runs(t, x, theta, u, x_dot, theta_dot, settings) -> _Runs:
         for nm, v in cols.items():
             if v is None and nm in ("x_dot", "theta_dot"):
                 continue
-            if not _is_runs(v) or len(v) != k:
+            if nm in ("x_dot", "theta_dot") and isinstance(v, (list, tuple)):
+                # a velocity may be measured in some runs only: None for the others
+                per_run = all(c is None or np.ndim(c) == 1 for c in v)
+            else:
+                per_run = _is_runs(v)
+            if not per_run or len(v) != k:
                 raise ValueError(f"{nm}: t is a list of {k} runs, so {nm} must be a list of "
                                  f"{k} columns too")
         per = [{nm: (None if v is None else v[i]) for nm, v in cols.items()} for i in range(k)]
