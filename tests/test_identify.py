@@ -1248,3 +1248,113 @@ def test_the_log_is_read_in_the_model_s_angle_convention():
         _read_runs(t, x, [th, th], u, None, None, Settings())
     with pytest.raises(ValueError, match=r"^x_dot is a list of runs but t is one column"):
         _read_runs(t, x, th, u, [xd, xd], None, Settings())
+
+
+class _LinearProblem:
+    """A least-squares problem ``r(z) = A z - b`` in the fit's block form: ``n_p``
+    physical parameters and one segment of four initial states (the columns after them)."""
+
+    jacobian_runs = 7
+
+    def __init__(self, A, b, n_p):
+        self.A, self.b, self.n_p = A, b, n_p
+
+    def residuals(self, z):
+        return self.A @ z - self.b
+
+    def jacobian(self, z):
+        return self.A[:, :self.n_p], self.A[:, self.n_p:]
+
+    def normal_equations(self, jac, r):
+        Jp, D = jac
+        return Jp.T @ Jp, (Jp.T @ D)[None], (D.T @ D)[None], Jp.T @ r, (D.T @ r)[None]
+
+
+def _marquardt_by_hand(A, b, z, lo, hi, max_iter, runs=7):
+    """Levenberg-Marquardt as the fit's notes state it, on the whole matrix: the step solves
+    ``(J^T J + lam diag(J^T J)) dz = -J^T r`` projected onto the bounds; lam starts at 1e-3,
+    is multiplied by 10 until a step lowers the cost (up to 1e12) and divided by 10 (down
+    to 1e-12) after one that does; it stops when no step lowers the cost or the cost's
+    relative reduction is below 1e-10. Counts the runs: one a trial, ``runs`` a Jacobian,
+    one for the start and a last Jacobian for the covariance."""
+    r = A @ z - b
+    cost, lam, nfev = 0.5 * float(r @ r), 1e-3, 1
+    H = A.T @ A
+    for _ in range(max_iter):
+        nfev += runs
+        g = A.T @ r
+        while lam < 1e12:
+            zn = np.clip(z + np.linalg.solve(H + lam * np.diag(np.diag(H)), -g), lo, hi)
+            rn = A @ zn - b
+            nfev += 1
+            cn = 0.5 * float(rn @ rn)
+            if cn < cost:
+                break
+            lam *= 10.0
+        else:
+            return z, cost, nfev + runs, True, "no step reduces the residuals further (converged)"
+        rel = (cost - cn) / cost
+        z, r, cost, lam = zn, rn, cn, max(lam / 10.0, 1e-12)
+        if rel < 1e-10:
+            return (z, cost, nfev + runs, True,
+                    "relative reduction of the residuals below 1e-10 (converged)")
+    return z, cost, nfev + runs, False, f"stopped after {max_iter} iterations"
+
+
+def test_levenberg_marquardt_follows_its_iteration_written_out():
+    """On a linear problem with a residual left at the optimum, the fit's block solver gives
+    the iterates, cost, run count and words of the whole-matrix iteration written out, and
+    its covariance block is the Schur complement ``P - B S^-1 B^T``."""
+    from analysis.identification.fit import _levenberg_marquardt
+
+    rng = np.random.default_rng(2)
+    A = rng.standard_normal((40, 6)) * np.array([1.0, 3.0, 0.5, 2.0, 1.0, 0.2])
+    b = rng.standard_normal(40)
+    z0 = np.full(6, 5.0)
+    free = np.full(6, np.inf)
+    for max_iter in (1, 2, 100):
+        fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (-free, free), max_iter)
+        z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), -free, free, max_iter)
+        assert fit.z == pytest.approx(z, rel=1e-9, abs=1e-12), max_iter
+        assert fit.cost == pytest.approx(cost, rel=1e-9)
+        assert (fit.nfev, fit.success, fit.message) == (nfev, ok, words), max_iter
+    assert fit.success and fit.z == pytest.approx(np.linalg.lstsq(A, b, rcond=None)[0],
+                                                  rel=1e-8)
+    P, D, Jp = A[:, :2].T @ A[:, :2], A[:, 2:], A[:, :2]
+    schur = P - Jp.T @ D @ np.linalg.inv(D.T @ D) @ D.T @ Jp
+    assert fit.schur == pytest.approx(schur, rel=1e-9)
+    # bounds: the first parameter held at 4.5 above its optimum, the rest free
+    lo = np.r_[4.5, -free[1:]]
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (lo, free), 100)
+    z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), lo, free, 100)
+    assert fit.z[0] == 4.5 and fit.z == pytest.approx(z, rel=1e-9)
+    assert (fit.nfev, fit.message) == (nfev, words)
+    # started at the optimum: it stays there (whichever way rounding ends it)
+    best = np.linalg.lstsq(A, b, rcond=None)[0]
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), best, (-free, free), 100)
+    assert fit.success and fit.z == pytest.approx(best, rel=1e-12)
+
+
+def test_a_parameter_the_residuals_do_not_depend_on_stays_put():
+    """A zero column (a parameter the log does not move): the scaling's floor keeps the
+    system solvable, the parameter keeps its start and its Schur block is zero, which the
+    fit reports as an infinite standard error."""
+    from analysis.identification.fit import _levenberg_marquardt, _standard_errors
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((30, 6))
+    A[:, 1] = 0.0
+    b = rng.standard_normal(30)
+    free = np.full(6, np.inf)
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), np.full(6, 2.0), (-free, free), 100)
+    assert fit.z[1] == 2.0 and fit.success
+    keep = [0, 2, 3, 4, 5]
+    assert fit.z[keep] == pytest.approx(np.linalg.lstsq(A[:, keep], b, rcond=None)[0],
+                                        rel=1e-8)
+    assert fit.schur[1, 1] == 0.0 and fit.schur[0, 1] == 0.0
+    se = _standard_errors(fit, 30)
+    assert se[1] == math.inf
+    P, D, Jp = A[:, :1].T @ A[:, :1], A[:, 2:], A[:, :1]
+    s2 = 2 * fit.cost / (30 - 6)
+    reduced = (P - Jp.T @ D @ np.linalg.inv(D.T @ D) @ D.T @ Jp).item()
+    assert se[0] == pytest.approx(math.sqrt(s2 / reduced), rel=1e-9)
