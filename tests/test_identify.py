@@ -1025,6 +1025,8 @@ def test_a_fit_that_runs_out_of_iterations_says_so(short_log):
         r = identify(t, x, th, u, settings=Settings(max_iter=1))
     assert not r.success and r.message == "stopped after 1 iterations"
     assert r.estimates["M"] != PAPER.M                    # one step was taken in each pass
+    v = validate(dataclasses.replace(RIG, l=0.7), t, x, th, u, settings=Settings(max_iter=1))
+    assert not v.success and v.message == "stopped after 1 iterations"
 
 
 def test_the_standard_error_is_the_least_squares_covariance_written_out():
@@ -1217,6 +1219,15 @@ def test_two_short_runs_share_the_parameters_and_keep_their_own_segments():
     v = validate(RIG, *[[a[i], b[i]] for i in range(4)],
                  x_dot=[a[4][:, 1], None], theta_dot=[None, b[4][:, 3]])
     assert v.residual_rms["x"] < 1e-12 and list(v.run_starts) == [0, 241, 542]
+    # a wrong model's fit: each run's prediction against that run's own mean
+    wrong = validate(dataclasses.replace(RIG, l=0.7), *[[a[i], b[i]] for i in range(4)])
+    for ch, col in (("x", 0), ("theta", 2)):
+        y = np.r_[a[1 + col // 2], b[1 + col // 2]]
+        centred = np.r_[a[1 + col // 2] - a[1 + col // 2].mean(),
+                        b[1 + col // 2] - b[1 + col // 2].mean()]
+        expected = 100 * (1 - np.linalg.norm(y - wrong.predicted[:, col])
+                          / np.linalg.norm(centred))
+        assert wrong.fit_percent[ch] == pytest.approx(expected, rel=1e-12), ch
 
 
 def test_the_log_is_read_in_the_model_s_angle_convention():
@@ -1354,7 +1365,80 @@ def test_a_parameter_the_residuals_do_not_depend_on_stays_put():
     assert fit.schur[1, 1] == 0.0 and fit.schur[0, 1] == 0.0
     se = _standard_errors(fit, 30)
     assert se[1] == math.inf
+    # as many residuals as unknowns and one: one degree of freedom, and never fewer
+    for n in (7, 6, 3):
+        assert _standard_errors(fit, n)[0] == pytest.approx(se[0] * math.sqrt(24 / 1),
+                                                            rel=1e-12), n
+    # an infinite cost gives infinite errors without a warning
+    import analysis.identification.fit as ident
+
+    lost = ident._Fit(z=fit.z, cost=math.inf, schur=fit.schur, nfev=1, success=False,
+                      message="")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert list(_standard_errors(lost, 30)) == [math.inf, math.inf]
     P, D, Jp = A[:, :1].T @ A[:, :1], A[:, 2:], A[:, :1]
     s2 = 2 * fit.cost / (30 - 6)
     reduced = (P - Jp.T @ D @ np.linalg.inv(D.T @ D) @ D.T @ Jp).item()
     assert se[0] == pytest.approx(math.sqrt(s2 / reduced), rel=1e-9)
+
+
+def test_fit_percent_reads_any_numbers_as_floats():
+    """Booleans (a logged switch) are numbers: 1 and 0, so the fit of [1, 0, 1] by ones is
+    ``100 (1 - 1 / sqrt(2/3))``."""
+    from analysis.identification.fit import fit_percent
+
+    expected = 100.0 * (1.0 - 1.0 / math.sqrt(2.0 / 3.0))
+    assert fit_percent([True, False, True], [1.0, 1.0, 1.0]) == pytest.approx(expected)
+    assert fit_percent([1.0, 0.0, 1.0], [True, True, True]) == pytest.approx(expected)
+
+
+def test_the_measured_velocities_are_the_first_guesses(short_log):
+    """With one iteration a pass, the fit ends near its start: from the true velocities the
+    log is met to rounding, from velocities 0.5 off it is not yet, whichever velocity is
+    given off (a velocity not read would be guessed from the slopes instead)."""
+    t, x, th, u, S = short_log
+    one = Settings(max_iter=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for check in (lambda **v: validate(RIG, t, x, th, u, settings=one, **v),
+                      lambda **v: identify(t, x, th, u, known=RIG,
+                                           settings=Settings(fit=("l",), max_iter=1), **v)):
+            right = check(x_dot=S[:, 1], theta_dot=S[:, 3])
+            assert right.residual_rms["x"] < 1e-12 and right.residual_rms["theta"] < 1e-12
+            for off in ({"x_dot": S[:, 1] + 0.5, "theta_dot": S[:, 3]},
+                        {"x_dot": S[:, 1], "theta_dot": S[:, 3] + 0.5}):
+                r = check(**off)
+                assert max(r.residual_rms["x"], r.residual_rms["theta"]) > 1e-7, off
+
+
+def test_a_second_run_starts_from_its_own_drive_as_the_first_does():
+    """The paper's integrator starts a segment from the accelerations of the force before
+    it; at a run's start there is none in the run, so its own is used. Two copies of one run
+    fitted together are then two identical problems: their fits are equal."""
+    a = _hanging_log(n=201)
+    b = list(a[:4])
+    b[3] = b[3].copy()
+    two = [[a[i], b[i]] for i in range(4)]
+    paper = Settings(integrator="paper", fit=("l",), segment=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = validate(RIG, *two, settings=paper)
+        r = identify(*two, known=RIG, settings=paper)
+    n = len(a[0])
+    assert v.predicted[n:] == pytest.approx(v.predicted[:n], rel=1e-9, abs=1e-12)
+    assert r.fitted[n:] == pytest.approx(r.fitted[:n], rel=1e-9, abs=1e-12)
+
+
+def test_the_logged_force_is_applied_whatever_the_model_s_force_limit():
+    """The log holds the force the actuator applied: a model whose force limit (30 N) is
+    below the logged forces (up to 80 N) still meets the log to rounding."""
+    t, x, th, u, S = _hanging_log()
+    assert np.max(np.abs(u)) > 60.0
+    low = dataclasses.replace(RIG, force_limit=30.0)
+    v = validate(low, t, x, th, u)
+    assert v.residual_rms["x"] < 1e-12 and v.residual_rms["theta"] < 1e-12
+    r = identify(t, x, th, u, known=dataclasses.replace(low, l=0.9),
+                 settings=Settings(fit=("l",)))
+    assert r.estimates["l"] == pytest.approx(RIG.l, rel=1e-10)
+    assert r.params.force_limit == 30.0
