@@ -1442,3 +1442,57 @@ def test_the_logged_force_is_applied_whatever_the_model_s_force_limit():
                  settings=Settings(fit=("l",)))
     assert r.estimates["l"] == pytest.approx(RIG.l, rel=1e-10)
     assert r.params.force_limit == 30.0
+
+
+def test_the_problem_without_a_drive_before_takes_the_previous_sample_s():
+    from analysis.identification.fit import _Problem
+
+    t = np.arange(150) * 1e-3
+    u = np.arange(150.0) + 1.0
+    starts = np.array([0, 50, 100, 150])
+    prob = _Problem(RIG, ("l",), t, t, t, u, starts, "paper", "rk4")
+    assert list(prob.uprev) == [1.0, 50.0, 100.0]      # the first start: its own sample
+    given = _Problem(RIG, ("l",), t, t, t, u, starts, "paper", "rk4", uprev=[7, 8, 9])
+    assert list(given.uprev) == [7.0, 8.0, 9.0] and given.uprev.dtype == float
+
+
+def test_the_model_runs_the_integrator_the_settings_name():
+    """A log stepped by explicit Euler (``s + dt f(s)``, the reference physics) is met to
+    rounding by the model run with ``integrator="euler"``, and not by RK4."""
+    n, dt = 241, 5e-3
+    t, _, _, u, _ = _hanging_log(n=n, dt=dt)
+    S = np.empty((n, 4))
+    S[0] = (0.0, 0.0, math.pi - 0.3, 0.0)
+    for k in range(n - 1):
+        S[k + 1] = S[k] + dt * ref_deriv(RIG, S[k], u[k])
+    x, th = S[:, 0].copy(), S[:, 2].copy()
+    euler = validate(RIG, t, x, th, u, settings=Settings(integrator="euler"))
+    assert euler.residual_rms["x"] < 1e-12 and euler.residual_rms["theta"] < 1e-12
+    rk4 = validate(RIG, t, x, th, u)
+    assert rk4.residual_rms["theta"] > 1e-6
+    r = identify(t, x, th, u, known=dataclasses.replace(RIG, l=0.9),
+                 settings=Settings(fit=("l",), integrator="euler"))
+    assert r.estimates["l"] == pytest.approx(RIG.l, rel=1e-10)
+
+
+def test_the_run_count_is_every_run_of_the_model_the_iteration_made(short_log, monkeypatch):
+    """``nfev`` counts the model's runs of the whole log inside the least-squares passes:
+    each residual evaluation, ``2 (p + 4)`` of them a Jacobian (central differences by the
+    p parameters and the four initial states); counted here by wrapping the residuals."""
+    from analysis.identification.fit import _Problem
+
+    calls = []
+    inner = _Problem.residuals
+
+    def counted(self, z):
+        calls.append(1)
+        return inner(self, z)
+
+    monkeypatch.setattr(_Problem, "residuals", counted)
+    t, x, th, u, _ = short_log
+    r = identify(t, x, th, u, known=dataclasses.replace(RIG, l=0.9, M=6.0),
+                 settings=Settings(fit=("l", "M")))
+    assert r.nfev == len(calls) and r.nfev > 2 * 2 * (2 + 4)
+    calls.clear()
+    v = validate(RIG, t, x, th, u)
+    assert v.nfev == len(calls)
