@@ -713,6 +713,18 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 
 
 # -- short logs: the method pinned by hand values (the mutation run's selection) ------------
+# Equivalent mutants of analysis/identification/fit.py (mutmut 3.8.1, docs/testing.md), each
+# named with the reason no input tells it from the code:
+# - _Problem.__init__: np.array(base.kernel_args(), dtype=float) with the dtype dropped or
+#   None: PlantParams validates its fields to Python floats, so the array is float64 anyway.
+# - _Problem.__init__: the default -1 of _KERNEL_INDEX.get(n, -1) changed or dropped: only
+#   k_v and k_e take it, and unpack sets those two by name without reading their index.
+# - _Problem.__init__: self.w = None or np.ones(3): _two_passes sets the weights before any
+#   residual is computed.
+# - _Problem.simulate: the k_v == 1.0 fast path never taken (made "and False"): a product
+#   with 1.0 is exact, the same force.
+# - _velocity: y - mean(y) made y + mean(y): the centred times sum to zero, so a constant
+#   added to y leaves the slope.
 # These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
 # the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
 # model is the log's physics itself and every expected value below is the rig's own or a
@@ -1496,3 +1508,16 @@ def test_the_run_count_is_every_run_of_the_model_the_iteration_made(short_log, m
     calls.clear()
     v = validate(RIG, t, x, th, u)
     assert v.nfev == len(calls)
+
+
+def test_a_voltage_of_gain_k_v_drives_the_model_as_the_force_k_v_times_it(short_log):
+    """With no back-EMF the force is ``k_v V``: a log of ``V = F / 2`` on a gain of 2 is the
+    force log itself, for every integrator (the paper's also starts each segment from the
+    force before it)."""
+    t, x, th, u, _ = short_log
+    volt = dataclasses.replace(RIG, actuator="voltage", k_v=2.0, k_e=0.0)
+    for integrator in ("paper", "rk4"):
+        settings = Settings(integrator=integrator, max_iter=3)
+        a = validate(volt, t, x, th, u / 2.0, settings=settings)
+        b = validate(RIG, t, x, th, u, settings=settings)
+        assert a.predicted == pytest.approx(b.predicted, rel=1e-9, abs=1e-12), integrator
