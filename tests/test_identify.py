@@ -779,6 +779,9 @@ def test_a_short_exact_log_gives_the_rig_back_to_rounding(short_log):
     assert np.allclose(r.fitted, S, rtol=0, atol=1e-9)       # every state, velocities too
     # the parameters are pinned far below their standard errors' 25 % warning
     assert all(0 < r.stderr[n] < 1e-6 * getattr(RIG, n) for n in r.fit)
+    with pytest.raises(ValueError, match=r"^name must be one of the fitted M, m, l, mu, b; "
+                                         r"got 'g'$"):
+        r.interval("g")
 
 
 def test_the_segments_start_every_segment_length_and_a_short_tail_joins_the_last():
