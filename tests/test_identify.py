@@ -725,6 +725,12 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 #   with 1.0 is exact, the same force.
 # - _velocity: y - mean(y) made y + mean(y): the centred times sum to zero, so a constant
 #   added to y leaves the slope.
+# - fit_percent: dtype=float dropped (or None) in the conversion of y or of y_hat alone: the
+#   other one is converted, so every difference is a float difference anyway.
+# - _validate and _identify: replace(params, force_limit=math.inf) left out: the compiled
+#   model's parameters (kernel_args) hold no force limit, the logged force is applied as
+#   logged either way (test_the_logged_force_is_applied_whatever_the_model_s_force_limit).
+# - _levenberg_marquardt: improved = None for False: both are false.
 # These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
 # the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
 # model is the log's physics itself and every expected value below is the rig's own or a
@@ -1355,6 +1361,13 @@ def test_levenberg_marquardt_follows_its_iteration_written_out():
     z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), lo, free, 100)
     assert fit.z[0] == 4.5 and fit.z == pytest.approx(z, rel=1e-9)
     assert (fit.nfev, fit.message) == (nfev, words)
+    # every unknown held at its bound: each step projects back onto the start, so none
+    # lowers the cost: lam climbs from 1e-3 to 1e11 (15 trials) and reaches 1e12, where the
+    # fit stops: one run for the start, a Jacobian (7), the 15 trials, the last Jacobian
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (z0, z0), 100)
+    assert fit.success and fit.message == "no step reduces the residuals further (converged)"
+    assert fit.nfev == 1 + 7 + 15 + 7 and np.array_equal(fit.z, z0)
+    assert fit.cost == 0.5 * float((A @ z0 - b) @ (A @ z0 - b))
     # started at the optimum: it stays there (whichever way rounding ends it)
     best = np.linalg.lstsq(A, b, rcond=None)[0]
     fit = _levenberg_marquardt(_LinearProblem(A, b, 2), best, (-free, free), 100)
@@ -1404,7 +1417,7 @@ def test_fit_percent_reads_any_numbers_as_floats():
     from analysis.identification.fit import fit_percent
 
     expected = 100.0 * (1.0 - 1.0 / math.sqrt(2.0 / 3.0))
-    assert fit_percent([True, False, True], [1.0, 1.0, 1.0]) == pytest.approx(expected)
+    assert fit_percent([True, False, True], [True, True, True]) == pytest.approx(expected)
     assert fit_percent([1.0, 0.0, 1.0], [True, True, True]) == pytest.approx(expected)
 
 
