@@ -1302,13 +1302,14 @@ class _LinearProblem:
         return Jp.T @ Jp, (Jp.T @ D)[None], (D.T @ D)[None], Jp.T @ r, (D.T @ r)[None]
 
 
-def _marquardt_by_hand(A, b, z, lo, hi, max_iter, runs=7):
+def _marquardt_by_hand(A, b, z, lo, hi, max_iter, runs=7, singular_below=0.0):
     """Levenberg-Marquardt as the fit's notes state it, on the whole matrix: the step solves
     ``(J^T J + lam diag(J^T J)) dz = -J^T r`` projected onto the bounds; lam starts at 1e-3,
     is multiplied by 10 until a step lowers the cost (up to 1e12) and divided by 10 (down
     to 1e-12) after one that does; it stops when no step lowers the cost or the cost's
     relative reduction is below 1e-10. Counts the runs: one a trial, ``runs`` a Jacobian,
-    one for the start and a last Jacobian for the covariance."""
+    one for the start and a last Jacobian for the covariance. A system taken as singular
+    (lam below ``singular_below``) is retried with lam ten times larger, without a run."""
     r = A @ z - b
     cost, lam, nfev = 0.5 * float(r @ r), 1e-3, 1
     H = A.T @ A
@@ -1316,6 +1317,9 @@ def _marquardt_by_hand(A, b, z, lo, hi, max_iter, runs=7):
         nfev += runs
         g = A.T @ r
         while lam < 1e12:
+            if lam < singular_below:
+                lam *= 10.0
+                continue
             zn = np.clip(z + np.linalg.solve(H + lam * np.diag(np.diag(H)), -g), lo, hi)
             rn = A @ zn - b
             nfev += 1
@@ -1361,6 +1365,25 @@ def test_levenberg_marquardt_follows_its_iteration_written_out():
     z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), lo, free, 100)
     assert fit.z[0] == 4.5 and fit.z == pytest.approx(z, rel=1e-9)
     assert (fit.nfev, fit.message) == (nfev, words)
+    # a system singular below lam = 0.05 (the solve raises): lam grows without a run
+    import analysis.identification.fit as ident
+
+    solve = ident._solve_blocks
+
+    def singular_below(*blocks):
+        if blocks[-1] < 0.05 and blocks[-1] > 0.0:
+            raise np.linalg.LinAlgError("singular")
+        return solve(*blocks)
+
+    for max_iter in (1, 100):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(ident, "_solve_blocks", singular_below)
+            fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (-free, free),
+                                       max_iter)
+        z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), -free, free, max_iter,
+                                                      singular_below=0.05)
+        assert fit.z == pytest.approx(z, rel=1e-9, abs=1e-12), max_iter
+        assert (fit.nfev, fit.success, fit.message) == (nfev, ok, words), max_iter
     # every unknown held at its bound: each step projects back onto the start, so none
     # lowers the cost: lam climbs from 1e-3 to 1e11 (15 trials) and reaches 1e12, where the
     # fit stops: one run for the start, a Jacobian (7), the 15 trials, the last Jacobian
