@@ -1420,8 +1420,14 @@ def test_a_parameter_the_residuals_do_not_depend_on_stays_put():
     for n in (7, 6, 3):
         assert _standard_errors(fit, n)[0] == pytest.approx(se[0] * math.sqrt(24 / 1),
                                                             rel=1e-12), n
-    # an infinite cost gives infinite errors without a warning
     import analysis.identification.fit as ident
+
+    # by hand: s^2 = 2 cost / (13 - 3) = 0.2, a Schur block of 0.5 gives sqrt(0.2 / 0.5)
+    small = ident._Fit(z=np.zeros(3), cost=1.0, schur=np.diag([0.5, 0.0]), nfev=1,
+                       success=True, message="")
+    assert list(_standard_errors(small, 13)) == [pytest.approx(math.sqrt(0.4), rel=1e-12),
+                                                 math.inf]
+    # an infinite cost gives infinite errors without a warning
 
     lost = ident._Fit(z=fit.z, cost=math.inf, schur=fit.schur, nfev=1, success=False,
                       message="")
