@@ -1384,6 +1384,20 @@ def test_levenberg_marquardt_follows_its_iteration_written_out():
                                                       singular_below=0.05)
         assert fit.z == pytest.approx(z, rel=1e-9, abs=1e-12), max_iter
         assert (fit.nfev, fit.success, fit.message) == (nfev, ok, words), max_iter
+    # a cost below 1: the relative reduction is relative to the cost itself
+    small = _LinearProblem(1e-3 * A, 1e-3 * b, 2)
+    fit = _levenberg_marquardt(small, z0.copy(), (-free, free), 100)
+    z, cost, nfev, ok, words = _marquardt_by_hand(1e-3 * A, 1e-3 * b, z0.copy(), -free, free,
+                                                  100)
+    assert cost < 1e-3 and fit.z == pytest.approx(z, rel=1e-9, abs=1e-12)
+    assert (fit.nfev, fit.message) == (nfev, words)
+    # a covariance the final solve cannot give is all zeros (every error infinite)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ident, "_solve_blocks", lambda *blocks: solve(*blocks) if blocks[-1] > 0
+                   else (_ for _ in ()).throw(np.linalg.LinAlgError("singular")))
+        fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (-free, free), 100)
+    assert isinstance(fit.schur, np.ndarray) and fit.schur.shape == (2, 2)
+    assert not fit.schur.any()
     # every unknown held at its bound: each step projects back onto the start, so none
     # lowers the cost: lam climbs from 1e-3 to 1e11 (15 trials) and reaches 1e12, where the
     # fit stops: one run for the start, a Jacobian (7), the 15 trials, the last Jacobian
@@ -1566,3 +1580,20 @@ def test_a_voltage_of_gain_k_v_drives_the_model_as_the_force_k_v_times_it(short_
         a = validate(volt, t, x, th, u / 2.0, settings=settings)
         b = validate(RIG, t, x, th, u, settings=settings)
         assert a.predicted == pytest.approx(b.predicted, rel=1e-9, abs=1e-12), integrator
+
+
+def test_an_initial_state_the_residuals_do_not_depend_on_leaves_the_covariance_defined():
+    """A zero column among a segment's initial states: its step is zero, and the covariance
+    block of the physical parameters is the Schur complement over the other states."""
+    from analysis.identification.fit import _levenberg_marquardt
+
+    rng = np.random.default_rng(6)
+    A = rng.standard_normal((30, 6))
+    A[:, 4] = 0.0
+    b = rng.standard_normal(30)
+    free = np.full(6, np.inf)
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), np.full(6, 1.5), (-free, free), 100)
+    assert fit.z[4] == 1.5 and fit.success
+    Jp, D = A[:, :2], A[:, [2, 3, 5]]
+    schur = Jp.T @ Jp - Jp.T @ D @ np.linalg.inv(D.T @ D) @ D.T @ Jp
+    assert fit.schur == pytest.approx(schur, rel=1e-9)
