@@ -1567,6 +1567,17 @@ def test_the_run_count_is_every_run_of_the_model_the_iteration_made(short_log, m
     calls.clear()
     v = validate(RIG, t, x, th, u)
     assert v.nfev == len(calls)
+    # both run the two passes: two least-squares iterations each
+    import analysis.identification.fit as ident
+
+    passes = []
+    lm = ident._levenberg_marquardt
+    monkeypatch.setattr(ident, "_levenberg_marquardt",
+                        lambda *a: passes.append(1) or lm(*a))
+    validate(RIG, t, x, th, u)
+    assert len(passes) == 2
+    identify(t, x, th, u, known=RIG, settings=Settings(fit=("l",)))
+    assert len(passes) == 4
 
 
 def test_a_voltage_of_gain_k_v_drives_the_model_as_the_force_k_v_times_it(short_log):
