@@ -730,7 +730,19 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 # - _validate and _identify: replace(params, force_limit=math.inf) left out: the compiled
 #   model's parameters (kernel_args) hold no force limit, the logged force is applied as
 #   logged either way (test_the_logged_force_is_applied_whatever_the_model_s_force_limit).
-# - _levenberg_marquardt: improved = None for False: both are false.
+# - _levenberg_marquardt: improved = None for False: both are false; rel < 1e-10 made <=:
+#   differs only for a reduction of exactly 1e-10.
+# - _solve_blocks: S.shape[1] made S.shape[2] (the blocks are square); the floors of the
+#   scaling (1e-12 * max, 1e-300, the empty parameter block's 0.0) changed in size: a zero
+#   diagonal entry comes from a zero column, whose gradient is zero too, so its step is 0
+#   for any positive floor; einsum's subscripts in capitals (the same letters); the final
+#   call's (lam = 0) regularisation of the parameter step changed: that step is discarded,
+#   only the Schur block is kept.
+# Left (not equivalent, not killed): _levenberg_marquardt's floor of the relative reduction
+# (1e-300 made 1.0, which differs only below a cost of 1 on a path no test reaches);
+# _solve_blocks' 1e-12 regularisation of the parameter step kept for lam <= 1 (a 1e-12
+# relative change of the damping); _two_passes' stick-slip branch (the passes weighed by
+# the noise and the lower chi-square kept), which only the slow tests run.
 # These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
 # the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
 # model is the log's physics itself and every expected value below is the rig's own or a
