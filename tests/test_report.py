@@ -11,7 +11,7 @@ from analysis.scenarios.scenario import Scenario
 from analysis.experiments.lineup import standard_controllers
 from reports.cli import main
 import reports.pages.comparison as comparison
-from reports.pages.comparison import build_report
+from reports.pages.comparison import BuildSettings, build_report
 from reports.document.outline import MAIN_PAGES
 from reports.pages.scenarios import SCENARIO_COLUMNS
 from reports.document.layout import PAGE_SIZE, draw_table, page_figure, table_pages
@@ -30,7 +30,7 @@ def _norm(text):
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "comparison.pdf"
     res = build_report(out, scenarios=TINY, quick=True, progress=False,
-                       preview=out.with_name("preview.png"))
+                       settings=BuildSettings(preview=out.with_name("preview.png")))
     return res, pypdf.PdfReader(out)
 
 

@@ -99,11 +99,12 @@ def _main(args) -> int:
     with executor_from_args(workers) as executor:
         res = build_report(args.out, scenarios=scenarios, quick=args.quick,
                            controllers=choice, progress=not args.quiet,
-                           preview=args.preview, params=args.params,
+                           params=args.params,
                            robustness_samples=args.robustness_samples,
                            appendix=args.appendix, measured=measured,
                            settings=BuildSettings(executor=executor, cache=not args.no_cache,
-                                                  render_workers=workers))
+                                                  render_workers=workers,
+                                                  preview=args.preview))
     print(timing_table(res))
     print(f"wrote {res.path} ({len(res.pages)} pages; main part {res.main_pages})")
     if args.appendix is not None:

@@ -97,11 +97,15 @@ class BuildSettings:
         The most processes rendering the PDF's pages (>= 1;
         :func:`reports.document.writer.write_pdf`; ``None``: every core, 1: this process
         only).
+    preview : str or Path or None
+        Also render the paper's run page to this PNG (small, for the README); ``None``: no
+        PNG.
     """
 
     executor: object = None
     cache: bool = True
     render_workers: int | None = None
+    preview: str | Path | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "cache", check_bool("cache", self.cache))
@@ -461,7 +465,7 @@ def _robustness_pages(plant, factories, quick, generic_samples=None, notes=None)
 
 
 def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
-                 controllers=None, progress: bool = True, preview=None, params=None,
+                 controllers=None, progress: bool = True, params=None,
                  robustness_samples=None, appendix=None, settings=None,
                  measured=None) -> ReportResult:
     """Run the comparison and write the PDF report (atomically).
@@ -469,7 +473,7 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
     Parameters
     ----------
     out : str or Path or None
-        The PDF to write; ``None`` writes no PDF (with ``preview``, only the PNG).
+        The PDF to write; ``None`` writes no PDF (with ``settings.preview``, only the PNG).
     scenarios : str, Path, sequence of Scenario or None
         A TOML file or folder, or scenarios; default the standard suite (:data:`SUITE_DIR`).
     quick : bool
@@ -483,8 +487,6 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
         an error in it is a failed row with the reason, never a crashed report.
     progress : bool
         One tqdm bar over the whole run.
-    preview : str or Path or None
-        Also render the first scenario page to this PNG (small, for the README).
     params : str, Path or None
         A plant file (:meth:`plant.PlantParams.to_toml`): the controllers are designed on it
         and every scenario on the paper's preset runs on it (``analysis.scenarios.scenario.on_plant``);
@@ -497,8 +499,8 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
         Write the appendix to this PDF of its own (with its own contents and outline)
         instead of after the main part's "Appendix" divider in ``out``.
     settings : BuildSettings or None
-        The executor, the result cache and the rendering processes (``None``: this machine,
-        the cache on, every core).
+        The executor, the result cache, the rendering processes and the PNG preview
+        (``None``: this machine, the cache on, every core, no preview).
     measured : MeasuredRun or None
         A rig run beside simulate of the identified plant
         (:func:`reports.pages.measured.measured_run`): the appendix opens with its page
@@ -520,7 +522,8 @@ def build_report(out="comparison.pdf", *, scenarios=None, quick: bool = False,
         raise TypeError("measured must be a reports.pages.measured.MeasuredRun or None, got "
                         f"{type(measured).__name__}")
     with bypassed(not settings.cache):
-        return _build(out, scenarios, quick, controllers, progress, preview, settings.executor,
+        return _build(out, scenarios, quick, controllers, progress, settings.preview,
+                      settings.executor,
                       params, robustness_samples, settings.render_workers, appendix,
                       measured)
 
