@@ -1,0 +1,577 @@
+"""controllers.estimators.kalman against values computed here: the steady-state filter from
+scipy's ``solve_discrete_are`` on a zero-order hold from ``scipy.linalg.expm``, its update
+written out by hand, the default noise from the sensor's published quanta and the plant's
+weight, and the refusals by their exact words.
+
+These tests are the mutation tests of the module (docs/testing.md); the mutants no input
+tells from the code are named at the end of this module, each with its reason.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+
+from controllers import KalmanFilter
+from controllers.estimators.kalman import (MIN_MEASUREMENT_STD, QUANTISATION_TOLERANCE,
+                                           FullStateEstimator, LinearEstimator, angle_rows,
+                                           check_design_plant, default_force_std,
+                                           default_noise, input_scale)
+from plant import CTMS, ENCODERS, PAPER, CartPole, Sensor
+from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta
+
+from .reference import linear_model
+
+PLANT = CartPole(PAPER)
+DT = 0.01
+ROD_QUANTUM = 2.0 * math.pi / 4096                 # 4096 counts per revolution
+CART_QUANTUM = 1e-2 / 6.01 * 56 / 4096             # 56-tooth pinion on a 6.01 teeth/cm rack
+FURUTA = furuta()
+
+
+def zoh(a, b, dt):
+    """The zero-order hold of (a, b) from the matrix exponential of [[a, b], [0, 0]]."""
+    n = a.shape[0]
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n], block[:n, n:] = a, b
+    e = expm(block * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def steady_filter(ad, g, c, q, r):
+    """Prediction covariance and filter gain of the steady-state Kalman filter (scipy)."""
+    P = solve_discrete_are(ad.T, c.T, g @ q @ g.T, r)
+    return P, P @ c.T @ np.linalg.inv(c @ P @ c.T + r)
+
+
+def paper_filter(QN=None, RN=None, **kw):
+    """The PAPER plant's filter on the encoders, and its (Ad, Bd, M) computed here."""
+    ad, bd = zoh(*linear_model(PAPER), DT)
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=QN, RN=RN, **kw)
+    c = np.eye(4)[[0, 2]]
+    q = np.atleast_2d(kf.QN)
+    _, M = steady_filter(ad, bd if q.shape == (1, 1) else np.eye(4), c, q, np.asarray(kf.RN))
+    return kf, ad, bd[:, 0], M
+
+
+# -- the defaults -------------------------------------------------------------------------
+def test_the_default_force_is_the_dry_friction_or_one_percent_of_the_weight():
+    # PAPER: mu (M + m) g = 0.3 * 10 * 9.8 = 29.4 N, above 1 % of the weight (0.98 N)
+    assert default_force_std(PLANT) == pytest.approx(29.4, rel=1e-12)
+    smooth = CartPole(replace(PAPER, friction="none"))
+    assert default_force_std(smooth) == pytest.approx(0.98, rel=1e-12)
+    # a dry friction smaller than 1 % of the weight leaves the 1 %: mu = 0.001 -> 0.098 N
+    light = CartPole(replace(PAPER, mu=0.001))
+    assert default_force_std(light) == pytest.approx(0.98, rel=1e-12)
+    # CTMS: frictionless, M + m = 0.7 kg -> 0.01 * 0.7 * 9.8 N
+    assert default_force_std(CartPole(CTMS)) == pytest.approx(0.0686, rel=1e-12)
+    # a mechanism: 1 % of its input scale, the weight (M + m) g on the derived cart-pole
+    assert default_force_std(cart_pole(M=2.0, m=0.5)) == pytest.approx(0.245, rel=1e-9)
+    qn, _ = default_noise(PLANT)
+    assert qn.shape == (1, 1) and qn[0, 0] == pytest.approx(29.4 ** 2, rel=1e-12)
+
+
+def test_the_input_scale_of_a_cart_pole_is_its_weight_whatever_its_rod():
+    """theta row: D th'' = m l u + (M+m) m g l th, so A[3, 2] / B[3] = (M+m) g for any l, J;
+    the x row's m^2 l^2 g / (J + m l^2) is smaller."""
+    assert input_scale(PLANT) == pytest.approx(98.0, rel=1e-12)
+    assert input_scale(CartPole(CTMS)) == pytest.approx(0.7 * 9.8, rel=1e-12)
+    for mech, weight in ((cart_pole(), 98.0), (cart_pole(M=2.0, m=0.5, l=0.7, J=0.01), 24.5)):
+        assert input_scale(mech) == pytest.approx(weight, rel=1e-9)
+    # without gravity no coordinate is stiff: no scale, 1
+    assert input_scale(cart_pole(g=0.0)) == 1.0
+
+
+def test_the_input_scale_of_the_double_pendulum_is_its_stiffest_angle_per_newton():
+    """The double cart-pole's linearisation from its mass and stiffness matrices written here
+    (links as point masses at their ends, upright): the largest |A[v, q]| / |B[v]|."""
+    mech = double_cart_pole()
+    p = mech.params
+    M, m1, m2, L1, L2, g = (p[k] for k in ("M", "m1", "m2", "L1", "L2", "g"))
+    a, b = mech.jacobians()
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)[:, 0]
+    ratios = [abs(a[v, q]) / abs(b[v]) for v in (1, 3, 5) for q in (2, 4) if b[v] != 0.0]
+    assert input_scale(mech) == pytest.approx(max(ratios), rel=1e-12)
+    assert input_scale(mech) > (M + m1 + m2) * g         # the upper link is stiffer
+    assert L1 > 0 and L2 > 0
+
+
+def test_the_default_measurement_noise_without_a_sample_time_is_the_white_model():
+    sensor = Sensor(outputs=("x", "theta"), resolution=(1e-3, 0.0), noise_std=(0.0, 2e-6))
+    _, rn = default_noise(PLANT, sensor)
+    # x: q^2 / 12; theta: its noise 4e-12, above the floor 1e-12
+    np.testing.assert_array_equal(rn, np.diag([1e-6 / 12.0, 4e-12]))
+    _, floor = default_noise(PLANT, Sensor(outputs=("x", "theta"), noise_std=(0.0, 5e-7)))
+    np.testing.assert_array_equal(floor, np.diag([1e-12, 1e-12]))
+    assert MIN_MEASUREMENT_STD == 1e-6
+    _, enc = default_noise(PLANT)                        # the plant's encoders
+    np.testing.assert_allclose(np.diag(enc), [CART_QUANTUM ** 2 / 12, ROD_QUANTUM ** 2 / 12],
+                               rtol=1e-12)
+
+
+def _given_others(ad, g, c, q, r):
+    P, _ = steady_filter(ad, g, c, q, r)
+    return 1.0 / np.diag(np.linalg.inv(c @ P @ c.T))
+
+
+def test_the_quantised_default_is_the_fixed_point_of_the_predicted_variance():
+    """The rod's factor: the filter's predicted variance of theta given x equals the
+    quantum's q^2 / 12 (to the fixed point's tolerance); the cart's, predicted worse than its
+    quantum, keeps k = 1 exactly."""
+    ad, bd = zoh(*linear_model(PAPER), DT)
+    qn, rn = default_noise(PLANT, ENCODERS, DT)
+    quant = np.array([CART_QUANTUM, ROD_QUANTUM]) ** 2 / 12.0
+    k = np.diag(rn) / quant
+    assert k[0] == 1.0 and k[1] > 10.0
+    v = _given_others(ad, bd, np.eye(4)[[0, 2]], qn, rn)
+    assert v[1] == pytest.approx(quant[1], rel=20 * QUANTISATION_TOLERANCE)
+    assert v[0] > quant[0]
+    # the filter built with the default takes the same RN
+    np.testing.assert_array_equal(KalmanFilter(PLANT, ENCODERS, DT).RN, rn)
+    assert QUANTISATION_TOLERANCE == 1e-4
+
+
+def test_the_quantised_default_follows_the_sensor_the_sample_time_and_the_force_noise():
+    """Each input of the fixed point changes it (a stale cached value would not): the
+    rod's factor is checked on each model against scipy's Riccati solution."""
+    c = np.eye(4)[[0, 2]]
+    A, B = linear_model(PAPER)
+    base = Sensor(outputs=("x", "theta"), resolution=(CART_QUANTUM, ROD_QUANTUM))
+    cases = [
+        (base, DT, None),
+        (replace(base, resolution=(CART_QUANTUM, 2 * ROD_QUANTUM)), DT, None),
+        (replace(base, noise_std=(0.0, 1e-4)), DT, None),
+        (base, 0.02, None),
+        (base, DT, 4.0),
+    ]
+    seen = []
+    for sensor, dt, qn in cases:
+        kf = KalmanFilter(PLANT, sensor, dt, QN=qn)
+        ad, bd = zoh(A, B, dt)
+        quant = np.array(sensor.resolution) ** 2 / 12.0
+        white = np.array(sensor.noise_std) ** 2
+        v = _given_others(ad, bd, c, np.atleast_2d(kf.QN), np.asarray(kf.RN))
+        k_rod = (kf.RN[1, 1] - white[1]) / quant[1]
+        assert k_rod >= 1.0
+        if k_rod > 1.0:
+            assert v[1] == pytest.approx(quant[1], rel=20 * QUANTISATION_TOLERANCE)
+        else:
+            assert v[1] >= quant[1]
+        seen.append(float(kf.RN[1, 1]))
+    assert len(set(seen)) == len(seen)
+    # the same inputs again give the same values, and the caller's copy is its own
+    again = KalmanFilter(PLANT, base, DT)
+    assert again.RN[1, 1] == seen[0]
+    _, rn = default_noise(PLANT, base, DT)
+    rn[1, 1] = 1.0
+    assert default_noise(PLANT, base, DT)[1][1, 1] == seen[0]
+
+
+def test_the_quantised_default_on_a_state_covariance_uses_it_as_given():
+    """QN a (4, 4) state covariance and RN left to the default: the fixed point is on G = I."""
+    qn = np.diag([1e-10, 1e-8, 1e-10, 1e-8])
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=qn)
+    np.testing.assert_array_equal(kf.G, np.eye(4))
+    ad, _ = zoh(*linear_model(PAPER), DT)
+    quant = np.array([CART_QUANTUM, ROD_QUANTUM]) ** 2 / 12.0
+    v = _given_others(ad, np.eye(4), np.eye(4)[[0, 2]], qn, np.asarray(kf.RN))
+    k = np.diag(kf.RN) / quant
+    for ki, vi, qi in zip(k, v, quant):
+        assert ki >= 1.0
+        if ki > 1.0:
+            assert vi == pytest.approx(qi, rel=20 * QUANTISATION_TOLERANCE)
+        else:
+            assert vi >= qi * (1 - 1e-9)
+    assert k.max() > 1.0
+
+
+def test_an_exact_sensor_gets_the_floor_and_no_quantisation_factor():
+    kf = KalmanFilter(PLANT, Sensor(outputs=("x", "theta")), DT)
+    np.testing.assert_array_equal(kf.RN, np.diag([1e-12, 1e-12]))
+    kf = KalmanFilter(PLANT, Sensor(outputs=("x", "theta"), noise_std=(1e-3, 2e-3)), DT)
+    np.testing.assert_allclose(kf.RN, np.diag([1e-6, 4e-6]), rtol=1e-12)
+
+
+# -- the filter's matrices -------------------------------------------------------------------
+def test_the_filter_is_scipys_steady_state_on_the_zero_order_hold():
+    kf, ad, bd, M = paper_filter()
+    np.testing.assert_allclose(kf.A, ad, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(kf.B[:, 0], bd, rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(kf.C, np.eye(4)[[0, 2]])
+    np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(kf.L, ad @ M, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(kf.G, bd[:, None], rtol=1e-9, atol=1e-15)
+    assert kf.dt == DT and kf.sensor is ENCODERS.on(PLANT) or kf.sensor == ENCODERS.on(PLANT)
+    assert kf.reads == ("x", "theta") and kf.state_names == ("x", "x_dot", "theta", "theta_dot")
+    assert kf.force_limit == 500.0
+    np.testing.assert_array_equal(kf.s_eq, np.zeros(4))
+    np.testing.assert_array_equal(kf.x0, np.zeros(4))
+    for arr in (kf.A, kf.B, kf.C, kf.M, kf.L, kf.P, kf.poles, kf.QN, kf.RN, kf.s_eq):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[(0,) * arr.ndim] = 1.0
+
+
+def test_the_label_and_repr_name_the_slowest_pole():
+    kf, ad, _, M = paper_filter()
+    rho = np.max(np.abs(np.linalg.eigvals(ad - ad @ M @ np.eye(4)[[0, 2]])))
+    assert f"{rho:.4g}" == "0.9692"
+    assert kf.label == "KF(x, theta from encoders, max|z|=0.9692)"
+    assert repr(kf) == "KalmanFilter(dt=0.01, reads=('x', 'theta'), poles |z| <= 0.9692)"
+
+
+def test_the_step_options_are_the_sampled_model_the_gain_the_point_and_the_mask():
+    s_eq = np.array([0.3, 0.0, 0.0, 0.0])
+    kf, ad, bd, M = paper_filter(s_eq=s_eq, force_limit=120.0)
+    o = np.array(kf.step_options)
+    assert o.shape == (45,)
+    np.testing.assert_allclose(o[:16], ad.ravel(), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(o[16:20], bd, rtol=1e-9, atol=1e-15)
+    m4 = np.zeros((4, 4))
+    m4[:, [0, 2]] = M
+    np.testing.assert_allclose(o[20:36], m4.ravel(), rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(o[36:40], s_eq)
+    np.testing.assert_array_equal(o[40:44], [1.0, 0.0, 1.0, 0.0])
+    assert o[44] == 120.0
+    assert all(type(v) is float for v in kf.step_options)
+
+
+def test_the_linear_estimator_is_the_filters_own_copy():
+    kf, ad, bd, M = paper_filter()
+    le = kf.linear_estimator()
+    assert isinstance(le, LinearEstimator)
+    np.testing.assert_allclose(le.A, ad, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(le.B[:, 0], bd, rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(le.C, np.eye(4)[[0, 2]])
+    np.testing.assert_allclose(le.M, M, rtol=1e-6, atol=1e-9)
+    assert le.dt == DT and le.index == (0, 2) and le.state_names == PLANT.state_names
+    np.testing.assert_array_equal(le.s_eq, np.zeros(4))
+    for arr in (le.A, le.B, le.C, le.M, le.s_eq):        # copies: writable, not the filter's
+        arr[(0,) * arr.ndim] += 1.0
+    np.testing.assert_allclose(kf.A, ad, rtol=1e-9, atol=1e-12)
+    kfm = KalmanFilter(FURUTA, dt=DT)
+    lem = kfm.linear_estimator()
+    assert lem.state_names == ("phi", "phi_dot", "theta", "theta_dot")
+    assert lem.index == (0, 2) and lem.M.shape == (4, 2)
+
+
+def test_a_state_covariance_is_the_process_noise_on_the_sampled_state():
+    qn = np.diag([1e-6, 1e-4, 1e-6, 1e-3])
+    rn = np.diag([1e-8, 1e-7])
+    kf, ad, _, M = paper_filter(QN=qn, RN=rn)
+    np.testing.assert_array_equal(kf.QN, qn)
+    np.testing.assert_array_equal(kf.RN, rn)
+    np.testing.assert_array_equal(kf.G, np.eye(4))
+    np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
+    # a scalar, a (1, 1) and a 1-vector are the same force variance
+    for q in (2.5, [[2.5]], [2.5]):
+        kf1, _, bd, M1 = paper_filter(QN=q, RN=rn)
+        np.testing.assert_array_equal(kf1.QN, [[2.5]])
+        np.testing.assert_allclose(kf1.M, M1, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(kf1.G[:, 0], bd, rtol=1e-9, atol=1e-15)
+    # 4 variances are the diagonal of the state covariance, RN's 2 variances its diagonal
+    kf4, _, _, M4 = paper_filter(QN=[1e-6, 1e-4, 1e-6, 1e-3], RN=[1e-8, 1e-7])
+    np.testing.assert_array_equal(kf4.QN, qn)
+    np.testing.assert_array_equal(kf4.RN, rn)
+
+
+def test_a_covariance_within_rounding_of_symmetric_is_taken_symmetrised():
+    eps = 1e-13
+    rn = np.array([[1e-6, 1e-7 * (1 + eps)], [1e-7, 1e-6]])
+    kf = KalmanFilter(PLANT, ENCODERS, DT, RN=rn)
+    assert kf.RN[0, 1] == kf.RN[1, 0] == 0.5 * (rn[0, 1] + rn[1, 0])
+    assert kf.RN[0, 1] != rn[0, 1]
+    # a larger asymmetry is refused (1e-12 relative to the largest entry, 1 at least)
+    with pytest.raises(ValueError, match=r"^RN must be symmetric$"):
+        KalmanFilter(PLANT, ENCODERS, DT, RN=[[1e-6, 1e-7 + 2e-12], [1e-7, 1e-6]])
+    # QN with entries of 1e6: an absolute asymmetry of 1e-7 is within 1e-12 of them
+    qn = np.diag([1e6, 1.0, 1e6, 1.0])
+    qn[0, 2], qn[2, 0] = 1e3 + 1e-7, 1e3
+    KalmanFilter(PLANT, ENCODERS, DT, QN=qn)
+    qn[0, 2] = 1e3 + 1e-5
+    with pytest.raises(ValueError, match=r"^QN must be symmetric$"):
+        KalmanFilter(PLANT, ENCODERS, DT, QN=qn)
+
+
+def test_the_definiteness_thresholds_scale_with_the_largest_eigenvalue():
+    # RN positive definite: an eigenvalue at 1e-15 of the largest (and of 1) is zero
+    with pytest.raises(ValueError, match=re.escape(
+            "RN must be positive definite (every variance > 0), its smallest eigenvalue "
+            "is 5e-16")):
+        KalmanFilter(PLANT, ENCODERS, DT, RN=[1.0, 5e-16])
+    with pytest.raises(ValueError, match=re.escape("its smallest eigenvalue is 1e-15")):
+        KalmanFilter(PLANT, ENCODERS, DT, RN=[1.0, 1e-15])
+    with pytest.raises(ValueError, match=re.escape("its smallest eigenvalue is 1e-08")):
+        KalmanFilter(PLANT, ENCODERS, DT, RN=[1e8, 1e-8])       # 1e-16 of the largest
+    # QN semi-definite: -1e-12 of the largest eigenvalue (and of 1) is rounding
+    qn = np.diag([1e6, 1.0, 1.0, -5e-7])
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=qn, RN=[1e-6, 1e-6])
+    assert kf.QN[3, 3] == -5e-7
+    KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1.0, 1.0, 1.0, -5e-13]), RN=[1e-6, 1e-6])
+    with pytest.raises(ValueError, match=re.escape(
+            "QN must be positive semi-definite (variances >= 0), its smallest eigenvalue "
+            "is -2e-06")):
+        KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1e6, 1.0, 1.0, -2e-6]))
+    with pytest.raises(ValueError, match=re.escape("its smallest eigenvalue is -2e-12")):
+        KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1.0, 1.0, 1.0, -2e-12]))
+    with pytest.raises(ValueError, match=re.escape("its smallest eigenvalue is -1")):
+        KalmanFilter(PLANT, ENCODERS, DT, QN=-1.0)
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(QN=np.ones((3, 3))),
+     "QN must be a (4, 4) covariance matrix or 4 variances, got shape (3, 3)"),
+    (dict(QN=[1.0, 2.0]), "QN must be a (4, 4) covariance matrix or 4 variances, got shape (2,)"),
+    (dict(RN=[1e-6, 1e-6, 1e-6]),
+     "RN must be a (2, 2) covariance matrix or 2 variances, got shape (3,)"),
+    (dict(RN=np.eye(3)), "RN must be a (2, 2) covariance matrix or 2 variances, got shape (3, 3)"),
+    (dict(RN=1e-6), "RN must be a (2, 2) covariance matrix or 2 variances, got shape (1, 1)"),
+    (dict(RN=[math.inf, 1e-6]), "RN must be finite"),
+    (dict(QN=[[math.nan]]), "QN must be finite"),
+    (dict(RN="big"), "RN must be a (2, 2) covariance matrix or 2 variances, got 'big'"),
+    (dict(QN="big"), "QN must be a force variance (N^2) or a (4, 4) covariance, got 'big'"),
+    (dict(dt=0.0), "dt must be > 0.0, got 0.0"),
+    (dict(force_limit=0.0), "force_limit must be > 0.0, got 0.0"),
+    (dict(x0=[0.0, 0.0, 0.0]), "x0 must have shape (4,), got shape (3,)"),
+    (dict(s_eq=[0.0, 0.0]), "s_eq must have shape (4,), got shape (2,)"),
+])
+def test_a_bad_setup_is_refused_in_its_own_words(kw, message):
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        KalmanFilter(PLANT, kw.pop("sensor", ENCODERS), kw.pop("dt", DT), **kw)
+
+
+def test_the_refusals_of_a_filter_that_cannot_be_stable_name_the_cause():
+    with pytest.raises(ValueError, match=re.escape(
+            "s_eq must be an equilibrium: s_eq, u_eq must be an equilibrium")):
+        KalmanFilter(PLANT, ENCODERS, DT, s_eq=[0.0, 0.0, 0.3, 0.0])
+    with pytest.raises(ValueError, match=r"^QN, RN, sensor: no stabilising Kalman gain \(.+\); "
+                                         + re.escape("the outputs ('theta',) must make every "
+                                                     "unstable or marginal mode observable "
+                                                     "(the cart's position needs x)") + "$"):
+        KalmanFilter(PLANT, Sensor(outputs=("theta",)), DT)
+    # no process noise: the cart's double integrator keeps its poles at z = 1; the rod's
+    # unstable pole exp(+lam dt) is mirrored to exp(-lam dt), lam = sqrt of the theta row
+    A, _ = linear_model(PAPER)
+    lam = max(np.linalg.eigvals(A).real)
+    mirrored = round(math.exp(-lam * DT), 6)
+    with pytest.raises(ValueError, match="^" + re.escape(
+            f"QN, RN: the estimator is not asymptotically stable (poles "
+            f"[({mirrored}+0j), ({mirrored}-0j), (1+0j), (1+0j)])") + "$"):
+        KalmanFilter(PLANT, ENCODERS, DT, QN=1e-30, RN=[1e-6, 1e-6])
+
+
+def test_the_wrong_kind_of_plant_or_sensor_is_a_type_error_naming_it():
+    with pytest.raises(TypeError, match=re.escape(
+            "sensor must be a plant.Sensor (e.g. plant.ENCODERS), got str")):
+        KalmanFilter(PLANT, "encoders", DT)
+    with pytest.raises(TypeError, match="plant"):
+        KalmanFilter(PAPER, ENCODERS, DT)
+    with pytest.raises(TypeError, match="plant"):
+        check_design_plant(None)
+    assert check_design_plant(PLANT) is PLANT and check_design_plant(FURUTA) is FURUTA
+
+
+# -- the update -------------------------------------------------------------------------------
+def test_the_update_is_the_filter_form_written_out():
+    """First update: correct only; then predict with the held, saturated force and correct;
+    on deviations from s_eq; last_info holds the estimate and the innovations."""
+    s_eq = np.array([0.2, 0.0, 0.0, 0.0])
+    x0 = np.array([0.25, 0.1, 0.02, -0.05])
+    kf, ad, bd, M = paper_filter(s_eq=s_eq, x0=x0, force_limit=40.0)
+    np.testing.assert_array_equal(kf.x0, x0)
+    ys = [(0.21, 0.01), (0.215, -0.004), (0.23, 0.003)]
+    us = [7.0, 55.0, -300.0]                      # the second and third saturate at 40 N
+    x = x0 - s_eq
+    for k, ((zx, zth), u) in enumerate(zip(ys, us)):
+        if k:
+            x = ad @ x + bd * max(-40.0, min(40.0, us[k - 1]))
+        e = np.array([zx - s_eq[0] - x[0], zth - x[2]])
+        x = x + M @ e
+        got = kf.update(k * DT, np.array([zx, math.nan, zth, math.nan]), us[k - 1] if k else u)
+        np.testing.assert_allclose(got, s_eq + x, rtol=1e-6, atol=1e-9)
+        info = kf.last_info
+        assert sorted(info) == sorted([f"xhat[{i}]" for i in range(4)]
+                                      + ["innovation[0]", "innovation[2]"])
+        np.testing.assert_allclose([info[f"xhat[{i}]"] for i in range(4)], got, rtol=1e-15)
+        np.testing.assert_allclose([info["innovation[0]"], info["innovation[2]"]], e,
+                                   rtol=1e-6, atol=1e-12)
+    kf.reset()
+    info = kf.last_info
+    assert [info[f"xhat[{i}]"] for i in range(4)] == x0.tolist()
+    assert info["innovation[0]"] == 0.0 and info["innovation[2]"] == 0.0
+    with pytest.raises(TypeError):
+        info["xhat[0]"] = 1.0                          # read-only
+
+
+def test_the_first_update_ignores_the_held_force_and_a_reset_starts_over():
+    kf, _, _, M = paper_filter()
+    y = np.array([0.01, math.nan, 0.02, math.nan])
+    first = kf.update(0.0, y, 123.0)
+    np.testing.assert_allclose(first, M @ np.array([0.01, 0.02]), rtol=1e-6, atol=1e-12)
+    kf.update(DT, y, 10.0)
+    kf.reset()
+    np.testing.assert_array_equal(kf.update(0.0, y, -50.0), first)
+    # the default u_prev is zero: the second update predicts with no force
+    kf.reset()
+    kf.update(0.0, y)
+    a = kf.update(DT, y)
+    kf.reset()
+    kf.update(0.0, y, 0.0)
+    np.testing.assert_array_equal(a, kf.update(DT, y, 0.0))
+
+
+def test_the_held_force_is_saturated_at_both_ends_and_checked():
+    kf, ad, bd, M = paper_filter(force_limit=math.inf)
+    assert kf.force_limit == math.inf
+    kf.reset()
+    y = np.array([0.0, math.nan, 0.0, math.nan])
+    kf.update(0.0, y)
+    got = kf.update(DT, y, 2000.0)                 # no saturation at an infinite limit
+    pred = bd * 2000.0
+    expected = pred + M @ (-pred[[0, 2]])
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-12)
+    kf, ad, bd, M = paper_filter()
+    for u, held in ((-2000.0, -500.0), (3, 3.0), (np.float64(-4.5), -4.5)):
+        kf.reset()
+        kf.update(0.0, y)
+        pred = bd * held
+        np.testing.assert_allclose(kf.update(DT, y, u), pred + M @ (-pred[[0, 2]]),
+                                   rtol=1e-6, atol=1e-12)
+    for bad, message in ((math.nan, "u_prev must be finite, got nan"),
+                         (math.inf, "u_prev must be finite, got inf")):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            kf.update(DT, y, bad)
+    with pytest.raises(TypeError, match=r"^u_prev must be a real number, got bool$"):
+        kf.update(DT, y, True)
+
+
+def test_a_bad_measurement_is_refused_in_its_own_words_before_the_estimate_changes():
+    kf = KalmanFilter(PLANT, ENCODERS, DT)
+    y = np.array([0.01, math.nan, 0.02, math.nan])
+    before = kf.update(0.0, y)
+    for bad, names, shown in (([math.nan, 0.0, 0.0, 0.0], "x", "[nan, 0.0]"),
+                              ([0.0, 0.0, math.inf, 0.0], "theta", "[0.0, inf]"),
+                              ([2e150, 0.0, -2e150, 0.0], "x, theta", "[2e+150, -2e+150]")):
+        with pytest.raises(ValueError, match="^" + re.escape(
+                f"y: the measured output(s) {names} must be finite and within +-1e+150, got "
+                f"{shown}") + "$"):
+            kf.update(DT, np.array(bad), 0.0)
+    for bad in ([0.0, 0.0], "abcd", None, [0.0, 0.0, "a", 0.0]):
+        with pytest.raises(ValueError, match="^" + re.escape(
+                "y must be a measurement of 4 entries in the state's layout (NaN where not "
+                f"measured), got {bad!r}") + "$"):
+            kf.update(DT, bad, 0.0)
+    kf.update(DT, [1e150, math.nan, -1e150, math.nan], 0.0)     # the limit is allowed
+    kf.reset()
+    np.testing.assert_array_equal(kf.update(0.0, y), before)
+
+
+def test_a_mechanisms_filter_runs_the_same_update_on_arrays():
+    """The Furuta pendulum (two angles, not the cart-pole's layout): no compiled step; the
+    update by hand on scipy's filter, both innovations wrapped, the torque saturated."""
+    kf = KalmanFilter(FURUTA, dt=DT, force_limit=0.05)
+    assert kf.step_options is None
+    a, b = zoh(*(np.asarray(m, dtype=float) for m in FURUTA.jacobians()), DT)
+    c = np.eye(4)[[0, 2]]
+    _, M = steady_filter(a, b, c, np.atleast_2d(kf.QN), np.asarray(kf.RN))
+    x0 = np.array([math.pi - 0.01, 0.0, -0.02, 0.1])
+    kf = KalmanFilter(FURUTA, dt=DT, force_limit=0.05, x0=x0)
+    x = x0.copy()
+    for k, ((zp, zt), u) in enumerate((((-math.pi + 0.01, 0.01), 0.0),
+                                       ((-math.pi + 0.03, 0.005), 0.3),
+                                       ((math.pi - 0.02, -0.01), -0.01))):
+        if k:
+            x = a @ x + b[:, 0] * max(-0.05, min(0.05, u))
+        e = np.array([zp - x[0], zt - x[2]])
+        e = (e + math.pi) % (2 * math.pi) - math.pi
+        x = x + M @ e
+        got = kf.update(k * DT, np.array([zp, math.nan, zt, math.nan]), u)
+        np.testing.assert_allclose(got, x, rtol=1e-6, atol=1e-9)
+        info = kf.last_info
+        np.testing.assert_allclose([info["innovation[0]"], info["innovation[2]"]], e,
+                                   rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose([info[f"xhat[{i}]"] for i in range(4)], got, rtol=1e-15)
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y: the measured output(s) theta must be finite and within +-1e+150, got "
+            "[0.0, nan]") + "$"):
+        kf.update(0.0, [0.0, 0.0, math.nan, 0.0], 0.0)
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y must be a measurement of 4 entries in the state's layout (NaN where not "
+            "measured), got [0.0]") + "$"):
+        kf.update(0.0, [0.0], 0.0)
+    with pytest.raises(ValueError, match=r"^u_prev must be finite"):
+        kf.update(0.0, [0.0, 0.0, 0.0, 0.0], math.nan)
+
+
+def test_a_six_state_mechanism_names_its_own_outputs_when_refusing():
+    mech = double_cart_pole()
+    kf = KalmanFilter(mech, dt=DT)
+    assert kf.reads == ("x", "theta1", "theta2") and kf.step_options is None
+    assert kf.linear_estimator().state_names == mech.state_names
+    y = np.zeros(6)
+    y[[1, 3, 5]] = math.nan
+    got = kf.update(0.0, y)
+    np.testing.assert_allclose(got, np.zeros(6), atol=1e-15)
+    y[2] = math.nan
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y: the measured output(s) theta1 must be finite and within +-1e+150, got "
+            "[0.0, nan, 0.0]") + "$"):
+        kf.update(0.0, y)
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y must be a measurement of 6 entries in the state's layout (NaN where not "
+            "measured), got [0.0, 0.0, 0.0, 0.0]") + "$"):
+        kf.update(0.0, [0.0, 0.0, 0.0, 0.0])
+
+
+def test_the_derived_cart_pole_runs_the_compiled_step_and_the_acrobot_does_not():
+    assert KalmanFilter(cart_pole(), dt=DT).step_options is not None
+    assert KalmanFilter(acrobot(), dt=DT).step_options is None
+
+
+def test_angle_rows_are_the_positions_of_the_measured_angles():
+    assert angle_rows(PLANT, (0, 2)) == (1,)
+    assert angle_rows(PLANT, (2,)) == (0,)
+    assert angle_rows(PLANT, (0, 1)) == ()
+    assert angle_rows(FURUTA, (0, 2)) == (0, 1)
+    assert angle_rows(double_cart_pole(), (0, 2, 4)) == (1, 2)
+
+
+# -- the identity -----------------------------------------------------------------------------
+def test_the_full_state_estimator_passes_the_measurement_on():
+    est = FullStateEstimator()
+    assert est.dt is None and est.reads == ("x", "x_dot", "theta", "theta_dot")
+    assert repr(est) == "FullStateEstimator(dt=None)"
+    s = [0.1, -0.2, 0.3, 4.0]
+    out = est.update(0.0, s)
+    assert out.dtype == float and out.tolist() == s
+    assert dict(est.last_info) == {f"xhat[{i}]": v for i, v in enumerate(s)}
+    est.reset()
+    assert dict(est.last_info) == {f"xhat[{i}]": 0.0 for i in range(4)}
+    timed = FullStateEstimator(0.02)
+    assert timed.dt == 0.02 and repr(timed) == "FullStateEstimator(dt=0.02)"
+    with pytest.raises(ValueError, match=r"^dt must be > 0\.0, got -0\.01$"):
+        FullStateEstimator(-0.01)
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y: the measured output(s) theta_dot must be finite and within +-1e+150, got "
+            "[0.0, 0.0, 0.0, nan]") + "$"):
+        est.update(0.0, [0.0, 0.0, 0.0, math.nan])
+
+
+def test_the_full_state_estimator_of_a_mechanism_reads_its_state():
+    mech = double_cart_pole()
+    est = FullStateEstimator(plant=mech)
+    assert est.reads == mech.state_names
+    s = np.arange(6.0) / 10.0
+    np.testing.assert_array_equal(est.update(0.0, s), s)
+    assert sorted(est.last_info) == [f"xhat[{i}]" for i in range(6)]
+    assert est.last_info["xhat[5]"] == 0.5
+    est.reset()
+    assert est.last_info["xhat[5]"] == 0.0
+    s[3] = math.nan
+    with pytest.raises(ValueError, match=re.escape("the measured output(s) theta1_dot must")):
+        est.update(0.0, s)
+    with pytest.raises(ValueError, match=re.escape("y must be a measurement of 6 entries")):
+        est.update(0.0, np.zeros(4))
