@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -339,6 +340,7 @@ def test_the_definiteness_thresholds_scale_with_the_largest_eigenvalue():
     (dict(s_eq=[0.0, 0.0]), "s_eq must have shape (4,), got shape (2,)"),
 ])
 def test_a_bad_setup_is_refused_in_its_own_words(kw, message):
+    kw = dict(kw)
     with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
         KalmanFilter(PLANT, kw.pop("sensor", ENCODERS), kw.pop("dt", DT), **kw)
 
@@ -575,3 +577,123 @@ def test_the_full_state_estimator_of_a_mechanism_reads_its_state():
         est.update(0.0, s)
     with pytest.raises(ValueError, match=re.escape("y must be a measurement of 6 entries")):
         est.update(0.0, np.zeros(4))
+
+
+def test_the_filter_about_the_hanging_rest_with_every_output_measured():
+    """s_eq = [0.2, 0, pi, 0] (hanging, the cart off centre) and a sensor of all four states:
+    every entry of the measurement and of the operating point enters the update."""
+    s_eq = np.array([0.2, 0.0, math.pi, 0.0])
+    sensor = Sensor(outputs=("x", "x_dot", "theta", "theta_dot"),
+                    noise_std=(1e-4, 1e-2, 1e-3, 1e-2))
+    rn = np.diag(np.array(sensor.noise_std) ** 2)
+    kf = KalmanFilter(PLANT, sensor, DT, QN=4.0, RN=rn, s_eq=s_eq)
+    # about hanging, in delta = theta - pi: the upright equations with g -> -g in the
+    # coordinates (x, -delta), so A = T A_up(-g) T, B = T B_up, T = diag(1, 1, -1, -1)
+    Au, Bu = linear_model(SimpleNamespace(**{**vars(PAPER), "g": -PAPER.g}))
+    T = np.diag([1.0, 1.0, -1.0, -1.0])
+    Ah, Bh = T @ Au @ T, T @ Bu
+    ad, bd = zoh(Ah, Bh, DT)
+    _, M = steady_filter(ad, bd, np.eye(4), np.array([[4.0]]), rn)
+    np.testing.assert_allclose(kf.A, ad, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(np.array(kf.step_options)[40:44], np.ones(4))
+    x = np.zeros(4)
+    for k, (z, u) in enumerate(((np.array([0.21, 0.05, math.pi + 0.02, -0.1]), 3.0),
+                                (np.array([0.215, 0.08, -math.pi + 0.01, 0.2]), -4.0))):
+        if k:
+            x = ad @ x + bd[:, 0] * u          # the force held since the first update
+        e = z - s_eq - x
+        e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+        x = x + M @ e
+        got = kf.update(k * DT, z, u)
+        np.testing.assert_allclose(got, s_eq + x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose([kf.last_info[f"innovation[{i}]"] for i in range(4)], e,
+                                   rtol=1e-6, atol=1e-12)
+
+
+def test_a_mechanisms_filter_about_another_equilibrium_corrects_the_deviation():
+    """The Furuta arm at rest at phi = 0.5 rad is an equilibrium: the first update is
+    s_eq + M (z - s_eq), the deviations' correction."""
+    s_eq = np.array([0.5, 0.0, 0.0, 0.0])
+    kf = KalmanFilter(FURUTA, dt=DT, s_eq=s_eq)
+    np.testing.assert_array_equal(kf.s_eq, s_eq)
+    np.testing.assert_array_equal(kf.x0, s_eq)
+    z = np.array([0.52, math.nan, -0.01, math.nan])
+    got = kf.update(0.0, z)
+    np.testing.assert_allclose(got, s_eq + kf.M @ np.array([0.02, -0.01]), rtol=1e-12,
+                               atol=1e-15)
+    assert kf.last_info["innovation[0]"] == pytest.approx(0.02, rel=1e-9)
+
+
+def _spring_cart_pole(k, coordinates=("x", "theta")):
+    """The cart-pole (M = m = 5 kg, l = 1 m) with a spring of stiffness ``k`` on the cart."""
+    from plant.mechanisms.lagrangian import Actuation, Mechanism
+
+    x, th = coordinates
+    return Mechanism(
+        "spring_cart_pole", coordinates,
+        lambda q, qd, p: (0.5 * (p.M + p.m) * qd[0] ** 2
+                          - p.m * p.l * qd[0] * qd[1] * np.cos(q[1])
+                          + 0.5 * p.m * p.l ** 2 * qd[1] ** 2),
+        lambda q, p: p.m * p.g * p.l * np.cos(q[1]) + 0.5 * p.k * q[0] ** 2,
+        {"M": 5.0, "m": 5.0, "l": 1.0, "g": 9.8, "k": k},
+        actuated=Actuation(x, limit=500.0), angles=(th,))
+
+
+def test_the_input_scale_takes_an_angles_stiffness_before_a_positions():
+    """With a spring k on the cart the x coordinate is stiff too (k per metre in both
+    rows), but an angle couples: the scale stays the weight (M + m) g = 98 N. A spring alone
+    (no angle) gives k."""
+    assert input_scale(_spring_cart_pole(1000.0)) == pytest.approx(98.0, rel=1e-9)
+    from plant.mechanisms.lagrangian import Mechanism
+
+    oscillator = Mechanism("oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
+                           lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 2.0, "k": 30.0},
+                           actuated="x")
+    assert input_scale(oscillator) == pytest.approx(30.0, rel=1e-12)
+    assert default_force_std(oscillator) == pytest.approx(0.3, rel=1e-12)
+
+
+def test_only_the_cart_poles_layout_gets_the_compiled_step():
+    """One angle named theta, but the cart's coordinate named y: the state is not the
+    cart-pole's ``[x, x_dot, theta, theta_dot]``, no compiled step."""
+    other = _spring_cart_pole(0.0, ("y", "theta"))
+    assert other.state_names == ("y", "y_dot", "theta", "theta_dot")
+    kf = KalmanFilter(other, dt=DT)
+    assert kf.step_options is None and kf.reads == ("y", "theta")
+    assert KalmanFilter(_spring_cart_pole(0.0), dt=DT).step_options is not None
+
+
+def test_the_array_path_takes_integers_as_floats_and_refuses_text_in_its_own_words():
+    est = FullStateEstimator()
+    out = est.update(0.0, [1, 2, 3, 4])
+    assert out.dtype == np.float64 and out.tolist() == [1.0, 2.0, 3.0, 4.0]
+    for bad in ("abcd", [0.0, 0.0, "a", 0.0]):
+        with pytest.raises(ValueError, match="^" + re.escape(
+                "y must be a measurement of 4 entries in the state's layout (NaN where not "
+                f"measured), got {bad!r}") + "$"):
+            est.update(0.0, bad)
+    kf = KalmanFilter(FURUTA, dt=DT)
+    got = kf.update(0.0, [1, 0, 0, 0])
+    np.testing.assert_allclose(got, kf.M @ np.array([1.0, 0.0]), rtol=1e-12)
+    with pytest.raises(ValueError, match=re.escape("y must be a measurement of 4 entries")):
+        kf.update(0.0, [0.0, 0.0, "a", 0.0])
+
+
+def test_the_array_path_allows_the_magnitude_limit_itself_and_names_only_what_is_beyond():
+    est = FullStateEstimator()
+    limit = 1e150
+    np.testing.assert_array_equal(est.update(0.0, [limit, -limit, 0.0, 0.0]),
+                                  [limit, -limit, 0.0, 0.0])
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "y: the measured output(s) theta_dot must be finite and within +-1e+150, got "
+            "[1e+150, 0.0, -1e+150, nan]") + "$"):
+        est.update(0.0, [limit, 0.0, -limit, math.nan])
+
+
+def test_the_default_sample_time_is_ten_milliseconds():
+    kf = KalmanFilter(PLANT)
+    assert kf.dt == 0.01 and kf.reads == ("x", "theta")
+    _, ad, _, M = paper_filter()
+    np.testing.assert_allclose(kf.A, ad, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
