@@ -18,12 +18,14 @@ import pytest
 from scipy.linalg import expm, solve_discrete_are
 
 from controllers import KalmanFilter
+from controllers.estimators import kalman as kalman_module
 from controllers.estimators.kalman import (MIN_MEASUREMENT_STD, QUANTISATION_TOLERANCE,
                                            FullStateEstimator, LinearEstimator, angle_rows,
                                            check_design_plant, default_force_std,
                                            default_noise, input_scale)
 from plant import CTMS, ENCODERS, PAPER, CartPole, Sensor
 from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta
+from plant.mechanisms.lagrangian import Actuation, Mechanism
 
 from .reference import linear_model
 
@@ -32,6 +34,24 @@ DT = 0.01
 ROD_QUANTUM = 2.0 * math.pi / 4096                 # 4096 counts per revolution
 CART_QUANTUM = 1e-2 / 6.01 * 56 / 4096             # 56-tooth pinion on a 6.01 teeth/cm rack
 FURUTA = furuta()
+#: The mechanisms, derived once per process (a derivation takes seconds).
+ACROBOT = acrobot()
+DOUBLE = double_cart_pole()
+CART_POLE = cart_pole()
+LIGHT_CART_POLE = cart_pole(M=2.0, m=0.5)
+SHORT_CART_POLE = cart_pole(M=2.0, m=0.5, l=0.7, J=0.01)
+WEIGHTLESS_CART_POLE = cart_pole(g=0.0)
+SMOOTH = CartPole(replace(PAPER, friction="none"))
+SLIPPERY = CartPole(replace(PAPER, mu=0.001))
+CTMS_PLANT = CartPole(CTMS)
+
+
+@pytest.fixture(autouse=True)
+def _fresh_fixed_points():
+    """Each test computes the default RN's fixed point itself: the module's cache of it,
+    filled by an earlier test in the same process, would answer for the code under test."""
+    kalman_module._QUANTISED_CACHE.clear()
+    yield
 
 
 def zoh(a, b, dt):
@@ -63,15 +83,13 @@ def paper_filter(QN=None, RN=None, **kw):
 def test_the_default_force_is_the_dry_friction_or_one_percent_of_the_weight():
     # PAPER: mu (M + m) g = 0.3 * 10 * 9.8 = 29.4 N, above 1 % of the weight (0.98 N)
     assert default_force_std(PLANT) == pytest.approx(29.4, rel=1e-12)
-    smooth = CartPole(replace(PAPER, friction="none"))
-    assert default_force_std(smooth) == pytest.approx(0.98, rel=1e-12)
+    assert default_force_std(SMOOTH) == pytest.approx(0.98, rel=1e-12)
     # a dry friction smaller than 1 % of the weight leaves the 1 %: mu = 0.001 -> 0.098 N
-    light = CartPole(replace(PAPER, mu=0.001))
-    assert default_force_std(light) == pytest.approx(0.98, rel=1e-12)
+    assert default_force_std(SLIPPERY) == pytest.approx(0.98, rel=1e-12)
     # CTMS: frictionless, M + m = 0.7 kg -> 0.01 * 0.7 * 9.8 N
-    assert default_force_std(CartPole(CTMS)) == pytest.approx(0.0686, rel=1e-12)
+    assert default_force_std(CTMS_PLANT) == pytest.approx(0.0686, rel=1e-12)
     # a mechanism: 1 % of its input scale, the weight (M + m) g on the derived cart-pole
-    assert default_force_std(cart_pole(M=2.0, m=0.5)) == pytest.approx(0.245, rel=1e-9)
+    assert default_force_std(LIGHT_CART_POLE) == pytest.approx(0.245, rel=1e-9)
     qn, _ = default_noise(PLANT)
     assert qn.shape == (1, 1) and qn[0, 0] == pytest.approx(29.4 ** 2, rel=1e-12)
 
@@ -80,17 +98,17 @@ def test_the_input_scale_of_a_cart_pole_is_its_weight_whatever_its_rod():
     """theta row: D th'' = m l u + (M+m) m g l th, so A[3, 2] / B[3] = (M+m) g for any l, J;
     the x row's m^2 l^2 g / (J + m l^2) is smaller."""
     assert input_scale(PLANT) == pytest.approx(98.0, rel=1e-12)
-    assert input_scale(CartPole(CTMS)) == pytest.approx(0.7 * 9.8, rel=1e-12)
-    for mech, weight in ((cart_pole(), 98.0), (cart_pole(M=2.0, m=0.5, l=0.7, J=0.01), 24.5)):
+    assert input_scale(CTMS_PLANT) == pytest.approx(0.7 * 9.8, rel=1e-12)
+    for mech, weight in ((CART_POLE, 98.0), (SHORT_CART_POLE, 24.5)):
         assert input_scale(mech) == pytest.approx(weight, rel=1e-9)
     # without gravity no coordinate is stiff: no scale, 1
-    assert input_scale(cart_pole(g=0.0)) == 1.0
+    assert input_scale(WEIGHTLESS_CART_POLE) == 1.0
 
 
 def test_the_input_scale_of_the_double_pendulum_is_its_stiffest_angle_per_newton():
     """The double cart-pole's linearisation from its mass and stiffness matrices written here
     (links as point masses at their ends, upright): the largest |A[v, q]| / |B[v]|."""
-    mech = double_cart_pole()
+    mech = DOUBLE
     p = mech.params
     M, m1, m2, L1, L2, g = (p[k] for k in ("M", "m1", "m2", "L1", "L2", "g"))
     a, b = mech.jacobians()
@@ -509,7 +527,7 @@ def test_a_mechanisms_filter_runs_the_same_update_on_arrays():
 
 
 def test_a_six_state_mechanism_names_its_own_outputs_when_refusing():
-    mech = double_cart_pole()
+    mech = DOUBLE
     kf = KalmanFilter(mech, dt=DT)
     assert kf.reads == ("x", "theta1", "theta2") and kf.step_options is None
     assert kf.linear_estimator().state_names == mech.state_names
@@ -529,8 +547,8 @@ def test_a_six_state_mechanism_names_its_own_outputs_when_refusing():
 
 
 def test_the_derived_cart_pole_runs_the_compiled_step_and_the_acrobot_does_not():
-    assert KalmanFilter(cart_pole(), dt=DT).step_options is not None
-    assert KalmanFilter(acrobot(), dt=DT).step_options is None
+    assert KalmanFilter(CART_POLE, dt=DT).step_options is not None
+    assert KalmanFilter(ACROBOT, dt=DT).step_options is None
 
 
 def test_angle_rows_are_the_positions_of_the_measured_angles():
@@ -538,7 +556,7 @@ def test_angle_rows_are_the_positions_of_the_measured_angles():
     assert angle_rows(PLANT, (2,)) == (0,)
     assert angle_rows(PLANT, (0, 1)) == ()
     assert angle_rows(FURUTA, (0, 2)) == (0, 1)
-    assert angle_rows(double_cart_pole(), (0, 2, 4)) == (1, 2)
+    assert angle_rows(DOUBLE, (0, 2, 4)) == (1, 2)
 
 
 # -- the identity -----------------------------------------------------------------------------
@@ -563,7 +581,7 @@ def test_the_full_state_estimator_passes_the_measurement_on():
 
 
 def test_the_full_state_estimator_of_a_mechanism_reads_its_state():
-    mech = double_cart_pole()
+    mech = DOUBLE
     est = FullStateEstimator(plant=mech)
     assert est.reads == mech.state_names
     s = np.arange(6.0) / 10.0
@@ -627,8 +645,6 @@ def test_a_mechanisms_filter_about_another_equilibrium_corrects_the_deviation():
 
 def _spring_cart_pole(k, coordinates=("x", "theta")):
     """The cart-pole (M = m = 5 kg, l = 1 m) with a spring of stiffness ``k`` on the cart."""
-    from plant.mechanisms.lagrangian import Actuation, Mechanism
-
     x, th = coordinates
     return Mechanism(
         "spring_cart_pole", coordinates,
@@ -640,28 +656,35 @@ def _spring_cart_pole(k, coordinates=("x", "theta")):
         actuated=Actuation(x, limit=500.0), angles=(th,))
 
 
+SPRING_CART_POLE = _spring_cart_pole(1000.0)
+SPRINGLESS_CART_POLE = _spring_cart_pole(0.0)
+RENAMED_CART_POLE = _spring_cart_pole(0.0, ("y", "theta"))
+#: A mass of 2 kg on a spring of 30 N/m: a stiff position, no angle.
+OSCILLATOR = Mechanism("oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
+                       lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 2.0, "k": 30.0}, actuated="x")
+for _mech in (FURUTA, ACROBOT, DOUBLE, CART_POLE, LIGHT_CART_POLE, SHORT_CART_POLE,
+              WEIGHTLESS_CART_POLE, SPRING_CART_POLE, SPRINGLESS_CART_POLE, RENAMED_CART_POLE,
+              OSCILLATOR):
+    _mech.jacobians()           # the derivation's Jacobians compiled once, at import
+
+
 def test_the_input_scale_takes_an_angles_stiffness_before_a_positions():
     """With a spring k on the cart the x coordinate is stiff too (k per metre in both
     rows), but an angle couples: the scale stays the weight (M + m) g = 98 N. A spring alone
     (no angle) gives k."""
-    assert input_scale(_spring_cart_pole(1000.0)) == pytest.approx(98.0, rel=1e-9)
-    from plant.mechanisms.lagrangian import Mechanism
-
-    oscillator = Mechanism("oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
-                           lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 2.0, "k": 30.0},
-                           actuated="x")
-    assert input_scale(oscillator) == pytest.approx(30.0, rel=1e-12)
-    assert default_force_std(oscillator) == pytest.approx(0.3, rel=1e-12)
+    assert input_scale(SPRING_CART_POLE) == pytest.approx(98.0, rel=1e-9)
+    assert input_scale(OSCILLATOR) == pytest.approx(30.0, rel=1e-12)
+    assert default_force_std(OSCILLATOR) == pytest.approx(0.3, rel=1e-12)
 
 
 def test_only_the_cart_poles_layout_gets_the_compiled_step():
     """One angle named theta, but the cart's coordinate named y: the state is not the
     cart-pole's ``[x, x_dot, theta, theta_dot]``, no compiled step."""
-    other = _spring_cart_pole(0.0, ("y", "theta"))
+    other = RENAMED_CART_POLE
     assert other.state_names == ("y", "y_dot", "theta", "theta_dot")
     kf = KalmanFilter(other, dt=DT)
     assert kf.step_options is None and kf.reads == ("y", "theta")
-    assert KalmanFilter(_spring_cart_pole(0.0), dt=DT).step_options is not None
+    assert KalmanFilter(SPRINGLESS_CART_POLE, dt=DT).step_options is not None
 
 
 def test_the_array_path_takes_integers_as_floats_and_refuses_text_in_its_own_words():
@@ -697,3 +720,25 @@ def test_the_default_sample_time_is_ten_milliseconds():
     _, ad, _, M = paper_filter()
     np.testing.assert_allclose(kf.A, ad, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
+
+
+# Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
+# - _measured_floats: `not abs(z[i]) < MAGNITUDE_LIMIT` for `<=` (mutmut_12): at exactly the
+#   limit it only calls `_measured` for its message, which accepts the limit and returns; the
+#   call's own name argument left to its default "y" (mutmut_18); `np.array(index)` without
+#   `dtype=np.intp` (mutmut_20, 22): the same integer indices.
+# - _saturate: `type(None) is float` (mutmut_3) drops the fast path for a finite float only:
+#   `check_real` returns the same float.
+# - FullStateEstimator.update: the unused `u_prev` defaulting to 1.0 (mutmut_1).
+# - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
+#   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
+#   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
+# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps;
+#   the cache's look-up missing (mutmut_3, 4: `hit = None`, `.get(None)`) recomputes the same
+#   value; `np.errstate` with either argument changed or dropped (mutmut_44-47): `cond`, the
+#   predicted variance of a measured output, is positive and finite whenever the Riccati
+#   solution exists, so no division warns; `np.eye(a.shape[1])` (mutmut_13): `a` is square;
+#   `g @ q @ g.T` also for a state covariance (mutmut_17): there `g` is the identity;
+#   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
+#   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
+#   (mutmut_62): its factor grows but multiplies a zero quantum, the same RN.
