@@ -662,7 +662,14 @@ RENAMED_CART_POLE = _spring_cart_pole(0.0, ("y", "theta"))
 #: A mass of 2 kg on a spring of 30 N/m: a stiff position, no angle.
 OSCILLATOR = Mechanism("oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
                        lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 2.0, "k": 30.0}, actuated="x")
-for _mech in (FURUTA, ACROBOT, DOUBLE, CART_POLE, LIGHT_CART_POLE, SHORT_CART_POLE,
+#: The same with a unit mass (its input row is exactly 1) and with a soft spring (0.5 N/m).
+UNIT_OSCILLATOR = Mechanism("unit_oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
+                            lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 1.0, "k": 30.0},
+                            actuated="x")
+SOFT_OSCILLATOR = Mechanism("soft_oscillator", ("x",), lambda q, qd, p: 0.5 * p.m * qd.x ** 2,
+                            lambda q, p: 0.5 * p.k * q.x ** 2, {"m": 2.0, "k": 0.5},
+                            actuated="x")
+for _mech in (UNIT_OSCILLATOR, SOFT_OSCILLATOR, FURUTA, ACROBOT, DOUBLE, CART_POLE, LIGHT_CART_POLE, SHORT_CART_POLE,
               WEIGHTLESS_CART_POLE, SPRING_CART_POLE, SPRINGLESS_CART_POLE, RENAMED_CART_POLE,
               OSCILLATOR):
     _mech.jacobians()           # the derivation's Jacobians compiled once, at import
@@ -675,6 +682,9 @@ def test_the_input_scale_takes_an_angles_stiffness_before_a_positions():
     assert input_scale(SPRING_CART_POLE) == pytest.approx(98.0, rel=1e-9)
     assert input_scale(OSCILLATOR) == pytest.approx(30.0, rel=1e-12)
     assert default_force_std(OSCILLATOR) == pytest.approx(0.3, rel=1e-12)
+    # k / (1 / m) per metre: 30 N with a unit mass, 0.5 N for a soft spring (below 1 N)
+    assert input_scale(UNIT_OSCILLATOR) == pytest.approx(30.0, rel=1e-12)
+    assert input_scale(SOFT_OSCILLATOR) == pytest.approx(0.5, rel=1e-12)
 
 
 def test_only_the_cart_poles_layout_gets_the_compiled_step():
@@ -733,7 +743,12 @@ def test_the_default_sample_time_is_ten_milliseconds():
 # - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
 #   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
 #   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
-# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps;
+# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps
+#   (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<` on
+#   the tolerance (mutmut_82): only a change of exactly 1e-4 tells them apart, and the
+#   iteration's float changes do not land on it;
+#   the cache's bound `>= 256` or `> 257` (mutmut_90, 91) and a stored `None`
+#   (mutmut_92, read as a miss): the values are recomputed the same;
 #   the cache's look-up missing (mutmut_3, 4: `hit = None`, `.get(None)`) recomputes the same
 #   value; `np.errstate` with either argument changed or dropped (mutmut_44-47): `cond`, the
 #   predicted variance of a measured output, is positive and finite whenever the Riccati
@@ -742,3 +757,28 @@ def test_the_default_sample_time_is_ten_milliseconds():
 #   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
 #   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
 #   (mutmut_62): its factor grows but multiplies a zero quantum, the same RN.
+# - input_scale: `dtype` dropped from either `np.asarray` (mutmut_5, 7, 9, 11): the linear
+#   system's matrices are float arrays already; `q - 1` for the rate rows (mutmut_23): the
+#   state interleaves coordinates and rates, so the first coordinate's `-1` is the last rate
+#   row and the set of rows visited is the same.
+
+
+def test_the_fixed_point_stops_once_its_factors_settle(monkeypatch):
+    """The iteration stops when no factor changes by QUANTISATION_TOLERANCE: on the PAPER
+    encoders that is tens of Riccati solutions, far below the 200 allowed (a loop that never
+    stops would run them all and return the same RN only more finely converged)."""
+    import scipy.linalg
+
+    calls = []
+    real = scipy.linalg.solve_discrete_are
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", counted)
+    default_noise(PLANT, ENCODERS, DT)
+    assert 2 <= len(calls) <= 50
+    calls.clear()
+    default_noise(PLANT, ENCODERS, DT)          # the same inputs: the stored value
+    assert calls == []
