@@ -563,6 +563,7 @@ def test_angle_rows_are_the_positions_of_the_measured_angles():
 def test_the_full_state_estimator_passes_the_measurement_on():
     est = FullStateEstimator()
     assert est.dt is None and est.reads == ("x", "x_dot", "theta", "theta_dot")
+    assert dict(est.last_info) == {f"xhat[{i}]": 0.0 for i in range(4)}   # before any update
     assert repr(est) == "FullStateEstimator(dt=None)"
     s = [0.1, -0.2, 0.3, 4.0]
     out = est.update(0.0, s)
@@ -740,6 +741,9 @@ def test_the_default_sample_time_is_ten_milliseconds():
 # - _saturate: `type(None) is float` (mutmut_3) drops the fast path for a finite float only:
 #   `check_real` returns the same float.
 # - FullStateEstimator.update: the unused `u_prev` defaulting to 1.0 (mutmut_1).
+# - _InfoMixin._init_info: `n=5` as the default (mutmut_1): every caller passes `n`.
+# - _InfoMixin._record: the innovations iterated as the array itself, not its `tolist()`
+#   (mutmut_11): the same values, as numpy floats (a subclass of float).
 # - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
 #   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
 #   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
