@@ -215,6 +215,49 @@ def test_an_exact_sensor_gets_the_floor_and_no_quantisation_factor():
     np.testing.assert_allclose(kf.RN, np.diag([1e-6, 4e-6]), rtol=1e-12)
 
 
+
+def test_a_sensor_of_the_exact_whole_state_is_refused_with_the_estimator_to_use():
+    """Every state measured without noise or quantum: RN would be the floor 1e-12 on each
+    output and the Riccati equation degenerate; the refusal names the remedy before any
+    design. With an RN of the user's the filter is built."""
+    from plant import FULL_STATE
+
+    with pytest.raises(ValueError, match=re.escape(
+            "sensor: 'full state' measures the whole state exactly (no noise, no "
+            "quantisation), so a Kalman filter has nothing to weigh; pass the measurement on "
+            "(controllers.FullStateEstimator) or give RN")):
+        KalmanFilter(PLANT, FULL_STATE, DT)
+    kf = KalmanFilter(PLANT, FULL_STATE, DT, RN=np.diag([1e-6, 1e-4, 1e-6, 1e-4]))
+    assert kf.M.shape == (4, 4)
+
+
+def test_a_process_noise_without_a_quantisation_fixed_point_is_named():
+    """A process noise so small that the default RN's factors grow without bound (the model
+    is then trusted over any measurement): refused naming QN, not the RN the user never
+    gave, and without a floating-point warning."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"^QN: the default RN has no quantisation fixed "
+                                             r"point for this process noise .+; give RN, or "
+                                             r"a larger QN$"):
+            KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1e-12, 1e-10, 1e-12, 1e-10]))
+
+
+def test_a_state_covariance_on_a_mechanism_is_the_process_noise_on_its_whole_state():
+    """A full QN on the double pendulum (6 states): G is the 6 x 6 identity and the gain
+    scipy's on the zero-order hold of the mechanism's own Jacobians."""
+    a, b = zoh(*(np.asarray(m, dtype=float) for m in DOUBLE.jacobians()), DT)
+    qn = np.diag([1e-6, 1e-4, 1e-6, 1e-3, 1e-6, 1e-3])
+    rn = np.diag([1e-8, 1e-7, 1e-7])
+    kf = KalmanFilter(DOUBLE, None, DT, QN=qn, RN=rn)
+    c = np.eye(6)[[DOUBLE.state_index(n) for n in kf.reads]]
+    _, M = steady_filter(a, np.eye(6), c, qn, rn)
+    np.testing.assert_array_equal(kf.G, np.eye(6))
+    np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
+
+
 # -- the filter's matrices -------------------------------------------------------------------
 def test_the_filter_is_scipys_steady_state_on_the_zero_order_hold():
     kf, ad, bd, M = paper_filter()

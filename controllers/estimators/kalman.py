@@ -368,9 +368,13 @@ def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
         cond = 1.0 / np.diag(np.linalg.inv(c @ P @ c.T))
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(quant > 0.0, quant / cond, 1.0)
-        new = np.maximum(1.0, k * ratio ** 1.5)  # over-relaxed: the plain step is slow
+        with np.errstate(over="ignore", invalid="ignore"):
+            new = np.maximum(1.0, k * ratio ** 1.5)  # over-relaxed: the plain step is slow
         if not np.all(np.isfinite(new)):
-            break
+            raise ValueError("QN: the default RN has no quantisation fixed point for this "
+                             "process noise (the factors grow without bound: the model is "
+                             "trusted over the encoders at any measurement variance); give "
+                             "RN, or a larger QN")
         done = np.all(np.abs(new / k - 1.0) < QUANTISATION_TOLERANCE)
         k = new
         if done:
@@ -653,8 +657,14 @@ class KalmanFilter(_InfoMixin):
         a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
         idx = self._sensor.index
         c = np.eye(n)[list(idx)]
+        if RN is None and self._sensor.full_state and not any(self._sensor.resolution) \
+                and not any(self._sensor.noise_std):
+            raise ValueError(f"sensor: {self._sensor.name!r} measures the whole state exactly "
+                             "(no noise, no quantisation), so a Kalman filter has nothing to "
+                             "weigh; pass the measurement on (controllers.FullStateEstimator) "
+                             "or give RN")
         q, r = _noise(plant, self._sensor, QN, RN, model=(a, b))
-        g = b if q.shape == (1, 1) else np.eye(4)
+        g = b if q.shape == (1, 1) else np.eye(n)
         try:
             L, P, E = ct.dlqe(a, g, c, q, r)
         except Exception as exc:    # python-control / slycot raise several types
