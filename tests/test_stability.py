@@ -187,3 +187,161 @@ def test_the_table_aligns_names_and_verdicts_left_and_numbers_right():
                         "1.250  -1+1=0  not internally stable: cart s = 0, 0")
     with pytest.raises(TypeError, match="results"):
         margins_table(["x"])
+
+
+# --- loops written out by hand on the unit pendulum -------------------------------------------
+def tf_loop(c_num, c_den=(1.0,)):
+    """``L(jw) = -C(jw) / ((jw)^2 - 4)`` from the controller's coefficients."""
+    def L(w):
+        s = 1j * np.asarray(w, dtype=float)
+        return -np.polyval(c_num, s) / (np.polyval(c_den, s) * np.polyval(P_DEN, s))
+    return L
+
+
+def dense_peaks(L, w_lo=1e-4, w_hi=1e4, n=400_001):
+    """``max |S|``, ``max |T|`` and ``1 / max |S - 1/2|`` on a dense logarithmic grid."""
+    w = np.logspace(math.log10(w_lo), math.log10(w_hi), n)
+    v = L(w)
+    s = 1.0 / (1.0 + v)
+    return (np.abs(s).max(), w[np.argmax(np.abs(s))], np.abs(v * s).max(),
+            w[np.argmax(np.abs(v * s))], 1.0 / np.abs(s - 0.5).max())
+
+
+def test_a_loop_with_a_lower_and_an_upper_gain_margin_against_its_routh_array():
+    """``C = -4000 (s + 1) / (s + 20)^2``: ``L = 4000 (s + 1) / ((s^2 - 4)(s + 20)^2)``. For
+    the loop gain scaled by k (K = 4000 k) the characteristic polynomial is
+    ``s^4 + 40 s^3 + 396 s^2 + (K - 160) s + (K - 1600)``; its Routh array has the rows
+    ``(1, 396, K - 1600)``, ``(40, K - 160)``, ``((16000 - K) / 40, K - 1600)`` and
+    ``(K - 160) - 1600 (K - 1600) / (16000 - K)``: stable iff ``1600 < K < 14560``, i.e.
+    ``0.4 < k < 3.64``. At K = 1600 the root is s = 0 (a crossing at w = 0); at K = 14560
+    the auxiliary polynomial ``36 s^2 + 12960`` gives ``w = sqrt(360)``."""
+    c_num, c_den = [-4000.0, -4000.0], [1.0, 40.0, 400.0]
+    m = margins(UNIT, ct.tf(c_num, c_den))
+    assert m.loop_stable and not m.stable
+    assert m.gain_margins == pytest.approx((0.4, 3.64), rel=1e-12)
+    assert m.gain_margin_frequencies == pytest.approx((0.0, math.sqrt(360.0)), rel=1e-12)
+    assert m.gain_margins_db == pytest.approx((20 * math.log10(0.4), 20 * math.log10(3.64)),
+                                              rel=1e-12)
+    assert [w for w, _ in m.phase_crossovers] == pytest.approx([0.0, math.sqrt(360.0)])
+    # the phase margin and its crossover: |L| = 1 is, in W = w^2,
+    # 4000^2 (W + 1) = (W + 4)^2 (W + 400)^2, a quartic written out here
+    quartic = np.polysub(np.polymul(np.polymul([1, 4], [1, 4]), np.polymul([1, 400], [1, 400])),
+                         [16e6, 16e6])
+    big = [r.real for r in np.roots(quartic) if abs(r.imag) < 1e-9 and r.real > 0]
+    assert len(big) == 1 and len(m.gain_crossovers) == 1
+    wc = math.sqrt(big[0])
+    L = tf_loop(c_num, c_den)
+    pm = math.degrees(np.angle(-L(wc)))
+    assert m.gain_crossover_frequency == pytest.approx(wc, rel=1e-9)
+    assert m.phase_margin == pytest.approx(pm, rel=1e-9)
+    assert m.delay_margin == pytest.approx(math.radians(pm) / wc, rel=1e-9)
+    gm, pm_ct, _, wpc, wgc, _ = ct.stability_margins(ct.tf([4000.0, 4000.0],
+                                                           np.polymul(P_DEN, c_den)))
+    assert pm_ct == pytest.approx(m.phase_margin, rel=1e-9) and wgc == pytest.approx(wc)
+    ms, w_ms, mt, w_mt, alpha = dense_peaks(L)
+    assert m.ms == pytest.approx(ms, rel=1e-6) and m.ms_frequency == pytest.approx(w_ms, rel=1e-3)
+    # |T| rises towards its value at w = 0, T(0) = L(0) / (1 + L(0)) = -2.5 / -1.5 = 5/3; the
+    # grid starts two decades below the slowest feature, so Mt is that bound within 3e-5
+    assert mt == pytest.approx(5.0 / 3.0, rel=1e-8)
+    assert m.mt == pytest.approx(5.0 / 3.0, rel=1e-4) and m.mt <= 5.0 / 3.0
+    assert m.mt_frequency == pytest.approx(frequency_grid(
+        np.array([4000.0, 4000.0]), np.polymul(P_DEN, c_den), m.closed_loop_poles, [], 0.0)[0])
+    assert m.disk_margin == pytest.approx(alpha, rel=1e-6)
+    # open loop: 2, -2 and the double pole at -20; P = 1, Z = 0, so N = -1
+    np.testing.assert_allclose(np.sort(m.open_loop_poles.real), [-20, -20, -2, 2], atol=1e-6)
+    assert (m.open_loop_rhp_poles, m.nyquist_encirclements, m.closed_loop_rhp_poles) == \
+        (1, -1, 0)
+    np.testing.assert_allclose(np.sort_complex(m.closed_loop_poles),
+                               np.sort_complex(np.roots([1, 40, 396, 4000 - 160, 4000 - 1600])),
+                               rtol=1e-9)
+    np.testing.assert_array_equal(m.uncontrolled_modes, [0, 0])
+    np.testing.assert_allclose(np.sort_complex(m.internal_poles), np.sort_complex(
+        np.concatenate([np.roots([1, 40, 396, 3840, 2400]), [0, 0]])), rtol=1e-9, atol=1e-12)
+    assert m.consistent is True and m.dt == 0.0
+    assert m.verdict == ("rod loop stable; cart modes 0, 0 uncontrolled: not internally "
+                         "stable; Nyquist consistent (N + P = Z)")
+    assert m.controller == "C(s) = sys[0] on theta" or m.controller.endswith("on theta")
+
+
+def test_a_biproper_loop_crosses_at_zero_and_at_infinity_with_every_peak_by_hand():
+    """``C = 0.5 s^2 - s - 5``: ``L = -(0.5 s^2 - s - 5) / (s^2 - 4)``, ``1 + L = (0.5 s^2 + s
+    + 1) / (s^2 - 4)``. Scaled by k the closed loop is ``(1 - k/2) s^2 + k s + (5k - 4)``:
+    stable iff ``0.8 < k < 2``, the lower crossing at w = 0 (L(0) = -1.25), the upper at w =
+    inf (L(inf) = -0.5). ``|L| = 1`` is ``0.75 W^2 + 2 W - 9 = 0`` (W = w^2), PM the angle of
+    ``-L = (W/2 + 5 + jw) / (W + 4)``. ``|S|^2 = (W + 4)^2 / (1 + W^2 / 4)`` peaks at W = 1
+    (Ms = sqrt(20)); ``|T|^2 = (W^2 + 24 W + 100) / (W^2 + 4)`` at ``W^2 + 8 W - 4 = 0``."""
+    m = margins(UNIT, ct.tf([0.5, -1.0, -5.0], [1.0]))
+    assert m.loop_stable
+    assert m.gain_margins == pytest.approx((0.8, 2.0), rel=1e-12)
+    assert m.gain_margin_frequencies[0] == 0.0 and m.gain_margin_frequencies[1] == math.inf
+    assert m.gain_margins_db == pytest.approx((20 * math.log10(0.8), 20 * math.log10(2.0)))
+    assert sorted(m.phase_crossovers) == [(0.0, pytest.approx(0.8)), (math.inf, 2.0)]
+    W = (-2.0 + math.sqrt(4.0 + 27.0)) / 1.5
+    wc = math.sqrt(W)
+    pm = math.degrees(math.atan2(wc, W / 2 + 5))
+    assert m.gain_crossover_frequency == pytest.approx(wc, rel=1e-12)
+    assert m.phase_margin == pytest.approx(pm, rel=1e-12)
+    assert m.delay_margin == pytest.approx(math.radians(pm) / wc, rel=1e-12)
+    assert m.ms == pytest.approx(math.sqrt(20.0), rel=1e-12)
+    assert m.ms_frequency == pytest.approx(1.0, rel=1e-6)
+    wt2 = -4.0 + math.sqrt(20.0)
+    assert m.mt == pytest.approx(math.sqrt((wt2 ** 2 + 24 * wt2 + 100) / (wt2 ** 2 + 4)),
+                                 rel=1e-12)
+    assert m.mt_frequency == pytest.approx(math.sqrt(wt2), rel=1e-6)
+    assert sensitivity_peak(UNIT, ct.tf([0.5, -1.0, -5.0], [1.0])) == pytest.approx(
+        math.sqrt(20.0), rel=1e-12)
+    alpha = dense_peaks(tf_loop([0.5, -1.0, -5.0]))[4]
+    assert m.disk_margin == pytest.approx(alpha, rel=1e-6)
+    np.testing.assert_allclose(np.sort_complex(m.closed_loop_poles),
+                               np.sort_complex(np.roots([0.5, 1.0, 1.0])), rtol=1e-12)
+    assert (m.open_loop_rhp_poles, m.nyquist_encirclements, m.closed_loop_rhp_poles) == \
+        (1, -1, 0)
+
+
+def test_a_loop_whose_gain_stays_above_one_tolerates_no_delay():
+    """``C = -2 (s^2 + s + 3)``: ``L = 2 (s^2 + s + 3) / (s^2 - 4)``, closed loop ``3 s^2 + 2 s
+    + 2``. ``|L(inf)| = 2``: any delay makes ``1 + L e^{-s tau}`` vanish at some high
+    frequency, so the delay margin is 0. Two gain crossovers, ``3 W^2 - 28 W + 20 = 0``; the
+    phase margin is the one nearer 0 (the angle of ``-L = 2 (3 - W + jw) / (W + 4)``). One
+    phase crossing, at w = 0 (L(0) = -1.5), none at w = inf (L(inf) = +2)."""
+    m = margins(UNIT, ct.tf([-2.0, -2.0, -6.0], [1.0]))
+    assert m.loop_stable and m.delay_margin == 0.0
+    roots = sorted((28.0 + sg * math.sqrt(28.0 ** 2 - 240.0)) / 6.0 for sg in (-1, 1))
+    pms = [math.degrees(math.atan2(math.sqrt(W), 3.0 - W)) for W in roots]
+    assert [w for w, _ in m.gain_crossovers] == pytest.approx([math.sqrt(W) for W in roots])
+    assert [p for _, p in m.gain_crossovers] == pytest.approx(pms, rel=1e-9)
+    assert m.phase_margin == pytest.approx(pms[0], rel=1e-9)          # 21.7 deg, not 152.2
+    assert m.gain_crossover_frequency == pytest.approx(math.sqrt(roots[0]), rel=1e-9)
+    assert m.gain_margins[0] == pytest.approx(1 / 1.5) and m.gain_margins[1] == math.inf
+    assert m.gain_margins_db[1] == math.inf
+    assert math.isnan(m.gain_margin_frequencies[1]) and m.gain_margin_frequencies[0] == 0.0
+    assert m.phase_crossovers == ((0.0, pytest.approx(1 / 1.5)),)
+    # S = (s^2 - 4) / (3 s^2 + 2 s + 2) -> 1/3 at w = inf; T -> 2/3
+    L = tf_loop([-2.0, -2.0, -6.0])
+    ms, _, mt, _, alpha = dense_peaks(L)
+    assert m.ms == pytest.approx(ms, rel=1e-6) and m.mt == pytest.approx(mt, rel=1e-6)
+    assert m.disk_margin == pytest.approx(alpha, rel=1e-6)
+
+
+def test_an_unstable_and_a_marginal_loop_report_no_margins_and_say_why():
+    """``C = 8``: ``1 + L = (s^2 - 12) / (s^2 - 4)``, a closed-loop pole at +sqrt(12);
+    ``C = -8``: ``s^2 + 4``, poles at +-2j on the axis."""
+    u = margins(UNIT, ct.tf([8.0], [1.0], 0))
+    assert not u.loop_stable and not u.stable and u.closed_loop_rhp_poles == 1
+    for v in (*u.gain_margins, *u.gain_margins_db, *u.gain_margin_frequencies, u.phase_margin,
+              u.gain_crossover_frequency, u.delay_margin, u.ms_frequency, u.mt_frequency):
+        assert math.isnan(v)
+    assert u.ms == u.mt == math.inf
+    assert (u.disk_margin, u.disk_gain_margin_db, u.disk_phase_margin) == (0.0, 0.0, 0.0)
+    assert u.verdict == ("unstable: 1 closed-loop pole(s) in the right half-plane; cart modes "
+                         "0, 0 uncontrolled: not internally stable; Nyquist consistent "
+                         "(N + P = Z)")
+    assert (u.nyquist_encirclements, u.open_loop_rhp_poles) == (0, 1) and u.consistent is True
+    assert sensitivity_peak(UNIT, ct.tf([8.0], [1.0], 0)) == math.inf
+    mg = margins(UNIT, ct.tf([-8.0], [1.0], 0))
+    assert not mg.loop_stable and mg.consistent is None and mg.closed_loop_rhp_poles == 0
+    assert mg.verdict == ("marginally stable: 2 closed-loop pole(s) on the imaginary axis; "
+                          "cart modes 0, 0 uncontrolled: not internally stable")
+    assert math.isnan(mg.phase_margin) and mg.ms == math.inf
+    assert sensitivity_peak(UNIT, ct.tf([-8.0], [1.0], 0)) == math.inf
+    assert short_verdict(mg) == "marginal: 2 poles on the axis"
