@@ -345,3 +345,157 @@ def test_an_unstable_and_a_marginal_loop_report_no_margins_and_say_why():
     assert math.isnan(mg.phase_margin) and mg.ms == math.inf
     assert sensitivity_peak(UNIT, ct.tf([-8.0], [1.0], 0)) == math.inf
     assert short_verdict(mg) == "marginal: 2 poles on the axis"
+
+
+# --- state feedback, continuous and sampled ---------------------------------------------------
+def zoh(A, B, dt):
+    from scipy.linalg import expm
+    n = A.shape[0]
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = A, B
+    e = expm(big * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def test_a_continuous_lqr_keeps_the_return_difference_inequality():
+    """Kalman's identity for an LQR: ``|1 + L(jw)| >= 1`` at every w, so ``Ms = 1`` (the
+    limit at w = inf, L strictly proper), the lower gain margin at most 1/2, no upper one, a
+    phase margin of at least 60 degrees; every plant mode is in the loop."""
+    from .reference import linear_model
+
+    plant = CartPole(PAPER)
+    ctrl = LQR(plant)
+    m = margins(plant, ctrl)
+    assert m.stable and m.loop_stable and m.uncontrolled_modes.size == 0
+    assert m.ms == 1.0 and m.ms_frequency == math.inf
+    assert 0.0 < m.gain_margins[0] <= 0.5 and m.gain_margins[1] == math.inf
+    assert m.phase_margin >= 60.0
+    A, B = linear_model(PAPER)
+    K = np.asarray(ctrl.K, dtype=float).reshape(1, -1)
+    np.testing.assert_allclose(np.sort_complex(m.closed_loop_poles),
+                               np.sort_complex(np.linalg.eigvals(A - B @ K)), rtol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(m.internal_poles),
+                               np.sort_complex(np.linalg.eigvals(A - B @ K)), rtol=1e-8)
+    assert m.verdict == ("stable (internally: all 4 closed-loop poles in the open left "
+                         "half-plane); Nyquist consistent (N + P = Z)")
+    assert short_verdict(m) == "stable"
+
+
+def test_a_discrete_lqrs_crossings_lie_where_its_loop_on_the_unit_circle_is_real_or_unit():
+    """``L(z) = K (zI - Ad)^-1 Bd`` on ``z = exp(j w dt)``, Ad and Bd the zero-order hold of
+    the reference model: at each phase crossover L is real and ``k = -1 / L``; at the gain
+    crossover ``|L| = 1`` and the phase margin is the angle of ``-L``; the upper crossing sits
+    at the Nyquist frequency pi / dt, where z = -1."""
+    from .reference import linear_model
+
+    dt = 0.02
+    plant = CartPole(PAPER)
+    ctrl = LQR(plant, dt=dt)
+    m = margins(plant, ctrl)
+    A, B = zoh(*linear_model(PAPER), dt)
+    K = np.asarray(ctrl.K, dtype=float).reshape(1, -1)
+
+    def L(w):
+        z = np.exp(1j * w * dt)
+        return complex((K @ np.linalg.solve(z * np.eye(4) - A, B))[0, 0])
+
+    assert m.dt == dt and m.stable
+    assert len(m.phase_crossovers) == 2 and m.phase_crossovers[-1][0] == pytest.approx(
+        math.pi / dt, rel=1e-12)
+    for w, k in m.phase_crossovers:
+        v = L(w)
+        assert abs(v.imag) < 1e-7 * abs(v) and k == pytest.approx(-1.0 / v.real, rel=1e-7)
+    assert m.gain_margins == pytest.approx(tuple(k for _, k in m.phase_crossovers))
+    assert m.gain_margin_frequencies == pytest.approx(tuple(w for w, _ in m.phase_crossovers))
+    (wc, pm), = m.gain_crossovers
+    assert abs(L(wc)) == pytest.approx(1.0, rel=1e-8)
+    assert pm == pytest.approx(math.degrees(np.angle(-L(wc))), rel=1e-8)
+    assert m.delay_margin == pytest.approx(math.radians(pm) / wc, rel=1e-9)
+    np.testing.assert_allclose(np.sort_complex(m.closed_loop_poles),
+                               np.sort_complex(np.linalg.eigvals(A - B @ K)), rtol=1e-8)
+    assert np.all(np.abs(m.closed_loop_poles) < 1.0)
+    np.testing.assert_allclose(np.sort(m.open_loop_poles.real),
+                               np.sort(np.linalg.eigvals(A).real), atol=1e-6)
+    assert m.open_loop_rhp_poles == 1 and m.nyquist_encirclements == -1
+    assert m.verdict == ("stable (internally: all 4 closed-loop poles inside the unit circle); "
+                         "Nyquist consistent (N + P = Z)")
+    ws = [w for w in (m.ms_frequency, m.mt_frequency)]
+    assert all(0 < w <= math.pi / dt * (1 + 1e-12) for w in ws)
+
+
+def test_a_sampled_pid_on_theta_names_the_carts_modes_at_z_equal_1():
+    from analysis.linear.loops import SampledPID
+
+    plant = CartPole(PAPER)
+    good = margins(plant, SampledPID(PID(-200.0, -20.0, -100.0, dt=0.01)))
+    np.testing.assert_array_equal(good.uncontrolled_modes, [1.0, 1.0])
+    assert good.loop_stable and not good.stable
+    assert good.verdict == ("rod loop stable; cart modes z = 1, 1 uncontrolled: not internally "
+                            "stable; Nyquist consistent (N + P = Z)")
+    assert short_verdict(good) == "not internally stable: cart z = 1, 1"
+    bad = margins(plant, SampledPID(PID(200.0, 20.0, 100.0, dt=0.01)))
+    assert bad.closed_loop_rhp_poles == int(np.sum(np.abs(bad.closed_loop_poles) > 1.0)) == 1
+    assert bad.verdict == ("unstable: 1 closed-loop pole(s) in the exterior of the unit circle; "
+                           "cart modes z = 1, 1 uncontrolled: not internally stable; Nyquist "
+                           "consistent (N + P = Z)")
+    assert short_verdict(bad) == "unstable: 1 pole |z| > 1"
+    assert math.isnan(bad.delay_margin) and bad.ms == math.inf
+
+
+# --- the margins of a line-up at one sample time ----------------------------------------------
+class _NoLoop:
+    def __call__(self, t, s):
+        return 0.0
+
+
+class _NonlinearLoop:
+    dt = 0.02
+
+    def linear_loop(self, derivative_filter=None):
+        raise ValueError("nonlinear")
+
+
+def test_sampled_margins_reads_each_controller_as_it_runs_at_dt_or_says_why_not():
+    from analysis.linear.loops import SampledPID
+
+    plant = CartPole(PAPER)
+    calls = []
+
+    def pid(p, dt):
+        calls.append(("pid", p, dt))
+        return PID(-200.0, -20.0, -100.0, dt=dt)
+
+    def lqr(p, dt):
+        calls.append(("lqr", p, dt))
+        return LQR(p, dt=dt)
+
+    def mpc(p, dt):
+        raise AssertionError("a factory without a linear loop is not built")
+    mpc.offers_linear_loop = False
+
+    def broken(p, dt):
+        raise RuntimeError("no design at this rate")
+
+    out = sampled_margins(plant, {"pid": pid, "lqr": lqr, "mpc": mpc, "broken": broken,
+                                  "nl": lambda p, dt: _NoLoop(),
+                                  "nonlinear": lambda p, dt: _NonlinearLoop()}, 0.02)
+    assert list(out) == ["pid", "lqr", "mpc", "broken", "nl", "nonlinear"]
+    assert calls == [("pid", plant, 0.02), ("lqr", plant, 0.02)]
+    assert out["mpc"] == "no linear loop (a nonlinear controller)"
+    assert out["nl"] == "no linear loop (a nonlinear controller)"
+    assert out["broken"] == "not built at 50 Hz: RuntimeError"
+    assert out["nonlinear"] == "no linear loop (its law or its estimator is nonlinear)"
+    # the PID as the sampled law it runs (discrete, cart at z = 1), the LQR as designed
+    assert isinstance(out["pid"], Margins) and out["pid"].dt == 0.02
+    np.testing.assert_array_equal(out["pid"].uncontrolled_modes, [1.0, 1.0])
+    ref = margins(plant, SampledPID(PID(-200.0, -20.0, -100.0, dt=0.02)))
+    assert out["pid"].phase_margin == ref.phase_margin
+    assert out["pid"].phase_margin != margins(plant, PID(-200.0, -20.0, -100.0)).phase_margin
+    assert isinstance(out["lqr"], Margins) and out["lqr"].dt == 0.02 and out["lqr"].stable
+    assert out["lqr"].phase_margin == margins(plant, LQR(plant, dt=0.02)).phase_margin
+    for bad in (0.0, -0.01, math.nan):
+        with pytest.raises(ValueError, match="dt"):
+            sampled_margins(plant, {"pid": pid}, bad)
+    assert sampled_margins(plant, (), 0.01) == {}
+    assert sampled_margins(plant, [("pid", pid)], 0.01)["pid"].dt == 0.01
+
