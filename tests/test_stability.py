@@ -499,3 +499,188 @@ def test_sampled_margins_reads_each_controller_as_it_runs_at_dt_or_says_why_not(
     assert sampled_margins(plant, (), 0.01) == {}
     assert sampled_margins(plant, [("pid", pid)], 0.01)["pid"].dt == 0.01
 
+
+
+# --- the helpers, each against values worked out by hand --------------------------------------
+def test_poles_are_counted_unstable_or_on_the_boundary_with_a_relative_tolerance():
+    # s-plane: |Re| <= 1e-6 max(1, |p|) is on the axis
+    poles = np.array([2e-6, -2e-6, 1e-6, 5e-4 + 1000j, 2e-3 + 1000j, 5j, -3.0, 0.0])
+    assert st._count_unstable(poles, 0.0) == (2, 4)
+    assert st._count_unstable(np.zeros(0), 0.0) == (0, 0)
+    # z-plane through w = (z - 1) / (z + 1): on the circle iff |Re w| <= 1e-6 |w|
+    z = np.array([1.0, 1.0 - 1e-6, 1.5, np.exp(0.3j), np.exp(-0.3j), -0.5, 1.0 + 1e-7])
+    assert st._count_unstable(z, 0.01) == (2, 3)
+    counts = st._count_unstable([1.5, -2.0], 0.01)
+    assert counts == (2, 0) and all(type(c) is int for c in counts)
+
+
+def test_the_closed_loop_is_decided_by_routh_on_den_plus_num_in_continuous_time():
+    hurwitz = SimpleNamespace(dt=0.0, den=np.array([1.0, 0.0, -4.0]),
+                              num=np.array([3.0, 8.0]), cl_poles=np.array([7.0]))
+    assert st._closed_loop_counts(hurwitz) == (0, 0)         # s^2 + 3 s + 4: Hurwitz
+    not_hurwitz = SimpleNamespace(dt=0.0, den=np.array([1.0, 0.0, -4.0]),
+                                  num=np.array([-3.0, 8.0]),
+                                  cl_poles=np.array([1.5 + 1.3j, 1.5 - 1.3j]))
+    assert st._closed_loop_counts(not_hurwitz) == (2, 0)     # then the poles are counted
+    overflow = SimpleNamespace(dt=0.0, den=np.array([1.0, 0.0, -4.0]),
+                               num=np.array([math.inf, 8.0]), cl_poles=np.array([-1.0, 2.0]))
+    assert st._closed_loop_counts(overflow) == (1, 0)
+    cancelled = SimpleNamespace(dt=0.0, den=np.array([1.0, 2.0, 1.0]),
+                                num=np.array([-1.0, 0.0, 0.0]), cl_poles=np.array([-0.5, 0.0]))
+    # 1 + L = (2 s + 1) / (s + 1)^2: the characteristic polynomial loses its leading term and
+    # is 2 s + 1, Hurwitz (the other closed-loop pole went to infinity)
+    assert st._closed_loop_counts(cancelled) == (0, 0)
+    # a discrete loop is counted on its eigenvalues, whatever its polynomial in z
+    discrete = SimpleNamespace(dt=0.01, den=np.array([1.0, 0.0, -4.0]),
+                               num=np.array([3.0, 8.0]), cl_poles=np.array([1.5, 0.2, 1.0]))
+    assert st._closed_loop_counts(discrete) == (1, 1)
+
+
+def test_the_crossings_of_loops_written_out():
+    # L = 27 / (s + 1)^3: Im L = 0 at w = sqrt(3), L = 27 / (2 e^{j pi/3})^3 = -27/8, so
+    # k = 8/27; |L| = 1 at (1 + w^2)^3 = 729, w = 2 sqrt(2)
+    pcs, gcs = st._crossings(np.array([27.0]), np.array([1.0, 3.0, 3.0, 1.0]))
+    assert len(pcs) == 1 and pcs[0][0] == pytest.approx(math.sqrt(3.0), rel=1e-12)
+    assert pcs[0][1] == pytest.approx(8.0 / 27.0, rel=1e-12)
+    assert len(gcs) == 1 and gcs[0][0] == pytest.approx(2 * math.sqrt(2.0), rel=1e-12)
+    assert gcs[0][1] == pytest.approx(27.0 / (1.0 + 2j * math.sqrt(2.0)) ** 3, rel=1e-12)
+    assert type(pcs[0][0]) is float and type(pcs[0][1]) is float and type(gcs[0][0]) is float
+    # L = -6 / ((s + 1)(s + 2)): real only at w = 0, L(0) = -3
+    pcs, gcs = st._crossings(np.array([-6.0]), np.array([1.0, 3.0, 2.0]))
+    assert pcs == [(0.0, pytest.approx(1.0 / 3.0, rel=1e-15))]
+    # |L|^2 = 36 / ((1 + W)(4 + W)) = 1: W^2 + 5 W - 32 = 0
+    assert [w for w, _ in gcs] == pytest.approx([math.sqrt((-5 + math.sqrt(153.0)) / 2)])
+    # L = (1 - 2 s) / (s + 1): L(0) = 1 > 0 is no crossing, L(inf) = -2 one at w = inf
+    pcs, gcs = st._crossings(np.array([-2.0, 1.0]), np.array([1.0, 1.0]))
+    assert pcs == [(math.inf, 0.5)] and gcs == []
+    # L = (1 + 2 s) / (s + 1) is positive at both ends: no crossing
+    assert st._crossings(np.array([2.0, 1.0]), np.array([1.0, 1.0]))[0] == []
+    # L = -1 / (s (s^2 + 4)): imaginary on the whole axis; at w = 2 an open-loop pole, skipped
+    pcs, _ = st._crossings(np.array([-1.0]), np.array([1.0, 0.0, 4.0, 0.0]))
+    assert pcs == []
+    # several crossings come sorted by frequency
+    pcs, _ = st._crossings(np.array([4000.0, 4000.0]),
+                           np.polymul([1.0, 0.0, -4.0], [1.0, 40.0, 400.0]))
+    assert [w for w, _ in pcs] == pytest.approx([0.0, math.sqrt(360.0)])
+    assert [k for _, k in pcs] == pytest.approx([0.4, 3.64])
+
+
+def test_the_frequency_grid_spans_two_decades_beyond_every_feature():
+    # features: the zero at -10, the poles at +-2, the closed-loop pole -1, crossings 0.5
+    # and 300 (0 and inf are no features): 0.005 .. 3e4 rad/s, at least 4000 points
+    g = frequency_grid(np.array([1.0, 10.0]), np.array([1.0, 0.0, -4.0]),
+                       np.array([-1.0 + 0j]), [0.5, math.inf, 0.0, 300.0], 0.0)
+    assert g.size == 4000 and g[0] == pytest.approx(0.005) and g[-1] == pytest.approx(3e4)
+    np.testing.assert_allclose(np.diff(np.log10(g)), math.log10(6e6) / 3999, rtol=1e-9)
+    # a wide span: 400 points a decade, 1e-6 .. 1e7 rad/s = 13 decades
+    g = frequency_grid(np.array([1.0]), np.array([1.0, 1.0]), np.zeros(0), [1e-4, 1e5], 0.0)
+    assert g.size == 5200 and g[0] == pytest.approx(1e-6) and g[-1] == pytest.approx(1e7)
+    # roots at the origin are no features; nothing left: 1e-2 .. 1e3
+    g = frequency_grid(np.array([1.0]), np.array([1.0, 0.0, 0.0]), np.zeros(1), [], 0.0)
+    assert g.size == 4000 and g[0] == pytest.approx(1e-2) and g[-1] == pytest.approx(1e3)
+    # discrete, dt = 0.01: a pole at z = 0.5 is a feature at ln 2 / dt = 69.3 rad/s, the pole
+    # e^{0.3j} one at 0.3 / dt = 30 rad/s (its angle, not its radius), z = 1 none; the grid
+    # ends at pi / dt and starts at the lower of 30 / 100 and (pi / dt) / 1e4
+    g = frequency_grid(np.array([1.0]), np.poly([0.5, np.exp(0.3j), np.exp(-0.3j), 1.0]).real,
+                       np.zeros(0), [], 0.01)
+    assert g[-1] == pytest.approx(math.pi / 0.01) and g[0] == pytest.approx(math.pi / 0.01 / 1e4)
+    assert g.size == 4000
+    g = frequency_grid(np.array([1.0]), np.poly([1.0 - 1e-8, 0.5]), np.zeros(0), [], 0.01)
+    assert g[0] == pytest.approx(1e-6 / 100, rel=1e-6) and g[-1] == pytest.approx(math.pi / 0.01)
+    assert g.size == int(400 * math.log10(math.pi / 0.01 / 1e-8)) == 4198
+
+
+def test_a_peak_is_refined_between_the_grids_neighbours_or_taken_at_infinity():
+    def bump(w):
+        return 2.0 / (1.0 + (np.log(w) - math.log(3.0)) ** 2)
+
+    grid = np.logspace(-1, 2, 31)
+    best, w = st._peak(bump, grid, None)
+    assert best == pytest.approx(2.0, rel=1e-12) and w == pytest.approx(3.0, rel=1e-5)
+    assert st._peak(bump, grid, 2.5) == (2.5, math.inf)       # the limit at w = inf is higher
+    assert st._peak(bump, grid, 2.0)[1] == math.inf           # a tie goes to the limit
+    best, w = st._peak(bump, grid, 1.0)
+    assert best == pytest.approx(2.0, rel=1e-12) and w == pytest.approx(3.0, rel=1e-5)
+    # a rising function peaks at the grid's end, where there is nothing to refine
+    assert st._peak(lambda w: w, grid, None) == (100.0, 100.0)
+    assert st._peak(lambda w: 1.0 / w, grid, None) == (10.0, 0.1)
+
+
+def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
+    """``L = (2 s + 1) / (s + 1)``: ``S = (s + 1) / (3 s + 2)`` falls from 1/2 to 1/3,
+    ``T = (2 s + 1) / (3 s + 2)`` rises from 1/2 to its limit 2/3 at w = inf."""
+    grid = np.logspace(-4, 4, 4001)
+    (ms, w_ms), (mt, w_mt) = st._sensitivity_peaks(np.array([2.0, 1.0]), np.array([1.0, 1.0]),
+                                                   0.0, grid)
+    assert ms == pytest.approx(0.5, rel=1e-7) and w_ms == grid[0]
+    assert mt == pytest.approx(2.0 / 3.0, rel=1e-15) and w_mt == math.inf
+    # strictly proper L = 1 / (s + 2): |S| -> 1 and T -> 0 at w = inf
+    (ms, w_ms), (mt, w_mt) = st._sensitivity_peaks(np.array([1.0]), np.array([1.0, 2.0]),
+                                                   0.0, grid)
+    assert (ms, w_ms) == (1.0, math.inf) and mt == pytest.approx(1.0 / 3.0, rel=1e-7)
+    # discrete L = 0.5 / (z - 0.5), dt = 0.1: S = (z - 0.5) / z, |S| = |z - 0.5| peaks at
+    # z = -1 (1.5) on the grid's end pi / dt; T = 0.5 / z has |T| = 0.5 everywhere
+    g = np.linspace(0.1, math.pi / 0.1, 2001)
+    (ms, w_ms), (mt, _) = st._sensitivity_peaks(np.array([0.5]), np.array([1.0, -0.5]), 0.1, g)
+    assert ms == pytest.approx(1.5, rel=1e-12) and w_ms == pytest.approx(math.pi / 0.1)
+    assert mt == pytest.approx(0.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("num,den,dt", [
+    ([2.0], [1.0, 1.0], 0.0), ([0.5], [1.0, 1.0], 0.0), ([10.0], [1.0, 1.0, 0.0], 0.0),
+    ([4000.0, 4000.0], list(np.polymul([1.0, 0.0, -4.0], [1.0, 40.0, 400.0])), 0.0),
+    ([0.5], [1.0, -0.5], 0.1), ([0.3, 0.1], [1.0, -1.2, 0.5], 0.05),
+], ids=["2/(s+1)", "0.5/(s+1)", "integrator", "unit-pendulum", "z-first-order", "z-second"])
+def test_disk_margins_equal_python_controls_on_a_grid_of_their_own(num, den, dt):
+    grid = np.logspace(-3, math.log10(math.pi / dt) if dt else 3, 3001)
+    kw = {"dt": dt} if dt else {}
+    with np.errstate(all="ignore"):
+        ref = ct.disk_margins(ct.tf(num, den, **kw), grid, skew=0.0)
+        ours = disk_margins(num, den, dt, grid)
+    np.testing.assert_allclose(ours, [float(v) for v in ref], rtol=1e-9)
+    assert all(type(v) is float for v in ours)
+
+
+def test_disk_margins_of_a_loop_with_no_frequency_are_infinite():
+    assert disk_margins([1.0], [1.0, 1.0], 0.0, []) == (math.inf, math.inf, math.inf)
+    # a single frequency near the phase crossover of L = 8 / (s + 1)^3 (L(j sqrt 3) = -1)
+    s = 1.0 / (1.0 + 8.0 / (1.0 + 1.7j) ** 3)
+    alpha = 1.0 / abs(s - 0.5)
+    g_min, g_max = (1 - alpha / 2) / (1 + alpha / 2), (1 + alpha / 2) / (1 - alpha / 2)
+    v = (1 + g_min * g_max) / (g_min + g_max)
+    assert alpha < 2.0
+    got = disk_margins(8.0, [1.0, 3.0, 3.0, 1.0], 0.0, 1.7)
+    assert got[0] == pytest.approx(alpha, rel=1e-12)
+    assert got[1] == pytest.approx(20 * math.log10(min(1 / g_min, g_max)), rel=1e-12)
+    assert got[2] == pytest.approx(math.degrees(math.acos(v)), rel=1e-12)
+
+
+def test_an_improper_loop_is_refused_naming_derivative_filter_and_factors_s_cancel():
+    improper = SimpleNamespace(num=np.array([1.0, 0.0, 0.0]), den=np.array([1.0, 1.0]), dt=0.0)
+    with pytest.raises(ValueError, match=r"^derivative_filter: the loop L = -C P is improper "
+                                         r"\(more zeros than poles\)"):
+        st._proper_loop(improper)
+    # (s^2 + s) / (s^3 + 2 s^2): one factor s cancels
+    rn, rd, k = st._proper_loop(SimpleNamespace(num=np.array([1.0, 1.0, 0.0]),
+                                                den=np.array([1.0, 2.0, 0.0, 0.0]), dt=0.0))
+    np.testing.assert_array_equal(rn, [1.0, 1.0])
+    np.testing.assert_array_equal(rd, [1.0, 2.0, 0.0])
+    assert k == 1
+    # a discrete loop keeps its polynomials (z = 0 is no special point)
+    num, den = np.array([1.0, 0.0]), np.array([1.0, -0.5, 0.0])
+    out = st._proper_loop(SimpleNamespace(num=num, den=den, dt=0.1))
+    assert out[0] is num and out[1] is den and out[2] == 0
+    biproper = SimpleNamespace(num=np.array([2.0, 1.0]), den=np.array([1.0, 1.0]), dt=0.0)
+    assert st._proper_loop(biproper)[0].size == 2
+
+
+def test_sensitivity_peak_is_the_ms_of_margins_and_refuses_an_improper_loop():
+    plant = CartPole(PAPER)
+    for ctrl in (PID(-200.0, -20.0, -100.0), LQR(plant, dt=0.02),
+                 PID(-200.0, -20.0, -100.0, derivative_filter=50.0)):
+        assert sensitivity_peak(plant, ctrl) == margins(plant, ctrl).ms
+    assert sensitivity_peak(plant, PID(-200.0, -20.0, -100.0), derivative_filter=20.0) == \
+        margins(plant, PID(-200.0, -20.0, -100.0), derivative_filter=20.0).ms
+    with pytest.raises(ValueError, match="derivative_filter"):
+        sensitivity_peak(plant, ct.tf([-1.0, 0.0, 0.0, 0.0], [1.0]))
+    assert sensitivity_peak(plant, PID(200.0, 20.0, 100.0)) == math.inf
