@@ -632,7 +632,7 @@ def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
     ([0.5], [1.0, -0.5], 0.1), ([0.3, 0.1], [1.0, -1.2, 0.5], 0.05),
 ], ids=["2/(s+1)", "0.5/(s+1)", "integrator", "unit-pendulum", "z-first-order", "z-second"])
 def test_disk_margins_equal_python_controls_on_a_grid_of_their_own(num, den, dt):
-    grid = np.logspace(-3, math.log10(math.pi / dt) if dt else 3, 3001)
+    grid = np.logspace(-3, math.log10(0.999 * math.pi / dt) if dt else 3, 3001)
     kw = {"dt": dt} if dt else {}
     with np.errstate(all="ignore"):
         ref = ct.disk_margins(ct.tf(num, den, **kw), grid, skew=0.0)
@@ -684,3 +684,73 @@ def test_sensitivity_peak_is_the_ms_of_margins_and_refuses_an_improper_loop():
     with pytest.raises(ValueError, match="derivative_filter"):
         sensitivity_peak(plant, ct.tf([-1.0, 0.0, 0.0, 0.0], [1.0]))
     assert sensitivity_peak(plant, PID(200.0, 20.0, 100.0)) == math.inf
+
+
+# --- the encirclement count: N = Z - P (the argument principle) -------------------------------
+def rhp(poly):
+    r = np.roots(poly) if np.asarray(poly).size > 1 else np.zeros(0)
+    return int(np.sum(r.real > 0))
+
+
+def test_the_encirclement_count_is_z_minus_p_for_loops_written_out():
+    loop = SimpleNamespace(dt=0.0)
+    cases = [
+        ([4000.0, 4000.0], np.polymul([1.0, 0.0, -4.0], [1.0, 40.0, 400.0])),   # N = -1
+        ([8.0], [1.0, 0.0, -4.0]),            # -> s^2 + 4 on the axis: undecided
+        ([-8.0], [1.0, 0.0, -4.0]),           # s^2 - 12: Z = 1, P = 1, N = 0
+        ([27.0], [1.0, 3.0, 3.0, 1.0]),       # s^3 + 3 s^2 + 3 s + 28: Z = 2, P = 0
+        ([2.0], [1.0, 3.0, 3.0, 1.0]),        # stable both ways: N = 0
+        ([5.0, 1.0], [1.0, -1.0, 0.0]),       # pole at 0 indented: s^2 + 4 s + 1, P = 1
+        ([1.0, 3.0, 2.0], [1.0, 1.0, 3.0, 1.0]),   # stable open and closed: N = 0
+        ([2.0, -1.0, 0.5], [1.0, 2.0, -1.0, -2.0]),   # P = 1, a zero pair in the RHP
+    ]
+    counted = []
+    for num, den in cases:
+        num, den = np.asarray(num, dtype=float), np.asarray(den, dtype=float)
+        n = st._nyquist_count(loop, num, den)
+        cl = np.polyadd(den, num)
+        if np.any(np.abs(np.roots(cl).real) < 1e-9):
+            assert math.isnan(n)
+            continue
+        assert n == pytest.approx(rhp(cl) - rhp(den), abs=1e-9), (num, den)
+        counted.append(round(n))
+    assert counted == [-1, 0, 2, 0, -1, 0, 0]          # Z - P by the Routh array, by hand
+
+
+def test_the_count_is_undecided_where_a_root_lies_on_the_contour():
+    loop = SimpleNamespace(dt=0.0)
+    # a zero of L at +-j on the axis (but not 1 + L's): the contour meets it
+    assert math.isnan(st._nyquist_count(loop, np.array([1.0, 0.0, 1.0]),
+                                        np.array([1.0, 3.0, 3.0, 1.0])))
+    # 1 + L = (s^2 + 3 s) / (...): a closed-loop root at s = 0
+    assert math.isnan(st._nyquist_count(loop, np.array([1.0, -1.0]), np.array([1.0, 2.0, 1.0])))
+    # a zero of L at s = 0 is no root on the contour (it is not a pole): decided
+    n = st._nyquist_count(loop, np.array([2.0, 0.0]), np.array([1.0, 3.0, 2.0]))
+    assert n == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_count_holds_whatever_the_loops_frequency_scale():
+    """The contour lies three decades beyond every root: scaling s by 1e4 or 1e-4 leaves N."""
+    loop = SimpleNamespace(dt=0.0)
+    for a in (1e-4, 1.0, 1e4):
+        # L(s / a) for L = 4000 (s + 1) / ((s^2 - 4)(s + 20)^2): same encirclements
+        num = np.array([4000.0 / a, 4000.0])
+        den = np.polymul([1.0 / a ** 2, 0.0, -4.0], [1.0 / a ** 2, 40.0 / a, 400.0])
+        assert st._nyquist_count(loop, num, den) == pytest.approx(-1.0, abs=1e-9), a
+
+
+def test_the_count_of_discrete_loops_is_z_minus_p_on_the_unit_circle():
+    from analysis.linear.loops import SampledPID
+
+    from .reference import linear_model
+
+    plant = CartPole(PAPER)
+    A, B = linear_model(PAPER)
+    for ctrl, z in ((LQR(plant, dt=0.02), 0), (LQR(plant, dt=1e-4), 0),
+                    (SampledPID(PID(200.0, 20.0, 100.0, dt=0.01)), 1),
+                    (SampledPID(PID(-200.0, -20.0, -100.0, dt=0.01)), 0)):
+        lp = build_loop(plant, ctrl, None)
+        rn, rd, _ = st._proper_loop(lp)
+        assert int(np.sum(np.abs(lp.cl_poles) > 1.0)) == z
+        # P = 1: the pendulum's exp(sqrt(a) dt) > 1, whatever the sampling
+        assert st._nyquist_count(lp, rn, rd) == pytest.approx(z - 1, abs=1e-9)
