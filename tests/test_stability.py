@@ -216,7 +216,8 @@ def test_a_loop_with_a_lower_and_an_upper_gain_margin_against_its_routh_array():
     ``0.4 < k < 3.64``. At K = 1600 the root is s = 0 (a crossing at w = 0); at K = 14560
     the auxiliary polynomial ``36 s^2 + 12960`` gives ``w = sqrt(360)``."""
     c_num, c_den = [-4000.0, -4000.0], [1.0, 40.0, 400.0]
-    m = margins(UNIT, ct.tf(c_num, c_den))
+    c = ct.tf(c_num, c_den)
+    m = margins(UNIT, c)
     assert m.loop_stable and not m.stable
     assert m.gain_margins == pytest.approx((0.4, 3.64), rel=1e-12)
     assert m.gain_margin_frequencies == pytest.approx((0.0, math.sqrt(360.0)), rel=1e-12)
@@ -260,7 +261,13 @@ def test_a_loop_with_a_lower_and_an_upper_gain_margin_against_its_routh_array():
     assert m.consistent is True and m.dt == 0.0
     assert m.verdict == ("rod loop stable; cart modes 0, 0 uncontrolled: not internally "
                          "stable; Nyquist consistent (N + P = Z)")
-    assert m.controller == "C(s) = sys[0] on theta" or m.controller.endswith("on theta")
+    assert m.controller == build_loop(UNIT, c, None).label == f"C(s) = {c.name} on theta"
+    # the loop as python-control holds it: unreduced, named, continuous
+    np.testing.assert_array_equal(m.loop.num[0][0], [4000.0, 4000.0])
+    np.testing.assert_array_equal(m.loop.den[0][0], [1.0, 40.0, 396.0, -160.0, -1600.0])
+    assert (m.loop.input_labels, m.loop.output_labels, m.loop.name, m.loop.dt) == \
+        (["u_in"], ["u_out"], "L", 0)
+    assert m.nyquist_response.sysname == "L"
 
 
 def test_a_biproper_loop_crosses_at_zero_and_at_infinity_with_every_peak_by_hand():
@@ -400,6 +407,8 @@ def test_a_discrete_lqrs_crossings_lie_where_its_loop_on_the_unit_circle_is_real
         return complex((K @ np.linalg.solve(z * np.eye(4) - A, B))[0, 0])
 
     assert m.dt == dt and m.stable
+    assert (m.loop.dt, m.loop.name, m.loop.input_labels) == (dt, "L", ["u_in"])
+    assert m.nyquist_response.sysname == "L_w"          # counted on the bilinear image
     assert len(m.phase_crossovers) == 2 and m.phase_crossovers[-1][0] == pytest.approx(
         math.pi / dt, rel=1e-12)
     for w, k in m.phase_crossovers:
