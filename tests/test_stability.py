@@ -763,3 +763,46 @@ def test_the_count_of_discrete_loops_is_z_minus_p_on_the_unit_circle():
         assert int(np.sum(np.abs(lp.cl_poles) > 1.0)) == z
         # P = 1: the pendulum's exp(sqrt(a) dt) > 1, whatever the sampling
         assert st._nyquist_count(lp, rn, rd) == pytest.approx(z - 1, abs=1e-9)
+
+
+def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
+    """The biproper loop above times a lightly damped resonance, ``w0^2 / (s^2 + 2 zeta w0 s +
+    w0^2)`` (w0 = 100, zeta = 0.05): ``|L|`` rises above 1 again near w0, with the phase of
+    ``-L`` between 0 and -180 degrees. Three gain crossovers; the one at 122 rad/s has PM =
+    -165 deg, which a delay closes after ``(PM mod 360) / w = 195 deg / 122 rad/s = 28 ms``,
+    sooner than the others. The crossings are bracketed on a dense grid here, and the delay
+    checked on the closed loop with a 12th-order Pade approximation."""
+    from scipy.optimize import brentq
+
+    w0, zeta = 100.0, 0.05
+    c_num, c_den = np.array([0.5, -1.0, -5.0]) * w0 ** 2, np.array([1.0, 2 * zeta * w0, w0 ** 2])
+    m = margins(UNIT, ct.tf(c_num, c_den))
+    L = tf_loop(c_num, c_den)
+    w = np.logspace(-2, 4, 400_001)
+    mag = np.abs(L(w)) - 1.0
+    gcs = []
+    for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
+        wc = brentq(lambda x: abs(L(x)) - 1.0, w[i], w[i + 1], xtol=1e-14)
+        gcs.append((wc, math.degrees(np.angle(-L(wc)))))
+    assert len(gcs) == 3 and [pm < 0 for _, pm in gcs] == [False, True, True]
+    assert [x for x, _ in m.gain_crossovers] == pytest.approx([x for x, _ in gcs], rel=1e-9)
+    assert [p for _, p in m.gain_crossovers] == pytest.approx([p for _, p in gcs], rel=1e-7)
+    taus = [math.radians(pm % 360.0) / wc for wc, pm in gcs]
+    assert min(taus) == taus[2] and gcs[2][1] < -90.0
+    assert m.delay_margin == pytest.approx(taus[2], rel=1e-9)
+    assert m.phase_margin == pytest.approx(gcs[1][1], rel=1e-7)      # the smallest |PM|
+    assert m.phase_margin < 0 and m.loop_stable                     # stable all the same
+    assert m.gain_crossover_frequency == pytest.approx(gcs[1][0], rel=1e-9)
+    den = np.polymul(P_DEN, c_den)
+    for factor, ok in ((0.98, True), (1.02, False)):
+        num_d, den_d = ct.pade(m.delay_margin * factor, 12)
+        cl = np.polyadd(np.polymul(den, den_d), -np.polymul(c_num, num_d))
+        assert bool(np.all(np.roots(cl).real < 0)) is ok, factor
+    # the gain margins: the closed loop k L stays stable strictly between them
+    lo, hi = m.gain_margins
+
+    def stable_at(k):
+        return bool(np.all(np.roots(np.polyadd(den, -k * c_num)).real < 0))
+
+    assert stable_at(lo * 1.001) and not stable_at(lo * 0.999)
+    assert stable_at(hi * 0.999) and not stable_at(hi * 1.001)
