@@ -87,6 +87,12 @@ def test_a_discrete_records_text_names_dt_the_z_plane_and_an_undecided_count():
     assert lines[14] == "  internally stable     no (all 5 poles of the full loop, every " \
                         "plant mode included)"
     assert str(record(consistent=False)).splitlines()[12] == "  N + P = Z             -1 + 1 != 0"
+    # whole numbers keep their two decimals where the format says so
+    lines = str(record(gain_margins_db=(-6.0, 12.0), phase_margin=45.0,
+                       disk_gain_margin_db=4.0, disk_phase_margin=28.0)).splitlines()
+    assert lines[2] == "  gain margin, lower    0.5 (-6.00 dB)"
+    assert lines[3] == "  gain margin, upper    4 (12.00 dB) at 3 rad/s"
+    assert lines[8] == "  disk margin           alpha 0.5, 4.00 dB, 28.00 deg"
     s_plane = str(record(uncontrolled_modes=np.zeros(2, dtype=complex))).splitlines()[13]
     assert s_plane.startswith("  outside the loop      [0, 0] (s-plane: ")
 
@@ -109,6 +115,8 @@ def test_poles_print_sorted_by_real_part_one_entry_per_conjugate_pair():
     assert f(np.array([2.0 + 2.1e-9j])) == "[2±2.1e-09j]"   # above 1e-9 |z|
     assert f(np.array([0.5 + 1.5e-9j, 0.5 - 1.5e-9j])) == "[0.5±1.5e-09j]"
     assert f(np.array([-1.0 + 1e-9j, 4.0 + 4e-9j])) == "[-1, 4]"   # at the bound: real
+    # a negative zero prints as 0, on the real axis and off it
+    assert f(np.array([complex(-0.0, 2.0), complex(-0.0, -2.0)])) == "[0±2j]"
 
 
 def test_the_nyquist_cell_reads_as_counted_or_n_a():
@@ -806,3 +814,15 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 
     assert stable_at(lo * 1.001) and not stable_at(lo * 0.999)
     assert stable_at(hi * 0.999) and not stable_at(hi * 1.001)
+
+
+# --- equivalent mutants -------------------------------------------------------------------
+# mutmut 3.8.1 names; each changes nothing any input can show:
+# - Margins.__str__ 28, 44, 58, 98, 108: a format "{:.2F}" for "{:.2f}" differs only on inf
+#   and NaN, which _fmt_value prints before any format is applied.
+# - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
+#   imaginary part, the key's own order (the poles are always an ndarray there).
+# - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
+#   branch before.
+# - sensitivity_peak 25, 27: np.asarray(cl_poles) without dtype=complex: frequency_grid
+#   converts each pole with complex() itself.
