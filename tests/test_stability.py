@@ -176,6 +176,11 @@ def test_a_table_row_holds_each_margin_in_its_format():
                        "-1+1=0", "stable")
     assert rows[1] == ("D", "0", "-inf", "inf", "45.00", "250.00", "inf", "n/a", "n/a",
                        "stable")
+    # three significant digits for the gain margins, in e-notation where small or large
+    _, (row,) = margins_rows([record(gain_margins=(0.12345, 1.2345e5))])
+    assert row[1:4] == ("0.123", "-6.02", "1.23e+05")
+    _, (row,) = margins_rows([record(gain_margins=(1.2345e-5, 98765.0))])
+    assert (row[1], row[3]) == ("1.23e-05", "9.88e+04")
     assert margins_rows(()) == (header, [])
     assert margins_rows(iter([record()]))[1] == rows[:1]     # any iterable, read once
     with pytest.raises(TypeError, match=r"^results must hold Margins, got int$"):
@@ -511,7 +516,7 @@ def test_sampled_margins_reads_each_controller_as_it_runs_at_dt_or_says_why_not(
     assert isinstance(out["lqr"], Margins) and out["lqr"].dt == 0.02 and out["lqr"].stable
     assert out["lqr"].phase_margin == margins(plant, LQR(plant, dt=0.02)).phase_margin
     for bad in (0.0, -0.01, math.nan):
-        with pytest.raises(ValueError, match="dt"):
+        with pytest.raises(ValueError, match=r"^dt must be "):
             sampled_margins(plant, {"pid": pid}, bad)
     assert sampled_margins(plant, (), 0.01) == {}
     assert sampled_margins(plant, [("pid", pid)], 0.01)["pid"].dt == 0.01
@@ -824,5 +829,9 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   imaginary part, the key's own order (the poles are always an ndarray there).
 # - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
 #   branch before.
+# - margins_rows 49, 62, 70, 76, 82: "{:.2F}" / "{:.3F}" for the lower-case formats, as
+#   above (non-finite values never reach the format).
+# - sampled_margins 12: getattr(fac, "offers_linear_loop", None) for True: only "is False"
+#   is tested, which neither default is.
 # - sensitivity_peak 25, 27: np.asarray(cl_poles) without dtype=complex: frequency_grid
 #   converts each pole with complex() itself.
