@@ -343,6 +343,22 @@ def test_a_loop_whose_gain_stays_above_one_tolerates_no_delay():
     assert m.disk_margin == pytest.approx(alpha, rel=1e-6)
 
 
+def test_a_loop_above_one_at_every_frequency_has_no_crossover_and_no_delay_margin():
+    """``C = -2 (s^2 + 3 s + 5)``: ``|L|^2 = 4 (W^2 - W + 25) / (W + 4)^2 > 1`` for every W
+    (``3 W^2 - 12 W + 84`` has no real root), closed loop ``3 s^2 + 6 s + 6``: stable, no
+    gain crossover (PM = inf), and ``|L(inf)| = 2``: delay margin 0. With ``|L(inf)| = 1``
+    exactly (``C = -(s^2 + s + 5)``, closed loop ``2 s^2 + s + 1``), ``1 + L e^{-s tau}`` is
+    of neutral type with roots approaching the axis for every tau > 0: also 0, although
+    one gain crossover (``17 W = 9``) exists."""
+    m = margins(UNIT, ct.tf([-2.0, -6.0, -10.0], [1.0]))
+    assert m.loop_stable and m.gain_crossovers == ()
+    assert m.phase_margin == math.inf and math.isnan(m.gain_crossover_frequency)
+    assert m.delay_margin == 0.0
+    one = margins(UNIT, ct.tf([-1.0, -1.0, -5.0], [1.0]))
+    assert one.loop_stable and len(one.gain_crossovers) == 1
+    assert one.gain_crossovers[0][0] == pytest.approx(math.sqrt(9.0 / 17.0), rel=1e-12)
+    assert one.delay_margin == 0.0
+
 def test_an_unstable_and_a_marginal_loop_report_no_margins_and_say_why():
     """``C = 8``: ``1 + L = (s^2 - 12) / (s^2 - 4)``, a closed-loop pole at +sqrt(12);
     ``C = -8``: ``s^2 + 4``, poles at +-2j on the axis."""
@@ -463,6 +479,36 @@ def test_a_sampled_pid_on_theta_names_the_carts_modes_at_z_equal_1():
     assert short_verdict(bad) == "unstable: 1 pole |z| > 1"
     assert math.isnan(bad.delay_margin) and bad.ms == math.inf
 
+
+
+def test_an_lqr_about_the_hanging_rest_has_no_lower_gain_margin_and_an_undecided_count():
+    """Linearised hanging down (the dry friction is not in the linear model), the open loop
+    has the cart's double pole at 0 and the undamped swing at +-4.43j: nothing
+    unstable, so no phase crossover below k = 1 (lower margin 0, -inf dB) and, with poles on
+    the imaginary axis off s = 0, a Nyquist contour that passes through them: undecided."""
+    from plant import linearize
+
+    plant = CartPole(PAPER)
+    ctrl = LQR(plant, s_ref=[0.0, 0.0, math.pi, 0.0])
+    m = margins(plant, ctrl)
+    sys = linearize(plant, s_eq=[0.0, 0.0, math.pi, 0.0])
+    A, B = np.asarray(sys.A), np.asarray(sys.B)
+    K = np.asarray(ctrl.K, dtype=float).reshape(1, -1)
+    ol = np.linalg.eigvals(A)
+    assert np.all(np.abs(ol.real) < 1e-9) and np.sum(np.abs(ol) > 1e-6) == 2
+    # k L is stable for every k in (0, 1] (and above: the LQR's upper margin is infinite)
+    for k in np.logspace(-4, 3, 57):
+        assert np.all(np.linalg.eigvals(A - k * B @ K).real < 0), k
+    assert m.stable and m.open_loop_rhp_poles == 0 and m.closed_loop_rhp_poles == 0
+    assert m.gain_margins == (0.0, math.inf) and m.gain_margins_db == (-math.inf, math.inf)
+    assert all(math.isnan(w) for w in m.gain_margin_frequencies)
+    assert m.consistent is None
+    assert m.verdict == ("stable (internally: all 4 closed-loop poles in the open left "
+                         "half-plane); Nyquist count undecided (the contour passes through a "
+                         "root of 1 + L)")
+    assert "N + P = Z             0 + 0 ? 0" in str(m)
+    assert margins_rows([m])[1][0][1:3] == ("0", "-inf") and \
+        margins_rows([m])[1][0][8] == "n/a"
 
 # --- the margins of a line-up at one sample time ----------------------------------------------
 class _NoLoop:
