@@ -103,6 +103,7 @@ def test_values_print_as_n_a_infinities_or_in_their_format_with_the_unit():
     assert f(math.inf, " dB") == "inf dB" and f(-math.inf, " dB") == "-inf dB"
     assert f(1.23456) == "1.235" and f(2.5, " ms", "{:.2f}") == "2.50 ms"
     assert f(3) == "3"                                  # an int is a number, not n/a
+    assert f(1.23456e-5) == "1.235e-05" and f(2e6, " rad/s") == "2e+06 rad/s"
 
 
 def test_poles_print_sorted_by_real_part_one_entry_per_conjugate_pair():
@@ -682,6 +683,10 @@ def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
                                                    0.0, grid)
     assert ms == pytest.approx(0.5, rel=1e-7) and w_ms == grid[0]
     assert mt == pytest.approx(2.0 / 3.0, rel=1e-15) and w_mt == math.inf
+    # L = (1 - s/2) / (s + 3): S = (s + 3) / (s/2 + 4) rises from 3/4 to its limit 2
+    (ms, w_ms), _ = st._sensitivity_peaks(np.array([-0.5, 1.0]), np.array([1.0, 3.0]), 0.0,
+                                          grid)
+    assert (ms, w_ms) == (2.0, math.inf)
     # strictly proper L = 1 / (s + 2): |S| -> 1 and T -> 0 at w = inf
     (ms, w_ms), (mt, w_mt) = st._sensitivity_peaks(np.array([1.0]), np.array([1.0, 2.0]),
                                                    0.0, grid)
@@ -871,6 +876,10 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 # mutmut 3.8.1 names; each changes nothing any input can show:
 # - Margins.__str__ 28, 44, 58, 98, 108: a format "{:.2F}" for "{:.2f}" differs only on inf
 #   and NaN, which _fmt_value prints before any format is applied.
+# - _fmt_value 11, 16, 21: dropping the tests for inf and -inf, or testing +inf twice:
+#   "{:.4g}" and the other lower-case formats print inf as "inf" and -inf as "-inf" too.
+# - _sensitivity_peaks 43: the w = inf limit of |S| as |rd[0] / clp[0]| also for a strictly
+#   proper loop, where clp = rd + rn has rd's leading coefficient: the same 1.0.
 # - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
 #   imaginary part, the key's own order (the poles are always an ndarray there).
 # - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
