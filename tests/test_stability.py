@@ -670,6 +670,14 @@ def test_a_peak_is_refined_between_the_grids_neighbours_or_taken_at_infinity():
     assert st._peak(bump, grid, 2.0)[1] == math.inf           # a tie goes to the limit
     best, w = st._peak(bump, grid, 1.0)
     assert best == pytest.approx(2.0, rel=1e-12) and w == pytest.approx(3.0, rel=1e-5)
+    # a peak next to either end is refined too, between its two neighbours
+    for w_peak in (1.1 * grid[1], 0.9 * grid[-2]):
+        def near_end(w, w_peak=w_peak):
+            return 2.0 / (1.0 + 50.0 * (np.log(w) - math.log(w_peak)) ** 2)
+        i = int(np.argmax(near_end(grid)))
+        assert i in (1, grid.size - 2) and near_end(grid)[i] < 1.99
+        best, w = st._peak(near_end, grid, None)
+        assert best == pytest.approx(2.0, rel=1e-12) and w == pytest.approx(w_peak, rel=1e-5)
     # a rising function peaks at the grid's end, where there is nothing to refine
     assert st._peak(lambda w: w, grid, None) == (100.0, 100.0)
     assert st._peak(lambda w: 1.0 / w, grid, None) == (10.0, 0.1)
