@@ -678,6 +678,13 @@ def test_a_peak_is_refined_between_the_grids_neighbours_or_taken_at_infinity():
         assert i in (1, grid.size - 2) and near_end(grid)[i] < 1.99
         best, w = st._peak(near_end, grid, None)
         assert best == pytest.approx(2.0, rel=1e-12) and w == pytest.approx(w_peak, rel=1e-5)
+    # a flat top: the refinement finds no higher value, and the grid's point is kept
+    def flat(w):
+        return np.minimum(1.0, 1.5 - np.abs(np.log(w) - math.log(3.0)))
+
+    i = int(np.argmax(flat(grid)))
+    assert flat(grid)[i] == flat(grid)[i + 1] == 1.0
+    assert st._peak(flat, grid, None) == (1.0, float(grid[i]))
     # a rising function peaks at the grid's end, where there is nothing to refine
     assert st._peak(lambda w: w, grid, None) == (100.0, 100.0)
     assert st._peak(lambda w: 1.0 / w, grid, None) == (10.0, 0.1)
@@ -888,6 +895,8 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   "{:.4g}" and the other lower-case formats print inf as "inf" and -inf as "-inf" too.
 # - _sensitivity_peaks 43: the w = inf limit of |S| as |rd[0] / clp[0]| also for a strictly
 #   proper loop, where clp = rd + rn has rd's leading coefficient: the same 1.0.
+# - _peak 24, 28, 38: minimize_scalar without a method, or "BOUNDED": SciPy takes the
+#   bounded method whenever bounds are given, and lower-cases the method's name.
 # - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
 #   imaginary part, the key's own order (the poles are always an ndarray there).
 # - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
