@@ -273,6 +273,12 @@ def test_a_loop_with_a_lower_and_an_upper_gain_margin_against_its_routh_array():
     np.testing.assert_allclose(np.sort_complex(m.internal_poles), np.sort_complex(
         np.concatenate([np.roots([1, 40, 396, 3840, 2400]), [0, 0]])), rtol=1e-9, atol=1e-12)
     assert m.consistent is True and m.dt == 0.0
+    for name in ("open_loop_poles", "closed_loop_poles", "uncontrolled_modes",
+                 "internal_poles"):
+        arr = getattr(m, name)
+        assert arr.dtype == complex and not arr.flags.writeable, name
+        with pytest.raises(ValueError):
+            arr[0] = 1.0
     assert m.verdict == ("rod loop stable; cart modes 0, 0 uncontrolled: not internally "
                          "stable; Nyquist consistent (N + P = Z)")
     assert m.controller == build_loop(UNIT, c, None).label == f"C(s) = {c.name} on theta"
@@ -599,6 +605,10 @@ def test_the_closed_loop_is_decided_by_routh_on_den_plus_num_in_continuous_time(
     # 1 + L = (2 s + 1) / (s + 1)^2: the characteristic polynomial loses its leading term and
     # is 2 s + 1, Hurwitz (the other closed-loop pole went to infinity)
     assert st._closed_loop_counts(cancelled) == (0, 0)
+    # a static loop L = 2: 1 + L = 3 has no root at all
+    static = SimpleNamespace(dt=0.0, den=np.array([1.0]), num=np.array([2.0]),
+                             cl_poles=np.zeros(0))
+    assert st._closed_loop_counts(static) == (0, 0)
     # a discrete loop is counted on its eigenvalues, whatever its polynomial in z
     discrete = SimpleNamespace(dt=0.01, den=np.array([1.0, 0.0, -4.0]),
                                num=np.array([3.0, 8.0]), cl_poles=np.array([1.5, 0.2, 1.0]))
@@ -897,6 +907,10 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   proper loop, where clp = rd + rn has rd's leading coefficient: the same 1.0.
 # - _peak 24, 28, 38: minimize_scalar without a method, or "BOUNDED": SciPy takes the
 #   bounded method whenever bounds are given, and lower-cases the method's name.
+# - _closed_loop_counts 24, 26; _frozen 3, 5: np.asarray / np.array without dtype=complex:
+#   _count_unstable converts to complex itself, and every array _frozen is given is complex
+#   already (the poles come from np.roots or eigvals cast to complex, the cart's modes are
+#   built complex).
 # - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
 #   imaginary part, the key's own order (the poles are always an ndarray there).
 # - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
