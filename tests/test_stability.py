@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from types import SimpleNamespace
 
 import control as ct
@@ -386,6 +387,12 @@ def test_an_unstable_and_a_marginal_loop_report_no_margins_and_say_why():
     assert mg.verdict == ("marginally stable: 2 closed-loop pole(s) on the imaginary axis; "
                           "cart modes 0, 0 uncontrolled: not internally stable")
     assert math.isnan(mg.phase_margin) and mg.ms == math.inf
+    # the contour passes through the closed-loop poles +-2j: the count is python-control's
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = ct.nyquist_response(ct.tf([8.0], [1.0, 0.0, -4.0]), warn_encirclements=False,
+                                  warn_nyquist=False).count
+    assert mg.nyquist_encirclements == ref
     assert sensitivity_peak(UNIT, ct.tf([-8.0], [1.0], 0)) == math.inf
     assert short_verdict(mg) == "marginal: 2 poles on the axis"
 
