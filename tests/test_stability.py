@@ -923,6 +923,8 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 # - _count_unstable 3, 5: np.asarray(poles) without dtype=complex: real poles give the same
 #   real parts, |p| and w (z = -1 is on the circle either way, w = -inf).
 # - margins 12: python-control's tf with dt=0 for a continuous loop is the continuous loop.
+# - margins 42: the reduced loop built without its dt: it is read only for a continuous
+#   loop's Nyquist curve (a discrete loop's is drawn from its bilinear image).
 # - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
 #   imaginary part, the key's own order (the poles are always an ndarray there).
 # - _fmt_poles 26: "z.imag >= 0" for "> 0": an imaginary part of exactly 0 took the real
