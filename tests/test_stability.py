@@ -923,6 +923,9 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 # - _count_unstable 3, 5: np.asarray(poles) without dtype=complex: real poles give the same
 #   real parts, |p| and w (z = -1 is on the circle either way, w = -inf).
 # - margins 12: python-control's tf with dt=0 for a continuous loop is the continuous loop.
+# - margins 48, 51, 58, 60, 63: the structural poles or the empty roots built without
+#   dtype=complex, np.roots called on a constant den_rest (it returns no roots): _frozen
+#   makes them complex, and the roots of a constant are none either way.
 # - margins 42: the reduced loop built without its dt: it is read only for a continuous
 #   loop's Nyquist curve (a discrete loop's is drawn from its bilinear image).
 # - _fmt_poles 9, 11: sorted() without the key; numpy orders complex scalars by real then
@@ -935,3 +938,7 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   is tested, which neither default is.
 # - sensitivity_peak 25, 27: np.asarray(cl_poles) without dtype=complex: frequency_grid
 #   converts each pole with complex() itself.
+# Left (not killed, not equivalent):
+# - margins 61, 62: den_rest's roots skipped when it has a single root, or its empty
+#   array built from None: every loop of the library's plants keeps the rod's two poles
+#   there, so no test can build one.
