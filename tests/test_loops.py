@@ -187,22 +187,21 @@ def test_the_closed_loop_refuses_what_it_cannot_realise_by_its_words():
 
 def test_the_sampled_pids_loop_keeps_its_poles_in_both_operators():
     """The paper's PID at 10 ms on theta: the loop on theta hides the cart's two modes; its
-    open-loop poles are the rod's exp(+-sqrt(19.6) dt) and the controller's z = 1 (integral)
-    and z = 0 (derivative), and in the delta operator (z - 1) / dt: expm1(+-sqrt(19.6) dt)
-    / dt, 0 and -1 / dt."""
+    open-loop poles are the rod's exp(+-sqrt(19.6) dt) and the controller's z = 1 (integral,
+    the structural factor z - 1) and z = 0 (derivative), and in the delta operator
+    (z - 1) / dt the others: expm1(+-sqrt(19.6) dt) / dt and -1 / dt."""
     from analysis.linear.loops import build_loop
 
     dt = 0.01
     lam = math.sqrt((PAPER.M + PAPER.m) * PAPER.g / (PAPER.M * PAPER.l))
     pid = PID(-200.0, -20.0, -100.0, dt=dt)
     lp = build_loop(PLANT, SampledPID(pid), None)
-    assert (lp.kind, lp.hidden, lp.dt, lp.n_boundary) == ("dynamic", 2, dt, 0)
+    assert (lp.kind, lp.hidden, lp.dt, lp.n_boundary) == ("dynamic", 2, dt, 1)
     assert lp.label == "PID(kp=-200, ki=-20, kd=-100, dt=0.01) on theta, sampled"
     np.testing.assert_allclose(np.sort(np.roots(lp.den_rest).real),
-                               [0.0, math.exp(-lam * dt), 1.0, math.exp(lam * dt)],
-                               atol=1e-9)
+                               [0.0, math.exp(-lam * dt), math.exp(lam * dt)], atol=1e-9)
     np.testing.assert_allclose(np.sort(np.roots(lp.delta_den_rest).real),
-                               [-1.0 / dt, math.expm1(-lam * dt) / dt, 0.0,
+                               [-1.0 / dt, math.expm1(-lam * dt) / dt,
                                 math.expm1(lam * dt) / dt], rtol=1e-7, atol=1e-7)
 
 
@@ -438,6 +437,28 @@ def test_a_transfer_function_without_a_time_base_is_not_taken_for_continuous():
     with pytest.raises(ValueError, match=r"must be continuous-time$"):
         linear_loop_of(ct.tf([1.0], [1.0, 1.0], None))
 
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.005, 0.002, 0.001])
+def test_a_sampled_pids_integrator_is_an_exact_factor_of_the_loop(dt):
+    """C(z) = Kp + Ki dt z / (z - 1) + Kd (z - 1) / (dt z) has its poles at exactly z = 1 and
+    z = 0: the loop's denominator keeps the integrator as the structural factor (z - 1), and
+    the rest are z = 0 and the rod's exp(+-lambda dt) (lambda from the reference model), so
+    exactly one open-loop pole is unstable at every sample time (a root found a hair
+    outside z = 1 had made it two, and the Nyquist check inconsistent, at 5 and 1 ms)."""
+    from analysis import margins
+    from analysis.linear.loops import build_loop
+
+    a, _ = linear_model(PAPER)
+    lam = max(np.linalg.eigvals(a).real)                # the rod's unstable pole
+    sampled = SampledPID(PID(-200.0, -20.0, -100.0, dt=dt))
+    lp = build_loop(PLANT, sampled, None)
+    assert lp.n_boundary == 1
+    np.testing.assert_allclose(np.sort(np.roots(lp.den_rest).real),
+                               [0.0, math.exp(-lam * dt), math.exp(lam * dt)], atol=1e-9)
+    m = margins(PLANT, sampled)
+    assert m.open_loop_rhp_poles == 1 and m.nyquist_encirclements == -1
+    assert m.closed_loop_rhp_poles == 0 and "Nyquist consistent" in str(m)
 
 # Equivalent mutants of analysis/linear/loops.py (no input tells them from the code):
 # - SampledPID.linear_loop: ``dt`` of the integral's and the derivative's tf made None (an

@@ -28,6 +28,10 @@ from plant.model import check_plant
 
 from analysis.linear.polynomials import cancel_s, split_s, structural_poles, trim
 
+#: Distance from ``z = 1`` (``s = 0``) within which a dynamic controller's pole is its
+#: integrator, an exact factor of the loop's denominator.
+_BOUNDARY_TOL = 1e-9
+
 __all__ = ["Loop", "build_loop", "linear_loop_of", "loop_transfer_function",
            "pid_transfer_function", "SampledPID",
            "closed_loop_system"]
@@ -298,6 +302,11 @@ def _dynamic_loop(plant, loop) -> Loop:
         acl = np.vstack([acl, np.hstack([bc @ cy, ac])])
     n_b, rest = structural_poles(np.array(sys_c.A), dt)
     poles_c = np.linalg.eigvals(ac) if nc else np.zeros(0)
+    # the controller's integrators (a pole at z = 1, or s = 0) are exact factors too: a root
+    # found a hair outside the boundary would count as an unstable open-loop pole
+    at_boundary = np.abs(poles_c - (0.0 if dt is None else 1.0)) <= _BOUNDARY_TOL
+    n_b += int(np.sum(at_boundary))
+    poles_c = poles_c[~at_boundary]
     allrest = np.concatenate([rest, poles_c])
     rest_d = None
     if dt is not None:
