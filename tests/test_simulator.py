@@ -7,6 +7,8 @@ import pytest
 from analysis import simulate
 from controllers import PID
 from plant import CTMS, PAPER, CartPole, Simulator
+from plant.simulator import CommandQueue
+from plant.validation import MAGNITUDE_LIMIT
 
 
 class _Replay:
@@ -139,3 +141,211 @@ def test_the_cart_poles_run_ending_message_is_unchanged():
     while sim.completed:
         sim.step(0.0)
     assert sim.message.startswith("diverged: |theta| exceeded theta_limit at t = ")
+
+
+# -- mutation tests (docs/testing.md): each pins a behaviour the tests above left open --------
+# Equivalent mutants of plant/simulator.py (no input tells them from the code):
+# - CommandQueue.submit: ``pending[-1][0] > due`` made ``>=``: at equality both branches set
+#   ``due`` to the same value.
+# - Simulator.reset: ``self._crossed = ""`` made ``None``: it is read only as a truth value.
+# - Simulator.step: ``if disturbance`` made ``if disturbance or True``: ``check_real`` of a
+#   zero is ``0.0``, the other branch's value; they differ only for falsy non-numbers (None,
+#   an empty string), which the signature (``disturbance: float``) does not admit.
+
+
+def test_the_command_queue_keeps_the_order_whatever_the_commands_value():
+    """A negative command due later still holds back a newer one due earlier: the queue
+    compares due steps, not forces."""
+    q = CommandQueue()
+    q.submit(0, 3, -100.0)        # due at 3
+    q.submit(1, 1, 20.0)          # due at 2 by itself, held back to 3
+    assert [q.applied(k, 7.0) for k in range(3)] == [7.0, 7.0, 7.0]
+    assert q.applied(3, 7.0) == 20.0 and not q
+
+
+def test_a_mechanisms_state_at_the_magnitude_limit_is_still_finite():
+    """Entries up to +-1e150 inclusive are a finite run; the double cart-pole at rest upright
+    with its cart at exactly 1e150 stays there (x does not enter the dynamics)."""
+    from plant.mechanisms import double_cart_pole
+
+    sim = Simulator(double_cart_pole(), 1e-3, "rk4")
+    sim.reset([MAGNITUDE_LIMIT, 0, 0, 0, 0, 0])
+    s = sim.step(0.0)
+    assert sim.completed and s[0] == MAGNITUDE_LIMIT and sim.steps == 1
+
+
+def test_a_mechanisms_angle_limit_is_measured_from_its_target():
+    """The acrobot balances at theta1 = pi: at rest there, it is 0 from its target, well
+    inside a 0.5 rad limit (its distance from 0 would be pi)."""
+    from plant.mechanisms import acrobot
+
+    mech = acrobot()
+    sim = Simulator(mech, 1e-3, "rk4", theta_limit=0.5)
+    sim.reset(mech.target)
+    for _ in range(10):
+        s = sim.step(0.0)
+    assert sim.completed and abs(s[0] - math.pi) < 1e-12
+
+
+def test_a_mechanism_exactly_at_its_angle_limit_goes_on():
+    """The limit is exceeded, not reached: the double cart-pole hanging at rest (both angles
+    pi, an equilibrium) is pi from its upright target, and a limit of pi lets it run."""
+    from plant.mechanisms import double_cart_pole
+
+    sim = Simulator(double_cart_pole(), 1e-3, "rk4", theta_limit=math.pi)
+    sim.reset([0, 0, math.pi, 0, math.pi, 0])
+    for _ in range(5):
+        s = sim.step(0.0)
+    assert s[2] == math.pi and s[4] == math.pi
+    assert sim.completed and sim.steps == 5
+
+
+@pytest.mark.parametrize("make, error, words", [
+    (lambda: Simulator(CartPole(PAPER), 0.0), ValueError, "dt must be > 0.0, got 0.0"),
+    (lambda: Simulator(CartPole(PAPER), theta_limit=0.0), ValueError,
+     "theta_limit must be > 0.0, got 0.0"),
+    (lambda: Simulator(CartPole(PAPER), integrator=3), ValueError,
+     "integrator must be one of 'paper', 'euler', 'semi-implicit', 'rk4'; got 3"),
+    (lambda: Simulator(CartPole(PAPER), integrator="rk5"), ValueError,
+     "integrator must be one of 'paper', 'euler', 'semi-implicit', 'rk4'; got 'rk5'"),
+])
+def test_the_simulators_refusals_in_their_words(make, error, words):
+    with pytest.raises(error) as info:
+        make()
+    assert str(info.value) == words
+
+
+def test_the_papers_scheme_is_refused_for_a_mechanism_in_its_words():
+    from plant.mechanisms import acrobot
+
+    with pytest.raises(ValueError) as info:
+        Simulator(acrobot(), 1e-3, "paper")
+    assert str(info.value) == "integrator must be one of 'euler', 'semi-implicit', 'rk4'; got 'paper'"
+
+
+def test_a_steps_refusals_name_the_argument():
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4")
+    sim.reset([0, 0, 0, 0])
+    with pytest.raises(ValueError) as info:
+        sim.step(math.inf)
+    assert str(info.value) == "u must be finite, got inf"
+    with pytest.raises(ValueError) as info:
+        sim.step(0.0, disturbance=math.nan)
+    assert str(info.value) == "disturbance must be finite, got nan"
+    with pytest.raises(ValueError) as info:
+        sim.reset([0, 0, math.nan, 0])
+    assert str(info.value) == "s0 must be finite, got [0.0, 0.0, nan, 0.0]"
+    assert sim.steps == 0 and sim.completed
+
+
+def _steps_to_cross(ref, params, s, limit, dt):
+    """Steps of a hand RK4 on the reference physics until |theta| exceeds ``limit``."""
+    s, k = np.array(s, dtype=float), 0
+    while abs(s[2]) <= limit:
+        k1 = ref.deriv(params, s, 0.0)
+        k2 = ref.deriv(params, s + dt / 2 * k1, 0.0)
+        k3 = ref.deriv(params, s + dt / 2 * k2, 0.0)
+        k4 = ref.deriv(params, s + dt * k3, 0.0)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k += 1
+    return k
+
+
+def test_an_ended_runs_message_and_refusal_give_the_time_in_words(ref):
+    """The rod falls from 0.19 rad past 0.2 rad at the step found by a hand RK4 of the
+    reference physics; the message and the refusal to go on say when."""
+    k = _steps_to_cross(ref, PAPER, [0, 0, 0.19, 0], 0.2, 1e-3)
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4", theta_limit=0.2)
+    sim.reset([0, 0, 0.19, 0])
+    assert sim.message == "completed" and sim.status == 0
+    while sim.completed:
+        sim.step(0.0)
+    assert sim.steps == k and sim.status == 2
+    assert sim.t == pytest.approx(k * 1e-3, rel=1e-12)
+    words = f"diverged: |theta| exceeded theta_limit at t = {k * 1e-3:.6g} s"
+    assert sim.message == words
+    with pytest.raises(RuntimeError) as info:
+        sim.step(0.0)
+    assert str(info.value) == (f"the simulator's run has ended ({words}); call reset(s0) "
+                               "to start another")
+
+
+def test_a_non_finite_step_keeps_the_last_finite_state():
+    """From x_dot = 1e150 a step of 1 s moves x to ~1e150 (and 4 s beyond): the run ends
+    with status 1, the state and the step count as before the step."""
+    sim = Simulator(CartPole(CTMS), 4.0, "euler")
+    s0 = [0.0, MAGNITUDE_LIMIT, 0.0, 0.0]
+    sim.reset(s0)
+    s = sim.step(0.0)
+    assert sim.status == 1 and not sim.completed
+    assert np.array_equal(s, s0) and np.array_equal(sim.state, s0) and sim.steps == 0
+    assert sim.message == ("diverged: the state became non-finite (or left +-1e150) "
+                           "at t = 0 s")
+
+
+def test_reset_clears_the_applied_force_and_the_crossed_angle():
+    from plant.mechanisms import double_cart_pole
+
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4")
+    sim.reset([0, 0, 0, 0])
+    sim.step(12.5)
+    assert sim.applied_force == 12.5
+    sim.reset([0, 0, 0, 0])
+    assert sim.applied_force == 0.0 and sim.steps == 0 and sim.t == 0.0
+    mech = Simulator(double_cart_pole(), 1e-3, "rk4", theta_limit=0.5)
+    mech.reset([0, 0, 0.45, 0, 0.0, 0])
+    while mech.completed:
+        mech.step(0.0)
+    assert mech.describe(2) == "diverged: |theta1 - target| exceeded theta_limit"
+    mech.reset([0, 0, 0, 0, 0, 0])
+    assert mech.describe(2) == "diverged: |theta| exceeded theta_limit"
+    assert mech.describe(1) == "diverged: the state became non-finite (or left +-1e150)"
+
+
+def test_the_simulators_description_and_arguments():
+    """The read-only description and the arguments handed to the compiled step: the plant's
+    kernel_args, friction code, the integrator's index in INTEGRATORS, dt, theta_limit."""
+    from plant import INTEGRATORS
+
+    plant = CartPole(PAPER).with_params(force_limit=80.0)
+    sim = Simulator(plant, 2e-3, "semi-implicit", theta_limit=1.5)
+    assert sim.plant is plant and sim.dt == 2e-3 and sim.integrator == "semi-implicit"
+    assert sim.force_limit == 80.0
+    assert sim.saturate(100.0) == 80.0 and sim.saturate(-100.0) == -80.0
+    assert sim.saturate(-3.0) == -3.0
+    p, fcode, icode, dt, limit = sim.advance_arguments
+    assert np.array_equal(p, plant.params.kernel_args()) and fcode == plant.params.friction_code
+    assert icode == INTEGRATORS.index("semi-implicit") == 2 and dt == 2e-3 and limit == 1.5
+    c = sim.packed_arguments()
+    want = np.concatenate([[0.0, 0.0], plant.params.kernel_args(),
+                           [plant.params.friction_code, 2.0, 2e-3, 1.5]])
+    assert c.shape == (17,) and np.array_equal(c, want)
+    assert Simulator(plant).advance_arguments[4] == math.inf
+    huge = CartPole(PAPER).with_params(force_limit=math.inf)
+    assert Simulator(huge).force_limit == MAGNITUDE_LIMIT
+
+
+def test_a_mechanism_offers_no_compiled_cart_pole_arguments():
+    from plant.mechanisms import acrobot
+
+    sim = Simulator(acrobot(), 1e-3, "rk4")
+    for what, call in (("advance_arguments", lambda: sim.advance_arguments),
+                       ("packed_arguments", sim.packed_arguments)):
+        with pytest.raises(ValueError) as info:
+            call()
+        assert str(info.value) == (f"{what}: the compiled cart-pole step runs a CartPole "
+                                   "only; step a acrobot mechanism with Simulator.step")
+
+
+def test_a_mechanisms_disturbance_adds_to_the_saturated_input():
+    """On a mechanism, as on the cart-pole: 2 N of command and 3 N of disturbance move it
+    exactly as 5 N of command (the sum is formed before the step)."""
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole()
+    a, b = Simulator(mech, 1e-3, "rk4"), Simulator(mech, 1e-3, "rk4")
+    a.reset([0, 0, 0.1, 0, 0, 0])
+    b.reset([0, 0, 0.1, 0, 0, 0])
+    sa, sb = a.step(2.0, disturbance=3.0), b.step(5.0)
+    assert np.array_equal(sa, sb) and a.applied_force == 2.0
+    assert sa[1] > 0            # pushed in +x

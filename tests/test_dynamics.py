@@ -1,0 +1,117 @@
+"""plant.dynamics: the pieces its other tests (test_plant, test_step, test_integrators,
+test_friction_models) leave open, found by mutation testing (docs/testing.md).
+
+The mutation run reaches the plain functions of plant/dynamics.py with numba's JIT switched
+off (``NUMBA_DISABLE_JIT=1``: the kernels are then these very functions), so every test here
+holds in both modes.
+
+Expected values come from the reference physics of ``conftest.py``, hand calculations written
+out here, or the defining identities (an RK4 step written out).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from plant import dynamics
+from plant.dynamics import (accel_kernel, accelerations, deriv_kernel, derivative, step,
+                            step_kernel)
+
+
+def _plain(kernel):
+    """The Python function a kernel runs (itself when numba's JIT is off)."""
+    return getattr(kernel, "py_func", kernel)
+
+
+@pytest.mark.parametrize("kernel, fn, calls", [
+    (deriv_kernel, derivative, {"accelerations": accel_kernel}),
+    (step_kernel, step, {"accelerations": accel_kernel, "derivative": deriv_kernel}),
+])
+def test_a_compiled_twin_runs_the_same_source_calling_the_kernels(kernel, fn, calls):
+    """``_compile``: the twin shares the plain function's code object (one source, numba's
+    cache keyed on this file), its globals name the compiled kernels, and it is named
+    ``<name>_kernel`` with the plain function's docstring."""
+    twin = _plain(kernel)
+    assert twin.__code__ is fn.__code__
+    assert twin.__name__ == fn.__name__ + "_kernel"
+    assert twin.__qualname__ == fn.__qualname__ + "_kernel"
+    assert twin.__doc__ == fn.__doc__ and twin.__doc__.strip()
+    for name, compiled in calls.items():
+        assert twin.__globals__[name] is compiled
+    assert twin.__globals__["np"] is np and twin.__globals__["FRICTION_PAPER"] == 1
+    assert twin.__defaults__ == fn.__defaults__ and twin.__closure__ == fn.__closure__
+    if hasattr(kernel, "targetoptions"):          # compiled: cached on disk, without the GIL
+        assert kernel.targetoptions["nogil"] is True
+        assert kernel._cache.__class__.__name__ == "FunctionCache"
+
+
+def _rk4_by_hand(ref, params, s, u, dt):
+    """One classical RK4 step of the reference physics, the force held."""
+    s = np.asarray(s, dtype=float)
+    k1 = ref.deriv(params, s, u)
+    k2 = ref.deriv(params, s + dt / 2 * k1, u)
+    k3 = ref.deriv(params, s + dt / 2 * k2, u)
+    k4 = ref.deriv(params, s + dt * k3, u)
+    return s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_casadi_steps_defaults_are_one_rk4_step_of_a_millisecond(ref):
+    """``casadi_step(params)`` is RK4 with dt = 1e-3 on the 4-entry state, named
+    ``cartpole_step`` with inputs ``s, u`` and output ``s_next``."""
+    from plant import CTMS, casadi_step
+
+    f = casadi_step(CTMS)
+    assert f.name() == "cartpole_step"
+    assert f.name_in() == ["s", "u"] and f.name_out() == ["s_next"]
+    assert f.size_in(0) == (4, 1)
+    s, u = [0.1, -0.4, 0.3, 0.7], 2.5
+    got = np.array(f(s, u)).ravel()
+    np.testing.assert_allclose(got, _rk4_by_hand(ref, CTMS, s, u, 1e-3), rtol=1e-13,
+                               atol=1e-15)
+    assert casadi_step(CTMS, name="other").name() == "other"
+
+
+def test_casadi_dynamics_is_the_reference_derivative(ref):
+    from plant import CTMS, PAPER
+    from plant.dynamics import casadi_dynamics
+
+    f = casadi_dynamics(CTMS)
+    assert f.name() == "cartpole" and f.name_in() == ["s", "u"] and f.name_out() == ["ds"]
+    assert casadi_dynamics(CTMS, "mine").name() == "mine"
+    for params, u in ((CTMS, 2.5), (PAPER, 80.0)):
+        s = [0.1, -0.4, 0.3, 0.7]
+        np.testing.assert_allclose(np.array(casadi_dynamics(params)(s, u)).ravel(),
+                                   ref.deriv(params, s, u), rtol=1e-13, atol=1e-13)
+
+
+def test_casadi_steps_refusals_in_their_words():
+    from plant import PAPER, casadi_step
+
+    with pytest.raises(ValueError) as info:
+        casadi_step(PAPER, "midpoint")
+    assert str(info.value) == ("integrator must be one of 'paper', 'euler', "
+                               "'semi-implicit', 'rk4'; got 'midpoint'")
+    with pytest.raises(ValueError) as info:
+        casadi_step(PAPER, 4)
+    assert str(info.value).endswith("; got 4")
+    with pytest.raises(ValueError) as info:
+        casadi_step(PAPER, "rk4", 0.0)
+    assert str(info.value) == "dt must be > 0.0, got 0.0"
+
+
+def test_the_papers_scheme_traced_moves_with_the_stored_accelerations(ref):
+    """The paper's step on six entries: positions and speeds moved with the stored pair
+    (eqs. 2-3), then the new pair is the reference accelerations at the *old* state."""
+    from plant import PAPER, casadi_step
+
+    dt = 1e-3
+    f = casadi_step(PAPER, "paper", dt)
+    assert f.size_in(0) == (6, 1) and f.size_out(0) == (6, 1)
+    s = [0.2, 0.5, 0.3, -0.6, 1.5, -2.0]
+    got = np.array(f(s, 120.0)).ravel()
+    xdd, thdd = ref.accel(PAPER, s[1], s[2], s[3], 120.0)
+    want = [0.2 + 0.5 * dt + 0.5 * 1.5 * dt * dt, 0.5 + 1.5 * dt,
+            0.3 - 0.6 * dt + 0.5 * -2.0 * dt * dt, -0.6 - 2.0 * dt, xdd, thdd]
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
