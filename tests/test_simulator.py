@@ -349,3 +349,44 @@ def test_a_mechanisms_disturbance_adds_to_the_saturated_input():
     sa, sb = a.step(2.0, disturbance=3.0), b.step(5.0)
     assert np.array_equal(sa, sb) and a.applied_force == 2.0
     assert sa[1] > 0            # pushed in +x
+
+
+def test_the_cart_pole_at_the_magnitude_limit_and_at_its_angle_limit_goes_on():
+    """``advance``'s two checks are strict: a cart at rest at exactly x = 1e150 is still a
+    finite run, and the rod hanging at rest (theta = pi, an equilibrium) with a limit of pi
+    has not exceeded it."""
+    sim = Simulator(CartPole(CTMS), 1e-3, "rk4")
+    sim.reset([MAGNITUDE_LIMIT, 0, 0, 0])
+    s = sim.step(0.0)
+    assert sim.completed and s[0] == MAGNITUDE_LIMIT
+    sim = Simulator(CartPole(CTMS), 1e-3, "rk4", theta_limit=math.pi)
+    sim.reset([0, 0, math.pi, 0])
+    for _ in range(5):
+        s = sim.step(0.0)
+    assert sim.completed and s[2] == math.pi and sim.steps == 5
+
+
+@pytest.mark.parametrize("entry, s0, dt, u, l", [
+    # x: moves from the limit by a further 1e150 in 1 s (no force, no friction: x'' = 0)
+    (0, [MAGNITUDE_LIMIT, MAGNITUDE_LIMIT, 0.0, 0.0], 1.0, 0.0, 0.3),
+    # x_dot: 0.6e150 N gives x'' of 1.2e150 and, on a 3 m rod, theta'' of 0.4e150
+    (1, [0.0, 0.0, 0.0, 0.0], 1.0, 0.6 * MAGNITUDE_LIMIT, 3.0),
+    # theta: a rod spinning at 1e150 rad/s (upright, so no angular acceleration) for 2 s
+    (2, [0.0, 0.0, 0.0, MAGNITUDE_LIMIT], 2.0, 0.0, 0.3),
+    # theta_dot: on the 0.3 m rod theta'' is 2.5 times x'': the rod's speed alone leaves
+    (3, [0.0, 0.0, 0.0, 0.0], 1.0, 0.3 * MAGNITUDE_LIMIT, 0.3),
+])
+def test_every_entry_of_the_state_is_held_to_the_magnitude_limit(entry, s0, dt, u, l):
+    """One Euler step from rest upright, by hand on the linear equations at theta = 0
+    (exact there: sin 0 = 0, cos 0 = 1), leaves only ``entry`` beyond 1e150: status 1."""
+    plant = CartPole(CTMS).with_params(force_limit=MAGNITUDE_LIMIT, b=0.0, l=l)
+    sim = Simulator(plant, dt, "euler")
+    sim.reset(s0)
+    p = plant.params
+    ml, a = p.m * p.l, p.J + p.m * p.l ** 2
+    xdd = u / (p.M + p.m - ml * ml / a)
+    new = np.array(s0) + dt * np.array([s0[1], xdd, s0[3], ml * xdd / a])
+    assert abs(new[entry]) > MAGNITUDE_LIMIT                       # the hand step leaves it
+    assert all(abs(v) <= MAGNITUDE_LIMIT for i, v in enumerate(new) if i != entry)
+    sim.step(u)
+    assert sim.status == 1 and np.array_equal(sim.state, s0)
