@@ -7,7 +7,7 @@ import pytest
 from analysis import simulate
 from controllers import PID
 from plant import CTMS, PAPER, CartPole, Simulator
-from plant.simulator import CommandQueue
+from plant.simulator import CommandQueue, Loop, hold_steps
 from plant.validation import MAGNITUDE_LIMIT
 
 
@@ -390,3 +390,85 @@ def test_every_entry_of_the_state_is_held_to_the_magnitude_limit(entry, s0, dt, 
     assert all(abs(v) <= MAGNITUDE_LIMIT for i, v in enumerate(new) if i != entry)
     sim.step(u)
     assert sim.status == 1 and np.array_equal(sim.state, s0)
+
+
+def test_compiled_entry_skips_the_dispatcher_and_steps_as_it_does():
+    """A fresh signature is compiled, and the entry returned is not the dispatcher but
+    steps the same; anything numba cannot type falls back to the dispatcher itself."""
+    import numba
+
+    from plant.simulator import advance_packed, compiled_entry
+
+    @numba.njit
+    def twice(a):
+        return 2.0 * a
+
+    entry = compiled_entry(twice, 1.5)
+    assert entry is not twice and callable(entry) and entry(1.5) == 3.0
+    assert compiled_entry(twice, 1.5) is not twice          # the signature now compiled
+
+    def plain(a):
+        return a
+
+    assert compiled_entry(plain, 1.0) is plain               # no overloads: the function
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4")
+    c = sim.packed_arguments()
+    S1, S2 = np.zeros((2, 4)), np.zeros((2, 4))
+    S1[0] = S2[0] = [0.0, 0.0, 0.3, 0.0]
+    step = compiled_entry(advance_packed, S1, 0, 0.0, c)
+    assert step is not advance_packed
+    assert step(S1, 0, 40.0, c.copy()) == advance_packed(S2, 0, 40.0, c.copy()) == 0
+    assert np.array_equal(S1, S2) and S1[1, 1] > 0
+
+
+def test_hold_steps_at_its_bounds():
+    """Whole multiples to a relative 1e-6 of the ratio (absolute below one step), at most
+    ``most`` steps inclusive; the words name the parameter, dt, the period and the ratio."""
+    assert hold_steps("p", 0.005, 1e-3, most=5) == 5                     # at the bound
+    with pytest.raises(ValueError) as info:
+        hold_steps("p", 0.006, 1e-3, most=5)
+    assert str(info.value) == "p must be at most 5 plant steps of dt=0.001, got 0.006"
+    assert hold_steps("p", 1.0 * (1 + 0.9e-6), 0.1) == 10                 # inside 1e-6 of 10
+    with pytest.raises(ValueError) as info:
+        hold_steps("p", 1.0 * (1 + 1.1e-6), 0.1)                         # outside
+    assert str(info.value) == ("p must be a whole multiple of the plant step dt=0.1 s, got "
+                               "1 s (10 steps)")
+    with pytest.raises(ValueError) as info:
+        hold_steps("p", 0.0005, 1e-3)                                    # half a step
+    assert str(info.value) == ("p must be a whole multiple of the plant step dt=0.001 s, got "
+                               "0.0005 s (0.5 steps)")
+    assert hold_steps("p", 1e-3 * (1 + 0.9e-6), 1e-3) == 1
+    with pytest.raises(ValueError, match="whole multiple"):
+        hold_steps("p", 1e-3 * (1 + 1.5e-6), 1e-3)                        # 1e-6 of one step
+    with pytest.raises(ValueError) as info:                              # an infinite ratio
+        hold_steps("p", 1e300, 1e-10)
+    assert str(info.value).endswith("(inf steps)")
+    with pytest.raises(ValueError) as info:
+        hold_steps("control_dt", -0.01, 1e-3)
+    assert str(info.value) == "control_dt must be > 0.0, got -0.01"
+
+
+@pytest.mark.parametrize("kwargs, error, words", [
+    ({"compute_delay": "fast"}, ValueError,
+     "compute_delay must be None, a latency (s) >= 0 or 'measured', got 'fast'"),
+    ({"compute_delay": -1}, ValueError, "compute_delay must be >= 0.0, got -1.0"),
+    ({"compute_delay": math.inf}, ValueError, "compute_delay must be finite, got inf"),
+    ({"disturbance": 3.0}, TypeError,
+     "disturbance must be a callable disturbance(t) -> force, or None"),
+    ({"theta_limit": 0}, ValueError, "theta_limit must be > 0.0, got 0.0"),
+])
+def test_the_loops_refusals_in_their_words(kwargs, error, words):
+    with pytest.raises(error) as info:
+        Loop(**kwargs)
+    assert str(info.value) == words
+
+
+def test_the_loop_stores_its_checked_values():
+    loop = Loop(compute_delay=1, theta_limit=2)
+    assert loop.compute_delay == 1.0 and type(loop.compute_delay) is float
+    assert loop.theta_limit == 2.0 and type(loop.theta_limit) is float
+    assert Loop(compute_delay=0).compute_delay == 0.0
+    assert Loop(compute_delay="measured").compute_delay == "measured"
+    assert Loop(theta_limit=math.inf).theta_limit == math.inf
+    assert Loop(disturbance=math.sin).disturbance is math.sin
+    assert Loop() == Loop(compute_delay=None, disturbance=None, theta_limit=None)
