@@ -25,14 +25,19 @@ def _plain(kernel):
     return getattr(kernel, "py_func", kernel)
 
 
-@pytest.mark.parametrize("kernel, fn, calls", [
-    (deriv_kernel, derivative, {"accelerations": accel_kernel}),
-    (step_kernel, step, {"accelerations": accel_kernel, "derivative": deriv_kernel}),
+@pytest.mark.parametrize("kernel, fn, calls, args", [
+    (deriv_kernel, derivative, {"accelerations": accel_kernel},
+     (0.1, 0.2, 0.3, 0.4, 60.0)),
+    (step_kernel, step, {"accelerations": accel_kernel, "derivative": deriv_kernel},
+     (0.1, 0.2, 0.3, 0.4, 1.5, -2.0, 60.0)),
 ])
-def test_a_compiled_twin_runs_the_same_source_calling_the_kernels(kernel, fn, calls):
+def test_a_compiled_twin_runs_the_same_source_calling_the_kernels(kernel, fn, calls, args):
     """``_compile``: the twin shares the plain function's code object (one source, numba's
-    cache keyed on this file), its globals name the compiled kernels, and it is named
-    ``<name>_kernel`` with the plain function's docstring."""
+    cache keyed on this file), its globals name the compiled kernels, it is named
+    ``<name>_kernel`` with the plain function's docstring, and it computes what the plain
+    function does."""
+    from plant import PAPER
+
     twin = _plain(kernel)
     assert twin.__code__ is fn.__code__
     assert twin.__name__ == fn.__name__ + "_kernel"
@@ -40,11 +45,17 @@ def test_a_compiled_twin_runs_the_same_source_calling_the_kernels(kernel, fn, ca
     assert twin.__doc__ == fn.__doc__ and twin.__doc__.strip()
     for name, compiled in calls.items():
         assert twin.__globals__[name] is compiled
-    assert twin.__globals__["np"] is np and twin.__globals__["FRICTION_PAPER"] == 1
     assert twin.__defaults__ == fn.__defaults__ and twin.__closure__ == fn.__closure__
-    if hasattr(kernel, "targetoptions"):          # compiled: cached on disk, without the GIL
-        assert kernel.targetoptions["nogil"] is True
-        assert kernel._cache.__class__.__name__ == "FunctionCache"
+    tail = (PAPER.kernel_args(), PAPER.friction_code) + ((3, 1e-3) if fn is step else ())
+    assert kernel(*args, *tail) == fn(*args, *tail)
+
+
+def test_the_compiled_twins_are_cached_on_disk_and_release_the_gil():
+    """(Compiled mode only: with numba's JIT off a kernel is its plain function.)"""
+    for kernel in (deriv_kernel, step_kernel):
+        if hasattr(kernel, "targetoptions"):
+            assert kernel.targetoptions["nogil"] is True
+            assert kernel._cache.__class__.__name__ == "FunctionCache"
 
 
 def _rk4_by_hand(ref, params, s, u, dt):
