@@ -126,3 +126,23 @@ def test_the_papers_scheme_traced_moves_with_the_stored_accelerations(ref):
     want = [0.2 + 0.5 * dt + 0.5 * 1.5 * dt * dt, 0.5 + 1.5 * dt,
             0.3 - 0.6 * dt + 0.5 * -2.0 * dt * dt, -0.6 - 2.0 * dt, xdd, thdd]
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("kernel", [derivative, deriv_kernel])
+def test_the_derivative_hands_every_parameter_to_the_physics(kernel, ref):
+    """A moving cart under the asymmetric Stribeck model reads all eleven parameters: the
+    friction by hand (level ``c (1 + asym)`` in +x, decayed from ``r_s`` times it with
+    ``v_s``, plus ``b v``), then the reference equations of motion with that net force."""
+    from dataclasses import replace
+
+    from plant import CTMS
+
+    p = replace(CTMS, friction="stribeck", mu=0.2, b=0.3, stiction_ratio=1.6,
+                stribeck_velocity=0.05, mu_asymmetry=0.25)
+    x, v, th, w, u = 0.4, 0.08, 0.3, -0.7, 3.0
+    c = p.mu * (p.M + p.m) * p.g * (1 + p.mu_asymmetry)
+    level = c * (1 + (p.stiction_ratio - 1) * math.exp(-v / p.stribeck_velocity))
+    none = replace(p, friction="none", mu=0.0, b=0.0)
+    xdd, thdd = ref.accel(none, v, th, w, u - p.b * v - level)
+    got = kernel(x, v, th, w, u, p.kernel_args(), p.friction_code)
+    np.testing.assert_allclose(got, (v, xdd, w, thdd), rtol=1e-12, atol=1e-14)
