@@ -146,3 +146,19 @@ def test_the_derivative_hands_every_parameter_to_the_physics(kernel, ref):
     xdd, thdd = ref.accel(none, v, th, w, u - p.b * v - level)
     got = kernel(x, v, th, w, u, p.kernel_args(), p.friction_code)
     np.testing.assert_allclose(got, (v, xdd, w, thdd), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("kernel", [step, step_kernel])
+@pytest.mark.parametrize("code", [1, 2, 3])
+def test_the_textbook_schemes_record_the_accelerations_at_the_old_state(kernel, code, ref):
+    """Euler, semi-implicit Euler and RK4 ignore the stored pair and return, besides the new
+    state, the reference accelerations at the state they started from."""
+    from plant import CTMS
+
+    s, u = (0.1, 0.5, 0.3, -0.4), 2.0
+    for stored in ((0.0, 0.0), (7.0, -9.0)):
+        out = kernel(*s, *stored, u, CTMS.kernel_args(), CTMS.friction_code, code, 1e-2)
+        np.testing.assert_allclose(out[4:], ref.accel(CTMS, s[1], s[2], s[3], u),
+                                   rtol=1e-13, atol=1e-15)
+    again = kernel(*s, 0.0, 0.0, u, CTMS.kernel_args(), CTMS.friction_code, code, 1e-2)
+    assert out[:4] == again[:4]
