@@ -7,6 +7,9 @@ holds in both modes.
 
 Expected values come from the reference physics of ``conftest.py``, hand calculations written
 out here, or the defining identities (an RK4 step written out).
+
+``_compile`` runs at import, before mutmut switches a mutant on, so its mutants were run by
+hand (``MUTANT_UNDER_TEST`` set before the import; docs/testing.md).
 """
 from __future__ import annotations
 
@@ -16,6 +19,18 @@ import numpy as np
 import pytest
 
 from plant import dynamics
+
+# Equivalent mutants of plant/dynamics.py (no input tells them from the code):
+# - casadi_dynamics, casadi_step: the SX symbols' names ("s" made "S" or "XXsXX", "u" made
+#   "U" or "XXuXX"): they name nothing outside a printed expression; the functions' inputs
+#   and outputs are named by the lists given to ``ca.Function`` (tested above).
+# - the same: ``ca.SX.sym("u", 1)`` made ``ca.SX.sym("u")``: both are one 1x1 symbol.
+# - the same: ``warnings.simplefilter("ignore", FutureWarning)`` made ``simplefilter("ignore")``:
+#   the trace emits no other warning to silence.
+# - casadi_step: the stored pair ``(0.0, 0.0)`` of the 4-entry schemes made ``(1.0, 0.0)`` or
+#   ``(0.0, 1.0)``: only the paper scheme reads it (``test_the_textbook_schemes_record_...``).
+# - _compile: the twin's ``fn.__defaults__`` / ``fn.__closure__`` made ``None`` or dropped:
+#   ``derivative`` and ``step`` have neither (both are ``None``).
 from plant.dynamics import (accel_kernel, accelerations, deriv_kernel, derivative, step,
                             step_kernel)
 
