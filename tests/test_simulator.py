@@ -472,3 +472,28 @@ def test_the_loop_stores_its_checked_values():
     assert Loop(theta_limit=math.inf).theta_limit == math.inf
     assert Loop(disturbance=math.sin).disturbance is math.sin
     assert Loop() == Loop(compute_delay=None, disturbance=None, theta_limit=None)
+
+
+def test_a_fresh_simulator_has_taken_no_step():
+    from plant.mechanisms import double_cart_pole
+
+    for sim in (Simulator(CartPole(PAPER)), Simulator(double_cart_pole(), 1e-3, "rk4")):
+        assert sim.steps == 0 and sim.t == 0.0 and sim.applied_force == 0.0
+        assert sim.status == 0 and sim.completed and sim.message == "completed"
+        assert sim.describe(2) == "diverged: |theta| exceeded theta_limit"
+
+
+def test_a_mechanisms_input_is_saturated_at_its_force_limit():
+    """The double cart-pole's cart force limit (40 N here): a 1000 N command moves it as
+    40 N does, and a 1e200 N limit is held to 1e150."""
+    from plant.mechanisms import double_cart_pole
+
+    mech = double_cart_pole(force_limit=40.0)
+    a, b = Simulator(mech, 1e-3, "rk4"), Simulator(mech, 1e-3, "rk4")
+    assert a.force_limit == 40.0 and a.saturate(-1000.0) == -40.0
+    a.reset([0, 0, 0.1, 0, 0, 0])
+    b.reset([0, 0, 0.1, 0, 0, 0])
+    assert np.array_equal(a.step(1000.0), b.step(40.0)) and a.applied_force == 40.0
+    assert Simulator(double_cart_pole(force_limit=1e200), 1e-3, "rk4").force_limit \
+        == MAGNITUDE_LIMIT
+    assert a.state.shape == (6,) and a.plant is mech
