@@ -144,7 +144,7 @@ def test_the_papers_scheme_traced_moves_with_the_stored_accelerations(ref):
 
 
 @pytest.mark.parametrize("kernel", [derivative, deriv_kernel])
-def test_the_derivative_hands_every_parameter_to_the_physics(kernel, ref):
+def test_the_derivative_and_the_papers_step_hand_every_parameter_to_the_physics(kernel, ref):
     """A moving cart under the asymmetric Stribeck model reads all eleven parameters: the
     friction by hand (level ``c (1 + asym)`` in +x, decayed from ``r_s`` times it with
     ``v_s``, plus ``b v``), then the reference equations of motion with that net force."""
@@ -161,6 +161,10 @@ def test_the_derivative_hands_every_parameter_to_the_physics(kernel, ref):
     xdd, thdd = ref.accel(none, v, th, w, u - p.b * v - level)
     got = kernel(x, v, th, w, u, p.kernel_args(), p.friction_code)
     np.testing.assert_allclose(got, (v, xdd, w, thdd), rtol=1e-12, atol=1e-14)
+    # the paper's scheme stores the same accelerations of the old state
+    stepper = step if kernel is derivative else step_kernel
+    out = stepper(x, v, th, w, 0.0, 0.0, u, p.kernel_args(), p.friction_code, 0, 1e-3)
+    np.testing.assert_allclose(out[4:], (xdd, thdd), rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("kernel", [step, step_kernel])
