@@ -181,3 +181,23 @@ def test_the_textbook_schemes_record_the_accelerations_at_the_old_state(kernel, 
                                    rtol=1e-13, atol=1e-15)
     again = kernel(*s, 0.0, 0.0, u, CTMS.kernel_args(), CTMS.friction_code, code, 1e-2)
     assert out[:4] == again[:4]
+
+
+@pytest.mark.parametrize("kernel", [accelerations, accel_kernel])
+@pytest.mark.parametrize("model", ["coulomb", "stiction", "stribeck"])
+def test_a_cart_exactly_at_the_stiction_velocity_is_sticking(kernel, model, ref):
+    """The band is closed: ``|x_dot| <= v_stick`` sticks. At exactly ``x_dot = v_stick``
+    a push below the dry-friction force leaves the cart unaccelerated (the reference
+    physics' verbal rule, ``conftest.net_force``), where sliding would decelerate it."""
+    from dataclasses import replace
+
+    from plant import PAPER
+
+    p = replace(PAPER, friction=model)
+    v = p.stiction_velocity
+    for sign in (1.0, -1.0):
+        args = (sign * v, 0.0, 0.0, 0.3 * p.coulomb_force * sign)
+        xdd, thdd = kernel(*args, *p.kernel_args(), p.friction_code)
+        assert xdd == 0.0 and thdd == 0.0
+        if model == "coulomb":
+            assert (xdd, thdd) == pytest.approx(ref.accel(p, *args), abs=1e-12)
