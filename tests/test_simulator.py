@@ -148,6 +148,8 @@ def test_the_cart_poles_run_ending_message_is_unchanged():
 # - CommandQueue.submit: ``pending[-1][0] > due`` made ``>=``: at equality both branches set
 #   ``due`` to the same value.
 # - Simulator.reset: ``self._crossed = ""`` made ``None``: it is read only as a truth value.
+# - Simulator.__init__: a mechanism's ``self._fcode = 0`` made ``None`` or ``1``: the friction
+#   code is read only by the cart-pole's compiled step, which a mechanism refuses.
 # - Simulator.step: ``if disturbance`` made ``if disturbance or True``: ``check_real`` of a
 #   zero is ``0.0``, the other branch's value; they differ only for falsy non-numbers (None,
 #   an empty string), which the signature (``disturbance: float``) does not admit.
@@ -297,6 +299,8 @@ def test_reset_clears_the_applied_force_and_the_crossed_angle():
     while mech.completed:
         mech.step(0.0)
     assert mech.describe(2) == "diverged: |theta1 - target| exceeded theta_limit"
+    assert mech.describe(1) == "diverged: the state became non-finite (or left +-1e150)"
+    assert mech.describe(0) == "completed"
     mech.reset([0, 0, 0, 0, 0, 0])
     assert mech.describe(2) == "diverged: |theta| exceeded theta_limit"
     assert mech.describe(1) == "diverged: the state became non-finite (or left +-1e150)"
@@ -481,6 +485,9 @@ def test_a_fresh_simulator_has_taken_no_step():
         assert sim.steps == 0 and sim.t == 0.0 and sim.applied_force == 0.0
         assert sim.status == 0 and sim.completed and sim.message == "completed"
         assert sim.describe(2) == "diverged: |theta| exceeded theta_limit"
+    default = Simulator(CartPole(PAPER))
+    assert default.dt == 1e-3 and default.integrator == "paper"
+    assert default.advance_arguments[4] == math.inf              # no theta limit
 
 
 def test_a_mechanisms_input_is_saturated_at_its_force_limit():
@@ -497,3 +504,12 @@ def test_a_mechanisms_input_is_saturated_at_its_force_limit():
     assert Simulator(double_cart_pole(force_limit=1e200), 1e-3, "rk4").force_limit \
         == MAGNITUDE_LIMIT
     assert a.state.shape == (6,) and a.plant is mech
+
+
+def test_an_infinite_theta_limit_is_no_limit():
+    sim = Simulator(CartPole(PAPER), 1e-3, "rk4", theta_limit=math.inf)
+    assert sim.advance_arguments[4] == math.inf
+    sim.reset([0, 0, 3.0, 0])
+    for _ in range(200):
+        sim.step(0.0)
+    assert sim.completed and sim.steps == 200
