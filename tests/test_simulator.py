@@ -148,6 +148,10 @@ def test_the_cart_poles_run_ending_message_is_unchanged():
 # - CommandQueue.submit: ``pending[-1][0] > due`` made ``>=``: at equality both branches set
 #   ``due`` to the same value.
 # - Simulator.reset: ``self._crossed = ""`` made ``None``: it is read only as a truth value.
+# - Simulator.step: the last ``return S[0].copy()`` made ``S[1].copy()``: the line before
+#   copied ``S[1]`` into ``S[0]``.
+# - compiled_entry: ``entry if callable(entry)`` made ``entry if callable(entry) or True``:
+#   numba's entry points are callable (the test above calls one).
 # - Simulator.__init__: a mechanism's ``self._fcode = 0`` made ``None`` or ``1``: the friction
 #   code is read only by the cart-pole's compiled step, which a mechanism refuses.
 # - Simulator.step: ``if disturbance`` made ``if disturbance or True``: ``check_real`` of a
