@@ -29,6 +29,10 @@ from plant import dynamics
 #   the trace emits no other warning to silence.
 # - casadi_step: the stored pair ``(0.0, 0.0)`` of the 4-entry schemes made ``(1.0, 0.0)`` or
 #   ``(0.0, 1.0)``: only the paper scheme reads it (``test_the_textbook_schemes_record_...``).
+# - step: any change to the first argument of a ``derivative`` call (``x``, ``x + h2 * k1[0]``
+#   and the other stages made ``None``, ``x - h2 * k1[0]``, ``x + h2 / k1[0]``,
+#   ``x + h2 * k1[1]``): the derivative does not read the cart position (``x`` does not enter
+#   the dynamics), and the position's own update uses ``k[0]``, the speed, not the argument.
 # - _compile: the twin's ``fn.__defaults__`` / ``fn.__closure__`` made ``None`` or dropped:
 #   ``derivative`` and ``step`` have neither (both are ``None``).
 from plant.dynamics import (accel_kernel, accelerations, deriv_kernel, derivative, step,
