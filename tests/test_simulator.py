@@ -167,6 +167,10 @@ def test_the_command_queue_keeps_the_order_whatever_the_commands_value():
     q.submit(1, 1, 20.0)          # due at 2 by itself, held back to 3
     assert [q.applied(k, 7.0) for k in range(3)] == [7.0, 7.0, 7.0]
     assert q.applied(3, 7.0) == 20.0 and not q
+    # a large command due first does not hold back the next one due later
+    q.submit(0, 1, 100.0)         # due at 1
+    q.submit(1, 1, 20.0)          # due at 2
+    assert [q.applied(k, 7.0) for k in (0, 1, 2)] == [7.0, 100.0, 20.0] and not q
 
 
 def test_a_mechanisms_state_at_the_magnitude_limit_is_still_finite():
