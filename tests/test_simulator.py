@@ -152,6 +152,9 @@ def test_the_cart_poles_run_ending_message_is_unchanged():
 #   copied ``S[1]`` into ``S[0]``.
 # - compiled_entry: ``entry if callable(entry)`` made ``entry if callable(entry) or True``:
 #   numba's entry points are callable (the test above calls one).
+# - Simulator.__init__: the angle indices' ``dtype=int`` dropped or made ``None``: a list of
+#   ints gives an int array either way (every mechanism has angles); ``_S`` with a third row
+#   and ``_acc`` with a third entry, which nothing reads; ``_crossed = None`` (a truth value).
 # - Simulator.__init__: a mechanism's ``self._fcode = 0`` made ``None`` or ``1``: the friction
 #   code is read only by the cart-pole's compiled step, which a mechanism refuses.
 # - Simulator.step: ``if disturbance`` made ``if disturbance or True``: ``check_real`` of a
