@@ -210,3 +210,21 @@ def test_a_cart_exactly_at_the_stiction_velocity_is_sticking(kernel, model, ref)
         assert xdd == 0.0 and thdd == 0.0
         if model == "coulomb":
             assert (xdd, thdd) == pytest.approx(ref.accel(p, *args), abs=1e-12)
+
+
+@pytest.mark.parametrize("kernel", [accelerations, accel_kernel])
+def test_the_rods_equation_is_finite_where_b_is_exactly_one(kernel, ref):
+    """``B = -m l cos(theta)`` is exactly 1 for m l = 1.6 at theta = 2.2459278597319283 (found
+    by stepping through the floats near ``acos(-1/1.6)``): eq. (31) still gives the reference
+    accelerations there (the selection between eq. (31) and the rod's equation never divides
+    by ``1 - B``)."""
+    from dataclasses import replace
+
+    from plant import CTMS
+
+    p = replace(CTMS, m=1.6, l=1.0)
+    th = 2.2459278597319283
+    assert -(p.m * p.l) * np.cos(th) == 1.0
+    got = kernel(0.2, th, 0.5, 3.0, *p.kernel_args(), p.friction_code)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, ref.accel(p, 0.2, th, 0.5, 3.0), rtol=1e-12, atol=1e-12)
