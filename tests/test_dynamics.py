@@ -35,9 +35,11 @@ from plant import dynamics
 #   the dynamics), and the position's own update uses ``k[0]``, the speed, not the argument.
 # - accelerations: ``use31 = abs(cos) > 1e-3`` made ``>= 1e-3``: eq. (31) and the rod's own
 #   equation give the same quantity; they differ at most by rounding at exactly 1e-3.
-# - accelerations: ``Bs = B + (1 - use31) (1 - B)`` made ``B - ...``: ``Bs`` is read only where
-#   ``use31`` is true (then both are ``B``), multiplied by 0 elsewhere; it could give 0 * inf
-#   only at ``B = 0.5`` with ``|cos| < 1e-3``, i.e. ``m l > 500 kg m``.
+# - accelerations: ``Bs = B + (1 - use31) (1 - B)`` made ``B - (1 - use31) (1 - B)``,
+#   ``... (1 + B)`` or ``... (2 - B)``: where ``use31`` is true all are ``B``; elsewhere ``Bs``
+#   is only multiplied by 0, which could give 0 * inf only if it were 0: at ``B = +-0.5`` with
+#   ``|cos| < 1e-3``, i.e. ``m l > 500 kg m`` (never for ``2 - B``). (``... / (1 - B)`` is not
+#   equivalent: 0 / 0 where ``B`` is exactly 1, ``test_the_rods_equation_is_finite_...``.)
 # - _compile: the twin's ``fn.__defaults__`` / ``fn.__closure__`` made ``None`` or dropped:
 #   ``derivative`` and ``step`` have neither (both are ``None``).
 from plant.dynamics import (accel_kernel, accelerations, deriv_kernel, derivative, step,
