@@ -31,7 +31,7 @@ from plant import dynamics
 #   ``(0.0, 1.0)``: only the paper scheme reads it (``test_the_textbook_schemes_record_...``).
 # - step: any change to the first argument of a ``derivative`` call (``x``, ``x + h2 * k1[0]``
 #   and the other stages made ``None``, ``x - h2 * k1[0]``, ``x + h2 / k1[0]``,
-#   ``x + h2 * k1[1]``): the derivative does not read the cart position (``x`` does not enter
+#   ``x + h2 * k1[1]``, the same in the k3 and k4 stages): the derivative does not read the cart position (``x`` does not enter
 #   the dynamics), and the position's own update uses ``k[0]``, the speed, not the argument.
 # - accelerations: ``use31 = abs(cos) > 1e-3`` made ``>= 1e-3``: eq. (31) and the rod's own
 #   equation give the same quantity; they differ at most by rounding at exactly 1e-3.
