@@ -38,3 +38,18 @@ def test_the_scenario_overview_states_every_delay_of_the_measurement_and_the_com
     header, rows, note = _overview_table((plain,))
     assert "delays" not in header and len(rows[0]) == len(header)
     assert note.endswith("no scenario has a delay")
+
+
+def test_a_scenario_on_a_plant_file_names_the_file_not_its_folder(tmp_path):
+    """``cartpole report --params FOLDER/rig.toml``: the overview's plant is ``rig.toml``
+    (a report names no machine's folders); a preset and its overrides read as before."""
+    from analysis.scenarios.scenario import Scenario, on_plant
+    from plant import CTMS
+    from reports.pages.comparison import _overview_table
+
+    CTMS.to_toml(tmp_path / "rig.toml")
+    moved = on_plant((Scenario(name="paper"),), tmp_path / "rig.toml")
+    kept = Scenario(name="CTMS", preset="ctms", params={"force_limit": 10.0})
+    header, rows, _ = _overview_table(moved + (kept,))
+    k = header.index("plant")
+    assert [r[k] for r in rows] == ["rig.toml", "ctms (force_limit=10)"]

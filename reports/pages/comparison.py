@@ -318,7 +318,9 @@ def _overview_table(scenarios):
             std = np.broadcast_to(np.asarray(sensor.noise_std, dtype=float),
                                   (len(sensor.outputs),))
             noise = ", ".join(f"{o} {v:g}" for o, v in zip(sensor.outputs, std))
-        plant = sc.preset + ("" if not sc.params else " (" + ", ".join(
+        # a plant file by its file name (the folder it was read from is this machine's)
+        preset = Path(sc.preset).name if sc.preset.endswith(".toml") else sc.preset
+        plant = preset + ("" if not sc.params else " (" + ", ".join(
             f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
             for k, v in sc.params.items()) + ")")
         rows.append((sc.name, plant, "yes" if sc.mismatch else "no", start,
