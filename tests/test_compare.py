@@ -754,3 +754,234 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
     with open(path) as f:
         got = next(csv.DictReader(f))
     assert got["applicable"] == "False" and got["estimator"] == "" and got["cost"] == "nan"
+
+
+# ---------------------------------------------------------------------------------------------
+# the scoring and the findings, pinned by hand-built tables (mutation testing, docs/testing.md)
+#
+# Every expected value below is worked out by hand from the rows written in the test (the
+# ranking, the ties, the counts, the printed text), never taken from the scorer's own output.
+#
+# Equivalent mutants of analysis/experiments/compare.py (no input tells them from the code):
+# - ``Comparison.to_csv``: ``repr(float(v)) if isinstance(v, float) else v`` made
+#   ``... if isinstance(v, float) and False else v``: the csv writer writes a float with
+#   ``str``, which is ``repr`` for a Python float and for numpy's float64 alike.
+# ---------------------------------------------------------------------------------------------
+UP = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
+
+
+def _traj(s_last, u):
+    """A hand-made two-sample run: the state 0 then ``s_last``, the forces ``u``."""
+    u = np.asarray(u, dtype=float)
+    s = np.zeros((u.size + 1, 4))
+    if u.size:
+        s[-1] = s_last
+    return Trajectory(t=np.arange(u.size + 1) * 1e-3, s=s, u=u, completed=True, dt=1e-3)
+
+
+def test_a_swing_up_starts_more_than_a_right_angle_from_upright_on_every_plant():
+    """|theta0| > pi/2 on the cart-pole (the boundary itself, and 1.2 rad, are not a swing-up;
+    2 rad either way is); on a mechanism the largest angle's distance from its target: the
+    acrobot is upright at theta1 = pi, and its index 2 is theta2, not theta1."""
+    from analysis.experiments.compare import is_swing_up, winner_criterion
+
+    def cart(th):
+        return Scenario(name="c", s0=(0.0, 0.0, th, 0.0), t_final=1.0)
+
+    def acrobot(th1):
+        return Scenario(name="a", mechanism="acrobot", s0={"theta1": th1, "theta2": 0.0},
+                        t_final=1.0)
+
+    assert [is_swing_up(cart(th)) for th in (1.2, math.pi / 2, 2.0, -2.0)] == [
+        False, False, True, True]
+    # pi - pi/2 is pi/2 exactly in binary: the boundary is excluded here too
+    assert [is_swing_up(acrobot(th)) for th in (0.0, math.pi - 1.2, math.pi - 2.0,
+                                                 math.pi / 2)] == [True, False, True, False]
+    two = Scenario(name="d", mechanism="double_cart_pole", s0={"theta2": 2.0}, t_final=1.0)
+    assert is_swing_up(two) and winner_criterion(two) == "settling_time"
+    assert winner_criterion(acrobot(math.pi - 0.1)) == "cost"
+
+
+def test_a_score_names_its_not_applicable_and_not_run_scenarios_in_words():
+    """Q succeeds on a, does not run on b, is N/A on c: 1 of 1 judged, 1 N/A, 1 not run."""
+    rows = [_row("a", "P"), _row("a", "Q"), _row("b", "P", ok=False), _row("c", "P"),
+            Row("c", "Q", False, "N/A: reads x_dot", applicable=False)]
+    cmp = _cmp(rows, [A, B, C])
+    q = cmp.score("Q")
+    assert tuple(q) == ("Q", 1, 0, 1, 1, 0, 0) and q.judged == 1
+    assert q.text() == "1/1, 1 N/A, 1 not run"
+    assert cmp.score("P").text() == "2/3"
+    with pytest.raises(ValueError) as err:
+        cmp.score("R")
+    assert str(err.value) == "controller: 'R' is not in this comparison; have P, Q"
+
+
+def test_the_best_run_is_stated_with_its_criterion_unit_and_the_next_one():
+    """The verdict's words and every field of the record, worked out from the costs."""
+    from analysis.experiments.compare import Best
+
+    # one winner, the next 50 % dearer (150 / 100 - 1); the failed run never counts
+    cmp = _cmp([_row("a", "P", cost=100.0, cost_force10=7.0), _row("a", "R", cost=150.0,
+                                                                     cost_force10=9.0),
+                _row("a", "F", ok=False, cost=1.0)], [A])
+    b = cmp.best("a")
+    assert tuple(b) == ("a", "cost", "common", ("P",), 100.0, "R", 0.5)
+    assert b.text() == "P (J 100; next R +50.0 %)"
+    b = cmp.best("a", "force x10")
+    assert (b.weighting, b.value, b.winners, b.runner_up) == ("force x10", 7.0, ("P",), "R")
+    # alone in its scenario: no runner-up, no gap, no "next"
+    b = _cmp([_row("a", "P", cost=100.0)], [A]).best("a", "cart x10")
+    assert tuple(b)[:6] == ("a", "cost", "cart x10", ("P",), 100.0, "") and math.isnan(b.gap)
+    assert b.text() == "P (J 100)" and isinstance(b, Best)
+    # no success at all
+    b = _cmp([_row("a", "P", ok=False)], [A]).best("a", "force x10")
+    assert tuple(b)[:4] == ("a", "cost", "force x10", ()) and b.runner_up == ""
+    assert math.isnan(b.value) and math.isnan(b.gap) and b.text() == "no success"
+    # a swing-up is judged by the time to balance, in seconds
+    cmp = _cmp([_row("up", "Slow", cost=30.0, settling_time=6.0),
+                _row("up", "Fast", cost=90.0, settling_time=3.0)], [UP])
+    b = cmp.best("up")
+    assert tuple(b) == ("up", "settling_time", "common", ("Fast",), 3.0, "Slow", 1.0)
+    assert b.text() == "Fast (t 3 s; next Slow +100.0 %)"
+    b = _cmp([_row("up", "Fast", settling_time=3.0)], [UP]).best("up")
+    assert b.text() == "Fast (t 3 s)" and b.runner_up == "" and math.isnan(b.gap)
+    with pytest.raises(ValueError) as err:
+        cmp.best("up", "cart")
+    assert str(err.value) == ("weighting must be one of 'common', 'cart x10', 'force x10'; "
+                              "got 'cart'")
+
+
+def test_the_tie_band_includes_its_edge_and_equal_values_keep_the_line_up_order():
+    """100 + 0.02 * 100 is 102 exactly in binary: a run at 102 ties, one at 102.5 is next;
+    equal costs keep the line-up's order (Zed before Abe), not the names' order; a best
+    cost of 0 has an infinite gap to the next."""
+    assert 100.0 + 0.02 * 100.0 == 102.0
+    cmp = _cmp([_row("a", "P", cost=100.0), _row("a", "Q", cost=102.0),
+                _row("a", "R", cost=102.5)], [A])
+    b = cmp.best("a")
+    assert b.winners == ("P", "Q") and b.runner_up == "R"
+    assert b.gap == pytest.approx(0.025, abs=1e-12)
+    assert b.text() == "tie of P, Q (within 2 %, J 100)"
+    b = _cmp([_row("a", "P", cost=100.0), _row("a", "Q", cost=102.0)], [A]).best("a")
+    assert b.winners == ("P", "Q") and b.runner_up == "" and math.isnan(b.gap)
+    cmp = _cmp([_row("a", "Zed", cost=10.0), _row("a", "Abe", cost=10.0)], [A])
+    assert cmp.best("a").winners == ("Zed", "Abe")
+    b = _cmp([_row("a", "P", cost=0.0), _row("a", "Q", cost=5.0)], [A]).best("a")
+    assert b.winners == ("P",) and b.runner_up == "Q" and b.gap == math.inf
+
+
+def test_the_ranking_by_hand_over_cost_swing_up_and_unsolved_scenarios():
+    """Line-up Q, P, F, N over five scenarios (z first: nobody succeeds there):
+
+    - a: P 0.5, Q 1.0 succeed, F fails at 0.1 (does not count): ratios P 1, Q 2;
+    - b: Q 10, P 20, F 40 succeed: ratios Q 1, P 2, F 4;
+    - up (a swing-up, by the time to balance): P 2 s, Q 4 s: ratios P 1, Q 2 (their costs,
+      90 and 30, would say the opposite);
+    - zero: P alone succeeds, at cost 0: no ratio can be taken, the scenario is skipped.
+
+    Successes P 4, Q 3, F 1, N 0; medians P (1, 2, 1) -> 1, Q (2, 1, 2) -> 2, F 4, N none
+    (inf)."""
+    z = Scenario(name="z", t_final=2.0)
+    zero = Scenario(name="zero", t_final=2.0)
+    rows = [_row("z", c, ok=False) for c in "QPFN"]
+    rows += [_row("a", "Q", cost=1.0), _row("a", "P", cost=0.5),
+             _row("a", "F", ok=False, cost=0.1), _row("a", "N", ok=False)]
+    rows += [_row("b", "Q", cost=10.0), _row("b", "P", cost=20.0), _row("b", "F", cost=40.0),
+             _row("b", "N", ok=False)]
+    rows += [_row("up", "Q", cost=30.0, settling_time=4.0),
+             _row("up", "P", cost=90.0, settling_time=2.0),
+             _row("up", "F", ok=False), _row("up", "N", ok=False)]
+    rows += [_row("zero", "Q", ok=False), _row("zero", "P", cost=0.0),
+             _row("zero", "F", ok=False), _row("zero", "N", ok=False)]
+    cmp = _cmp(rows, [z, A, B, UP, zero], controllers=("Q", "P", "F", "N"))
+    assert cmp.ranking() == (("P", 4, 1.0), ("Q", 3, 2.0), ("F", 1, 4.0), ("N", 0, math.inf))
+
+
+def test_a_scenario_repeats_another_only_with_the_same_controllers_and_a_made_run():
+    """Repeats need the same controller set (b lacks Q, d has one more), at least one run
+    made in each (all N/A is no evidence), and every made run the same: one made run and an
+    N/A row after it is a repeat."""
+    t1 = _run(0.001)
+    D = Scenario(name="d", t_final=2.0)
+    rows = [_row("a", "P"), _row("a", "Q"), _row("b", "P")]
+    cmp = _cmp(rows, [A, B], {("a", "P"): t1, ("a", "Q"): _run(0.002), ("b", "P"): t1})
+    assert cmp.repeated_scenarios() == {} and cmp.counted_scenarios() == ("a", "b")
+    cmp = _cmp([_row("a", "P"), _row("d", "P"), _row("d", "Q")], [A, D],
+               {("a", "P"): t1, ("d", "P"): t1, ("d", "Q"): _run(0.002)})
+    assert cmp.repeated_scenarios() == {}
+    na = [Row(n, "P", False, "N/A: x", applicable=False) for n in "ab"]
+    assert _cmp(na, [A, B]).repeated_scenarios() == {}
+    rows = [_row("a", "P"), Row("a", "Q", False, "N/A: x", applicable=False),
+            _row("b", "P"), Row("b", "Q", False, "N/A: x", applicable=False)]
+    cmp = _cmp(rows, [A, B], {("a", "P"): t1, ("b", "P"): t1})
+    assert cmp.repeated_scenarios() == {"b": "a"} and cmp.counted_scenarios() == ("a",)
+
+
+def test_the_same_run_tolerance_by_hand():
+    """scale = 1 + the larger of the two arrays' largest magnitudes, and the runs agree when
+    the largest difference is <= rtol * scale: u = 0 vs 1 at rtol 0.5 is 1 <= 0.5 * 2 (the
+    same run, at the edge); u = 0.5 vs -0.5 at rtol 0.6 is 1 > 0.6 * 1.5 = 0.9 (not); runs
+    of no step compare their single state; a completed run is not an unfinished one."""
+    from analysis.experiments.compare import same_run
+
+    zero, one = _traj(0.0, [0.0]), _traj(0.0, [1.0])
+    assert same_run(zero, one, rtol=0.5) and not same_run(zero, one, rtol=0.49)
+    assert not same_run(_traj(0.0, [0.5]), _traj(0.0, [-0.5]), rtol=0.6)
+    assert same_run(_traj(0.0, [0.5]), _traj(0.0, [-0.5]), rtol=2 / 3)
+    assert same_run(_traj(0.0, []), _traj(0.0, []))
+    a = _traj(0.0, [0.0])
+    unfinished = Trajectory(t=a.t, s=a.s, u=a.u, completed=False, dt=a.dt)
+    assert not same_run(a, unfinished)
+    assert not same_run(a, _traj(0.0, [0.0, 0.0]))
+
+
+def test_a_rows_margins_only_for_a_made_and_completed_run_and_none_for_an_unlimited_track():
+    """An N/A row has no margins even with a number in it, nor a run that did not complete
+    (NaN balance input); an unlimited track is the paper's rod-only criterion: only the
+    rod is graded, not the cart's speed nor its excursion."""
+    free = Scenario(name="free", t_final=2.0, track=math.inf)
+    rows = [Row("a", "N", False, "N/A: x", applicable=False, tail_abs_theta=0.001,
+                end_speed=0.0, max_abs_x=0.5),
+            Row("a", "D", False, "diverged", end_speed=0.0, max_abs_x=0.5),
+            _row("free", "P", tail_abs_theta=0.002, end_speed=0.004, max_abs_x=7.0)]
+    cmp = _cmp(rows, [A, free])
+    assert cmp.margins(rows[0]) == () and cmp.margins(rows[1]) == ()
+    assert [m.text() for m in cmp.margins(rows[2])] == ["0.002 vs 0.01 rad"]
+
+
+def test_lookups_name_what_is_missing():
+    cmp = _cmp([_row("a", "P")], [A])
+    with pytest.raises(KeyError) as err:
+        cmp.row("a", "nobody")
+    assert err.value.args == (("a", "nobody"),)
+    with pytest.raises(KeyError) as err:
+        cmp.scenario("nowhere")
+    assert err.value.args == ("nowhere",)
+
+
+def test_the_text_table_of_one_scenario_written_out(tmp_path):
+    """Columns two spaces apart, each as wide as its widest cell, names left and verdicts
+    and numbers right; an N/A row's verdict "N/A" and its missing cost "-"."""
+    from dataclasses import fields
+
+    rows = [_row("a", "P", cost=10.0), _row("b", "P", cost=12.5),
+            Row("b", "Quick", False, "N/A: x", applicable=False)]
+    cmp = _cmp(rows, [A, B])
+    cols = ("scenario", "controller", "success", "cost")
+    assert cmp.table(cols, scenario="b") == "\n".join([
+        "scenario  controller   ok  cost J",
+        "--------  ----------  ---  ------",
+        "b         P           yes    12.5",
+        "b         Quick       N/A       -"])
+    assert cmp.table(cols).splitlines()[2] == "a         P           yes      10"
+    assert len(cmp.table(cols).splitlines()) == 5
+    titles, cells = cmp.cells(("controller", "cost"), rows=rows[1:2])
+    assert titles == ["controller", "cost J"] and cells == [["P", "12.5"]]
+    with pytest.raises(ValueError) as err:
+        cmp.cells(("controller", "bogus"))
+    assert str(err.value) == ("columns: unknown column 'bogus'; allowed "
+                              + ", ".join(f.name for f in fields(Row)))
+    path = cmp.to_csv(tmp_path / "rows.csv")
+    data = path.read_bytes()
+    assert b"\r" not in data and data.count(b"\n") == 4
+    assert data.split(b"\n")[0] == ",".join(f.name for f in fields(Row)).encode()
