@@ -766,6 +766,9 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 # - ``Comparison.to_csv``: ``repr(float(v)) if isinstance(v, float) else v`` made
 #   ``... if isinstance(v, float) and False else v``: the csv writer writes a float with
 #   ``str``, which is ``repr`` for a Python float and for numpy's float64 alike.
+# - ``Comparison.margins``: ``Criterion(track=None if track == math.inf else track)`` made
+#   ``... if track == math.inf and False ...``: a ``Criterion`` reads ``track=inf`` as it reads
+#   ``None``, an unlimited track (its docstring; the rod-only criterion).
 # ---------------------------------------------------------------------------------------------
 UP = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
 
@@ -973,6 +976,8 @@ def test_the_text_table_of_one_scenario_written_out(tmp_path):
         "--------  ----------  ---  ------",
         "b         P           yes    12.5",
         "b         Quick       N/A       -"])
+    assert cmp.table(("reason", "cost"), scenario="b") == "\n".join([
+        "why not   cost J", "--------  ------", "balanced    12.5", "N/A: x         -"])
     assert cmp.table(cols).splitlines()[2] == "a         P           yes      10"
     assert len(cmp.table(cols).splitlines()) == 5
     titles, cells = cmp.cells(("controller", "cost"), rows=rows[1:2])
@@ -985,3 +990,32 @@ def test_the_text_table_of_one_scenario_written_out(tmp_path):
     data = path.read_bytes()
     assert b"\r" not in data and data.count(b"\n") == 4
     assert data.split(b"\n")[0] == ",".join(f.name for f in fields(Row)).encode()
+
+
+def test_a_comparison_keeps_a_read_only_copy_of_its_trajectories():
+    trajs = {("a", "P"): _run(0.001)}
+    cmp = _cmp([_row("a", "P")], [A], trajs)
+    trajs[("a", "P")] = None
+    assert cmp.trajectories[("a", "P")] is not None
+    with pytest.raises(TypeError):
+        cmp.trajectories[("a", "P")] = None
+
+
+def test_noise_on_the_measurements_alone_makes_a_scenario_noisy():
+    from analysis.experiments.compare import is_noisy
+
+    assert is_noisy(Scenario(name="n", t_final=1.0, noise_std=(0.0, 0.0, 1e-3, 0.0)))
+    assert not is_noisy(Scenario(name="q", t_final=1.0))
+
+
+def test_a_controller_without_a_rate_is_na_where_the_scenario_sets_one():
+    """A controller with no ``dt`` runs at every plant step; asked for 100 Hz it is N/A,
+    saying both rates in words."""
+    class Free:
+        def __call__(self, state, t=0.0):
+            return 0.0
+
+    row, traj = run_pair(Scenario(name="r", t_final=1.0, controller_dt=0.01), "Free",
+                         lambda plant, dt=None: Free())
+    assert traj is None and not row.applicable
+    assert row.reason == "N/A: runs at its own rate (every plant step), not the scenario's 100 Hz"
