@@ -3,6 +3,7 @@ failures shown with a reason, one success definition, executors that do not chan
 import csv
 import math
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from functools import partial
 from types import MappingProxyType
 
@@ -1019,3 +1020,121 @@ def test_a_controller_without_a_rate_is_na_where_the_scenario_sets_one():
                          lambda plant, dt=None: Free())
     assert traj is None and not row.applicable
     assert row.reason == "N/A: runs at its own rate (every plant step), not the scenario's 100 Hz"
+
+
+def test_cells_are_printed_by_their_columns_rules():
+    """Each rule of format_value on a value whose printed form is worked out by hand."""
+    from analysis.experiments.compare import format_value as fv
+
+    assert [fv("success", True), fv("success", False)] == ["yes", "NO"]
+    assert [fv("applicable", True), fv("applicable", False)] == ["yes", "N/A"]
+    assert [fv("seeds", 5), fv("seeds", 0), fv("seed_successes", 3.0)] == ["5", "-", "3"]
+    assert [fv("same_as", "LQR"), fv("same_as", "")] == ["= LQR", ""]
+    assert [fv("reason", "balanced"), fv("estimator", "KF")] == ["balanced", "KF"]
+    assert [fv("cost", math.nan), fv("cost", math.inf), fv("cost", -math.inf)] == [
+        "-", "inf", "-inf"]
+    # solver times in ms, 3 significant digits: 1.2345 ms -> "1.23"
+    assert [fv(c, 0.0012345) for c in ("solve_time_median", "solve_time_p95",
+                                       "solve_time_max")] == ["1.23"] * 3
+    assert [fv("fallbacks", 3.0), fv("deadline_misses", 2.4)] == ["3", "2"]
+    assert [fv("rmse", 0.0123456), fv("mae", 0.5), fv("tail_abs_theta", 0.01)] == [
+        "0.0123", "0.5000", "0.0100"]
+    assert [fv("cost", 123.456), fv("cost", 1234567.0), fv("peak_force", 7)] == [
+        "123.5", "1.235e+06", "7"]
+    rows = [Row("a", "LQR", True, "balanced", estimator="KF", same_as="PID", seeds=5,
+                seed_successes=4),
+            Row("a", "MPC", False, "N/A: x", applicable=False)]
+    cmp = _cmp(rows, [A])
+    cols = ("controller", "success", "applicable", "same_as", "seeds", "seed_successes")
+    assert cmp.cells(cols)[1] == [["LQR + KF", "yes", "yes", "= PID", "5", "4"],
+                                  ["MPC", "N/A", "N/A", "", "-", "-"]]
+
+
+def test_a_refusal_is_told_in_its_first_sentence_within_110_characters():
+    from analysis.experiments.compare import _error_text, _one_line
+
+    assert _one_line(ValueError("Q must be symmetric. Got x.\nmore")) == "Q must be symmetric"
+    assert _one_line(ValueError("  no design.  ")) == "no design"
+    assert _one_line(ValueError("gain too large for MAX.")) == "gain too large for MAX"
+    assert _one_line(ValueError("")) == "ValueError"
+    assert _one_line(TypeError("\n")) == "TypeError"
+    assert _one_line(ValueError("a" * 110)) == "a" * 110
+    assert _one_line(ValueError("a" * 111)) == "a" * 107 + "..."
+    assert _one_line(ValueError("a" * 105 + "  " + "b" * 10)) == "a" * 105 + "..."
+    assert _one_line(ValueError("a" * 30), limit=20) == "a" * 17 + "..."
+    assert _error_text(RuntimeError("boom\nsecond")) == "RuntimeError: boom"
+    assert _error_text(KeyError()) == "KeyError" and _error_text(ValueError("")) == "ValueError"
+
+
+def test_an_na_row_is_one_line_and_keeps_its_fields():
+    from analysis.experiments.compare import not_applicable
+
+    r = not_applicable(A, "X", "reads  x_dot,\n theta_dot", controller_dt=0.01, estimator="KF")
+    assert (r.scenario, r.controller, r.success, r.reason, r.applicable, r.controller_dt,
+            r.estimator) == ("a", "X", False, "N/A: reads x_dot, theta_dot", False, 0.01, "KF")
+    assert math.isnan(r.cost) and r.measures == ""
+
+
+def test_a_run_cost_below_one_is_kept_and_a_zero_one_is_nonsense():
+    from analysis.experiments.compare import run_cost
+
+    sc = Scenario(name="s", t_final=4.0)
+
+    class Cheap:
+        run_cost = 0.5
+
+    class Free:
+        run_cost = 0
+
+    assert run_cost((sc, "c", Cheap())) == 2.0 and run_cost((sc, "f", Free())) == 4.0
+
+
+def test_the_seeds_after_the_scenarios_own_and_their_successes_folded_in():
+    """Seed 7 is followed by 8..11 (fresh noise, None, without a seed); the extra seeds'
+    successes are added to the row's own: P 1 + 2 of 4 = 3 of 5, Q 0 + 1 = 1 of 5; an N/A
+    row and a row without extra seeds are left alone."""
+    from analysis.experiments.compare import N_SEEDS, _extra_seeds, _with_seeds
+
+    assert N_SEEDS == 5
+    assert _extra_seeds(replace(A, noise_seed=7)) == [8, 9, 10, 11]
+    assert _extra_seeds(replace(A, noise_seed=None)) == [None] * 4
+    main = [(_row("a", "P"), "tp"), (_row("a", "Q", ok=False), None),
+            (Row("a", "N", False, "N/A: x", applicable=False), None), (_row("b", "P"), None)]
+    extra = [(_row("a", "P", ok=k < 2), None) for k in range(4)]
+    extra += [(_row("a", "Q", ok=k == 3), None) for k in range(4)]
+    extra += [(Row("a", "N", False, "N/A: x", applicable=False), None)] * 4
+    out = _with_seeds(main, extra)
+    assert [(r.controller, r.scenario, r.seeds, r.seed_successes) for r, _ in out] == [
+        ("P", "a", 5, 3), ("Q", "a", 5, 1), ("N", "a", 0, 0), ("P", "b", 0, 0)]
+    assert [t for _, t in out] == ["tp", None, None, None]
+    assert out[0][0].seed_dependent and out[1][0].seed_dependent
+
+
+def test_solver_statistics_once_per_controller_sample_by_hand():
+    """Ten plant steps of 1 ms, a controller of 2 ms: samples 0, 2, .., 8 hold solve times
+    1..5 ms (median 3, 95th percentile 4 + 0.8 = 4.8 by linear interpolation, max 5), two
+    non-zero statuses and one missed deadline among them (the held steps' values are
+    ignored)."""
+    from analysis.experiments.compare import _solver_statistics
+
+    st = np.repeat([1e-3, 2e-3, 3e-3, 4e-3, 5e-3], 2)
+    st[1::2] = 1.0                                           # held steps: never read
+    status = np.array([0, 9, 1, 9, 0, 9, 2, 9, 0, 9])
+    missed = np.array([0, 1, 0, 1, 1, 1, 0, 1, 0.5, 1])
+    info = {"solve_time": st, "solver_status": status, "deadline_missed": missed}
+    traj = Trajectory(t=np.arange(11) * 1e-3, s=np.zeros((11, 4)), u=np.zeros(10), info=info)
+    got = _solver_statistics(traj, 2e-3)
+    assert set(got) == {"solve_time_median", "solve_time_p95", "solve_time_max",
+                        "fallbacks", "deadline_misses"}
+    assert got["solve_time_median"] == pytest.approx(3e-3, rel=1e-12)
+    assert got["solve_time_p95"] == pytest.approx(4.8e-3, rel=1e-12)
+    assert got["solve_time_max"] == 5e-3
+    assert (got["fallbacks"], got["deadline_misses"]) == (2.0, 1.0)
+    every = _solver_statistics(traj, None)                   # every plant step a sample
+    assert (every["solve_time_max"], every["fallbacks"], every["deadline_misses"]) == (
+        1.0, 7.0, 6.0)
+    assert _solver_statistics(traj, 4e-4) == every           # faster than the plant: every step
+    assert _solver_statistics(replace(traj, info={}), 2e-3) == {}
+    empty = Trajectory(t=np.zeros(1), s=np.zeros((1, 4)), u=np.zeros(0),
+                       info={k: v[:0] for k, v in info.items()})
+    assert _solver_statistics(empty, None) == {}
