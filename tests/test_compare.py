@@ -774,7 +774,7 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 UP = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
 
 
-def _traj(s_last, u):
+def _two_sample_run(s_last, u):
     """A hand-made two-sample run: the state 0 then ``s_last``, the forces ``u``."""
     u = np.asarray(u, dtype=float)
     s = np.zeros((u.size + 1, 4))
@@ -928,15 +928,15 @@ def test_the_same_run_tolerance_by_hand():
     of no step compare their single state; a completed run is not an unfinished one."""
     from analysis.experiments.compare import same_run
 
-    zero, one = _traj(0.0, [0.0]), _traj(0.0, [1.0])
+    zero, one = _two_sample_run(0.0, [0.0]), _two_sample_run(0.0, [1.0])
     assert same_run(zero, one, rtol=0.5) and not same_run(zero, one, rtol=0.49)
-    assert not same_run(_traj(0.0, [0.5]), _traj(0.0, [-0.5]), rtol=0.6)
-    assert same_run(_traj(0.0, [0.5]), _traj(0.0, [-0.5]), rtol=2 / 3)
-    assert same_run(_traj(0.0, []), _traj(0.0, []))
-    a = _traj(0.0, [0.0])
+    assert not same_run(_two_sample_run(0.0, [0.5]), _two_sample_run(0.0, [-0.5]), rtol=0.6)
+    assert same_run(_two_sample_run(0.0, [0.5]), _two_sample_run(0.0, [-0.5]), rtol=2 / 3)
+    assert same_run(_two_sample_run(0.0, []), _two_sample_run(0.0, []))
+    a = _two_sample_run(0.0, [0.0])
     unfinished = Trajectory(t=a.t, s=a.s, u=a.u, completed=False, dt=a.dt)
     assert not same_run(a, unfinished)
-    assert not same_run(a, _traj(0.0, [0.0, 0.0]))
+    assert not same_run(a, _two_sample_run(0.0, [0.0, 0.0]))
 
 
 def test_a_rows_margins_only_for_a_made_and_completed_run_and_none_for_an_unlimited_track():
