@@ -770,6 +770,9 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 # - ``Comparison.margins``: ``Criterion(track=None if track == math.inf else track)`` made
 #   ``... if track == math.inf and False ...``: a ``Criterion`` reads ``track=inf`` as it reads
 #   ``None``, an unlimited track (its docstring; the rod-only criterion).
+# - ``format_value``: ``"inf" if v > 0`` made ``v >= 0`` or ``v > 1``: ``v`` is infinite there.
+# - ``run_cost``: ``getattr(factory, "run_cost", 1.0)`` made ``..., None)``: a missing cost
+#   then fails the type test and becomes 1.0 all the same.
 # ---------------------------------------------------------------------------------------------
 UP = Scenario(name="up", s0=(0.0, 0.0, math.pi, 0.0), t_final=2.0)
 
@@ -1036,7 +1039,7 @@ def test_cells_are_printed_by_their_columns_rules():
     # solver times in ms, 3 significant digits: 1.2345 ms -> "1.23"
     assert [fv(c, 0.0012345) for c in ("solve_time_median", "solve_time_p95",
                                        "solve_time_max")] == ["1.23"] * 3
-    assert [fv("fallbacks", 3.0), fv("deadline_misses", 2.4)] == ["3", "2"]
+    assert [fv("fallbacks", 3.4), fv("deadline_misses", 2.4)] == ["3", "2"]
     assert [fv("rmse", 0.0123456), fv("mae", 0.5), fv("tail_abs_theta", 0.01)] == [
         "0.0123", "0.5000", "0.0100"]
     assert [fv("cost", 123.456), fv("cost", 1234567.0), fv("peak_force", 7)] == [
@@ -1138,3 +1141,62 @@ def test_solver_statistics_once_per_controller_sample_by_hand():
     empty = Trajectory(t=np.zeros(1), s=np.zeros((1, 4)), u=np.zeros(0),
                        info={k: v[:0] for k, v in info.items()})
     assert _solver_statistics(empty, None) == {}
+
+
+def test_a_mechanisms_row_reads_every_coordinate_by_hand():
+    """A hand-made 2 s run of the double cart-pole (100 Hz): theta1 decays from 0.1 rad,
+    theta2 swings at 0.05 rad, the cart drifts to 0.2 m. The theta columns are those of the
+    larger wrapped angle error at each sample, the x columns the cart's, the forces' by
+    their definitions; the verdict, the settling time and the costs are those of the
+    evaluation modules on the mechanism's coordinates."""
+    from analysis.evaluation.coordinates import coordinates_of
+    from analysis.evaluation.metrics import (WEIGHTINGS, cost_weights, quadratic_cost,
+                                             time_saturated, time_to_balance)
+    from analysis.experiments.compare import row_from_trajectory
+
+    sc = Scenario(name="m", mechanism="double_cart_pole", s0={"theta1": 0.1}, t_final=2.0)
+    plant = sc.plant()
+    coords = coordinates_of(plant)
+    n, dt = 200, 0.01
+    t = np.arange(n + 1) * dt
+    s = np.zeros((n + 1, 6))
+    s[:, 0] = np.linspace(0.0, 0.2, n + 1)
+    s[:, 1] = 0.1
+    s[:, 2] = 0.1 * np.exp(-3.0 * t)
+    s[:, 4] = 0.05 * np.sin(7.0 * t)
+    u = np.linspace(-3.0, 5.0, n)
+    info = {"solve_time": np.full(n, 2e-3)}
+    traj = Trajectory(t=t, s=s, u=u, info=info, completed=True, dt=dt)
+    row = row_from_trajectory(sc, "K", traj, 0.02)
+    e = np.maximum(np.abs(s[1:, 2]), np.abs(s[1:, 4]))      # both well inside (-pi, pi)
+    verdict = success(traj, sc.track, coordinates=coords)
+    assert (row.scenario, row.controller, row.success, row.reason) == (
+        "m", "K", verdict.ok, verdict.reason)
+    assert row.rmse == pytest.approx(np.sqrt(np.mean(e * e)), rel=1e-12)
+    assert row.mae == pytest.approx(np.mean(e), rel=1e-12)
+    assert row.settling_time == time_to_balance(traj, coordinates=coords)
+    assert row.peak_force == 5.0
+    assert row.rms_force == pytest.approx(np.sqrt(np.mean(u * u)), rel=1e-12)
+    assert row.control_energy == pytest.approx(np.sum(u * u) * dt, rel=1e-12)
+    assert row.max_abs_x == pytest.approx(0.2, rel=1e-12)
+    assert row.final_abs_x == pytest.approx(0.2, rel=1e-12) and row.final_abs_x_dot == 0.1
+    assert (row.duration, row.controller_dt) == (2.0, 0.02)
+    last = t[1:] >= 1.0 - 1e-9                                 # the last second's samples
+    assert row.tail_abs_theta == pytest.approx(np.max(e[last]), rel=1e-12)
+    assert row.end_speed == pytest.approx(0.1, rel=1e-9)
+    assert row.time_saturated == time_saturated(traj, plant.force_limit)
+    for w, column in (("common", "cost"), ("cart x10", "cost_cart10"),
+                      ("force x10", "cost_force10")):
+        assert w in WEIGHTINGS
+        want = quadratic_cost(traj, *cost_weights(coords, plant.force_limit, w),
+                              coordinates=coords)
+        assert getattr(row, column) == want and math.isfinite(want)
+    assert row.cost != row.cost_cart10 != row.cost_force10
+    assert row.solve_time_median == row.solve_time_max == 2e-3
+    assert math.isnan(row.overshoot) and math.isnan(row.limit_cycle)
+    assert math.isnan(row_from_trajectory(sc, "K", traj).controller_dt)
+    stopped = Trajectory(t=t[:1], s=s[:1], u=u[:0], completed=False, dt=dt)
+    r = row_from_trajectory(sc, "K", stopped, 0.02)
+    want = success(stopped, sc.track, coordinates=coords)
+    assert (r.success, r.reason, r.duration, r.controller_dt) == (False, want.reason, 0.0, 0.02)
+    assert math.isnan(r.rmse) and math.isnan(row_from_trajectory(sc, "K", stopped).controller_dt)
