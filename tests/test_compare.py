@@ -1162,13 +1162,16 @@ def test_a_mechanisms_row_reads_every_coordinate_by_hand():
     s = np.zeros((n + 1, 6))
     s[:, 0] = np.linspace(0.0, 0.2, n + 1)
     s[:, 1] = 0.1
+    s[-1, 1] = 0.15                                            # the last speed apart
     s[:, 2] = 0.1 * np.exp(-3.0 * t)
-    s[:, 4] = 0.05 * np.sin(7.0 * t)
+    s[:, 4] = 2 * math.pi + 0.05 * np.sin(7.0 * t)             # a full turn: wrapped away
     u = np.linspace(-3.0, 5.0, n)
-    info = {"solve_time": np.full(n, 2e-3)}
+    st = np.full(n, 2e-3)
+    st[1::2] = 9e-3                                            # held steps of a 20 ms law
+    info = {"solve_time": st}
     traj = Trajectory(t=t, s=s, u=u, info=info, completed=True, dt=dt)
     row = row_from_trajectory(sc, "K", traj, 0.02)
-    e = np.maximum(np.abs(s[1:, 2]), np.abs(s[1:, 4]))      # both well inside (-pi, pi)
+    e = np.maximum(np.abs(s[1:, 2]), np.abs(s[1:, 4] - 2 * math.pi))   # wrapped by hand
     verdict = success(traj, sc.track, coordinates=coords)
     assert (row.scenario, row.controller, row.success, row.reason) == (
         "m", "K", verdict.ok, verdict.reason)
@@ -1179,11 +1182,11 @@ def test_a_mechanisms_row_reads_every_coordinate_by_hand():
     assert row.rms_force == pytest.approx(np.sqrt(np.mean(u * u)), rel=1e-12)
     assert row.control_energy == pytest.approx(np.sum(u * u) * dt, rel=1e-12)
     assert row.max_abs_x == pytest.approx(0.2, rel=1e-12)
-    assert row.final_abs_x == pytest.approx(0.2, rel=1e-12) and row.final_abs_x_dot == 0.1
+    assert row.final_abs_x == pytest.approx(0.2, rel=1e-12) and row.final_abs_x_dot == 0.15
     assert (row.duration, row.controller_dt) == (2.0, 0.02)
     last = t[1:] >= 1.0 - 1e-9                                 # the last second's samples
     assert row.tail_abs_theta == pytest.approx(np.max(e[last]), rel=1e-12)
-    assert row.end_speed == pytest.approx(0.1, rel=1e-9)
+    assert row.end_speed == pytest.approx(0.1, abs=1e-3)
     assert row.time_saturated == time_saturated(traj, plant.force_limit)
     for w, column in (("common", "cost"), ("cart x10", "cost_cart10"),
                       ("force x10", "cost_force10")):
@@ -1191,12 +1194,21 @@ def test_a_mechanisms_row_reads_every_coordinate_by_hand():
         want = quadratic_cost(traj, *cost_weights(coords, plant.force_limit, w),
                               coordinates=coords)
         assert getattr(row, column) == want and math.isfinite(want)
+        # the turned angle counts by its wrapped error: a cost far below 2 pi's square
+        assert want < quadratic_cost(traj, *cost_weights(coords, plant.force_limit, w))
     assert row.cost != row.cost_cart10 != row.cost_force10
-    assert row.solve_time_median == row.solve_time_max == 2e-3
+    assert row.solve_time_median == row.solve_time_max == 2e-3   # once per 20 ms sample
     assert math.isnan(row.overshoot) and math.isnan(row.limit_cycle)
     assert math.isnan(row_from_trajectory(sc, "K", traj).controller_dt)
     stopped = Trajectory(t=t[:1], s=s[:1], u=u[:0], completed=False, dt=dt)
     r = row_from_trajectory(sc, "K", stopped, 0.02)
     want = success(stopped, sc.track, coordinates=coords)
-    assert (r.success, r.reason, r.duration, r.controller_dt) == (False, want.reason, 0.0, 0.02)
+    assert (r.scenario, r.controller, r.success, r.reason, r.duration, r.controller_dt) == (
+        "m", "K", False, want.reason, 0.0, 0.02)
     assert math.isnan(r.rmse) and math.isnan(row_from_trajectory(sc, "K", stopped).controller_dt)
+    # a mechanism without a cart (the acrobot, actuated at its elbow): no end position
+    ac = Scenario(name="ac", mechanism="acrobot", s0={"theta2": 0.05}, t_final=2.0)
+    s4 = np.zeros((n + 1, 4))
+    s4[:, 0] = math.pi
+    r = row_from_trajectory(ac, "K", Trajectory(t=t, s=s4, u=np.zeros(n), dt=dt))
+    assert r.success and math.isnan(r.final_abs_x) and math.isnan(r.final_abs_x_dot)
