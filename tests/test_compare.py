@@ -1212,3 +1212,70 @@ def test_a_mechanisms_row_reads_every_coordinate_by_hand():
     s4[:, 0] = math.pi
     r = row_from_trajectory(ac, "K", Trajectory(t=t, s=s4, u=np.zeros(n), dt=dt))
     assert r.success and math.isnan(r.final_abs_x) and math.isnan(r.final_abs_x_dot)
+
+
+def test_a_cart_poles_row_from_a_hand_made_run():
+    """A hand-made 2 s run of the paper's plant (100 Hz): the rod decays from 0.2 rad, the
+    cart drifts to 0.2 m, the force sits at the 500 N limit for its first ten steps (0.1
+    s). Columns by their definitions; the verdict, the settling time, the last second's
+    inputs and the costs are those of the evaluation modules, on the paper's dead zone
+    (its Coulomb force, 29.4 N)."""
+    from analysis.evaluation.metrics import WEIGHTINGS, quadratic_cost, time_to_balance
+    from analysis.evaluation.verdict import end_speed, limit_cycle_amplitude, tail_max_abs_theta
+    from analysis.experiments.compare import row_from_trajectory
+
+    sc = Scenario(name="c", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0)
+    assert (sc.plant().params.coulomb_force, sc.plant().params.force_limit) == (29.4, 500.0)
+    n, dt = 200, 0.01
+    t = np.arange(n + 1) * dt
+    s = np.zeros((n + 1, 4))
+    s[:, 0] = np.linspace(0.0, 0.2, n + 1)
+    s[:, 1] = 0.1
+    s[-1, 1] = -0.15
+    s[:, 2] = 0.2 * np.exp(-3.0 * t) - 0.002
+    u = np.linspace(-3.0, 5.0, n)
+    u[:10] = 500.0
+    st = np.full(n, 2e-3)
+    st[1::2] = 9e-3
+    traj = Trajectory(t=t, s=s, u=u, info={"solve_time": st}, completed=True, dt=dt)
+    row = row_from_trajectory(sc, "K", traj, 0.02)
+    th = s[1:, 2]
+    v = success(traj, 3.0, dead_zone=29.4)
+    assert (row.scenario, row.controller, row.success, row.reason) == ("c", "K", v.ok, v.reason)
+    assert row.rmse == pytest.approx(np.sqrt(np.mean(th * th)), rel=1e-12)
+    assert row.mae == pytest.approx(np.mean(np.abs(th)), rel=1e-12)
+    # theta0 = 0.198 rad crosses zero and ends at its lowest, 0.2 exp(-6) - 0.002 rad
+    assert row.overshoot == pytest.approx(100 * (0.002 - 0.2 * math.exp(-6.0)) / 0.198,
+                                          rel=1e-9)
+    assert row.settling_time == time_to_balance(traj)
+    assert (row.peak_force, row.time_saturated) == (500.0, pytest.approx(0.1, rel=1e-9))
+    assert row.rms_force == pytest.approx(np.sqrt(np.mean(u * u)), rel=1e-12)
+    assert row.control_energy == pytest.approx(np.sum(u * u) * dt, rel=1e-12)
+    assert row.max_abs_x == pytest.approx(0.2) and row.final_abs_x == pytest.approx(0.2)
+    assert row.final_abs_x_dot == 0.15 and (row.duration, row.controller_dt) == (2.0, 0.02)
+    assert row.tail_abs_theta == tail_max_abs_theta(traj)
+    assert row.end_speed == end_speed(traj)
+    assert row.limit_cycle == limit_cycle_amplitude(traj)
+    for w, column in (("common", "cost"), ("cart x10", "cost_cart10"),
+                      ("force x10", "cost_force10")):
+        assert getattr(row, column) == quadratic_cost(traj, *WEIGHTINGS[w])
+    assert row.cost != row.cost_cart10 != row.cost_force10
+    assert row.solve_time_median == row.solve_time_max == 2e-3   # once per 20 ms sample
+    assert math.isnan(row_from_trajectory(sc, "K", traj).controller_dt)
+    # a run that did not complete: no last-second inputs
+    cut = Trajectory(t=t, s=s, u=u, completed=False, dt=dt)
+    r = row_from_trajectory(sc, "K", cut)
+    assert not r.success and r.reason == success(cut, 3.0, dead_zone=29.4).reason
+    assert math.isnan(r.tail_abs_theta) and math.isnan(r.end_speed)
+    assert math.isnan(r.limit_cycle)
+    # stopped at its first step
+    stopped = Trajectory(t=t[:1], s=s[:1], u=u[:0], completed=False, dt=dt)
+    r = row_from_trajectory(sc, "K", stopped, 0.02)
+    assert (r.scenario, r.controller, r.success, r.duration, r.controller_dt) == (
+        "c", "K", False, 0.0, 0.02)
+    assert r.reason == success(stopped, 3.0).reason and math.isnan(r.rmse)
+    assert math.isnan(row_from_trajectory(sc, "K", stopped).controller_dt)
+    # a frictionless plant without a force limit: no dead zone, never saturated
+    free = Scenario(name="f", preset="ctms", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0)
+    r = row_from_trajectory(free, "K", traj)
+    assert r.time_saturated == 0.0 and r.reason == success(traj, 3.0, dead_zone=0.0).reason
