@@ -1279,3 +1279,25 @@ def test_a_cart_poles_row_from_a_hand_made_run():
     free = Scenario(name="f", preset="ctms", s0=(0.0, 0.0, 0.2, 0.0), t_final=2.0, track=3.0)
     r = row_from_trajectory(free, "K", traj)
     assert r.time_saturated == 0.0 and r.reason == success(traj, 3.0, dead_zone=0.0).reason
+
+
+def test_a_rows_verdict_names_the_paper_plants_dead_zone_in_a_limit_cycle():
+    """A rod cycling at 0.02 rad, 1 Hz, for 6 s under a 5 N force: on the paper's plant
+    (Coulomb friction, 29.4 N) the row's verdict blames the dead zone, the force inside it
+    all the time; the frictionless plant has none to blame."""
+    from analysis.experiments.compare import row_from_trajectory
+
+    n, dt = 600, 0.01
+    t = np.arange(n + 1) * dt
+    s = np.zeros((n + 1, 4))
+    s[:, 2] = 0.02 * np.sin(2 * math.pi * t)
+    traj = Trajectory(t=t, s=s, u=np.full(n, 5.0), completed=True, dt=dt)
+    paper = Scenario(name="p", s0=(0.0, 0.0, 0.0, 0.0), t_final=6.0, track=3.0)
+    r = row_from_trajectory(paper, "K", traj)
+    assert not r.success and r.reason.startswith("not balanced: limit cycle of 0.02 rad "
+                                                 "from the friction dead zone")
+    assert "|u| inside the 29.4 N dead zone 100 % of the time" in r.reason
+    ctms = Scenario(name="c", preset="ctms", s0=(0.0, 0.0, 0.0, 0.0), t_final=6.0, track=3.0)
+    r = row_from_trajectory(ctms, "K", traj)
+    assert r.reason.startswith("not balanced: limit cycle of 0.02 rad (")
+    assert "dead zone" not in r.reason
