@@ -771,6 +771,8 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 #   ``... if track == math.inf and False ...``: a ``Criterion`` reads ``track=inf`` as it reads
 #   ``None``, an unlimited track (its docstring; the rod-only criterion).
 # - ``format_value``: ``"inf" if v > 0`` made ``v >= 0`` or ``v > 1``: ``v`` is infinite there.
+# - ``row_from_trajectory``: ``cost=quadratic_cost(traj, *WEIGHTINGS["common"])`` made
+#   ``quadratic_cost(traj)``: the common weighting is the cost's default weights.
 # - ``run_cost``: ``getattr(factory, "run_cost", 1.0)`` made ``..., None)``: a missing cost
 #   then fails the type test and becomes 1.0 all the same.
 # ---------------------------------------------------------------------------------------------
@@ -1262,6 +1264,11 @@ def test_a_cart_poles_row_from_a_hand_made_run():
     assert row.cost != row.cost_cart10 != row.cost_force10
     assert row.solve_time_median == row.solve_time_max == 2e-3   # once per 20 ms sample
     assert math.isnan(row_from_trajectory(sc, "K", traj).controller_dt)
+    # the angle is measured wrapped: a full turn more changes no error
+    turned = s.copy()
+    turned[:, 2] += 2 * math.pi
+    r = row_from_trajectory(sc, "K", Trajectory(t=t, s=turned, u=u, completed=True, dt=dt))
+    assert (r.rmse, r.mae) == (pytest.approx(row.rmse, rel=1e-9), pytest.approx(row.mae, rel=1e-9))
     # a run that did not complete: no last-second inputs
     cut = Trajectory(t=t, s=s, u=u, completed=False, dt=dt)
     r = row_from_trajectory(sc, "K", cut)
@@ -1282,22 +1289,28 @@ def test_a_cart_poles_row_from_a_hand_made_run():
 
 
 def test_a_rows_verdict_names_the_paper_plants_dead_zone_in_a_limit_cycle():
-    """A rod cycling at 0.02 rad, 1 Hz, for 6 s under a 5 N force: on the paper's plant
+    """A rod cycling at 0.02 rad, 1 Hz, for 6 s under a 0.5 N force: on the paper's plant
     (Coulomb friction, 29.4 N) the row's verdict blames the dead zone, the force inside it
-    all the time; the frictionless plant has none to blame."""
+    all the time; a frictionless plant has none to blame: CTMS, the paper's plant with its
+    friction switched off (its Coulomb force still set), the cart-pole as a mechanism."""
     from analysis.experiments.compare import row_from_trajectory
 
     n, dt = 600, 0.01
     t = np.arange(n + 1) * dt
     s = np.zeros((n + 1, 4))
     s[:, 2] = 0.02 * np.sin(2 * math.pi * t)
-    traj = Trajectory(t=t, s=s, u=np.full(n, 5.0), completed=True, dt=dt)
+    traj = Trajectory(t=t, s=s, u=np.full(n, 0.5), completed=True, dt=dt)
     paper = Scenario(name="p", s0=(0.0, 0.0, 0.0, 0.0), t_final=6.0, track=3.0)
     r = row_from_trajectory(paper, "K", traj)
     assert not r.success and r.reason.startswith("not balanced: limit cycle of 0.02 rad "
                                                  "from the friction dead zone")
     assert "|u| inside the 29.4 N dead zone 100 % of the time" in r.reason
-    ctms = Scenario(name="c", preset="ctms", s0=(0.0, 0.0, 0.0, 0.0), t_final=6.0, track=3.0)
-    r = row_from_trajectory(ctms, "K", traj)
-    assert r.reason.startswith("not balanced: limit cycle of 0.02 rad (")
-    assert "dead zone" not in r.reason
+    for free in (Scenario(name="c", preset="ctms", s0=(0.0, 0.0, 0.0, 0.0), t_final=6.0,
+                          track=3.0),
+                 Scenario(name="n", params={"friction": "none"}, s0=(0.0, 0.0, 0.0, 0.0),
+                          t_final=6.0, track=3.0),
+                 Scenario(name="m", mechanism="cart_pole", s0=[0.0, 0.0, 0.0, 0.0],
+                          t_final=6.0, track=3.0)):
+        r = row_from_trajectory(free, "K", traj)
+        assert r.reason.startswith("not balanced: limit cycle of 0.02 rad (")
+        assert "dead zone" not in r.reason
