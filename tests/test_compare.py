@@ -1314,3 +1314,130 @@ def test_a_rows_verdict_names_the_paper_plants_dead_zone_in_a_limit_cycle():
         r = row_from_trajectory(free, "K", traj)
         assert r.reason.startswith("not balanced: limit cycle of 0.02 rad (")
         assert "dead zone" not in r.reason
+
+
+class _Zero:
+    """A controller that pushes nothing, every plant step."""
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, s):
+        return 0.0
+
+
+def _zero_design(plant):
+    return _Zero()
+
+
+class _Costed:
+    """A factory of :class:`_Zero` that says what its runs cost and records its calls."""
+
+    def __init__(self, cost, calls):
+        self.run_cost, self.calls = cost, calls
+
+    def __call__(self, plant):
+        self.calls.append(self.run_cost)
+        return _Zero()
+
+
+class _Recorder:
+    """An executor with map only, recording the order it is handed the tasks in."""
+
+    def __init__(self):
+        self.seen = []
+
+    def map(self, fn, items):
+        items = list(items)
+        self.seen.append(items)
+        return map(fn, items)
+
+
+class _Bar:
+    """A caller's progress bar: counts, has no close."""
+
+    def __init__(self):
+        self.n = 0
+
+    def update(self, k):
+        self.n += k
+
+
+def test_compare_refuses_bad_arguments_by_their_words():
+    with pytest.raises(ValueError) as err:
+        compare({}, [A])
+    assert str(err.value) == "controllers must be a non-empty mapping of name -> factory"
+    for bad in ([], [A, "b"]):
+        with pytest.raises(ValueError) as err:
+            compare({"Z": lambda plant: _Zero()}, bad)
+        assert str(err.value) == "scenarios must be a non-empty sequence of Scenario objects"
+    with pytest.raises(ValueError) as err:
+        compare({"Z": lambda plant: _Zero()}, [C, A, replace(B, name="a")])
+    assert str(err.value) == "scenarios: the name 'a' is used twice"
+
+
+def test_compare_runs_the_costliest_first_and_returns_the_tasks_order():
+    """Three line-up factories that cost 1, 30 and 10 on two 0.05 s scenarios (six runs): the
+    executor is handed them costliest first (30, 30, 10, 10, 1, 1, the earlier task first
+    among equals), the rows come back scenario-major in the line-up's order, and a caller's
+    bar is advanced once per run and left open."""
+    fac = {"one": Factory(_zero_design, run_cost=1.0),
+           "thirty": Factory(_zero_design, run_cost=30.0),
+           "ten": Factory(_zero_design, run_cost=10.0)}
+    s1 = Scenario(name="s1", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
+    s2 = Scenario(name="s2", s0=(0.0, 0.0, 0.02, 0.0), t_final=0.05)
+    ex, bar = _Recorder(), _Bar()
+    cmp = compare(fac, [s1, s2], progress=bar, executor=ex)
+    handed = [(sc.name, name) for chunk in ex.seen for sc, name, _ in chunk]
+    assert handed == [("s1", "thirty"), ("s2", "thirty"), ("s1", "ten"), ("s2", "ten"),
+                      ("s1", "one"), ("s2", "one")]
+    assert [(r.scenario, r.controller) for r in cmp.rows] == [
+        (s, c) for s in ("s1", "s2") for c in ("one", "thirty", "ten")]
+    assert cmp.scenarios == (s1, s2) and cmp.controllers == ("one", "thirty", "ten")
+    assert bar.n == 6
+    traj = cmp.trajectories[("s2", "ten")]
+    assert traj.s[0, 2] == 0.02 and traj.t[-1] == pytest.approx(0.05)
+    # the rows are those of the runs: each its own scenario's, none lost
+    assert all(r.duration == pytest.approx(0.05) and r.reason for r in cmp.rows)
+
+
+def test_compare_runs_few_pairs_in_this_process_and_noisy_ones_five_times():
+    """Two pairs and no executor run here (the factory's calls are seen in this process);
+    given an executor, compare uses it even for two; a scenario with measurement noise runs
+    each controller N_SEEDS = 5 times: 2 + 2 * 4 runs on the bar, the row saying 5 seeds."""
+    calls = []
+    quiet = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
+    noisy = Scenario(name="n", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05,
+                     noise_std=(0.0, 0.0, 1e-3, 0.0), noise_seed=3)
+    cmp = compare({"a": _Costed(1.0, calls), "b": _Costed(1.0, calls)}, [quiet],
+                  progress=False)
+    assert len(calls) == 2 and len(cmp.rows) == 2
+    ex = _Recorder()
+    compare({"a": _Costed(1.0, calls)}, [quiet], progress=False, executor=ex)
+    assert len(ex.seen) == 1 and len(calls) == 3
+    bar = _Bar()
+    cmp = compare({"a": _Costed(1.0, calls), "b": _Costed(1.0, calls)}, [noisy],
+                  progress=bar, executor=_Serial())
+    assert bar.n == 10 and len(calls) == 13
+    assert [(r.seeds, r.controller) for r in cmp.rows] == [(5, "a"), (5, "b")]
+    assert all(0 <= r.seed_successes <= 5 for r in cmp.rows)
+
+
+def test_compare_shows_its_own_bar_only_when_asked():
+    """progress=True draws a bar named "compare" counting runs out of 2 and clears it at the
+    end; progress=False draws nothing."""
+    import contextlib
+    import io as _io
+
+    sc = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
+    fac = {"a": lambda plant: _Zero(), "b": lambda plant: _Zero()}
+    for progress in (True, False):
+        err = _io.StringIO()
+        with contextlib.redirect_stderr(err):
+            compare(fac, [sc], progress=progress)
+        text = err.getvalue()
+        if progress:
+            assert "compare:" in text and "0/2 " in text and "run/s" in text
+            assert "\n" not in text                  # left as it came: cleared, not kept
+        else:
+            assert text == ""
