@@ -1438,6 +1438,51 @@ def test_compare_shows_its_own_bar_only_when_asked():
         text = err.getvalue()
         if progress:
             assert "compare:" in text and "0/2 " in text and "run/s" in text
-            assert "\n" not in text                  # left as it came: cleared, not kept
+            assert "\n" not in text and text.endswith("\r")   # closed and cleared, not kept
         else:
             assert text == ""
+    err = _io.StringIO()
+    with contextlib.redirect_stderr(err):
+        compare(fac, [sc])                          # a bar by default
+    assert "compare:" in err.getvalue()
+
+
+class _LostWorker(ThreadPoolExecutor):
+    """An executor whose every worker is lost (its futures fail as a broken pool's do)."""
+
+    def submit(self, fn, *args, **kwargs):
+        from concurrent.futures import Future
+        from concurrent.futures.process import BrokenProcessPool
+
+        fut = Future()
+        fut.set_exception(BrokenProcessPool("gone"))
+        return fut
+
+
+def test_a_run_whose_worker_is_lost_is_a_failed_row_saying_so():
+    sc = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
+    with _LostWorker(max_workers=1) as ex:
+        cmp = compare({"a": lambda plant: _Zero(), "b": lambda plant: _Zero()}, [sc],
+                      progress=False, executor=ex)
+    assert [(r.scenario, r.controller, r.success, r.reason) for r in cmp.rows] == [
+        ("q", c, False, "run failed: the worker was lost (BrokenProcessPool)") for c in "ab"]
+    assert cmp.trajectories == {("q", "a"): None, ("q", "b"): None}
+
+
+def test_four_pairs_without_an_executor_run_in_worker_processes_on_two_cores():
+    """PARALLEL_MIN_PAIRS = 4: three pairs run here, four in worker processes where there
+    are two cores or more (the factory's calls are then made in the workers, not seen
+    here); the caller's bar counts each run either way."""
+    import os
+
+    from analysis.experiments.compare import PARALLEL_MIN_PAIRS
+
+    assert PARALLEL_MIN_PAIRS == 4
+    sc = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
+    calls, bar = [], _Bar()
+    compare({n: _Costed(1.0, calls) for n in "abc"}, [sc], progress=bar)
+    assert len(calls) == 3 and bar.n == 3
+    calls, bar = [], _Bar()
+    cmp = compare({n: _Costed(1.0, calls) for n in "abcd"}, [sc], progress=bar)
+    assert len(calls) == (4 if (os.cpu_count() or 1) < 2 else 0) and bar.n == 4
+    assert [(r.scenario, r.controller) for r in cmp.rows] == [("q", n) for n in "abcd"]
