@@ -1319,6 +1319,8 @@ def test_a_rows_verdict_names_the_paper_plants_dead_zone_in_a_limit_cycle():
 class _Zero:
     """A controller that pushes nothing, every plant step."""
 
+    dt = None
+
     def reset(self):
         pass
 
@@ -1412,6 +1414,7 @@ def test_compare_runs_few_pairs_in_this_process_and_noisy_ones_five_times():
     cmp = compare({"a": _Costed(1.0, calls), "b": _Costed(1.0, calls)}, [quiet],
                   progress=False)
     assert len(calls) == 2 and len(cmp.rows) == 2
+    assert all(r.duration == pytest.approx(0.05) and r.applicable for r in cmp.rows)
     ex = _Recorder()
     compare({"a": _Costed(1.0, calls)}, [quiet], progress=False, executor=ex)
     assert len(ex.seen) == 1 and len(calls) == 3
@@ -1486,3 +1489,4 @@ def test_four_pairs_without_an_executor_run_in_worker_processes_on_two_cores():
     cmp = compare({n: _Costed(1.0, calls) for n in "abcd"}, [sc], progress=bar)
     assert len(calls) == (4 if (os.cpu_count() or 1) < 2 else 0) and bar.n == 4
     assert [(r.scenario, r.controller) for r in cmp.rows] == [("q", n) for n in "abcd"]
+    assert all(r.duration == pytest.approx(0.05) and r.applicable for r in cmp.rows)
