@@ -773,6 +773,9 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 # - ``format_value``: ``"inf" if v > 0`` made ``v >= 0`` or ``v > 1``: ``v`` is infinite there.
 # - ``row_from_trajectory``: ``cost=quadratic_cost(traj, *WEIGHTINGS["common"])`` made
 #   ``quadratic_cost(traj)``: the common weighting is the cost's default weights.
+# - ``compare``: ``own_bar = True`` made ``None`` or ``False`` (its own bar left unclosed):
+#   tqdm closes a bar when it is collected, which CPython does as ``compare`` returns; the
+#   output is the same.
 # - ``run_cost``: ``getattr(factory, "run_cost", 1.0)`` made ``..., None)``: a missing cost
 #   then fails the type test and becomes 1.0 all the same.
 # ---------------------------------------------------------------------------------------------
@@ -1490,3 +1493,10 @@ def test_four_pairs_without_an_executor_run_in_worker_processes_on_two_cores():
     assert len(calls) == (4 if (os.cpu_count() or 1) < 2 else 0) and bar.n == 4
     assert [(r.scenario, r.controller) for r in cmp.rows] == [("q", n) for n in "abcd"]
     assert all(r.duration == pytest.approx(0.05) and r.applicable for r in cmp.rows)
+    # a system that cannot say how many cores it has is taken to have one
+    from unittest import mock
+
+    calls = []
+    with mock.patch("os.cpu_count", return_value=None):
+        compare({n: _Costed(1.0, calls) for n in "abcd"}, [sc], progress=False)
+    assert len(calls) == 4
