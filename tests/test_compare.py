@@ -1421,10 +1421,13 @@ def test_compare_runs_few_pairs_in_this_process_and_noisy_ones_five_times():
     ex = _Recorder()
     compare({"a": _Costed(1.0, calls)}, [quiet], progress=False, executor=ex)
     assert len(ex.seen) == 1 and len(calls) == 3
-    bar = _Bar()
+    bar, ex = _Bar(), _Recorder()
     cmp = compare({"a": _Costed(1.0, calls), "b": _Costed(1.0, calls)}, [noisy],
-                  progress=bar, executor=_Serial())
+                  progress=bar, executor=ex)
     assert bar.n == 10 and len(calls) == 13
+    # each controller on the scenario's own seed 3, then 4, 5, 6, 7
+    handed = sorted((name, sc.noise_seed) for chunk in ex.seen for sc, name, _ in chunk)
+    assert handed == [(c, k) for c in "ab" for k in (3, 4, 5, 6, 7)]
     assert [(r.seeds, r.controller) for r in cmp.rows] == [(5, "a"), (5, "b")]
     assert all(0 <= r.seed_successes <= 5 for r in cmp.rows)
 
