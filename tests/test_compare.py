@@ -1503,3 +1503,30 @@ def test_four_pairs_without_an_executor_run_in_worker_processes_on_two_cores():
     with mock.patch("os.cpu_count", return_value=None):
         compare({n: _Costed(1.0, calls) for n in "abcd"}, [sc], progress=False)
     assert len(calls) == 4
+
+
+def test_what_a_controller_is_fed_in_words():
+    """The measured outputs it reads, in the sensor's order, named "full state" when they
+    are all the plant's states; the sensor's name when it lacks states, "(noisy)" when the
+    measurement is not the exact state (a noisy sensor, measurement noise, a delay)."""
+    from types import SimpleNamespace
+
+    from analysis.experiments.compare import _measures
+
+    states = ("x", "x_dot", "theta", "theta_dot")
+    quiet = Scenario(name="q", t_final=1.0)
+    noisy = Scenario(name="n", t_final=1.0, noise_std=(0.0, 0.0, 1e-3, 0.0))
+    late = Scenario(name="d", t_final=1.0, delay=0.01)
+    assert _measures(states, quiet, states, None) == "full state"
+    assert _measures(("theta", "x"), quiet, states, None) == "theta, x"
+    assert _measures(states, noisy, states, None) == "full state (noisy)"
+    assert _measures(states, late, states, None) == "full state (noisy)"
+    enc = SimpleNamespace(outputs=("x", "theta"), full_state=False, exact=True, name="enc")
+    assert _measures(states, quiet, states, enc) == "x, theta (enc)"
+    assert _measures(("theta", "theta_dot"), quiet, states, enc) == "theta (enc)"
+    full = SimpleNamespace(outputs=states, full_state=True, exact=True, name="all")
+    assert _measures(states, quiet, states, full) == "full state"
+    assert _measures(("theta",), quiet, states, full) == "theta"
+    rough = SimpleNamespace(outputs=states, full_state=True, exact=False, name="rough")
+    assert _measures(states, quiet, states, rough) == "full state (noisy)"
+    assert _measures(states, noisy, states, full) == "full state (noisy)"
