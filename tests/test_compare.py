@@ -1530,3 +1530,68 @@ def test_what_a_controller_is_fed_in_words():
     rough = SimpleNamespace(outputs=states, full_state=True, exact=False, name="rough")
     assert _measures(states, quiet, states, rough) == "full state (noisy)"
     assert _measures(states, noisy, states, full) == "full state (noisy)"
+
+
+class _Timed(_Zero):
+    """A zero-force law at a sample time, reading what it is told, reporting a solve time
+    (or failing on its first call)."""
+
+    def __init__(self, dt=0.02, reads=None, fail=False):
+        self.dt, self.fail = dt, fail
+        if reads is not None:
+            self.reads = reads
+        self.last_info = {"solve_time": 1.5e-3}
+
+    def __call__(self, t, s):
+        if self.fail:
+            raise RuntimeError("the law broke\nsecond line")
+        return 0.0
+
+
+def _timed_design(plant, dt=0.02, reads=None, fail=False):
+    return _Timed(dt, reads, fail)
+
+
+def test_run_pair_by_hand_rates_refusals_and_failures():
+    """Each of run_pair's outcomes, its row written out: a factory with its own sample time
+    (20 ms) is built at it on a 10 ms scenario; a refusal on a mechanism is N/A "not
+    applicable to <plant>"; a TypeError of a cart-pole design is a failed design; a
+    controller that reads an unknown state is N/A; one whose law raises is a failed run."""
+    sc = Scenario(name="r", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.1, controller_dt=0.01)
+    row, traj = run_pair(sc, "own", Factory(_timed_design, sample_time=0.02))
+    assert traj is not None and row.applicable and row.controller_dt == 0.02
+    assert (row.estimator, row.measures, row.solve_time_max) == ("", "full state", 1.5e-3)
+    row, _ = run_pair(sc, "asked", Factory(_timed_design))
+    assert row.controller_dt == 0.01 and row.applicable
+    noisy = replace(sc, noise_std=(0.0, 0.0, 1e-3, 0.0), noise_seed=1)
+    assert run_pair(noisy, "asked", Factory(_timed_design))[0].measures == "full state (noisy)"
+    plain = replace(sc, controller_dt=None)
+    assert math.isnan(run_pair(plain, "free", lambda plant: _Timed(None))[0].controller_dt)
+
+    def refuse(plant, dt=None):
+        raise ValueError("no design for this plant. Try another")
+
+    def wrong(plant, dt=None):
+        raise TypeError("takes a CartPole only\nmore")
+
+    fur = Scenario(name="f", mechanism="furuta", s0=[0.0, 0.0, 0.1, 0.0], t_final=0.1)
+    for fac, why in ((refuse, "no design for this plant"), (wrong, "takes a CartPole only")):
+        row, traj = run_pair(fur, "X", fac)
+        assert traj is None and (row.scenario, row.controller, row.success, row.reason,
+                                 row.applicable) == (
+            "f", "X", False, f"N/A: not applicable to furuta: {why}", False)
+    row, traj = run_pair(sc, "X", wrong)
+    assert traj is None and (row.scenario, row.controller, row.success, row.reason,
+                             row.applicable) == (
+        "r", "X", False, "design failed: TypeError: takes a CartPole only", True)
+    assert row.success is False
+    row, traj = run_pair(sc, "Y", lambda plant, dt=None: _Timed(dt, reads=("x", "phi")))
+    assert traj is None and (row.scenario, row.controller, row.applicable, row.controller_dt,
+                             row.reason) == (
+        "r", "Y", False, 0.01, "N/A: controller.reads: unknown state name 'phi'; the names "
+                               "are x, x_dot, theta, theta_dot")
+    row, traj = run_pair(sc, "Z", lambda plant, dt=None: _Timed(dt, fail=True))
+    assert traj is None and (row.scenario, row.controller, row.success, row.reason,
+                             row.controller_dt, row.estimator, row.applicable) == (
+        "r", "Z", False, "run failed: RuntimeError: the law broke", 0.01, "", True)
+    assert row.success is False
