@@ -1595,3 +1595,36 @@ def test_run_pair_by_hand_rates_refusals_and_failures():
                              row.controller_dt, row.estimator, row.applicable) == (
         "r", "Z", False, "run failed: RuntimeError: the law broke", 0.01, "", True)
     assert row.success is False
+
+
+class _Offers:
+    """A full-state factory (its controller reads every state) that names an estimator."""
+
+    def __init__(self, estimator):
+        self.estimator = estimator
+
+    def __call__(self, plant, dt=None):
+        return _Timed(dt)
+
+
+def test_run_pair_puts_the_named_estimator_in_front_on_encoders():
+    """On encoders (x and theta measured) a full-state law runs behind the estimator its
+    factory names; one that names none, or a name that is not a string, is N/A saying so;
+    one that names an estimator there is none of is N/A saying which."""
+    enc = Scenario(name="enc", s0=(0.0, 0.0, 0.1, 0.0), t_final=0.1, sensor="encoders",
+                   controller_dt=0.01)
+    row, traj = run_pair(enc, "K", Factory(LQR, estimator="KF"))
+    assert traj is not None and (row.controller, row.estimator, row.label, row.measures,
+                                 row.controller_dt, row.applicable) == (
+        "K", "KF", "K + KF", "x, theta (encoders)", 0.01, True)
+    assert traj.meta.get("sensor") == "encoders"
+    none = ("N/A: reads x_dot, theta_dot, which the sensor 'encoders' does not measure, and "
+            "has no estimator (put one in front: controllers.Observed)")
+    for kind in ("", 1, None):
+        row, traj = run_pair(enc, "mine", _Offers(kind))
+        assert traj is None and (row.scenario, row.controller, row.reason, row.controller_dt,
+                                 row.applicable) == ("enc", "mine", none, 0.01, False)
+    row, traj = run_pair(enc, "odd", _Offers("XYZ"))
+    assert traj is None and not row.applicable and row.estimator == "XYZ"
+    assert (row.scenario, row.controller, row.controller_dt) == ("enc", "odd", 0.01)
+    assert row.reason.startswith("N/A: no XYZ for this plant and sensor: ")
