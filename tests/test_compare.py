@@ -776,6 +776,11 @@ def test_a_full_state_controller_without_an_estimator_is_na_on_encoders(tmp_path
 # - ``compare``: ``own_bar = True`` made ``None`` or ``False`` (its own bar left unclosed):
 #   tqdm closes a bar when it is collected, which CPython does as ``compare`` returns; the
 #   output is the same.
+# - ``run_pair``: ``math.isclose(own_dt, want, rel_tol=1e-9)`` made ``math.isclose(own_dt,
+#   want)``: 1e-9 is ``math.isclose``'s default; ``scenario.simulate(ctrl, record_info=...)``
+#   made ``simulate(ctrl)`` or ``record_info=compiled_law_of(None) is None``: both record,
+#   which a compiled law run in the fused kernel does not read (its rows take no per-step
+#   diagnostics).
 # - ``run_cost``: ``getattr(factory, "run_cost", 1.0)`` made ``..., None)``: a missing cost
 #   then fails the type test and becomes 1.0 all the same.
 # ---------------------------------------------------------------------------------------------
@@ -1028,6 +1033,7 @@ def test_a_controller_without_a_rate_is_na_where_the_scenario_sets_one():
                          lambda plant, dt=None: Free())
     assert traj is None and not row.applicable
     assert row.reason == "N/A: runs at its own rate (every plant step), not the scenario's 100 Hz"
+    assert (row.scenario, row.controller) == ("r", "Free")
 
 
 def test_cells_are_printed_by_their_columns_rules():
@@ -1566,7 +1572,20 @@ def test_run_pair_by_hand_rates_refusals_and_failures():
     noisy = replace(sc, noise_std=(0.0, 0.0, 1e-3, 0.0), noise_seed=1)
     assert run_pair(noisy, "asked", Factory(_timed_design))[0].measures == "full state (noisy)"
     plain = replace(sc, controller_dt=None)
-    assert math.isnan(run_pair(plain, "free", lambda plant: _Timed(None))[0].controller_dt)
+    row, _ = run_pair(plain, "free", lambda plant: _Timed(None))   # takes no dt: not given one
+    assert math.isnan(row.controller_dt) and row.applicable and row.duration == 0.1
+
+    class Odd:
+        sample_time = True                          # not a sample time: the scenario's rate
+
+        def __call__(self, plant, dt=0.02):
+            return _Timed(dt)
+
+    assert run_pair(sc, "odd", Odd())[0].controller_dt == 0.01
+    # on the Furuta pendulum a law reads the arm's angle by its name
+    fur = Scenario(name="f", mechanism="furuta", s0=[0.0, 0.0, 0.1, 0.0], t_final=0.1)
+    row, _ = run_pair(fur, "arm", lambda plant: _Timed(None, reads=("phi",)))
+    assert row.applicable and row.measures == "phi"
 
     def refuse(plant, dt=None):
         raise ValueError("no design for this plant. Try another")
@@ -1580,6 +1599,8 @@ def test_run_pair_by_hand_rates_refusals_and_failures():
         assert traj is None and (row.scenario, row.controller, row.success, row.reason,
                                  row.applicable) == (
             "f", "X", False, f"N/A: not applicable to furuta: {why}", False)
+    row, _ = run_pair(sc, "B", _broken_factory)
+    assert row.success is False and row.reason == "design failed: RuntimeError: a bug in the factory"
     row, traj = run_pair(sc, "X", wrong)
     assert traj is None and (row.scenario, row.controller, row.success, row.reason,
                              row.applicable) == (
