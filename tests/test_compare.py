@@ -1648,4 +1648,5 @@ def test_run_pair_puts_the_named_estimator_in_front_on_encoders():
     row, traj = run_pair(enc, "odd", _Offers("XYZ"))
     assert traj is None and not row.applicable and row.estimator == "XYZ"
     assert (row.scenario, row.controller, row.controller_dt) == ("enc", "odd", 0.01)
-    assert row.reason.startswith("N/A: no XYZ for this plant and sensor: ")
+    assert row.reason == ("N/A: no XYZ for this plant and sensor: estimator must be one of "
+                          "KF, EKF, got 'XYZ'")
