@@ -69,3 +69,18 @@ def linear_model(p):
                   [0, -ml * p.b / d, (p.M + p.m) * ml * p.g / d, 0]], dtype=float)
     B = np.array([[0], [a / d], [0], [ml / d]], dtype=float)
     return A, B
+
+
+def zoh(A, B, dt):
+    """The zero-order-hold sampling ``(Ad, Bd)`` of ``(A, B)`` at ``dt``: the matrix exponential
+    of ``[[A, B], [0, 0]] dt`` (scipy's ``expm``; the code under test discretises through
+    python-control)."""
+    from scipy.linalg import expm
+
+    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.asarray(B, dtype=float)
+    B = B.reshape(A.shape[0], -1)
+    n = A.shape[0]
+    big = np.zeros((n + B.shape[1], n + B.shape[1]))
+    big[:n, :n], big[:n, n:] = A, B
+    e = expm(big * dt)
+    return e[:n, :n], e[:n, n:]

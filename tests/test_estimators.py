@@ -12,7 +12,6 @@ from pathlib import Path
 import control as ct
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from analysis import margins
 from controllers import (LQG, LQR, EKFSettings, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
@@ -21,20 +20,13 @@ from controllers.estimators.kalman import Estimator, default_noise
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
 from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION
 
-from .reference import linear_model
+from .reference import linear_model, zoh
 
 PLANT = CartPole(PAPER)
 DT = 0.01
 C_XTH = np.eye(4)[[0, 2]]
 
 
-def zoh(A, B, dt):
-    """Zero-order hold from the matrix exponential of the augmented [[A, B], [0, 0]]."""
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[:n, n:] = A, B
-    e = expm(big * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 def encoder_rn():
@@ -426,7 +418,7 @@ def test_the_compiled_law_is_the_kf_and_the_lqr_written_once():
     assert law is not None and law.memory_size == 6 and law.sample_time == DT
     A, B = linear_model(PAPER)
     Ad, Bd = zoh(A, B, DT)
-    M, K = np.array(lqg.M), np.array(lqg.K)
+    M = np.array(lqg.M)
     rng = np.random.default_rng(5)
     mem, x_ref, u_prev = (0.0,) * 6, np.zeros(4), 0.0
     for k in range(20):

@@ -8,14 +8,13 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from analysis.linear.loops import (SampledPID, closed_loop_system, loop_transfer_function,
                                    pid_transfer_function)
 from controllers import LQG, LQR, PID
 from plant import CTMS, PAPER, CartPole
 
-from .reference import linear_model
+from .reference import linear_model, zoh
 
 PLANT = CartPole(PAPER)
 POINTS_S = (0.3 + 2.0j, -1.5 + 0.7j, 5.0j, 11.0 - 3.0j)
@@ -27,12 +26,6 @@ def plant_response(A, B, s, row):
     return complex(np.linalg.solve(s * np.eye(4) - A, B)[row, 0])
 
 
-def zoh(A, B, dt):
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[:n, n:] = A, B
-    e = expm(big * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 def pid_c(kp, ki, kd, s, n_filter=None):

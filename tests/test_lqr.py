@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
+from scipy.linalg import solve_continuous_are, solve_discrete_are
 
 from analysis import (BatchSettings,
     compute_metrics,
@@ -17,20 +17,13 @@ from analysis import (BatchSettings,
 from controllers import LQR
 from plant import CTMS, GYM, PAPER, CartPole, Loop
 
-from .reference import linear_model
+from .reference import linear_model, zoh
 
 PRESETS = {"paper": PAPER, "ctms": CTMS, "gym": GYM}
 PAPER_RMSE_GAINS = (-308.08, -63.55, -94.96)
 S45 = [0.0, 0.0, math.pi / 4, 0.0]
 
 
-def zoh(A, B, dt):
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n] = A
-    big[:n, n:] = B
-    e = expm(big * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 Q_TEST = np.diag([3.0, 0.5, 20.0, 1.0])

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import solve_discrete_are
 
 from analysis.simulation.harness import check_reads, controller_reads
 from controllers import (LQG, LQR, PID, ExtendedKalmanFilter, KalmanFilter, Observed,
@@ -23,6 +23,8 @@ from controllers.policy import PolicyController
 from plant import ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
 from plant.mechanisms import acrobot, double_cart_pole, furuta
 from plant.sensors import sensor_from
+
+from .reference import zoh
 
 ROD_QUANTUM = 2.0 * math.pi / 4096                 # 4096 counts per revolution
 CART_QUANTUM = 1e-2 / 6.01 * 56 / 4096             # 56-tooth pinion on a 6.01 teeth/cm rack
@@ -37,7 +39,6 @@ WEIGHTS = {
     "furuta": (np.diag([1.0, 0.01, 10.0, 0.01]), 400.0),
     "acrobot": (np.diag([100.0, 1.0, 100.0, 1.0]), 0.1),
 }
-
 
 def closed_loop(mech, controller, sensor, s0, t_final, dt=1e-3, *, rng=None, force_noise=None,
                 theta_limit=1.0):
@@ -63,13 +64,6 @@ def closed_loop(mech, controller, sensor, s0, t_final, dt=1e-3, *, rng=None, for
     return np.array(states), sim, np.array(samples)
 
 
-def zoh(a, b, dt):
-    """The zero-order-hold sampling of (a, b), from the matrix exponential."""
-    n = a.shape[0]
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n], block[:n, n:] = a, b
-    e = expm(block * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 # -- sensors by name ----------------------------------------------------------------------

@@ -29,7 +29,6 @@ from types import MappingProxyType
 import control as ct
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from controllers import LQG, LQR, ExtendedKalmanFilter, KalmanFilter, Observed
 from controllers import friction, lqr, pid
@@ -40,20 +39,13 @@ from controllers.estimators.observed import (OBSERVED_MEMORY, observed_state_fee
 from controllers.lqr import state_feedback_law
 from plant import ENCODERS, PAPER, CartPole, Sensor
 
-from .reference import linear_model
+from .reference import linear_model, zoh
 
 PLANT = CartPole(PAPER)
 DT = 0.01
 C_XTH = np.eye(4)[[0, 2]]
 
 
-def zoh(A, B, dt):
-    """Zero-order hold from the matrix exponential of the augmented [[A, B], [0, 0]]."""
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[:n, n:] = A, B
-    e = expm(big * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 class Recorder:
