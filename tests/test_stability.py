@@ -362,6 +362,10 @@ def test_a_loop_above_one_at_every_frequency_has_no_crossover_and_no_delay_margi
     assert m.loop_stable and m.gain_crossovers == ()
     assert m.phase_margin == math.inf and math.isnan(m.gain_crossover_frequency)
     assert m.delay_margin == 0.0
+    # the same C written over a denominator 0.1: L = 0.2 (s^2 + s + 3) / (0.1 (s^2 - 4)) keeps
+    # |L(inf)| = 2 (the leading coefficients' ratio, not their product 0.02)
+    scaled = margins(UNIT, ct.tf([-0.2, -0.2, -0.6], [0.1]))
+    assert scaled.loop_stable and scaled.delay_margin == 0.0
     one = margins(UNIT, ct.tf([-1.0, -1.0, -5.0], [1.0]))
     assert one.loop_stable and len(one.gain_crossovers) == 1
     assert one.gain_crossovers[0][0] == pytest.approx(math.sqrt(9.0 / 17.0), rel=1e-12)
@@ -473,6 +477,13 @@ def test_a_discrete_lqrs_crossings_lie_where_its_loop_on_the_unit_circle_is_real
                          "Nyquist consistent (N + P = Z)")
     ws = [w for w in (m.ms_frequency, m.mt_frequency)]
     assert all(0 < w <= math.pi / dt * (1 + 1e-12) for w in ws)
+    # the disk margin on the unit circle: alpha = 1 / max |S - 1/2|, S = 1 / (1 + L(z)),
+    # on a dense grid up to the Nyquist frequency (a grid's maximum lies at or below the peak)
+    wg = np.linspace(1e-3, math.pi / dt, 20_001)
+    zs = np.exp(1j * wg * dt)
+    lv = (K @ np.linalg.solve(zs[:, None, None] * np.eye(4) - A, B))[:, 0, 0]
+    alpha = 1.0 / np.abs(1.0 / (1.0 + lv) - 0.5).max()
+    assert m.disk_margin == pytest.approx(alpha, rel=1e-4)
 
 
 def test_a_sampled_pid_on_theta_names_the_carts_modes_at_z_equal_1():
@@ -523,6 +534,25 @@ def test_an_lqr_about_the_hanging_rest_has_no_lower_gain_margin_and_an_undecided
     assert "N + P = Z             0 + 0 ? 0" in str(m)
     assert margins_rows([m])[1][0][1:3] == ("0", "-inf") and \
         margins_rows([m])[1][0][8] == "n/a"
+
+def test_the_verdict_names_a_wrong_count_and_the_discrete_boundary(monkeypatch):
+    """The paper's LQR (P = 1, Z = 0, N = -1 by the argument principle) with the count made
+    2: N + P = 3 != Z, which the verdict must call inconsistent. Sampled at 20 ms with one
+    closed-loop pole counted on the boundary, the verdict names the unit circle, and no
+    margin is given."""
+    plant = CartPole(PAPER)
+    monkeypatch.setattr(st, "_nyquist_count", lambda lp, rn, rd: 2.0)
+    m = margins(plant, LQR(plant))
+    assert (m.nyquist_encirclements, m.consistent) == (2, False)
+    assert m.verdict == ("stable (internally: all 4 closed-loop poles in the open left "
+                         "half-plane); Nyquist INCONSISTENT (N + P != Z)")
+    monkeypatch.undo()
+    monkeypatch.setattr(st, "_closed_loop_counts", lambda lp: (0, 1))
+    d = margins(plant, LQR(plant, dt=0.02))
+    assert not d.loop_stable and not d.stable and d.consistent is None
+    assert d.verdict == "marginally stable: 1 closed-loop pole(s) on the unit circle"
+    assert math.isnan(d.phase_margin) and d.ms == math.inf
+
 
 # --- the margins of a line-up at one sample time ----------------------------------------------
 class _NoLoop:
@@ -664,6 +694,11 @@ def test_the_frequency_grid_spans_two_decades_beyond_every_feature():
     # roots at the origin are no features; nothing left: 1e-2 .. 1e3
     g = frequency_grid(np.array([1.0]), np.array([1.0, 0.0, 0.0]), np.zeros(1), [], 0.0)
     assert g.size == 4000 and g[0] == pytest.approx(1e-2) and g[-1] == pytest.approx(1e3)
+    # a first-order numerator's zero (-1e4) or denominator's pole (-1e-3) is the only feature
+    g = frequency_grid(np.array([1.0, 1e4]), np.array([1.0, 0.0, 0.0]), np.zeros(0), [], 0.0)
+    assert g[0] == pytest.approx(1e2) and g[-1] == pytest.approx(1e6)
+    g = frequency_grid(np.array([1.0]), np.array([1.0, 1e-3]), np.zeros(0), [], 0.0)
+    assert g[0] == pytest.approx(1e-5) and g[-1] == pytest.approx(1e-1)
     # discrete, dt = 0.01: a pole at z = 0.5 is a feature at ln 2 / dt = 69.3 rad/s, the pole
     # e^{0.3j} one at 0.3 / dt = 30 rad/s (its angle, not its radius), z = 1 none; the grid
     # ends at pi / dt and starts at the lower of 30 / 100 and (pi / dt) / 1e4
