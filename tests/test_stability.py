@@ -679,6 +679,22 @@ def test_the_crossings_of_loops_written_out():
                            np.polymul([1.0, 0.0, -4.0], [1.0, 40.0, 400.0]))
     assert [w for w, _ in pcs] == pytest.approx([0.0, math.sqrt(360.0)])
     assert [k for _, k in pcs] == pytest.approx([0.4, 3.64])
+    # L = +-0.5 ((s - 1) / (s + 1))^3, the phase 3 (pi - 2 atan w): real at w = 1/sqrt(3)
+    # (+-0.5, phase 2 pi) and sqrt(3) (-+0.5, phase pi); only the negative ones are
+    # crossings, k = 2, with L(0) = -+0.5 and L(inf) = +-0.5
+    a, b = 0.5 * np.poly([1.0, 1.0, 1.0]), np.poly([-1.0, -1.0, -1.0])
+    assert st._crossings(a, b)[0] == [(0.0, 2.0), (pytest.approx(math.sqrt(3.0)), 2.0)]
+    assert st._crossings(-a, b)[0] == [
+        (pytest.approx(1.0 / math.sqrt(3.0)), pytest.approx(2.0)), (math.inf, 2.0)]
+    # L = -1 / ((s^2 + 1)(s + 1)^3): the axis pole at w = 1 is skipped, the crossing at
+    # sqrt(3) beyond it is kept: (1 - 3)(1 + j sqrt(3))^3 = 16, L = -1/16, k = 16
+    pcs, _ = st._crossings(np.array([-1.0]), np.polymul([1.0, 0.0, 1.0], b))
+    assert pcs == [(0.0, 1.0), (pytest.approx(math.sqrt(3.0)), pytest.approx(16.0))]
+    # a zero at the origin (L(0) = 0) or on the axis (L(j) = 0) is no crossing:
+    # s / (s + 1)^2 is real only at w = 1 (L = 1/2), (s^2 + 1) / (s + 1)^3 at 1 (0) and
+    # sqrt(3) (L = -2 / -8 = 1/4)
+    assert st._crossings(np.array([1.0, 0.0]), np.array([1.0, 2.0, 1.0]))[0] == []
+    assert st._crossings(np.array([1.0, 0.0, 1.0]), b)[0] == []
 
 
 def test_the_frequency_grid_spans_two_decades_beyond_every_feature():
