@@ -813,9 +813,12 @@ def test_disk_margins_of_a_loop_with_no_frequency_are_infinite():
 
 def test_an_improper_loop_is_refused_naming_derivative_filter_and_factors_s_cancel():
     improper = SimpleNamespace(num=np.array([1.0, 0.0, 0.0]), den=np.array([1.0, 1.0]), dt=0.0)
-    with pytest.raises(ValueError, match=r"^derivative_filter: the loop L = -C P is improper "
-                                         r"\(more zeros than poles\)"):
+    with pytest.raises(ValueError) as err:
         st._proper_loop(improper)
+    assert str(err.value) == (
+        "derivative_filter: the loop L = -C P is improper (more zeros than poles), so |S|, "
+        "|T| and the delay margin are not defined; give the derivative a filter N "
+        "(derivative_filter) or roll the controller off")
     # (s^2 + s) / (s^3 + 2 s^2): one factor s cancels
     rn, rd, k = st._proper_loop(SimpleNamespace(num=np.array([1.0, 1.0, 0.0]),
                                                 den=np.array([1.0, 2.0, 0.0, 0.0]), dt=0.0))
