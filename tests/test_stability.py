@@ -896,6 +896,15 @@ def test_the_count_holds_whatever_the_loops_frequency_scale():
         num = np.array([4000.0 / a, 4000.0])
         den = np.polymul([1.0 / a ** 2, 0.0, -4.0], [1.0 / a ** 2, 40.0 / a, 400.0])
         assert st._nyquist_count(loop, num, den) == pytest.approx(-1.0, abs=1e-9), a
+    # L = (s + 1) / (s - 1e-7): the unstable pole is three decades inside the others (the
+    # zero -1, the closed-loop root 2 s + 1 - 1e-7 = 0); P = 1, Z = 0, so N = -1, which a
+    # contour indented around 0 wider than 1e-7 would miss (first-order polynomials all)
+    assert st._nyquist_count(loop, np.array([1.0, 1.0]), np.array([1.0, -1e-7])) == \
+        pytest.approx(-1.0, abs=1e-9)
+    # a constant loop L = 1/2 has no root at all and never encircles -1
+    assert st._nyquist_count(loop, np.array([0.5]), np.array([1.0])) == pytest.approx(0.0)
+    # L = 0 on a double integrator: the closed loop s^2 has its roots on the contour
+    assert math.isnan(st._nyquist_count(loop, np.array([0.0]), np.array([1.0, 0.0, 0.0])))
 
 
 def test_the_count_of_discrete_loops_is_z_minus_p_on_the_unit_circle():
