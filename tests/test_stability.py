@@ -1001,7 +1001,53 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   is tested, which neither default is.
 # - sensitivity_peak 25, 27: np.asarray(cl_poles) without dtype=complex: frequency_grid
 #   converts each pole with complex() itself.
+# - margins 71, 73, 361, 363, 366, 368: the closed-loop poles or the uncontrolled modes
+#   without dtype=complex: _count_unstable, frequency_grid and _frozen make them complex,
+#   and they are concatenated with complex arrays.
+# - margins 128, 131: "k <= 1" / "k >= 1" at a phase crossing: k = 1 puts -1 on the
+#   Nyquist curve, a closed-loop pole on the boundary, and the loop is then not stable, so
+#   the branch that reads k is not reached.
+# - margins 173: np.errstate(divide=None) around math.log10 calls guarded by k > 0 (no
+#   numpy division inside); margins 190: math.log10(nan) is nan, the value of the else.
+# - margins 253, 254, 256-259: nyquist_response's warning flags changed, inside a block
+#   that ignores every warning.
+# - frequency_grid 5, 7, 10, 12: np.roots of a constant polynomial is empty, as the [] of
+#   the else.
+# - disk_margins 4, 6, 10, 12, 16, 18: the coefficients and frequencies read without
+#   dtype=float: real loops (float or integer arrays) give the same values.
+# - disk_margins 44-47: the np.errstate arguments: warnings only, the values are the same.
+# - _nyquist_count 10: the boundary factor s written 2 s: the phase of cl / den shifts by a
+#   constant, which the change along the path does not see (num's roots only widen it).
+# - _nyquist_count 32, 35, 37, 38: roots of constants (none), the empty fallback's dtype, a
+#   root 0 in the fallback (dropped as rest = roots != 0).
+# - _nyquist_count 65, 72: the radii taken when no root is off 0, where cl and den are
+#   constants (or s^k, undecided first): the phase is constant on any radius.
 # Left (not killed, not equivalent):
-# - margins 61, 62: den_rest's roots skipped when it has a single root, or its empty
-#   array built from None: every loop of the library's plants keeps the rod's two poles
+# - margins 61, 62, 64, 65, 66: den_rest's roots skipped when it has a single root, or its
+#   empty array built otherwise: every loop of the library's plants keeps the rod's two poles
 #   there, so no test can build one.
+# - margins 101: the Nyquist frequency of a w = inf crossing as 2/dt atan(inf) instead of
+#   pi/dt: equal to the bit at the sample times tried (0.001 to 0.1 s), at most an ulp off.
+# - margins 170: min() of no delay candidates for a stable loop that never reaches unit
+#   gain (a discrete loop, or an open-loop-stable plant): no test builds one.
+# - margins 277, 278: a count accepted at exactly 1e-3 from an integer, or within 1.001:
+#   the refined contour gives integers to far better than 1e-3 on every loop tested.
+# - _crossings 42, 44, 46, 51, 52, 53: the tolerance of the open-loop-pole-on-the-axis test
+#   (< for <=, / dscale, the powers of w): the axis poles tested evaluate to 0 or far below
+#   any of these thresholds; _crossings 88: L(inf) = 0 needs a numerator with a zero leading
+#   coefficient, which margins never passes (its polynomials are trimmed).
+# - frequency_grid 15, 23: roots of magnitude exactly 1e-9, |log z| exactly 1e-12.
+# - disk_margins 85, 95, 96, 102, 103, 107, 108, 113, 114, 116, 123, 125: python-control's
+#   rules at the disk's edges (|v| >= 1 only where 1 + L = 0 on the grid, g_max = inf at
+#   alpha = 2 exactly, an all-infinite gain margin) and the clip bounds of v, which differs
+#   from [-1, 1] by rounding only; 85: 2 / g_min for 1 / g_min = g_max up to rounding. No
+#   grid of the tests lands on these edges.
+# - _nyquist_count 11, 12, 41, 44-48, 50-53, 64, 71, 76: the boundary factor s + 1 (zero
+#   net phase on the path), num's zeros left out, the discrete roots' images in w off by a
+#   factor, the radii 1001 for 1000: they move the contour's radii or the NaN test only,
+#   and every loop tested has its roots far inside. 85-89: the discrete delta map z -> d
+#   changed; it shows only for a closed-loop pole beyond z = -1 (its delta image in the left
+#   half-plane), which no test has. 103, 105, 119, 126, 131, 139-141, 144, 150, 156, 157,
+#   165-167: the path's density, its refinement and acceptance and the large arc's shape:
+#   the winding number is the same on every loop tested, whose phase the first path
+#   resolves.
