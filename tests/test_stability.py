@@ -362,6 +362,10 @@ def test_a_loop_above_one_at_every_frequency_has_no_crossover_and_no_delay_margi
     assert m.loop_stable and m.gain_crossovers == ()
     assert m.phase_margin == math.inf and math.isnan(m.gain_crossover_frequency)
     assert m.delay_margin == 0.0
+    # the same C written over a denominator 0.1: L = 0.2 (s^2 + s + 3) / (0.1 (s^2 - 4)) keeps
+    # |L(inf)| = 2 (the leading coefficients' ratio, not their product 0.02)
+    scaled = margins(UNIT, ct.tf([-0.2, -0.2, -0.6], [0.1]))
+    assert scaled.loop_stable and scaled.delay_margin == 0.0
     one = margins(UNIT, ct.tf([-1.0, -1.0, -5.0], [1.0]))
     assert one.loop_stable and len(one.gain_crossovers) == 1
     assert one.gain_crossovers[0][0] == pytest.approx(math.sqrt(9.0 / 17.0), rel=1e-12)
@@ -473,6 +477,13 @@ def test_a_discrete_lqrs_crossings_lie_where_its_loop_on_the_unit_circle_is_real
                          "Nyquist consistent (N + P = Z)")
     ws = [w for w in (m.ms_frequency, m.mt_frequency)]
     assert all(0 < w <= math.pi / dt * (1 + 1e-12) for w in ws)
+    # the disk margin on the unit circle: alpha = 1 / max |S - 1/2|, S = 1 / (1 + L(z)),
+    # on a dense grid up to the Nyquist frequency (a grid's maximum lies at or below the peak)
+    wg = np.linspace(1e-3, math.pi / dt, 20_001)
+    zs = np.exp(1j * wg * dt)
+    lv = (K @ np.linalg.solve(zs[:, None, None] * np.eye(4) - A, B))[:, 0, 0]
+    alpha = 1.0 / np.abs(1.0 / (1.0 + lv) - 0.5).max()
+    assert m.disk_margin == pytest.approx(alpha, rel=1e-4)
 
 
 def test_a_sampled_pid_on_theta_names_the_carts_modes_at_z_equal_1():
@@ -523,6 +534,25 @@ def test_an_lqr_about_the_hanging_rest_has_no_lower_gain_margin_and_an_undecided
     assert "N + P = Z             0 + 0 ? 0" in str(m)
     assert margins_rows([m])[1][0][1:3] == ("0", "-inf") and \
         margins_rows([m])[1][0][8] == "n/a"
+
+def test_the_verdict_names_a_wrong_count_and_the_discrete_boundary(monkeypatch):
+    """The paper's LQR (P = 1, Z = 0, N = -1 by the argument principle) with the count made
+    2: N + P = 3 != Z, which the verdict must call inconsistent. Sampled at 20 ms with one
+    closed-loop pole counted on the boundary, the verdict names the unit circle, and no
+    margin is given."""
+    plant = CartPole(PAPER)
+    monkeypatch.setattr(st, "_nyquist_count", lambda lp, rn, rd: 2.0)
+    m = margins(plant, LQR(plant))
+    assert (m.nyquist_encirclements, m.consistent) == (2, False)
+    assert m.verdict == ("stable (internally: all 4 closed-loop poles in the open left "
+                         "half-plane); Nyquist INCONSISTENT (N + P != Z)")
+    monkeypatch.undo()
+    monkeypatch.setattr(st, "_closed_loop_counts", lambda lp: (0, 1))
+    d = margins(plant, LQR(plant, dt=0.02))
+    assert not d.loop_stable and not d.stable and d.consistent is None
+    assert d.verdict == "marginally stable: 1 closed-loop pole(s) on the unit circle"
+    assert math.isnan(d.phase_margin) and d.ms == math.inf
+
 
 # --- the margins of a line-up at one sample time ----------------------------------------------
 class _NoLoop:
@@ -649,6 +679,22 @@ def test_the_crossings_of_loops_written_out():
                            np.polymul([1.0, 0.0, -4.0], [1.0, 40.0, 400.0]))
     assert [w for w, _ in pcs] == pytest.approx([0.0, math.sqrt(360.0)])
     assert [k for _, k in pcs] == pytest.approx([0.4, 3.64])
+    # L = +-0.5 ((s - 1) / (s + 1))^3, the phase 3 (pi - 2 atan w): real at w = 1/sqrt(3)
+    # (+-0.5, phase 2 pi) and sqrt(3) (-+0.5, phase pi); only the negative ones are
+    # crossings, k = 2, with L(0) = -+0.5 and L(inf) = +-0.5
+    a, b = 0.5 * np.poly([1.0, 1.0, 1.0]), np.poly([-1.0, -1.0, -1.0])
+    assert st._crossings(a, b)[0] == [(0.0, 2.0), (pytest.approx(math.sqrt(3.0)), 2.0)]
+    assert st._crossings(-a, b)[0] == [
+        (pytest.approx(1.0 / math.sqrt(3.0)), pytest.approx(2.0)), (math.inf, 2.0)]
+    # L = -1 / ((s^2 + 1)(s + 1)^3): the axis pole at w = 1 is skipped, the crossing at
+    # sqrt(3) beyond it is kept: (1 - 3)(1 + j sqrt(3))^3 = 16, L = -1/16, k = 16
+    pcs, _ = st._crossings(np.array([-1.0]), np.polymul([1.0, 0.0, 1.0], b))
+    assert pcs == [(0.0, 1.0), (pytest.approx(math.sqrt(3.0)), pytest.approx(16.0))]
+    # a zero at the origin (L(0) = 0) or on the axis (L(j) = 0) is no crossing:
+    # s / (s + 1)^2 is real only at w = 1 (L = 1/2), (s^2 + 1) / (s + 1)^3 at 1 (0) and
+    # sqrt(3) (L = -2 / -8 = 1/4)
+    assert st._crossings(np.array([1.0, 0.0]), np.array([1.0, 2.0, 1.0]))[0] == []
+    assert st._crossings(np.array([1.0, 0.0, 1.0]), b)[0] == []
 
 
 def test_the_frequency_grid_spans_two_decades_beyond_every_feature():
@@ -664,6 +710,11 @@ def test_the_frequency_grid_spans_two_decades_beyond_every_feature():
     # roots at the origin are no features; nothing left: 1e-2 .. 1e3
     g = frequency_grid(np.array([1.0]), np.array([1.0, 0.0, 0.0]), np.zeros(1), [], 0.0)
     assert g.size == 4000 and g[0] == pytest.approx(1e-2) and g[-1] == pytest.approx(1e3)
+    # a first-order numerator's zero (-1e4) or denominator's pole (-1e-3) is the only feature
+    g = frequency_grid(np.array([1.0, 1e4]), np.array([1.0, 0.0, 0.0]), np.zeros(0), [], 0.0)
+    assert g[0] == pytest.approx(1e2) and g[-1] == pytest.approx(1e6)
+    g = frequency_grid(np.array([1.0]), np.array([1.0, 1e-3]), np.zeros(0), [], 0.0)
+    assert g[0] == pytest.approx(1e-5) and g[-1] == pytest.approx(1e-1)
     # discrete, dt = 0.01: a pole at z = 0.5 is a feature at ln 2 / dt = 69.3 rad/s, the pole
     # e^{0.3j} one at 0.3 / dt = 30 rad/s (its angle, not its radius), z = 1 none; the grid
     # ends at pi / dt and starts at the lower of 30 / 100 and (pi / dt) / 1e4
@@ -762,9 +813,12 @@ def test_disk_margins_of_a_loop_with_no_frequency_are_infinite():
 
 def test_an_improper_loop_is_refused_naming_derivative_filter_and_factors_s_cancel():
     improper = SimpleNamespace(num=np.array([1.0, 0.0, 0.0]), den=np.array([1.0, 1.0]), dt=0.0)
-    with pytest.raises(ValueError, match=r"^derivative_filter: the loop L = -C P is improper "
-                                         r"\(more zeros than poles\)"):
+    with pytest.raises(ValueError) as err:
         st._proper_loop(improper)
+    assert str(err.value) == (
+        "derivative_filter: the loop L = -C P is improper (more zeros than poles), so |S|, "
+        "|T| and the delay margin are not defined; give the derivative a filter N "
+        "(derivative_filter) or roll the controller off")
     # (s^2 + s) / (s^3 + 2 s^2): one factor s cancels
     rn, rd, k = st._proper_loop(SimpleNamespace(num=np.array([1.0, 1.0, 0.0]),
                                                 den=np.array([1.0, 2.0, 0.0, 0.0]), dt=0.0))
@@ -842,6 +896,15 @@ def test_the_count_holds_whatever_the_loops_frequency_scale():
         num = np.array([4000.0 / a, 4000.0])
         den = np.polymul([1.0 / a ** 2, 0.0, -4.0], [1.0 / a ** 2, 40.0 / a, 400.0])
         assert st._nyquist_count(loop, num, den) == pytest.approx(-1.0, abs=1e-9), a
+    # L = (s + 1) / (s - 1e-7): the unstable pole is three decades inside the others (the
+    # zero -1, the closed-loop root 2 s + 1 - 1e-7 = 0); P = 1, Z = 0, so N = -1, which a
+    # contour indented around 0 wider than 1e-7 would miss (first-order polynomials all)
+    assert st._nyquist_count(loop, np.array([1.0, 1.0]), np.array([1.0, -1e-7])) == \
+        pytest.approx(-1.0, abs=1e-9)
+    # a constant loop L = 1/2 has no root at all and never encircles -1
+    assert st._nyquist_count(loop, np.array([0.5]), np.array([1.0])) == pytest.approx(0.0)
+    # L = 0 on a double integrator: the closed loop s^2 has its roots on the contour
+    assert math.isnan(st._nyquist_count(loop, np.array([0.0]), np.array([1.0, 0.0, 0.0])))
 
 
 def test_the_count_of_discrete_loops_is_z_minus_p_on_the_unit_circle():
@@ -938,7 +1001,53 @@ def test_the_delay_margin_can_sit_at_a_crossover_with_a_negative_phase_margin():
 #   is tested, which neither default is.
 # - sensitivity_peak 25, 27: np.asarray(cl_poles) without dtype=complex: frequency_grid
 #   converts each pole with complex() itself.
+# - margins 71, 73, 361, 363, 366, 368: the closed-loop poles or the uncontrolled modes
+#   without dtype=complex: _count_unstable, frequency_grid and _frozen make them complex,
+#   and they are concatenated with complex arrays.
+# - margins 128, 131: "k <= 1" / "k >= 1" at a phase crossing: k = 1 puts -1 on the
+#   Nyquist curve, a closed-loop pole on the boundary, and the loop is then not stable, so
+#   the branch that reads k is not reached.
+# - margins 173: np.errstate(divide=None) around math.log10 calls guarded by k > 0 (no
+#   numpy division inside); margins 190: math.log10(nan) is nan, the value of the else.
+# - margins 253, 254, 256-259: nyquist_response's warning flags changed, inside a block
+#   that ignores every warning.
+# - frequency_grid 5, 7, 10, 12: np.roots of a constant polynomial is empty, as the [] of
+#   the else.
+# - disk_margins 4, 6, 10, 12, 16, 18: the coefficients and frequencies read without
+#   dtype=float: real loops (float or integer arrays) give the same values.
+# - disk_margins 44-47: the np.errstate arguments: warnings only, the values are the same.
+# - _nyquist_count 10: the boundary factor s written 2 s: the phase of cl / den shifts by a
+#   constant, which the change along the path does not see (num's roots only widen it).
+# - _nyquist_count 32, 35, 37, 38: roots of constants (none), the empty fallback's dtype, a
+#   root 0 in the fallback (dropped as rest = roots != 0).
+# - _nyquist_count 65, 72: the radii taken when no root is off 0, where cl and den are
+#   constants (or s^k, undecided first): the phase is constant on any radius.
 # Left (not killed, not equivalent):
-# - margins 61, 62: den_rest's roots skipped when it has a single root, or its empty
-#   array built from None: every loop of the library's plants keeps the rod's two poles
+# - margins 61, 62, 64, 65, 66: den_rest's roots skipped when it has a single root, or its
+#   empty array built otherwise: every loop of the library's plants keeps the rod's two poles
 #   there, so no test can build one.
+# - margins 101: the Nyquist frequency of a w = inf crossing as 2/dt atan(inf) instead of
+#   pi/dt: equal to the bit at the sample times tried (0.001 to 0.1 s), at most an ulp off.
+# - margins 170: min() of no delay candidates for a stable loop that never reaches unit
+#   gain (a discrete loop, or an open-loop-stable plant): no test builds one.
+# - margins 277, 278: a count accepted at exactly 1e-3 from an integer, or within 1.001:
+#   the refined contour gives integers to far better than 1e-3 on every loop tested.
+# - _crossings 42, 44, 46, 51, 52, 53: the tolerance of the open-loop-pole-on-the-axis test
+#   (< for <=, / dscale, the powers of w): the axis poles tested evaluate to 0 or far below
+#   any of these thresholds; _crossings 88: L(inf) = 0 needs a numerator with a zero leading
+#   coefficient, which margins never passes (its polynomials are trimmed).
+# - frequency_grid 15, 23: roots of magnitude exactly 1e-9, |log z| exactly 1e-12.
+# - disk_margins 85, 95, 96, 102, 103, 107, 108, 113, 114, 116, 123, 125: python-control's
+#   rules at the disk's edges (|v| >= 1 only where 1 + L = 0 on the grid, g_max = inf at
+#   alpha = 2 exactly, an all-infinite gain margin) and the clip bounds of v, which differs
+#   from [-1, 1] by rounding only; 85: 2 / g_min for 1 / g_min = g_max up to rounding. No
+#   grid of the tests lands on these edges.
+# - _nyquist_count 11, 12, 41, 44-48, 50-53, 64, 71, 76: the boundary factor s + 1 (zero
+#   net phase on the path), num's zeros left out, the discrete roots' images in w off by a
+#   factor, the radii 1001 for 1000: they move the contour's radii or the NaN test only,
+#   and every loop tested has its roots far inside. 85-89: the discrete delta map z -> d
+#   changed; it shows only for a closed-loop pole beyond z = -1 (its delta image in the left
+#   half-plane), which no test has. 103, 105, 119, 126, 131, 139-141, 144, 150, 156, 157,
+#   165-167: the path's density, its refinement and acceptance and the large arc's shape:
+#   the winding number is the same on every loop tested, whose phase the first path
+#   resolves.
