@@ -402,15 +402,6 @@ def test_an_unstable_and_a_marginal_loop_report_no_margins_and_say_why():
 
 
 # --- state feedback, continuous and sampled ---------------------------------------------------
-def zoh(A, B, dt):
-    from scipy.linalg import expm
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[:n, n:] = A, B
-    e = expm(big * dt)
-    return e[:n, :n], e[:n, n:]
-
-
 def test_a_continuous_lqr_keeps_the_return_difference_inequality():
     """Kalman's identity for an LQR: ``|1 + L(jw)| >= 1`` at every w, so ``Ms = 1`` (the
     limit at w = inf, L strictly proper), the lower gain margin at most 1/2, no upper one, a
@@ -440,7 +431,7 @@ def test_a_discrete_lqrs_crossings_lie_where_its_loop_on_the_unit_circle_is_real
     the reference model: at each phase crossover L is real and ``k = -1 / L``; at the gain
     crossover ``|L| = 1`` and the phase margin is the angle of ``-L``; the upper crossing sits
     at the Nyquist frequency pi / dt, where z = -1."""
-    from .reference import linear_model
+    from .reference import linear_model, zoh
 
     dt = 0.02
     plant = CartPole(PAPER)
