@@ -776,6 +776,64 @@ def test_the_default_sample_time_is_ten_milliseconds():
     np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
 
 
+def test_the_fixed_point_stops_once_its_factors_settle(monkeypatch):
+    """The iteration stops when no factor changes by QUANTISATION_TOLERANCE: on the PAPER
+    encoders that is tens of Riccati solutions, far below the 200 allowed (a loop that never
+    stops would run them all and return the same RN only more finely converged)."""
+    import scipy.linalg
+
+    calls = []
+    real = scipy.linalg.solve_discrete_are
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", counted)
+    default_noise(PLANT, ENCODERS, DT)
+    assert 2 <= len(calls) <= 50
+    calls.clear()
+    default_noise(PLANT, ENCODERS, DT)          # the same inputs: the stored value
+    assert calls == []
+
+
+def test_a_process_noise_eigenvalue_of_exactly_minus_1e_12_of_the_largest_is_rounding():
+    # the semi-definite threshold is strict: -1e-12 times max(1, largest |eigenvalue|) passes
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1.0, 1.0, 1.0, -1e-12]), RN=[1e-6, 1e-6])
+    assert kf.QN[3, 3] == -1e-12
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([4.0, 1.0, 1.0, -4e-12]), RN=[1e-6, 1e-6])
+    assert kf.QN[3, 3] == -4e-12
+
+
+def test_the_ekfs_default_noise_is_that_of_its_own_sensor():
+    """The EKF takes the default (QN, RN) through the same checks, without a sampled model:
+    on a sensor of three outputs, not the encoders' two, RN is 3 x 3, the noise variances
+    (no quanta, so no quantisation factor), and QN the default force's variance."""
+    from controllers import ExtendedKalmanFilter
+
+    sensor = Sensor(outputs=("x", "x_dot", "theta"), noise_std=(1e-3, 1e-2, 2e-3))
+    ekf = ExtendedKalmanFilter(PLANT, sensor, DT)
+    np.testing.assert_allclose(ekf.RN, np.diag([1e-6, 1e-4, 4e-6]), rtol=1e-12)
+    weight = (PAPER.M + PAPER.m) * PAPER.g
+    force = max(PAPER.mu * weight, 0.01 * weight)
+    np.testing.assert_allclose(ekf.QN, [[force ** 2]], rtol=1e-12)
+
+
+def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
+    """The double cart-pole balanced at x = 0.3 m is an equilibrium of 6 entries: the filter
+    takes it (its first update corrects the deviation) and refuses the cart-pole's 4."""
+    s_eq = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+    kf = KalmanFilter(DOUBLE, dt=DT, s_eq=s_eq)
+    np.testing.assert_array_equal(kf.s_eq, s_eq)
+    idx = [DOUBLE.state_index(name) for name in ("x", "theta1", "theta2")]
+    z = np.full(6, math.nan)
+    z[idx] = [0.31, 0.002, -0.001]
+    got = kf.update(0.0, z)
+    np.testing.assert_allclose(got, s_eq + kf.M @ np.array([0.01, 0.002, -0.001]),
+                               rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match=re.escape("s_eq must have shape (6,), got shape (4,)")):
+        KalmanFilter(DOUBLE, dt=DT, s_eq=[0.3, 0.0, 0.0, 0.0])
+
 # Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
 # - _measured_floats: `not abs(z[i]) < MAGNITUDE_LIMIT` for `<=` (mutmut_12): at exactly the
 #   limit it only calls `_measured` for its message, which accepts the limit and returns; the
@@ -808,24 +866,3 @@ def test_the_default_sample_time_is_ten_milliseconds():
 #   system's matrices are float arrays already; `q - 1` for the rate rows (mutmut_23): the
 #   state interleaves coordinates and rates, so the first coordinate's `-1` is the last rate
 #   row and the set of rows visited is the same.
-
-
-def test_the_fixed_point_stops_once_its_factors_settle(monkeypatch):
-    """The iteration stops when no factor changes by QUANTISATION_TOLERANCE: on the PAPER
-    encoders that is tens of Riccati solutions, far below the 200 allowed (a loop that never
-    stops would run them all and return the same RN only more finely converged)."""
-    import scipy.linalg
-
-    calls = []
-    real = scipy.linalg.solve_discrete_are
-
-    def counted(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", counted)
-    default_noise(PLANT, ENCODERS, DT)
-    assert 2 <= len(calls) <= 50
-    calls.clear()
-    default_noise(PLANT, ENCODERS, DT)          # the same inputs: the stored value
-    assert calls == []
