@@ -821,10 +821,13 @@ def test_the_ekfs_default_noise_is_that_of_its_own_sensor():
 
 def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
     """The double cart-pole balanced at x = 0.3 m is an equilibrium of 6 entries: the filter
-    takes it (its first update corrects the deviation) and refuses the cart-pole's 4."""
+    takes it and an initial estimate of 6 (its first update corrects the deviation) and
+    refuses the cart-pole's 4."""
     s_eq = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
     kf = KalmanFilter(DOUBLE, dt=DT, s_eq=s_eq)
     np.testing.assert_array_equal(kf.s_eq, s_eq)
+    x0 = np.array([0.25, 0.0, 0.01, 0.0, 0.0, 0.0])     # an initial estimate of 6 entries
+    np.testing.assert_array_equal(KalmanFilter(DOUBLE, dt=DT, s_eq=s_eq, x0=x0).x0, x0)
     idx = [DOUBLE.state_index(name) for name in ("x", "theta1", "theta2")]
     z = np.full(6, math.nan)
     z[idx] = [0.31, 0.002, -0.001]
