@@ -834,6 +834,10 @@ def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
     got = kf.update(0.0, z)
     np.testing.assert_allclose(got, s_eq + kf.M @ np.array([0.01, 0.002, -0.001]),
                                rtol=1e-12, atol=1e-15)
+    # last_info holds the whole estimate, xhat[0] to xhat[5], and the three innovations
+    assert set(kf.last_info) == {f"xhat[{i}]" for i in range(6)} | {
+        f"innovation[{i}]" for i in idx}
+    assert [kf.last_info[f"xhat[{i}]"] for i in range(6)] == got.tolist()
     with pytest.raises(ValueError, match=re.escape("s_eq must have shape (6,), got shape (4,)")):
         KalmanFilter(DOUBLE, dt=DT, s_eq=[0.3, 0.0, 0.0, 0.0])
 
