@@ -855,16 +855,30 @@ def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
 # - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
 #   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
 #   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
+# - KalmanFilter.__init__: `dtype` dropped or None in `np.array(plant.target)` (mutmut_19,
+#   21), `np.array(sysd.A)`, `np.array(sysd.B)` (mutmut_44, 46, 48, 50) and
+#   `np.asarray(L)`, `np.asarray(P)` (mutmut_107, 109, 111, 113): every plant's target, the
+#   sampled model and dlqe's results are float arrays already; `np.intp` dropped from the
+#   wrapped rows and the measured indices (mutmut_172, 174, 181, 183): integer tuples give
+#   integer arrays, and an empty tuple of angle rows (a float array) is never iterated;
+#   `max|E| <= 1.0` for `< 1.0` (mutmut_120): only a pole of modulus exactly 1.0 tells them
+#   apart, and dlqe's rounding does not land on it (1 + 3e-9 with no process noise).
+# - default_noise: `dtype` dropped or None in `np.array(sysd.B)`, `np.array(sysd.A)`
+#   (mutmut_28, 30, 40, 42): float arrays already.
+# - _noise: `definite=None` for `False` (mutmut_26, 45): as falsy; `reshape(1)` (mutmut_35,
+#   36): a 1-vector, which `_check_cov` takes as the diagonal of the same (1, 1); the input
+#   `Bd` passed for a state covariance too (mutmut_68): `_quantised_cov` then uses `q` as
+#   given and `g` only in its cache key.
 # - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps
 #   (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<` on
-#   the tolerance (mutmut_82): only a change of exactly 1e-4 tells them apart, and the
-#   iteration's float changes do not land on it;
-#   the cache's bound `>= 256` or `> 257` (mutmut_90, 91) and a stored `None`
-#   (mutmut_92, read as a miss): the values are recomputed the same;
-#   the cache's look-up missing (mutmut_3, 4: `hit = None`, `.get(None)`) recomputes the same
-#   value; `np.errstate` with either argument changed or dropped (mutmut_44-47): `cond`, the
-#   predicted variance of a measured output, is positive and finite whenever the Riccati
-#   solution exists, so no division warns; `np.eye(a.shape[1])` (mutmut_13): `a` is square;
+#   the tolerance (mutmut_100): only a change of exactly 1e-4 tells them apart, and the
+#   iteration's float changes do not land on it; the cache's bound `>= 256` or `> 257`
+#   (mutmut_108, 109): the values are recomputed the same; `np.errstate` of the division
+#   with either argument changed or dropped (mutmut_44-47): `cond`, the predicted variance
+#   of a measured output, is positive and finite whenever the Riccati solution exists, so
+#   no division warns; `invalid` changed or dropped in the over-relaxed step's errstate
+#   (mutmut_64, 66): `k >= 1` and `ratio >= 0` are finite, so `k * ratio ** 1.5` can
+#   overflow but not be NaN; `np.eye(a.shape[1])` (mutmut_13): `a` is square;
 #   `g @ q @ g.T` also for a state covariance (mutmut_17): there `g` is the identity;
 #   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
 #   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
