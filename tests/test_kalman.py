@@ -15,7 +15,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import solve_discrete_are
 
 from controllers import KalmanFilter
 from controllers.estimators import kalman as kalman_module
@@ -27,7 +27,7 @@ from plant import CTMS, ENCODERS, PAPER, CartPole, Sensor
 from plant.mechanisms import acrobot, cart_pole, double_cart_pole, furuta
 from plant.mechanisms.lagrangian import Actuation, Mechanism
 
-from .reference import linear_model
+from .reference import linear_model, zoh
 
 PLANT = CartPole(PAPER)
 DT = 0.01
@@ -52,15 +52,6 @@ def _fresh_fixed_points():
     filled by an earlier test in the same process, would answer for the code under test."""
     kalman_module._QUANTISED_CACHE.clear()
     yield
-
-
-def zoh(a, b, dt):
-    """The zero-order hold of (a, b) from the matrix exponential of [[a, b], [0, 0]]."""
-    n = a.shape[0]
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n], block[:n, n:] = a, b
-    e = expm(block * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 def steady_filter(ad, g, c, q, r):
@@ -776,40 +767,6 @@ def test_the_default_sample_time_is_ten_milliseconds():
     np.testing.assert_allclose(kf.M, M, rtol=1e-6, atol=1e-9)
 
 
-# Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
-# - _measured_floats: `not abs(z[i]) < MAGNITUDE_LIMIT` for `<=` (mutmut_12): at exactly the
-#   limit it only calls `_measured` for its message, which accepts the limit and returns; the
-#   call's own name argument left to its default "y" (mutmut_18); `np.array(index)` without
-#   `dtype=np.intp` (mutmut_20, 22): the same integer indices.
-# - _saturate: `type(None) is float` (mutmut_3) drops the fast path for a finite float only:
-#   `check_real` returns the same float.
-# - FullStateEstimator.update: the unused `u_prev` defaulting to 1.0 (mutmut_1).
-# - _InfoMixin._init_info: `n=5` as the default (mutmut_1): every caller passes `n`.
-# - _InfoMixin._record: the innovations iterated as the array itself, not its `tolist()`
-#   (mutmut_11): the same values, as numpy floats (a subclass of float).
-# - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
-#   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
-#   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
-# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps
-#   (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<` on
-#   the tolerance (mutmut_82): only a change of exactly 1e-4 tells them apart, and the
-#   iteration's float changes do not land on it;
-#   the cache's bound `>= 256` or `> 257` (mutmut_90, 91) and a stored `None`
-#   (mutmut_92, read as a miss): the values are recomputed the same;
-#   the cache's look-up missing (mutmut_3, 4: `hit = None`, `.get(None)`) recomputes the same
-#   value; `np.errstate` with either argument changed or dropped (mutmut_44-47): `cond`, the
-#   predicted variance of a measured output, is positive and finite whenever the Riccati
-#   solution exists, so no division warns; `np.eye(a.shape[1])` (mutmut_13): `a` is square;
-#   `g @ q @ g.T` also for a state covariance (mutmut_17): there `g` is the identity;
-#   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
-#   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
-#   (mutmut_62): its factor grows but multiplies a zero quantum, the same RN.
-# - input_scale: `dtype` dropped from either `np.asarray` (mutmut_5, 7, 9, 11): the linear
-#   system's matrices are float arrays already; `q - 1` for the rate rows (mutmut_23): the
-#   state interleaves coordinates and rates, so the first coordinate's `-1` is the last rate
-#   row and the set of rows visited is the same.
-
-
 def test_the_fixed_point_stops_once_its_factors_settle(monkeypatch):
     """The iteration stops when no factor changes by QUANTISATION_TOLERANCE: on the PAPER
     encoders that is tens of Riccati solutions, far below the 200 allowed (a loop that never
@@ -829,3 +786,95 @@ def test_the_fixed_point_stops_once_its_factors_settle(monkeypatch):
     calls.clear()
     default_noise(PLANT, ENCODERS, DT)          # the same inputs: the stored value
     assert calls == []
+
+
+def test_a_process_noise_eigenvalue_of_exactly_minus_1e_12_of_the_largest_is_rounding():
+    # the semi-definite threshold is strict: -1e-12 times max(1, largest |eigenvalue|) passes
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([1.0, 1.0, 1.0, -1e-12]), RN=[1e-6, 1e-6])
+    assert kf.QN[3, 3] == -1e-12
+    kf = KalmanFilter(PLANT, ENCODERS, DT, QN=np.diag([4.0, 1.0, 1.0, -4e-12]), RN=[1e-6, 1e-6])
+    assert kf.QN[3, 3] == -4e-12
+
+
+def test_the_ekfs_default_noise_is_that_of_its_own_sensor():
+    """The EKF takes the default (QN, RN) through the same checks, without a sampled model:
+    on a sensor of three outputs, not the encoders' two, RN is 3 x 3, the noise variances
+    (no quanta, so no quantisation factor), and QN the default force's variance."""
+    from controllers import ExtendedKalmanFilter
+
+    sensor = Sensor(outputs=("x", "x_dot", "theta"), noise_std=(1e-3, 1e-2, 2e-3))
+    ekf = ExtendedKalmanFilter(PLANT, sensor, DT)
+    np.testing.assert_allclose(ekf.RN, np.diag([1e-6, 1e-4, 4e-6]), rtol=1e-12)
+    weight = (PAPER.M + PAPER.m) * PAPER.g
+    force = max(PAPER.mu * weight, 0.01 * weight)
+    np.testing.assert_allclose(ekf.QN, [[force ** 2]], rtol=1e-12)
+
+
+def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
+    """The double cart-pole balanced at x = 0.3 m is an equilibrium of 6 entries: the filter
+    takes it and an initial estimate of 6 (its first update corrects the deviation) and
+    refuses the cart-pole's 4."""
+    s_eq = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+    kf = KalmanFilter(DOUBLE, dt=DT, s_eq=s_eq)
+    np.testing.assert_array_equal(kf.s_eq, s_eq)
+    x0 = np.array([0.25, 0.0, 0.01, 0.0, 0.0, 0.0])     # an initial estimate of 6 entries
+    np.testing.assert_array_equal(KalmanFilter(DOUBLE, dt=DT, s_eq=s_eq, x0=x0).x0, x0)
+    idx = [DOUBLE.state_index(name) for name in ("x", "theta1", "theta2")]
+    z = np.full(6, math.nan)
+    z[idx] = [0.31, 0.002, -0.001]
+    got = kf.update(0.0, z)
+    np.testing.assert_allclose(got, s_eq + kf.M @ np.array([0.01, 0.002, -0.001]),
+                               rtol=1e-12, atol=1e-15)
+    # last_info holds the whole estimate, xhat[0] to xhat[5], and the three innovations
+    assert set(kf.last_info) == {f"xhat[{i}]" for i in range(6)} | {
+        f"innovation[{i}]" for i in idx}
+    assert [kf.last_info[f"xhat[{i}]"] for i in range(6)] == got.tolist()
+    with pytest.raises(ValueError, match=re.escape("s_eq must have shape (6,), got shape (4,)")):
+        KalmanFilter(DOUBLE, dt=DT, s_eq=[0.3, 0.0, 0.0, 0.0])
+
+# Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
+# - _measured_floats: `not abs(z[i]) < MAGNITUDE_LIMIT` for `<=` (mutmut_12): at exactly the
+#   limit it only calls `_measured` for its message, which accepts the limit and returns; the
+#   call's own name argument left to its default "y" (mutmut_18); `np.array(index)` without
+#   `dtype=np.intp` (mutmut_20, 22): the same integer indices.
+# - _saturate: `type(None) is float` (mutmut_3) drops the fast path for a finite float only:
+#   `check_real` returns the same float.
+# - FullStateEstimator.update: the unused `u_prev` defaulting to 1.0 (mutmut_1).
+# - _InfoMixin._init_info: `n=5` as the default (mutmut_1): every caller passes `n`.
+# - _InfoMixin._record: the innovations iterated as the array itself, not its `tolist()`
+#   (mutmut_11): the same values, as numpy floats (a subclass of float).
+# - KalmanFilter._update_arrays and update: `self._started = 2.0` (mutmut_30, 53): only
+#   `> 0.0` is read; `self._x = r[:5]` (update mutmut_55) and `ref = self._o[36:41]`
+#   (mutmut_58): the fifth entry (the first innovation, the mask's first entry) is never read.
+# - KalmanFilter.__init__: `dtype` dropped or None in `np.array(plant.target)` (mutmut_19,
+#   21), `np.array(sysd.A)`, `np.array(sysd.B)` (mutmut_44, 46, 48, 50) and
+#   `np.asarray(L)`, `np.asarray(P)` (mutmut_107, 109, 111, 113): every plant's target, the
+#   sampled model and dlqe's results are float arrays already; `np.intp` dropped from the
+#   wrapped rows and the measured indices (mutmut_172, 174, 181, 183): integer tuples give
+#   integer arrays, and an empty tuple of angle rows (a float array) is never iterated;
+#   `max|E| <= 1.0` for `< 1.0` (mutmut_120): only a pole of modulus exactly 1.0 tells them
+#   apart, and dlqe's rounding does not land on it (1 + 3e-9 with no process noise).
+# - default_noise: `dtype` dropped or None in `np.array(sysd.B)`, `np.array(sysd.A)`
+#   (mutmut_28, 30, 40, 42): float arrays already.
+# - _noise: `definite=None` for `False` (mutmut_26, 45): as falsy; `reshape(1)` (mutmut_35,
+#   36): a 1-vector, which `_check_cov` takes as the diagonal of the same (1, 1); the input
+#   `Bd` passed for a state covariance too (mutmut_68): `_quantised_cov` then uses `q` as
+#   given and `g` only in its cache key.
+# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps
+#   (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<` on
+#   the tolerance (mutmut_100): only a change of exactly 1e-4 tells them apart, and the
+#   iteration's float changes do not land on it; the cache's bound `>= 256` or `> 257`
+#   (mutmut_108, 109): the values are recomputed the same; `np.errstate` of the division
+#   with either argument changed or dropped (mutmut_44-47): `cond`, the predicted variance
+#   of a measured output, is positive and finite whenever the Riccati solution exists, so
+#   no division warns; `invalid` changed or dropped in the over-relaxed step's errstate
+#   (mutmut_64, 66): `k >= 1` and `ratio >= 0` are finite, so `k * ratio ** 1.5` can
+#   overflow but not be NaN; `np.eye(a.shape[1])` (mutmut_13): `a` is square;
+#   `g @ q @ g.T` also for a state covariance (mutmut_17): there `g` is the identity;
+#   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
+#   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
+#   (mutmut_62): its factor grows but multiplies a zero quantum, the same RN.
+# - input_scale: `dtype` dropped from either `np.asarray` (mutmut_5, 7, 9, 11): the linear
+#   system's matrices are float arrays already; `q - 1` for the rate rows (mutmut_23): the
+#   state interleaves coordinates and rates, so the first coordinate's `-1` is the last rate
+#   row and the set of rows visited is the same.
