@@ -127,17 +127,10 @@ def _measured_from_args(args):
                          "run is simulated on")
     if args.log_controller is None:
         raise UsageError("--log needs --log-controller NAME: the controller the rig ran")
-    if not args.log.is_file():
-        raise UsageError(f"--log: no such file {args.log}")
-    from plant import PlantParams
-    from plant.sensors import PRESET_SENSORS
-    from reports.pages.measured import measured_run
+    from reports.cli.rig import measured_from_args
 
-    try:
-        return measured_run(args.log, PlantParams.from_toml(args.params), args.log_controller,
-                            sensor=PRESET_SENSORS[args.log_sensor])
-    except (ValueError, TypeError) as exc:
-        raise UsageError(f"--log: {str(exc).splitlines()[0]}") from None
+    return measured_from_args(args.log, args.params, args.log_controller, args.log_sensor,
+                              log_option="--log")[1]
 
 
 def _mechanism_main(args) -> int:

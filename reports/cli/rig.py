@@ -193,24 +193,44 @@ def _run(args) -> int:
     return 0 if run.completed else 1
 
 
-def _check(args) -> int:
+def measured_from_args(log, params_file, controller, sensor, *, log_option: str = "LOG"):
+    """``(params, run)``: the plant file ``params_file`` read and the rig run of the log file
+    ``log`` beside simulate of that plant with the line-up's ``controller``
+    (:func:`reports.pages.measured.measured_run`), for ``rig check`` and ``report --log``;
+    a bad input is a one-line :class:`UsageError` (``log_option``: what the command calls
+    the log).
+
+    Parameters
+    ----------
+    log, params_file : Path
+    controller : str
+    sensor : str
+        A name of :data:`plant.sensors.PRESET_SENSORS`.
+    log_option : str
+    """
     from plant import PlantParams
+    from reports.pages.measured import measured_run
+
+    if not log.is_file():
+        raise UsageError(f"{log_option}: no such file {log}")
+    try:
+        params = PlantParams.from_toml(params_file)
+    except (OSError, ValueError, TypeError) as exc:
+        raise UsageError(f"--params: {exc}") from None
+    try:
+        return params, measured_run(log, params, controller, sensor=_sensor(sensor))
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"{log_option}: {str(exc).splitlines()[0]}") from None
+
+
+def _check(args) -> int:
     from reports.document.writer import write_pdf
-    from reports.pages.measured import measured_run, measured_run_page
+    from reports.pages.measured import measured_run_page
 
     if args.out.suffix.lower() != ".pdf":
         raise UsageError(f"--out must end in .pdf; got {args.out}")
     check_output_path("--out", args.out)
-    if not args.log.is_file():
-        raise UsageError(f"LOG: no such file {args.log}")
-    try:
-        params = PlantParams.from_toml(args.params)
-    except (OSError, ValueError, TypeError) as exc:
-        raise UsageError(f"--params: {exc}") from None
-    try:
-        run = measured_run(args.log, params, args.controller, sensor=_sensor(args.sensor))
-    except (ValueError, TypeError) as exc:
-        raise UsageError(str(exc).splitlines()[0]) from None
+    params, run = measured_from_args(args.log, args.params, args.controller, args.sensor)
     d = run.difference_rms
     print(f"{args.controller} on the rig against simulate of {params.name}: RMS difference "
           f"x {1e3 * d['x']:.3g} mm, theta {d['theta']:.3g} rad, u {d['u']:.3g} N")
