@@ -84,3 +84,16 @@ def zoh(A, B, dt):
     big[:n, :n], big[:n, n:] = A, B
     e = expm(big * dt)
     return e[:n, :n], e[:n, n:]
+
+
+class ZeroForce:
+    """A controller that commands nothing, at every plant step (no ``dt``, no compiled law):
+    the uncontrolled plant, run through the generic harness."""
+
+    dt = None
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, s):
+        return 0.0

@@ -22,6 +22,8 @@ from controllers import LQR, PID
 from controllers.pid import PAPER_GAIN_SETS
 from plant import PAPER, CartPole
 
+from .reference import ZeroForce
+
 SHORT = Scenario(name="short", s0=(0.0, 0.0, 0.3, 0.0), t_final=4.0, track=3.0)
 HANGING = Scenario(name="hanging", s0=(0.0, 0.0, math.pi, 0.0), t_final=3.0)
 TWO = {"PID": pid_factory(PAPER_GAIN_SETS["PID"]), "LQR": Factory(LQR, estimator="KF")}
@@ -1325,31 +1327,19 @@ def test_a_rows_verdict_names_the_paper_plants_dead_zone_in_a_limit_cycle():
         assert "dead zone" not in r.reason
 
 
-class _Zero:
-    """A controller that pushes nothing, every plant step."""
-
-    dt = None
-
-    def reset(self):
-        pass
-
-    def __call__(self, t, s):
-        return 0.0
-
-
 def _zero_design(plant):
-    return _Zero()
+    return ZeroForce()
 
 
 class _Costed:
-    """A factory of :class:`_Zero` that says what its runs cost and records its calls."""
+    """A factory of :class:`ZeroForce` that says what its runs cost and records its calls."""
 
     def __init__(self, cost, calls):
         self.run_cost, self.calls = cost, calls
 
     def __call__(self, plant):
         self.calls.append(self.run_cost)
-        return _Zero()
+        return ZeroForce()
 
 
 class _Recorder:
@@ -1380,10 +1370,10 @@ def test_compare_refuses_bad_arguments_by_their_words():
     assert str(err.value) == "controllers must be a non-empty mapping of name -> factory"
     for bad in ([], [A, "b"]):
         with pytest.raises(ValueError) as err:
-            compare({"Z": lambda plant: _Zero()}, bad)
+            compare({"Z": lambda plant: ZeroForce()}, bad)
         assert str(err.value) == "scenarios must be a non-empty sequence of Scenario objects"
     with pytest.raises(ValueError) as err:
-        compare({"Z": lambda plant: _Zero()}, [C, A, replace(B, name="a")])
+        compare({"Z": lambda plant: ZeroForce()}, [C, A, replace(B, name="a")])
     assert str(err.value) == "scenarios: the name 'a' is used twice"
 
 
@@ -1445,7 +1435,7 @@ def test_compare_shows_its_own_bar_only_when_asked():
     import io as _io
 
     sc = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
-    fac = {"a": lambda plant: _Zero(), "b": lambda plant: _Zero()}
+    fac = {"a": lambda plant: ZeroForce(), "b": lambda plant: ZeroForce()}
     for progress in (True, False):
         err = _io.StringIO()
         with contextlib.redirect_stderr(err):
@@ -1477,7 +1467,7 @@ class _LostWorker(ThreadPoolExecutor):
 def test_a_run_whose_worker_is_lost_is_a_failed_row_saying_so():
     sc = Scenario(name="q", s0=(0.0, 0.0, 0.01, 0.0), t_final=0.05)
     with _LostWorker(max_workers=1) as ex:
-        cmp = compare({"a": lambda plant: _Zero(), "b": lambda plant: _Zero()}, [sc],
+        cmp = compare({"a": lambda plant: ZeroForce(), "b": lambda plant: ZeroForce()}, [sc],
                       progress=False, executor=ex)
     assert [(r.scenario, r.controller, r.success, r.reason) for r in cmp.rows] == [
         ("q", c, False, "run failed: the worker was lost (BrokenProcessPool)") for c in "ab"]
@@ -1538,7 +1528,7 @@ def test_what_a_controller_is_fed_in_words():
     assert _measures(states, noisy, states, full) == "full state (noisy)"
 
 
-class _Timed(_Zero):
+class _Timed(ZeroForce):
     """A zero-force law at a sample time, reading what it is told, reporting a solve time
     (or failing on its first call)."""
 

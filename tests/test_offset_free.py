@@ -18,6 +18,8 @@ from plant import ENCODERS, PAPER, CartPole, Loop
 from analysis import SUITE_DIR
 from tests.flat_options import mpc
 
+from .reference import ZeroForce
+
 PLANT = CartPole(PAPER)
 PUSH = 60.0            # N, above the paper's dead zone c = 0.3 * 10 * 9.8 = 29.4 N
 
@@ -48,23 +50,13 @@ def test_ekf_estimates_a_constant_push_in_open_loop():
     plant = CartPole(PAPER).with_params(mu=0.0)
     ekf = ExtendedKalmanFilter(plant, ENCODERS, 0.02, x0=[0.0, 0.0, math.pi, 0.0],
                                settings=EKFSettings(disturbance=True, QD=1.0))
-    tr = simulate(plant, _Zero(), [0.0, 0.0, math.pi, 0.0], 3.0, integrator="rk4",
+    tr = simulate(plant, ZeroForce(), [0.0, 0.0, math.pi, 0.0], 3.0, integrator="rk4",
                   loop=Loop(disturbance=lambda t: 5.0))
     for k in range(0, 3001, 20):
         x = ekf.update(k * 1e-3, [tr.s[k, 0], np.nan, tr.s[k, 2], np.nan], 0.0)
     assert x.shape == (5,) and ekf.P.shape == (5, 5)
     assert x[4] == pytest.approx(5.0, rel=0.02)
     assert ekf.last_info["xhat[4]"] == x[4]
-
-
-class _Zero:
-    dt = None
-
-    def reset(self):
-        pass
-
-    def __call__(self, t, s):
-        return 0.0
 
 
 @pytest.mark.slow

@@ -30,6 +30,8 @@ from controllers import PID
 from plant import PAPER, CartPole
 from plant.disturbances import Disturbance
 
+from .reference import ZeroForce
+
 PAPER_PLANT = CartPole(PAPER)
 
 
@@ -177,16 +179,7 @@ def test_the_lqr_fc_cart_step_and_push_on_a_frictionless_plant():
 
 
 def test_no_control_does_not_recover_from_a_push():
-    class Zero:
-        dt = None
-
-        def reset(self):
-            pass
-
-        def __call__(self, t, s):
-            return 0.0
-
-    p = push_response(lambda plant: Zero(), CartPole(replace(PAPER, friction="none")),
+    p = push_response(lambda plant: ZeroForce(), CartPole(replace(PAPER, friction="none")),
                       push=Disturbance("impulse", 1.0, 5.0, 0.1), t_final=3.0,
                       theta_limit=1.5)
     assert p.recovery_time == math.inf

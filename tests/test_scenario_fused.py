@@ -17,6 +17,8 @@ from analysis.scenarios.scenario import load_scenarios
 from plant import PAPER, CartPole
 from analysis import SUITE_DIR
 
+from .reference import ZeroForce
+
 SUITE = {s.name: dataclasses.replace(s, t_final=min(s.t_final, 3.0))
          for s in load_scenarios(SUITE_DIR)}
 FACTORIES = {"PID": pid_factory((-308.08, -63.55, -94.96)), "LQR": Factory(LQR, estimator="KF"),
@@ -65,15 +67,6 @@ def test_compare_runs_a_compiled_law_fused_and_keeps_the_mpc_diagnostics():
 
 
 def test_no_compiled_law_means_no_fused_route():
-    class Plain:
-        dt = None
-
-        def reset(self):
-            pass
-
-        def __call__(self, t, s):
-            return 0.0
-
-    assert simulate_compiled(CartPole(PAPER), Plain(), [0, 0, 0.1, 0], 0.1) is None
-    traj = SUITE["paper"].simulate(Plain(), record_info=False)
+    assert simulate_compiled(CartPole(PAPER), ZeroForce(), [0, 0, 0.1, 0], 0.1) is None
+    traj = SUITE["paper"].simulate(ZeroForce(), record_info=False)
     assert "path" not in traj.meta and traj.n_steps == 3000

@@ -10,6 +10,8 @@ from plant import CTMS, PAPER, CartPole, Simulator
 from plant.simulator import CommandQueue, Loop, hold_steps
 from plant.validation import MAGNITUDE_LIMIT
 
+from .reference import ZeroForce
+
 
 class _Replay:
     """A controller that replays recorded forces, one per plant step."""
@@ -122,16 +124,7 @@ def test_a_mechanisms_run_ends_naming_the_angle_that_crossed_the_limit(start):
                            f"t = {k * dt:.6g} s")
     from plant.simulator import Loop
 
-    class Zero:
-        dt = None
-
-        def reset(self):
-            pass
-
-        def __call__(self, t, y):
-            return 0.0
-
-    tr = simulate(mech, Zero(), start, 5.0, dt, "rk4", loop=Loop(theta_limit=limit))
+    tr = simulate(mech, ZeroForce(), start, 5.0, dt, "rk4", loop=Loop(theta_limit=limit))
     assert not tr.completed and tr.message == sim.message
 
 
