@@ -28,6 +28,14 @@ DISTURBANCE_STD = 0.1
 #: state and is not offered).
 INTEGRATORS = ("rk4", "euler", "semi-implicit")
 
+# The labels of the filter's CasADi graph: its symbols, its three functions and their ports.
+# They name the graph for a reader of it (``print(f)``, generated code); the filter
+# evaluates the functions by position through its buffers, so no value depends on them.
+_SYMBOLS = ("s", "u", "P", "z")        # the state, the command, the covariance, the measurement
+_PREDICT = ("ekf_predict", ["s", "u"], ["s_next", "F", "G"])
+_UPDATE = ("ekf_update", ["s", "P", "u", "z"], ["s_new", "P_new", "innovation"])
+_CORRECT = ("ekf_correct", ["s", "P", "z"], ["s_new", "P_new", "innovation"])
+
 
 def default_disturbance_variance(plant) -> float:
     """The default ``QD`` (N^2): ``(DISTURBANCE_STD (M+m) g)^2`` on the cart-pole;
@@ -178,7 +186,6 @@ class ExtendedKalmanFilter(_InfoMixin):
             settings = EKFSettings()
         elif not isinstance(settings, EKFSettings):
             raise TypeError(f"settings must be an EKFSettings, got {type(settings).__name__}")
-        self._settings = settings
         integrator, n, disturbance = settings.integrator, settings.substeps, settings.disturbance
         plant = check_design_plant(plant)
         names = tuple(plant.state_names)
@@ -215,8 +222,9 @@ class ExtendedKalmanFilter(_InfoMixin):
         step = plant.casadi_step(integrator, h)
         step_free = frictionless(plant).casadi_step(integrator, h) if _is_cart_pole(plant) \
             else step
-        s = ca.SX.sym("s", nx)
-        u = ca.SX.sym("u", 1)
+        label_s, label_u, label_p, label_z = _SYMBOLS
+        s = ca.SX.sym(label_s, nx)
+        u = ca.SX.sym(label_u, 1)
         uf = u + s[ns] if disturbance else u         # the force on the cart, before friction
         xs, xf = s[:ns], s[:ns]
         for _ in range(n):
@@ -234,18 +242,19 @@ class ExtendedKalmanFilter(_InfoMixin):
             G = ca.diagcat(G, ca.DM(1.0))
             Q = ca.diagcat(Q, ca.DM(self._QD))
         outs = [xs, jac, G]
-        self._f = ca.Function("ekf_predict", [s, u], outs, ["s", "u"], ["s_next", "F", "G"])
+        name, ins, outs_ = _PREDICT
+        self._f = ca.Function(name, [s, u], outs, ins, outs_)
         # the whole update as one CasADi function (one call per sample): predict, correct
-        P = ca.SX.sym("P", nx, nx)
-        z = ca.SX.sym("z", len(idx))
+        P = ca.SX.sym(label_p, nx, nx)
+        z = ca.SX.sym(label_z, len(idx))
         C, R = ca.DM(self._C), ca.DM(r)
         F, G = outs[1], outs[2]
         full = self._correct(ca, xs, F @ P @ F.T + G @ Q @ G.T, z, C, R)
         first = self._correct(ca, s, P, z, C, R)
-        names_in, names_out = ["s", "P", "u", "z"], ["s_new", "P_new", "innovation"]
-        self._full = ca.Function("ekf_update", [s, P, u, z], list(full), names_in, names_out)
-        self._first = ca.Function("ekf_correct", [s, P, z], list(first), ["s", "P", "z"],
-                                  names_out)
+        name, ins, outs_ = _UPDATE
+        self._full = ca.Function(name, [s, P, u, z], list(full), ins, outs_)
+        name, ins, outs_ = _CORRECT
+        self._first = ca.Function(name, [s, P, z], list(first), ins, outs_)
         # evaluated through CasADi's buffer interface on arrays kept here (P column-major,
         # flattened): a tenth of the cost of a call that converts numpy arguments
         p = len(idx)
