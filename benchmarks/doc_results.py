@@ -538,6 +538,62 @@ def identification_validation() -> Section:
                    "times as heavy) on the held-out `seed=1` run of 3 s", tuple(out))
 
 
+#: The Coulomb cart of the stick-slip section: the simulated rig with Karnopp's dry friction.
+STICK_SLIP_MU = 0.05
+#: Its start "off": each fitted parameter this factor of the truth (8 to 40 % off).
+STICK_SLIP_OFF = {"M": 1.08, "m": 0.8, "l": 1.15, "mu": 1.4, "b": 0.7}
+
+
+def stick_slip() -> Section:
+    """``identify`` of a Coulomb cart (the rig with ``friction="coulomb"``, ``mu`` =
+    :data:`STICK_SLIP_MU`) on a 3 s excitation log, from the truth and from a start
+    :data:`STICK_SLIP_OFF`, with 0.5 s and 0.25 s segments, and ``validate`` of the true
+    plant (tens of seconds).
+
+    Returns
+    -------
+    Section
+    """
+    import warnings
+
+    from analysis import identify, validate
+    from analysis.identification.excitation import excitation_log
+    from analysis.identification.fit import IdentificationSettings
+    from plant import PAPER
+    from reports.examples.rig_log import RIG
+
+    true = replace(RIG, friction="coulomb", mu=STICK_SLIP_MU, name="coulomb rig")
+    log = excitation_log(true, t_final=3.0, design=PAPER, seed=0)
+    args = (log["t"], log["x"], log["theta"], log["u"])
+    out = []
+    for seg in (0.5, 0.25):
+        val = validate(true, *args, settings=IdentificationSettings(segment=seg))
+        out += [Result(f"stick.validate.{seg}.{ch}", f"the true plant, {seg} s segments: "
+                       f"residual over the noise, {ch}", val.noise_ratio[ch], "", ".2f")
+                for ch in ("x", "theta")]
+    off = replace(true, **{k: f * getattr(true, k) for k, f in STICK_SLIP_OFF.items()})
+    for start, where, known in (("truth", "the truth", true), ("off", "the start off", off)):
+        for seg in (0.5, 0.25):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fit = identify(*args, known=known, settings=IdentificationSettings(
+                    segment=seg, friction="coulomb"))
+            for ch in ("x", "theta"):
+                out.append(Result(f"stick.{start}.{seg}.{ch}", f"from {where}, {seg} s segments: "
+                                  f"residual over the noise, {ch}",
+                                  fit.residual_rms[ch] / fit.noise_rms[ch], "", ".2f"))
+            out.append(Result(f"stick.{start}.{seg}.mu_error", f"from {where}, {seg} s segments: "
+                              "the fitted mu's error, % of the truth",
+                              100.0 * (fit.params.mu / true.mu - 1.0), "%", ".1f"))
+    return Section("Stick-slip identification",
+                   f"a Coulomb cart (`RIG` with `friction=\"coulomb\"`, `mu = {STICK_SLIP_MU}`) "
+                   "on `excitation_log(..., t_final=3.0, design=PAPER, seed=0)`; `validate` "
+                   "of the true plant, and `identify` with `friction=\"coulomb\"` from the "
+                   "truth and from a start with M, m, l, mu, b at "
+                   + ", ".join(f"{f:g}" for f in STICK_SLIP_OFF.values())
+                   + " times the truth", tuple(out))
+
+
 #: The worked example's commands (docs/identification.md), run in a fresh folder holding a
 #: copy of ``reports/examples/mine.py``.
 WORKED_EXAMPLE = (
@@ -720,7 +776,7 @@ def _consistency_claims(page: str) -> tuple:
 FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, stress,
         kalman_poles, policy_match, mechanism_models, measured_run_section)
 SLOW = (mpc_swing_up, mae_tunings, estimation_consistency, identification_validation,
-        worked_example)
+        stick_slip, worked_example)
 
 
 NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
@@ -818,6 +874,20 @@ SLOW_CLAIMS = (
                                rf"{NUMBER} and {NUMBER} times the noise",
      ("validate.heavier.x.fit_percent", "validate.heavier.theta.fit_percent",
       "validate.heavier.x.noise_ratio", "validate.heavier.theta.noise_ratio"), "equal"),
+    ("docs/identification.md", rf"leaves x at {NUMBER} times\s+the noise with 0.5 s segments "
+                               rf"and at {NUMBER} with 0.25 s segments \(theta at {NUMBER} "
+                               rf"and {NUMBER}\)",
+     ("stick.validate.0.5.x", "stick.validate.0.25.x", "stick.validate.0.5.theta",
+      "stick.validate.0.25.theta"), "equal"),
+    ("docs/identification.md", rf"the fit from the truth stops at\s+{NUMBER} times the noise "
+                               rf"in x and one from a start 8 to 40 % off at {NUMBER}, with "
+                               rf"`mu` {NUMBER} % off;",
+     ("stick.truth.0.5.x", "stick.off.0.5.x", "stick.off.0.5.mu_error"), "equal"),
+    ("docs/identification.md", rf"they reach {NUMBER} and {NUMBER} times the noise in x, "
+                               rf"theta at the noise, and\s+`mu` within {NUMBER} % and "
+                               rf"{NUMBER} %",
+     ("stick.truth.0.25.x", "stick.off.0.25.x", "stick.truth.0.25.mu_error",
+      "stick.off.0.25.mu_error"), "abs"),
 ) + _consistency_claims("docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
 
 

@@ -54,32 +54,17 @@ Stick-slip friction
 The velocity-dependent dry-friction models (``"coulomb"``, ``"stiction"``, ``"stribeck"``,
 each optionally asymmetric: Karnopp's stick-slip form, :func:`plant.dynamics.accelerations`)
 are discontinuous in the state, not in the input: they are run exactly too, but their cost
-is rough and a fit can stop in a local minimum. Measured on a 3 s log of a Coulomb cart
-(the test rig of ``tests/test_identify.py`` with ``mu = 0.05``, 1 kHz, the encoders):
-
-* the model is not the cause: at the true parameters and the true initial states the
-  model's trajectory equals the log's reference physics to 1e-16 m, and its residuals are
-  1.00 (x) and 1.02 (theta) times the noise;
-* the cost is narrow: 0.2 % off in ``mu`` or ``M`` (the initial states held) is 6 times
-  the noise in ``x``; a 6.6 um encoder resolves a friction force of some 0.01 N;
-* the first pass's weights lead away: from the truth, the motion-weighted first pass (where
-  ``theta``'s residuals outweigh ``x``'s some 10^5 times, so the channel that shows the
-  friction hardly counts) ends at 2.1 times the noise, a pass weighed by the noise stays
-  at 0.99;
-* the segments' first velocities are the rest: from the truth but the guessed initial
-  states (the first segment's velocity guess 12.8 mm/s off, a cart starting at rest under
-  28 N) the fit stops at 4.1 times the noise, and the cost in one segment's initial
-  velocity is not convex (1.02 at the truth, 10.0 at +1 mm/s, 5.8 at -1 mm/s, 13.5 at +2,
-  10.7 at +3): each reversal of the cart switches the friction's sign at the step where
-  the velocity enters the stiction band, and a stuck phase forgets the velocity before it.
-
-So for these models the passes run twice, the first pass weighed by the motion and by the
-log's noise, and the fit with the lower ``sum((residual / noise)^2)`` is kept. On that log,
-with 0.5 s segments: from the true parameters 4.1 times the noise in ``x``; from a start 8
-to 40 % off 2.35 (``theta`` 1.53), where the motion-weighted passes alone stopped at 10.6.
-Shorter segments help most: with 0.25 s segments 1.8 and 2.0 times the noise from the two
-starts. The friction's parameters come back within some 5 % (``mu``) to 12 % (a breakaway
-ratio), not to their standard errors. :class:`ModelFitWarning` says so whenever the
+is rough and a fit can stop in a local minimum. The cost is narrow (a fraction of a
+per cent in ``mu`` or ``M`` moves x's residual by several times an encoder's noise) and not
+convex in a segment's initial velocity: each reversal of the cart switches the friction's
+sign at the step where the velocity enters the stiction band, and a stuck phase forgets the
+velocity before it. The first pass weighed by the motion lets ``theta``'s residuals outweigh
+``x``'s, so the channel that shows the friction hardly counts. So for these models the passes
+run twice, the first pass weighed by the motion and by the log's noise, and the fit with the
+lower ``sum((residual / noise)^2)`` is kept; shorter segments (0.25 s) help most.
+docs/identification.md measures it on a Coulomb cart (the run and its numbers are in
+docs/results.md). The friction's parameters come back within some per cent, not to their
+standard errors. :class:`ModelFitWarning` says so whenever the
 residuals stay far above the log's own noise (:func:`noise_rms`).
 
 Validation
