@@ -29,6 +29,20 @@ SAFE_UDP = Safety(force_limit=50.0, track_limit=0.5, deadline=1.0, read_timeout=
                   watchdog=10)     # 0.1 s: two unanswered reads of 50 ms
 
 
+def eventually(condition, within=30.0) -> bool:
+    """Whether ``condition()`` holds once the rig's serving thread has caught up: polled
+    until it does, for at most ``within`` seconds (a bound for a hang only: the machine's
+    load delays the thread, it does not change what it does)."""
+    import time
+
+    end = time.monotonic() + within
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        time.sleep(1e-3)
+    return True
+
+
 # --------------------------------------------------------------------------------------------
 # the message format
 # --------------------------------------------------------------------------------------------
@@ -602,23 +616,31 @@ def test_lqg_holds_the_paper_plant_up_on_the_simulated_rig(tmp_path):
 
 
 def test_the_simulated_rig_holds_the_rod_until_the_first_command():
+    """On a clock the test moves: held, the rod stays at its start while the rig's time runs;
+    the first command starts the run and the rod falls over the next 0.3 s; the stop command
+    sets it up again. Each read's answer comes after the records sent before it (one socket,
+    served in order), so the clock is read where the test means it to be."""
     from analysis.rig.simulated import SimulatedRig
     from plant import ENCODERS, PAPER, CartPole
 
-    with SimulatedRig(CartPole(PAPER), ENCODERS, s0=(0.0, 0.0, 0.2, 0.0)) as rig:
-        link = UdpLink(*rig.address, timeout=0.5)
+    now = [0.0]
+    with SimulatedRig(CartPole(PAPER), ENCODERS, s0=(0.0, 0.0, 0.2, 0.0),
+                      clock=lambda: now[0]) as rig:
+        link = UdpLink(*rig.address, timeout=10.0)
         t1, y1 = link.read()
+        now[0] += 0.1
         t2, y2 = link.read()
-        assert t2 > t1 and y1[2] == y2[2] == pytest.approx(0.2, abs=ENCODERS.resolution[1])
+        assert t2 == pytest.approx(t1 + 0.1) and rig.runs == 0
+        assert y1[2] == y2[2] == pytest.approx(0.2, abs=ENCODERS.resolution[1])
         assert math.isnan(y1[1]) and math.isnan(y1[3])
         link.write(0.0)                      # the run starts: the rod falls
-        import time
-        time.sleep(0.3)
+        link.read()
+        now[0] += 0.3
         _, y3 = link.read()
-        assert y3[2] > 0.25
+        assert rig.runs == 1 and y3[2] > 0.25
         link.close()                         # the stop command sets the rod up again
-        time.sleep(0.05)
-        assert rig.state[2] == 0.2 and rig.runs == 1
+        assert eventually(lambda: rig.state[2] == 0.2)
+        assert rig.runs == 1
 
 
 def test_the_simulated_rig_refuses_bad_settings():
@@ -713,8 +735,8 @@ def test_rig_run_stops_on_sigint_with_zero_force_and_the_log(tmp_path):
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
-        time.sleep(0.05)
-        assert rig.runs == 1 and rig.state[2] == 0.05      # the stop command came: set up
+        assert eventually(lambda: rig.state[2] == 0.05)    # the stop command came: set up
+        assert rig.runs == 1
     assert proc.returncode == 130, out + err
     assert err.strip().splitlines() == ["cartpole rig run: interrupted; zero force sent, "
                                         "the log written"]
@@ -774,18 +796,18 @@ def test_the_simulated_rig_applies_a_voltage_through_the_motor_law():
     from analysis.rig.simulated import SimulatedRig
     from plant import ENCODERS, CartPole
 
+    now = [0.0]
     with SimulatedRig(CartPole(_voltage_params()), ENCODERS, s0=(0.0, 0.0, 0.0, 0.0),
-                      record=True) as rig:
-        link = UdpLink(*rig.address, timeout=0.5)
+                      record=True, clock=lambda: now[0]) as rig:
+        link = UdpLink(*rig.address, timeout=10.0)
         link.read()
         link.write(2.0)
-        import time
-
-        time.sleep(0.05)
-        link.read()
+        link.read()                                 # served after the command: the run began
+        now[0] += 0.05
+        link.read()                                 # the rig steps to its time: 50 steps
         hist = rig.history()
         link.close()
-    assert hist.shape[0] > 2
+    assert hist.shape[0] == 51
     assert hist[1, 5] == pytest.approx(16.0, abs=1e-9)          # x_dot = 0 at the first step
     k = hist.shape[0] - 1                                       # later: the back-EMF acts
     assert hist[k, 5] == pytest.approx(16.0 - 12.0 * hist[k - 1, 2], abs=1e-9)
