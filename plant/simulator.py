@@ -480,7 +480,7 @@ class Simulator:
             raise RuntimeError(f"the simulator's run has ended ({self.message}); call "
                                "reset(s0) to start another")
         u = check_real("u", u)
-        d = check_real("disturbance", disturbance) if disturbance else 0.0
+        d = check_real("disturbance", disturbance)
         self._u = self.saturate(u)
         S = self._S
         if self._mechanism:

@@ -150,9 +150,6 @@ def test_the_cart_poles_run_ending_message_is_unchanged():
 #   and ``_acc`` with a third entry, which nothing reads; ``_crossed = None`` (a truth value).
 # - Simulator.__init__: a mechanism's ``self._fcode = 0`` made ``None`` or ``1``: the friction
 #   code is read only by the cart-pole's compiled step, which a mechanism refuses.
-# - Simulator.step: ``if disturbance`` made ``if disturbance or True``: ``check_real`` of a
-#   zero is ``0.0``, the other branch's value; they differ only for falsy non-numbers (None,
-#   an empty string), which the signature (``disturbance: float``) does not admit.
 
 
 def test_the_command_queue_keeps_the_order_whatever_the_commands_value():
@@ -238,6 +235,10 @@ def test_a_steps_refusals_name_the_argument():
     with pytest.raises(ValueError) as info:
         sim.step(0.0, disturbance=math.nan)
     assert str(info.value) == "disturbance must be finite, got nan"
+    for falsy in ("", None, []):                 # falsy, and still not a force
+        with pytest.raises(TypeError) as info:
+            sim.step(0.0, disturbance=falsy)
+        assert str(info.value).startswith("disturbance must be a real number, got ")
     with pytest.raises(ValueError) as info:
         sim.reset([0, 0, math.nan, 0])
     assert str(info.value) == "s0 must be finite, got [0.0, 0.0, nan, 0.0]"
