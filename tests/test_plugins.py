@@ -290,6 +290,28 @@ def test_plugins_join_the_line_up_by_name(plugins):
         "a demo entry: the LQR again"
 
 
+def test_a_wrapped_factory_keeps_its_estimator_rate_and_cost():
+    """A plugin's Entry names a Factory, which the line-up wraps to keep the Entry's
+    description: the comparison still reads the Factory's own fields through the wrapper
+    (a plain factory function has none: the readers' defaults apply)."""
+    import pickle
+
+    from analysis.experiments.compare import run_cost
+    from analysis.experiments.plugins import UserFactory
+
+    inner = Factory(LQR, estimator="KF", sample_time=0.02, run_cost=7.0,
+                    offers_linear_loop=False)
+    wrapped = UserFactory(target=inner, description="an LQR behind a KF at 20 ms")
+    assert (wrapped.estimator, wrapped.sample_time, wrapped.run_cost,
+            wrapped.offers_linear_loop, wrapped.design) == ("KF", 0.02, 7.0, False, LQR)
+    assert run_cost((SC, "x", wrapped)) == 7.0 * SC.t_final
+    assert pickle.loads(pickle.dumps(wrapped)) == wrapped        # ships to a worker
+    plain = UserFactory(target=Mine)
+    assert getattr(plain, "estimator", None) is None and run_cost((SC, "x", plain)) == SC.t_final
+    with pytest.raises(AttributeError):
+        wrapped.anything_else
+
+
 def test_plugins_run_in_compare_and_a_broken_one_is_a_row(plugins):
     res = compare(["Demo", "Demo-broken", "Demo-entry", "Demo-number", "LQR"], [SC],
                   progress=False)

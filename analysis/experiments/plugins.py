@@ -231,6 +231,11 @@ def build_controller(target, plant, dt=None):
     return ctrl
 
 
+#: The fields of a :class:`controllers.factories.Factory` a :class:`UserFactory` wrapping one
+#: answers with (a plugin's :class:`analysis.experiments.lineup.Entry` names such a factory).
+FORWARDED = ("estimator", "sample_time", "run_cost", "offers_linear_loop", "design")
+
+
 def _label(obj) -> str:
     return getattr(obj, "__qualname__", None) or type(obj).__name__
 
@@ -276,6 +281,22 @@ class UserFactory:
     def load(self):
         """The factory or class itself (the spec loaded on first use)."""
         return self.target if self.target is not None else load_spec(self.spec)
+
+    def __getattr__(self, name):
+        """A wrapped :class:`controllers.factories.Factory`'s own fields (:data:`FORWARDED`:
+        its estimator, rate, cost of a run, linear loop and design), which the comparison reads
+        from a factory; any other object has none, and the reader's default applies."""
+        if name not in FORWARDED:                   # also while unpickling: no recursion
+            raise AttributeError(name)
+        from controllers.factories import Factory
+
+        try:
+            target = self.load()
+        except (ValueError, ModuleImportError):      # its run says why it cannot load
+            raise AttributeError(name) from None
+        if not isinstance(target, Factory):
+            raise AttributeError(name)
+        return getattr(target, name)
 
     def __call__(self, plant, dt=None):
         """A fresh controller (:func:`build_controller`).
