@@ -17,12 +17,43 @@ from plant.validation import check_bool, check_positive
 from controllers.pid import PID
 
 __all__ = ["Factory", "fixed_pid", "lineup_mpc", "lineup_offset_free_mpc",
-           "observed_swing_up", "MPC_MAX_HORIZON", "LINEUP_QP_ITER", "ESTIMATORS", "observe"]
+           "observed_swing_up", "MPC_MAX_HORIZON", "LINEUP_QP_ITER", "ESTIMATORS", "observe",
+           "named_estimator"]
 
 #: The estimators :func:`observe` puts in front of a full-state controller whose sensor lacks
 #: what it reads: the line-up's Kalman filter (linear laws) and its EKF (the MPC, the
 #: swing-up), each by the short name a row carries.
 ESTIMATORS = ("KF", "EKF")
+
+
+def named_estimator(factory, missing, sensor) -> str:
+    """The estimator (:data:`ESTIMATORS`) a factory's controllers run behind when ``sensor``
+    does not measure the states ``missing`` that they read: the factory's ``estimator``.
+
+    Parameters
+    ----------
+    factory : callable
+        A line-up factory (a :class:`Factory`, or any callable: one without an
+        ``estimator`` names none).
+    missing : sequence of str
+        The states the controller reads that the sensor does not measure (not empty).
+    sensor : plant.Sensor
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        The factory names no estimator: the message says what is missing and the remedy.
+    """
+    kind = getattr(factory, "estimator", None)
+    if not isinstance(kind, str) or not kind:
+        raise ValueError(f"reads {', '.join(missing)}, which the sensor {sensor.name!r} does "
+                         "not measure, and has no estimator (put one in front: "
+                         "controllers.Observed)")
+    return kind
 
 
 def observe(controller, estimator: str, plant, sensor):

@@ -811,3 +811,20 @@ def test_the_simulated_rig_applies_a_voltage_through_the_motor_law():
     assert hist[1, 5] == pytest.approx(16.0, abs=1e-9)          # x_dot = 0 at the first step
     k = hist.shape[0] - 1                                       # later: the back-EMF acts
     assert hist[k, 5] == pytest.approx(16.0 - 12.0 * hist[k - 1, 2], abs=1e-9)
+
+
+def test_the_rigs_controller_is_the_comparisons_behind_the_same_estimator():
+    """rig_controller puts a line-up controller behind the estimator its factory names, as
+    the comparison does, and refuses one whose factory names none with the comparison's
+    words: LQR-integral reads the velocities, which the encoders do not measure."""
+    from controllers import Observed
+    from plant import ENCODERS, PAPER, CartPole
+
+    plant = CartPole(PAPER)
+    lqr = rig_controller("LQR", plant, ENCODERS, DT)
+    assert isinstance(lqr, Observed) and lqr.dt == DT
+    with pytest.raises(ValueError) as info:
+        rig_controller("LQR-integral", plant, ENCODERS, DT)
+    assert str(info.value) == ("controller 'LQR-integral' reads x_dot, theta_dot, which the "
+                               "sensor 'encoders' does not measure, and has no estimator "
+                               "(put one in front: controllers.Observed)")

@@ -965,7 +965,7 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
     """
     from plant.sensors import missing_outputs, plant_state_names
 
-    from controllers.factories import observe
+    from controllers.factories import named_estimator, observe
     from analysis.simulation.harness import controller_reads
 
     cdt = scenario.controller_dt
@@ -1006,12 +1006,10 @@ def run_pair(scenario: Scenario, name: str, factory: Callable) -> tuple[Row, Tra
                               f"{_one_line(exc)}", controller_dt=row_dt), None
     missing = () if sensor is None or sensor.full_state else missing_outputs(reads, sensor)
     if missing:
-        kind = getattr(factory, "estimator", None)
-        if not isinstance(kind, str) or not kind:
-            return not_applicable(scenario, name, f"reads {', '.join(missing)}, which the "
-                                  f"sensor {sensor.name!r} does not measure, and has no "
-                                  "estimator (put one in front: controllers.Observed)",
-                                  controller_dt=row_dt), None
+        try:
+            kind = named_estimator(factory, missing, sensor)
+        except ValueError as exc:
+            return not_applicable(scenario, name, str(exc), controller_dt=row_dt), None
         try:
             ctrl = observe(ctrl, kind, design, sensor)
         except (ValueError, TypeError) as exc:

@@ -467,7 +467,7 @@ def rig_controller(name: str, plant, sensor, dt: float):
         For an unknown name, a controller that runs at another rate, or one that reads what
         the sensor does not measure and has no estimator.
     """
-    from controllers.factories import observe
+    from controllers.factories import named_estimator, observe
     from analysis.experiments.lineup import resolve_controllers
     from analysis.simulation.harness import controller_reads
     from plant.sensors import missing_outputs
@@ -481,9 +481,9 @@ def rig_controller(name: str, plant, sensor, dt: float):
         raise ValueError(f"controller {name!r} runs at dt = {own!r}, not the rig's {dt:g} s")
     missing = () if sensor.full_state else missing_outputs(controller_reads(ctrl), sensor)
     if missing:
-        kind = getattr(factory, "estimator", None)
-        if not isinstance(kind, str) or not kind:
-            raise ValueError(f"controller {name!r} reads {', '.join(missing)}, which the "
-                             f"sensor {sensor.name!r} does not measure, and has no estimator")
+        try:
+            kind = named_estimator(factory, missing, sensor)
+        except ValueError as exc:
+            raise ValueError(f"controller {name!r} {exc}") from None
         ctrl = observe(ctrl, kind, plant, sensor)
     return ctrl
