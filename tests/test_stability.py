@@ -256,12 +256,11 @@ def test_a_loop_with_a_lower_and_an_upper_gain_margin_against_its_routh_array():
     assert pm_ct == pytest.approx(m.phase_margin, rel=1e-9) and wgc == pytest.approx(wc)
     ms, w_ms, mt, w_mt, alpha = dense_peaks(L)
     assert m.ms == pytest.approx(ms, rel=1e-6) and m.ms_frequency == pytest.approx(w_ms, rel=1e-3)
-    # |T| rises towards its value at w = 0, T(0) = L(0) / (1 + L(0)) = -2.5 / -1.5 = 5/3; the
-    # grid starts two decades below the slowest feature, so Mt is that bound within 3e-5
+    # |T| rises towards its value at w = 0, T(0) = L(0) / (1 + L(0)) = -2.5 / -1.5 = 5/3,
+    # below the logarithmic grid (it starts two decades below the slowest feature): Mt is
+    # taken there
     assert mt == pytest.approx(5.0 / 3.0, rel=1e-8)
-    assert m.mt == pytest.approx(5.0 / 3.0, rel=1e-4) and m.mt <= 5.0 / 3.0
-    assert m.mt_frequency == pytest.approx(frequency_grid(
-        np.array([4000.0, 4000.0]), np.polymul(P_DEN, c_den), m.closed_loop_poles, [], 0.0)[0])
+    assert m.mt == pytest.approx(5.0 / 3.0, rel=1e-12) and m.mt_frequency == 0.0
     assert m.disk_margin == pytest.approx(alpha, rel=1e-6)
     # open loop: 2, -2 and the double pole at -20; P = 1, Z = 0, so N = -1
     np.testing.assert_allclose(np.sort(m.open_loop_poles.real), [-20, -20, -2, 2], atol=1e-6)
@@ -744,9 +743,11 @@ def test_a_peak_is_refined_between_the_grids_neighbours_or_taken_at_infinity():
     i = int(np.argmax(flat(grid)))
     assert flat(grid)[i] == flat(grid)[i + 1] == 1.0
     assert st._peak(flat, grid, None) == (1.0, float(grid[i]))
-    # a rising function peaks at the grid's end, where there is nothing to refine
+    # a rising function peaks at the grid's end, where there is nothing to refine; a falling
+    # one at w = 0, below the logarithmic grid (1 there, 1 / 1.1 at its first point)
     assert st._peak(lambda w: w, grid, None) == (100.0, 100.0)
-    assert st._peak(lambda w: 1.0 / w, grid, None) == (10.0, 0.1)
+    assert st._peak(lambda w: 1.0 / (1.0 + w), grid, None) == (1.0, 0.0)
+    assert st._peak(lambda w: 1.0 / (1.0 + w), grid, 1.0) == (1.0, math.inf)   # a tie
 
 
 def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
@@ -755,7 +756,7 @@ def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
     grid = np.logspace(-4, 4, 4001)
     (ms, w_ms), (mt, w_mt) = st._sensitivity_peaks(np.array([2.0, 1.0]), np.array([1.0, 1.0]),
                                                    0.0, grid)
-    assert ms == pytest.approx(0.5, rel=1e-7) and w_ms == grid[0]
+    assert (ms, w_ms) == (0.5, 0.0)                      # S(0) = 1 / 2, below the grid
     assert mt == pytest.approx(2.0 / 3.0, rel=1e-15) and w_mt == math.inf
     # L = (1 - s/2) / (s + 3): S = (s + 3) / (s/2 + 4) rises from 3/4 to its limit 2
     (ms, w_ms), _ = st._sensitivity_peaks(np.array([-0.5, 1.0]), np.array([1.0, 3.0]), 0.0,
@@ -764,7 +765,8 @@ def test_sensitivity_peaks_take_the_limits_at_infinity_of_a_biproper_loop():
     # strictly proper L = 1 / (s + 2): |S| -> 1 and T -> 0 at w = inf
     (ms, w_ms), (mt, w_mt) = st._sensitivity_peaks(np.array([1.0]), np.array([1.0, 2.0]),
                                                    0.0, grid)
-    assert (ms, w_ms) == (1.0, math.inf) and mt == pytest.approx(1.0 / 3.0, rel=1e-7)
+    assert (ms, w_ms) == (1.0, math.inf)
+    assert mt == pytest.approx(1.0 / 3.0, rel=1e-15) and w_mt == 0.0   # T(0) = 1 / 3
     # discrete L = 0.5 / (z - 0.5), dt = 0.1: S = (z - 0.5) / z, |S| = |z - 0.5| peaks at
     # z = -1 (1.5) on the grid's end pi / dt; T = 0.5 / z has |T| = 0.5 everywhere
     g = np.linspace(0.1, math.pi / 0.1, 2001)

@@ -406,13 +406,19 @@ def frequency_grid(num, den, cl, extra, dt):
 
 
 def _peak(fun, grid, hi_limit):
-    """Maximum of ``fun(w)`` over the grid, refined between the peak's neighbours."""
+    """Maximum of ``fun(w)`` over the grid, refined between the peak's neighbours, and over
+    its two ends: ``w = 0`` (below the logarithmic grid: a loop without integral action can
+    peak there) and the limit ``hi_limit`` at ``w = inf``."""
     from scipy.optimize import minimize_scalar
 
     vals = fun(grid)
     i = int(np.argmax(vals))
     best_w, best = float(grid[i]), float(vals[i])
-    if 0 < i < grid.size - 1:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        at_zero = float(fun(np.zeros(1))[0])
+    if at_zero > best:                  # the magnitude falls from w = 0 to the grid
+        best_w, best = 0.0, at_zero
+    elif 0 < i < grid.size - 1:
         a, b = math.log(grid[i - 1]), math.log(grid[i + 1])
         res = minimize_scalar(lambda lw: -float(fun(np.array([math.exp(lw)]))[0]),
                               bounds=(a, b), method="bounded", options={"xatol": 1e-12})
