@@ -242,6 +242,10 @@ def margins_section() -> Section:
 
     from analysis import margins
 
+    from controllers import PID
+    from controllers.lqr import default_weights
+    from controllers.pid import PAPER_GAIN_SETS
+
     plant = _paper_plant()
     out = []
     for key, name, c in (("lqr_10ms", "LQR(plant, dt=0.01)", LQR(plant, dt=0.01)),
@@ -250,6 +254,19 @@ def margins_section() -> Section:
         out += [Result(f"margins.{key}.phase_margin", f"phase margin of {name}",
                        m.phase_margin, "deg", ".1f"),
                 Result(f"margins.{key}.ms", f"Ms of {name}", m.ms, "", ".2f")]
+    q, r, _ = default_weights(plant)
+    weight = plant.params.total_mass * plant.params.g
+    for key, name, c in (("lqr", "LQR(plant)", LQR(plant)),
+                         ("lqr_full_force", "LQR(plant) with u_max = (M+m) g",
+                          LQR(plant, Q=q, R=np.array([[1.0 / weight ** 2]])))):
+        out.append(Result(f"margins.{key}.delay_margin", f"delay margin of {name}",
+                          1e3 * margins(plant, c).delay_margin, "ms", ".0f"))
+    pid = margins(plant, PID(*PAPER_GAIN_SETS["RMSE"]))
+    out += [Result("margins.pid_rmse.crossover", "gain crossover of the paper's RMSE PID "
+                   "(continuous)", pid.gain_crossover_frequency, "rad/s", ".0f"),
+            Result("margins.pid_rmse.sampling_lag", "phase lag w dt / 2 of its 1 ms sampling "
+                   "at that crossover", math.degrees(pid.gain_crossover_frequency * 1e-3 / 2),
+                   "deg", ".1f")]
     return Section("Margins", "`margins(CartPole(PAPER), controller)`, the loop broken at "
                    "the plant input", tuple(out))
 
@@ -837,6 +854,17 @@ CLAIMS = (
     ("controllers/estimators/kalman.py", rf"are a pair at ``\|z\| = {NUMBER}`` \(about {NUMBER} s\)"
                                          rf", one at ``z = {NUMBER}``",
      ("kalman.pair_abs", "kalman.pair_time_constant", "kalman.negative_pole"), "equal"),
+    ("controllers/lqr.py", rf"the delay margin is about\s+{NUMBER} ms; with ``u_max = "
+                           rf"\(M\+m\) g`` the offset would be 3 cm but the delay margin "
+                           rf"{NUMBER} ms",
+     ("margins.lqr.delay_margin", "margins.lqr_full_force.delay_margin"), "equal"),
+    ("analysis/linear/stability.py", rf"about {NUMBER} degrees at the crossover near {NUMBER} "
+                                     rf"rad/s",
+     ("margins.pid_rmse.sampling_lag", "margins.pid_rmse.crossover"), "equal"),
+    ("analysis/linear/stability.py", rf"\({NUMBER} /s at\s+1 ms\)",
+     ("sampled_p.predicted_rate",), "equal"),
+    ("analysis/linear/stability.py", rf"\({NUMBER}\s+/s measured\)", ("sampled_p.paper.rate",),
+     "equal"),
     ("docs/mechanism-control.md", rf"This prints `T = {NUMBER} s, L = {NUMBER} m, F = "
                                   rf"{NUMBER} N`",
      ("mechanism.double.T", "mechanism.double.L", "mechanism.double.F"), "equal"),

@@ -33,7 +33,7 @@ closed loop (:func:`closed_loop_system`), a loop ``L`` that is itself improper -
 raise ``ValueError`` naming ``derivative_filter``.
 
 The PID is analysed in continuous time (its 1 ms sampling adds ``w dt / 2`` of phase lag,
-about 0.5 degrees at the crossover near 19 rad/s); an LQR designed in discrete time is analysed
+about 0.5 degrees at the crossover near 18 rad/s); an LQR designed in discrete time is analysed
 as the discrete loop ``L(z)`` on the zero-order-hold plant, its frequency axis up to ``pi/dt``.
 The PID loop sees only the pendulum: the cart's position (and, without viscous friction, its
 velocity) are modes at ``s = 0`` outside the loop (``uncontrolled_modes``), which is why the
