@@ -892,6 +892,12 @@ SLOW_CLAIMS = (
     ("docs/reproduction.md", rf"Nelder-Mead pass from the BFGS end point: \({NUMBER}, "
                              rf"{NUMBER}, {NUMBER}\), objective {NUMBER},",
      ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
+    ("docs/reproduction.md", rf"paper_mae.message\) +# \({NUMBER}, {NUMBER}, {NUMBER}\), "
+                             rf"{NUMBER}\n",
+     ("mae.paper_kp", "mae.paper_ki", "mae.paper_kd", "mae.paper_fun"), "equal"),
+    ("docs/reproduction.md", rf"print\(mae.gains, mae.fun\) +# \({NUMBER}, {NUMBER}, {NUMBER}\), "
+                             rf"{NUMBER}\n",
+     ("mae.refined_kp", "mae.refined_ki", "mae.refined_kd", "mae.refined_fun"), "equal"),
     ("docs/identification.md", rf"\(noise ratio {NUMBER} and\s+{NUMBER}\): x fits to {NUMBER} "
                                rf"%, theta to {NUMBER} %",
      ("validate.fit.x.noise_ratio", "validate.fit.theta.noise_ratio",

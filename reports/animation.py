@@ -23,7 +23,7 @@ should divide 100 (10, 20, 25, 50) for the playback to keep time.
 
 Size: a GIF stays under :data:`GIF_BYTES_PER_PANEL_FRAME` (4 kB) per panel and frame at the
 default panel size, e.g. under 1.3 MB for the README's 8 s two-panel swing-up at 20 fps
-(286 kB measured); :data:`MAX_FRAMES` bounds the count.
+(docs/animation.md states the committed file's size); :data:`MAX_FRAMES` bounds the count.
 
 Files are written atomically (:func:`plant.storage.atomic_writer`: a temporary file in
 the target folder, then a rename, with the user's umask); Ctrl-C leaves no partial file.

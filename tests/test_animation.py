@@ -174,3 +174,25 @@ def test_cli_animate_and_simulate_gif(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and word in err, err
     assert not (tmp_path / "b.gif").exists()
+
+
+def test_the_committed_swing_up_gif_is_as_docs_animation_md_states_it():
+    """The README's GIF, read with Pillow: the frames, the size, the rate and the file size
+    that docs/animation.md states, and under the size bound of its panels and frames."""
+    import re
+    from pathlib import Path
+
+    from reports.animation import GIF_BYTES_PER_PANEL_FRAME
+
+    root = Path(__file__).resolve().parent.parent
+    page = (root / "docs" / "animation.md").read_text()
+    m = re.search(r"`reports/swingup.gif` is (\d+) frames of (\d+)x(\d+) at (\d+) fps, "
+                  r"(\d+) kB", page)
+    assert m, "docs/animation.md no longer states the GIF's frames and size"
+    frames, width, height, fps, kb = map(int, m.groups())
+    path = root / "reports" / "swingup.gif"
+    with Image.open(path) as im:
+        assert (im.n_frames, im.size) == (frames, (width, height))
+        assert im.info["duration"] == 1000 // fps
+    assert round(path.stat().st_size / 1000) == kb
+    assert path.stat().st_size < GIF_BYTES_PER_PANEL_FRAME * 2 * frames

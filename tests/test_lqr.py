@@ -230,6 +230,19 @@ def test_integral_action_hunts_against_the_dead_zone():
     assert np.abs(last[:, 0]).max() < 0.5
 
 
+def test_integral_action_loses_the_rod_from_the_papers_45_degrees():
+    """The other documented limitation: from the paper's 45 degrees the integral action's
+    larger gains saturate the first swing, and the rod goes over, where the LQR without it
+    balances from the same start."""
+    plant = CartPole(PAPER)
+    s0 = [0, 0, math.pi / 4, 0]
+    with_integral = simulate(plant, LQR(plant, integral_action=True), s0, 15.0)
+    without = simulate(plant, LQR(plant), s0, 15.0)
+    assert np.abs(with_integral.s[:, 2]).max() > math.pi            # over the top
+    assert np.abs(without.s[:, 2]).max() <= math.pi / 4 + 1e-9
+    assert np.abs(without.s[-1000:, 2]).max() < 0.01
+
+
 def test_defaults_that_leave_the_float_range_are_a_value_error():
     """The reported shape: g = 1e-300 underflowed u_max**2 and raised ZeroDivisionError."""
     import warnings

@@ -396,7 +396,8 @@ def end_speed(traj, n_steps: int | None = None, window: float = BALANCE_WINDOW) 
     """The cart's mean speed over the closing window: ``|x_n - x_j| / ((n - j) dt)`` with
     ``j = balance_window_start(n) - 1`` the state just before the window, the settled-cart
     input of :func:`judge`. A mean over the window measures drift and not the jitter that
-    noise drives (a noisy LQG cart's ``|x_dot|`` peaks at 0.4 m/s while it stays put).
+    noise drives (a noisy LQG cart's estimated ``|x_dot|`` peaks at tenths of a metre per
+    second while the cart stays put).
 
     The fused kernels compute the same expression on the fly (``ST_END_SPEED``); a run that
     stopped before the window's end has none (0.0, as the kernels say).

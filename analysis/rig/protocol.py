@@ -26,9 +26,9 @@ is a float64, so microseconds stay resolved over days.
 Why binary and not a line of JSON: a record has one size, so a serial byte stream is framed
 by the magic bytes and the CRC alone (a line of JSON has no checksum, and a corrupted byte
 can still parse as a valid number); a microcontroller writes it with one ``memcpy`` and no
-float formatting; and at 115200 baud a request, a measurement and a command (64 bytes,
-5.6 ms) fit in a 10 ms sample, where the same numbers as JSON text (about 150 bytes, 13 ms)
-do not.
+float formatting; and at 115200 baud a request, a measurement and a command (64 bytes, 5.6
+ms) fit in a 10 ms sample, where the same numbers as JSON text (every number in decimal, 10
+to 20 characters where a record holds 4 or 8 bytes) do not.
 """
 from __future__ import annotations
 

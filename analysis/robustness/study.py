@@ -8,7 +8,7 @@ has (each rebuilt at :data:`STUDY`'s ``rate``, 100 Hz, with :class:`~analysis.ro
 * the joint Monte Carlo (:func:`analysis.robustness.sampled.monte_carlo`, M, m, l, mu, b +-20 % at
   once): ``fused_samples`` plants for a controller with a compiled law (the fused kernel),
   :func:`generic_samples` for one without (the MPCs, the swing-up controllers: the generic
-  harness, a thousand times a fused rollout's cost);
+  harness, orders of magnitude costlier per rollout: ``benchmarks/bench_rollout.py``);
 * the one-at-a-time sweeps (:func:`analysis.robustness.sampled.one_at_a_time`) of the parameters a
   spread changes (:func:`plant.sampling.sweepable_parameters`: not ``b`` on the paper's
   plant, whose ``b`` is 0), for the fused controllers;

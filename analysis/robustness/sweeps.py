@@ -12,7 +12,8 @@ outputs; only a computation delay needs the harness), otherwise through the gene
 A worker designs a generic-path controller once and re-uses it for the later chunks of the same
 sweep that it runs (:func:`worker_controller`): the harness resets it before every row, as it
 does between the rows of one chunk, so the rows do not depend on which worker ran which chunk
-(the MPC's CasADi solver, about 0.4 s to build, is then built once per worker, not per chunk).
+(the MPC's CasADi solver, whose build costs far more than a rollout, is then built once per
+worker, not per chunk).
 """
 from __future__ import annotations
 

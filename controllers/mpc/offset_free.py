@@ -30,7 +30,7 @@ from controllers.mpc.controller import MPC, MPCSettings, prediction_substeps
 
 #: Default sample time (s) and horizon (steps): a 1 s window at 50 Hz. At the MPC's own 20 Hz
 #: the dead-zone mismatch of the model-mismatch scenario (twice the designed dry friction)
-#: leaves a limit cycle of about 0.1 rad; at 50 Hz the rod settles (tests/test_offset_free.py).
+#: leaves a limit cycle of the rod; at 50 Hz the rod settles (tests/test_offset_free.py).
 OFFSET_FREE_DT = 0.02
 OFFSET_FREE_HORIZON = 50
 from controllers.estimators.observed import Observed

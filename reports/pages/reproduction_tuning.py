@@ -16,8 +16,8 @@ grows out of rounding-level differences. Slightly smaller gains fall over before
 Where BFGS stops therefore depends on the floating-point details of the simulation (the
 arrangement of the equations of motion, the summation order of the mean). This toolkit
 evaluates eqs. 28-31 in the paper's operation order and the mean in numpy's order, and lands
-on the published RMSE gains to within 0.001; the flatter MAE optimum still ends a few per
-cent away in Ki and Kd. The table shows by how much.
+on the published RMSE gains to their two decimals; the flatter MAE optimum ends further away.
+The table shows by how much (docs/results.md has both runs' gains).
 
 The optimisations' numbers are kept in the result cache (:func:`optimisations`,
 :mod:`analysis.common.result_cache`): the report reads them there when its inputs and code are
