@@ -24,6 +24,7 @@ Run: ``python benchmarks/doc_results.py [--slow [NAME ...]] [--timings] [--out d
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import re
@@ -615,7 +616,7 @@ def stick_slip() -> Section:
 #: copy of ``reports/examples/mine.py``.
 WORKED_EXAMPLE = (
     ("-m", "reports.examples.rig_log", "log.csv"),
-    ("-m", "reports.cli", "identify", "log.csv", "--out", "rig.toml"),
+    ("-m", "reports.cli", "identify", "log.csv", "--out", "rig.toml", "--plot", "fit.png"),
     ("-m", "reports.cli", "compare", "--params", "rig.toml", "--only", "paper", "3 m track",
      "--controllers", "PID-RMSE", "LQR", "LQR-fc", "MPC-track", "--controller",
      "Mine=mine:Mine"),
@@ -630,13 +631,15 @@ def _worked_key(scenario: str, controller: str) -> str:
             .replace("-", "_") + ".")
 
 
-def worked_example() -> Section:
-    """The worked example of docs/identification.md, its commands run as a user runs them
-    and their printed numbers read back (minutes).
+@functools.lru_cache(maxsize=1)
+def worked_output() -> str:
+    """What the worked example's commands (:data:`WORKED_EXAMPLE`) print, run as a user runs
+    them in a fresh folder holding a copy of ``reports/examples/mine.py`` (once per process:
+    minutes).
 
     Returns
     -------
-    Section
+    str
     """
     import shutil
     import tempfile
@@ -645,9 +648,20 @@ def worked_example() -> Section:
     with tempfile.TemporaryDirectory() as tmp:
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT), tmp, env.get("PYTHONPATH", "")])
         shutil.copy(ROOT / "reports" / "examples" / "mine.py", tmp)
-        printed = "".join(subprocess.run([sys.executable, *cmd], env=env, cwd=tmp, check=True,
-                                         capture_output=True, text=True).stdout
-                          for cmd in WORKED_EXAMPLE)
+        return "".join(subprocess.run([sys.executable, *cmd], env=env, cwd=tmp, check=True,
+                                      capture_output=True, text=True).stdout
+                       for cmd in WORKED_EXAMPLE)
+
+
+def worked_example() -> Section:
+    """The worked example of docs/identification.md, its commands run as a user runs them
+    and their printed numbers read back (minutes).
+
+    Returns
+    -------
+    Section
+    """
+    printed = worked_output()
 
     def one(pattern):
         found = re.findall(pattern, printed, flags=re.M)
@@ -688,9 +702,9 @@ def worked_example() -> Section:
                       float(one(rf"^{NUMBER} of \d+ runs succeed")), "", ".0f"))
     return Section("Worked example", "the commands of docs/identification.md's worked example "
                    "(`python -m reports.examples.rig_log log.csv`, `cartpole identify log.csv "
-                   "--out rig.toml`, `cartpole compare --params rig.toml --only paper \"3 m "
-                   "track\" --controllers PID-RMSE LQR LQR-fc MPC-track --controller "
-                   "Mine=mine:Mine`), their printed numbers", tuple(out))
+                   "--out rig.toml --plot fit.png`, `cartpole compare --params rig.toml "
+                   "--only paper \"3 m track\" --controllers PID-RMSE LQR LQR-fc MPC-track "
+                   "--controller Mine=mine:Mine`), their printed numbers", tuple(out))
 
 
 def _worked_claims(page: str) -> tuple:

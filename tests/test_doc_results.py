@@ -228,6 +228,19 @@ def test_the_worked_example_states_its_fit_as_the_page_has_it():
         assert off > 1.96 * float(printed[f"worked.{n}.stderr"]), n
 
 
+@pytest.mark.slow
+def test_the_worked_example_prints_what_the_page_shows():
+    """docs/identification.md's worked-example output is what its commands print now, line
+    for line: the intervals, every column of the comparison and the verdicts' reasons too,
+    not only the numbers the claims read."""
+    page = (ROOT / "docs" / "identification.md").read_text()
+    blocks = [b for b in re.findall(r"```text\n(.*?)```", page, flags=re.S)
+              if b.startswith("wrote log.csv:")]
+    assert len(blocks) == 1, "docs/identification.md: the worked example's output block"
+    shown = [line.rstrip() for line in blocks[0].splitlines()]
+    assert shown == [line.rstrip() for line in doc_results.worked_output().splitlines()]
+
+
 def test_the_consistency_claims_read_the_benchmarks_own_table():
     """The claims' patterns read the table as ``bench_estimation_consistency.table`` prints
     it: on a table of made-up rows, each claim finds its line once and reads back every
