@@ -519,8 +519,8 @@ def test_an_lqr_about_the_hanging_rest_has_no_lower_gain_margin_and_an_undecided
     assert all(math.isnan(w) for w in m.gain_margin_frequencies)
     assert m.consistent is None
     assert m.verdict == ("stable (internally: all 4 closed-loop poles in the open left "
-                         "half-plane); Nyquist count undecided (the contour passes through a "
-                         "root of 1 + L)")
+                         "half-plane); Nyquist count undecided (L has a pole or zero on the "
+                         "contour): the verdict rests on the closed-loop poles")
     assert "N + P = Z             0 + 0 ? 0" in str(m)
     assert margins_rows([m])[1][0][1:3] == ("0", "-inf") and \
         margins_rows([m])[1][0][8] == "n/a"

@@ -658,7 +658,8 @@ def margins(plant, controller, derivative_filter=None) -> Margins:
     verdict += ("; Nyquist consistent (N + P = Z)" if consistent
                 else "; Nyquist INCONSISTENT (N + P != Z)" if consistent is False
                 else "" if on_cl else
-                "; Nyquist count undecided (the contour passes through a root of 1 + L)")
+                "; Nyquist count undecided (L has a pole or zero on the contour): the "
+                "verdict rests on the closed-loop poles")
     hidden = np.zeros(lp.hidden, dtype=complex) if not dt else np.ones(lp.hidden, dtype=complex)
     # the uncontrolled modes sit on the boundary (s = 0, z = 1): never asymptotically stable
     stable = loop_stable and lp.hidden == 0
