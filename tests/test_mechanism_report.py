@@ -506,17 +506,37 @@ def test_the_line_up_applies_by_the_mechanisms_coordinates_and_balances_it(name)
 
 
 def test_the_report_says_which_analyses_take_the_mechanism_but_are_not_drawn():
-    # "not applicable" is kept for what cannot apply; what the API does on a mechanism (the
-    # margins of its LQR, here checked to run) is "not drawn yet", never called inapplicable
-    import math
+    # "not applicable" is kept for what cannot apply; what the API does on a mechanism (its
+    # Monte Carlo) is "not drawn yet", never called inapplicable; the margins are drawn
+    from reports.pages.mechanism import NOT_APPLICABLE, NOT_DRAWN
+
+    drawn_later = " ".join(w for w, _ in NOT_DRAWN)
+    assert "Monte Carlo" in drawn_later and "margins" not in drawn_later.lower()
+    assert not any("margins" in w or "Monte Carlo" in w for w, _ in NOT_APPLICABLE)
+
+
+def test_the_mechanism_reports_margins_are_the_analysis_of_the_loops_that_ran(tmp_path):
+    """The margins page of a mechanism's report: a row per controller that applies (the
+    PID does not apply to the double cart-pole's line-up and has no row), each the
+    analysis of its loop as it runs (the LQR at the line-up's 100 Hz), with the note of any
+    plant, not the cart-pole's."""
+    import pypdf
 
     from analysis import margins
     from controllers import LQR
-    from plant.mechanisms import furuta
-    from reports.pages.mechanism import NOT_APPLICABLE, NOT_DRAWN
+    from plant.mechanisms import double_cart_pole
+    from reports.pages.margins import MARGINS_NOTE
+    from reports.pages.mechanism import build_mechanism_report
 
-    mech = furuta()
-    assert math.isfinite(margins(mech, LQR(mech)).phase_margin)
-    drawn_later = " ".join(w for w, _ in NOT_DRAWN)
-    assert "margins" in drawn_later and "Monte Carlo" in drawn_later
-    assert not any("margins" in w or "Monte Carlo" in w for w, _ in NOT_APPLICABLE)
+    res = build_mechanism_report(tmp_path / "dp.pdf", "double_cart_pole", quick=True,
+                                 controllers=["LQR", "SwingUp"], progress=False)
+    title = "Margins on double_cart_pole, |S|, |T| and internal stability"
+    assert title in res.pages and not res.comparison.row("balance", "SwingUp").applicable
+    page = pypdf.PdfReader(res.path).pages[res.pages.index(title)].extract_text()
+    mech = double_cart_pole()
+    m = margins(mech, LQR(mech, dt=0.01))
+    row = next(line for line in page.splitlines() if line.startswith("LQR "))
+    assert row.split()[:5] == ["LQR", "10", f"{m.gain_margins[0]:.3g}",
+                               f"{m.gain_margins[1]:.3g}", f"{m.phase_margin:.1f}"]
+    assert "SwingUp" not in page and "cart's double pole" not in page
+    assert " ".join(MARGINS_NOTE.split()[:8]) in " ".join(page.split())

@@ -362,9 +362,9 @@ class _Solver(_Base):
 def test_the_margins_take_a_users_linear_loop():
     from analysis import margins
     from analysis.linear.stability import Margins
-    from reports.pages.comparison import _margins_of
+    from reports.pages.comparison import margins_of
 
-    got = _margins_of(PLANT, resolve_controllers(
+    got = margins_of(PLANT, resolve_controllers(
         {"mine": _LinearUser, "broken": _BrokenLoop, "plain": Mine, **BAD}))
     assert [n for n, m in got.items() if isinstance(m, Margins)] == ["mine"]
     assert all(isinstance(m, str) and m for n, m in got.items() if n != "mine")

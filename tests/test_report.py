@@ -158,7 +158,7 @@ def _interrupt(monkeypatch, target, name):
 
 def test_an_interrupted_section_leaves_no_file(tmp_path, monkeypatch):
     out = tmp_path / "comparison.pdf"
-    _interrupt(monkeypatch, comparison, "_margins_of")
+    _interrupt(monkeypatch, comparison, "margins_of")
     with pytest.raises(KeyboardInterrupt):
         build_report(out, scenarios=TINY[:1], quick=True, controllers=["PID", "LQR"],
                      progress=False)

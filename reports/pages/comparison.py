@@ -388,10 +388,22 @@ def _reproduction_pages(quick, progress):
     return pages, figs, tuning_rows
 
 
-def _margins_of(plant, factories) -> dict:
+def margins_of(plant, factories) -> dict:
     """``name -> Margins or reason`` of every controller at :data:`LINEUP_RATE`
-    (:func:`analysis.linear.stability.sampled_margins`); a user's loop that the analysis cannot take
-    is a one-line reason, never a stopped report (ours must work)."""
+    (:func:`analysis.linear.stability.sampled_margins`); a user's loop that the analysis cannot
+    take is a one-line reason, never a stopped report (ours must work).
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+        The design and analysis plant (the loop is its linearisation about its target).
+    factories : Mapping[str, callable]
+        ``name -> factory``.
+
+    Returns
+    -------
+    dict
+    """
     from analysis.linear.stability import sampled_margins
 
     out = {}
@@ -574,7 +586,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
         with clock.section("stability margins"):
             from reports.pages.margins import margin_appendix_pages, margins_summary_page
 
-            named = _margins_of(plant, factories)
+            named = margins_of(plant, factories)
             margin_pages = [margins_summary_page(named)] + (
                 [] if quick else margin_appendix_pages(named))
         bar.update(1)

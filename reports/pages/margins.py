@@ -21,19 +21,23 @@ from reports.figures.margins import (_distinct, draw_nyquist, _freq, _nyquist_ce
 from reports.figures.style import controller_style
 
 __all__ = ["margins_summary_page", "margin_appendix_pages", "SUMMARY_HEADER", "SUMMARY_NOTE",
-           "summary_rows"]
+           "MARGINS_NOTE", "summary_rows"]
 
 #: Columns of :func:`summary_rows`.
 SUMMARY_HEADER = ("controller", "Ts ms", "GM low", "GM high", "PM deg", "DM ms", "Ms", "Mt",
                   "N+P=Z", "internal stability")
 #: What the summary page's numbers are.
-SUMMARY_NOTE = ("Each controller as the sampled law it runs, linearised about upright, loop "
-                "broken at the plant input. GM gain margins (factors), PM phase margin, DM "
-                "delay margin = min (PM mod 360) / w over the crossovers. 'stable' = "
-                "internally stable: every pole of the full loop, cart included. PD and PID on "
-                "theta leave the cart's double pole z = 1 (a Jordan pair) outside their loop: "
-                "the rod loop has margins, the cart drifts. P: undamped, its hold makes it "
-                "unstable (as simulated).")
+_COLUMNS = ("loop broken at the plant input. GM gain margins (factors), PM phase margin, DM "
+            "delay margin = min (PM mod 360) / w over the crossovers. 'stable' = internally "
+            "stable: every pole of the full loop")
+#: The summary's note on any plant (a mechanism's report).
+MARGINS_NOTE = ("Each controller as the sampled law it runs, linearised about the plant's "
+                f"target, {_COLUMNS} included.")
+#: The summary's note on the cart-pole: the columns, and what its PID loops leave out.
+SUMMARY_NOTE = ("Each controller as the sampled law it runs, linearised about upright, "
+                f"{_COLUMNS}, cart included. PD and PID on theta leave the cart's double pole "
+                "z = 1 (a Jordan pair) outside their loop: the rod loop has margins, the cart "
+                "drifts. P: undamped, its hold makes it unstable (as simulated).")
 
 
 def _check_named(named):
@@ -76,7 +80,8 @@ def summary_rows(named) -> list:
     return rows
 
 
-def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal stability"):
+def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal stability",
+                         note: str = SUMMARY_NOTE):
     """One page: the margins table of :func:`summary_rows` and ``|S|``, ``|T|`` of every loop
     that is stable at the plant input.
 
@@ -84,6 +89,9 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
     ----------
     named : Mapping[str, Margins or str] or sequence of (str, Margins or str)
     title : str
+    note : str
+        The page's note under the title (default: the cart-pole's, :data:`SUMMARY_NOTE`;
+        :data:`MARGINS_NOTE` says what the columns are on any plant).
 
     Returns
     -------
@@ -95,7 +103,7 @@ def margins_summary_page(named, title: str = "Margins, |S|, |T| and internal sta
 
     items = _check_named(named)
     rows = summary_rows(items)
-    fig = page_figure(title, SUMMARY_NOTE)
+    fig = page_figure(title, note)
     W, H = PAGE_SIZE
     top = H - MARGIN - 1.2
     need = table_height(SUMMARY_HEADER, rows, TABLE_FONT)

@@ -13,6 +13,10 @@ writes the pages that apply to any plant:
 * one page per scenario: each named coordinate's deviation from its target and the input
   against time, every controller in its :func:`reports.figures.style.controller_style`, and
   the metrics per named coordinate (:func:`analysis.evaluation.metrics.coordinate_metrics`);
+* the stability margins of every controller that applies to the plant, as the cart-pole's
+  report draws them (:func:`reports.pages.margins.margins_summary_page`, and in the full
+  report the Bode and Nyquist curves): the loop broken at the plant's input, at the
+  line-up's rate, on the plant's linearisation about its target;
 * what does not apply: the cart-pole report's other pages, each with one line saying why.
 """
 from __future__ import annotations
@@ -56,9 +60,8 @@ NOT_APPLICABLE = (
 
 #: Analyses that take a mechanism in the API but that this report does not draw yet.
 NOT_DRAWN = (
-    ("Stability margins", "analysis.margins takes an LQR's or an LQG's loop on {plant} "
-     "(docs/mechanism-analysis.md); the report's margin pages are the cart-pole's (its PID "
-     "loop theta/u, its Routh-Hurwitz region)"),
+    ("The PID's Routh-Hurwitz region", "the region is the cart-pole's PID loop theta/u in "
+     "closed form; {plant}'s margins are drawn from its own loops"),
     ("Robustness (Monte Carlo, regions of attraction) and the push, noise and delay sweeps",
      "analysis.monte_carlo and analysis.region_of_attraction take {plant} (its parameters "
      "by name, a 2-D slice of its states); the report's robustness pages and sweeps run the "
@@ -228,6 +231,22 @@ class _Region:
         return np.array(axes, dtype=object).reshape(nrows, ncols)
 
 
+def _margin_pages(plant, factories, cmp, quick):
+    """The margins of the controllers that apply to ``plant`` (a row of ``cmp`` ran), read
+    as the cart-pole's report reads them (:func:`reports.pages.comparison.margins_of`)."""
+    from reports.pages.comparison import margins_of
+    from reports.pages.margins import MARGINS_NOTE, margin_appendix_pages, margins_summary_page
+
+    ran = {r.controller for r in cmp.rows if r.applicable}
+    named = margins_of(plant, {n: f for n, f in factories.items() if n in ran})
+    if not named:
+        return [text_page("Stability margins", [f"No controller of this comparison applies "
+                                                f"to {plant.name}: no loop to analyse."])]
+    return [margins_summary_page(named, f"Margins on {plant.name}, |S|, |T| and internal "
+                                        "stability", MARGINS_NOTE)] + (
+        [] if quick else margin_appendix_pages(named))
+
+
 def _not_applicable_pages(plant, cmp):
     lines = [f"{what}: not applicable to {plant.name}: {why.format(plant=plant.name)}."
              for what, why in NOT_APPLICABLE]
@@ -323,15 +342,21 @@ def build_mechanism_report(out, plant: str, *, scenarios=None, quick: bool = Fal
                            "reported time per call; N/A: the controller does not apply.",
                            fontsize=7)
     scen = [(sc.name, _scenario_pages(cmp, sc, coords, mech)) for sc in scenarios]
+    timings.append(("verdict and scenario pages", time.perf_counter() - t0))
+    t0 = time.perf_counter()
+    margin_pages = _margin_pages(mech, factories, cmp, quick)
+    timings.append(("stability margins", time.perf_counter() - t0))
+    t0 = time.perf_counter()
     sections = [
         Section("Set-up: controllers and scenarios", _setup_pages(cmp, scenarios, factories,
                                                                   mech)),
         Section("Verdicts", verdicts),
         Section.of_groups("Scenarios", scen),
+        Section("Stability margins", margin_pages),
         Section("What does not apply", _not_applicable_pages(mech, cmp)),
     ]
     doc = assemble(_title_page(mech, coords, scenarios, list(factories), quick), sections)
-    timings.append(("pages", time.perf_counter() - t0))
+    timings.append(("assembly", time.perf_counter() - t0))
     t0 = time.perf_counter()
     path = write_pdf(out, doc.pages, {"Title": f"controller comparison on {mech.name}",
                                       "Creator": "cartpole report"},
