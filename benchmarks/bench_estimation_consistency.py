@@ -74,13 +74,56 @@ def start_up(plant, rn, e0):
     return n
 
 
+def closed_loop(plant, est, seed=0, n=N_SAMPLES):
+    """The closed loop every NEES of this benchmark is measured on, sample by sample.
+
+    A loop at :data:`DT` (the discrete LQR on the estimate) on ``plant`` read by
+    :data:`plant.ENCODERS`, RK4, from ``theta = 0.02`` rad with the estimate at rest at the
+    origin, driven by the filter's own held force noise ``QN`` (seeded).
+
+    Parameters
+    ----------
+    plant : plant.CartPole
+    est : KalmanFilter or ExtendedKalmanFilter
+        Built on ``plant``, ``ENCODERS`` and :data:`DT`.
+    seed : int
+        Seed of the force noise.
+    n : int
+        Samples of the run.
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray, ndarray)
+        Per sample: the true state (n, 4), the estimate (n, 4), the measured outputs
+        ``(x, theta)`` (n, 2) and the covariance of the corrected estimate (n, 4, 4): the
+        KF's ``(I - M C) P``, the EKF's own.
+    """
+    K = np.asarray(LQR(plant, dt=DT).K)[0]
+    sim = Simulator(plant, DT, "rk4")
+    rng = np.random.default_rng(seed)
+    s = sim.reset([0.0, 0.0, 0.02, 0.0])
+    est.reset()
+    sd = math.sqrt(float(np.asarray(est.QN)[0, 0]))
+    steady = isinstance(est, KalmanFilter)
+    P_kf = est.P - est.M @ C @ est.P if steady else None
+    u, states, estimates, outputs, covs = 0.0, [], [], [], []
+    for k in range(n):
+        y = ENCODERS.measure(k * DT, s)
+        xh = est.update(k * DT, y, u)
+        states.append(s)
+        estimates.append(xh)
+        outputs.append(y[[0, 2]])
+        covs.append(P_kf if steady else est.P)
+        u = float(-K @ xh)
+        s = sim.step(u, rng.normal(0.0, sd))
+    return np.array(states), np.array(estimates), np.array(outputs), np.array(covs)
+
+
 def nees_series(plant, est, rn=None, seed=0, n=N_SAMPLES):
     """The NEES ``e^T P^-1 e`` of ``est`` at every sample after its start-up.
 
-    A closed loop at :data:`DT` (the discrete LQR on the estimate) on ``plant`` read by
-    :data:`plant.ENCODERS`, RK4, from ``theta = 0.02`` rad with the estimate at rest at the
-    origin, driven by the filter's own held force noise ``QN`` (seeded). ``P`` is the
-    covariance of the corrected estimate: the KF's ``(I - M C) P``, the EKF's own.
+    On :func:`closed_loop`; ``P`` is the covariance of the corrected estimate: the KF's
+    ``(I - M C) P``, the EKF's own.
 
     Parameters
     ----------
@@ -100,23 +143,10 @@ def nees_series(plant, est, rn=None, seed=0, n=N_SAMPLES):
     (ndarray, int)
         The NEES series and the start-up's length in samples.
     """
-    K = np.asarray(LQR(plant, dt=DT).K)[0]
-    sim = Simulator(plant, DT, "rk4")
-    rng = np.random.default_rng(seed)
-    s = sim.reset([0.0, 0.0, 0.02, 0.0])
-    est.reset()
-    sd = math.sqrt(float(np.asarray(est.QN)[0, 0]))
-    u, out, skip = 0.0, [], None
-    for k in range(n):
-        xh = est.update(k * DT, ENCODERS.measure(k * DT, s), u)
-        if skip is None:
-            skip = start_up(plant, rn, s - xh)
-        if k >= skip:
-            P = est.P - est.M @ C @ est.P if isinstance(est, KalmanFilter) else est.P
-            e = s - xh
-            out.append(float(e @ np.linalg.solve(P, e)))
-        u = float(-K @ xh)
-        s = sim.step(u, rng.normal(0.0, sd))
+    states, estimates, _, covs = closed_loop(plant, est, seed, n)
+    errors = states - estimates
+    skip = start_up(plant, rn, errors[0])
+    out = [float(e @ np.linalg.solve(P, e)) for e, P in zip(errors[skip:], covs[skip:])]
     return np.array(out), skip
 
 
