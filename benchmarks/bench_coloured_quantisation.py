@@ -20,11 +20,12 @@ driven by the process noise alone (``noise``; the smallest increments, the most 
 error), or with the filter's uncertainty of the state added (``prediction``).
 
 What a run shows (:func:`measured`): on the frictionless plants the rod's angle has a
-standard deviation of less than half a quantum and sits near the count's thresholds (the
-loop holds it where the count toggles), so the premise of the model (a uniform fractional
-position, increments independent of it) does not hold: the quantisation error's variance is
-larger than ``q^2 / 12`` and its lag-1 correlation far below what the sawtooth series gives
-for the measured increment. :func:`error_covariance` with the error's *measured*
+standard deviation of less than half a quantum and sits near the count's thresholds more
+often than a uniform position would (the loop holds it where the count toggles), so the
+premise of the model (a uniform fractional position, increments independent of it) does not
+hold: the quantisation error's variance is larger than ``q^2 / 12``, and its correlation
+falls faster than the sawtooth series gives for the measured increments, dips below zero and
+comes back at longer lags. :func:`error_covariance` with the error's *measured*
 autocovariance reproduces the filter's measured error covariance (the computation is right;
 the model's input is what fails), and the derived factors err on opposite sides on the two
 plants. Results, not timings: the same on any machine.
@@ -245,6 +246,9 @@ class Measured:
     ----------
     theta_std : float
         Standard deviation of the rod's angle, in quanta.
+    near_threshold : float
+        Share of the samples with the angle within a quarter quantum of a count's threshold
+        (half a quantum off a count): 0.5 for the uniform position of the model's premise.
     variance : float
         Of the rod encoder's error, over ``q^2 / 12``.
     rho : ndarray
@@ -259,6 +263,7 @@ class Measured:
     """
 
     theta_std: float
+    near_threshold: float
     variance: float
     rho: np.ndarray
     rho_model: np.ndarray
@@ -295,7 +300,9 @@ def measured(plant, skip=500, lags=LAGS):
     pred = error_covariance(ad, bd, np.asarray(kf.QN, dtype=float), C, kf.M, autocov)
     q, th = QUANTA[1], states[:, 2]
     steps = np.array([np.std(th[lag:] - th[:n - lag]) for lag in SHOWN_LAGS]) / q
-    return Measured(float(np.std(th) / q), float(autocov[0, 1] / (q * q / 12.0)),
+    offset = np.abs(th / q - np.round(th / q))              # from the nearest count, in quanta
+    return Measured(float(np.std(th) / q), float(np.mean(np.abs(offset - 0.5) < 0.25)),
+                    float(autocov[0, 1] / (q * q / 12.0)),
                     autocov[list(SHOWN_LAGS), 1] / autocov[0, 1], sawtooth_correlation(steps),
                     np.diag(pred) / err_var, err_var / np.diag(covs[0]))
 
@@ -356,16 +363,16 @@ def table(stats, table_rows) -> str:
     table_rows : iterable of Row
     """
     lags = ",".join(str(lag) for lag in SHOWN_LAGS)
-    lines = [f"{'plant':<14} {'std theta':>9} {'var/(q2/12)':>11} "
+    lines = [f"{'plant':<14} {'std theta':>9} {'near thr.':>9} {'var/(q2/12)':>11} "
              f"{'rho(' + lags + ') measured':>24} {'model':>19}  "
-             f"{'computed/measured (x, x_dot, theta, theta_dot)':>46}  "
-             f"{'measured/claimed':>23}"]
+             f"{'computed/measured':>23}  {'measured/claimed':>19}"]
     for name, s in stats.items():
-        lines.append(f"{name:<14} {s.theta_std:>7.2f} q {s.variance:>11.2f} "
+        lines.append(f"{name:<14} {s.theta_std:>7.2f} q {s.near_threshold:>9.0%} "
+                     f"{s.variance:>11.2f} "
                      f"{' '.join(f'{v:5.2f}' for v in s.rho):>24} "
                      f"{' '.join(f'{v:4.2f}' for v in s.rho_model):>19}  "
-                     f"{' '.join(f'{v:.3f}' for v in s.predicted):>46}  "
-                     f"{' '.join(f'{v:.2f}' for v in s.actual):>23}")
+                     f"{' '.join(f'{v:.3f}' for v in s.predicted):>23}  "
+                     f"{' '.join(f'{v:.2f}' for v in s.actual):>19}")
     lines.append("")
     lines.append(f"{'plant':<14} {'k_theta from':<12} {'k_theta':>7} {'NEES KF':>7} "
                  f"{'band':>9} {'EKF':>5} {'band':>9}  in band (KF, EKF)")
@@ -384,7 +391,7 @@ def main():
           f"closed loop with the default KF: its correlation, measured and from the sawtooth "
           f"series at the angle's measured increments; the error variances computed with "
           f"the errors' measured autocovariance over the measured ones, and the measured "
-          f"over the filter's claimed ones. Then the filters' NEES at the rod's factor of "
+          f"over the filter's claimed ones (x, x_dot, theta, theta_dot). Then the filters' NEES at the rod's factor of "
           f"the default rule and of the model with each kind of increment.")
     print(table(*rows()), flush=True)
 

@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))                     # this checkout's packages, run as a script
 sys.path.insert(1, str(ROOT / "benchmarks"))
 
+import bench_coloured_quantisation as colour_bench  # noqa: E402
 import bench_estimation_consistency as consistency_bench  # noqa: E402
 PAGE = ROOT / "docs" / "results.md"
 COMMAND = "python benchmarks/doc_results.py"
@@ -716,11 +717,89 @@ def _consistency_claims(page: str) -> tuple:
     return tuple(claims)
 
 
+def _colour_key(plant: str) -> str:
+    return f"colour.{_NEES_PLANT_KEYS[plant]}."
+
+
+def coloured_quantisation() -> Section:
+    """The coloured quantisation model derived from the filter's model:
+    ``bench_coloured_quantisation``'s tables (a minute).
+
+    Returns
+    -------
+    Section
+    """
+    stats, table_rows = colour_bench.rows()
+    out = []
+    for name, m in stats.items():
+        key, label = _colour_key(name), f"({name})"
+        out += [Result(key + "theta_std", f"the rod's angle's standard deviation, quanta {label}",
+                       m.theta_std, "", ".2f"),
+                Result(key + "near_threshold", f"samples within a quarter quantum of a count's "
+                       f"threshold {label}", 100.0 * m.near_threshold, "%", ".0f"),
+                Result(key + "variance", f"the rod encoder's error variance over q^2 / 12 "
+                       f"{label}", m.variance, "", ".2f")]
+        for lag, r, rm in zip(colour_bench.SHOWN_LAGS, m.rho, m.rho_model):
+            out += [Result(f"{key}rho.{lag}", f"its correlation at lag {lag}, measured {label}",
+                           float(r), "", ".2f"),
+                    Result(f"{key}rho_model.{lag}", f"its correlation at lag {lag}, the "
+                           f"sawtooth series at the measured increment {label}", float(rm), "",
+                           ".2f")]
+        for state, pv, av in zip(("x", "x_dot", "theta", "theta_dot"), m.predicted, m.actual):
+            out += [Result(f"{key}computed.{state}", f"{state}'s error variance computed with "
+                           f"the measured autocovariance, over the measured {label}", float(pv),
+                           "", ".3f"),
+                    Result(f"{key}measured.{state}", f"{state}'s measured error variance over "
+                           f"the claimed {label}", float(av), "", ".2f")]
+    for r in table_rows:
+        key, label = _colour_key(r.plant) + r.model + ".", f"({r.plant}, {r.model})"
+        out.append(Result(key + "k_theta", f"the rod's factor {label}", r.k_theta, "", ".2f"))
+        for f, c in (("kf", r.kf), ("ekf", r.ekf)):
+            name = f.upper()
+            out += [Result(f"{key}{f}.mean", f"{name}: time-averaged NEES {label}", c.mean, "",
+                           ".2f"),
+                    Result(f"{key}{f}.lo", f"{name}: the 95 % band's lower end {label}", c.lo,
+                           "", ".2f"),
+                    Result(f"{key}{f}.hi", f"{name}: the 95 % band's upper end {label}", c.hi,
+                           "", ".2f")]
+    return Section("Coloured quantisation model",
+                   "`python benchmarks/bench_coloured_quantisation.py`: the rod encoder's "
+                   "quantisation error on the closed loop with the default KF, and the "
+                   "filters' NEES at the rod factor of the default and of the derived model",
+                   tuple(out))
+
+
+def _colour_claims(page: str) -> tuple:
+    """A claim per line of ``bench_coloured_quantisation``'s tables on ``page``, as it prints
+    them (:func:`bench_coloured_quantisation.table`)."""
+    claims = []
+    lags, states = colour_bench.SHOWN_LAGS, ("x", "x_dot", "theta", "theta_dot")
+    for name in colour_bench.PLANTS:
+        key = _colour_key(name)
+        nums = r"\s+".join([NUMBER] * len(lags))
+        pattern = (rf"(?m)^{re.escape(name)}\s+{NUMBER} q\s+{NUMBER}%\s+{NUMBER}\s+{nums}\s+"
+                   rf"{nums}\s+"
+                   + r"\s+".join([NUMBER] * 8) + "$")
+        keys = [key + "theta_std", key + "near_threshold", key + "variance"]
+        keys += [f"{key}rho.{lag}" for lag in lags] + [f"{key}rho_model.{lag}" for lag in lags]
+        keys += [f"{key}computed.{s}" for s in states] + [f"{key}measured.{s}" for s in states]
+        claims.append((page, pattern, tuple(keys), "equal"))
+        for model in ("default",) + colour_bench.INCREMENTS:
+            mkey = key + model + "."
+            band = rf"{NUMBER}\s+{NUMBER}-{NUMBER}"
+            claims.append((page, rf"(?m)^{re.escape(name)}\s+{model}\s+{NUMBER}\s+{band}\s+"
+                                 rf"{band}\s+(?:yes|no), (?:yes|no)$",
+                           (mkey + "k_theta",) + tuple(f"{mkey}{f}.{v}" for f in ("kf", "ekf")
+                                                       for v in ("mean", "lo", "hi")),
+                           "equal"))
+    return tuple(claims)
+
+
 #: The fast sections (the test reruns them) and the slow ones, in page order.
 FAST = (swing_up, pid_on_encoders, paper_run, margins_section, sampled_p_loop, stress,
         kalman_poles, policy_match, mechanism_models, measured_run_section)
 SLOW = (mpc_swing_up, mae_tunings, estimation_consistency, identification_validation,
-        worked_example)
+        worked_example, coloured_quantisation)
 
 
 NUMBER = r"(-?\d+(?:\.\d+)?(?:e-?\d+)?)"
@@ -819,6 +898,7 @@ SLOW_CLAIMS = (
      ("validate.heavier.x.fit_percent", "validate.heavier.theta.fit_percent",
       "validate.heavier.x.noise_ratio", "validate.heavier.theta.noise_ratio"), "equal"),
 ) + _consistency_claims("docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
+SLOW_CLAIMS += _colour_claims("docs/estimation-consistency.md")
 
 
 def results(sections=FAST) -> list[Section]:

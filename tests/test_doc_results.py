@@ -17,6 +17,7 @@ import sys
 from decimal import Decimal
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -183,7 +184,8 @@ def test_every_line_of_the_consistency_table_is_a_claim():
     """One claim per plant and model of ``bench_estimation_consistency`` (the dry-friction
     plants without the over-confident model), each naming every number of its line."""
     bench = doc_results.consistency_bench
-    claims = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"]
+    claims = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"
+              and c[2][0].startswith("nees.")]
     dry = sum(1 for p in bench.PLANTS.values() if not (p.friction == "none" or p.mu == 0.0))
     assert len(claims) == len(bench.PLANTS) * len(bench.MODELS) - dry
     assert {len(c[2]) for c in claims} == {3, 13}
@@ -257,3 +259,41 @@ def test_the_consistency_claims_read_the_benchmarks_own_table():
         found = re.findall(pattern, text)
         assert len(found) == 1, pattern
         assert [float(x) for x in found[0]] == pytest.approx(want, abs=0.051), keys
+
+
+def test_every_line_of_the_coloured_quantisation_tables_is_a_claim():
+    """``bench_coloured_quantisation``'s tables on docs/estimation-consistency.md: per plant,
+    its line of measured statistics and a line per rod factor (the default's and each kind
+    of increment's), every number of each a claim; read back from a table of made-up values
+    as the benchmark prints it, each claim finds its line once and in the order of its keys."""
+    bench = doc_results.colour_bench
+    page = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"
+            and c[2][0].startswith("colour.")]
+    assert len(page) == len(bench.PLANTS) * (2 + len(bench.INCREMENTS))
+    stats, rows, expected = {}, [], []
+    for i, name in enumerate(bench.PLANTS):
+        r = np.array([0.81, 0.28, -0.01, 0.18]) + i / 100
+        rm = np.array([0.89, 0.56, 0.33, 0.07]) + i / 100
+        pred = np.array([1.0, 1.01, 0.998, 1.004]) + i / 1000
+        act = np.array([0.99, 0.98, 0.74, 0.9]) + i / 100
+        stats[name] = bench.Measured(0.45 + i / 100, 0.77 - i / 100, 1.57 + i / 100, r, rm,
+                                     pred, act)
+        expected.append([0.45 + i / 100, 77 - i, 1.57 + i / 100, *r, *rm, *pred, *act])
+        for j, model in enumerate(("default",) + bench.INCREMENTS):
+            kf = consistency_record(3.8 + j / 10 + i / 100, 3.85, 4.15)
+            ekf = consistency_record(3.9 + j / 10 + i / 100, 3.84, 4.16)
+            rows.append(bench.Row(name, model, 10.0 + j + i, kf, ekf))
+            expected.append([10.0 + j + i, kf.mean, 3.85, 4.15, ekf.mean, 3.84, 4.16])
+    text = bench.table(stats, rows)
+    claims = doc_results._colour_claims("page")
+    assert len(claims) == len(expected)
+    for (_, pattern, keys, _), want in zip(claims, expected):
+        found = re.findall(pattern, text)
+        assert len(found) == 1, pattern
+        assert len(found[0]) == len(keys)
+        assert [float(x) for x in found[0]] == pytest.approx(want, abs=0.006), keys
+
+
+def consistency_record(mean, lo, hi):
+    """A ``Consistency`` of the given mean and band (the other fields made up)."""
+    return doc_results.consistency_bench.Consistency(mean, 1000, 10.0, 100.0, lo, hi, 0.05)

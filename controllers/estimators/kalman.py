@@ -64,7 +64,10 @@ covariance), is at least ``q_i^2 / 12`` (a fixed point on the filter's own sampl
 :data:`QUANTISATION_TOLERANCE`). An output already predicted no better than its quantum keeps
 ``k_i = 1``; an unquantised output has nothing to inflate.
 :func:`default_noise` with a ``dt`` gives it; docs/estimation-consistency.md measures what it
-changes (NEES, the LQG loop's margins).
+changes (NEES, the LQG loop's margins), and why the factor is a bound rather than computed
+from a coloured model of the quantisation error: on a balanced rod that error's variance and
+correlation are the closed loop's (the angle stays within about a count, where the loop holds
+it while the count toggles), which the filter's model does not know.
 
 For the ``PAPER`` plant, :data:`plant.ENCODERS` and ``dt = 10 ms`` the default filter's poles
 are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.914`` and one near 0: the cart's
