@@ -391,8 +391,9 @@ def main():
           f"closed loop with the default KF: its correlation, measured and from the sawtooth "
           f"series at the angle's measured increments; the error variances computed with "
           f"the errors' measured autocovariance over the measured ones, and the measured "
-          f"over the filter's claimed ones (x, x_dot, theta, theta_dot). Then the filters' NEES at the rod's factor of "
-          f"the default rule and of the model with each kind of increment.")
+          f"over the filter's claimed ones (x, x_dot, theta, theta_dot). Then the filters' "
+          f"NEES at the rod's factor of the default rule and of the model with each kind of "
+          f"increment.")
     print(table(*rows()), flush=True)
 
 
