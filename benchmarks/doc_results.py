@@ -1016,7 +1016,10 @@ SLOW_CLAIMS = (
      ("stick.truth.0.25.x", "stick.off.0.25.x", "stick.truth.0.25.mu_error",
       "stick.off.0.25.mu_error"), "abs"),
 ) + _consistency_claims("docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
-SLOW_CLAIMS += _colour_claims("docs/estimation-consistency.md")
+SLOW_CLAIMS += _colour_claims("docs/estimation-consistency.md") + tuple(
+    (page, rf"standard deviation is under {NUMBER} count", (key,), "below")
+    for page in ("docs/estimation-consistency.md", "controllers/estimators/kalman.py")
+    for key in ("colour.paper_mu0.theta_std", "colour.ctms_b0.theta_std"))
 
 
 def results(sections=FAST) -> list[Section]:

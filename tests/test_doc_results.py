@@ -280,8 +280,8 @@ def test_every_line_of_the_coloured_quantisation_tables_is_a_claim():
     of increment's), every number of each a claim; read back from a table of made-up values
     as the benchmark prints it, each claim finds its line once and in the order of its keys."""
     bench = doc_results.colour_bench
-    page = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"
-            and c[2][0].startswith("colour.")]
+    page = list(doc_results._colour_claims("docs/estimation-consistency.md"))
+    assert set(page) <= set(doc_results.SLOW_CLAIMS)
     assert len(page) == len(bench.PLANTS) * (2 + len(bench.INCREMENTS))
     stats, rows, expected = {}, [], []
     for i, name in enumerate(bench.PLANTS):

@@ -52,10 +52,12 @@ a (p, p) matrix, or p variances. The default is diagonal, per output, the sensor
 
 The factor ``k_i >= 1`` makes the model honest on quantised encoders. Rounding to a quantum
 ``q`` has the variance ``q^2 / 12`` of a uniform error, but it is white only while the output
-moves many quanta per sample; a balanced rod moves one to three counts, and its quantisation
-error stays nearly the same for many samples. A filter that takes it as white averages it
-over its memory and believes it knows the output better than the quantiser allows: on
-:data:`plant.ENCODERS` its error on theta was 3.5 times the standard deviation it predicted.
+moves many quanta per sample; a balanced rod stays within a count or two of its rest (its
+angle's standard deviation is under 1 count), and its quantisation error stays nearly the
+same for many samples. A filter that takes it as white averages it over its memory and
+believes it knows the output better than the quantiser allows: on :data:`plant.ENCODERS` its
+errors are several times the standard deviations it predicts (docs/estimation-consistency.md
+measures both).
 Its prediction carries the quantisation error of the samples before, which does not average
 away, so the default asks the prediction to claim no more than that error's variance:
 ``k_i`` is the smallest factor at which the filter's predicted variance of each quantised
