@@ -9,7 +9,9 @@ prediction ``F P F^T + G Q G^T`` and the Joseph-form correction
 the angle innovations wrapped to ``[-pi, pi)`` by hand, the default disturbance variance
 from ``(0.1 (M+m) g)^2``, and the refusals are checked by their exact words.
 
-Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the code:
+Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the code (the
+labels of the CasADi graph are module constants, out of mutmut's reach: they name the graph,
+which the filter evaluates by position through its buffers):
 
 - ``reset`` and ``update``'s restart: ``P0.ravel(order="F")`` made ``order=None`` or
   ``order="f"``: ``P0`` is symmetric (``_check_cov`` symmetrises it, the disturbance block
@@ -27,12 +29,7 @@ Equivalent mutants of ``ekf.py`` (mutmut 3.8.1), no input tells them from the co
 - ``_correct``: the wrap's ``b = e + pi`` made ``b = e - pi``: the two shifts differ by
   ``2 pi``, which the floor's modulo removes (the interval ``[-pi, pi)`` and its end points
   are the same).
-- ``__init__``: the settings stored as ``self._settings`` made ``None``: the attribute is
-  never read (each setting is read from the argument); every name string handed to CasADi
-  made another (the symbols ``"s"``, ``"u"``, ``"P"``, ``"z"``, the functions
-  ``"ekf_predict"``, ``"ekf_update"``, ``"ekf_correct"`` and their input and output names):
-  they label the graph, which the filter evaluates by position through its buffers; and
-  ``SX.sym("u", 1)`` without its size (a scalar by default);
+- ``__init__``: ``SX.sym(label_u, 1)`` without its size (a scalar by default);
   ``np.array(idx, dtype=np.intp)`` with ``dtype=None`` or without it (a tuple of Python
   ints is an ``intp`` array on a 64-bit platform) and ``np.array(plant.target,
   dtype=float)`` without ``dtype`` (every plant's target is a float array);
