@@ -1620,3 +1620,481 @@ def test_an_initial_state_the_residuals_do_not_depend_on_leaves_the_covariance_d
     Jp, D = A[:, :2], A[:, [2, 3, 5]]
     schur = Jp.T @ Jp - Jp.T @ D @ np.linalg.inv(D.T @ D) @ D.T @ Jp
     assert fit.schur == pytest.approx(schur, rel=1e-9)
+
+
+# -- the fitting core's remaining choices, each by its words or a hand calculation ----------
+def test_the_refusals_of_identify_name_every_name_and_the_type(short_log):
+    from analysis.identification.fit import _plant_base
+
+    t, x, th, u, _ = short_log
+    with pytest.raises(ValueError) as info:
+        identify(t, x, th, u, settings=Settings(fit=("Mp", "Lp")))
+    assert str(info.value) == (
+        "fit: cannot fit 'Mp', 'Lp' on the cart-pole; choose from M, m, l, J, b, mu, k_v, "
+        "k_e, stiction_ratio, stribeck_velocity, mu_asymmetry (a mechanism's parameters need "
+        "known=mechanism)")
+    with pytest.raises(TypeError, match=r"^name must be a str, got int$"):
+        identify(t, x, th, u, known=RIG, settings=Settings(fit=("l",)), name=3)
+    # a friction that is a string but no model is refused by the fit's words too
+    with pytest.raises(ValueError, match=r"^friction must be one of 'none', 'paper', "
+                                         r"'coulomb', 'stiction', 'stribeck' or None; got "
+                                         r"'sticky'$"):
+        _plant_base(RIG, "sticky")
+
+
+def test_a_fit_that_reaches_a_degenerate_plant_is_refused_naming_the_cause(short_log,
+                                                                            monkeypatch):
+    """A division by zero inside the model (a parameter driven to its bound) is a
+    ValueError naming the fitted parameters and the cause, chained to it (compare_friction
+    tells it from a bad log by that chain)."""
+    import analysis.identification.fit as ident
+
+    def degenerate(*args, **kwargs):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(ident, "_two_passes", degenerate)
+    t, x, th, u, _ = short_log
+    with pytest.raises(ValueError) as info:
+        identify(t, x, th, u, settings=Settings(fit=("M", "l")))
+    assert str(info.value) == (
+        "fit: the fit of M, l reached a degenerate plant (a parameter at its lower bound: "
+        "ZeroDivisionError: float division by zero); fix a parameter through known or start "
+        "nearer (initial=)")
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+
+
+class _Stop(Exception):
+    """Raised by a spy once it has seen what it was called with."""
+
+
+def _start_of(monkeypatch, *args, **kwargs):
+    """What identify hands to its two passes: ``(z0, (lo, hi), warm, noise)``."""
+    import analysis.identification.fit as ident
+
+    seen = {}
+
+    def spy(prob, z0, bounds, measured, max_iter, warm=False, noise=None):
+        seen.update(z0=z0.copy(), bounds=bounds, warm=warm, noise=noise, prob=prob)
+        raise _Stop
+
+    monkeypatch.setattr(ident, "_two_passes", spy)
+    with pytest.raises(_Stop):
+        identify(*args, **kwargs)
+    return seen
+
+
+def test_the_start_lies_within_the_plant_s_ranges_and_a_hiding_dead_zone_starts_lower(
+        short_log, monkeypatch):
+    """The fit starts from ``known`` (or ``initial``) projected onto the bounds, which are
+    the plant's own ranges (stiction_ratio in [1, STICTION_RATIO_MAX], mu_asymmetry in
+    [-1, 1], masses and length positive, friction non-negative); a paper dead zone above
+    most logged forces starts where three samples in four exceed it."""
+    from plant.params import STICTION_RATIO_MAX
+
+    t, x, th, u, _ = short_log
+    fit = ("M", "l", "mu", "stiction_ratio", "stribeck_velocity", "mu_asymmetry")
+    start = dataclasses.replace(RIG, friction="stribeck", M=1e-9, stribeck_velocity=1e-9,
+                                stiction_ratio=2.0, mu_asymmetry=0.5)
+    seen = _start_of(monkeypatch, t, x, th, u, known=start, settings=Settings(fit=fit))
+    lo, hi = seen["bounds"]
+    k = len(fit)
+    assert list(hi[:k]) == [math.inf, math.inf, math.inf, STICTION_RATIO_MAX, math.inf, 1.0]
+    assert lo[3] == 1.0 and lo[5] == -1.0 and lo[2] == 0.0
+    assert lo[0] > 0.0 and lo[1] > 0.0 and lo[4] > 0.0
+    assert np.all(np.isinf(lo[k:])) and np.all(np.isinf(hi[k:]))
+    z0 = seen["z0"]
+    raw = np.array([1e-9, RIG.l, RIG.mu, 2.0, 1e-9, 0.5])
+    assert np.array_equal(z0[:k], np.clip(raw, lo[:k], hi[:k]))
+    assert z0[0] > 1e-9 and z0[4] > 1e-9                # below their bounds: raised to them
+    # a stick-slip model's passes weigh by the log's own noise; the paper's do not
+    assert list(seen["noise"]) == [noise_rms(x), noise_rms(th)] and seen["warm"] is False
+    for friction in ("coulomb", "stiction"):
+        seen = _start_of(monkeypatch, t, x, th, u, known=RIG,
+                         settings=Settings(fit=("l",), friction=friction))
+        assert list(seen["noise"]) == [noise_rms(x), noise_rms(th)], friction
+    seen = _start_of(monkeypatch, t, x, th, u, known=RIG, settings=Settings(fit=("l",)))
+    assert seen["noise"] is None
+    # mu = 0.5: a dead zone of 49 N that hides most of the forces (RMS 45 N)
+    high = dataclasses.replace(RIG, mu=0.5)
+    weight = high.total_mass * high.g
+    assert np.mean(np.abs(u) > high.mu * weight) < 0.5
+    seen = _start_of(monkeypatch, t, x, th, u, known=high, settings=Settings(fit=("mu", "l")))
+    mu0 = seen["z0"][0]
+    assert mu0 < high.mu
+    n = len(u)
+    assert abs(np.sum(np.abs(u) > mu0 * weight) - 0.75 * n) <= 1.0    # 3 in 4 exceed it
+    # initial= is the start, over known's value, and it is lowered as well
+    seen = _start_of(monkeypatch, t, x, th, u, known=RIG,
+                     settings=Settings(fit=("mu", "l"), initial={"mu": 0.5, "l": 0.7}))
+    assert seen["z0"][0] == mu0 and seen["z0"][1] == 0.7
+    # a dead zone the forces pass stays; a Coulomb cart has no dead zone on the input
+    seen = _start_of(monkeypatch, t, x, th, u, known=dataclasses.replace(RIG, mu=0.01),
+                     settings=Settings(fit=("mu", "l")))
+    assert seen["z0"][0] == 0.01
+    seen = _start_of(monkeypatch, t, x, th, u, known=high,
+                     settings=Settings(fit=("mu", "l"), friction="coulomb"))
+    assert seen["z0"][0] == 0.5
+    # through a voltage: the dead zone compares with the force k_v V
+    volt = dataclasses.replace(high, actuator="voltage", k_v=2.0, k_e=0.0)
+    seen = _start_of(monkeypatch, t, x, th, u / 2.0, known=volt,
+                     settings=Settings(fit=("mu", "l")))
+    assert seen["z0"][0] == pytest.approx(mu0, rel=1e-12)
+
+
+def test_a_fit_from_given_states_runs_only_the_second_pass(short_log, monkeypatch):
+    """Given the segments' initial states (a simpler model's solution), the fit starts its
+    segments there and runs only the second, residual-weighed pass: from the true states
+    and l off by 0.1, l comes back; the run count is the model's runs of that pass."""
+    import analysis.identification.fit as ident
+
+    t, x, th, u, S = short_log
+    passes, calls = [], []
+    lm, inner = ident._levenberg_marquardt, ident._Problem.residuals
+    monkeypatch.setattr(ident, "_levenberg_marquardt",
+                        lambda prob, z, *a: passes.append(z.copy()) or lm(prob, z, *a))
+    monkeypatch.setattr(ident._Problem, "residuals",
+                        lambda self, z: calls.append(1) or inner(self, z))
+    starts = [0, 100]
+    states = S[starts].ravel().tolist()           # flat: read as (segments, 4)
+    r = ident._identify(t, x, th, u, known=dataclasses.replace(RIG, l=0.9),
+                        settings=Settings(fit=("l",)), x_dot=None, theta_dot=None,
+                        name="warm", states=states)
+    assert len(passes) == 1
+    assert np.array_equal(passes[0], np.r_[0.9, S[starts].ravel()])
+    assert r.estimates["l"] == pytest.approx(RIG.l, rel=1e-10)
+    assert r.nfev == len(calls)
+    assert r.params.name == "warm"
+
+
+def test_the_dead_zone_warning_names_what_is_fitted_and_only_under_the_paper_s_friction():
+    """A hanging rod shaken inside the dead zone (21.6 N) with three pulses of 60 N among
+    242 samples (1.2 %): a fit of mu, or of a mass, warns naming them with the fraction; a
+    fit of l alone, or a model without friction, has no dead zone to warn of; at exactly
+    2 % (5 of 250) there is no warning. The warning points at the caller's line."""
+    c = RIG.coulomb_force
+    t, _, _, u, _ = _hanging_log(n=242, amplitude=0.3 * c)
+    assert np.max(np.abs(u)) < c
+    u[[20, 100, 180]] = 60.0
+    log = _spiked_log(u)[:4]
+
+    def dead(fit, known=RIG, friction=None, data=log):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            r = identify(*data, known=known, settings=Settings(fit=fit, friction=friction))
+        said = [w for w in caught if "dead zone" in str(w.message)]
+        for w in said:
+            assert w.category is IdentifiabilityWarning and w.filename == __file__
+        return r, [str(w.message) for w in said]
+
+    for fit, named in ((("mu", "l"), "mu"), (("m", "l"), "m"), (("M", "m"), "M, m")):
+        r, said = dead(fit)
+        zone = r.params.coulomb_force
+        assert zone == pytest.approx(c, rel=1e-6), fit          # the rig's, fitted
+        assert said == [f"{named}: only 1.2 % of the samples have |u| above the dead zone "
+                        f"mu (M+m) g = {zone:.4g} N; excite the cart with larger forces"], fit
+    assert dead(("l",))[1] == []
+    assert dead(("M", "l"), friction="none")[1] == []
+    t5, _, _, u5, _ = _hanging_log(n=250, amplitude=0.3 * c)
+    u5[[20, 70, 120, 170, 220]] = 60.0
+    assert np.mean(np.abs(u5) > c) == 0.02
+    assert dead(("M", "l"), data=_spiked_log(u5)[:4])[1] == []
+    # no dry friction (mu = 0): only the samples with a force at all count, |u| > 0
+    free = dataclasses.replace(RIG, mu=0.0)
+    u0 = np.zeros(242)
+    u0[[20, 100, 180]] = 60.0
+    r, said = dead(("M", "l"), known=free, data=_spiked_log(u0, params=free)[:4])
+    assert said == ["M: only 1.2 % of the samples have |u| above the dead zone mu (M+m) g = "
+                    "0 N; excite the cart with larger forces"]
+
+
+def test_a_parameter_the_log_hardly_moves_is_named_with_its_estimate_and_error():
+    """Noisy encoders (3 mm, 0.03 rad) on a log whose forces seldom pass the dead zone: mu's
+    standard error is over a quarter of mu (and under 0.25 itself, so it is the relative
+    error that counts); l, pinned by the rod's swing, is not named."""
+    c = RIG.coulomb_force
+    t, _, _, u, _ = _hanging_log(n=242, amplitude=0.3 * c)
+    u[[20, 100, 180]] = 60.0
+    t, x, th, u, _ = _spiked_log(u)
+    rng = np.random.default_rng(1)
+    x = x + 3e-3 * rng.standard_normal(x.size)
+    th = th + 3e-2 * rng.standard_normal(th.size)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = identify(t, x, th, u, known=RIG, settings=Settings(fit=("mu", "l")))
+    mu, se = r.estimates["mu"], r.stderr["mu"]
+    assert 0.25 * mu < se < 0.25 and r.stderr["l"] < 0.25 * r.estimates["l"]
+    said = [w for w in caught if "not identified" in str(w.message)]
+    assert [str(w.message) for w in said] == [
+        f"mu: not identified by this log (estimate {mu:.4g}, standard error {se:.3g}); excite "
+        "it more or fix it through known"]
+    assert said[0].category is IdentifiabilityWarning and said[0].filename == __file__
+
+
+def test_a_still_log_is_explained_and_its_parameters_are_not_identified():
+    """The rod balanced exactly upright, the cart at rest, no force: the model meets the
+    log exactly (no ModelFitWarning, though the log's noise is zero too), and no sample
+    moves l, whose standard error is infinite: named as not identified."""
+    t = np.arange(200) * 5e-3
+    z = np.zeros(200)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = identify(t, z, z, z, known=RIG, settings=Settings(fit=("l",)))
+    assert r.residual_rms == {"x": 0.0, "theta": 0.0} and r.noise_rms == {"x": 0.0,
+                                                                          "theta": 0.0}
+    assert r.stderr["l"] == math.inf
+    assert [(w.category, str(w.message)) for w in caught] == [
+        (IdentifiabilityWarning, "l: not identified by this log (estimate 0.8, standard error "
+                                 "inf); excite it more or fix it through known")]
+
+
+def test_a_poor_fit_warning_points_at_the_caller(short_log):
+    t, x, th, u, _ = short_log
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        identify(t, x, th, u, settings=Settings(fit=("M", "l"), friction="none"), known=RIG)
+    poor = [w for w in caught if w.category is ModelFitWarning]
+    assert len(poor) == 1 and poor[0].filename == __file__
+
+
+def test_the_records_arrays_are_read_only(short_log):
+    t, x, th, u, _ = short_log
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(t, x, th, u, known=RIG, settings=Settings(fit=("l",), max_iter=2))
+        v = validate(RIG, t, x, th, u, settings=Settings(max_iter=2))
+    for a in (r.t, r.measured, r.fitted, r.u, r.segment_starts, r.run_starts, v.t,
+              v.measured, v.predicted, v.u, v.segment_starts, v.run_starts):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 1
+
+
+def test_the_segments_join_a_tail_under_half_a_segment_and_keep_one_at_least():
+    from analysis.identification.fit import _segment_starts
+
+    # 35 samples a segment: a tail of 17 (under 17.5) joins, one of 18 is its own
+    assert list(_segment_starts(87, 1e-3, 0.035)) == [0, 35]
+    assert list(_segment_starts(88, 1e-3, 0.035)) == [0, 35, 70]
+    # one segment and a short tail: one segment
+    assert list(_segment_starts(14, 1e-3, 0.01)) == [0]
+    assert list(_segment_starts(15, 1e-3, 0.01)) == [0, 10]
+
+
+def test_m_and_k_v_or_big_m_and_k_v_are_each_identifiable():
+    t, x, th, u = _good()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = identify(t, x, th, u, known=MOTOR_RIG, settings=Settings(fit=("M", "k_v"),
+                                                                     max_iter=1))
+    assert r.fit == ("M", "k_v")
+
+
+def test_noise_rms_reads_booleans_and_counts_steps_above_1e_12_of_the_signal():
+    """A logged switch is 1 and 0: ``[0, 1, 0, 1, ...]`` has second differences +-2, RMS
+    ``2 / sqrt(6)``. A step of 1e-11 of the signal's size is a step (so a staircase with it
+    is none), one of 1e-13 is not."""
+    flips = np.arange(40) % 2 == 1
+    assert noise_rms(flips) == pytest.approx(2.0 / math.sqrt(6.0), rel=1e-12)
+    q = 1e-3
+    ten = q * (np.arange(55) // 5)                      # the staircase of ten steps
+    assert noise_rms(ten) == pytest.approx(q / math.sqrt(12.0), rel=1e-12)
+    size = float(np.max(ten))
+    for jitter, floor in ((1e-11, False), (1e-13, True)):
+        y = ten + jitter * size * (np.arange(55) % 2)
+        d2 = np.diff(y, 2)
+        plain = math.sqrt(np.mean(d2 * d2) / 6.0)
+        assert plain < q / math.sqrt(12.0)
+        assert noise_rms(y) == pytest.approx(q / math.sqrt(12.0) if floor else plain,
+                                             rel=1e-9), jitter
+
+
+class _TwoChannels(_LinearProblem):
+    """Two measured channels of a linear model, ``A0 z`` and ``A1 z`` (the state columns 0
+    and 2 of ``simulate``), each residual weighed by its channel's ``w``: the problem
+    :func:`_two_passes` reweighs, in the fit's block form (``n_p`` parameters, one
+    segment of four)."""
+
+    rows = (0, 2)
+
+    def __init__(self, A0, A1, y0, y1, n_p):
+        super().__init__(np.vstack([A0, A1]), np.r_[y0, y1], n_p)
+        self.A0, self.A1, self.y0, self.y1 = A0, A1, y0, y1
+        self.w = np.ones(2)
+        self.calls = self.jacobians = 0
+
+    def simulate(self, z):
+        s = np.zeros((len(self.y0), 4))
+        s[:, 0], s[:, 2] = self.A0 @ z, self.A1 @ z
+        return s
+
+    def residuals(self, z):
+        self.calls += 1
+        return np.r_[(self.A0 @ z - self.y0) * self.w[0], (self.A1 @ z - self.y1) * self.w[1]]
+
+    @property
+    def runs(self):
+        """The model's runs so far: one a residual, ``jacobian_runs`` a Jacobian."""
+        return self.calls + self.jacobian_runs * self.jacobians
+
+    def jacobian(self, z):
+        self.jacobians += 1
+        A = np.vstack([self.A0 * self.w[0], self.A1 * self.w[1]])
+        return A[:, :self.n_p], A[:, self.n_p:]
+
+
+def _weighted_lstsq(A0, A1, y0, y1, w):
+    return np.linalg.lstsq(np.vstack([A0 * w[0], A1 * w[1]]), np.r_[y0 * w[0], y1 * w[1]],
+                           rcond=None)[0]
+
+
+def _two_passes_by_hand(A0, A1, y0, y1, w1):
+    """The weighted least-squares solution for ``w1``, then for the inverse RMS of its
+    residuals per channel: ``(z, w)`` of the second."""
+    z1 = _weighted_lstsq(A0, A1, y0, y1, w1)
+    w = 1.0 / np.array([math.sqrt(np.mean((A0 @ z1 - y0) ** 2)),
+                        math.sqrt(np.mean((A1 @ z1 - y1) ** 2))])
+    return _weighted_lstsq(A0, A1, y0, y1, w), w
+
+
+@pytest.mark.parametrize("seed,noise,kept", [
+    (0, (0.1, 1e-3), "noise"),     # the noise-weighed start wins by far (chi^2 1e4 lower)
+    (2, (1e-3, 0.1), "noise"),     # by 1.6e-8 of chi^2
+    (0, (1e-3, 0.1), "motion"),    # the motion-weighed start wins by 1.0e-8
+])
+def test_the_stick_slip_passes_keep_the_start_of_lower_chi_square(seed, noise, kept):
+    """Two channels the model cannot both meet (``y0`` and ``y1`` from different ``z``):
+    the two passes run from the weights of the motion (``1 / std``) and from those of the
+    noise (``1 / noise``), each followed by the pass weighed by its own residual RMS; the
+    fit kept is the one of lower ``sum((residual / noise)^2)``, with its weights, and the
+    run count is both runs'. The expected fits are weighted least squares by lstsq."""
+    from analysis.identification.fit import _two_passes
+
+    rng = np.random.default_rng(seed)
+    A0, A1 = rng.standard_normal((20, 6)), rng.standard_normal((20, 6))
+    za, zb = rng.standard_normal(6), rng.standard_normal(6)
+    y0, y1 = 1e-2 * A0 @ za, A1 @ zb
+    noise = np.array(noise)
+    motion = 1.0 / np.array([np.std(y0), np.std(y1)])
+    runs = {"motion": _two_passes_by_hand(A0, A1, y0, y1, motion),
+            "noise": _two_passes_by_hand(A0, A1, y0, y1, 1.0 / noise)}
+
+    def chi2(z):
+        return float(np.sum(((A0 @ z - y0) / noise[0]) ** 2)
+                     + np.sum(((A1 @ z - y1) / noise[1]) ** 2))
+
+    assert min(runs, key=lambda k: chi2(runs[k][0])) == kept
+    other = "motion" if kept == "noise" else "noise"
+    z_kept, w_kept = runs[kept]
+    gap = np.max(np.abs(runs[other][0] - z_kept) / np.abs(z_kept))
+    assert gap > 1e-6                                  # the two fits are told apart
+    prob = _TwoChannels(A0, A1, y0, y1, 2)
+    free = np.full(6, np.inf)
+    res, nfev = _two_passes(prob, np.zeros(6), (-free, free), (y0, y1), 100,
+                            noise=noise.copy())
+    assert res.success
+    assert np.max(np.abs(res.z - z_kept) / np.abs(z_kept)) < 0.1 * gap
+    assert prob.w == pytest.approx(w_kept, rel=1e-6)
+    assert nfev == prob.runs
+    # without the noise: one run, from the motion
+    prob = _TwoChannels(A0, A1, y0, y1, 2)
+    res, nfev = _two_passes(prob, np.zeros(6), (-free, free), (y0, y1), 100)
+    assert np.max(np.abs(res.z - runs["motion"][0]) / np.abs(z_kept)) < 0.1 * gap
+    assert nfev == prob.runs
+
+
+def test_a_warm_start_runs_the_second_pass_alone_weighed_at_the_start():
+    """``warm``: z0 is already a solution, so only the pass weighed by the residual RMS at
+    z0 runs (whatever the noise), and the run count is that pass's alone."""
+    from analysis.identification.fit import _two_passes
+
+    rng = np.random.default_rng(3)
+    A0, A1 = rng.standard_normal((20, 6)), rng.standard_normal((20, 6))
+    y0, y1 = A0 @ rng.standard_normal(6), A1 @ rng.standard_normal(6)
+    z0 = _weighted_lstsq(A0, A1, y0, y1, np.array([1.0, 1.0]))
+    w = 1.0 / np.array([math.sqrt(np.mean((A0 @ z0 - y0) ** 2)),
+                        math.sqrt(np.mean((A1 @ z0 - y1) ** 2))])
+    free = np.full(6, np.inf)
+    for noise in (None, np.array([1e-3, 1e-1])):
+        prob = _TwoChannels(A0, A1, y0, y1, 2)
+        res, nfev = _two_passes(prob, z0, (-free, free), (y0, y1), 100, warm=True,
+                                noise=noise)
+        assert res.z == pytest.approx(_weighted_lstsq(A0, A1, y0, y1, w), rel=1e-9)
+        assert prob.w == pytest.approx(w, rel=1e-12)
+        assert nfev == prob.runs == res.nfev
+
+
+def test_the_jacobian_is_central_differences_grouped_by_segment():
+    """On residuals linear in ``z`` (``A z``) the grouped central differences are exact:
+    ``Jp`` the parameters' columns, ``D[:, c]`` the sum over the segments of their ``c``-th
+    state's columns. Each pair of runs moves one parameter by ``1e-4 |z_j|`` either way, or
+    the ``c``-th state of every segment by ``1e-6 max(1, max |X0[:, c]|)``."""
+    from analysis.identification.fit import _Problem
+
+    t = np.arange(30) * 1e-3
+    starts = np.array([0, 15, 30])
+    prob = _Problem(RIG, ("M", "l"), t, t, t, t, starts, "paper", "rk4")
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((60, 2 + 8))
+    seen = []
+
+    def linear(z):
+        seen.append(z.copy())
+        return A @ z
+
+    prob.residuals = linear
+    z = np.r_[6.5, 0.5, 1.5, -3.0, 0.5, 0.2, -1.0, 2.0, 0.1, -0.1]
+    Jp, D = prob.jacobian(z)
+    assert Jp == pytest.approx(A[:, :2], rel=1e-6, abs=1e-9)
+    assert D == pytest.approx(A[:, 2:6] + A[:, 6:10], rel=1e-6, abs=1e-9)
+    steps = [1e-4 * 6.5, 1e-4 * 0.5, 1.5e-6, 3e-6, 1e-6, 1e-6]
+    moved = [[0], [1], [2, 6], [3, 7], [4, 8], [5, 9]]
+    assert len(seen) == prob.jacobian_runs == 2 * (2 + 4)
+    for j, (h, where) in enumerate(zip(steps, moved)):
+        plus, minus = seen[2 * j], seen[2 * j + 1]
+        expected = np.zeros(10)
+        expected[where] = h
+        assert plus - z == pytest.approx(expected, rel=1e-9, abs=1e-15), j
+        assert minus - z == pytest.approx(-expected, rel=1e-9, abs=1e-15), j
+
+
+def test_marquardt_s_scaling_is_floored_at_1e_12_of_each_block_s_largest():
+    """Orthogonal columns of squared norms ``d`` decouple the step: ``dz_j = -g_j / (d_j +
+    lam max(d_j, 1e-12 max d))``, the floor taken over the parameters' block and over the
+    states' block apart (``lam`` = 1e-3 at the first step). Columns of 1e-11 of their
+    block's largest keep their own scaling; one of 1e-13 takes the floor."""
+    from analysis.identification.fit import _levenberg_marquardt
+
+    rng = np.random.default_rng(11)
+    Q = np.linalg.qr(rng.standard_normal((30, 6)))[0]
+    d = np.array([0.01, 1e-13, 0.01, 1e-13, 1e-15, 0.002])
+    A = Q * np.sqrt(d)
+    b = rng.standard_normal(30)
+    free = np.full(6, np.inf)
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), np.zeros(6), (-free, free), 1)
+    g = -(A.T @ b)
+    scale = np.r_[np.maximum(d[:2], 1e-12 * d[:2].max()), np.maximum(d[2:], 1e-12 * d[2:].max())]
+    assert scale[4] == 1e-14 and scale[1] == d[1]
+    assert fit.z == pytest.approx(-g / (d + 1e-3 * scale), rel=1e-9)
+
+
+def test_a_slow_descent_below_a_cost_of_one_is_judged_relative_to_the_cost():
+    """An ill-conditioned linear problem (one singular value 1e-4 of the others) of cost
+    2e-5: the reductions along the weak direction are some 1e-9 of the cost, so the
+    iteration goes on for nine steps as written out (a reduction taken relative to a cost
+    of one would stop it at the second, short of the optimum)."""
+    from analysis.identification.fit import _levenberg_marquardt
+
+    rng = np.random.default_rng(2)
+    Q = np.linalg.qr(rng.standard_normal((40, 6)))[0]
+    V = np.linalg.qr(rng.standard_normal((6, 6)))[0]
+    A = 1e-3 * (Q * np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1e-4])) @ V.T
+    b = 1e-3 * rng.standard_normal(40)
+    z0 = np.full(6, 5.0)
+    free = np.full(6, np.inf)
+    fit = _levenberg_marquardt(_LinearProblem(A, b, 2), z0.copy(), (-free, free), 100)
+    z, cost, nfev, ok, words = _marquardt_by_hand(A, b, z0.copy(), -free, free, 100)
+    assert cost < 1e-4 and (fit.nfev, fit.message) == (nfev, words)
+    assert nfev > 1 + 7 * 9
+    assert fit.z == pytest.approx(z, rel=1e-9, abs=1e-12)
+    assert fit.cost == pytest.approx(0.5 * float(b @ b - b @ A @ np.linalg.lstsq(A, b,
+                                                                                rcond=None)[0]),
+                                     rel=1e-6)

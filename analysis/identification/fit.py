@@ -246,7 +246,10 @@ class _Problem:
     def jacobian(self, z):
         """The Jacobian in its block form ``(Jp, D)``: ``Jp`` (2N, p) the derivatives by the
         physical parameters, ``D`` (2N, 4) those by the initial state of the row's own
-        segment (zero for every other segment)."""
+        segment (zero for every other segment). Central differences: a parameter ``z_j``
+        moved by ``1e-4 max(|z_j|, 1e-2)``, the ``c``-th initial state of every segment at
+        once by ``1e-6 max(1, max_k |X0[k, c]|)`` (each segment's moves only its own
+        rows)."""
         n_p = len(self.idx)
         Jp = np.empty((2 * len(self.t), n_p))
         for j in range(n_p):
@@ -639,7 +642,7 @@ def _segment_starts(n: int, step: float, segment: float) -> np.ndarray:
     tail (under half a segment) joining the last segment."""
     per = max(MIN_SEGMENT_ROWS, int(round(segment / step)))
     s = np.arange(0, n, per)
-    if n - s[-1] < per // 2 and len(s) > 1:
+    if 2 * (n - s[-1]) < per and len(s) > 1:
         s = s[:-1]
     return s
 
@@ -947,13 +950,13 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
             warnings.warn(
                 f"{', '.join(affected)}: only {100 * above:.2g} % of the samples have |u| "
                 f"above the dead zone mu (M+m) g = {c:.4g} N; excite the cart with larger "
-                "forces", IdentifiabilityWarning, stacklevel=2)
+                "forces", IdentifiabilityWarning, stacklevel=3)
     for nm in fit:
         ref = max(abs(est[nm]), 1e-9)
         if not np.isfinite(errs[nm]) or errs[nm] / ref > MAX_RELATIVE_STDERR:
             warnings.warn(f"{nm}: not identified by this log (estimate {est[nm]:.4g}, "
                           f"standard error {errs[nm]:.3g}); excite it more or fix it through "
-                          "known", IdentifiabilityWarning, stacklevel=2)
+                          "known", IdentifiabilityWarning, stacklevel=3)
     noise = _noise(runs)
     poor = [f"{ch} {rms[ch]:.3g} (noise {noise[ch]:.3g})" for ch in ("x", "theta")
             if rms[ch] > MAX_NOISE_RATIO * noise[ch] + 1e-12]
@@ -961,7 +964,7 @@ def _identify(t, x, theta, u, *, known, settings, x_dot, theta_dot, name, states
         warnings.warn(f"the model does not explain the log: residual RMS {', '.join(poor)}; "
                       f"check the friction model ('{params.friction}'), the units, the angle's "
                       "convention (theta_offset, theta_sign), that u is the applied force, or "
-                      "start nearer (initial=, known=)", ModelFitWarning, stacklevel=2)
+                      "start nearer (initial=, known=)", ModelFitWarning, stacklevel=3)
     ro = _frozen
     return Identification(
         params=params, fit=fit, estimates=MappingProxyType(est),
