@@ -732,17 +732,43 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 #   logged either way (test_the_logged_force_is_applied_whatever_the_model_s_force_limit).
 # - _levenberg_marquardt: improved = None for False: both are false; rel < 1e-10 made <=:
 #   differs only for a reduction of exactly 1e-10.
-# - _solve_blocks: S.shape[1] made S.shape[2] (the blocks are square); the floors of the
-#   scaling (1e-12 * max, 1e-300, the empty parameter block's 0.0) changed in size: a zero
-#   diagonal entry comes from a zero column, whose gradient is zero too, so its step is 0
-#   for any positive floor; einsum's subscripts in capitals (the same letters); the final
-#   call's (lam = 0) regularisation of the parameter step changed: that step is discarded,
-#   only the Schur block is kept.
-# Left (not equivalent, not killed): _levenberg_marquardt's floor of the relative reduction
-# (1e-300 made 1.0, which differs only below a cost of 1 on a path no test reaches);
-# _solve_blocks' 1e-12 regularisation of the parameter step kept for lam <= 1 (a 1e-12
-# relative change of the damping); _two_passes' stick-slip branch (the passes weighed by
-# the noise and the lower chi-square kept), which only the slow tests run.
+# - _solve_blocks: S.shape[1] made S.shape[2] (the blocks are square); the empty parameter
+#   block's 0.0 in the floor of its scaling changed (with no parameter there is nothing to
+#   floor); einsum's subscripts in capitals (the same letters); the final call's (lam = 0)
+#   regularisation of the parameter step changed in sign or size: that step is discarded,
+#   only the Schur block is kept. (The floors' sizes are pinned by
+#   test_marquardt_s_scaling_is_floored_at_1e_12_of_each_block_s_largest.)
+# - _identify: the start's dtype=float dropped or None (p0, and the given states): the
+#   PlantParams fields are floats, and the states enter z0 only through a concatenation
+#   with that float p0; the given states' reshape(X0.shape) made reshape(None): they enter
+#   only raveled, so their shape is never read.
+# - _identify: mu > cap made >=: at equality the start is replaced by the cap, its value.
+# - _identify: the start's clip to the upper bounds dropped: the start is a PlantParams's
+#   values, which its own validation keeps within them (stiction_ratio <= STICTION_RATIO_MAX,
+#   mu_asymmetry <= 1); the lower bounds are tighter than the plant's (M > 1e-6 ...) and are
+#   tested.
+# - _identify: errs / ref > MAX_RELATIVE_STDERR made >=, and the poor fit's rms > 3 noise +
+#   1e-12 made >=: they differ only for a ratio exactly at the threshold.
+# - _two_passes: a weight's 1.0 made 2.0 (the motion's, the residual RMS's, the noise's):
+#   scaling every weight by 2 scales the residuals, J^T J, the gradient, the cost and both
+#   chi-squares by exact powers of two, so every iterate, the choice and s^2 (J^T J)^-1
+#   are the same to the last bit; chi2(other) < chi2(res) made <=: differs only for two
+#   chi-squares equal to the last bit.
+# - noise_rms: steps > 1e-12 max|y| made >=, and |k - round(k)| < 1e-3 made <=: they differ
+#   only for a step of exactly 1e-12 of the signal, or one exactly 1e-3 off a whole number
+#   of quanta.
+# - _uprev: np.maximum(i0 - 1, 0) made (i0 - 1, 1): the previous sample is taken only for a
+#   segment that does not start a run, which starts at MIN_SEGMENT_ROWS (10) or later, so
+#   i0 - 1 >= 9 and the floor is never reached.
+# - _noise: the lengths' dtype=float dropped or None: integer lengths are exact either way,
+#   and their products with the float RMS are floats.
+# - _Problem.normal_equations: slice(0, n) as slice(None, n) or slice(n), slice(n, 2 n) as
+#   slice(n, None) or slice(n, 3 n) (the residuals have 2 n rows), and reduceat's axis=0
+#   dropped (its default): the same sums.
+# - _levenberg_marquardt: the trial's lam *= 10 made lam /= 10 never ends (lam falls to
+#   zero while no step lowers the cost): mutmut times it out, counted as killed.
+# Left (not equivalent, not killed): none of the fitting core's (the settings' and the log
+# reader's are tested in their own module).
 # These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
 # the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
 # model is the log's physics itself and every expected value below is the rig's own or a
