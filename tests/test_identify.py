@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import warnings
 
 import numpy as np
@@ -749,11 +750,12 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 #   tested.
 # - _identify: errs / ref > MAX_RELATIVE_STDERR made >=, and the poor fit's rms > 3 noise +
 #   1e-12 made >=: they differ only for a ratio exactly at the threshold.
-# - _two_passes: a weight's 1.0 made 2.0 (the motion's, the residual RMS's, the noise's):
-#   scaling every weight by 2 scales the residuals, J^T J, the gradient, the cost and both
-#   chi-squares by exact powers of two, so every iterate, the choice and s^2 (J^T J)^-1
-#   are the same to the last bit; chi2(other) < chi2(res) made <=: differs only for two
-#   chi-squares equal to the last bit.
+# - _two_passes: the first pass's weight 1.0 made 2.0 (the motion's, or the noise's, which
+#   the chi-square reads too): scaling every weight by 2 scales the residuals, J^T J, the
+#   gradient, the cost and both chi-squares by exact powers of two, so every iterate, the
+#   choice and the second pass (weighed by the RMS) are the same to the last bit;
+#   chi2(other) < chi2(res) made <=: differs only for two chi-squares equal to the last
+#   bit.
 # - noise_rms: steps > 1e-12 max|y| made >=, and |k - round(k)| < 1e-3 made <=: they differ
 #   only for a step of exactly 1e-12 of the signal, or one exactly 1e-3 off a whole number
 #   of quanta.
@@ -1804,12 +1806,15 @@ def test_the_dead_zone_warning_names_what_is_fitted_and_only_under_the_paper_s_f
     log = _spiked_log(u)[:4]
 
     def dead(fit, known=RIG, friction=None, data=log):
+        settings = Settings(fit=fit, friction=friction)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            r = identify(*data, known=known, settings=Settings(fit=fit, friction=friction))
+            r = identify(*data, known=known, settings=settings)
+            line = sys._getframe().f_lineno - 1               # the line of the call
         said = [w for w in caught if "dead zone" in str(w.message)]
         for w in said:
-            assert w.category is IdentifiabilityWarning and w.filename == __file__
+            assert w.category is IdentifiabilityWarning
+            assert (w.filename, w.lineno) == (__file__, line)
         return r, [str(w.message) for w in said]
 
     for fit, named in ((("mu", "l"), "mu"), (("m", "l"), "m"), (("M", "m"), "M, m")):
@@ -1905,7 +1910,9 @@ def test_the_segments_join_a_tail_under_half_a_segment_and_keep_one_at_least():
     assert list(_segment_starts(15, 1e-3, 0.01)) == [0, 10]
 
 
-def test_m_and_k_v_or_big_m_and_k_v_are_each_identifiable():
+def test_the_cart_s_mass_and_the_gain_k_v_without_m_are_fitted():
+    """Only M, m and k_v together scale away; M and k_v, with m known, are refused by
+    nothing."""
     t, x, th, u = _good()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
