@@ -769,8 +769,8 @@ def test_a_mechanisms_parameter_name_is_refused_on_the_cart_pole_by_name():
 #   dropped (its default): the same sums.
 # - _levenberg_marquardt: the trial's lam *= 10 made lam /= 10 never ends (lam falls to
 #   zero while no step lowers the cost): mutmut times it out, counted as killed.
-# Left (not equivalent, not killed): none of the fitting core's (the settings' and the log
-# reader's are tested in their own module).
+# Left (not equivalent, not killed) in the fitting core (the segments, the passes, the
+# iteration, the problem, the warnings, the records): none.
 # These run in seconds: a hanging rod shaken by a multisine, simulated without feedback by
 # the reference physics and the plain RK4 above, logged exactly (no quantisation), so the
 # model is the log's physics itself and every expected value below is the rig's own or a
