@@ -405,6 +405,12 @@ def test_the_ranges_hold_their_ends(name, low, high):
      "initial: 'g' is not a fitted parameter (('M', 'm', 'l', 'mu', 'b'))"),
     (dict(fit=("l",), initial={"M": 1.0}), ValueError,
      "initial: 'M' is not a fitted parameter (('l',))"),
+    (dict(initial={3: 1.0}), ValueError,
+     "initial: 3 is not a fitted parameter (('M', 'm', 'l', 'mu', 'b'))"),
+    (dict(initial={"g": 1.0, 3: 1.0}), ValueError,           # names of several types: by str
+     "initial: 3 is not a fitted parameter (('M', 'm', 'l', 'mu', 'b'))"),
+    (dict(initial={("M",): 1.0, "M": 1.0}), ValueError,
+     "initial: ('M',) is not a fitted parameter (('M', 'm', 'l', 'mu', 'b'))"),
     (dict(initial={"M": float("nan")}), ValueError, "initial['M'] must be finite, got nan"),
     (dict(initial={"M": "1"}), TypeError, "initial['M'] must be a real number, got str"),
     # segment

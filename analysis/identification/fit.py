@@ -605,7 +605,7 @@ class IdentificationSettings:
             if not isinstance(self.initial, Mapping):
                 raise TypeError(f"initial must be a mapping of names to values, got "
                                 f"{type(self.initial).__name__}")
-            bad = sorted(set(self.initial) - set(fit))
+            bad = sorted(set(self.initial) - set(fit), key=str)    # keys of any type
             if bad:
                 raise ValueError(f"initial: {bad[0]!r} is not a fitted parameter ({fit})")
             set_("initial", MappingProxyType(
