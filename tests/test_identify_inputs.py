@@ -45,8 +45,9 @@ def _refused(kind, words, f, *args, **kwargs):
 
 
 def _log(n=200, shift=0):
-    """A small log by hand: ``n`` samples 10 ms apart, every value a dyadic fraction (so
-    sums and sign changes are exact), the columns different from each other."""
+    """A small log by hand: ``n`` samples 10 ms apart; ``x``, ``theta`` and ``u`` dyadic
+    fractions (so offsets and sign changes are exact), the columns different from each
+    other."""
     k = np.arange(n) + shift
     return k / 100, (k % 5) / 256, (k % 8) / 1024, (k % 3) - 1.0
 
