@@ -1,7 +1,7 @@
 """Benchmark: the MPC on the double pendulum on a cart (issue 25's numbers).
 
-The problem: :func:`plant.mechanisms.double_cart_pole` (default parameters, no force limit:
-the MPC bounds the force by the plant's input scale, :func:`controllers.lqr.plant_scales`),
+The problem: :func:`plant.mechanisms.double_cart_pole` (default parameters, no force limit,
+so the MPC's plan has no force bound either: :func:`controllers.mpc.controller.default_force_limit`),
 the default weights (:func:`controllers.lqr.default_weights`), N = 20 samples of 20 ms, one
 RK4 substep per sample, a 10 s closed loop from 0.1 rad on both links (plant at 1 ms, RK4,
 :func:`analysis.simulate`). Targets: the RTI with generated code at most 1 ms per call

@@ -90,11 +90,21 @@ def test_angles_only_plants_have_no_position_scale_and_no_integral_weight():
         np.testing.assert_allclose(np.diag(q)[0::2], [100.0, 100.0], rtol=1e-14)  # 0.1 rad
 
 
-def test_default_force_limit_is_the_limit_or_the_input_scale():
+def test_default_force_limit_is_the_plants_limit():
+    """The MPC plans within the actuator the plant has, the one the LQR beside it drives: a
+    given limit, the Furuta motor's 10 V, the paper's 500 N, and none (inf) on the library's
+    unlimited mechanisms and CTMS."""
+    from plant import CTMS, PAPER, CartPole
+
     assert default_force_limit(double_cart_pole(force_limit=30.0)) == 30.0
-    mech = double_cart_pole()
-    assert default_force_limit(mech) == plant_scales(mech)[2]
     assert default_force_limit(furuta(input="voltage")) == 10.0
+    assert default_force_limit(PAPER) == 500.0 and default_force_limit(CartPole(PAPER)) == 500.0
+    for plant in (double_cart_pole(), furuta(), acrobot(), CTMS, CartPole(CTMS)):
+        assert default_force_limit(plant) == math.inf
+    mpc = MPC(double_cart_pole(), horizon=5, dt=0.02)
+    assert mpc.force_limit == math.inf and mpc.net_force_limit == math.inf
+    with pytest.raises(TypeError, match="plant"):
+        default_force_limit(500.0)
 
 
 # -- LQR with the defaults -------------------------------------------------------------------

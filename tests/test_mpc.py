@@ -202,10 +202,31 @@ def test_not_converged_uses_the_shifted_plan():
     assert math.isfinite(u) and abs(u) <= PAPER.force_limit
 
 
-def test_unlimited_plant_uses_the_default_force_bound():
-    mpc = MPC(CartPole(CTMS), horizon=10)
-    assert mpc.force_limit == pytest.approx(CTMS.total_mass * CTMS.g)
-    assert abs(mpc(0.0, [0.0, 0.0, 1.0, 0.0])) <= mpc.force_limit
+@pytest.mark.parametrize("solver", ["sqp", "ipopt", "rti"])
+def test_an_unlimited_plant_leaves_the_plan_unbounded(solver):
+    """CTMS has no force limit, and the LQR beside the MPC commands what its law asks: the
+    MPC plans with no bound either. From theta = 0.2 rad, theta_dot = 1 rad/s the discrete
+    LQR law asks for more than three times CTMS's weight (M+m) g = 6.86 N (the bound the MPC
+    once planned within, 69 % short of it). No constraint is active, so the MPC's first move
+    is that law up to the rod's nonlinearity, a gap quadratic in the excursion: 1.0e-3 from
+    0.1 rad at rest, so about 4e-3 here (the plan stays within 0.2 rad); 1e-2 allows 2.5x."""
+    plant = CartPole(CTMS)
+    weight = CTMS.total_mass * CTMS.g
+    assert weight == pytest.approx((0.5 + 0.2) * 9.8, rel=1e-15)
+    ctrl = MPC(plant, settings=MPCSettings(solver=solver, substeps=5))
+    assert ctrl.force_limit == math.inf and ctrl.net_force_limit == math.inf
+    s = np.array([0.0, 0.0, 0.2, 1.0])
+    f_lqr = float(-(LQR(plant, dt=0.05).K @ s)[0])
+    assert abs(f_lqr) > 3 * weight
+    u = ctrl(0.0, s)
+    assert ctrl.last_info["solver_status"] == 0
+    assert u == pytest.approx(f_lqr, rel=1e-2)      # CTMS has no dry friction: u is F
+
+
+def test_an_explicit_force_limit_still_bounds_the_plan_on_an_unlimited_plant():
+    ctrl = MPC(CartPole(CTMS), settings=MPCSettings(force_limit=5.0))
+    assert ctrl.force_limit == 5.0 and ctrl.net_force_limit == 5.0
+    assert ctrl(0.0, [0.0, 0.0, 0.2, 1.0]) == -5.0       # the law asks for -22 N
 
 
 # -- validation -------------------------------------------------------------------------------

@@ -130,3 +130,37 @@ def test_equal_successes_and_ratios_within_the_band_are_a_tie_not_a_recommendati
     text = "\n".join(answer_paragraphs(cmp))
     assert text.startswith("Recommendation: a tie between A, B. Each succeeds in 2/3")
     assert "A in noise (not balanced); B in push (not balanced)" in text
+
+
+# -- the design table's actuators --------------------------------------------------------------
+def test_actuator_text_names_each_bound_against_the_plants():
+    from reports.pages.summary import actuator_text
+
+    assert actuator_text(500.0, 500.0) == "|u| <= 500 N"
+    assert actuator_text(math.inf, math.inf) == "|u| unbounded (the plant has no force limit)"
+    assert actuator_text(6.86, math.inf) == "|u| <= 6.86 N, tighter than the plant's (none)"
+    assert actuator_text(100.0, 500.0) == "|u| <= 100 N, tighter than the plant's (500 N)"
+    assert actuator_text(900.0, 500.0) == "|u| <= 900 N, looser than the plant's (500 N)"
+    assert actuator_text(math.inf, 500.0) == "|u| unbounded in its plan, the plant clips at 500 N"
+    for bad in (0.0, -1.0, math.nan, "500"):
+        with pytest.raises(ValueError, match="limit"):
+            actuator_text(bad, 500.0)
+
+
+def test_the_design_table_states_each_controllers_actuator_on_an_unlimited_plant():
+    """CTMS has no force limit: the LQR and the MPC of the line-up are both unbounded and the
+    table says so; an MPC given a bound of its own is named as the weaker actuator."""
+    from controllers import LQR, MPC, MPCSettings
+    from plant import CTMS, PAPER, CartPole
+    from reports.pages.summary import design_rows
+
+    factories = {"LQR": LQR, "MPC": lambda p: MPC(p, horizon=5),
+                 "MPC-100N": lambda p: MPC(p, horizon=5,
+                                           settings=MPCSettings(force_limit=100.0))}
+    rows = {r[0]: r[2] for r in design_rows(CartPole(CTMS), factories)}
+    unbounded = "|u| unbounded (the plant has no force limit)"
+    assert unbounded in rows["LQR"] and unbounded in rows["MPC"]
+    assert "|u| <= 100 N, tighter than the plant's (none)" in rows["MPC-100N"]
+    rows = {r[0]: r[2] for r in design_rows(CartPole(PAPER), factories)}
+    assert "|u| <= 500 N" in rows["LQR"] and "|u| <= 500 N" in rows["MPC"]
+    assert "|u| <= 100 N, tighter than the plant's (500 N)" in rows["MPC-100N"]

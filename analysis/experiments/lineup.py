@@ -201,9 +201,10 @@ _MPC = (f"controllers.MPC, real-time iteration with generated code, {_RATE} (pre
         "= sample time; a 1 s window up to 50 steps: 0.5 s at 100 Hz, 1 s at 20 Hz), a "
         "deadline equal to its sample time (misses and fallbacks counted), QPs bounded at "
         f"{LINEUP_QP_ITER} iterations")
-_MPC_KNOWS = ("reads the full state; plans on the nonlinear design model within the force "
-              "limit and inverts the friction dead zone exactly (friction compensation built "
-              "in: compare it with LQR-fc)")
+_MPC_KNOWS = ("reads the full state; plans on the nonlinear design model within the plant's "
+              "force limit (unbounded where the plant has none, as the others) and inverts the "
+              "friction dead zone exactly (friction compensation built in: compare it with "
+              "LQR-fc)")
 
 #: The standard controllers, in report order.
 LINEUP = (

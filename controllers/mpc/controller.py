@@ -18,14 +18,15 @@ compiled code is generated from; its dissipation is smooth, so there is no dry f
 invert and ``F`` is its input), ``r`` is its ``target`` with ``x_ref`` added on its track
 coordinate (the actuated coordinate if it is a position, else its first position; a
 mechanism of angles only takes neither ``x_ref`` nor ``x_max``), every angle of the
-measurement is wrapped to within half a turn of its target, and the default weights and
-force bound come from the plant's own scales (:func:`controllers.lqr.default_weights`,
-:func:`default_force_limit`). The decision variable is the *net* force ``F`` on the cart; the dry friction is
-inverted exactly afterwards (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the
-paper's dead zone), so ``F_max = force_limit - c`` keeps ``|u| <= force_limit``. ``P`` is the
-discrete Riccati solution (python-control ``dlqr`` on the ZOH discretisation of the
-linearisation), so near upright with inactive constraints the first move is the discrete LQR
-law with the same ``Q``, ``R``, ``dt``.
+measurement is wrapped to within half a turn of its target, the default weights come from the
+plant's own scales (:func:`controllers.lqr.default_weights`) and the force bound is the plant's
+own limit (:func:`default_force_limit`: none when the plant has none). The decision variable is
+the *net* force ``F`` on the cart; the dry friction is inverted exactly afterwards
+(:mod:`controllers.friction`: ``u = F + c sign(F)`` for the paper's dead zone), so ``F_max =
+force_limit - c`` keeps ``|u| <= force_limit`` (``F_max = inf``, no bound, on a plant without a
+limit). ``P`` is the discrete Riccati solution (python-control ``dlqr`` on the ZOH
+discretisation of the linearisation), so near upright with inactive constraints the first move
+is the discrete LQR law with the same ``Q``, ``R``, ``dt``.
 
 The NLP is built once in ``__init__``; each call sets the measured state (its angle wrapped to
 ``[-pi, pi)`` about the target), ``x_ref`` and the previous force as parameters and warm-starts from the
@@ -56,7 +57,7 @@ from controllers.mpc import codegen as _codegen
 from controllers.mpc.nlp import NlpSolvers, _DeadlineCallback
 from controllers.mpc.rti import RealTimeIteration
 from controllers.friction import FrictionCompensation
-from controllers.lqr import _check_q, _check_r, default_weights, plant_scales
+from controllers.lqr import _check_q, _check_r, default_weights
 from controllers.pid import wrap_angle
 
 SOLVERS = ("sqp", "ipopt", "rti")
@@ -88,27 +89,37 @@ DEADLINE_QP_ITER = 50
 
 
 def default_force_limit(plant) -> float:
-    """Force bound the MPC plans with: the plant's ``force_limit``, or, when it has none,
-    its input scale ``F`` of :func:`controllers.lqr.default_weights` (a cart-pole's weight
-    ``(M+m) g`` as a force; a mechanism's ``lambda^2 / |b|``, the input that accelerates its
-    angles by ``1 rad / T^2``: :func:`controllers.lqr.plant_scales`).
+    """Force bound the MPC plans with unless its settings give one: the plant's own
+    ``force_limit``, ``inf`` when the plant has none (the plan's force is then unbounded).
+
+    So the MPC plans within the actuator that every other controller of a comparison drives
+    (the plant's limit saturates every command, :mod:`analysis.experiments.lineup`): an MPC
+    held to a bound the plant does not have would be ranked against controllers with a
+    stronger actuator. The unbounded problem is well posed (the force weight ``R > 0`` keeps
+    the objective strictly convex in the forces): IPOPT and ``qrqp`` take infinite bounds, and
+    the RTI's box rows simply never bind. A tighter actuator is
+    ``MPCSettings(force_limit=...)``; the report states each controller's bound.
 
     Parameters
     ----------
     plant : CartPole or PlantParams or Mechanism
+        Any of the three; its ``force_limit`` (N, > 0, may be ``inf``) is read.
 
     Returns
     -------
     float
+        ``plant.force_limit``, possibly ``inf``.
+
+    Examples
+    --------
+    >>> from plant import CTMS, PAPER
+    >>> default_force_limit(PAPER), default_force_limit(CTMS)
+    (500.0, inf)
     """
-    if isinstance(plant, PlantParams) or isinstance(plant, CartPole):
-        params = plant if isinstance(plant, PlantParams) else plant.params
-        if math.isfinite(params.force_limit):
-            return params.force_limit
-        return params.total_mass * params.g
-    if math.isfinite(plant.force_limit):
-        return plant.force_limit
-    return plant_scales(plant)[2]
+    if not isinstance(plant, (PlantParams, CartPole, Mechanism)):
+        raise TypeError(f"plant must be a PlantParams, CartPole or Mechanism, got "
+                        f"{type(plant).__name__}")
+    return float(plant.force_limit)
 
 
 @dataclass(frozen=True)
@@ -143,8 +154,10 @@ class MPCSettings:
         ``"ipopt"`` (default 200; the retry of a failed SQP solve: ``retry``); ``"rti"`` does
         one iteration by design.
     force_limit : float or None
-        Actuator bound (N); default :func:`default_force_limit` (the plant's limit, or its
-        weight ``(M+m) g`` when it has none). The net force is bounded by it minus ``c``.
+        Actuator bound (N), finite; default :func:`default_force_limit` (the plant's limit,
+        none when the plant has none). The net force is bounded by it minus ``c``. A bound
+        tighter than the plant's is an MPC with a weaker actuator than the plant's other
+        controllers drive (the report states each controller's bound).
     margin : float or None
         Tightening of the track limit (m, >= 0), default :data:`DEFAULT_MARGIN`.
     retry : bool or int

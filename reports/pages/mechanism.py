@@ -105,8 +105,9 @@ def _title_page(plant, coords, scenarios, names, quick):
     rows = [("states", ", ".join(coords.state_names)),
             ("angles", ", ".join(coords.angles) or "-"),
             ("positions", ", ".join(coords.positions) or "-"),
-            ("input", f"{plant.input_name} on {plant.actuated}, |{plant.input_name}| <= "
-                      f"{plant.force_limit:g}"),
+            ("input", f"{plant.input_name} on {plant.actuated}, " + (
+                f"|{plant.input_name}| <= {plant.force_limit:g}"
+                if math.isfinite(plant.force_limit) else "no limit")),
             ("target", ", ".join(f"{n} = {v:.4g}" for n, v in
                                  zip(coords.state_names, coords.target))),
             ("parameters", ", ".join(f"{k} = {v:g}" for k, v in plant.params.items())),

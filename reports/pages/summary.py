@@ -23,7 +23,7 @@ from analysis.evaluation.verdict import BALANCE_TOLERANCE, DEFAULT_TRACK, descri
 
 from reports.document.layout import MARGIN, PAGE_SIZE, page_figure, table_pages
 
-__all__ = ["key_findings", "graded_figure", "design_pages", "design_rows"]
+__all__ = ["key_findings", "graded_figure", "design_pages", "design_rows", "actuator_text"]
 
 
 def key_findings(cmp) -> list:
@@ -215,6 +215,45 @@ def _lqr_poles(plant, K) -> np.ndarray:
     return np.linalg.eigvals(A - B.reshape(4, 1) @ np.asarray(K).reshape(1, 4))
 
 
+def actuator_text(limit: float, plant_limit: float) -> str:
+    """A controller's force bound in words, against the plant's (the actuator every
+    controller of the comparison drives): ``"|u| <= 500 N"`` when it is the plant's, ``"|u|
+    unbounded (the plant has no force limit)"`` when neither has one, and a bound of its own
+    named as tighter (or looser) than the plant's.
+
+    Parameters
+    ----------
+    limit : float
+        The controller's bound (N), > 0, ``inf`` for none.
+    plant_limit : float
+        The plant's ``force_limit`` (N), > 0, ``inf`` for none.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> actuator_text(500.0, 500.0)
+    '|u| <= 500 N'
+    >>> actuator_text(6.86, float("inf"))
+    "|u| <= 6.86 N, tighter than the plant's (none)"
+    """
+    def bound(v):
+        return "none" if v == math.inf else f"{v:g} N"
+
+    for name, v in (("limit", limit), ("plant_limit", plant_limit)):
+        if not (isinstance(v, (int, float)) and v > 0):
+            raise ValueError(f"{name} must be > 0 (N; inf for none), got {v!r}")
+    if limit == plant_limit:
+        return ("|u| unbounded (the plant has no force limit)" if limit == math.inf
+                else f"|u| <= {limit:g} N")
+    if limit == math.inf:
+        return f"|u| unbounded in its plan, the plant clips at {plant_limit:g} N"
+    side = "tighter" if limit < plant_limit else "looser"
+    return f"|u| <= {limit:g} N, {side} than the plant's ({bound(plant_limit)})"
+
+
 def design_rows(plant, factories) -> list:
     """One row per controller: name, what it reads, its design data, its gains and its
     closed-loop poles on the linearised plant (continuous time; the cart modes included).
@@ -232,6 +271,7 @@ def design_rows(plant, factories) -> list:
         ``(name, reads, design, gains, poles)``; a factory that raises is a row saying so.
     """
     rows = []
+    lim = plant.force_limit
     for name, fac in factories.items():
         try:
             ctrl = fac(plant)
@@ -247,8 +287,9 @@ def design_rows(plant, factories) -> list:
         elif kind == "LQR":
             fc = " + friction compensation" if ctrl.friction_compensation else ""
             rows.append((name, reads, f"Q = diag{_fmt(np.diag(ctrl.Q))}, R = "
-                         f"{float(np.asarray(ctrl.R).ravel()[0]):.4g}{fc}; |u| <= "
-                         f"{ctrl.force_limit:g} N", f"K = {_fmt(np.ravel(ctrl.K))}",
+                         f"{float(np.asarray(ctrl.R).ravel()[0]):.4g}{fc}; "
+                         f"{actuator_text(ctrl.force_limit, lim)}",
+                         f"K = {_fmt(np.ravel(ctrl.K))}",
                          _poles(ctrl.closed_loop_poles)))
         elif kind == "MPC":
             track = "" if ctrl.x_max is None else f", |x| <= {ctrl.x_max:g} m"
@@ -256,7 +297,8 @@ def design_rows(plant, factories) -> list:
                          f"{ctrl.horizon * ctrl.dt:g} s ahead; Q = diag{_fmt(np.diag(ctrl.Q))}, "
                          f"R = {float(np.asarray(ctrl.R).ravel()[0]):.4g}; terminal cost "
                          f"x'Px, P the discrete Riccati solution (diag {_fmt(np.diag(ctrl.P), 3)})"
-                         f"; |u| <= {ctrl.force_limit:g} N{track}; dead zone inverted",
+                         f"; {actuator_text(ctrl.force_limit, lim)}{track}; dead zone "
+                         "inverted",
                          f"terminal/fallback K = {_fmt(np.ravel(ctrl.K))}",
                          "discrete LQR of the same Q, R: " + _poles(np.log(np.linalg.eigvals(
                              _zoh_acl(plant, ctrl))) / ctrl.dt)))
@@ -265,7 +307,7 @@ def design_rows(plant, factories) -> list:
             rows.append((name, reads, f"energy gain {ctrl._ke:g}, pump acceleration <= "
                          f"{ctrl._a_max:.3g} m/s^2, cart PD {ctrl._w:g} rad/s (zeta "
                          f"{ctrl._zeta:g}); catch below {ctrl.catch_angle:g} rad, release above "
-                         f"{ctrl.release_angle:g} rad; |u| <= {ctrl.force_limit:g} N",
+                         f"{ctrl.release_angle:g} rad; {actuator_text(ctrl.force_limit, lim)}",
                          f"balancing LQR-fc K = {_fmt(np.ravel(lqr.K))}",
                          _poles(lqr.closed_loop_poles)))
         else:
