@@ -179,7 +179,9 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
         w = (1 - 2 * MARGIN / W - 0.12) / 2
         ax1 = fig.add_axes((MARGIN / W + 0.07, y - 3.0 / H, w - 0.04, 2.6 / H))
         _sweep_axes(ax1, h2h.theta0, h2h, "theta",
-                    f"initial angle (rad), force limit {h2h.nominal_force_limit:g} N")
+                    "initial angle (rad), " + (
+                        f"force limit {h2h.nominal_force_limit:g} N"
+                        if math.isfinite(h2h.nominal_force_limit) else "no force limit"))
         ax2 = fig.add_axes((MARGIN / W + 0.07 + w + 0.05, y - 3.0 / H, w - 0.04, 2.6 / H))
         _sweep_axes(ax2, h2h.force_limits, h2h, "force",
                     f"force limit (N), from theta = {h2h.theta0_force:.3g} rad")
