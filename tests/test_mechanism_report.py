@@ -463,6 +463,8 @@ def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
     text = "\n".join(p.extract_text() for p in pypdf.PdfReader(out).pages)
     assert "controller comparison on acrobot" in text
     assert "|theta1 - 3.142|, |theta2| < 0.01 rad" in text
+    assert "tau on theta2, no limit" in text            # the library acrobot has none
+    assert "<= inf" not in text
     assert "No run: no controller of this comparison applies to acrobot" in text
 
 

@@ -96,9 +96,15 @@ def default_force_limit(plant) -> float:
     (the plant's limit saturates every command, :mod:`analysis.experiments.lineup`): an MPC
     held to a bound the plant does not have would be ranked against controllers with a
     stronger actuator. The unbounded problem is well posed (the force weight ``R > 0`` keeps
-    the objective strictly convex in the forces): IPOPT and ``qrqp`` take infinite bounds, and
-    the RTI's box rows simply never bind. A tighter actuator is
-    ``MPCSettings(force_limit=...)``; the report states each controller's bound.
+    the objective strictly convex in the forces): IPOPT and ``qrqp`` (the SQP's and the RTI's
+    QPs) take infinite bounds, and CasADi folds the infinite clips of the LQR guess and of
+    the shifted last stage away, in generated code too. Checked on CTMS (5 s at 100 Hz from
+    0.1 and 0.6 rad: every SQP, IPOPT and RTI sample solved, with and without generated
+    code) and on the library mechanisms (the line-up's MPCs balance each, as before); so
+    the other equal condition, one finite limit imposed on every controller, is not needed.
+    From hanging (a balancing MPC's swing-up) the RTI fails and the LQR fallback runs, as it
+    did with a bound. A tighter actuator is ``MPCSettings(force_limit=...)``; the report
+    states each controller's bound.
 
     Parameters
     ----------
