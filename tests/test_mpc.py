@@ -223,6 +223,21 @@ def test_an_unlimited_plant_leaves_the_plan_unbounded(solver):
     assert u == pytest.approx(f_lqr, rel=1e-2)      # CTMS has no dry friction: u is F
 
 
+def test_the_cold_start_from_hanging_solves_on_an_unlimited_plant():
+    """With no force bound, the unbounded LQR law rolled out from hanging (the cold start's
+    guess) runs off to non-finite states, and every solve from it failed (the LQR fallback
+    then diverged); that guess is then the law saturated at the plant's input scale (6.8 N
+    on CTMS, about its weight (M+m) g = 6.86 N). The swing-up settings' first solve from
+    hanging succeeds, and its plan is unbounded (it asks for more than that weight)."""
+    from controllers.mpc.controller import SWINGUP_OPTIONS
+
+    ctrl = MPC(CartPole(CTMS), **SWINGUP_OPTIONS)
+    u = ctrl(0.0, [0.0, 0.0, math.pi, 0.0])
+    assert ctrl.last_info["solver_status"] == 0
+    assert math.isfinite(u) and np.all(np.isfinite(ctrl.predicted_states))
+    assert np.max(np.abs(ctrl.predicted_inputs)) > CTMS.total_mass * CTMS.g
+
+
 def test_an_explicit_force_limit_still_bounds_the_plan_on_an_unlimited_plant():
     ctrl = MPC(CartPole(CTMS), settings=MPCSettings(force_limit=5.0))
     assert ctrl.force_limit == 5.0 and ctrl.net_force_limit == 5.0

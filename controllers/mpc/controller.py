@@ -57,7 +57,7 @@ from controllers.mpc import codegen as _codegen
 from controllers.mpc.nlp import NlpSolvers, _DeadlineCallback
 from controllers.mpc.rti import RealTimeIteration
 from controllers.friction import FrictionCompensation
-from controllers.lqr import _check_q, _check_r, default_weights
+from controllers.lqr import _check_q, _check_r, default_weights, plant_scales
 from controllers.pid import wrap_angle
 
 SOLVERS = ("sqp", "ipopt", "rti")
@@ -418,6 +418,10 @@ class MPC(RealTimeIteration, NlpSolvers):
         if lim <= c:
             raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
         self._f_max = lim - c
+        # with no bound, the saturation of the cold start's fallback guess (_initial_guess):
+        # the plant's input scale; only the guess, the plan itself stays unbounded
+        self._guess_limit = (self._f_max if math.isfinite(self._f_max)
+                             else plant_scales(plant)[2])
         self._margin = DEFAULT_MARGIN if margin is None else margin
         if self._track_row is None and (x_max is not None or x_ref != 0.0):
             raise ValueError(f"x_max, x_ref: a track limit and a position set-point apply to "
@@ -484,6 +488,24 @@ class MPC(RealTimeIteration, NlpSolvers):
             lo[self._track_row], hi[self._track_row] = -xb, xb
         return lo, hi
 
+    def _rollout(self, limit):
+        """The cold start's guess as a CasADi function ``(s0, x_ref[, d]) -> w``: the
+        prediction model under the LQR law saturated at ``+-limit`` (N, may be inf)."""
+        N, ns, n = self._N, self._ns, self._n
+        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
+        ds = [ca.SX.sym("d")] if self._offset_free else []
+        xs, roll = s0, []
+        K = ca.DM(self._K)
+        for k in range(N):
+            e = xs - self._reference(xr)
+            fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
+            fk = ca.fmin(ca.fmax(fk, -limit), limit)
+            roll += [xs, fk]
+            for j in range(ns):
+                xs = self._step(xs, fk + ds[0] if ds else fk)
+        roll.append(xs)
+        return ca.Function("mpc_guess", [s0, xr, *ds], [ca.vertcat(*roll)])
+
     def _build(self):
         N, ns, n = self._N, self._ns, self._n
         track = self._x_max is not None
@@ -530,20 +552,12 @@ class MPC(RealTimeIteration, NlpSolvers):
         J += ca.bilin(P, e, e)
         self._w = ca.vertcat(*w)
         self._g = ca.vertcat(*g)
-        # initial guess without a previous plan: the model under the saturated LQR law
-        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
-        ds = [ca.SX.sym("d")] if self._offset_free else []
-        xs, roll = s0, []
-        K = ca.DM(self._K)
-        for k in range(N):
-            e = xs - self._reference(xr)
-            fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
-            fk = ca.fmin(ca.fmax(fk, -self._f_max), self._f_max)
-            roll += [xs, fk]
-            for j in range(ns):
-                xs = self._step(xs, fk + ds[0] if ds else fk)
-        roll.append(xs)
-        self._lqr_rollout = ca.Function("mpc_guess", [s0, xr, *ds], [ca.vertcat(*roll)])
+        # initial guess without a previous plan: the model under the saturated LQR law (and,
+        # with no bound, the same saturated at the plant's input scale, for the starts from
+        # which the unbounded one runs off: _initial_guess)
+        self._lqr_rollout = self._rollout(self._f_max)
+        self._lqr_rollout_scaled = (None if math.isfinite(self._f_max)
+                                    else self._rollout(self._guess_limit))
         self._p = par
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
@@ -698,13 +712,18 @@ class MPC(RealTimeIteration, NlpSolvers):
     def _initial_guess(self, s):
         """The shifted previous plan with each angle moved by whole turns to meet the new
         (wrapped) measurement, or else the prediction model rolled out under the (saturated)
-        LQR law from the measured state."""
+        LQR law from the measured state (with no force bound, when that runs off to
+        non-finite states, the same law saturated at the plant's input scale)."""
         self._guess_ok = False
         self._turns = 0
         if self._guess is None or not np.all(np.isfinite(self._guess)):
-            if self._offset_free:
-                return np.array(self._lqr_rollout(s, self._x_ref, self._d)).ravel()
-            return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
+            args = (s, self._x_ref, self._d) if self._offset_free else (s, self._x_ref)
+            w0 = np.array(self._lqr_rollout(*args)).ravel()
+            if self._lqr_rollout_scaled is not None and not np.all(np.isfinite(w0)):
+                # unbounded, the LQR law from far away (hanging) runs off to non-finite
+                # states and no solve starts from there: saturate it at the input scale
+                w0 = np.array(self._lqr_rollout_scaled(*args)).ravel()
+            return w0
         w0 = self._guess.copy()
         stride = self._n + 1
         for i in self._angle_rows:
