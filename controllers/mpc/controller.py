@@ -102,9 +102,12 @@ def default_force_limit(plant) -> float:
     0.1 and 0.6 rad: every SQP, IPOPT and RTI sample solved, with and without generated
     code) and on the library mechanisms (the line-up's MPCs balance each, as before); so
     the other equal condition, one finite limit imposed on every controller, is not needed.
-    From hanging (a balancing MPC's swing-up) the RTI fails and the LQR fallback runs, as it
-    did with a bound. A tighter actuator is ``MPCSettings(force_limit=...)``; the report
-    states each controller's bound.
+    One start needed care: from hanging, the unbounded LQR law rolled out as the cold
+    start's guess runs off to non-finite states, so the guess is then that law saturated at
+    the plant's input scale (:func:`controllers.lqr.plant_scales`; only the guess, the plan
+    stays unbounded), and the swing-up settings (:data:`SWINGUP_OPTIONS`) swing CTMS up. A
+    tighter actuator is ``MPCSettings(force_limit=...)``; the report states each
+    controller's bound.
 
     Parameters
     ----------
