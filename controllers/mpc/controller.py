@@ -18,14 +18,15 @@ compiled code is generated from; its dissipation is smooth, so there is no dry f
 invert and ``F`` is its input), ``r`` is its ``target`` with ``x_ref`` added on its track
 coordinate (the actuated coordinate if it is a position, else its first position; a
 mechanism of angles only takes neither ``x_ref`` nor ``x_max``), every angle of the
-measurement is wrapped to within half a turn of its target, and the default weights and
-force bound come from the plant's own scales (:func:`controllers.lqr.default_weights`,
-:func:`default_force_limit`). The decision variable is the *net* force ``F`` on the cart; the dry friction is
-inverted exactly afterwards (:mod:`controllers.friction`: ``u = F + c sign(F)`` for the
-paper's dead zone), so ``F_max = force_limit - c`` keeps ``|u| <= force_limit``. ``P`` is the
-discrete Riccati solution (python-control ``dlqr`` on the ZOH discretisation of the
-linearisation), so near upright with inactive constraints the first move is the discrete LQR
-law with the same ``Q``, ``R``, ``dt``.
+measurement is wrapped to within half a turn of its target, the default weights come from the
+plant's own scales (:func:`controllers.lqr.default_weights`) and the force bound is the plant's
+own limit (:func:`default_force_limit`: none when the plant has none). The decision variable is
+the *net* force ``F`` on the cart; the dry friction is inverted exactly afterwards
+(:mod:`controllers.friction`: ``u = F + c sign(F)`` for the paper's dead zone), so ``F_max =
+force_limit - c`` keeps ``|u| <= force_limit`` (``F_max = inf``, no bound, on a plant without a
+limit). ``P`` is the discrete Riccati solution (python-control ``dlqr`` on the ZOH
+discretisation of the linearisation), so near upright with inactive constraints the first move
+is the discrete LQR law with the same ``Q``, ``R``, ``dt``.
 
 The NLP is built once in ``__init__``; each call sets the measured state (its angle wrapped to
 ``[-pi, pi)`` about the target), ``x_ref`` and the previous force as parameters and warm-starts from the
@@ -88,27 +89,46 @@ DEADLINE_QP_ITER = 50
 
 
 def default_force_limit(plant) -> float:
-    """Force bound the MPC plans with: the plant's ``force_limit``, or, when it has none,
-    its input scale ``F`` of :func:`controllers.lqr.default_weights` (a cart-pole's weight
-    ``(M+m) g`` as a force; a mechanism's ``lambda^2 / |b|``, the input that accelerates its
-    angles by ``1 rad / T^2``: :func:`controllers.lqr.plant_scales`).
+    """Force bound the MPC plans with unless its settings give one: the plant's own
+    ``force_limit``, ``inf`` when the plant has none (the plan's force is then unbounded).
+
+    So the MPC plans within the actuator that every other controller of a comparison drives
+    (the plant's limit saturates every command, :mod:`analysis.experiments.lineup`): an MPC
+    held to a bound the plant does not have would be ranked against controllers with a
+    stronger actuator. The unbounded problem is well posed (the force weight ``R > 0`` keeps
+    the objective strictly convex in the forces): IPOPT and ``qrqp`` (the SQP's and the RTI's
+    QPs) take infinite bounds, and CasADi folds the infinite clips of the LQR guess and of
+    the shifted last stage away, in generated code too. Checked on CTMS (5 s at 100 Hz from
+    0.1 and 0.6 rad: every SQP, IPOPT and RTI sample solved, with and without generated
+    code) and on the library mechanisms (the line-up's MPCs balance each, as before); so
+    the other equal condition, one finite limit imposed on every controller, is not needed.
+    One start needed care: from hanging, the unbounded LQR law rolled out as the cold
+    start's guess runs off to non-finite states, so the guess is then that law saturated at
+    the plant's input scale (:func:`controllers.lqr.plant_scales`; only the guess, the plan
+    stays unbounded), and the swing-up settings (:data:`SWINGUP_OPTIONS`) swing CTMS up. A
+    tighter actuator is ``MPCSettings(force_limit=...)``; the report states each
+    controller's bound.
 
     Parameters
     ----------
     plant : CartPole or PlantParams or Mechanism
+        Any of the three; its ``force_limit`` (N, > 0, may be ``inf``) is read.
 
     Returns
     -------
     float
+        ``plant.force_limit``, possibly ``inf``.
+
+    Examples
+    --------
+    >>> from plant import CTMS, PAPER
+    >>> default_force_limit(PAPER), default_force_limit(CTMS)
+    (500.0, inf)
     """
-    if isinstance(plant, PlantParams) or isinstance(plant, CartPole):
-        params = plant if isinstance(plant, PlantParams) else plant.params
-        if math.isfinite(params.force_limit):
-            return params.force_limit
-        return params.total_mass * params.g
-    if math.isfinite(plant.force_limit):
-        return plant.force_limit
-    return plant_scales(plant)[2]
+    if not isinstance(plant, (PlantParams, CartPole, Mechanism)):
+        raise TypeError(f"plant must be a PlantParams, CartPole or Mechanism, got "
+                        f"{type(plant).__name__}")
+    return float(plant.force_limit)
 
 
 @dataclass(frozen=True)
@@ -143,8 +163,10 @@ class MPCSettings:
         ``"ipopt"`` (default 200; the retry of a failed SQP solve: ``retry``); ``"rti"`` does
         one iteration by design.
     force_limit : float or None
-        Actuator bound (N); default :func:`default_force_limit` (the plant's limit, or its
-        weight ``(M+m) g`` when it has none). The net force is bounded by it minus ``c``.
+        Actuator bound (N), finite; default :func:`default_force_limit` (the plant's limit,
+        none when the plant has none). The net force is bounded by it minus ``c``. A bound
+        tighter than the plant's is an MPC with a weaker actuator than the plant's other
+        controllers drive (the report states each controller's bound).
     margin : float or None
         Tightening of the track limit (m, >= 0), default :data:`DEFAULT_MARGIN`.
     retry : bool or int
@@ -399,6 +421,10 @@ class MPC(RealTimeIteration, NlpSolvers):
         if lim <= c:
             raise ValueError(f"force_limit {lim} N must exceed the dry friction {c} N")
         self._f_max = lim - c
+        # with no bound, the saturation of the cold start's fallback guess (_initial_guess):
+        # the plant's input scale; only the guess, the plan itself stays unbounded
+        self._guess_limit = (self._f_max if math.isfinite(self._f_max)
+                             else plant_scales(plant)[2])
         self._margin = DEFAULT_MARGIN if margin is None else margin
         if self._track_row is None and (x_max is not None or x_ref != 0.0):
             raise ValueError(f"x_max, x_ref: a track limit and a position set-point apply to "
@@ -465,6 +491,24 @@ class MPC(RealTimeIteration, NlpSolvers):
             lo[self._track_row], hi[self._track_row] = -xb, xb
         return lo, hi
 
+    def _rollout(self, limit):
+        """The cold start's guess as a CasADi function ``(s0, x_ref[, d]) -> w``: the
+        prediction model under the LQR law saturated at ``+-limit`` (N, may be inf)."""
+        N, ns, n = self._N, self._ns, self._n
+        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
+        ds = [ca.SX.sym("d")] if self._offset_free else []
+        xs, roll = s0, []
+        K = ca.DM(self._K)
+        for k in range(N):
+            e = xs - self._reference(xr)
+            fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
+            fk = ca.fmin(ca.fmax(fk, -limit), limit)
+            roll += [xs, fk]
+            for j in range(ns):
+                xs = self._step(xs, fk + ds[0] if ds else fk)
+        roll.append(xs)
+        return ca.Function("mpc_guess", [s0, xr, *ds], [ca.vertcat(*roll)])
+
     def _build(self):
         N, ns, n = self._N, self._ns, self._n
         track = self._x_max is not None
@@ -511,20 +555,12 @@ class MPC(RealTimeIteration, NlpSolvers):
         J += ca.bilin(P, e, e)
         self._w = ca.vertcat(*w)
         self._g = ca.vertcat(*g)
-        # initial guess without a previous plan: the model under the saturated LQR law
-        s0, xr = ca.SX.sym("s0", n), ca.SX.sym("xr")
-        ds = [ca.SX.sym("d")] if self._offset_free else []
-        xs, roll = s0, []
-        K = ca.DM(self._K)
-        for k in range(N):
-            e = xs - self._reference(xr)
-            fk = -ca.mtimes(K, e) - ds[0] if ds else -ca.mtimes(K, e)
-            fk = ca.fmin(ca.fmax(fk, -self._f_max), self._f_max)
-            roll += [xs, fk]
-            for j in range(ns):
-                xs = self._step(xs, fk + ds[0] if ds else fk)
-        roll.append(xs)
-        self._lqr_rollout = ca.Function("mpc_guess", [s0, xr, *ds], [ca.vertcat(*roll)])
+        # initial guess without a previous plan: the model under the saturated LQR law (and,
+        # with no bound, the same saturated at the plant's input scale, for the starts from
+        # which the unbounded one runs off: _initial_guess)
+        self._lqr_rollout = self._rollout(self._f_max)
+        self._lqr_rollout_scaled = (None if math.isfinite(self._f_max)
+                                    else self._rollout(self._guess_limit))
         self._p = par
         self._J = J
         self._lbw, self._ubw = np.array(lbw), np.array(ubw)
@@ -679,13 +715,18 @@ class MPC(RealTimeIteration, NlpSolvers):
     def _initial_guess(self, s):
         """The shifted previous plan with each angle moved by whole turns to meet the new
         (wrapped) measurement, or else the prediction model rolled out under the (saturated)
-        LQR law from the measured state."""
+        LQR law from the measured state (with no force bound, when that runs off to
+        non-finite states, the same law saturated at the plant's input scale)."""
         self._guess_ok = False
         self._turns = 0
         if self._guess is None or not np.all(np.isfinite(self._guess)):
-            if self._offset_free:
-                return np.array(self._lqr_rollout(s, self._x_ref, self._d)).ravel()
-            return np.array(self._lqr_rollout(s, self._x_ref)).ravel()
+            args = (s, self._x_ref, self._d) if self._offset_free else (s, self._x_ref)
+            w0 = np.array(self._lqr_rollout(*args)).ravel()
+            if self._lqr_rollout_scaled is not None and not np.all(np.isfinite(w0)):
+                # unbounded, the LQR law from far away (hanging) runs off to non-finite
+                # states and no solve starts from there: saturate it at the input scale
+                w0 = np.array(self._lqr_rollout_scaled(*args)).ravel()
+            return w0
         w0 = self._guess.copy()
         stride = self._n + 1
         for i in self._angle_rows:
