@@ -648,6 +648,10 @@ def test_the_correlation_condition_by_hand():
     assert cond(np.diag([0.0, 0.04]).ravel(), 2) == math.inf
     assert cond(np.diag([0.04, 0.0]).ravel(), 2) == math.inf
     assert cond(np.array([1.0, 1.0, 1.0, 1.0]), 2) == math.inf    # r = 1: eigenvalues 0, 2
+    with warnings.catch_warnings():                  # a negative or NaN variance: no sqrt
+        warnings.simplefilter("error")
+        assert cond(np.diag([-1e-18, 0.04]).ravel(), 2) == math.inf
+        assert cond(np.diag([0.04, math.nan]).ravel(), 2) == math.inf
     ekf = ExtendedKalmanFilter(PLANT, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH,
                                P0=np.diag([0.0, 1.0, 1e-2, 1.0]))
     assert ekf.last_info["cov_condition"] == math.inf

@@ -62,9 +62,10 @@ def _correlation_condition(p_flat, n) -> float:
     flattened): 1 for uncorrelated errors, growing as the covariance nears singular (inf
     for a zero variance)."""
     P = p_flat.reshape(n, n)
-    d = np.sqrt(np.diag(P))
-    if not np.all(d > 0.0):
+    var = np.diag(P)
+    if not np.all(var > 0.0):                # a zero, negative or NaN variance
         return float("inf")
+    d = np.sqrt(var)
     ev = np.linalg.eigvalsh(P / np.outer(d, d))
     return float(ev[-1] / ev[0]) if ev[0] > 0.0 else float("inf")
 
