@@ -241,8 +241,8 @@ def _margin_pages(plant, factories, cmp, quick):
     ran = {r.controller for r in cmp.rows if r.applicable}
     named = margins_of(plant, {n: f for n, f in factories.items() if n in ran})
     if not named:
-        return [text_page("Stability margins", [f"No controller of this comparison applies "
-                                                f"to {plant.name}: no loop to analyse."])]
+        return text_page("Stability margins", [f"No controller of this comparison applies "
+                                               f"to {plant.name}: no loop to analyse."])
     return [margins_summary_page(named, f"Margins on {plant.name}, |S|, |T| and internal "
                                         "stability", MARGINS_NOTE)] + (
         [] if quick else margin_appendix_pages(named))
