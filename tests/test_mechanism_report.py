@@ -466,6 +466,7 @@ def test_cartpole_report_on_a_plant_writes_a_pdf(tmp_path, capsys):
     assert "tau on theta2, no limit" in text            # the library acrobot has none
     assert "<= inf" not in text
     assert "No run: no controller of this comparison applies to acrobot" in text
+    assert "No controller of this comparison applies to acrobot: no loop to analyse." in text
 
 
 #: Per library mechanism: the angle the line-up's PID reads (its first unactuated one) and
