@@ -203,8 +203,9 @@ class MPCSettings:
         that reaches it fails, and the SQP solve with it (then the IPOPT retry, the shifted
         plan, the LQR, as for any failed solve). ``None``: :data:`DEADLINE_QP_ITER` with a
         ``deadline``, else ``qrqp``'s own limit (1000). A warm-started QP needs a few; a QP
-        from a poor guess far from upright can run into the hundreds (about 0.1 s each for
-        the default problem), so a bound makes the worst call deterministic and short.
+        from a poor guess far from upright can run into the hundreds, each a QP step of the
+        whole horizon (``benchmarks/bench_deadline.py`` times them), so a bound makes the
+        worst call deterministic and short.
 
     Examples
     --------
