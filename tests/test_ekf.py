@@ -627,6 +627,32 @@ def test_a_state_beyond_the_float_range_restarts_alone():
     np.testing.assert_array_equal(got, [0.25, 0.0, -0.5, 1e80])
 
 
+def test_a_negative_variance_restarts_the_filter():
+    """A covariance whose cart-speed variance is -1 (a rounding residue's sign, set here by
+    hand): x_dot is not measured, so the prediction and the correction leave it negative
+    (computed below with the reference): the filter restarts from ``P0`` and the
+    measurement, and says so. A variance of exactly zero is a covariance still (a state
+    known exactly) and is kept."""
+    ekf = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH, P0=P0_XTH)
+    ekf.update(0.0, y_of([0.0, 0.0]))
+    bad = ekf.P
+    bad[1, 1] = -1.0
+    xp, Pp = predict(step_of(FREE), step_of(FREE), ekf._x, bad, 0.0,
+                     np.array([[QN_FORCE]]))
+    _, P2, _ = correct(xp, Pp, np.array([0.01, 0.02]), C_XTH, RN_XTH, (1,))
+    assert P2[1, 1] < 0.0                            # the reference keeps the sign
+    ekf._Pk = bad.ravel(order="F").copy()
+    got = ekf.update(DT, y_of([0.01, 0.02]))
+    assert ekf.last_info["restarted"] == 1.0
+    np.testing.assert_array_equal(got, [0.01, 0.0, 0.02, 0.0])
+    assert np.all(np.diag(ekf.P) > 0.0)
+    zero = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=np.diag([0.0, 1e-6, 1e-6, 1e-6]),
+                                RN=RN_XTH, P0=np.diag([0.0, 1e-2, 1e-2, 1e-2]))
+    for k in range(3):
+        zero.update(k * DT, y_of([0.0, 0.0]))
+        assert zero.last_info["restarted"] == 0.0
+
+
 def test_a_healthy_run_after_a_restart_is_not_marked():
     ekf = ExtendedKalmanFilter(FREE, ENCODERS, DT, QN=QN_FORCE, RN=RN_XTH, P0=P0_XTH)
     for k in range(5):

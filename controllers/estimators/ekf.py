@@ -169,9 +169,9 @@ class ExtendedKalmanFilter(_InfoMixin):
 
     Notes
     -----
-    A prediction that leaves the float range (a filter driven far outside its model's
-    validity) restarts the filter at ``x0`` with the measured entries read from ``y`` and the
-    covariance ``P0``; ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
+    A prediction that leaves the float range, or a covariance with a negative variance (its
+    rounding residue, in a filter driven far outside its model's validity), restarts the
+    filter at ``x0`` with the measured entries read from ``y`` and the covariance ``P0``; ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
     ``xhat[i]`` and ``innovation[i]``. ``last_info["cov_condition"]`` is the condition number
     of the covariance's correlation matrix after the update (1: uncorrelated errors; its
     growth shows the covariance losing positive definiteness to rounding).
@@ -357,8 +357,9 @@ class ExtendedKalmanFilter(_InfoMixin):
             ins[2][0] = u
             ins[3][:] = z
             self._eval_full()
-            if not (np.all(np.abs(outs[0]) <= _MAG) and np.all(np.abs(outs[1]) <= _MAG)):
-                restart = 1.0                          # diverged: start again from y
+            if not (np.all(np.abs(outs[0]) <= _MAG) and np.all(np.abs(outs[1]) <= _MAG)
+                    and np.all(outs[1][::self._nx + 1] >= 0.0)):
+                restart = 1.0          # diverged, or a variance below zero: start again from y
         if not self._started or restart:
             ins, outs = self._io_first
             ins[0][:] = self._x0
