@@ -145,7 +145,8 @@ def test_default_call_lands_in_the_papers_rmse_optimum(ref, rmse_run):
 
 @pytest.mark.xfail(strict=True,
                    reason="the MAE optimum is flat and on the same rounding-sensitive cliff: "
-                          "BFGS stops 0.01 % away in Kp, 2.8 % in Ki and 4.9 % in Kd")
+                          "BFGS stops beyond 2 % of the published Kd (docs/results.md, MAE "
+                          "tunings, has the gains)")
 def test_mae_variant_returns_the_papers_mae_gains(mae_run):
     assert np.allclose(mae_run.gains, PAPER_MAE_GAINS, rtol=0.02, atol=0)
 
