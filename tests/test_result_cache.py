@@ -134,9 +134,9 @@ def test_cached_reproduction_equals_the_computed_one(cache):
     with result_cache.bypassed():
         fresh = reproduce_tuning.run(None, progress=False, source=source)
     assert source[-1] is None
-    timeless = [{k: v for k, v in r.items() if k not in ("our time (s)", "speed-up")}
+    timeless = [{k: v for k, v in r.items() if k != "our time (s)"}
                 for r in rows]
-    assert timeless == [{k: v for k, v in r.items() if k not in ("our time (s)", "speed-up")}
+    assert timeless == [{k: v for k, v in r.items() if k != "our time (s)"}
                         for r in fresh]
     # the reproduction page names the cache entry its optimised gains came from
     tables, figs, _ = _reproduction_pages(False, False)

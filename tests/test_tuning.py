@@ -521,7 +521,8 @@ def test_reproduce_tuning_rows_and_figures(tmp_path):
     assert rmse["our f"] == pytest.approx(rmse["paper f"], abs=1e-5)
     assert glob["our f"] < rmse["paper f"] - 0.01
     assert rmse["paper time (s)"] == 167.023 and mae["paper time (s)"] == 236.14
-    # the paper ran no global search: its row has no paper time and no speed-up to claim
-    assert glob["paper time (s)"] is None and glob["speed-up"] is None
+    # the paper ran no global search: its row has no paper time; no row divides our time by
+    # the paper's, which ran on other hardware
+    assert glob["paper time (s)"] is None and "speed-up" not in rows[0]
     assert mae["our f"] <= mae["paper f"] and "Nelder-Mead" in mae["case"]
     assert rmse["nfev"] > 100 and rmse["our time (s)"] > 0

@@ -140,8 +140,8 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
         One row per optimisation, all with the same keys: the case, the paper's and our
         gains, the eq. 32 / MAE objective of each (both evaluated on this toolkit's plant),
         the largest gain difference (absolute and in % of the paper's gain), the paper's and
-        our wall time, our objective evaluations (``nfev``, counted as scipy counts them) and
-        the speed-up.
+        our wall time (side by side, not as a ratio: the paper's ran on other hardware), and
+        our objective evaluations (``nfev``, counted as scipy counts them).
     """
     out = None if out_dir is None else Path(out_dir)
     plant = CartPole(PAPER)
@@ -168,7 +168,6 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
             "paper time (s)": ref["time"],
             "our time (s)": round(res["elapsed"], 3),
             "nfev": res["nfev"],
-            "speed-up": round(ref["time"] / res["elapsed"]),
         })
         trajs = [response(plant, ref["gains"], PAPER_S0), response(plant, gains, PAPER_S0)]
         labels = [f"paper {_fmt_gains(ref['gains'])}", f"ours {_fmt_gains(gains)}"]
@@ -194,6 +193,5 @@ def run(out_dir, *, progress: bool = True, collect: list | None = None,
         "paper time (s)": None,         # the paper ran no global search: nothing to compare
         "our time (s)": round(glob["elapsed"], 3),
         "nfev": glob["nfev"],
-        "speed-up": None,
     })
     return rows
