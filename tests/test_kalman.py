@@ -832,6 +832,88 @@ def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
     with pytest.raises(ValueError, match=re.escape("s_eq must have shape (6,), got shape (4,)")):
         KalmanFilter(DOUBLE, dt=DT, s_eq=[0.3, 0.0, 0.0, 0.0])
 
+# -- the model tuned on its loop -------------------------------------------------------------
+def test_the_tuning_loop_runs_the_filters_own_update():
+    """:func:`consistent_noise`'s closed loops run :class:`KalmanFilter`'s update: replayed
+    through the filter (its outputs in the state layout, the previous sample's force), the
+    first loop's recorded measurements give its recorded estimates to rounding; the
+    recorded plant follows the sampled model ``z+ = Ad z + Bd (u + w)`` (scipy's zero-order
+    hold) with ``u = -gain z_hat``: what the model leaves of each state increment is ``Bd``
+    times one force, of the filter's own force noise's standard deviation."""
+    sensor = ENCODERS
+    kf = KalmanFilter(CTMS_PLANT, sensor, DT)
+    a, b = zoh(*linear_model(CTMS), DT)
+    gain = np.array([-46.9, -44.7, 151.9, 30.3])   # near CTMS's discrete LQR; stabilising
+    assert np.max(np.abs(np.linalg.eigvals(a - b @ gain[None, :]))) < 1.0
+    loop = kalman_module._DesignLoop(a, b, gain, sensor, kf.QN, np.zeros(4), 3, 400, 7)
+    _, _, log = loop.run(kf.RN, steps=400, record=True)
+    u_prev = 0.0
+    for k, (z, zh, u, y) in enumerate(log):
+        meas = np.full(4, np.nan)
+        meas[[0, 2]] = y
+        assert kf.update(k * DT, meas, u_prev) == pytest.approx(zh, rel=1e-8, abs=1e-10)
+        assert u == pytest.approx(-gain @ zh, rel=1e-12, abs=1e-15)
+        # the encoders' counts of the recorded state
+        assert y == pytest.approx(np.round(z[[0, 2]] / np.array(sensor.resolution))
+                                  * np.array(sensor.resolution), abs=1e-15)
+        u_prev = u
+    w = [(log[k + 1][0] - a @ log[k][0] - b[:, 0] * log[k][2]) / b[:, 0]
+         for k in range(len(log) - 1)]
+    force = np.array([v[2] for v in w])            # the rod's row: the largest entry of Bd
+    assert np.allclose(np.array(w), force[:, None], rtol=1e-6, atol=1e-9)
+    assert np.std(force) == pytest.approx(math.sqrt(float(kf.QN[0, 0])), rel=0.15)
+
+
+def test_the_tuned_model_on_a_plant_with_the_dry_frictions_force_noise_is_near_white():
+    """The paper's plant keeps a 29.4 N force noise (its dead zone, the default ``QN``): the
+    rod then moves many counts a sample and the rounding error is nearly white, so the tuned
+    factor is near 1, where the bound inflates it fifteenfold; without the dry friction (1 %
+    of the weight) it is several times the white model, below the bound."""
+    white = np.diag(default_noise(PLANT, ENCODERS)[1])
+    for plant, low, high in ((PLANT, 1.0, 1.5), (CartPole(replace(PAPER, mu=0.0)), 5.0, None)):
+        bound = np.diag(default_noise(plant, ENCODERS, DT)[1]) / white
+        qn, rn = kalman_module.consistent_noise(plant, ENCODERS, DT, runs=8, duration=50.0)
+        k = np.diag(rn) / white
+        assert np.array_equal(qn, default_noise(plant, ENCODERS)[0])
+        assert k[0] == 1.0 and low <= k[1] < bound[1], (k, bound)
+        if high is not None:
+            assert k[1] < high and bound[1] > 10.0
+
+
+def test_an_unquantised_sensor_keeps_the_default_model():
+    sensor = Sensor(outputs=("x", "theta"), noise_std=(1e-4, 1e-3))
+    got = kalman_module.consistent_noise(PLANT, sensor, DT)
+    want = default_noise(PLANT, sensor, DT)
+    assert all(np.array_equal(g, w) for g, w in zip(got, want))
+
+
+def test_the_tuning_of_a_mechanism_gives_a_factor_per_encoder():
+    """The double pendulum on a cart, its three encoders: every factor at least 1 (the white
+    model is a floor), the cart's encoder (finer than its motion) left at 1."""
+    rn = kalman_module.consistent_noise(DOUBLE, dt=DT, runs=4, duration=20.0)[1]
+    sensor = Sensor.encoders(DOUBLE)
+    white = np.array([q * q / 12.0 for q in sensor.resolution])
+    k = np.diag(rn) / white
+    assert k.shape == (3,) and np.all(k >= 1.0 - 1e-12)
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"runs": 1}, "runs must be an integer in 2..1024, got 1"),
+    ({"runs": True}, "runs must be an integer, got True"),
+    ({"duration": -1.0}, "duration"),
+    ({"duration": 0.05}, "duration, runs: runs * duration / dt must be 1000 to 2e7 samples"),
+    ({"runs": 1024, "duration": 1e4}, "duration, runs"),
+    ({"seed": -1}, "seed must be an integer >= 0"),
+    ({"gain": [1.0, 2.0]}, "gain: a state feedback gain of 4 entries"),
+    ({"gain": np.zeros(4)}, "gain: u = -gain x does not stabilise"),
+    ({"dt": 0.0}, "dt"),
+])
+def test_a_bad_tuning_request_is_refused_before_any_run(kw, message):
+    args = {"runs": 2, "duration": 10.0, **kw}
+    with pytest.raises(ValueError, match=re.escape(message)):
+        kalman_module.consistent_noise(PLANT, ENCODERS, **args)
+
+
 # Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
 # - _measured_floats: `not abs(z[i]) < MAGNITUDE_LIMIT` for `<=` (mutmut_12): at exactly the
 #   limit it only calls `_measured` for its message, which accepts the limit and returns; the

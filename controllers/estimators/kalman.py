@@ -69,7 +69,10 @@ covariance), is at least ``q_i^2 / 12`` (a fixed point on the filter's own sampl
 changes (NEES, the LQG loop's margins), and why the factor is a bound rather than computed
 from a coloured model of the quantisation error: on a balanced rod that error's variance and
 correlation are the closed loop's (the angle stays within about a count, where the loop holds
-it while the count toggles), which the filter's model does not know.
+it while the count toggles), which the filter's model does not know. Where the loop is known,
+:func:`consistent_noise` tunes the factors on it instead (a truth-model simulation of the
+filter's own linear model, the quantiser and the state feedback): the mean NEES of the loop
+is then the number of states, neither conservative nor over-confident.
 
 For the ``PAPER`` plant, :data:`plant.ENCODERS` and ``dt = 10 ms`` the default filter's poles
 are a pair at ``|z| = 0.969`` (about 0.3 s), one at ``z = -0.914`` and one near 0: the cart's
@@ -112,7 +115,8 @@ from numba.extending import register_jitable
 
 from plant import Mechanism, Sensor, discretize, linearize
 from plant.sensors import STATE_NAMES, plant_state_names
-from plant.validation import MAGNITUDE_LIMIT, check_positive, check_real, check_state, real_array
+from plant.validation import (MAGNITUDE_LIMIT, check_int, check_positive, check_real,
+                              check_state, real_array)
 from plant.model import CartPole, check_plant
 
 from controllers.pid import wrap_angle
@@ -120,7 +124,8 @@ from controllers.pid import wrap_angle
 __all__ = ["Estimator", "FullStateEstimator", "KalmanFilter", "LinearEstimator", "default_noise",
            "default_force_std", "input_scale", "angle_rows", "check_design_plant",
            "kalman_filter_step", "KF_OPTIONS_SIZE", "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD",
-           "QUANTISATION_TOLERANCE"]
+           "QUANTISATION_TOLERANCE", "consistent_noise", "CONSISTENCY_RUNS",
+           "CONSISTENCY_DURATION", "CONSISTENCY_SEED"]
 
 #: The default process noise: a force (N) of this many times ``(M+m) g``, at least, or the
 #: dry-friction force ``mu (M+m) g`` when that is larger (see the module notes).
@@ -129,6 +134,10 @@ DEFAULT_FORCE_STD = 0.01
 MIN_MEASUREMENT_STD = 1e-6
 #: Relative change of the quantisation factors ``k_i`` at which their fixed point stops.
 QUANTISATION_TOLERANCE = 1e-4
+#: :func:`consistent_noise`'s closed loops, the seconds each is averaged over, and their seed.
+CONSISTENCY_RUNS = 32
+CONSISTENCY_DURATION = 200.0
+CONSISTENCY_SEED = 20_260
 
 _MAG = MAGNITUDE_LIMIT
 
@@ -353,6 +362,12 @@ def _measurement_cov(sensor, k) -> np.ndarray:
 def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
     """The default ``RN`` on the sampled model ``(a, g)`` with the process noise ``q``: the
     quantisation factors ``k_i`` at their fixed point (module notes)."""
+    return _measurement_cov(sensor, _quantisation_factors(a, g, sensor, q, max_iter))
+
+
+def _quantisation_factors(a, g, sensor, q, max_iter=200) -> np.ndarray:
+    """The default model's factors ``k_i`` on the sampled model ``(a, g)`` with the process
+    noise ``q``, at their fixed point (module notes)."""
     key = (a.tobytes(), g.tobytes(), q.tobytes(), sensor.index, sensor.resolution,
            sensor.noise_std)
     hit = _QUANTISED_CACHE.get(key)
@@ -384,14 +399,240 @@ def _quantised_cov(a, g, sensor, q, max_iter=200) -> np.ndarray:
         k = new
         if done:
             break
-    out = _measurement_cov(sensor, k)
     if len(_QUANTISED_CACHE) > 256:
         _QUANTISED_CACHE.clear()
-    _QUANTISED_CACHE[key] = out
-    return out.copy()
+    _QUANTISED_CACHE[key] = k
+    return k.copy()
 
 
 _QUANTISED_CACHE: dict = {}
+
+
+def consistent_noise(plant, sensor=None, dt=0.01, gain=None, *, runs=CONSISTENCY_RUNS,
+                     duration=CONSISTENCY_DURATION, seed=CONSISTENCY_SEED
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``(QN, RN)`` at which the steady-state filter is consistent on the closed loop it runs in.
+
+    The default model's quantisation factors are a bound, set without the controller
+    (module notes): a filter of it errs on the safe side by as much as the loop decorrelates
+    the quantisation error. Given the loop, the error can be measured instead. This tunes the
+    filter on a truth model, the classical way (P. S. Maybeck, *Stochastic Models, Estimation
+    and Control*, vol. 1, 1979, sec. 6.8): ``runs`` closed loops of the filter's own sampled
+    model, its quantised outputs and its own held force noise, the state feedback ``u = -gain
+    x_hat`` on the filter's estimate, each ``duration`` seconds after a start-up; the mean
+    over them of the NEES ``e^T P^-1 e`` (``e`` the state's error after each correction,
+    ``P`` the filter's covariance of it) is the trace of ``P^-1`` times the errors' measured
+    covariance. The quantisation factors are ``k_i(s) = 1 + s (b_i - 1)``, ``b_i`` the
+    default's bound (``s = 0`` the white model ``q^2 / 12``, ``s = 1`` the default), and ``s``
+    is the root of "mean NEES = number of states" (Brent's method on common random numbers,
+    so the mean is a deterministic function of ``s``). Where the white model is already no
+    more confident than its errors, ``s = 0``: the quantisation's variance ``q^2 / 12`` is
+    a floor. An unquantised sensor gets :func:`default_noise`'s model unchanged.
+
+    The loop is the filter's linear model about the plant's target (no dry friction, no
+    force limit reached): the model the filter itself believes. The result holds for the
+    loop it was tuned on; another controller, sample time or force noise moves the
+    quantisation error's correlation and needs its own (docs/estimation-consistency.md
+    measures both on the nonlinear plant).
+
+    Parameters
+    ----------
+    plant : CartPole or Mechanism
+    sensor : plant.Sensor or None
+        Default the plant's encoders, as :class:`KalmanFilter`.
+    dt : float
+        Sample time (s) of the filter and the controller, > 0.
+    gain : array_like of n or (1, n), or None
+        The state feedback on the estimate (deviation from the plant's target), ``u = -gain
+        x_hat``; default the discrete LQR at ``dt`` (:class:`controllers.LQR`, its default
+        weights). It must stabilise the sampled model.
+    runs : int
+        Independent closed loops, 2 to 1024.
+    duration : float
+        Seconds each loop is averaged over, after its start-up (the filter's and the loop's
+        slowest mode decayed to 1e-3); ``runs duration / dt`` at most 2e7 samples, and at
+        least 1000.
+    seed : int
+        Seed of the loops' force noise, sensor noise and quantiser phases.
+
+    Returns
+    -------
+    (QN, RN) : (ndarray (1, 1), ndarray (p, p))
+        As :func:`default_noise`: the same ``QN``, the quantisation factors of ``RN``
+        tuned.
+
+    Raises
+    ------
+    ValueError
+        On a bad argument (naming it), a gain that does not stabilise the sampled model, or
+        a loop whose filter is over-confident even at 64 times the default's inflation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from plant import CTMS, ENCODERS, CartPole
+    >>> plant = CartPole(CTMS)
+    >>> qn, rn = consistent_noise(plant, ENCODERS, 0.01, runs=8, duration=50.0)
+    >>> bound = default_noise(plant, ENCODERS, 0.01)[1]
+    >>> bool(rn[0, 0] == bound[0, 0] and 1.0 < rn[1, 1] / (ENCODERS.resolution[1] ** 2 / 12)
+    ...      < bound[1, 1] / (ENCODERS.resolution[1] ** 2 / 12))
+    True
+    """
+    plant = check_design_plant(plant)
+    sensor = _check_sensor(sensor, plant)
+    dt = _check_dt(dt)
+    runs = check_int("runs", runs, low=2, high=1024)
+    duration = check_positive("duration", duration)
+    steps = int(round(duration / dt))
+    if not 1000 <= steps * runs <= 20_000_000 or steps < 10:
+        raise ValueError(f"duration, runs: runs * duration / dt must be 1000 to 2e7 samples "
+                         f"(and duration at least 10 samples), got {runs} x {steps}")
+    seed = check_int("seed", seed, low=0)
+    qn, _ = default_noise(plant, sensor)
+    n = len(plant.state_names)
+    if not any(q > 0.0 for q in sensor.resolution):
+        return default_noise(plant, sensor, dt)
+    ref = np.array(plant.target, dtype=float)
+    sysd = discretize(linearize(plant, s_eq=ref), dt)
+    a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
+    if gain is None:
+        from controllers.lqr import LQR
+        k_fb = np.asarray(LQR(plant, dt=dt).K, dtype=float).reshape(n)
+    else:
+        k_fb = real_array("gain", gain, f"a state feedback gain of {n} entries").reshape(-1)
+        if k_fb.size != n:
+            raise ValueError(f"gain: a state feedback gain of {n} entries (1, {n}), got "
+                             f"{np.shape(gain)}")
+    radius = float(np.max(np.abs(np.linalg.eigvals(a - b @ k_fb.reshape(1, n)))))
+    if not radius < 1.0:
+        raise ValueError(f"gain: u = -gain x does not stabilise the plant's model sampled at "
+                         f"dt = {dt:g} s (closed-loop spectral radius {radius:.4g})")
+    bound = _quantisation_factors(a, b, sensor, qn)
+    key = (a.tobytes(), b.tobytes(), qn.tobytes(), k_fb.tobytes(), sensor.index,
+           sensor.resolution, sensor.noise_std, runs, steps, seed)
+    hit = _CONSISTENT_CACHE.get(key)
+    if hit is None:
+        loop = _DesignLoop(a, b, k_fb, sensor, qn, ref, runs, steps, seed)
+
+        seen = {}
+
+        def excess(s):
+            if s not in seen:
+                seen[s] = loop.nees(_measurement_cov(sensor, 1.0 + s * (bound - 1.0))) - n
+            return seen[s]
+
+        from scipy.optimize import brentq
+        hi = 1.0
+        if excess(0.0) <= 0.0:
+            s = 0.0
+        else:
+            while excess(hi) > 0.0:
+                hi *= 2.0
+                if hi > 64.0:
+                    raise ValueError("sensor, QN: the filter stays over-confident on its loop "
+                                     "at 64 times the default's inflation; give RN")
+            s = brentq(excess, 0.0, hi, xtol=1e-3, rtol=1e-4) if excess(hi) < 0.0 else hi
+        hit = _measurement_cov(sensor, 1.0 + s * (bound - 1.0))
+        if len(_CONSISTENT_CACHE) > 64:
+            _CONSISTENT_CACHE.clear()
+        _CONSISTENT_CACHE[key] = hit
+    return qn.copy(), hit.copy()
+
+
+_CONSISTENT_CACHE: dict = {}
+
+
+class _DesignLoop:
+    """Closed loops of the steady-state filter on its own sampled model, for
+    :func:`consistent_noise`: the plant's deviation ``z`` from the target, the filter's
+    prediction and correction exactly as :class:`KalmanFilter` computes them (its gain ``M``
+    from the same Riccati solution), the outputs rounded to the sensor's quanta about the
+    target's absolute values, the force ``-gain z_hat`` (unsaturated: the loop stays near the
+    target) plus the held force noise. Common random numbers: every call of
+    :meth:`nees` replays the same noise."""
+
+    def __init__(self, a, b, gain, sensor, qn, ref, runs, steps, seed):
+        n = a.shape[0]
+        self.a, self.b, self.gain = a, b, gain
+        self.idx = list(sensor.index)
+        self.c = np.eye(n)[self.idx]
+        self.q = np.array(sensor.resolution, dtype=float)
+        self.sd = np.array(sensor.noise_std, dtype=float)
+        self.ref_out = ref[self.idx]
+        self.qn = qn
+        self.g = b if qn.shape == (1, 1) else np.eye(n)
+        rng = np.random.default_rng(seed)
+        self.runs, self.steps = runs, steps
+        self.z0 = np.zeros((runs, n))
+        # each loop starts at its own place within the quanta: their phases differ
+        self.z0[:, self.idx] = (rng.uniform(-0.5, 0.5, (runs, len(self.idx)))
+                                * np.where(self.q > 0.0, self.q, 0.0))
+        self.rng_state = rng.bit_generator.state
+
+    def gains(self, rn):
+        """The filter's ``(M, P_corrected, Phi)`` for the measurement covariance ``rn``."""
+        from scipy.linalg import solve_discrete_are
+
+        gq = self.g @ self.qn @ self.g.T
+        P = solve_discrete_are(self.a.T, self.c.T, gq, rn)
+        M = P @ self.c.T @ np.linalg.inv(self.c @ P @ self.c.T + rn)
+        ident = np.eye(self.a.shape[0])
+        return M, (ident - M @ self.c) @ P, (ident - M @ self.c) @ self.a
+
+    def start_up(self, phi):
+        """Samples until the filter's and the loop's slowest mode decay to 1e-3."""
+        n = self.a.shape[0]
+        radius = max(float(np.max(np.abs(np.linalg.eigvals(phi)))),
+                     float(np.max(np.abs(np.linalg.eigvals(
+                         self.a - self.b @ self.gain.reshape(1, n))))))
+        return int(math.ceil(math.log(1e-3) / math.log(radius))) if radius > 0.0 else 1
+
+    def run(self, rn, steps=None, record=False):
+        """The errors' mean outer product after the start-up, ``(S, corrected P)``; with
+        ``record``, also every sample's ``(z, z_hat, u, y)`` of the first loop."""
+        M, P_plus, phi = self.gains(rn)
+        burn = self.start_up(phi)
+        steps = self.steps if steps is None else steps
+        rng = np.random.default_rng()
+        rng.bit_generator.state = self.rng_state
+        a_t, b_row, m_t, k = self.a.T, self.b[:, 0], M.T, self.gain
+        q, sd, ref_out, idx = self.q, self.sd, self.ref_out, self.idx
+        quantised = q > 0.0
+        q_safe = np.where(quantised, q, 1.0)
+        noisy = bool(np.any(sd > 0.0))
+        force = self.qn.shape == (1, 1)
+        chol = (math.sqrt(float(self.qn[0, 0])) if force
+                else np.linalg.cholesky(self.qn + 1e-300 * np.eye(self.qn.shape[0])).T)
+        z, zp = self.z0.copy(), np.zeros_like(self.z0)
+        S, log = np.zeros((z.shape[1], z.shape[1])), []
+        block = 1000
+        for start in range(0, burn + steps, block):
+            m = min(block, burn + steps - start)
+            w = rng.standard_normal((m, self.runs) if force else (m, self.runs, z.shape[1]))
+            v = rng.standard_normal((m, self.runs, len(idx))) if noisy else None
+            for j in range(m):
+                y = ref_out + z[:, idx]
+                if noisy:
+                    y = y + sd * v[j]
+                y = np.where(quantised, q_safe * np.rint(y / q_safe), y) - ref_out
+                zh = zp + (y - zp[:, idx]) @ m_t
+                u = -(zh @ k)
+                if start + j >= burn:
+                    e = z - zh
+                    S += e.T @ e
+                if record:
+                    log.append((z[0].copy(), zh[0].copy(), float(u[0]), y[0] + ref_out))
+                step = (u + chol * w[j])[:, None] * b_row if force else \
+                    u[:, None] * b_row + w[j] @ chol
+                z = z @ a_t + step
+                zp = zh @ a_t + u[:, None] * b_row
+        S /= steps * self.runs
+        return (S, P_plus, log) if record else (S, P_plus)
+
+    def nees(self, rn) -> float:
+        """The loops' mean NEES: ``trace(P^-1 S)``."""
+        S, P_plus = self.run(rn)
+        return float(np.trace(np.linalg.solve(P_plus, S)))
 
 
 def _noise(plant, sensor, qn, rn, model=None):
