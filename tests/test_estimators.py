@@ -16,7 +16,7 @@ import pytest
 from analysis import margins
 from controllers import (LQG, LQR, EKFSettings, ExtendedKalmanFilter, FullStateEstimator, KalmanFilter,
                          Observed)
-from controllers.estimators.kalman import Estimator, default_noise
+from controllers.estimators.kalman import Estimator, consistent_noise, default_noise
 from plant import CTMS, ENCODERS, FULL_STATE, PAPER, CartPole, Sensor, Simulator
 from plant.sensors import CART_ENCODER_RESOLUTION, ROD_ENCODER_RESOLUTION
 
@@ -567,6 +567,23 @@ def test_the_filters_are_consistent_on_the_encoders(make, plant):
     per cent smaller than it predicts, the mean falls below the band (marked: a strict
     expected failure, so a change that cures it is seen)."""
     c = encoder_nees(make, plant)
+    assert c.consistent, c
+
+
+@pytest.mark.slow
+@FILTERS
+@PLANTS
+def test_the_filters_tuned_on_their_loop_are_consistent_on_the_encoders(make, plant):
+    """With ``RN`` from :func:`consistent_noise` (the quantisation factor tuned on 32 loops
+    of the filter's own linear model, its own seed), the time-averaged NEES on the nonlinear
+    plant (RK4, the benchmark's seed) lies in its 95 % band, two-sided: neither
+    over-confident nor conservative. The tuning never saw this plant's run: it replays the
+    linear model, and the band is the statistic's own."""
+    rn = consistent_noise(plant, ENCODERS, DT)[1]
+    default = KalmanFilter(plant, ENCODERS, DT).RN
+    assert rn[0, 0] == default[0, 0] and 1.0 < rn[1, 1] / encoder_rn()[1, 1] < default[1, 1] / \
+        encoder_rn()[1, 1]
+    c = encoder_nees(make, plant, rn)
     assert c.consistent, c
 
 
