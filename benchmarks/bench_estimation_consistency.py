@@ -10,7 +10,8 @@ the inflation factors ``k``, the NEES of the KF and the EKF with its 95 % band
 driven by the filter's own force noise, the LQR on the estimate, counted from the end of the
 filter's start-up, :func:`start_up`), the share of samples beyond the 95 % bound of
 chi-square(4), and the LQG loop's phase margin (degrees, at the plant input;
-:func:`analysis.margins`). Results, not timings: they are the same on any machine.
+:func:`analysis.margins`); then the tuned model's test repeated over eight seeds of the force
+noise (:func:`seed_rows`). Results, not timings: they are the same on any machine.
 Run: ``python benchmarks/bench_estimation_consistency.py``.
 """
 from __future__ import annotations
@@ -27,6 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from analysis import margins  # noqa: E402
 from controllers import LQG, LQR, ExtendedKalmanFilter, KalmanFilter  # noqa: E402
+from controllers.estimators.kalman import consistent_noise  # noqa: E402
 from plant import CTMS, ENCODERS, PAPER, CartPole, Simulator, discretize, linearize  # noqa: E402
 
 DT = 0.01
@@ -37,9 +39,14 @@ C = np.eye(4)[[0, 2]]
 WHITE = np.diag([q * q / 12.0 for q in ENCODERS.resolution])
 PLANTS = {"PAPER, mu = 0": replace(PAPER, mu=0.0), "CTMS": CTMS,
           "CTMS, b = 0": replace(CTMS, b=0.0), "PAPER": PAPER}
-#: The measurement models compared: ``model -> RN`` from the default filter's ``RN``.
-MODELS = {"white": lambda default: WHITE, "default": lambda default: default,
-          "RN / 4": lambda default: default / 4.0}
+#: The measurement models compared: ``model -> RN`` from the plant and the default filter's
+#: ``RN``; "consistent" is tuned on the loop of :func:`closed_loop` (the discrete LQR),
+#: :func:`controllers.estimators.kalman.consistent_noise`.
+MODELS = {"white": lambda plant, default: WHITE, "default": lambda plant, default: default,
+          "RN / 4": lambda plant, default: default / 4.0,
+          "consistent": lambda plant, default: consistent_noise(plant, ENCODERS, DT)[1]}
+#: Seeds of the force noise over which :func:`seed_rows` repeats the consistent model's test.
+SEEDS = tuple(range(8))
 
 
 def start_up(plant, rn, e0):
@@ -292,7 +299,7 @@ def rows(plants=PLANTS, models=MODELS) -> list:
     ----------
     plants : mapping of str to plant.PlantParams
     models : mapping of str to callable
-        ``model -> RN`` from the default filter's ``RN``.
+        ``model -> RN`` from the plant and the default filter's ``RN``.
 
     Returns
     -------
@@ -306,7 +313,7 @@ def rows(plants=PLANTS, models=MODELS) -> list:
         for model, make_rn in models.items():
             if not frictionless and model == "RN / 4":
                 continue
-            rn = make_rn(default)
+            rn = make_rn(plant, default)
             kf = KalmanFilter(plant, ENCODERS, DT, RN=rn)
             k = tuple(float(v) for v in np.diag(kf.RN) / np.diag(WHITE))
             pm = margins(plant, LQG(plant, RN=rn)).phase_margin
@@ -327,11 +334,11 @@ def table(table_rows) -> str:
     ----------
     table_rows : iterable of Row
     """
-    lines = [f"{'plant':<15} {'model':<8} {'k_x':>5} {'k_theta':>7} {'start':>6} "
+    lines = [f"{'plant':<15} {'model':<10} {'k_x':>5} {'k_theta':>7} {'start':>6} "
              f"{'NEES KF':>7} {'n_eff':>5} {'band':>9} {'EKF':>6} {'n_eff':>5} {'band':>9} "
              f"{'KF > 95%':>8} {'PM LQG':>6}"]
     for r in table_rows:
-        head = f"{r.plant:<15} {r.model:<8} {r.k[0]:>5.2f} {r.k[1]:>7.2f}"
+        head = f"{r.plant:<15} {r.model:<10} {r.k[0]:>5.2f} {r.k[1]:>7.2f}"
         if r.kf is None:
             lines.append(f"{head} {'(dry friction: not a Gaussian model)':^73} "
                          f"{r.phase_margin:>6.1f}")
@@ -345,11 +352,60 @@ def table(table_rows) -> str:
     return "\n".join(lines)
 
 
+def seed_rows(plants=("PAPER, mu = 0", "CTMS, b = 0"), seeds=SEEDS) -> dict:
+    """The consistent model's test repeated over the force noise's seeds.
+
+    A consistent filter's mean lies in its 95 % band on about 95 % of the seeds; a
+    conservative or over-confident one on fewer, its means on one side of 4.
+
+    Parameters
+    ----------
+    plants : sequence of str
+        Keys of :data:`PLANTS` (frictionless).
+    seeds : sequence of int
+
+    Returns
+    -------
+    dict
+        ``(plant, filter) -> list of Consistency``, one a seed; filter "KF" or "EKF".
+    """
+    out = {}
+    for name in plants:
+        plant = CartPole(PLANTS[name])
+        rn = MODELS["consistent"](plant, None)
+        for label, make in (("KF", KalmanFilter), ("EKF", ExtendedKalmanFilter)):
+            out[(name, label)] = [consistency(nees_series(plant, make(plant, ENCODERS, DT,
+                                                                       RN=rn), rn, seed)[0])
+                                  for seed in seeds]
+    return out
+
+
+def seed_table(results) -> str:
+    """:func:`seed_rows` as the benchmark prints it: per plant and filter, the mean NEES of
+    each seed, how many lie in their band, and the mean of the means.
+
+    Parameters
+    ----------
+    results : dict
+        As :func:`seed_rows` returns.
+    """
+    lines = []
+    for (name, label), cs in results.items():
+        means = " ".join(f"{c.mean:.2f}" for c in cs)
+        inside = sum(c.consistent for c in cs)
+        lines.append(f"{name:<15} {label:<3} {means}  in band {inside}/{len(cs)}  "
+                     f"mean {np.mean([c.mean for c in cs]):.3f}")
+    return "\n".join(lines)
+
+
 def main():
-    """Print the table."""
+    """Print the tables."""
     print(f"ENCODERS, dt = {DT * 1e3:g} ms, {N_SAMPLES} samples (NEES: every sample after "
           f"the start-up; band: 95 %, n_eff effective samples)")
     print(table(rows()), flush=True)
+    print(f"\nThe consistent model over the force noise's seeds {SEEDS[0]}-{SEEDS[-1]} "
+          f"(mean NEES per seed):")
+    print(seed_table(seed_rows()), flush=True)
 
 
 if __name__ == "__main__":

@@ -734,7 +734,8 @@ def _worked_claims(page: str) -> tuple:
 #: Key of each plant and measurement model of the consistency table.
 _NEES_PLANT_KEYS = {"PAPER, mu = 0": "paper_mu0", "CTMS": "ctms", "CTMS, b = 0": "ctms_b0",
                     "PAPER": "paper"}
-_NEES_MODEL_KEYS = {"white": "white", "default": "default", "RN / 4": "rn4"}
+_NEES_MODEL_KEYS = {"white": "white", "default": "default", "RN / 4": "rn4",
+                    "consistent": "consistent"}
 
 
 def _nees_key(plant: str, model: str) -> str:
@@ -772,11 +773,38 @@ def estimation_consistency() -> Section:
                               f"{name}", 100.0 * r.kf.beyond, "%", ".1f"))
         out.append(Result(key + "phase_margin", f"LQG's phase margin {name}", r.phase_margin,
                           "deg", ".1f"))
+    for (plant, f), cs in consistency_bench.seed_rows().items():
+        key, name = _nees_seed_key(plant, f), f"({plant}, {f}, the consistent model)"
+        out += [Result(f"{key}{seed}", f"time-averaged NEES, seed {seed} {name}", c.mean, "",
+                       ".2f") for seed, c in zip(consistency_bench.SEEDS, cs)]
+        out += [Result(key + "inside", f"seeds in their 95 % band {name}",
+                       sum(c.consistent for c in cs), "", "d"),
+                Result(key + "mean", f"mean over the seeds {name}",
+                       float(np.mean([c.mean for c in cs])), "", ".3f")]
     return Section("Estimation consistency on encoders",
                    "`python benchmarks/bench_estimation_consistency.py`: the KF and the EKF on "
                    f"`ENCODERS` at {consistency_bench.DT * 1e3:g} ms, "
                    f"{consistency_bench.N_SAMPLES} samples of a closed loop driven by the "
                    "filter's own force noise", tuple(out))
+
+
+def _nees_seed_key(plant: str, f: str) -> str:
+    return f"nees.seeds.{_NEES_PLANT_KEYS[plant]}.{f.lower()}."
+
+
+def _seed_claims(page: str) -> tuple:
+    """A claim per line of the consistent model's table over the seeds on ``page``, as the
+    benchmark prints it (:func:`bench_estimation_consistency.seed_table`)."""
+    claims = []
+    for plant in ("PAPER, mu = 0", "CTMS, b = 0"):
+        for f in ("KF", "EKF"):
+            key = _nees_seed_key(plant, f)
+            means = r"\s+".join([NUMBER] * len(consistency_bench.SEEDS))
+            claims.append((page, rf"(?m)^{re.escape(plant)}\s+{f}\s+{means}\s+in band "
+                                 rf"{NUMBER}/{len(consistency_bench.SEEDS)}\s+mean {NUMBER}$",
+                           tuple(f"{key}{seed}" for seed in consistency_bench.SEEDS)
+                           + (key + "inside", key + "mean"), "equal"))
+    return tuple(claims)
 
 
 def _consistency_claims(page: str) -> tuple:
@@ -1015,7 +1043,8 @@ SLOW_CLAIMS = (
                                rf"{NUMBER} %",
      ("stick.truth.0.25.x", "stick.off.0.25.x", "stick.truth.0.25.mu_error",
       "stick.off.0.25.mu_error"), "abs"),
-) + _consistency_claims("docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
+) + _consistency_claims("docs/estimation-consistency.md") + _seed_claims(
+    "docs/estimation-consistency.md") + _worked_claims("docs/identification.md")
 SLOW_CLAIMS += _colour_claims("docs/estimation-consistency.md") + tuple(
     (page, rf"standard deviation is under {NUMBER} count", (key,), "below")
     for page in ("docs/estimation-consistency.md", "controllers/estimators/kalman.py")
