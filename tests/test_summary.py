@@ -132,6 +132,43 @@ def test_equal_successes_and_ratios_within_the_band_are_a_tie_not_a_recommendati
     assert "A in noise (not balanced); B in push (not balanced)" in text
 
 
+def test_a_recommended_controller_that_missed_its_deadline_is_a_caveat_with_its_numbers():
+    """The answer says when the recommended controller's solver missed its deadline: the
+    late samples and the fallbacks summed over its counted runs, its slowest call and the
+    sample time it had; a controller without misses (or without a solver) gets no line."""
+    cmp = _cmp()
+    rows = tuple(r if r.controller != "LQR-fc" or not r.applicable else Row(
+        **{**r.__dict__, "deadline_misses": 3.0 if r.scenario == "paper" else 0.0,
+           "fallbacks": 2.0 if r.scenario == "paper" else 1.0,
+           "solve_time_max": 0.0123 if r.scenario == "paper" else 0.004,
+           "controller_dt": 0.01}) for r in cmp.rows)
+    text = "\n".join(answer_paragraphs(Comparison(cmp.scenarios, cmp.controllers, rows, {})))
+    assert ("Real time, on this machine: LQR-fc missed its deadline in 3 samples of its "
+            "counted runs (5 used the shifted plan or the LQR instead; slowest call 12.3 ms in "
+            "paper, sample time 10 ms)") in text
+    assert "Real time" not in "\n".join(answer_paragraphs(_cmp()))
+
+
+def test_the_answer_says_whether_the_first_place_holds_without_the_marginal_verdicts():
+    """A first place won by a pass within 5 % of the track's edge: counted as neither
+    success nor failure, that verdict leaves B alone in first place, and the answer says
+    so; where the marginal verdicts decide nothing it says the first place stays."""
+    rows = [_row("paper", "A"), _row("paper", "B"),
+            _row("push", "A", max_abs_x=2.99),                       # passes by 1 cm
+            _row("push", "B", ok=False, tail_abs_theta=0.5),
+            _row("noise", "A"), _row("noise", "B"),
+            _row("model mismatch", "A", ok=False, tail_abs_theta=0.5),
+            _row("model mismatch", "B")]
+    cmp = Comparison(scenarios=(SC["paper"], SC["push"], SC["noise"], SC["model mismatch"]),
+                     controllers=("A", "B"), rows=tuple(rows), trajectories={})
+    text = "\n".join(answer_paragraphs(cmp))
+    assert text.startswith("Recommendation: a tie between A, B. Each succeeds in 3/4")
+    assert ("Counting the 1 marginal verdict(s) as neither success nor failure changes the "
+            "first place to B (B 3/4).") in text
+    assert ("Counting the 2 marginal verdict(s) as neither success nor failure leaves the "
+            "first place as it is (LQR-fc 4/4, 1 N/A).") in "\n".join(answer_paragraphs(_cmp()))
+
+
 # -- the design table's actuators --------------------------------------------------------------
 def test_actuator_text_names_each_bound_against_the_plants():
     from reports.pages.summary import actuator_text
@@ -164,3 +201,51 @@ def test_the_design_table_states_each_controllers_actuator_on_an_unlimited_plant
     rows = {r[0]: r[2] for r in design_rows(CartPole(PAPER), factories)}
     assert "|u| <= 500 N" in rows["LQR"] and "|u| <= 500 N" in rows["MPC"]
     assert "|u| <= 100 N, tighter than the plant's (500 N)" in rows["MPC-100N"]
+
+
+# -- the head-to-head's sentences --------------------------------------------------------------
+def test_the_head_to_head_sentence_names_only_the_clauses_that_have_points():
+    """Wins, losses, ties and double failures over the grid, from ``HeadToHead.wins``: a
+    clause appears only with its points (no "at none"), each with its unit, the first
+    clause naming the controller."""
+    import numpy as np
+
+    from analysis.experiments.head_to_head import HeadToHead
+    from reports.pages.mpc import head_to_head_text
+
+    grid = np.array([0.2, 0.4, 0.6])
+    forces = np.array([60.0, 100.0, 200.0])
+    h2h = HeadToHead(
+        names=("MPC", "LQR-fc"), theta0=grid, force_limits=forces, theta0_force=0.785,
+        nominal_force_limit=500.0,
+        success_theta={"MPC": np.array([True, True, False]),
+                       "LQR-fc": np.array([True, False, False])},
+        cost_theta={"MPC": np.array([10.0, 20.0, np.nan]),
+                    "LQR-fc": np.array([10.1, np.nan, np.nan])},
+        tail_theta={}, success_force={"MPC": np.array([False, True, True]),
+                                      "LQR-fc": np.array([False, True, True])},
+        cost_force={"MPC": np.array([np.nan, 30.0, 40.0]),
+                    "LQR-fc": np.array([np.nan, 20.0, 40.2])},
+        tail_force={}, controller_dt=0.01, t_final=10.0)
+    theta, force = head_to_head_text(h2h)
+    assert theta == ("MPC wins at 0.4 rad, ties (both succeed, costs within 2 %) at 0.2 rad, "
+                     "MPC and LQR-fc both fail at 0.6 rad")
+    assert force == ("MPC loses at 100 N, ties (both succeed, costs within 2 %) at 200 N, "
+                     "MPC and LQR-fc both fail at 60 N")
+    assert "none" not in theta + force
+
+
+def test_the_limitations_say_which_compute_delays_are_fixed_and_which_are_measured():
+    """A fixed delay is the same on any computer, a measured one is this computer's; the
+    sentence names each scenario with its kind (none: no sentence)."""
+    from reports.pages.comparison import compute_delay_limitation
+
+    fixed = Scenario(name="compute delay", t_final=2.0, compute_delay=0.005)
+    measured = Scenario(name="real time", t_final=2.0, compute_delay="measured")
+    assert compute_delay_limitation([SC["paper"]]) == ""
+    assert compute_delay_limitation([SC["paper"], fixed]) == (
+        "A fixed compute delay (compute delay: 5 ms) holds each command that long on any "
+        "computer, whatever the solve takes.")
+    both = compute_delay_limitation([fixed, measured])
+    assert both.endswith("in real time each command waits for the call's measured solve "
+                         "time, so those verdicts are this computer's.")

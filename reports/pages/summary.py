@@ -725,8 +725,7 @@ def answer_paragraphs(cmp) -> list:
     first, k, m0 = rank[0]
     level = [c for c, s, _ in rank if s == k]
     s0 = cmp.score(first)
-    tied = [c for c, s, m in rank if s == k and math.isfinite(m) and math.isfinite(m0)
-            and m <= m0 * (1.0 + TIE_BAND)]
+    tied = _first_place(rank)
     if len(tied) > 1:
         # no ranking inside the tie band: the recommendation says so, and where each fails
         out.append(f"Recommendation: a tie between {', '.join(tied)}. Each succeeds in "
@@ -741,7 +740,7 @@ def answer_paragraphs(cmp) -> list:
                        for c in tied) + ".")
         out.append("Ranking (successes, then that median ratio; 1 = best): " + "; ".join(
             f"{i + 1}. {c} {cmp.score(c).text()}" for i, (c, s, m) in enumerate(rank)) + ".")
-        return out + _caveats(cmp, first)
+        return out + _caveats(cmp, first, tied)
     rec = (f"Recommendation: {first}. It succeeds in {s0.text()} counted scenarios"
            + (f", as many as {', '.join(c for c in level if c != first)}" if len(level) > 1
               else ", more than any other controller")
@@ -756,8 +755,47 @@ def answer_paragraphs(cmp) -> list:
     return out + _caveats(cmp, first)
 
 
-def _caveats(cmp, first) -> list:
-    """The caveats paragraph of :func:`answer_paragraphs`, for the ranking's first."""
+def _first_place(rank) -> list:
+    """The controllers of the first place of a ranking (``Comparison.ranking``): the first,
+    and those with as many successes whose median ratio lies within the tie band of its."""
+    from analysis.experiments.compare import TIE_BAND
+
+    first, k, m0 = rank[0]
+    tied = [c for c, s, m in rank if s == k and math.isfinite(m) and math.isfinite(m0)
+            and m <= m0 * (1.0 + TIE_BAND)]
+    return tied if tied else [first]
+
+
+def _marginal_caveat(cmp, top) -> str:
+    """Whether the first place (``top``) holds when every marginal verdict (within 5 % of
+    a limit, :meth:`Comparison.is_marginal`) counts as neither success nor failure ("" when
+    there is none): a verdict decided by centimetres at the track's edge is not one to
+    rank on."""
+    from dataclasses import replace
+
+    from analysis.experiments.compare import Comparison
+
+    marginal = {(r.scenario, r.controller) for r in cmp.counted() if cmp.is_marginal(r)}
+    if not marginal:
+        return ""
+    rows = tuple(replace(r, applicable=False) if (r.scenario, r.controller) in marginal
+                 else r for r in cmp.rows)
+    alt = Comparison(cmp.scenarios, cmp.controllers, rows, cmp.trajectories)
+    rank = alt.ranking("common")
+    head = (f"Counting the {len(marginal)} marginal verdict(s) as neither success nor "
+            "failure")
+    if not rank or rank[0][1] == 0:
+        return head + " leaves no controller with a success."
+    new = _first_place(rank)
+    scores = ", ".join(f"{c} {alt.score(c).text()}" for c in new)
+    if set(new) == set(top):
+        return f"{head} leaves the first place as it is ({scores})."
+    return f"{head} changes the first place to {' and '.join(new)} ({scores})."
+
+
+def _caveats(cmp, first, tied=()) -> list:
+    """The caveats paragraph of :func:`answer_paragraphs`, for the ranking's first (and the
+    real-time caveat for every controller of a tie, ``tied``)."""
     from analysis.experiments.compare import N_SEEDS, TIE_BAND
 
     out = []
@@ -806,7 +844,7 @@ def _caveats(cmp, first) -> list:
             f"{r.controller} in {r.scenario} "
             f"({'passes' if r.success else 'fails'}: "
             f"{', '.join(m.text() for m in cmp.margins(r) if abs(m.relative) <= 0.05)})"
-            for r in marg) + ".")
+            for r in marg) + ". " + _marginal_caveat(cmp, list(tied) or [first]))
     flips = [r for r in cmp.counted() if r.seed_dependent]
     if flips:
         caveats.append(f"Verdicts that depend on the noise seed ({N_SEEDS} seeds): " + "; ".join(
@@ -828,6 +866,9 @@ def _caveats(cmp, first) -> list:
                        "success nor failure): " + "; ".join(
                            f"{', '.join(cs)} in {s} ({why})" for (s, why), cs in na.items())
                        + ".")
+    late = _deadline_caveat(cmp, tuple(tied) or (first,))
+    if late:
+        caveats.append(late)
     measured = [sc.name for sc in cmp.scenarios if sc.compute_delay == "measured"]
     if measured:
         caveats.append(f"In {', '.join(measured)} each command waits for the call's measured "
@@ -836,6 +877,30 @@ def _caveats(cmp, first) -> list:
     out += [f"- {c}" for c in caveats] or ["- none from these numbers."]
     out.append(weighting_sentence(cmp))
     return out
+
+
+def _deadline_caveat(cmp, names) -> str:
+    """The sentence on the recommended controllers that missed their solver's deadline in
+    their counted runs ("" when none did): the samples late, those that used the shifted
+    plan or the LQR instead, and the slowest call against the sample time. Solve times are
+    the machine's: the verdicts include the fallbacks it caused."""
+    bits = []
+    for name in names:
+        rows = [r for r in cmp.counted(controller=name)
+                if not math.isnan(getattr(r, "deadline_misses", math.nan))]
+        misses = sum(r.deadline_misses for r in rows)
+        if not rows or misses <= 0:
+            continue
+        fallbacks = sum(0.0 if math.isnan(r.fallbacks) else r.fallbacks for r in rows)
+        slow = max(rows, key=lambda r: r.solve_time_max)
+        bits.append(f"{name} missed its deadline in {misses:.0f} samples of its counted runs "
+                    f"({fallbacks:.0f} used the shifted plan or the LQR instead; slowest call "
+                    f"{1e3 * slow.solve_time_max:.3g} ms in {slow.scenario}, sample time "
+                    f"{1e3 * slow.controller_dt:.3g} ms)")
+    if not bits:
+        return ""
+    return ("Real time, on this machine: " + "; ".join(bits) + ". Its verdicts include those "
+            "fallbacks; a slower or busier computer misses more.")
 
 
 def answer_pages(cmp) -> list:
