@@ -644,7 +644,7 @@ def _build(out, scenarios, quick, controllers, progress, preview, executor, para
                 Section("Stability margins", margin_pages[:1]),
                 Section("MPC against LQR-fc", mpc_main),
                 Section("Paper reproduction", repro_tables[:1]),
-                Section("Limitations", _limitations_pages(quick)),
+                Section("Limitations", _limitations_pages(quick, cmp.scenarios)),
                 Section("Measured run on the rig", measured_pages, appendix=True),
                 Section("Design data", design, appendix=True),
                 Section.of_groups("Scenarios", scen, appendix=True),
@@ -745,9 +745,9 @@ LIMITATIONS = (
     "Every verdict holds for the stated duration, the stated success rule and tolerance; "
     "a longer run or another tolerance may judge differently (the matrix marks verdicts "
     "near their threshold).",
-    "Solve times, deadline misses and the compute-delay scenario's verdicts are this "
-    "computer's wall clock under its load at the time of the run (the title page names "
-    "both): another computer gives other numbers.",
+    "Solve times and deadline misses are this computer's wall clock under its load at the "
+    "time of the run (the title page names both): another computer gives other numbers, and "
+    "with them other fallbacks of a solver that missed its deadline, so other verdicts.",
     "The common cost is one weighting of state and force among many; the answer says "
     "whether the ranking holds under other weightings.",
     "The stability margins are those of the loop linearised at upright, without the "
@@ -755,9 +755,36 @@ LIMITATIONS = (
 )
 
 
-def _limitations_pages(quick) -> list:
+def compute_delay_limitation(scenarios) -> str:
+    """The sentence on the scenarios' compute delays ("" when none has one): those that wait
+    for each call's measured solve time depend on this computer; a fixed delay is the same
+    on any.
+
+    Parameters
+    ----------
+    scenarios : sequence of analysis.scenarios.scenario.Scenario
+    """
+    measured = [sc.name for sc in scenarios if sc.compute_delay == "measured"]
+    fixed = [(sc.name, sc.compute_delay) for sc in scenarios
+             if sc.compute_delay is not None and sc.compute_delay != "measured"]
+    bits = []
+    if fixed:
+        bits.append("a fixed compute delay (" + "; ".join(
+            f"{name}: {1e3 * float(d):g} ms" for name, d in fixed) + ") holds each command "
+            "that long on any computer, whatever the solve takes")
+    if measured:
+        bits.append(f"in {', '.join(measured)} each command waits for the call's measured "
+                    "solve time, so those verdicts are this computer's")
+    if not bits:
+        return ""
+    text = "; ".join(bits)
+    return text[0].upper() + text[1:] + "."
+
+
+def _limitations_pages(quick, scenarios=()) -> list:
     """What the numbers of this report do not show."""
-    return text_page("Limitations", list(LIMITATIONS) + (
+    delay = compute_delay_limitation(scenarios)
+    return text_page("Limitations", list(LIMITATIONS) + ([delay] if delay else []) + (
         ["This is the quick check: fewer scenarios, shorter runs and fewer controllers; its "
          "verdicts are not the full report's."] if quick else []), fontsize=10)
 

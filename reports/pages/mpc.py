@@ -148,6 +148,38 @@ def _sweep_axes(ax_ok, x, h2h, sweep, xlabel):
     ax_ok.legend(fontsize=6.5, loc="center right")
 
 
+def head_to_head_text(h2h) -> list[str]:
+    """A sentence per sweep of the head-to-head: where the first controller wins, loses,
+    ties (both succeed, costs within 2 %) and where both fail, each clause only where it
+    has points.
+
+    Parameters
+    ----------
+    h2h : analysis.experiments.head_to_head.HeadToHead
+
+    Returns
+    -------
+    list of str
+    """
+    a, b = h2h.names[0], h2h.names[1]
+    lines = []
+    for sweep, grid, unit in (("theta", h2h.theta0, "rad"), ("force", h2h.force_limits, "N")):
+        w_ = h2h.wins(a, b, sweep)
+        ok = h2h.success_theta if sweep == "theta" else h2h.success_force
+        failed = ~ok[a] & ~ok[b]
+
+        def at(mask):
+            return ", ".join(f"{v:g}" for v in grid[mask])
+        clauses = [f"{what} at {at(mask)} {unit}" for what, mask in (
+            (f"{a} wins", w_ > 0), ("loses", w_ < 0),
+            ("ties (both succeed, costs within 2 %)", (w_ == 0) & ~failed),
+            (f"{a} and {b} both fail", failed)) if at(mask)]
+        if clauses and not clauses[0].startswith(a):
+            clauses[0] = f"{a} {clauses[0]}"
+        lines.append(", ".join(clauses))
+    return lines
+
+
 def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, list]:
     """``(main, appendix)``: one page, MPC vs LQR-fc at equal rates, solve times with the
     machine behind them, deadline misses and fallbacks; the appendix, every MPC run's solve
@@ -182,23 +214,12 @@ def mpc_pages(cmp, h2h=None, provenance: Machine | None = None) -> tuple[list, l
                     "initial angle (rad), " + (
                         f"force limit {h2h.nominal_force_limit:g} N"
                         if math.isfinite(h2h.nominal_force_limit) else "no force limit"))
-        ax2 = fig.add_axes((MARGIN / W + 0.07 + w + 0.05, y - 3.0 / H, w - 0.04, 2.6 / H))
+        # the right plot's tick labels and y-label need the gap: they sat over the left one
+        ax2 = fig.add_axes((MARGIN / W + 0.07 + w + 0.09, y - 3.0 / H, w - 0.08, 2.6 / H))
         _sweep_axes(ax2, h2h.force_limits, h2h, "force",
                     f"force limit (N), from theta = {h2h.theta0_force:.3g} rad")
         y -= 3.45 / H
-        a, b = h2h.names[0], h2h.names[1]
-        lines = []
-        for sweep, grid, unit in (("theta", h2h.theta0, "rad"), ("force", h2h.force_limits,
-                                                                   "N")):
-            w_ = h2h.wins(a, b, sweep)
-            ok = h2h.success_theta if sweep == "theta" else h2h.success_force
-            failed = ~ok[a] & ~ok[b]
-
-            def at(mask):
-                return ", ".join(f"{v:g}" for v in grid[mask]) or "none"
-            lines.append(f"{a} wins at {at(w_ > 0)} {unit}, loses at {at(w_ < 0)}, ties "
-                         f"(both succeed, costs within 2 %) at {at((w_ == 0) & ~failed)}, "
-                         f"both fail at {at(failed)}")
+        lines = head_to_head_text(h2h)
         lines += scenario_numbers(cmp)
         if h2h.cached is not None:
             lines.append(f"Head-to-head runs {h2h.cached.note}.")
