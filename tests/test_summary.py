@@ -169,6 +169,23 @@ def test_the_answer_says_whether_the_first_place_holds_without_the_marginal_verd
             "first place as it is (LQR-fc 4/4, 1 N/A).") in "\n".join(answer_paragraphs(_cmp()))
 
 
+def test_the_answer_names_the_scenarios_where_estimators_differ():
+    """Controllers behind different estimators on the same outputs: the scenarios with the
+    same split are named together, each estimator with the controllers behind it; a
+    scenario where every filtered row has the same estimator is not named."""
+    cmp = _cmp()
+    est = {("encoders", "MPC"): "EKF", ("encoders", "PID"): "KF", ("noise", "MPC"): "EKF",
+           ("noise", "LQR-fc"): "KF", ("paper", "LQR-fc"): "KF", ("paper", "MPC"): "KF"}
+    rows = tuple(Row(**{**r.__dict__, "estimator": est.get((r.scenario, r.controller), "")})
+                 for r in cmp.rows)
+    text = "\n".join(answer_paragraphs(Comparison(cmp.scenarios, cmp.controllers, rows, {})))
+    assert ("Different estimators behind the same outputs (each knows its controller's model, "
+            "so these rows compare controller + estimator): encoders: EKF behind MPC, KF behind "
+            "PID; noise: EKF behind MPC, KF behind LQR-fc. A difference there may be the "
+            "estimator's, not the controller's.") in text
+    assert "Different estimators" not in "\n".join(answer_paragraphs(_cmp()))
+
+
 # -- the design table's actuators --------------------------------------------------------------
 def test_actuator_text_names_each_bound_against_the_plants():
     from reports.pages.summary import actuator_text

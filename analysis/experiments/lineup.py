@@ -270,7 +270,9 @@ LINEUP = (
           model="nonlinear", friction=True, force_limit=True),
     Entry("SwingUp", f"controllers.SwingUp {_RATE}: energy pumping, then LQR-fc catches the "
           "rod (below 0.8 rad); reads the full state, knows the friction model and the force "
-          "limit (the same run as LQR-fc wherever it never has to swing)",
+          "limit (the same run as LQR-fc wherever it never has to swing and the whole state "
+          "is measured; behind a sensor of fewer states it runs behind the EKF, LQR-fc behind "
+          "the KF)",
           factory=Factory(SwingUp, estimator="EKF"), quick=True,
           model="nonlinear", friction=True, force_limit=True),
     Entry("SwingUp-EKF", "the swing-up controller behind an EKF on the nonlinear design "

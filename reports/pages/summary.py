@@ -866,6 +866,9 @@ def _caveats(cmp, first, tied=()) -> list:
                        "success nor failure): " + "; ".join(
                            f"{', '.join(cs)} in {s} ({why})" for (s, why), cs in na.items())
                        + ".")
+    estimators = _estimator_caveat(cmp)
+    if estimators:
+        caveats.append(estimators)
     late = _deadline_caveat(cmp, tuple(tied) or (first,))
     if late:
         caveats.append(late)
@@ -877,6 +880,31 @@ def _caveats(cmp, first, tied=()) -> list:
     out += [f"- {c}" for c in caveats] or ["- none from these numbers."]
     out.append(weighting_sentence(cmp))
     return out
+
+
+def _estimator_caveat(cmp) -> str:
+    """The sentence on the counted scenarios whose controllers ran behind different
+    estimators ("" when none did): the sensor's outputs are the same for all, but each
+    filter knows what its controller knows (the KF the linearised model, the EKF the
+    nonlinear one with the friction), so those rows compare controller and estimator
+    together. Scenarios with the same split are named together."""
+    splits = {}
+    for name in cmp.counted_scenarios():
+        by = {}
+        for r in cmp.counted(scenario=name):
+            if r.estimator:
+                by.setdefault(r.estimator, []).append(r.controller)
+        if len(by) > 1:
+            key = tuple((k, tuple(v)) for k, v in sorted(by.items()))
+            splits.setdefault(key, []).append(name)
+    if not splits:
+        return ""
+    return ("Different estimators behind the same outputs (each knows its controller's "
+            "model, so these rows compare controller + estimator): " + "; ".join(
+                f"{', '.join(names)}: " + ", ".join(
+                    f"{k} behind {', '.join(cs)}" for k, cs in key)
+                for key, names in splits.items())
+            + ". A difference there may be the estimator's, not the controller's.")
 
 
 def _deadline_caveat(cmp, names) -> str:
