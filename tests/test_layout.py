@@ -300,6 +300,15 @@ def test_force_axis_limit_clips_only_brief_spikes():
     assert force_axis_limit([saturated, kick]) == pytest.approx(500.0)   # the kick clipped
     assert force_axis_limit([calm]) is None
     assert force_axis_limit([calm, brief]) is None         # 500 N within 20 x the rest
+    # a run that diverged (its force grows with its state until it stops) sets no range: the
+    # completed runs' 40 N do, and its 1e25 N is clipped; with none completed, all set it
+    runaway = 40.0 * np.exp(np.linspace(0.0, 57.0, 300))
+    assert force_axis_limit([calm, runaway]) is None
+    assert force_axis_limit([calm, runaway], completed=[True, False]) == pytest.approx(
+        np.quantile(np.abs(calm), 0.995))
+    assert force_axis_limit([runaway], completed=[False]) is None
+    with pytest.raises(ValueError, match="completed: one flag per run"):
+        force_axis_limit([calm, runaway], completed=[True])
 
 
 def test_chatter_band_for_a_chattering_force_only():

@@ -103,7 +103,7 @@ def plot_response(target, trajectories, labels=None, *, max_points: int = MAX_PO
     many = len(runs) > 10
     x_span = 0.0
     peaks = [float(np.max(np.abs(tr.u))) if tr.u.size else 0.0 for tr in runs]
-    u_lim = force_axis_limit([tr.u for tr in runs])
+    u_lim = force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
     for i, tr in enumerate(runs):
         label = names[i]
         if label is not None and u_lim is not None and peaks[i] > 1.1 * u_lim:
@@ -225,7 +225,7 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
         rows.setdefault(family(name.split(" = ")[0]), []).append((name, tr))
     fams = [f for f in order if f in rows]
     turned = any(float(np.max(np.abs(tr.s[:, 2]))) > np.pi for tr in runs)
-    u_lim = force_axis_limit([tr.u for tr in runs])
+    u_lim = force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
     # theta and u share their scales across the rows (comparable at a glance); x is scaled
     # per row, so that one family's run-away cart does not flatten another's
     axes = target.subplots(len(fams), 3, sharex=True, squeeze=False)
@@ -300,11 +300,13 @@ def same_run(a: Trajectory, b: Trajectory) -> bool:
             and np.array_equal(a.s, b.s) and np.array_equal(a.u, b.u))
 
 
-def force_axis_limit(forces, share: float = 0.005, ratio: float = 20.0):
+def force_axis_limit(forces, share: float = 0.005, ratio: float = 20.0, completed=None):
     """The force axis' half range when brief spikes would flatten every curve (a derivative
-    kick of 20 000 N against forces of tens of N): the largest ``(1 - share)`` quantile of
-    ``|u|`` over the runs, when some run's peak exceeds it more than ``ratio`` times;
-    ``None`` (no clipping) otherwise.
+    kick of 20 000 N against forces of tens of N, a diverged run's 1e25 N): the largest
+    ``(1 - share)`` quantile of ``|u|`` over the runs that completed, when some run's peak
+    exceeds it more than ``ratio`` times; ``None`` (no clipping) otherwise. A run that
+    diverged sets no range (its force grows with its state until it stops); it is clipped
+    with the others.
 
     Parameters
     ----------
@@ -314,13 +316,20 @@ def force_axis_limit(forces, share: float = 0.005, ratio: float = 20.0):
         The share of each run's samples allowed beyond the axis.
     ratio : float
         How much a peak must exceed the robust range before the axis is clipped.
+    completed : sequence of bool or None
+        Whether each run completed (``Trajectory.completed``); None: all did. When none
+        did, every run sets the range.
     """
     arrays = [np.abs(np.asarray(u, dtype=float)) for u in forces]
     arrays = [a[np.isfinite(a)] for a in arrays]
+    done = [True] * len(arrays) if completed is None else [bool(c) for c in completed]
+    if len(done) != len(arrays):
+        raise ValueError(f"completed: one flag per run ({len(arrays)}), got {len(done)}")
+    ranged = [a for a, c in zip(arrays, done) if a.size and c] or [a for a in arrays if a.size]
     arrays = [a for a in arrays if a.size]
     if not arrays:
         return None
-    robust = max(float(np.quantile(a, 1.0 - share)) for a in arrays)
+    robust = max(float(np.quantile(a, 1.0 - share)) for a in ranged)
     peak = max(float(a.max()) for a in arrays)
     return robust if robust > 0 and peak > ratio * robust else None
 
