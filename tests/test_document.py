@@ -158,3 +158,18 @@ def test_a_rod_that_turns_over_is_drawn_wrapped():
         plot_families(page_figure("x").subfigures(1, 1), [_run(theta)], ["a", "b"])
     with pytest.raises(TypeError, match="trajectories"):
         plot_families(page_figure("x").subfigures(1, 1), [], [])
+
+
+def test_rows_whose_forces_differ_twentyfold_get_force_axes_of_their_own():
+    """A 40 kN chatter beside a 7 N swing-up: each row's force axis spans its own runs
+    (more than 20 times apart); within 20 times the rows share one axis."""
+    theta = np.linspace(0.3, 0.0, 50)
+    big, small = _run(theta, u=40_000.0), _run(theta, u=7.0)
+    rows = plot_families(page_figure("x").subfigures(1, 1), [big, small], ["PID", "SwingUp"])
+    (_, _, u_pid), (_, _, u_swing) = rows
+    assert u_pid.get_ylim()[1] >= 40_000.0 and u_swing.get_ylim()[1] < 10.0
+    assert u_swing.get_ylim()[1] >= 7.0
+    rows = plot_families(page_figure("x").subfigures(1, 1), [_run(theta, u=100.0), small],
+                         ["PID", "SwingUp"])
+    assert rows[0][2].get_ylim() == rows[1][2].get_ylim()
+    assert rows[0][2].get_ylim()[1] >= 100.0

@@ -225,16 +225,25 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
         rows.setdefault(family(name.split(" = ")[0]), []).append((name, tr))
     fams = [f for f in order if f in rows]
     turned = any(float(np.max(np.abs(tr.s[:, 2]))) > np.pi for tr in runs)
-    u_lim = force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
     # theta and u share their scales across the rows (comparable at a glance); x is scaled
-    # per row, so that one family's run-away cart does not flatten another's
+    # per row, so that one family's run-away cart does not flatten another's; so is u when
+    # the rows' forces differ more than FORCE_ROWS_RATIO times (a 40 kN chatter would flatten
+    # a 7 N swing-up)
+    row_u = {f: force_axis_limit([tr.u for _, tr in rows[f]],
+                                 completed=[tr.completed for _, tr in rows[f]]) for f in fams}
+    spans = [v for v in (_force_span([tr for _, tr in rows[f]], row_u[f]) for f in fams)
+             if math.isfinite(v) and v > 0.0]
+    shared_u = not (len(spans) > 1 and max(spans) > FORCE_ROWS_RATIO * min(spans))
+    u_lim = force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
     axes = target.subplots(len(fams), 3, sharex=True, squeeze=False)
-    for c in (0, 2):
+    for c in (0, 2) if shared_u else (0,):
         for ax in axes[1:, c]:
             ax.sharey(axes[0, c])
     out = []
     for r, fam in enumerate(fams):
         ax_th, ax_x, ax_u = axes[r]
+        if not shared_u:
+            u_lim = row_u[fam]
         x_span = max(float(np.max(np.abs(tr.s[:, 0]))) for _, tr in rows[fam])
         for name, tr in rows[fam]:
             style = {"lw": 1.0, **controller_style(name.split(" = ")[0])}
@@ -281,11 +290,28 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
         axes[0, 0].set_ylim(-np.pi * 1.05, np.pi * 1.05)
         axes[0, 0].set_yticks([-np.pi, -np.pi / 2, 0.0, np.pi / 2, np.pi],
                               ["-pi", "-pi/2", "0", "pi/2", "pi"])
-    if u_lim is not None:
+        if not shared_u and u_lim is not None:
+            ax_u.set_ylim(-1.1 * u_lim, 1.1 * u_lim)
+    if shared_u and u_lim is not None:
         axes[0, 2].set_ylim(-1.1 * u_lim, 1.1 * u_lim)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)", fontsize=fontsize)
     return out
+
+
+#: Rows of :func:`plot_families` whose forces differ more than this many times get force
+#: axes of their own.
+FORCE_ROWS_RATIO = 20.0
+
+
+def _force_span(runs, limit) -> float:
+    """The half range a row's force axis needs: its clipping limit, or its largest finite
+    ``|u|``."""
+    if limit is not None:
+        return float(limit)
+    peaks = [float(np.max(np.abs(u[np.isfinite(u)]))) for u in (tr.u for tr in runs)
+             if np.any(np.isfinite(u))]
+    return max(peaks) if peaks else 0.0
 
 
 def same_run(a: Trajectory, b: Trajectory) -> bool:
