@@ -142,3 +142,16 @@ def test_a_cost_panel_without_a_completed_run_is_drawn_and_says_so(sweeps):
         assert [t.get_text() for t in ax.texts] == ["no completed run to draw"]
     noise_panels = [ax for ax in cost_page.axes if ax.get_title().endswith(": noise")]
     assert all(ax.get_yscale() == "log" and not ax.texts for ax in noise_panels)
+
+
+def test_the_largest_push_is_the_last_of_an_unbroken_run_of_recoveries():
+    """Pushes recovered up to 20 N s, then lost: 20. Lost at 5 N s but recovered at 40: no
+    push margin, and the lone recovery named apart. A level not run is skipped."""
+    from reports.figures.sweeps import largest_push
+
+    levels = [5.0, 10.0, 20.0, 40.0, 80.0]
+    assert largest_push(levels, [1] * 5, [1.0, 1.0, 1.0, 0.0, 0.0]) == "20"
+    assert largest_push(levels, [1] * 5, [0.0, 0.0, 0.0, 1.0, 0.0]) == "none; 40 only"
+    assert largest_push(levels, [1] * 5, [1.0, 0.8, 1.0, 1.0, 0.0]) == "5; 20, 40 only"
+    assert largest_push(levels, [1, 0, 1, 1, 1], [1.0, 0.0, 1.0, 1.0, 1.0]) == "80"
+    assert largest_push(levels, [1] * 5, [0.0] * 5) == "none"

@@ -128,7 +128,7 @@ def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> lis
     margin and the delay at which the rod fails (``> 30``: it balanced at every delay run, up
     to 30 ms),
     the median force RMS under no noise, level 1 and level 4 (``-`` where not run), and the
-    largest impulse after which every run succeeded.
+    largest push recovered (:func:`largest_push`).
 
     Parameters
     ----------
@@ -157,13 +157,37 @@ def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> lis
             cells += ["-"] * 3
         if name in push.controllers:
             k = push.row(name)
-            ok = [lv for lv, n, s in zip(push.levels, push.runs[k], push.success_rate[k])
-                  if n and s == 1.0]
-            cells.append(f"{max(ok):g}" if ok else "none")
+            cells.append(largest_push(push.levels, push.runs[k], push.success_rate[k]))
         else:
             cells.append("-")
         rows.append(tuple(cells))
     return rows
+
+
+def largest_push(levels, runs, success_rate) -> str:
+    """The largest impulse up to which every push level run was recovered (every run of it
+    and of each smaller level succeeded), ``"none"`` when the smallest was not; a larger
+    level recovered beyond the first failure is named apart (``"none; 40 only"``), since a
+    controller that loses a small push and survives a large one has no push margin.
+
+    Parameters
+    ----------
+    levels : array_like
+        The impulses (N s), increasing.
+    runs : array_like
+        Runs per level (0: not run).
+    success_rate : array_like
+        Share of the runs of each level that succeeded.
+    """
+    ran = [(float(lv), float(s) == 1.0) for lv, n, s in zip(levels, runs, success_rate) if n]
+    upto = None
+    for lv, ok in ran:
+        if not ok:
+            break
+        upto = lv
+    beyond = [lv for lv, ok in ran if ok and (upto is None or lv > upto)]
+    text = "none" if upto is None else f"{upto:g}"
+    return text + (f"; {', '.join(f'{v:g}' for v in beyond)} only" if beyond else "")
 
 
 def estimator_note(noise: StressSweep, level: float = 1.0) -> str:
