@@ -173,3 +173,11 @@ def test_rows_whose_forces_differ_twentyfold_get_force_axes_of_their_own():
                          ["PID", "SwingUp"])
     assert rows[0][2].get_ylim() == rows[1][2].get_ylim()
     assert rows[0][2].get_ylim()[1] >= 100.0
+    # a row of its own clips a diverged run at its completed runs' range
+    n = 50
+    blown = Trajectory(t=np.linspace(0.0, 0.2, n), s=np.zeros((n, 4)),
+                       u=np.geomspace(1.0, 1e25, n - 1), completed=False, message="diverged")
+    calm = _run(theta, u=40.0)
+    rows = plot_families(page_figure("x").subfigures(1, 1), [big, calm, blown],
+                         ["PID", "LQG", "LQR"])
+    assert rows[1][2].get_ylim() == pytest.approx((-44.0, 44.0))

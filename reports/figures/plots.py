@@ -285,13 +285,13 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
                      ncol=max(1, min(len(labs), int(120 // (max(map(len, labs)) + 6)))),
                      title=FAMILY_TITLES[fam], title_fontsize=fontsize, alignment="left",
                      handlelength=2.2, columnspacing=1.0)
+        if not shared_u and u_lim is not None:
+            ax_u.set_ylim(-1.1 * u_lim, 1.1 * u_lim)
         out.append((ax_th, ax_x, ax_u))
     if turned:
         axes[0, 0].set_ylim(-np.pi * 1.05, np.pi * 1.05)
         axes[0, 0].set_yticks([-np.pi, -np.pi / 2, 0.0, np.pi / 2, np.pi],
                               ["-pi", "-pi/2", "0", "pi/2", "pi"])
-        if not shared_u and u_lim is not None:
-            ax_u.set_ylim(-1.1 * u_lim, 1.1 * u_lim)
     if shared_u and u_lim is not None:
         axes[0, 2].set_ylim(-1.1 * u_lim, 1.1 * u_lim)
     for ax in axes[-1]:
