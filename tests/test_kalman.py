@@ -48,9 +48,11 @@ CTMS_PLANT = CartPole(CTMS)
 
 @pytest.fixture(autouse=True)
 def _fresh_fixed_points():
-    """Each test computes the default RN's fixed point itself: the module's cache of it,
-    filled by an earlier test in the same process, would answer for the code under test."""
+    """Each test computes the default RN's fixed point and the tuned model itself: the
+    module's caches of them, filled by an earlier test in the same process, would answer for
+    the code under test."""
     kalman_module._QUANTISED_CACHE.clear()
+    kalman_module._CONSISTENT_CACHE.clear()
     yield
 
 
@@ -900,18 +902,333 @@ def test_the_tuning_of_a_mechanism_gives_a_factor_per_encoder():
 @pytest.mark.parametrize("kw, message", [
     ({"runs": 1}, "runs must be an integer in 2..1024, got 1"),
     ({"runs": True}, "runs must be an integer, got True"),
-    ({"duration": -1.0}, "duration"),
+    ({"duration": -1.0}, "duration must be > 0.0, got -1.0"),
     ({"duration": 0.05}, "duration, runs: runs * duration / dt must be 1000 to 2e7 samples"),
     ({"runs": 1024, "duration": 1e4}, "duration, runs"),
     ({"seed": -1}, "seed must be an integer >= 0"),
-    ({"gain": [1.0, 2.0]}, "gain: a state feedback gain of 4 entries"),
+    ({"gain": [1.0, 2.0]}, "gain: a state feedback gain of 4 entries (1, 4), got (2,)"),
+    ({"gain": "abc"}, "gain must be a state feedback gain of 4 entries, got 'abc'"),
     ({"gain": np.zeros(4)}, "gain: u = -gain x does not stabilise"),
     ({"dt": 0.0}, "dt"),
 ])
 def test_a_bad_tuning_request_is_refused_before_any_run(kw, message):
     args = {"runs": 2, "duration": 10.0, **kw}
-    with pytest.raises(ValueError, match=re.escape(message)):
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
         kalman_module.consistent_noise(PLANT, ENCODERS, **args)
+
+
+
+class _CurveLoop:
+    """A stand-in for the tuning's closed loops: it records how :func:`consistent_noise`
+    builds it and answers each measurement covariance with a mean NEES given as a curve of
+    the rod's factor ``s`` (read back from ``RN``: ``RN_rod = white + s (bound - white)``),
+    so the root the tuning must find is known here."""
+
+    def __init__(self, curve, white, bound, plant=PLANT):
+        self.curve, self.white, self.bound, self.plant = curve, white, bound, plant
+        self.built, self.asked = [], []
+
+    def __call__(self, a, b, gain, sensor, qn, ref, runs, steps, seed):
+        self.built.append(dict(a=a, b=b, gain=gain, sensor=sensor, qn=qn, ref=ref, runs=runs,
+                               steps=steps, seed=seed))
+        return self
+
+    def nees(self, rn):
+        rn = np.asarray(rn)
+        # to 12 decimals: the factor read back from RN carries the rounding of its product
+        s = round(float((rn[1, 1] - self.white[1]) / (self.bound[1] - self.white[1])), 12)
+        # the cart's factor stays at its bound of 1: the white model, whatever s
+        assert rn[0, 0] == self.white[0]
+        self.asked.append(s)
+        return self.curve(s)
+
+
+def _curve_loop(monkeypatch, curve, plant=PLANT, sensor=ENCODERS):
+    white = np.diag(default_noise(plant, sensor)[1])
+    bound = np.diag(default_noise(plant, sensor, DT)[1])
+    loop = _CurveLoop(curve, white, bound, plant)
+    monkeypatch.setattr(kalman_module, "_DesignLoop", loop)
+    return loop
+
+
+def _tuned_factor(loop, rn):
+    return (rn[1, 1] - loop.white[1]) / (loop.bound[1] - loop.white[1])
+
+
+@pytest.mark.parametrize("root", [0.37, 0.999, 1.6, 5.3, 50.0])
+def test_the_tuning_finds_the_factor_at_which_the_mean_nees_is_the_number_of_states(
+        monkeypatch, root):
+    """A mean NEES falling through 4 at a known ``s`` (inside the bound, beyond it, within
+    64 times it): the tuned ``RN`` is ``white + s (bound - white)`` on the rod at that root,
+    to Brent's ``xtol = 1e-3`` (and ``rtol = 1e-4`` of it), each ``s`` simulated once."""
+    loop = _curve_loop(monkeypatch, lambda s: 4.0 + 3.0 * (root - s))
+    qn, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+    assert _tuned_factor(loop, rn) == pytest.approx(root, abs=1e-3 + 2e-4 * root)
+    assert rn[0, 0] == loop.white[0] and rn[0, 1] == rn[1, 0] == 0.0
+    np.testing.assert_array_equal(qn, default_noise(PLANT, ENCODERS)[0])
+    assert loop.asked[0] == 0.0 and len(set(loop.asked)) == len(loop.asked)
+    # the bracket doubles from 1 until the NEES is below 4: the smallest power of 2 past it
+    top = 2.0 ** max(0, math.ceil(math.log2(root)))
+    assert max(loop.asked) == top
+
+
+def test_the_tuning_keeps_the_white_model_where_it_is_no_more_confident_than_its_errors(
+        monkeypatch):
+    """The white model a floor: a mean NEES at or below 4 at ``s = 0`` gives ``s = 0``
+    exactly (the first simulation the only one), as does one exactly at 4."""
+    for curve in (lambda s: 3.0 - s, lambda s: 4.0 - s):
+        loop = _curve_loop(monkeypatch, curve)
+        kalman_module._CONSISTENT_CACHE.clear()
+        _, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+        np.testing.assert_array_equal(rn, default_noise(PLANT, ENCODERS)[1])
+        assert loop.asked == [0.0]
+
+
+def test_a_root_on_a_power_of_two_is_taken_as_it_is(monkeypatch):
+    """A mean NEES of exactly 4 at the bracket's end ``s = 2``: the end is the root."""
+    loop = _curve_loop(monkeypatch, lambda s: 4.0 + (2.0 - s))
+    _, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+    assert _tuned_factor(loop, rn) == pytest.approx(2.0, rel=1e-12)
+    assert loop.asked == [0.0, 1.0, 2.0]
+
+
+def test_a_filter_over_confident_beyond_64_times_the_bound_is_refused(monkeypatch):
+    """The bracket stops at 64: a root at 64 is found, one past it is refused in words."""
+    loop = _curve_loop(monkeypatch, lambda s: 4.0 + (64.0 - s))
+    _, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+    assert _tuned_factor(loop, rn) == pytest.approx(64.0, rel=1e-12)
+    loop = _curve_loop(monkeypatch, lambda s: 4.0 + (64.5 - s))
+    with pytest.raises(ValueError, match=re.escape(
+            "sensor, QN: the filter stays over-confident on its loop at 64 times the "
+            "default's inflation; give RN")) as info:
+        kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=10.0)
+    assert str(info.value).startswith("sensor, QN")
+    assert loop.asked == [0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0]
+
+
+def test_the_tuning_loop_is_built_on_the_sampled_model_the_discrete_lqr_and_the_seed(
+        monkeypatch):
+    """What the closed loops are built from: scipy's zero-order hold of the plant about its
+    target at ``dt``, the discrete LQR at ``dt`` as the default gain (not the continuous
+    one), a gain given as a row taken flat, the default force noise, the target, the
+    samples per loop ``duration / dt`` and the seed."""
+    from controllers import LQR
+
+    loop = _curve_loop(monkeypatch, lambda s: 3.0, plant=SMOOTH)
+    kalman_module.consistent_noise(SMOOTH, ENCODERS, DT, runs=3, duration=5.0, seed=11)
+    got = loop.built[-1]
+    ad, bd = zoh(*linear_model(replace(PAPER, friction="none")), DT)
+    np.testing.assert_allclose(got["a"], ad, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got["b"], bd, rtol=1e-9, atol=1e-12)
+    discrete = np.asarray(LQR(SMOOTH, dt=DT).K, dtype=float).reshape(4)
+    np.testing.assert_array_equal(got["gain"], discrete)
+    assert got["gain"].shape == (4,)
+    # the discrete gain is not the continuous one: the default is the one at dt
+    assert not np.allclose(discrete, np.asarray(LQR(SMOOTH).K, dtype=float).reshape(4),
+                           rtol=1e-2)
+    np.testing.assert_array_equal(got["qn"], default_noise(SMOOTH, ENCODERS)[0])
+    np.testing.assert_array_equal(got["ref"], np.zeros(4))
+    assert got["sensor"] == ENCODERS
+    assert (got["runs"], got["steps"], got["seed"]) == (3, 500, 11)
+    row = (1.2 * discrete).reshape(1, 4).tolist()     # within the LQR's gain margin
+    kalman_module.consistent_noise(SMOOTH, ENCODERS, DT, gain=row, runs=2, duration=5.0)
+    assert loop.built[-1]["gain"].shape == (4,)
+    np.testing.assert_array_equal(loop.built[-1]["gain"], row[0])
+    assert loop.built[-1]["seed"] == kalman_module.CONSISTENCY_SEED
+
+
+def test_the_tuned_model_is_kept_for_the_same_request_and_handed_out_as_copies(
+        monkeypatch):
+    """The same request twice runs the loops once; the caller's arrays are its own; another
+    seed or loop length is another request."""
+    loop = _curve_loop(monkeypatch, lambda s: 4.0 + (0.5 - s))
+    qn, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+    want = rn.copy()
+    rn[1, 1] = qn[0, 0] = 1.0
+    qn2, rn2 = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
+    assert len(loop.built) == 1
+    np.testing.assert_array_equal(rn2, want)
+    np.testing.assert_array_equal(qn2, default_noise(PLANT, ENCODERS)[0])
+    kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0, seed=3)
+    kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=6.0)
+    assert len(loop.built) == 3
+
+
+def test_an_unquantised_sensor_runs_no_loop_at_either_end_of_the_sample_budget(monkeypatch):
+    """The budget ``runs duration / dt`` is 1000 to 2e7 samples, both ends included, and
+    at least 10 samples a loop; an unquantised sensor then gets the default model without a
+    closed loop run (so 2e7 samples cost nothing here)."""
+    def no_loop(*args):
+        raise AssertionError("an unquantised sensor needs no closed loop")
+
+    monkeypatch.setattr(kalman_module, "_DesignLoop", no_loop)
+    sensor = Sensor(outputs=("x", "theta"), noise_std=(1e-4, 1e-3))
+    want = default_noise(PLANT, sensor, DT)
+    for runs, duration in ((100, 0.1), (2, 5.0), (1000, 200.0), (2, 1e5)):
+        got = kalman_module.consistent_noise(PLANT, sensor, DT, runs=runs, duration=duration)
+        assert all(np.array_equal(g, w) for g, w in zip(got, want))
+    for runs, duration, shown in ((3, 3.33, "3 x 333"), (3, 66666.67, "3 x 6666667"),
+                                  (200, 0.09, "200 x 9"), (1001, 200.0, "1001 x 20000")):
+        with pytest.raises(ValueError, match=re.escape(
+                "duration, runs: runs * duration / dt must be 1000 to 2e7 samples (and "
+                f"duration at least 10 samples), got {shown}")):
+            kalman_module.consistent_noise(PLANT, sensor, DT, runs=runs, duration=duration)
+
+
+def test_a_gain_that_leaves_the_cart_unregulated_is_refused():
+    """The discrete LQR without its cart-position gain leaves the sampled model's pole of the
+    cart's position at exactly ``z = 1`` (the position drives nothing): not stabilising."""
+    from controllers import LQR
+
+    gain = np.array(LQR(PLANT, dt=DT).K, dtype=float).reshape(4)
+    gain[0] = 0.0
+    with pytest.raises(ValueError, match=re.escape(
+            "gain: u = -gain x does not stabilise the plant's model sampled at dt = 0.01 s "
+            "(closed-loop spectral radius 1)")):
+        kalman_module.consistent_noise(PLANT, ENCODERS, DT, gain, runs=2, duration=10.0)
+
+
+
+def _design_loop(sensor=ENCODERS, qn=None, ref=np.zeros(4), runs=1, steps=1234, seed=5,
+                 plant=SMOOTH, params=replace(PAPER, friction="none")):
+    """A tuning loop on the frictionless PAPER plant's sampled model (scipy's zero-order
+    hold) under its discrete LQR; with its (A, B, gain, QN)."""
+    from controllers import LQR
+
+    a, b = zoh(*linear_model(params), DT)
+    gain = np.asarray(LQR(plant, dt=DT).K, dtype=float).reshape(4)
+    qn = default_noise(plant, sensor)[0] if qn is None else qn
+    loop = kalman_module._DesignLoop(a, b, gain, sensor, qn, np.asarray(ref, dtype=float),
+                                     runs, steps, seed)
+    return loop, a, b, gain, qn
+
+
+def _start_up(a, b, gain, phi):
+    radius = max(np.max(np.abs(np.linalg.eigvals(phi))),
+                 np.max(np.abs(np.linalg.eigvals(a - b @ gain[None, :]))))
+    return math.ceil(math.log(1e-3) / math.log(radius))
+
+
+def test_the_tuning_loop_measures_the_errors_after_its_start_up():
+    """One loop of 1234 samples (two blocks of noise): ``S`` is the mean of ``e e^T``,
+    ``e = z - z_hat``, over the samples after the start-up, which lasts until the slowest of
+    the filter's poles ``eig((I - M C) Ad)`` and the loop's ``eig(Ad - Bd K)`` decays to
+    1e-3; ``P`` is scipy's corrected covariance ``(I - M C) P``; the NEES ``trace(P^-1 S)``.
+    A shorter run asked for by ``steps`` is measured the same way."""
+    qn = default_noise(SMOOTH, ENCODERS)[0]
+    rn = default_noise(SMOOTH, ENCODERS, DT)[1]
+    loop, a, b, gain, _ = _design_loop()
+    c = np.eye(4)[[0, 2]]
+    P, M = steady_filter(a, b, c, qn, rn)
+    P_plus = (np.eye(4) - M @ c) @ P
+    burn = _start_up(a, b, gain, (np.eye(4) - M @ c) @ a)
+    assert 100 < burn < 1000
+    for steps in (None, 300):
+        S, got_p, log = loop.run(rn, steps=steps, record=True)
+        n = 1234 if steps is None else steps
+        assert len(log) == burn + n
+        e = np.array([z - zh for z, zh, _, _ in log[burn:]])
+        np.testing.assert_allclose(S, e.T @ e / n, rtol=1e-10, atol=1e-300)
+        np.testing.assert_allclose(got_p, P_plus, rtol=1e-7, atol=1e-16)
+    assert loop.nees(rn) == pytest.approx(
+        float(np.trace(np.linalg.solve(P_plus, loop.run(rn)[0]))), rel=1e-8)
+    S2, _ = loop.run(rn)                               # no record: the pair
+    np.testing.assert_array_equal(S2, loop.run(rn, record=False)[0])
+
+
+def test_the_start_up_lasts_until_the_slowest_mode_decays_to_a_thousandth():
+    """By hand: a filter pole of 0.9 and a loop pole of 0.95 (``Ad - Bd K`` with the gain on
+    the last state only) take ``ceil(ln 1e-3 / ln 0.95) = 135`` samples; a loop that forgets
+    everything in one sample takes 1."""
+    a = np.diag([0.95, 0.95, 0.95, 0.95])
+    b = np.array([[0.0], [0.0], [0.0], [1.0]])
+    gain = np.array([0.0, 0.0, 0.0, 0.5])
+    qn = np.array([[1.0]])
+    loop = kalman_module._DesignLoop(a, b, gain, ENCODERS, qn, np.zeros(4), 2, 100, 1)
+    assert loop.start_up(np.diag([0.9, 0.5, 0.2, 0.0])) == 135
+    assert loop.start_up(np.diag([0.99, 0.5, 0.2, 0.0])) == 688    # ln 1e-3 / ln 0.99
+    gone = kalman_module._DesignLoop(np.zeros((4, 4)), b, np.zeros(4), ENCODERS, qn,
+                                     np.zeros(4), 2, 100, 1)
+    assert gone.start_up(np.zeros((4, 4))) == 1
+
+
+def test_a_filter_of_the_true_gaussian_model_has_a_mean_nees_of_the_number_of_states():
+    """The sensor's own Gaussian noise and no quantum: the filter's model is the truth, so
+    its errors' covariance is its own ``P`` and the mean NEES over the loops is 4 (the
+    state's dimension, a chi-square's mean), to the few per cent of 8 loops of 20 s."""
+    sensor = Sensor(outputs=("x", "theta"), noise_std=(1e-3, 2e-3))
+    rn = np.diag([1e-6, 4e-6])
+    loop, *_ = _design_loop(sensor=sensor, runs=8, steps=2000)
+    assert loop.nees(rn) == pytest.approx(4.0, rel=0.1)
+
+
+def test_the_tuning_loops_start_within_their_quanta_and_replay_their_noise():
+    """Each loop starts at its own place within the quanta of the measured quantised
+    coordinates (an unquantised one and the rates at zero); a loop of the same seed replays
+    the same phases and noise, another seed does not; the force noise does not depend on the
+    measurement covariance (common random numbers)."""
+    sensor = Sensor(outputs=("x", "theta"), resolution=(0.0, 0.01))
+    loop, a, b, gain, qn = _design_loop(sensor=sensor, runs=64, steps=200)
+    z0 = loop.z0
+    assert z0.shape == (64, 4)
+    assert np.all(z0[:, [0, 1, 3]] == 0.0)
+    assert np.all(np.abs(z0[:, 2]) <= 0.005) and z0[:, 2].min() < -0.004 \
+        and z0[:, 2].max() > 0.004 and len(set(z0[:, 2])) == 64
+    rn = np.diag([1e-10, 1e-5])
+    again, *_ = _design_loop(sensor=sensor, runs=64, steps=200)
+    other, *_ = _design_loop(sensor=sensor, runs=64, steps=200, seed=6)
+    np.testing.assert_array_equal(again.z0, z0)
+    np.testing.assert_array_equal(again.run(rn)[0], loop.run(rn)[0])
+    np.testing.assert_array_equal(loop.run(rn)[0], loop.run(rn)[0])
+    assert not np.array_equal(other.z0, z0)
+    assert not np.array_equal(other.run(rn)[0], loop.run(rn)[0])
+
+    def forces(log):
+        # what the sampled model leaves of each increment, over Bd's rod entry: the force
+        return [(log[k + 1][0] - a @ log[k][0] - b[:, 0] * log[k][2])[3] / b[3, 0]
+                for k in range(len(log) - 1)]
+
+    f1 = forces(loop.run(rn, record=True)[2])
+    f2 = forces(loop.run(np.diag([1e-8, 1e-4]), record=True)[2])
+    n = min(len(f1), len(f2))
+    np.testing.assert_allclose(f1[:n], f2[:n], rtol=1e-6, atol=1e-9)
+
+
+def test_the_tuning_loop_measures_about_the_targets_absolute_values_with_noise():
+    """About a target off the encoders' grid, the counts are of the absolute coordinate
+    ``round((target + z) / q) q``; an unquantised output is the state plus the sensor's
+    noise of its standard deviation, a quantised one without noise its count exactly."""
+    sensor = Sensor(outputs=("x", "theta"), resolution=(0.0, ROD_QUANTUM),
+                    noise_std=(1e-3, 0.0))
+    ref = np.array([0.3, 0.0, ROD_QUANTUM / 3.0, 0.0])
+    loop, *_ = _design_loop(sensor=sensor, ref=ref, runs=2, steps=1500)
+    _, _, log = loop.run(np.diag([1e-6, ROD_QUANTUM ** 2 / 12]), record=True)
+    z = np.array([entry[0] for entry in log])
+    y = np.array([entry[3] for entry in log])
+    counts = np.round((ref[2] + z[:, 2]) / ROD_QUANTUM) * ROD_QUANTUM
+    np.testing.assert_allclose(y[:, 1], counts, rtol=0.0, atol=1e-15)
+    noise = y[:, 0] - (ref[0] + z[:, 0])
+    assert np.std(noise) == pytest.approx(1e-3, rel=0.1)
+    assert abs(np.mean(noise)) < 2e-4
+
+
+def test_a_tuning_loop_on_a_state_covariance_draws_that_covariance():
+    """A (4, 4) process noise on the sampled state (one of its variances zero): the filter's
+    covariance is scipy's with ``G = I`` and the loop's increments ``z+ - Ad z - Bd u`` have
+    that covariance, to the sampling error of 2 x 1500 samples."""
+    qn = np.diag([0.0, 1e-6, 1e-8, 1e-4])
+    rn = np.diag([1e-8, 1e-6])
+    loop, a, b, gain, _ = _design_loop(qn=qn, runs=2, steps=1500)
+    c = np.eye(4)[[0, 2]]
+    P, M = steady_filter(a, np.eye(4), c, qn, rn)
+    S, got_p, log = loop.run(rn, record=True)
+    np.testing.assert_allclose(got_p, (np.eye(4) - M @ c) @ P, rtol=1e-7, atol=1e-18)
+    w = np.array([log[k + 1][0] - a @ log[k][0] - b[:, 0] * log[k][2]
+                  for k in range(len(log) - 1)])
+    cov = w.T @ w / len(w)
+    assert np.all(w[:, 0] == pytest.approx(0.0, abs=1e-15))
+    np.testing.assert_allclose(np.diag(cov)[1:], np.diag(qn)[1:], rtol=0.12)
+    assert abs(cov[1, 3]) < 0.1 * math.sqrt(cov[1, 1] * cov[3, 3])
 
 
 # Equivalent mutants of controllers/estimators/kalman.py (no input tells them from the code):
