@@ -680,8 +680,9 @@ def test_a_mechanisms_filter_about_another_equilibrium_corrects_the_deviation():
     assert kf.last_info["innovation[0]"] == pytest.approx(0.02, rel=1e-9)
 
 
-def _spring_cart_pole(k, coordinates=("x", "theta")):
-    """The cart-pole (M = m = 5 kg, l = 1 m) with a spring of stiffness ``k`` on the cart."""
+def _spring_cart_pole(k, coordinates=("x", "theta"), target=None):
+    """The cart-pole (M = m = 5 kg, l = 1 m) with a spring of stiffness ``k`` on the cart
+    (balanced at ``target``, default the origin)."""
     x, th = coordinates
     return Mechanism(
         "spring_cart_pole", coordinates,
@@ -690,7 +691,7 @@ def _spring_cart_pole(k, coordinates=("x", "theta")):
                           + 0.5 * p.m * p.l ** 2 * qd[1] ** 2),
         lambda q, p: p.m * p.g * p.l * np.cos(q[1]) + 0.5 * p.k * q[0] ** 2,
         {"M": 5.0, "m": 5.0, "l": 1.0, "g": 9.8, "k": k},
-        actuated=Actuation(x, limit=500.0), angles=(th,))
+        actuated=Actuation(x, limit=500.0), angles=(th,), target=target)
 
 
 SPRING_CART_POLE = _spring_cart_pole(1000.0)
@@ -908,6 +909,8 @@ def test_the_tuning_of_a_mechanism_gives_a_factor_per_encoder():
     ({"seed": -1}, "seed must be an integer >= 0"),
     ({"gain": [1.0, 2.0]}, "gain: a state feedback gain of 4 entries (1, 4), got (2,)"),
     ({"gain": "abc"}, "gain must be a state feedback gain of 4 entries, got 'abc'"),
+    ({"gain": np.ones((2, 2))}, "gain: a state feedback gain of 4 entries (1, 4), got (2, 2)"),
+    ({"gain": np.ones((4, 1))}, "gain: a state feedback gain of 4 entries (1, 4), got (4, 1)"),
     ({"gain": np.zeros(4)}, "gain: u = -gain x does not stabilise"),
     ({"dt": 0.0}, "dt"),
 ])
@@ -1053,6 +1056,26 @@ def test_the_tuned_model_is_kept_for_the_same_request_and_handed_out_as_copies(
     kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=6.0)
     assert len(loop.built) == 3
 
+
+def test_a_target_elsewhere_on_the_encoders_grid_is_another_request(monkeypatch):
+    """The cart-pole balanced at x = 0.3 m has the same sampled model and gain as at the
+    origin, but its encoder counts fall elsewhere in their quanta: its loops are built
+    anew, about that target, not answered by the origin's stored model."""
+    moved = _spring_cart_pole(0.0, target={"x": 0.3})
+    loop = _curve_loop(monkeypatch, lambda s: 3.0, plant=SPRINGLESS_CART_POLE,
+                       sensor=Sensor.encoders(SPRINGLESS_CART_POLE))
+    from controllers import LQR
+
+    gain = LQR(SMOOTH, dt=DT).K                  # the same plant: M = m = 5 kg, l = 1 m
+    kalman_module.consistent_noise(SPRINGLESS_CART_POLE, dt=DT, gain=gain, runs=2,
+                                   duration=5.0)
+    kalman_module.consistent_noise(moved, dt=DT, gain=gain, runs=2, duration=5.0)
+    assert len(loop.built) == 2
+    first, second = loop.built
+    np.testing.assert_array_equal(first["a"], second["a"])
+    np.testing.assert_array_equal(first["gain"], second["gain"])
+    np.testing.assert_array_equal(first["ref"], np.zeros(4))
+    np.testing.assert_array_equal(second["ref"], [0.3, 0.0, 0.0, 0.0])
 
 def test_an_unquantised_sensor_runs_no_loop_at_either_end_of_the_sample_budget(monkeypatch):
     """The budget ``runs duration / dt`` is 1000 to 2e7 samples, both ends included, and

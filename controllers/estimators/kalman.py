@@ -499,17 +499,18 @@ def consistent_noise(plant, sensor=None, dt=0.01, gain=None, *, runs=CONSISTENCY
         from controllers.lqr import LQR
         k_fb = np.asarray(LQR(plant, dt=dt).K, dtype=float).reshape(n)
     else:
-        k_fb = real_array("gain", gain, f"a state feedback gain of {n} entries").reshape(-1)
-        if k_fb.size != n:
+        k_fb = real_array("gain", gain, f"a state feedback gain of {n} entries")
+        if k_fb.shape not in ((n,), (1, n)):
             raise ValueError(f"gain: a state feedback gain of {n} entries (1, {n}), got "
                              f"{np.shape(gain)}")
+        k_fb = k_fb.reshape(n)
     radius = float(np.max(np.abs(np.linalg.eigvals(a - b @ k_fb.reshape(1, n)))))
     if not radius < 1.0:
         raise ValueError(f"gain: u = -gain x does not stabilise the plant's model sampled at "
                          f"dt = {dt:g} s (closed-loop spectral radius {radius:.4g})")
     bound = _quantisation_factors(a, b, sensor, qn)
-    key = (a.tobytes(), b.tobytes(), qn.tobytes(), k_fb.tobytes(), sensor.index,
-           sensor.resolution, sensor.noise_std, runs, steps, seed)
+    key = (a.tobytes(), b.tobytes(), qn.tobytes(), k_fb.tobytes(), ref.tobytes(),
+           sensor.index, sensor.resolution, sensor.noise_std, runs, steps, seed)
     hit = _CONSISTENT_CACHE.get(key)
     if hit is None:
         loop = _DesignLoop(a, b, k_fb, sensor, qn, ref, runs, steps, seed)
