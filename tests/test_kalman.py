@@ -958,11 +958,11 @@ def _tuned_factor(loop, rn):
     return (rn[1, 1] - loop.white[1]) / (loop.bound[1] - loop.white[1])
 
 
-@pytest.mark.parametrize("root", [0.37, 0.999, 1.6, 5.3, 50.0])
+@pytest.mark.parametrize("root", [0.2, 0.37, 0.999, 1.6, 5.3, 50.0])
 def test_the_tuning_finds_the_factor_at_which_the_mean_nees_is_the_number_of_states(
         monkeypatch, root):
-    """A mean NEES falling through 4 at a known ``s`` (inside the bound, beyond it, within
-    64 times it): the tuned ``RN`` is ``white + s (bound - white)`` on the rod at that root,
+    """A mean NEES falling through 4 at a known ``s`` (inside the bound, from less than one
+    above 4 at the white model, beyond the bound, within 64 times it): the tuned ``RN`` is ``white + s (bound - white)`` on the rod at that root,
     to Brent's ``xtol = 1e-3`` (and ``rtol = 1e-4`` of it), each ``s`` simulated once."""
     loop = _curve_loop(monkeypatch, lambda s: 4.0 + 3.0 * (root - s))
     qn, rn = kalman_module.consistent_noise(PLANT, ENCODERS, DT, runs=2, duration=5.0)
@@ -1282,11 +1282,14 @@ def test_a_tuning_loop_on_a_state_covariance_draws_that_covariance():
 #   36): a 1-vector, which `_check_cov` takes as the diagonal of the same (1, 1); the input
 #   `Bd` passed for a state covariance too (mutmut_68): `_quantised_cov` then uses `q` as
 #   given and `g` only in its cache key.
-# - _quantised_cov: `max_iter=201` (mutmut_1): the fixed point stops within far fewer steps
-#   (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<` on
-#   the tolerance (mutmut_100): only a change of exactly 1e-4 tells them apart, and the
+# - _quantised_cov: `max_iter=201` as its default (mutmut_1) and the call of
+#   `_quantisation_factors` without it (mutmut_15): every caller leaves it at 200, its
+#   callee's own default.
+# - _quantisation_factors: `max_iter=201` (mutmut_1): the fixed point stops within far fewer
+#   steps (16 to 18 on the library's cart-poles, 119 on the slowest case above); `<=` for `<`
+#   on the tolerance (mutmut_100): only a change of exactly 1e-4 tells them apart, and the
 #   iteration's float changes do not land on it; the cache's bound `>= 256` or `> 257`
-#   (mutmut_108, 109): the values are recomputed the same; `np.errstate` of the division
+#   (mutmut_103, 104): the values are recomputed the same; `np.errstate` of the division
 #   with either argument changed or dropped (mutmut_44-47): `cond`, the predicted variance
 #   of a measured output, is positive and finite whenever the Riccati solution exists, so
 #   no division warns; `invalid` changed or dropped in the over-relaxed step's errstate
@@ -1296,6 +1299,36 @@ def test_a_tuning_loop_on_a_state_covariance_draws_that_covariance():
 #   `quant >= 0.0` (mutmut_59): an unquantised output's ratio is then 0 and `max(1, k * 0)`
 #   keeps its factor at 1 as the ratio 1 does; the ratio 2.0 for an unquantised output
 #   (mutmut_62): its factor grows but multiplies a zero quantum, the same RN.
+# - consistent_noise: `default_noise(plant, None)` or without the sensor for `QN` (mutmut_57,
+#   59): the default force noise is the plant's alone; an unquantised sensor's model asked
+#   of `default_noise` without `dt` (mutmut_67, 70): its factors are 1 at any sample time (a
+#   zero quantum has nothing to inflate); `dtype` dropped or None in `np.array(plant.target)`,
+#   `np.array(sysd.A)`, `np.array(sysd.B)` and `np.asarray(LQR(...).K)` (mutmut_73, 75,
+#   87, 89, 91, 93, 98, 100): float arrays already; `linearize` without `s_eq=ref`
+#   (mutmut_82, 84): its default point is the plant's target, which `ref` is; the bracket's
+#   limit `> 65` (mutmut_196): `hi` is a power of 2, none of them in (64, 65]; Brent's method
+#   called also where the NEES is exactly 4 at the bracket's end, or there and wherever the
+#   excess is below 1 (mutmut_206, 221, 222): the bracket only ends where the excess is at
+#   most 0, and brentq returns an end at which the function is exactly zero, from the
+#   values already simulated; the cache's bound `>= 64` or `> 65` (mutmut_233, 234): the
+#   values are recomputed the same.
+# - _DesignLoop: `a.shape[1]` for the state's size in `__init__`, `start_up` and `gains`
+#   (`__init__` mutmut_2, `start_up` mutmut_2, `gains` mutmut_16): the sampled model is
+#   square; `dtype` dropped or None for the sensor's resolution and noise (`__init__`
+#   mutmut_10, 12, 15, 17): a `Sensor` stores them as tuples of floats; `q >= 0.0` choosing
+#   the quanta the start phases are drawn in (`__init__` mutmut_49): an unquantised output's
+#   phase is its zero quantum times the draw either way; in `run`, the stand-in quantum 2.0
+#   for an unquantised output (mutmut_25): it only keeps the division finite where the
+#   rounding is not taken; `np.eye(qn.shape[1])` (mutmut_47): a covariance is square.
+# Not killed, and not equivalent (they are another draw of the same noise, so only the
+# seed's exact numbers tell them apart, and a test of those would copy the code's own
+# output): _DesignLoop.run drawing the sensor noise also for a noiseless sensor (mutmut_29,
+# 78) or the noise in blocks of 1001 samples (mutmut_55), which lays the seed's stream out
+# differently, and the sign of a zero-mean Gaussian noise flipped: the sensor's (mutmut_84)
+# and the force's, held or on the state (mutmut_119, 121); consistent_noise's Brent
+# tolerances dropped (mutmut_215, 216: scipy's defaults, 2e-12 absolute and 4 eps relative),
+# which find the root of "mean NEES = 4" closer than the 1e-3 in s asked (at most one more
+# simulation on the curves of the tests above), a value no test can fault.
 # - input_scale: `dtype` dropped from either `np.asarray` (mutmut_5, 7, 9, 11): the linear
 #   system's matrices are float arrays already; `q - 1` for the rate rows (mutmut_23): the
 #   state interleaves coordinates and rates, so the first coordinate's `-1` is the last rate
