@@ -185,10 +185,34 @@ def test_every_line_of_the_consistency_table_is_a_claim():
     plants without the over-confident model), each naming every number of its line."""
     bench = doc_results.consistency_bench
     claims = [c for c in doc_results.SLOW_CLAIMS if c[0] == "docs/estimation-consistency.md"
-              and c[2][0].startswith("nees.")]
+              and c[2][0].startswith("nees.") and not c[2][0].startswith("nees.seeds.")]
     dry = sum(1 for p in bench.PLANTS.values() if not (p.friction == "none" or p.mu == 0.0))
     assert len(claims) == len(bench.PLANTS) * len(bench.MODELS) - dry
     assert {len(c[2]) for c in claims} == {3, 13}
+
+
+def test_the_seed_table_is_claimed_line_by_line_as_the_benchmark_prints_it():
+    """The consistent model's table over the seeds: a claim per frictionless plant and
+    filter, each reading every seed's mean, the count in band and the mean of the means, in
+    that order, from a table of made-up results printed by ``seed_table``."""
+    bench = doc_results.consistency_bench
+    claims = doc_results._seed_claims("page")
+    assert len(claims) == 4
+    results, want = {}, []
+    for i, plant in enumerate(("PAPER, mu = 0", "CTMS, b = 0")):
+        for j, f in enumerate(("KF", "EKF")):
+            means = [3.9 + 0.01 * (10 * i + 5 * j + s) for s in range(len(bench.SEEDS))]
+            cs = [bench.Consistency(m, 1000, 10.0, 100.0, 3.8 + 0.2 * (s % 4 == 3), 4.2, 0.05)
+                  for s, m in enumerate(means)]
+            results[(plant, f)] = cs
+            inside = sum(c.consistent for c in cs)
+            want.append(means + [inside, sum(means) / len(means)])
+    text = bench.seed_table(results)
+    for (_, pattern, keys, _), values in zip(claims, want):
+        found = re.findall(pattern, text)
+        assert len(found) == 1, pattern
+        assert [float(x) for x in found[0]] == pytest.approx(values, abs=0.0051), keys
+        assert len(keys) == len(bench.SEEDS) + 2
 
 
 def test_the_consistency_tests_marks_agree_with_the_page():
