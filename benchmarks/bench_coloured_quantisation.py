@@ -47,6 +47,7 @@ sys.path.insert(1, os.path.dirname(os.path.abspath(__file__)))
 
 from bench_estimation_consistency import C, DT, closed_loop, consistency, nees_series  # noqa: E402
 from controllers import ExtendedKalmanFilter, KalmanFilter  # noqa: E402
+from controllers.estimators.kalman import steady_state_filter  # noqa: E402
 from plant import CTMS, ENCODERS, PAPER, CartPole, discretize, linearize  # noqa: E402
 
 #: Terms of the sawtooth's Fourier series summed (the tail beyond is below 6 / (pi^2 TERMS)).
@@ -179,11 +180,9 @@ def _model(plant):
 
 
 def _filter(ad, bd, qn, rn):
-    """Gain and corrected covariance of the steady-state filter (the KF's own design)."""
-    from scipy.linalg import solve_discrete_are
-
-    P = solve_discrete_are(ad.T, C.T, bd @ qn @ bd.T, rn)
-    m = P @ C.T @ np.linalg.inv(C @ P @ C.T + rn)
+    """Gain and corrected covariance of the steady-state filter (the KF's own design,
+    :func:`controllers.estimators.kalman.steady_state_filter`)."""
+    P, m = steady_state_filter(ad, bd @ qn @ bd.T, C, rn)
     return m, P - m @ C @ P
 
 

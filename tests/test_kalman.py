@@ -835,6 +835,20 @@ def test_a_six_state_mechanism_takes_an_operating_point_of_its_own_length():
     with pytest.raises(ValueError, match=re.escape("s_eq must have shape (6,), got shape (4,)")):
         KalmanFilter(DOUBLE, dt=DT, s_eq=[0.3, 0.0, 0.0, 0.0])
 
+def test_the_steady_state_filter_solves_the_riccati_equation_the_filter_uses():
+    """``steady_state_filter``: its ``P`` satisfies the prediction Riccati equation written
+    out here, and it gives the ``P`` and ``M`` of python-control's ``dlqe`` inside
+    :class:`KalmanFilter` (another solver of the same equation)."""
+    kf = KalmanFilter(CTMS_PLANT, ENCODERS, DT)
+    a, b, c = np.asarray(kf._A), np.asarray(kf._B), np.eye(4)[[0, 2]]
+    gq, r = b @ kf.QN @ b.T, kf.RN
+    P, M = kalman_module.steady_state_filter(a, gq, c, r)
+    pc = P - P @ c.T @ np.linalg.solve(c @ P @ c.T + r, c @ P)
+    assert a @ pc @ a.T + gq == pytest.approx(P, rel=1e-7, abs=1e-18)   # its conditioning
+    assert P == pytest.approx(kf.P, rel=1e-6, abs=1e-16)
+    assert M == pytest.approx(kf.M, rel=1e-6, abs=1e-12)
+
+
 # -- the model tuned on its loop -------------------------------------------------------------
 def test_the_tuning_loop_runs_the_filters_own_update():
     """:func:`consistent_noise`'s closed loops run :class:`KalmanFilter`'s update: replayed

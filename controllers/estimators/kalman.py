@@ -124,7 +124,8 @@ from controllers.pid import wrap_angle
 __all__ = ["Estimator", "FullStateEstimator", "KalmanFilter", "LinearEstimator", "default_noise",
            "default_force_std", "input_scale", "angle_rows", "check_design_plant",
            "kalman_filter_step", "KF_OPTIONS_SIZE", "DEFAULT_FORCE_STD", "MIN_MEASUREMENT_STD",
-           "QUANTISATION_TOLERANCE", "consistent_noise", "CONSISTENCY_RUNS",
+           "QUANTISATION_TOLERANCE", "consistent_noise", "steady_state_filter",
+           "CONSISTENCY_RUNS",
            "CONSISTENCY_DURATION", "CONSISTENCY_SEED"]
 
 #: The default process noise: a force (N) of this many times ``(M+m) g``, at least, or the
@@ -488,10 +489,10 @@ def consistent_noise(plant, sensor=None, dt=0.01, gain=None, *, runs=CONSISTENCY
         raise ValueError(f"duration, runs: runs * duration / dt must be 1000 to 2e7 samples "
                          f"(and duration at least 10 samples), got {runs} x {steps}")
     seed = check_int("seed", seed, low=0)
-    qn, _ = default_noise(plant, sensor)
-    n = len(plant.state_names)
     if not any(q > 0.0 for q in sensor.resolution):
         return default_noise(plant, sensor, dt)
+    qn = default_noise(plant, sensor)[0]
+    n = len(plant.state_names)
     ref = np.array(plant.target, dtype=float)
     sysd = discretize(linearize(plant, s_eq=ref), dt)
     a, b = np.array(sysd.A, dtype=float), np.array(sysd.B, dtype=float)
@@ -504,7 +505,7 @@ def consistent_noise(plant, sensor=None, dt=0.01, gain=None, *, runs=CONSISTENCY
             raise ValueError(f"gain: a state feedback gain of {n} entries (1, {n}), got "
                              f"{np.shape(gain)}")
         k_fb = k_fb.reshape(n)
-    radius = float(np.max(np.abs(np.linalg.eigvals(a - b @ k_fb.reshape(1, n)))))
+    radius = _loop_radius(a, b, k_fb)
     if not radius < 1.0:
         raise ValueError(f"gain: u = -gain x does not stabilise the plant's model sampled at "
                          f"dt = {dt:g} s (closed-loop spectral radius {radius:.4g})")
@@ -543,6 +544,39 @@ def consistent_noise(plant, sensor=None, dt=0.01, gain=None, *, runs=CONSISTENCY
 _CONSISTENT_CACHE: dict = {}
 
 
+def _loop_radius(a, b, gain) -> float:
+    """Spectral radius of the state feedback's sampled loop ``Ad - Bd gain``."""
+    return float(np.max(np.abs(np.linalg.eigvals(a - b @ gain.reshape(1, a.shape[0])))))
+
+
+def steady_state_filter(a, gq, c, rn) -> tuple[np.ndarray, np.ndarray]:
+    """The steady-state Kalman filter of a sampled model: the prediction covariance and the
+    filter gain, as :class:`KalmanFilter` forms its gain.
+
+    Parameters
+    ----------
+    a : ndarray (n, n)
+        The sampled state matrix ``Ad``.
+    gq : ndarray (n, n)
+        The process noise's covariance on the sampled state (``G QN G^T``).
+    c : ndarray (p, n)
+        The measured rows.
+    rn : ndarray (p, p)
+        The measurement covariance.
+
+    Returns
+    -------
+    (P, M) : (ndarray (n, n), ndarray (n, p))
+        ``P`` the stabilising solution of the discrete Riccati equation (scipy's
+        ``solve_discrete_are``), ``M = P C^T (C P C^T + RN)^-1``; the corrected covariance
+        is ``(I - M C) P``.
+    """
+    from scipy.linalg import solve_discrete_are
+
+    P = solve_discrete_are(a.T, c.T, gq, rn)
+    return P, P @ c.T @ np.linalg.inv(c @ P @ c.T + rn)
+
+
 class _DesignLoop:
     """Closed loops of the steady-state filter on its own sampled model, for
     :func:`consistent_noise`: the plant's deviation ``z`` from the target, the filter's
@@ -569,23 +603,17 @@ class _DesignLoop:
         self.z0[:, self.idx] = (rng.uniform(-0.5, 0.5, (runs, len(self.idx)))
                                 * np.where(self.q > 0.0, self.q, 0.0))
         self.rng_state = rng.bit_generator.state
+        self.loop_radius = _loop_radius(a, b, gain)     # the state feedback's, for start_up
 
     def gains(self, rn):
         """The filter's ``(M, P_corrected, Phi)`` for the measurement covariance ``rn``."""
-        from scipy.linalg import solve_discrete_are
-
-        gq = self.g @ self.qn @ self.g.T
-        P = solve_discrete_are(self.a.T, self.c.T, gq, rn)
-        M = P @ self.c.T @ np.linalg.inv(self.c @ P @ self.c.T + rn)
+        P, M = steady_state_filter(self.a, self.g @ self.qn @ self.g.T, self.c, rn)
         ident = np.eye(self.a.shape[0])
         return M, (ident - M @ self.c) @ P, (ident - M @ self.c) @ self.a
 
     def start_up(self, phi):
         """Samples until the filter's and the loop's slowest mode decay to 1e-3."""
-        n = self.a.shape[0]
-        radius = max(float(np.max(np.abs(np.linalg.eigvals(phi)))),
-                     float(np.max(np.abs(np.linalg.eigvals(
-                         self.a - self.b @ self.gain.reshape(1, n))))))
+        radius = max(float(np.max(np.abs(np.linalg.eigvals(phi)))), self.loop_radius)
         return int(math.ceil(math.log(1e-3) / math.log(radius))) if radius > 0.0 else 1
 
     def run(self, rn, steps=None, record=False):
