@@ -234,7 +234,8 @@ def plot_families(target, trajectories, labels, *, max_points: int = MAX_POINTS,
     spans = [v for v in (_force_span([tr for _, tr in rows[f]], row_u[f]) for f in fams)
              if math.isfinite(v) and v > 0.0]
     shared_u = not (len(spans) > 1 and max(spans) > FORCE_ROWS_RATIO * min(spans))
-    u_lim = force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
+    u_lim = (force_axis_limit([tr.u for tr in runs], completed=[tr.completed for tr in runs])
+             if shared_u else None)
     axes = target.subplots(len(fams), 3, sharex=True, squeeze=False)
     for c in (0, 2) if shared_u else (0,):
         for ax in axes[1:, c]:

@@ -168,12 +168,11 @@ def head_to_head_text(h2h) -> list[str]:
         ok = h2h.success_theta if sweep == "theta" else h2h.success_force
         failed = ~ok[a] & ~ok[b]
 
-        def at(mask):
-            return ", ".join(f"{v:g}" for v in grid[mask])
-        clauses = [f"{what} at {at(mask)} {unit}" for what, mask in (
-            (f"{a} wins", w_ > 0), ("loses", w_ < 0),
-            ("ties (both succeed, costs within 2 %)", (w_ == 0) & ~failed),
-            (f"{a} and {b} both fail", failed)) if at(mask)]
+        clauses = [f"{what} at {', '.join(f'{v:g}' for v in grid[mask])} {unit}"
+                   for what, mask in ((f"{a} wins", w_ > 0), ("loses", w_ < 0),
+                                      ("ties (both succeed, costs within 2 %)",
+                                       (w_ == 0) & ~failed),
+                                      (f"{a} and {b} both fail", failed)) if mask.any()]
         if clauses and not clauses[0].startswith(a):
             clauses[0] = f"{a} {clauses[0]}"
         lines.append(", ".join(clauses))

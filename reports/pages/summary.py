@@ -766,16 +766,16 @@ def _first_place(rank) -> list:
     return tied if tied else [first]
 
 
-def _marginal_caveat(cmp, top) -> str:
-    """Whether the first place (``top``) holds when every marginal verdict (within 5 % of
-    a limit, :meth:`Comparison.is_marginal`) counts as neither success nor failure ("" when
-    there is none): a verdict decided by centimetres at the track's edge is not one to
-    rank on."""
+def _marginal_caveat(cmp, marg, top) -> str:
+    """Whether the first place (``top``) holds when the marginal verdicts ``marg`` (the
+    counted rows within 5 % of a limit, :meth:`Comparison.is_marginal`) count as neither
+    success nor failure ("" when there is none): a verdict decided by centimetres at the
+    track's edge is not one to rank on."""
     from dataclasses import replace
 
     from analysis.experiments.compare import Comparison
 
-    marginal = {(r.scenario, r.controller) for r in cmp.counted() if cmp.is_marginal(r)}
+    marginal = {(r.scenario, r.controller) for r in marg}
     if not marginal:
         return ""
     rows = tuple(replace(r, applicable=False) if (r.scenario, r.controller) in marginal
@@ -844,7 +844,7 @@ def _caveats(cmp, first, tied=()) -> list:
             f"{r.controller} in {r.scenario} "
             f"({'passes' if r.success else 'fails'}: "
             f"{', '.join(m.text() for m in cmp.margins(r) if abs(m.relative) <= 0.05)})"
-            for r in marg) + ". " + _marginal_caveat(cmp, list(tied) or [first]))
+            for r in marg) + ". " + _marginal_caveat(cmp, marg, list(tied) or [first]))
     flips = [r for r in cmp.counted() if r.seed_dependent]
     if flips:
         caveats.append(f"Verdicts that depend on the noise seed ({N_SEEDS} seeds): " + "; ".join(
@@ -914,8 +914,7 @@ def _deadline_caveat(cmp, names) -> str:
     the machine's: the verdicts include the fallbacks it caused."""
     bits = []
     for name in names:
-        rows = [r for r in cmp.counted(controller=name)
-                if not math.isnan(getattr(r, "deadline_misses", math.nan))]
+        rows = [r for r in cmp.counted(controller=name) if not math.isnan(r.deadline_misses)]
         misses = sum(r.deadline_misses for r in rows)
         if not rows or misses <= 0:
             continue
