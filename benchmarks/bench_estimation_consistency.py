@@ -45,8 +45,11 @@ PLANTS = {"PAPER, mu = 0": replace(PAPER, mu=0.0), "CTMS": CTMS,
 MODELS = {"white": lambda plant, default: WHITE, "default": lambda plant, default: default,
           "RN / 4": lambda plant, default: default / 4.0,
           "consistent": lambda plant, default: consistent_noise(plant, ENCODERS, DT)[1]}
-#: Seeds of the force noise over which :func:`seed_rows` repeats the consistent model's test.
+#: Seeds of the force noise over which :func:`seed_rows` repeats the consistent model's test,
+#: on these (frictionless) plants, for these filters.
 SEEDS = tuple(range(8))
+SEED_PLANTS = ("PAPER, mu = 0", "CTMS, b = 0")
+SEED_FILTERS = (("KF", KalmanFilter), ("EKF", ExtendedKalmanFilter))
 
 
 def start_up(plant, rn, e0):
@@ -352,7 +355,7 @@ def table(table_rows) -> str:
     return "\n".join(lines)
 
 
-def seed_rows(plants=("PAPER, mu = 0", "CTMS, b = 0"), seeds=SEEDS) -> dict:
+def seed_rows(plants=SEED_PLANTS, seeds=SEEDS) -> dict:
     """The consistent model's test repeated over the force noise's seeds.
 
     A consistent filter's mean lies in its 95 % band on about 95 % of the seeds; a
@@ -373,7 +376,7 @@ def seed_rows(plants=("PAPER, mu = 0", "CTMS, b = 0"), seeds=SEEDS) -> dict:
     for name in plants:
         plant = CartPole(PLANTS[name])
         rn = MODELS["consistent"](plant, None)
-        for label, make in (("KF", KalmanFilter), ("EKF", ExtendedKalmanFilter)):
+        for label, make in SEED_FILTERS:
             out[(name, label)] = [consistency(nees_series(plant, make(plant, ENCODERS, DT,
                                                                        RN=rn), rn, seed)[0])
                                   for seed in seeds]

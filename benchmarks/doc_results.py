@@ -796,8 +796,8 @@ def _seed_claims(page: str) -> tuple:
     """A claim per line of the consistent model's table over the seeds on ``page``, as the
     benchmark prints it (:func:`bench_estimation_consistency.seed_table`)."""
     claims = []
-    for plant in ("PAPER, mu = 0", "CTMS, b = 0"):
-        for f in ("KF", "EKF"):
+    for plant in consistency_bench.SEED_PLANTS:
+        for f, _ in consistency_bench.SEED_FILTERS:
             key = _nees_seed_key(plant, f)
             means = r"\s+".join([NUMBER] * len(consistency_bench.SEEDS))
             claims.append((page, rf"(?m)^{re.escape(plant)}\s+{f}\s+{means}\s+in band "
