@@ -15,8 +15,9 @@ needs; absent = the full state) is checked against the sensor before any work
 Limits (checked before any work, by every rollout path)
 -------------------------------------------------------
 * :data:`MAX_STEPS`: at most 10 000 000 plant steps per rollout (``ceil(t_final / dt)``; e.g.
-  10 000 s at dt = 1 ms), which keeps one compiled rollout short (``benchmarks/bench_rollout.py``
-  times the paper's 15 000 steps), so a batch split into chunks (:mod:`analysis.simulation.batch`) notices Ctrl-C between chunks.
+  10 000 s at dt = 1 ms), which keeps one compiled rollout short
+  (``benchmarks/bench_rollout.py`` times the paper's 15 000 steps), so a batch split into
+  chunks (:mod:`analysis.simulation.batch`) notices Ctrl-C between chunks.
 * :data:`MAX_RECORD_BYTES`: the arrays a run keeps (states, forces, diagnostics) may take at
   most 2 GiB; ``record=False`` batch runs keep no arrays.
 * The actuator force is clipped to ``force_limit`` and in any case to ``+-MAGNITUDE_LIMIT``

@@ -171,7 +171,8 @@ class ExtendedKalmanFilter(_InfoMixin):
     -----
     A prediction that leaves the float range, or a covariance with a negative variance (its
     rounding residue, in a filter driven far outside its model's validity), restarts the
-    filter at ``x0`` with the measured entries read from ``y`` and the covariance ``P0``; ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
+    filter at ``x0`` with the measured entries read from ``y`` and the covariance ``P0``;
+    ``last_info["restarted"]`` is 1 on that update (0 otherwise), beside
     ``xhat[i]`` and ``innovation[i]``. ``last_info["cov_condition"]`` is the condition number
     of the covariance's correlation matrix after the update (1: uncorrelated errors; its
     growth shows the covariance losing positive definiteness to rounding).
