@@ -145,7 +145,9 @@ def test_a_recommended_controller_that_missed_its_deadline_is_a_caveat_with_its_
     text = "\n".join(answer_paragraphs(Comparison(cmp.scenarios, cmp.controllers, rows, {})))
     assert ("Real time, on this machine: LQR-fc missed its deadline in 3 samples of its "
             "counted runs (5 used the shifted plan or the LQR instead; slowest call 12.3 ms in "
-            "paper, sample time 10 ms)") in text
+            "paper, sample time 10 ms). Its verdicts include those fallbacks, but a late "
+            "command that was not replaced is applied at its sample as if it had come on time "
+            "(only a scenario's compute delay holds a command back)") in text
     assert "Real time" not in "\n".join(answer_paragraphs(_cmp()))
 
 

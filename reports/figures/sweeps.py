@@ -19,13 +19,13 @@ from analysis.robustness.stress import StressSweep
 from reports.figures.style import controller_style, family
 
 __all__ = ["sweep_pages", "sweep_rows", "SWEEP_HEADER", "FAMILIES", "estimator_note",
-           "ESTIMATOR_PAIRS"]
+           "ESTIMATOR_PAIRS", "largest_push"]
 
 #: Families of the panels, in page order, with their titles.
 FAMILIES = (("pid", "PID family"), ("lqr", "LQR and LQG"), ("mpc", "MPC"),
             ("swingup", "swing-up and others"))
 #: Columns of :func:`sweep_rows`.
-SWEEP_HEADER = ("controller", "predicted DM ms", "rod lost at ms", "F rms noise 0 N",
+SWEEP_HEADER = ("controller", "predicted DM ms", "fails at delay ms", "F rms noise 0 N",
                 "F rms noise x1 N", "F rms noise x4 N", "largest push N s")
 #: (behind an estimator, its full-state twin) pairs the noise note compares.
 ESTIMATOR_PAIRS = (("LQG", "LQR"), ("LQG-fc", "LQR-fc"), ("SwingUp-EKF", "SwingUp"),
@@ -125,8 +125,9 @@ def _fmt(v, fmt="{:.0f}"):
 
 def sweep_rows(delay: StressSweep, noise: StressSweep, push: StressSweep) -> list:
     """One row of strings per controller (columns :data:`SWEEP_HEADER`): the predicted delay
-    margin and the delay at which the rod fails (``> 30``: it balanced at every delay run, up
-    to 30 ms),
+    margin and the first delay at which the run fails, by any test of the verdict (the rod
+    or the cart; 0 where it fails without delay; ``> 30``: it succeeded at every delay run,
+    up to 30 ms),
     the median force RMS under no noise, level 1 and level 4 (``-`` where not run), and the
     largest push recovered (:func:`largest_push`).
 

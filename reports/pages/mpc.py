@@ -145,7 +145,7 @@ def _sweep_axes(ax_ok, x, h2h, sweep, xlabel):
     ax_ok.set_ylabel("common cost (success only)", fontsize=7)
     ax_ok.tick_params(labelsize=7)
     ax_ok.grid(True, which="both", alpha=0.3)
-    ax_ok.legend(fontsize=6.5, loc="center right")
+    ax_ok.legend(fontsize=6.5, loc="best")         # where it hides the fewest points
 
 
 def head_to_head_text(h2h) -> list[str]:

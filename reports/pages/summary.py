@@ -927,7 +927,9 @@ def _deadline_caveat(cmp, names) -> str:
     if not bits:
         return ""
     return ("Real time, on this machine: " + "; ".join(bits) + ". Its verdicts include those "
-            "fallbacks; a slower or busier computer misses more.")
+            "fallbacks, but a late command that was not replaced is applied at its sample as "
+            "if it had come on time (only a scenario's compute delay holds a command back); "
+            "a slower or busier computer misses more.")
 
 
 def answer_pages(cmp) -> list:
